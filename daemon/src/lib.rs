@@ -9,4 +9,5 @@ pub mod pipeline;
 pub mod record;
 pub mod report;
 pub mod rig;
+pub mod runtime;
 pub mod service;

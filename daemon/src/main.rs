@@ -45,10 +45,19 @@ struct Cli {
     /// Keep the generated rig folder here (default: a temporary folder, removed at the end).
     #[arg(long)]
     keep: Option<PathBuf>,
+    /// Run as the daemon with this configuration file (instead of the simulated rig report).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// With --config: validate the file, print what it configures and exit (2 on an error).
+    #[arg(long, requires = "config")]
+    check: bool,
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    if let Some(path) = &cli.config {
+        return daemon(path, cli.check);
+    }
     let t0 = Instant::now();
     let tmp;
     let work_dir = |keep: &Option<PathBuf>| -> anyhow::Result<PathBuf> {
@@ -145,6 +154,30 @@ fn main() -> anyhow::Result<()> {
         v["counts"] = serde_json::to_value(counts)?;
         std::fs::write(path, serde_json::to_string_pretty(&v)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// `podd --config FILE [--check]`.
+fn daemon(path: &std::path::Path, check: bool) -> anyhow::Result<()> {
+    if check {
+        match podd::service::config::load(path) {
+            Ok(c) => {
+                println!("{}: ok: {}", path.display(), c.summary());
+                return Ok(());
+            }
+            Err(e) => {
+                eprintln!("{e}");
+                std::process::exit(2);
+            }
+        }
+    }
+    podd::service::logging::init();
+    if let Err(e) = podd::runtime::run(path) {
+        tracing::error!("{e}");
+        eprintln!("podd: {e}");
+        let code = if matches!(e, podd::runtime::RuntimeError::Config(_)) { 2 } else { 1 };
+        std::process::exit(code);
     }
     Ok(())
 }

@@ -14,6 +14,8 @@
 //! | `/eo/pose` | `json` | `foxglove.PoseInFrame` | camera pose in frame `ecef` (optical frame: x right, y down, z line of sight) |
 //! | `/eo/fix` | `json` | `foxglove.LocationFix` | camera centre, WGS84 lat/lon/ellipsoidal height |
 //! | `/target` | `json` | `podd.Target` | located target points (whatever the caller serialises) |
+//! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
+//! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`runtime::locate::LocateRecord`) at the host time it was answered |
 //!
 //! The raw channels alone are enough to re-run fusion (`record::replay`); the others are for
 //! viewers (Foxglove) and for checking a replay against what the pod computed.
@@ -38,6 +40,10 @@ pub const EO_POSE: &str = "/eo/pose";
 pub const EO_FIX: &str = "/eo/fix";
 /// Located targets.
 pub const TARGET: &str = "/target";
+/// Engine ticks of the live loop.
+pub const TICK: &str = "/tick";
+/// `?LOCATE` requests.
+pub const LOCATE: &str = "/locate";
 
 /// Message encoding of the serial channels.
 pub const SERIAL_CHUNK_ENCODING: &str = "podd.serial_chunk.v1";
@@ -146,6 +152,13 @@ pub struct PpsEdge {
     pub edge_host_ns: i64,
 }
 
+/// Payload of a `/tick` message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Tick {
+    /// Host monotonic time of the tick, ns.
+    pub now_host_ns: i64,
+}
+
 /// A JSON schema (`jsonschema` encoding) for each JSON channel: name and text. These describe
 /// the payloads for viewers; the Foxglove ones list the fields of the documented
 /// `foxglove.PoseInFrame` / `foxglove.LocationFix` messages.
@@ -172,6 +185,14 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
             r#"{"title":"foxglove.LocationFix","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_id":{"type":"string"},"latitude":{"type":"number"},"longitude":{"type":"number"},"altitude":{"type":"number"},"position_covariance":{"type":"array","items":{"type":"number"},"minItems":9,"maxItems":9},"position_covariance_type":{"type":"integer"}}}"#,
         ),
         TARGET => ("podd.Target", r#"{"type":"object"}"#),
+        TICK => (
+            "podd.Tick",
+            r#"{"type":"object","properties":{"now_host_ns":{"type":"integer"}}}"#,
+        ),
+        LOCATE => (
+            "podd.Locate",
+            r#"{"type":"object","properties":{"frame":{"type":"integer"},"u":{"type":"number"},"v":{"type":"number"},"eo_seq":{"type":"integer"},"located":{"type":"boolean"}}}"#,
+        ),
         _ => return None,
     })
 }

@@ -45,6 +45,16 @@ impl RecordingPipeline {
         Ok(())
     }
 
+    /// The live loop's engine tick: recorded on `/tick` (so replay ticks at the same place),
+    /// run, outputs recorded and returned (valid until the next call).
+    pub fn tick_engine(&mut self, now_host_ns: i64) -> Result<&[Output], RecordError> {
+        self.recorder.write_tick(now_host_ns)?;
+        self.out.clear();
+        self.pipeline.tick(now_host_ns, &mut self.out);
+        self.record_outputs(now_host_ns)?;
+        Ok(&self.out)
+    }
+
     /// Timer hook (see [`Recorder::tick`]).
     pub fn tick(&mut self, now_host_ns: i64) -> Result<(), RecordError> {
         self.recorder.tick(now_host_ns)

@@ -6,13 +6,25 @@
 //! on them and its outputs serialised exactly as the recorder does. Replay ends with
 //! [`Pipeline::finish`], as a clean shutdown does; a recording cut off by a crash lacks those
 //! last EOs, so its recorded stream is a prefix of the replayed one.
+//!
+//! A recording made by the daemon also holds `/tick` (the live loop's engine ticks, which
+//! finalise exposures on `max_wait`: replayed at the same place in the stream) and `/locate`
+//! (every `?LOCATE`, re-answered against the replayed EOs — see [`crate::runtime::locate`] — and
+//! compared with `/target`). The daemon stores its configuration file in the `podd.config`
+//! metadata record (key [`CONFIG_TOML_KEY`]); [`replay_recording`] needs only the file.
 
 use std::path::{Path, PathBuf};
 
 use super::channels::{self as ch, PayloadError};
 use super::reader::{ReadError, RecordedMessage, read_file};
+use crate::fusion::engine::ExposureEo;
 use crate::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 use crate::rig::config::PodConfig;
+use crate::runtime::locate::{LocateRecord, find_in_prefix, locate};
+use crate::service::config::{Config, TargetConfig};
+
+/// Key of the configuration file's text in the `podd.config` metadata record.
+pub const CONFIG_TOML_KEY: &str = "config.toml";
 
 /// Why a replay could not run.
 #[derive(Debug, thiserror::Error)]
@@ -34,6 +46,9 @@ pub enum ReplayError {
     /// Serialising an output failed.
     #[error("json: {0}")]
     Json(#[from] serde_json::Error),
+    /// The recording holds no usable configuration.
+    #[error("recorded configuration: {0}")]
+    Config(String),
 }
 
 /// One recorded stream compared with its replay.
@@ -83,6 +98,55 @@ pub struct ReplayReport {
     pub decoded: StreamComparison,
     /// The replayed `/eo` payloads.
     pub replayed_eo_json: Vec<Vec<u8>>,
+    /// `/target`, re-answered from `/locate` (empty when no `[target]` configuration was
+    /// available).
+    pub target: StreamComparison,
+    /// `/tick` messages applied.
+    pub ticks: usize,
+    /// `/locate` requests re-answered.
+    pub locates: usize,
+}
+
+/// One step of a replay, in recording order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplayStep {
+    /// A driver event.
+    Event(Event),
+    /// An engine tick at this host time.
+    Tick(i64),
+    /// A `?LOCATE` request.
+    Locate(LocateRecord),
+}
+
+/// Raw, `/tick` and `/locate` messages → replay steps (in the given order).
+pub fn replay_steps(messages: &[RecordedMessage]) -> Result<Vec<ReplayStep>, ReplayError> {
+    let mut steps = Vec::new();
+    for (index, m) in messages.iter().enumerate() {
+        let json_err = |topic: &'static str, e: serde_json::Error| ReplayError::Payload {
+            index,
+            source: PayloadError::Json { topic, what: e.to_string() },
+        };
+        match m.topic.as_str() {
+            ch::TICK => {
+                let t: ch::Tick =
+                    serde_json::from_slice(&m.data).map_err(|e| json_err(ch::TICK, e))?;
+                steps.push(ReplayStep::Tick(t.now_host_ns));
+            }
+            ch::LOCATE => {
+                let r: LocateRecord =
+                    serde_json::from_slice(&m.data).map_err(|e| json_err(ch::LOCATE, e))?;
+                steps.push(ReplayStep::Locate(r));
+            }
+            _ => {
+                let one = raw_events(std::slice::from_ref(m)).map_err(|e| match e {
+                    ReplayError::Payload { source, .. } => ReplayError::Payload { index, source },
+                    other => other,
+                })?;
+                steps.extend(one.into_iter().map(ReplayStep::Event));
+            }
+        }
+    }
+    Ok(steps)
 }
 
 /// Raw messages → events (in the given order).
@@ -123,32 +187,86 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
     Ok(events)
 }
 
-/// Replay the recording made of `files` (in order) with configuration `cfg`.
+/// Replay the recording made of `files` (in order) with configuration `cfg`. `/locate`
+/// requests are re-answered when the recording's `podd.config` metadata holds a configuration
+/// file (its `[target]` surface).
 pub fn replay_files(files: &[PathBuf], cfg: &PodConfig) -> Result<ReplayReport, ReplayError> {
+    let (messages, report, recorded_config) = read_all(files)?;
+    let target = recorded_config.as_ref().map(|c| c.target);
+    run(messages, report, cfg, target.as_ref())
+}
+
+fn read_all(
+    files: &[PathBuf],
+) -> Result<(Vec<RecordedMessage>, ReplayReport, Option<Config>), ReplayError> {
     let mut messages = Vec::new();
     let mut report = ReplayReport { files: files.to_vec(), ..ReplayReport::default() };
+    let mut config = None;
     for f in files {
         let r = read_file(f)?;
         if let Some(why) = r.truncated {
             report.truncated.push((f.clone(), why));
         }
+        if config.is_none()
+            && let Some(text) = r.config.as_ref().and_then(|m| m.get(CONFIG_TOML_KEY))
+        {
+            let name = format!("{}:{CONFIG_TOML_KEY}", f.display());
+            config = Some(
+                crate::service::config::parse(text, &name)
+                    .map_err(|e| ReplayError::Config(e.to_string()))?,
+            );
+        }
         messages.extend(r.messages);
     }
-    let events = raw_events(&messages)?;
-    report.events = events.len();
+    Ok((messages, report, config))
+}
 
+fn run(
+    messages: Vec<RecordedMessage>,
+    mut report: ReplayReport,
+    cfg: &PodConfig,
+    target: Option<&TargetConfig>,
+) -> Result<ReplayReport, ReplayError> {
+    let steps = replay_steps(&messages)?;
     let mut pipeline = Pipeline::new(cfg)?;
     let mut out = Vec::new();
-    for ev in &events {
-        pipeline.push(ev, &mut out);
+    let mut requests = Vec::new();
+    for step in &steps {
+        match step {
+            ReplayStep::Event(ev) => {
+                report.events += 1;
+                pipeline.push(ev, &mut out);
+            }
+            ReplayStep::Tick(t) => {
+                report.ticks += 1;
+                pipeline.tick(*t, &mut out);
+            }
+            ReplayStep::Locate(r) => requests.push(*r),
+        }
     }
     pipeline.finish(&mut out);
     let mut eo_json = Vec::new();
     let mut dec_json = Vec::new();
+    let mut eos: Vec<ExposureEo> = Vec::new();
     for o in &out {
         match o {
-            Output::Eo(eo) => eo_json.push(serde_json::to_vec(eo.as_ref())?),
+            Output::Eo(eo) => {
+                eo_json.push(serde_json::to_vec(eo.as_ref())?);
+                eos.push(**eo);
+            }
             Output::Decoded(d) => dec_json.push(serde_json::to_vec(d.as_ref())?),
+        }
+    }
+    // A request's answer depends only on the EOs before it (see runtime::locate).
+    let mut target_json = Vec::new();
+    if let Some(t) = target {
+        report.locates = requests.len();
+        for r in &requests {
+            if let Some(eo) = find_in_prefix(&eos, r.eo_seq, t.keep_exposures, r.frame)
+                && let Ok(tg) = locate(&cfg.camera, t, eo, r.u, r.v)
+            {
+                target_json.push(serde_json::to_vec(&tg)?);
+            }
         }
     }
     let recorded = |topic: &str| -> Vec<&[u8]> {
@@ -156,8 +274,20 @@ pub fn replay_files(files: &[PathBuf], cfg: &PodConfig) -> Result<ReplayReport, 
     };
     report.eo = StreamComparison::compare(&recorded(ch::EO), &eo_json);
     report.decoded = StreamComparison::compare(&recorded(ch::POS_DECODED), &dec_json);
+    report.target = StreamComparison::compare(&recorded(ch::TARGET), &target_json);
     report.replayed_eo_json = eo_json;
     Ok(report)
+}
+
+/// Replay a daemon recording (file or folder) with the configuration stored in it.
+pub fn replay_recording(path: &Path) -> Result<ReplayReport, ReplayError> {
+    let files = super::reader::recording_files(path)?;
+    let (messages, report, config) = read_all(&files)?;
+    let config = config.ok_or_else(|| {
+        ReplayError::Config(format!("no `{CONFIG_TOML_KEY}` in the podd.config metadata"))
+    })?;
+    let cfg = PodConfig::from_config(&config).map_err(|e| ReplayError::Config(e.to_string()))?;
+    run(messages, report, &cfg, Some(&config.target))
 }
 
 /// Replay a recording file, or every file of a recording folder.

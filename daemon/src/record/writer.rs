@@ -183,7 +183,7 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 9] = [
+const TOPICS: [&str; 11] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
     ch::CAN_RAW,
@@ -192,6 +192,9 @@ const TOPICS: [&str; 9] = [
     ch::EO,
     ch::EO_POSE,
     ch::EO_FIX,
+    ch::TICK,
+    ch::LOCATE,
+    // Last: unknown topics fall back to it.
     ch::TARGET,
 ];
 
@@ -510,6 +513,21 @@ impl Recorder {
         target: &T,
     ) -> Result<(), RecordError> {
         self.write_json(ch::TARGET, host_ns, target)
+    }
+
+    /// Record an engine tick (`/tick`): the live loop's timer let the engine finalise
+    /// exposures whose data did not come; replay re-applies it at the same place.
+    pub fn write_tick(&mut self, now_host_ns: i64) -> Result<(), RecordError> {
+        self.write_json(ch::TICK, now_host_ns, &ch::Tick { now_host_ns })
+    }
+
+    /// Record a `?LOCATE` request (`/locate`) at the host time it was answered.
+    pub fn write_locate<T: Serialize + ?Sized>(
+        &mut self,
+        host_ns: i64,
+        request: &T,
+    ) -> Result<(), RecordError> {
+        self.write_json(ch::LOCATE, host_ns, request)
     }
 
     /// Counters so far.

@@ -56,6 +56,30 @@ pub struct Config {
     /// On-disk recording.
     #[serde(default)]
     pub recording: Recording,
+    /// Target location (`?LOCATE`): the surface pixel rays are intersected with.
+    #[serde(default)]
+    pub target: TargetConfig,
+}
+
+/// The surface `?LOCATE` intersects pixel rays with, and the σ's of the measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TargetConfig {
+    /// Ellipsoidal (WGS 84) height of the ground or sea surface, m (for the sea: the geoid
+    /// undulation plus tide).
+    pub height_m: f64,
+    /// 1σ of that height, m.
+    pub height_sigma_m: f64,
+    /// 1σ of a pixel measurement in u and v, px.
+    pub pixel_sigma_px: f64,
+    /// How many recent exposures' EOs are kept for `?LOCATE` (by frame number).
+    pub keep_exposures: usize,
+}
+
+impl Default for TargetConfig {
+    fn default() -> Self {
+        TargetConfig { height_m: 0.0, height_sigma_m: 1.0, pixel_sigma_px: 0.5, keep_exposures: 1024 }
+    }
 }
 
 /// Device connections.
@@ -199,6 +223,10 @@ pub struct CanDevice {
     /// Bus profile: encoder nodes and conventions, trigger board.
     #[serde(default)]
     pub profile: GimbalCanProfile,
+    /// SYNC period when podd is the bus's SYNC producer, ns; 0 (default): another node
+    /// produces SYNC.
+    #[serde(default)]
+    pub sync_period_ns: u64,
 }
 
 /// What a timing input marks.
@@ -268,6 +296,9 @@ pub struct Outputs {
     pub client_queue: usize,
     /// chrony SOCK refclock socket (created by chronyd); none: no chrony feed.
     pub chrony_sock: Option<PathBuf>,
+    /// Most TPV + ATT pairs per second published from the POS solutions (the POS logs at
+    /// 100–200 Hz; gpsd clients expect about 1–10 Hz). 0 publishes every solution.
+    pub tpv_rate_hz: f64,
 }
 
 impl Default for Outputs {
@@ -278,6 +309,7 @@ impl Default for Outputs {
             tcp_port: DEFAULT_TCP_PORT,
             client_queue: 1024,
             chrony_sock: None,
+            tpv_rate_hz: 10.0,
         }
     }
 }
@@ -381,6 +413,34 @@ impl Config {
         }
         if e.buffer_samples < 2 {
             return Err(("engine.buffer_samples".into(), "must be ≥ 2".into()));
+        }
+        if !(self.outputs.tpv_rate_hz.is_finite() && self.outputs.tpv_rate_hz >= 0.0) {
+            return Err(("outputs.tpv_rate_hz".into(), "must be a number ≥ 0".into()));
+        }
+        let t = &self.target;
+        for (key, v) in [
+            ("target.height_m", t.height_m),
+            ("target.height_sigma_m", t.height_sigma_m),
+            ("target.pixel_sigma_px", t.pixel_sigma_px),
+        ] {
+            if !v.is_finite() {
+                return Err((key.into(), format!("{v} is not finite")));
+            }
+        }
+        if t.height_sigma_m < 0.0 || t.pixel_sigma_px < 0.0 {
+            return Err(("target".into(), "σ values must be ≥ 0".into()));
+        }
+        if t.keep_exposures == 0 {
+            return Err(("target.keep_exposures".into(), "must be ≥ 1".into()));
+        }
+        if let Some(c) = &self.devices.can
+            && c.sync_period_ns != 0
+            && !(100_000..=10_000_000_000).contains(&c.sync_period_ns)
+        {
+            return Err((
+                "devices.can.sync_period_ns".into(),
+                format!("{} is outside 100 µs … 10 s (0 = no SYNC from podd)", c.sync_period_ns),
+            ));
         }
         if self.outputs.client_queue == 0 {
             return Err(("outputs.client_queue".into(), "must be ≥ 1".into()));
@@ -642,6 +702,7 @@ pub fn diff(old: &Config, new: &Config) -> ConfigDiff {
     ConfigDiff {
         devices,
         engine: old.geometry != new.geometry
+            || old.target != new.target
             || old.camera != new.camera
             || old.clock != new.clock
             || old.engine != new.engine,

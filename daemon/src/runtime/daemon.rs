@@ -1,0 +1,700 @@
+//! The fusion loop: devices → pipeline (+ recording) → client socket, with the timer, the
+//! signals and systemd notification.
+//!
+//! Start-up: read and validate the file, bind the client sockets, start the recording, open
+//! every device; `READY=1` once every configured device reported open (serial connected, CAN
+//! up, pulse input opened) or failed to open, or after [`READY_DEADLINE`] at the latest (so a
+//! missing device does not hold the unit in `activating`; HEALTH shows it down).
+//!
+//! SIGHUP: `RELOADING=1`, `config::reload`; a bad file is logged (with its key and line) and
+//! the running configuration kept. Devices in `diff().devices` are closed and reopened; engine
+//! (geometry, camera, clock, engine, target) or recording changes finish the current recording
+//! and start a new file with a new pipeline (a recording is replayable only with one
+//! configuration); output changes rebind the sockets. Then `READY=1` again.
+//!
+//! SIGTERM/SIGINT: `STOPPING=1`, finalise waiting exposures, finish the recording (summary and
+//! footer), remove the Unix socket, exit 0.
+
+use std::collections::{BTreeMap, HashSet};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use drivers::can::CanEvent;
+use drivers::clock::{OffsetTrackerConfig, SharedOffset, monotonic_ns};
+use drivers::serial::SerialEvent;
+use protocols::can::CanFrame;
+use protocols::pulse::PulseKind;
+use tokio::sync::mpsc;
+
+use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
+use super::health::{HealthTracker, clock_report};
+use super::locate::{EoStore, LocateState, Located, RuntimeLocator};
+use super::outputs::{HostInstant, PosPublisher, chrony_sample, pps, toff};
+use crate::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
+use crate::record::live::RecordingPipeline;
+use crate::record::replay::CONFIG_TOML_KEY;
+use crate::record::writer::{RecordError, Recorder, RecorderConfig};
+use crate::rig::config::PodConfig;
+use crate::service::chrony::ChronySock;
+use crate::service::config::{self, Config, ConfigError, DeviceId, InputRole};
+use crate::service::gpsd_json::{Device, Eo, Message};
+use crate::service::notify::Notifier;
+use crate::service::server::{Hub, Server, ServerConfig};
+use crate::service::signals::{ServiceSignal, Signals};
+
+/// Longest wait for the devices before `READY=1` is sent anyway.
+pub const READY_DEADLINE: Duration = Duration::from_secs(10);
+/// Engine tick / recorder flush / watchdog check period.
+pub const TICK_PERIOD: Duration = Duration::from_millis(100);
+/// HEALTH, CLOCK, STATUS=, TOFF and chrony period.
+pub const REPORT_PERIOD_NS: i64 = 1_000_000_000;
+/// Name of the pod in EO messages.
+pub const POD_DEVICE: &str = "podd";
+
+/// Why the daemon could not start (running problems are logged, not returned).
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// The configuration file is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The camera in the file is unusable.
+    #[error("camera: {0}")]
+    Camera(#[from] georef::camera::CameraError),
+    /// The engine could not be built.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    /// The recording could not be started.
+    #[error("recording: {0}")]
+    Record(#[from] RecordError),
+    /// Sockets, signals or the runtime.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: String,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> RuntimeError {
+    let what = what.into();
+    move |source| RuntimeError::Io { what, source }
+}
+
+/// Runs the daemon for the configuration file at `path` until SIGTERM/SIGINT.
+pub fn run(path: &Path) -> Result<(), RuntimeError> {
+    let (config, text) = load_with_text(path)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(io("tokio runtime"))?;
+    rt.block_on(async move {
+        let mut d = Daemon::start(path.to_path_buf(), config, text).await?;
+        d.run().await;
+        Ok(())
+    })
+}
+
+fn load_with_text(path: &Path) -> Result<(Config, String), ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let c = config::parse(&text, &path.display().to_string())?;
+    Ok((c, text))
+}
+
+/// Pipeline with or without recording.
+enum Fusion {
+    Recording(Box<RecordingPipeline>),
+    Plain { pipeline: Box<Pipeline>, out: Vec<Output> },
+}
+
+impl Fusion {
+    fn build(config: &Config, text: &str) -> Result<Self, RuntimeError> {
+        let pod = PodConfig::from_config(config)?;
+        let pipeline = Pipeline::new(&pod)?;
+        if !config.recording.enabled {
+            return Ok(Fusion::Plain { pipeline: Box::new(pipeline), out: Vec::new() });
+        }
+        let r = &config.recording;
+        let mut rc = RecorderConfig::new(&r.dir);
+        rc.prefix = "podd".into();
+        rc.max_file_bytes = r.rotate_bytes.max(1);
+        rc.max_file_duration_ns = (r.rotate_s.max(1) as i64).saturating_mul(1_000_000_000);
+        rc.metadata.insert(CONFIG_TOML_KEY.into(), text.to_string());
+        let recorder = Recorder::create(rc)?;
+        Ok(Fusion::Recording(Box::new(RecordingPipeline::new(pipeline, recorder))))
+    }
+
+    fn pipeline(&self) -> &Pipeline {
+        match self {
+            Fusion::Recording(r) => r.pipeline(),
+            Fusion::Plain { pipeline, .. } => pipeline,
+        }
+    }
+
+    fn push(&mut self, ev: &Event) -> Result<&[Output], RecordError> {
+        match self {
+            Fusion::Recording(r) => r.push(ev),
+            Fusion::Plain { pipeline, out } => {
+                out.clear();
+                pipeline.push(ev, out);
+                Ok(out)
+            }
+        }
+    }
+
+    fn tick(&mut self, now_ns: i64) -> Result<&[Output], RecordError> {
+        match self {
+            Fusion::Recording(r) => {
+                r.tick(now_ns)?;
+                r.tick_engine(now_ns)
+            }
+            Fusion::Plain { pipeline, out } => {
+                out.clear();
+                pipeline.tick(now_ns, out);
+                Ok(out)
+            }
+        }
+    }
+
+    fn recorder(&mut self) -> Option<&mut Recorder> {
+        match self {
+            Fusion::Recording(r) => Some(r.recorder_mut()),
+            Fusion::Plain { .. } => None,
+        }
+    }
+
+    /// Finalise and close; returns the last outputs.
+    fn finish(&mut self) -> Vec<Output> {
+        match self {
+            Fusion::Recording(r) => match r.finish() {
+                Ok((out, stats)) => {
+                    tracing::info!(files = ?stats.files, "recording finished");
+                    out
+                }
+                Err(e) => {
+                    tracing::error!("finishing the recording: {e}");
+                    Vec::new()
+                }
+            },
+            Fusion::Plain { pipeline, out } => {
+                out.clear();
+                pipeline.finish(out);
+                std::mem::take(out)
+            }
+        }
+    }
+}
+
+struct Daemon {
+    path: PathBuf,
+    config: Config,
+    text: String,
+    notifier: Notifier,
+    hub: Hub,
+    server: Option<Server>,
+    fusion: Fusion,
+    locate: Arc<Mutex<LocateState>>,
+    located_tx: mpsc::UnboundedSender<Located>,
+    located_rx: mpsc::UnboundedReceiver<Located>,
+    devices: DeviceSet,
+    dev_rx: mpsc::Receiver<DeviceMsg>,
+    health: HealthTracker,
+    pos_pub: PosPublisher,
+    chrony: Option<ChronySock>,
+    /// Devices not yet open or failed since start (READY=1 waits for them).
+    pending: HashSet<String>,
+    ready: bool,
+    started: Instant,
+    record_errors: u64,
+    signals: Signals,
+}
+
+fn server_config(c: &Config) -> ServerConfig {
+    let o = &c.outputs;
+    ServerConfig {
+        unix_socket: o.unix_socket.clone(),
+        tcp: (o.tcp_port != 0).then(|| SocketAddr::new(o.tcp_addr, o.tcp_port)),
+    }
+}
+
+fn gpsd_devices(c: &Config) -> Vec<Device> {
+    let d = &c.devices;
+    let serial = |path: &Path, baud: u32, f: config::Framing, driver: &str| {
+        let s = String::from(f);
+        Device {
+            path: path.display().to_string(),
+            driver: Some(driver.into()),
+            flags: Some(1),
+            native: Some(1),
+            bps: Some(baud),
+            parity: Some(s[1..2].to_string()),
+            stopbits: Some(u32::from(f.stop_bits)),
+            ..Device::default()
+        }
+    };
+    let mut v = vec![serial(&d.pos.path, d.pos.baud, d.pos.framing, "NovAtel")];
+    if let Some(g) = &d.gnss {
+        let mut dev = serial(&g.path, g.baud, g.framing, "NMEA0183");
+        dev.native = Some(0);
+        v.push(dev);
+    }
+    if let Some(c) = &d.can {
+        let path = c.iface.clone().or_else(|| c.path.as_ref().map(|p| p.display().to_string()));
+        v.push(Device { path: path.unwrap_or_default(), driver: Some("CANopen".into()), ..Device::default() });
+    }
+    v
+}
+
+impl Daemon {
+    async fn start(path: PathBuf, config: Config, text: String) -> Result<Self, RuntimeError> {
+        let signals = Signals::new().map_err(io("signal handlers"))?;
+        let notifier = Notifier::from_env();
+        tracing::info!("podd {}: {}", env!("CARGO_PKG_VERSION"), config.summary());
+        if let Some(dir) = config.outputs.unix_socket.as_deref().and_then(Path::parent) {
+            std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
+        }
+        let hub = Hub::new(config.outputs.client_queue);
+        hub.set_devices(gpsd_devices(&config));
+        let fusion = Fusion::build(&config, &text)?;
+        let pod = PodConfig::from_config(&config)?;
+        let locate = Arc::new(Mutex::new(LocateState {
+            camera: pod.camera,
+            target: config.target,
+            store: EoStore::new(config.target.keep_exposures),
+        }));
+        let (located_tx, located_rx) = mpsc::unbounded_channel();
+        let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx.clone()));
+        let server = Server::start(&server_config(&config), hub.clone(), locator)
+            .await
+            .map_err(io("client socket"))?;
+        if let Some(a) = server.tcp_addr() {
+            tracing::info!("listening on tcp {a}");
+        }
+        let (dev_tx, dev_rx) = mpsc::channel(8192);
+        let offset = SharedOffset::new(OffsetTrackerConfig::default(), 10_000_000);
+        let mut devices = DeviceSet::new(dev_tx, offset);
+        let mut health = HealthTracker::default();
+        let mut pending = HashSet::new();
+        for id in configured(&config) {
+            devices.open(&id, &config);
+            health.device(&device_name(&id)).opens += 1;
+            pending.insert(device_name(&id));
+        }
+        let pos_pub = PosPublisher::new(
+            &config.devices.pos.path.display().to_string(),
+            config.outputs.tpv_rate_hz,
+            config.engine.pos_sigma_max_age_ns,
+        );
+        let chrony = config.outputs.chrony_sock.as_deref().map(ChronySock::new);
+        Ok(Daemon {
+            path,
+            config,
+            text,
+            notifier,
+            hub,
+            server: Some(server),
+            fusion,
+            locate,
+            located_tx,
+            located_rx,
+            devices,
+            dev_rx,
+            health,
+            pos_pub,
+            chrony,
+            pending,
+            ready: false,
+            started: Instant::now(),
+            record_errors: 0,
+            signals,
+        })
+    }
+
+    fn leap(&self) -> Option<i32> {
+        self.fusion.pipeline().engine().leap_seconds().or(self.config.clock.leap_seconds)
+    }
+
+    async fn run(&mut self) {
+        let mut tick = tokio::time::interval(TICK_PERIOD);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut last_report = monotonic_ns();
+        loop {
+            tokio::select! {
+                Some(msg) = self.dev_rx.recv() => self.on_device(msg),
+                Some(l) = self.located_rx.recv() => self.on_located(l),
+                _ = tick.tick() => {
+                    let now = monotonic_ns();
+                    self.on_tick(now);
+                    if now - last_report >= REPORT_PERIOD_NS {
+                        last_report = now;
+                        self.report(now);
+                    }
+                }
+                sig = self.signals.recv() => match sig {
+                    ServiceSignal::Reload => self.reload(),
+                    ServiceSignal::Terminate => break,
+                },
+            }
+        }
+        self.stop();
+    }
+
+    fn on_device(&mut self, msg: DeviceMsg) {
+        if self.devices.generation(&msg.id) != Some(msg.generation) {
+            return; // from a closed (reopened) instance
+        }
+        let name = device_name(&msg.id);
+        let ev = match msg.event {
+            DeviceEvent::Serial(SerialEvent::Data(chunk)) => {
+                self.health.device(&name).events += 1;
+                let kind = if msg.id == DeviceId::Pos {
+                    EventKind::PosBytes(chunk.bytes)
+                } else {
+                    EventKind::GnssBytes(chunk.bytes)
+                };
+                Event { host_ns: chunk.rx_mono_ns, kind }
+            }
+            DeviceEvent::Serial(SerialEvent::Connected { device }) => {
+                tracing::info!("{name}: open ({})", device.display());
+                self.device_up(&name, true);
+                return;
+            }
+            DeviceEvent::Serial(SerialEvent::Reconnected { device, outage_ns, .. }) => {
+                tracing::warn!("{name}: back after {:.1} s ({})", outage_ns as f64 * 1e-9, device.display());
+                self.device_up(&name, true);
+                return;
+            }
+            DeviceEvent::Serial(SerialEvent::Disconnected { reason, .. }) => {
+                tracing::warn!("{name}: lost: {reason:?}");
+                let d = self.health.device(&name);
+                d.up = false;
+                d.errors += 1;
+                d.last_error = Some(format!("{reason:?}"));
+                return;
+            }
+            DeviceEvent::Serial(SerialEvent::CommandWritten { len }) => {
+                tracing::debug!("{name}: start-up command written ({len} bytes)");
+                return;
+            }
+            DeviceEvent::Can(CanEvent::Frame(r)) => {
+                self.health.device(&name).events += 1;
+                Event { host_ns: r.rx_mono_ns, kind: EventKind::Can(r.frame) }
+            }
+            DeviceEvent::Can(CanEvent::SyncSent { counter, sample_mono_ns, .. }) => {
+                // Our own SYNC, at its sample instant: encoder TPDOs answering it get that time.
+                let data: Vec<u8> = counter.into_iter().collect();
+                match CanFrame::standard(0x080, &data) {
+                    Ok(f) => Event { host_ns: sample_mono_ns, kind: EventKind::Can(f) },
+                    Err(_) => return,
+                }
+            }
+            DeviceEvent::Can(CanEvent::Up { name: n }) => {
+                tracing::info!("{name}: up ({n})");
+                self.device_up(&name, true);
+                return;
+            }
+            DeviceEvent::Can(CanEvent::Recovered { outage_ns, .. }) => {
+                tracing::warn!("{name}: recovered after {:.1} s", outage_ns as f64 * 1e-9);
+                self.device_up(&name, true);
+                return;
+            }
+            DeviceEvent::Can(CanEvent::Down { reason, .. }) => {
+                tracing::warn!("{name}: down: {reason:?}");
+                let d = self.health.device(&name);
+                d.up = false;
+                d.errors += 1;
+                return;
+            }
+            DeviceEvent::Can(CanEvent::BusError { info, .. }) => {
+                tracing::debug!("{name}: bus error {info:?}");
+                self.health.device(&name).errors += 1;
+                return;
+            }
+            DeviceEvent::Can(CanEvent::ClockStep(s)) => {
+                tracing::warn!("{name}: CLOCK_REALTIME stepped by {} ns", s.step_ns());
+                return;
+            }
+            DeviceEvent::Opened => {
+                tracing::info!("{name}: open");
+                self.device_up(&name, true);
+                return;
+            }
+            DeviceEvent::Failed(e) => {
+                tracing::error!("{name}: {e}");
+                let d = self.health.device(&name);
+                d.up = false;
+                d.errors += 1;
+                d.last_error = Some(e);
+                self.pending.remove(&name);
+                return;
+            }
+            DeviceEvent::Pulse(p) => {
+                self.health.device(&name).events += 1;
+                let role = self.pulse_role(&msg.id);
+                if p.kind != PulseKind::Pps || role != Some(InputRole::HostPps) {
+                    // The pipeline has no host-strobe input yet (see the module docs of
+                    // `crate::pipeline`): counted, not fused.
+                    self.health.device(&name).errors += 1;
+                    return;
+                }
+                let at = HostInstant::now();
+                let ev = Event { host_ns: p.time_ns, kind: EventKind::Pps };
+                self.push(&ev);
+                let leap = self.leap();
+                if let Some(m) = pps(&name, self.fusion.pipeline().engine(), p.time_ns, at, leap) {
+                    self.hub.publish(&m);
+                }
+                return;
+            }
+        };
+        self.push(&ev);
+    }
+
+    fn pulse_role(&self, id: &DeviceId) -> Option<InputRole> {
+        match id {
+            DeviceId::Pps(p) => self.config.devices.pps.iter().find(|x| &x.path == p).map(|x| x.role),
+            DeviceId::Gpio(c, l) => self
+                .config
+                .devices
+                .gpio
+                .iter()
+                .find(|x| &x.chip == c && x.line == *l)
+                .map(|x| x.role),
+            _ => None,
+        }
+    }
+
+    fn device_up(&mut self, name: &str, up: bool) {
+        self.health.device(name).up = up;
+        self.pending.remove(name);
+    }
+
+    fn push(&mut self, ev: &Event) {
+        let out = match self.fusion.push(ev) {
+            Ok(o) => o.to_vec(),
+            Err(e) => {
+                self.record_error(e);
+                return;
+            }
+        };
+        self.publish(&out);
+    }
+
+    fn record_error(&mut self, e: RecordError) {
+        self.record_errors += 1;
+        if self.record_errors.is_power_of_two() {
+            tracing::error!("recording ({} errors): {e}", self.record_errors);
+        }
+    }
+
+    fn publish(&mut self, out: &[Output]) {
+        let leap = self.leap();
+        let mut msgs = Vec::new();
+        for o in out {
+            match o {
+                Output::Decoded(d) => self.pos_pub.on_log(d, leap, &mut msgs),
+                Output::Eo(eo) => {
+                    self.health.eos += 1;
+                    if eo.flags.degraded {
+                        self.health.degraded += 1;
+                    }
+                    self.locate.lock().unwrap_or_else(|p| p.into_inner()).store.push(**eo);
+                    msgs.push(Message::Eo(Box::new(Eo::from_eo(POD_DEVICE, eo, leap))));
+                }
+            }
+        }
+        for m in &msgs {
+            self.hub.publish(m);
+        }
+    }
+
+    fn on_located(&mut self, l: Located) {
+        if let Some(r) = self.fusion.recorder() {
+            let res = r.write_locate(l.host_ns, &l.record).and_then(|()| match &l.target {
+                Some(t) => r.write_target(l.host_ns, t),
+                None => Ok(()),
+            });
+            if let Err(e) = res {
+                self.record_error(e);
+            }
+        }
+        if let Some(t) = l.target {
+            self.hub.publish(&Message::Target(t));
+        }
+    }
+
+    fn on_tick(&mut self, now: i64) {
+        match self.fusion.tick(now) {
+            Ok(o) => {
+                let o = o.to_vec();
+                self.publish(&o);
+            }
+            Err(e) => self.record_error(e),
+        }
+        if let Err(e) = self.notifier.watchdog_due(Instant::now()) {
+            tracing::debug!("watchdog notify: {e}");
+        }
+        if !self.ready && (self.pending.is_empty() || self.started.elapsed() >= READY_DEADLINE) {
+            self.ready = true;
+            if !self.pending.is_empty() {
+                tracing::warn!("ready without {:?}", self.pending);
+            }
+            let status = format!("ready: {}", self.config.summary());
+            if let Err(e) = self.notifier.ready(&status) {
+                tracing::warn!("sd_notify READY: {e}");
+            }
+            tracing::info!("ready");
+        }
+    }
+
+    fn report(&mut self, now: i64) {
+        self.health.update_rates(now);
+        let at = HostInstant::now();
+        let leap = self.leap();
+        let engine = self.fusion.pipeline().engine();
+        let mut extra = BTreeMap::new();
+        let fs = self.fusion.pipeline().framer_stats();
+        extra.insert("pos".to_string(), fs.crc_failures + self.fusion.pipeline().stats().pos_decode_errors);
+        let h = self.health.report(engine, now, self.hub.client_count() as u64, self.hub.dropped_total(), &extra);
+        let status = h.status.clone();
+        let clock = clock_report(engine, at.mono_ns, at.unix_ns, leap);
+        let toff_msg = toff(&self.config.devices.pos.path.display().to_string(), engine, at, leap);
+        let sample = chrony_sample(engine, at, leap);
+        self.hub.publish(&Message::Health(h));
+        self.hub.publish(&Message::Clock(clock));
+        if let Some(m) = toff_msg {
+            self.hub.publish(&m);
+        }
+        if let (Some(c), Some(s)) = (self.chrony.as_mut(), sample) {
+            if let Err(e) = c.send(&s) {
+                if c.failed().is_power_of_two() {
+                    tracing::warn!("chrony sample ({} failed): {e}", c.failed());
+                }
+            }
+        }
+        if self.ready {
+            let _ = self.notifier.status(&status);
+        }
+        self.prune_recordings();
+    }
+
+    /// `recording.keep_files`: delete the oldest `podd-*.mcap` beyond the limit.
+    fn prune_recordings(&mut self) {
+        let r = &self.config.recording;
+        if !r.enabled || r.keep_files == 0 {
+            return;
+        }
+        let current = self.fusion.recorder().and_then(|x| x.current_path().map(Path::to_path_buf));
+        let Ok(rd) = std::fs::read_dir(&r.dir) else { return };
+        let mut files: Vec<PathBuf> = rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension().is_some_and(|x| x == "mcap")
+                    && p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("podd-"))
+            })
+            .collect();
+        files.sort();
+        let excess = files.len().saturating_sub(r.keep_files as usize);
+        for f in files.into_iter().take(excess) {
+            if Some(&f) != current.as_ref() {
+                match std::fs::remove_file(&f) {
+                    Ok(()) => tracing::info!("removed old recording {}", f.display()),
+                    Err(e) => tracing::warn!("removing {}: {e}", f.display()),
+                }
+            }
+        }
+    }
+
+    fn reload(&mut self) {
+        let _ = self.notifier.reloading();
+        match config::reload(&self.path, &self.config) {
+            Err(e) => tracing::error!("reload failed, keeping the running configuration: {e}"),
+            Ok((new, diff)) => {
+                let text = std::fs::read_to_string(&self.path).unwrap_or_default();
+                tracing::info!(
+                    "reload: devices {:?}, engine {}, outputs {}, recording {}",
+                    diff.devices.iter().map(device_name).collect::<Vec<_>>(),
+                    diff.engine,
+                    diff.outputs,
+                    diff.recording
+                );
+                if let Err(e) = self.apply(new, text, &diff) {
+                    tracing::error!("reload: {e}");
+                }
+            }
+        }
+        let _ = self.notifier.ready(&format!("reloaded: {}", self.config.summary()));
+    }
+
+    fn apply(&mut self, new: Config, text: String, diff: &config::ConfigDiff) -> Result<(), RuntimeError> {
+        if diff.engine || diff.recording {
+            let fresh = Fusion::build(&new, &text)?;
+            let pod = PodConfig::from_config(&new)?;
+            let last = self.fusion.finish();
+            self.publish(&last);
+            self.fusion = fresh;
+            *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = LocateState {
+                camera: pod.camera,
+                target: new.target,
+                store: EoStore::new(new.target.keep_exposures),
+            };
+        }
+        for id in &diff.devices {
+            let name = device_name(id);
+            self.devices.close(id);
+            if configured(&new).contains(id) {
+                tracing::info!("reopening device {name}");
+                self.devices.open(id, &new);
+                self.health.device(&name).opens += 1;
+            } else {
+                self.health.devices.remove(&name);
+            }
+        }
+        if diff.outputs {
+            if let Some(s) = self.server.take() {
+                s.shutdown();
+            }
+            self.hub = Hub::new(new.outputs.client_queue);
+            self.hub.set_devices(gpsd_devices(&new));
+            let locator = Arc::new(RuntimeLocator::new(self.locate.clone(), self.located_tx.clone()));
+            let cfg = server_config(&new);
+            // Binding is async; the loop is too, but apply is sync: bind on a helper thread
+            // of the runtime and wait (start-up cost, once per reload).
+            let hub = self.hub.clone();
+            let server = tokio::task::block_in_place(|| {
+                tokio::runtime::Handle::current().block_on(Server::start(&cfg, hub, locator))
+            })
+            .map_err(io("client socket"))?;
+            self.server = Some(server);
+            self.chrony = new.outputs.chrony_sock.as_deref().map(ChronySock::new);
+            self.pos_pub = PosPublisher::new(
+                &new.devices.pos.path.display().to_string(),
+                new.outputs.tpv_rate_hz,
+                new.engine.pos_sigma_max_age_ns,
+            );
+        } else {
+            self.hub.set_devices(gpsd_devices(&new));
+        }
+        self.config = new;
+        self.text = text;
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        tracing::info!("stopping");
+        let _ = self.notifier.stopping();
+        self.devices.close_all();
+        let last = self.fusion.finish();
+        self.publish(&last);
+        if let Some(s) = self.server.take() {
+            s.shutdown();
+        }
+        tracing::info!("stopped");
+    }
+}

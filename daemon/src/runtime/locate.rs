@@ -1,0 +1,179 @@
+//! `?LOCATE={"frame":N,"u":PX,"v":PX};` → `TARGET`: the pixel's ray from the frame's EO,
+//! intersected with the configured height surface (`[target]`), with the target σ propagated
+//! from the EO covariance, the pixel σ and the height σ (`georef::intersect::
+//! locate_with_covariance`).
+//!
+//! # Replay determinism
+//!
+//! The answer depends only on the EO of the frame, the camera and `[target]`. Requests are
+//! answered on the client's task against an [`EoStore`] the fusion loop appends to; each
+//! request is recorded on `/locate` as a [`LocateRecord`] carrying `eo_seq`, the number of EOs
+//! the store had received when the request was answered. Replay rebuilds the same store view
+//! — the last `keep` of the first `eo_seq` replayed EOs — so it answers exactly as the live
+//! daemon did, whatever the interleaving of the request with the fusion loop.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+
+use georef::camera::CameraModel;
+use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
+use serde::{Deserialize, Serialize};
+use tokio::sync::mpsc::UnboundedSender;
+
+use crate::fusion::engine::ExposureEo;
+use crate::service::config::TargetConfig;
+use crate::service::gpsd_json::Target;
+use crate::service::server::Locator;
+
+/// The recent EOs, by arrival order.
+#[derive(Debug, Clone)]
+pub struct EoStore {
+    keep: usize,
+    eos: VecDeque<ExposureEo>,
+    received: u64,
+}
+
+impl EoStore {
+    /// A store keeping the last `keep` EOs (≥ 1).
+    pub fn new(keep: usize) -> Self {
+        Self { keep: keep.max(1), eos: VecDeque::new(), received: 0 }
+    }
+
+    /// Appends an EO, forgetting the oldest beyond `keep`.
+    pub fn push(&mut self, eo: ExposureEo) {
+        if self.eos.len() == self.keep {
+            self.eos.pop_front();
+        }
+        self.eos.push_back(eo);
+        self.received += 1;
+    }
+
+    /// EOs received so far (the `eo_seq` of a request answered now).
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// The newest EO of `frame`.
+    pub fn find(&self, frame: u64) -> Option<&ExposureEo> {
+        self.eos.iter().rev().find(|e| e.exposure.frame == frame)
+    }
+}
+
+/// The newest EO of `frame` among the last `keep` of `eos[..eo_seq]` — the view an
+/// [`EoStore`] fed `eos` in order had after `eo_seq` of them.
+pub fn find_in_prefix(eos: &[ExposureEo], eo_seq: u64, keep: usize, frame: u64) -> Option<&ExposureEo> {
+    let end = (eo_seq as usize).min(eos.len());
+    let start = end.saturating_sub(keep.max(1));
+    eos[start..end].iter().rev().find(|e| e.exposure.frame == frame)
+}
+
+/// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on the `[target]` surface.
+pub fn locate(
+    camera: &CameraModel,
+    target: &TargetConfig,
+    eo: &ExposureEo,
+    u_px: f64,
+    v_px: f64,
+) -> Result<Target, String> {
+    let ell = Ellipsoid::WGS84;
+    let pose = eo.camera_pose();
+    let cov = eo.covariance_matrix();
+    let p = locate_with_covariance(
+        &ell,
+        camera,
+        &pose,
+        &cov,
+        u_px,
+        v_px,
+        target.pixel_sigma_px,
+        target.height_m,
+        target.height_sigma_m,
+    )
+    .map_err(|e| e.to_string())?;
+    let (lat, lon, h) = ecef_to_geodetic(&ell, &p.point_ecef_m);
+    let c = p.covariance_ned_m2;
+    Ok(Target {
+        frame: eo.exposure.frame,
+        u: u_px,
+        v: v_px,
+        lat: lat.to_degrees(),
+        lon: lon.to_degrees(),
+        alt_hae: h,
+        ecef_m: [p.point_ecef_m.x, p.point_ecef_m.y, p.point_ecef_m.z],
+        sigma_neu_m: [c[(0, 0)].max(0.0).sqrt(), c[(1, 1)].max(0.0).sqrt(), c[(2, 2)].max(0.0).sqrt()],
+        range_m: (p.point_ecef_m - pose.position_ecef_m).norm(),
+        degraded: eo.flags.degraded,
+    })
+}
+
+/// A `?LOCATE` request as recorded on `/locate` (its log time is the host time it was
+/// answered).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LocateRecord {
+    /// Frame asked for.
+    pub frame: u64,
+    /// Pixel column.
+    pub u: f64,
+    /// Pixel row.
+    pub v: f64,
+    /// EOs the store had received when it was answered.
+    pub eo_seq: u64,
+    /// Whether it was answered with a TARGET (else an ERROR).
+    pub located: bool,
+}
+
+/// What a request produced, sent to the fusion loop for recording and publishing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Located {
+    /// Host monotonic time of the answer, ns.
+    pub host_ns: i64,
+    /// The request.
+    pub record: LocateRecord,
+    /// The target, if located.
+    pub target: Option<Target>,
+}
+
+/// The state a [`RuntimeLocator`] answers from; replaced on SIGHUP when the camera or
+/// `[target]` changes.
+#[derive(Debug, Clone)]
+pub struct LocateState {
+    /// Interior orientation.
+    pub camera: CameraModel,
+    /// Surface and σ's.
+    pub target: TargetConfig,
+    /// Recent EOs.
+    pub store: EoStore,
+}
+
+/// The daemon's [`Locator`]: answers from the shared [`LocateState`] and reports every request
+/// to the fusion loop.
+#[derive(Debug, Clone)]
+pub struct RuntimeLocator {
+    state: Arc<Mutex<LocateState>>,
+    report: UnboundedSender<Located>,
+}
+
+impl RuntimeLocator {
+    /// A locator over `state`, reporting to `report`.
+    pub fn new(state: Arc<Mutex<LocateState>>, report: UnboundedSender<Located>) -> Self {
+        Self { state, report }
+    }
+}
+
+impl Locator for RuntimeLocator {
+    fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, String> {
+        let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        let eo_seq = s.store.received();
+        let r = match s.store.find(frame) {
+            Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px),
+            None => Err(format!("no EO for frame {frame} among the last {} exposures", s.store.keep)),
+        };
+        // Sent while the state is locked, so requests reach the loop in `eo_seq` order.
+        let _ = self.report.send(Located {
+            host_ns: drivers::clock::monotonic_ns(),
+            record: LocateRecord { frame, u: u_px, v: v_px, eo_seq, located: r.is_ok() },
+            target: r.as_ref().ok().cloned(),
+        });
+        r
+    }
+}

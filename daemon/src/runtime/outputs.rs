@@ -1,0 +1,133 @@
+//! What the fusion loop publishes besides EOs: TPV + ATT from the POS solutions (rate-limited),
+//! TOFF and PPS, and the chrony SOCK samples.
+
+use crate::fusion::engine::{Engine, Input, PosSample, PosSigma};
+use crate::pipeline::DecodedLog;
+use crate::service::chrony::{Leap, SockSample};
+use crate::service::gpsd_json::{Att, Message, TimeOffset, Tpv};
+
+use super::health::gps_to_unix_ns;
+
+/// Turns decoded POS logs into TPV + ATT at most `rate_hz` times a second (of GPS time).
+#[derive(Debug, Clone)]
+pub struct PosPublisher {
+    device: String,
+    min_interval_ns: i64,
+    last_gps_ns: Option<i64>,
+    sigma: Option<PosSigma>,
+    sigma_max_age_ns: i64,
+    inputs: Vec<Input>,
+}
+
+impl PosPublisher {
+    /// A publisher naming `device` in its messages; `rate_hz` 0 publishes every solution.
+    /// An INSSTDEV older than `sigma_max_age_ns` is not used for the error estimates.
+    pub fn new(device: &str, rate_hz: f64, sigma_max_age_ns: i64) -> Self {
+        let min_interval_ns = if rate_hz > 0.0 { (1e9 / rate_hz).round() as i64 } else { 0 };
+        Self {
+            device: device.to_string(),
+            min_interval_ns,
+            last_gps_ns: None,
+            sigma: None,
+            sigma_max_age_ns,
+            inputs: Vec::new(),
+        }
+    }
+
+    /// The messages to publish for one decoded log (none, or TPV then ATT).
+    pub fn on_log(&mut self, log: &DecodedLog, leap_s: Option<i32>, out: &mut Vec<Message>) {
+        self.inputs.clear();
+        crate::ingest::novatel::inputs(Some(log.start_host_ns), &log.header, &log.message, &mut self.inputs);
+        let inputs = std::mem::take(&mut self.inputs);
+        for i in &inputs {
+            match i {
+                Input::PosSigma(s) => self.sigma = Some(*s),
+                Input::Pos { sample, .. } => {
+                    if let Some(m) = self.solution(sample, leap_s) {
+                        out.extend(m);
+                    }
+                }
+                _ => {}
+            }
+        }
+        self.inputs = inputs;
+    }
+
+    fn solution(&mut self, s: &PosSample, leap_s: Option<i32>) -> Option<[Message; 2]> {
+        if self.last_gps_ns.is_some_and(|t| s.gps_ns - t < self.min_interval_ns && s.gps_ns >= t) {
+            return None;
+        }
+        self.last_gps_ns = Some(s.gps_ns);
+        let sigma = self.sigma.as_ref().filter(|x| (s.gps_ns - x.gps_ns).abs() <= self.sigma_max_age_ns);
+        Some([
+            Message::Tpv(Tpv::from_pos(&self.device, s, leap_s, sigma, None, None)),
+            Message::Att(Att::from_pos(&self.device, s, leap_s)),
+        ])
+    }
+}
+
+/// A host instant on both clocks: CLOCK_MONOTONIC and CLOCK_REALTIME read back to back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HostInstant {
+    /// CLOCK_MONOTONIC, ns.
+    pub mono_ns: i64,
+    /// CLOCK_REALTIME, ns since the Unix epoch.
+    pub unix_ns: i64,
+}
+
+impl HostInstant {
+    /// Now (the tighter of two back-to-back readings, via `drivers::clock::sample_offset`).
+    pub fn now() -> Self {
+        let s = drivers::clock::sample_offset(3);
+        let mono_ns = s.mid_mono_ns();
+        HostInstant { mono_ns, unix_ns: mono_ns + s.offset_ns() }
+    }
+}
+
+/// The chrony sample for `at`: GPS time of the instant through the engine's host clock, as
+/// UTC, against CLOCK_REALTIME. None while the host clock is unsynchronised or the leap
+/// seconds are unknown.
+pub fn chrony_sample(engine: &Engine, at: HostInstant, leap_s: Option<i32>) -> Option<SockSample> {
+    let est = engine.host_to_gps(at.mono_ns)?;
+    let leap = leap_s?;
+    Some(SockSample::from_gps(est.gps_ns, at.unix_ns, leap, Leap::Normal))
+}
+
+/// log2 of a σ in seconds, rounded up (gpsd's `precision`).
+fn precision(sigma_ns: f64) -> i32 {
+    (sigma_ns.max(1.0) * 1e-9).log2().ceil() as i32
+}
+
+/// `TOFF`: the POS time (host clock mapped to GPS, as UTC) against CLOCK_REALTIME at `at`.
+pub fn toff(device: &str, engine: &Engine, at: HostInstant, leap_s: Option<i32>) -> Option<Message> {
+    let est = engine.host_to_gps(at.mono_ns)?;
+    let real = gps_to_unix_ns(est.gps_ns, leap_s?);
+    Some(Message::Toff(TimeOffset::new(device, real, at.unix_ns, precision(est.sigma_ns))))
+}
+
+/// `PPS`: a host PPS edge at `edge_mono_ns`, labelled with the nearest GPS second.
+pub fn pps(
+    device: &str,
+    engine: &Engine,
+    edge_mono_ns: i64,
+    at: HostInstant,
+    leap_s: Option<i32>,
+) -> Option<Message> {
+    let est = engine.host_to_gps(edge_mono_ns)?;
+    let second = (est.gps_ns as f64 / 1e9).round() as i64 * 1_000_000_000;
+    let real = gps_to_unix_ns(second, leap_s?);
+    let clock = at.unix_ns - (at.mono_ns - edge_mono_ns);
+    Some(Message::Pps(TimeOffset::new(device, real, clock, precision(est.sigma_ns))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn precision_is_log2_of_sigma_seconds() {
+        // 1 µs → 2^-19.93 → −19; 1 ms → −9.97 → −9.
+        assert_eq!(precision(1_000.0), -19);
+        assert_eq!(precision(1_000_000.0), -9);
+    }
+}

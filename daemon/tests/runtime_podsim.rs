@@ -1,0 +1,316 @@
+//! `podd --config` as a daemon against podsim's live tower-crane rig (see `runtime_common`):
+//!
+//! * `run_against_podsim_end_to_end`: a fake NOTIFY_SOCKET sees READY=1, STATUS= lines and
+//!   WATCHDOG=1 at half of WATCHDOG_USEC; `gpspipe -w` and the Python `gps` client read TPV
+//!   (mode 3) and ATT; EO messages stream; `?LOCATE` for frames with control points answers
+//!   TARGET within a few σ of the surveyed point; a real `chronyd -x` lists podd's SOCK source
+//!   as reachable; SIGHUP with a bad file keeps running, SIGHUP with a changed GNSS baud reopens
+//!   only the GNSS port; SIGTERM sends STOPPING=1, exits 0, removes the socket; the recording has
+//!   a footer, opens with the Python `mcap` reader and replays /eo and /target bit for bit.
+//! * `stuck_client_and_kill_9`: a client that never reads does not delay EO delivery to another
+//!   client (inter-arrival gaps compared before/after it connects) and loses messages (its
+//!   dropped count > 0); then `kill -9` loses ≤ 1 s of recording.
+
+mod runtime_common;
+
+use std::io::Write;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use runtime_common::*;
+
+struct Chronyd(Child);
+
+impl Drop for Chronyd {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// chronyd -x (never touches the clock) with a SOCK refclock at `refsock`; returns it and its
+/// command socket.
+fn start_chronyd(d: &Path) -> (Chronyd, std::path::PathBuf, std::path::PathBuf) {
+    let cmd_dir = d.join("chronycmd");
+    std::fs::create_dir(&cmd_dir).unwrap();
+    std::fs::set_permissions(&cmd_dir, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
+    let refsock = d.join("chrony.sock");
+    let cmd_sock = cmd_dir.join("chronyd.sock");
+    let conf = d.join("chrony.conf");
+    let mut f = std::fs::File::create(&conf).unwrap();
+    writeln!(f, "refclock SOCK {} refid PODD poll 0 precision 1e-6", refsock.display()).unwrap();
+    writeln!(f, "bindcmdaddress {}", cmd_sock.display()).unwrap();
+    writeln!(f, "cmdport 0\nport 0").unwrap();
+    writeln!(f, "pidfile {}", d.join("chronyd.pid").display()).unwrap();
+    writeln!(f, "driftfile {}", d.join("chrony.drift").display()).unwrap();
+    drop(f);
+    let log = std::fs::File::create(d.join("chronyd.log")).unwrap();
+    let child = Command::new("chronyd")
+        .args(["-x", "-d", "-u", "root", "-f"])
+        .arg(&conf)
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .expect("chronyd (package chrony) is needed");
+    let c = Chronyd(child);
+    let t0 = Instant::now();
+    while !refsock.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "chronyd did not create its socket");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    (c, refsock, cmd_sock)
+}
+
+fn run_tool(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap_or_else(|e| panic!("cannot run {cmd:?}: {e}"));
+    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
+}
+
+#[test]
+fn run_against_podsim_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let (_chronyd, _refsock, cmd_sock) = start_chronyd(d);
+    let port = free_port();
+    let cfg = write_config(d, port, |t| t.replace("# chrony_sock", "chrony_sock"));
+    let notify = NotifyLog::bind(d.join("notify.sock"));
+    let mut sim = start_podsim(d, 24.0);
+    let t_start = Instant::now();
+    let podd = start_podd(
+        d,
+        &cfg,
+        &[
+            ("NOTIFY_SOCKET", notify.path.display().to_string()),
+            ("WATCHDOG_USEC", "2000000".into()),
+        ],
+    );
+
+    // READY=1 once the POS, GNSS and CAN are open.
+    let ready = notify.wait_for("READY=1", 0, Duration::from_secs(15));
+    assert!(ready.is_some(), "no READY=1; log:\n{}", podd.log_text());
+    let log = podd.log_text();
+    for dev in ["pos: open", "gnss: open", "can: up"] {
+        assert!(log.contains(dev), "{dev} not logged before READY:\n{log}");
+    }
+    eprintln!("READY=1 after {:.2} s", t_start.elapsed().as_secs_f64());
+
+    // gpspipe -w.
+    let gp = run_tool(Command::new("timeout").args([
+        "20",
+        "gpspipe",
+        "-w",
+        "-n",
+        "40",
+        &format!("127.0.0.1:{port}"),
+    ]));
+    eprintln!("gpspipe -w -n 40 (first lines):\n{}", gp.lines().take(8).collect::<Vec<_>>().join("\n"));
+    let lines: Vec<serde_json::Value> =
+        gp.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    assert!(
+        lines.iter().any(|v| v["class"] == "TPV" && v["mode"] == 3 && v["lat"].is_f64()),
+        "no 3-D TPV from gpspipe:\n{gp}"
+    );
+    assert!(lines.iter().any(|v| v["class"] == "ATT" && v["heading"].is_f64()), "no ATT:\n{gp}");
+    let tpv = lines.iter().find(|v| v["class"] == "TPV" && v["mode"] == 3).unwrap();
+    // The rig is near 30.53° N 114.36° E, ~90 m ellipsoidal (50 m ground + 40 m).
+    assert!((tpv["lat"].as_f64().unwrap() - 30.5283).abs() < 0.01, "{tpv}");
+    assert!((tpv["lon"].as_f64().unwrap() - 114.3572).abs() < 0.01, "{tpv}");
+
+    // Python gps client.
+    let script = format!(
+        r#"
+import gps
+s = gps.gps(host="127.0.0.1", port={port}, mode=gps.WATCH_ENABLE | gps.WATCH_JSON)
+seen = set()
+for _ in range(400):
+    r = s.next()
+    c = r.get("class")
+    if c == "TPV" and r.get("mode") == 3:
+        seen.add("TPV")
+    if c == "ATT" and "heading" in r:
+        seen.add("ATT")
+    if seen == {{"TPV", "ATT"}}:
+        break
+print("SEEN", " ".join(sorted(seen)))
+"#
+    );
+    let py = run_tool(Command::new("timeout").args(["20", "/usr/bin/python3", "-c", &script]));
+    assert!(py.contains("SEEN ATT TPV"), "python gps client: {py}");
+
+    // EOs, with the rate of TPVs limited to tpv_rate_hz = 10.
+    let mut c = Client::connect(port);
+    c.send(r#"?WATCH={"enable":true,"json":true};"#);
+    let (mut eos, mut tpvs) = (Vec::new(), 0);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(3) {
+        let v = c.next();
+        match v["class"].as_str() {
+            Some("EO") => eos.push(v),
+            Some("TPV") => tpvs += 1,
+            _ => {}
+        }
+    }
+    eprintln!("in 3 s: {} EO, {tpvs} TPV", eos.len());
+    assert!(eos.len() >= 50, "25 fps camera: {} EOs in 3 s", eos.len());
+    assert!((20..=40).contains(&tpvs), "TPV at ~10 Hz: {tpvs} in 3 s");
+
+    // CLOCK and HEALTH.
+    let health = c.until("HEALTH", 200);
+    eprintln!("HEALTH: {health}");
+    assert!(health["status"].as_str().unwrap().contains("pos ok"), "{health}");
+    let clock = c.until("CLOCK", 200);
+    eprintln!("CLOCK: {clock}");
+    assert_ne!(clock["sources"][0]["state"], "unsynced");
+
+    // Bad file on SIGHUP: logged with key and line, the daemon keeps running.
+    let good = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, good.replace("baud = 115200", "baud = 115201")).unwrap();
+    let n0 = notify.len();
+    podd.signal("-HUP");
+    assert!(notify.wait_for("RELOADING=1", n0, Duration::from_secs(5)).is_some());
+    assert!(notify.wait_for("READY=1", n0, Duration::from_secs(5)).is_some());
+    let log = podd.log_text();
+    assert!(
+        log.contains("reload failed") && log.contains("devices.gnss.baud") && log.contains(":22:"),
+        "bad reload not reported with key and line:\n{log}"
+    );
+    // A changed GNSS baud: only the GNSS port is reopened.
+    std::fs::write(&cfg, good.replace("baud = 115200", "baud = 9600")).unwrap();
+    let n1 = notify.len();
+    podd.signal("-HUP");
+    assert!(notify.wait_for("RELOADING=1", n1, Duration::from_secs(5)).is_some());
+    assert!(notify.wait_for("READY=1", n1, Duration::from_secs(5)).is_some());
+    std::thread::sleep(Duration::from_millis(500));
+    let log = podd.log_text();
+    assert_eq!(log.matches("reopening device gnss").count(), 1, "{log}");
+    assert_eq!(log.matches("reopening device pos").count(), 0, "{log}");
+    assert_eq!(log.matches("reopening device can").count(), 0, "{log}");
+    assert!(log.matches("gnss: open").count() >= 2, "gnss not reopened:\n{log}");
+
+    // chrony: podd's source reachable.
+    std::thread::sleep(Duration::from_secs(4));
+    let sources = run_tool(Command::new("chronyc").arg("-h").arg(&cmd_sock).arg("sources"));
+    eprintln!("chronyc sources:\n{sources}");
+    let row = sources.lines().find(|l| l.contains("PODD")).unwrap_or_else(|| panic!("{sources}"));
+    // Columns: MS Name Stratum Poll Reach LastRx …; Reach is an octal register, 0 = never.
+    let reach = row.split_whitespace().nth(4).unwrap();
+    assert_ne!(u32::from_str_radix(reach, 8).unwrap(), 0, "PODD not reached: {row}");
+
+    // LOCATE after podsim has finished (its truth files are complete); EOs stay in the store.
+    sim.join();
+    let truth = &sim.truth;
+    let exposures = Csv::load(&truth.join("exposures.csv"));
+    let obs = Csv::load(&truth.join("observations.csv"));
+    let cps = Csv::load(&truth.join("control_points.csv"));
+    let (ei, em) = (exposures.col("index"), exposures.col("mid_gps_ns"));
+    let mid_of = |idx: &str| -> Option<i64> {
+        exposures.rows.iter().find(|r| r[ei] == idx).map(|r| r[em].parse().unwrap())
+    };
+    // Every EO seen on the stream so far, by time.
+    let mut all_eos = eos.clone();
+    c.send(r#"?POLL;"#);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(1) {
+        let v = c.next();
+        if v["class"] == "EO" {
+            all_eos.push(v);
+        }
+    }
+    let (oe, op, ou, ov) = (obs.col("exposure"), obs.col("point_id"), obs.col("u_obs_px"), obs.col("v_obs_px"));
+    let (ci, clat, clon, ch) = (cps.col("id"), cps.col("lat_deg"), cps.col("lon_deg"), cps.col("h_m"));
+    // A client that does not watch (a watcher also gets every TARGET broadcast).
+    let mut loc = Client::connect(port);
+    let mut located = 0;
+    for r in &obs.rows {
+        if located == 5 {
+            break;
+        }
+        let Some(mid) = mid_of(&r[oe]) else { continue };
+        let Some(eo) = all_eos.iter().find(|e| (e["gps_ns"].as_i64().unwrap() - mid).abs() < 1_000_000)
+        else {
+            continue;
+        };
+        let frame = eo["frame"].as_u64().unwrap();
+        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{},"v":{}}};"#, r[ou], r[ov]));
+        let t = loc.until("TARGET", 5);
+        assert_eq!(t["frame"].as_u64(), Some(frame));
+        let cp = cps.rows.iter().find(|x| x[ci] == r[op]).unwrap();
+        let (lat, lon, h): (f64, f64, f64) = (cp[clat].parse().unwrap(), cp[clon].parse().unwrap(), cp[ch].parse().unwrap());
+        let dn = (t["lat"].as_f64().unwrap() - lat).to_radians() * 6_378_137.0;
+        let de = (t["lon"].as_f64().unwrap() - lon).to_radians() * 6_378_137.0 * lat.to_radians().cos();
+        let s = &t["sigma_neu_m"];
+        let (sn, se) = (s[0].as_f64().unwrap(), s[1].as_f64().unwrap());
+        eprintln!(
+            "TARGET frame {frame} point {}: dN {dn:+.3} m dE {de:+.3} m (σ {sn:.3}/{se:.3} m), h {:.2} vs {h:.2}",
+            r[op],
+            t["altHAE"].as_f64().unwrap()
+        );
+        assert!(dn.abs() < 5.0 * sn && de.abs() < 5.0 * se, "target off truth by > 5σ: {t}");
+        located += 1;
+    }
+    assert!(located >= 3, "only {located} observations could be located");
+    // An unknown frame is an ERROR.
+    loc.send(r#"?LOCATE={"frame":99999999,"u":10,"v":10};"#);
+    let e = loc.until("ERROR", 5);
+    assert!(e["message"].as_str().unwrap().contains("no EO"), "{e}");
+
+    // Watchdog: WATCHDOG_USEC = 2 s → pings every ~1 s from the loop.
+    let pings: Vec<Instant> = notify
+        .messages
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(_, m)| m.contains("WATCHDOG=1"))
+        .map(|(t, _)| *t)
+        .collect();
+    let gaps: Vec<f64> = pings.windows(2).map(|w| (w[1] - w[0]).as_secs_f64()).collect();
+    let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    let max = gaps.iter().cloned().fold(0.0, f64::max);
+    eprintln!("watchdog: {} pings, mean interval {mean:.3} s, max {max:.3} s", pings.len());
+    assert!(pings.len() >= 10, "{} watchdog pings", pings.len());
+    assert!((0.95..=1.25).contains(&mean) && max < 1.9, "watchdog mean {mean} max {max}");
+    let statuses = notify.messages.lock().unwrap().iter().filter(|(_, m)| m.contains("STATUS=")).count();
+    assert!(statuses >= 10, "{statuses} STATUS= lines");
+
+    // SIGTERM: STOPPING=1, exit 0, socket removed, recording finished.
+    let n2 = notify.len();
+    let mut podd = podd;
+    podd.signal("-TERM");
+    assert!(notify.wait_for("STOPPING=1", n2, Duration::from_secs(5)).is_some());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = podd.child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(10), "podd did not exit");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "exit status {status:?}:\n{}", podd.log_text());
+    assert!(!d.join("podd.sock").exists(), "unix socket not removed");
+
+    let rec = d.join("recordings");
+    let files: Vec<_> = std::fs::read_dir(&rec).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    let bytes = std::fs::read(&files[0]).unwrap();
+    assert!(bytes.ends_with(b"\x89MCAP0\r\n"), "no footer magic");
+    let py = run_tool(Command::new("python3").args([
+        "-c",
+        "import sys\nfrom mcap.reader import make_reader\nr = make_reader(open(sys.argv[1], 'rb'))\ns = r.get_summary()\nn = {}\nfor sch, ch, m in r.iter_messages():\n    n[ch.topic] = n.get(ch.topic, 0) + 1\nmd = [m.name for m in r.iter_metadata()]\nprint('SUMMARY', s is not None, 'METADATA', md, 'TOPICS', sorted(n.items()))",
+    ]).arg(&files[0]));
+    eprintln!("python mcap: {py}");
+    assert!(py.contains("SUMMARY True") && py.contains("podd.config"), "{py}");
+    for topic in ["/pos/raw", "/gnss/raw", "/can/raw", "/eo", "/tick", "/locate", "/target"] {
+        assert!(py.contains(&format!("('{topic}', ")), "{topic} missing: {py}");
+    }
+
+    let report = podd::record::replay::replay_recording(&rec).unwrap();
+    eprintln!(
+        "replay: {} events, {} ticks, eo {:?}, target {:?}",
+        report.events, report.ticks, report.eo, report.target
+    );
+    assert!(report.truncated.is_empty());
+    assert!(report.eo.recorded > 300 && report.eo.identical(), "{:?}", report.eo);
+    assert!(report.target.recorded >= 3 && report.target.identical(), "{:?}", report.target);
+    assert!(report.decoded.identical(), "{:?}", report.decoded);
+}

@@ -314,3 +314,97 @@ print("SEEN", " ".join(sorted(seen)))
     assert!(report.target.recorded >= 3 && report.target.identical(), "{:?}", report.target);
     assert!(report.decoded.identical(), "{:?}", report.decoded);
 }
+
+/// EO arrivals at a watching client over `secs`: (host monotonic arrival − EO GPS time) per
+/// EO, ns. The constant host−GPS offset cancels when two phases are compared; what remains is
+/// the delivery delay.
+fn eo_delays(c: &mut Client, secs: f64) -> Vec<i64> {
+    let mut v = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < secs {
+        let m = c.next();
+        if m["class"] == "EO" {
+            v.push(drivers::clock::monotonic_ns() - m["gps_ns"].as_i64().unwrap());
+        }
+    }
+    v.sort_unstable();
+    v
+}
+
+fn pct(v: &[i64], p: f64) -> i64 {
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+#[test]
+fn stuck_client_and_kill_9() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| t.replace("client_queue = 1024", "client_queue = 64"));
+    let mut sim = start_podsim(d, 30.0);
+    let mut podd = start_podd(d, &cfg, &[]);
+    let mut a = Client::connect(port);
+    a.send(r#"?WATCH={"enable":true,"json":true};"#);
+    // Let the host clock settle, then measure without the stuck client.
+    let _ = eo_delays(&mut a, 2.0);
+    let before = eo_delays(&mut a, 4.0);
+
+    // The stuck client: watches on the Unix socket, never reads.
+    let mut stuck = std::os::unix::net::UnixStream::connect(d.join("podd.sock")).unwrap();
+    stuck.write_all(b"?WATCH={\"enable\":true,\"json\":true};\n").unwrap();
+    // Until its socket buffer and its 64-message queue are full, and then some.
+    let mut dropped = 0;
+    let mut during = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(15) {
+        let m = a.next();
+        match m["class"].as_str() {
+            Some("EO") => during.push(drivers::clock::monotonic_ns() - m["gps_ns"].as_i64().unwrap()),
+            Some("HEALTH") => {
+                dropped = m["dropped"].as_u64().unwrap();
+                if dropped > 0 && t0.elapsed() > Duration::from_secs(4) {
+                    break;
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(dropped > 0, "the stuck client never lost a message");
+    let after = eo_delays(&mut a, 3.0);
+    let (m0, m1) = (pct(&before, 0.5), pct(&after, 0.5));
+    eprintln!(
+        "EO delivery (arrival − GPS time, offset removed): without stuck client median 0 ms p95 {:+.1} ms max {:+.1} ms ({} EOs); \
+         with it (after {dropped} drops) median {:+.1} ms p95 {:+.1} ms max {:+.1} ms ({} EOs)",
+        (pct(&before, 0.95) - m0) as f64 * 1e-6,
+        (pct(&before, 1.0) - m0) as f64 * 1e-6,
+        before.len(),
+        (m1 - m0) as f64 * 1e-6,
+        (pct(&after, 0.95) - m0) as f64 * 1e-6,
+        (pct(&after, 1.0) - m0) as f64 * 1e-6,
+        after.len()
+    );
+    // 25 fps in both phases, and no added delay beyond scheduling noise.
+    assert!(before.len() >= 90 && after.len() >= 65, "{} / {}", before.len(), after.len());
+    assert!((m1 - m0).abs() < 20_000_000, "median delay moved by {} ms", (m1 - m0) / 1_000_000);
+    assert!(pct(&after, 0.95) - m0 < 100_000_000);
+    drop(stuck);
+
+    // kill -9 mid-run: the recording loses ≤ 1 s.
+    std::thread::sleep(Duration::from_millis(700));
+    let kill_ns = drivers::clock::monotonic_ns();
+    podd.child.kill().unwrap();
+    podd.child.wait().unwrap();
+    let rec = d.join("recordings");
+    let files: Vec<_> = std::fs::read_dir(&rec).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(files.len(), 1);
+    let r = podd::record::reader::read_file(&files[0]).unwrap();
+    assert!(r.truncated.is_some(), "a killed recording has no footer");
+    let last = r.messages.iter().map(|m| m.log_time_ns as i64).max().unwrap();
+    let lost_s = (kill_ns - last) as f64 * 1e-9;
+    eprintln!("kill -9: last recorded log time {lost_s:.3} s before the kill ({} messages kept)", r.messages.len());
+    assert!(lost_s <= 1.0 && lost_s >= 0.0, "lost {lost_s} s");
+    // What survived replays as a prefix.
+    let rep = podd::record::replay::replay_recording(&rec).unwrap();
+    assert!(rep.eo.recorded > 100 && rep.eo.recorded_is_prefix(), "{:?}", rep.eo);
+    sim.join();
+}

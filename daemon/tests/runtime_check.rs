@@ -52,8 +52,16 @@ fn bad_files_exit_2_naming_key_and_line() {
             "outputs.tcp_prot",
             line_of("tcp_port") + 1,
         ),
-        (good.replace("baud = 460800", "baud = \"fast\""), "devices.pos.baud", line_of("baud = 460800")),
-        (good.replace("baud = 460800", "baud = 460801"), "devices.pos.baud", line_of("baud = 460800")),
+        (
+            good.replace("baud = 460800", "baud = \"fast\""),
+            "devices.pos.baud",
+            line_of("baud = 460800"),
+        ),
+        (
+            good.replace("baud = 460800", "baud = 460801"),
+            "devices.pos.baud",
+            line_of("baud = 460800"),
+        ),
         (
             good.replace("height_m = 50.0", "height_m = \"high\""),
             "target.height_m",

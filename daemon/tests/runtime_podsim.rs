@@ -34,7 +34,8 @@ impl Drop for Chronyd {
 fn start_chronyd(d: &Path) -> (Chronyd, std::path::PathBuf, std::path::PathBuf) {
     let cmd_dir = d.join("chronycmd");
     std::fs::create_dir(&cmd_dir).unwrap();
-    std::fs::set_permissions(&cmd_dir, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
+    std::fs::set_permissions(&cmd_dir, std::os::unix::fs::PermissionsExt::from_mode(0o700))
+        .unwrap();
     let refsock = d.join("chrony.sock");
     let cmd_sock = cmd_dir.join("chronyd.sock");
     let conf = d.join("chrony.conf");
@@ -104,7 +105,10 @@ fn run_against_podsim_end_to_end() {
         "40",
         &format!("127.0.0.1:{port}"),
     ]));
-    eprintln!("gpspipe -w -n 40 (first lines):\n{}", gp.lines().take(8).collect::<Vec<_>>().join("\n"));
+    eprintln!(
+        "gpspipe -w -n 40 (first lines):\n{}",
+        gp.lines().take(8).collect::<Vec<_>>().join("\n")
+    );
     let lines: Vec<serde_json::Value> =
         gp.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
     assert!(
@@ -217,8 +221,10 @@ print("SEEN", " ".join(sorted(seen)))
             all_eos.push(v);
         }
     }
-    let (oe, op, ou, ov) = (obs.col("exposure"), obs.col("point_id"), obs.col("u_obs_px"), obs.col("v_obs_px"));
-    let (ci, clat, clon, ch) = (cps.col("id"), cps.col("lat_deg"), cps.col("lon_deg"), cps.col("h_m"));
+    let (oe, op, ou, ov) =
+        (obs.col("exposure"), obs.col("point_id"), obs.col("u_obs_px"), obs.col("v_obs_px"));
+    let (ci, clat, clon, ch) =
+        (cps.col("id"), cps.col("lat_deg"), cps.col("lon_deg"), cps.col("h_m"));
     // A client that does not watch (a watcher also gets every TARGET broadcast).
     let mut loc = Client::connect(port);
     let mut located = 0;
@@ -227,7 +233,8 @@ print("SEEN", " ".join(sorted(seen)))
             break;
         }
         let Some(mid) = mid_of(&r[oe]) else { continue };
-        let Some(eo) = all_eos.iter().find(|e| (e["gps_ns"].as_i64().unwrap() - mid).abs() < 1_000_000)
+        let Some(eo) =
+            all_eos.iter().find(|e| (e["gps_ns"].as_i64().unwrap() - mid).abs() < 1_000_000)
         else {
             continue;
         };
@@ -236,9 +243,11 @@ print("SEEN", " ".join(sorted(seen)))
         let t = loc.until("TARGET", 5);
         assert_eq!(t["frame"].as_u64(), Some(frame));
         let cp = cps.rows.iter().find(|x| x[ci] == r[op]).unwrap();
-        let (lat, lon, h): (f64, f64, f64) = (cp[clat].parse().unwrap(), cp[clon].parse().unwrap(), cp[ch].parse().unwrap());
+        let (lat, lon, h): (f64, f64, f64) =
+            (cp[clat].parse().unwrap(), cp[clon].parse().unwrap(), cp[ch].parse().unwrap());
         let dn = (t["lat"].as_f64().unwrap() - lat).to_radians() * 6_378_137.0;
-        let de = (t["lon"].as_f64().unwrap() - lon).to_radians() * 6_378_137.0 * lat.to_radians().cos();
+        let de =
+            (t["lon"].as_f64().unwrap() - lon).to_radians() * 6_378_137.0 * lat.to_radians().cos();
         let s = &t["sigma_neu_m"];
         let (sn, se) = (s[0].as_f64().unwrap(), s[1].as_f64().unwrap());
         eprintln!(
@@ -270,7 +279,8 @@ print("SEEN", " ".join(sorted(seen)))
     eprintln!("watchdog: {} pings, mean interval {mean:.3} s, max {max:.3} s", pings.len());
     assert!(pings.len() >= 10, "{} watchdog pings", pings.len());
     assert!((0.95..=1.25).contains(&mean) && max < 1.9, "watchdog mean {mean} max {max}");
-    let statuses = notify.messages.lock().unwrap().iter().filter(|(_, m)| m.contains("STATUS=")).count();
+    let statuses =
+        notify.messages.lock().unwrap().iter().filter(|(_, m)| m.contains("STATUS=")).count();
     assert!(statuses >= 10, "{statuses} STATUS= lines");
 
     // SIGTERM: STOPPING=1, exit 0, socket removed, recording finished.
@@ -359,7 +369,9 @@ fn stuck_client_and_kill_9() {
     while t0.elapsed() < Duration::from_secs(15) {
         let m = a.next();
         match m["class"].as_str() {
-            Some("EO") => during.push(drivers::clock::monotonic_ns() - m["gps_ns"].as_i64().unwrap()),
+            Some("EO") => {
+                during.push(drivers::clock::monotonic_ns() - m["gps_ns"].as_i64().unwrap())
+            }
             Some("HEALTH") => {
                 dropped = m["dropped"].as_u64().unwrap();
                 if dropped > 0 && t0.elapsed() > Duration::from_secs(4) {
@@ -401,8 +413,11 @@ fn stuck_client_and_kill_9() {
     assert!(r.truncated.is_some(), "a killed recording has no footer");
     let last = r.messages.iter().map(|m| m.log_time_ns as i64).max().unwrap();
     let lost_s = (kill_ns - last) as f64 * 1e-9;
-    eprintln!("kill -9: last recorded log time {lost_s:.3} s before the kill ({} messages kept)", r.messages.len());
-    assert!(lost_s <= 1.0 && lost_s >= 0.0, "lost {lost_s} s");
+    eprintln!(
+        "kill -9: last recorded log time {lost_s:.3} s before the kill ({} messages kept)",
+        r.messages.len()
+    );
+    assert!((0.0..=1.0).contains(&lost_s), "lost {lost_s} s");
     // What survived replays as a prefix.
     let rep = podd::record::replay::replay_recording(&rec).unwrap();
     assert!(rep.eo.recorded > 100 && rep.eo.recorded_is_prefix(), "{:?}", rep.eo);

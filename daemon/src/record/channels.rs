@@ -185,10 +185,9 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
             r#"{"title":"foxglove.LocationFix","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_id":{"type":"string"},"latitude":{"type":"number"},"longitude":{"type":"number"},"altitude":{"type":"number"},"position_covariance":{"type":"array","items":{"type":"number"},"minItems":9,"maxItems":9},"position_covariance_type":{"type":"integer"}}}"#,
         ),
         TARGET => ("podd.Target", r#"{"type":"object"}"#),
-        TICK => (
-            "podd.Tick",
-            r#"{"type":"object","properties":{"now_host_ns":{"type":"integer"}}}"#,
-        ),
+        TICK => {
+            ("podd.Tick", r#"{"type":"object","properties":{"now_host_ns":{"type":"integer"}}}"#)
+        }
         LOCATE => (
             "podd.Locate",
             r#"{"type":"object","properties":{"frame":{"type":"integer"},"u":{"type":"number"},"v":{"type":"number"},"eo_seq":{"type":"integer"},"located":{"type":"boolean"}}}"#,

@@ -246,7 +246,11 @@ fn gpsd_devices(c: &Config) -> Vec<Device> {
     }
     if let Some(c) = &d.can {
         let path = c.iface.clone().or_else(|| c.path.as_ref().map(|p| p.display().to_string()));
-        v.push(Device { path: path.unwrap_or_default(), driver: Some("CANopen".into()), ..Device::default() });
+        v.push(Device {
+            path: path.unwrap_or_default(),
+            driver: Some("CANopen".into()),
+            ..Device::default()
+        });
     }
     v
 }
@@ -366,7 +370,11 @@ impl Daemon {
                 return;
             }
             DeviceEvent::Serial(SerialEvent::Reconnected { device, outage_ns, .. }) => {
-                tracing::warn!("{name}: back after {:.1} s ({})", outage_ns as f64 * 1e-9, device.display());
+                tracing::warn!(
+                    "{name}: back after {:.1} s ({})",
+                    outage_ns as f64 * 1e-9,
+                    device.display()
+                );
                 self.device_up(&name, true);
                 return;
             }
@@ -458,7 +466,9 @@ impl Daemon {
 
     fn pulse_role(&self, id: &DeviceId) -> Option<InputRole> {
         match id {
-            DeviceId::Pps(p) => self.config.devices.pps.iter().find(|x| &x.path == p).map(|x| x.role),
+            DeviceId::Pps(p) => {
+                self.config.devices.pps.iter().find(|x| &x.path == p).map(|x| x.role)
+            }
             DeviceId::Gpio(c, l) => self
                 .config
                 .devices
@@ -560,8 +570,17 @@ impl Daemon {
         let engine = self.fusion.pipeline().engine();
         let mut extra = BTreeMap::new();
         let fs = self.fusion.pipeline().framer_stats();
-        extra.insert("pos".to_string(), fs.crc_failures + self.fusion.pipeline().stats().pos_decode_errors);
-        let h = self.health.report(engine, now, self.hub.client_count() as u64, self.hub.dropped_total(), &extra);
+        extra.insert(
+            "pos".to_string(),
+            fs.crc_failures + self.fusion.pipeline().stats().pos_decode_errors,
+        );
+        let h = self.health.report(
+            engine,
+            now,
+            self.hub.client_count() as u64,
+            self.hub.dropped_total(),
+            &extra,
+        );
         let status = h.status.clone();
         let clock = clock_report(engine, at.mono_ns, at.unix_ns, leap);
         let toff_msg = toff(&self.config.devices.pos.path.display().to_string(), engine, at, leap);
@@ -571,12 +590,11 @@ impl Daemon {
         if let Some(m) = toff_msg {
             self.hub.publish(&m);
         }
-        if let (Some(c), Some(s)) = (self.chrony.as_mut(), sample) {
-            if let Err(e) = c.send(&s) {
-                if c.failed().is_power_of_two() {
-                    tracing::warn!("chrony sample ({} failed): {e}", c.failed());
-                }
-            }
+        if let (Some(c), Some(s)) = (self.chrony.as_mut(), sample)
+            && let Err(e) = c.send(&s)
+            && c.failed().is_power_of_two()
+        {
+            tracing::warn!("chrony sample ({} failed): {e}", c.failed());
         }
         if self.ready {
             let _ = self.notifier.status(&status);
@@ -596,7 +614,9 @@ impl Daemon {
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
                 p.extension().is_some_and(|x| x == "mcap")
-                    && p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("podd-"))
+                    && p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("podd-"))
             })
             .collect();
         files.sort();
@@ -632,7 +652,12 @@ impl Daemon {
         let _ = self.notifier.ready(&format!("reloaded: {}", self.config.summary()));
     }
 
-    fn apply(&mut self, new: Config, text: String, diff: &config::ConfigDiff) -> Result<(), RuntimeError> {
+    fn apply(
+        &mut self,
+        new: Config,
+        text: String,
+        diff: &config::ConfigDiff,
+    ) -> Result<(), RuntimeError> {
         if diff.engine || diff.recording {
             let fresh = Fusion::build(&new, &text)?;
             let pod = PodConfig::from_config(&new)?;
@@ -662,7 +687,8 @@ impl Daemon {
             }
             self.hub = Hub::new(new.outputs.client_queue);
             self.hub.set_devices(gpsd_devices(&new));
-            let locator = Arc::new(RuntimeLocator::new(self.locate.clone(), self.located_tx.clone()));
+            let locator =
+                Arc::new(RuntimeLocator::new(self.locate.clone(), self.located_tx.clone()));
             let cfg = server_config(&new);
             // Binding is async; the loop is too, but apply is sync: bind on a helper thread
             // of the runtime and wait (start-up cost, once per reload).

@@ -155,8 +155,7 @@ impl DeviceSet {
                 };
                 let mut sc = SerialConfig::new(path, baud);
                 sc.framing = framing(fr);
-                sc.init_commands =
-                    cmds.iter().map(|c| format!("{c}\r\n").into_bytes()).collect();
+                sc.init_commands = cmds.iter().map(|c| format!("{c}\r\n").into_bytes()).collect();
                 let (stx, mut srx) = mpsc::channel(1024);
                 let handle = spawn_serial(sc, stx);
                 let fwd = tokio::spawn(async move {
@@ -226,7 +225,8 @@ impl DeviceSet {
                 let Some(g) = d.gpio.iter().find(|g| &g.chip == chip && g.line == *line) else {
                     return;
                 };
-                let (kind, falling, chip, line) = (pulse_kind(g.role), g.falling_edge, g.chip.clone(), g.line);
+                let (kind, falling, chip, line) =
+                    (pulse_kind(g.role), g.falling_edge, g.chip.clone(), g.line);
                 let fwd = tokio::spawn(async move {
                     let Some(index) = gpiochip_index(&chip) else {
                         send(DeviceEvent::Failed(format!(

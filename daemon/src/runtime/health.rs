@@ -136,7 +136,11 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap_s: Opti
             sigma_ns: Some(e.sigma_ns),
         });
     }
-    Clock { time: est.zip(leap_s).map(|(e, l)| iso8601_utc(e.gps_ns, l)), leapseconds: leap_s, sources }
+    Clock {
+        time: est.zip(leap_s).map(|(e, l)| iso8601_utc(e.gps_ns, l)),
+        leapseconds: leap_s,
+        sources,
+    }
 }
 
 /// GPS time → Unix time (UTC), ns.

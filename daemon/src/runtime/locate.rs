@@ -61,7 +61,12 @@ impl EoStore {
 
 /// The newest EO of `frame` among the last `keep` of `eos[..eo_seq]` — the view an
 /// [`EoStore`] fed `eos` in order had after `eo_seq` of them.
-pub fn find_in_prefix(eos: &[ExposureEo], eo_seq: u64, keep: usize, frame: u64) -> Option<&ExposureEo> {
+pub fn find_in_prefix(
+    eos: &[ExposureEo],
+    eo_seq: u64,
+    keep: usize,
+    frame: u64,
+) -> Option<&ExposureEo> {
     let end = (eo_seq as usize).min(eos.len());
     let start = end.saturating_sub(keep.max(1));
     eos[start..end].iter().rev().find(|e| e.exposure.frame == frame)
@@ -100,7 +105,11 @@ pub fn locate(
         lon: lon.to_degrees(),
         alt_hae: h,
         ecef_m: [p.point_ecef_m.x, p.point_ecef_m.y, p.point_ecef_m.z],
-        sigma_neu_m: [c[(0, 0)].max(0.0).sqrt(), c[(1, 1)].max(0.0).sqrt(), c[(2, 2)].max(0.0).sqrt()],
+        sigma_neu_m: [
+            c[(0, 0)].max(0.0).sqrt(),
+            c[(1, 1)].max(0.0).sqrt(),
+            c[(2, 2)].max(0.0).sqrt(),
+        ],
         range_m: (p.point_ecef_m - pose.position_ecef_m).norm(),
         degraded: eo.flags.degraded,
     })
@@ -166,7 +175,9 @@ impl Locator for RuntimeLocator {
         let eo_seq = s.store.received();
         let r = match s.store.find(frame) {
             Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px),
-            None => Err(format!("no EO for frame {frame} among the last {} exposures", s.store.keep)),
+            None => {
+                Err(format!("no EO for frame {frame} among the last {} exposures", s.store.keep))
+            }
         };
         // Sent while the state is locked, so requests reach the loop in `eo_seq` order.
         let _ = self.report.send(Located {

@@ -37,7 +37,12 @@ impl PosPublisher {
     /// The messages to publish for one decoded log (none, or TPV then ATT).
     pub fn on_log(&mut self, log: &DecodedLog, leap_s: Option<i32>, out: &mut Vec<Message>) {
         self.inputs.clear();
-        crate::ingest::novatel::inputs(Some(log.start_host_ns), &log.header, &log.message, &mut self.inputs);
+        crate::ingest::novatel::inputs(
+            Some(log.start_host_ns),
+            &log.header,
+            &log.message,
+            &mut self.inputs,
+        );
         let inputs = std::mem::take(&mut self.inputs);
         for i in &inputs {
             match i {
@@ -58,7 +63,8 @@ impl PosPublisher {
             return None;
         }
         self.last_gps_ns = Some(s.gps_ns);
-        let sigma = self.sigma.as_ref().filter(|x| (s.gps_ns - x.gps_ns).abs() <= self.sigma_max_age_ns);
+        let sigma =
+            self.sigma.as_ref().filter(|x| (s.gps_ns - x.gps_ns).abs() <= self.sigma_max_age_ns);
         Some([
             Message::Tpv(Tpv::from_pos(&self.device, s, leap_s, sigma, None, None)),
             Message::Att(Att::from_pos(&self.device, s, leap_s)),
@@ -99,7 +105,12 @@ fn precision(sigma_ns: f64) -> i32 {
 }
 
 /// `TOFF`: the POS time (host clock mapped to GPS, as UTC) against CLOCK_REALTIME at `at`.
-pub fn toff(device: &str, engine: &Engine, at: HostInstant, leap_s: Option<i32>) -> Option<Message> {
+pub fn toff(
+    device: &str,
+    engine: &Engine,
+    at: HostInstant,
+    leap_s: Option<i32>,
+) -> Option<Message> {
     let est = engine.host_to_gps(at.mono_ns)?;
     let real = gps_to_unix_ns(est.gps_ns, leap_s?);
     Some(Message::Toff(TimeOffset::new(device, real, at.unix_ns, precision(est.sigma_ns))))

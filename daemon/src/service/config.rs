@@ -78,7 +78,12 @@ pub struct TargetConfig {
 
 impl Default for TargetConfig {
     fn default() -> Self {
-        TargetConfig { height_m: 0.0, height_sigma_m: 1.0, pixel_sigma_px: 0.5, keep_exposures: 1024 }
+        TargetConfig {
+            height_m: 0.0,
+            height_sigma_m: 1.0,
+            pixel_sigma_px: 0.5,
+            keep_exposures: 1024,
+        }
     }
 }
 

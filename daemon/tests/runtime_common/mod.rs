@@ -103,11 +103,8 @@ pub fn start_podd(dir: &Path, cfg: &Path, env: &[(&str, String)]) -> Podd {
     for (k, v) in env {
         cmd.env(k, v);
     }
-    let child = cmd
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
+    let child =
+        cmd.stdout(Stdio::null()).stderr(std::fs::File::create(&log).unwrap()).spawn().unwrap();
     Podd { child, log }
 }
 
@@ -142,9 +139,14 @@ impl NotifyLog {
     pub fn wait_for(&self, what: &str, from: usize, timeout: Duration) -> Option<usize> {
         let t0 = Instant::now();
         while t0.elapsed() < timeout {
-            if let Some(i) = self.messages.lock().unwrap().iter().skip(from).position(|(_, m)| {
-                m.lines().any(|l| l == what || l.starts_with(what))
-            }) {
+            if let Some(i) = self
+                .messages
+                .lock()
+                .unwrap()
+                .iter()
+                .skip(from)
+                .position(|(_, m)| m.lines().any(|l| l == what || l.starts_with(what)))
+            {
                 return Some(from + i);
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -217,7 +219,8 @@ pub struct Csv {
 
 impl Csv {
     pub fn load(path: &Path) -> Csv {
-        let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let text =
+            std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let mut lines = text.lines();
         let header = lines.next().unwrap().split(',').map(str::to_string).collect();
         let rows = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();

@@ -188,3 +188,102 @@ impl Locator for RuntimeLocator {
         r
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::SyncState;
+    use crate::fusion::engine::{EoFlags, PosSample, SampleQuality};
+    use crate::fusion::exposure::Exposure;
+    use georef::camera::BrownConrady;
+    use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+
+    const A_M: f64 = 6_378_137.0;
+
+    /// A nadir camera 100 m above the ellipsoid at lat 0, lon 0: camera z (line of sight) =
+    /// −X ECEF (down), x = +Y (east), y = −Z (south).
+    fn eo(frame: u64) -> ExposureEo {
+        let m = Matrix3::new(0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+        let mut covariance = [[0.0; 6]; 6];
+        for (i, row) in covariance.iter_mut().enumerate() {
+            row[i] = 1e-4;
+        }
+        ExposureEo {
+            exposure: Exposure {
+                frame,
+                mid_gps_ns: 0,
+                sigma_ns: 0.0,
+                state: SyncState::Locked,
+                exposure_ns: 0,
+            },
+            camera_ecef_m: [A_M + 100.0, 0.0, 0.0],
+            ecef_from_cam_wxyz: [q.w, q.i, q.j, q.k],
+            covariance,
+            pos: PosSample {
+                gps_ns: 0,
+                lat_rad: 0.0,
+                lon_rad: 0.0,
+                height_m: 100.0,
+                vel_ned_mps: [0.0; 3],
+                roll_rad: 0.0,
+                pitch_rad: 0.0,
+                azimuth_rad: 0.0,
+                status_ok: true,
+            },
+            gimbal_rad: [0.0; 2],
+            flags: EoFlags {
+                pos: SampleQuality::Interpolated,
+                azimuth: SampleQuality::Interpolated,
+                elevation: SampleQuality::Interpolated,
+                pos_status_ok: true,
+                pos_sigma_fresh: true,
+                time_state: SyncState::Locked,
+                degraded: false,
+            },
+            mark_check: None,
+        }
+    }
+
+    fn target_cfg() -> TargetConfig {
+        TargetConfig { height_m: 10.0, height_sigma_m: 0.1, pixel_sigma_px: 0.5, keep_exposures: 3 }
+    }
+
+    #[test]
+    fn nadir_pixels_land_where_the_pinhole_geometry_says() {
+        let cam = CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
+        // Principal point: straight down, 90 m to the 10 m surface.
+        let t = locate(&cam, &target_cfg(), &eo(7), 500.0, 400.0).unwrap();
+        assert!(t.lat.abs() < 1e-9 && t.lon.abs() < 1e-9, "{t:?}");
+        assert!((t.alt_hae - 10.0).abs() < 1e-4 && (t.range_m - 90.0).abs() < 1e-4, "{t:?}");
+        // 100 px right = tan 0.1 → 9 m east (lon = 9 m / a); 50 px down → 4.5 m south.
+        let t = locate(&cam, &target_cfg(), &eo(7), 600.0, 450.0).unwrap();
+        let east_m = t.lon.to_radians() * (A_M + 10.0);
+        // Meridian radius of curvature at the equator: a(1 − e²), WGS 84 e² = 0.00669437999014.
+        let north_m = t.lat.to_radians() * (A_M * (1.0 - 0.006_694_379_990_14) + 10.0);
+        assert!((east_m - 9.0).abs() < 1e-3, "{east_m}");
+        assert!((north_m + 4.5).abs() < 1e-3, "{north_m}");
+        assert_eq!(t.frame, 7);
+        // Vertical σ at nadir: the height σ.
+        assert!((t.sigma_neu_m[2] - 0.1).abs() < 1e-3, "{:?}", t.sigma_neu_m);
+    }
+
+    #[test]
+    fn the_store_and_the_replay_prefix_agree() {
+        let eos: Vec<ExposureEo> = [1, 2, 3, 2, 4, 5].iter().map(|&f| eo(f)).collect();
+        let mut store = EoStore::new(3);
+        for (i, e) in eos.iter().enumerate() {
+            store.push(*e);
+            let seq = store.received();
+            assert_eq!(seq, i as u64 + 1);
+            for frame in 0..7 {
+                let a = store.find(frame).map(|e| e.exposure.frame);
+                let b = find_in_prefix(&eos, seq, 3, frame).map(|e| e.exposure.frame);
+                assert_eq!(a, b, "frame {frame} after {seq}");
+            }
+        }
+        // Frame 1 fell out of the 3 kept; 2 is still there (its second EO).
+        assert!(store.find(1).is_none() && store.find(3).is_none() && store.find(2).is_some());
+        assert!(find_in_prefix(&eos, 4, 3, 2).is_some() && find_in_prefix(&eos, 4, 3, 1).is_none());
+    }
+}

@@ -251,7 +251,8 @@ mod tests {
 
     #[test]
     fn nadir_pixels_land_where_the_pinhole_geometry_says() {
-        let cam = CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
+        let cam =
+            CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
         // Principal point: straight down, 90 m to the 10 m surface.
         let t = locate(&cam, &target_cfg(), &eo(7), 500.0, 400.0).unwrap();
         assert!(t.lat.abs() < 1e-9 && t.lon.abs() < 1e-9, "{t:?}");

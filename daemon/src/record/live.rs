@@ -45,14 +45,34 @@ impl RecordingPipeline {
         Ok(())
     }
 
+    /// Like [`RecordingPipeline::push`], but a recording error (disk full…) does not stop
+    /// fusion: the event always runs through the pipeline; the first recording error is
+    /// returned beside the outputs (valid until the next call).
+    pub fn push_lossy(&mut self, ev: &Event) -> (&[Output], Option<RecordError>) {
+        let first = match &ev.kind {
+            EventKind::PosBytes(b) => self.pipeline.first_byte_estimate_ns(ev.host_ns, b.len()),
+            _ => ev.host_ns,
+        };
+        let mut err = self.recorder.write_event(ev, first).err();
+        self.out.clear();
+        self.pipeline.push(ev, &mut self.out);
+        if let Err(e) = self.record_outputs(ev.host_ns) {
+            err.get_or_insert(e);
+        }
+        (&self.out, err)
+    }
+
     /// The live loop's engine tick: recorded on `/tick` (so replay ticks at the same place),
-    /// run, outputs recorded and returned (valid until the next call).
-    pub fn tick_engine(&mut self, now_host_ns: i64) -> Result<&[Output], RecordError> {
-        self.recorder.write_tick(now_host_ns)?;
+    /// run, outputs recorded and returned (valid until the next call). Like
+    /// [`RecordingPipeline::push_lossy`], the tick runs whatever the recorder says.
+    pub fn tick_engine(&mut self, now_host_ns: i64) -> (&[Output], Option<RecordError>) {
+        let mut err = self.recorder.write_tick(now_host_ns).err();
         self.out.clear();
         self.pipeline.tick(now_host_ns, &mut self.out);
-        self.record_outputs(now_host_ns)?;
-        Ok(&self.out)
+        if let Err(e) = self.record_outputs(now_host_ns) {
+            err.get_or_insert(e);
+        }
+        (&self.out, err)
     }
 
     /// Timer hook (see [`Recorder::tick`]).

@@ -137,27 +137,32 @@ impl Fusion {
         }
     }
 
-    fn push(&mut self, ev: &Event) -> Result<&[Output], RecordError> {
+    /// Runs `ev`; a recording error is returned beside the outputs, fusion goes on.
+    fn push(&mut self, ev: &Event) -> (Vec<Output>, Option<RecordError>) {
         match self {
-            Fusion::Recording(r) => r.push(ev),
+            Fusion::Recording(r) => {
+                let (o, e) = r.push_lossy(ev);
+                (o.to_vec(), e)
+            }
             Fusion::Plain { pipeline, out } => {
                 out.clear();
                 pipeline.push(ev, out);
-                Ok(out)
+                (out.clone(), None)
             }
         }
     }
 
-    fn tick(&mut self, now_ns: i64) -> Result<&[Output], RecordError> {
+    fn tick(&mut self, now_ns: i64) -> (Vec<Output>, Option<RecordError>) {
         match self {
             Fusion::Recording(r) => {
-                r.tick(now_ns)?;
-                r.tick_engine(now_ns)
+                let flushed = r.tick(now_ns).err();
+                let (o, e) = r.tick_engine(now_ns);
+                (o.to_vec(), flushed.or(e))
             }
             Fusion::Plain { pipeline, out } => {
                 out.clear();
                 pipeline.tick(now_ns, out);
-                Ok(out)
+                (out.clone(), None)
             }
         }
     }
@@ -486,13 +491,10 @@ impl Daemon {
     }
 
     fn push(&mut self, ev: &Event) {
-        let out = match self.fusion.push(ev) {
-            Ok(o) => o.to_vec(),
-            Err(e) => {
-                self.record_error(e);
-                return;
-            }
-        };
+        let (out, err) = self.fusion.push(ev);
+        if let Some(e) = err {
+            self.record_error(e);
+        }
         self.publish(&out);
     }
 
@@ -540,13 +542,11 @@ impl Daemon {
     }
 
     fn on_tick(&mut self, now: i64) {
-        match self.fusion.tick(now) {
-            Ok(o) => {
-                let o = o.to_vec();
-                self.publish(&o);
-            }
-            Err(e) => self.record_error(e),
+        let (out, err) = self.fusion.tick(now);
+        if let Some(e) = err {
+            self.record_error(e);
         }
+        self.publish(&out);
         if let Err(e) = self.notifier.watchdog_due(Instant::now()) {
             tracing::debug!("watchdog notify: {e}");
         }

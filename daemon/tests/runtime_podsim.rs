@@ -283,6 +283,24 @@ print("SEEN", " ".join(sorted(seen)))
         notify.messages.lock().unwrap().iter().filter(|(_, m)| m.contains("STATUS=")).count();
     assert!(statuses >= 10, "{statuses} STATUS= lines");
 
+    // An output setting on SIGHUP: the sockets are rebound (clients reconnect), the
+    // recording and the devices keep running.
+    let running = good.replace("baud = 115200", "baud = 9600");
+    std::fs::write(&cfg, running.replace("tpv_rate_hz = 10.0", "tpv_rate_hz = 4.0")).unwrap();
+    let n3 = notify.len();
+    podd.signal("-HUP");
+    assert!(notify.wait_for("READY=1", n3, Duration::from_secs(5)).is_some());
+    let log = podd.log_text();
+    assert!(log.contains("engine false, outputs true, recording false"), "{log}");
+    let mut c2 = Client::connect(port);
+    c2.send(r#"?WATCH={"enable":true,"json":true};"#);
+    c2.send(r#"?POLL;"#);
+    c2.until("POLL", 50);
+    // (podsim has finished, so no new TPV; HEALTH still lists every device, none reopened.)
+    let h = c2.until("HEALTH", 50);
+    assert_eq!(h["devices"].as_array().unwrap().len(), 3, "{h}");
+    assert_eq!(podd.log_text().matches("reopening device").count(), 1);
+
     // SIGTERM: STOPPING=1, exit 0, socket removed, recording finished.
     let n2 = notify.len();
     let mut podd = podd;

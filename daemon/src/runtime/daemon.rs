@@ -346,7 +346,7 @@ impl Daemon {
                     }
                 }
                 sig = self.signals.recv() => match sig {
-                    ServiceSignal::Reload => self.reload(),
+                    ServiceSignal::Reload => self.reload().await,
                     ServiceSignal::Terminate => break,
                 },
             }
@@ -631,7 +631,7 @@ impl Daemon {
         }
     }
 
-    fn reload(&mut self) {
+    async fn reload(&mut self) {
         let _ = self.notifier.reloading();
         match config::reload(&self.path, &self.config) {
             Err(e) => tracing::error!("reload failed, keeping the running configuration: {e}"),
@@ -644,7 +644,7 @@ impl Daemon {
                     diff.outputs,
                     diff.recording
                 );
-                if let Err(e) = self.apply(new, text, &diff) {
+                if let Err(e) = self.apply(new, text, &diff).await {
                     tracing::error!("reload: {e}");
                 }
             }
@@ -652,7 +652,7 @@ impl Daemon {
         let _ = self.notifier.ready(&format!("reloaded: {}", self.config.summary()));
     }
 
-    fn apply(
+    async fn apply(
         &mut self,
         new: Config,
         text: String,
@@ -690,13 +690,19 @@ impl Daemon {
             let locator =
                 Arc::new(RuntimeLocator::new(self.locate.clone(), self.located_tx.clone()));
             let cfg = server_config(&new);
-            // Binding is async; the loop is too, but apply is sync: bind on a helper thread
-            // of the runtime and wait (start-up cost, once per reload).
-            let hub = self.hub.clone();
-            let server = tokio::task::block_in_place(|| {
-                tokio::runtime::Handle::current().block_on(Server::start(&cfg, hub, locator))
-            })
-            .map_err(io("client socket"))?;
+            // The old listeners close when their aborted tasks are dropped: retry briefly
+            // while the port is still held.
+            let mut tries = 0;
+            let server = loop {
+                match Server::start(&cfg, self.hub.clone(), locator.clone()).await {
+                    Ok(s) => break s,
+                    Err(e) if e.kind() == std::io::ErrorKind::AddrInUse && tries < 40 => {
+                        tries += 1;
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                    }
+                    Err(e) => return Err(io("client socket")(e)),
+                }
+            };
             self.server = Some(server);
             self.chrony = new.outputs.chrony_sock.as_deref().map(ChronySock::new);
             self.pos_pub = PosPublisher::new(

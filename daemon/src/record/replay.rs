@@ -279,10 +279,44 @@ fn run(
     Ok(report)
 }
 
-/// Replay a daemon recording (file or folder) with the configuration stored in it.
+/// The recordings at `path`: the file itself, or the folder's files grouped by recorder run
+/// (name without the trailing `-N` file number), each group in file order, groups by name
+/// (the names carry the start time). A daemon that restarted leaves several in its folder.
+pub fn recordings(path: &Path) -> Result<Vec<Vec<PathBuf>>, ReplayError> {
+    let mut groups: Vec<(String, Vec<PathBuf>)> = Vec::new();
+    for f in super::reader::recording_files(path)? {
+        let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let run = stem.rsplit_once('-').map_or(stem.clone(), |(h, _)| h.to_string());
+        match groups.iter_mut().find(|(r, _)| *r == run) {
+            Some((_, v)) => v.push(f),
+            None => groups.push((run, vec![f])),
+        }
+    }
+    Ok(groups.into_iter().map(|(_, v)| v).collect())
+}
+
+/// Replay every recording at `path` separately, each with the configuration stored in it.
+pub fn replay_recordings(path: &Path) -> Result<Vec<ReplayReport>, ReplayError> {
+    recordings(path)?.iter().map(|files| replay_recording_files(files)).collect()
+}
+
+/// Replay a daemon recording (a file, or a folder holding one recording) with the
+/// configuration stored in it. A folder with several recordings is an error (see
+/// [`replay_recordings`]).
 pub fn replay_recording(path: &Path) -> Result<ReplayReport, ReplayError> {
-    let files = super::reader::recording_files(path)?;
-    let (messages, report, config) = read_all(&files)?;
+    let mut groups = recordings(path)?;
+    if groups.len() != 1 {
+        return Err(ReplayError::Config(format!(
+            "{} holds {} recordings; replay them one by one",
+            path.display(),
+            groups.len()
+        )));
+    }
+    replay_recording_files(&groups.remove(0))
+}
+
+fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError> {
+    let (messages, report, config) = read_all(files)?;
     let config = config.ok_or_else(|| {
         ReplayError::Config(format!("no `{CONFIG_TOML_KEY}` in the podd.config metadata"))
     })?;
@@ -294,4 +328,32 @@ pub fn replay_recording(path: &Path) -> Result<ReplayReport, ReplayError> {
 pub fn replay(path: &Path, cfg: &PodConfig) -> Result<ReplayReport, ReplayError> {
     let files = super::reader::recording_files(path)?;
     replay_files(&files, cfg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::writer::{Recorder, RecorderConfig};
+
+    #[test]
+    fn a_folder_with_two_daemon_runs_replays_as_two_recordings() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = include_str!("../../podsim-rig.example.toml");
+        for (stamp, ticks) in [(1_767_484_800, 3i64), (1_767_484_900, 5)] {
+            let mut rc = RecorderConfig::new(dir.path());
+            rc.prefix = "podd".into();
+            rc.metadata.insert(CONFIG_TOML_KEY.into(), text.into());
+            let mut r = Recorder::create_at(rc, stamp).unwrap();
+            for i in 0..ticks {
+                r.write_tick(1_000_000_000 + i * 100_000_000).unwrap();
+            }
+            r.finish().unwrap();
+        }
+        let groups = recordings(dir.path()).unwrap();
+        assert_eq!(groups.len(), 2, "{groups:?}");
+        let reports = replay_recordings(dir.path()).unwrap();
+        assert_eq!(reports.iter().map(|r| r.ticks).collect::<Vec<_>>(), [3, 5]);
+        assert!(matches!(replay_recording(dir.path()), Err(ReplayError::Config(_))));
+        assert_eq!(replay_recording(&groups[1][0]).unwrap().ticks, 5);
+    }
 }

@@ -13,10 +13,16 @@ pub enum LogSink {
 }
 
 /// Installs the global subscriber: journald if `/run/systemd/journal/socket` answers, else
-/// stderr. The level filter comes from `RUST_LOG` (default `info`). Call once, early.
+/// stderr. The level filter comes from `RUST_LOG` (default `info`). `PODD_LOG=stderr` forces
+/// stderr (tests that read the daemon's log). Call once, early.
 pub fn init() -> LogSink {
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
-    match tracing_journald::layer() {
+    let journal = if std::env::var_os("PODD_LOG").is_some_and(|v| v == "stderr") {
+        Err(std::io::Error::other("stderr forced"))
+    } else {
+        tracing_journald::layer()
+    };
+    match journal {
         Ok(journal) => {
             let _ = tracing_subscriber::registry().with(filter).with(journal).try_init();
             LogSink::Journald

@@ -99,7 +99,12 @@ impl Podd {
 pub fn start_podd(dir: &Path, cfg: &Path, env: &[(&str, String)]) -> Podd {
     let log = dir.join("podd.log");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_podd"));
-    cmd.arg("--config").arg(cfg).env("RUST_LOG", "info").env_remove("NOTIFY_SOCKET");
+    cmd.arg("--config")
+        .arg(cfg)
+        .env("RUST_LOG", "info")
+        .env("PODD_LOG", "stderr")
+        .env_remove("NOTIFY_SOCKET")
+        .env_remove("WATCHDOG_USEC");
     for (k, v) in env {
         cmd.env(k, v);
     }

@@ -581,6 +581,10 @@ impl Daemon {
             self.hub.dropped_total(),
             &extra,
         );
+        let mut h = h;
+        if self.record_errors > 0 {
+            h.status.push_str(&format!(", RECORDING ERRORS {}", self.record_errors));
+        }
         let status = h.status.clone();
         let clock = clock_report(engine, at.mono_ns, at.unix_ns, leap);
         let toff_msg = toff(&self.config.devices.pos.path.display().to_string(), engine, at, leap);

@@ -3,18 +3,22 @@
 //! podsim joins the bus directory as one endpoint and sends every simulated frame (SYNC,
 //! encoder TPDOs, heartbeats, trigger reports, error frames) at its delivery time; podd joins the
 //! same directory under another name (`rig.json`: `{"transport": "datagram", "bus_dir": …}`).
+//! With `can.sync_from_host` podsim also listens: every frame another endpoint sends is handed
+//! to the real-time bus ([`CanSink::subscribe`]), which answers the host's SYNCs.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use drivers::can::datagram::DatagramEndpoint;
 use protocols::can::CanFrame;
 
-use crate::run::CanSink;
+use crate::run::{CanSink, HostFrame};
 
-/// A datagram-bus endpoint driven from podsim's (synchronous) writer thread.
+/// A datagram-bus endpoint driven from podsim's (synchronous) threads. Its runtime has one
+/// worker thread of its own, which drives the socket (and the receive task once subscribed).
 pub struct DatagramSink {
     rt: tokio::runtime::Runtime,
-    ep: DatagramEndpoint,
+    ep: Arc<DatagramEndpoint>,
     bus_dir: PathBuf,
     name: String,
 }
@@ -22,8 +26,13 @@ pub struct DatagramSink {
 impl DatagramSink {
     /// Join the bus in `bus_dir` as `name`.
     pub fn join(bus_dir: &Path, name: &str) -> anyhow::Result<Self> {
-        let rt = tokio::runtime::Builder::new_current_thread().enable_io().enable_time().build()?;
-        let ep = rt.block_on(DatagramEndpoint::join(bus_dir, name))?;
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("podsim-can")
+            .enable_io()
+            .enable_time()
+            .build()?;
+        let ep = Arc::new(rt.block_on(DatagramEndpoint::join(bus_dir, name))?);
         Ok(Self { rt, ep, bus_dir: bus_dir.to_path_buf(), name: name.to_string() })
     }
 }
@@ -39,5 +48,25 @@ impl CanSink for DatagramSink {
             "bus_dir": self.bus_dir,
             "podsim_endpoint": self.name,
         })
+    }
+
+    fn subscribe(&mut self, mut on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()> {
+        let ep = self.ep.clone();
+        self.rt.spawn(async move {
+            loop {
+                match ep.recv().await {
+                    Ok(rx) => on_frame(HostFrame {
+                        frame: rx.wire.frame,
+                        sent_host_ns: Some(rx.wire.sender_mono_ns),
+                        rx_host_ns: rx.rx_mono_ns,
+                    }),
+                    Err(e) => {
+                        eprintln!("podsim: datagram CAN receive failed, no more host frames: {e}");
+                        return;
+                    }
+                }
+            }
+        });
+        Ok(())
     }
 }

@@ -73,6 +73,22 @@ pub struct EmitSummary {
 /// Header of `pos.times.csv` / `gnss.times.csv`.
 pub const TIMES_HEADER: &str = "frame,byte_offset,byte_len,message,gps_time_ns,ready_gps_ns,start_host_ns,last_byte_host_ns,rx_host_ns,fault";
 
+/// Header of `truth/encoders.csv`.
+pub const ENCODERS_HEADER: &str = "sample_gps_ns,delivered_gps_ns,node,count,true_angle_deg";
+
+/// Append the `encoders.csv` row of `f` if it is an encoder TPDO.
+pub fn write_encoder_row(w: &mut impl Write, f: &BusFrame) -> std::io::Result<()> {
+    if let CanMessage::EncoderPosition { node, count, true_angle_rad, sample_gps_ns } = f.msg {
+        writeln!(
+            w,
+            "{sample_gps_ns},{},{node},{count},{:.9}",
+            f.delivered_gps_ns,
+            true_angle_rad.to_degrees()
+        )?;
+    }
+    Ok(())
+}
+
 /// Host clock of the emit run: `host_start + (gps − start)·(1 + ppm·10⁻⁶)`, ns.
 #[derive(Debug, Clone, Copy)]
 pub struct HostClock {
@@ -185,6 +201,21 @@ impl Rig {
 
     /// Step every device up to `until_gps_ns`.
     pub fn step(&mut self, until_gps_ns: i64) -> Window {
+        let mut w = self.step_devices(until_gps_ns);
+        w.can = self.can.step(
+            &self.world,
+            &self.trigger,
+            until_gps_ns,
+            &w.exposures,
+            &w.pps,
+            &self.faults,
+        );
+        w
+    }
+
+    /// Step every device but the CAN bus up to `until_gps_ns` (`Window::can` stays empty): the
+    /// real-time bus of `run` with `can.sync_from_host` steps its own model as host SYNCs arrive.
+    pub fn step_devices(&mut self, until_gps_ns: i64) -> Window {
         use rand::Rng;
         let faults = &self.faults;
         let rng = &mut self.rng_missed;
@@ -196,9 +227,7 @@ impl Rig {
         });
         let pos = self.pos.step(&self.world, until_gps_ns, &exposures, &self.faults);
         let (gnss, pps) = self.gnss.step(&self.world, until_gps_ns, &self.faults);
-        let can =
-            self.can.step(&self.world, &self.trigger, until_gps_ns, &exposures, &pps, &self.faults);
-        Window { exposures, pos, gnss, pps, can }
+        Window { exposures, pos, gnss, pps, can: Vec::new() }
     }
 }
 
@@ -224,11 +253,7 @@ pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<Em
          roll_deg,pitch_deg,azimuth_deg,err_north_m,err_east_m,err_down_m,err_roll_deg,err_pitch_deg,err_heading_deg",
     )?;
     let mut marks = csv(&truth_dir, "pos_marks.csv", "exposure,mark_gps_ns,ready_gps_ns")?;
-    let mut enc_w = csv(
-        &truth_dir,
-        "encoders.csv",
-        "sample_gps_ns,delivered_gps_ns,node,count,true_angle_deg",
-    )?;
+    let mut enc_w = csv(&truth_dir, "encoders.csv", ENCODERS_HEADER)?;
     let mut pps_w = csv(out_dir, "pps.csv", "second_gps_ns,edge_gps_ns,edge_host_ns")?;
     let mut fixes = csv(
         out_dir,
@@ -374,16 +399,7 @@ pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<Em
             )
             .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
             writeln!(can_log, "{line}")?;
-            if let CanMessage::EncoderPosition { node, count, true_angle_rad, sample_gps_ns } =
-                f.msg
-            {
-                writeln!(
-                    enc_w,
-                    "{sample_gps_ns},{},{node},{count},{:.9}",
-                    f.delivered_gps_ns,
-                    true_angle_rad.to_degrees()
-                )?;
-            }
+            write_encoder_row(&mut enc_w, f)?;
             writeln!(
                 canv,
                 "{},{},{:#05x},{:?}",

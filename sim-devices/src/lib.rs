@@ -23,6 +23,7 @@
 //! | [`truth`] | the truth CSV writers |
 //! | [`emit`] | the offline writer of byte streams and truth (`podsim emit`) |
 //! | [`run`], [`pty_link`] | real time over ptys behind stable symlinks (`podsim run`) |
+//! | [`can_sink`], [`host_sync_bus`] | `run`'s CAN endpoint; the real-time bus answering the host's SYNC |
 //! | [`replay`] | captures or emitted streams over a pty (`podsim replay`) |
 //!
 //! Geodesy is podsim's own small WGS84 module ([`geodesy`]); the workspace `georef` crate could
@@ -40,6 +41,7 @@ pub mod faults;
 pub mod gauss_markov;
 pub mod geodesy;
 pub mod gps_time;
+pub mod host_sync_bus;
 pub mod pointing;
 pub mod protocol_encoders;
 pub mod pty_link;

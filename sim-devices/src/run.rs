@@ -7,7 +7,13 @@
 //! The truth folder is written as in `emit`, plus `pos.times.csv` / `gnss.times.csv` whose
 //! `last_byte_host_ns` is the `CLOCK_MONOTONIC` time each frame was actually written (a frame
 //! the pty could not take, or written while unplugged, is marked `overrun_or_unplugged`);
-//! `rig.json` tells a client where everything is.
+//! `rig.json` tells a client where everything is (and `start_host_ns`, the host time of the
+//! scenario start, so a client can map its own host times onto the truth).
+//!
+//! CAN: by default podsim is the SYNC producer (the gimbal controller) and the whole bus is
+//! generated ahead like the serial streams. With `can.sync_from_host` the host produces SYNC:
+//! the bus then runs in real time in its own thread ([`crate::host_sync_bus`]), the encoders
+//! answering each SYNC received on podsim's CAN endpoint, and staying silent without one.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -17,8 +23,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use protocols::can::CanFrame;
 
+use crate::devices::can_bus::CanBusModel;
 use crate::devices::rng_for;
 use crate::emit::{Rig, streams};
+use crate::host_sync_bus::{BusInput, HostSyncBus};
 use crate::pty_link::PtyLink;
 use crate::scenario::{FaultKind, FaultTarget};
 use crate::truth::TruthWriter;
@@ -70,6 +78,20 @@ pub struct RunSummary {
     pub max_late_ns: i64,
     /// CAN frames sent (or logged, without a CAN sink).
     pub can_frames: u64,
+    /// The real-time bus's counters (`can.sync_from_host` only).
+    pub host_sync: crate::host_sync_bus::HostSyncCounts,
+}
+
+/// A frame another endpoint put on the bus, as podsim's CAN endpoint received it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HostFrame {
+    /// The frame.
+    pub frame: CanFrame,
+    /// When the sender put it on the bus, host `CLOCK_MONOTONIC` ns, where the transport says
+    /// (the datagram bus carries the sender's send stamp).
+    pub sent_host_ns: Option<i64>,
+    /// When podsim received it, host `CLOCK_MONOTONIC` ns.
+    pub rx_host_ns: i64,
 }
 
 /// Where `run` puts CAN frames (the datagram CAN transport of `drivers` once wired in).
@@ -78,6 +100,9 @@ pub trait CanSink: Send {
     fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64>;
     /// What `rig.json` says about this sink (`{"transport": …}`).
     fn describe(&self) -> serde_json::Value;
+    /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
+    /// own receive thread). Used with `can.sync_from_host`.
+    fn subscribe(&mut self, on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()>;
 }
 
 enum Action {
@@ -110,21 +135,25 @@ impl Schedule {
     }
 }
 
-/// Write `rig.json`.
+/// Write `rig.json`; `start_host_ns` is the host `CLOCK_MONOTONIC` of the scenario start
+/// (`gps = start_gps_ns + (mono − start_host_ns)`).
 pub fn write_rig_file(
     path: &Path,
     world: &World,
     truth_dir: &Path,
     can: serde_json::Value,
+    start_host_ns: i64,
 ) -> std::io::Result<()> {
     let t = &world.scenario.transports;
     let rig = serde_json::json!({
         "pos": t.pos_link,
         "gnss": t.gnss_link,
         "can": can,
+        "sync_from_host": world.scenario.can.sync_from_host,
         "truth_dir": truth_dir,
         "scenario": world.scenario.name,
         "start_gps_ns": world.start_gps_ns,
+        "start_host_ns": start_host_ns,
     });
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d)?;
@@ -133,7 +162,8 @@ pub fn write_rig_file(
 }
 
 /// Run in real time: a generator thread keeps up to 400 ms of output ready; this thread writes
-/// each frame at its last-byte time.
+/// each frame at its last-byte time. With `can.sync_from_host` a third thread runs the CAN bus
+/// in real time on `can` (required then), answering the host's SYNCs.
 pub fn run(
     world: World,
     enc: &mut (dyn Encoders + Send),
@@ -151,10 +181,42 @@ pub fn run(
         [PtyLink::open(Path::new(&t.pos_link))?, PtyLink::open(Path::new(&t.gnss_link))?];
     std::fs::create_dir_all(&opts.truth_dir)?;
     let start = world.start_gps_ns;
-    let rig = Rig::new(world, true);
+    let host_sync = world.scenario.can.sync_from_host;
+    anyhow::ensure!(
+        !host_sync || can.is_some(),
+        "can.sync_from_host needs a CAN transport to receive the host's SYNC on"
+    );
+    let rig = Rig::new(world, !host_sync);
     crate::emit::write_faults(&opts.truth_dir, &rig.faults)?;
     let can_desc = can.as_ref().map_or(serde_json::Value::Null, |c| c.describe());
-    write_rig_file(&opts.rig_file, &rig.world, &opts.truth_dir, can_desc)?;
+    // The scenario starts 200 ms from now, so the first windows are generated ahead of time.
+    let mono0 = monotonic_ns() + 200_000_000;
+    write_rig_file(&opts.rig_file, &rig.world, &opts.truth_dir, can_desc, mono0)?;
+    // The real-time bus (host SYNC): it owns the CAN endpoint; the generator feeds it.
+    let (bus_tx, bus_rx) = std::sync::mpsc::channel::<BusInput>();
+    let bus = match can.take() {
+        Some(mut sink) if host_sync => {
+            let tx = bus_tx.clone();
+            sink.subscribe(Box::new(move |h| {
+                let _ = tx.send(BusInput::Host(h)); // the bus thread has stopped: end of run
+            }))?;
+            let s = &rig.world.scenario;
+            Some(HostSyncBus {
+                world: rig.world.clone(),
+                trigger: rig.trigger.clone(),
+                faults: rig.faults.clone(),
+                bus: CanBusModel::new(s, false, rng_for(s.seed, streams::CAN)),
+                enc: Box::new(crate::protocol_encoders::ProtocolEncoders::new(s)),
+                sink,
+                mono0_ns: mono0,
+            })
+        }
+        other => {
+            can = other;
+            None
+        }
+    };
+    let feed = bus.is_some().then_some(bus_tx);
 
     let mut q = Schedule::default();
     let times_file =
@@ -164,8 +226,13 @@ pub fn run(
             Ok((w, 0, 0))
         };
     let mut times = [times_file("pos.times.csv")?, times_file("gnss.times.csv")?];
-    let mut can_log =
-        std::io::BufWriter::new(std::fs::File::create(opts.truth_dir.join("can.log"))?);
+    // With the real-time bus, it writes can.log itself.
+    let mut can_log = match bus {
+        None => Some(std::io::BufWriter::new(std::fs::File::create(
+            opts.truth_dir.join("can.log"),
+        )?)),
+        Some(_) => None,
+    };
     for f in rig.faults.specs().iter().filter(|f| f.kind == FaultKind::Unplug) {
         let (a, b) = rig.faults.window_ns(f);
         let link = if f.device == Some(FaultTarget::Gnss) { Link::Gnss } else { Link::Pos };
@@ -173,8 +240,6 @@ pub fn run(
         q.push(b, Action::Replug(link));
     }
 
-    // The scenario starts 200 ms from now, so the first windows are generated ahead of time.
-    let mono0 = monotonic_ns() + 200_000_000;
     let mono = move |gps: i64| mono0 + (gps - start);
     let end = opts.duration_ns.map(|d| start + d);
     let gen_done = AtomicBool::new(false);
@@ -184,9 +249,13 @@ pub fn run(
 
     std::thread::scope(|scope| -> anyhow::Result<()> {
         let generator = scope.spawn(|| -> anyhow::Result<()> {
-            let r = generate(rig, enc, &truth_dir, end, mono, tx);
+            let r = generate(rig, enc, &truth_dir, end, mono, tx, feed);
             gen_done.store(true, Ordering::SeqCst);
             r
+        });
+        let bus_thread = bus.map(|b| {
+            let truth_dir = &truth_dir;
+            scope.spawn(move || b.run(bus_rx, end, truth_dir, &STOP))
         });
         loop {
             if STOP.load(Ordering::SeqCst) {
@@ -227,13 +296,20 @@ pub fn run(
         STOP.store(true, Ordering::SeqCst);
         drop(rx);
         generator.join().map_err(|_| anyhow::anyhow!("generator thread panicked"))??;
+        if let Some(b) = bus_thread {
+            let counts = b.join().map_err(|_| anyhow::anyhow!("CAN bus thread panicked"))??;
+            sum.can_frames += counts.frames_sent;
+            sum.host_sync = counts;
+        }
         Ok(())
     })?;
     STOP.store(false, Ordering::SeqCst);
     for (w, _, _) in &mut times {
         w.flush()?;
     }
-    can_log.flush()?;
+    if let Some(c) = &mut can_log {
+        c.flush()?;
+    }
     for (k, l) in links.iter().enumerate() {
         sum.overrun_bytes[k] = l.overrun_bytes;
         sum.replugs[k] = l.replugs;
@@ -247,7 +323,7 @@ struct Outputs<'a> {
     links: &'a mut [PtyLink; 2],
     times: &'a mut [TimesFile; 2],
     can: &'a mut Option<Box<dyn CanSink>>,
-    can_log: &'a mut std::io::BufWriter<std::fs::File>,
+    can_log: &'a mut Option<std::io::BufWriter<std::fs::File>>,
 }
 
 fn perform(
@@ -300,7 +376,9 @@ fn perform(
             let mut line = String::new();
             protocols::candump::write_log_line(&mut line, Some(t), "can0", 0, &frame)
                 .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
-            writeln!(can_log, "{line}")?;
+            if let Some(log) = can_log.as_mut() {
+                writeln!(log, "{line}")?;
+            }
             sum.can_frames += 1;
         }
         Action::Unplug(l) => links[l as usize].unplug(),
@@ -310,7 +388,8 @@ fn perform(
 }
 
 /// The generator: steps the devices window by window, writes the truth, and hands timed actions
-/// to the writer (blocking when 400 ms ahead).
+/// to the writer (blocking when 400 ms ahead). With `feed` (host SYNC) the CAN bus is not
+/// stepped here: each window's producers go to the real-time bus instead.
 fn generate(
     mut rig: Rig,
     enc: &mut (dyn Encoders + Send),
@@ -318,11 +397,21 @@ fn generate(
     end: Option<i64>,
     mono: impl Fn(i64) -> i64,
     tx: std::sync::mpsc::SyncSender<Vec<(i64, Action)>>,
+    feed: Option<std::sync::mpsc::Sender<BusInput>>,
 ) -> anyhow::Result<()> {
     let seed = rig.world.scenario.seed;
     let mut truth = TruthWriter::new(truth_dir, &rig.world, rng_for(seed, streams::OBSERVATIONS))?;
     let mut pps_w = std::io::BufWriter::new(std::fs::File::create(truth_dir.join("pps.csv"))?);
     writeln!(pps_w, "second_gps_ns,edge_gps_ns,edge_host_ns")?;
+    let mut enc_w = match feed {
+        None => {
+            let mut w =
+                std::io::BufWriter::new(std::fs::File::create(truth_dir.join("encoders.csv"))?);
+            writeln!(w, "{}", crate::emit::ENCODERS_HEADER)?;
+            Some(w)
+        }
+        Some(_) => None, // the real-time bus writes it
+    };
     let start = rig.world.start_gps_ns;
     let pose_period = (1e9 / rig.world.scenario.truth.pose_rate_hz).round() as i64;
     let mut pipe = SerialPipeline::new(&rig.world.scenario);
@@ -331,7 +420,10 @@ fn generate(
     let mut next_pose = start;
     while !STOP.load(Ordering::SeqCst) && end.is_none_or(|e| gen_until < e) {
         let until = gen_until + window;
-        let w = rig.step(until);
+        let w = match &feed {
+            None => rig.step(until),
+            Some(_) => rig.step_devices(until),
+        };
         while next_pose < until {
             truth.pose(next_pose, &rig.world.truth(next_pose))?;
             next_pose += pose_period;
@@ -349,6 +441,17 @@ fn generate(
             .collect();
         for f in &w.can {
             batch.push((f.delivered_gps_ns, Action::Can(enc.can(&f.msg)?)));
+            if let Some(w) = enc_w.as_mut() {
+                crate::emit::write_encoder_row(w, f)?;
+            }
+        }
+        if let Some(feed) = &feed {
+            // The bus thread may have stopped already (end of run): nothing left to feed.
+            let _ = feed.send(BusInput::Feed {
+                until_gps_ns: until,
+                exposures: w.exposures.clone(),
+                pps: w.pps.clone(),
+            });
         }
         if tx.send(batch).is_err() {
             break; // the writer stopped
@@ -357,5 +460,8 @@ fn generate(
     }
     truth.flush()?;
     pps_w.flush()?;
+    if let Some(w) = enc_w.as_mut() {
+        w.flush()?;
+    }
     Ok(())
 }

@@ -176,16 +176,31 @@ impl CanBusModel {
         (f64::from(bits) * 1e9 / self.bitrate).ceil() as i64
     }
 
-    /// A SYNC received from the host at `gps_ns` (run mode with `sync_from_host`).
-    pub fn host_sync(&mut self, gps_ns: i64) {
+    /// A SYNC the host put on the bus at `gps_ns` (`run` with `can.sync_from_host`): it
+    /// arbitrates from then like any frame, and the encoders sample when its last bit arrives.
+    /// Returns the counter the model gave it (`CanMessage::Sync::counter` when delivered).
+    pub fn host_sync(&mut self, gps_ns: i64) -> u64 {
         self.sync_counter += 1;
         self.pending.push(Pending {
             ready_ns: gps_ns,
             msg: CanMessage::Sync { counter: self.sync_counter },
         });
+        self.sync_counter
     }
 
-    /// Run the bus up to `until_gps_ns`: queue this window's producers, then deliver.
+    /// Whether this model produces SYNC itself (false when the host does).
+    pub fn produces_sync(&self) -> bool {
+        self.sync_period_ns.is_some()
+    }
+
+    /// The earliest time the next pending frame can start (its ready time, or when the bus
+    /// frees up), GPS ns; `None` when nothing is queued.
+    pub fn next_start_ns(&self) -> Option<i64> {
+        self.pending.iter().map(|p| p.ready_ns).min().map(|t| t.max(self.busy_until_ns))
+    }
+
+    /// Run the bus up to `until_gps_ns`: queue this window's producers, then deliver
+    /// ([`queue`](Self::queue) + [`deliver`](Self::deliver)).
     pub fn step(
         &mut self,
         world: &World,
@@ -195,6 +210,20 @@ impl CanBusModel {
         pps: &[PpsEdge],
         faults: &FaultSchedule,
     ) -> Vec<BusFrame> {
+        self.queue(trigger, until_gps_ns, exposures, pps, faults);
+        self.deliver(world, until_gps_ns, faults)
+    }
+
+    /// Queue the producers up to `until_gps_ns`: own SYNCs (if this model produces them),
+    /// heartbeats, and the trigger board's reports of `exposures` and `pps`.
+    pub fn queue(
+        &mut self,
+        trigger: &TriggerModel,
+        until_gps_ns: i64,
+        exposures: &[Exposure],
+        pps: &[PpsEdge],
+        faults: &FaultSchedule,
+    ) {
         if let Some(p) = self.sync_period_ns {
             while self.next_sync_ns < until_gps_ns {
                 self.sync_counter += 1;
@@ -241,6 +270,17 @@ impl CanBusModel {
                 },
             });
         }
+    }
+
+    /// Deliver every queued frame that starts before `until_gps_ns` (arbitration, bit time,
+    /// encoders answering each SYNC, faults), in delivery order. Frames ready later stay queued,
+    /// so a host SYNC queued meanwhile still arbitrates against them.
+    pub fn deliver(
+        &mut self,
+        world: &World,
+        until_gps_ns: i64,
+        faults: &FaultSchedule,
+    ) -> Vec<BusFrame> {
         let mut out = Vec::new();
         self.error_frames(faults, until_gps_ns, &mut out);
         // Earliest ready time among pending frames.

@@ -40,7 +40,7 @@ pub struct BoardPps {
 }
 
 /// The board model.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct TriggerModel {
     start_gps_ns: i64,
     rate: f64,

@@ -1,0 +1,222 @@
+//! `run` with `can.sync_from_host`: this test is the host. It joins the datagram CAN bus,
+//! stays silent for 0.5 s, sends SYNC at 100 Hz for 1.5 s, then stops; the encoders must answer
+//! every SYNC once per node with the true gimbal angle at the SYNC's last bit, after the
+//! configured reply delay, and stay silent without SYNC (CiA 301 synchronous PDOs).
+//!
+//! Expected values are computed here from the scenario and CiA 301/406 by hand: the SYNC frame
+//! time at 1 Mbit/s (0 data bytes: 47 + ⌊33/4⌋ = 55 bits = 55 µs), the TPDO frame time (4 bytes:
+//! 47 + 32 + ⌊65/4⌋ = 95 bits = 95 µs), the CiA 406 count → angle (`count / 2^bits · 360° −
+//! zero`, times the direction), and the truth gimbal angles from `World::truth`.
+
+mod common;
+
+use std::time::Duration;
+
+use drivers::can::datagram::DatagramEndpoint;
+use drivers::can::driver::{SyncCounter, sync_frame};
+use drivers::clock::monotonic_ns;
+use podsim::protocol_encoders::ProtocolEncoders;
+use podsim::scenario::{EncoderSpec, Scenario};
+use podsim::world::World;
+use protocols::canopen::encoder::EncoderAxisConfig;
+
+const SYNC_FRAME_NS: i64 = 55_000;
+const TPDO_FRAME_NS: i64 = 95_000;
+/// The longest frame on this bus (8 data bytes: 47 + 64 + ⌊97/4⌋ = 135 bits), which a SYNC may
+/// have to wait for.
+const MAX_FRAME_NS: i64 = 135_000;
+
+/// CiA 406 position value → axis angle, rad in (−π, π] (hand-written from the scenario's
+/// encoder description, not podsim's encoder model).
+fn angle_of(spec: &EncoderSpec, count: i64) -> f64 {
+    let turns = count as f64 / f64::from(1u32 << spec.resolution_bits);
+    let a = (turns * 360.0 - spec.zero_offset_deg) * f64::from(spec.direction);
+    let w = (a + 180.0).rem_euclid(360.0) - 180.0;
+    w.to_radians()
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+#[test]
+fn encoders_answer_the_hosts_sync_and_only_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Scenario::load("helicopter-orbit").unwrap();
+    s.can.sync_from_host = true;
+    s.transports.pos_link = dir.path().join("pos").to_str().unwrap().into();
+    s.transports.gnss_link = dir.path().join("gnss").to_str().unwrap().into();
+    let (reply_min_ns, reply_max_ns) =
+        ((s.can.reply_delay_min_us * 1e3) as i64, (s.can.reply_delay_max_us * 1e3) as i64);
+    assert_eq!(s.can.bitrate, 1_000_000, "frame times above are for 1 Mbit/s");
+    let specs = [s.mounting.azimuth_encoder.clone(), s.mounting.elevation_encoder.clone()];
+    let world = World::new(s.clone());
+    let start_gps = world.start_gps_ns;
+    let rig_file = dir.path().join("rig.json");
+    let truth_dir = dir.path().join("truth");
+    let opts = podsim::run::RunOptions {
+        duration_ns: Some(3_000_000_000),
+        rig_file: rig_file.clone(),
+        truth_dir: truth_dir.clone(),
+    };
+    let bus = dir.path().join("canbus");
+    let sink = podsim::can_sink::DatagramSink::join(&bus, "podsim").unwrap();
+    let runner = std::thread::spawn({
+        let world = world.clone();
+        move || {
+            let mut enc = ProtocolEncoders::new(&world.scenario);
+            podsim::run::run(world, &mut enc, Some(Box::new(sink)), &opts).unwrap()
+        }
+    });
+
+    // The host: wait for rig.json, then silence, SYNC at 100 Hz, silence.
+    let t0 = std::time::Instant::now();
+    while !rig_file.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(5), "rig.json never appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rig_file).unwrap()).unwrap();
+    assert_eq!(rig["sync_from_host"], true);
+    let mono0 = rig["start_host_ns"].as_i64().unwrap();
+    assert_eq!(rig["start_gps_ns"].as_i64().unwrap(), start_gps);
+    let gps = |mono: i64| start_gps + (mono - mono0);
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let (sent, received) = rt.block_on(async {
+        let ep = DatagramEndpoint::join(&bus, "host").await.unwrap();
+        let mut sent: Vec<(i64, u8)> = Vec::new();
+        let mut received = Vec::new();
+        let sync_from = mono0 + 500_000_000;
+        let sync_until = mono0 + 2_000_000_000;
+        let listen_until = mono0 + 2_900_000_000;
+        let mut counter = SyncCounter::new(Some(240));
+        let mut next_sync = sync_from;
+        loop {
+            let now = monotonic_ns();
+            if now >= listen_until {
+                break;
+            }
+            let wake = if next_sync < sync_until { next_sync.min(listen_until) } else { listen_until };
+            let wait = Duration::from_nanos((wake - now).max(0) as u64);
+            tokio::select! {
+                r = ep.recv() => {
+                    let r = r.unwrap();
+                    received.push((r.wire.frame, r.rx_mono_ns));
+                }
+                () = tokio::time::sleep(wait) => {
+                    if next_sync < sync_until && monotonic_ns() >= next_sync {
+                        let c = counter.advance().unwrap();
+                        let t = ep.send(&sync_frame(Some(c))).await.unwrap();
+                        sent.push((t, c));
+                        next_sync += 10_000_000;
+                    }
+                }
+            }
+        }
+        (sent, received)
+    });
+    let sum = runner.join().unwrap();
+    assert!((140..=151).contains(&sent.len()), "{} SYNCs sent", sent.len());
+    assert_eq!(sum.host_sync.host_syncs, sent.len() as u64, "{:?}", sum.host_sync);
+    assert_eq!(sum.host_sync.host_frames_ignored, 0);
+
+    // podsim sent no SYNC of its own; heartbeats went on throughout.
+    assert!(received.iter().all(|(f, _)| f.id() != 0x080), "podsim produced a SYNC");
+    assert!(received.iter().filter(|(f, _)| f.id() == 0x700 + 17).count() >= 2, "heartbeats");
+
+    // Every TPDO answers the latest SYNC sent before it; one per encoder per SYNC; none
+    // without a SYNC.
+    let first_sync = sent[0].0;
+    let last_sync = sent.last().unwrap().0;
+    let mut answers: Vec<[Option<(i64, i64)>; 2]> = vec![[None; 2]; sent.len()];
+    for (f, rx) in &received {
+        let k = match f.id() {
+            0x191 => 0,
+            0x192 => 1,
+            _ => continue,
+        };
+        assert!(*rx > first_sync, "a TPDO before any SYNC");
+        assert!(*rx < last_sync + 20_000_000, "a TPDO {} ms after the last SYNC", (rx - last_sync) / 1_000_000);
+        let i = sent.partition_point(|(t, _)| t < rx) - 1;
+        let count = EncoderAxisConfig::for_node(17 + k as u8).position_counts(f.data()).unwrap();
+        assert!(answers[i][k].is_none(), "two answers of node {} to SYNC {i}", 17 + k);
+        answers[i][k] = Some((*rx, count));
+    }
+    let missing = answers.iter().flatten().filter(|a| a.is_none()).count();
+    assert_eq!(missing, 0, "{missing} SYNC answers missing of {}", 2 * sent.len());
+
+    // Angles: the truth at the SYNC's last bit on the bus (the host's send instant + 55 µs, or up
+    // to one frame later if the bus was busy), within half a count.
+    let step = std::f64::consts::TAU / f64::from(1u32 << 20);
+    let mut max_err_steps: f64 = 0.0;
+    let mut delays = Vec::new();
+    for (i, (t, _)) in sent.iter().enumerate() {
+        let sample = gps(*t) + SYNC_FRAME_NS;
+        for k in 0..2 {
+            let (rx, count) = answers[i][k].unwrap();
+            delays.push(rx - t);
+            let truth = |g: i64| {
+                let tr = world.truth(g);
+                if k == 0 { tr.gimbal_az_rad } else { tr.gimbal_el_rad }
+            };
+            let got = angle_of(&specs[k], count);
+            // Best match over the window the sample instant may be in.
+            let err = (0..=MAX_FRAME_NS / 5_000)
+                .map(|j| wrap(got - truth(sample + j * 5_000)).abs())
+                .fold(f64::INFINITY, f64::min);
+            max_err_steps = max_err_steps.max(err / step);
+        }
+    }
+    // The gimbal sweeps, so the test can tell: 55 µs late at the orbit's rates is many counts.
+    let rate = (world.truth(gps(first_sync) + 1_000_000).gimbal_az_rad
+        - world.truth(gps(first_sync)).gimbal_az_rad)
+        .abs()
+        / 1e-3;
+    assert!(rate * 55e-6 / step > 1.0, "gimbal too slow to check timing ({rate} rad/s)");
+    assert!(max_err_steps <= 0.5 + 0.05, "angle error {max_err_steps:.2} counts");
+
+    // Truth: encoders.csv carries the sample instants of the host's SYNCs.
+    let enc = common::Csv::read(&truth_dir.join("encoders.csv"));
+    assert_eq!(enc.rows.len(), 2 * sent.len());
+    let mut model_delays = Vec::new();
+    for row in &enc.rows {
+        let sample = enc.i64(row, "sample_gps_ns");
+        let i = sent.partition_point(|(t, _)| gps(*t) < sample) - 1;
+        let lag = sample - gps(sent[i].0);
+        assert!(
+            (SYNC_FRAME_NS..=SYNC_FRAME_NS + MAX_FRAME_NS).contains(&lag),
+            "sample {lag} ns after the host's SYNC"
+        );
+        let node = enc.i64(row, "node");
+        let tr = world.truth(sample);
+        let truth_deg = if node == 17 { tr.gimbal_az_rad } else { tr.gimbal_el_rad }.to_degrees();
+        assert!((enc.f64(row, "true_angle_deg") - truth_deg).abs() < 1e-6);
+        model_delays.push(enc.i64(row, "delivered_gps_ns") - sample);
+    }
+    // Model reply: U(min, max) after the sample, plus the TPDO's own bit time, plus at most the
+    // other encoder's TPDO ahead of it.
+    let lo = reply_min_ns + TPDO_FRAME_NS;
+    let hi = reply_max_ns + 2 * TPDO_FRAME_NS + MAX_FRAME_NS;
+    assert!(model_delays.iter().all(|d| (lo..=hi).contains(d)), "model reply delays");
+    let host_syncs = common::Csv::read(&truth_dir.join("host_sync.csv"));
+    assert_eq!(host_syncs.rows.len(), sent.len());
+    for (row, (t, c)) in host_syncs.rows.iter().zip(&sent) {
+        assert_eq!(host_syncs.i64(row, "sent_host_ns"), *t);
+        assert_eq!(host_syncs.i64(row, "ready_gps_ns"), gps(*t));
+        assert_eq!(host_syncs.i64(row, "counter"), i64::from(*c));
+    }
+
+    // On the wire: never before the model allows (SYNC + reply + TPDO bit time); the OS adds
+    // latency on a shared machine, so bound the median and the 95th percentile.
+    delays.sort_unstable();
+    let (med, p95) = (delays[delays.len() / 2], delays[delays.len() * 95 / 100]);
+    eprintln!(
+        "SYNC → TPDO on the wire: min {} µs, median {} µs, p95 {} µs, max {} µs",
+        delays[0] / 1000,
+        med / 1000,
+        p95 / 1000,
+        delays[delays.len() - 1] / 1000
+    );
+    assert!(delays[0] >= SYNC_FRAME_NS + lo, "a TPDO faster than the bus allows");
+    assert!(med < 2_000_000 && p95 < 10_000_000, "median {med} ns, p95 {p95} ns");
+}

@@ -45,6 +45,10 @@ struct Cli {
     /// Keep the generated rig folder here (default: a temporary folder, removed at the end).
     #[arg(long)]
     keep: Option<PathBuf>,
+    /// Live rig: podd produces the gimbal bus SYNC (the scenario's `can.sync_from_host`) and
+    /// podsim's encoders answer it, instead of podsim being the SYNC producer.
+    #[arg(long)]
+    sync_from_host: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -74,6 +78,7 @@ fn main() -> anyhow::Result<()> {
             if cli.perfect_sensors {
                 make_perfect(&mut s);
             }
+            s.can.sync_from_host |= cli.sync_from_host;
             tmp = work_dir(&cli.keep)?;
             if !live {
                 eprintln!(

@@ -4,13 +4,21 @@
 //! end, evaluates every exposure against the truth podsim wrote.
 //!
 //! Every driver event goes through the daemon's [`Pipeline`], exactly as in replay.
+//!
+//! SYNC: by default podsim is the gimbal bus's SYNC producer and podd stamps encoder samples
+//! with the received SYNC. With the scenario's `can.sync_from_host` (`podd --sync-from-host`)
+//! podd's CAN driver produces SYNC at the scenario's `sync_rate_hz` and podsim's encoders
+//! answer it; each [`CanEvent::SyncSent`] goes into the pipeline as the SYNC frame at its
+//! sample instant (`sample_mono_ns`: the send time on the datagram bus), so the encoder samples
+//! are timed by podd's own SYNC.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use drivers::can::{CanConfig, CanEvent, TransportConfig, spawn_can};
+use drivers::can::driver::sync_frame;
+use drivers::can::{CanConfig, CanEvent, SyncConfig, TransportConfig, spawn_can};
 use drivers::clock::{OffsetTrackerConfig, SharedOffset, monotonic_ns};
 use drivers::serial::{SerialConfig, SerialEvent, spawn_serial};
 use podsim::scenario::Scenario;
@@ -48,6 +56,16 @@ pub struct LiveOutput {
     pub can_stats: crate::ingest::can::CanIngestStats,
     /// Serial outages the driver reported.
     pub serial_outages: u64,
+    /// SYNCs podd's CAN driver sent (`can.sync_from_host`; 0 otherwise).
+    pub syncs_sent: u64,
+}
+
+/// podd's SYNC production for `scenario`: at its SYNC rate when the host is the producer.
+pub fn host_sync_config(scenario: &Scenario) -> Option<SyncConfig> {
+    (scenario.can.sync_from_host && scenario.can.sync_rate_hz > 0.0).then(|| SyncConfig {
+        period: Duration::from_secs_f64(1.0 / scenario.can.sync_rate_hz),
+        counter_overflow: None,
+    })
 }
 
 /// Run `scenario` live for `duration_s` in `dir` (ptys, CAN bus and truth go there), calling
@@ -94,13 +112,17 @@ pub fn run_live(
     let mut pipeline = Pipeline::new(cfg).map_err(|e| LiveError::Config(e.to_string()))?;
     let mut eos = Vec::new();
     let mut outages = 0u64;
+    let mut syncs_sent = 0u64;
+    let sync = host_sync_config(&scenario);
     rt.block_on(async {
         let (stx, mut srx) = tokio::sync::mpsc::channel(1024);
         let serial = spawn_serial(SerialConfig::new(&pos_link, cfg.pos_baud), stx);
         let (ctx, mut crx) = tokio::sync::mpsc::channel(4096);
         let offset = SharedOffset::new(OffsetTrackerConfig::default(), 10_000_000);
         let transport = TransportConfig::Datagram { bus_dir: bus_dir.clone(), name: "podd".into() };
-        let can_task = spawn_can(CanConfig::new(transport), offset, ctx);
+        let mut can_cfg = CanConfig::new(transport);
+        can_cfg.sync = sync;
+        let can_task = spawn_can(can_cfg, offset, ctx);
         let mut tick = tokio::time::interval(Duration::from_millis(100));
         let t0 = monotonic_ns();
         let mut last_progress = t0;
@@ -116,11 +138,18 @@ pub fn run_live(
                     SerialEvent::Disconnected { .. } => outages += 1,
                     _ => {}
                 },
-                Some(ev) = crx.recv() => {
-                    if let CanEvent::Frame(r) = ev {
+                Some(ev) = crx.recv() => match ev {
+                    CanEvent::Frame(r) => {
                         pipeline.push(&Event { host_ns: r.rx_mono_ns, kind: EventKind::Can(r.frame) }, &mut out);
                     }
-                }
+                    // Our own SYNC, as the frame it was, at its sample instant.
+                    CanEvent::SyncSent { counter, sample_mono_ns, .. } => {
+                        syncs_sent += 1;
+                        let kind = EventKind::Can(sync_frame(counter));
+                        pipeline.push(&Event { host_ns: sample_mono_ns, kind }, &mut out);
+                    }
+                    _ => {}
+                },
                 _ = tick.tick() => {
                     let now = monotonic_ns();
                     pipeline.tick(now, &mut out);
@@ -159,6 +188,7 @@ pub fn run_live(
         pos_stats: pipeline.framer_stats(),
         can_stats: pipeline.can_stats(),
         serial_outages: outages,
+        syncs_sent,
         engine: pipeline.into_engine(),
     })
 }

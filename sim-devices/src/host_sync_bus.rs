@@ -10,11 +10,15 @@
 //! * podsim's CAN endpoint hands it every frame another endpoint sends ([`BusInput::Host`]).
 //!   A SYNC (COB-ID 0x080, standard, data frame, 0 or 1 byte: the optional CiA 301 counter) is
 //!   mapped onto the GPS timebase through the run's host↔truth mapping,
-//!   `gps = start + (mono − mono₀)`, at the instant the host put it on the bus (the datagram's
-//!   send stamp; the receive time where a transport carries none) and queued with
-//!   [`CanBusModel::host_sync`]. It arbitrates from then like any frame; the encoders sample
-//!   the true gimbal angles when its last bit arrives and queue their TPDOs after the
-//!   configured reply delay. Other host frames are counted and ignored;
+//!   `gps = start + (mono − mono₀)`, at the host's stamp of it (the datagram's send stamp; the
+//!   receive time where a transport carries none). That stamp is taken as the end of the
+//!   SYNC's last bit on a free bus — what it means on SocketCAN too, where the host's stamp is
+//!   the transmit-complete loopback, and what the datagram bus promises its SYNC producer (the
+//!   send time is the sample instant) — so the SYNC is queued with [`CanBusModel::host_sync`]
+//!   one SYNC frame time (DLC 0; a counter byte's extra bits are not modelled) earlier. It then
+//!   arbitrates like any frame (a frame already on the bus delays it, by up to one frame); the
+//!   encoders sample the true gimbal angles when its last bit arrives and queue their TPDOs
+//!   after the configured reply delay. Other host frames are counted and ignored;
 //! * frames are delivered no earlier than their model time and sent when their last bit is
 //!   due (TPDOs, heartbeats, trigger reports; the host's SYNC is only logged, it is the host's).
 //!
@@ -131,7 +135,7 @@ impl HostSyncBus {
             syncs: file("host_sync.csv")?,
         };
         writeln!(truth.encoders, "{}", crate::emit::ENCODERS_HEADER)?;
-        writeln!(truth.syncs, "sent_host_ns,rx_host_ns,ready_gps_ns,counter")?;
+        writeln!(truth.syncs, "sent_host_ns,rx_host_ns,stamp_gps_ns,counter")?;
         let mut counts = HostSyncCounts::default();
         let mut fed_until = self.world.start_gps_ns;
         // Delivered frames waiting for their last bit, in delivery order.
@@ -149,7 +153,8 @@ impl HostSyncBus {
                 break;
             }
             // Deliver every frame that starts by now (never past what the generator fed).
-            let mut fresh = self.bus.deliver(&self.world, (now_gps + 1).min(fed_until), &self.faults);
+            let mut fresh =
+                self.bus.deliver(&self.world, (now_gps + 1).min(fed_until), &self.faults);
             if !fresh.is_empty() {
                 outbox.extend(fresh.drain(..));
                 outbox.make_contiguous().sort_by_key(|f| f.delivered_gps_ns);
@@ -208,16 +213,17 @@ impl HostSyncBus {
         counts: &mut HostSyncCounts,
     ) -> anyhow::Result<()> {
         let sent = h.sent_host_ns.unwrap_or(h.rx_host_ns);
-        let ready_gps = self.gps(sent);
-        if !is_sync(&h.frame) || ready_gps < self.world.start_gps_ns {
+        let stamp_gps = self.gps(sent);
+        if !is_sync(&h.frame) || stamp_gps < self.world.start_gps_ns {
             counts.host_frames_ignored += 1;
             return Ok(());
         }
+        let ready_gps = stamp_gps - self.bus.frame_ns(&CanMessage::Sync { counter: 0 });
         let model_counter = self.bus.host_sync(ready_gps);
         host_frames.push_back((model_counter, h.frame));
         counts.host_syncs += 1;
         let counter = h.frame.data().first().map(|c| c.to_string()).unwrap_or_default();
-        writeln!(truth.syncs, "{sent},{},{ready_gps},{counter}", h.rx_host_ns)?;
+        writeln!(truth.syncs, "{sent},{},{stamp_gps},{counter}", h.rx_host_ns)?;
         Ok(())
     }
 

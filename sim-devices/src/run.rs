@@ -228,9 +228,9 @@ pub fn run(
     let mut times = [times_file("pos.times.csv")?, times_file("gnss.times.csv")?];
     // With the real-time bus, it writes can.log itself.
     let mut can_log = match bus {
-        None => Some(std::io::BufWriter::new(std::fs::File::create(
-            opts.truth_dir.join("can.log"),
-        )?)),
+        None => {
+            Some(std::io::BufWriter::new(std::fs::File::create(opts.truth_dir.join("can.log"))?))
+        }
         Some(_) => None,
     };
     for f in rig.faults.specs().iter().filter(|f| f.kind == FaultKind::Unplug) {

@@ -3,8 +3,10 @@
 //! every SYNC once per node with the true gimbal angle at the SYNC's last bit, after the
 //! configured reply delay, and stay silent without SYNC (CiA 301 synchronous PDOs).
 //!
-//! Expected values are computed here from the scenario and CiA 301/406 by hand: the SYNC frame
-//! time at 1 Mbit/s (0 data bytes: 47 + ⌊33/4⌋ = 55 bits = 55 µs), the TPDO frame time (4 bytes:
+//! The host's SYNC stamp (the datagram's send time) stands for the SYNC's last bit on a free
+//! bus, as a SocketCAN loopback stamp does. Expected values are computed here from the scenario
+//! and CiA 301/406 by hand: the SYNC frame time at 1 Mbit/s (0 data bytes: 47 + ⌊33/4⌋ = 55
+//! bits = 55 µs), the TPDO frame time (4 bytes:
 //! 47 + 32 + ⌊65/4⌋ = 95 bits = 95 µs), the CiA 406 count → angle (`count / 2^bits · 360° −
 //! zero`, times the direction), and the truth gimbal angles from `World::truth`.
 
@@ -96,7 +98,8 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
             if now >= listen_until {
                 break;
             }
-            let wake = if next_sync < sync_until { next_sync.min(listen_until) } else { listen_until };
+            let wake =
+                if next_sync < sync_until { next_sync.min(listen_until) } else { listen_until };
             let wait = Duration::from_nanos((wake - now).max(0) as u64);
             tokio::select! {
                 r = ep.recv() => {
@@ -148,65 +151,76 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     assert_eq!(answers[0].len(), sent.len(), "azimuth answers");
     assert_eq!(answers[1].len(), sent.len(), "elevation answers");
 
-    // Angles: the truth at the SYNC's last bit on the bus (the host's send instant + 55 µs, or up
-    // to one frame later if the bus was busy), within half a count.
-    let step = std::f64::consts::TAU / f64::from(1u32 << 20);
-    let mut max_err_steps: f64 = 0.0;
-    let mut delays = Vec::new();
-    for (i, (t, _)) in sent.iter().enumerate() {
-        let sample = gps(*t) + SYNC_FRAME_NS;
-        for k in 0..2 {
-            let (rx, count) = answers[k][i];
-            assert!(rx > *t, "answer {i} of node {} before its SYNC", 17 + k);
-            delays.push(rx - t);
-            let truth = |g: i64| {
-                let tr = world.truth(g);
-                if k == 0 { tr.gimbal_az_rad } else { tr.gimbal_el_rad }
-            };
-            let got = angle_of(&specs[k], count);
-            // Best match over the window the sample instant may be in.
-            let err = (0..=MAX_FRAME_NS / 5_000)
-                .map(|j| wrap(got - truth(sample + j * 5_000)).abs())
-                .fold(f64::INFINITY, f64::min);
-            max_err_steps = max_err_steps.max(err / step);
-        }
-    }
-    // The gimbal sweeps, so the test can tell: 55 µs late at the orbit's rates is many counts.
-    let rate = (world.truth(gps(first_sync) + 1_000_000).gimbal_az_rad
-        - world.truth(gps(first_sync)).gimbal_az_rad)
-        .abs()
-        / 1e-3;
-    assert!(rate * 55e-6 / step > 1.0, "gimbal too slow to check timing ({rate} rad/s)");
-    assert!(max_err_steps <= 0.5 + 0.05, "angle error {max_err_steps:.2} counts");
-
-    // Truth: encoders.csv carries the sample instants of the host's SYNCs.
+    // Truth: encoders.csv carries the sample instants of the host's SYNCs; per node its rows
+    // are in SYNC order too.
     let enc = common::Csv::read(&truth_dir.join("encoders.csv"));
     assert_eq!(enc.rows.len(), 2 * sent.len());
+    let mut samples: [Vec<i64>; 2] = [Vec::new(), Vec::new()];
     let mut model_delays = Vec::new();
     for row in &enc.rows {
         let sample = enc.i64(row, "sample_gps_ns");
-        let i = sent.partition_point(|(t, _)| gps(*t) < sample) - 1;
-        let lag = sample - gps(sent[i].0);
-        assert!(
-            (SYNC_FRAME_NS..=SYNC_FRAME_NS + MAX_FRAME_NS).contains(&lag),
-            "sample {lag} ns after the host's SYNC"
-        );
         let node = enc.i64(row, "node");
         let tr = world.truth(sample);
         let truth_deg = if node == 17 { tr.gimbal_az_rad } else { tr.gimbal_el_rad }.to_degrees();
         assert!((enc.f64(row, "true_angle_deg") - truth_deg).abs() < 1e-6);
         model_delays.push(enc.i64(row, "delivered_gps_ns") - sample);
+        samples[(node - 17) as usize].push(sample);
     }
+
+    // Each answer: sampled at the SYNC's last bit on the bus — the host's stamp on a free bus
+    // (its last bit, as on SocketCAN), later when frames were on it — with the true angle
+    // there within half a count.
+    let step = std::f64::consts::TAU / f64::from(1u32 << 20);
+    let mut max_err_steps: f64 = 0.0;
+    let mut delays = Vec::new();
+    let (mut on_time, mut within_frame) = (0, 0);
+    for (i, (t, _)) in sent.iter().enumerate() {
+        for k in 0..2 {
+            let (rx, count) = answers[k][i];
+            assert!(rx > *t, "answer {i} of node {} before its SYNC", 17 + k);
+            delays.push(rx - t);
+            let sample = samples[k][i];
+            let lag = sample - gps(*t);
+            // A SYNC podsim receives late may queue behind frames it already put on the bus.
+            assert!((0..10_000_000).contains(&lag), "sample {lag} ns after the host's SYNC stamp");
+            on_time += usize::from(lag == 0);
+            within_frame += usize::from(lag <= MAX_FRAME_NS);
+            let tr = world.truth(sample);
+            let truth = if k == 0 { tr.gimbal_az_rad } else { tr.gimbal_el_rad };
+            let err = wrap(angle_of(&specs[k], count) - truth).abs();
+            max_err_steps = max_err_steps.max(err / step);
+        }
+    }
+    // The gimbal sweeps, so the test can tell: a SYNC frame time (55 µs) off is many counts.
+    let rate = (world.truth(gps(first_sync) + 1_000_000).gimbal_az_rad
+        - world.truth(gps(first_sync)).gimbal_az_rad)
+        .abs()
+        / 1e-3;
+    assert!(
+        rate * SYNC_FRAME_NS as f64 * 1e-9 / step > 1.0,
+        "gimbal too slow to check timing ({rate} rad/s)"
+    );
+    assert!(max_err_steps <= 0.5 + 1e-6, "angle error {max_err_steps:.3} counts");
+    let n = 2 * sent.len();
+    eprintln!("samples at the host's stamp: {on_time} of {n}; within one frame: {within_frame}");
+    assert!(
+        within_frame * 50 >= n * 49,
+        "{within_frame} of {n} samples within a frame of the stamp"
+    );
+    // Mostly the bus is free and the sample is at the stamp exactly (heartbeats, trigger
+    // reports and the TPDOs themselves occupy it ~2 % of the time).
+    assert!(on_time * 10 >= n * 9, "{on_time} of {n} samples at the stamp");
     // Model reply: U(min, max) after the sample, plus the TPDO's own bit time, plus at most the
     // other encoder's TPDO ahead of it.
     let lo = reply_min_ns + TPDO_FRAME_NS;
-    let hi = reply_max_ns + 2 * TPDO_FRAME_NS + MAX_FRAME_NS;
+    // (the trigger board's TPDO1 0x190 outranks the encoders' 0x191/0x192)
+    let hi = reply_max_ns + 2 * TPDO_FRAME_NS + 2 * MAX_FRAME_NS;
     assert!(model_delays.iter().all(|d| (lo..=hi).contains(d)), "model reply delays");
     let host_syncs = common::Csv::read(&truth_dir.join("host_sync.csv"));
     assert_eq!(host_syncs.rows.len(), sent.len());
     for (row, (t, c)) in host_syncs.rows.iter().zip(&sent) {
         assert_eq!(host_syncs.i64(row, "sent_host_ns"), *t);
-        assert_eq!(host_syncs.i64(row, "ready_gps_ns"), gps(*t));
+        assert_eq!(host_syncs.i64(row, "stamp_gps_ns"), gps(*t));
         assert_eq!(host_syncs.i64(row, "counter"), i64::from(*c));
     }
 
@@ -221,6 +235,6 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
         p95 / 1000,
         delays[delays.len() - 1] / 1000
     );
-    assert!(delays[0] >= SYNC_FRAME_NS + lo, "a TPDO faster than the bus allows");
+    assert!(delays[0] >= lo, "a TPDO faster than the bus allows");
     assert!(med < 2_000_000 && p95 < 20_000_000, "median {med} ns, p95 {p95} ns");
 }

@@ -56,8 +56,9 @@ pub struct LiveOutput {
     pub can_stats: crate::ingest::can::CanIngestStats,
     /// Serial outages the driver reported.
     pub serial_outages: u64,
-    /// SYNCs podd's CAN driver sent (`can.sync_from_host`; 0 otherwise).
-    pub syncs_sent: u64,
+    /// Sample instants (`CLOCK_MONOTONIC` ns) of the SYNCs podd's CAN driver sent
+    /// (`can.sync_from_host`; empty otherwise).
+    pub syncs_sent_mono_ns: Vec<i64>,
 }
 
 /// podd's SYNC production for `scenario`: at its SYNC rate when the host is the producer.
@@ -112,7 +113,7 @@ pub fn run_live(
     let mut pipeline = Pipeline::new(cfg).map_err(|e| LiveError::Config(e.to_string()))?;
     let mut eos = Vec::new();
     let mut outages = 0u64;
-    let mut syncs_sent = 0u64;
+    let mut syncs_sent = Vec::new();
     let sync = host_sync_config(&scenario);
     rt.block_on(async {
         let (stx, mut srx) = tokio::sync::mpsc::channel(1024);
@@ -144,7 +145,7 @@ pub fn run_live(
                     }
                     // Our own SYNC, as the frame it was, at its sample instant.
                     CanEvent::SyncSent { counter, sample_mono_ns, .. } => {
-                        syncs_sent += 1;
+                        syncs_sent.push(sample_mono_ns);
                         let kind = EventKind::Can(sync_frame(counter));
                         pipeline.push(&Event { host_ns: sample_mono_ns, kind }, &mut out);
                     }
@@ -188,7 +189,7 @@ pub fn run_live(
         pos_stats: pipeline.framer_stats(),
         can_stats: pipeline.can_stats(),
         serial_outages: outages,
-        syncs_sent,
+        syncs_sent_mono_ns: syncs_sent,
         engine: pipeline.into_engine(),
     })
 }

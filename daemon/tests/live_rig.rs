@@ -1,0 +1,186 @@
+//! The live rig (`podd`'s default command): podsim's emulators in real time on ptys and the
+//! datagram CAN bus, podd's real drivers and pipeline, evaluated against podsim's truth —
+//! with podsim as the gimbal bus's SYNC producer, and with podd producing SYNC
+//! (`can.sync_from_host`). Each is compared with the offline replay of the same scenario and
+//! seed (`podsim emit` + replay), whose SYNC times are exact by construction.
+//!
+//! The scenario is tower-crane with the gimbal scanning in azimuth (±3° at 6°/s about nadir)
+//! instead of fixed, so that a wrongly timed encoder sample shows as gimbal angle error
+//! (6°/s ≈ 0.1 rad/s: 100 µs of timing error ≈ 10 µrad; one 20-bit count is 6 µrad).
+
+use podd::rig::config::PodConfig;
+use podd::rig::evaluate::{EvaluationCounts, evaluate};
+use podd::rig::{live, replay};
+use podsim::scenario::{GimbalProgram, Scenario};
+
+const DURATION_S: f64 = 8.0;
+
+fn scenario(sync_from_host: bool) -> Scenario {
+    let mut s = Scenario::load("tower-crane").unwrap();
+    s.gimbal = GimbalProgram::Scan {
+        centre_azimuth_deg: 0.0,
+        amplitude_deg: 3.0,
+        rate_dps: 6.0,
+        elevation_deg: -90.0,
+    };
+    s.can.sync_from_host = sync_from_host;
+    s
+}
+
+/// Signed gimbal azimuth error of each EO against the truth at its own mid-exposure time, µrad:
+/// (mean, median |e|, 95th percentile |e|, max |e|).
+fn az_errors(eos: &[podd::fusion::engine::ExposureEo], s: &Scenario) -> (f64, f64, f64, f64) {
+    let world = podsim::world::World::new(s.clone());
+    let e: Vec<f64> = eos
+        .iter()
+        .map(|eo| {
+            let t = world.truth(eo.exposure.mid_gps_ns).gimbal_az_rad;
+            georef::interpolate::wrap_pi(eo.gimbal_rad[0] - t) * 1e6
+        })
+        .collect();
+    let mut a: Vec<f64> = e.iter().map(|x| x.abs()).collect();
+    a.sort_by(f64::total_cmp);
+    let n = a.len();
+    (e.iter().sum::<f64>() / n as f64, a[n / 2], a[n * 95 / 100], a[n - 1])
+}
+
+struct Run {
+    az: (f64, f64, f64, f64),
+    eos: usize,
+    counts: EvaluationCounts,
+    can: podd::ingest::can::CanIngestStats,
+    syncs_sent: Vec<i64>,
+    truth_dir: std::path::PathBuf,
+}
+
+fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
+    let s = scenario(sync_from_host);
+    let cfg = PodConfig::from_scenario(&s, false).unwrap();
+    let out = live::run_live(s.clone(), &cfg, DURATION_S, dir, |_, _| {}).unwrap();
+    let (_, counts) = evaluate(&s.name, &out.truth_dir, &out.eos, &cfg).unwrap();
+    Run {
+        az: az_errors(&out.eos, &s),
+        eos: out.eos.len(),
+        counts,
+        can: out.can_stats,
+        syncs_sent: out.syncs_sent_mono_ns,
+        truth_dir: out.truth_dir,
+    }
+}
+
+/// A CSV's data rows, split at commas (podsim's truth files have no quoting).
+struct Csv {
+    rows: Vec<Vec<String>>,
+}
+
+impl Csv {
+    fn read(path: &std::path::Path) -> Csv {
+        let text = std::fs::read_to_string(path).unwrap();
+        Csv {
+            rows: text.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect(),
+        }
+    }
+}
+
+#[test]
+fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
+    let tmp = tempfile::tempdir().unwrap();
+
+    // Offline reference.
+    let s = scenario(false);
+    let cfg = PodConfig::from_scenario(&s, false).unwrap();
+    let off_dir = tmp.path().join("offline");
+    podsim::emit::emit(podsim::world::World::new(s.clone()), (DURATION_S * 1e9) as i64, &off_dir)
+        .unwrap();
+    let off = replay::replay(&off_dir, &cfg).unwrap();
+    let (_, off_counts) = evaluate(&s.name, &off_dir.join("truth"), &off.eos, &cfg).unwrap();
+
+    let podsim_sync = live_run(false, &tmp.path().join("podsim-sync"));
+    let host_sync = live_run(true, &tmp.path().join("host-sync"));
+    for (name, r) in
+        [("offline", None), ("podsim SYNC", Some(&podsim_sync)), ("host SYNC", Some(&host_sync))]
+    {
+        let c = r.map_or(off_counts, |r| r.counts);
+        let az = r.map_or_else(|| az_errors(&off.eos, &s), |r| r.az);
+        eprintln!(
+            "{name}: gimbal az error vs truth at the EO's time: mean {:.1}, median |e| {:.1}, p95 {:.1}, max {:.1} µrad",
+            az.0, az.1, az.2, az.3
+        );
+        eprintln!(
+            "{name}: {} EOs, gimbal az/el RMS {:.1}/{:.1} µrad, EO attitude RMS {:.1} µrad, CAN {:?}, podd SYNCs {}",
+            r.map_or(off.eos.len(), |r| r.eos),
+            c.gimbal_az_rms_urad,
+            c.gimbal_el_rms_urad,
+            c.eo_attitude_rms_urad,
+            r.map_or(off.can_stats, |r| r.can),
+            r.map_or(0, |r| r.syncs_sent.len()),
+        );
+    }
+
+    // 25 fps for 8 s: ~200 exposures offline; live loses at most the first few while the
+    // drivers attach.
+    assert!(off.eos.len() >= 195, "{} offline EOs", off.eos.len());
+    for r in [&podsim_sync, &host_sync] {
+        assert!(r.eos + 10 >= off.eos.len(), "{} live EOs vs {} offline", r.eos, off.eos.len());
+        // Encoder samples are stamped with their SYNC, not on arrival.
+        assert!(r.can.positions > 2_500, "{:?}", r.can);
+        assert!(r.can.positions_without_sync <= 4, "unsynced encoder samples: {:?}", r.can);
+    }
+    // podsim answered every SYNC it produced: 2 positions per SYNC (host mode: below).
+    assert!(podsim_sync.can.positions + 8 >= 2 * podsim_sync.can.syncs, "{:?}", podsim_sync.can);
+    // Who produced SYNC: podsim (podd sent none), or podd at 200 Hz (podsim answered them).
+    assert!(podsim_sync.syncs_sent.is_empty());
+    let sent = &host_sync.syncs_sent;
+    let expected = (DURATION_S * 200.0) as usize;
+    assert!(sent.len() >= expected * 9 / 10, "{} SYNCs sent", sent.len());
+    // podsim took podd's SYNCs (every one sent while its scenario ran) …
+    let rig: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(host_sync.truth_dir.join("../rig.json")).unwrap(),
+    )
+    .unwrap();
+    let (g0, m0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
+    let end = m0 + (DURATION_S * 1e9) as i64;
+    let in_run = sent.iter().filter(|&&t| t >= m0 && t < end - 5_000_000).count();
+    let taken = Csv::read(&host_sync.truth_dir.join("host_sync.csv"));
+    assert!(taken.rows.len() >= in_run, "{} of {in_run} SYNCs taken", taken.rows.len());
+    let positions = host_sync.can.positions;
+    assert!(
+        positions + 8 >= 2 * taken.rows.len() as u64,
+        "{positions} positions for {} SYNCs",
+        taken.rows.len()
+    );
+    for r in &taken.rows {
+        assert!(sent.binary_search(&r[0].parse().unwrap()).is_ok(), "a SYNC podd did not send");
+    }
+    // … and its encoders sampled at podd's SYNC stamps (the instant podd stamps the samples
+    // with): exactly, on a free bus, or up to one frame (135 µs) later on a busy one.
+    let enc = Csv::read(&host_sync.truth_dir.join("encoders.csv"));
+    let (mut exact, mut max_lag) = (0, 0);
+    for r in &enc.rows {
+        let sample_host = m0 + (r[0].parse::<i64>().unwrap() - g0);
+        let i = sent.partition_point(|&t| t <= sample_host);
+        assert!(i > 0, "a sample before podd's first SYNC");
+        let lag = sample_host - sent[i - 1];
+        // (a SYNC podsim receives late may queue behind frames it already put on the bus)
+        assert!((0..5_000_000).contains(&lag), "encoder sample {lag} ns after podd's SYNC");
+        exact += usize::from(lag == 0);
+        max_lag = max_lag.max(lag);
+    }
+    eprintln!(
+        "host SYNC: {exact} of {} encoder samples exactly at podd's SYNC stamp, latest {max_lag} ns after",
+        enc.rows.len()
+    );
+    assert!(exact * 10 >= enc.rows.len() * 9);
+    assert!(Csv::read(&podsim_sync.truth_dir.join("encoders.csv")).rows.len() > 2_500);
+
+    // Gimbal angle error against the truth at each EO's time. The RMS is dominated by the few
+    // exposures at the scan's turnarounds (linear interpolation across the kink: up to
+    // ~500 µrad, offline too), so the median is the timing figure: at 0.1 rad/s, 40 µrad is
+    // ~400 µs. Live, podd's host clock is estimated from the POS stream (no PPS on the live rig),
+    // so both live modes are looser than offline.
+    let off_az = az_errors(&off.eos, &s);
+    assert!(off_az.1 < 6.0, "offline median gimbal error {:.1} µrad", off_az.1);
+    for (name, r) in [("podsim SYNC", &podsim_sync), ("host SYNC", &host_sync)] {
+        assert!(r.az.1 < off_az.1 + 40.0, "{name}: median gimbal error {:.1} µrad", r.az.1);
+    }
+}

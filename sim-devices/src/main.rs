@@ -63,6 +63,9 @@ enum Cmd {
         /// Add a fault, e.g. `kind=gnss_outage,at_s=30,duration_s=10` (repeatable).
         #[arg(long = "fault")]
         faults: Vec<String>,
+        /// Answer the host's SYNC instead of producing it (sets `can.sync_from_host`).
+        #[arg(long)]
+        sync_from_host: bool,
     },
     /// Play a recorded byte stream over a pty: paced at --baud, or at the times of an emit
     /// folder's `*.times.csv` (--times).
@@ -126,8 +129,10 @@ fn main() -> anyhow::Result<()> {
             gnss_link,
             can_bus_dir,
             faults,
+            sync_from_host,
         } => {
             let mut world = load(&scenario, seed, &faults)?;
+            world.scenario.can.sync_from_host |= sync_from_host;
             if let Some(d) = can_bus_dir {
                 world.scenario.transports.can_bus_dir = d;
             }

@@ -35,7 +35,6 @@ pub struct CandumpDecoder {
     partial: Vec<u8>,
     profile: GimbalCanProfile,
     line: Line,
-    scratch: Vec<u8>,
 }
 
 impl CandumpDecoder {
@@ -99,10 +98,7 @@ impl CandumpDecoder {
         sum.frames += 1;
         let f = rec.frame;
         let meaning = self.profile.decode(&f);
-        self.scratch.clear();
-        let _ = serde_json::to_writer(&mut self.scratch, &meaning);
-        let kind = kind_of(&self.scratch).unwrap_or("unknown");
-        sum.count("can", kind);
+        sum.count("can", meaning.kind());
         if matches!(meaning, PodCanMessage::Undecoded { .. }) {
             sum.unknown += 1;
         }
@@ -127,11 +123,4 @@ impl CandumpDecoder {
         l.flatten(&meaning);
         out.write_all(l.end())
     }
-}
-
-/// The `kind` tag at the start of a serialized internally-tagged enum: `{"kind":"x",…`.
-fn kind_of(json: &[u8]) -> Option<&str> {
-    let s = std::str::from_utf8(json).ok()?;
-    let rest = s.strip_prefix("{\"kind\":\"")?;
-    rest.split('"').next()
 }

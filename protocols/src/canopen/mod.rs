@@ -456,6 +456,25 @@ fn exact<const N: usize>(
 }
 
 impl CanOpenMessage {
+    /// The message kind, as its serialised `kind` tag (`"sync"`, `"heartbeat"`, …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            CanOpenMessage::Nmt { .. } => "nmt",
+            CanOpenMessage::Sync { .. } => "sync",
+            CanOpenMessage::Emcy { .. } => "emcy",
+            CanOpenMessage::Time { .. } => "time",
+            CanOpenMessage::Tpdo { .. } => "tpdo",
+            CanOpenMessage::Rpdo { .. } => "rpdo",
+            CanOpenMessage::TpdoRequest { .. } => "tpdo_request",
+            CanOpenMessage::SdoRequest { .. } => "sdo_request",
+            CanOpenMessage::SdoResponse { .. } => "sdo_response",
+            CanOpenMessage::Heartbeat { .. } => "heartbeat",
+            CanOpenMessage::NodeGuardRequest { .. } => "node_guard_request",
+            CanOpenMessage::LssRequest { .. } => "lss_request",
+            CanOpenMessage::LssResponse { .. } => "lss_response",
+        }
+    }
+
     /// Decode a classic CAN frame by its COB-ID.
     pub fn decode(frame: &CanFrame) -> Result<Self, CanOpenError> {
         if frame.is_extended() || frame.is_error() {

@@ -169,6 +169,20 @@ pub enum PodCanMessage {
     CanOpen(CanOpenMessage),
 }
 
+impl PodCanMessage {
+    /// The message kind, as its serialised `kind` tag (`"encoder_position"`, `"sync"`, …).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            PodCanMessage::EncoderPosition { .. } => "encoder_position",
+            PodCanMessage::TriggerExposure { .. } => "trigger_exposure",
+            PodCanMessage::TriggerPps { .. } => "trigger_pps",
+            PodCanMessage::ErrorFrame { .. } => "error_frame",
+            PodCanMessage::Undecoded { .. } => "undecoded",
+            PodCanMessage::CanOpen(m) => m.kind(),
+        }
+    }
+}
+
 impl GimbalCanProfile {
     /// Check the axes and that no two devices share a node id.
     pub fn validate(&self) -> Result<(), ProfileError> {
@@ -304,6 +318,36 @@ impl fmt::Display for PodCanMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kind_is_the_serialised_tag() {
+        let p = GimbalCanProfile::default();
+        let frames = [
+            CanFrame::standard(0x181, &[1, 2, 3, 4]).unwrap(), // azimuth TPDO1
+            CanFrame::standard(0x190, &[0; 8]).unwrap(),       // trigger exposure
+            CanFrame::standard(0x290, &[0; 6]).unwrap(),       // trigger PPS
+            CanFrame::error_frame(0x40, &[0; 8]).unwrap(),
+            CanFrame::standard(0x080, &[]).unwrap(),
+            CanFrame::standard(0x080, &[7]).unwrap(),
+            CanFrame::standard(0x000, &[1, 0]).unwrap(),
+            CanFrame::standard(0x701, &[5]).unwrap(),
+            CanFrame::standard(0x081, &[0; 8]).unwrap(),
+            CanFrame::standard(0x581, &[0x43, 0, 0x10, 0, 0, 0, 0, 0]).unwrap(),
+            CanFrame::standard(0x601, &[0x40, 0, 0x10, 0, 0, 0, 0, 0]).unwrap(),
+            CanFrame::standard(0x7E5, &[0x04, 1, 0, 0, 0, 0, 0, 0]).unwrap(),
+            CanFrame::remote(0x701, false, 1).unwrap(),
+            CanFrame::standard(0x7FF, &[1]).unwrap(),
+            CanFrame::new(0x1234_5678, true, &[1]).unwrap(),
+        ];
+        let mut kinds = std::collections::BTreeSet::new();
+        for f in &frames {
+            let m = p.decode(f);
+            let v = serde_json::to_value(m).unwrap();
+            assert_eq!(v["kind"].as_str(), Some(m.kind()), "{f:?}");
+            kinds.insert(m.kind());
+        }
+        assert!(kinds.len() >= 8, "{kinds:?}");
+    }
 
     #[test]
     fn default_nodes_and_validation() {

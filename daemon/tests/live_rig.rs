@@ -45,6 +45,9 @@ fn az_errors(eos: &[podd::fusion::engine::ExposureEo], s: &Scenario) -> (f64, f6
 }
 
 struct Run {
+    /// The engine's host clock error at the middle of the run, ns (its host → GPS mapping minus
+    /// podsim's `gps = start_gps_ns + (mono − start_host_ns)`).
+    host_clock_err_ns: Option<i64>,
     az: (f64, f64, f64, f64),
     eos: usize,
     counts: EvaluationCounts,
@@ -58,7 +61,14 @@ fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
     let cfg = PodConfig::from_scenario(&s, false).unwrap();
     let out = live::run_live(s.clone(), &cfg, DURATION_S, dir, |_, _| {}).unwrap();
     let (_, counts) = evaluate(&s.name, &out.truth_dir, &out.eos, &cfg).unwrap();
+    let rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("rig.json")).unwrap()).unwrap();
+    let (g0, m0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
+    let mid_host = m0 + (DURATION_S * 0.5e9) as i64;
+    let host_clock_err_ns =
+        out.engine.host_to_gps(mid_host).map(|t| t.gps_ns - (g0 + (mid_host - m0)));
     Run {
+        host_clock_err_ns,
         az: az_errors(&out.eos, &s),
         eos: out.eos.len(),
         counts,
@@ -102,6 +112,7 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
     {
         let c = r.map_or(off_counts, |r| r.counts);
         let az = r.map_or_else(|| az_errors(&off.eos, &s), |r| r.az);
+        eprintln!("{name}: engine host clock error {:?} ns", r.and_then(|r| r.host_clock_err_ns));
         eprintln!(
             "{name}: gimbal az error vs truth at the EO's time: mean {:.1}, median |e| {:.1}, p95 {:.1}, max {:.1} µrad",
             az.0, az.1, az.2, az.3
@@ -176,8 +187,11 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
     // Gimbal angle error against the truth at each EO's time. The RMS is dominated by the few
     // exposures at the scan's turnarounds (linear interpolation across the kink: up to
     // ~500 µrad, offline too), so the median is the timing figure: at 0.1 rad/s, 40 µrad is
-    // ~400 µs. Live, podd's host clock is estimated from the POS stream (no PPS on the live rig),
-    // so both live modes are looser than offline.
+    // ~400 µs. Live, podd's host clock is estimated from the POS stream (no PPS on the live
+    // rig); measured, it maps host time ~150 µs early. With podsim's SYNC the SYNC's receive
+    // latency (~50–150 µs) happens to offset that; with podd's own SYNC (exact stamps) it shows
+    // as ~15–20 µrad median error. So this bounds gross SYNC-path errors (a sample stamped a
+    // SYNC period off is 500 µrad), while the stamp check above is the precise one.
     let off_az = az_errors(&off.eos, &s);
     assert!(off_az.1 < 6.0, "offline median gimbal error {:.1} µrad", off_az.1);
     for (name, r) in [("podsim SYNC", &podsim_sync), ("host SYNC", &host_sync)] {

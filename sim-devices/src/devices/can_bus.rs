@@ -5,7 +5,9 @@
 //! among the ready frames wins arbitration and occupies the bus for its bit time (standard frame:
 //! 47 + 8·DLC bits plus worst-case stuff bits ⌊(34 + 8·DLC − 1)/4⌋, at the configured bit rate).
 //! An encoder samples its shaft when the SYNC's last bit arrives and queues its TPDO after a
-//! reply delay drawn in [min, max].
+//! reply delay drawn in [min, max]. The SYNC producer is the model itself, or the host
+//! ([`CanBusModel::host_sync`], driven in real time by [`crate::host_sync_bus`]); `step` =
+//! `queue` (producers) + `deliver` (arbitration), which that real-time bus calls separately.
 
 use rand::rngs::StdRng;
 

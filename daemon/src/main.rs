@@ -51,6 +51,10 @@ struct Cli {
     /// With --config: validate the file, print what it configures and exit (2 on an error).
     #[arg(long, requires = "config")]
     check: bool,
+    /// Live rig: podd produces the gimbal bus SYNC (the scenario's `can.sync_from_host`) and
+    /// podsim's encoders answer it, instead of podsim being the SYNC producer.
+    #[arg(long)]
+    sync_from_host: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -83,6 +87,7 @@ fn main() -> anyhow::Result<()> {
             if cli.perfect_sensors {
                 make_perfect(&mut s);
             }
+            s.can.sync_from_host |= cli.sync_from_host;
             tmp = work_dir(&cli.keep)?;
             if !live {
                 eprintln!(

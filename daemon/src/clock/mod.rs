@@ -16,7 +16,9 @@ pub mod line_fit;
 pub mod pps;
 
 /// How well a mapped time is synchronised.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SyncState {
     /// No mapping at all.

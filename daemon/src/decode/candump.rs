@@ -3,6 +3,7 @@
 
 use std::io::{self, Write};
 
+use protocols::can::CanFrame;
 use protocols::candump::parse_line;
 use protocols::canopen::profile::{GimbalCanProfile, PodCanMessage};
 
@@ -96,8 +97,21 @@ impl CandumpDecoder {
                 return Ok(());
             }
         };
+        self.frame(&rec.frame, rec.iface, rec.time_ns, out, sum)
+    }
+
+    /// Decode one frame received on `iface` (at `time_ns`, if known), as a candump line of it
+    /// would be: the same JSON line and the same counts (`podctl sniff` on a live bus).
+    pub fn frame(
+        &mut self,
+        f: &CanFrame,
+        iface: &str,
+        time_ns: Option<i64>,
+        out: &mut impl Write,
+        sum: &mut Summary,
+    ) -> io::Result<()> {
         sum.frames += 1;
-        let f = rec.frame;
+        let f = *f;
         let meaning = self.profile.decode(&f);
         self.scratch.clear();
         let _ = serde_json::to_writer(&mut self.scratch, &meaning);
@@ -111,7 +125,7 @@ impl CandumpDecoder {
             hex.push_str(&format!("{b:02X}"));
         }
         let l = self.line.begin();
-        l.str("proto", "can").str("iface", rec.iface).int("id", f.id().into()).str("data", &hex);
+        l.str("proto", "can").str("iface", iface).int("id", f.id().into()).str("data", &hex);
         if f.is_extended() {
             l.bool("extended", true);
         }
@@ -121,7 +135,7 @@ impl CandumpDecoder {
         if f.is_error() {
             l.bool("error_frame", true);
         }
-        if let Some(t) = rec.time_ns {
+        if let Some(t) = time_ns {
             l.int("t_ns", t).value("t_s", &(t as f64 * 1e-9));
         }
         l.flatten(&meaning);

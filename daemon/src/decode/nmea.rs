@@ -66,6 +66,14 @@ impl NmeaDecoder {
         Ok(())
     }
 
+    /// The counters so far while the stream goes on: `sum` plus the skipped bytes not yet folded
+    /// in by [`Self::finish`].
+    pub fn live_summary(&self, sum: &Summary) -> Summary {
+        let mut s = sum.clone();
+        s.bytes_skipped += self.framer.stats().bytes_skipped - self.counted_skips;
+        s
+    }
+
     fn drain(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         while let Some(ev) = self.framer.poll() {
             match ev {

@@ -48,6 +48,16 @@ impl NovatelDecoder {
         Ok(())
     }
 
+    /// The counters so far while the stream goes on: `sum` plus the framers' CRC failures and
+    /// skipped bytes, which [`Self::finish`] folds in only at the end (`podctl sniff`'s rates).
+    pub fn live_summary(&self, sum: &Summary) -> Summary {
+        let mut s = self.nmea.live_summary(sum);
+        let st = self.framer.stats();
+        s.crc_errors += st.crc_failures + st.ascii_logs_bad_crc;
+        s.bytes_skipped += st.bytes_skipped;
+        s
+    }
+
     fn drain(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         loop {
             let Some(ev) = self.framer.poll_ref() else { return Ok(()) };

@@ -26,7 +26,7 @@ use georef::interpolate::{
 };
 use georef::intersect::Ellipsoid;
 use nalgebra::{SMatrix, UnitQuaternion, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::exposure::{Exposure, ExposureConfig, ExposureTimer, StrobeEdge, TriggerBoardClock};
 use super::series::{Bracket, TimeSeries, Timed};
@@ -176,7 +176,7 @@ pub enum Input {
 }
 
 /// How a stream's value at the exposure was obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind", content = "beyond_ns")]
 pub enum SampleQuality {
     /// Between two samples.
@@ -196,7 +196,7 @@ impl SampleQuality {
 }
 
 /// Quality flags of one EO.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct EoFlags {
     /// POS pose.
     pub pos: SampleQuality,

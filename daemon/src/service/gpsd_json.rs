@@ -572,7 +572,7 @@ impl TimeOffset {
 }
 
 /// podd `EO`: one exposure's exterior orientation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Eo {
     /// Source (the pod).
     pub device: String,
@@ -681,7 +681,7 @@ pub struct Target {
 }
 
 /// One clock source in `CLOCK`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClockSource {
     /// Source name (`host_pps`, `pos`, `trigger_board`, `can`…).
     pub name: String,
@@ -699,7 +699,7 @@ pub struct ClockSource {
 }
 
 /// podd `CLOCK`: per-source sync state and offsets.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Clock {
     /// UTC of the report.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -770,7 +770,7 @@ pub struct Error {
 /// Values are short-lived (built, serialised once, dropped), so the size spread between
 /// variants does not matter; the EO, by far the largest, is boxed.
 #[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "class")]
 pub enum Message {
     /// gpsd `VERSION`.

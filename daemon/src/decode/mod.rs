@@ -33,7 +33,7 @@ pub enum Format {
 }
 
 /// How many leading bytes auto-detection looks at.
-const SNIFF_LEN: usize = 64 * 1024;
+pub const SNIFF_LEN: usize = 64 * 1024;
 
 /// Pick a format from the first bytes of the input.
 pub fn detect(head: &[u8]) -> Format {
@@ -58,7 +58,8 @@ pub fn detect(head: &[u8]) -> Format {
     if novatel_sync || ascii_log { Format::Novatel } else { Format::Nmea }
 }
 
-fn format_name(f: Format) -> &'static str {
+/// The format's name as the summary reports it.
+pub fn format_name(f: Format) -> &'static str {
     match f {
         Format::Auto => "auto",
         Format::Novatel => "novatel",

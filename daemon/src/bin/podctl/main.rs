@@ -1,23 +1,64 @@
 //! podctl: bench diagnostics for the pod.
 //!
-//! One module per subcommand; `main` only parses the command line and dispatches.
+//! One module per subcommand; `main` only parses the command line and dispatches. The daemon
+//! clients (`status`, `watch`, `locate`) share [`client`]; `--json` switches every subcommand
+//! to one JSON object per line.
 
+mod client;
+mod completions;
 mod decode;
+mod export;
+mod locate;
+mod progress;
+mod replay;
+mod show;
+mod sniff;
+mod status;
+mod watch;
 
 use std::path::PathBuf;
+use std::time::Duration;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, CommandFactory, Parser, Subcommand};
 use podd::decode::Format;
 
 #[derive(Parser)]
 #[command(
     name = "podctl",
     version,
-    about = "Bench diagnostics for the pod: decode captures, and more"
+    about = "Bench diagnostics for the pod: decode and sniff, daemon status, watch, locate, replay, export"
 )]
 struct Cli {
+    #[command(flatten)]
+    global: Global,
     #[command(subcommand)]
     cmd: Cmd,
+}
+
+/// Options every subcommand takes.
+#[derive(Args)]
+struct Global {
+    /// Machine-readable output: one JSON object per line.
+    #[arg(long, global = true)]
+    json: bool,
+    /// Daemon host (status, watch, locate).
+    #[arg(long, global = true, default_value = "127.0.0.1")]
+    host: String,
+    /// Daemon TCP port (status, watch, locate).
+    #[arg(long, global = true, default_value_t = podd::service::config::DEFAULT_TCP_PORT)]
+    port: u16,
+    /// Daemon Unix socket, instead of TCP (status, watch, locate).
+    #[arg(long, global = true)]
+    socket: Option<PathBuf>,
+}
+
+impl Global {
+    fn address(&self) -> client::Address {
+        match &self.socket {
+            Some(p) => client::Address::Unix(p.clone()),
+            None => client::Address::Tcp(self.host.clone(), self.port),
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -30,11 +71,125 @@ enum Cmd {
         /// Capture file, or `-` for standard input.
         file: PathBuf,
     },
+    /// The daemon's devices, rates, error counters and clock sync.
+    Status {
+        /// How long to wait for the daemon's HEALTH and CLOCK reports, s.
+        #[arg(long, default_value_t = 3.0)]
+        timeout: f64,
+    },
+    /// Stream the daemon's EO and TARGET messages (or other classes) as they come.
+    Watch {
+        /// Classes to show, comma-separated (EO, TARGET, TPV, ATT, CLOCK, HEALTH, … or ALL).
+        #[arg(long, value_delimiter = ',', default_value = "EO,TARGET")]
+        class: Vec<String>,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+    },
+    /// Where a pixel of a frame lands on the ground (asks the daemon).
+    Locate {
+        /// Frame number (as in EO).
+        #[arg(long)]
+        frame: u64,
+        /// Pixel `U,V` (column, row; px).
+        #[arg(long, value_parser = locate::parse_pixel, allow_hyphen_values = true)]
+        pixel: (f64, f64),
+    },
+    /// Decode a serial port, pty or CAN bus live, with rates and error counts (no daemon).
+    Sniff {
+        /// Serial device/pty, datagram CAN bus folder, or SocketCAN interface.
+        target: String,
+        /// Serial baud rate.
+        #[arg(long, default_value_t = 115_200)]
+        baud: u32,
+        /// Serial stream format.
+        #[arg(long, value_enum, default_value = "auto")]
+        format: sniff::SerialFormat,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Only the rates lines and the summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Re-run fusion from a recording and check it reproduces the recorded outputs.
+    Replay {
+        /// Recording file (.mcap) or folder.
+        recording: PathBuf,
+        /// podd configuration file to use instead of the recording's.
+        #[arg(long, conflicts_with = "scenario")]
+        config: Option<PathBuf>,
+        /// podsim scenario file to use instead of the recording's.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+    /// Per-exposure camera positions and orientations for photogrammetry tools.
+    Export {
+        /// Layout.
+        #[arg(long, value_enum)]
+        format: export::ExportFormat,
+        /// Recording file (.mcap) or folder.
+        recording: PathBuf,
+        /// Output file (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Image names: `{frame}` is the frame number, `{frame:06}` zero-padded.
+        #[arg(long, default_value = "frame_{frame:06}.jpg")]
+        image_name: String,
+        /// Also export EOs flagged degraded.
+        #[arg(long)]
+        include_degraded: bool,
+    },
+    /// Shell completion script.
+    Completions {
+        /// Shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("podctl: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let g = &cli.global;
     match cli.cmd {
         Cmd::Decode { format, file } => decode::run(format, &file),
+        Cmd::Status { timeout } => {
+            anyhow::ensure!(timeout.is_finite() && timeout > 0.0, "--timeout must be > 0");
+            status::run(&g.address(), Duration::from_secs_f64(timeout), g.json)
+        }
+        Cmd::Watch { class, count } => {
+            watch::run(&g.address(), &watch::WatchArgs { classes: class, count, json: g.json })
+        }
+        Cmd::Locate { frame, pixel } => locate::run(&g.address(), frame, pixel, g.json),
+        Cmd::Sniff { target, baud, format, duration, quiet } => {
+            if let Some(d) = duration {
+                anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0");
+            }
+            sniff::run(&sniff::SniffArgs { target, baud, format, duration, quiet, json: g.json })
+        }
+        Cmd::Replay { recording, config, scenario } => {
+            replay::run(&replay::ReplayArgs { recording, config, scenario, json: g.json })
+        }
+        Cmd::Export { format, recording, out, image_name, include_degraded } => {
+            export::run(&export::ExportArgs {
+                format,
+                recording,
+                out,
+                image_name,
+                include_degraded,
+                json: g.json,
+            })
+        }
+        Cmd::Completions { shell } => completions::run(shell, &mut Cli::command()),
     }
 }

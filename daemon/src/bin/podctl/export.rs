@@ -1,0 +1,117 @@
+//! `podctl export --format odm|pix4d|metashape|applanix REC.mcap|DIR [--out FILE]`: the
+//! per-exposure camera positions and orientations of a recording's `/eo` channel in a
+//! photogrammetry tool's layout (see `podd::export::formats` for each layout and its source).
+//!
+//! The file goes to `--out` (or standard output); a one-line summary goes to standard error, or
+//! with `--json` as an object (`"class":"EXPORT"`) to standard output when `--out` is given.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use podd::export::{self, ExportOptions, Format};
+use podd::record::reader::recording_files;
+
+use crate::progress;
+
+/// The export layouts (command-line names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// OpenDroneMap `geo.txt`.
+    Odm,
+    /// Pix4D image geolocation and orientation CSV.
+    Pix4d,
+    /// Agisoft Metashape reference CSV.
+    Metashape,
+    /// Applanix (POSPac) EO text, UTM.
+    Applanix,
+}
+
+impl From<ExportFormat> for Format {
+    fn from(f: ExportFormat) -> Format {
+        match f {
+            ExportFormat::Odm => Format::Odm,
+            ExportFormat::Pix4d => Format::Pix4d,
+            ExportFormat::Metashape => Format::Metashape,
+            ExportFormat::Applanix => Format::Applanix,
+        }
+    }
+}
+
+/// What to export.
+pub struct ExportArgs {
+    /// Layout.
+    pub format: ExportFormat,
+    /// Recording file or folder.
+    pub recording: PathBuf,
+    /// Output file (`None` or `-`: standard output).
+    pub out: Option<PathBuf>,
+    /// Image name pattern (`{frame}`, `{frame:06}`).
+    pub image_name: String,
+    /// Also export degraded EOs.
+    pub include_degraded: bool,
+    /// Machine-readable summary.
+    pub json: bool,
+}
+
+/// Runs `export`.
+pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
+    let files = recording_files(&a.recording)
+        .with_context(|| format!("reading {}", a.recording.display()))?;
+    anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());
+    let total: u64 = files.iter().map(|f| std::fs::metadata(f).map_or(0, |m| m.len())).sum();
+    let bar = progress::bytes(total, "reading /eo");
+    let mut eos = Vec::new();
+    for f in &files {
+        // One file at a time, so the bar moves.
+        eos.extend(
+            export::eos_from_recording(f).with_context(|| format!("reading {}", f.display()))?,
+        );
+        bar.inc(std::fs::metadata(f).map_or(0, |m| m.len()));
+    }
+    bar.finish_and_clear();
+    let degraded = eos.iter().filter(|e| e.degraded).count();
+    let opts =
+        ExportOptions { image_name: a.image_name.clone(), include_degraded: a.include_degraded };
+    let format = Format::from(a.format);
+    let text = export::export(format, &eos, &opts)
+        .with_context(|| format!("exporting {}", a.recording.display()))?;
+    let exported = if a.include_degraded { eos.len() } else { eos.len() - degraded };
+    let to_file = a.out.as_deref().filter(|p| p.as_os_str() != "-");
+    match to_file {
+        Some(p) => std::fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
+        None => {
+            let mut out = std::io::stdout().lock();
+            out.write_all(text.as_bytes()).and_then(|_| out.flush()).or_else(|e| {
+                if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(()) } else { Err(e) }
+            })?;
+        }
+    }
+    let dest = to_file.map_or_else(|| "standard output".to_string(), |p| p.display().to_string());
+    if a.json {
+        let summary = serde_json::json!({
+            "class": "EXPORT",
+            "format": format!("{format:?}").to_lowercase(),
+            "recording": a.recording.display().to_string(),
+            "files": files.len(),
+            "exposures": eos.len(),
+            "exported": exported,
+            "skipped_degraded": eos.len() - exported,
+            "out": to_file.map(Path::display).map(|d| d.to_string()),
+        });
+        if to_file.is_some() {
+            println!("{summary}");
+        } else {
+            eprintln!("{summary}");
+        }
+    } else {
+        eprintln!(
+            "podctl export: {exported} of {} exposures ({} degraded {}) from {} file(s) as {format:?} to {dest}",
+            eos.len(),
+            degraded,
+            if a.include_degraded { "included" } else { "skipped" },
+            files.len()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,282 @@
+//! `podctl replay FILE.mcap|DIR`: re-run fusion from a recording's raw channels
+//! (`podd::record::replay`) and compare with the recorded `/eo` and `/pos/decoded` streams.
+//!
+//! The pod configuration comes from, in order: `--config FILE` (a podd configuration file),
+//! `--scenario FILE` (a podsim scenario, for rig recordings), the recording's `podd.config`
+//! metadata key `config.toml` (the daemon's configuration text), or its key `scenario.toml`.
+//!
+//! Exit 0 only when every recorded message is reproduced byte for byte and nothing extra comes
+//! out — or, for a recording whose end was cut off (a crash), when the recorded streams are a
+//! prefix of the replayed ones, which is said so. Otherwise the first mismatching index is
+//! printed and the exit is non-zero.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use georef::camera::CameraModel;
+use podd::record::channels::EO;
+use podd::record::reader::{read_file, recording_files};
+use podd::record::replay::{ReplayReport, StreamComparison, replay_files};
+use podd::rig::config::PodConfig;
+use podd::service::config::Config;
+use podsim::scenario::Scenario;
+
+use crate::progress;
+
+/// Metadata key of the daemon's configuration text.
+pub const CONFIG_KEY: &str = "config.toml";
+/// Metadata key of a podsim scenario (rig recordings).
+pub const SCENARIO_KEY: &str = "scenario.toml";
+
+/// What to replay.
+pub struct ReplayArgs {
+    /// Recording file or folder.
+    pub recording: PathBuf,
+    /// podd configuration file override.
+    pub config: Option<PathBuf>,
+    /// podsim scenario file override.
+    pub scenario: Option<PathBuf>,
+    /// Machine-readable report.
+    pub json: bool,
+}
+
+/// The pipeline configuration a podd configuration file describes.
+///
+/// Replay runs only the pipeline (decode → ingest → engine), which reads the engine
+/// configuration, the CAN profile and the POS baud rate; the image measurement σ and ground
+/// height σ (used by target location, not by replay) have no key in the file and are 0.
+pub fn pod_config_from_service(c: &Config) -> anyhow::Result<PodConfig> {
+    Ok(PodConfig {
+        engine: c.engine_config(),
+        camera: CameraModel::from_config(&c.camera).context("camera")?,
+        can: c.devices.can.as_ref().map(|d| d.profile).unwrap_or_default(),
+        pos_baud: c.devices.pos.baud,
+        pixel_sigma_px: 0.0,
+        ground_height_sigma_m: 0.0,
+    })
+}
+
+/// The configuration for a scenario's pod, treating an all-noise-off scenario as perfect
+/// sensors (as `podd --replay` does).
+fn pod_config_from_scenario(name: &str, text: &str) -> anyhow::Result<PodConfig> {
+    let s = Scenario::from_toml(name, text).with_context(|| format!("scenario {name}"))?;
+    let e = &s.pos.errors;
+    let perfect = [
+        e.north_m.sigma,
+        e.east_m.sigma,
+        e.down_m.sigma,
+        e.roll_deg.sigma,
+        e.pitch_deg.sigma,
+        e.heading_deg.sigma,
+    ]
+    .iter()
+    .all(|&x| x == 0.0)
+        && s.camera.observation_sigma_px == 0.0;
+    PodConfig::from_scenario(&s, perfect).with_context(|| format!("scenario {name}"))
+}
+
+/// Picks the configuration (see the module doc); returns it and where it came from.
+fn pod_config(
+    a: &ReplayArgs,
+    metadata: Option<&BTreeMap<String, String>>,
+) -> anyhow::Result<(PodConfig, String)> {
+    if let Some(p) = &a.config {
+        let c = podd::service::config::load(p)?;
+        return Ok((pod_config_from_service(&c)?, format!("--config {}", p.display())));
+    }
+    if let Some(p) = &a.scenario {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let name = p.display().to_string();
+        return Ok((pod_config_from_scenario(&name, &text)?, format!("--scenario {name}")));
+    }
+    let meta = metadata.ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no podd.config metadata; give --config FILE or --scenario FILE",
+            a.recording.display()
+        )
+    })?;
+    if let Some(text) = meta.get(CONFIG_KEY) {
+        let c = podd::service::config::parse(text, CONFIG_KEY)?;
+        return Ok((pod_config_from_service(&c)?, format!("metadata {CONFIG_KEY}")));
+    }
+    if let Some(text) = meta.get(SCENARIO_KEY) {
+        return Ok((pod_config_from_scenario(SCENARIO_KEY, text)?, format!("metadata {SCENARIO_KEY}")));
+    }
+    anyhow::bail!(
+        "{}: the podd.config metadata has neither {CONFIG_KEY} nor {SCENARIO_KEY} (keys: {}); \
+         give --config FILE or --scenario FILE",
+        a.recording.display(),
+        meta.keys().cloned().collect::<Vec<_>>().join(", ")
+    )
+}
+
+/// The outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    Identical,
+    RecordedIsPrefix,
+    Mismatch,
+}
+
+fn verdict(r: &ReplayReport) -> Verdict {
+    let streams = [&r.eo, &r.decoded];
+    if streams.iter().all(|s| s.identical()) {
+        Verdict::Identical
+    } else if !r.truncated.is_empty() && streams.iter().all(|s| s.recorded_is_prefix()) {
+        Verdict::RecordedIsPrefix
+    } else {
+        Verdict::Mismatch
+    }
+}
+
+fn stream_json(s: &StreamComparison) -> serde_json::Value {
+    serde_json::json!({
+        "recorded": s.recorded,
+        "replayed": s.replayed,
+        "equal_prefix": s.equal_prefix,
+        "first_mismatch": s.first_mismatch,
+        "identical": s.identical(),
+    })
+}
+
+fn stream_line(topic: &str, s: &StreamComparison) -> String {
+    let what = if s.identical() {
+        "identical".to_string()
+    } else if let Some(i) = s.first_mismatch {
+        format!("FIRST MISMATCH at message {i}")
+    } else {
+        format!("recorded is a prefix ({} more replayed)", s.replayed - s.recorded)
+    };
+    format!(
+        "{topic:<13} recorded {:>7}  replayed {:>7}  equal prefix {:>7}  {what}",
+        s.recorded, s.replayed, s.equal_prefix
+    )
+}
+
+/// The frame numbers of the recorded and replayed EO at `index` (for the mismatch message).
+fn frames_at(files: &[PathBuf], replayed: &[Vec<u8>], index: usize) -> (Option<u64>, Option<u64>) {
+    let frame = |b: &[u8]| {
+        serde_json::from_slice::<serde_json::Value>(b)
+            .ok()
+            .and_then(|v| v.pointer("/exposure/frame").and_then(|f| f.as_u64()))
+    };
+    let mut seen = 0;
+    let mut recorded = None;
+    for f in files {
+        let Ok(r) = read_file(f) else { break };
+        for m in r.messages.iter().filter(|m| m.topic == EO) {
+            if seen == index {
+                recorded = frame(&m.data);
+            }
+            seen += 1;
+        }
+        if recorded.is_some() {
+            break;
+        }
+    }
+    (recorded, replayed.get(index).and_then(|b| frame(b)))
+}
+
+/// Runs `replay`.
+pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
+    let files = recording_files(&a.recording)
+        .with_context(|| format!("reading {}", a.recording.display()))?;
+    anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());
+    let first = read_file(&files[0]).with_context(|| format!("reading {}", files[0].display()))?;
+    let (cfg, source) = pod_config(a, first.config.as_ref())?;
+    drop(first);
+    let total: u64 = files.iter().map(|f| std::fs::metadata(f).map_or(0, |m| m.len())).sum();
+    let bar = progress::spinner(&format!(
+        "replaying {} file(s), {:.1} MB",
+        files.len(),
+        total as f64 / 1e6
+    ));
+    let report = replay_files(&files, &cfg);
+    bar.finish_and_clear();
+    let report = report.with_context(|| format!("replaying {}", a.recording.display()))?;
+    let v = verdict(&report);
+    let mismatch = [(EO, &report.eo), ("/pos/decoded", &report.decoded)]
+        .into_iter()
+        .find_map(|(t, s)| s.first_mismatch.map(|i| (t, i)));
+    let frames = match mismatch {
+        Some((t, i)) if t == EO => Some(frames_at(&files, &report.replayed_eo_json, i)),
+        _ => None,
+    };
+    if a.json {
+        let obj = serde_json::json!({
+            "class": "REPLAY",
+            "recording": a.recording.display().to_string(),
+            "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+            "bytes": total,
+            "config": source,
+            "truncated": report.truncated.iter()
+                .map(|(f, why)| serde_json::json!({"file": f.display().to_string(), "reason": why}))
+                .collect::<Vec<_>>(),
+            "events": report.events,
+            "eo": stream_json(&report.eo),
+            "decoded": stream_json(&report.decoded),
+            "verdict": match v {
+                Verdict::Identical => "identical",
+                Verdict::RecordedIsPrefix => "recorded_is_prefix",
+                Verdict::Mismatch => "mismatch",
+            },
+            "first_mismatch": mismatch.map(|(t, i)| serde_json::json!({
+                "topic": t,
+                "index": i,
+                "recorded_frame": frames.and_then(|f| f.0),
+                "replayed_frame": frames.and_then(|f| f.1),
+            })),
+        });
+        println!("{obj}");
+    } else {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "replayed {} file(s), {:.1} MB, {} raw events; configuration from {source}",
+            files.len(),
+            total as f64 / 1e6,
+            report.events
+        );
+        for (f, why) in &report.truncated {
+            let _ = writeln!(s, "cut off: {}: {why}", f.display());
+        }
+        let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
+        let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
+        if let Some((Some(r), Some(p))) = frames {
+            let _ = writeln!(s, "at the first /eo mismatch: recorded frame {r}, replayed frame {p}");
+        }
+        let _ = writeln!(
+            s,
+            "{}",
+            match v {
+                Verdict::Identical => "IDENTICAL: the replay reproduces the recording byte for byte",
+                Verdict::RecordedIsPrefix =>
+                    "PREFIX: the recording was cut off; every recorded message is reproduced byte \
+                     for byte and the replay continues past its end",
+                Verdict::Mismatch => "MISMATCH: the replay differs from the recording",
+            }
+        );
+        print!("{s}");
+    }
+    match (v, mismatch) {
+        (Verdict::Mismatch, Some((t, i))) => {
+            anyhow::bail!("replay differs from {}: {t} first mismatch at message {i}", path(a))
+        }
+        (Verdict::Mismatch, None) => anyhow::bail!(
+            "replay differs from {}: /eo {} recorded vs {} replayed, /pos/decoded {} vs {}",
+            path(a),
+            report.eo.recorded,
+            report.eo.replayed,
+            report.decoded.recorded,
+            report.decoded.replayed
+        ),
+        _ => Ok(()),
+    }
+}
+
+fn path(a: &ReplayArgs) -> std::path::Display<'_> {
+    Path::display(&a.recording)
+}

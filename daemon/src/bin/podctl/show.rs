@@ -1,0 +1,141 @@
+//! One readable line per daemon message (what `watch` prints without `--json`), and small
+//! number formatting helpers shared by `status` and `locate`.
+
+use podd::clock::SyncState;
+use podd::service::gpsd_json::{Att, Clock, Eo, Health, Message, Target, Tpv};
+
+use crate::client::Incoming;
+
+/// `x` with `prec` decimals, or `-` when absent.
+pub fn opt(x: Option<f64>, prec: usize) -> String {
+    x.map_or_else(|| "-".to_string(), |v| format!("{v:.prec$}"))
+}
+
+/// The state's name as on the wire (`locked`, `holdover`…).
+pub fn state(s: SyncState) -> &'static str {
+    match s {
+        SyncState::Unsynced => "unsynced",
+        SyncState::Coarse => "coarse",
+        SyncState::Holdover => "holdover",
+        SyncState::Locked => "locked",
+    }
+}
+
+fn eo(e: &Eo) -> String {
+    let t = e.time.clone().unwrap_or_else(|| format!("gps_ns {}", e.gps_ns));
+    let [r, p, h] = e.pos_rph_deg;
+    let [az, el] = e.gimbal_deg;
+    let [sn, se, sd] = e.sigma_ned_m;
+    let [sr, sp, sy] = e.sigma_att_deg;
+    format!(
+        "EO     frame {} {t} lat {:.7} lon {:.7} h {:.2} m  rph {r:.3} {p:.3} {h:.3}°  \
+         gimbal {az:.3} {el:.3}°  σ {sn:.3} {se:.3} {sd:.3} m {sr:.4} {sp:.4} {sy:.4}°  \
+         time {} ±{:.0} ns{}",
+        e.frame,
+        e.lat,
+        e.lon,
+        e.alt_hae,
+        state(e.time_state),
+        e.time_sigma_ns,
+        if e.degraded { "  DEGRADED" } else { "" }
+    )
+}
+
+/// TARGET as one line.
+pub fn target(t: &Target) -> String {
+    let [n, e, u] = t.sigma_neu_m;
+    format!(
+        "TARGET frame {} px {:.1},{:.1} lat {:.7} lon {:.7} h {:.2} m  σ N {n:.3} E {e:.3} U {u:.3} m  \
+         range {:.1} m{}",
+        t.frame,
+        t.u,
+        t.v,
+        t.lat,
+        t.lon,
+        t.alt_hae,
+        t.range_m,
+        if t.degraded { "  DEGRADED" } else { "" }
+    )
+}
+
+fn tpv(t: &Tpv) -> String {
+    format!(
+        "TPV    {} mode {} {} lat {} lon {} h {} m  speed {} m/s track {}°  eph {} m",
+        t.device,
+        t.mode,
+        t.time.as_deref().unwrap_or("-"),
+        opt(t.lat, 7),
+        opt(t.lon, 7),
+        opt(t.alt_hae, 2),
+        opt(t.speed, 2),
+        opt(t.track, 1),
+        opt(t.eph, 3)
+    )
+}
+
+fn att(a: &Att) -> String {
+    format!(
+        "ATT    {} {} heading {}° pitch {}° roll {}°",
+        a.device,
+        a.time.as_deref().unwrap_or("-"),
+        opt(a.heading, 3),
+        opt(a.pitch, 3),
+        opt(a.roll, 3)
+    )
+}
+
+fn clock(c: &Clock) -> String {
+    let sources: Vec<String> = c
+        .sources
+        .iter()
+        .map(|s| {
+            format!(
+                "{} {} offset {} ns σ {} ns",
+                s.name,
+                state(s.state),
+                s.offset_ns.map_or_else(|| "-".into(), |o| format!("{o:+}")),
+                opt(s.sigma_ns, 0)
+            )
+        })
+        .collect();
+    format!("CLOCK  {}; {}", c.time.as_deref().unwrap_or("-"), sources.join("; "))
+}
+
+fn health(h: &Health) -> String {
+    let devs: Vec<String> = h
+        .devices
+        .iter()
+        .map(|d| {
+            format!(
+                "{} {} {:.1} Hz {} err",
+                d.name,
+                if d.ok { "ok" } else { "DOWN" },
+                d.rate_hz,
+                d.errors
+            )
+        })
+        .collect();
+    format!(
+        "HEALTH {}; {}; EOs {} ({} degraded), clients {}, dropped {}",
+        h.status,
+        devs.join(", "),
+        h.eos,
+        h.degraded,
+        h.clients,
+        h.dropped
+    )
+}
+
+/// One readable line for a message (the raw JSON for classes without a layout).
+pub fn line(m: &Incoming) -> String {
+    match &m.msg {
+        Some(Message::Eo(e)) => eo(e),
+        Some(Message::Target(t)) => target(t),
+        Some(Message::Tpv(t)) => tpv(t),
+        Some(Message::Att(a)) => att(a),
+        Some(Message::Clock(c)) => clock(c),
+        Some(Message::Health(h)) => health(h),
+        Some(Message::Error(e)) => format!("ERROR  {}", e.message),
+        _ => m.raw.clone(),
+    }
+}

@@ -1,0 +1,227 @@
+//! `podctl status`: what the daemon is doing — its version, devices with their rates and error
+//! counters, the clock sources' sync state and offsets, the latest fix.
+//!
+//! Reads `VERSION` (sent on connect), asks `?DEVICES;` and `?POLL;`, then watches until the next
+//! `HEALTH` and `CLOCK` arrive (the daemon publishes them periodically) or the timeout passes.
+//! With `--json` it prints one object holding the daemon's own objects:
+//! `{"class":"STATUS","address":…,"version":{…},"devices":{…},"poll":{…},"health":{…},"clock":{…}}`.
+
+use std::fmt::Write as _;
+use std::time::Duration;
+
+use podd::service::gpsd_json::{Clock, Devices, Health, Message, Poll, Version};
+use serde_json::Value;
+
+use crate::client::{Address, Client, runtime};
+use crate::show::{opt, state};
+
+/// What was gathered.
+#[derive(Default)]
+struct Gathered {
+    version: Option<(Version, Value)>,
+    devices: Option<(Devices, Value)>,
+    poll: Option<(Poll, Value)>,
+    health: Option<(Health, Value)>,
+    clock: Option<(Clock, Value)>,
+}
+
+/// Runs `status`, waiting at most `timeout` for HEALTH and CLOCK.
+pub fn run(addr: &Address, timeout: Duration, json: bool) -> anyhow::Result<()> {
+    let g = runtime()?.block_on(gather(addr, timeout))?;
+    if json {
+        let obj = serde_json::json!({
+            "class": "STATUS",
+            "address": addr.to_string(),
+            "version": raw(&g.version),
+            "devices": raw(&g.devices),
+            "poll": raw(&g.poll),
+            "health": raw(&g.health),
+            "clock": raw(&g.clock),
+        });
+        println!("{obj}");
+    } else {
+        print!("{}", table(addr, &g));
+    }
+    let missing: Vec<&str> = [("HEALTH", g.health.is_none()), ("CLOCK", g.clock.is_none())]
+        .iter()
+        .filter(|(_, m)| *m)
+        .map(|(n, _)| *n)
+        .collect();
+    if !missing.is_empty() {
+        anyhow::bail!(
+            "podd at {addr} sent no {} within {:.1} s",
+            missing.join(" or "),
+            timeout.as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+async fn gather(addr: &Address, timeout: Duration) -> anyhow::Result<Gathered> {
+    let mut client = Client::connect(addr).await?;
+    client.send("?DEVICES;?POLL;").await?;
+    client.send(r#"?WATCH={"enable":true,"json":true};"#).await?;
+    let deadline = tokio::time::Instant::now() + timeout;
+    let mut g = Gathered::default();
+    while g.health.is_none() || g.clock.is_none() {
+        let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        let Some(m) = client.next_within(left).await? else { break };
+        let Some(msg) = m.msg else { continue };
+        let raw: Value = serde_json::from_str(&m.raw)?;
+        match msg {
+            Message::Version(v) => {
+                g.version.get_or_insert((v, raw));
+            }
+            Message::Devices(d) => {
+                g.devices.get_or_insert((d, raw));
+            }
+            Message::Poll(p) => {
+                g.poll.get_or_insert((p, raw));
+            }
+            Message::Health(h) => {
+                g.health.get_or_insert((h, raw));
+            }
+            Message::Clock(c) => {
+                g.clock.get_or_insert((c, raw));
+            }
+            _ => {}
+        }
+    }
+    if g.version.is_none() {
+        anyhow::bail!("podd at {addr} accepted the connection but sent no VERSION");
+    }
+    Ok(g)
+}
+
+/// Left-aligned columns.
+fn columns(rows: &[Vec<String>]) -> String {
+    let n = rows.iter().map(Vec::len).max().unwrap_or(0);
+    let widths: Vec<usize> = (0..n)
+        .map(|i| rows.iter().filter_map(|r| r.get(i)).map(|c| c.chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for r in rows {
+        let mut line = String::new();
+        for (i, c) in r.iter().enumerate() {
+            let _ = write!(line, "{c:<w$}  ", w = widths[i]);
+        }
+        out.push_str(line.trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+/// The daemon's own object of a gathered message, or null.
+fn raw<T>(x: &Option<(T, Value)>) -> Value {
+    x.as_ref().map_or(Value::Null, |(_, v)| v.clone())
+}
+
+fn table(addr: &Address, g: &Gathered) -> String {
+    let mut out = String::new();
+    if let Some((v, _)) = &g.version {
+        let _ = writeln!(
+            out,
+            "podd {} ({}) at {addr}, protocol {}.{}",
+            v.release, v.rev, v.proto_major, v.proto_minor
+        );
+    }
+    if let Some((h, _)) = &g.health {
+        let _ = writeln!(out, "status: {}", h.status);
+        let _ = writeln!(
+            out,
+            "EOs {} ({} degraded), clients {}, messages dropped to slow clients {}",
+            h.eos, h.degraded, h.clients, h.dropped
+        );
+    }
+    // Devices: DEVICES (driver, speed) joined with HEALTH (state, rate, errors) by name.
+    let mut rows = vec![vec![
+        "DEVICE".to_string(),
+        "DRIVER".into(),
+        "BPS".into(),
+        "STATE".into(),
+        "RATE_HZ".into(),
+        "ERRORS".into(),
+    ]];
+    let listed: Vec<_> = g.devices.as_ref().map(|(d, _)| d.devices.clone()).unwrap_or_default();
+    let health = g.health.as_ref().map(|(h, _)| h.devices.clone()).unwrap_or_default();
+    for d in &listed {
+        let d = &d.inner;
+        let h = health.iter().find(|h| h.name == d.path);
+        rows.push(vec![
+            d.path.clone(),
+            d.driver.clone().unwrap_or_else(|| "-".into()),
+            d.bps.map_or_else(|| "-".into(), |b| b.to_string()),
+            h.map_or("-", |h| if h.ok { "ok" } else { "DOWN" }).into(),
+            opt(h.map(|h| h.rate_hz), 1),
+            h.map_or_else(|| "-".into(), |h| h.errors.to_string()),
+        ]);
+    }
+    for h in health.iter().filter(|h| !listed.iter().any(|d| d.inner.path == h.name)) {
+        rows.push(vec![
+            h.name.clone(),
+            "-".into(),
+            "-".into(),
+            if h.ok { "ok" } else { "DOWN" }.into(),
+            format!("{:.1}", h.rate_hz),
+            h.errors.to_string(),
+        ]);
+    }
+    out.push('\n');
+    if rows.len() > 1 {
+        out.push_str(&columns(&rows));
+    } else {
+        out.push_str("no devices reported\n");
+    }
+    out.push('\n');
+    match &g.clock {
+        Some((c, _)) => {
+            let _ = writeln!(
+                out,
+                "clock at {}, GPS − UTC {}",
+                c.time.as_deref().unwrap_or("-"),
+                c.leapseconds.map_or_else(|| "unknown".into(), |l| format!("{l} s"))
+            );
+            let mut rows = vec![vec![
+                "SOURCE".to_string(),
+                "STATE".into(),
+                "OFFSET_NS".into(),
+                "FREQ_PPB".into(),
+                "SIGMA_NS".into(),
+            ]];
+            for s in &c.sources {
+                rows.push(vec![
+                    s.name.clone(),
+                    state(s.state).into(),
+                    s.offset_ns.map_or_else(|| "-".into(), |o| o.to_string()),
+                    opt(s.freq_ppb, 3),
+                    opt(s.sigma_ns, 1),
+                ]);
+            }
+            out.push_str(&columns(&rows));
+        }
+        None => out.push_str("clock: no CLOCK report\n"),
+    }
+    if let Some((p, _)) = &g.poll {
+        out.push('\n');
+        for t in &p.tpv {
+            let t = &t.inner;
+            let _ = writeln!(
+                out,
+                "fix {}: mode {} {} lat {} lon {} h {} m",
+                t.device,
+                t.mode,
+                t.time.as_deref().unwrap_or("-"),
+                opt(t.lat, 7),
+                opt(t.lon, 7),
+                opt(t.alt_hae, 2)
+            );
+        }
+        if p.tpv.is_empty() {
+            out.push_str("fix: none yet\n");
+        }
+    }
+    out
+}

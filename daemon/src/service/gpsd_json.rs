@@ -752,7 +752,7 @@ pub struct Poll {
     /// Latest TPV per device.
     pub tpv: Vec<Tagged<Tpv>>,
     /// Latest ATT per device.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub att: Vec<Tagged<Att>>,
     /// Sky views (none: podd has no satellite data).
     pub sky: Vec<serde_json::Value>,

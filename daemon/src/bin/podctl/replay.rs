@@ -103,7 +103,10 @@ fn pod_config(
         return Ok((pod_config_from_service(&c)?, format!("metadata {CONFIG_KEY}")));
     }
     if let Some(text) = meta.get(SCENARIO_KEY) {
-        return Ok((pod_config_from_scenario(SCENARIO_KEY, text)?, format!("metadata {SCENARIO_KEY}")));
+        return Ok((
+            pod_config_from_scenario(SCENARIO_KEY, text)?,
+            format!("metadata {SCENARIO_KEY}"),
+        ));
     }
     anyhow::bail!(
         "{}: the podd.config metadata has neither {CONFIG_KEY} nor {SCENARIO_KEY} (keys: {}); \
@@ -246,13 +249,15 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
         let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
         if let Some((Some(r), Some(p))) = frames {
-            let _ = writeln!(s, "at the first /eo mismatch: recorded frame {r}, replayed frame {p}");
+            let _ =
+                writeln!(s, "at the first /eo mismatch: recorded frame {r}, replayed frame {p}");
         }
         let _ = writeln!(
             s,
             "{}",
             match v {
-                Verdict::Identical => "IDENTICAL: the replay reproduces the recording byte for byte",
+                Verdict::Identical =>
+                    "IDENTICAL: the replay reproduces the recording byte for byte",
                 Verdict::RecordedIsPrefix =>
                     "PREFIX: the recording was cut off; every recorded message is reproduced byte \
                      for byte and the replay continues past its end",

@@ -282,7 +282,8 @@ impl Sniffer {
         let mut per_s: BTreeMap<String, f64> = BTreeMap::new();
         for (proto, types) in &cur.types {
             for (t, n) in types {
-                let before = self.last.types.get(proto).and_then(|m| m.get(t)).copied().unwrap_or(0);
+                let before =
+                    self.last.types.get(proto).and_then(|m| m.get(t)).copied().unwrap_or(0);
                 if *n > before {
                     per_s.insert(format!("{proto}/{t}"), (n - before) as f64 / dt);
                 }
@@ -348,7 +349,9 @@ impl Sniffer {
             Decoder::Serial(SerialDecoder::Novatel(d)) => {
                 d.finish(&mut self.pending, &mut self.sum)?
             }
-            Decoder::Serial(SerialDecoder::Nmea(d)) => d.finish(&mut self.pending, &mut self.sum)?,
+            Decoder::Serial(SerialDecoder::Nmea(d)) => {
+                d.finish(&mut self.pending, &mut self.sum)?
+            }
             Decoder::Can(d) => d.finish(&mut self.pending, &mut self.sum)?,
             Decoder::Serial(SerialDecoder::Undecided(..)) => {}
         }
@@ -394,7 +397,9 @@ fn compact(v: &Value) -> String {
     let head = match proto {
         "novatel" => format!("novatel {}", s("msg")),
         "nmea" => format!("nmea {}{}", s("talker"), s("type")),
-        "can" => format!("can {} {:03X}", s("kind"), v.get("id").and_then(Value::as_u64).unwrap_or(0)),
+        "can" => {
+            format!("can {} {:03X}", s("kind"), v.get("id").and_then(Value::as_u64).unwrap_or(0))
+        }
         _ => proto.to_string(),
     };
     let mut line = head;
@@ -498,12 +503,7 @@ async fn sniff(a: &SniffArgs, target: Target) -> anyhow::Result<()> {
             };
             let (tx, mut rx) = mpsc::channel(4096);
             let handle = spawn_can(CanConfig::new(transport), SharedOffset::default(), tx);
-            let mut s = Sniffer::new(
-                Decoder::Can(Box::default()),
-                "can",
-                a.quiet,
-                a.json,
-            );
+            let mut s = Sniffer::new(Decoder::Can(Box::default()), "can", a.quiet, a.json);
             loop {
                 tokio::select! {
                     ev = rx.recv() => match ev {

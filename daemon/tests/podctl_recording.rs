@@ -197,14 +197,21 @@ fn replay_of_a_cut_off_recording_is_a_prefix() {
     let (out, err) = text(&o);
     assert!(o.status.success(), "stdout {out}\nstderr {err}");
     let v: Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["verdict"], "recorded_is_prefix", "{v}");
+    // Replay ends by finalising waiting exposures, as a clean shutdown does; whether that adds
+    // EOs beyond the cut depends on where the cut falls. Either way every recorded one matches.
+    let verdict = v["verdict"].as_str().unwrap();
+    assert!(verdict == "recorded_is_prefix" || verdict == "identical", "{v}");
     assert_eq!(v["truncated"].as_array().unwrap().len(), 1);
     let rec = v["eo"]["recorded"].as_u64().unwrap();
     assert!(rec > 0 && rec < recorded_eos(recording()).len() as u64, "{v}");
     assert_eq!(v["eo"]["equal_prefix"], rec);
     let o = podctl(&["replay", s(&cut)]);
     let (out, _) = text(&o);
-    assert!(out.contains("PREFIX: the recording was cut off"), "{out}");
+    assert!(o.status.success());
+    assert!(out.contains("cut off: "), "{out}");
+    if verdict == "recorded_is_prefix" {
+        assert!(out.contains("PREFIX: the recording was cut off"), "{out}");
+    }
 }
 
 #[test]

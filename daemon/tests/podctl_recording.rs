@@ -48,12 +48,17 @@ fn config() -> PodConfig {
 /// Records the emit run into `dir` (one file) as the live path does; with `tamper = Some(k)`
 /// the k-th EO written has its camera position moved by 1 mm.
 fn record(dir: &Path, metadata: bool, tamper: Option<usize>) -> RecorderStats {
+    let meta = if metadata { vec![("scenario.toml", scenario_text())] } else { Vec::new() };
+    record_with(dir, &meta, tamper)
+}
+
+fn record_with(dir: &Path, metadata: &[(&str, String)], tamper: Option<usize>) -> RecorderStats {
     let cfg = config();
     let events = load_emit_folder(emit_dir()).unwrap();
     let mut rc = RecorderConfig::new(dir);
     rc.max_file_duration_ns = i64::MAX;
-    if metadata {
-        rc.metadata.insert("scenario.toml".into(), scenario_text());
+    for (k, v) in metadata {
+        rc.metadata.insert(k.to_string(), v.clone());
     }
     let mut rec = Recorder::create(rc).unwrap();
     let mut p = Pipeline::new(&cfg).unwrap();
@@ -331,4 +336,36 @@ fn export_writes_each_format_with_one_line_per_exposure() {
     let o = podctl(&["export", "--format", "odm", s(dir), "--include-degraded"]);
     assert!(o.status.success());
     assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), eos.len() + 1);
+}
+
+#[test]
+fn replay_takes_the_daemon_config_from_metadata_or_the_command_line() {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("podd.example.toml");
+    let example_text = std::fs::read_to_string(&example).unwrap();
+    let d = tempfile::tempdir().unwrap();
+    let events = load_emit_folder(emit_dir()).unwrap().len();
+    // Both keys present: the daemon's configuration wins over the scenario.
+    record_with(
+        d.path(),
+        &[("config.toml", example_text), ("scenario.toml", scenario_text())],
+        None,
+    );
+    let o = podctl(&["--json", "replay", s(d.path())]);
+    let v: Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stderr)));
+    assert_eq!(v["config"], "metadata config.toml");
+    assert_eq!(v["events"], events);
+    // (The example file describes another pod than the scenario, so no verdict is expected.)
+    let o = podctl(&["--json", "replay", s(recording()), "--config", s(&example)]);
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["config"], format!("--config {}", example.display()));
+    assert_eq!(v["events"], events);
+
+    // A broken configuration in the metadata is an error naming the key and line.
+    let d = tempfile::tempdir().unwrap();
+    record_with(d.path(), &[("config.toml", "[devices]\nbogus = 1\n".into())], None);
+    let o = podctl(&["replay", s(d.path())]);
+    let (_, err) = text(&o);
+    assert!(!o.status.success());
+    assert!(err.contains("config.toml:") && err.contains("bogus"), "{err}");
 }

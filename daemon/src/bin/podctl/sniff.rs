@@ -410,7 +410,11 @@ fn compact(v: &Value) -> String {
             }
             let text = match x {
                 Value::String(t) => t.clone(),
-                Value::Number(n) => n.to_string(),
+                Value::Number(n) => match (n.as_i64(), n.as_f64()) {
+                    (Some(i), _) => i.to_string(),
+                    (None, Some(x)) => short_float(x),
+                    _ => n.to_string(),
+                },
                 Value::Bool(b) => b.to_string(),
                 Value::Array(a) if a.len() <= 4 => {
                     a.iter().map(|e| e.to_string()).collect::<Vec<_>>().join(",")
@@ -428,6 +432,17 @@ fn compact(v: &Value) -> String {
         }
     }
     line
+}
+
+/// A float for reading: 9 decimals (0.1 mm in degrees) without trailing zeros, or 4
+/// significant digits in scientific notation for tiny values.
+fn short_float(x: f64) -> String {
+    if x != 0.0 && x.abs() < 1e-3 {
+        return format!("{x:.3e}");
+    }
+    let s = format!("{x:.9}");
+    let s = s.trim_end_matches('0');
+    s.strip_suffix('.').unwrap_or(s).to_string()
 }
 
 /// Runs `sniff`.
@@ -574,5 +589,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(compact(&v), "nmea GPGGA lat_deg=1.5 sats=7");
+        assert_eq!(short_float(51.15044262019306), "51.15044262");
+        assert_eq!(short_float(-0.000015536307528748365), "-1.554e-5");
+        assert_eq!(short_float(2.0), "2");
     }
 }

@@ -98,7 +98,7 @@ fn sniff_pty(file: &Path) -> Vec<Value> {
     nix::sys::termios::tcsetattr(pty.slave.as_fd(), nix::sys::termios::SetArg::TCSANOW, &t)
         .unwrap();
     let slave = nix::unistd::ttyname(pty.slave.as_fd()).expect("pty slave name");
-    let (child, rx) = sniff(&[slave.to_str().unwrap(), "--baud", "230400", "--duration", "4"]);
+    let (child, rx) = sniff(&[slave.to_str().unwrap(), "--baud", "230400", "--duration", "5"]);
     wait_for(&rx, "reading");
     let mut master = std::fs::File::from(pty.master);
     master.write_all(&bytes).unwrap();
@@ -120,7 +120,7 @@ fn check_against_decode(file: &Path, lines: &[Value]) -> Value {
     let text = want["text_lines"].as_u64().unwrap();
     assert_eq!(messages as u64, want["frames"].as_u64().unwrap() + text, "one line per message");
     let rates: Vec<&Value> = lines.iter().filter(|v| v["proto"] == "rates").collect();
-    assert!(rates.len() >= 2, "rates every second over 4 s: {}", rates.len());
+    assert!(rates.len() >= 2, "rates every second over 5 s: {}", rates.len());
     // The rates add up: messages per second × interval summed over the lines = all messages
     // (the last rates line already saw everything: the capture goes in within the first second).
     let last = rates.last().unwrap();

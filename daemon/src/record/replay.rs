@@ -324,6 +324,18 @@ fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError
     run(messages, report, &cfg, Some(&config.target))
 }
 
+/// Replay the recording made of `files` with a daemon configuration given by the caller (e.g.
+/// `podctl replay --config`) instead of the one stored in the recording; `/locate` requests are
+/// re-answered with its `[target]` surface.
+pub fn replay_files_with_config(
+    files: &[PathBuf],
+    config: &Config,
+) -> Result<ReplayReport, ReplayError> {
+    let (messages, report, _) = read_all(files)?;
+    let cfg = PodConfig::from_config(config).map_err(|e| ReplayError::Config(e.to_string()))?;
+    run(messages, report, &cfg, Some(&config.target))
+}
+
 /// Replay a recording file, or every file of a recording folder.
 pub fn replay(path: &Path, cfg: &PodConfig) -> Result<ReplayReport, ReplayError> {
     let files = super::reader::recording_files(path)?;

@@ -1,5 +1,6 @@
 //! `podctl replay FILE.mcap|DIR`: re-run fusion from a recording's raw channels
-//! (`podd::record::replay`) and compare with the recorded `/eo` and `/pos/decoded` streams.
+//! (`podd::record::replay`) and compare with the recorded `/eo`, `/pos/decoded` and `/target`
+//! streams (`/target` is re-answered from the recorded `/locate` requests).
 //!
 //! The pod configuration comes from, in order: `--config FILE` (a podd configuration file),
 //! `--scenario FILE` (a podsim scenario, for rig recordings), the recording's `podd.config`
@@ -15,10 +16,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use georef::camera::CameraModel;
-use podd::record::channels::EO;
-use podd::record::reader::{read_file, recording_files};
-use podd::record::replay::{ReplayReport, StreamComparison, replay_files};
+use podd::record::channels::{EO, TARGET};
+use podd::record::reader::read_file;
+use podd::record::replay::{
+    ReplayReport, StreamComparison, recordings, replay_files, replay_files_with_config,
+};
 use podd::rig::config::PodConfig;
 use podd::service::config::Config;
 use podsim::scenario::Scenario;
@@ -42,20 +44,12 @@ pub struct ReplayArgs {
     pub json: bool,
 }
 
-/// The pipeline configuration a podd configuration file describes.
-///
-/// Replay runs only the pipeline (decode → ingest → engine), which reads the engine
-/// configuration, the CAN profile and the POS baud rate; the image measurement σ and ground
-/// height σ (used by target location, not by replay) have no key in the file and are 0.
-pub fn pod_config_from_service(c: &Config) -> anyhow::Result<PodConfig> {
-    Ok(PodConfig {
-        engine: c.engine_config(),
-        camera: CameraModel::from_config(&c.camera).context("camera")?,
-        can: c.devices.can.as_ref().map(|d| d.profile).unwrap_or_default(),
-        pos_baud: c.devices.pos.baud,
-        pixel_sigma_px: 0.0,
-        ground_height_sigma_m: 0.0,
-    })
+/// Where the pipeline configuration comes from.
+enum Source {
+    /// A podd configuration file (also re-answers `/locate` with its `[target]`).
+    Daemon(Box<Config>),
+    /// A podsim scenario (rig recordings).
+    Rig(Box<PodConfig>),
 }
 
 /// The configuration for a scenario's pod, treating an all-noise-off scenario as perfect
@@ -81,16 +75,17 @@ fn pod_config_from_scenario(name: &str, text: &str) -> anyhow::Result<PodConfig>
 fn pod_config(
     a: &ReplayArgs,
     metadata: Option<&BTreeMap<String, String>>,
-) -> anyhow::Result<(PodConfig, String)> {
+) -> anyhow::Result<(Source, String)> {
     if let Some(p) = &a.config {
         let c = podd::service::config::load(p)?;
-        return Ok((pod_config_from_service(&c)?, format!("--config {}", p.display())));
+        return Ok((Source::Daemon(Box::new(c)), format!("--config {}", p.display())));
     }
     if let Some(p) = &a.scenario {
         let text =
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
         let name = p.display().to_string();
-        return Ok((pod_config_from_scenario(&name, &text)?, format!("--scenario {name}")));
+        let cfg = pod_config_from_scenario(&name, &text)?;
+        return Ok((Source::Rig(Box::new(cfg)), format!("--scenario {name}")));
     }
     let meta = metadata.ok_or_else(|| {
         anyhow::anyhow!(
@@ -100,13 +95,11 @@ fn pod_config(
     })?;
     if let Some(text) = meta.get(CONFIG_KEY) {
         let c = podd::service::config::parse(text, CONFIG_KEY)?;
-        return Ok((pod_config_from_service(&c)?, format!("metadata {CONFIG_KEY}")));
+        return Ok((Source::Daemon(Box::new(c)), format!("metadata {CONFIG_KEY}")));
     }
     if let Some(text) = meta.get(SCENARIO_KEY) {
-        return Ok((
-            pod_config_from_scenario(SCENARIO_KEY, text)?,
-            format!("metadata {SCENARIO_KEY}"),
-        ));
+        let cfg = pod_config_from_scenario(SCENARIO_KEY, text)?;
+        return Ok((Source::Rig(Box::new(cfg)), format!("metadata {SCENARIO_KEY}")));
     }
     anyhow::bail!(
         "{}: the podd.config metadata has neither {CONFIG_KEY} nor {SCENARIO_KEY} (keys: {}); \
@@ -125,7 +118,7 @@ enum Verdict {
 }
 
 fn verdict(r: &ReplayReport) -> Verdict {
-    let streams = [&r.eo, &r.decoded];
+    let streams = [&r.eo, &r.decoded, &r.target];
     if streams.iter().all(|s| s.identical()) {
         Verdict::Identical
     } else if !r.truncated.is_empty() && streams.iter().all(|s| s.recorded_is_prefix()) {
@@ -183,11 +176,38 @@ fn frames_at(files: &[PathBuf], replayed: &[Vec<u8>], index: usize) -> (Option<u
     (recorded, replayed.get(index).and_then(|b| frame(b)))
 }
 
-/// Runs `replay`.
+/// Runs `replay`: every recording at the path (a folder may hold several daemon runs, each
+/// replayed on its own with its own configuration); fails if any of them differs.
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
-    let files = recording_files(&a.recording)
-        .with_context(|| format!("reading {}", a.recording.display()))?;
-    anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());
+    let groups =
+        recordings(&a.recording).with_context(|| format!("reading {}", a.recording.display()))?;
+    anyhow::ensure!(!groups.is_empty(), "{}: no .mcap files", a.recording.display());
+    let mut failed = Vec::new();
+    for files in &groups {
+        if groups.len() > 1 && !a.json {
+            println!("== recording {}", files[0].display());
+        }
+        if let Err(e) = run_one(a, files) {
+            if groups.len() == 1 {
+                return Err(e);
+            }
+            eprintln!("podctl: {e:#}");
+            failed.push(files[0].display().to_string());
+        }
+    }
+    anyhow::ensure!(
+        failed.is_empty(),
+        "{} of {} recordings differ: {}",
+        failed.len(),
+        groups.len(),
+        failed.join(", ")
+    );
+    Ok(())
+}
+
+/// Replays one recording (its files in order).
+fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
+    let files = files.to_vec();
     let first = read_file(&files[0]).with_context(|| format!("reading {}", files[0].display()))?;
     let (cfg, source) = pod_config(a, first.config.as_ref())?;
     drop(first);
@@ -197,11 +217,14 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         files.len(),
         total as f64 / 1e6
     ));
-    let report = replay_files(&files, &cfg);
+    let report = match &cfg {
+        Source::Daemon(c) => replay_files_with_config(&files, c),
+        Source::Rig(p) => replay_files(&files, p),
+    };
     bar.finish_and_clear();
     let report = report.with_context(|| format!("replaying {}", a.recording.display()))?;
     let v = verdict(&report);
-    let mismatch = [(EO, &report.eo), ("/pos/decoded", &report.decoded)]
+    let mismatch = [(EO, &report.eo), ("/pos/decoded", &report.decoded), (TARGET, &report.target)]
         .into_iter()
         .find_map(|(t, s)| s.first_mismatch.map(|i| (t, i)));
     let frames = match mismatch {
@@ -221,6 +244,9 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             "events": report.events,
             "eo": stream_json(&report.eo),
             "decoded": stream_json(&report.decoded),
+            "target": stream_json(&report.target),
+            "locates": report.locates,
+            "ticks": report.ticks,
             "verdict": match v {
                 Verdict::Identical => "identical",
                 Verdict::RecordedIsPrefix => "recorded_is_prefix",
@@ -248,6 +274,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         }
         let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
         let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
+        let _ = writeln!(s, "{}", stream_line(TARGET, &report.target));
         if let Some((Some(r), Some(p))) = frames {
             let _ =
                 writeln!(s, "at the first /eo mismatch: recorded frame {r}, replayed frame {p}");
@@ -271,12 +298,15 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             anyhow::bail!("replay differs from {}: {t} first mismatch at message {i}", path(a))
         }
         (Verdict::Mismatch, None) => anyhow::bail!(
-            "replay differs from {}: /eo {} recorded vs {} replayed, /pos/decoded {} vs {}",
+            "replay differs from {}: /eo {} recorded vs {} replayed, /pos/decoded {} vs {}, \
+             /target {} vs {}",
             path(a),
             report.eo.recorded,
             report.eo.replayed,
             report.decoded.recorded,
-            report.decoded.replayed
+            report.decoded.replayed,
+            report.target.recorded,
+            report.target.replayed
         ),
         _ => Ok(()),
     }

@@ -45,6 +45,10 @@ struct Cli {
     /// Keep the generated rig folder here (default: a temporary folder, removed at the end).
     #[arg(long)]
     keep: Option<PathBuf>,
+    /// Calibration file (`podctl calibrate --out`): its chain, camera and boresight σ replace
+    /// the scenario's nominal ones.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -88,7 +92,14 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let perfect = cli.perfect_sensors || scenario_is_perfect(&scenario);
-    let cfg = PodConfig::from_scenario(&scenario, perfect)?;
+    let mut cfg = PodConfig::from_scenario(&scenario, perfect)?;
+    if let Some(path) = &cli.calibration {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading calibration {}", path.display()))?;
+        let cal = calib::output::CalibrationFile::from_toml(&text)
+            .with_context(|| format!("calibration {}", path.display()))?;
+        podd::rig::calibration::apply_calibration(&mut cfg, &cal)?;
+    }
     let (eos, truth_dir, engine, pos_stats, can_stats) = if live {
         eprintln!(
             "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",

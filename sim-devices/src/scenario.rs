@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 pub const BUILTIN: &[(&str, &str)] = &[
     ("tower-crane", include_str!("../scenarios/tower-crane.toml")),
     ("helicopter-orbit", include_str!("../scenarios/helicopter-orbit.toml")),
+    ("tower-crane-uncalibrated", include_str!("../scenarios/tower-crane-uncalibrated.toml")),
 ];
 
 /// Why a scenario could not be loaded.
@@ -70,6 +71,12 @@ pub struct Scenario {
     /// Kinematic chain constants and encoder conventions.
     #[serde(default)]
     pub mounting: Mounting,
+    /// What the integrator *believes* the mounting and camera are (design values before
+    /// calibration). podsim ignores it (the truth is `[mounting]` and `[camera]`); podd's
+    /// scenario configuration takes its nominal values from here where given. Absent: podd
+    /// is told the true values (a perfectly calibrated pod).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nominal: Option<Nominal>,
     /// Surveyed control points / targets.
     pub control_points: ControlPoints,
     /// POS (NovAtel) model.
@@ -323,6 +330,34 @@ impl Default for Mounting {
             elevation_encoder: d_el_enc(),
         }
     }
+}
+
+/// The integrator's nominal (uncalibrated) mounting and camera: every key optional, a missing
+/// key means the true value (from `[mounting]` / `[camera]`) is known.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Nominal {
+    /// Lever arm, body FRD, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever_arm_m: Option<[f64; 3]>,
+    /// Boresight Z-Y-X Euler [roll, pitch, yaw], deg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boresight_deg: Option<[f64; 3]>,
+    /// Azimuth encoder reading at gimbal angle zero, deg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub azimuth_zero_offset_deg: Option<f64>,
+    /// Elevation encoder reading at gimbal angle zero, deg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub elevation_zero_offset_deg: Option<f64>,
+    /// Focal length, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focal_length_mm: Option<f64>,
+    /// Principal point offset from the image centre, px.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub principal_offset_px: Option<[f64; 2]>,
+    /// Brown–Conrady `[k1, k2, k3, p1, p2]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<[f64; 5]>,
 }
 
 /// Control points or targets.
@@ -930,6 +965,11 @@ impl Scenario {
                 "camera: width_px, height_px, pixel_pitch_um and focal_length_mm must be > 0"
                     .into(),
             );
+        }
+        if let Some(f) = self.nominal.as_ref().and_then(|n| n.focal_length_mm)
+            && !positive(f)
+        {
+            return bad("nominal: focal_length_mm must be > 0".into());
         }
         if c.observation_sigma_px < 0.0 || c.exposure_us < 0.0 {
             return bad("camera: observation_sigma_px and exposure_us must be ≥ 0".into());

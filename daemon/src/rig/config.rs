@@ -57,16 +57,25 @@ impl PodConfig {
         let m = &s.mounting;
         let e = &s.pos.errors;
         let c = &s.camera;
+        // The integrator's beliefs: `[nominal]` where given, else the true value.
+        let n = s.nominal.clone().unwrap_or_default();
+        let focal_mm = n.focal_length_mm.unwrap_or(c.focal_length_mm);
+        let offset_px = n.principal_offset_px.unwrap_or(c.principal_offset_px);
+        let [k1, k2, k3, p1, p2] = n.distortion.unwrap_or([c.k1, c.k2, c.k3, c.p1, c.p2]);
         let camera = CameraModel::new(
-            c.focal_length_mm / (c.pixel_pitch_um * 1e-3),
-            f64::from(c.width_px) / 2.0 + c.principal_offset_px[0],
-            f64::from(c.height_px) / 2.0 + c.principal_offset_px[1],
+            focal_mm / (c.pixel_pitch_um * 1e-3),
+            f64::from(c.width_px) / 2.0 + offset_px[0],
+            f64::from(c.height_px) / 2.0 + offset_px[1],
             c.width_px,
             c.height_px,
-            BrownConrady { k1: c.k1, k2: c.k2, k3: c.k3, p1: c.p1, p2: c.p2 },
+            BrownConrady { k1, k2, k3, p1, p2 },
         )?;
-        let az = encoder(&m.azimuth_encoder);
-        let el = encoder(&m.elevation_encoder);
+        let mut az_spec = m.azimuth_encoder.clone();
+        let mut el_spec = m.elevation_encoder.clone();
+        az_spec.zero_offset_deg = n.azimuth_zero_offset_deg.unwrap_or(az_spec.zero_offset_deg);
+        el_spec.zero_offset_deg = n.elevation_zero_offset_deg.unwrap_or(el_spec.zero_offset_deg);
+        let az = encoder(&az_spec);
+        let el = encoder(&el_spec);
         let step = |a: &EncoderAxisConfig| {
             std::f64::consts::TAU / f64::from(a.steps_per_turn) / 12f64.sqrt()
         };
@@ -75,10 +84,10 @@ impl PodConfig {
             chain: ChainConfig {
                 pos_placement: PosPlacement::Base,
                 mount_rpy_deg: m.mount_rotation_deg,
-                lever_arm_m: m.lever_arm_m,
+                lever_arm_m: n.lever_arm_m.unwrap_or(m.lever_arm_m),
                 camera_offset_m: m.camera_offset_m,
                 gimbal: GimbalConfig::default(),
-                boresight_rpy_deg: m.boresight_deg,
+                boresight_rpy_deg: n.boresight_deg.unwrap_or(m.boresight_deg),
             },
             host_pps: PpsConfig::default(),
             envelope: EnvelopeConfig {

@@ -10,3 +10,4 @@ pub mod config;
 pub mod evaluate;
 pub mod live;
 pub mod replay;
+pub mod calibration;

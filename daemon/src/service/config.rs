@@ -56,6 +56,11 @@ pub struct Config {
     /// On-disk recording.
     #[serde(default)]
     pub recording: Recording,
+    /// A calibration file (`podctl calibrate --out`), relative to this file: its `[chain]` and
+    /// `[camera]` replace `[geometry]` and `[camera]`, and its boresight σ replaces
+    /// `engine.boresight_sigma_deg` (see [`apply_calibration_file`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<PathBuf>,
 }
 
 /// Device connections.
@@ -449,11 +454,32 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
             return Err(located(dotted(&key), span, message));
         }
     };
+    let mut config = config;
+    let base = Path::new(file).parent().unwrap_or(Path::new(""));
+    if let Err(message) = apply_calibration_file(&mut config, base) {
+        let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), "calibration"));
+        return Err(located("calibration".into(), span, message));
+    }
     if let Err((key, message)) = config.validate() {
         let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), &key));
         return Err(located(key, span, message));
     }
     Ok(config)
+}
+
+/// Applies the `calibration` key: reads the file (a relative path is taken from `base`, the
+/// configuration file's folder) and replaces the geometry, the camera and the boresight σ by
+/// the calibrated ones. No key: nothing changes.
+pub fn apply_calibration_file(config: &mut Config, base: &Path) -> Result<(), String> {
+    let Some(rel) = &config.calibration else { return Ok(()) };
+    let path = base.join(rel);
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let cal = calib::output::CalibrationFile::from_toml(&text)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    config.geometry = cal.chain;
+    config.camera = cal.camera;
+    config.engine.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
+    Ok(())
 }
 
 /// 1-based line and column (in characters) of a byte offset.

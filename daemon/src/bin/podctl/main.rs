@@ -2,6 +2,7 @@
 //!
 //! One module per subcommand; `main` only parses the command line and dispatches.
 
+mod calibrate;
 mod decode;
 
 use std::path::PathBuf;
@@ -30,11 +31,15 @@ enum Cmd {
         /// Capture file, or `-` for standard input.
         file: PathBuf,
     },
+    /// Self-calibrating bundle adjustment from control-point observations → calibration file
+    /// and report.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Decode { format, file } => decode::run(format, &file),
+        Cmd::Calibrate(args) => calibrate::run(&args),
     }
 }

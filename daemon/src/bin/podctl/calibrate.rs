@@ -1,0 +1,318 @@
+//! `podctl calibrate`: self-calibrating bundle adjustment from a `podsim emit` folder (or any
+//! folder in its layout) and control-point observations → a calibration file podd reads and a
+//! report (JSON, text with the paper's Table 1 on check points, SVG residual plot).
+//!
+//! The exposures are podd's own: the folder's raw streams (POS bytes, CAN log, PPS edges) run
+//! through podd's decode → ingest → fusion pipeline with the *nominal* configuration, and every
+//! non-degraded EO gives one adjustment exposure (the POS solution interpolated at mid-exposure
+//! as reported, its σ from podd's covariance, the gimbal angles podd used).
+//!
+//! The nominal system (starting chain and camera, and the rest of the rig configuration) comes
+//! from the folder's `scenario.toml` through `PodConfig::from_scenario` — its `[nominal]` table
+//! where present, which is what the integrator believes; `--initial FILE` (a TOML with `[chain]`
+//! and `[camera]`, or an earlier calibration file) replaces the chain and camera.
+//!
+//! Exposure ids: observation files refer to the camera's frame counter. podsim's
+//! `truth/exposures.csv` lists that counter (`index`) with the strobe's mid-exposure time, so
+//! for a podsim folder each EO is matched to the frame whose mid-exposure time is nearest
+//! (within half a frame period) — only the association is taken from it, no truth value.
+//! Without that file the EO's own frame number is the id.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail, ensure};
+use calib::io::{CoordinateSystem, PixelOrigin, load_control_points, load_observations};
+use calib::{CalibInputs, CalibOptions, DriftTerms, GroundPoint, PointRole, calibrate};
+use clap::{Args, ValueEnum};
+use georef::Ellipsoid;
+use indicatif::{ProgressBar, ProgressStyle};
+use podd::pipeline::{Output, Pipeline};
+use podd::rig::calibration::{exposure_input, nominal_system};
+use podd::rig::config::PodConfig;
+use podd::rig::replay::{Csv, load_emit_folder};
+use podsim::scenario::Scenario;
+
+/// Pixel origin of the observation file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Origin {
+    /// podsim's convention for a podsim folder (outer corner), else `centre`.
+    Auto,
+    /// The outer top-left corner is (0, 0) (podsim).
+    Corner,
+    /// The centre of the top-left pixel is (0, 0) (georef, podd's locate requests).
+    Centre,
+}
+
+/// Drift model terms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Drift {
+    /// No drift model.
+    None,
+    /// Constant offsets.
+    Constant,
+    /// Linear-in-time rates.
+    Linear,
+    /// Constant and linear.
+    ConstantAndLinear,
+}
+
+/// Command-line arguments of `podctl calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// A `podsim emit` folder (POS, GNSS, CAN, PPS streams + scenario.toml).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Surveyed control points: CSV `id,lat_deg,lon_deg,h_m[,sigma_e_m,sigma_n_m,sigma_u_m][,role]`
+    /// (WGS84 geodetic, ellipsoidal height).
+    #[arg(long)]
+    pub control_points: PathBuf,
+    /// Image observations: CSV `exposure,point_id,u_px|u_obs_px,v_px|v_obs_px[,sigma_px]`.
+    #[arg(long)]
+    pub observations: PathBuf,
+    /// Check points, not used in the adjustment: a number N (the N points farthest from a
+    /// well-spread control set are held out) or a file with one point id per line.
+    #[arg(long)]
+    pub check_points: Option<String>,
+    /// Where to write the calibration file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Report folder (report.json, report.txt, residuals.svg, calibration.toml).
+    #[arg(long)]
+    pub report: PathBuf,
+    /// Initial chain and camera (TOML `[chain]`, `[camera]`); default: the folder's scenario.
+    #[arg(long)]
+    pub initial: Option<PathBuf>,
+    /// Pixel origin of the observations.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub pixel_origin: Origin,
+    /// Pixel σ where the observation file has none (px).
+    #[arg(long, default_value_t = 0.5)]
+    pub pixel_sigma: f64,
+    /// Survey σ per axis where the control-point file has none (m); 0 holds points fixed.
+    #[arg(long, default_value_t = 0.005)]
+    pub control_sigma: f64,
+    /// Drift model of the POS (the paper's eqs. 4–9), one set per flight.
+    #[arg(long, value_enum, default_value = "none")]
+    pub drift: Drift,
+    /// Use every k-th exposure only (1 = all).
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+}
+
+fn progress(len: u64, what: &str) -> ProgressBar {
+    // indicatif draws on stderr and hides itself when stderr is not a terminal.
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:<28} {bar:40} {percent:>3}% {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// The rig configuration of a podsim folder.
+fn folder_config(dir: &Path) -> anyhow::Result<PodConfig> {
+    let path = dir.join("scenario.toml");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
+    let s = Scenario::from_toml(&path.display().to_string(), &text)?;
+    Ok(PodConfig::from_scenario(&s, false)?)
+}
+
+/// Frame counter per mid-exposure time from podsim's `truth/exposures.csv`, sorted by time.
+fn frame_times(dir: &Path) -> anyhow::Result<Option<Vec<(i64, u64)>>> {
+    let path = dir.join("truth").join("exposures.csv");
+    if !path.exists() {
+        return Ok(None);
+    }
+    let csv = Csv::load(&path)?;
+    let (ci, cm) = (csv.col("index")?, csv.col("mid_gps_ns")?);
+    let mut v = Vec::with_capacity(csv.rows.len());
+    for r in &csv.rows {
+        v.push((csv.get::<i64>(r, cm)?, csv.get::<u64>(r, ci)?));
+    }
+    v.sort_unstable();
+    Ok(Some(v))
+}
+
+/// Runs podd's pipeline over the folder; returns the EOs.
+fn fuse(dir: &Path, cfg: &PodConfig) -> anyhow::Result<Vec<podd::fusion::engine::ExposureEo>> {
+    let events = load_emit_folder(dir)?;
+    let mut p = Pipeline::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bar = progress(events.len() as u64, "fusing raw streams");
+    let mut out = Vec::new();
+    let mut eos = Vec::new();
+    let take = |out: &mut Vec<Output>, eos: &mut Vec<_>| {
+        eos.extend(out.drain(..).filter_map(|o| match o {
+            Output::Eo(eo) => Some(*eo),
+            Output::Decoded(_) => None,
+        }))
+    };
+    for (i, ev) in events.iter().enumerate() {
+        p.push(ev, &mut out);
+        take(&mut out, &mut eos);
+        if i % 4096 == 0 {
+            bar.set_position(i as u64);
+        }
+    }
+    p.finish(&mut out);
+    take(&mut out, &mut eos);
+    bar.finish_and_clear();
+    Ok(eos)
+}
+
+/// Picks `n_check` check points: the complement of a control set chosen by farthest-point
+/// sampling (well spread over the field), starting from the point nearest the centroid.
+fn spread_check_points(points: &[GroundPoint], n_check: usize) -> HashSet<String> {
+    let n_control = points.len().saturating_sub(n_check);
+    let mut chosen: Vec<usize> = Vec::with_capacity(n_control);
+    if n_control > 0 {
+        let c = points.iter().map(|p| p.ecef_m).sum::<nalgebra::Vector3<f64>>()
+            / points.len() as f64;
+        let first = (0..points.len())
+            .min_by(|&a, &b| {
+                (points[a].ecef_m - c).norm().total_cmp(&(points[b].ecef_m - c).norm())
+            })
+            .unwrap_or(0);
+        chosen.push(first);
+        let mut dist: Vec<f64> = points.iter().map(|p| (p.ecef_m - points[first].ecef_m).norm()).collect();
+        while chosen.len() < n_control {
+            let next = (0..points.len())
+                .filter(|i| !chosen.contains(i))
+                .max_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+                .unwrap_or(0);
+            chosen.push(next);
+            for (i, d) in dist.iter_mut().enumerate() {
+                *d = d.min((points[i].ecef_m - points[next].ecef_m).norm());
+            }
+        }
+    }
+    (0..points.len()).filter(|i| !chosen.contains(i)).map(|i| points[i].id.clone()).collect()
+}
+
+/// Runs `podctl calibrate`.
+pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
+    ensure!(a.every >= 1, "--every must be ≥ 1");
+    if a.data.extension().is_some_and(|e| e == "mcap") {
+        bail!(
+            "{}: MCAP input is not supported yet (a recording carries no rig configuration); \
+             use a podsim emit folder",
+            a.data.display()
+        );
+    }
+    let cfg = folder_config(&a.data)?;
+    let (mut chain, mut camera) = nominal_system(&cfg);
+    if let Some(path) = &a.initial {
+        let init = calib::job::load_initial(path)?;
+        chain = init.chain;
+        camera = init.camera;
+    }
+    let eos = fuse(&a.data, &cfg)?;
+    ensure!(!eos.is_empty(), "{}: podd fused no exposure", a.data.display());
+    let period = cfg.engine.options.exposure.frame_period_ns;
+    let frames = frame_times(&a.data)?;
+    let mut exposures = Vec::with_capacity(eos.len());
+    let mut skipped = 0usize;
+    for eo in eos.iter().step_by(a.every) {
+        let t = eo.exposure.mid_gps_ns;
+        let id = match &frames {
+            None => Some(eo.exposure.frame),
+            Some(f) => {
+                let k = f.partition_point(|x| x.0 < t);
+                [k.checked_sub(1), Some(k)]
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|i| f.get(i))
+                    .min_by_key(|x| (x.0 - t).abs())
+                    .filter(|x| (x.0 - t).abs() < period / 2)
+                    .map(|x| x.1)
+            }
+        };
+        match id.and_then(|id| exposure_input(eo, id, 0)) {
+            Some(e) => exposures.push(e),
+            None => skipped += 1,
+        }
+    }
+    let origin = match a.pixel_origin {
+        Origin::Corner => PixelOrigin::Corner,
+        Origin::Centre => PixelOrigin::Centre,
+        Origin::Auto => PixelOrigin::Corner,
+    };
+    let mut observations = load_observations(&a.observations, a.pixel_sigma, origin)?;
+    let ids: HashSet<u64> = exposures.iter().map(|e| e.id).collect();
+    let n_obs = observations.len();
+    observations.retain(|o| ids.contains(&o.exposure));
+    let mut points = load_control_points(
+        &a.control_points,
+        &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
+        [a.control_sigma; 3],
+        PointRole::Control,
+    )?;
+    if let Some(spec) = &a.check_points {
+        let check: HashSet<String> = match spec.parse::<usize>() {
+            Ok(n) => {
+                ensure!(n < points.len(), "--check-points {n}: only {} points", points.len());
+                spread_check_points(&points, n)
+            }
+            Err(_) => std::fs::read_to_string(spec)
+                .with_context(|| format!("reading check-point list {spec}"))?
+                .lines()
+                .map(|l| l.split(',').next().unwrap_or("").trim().to_string())
+                .filter(|l| !l.is_empty() && !l.starts_with('#') && l != "id")
+                .collect(),
+        };
+        let known: HashSet<&str> = points.iter().map(|p| p.id.as_str()).collect();
+        if let Some(bad) = check.iter().find(|c| !known.contains(c.as_str())) {
+            bail!("check point {bad} is not in {}", a.control_points.display());
+        }
+        for p in &mut points {
+            if check.contains(&p.id) {
+                p.role = PointRole::Check;
+            }
+        }
+    }
+    let n_check = points.iter().filter(|p| p.role == PointRole::Check).count();
+    eprintln!(
+        "podctl calibrate: {} exposures from podd's fusion ({} skipped: degraded or unmatched), \
+         {} of {} observations, {} control + {} check points",
+        exposures.len(),
+        skipped,
+        observations.len(),
+        n_obs,
+        points.len() - n_check,
+        n_check
+    );
+    let inputs = CalibInputs { chain, camera, exposures, points, observations };
+    let options = CalibOptions {
+        drift: calib::DriftModel {
+            terms: match a.drift {
+                Drift::None => DriftTerms::None,
+                Drift::Constant => DriftTerms::Constant,
+                Drift::Linear => DriftTerms::Linear,
+                Drift::ConstantAndLinear => DriftTerms::ConstantAndLinear,
+            },
+            ..calib::DriftModel::default()
+        },
+        ..CalibOptions::default()
+    };
+    let spinner = ProgressBar::new_spinner();
+    spinner.set_message("bundle adjustment");
+    spinner.enable_steady_tick(std::time::Duration::from_millis(120));
+    let cal = calibrate(&inputs, &options);
+    spinner.finish_and_clear();
+    let cal = cal?;
+    let written = calib::job::write_outputs(&cal, &a.report)?;
+    let file = calib::output::CalibrationFile::from_calibration(&cal).to_toml()?;
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&a.out, file).with_context(|| format!("writing {}", a.out.display()))?;
+    eprint!("{}", calib::report::to_text(&cal));
+    eprintln!(
+        "podctl calibrate: wrote {} and {}",
+        a.out.display(),
+        written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    );
+    Ok(())
+}

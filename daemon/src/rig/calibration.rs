@@ -1,0 +1,91 @@
+//! The bridge between podd's fusion and the `calib` crate: podd's exposure EOs → the
+//! adjustment's exposures, the rig's nominal system → the adjustment's starting values, and a
+//! calibration file → the rig's [`PodConfig`].
+//!
+//! Pixel conventions: the rig's camera model (built from a podsim scenario) puts the pixel origin
+//! at the outer top-left corner (podsim's convention); georef's [`CameraConfig`] (and so the
+//! calibration file) puts it at the centre of the first pixel. The two principal points differ
+//! by ½ px in u and v, converted here in both directions.
+
+use calib::ExposureInput;
+use calib::output::CalibrationFile;
+use georef::Ellipsoid;
+use georef::attitude::body_to_local;
+use georef::camera::{CameraConfig, CameraError, CameraModel};
+use georef::chain::{ChainConfig, GimbalAngles, PosPose};
+use nalgebra::Matrix3;
+
+use crate::fusion::engine::ExposureEo;
+
+use super::config::PodConfig;
+
+/// Shift from the rig's corner-origin principal point to georef's centre-origin one (px).
+const CORNER_TO_CENTRE_PX: f64 = 0.5;
+
+/// The nominal system of a rig configuration as calib's starting values: the engine's chain
+/// and its camera with the principal point in georef's convention (focal length in px).
+pub fn nominal_system(cfg: &PodConfig) -> (ChainConfig, CameraConfig) {
+    let c = &cfg.camera;
+    let camera = CameraConfig {
+        image_width_px: c.width_px,
+        image_height_px: c.height_px,
+        pixel_pitch_um: None,
+        focal_length_mm: None,
+        focal_length_px: Some(c.focal_length_px),
+        // cx(corner) = w/2 + offset; cx(centre) = (w − 1)/2 + offset: the offset is the same.
+        principal_point_offset_px: [
+            c.cx_px - f64::from(c.width_px) / 2.0,
+            c.cy_px - f64::from(c.height_px) / 2.0,
+        ],
+        distortion: c.distortion,
+    };
+    (cfg.engine.chain.clone(), camera)
+}
+
+/// Replace the rig configuration's chain, camera and boresight σ by a calibration file's.
+pub fn apply_calibration(cfg: &mut PodConfig, cal: &CalibrationFile) -> Result<(), CameraError> {
+    let m = CameraModel::from_config(&cal.camera)?;
+    cfg.camera = CameraModel::new(
+        m.focal_length_px,
+        m.cx_px + CORNER_TO_CENTRE_PX,
+        m.cy_px + CORNER_TO_CENTRE_PX,
+        m.width_px,
+        m.height_px,
+        m.distortion,
+    )?;
+    cfg.engine.chain = cal.chain.clone();
+    cfg.engine.options.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
+    Ok(())
+}
+
+/// One of podd's exposure EOs as an adjustment exposure: the interpolated POS solution at
+/// mid-exposure (as reported), the gimbal angles podd used, and the POS σ from podd's pose
+/// covariance (position NED diagonal; attitude block turned into POS body axes). `id` is the
+/// exposure id the observations refer to. `None` for degraded EOs (stale or missing inputs,
+/// bad POS status, unsynchronised time) or a non-positive σ.
+pub fn exposure_input(eo: &ExposureEo, id: u64, strip: u32) -> Option<ExposureInput> {
+    if eo.flags.degraded {
+        return None;
+    }
+    let p = &eo.pos;
+    let q = body_to_local(p.roll_rad, p.pitch_rad, p.azimuth_rad);
+    let pos = PosPose::from_geodetic(&Ellipsoid::WGS84, p.lat_rad, p.lon_rad, p.height_m, q);
+    let cov = eo.covariance_matrix();
+    let pos_sigma_ned_m: [f64; 3] = std::array::from_fn(|k| cov[(k, k)].max(0.0).sqrt());
+    let att_ned = Matrix3::from_fn(|r, c| cov[(3 + r, 3 + c)]);
+    let r = *pos.ned_from_body.to_rotation_matrix().matrix();
+    let att_body = r.transpose() * att_ned * r;
+    let att_sigma_body_rad: [f64; 3] = std::array::from_fn(|k| att_body[(k, k)].max(0.0).sqrt());
+    if !pos_sigma_ned_m.iter().chain(&att_sigma_body_rad).all(|&s| s.is_finite() && s > 0.0) {
+        return None;
+    }
+    Some(ExposureInput {
+        id,
+        mid_gps_ns: eo.exposure.mid_gps_ns,
+        strip,
+        pos,
+        pos_sigma_ned_m,
+        att_sigma_body_rad,
+        gimbal: GimbalAngles { azimuth_rad: eo.gimbal_rad[0], elevation_rad: eo.gimbal_rad[1] },
+    })
+}

@@ -84,6 +84,9 @@ pub(crate) struct Problem {
     pub free: Vec<usize>,
     pub free_of_full: Vec<Option<usize>>,
     pub n_point_unknowns: usize,
+    /// A priori observations of free globals: (free index, value, 1/σ) — the drift constants'
+    /// prior (the POS bias σ).
+    pub priors: Vec<(usize, f64, f64)>,
 }
 
 /// The estimated state.
@@ -291,6 +294,9 @@ impl Problem {
                 }
             }
         }
+        for &(g, x0, is) in &self.priors {
+            c += ((s.full[self.free[g]] - x0) * is).powi(2);
+        }
         Ok(c)
     }
 }
@@ -492,6 +498,11 @@ impl Problem {
                 }
             }
         }
+        // Priors on globals.
+        for &(g, x0, is) in &self.priors {
+            let e = (s.full[self.free[g]] - x0) * is;
+            accumulate(&mut c, &mut gy, &[[is]], &[g], &[e]);
+        }
         Ok(Normals { blocks, rows: rows_all, c, g: gy })
     }
 
@@ -684,6 +695,6 @@ impl Problem {
         let n_pos = 6 * self.exps.len();
         let n_cp = 3 * self.pts.iter().filter(|p| p.unknown.is_some() && p.prior.is_some()).count();
         let u = 6 * self.exps.len() + self.n_point_unknowns + self.free.len();
-        (n_img + n_pos + n_cp, u)
+        (n_img + n_pos + n_cp + self.priors.len(), u)
     }
 }

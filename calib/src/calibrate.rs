@@ -319,6 +319,23 @@ fn prepare(
             free.len()
         )));
     }
+    // Priors of the drift constants (internal units: m, rad; report units are deg for the
+    // rotations, the σ given here are rad).
+    let mut priors = Vec::new();
+    if let (Some(sig), true) = (options.drift_constant_sigma, options.drift.terms.constant()) {
+        for gi in 0..group_refs.len() {
+            for (k, &sg) in sig.iter().enumerate() {
+                if !(sg.is_finite() && sg > 0.0) {
+                    return Err(CalibError::Input(format!(
+                        "drift constant σ {k} must be > 0 (got {sg})"
+                    )));
+                }
+                if let Some(g) = free_of_full[N_SYSTEM + N_DRIFT * gi + k] {
+                    priors.push((g, 0.0, 1.0 / sg));
+                }
+            }
+        }
+    }
     let state = State {
         full,
         points: pts.iter().map(|p| p.x0).collect(),
@@ -334,6 +351,7 @@ fn prepare(
         free,
         free_of_full,
         n_point_unknowns,
+        priors,
     };
     Ok((problem, state, group_refs))
 }

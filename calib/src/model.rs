@@ -197,6 +197,14 @@ pub struct CalibOptions {
     pub scale_covariance_by_sigma0: bool,
     /// Correlations with |ρ| above this are flagged in the report.
     pub high_correlation: f64,
+    /// A priori σ of the drift constants (north, east, down m; rotation about body x, y, z
+    /// rad), prior mean 0: the POS's bias over the flight, e.g. its Gauss–Markov σ when the
+    /// correlation time is longer than the flight. `None`: the constants are free. With a
+    /// constant heading a position drift constant is the lever arm seen from the ground, so
+    /// free both and the normal matrix is singular; with this prior the lever arm's σ includes
+    /// the POS bias honestly.
+    #[serde(default)]
+    pub drift_constant_sigma: Option<[f64; 6]>,
 }
 
 impl Default for CalibOptions {
@@ -208,6 +216,7 @@ impl Default for CalibOptions {
             max_iterations: 30,
             scale_covariance_by_sigma0: true,
             high_correlation: 0.9,
+            drift_constant_sigma: None,
         }
     }
 }

@@ -93,8 +93,13 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 0.005)]
     pub control_sigma: f64,
     /// Drift model of the POS (the paper's eqs. 4–9), one set per flight.
-    #[arg(long, value_enum, default_value = "none")]
+    #[arg(long, value_enum, default_value = "constant-and-linear")]
     pub drift: Drift,
+    /// Estimate the drift constants without a prior. By default they are a priori 0 ± the
+    /// POS's median reported σ (a POS bias over the flight): with a constant heading a free
+    /// position constant cannot be told from the lever arm.
+    #[arg(long)]
+    pub free_drift_constants: bool,
     /// Use every k-th exposure only (1 = all).
     #[arg(long, default_value_t = 1)]
     pub every: usize,
@@ -283,6 +288,15 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         points.len() - n_check,
         n_check
     );
+    let median = |k: usize| {
+        let mut v: Vec<f64> = exposures
+            .iter()
+            .map(|e| if k < 3 { e.pos_sigma_ned_m[k] } else { e.att_sigma_body_rad[k - 3] })
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let drift_constant_sigma: [f64; 6] = std::array::from_fn(median);
     let inputs = CalibInputs { chain, camera, exposures, points, observations };
     let options = CalibOptions {
         drift: calib::DriftModel {
@@ -294,6 +308,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
             },
             ..calib::DriftModel::default()
         },
+        drift_constant_sigma: (!a.free_drift_constants).then_some(drift_constant_sigma),
         ..CalibOptions::default()
     };
     let spinner = ProgressBar::new_spinner();

@@ -1,0 +1,230 @@
+//! End to end calibration (issue 7): podsim's `tower-crane-uncalibrated` (true mounting and
+//! camera differ from the integrator's `[nominal]` by boresight 0.1°/axis, lever arm 5 cm/axis,
+//! encoder zero offsets, focal length −0.3 %, principal point and distortion) is emitted for
+//! 60 s; the built `podctl calibrate` runs on the folder (podd's own fusion of the raw streams
+//! gives the exposures) with a third of the 99 control points as control and the rest as check
+//! points; then `podd --replay … --calibration` is run.
+//!
+//! Truth comes from the scenario file (podsim's `[mounting]`/`[camera]`), never from the code
+//! under test. The error-free reference is the same emitted streams (same seed) with the
+//! `[nominal]` table removed, i.e. podd told the true values.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use podsim::scenario::Scenario;
+use serde_json::Value;
+
+const SECONDS: i64 = 60;
+
+fn podctl_calibrate(dir: &Path, observations: &Path, out: &Path, report: &Path) -> Value {
+    let truth = dir.join("truth");
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .arg("calibrate")
+        .arg("--data")
+        .arg(dir)
+        .arg("--control-points")
+        .arg(truth.join("control_points.csv"))
+        .arg("--observations")
+        .arg(observations)
+        .args(["--check-points", "66", "--every", "5"])
+        .arg("--out")
+        .arg(out)
+        .arg("--report")
+        .arg(report)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    eprintln!("{stderr}");
+    assert!(o.status.success(), "podctl calibrate failed: {stderr}");
+    for f in ["calibration.toml", "report.json", "report.txt", "residuals.svg"] {
+        let p = report.join(f);
+        assert!(std::fs::metadata(&p).is_ok_and(|m| m.len() > 100), "{} missing", p.display());
+    }
+    assert!(std::fs::read_to_string(out).unwrap().contains("[chain]"));
+    serde_json::from_str(&std::fs::read_to_string(report.join("report.json")).unwrap()).unwrap()
+}
+
+fn podd_replay(dir: &Path, calibration: Option<&Path>, report: &Path) -> Value {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_podd"));
+    cmd.arg("--replay").arg(dir).arg("--report").arg(report);
+    if let Some(c) = calibration {
+        cmd.arg("--calibration").arg(c);
+    }
+    let o = cmd.output().unwrap();
+    eprintln!("{}", String::from_utf8_lossy(&o.stdout));
+    assert!(o.status.success(), "podd failed: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(report).unwrap()).unwrap()
+}
+
+fn param<'a>(cal: &'a Value, name: &str) -> &'a Value {
+    cal["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap_or_else(|| panic!("no parameter {name}"))
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap()
+}
+
+/// A copy of the folder (symlinks to the streams) whose scenario.toml has no `[nominal]`.
+fn error_free_copy(dir: &Path, scenario: &Scenario, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        if e.file_name() != "scenario.toml" {
+            std::os::unix::fs::symlink(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+    let mut s = scenario.clone();
+    s.nominal = None;
+    std::fs::write(to.join("scenario.toml"), toml::to_string(&s).unwrap()).unwrap();
+}
+
+#[test]
+fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rig: PathBuf = tmp.path().join("rig");
+    let scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
+    assert!(scenario.nominal.is_some());
+    podsim::emit::emit(podsim::world::World::new(scenario.clone()), SECONDS * 1_000_000_000, &rig)
+        .unwrap();
+    let reference = tmp.path().join("error-free");
+    error_free_copy(&rig, &scenario, &reference);
+
+    // Calibrate.
+    let obs = rig.join("truth").join("observations.csv");
+    let calib_toml = tmp.path().join("calib.toml");
+    let cal = podctl_calibrate(&rig, &obs, &calib_toml, &tmp.path().join("report"));
+    assert!(cal["blunders"].as_array().unwrap().is_empty(), "false blunders {}", cal["blunders"]);
+
+    // Truth from the scenario file. Encoder zero offsets: podsim reads `dir·angle + zero`,
+    // podd subtracts `dir·zero_nominal`, so the reported angle is off by
+    // `dir·(zero_true − zero_nominal)` — the chain zero offset calib estimates. The elevation
+    // zero offset is held fixed (it is a rotation about the same axis as the boresight pitch):
+    // the boresight pitch estimates the sum, `pitch − dir·(zero_true − zero_nominal)`.
+    let m = &scenario.mounting;
+    let c = &scenario.camera;
+    let n = scenario.nominal.as_ref().unwrap();
+    let az = &m.azimuth_encoder;
+    let el = &m.elevation_encoder;
+    let az_zero =
+        f64::from(az.direction) * (az.zero_offset_deg - n.azimuth_zero_offset_deg.unwrap());
+    let el_zero =
+        f64::from(el.direction) * (el.zero_offset_deg - n.elevation_zero_offset_deg.unwrap());
+    let truth = [
+        ("boresight_roll", m.boresight_deg[0]),
+        ("boresight_pitch", m.boresight_deg[1] - el_zero),
+        ("boresight_yaw", m.boresight_deg[2]),
+        ("lever_arm_x", m.lever_arm_m[0]),
+        ("lever_arm_y", m.lever_arm_m[1]),
+        ("lever_arm_z", m.lever_arm_m[2]),
+        ("azimuth_zero_offset", az_zero),
+        ("focal_length", c.focal_length_mm / (c.pixel_pitch_um * 1e-3)),
+        ("principal_point_x0", c.principal_offset_px[0]),
+        ("principal_point_y0", c.principal_offset_px[1]),
+        ("k1", c.k1),
+        ("k2", c.k2),
+        ("p1", c.p1),
+        ("p2", c.p2),
+    ];
+    for (name, t) in truth {
+        let p = param(&cal, name);
+        let (init, v, s) = (f(&p["initial"]), f(&p["value"]), f(&p["sigma"]));
+        let z = (v - t) / s;
+        eprintln!("{name:22} initial {init:>12.6} estimate {v:>12.6} ± {s:>9.6} truth {t:>12.6} z {z:+.2}");
+        assert!(z.abs() < 3.0, "{name}: {v} ± {s} vs truth {t} ({z:+.2}σ)");
+        assert!(s > 0.0 && s.is_finite());
+    }
+    // The injected errors were significant: the nominal values are far outside 3σ.
+    for name in ["boresight_roll", "lever_arm_x", "azimuth_zero_offset", "focal_length", "k1"] {
+        let p = param(&cal, name);
+        let t = truth.iter().find(|x| x.0 == name).unwrap().1;
+        assert!((f(&p["initial"]) - t).abs() > 2.0 * f(&p["sigma"]), "{name} not injected");
+    }
+
+    // Check points (not in the adjustment), calib's Table 1 by forward intersection.
+    let before = f(&cal["check_before"]["plane"]["rmse_m"]);
+    let after = f(&cal["check"]["plane"]["rmse_m"]);
+    let after_h = f(&cal["check"]["height"]["rmse_m"]);
+    let ref_cal = podctl_calibrate(
+        &reference,
+        &obs,
+        &tmp.path().join("ref.toml"),
+        &tmp.path().join("ref-report"),
+    );
+    let ideal = f(&ref_cal["check_before"]["plane"]["rmse_m"]);
+    let ideal_h = f(&ref_cal["check_before"]["height"]["rmse_m"]);
+    eprintln!(
+        "check points plane RMSE: before {before:.4}, after {after:.4}, error-free {ideal:.4}; \
+         height after {after_h:.4}, error-free {ideal_h:.4}"
+    );
+    assert!(before >= 0.07, "before {before}");
+    assert!(after <= 1.1 * ideal, "after {after} vs error-free {ideal}");
+    assert!(after_h <= 1.1 * ideal_h, "height after {after_h} vs error-free {ideal_h}");
+
+    // podd with the calibration: the Table 1 radial RMSE of every located observation.
+    let uncal = podd_replay(&rig, None, &tmp.path().join("uncal.json"));
+    let calibrated = podd_replay(&rig, Some(&calib_toml), &tmp.path().join("cal.json"));
+    let error_free = podd_replay(&reference, None, &tmp.path().join("ref.json"));
+    let r = |v: &Value| f(&v["rmse_plane_m"]);
+    eprintln!(
+        "podd plane radial RMSE: uncalibrated {:.4}, calibrated {:.4}, error-free {:.4}",
+        r(&uncal),
+        r(&calibrated),
+        r(&error_free)
+    );
+    assert!(r(&uncal) >= 0.07, "uncalibrated {}", r(&uncal));
+    assert!(r(&calibrated) <= 1.1 * r(&error_free), "calibrated {}", r(&calibrated));
+    assert_eq!(calibrated["observations"], error_free["observations"]);
+
+    // A blunder injected into the observations is found, excluded and reported.
+    let used = &cal["residuals"].as_array().unwrap()[cal["residuals"].as_array().unwrap().len() / 2];
+    let (bexp, bpt) = (used["exposure"].as_u64().unwrap(), used["point_id"].as_str().unwrap());
+    let text = std::fs::read_to_string(&obs).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let head: Vec<&str> = lines[0].split(',').collect();
+    let (ce, cp, cu, cv) = (
+        head.iter().position(|h| *h == "exposure").unwrap(),
+        head.iter().position(|h| *h == "point_id").unwrap(),
+        head.iter().position(|h| *h == "u_obs_px").unwrap(),
+        head.iter().position(|h| *h == "v_obs_px").unwrap(),
+    );
+    let mut hit = 0;
+    for l in lines.iter_mut().skip(1) {
+        let mut cols: Vec<String> = l.split(',').map(str::to_string).collect();
+        if cols[ce] == bexp.to_string() && cols[cp] == bpt {
+            cols[cu] = format!("{}", cols[cu].parse::<f64>().unwrap() + 9.0);
+            cols[cv] = format!("{}", cols[cv].parse::<f64>().unwrap() - 6.0);
+            *l = cols.join(",");
+            hit += 1;
+        }
+    }
+    assert_eq!(hit, 1);
+    let bad_obs = tmp.path().join("observations-blunder.csv");
+    std::fs::write(&bad_obs, lines.join("\n") + "\n").unwrap();
+    let with_blunder = podctl_calibrate(
+        &rig,
+        &bad_obs,
+        &tmp.path().join("calib-b.toml"),
+        &tmp.path().join("report-b"),
+    );
+    let blunders = with_blunder["blunders"].as_array().unwrap();
+    assert_eq!(blunders.len(), 1, "{blunders:?}");
+    assert_eq!(blunders[0]["exposure"].as_u64(), Some(bexp));
+    assert_eq!(blunders[0]["point_id"].as_str(), Some(bpt));
+    let txt = std::fs::read_to_string(tmp.path().join("report-b").join("report.txt")).unwrap();
+    assert!(txt.contains(&format!("exposure {bexp} point {bpt}")), "{txt}");
+    // With the blunder excluded the result is the clean one.
+    for (name, _) in truth {
+        let (a, b) = (param(&cal, name), param(&with_blunder, name));
+        assert!(
+            (f(&a["value"]) - f(&b["value"])).abs() < 0.2 * f(&a["sigma"]),
+            "{name}: {} vs {}",
+            a["value"],
+            b["value"]
+        );
+    }
+}

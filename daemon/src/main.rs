@@ -20,7 +20,8 @@ use podsim::scenario::Scenario;
     about = "Pod integration daemon: POS + gimbal + camera → exposure EO and target location"
 )]
 struct Cli {
-    /// Built-in scenario (tower-crane, helicopter-orbit) or a scenario TOML file.
+    /// Built-in scenario (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a scenario
+    /// TOML file.
     #[arg(long, default_value = "tower-crane")]
     scenario: String,
     /// Simulated duration, s.

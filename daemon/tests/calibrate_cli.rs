@@ -134,7 +134,9 @@ fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
         let p = param(&cal, name);
         let (init, v, s) = (f(&p["initial"]), f(&p["value"]), f(&p["sigma"]));
         let z = (v - t) / s;
-        eprintln!("{name:22} initial {init:>12.6} estimate {v:>12.6} ± {s:>9.6} truth {t:>12.6} z {z:+.2}");
+        eprintln!(
+            "{name:22} initial {init:>12.6} estimate {v:>12.6} ± {s:>9.6} truth {t:>12.6} z {z:+.2}"
+        );
         assert!(z.abs() < 3.0, "{name}: {v} ± {s} vs truth {t} ({z:+.2}σ)");
         assert!(s > 0.0 && s.is_finite());
     }
@@ -181,7 +183,8 @@ fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
     assert_eq!(calibrated["observations"], error_free["observations"]);
 
     // A blunder injected into the observations is found, excluded and reported.
-    let used = &cal["residuals"].as_array().unwrap()[cal["residuals"].as_array().unwrap().len() / 2];
+    let used =
+        &cal["residuals"].as_array().unwrap()[cal["residuals"].as_array().unwrap().len() / 2];
     let (bexp, bpt) = (used["exposure"].as_u64().unwrap(), used["point_id"].as_str().unwrap());
     let text = std::fs::read_to_string(&obs).unwrap();
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();

@@ -18,7 +18,8 @@ struct Cli {
 enum Cmd {
     /// Write byte streams, their emit times and the truth to a folder, as fast as possible.
     Emit {
-        /// Built-in scenario name (tower-crane, helicopter-orbit) or a TOML file.
+        /// Built-in scenario name (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a TOML
+        /// file.
         #[arg(long)]
         scenario: String,
         /// Simulated duration, s.
@@ -36,7 +37,8 @@ enum Cmd {
     },
     /// Play the devices in real time over ptys until Ctrl-C or the duration.
     Run {
-        /// Built-in scenario name (tower-crane, helicopter-orbit) or a TOML file.
+        /// Built-in scenario name (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a TOML
+        /// file.
         #[arg(long)]
         scenario: String,
         /// Stop after this many seconds (default: run until Ctrl-C).

@@ -5,9 +5,10 @@
 //! * [`config`] — scenario → [`config::PodConfig`] (what an integrator would write for that pod).
 //! * [`replay`] — emitted byte streams → engine → exposure EOs.
 //! * [`evaluate`] — EOs + observations → located points → [`crate::report::Report`].
+//! * [`calibration`] — EOs → `calib` exposures, the nominal system, a calibration file → config.
 
+pub mod calibration;
 pub mod config;
 pub mod evaluate;
 pub mod live;
 pub mod replay;
-pub mod calibration;

@@ -173,15 +173,16 @@ fn spread_check_points(points: &[GroundPoint], n_check: usize) -> HashSet<String
     let n_control = points.len().saturating_sub(n_check);
     let mut chosen: Vec<usize> = Vec::with_capacity(n_control);
     if n_control > 0 {
-        let c = points.iter().map(|p| p.ecef_m).sum::<nalgebra::Vector3<f64>>()
-            / points.len() as f64;
+        let c =
+            points.iter().map(|p| p.ecef_m).sum::<nalgebra::Vector3<f64>>() / points.len() as f64;
         let first = (0..points.len())
             .min_by(|&a, &b| {
                 (points[a].ecef_m - c).norm().total_cmp(&(points[b].ecef_m - c).norm())
             })
             .unwrap_or(0);
         chosen.push(first);
-        let mut dist: Vec<f64> = points.iter().map(|p| (p.ecef_m - points[first].ecef_m).norm()).collect();
+        let mut dist: Vec<f64> =
+            points.iter().map(|p| (p.ecef_m - points[first].ecef_m).norm()).collect();
         while chosen.len() < n_control {
             let next = (0..points.len())
                 .filter(|i| !chosen.contains(i))

@@ -1,0 +1,99 @@
+//! The config file's `calibration` key: a calibration file (calib's format, relative to the
+//! config file) replaces `[geometry]`, `[camera]` and the boresight σ; a missing or malformed
+//! file is an error that names the key and its line.
+
+use std::path::Path;
+
+use podd::service::config::{self, ConfigError};
+
+fn example() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("podd.example.toml"))
+        .expect("daemon/podd.example.toml")
+}
+
+/// A calibration file written by hand in calib's documented format (independent of the code
+/// that reads it).
+const CALIBRATION: &str = r#"
+[chain]
+pos_placement = "base"
+mount_rpy_deg = [0.0, 0.0, 180.0]
+lever_arm_m = [0.061, -0.012, 0.247]
+camera_offset_m = [0.0, 0.0, 0.03]
+boresight_rpy_deg = [0.101, -0.249, 0.097]
+
+[chain.gimbal]
+azimuth_zero_offset_deg = -0.19
+elevation_zero_offset_deg = 0.0
+
+[camera]
+image_width_px = 1920
+image_height_px = 1080
+focal_length_px = 3090.4
+principal_point_offset_px = [3.4, -1.9]
+
+[camera.distortion]
+k1 = -0.0215
+k2 = 0.0051
+k3 = 0.0
+p1 = 1.0e-5
+p2 = -2.1e-5
+
+[sigma]
+boresight_rpy_deg = [0.011, 0.025, 0.042]
+lever_arm_m = [0.018, 0.019, 0.019]
+zero_offset_deg = [0.017, 0.0]
+focal_length_px = 0.61
+principal_point_offset_px = [2.3, 1.4]
+distortion = [0.003, 0.026, 0.0, 0.00016, 0.00024]
+sigma0 = 0.92
+"#;
+
+#[test]
+fn calibration_key_replaces_geometry_camera_and_boresight_sigma() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("cal")).unwrap();
+    std::fs::write(dir.path().join("cal").join("calib.toml"), CALIBRATION).unwrap();
+    let text = format!("calibration = \"cal/calib.toml\"\n{}", example());
+    let path = dir.path().join("podd.toml");
+    std::fs::write(&path, &text).unwrap();
+    let c = config::load(&path).expect("valid with a calibration");
+    assert_eq!(c.geometry.lever_arm_m, [0.061, -0.012, 0.247]);
+    assert_eq!(c.geometry.boresight_rpy_deg, [0.101, -0.249, 0.097]);
+    assert_eq!(c.geometry.mount_rpy_deg, [0.0, 0.0, 180.0]);
+    assert_eq!(c.geometry.gimbal.azimuth_zero_offset_deg, -0.19);
+    assert_eq!(c.camera.focal_length_px, Some(3090.4));
+    assert_eq!(c.camera.principal_point_offset_px, [3.4, -1.9]);
+    assert_eq!(c.camera.distortion.k1, -0.0215);
+    assert_eq!(c.engine.boresight_sigma_deg, [0.011, 0.025, 0.042]);
+    assert_eq!(c.engine_config().chain, c.geometry);
+    // Without the key the example's own geometry stays.
+    let plain = config::parse(&example(), "podd.toml").unwrap();
+    assert_ne!(plain.geometry, c.geometry);
+    assert!(plain.calibration.is_none());
+}
+
+#[test]
+fn missing_or_bad_calibration_file_names_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = format!("calibration = \"nope.toml\"\n{}", example());
+    let path = dir.path().join("podd.toml");
+    std::fs::write(&path, &text).unwrap();
+    match config::load(&path) {
+        Err(ConfigError::Invalid { key, line, message, .. }) => {
+            assert_eq!(key, "calibration");
+            assert_eq!(line, 1);
+            assert!(message.contains("nope.toml"), "{message}");
+        }
+        other => panic!("expected an error, got {other:?}"),
+    }
+    // Unknown key inside the calibration file: the error names it.
+    std::fs::write(dir.path().join("nope.toml"), CALIBRATION.replace("sigma0", "sigma_zero"))
+        .unwrap();
+    match config::load(&path) {
+        Err(ConfigError::Invalid { key, message, .. }) => {
+            assert_eq!(key, "calibration");
+            assert!(message.contains("sigma_zero"), "{message}");
+        }
+        other => panic!("expected an error, got {other:?}"),
+    }
+}

@@ -17,7 +17,23 @@ use serde_json::Value;
 
 const SECONDS: i64 = 60;
 
+/// `podctl calibrate` on every 5th exposure (200 ms apart). podsim's POS errors are
+/// Gauss–Markov (τ 60–100 s); calib models them as a bias (prior σ = the POS σ) + a linear drift
+/// + white noise, so the smooth remainder is counted as independent per exposure: with all 1500
+/// exposures the boresight roll and focal length σ shrink by √5 while their error does not (they
+/// land at 4σ, see the report). The near-perfect-POS test below shows the σ are tight and right
+/// with every exposure once the error model matches.
 fn podctl_calibrate(dir: &Path, observations: &Path, out: &Path, report: &Path) -> Value {
+    podctl_calibrate_with(dir, observations, out, report, &["--every", "5"])
+}
+
+fn podctl_calibrate_with(
+    dir: &Path,
+    observations: &Path,
+    out: &Path,
+    report: &Path,
+    extra: &[&str],
+) -> Value {
     let truth = dir.join("truth");
     let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
         .arg("calibrate")
@@ -27,7 +43,8 @@ fn podctl_calibrate(dir: &Path, observations: &Path, out: &Path, report: &Path) 
         .arg(truth.join("control_points.csv"))
         .arg("--observations")
         .arg(observations)
-        .args(["--check-points", "66", "--every", "5"])
+        .args(["--check-points", "66"])
+        .args(extra)
         .arg("--out")
         .arg(out)
         .arg("--report")
@@ -83,6 +100,40 @@ fn error_free_copy(dir: &Path, scenario: &Scenario, to: &Path) {
     std::fs::write(to.join("scenario.toml"), toml::to_string(&s).unwrap()).unwrap();
 }
 
+/// The injected truth in calib's parameter names and report units, from the scenario file.
+fn truth(scenario: &Scenario) -> [(&'static str, f64); 14] {
+    // Encoder zero offsets: podsim reads `dir·angle + zero`,
+    // podd subtracts `dir·zero_nominal`, so the reported angle is off by
+    // `dir·(zero_true − zero_nominal)` — the chain zero offset calib estimates. The elevation
+    // zero offset is held fixed (it is a rotation about the same axis as the boresight pitch):
+    // the boresight pitch estimates the sum, `pitch − dir·(zero_true − zero_nominal)`.
+    let m = &scenario.mounting;
+    let c = &scenario.camera;
+    let n = scenario.nominal.as_ref().unwrap();
+    let az = &m.azimuth_encoder;
+    let el = &m.elevation_encoder;
+    let az_zero =
+        f64::from(az.direction) * (az.zero_offset_deg - n.azimuth_zero_offset_deg.unwrap());
+    let el_zero =
+        f64::from(el.direction) * (el.zero_offset_deg - n.elevation_zero_offset_deg.unwrap());
+    [
+        ("boresight_roll", m.boresight_deg[0]),
+        ("boresight_pitch", m.boresight_deg[1] - el_zero),
+        ("boresight_yaw", m.boresight_deg[2]),
+        ("lever_arm_x", m.lever_arm_m[0]),
+        ("lever_arm_y", m.lever_arm_m[1]),
+        ("lever_arm_z", m.lever_arm_m[2]),
+        ("azimuth_zero_offset", az_zero),
+        ("focal_length", c.focal_length_mm / (c.pixel_pitch_um * 1e-3)),
+        ("principal_point_x0", c.principal_offset_px[0]),
+        ("principal_point_y0", c.principal_offset_px[1]),
+        ("k1", c.k1),
+        ("k2", c.k2),
+        ("p1", c.p1),
+        ("p2", c.p2),
+    ]
+}
+
 #[test]
 fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
     let tmp = tempfile::tempdir().unwrap();
@@ -100,36 +151,7 @@ fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
     let cal = podctl_calibrate(&rig, &obs, &calib_toml, &tmp.path().join("report"));
     assert!(cal["blunders"].as_array().unwrap().is_empty(), "false blunders {}", cal["blunders"]);
 
-    // Truth from the scenario file. Encoder zero offsets: podsim reads `dir·angle + zero`,
-    // podd subtracts `dir·zero_nominal`, so the reported angle is off by
-    // `dir·(zero_true − zero_nominal)` — the chain zero offset calib estimates. The elevation
-    // zero offset is held fixed (it is a rotation about the same axis as the boresight pitch):
-    // the boresight pitch estimates the sum, `pitch − dir·(zero_true − zero_nominal)`.
-    let m = &scenario.mounting;
-    let c = &scenario.camera;
-    let n = scenario.nominal.as_ref().unwrap();
-    let az = &m.azimuth_encoder;
-    let el = &m.elevation_encoder;
-    let az_zero =
-        f64::from(az.direction) * (az.zero_offset_deg - n.azimuth_zero_offset_deg.unwrap());
-    let el_zero =
-        f64::from(el.direction) * (el.zero_offset_deg - n.elevation_zero_offset_deg.unwrap());
-    let truth = [
-        ("boresight_roll", m.boresight_deg[0]),
-        ("boresight_pitch", m.boresight_deg[1] - el_zero),
-        ("boresight_yaw", m.boresight_deg[2]),
-        ("lever_arm_x", m.lever_arm_m[0]),
-        ("lever_arm_y", m.lever_arm_m[1]),
-        ("lever_arm_z", m.lever_arm_m[2]),
-        ("azimuth_zero_offset", az_zero),
-        ("focal_length", c.focal_length_mm / (c.pixel_pitch_um * 1e-3)),
-        ("principal_point_x0", c.principal_offset_px[0]),
-        ("principal_point_y0", c.principal_offset_px[1]),
-        ("k1", c.k1),
-        ("k2", c.k2),
-        ("p1", c.p1),
-        ("p2", c.p2),
-    ];
+    let truth = truth(&scenario);
     for (name, t) in truth {
         let p = param(&cal, name);
         let (init, v, s) = (f(&p["initial"]), f(&p["value"]), f(&p["sigma"]));
@@ -229,5 +251,47 @@ fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
             a["value"],
             b["value"]
         );
+    }
+}
+
+/// With the POS errors made negligible (σ 0.0002 m / 0.0002°, so the POS error model cannot
+/// matter) every exposure is used and every parameter is recovered within 3σ of the truth with
+/// σ of a few thousandths of a degree and about a millimetre: the chain, pixel and encoder
+/// conventions through podd's fusion and calib agree with podsim's.
+#[test]
+fn with_a_near_perfect_pos_every_exposure_recovers_the_truth_within_3_sigma() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rig: PathBuf = tmp.path().join("rig");
+    let mut scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
+    let e = &mut scenario.pos.errors;
+    for g in [&mut e.north_m, &mut e.east_m, &mut e.down_m] {
+        g.sigma = 0.0002;
+    }
+    for g in [&mut e.roll_deg, &mut e.pitch_deg, &mut e.heading_deg] {
+        g.sigma = 0.0002;
+    }
+    podsim::emit::emit(podsim::world::World::new(scenario.clone()), SECONDS * 1_000_000_000, &rig)
+        .unwrap();
+    let obs = rig.join("truth").join("observations.csv");
+    let cal = podctl_calibrate_with(
+        &rig,
+        &obs,
+        &tmp.path().join("calib.toml"),
+        &tmp.path().join("report"),
+        &[],
+    );
+    assert!(f(&cal["image_observations_used"]) > 10_000.0);
+    for (name, t) in truth(&scenario) {
+        let p = param(&cal, name);
+        let (v, s) = (f(&p["value"]), f(&p["sigma"]));
+        let z = (v - t) / s;
+        eprintln!("{name:22} estimate {v:>12.6} ± {s:>9.6} truth {t:>12.6} z {z:+.2}");
+        assert!(z.abs() < 3.0, "{name}: {v} ± {s} vs truth {t} ({z:+.2}σ)");
+    }
+    for (name, max_sigma) in
+        [("boresight_roll", 0.003), ("lever_arm_x", 0.003), ("azimuth_zero_offset", 0.002)]
+    {
+        let s = f(&param(&cal, name)["sigma"]);
+        assert!(s < max_sigma, "{name} σ {s}");
     }
 }

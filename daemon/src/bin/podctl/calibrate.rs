@@ -12,11 +12,9 @@
 //! where present, which is what the integrator believes; `--initial FILE` (a TOML with `[chain]`
 //! and `[camera]`, or an earlier calibration file) replaces the chain and camera.
 //!
-//! Exposure ids: observation files refer to the camera's frame counter. podsim's
-//! `truth/exposures.csv` lists that counter (`index`) with the strobe's mid-exposure time, so
-//! for a podsim folder each EO is matched to the frame whose mid-exposure time is nearest
-//! (within half a frame period) — only the association is taken from it, no truth value.
-//! Without that file the EO's own frame number is the id.
+//! Exposure ids: observation files refer to the camera's frame numbers; podd numbers the
+//! frames it fuses from the first strobe on, counting gaps of missing strobes (the same numbers
+//! as podsim's frame counter for a `podsim emit` folder), and that number is the id.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -30,7 +28,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use podd::pipeline::{Output, Pipeline};
 use podd::rig::calibration::{exposure_input, nominal_system};
 use podd::rig::config::PodConfig;
-use podd::rig::replay::{Csv, load_emit_folder};
+use podd::rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 
 /// Pixel origin of the observation file.
@@ -125,22 +123,6 @@ fn folder_config(dir: &Path) -> anyhow::Result<PodConfig> {
     Ok(PodConfig::from_scenario(&s, false)?)
 }
 
-/// Frame counter per mid-exposure time from podsim's `truth/exposures.csv`, sorted by time.
-fn frame_times(dir: &Path) -> anyhow::Result<Option<Vec<(i64, u64)>>> {
-    let path = dir.join("truth").join("exposures.csv");
-    if !path.exists() {
-        return Ok(None);
-    }
-    let csv = Csv::load(&path)?;
-    let (ci, cm) = (csv.col("index")?, csv.col("mid_gps_ns")?);
-    let mut v = Vec::with_capacity(csv.rows.len());
-    for r in &csv.rows {
-        v.push((csv.get::<i64>(r, cm)?, csv.get::<u64>(r, ci)?));
-    }
-    v.sort_unstable();
-    Ok(Some(v))
-}
-
 /// Runs podd's pipeline over the folder; returns the EOs.
 fn fuse(dir: &Path, cfg: &PodConfig) -> anyhow::Result<Vec<podd::fusion::engine::ExposureEo>> {
     let events = load_emit_folder(dir)?;
@@ -216,26 +198,10 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     let eos = fuse(&a.data, &cfg)?;
     ensure!(!eos.is_empty(), "{}: podd fused no exposure", a.data.display());
-    let period = cfg.engine.options.exposure.frame_period_ns;
-    let frames = frame_times(&a.data)?;
     let mut exposures = Vec::with_capacity(eos.len());
     let mut skipped = 0usize;
     for eo in eos.iter().step_by(a.every) {
-        let t = eo.exposure.mid_gps_ns;
-        let id = match &frames {
-            None => Some(eo.exposure.frame),
-            Some(f) => {
-                let k = f.partition_point(|x| x.0 < t);
-                [k.checked_sub(1), Some(k)]
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|i| f.get(i))
-                    .min_by_key(|x| (x.0 - t).abs())
-                    .filter(|x| (x.0 - t).abs() < period / 2)
-                    .map(|x| x.1)
-            }
-        };
-        match id.and_then(|id| exposure_input(eo, id, 0)) {
+        match exposure_input(eo, eo.exposure.frame, 0) {
             Some(e) => exposures.push(e),
             None => skipped += 1,
         }
@@ -280,7 +246,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     let n_check = points.iter().filter(|p| p.role == PointRole::Check).count();
     eprintln!(
-        "podctl calibrate: {} exposures from podd's fusion ({} skipped: degraded or unmatched), \
+        "podctl calibrate: {} exposures from podd's fusion ({} degraded skipped), \
          {} of {} observations, {} control + {} check points",
         exposures.len(),
         skipped,

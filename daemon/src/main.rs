@@ -20,7 +20,8 @@ use podsim::scenario::Scenario;
     about = "Pod integration daemon: POS + gimbal + camera → exposure EO and target location"
 )]
 struct Cli {
-    /// Built-in scenario (tower-crane, helicopter-orbit) or a scenario TOML file.
+    /// Built-in scenario (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a scenario
+    /// TOML file.
     #[arg(long, default_value = "tower-crane")]
     scenario: String,
     /// Simulated duration, s.
@@ -55,6 +56,10 @@ struct Cli {
     /// podsim's encoders answer it, instead of podsim being the SYNC producer.
     #[arg(long)]
     sync_from_host: bool,
+    /// Calibration file (`podctl calibrate --out`): its chain, camera and boresight σ replace
+    /// the scenario's nominal ones.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -102,7 +107,14 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let perfect = cli.perfect_sensors || scenario_is_perfect(&scenario);
-    let cfg = PodConfig::from_scenario(&scenario, perfect)?;
+    let mut cfg = PodConfig::from_scenario(&scenario, perfect)?;
+    if let Some(path) = &cli.calibration {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading calibration {}", path.display()))?;
+        let cal = calib::output::CalibrationFile::from_toml(&text)
+            .with_context(|| format!("calibration {}", path.display()))?;
+        podd::rig::calibration::apply_calibration(&mut cfg, &cal)?;
+    }
     let (eos, truth_dir, engine, pos_stats, can_stats) = if live {
         eprintln!(
             "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",

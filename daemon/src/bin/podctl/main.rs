@@ -4,6 +4,7 @@
 //! clients (`status`, `watch`, `locate`) share [`client`]; `--json` switches every subcommand
 //! to one JSON object per line.
 
+mod calibrate;
 mod client;
 mod completions;
 mod decode;
@@ -146,6 +147,9 @@ enum Cmd {
         #[arg(value_enum)]
         shell: clap_complete::Shell,
     },
+    /// Self-calibrating bundle adjustment from control-point observations → calibration file
+    /// and report.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -191,5 +195,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             })
         }
         Cmd::Completions { shell } => completions::run(shell, &mut Cli::command()),
+        Cmd::Calibrate(args) => calibrate::run(&args),
     }
 }

@@ -70,6 +70,16 @@ fn calibration_key_replaces_geometry_camera_and_boresight_sigma() {
     let plain = config::parse(&example(), "podd.toml").unwrap();
     assert_ne!(plain.geometry, c.geometry);
     assert!(plain.calibration.is_none());
+    // What a recording stores: self-contained (parsed from an unrelated folder, without the
+    // calibration file) and equal to the loaded configuration.
+    let effective = c.to_effective_toml().expect("serialises");
+    assert!(!effective.contains("calibration ="), "{effective}");
+    let back = config::parse(&effective, "/nonexistent/config.toml").expect("self-contained");
+    let mut expected = c.clone();
+    expected.calibration = None;
+    assert_eq!(back, expected);
+    let plain_back = config::parse(&plain.to_effective_toml().unwrap(), "x.toml").unwrap();
+    assert_eq!(plain_back, plain);
 }
 
 #[test]

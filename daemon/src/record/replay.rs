@@ -23,8 +23,12 @@ use crate::rig::config::PodConfig;
 use crate::runtime::locate::{LocateRecord, find_in_prefix, locate};
 use crate::service::config::{Config, TargetConfig};
 
-/// Key of the configuration file's text in the `podd.config` metadata record.
+/// Key of the effective configuration ([`Config::to_effective_toml`]) in the `podd.config`
+/// metadata record.
 pub const CONFIG_TOML_KEY: &str = "config.toml";
+/// Metadata key of the configuration file's text as written (comments, `calibration` key);
+/// informational — replay uses [`CONFIG_TOML_KEY`], which is self-contained.
+pub const CONFIG_SOURCE_KEY: &str = "config.source.toml";
 
 /// Why a replay could not run.
 #[derive(Debug, thiserror::Error)]

@@ -34,7 +34,7 @@ use super::locate::{EoStore, LocateState, Located, RuntimeLocator};
 use super::outputs::{HostInstant, PosPublisher, chrony_sample, pps, toff};
 use crate::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 use crate::record::live::RecordingPipeline;
-use crate::record::replay::CONFIG_TOML_KEY;
+use crate::record::replay::{CONFIG_SOURCE_KEY, CONFIG_TOML_KEY};
 use crate::record::writer::{RecordError, Recorder, RecorderConfig};
 use crate::rig::config::PodConfig;
 use crate::service::chrony::ChronySock;
@@ -125,7 +125,14 @@ impl Fusion {
         rc.prefix = "podd".into();
         rc.max_file_bytes = r.rotate_bytes.max(1);
         rc.max_file_duration_ns = (r.rotate_s.max(1) as i64).saturating_mul(1_000_000_000);
-        rc.metadata.insert(CONFIG_TOML_KEY.into(), text.to_string());
+        // The effective configuration (calibration file applied) makes the recording
+        // self-contained; the file as written is kept beside it for people.
+        let effective = config.to_effective_toml().map_err(|e| RuntimeError::Io {
+            what: "serialising the configuration for the recording".into(),
+            source: std::io::Error::other(e),
+        })?;
+        rc.metadata.insert(CONFIG_TOML_KEY.into(), effective);
+        rc.metadata.insert(CONFIG_SOURCE_KEY.into(), text.to_string());
         let recorder = Recorder::create(rc)?;
         Ok(Fusion::Recording(Box::new(RecordingPipeline::new(pipeline, recorder))))
     }

@@ -532,6 +532,17 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
     Ok(config)
 }
 
+impl Config {
+    /// This configuration as a self-contained TOML document: the `calibration` file already
+    /// applied (its key dropped), every default written out. A recording stores it, so that a
+    /// replay needs nothing but the recording; [`parse`] of it gives back an equal `Config`.
+    pub fn to_effective_toml(&self) -> Result<String, String> {
+        let mut c = self.clone();
+        c.calibration = None;
+        toml::to_string(&c).map_err(|e| e.to_string())
+    }
+}
+
 /// Applies the `calibration` key: reads the file (a relative path is taken from `base`, the
 /// configuration file's folder) and replaces the geometry, the camera and the boresight σ by
 /// the calibrated ones. No key: nothing changes.

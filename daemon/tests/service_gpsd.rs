@@ -422,3 +422,50 @@ fn unix_socket_requests() {
     drop(rig);
     assert!(!path.exists(), "shutdown removes the socket");
 }
+
+/// Like the daemon's: every TARGET found is also published to the watchers.
+struct BroadcastingLocator(std::sync::OnceLock<Hub>);
+
+impl Locator for BroadcastingLocator {
+    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, String> {
+        let t = FixedLocator.locate(frame, u, v)?;
+        if let Some(h) = self.0.get() {
+            h.publish(&Message::Target(t.clone()));
+        }
+        Ok(t)
+    }
+    fn broadcasts(&self) -> bool {
+        true
+    }
+}
+
+#[test]
+fn a_watching_client_gets_its_broadcast_target_once() {
+    let locator = Arc::new(BroadcastingLocator(std::sync::OnceLock::new()));
+    let rig = Rig::start(64, None, locator.clone());
+    let _ = locator.0.set(rig.hub.clone());
+    let s = TcpStream::connect(rig.addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut w = s.try_clone().unwrap();
+    let mut r = BufReader::new(s);
+    let mut next = || {
+        let mut l = String::new();
+        r.read_line(&mut l).unwrap();
+        serde_json::from_str::<Value>(&l).unwrap()
+    };
+    assert_eq!(next()["class"], "VERSION");
+    // Not watching: the answer is the only copy.
+    w.write_all(b"?LOCATE={\"frame\":7,\"u\":1,\"v\":2};\n?VERSION;\n").unwrap();
+    assert_eq!(next()["class"], "TARGET");
+    assert_eq!(next()["class"], "VERSION");
+    // Watching: exactly one TARGET per request (through the stream), errors still answered.
+    w.write_all(b"?WATCH={\"enable\":true,\"json\":true};\n").unwrap();
+    assert_eq!(next()["class"], "DEVICES");
+    assert_eq!(next()["class"], "WATCH");
+    w.write_all(b"?LOCATE={\"frame\":7,\"u\":3,\"v\":4};\n?LOCATE={\"frame\":9,\"u\":1,\"v\":1};\n?VERSION;\n")
+        .unwrap();
+    let t = next();
+    assert_eq!((t["class"].as_str(), t["u"].as_f64()), (Some("TARGET"), Some(3.0)));
+    assert_eq!(next()["class"], "ERROR");
+    assert_eq!(next()["class"], "VERSION", "no second TARGET copy");
+}

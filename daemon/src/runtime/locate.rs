@@ -187,6 +187,11 @@ impl Locator for RuntimeLocator {
         });
         r
     }
+
+    /// The fusion loop publishes every TARGET found here (see `Daemon::on_located`).
+    fn broadcasts(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

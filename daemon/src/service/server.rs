@@ -36,6 +36,13 @@ use super::gpsd_json::{
 pub trait Locator: Send + Sync {
     /// The target for pixel (`u_px`, `v_px`) of `frame`, or why there is none.
     fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, String>;
+
+    /// Whether every TARGET this locator finds is also published to the watchers (the
+    /// daemon's does). Then a watching client gets it once, through its stream, instead of a
+    /// second copy as the answer.
+    fn broadcasts(&self) -> bool {
+        false
+    }
 }
 
 /// A [`Locator`] for a runtime without one: every request gets an `ERROR`.
@@ -274,7 +281,12 @@ impl Hub {
                         Ok(t) => Message::Target(t),
                         Err(e) => Message::Error(Error { message: format!("LOCATE: {e}") }),
                     };
-                    self.reply(client, &m);
+                    let streamed = locator.broadcasts()
+                        && matches!(m, Message::Target(_))
+                        && lock(&client.state).watch.wants(&m);
+                    if !streamed {
+                        self.reply(client, &m);
+                    }
                 }
             }
         }

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Parser;
-use podd::rig::config::{PodConfig, make_perfect};
+use podd::rig::config::{PodConfig, is_perfect, make_perfect};
 use podd::rig::{evaluate, live, replay};
 use podsim::scenario::Scenario;
 
@@ -106,7 +106,7 @@ fn main() -> anyhow::Result<()> {
             (tmp.clone(), s)
         }
     };
-    let perfect = cli.perfect_sensors || scenario_is_perfect(&scenario);
+    let perfect = cli.perfect_sensors || is_perfect(&scenario);
     let mut cfg = PodConfig::from_scenario(&scenario, perfect)?;
     if let Some(path) = &cli.calibration {
         let text = std::fs::read_to_string(path)
@@ -197,20 +197,4 @@ fn daemon(path: &std::path::Path, check: bool) -> anyhow::Result<()> {
         std::process::exit(code);
     }
     Ok(())
-}
-
-/// Whether a scenario already has all noise off (e.g. replaying a perfect-sensor emit).
-fn scenario_is_perfect(s: &Scenario) -> bool {
-    let e = &s.pos.errors;
-    [
-        e.north_m.sigma,
-        e.east_m.sigma,
-        e.down_m.sigma,
-        e.roll_deg.sigma,
-        e.pitch_deg.sigma,
-        e.heading_deg.sigma,
-    ]
-    .iter()
-    .all(|&x| x == 0.0)
-        && s.camera.observation_sigma_px == 0.0
 }

@@ -146,6 +146,23 @@ impl PodConfig {
     }
 }
 
+/// Whether a scenario already has every POS and image noise off (e.g. a perfect-sensor emit
+/// being replayed): podd is then told its sensors are perfect, as with `--perfect-sensors`.
+pub fn is_perfect(s: &Scenario) -> bool {
+    let e = &s.pos.errors;
+    [
+        e.north_m.sigma,
+        e.east_m.sigma,
+        e.down_m.sigma,
+        e.roll_deg.sigma,
+        e.pitch_deg.sigma,
+        e.heading_deg.sigma,
+    ]
+    .iter()
+    .all(|&x| x == 0.0)
+        && s.camera.observation_sigma_px == 0.0
+}
+
 /// Turn every sensor noise of a scenario off (the `--perfect-sensors` run): POS error
 /// processes, velocity noise, image measurement noise, PPS and trigger jitter. Deterministic
 /// timing (latencies, clock drift, byte times) and encoder quantisation stay: they are not noise
@@ -168,4 +185,19 @@ pub fn make_perfect(s: &mut Scenario) {
     s.gnss.horizontal_error.sigma = 0.0;
     s.gnss.vertical_error.sigma = 0.0;
     s.can.trigger.jitter_ns = 0.0;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn make_perfect_gives_a_perfect_scenario() {
+        let mut s = Scenario::load("tower-crane").unwrap();
+        assert!(!is_perfect(&s));
+        make_perfect(&mut s);
+        assert!(is_perfect(&s));
+        s.camera.observation_sigma_px = 0.1;
+        assert!(!is_perfect(&s));
+    }
 }

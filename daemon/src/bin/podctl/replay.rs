@@ -21,7 +21,7 @@ use podd::record::reader::read_file;
 use podd::record::replay::{
     ReplayReport, StreamComparison, recordings, replay_files, replay_files_with_config,
 };
-use podd::rig::config::PodConfig;
+use podd::rig::config::{PodConfig, is_perfect};
 use podd::service::config::Config;
 use podsim::scenario::Scenario;
 
@@ -56,19 +56,7 @@ enum Source {
 /// sensors (as `podd --replay` does).
 fn pod_config_from_scenario(name: &str, text: &str) -> anyhow::Result<PodConfig> {
     let s = Scenario::from_toml(name, text).with_context(|| format!("scenario {name}"))?;
-    let e = &s.pos.errors;
-    let perfect = [
-        e.north_m.sigma,
-        e.east_m.sigma,
-        e.down_m.sigma,
-        e.roll_deg.sigma,
-        e.pitch_deg.sigma,
-        e.heading_deg.sigma,
-    ]
-    .iter()
-    .all(|&x| x == 0.0)
-        && s.camera.observation_sigma_px == 0.0;
-    PodConfig::from_scenario(&s, perfect).with_context(|| format!("scenario {name}"))
+    PodConfig::from_scenario(&s, is_perfect(&s)).with_context(|| format!("scenario {name}"))
 }
 
 /// Picks the configuration (see the module doc); returns it and where it came from.

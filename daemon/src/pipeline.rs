@@ -4,7 +4,7 @@
 //! time the read returned, a CAN frame with its receive time, a PPS edge. [`Pipeline::push`]
 //! runs one event through podd's own path — NovAtel framer → `Message::decode` →
 //! [`crate::ingest::novatel`] → engine, CAN frame → [`CanIngest`] → engine, PPS edge → host
-//! clock — and returns what came out: decoded NovAtel logs and exposure EOs. The pipeline is
+//! clock, host strobe edge → exposure — and returns what came out: decoded NovAtel logs and exposure EOs. The pipeline is
 //! deterministic: the same events in the same order give the same outputs, bit for bit, which is
 //! what makes `replay` of a recording possible.
 //!
@@ -38,6 +38,10 @@ pub enum EventKind {
     Can(CanFrame),
     /// A PPS edge; the event time is the edge's host time.
     Pps,
+    /// A camera strobe edge read on a host input (GPIO line or PPS-style device with role
+    /// `host_strobe`); the event time is the edge's host time. Numbers the exposures when the
+    /// engine's `strobe_source` is `host_strobe`.
+    Strobe,
 }
 
 /// One driver event with its host monotonic time (ns).
@@ -149,6 +153,7 @@ impl Pipeline {
             EventKind::GnssBytes(_) => {}
             EventKind::Can(frame) => self.can.on_frame(t, frame, &mut self.inputs),
             EventKind::Pps => self.inputs.push(Input::HostPps { host_ns: t }),
+            EventKind::Strobe => self.inputs.push(Input::HostStrobe { host_ns: t }),
         }
         for i in self.inputs.drain(..) {
             self.engine.feed(t, i);

@@ -9,6 +9,7 @@
 //! | `/gnss/raw` | `podd.serial_chunk.v1` | none | same, for the GNSS NMEA port |
 //! | `/can/raw` | `podd.can_frame.v1` | none | Linux `struct can_frame`, 16 bytes: `u32` LE `can_id` (with `CAN_EFF_FLAG` 0x80000000, `CAN_RTR_FLAG` 0x40000000, `CAN_ERR_FLAG` 0x20000000), `u8 len`, 3 pad bytes, 8 data bytes; `log_time` = receive time |
 //! | `/pps` | `json` | `podd.PpsEdge` | `{"edge_host_ns": …}`; `log_time` = the edge |
+//! | `/strobe` | `json` | `podd.StrobeEdge` | a camera strobe edge on a host input: `{"edge_host_ns": …}`; `log_time` = the edge |
 //! | `/pos/decoded` | `json` | `podd.NovatelLog` | `{"start_host_ns", "msg", "header", "body"}` |
 //! | `/eo` | `json` | `podd.ExposureEo` | `serde_json` of [`crate::fusion::engine::ExposureEo`] |
 //! | `/eo/pose` | `json` | `foxglove.PoseInFrame` | camera pose in frame `ecef` (optical frame: x right, y down, z line of sight) |
@@ -30,6 +31,8 @@ pub const GNSS_RAW: &str = "/gnss/raw";
 pub const CAN_RAW: &str = "/can/raw";
 /// PPS edges.
 pub const PPS: &str = "/pps";
+/// Camera strobe edges read on a host input.
+pub const STROBE: &str = "/strobe";
 /// Decoded NovAtel logs.
 pub const POS_DECODED: &str = "/pos/decoded";
 /// Exposure EOs (podd's own JSON).
@@ -166,6 +169,10 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
     Some(match topic {
         PPS => (
             "podd.PpsEdge",
+            r#"{"type":"object","properties":{"edge_host_ns":{"type":"integer"}}}"#,
+        ),
+        STROBE => (
+            "podd.StrobeEdge",
             r#"{"type":"object","properties":{"edge_host_ns":{"type":"integer"}}}"#,
         ),
         POS_DECODED => (

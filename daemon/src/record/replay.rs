@@ -184,6 +184,15 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
                 events.push(Event { host_ns: e.edge_host_ns, kind: EventKind::Pps });
                 continue;
             }
+            ch::STROBE => {
+                let e: ch::PpsEdge =
+                    serde_json::from_slice(&m.data).map_err(|e| ReplayError::Payload {
+                        index,
+                        source: PayloadError::Json { topic: ch::STROBE, what: e.to_string() },
+                    })?;
+                events.push(Event { host_ns: e.edge_host_ns, kind: EventKind::Strobe });
+                continue;
+            }
             _ => continue,
         };
         events.push(Event { host_ns, kind });

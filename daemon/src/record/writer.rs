@@ -183,11 +183,12 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 11] = [
+const TOPICS: [&str; 12] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
     ch::CAN_RAW,
     ch::PPS,
+    ch::STROBE,
     ch::POS_DECODED,
     ch::EO,
     ch::EO_POSE,
@@ -476,6 +477,11 @@ impl Recorder {
             EventKind::Pps => {
                 self.scratch = buf;
                 return self.write_json(ch::PPS, ev.host_ns, &PpsEdge { edge_host_ns: ev.host_ns });
+            }
+            EventKind::Strobe => {
+                self.scratch = buf;
+                let edge = PpsEdge { edge_host_ns: ev.host_ns };
+                return self.write_json(ch::STROBE, ev.host_ns, &edge);
             }
         };
         self.scratch = buf;

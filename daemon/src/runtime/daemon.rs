@@ -457,9 +457,11 @@ impl Daemon {
             DeviceEvent::Pulse(p) => {
                 self.health.device(&name).events += 1;
                 let role = self.pulse_role(&msg.id);
+                if role == Some(InputRole::HostStrobe) {
+                    self.push(&Event { host_ns: p.time_ns, kind: EventKind::Strobe });
+                    return;
+                }
                 if p.kind != PulseKind::Pps || role != Some(InputRole::HostPps) {
-                    // The pipeline has no host-strobe input yet (see the module docs of
-                    // `crate::pipeline`): counted, not fused.
                     self.health.device(&name).errors += 1;
                     return;
                 }

@@ -47,6 +47,8 @@ pub(crate) struct Exp {
     pub inv_sigma: [f64; 6],
     pub group: usize,
     pub t_s: f64,
+    /// Mid-exposure GPS time (ns): the POS error correlation's time variable.
+    pub mid_gps_ns: i64,
     pub obs: Vec<usize>,
 }
 
@@ -87,6 +89,9 @@ pub(crate) struct Problem {
     /// A priori observations of free globals: (free index, value, 1/σ) — the drift constants'
     /// prior (the POS bias σ).
     pub priors: Vec<(usize, f64, f64)>,
+    /// Correlation time (s) of the POS errors per component (N, E, D, body x, y, z), `None` =
+    /// white; used by [`crate::correlated`] for the covariance.
+    pub pos_tau_s: Option<[f64; 6]>,
 }
 
 /// The estimated state.
@@ -248,7 +253,7 @@ impl Problem {
     }
 
     /// Drift value (6) for exposure `e` from the full vector.
-    fn drift(&self, full: &[f64], e: &Exp) -> Vector6<f64> {
+    pub(crate) fn drift(&self, full: &[f64], e: &Exp) -> Vector6<f64> {
         let o = N_SYSTEM + N_DRIFT * e.group;
         if full.len() < o + N_DRIFT {
             return Vector6::zeros();
@@ -303,15 +308,15 @@ impl Problem {
 
 /// One exposure's normal-equation block: A (6×6), B (6×L) with its reduced column indices,
 /// g_x (6).
-type ExposureBlock = (Matrix6<f64>, DMatrix<f64>, Vec<usize>, Vector6<f64>);
+pub(crate) type ExposureBlock = (Matrix6<f64>, DMatrix<f64>, Vec<usize>, Vector6<f64>);
 
 /// One image observation's compact normalised Jacobian: (observation index, columns, map).
 type ObsRow = (usize, Vec<[f64; 2]>, Vec<usize>);
 
 /// Normal-equation pieces at one linearisation point (undamped).
-struct Normals {
+pub(crate) struct Normals {
     /// Per exposure blocks.
-    blocks: Vec<ExposureBlock>,
+    pub blocks: Vec<ExposureBlock>,
     /// Per exposure: (observation index, normalised Jacobian columns, local column map) of
     /// every active image observation (local index 0..6 = δᵢ, 6.. = the block's `red`).
     rows: Vec<Vec<ObsRow>>,
@@ -386,7 +391,7 @@ fn scaled_inverse(mut s: DMatrix<f64>) -> Option<DMatrix<f64>> {
 }
 
 impl Problem {
-    fn build(&self, s: &State) -> Result<Normals, CalibError> {
+    pub(crate) fn build(&self, s: &State) -> Result<Normals, CalibError> {
         let ng = self.n_globals();
         let n = self.n_reduced();
         let k = Intrinsics::from_full(&s.full, self.width_px, self.height_px);

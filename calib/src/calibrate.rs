@@ -255,6 +255,7 @@ fn prepare(
             inv_sigma: std::array::from_fn(|k| 1.0 / s[k]),
             group,
             t_s,
+            mid_gps_ns: e.mid_gps_ns,
             obs: Vec::new(),
         });
     }
@@ -321,6 +322,14 @@ fn prepare(
     }
     // Priors of the drift constants (internal units: m, rad; report units are deg for the
     // rotations, the σ given here are rad).
+    let pos_tau_s = options.pos_correlation_time_s;
+    if let Some(tau) = pos_tau_s
+        && !tau.iter().all(|t| t.is_finite() && *t >= 0.0)
+    {
+        return Err(CalibError::Input(format!(
+            "POS correlation times must be ≥ 0 s (0 = white), got {tau:?}"
+        )));
+    }
     let mut priors = Vec::new();
     if let (Some(sig), true) = (options.drift_constant_sigma, options.drift.terms.constant()) {
         for gi in 0..group_refs.len() {
@@ -352,6 +361,7 @@ fn prepare(
         free_of_full,
         n_point_unknowns,
         priors,
+        pos_tau_s,
     };
     Ok((problem, state, group_refs))
 }
@@ -471,7 +481,9 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     }
     let (n, u) = prob.counts();
     let redundancy = n.saturating_sub(u);
-    let q = prob.reduced_inverse(&state)?;
+    let q_white = prob.reduced_inverse(&state)?;
+    // The covariance reported: the white cofactor, or the sandwich for Gauss–Markov POS errors.
+    let q = prob.correlated_cofactor(&state, &q_white)?;
     let var_scale = if options.scale_covariance_by_sigma0 { sigma0 * sigma0 } else { 1.0 };
     let init = params::full_from_configs(&inputs.chain, &inputs.camera, group_refs.len())?;
     let ng = prob.n_globals();
@@ -532,7 +544,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     }
     let res = residuals(&prob, &state)?;
     let tests: HashMap<usize, (f64, f64)> =
-        prob.snooping(&state, &q)?.into_iter().map(|(i, t, r)| (i, (t, r))).collect();
+        prob.snooping(&state, &q_white)?.into_iter().map(|(i, t, r)| (i, (t, r))).collect();
     let mut ss = [0.0, 0.0];
     let mut out_res = Vec::with_capacity(res.len());
     for &(i, e) in &res {

@@ -17,6 +17,7 @@
 pub mod adjust;
 pub mod calibrate;
 pub mod check;
+pub mod correlated;
 pub mod error;
 pub mod io;
 pub mod job;

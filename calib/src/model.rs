@@ -205,6 +205,15 @@ pub struct CalibOptions {
     /// the POS bias honestly.
     #[serde(default)]
     pub drift_constant_sigma: Option<[f64; 6]>,
+    /// Correlation time τ (s) of the POS errors per component (north, east, down position;
+    /// rotation about body x, y, z): the POS is modelled as first-order Gauss–Markov with the
+    /// exposures' POS σ as its steady-state σ (the POS spec sheet's values; 0 = white for that
+    /// component). `None`: white POS errors after the drift model. The estimate is the same;
+    /// the covariance is the estimator's true one under the correlated errors
+    /// ([`crate::correlated`]) — with the white model it is overconfident by up to
+    /// √(exposures per τ) for the parameters the POS attitude pins down.
+    #[serde(default)]
+    pub pos_correlation_time_s: Option<[f64; 6]>,
 }
 
 impl Default for CalibOptions {
@@ -217,6 +226,7 @@ impl Default for CalibOptions {
             scale_covariance_by_sigma0: true,
             high_correlation: 0.9,
             drift_constant_sigma: None,
+            pos_correlation_time_s: None,
         }
     }
 }

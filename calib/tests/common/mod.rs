@@ -40,6 +40,10 @@ pub struct Scene {
     pub drift_per_flight: bool,
     /// Blunders: (observation index, du px, dv px).
     pub blunders: Vec<(usize, f64, f64)>,
+    /// POS error correlation time per component (N, E, D, body x, y, z; s): the POS noise is a
+    /// first-order Gauss–Markov process (steady-state σ = the POS σ above) running through the
+    /// whole flight, strip gaps included; `None` = white.
+    pub pos_tau_s: Option<[f64; 6]>,
 }
 
 impl Default for Scene {
@@ -56,6 +60,7 @@ impl Default for Scene {
             drift: Vec::new(),
             drift_per_flight: false,
             blunders: Vec::new(),
+            pos_tau_s: None,
         }
     }
 }
@@ -196,6 +201,9 @@ pub fn generate(scene: &Scene) -> Data {
     let t_last =
         t0 + (scene.strips.len() as i64 - 1) * 60_000_000_000 + (40e9 * (n_e - 0.5) / n_e) as i64;
     let flight_mid = t_first + (t_last - t_first) / 2;
+    // Gauss–Markov state of the POS noise: (time ns, value per component).
+    let mut gm_last: Option<(i64, [f64; 6])> = None;
+    let mut gm = [0.0; 6];
     for (s, &(gaz, gel)) in scene.strips.iter().enumerate() {
         let n = scene.exposures_per_strip;
         let strip_t0 = t0 + s as i64 * 60_000_000_000;
@@ -244,9 +252,19 @@ pub fn generate(scene: &Scene) -> Data {
             // rotation about the body axes).
             let dt = (t - strip_mid) as f64 * 1e-9;
             let err: [f64; 6] = std::array::from_fn(|i| {
-                let noise = if i < 3 { pn.sample(&mut rng) } else { an[i - 3].sample(&mut rng) };
+                let w = if i < 3 { pn.sample(&mut rng) } else { an[i - 3].sample(&mut rng) };
+                let noise = match (scene.pos_tau_s, gm_last) {
+                    // Exact discretisation: x_k = φ x_{k−1} + √(1 − φ²) w, w ~ N(0, σ²).
+                    (Some(tau), Some((t_prev, x_prev))) => {
+                        let phi = (-((t - t_prev) as f64 * 1e-9) / tau[i]).exp();
+                        phi * x_prev[i] + (1.0 - phi * phi).sqrt() * w
+                    }
+                    _ => w, // white, or the stationary first sample
+                };
+                gm[i] = noise;
                 c[i] + rate[i] * dt + noise
             });
+            gm_last = Some((t, gm));
             let rep = PosPose {
                 position_ecef_m: p + truth_pose.ecef_from_ned()
                     * Vector3::new(err[0], err[1], err[2]),

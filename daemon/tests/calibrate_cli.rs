@@ -17,14 +17,12 @@ use serde_json::Value;
 
 const SECONDS: i64 = 60;
 
-/// `podctl calibrate` on every 5th exposure (200 ms apart). podsim's POS errors are
-/// Gauss–Markov (τ 60–100 s); calib models them as a bias (prior σ = the POS σ), a linear drift
-/// and white noise, so the smooth remainder is counted as independent per exposure: with all
-/// 1500 exposures the boresight roll and focal length σ shrink by √5 while their error does not
-/// (they land at 4σ, see the report). The near-perfect-POS test below shows the σ are tight and
-/// right with every exposure once the error model matches.
+/// `podctl calibrate` on every exposure (1500 in 60 s). podsim's POS errors are Gauss–Markov
+/// (τ 60–100 s); podctl takes the correlation times from the folder's scenario.toml, so calib's
+/// covariance is the true one of its estimator under correlated POS errors (with white POS
+/// errors assumed, the boresight roll and focal length land at ≈ 4σ on all exposures).
 fn podctl_calibrate(dir: &Path, observations: &Path, out: &Path, report: &Path) -> Value {
-    podctl_calibrate_with(dir, observations, out, report, &["--every", "5"])
+    podctl_calibrate_with(dir, observations, out, report, &[])
 }
 
 fn podctl_calibrate_with(

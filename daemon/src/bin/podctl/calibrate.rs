@@ -101,6 +101,14 @@ pub struct CalibrateArgs {
     /// Use every k-th exposure only (1 = all).
     #[arg(long, default_value_t = 1)]
     pub every: usize,
+    /// Correlation time τ of the POS errors (s, the POS spec sheet's first-order Gauss–Markov
+    /// value): one value for all components or six (north, east, down, roll, pitch, heading),
+    /// comma separated; 0 = white. Default for a podsim folder: its scenario.toml's
+    /// `[pos.errors]` τ per axis. The σ of the result is then the estimator's true one under
+    /// correlated POS errors (with white errors assumed it is overconfident when many exposures
+    /// fall within τ).
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub pos_correlation_time: Option<Vec<f64>>,
 }
 
 fn progress(len: u64, what: &str) -> ProgressBar {
@@ -114,13 +122,37 @@ fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// The rig configuration of a podsim folder.
-fn folder_config(dir: &Path) -> anyhow::Result<PodConfig> {
+/// The scenario and rig configuration of a podsim folder.
+fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PodConfig)> {
     let path = dir.join("scenario.toml");
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
     let s = Scenario::from_toml(&path.display().to_string(), &text)?;
-    Ok(PodConfig::from_scenario(&s, false)?)
+    let cfg = PodConfig::from_scenario(&s, false)?;
+    Ok((s, cfg))
+}
+
+/// The POS correlation times per component (N, E, D, roll, pitch, heading): the flag's one or
+/// six values, else the scenario's `[pos.errors]` τ. `None` when all are 0 (white).
+fn pos_correlation_times(
+    flag: Option<&[f64]>,
+    scenario: &Scenario,
+) -> anyhow::Result<Option<[f64; 6]>> {
+    let tau: [f64; 6] = match flag {
+        Some([t]) => [*t; 6],
+        Some(v) if v.len() == 6 => std::array::from_fn(|k| v[k]),
+        Some(v) => bail!("--pos-correlation-time takes 1 or 6 values, got {}", v.len()),
+        None => {
+            let e = &scenario.pos.errors;
+            [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
+                .map(|g| g.tau_s)
+        }
+    };
+    ensure!(
+        tau.iter().all(|t| t.is_finite() && *t >= 0.0),
+        "--pos-correlation-time must be ≥ 0 s, got {tau:?}"
+    );
+    Ok(tau.iter().any(|&t| t > 0.0).then_some(tau))
 }
 
 /// Runs podd's pipeline over the folder; returns the EOs.
@@ -189,7 +221,9 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
             a.data.display()
         );
     }
-    let cfg = folder_config(&a.data)?;
+    let (scenario, cfg) = folder_config(&a.data)?;
+    let pos_correlation_time_s =
+        pos_correlation_times(a.pos_correlation_time.as_deref(), &scenario)?;
     let (mut chain, mut camera) = nominal_system(&cfg);
     if let Some(path) = &a.initial {
         let init = calib::job::load_initial(path)?;
@@ -247,13 +281,17 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let n_check = points.iter().filter(|p| p.role == PointRole::Check).count();
     eprintln!(
         "podctl calibrate: {} exposures from podd's fusion ({} degraded skipped), \
-         {} of {} observations, {} control + {} check points",
+         {} of {} observations, {} control + {} check points, POS errors {}",
         exposures.len(),
         skipped,
         observations.len(),
         n_obs,
         points.len() - n_check,
-        n_check
+        n_check,
+        match pos_correlation_time_s {
+            Some(t) => format!("Gauss–Markov τ {t:?} s"),
+            None => "white".to_string(),
+        }
     );
     let median = |k: usize| {
         let mut v: Vec<f64> = exposures
@@ -276,6 +314,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
             ..calib::DriftModel::default()
         },
         drift_constant_sigma: (!a.free_drift_constants).then_some(drift_constant_sigma),
+        pos_correlation_time_s,
         ..CalibOptions::default()
     };
     let spinner = ProgressBar::new_spinner();

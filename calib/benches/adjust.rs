@@ -1,5 +1,6 @@
 //! 99 control points × 1000 exposures (5 strips of 200, tower-crane geometry) adjusted with
-//! the default options (robust phase, blunder tests, covariance, check points none).
+//! the default options (robust phase, blunder tests, covariance, check points none), plain least
+//! squares, and the default with the Gauss–Markov POS covariance (τ 60 s / 100 s).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
@@ -41,6 +42,13 @@ fn adjust(c: &mut Criterion) {
     };
     g.bench_function("99pts_1000exp_plain_least_squares", |b| {
         b.iter(|| calib::calibrate(&data.inputs, &ls).unwrap())
+    });
+    let gm = calib::CalibOptions {
+        pos_correlation_time_s: Some([60.0, 60.0, 60.0, 100.0, 100.0, 100.0]),
+        ..Default::default()
+    };
+    g.bench_function("99pts_1000exp_default_gauss_markov_pos", |b| {
+        b.iter(|| calib::calibrate(&data.inputs, &gm).unwrap())
     });
     g.finish();
 }

@@ -10,7 +10,8 @@
 //! # Observations (each residual is divided by its σ)
 //! * image point: `uv(δᵢ, globals, X) − uv_obs` (σ = the observation's pixel σ);
 //! * POS pose: `δᵢ + c_g + r_g·(tᵢ − t_g)` (σ = the POS σ): the reported pose is the truth plus
-//!   the drift `c + r·t` plus white noise, so the correction undoes both (eqs. 4–9);
+//!   the drift `c + r·t` plus noise, so the correction undoes both (eqs. 4–9); the noise is
+//!   weighted as white (see the covariance below for time-correlated noise);
 //! * control point: `R_enu←ecef (X − X_surveyed)` (σ = the survey σ per axis).
 //!
 //! # Solution
@@ -28,7 +29,9 @@
 //! projection's Jacobian is analytic ([`crate::project`], checked against finite differences).
 //!
 //! The covariance of the globals and points is the inverse of the reduced (Schur) matrix at
-//! the solution, scaled by σ₀² on request.
+//! the solution, scaled by σ₀² on request — for white POS errors. With
+//! [`crate::CalibOptions::pos_correlation_time_s`] the POS errors are first-order Gauss–Markov
+//! and the covariance is the estimator's true (sandwich) one, [`crate::correlated`].
 
 use std::collections::HashMap;
 

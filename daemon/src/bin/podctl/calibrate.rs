@@ -302,6 +302,15 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     let drift_constant_sigma: [f64; 6] = std::array::from_fn(median);
+    eprintln!(
+        "podctl calibrate: median POS σ N/E/D {:.4} {:.4} {:.4} m, body x/y/z {:.5} {:.5} {:.5} deg",
+        drift_constant_sigma[0],
+        drift_constant_sigma[1],
+        drift_constant_sigma[2],
+        drift_constant_sigma[3].to_degrees(),
+        drift_constant_sigma[4].to_degrees(),
+        drift_constant_sigma[5].to_degrees()
+    );
     let inputs = CalibInputs { chain, camera, exposures, points, observations };
     let options = CalibOptions {
         drift: calib::DriftModel {

@@ -74,3 +74,39 @@ fn gauss_markov_pos_errors_normalised_errors_have_unit_variance_only_with_the_gm
     assert!((gm - 1.0).abs() < 0.2, "GM model: variance of normalised errors {gm}");
     assert!(white > 1.5, "white model not overconfident on GM data: {white}");
 }
+
+/// τ = 0 is white noise: the σ equal the white model's (no drift prior, which the GM model
+/// treats as error-free); a negative τ is an input error.
+#[test]
+fn zero_correlation_time_is_the_white_model_and_negative_is_rejected() {
+    let data = generate(&Scene {
+        seed: 42,
+        exposures_per_strip: 6,
+        control_every: 1,
+        cp_sigma_m: 0.0,
+        pos_tau_s: Some(TAU_S),
+        ..Scene::default()
+    });
+    let white = CalibOptions {
+        robust: RobustOptions { huber_k: None, ..RobustOptions::default() },
+        drift: DriftModel { terms: DriftTerms::Linear, grouping: DriftGrouping::PerFlight },
+        ..CalibOptions::default()
+    };
+    let a = calibrate(&data.inputs, &white).unwrap();
+    let zero = CalibOptions { pos_correlation_time_s: Some([0.0; 6]), ..white };
+    let b = calibrate(&data.inputs, &zero).unwrap();
+    let gm = CalibOptions { pos_correlation_time_s: Some(TAU_S), ..white };
+    let c = calibrate(&data.inputs, &gm).unwrap();
+    for ((pa, pb), pc) in a.parameters.iter().zip(&b.parameters).zip(&c.parameters) {
+        assert_eq!(pa.value, pb.value, "{}", pa.name);
+        assert!((pa.sigma - pb.sigma).abs() <= 1e-9 * pa.sigma, "{}", pa.name);
+        assert_eq!(pa.value, pc.value, "{}: the estimate does not depend on τ", pa.name);
+    }
+    // Correlated errors: the boresight roll (pinned by the POS roll) is less certain.
+    let roll = |c: &calib::Calibration| {
+        c.parameters.iter().find(|p| p.name == "boresight_roll").unwrap().sigma
+    };
+    assert!(roll(&c) > 1.5 * roll(&a), "roll σ GM {} vs white {}", roll(&c), roll(&a));
+    let bad = CalibOptions { pos_correlation_time_s: Some([-1.0; 6]), ..white };
+    assert!(matches!(calibrate(&data.inputs, &bad), Err(calib::CalibError::Input(_))));
+}

@@ -49,6 +49,7 @@ pub mod replay;
 pub mod run;
 pub mod scenario;
 pub mod serial_line;
+pub mod socketcan_sink;
 pub mod trajectory;
 pub mod truth;
 pub mod wire;

@@ -62,6 +62,11 @@ enum Cmd {
         /// Datagram CAN bus directory (overrides the scenario's transports.can_bus_dir).
         #[arg(long)]
         can_bus_dir: Option<String>,
+        /// Put the CAN traffic on this SocketCAN interface (e.g. vcan0) instead of the datagram
+        /// bus (overrides the scenario's transports.can_iface). Needs a kernel with CAN and the
+        /// interface up; rig.json then says {"transport": "socketcan", "iface": …}.
+        #[arg(long)]
+        can_iface: Option<String>,
         /// Add a fault, e.g. `kind=gnss_outage,at_s=30,duration_s=10` (repeatable).
         #[arg(long = "fault")]
         faults: Vec<String>,
@@ -130,6 +135,7 @@ fn main() -> anyhow::Result<()> {
             pos_link,
             gnss_link,
             can_bus_dir,
+            can_iface,
             faults,
             sync_from_host,
         } => {
@@ -137,6 +143,9 @@ fn main() -> anyhow::Result<()> {
             world.scenario.can.sync_from_host |= sync_from_host;
             if let Some(d) = can_bus_dir {
                 world.scenario.transports.can_bus_dir = d;
+            }
+            if let Some(i) = can_iface {
+                world.scenario.transports.can_iface = Some(i);
             }
             if let Some(p) = pos_link {
                 world.scenario.transports.pos_link = p;
@@ -153,10 +162,16 @@ fn main() -> anyhow::Result<()> {
                 rig_file,
                 truth_dir,
             };
-            let bus_dir = std::path::PathBuf::from(&world.scenario.transports.can_bus_dir);
-            let sink = podsim::can_sink::DatagramSink::join(&bus_dir, "podsim")
-                .with_context(|| format!("joining the datagram CAN bus {}", bus_dir.display()))?;
-            let sum = podsim::run::run(world, &mut enc, Some(Box::new(sink)), &opts)?;
+            let sink: Box<dyn podsim::run::CanSink> = match &world.scenario.transports.can_iface {
+                Some(iface) => Box::new(podsim::socketcan_sink::SocketCanSink::open(iface)?),
+                None => {
+                    let bus_dir = std::path::PathBuf::from(&world.scenario.transports.can_bus_dir);
+                    Box::new(podsim::can_sink::DatagramSink::join(&bus_dir, "podsim").with_context(
+                        || format!("joining the datagram CAN bus {}", bus_dir.display()),
+                    )?)
+                }
+            };
+            let sum = podsim::run::run(world, &mut enc, Some(sink), &opts)?;
             println!("{sum:#?}");
         }
         Cmd::Replay { file, link, baud, chunk, times, wait } => {

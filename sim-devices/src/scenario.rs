@@ -750,6 +750,10 @@ pub struct Transports {
     /// Directory of the datagram CAN bus (`drivers::can::datagram`) in `run`.
     #[serde(default = "d_can_bus")]
     pub can_bus_dir: String,
+    /// SocketCAN interface (e.g. `vcan0`) for `run`'s CAN traffic instead of the datagram bus;
+    /// unset: the datagram bus in `can_bus_dir`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub can_iface: Option<String>,
 }
 
 fn d_rx_latency() -> f64 {

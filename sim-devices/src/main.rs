@@ -166,9 +166,11 @@ fn main() -> anyhow::Result<()> {
                 Some(iface) => Box::new(podsim::socketcan_sink::SocketCanSink::open(iface)?),
                 None => {
                     let bus_dir = std::path::PathBuf::from(&world.scenario.transports.can_bus_dir);
-                    Box::new(podsim::can_sink::DatagramSink::join(&bus_dir, "podsim").with_context(
-                        || format!("joining the datagram CAN bus {}", bus_dir.display()),
-                    )?)
+                    Box::new(
+                        podsim::can_sink::DatagramSink::join(&bus_dir, "podsim").with_context(
+                            || format!("joining the datagram CAN bus {}", bus_dir.display()),
+                        )?,
+                    )
                 }
             };
             let sum = podsim::run::run(world, &mut enc, Some(sink), &opts)?;

@@ -94,7 +94,8 @@ pub struct HostFrame {
     pub rx_host_ns: i64,
 }
 
-/// Where `run` puts CAN frames (the datagram CAN transport of `drivers` once wired in).
+/// Where `run` puts CAN frames: the datagram CAN bus ([`crate::can_sink::DatagramSink`]) or a
+/// SocketCAN interface ([`crate::socketcan_sink::SocketCanSink`]).
 pub trait CanSink: Send {
     /// Send a frame now; returns the host `CLOCK_MONOTONIC` send time, ns.
     fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64>;

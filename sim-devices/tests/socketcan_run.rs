@@ -136,6 +136,22 @@ fn rate_hz(times: &[i64]) -> f64 {
     (times.len() - 1) as f64 / ((times[times.len() - 1] - times[0]) as f64 * 1e-9)
 }
 
+/// Runs everywhere: without AF_CAN the error says so, with it a missing interface is named.
+#[test]
+fn open_errors_name_the_interface() {
+    use podsim::socketcan_sink::SocketCanSinkError as E;
+    let err = SocketCanSink::open("nosuchcan7").err().expect("no such interface");
+    let msg = err.to_string();
+    assert!(msg.contains("nosuchcan7"), "{msg}");
+    if af_can_available() {
+        assert!(matches!(err, E::NoInterface { .. }), "{err:?}");
+        assert!(msg.contains("type vcan"), "{msg}");
+    } else {
+        assert!(matches!(err, E::NoAfCan { .. }), "{err:?}");
+        assert!(msg.contains("no SocketCAN"), "{msg}");
+    }
+}
+
 #[test]
 fn podsim_drives_the_tower_crane_bus_on_vcan() {
     if !can_here() {
@@ -288,7 +304,9 @@ fn encoders_answer_host_sync_on_vcan_and_only_it() {
         before_next += c.iter().filter(|&&n| n == 1).count();
     }
     assert!(
-        frames.iter().all(|(f, t)| !(0x191..=0x192).contains(&f.id()) || *t < last_sync + 50e6 as i64),
+        frames
+            .iter()
+            .all(|(f, t)| !(0x191..=0x192).contains(&f.id()) || *t < last_sync + 50e6 as i64),
         "TPDOs after the host stopped"
     );
     // Heartbeats went on without SYNC.

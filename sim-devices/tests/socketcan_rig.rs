@@ -1,196 +1,32 @@
-//! Runs `podsim run` on SocketCAN (`tests/socketcan_run.rs`) for real.
-//!
-//! * Host kernel has AF_CAN: the `socketcan_run` test binary runs natively as part of
-//!   `cargo test`; nothing to do here.
-//! * No AF_CAN (`socket(AF_CAN)` → EAFNOSUPPORT): boot Debian's kernel under qemu through
-//!   `drivers/rig/run-in-vm.sh` (the rig of `drivers/rig/README.md`) and run the same test
-//!   binary inside; assert it passed every test it lists and print their names, the pass count
-//!   and the boot-to-result time.
-//! * `PODD_RIG=skip` skips explicitly. Otherwise a missing rig (qemu or the cache that
-//!   `drivers/rig/prepare.sh` builds) is a failure, never a silent skip.
-//!
-//! The test binary is the one cargo built beside this test when it is newer than the sources;
-//! otherwise (e.g. `cargo test -p podsim --test socketcan_rig` alone) the test asks cargo to
-//! build it, so a stale binary is never run. `PODD_RIG_PODSIM_BIN` overrides.
+//! Runs `podsim run` on SocketCAN (`tests/socketcan_run.rs`) for real: natively where the host
+//! kernel has AF_CAN, else inside the qemu rig of `drivers/rig` (`run-in-vm.sh`), asserting
+//! every test in that binary ran and passed in the guest (names, pass count and boot-to-result
+//! time are printed). `PODD_RIG=skip` skips explicitly; a missing rig fails.
+//! `PODD_RIG_PODSIM_BIN` names the binary explicitly.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::Instant;
+#[path = "../../drivers/rig/guest_tests.rs"]
+mod guest_tests;
 
-/// The guest test target this wrapper runs.
-const GUEST_TEST: &str = "socketcan_run";
-
-fn rig_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../drivers/rig")
-}
-
-fn rig_cache() -> PathBuf {
-    std::env::var_os("PODD_RIG_CACHE").map(PathBuf::from).unwrap_or_else(|| {
-        Path::new(&std::env::var_os("HOME").expect("HOME")).join(".cache/podd-rig")
-    })
-}
-
-/// Newest modification time of the files under `dirs`.
-fn newest_source(dirs: &[PathBuf]) -> std::time::SystemTime {
-    let mut newest = std::time::SystemTime::UNIX_EPOCH;
-    let mut stack: Vec<PathBuf> = dirs.to_vec();
-    while let Some(d) = stack.pop() {
-        let Ok(rd) = std::fs::read_dir(&d) else { continue };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if let Ok(t) = e.metadata().and_then(|m| m.modified()) {
-                newest = newest.max(t);
-            }
-        }
-    }
-    newest
-}
-
-/// The `socketcan_run-<hash>` test executable beside this one, if it is newer than every source it
-/// is built from (`cargo test` builds all test targets before running any, so it normally is).
-fn fresh_sibling() -> Option<PathBuf> {
-    let me = std::env::current_exe().ok()?;
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let sources = newest_source(&[
-        manifest.join("src"),
-        manifest.join("tests"),
-        manifest.join("Cargo.toml"),
-        manifest.join("../drivers/src"),
-        manifest.join("../drivers/Cargo.toml"),
-        manifest.join("../protocols/src"),
-    ]);
-    let mut best: Option<(std::time::SystemTime, PathBuf)> = None;
-    for e in std::fs::read_dir(me.parent()?).ok()?.flatten() {
-        let p = e.path();
-        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        let Some(hash) = name.strip_prefix(&format!("{GUEST_TEST}-")) else { continue };
-        if !hash.chars().all(|c| c.is_ascii_hexdigit()) {
-            continue;
-        }
-        let Ok(t) = e.metadata().and_then(|m| m.modified()) else { continue };
-        if best.as_ref().is_none_or(|(bt, _)| t > *bt) {
-            best = Some((t, p));
-        }
-    }
-    best.filter(|(t, _)| *t >= sources).map(|(_, p)| p)
-}
-
-/// The guest test executable: a fresh sibling, else built (or found up to date) by cargo itself
-/// (`cargo test --test socketcan_run --no-run --message-format=json`), so it is never stale.
-fn guest_binary() -> PathBuf {
-    if let Some(p) = std::env::var_os("PODD_RIG_PODSIM_BIN") {
-        return p.into();
-    }
-    if let Some(p) = fresh_sibling() {
-        return p;
-    }
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
-    let out = Command::new(cargo)
-        .args([
-            "test",
-            "--test",
-            GUEST_TEST,
-            "--no-run",
-            "--message-format=json",
-            "--manifest-path",
-        ])
-        .arg(&manifest)
-        .output()
-        .expect("run cargo to build the podsim SocketCAN tests");
-    assert!(
-        out.status.success(),
-        "building the podsim SocketCAN tests failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    for line in String::from_utf8_lossy(&out.stdout).lines() {
-        let Ok(msg) = serde_json::from_str::<serde_json::Value>(line) else { continue };
-        if msg["reason"] == "compiler-artifact"
-            && msg["target"]["name"] == GUEST_TEST
-            && let Some(exe) = msg["executable"].as_str()
-        {
-            return exe.into();
-        }
-    }
-    panic!("cargo reported no {GUEST_TEST} test executable");
-}
+use std::path::Path;
 
 #[test]
 fn podsim_socketcan_tests_pass_in_rig_when_host_lacks_can() {
-    if drivers::can::af_can_available() {
-        eprintln!("host kernel has AF_CAN: the podsim SocketCAN tests run natively");
-        return;
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    guest_tests::GuestTests {
+        label: "podsim SocketCAN",
+        manifest_dir: manifest,
+        target: "socketcan_run",
+        sources: vec![
+            manifest.join("src"),
+            manifest.join("tests"),
+            manifest.join("scenarios"),
+            manifest.join("Cargo.toml"),
+            manifest.join("../drivers/src"),
+            manifest.join("../drivers/Cargo.toml"),
+            manifest.join("../protocols/src"),
+        ],
+        bin_env: "PODD_RIG_PODSIM_BIN",
+        rig_dir: manifest.join("../drivers/rig"),
     }
-    if std::env::var("PODD_RIG").as_deref() == Ok("skip") {
-        eprintln!("PODD_RIG=skip: SocketCAN rig explicitly skipped");
-        return;
-    }
-    let has_qemu = Command::new("sh")
-        .args(["-c", "command -v qemu-system-x86_64"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        has_qemu && rig_cache().join("READY").exists(),
-        "host has no AF_CAN and the qemu rig is not prepared (qemu-system-x86_64 {}; cache {}): \
-         run drivers/rig/prepare.sh (or set PODD_RIG=skip to skip explicitly)",
-        if has_qemu { "found" } else { "missing" },
-        rig_cache().display()
-    );
-    let bin = guest_binary();
-    eprintln!("running {} in the qemu rig", bin.display());
-    let t0 = Instant::now();
-    let out = Command::new(rig_dir().join("run-in-vm.sh"))
-        .arg(&bin)
-        .args(["--test-threads=1", "--nocapture"])
-        .env("PODD_RIG_ENV", "RUST_BACKTRACE=0")
-        .output()
-        .expect("run run-in-vm.sh");
-    let elapsed = t0.elapsed();
-    let text =
-        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
-    let summary =
-        text.lines().find(|l| l.starts_with("test result:")).unwrap_or("(no test summary)");
-    eprintln!("--- guest output ---\n{text}--- end of guest output ---");
-    eprintln!("rig: boot to result {:.1} s; {summary}", elapsed.as_secs_f64());
-    let passed: usize = summary
-        .split(';')
-        .find_map(|p| {
-            p.trim().strip_suffix(" passed").and_then(|n| n.rsplit(' ').next()?.parse().ok())
-        })
-        .unwrap_or(0);
-    // every test the binary has must have run: compare with the host's own list
-    let list = Command::new(&bin).args(["--list", "--format=terse"]).output().expect("list tests");
-    let names: Vec<String> = String::from_utf8_lossy(&list.stdout)
-        .lines()
-        .filter_map(|l| l.strip_suffix(": test").map(str::to_owned))
-        .collect();
-    // names of failed tests, from the "failures:" list at the end of the guest's output
-    let failed: Vec<&String> = names
-        .iter()
-        .filter(|n| text.lines().any(|l| l.starts_with("    ") && l.trim() == n.as_str()))
-        .collect();
-    assert!(
-        out.status.success(),
-        "podsim SocketCAN tests failed in the rig (exit {:?}): {failed:?}",
-        out.status.code()
-    );
-    assert!(summary.starts_with("test result: ok."), "no passing summary from the guest");
-    assert!(!names.is_empty(), "the podsim SocketCAN binary lists no tests");
-    for n in &names {
-        assert!(text.contains(&format!("test {n} ...")), "test {n} did not run in the guest");
-    }
-    assert_eq!(passed, names.len(), "pass count in the guest");
-    // Written to the process's stderr handle directly (not eprintln!, which the test harness
-    // captures) so the rig's result shows in a plain `cargo test` run, as CI's log needs.
-    let mut err = std::io::stderr().lock();
-    let _ = writeln!(
-        err,
-        "\nrig: {passed} of {} podsim SocketCAN tests passed in the qemu guest ({:.1} s boot to result): {}",
-        names.len(),
-        elapsed.as_secs_f64(),
-        names.join(", ")
-    );
+    .run();
 }

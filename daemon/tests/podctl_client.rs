@@ -91,9 +91,27 @@ fn health() -> Health {
     Health {
         status: "fusing: 2 of 3 devices ok".into(),
         devices: vec![
-            DeviceHealth { name: "/dev/ttyUSB0".into(), ok: true, rate_hz: 200.0, errors: 3 },
-            DeviceHealth { name: "can0".into(), ok: false, rate_hz: 0.0, errors: 17 },
-            DeviceHealth { name: "/dev/pps0".into(), ok: true, rate_hz: 1.0, errors: 0 },
+            DeviceHealth {
+                name: "/dev/ttyUSB0".into(),
+                path: None,
+                ok: true,
+                rate_hz: 200.0,
+                errors: 3,
+            },
+            DeviceHealth {
+                name: "can".into(),
+                path: Some("can0".into()),
+                ok: false,
+                rate_hz: 0.0,
+                errors: 17,
+            },
+            DeviceHealth {
+                name: "/dev/pps0".into(),
+                path: None,
+                ok: true,
+                rate_hz: 1.0,
+                errors: 0,
+            },
         ],
         eos: 1234,
         degraded: 5,

@@ -299,6 +299,15 @@ print("SEEN", " ".join(sorted(seen)))
     // (podsim has finished, so no new TPV; HEALTH still lists every device, none reopened.)
     let h = c2.until("HEALTH", 50);
     assert_eq!(h["devices"].as_array().unwrap().len(), 3, "{h}");
+    // Each HEALTH device names its DEVICES path (podctl status joins them on it).
+    c2.send(r#"?DEVICES;"#);
+    let listed = c2.until("DEVICES", 50);
+    let paths: Vec<&str> =
+        listed["devices"].as_array().unwrap().iter().filter_map(|x| x["path"].as_str()).collect();
+    for dev in h["devices"].as_array().unwrap() {
+        let p = dev["path"].as_str().unwrap_or_else(|| panic!("no path in {dev}"));
+        assert!(paths.contains(&p), "{p} not in DEVICES {paths:?}");
+    }
     assert_eq!(podd.log_text().matches("reopening device").count(), 1);
 
     // SIGTERM: STOPPING=1, exit 0, socket removed, recording finished.

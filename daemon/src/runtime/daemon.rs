@@ -235,6 +235,22 @@ fn server_config(c: &Config) -> ServerConfig {
     }
 }
 
+/// The `DEVICES` path of the device HEALTH calls `name` (see `devices::device_name`).
+fn device_path(c: &Config, name: &str) -> Option<String> {
+    let d = &c.devices;
+    match name {
+        "pos" => Some(d.pos.path.display().to_string()),
+        "gnss" => d.gnss.as_ref().map(|g| g.path.display().to_string()),
+        "can" => d.can.as_ref().and_then(|c| {
+            c.iface.clone().or_else(|| c.path.as_ref().map(|p| p.display().to_string()))
+        }),
+        other => other
+            .strip_prefix("pps:")
+            .map(str::to_string)
+            .or_else(|| other.strip_prefix("gpio:").map(str::to_string)),
+    }
+}
+
 fn gpsd_devices(c: &Config) -> Vec<Device> {
     let d = &c.devices;
     let serial = |path: &Path, baud: u32, f: config::Framing, driver: &str| {
@@ -591,6 +607,9 @@ impl Daemon {
             &extra,
         );
         let mut h = h;
+        for d in &mut h.devices {
+            d.path = device_path(&self.config, &d.name);
+        }
         if self.record_errors > 0 {
             h.status.push_str(&format!(", RECORDING ERRORS {}", self.record_errors));
         }

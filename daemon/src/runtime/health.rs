@@ -71,6 +71,7 @@ impl HealthTracker {
             .iter()
             .map(|(name, d)| DeviceHealth {
                 name: name.clone(),
+                path: None,
                 ok: d.up && d.rate_hz > 0.0,
                 rate_hz: (d.rate_hz * 10.0).round() / 10.0,
                 errors: d.errors + extra_errors.get(name).copied().unwrap_or(0),

@@ -716,6 +716,10 @@ pub struct Clock {
 pub struct DeviceHealth {
     /// Device name/path.
     pub name: String,
+    /// The device's path as listed in `DEVICES` (serial path, CAN interface or bus folder,
+    /// PPS/GPIO device), when the name is a short one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<String>,
     /// Open and delivering.
     pub ok: bool,
     /// Messages per second lately.

@@ -136,7 +136,7 @@ fn table(addr: &Address, g: &Gathered) -> String {
             h.eos, h.degraded, h.clients, h.dropped
         );
     }
-    // Devices: DEVICES (driver, speed) joined with HEALTH (state, rate, errors) by name.
+    // Devices: DEVICES (driver, speed) joined with HEALTH (state, rate, errors) by path.
     let mut rows = vec![vec![
         "DEVICE".to_string(),
         "DRIVER".into(),
@@ -149,7 +149,7 @@ fn table(addr: &Address, g: &Gathered) -> String {
     let health = g.health.as_ref().map(|(h, _)| h.devices.clone()).unwrap_or_default();
     for d in &listed {
         let d = &d.inner;
-        let h = health.iter().find(|h| h.name == d.path);
+        let h = health.iter().find(|h| h.name == d.path || h.path.as_deref() == Some(&d.path));
         rows.push(vec![
             d.path.clone(),
             d.driver.clone().unwrap_or_else(|| "-".into()),
@@ -159,7 +159,10 @@ fn table(addr: &Address, g: &Gathered) -> String {
             h.map_or_else(|| "-".into(), |h| h.errors.to_string()),
         ]);
     }
-    for h in health.iter().filter(|h| !listed.iter().any(|d| d.inner.path == h.name)) {
+    let shown = |h: &&podd::service::gpsd_json::DeviceHealth| {
+        listed.iter().any(|d| d.inner.path == h.name || h.path.as_deref() == Some(&d.inner.path))
+    };
+    for h in health.iter().filter(|h| !shown(h)) {
         rows.push(vec![
             h.name.clone(),
             "-".into(),

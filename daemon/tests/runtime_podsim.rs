@@ -11,57 +11,15 @@
 //!   client (inter-arrival gaps compared before/after it connects) and loses messages (its
 //!   dropped count > 0); then `kill -9` loses ≤ 1 s of recording.
 
+mod chronyd_common;
 mod runtime_common;
 
 use std::io::Write;
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
+use chronyd_common::{chronyc, start_chronyd};
 use runtime_common::*;
-
-struct Chronyd(Child);
-
-impl Drop for Chronyd {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// chronyd -x (never touches the clock) with a SOCK refclock at `refsock`; returns it and its
-/// command socket.
-fn start_chronyd(d: &Path) -> (Chronyd, std::path::PathBuf, std::path::PathBuf) {
-    let cmd_dir = d.join("chronycmd");
-    std::fs::create_dir(&cmd_dir).unwrap();
-    std::fs::set_permissions(&cmd_dir, std::os::unix::fs::PermissionsExt::from_mode(0o700))
-        .unwrap();
-    let refsock = d.join("chrony.sock");
-    let cmd_sock = cmd_dir.join("chronyd.sock");
-    let conf = d.join("chrony.conf");
-    let mut f = std::fs::File::create(&conf).unwrap();
-    writeln!(f, "refclock SOCK {} refid PODD poll 0 precision 1e-6", refsock.display()).unwrap();
-    writeln!(f, "bindcmdaddress {}", cmd_sock.display()).unwrap();
-    writeln!(f, "cmdport 0\nport 0").unwrap();
-    writeln!(f, "pidfile {}", d.join("chronyd.pid").display()).unwrap();
-    writeln!(f, "driftfile {}", d.join("chrony.drift").display()).unwrap();
-    drop(f);
-    let log = std::fs::File::create(d.join("chronyd.log")).unwrap();
-    let child = Command::new("chronyd")
-        .args(["-x", "-d", "-u", "root", "-f"])
-        .arg(&conf)
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .expect("chronyd (package chrony) is needed");
-    let c = Chronyd(child);
-    let t0 = Instant::now();
-    while !refsock.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(10), "chronyd did not create its socket");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    (c, refsock, cmd_sock)
-}
 
 fn run_tool(cmd: &mut Command) -> String {
     let out = cmd.output().unwrap_or_else(|e| panic!("cannot run {cmd:?}: {e}"));
@@ -194,7 +152,7 @@ print("SEEN", " ".join(sorted(seen)))
 
     // chrony: podd's source reachable.
     std::thread::sleep(Duration::from_secs(4));
-    let sources = run_tool(Command::new("chronyc").arg("-h").arg(&cmd_sock).arg("sources"));
+    let sources = chronyc(&cmd_sock, &["sources"]);
     eprintln!("chronyc sources:\n{sources}");
     let row = sources.lines().find(|l| l.contains("PODD")).unwrap_or_else(|| panic!("{sources}"));
     // Columns: MS Name Stratum Poll Reach LastRx …; Reach is an octal register, 0 = never.

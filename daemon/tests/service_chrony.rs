@@ -2,11 +2,12 @@
 //! system C compiler), and a real `chronyd -x` (never touches the clock) that lists podd's
 //! source as reachable in `chronyc sources`. Needs `chrony` and `cc`; fails without them.
 
-use std::io::Write;
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+mod chronyd_common;
+
+use chronyd_common::{chronyc, chronyd_log, start_chronyd};
 use podd::service::chrony::{ChronySock, Leap, SOCK_MAGIC, SOCK_SAMPLE_LEN, SockSample};
 
 #[test]
@@ -75,64 +76,11 @@ fn now_unix_ns() -> i64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as i64
 }
 
-struct Chronyd(Child);
-
-impl Drop for Chronyd {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn chronyc(cmd_sock: &Path, args: &[&str]) -> String {
-    let out = Command::new("chronyc")
-        .arg("-h")
-        .arg(cmd_sock)
-        .args(args)
-        .output()
-        .expect("chronyc (package chrony) is needed");
-    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
-}
-
 #[test]
 fn real_chronyd_reaches_podd_source() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    // chronyd insists the command socket's directory is not accessible to others.
-    let cmd_dir = d.join("cmd");
-    std::fs::create_dir(&cmd_dir).unwrap();
-    std::fs::set_permissions(&cmd_dir, std::os::unix::fs::PermissionsExt::from_mode(0o700))
-        .unwrap();
-    let refsock = d.join("podd.sock");
-    let cmd_sock = cmd_dir.join("chronyd.sock");
-    let conf = d.join("chrony.conf");
-    let mut f = std::fs::File::create(&conf).unwrap();
-    writeln!(f, "refclock SOCK {} refid PODD poll 0 precision 1e-6", refsock.display()).unwrap();
-    writeln!(f, "bindcmdaddress {}", cmd_sock.display()).unwrap();
-    writeln!(f, "cmdport 0\nport 0").unwrap();
-    writeln!(f, "pidfile {}", d.join("chronyd.pid").display()).unwrap();
-    writeln!(f, "driftfile {}", d.join("drift").display()).unwrap();
-    drop(f);
-    let log = std::fs::File::create(d.join("chronyd.log")).unwrap();
-    // -x: never adjust the clock; -d: foreground; -u root: no privilege drop (test dirs).
-    let child = Command::new("chronyd")
-        .args(["-x", "-d", "-u", "root", "-f"])
-        .arg(&conf)
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .expect("chronyd (package chrony) is needed");
-    let _chronyd = Chronyd(child);
-    let t0 = Instant::now();
-    while !refsock.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(10),
-            "chronyd did not create {}:\n{}",
-            refsock.display(),
-            std::fs::read_to_string(d.join("chronyd.log")).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (_chronyd, refsock, cmd_sock) = start_chronyd(d);
 
     // True time 12.3 ms ahead of the system clock, ±20 µs of deterministic "noise".
     let mut sender = ChronySock::new(&refsock);
@@ -163,11 +111,7 @@ fn real_chronyd_reaches_podd_source() {
     }
     let human = chronyc(&cmd_sock, &["sources"]);
     eprintln!("chronyc sources:\n{human}\nCSV: {reach}\nsent {} samples", sender.sent());
-    assert!(
-        !reach.is_empty(),
-        "PODD never reachable:\n{human}\n{}",
-        std::fs::read_to_string(d.join("chronyd.log")).unwrap_or_default()
-    );
+    assert!(!reach.is_empty(), "PODD never reachable:\n{human}\n{}", chronyd_log(d));
     // CSV: mode, state, name, stratum, poll, reach, lastRx, adjusted offset, measured offset, error.
     let fields: Vec<&str> = reach.split(',').collect();
     assert_eq!(fields[0], "#", "a reference clock");

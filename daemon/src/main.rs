@@ -78,9 +78,8 @@ fn main() -> anyhow::Result<()> {
     let live = cli.replay.is_none() && !cli.offline;
     let (dir, scenario) = match &cli.replay {
         Some(dir) => {
-            let text = std::fs::read_to_string(dir.join("scenario.toml"))
+            let s = replay::folder_scenario(dir)
                 .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
-            let s = Scenario::from_toml("scenario.toml", &text)?;
             (dir.clone(), s)
         }
         None => {

@@ -25,6 +25,14 @@ pub enum ReplayError {
         /// The error.
         source: std::io::Error,
     },
+    /// The folder's `scenario.toml` is not a valid scenario.
+    #[error("{path}: {what}")]
+    Scenario {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
     /// A CSV row does not have the documented columns.
     #[error("{path}:{line}: {what}")]
     Csv {
@@ -35,6 +43,14 @@ pub enum ReplayError {
         /// What is wrong.
         what: String,
     },
+}
+
+/// The scenario a `podsim emit` folder was made from (its `scenario.toml`).
+pub fn folder_scenario(dir: &Path) -> Result<podsim::scenario::Scenario, ReplayError> {
+    let path = dir.join("scenario.toml");
+    let text = String::from_utf8_lossy(&read(&path)?).into_owned();
+    podsim::scenario::Scenario::from_toml(&path.display().to_string(), &text)
+        .map_err(|e| ReplayError::Scenario { path, what: e.to_string() })
 }
 
 /// Read a whole file.

@@ -124,10 +124,8 @@ fn progress(len: u64, what: &str) -> ProgressBar {
 
 /// The scenario and rig configuration of a podsim folder.
 fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PodConfig)> {
-    let path = dir.join("scenario.toml");
-    let text = std::fs::read_to_string(&path)
+    let s = podd::rig::replay::folder_scenario(dir)
         .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
-    let s = Scenario::from_toml(&path.display().to_string(), &text)?;
     let cfg = PodConfig::from_scenario(&s, false)?;
     Ok((s, cfg))
 }

@@ -27,8 +27,8 @@ use podsim::scenario::Scenario;
 
 use crate::progress;
 
-/// Metadata key of the daemon's configuration text.
-pub const CONFIG_KEY: &str = "config.toml";
+// Metadata key of the daemon's (effective) configuration.
+use podd::record::replay::CONFIG_TOML_KEY as CONFIG_KEY;
 /// Metadata key of a podsim scenario (rig recordings).
 pub const SCENARIO_KEY: &str = "scenario.toml";
 

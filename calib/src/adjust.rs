@@ -322,7 +322,7 @@ pub(crate) struct Normals {
     pub blocks: Vec<ExposureBlock>,
     /// Per exposure: (observation index, normalised Jacobian columns, local column map) of
     /// every active image observation (local index 0..6 = δᵢ, 6.. = the block's `red`).
-    rows: Vec<Vec<ObsRow>>,
+    pub rows: Vec<Vec<ObsRow>>,
     /// Reduced block C (n×n) and g_y.
     c: DMatrix<f64>,
     g: DVector<f64>,
@@ -640,12 +640,12 @@ impl Problem {
     /// normalised residuals `Q_vv = I − J Q Jᵀ` (Q: cofactor matrix of all unknowns, from the
     /// exposure blocks and the inverse reduced matrix `q`), and the test value `vᵀ Q_vv⁻¹ v`
     /// (χ² with 2 degrees of freedom times σ₀² under H0). Returns (observation index, test
-    /// value, smallest redundancy number of the pair).
+    /// value, smallest redundancy number of the pair, sum of the pair's redundancy numbers).
     pub fn snooping(
         &self,
         s: &State,
         q: &DMatrix<f64>,
-    ) -> Result<Vec<(usize, f64, f64)>, CalibError> {
+    ) -> Result<Vec<(usize, f64, f64, f64)>, CalibError> {
         let nm = self.build(s)?;
         let poses = self.poses(s)?;
         let k = Intrinsics::from_full(&s.full, self.width_px, self.height_px);
@@ -691,7 +691,7 @@ impl Problem {
                 } else {
                     0.0 // no redundancy: a blunder there cannot be detected
                 };
-                out.push((*oi, t, q00.min(q11)));
+                out.push((*oi, t, q00.min(q11), q00 + q11));
             }
         }
         Ok(out)

@@ -123,6 +123,10 @@ pub struct Calibration {
     pub sigma0_apriori: f64,
     /// A posteriori σ₀ = √(vᵀPv / r).
     pub sigma0_aposteriori: f64,
+    /// A posteriori σ₀ of the image observations alone (their vᵀPv over the sum of their
+    /// redundancy numbers): 1 when the pixel σ given is the one in the data.
+    #[serde(default)]
+    pub sigma0_image: f64,
     /// Redundancy r = observations − unknowns.
     pub redundancy: usize,
     /// Image observations used.
@@ -462,7 +466,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
         }
         // Exclude the points above the threshold that are also within a factor 2 of the worst
         // (a blunder inflates its neighbours' residuals a little; those stay in).
-        for &(i, t, _) in &tests {
+        for &(i, t, _, _) in &tests {
             let t = t / s2;
             if t > options.robust.chi2_threshold && t > max_t / 2.0 {
                 let o = &mut prob.obs[i];
@@ -482,9 +486,32 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     let (n, u) = prob.counts();
     let redundancy = n.saturating_sub(u);
     let q_white = prob.reduced_inverse(&state)?;
-    // The covariance reported: the white cofactor, or the sandwich for Gauss–Markov POS errors.
-    let q = prob.correlated_cofactor(&state, &q_white)?;
-    let var_scale = if options.scale_covariance_by_sigma0 { sigma0 * sigma0 } else { 1.0 };
+    // Variance component of the image observations: vᵀPv of the image rows over their share
+    // of the redundancy (Σ of their redundancy numbers) — the a posteriori (σ₀)² of the pixel σ
+    // alone, meaningful whatever the POS error model.
+    let res = residuals(&prob, &state)?;
+    let snoop = prob.snooping(&state, &q_white)?;
+    let r_image: f64 = snoop.iter().map(|t| t.3).sum();
+    let vpv_image: f64 = res.iter().map(|(_, e)| e[0] * e[0] + e[1] * e[1]).sum();
+    let sigma0_image = if r_image > 0.0 { (vpv_image / r_image).sqrt() } else { f64::NAN };
+    // The covariance reported: the white cofactor scaled by σ₀², or, for Gauss–Markov POS
+    // errors, the sandwich with its image part scaled by the image variance component. The
+    // global σ₀ is no estimate of anything there: the drift model soaks up most of the slowly
+    // varying POS error, so the POS residuals are far below their σ (σ₀ ≈ 0.9 on podsim's
+    // tower crane) and scaling by σ₀² would make the honest sandwich overconfident.
+    let mut q = prob.correlated_cofactor(&state, &q_white)?;
+    let correlated = prob.pos_tau_s.is_some_and(|t| t.iter().any(|&x| x > 0.0));
+    let var_scale = match (options.scale_covariance_by_sigma0, correlated) {
+        (false, _) => 1.0,
+        (true, false) => sigma0 * sigma0,
+        (true, true) => {
+            if sigma0_image.is_finite() {
+                let q_img = prob.image_cofactor(&state, &q_white)?;
+                q += q_img * (sigma0_image * sigma0_image - 1.0);
+            }
+            1.0
+        }
+    };
     let init = params::full_from_configs(&inputs.chain, &inputs.camera, group_refs.len())?;
     let ng = prob.n_globals();
     let mut parameters = Vec::with_capacity(ng);
@@ -542,9 +569,8 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
             sigma_enu_m: std::array::from_fn(|k| enu[(k, k)].max(0.0).sqrt()),
         });
     }
-    let res = residuals(&prob, &state)?;
     let tests: HashMap<usize, (f64, f64)> =
-        prob.snooping(&state, &q_white)?.into_iter().map(|(i, t, r)| (i, (t, r))).collect();
+        snoop.into_iter().map(|(i, t, r, _)| (i, (t, r))).collect();
     let mut ss = [0.0, 0.0];
     let mut out_res = Vec::with_capacity(res.len());
     for &(i, e) in &res {
@@ -576,6 +602,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
         points,
         sigma0_apriori: 1.0,
         sigma0_aposteriori: sigma0,
+        sigma0_image,
         redundancy,
         image_observations_used: res.len(),
         blunders,

@@ -4,8 +4,16 @@
 //! For every check point, each observed pixel becomes a ray from the camera pose computed from
 //! the *reported* POS pose (minus the estimated drift, when given) through the calibrated chain
 //! and camera; all rays of the point are intersected by least squares (the point minimising the
-//! sum of squared perpendicular distances). The error is the intersected point minus the
-//! surveyed one, in local east/north/up at the surveyed point.
+//! sum of squared perpendicular distances, each ray weighted by its pixel σ at the point's
+//! range). The error is the intersected point minus the surveyed one, in local east/north/up at
+//! the surveyed point.
+//!
+//! A point whose rays all come from nearly the same place (seen in two consecutive frames at
+//! the edge of the swath, say) has no depth: its intersection error is metres of pixel noise
+//! along the line of sight and says nothing about the calibration. Such points are not put in
+//! the table but listed as skipped, with their triangulation angle (the widest angle between
+//! two of their rays), when that angle is below [`MIN_TRIANGULATION_ANGLE_DEG`]. Every point
+//! in the table carries the σ its ray geometry and pixel σ alone predict.
 
 use georef::camera::CameraModel;
 use georef::chain::{ChainConfig, KinematicChain, PosPose};
@@ -22,6 +30,10 @@ use crate::model::{CalibInputs, PointRole};
 /// (north, east, down m; body x, y, z rad) to subtract.
 pub type DriftCorrection = HashMap<u64, [f64; 6]>;
 
+/// Check points whose rays converge at less than this (degrees) are skipped: at 5° and 40 m
+/// range a single pair of 0.5 px rays already leaves ≈ 0.07 m along the line of sight.
+pub const MIN_TRIANGULATION_ANGLE_DEG: f64 = 5.0;
+
 /// Error of one check point.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckPointError {
@@ -31,6 +43,24 @@ pub struct CheckPointError {
     pub rays: usize,
     /// Error east (X), north (Y), up (height), m.
     pub error_enu_m: [f64; 3],
+    /// 1σ east, north, up the intersection would have from the pixel σ and the ray geometry
+    /// alone (no calibration or POS error), m.
+    #[serde(default)]
+    pub sigma_enu_m: [f64; 3],
+    /// Widest angle between two of the point's rays (degrees).
+    #[serde(default)]
+    pub triangulation_angle_deg: f64,
+}
+
+/// A check point observed but left out of the table, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedCheckPoint {
+    /// Point id.
+    pub id: String,
+    /// Rays.
+    pub rays: usize,
+    /// Widest angle between two of its rays (degrees); 0 with a single ray.
+    pub triangulation_angle_deg: f64,
 }
 
 /// RMSE, mean and maximum absolute value of one error component.
@@ -68,6 +98,9 @@ pub struct CheckTable {
     pub plane: Stat,
     /// Height.
     pub height: Stat,
+    /// Observed check points left out for weak ray geometry.
+    #[serde(default)]
+    pub skipped: Vec<SkippedCheckPoint>,
 }
 
 /// A ray: origin and unit direction (ECEF).
@@ -76,14 +109,38 @@ pub type Ray = (Vector3<f64>, Vector3<f64>);
 /// Least-squares intersection of rays (the point minimising the squared perpendicular
 /// distances); `None` if the rays are all parallel.
 pub fn intersect_rays(rays: &[Ray]) -> Option<Vector3<f64>> {
+    intersect_weighted(rays.iter().map(|r| (r, 1.0))).map(|(x, _)| x)
+}
+
+/// Weighted least-squares intersection: the point and the inverse of the normal matrix
+/// `(Σ wᵢ (I − dᵢdᵢᵀ))⁻¹` (its covariance when `wᵢ = 1/σᵢ²`, σᵢ the perpendicular 1σ in m).
+fn intersect_weighted<'a>(
+    rays: impl Iterator<Item = (&'a Ray, f64)>,
+) -> Option<(Vector3<f64>, Matrix3<f64>)> {
     let mut a = Matrix3::zeros();
     let mut b = Vector3::zeros();
-    for (o, d) in rays {
-        let p = Matrix3::identity() - d * d.transpose();
+    for ((o, d), w) in rays {
+        let p = (Matrix3::identity() - d * d.transpose()) * w;
         a += p;
         b += p * o;
     }
-    a.cholesky().map(|c| c.solve(&b))
+    let c = a.cholesky()?;
+    Some((c.solve(&b), c.inverse()))
+}
+
+/// Widest angle (rad) between two of the rays' directions: the widest from the first ray's
+/// direction, and the widest from the ray found there (within a factor of the true one).
+fn triangulation_angle_rad(rays: &[Ray]) -> f64 {
+    let widest = |from: &Vector3<f64>| {
+        rays.iter()
+            .map(|(_, d)| (d, from.angle(d)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or((*from, 0.0), |(d, a)| (*d, a))
+    };
+    let Some((_, d0)) = rays.first() else { return 0.0 };
+    let (d1, a1) = widest(d0);
+    let (_, a2) = widest(&d1);
+    a1.max(a2)
 }
 
 /// Evaluates the check points of `inputs` with the given chain, camera and drift correction.
@@ -98,7 +155,8 @@ pub fn evaluate_check_points(
     let cam = CameraModel::from_config(camera).map_err(CalibError::Camera)?;
     let exps: HashMap<u64, usize> =
         inputs.exposures.iter().enumerate().map(|(i, e)| (e.id, i)).collect();
-    let mut rays: HashMap<&str, Vec<Ray>> = HashMap::new();
+    // Rays per point, with the pixel σ converted to radians (σ_px / f).
+    let mut rays: HashMap<&str, Vec<(Ray, f64)>> = HashMap::new();
     let check: HashMap<&str, &crate::model::GroundPoint> = inputs
         .points
         .iter()
@@ -123,26 +181,50 @@ pub fn evaluate_check_points(
         }
         let pose = chain.camera_pose(&pos, &e.gimbal);
         let Ok(r) = cam.pixel_to_ray_cam(o.u_px, o.v_px) else { continue };
-        rays.entry(o.point_id.as_str())
-            .or_default()
-            .push((pose.position_ecef_m, pose.ecef_from_cam * r.into_inner()));
+        rays.entry(o.point_id.as_str()).or_default().push((
+            (pose.position_ecef_m, pose.ecef_from_cam * r.into_inner()),
+            o.sigma_px / cam.focal_length_px,
+        ));
     }
     let mut points = Vec::new();
+    let mut skipped = Vec::new();
     let mut ids: Vec<&&str> = rays.keys().collect();
     ids.sort();
     for id in ids {
-        let r = &rays[*id];
-        if r.len() < 2 {
+        let rs = &rays[*id];
+        let r: Vec<Ray> = rs.iter().map(|x| x.0).collect();
+        let angle_deg = triangulation_angle_rad(&r).to_degrees();
+        if r.len() < 2 || angle_deg < MIN_TRIANGULATION_ANGLE_DEG {
+            skipped.push(SkippedCheckPoint {
+                id: id.to_string(),
+                rays: r.len(),
+                triangulation_angle_deg: angle_deg,
+            });
             continue;
         }
-        let Some(x) = intersect_rays(r) else { continue };
+        let Some(x0) = intersect_rays(&r) else { continue };
+        // Weight each ray by its perpendicular σ at the point's range.
+        let w = rs.iter().map(|((o, _), s)| 1.0 / ((x0 - o).norm() * s).powi(2).max(1e-30));
+        let Some((x, cov)) = intersect_weighted(r.iter().zip(w)) else { continue };
         let truth = check[*id].ecef_m;
         let g = Ellipsoid::WGS84.ecef_to_geodetic(&Ecef::from_vector(&truth));
-        let enu = rotation_ecef_to_enu(g.lat_rad, g.lon_rad) * (x - truth);
-        points.push(CheckPointError { id: id.to_string(), rays: r.len(), error_enu_m: enu.into() });
+        let rot = rotation_ecef_to_enu(g.lat_rad, g.lon_rad);
+        let enu = rot * (x - truth);
+        let cov_enu = rot * cov * rot.transpose();
+        points.push(CheckPointError {
+            id: id.to_string(),
+            rays: r.len(),
+            error_enu_m: enu.into(),
+            sigma_enu_m: std::array::from_fn(|k| cov_enu[(k, k)].max(0.0).sqrt()),
+            triangulation_angle_deg: angle_deg,
+        });
     }
     if points.is_empty() {
-        return Err(CalibError::Input("no check point seen in two or more images".into()));
+        return Err(CalibError::Input(format!(
+            "no check point seen from rays {MIN_TRIANGULATION_ANGLE_DEG}° or more apart \
+             ({} observed with weaker geometry)",
+            skipped.len()
+        )));
     }
     let col = |k: usize| points.iter().map(|p| p.error_enu_m[k]).collect::<Vec<_>>();
     let plane: Vec<f64> = points.iter().map(|p| p.error_enu_m[0].hypot(p.error_enu_m[1])).collect();
@@ -152,5 +234,6 @@ pub fn evaluate_check_points(
         plane: Stat::of(&plane),
         height: Stat::of(&col(2)),
         points,
+        skipped,
     })
 }

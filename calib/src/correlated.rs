@@ -102,3 +102,46 @@ impl Problem {
         Ok(cov)
     }
 }
+
+impl Problem {
+    /// The image observations' share of the cofactor matrix of the globals and point unknowns,
+    /// `Σ_img b_i b_iᵀ` with `b_i = (N⁻¹ Jₙ,ᵢᵀ)_y` (same layout as `q`): the part of the
+    /// covariance that scales with the pixel σ. Per exposure the image rows' local normal
+    /// matrix `M_e` is mapped through `Q_y,local = [Q_y,δe | Q_y,red]`.
+    pub(crate) fn image_cofactor(
+        &self,
+        s: &State,
+        q: &DMatrix<f64>,
+    ) -> Result<DMatrix<f64>, CalibError> {
+        let nm = self.build(s)?;
+        let n = q.nrows();
+        let mut cov = DMatrix::<f64>::zeros(n, n);
+        for ((a, b, red, _), rows) in nm.blocks.iter().zip(&nm.rows) {
+            if rows.is_empty() {
+                continue;
+            }
+            let l = red.len();
+            let mut m = DMatrix::<f64>::zeros(6 + l, 6 + l);
+            for (_, cols, map) in rows {
+                for (ca, &ma) in cols.iter().zip(map) {
+                    for (cb, &mb) in cols.iter().zip(map) {
+                        m[(ma, mb)] += ca[0] * cb[0] + ca[1] * cb[1];
+                    }
+                }
+            }
+            let ainv = a
+                .cholesky()
+                .ok_or_else(|| CalibError::Singular("an exposure's pose".into()))?
+                .inverse();
+            let ainv = DMatrix::from_fn(6, 6, |r, c| ainv[(r, c)]);
+            let q_red = q.select_columns(red.iter());
+            let q_yd = -(&q_red * (b.transpose() * ainv)); // n × 6
+            let mut q_loc = DMatrix::<f64>::zeros(n, 6 + l);
+            q_loc.columns_mut(0, 6).copy_from(&q_yd);
+            q_loc.columns_mut(6, l).copy_from(&q_red);
+            let qm = &q_loc * m;
+            cov.gemm(1.0, &qm, &q_loc.transpose(), 1.0);
+        }
+        Ok(cov)
+    }
+}

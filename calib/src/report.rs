@@ -22,6 +22,29 @@ fn table1(out: &mut String, title: &str, t: &CheckTable) {
         let _ =
             writeln!(out, "{name:>10} {:>10.4} {:>10.4} {:>10.4}", s.rmse_m, s.mean_m, s.max_abs_m);
     }
+    let n = t.points.len().max(1) as f64;
+    let ms = |k: usize| t.points.iter().map(|p| p.sigma_enu_m[k].powi(2)).sum::<f64>() / n;
+    let _ = writeln!(
+        out,
+        "  (pixel noise through the ray geometry alone: plane RMS {:.4} m, height {:.4} m)",
+        (ms(0) + ms(1)).sqrt(),
+        ms(2).sqrt()
+    );
+    if !t.skipped.is_empty() {
+        let _ = writeln!(
+            out,
+            "  skipped, rays less than {} deg apart: {}",
+            crate::check::MIN_TRIANGULATION_ANGLE_DEG,
+            t.skipped
+                .iter()
+                .map(|p| format!(
+                    "{} ({} rays, {:.2} deg)",
+                    p.id, p.rays, p.triangulation_angle_deg
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
 }
 
 /// Human-readable report.
@@ -30,10 +53,11 @@ pub fn to_text(c: &Calibration) -> String {
     let _ = writeln!(out, "Self-calibrating bundle adjustment");
     let _ = writeln!(
         out,
-        "sigma0 a priori {:.3}, a posteriori {:.3}; redundancy {}; image points used {}; \
-         iterations {}",
+        "sigma0 a priori {:.3}, a posteriori {:.3} (image observations alone {:.3}); \
+         redundancy {}; image points used {}; iterations {}",
         c.sigma0_apriori,
         c.sigma0_aposteriori,
+        c.sigma0_image,
         c.redundancy,
         c.image_observations_used,
         c.iterations

@@ -110,3 +110,62 @@ fn zero_correlation_time_is_the_white_model_and_negative_is_rejected() {
     let bad = CalibOptions { pos_correlation_time_s: Some([-1.0; 6]), ..white };
     assert!(matches!(calibrate(&data.inputs, &bad), Err(calib::CalibError::Input(_))));
 }
+
+/// With the Gauss–Markov model the covariance is scaled by the image observations' own
+/// variance component, not by the global σ₀ (which the drift model pushes below 1): told the
+/// right pixel σ the σ's are the a priori sandwich's; told half the pixel σ the image variance
+/// component is ≈ 2 and the σ's of the parameters the image points pin down grow towards 2×
+/// the a priori ones (exactly 2× for a purely image-determined parameter, 1× for a purely
+/// POS-determined one).
+#[test]
+fn image_variance_component_scales_only_the_image_part() {
+    let data = generate(&Scene {
+        seed: 77,
+        exposures_per_strip: 24,
+        control_every: 1,
+        cp_sigma_m: 0.0,
+        pos_tau_s: Some(TAU_S),
+        ..Scene::default()
+    });
+    let base = Scene::default();
+    let sigma: [f64; 6] = std::array::from_fn(|k| {
+        if k < 3 { base.pos_sigma_m } else { base.att_sigma_deg[k - 3].to_radians() }
+    });
+    let options = |scale| CalibOptions {
+        robust: RobustOptions { huber_k: None, ..RobustOptions::default() },
+        scale_covariance_by_sigma0: scale,
+        drift: DriftModel {
+            terms: DriftTerms::ConstantAndLinear,
+            grouping: DriftGrouping::PerFlight,
+        },
+        drift_constant_sigma: Some(sigma),
+        pos_correlation_time_s: Some(TAU_S),
+        ..CalibOptions::default()
+    };
+    let a_priori = calibrate(&data.inputs, &options(false)).unwrap();
+    let scaled = calibrate(&data.inputs, &options(true)).unwrap();
+    assert!(scaled.sigma0_aposteriori < 0.97, "global σ₀ {}", scaled.sigma0_aposteriori);
+    assert!((scaled.sigma0_image - 1.0).abs() < 0.05, "image σ₀ {}", scaled.sigma0_image);
+    let mut half = data.inputs.clone();
+    for o in &mut half.observations {
+        o.sigma_px *= 0.5;
+    }
+    let told_half = calibrate(&half, &options(true)).unwrap();
+    let half_a_priori = calibrate(&half, &options(false)).unwrap();
+    assert!((told_half.sigma0_image - 2.0).abs() < 0.1, "image σ₀ {}", told_half.sigma0_image);
+    for ((p, s), (h, ha)) in a_priori
+        .parameters
+        .iter()
+        .zip(&scaled.parameters)
+        .zip(told_half.parameters.iter().zip(&half_a_priori.parameters))
+    {
+        let r = s.sigma / p.sigma;
+        let rh = h.sigma / ha.sigma;
+        eprintln!("{:24} scaled/a priori {r:.3}, told half: scaled/a priori {rh:.3}", p.name);
+        assert!((r - 1.0).abs() < 0.05, "{}: scaled σ {} vs a priori {}", p.name, s.sigma, p.sigma);
+        assert!((1.0..=2.0 + 1e-9).contains(&rh), "{}: told half ×{rh}", p.name);
+        if ["k1", "k2", "p1", "p2"].contains(&p.name.as_str()) {
+            assert!(rh > 1.5, "{}: told half, image part not scaled: ×{rh}", p.name);
+        }
+    }
+}

@@ -123,3 +123,112 @@ fn recovers_podsim_tower_crane_mounting_and_camera() {
     let check = cal.check.as_ref().unwrap();
     assert!(check.plane.rmse_m < 0.01, "check plane RMSE {}", check.plane.rmse_m);
 }
+
+/// Seeds study on demand (`cargo test -p calib --release --test podsim_truth -- --ignored
+/// --nocapture`): podsim's *true* pose and gimbal angles at mid-exposure of
+/// `tower-crane-uncalibrated` (staring, sweeping gimbal) with a tight σ, all exposures, so only
+/// the pixel noise is random: the normalised errors of the image parameters must have unit
+/// variance if calib's model and covariance agree with podsim's forward model.
+#[test]
+#[ignore = "seeds study"]
+fn truth_pose_seeds_study() {
+    let seeds: u64 =
+        std::env::var("CALIB_PODSIM_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
+    let mut z: Vec<(String, f64)> = Vec::new();
+    let mut s0 = Vec::new();
+    for seed in 0..seeds {
+        let dir = tempfile::tempdir().unwrap();
+        let mut scenario = podsim::scenario::Scenario::load("tower-crane-uncalibrated").unwrap();
+        scenario.seed = 300 + seed;
+        podsim::emit::emit(podsim::world::World::new(scenario.clone()), 60_000_000_000, dir.path())
+            .unwrap();
+        let truth = dir.path().join("truth");
+        let (h, rows) = csv(&truth.join("exposures.csv"));
+        let f = |r: &Vec<String>, c: &str| -> f64 { r[h[c]].parse().unwrap() };
+        let mut exposures = Vec::new();
+        for r in rows.iter().filter(|r| r[h["missed"]] == "0") {
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                f(r, "q_ned_frd_w"),
+                f(r, "q_ned_frd_x"),
+                f(r, "q_ned_frd_y"),
+                f(r, "q_ned_frd_z"),
+            ));
+            let p = Vector3::new(f(r, "pos_ecef_x_m"), f(r, "pos_ecef_y_m"), f(r, "pos_ecef_z_m"));
+            exposures.push(ExposureInput {
+                id: r[h["index"]].parse().unwrap(),
+                mid_gps_ns: r[h["mid_gps_ns"]].parse().unwrap(),
+                strip: 0,
+                pos: PosPose::from_ecef(&Ellipsoid::WGS84, p, q),
+                pos_sigma_ned_m: [0.0002; 3],
+                att_sigma_body_rad: [3e-6; 3],
+                gimbal: GimbalAngles {
+                    azimuth_rad: f(r, "gimbal_az_deg").to_radians(),
+                    elevation_rad: f(r, "gimbal_el_deg").to_radians(),
+                },
+            });
+        }
+        let observations =
+            load_observations(&truth.join("observations.csv"), 0.5, PixelOrigin::Corner).unwrap();
+        let mut points = load_control_points(
+            &truth.join("control_points.csv"),
+            &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
+            [0.005; 3],
+            PointRole::Control,
+        )
+        .unwrap();
+        for (k, p) in points.iter_mut().enumerate() {
+            if k % 3 != 0 {
+                p.role = PointRole::Check;
+            }
+        }
+        let n = scenario.nominal.as_ref().unwrap();
+        let inputs = CalibInputs {
+            chain: ChainConfig { lever_arm_m: n.lever_arm_m.unwrap(), ..Default::default() },
+            camera: CameraConfig {
+                image_width_px: 1920,
+                image_height_px: 1080,
+                pixel_pitch_um: Some(5.5),
+                focal_length_mm: n.focal_length_mm,
+                focal_length_px: None,
+                principal_point_offset_px: [0.0, 0.0],
+                distortion: BrownConrady::default(),
+            },
+            exposures,
+            points,
+            observations,
+        };
+        let cal = calibrate(&inputs, &CalibOptions::default()).unwrap();
+        s0.push(cal.sigma0_aposteriori);
+        let m = &scenario.mounting;
+        let c = &scenario.camera;
+        let expected = [
+            ("boresight_roll", m.boresight_deg[0]),
+            ("boresight_pitch", m.boresight_deg[1]),
+            ("boresight_yaw", m.boresight_deg[2]),
+            ("lever_arm_x", m.lever_arm_m[0]),
+            ("lever_arm_y", m.lever_arm_m[1]),
+            ("lever_arm_z", m.lever_arm_m[2]),
+            ("azimuth_zero_offset", 0.0),
+            ("focal_length", c.focal_length_mm / 5.5e-3),
+            ("principal_point_x0", c.principal_offset_px[0]),
+            ("principal_point_y0", c.principal_offset_px[1]),
+            ("k1", c.k1),
+            ("k2", c.k2),
+            ("p1", c.p1),
+            ("p2", c.p2),
+        ];
+        for (name, t) in expected {
+            let p = cal.parameters.iter().find(|p| p.name == name).unwrap();
+            z.push((name.to_string(), (p.value - t) / p.sigma));
+        }
+    }
+    let names: Vec<String> = z.iter().take(14).map(|x| x.0.clone()).collect();
+    for name in &names {
+        let v: Vec<f64> = z.iter().filter(|x| &x.0 == name).map(|x| x.1).collect();
+        let ms = v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64;
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        eprintln!("{name:22} mean z {m:+.2} mean z² {ms:.2}");
+    }
+    let all = z.iter().map(|x| x.1 * x.1).sum::<f64>() / z.len() as f64;
+    eprintln!("{seeds} seeds: mean z² {all:.3}, σ0 {s0:?}");
+}

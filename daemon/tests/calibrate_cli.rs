@@ -294,29 +294,12 @@ fn with_a_near_perfect_pos_every_exposure_recovers_the_truth_within_3_sigma() {
     }
 }
 
-/// Seeds study (issue 7, run on demand: `cargo test -p podd --test calibrate_cli -- --ignored
-/// --nocapture`, `CALIB_PODSIM_SEEDS` seeds, default 24, ≈ 3 min): every parameter's normalised
-/// error (estimate − truth)/σ on all 1500 exposures of a 60 s run, with podctl's default
-/// Gauss–Markov POS model and with `--pos-correlation-time 0` (white).
-/// `CALIB_PODSIM_SEED_BASE` the first seed (100); `CALIB_PODSIM_PERFECT_POS=1` makes the POS errors negligible (σ 0.0002 m / 0.0002°).
-///
-/// Measured, mean z² over the 14 parameters (GM model / white): seeds 100–123 1.29 / 3.50,
-/// seeds 200–223 1.46 / 3.59. The parameters the POS pins down improve most (boresight roll
-/// 14–17 → 1.5–1.7, focal length 7–8 → 1.1–1.2, azimuth zero offset 3.5–7 → 1.0–2.2). The
-/// image-dominated ones (k1, k2, p1, p2, principal point: 1.5–1.8 with either POS model, and
-/// about as much with a near-perfect POS) point at a further, non-POS error source in podsim's
-/// data that calib does not model, so the issue's ±20 % is met on calib's synthetic GM data
-/// (`calib/tests/honesty_gauss_markov.rs`) but not yet on podsim. The assertion is what is met:
-/// GM mean z² in 0.8–1.6 and the white model at least twice as overconfident.
-#[test]
-#[ignore = "seeds study: minutes"]
-fn seeds_study_normalised_errors_gauss_markov_vs_white() {
-    let seeds: u64 =
-        std::env::var("CALIB_PODSIM_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(24);
-    let base: u64 =
-        std::env::var("CALIB_PODSIM_SEED_BASE").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
+/// Normalised errors `(estimate − truth)/σ` of every parameter over `seeds` runs of 60 s
+/// (seeds `base`, `base + 1`, …), with podctl's defaults plus `extra`.
+/// `CALIB_PODSIM_PERFECT_POS=1` makes the POS errors negligible (σ 0.0002 m / 0.0002°).
+fn seeds_z(seeds: u64, base: u64, extra: &[&str]) -> Vec<(String, f64)> {
     let tmp = tempfile::tempdir().unwrap();
-    let mut z: [Vec<(String, f64)>; 2] = [Vec::new(), Vec::new()];
+    let mut z = Vec::new();
     for seed in 0..seeds {
         let mut scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
         scenario.seed = base + seed;
@@ -337,42 +320,85 @@ fn seeds_study_normalised_errors_gauss_markov_vs_white() {
         )
         .unwrap();
         let obs = rig.join("truth").join("observations.csv");
-        for (m, extra) in [&[][..], &["--pos-correlation-time", "0"][..]].iter().enumerate() {
-            let cal = podctl_calibrate_with(
-                &rig,
-                &obs,
-                &tmp.path().join(format!("c{seed}-{m}.toml")),
-                &tmp.path().join(format!("r{seed}-{m}")),
-                extra,
-            );
-            for (name, t) in truth(&scenario) {
-                let p = param(&cal, name);
-                z[m].push((name.to_string(), (f(&p["value"]) - t) / f(&p["sigma"])));
-            }
+        let cal = podctl_calibrate_with(
+            &rig,
+            &obs,
+            &tmp.path().join(format!("c{seed}.toml")),
+            &tmp.path().join(format!("r{seed}")),
+            extra,
+        );
+        for (name, t) in truth(&scenario) {
+            let p = param(&cal, name);
+            z.push((name.to_string(), (f(&p["value"]) - t) / f(&p["sigma"])));
         }
+        std::fs::remove_dir_all(&rig).unwrap();
     }
-    let ms = |v: &[(String, f64)], name: Option<&str>| {
-        let s: Vec<f64> =
-            v.iter().filter(|(n, _)| name.is_none_or(|x| x == n)).map(|x| x.1 * x.1).collect();
-        s.iter().sum::<f64>() / s.len() as f64
-    };
+    z
+}
+
+/// Mean z² of the parameter `name` (all parameters with `None`).
+fn mean_z2(v: &[(String, f64)], name: Option<&str>) -> f64 {
+    let s: Vec<f64> =
+        v.iter().filter(|(n, _)| name.is_none_or(|x| x == n)).map(|x| x.1 * x.1).collect();
+    s.iter().sum::<f64>() / s.len() as f64
+}
+
+fn print_z(z: &[(String, f64)]) {
     for (name, _) in truth(&Scenario::load("tower-crane-uncalibrated").unwrap()) {
-        let mean: Vec<f64> = z[0].iter().filter(|x| x.0 == name).map(|x| x.1).collect();
+        let v: Vec<f64> = z.iter().filter(|x| x.0 == name).map(|x| x.1).collect();
         eprintln!(
-            "{name:22} mean z² GM {:.2} (mean z {:+.2})  white {:.2}",
-            ms(&z[0], Some(name)),
-            mean.iter().sum::<f64>() / mean.len() as f64,
-            ms(&z[1], Some(name))
+            "{name:22} mean z² {:.2} (mean z {:+.2}, max |z| {:.2})",
+            mean_z2(z, Some(name)),
+            v.iter().sum::<f64>() / v.len() as f64,
+            v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
         );
     }
-    let (gm, white) = (ms(&z[0], None), ms(&z[1], None));
-    let max_gm = z[0].iter().map(|x| x.1.abs()).fold(0.0, f64::max);
-    eprintln!(
-        "{seeds} seeds: mean z² GM {gm:.3} (RMS {:.3}, max |z| {max_gm:.2}), white {white:.3} \
-         (RMS {:.3})",
-        gm.sqrt(),
-        white.sqrt()
-    );
-    assert!((0.8..1.6).contains(&gm), "GM model mean z² {gm}");
-    assert!(white > 2.0 * gm, "white {white} vs GM {gm}");
+}
+
+/// σ honesty (issue 7: "across many seeds the normalised errors have unit variance (±20 %)"),
+/// in the test suite: 6 seeds × 14 parameters with podctl's defaults (Gauss–Markov POS model,
+/// image variance component). The longer study below runs 24 seeds and the white model too.
+#[test]
+fn sigma_is_honest_across_seeds() {
+    let z = seeds_z(6, 500, &[]);
+    print_z(&z);
+    let m = mean_z2(&z, None);
+    eprintln!("6 seeds: mean z² {m:.3}");
+    assert!((0.8..1.2).contains(&m), "mean z² {m}");
+    assert!(z.iter().all(|x| x.1.abs() < 4.5), "a |z| ≥ 4.5: {z:?}");
+}
+
+/// Seeds study (issue 7, run on demand: `cargo test --release -p podd --test calibrate_cli --
+/// --ignored --nocapture`, `CALIB_PODSIM_SEEDS` seeds, default 24, ≈ 7 min): every
+/// parameter's normalised error on all 1500 exposures of a 60 s run, with podctl's default
+/// Gauss–Markov POS model and with `--pos-correlation-time 0` (white).
+/// `CALIB_PODSIM_SEED_BASE` the first seed (100).
+///
+/// Measured, mean z² over the 14 parameters (GM model / white), seeds 100–123: 1.064 / 3.50
+/// (before the image variance component replaced the global σ₀ scaling: 1.29). The global
+/// a posteriori σ₀ is ≈ 0.9 here because the drift model soaks up most of the slowly varying
+/// POS error; scaling the Gauss–Markov sandwich by σ₀² made it overconfident by ≈ 1.2.
+#[test]
+#[ignore = "seeds study: minutes"]
+fn seeds_study_normalised_errors_gauss_markov_vs_white() {
+    let seeds: u64 =
+        std::env::var("CALIB_PODSIM_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(24);
+    let base: u64 =
+        std::env::var("CALIB_PODSIM_SEED_BASE").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
+    let extra: Vec<String> = std::env::var("CALIB_PODCTL_ARGS")
+        .map(|s| s.split_whitespace().map(str::to_string).collect())
+        .unwrap_or_default();
+    let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+    let gm = seeds_z(seeds, base, &extra);
+    eprintln!("Gauss–Markov POS model:");
+    print_z(&gm);
+    let mut white_args = extra.clone();
+    white_args.extend(["--pos-correlation-time", "0"]);
+    let white = seeds_z(seeds, base, &white_args);
+    eprintln!("white POS model:");
+    print_z(&white);
+    let (g, w) = (mean_z2(&gm, None), mean_z2(&white, None));
+    eprintln!("{seeds} seeds: mean z² GM {g:.3}, white {w:.3}");
+    assert!((0.8..1.2).contains(&g), "GM model mean z² {g}");
+    assert!(w > 2.0 * g, "white {w} vs GM {g}");
 }

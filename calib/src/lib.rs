@@ -18,6 +18,7 @@ pub mod adjust;
 pub mod calibrate;
 pub mod check;
 pub mod correlated;
+pub mod crs_spec;
 pub mod error;
 pub mod io;
 pub mod job;

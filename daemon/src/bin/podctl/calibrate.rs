@@ -45,6 +45,9 @@ pub enum Origin {
 /// Drift model terms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Drift {
+    /// `none` when the exposures span less time than the shortest POS correlation time,
+    /// `constant-and-linear` otherwise (or with white POS errors).
+    Auto,
     /// No drift model.
     None,
     /// Constant offsets.
@@ -90,8 +93,15 @@ pub struct CalibrateArgs {
     /// Survey σ per axis where the control-point file has none (m); 0 holds points fixed.
     #[arg(long, default_value_t = 0.005)]
     pub control_sigma: f64,
-    /// Drift model of the POS (the paper's eqs. 4–9), one set per flight.
-    #[arg(long, value_enum, default_value = "constant-and-linear")]
+    /// Drift model of the POS (the paper's eqs. 4–9), one set per flight. `auto`: a flight
+    /// shorter than the POS correlation time sees one POS bias (plus a slow wander), which
+    /// drift constants cannot tell from the lever arm, boresight and azimuth zero; without
+    /// them the mounting absorbs this flight's bias and the Gauss–Markov covariance says so.
+    /// Measured on tower-crane-uncalibrated (60 s, τ 60–100 s), without / with the drift terms:
+    /// σ honest either way (mean z² 1.00 / 1.06 over seeds); podd's plane RMSE on the
+    /// calibration flight 0.42–0.75× / 0.51–1.13× the error-free run's (3 seeds), on the other
+    /// flights 0.94–1.94× / 1.11–1.75× (the calibration flight's POS bias stays in the mounting).
+    #[arg(long, value_enum, default_value = "auto")]
     pub drift: Drift,
     /// Estimate the drift constants without a prior. By default they are a priori 0 ± the
     /// POS's median reported σ (a POS bias over the flight): with a constant heading a free
@@ -154,6 +164,21 @@ fn pos_correlation_times(
 }
 
 /// Runs podd's pipeline over the folder; returns the EOs.
+/// `--drift auto`: no drift terms when the exposures span less than the shortest positive
+/// POS correlation time, constant and linear terms otherwise.
+fn auto_drift_terms(exposures: &[calib::ExposureInput], tau_s: Option<[f64; 6]>) -> DriftTerms {
+    let t = exposures.iter().map(|e| e.mid_gps_ns);
+    let span_s = match (t.clone().min(), t.max()) {
+        (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+        _ => 0.0,
+    };
+    let tau_min = tau_s.and_then(|t| t.into_iter().filter(|&x| x > 0.0).reduce(f64::min));
+    match tau_min {
+        Some(tau) if span_s < tau => DriftTerms::None,
+        _ => DriftTerms::ConstantAndLinear,
+    }
+}
+
 fn fuse(dir: &Path, cfg: &PodConfig) -> anyhow::Result<Vec<podd::fusion::engine::ExposureEo>> {
     let events = load_emit_folder(dir)?;
     let mut p = Pipeline::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -309,10 +334,15 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         drift_constant_sigma[4].to_degrees(),
         drift_constant_sigma[5].to_degrees()
     );
+    let auto_drift = auto_drift_terms(&exposures, pos_correlation_time_s);
+    if a.drift == Drift::Auto {
+        eprintln!("podctl calibrate: --drift auto: {auto_drift:?}");
+    }
     let inputs = CalibInputs { chain, camera, exposures, points, observations };
     let options = CalibOptions {
         drift: calib::DriftModel {
             terms: match a.drift {
+                Drift::Auto => auto_drift,
                 Drift::None => DriftTerms::None,
                 Drift::Constant => DriftTerms::Constant,
                 Drift::Linear => DriftTerms::Linear,

@@ -300,13 +300,14 @@ fn with_a_near_perfect_pos_every_exposure_recovers_the_truth_within_3_sigma() {
 /// Normalised errors `(estimate − truth)/σ` of every parameter over `seeds` runs of 60 s
 /// (seeds `base`, `base + 1`, …), with podctl's defaults plus `extra`.
 /// `CALIB_PODSIM_PERFECT_POS=1` makes the POS errors negligible (σ 0.0002 m / 0.0002°).
-/// With `ratios`, also podd's plane RMSE on the flight with the calibration over the
-/// error-free run's (same streams, podd told the true system), one per seed.
+/// With `ratios`, also podd's plane RMSE on each flight with its own calibration over the
+/// error-free run's (same streams, podd told the true system), and with the previous seed's
+/// calibration (a flight with another POS bias) over the same.
 fn seeds_z(
     seeds: u64,
     base: u64,
     extra: &[&str],
-    mut ratios: Option<&mut Vec<f64>>,
+    mut ratios: Option<&mut (Vec<f64>, Vec<f64>)>,
 ) -> Vec<(String, f64)> {
     let tmp = tempfile::tempdir().unwrap();
     let mut z = Vec::new();
@@ -344,13 +345,15 @@ fn seeds_z(
         if let Some(r) = ratios.as_mut() {
             let reference = tmp.path().join(format!("ef{seed}"));
             error_free_copy(&rig, &scenario, &reference);
-            let c = podd_replay(
-                &rig,
-                Some(&tmp.path().join(format!("c{seed}.toml"))),
-                &tmp.path().join("c.json"),
-            );
-            let e = podd_replay(&reference, None, &tmp.path().join("e.json"));
-            r.push(f(&c["rmse_plane_m"]) / f(&e["rmse_plane_m"]));
+            let e = f(&podd_replay(&reference, None, &tmp.path().join("e.json"))["rmse_plane_m"]);
+            let with = |c: &Path| {
+                f(&podd_replay(&rig, Some(c), &tmp.path().join("c.json"))["rmse_plane_m"])
+            };
+            r.0.push(with(&tmp.path().join(format!("c{seed}.toml"))) / e);
+            if seed > 0 {
+                // The previous seed's calibration on this flight: another POS bias.
+                r.1.push(with(&tmp.path().join(format!("c{}.toml", seed - 1))) / e);
+            }
             std::fs::remove_dir_all(&reference).unwrap();
         }
         std::fs::remove_dir_all(&rig).unwrap();
@@ -377,21 +380,33 @@ fn print_z(z: &[(String, f64)]) {
     }
 }
 
+/// Seeds of the suite's σ-honesty test (the mean of z² over 14 parameters × 16 seeds has a
+/// sampling σ of ≈ 0.1 — the parameters are correlated — against the ±0.2 band).
+const SUITE_SEEDS: u64 = 16;
+
 /// σ honesty (issue 7: "across many seeds the normalised errors have unit variance (±20 %)"),
-/// in the test suite: 6 seeds × 14 parameters with podctl's defaults (Gauss–Markov POS model,
+/// in the test suite: 16 seeds × 14 parameters with podctl's defaults (Gauss–Markov POS model,
 /// image variance component, `--drift auto`). The longer study below runs 24 seeds and the
 /// white model too. On every seed podd with the calibration is within 10 % of (or better
 /// than) the error-free run on the calibration flight.
 #[test]
 fn sigma_is_honest_and_accuracy_returns_across_seeds() {
-    let mut ratios = Vec::new();
-    let z = seeds_z(6, 500, &[], Some(&mut ratios));
+    let mut ratios = (Vec::new(), Vec::new());
+    let z = seeds_z(SUITE_SEEDS, 500, &[], Some(&mut ratios));
     print_z(&z);
     let m = mean_z2(&z, None);
-    eprintln!("6 seeds: mean z² {m:.3}; podd plane RMSE calibrated / error-free {ratios:.3?}");
+    let (own, other) = ratios;
+    let mean_other = other.iter().sum::<f64>() / other.len() as f64;
+    eprintln!(
+        "{SUITE_SEEDS} seeds: mean z² {m:.3}; podd plane RMSE / error-free run's, calibration \
+         flight {own:.3?}, another flight {other:.3?} (mean {mean_other:.3})"
+    );
     assert!((0.8..1.2).contains(&m), "mean z² {m}");
     assert!(z.iter().all(|x| x.1.abs() < 4.5), "a |z| ≥ 4.5: {z:?}");
-    assert!(ratios.iter().all(|r| *r <= 1.1), "calibrated / error-free {ratios:?}");
+    assert!(own.iter().all(|r| *r <= 1.1), "calibrated / error-free {own:?}");
+    // On another flight the calibration flight's POS bias (in the mounting) adds to this
+    // flight's: the error-free run's RMSE × up to √2 on average, not the uncalibrated 10×.
+    assert!(mean_other < 1.6, "another flight: {other:?}");
 }
 
 /// Seeds study (issue 7, run on demand: `cargo test --release -p podd --test calibrate_cli --
@@ -427,4 +442,71 @@ fn seeds_study_normalised_errors_gauss_markov_vs_white() {
     eprintln!("{seeds} seeds: mean z² GM {g:.3}, white {w:.3}");
     assert!((0.8..1.2).contains(&g), "GM model mean z² {g}");
     assert!(w > 2.0 * g, "white {w} vs GM {g}");
+}
+
+/// The same survey in UTM grid coordinates (converted by PROJ through pyproj, from
+/// requirements-test.txt) with `--cp-system utm:50N` gives the same calibration as in geodetic
+/// coordinates (the check-point choice included); bad `--cp-system`, `--fix` values are
+/// errors that name the flag.
+#[test]
+fn control_points_in_a_utm_grid_give_the_same_calibration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = tmp.path().join("rig");
+    let scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
+    podsim::emit::emit(podsim::world::World::new(scenario), 20 * 1_000_000_000, &rig).unwrap();
+    let truth_dir = rig.join("truth");
+    let utm = tmp.path().join("cp_utm.csv");
+    let script = "import csv, sys, pyproj\n\
+                  t = pyproj.Transformer.from_pipeline('+proj=pipeline +step +proj=utm +zone=50 +ellps=WGS84')\n\
+                  out = open(sys.argv[2], 'w')\n\
+                  out.write('id,northing_m,easting_m,h_m\\n')\n\
+                  for r in csv.DictReader(open(sys.argv[1])):\n\
+                  \x20   e, n, h = t.transform(float(r['lon_deg']), float(r['lat_deg']), float(r['h_m']))\n\
+                  \x20   out.write(f\"{r['id']},{n:.5f},{e:.5f},{h:.5f}\\n\")\n";
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .arg(truth_dir.join("control_points.csv"))
+        .arg(&utm)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "pyproj: {}", String::from_utf8_lossy(&o.stderr));
+    let obs = truth_dir.join("observations.csv");
+    let geo = podctl_calibrate(&rig, &obs, &tmp.path().join("g.toml"), &tmp.path().join("g"));
+    let run = |extra: &[&str], name: &str| {
+        Command::new(env!("CARGO_BIN_EXE_podctl"))
+            .arg("calibrate")
+            .arg("--data")
+            .arg(&rig)
+            .arg("--control-points")
+            .arg(&utm)
+            .arg("--observations")
+            .arg(&obs)
+            .args(["--check-points", "66"])
+            .args(extra)
+            .arg("--out")
+            .arg(tmp.path().join(format!("{name}.toml")))
+            .arg("--report")
+            .arg(tmp.path().join(name))
+            .output()
+            .unwrap()
+    };
+    let o = run(&["--cp-system", "utm:50N"], "u");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let grid: Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("u/report.json")).unwrap())
+            .unwrap();
+    for (name, _) in truth(&Scenario::load("tower-crane-uncalibrated").unwrap()) {
+        let (a, b) = (param(&geo, name), param(&grid, name));
+        let d = (f(&a["value"]) - f(&b["value"])).abs() / f(&a["sigma"]);
+        assert!(d < 0.01, "{name}: geodetic {} vs UTM {} ({d} σ)", a["value"], b["value"]);
+    }
+    for (extra, needle) in [
+        (&["--cp-system", "utm:50"][..], "N or S"),
+        (&["--cp-system", "utm:50N", "--cp-to-wgs84", "1,2,3"][..], "tx,ty,tz"),
+        (&["--cp-system", "utm:50N", "--fix", "k9"][..], "--fix k9"),
+    ] {
+        let o = run(extra, "bad");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(needle), "{extra:?}: {err}");
+    }
 }

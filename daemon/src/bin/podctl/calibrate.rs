@@ -20,10 +20,9 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail, ensure};
-use calib::io::{CoordinateSystem, PixelOrigin, load_control_points, load_observations};
+use calib::io::{PixelOrigin, load_control_points, load_observations};
 use calib::{CalibInputs, CalibOptions, DriftTerms, GroundPoint, PointRole, calibrate};
 use clap::{Args, ValueEnum};
-use georef::Ellipsoid;
 use indicatif::{ProgressBar, ProgressStyle};
 use podd::pipeline::{Output, Pipeline};
 use podd::rig::calibration::{exposure_input, nominal_system};
@@ -119,6 +118,59 @@ pub struct CalibrateArgs {
     /// fall within τ).
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     pub pos_correlation_time: Option<Vec<f64>>,
+    /// Coordinate system of the control-point file: `geodetic[:ELLIPSOID]` (columns lat_deg,
+    /// lon_deg, h_m), `utm:ZONE{N|S}[:ELLIPSOID]` or `gk3|gk6:ZONE[:prefixed][:ELLIPSOID]`
+    /// (columns northing_m, easting_m, h_m); ellipsoids WGS84, GRS80, CGCS2000, BEIJING54
+    /// (Krassovsky 1940), XIAN80 (IAG 1975). Heights are ellipsoidal.
+    #[arg(long, default_value = "geodetic:WGS84")]
+    pub cp_system: String,
+    /// Datum shift of the control points' system to WGS84: `tx,ty,tz,rx,ry,rz,ds[,pv|cf]`
+    /// (m, arc-seconds, ppm; rotation convention position vector, the default, or coordinate
+    /// frame).
+    #[arg(long)]
+    pub cp_to_wgs84: Option<String>,
+    /// Parameters to free in addition to the defaults, comma separated (e.g. `k3` or
+    /// `elevation_zero_offset`); names as in the report, `principal_point` for x0 and y0.
+    #[arg(long, value_delimiter = ',')]
+    pub free: Vec<String>,
+    /// Parameters to hold at their initial value, comma separated (e.g. `p1,p2` or
+    /// `lever_arm_z` for a lever arm measured by survey).
+    #[arg(long, value_delimiter = ',')]
+    pub fix: Vec<String>,
+}
+
+/// The free-parameter switches from `--free` / `--fix` over calib's defaults.
+fn free_params(free: &[String], fix: &[String]) -> anyhow::Result<calib::FreeParams> {
+    let mut f = calib::FreeParams::default();
+    for (names, on) in [(free, true), (fix, false)] {
+        for name in names.iter().map(|n| n.trim()).filter(|n| !n.is_empty()) {
+            let slot: &mut bool = match name {
+                "boresight_roll" => &mut f.boresight[0],
+                "boresight_pitch" => &mut f.boresight[1],
+                "boresight_yaw" => &mut f.boresight[2],
+                "lever_arm_x" => &mut f.lever_arm[0],
+                "lever_arm_y" => &mut f.lever_arm[1],
+                "lever_arm_z" => &mut f.lever_arm[2],
+                "azimuth_zero_offset" => &mut f.encoder_zero[0],
+                "elevation_zero_offset" => &mut f.encoder_zero[1],
+                "focal_length" => &mut f.focal_length,
+                "principal_point" => &mut f.principal_point,
+                "k1" => &mut f.distortion[0],
+                "k2" => &mut f.distortion[1],
+                "k3" => &mut f.distortion[2],
+                "p1" => &mut f.distortion[3],
+                "p2" => &mut f.distortion[4],
+                other => bail!(
+                    "--{} {other}: unknown parameter (boresight_roll|pitch|yaw, \
+                     lever_arm_x|y|z, azimuth_zero_offset, elevation_zero_offset, focal_length, \
+                     principal_point, k1, k2, k3, p1, p2)",
+                    if on { "free" } else { "fix" }
+                ),
+            };
+            *slot = on;
+        }
+    }
+    Ok(f)
 }
 
 fn progress(len: u64, what: &str) -> ProgressBar {
@@ -212,18 +264,18 @@ fn spread_check_points(points: &[GroundPoint], n_check: usize) -> HashSet<String
     if n_control > 0 {
         let c =
             points.iter().map(|p| p.ecef_m).sum::<nalgebra::Vector3<f64>>() / points.len() as f64;
-        let first = (0..points.len())
-            .min_by(|&a, &b| {
-                (points[a].ecef_m - c).norm().total_cmp(&(points[b].ecef_m - c).norm())
-            })
-            .unwrap_or(0);
+        // Distances compared at 1 cm, ties to the earlier point in the file: the choice must
+        // not hang on sub-millimetre differences of the same survey in another grid.
+        let cm = |d: f64| (d * 100.0).round() as i64;
+        let first =
+            (0..points.len()).min_by_key(|&a| (cm((points[a].ecef_m - c).norm()), a)).unwrap_or(0);
         chosen.push(first);
         let mut dist: Vec<f64> =
             points.iter().map(|p| (p.ecef_m - points[first].ecef_m).norm()).collect();
         while chosen.len() < n_control {
             let next = (0..points.len())
                 .filter(|i| !chosen.contains(i))
-                .max_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+                .max_by_key(|&a| (cm(dist[a]), std::cmp::Reverse(a)))
                 .unwrap_or(0);
             chosen.push(next);
             for (i, d) in dist.iter_mut().enumerate() {
@@ -237,6 +289,10 @@ fn spread_check_points(points: &[GroundPoint], n_check: usize) -> HashSet<String
 /// Runs `podctl calibrate`.
 pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     ensure!(a.every >= 1, "--every must be ≥ 1");
+    let free = free_params(&a.free, &a.fix)?;
+    let cp_system =
+        calib::crs_spec::parse_coordinate_system(&a.cp_system, a.cp_to_wgs84.as_deref())
+            .context("--cp-system / --cp-to-wgs84")?;
     if a.data.extension().is_some_and(|e| e == "mcap") {
         bail!(
             "{}: MCAP input is not supported yet (a recording carries no rig configuration); \
@@ -274,7 +330,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     observations.retain(|o| ids.contains(&o.exposure));
     let mut points = load_control_points(
         &a.control_points,
-        &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
+        &cp_system,
         [a.control_sigma; 3],
         PointRole::Control,
     )?;
@@ -340,6 +396,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     let inputs = CalibInputs { chain, camera, exposures, points, observations };
     let options = CalibOptions {
+        free,
         drift: calib::DriftModel {
             terms: match a.drift {
                 Drift::Auto => auto_drift,

@@ -149,7 +149,7 @@ enum Cmd {
     },
     /// Self-calibrating bundle adjustment from control-point observations → calibration file
     /// and report.
-    Calibrate(calibrate::CalibrateArgs),
+    Calibrate(Box<calibrate::CalibrateArgs>),
 }
 
 fn main() -> std::process::ExitCode {

@@ -107,7 +107,9 @@ impl Problem {
     /// The image observations' share of the cofactor matrix of the globals and point unknowns,
     /// `Σ_img b_i b_iᵀ` with `b_i = (N⁻¹ Jₙ,ᵢᵀ)_y` (same layout as `q`): the part of the
     /// covariance that scales with the pixel σ. Per exposure the image rows' local normal
-    /// matrix `M_e` is mapped through `Q_y,local = [Q_y,δe | Q_y,red]`.
+    /// matrix `M_e` maps through `Q_y,local = [Q_y,δe | Q_y,red] = Q_y,red·T_e` with
+    /// `T_e = [−B_eᵀA_e⁻¹ | I]`, so the sum is `q·G·q` with `G = Σ_e T_e M_e T_eᵀ` scattered
+    /// onto the exposure's reduced columns — O(l²) per exposure, one n³ product at the end.
     pub(crate) fn image_cofactor(
         &self,
         s: &State,
@@ -115,7 +117,7 @@ impl Problem {
     ) -> Result<DMatrix<f64>, CalibError> {
         let nm = self.build(s)?;
         let n = q.nrows();
-        let mut cov = DMatrix::<f64>::zeros(n, n);
+        let mut g = DMatrix::<f64>::zeros(n, n);
         for ((a, b, red, _), rows) in nm.blocks.iter().zip(&nm.rows) {
             if rows.is_empty() {
                 continue;
@@ -134,14 +136,16 @@ impl Problem {
                 .ok_or_else(|| CalibError::Singular("an exposure's pose".into()))?
                 .inverse();
             let ainv = DMatrix::from_fn(6, 6, |r, c| ainv[(r, c)]);
-            let q_red = q.select_columns(red.iter());
-            let q_yd = -(&q_red * (b.transpose() * ainv)); // n × 6
-            let mut q_loc = DMatrix::<f64>::zeros(n, 6 + l);
-            q_loc.columns_mut(0, 6).copy_from(&q_yd);
-            q_loc.columns_mut(6, l).copy_from(&q_red);
-            let qm = &q_loc * m;
-            cov.gemm(1.0, &qm, &q_loc.transpose(), 1.0);
+            let mut t = DMatrix::<f64>::zeros(l, 6 + l);
+            t.columns_mut(0, 6).copy_from(&(-(b.transpose() * ainv)));
+            t.columns_mut(6, l).fill_with_identity();
+            let ge = &t * m * t.transpose();
+            for (i, &ri) in red.iter().enumerate() {
+                for (j, &rj) in red.iter().enumerate() {
+                    g[(ri, rj)] += ge[(i, j)];
+                }
+            }
         }
-        Ok(cov)
+        Ok(q * g * q)
     }
 }

@@ -415,10 +415,11 @@ fn sigma_is_honest_and_accuracy_returns_across_seeds() {
 /// Gauss–Markov POS model and with `--pos-correlation-time 0` (white).
 /// `CALIB_PODSIM_SEED_BASE` the first seed (100).
 ///
-/// Measured, mean z² over the 14 parameters (GM model / white), seeds 100–123: 1.064 / 3.50
-/// (before the image variance component replaced the global σ₀ scaling: 1.29). The global
-/// a posteriori σ₀ is ≈ 0.9 here because the drift model soaks up most of the slowly varying
-/// POS error; scaling the Gauss–Markov sandwich by σ₀² made it overconfident by ≈ 1.2.
+/// Measured, mean z² over the 14 parameters (GM model / white), seeds 100–123, `--drift auto`:
+/// 0.946 / 3.66 (with `--drift constant-and-linear`: 1.064 / 3.50; before the image variance
+/// component replaced the global σ₀ scaling: 1.29). The global a posteriori σ₀ is ≈ 0.9 with
+/// the drift terms because they soak up most of the slowly varying POS error; scaling the
+/// Gauss–Markov sandwich by σ₀² made it overconfident by ≈ 1.2.
 #[test]
 #[ignore = "seeds study: minutes"]
 fn seeds_study_normalised_errors_gauss_markov_vs_white() {

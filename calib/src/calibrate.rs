@@ -143,6 +143,9 @@ pub struct Calibration {
     pub check: Option<CheckTable>,
     /// Check-point table with the initial (uncalibrated) system.
     pub check_before: Option<CheckTable>,
+    /// The options the adjustment ran with (free parameters, drift model, POS error model).
+    #[serde(default)]
+    pub options: Option<CalibOptions>,
 }
 
 impl Calibration {
@@ -611,6 +614,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
         iterations,
         check: None,
         check_before: None,
+        options: Some(*options),
     };
     if inputs.points.iter().any(|p| p.role == PointRole::Check) {
         let dc =

@@ -67,6 +67,33 @@ pub fn to_text(c: &Calibration) -> String {
         "image residual RMS u {:.3} px, v {:.3} px",
         c.image_rms_px[0], c.image_rms_px[1]
     );
+    if let Some(o) = &c.options {
+        let _ = writeln!(
+            out,
+            "model: drift {:?} {:?}; POS errors {}; covariance {}",
+            o.drift.terms,
+            o.drift.grouping,
+            match o.pos_correlation_time_s.filter(|t| t.iter().any(|&x| x > 0.0)) {
+                Some(t) => format!("Gauss–Markov, τ {t:?} s"),
+                None => "white".into(),
+            },
+            match (
+                o.scale_covariance_by_sigma0,
+                o.pos_correlation_time_s.is_some_and(|t| t.iter().any(|&x| x > 0.0)),
+            ) {
+                (false, _) => "a priori",
+                (true, false) => "scaled by the a posteriori σ₀²",
+                (true, true) => "sandwich, image part scaled by the image σ₀²",
+            }
+        );
+        if o.drift.terms == crate::model::DriftTerms::None && o.pos_correlation_time_s.is_some() {
+            let _ = writeln!(
+                out,
+                "note: no drift terms — the lever arm, boresight and azimuth zero carry this \
+                 flight's POS bias; their σ include it (the POS error model above)"
+            );
+        }
+    }
     let _ = writeln!(
         out,
         "\n{:<26} {:>14} {:>14} {:>12} {:>6}",

@@ -32,6 +32,10 @@ pub struct EnvelopeConfig {
     pub step_after: usize,
     /// No message for this long (ns) → no estimate.
     pub stale_after_ns: i64,
+    /// 1σ (ns) added while the model rests on a single message (the run's first): how far
+    /// above the latency floor that message was is unknown. With more messages in the first
+    /// bucket their delay spread is used instead.
+    pub single_message_sigma_ns: f64,
 }
 
 impl Default for EnvelopeConfig {
@@ -44,6 +48,7 @@ impl Default for EnvelopeConfig {
             step_threshold_ns: 5_000_000.0,
             step_after: 3,
             stale_after_ns: 10_000_000_000,
+            single_message_sigma_ns: 5_000_000.0,
         }
     }
 }
@@ -67,6 +72,9 @@ pub struct EnvelopeClock {
     minima: VecDeque<(i64, i64)>,
     /// The open bucket: id and its best (host_rx, gps) so far.
     open: Option<(i64, (i64, i64))>,
+    /// Messages in the open bucket and the largest apparent delay (host − gps) among them.
+    open_count: u64,
+    open_max_delay_ns: i64,
     off_line: usize,
     last_host_ns: Option<i64>,
     stats: EnvelopeStats,
@@ -79,6 +87,8 @@ impl EnvelopeClock {
             cfg,
             minima: VecDeque::new(),
             open: None,
+            open_count: 0,
+            open_max_delay_ns: i64::MIN,
             off_line: 0,
             last_host_ns: None,
             stats: EnvelopeStats::default(),
@@ -99,6 +109,12 @@ impl EnvelopeClock {
         self.last_host_ns = Some(host_rx_ns);
         self.stats.samples += 1;
         let bucket = host_rx_ns.div_euclid(self.cfg.bucket_ns);
+        if self.open.is_none_or(|(id, _)| id != bucket) {
+            self.open_count = 0;
+            self.open_max_delay_ns = i64::MIN;
+        }
+        self.open_count += 1;
+        self.open_max_delay_ns = self.open_max_delay_ns.max(host_rx_ns - gps_ns);
         match &mut self.open {
             Some((id, best)) if *id == bucket => {
                 // Smaller delay = larger (gps − host).
@@ -172,7 +188,19 @@ impl EnvelopeClock {
         }
         let f = lf.fit()?;
         let line_sigma = f.sigma_at(host_ns);
-        let sigma = (line_sigma * line_sigma + self.cfg.latency_sigma_ns.powi(2)).sqrt();
+        // Only the open (first) bucket: its best message may sit anywhere above the floor.
+        let first = match self.open {
+            Some((_, best)) if usable == 0 => {
+                if self.open_count <= 1 {
+                    self.cfg.single_message_sigma_ns
+                } else {
+                    (self.open_max_delay_ns - (best.0 - best.1)) as f64
+                }
+            }
+            _ => 0.0,
+        };
+        let sigma =
+            (line_sigma * line_sigma + self.cfg.latency_sigma_ns.powi(2) + first * first).sqrt();
         Some(TimeEstimate {
             gps_ns: f.predict(host_ns) + self.cfg.latency_min_ns,
             sigma_ns: sigma,

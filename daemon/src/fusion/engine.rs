@@ -344,7 +344,8 @@ pub struct EngineStats {
     pub eos: u64,
     /// EOs flagged degraded.
     pub degraded: u64,
-    /// Encoder samples dropped because the host clock had no GPS mapping yet.
+    /// Encoder samples dropped because the host clock had no GPS mapping yet and the
+    /// holding buffer ([`UNSYNCED_ENCODER_HOLD`]) was full.
     pub encoder_unsynced: u64,
     /// Marks on other inputs than the strobe input (ignored).
     pub other_marks: u64,
@@ -376,8 +377,14 @@ pub struct Engine {
     leap_s: Option<i32>,
     pending: VecDeque<(Exposure, i64)>,
     out: VecDeque<ExposureEo>,
+    /// Encoder samples (axis, host ns, angle) that arrived before the host clock had a GPS
+    /// mapping: held, and mapped once it has one (the run's first exposures need them).
+    unsynced_encoders: VecDeque<(Axis, i64, f64)>,
     stats: EngineStats,
 }
+
+/// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
+pub const UNSYNCED_ENCODER_HOLD: usize = 1024;
 
 impl Engine {
     /// An engine with empty buffers.
@@ -398,6 +405,7 @@ impl Engine {
             leap_s: None,
             pending: VecDeque::new(),
             out: VecDeque::new(),
+            unsynced_encoders: VecDeque::new(),
             stats: EngineStats::default(),
             cfg,
         })
@@ -480,19 +488,36 @@ impl Engine {
                     }
                 }
             }
-            Input::Encoder { axis, host_ns, angle_rad } => match self.host.to_gps(host_ns) {
-                Some(t) => {
-                    let s = AngleSample { gps_ns: t.gps_ns, angle_rad, sigma_t_ns: t.sigma_ns };
-                    match axis {
-                        Axis::Azimuth => self.az.push(s),
-                        Axis::Elevation => self.el.push(s),
-                    };
+            Input::Encoder { axis, host_ns, angle_rad } => {
+                if self.host.to_gps(host_ns).is_none() {
+                    if self.unsynced_encoders.len() >= UNSYNCED_ENCODER_HOLD {
+                        self.unsynced_encoders.pop_front();
+                        self.stats.encoder_unsynced += 1;
+                    }
+                    self.unsynced_encoders.push_back((axis, host_ns, angle_rad));
+                } else {
+                    // Held samples first (older), mapped with the clock as it is now.
+                    while let Some((a, h, x)) = self.unsynced_encoders.pop_front() {
+                        self.push_encoder(a, h, x);
+                    }
+                    self.push_encoder(axis, host_ns, angle_rad);
                 }
-                None => self.stats.encoder_unsynced += 1,
-            },
+            }
             Input::Tick => {}
         }
         self.complete(now_ns);
+    }
+
+    fn push_encoder(&mut self, axis: Axis, host_ns: i64, angle_rad: f64) {
+        let Some(t) = self.host.to_gps(host_ns) else {
+            self.stats.encoder_unsynced += 1;
+            return;
+        };
+        let s = AngleSample { gps_ns: t.gps_ns, angle_rad, sigma_t_ns: t.sigma_ns };
+        match axis {
+            Axis::Azimuth => self.az.push(s),
+            Axis::Elevation => self.el.push(s),
+        };
     }
 
     /// Next EO, in exposure order.
@@ -680,16 +705,21 @@ impl Engine {
                 }
             }
             Bracket::Outside { nearest, gap_ns, newer } => {
-                let quality = if gap_ns <= self.cfg.options.max_extrapolation_ns {
-                    SampleQuality::Extrapolated(gap_ns)
-                } else {
-                    SampleQuality::Stale(gap_ns)
-                };
                 let w: Vec<&AngleSample> = series.window(t, 2).collect();
                 let pair = if newer {
                     w.len().checked_sub(2).map(|i| (w[i], w[i + 1]))
                 } else {
                     (w.len() >= 2).then(|| (w[0], w[1]))
+                };
+                // With a single sample the rate is unknown: holding the angle would be a
+                // guess of a moving gimbal (the first exposures of a run, before the encoder
+                // samples have a host→GPS mapping), so only an exact hit is not stale.
+                let quality = if gap_ns > self.cfg.options.max_extrapolation_ns
+                    || (pair.is_none() && gap_ns > 0)
+                {
+                    SampleQuality::Stale(gap_ns)
+                } else {
+                    SampleQuality::Extrapolated(gap_ns)
                 };
                 let rate = pair.map_or(0.0, |(a, b)| {
                     let dt = (b.gps_ns - a.gps_ns) as f64 * 1e-9;
@@ -990,6 +1020,42 @@ mod tests {
         assert!((los - Vector3::z()).norm() < 1e-6, "nadir line of sight {los}");
         // Image x (right) = payload y turned 30° about down: (−sin 30°, cos 30°, 0) in NED.
         assert!((right - Vector3::new(-0.5, 0.75f64.sqrt(), 0.0)).norm() < 1e-6, "image x {right}");
+    }
+
+    /// An exposure before the first encoder samples: with two samples after it the angle is
+    /// extrapolated with their rate; with one the rate is unknown and the EO is degraded
+    /// rather than holding the angle of a moving gimbal.
+    #[test]
+    fn extrapolation_without_a_rate_is_stale() {
+        for samples in [1, 2] {
+            let mut e = Engine::new(cfg(true)).unwrap();
+            feed_pos(&mut e, G0, G0 + 500_000_000);
+            let edge = G0 + 200_000_000;
+            let mid = edge + 1_000_000;
+            // Azimuth sweeping at 10°/s, samples from 4 ms after mid-exposure.
+            let rate = 10f64.to_radians();
+            for k in 0..samples {
+                let ts = mid + 4_000_000 + k * 5_000_000;
+                let angle = 0.3 + rate * (ts - mid) as f64 * 1e-9;
+                for (axis, a) in [(Axis::Azimuth, angle), (Axis::Elevation, -1.2)] {
+                    e.feed(
+                        ts - HOST_OFF,
+                        Input::Encoder { axis, host_ns: ts - HOST_OFF, angle_rad: a },
+                    );
+                }
+            }
+            e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+            e.feed(edge - HOST_OFF + 400_000_000, Input::Tick);
+            let eo = e.poll().expect("fused");
+            if samples == 1 {
+                assert_eq!(eo.flags.azimuth, SampleQuality::Stale(4_000_000));
+                assert!(eo.flags.degraded);
+            } else {
+                assert_eq!(eo.flags.azimuth, SampleQuality::Extrapolated(4_000_000));
+                assert!(!eo.flags.degraded, "{:?}", eo.flags);
+                assert!((eo.gimbal_rad[0] - 0.3).abs() < 1e-9, "az {}", eo.gimbal_rad[0]);
+            }
+        }
     }
 
     #[test]

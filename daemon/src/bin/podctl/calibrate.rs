@@ -137,6 +137,31 @@ pub struct CalibrateArgs {
     /// `lever_arm_z` for a lever arm measured by survey).
     #[arg(long, value_delimiter = ',')]
     pub fix: Vec<String>,
+    /// A new strip (flight line) starts where consecutive exposures are more than this many
+    /// seconds apart (the camera stopped between lines); without it the flight is one strip.
+    #[arg(long)]
+    pub strip_gap: Option<f64>,
+    /// One set of drift terms per strip instead of per flight (the paper's per-strip model).
+    #[arg(long)]
+    pub drift_per_strip: bool,
+}
+
+/// Strip numbers from gaps between consecutive exposures longer than `gap_s`; returns the
+/// number of strips.
+fn assign_strips(exposures: &mut [calib::ExposureInput], gap_s: Option<f64>) -> u32 {
+    exposures.sort_by_key(|e| e.mid_gps_ns);
+    let mut strip = 0u32;
+    let mut prev: Option<i64> = None;
+    for e in exposures.iter_mut() {
+        if let (Some(g), Some(p)) = (gap_s, prev)
+            && (e.mid_gps_ns - p) as f64 * 1e-9 > g
+        {
+            strip += 1;
+        }
+        e.strip = strip;
+        prev = Some(e.mid_gps_ns);
+    }
+    if exposures.is_empty() { 0 } else { strip + 1 }
 }
 
 /// The free-parameter switches from `--free` / `--fix` over calib's defaults.
@@ -390,6 +415,13 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         drift_constant_sigma[4].to_degrees(),
         drift_constant_sigma[5].to_degrees()
     );
+    if let Some(g) = a.strip_gap {
+        ensure!(g.is_finite() && g > 0.0, "--strip-gap must be > 0 s, got {g}");
+    }
+    let strips = assign_strips(&mut exposures, a.strip_gap);
+    if a.strip_gap.is_some() || a.drift_per_strip {
+        eprintln!("podctl calibrate: {strips} strip(s)");
+    }
     let auto_drift = auto_drift_terms(&exposures, pos_correlation_time_s);
     if a.drift == Drift::Auto {
         eprintln!("podctl calibrate: --drift auto: {auto_drift:?}");
@@ -405,7 +437,11 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
                 Drift::Linear => DriftTerms::Linear,
                 Drift::ConstantAndLinear => DriftTerms::ConstantAndLinear,
             },
-            ..calib::DriftModel::default()
+            grouping: if a.drift_per_strip {
+                calib::DriftGrouping::PerStrip
+            } else {
+                calib::DriftGrouping::PerFlight
+            },
         },
         drift_constant_sigma: (!a.free_drift_constants).then_some(drift_constant_sigma),
         pos_correlation_time_s,
@@ -430,4 +466,57 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use georef::Ellipsoid;
+    use georef::chain::{GimbalAngles, PosPose};
+    use nalgebra::UnitQuaternion;
+
+    fn exposure(id: u64, mid_gps_ns: i64) -> calib::ExposureInput {
+        calib::ExposureInput {
+            id,
+            mid_gps_ns,
+            strip: 9,
+            pos: PosPose::from_geodetic(
+                &Ellipsoid::WGS84,
+                0.5,
+                2.0,
+                90.0,
+                UnitQuaternion::identity(),
+            ),
+            pos_sigma_ned_m: [0.02; 3],
+            att_sigma_body_rad: [1e-4; 3],
+            gimbal: GimbalAngles { azimuth_rad: 0.0, elevation_rad: -1.5 },
+        }
+    }
+
+    #[test]
+    fn strips_start_at_gaps_and_drift_auto_follows_the_correlation_time() {
+        // Two lines of 10 exposures at 25 Hz, 30 s apart, given out of order.
+        let mut e: Vec<_> = (0..20)
+            .rev()
+            .map(|k| exposure(k, k as i64 * 40_000_000 + if k >= 10 { 30_000_000_000 } else { 0 }))
+            .collect();
+        assert_eq!(assign_strips(&mut e, Some(5.0)), 2);
+        assert!(e.windows(2).all(|w| w[0].mid_gps_ns < w[1].mid_gps_ns));
+        assert!(e.iter().all(|x| x.strip == u32::from(x.id >= 10)));
+        assert_eq!(assign_strips(&mut e, None), 1);
+        assert!(e.iter().all(|x| x.strip == 0));
+        // 30.4 s of exposures: shorter than τ 60 s → no drift terms; longer than τ 20 s, or
+        // white POS errors → constant and linear.
+        let tau = |t: f64| Some([t, t, t, 100.0, 100.0, 100.0]);
+        assert_eq!(auto_drift_terms(&e, tau(60.0)), DriftTerms::None);
+        assert_eq!(auto_drift_terms(&e, tau(20.0)), DriftTerms::ConstantAndLinear);
+        assert_eq!(auto_drift_terms(&e, None), DriftTerms::ConstantAndLinear);
+    }
+
+    #[test]
+    fn free_and_fix_switch_parameters() {
+        let f = free_params(&["k3".into()], &["p1".into(), "lever_arm_z".into()]).unwrap();
+        assert!(f.distortion[2] && !f.distortion[3] && f.distortion[4] && !f.lever_arm[2]);
+        assert!(free_params(&[], &["nope".into()]).unwrap_err().to_string().contains("--fix nope"));
+    }
 }

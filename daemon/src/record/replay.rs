@@ -209,29 +209,70 @@ pub fn replay_files(files: &[PathBuf], cfg: &PodConfig) -> Result<ReplayReport, 
     run(messages, report, cfg, target.as_ref())
 }
 
-fn read_all(
-    files: &[PathBuf],
-) -> Result<(Vec<RecordedMessage>, ReplayReport, Option<Config>), ReplayError> {
-    let mut messages = Vec::new();
-    let mut report = ReplayReport { files: files.to_vec(), ..ReplayReport::default() };
-    let mut config = None;
+/// A recording read back: the messages of its files in file order (the order the live pipeline
+/// processed them), the files whose end was damaged, and the configuration stored in the first
+/// `podd.config` metadata record that has [`CONFIG_TOML_KEY`].
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// The files read, in order.
+    pub files: Vec<PathBuf>,
+    /// Every message, in file order.
+    pub messages: Vec<RecordedMessage>,
+    /// Files whose end was damaged (path, reason).
+    pub truncated: Vec<(PathBuf, String)>,
+    /// The daemon configuration the recording was made with, if stored.
+    pub config: Option<Config>,
+}
+
+/// Reads the recording made of `files` (in order).
+pub fn read_recording(files: &[PathBuf]) -> Result<Recording, ReplayError> {
+    let mut rec = Recording { files: files.to_vec(), ..Recording::default() };
     for f in files {
         let r = read_file(f)?;
         if let Some(why) = r.truncated {
-            report.truncated.push((f.clone(), why));
+            rec.truncated.push((f.clone(), why));
         }
-        if config.is_none()
+        if rec.config.is_none()
             && let Some(text) = r.config.as_ref().and_then(|m| m.get(CONFIG_TOML_KEY))
         {
             let name = format!("{}:{CONFIG_TOML_KEY}", f.display());
-            config = Some(
+            rec.config = Some(
                 crate::service::config::parse(text, &name)
                     .map_err(|e| ReplayError::Config(e.to_string()))?,
             );
         }
-        messages.extend(r.messages);
+        rec.messages.extend(r.messages);
     }
-    Ok((messages, report, config))
+    Ok(rec)
+}
+
+fn read_all(
+    files: &[PathBuf],
+) -> Result<(Vec<RecordedMessage>, ReplayReport, Option<Config>), ReplayError> {
+    let rec = read_recording(files)?;
+    let report =
+        ReplayReport { files: rec.files, truncated: rec.truncated, ..ReplayReport::default() };
+    Ok((rec.messages, report, rec.config))
+}
+
+/// Runs `cfg`'s pipeline over replay steps as the live loop did: events pushed, `/tick`s
+/// applied in place, [`Pipeline::finish`] at the end (`/locate` steps are skipped). Returns the
+/// outputs in order.
+pub fn pipeline_outputs(
+    steps: &[ReplayStep],
+    cfg: &PodConfig,
+) -> Result<Vec<Output>, PipelineError> {
+    let mut pipeline = Pipeline::new(cfg)?;
+    let mut out = Vec::new();
+    for step in steps {
+        match step {
+            ReplayStep::Event(ev) => pipeline.push(ev, &mut out),
+            ReplayStep::Tick(t) => pipeline.tick(*t, &mut out),
+            ReplayStep::Locate(_) => {}
+        }
+    }
+    pipeline.finish(&mut out);
+    Ok(out)
 }
 
 fn run(
@@ -241,23 +282,15 @@ fn run(
     target: Option<&TargetConfig>,
 ) -> Result<ReplayReport, ReplayError> {
     let steps = replay_steps(&messages)?;
-    let mut pipeline = Pipeline::new(cfg)?;
-    let mut out = Vec::new();
+    let out = pipeline_outputs(&steps, cfg)?;
     let mut requests = Vec::new();
     for step in &steps {
         match step {
-            ReplayStep::Event(ev) => {
-                report.events += 1;
-                pipeline.push(ev, &mut out);
-            }
-            ReplayStep::Tick(t) => {
-                report.ticks += 1;
-                pipeline.tick(*t, &mut out);
-            }
+            ReplayStep::Event(_) => report.events += 1,
+            ReplayStep::Tick(_) => report.ticks += 1,
             ReplayStep::Locate(r) => requests.push(*r),
         }
     }
-    pipeline.finish(&mut out);
     let mut eo_json = Vec::new();
     let mut dec_json = Vec::new();
     let mut eos: Vec<ExposureEo> = Vec::new();

@@ -31,7 +31,16 @@ impl Sim {
 
 /// Starts podsim's tower-crane for `duration_s` with its links in `dir`.
 pub fn start_podsim(dir: &Path, duration_s: f64) -> Sim {
-    let mut s = podsim::scenario::Scenario::load("tower-crane").unwrap();
+    start_podsim_scenario(dir, podsim::scenario::Scenario::load("tower-crane").unwrap(), duration_s)
+}
+
+/// Starts podsim on scenario `s` (the tower-crane rig's devices) for `duration_s` with its
+/// links in `dir`.
+pub fn start_podsim_scenario(
+    dir: &Path,
+    mut s: podsim::scenario::Scenario,
+    duration_s: f64,
+) -> Sim {
     s.transports.pos_link = dir.join("pos").to_string_lossy().into_owned();
     s.transports.gnss_link = dir.join("gnss").to_string_lossy().into_owned();
     let bus = dir.join("canbus");

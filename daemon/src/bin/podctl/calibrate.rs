@@ -1,5 +1,6 @@
 //! `podctl calibrate`: self-calibrating bundle adjustment from a `podsim emit` folder (or any
-//! folder in its layout) and control-point observations → a calibration file podd reads and a
+//! folder in its layout) or a podd daemon recording (see [`crate::calibrate_recording`]) and
+//! control-point observations → a calibration file podd reads and a
 //! report (JSON, text with the paper's Table 1 on check points, SVG residual plot).
 //!
 //! The exposures are podd's own: the folder's raw streams (POS bytes, CAN log, PPS edges) run
@@ -14,7 +15,9 @@
 //!
 //! Exposure ids: observation files refer to the camera's frame numbers; podd numbers the
 //! frames it fuses from the first strobe on, counting gaps of missing strobes (the same numbers
-//! as podsim's frame counter for a `podsim emit` folder), and that number is the id.
+//! as podsim's frame counter for a `podsim emit` folder), and that number is the id. For a
+//! recording the id is mapped onto the camera's counter (see [`crate::calibrate_recording`]);
+//! the report folder's `exposures.csv` lists every EO's id and podd frame.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -30,6 +33,8 @@ use podd::rig::calibration::{exposure_input, nominal_system};
 use podd::rig::config::PodConfig;
 use podd::rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
+
+use crate::calibrate_recording::{self, FusedData};
 
 /// Pixel origin of the observation file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -58,7 +63,8 @@ pub enum Drift {
 /// Command-line arguments of `podctl calibrate`.
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
-    /// A `podsim emit` folder (POS, GNSS, CAN, PPS streams + scenario.toml).
+    /// A `podsim emit` folder (POS, GNSS, CAN, PPS streams + scenario.toml), or a podd daemon
+    /// recording: an `.mcap` file or a folder of them (configuration from its metadata).
     #[arg(long)]
     pub data: PathBuf,
     /// Surveyed control points: CSV `id,lat_deg,lon_deg,h_m[,sigma_e_m,sigma_n_m,sigma_u_m][,role]`
@@ -81,7 +87,8 @@ pub struct CalibrateArgs {
     /// Initial chain and camera (TOML `[chain]`, `[camera]`); default: the folder's scenario.
     #[arg(long)]
     pub initial: Option<PathBuf>,
-    /// Pixel origin of the observations.
+    /// Pixel origin of the observations (`auto`: `corner` for a podsim folder, the daemon's
+    /// `centre` for a recording).
     #[arg(long, value_enum, default_value = "auto")]
     pub pixel_origin: Origin,
     /// Pixel σ where the observation file has none (px).
@@ -104,11 +111,15 @@ pub struct CalibrateArgs {
     /// Correlation time τ of the POS errors (s, the POS spec sheet's first-order Gauss–Markov
     /// value): one value for all components or six (north, east, down, roll, pitch, heading),
     /// comma separated; 0 = white. Default for a podsim folder: its scenario.toml's
-    /// `[pos.errors]` τ per axis. The σ of the result is then the estimator's true one under
+    /// `[pos.errors]` τ per axis; for a recording: white (it holds no POS error model). The σ of the result is then the estimator's true one under
     /// correlated POS errors (with white errors assumed it is overconfident when many exposures
     /// fall within τ).
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     pub pos_correlation_time: Option<Vec<f64>>,
+    /// Recordings: exposure id = podd's frame number + N, instead of the trigger board's
+    /// frame counter (or podd's frame number when there is no trigger board).
+    #[arg(long, allow_negative_numbers = true)]
+    pub frame_offset: Option<i64>,
 }
 
 fn progress(len: u64, what: &str) -> ProgressBar {
@@ -131,20 +142,24 @@ fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PodConfig)> {
 }
 
 /// The POS correlation times per component (N, E, D, roll, pitch, heading): the flag's one or
-/// six values, else the scenario's `[pos.errors]` τ. `None` when all are 0 (white).
-fn pos_correlation_times(
+/// six values, else the scenario's `[pos.errors]` τ (no scenario: white). `None` when all are 0
+/// (white).
+pub fn pos_correlation_times(
     flag: Option<&[f64]>,
-    scenario: &Scenario,
+    scenario: Option<&Scenario>,
 ) -> anyhow::Result<Option<[f64; 6]>> {
     let tau: [f64; 6] = match flag {
         Some([t]) => [*t; 6],
         Some(v) if v.len() == 6 => std::array::from_fn(|k| v[k]),
         Some(v) => bail!("--pos-correlation-time takes 1 or 6 values, got {}", v.len()),
-        None => {
-            let e = &scenario.pos.errors;
-            [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
-                .map(|g| g.tau_s)
-        }
+        None => match scenario {
+            Some(s) => {
+                let e = &s.pos.errors;
+                [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
+                    .map(|g| g.tau_s)
+            }
+            None => [0.0; 6],
+        },
     };
     ensure!(
         tau.iter().all(|t| t.is_finite() && *t >= 0.0),
@@ -177,6 +192,19 @@ fn fuse(dir: &Path, cfg: &PodConfig) -> anyhow::Result<Vec<podd::fusion::engine:
     take(&mut out, &mut eos);
     bar.finish_and_clear();
     Ok(eos)
+}
+
+/// A podsim folder's nominal system (its scenario) and podd's EOs, id = podd's frame number.
+fn folder_data(a: &CalibrateArgs) -> anyhow::Result<FusedData> {
+    ensure!(a.frame_offset.is_none(), "--frame-offset applies to recordings only");
+    let (scenario, cfg) = folder_config(&a.data)?;
+    let pos_correlation_time_s =
+        pos_correlation_times(a.pos_correlation_time.as_deref(), Some(&scenario))?;
+    let (chain, camera) = nominal_system(&cfg);
+    let eos = fuse(&a.data, &cfg)?;
+    ensure!(!eos.is_empty(), "{}: podd fused no exposure", a.data.display());
+    let eos = eos.into_iter().map(|eo| (eo.exposure.frame, eo)).collect();
+    Ok(FusedData { chain, camera, eos, pos_correlation_time_s, auto_origin: PixelOrigin::Corner })
 }
 
 /// Picks `n_check` check points: the complement of a control set chosen by farthest-point
@@ -212,28 +240,21 @@ fn spread_check_points(points: &[GroundPoint], n_check: usize) -> HashSet<String
 /// Runs `podctl calibrate`.
 pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     ensure!(a.every >= 1, "--every must be ≥ 1");
-    if a.data.extension().is_some_and(|e| e == "mcap") {
-        bail!(
-            "{}: MCAP input is not supported yet (a recording carries no rig configuration); \
-             use a podsim emit folder",
-            a.data.display()
-        );
-    }
-    let (scenario, cfg) = folder_config(&a.data)?;
-    let pos_correlation_time_s =
-        pos_correlation_times(a.pos_correlation_time.as_deref(), &scenario)?;
-    let (mut chain, mut camera) = nominal_system(&cfg);
+    let FusedData { mut chain, mut camera, eos, pos_correlation_time_s, auto_origin } =
+        if calibrate_recording::is_recording(&a.data) {
+            calibrate_recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
+        } else {
+            folder_data(a)?
+        };
     if let Some(path) = &a.initial {
         let init = calib::job::load_initial(path)?;
         chain = init.chain;
         camera = init.camera;
     }
-    let eos = fuse(&a.data, &cfg)?;
-    ensure!(!eos.is_empty(), "{}: podd fused no exposure", a.data.display());
     let mut exposures = Vec::with_capacity(eos.len());
     let mut skipped = 0usize;
-    for eo in eos.iter().step_by(a.every) {
-        match exposure_input(eo, eo.exposure.frame, 0) {
+    for (id, eo) in eos.iter().step_by(a.every) {
+        match exposure_input(eo, *id, 0) {
             Some(e) => exposures.push(e),
             None => skipped += 1,
         }
@@ -241,7 +262,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let origin = match a.pixel_origin {
         Origin::Corner => PixelOrigin::Corner,
         Origin::Centre => PixelOrigin::Centre,
-        Origin::Auto => PixelOrigin::Corner,
+        Origin::Auto => auto_origin,
     };
     let mut observations = load_observations(&a.observations, a.pixel_sigma, origin)?;
     let ids: HashSet<u64> = exposures.iter().map(|e| e.id).collect();
@@ -330,7 +351,8 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let cal = calibrate(&inputs, &options);
     spinner.finish_and_clear();
     let cal = cal?;
-    let written = calib::job::write_outputs(&cal, &a.report)?;
+    let mut written = calib::job::write_outputs(&cal, &a.report)?;
+    written.push(calibrate_recording::write_exposure_ids(&a.report, &eos, &ids)?);
     let file = calib::output::CalibrationFile::from_calibration(&cal).to_toml()?;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)?;

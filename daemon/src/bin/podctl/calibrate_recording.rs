@@ -1,0 +1,322 @@
+//! `podctl calibrate --data REC.mcap|DIR`: the adjustment's exposures from a podd daemon
+//! recording (a file, or a folder of them — a daemon run that rotated files, or several runs).
+//!
+//! Everything comes from the recording: the configuration the daemon ran with (the effective,
+//! self-contained TOML in the `podd.config` metadata, key `config.toml`) gives the nominal
+//! system (its `[geometry]` and `[camera]`, in the daemon's own pixel convention) and the
+//! pipeline; the raw channels and `/tick`s are replayed through that pipeline exactly as
+//! `podctl replay` does (`podd::record::replay`), so the EOs are the ones the daemon produced.
+//!
+//! Exposure ids. Observation files refer to the camera's frame numbers. podd numbers the
+//! exposures of a mark or host-strobe source from the first pulse *it* saw, so a daemon started
+//! after the camera (or restarted) numbers from 0 where the camera is at some k. When the pod
+//! has a CAN trigger board (`devices.can.profile.trigger_board`), its reports — exposures since
+//! power-up, the camera's frame counter — are in the recording: the recording is fused a second
+//! time with the trigger board as strobe source, each of the daemon's EOs is matched to the
+//! board exposure with the same strobe edge GPS time (within 1 ms; synchronised, the two agree
+//! to µs), and since podd's frame numbers count every frame period from its first strobe, the
+//! board's counter is podd's frame + one offset: the offset that ≥ 90 % (and ≥ 10) of the
+//! matches agree on is applied to every EO. When no offset is that clear — the board's clock
+//! was not put right on GPS time, so its reports land on the wrong strobes — calibrate stops
+//! and says so rather than guess. With the trigger board as strobe source the frame numbers
+//! are its counter already. Without a trigger board the ids are podd's frame numbers (said on
+//! stderr); `--frame-offset N` makes them `frame + N`, overriding all of this.
+//! The board's counter is 16 bits wide and taken as is at the first report podd read, so ids
+//! are the camera's numbers only for a daemon started within 65 536 frames of the board's power
+//! up (43 min at 25 fps), and after that modulo 65 536.
+//!
+//! A recording holds no POS error model: without `--pos-correlation-time` the POS errors are
+//! taken as white, said so on stderr. `--pixel-origin auto` is the daemon's convention (`centre`,
+//! as for `?LOCATE` requests).
+
+use std::collections::{BTreeMap, HashSet};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, anyhow, bail, ensure};
+use calib::io::PixelOrigin;
+use georef::camera::CameraConfig;
+use georef::chain::ChainConfig;
+use podd::fusion::engine::{ExposureEo, StrobeSource};
+use podd::fusion::exposure::{Exposure, StrobeEdge};
+use podd::pipeline::Output;
+use podd::record::replay::{
+    CONFIG_TOML_KEY, ReplayStep, pipeline_outputs, read_recording, recordings, replay_steps,
+};
+use podd::rig::config::PodConfig;
+
+use crate::progress;
+
+/// What `podctl calibrate` takes from its `--data`: the nominal system the adjustment starts
+/// from, podd's EOs with the exposure id each has in the observation files, the POS error
+/// model and what `--pixel-origin auto` means for this input.
+pub struct FusedData {
+    /// Nominal chain.
+    pub chain: ChainConfig,
+    /// Nominal camera.
+    pub camera: CameraConfig,
+    /// (exposure id, EO), in exposure order.
+    pub eos: Vec<(u64, ExposureEo)>,
+    /// POS correlation times N, E, D, roll, pitch, heading (s); `None`: white.
+    pub pos_correlation_time_s: Option<[f64; 6]>,
+    /// The pixel origin of `--pixel-origin auto`.
+    pub auto_origin: PixelOrigin,
+}
+
+/// Whether `--data` names a recording: anything but a folder with a `scenario.toml` (a podsim
+/// emit folder) — an `.mcap` file, a folder of them, or a file to be reported as not one.
+pub fn is_recording(path: &Path) -> bool {
+    !(path.is_dir() && path.join("scenario.toml").is_file())
+}
+
+/// One recording's EOs and nominal system.
+struct Fused {
+    chain: ChainConfig,
+    camera: CameraConfig,
+    eos: Vec<(u64, ExposureEo)>,
+}
+
+/// The EOs in podd's outputs.
+fn eos_of(out: Vec<Output>) -> Vec<ExposureEo> {
+    out.into_iter()
+        .filter_map(|o| match o {
+            Output::Eo(eo) => Some(*eo),
+            Output::Decoded(_) => None,
+        })
+        .collect()
+}
+
+/// Reads and fuses every recording at `path`; see the module doc. `pos_correlation_time`: the
+/// command line's values (1 or 6), if given.
+pub fn load(
+    path: &Path,
+    frame_offset: Option<i64>,
+    pos_correlation_time: Option<&[f64]>,
+) -> anyhow::Result<FusedData> {
+    let groups = recordings(path).with_context(|| format!("reading {}", path.display()))?;
+    ensure!(
+        !groups.is_empty(),
+        "{}: neither a podd recording (no .mcap file) nor a podsim emit folder (no scenario.toml)",
+        path.display()
+    );
+    ensure!(
+        frame_offset.is_none() || groups.len() == 1,
+        "{} holds {} recordings: --frame-offset applies to one; calibrate them one by one",
+        path.display(),
+        groups.len()
+    );
+    let mut all: Option<(Fused, PathBuf)> = None;
+    for files in &groups {
+        let one = fuse_recording(files, frame_offset)?;
+        match &mut all {
+            None => all = Some((one, files[0].clone())),
+            Some((acc, first)) => {
+                ensure!(
+                    acc.chain == one.chain && acc.camera == one.camera,
+                    "{} and {} were recorded with different [geometry] or [camera]: calibrate \
+                     them one by one",
+                    first.display(),
+                    files[0].display()
+                );
+                acc.eos.extend(one.eos);
+            }
+        }
+    }
+    let (fused, _) = all.ok_or_else(|| anyhow!("{}: no recording", path.display()))?;
+    let mut seen = HashSet::new();
+    if let Some((id, _)) = fused.eos.iter().find(|(id, _)| !seen.insert(*id)) {
+        bail!(
+            "{}: exposure id {id} occurs twice (daemon runs numbered from their own first strobe, \
+             with no trigger board to map them onto the camera's counter): calibrate the \
+             recordings one by one",
+            path.display()
+        );
+    }
+    let pos_correlation_time_s =
+        super::calibrate::pos_correlation_times(pos_correlation_time, None)?;
+    if pos_correlation_time.is_none() {
+        eprintln!(
+            "podctl calibrate: POS errors taken as white (a recording holds no POS error model; \
+             give --pos-correlation-time with the POS spec sheet's τ, one value or six)"
+        );
+    }
+    Ok(FusedData {
+        chain: fused.chain,
+        camera: fused.camera,
+        eos: fused.eos,
+        pos_correlation_time_s,
+        auto_origin: PixelOrigin::Centre,
+    })
+}
+
+/// One recording (its files in order): configuration, replay, exposure ids.
+fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Result<Fused> {
+    let name = files[0].display();
+    let bar = progress::spinner(&format!("reading {name}"));
+    let rec = read_recording(files).with_context(|| format!("reading {name}"));
+    bar.finish_and_clear();
+    let rec = rec?;
+    for (f, why) in &rec.truncated {
+        eprintln!("podctl calibrate: {} is cut off ({why}); using what it holds", f.display());
+    }
+    let config = rec.config.ok_or_else(|| {
+        anyhow!(
+            "{name}: no `{CONFIG_TOML_KEY}` in a podd.config metadata record — not a recording \
+             of the podd daemon (`podd --config`), which stores its configuration there"
+        )
+    })?;
+    let cfg = PodConfig::from_config(&config)
+        .with_context(|| format!("{name}: the recorded configuration"))?;
+    let steps = replay_steps(&rec.messages).with_context(|| format!("replaying {name}"))?;
+    let bar = progress::spinner(&format!("fusing {name}"));
+    let out = pipeline_outputs(&steps, &cfg).map_err(|e| anyhow!("{name}: {e}"));
+    bar.finish_and_clear();
+    let eos = eos_of(out?);
+    ensure!(!eos.is_empty(), "{name}: podd fused no exposure from the recording");
+    let ids = exposure_ids(&eos, &steps, &cfg, frame_offset, &name.to_string())?;
+    let eos = ids.into_iter().zip(eos).collect();
+    Ok(Fused { chain: config.geometry, camera: config.camera, eos })
+}
+
+/// The exposure id of each EO (see the module doc).
+fn exposure_ids(
+    eos: &[ExposureEo],
+    steps: &[ReplayStep],
+    cfg: &PodConfig,
+    frame_offset: Option<i64>,
+    name: &str,
+) -> anyhow::Result<Vec<u64>> {
+    let frames = |offset: i64| -> anyhow::Result<Vec<u64>> {
+        eos.iter()
+            .map(|eo| {
+                let id = i64::try_from(eo.exposure.frame).ok().and_then(|f| f.checked_add(offset));
+                match id.and_then(|i| u64::try_from(i).ok()) {
+                    Some(i) => Ok(i),
+                    None => {
+                        bail!("--frame-offset {offset}: frame {} gives no id", eo.exposure.frame)
+                    }
+                }
+            })
+            .collect()
+    };
+    if let Some(offset) = frame_offset {
+        eprintln!("podctl calibrate: {name}: exposure id = podd frame {offset:+} (--frame-offset)");
+        return frames(offset);
+    }
+    let source = cfg.engine.options.strobe_source;
+    if source == StrobeSource::TriggerBoard {
+        eprintln!(
+            "podctl calibrate: {name}: exposure id = podd frame = the trigger board's frame \
+             counter (strobe source)"
+        );
+        return frames(0);
+    }
+    let no_board = |why: &str| {
+        eprintln!(
+            "podctl calibrate: {name}: {why}: exposure ids are podd's frame numbers, counted from \
+             the first strobe the daemon saw; if the camera numbered from earlier, give \
+             --frame-offset N"
+        );
+        frames(0)
+    };
+    if !cfg.can.trigger_board {
+        return no_board("no trigger board configured");
+    }
+    let mut board_cfg = cfg.clone();
+    board_cfg.engine.options.strobe_source = StrobeSource::TriggerBoard;
+    let bar = progress::spinner(&format!("{name}: trigger board frame counter"));
+    let board = pipeline_outputs(steps, &board_cfg).map_err(|e| anyhow!("{name}: {e}"));
+    bar.finish_and_clear();
+    let edge = |e: &Exposure| match cfg.engine.options.exposure.strobe_edge {
+        StrobeEdge::Start => e.mid_gps_ns - e.exposure_ns / 2,
+        StrobeEdge::Middle => e.mid_gps_ns,
+        StrobeEdge::End => e.mid_gps_ns + e.exposure_ns / 2,
+    };
+    let mut board: Vec<(i64, u64)> =
+        eos_of(board?).iter().map(|e| (edge(&e.exposure), e.exposure.frame)).collect();
+    board.sort_unstable();
+    let tolerance_ns = MATCH_TOLERANCE_NS.min(cfg.engine.options.exposure.frame_period_ns / 4);
+    // (counter − podd frame, |Δt|) of each EO whose strobe edge the board reported too.
+    let matched: Vec<(i128, i64)> = eos
+        .iter()
+        .filter_map(|eo| {
+            let t = edge(&eo.exposure);
+            let i = board.partition_point(|b| b.0 < t);
+            [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|k| board.get(k))
+                .map(|&(bt, counter)| (counter, (bt - t).abs()))
+                .filter(|(_, dt)| *dt <= tolerance_ns)
+                .min_by_key(|(_, dt)| *dt)
+                .map(|(c, dt)| (i128::from(c) - i128::from(eo.exposure.frame), dt))
+        })
+        .collect();
+    if matched.is_empty() {
+        return no_board(&format!(
+            "none of the trigger board's {} exposures has the strobe time of a fused EO",
+            board.len()
+        ));
+    }
+    let mut counts: BTreeMap<i128, usize> = BTreeMap::new();
+    for (o, _) in &matched {
+        *counts.entry(*o).or_default() += 1;
+    }
+    let (offset, agree) =
+        counts.iter().max_by_key(|(_, n)| **n).map(|(o, n)| (*o, *n)).unwrap_or_default();
+    let max_dt_us = matched.iter().map(|m| m.1).max().unwrap_or(0) as f64 / 1e3;
+    let summary = format!(
+        "{} of {} EOs have a trigger board (node {}) exposure at their strobe time (±{} µs, \
+         max |Δt| {max_dt_us:.1} µs); board counter − podd frame: {}",
+        matched.len(),
+        eos.len(),
+        cfg.can.trigger_node,
+        tolerance_ns / 1000,
+        counts.iter().map(|(o, n)| format!("{o:+} ×{n}")).collect::<Vec<_>>().join(", ")
+    );
+    // podd's frame numbers count every frame period from its first strobe, so the board's
+    // counter is one offset from them; matches that disagree are a board clock not yet (or no
+    // longer) put right on GPS time. Too many of them and no offset can be trusted.
+    ensure!(
+        agree >= MIN_AGREEING && agree * 10 >= matched.len() * 9,
+        "{name}: cannot map podd's frames onto the camera's frame counter: {summary} — the \
+         trigger board's clock does not line up with the strobe times; give --frame-offset N \
+         (exposure id = podd frame + N)"
+    );
+    eprintln!("podctl calibrate: {name}: exposure id = trigger board frame counter: {summary}");
+    let offset = i64::try_from(offset).map_err(|_| anyhow!("{name}: offset {offset} too large"))?;
+    frames(offset)
+}
+
+/// Largest |Δt| between a podd strobe and a trigger board report of the same exposure: far
+/// above the µs two synchronised clocks agree to, far below a frame period.
+const MATCH_TOLERANCE_NS: i64 = 1_000_000;
+/// Fewest matches that agree on the frame → counter offset for it to be trusted.
+const MIN_AGREEING: usize = 10;
+
+/// Writes `exposures.csv` into the report folder: every EO's exposure id, podd frame number,
+/// mid-exposure GPS time, whether podd flagged it degraded and whether the adjustment got it
+/// (`used`: in `ids`).
+pub fn write_exposure_ids(
+    dir: &Path,
+    eos: &[(u64, ExposureEo)],
+    used: &HashSet<u64>,
+) -> anyhow::Result<PathBuf> {
+    let path = dir.join("exposures.csv");
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?,
+    );
+    writeln!(w, "exposure,podd_frame,mid_gps_ns,degraded,used")?;
+    for (id, eo) in eos {
+        writeln!(
+            w,
+            "{id},{},{},{},{}",
+            eo.exposure.frame,
+            eo.exposure.mid_gps_ns,
+            u8::from(eo.flags.degraded),
+            u8::from(used.contains(id))
+        )?;
+    }
+    w.flush().with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}

@@ -1,0 +1,335 @@
+//! `podctl calibrate --data REC.mcap` (issue 7) on a real daemon recording: podsim runs
+//! `tower-crane-uncalibrated` live (in-process, see `runtime_common`); `podd --config` starts
+//! a few seconds *later* with the integrator's nominal calibration (the scenario's `[nominal]`),
+//! records, and is stopped with SIGTERM; then the built `podctl calibrate` runs on the `.mcap`
+//! alone with podsim's truth control points and observations.
+//!
+//! Everything expected comes from podsim's truth files and the scenario file, never from podd:
+//! * exposure ids — every EO's id (report `exposures.csv`) must be the podsim exposure index
+//!   whose true mid-exposure time (truth `exposures.csv`) equals the EO's, and podd's own frame
+//!   numbers must differ from them (the daemon started after podsim, so mapping was needed);
+//! * the number of exposures used — close to podsim's exposures while podd was recording (the
+//!   recording's host times mapped onto GPS through `rig.json`'s `start_host_ns`);
+//! * the calibration — within 3σ of the injected truth (`calib_truth::truth`).
+
+mod calib_truth;
+mod runtime_common;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use podsim::scenario::Scenario;
+use runtime_common::{Csv, free_port, start_podd, start_podsim_scenario, write_config};
+
+use serde_json::Value;
+
+/// The first daemon run (s after podsim starts).
+const RUN1: (f64, f64) = (0.3, 9.0);
+/// The restarted daemon.
+const RUN2: (f64, f64) = (11.0, 29.0);
+
+fn podctl(args: &[&std::ffi::OsStr]) -> Output {
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl")).arg("calibrate").args(args).output();
+    o.unwrap_or_else(|e| panic!("cannot run podctl: {e}"))
+}
+
+/// The tower-crane example configuration with the integrator's beliefs of `s` (`[nominal]`):
+/// lever arm, boresight, encoder zero offsets (`z = direction·zero`, as the example documents),
+/// focal length, principal point (podsim's offset + ½ px, the example's convention, so podsim's
+/// pixel coordinates are podd's as they are) and distortion.
+fn nominal_config(text: String, s: &Scenario) -> String {
+    let n = s.nominal.as_ref().expect("[nominal]");
+    let mut t: toml::Table = text.parse().unwrap();
+    let geometry = t["geometry"].as_table_mut().unwrap();
+    let arr = |v: &[f64]| toml::Value::Array(v.iter().map(|&x| toml::Value::Float(x)).collect());
+    geometry.insert("lever_arm_m".into(), arr(&n.lever_arm_m.unwrap()));
+    geometry.insert("boresight_rpy_deg".into(), arr(&n.boresight_deg.unwrap()));
+    let profile = t["devices"]["can"]["profile"].as_table_mut().unwrap();
+    for (axis, spec, zero) in [
+        ("azimuth", &s.mounting.azimuth_encoder, n.azimuth_zero_offset_deg.unwrap()),
+        ("elevation", &s.mounting.elevation_encoder, n.elevation_zero_offset_deg.unwrap()),
+    ] {
+        let a = profile[axis].as_table_mut().unwrap();
+        let dir = if spec.direction < 0 { "reverse" } else { "forward" };
+        assert_eq!(a["direction"].as_str(), Some(dir), "{axis} direction");
+        let z = f64::from(spec.direction.signum()) * zero.to_radians();
+        a.insert("zero_offset_rad".into(), toml::Value::Float(z));
+    }
+    let camera = t["camera"].as_table_mut().unwrap();
+    camera.insert("focal_length_mm".into(), toml::Value::Float(n.focal_length_mm.unwrap()));
+    let pp = n.principal_offset_px.unwrap();
+    camera.insert("principal_point_offset_px".into(), arr(&[pp[0] + 0.5, pp[1] + 0.5]));
+    let [k1, k2, k3, p1, p2] = n.distortion.unwrap();
+    let mut d = toml::Table::new();
+    for (k, v) in [("k1", k1), ("k2", k2), ("k3", k3), ("p1", p1), ("p2", p2)] {
+        d.insert(k.into(), toml::Value::Float(v));
+    }
+    camera.insert("distortion".into(), toml::Value::Table(d));
+    toml::to_string(&t).unwrap()
+}
+
+/// Runs podd from `from_s` to `to_s` after `t0`, stops it with SIGTERM; returns its new
+/// recording.
+fn run_podd(d: &Path, cfg: &Path, t0: Instant, from_s: f64, to_s: f64) -> PathBuf {
+    let before = mcap_files(&d.join("recordings"));
+    std::thread::sleep(Duration::from_secs_f64(from_s).saturating_sub(t0.elapsed()));
+    let mut podd = start_podd(d, cfg, &[]);
+    std::thread::sleep(Duration::from_secs_f64(to_s).saturating_sub(t0.elapsed()));
+    podd.signal("-TERM");
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(s) = podd.child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t1.elapsed() < Duration::from_secs(10), "podd did not exit");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "podd exit {status:?}:\n{}", podd.log_text());
+    let new: Vec<PathBuf> =
+        mcap_files(&d.join("recordings")).into_iter().filter(|f| !before.contains(f)).collect();
+    assert_eq!(new.len(), 1, "{new:?}");
+    new.into_iter().next().unwrap()
+}
+
+fn mcap_files(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir)
+        .map(|r| {
+            r.map(|e| e.unwrap().path())
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// `podctl calibrate` → its report.json; stderr echoed.
+fn calibrate(data: &Path, cps: &Path, obs: &Path, tau: &str, report: &Path) -> (Value, String) {
+    let out = report.join("out.toml");
+    let o = podctl(&[
+        "--data".as_ref(),
+        data.as_os_str(),
+        "--control-points".as_ref(),
+        cps.as_os_str(),
+        "--observations".as_ref(),
+        obs.as_os_str(),
+        "--check-points".as_ref(),
+        "66".as_ref(),
+        "--pos-correlation-time".as_ref(),
+        tau.as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--report".as_ref(),
+        report.as_os_str(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    eprintln!("{stderr}");
+    assert!(o.status.success(), "podctl calibrate --data {} failed: {stderr}", data.display());
+    for f in ["calibration.toml", "report.json", "report.txt", "residuals.svg", "exposures.csv"] {
+        let p = report.join(f);
+        assert!(std::fs::metadata(&p).is_ok_and(|m| m.len() > 100), "{} missing", p.display());
+    }
+    assert!(std::fs::read_to_string(&out).unwrap().contains("[chain]"));
+    let text = std::fs::read_to_string(report.join("report.json")).unwrap();
+    (serde_json::from_str(&text).unwrap(), stderr)
+}
+
+/// podsim's truth exposures: index → (true mid-exposure GPS ns, missed).
+fn truth_exposures(truth: &Path) -> HashMap<u64, (i64, bool)> {
+    let c = Csv::load(&truth.join("exposures.csv"));
+    let (i, m, x) = (c.col("index"), c.col("mid_gps_ns"), c.col("missed"));
+    c.rows.iter().map(|r| (r[i].parse().unwrap(), (r[m].parse().unwrap(), r[x] == "1"))).collect()
+}
+
+/// A report's `exposures.csv` checked against podsim's truth: every id is the podsim exposure
+/// whose true mid time is the EO's, ids are unique. Returns (id − podd frame offsets, ids
+/// used).
+fn check_ids(report: &Path, truth: &HashMap<u64, (i64, bool)>) -> (Vec<i64>, Vec<u64>) {
+    let c = Csv::load(&report.join("exposures.csv"));
+    let (ie, ifr, im, iu) =
+        (c.col("exposure"), c.col("podd_frame"), c.col("mid_gps_ns"), c.col("used"));
+    let mut offsets = Vec::new();
+    let mut used = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    let mut max_dt_ns = 0i64;
+    for r in &c.rows {
+        let id: u64 = r[ie].parse().unwrap();
+        let frame: i64 = r[ifr].parse().unwrap();
+        let mid: i64 = r[im].parse().unwrap();
+        assert!(seen.insert(id), "exposure id {id} twice");
+        let (t, _) =
+            truth.get(&id).unwrap_or_else(|| panic!("exposure {id} not in podsim's truth"));
+        max_dt_ns = max_dt_ns.max((mid - t).abs());
+        if !offsets.contains(&(id as i64 - frame)) {
+            offsets.push(id as i64 - frame);
+        }
+        if r[iu] == "1" {
+            used.push(id);
+        }
+    }
+    eprintln!(
+        "{}: {} EOs, {} used; id − podd frame {offsets:?}; max |EO mid − podsim mid of its id| \
+         {:.3} µs",
+        report.display(),
+        c.rows.len(),
+        used.len(),
+        max_dt_ns as f64 / 1e3
+    );
+    // A wrong id is ≥ 1 frame period (40 ms) off; podd's mark times are within µs.
+    assert!(max_dt_ns < 10_000, "an EO's id is not the podsim exposure of its time");
+    (offsets, used)
+}
+
+/// podsim's exposures (not missed) while `mcap` was recording: its host times mapped onto GPS
+/// with `rig.json`'s `start_host_ns`.
+fn exposed_while_recording(d: &Path, mcap: &Path, truth: &HashMap<u64, (i64, bool)>) -> usize {
+    let rec = podd::record::reader::read_file(mcap).unwrap();
+    let first = rec.messages.iter().map(|m| m.log_time_ns as i64).min().unwrap();
+    let last = rec.messages.iter().map(|m| m.log_time_ns as i64).max().unwrap();
+    let rig: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("rig.json")).unwrap()).unwrap();
+    let (g0, h0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
+    truth
+        .values()
+        .filter(|(mid, missed)| !missed && (first..=last).contains(&(mid - g0 + h0)))
+        .count()
+}
+
+fn param<'a>(cal: &'a Value, name: &str) -> (f64, f64, f64) {
+    let p = cal["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap_or_else(|| panic!("no parameter {name}"));
+    let f = |k: &str| p[k].as_f64().unwrap();
+    (f("initial"), f("value"), f("sigma"))
+}
+
+#[test]
+fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
+    let tmp = tempfile::tempdir().unwrap();
+    let keep = std::env::var_os("KEEP").map(PathBuf::from);
+    let d = keep.as_deref().unwrap_or(tmp.path());
+    let scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| nominal_config(t, &scenario));
+    let t0 = Instant::now();
+    let mut sim = start_podsim_scenario(d, scenario.clone(), RUN2.1 + 1.0);
+    let rec1 = run_podd(d, &cfg, t0, RUN1.0, RUN1.1);
+    let rec2 = run_podd(d, &cfg, t0, RUN2.0, RUN2.1);
+    sim.join();
+    let truth_dir = d.join("truth");
+    let truth = truth_exposures(&truth_dir);
+    let (cps, obs) = (truth_dir.join("control_points.csv"), truth_dir.join("observations.csv"));
+    // The POS τ from its spec (the scenario's [pos.errors]).
+    let e = &scenario.pos.errors;
+    let tau = [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
+        .map(|g| g.tau_s.to_string())
+        .join(",");
+
+    // The restarted daemon's recording alone: its frame 0 is podsim's exposure ~RUN1.1·fps.
+    let (_, err2) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report2"));
+    assert!(err2.contains("trigger board frame counter"), "{err2}");
+    let (offsets2, used2) = check_ids(&d.join("report2"), &truth);
+    let min_offset = (RUN1.1 * scenario.camera.fps) as i64;
+    assert!(offsets2.iter().all(|&o| o >= min_offset), "{offsets2:?}: podd numbered from 0");
+    let exposed2 = exposed_while_recording(d, &rec2, &truth);
+    eprintln!("recording 2: podsim exposed {exposed2}, calibrate used {}", used2.len());
+    assert!(used2.len() <= exposed2 && used2.len() as f64 >= 0.9 * exposed2 as f64);
+
+    // Both recordings (the folder): ids unique across the two runs.
+    let (cal, err) = calibrate(&d.join("recordings"), &cps, &obs, &tau, &d.join("report"));
+    assert_eq!(err.matches("trigger board frame counter").count(), 2, "{err}");
+    let (offsets, used) = check_ids(&d.join("report"), &truth);
+    assert!(offsets.len() >= 2, "{offsets:?}");
+    let exposed = exposed_while_recording(d, &rec1, &truth) + exposed2;
+    eprintln!("both: podsim exposed {exposed}, calibrate used {}", used.len());
+    assert!(used.len() <= exposed && used.len() as f64 >= 0.9 * exposed as f64);
+
+    // Against the injected truth (principal point in podd's convention here: podsim's + ½ px,
+    // see `nominal_config`).
+    let mut z = HashMap::new();
+    for (name, t) in calib_truth::truth(&scenario) {
+        let t = if name.starts_with("principal_point") { t + 0.5 } else { t };
+        let (init, v, s) = param(&cal, name);
+        eprintln!(
+            "{name:22} initial {init:>12.6} estimate {v:>12.6} ± {s:>9.6} truth {t:>12.6} z {:+.2} \
+             (nominal {:+.2})",
+            (v - t) / s,
+            (init - t) / s
+        );
+        assert!(s > 0.0 && s.is_finite(), "{name} σ {s}");
+        z.insert(name, ((v - t) / s, (init - t) / s));
+    }
+    for name in [
+        "boresight_roll",
+        "boresight_pitch",
+        "boresight_yaw",
+        "lever_arm_x",
+        "lever_arm_y",
+        "lever_arm_z",
+        "azimuth_zero_offset",
+        "focal_length",
+    ] {
+        assert!(z[name].0.abs() < 3.0, "{name}: {:+.2}σ from the truth", z[name].0);
+    }
+    // The injected errors were significant: the nominal values are far outside 3σ.
+    for name in ["boresight_roll", "azimuth_zero_offset", "focal_length"] {
+        assert!(z[name].1.abs() > 3.0, "{name}: nominal only {:+.2}σ off", z[name].1);
+    }
+    let _ = used2;
+}
+
+#[test]
+fn a_file_that_is_not_a_daemon_recording_is_refused_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let cps = d.join("cp.csv");
+    let obs = d.join("obs.csv");
+    std::fs::write(&cps, "id,lat_deg,lon_deg,h_m\nA,30.5,114.3,50\n").unwrap();
+    std::fs::write(&obs, "exposure,point_id,u_px,v_px\n0,A,10,10\n").unwrap();
+    let run = |data: &Path| {
+        let o = podctl(&[
+            "--data".as_ref(),
+            data.as_os_str(),
+            "--control-points".as_ref(),
+            cps.as_os_str(),
+            "--observations".as_ref(),
+            obs.as_os_str(),
+            "--out".as_ref(),
+            d.join("c.toml").as_os_str(),
+            "--report".as_ref(),
+            d.join("r").as_os_str(),
+        ]);
+        assert!(!o.status.success());
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+
+    // An MCAP file without the daemon's configuration (podd.config metadata without config.toml).
+    let mut rc = podd::record::writer::RecorderConfig::new(d.join("bare"));
+    rc.prefix = "bare".into();
+    let mut r = podd::record::writer::Recorder::create_at(rc, 1_767_484_800).unwrap();
+    for i in 0..3 {
+        r.write_tick(1_000_000_000 + i * 100_000_000).unwrap();
+    }
+    let bare = r.current_path().unwrap().to_path_buf();
+    r.finish().unwrap();
+    let err = run(&bare);
+    eprintln!("{err}");
+    assert!(err.contains(&bare.display().to_string()) && err.contains("config.toml"), "{err}");
+
+    // Not an MCAP file at all.
+    let junk = d.join("junk.mcap");
+    std::fs::write(&junk, b"this is not an mcap recording\n").unwrap();
+    let err = run(&junk);
+    eprintln!("{err}");
+    assert!(err.contains(&junk.display().to_string()) && err.contains("not an MCAP"), "{err}");
+
+    // A folder with neither recordings nor a scenario.toml.
+    let empty = d.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let err = run(&empty);
+    eprintln!("{err}");
+    assert!(err.contains(&empty.display().to_string()) && err.contains("scenario.toml"), "{err}");
+}

@@ -1,23 +1,42 @@
-//! `podctl calibrate --data REC.mcap` (issue 7) on a real daemon recording: podsim runs
-//! `tower-crane-uncalibrated` live (in-process, see `runtime_common`); `podd --config` starts
-//! a few seconds *later* with the integrator's nominal calibration (the scenario's `[nominal]`),
-//! records, and is stopped with SIGTERM; then the built `podctl calibrate` runs on the `.mcap`
-//! alone with podsim's truth control points and observations.
+//! `podctl calibrate --data REC.mcap|DIR` (issue 7) on real daemon recordings: podsim runs
+//! `tower-crane-uncalibrated` live (in-process, see `runtime_common`) for 30 s; `podd --config`
+//! with the integrator's nominal calibration (the scenario's `[nominal]`) records from 1 s to
+//! 9 s, is stopped with SIGTERM, and a restarted podd records from 11 s to 29 s — so neither run
+//! numbers its frames from podsim's first exposure. Then the built `podctl calibrate` runs on
+//! the second `.mcap` alone and on the recordings folder (both runs), with podsim's truth
+//! control points and observations, and on a `podsim emit` folder of the same scenario.
 //!
 //! Everything expected comes from podsim's truth files and the scenario file, never from podd:
 //! * exposure ids — every EO's id (report `exposures.csv`) must be the podsim exposure index
-//!   whose true mid-exposure time (truth `exposures.csv`) equals the EO's, and podd's own frame
-//!   numbers must differ from them (the daemon started after podsim, so mapping was needed);
+//!   whose true mid-exposure time (truth `exposures.csv`) is the EO's, unique across both runs,
+//!   and differ from podd's own frame numbers (by the frames podsim exposed before each run);
 //! * the number of exposures used — close to podsim's exposures while podd was recording (the
-//!   recording's host times mapped onto GPS through `rig.json`'s `start_host_ns`);
-//! * the calibration — within 3σ of the injected truth (`calib_truth::truth`).
+//!   recordings' host times mapped onto GPS through `rig.json`'s `start_host_ns`);
+//! * the calibration — within 3σ of the injected truth (`calib_truth::truth`) for the boresight,
+//!   lever arm, azimuth zero offset and focal length;
+//! * the same calibration, to a small fraction of its σ, as from `podsim emit`'s folder of the
+//!   same scenario with the observations of the same exposures: the live path (recording,
+//!   replay, id mapping) adds nothing the emulated one does not have.
+//!
+//! 25 s of the rig is short: the estimates sit up to ~2.6σ from the truth (focal length), the
+//! same in the emitted folder's (the POS error realisation over 25 s, not the recording path);
+//! `calibrate_cli` tests the statistics on 60 s. Before each daemon run the test reads and
+//! discards podsim's serial output, as a closed UART would: a pty instead keeps its buffer's
+//! worth (~50 kB, 2 s of POS), which the next podd reads in one burst seconds late, and podd's
+//! host clock is then wrong by up to ~30 ms for ~6 s without flagging its EOs (gimbal angles off
+//! by up to 0.3° at the 10°/s sweep; seen as a calibration 2σ off the emitted folder's, and once
+//! as a trigger-board clock so wrong that `podctl calibrate` refused to map the ids).
 
 mod calib_truth;
 mod runtime_common;
 
 use std::collections::HashMap;
+use std::io::Read;
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use podsim::scenario::Scenario;
@@ -26,7 +45,7 @@ use runtime_common::{Csv, free_port, start_podd, start_podsim_scenario, write_co
 use serde_json::Value;
 
 /// The first daemon run (s after podsim starts).
-const RUN1: (f64, f64) = (0.3, 9.0);
+const RUN1: (f64, f64) = (1.0, 9.0);
 /// The restarted daemon.
 const RUN2: (f64, f64) = (11.0, 29.0);
 
@@ -101,6 +120,64 @@ fn mcap_files(dir: &Path) -> Vec<PathBuf> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+/// Reads and discards what podsim writes on its serial links while no podd has them open, as a
+/// closed UART does. (A pty keeps up to its buffer's worth of bytes, which the next podd reads
+/// seconds late in one burst; podd's clocks take a while to get over that — see the module
+/// doc.)
+struct Drain {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<u64>>,
+}
+
+impl Drain {
+    fn start(d: &Path) -> Drain {
+        let stop = Arc::new(AtomicBool::new(false));
+        let links = [d.join("pos"), d.join("gnss")];
+        let s = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut files: Vec<std::fs::File> = links
+                .iter()
+                .map(|p| {
+                    let t0 = Instant::now();
+                    loop {
+                        match std::fs::OpenOptions::new()
+                            .read(true)
+                            .custom_flags(nix::libc::O_NONBLOCK | nix::libc::O_NOCTTY)
+                            .open(p)
+                        {
+                            Ok(f) => break f,
+                            Err(e) if t0.elapsed() > Duration::from_secs(5) => {
+                                panic!("{}: {e}", p.display())
+                            }
+                            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+                        }
+                    }
+                })
+                .collect();
+            let mut buf = [0u8; 65536];
+            let mut n = 0u64;
+            while !s.load(Ordering::SeqCst) {
+                for f in &mut files {
+                    while let Ok(k) = f.read(&mut buf) {
+                        if k == 0 {
+                            break;
+                        }
+                        n += k as u64;
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            n
+        });
+        Drain { stop, thread: Some(thread) }
+    }
+
+    fn stop(mut self) -> u64 {
+        self.stop.store(true, Ordering::SeqCst);
+        self.thread.take().unwrap().join().unwrap()
+    }
 }
 
 /// `podctl calibrate` → its report.json; stderr echoed.
@@ -195,7 +272,7 @@ fn exposed_while_recording(d: &Path, mcap: &Path, truth: &HashMap<u64, (i64, boo
         .count()
 }
 
-fn param<'a>(cal: &'a Value, name: &str) -> (f64, f64, f64) {
+fn param(cal: &Value, name: &str) -> (f64, f64, f64) {
     let p = cal["parameters"]
         .as_array()
         .unwrap()
@@ -209,14 +286,19 @@ fn param<'a>(cal: &'a Value, name: &str) -> (f64, f64, f64) {
 #[test]
 fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     let tmp = tempfile::tempdir().unwrap();
-    let keep = std::env::var_os("KEEP").map(PathBuf::from);
-    let d = keep.as_deref().unwrap_or(tmp.path());
+    let d = tmp.path();
     let scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
     let port = free_port();
     let cfg = write_config(d, port, |t| nominal_config(t, &scenario));
     let t0 = Instant::now();
     let mut sim = start_podsim_scenario(d, scenario.clone(), RUN2.1 + 1.0);
+    let drain = Drain::start(d);
+    std::thread::sleep(Duration::from_secs_f64(RUN1.0).saturating_sub(t0.elapsed()));
+    eprintln!("before the first run: {} bytes of serial data discarded", drain.stop());
     let rec1 = run_podd(d, &cfg, t0, RUN1.0, RUN1.1);
+    let drain = Drain::start(d);
+    std::thread::sleep(Duration::from_secs_f64(RUN2.0).saturating_sub(t0.elapsed()));
+    eprintln!("between the runs: {} bytes of serial data discarded", drain.stop());
     let rec2 = run_podd(d, &cfg, t0, RUN2.0, RUN2.1);
     sim.join();
     let truth_dir = d.join("truth");
@@ -231,6 +313,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     // The restarted daemon's recording alone: its frame 0 is podsim's exposure ~RUN1.1·fps.
     let (_, err2) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report2"));
     assert!(err2.contains("trigger board frame counter"), "{err2}");
+    assert!(err2.contains("the replayed EOs are the recorded /eo"), "{err2}");
     let (offsets2, used2) = check_ids(&d.join("report2"), &truth);
     let min_offset = (RUN1.1 * scenario.camera.fps) as i64;
     assert!(offsets2.iter().all(|&o| o >= min_offset), "{offsets2:?}: podd numbered from 0");
@@ -278,7 +361,61 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     for name in ["boresight_roll", "azimuth_zero_offset", "focal_length"] {
         assert!(z[name].1.abs() > 3.0, "{name}: nominal only {:+.2}σ off", z[name].1);
     }
-    let _ = used2;
+
+    // The same exposures from `podsim emit` of the same scenario (same seed: the same POS error
+    // and observation realisation, host timing emulated instead of live), calibrated from the
+    // folder with the observations of the recordings' exposures only: the live recordings'
+    // calibration must be that one, well within its σ.
+    let emitted = d.join("emit");
+    podsim::emit::emit(
+        podsim::world::World::new(scenario.clone()),
+        ((RUN2.1 + 1.0) * 1e9) as i64,
+        &emitted,
+    )
+    .unwrap();
+    let used_set: std::collections::HashSet<String> = used.iter().map(u64::to_string).collect();
+    let text = std::fs::read_to_string(&obs).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let ie = header.split(',').position(|h| h == "exposure").unwrap();
+    let subset: Vec<&str> = std::iter::once(header)
+        .chain(lines.filter(|l| used_set.contains(l.split(',').nth(ie).unwrap_or(""))))
+        .collect();
+    let obs_subset = d.join("observations-recorded.csv");
+    std::fs::write(&obs_subset, subset.join("\n") + "\n").unwrap();
+    let (reference, _) = calibrate(&emitted, &cps, &obs_subset, &tau, &d.join("report-emit"));
+    let mut worst = (0.0f64, "");
+    let mut sum_sq = 0.0;
+    for (name, _) in calib_truth::truth(&scenario) {
+        let (_, v, s) = param(&cal, name);
+        let (_, r, rs) = param(&reference, name);
+        // Principal point: the emit folder's is in podsim's convention (½ px less).
+        let r = if name.starts_with("principal_point") { r + 0.5 } else { r };
+        let dz = (v - r) / s;
+        eprintln!(
+            "{name:22} recording {v:>12.6} ± {s:>9.6}  emit {r:>12.6} ± {rs:>9.6}  Δ {dz:+.2}σ"
+        );
+        sum_sq += dz * dz;
+        if dz.abs() > worst.0.abs() {
+            worst = (dz, name);
+        }
+        assert!((s / rs - 1.0).abs() < 0.1, "{name}: σ {s} vs emitted {rs}");
+    }
+    eprintln!(
+        "recording − emit: RMS {:.2}σ, worst {} {:+.2}σ",
+        (sum_sq / 14.0).sqrt(),
+        worst.1,
+        worst.0
+    );
+    // Live host timing (the encoders' SYNC receive times on a loaded host) is not emit's
+    // emulated one, so the two may differ — by a small fraction of the calibration's σ
+    // (measured: RMS 0.03σ, worst 0.06σ).
+    assert!(
+        worst.0.abs() < 0.3,
+        "{}: recording {:+.2}σ from the emitted folder's",
+        worst.1,
+        worst.0
+    );
 }
 
 #[test]

@@ -40,6 +40,8 @@ use georef::chain::ChainConfig;
 use podd::fusion::engine::{ExposureEo, StrobeSource};
 use podd::fusion::exposure::{Exposure, StrobeEdge};
 use podd::pipeline::Output;
+use podd::record::channels::EO;
+use podd::record::reader::RecordedMessage;
 use podd::record::replay::{
     CONFIG_TOML_KEY, ReplayStep, pipeline_outputs, read_recording, recordings, replay_steps,
 };
@@ -153,7 +155,7 @@ pub fn load(
 fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Result<Fused> {
     let name = files[0].display();
     let bar = progress::spinner(&format!("reading {name}"));
-    let rec = read_recording(files).with_context(|| format!("reading {name}"));
+    let rec = read_recording(files).map_err(anyhow::Error::from);
     bar.finish_and_clear();
     let rec = rec?;
     for (f, why) in &rec.truncated {
@@ -173,9 +175,45 @@ fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Resul
     bar.finish_and_clear();
     let eos = eos_of(out?);
     ensure!(!eos.is_empty(), "{name}: podd fused no exposure from the recording");
+    check_against_recorded(&rec.messages, &eos, !rec.truncated.is_empty(), &name.to_string())?;
     let ids = exposure_ids(&eos, &steps, &cfg, frame_offset, &name.to_string())?;
     let eos = ids.into_iter().zip(eos).collect();
     Ok(Fused { chain: config.geometry, camera: config.camera, eos })
+}
+
+/// Says on stderr whether the replayed EOs are the recorded `/eo` byte for byte (they are unless
+/// the daemon's configuration changed during the recording, e.g. a SIGHUP reload: the one
+/// stored is the one it started with).
+fn check_against_recorded(
+    messages: &[RecordedMessage],
+    eos: &[ExposureEo],
+    truncated: bool,
+    name: &str,
+) -> anyhow::Result<()> {
+    let recorded: Vec<&[u8]> =
+        messages.iter().filter(|m| m.topic == EO).map(|m| m.data.as_slice()).collect();
+    let mut equal = 0;
+    for (r, eo) in recorded.iter().zip(eos) {
+        if *r != serde_json::to_vec(eo)?.as_slice() {
+            break;
+        }
+        equal += 1;
+    }
+    if equal == recorded.len() && (equal == eos.len() || truncated) {
+        eprintln!(
+            "podctl calibrate: {name}: the replayed EOs are the recorded /eo ({equal} identical{})",
+            if equal < eos.len() { ", and more past the cut-off end" } else { "" }
+        );
+    } else {
+        eprintln!(
+            "podctl calibrate: {name}: WARNING: the replayed EOs differ from the recorded /eo \
+             from message {equal} on ({} recorded, {} replayed): the daemon's configuration \
+             changed during the recording?",
+            recorded.len(),
+            eos.len()
+        );
+    }
+    Ok(())
 }
 
 /// The exposure id of each EO (see the module doc).

@@ -18,14 +18,18 @@
 //!   same scenario with the observations of the same exposures: the live path (recording,
 //!   replay, id mapping) adds nothing the emulated one does not have.
 //!
-//! 25 s of the rig is short: the estimates sit up to ~2.6σ from the truth (focal length), the
-//! same in the emitted folder's (the POS error realisation over 25 s, not the recording path);
-//! `calibrate_cli` tests the statistics on 60 s. Before each daemon run the test reads and
-//! discards podsim's serial output, as a closed UART would: a pty instead keeps its buffer's
-//! worth (~50 kB, 2 s of POS), which the next podd reads in one burst seconds late, and podd's
-//! host clock is then wrong by up to ~30 ms for ~6 s without flagging its EOs (gimbal angles off
-//! by up to 0.3° at the 10°/s sweep; seen as a calibration 2σ off the emitted folder's, and once
-//! as a trigger-board clock so wrong that `podctl calibrate` refused to map the ids).
+//! 25 s of the rig is short (σ of the boresight ~0.03°, lever arm ~2–3 cm): measured, the
+//! estimates sit within 1.8σ of the truth, as do the emitted folder's (the POS error
+//! realisation over 25 s, not the recording path); `calibrate_cli` tests the statistics on
+//! 60 s.
+//!
+//! Before each daemon run the test reads and discards podsim's serial output, as a closed UART
+//! would. A pty instead keeps its buffer's worth (~50 kB, 2 s of POS), which the next podd reads
+//! in one burst seconds late; podd's host clock is then wrong by up to ~30 ms for ~6 s without
+//! flagging its EOs (gimbal angles off by up to 0.3° at the 10°/s sweep: a calibration 2σ off
+//! the emitted folder's), and once its trigger-board clock was so wrong that the board's reports
+//! landed on strobes up to 7 frames away — the case `podctl calibrate`'s single-offset check
+//! exists for.
 
 mod calib_truth;
 mod runtime_common;
@@ -409,7 +413,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     );
     // Live host timing (the encoders' SYNC receive times on a loaded host) is not emit's
     // emulated one, so the two may differ — by a small fraction of the calibration's σ
-    // (measured: RMS 0.03σ, worst 0.06σ).
+    // (measured: RMS 0.01σ, worst 0.02σ; 0.03σ / 0.06σ with the drift terms).
     assert!(
         worst.0.abs() < 0.3,
         "{}: recording {:+.2}σ from the emitted folder's",

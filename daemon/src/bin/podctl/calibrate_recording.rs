@@ -270,15 +270,43 @@ fn exposure_ids(
         StrobeEdge::Middle => e.mid_gps_ns,
         StrobeEdge::End => e.mid_gps_ns + e.exposure_ns / 2,
     };
-    let mut board: Vec<(i64, u64)> =
+    let board: Vec<(i64, u64)> =
         eos_of(board?).iter().map(|e| (edge(&e.exposure), e.exposure.frame)).collect();
-    board.sort_unstable();
+    let strobes: Vec<(i64, u64)> =
+        eos.iter().map(|eo| (edge(&eo.exposure), eo.exposure.frame)).collect();
     let tolerance_ns = MATCH_TOLERANCE_NS.min(cfg.engine.options.exposure.frame_period_ns / 4);
-    // (counter − podd frame, |Δt|) of each EO whose strobe edge the board reported too.
-    let matched: Vec<(i128, i64)> = eos
+    let matched = match_strobes(&strobes, board, tolerance_ns);
+    if matched.is_empty() {
+        return no_board("none of the trigger board's exposures has the strobe time of a fused EO");
+    }
+    let head = format!("trigger board (node {}): ", cfg.can.trigger_node);
+    match common_offset(&matched, eos.len(), tolerance_ns) {
+        Ok((offset, summary)) => {
+            eprintln!(
+                "podctl calibrate: {name}: exposure id = trigger board frame counter: \
+                 {head}{summary}"
+            );
+            frames(offset)
+        }
+        Err(summary) => bail!(
+            "{name}: cannot map podd's frames onto the camera's frame counter: {head}{summary} — \
+             the board's clock does not line up with the strobe times; give --frame-offset N \
+             (exposure id = podd frame + N)"
+        ),
+    }
+}
+
+/// For each of podd's strobes (edge GPS time, podd frame) the trigger board exposure (edge GPS
+/// time, board counter) nearest in time, if within `tolerance_ns`: (counter − frame, |Δt|).
+fn match_strobes(
+    strobes: &[(i64, u64)],
+    mut board: Vec<(i64, u64)>,
+    tolerance_ns: i64,
+) -> Vec<(i128, i64)> {
+    board.sort_unstable();
+    strobes
         .iter()
-        .filter_map(|eo| {
-            let t = edge(&eo.exposure);
+        .filter_map(|&(t, frame)| {
             let i = board.partition_point(|b| b.0 < t);
             [i.checked_sub(1), Some(i)]
                 .into_iter()
@@ -287,43 +315,43 @@ fn exposure_ids(
                 .map(|&(bt, counter)| (counter, (bt - t).abs()))
                 .filter(|(_, dt)| *dt <= tolerance_ns)
                 .min_by_key(|(_, dt)| *dt)
-                .map(|(c, dt)| (i128::from(c) - i128::from(eo.exposure.frame), dt))
+                .map(|(c, dt)| (i128::from(c) - i128::from(frame), dt))
         })
-        .collect();
-    if matched.is_empty() {
-        return no_board(&format!(
-            "none of the trigger board's {} exposures has the strobe time of a fused EO",
-            board.len()
-        ));
-    }
+        .collect()
+}
+
+/// The counter − frame offset the matches agree on, with a summary line; `Err(summary)` when
+/// fewer than [`MIN_AGREEING`] or fewer than 90 % of them agree. podd's frame numbers count
+/// every frame period from its first strobe, so the board's counter is one offset from them;
+/// matches that disagree are a board clock not (yet, or any longer) right on GPS time — or a
+/// board that restarted its counter — and too many of them leave no offset to trust.
+fn common_offset(
+    matched: &[(i128, i64)],
+    n_eos: usize,
+    tolerance_ns: i64,
+) -> Result<(i64, String), String> {
     let mut counts: BTreeMap<i128, usize> = BTreeMap::new();
-    for (o, _) in &matched {
+    for (o, _) in matched {
         *counts.entry(*o).or_default() += 1;
     }
     let (offset, agree) =
         counts.iter().max_by_key(|(_, n)| **n).map(|(o, n)| (*o, *n)).unwrap_or_default();
     let max_dt_us = matched.iter().map(|m| m.1).max().unwrap_or(0) as f64 / 1e3;
+    let mut listed: Vec<(i128, usize)> = counts.into_iter().collect();
+    listed.sort_by_key(|(_, n)| std::cmp::Reverse(*n));
+    let more = listed.len().saturating_sub(8);
     let summary = format!(
-        "{} of {} EOs have a trigger board (node {}) exposure at their strobe time (±{} µs, \
-         max |Δt| {max_dt_us:.1} µs); board counter − podd frame: {}",
+        "{} of {n_eos} EOs have a board exposure at their strobe time (±{} µs, max |Δt| \
+         {max_dt_us:.1} µs); board counter − podd frame: {}{}",
         matched.len(),
-        eos.len(),
-        cfg.can.trigger_node,
         tolerance_ns / 1000,
-        counts.iter().map(|(o, n)| format!("{o:+} ×{n}")).collect::<Vec<_>>().join(", ")
+        listed.iter().take(8).map(|(o, n)| format!("{o:+} ×{n}")).collect::<Vec<_>>().join(", "),
+        if more > 0 { format!(" and {more} more") } else { String::new() }
     );
-    // podd's frame numbers count every frame period from its first strobe, so the board's
-    // counter is one offset from them; matches that disagree are a board clock not yet (or no
-    // longer) put right on GPS time. Too many of them and no offset can be trusted.
-    ensure!(
-        agree >= MIN_AGREEING && agree * 10 >= matched.len() * 9,
-        "{name}: cannot map podd's frames onto the camera's frame counter: {summary} — the \
-         trigger board's clock does not line up with the strobe times; give --frame-offset N \
-         (exposure id = podd frame + N)"
-    );
-    eprintln!("podctl calibrate: {name}: exposure id = trigger board frame counter: {summary}");
-    let offset = i64::try_from(offset).map_err(|_| anyhow!("{name}: offset {offset} too large"))?;
-    frames(offset)
+    if agree < MIN_AGREEING || agree * 10 < matched.len() * 9 {
+        return Err(summary);
+    }
+    i64::try_from(offset).map(|o| (o, summary)).map_err(|_| format!("offset {offset} too large"))
 }
 
 /// Largest |Δt| between a podd strobe and a trigger board report of the same exposure: far
@@ -357,4 +385,81 @@ pub fn write_exposure_ids(
     }
     w.flush().with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// (edge GPS time ns, frame number or board counter).
+    type Strobe = (i64, u64);
+
+    const PERIOD: i64 = 40_000_000;
+    const T0: i64 = 1_462_415_418_000_000_000;
+
+    /// podd's strobes for frames `frames` (frame k at T0 + k·period), and the board's reports
+    /// of the same exposures, counter = frame + `offset`, with the board clock's error at
+    /// report k given by `err(k)`.
+    fn series(
+        frames: std::ops::Range<u64>,
+        offset: u64,
+        err: impl Fn(u64) -> i64,
+    ) -> (Vec<Strobe>, Vec<Strobe>) {
+        let strobes = frames.clone().map(|k| (T0 + k as i64 * PERIOD, k)).collect();
+        let board = frames.map(|k| (T0 + k as i64 * PERIOD + err(k), k + offset)).collect();
+        (strobes, board)
+    }
+
+    #[test]
+    fn a_settled_board_gives_one_offset_even_with_its_first_reports_missing() {
+        // Board reports only from frame 50 on (its clock needed two PPS), 1.5 µs of jitter.
+        let (strobes, mut board) = series(0..400, 270, |k| if k % 2 == 0 { 1_500 } else { -700 });
+        board.retain(|b| b.1 >= 320);
+        let m = match_strobes(&strobes, board, MATCH_TOLERANCE_NS);
+        assert_eq!(m.len(), 350);
+        let (offset, summary) = common_offset(&m, strobes.len(), MATCH_TOLERANCE_NS).unwrap();
+        assert_eq!(offset, 270, "{summary}");
+        assert!(summary.contains("350 of 400") && summary.contains("+270 ×350"), "{summary}");
+    }
+
+    #[test]
+    fn a_board_clock_off_by_frames_is_refused() {
+        // The board clock's error grows 0 → 280 ms over the run (a bad PPS label in its fit):
+        // its reports land on strobes up to 7 frames away, each within 1 ms of the wrong one.
+        let (strobes, board) = series(0..470, 220, |k| k as i64 * 600_000);
+        let m = match_strobes(&strobes, board, MATCH_TOLERANCE_NS);
+        assert!(!m.is_empty());
+        let offsets: std::collections::BTreeSet<i128> = m.iter().map(|x| x.0).collect();
+        assert!(offsets.len() > 3, "{offsets:?}");
+        let e = common_offset(&m, strobes.len(), MATCH_TOLERANCE_NS).unwrap_err();
+        assert!(e.contains("board counter − podd frame"), "{e}");
+    }
+
+    #[test]
+    fn a_board_that_restarted_its_counter_is_refused() {
+        // Counter reset after frame 300 (boot-up): two offsets, 300 and 100 matches.
+        let (strobes, board) = series(0..400, 500, |_| 0);
+        let board =
+            board.into_iter().map(|(t, c)| (t, if c < 800 { c } else { c - 800 })).collect();
+        let m = match_strobes(&strobes, board, MATCH_TOLERANCE_NS);
+        assert_eq!(m.len(), 400);
+        assert!(common_offset(&m, 400, MATCH_TOLERANCE_NS).is_err());
+    }
+
+    #[test]
+    fn too_few_matches_are_not_trusted() {
+        let (strobes, board) = series(0..400, 75, |_| 0);
+        let board: Vec<_> = board.into_iter().take(MIN_AGREEING - 1).collect();
+        let m = match_strobes(&strobes, board, MATCH_TOLERANCE_NS);
+        assert_eq!(m.len(), MIN_AGREEING - 1);
+        assert!(common_offset(&m, 400, MATCH_TOLERANCE_NS).is_err());
+    }
+
+    #[test]
+    fn reports_more_than_the_tolerance_away_do_not_match() {
+        let (strobes, board) = series(0..20, 3, |_| MATCH_TOLERANCE_NS + 1);
+        assert!(match_strobes(&strobes, board, MATCH_TOLERANCE_NS).is_empty());
+        let (strobes, board) = series(0..20, 3, |_| -MATCH_TOLERANCE_NS);
+        assert_eq!(match_strobes(&strobes, board, MATCH_TOLERANCE_NS).len(), 20);
+    }
 }

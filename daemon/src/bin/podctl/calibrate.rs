@@ -1,7 +1,7 @@
 //! `podctl calibrate`: self-calibrating bundle adjustment from a `podsim emit` folder (or any
 //! folder in its layout) or a podd daemon recording (see [`crate::calibrate_recording`]) and
-//! control-point observations → a calibration file podd reads and a
-//! report (JSON, text with the paper's Table 1 on check points, SVG residual plot).
+//! control-point observations → a calibration file podd reads and a report (JSON, text with
+//! the paper's Table 1 on check points, SVG residual plot).
 //!
 //! The exposures are podd's own: the folder's raw streams (POS bytes, CAN log, PPS edges) run
 //! through podd's decode → ingest → fusion pipeline with the *nominal* configuration, and every
@@ -87,7 +87,8 @@ pub struct CalibrateArgs {
     /// Report folder (report.json, report.txt, residuals.svg, calibration.toml).
     #[arg(long)]
     pub report: PathBuf,
-    /// Initial chain and camera (TOML `[chain]`, `[camera]`); default: the folder's scenario.
+    /// Initial chain and camera (TOML `[chain]`, `[camera]`); default: the folder's scenario, or
+    /// the recording's `[geometry]` and `[camera]`.
     #[arg(long)]
     pub initial: Option<PathBuf>,
     /// Pixel origin of the observations (`auto`: `corner` for a podsim folder, the daemon's
@@ -121,9 +122,9 @@ pub struct CalibrateArgs {
     /// Correlation time τ of the POS errors (s, the POS spec sheet's first-order Gauss–Markov
     /// value): one value for all components or six (north, east, down, roll, pitch, heading),
     /// comma separated; 0 = white. Default for a podsim folder: its scenario.toml's
-    /// `[pos.errors]` τ per axis; for a recording: white (it holds no POS error model). The σ of the result is then the estimator's true one under
-    /// correlated POS errors (with white errors assumed it is overconfident when many exposures
-    /// fall within τ).
+    /// `[pos.errors]` τ per axis; for a recording: white (it holds no POS error model). The σ
+    /// of the result is then the estimator's true one under correlated POS errors (with white
+    /// errors assumed it is overconfident when many exposures fall within τ).
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     pub pos_correlation_time: Option<Vec<f64>>,
     /// Recordings: exposure id = podd's frame number + N, instead of the trigger board's

@@ -316,7 +316,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
 
     // The restarted daemon's recording alone: its frame 0 is podsim's exposure ~RUN1.1·fps.
     let (_, err2) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report2"));
-    assert!(err2.contains("trigger board frame counter"), "{err2}");
+    assert!(err2.contains("exposure id = the frame counter of the trigger board"), "{err2}");
     assert!(err2.contains("the replayed EOs are the recorded /eo"), "{err2}");
     let (offsets2, used2) = check_ids(&d.join("report2"), &truth);
     let min_offset = (RUN1.1 * scenario.camera.fps) as i64;
@@ -327,7 +327,11 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
 
     // Both recordings (the folder): ids unique across the two runs.
     let (cal, err) = calibrate(&d.join("recordings"), &cps, &obs, &tau, &d.join("report"));
-    assert_eq!(err.matches("trigger board frame counter").count(), 2, "{err}");
+    assert_eq!(
+        err.matches("exposure id = the frame counter of the trigger board").count(),
+        2,
+        "{err}"
+    );
     let (offsets, used) = check_ids(&d.join("report"), &truth);
     assert!(offsets.len() >= 2, "{offsets:?}");
     let exposed = exposed_while_recording(d, &rec1, &truth) + exposed2;
@@ -413,7 +417,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     );
     // Live host timing (the encoders' SYNC receive times on a loaded host) is not emit's
     // emulated one, so the two may differ — by a small fraction of the calibration's σ
-    // (measured: RMS 0.01σ, worst 0.02σ; 0.03σ / 0.06σ with the drift terms).
+    // (measured over runs: RMS 0.01–0.03σ, worst ≤ 0.07σ).
     assert!(
         worst.0.abs() < 0.3,
         "{}: recording {:+.2}σ from the emitted folder's",

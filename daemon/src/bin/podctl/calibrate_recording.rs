@@ -283,8 +283,7 @@ fn exposure_ids(
     match common_offset(&matched, eos.len(), tolerance_ns) {
         Ok((offset, summary)) => {
             eprintln!(
-                "podctl calibrate: {name}: exposure id = trigger board frame counter: \
-                 {head}{summary}"
+                "podctl calibrate: {name}: exposure id = the frame counter of the {head}{summary}"
             );
             frames(offset)
         }

@@ -5,7 +5,12 @@
 //! self-contained TOML in the `podd.config` metadata, key `config.toml`) gives the nominal
 //! system (its `[geometry]` and `[camera]`, in the daemon's own pixel convention) and the
 //! pipeline; the raw channels and `/tick`s are replayed through that pipeline exactly as
-//! `podctl replay` does (`podd::record::replay`), so the EOs are the ones the daemon produced.
+//! `podctl replay` does (`podd::record::replay`), so the EOs are the ones the daemon produced
+//! (compared with the recorded `/eo`, said on stderr: they differ only if the configuration
+//! changed during the recording, e.g. a SIGHUP reload — the stored one is the one at its start).
+//! Several recordings in a folder (a restarted daemon) are fused one by one, each with its own
+//! configuration, and pooled: they must share `[geometry]` and `[camera]`, their exposure ids
+//! must not collide, and they form one drift group (the POS ran on between them).
 //!
 //! Exposure ids. Observation files refer to the camera's frame numbers. podd numbers the
 //! exposures of a mark or host-strobe source from the first pulse *it* saw, so a daemon started

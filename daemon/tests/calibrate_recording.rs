@@ -3,7 +3,8 @@
 //! with the integrator's nominal calibration (the scenario's `[nominal]`) records from 1 s to
 //! 9 s, is stopped with SIGTERM, and a restarted podd records from 11 s to 29 s — so neither run
 //! numbers its frames from podsim's first exposure. Then the built `podctl calibrate` runs on
-//! the second `.mcap` alone and on the recordings folder (both runs), with podsim's truth
+//! the second `.mcap` alone (trigger-board mapping, then `--frame-offset` with the offset the
+//! truth gives: the same ids) and on the recordings folder (both runs), with podsim's truth
 //! control points and observations, and on a `podsim emit` folder of the same scenario.
 //!
 //! Everything expected comes from podsim's truth files and the scenario file, never from podd:
@@ -185,9 +186,17 @@ impl Drain {
 }
 
 /// `podctl calibrate` → its report.json; stderr echoed.
-fn calibrate(data: &Path, cps: &Path, obs: &Path, tau: &str, report: &Path) -> (Value, String) {
+fn calibrate(
+    data: &Path,
+    cps: &Path,
+    obs: &Path,
+    tau: &str,
+    report: &Path,
+    extra: &[&str],
+) -> (Value, String) {
     let out = report.join("out.toml");
-    let o = podctl(&[
+    let mut args: Vec<&std::ffi::OsStr> = extra.iter().map(|a| a.as_ref()).collect();
+    args.extend_from_slice(&[
         "--data".as_ref(),
         data.as_os_str(),
         "--control-points".as_ref(),
@@ -203,6 +212,7 @@ fn calibrate(data: &Path, cps: &Path, obs: &Path, tau: &str, report: &Path) -> (
         "--report".as_ref(),
         report.as_os_str(),
     ]);
+    let o = podctl(&args);
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
     eprintln!("{stderr}");
     assert!(o.status.success(), "podctl calibrate --data {} failed: {stderr}", data.display());
@@ -315,7 +325,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
         .join(",");
 
     // The restarted daemon's recording alone: its frame 0 is podsim's exposure ~RUN1.1·fps.
-    let (_, err2) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report2"));
+    let (_, err2) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report2"), &[]);
     assert!(err2.contains("exposure id = the frame counter of the trigger board"), "{err2}");
     assert!(err2.contains("the replayed EOs are the recorded /eo"), "{err2}");
     let (offsets2, used2) = check_ids(&d.join("report2"), &truth);
@@ -324,9 +334,17 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     let exposed2 = exposed_while_recording(d, &rec2, &truth);
     eprintln!("recording 2: podsim exposed {exposed2}, calibrate used {}", used2.len());
     assert!(used2.len() <= exposed2 && used2.len() as f64 >= 0.9 * exposed2 as f64);
+    // `--frame-offset N` (the path for a pod without trigger board) with the offset podsim's
+    // truth gives: the same ids.
+    assert_eq!(offsets2.len(), 1, "{offsets2:?}");
+    let n = offsets2[0].to_string();
+    let extra = ["--frame-offset", n.as_str()];
+    let (_, err3) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report3"), &extra);
+    assert!(err3.contains("(--frame-offset)"), "{err3}");
+    assert_eq!(check_ids(&d.join("report3"), &truth), (offsets2.clone(), used2.clone()));
 
     // Both recordings (the folder): ids unique across the two runs.
-    let (cal, err) = calibrate(&d.join("recordings"), &cps, &obs, &tau, &d.join("report"));
+    let (cal, err) = calibrate(&d.join("recordings"), &cps, &obs, &tau, &d.join("report"), &[]);
     assert_eq!(
         err.matches("exposure id = the frame counter of the trigger board").count(),
         2,
@@ -391,7 +409,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
         .collect();
     let obs_subset = d.join("observations-recorded.csv");
     std::fs::write(&obs_subset, subset.join("\n") + "\n").unwrap();
-    let (reference, _) = calibrate(&emitted, &cps, &obs_subset, &tau, &d.join("report-emit"));
+    let (reference, _) = calibrate(&emitted, &cps, &obs_subset, &tau, &d.join("report-emit"), &[]);
     let mut worst = (0.0f64, "");
     let mut sum_sq = 0.0;
     for (name, _) in calib_truth::truth(&scenario) {

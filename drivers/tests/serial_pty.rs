@@ -293,3 +293,26 @@ async fn device_absent_at_start_is_opened_when_it_appears() {
     assert_eq!(read_bytes(&mut rx, 6).await, b"$GPZDA");
     handle.shutdown();
 }
+
+/// Bytes the device sent before the port was opened (a pty queues them; a real UART's tty
+/// drops input while closed) are discarded at open: read in one burst their arrival time is
+/// unknown, and stamped at the read they would look seconds late to the clock models.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bytes_queued_before_open_are_discarded() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("pos");
+    let mut a = PtyMaster::open();
+    repoint(&link, &a.slave);
+    a.master.write_all(&[b's'; 3000]).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let (tx, mut rx) = mpsc::channel(256);
+    let handle = spawn_serial(SerialConfig::new(&link, 115_200), tx);
+    match next_event(&mut rx, Duration::from_secs(2)).await {
+        SerialEvent::Connected { device } => assert_eq!(device, a.slave),
+        e => panic!("expected Connected, got {e:?}"),
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    a.master.write_all(b"fresh").unwrap();
+    assert_eq!(read_bytes(&mut rx, 5).await, b"fresh");
+    handle.shutdown();
+}

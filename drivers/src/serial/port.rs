@@ -154,6 +154,12 @@ fn open_port(config: &SerialConfig) -> std::io::Result<(SerialStream, PathBuf)> 
         .flow_control(tokio_serial::FlowControl::None)
         .open_native_async()
         .map_err(std::io::Error::from)?;
+    // Bytes queued before the open (a pty keeps what its writer sent while nobody read; a
+    // real UART's tty drops input while closed) have no usable arrival time: read in one
+    // burst they would be stamped seconds late. Discard them, as a real port would.
+    if let Err(e) = tokio_serial::SerialPort::clear(&stream, tokio_serial::ClearBuffer::Input) {
+        tracing::debug!(path = %config.path.display(), error = %e, "input flush after open");
+    }
     Ok((stream, device))
 }
 

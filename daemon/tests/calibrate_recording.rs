@@ -91,6 +91,15 @@ fn nominal_config(text: String, s: &Scenario) -> String {
         d.insert(k.into(), toml::Value::Float(v));
     }
     camera.insert("distortion".into(), toml::Value::Table(d));
+    // The POS spec sheet's error correlation times (the scenario's [pos.errors]), recorded
+    // with the configuration for the calibration.
+    let e = &s.pos.errors;
+    let tau = [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
+        .map(|g| g.tau_s);
+    t["devices"]["pos"]
+        .as_table_mut()
+        .unwrap()
+        .insert("error_correlation_time_s".into(), arr(&tau));
     toml::to_string(&t).unwrap()
 }
 
@@ -190,7 +199,7 @@ fn calibrate(
     data: &Path,
     cps: &Path,
     obs: &Path,
-    tau: &str,
+    tau: Option<&str>,
     report: &Path,
     extra: &[&str],
 ) -> (Value, String) {
@@ -205,13 +214,14 @@ fn calibrate(
         obs.as_os_str(),
         "--check-points".as_ref(),
         "66".as_ref(),
-        "--pos-correlation-time".as_ref(),
-        tau.as_ref(),
         "--out".as_ref(),
         out.as_os_str(),
         "--report".as_ref(),
         report.as_os_str(),
     ]);
+    if let Some(t) = tau {
+        args.extend_from_slice(&["--pos-correlation-time".as_ref(), t.as_ref()]);
+    }
     let o = podctl(&args);
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
     eprintln!("{stderr}");
@@ -325,7 +335,9 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
         .join(",");
 
     // The restarted daemon's recording alone: its frame 0 is podsim's exposure ~RUN1.1·fps.
-    let (_, err2) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report2"), &[]);
+    // τ from the recorded configuration (devices.pos.error_correlation_time_s).
+    let (_, err2) = calibrate(&rec2, &cps, &obs, None, &d.join("report2"), &[]);
+    assert!(err2.contains("from the recorded configuration"), "{err2}");
     assert!(err2.contains("exposure id = the frame counter of the trigger board"), "{err2}");
     assert!(err2.contains("the replayed EOs are the recorded /eo"), "{err2}");
     let (offsets2, used2) = check_ids(&d.join("report2"), &truth);
@@ -339,12 +351,12 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     assert_eq!(offsets2.len(), 1, "{offsets2:?}");
     let n = offsets2[0].to_string();
     let extra = ["--frame-offset", n.as_str()];
-    let (_, err3) = calibrate(&rec2, &cps, &obs, &tau, &d.join("report3"), &extra);
+    let (_, err3) = calibrate(&rec2, &cps, &obs, Some(&tau), &d.join("report3"), &extra);
     assert!(err3.contains("(--frame-offset)"), "{err3}");
     assert_eq!(check_ids(&d.join("report3"), &truth), (offsets2.clone(), used2.clone()));
 
     // Both recordings (the folder): ids unique across the two runs.
-    let (cal, err) = calibrate(&d.join("recordings"), &cps, &obs, &tau, &d.join("report"), &[]);
+    let (cal, err) = calibrate(&d.join("recordings"), &cps, &obs, None, &d.join("report"), &[]);
     assert_eq!(
         err.matches("exposure id = the frame counter of the trigger board").count(),
         2,
@@ -409,7 +421,8 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
         .collect();
     let obs_subset = d.join("observations-recorded.csv");
     std::fs::write(&obs_subset, subset.join("\n") + "\n").unwrap();
-    let (reference, _) = calibrate(&emitted, &cps, &obs_subset, &tau, &d.join("report-emit"), &[]);
+    let (reference, _) =
+        calibrate(&emitted, &cps, &obs_subset, Some(&tau), &d.join("report-emit"), &[]);
     let mut worst = (0.0f64, "");
     let mut sum_sq = 0.0;
     for (name, _) in calib_truth::truth(&scenario) {

@@ -165,6 +165,21 @@ fn negative_baud_is_a_bad_value() {
 }
 
 #[test]
+fn pos_error_correlation_time_takes_one_or_six_values() {
+    let c = config::load(&example_path()).unwrap();
+    assert_eq!(
+        c.devices.pos.error_correlation_time_s,
+        Some(vec![60.0, 60.0, 60.0, 100.0, 100.0, 100.0])
+    );
+    let text =
+        edit(&example(), "error_correlation_time_s", "error_correlation_time_s = [60.0, 100.0]");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "devices.pos.error_correlation_time_s", "{shown}");
+    assert_eq!(line, line_of(&text, "error_correlation_time_s"), "{shown}");
+    assert!(message.contains("one value or six"), "{shown}");
+}
+
+#[test]
 fn non_standard_baud_is_rejected_by_validation() {
     let text = edit(&example(), "baud = 9600", "baud = 12345");
     let want = line_of(&text, "baud = 12345");

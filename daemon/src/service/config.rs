@@ -193,6 +193,12 @@ pub struct PosDevice {
     /// Commands written one per line (CR LF) after opening, e.g. `LOG INSPVASB ONTIME 0.02`.
     #[serde(default)]
     pub startup_commands: Vec<String>,
+    /// Correlation time of the POS's errors from its spec sheet (s): one value, or six for
+    /// north, east, down, roll, pitch, heading. Fusion does not use it; it travels with the
+    /// recording so that `podctl calibrate` on a recording models the POS errors as
+    /// Gauss–Markov (without it: white, which is overconfident for the boresight).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error_correlation_time_s: Option<Vec<f64>>,
 }
 
 /// A plain serial device.
@@ -377,6 +383,14 @@ impl Config {
             }
         };
         baud("devices.pos.baud", self.devices.pos.baud)?;
+        if let Some(t) = &self.devices.pos.error_correlation_time_s
+            && (!(t.len() == 1 || t.len() == 6) || t.iter().any(|x| !x.is_finite() || *x < 0.0))
+        {
+            return Err((
+                "devices.pos.error_correlation_time_s".into(),
+                format!("{t:?}: give one value or six, each ≥ 0 s"),
+            ));
+        }
         if let Some(g) = &self.devices.gnss {
             baud("devices.gnss.baud", g.baud)?;
         }

@@ -81,6 +81,8 @@ struct Fused {
     chain: ChainConfig,
     camera: CameraConfig,
     eos: Vec<(u64, ExposureEo)>,
+    /// `devices.pos.error_correlation_time_s` of the recorded configuration.
+    pos_tau_s: Option<Vec<f64>>,
 }
 
 /// The EOs in podd's outputs.
@@ -139,13 +141,21 @@ pub fn load(
             path.display()
         );
     }
+    let recorded = fused.pos_tau_s.as_deref();
     let pos_correlation_time_s =
-        super::calibrate::pos_correlation_times(pos_correlation_time, None)?;
+        super::calibrate::pos_correlation_times(pos_correlation_time.or(recorded), None)?;
     if pos_correlation_time.is_none() {
-        eprintln!(
-            "podctl calibrate: POS errors taken as white (a recording holds no POS error model; \
-             give --pos-correlation-time with the POS spec sheet's τ, one value or six)"
-        );
+        match recorded {
+            Some(t) => eprintln!(
+                "podctl calibrate: POS error correlation time {t:?} s from the recorded \
+                 configuration (devices.pos.error_correlation_time_s)"
+            ),
+            None => eprintln!(
+                "podctl calibrate: POS errors taken as white (the recorded configuration has no \
+                 devices.pos.error_correlation_time_s; give --pos-correlation-time with the POS \
+                 spec sheet's τ, one value or six)"
+            ),
+        }
     }
     Ok(FusedData {
         chain: fused.chain,
@@ -183,7 +193,8 @@ fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Resul
     check_against_recorded(&rec.messages, &eos, !rec.truncated.is_empty(), &name.to_string())?;
     let ids = exposure_ids(&eos, &steps, &cfg, frame_offset, &name.to_string())?;
     let eos = ids.into_iter().zip(eos).collect();
-    Ok(Fused { chain: config.geometry, camera: config.camera, eos })
+    let pos_tau_s = config.devices.pos.error_correlation_time_s.clone();
+    Ok(Fused { chain: config.geometry, camera: config.camera, eos, pos_tau_s })
 }
 
 /// Says on stderr whether the replayed EOs are the recorded `/eo` byte for byte (they are unless

@@ -24,36 +24,50 @@ fn csv(path: &std::path::Path) -> (HashMap<String, usize>, Vec<Vec<String>>) {
     (head, lines.map(|l| l.split(',').map(str::to_string).collect()).collect())
 }
 
+/// podsim's *true* pose and gimbal angles at mid-exposure (`truth/exposures.csv`), every
+/// `step`-th exposure that was not missed, with the given POS σ.
+fn truth_exposures(
+    truth: &std::path::Path,
+    step: usize,
+    pos_sigma_m: f64,
+    att_sigma_rad: f64,
+) -> Vec<ExposureInput> {
+    let (h, rows) = csv(&truth.join("exposures.csv"));
+    let f = |r: &Vec<String>, c: &str| -> f64 { r[h[c]].parse().unwrap() };
+    rows.iter()
+        .filter(|r| r[h["missed"]] == "0")
+        .step_by(step)
+        .map(|r| {
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                f(r, "q_ned_frd_w"),
+                f(r, "q_ned_frd_x"),
+                f(r, "q_ned_frd_y"),
+                f(r, "q_ned_frd_z"),
+            ));
+            let p = Vector3::new(f(r, "pos_ecef_x_m"), f(r, "pos_ecef_y_m"), f(r, "pos_ecef_z_m"));
+            ExposureInput {
+                id: r[h["index"]].parse().unwrap(),
+                mid_gps_ns: r[h["mid_gps_ns"]].parse().unwrap(),
+                strip: 0,
+                pos: PosPose::from_ecef(&Ellipsoid::WGS84, p, q),
+                pos_sigma_ned_m: [pos_sigma_m; 3],
+                att_sigma_body_rad: [att_sigma_rad; 3],
+                gimbal: GimbalAngles {
+                    azimuth_rad: f(r, "gimbal_az_deg").to_radians(),
+                    elevation_rad: f(r, "gimbal_el_deg").to_radians(),
+                },
+            }
+        })
+        .collect()
+}
+
 #[test]
 fn recovers_podsim_tower_crane_mounting_and_camera() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = podsim::scenario::Scenario::load("tower-crane").unwrap();
     podsim::emit::emit(podsim::world::World::new(scenario), 20_000_000_000, dir.path()).unwrap();
     let truth = dir.path().join("truth");
-    let (h, rows) = csv(&truth.join("exposures.csv"));
-    let f = |r: &Vec<String>, c: &str| -> f64 { r[h[c]].parse().unwrap() };
-    let mut exposures = Vec::new();
-    for r in rows.iter().filter(|r| r[h["missed"]] == "0").step_by(5) {
-        let q = UnitQuaternion::from_quaternion(Quaternion::new(
-            f(r, "q_ned_frd_w"),
-            f(r, "q_ned_frd_x"),
-            f(r, "q_ned_frd_y"),
-            f(r, "q_ned_frd_z"),
-        ));
-        let p = Vector3::new(f(r, "pos_ecef_x_m"), f(r, "pos_ecef_y_m"), f(r, "pos_ecef_z_m"));
-        exposures.push(ExposureInput {
-            id: r[h["index"]].parse().unwrap(),
-            mid_gps_ns: r[h["mid_gps_ns"]].parse().unwrap(),
-            strip: 0,
-            pos: PosPose::from_ecef(&Ellipsoid::WGS84, p, q),
-            pos_sigma_ned_m: [0.001; 3],
-            att_sigma_body_rad: [1e-5; 3],
-            gimbal: GimbalAngles {
-                azimuth_rad: f(r, "gimbal_az_deg").to_radians(),
-                elevation_rad: f(r, "gimbal_el_deg").to_radians(),
-            },
-        });
-    }
+    let exposures = truth_exposures(&truth, 5, 0.001, 1e-5);
     let ids: std::collections::HashSet<u64> = exposures.iter().map(|e| e.id).collect();
     let mut observations =
         load_observations(&truth.join("observations.csv"), 0.5, PixelOrigin::Corner).unwrap();
@@ -143,30 +157,7 @@ fn truth_pose_seeds_study() {
         podsim::emit::emit(podsim::world::World::new(scenario.clone()), 60_000_000_000, dir.path())
             .unwrap();
         let truth = dir.path().join("truth");
-        let (h, rows) = csv(&truth.join("exposures.csv"));
-        let f = |r: &Vec<String>, c: &str| -> f64 { r[h[c]].parse().unwrap() };
-        let mut exposures = Vec::new();
-        for r in rows.iter().filter(|r| r[h["missed"]] == "0") {
-            let q = UnitQuaternion::from_quaternion(Quaternion::new(
-                f(r, "q_ned_frd_w"),
-                f(r, "q_ned_frd_x"),
-                f(r, "q_ned_frd_y"),
-                f(r, "q_ned_frd_z"),
-            ));
-            let p = Vector3::new(f(r, "pos_ecef_x_m"), f(r, "pos_ecef_y_m"), f(r, "pos_ecef_z_m"));
-            exposures.push(ExposureInput {
-                id: r[h["index"]].parse().unwrap(),
-                mid_gps_ns: r[h["mid_gps_ns"]].parse().unwrap(),
-                strip: 0,
-                pos: PosPose::from_ecef(&Ellipsoid::WGS84, p, q),
-                pos_sigma_ned_m: [0.0002; 3],
-                att_sigma_body_rad: [3e-6; 3],
-                gimbal: GimbalAngles {
-                    azimuth_rad: f(r, "gimbal_az_deg").to_radians(),
-                    elevation_rad: f(r, "gimbal_el_deg").to_radians(),
-                },
-            });
-        }
+        let exposures = truth_exposures(&truth, 1, 0.0002, 3e-6);
         let observations =
             load_observations(&truth.join("observations.csv"), 0.5, PixelOrigin::Corner).unwrap();
         let mut points = load_control_points(

@@ -114,7 +114,8 @@ pub fn to_text(c: &Calibration) -> String {
             let _ = writeln!(out, "  {:<24} {:<24} {:+.3}", h.a, h.b, h.rho);
         }
     }
-    for d in &c.drift {
+    let no_drift = c.options.is_some_and(|o| o.drift.terms == crate::model::DriftTerms::None);
+    for d in c.drift.iter().filter(|_| !no_drift) {
         let _ = writeln!(
             out,
             "drift group {} (t_ref {} ns): constant {:?}, rate /s {:?}",

@@ -290,9 +290,12 @@ fn exposed_while_recording(d: &Path, mcap: &Path, truth: &HashMap<u64, (i64, boo
     let rig: Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("rig.json")).unwrap()).unwrap();
     let (g0, h0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
+    // An exposure whose mid lies up to a frame before the first recorded message still has
+    // its trigger report (sent after the exposure) in the recording.
+    let frame_ns = (1e9 / Scenario::load("tower-crane-uncalibrated").unwrap().camera.fps) as i64;
     truth
         .values()
-        .filter(|(mid, missed)| !missed && (first..=last).contains(&(mid - g0 + h0)))
+        .filter(|(mid, missed)| !missed && (first - frame_ns..=last).contains(&(mid - g0 + h0)))
         .count()
 }
 

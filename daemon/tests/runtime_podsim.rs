@@ -127,14 +127,18 @@ print("SEEN", " ".join(sorted(seen)))
 
     // Bad file on SIGHUP: logged with key and line, the daemon keeps running.
     let good = std::fs::read_to_string(&cfg).unwrap();
-    std::fs::write(&cfg, good.replace("baud = 115200", "baud = 115201")).unwrap();
+    let bad = good.replace("baud = 115200", "baud = 115201");
+    let bad_line = bad.lines().position(|l| l.starts_with("baud = 115201")).unwrap() + 1;
+    std::fs::write(&cfg, &bad).unwrap();
     let n0 = notify.len();
     podd.signal("-HUP");
     assert!(notify.wait_for("RELOADING=1", n0, Duration::from_secs(5)).is_some());
     assert!(notify.wait_for("READY=1", n0, Duration::from_secs(5)).is_some());
     let log = podd.log_text();
     assert!(
-        log.contains("reload failed") && log.contains("devices.gnss.baud") && log.contains(":22:"),
+        log.contains("reload failed")
+            && log.contains("devices.gnss.baud")
+            && log.contains(&format!(":{bad_line}:")),
         "bad reload not reported with key and line:\n{log}"
     );
     // A changed GNSS baud: only the GNSS port is reopened.

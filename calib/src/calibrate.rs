@@ -503,8 +503,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     // varying POS error, so the POS residuals are far below their σ (σ₀ ≈ 0.9 on podsim's
     // tower crane) and scaling by σ₀² would make the honest sandwich overconfident.
     let mut q = prob.correlated_cofactor(&state, &q_white)?;
-    let correlated = prob.pos_tau_s.is_some_and(|t| t.iter().any(|&x| x > 0.0));
-    let var_scale = match (options.scale_covariance_by_sigma0, correlated) {
+    let var_scale = match (options.scale_covariance_by_sigma0, options.pos_errors_correlated()) {
         (false, _) => 1.0,
         (true, false) => sigma0 * sigma0,
         (true, true) => {

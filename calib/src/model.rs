@@ -216,6 +216,14 @@ pub struct CalibOptions {
     pub pos_correlation_time_s: Option<[f64; 6]>,
 }
 
+impl CalibOptions {
+    /// Whether the POS errors are modelled as Gauss–Markov (some correlation time > 0): the
+    /// covariance is then the sandwich of [`crate::correlated`].
+    pub fn pos_errors_correlated(&self) -> bool {
+        self.pos_correlation_time_s.is_some_and(|t| t.iter().any(|&x| x > 0.0))
+    }
+}
+
 impl Default for CalibOptions {
     fn default() -> Self {
         Self {

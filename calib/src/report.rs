@@ -73,20 +73,17 @@ pub fn to_text(c: &Calibration) -> String {
             "model: drift {:?} {:?}; POS errors {}; covariance {}",
             o.drift.terms,
             o.drift.grouping,
-            match o.pos_correlation_time_s.filter(|t| t.iter().any(|&x| x > 0.0)) {
+            match o.pos_correlation_time_s.filter(|_| o.pos_errors_correlated()) {
                 Some(t) => format!("Gauss–Markov, τ {t:?} s"),
                 None => "white".into(),
             },
-            match (
-                o.scale_covariance_by_sigma0,
-                o.pos_correlation_time_s.is_some_and(|t| t.iter().any(|&x| x > 0.0)),
-            ) {
+            match (o.scale_covariance_by_sigma0, o.pos_errors_correlated()) {
                 (false, _) => "a priori",
                 (true, false) => "scaled by the a posteriori σ₀²",
                 (true, true) => "sandwich, image part scaled by the image σ₀²",
             }
         );
-        if o.drift.terms == crate::model::DriftTerms::None && o.pos_correlation_time_s.is_some() {
+        if o.drift.terms == crate::model::DriftTerms::None && o.pos_errors_correlated() {
             let _ = writeln!(
                 out,
                 "note: no drift terms — the lever arm, boresight and azimuth zero carry this \

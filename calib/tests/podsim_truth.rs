@@ -61,6 +61,24 @@ fn truth_exposures(
         .collect()
 }
 
+/// podsim's control points (WGS84 geodetic) with survey σ `sigma_m` per axis; every third
+/// one is a control point, the others check points.
+fn podsim_points(truth: &std::path::Path, sigma_m: f64) -> Vec<calib::GroundPoint> {
+    let mut points = load_control_points(
+        &truth.join("control_points.csv"),
+        &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
+        [sigma_m; 3],
+        PointRole::Control,
+    )
+    .unwrap();
+    for (k, p) in points.iter_mut().enumerate() {
+        if k % 3 != 0 {
+            p.role = PointRole::Check;
+        }
+    }
+    points
+}
+
 #[test]
 fn recovers_podsim_tower_crane_mounting_and_camera() {
     let dir = tempfile::tempdir().unwrap();
@@ -72,18 +90,7 @@ fn recovers_podsim_tower_crane_mounting_and_camera() {
     let mut observations =
         load_observations(&truth.join("observations.csv"), 0.5, PixelOrigin::Corner).unwrap();
     observations.retain(|o| ids.contains(&o.exposure));
-    let mut points = load_control_points(
-        &truth.join("control_points.csv"),
-        &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
-        [0.0; 3],
-        PointRole::Control,
-    )
-    .unwrap();
-    for (k, p) in points.iter_mut().enumerate() {
-        if k % 3 != 0 {
-            p.role = PointRole::Check;
-        }
-    }
+    let points = podsim_points(&truth, 0.0);
     let inputs = CalibInputs {
         // The lever arm is taken as measured (podsim's value): over flat ground seen only at
         // nadir, the camera height (lever arm z) and the focal length are inseparable.
@@ -160,18 +167,7 @@ fn truth_pose_seeds_study() {
         let exposures = truth_exposures(&truth, 1, 0.0002, 3e-6);
         let observations =
             load_observations(&truth.join("observations.csv"), 0.5, PixelOrigin::Corner).unwrap();
-        let mut points = load_control_points(
-            &truth.join("control_points.csv"),
-            &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
-            [0.005; 3],
-            PointRole::Control,
-        )
-        .unwrap();
-        for (k, p) in points.iter_mut().enumerate() {
-            if k % 3 != 0 {
-                p.role = PointRole::Check;
-            }
-        }
+        let points = podsim_points(&truth, 0.005);
         let n = scenario.nominal.as_ref().unwrap();
         let inputs = CalibInputs {
             chain: ChainConfig { lever_arm_m: n.lever_arm_m.unwrap(), ..Default::default() },

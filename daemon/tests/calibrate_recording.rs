@@ -283,7 +283,12 @@ fn check_ids(report: &Path, truth: &HashMap<u64, (i64, bool)>) -> (Vec<i64>, Vec
 
 /// podsim's exposures (not missed) while `mcap` was recording: its host times mapped onto GPS
 /// with `rig.json`'s `start_host_ns`.
-fn exposed_while_recording(d: &Path, mcap: &Path, truth: &HashMap<u64, (i64, bool)>) -> usize {
+fn exposed_while_recording(
+    d: &Path,
+    mcap: &Path,
+    truth: &HashMap<u64, (i64, bool)>,
+    frame_ns: i64,
+) -> usize {
     let rec = podd::record::reader::read_file(mcap).unwrap();
     let first = rec.messages.iter().map(|m| m.log_time_ns as i64).min().unwrap();
     let last = rec.messages.iter().map(|m| m.log_time_ns as i64).max().unwrap();
@@ -292,7 +297,6 @@ fn exposed_while_recording(d: &Path, mcap: &Path, truth: &HashMap<u64, (i64, boo
     let (g0, h0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
     // An exposure whose mid lies up to a frame before the first recorded message still has
     // its trigger report (sent after the exposure) in the recording.
-    let frame_ns = (1e9 / Scenario::load("tower-crane-uncalibrated").unwrap().camera.fps) as i64;
     truth
         .values()
         .filter(|(mid, missed)| !missed && (first - frame_ns..=last).contains(&(mid - g0 + h0)))
@@ -330,6 +334,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     sim.join();
     let truth_dir = d.join("truth");
     let truth = truth_exposures(&truth_dir);
+    let frame_ns = (1e9 / scenario.camera.fps) as i64;
     let (cps, obs) = (truth_dir.join("control_points.csv"), truth_dir.join("observations.csv"));
     // The POS τ from its spec (the scenario's [pos.errors]).
     let e = &scenario.pos.errors;
@@ -346,7 +351,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     let (offsets2, used2) = check_ids(&d.join("report2"), &truth);
     let min_offset = (RUN1.1 * scenario.camera.fps) as i64;
     assert!(offsets2.iter().all(|&o| o >= min_offset), "{offsets2:?}: podd numbered from 0");
-    let exposed2 = exposed_while_recording(d, &rec2, &truth);
+    let exposed2 = exposed_while_recording(d, &rec2, &truth, frame_ns);
     eprintln!("recording 2: podsim exposed {exposed2}, calibrate used {}", used2.len());
     assert!(used2.len() <= exposed2 && used2.len() as f64 >= 0.9 * exposed2 as f64);
     // `--frame-offset N` (the path for a pod without trigger board) with the offset podsim's
@@ -367,7 +372,7 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     );
     let (offsets, used) = check_ids(&d.join("report"), &truth);
     assert!(offsets.len() >= 2, "{offsets:?}");
-    let exposed = exposed_while_recording(d, &rec1, &truth) + exposed2;
+    let exposed = exposed_while_recording(d, &rec1, &truth, frame_ns) + exposed2;
     eprintln!("both: podsim exposed {exposed}, calibrate used {}", used.len());
     assert!(used.len() <= exposed && used.len() as f64 >= 0.9 * exposed as f64);
 

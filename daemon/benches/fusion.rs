@@ -6,8 +6,7 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use podd::fusion::engine::{Axis, Engine, Input, PosSample};
-use podd::rig::config::PodConfig;
+use podd_core::fusion::engine::{Axis, Engine, Input, PosSample};
 
 const G0: i64 = 1_400_000_000_000_000_000;
 const OFF: i64 = G0 - 10_000_000_000;
@@ -28,7 +27,7 @@ fn sample(t: i64) -> PosSample {
 
 fn engine() -> Engine {
     let s = podsim::scenario::Scenario::load("tower-crane").unwrap();
-    let cfg = PodConfig::from_scenario(&s, false).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
     let mut e = Engine::new(cfg.engine).unwrap();
     for k in 0..400 {
         let t = G0 + k * 5_000_000;

@@ -1,13 +1,13 @@
-//! podd: clock models, fusion, target location and outputs; shared by the `podd` and `podctl` binaries.
+//! podd, the service: the daemon runtime, its configuration, the gpsd-compatible client
+//! protocol, MCAP recording and replay, exports, and the calibration bridge; shared by the
+//! `podd` and `podctl` binaries.
+//!
+//! What podd computes lives in `podd-core` (sans-IO); the simulated rig in `podd-rig`, linked
+//! only with the default feature `sim-rig`.
 
-pub mod clock;
+pub mod calibration;
 pub mod decode;
 pub mod export;
-pub mod fusion;
-pub mod ingest;
-pub mod pipeline;
 pub mod record;
-pub mod report;
-pub mod rig;
 pub mod runtime;
 pub mod service;

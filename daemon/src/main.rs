@@ -1,17 +1,18 @@
 //! podd: the pod's integration daemon.
 //!
-//! With no arguments it runs its built-in simulated rig (podsim's `tower-crane` scenario), fuses
-//! every exposure, locates every control-point observation and prints the accuracy report in the
-//! reference paper's Table 1 layout.
+//! `podd --config FILE` runs the daemon. Built with the default feature `sim-rig`, `podd` with
+//! no arguments runs its built-in simulated rig (podsim's `tower-crane` scenario), fuses every
+//! exposure, locates every control-point observation and prints the accuracy report in the
+//! reference paper's Table 1 layout. Built without it (`--no-default-features`), `podd` with no
+//! arguments reads [`DEFAULT_CONFIG`] like any daemon.
 
-use std::path::PathBuf;
-use std::time::Instant;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use clap::Parser;
-use podd::rig::config::{PodConfig, is_perfect, make_perfect};
-use podd::rig::{evaluate, live, replay};
-use podsim::scenario::Scenario;
+
+/// The configuration file a daemon built without the simulated rig reads when given none.
+#[cfg(not(feature = "sim-rig"))]
+const DEFAULT_CONFIG: &str = "/etc/podd/podd.toml";
 
 #[derive(Parser)]
 #[command(
@@ -20,6 +21,22 @@ use podsim::scenario::Scenario;
     about = "Pod integration daemon: POS + gimbal + camera → exposure EO and target location"
 )]
 struct Cli {
+    /// Run as the daemon with this configuration file (without the simulated rig built in, the
+    /// default is /etc/podd/podd.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// With --config: validate the file, print what it configures and exit (2 on an error).
+    #[arg(long)]
+    check: bool,
+    #[cfg(feature = "sim-rig")]
+    #[command(flatten)]
+    rig: RigArgs,
+}
+
+/// The simulated rig's options (feature `sim-rig`); refused with `--config`.
+#[cfg(feature = "sim-rig")]
+#[derive(clap::Args)]
+struct RigArgs {
     /// Built-in scenario (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a scenario
     /// TOML file.
     #[arg(long, default_value = "tower-crane")]
@@ -46,12 +63,6 @@ struct Cli {
     /// Keep the generated rig folder here (default: a temporary folder, removed at the end).
     #[arg(long)]
     keep: Option<PathBuf>,
-    /// Run as the daemon with this configuration file (instead of the simulated rig report).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// With --config: validate the file, print what it configures and exit (2 on an error).
-    #[arg(long, requires = "config")]
-    check: bool,
     /// Live rig: podd produces the gimbal bus SYNC (the scenario's `can.sync_from_host`) and
     /// podsim's encoders answer it, instead of podsim being the SYNC producer.
     #[arg(long)]
@@ -64,118 +75,186 @@ struct Cli {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    if let Some(path) = &cli.config {
-        return daemon(path, cli.check);
-    }
-    let t0 = Instant::now();
-    let tmp;
-    let work_dir = |keep: &Option<PathBuf>| -> anyhow::Result<PathBuf> {
-        Ok(match keep {
-            Some(d) => d.clone(),
-            None => tempfile::tempdir()?.keep(),
-        })
-    };
-    let live = cli.replay.is_none() && !cli.offline;
-    let (dir, scenario) = match &cli.replay {
-        Some(dir) => {
-            let s = replay::folder_scenario(dir)
-                .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
-            (dir.clone(), s)
+    match &cli.config {
+        Some(path) => {
+            #[cfg(feature = "sim-rig")]
+            if let Some(flag) = cli.rig.given() {
+                anyhow::bail!(
+                    "{flag} is an option of the simulated rig; with --config podd runs the daemon the file describes"
+                );
+            }
+            daemon(path, cli.check)
         }
         None => {
-            anyhow::ensure!(cli.duration > 0.0, "--duration must be > 0");
-            let mut s = Scenario::load(&cli.scenario)?;
-            if let Some(seed) = cli.seed {
-                s.seed = seed;
+            #[cfg(feature = "sim-rig")]
+            {
+                anyhow::ensure!(!cli.check, "--check needs --config FILE");
+                rig::run(&cli.rig)
             }
-            if cli.perfect_sensors {
-                make_perfect(&mut s);
-            }
-            s.can.sync_from_host |= cli.sync_from_host;
-            tmp = work_dir(&cli.keep)?;
-            if !live {
-                eprintln!(
-                    "podd: simulating {} for {:.0} s (seed {}) …",
-                    s.name, cli.duration, s.seed
-                );
-                let world = podsim::world::World::new(s.clone());
-                podsim::emit::emit(world, (cli.duration * 1e9).round() as i64, &tmp)
-                    .with_context(|| format!("simulating into {}", tmp.display()))?;
-            }
-            (tmp.clone(), s)
+            #[cfg(not(feature = "sim-rig"))]
+            daemon(Path::new(DEFAULT_CONFIG), cli.check)
         }
-    };
-    let perfect = cli.perfect_sensors || is_perfect(&scenario);
-    let mut cfg = PodConfig::from_scenario(&scenario, perfect)?;
-    if let Some(path) = &cli.calibration {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading calibration {}", path.display()))?;
-        let cal = calib::output::CalibrationFile::from_toml(&text)
-            .with_context(|| format!("calibration {}", path.display()))?;
-        podd::rig::calibration::apply_calibration(&mut cfg, &cal)?;
     }
-    let (eos, truth_dir, engine, pos_stats, can_stats) = if live {
-        eprintln!(
-            "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",
-            scenario.name,
-            cli.duration,
-            scenario.seed,
-            dir.display()
+}
+
+/// The built-in simulated rig: `podd [--scenario …] [--offline] [--replay DIR] …`.
+#[cfg(feature = "sim-rig")]
+mod rig {
+    use std::path::PathBuf;
+    use std::time::Instant;
+
+    use anyhow::Context;
+    use podd_rig::config::{is_perfect, make_perfect};
+    use podd_rig::{evaluate, live, replay};
+    use podsim::scenario::Scenario;
+
+    use super::RigArgs;
+
+    impl RigArgs {
+        /// The first rig option given on the command line, if any (they are refused with
+        /// `--config`).
+        pub(super) fn given(&self) -> Option<&'static str> {
+            let d = RigArgs::default_values();
+            [
+                (self.scenario != d.scenario, "--scenario"),
+                (self.duration != d.duration, "--duration"),
+                (self.seed.is_some(), "--seed"),
+                (self.perfect_sensors, "--perfect-sensors"),
+                (self.report.is_some(), "--report"),
+                (self.replay.is_some(), "--replay"),
+                (self.offline, "--offline"),
+                (self.keep.is_some(), "--keep"),
+                (self.sync_from_host, "--sync-from-host"),
+                (self.calibration.is_some(), "--calibration"),
+            ]
+            .into_iter()
+            .find(|(given, _)| *given)
+            .map(|(_, flag)| flag)
+        }
+
+        fn default_values() -> RigArgs {
+            use clap::Parser;
+            #[derive(clap::Parser)]
+            struct Only {
+                #[command(flatten)]
+                rig: RigArgs,
+            }
+            Only::parse_from(["podd"]).rig
+        }
+    }
+
+    /// Runs the rig and prints its report.
+    pub(super) fn run(cli: &RigArgs) -> anyhow::Result<()> {
+        let t0 = Instant::now();
+        let tmp;
+        let work_dir = |keep: &Option<PathBuf>| -> anyhow::Result<PathBuf> {
+            Ok(match keep {
+                Some(d) => d.clone(),
+                None => tempfile::tempdir()?.keep(),
+            })
+        };
+        let live = cli.replay.is_none() && !cli.offline;
+        let (dir, scenario) = match &cli.replay {
+            Some(dir) => {
+                let s = replay::folder_scenario(dir)
+                    .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
+                (dir.clone(), s)
+            }
+            None => {
+                anyhow::ensure!(cli.duration > 0.0, "--duration must be > 0");
+                let mut s = Scenario::load(&cli.scenario)?;
+                if let Some(seed) = cli.seed {
+                    s.seed = seed;
+                }
+                if cli.perfect_sensors {
+                    make_perfect(&mut s);
+                }
+                s.can.sync_from_host |= cli.sync_from_host;
+                tmp = work_dir(&cli.keep)?;
+                if !live {
+                    eprintln!(
+                        "podd: simulating {} for {:.0} s (seed {}) …",
+                        s.name, cli.duration, s.seed
+                    );
+                    let world = podsim::world::World::new(s.clone());
+                    podsim::emit::emit(world, (cli.duration * 1e9).round() as i64, &tmp)
+                        .with_context(|| format!("simulating into {}", tmp.display()))?;
+                }
+                (tmp.clone(), s)
+            }
+        };
+        let perfect = cli.perfect_sensors || is_perfect(&scenario);
+        let mut cfg = podd_rig::config::from_scenario(&scenario, perfect)?;
+        if let Some(path) = &cli.calibration {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading calibration {}", path.display()))?;
+            let cal = calib::output::CalibrationFile::from_toml(&text)
+                .with_context(|| format!("calibration {}", path.display()))?;
+            podd::calibration::apply_calibration(&mut cfg, &cal)?;
+        }
+        let (eos, truth_dir, engine, pos_stats, can_stats) = if live {
+            eprintln!(
+                "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",
+                scenario.name,
+                cli.duration,
+                scenario.seed,
+                dir.display()
+            );
+            let bar = indicatif::ProgressBar::new(cli.duration.ceil() as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} s  {msg}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            let out = live::run_live(scenario.clone(), &cfg, cli.duration, &dir, |t, n| {
+                bar.set_position(t as u64);
+                bar.set_message(format!("{n} exposures fused"));
+            })?;
+            bar.finish_and_clear();
+            (out.eos, out.truth_dir, out.engine, out.pos_stats, out.can_stats)
+        } else {
+            eprintln!("podd: fusing …");
+            let out = replay::replay(&dir, &cfg)?;
+            (out.eos, dir.join("truth"), out.engine, out.pos_stats, out.can_stats)
+        };
+        let (report, counts) = evaluate::evaluate(&scenario.name, &truth_dir, &eos, &cfg)?;
+        println!("{}", report.table());
+        println!(
+            "POS frames {} (CRC failures {}), CAN: {} encoder samples, {} trigger reports; host clock {:?}",
+            pos_stats.frames(),
+            pos_stats.crc_failures,
+            can_stats.positions,
+            can_stats.trigger_reports,
+            engine.host_clock().state(drivers::clock::monotonic_ns()),
         );
-        let bar = indicatif::ProgressBar::new(cli.duration.ceil() as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} s  {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        println!(
+            "EO against the true camera pose: position RMS {:.4} m, attitude RMS {:.1} µrad; gimbal az/el RMS {:.1}/{:.1} µrad",
+            counts.eo_position_rms_m,
+            counts.eo_attitude_rms_urad,
+            counts.gimbal_az_rms_urad,
+            counts.gimbal_el_rms_urad
         );
-        let out = live::run_live(scenario.clone(), &cfg, cli.duration, &dir, |t, n| {
-            bar.set_position(t as u64);
-            bar.set_message(format!("{n} exposures fused"));
-        })?;
-        bar.finish_and_clear();
-        (out.eos, out.truth_dir, out.engine, out.pos_stats, out.can_stats)
-    } else {
-        eprintln!("podd: fusing …");
-        let out = replay::replay(&dir, &cfg)?;
-        (out.eos, dir.join("truth"), out.engine, out.pos_stats, out.can_stats)
-    };
-    let (report, counts) = evaluate::evaluate(&scenario.name, &truth_dir, &eos, &cfg)?;
-    println!("{}", report.table());
-    println!(
-        "POS frames {} (CRC failures {}), CAN: {} encoder samples, {} trigger reports; host clock {:?}",
-        pos_stats.frames(),
-        pos_stats.crc_failures,
-        can_stats.positions,
-        can_stats.trigger_reports,
-        engine.host_clock().state(drivers::clock::monotonic_ns()),
-    );
-    println!(
-        "EO against the true camera pose: position RMS {:.4} m, attitude RMS {:.1} µrad; gimbal az/el RMS {:.1}/{:.1} µrad",
-        counts.eo_position_rms_m,
-        counts.eo_attitude_rms_urad,
-        counts.gimbal_az_rms_urad,
-        counts.gimbal_el_rms_urad
-    );
-    println!(
-        "observations without EO {}, on degraded EOs {}, failed {}; done in {:.1} s",
-        counts.observations_without_eo,
-        counts.observations_on_degraded,
-        counts.observations_failed,
-        t0.elapsed().as_secs_f64()
-    );
-    if cli.keep.is_none() && cli.replay.is_none() {
-        let _ = std::fs::remove_dir_all(&dir);
+        println!(
+            "observations without EO {}, on degraded EOs {}, failed {}; done in {:.1} s",
+            counts.observations_without_eo,
+            counts.observations_on_degraded,
+            counts.observations_failed,
+            t0.elapsed().as_secs_f64()
+        );
+        if cli.keep.is_none() && cli.replay.is_none() {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        if let Some(path) = &cli.report {
+            let mut v = serde_json::to_value(&report)?;
+            v["counts"] = serde_json::to_value(counts)?;
+            std::fs::write(path, serde_json::to_string_pretty(&v)?)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        Ok(())
     }
-    if let Some(path) = &cli.report {
-        let mut v = serde_json::to_value(&report)?;
-        v["counts"] = serde_json::to_value(counts)?;
-        std::fs::write(path, serde_json::to_string_pretty(&v)?)
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(())
 }
 
 /// `podd --config FILE [--check]`.
-fn daemon(path: &std::path::Path, check: bool) -> anyhow::Result<()> {
+fn daemon(path: &Path, check: bool) -> anyhow::Result<()> {
     if check {
         match podd::service::config::load(path) {
             Ok(c) => {

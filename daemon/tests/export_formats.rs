@@ -5,12 +5,12 @@
 use georef::attitude::ecef_from_enu;
 use georef::intersect::{Ellipsoid, geodetic_to_ecef};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
-use podd::clock::SyncState;
 use podd::export::formats::{image_name, utm_epsg};
 use podd::export::pose::utm_for;
 use podd::export::{ExportEo, ExportOptions, Format, export};
-use podd::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
-use podd::fusion::exposure::Exposure;
+use podd_core::clock::SyncState;
+use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
+use podd_core::fusion::exposure::Exposure;
 
 const LAT_DEG: f64 = 30.5283;
 const LON_DEG: f64 = 114.3572;

@@ -8,10 +8,9 @@
 //! `edge_gps_ns` → `edge_host_ns`) — what a kernel-stamped GPIO interrupt would give, without
 //! its few-µs latency. The POS byte stream, CAN bus and PPS edges are podsim's own.
 
-use podd::fusion::engine::StrobeSource;
-use podd::pipeline::{Event, EventKind, Output, Pipeline};
-use podd::rig::config::PodConfig;
-use podd::rig::replay::{Csv, load_emit_folder};
+use podd_core::fusion::engine::StrobeSource;
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_rig::replay::{Csv, load_emit_folder};
 use podsim::scenario::Scenario;
 
 #[test]
@@ -55,7 +54,7 @@ fn host_strobe_edges_time_the_exposures_on_gps_time() {
     events.sort_by_key(|e| e.host_ns);
     assert!(truth_mid.len() >= 300, "{} strobes", truth_mid.len());
 
-    let mut cfg = PodConfig::from_scenario(&s, false).unwrap();
+    let mut cfg = podd_rig::config::from_scenario(&s, false).unwrap();
     cfg.engine.options.strobe_source = StrobeSource::HostStrobe;
     let mut p = Pipeline::new(&cfg).unwrap();
     let mut out = Vec::new();

@@ -8,9 +8,8 @@
 //! instead of fixed, so that a wrongly timed encoder sample shows as gimbal angle error
 //! (6°/s ≈ 0.1 rad/s: 100 µs of timing error ≈ 10 µrad; one 20-bit count is 6 µrad).
 
-use podd::rig::config::PodConfig;
-use podd::rig::evaluate::{EvaluationCounts, evaluate};
-use podd::rig::{live, replay};
+use podd_rig::evaluate::{EvaluationCounts, evaluate};
+use podd_rig::{live, replay};
 use podsim::scenario::{GimbalProgram, Scenario};
 
 const DURATION_S: f64 = 8.0;
@@ -29,7 +28,7 @@ fn scenario(sync_from_host: bool) -> Scenario {
 
 /// Signed gimbal azimuth error of each EO against the truth at its own mid-exposure time, µrad:
 /// (mean, median |e|, 95th percentile |e|, max |e|).
-fn az_errors(eos: &[podd::fusion::engine::ExposureEo], s: &Scenario) -> (f64, f64, f64, f64) {
+fn az_errors(eos: &[podd_core::fusion::engine::ExposureEo], s: &Scenario) -> (f64, f64, f64, f64) {
     let world = podsim::world::World::new(s.clone());
     let e: Vec<f64> = eos
         .iter()
@@ -51,14 +50,14 @@ struct Run {
     az: (f64, f64, f64, f64),
     eos: usize,
     counts: EvaluationCounts,
-    can: podd::ingest::can::CanIngestStats,
+    can: podd_core::ingest::can::CanIngestStats,
     syncs_sent: Vec<i64>,
     truth_dir: std::path::PathBuf,
 }
 
 fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
     let s = scenario(sync_from_host);
-    let cfg = PodConfig::from_scenario(&s, false).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
     let out = live::run_live(s.clone(), &cfg, DURATION_S, dir, |_, _| {}).unwrap();
     let (_, counts) = evaluate(&s.name, &out.truth_dir, &out.eos, &cfg).unwrap();
     let rig: serde_json::Value =
@@ -98,7 +97,7 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
 
     // Offline reference.
     let s = scenario(false);
-    let cfg = PodConfig::from_scenario(&s, false).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
     let off_dir = tmp.path().join("offline");
     podsim::emit::emit(podsim::world::World::new(s.clone()), (DURATION_S * 1e9) as i64, &off_dir)
         .unwrap();

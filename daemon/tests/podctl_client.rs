@@ -12,13 +12,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use podd::clock::SyncState;
-use podd::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
-use podd::fusion::exposure::Exposure;
 use podd::service::gpsd_json::{
     Clock, ClockSource, Device, DeviceHealth, Eo, Health, Message, Target, Tpv,
 };
 use podd::service::server::{Hub, Locator, Server, ServerConfig};
+use podd_core::clock::SyncState;
+use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
+use podd_core::fusion::exposure::Exposure;
 use serde_json::Value;
 
 /// 2017-01-01 00:00:00 UTC on the GPS time scale (18 leap seconds).

@@ -12,12 +12,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-use podd::pipeline::{EventKind, Output as PipelineOutput, Pipeline};
 use podd::record::channels::EO;
 use podd::record::reader::read_file;
 use podd::record::writer::{Recorder, RecorderConfig, RecorderStats};
-use podd::rig::config::PodConfig;
-use podd::rig::replay::load_emit_folder;
+use podd_core::pipeline::PipelineConfig;
+use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline};
+use podd_rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 use serde_json::Value;
 
@@ -40,9 +40,9 @@ fn scenario_text() -> String {
     std::fs::read_to_string(emit_dir().join("scenario.toml")).expect("scenario.toml")
 }
 
-fn config() -> PodConfig {
+fn config() -> PipelineConfig {
     let s = Scenario::from_toml("scenario.toml", &scenario_text()).unwrap();
-    PodConfig::from_scenario(&s, false).unwrap()
+    podd_rig::config::from_scenario(&s, false).unwrap()
 }
 
 /// Records the emit run into `dir` (one file) as the live path does; with `tamper = Some(k)`

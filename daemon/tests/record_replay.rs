@@ -15,13 +15,13 @@ use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use podd::pipeline::{Event, Pipeline};
 use podd::record::live::RecordingPipeline;
 use podd::record::reader::{count_by_topic, read_file, recording_files};
 use podd::record::replay::replay;
 use podd::record::writer::{Recorder, RecorderConfig};
-use podd::rig::config::PodConfig;
-use podd::rig::replay::load_emit_folder;
+use podd_core::pipeline::PipelineConfig;
+use podd_core::pipeline::{Event, Pipeline};
+use podd_rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 
 const DURATION_S: i64 = 20;
@@ -48,15 +48,15 @@ fn emit_dir() -> &'static Path {
     })
 }
 
-fn config(dir: &Path) -> (PodConfig, String) {
+fn config(dir: &Path) -> (PipelineConfig, String) {
     let text = std::fs::read_to_string(dir.join("scenario.toml")).expect("scenario.toml");
     let s = Scenario::from_toml("scenario.toml", &text).expect("scenario");
-    (PodConfig::from_scenario(&s, false).expect("config"), text)
+    (podd_rig::config::from_scenario(&s, false).expect("config"), text)
 }
 
 fn record(
     events: &[Event],
-    cfg: &PodConfig,
+    cfg: &PipelineConfig,
     rc: RecorderConfig,
 ) -> podd::record::writer::RecorderStats {
     let mut live =
@@ -104,7 +104,7 @@ fn replay_reproduces_every_eo_byte_for_byte_across_rotated_files() {
     assert!(rep.decoded.identical(), "{:?}", rep.decoded);
 
     // The folder path (rig::replay, independent of the recorder) gives the same EOs.
-    let folder = podd::rig::replay::replay(dir, &cfg).unwrap();
+    let folder = podd_rig::replay::replay(dir, &cfg).unwrap();
     let folder_json: Vec<Vec<u8>> =
         folder.eos.iter().map(|e| serde_json::to_vec(e).unwrap()).collect();
     assert_eq!(folder_json, rep.replayed_eo_json);
@@ -139,13 +139,13 @@ fn replay_reproduces_every_eo_byte_for_byte_across_rotated_files() {
     let half = evs.len() / 2;
     let mut flipped = 0;
     for ev in &mut evs[half..] {
-        if let podd::pipeline::EventKind::Can(f) = &ev.kind
+        if let podd_core::pipeline::EventKind::Can(f) = &ev.kind
             && f.id() == 0x180 + 17
             && f.len() >= 4
         {
             let mut d = f.data().to_vec();
             d[2] ^= 0x01;
-            ev.kind = podd::pipeline::EventKind::Can(
+            ev.kind = podd_core::pipeline::EventKind::Can(
                 protocols::can::CanFrame::new(f.id(), f.is_extended(), &d).unwrap(),
             );
             flipped += 1;

@@ -105,7 +105,7 @@ mark_sigma_ns = 1.0
     assert_eq!(e.options.mark_input, 1);
     assert_eq!(e.options.buffer_samples, 4096);
     assert_eq!(e.options.gimbal_accel_sigma_rps2, 1.0);
-    assert_eq!(e.options.exposure.strobe_edge, podd::fusion::exposure::StrobeEdge::Middle);
+    assert_eq!(e.options.exposure.strobe_edge, podd_core::fusion::exposure::StrobeEdge::Middle);
     assert_eq!(c.outputs.tcp_port, 2948);
     assert_eq!(c.outputs.tcp_addr.to_string(), "127.0.0.1");
     assert!(c.devices.can.is_none() && c.devices.gnss.is_none());

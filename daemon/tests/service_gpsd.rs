@@ -10,11 +10,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use podd::clock::SyncState;
-use podd::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
-use podd::fusion::exposure::Exposure;
 use podd::service::gpsd_json::{Att, Device, Eo, Message, Target, Tpv};
 use podd::service::server::{Hub, Locator, NoLocator, Server, ServerConfig};
+use podd_core::clock::SyncState;
+use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
+use podd_core::fusion::exposure::Exposure;
 use serde_json::Value;
 
 const GPS_2017_NS: i64 = 1_167_264_018 * 1_000_000_000;

@@ -1,9 +1,9 @@
 //! gpsd JSON protocol, sans IO: request parsing and the objects' wire form.
 
-use podd::clock::SyncState;
-use podd::fusion::engine::{EoFlags, ExposureEo, PosSample, PosSigma, SampleQuality};
-use podd::fusion::exposure::Exposure;
 use podd::service::gpsd_json::*;
+use podd_core::clock::SyncState;
+use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, PosSigma, SampleQuality};
+use podd_core::fusion::exposure::Exposure;
 use serde_json::Value;
 
 /// 2017-01-01T00:00:00Z is GPS second 1 167 264 018 (GPS week 1930, 0 s of week, + 18 leap

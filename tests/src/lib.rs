@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use podd::report::Report;
-use podd::rig::config::{PodConfig, make_perfect};
-use podd::rig::evaluate::{EvaluationCounts, evaluate};
-use podd::rig::replay::replay;
+use podd_rig::config::make_perfect;
+use podd_rig::evaluate::{EvaluationCounts, evaluate};
+use podd_rig::replay::replay;
+use podd_rig::report::Report;
 use podsim::scenario::Scenario;
 
 /// One emulated run: podsim emits the byte streams and truth, podd replays and evaluates them.
@@ -22,7 +22,7 @@ pub fn run_scenario(
         make_perfect(&mut s);
     }
     let name = s.name.clone();
-    let cfg = PodConfig::from_scenario(&s, perfect)?;
+    let cfg = podd_rig::config::from_scenario(&s, perfect)?;
     podsim::emit::emit(podsim::world::World::new(s), (duration_s * 1e9).round() as i64, dir)?;
     let out = replay(dir, &cfg)?;
     Ok(evaluate(&name, &dir.join("truth"), &out.eos, &cfg)?)

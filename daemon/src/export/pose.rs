@@ -34,7 +34,7 @@ use georef::intersect::{Ellipsoid, ecef_to_geodetic};
 use georef::projection::{TransverseMercator, Zone};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
-use crate::fusion::engine::ExposureEo;
+use podd_core::fusion::engine::ExposureEo;
 
 /// What an export needs of one exposure.
 #[derive(Debug, Clone, Copy, PartialEq)]

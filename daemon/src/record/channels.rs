@@ -11,12 +11,12 @@
 //! | `/pps` | `json` | `podd.PpsEdge` | `{"edge_host_ns": …}`; `log_time` = the edge |
 //! | `/strobe` | `json` | `podd.StrobeEdge` | a camera strobe edge on a host input: `{"edge_host_ns": …}`; `log_time` = the edge |
 //! | `/pos/decoded` | `json` | `podd.NovatelLog` | `{"start_host_ns", "msg", "header", "body"}` |
-//! | `/eo` | `json` | `podd.ExposureEo` | `serde_json` of [`crate::fusion::engine::ExposureEo`] |
+//! | `/eo` | `json` | `podd.ExposureEo` | `serde_json` of [`podd_core::fusion::engine::ExposureEo`] |
 //! | `/eo/pose` | `json` | `foxglove.PoseInFrame` | camera pose in frame `ecef` (optical frame: x right, y down, z line of sight) |
 //! | `/eo/fix` | `json` | `foxglove.LocationFix` | camera centre, WGS84 lat/lon/ellipsoidal height |
 //! | `/target` | `json` | `podd.Target` | located target points (whatever the caller serialises) |
 //! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
-//! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`runtime::locate::LocateRecord`) at the host time it was answered |
+//! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`podd_core::locate::LocateRecord`) at the host time it was answered |
 //!
 //! The raw channels alone are enough to re-run fusion (`record::replay`); the others are for
 //! viewers (Foxglove) and for checking a replay against what the pod computed.

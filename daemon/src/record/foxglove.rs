@@ -11,7 +11,7 @@ use georef::intersect::{Ellipsoid, ecef_to_geodetic};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
-use crate::fusion::engine::ExposureEo;
+use podd_core::fusion::engine::ExposureEo;
 
 /// Unix time of the GPS epoch (1980-01-06T00:00:00Z), s.
 pub const GPS_EPOCH_UNIX_S: i64 = 315_964_800;

@@ -4,7 +4,7 @@
 //! same pipeline from the raw channels.
 
 use super::writer::{RecordError, Recorder, RecorderStats};
-use crate::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
 
 /// A [`Pipeline`] whose inputs and outputs go to a [`Recorder`].
 pub struct RecordingPipeline {

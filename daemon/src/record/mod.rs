@@ -1,7 +1,7 @@
 //! Recording: every driver event and every fusion output into MCAP files, and replay of a
 //! recording through the same pipeline, checked byte for byte.
 //!
-//! * [`crate::pipeline`] — the sans-IO event → decode → ingest → engine path (shared with the
+//! * [`podd_core::pipeline`] — the sans-IO event → decode → ingest → engine path (shared with the
 //!   live rig and folder replay).
 //! * [`channels`] — topics, encodings, raw payload layouts, JSON schemas.
 //! * [`foxglove`] — `foxglove.PoseInFrame` / `foxglove.LocationFix` JSON.

@@ -9,7 +9,7 @@
 //!
 //! A recording made by the daemon also holds `/tick` (the live loop's engine ticks, which
 //! finalise exposures on `max_wait`: replayed at the same place in the stream) and `/locate`
-//! (every `?LOCATE`, re-answered against the replayed EOs — see [`crate::runtime::locate`] — and
+//! (every `?LOCATE`, re-answered against the replayed EOs — see [`podd_core::locate`] — and
 //! compared with `/target`). The daemon stores its configuration file in the `podd.config`
 //! metadata record (key [`CONFIG_TOML_KEY`]); [`replay_recording`] needs only the file.
 
@@ -17,11 +17,11 @@ use std::path::{Path, PathBuf};
 
 use super::channels::{self as ch, PayloadError};
 use super::reader::{ReadError, RecordedMessage, read_file};
-use crate::fusion::engine::ExposureEo;
-use crate::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
-use crate::rig::config::PodConfig;
-use crate::runtime::locate::{LocateRecord, find_in_prefix, locate};
 use crate::service::config::{Config, TargetConfig};
+use podd_core::fusion::engine::ExposureEo;
+use podd_core::locate::{LocateRecord, find_in_prefix, locate};
+use podd_core::pipeline::PipelineConfig;
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 
 /// Key of the effective configuration ([`Config::to_effective_toml`]) in the `podd.config`
 /// metadata record.
@@ -203,7 +203,7 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
 /// Replay the recording made of `files` (in order) with configuration `cfg`. `/locate`
 /// requests are re-answered when the recording's `podd.config` metadata holds a configuration
 /// file (its `[target]` surface).
-pub fn replay_files(files: &[PathBuf], cfg: &PodConfig) -> Result<ReplayReport, ReplayError> {
+pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
     let (messages, report, recorded_config) = read_all(files)?;
     let target = recorded_config.as_ref().map(|c| c.target);
     run(messages, report, cfg, target.as_ref())
@@ -260,7 +260,7 @@ fn read_all(
 /// outputs in order.
 pub fn pipeline_outputs(
     steps: &[ReplayStep],
-    cfg: &PodConfig,
+    cfg: &PipelineConfig,
 ) -> Result<Vec<Output>, PipelineError> {
     let mut pipeline = Pipeline::new(cfg)?;
     let mut out = Vec::new();
@@ -278,7 +278,7 @@ pub fn pipeline_outputs(
 fn run(
     messages: Vec<RecordedMessage>,
     mut report: ReplayReport,
-    cfg: &PodConfig,
+    cfg: &PipelineConfig,
     target: Option<&TargetConfig>,
 ) -> Result<ReplayReport, ReplayError> {
     let steps = replay_steps(&messages)?;
@@ -366,7 +366,8 @@ fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError
     let config = config.ok_or_else(|| {
         ReplayError::Config(format!("no `{CONFIG_TOML_KEY}` in the podd.config metadata"))
     })?;
-    let cfg = PodConfig::from_config(&config).map_err(|e| ReplayError::Config(e.to_string()))?;
+    let cfg = crate::service::pipeline_config::from_config(&config)
+        .map_err(|e| ReplayError::Config(e.to_string()))?;
     run(messages, report, &cfg, Some(&config.target))
 }
 
@@ -378,12 +379,13 @@ pub fn replay_files_with_config(
     config: &Config,
 ) -> Result<ReplayReport, ReplayError> {
     let (messages, report, _) = read_all(files)?;
-    let cfg = PodConfig::from_config(config).map_err(|e| ReplayError::Config(e.to_string()))?;
+    let cfg = crate::service::pipeline_config::from_config(config)
+        .map_err(|e| ReplayError::Config(e.to_string()))?;
     run(messages, report, &cfg, Some(&config.target))
 }
 
 /// Replay a recording file, or every file of a recording folder.
-pub fn replay(path: &Path, cfg: &PodConfig) -> Result<ReplayReport, ReplayError> {
+pub fn replay(path: &Path, cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
     let files = super::reader::recording_files(path)?;
     replay_files(&files, cfg)
 }

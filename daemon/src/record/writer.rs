@@ -37,8 +37,8 @@ use serde::Serialize;
 
 use super::channels::{self as ch, PpsEdge};
 use super::foxglove;
-use crate::fusion::engine::ExposureEo;
-use crate::pipeline::{DecodedLog, Event, EventKind};
+use podd_core::fusion::engine::ExposureEo;
+use podd_core::pipeline::{DecodedLog, Event, EventKind};
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -30,19 +30,19 @@ use tokio::sync::mpsc;
 
 use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
 use super::health::{HealthTracker, clock_report};
-use super::locate::{EoStore, LocateState, Located, RuntimeLocator};
+use super::locate::{LocateState, Located, RuntimeLocator};
 use super::outputs::{HostInstant, PosPublisher, chrony_sample, pps, toff};
-use crate::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 use crate::record::live::RecordingPipeline;
 use crate::record::replay::{CONFIG_SOURCE_KEY, CONFIG_TOML_KEY};
 use crate::record::writer::{RecordError, Recorder, RecorderConfig};
-use crate::rig::config::PodConfig;
 use crate::service::chrony::ChronySock;
 use crate::service::config::{self, Config, ConfigError, DeviceId, InputRole};
 use crate::service::gpsd_json::{Device, Eo, Message};
 use crate::service::notify::Notifier;
 use crate::service::server::{Hub, Server, ServerConfig};
 use crate::service::signals::{ServiceSignal, Signals};
+use podd_core::locate::EoStore;
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 
 /// Longest wait for the devices before `READY=1` is sent anyway.
 pub const READY_DEADLINE: Duration = Duration::from_secs(10);
@@ -115,7 +115,7 @@ enum Fusion {
 
 impl Fusion {
     fn build(config: &Config, text: &str) -> Result<Self, RuntimeError> {
-        let pod = PodConfig::from_config(config)?;
+        let pod = crate::service::pipeline_config::from_config(config)?;
         let pipeline = Pipeline::new(&pod)?;
         if !config.recording.enabled {
             return Ok(Fusion::Plain { pipeline: Box::new(pipeline), out: Vec::new() });
@@ -294,7 +294,7 @@ impl Daemon {
         let hub = Hub::new(config.outputs.client_queue);
         hub.set_devices(gpsd_devices(&config));
         let fusion = Fusion::build(&config, &text)?;
-        let pod = PodConfig::from_config(&config)?;
+        let pod = crate::service::pipeline_config::from_config(&config)?;
         let locate = Arc::new(Mutex::new(LocateState {
             camera: pod.camera,
             target: config.target,
@@ -692,7 +692,7 @@ impl Daemon {
     ) -> Result<(), RuntimeError> {
         if diff.engine || diff.recording {
             let fresh = Fusion::build(&new, &text)?;
-            let pod = PodConfig::from_config(&new)?;
+            let pod = crate::service::pipeline_config::from_config(&new)?;
             let last = self.fusion.finish();
             self.publish(&last);
             self.fusion = fresh;

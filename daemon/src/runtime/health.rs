@@ -3,9 +3,9 @@
 
 use std::collections::BTreeMap;
 
-use crate::clock::SyncState;
-use crate::fusion::engine::Engine;
 use crate::service::gpsd_json::{Clock, ClockSource, DeviceHealth, Health, iso8601_utc};
+use podd_core::clock::SyncState;
+use podd_core::fusion::engine::Engine;
 
 /// Counters of one device.
 #[derive(Debug, Clone, Default)]
@@ -146,7 +146,7 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap_s: Opti
 
 /// GPS time → Unix time (UTC), ns.
 pub fn gps_to_unix_ns(gps_ns: i64, leap_s: i32) -> i64 {
-    use crate::clock::gps_time::{GPS_EPOCH_UNIX_DAYS, NS_PER_DAY, NS_PER_S};
+    use podd_core::clock::gps_time::{GPS_EPOCH_UNIX_DAYS, NS_PER_DAY, NS_PER_S};
     gps_ns - i64::from(leap_s) * NS_PER_S + GPS_EPOCH_UNIX_DAYS * NS_PER_DAY
 }
 

@@ -1,7 +1,6 @@
-//! `?LOCATE={"frame":N,"u":PX,"v":PX};` → `TARGET`: the pixel's ray from the frame's EO,
-//! intersected with the configured height surface (`[target]`), with the target σ propagated
-//! from the EO covariance, the pixel σ and the height σ (`georef::intersect::
-//! locate_with_covariance`).
+//! `?LOCATE={"frame":N,"u":PX,"v":PX};` → `TARGET` in the running daemon: requests answered on
+//! the client's task against the shared recent EOs (the geometry is [`podd_core::locate`]) and
+//! reported to the fusion loop for recording and publishing.
 //!
 //! # Replay determinism
 //!
@@ -12,124 +11,14 @@
 //! — the last `keep` of the first `eo_seq` replayed EOs — so it answers exactly as the live
 //! daemon did, whatever the interleaving of the request with the fusion loop.
 
-use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
 use georef::camera::CameraModel;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
-use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc::UnboundedSender;
 
-use crate::fusion::engine::ExposureEo;
-use crate::service::config::TargetConfig;
-use crate::service::gpsd_json::Target;
+use podd_core::locate::{EoStore, LocateRecord, Target, TargetConfig, locate};
+
 use crate::service::server::Locator;
-
-/// The recent EOs, by arrival order.
-#[derive(Debug, Clone)]
-pub struct EoStore {
-    keep: usize,
-    eos: VecDeque<ExposureEo>,
-    received: u64,
-}
-
-impl EoStore {
-    /// A store keeping the last `keep` EOs (≥ 1).
-    pub fn new(keep: usize) -> Self {
-        Self { keep: keep.max(1), eos: VecDeque::new(), received: 0 }
-    }
-
-    /// Appends an EO, forgetting the oldest beyond `keep`.
-    pub fn push(&mut self, eo: ExposureEo) {
-        if self.eos.len() == self.keep {
-            self.eos.pop_front();
-        }
-        self.eos.push_back(eo);
-        self.received += 1;
-    }
-
-    /// EOs received so far (the `eo_seq` of a request answered now).
-    pub fn received(&self) -> u64 {
-        self.received
-    }
-
-    /// The newest EO of `frame`.
-    pub fn find(&self, frame: u64) -> Option<&ExposureEo> {
-        self.eos.iter().rev().find(|e| e.exposure.frame == frame)
-    }
-}
-
-/// The newest EO of `frame` among the last `keep` of `eos[..eo_seq]` — the view an
-/// [`EoStore`] fed `eos` in order had after `eo_seq` of them.
-pub fn find_in_prefix(
-    eos: &[ExposureEo],
-    eo_seq: u64,
-    keep: usize,
-    frame: u64,
-) -> Option<&ExposureEo> {
-    let end = (eo_seq as usize).min(eos.len());
-    let start = end.saturating_sub(keep.max(1));
-    eos[start..end].iter().rev().find(|e| e.exposure.frame == frame)
-}
-
-/// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on the `[target]` surface.
-pub fn locate(
-    camera: &CameraModel,
-    target: &TargetConfig,
-    eo: &ExposureEo,
-    u_px: f64,
-    v_px: f64,
-) -> Result<Target, String> {
-    let ell = Ellipsoid::WGS84;
-    let pose = eo.camera_pose();
-    let cov = eo.covariance_matrix();
-    let p = locate_with_covariance(
-        &ell,
-        camera,
-        &pose,
-        &cov,
-        u_px,
-        v_px,
-        target.pixel_sigma_px,
-        target.height_m,
-        target.height_sigma_m,
-    )
-    .map_err(|e| e.to_string())?;
-    let (lat, lon, h) = ecef_to_geodetic(&ell, &p.point_ecef_m);
-    let c = p.covariance_ned_m2;
-    Ok(Target {
-        frame: eo.exposure.frame,
-        u: u_px,
-        v: v_px,
-        lat: lat.to_degrees(),
-        lon: lon.to_degrees(),
-        alt_hae: h,
-        ecef_m: [p.point_ecef_m.x, p.point_ecef_m.y, p.point_ecef_m.z],
-        sigma_neu_m: [
-            c[(0, 0)].max(0.0).sqrt(),
-            c[(1, 1)].max(0.0).sqrt(),
-            c[(2, 2)].max(0.0).sqrt(),
-        ],
-        range_m: (p.point_ecef_m - pose.position_ecef_m).norm(),
-        degraded: eo.flags.degraded,
-    })
-}
-
-/// A `?LOCATE` request as recorded on `/locate` (its log time is the host time it was
-/// answered).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct LocateRecord {
-    /// Frame asked for.
-    pub frame: u64,
-    /// Pixel column.
-    pub u: f64,
-    /// Pixel row.
-    pub v: f64,
-    /// EOs the store had received when it was answered.
-    pub eo_seq: u64,
-    /// Whether it was answered with a TARGET (else an ERROR).
-    pub located: bool,
-}
 
 /// What a request produced, sent to the fusion loop for recording and publishing.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,9 +63,9 @@ impl Locator for RuntimeLocator {
         let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
         let eo_seq = s.store.received();
         let r = match s.store.find(frame) {
-            Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px),
+            Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px).map_err(|e| e.to_string()),
             None => {
-                Err(format!("no EO for frame {frame} among the last {} exposures", s.store.keep))
+                Err(format!("no EO for frame {frame} among the last {} exposures", s.store.keep()))
             }
         };
         // Sent while the state is locked, so requests reach the loop in `eo_seq` order.
@@ -191,105 +80,5 @@ impl Locator for RuntimeLocator {
     /// The fusion loop publishes every TARGET found here (see `Daemon::on_located`).
     fn broadcasts(&self) -> bool {
         true
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::clock::SyncState;
-    use crate::fusion::engine::{EoFlags, PosSample, SampleQuality};
-    use crate::fusion::exposure::Exposure;
-    use georef::camera::BrownConrady;
-    use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
-
-    const A_M: f64 = 6_378_137.0;
-
-    /// A nadir camera 100 m above the ellipsoid at lat 0, lon 0: camera z (line of sight) =
-    /// −X ECEF (down), x = +Y (east), y = −Z (south).
-    fn eo(frame: u64) -> ExposureEo {
-        let m = Matrix3::new(0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
-        let mut covariance = [[0.0; 6]; 6];
-        for (i, row) in covariance.iter_mut().enumerate() {
-            row[i] = 1e-4;
-        }
-        ExposureEo {
-            exposure: Exposure {
-                frame,
-                mid_gps_ns: 0,
-                sigma_ns: 0.0,
-                state: SyncState::Locked,
-                exposure_ns: 0,
-            },
-            camera_ecef_m: [A_M + 100.0, 0.0, 0.0],
-            ecef_from_cam_wxyz: [q.w, q.i, q.j, q.k],
-            covariance,
-            pos: PosSample {
-                gps_ns: 0,
-                lat_rad: 0.0,
-                lon_rad: 0.0,
-                height_m: 100.0,
-                vel_ned_mps: [0.0; 3],
-                roll_rad: 0.0,
-                pitch_rad: 0.0,
-                azimuth_rad: 0.0,
-                status_ok: true,
-            },
-            gimbal_rad: [0.0; 2],
-            flags: EoFlags {
-                pos: SampleQuality::Interpolated,
-                azimuth: SampleQuality::Interpolated,
-                elevation: SampleQuality::Interpolated,
-                pos_status_ok: true,
-                pos_sigma_fresh: true,
-                time_state: SyncState::Locked,
-                degraded: false,
-            },
-            mark_check: None,
-        }
-    }
-
-    fn target_cfg() -> TargetConfig {
-        TargetConfig { height_m: 10.0, height_sigma_m: 0.1, pixel_sigma_px: 0.5, keep_exposures: 3 }
-    }
-
-    #[test]
-    fn nadir_pixels_land_where_the_pinhole_geometry_says() {
-        let cam =
-            CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
-        // Principal point: straight down, 90 m to the 10 m surface.
-        let t = locate(&cam, &target_cfg(), &eo(7), 500.0, 400.0).unwrap();
-        assert!(t.lat.abs() < 1e-9 && t.lon.abs() < 1e-9, "{t:?}");
-        assert!((t.alt_hae - 10.0).abs() < 1e-4 && (t.range_m - 90.0).abs() < 1e-4, "{t:?}");
-        // 100 px right = tan 0.1 → 9 m east (lon = 9 m / a); 50 px down → 4.5 m south.
-        let t = locate(&cam, &target_cfg(), &eo(7), 600.0, 450.0).unwrap();
-        let east_m = t.lon.to_radians() * (A_M + 10.0);
-        // Meridian radius of curvature at the equator: a(1 − e²), WGS 84 e² = 0.00669437999014.
-        let north_m = t.lat.to_radians() * (A_M * (1.0 - 0.006_694_379_990_14) + 10.0);
-        assert!((east_m - 9.0).abs() < 1e-3, "{east_m}");
-        assert!((north_m + 4.5).abs() < 1e-3, "{north_m}");
-        assert_eq!(t.frame, 7);
-        // Vertical σ at nadir: the height σ.
-        assert!((t.sigma_neu_m[2] - 0.1).abs() < 1e-3, "{:?}", t.sigma_neu_m);
-    }
-
-    #[test]
-    fn the_store_and_the_replay_prefix_agree() {
-        let eos: Vec<ExposureEo> = [1, 2, 3, 2, 4, 5].iter().map(|&f| eo(f)).collect();
-        let mut store = EoStore::new(3);
-        for (i, e) in eos.iter().enumerate() {
-            store.push(*e);
-            let seq = store.received();
-            assert_eq!(seq, i as u64 + 1);
-            for frame in 0..7 {
-                let a = store.find(frame).map(|e| e.exposure.frame);
-                let b = find_in_prefix(&eos, seq, 3, frame).map(|e| e.exposure.frame);
-                assert_eq!(a, b, "frame {frame} after {seq}");
-            }
-        }
-        // Frame 1 fell out of the 3 kept; 2 is still there (its second EO).
-        assert!(store.find(1).is_none() && store.find(3).is_none() && store.find(2).is_some());
-        assert!(find_in_prefix(&eos, 4, 3, 2).is_some() && find_in_prefix(&eos, 4, 3, 1).is_none());
     }
 }

@@ -3,13 +3,13 @@
 //! One tokio runtime; one loop task (the *fusion loop*, [`daemon`]) owns the pipeline, the
 //! recorder and the outputs. Driver tasks ([`devices`]) send their events into it; it pushes
 //! each through the [`crate::record::live::RecordingPipeline`] (or a bare
-//! [`crate::pipeline::Pipeline`] when recording is off) and publishes what comes out through the
+//! [`podd_core::pipeline::Pipeline`] when recording is off) and publishes what comes out through the
 //! client socket's [`crate::service::server::Hub`], which never waits for a client. A 100 ms
 //! timer ticks the engine (recorded on `/tick`, so replay is exact), flushes the recording,
 //! pings the systemd watchdog — from this loop, so a stuck loop stops the pings — and once a
 //! second publishes CLOCK and HEALTH, sends STATUS= and feeds chrony.
 //!
-//! * [`pod_config`] — `PodConfig::from_config`: the fusion configuration of a config file.
+
 //! * [`devices`] — opening devices, forwarding their events, reopening on SIGHUP.
 //! * [`locate`] — `?LOCATE` → TARGET against the recent EOs, replayable.
 //! * [`health`] — per-device counters, HEALTH and CLOCK.
@@ -21,6 +21,5 @@ pub mod devices;
 pub mod health;
 pub mod locate;
 pub mod outputs;
-pub mod pod_config;
 
 pub use daemon::{RuntimeError, run};

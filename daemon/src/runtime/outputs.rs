@@ -1,10 +1,10 @@
 //! What the fusion loop publishes besides EOs: TPV + ATT from the POS solutions (rate-limited),
 //! TOFF and PPS, and the chrony SOCK samples.
 
-use crate::fusion::engine::{Engine, Input, PosSample, PosSigma};
-use crate::pipeline::DecodedLog;
 use crate::service::chrony::{Leap, SockSample};
 use crate::service::gpsd_json::{Att, Message, TimeOffset, Tpv};
+use podd_core::fusion::engine::{Engine, Input, PosSample, PosSigma};
+use podd_core::pipeline::DecodedLog;
 
 use super::health::gps_to_unix_ns;
 
@@ -16,7 +16,6 @@ pub struct PosPublisher {
     last_gps_ns: Option<i64>,
     sigma: Option<PosSigma>,
     sigma_max_age_ns: i64,
-    inputs: Vec<Input>,
 }
 
 impl PosPublisher {
@@ -30,21 +29,12 @@ impl PosPublisher {
             last_gps_ns: None,
             sigma: None,
             sigma_max_age_ns,
-            inputs: Vec::new(),
         }
     }
 
     /// The messages to publish for one decoded log (none, or TPV then ATT).
     pub fn on_log(&mut self, log: &DecodedLog, leap_s: Option<i32>, out: &mut Vec<Message>) {
-        self.inputs.clear();
-        crate::ingest::novatel::inputs(
-            Some(log.start_host_ns),
-            &log.header,
-            &log.message,
-            &mut self.inputs,
-        );
-        let inputs = std::mem::take(&mut self.inputs);
-        for i in &inputs {
+        for i in &log.inputs {
             match i {
                 Input::PosSigma(s) => self.sigma = Some(*s),
                 Input::Pos { sample, .. } => {
@@ -55,7 +45,6 @@ impl PosPublisher {
                 _ => {}
             }
         }
-        self.inputs = inputs;
     }
 
     fn solution(&mut self, s: &PosSample, leap_s: Option<i32>) -> Option<[Message; 2]> {

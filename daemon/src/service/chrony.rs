@@ -45,7 +45,7 @@ use std::io;
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 
-use crate::clock::gps_time::{GPS_EPOCH_UNIX_DAYS, NS_PER_DAY, NS_PER_S};
+use podd_core::clock::gps_time::{GPS_EPOCH_UNIX_DAYS, NS_PER_DAY, NS_PER_S};
 
 /// `SOCK_MAGIC` of chrony's refclock_sock.c.
 pub const SOCK_MAGIC: i32 = 0x534f_434b;

@@ -21,9 +21,9 @@ use protocols::canopen::profile::GimbalCanProfile;
 use serde::{Deserialize, Serialize};
 use toml::de::{DeTable, DeValue};
 
-use crate::clock::envelope::EnvelopeConfig;
-use crate::clock::pps::PpsConfig;
-use crate::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
+use podd_core::clock::envelope::EnvelopeConfig;
+use podd_core::clock::pps::PpsConfig;
+use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
 
 /// Default TCP port of the client socket (gpsd keeps 2947).
 pub const DEFAULT_TCP_PORT: u16 = 2948;
@@ -66,31 +66,7 @@ pub struct Config {
     pub calibration: Option<PathBuf>,
 }
 
-/// The surface `?LOCATE` intersects pixel rays with, and the σ's of the measurement.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TargetConfig {
-    /// Ellipsoidal (WGS 84) height of the ground or sea surface, m (for the sea: the geoid
-    /// undulation plus tide).
-    pub height_m: f64,
-    /// 1σ of that height, m.
-    pub height_sigma_m: f64,
-    /// 1σ of a pixel measurement in u and v, px.
-    pub pixel_sigma_px: f64,
-    /// How many recent exposures' EOs are kept for `?LOCATE` (by frame number).
-    pub keep_exposures: usize,
-}
-
-impl Default for TargetConfig {
-    fn default() -> Self {
-        TargetConfig {
-            height_m: 0.0,
-            height_sigma_m: 1.0,
-            pixel_sigma_px: 0.5,
-            keep_exposures: 1024,
-        }
-    }
-}
+pub use podd_core::locate::TargetConfig;
 
 /// Device connections.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -14,9 +14,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::clock::SyncState;
-use crate::clock::gps_time::{NS_PER_S, civil_from_days, gps_to_utc};
-use crate::fusion::engine::{ExposureEo, PosSample, PosSigma};
+use podd_core::clock::SyncState;
+use podd_core::clock::gps_time::{NS_PER_S, civil_from_days, gps_to_utc};
+use podd_core::fusion::engine::{ExposureEo, PosSample, PosSigma};
 
 /// gpsd protocol major version spoken.
 pub const PROTO_MAJOR: u32 = 3;
@@ -611,7 +611,7 @@ pub struct Eo {
     /// Untrustworthy (stale/missing inputs, bad POS status, unsynced time).
     pub degraded: bool,
     /// Per-stream quality.
-    pub flags: crate::fusion::engine::EoFlags,
+    pub flags: podd_core::fusion::engine::EoFlags,
     /// MARKxPVA − interpolation: position m, attitude rad.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mark_check_m_rad: Option<[f64; 2]>,
@@ -654,31 +654,7 @@ impl Eo {
     }
 }
 
-/// podd `TARGET`: where a pixel of a frame lands on the ground.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Target {
-    /// Frame number asked for.
-    pub frame: u64,
-    /// Pixel column asked for.
-    pub u: f64,
-    /// Pixel row asked for.
-    pub v: f64,
-    /// Latitude, deg.
-    pub lat: f64,
-    /// Longitude, deg.
-    pub lon: f64,
-    /// Ellipsoidal height, m.
-    #[serde(rename = "altHAE")]
-    pub alt_hae: f64,
-    /// ECEF, m.
-    pub ecef_m: [f64; 3],
-    /// 1σ north, east, up, m.
-    pub sigma_neu_m: [f64; 3],
-    /// Slant range camera → target, m.
-    pub range_m: f64,
-    /// The EO it came from was degraded.
-    pub degraded: bool,
-}
+pub use podd_core::locate::Target;
 
 /// One clock source in `CLOCK`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

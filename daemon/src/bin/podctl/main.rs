@@ -5,7 +5,6 @@
 //! to one JSON object per line.
 
 mod calibrate;
-mod calibrate_recording;
 mod client;
 mod completions;
 mod decode;

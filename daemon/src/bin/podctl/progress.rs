@@ -27,6 +27,18 @@ pub fn bytes(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// A bar of `total` items (events, exposures).
+#[cfg(feature = "sim-rig")]
+pub fn items(total: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(Some(total), target());
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:<28} {bar:40} {percent:>3}% {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
 /// A spinner with elapsed time, for work whose size is not known as it goes.
 pub fn spinner(what: &str) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(None, target());

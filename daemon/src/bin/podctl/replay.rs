@@ -21,9 +21,8 @@ use podd::record::reader::read_file;
 use podd::record::replay::{
     ReplayReport, StreamComparison, recordings, replay_files, replay_files_with_config,
 };
-use podd::rig::config::{PodConfig, is_perfect};
 use podd::service::config::Config;
-use podsim::scenario::Scenario;
+use podd_core::pipeline::PipelineConfig;
 
 use crate::progress;
 
@@ -49,14 +48,26 @@ enum Source {
     /// A podd configuration file (also re-answers `/locate` with its `[target]`).
     Daemon(Box<Config>),
     /// A podsim scenario (rig recordings).
-    Rig(Box<PodConfig>),
+    Rig(Box<PipelineConfig>),
 }
 
 /// The configuration for a scenario's pod, treating an all-noise-off scenario as perfect
 /// sensors (as `podd --replay` does).
-fn pod_config_from_scenario(name: &str, text: &str) -> anyhow::Result<PodConfig> {
+#[cfg(feature = "sim-rig")]
+fn pod_config_from_scenario(name: &str, text: &str) -> anyhow::Result<PipelineConfig> {
+    use podd_rig::config::is_perfect;
+    use podsim::scenario::Scenario;
     let s = Scenario::from_toml(name, text).with_context(|| format!("scenario {name}"))?;
-    PodConfig::from_scenario(&s, is_perfect(&s)).with_context(|| format!("scenario {name}"))
+    podd_rig::config::from_scenario(&s, is_perfect(&s)).with_context(|| format!("scenario {name}"))
+}
+
+/// Without the simulated rig podctl cannot read a podsim scenario.
+#[cfg(not(feature = "sim-rig"))]
+fn pod_config_from_scenario(name: &str, _text: &str) -> anyhow::Result<PipelineConfig> {
+    anyhow::bail!(
+        "{name}: a podsim scenario (a rig recording); this podctl was built without the \
+         `sim-rig` feature: give --config FILE"
+    )
 }
 
 /// Picks the configuration (see the module doc); returns it and where it came from.

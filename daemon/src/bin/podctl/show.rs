@@ -1,8 +1,8 @@
 //! One readable line per daemon message (what `watch` prints without `--json`), and small
 //! number formatting helpers shared by `status` and `locate`.
 
-use podd::clock::SyncState;
 use podd::service::gpsd_json::{Att, Clock, Eo, Health, Message, Target, Tpv};
+use podd_core::clock::SyncState;
 
 use crate::client::Incoming;
 

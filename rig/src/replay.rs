@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 
 use protocols::candump::parse_line;
 
-use crate::fusion::engine::{Engine, ExposureEo};
-use crate::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_core::fusion::engine::{Engine, ExposureEo};
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
 
-use super::config::PodConfig;
+use podd_core::pipeline::PipelineConfig;
 
 /// Why a replay folder could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -121,11 +121,11 @@ pub struct ReplayOutput {
     /// POS frames whose body could not be decoded.
     pub pos_decode_errors: u64,
     /// CAN adapter counters.
-    pub can_stats: crate::ingest::can::CanIngestStats,
+    pub can_stats: podd_core::ingest::can::CanIngestStats,
 }
 
 /// Replay the folder `dir` with configuration `cfg` through [`Pipeline`].
-pub fn replay(dir: &Path, cfg: &PodConfig) -> Result<ReplayOutput, ReplayError> {
+pub fn replay(dir: &Path, cfg: &PipelineConfig) -> Result<ReplayOutput, ReplayError> {
     let events = load_emit_folder(dir)?;
     let mut p = Pipeline::new(cfg).map_err(|e| ReplayError::Csv {
         path: dir.join("scenario.toml"),

@@ -11,7 +11,7 @@
 //! Observations on exposures flagged degraded are counted but not used: a degraded EO says its
 //! inputs were stale or its POS status bad, so its error is not the system's accuracy.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use georef::attitude::ecef_from_ned;
@@ -19,10 +19,10 @@ use georef::interpolate::wrap_pi;
 use georef::intersect::{Ellipsoid, ecef_to_geodetic, intersect_two_rays, locate_with_covariance};
 use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3};
 
-use super::config::PodConfig;
-use super::replay::{Csv, ReplayError};
-use crate::fusion::engine::ExposureEo;
+use crate::replay::{Csv, ReplayError};
 use crate::report::{Report, ReportInputs, Residual};
+use podd_core::fusion::engine::ExposureEo;
+use podd_core::pipeline::PipelineConfig;
 
 /// A camera ray: origin (ECEF) and direction.
 type Ray = (Vector3<f64>, Unit<Vector3<f64>>);
@@ -66,7 +66,7 @@ pub fn evaluate(
     scenario: &str,
     truth: &Path,
     eos: &[ExposureEo],
-    cfg: &PodConfig,
+    cfg: &PipelineConfig,
 ) -> Result<(Report, EvaluationCounts), ReplayError> {
     let ell = Ellipsoid::WGS84;
     let ex = Csv::load(&truth.join("exposures.csv"))?;
@@ -141,7 +141,7 @@ pub fn evaluate(
     let (oe, op, ou, ov) =
         (obs.col("exposure")?, obs.col("point_id")?, obs.col("u_obs_px")?, obs.col("v_obs_px")?);
     let mut residuals = Vec::new();
-    let mut seen_points: HashMap<String, Vec<Ray>> = HashMap::new();
+    let mut seen_points: BTreeMap<String, Vec<Ray>> = BTreeMap::new();
     for r in &obs.rows {
         let exposure: i64 = obs.get(r, oe)?;
         let id: String = obs.get(r, op)?;
@@ -194,7 +194,8 @@ pub fn evaluate(
         }
     }
 
-    // Two-ray heights: widest baseline pair per point.
+    // Two-ray heights: widest baseline pair per point, in point-id order (a fixed seed gives a
+    // bit-identical report).
     let mut heights = Vec::new();
     for (id, rays) in &seen_points {
         let (Some(first), Some(&(_, _, h))) = (rays.first(), points.get(id)) else { continue };

@@ -23,9 +23,9 @@ use drivers::clock::{OffsetTrackerConfig, SharedOffset, monotonic_ns};
 use drivers::serial::{SerialConfig, SerialEvent, spawn_serial};
 use podsim::scenario::Scenario;
 
-use super::config::PodConfig;
-use crate::fusion::engine::{Engine, ExposureEo};
-use crate::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_core::fusion::engine::{Engine, ExposureEo};
+use podd_core::pipeline::PipelineConfig;
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
 
 /// Why the live rig failed.
 #[derive(Debug, thiserror::Error)]
@@ -53,7 +53,7 @@ pub struct LiveOutput {
     /// POS framer counters.
     pub pos_stats: protocols::novatel::framer::Stats,
     /// CAN adapter counters.
-    pub can_stats: crate::ingest::can::CanIngestStats,
+    pub can_stats: podd_core::ingest::can::CanIngestStats,
     /// Serial outages the driver reported.
     pub serial_outages: u64,
     /// Sample instants (`CLOCK_MONOTONIC` ns) of the SYNCs podd's CAN driver sent
@@ -73,7 +73,7 @@ pub fn host_sync_config(scenario: &Scenario) -> Option<SyncConfig> {
 /// `progress(seconds_done, eos_so_far)` about once a second.
 pub fn run_live(
     mut scenario: Scenario,
-    cfg: &PodConfig,
+    cfg: &PipelineConfig,
     duration_s: f64,
     dir: &Path,
     mut progress: impl FnMut(f64, usize),

@@ -1,5 +1,5 @@
 //! `podctl calibrate`: self-calibrating bundle adjustment from a `podsim emit` folder (or any
-//! folder in its layout) or a podd daemon recording (see [`crate::calibrate_recording`]) and
+//! folder in its layout) or a podd daemon recording (see [`recording`]) and
 //! control-point observations → a calibration file podd reads and a report (JSON, text with
 //! the paper's Table 1 on check points, SVG residual plot).
 //!
@@ -9,31 +9,31 @@
 //! as reported, its σ from podd's covariance, the gimbal angles podd used).
 //!
 //! The nominal system (starting chain and camera, and the rest of the rig configuration) comes
-//! from the folder's `scenario.toml` through `PodConfig::from_scenario` — its `[nominal]` table
+//! from the folder's `scenario.toml` through `PipelineConfig::from_scenario` — its `[nominal]` table
 //! where present, which is what the integrator believes; `--initial FILE` (a TOML with `[chain]`
 //! and `[camera]`, or an earlier calibration file) replaces the chain and camera.
 //!
 //! Exposure ids: observation files refer to the camera's frame numbers; podd numbers the
 //! frames it fuses from the first strobe on, counting gaps of missing strobes (the same numbers
 //! as podsim's frame counter for a `podsim emit` folder), and that number is the id. For a
-//! recording the id is mapped onto the camera's counter (see [`crate::calibrate_recording`]);
+//! recording the id is mapped onto the camera's counter (see [`recording`]);
 //! the report folder's `exposures.csv` lists every EO's id and podd frame.
 
 use std::collections::HashSet;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, bail, ensure};
 use calib::io::{PixelOrigin, load_control_points, load_observations};
 use calib::{CalibInputs, CalibOptions, DriftTerms, GroundPoint, PointRole, calibrate};
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
-use podd::pipeline::{Output, Pipeline};
-use podd::rig::calibration::{exposure_input, nominal_system};
-use podd::rig::config::PodConfig;
-use podd::rig::replay::load_emit_folder;
-use podsim::scenario::Scenario;
+use podd::calibration::exposure_input;
 
-use crate::calibrate_recording::{self, FusedData};
+#[cfg(feature = "sim-rig")]
+mod folder;
+mod fused;
+mod recording;
+
+use fused::FusedData;
 
 /// Pixel origin of the observation file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -210,53 +210,6 @@ fn free_params(free: &[String], fix: &[String]) -> anyhow::Result<calib::FreePar
     Ok(f)
 }
 
-fn progress(len: u64, what: &str) -> ProgressBar {
-    // indicatif draws on stderr and hides itself when stderr is not a terminal.
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} {msg:<28} {bar:40} {percent:>3}% {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_message(what.to_string());
-    bar
-}
-
-/// The scenario and rig configuration of a podsim folder.
-fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PodConfig)> {
-    let s = podd::rig::replay::folder_scenario(dir)
-        .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
-    let cfg = PodConfig::from_scenario(&s, false)?;
-    Ok((s, cfg))
-}
-
-/// The POS correlation times per component (N, E, D, roll, pitch, heading): the flag's one or
-/// six values, else the scenario's `[pos.errors]` τ (no scenario: white). `None` when all are 0
-/// (white).
-pub fn pos_correlation_times(
-    flag: Option<&[f64]>,
-    scenario: Option<&Scenario>,
-) -> anyhow::Result<Option<[f64; 6]>> {
-    let tau: [f64; 6] = match flag {
-        Some([t]) => [*t; 6],
-        Some(v) if v.len() == 6 => std::array::from_fn(|k| v[k]),
-        Some(v) => bail!("--pos-correlation-time takes 1 or 6 values, got {}", v.len()),
-        None => match scenario {
-            Some(s) => {
-                let e = &s.pos.errors;
-                [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
-                    .map(|g| g.tau_s)
-            }
-            None => [0.0; 6],
-        },
-    };
-    ensure!(
-        tau.iter().all(|t| t.is_finite() && *t >= 0.0),
-        "--pos-correlation-time must be ≥ 0 s, got {tau:?}"
-    );
-    Ok(tau.iter().any(|&t| t > 0.0).then_some(tau))
-}
-
-/// Runs podd's pipeline over the folder; returns the EOs.
 /// `--drift auto`: no drift terms when the exposures span less than the shortest positive
 /// POS correlation time, constant and linear terms otherwise.
 fn auto_drift_terms(exposures: &[calib::ExposureInput], tau_s: Option<[f64; 6]>) -> DriftTerms {
@@ -272,42 +225,20 @@ fn auto_drift_terms(exposures: &[calib::ExposureInput], tau_s: Option<[f64; 6]>)
     }
 }
 
-fn fuse(dir: &Path, cfg: &PodConfig) -> anyhow::Result<Vec<podd::fusion::engine::ExposureEo>> {
-    let events = load_emit_folder(dir)?;
-    let mut p = Pipeline::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let bar = progress(events.len() as u64, "fusing raw streams");
-    let mut out = Vec::new();
-    let mut eos = Vec::new();
-    let take = |out: &mut Vec<Output>, eos: &mut Vec<_>| {
-        eos.extend(out.drain(..).filter_map(|o| match o {
-            Output::Eo(eo) => Some(*eo),
-            Output::Decoded(_) => None,
-        }))
-    };
-    for (i, ev) in events.iter().enumerate() {
-        p.push(ev, &mut out);
-        take(&mut out, &mut eos);
-        if i % 4096 == 0 {
-            bar.set_position(i as u64);
-        }
-    }
-    p.finish(&mut out);
-    take(&mut out, &mut eos);
-    bar.finish_and_clear();
-    Ok(eos)
+/// A podsim emit folder's data ([`folder::load`]).
+#[cfg(feature = "sim-rig")]
+fn folder_data(a: &CalibrateArgs) -> anyhow::Result<FusedData> {
+    folder::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())
 }
 
-/// A podsim folder's nominal system (its scenario) and podd's EOs, id = podd's frame number.
+/// Without the simulated rig podctl cannot read a podsim scenario.
+#[cfg(not(feature = "sim-rig"))]
 fn folder_data(a: &CalibrateArgs) -> anyhow::Result<FusedData> {
-    ensure!(a.frame_offset.is_none(), "--frame-offset applies to recordings only");
-    let (scenario, cfg) = folder_config(&a.data)?;
-    let pos_correlation_time_s =
-        pos_correlation_times(a.pos_correlation_time.as_deref(), Some(&scenario))?;
-    let (chain, camera) = nominal_system(&cfg);
-    let eos = fuse(&a.data, &cfg)?;
-    ensure!(!eos.is_empty(), "{}: podd fused no exposure", a.data.display());
-    let eos = eos.into_iter().map(|eo| (eo.exposure.frame, eo)).collect();
-    Ok(FusedData { chain, camera, eos, pos_correlation_time_s, auto_origin: PixelOrigin::Corner })
+    bail!(
+        "{}: a podsim emit folder (scenario.toml); this podctl was built without the `sim-rig` \
+         feature and reads daemon recordings only",
+        a.data.display()
+    )
 }
 
 /// Picks `n_check` check points: the complement of a control set chosen by farthest-point
@@ -348,8 +279,8 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         calib::crs_spec::parse_coordinate_system(&a.cp_system, a.cp_to_wgs84.as_deref())
             .context("--cp-system / --cp-to-wgs84")?;
     let FusedData { mut chain, mut camera, eos, pos_correlation_time_s, auto_origin } =
-        if calibrate_recording::is_recording(&a.data) {
-            calibrate_recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
+        if recording::is_recording(&a.data) {
+            recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
         } else {
             folder_data(a)?
         };
@@ -469,14 +400,12 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         pos_correlation_time_s,
         ..CalibOptions::default()
     };
-    let spinner = ProgressBar::new_spinner();
-    spinner.set_message("bundle adjustment");
-    spinner.enable_steady_tick(std::time::Duration::from_millis(120));
+    let spinner = crate::progress::spinner("bundle adjustment");
     let cal = calibrate(&inputs, &options);
     spinner.finish_and_clear();
     let cal = cal?;
     let mut written = calib::job::write_outputs(&cal, &a.report)?;
-    written.push(calibrate_recording::write_exposure_ids(&a.report, &eos, &ids)?);
+    written.push(recording::write_exposure_ids(&a.report, &eos, &ids)?);
     let file = calib::output::CalibrationFile::from_calibration(&cal).to_toml()?;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)?;

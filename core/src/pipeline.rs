@@ -13,14 +13,32 @@
 //! began `len × byte time` before that (8N1 at the configured baud; `drivers::serial::LineTiming`
 //! makes the same estimate).
 
+use georef::camera::CameraModel;
 use protocols::can::CanFrame;
+use protocols::canopen::profile::GimbalCanProfile;
 use protocols::novatel::framer::{EventRef, Framer};
 use protocols::novatel::header::Header;
 use protocols::novatel::messages::Message;
 
-use crate::fusion::engine::{Engine, ExposureEo, Input};
+use crate::fusion::engine::{Engine, EngineConfig, ExposureEo, Input};
 use crate::ingest::can::CanIngest;
-use crate::rig::config::PodConfig;
+
+/// Everything podd needs to fuse and locate for one pod.
+#[derive(Debug, Clone)]
+pub struct PipelineConfig {
+    /// Fusion engine configuration.
+    pub engine: EngineConfig,
+    /// Interior orientation.
+    pub camera: CameraModel,
+    /// Gimbal bus profile (encoder nodes and conventions, trigger board).
+    pub can: GimbalCanProfile,
+    /// POS serial baud rate (for start-of-frame times).
+    pub pos_baud: u32,
+    /// σ of an image measurement, px.
+    pub pixel_sigma_px: f64,
+    /// σ of the known ground height, m.
+    pub ground_height_sigma_m: f64,
+}
 
 /// How long after the last event [`Pipeline::finish`] ticks the engine, so that every exposure
 /// still waiting for data is finalised (as `rig::replay` does).
@@ -62,6 +80,11 @@ pub struct DecodedLog {
     pub header: Header,
     /// The decoded body.
     pub message: Message,
+    /// What podd derived from it for fusion ([`crate::ingest::novatel::inputs`]: a POS
+    /// solution, its σ, a mark event), exactly as fed to the engine — so consumers (the
+    /// daemon's TPV/ATT publisher) never decode or ingest the log a second time. Not part of
+    /// the recorded payload: replay derives it again.
+    pub inputs: Vec<Input>,
 }
 
 /// Serialised as `{"start_host_ns", "msg", "header", "body"}` (the `/pos/decoded` payload).
@@ -116,7 +139,7 @@ pub struct PipelineError(String);
 
 impl Pipeline {
     /// A pipeline for the pod described by `cfg`.
-    pub fn new(cfg: &PodConfig) -> Result<Self, PipelineError> {
+    pub fn new(cfg: &PipelineConfig) -> Result<Self, PipelineError> {
         let engine = Engine::new(cfg.engine.clone()).map_err(|e| PipelineError(e.to_string()))?;
         Ok(Self {
             engine,
@@ -172,11 +195,14 @@ impl Pipeline {
                 let start = t - ((after + len) as f64 * self.byte_ns).round() as i64;
                 match decoded {
                     Ok(m) => {
-                        crate::ingest::novatel::inputs(Some(start), &h, &m, &mut self.inputs);
+                        let mut derived = Vec::new();
+                        crate::ingest::novatel::inputs(Some(start), &h, &m, &mut derived);
+                        self.inputs.extend_from_slice(&derived);
                         out.push(Output::Decoded(Box::new(DecodedLog {
                             start_host_ns: start,
                             header: h,
                             message: m,
+                            inputs: derived,
                         })));
                     }
                     Err(_) => self.stats.pos_decode_errors += 1,

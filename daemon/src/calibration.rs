@@ -1,6 +1,6 @@
 //! The bridge between podd's fusion and the `calib` crate: podd's exposure EOs → the
 //! adjustment's exposures, the rig's nominal system → the adjustment's starting values, and a
-//! calibration file → the rig's [`PodConfig`].
+//! calibration file → the rig's [`PipelineConfig`].
 //!
 //! Pixel conventions: the rig's camera model (built from a podsim scenario) puts the pixel origin
 //! at the outer top-left corner (podsim's convention); georef's [`CameraConfig`] (and so the
@@ -15,16 +15,16 @@ use georef::camera::{CameraConfig, CameraError, CameraModel};
 use georef::chain::{ChainConfig, GimbalAngles, PosPose};
 use nalgebra::Matrix3;
 
-use crate::fusion::engine::ExposureEo;
+use podd_core::fusion::engine::ExposureEo;
 
-use super::config::PodConfig;
+use podd_core::pipeline::PipelineConfig;
 
 /// Shift from the rig's corner-origin principal point to georef's centre-origin one (px).
 const CORNER_TO_CENTRE_PX: f64 = 0.5;
 
 /// The nominal system of a rig configuration as calib's starting values: the engine's chain
 /// and its camera with the principal point in georef's convention (focal length in px).
-pub fn nominal_system(cfg: &PodConfig) -> (ChainConfig, CameraConfig) {
+pub fn nominal_system(cfg: &PipelineConfig) -> (ChainConfig, CameraConfig) {
     let c = &cfg.camera;
     let camera = CameraConfig {
         image_width_px: c.width_px,
@@ -43,7 +43,10 @@ pub fn nominal_system(cfg: &PodConfig) -> (ChainConfig, CameraConfig) {
 }
 
 /// Replace the rig configuration's chain, camera and boresight σ by a calibration file's.
-pub fn apply_calibration(cfg: &mut PodConfig, cal: &CalibrationFile) -> Result<(), CameraError> {
+pub fn apply_calibration(
+    cfg: &mut PipelineConfig,
+    cal: &CalibrationFile,
+) -> Result<(), CameraError> {
     let m = CameraModel::from_config(&cal.camera)?;
     cfg.camera = CameraModel::new(
         m.focal_length_px,

@@ -42,33 +42,18 @@ use anyhow::{Context, anyhow, bail, ensure};
 use calib::io::PixelOrigin;
 use georef::camera::CameraConfig;
 use georef::chain::ChainConfig;
-use podd::fusion::engine::{ExposureEo, StrobeSource};
-use podd::fusion::exposure::{Exposure, StrobeEdge};
-use podd::pipeline::Output;
 use podd::record::channels::EO;
 use podd::record::reader::RecordedMessage;
 use podd::record::replay::{
     CONFIG_TOML_KEY, ReplayStep, pipeline_outputs, read_recording, recordings, replay_steps,
 };
-use podd::rig::config::PodConfig;
+use podd_core::fusion::engine::{ExposureEo, StrobeSource};
+use podd_core::fusion::exposure::{Exposure, StrobeEdge};
+use podd_core::pipeline::Output;
+use podd_core::pipeline::PipelineConfig;
 
+use super::fused::{FusedData, pos_correlation_times};
 use crate::progress;
-
-/// What `podctl calibrate` takes from its `--data`: the nominal system the adjustment starts
-/// from, podd's EOs with the exposure id each has in the observation files, the POS error
-/// model and what `--pixel-origin auto` means for this input.
-pub struct FusedData {
-    /// Nominal chain.
-    pub chain: ChainConfig,
-    /// Nominal camera.
-    pub camera: CameraConfig,
-    /// (exposure id, EO), in exposure order.
-    pub eos: Vec<(u64, ExposureEo)>,
-    /// POS correlation times N, E, D, roll, pitch, heading (s); `None`: white.
-    pub pos_correlation_time_s: Option<[f64; 6]>,
-    /// The pixel origin of `--pixel-origin auto`.
-    pub auto_origin: PixelOrigin,
-}
 
 /// Whether `--data` names a recording: anything but a folder with a `scenario.toml` (a podsim
 /// emit folder) — an `.mcap` file, a folder of them, or a file to be reported as not one.
@@ -142,8 +127,7 @@ pub fn load(
         );
     }
     let recorded = fused.pos_tau_s.as_deref();
-    let pos_correlation_time_s =
-        super::calibrate::pos_correlation_times(pos_correlation_time.or(recorded), None)?;
+    let pos_correlation_time_s = pos_correlation_times(pos_correlation_time.or(recorded), None)?;
     if pos_correlation_time.is_none() {
         match recorded {
             Some(t) => eprintln!(
@@ -182,7 +166,7 @@ fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Resul
              of the podd daemon (`podd --config`), which stores its configuration there"
         )
     })?;
-    let cfg = PodConfig::from_config(&config)
+    let cfg = podd::service::pipeline_config::from_config(&config)
         .with_context(|| format!("{name}: the recorded configuration"))?;
     let steps = replay_steps(&rec.messages).with_context(|| format!("replaying {name}"))?;
     let bar = progress::spinner(&format!("fusing {name}"));
@@ -236,7 +220,7 @@ fn check_against_recorded(
 fn exposure_ids(
     eos: &[ExposureEo],
     steps: &[ReplayStep],
-    cfg: &PodConfig,
+    cfg: &PipelineConfig,
     frame_offset: Option<i64>,
     name: &str,
 ) -> anyhow::Result<Vec<u64>> {

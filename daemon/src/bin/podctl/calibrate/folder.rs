@@ -1,0 +1,73 @@
+//! `podctl calibrate --data FOLDER` for a `podsim emit` folder (or any folder in its layout):
+//! the nominal system from its `scenario.toml`, podd's EOs from its raw streams. Needs the
+//! `sim-rig` feature (the scenario format is podsim's).
+
+use std::path::Path;
+
+use anyhow::{Context, ensure};
+use calib::io::PixelOrigin;
+use podd::calibration::nominal_system;
+use podd_core::pipeline::{Output, Pipeline, PipelineConfig};
+use podd_rig::replay::load_emit_folder;
+use podsim::scenario::Scenario;
+
+use super::fused::{FusedData, pos_correlation_times};
+
+/// The scenario and rig configuration of a podsim folder.
+fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PipelineConfig)> {
+    let s = podd_rig::replay::folder_scenario(dir)
+        .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
+    let cfg = podd_rig::config::from_scenario(&s, false)?;
+    Ok((s, cfg))
+}
+
+/// Runs podd's pipeline over the folder; returns the EOs.
+fn fuse(
+    dir: &Path,
+    cfg: &PipelineConfig,
+) -> anyhow::Result<Vec<podd_core::fusion::engine::ExposureEo>> {
+    let events = load_emit_folder(dir)?;
+    let mut p = Pipeline::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let bar = crate::progress::items(events.len() as u64, "fusing raw streams");
+    let mut out = Vec::new();
+    let mut eos = Vec::new();
+    let take = |out: &mut Vec<Output>, eos: &mut Vec<_>| {
+        eos.extend(out.drain(..).filter_map(|o| match o {
+            Output::Eo(eo) => Some(*eo),
+            Output::Decoded(_) => None,
+        }))
+    };
+    for (i, ev) in events.iter().enumerate() {
+        p.push(ev, &mut out);
+        take(&mut out, &mut eos);
+        if i % 4096 == 0 {
+            bar.set_position(i as u64);
+        }
+    }
+    p.finish(&mut out);
+    take(&mut out, &mut eos);
+    bar.finish_and_clear();
+    Ok(eos)
+}
+
+/// A podsim folder's nominal system (its scenario) and podd's EOs, id = podd's frame number.
+/// `pos_correlation_time`: the `--pos-correlation-time` values, if given (else the scenario's
+/// `[pos.errors]` τ).
+pub fn load(
+    dir: &Path,
+    frame_offset: Option<i64>,
+    pos_correlation_time: Option<&[f64]>,
+) -> anyhow::Result<FusedData> {
+    ensure!(frame_offset.is_none(), "--frame-offset applies to recordings only");
+    let (scenario, cfg) = folder_config(dir)?;
+    let e = &scenario.pos.errors;
+    let scenario_tau_s =
+        [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
+            .map(|g| g.tau_s);
+    let pos_correlation_time_s = pos_correlation_times(pos_correlation_time, Some(scenario_tau_s))?;
+    let (chain, camera) = nominal_system(&cfg);
+    let eos = fuse(dir, &cfg)?;
+    ensure!(!eos.is_empty(), "{}: podd fused no exposure", dir.display());
+    let eos = eos.into_iter().map(|eo| (eo.exposure.frame, eo)).collect();
+    Ok(FusedData { chain, camera, eos, pos_correlation_time_s, auto_origin: PixelOrigin::Corner })
+}

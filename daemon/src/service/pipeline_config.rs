@@ -1,0 +1,37 @@
+//! The fusion configuration ([`PipelineConfig`]) a service configuration file describes.
+
+use georef::camera::{CameraError, CameraModel};
+use podd_core::pipeline::PipelineConfig;
+
+use crate::service::config::Config;
+
+/// The pipeline configuration of a `podd.toml`: engine (geometry, clock, options), camera, CAN
+/// profile, POS baud, and the target σ's of `[target]`.
+pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
+    Ok(PipelineConfig {
+        engine: c.engine_config(),
+        camera: CameraModel::from_config(&c.camera)?,
+        can: c.devices.can.as_ref().map(|d| d.profile).unwrap_or_default(),
+        pos_baud: c.devices.pos.baud,
+        pixel_sigma_px: c.target.pixel_sigma_px,
+        ground_height_sigma_m: c.target.height_sigma_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_example_config_maps_field_by_field() {
+        let text = include_str!("../../podd.example.toml");
+        let c = crate::service::config::parse(text, "podd.example.toml").unwrap();
+        let p = from_config(&c).unwrap();
+        assert_eq!(p.pos_baud, 230_400);
+        // 35 mm / 3.76 µm.
+        assert!((p.camera.focal_length_px - 35.0e3 / 3.76).abs() < 1e-9);
+        assert_eq!(p.can.trigger_node, 16);
+        assert_eq!(p.engine.options.exposure.frame_period_ns, 500_000_000);
+        assert_eq!(p.engine.chain.lever_arm_m, [0.12, -0.03, 0.25]);
+    }
+}

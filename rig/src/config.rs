@@ -1,0 +1,184 @@
+//! The podd configuration an integrator would write for the pod a podsim scenario describes.
+//!
+//! Only what a real installation knows goes in: the nominal calibration (mounting, boresight,
+//! interior orientation, encoder conventions), the device rates and the sensors' specified σ.
+//! Nothing of podsim's error realisation or truth is used.
+//!
+//! Pixel convention: podsim puts the image origin at the outer top-left corner (pixel (i, j)
+//! centred at (i + ½, j + ½)); the camera model here is built with the same convention
+//! (`cx = width/2 + offset`), so observations are used as given.
+
+use georef::camera::{BrownConrady, CameraError, CameraModel};
+use georef::chain::{ChainConfig, GimbalConfig, PosPlacement};
+use podsim::scenario::Scenario;
+use protocols::canopen::encoder::{Direction, EncoderAxisConfig};
+use protocols::canopen::profile::GimbalCanProfile;
+
+use podd_core::clock::envelope::EnvelopeConfig;
+use podd_core::clock::pps::PpsConfig;
+use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
+use podd_core::fusion::exposure::{ExposureConfig, StrobeEdge};
+use podd_core::pipeline::PipelineConfig;
+
+fn encoder(spec: &podsim::scenario::EncoderSpec) -> EncoderAxisConfig {
+    let steps = 1u64 << spec.resolution_bits.min(31);
+    let dir = if spec.direction < 0 { Direction::Reverse } else { Direction::Forward };
+    // podsim's encoder reads `dir·angle + zero`; protocols maps counts → `dir·counts·step − z`,
+    // so z = dir·zero.
+    EncoderAxisConfig {
+        node: spec.node_id,
+        steps_per_turn: steps as u32,
+        direction: dir,
+        zero_offset_rad: f64::from(spec.direction.signum()) * spec.zero_offset_deg.to_radians(),
+        ..EncoderAxisConfig::default()
+    }
+}
+
+/// The configuration for a scenario's pod. `perfect`: the scenario runs with all sensor noise
+/// off, so podd is told its sensors are (nearly) perfect too.
+pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, CameraError> {
+    let m = &s.mounting;
+    let e = &s.pos.errors;
+    let c = &s.camera;
+    // The integrator's beliefs: `[nominal]` where given, else the true value.
+    let n = s.nominal.clone().unwrap_or_default();
+    let focal_mm = n.focal_length_mm.unwrap_or(c.focal_length_mm);
+    let offset_px = n.principal_offset_px.unwrap_or(c.principal_offset_px);
+    let [k1, k2, k3, p1, p2] = n.distortion.unwrap_or([c.k1, c.k2, c.k3, c.p1, c.p2]);
+    let camera = CameraModel::new(
+        focal_mm / (c.pixel_pitch_um * 1e-3),
+        f64::from(c.width_px) / 2.0 + offset_px[0],
+        f64::from(c.height_px) / 2.0 + offset_px[1],
+        c.width_px,
+        c.height_px,
+        BrownConrady { k1, k2, k3, p1, p2 },
+    )?;
+    let mut az_spec = m.azimuth_encoder.clone();
+    let mut el_spec = m.elevation_encoder.clone();
+    az_spec.zero_offset_deg = n.azimuth_zero_offset_deg.unwrap_or(az_spec.zero_offset_deg);
+    el_spec.zero_offset_deg = n.elevation_zero_offset_deg.unwrap_or(el_spec.zero_offset_deg);
+    let az = encoder(&az_spec);
+    let el = encoder(&el_spec);
+    let step =
+        |a: &EncoderAxisConfig| std::f64::consts::TAU / f64::from(a.steps_per_turn) / 12f64.sqrt();
+    let tiny = 1e-9;
+    let engine = EngineConfig {
+        chain: ChainConfig {
+            pos_placement: PosPlacement::Base,
+            mount_rpy_deg: m.mount_rotation_deg,
+            lever_arm_m: n.lever_arm_m.unwrap_or(m.lever_arm_m),
+            camera_offset_m: m.camera_offset_m,
+            gimbal: GimbalConfig::default(),
+            boresight_rpy_deg: n.boresight_deg.unwrap_or(m.boresight_deg),
+        },
+        host_pps: PpsConfig::default(),
+        envelope: EnvelopeConfig {
+            latency_min_ns: (s.pos.latency_min_ms * 1e6).round() as i64,
+            latency_sigma_ns: 100_000.0,
+            ..EnvelopeConfig::default()
+        },
+        trigger_pps: PpsConfig { edge_sigma_ns: 1_000.0, ..PpsConfig::default() },
+        options: FusionOptions {
+            exposure: ExposureConfig {
+                frame_period_ns: (1e9 / c.fps).round() as i64,
+                exposure_ns: (c.exposure_us * 1e3).round() as i64,
+                strobe_edge: StrobeEdge::Start,
+                mark_sigma_ns: 20.0,
+            },
+            strobe_source: if s.pos.event_marks {
+                StrobeSource::Mark
+            } else {
+                StrobeSource::TriggerBoard
+            },
+            mark_input: 1,
+            gimbal_present: true,
+            max_extrapolation_ns: 20_000_000,
+            max_wait_ns: 300_000_000,
+            pos_sigma_max_age_ns: 3_000_000_000,
+            default_position_sigma_m: if perfect {
+                [tiny; 3]
+            } else {
+                [e.north_m.sigma, e.east_m.sigma, e.down_m.sigma]
+            },
+            default_attitude_sigma_deg: if perfect {
+                [tiny; 3]
+            } else {
+                [e.roll_deg.sigma, e.pitch_deg.sigma, e.heading_deg.sigma]
+            },
+            encoder_sigma_rad: [step(&az), step(&el)],
+            boresight_sigma_deg: [0.0; 3],
+            gimbal_accel_sigma_rps2: 1.0,
+            buffer_samples: 8192,
+        },
+    };
+    let can = GimbalCanProfile {
+        azimuth: az,
+        elevation: el,
+        trigger_board: true,
+        trigger_node: s.can.trigger.node_id,
+    };
+    Ok(PipelineConfig {
+        engine,
+        camera,
+        can,
+        pos_baud: s.pos.baud,
+        pixel_sigma_px: if perfect { tiny } else { c.observation_sigma_px },
+        ground_height_sigma_m: 0.0,
+    })
+}
+
+/// Whether a scenario already has every POS and image noise off (e.g. a perfect-sensor emit
+/// being replayed): podd is then told its sensors are perfect, as with `--perfect-sensors`.
+pub fn is_perfect(s: &Scenario) -> bool {
+    let e = &s.pos.errors;
+    [
+        e.north_m.sigma,
+        e.east_m.sigma,
+        e.down_m.sigma,
+        e.roll_deg.sigma,
+        e.pitch_deg.sigma,
+        e.heading_deg.sigma,
+    ]
+    .iter()
+    .all(|&x| x == 0.0)
+        && s.camera.observation_sigma_px == 0.0
+}
+
+/// Turn every sensor noise of a scenario off (the `--perfect-sensors` run): POS error
+/// processes, velocity noise, image measurement noise, PPS and trigger jitter. Deterministic
+/// timing (latencies, clock drift, byte times) and encoder quantisation stay: they are not noise
+/// but properties podd must model.
+pub fn make_perfect(s: &mut Scenario) {
+    let e = &mut s.pos.errors;
+    for g in [
+        &mut e.north_m,
+        &mut e.east_m,
+        &mut e.down_m,
+        &mut e.roll_deg,
+        &mut e.pitch_deg,
+        &mut e.heading_deg,
+    ] {
+        g.sigma = 0.0;
+    }
+    e.velocity_sigma_mps = 0.0;
+    s.camera.observation_sigma_px = 0.0;
+    s.gnss.pps_jitter_ns = 0.0;
+    s.gnss.horizontal_error.sigma = 0.0;
+    s.gnss.vertical_error.sigma = 0.0;
+    s.can.trigger.jitter_ns = 0.0;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn make_perfect_gives_a_perfect_scenario() {
+        let mut s = Scenario::load("tower-crane").unwrap();
+        assert!(!is_perfect(&s));
+        make_perfect(&mut s);
+        assert!(is_perfect(&s));
+        s.camera.observation_sigma_px = 0.1;
+        assert!(!is_perfect(&s));
+    }
+}

@@ -54,7 +54,8 @@ use serde::{Deserialize, Serialize};
 use crate::attitude::{
     body_to_local, body_to_novatel_angles, ecef_from_ned, rotation_from_rpy_zyx,
 };
-use crate::intersect::{Ellipsoid, ecef_to_geodetic, geodetic_to_ecef};
+use crate::ecef::{ecef_to_geodetic, geodetic_to_ecef};
+use crate::ellipsoid::Ellipsoid;
 
 /// Where the POS sits relative to the gimbal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

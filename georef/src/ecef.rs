@@ -184,6 +184,19 @@ fn meridian_foot_oblate(a: f64, e2: f64, r: f64, z: f64) -> (f64, f64, f64) {
     (zk, rk, h)
 }
 
+/// Geodetic (latitude, longitude in radians, ellipsoidal height in m) → ECEF (m), through
+/// [`Ellipsoid::geodetic_to_ecef`], on bare vectors.
+pub fn geodetic_to_ecef(ell: &Ellipsoid, lat_rad: f64, lon_rad: f64, h_m: f64) -> Vector3<f64> {
+    ell.geodetic_to_ecef(&Geodetic { lat_rad, lon_rad, height_m: h_m }).to_vector()
+}
+
+/// ECEF (m) → geodetic `(lat_rad, lon_rad, h_m)`, through the exact
+/// [`Ellipsoid::ecef_to_geodetic`] (Vermeille 2011), as a tuple.
+pub fn ecef_to_geodetic(ell: &Ellipsoid, p: &Vector3<f64>) -> (f64, f64, f64) {
+    let g = ell.ecef_to_geodetic(&Ecef::from_vector(p));
+    (g.lat_rad, g.lon_rad, g.height_m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

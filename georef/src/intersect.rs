@@ -25,8 +25,8 @@ use nalgebra::{Matrix3, SMatrix, Unit, Vector3};
 use crate::attitude::ecef_from_ned;
 use crate::camera::{CameraError, CameraModel};
 use crate::chain::CameraPose;
-use crate::ecef::{Ecef, Geodetic};
 
+pub use crate::ecef::{ecef_to_geodetic, geodetic_to_ecef};
 pub use crate::ellipsoid::Ellipsoid;
 
 /// Errors of the intersection routines.
@@ -62,19 +62,6 @@ pub enum IntersectError {
     /// The pixel could not be turned into a ray.
     #[error(transparent)]
     Camera(#[from] CameraError),
-}
-
-/// Geodetic (latitude, longitude in radians, ellipsoidal height in m) → ECEF (m), through the
-/// crate's [`crate::ecef`] conversion.
-pub fn geodetic_to_ecef(ell: &Ellipsoid, lat_rad: f64, lon_rad: f64, h_m: f64) -> Vector3<f64> {
-    ell.geodetic_to_ecef(&Geodetic { lat_rad, lon_rad, height_m: h_m }).to_vector()
-}
-
-/// ECEF (m) → geodetic `(lat_rad, lon_rad, h_m)`, through the crate's exact [`crate::ecef`]
-/// conversion (Vermeille 2011).
-pub fn ecef_to_geodetic(ell: &Ellipsoid, p: &Vector3<f64>) -> (f64, f64, f64) {
-    let g = ell.ecef_to_geodetic(&Ecef::from_vector(p));
-    (g.lat_rad, g.lon_rad, g.height_m)
 }
 
 /// Geodetic height only (no trigonometry): the hot path of [`intersect_height`], kept apart

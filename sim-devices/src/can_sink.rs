@@ -12,7 +12,29 @@ use std::sync::Arc;
 use drivers::can::datagram::DatagramEndpoint;
 use protocols::can::CanFrame;
 
-use crate::run::{CanSink, HostFrame};
+/// A frame another endpoint put on the bus, as podsim's CAN endpoint received it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HostFrame {
+    /// The frame.
+    pub frame: CanFrame,
+    /// When the sender put it on the bus, host `CLOCK_MONOTONIC` ns, where the transport says
+    /// (the datagram bus carries the sender's send stamp).
+    pub sent_host_ns: Option<i64>,
+    /// When podsim received it, host `CLOCK_MONOTONIC` ns.
+    pub rx_host_ns: i64,
+}
+
+/// Where `run` puts CAN frames: the datagram CAN bus ([`DatagramSink`]) or a
+/// SocketCAN interface ([`crate::socketcan_sink::SocketCanSink`]).
+pub trait CanSink: Send {
+    /// Send a frame now; returns the host `CLOCK_MONOTONIC` send time, ns.
+    fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64>;
+    /// What `rig.json` says about this sink (`{"transport": …}`).
+    fn describe(&self) -> serde_json::Value;
+    /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
+    /// own receive thread). Used with `can.sync_from_host`.
+    fn subscribe(&mut self, on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()>;
+}
 
 /// A datagram-bus endpoint driven from podsim's (synchronous) threads. Its runtime has one
 /// worker thread of its own, which drives the socket (and the receive task once subscribed).

@@ -39,7 +39,9 @@ use crate::devices::can_bus::{BusFrame, CanBusModel, CanMessage};
 use crate::devices::gnss::PpsEdge;
 use crate::devices::trigger::{Exposure, TriggerModel};
 use crate::faults::FaultSchedule;
-use crate::run::{CanSink, HostFrame, monotonic_ns};
+use drivers::clock::monotonic_ns;
+
+use crate::can_sink::{CanSink, HostFrame};
 use crate::wire::Encoders;
 use crate::world::World;
 

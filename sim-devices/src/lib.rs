@@ -46,6 +46,7 @@ pub mod pointing;
 pub mod protocol_encoders;
 pub mod pty_link;
 pub mod replay;
+pub mod rig;
 pub mod run;
 pub mod scenario;
 pub mod serial_line;

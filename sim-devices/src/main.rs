@@ -162,17 +162,19 @@ fn main() -> anyhow::Result<()> {
                 rig_file,
                 truth_dir,
             };
-            let sink: Box<dyn podsim::run::CanSink> = match &world.scenario.transports.can_iface {
-                Some(iface) => Box::new(podsim::socketcan_sink::SocketCanSink::open(iface)?),
-                None => {
-                    let bus_dir = std::path::PathBuf::from(&world.scenario.transports.can_bus_dir);
-                    Box::new(
-                        podsim::can_sink::DatagramSink::join(&bus_dir, "podsim").with_context(
-                            || format!("joining the datagram CAN bus {}", bus_dir.display()),
-                        )?,
-                    )
-                }
-            };
+            let sink: Box<dyn podsim::can_sink::CanSink> =
+                match &world.scenario.transports.can_iface {
+                    Some(iface) => Box::new(podsim::socketcan_sink::SocketCanSink::open(iface)?),
+                    None => {
+                        let bus_dir =
+                            std::path::PathBuf::from(&world.scenario.transports.can_bus_dir);
+                        Box::new(
+                            podsim::can_sink::DatagramSink::join(&bus_dir, "podsim").with_context(
+                                || format!("joining the datagram CAN bus {}", bus_dir.display()),
+                            )?,
+                        )
+                    }
+                };
             let sum = podsim::run::run(world, &mut enc, Some(sink), &opts)?;
             println!("{sum:#?}");
         }

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use crate::pty_link::PtyLink;
-use crate::run::monotonic_ns;
+use drivers::clock::monotonic_ns;
 
 /// One chunk to write: `bytes[offset..offset + len]` when the clock reaches `at_ns` (relative).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -23,11 +23,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use protocols::can::CanFrame;
 
+use crate::can_sink::CanSink;
 use crate::devices::can_bus::CanBusModel;
 use crate::devices::rng_for;
-use crate::emit::{Rig, streams};
 use crate::host_sync_bus::{BusInput, HostSyncBus};
 use crate::pty_link::PtyLink;
+use crate::rig::{Rig, streams};
 use crate::scenario::{FaultKind, FaultTarget};
 use crate::truth::TruthWriter;
 use crate::wire::{Encoders, Link, SerialPipeline};
@@ -40,7 +41,7 @@ extern "C" fn on_signal(_: libc::c_int) {
 }
 
 /// Host `CLOCK_MONOTONIC`, ns (the drivers' clock, so podsim and podd agree on the host base).
-pub use drivers::clock::monotonic_ns;
+use drivers::clock::monotonic_ns;
 
 fn sleep_until_mono(target_ns: i64) {
     loop {
@@ -80,30 +81,6 @@ pub struct RunSummary {
     pub can_frames: u64,
     /// The real-time bus's counters (`can.sync_from_host` only).
     pub host_sync: crate::host_sync_bus::HostSyncCounts,
-}
-
-/// A frame another endpoint put on the bus, as podsim's CAN endpoint received it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct HostFrame {
-    /// The frame.
-    pub frame: CanFrame,
-    /// When the sender put it on the bus, host `CLOCK_MONOTONIC` ns, where the transport says
-    /// (the datagram bus carries the sender's send stamp).
-    pub sent_host_ns: Option<i64>,
-    /// When podsim received it, host `CLOCK_MONOTONIC` ns.
-    pub rx_host_ns: i64,
-}
-
-/// Where `run` puts CAN frames: the datagram CAN bus ([`crate::can_sink::DatagramSink`]) or a
-/// SocketCAN interface ([`crate::socketcan_sink::SocketCanSink`]).
-pub trait CanSink: Send {
-    /// Send a frame now; returns the host `CLOCK_MONOTONIC` send time, ns.
-    fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64>;
-    /// What `rig.json` says about this sink (`{"transport": …}`).
-    fn describe(&self) -> serde_json::Value;
-    /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
-    /// own receive thread). Used with `can.sync_from_host`.
-    fn subscribe(&mut self, on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()>;
 }
 
 enum Action {

@@ -25,7 +25,7 @@ use drivers::can::socketcan_link::{SocketCanLink, interface_is_up};
 use drivers::clock::{SharedOffset, monotonic_ns};
 use protocols::can::CanFrame;
 
-use crate::run::{CanSink, HostFrame};
+use crate::can_sink::{CanSink, HostFrame};
 
 /// Why a SocketCAN interface could not be opened.
 #[derive(Debug, thiserror::Error)]

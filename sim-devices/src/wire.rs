@@ -11,8 +11,8 @@ use crate::devices::can_bus::CanMessage;
 use crate::devices::gnss::GnssFix;
 use crate::devices::pos::PosMessage;
 use crate::devices::rng_for;
-use crate::emit::{Window, streams};
 use crate::faults::{FaultSchedule, SerialFaultInjector};
+use crate::rig::{Window, streams};
 use crate::scenario::{FaultTarget, Scenario};
 use crate::serial_line::SerialLine;
 

@@ -15,15 +15,17 @@ pub mod datagram;
 pub mod driver;
 pub mod filter;
 pub mod link;
+pub mod received;
 pub mod socketcan_link;
 
 pub use bus_error::{BusErrorInfo, ControllerState};
 pub use driver::{CanConfig, CanEvent, CanHandle, SyncConfig, TransportConfig, spawn_can};
 pub use filter::CanFilter;
-pub use link::{CanLink, LinkError, Received, StampSource};
+pub use link::{CanLink, LinkError};
+pub use received::{Received, StampSource};
 
-/// The CANopen SYNC identifier (CiA 301 default COB-ID).
-pub const SYNC_ID: u16 = 0x080;
+/// The SYNC COB-ID (CiA 301), owned by `protocols::canopen`.
+pub use protocols::canopen::SYNC_COB_ID as SYNC_ID;
 
 /// Whether this process can create `AF_CAN` sockets (false on kernels built without CAN,
 /// where `socket(AF_CAN, …)` fails with `EAFNOSUPPORT`).

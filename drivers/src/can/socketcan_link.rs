@@ -17,7 +17,7 @@ use tokio::io::Interest;
 use tokio::io::unix::AsyncFd;
 
 use super::filter::CanFilter;
-use super::link::{Received, StampSource};
+use super::received::{Received, StampSource};
 use crate::clock::{ClockStep, SharedOffset, monotonic_ns};
 
 /// Convert to the kernel's frame type.

@@ -9,7 +9,7 @@
 //! ten, so the result is the correctly rounded value of the printed digits (Clinger's fast path).
 //! Longer fields fall back to the standard library's correctly rounded `str::parse::<f64>`.
 
-use super::DecodeErrorKind;
+use super::error::DecodeErrorKind;
 use super::time::{NmeaDate, UtcTime};
 
 /// Exact powers of ten representable in `f64` (10^0 … 10^22).

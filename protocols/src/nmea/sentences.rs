@@ -4,12 +4,12 @@
 //! angles are degrees, speeds metres per second (converted from knots, 1 kn = 1852/3600 m/s),
 //! lengths metres.
 
+use super::error::{DecodeError, DecodeErrorKind};
 use super::fields::{
     FieldIter, count_fields, parse_char, parse_ddmmyy, parse_f64, parse_i16, parse_latlon,
     parse_time, parse_u8, parse_u16,
 };
 use super::time::{NmeaDate, UtcTime};
-use super::{DecodeError, DecodeErrorKind};
 use serde::{Serialize, Serializer};
 
 /// Metres per second in one knot (exactly 1852 m per hour).

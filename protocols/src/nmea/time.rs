@@ -1,6 +1,6 @@
 //! UTC time of day and dates as NMEA prints them, and the two-digit-year resolver.
 
-use super::DecodeErrorKind;
+use super::error::DecodeErrorKind;
 use serde::{Serialize, Serializer};
 
 /// Nanoseconds in one second.

@@ -140,6 +140,19 @@ pub enum LocateError {
     /// The ray does not reach the surface (or the pixel cannot be undistorted).
     #[error(transparent)]
     Intersect(#[from] georef::intersect::IntersectError),
+    /// The pixel is not on the sensor (pixel-centre convention: edges at −0.5 and size − 0.5):
+    /// the camera model says nothing about rays outside the image, so no target is given.
+    #[error("pixel ({u_px}, {v_px}) is outside the {width_px}×{height_px} image")]
+    OutsideImage {
+        /// Requested column, px.
+        u_px: f64,
+        /// Requested row, px.
+        v_px: f64,
+        /// Image width, px.
+        width_px: u32,
+        /// Image height, px.
+        height_px: u32,
+    },
 }
 
 /// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on the `[target]` surface.
@@ -150,6 +163,14 @@ pub fn locate(
     u_px: f64,
     v_px: f64,
 ) -> Result<Target, LocateError> {
+    if !camera.contains(u_px, v_px) {
+        return Err(LocateError::OutsideImage {
+            u_px,
+            v_px,
+            width_px: camera.width_px,
+            height_px: camera.height_px,
+        });
+    }
     let ell = Ellipsoid::WGS84;
     let pose = eo.camera_pose();
     let cov = eo.covariance_matrix();
@@ -262,6 +283,22 @@ mod tests {
         assert_eq!(t.frame, 7);
         // Vertical σ at nadir: the height σ.
         assert!((t.sigma_neu_m[2] - 0.1).abs() < 1e-3, "{:?}", t.sigma_neu_m);
+    }
+
+    #[test]
+    fn pixels_off_the_sensor_are_refused() {
+        let cam =
+            CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
+        // The sensor's outer edges (pixel centres 0 … 999, edges −0.5 … 999.5) still locate.
+        for (u, v) in [(-0.5, -0.5), (999.5, 799.5), (0.0, 799.0)] {
+            assert!(locate(&cam, &target_cfg(), &eo(7), u, v).is_ok(), "({u}, {v})");
+        }
+        for (u, v) in
+            [(-1e6, 400.0), (-0.51, 400.0), (999.51, 400.0), (500.0, 800.0), (f64::NAN, 0.0)]
+        {
+            let e = locate(&cam, &target_cfg(), &eo(7), u, v).unwrap_err();
+            assert!(matches!(e, LocateError::OutsideImage { .. }), "({u}, {v}): {e}");
+        }
     }
 
     #[test]

@@ -13,6 +13,7 @@ use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
 use serde::{Deserialize, Serialize};
 
 use crate::fusion::engine::ExposureEo;
+use crate::fusion::integrity::Reasons;
 
 /// The surface `?LOCATE` intersects pixel rays with, and the σ's of the measurement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -64,6 +65,9 @@ pub struct Target {
     pub range_m: f64,
     /// The EO it came from was degraded.
     pub degraded: bool,
+    /// Why (the EO's reasons; empty when not degraded).
+    #[serde(default, skip_serializing_if = "Reasons::is_empty")]
+    pub reasons: Reasons,
 }
 
 /// The recent EOs, by arrival order.
@@ -202,6 +206,7 @@ pub fn locate(
         ],
         range_m: (p.point_ecef_m - pose.position_ecef_m).norm(),
         degraded: eo.flags.degraded,
+        reasons: eo.flags.reasons,
     })
 }
 
@@ -256,6 +261,7 @@ mod tests {
                 pos_sigma_fresh: true,
                 time_state: SyncState::Locked,
                 degraded: false,
+                reasons: Reasons::NONE,
             },
             mark_check: None,
         }

@@ -53,6 +53,12 @@ struct RigArgs {
     /// Also write the report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Also write one CSV row per located observation here (`frame,point_id,lat_deg,…,
+    /// degraded,reasons`): the located point, its 3×3 covariance in local north/east/up, and
+    /// its EO's degraded flag and reasons — to check podd's σ against the survey without
+    /// trusting podd's own evaluation.
+    #[arg(long)]
+    residuals: Option<PathBuf>,
     /// Replay a `podsim emit` folder (as fast as it can) instead of running the live rig.
     #[arg(long)]
     replay: Option<PathBuf>,
@@ -121,6 +127,7 @@ mod rig {
                 (self.seed.is_some(), "--seed"),
                 (self.perfect_sensors, "--perfect-sensors"),
                 (self.report.is_some(), "--report"),
+                (self.residuals.is_some(), "--residuals"),
                 (self.replay.is_some(), "--replay"),
                 (self.offline, "--offline"),
                 (self.keep.is_some(), "--keep"),
@@ -216,7 +223,8 @@ mod rig {
             let out = replay::replay(&dir, &cfg)?;
             (out.eos, dir.join("truth"), out.engine, out.pos_stats, out.can_stats)
         };
-        let (report, counts) = evaluate::evaluate(&scenario.name, &truth_dir, &eos, &cfg)?;
+        let evaluate::Evaluation { report, counts, rows } =
+            evaluate::evaluate_observations(&scenario.name, &truth_dir, &eos, &cfg)?;
         println!("{}", report.table());
         println!(
             "POS frames {} (CRC failures {}), CAN: {} encoder samples, {} trigger reports; host clock {:?}",
@@ -234,6 +242,16 @@ mod rig {
             counts.gimbal_el_rms_urad
         );
         println!(
+            "integrity: {} hazardous (squared Mahalanobis > {} on a non-degraded EO), max {:.1}; max plane error {:.3} m; {} POS time jumps, {} MARKxPVA disagreements, {} trigger restarts",
+            counts.hazardous,
+            evaluate::HAZARD_MAHALANOBIS2,
+            counts.max_mahalanobis2,
+            counts.max_plane_error_m,
+            engine.stats().pos_time.jumps,
+            engine.stats().mark_disagreements,
+            engine.stats().trigger_restarts,
+        );
+        println!(
             "observations without EO {}, on degraded EOs {}, failed {}; done in {:.1} s",
             counts.observations_without_eo,
             counts.observations_on_degraded,
@@ -242,6 +260,18 @@ mod rig {
         );
         if cli.keep.is_none() && cli.replay.is_none() {
             let _ = std::fs::remove_dir_all(&dir);
+        }
+        if let Some(path) = &cli.residuals {
+            use std::io::Write as _;
+            let mut w = std::io::BufWriter::new(
+                std::fs::File::create(path)
+                    .with_context(|| format!("writing {}", path.display()))?,
+            );
+            writeln!(w, "{}", evaluate::RESIDUALS_HEADER)?;
+            for r in &rows {
+                writeln!(w, "{}", r.csv())?;
+            }
+            w.flush().with_context(|| format!("writing {}", path.display()))?;
         }
         if let Some(path) = &cli.report {
             let mut v = serde_json::to_value(&report)?;

@@ -11,6 +11,7 @@ use podd::export::{ExportEo, ExportOptions, Format, export};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
 use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::integrity::Reasons;
 
 const LAT_DEG: f64 = 30.5283;
 const LON_DEG: f64 = 114.3572;
@@ -60,6 +61,7 @@ fn eo(frame: u64, x: [f64; 3], y: [f64; 3], z: [f64; 3], degraded: bool) -> Expo
             pos_sigma_fresh: true,
             time_state: SyncState::Locked,
             degraded,
+            reasons: if degraded { Reasons::POS_STALE } else { Reasons::NONE },
         },
         mark_check: None,
     }

@@ -19,6 +19,7 @@ use podd::service::server::{Hub, Locator, Server, ServerConfig};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
 use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::integrity::Reasons;
 use serde_json::Value;
 
 /// 2017-01-01 00:00:00 UTC on the GPS time scale (18 leap seconds).
@@ -63,6 +64,7 @@ fn exposure_eo(frame: u64) -> ExposureEo {
             pos_sigma_fresh: true,
             time_state: SyncState::Locked,
             degraded: frame % 2 == 1,
+            reasons: if frame % 2 == 1 { Reasons::POS_STALE } else { Reasons::NONE },
         },
         mark_check: None,
     }
@@ -84,6 +86,7 @@ fn target(frame: u64, u: f64, v: f64) -> Target {
         sigma_neu_m: [0.42, 0.37, 1.25],
         range_m: 612.3,
         degraded: false,
+        reasons: Reasons::NONE,
     }
 }
 

@@ -15,6 +15,7 @@ use podd::service::server::{Hub, Locator, NoLocator, Server, ServerConfig};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
 use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::integrity::Reasons;
 use serde_json::Value;
 
 const GPS_2017_NS: i64 = 1_167_264_018 * 1_000_000_000;
@@ -60,6 +61,7 @@ fn eo(frame: u64) -> ExposureEo {
             pos_sigma_fresh: true,
             time_state: SyncState::Locked,
             degraded: false,
+            reasons: Reasons::NONE,
         },
         mark_check: None,
     }
@@ -351,6 +353,7 @@ impl Locator for FixedLocator {
             sigma_neu_m: [0.1, 0.1, 0.2],
             range_m: 150.0,
             degraded: false,
+            reasons: Reasons::NONE,
         })
     }
 }

@@ -4,6 +4,7 @@ use podd::service::gpsd_json::*;
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, PosSigma, SampleQuality};
 use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::integrity::Reasons;
 use serde_json::Value;
 
 /// 2017-01-01T00:00:00Z is GPS second 1 167 264 018 (GPS week 1930, 0 s of week, + 18 leap
@@ -171,6 +172,7 @@ fn eo() -> ExposureEo {
             pos_sigma_fresh: true,
             time_state: SyncState::Locked,
             degraded: false,
+            reasons: Reasons::NONE,
         },
         mark_check: None,
     }

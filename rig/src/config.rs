@@ -109,6 +109,10 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
             boresight_sigma_deg: [0.0; 3],
             gimbal_accel_sigma_rps2: 1.0,
             buffer_samples: 8192,
+            pos_time_tolerance_ns: podd_core::fusion::engine::DEFAULT_POS_TIME_TOLERANCE_NS,
+            pos_time_hold_ns: podd_core::fusion::engine::DEFAULT_POS_TIME_HOLD_NS,
+            mark_tolerance_m: podd_core::fusion::engine::DEFAULT_MARK_TOLERANCE_M,
+            mark_tolerance_rad: podd_core::fusion::engine::DEFAULT_MARK_TOLERANCE_RAD,
         },
     };
     let can = GimbalCanProfile {

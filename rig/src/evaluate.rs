@@ -22,6 +22,7 @@ use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3};
 use crate::replay::{Csv, ReplayError};
 use crate::report::{Report, ReportInputs, Residual};
 use podd_core::fusion::engine::ExposureEo;
+use podd_core::fusion::integrity::Reasons;
 use podd_core::pipeline::PipelineConfig;
 
 /// A camera ray: origin (ECEF) and direction.
@@ -59,6 +60,76 @@ pub struct EvaluationCounts {
     pub gimbal_az_rms_urad: f64,
     /// RMS of the gimbal elevation used against the truth (µrad).
     pub gimbal_el_rms_urad: f64,
+    /// Hazardously misleading outputs: located points on *non-degraded* EOs whose horizontal
+    /// error against the survey has a squared Mahalanobis distance (2 dof, with podd's own
+    /// covariance) above [`HAZARD_MAHALANOBIS2`] — a confident answer that is wrong.
+    pub hazardous: usize,
+    /// Largest squared Mahalanobis distance of a located point on a non-degraded EO.
+    pub max_mahalanobis2: f64,
+    /// Largest horizontal error of a located point on a non-degraded EO (m).
+    pub max_plane_error_m: f64,
+}
+
+/// Squared Mahalanobis distance (2 dof) beyond which a located point on a non-degraded EO is
+/// hazardously misleading: 30 ≈ 5.5σ; a 2-dof χ² exceeds it with probability e^−15 ≈ 3e-7.
+pub const HAZARD_MAHALANOBIS2: f64 = 30.0;
+
+/// One located observation (the `--residuals` CSV row).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservationRow {
+    /// Frame (podsim's exposure index).
+    pub frame: i64,
+    /// Control point id.
+    pub point_id: String,
+    /// Located latitude, deg.
+    pub lat_deg: f64,
+    /// Located longitude, deg.
+    pub lon_deg: f64,
+    /// Located ellipsoidal height, m.
+    pub h_m: f64,
+    /// Covariance in local north/east/up at the point, m².
+    pub cov_neu_m2: [[f64; 3]; 3],
+    /// The EO was degraded.
+    pub degraded: bool,
+    /// Why.
+    pub reasons: Reasons,
+}
+
+/// `--residuals` CSV header (fixed: scripts rely on it).
+pub const RESIDUALS_HEADER: &str = "frame,point_id,lat_deg,lon_deg,h_m,cov_nn_m2,cov_ne_m2,cov_nu_m2,cov_ee_m2,cov_eu_m2,cov_uu_m2,degraded,reasons";
+
+impl ObservationRow {
+    /// The CSV line (no newline), in [`RESIDUALS_HEADER`]'s columns.
+    pub fn csv(&self) -> String {
+        let c = &self.cov_neu_m2;
+        format!(
+            "{},{},{:.10},{:.10},{:.4},{:e},{:e},{:e},{:e},{:e},{:e},{},{}",
+            self.frame,
+            self.point_id,
+            self.lat_deg,
+            self.lon_deg,
+            self.h_m,
+            c[0][0],
+            c[0][1],
+            c[0][2],
+            c[1][1],
+            c[1][2],
+            c[2][2],
+            u8::from(self.degraded),
+            self.reasons.joined()
+        )
+    }
+}
+
+/// Everything [`evaluate_observations`] finds.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// The Table-1 report.
+    pub report: Report,
+    /// Counts beside it.
+    pub counts: EvaluationCounts,
+    /// Every observation located on an EO (degraded ones included), in observation order.
+    pub rows: Vec<ObservationRow>,
 }
 
 /// Evaluate `eos` against the truth folder `truth` (podsim's `truth/`).
@@ -68,6 +139,17 @@ pub fn evaluate(
     eos: &[ExposureEo],
     cfg: &PipelineConfig,
 ) -> Result<(Report, EvaluationCounts), ReplayError> {
+    let e = evaluate_observations(scenario, truth, eos, cfg)?;
+    Ok((e.report, e.counts))
+}
+
+/// [`evaluate`], with every located observation's row.
+pub fn evaluate_observations(
+    scenario: &str,
+    truth: &Path,
+    eos: &[ExposureEo],
+    cfg: &PipelineConfig,
+) -> Result<Evaluation, ReplayError> {
     let ell = Ellipsoid::WGS84;
     let ex = Csv::load(&truth.join("exposures.csv"))?;
     let (ci, cm, cx) = (ex.col("index")?, ex.col("mid_gps_ns")?, ex.col("missed")?);
@@ -141,6 +223,7 @@ pub fn evaluate(
     let (oe, op, ou, ov) =
         (obs.col("exposure")?, obs.col("point_id")?, obs.col("u_obs_px")?, obs.col("v_obs_px")?);
     let mut residuals = Vec::new();
+    let mut rows = Vec::new();
     let mut seen_points: BTreeMap<String, Vec<Ray>> = BTreeMap::new();
     for r in &obs.rows {
         let exposure: i64 = obs.get(r, oe)?;
@@ -150,10 +233,6 @@ pub fn evaluate(
             counts.observations_without_eo += 1;
             continue;
         };
-        if eo.flags.degraded {
-            counts.observations_on_degraded += 1;
-            continue;
-        }
         let Some(&(lat, lon, h)) = points.get(&id) else {
             return Err(ReplayError::Csv {
                 path: truth.join("observations.csv"),
@@ -163,7 +242,7 @@ pub fn evaluate(
         };
         let pose = eo.camera_pose();
         let cov = eo.covariance_matrix();
-        let located = match locate_with_covariance(
+        let located = locate_with_covariance(
             &ell,
             &cfg.camera,
             &pose,
@@ -173,16 +252,42 @@ pub fn evaluate(
             cfg.pixel_sigma_px,
             h,
             cfg.ground_height_sigma_m,
-        ) {
-            Ok(l) => l,
-            Err(_) => {
-                counts.observations_failed += 1;
-                continue;
-            }
+        );
+        if let Ok(l) = &located {
+            let (la, lo, hh) = ecef_to_geodetic(&ell, &l.point_ecef_m);
+            let c = l.covariance_ned_m2;
+            // NED → NEU: the third axis flips sign.
+            let sgn = [1.0, 1.0, -1.0];
+            rows.push(ObservationRow {
+                frame: exposure,
+                point_id: id.clone(),
+                lat_deg: la.to_degrees(),
+                lon_deg: lo.to_degrees(),
+                h_m: hh,
+                cov_neu_m2: std::array::from_fn(|r| {
+                    std::array::from_fn(|k| c[(r, k)] * sgn[r] * sgn[k])
+                }),
+                degraded: eo.flags.degraded,
+                reasons: eo.flags.reasons,
+            });
+        }
+        if eo.flags.degraded {
+            counts.observations_on_degraded += 1;
+            continue;
+        }
+        let Ok(located) = located else {
+            counts.observations_failed += 1;
+            continue;
         };
         let truth_ecef = georef::intersect::geodetic_to_ecef(&ell, lat, lon, h);
         let d = ecef_from_ned(lat, lon).inverse() * (located.point_ecef_m - truth_ecef);
         let c = located.covariance_ned_m2;
+        let c2 = nalgebra::Matrix2::new(c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
+        let e2 = nalgebra::Vector2::new(d.x, d.y);
+        let m2 = c2.try_inverse().map_or(f64::INFINITY, |ci| (e2.transpose() * ci * e2)[0]);
+        counts.hazardous += usize::from(m2.is_nan() || m2 > HAZARD_MAHALANOBIS2);
+        counts.max_mahalanobis2 = counts.max_mahalanobis2.max(m2);
+        counts.max_plane_error_m = counts.max_plane_error_m.max(e2.norm());
         residuals.push(Residual {
             dx_m: d.x,
             dy_m: d.y,
@@ -230,5 +335,5 @@ pub fn evaluate(
         degraded_exposures: eos.iter().filter(|e| e.flags.degraded).count(),
         grid: false,
     };
-    Ok((Report::compute(&inputs), counts))
+    Ok(Evaluation { report: Report::compute(&inputs), counts, rows })
 }

@@ -29,6 +29,7 @@ use nalgebra::{SMatrix, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::exposure::{Exposure, ExposureConfig, ExposureTimer, StrobeEdge, TriggerBoardClock};
+use super::integrity::{PosTimeCheck, PosTimeMonitor, PosTimeStats, Reasons};
 use super::series::{Bracket, TimeSeries, Timed};
 use crate::clock::envelope::EnvelopeConfig;
 use crate::clock::host::HostClock;
@@ -162,6 +163,8 @@ pub enum Input {
         /// Exposure length, ns.
         exposure_ns: i64,
     },
+    /// Trigger board: its boot-up message — its µs clock and frame counter start again.
+    TriggerRestart,
     /// A gimbal encoder angle sampled at host time `host_ns` (the SYNC's kernel timestamp).
     Encoder {
         /// Which axis.
@@ -211,8 +214,12 @@ pub struct EoFlags {
     /// Sync state of the exposure time.
     pub time_state: SyncState,
     /// Anything that makes this EO untrustworthy: stale/missing inputs, bad POS status,
-    /// unsynchronised time.
+    /// unsynchronised time, a POS time jump, a MARKxPVA disagreement. `degraded` is exactly
+    /// `!reasons.is_empty()`.
     pub degraded: bool,
+    /// Why it is degraded (empty when it is not).
+    #[serde(default)]
+    pub reasons: Reasons,
 }
 
 /// MARKxPVA compared with the engine's own interpolation at the strobe time.
@@ -313,6 +320,43 @@ pub struct FusionOptions {
     /// Samples kept per stream.
     #[serde(default = "default_capacity")]
     pub buffer_samples: usize,
+    /// POS time check: largest accepted |POS time − host clock at arrival| beyond the host
+    /// clock's 4σ, ns ([`PosTimeMonitor`]).
+    #[serde(default = "default_pos_time_tolerance")]
+    pub pos_time_tolerance_ns: i64,
+    /// After a POS time inconsistency, EOs stay degraded this long (host time), ns.
+    #[serde(default = "default_pos_time_hold")]
+    pub pos_time_hold_ns: i64,
+    /// MARKxPVA cross-check: largest accepted position difference from podd's own
+    /// interpolation at the strobe, m.
+    #[serde(default = "default_mark_tolerance_m")]
+    pub mark_tolerance_m: f64,
+    /// MARKxPVA cross-check: largest accepted attitude difference, rad.
+    #[serde(default = "default_mark_tolerance_rad")]
+    pub mark_tolerance_rad: f64,
+}
+
+/// Default `pos_time_tolerance_ns`: 20 ms, beyond a POS's output-latency spread.
+pub const DEFAULT_POS_TIME_TOLERANCE_NS: i64 = 20_000_000;
+/// Default `pos_time_hold_ns`: 30 s, the host clock envelope's window (30 buckets of 1 s).
+pub const DEFAULT_POS_TIME_HOLD_NS: i64 = 30_000_000_000;
+/// Default `mark_tolerance_m`: MARKxPVA is the POS's own solution at the strobe, so a correct
+/// exposure time agrees with podd's interpolation to millimetres; 0.5 m is a timing error.
+pub const DEFAULT_MARK_TOLERANCE_M: f64 = 0.5;
+/// Default `mark_tolerance_rad` (2 mrad).
+pub const DEFAULT_MARK_TOLERANCE_RAD: f64 = 2e-3;
+
+fn default_pos_time_tolerance() -> i64 {
+    DEFAULT_POS_TIME_TOLERANCE_NS
+}
+fn default_pos_time_hold() -> i64 {
+    DEFAULT_POS_TIME_HOLD_NS
+}
+fn default_mark_tolerance_m() -> f64 {
+    DEFAULT_MARK_TOLERANCE_M
+}
+fn default_mark_tolerance_rad() -> f64 {
+    DEFAULT_MARK_TOLERANCE_RAD
 }
 
 fn default_mark_input() -> u8 {
@@ -349,6 +393,12 @@ pub struct EngineStats {
     pub encoder_unsynced: u64,
     /// Marks on other inputs than the strobe input (ignored).
     pub other_marks: u64,
+    /// POS time continuity against the host clock.
+    pub pos_time: PosTimeStats,
+    /// EOs whose MARKxPVA disagreed with podd's interpolation beyond the tolerance.
+    pub mark_disagreements: u64,
+    /// Trigger-board restarts (boot-up message) seen.
+    pub trigger_restarts: u64,
 }
 
 /// The POS pose at an instant with the rates covariance propagation needs.
@@ -380,6 +430,7 @@ pub struct Engine {
     /// Encoder samples (axis, host ns, angle) that arrived before the host clock had a GPS
     /// mapping: held, and mapped once it has one (the run's first exposures need them).
     unsynced_encoders: VecDeque<(Axis, i64, f64)>,
+    pos_time: PosTimeMonitor,
     stats: EngineStats,
 }
 
@@ -406,6 +457,10 @@ impl Engine {
             pending: VecDeque::new(),
             out: VecDeque::new(),
             unsynced_encoders: VecDeque::new(),
+            pos_time: PosTimeMonitor::new(PosTimeCheck {
+                tolerance_ns: cfg.options.pos_time_tolerance_ns,
+                hold_ns: cfg.options.pos_time_hold_ns,
+            }),
             stats: EngineStats::default(),
             cfg,
         })
@@ -413,7 +468,7 @@ impl Engine {
 
     /// Counters.
     pub fn stats(&self) -> EngineStats {
-        self.stats
+        EngineStats { pos_time: self.pos_time.stats(), ..self.stats }
     }
 
     /// The host clock model (for status and for mapping other host times).
@@ -441,6 +496,9 @@ impl Engine {
         match input {
             Input::Pos { host_rx_ns, sample } => {
                 if let Some(h) = host_rx_ns {
+                    // Checked against the clock as it was before this solution.
+                    let est = self.host.to_gps(h).map(|e| (e.gps_ns, e.sigma_ns));
+                    self.pos_time.on_solution(h, sample.gps_ns, est);
                     self.host.on_message(h, sample.gps_ns);
                 }
                 self.pos.push(sample);
@@ -479,6 +537,13 @@ impl Engine {
             }
             Input::TriggerPps { board_ns, host_rx_ns } => {
                 self.board.on_pps_report(board_ns, host_rx_ns, &self.host);
+            }
+            Input::TriggerRestart => {
+                // A rebooted board's counter and clock start again: forget its PPS history and
+                // number its frames on from the last one.
+                self.stats.trigger_restarts += 1;
+                self.board = TriggerBoardClock::new(self.cfg.trigger_pps);
+                self.timer.on_source_restart();
             }
             Input::TriggerExposure { board_ns, counter, exposure_ns } => {
                 if self.cfg.options.strobe_source == StrobeSource::TriggerBoard {
@@ -555,7 +620,7 @@ impl Engine {
                 break;
             }
             self.pending.pop_front();
-            let eo = self.fuse(e, edge);
+            let eo = self.fuse(e, edge, now_ns);
             self.stats.eos += 1;
             if eo.flags.degraded {
                 self.stats.degraded += 1;
@@ -634,7 +699,7 @@ impl Engine {
                 };
                 (
                     Some(InterpPose { pose, sample, vel_ned: Vector3::from(v), body_rate: rate }),
-                    SampleQuality::Interpolated,
+                    self.across_gap(before.gps_ns, after.gps_ns, t),
                     sample.status_ok,
                 )
             }
@@ -669,6 +734,18 @@ impl Engine {
         }
     }
 
+    /// Quality of a value interpolated at `t` between samples at `t0` and `t1`: a bracket across
+    /// a gap is only as good as the distance to its nearer sample, judged like an
+    /// extrapolation (a 2 s encoder silence must not pass as "interpolated").
+    fn across_gap(&self, t0: i64, t1: i64, t: i64) -> SampleQuality {
+        let nearest = (t - t0).min(t1 - t).max(0);
+        if nearest > self.cfg.options.max_extrapolation_ns {
+            SampleQuality::Stale(nearest)
+        } else {
+            SampleQuality::Interpolated
+        }
+    }
+
     /// Encoder angle, its rate, its sample-time σ (ns) and an extrapolation σ (rad), at `t`.
     ///
     /// Outside the covered span the angle is extrapolated with the rate of the two nearest
@@ -696,12 +773,23 @@ impl Engine {
                 let angle = interpolate_angle(before.angle_rad, after.angle_rad, s);
                 let rate = wrap_pi(after.angle_rad - before.angle_rad)
                     / ((after.gps_ns - before.gps_ns) as f64 * 1e-9);
+                let quality = self.across_gap(before.gps_ns, after.gps_ns, t);
+                // Across a gap the axis may have accelerated: with |acceleration| ≤ a the path
+                // leaves the chord by at most a·(t − t0)(t1 − t)/2.
+                let extra_rad =
+                    if after.gps_ns - before.gps_ns > self.cfg.options.max_extrapolation_ns {
+                        let (d0, d1) =
+                            ((t - before.gps_ns) as f64 * 1e-9, (after.gps_ns - t) as f64 * 1e-9);
+                        0.5 * self.cfg.options.gimbal_accel_sigma_rps2 * d0 * d1
+                    } else {
+                        0.0
+                    };
                 AngleAt {
                     angle,
                     rate,
                     sigma_t_ns: before.sigma_t_ns.max(after.sigma_t_ns),
-                    extra_rad: 0.0,
-                    quality: SampleQuality::Interpolated,
+                    extra_rad,
+                    quality,
                 }
             }
             Bracket::Outside { nearest, gap_ns, newer } => {
@@ -738,7 +826,7 @@ impl Engine {
         }
     }
 
-    fn fuse(&self, e: Exposure, edge_gps_ns: i64) -> ExposureEo {
+    fn fuse(&mut self, e: Exposure, edge_gps_ns: i64, now_ns: i64) -> ExposureEo {
         let t = e.mid_gps_ns;
         let (pos, pos_q, status_ok) = self.pos_at(t);
         let fixed = AngleAt {
@@ -781,7 +869,20 @@ impl Engine {
             time_s: e.sigma_ns * 1e-9,
             boresight_rad: self.cfg.options.boresight_sigma_deg.map(f64::to_radians),
         };
-        let degraded_inputs = pos_q.is_bad() || az_q.is_bad() || el_q.is_bad();
+        let mark_check = self.mark_check(edge_gps_ns);
+        let mark_disagrees = mark_check.is_some_and(|m| {
+            m.position_m > self.cfg.options.mark_tolerance_m
+                || m.attitude_rad > self.cfg.options.mark_tolerance_rad
+        });
+        self.stats.mark_disagreements += u64::from(mark_disagrees);
+        let mut reasons = Reasons::NONE;
+        reasons.add_if(pos_q.is_bad() || pos.is_none(), Reasons::POS_STALE);
+        reasons.add_if(!status_ok, Reasons::POS_STATUS);
+        reasons.add_if(az_q.is_bad(), Reasons::AZIMUTH_STALE);
+        reasons.add_if(el_q.is_bad(), Reasons::ELEVATION_STALE);
+        reasons.add_if(matches!(e.state, SyncState::Unsynced), Reasons::TIME_UNSYNCED);
+        reasons.add_if(self.pos_time.holding(now_ns), Reasons::POS_TIME_JUMP);
+        reasons.add_if(mark_disagrees, Reasons::MARK_DISAGREES);
         let flags = EoFlags {
             pos: pos_q,
             azimuth: az_q,
@@ -789,9 +890,9 @@ impl Engine {
             pos_status_ok: status_ok,
             pos_sigma_fresh: fresh.is_some(),
             time_state: e.state,
-            degraded: degraded_inputs || !status_ok || matches!(e.state, SyncState::Unsynced),
+            degraded: !reasons.is_empty(),
+            reasons,
         };
-        let mark_check = self.mark_check(edge_gps_ns);
         match pos {
             Some(InterpPose { pose, sample, vel_ned, body_rate }) => {
                 let mut pose = pose;
@@ -844,7 +945,7 @@ impl Engine {
                     status_ok: false,
                 },
                 gimbal_rad: [az, el],
-                flags: EoFlags { degraded: true, ..flags },
+                flags,
                 mark_check,
             },
         }
@@ -916,6 +1017,10 @@ mod tests {
                 boresight_sigma_deg: [0.0; 3],
                 gimbal_accel_sigma_rps2: 1.0,
                 buffer_samples: 4096,
+                pos_time_tolerance_ns: DEFAULT_POS_TIME_TOLERANCE_NS,
+                pos_time_hold_ns: DEFAULT_POS_TIME_HOLD_NS,
+                mark_tolerance_m: DEFAULT_MARK_TOLERANCE_M,
+                mark_tolerance_rad: DEFAULT_MARK_TOLERANCE_RAD,
             },
         }
     }

@@ -78,13 +78,25 @@ pub struct ExposureStats {
 pub struct ExposureTimer {
     cfg: ExposureConfig,
     last: Option<(u64, i64)>,
+    /// Added to the source's counter: nonzero once the source restarted (its counter began
+    /// again from 0) so that frame numbers keep increasing.
+    counter_base: u64,
+    /// The source restarted and no pulse has come since: the next one re-anchors the base.
+    restarted: bool,
     stats: ExposureStats,
 }
 
 impl ExposureTimer {
     /// A timer whose first exposure will be frame 0 (or the source's counter).
     pub fn new(cfg: ExposureConfig) -> Self {
-        Self { cfg, last: None, stats: ExposureStats::default() }
+        Self { cfg, last: None, counter_base: 0, restarted: false, stats: ExposureStats::default() }
+    }
+
+    /// The pulse source restarted (a trigger board's boot-up): its counter begins again. The
+    /// next pulse is numbered from the time elapsed since the last one (as for a source
+    /// without a counter), and later ones follow the new counter from there.
+    pub fn on_source_restart(&mut self) {
+        self.restarted = true;
     }
 
     /// Counters.
@@ -115,6 +127,29 @@ impl ExposureTimer {
         let exposure_ns = exposure_ns.unwrap_or(self.cfg.exposure_ns);
         let mid = self.mid(edge.gps_ns, exposure_ns);
         let period = self.cfg.frame_period_ns.max(1);
+        if let (true, Some((lf, lt)), Some(c)) = (self.restarted, self.last, counter) {
+            let dt = mid - lt;
+            if dt < period / 2 {
+                self.stats.duplicates += 1;
+                return None;
+            }
+            let k = ((dt + period / 2) / period).max(1) as u64;
+            let frame = lf + k;
+            self.stats.missing += k - 1;
+            self.counter_base = frame.saturating_sub(c);
+            self.restarted = false;
+            self.last = Some((frame, mid));
+            self.stats.exposures += 1;
+            return Some(Exposure {
+                frame,
+                mid_gps_ns: mid,
+                sigma_ns: edge.sigma_ns,
+                state: edge.state,
+                exposure_ns,
+            });
+        }
+        self.restarted = false;
+        let counter = counter.map(|c| c + self.counter_base);
         let frame = match (self.last, counter) {
             (None, c) => c.unwrap_or(0),
             (Some((lf, _)), Some(c)) => {

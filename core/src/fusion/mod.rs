@@ -2,7 +2,9 @@
 //!
 //! * [`series`] — time-ordered sample buffers and the bracket query.
 //! * [`exposure`] — pulses → numbered exposures on GPS time; the trigger board clock.
+//! * [`integrity`] — why an EO is degraded, and the online checks across inputs.
 
 pub mod engine;
 pub mod exposure;
+pub mod integrity;
 pub mod series;

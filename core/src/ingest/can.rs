@@ -4,11 +4,12 @@
 //! TPDO's arrival, so the adapter remembers the latest SYNC time and stamps the following
 //! position values with it (a TPDO arriving more than `max_sync_age_ns` after the last SYNC is
 //! stamped with its own arrival time and counted). Trigger-board reports go through the board's
-//! [`TriggerTracker`] (counter and clock unwrapping).
+//! [`TriggerTracker`] (counter and clock unwrapping); the board's boot-up message resets the
+//! tracker and tells fusion ([`Input::TriggerRestart`]).
 
 use protocols::can::CanFrame;
-use protocols::canopen::CanOpenMessage;
 use protocols::canopen::profile::{Axis as CanAxis, GimbalCanProfile, PodCanMessage};
+use protocols::canopen::{CanOpenMessage, NmtState};
 use protocols::pulse::PulseKind;
 use protocols::trigger::TriggerTracker;
 
@@ -25,6 +26,8 @@ pub struct CanIngestStats {
     pub positions_without_sync: u64,
     /// Trigger-board reports.
     pub trigger_reports: u64,
+    /// Trigger-board boot-up messages (restarts).
+    pub trigger_restarts: u64,
     /// Error frames.
     pub error_frames: u64,
     /// Frames of no configured device.
@@ -70,6 +73,19 @@ impl CanIngest {
     pub fn on_frame(&mut self, host_rx_ns: i64, frame: &CanFrame, out: &mut Vec<Input>) {
         match self.profile.decode(frame) {
             PodCanMessage::CanOpen(CanOpenMessage::Sync { .. }) => self.on_own_sync(host_rx_ns),
+            PodCanMessage::CanOpen(CanOpenMessage::Heartbeat {
+                node,
+                state: NmtState::BootUp,
+                ..
+            }) if self.tracker.as_ref().is_some_and(|t| t.node() == node) => {
+                // The board rebooted: its tracker forgets the old counter and clock (the
+                // tracker's own boot-up handling), and fusion re-anchors.
+                if let Some(tr) = self.tracker.as_mut() {
+                    let _ = tr.feed(frame);
+                }
+                self.stats.trigger_restarts += 1;
+                out.push(Input::TriggerRestart);
+            }
             PodCanMessage::EncoderPosition { axis, angle_rad, .. } => {
                 let t = match self.last_sync_ns {
                     Some(s) if host_rx_ns - s <= self.max_sync_age_ns && host_rx_ns >= s => {

@@ -279,6 +279,28 @@ mod tests {
     }
 
     #[test]
+    fn a_restarted_counter_numbers_on_from_the_last_frame_by_elapsed_time() {
+        let mut t = ExposureTimer::new(cfg());
+        let e = |g| Some(TimeEstimate { gps_ns: g, sigma_ns: 500.0, state: SyncState::Locked });
+        let g0 = 1_400_000_000_000_000_000i64;
+        assert_eq!(t.on_pulse(e(g0), Some(1000), None).unwrap().frame, 1000);
+        assert_eq!(t.on_pulse(e(g0 + 40_000_000), Some(1001), None).unwrap().frame, 1001);
+        // The board reboots; its counter restarts at 0. Without the restart the pulse is
+        // a duplicate (counter ≤ last).
+        let mut plain = t.clone();
+        assert!(plain.on_pulse(e(g0 + 2_040_000_000), Some(0), None).is_none());
+        t.on_source_restart();
+        // Pulses before the board clock is synchronised again are dropped and keep the restart.
+        assert!(t.on_pulse(None, Some(0), None).is_none());
+        // 2 s after frame 1001: frame 1051 (49 frames lost during the reboot), counter 1.
+        let f = t.on_pulse(e(g0 + 2_040_000_000), Some(1), None).unwrap();
+        assert_eq!(f.frame, 1051);
+        assert_eq!(t.on_pulse(e(g0 + 2_080_000_000), Some(2), None).unwrap().frame, 1052);
+        assert_eq!(t.on_pulse(e(g0 + 2_160_000_000), Some(4), None).unwrap().frame, 1054);
+        assert_eq!(t.stats().missing, 49 + 1);
+    }
+
+    #[test]
     fn trigger_board_clock_maps_drifting_counter() {
         // Host clock: 100 Hz POS messages, 1 ms latency, host == GPS − 5e17 (no drift).
         let mut host = HostClock::new(

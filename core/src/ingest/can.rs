@@ -124,3 +124,55 @@ impl CanIngest {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocols::trigger::{ExposureReport, TriggerMessage};
+
+    #[test]
+    fn the_trigger_boards_boot_up_resets_its_tracker_and_tells_fusion() {
+        let profile = GimbalCanProfile::default();
+        let node = profile.trigger_node;
+        let mut ing = CanIngest::new(profile, 20_000_000);
+        let report = |us: u32, counter: u16| {
+            TriggerMessage::Exposure(ExposureReport {
+                board_time_us: us,
+                frame_counter: counter,
+                exposure_us: 1000,
+            })
+            .encode(node)
+            .unwrap()
+        };
+        let mut out = Vec::new();
+        ing.on_frame(0, &report(4_000_000_000, 65_000), &mut out);
+        ing.on_frame(1, &report(4_000_040_000, 65_001), &mut out);
+        // Boot-up (0x700 + node, data 00): the tracker forgets, fusion is told.
+        let boot = CanFrame::standard(0x700 + u16::from(node), &[0]).unwrap();
+        ing.on_frame(2, &boot, &mut out);
+        ing.on_frame(3, &report(1_000_000, 0), &mut out);
+        let kinds: Vec<_> = out
+            .iter()
+            .map(|i| match i {
+                Input::TriggerExposure { board_ns, counter, .. } => Some((*board_ns, *counter)),
+                Input::TriggerRestart => None,
+                other => panic!("unexpected {other:?}"),
+            })
+            .collect();
+        // After the restart the board time and counter start again (not a forward wrap of
+        // 2^32 µs and 2^16 frames).
+        assert_eq!(
+            kinds,
+            vec![
+                Some((4_000_000_000_000, 65_000)),
+                Some((4_000_040_000_000, 65_001)),
+                None,
+                Some((1_000_000_000, 0)),
+            ]
+        );
+        assert_eq!(ing.stats().trigger_restarts, 1);
+        // Another node's boot-up is not the board's.
+        ing.on_frame(4, &CanFrame::standard(0x701, &[0]).unwrap(), &mut out);
+        assert_eq!(ing.stats().trigger_restarts, 1);
+    }
+}

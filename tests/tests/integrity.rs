@@ -1,0 +1,141 @@
+//! Integrity campaign: podd must never call a wrong coordinate good.
+//!
+//! Every podsim fault kind (a POS time jump of both signs included) is injected into the
+//! helicopter-orbit scenario (600 m, oblique stare at the sea, 40 m/s, azimuth sweep at
+//! 10°/s: the geometry where timing faults cost metres) and run over 8 seeds through podd's
+//! offline path. Each run's every control-point observation is located from podd's EOs and
+//! compared with podsim's independent truth; an observation on an EO podd did not flag
+//! degraded whose horizontal error has a squared Mahalanobis distance above 30 (2 dof, with
+//! podd's own covariance: ≈ 5.5σ, probability 3e-7 for an honest σ) is a *hazardous*
+//! output. The campaign requires none, and that the faults podd must see are seen.
+
+use podd_rig::evaluate::EvaluationCounts;
+use podd_rig::report::Report;
+use podd_tests::run_seeds;
+use podsim::scenario::{FaultKind, FaultSpec, FaultTarget, Scenario};
+
+const SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];
+const DURATION_S: f64 = 30.0;
+
+fn fault(kind: FaultKind, at_s: f64, duration_s: f64) -> FaultSpec {
+    FaultSpec {
+        at_s,
+        duration_s,
+        kind,
+        device: None,
+        ber: None,
+        probability: None,
+        jump_s: None,
+        rate_hz: None,
+        node_id: None,
+    }
+}
+
+/// Runs the campaign scenario with `faults` over [`SEEDS`]; asserts no hazardous output and
+/// returns the runs.
+fn campaign(name: &str, faults: Vec<FaultSpec>) -> Vec<(Report, EvaluationCounts)> {
+    let mut s = Scenario::load("helicopter-orbit").unwrap();
+    s.name = format!("helicopter-orbit+{name}");
+    s.faults = faults;
+    let runs = run_seeds(&s, DURATION_S, &SEEDS, false).unwrap();
+    for (seed, (r, c)) in SEEDS.iter().zip(&runs) {
+        eprintln!(
+            "{name} seed {seed}: {} obs, {} degraded EOs of {}, {} hazardous, max d2 {:.1}, max plane error {:.3} m",
+            r.observations,
+            r.degraded_exposures,
+            r.exposures,
+            c.hazardous,
+            c.max_mahalanobis2,
+            c.max_plane_error_m
+        );
+        assert_eq!(
+            c.hazardous, 0,
+            "{name} seed {seed}: {} located points on non-degraded EOs beyond d2 = 30 (max d2 {:.1}, \
+             max plane error {:.3} m)",
+            c.hazardous, c.max_mahalanobis2, c.max_plane_error_m
+        );
+        assert!(
+            r.observations > 1000,
+            "{name} seed {seed}: only {} observations used",
+            r.observations
+        );
+    }
+    runs
+}
+
+#[test]
+fn pos_time_jumps_of_both_signs_are_flagged_never_trusted() {
+    for jump_s in [2.0, -0.5, 0.1] {
+        let runs = campaign(
+            &format!("pos_time_jump {jump_s:+} s"),
+            vec![FaultSpec { jump_s: Some(jump_s), ..fault(FaultKind::PosTimeJump, 10.0, 5.0) }],
+        );
+        for (r, _) in &runs {
+            // From the jump (10 s) to the end: degraded, at 30 frames/s.
+            assert!(
+                r.degraded_exposures >= 500,
+                "jump {jump_s}: {} degraded",
+                r.degraded_exposures
+            );
+        }
+    }
+}
+
+#[test]
+fn serial_byte_faults_on_the_pos_link() {
+    let on_pos = |f: FaultSpec| FaultSpec { device: Some(FaultTarget::Pos), ..f };
+    campaign(
+        "pos bit errors",
+        vec![on_pos(FaultSpec { ber: Some(1e-4), ..fault(FaultKind::BitErrors, 5.0, 20.0) })],
+    );
+    campaign(
+        "pos dropped bytes",
+        vec![on_pos(FaultSpec {
+            probability: Some(1e-3),
+            ..fault(FaultKind::DropBytes, 5.0, 20.0)
+        })],
+    );
+    campaign(
+        "pos inserted bytes",
+        vec![on_pos(FaultSpec {
+            probability: Some(1e-3),
+            ..fault(FaultKind::InsertBytes, 5.0, 20.0)
+        })],
+    );
+    campaign("pos duplicate frames", vec![on_pos(fault(FaultKind::DuplicateFrames, 5.0, 20.0))]);
+    campaign("pos stall", vec![on_pos(fault(FaultKind::Stall, 10.0, 1.0))]);
+    campaign("pos unplug", vec![on_pos(fault(FaultKind::Unplug, 10.0, 2.0))]);
+}
+
+#[test]
+fn gimbal_bus_faults() {
+    let runs = campaign(
+        "encoder silent",
+        vec![FaultSpec { node_id: Some(17), ..fault(FaultKind::EncoderSilent, 10.0, 2.0) }],
+    );
+    for (r, _) in &runs {
+        // 2 s of a silent azimuth encoder during the sweep: those exposures are degraded.
+        assert!(r.degraded_exposures >= 50, "{} degraded", r.degraded_exposures);
+    }
+    campaign("bus off", vec![fault(FaultKind::BusOff, 10.0, 2.0)]);
+    campaign(
+        "can error frames",
+        vec![FaultSpec { rate_hz: Some(50.0), ..fault(FaultKind::CanErrorFrames, 5.0, 20.0) }],
+    );
+    campaign(
+        "can duplicate frames",
+        vec![FaultSpec {
+            device: Some(FaultTarget::Can),
+            ..fault(FaultKind::DuplicateFrames, 5.0, 20.0)
+        }],
+    );
+}
+
+#[test]
+fn trigger_and_gnss_faults() {
+    campaign(
+        "missing triggers 20 %",
+        vec![FaultSpec { probability: Some(0.2), ..fault(FaultKind::MissingTriggers, 5.0, 20.0) }],
+    );
+    campaign("gnss outage", vec![fault(FaultKind::GnssOutage, 10.0, 10.0)]);
+}

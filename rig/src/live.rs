@@ -141,7 +141,8 @@ pub fn run_live(
                 },
                 Some(ev) = crx.recv() => match ev {
                     CanEvent::Frame(r) => {
-                        pipeline.push(&Event { host_ns: r.rx_mono_ns, kind: EventKind::Can(r.frame) }, &mut out);
+                        // The frame's wire time (the datagram bus's sender stamp), not the read.
+                        pipeline.push(&Event { host_ns: r.wire_mono_ns(), kind: EventKind::Can(r.frame) }, &mut out);
                     }
                     // Our own SYNC, as the frame it was, at its sample instant.
                     CanEvent::SyncSent { counter, sample_mono_ns, .. } => {

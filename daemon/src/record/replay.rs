@@ -1,8 +1,9 @@
 //! `podctl replay FILE.mcap`: re-run fusion from a recording's raw channels and check that it
 //! reproduces the recorded `/eo` (and `/pos/decoded`) streams byte for byte.
 //!
-//! The raw channels are read back in file order — the order the live pipeline processed them,
-//! which is host (log) time order — and turned back into [`Event`]s; the [`Pipeline`] is run
+//! The raw channels are read back in file order — the order the live pipeline processed them
+//! (log times are each event's own host time: a CAN frame's wire time may precede the event
+//! before it) — and turned back into [`Event`]s; the [`Pipeline`] is run
 //! on them and its outputs serialised exactly as the recorder does. Replay ends with
 //! [`Pipeline::finish`], as a clean shutdown does; a recording cut off by a crash lacks those
 //! last EOs, so its recorded stream is a prefix of the replayed one.

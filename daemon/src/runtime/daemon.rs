@@ -420,7 +420,8 @@ impl Daemon {
             }
             DeviceEvent::Can(CanEvent::Frame(r)) => {
                 self.health.device(&name).events += 1;
-                Event { host_ns: r.rx_mono_ns, kind: EventKind::Can(r.frame) }
+                // On the wire, not when this loop got to it (a loaded host reads late).
+                Event { host_ns: r.wire_mono_ns(), kind: EventKind::Can(r.frame) }
             }
             DeviceEvent::Can(CanEvent::SyncSent { counter, sample_mono_ns, .. }) => {
                 // Our own SYNC, at its sample instant: encoder TPDOs answering it get that time.

@@ -10,12 +10,13 @@
 //!
 //! A POS frame's start-of-frame host time: the read that completed it returned at the host time
 //! of its last byte; the frame ended `(bytes of that read after it) × byte time` earlier and
-//! began `len × byte time` before that (8N1 at the configured baud; `drivers::serial::LineTiming`
-//! makes the same estimate).
+//! began `len × byte time` before that, with the line's own framing ([`LineTiming`], exact in
+//! integers: an 8E1 or 8N2 port has 11 or 11 bits a byte, not 8N1's 10).
 
 use georef::camera::CameraModel;
 use protocols::can::CanFrame;
 use protocols::canopen::profile::GimbalCanProfile;
+use protocols::line::LineTiming;
 use protocols::novatel::framer::{EventRef, Framer};
 use protocols::novatel::header::Header;
 use protocols::novatel::messages::Message;
@@ -32,8 +33,8 @@ pub struct PipelineConfig {
     pub camera: CameraModel,
     /// Gimbal bus profile (encoder nodes and conventions, trigger board).
     pub can: GimbalCanProfile,
-    /// POS serial baud rate (for start-of-frame times).
-    pub pos_baud: u32,
+    /// POS serial line: baud rate and framing (for start-of-frame times).
+    pub pos_line: LineTiming,
     /// σ of an image measurement, px.
     pub pixel_sigma_px: f64,
     /// σ of the known ground height, m.
@@ -126,7 +127,7 @@ pub struct Pipeline {
     engine: Engine,
     framer: Framer,
     can: CanIngest,
-    byte_ns: f64,
+    line: LineTiming,
     inputs: Vec<Input>,
     last_host_ns: Option<i64>,
     stats: PipelineStats,
@@ -145,21 +146,21 @@ impl Pipeline {
             engine,
             framer: Framer::new(),
             can: CanIngest::new(cfg.can, 20_000_000),
-            byte_ns: 10.0e9 / f64::from(cfg.pos_baud.max(1)),
+            line: cfg.pos_line,
             inputs: Vec::new(),
             last_host_ns: None,
             stats: PipelineStats::default(),
         })
     }
 
-    /// The configured duration of one POS byte on the wire (ns, 8N1).
-    pub fn pos_byte_ns(&self) -> f64 {
-        self.byte_ns
+    /// The POS line's timing.
+    pub fn pos_line(&self) -> LineTiming {
+        self.line
     }
 
     /// Start-of-chunk estimate of `len` bytes whose last byte arrived at `last_byte_ns`.
     pub fn first_byte_estimate_ns(&self, last_byte_ns: i64, len: usize) -> i64 {
-        last_byte_ns - (len as f64 * self.byte_ns).round() as i64
+        self.line.frame_start_ns(last_byte_ns, len)
     }
 
     /// Run one event through; appends outputs to `out` (decoded logs first, then EOs).
@@ -192,7 +193,7 @@ impl Pipeline {
                 let decoded = Message::decode(&h, f.body());
                 // Bytes still buffered arrived after this frame's last byte, within this read.
                 let after = self.framer.buffered();
-                let start = t - ((after + len) as f64 * self.byte_ns).round() as i64;
+                let start = self.line.frame_start_ns(t, after + len);
                 match decoded {
                     Ok(m) => {
                         let mut derived = Vec::new();

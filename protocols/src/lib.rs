@@ -19,6 +19,7 @@
 pub mod can;
 pub mod candump;
 pub mod canopen;
+pub mod line;
 pub mod nmea;
 pub mod novatel;
 pub mod pulse;

@@ -125,7 +125,10 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
         engine,
         camera,
         can,
-        pos_baud: s.pos.baud,
+        pos_line: protocols::line::LineTiming::new(
+            s.pos.baud,
+            protocols::line::Framing::EIGHT_N_ONE,
+        ),
         pixel_sigma_px: if perfect { tiny } else { c.observation_sigma_px },
         ground_height_sigma_m: 0.0,
     })

@@ -117,7 +117,7 @@ pub fn run_live(
     let sync = host_sync_config(&scenario);
     rt.block_on(async {
         let (stx, mut srx) = tokio::sync::mpsc::channel(1024);
-        let serial = spawn_serial(SerialConfig::new(&pos_link, cfg.pos_baud), stx);
+        let serial = spawn_serial(SerialConfig::new(&pos_link, cfg.pos_line.baud()), stx);
         let (ctx, mut crx) = tokio::sync::mpsc::channel(4096);
         let offset = SharedOffset::new(OffsetTrackerConfig::default(), 10_000_000);
         let transport = TransportConfig::Datagram { bus_dir: bus_dir.clone(), name: "podd".into() };

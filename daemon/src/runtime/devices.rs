@@ -18,7 +18,7 @@ use protocols::pulse::{PulseEvent, PulseKind};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
-use crate::service::config::{CanTransport, Config, DeviceId, Framing, InputRole, Parity};
+use crate::service::config::{CanTransport, Config, DeviceId, InputRole};
 
 /// What a device reported.
 #[derive(Debug)]
@@ -93,18 +93,6 @@ pub fn configured(c: &Config) -> Vec<DeviceId> {
     v
 }
 
-fn framing(f: Framing) -> drivers::serial::Framing {
-    drivers::serial::Framing {
-        data_bits: f.data_bits,
-        parity: match f.parity {
-            Parity::None => drivers::serial::Parity::None,
-            Parity::Even => drivers::serial::Parity::Even,
-            Parity::Odd => drivers::serial::Parity::Odd,
-        },
-        stop_bits: f.stop_bits,
-    }
-}
-
 /// `/dev/gpiochipN` → N.
 fn gpiochip_index(chip: &Path) -> Option<u16> {
     chip.file_name()?.to_str()?.strip_prefix("gpiochip")?.parse().ok()
@@ -154,7 +142,7 @@ impl DeviceSet {
                     },
                 };
                 let mut sc = SerialConfig::new(path, baud);
-                sc.framing = framing(fr);
+                sc.framing = fr.line();
                 sc.init_commands = cmds.iter().map(|c| format!("{c}\r\n").into_bytes()).collect();
                 let (stx, mut srx) = mpsc::channel(1024);
                 let handle = spawn_serial(sc, stx);

@@ -117,6 +117,22 @@ impl Default for Framing {
     }
 }
 
+impl Framing {
+    /// The same framing as the line-timing type the drivers and the pipeline use.
+    pub fn line(self) -> protocols::line::Framing {
+        use protocols::line::Parity as P;
+        protocols::line::Framing {
+            data_bits: self.data_bits,
+            parity: match self.parity {
+                Parity::None => P::None,
+                Parity::Even => P::Even,
+                Parity::Odd => P::Odd,
+            },
+            stop_bits: self.stop_bits,
+        }
+    }
+}
+
 impl TryFrom<String> for Framing {
     type Error = String;
     fn try_from(s: String) -> Result<Self, String> {

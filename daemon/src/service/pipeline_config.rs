@@ -6,13 +6,16 @@ use podd_core::pipeline::PipelineConfig;
 use crate::service::config::Config;
 
 /// The pipeline configuration of a `podd.toml`: engine (geometry, clock, options), camera, CAN
-/// profile, POS baud, and the target σ's of `[target]`.
+/// profile, POS line (baud and framing), and the target σ's of `[target]`.
 pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
     Ok(PipelineConfig {
         engine: c.engine_config(),
         camera: CameraModel::from_config(&c.camera)?,
         can: c.devices.can.as_ref().map(|d| d.profile).unwrap_or_default(),
-        pos_baud: c.devices.pos.baud,
+        pos_line: protocols::line::LineTiming::new(
+            c.devices.pos.baud,
+            c.devices.pos.framing.line(),
+        ),
         pixel_sigma_px: c.target.pixel_sigma_px,
         ground_height_sigma_m: c.target.height_sigma_m,
     })
@@ -27,7 +30,17 @@ mod tests {
         let text = include_str!("../../podd.example.toml");
         let c = crate::service::config::parse(text, "podd.example.toml").unwrap();
         let p = from_config(&c).unwrap();
-        assert_eq!(p.pos_baud, 230_400);
+        assert_eq!(p.pos_line.baud(), 230_400);
+        // 8N1: 10 bits a byte; an 8E1 port's 11 reach the pipeline.
+        assert_eq!(p.pos_line.duration_ns(1), 43_403);
+        let mut c8e1 = c.clone();
+        c8e1.devices.pos.framing = crate::service::config::Framing {
+            parity: crate::service::config::Parity::Even,
+            ..c.devices.pos.framing
+        };
+        let p = from_config(&c8e1).unwrap();
+        // 1000 bytes: 11 000 bits / 230 400 baud = 47.743 ms, 4.34 ms more than 8N1.
+        assert_eq!(p.pos_line.duration_ns(1000), 47_743_056);
         // 35 mm / 3.76 µm.
         assert!((p.camera.focal_length_px - 35.0e3 / 3.76).abs() < 1e-9);
         assert_eq!(p.can.trigger_node, 16);

@@ -8,8 +8,7 @@
 
 pub mod port;
 pub mod read;
-pub mod timing;
 
 pub use port::{SerialChunk, SerialConfig, SerialEvent, SerialHandle, spawn_serial};
+pub use protocols::line::{Framing, LineTiming, Parity, byte_time_ns};
 pub use read::{DisconnectReason, ReadClassifier, ReadVerdict};
-pub use timing::{Framing, LineTiming, Parity, byte_time_ns};

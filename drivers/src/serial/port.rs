@@ -17,9 +17,9 @@ use tokio::task::JoinHandle;
 use tokio_serial::{SerialPortBuilderExt, SerialStream};
 
 use super::read::{DisconnectReason, ReadClassifier, ReadVerdict};
-use super::timing::{Framing, LineTiming, Parity};
 use crate::backoff::{Backoff, OutageTracker};
 use crate::clock::monotonic_ns;
+use protocols::line::{Framing, LineTiming, Parity};
 
 /// Configuration of one serial port.
 #[derive(Debug, Clone)]

@@ -1,4 +1,6 @@
-//! Line framing and byte-time arithmetic.
+//! Asynchronous serial line framing and byte-time arithmetic: the one owner of "how long a
+//! byte takes on the wire" (the drivers stamp reads with it, the pipeline back-computes a
+//! frame's start with it).
 //!
 //! An asynchronous serial character is one start bit, 5–8 data bits, an optional parity bit and
 //! one or two stop bits. At `baud` bits per second one character occupies

@@ -115,6 +115,10 @@ pub struct Calibration {
     pub correlation: Vec<Vec<f64>>,
     /// |ρ| above the option's threshold.
     pub high_correlations: Vec<HighCorrelation>,
+    /// Free parameters the data did not determine ([`crate::determinable`]); a calibration
+    /// with any is not to be used.
+    #[serde(default)]
+    pub undetermined: Vec<crate::determinable::Undetermined>,
     /// Estimated drift per group.
     pub drift: Vec<DriftEstimate>,
     /// Adjusted control and tie points (fixed points are not listed).
@@ -593,10 +597,12 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     let nres = res.len().max(1) as f64;
     let chain = params::chain_with(&inputs.chain, &state.full);
     let camera = params::camera_with(&inputs.camera, &state.full);
+    let undetermined = crate::determinable::undetermined(&parameters, &names, &correlation);
     let mut cal = Calibration {
         chain,
         camera,
         parameters,
+        undetermined,
         correlation_names: names,
         correlation,
         high_correlations: high,

@@ -28,6 +28,16 @@ pub enum CalibError {
     /// The normal equations are singular: some parameters are not determined by the data.
     #[error("normal equations singular (parameters not determinable: {0})")]
     Singular(String),
+    /// A calibration file holds values no determined calibration can give (names the key).
+    #[error(
+        "calibration file: {key} = {value}: not a determined calibration (an ill-posed adjustment wrote it?)"
+    )]
+    NotDetermined {
+        /// The key, e.g. `sigma.boresight_rpy_deg (roll)`.
+        key: String,
+        /// Its value, with unit.
+        value: String,
+    },
     /// Writing an output failed.
     #[error("output: {0}")]
     Output(String),

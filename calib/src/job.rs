@@ -33,19 +33,24 @@ pub fn load_initial(path: &Path) -> Result<InitialSystem, CalibError> {
     toml::from_str(&text).map_err(|e| CalibError::Input(format!("{}: {e}", path.display())))
 }
 
-/// Writes `calibration.toml`, `report.json`, `report.txt` and `residuals.svg` into `dir`
+/// Writes `calibration.toml` (only when every free parameter is determined), `report.json`,
+/// `report.txt` and `residuals.svg` into `dir`
 /// (created if missing); returns the paths.
 pub fn write_outputs(cal: &Calibration, dir: &Path) -> Result<Vec<PathBuf>, CalibError> {
     std::fs::create_dir_all(dir).map_err(|e| CalibError::Output(e.to_string()))?;
-    let files = [
-        ("calibration.toml", CalibrationFile::from_calibration(cal).to_toml()?),
+    // A calibration with undetermined parameters gets its report, never a calibration file.
+    let calibration = match cal.undetermined.is_empty() {
+        true => Some(("calibration.toml", CalibrationFile::from_calibration(cal).to_toml()?)),
+        false => None,
+    };
+    let files = calibration.into_iter().chain([
         ("report.json", report::to_json(cal)?),
         ("report.txt", report::to_text(cal)),
         (
             "residuals.svg",
             report::residual_svg(cal, cal.camera.image_width_px, cal.camera.image_height_px, 200.0),
         ),
-    ];
+    ]);
     let mut out = Vec::new();
     for (name, text) in files {
         let p = dir.join(name);

@@ -19,6 +19,7 @@ pub mod calibrate;
 pub mod check;
 pub mod correlated;
 pub mod crs_spec;
+pub mod determinable;
 pub mod error;
 pub mod io;
 pub mod job;

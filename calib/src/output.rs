@@ -74,6 +74,59 @@ impl CalibrationFile {
 
     /// Parses the TOML text (unknown keys are errors that name the key).
     pub fn from_toml(text: &str) -> Result<Self, CalibError> {
-        toml::from_str(text).map_err(|e| CalibError::Output(e.to_string()))
+        let f: Self = toml::from_str(text).map_err(|e| CalibError::Output(e.to_string()))?;
+        f.validate()?;
+        Ok(f)
+    }
+
+    /// Refuses a file whose values or σ no adjustment of a real mounting can give (a
+    /// boresight of 17 000°, a metre-level lever-arm σ): such a file comes from an
+    /// ill-posed calibration ([`crate::determinable`]) and would make podd's every σ
+    /// meaningless. The error names the key.
+    pub fn validate(&self) -> Result<(), CalibError> {
+        let bad = |key: &str, what: String| {
+            Err(CalibError::Output(format!(
+                "calibration file: {key} = {what}: not a determined calibration"
+            )))
+        };
+        let sig = &self.sigma;
+        let all_sigmas = sig
+            .boresight_rpy_deg
+            .iter()
+            .chain(&sig.lever_arm_m)
+            .chain(&sig.zero_offset_deg)
+            .chain(std::iter::once(&sig.focal_length_px))
+            .chain(&sig.principal_point_offset_px)
+            .chain(&sig.distortion);
+        if let Some(x) = all_sigmas.copied().find(|x| !x.is_finite() || *x < 0.0) {
+            return bad("sigma", format!("{x}"));
+        }
+        for (k, (&v, &s)) in
+            self.chain.boresight_rpy_deg.iter().zip(&sig.boresight_rpy_deg).enumerate()
+        {
+            let key = ["roll", "pitch", "yaw"][k];
+            if !v.is_finite() || v.abs() > 10.0 {
+                return bad(&format!("chain.boresight_rpy_deg ({key})"), format!("{v} deg"));
+            }
+            if s > 1.0 {
+                return bad(&format!("sigma.boresight_rpy_deg ({key})"), format!("{s} deg"));
+            }
+        }
+        for (k, (&v, &s)) in self.chain.lever_arm_m.iter().zip(&sig.lever_arm_m).enumerate() {
+            let key = ["x", "y", "z"][k];
+            if !v.is_finite() || v.abs() > 20.0 {
+                return bad(&format!("chain.lever_arm_m ({key})"), format!("{v} m"));
+            }
+            if s > 0.5 {
+                return bad(&format!("sigma.lever_arm_m ({key})"), format!("{s} m"));
+            }
+        }
+        for (k, &s) in sig.zero_offset_deg.iter().enumerate() {
+            if s > 1.0 {
+                let key = ["azimuth", "elevation"][k];
+                return bad(&format!("sigma.zero_offset_deg ({key})"), format!("{s} deg"));
+            }
+        }
+        Ok(())
     }
 }

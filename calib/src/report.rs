@@ -103,6 +103,14 @@ pub fn to_text(c: &Calibration) -> String {
             p.name, p.initial, p.value, p.sigma, p.unit
         );
     }
+    if !c.undetermined.is_empty() {
+        let _ = writeln!(out, "\nNOT DETERMINED by this data (do not use this calibration):");
+        for u in &c.undetermined {
+            let _ = writeln!(out, "  {:<24} {}", u.name, u.reason);
+        }
+        let names: Vec<&str> = c.undetermined.iter().map(|u| u.name.as_str()).collect();
+        let _ = writeln!(out, "  to separate them: {}", crate::determinable::advice(&names));
+    }
     if c.high_correlations.is_empty() {
         let _ = writeln!(out, "\nno high correlations");
     } else {

@@ -480,3 +480,74 @@ fn control_points_in_a_utm_grid_give_the_same_calibration() {
         assert!(!o.status.success() && err.contains(needle), "{extra:?}: {err}");
     }
 }
+
+/// The fixed-nadir tower crane cannot separate boresight, encoder zero and lever arm (the
+/// camera always looks straight down along one gimbal axis): with the principal point and
+/// one lever-arm axis fixed the normal equations are no longer exactly singular, the
+/// adjustment "converges" to correlations beyond ±1, and podctl must refuse: exit non-zero,
+/// name the parameters and what would separate them, and write no calibration file anywhere.
+/// podd must refuse such a file too.
+#[test]
+fn an_ill_posed_calibration_is_refused_and_no_file_is_written() {
+    let scenario = Scenario::load("tower-crane").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rig");
+    podsim::emit::emit(podsim::world::World::new(scenario), SECONDS * 1_000_000_000, &dir).unwrap();
+    let truth = dir.join("truth");
+    let (out, report) = (tmp.path().join("calib.toml"), tmp.path().join("report"));
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .arg("calibrate")
+        .arg("--data")
+        .arg(&dir)
+        .arg("--control-points")
+        .arg(truth.join("control_points.csv"))
+        .arg("--observations")
+        .arg(truth.join("observations.csv"))
+        .args(["--check-points", "66", "--fix", "principal_point,lever_arm_y"])
+        .arg("--out")
+        .arg(&out)
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    eprintln!("{stderr}");
+    assert!(!o.status.success(), "an ill-posed calibration exited 0");
+    assert!(stderr.contains("does not determine"), "{stderr}");
+    for name in ["boresight_roll", "azimuth_zero_offset"] {
+        assert!(stderr.contains(name), "{name} not named: {stderr}");
+    }
+    assert!(stderr.contains("vary the gimbal elevation"), "no advice: {stderr}");
+    assert!(!out.exists() && !report.join("calibration.toml").exists(), "a calibration file");
+    assert!(report.join("report.txt").exists(), "the report is still written");
+
+    // A calibration file with the values such a run produced is refused by podd by key.
+    let bad = calib::output::CalibrationFile {
+        chain: georef::chain::ChainConfig {
+            boresight_rpy_deg: [17_183.359_463, 0.0, 0.0],
+            ..Default::default()
+        },
+        camera: georef::camera::CameraConfig {
+            image_width_px: 1920,
+            image_height_px: 1080,
+            pixel_pitch_um: None,
+            focal_length_mm: None,
+            focal_length_px: Some(3000.0),
+            principal_point_offset_px: [0.0; 2],
+            distortion: Default::default(),
+        },
+        sigma: Default::default(),
+    };
+    let path = tmp.path().join("bad.toml");
+    std::fs::write(&path, bad.to_toml().unwrap()).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_podd"))
+        .args(["--replay"])
+        .arg(&dir)
+        .arg("--calibration")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "podd used an ill-posed calibration");
+    assert!(stderr.contains("boresight_rpy_deg"), "{stderr}");
+}

@@ -403,9 +403,32 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let spinner = crate::progress::spinner("bundle adjustment");
     let cal = calibrate(&inputs, &options);
     spinner.finish_and_clear();
-    let cal = cal?;
+    let cal = match cal {
+        Err(calib::CalibError::Singular(names)) => bail!(
+            "normal equations singular: the data does not determine {names}: no calibration file \
+             written. To separate them: {}",
+            calib::determinable::advice(&names.split(", ").collect::<Vec<_>>())
+        ),
+        other => other?,
+    };
     let mut written = calib::job::write_outputs(&cal, &a.report)?;
     written.push(recording::write_exposure_ids(&a.report, &eos, &ids)?);
+    if !cal.undetermined.is_empty() {
+        // Never write a calibration file the data did not determine (podd would trust it).
+        eprint!("{}", calib::report::to_text(&cal));
+        let names: Vec<&str> = cal.undetermined.iter().map(|u| u.name.as_str()).collect();
+        bail!(
+            "the data does not determine {}: no calibration file written (report in {}). To \
+             separate them: {}",
+            cal.undetermined
+                .iter()
+                .map(|u| format!("{} ({})", u.name, u.reason))
+                .collect::<Vec<_>>()
+                .join(", "),
+            a.report.display(),
+            calib::determinable::advice(&names)
+        );
+    }
     let file = calib::output::CalibrationFile::from_calibration(&cal).to_toml()?;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)?;

@@ -252,10 +252,11 @@ mod rig {
             engine.stats().trigger_restarts,
         );
         println!(
-            "observations without EO {}, on degraded EOs {}, failed {}; done in {:.1} s",
+            "observations without EO {}, on degraded EOs {}, failed {}; EOs numbered off the camera's frame {}; done in {:.1} s",
             counts.observations_without_eo,
             counts.observations_on_degraded,
             counts.observations_failed,
+            counts.frames_mismatched,
             t0.elapsed().as_secs_f64()
         );
         if cli.keep.is_none() && cli.replay.is_none() {

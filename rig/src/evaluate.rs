@@ -50,6 +50,9 @@ pub struct EvaluationCounts {
     pub observations_failed: usize,
     /// EOs that matched no truth exposure.
     pub eos_unmatched: usize,
+    /// Matched EOs whose frame number is not the camera's exposure index (podsim's frame
+    /// counter): the numbering the observation files use went wrong.
+    pub frames_mismatched: usize,
     /// Points with a two-ray height.
     pub two_ray_points: usize,
     /// RMS of the EO perspective-centre error against the true camera pose (m).
@@ -207,6 +210,7 @@ pub fn evaluate_observations(
             Some(x) if (x.mid_gps_ns - t).abs() < period / 2 && !x.missed => {
                 alignment.push(t - x.mid_gps_ns);
                 eo_of.insert(x.index, eo);
+                counts.frames_mismatched += usize::from(eo.exposure.frame as i64 != x.index);
                 if !eo.flags.degraded {
                     let pose = eo.camera_pose();
                     pos_err2.push((pose.position_ecef_m - x.cam_ecef_m).norm_squared());

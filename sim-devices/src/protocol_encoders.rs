@@ -259,8 +259,9 @@ impl Encoders for ProtocolEncoders {
                 let cfg = EncoderAxisConfig { node, ..EncoderAxisConfig::default() };
                 cfg.encode_position(i64::from(count)).map_err(|e| err("encoder TPDO", e))
             }
-            CanMessage::Heartbeat { node, .. } => {
-                CanOpenMessage::Heartbeat { node, state: NmtState::Operational, toggle: false }
+            CanMessage::Heartbeat { node, state } => {
+                let state = NmtState::from_code(state).unwrap_or(NmtState::Operational);
+                CanOpenMessage::Heartbeat { node, state, toggle: false }
                     .encode()
                     .map_err(|e| err("heartbeat", e))
             }

@@ -836,6 +836,10 @@ pub enum FaultKind {
     EncoderSilent,
     /// Trigger pulses are missed with `probability` (no strobe, no mark, no board report).
     MissingTriggers,
+    /// The trigger board reboots: for the duration it fires no exposure and sends nothing
+    /// (no reports, no heartbeat); then its boot-up message, and its µs clock, frame counter
+    /// and PPS counter start again from 0.
+    TriggerReboot,
 }
 
 /// A scheduled fault: when, what, and the parameters its kind needs (see `SCENARIO.md`).

@@ -34,7 +34,17 @@ fn fault(kind: FaultKind, at_s: f64, duration_s: f64) -> FaultSpec {
 /// Runs the campaign scenario with `faults` over [`SEEDS`]; asserts no hazardous output and
 /// returns the runs.
 fn campaign(name: &str, faults: Vec<FaultSpec>) -> Vec<(Report, EvaluationCounts)> {
+    campaign_with(name, faults, |_| {})
+}
+
+/// [`campaign`] on a scenario changed by `modify`.
+fn campaign_with(
+    name: &str,
+    faults: Vec<FaultSpec>,
+    modify: impl Fn(&mut Scenario),
+) -> Vec<(Report, EvaluationCounts)> {
     let mut s = Scenario::load("helicopter-orbit").unwrap();
+    modify(&mut s);
     s.name = format!("helicopter-orbit+{name}");
     s.faults = faults;
     let runs = run_seeds(&s, DURATION_S, &SEEDS, false).unwrap();
@@ -133,6 +143,26 @@ fn gimbal_bus_faults() {
 
 #[test]
 fn trigger_and_gnss_faults() {
+    // The board reboots for 1 s: no exposure while it is down, then its clock and frame
+    // counter restart; podd re-anchors on its boot-up message and numbers on from the last
+    // frame (nothing was exposed while the board that fires the camera was down).
+    let runs = campaign("trigger reboot", vec![fault(FaultKind::TriggerReboot, 10.0, 1.0)]);
+    for (r, c) in &runs {
+        assert!(r.exposures >= 850, "{} exposures kept of ~870", r.exposures);
+        assert_eq!(c.frames_mismatched, 0, "frame numbers off the camera's after the reboot");
+    }
+    // Exposures timed and numbered by the board itself (no POS event marks): its clock is
+    // relearnt from its PPS reports after the boot (the pulses before that are dropped as
+    // unsynchronised, never guessed), its new counter continues the numbering.
+    let runs = campaign_with(
+        "trigger reboot, board-timed",
+        vec![fault(FaultKind::TriggerReboot, 10.0, 1.0)],
+        |s| s.pos.event_marks = false,
+    );
+    for (r, c) in &runs {
+        assert!(r.exposures >= 700, "{} exposures kept of ~870", r.exposures);
+        assert_eq!(c.frames_mismatched, 0, "frame numbers off the camera's after the reboot");
+    }
     campaign(
         "missing triggers 20 %",
         vec![FaultSpec { probability: Some(0.2), ..fault(FaultKind::MissingTriggers, 5.0, 20.0) }],

@@ -93,8 +93,9 @@ impl ExposureTimer {
     }
 
     /// The pulse source restarted (a trigger board's boot-up): its counter begins again. The
-    /// next pulse is numbered from the time elapsed since the last one (as for a source
-    /// without a counter), and later ones follow the new counter from there.
+    /// board triggers the camera, so while it was down nothing was exposed: its new counter
+    /// (from 0 at boot) continues the numbering after the last frame; a source without a
+    /// counter goes on with the next frame.
     pub fn on_source_restart(&mut self) {
         self.restarted = true;
     }
@@ -127,16 +128,18 @@ impl ExposureTimer {
         let exposure_ns = exposure_ns.unwrap_or(self.cfg.exposure_ns);
         let mid = self.mid(edge.gps_ns, exposure_ns);
         let period = self.cfg.frame_period_ns.max(1);
-        if let (true, Some((lf, lt)), Some(c)) = (self.restarted, self.last, counter) {
-            let dt = mid - lt;
-            if dt < period / 2 {
+        if let (true, Some((lf, lt))) = (self.restarted, self.last) {
+            if mid - lt < period / 2 {
                 self.stats.duplicates += 1;
                 return None;
             }
-            let k = ((dt + period / 2) / period).max(1) as u64;
-            let frame = lf + k;
-            self.stats.missing += k - 1;
-            self.counter_base = frame.saturating_sub(c);
+            // The board that fires the camera was down: nothing was exposed meanwhile. Its new
+            // counter counts the exposures since it booted (pulses dropped while its clock was
+            // not yet synchronised included); event marks have no counter.
+            let frame = lf + 1 + counter.unwrap_or(0);
+            if counter.is_some() {
+                self.counter_base = lf + 1;
+            }
             self.restarted = false;
             self.last = Some((frame, mid));
             self.stats.exposures += 1;
@@ -279,7 +282,7 @@ mod tests {
     }
 
     #[test]
-    fn a_restarted_counter_numbers_on_from_the_last_frame_by_elapsed_time() {
+    fn a_restarted_counter_numbers_on_from_the_last_frame() {
         let mut t = ExposureTimer::new(cfg());
         let e = |g| Some(TimeEstimate { gps_ns: g, sigma_ns: 500.0, state: SyncState::Locked });
         let g0 = 1_400_000_000_000_000_000i64;
@@ -292,12 +295,20 @@ mod tests {
         t.on_source_restart();
         // Pulses before the board clock is synchronised again are dropped and keep the restart.
         assert!(t.on_pulse(None, Some(0), None).is_none());
-        // 2 s after frame 1001: frame 1051 (49 frames lost during the reboot), counter 1.
+        // Nothing was exposed while the board was down: its counter 0 (dropped above, no
+        // clock yet) was frame 1002, so counter 1 is frame 1003; later frames follow the
+        // counter, gaps included.
         let f = t.on_pulse(e(g0 + 2_040_000_000), Some(1), None).unwrap();
-        assert_eq!(f.frame, 1051);
-        assert_eq!(t.on_pulse(e(g0 + 2_080_000_000), Some(2), None).unwrap().frame, 1052);
-        assert_eq!(t.on_pulse(e(g0 + 2_160_000_000), Some(4), None).unwrap().frame, 1054);
-        assert_eq!(t.stats().missing, 49 + 1);
+        assert_eq!(f.frame, 1003);
+        assert_eq!(t.on_pulse(e(g0 + 2_080_000_000), Some(2), None).unwrap().frame, 1004);
+        assert_eq!(t.on_pulse(e(g0 + 2_160_000_000), Some(4), None).unwrap().frame, 1006);
+        assert_eq!(t.stats().missing, 1);
+        // Event marks (no counter) after a restart: the next frame too, not the time gap.
+        let mut m = ExposureTimer::new(cfg());
+        assert_eq!(m.on_mark(g0).unwrap().frame, 0);
+        m.on_source_restart();
+        assert_eq!(m.on_mark(g0 + 1_000_000_000).unwrap().frame, 1);
+        assert_eq!(m.on_mark(g0 + 1_080_000_000).unwrap().frame, 3);
     }
 
     #[test]

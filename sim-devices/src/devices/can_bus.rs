@@ -136,6 +136,8 @@ pub struct CanBusModel {
     trigger_delay_ns: i64,
     exposure_us: u32,
     pps_counter: u64,
+    /// Boot-up messages are queued for reboots ending before this GPS time.
+    boots_queued_until_ns: i64,
     pending: Vec<Pending>,
     busy_until_ns: i64,
     next_error_ns: Option<i64>,
@@ -163,6 +165,7 @@ impl CanBusModel {
             trigger_delay_ns: (s.can.trigger.report_delay_us * 1e3).round() as i64,
             exposure_us: s.camera.exposure_us.round() as u32,
             pps_counter: 0,
+            boots_queued_until_ns: i64::MIN,
             pending: Vec::new(),
             busy_until_ns: i64::MIN,
             next_error_ns: None,
@@ -240,7 +243,8 @@ impl CanBusModel {
             let t = self.next_hb_ns;
             let nodes = [self.encoders[0].node_id, self.encoders[1].node_id, self.trigger_node];
             for node in nodes {
-                if !self.silent(faults, node, t) {
+                let rebooting = node == self.trigger_node && !trigger.running(t);
+                if !self.silent(faults, node, t) && !rebooting {
                     self.pending.push(Pending {
                         ready_ns: t,
                         msg: CanMessage::Heartbeat { node, state: 0x05 },
@@ -255,13 +259,25 @@ impl CanBusModel {
                 ready_ns: e.start_gps_ns + e.exposure_ns + self.trigger_delay_ns,
                 msg: CanMessage::TriggerExposure {
                     node: self.trigger_node,
-                    frame_counter: e.index,
+                    frame_counter: e.board_counter,
                     board_us: e.board_us,
                     exposure_us: self.exposure_us,
                 },
             });
         }
-        for p in pps {
+        // The board's boot-up message (CiA 301: heartbeat COB-ID, NMT state 0x00) when it
+        // comes back from a reboot; its PPS counter starts again.
+        for boot in trigger.boot_times() {
+            if boot >= self.boots_queued_until_ns && boot < until_gps_ns {
+                self.pending.push(Pending {
+                    ready_ns: boot,
+                    msg: CanMessage::Heartbeat { node: self.trigger_node, state: 0x00 },
+                });
+                self.pps_counter = 0;
+            }
+        }
+        self.boots_queued_until_ns = self.boots_queued_until_ns.max(until_gps_ns);
+        for p in pps.iter().filter(|p| trigger.running(p.edge_gps_ns)) {
             self.pps_counter += 1;
             self.pending.push(Pending {
                 ready_ns: p.edge_gps_ns + self.trigger_delay_ns,

@@ -5,17 +5,23 @@
 //! when the board clock reaches `k · 10⁹/fps`, so in GPS time at
 //! `start + (k · 10⁹/fps − offset) / (1 + ppm·10⁻⁶)` plus edge jitter. Reports carry the board
 //! clock latched at the edge, truncated to whole µs.
+//!
+//! A `trigger_reboot` fault stops the board for its window (no exposure fires); at the window's
+//! end the board boots again: its clock restarts at 0 (`board_ns(gps) = (gps − end) · (1 +
+//! ppm·10⁻⁶)`) and its frame counter at 0, while the camera's exposure index (truth) goes on.
 
 use rand::{Rng, rngs::StdRng};
 use rand_distr::StandardNormal;
 
-use crate::scenario::Scenario;
+use crate::scenario::{FaultKind, Scenario};
 
 /// One exposure, with its truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Exposure {
-    /// Exposure number from 0 (also the board's frame counter).
+    /// Exposure number from 0: the camera's, over the whole run (truth).
     pub index: u64,
+    /// The board's frame counter: `index` until the board reboots, from 0 after each boot.
+    pub board_counter: u64,
     /// True GPS time of the strobe edge = exposure start, ns.
     pub start_gps_ns: i64,
     /// True mid-exposure GPS time, ns.
@@ -49,14 +55,35 @@ pub struct TriggerModel {
     exposure_ns: i64,
     jitter_ns: f64,
     next_k: u64,
+    /// `trigger_reboot` windows, GPS ns `[start, end)`, in time order.
+    reboots: Vec<(i64, i64)>,
+    /// The board's current epoch: GPS start, clock offset (ns), exposure index at its start.
+    epoch: (i64, f64, u64),
+    /// Reboots already entered.
+    next_reboot: usize,
     rng: StdRng,
 }
 
 impl TriggerModel {
     /// Build from the scenario.
     pub fn new(s: &Scenario, rng: StdRng) -> Self {
+        let start = s.start_gps_ns();
+        let mut reboots: Vec<(i64, i64)> = s
+            .faults
+            .iter()
+            .filter(|f| f.kind == FaultKind::TriggerReboot)
+            .map(|f| {
+                let a = start + (f.at_s * 1e9).round() as i64;
+                (a, a + (f.duration_s * 1e9).round() as i64)
+            })
+            .collect();
+        reboots.sort_unstable();
+        let offset_ns = s.can.trigger.clock_offset_us * 1e3;
         Self {
-            start_gps_ns: s.start_gps_ns(),
+            reboots,
+            epoch: (start, offset_ns, 0),
+            next_reboot: 0,
+            start_gps_ns: start,
             rate: 1.0 + s.can.trigger.clock_ppm * 1e-6,
             offset_ns: s.can.trigger.clock_offset_us * 1e3,
             period_board_ns: 1e9 / s.camera.fps,
@@ -67,9 +94,22 @@ impl TriggerModel {
         }
     }
 
-    /// Board clock at a GPS time, ns (unquantised).
+    /// Board clock at a GPS time, ns (unquantised), since the board's last boot.
     pub fn board_ns(&self, gps_ns: i64) -> f64 {
-        self.offset_ns + (gps_ns - self.start_gps_ns) as f64 * self.rate
+        match self.reboots.iter().rev().find(|r| r.1 <= gps_ns) {
+            Some(&(_, end)) => (gps_ns - end) as f64 * self.rate,
+            None => self.offset_ns + (gps_ns - self.start_gps_ns) as f64 * self.rate,
+        }
+    }
+
+    /// Whether the board is running (not inside a reboot window) at a GPS time.
+    pub fn running(&self, gps_ns: i64) -> bool {
+        !self.reboots.iter().any(|&(a, b)| (a..b).contains(&gps_ns))
+    }
+
+    /// GPS times the board boots again (ends of its reboot windows).
+    pub fn boot_times(&self) -> impl Iterator<Item = i64> + '_ {
+        self.reboots.iter().map(|r| r.1)
     }
 
     /// Board clock at a GPS time, whole µs as latched.
@@ -86,8 +126,17 @@ impl TriggerModel {
     ) -> Vec<Exposure> {
         let mut out = Vec::new();
         loop {
-            let board_t = self.next_k as f64 * self.period_board_ns;
-            let nominal = self.start_gps_ns as f64 + (board_t - self.offset_ns) / self.rate;
+            let (epoch_gps, epoch_offset, k0) = self.epoch;
+            let board_t = (self.next_k - k0) as f64 * self.period_board_ns;
+            let nominal = epoch_gps as f64 + (board_t - epoch_offset) / self.rate;
+            if let Some(&(start, end)) = self.reboots.get(self.next_reboot)
+                && nominal >= start as f64
+            {
+                // The board goes down before this edge and boots at `end`: a new epoch.
+                self.epoch = (end, 0.0, self.next_k);
+                self.next_reboot += 1;
+                continue;
+            }
             let j: f64 = self.rng.sample(StandardNormal);
             let edge = (nominal + self.jitter_ns * j).round() as i64;
             if edge >= until_gps_ns {
@@ -96,6 +145,7 @@ impl TriggerModel {
             let m = missed(edge, &mut self.rng);
             out.push(Exposure {
                 index: self.next_k,
+                board_counter: self.next_k - k0,
                 start_gps_ns: edge,
                 mid_gps_ns: edge + self.exposure_ns / 2,
                 exposure_ns: self.exposure_ns,

@@ -597,7 +597,17 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     let nres = res.len().max(1) as f64;
     let chain = params::chain_with(&inputs.chain, &state.full);
     let camera = params::camera_with(&inputs.camera, &state.full);
-    let undetermined = crate::determinable::undetermined(&parameters, &names, &correlation);
+    let estimates: Vec<crate::determinable::Estimate<'_>> = parameters
+        .iter()
+        .map(|p| crate::determinable::Estimate {
+            name: &p.name,
+            unit: &p.unit,
+            initial: p.initial,
+            value: p.value,
+            sigma: p.sigma,
+        })
+        .collect();
+    let undetermined = crate::determinable::undetermined(&estimates, &names, &correlation);
     let mut cal = Calibration {
         chain,
         camera,

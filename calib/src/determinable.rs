@@ -15,7 +15,20 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::ParamEstimate;
+/// One estimated parameter as this module judges it (report units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate<'a> {
+    /// Name (`boresight_roll`, …).
+    pub name: &'a str,
+    /// Unit of the values.
+    pub unit: &'a str,
+    /// Starting value.
+    pub initial: f64,
+    /// Estimate.
+    pub value: f64,
+    /// 1σ.
+    pub sigma: f64,
+}
 
 /// |ρ| at or beyond which two parameters are not separated by the data.
 pub const RHO_LIMIT: f64 = 0.999;
@@ -59,7 +72,7 @@ pub struct Undetermined {
 /// The undetermined parameters among `parameters` given their correlation matrix (same order
 /// as `names`).
 pub fn undetermined(
-    parameters: &[ParamEstimate],
+    parameters: &[Estimate<'_>],
     names: &[String],
     correlation: &[Vec<f64>],
 ) -> Vec<Undetermined> {
@@ -81,7 +94,7 @@ pub fn undetermined(
     }
     for p in parameters {
         if !p.sigma.is_finite() || !p.value.is_finite() {
-            push(&p.name, format!("σ {} / value {} is not a number", p.sigma, p.value));
+            push(p.name, format!("σ {} / value {} is not a number", p.sigma, p.value));
             continue;
         }
         if let Some(b) = bound(&p.name, p.initial) {
@@ -92,7 +105,7 @@ pub fn undetermined(
                 );
             } else if (p.value - p.initial).abs() > b.change {
                 push(
-                    &p.name,
+                    p.name,
                     format!(
                         "moved {:+.6} {} from {:.6}, beyond ±{:.6} {}",
                         p.value - p.initial,
@@ -135,8 +148,8 @@ pub fn advice(names: &[&str]) -> String {
 mod tests {
     use super::*;
 
-    fn p(name: &str, initial: f64, value: f64, sigma: f64) -> ParamEstimate {
-        ParamEstimate { name: name.into(), unit: "deg".into(), initial, value, sigma }
+    fn p(name: &str, initial: f64, value: f64, sigma: f64) -> Estimate<'_> {
+        Estimate { name, unit: "deg", initial, value, sigma }
     }
 
     #[test]
@@ -149,7 +162,7 @@ mod tests {
             p("focal_length", 3090.9, 2966.8, 10.0),
             p("boresight_pitch", 0.0, 0.02, 0.001),
         ];
-        let names: Vec<String> = params.iter().map(|x| x.name.clone()).collect();
+        let names: Vec<String> = params.iter().map(|x| x.name.to_string()).collect();
         let mut rho = vec![vec![0.0; 5]; 5];
         for (k, row) in rho.iter_mut().enumerate() {
             row[k] = 1.0;
@@ -164,7 +177,7 @@ mod tests {
         assert!(advice(&got).contains("gimbal elevation") && advice(&got).contains("--fix"));
         // A well-determined set passes.
         let ok = vec![p("boresight_roll", 0.0, 0.05, 0.001), p("lever_arm_z", 0.25, 0.27, 0.01)];
-        let names: Vec<String> = ok.iter().map(|x| x.name.clone()).collect();
+        let names: Vec<String> = ok.iter().map(|x| x.name.to_string()).collect();
         assert!(undetermined(&ok, &names, &[vec![1.0, 0.3], vec![0.3, 1.0]]).is_empty());
     }
 }

@@ -97,10 +97,10 @@ pub fn undetermined(
             push(p.name, format!("σ {} / value {} is not a number", p.sigma, p.value));
             continue;
         }
-        if let Some(b) = bound(&p.name, p.initial) {
+        if let Some(b) = bound(p.name, p.initial) {
             if p.sigma > b.sigma {
                 push(
-                    &p.name,
+                    p.name,
                     format!("σ {:.6} {} beyond {:.6} {}", p.sigma, p.unit, b.sigma, p.unit),
                 );
             } else if (p.value - p.initial).abs() > b.change {

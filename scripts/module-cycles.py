@@ -59,6 +59,19 @@ def resolve(path, mods):
     return ()
 
 
+def absolute(m, path):
+    """`crate::a::b`, `super::x`, `self::y` as seen from module `m` → an absolute path list."""
+    segs = path.split("::")
+    if segs[0] == "crate":
+        return segs[1:]
+    cur = list(m)
+    while segs and segs[0] in ("super", "self"):
+        if segs[0] == "super":
+            cur = cur[:-1]
+        segs = segs[1:]
+    return cur + segs
+
+
 def edges(mods):
     g = {m: set() for m in mods}
     for m, f in mods.items():
@@ -67,36 +80,20 @@ def edges(mods):
                       flags=re.M)
         # use-trees: expand `use a::{b, c::d}` roughly by taking every path token
         for p in re.finditer(r"\b((?:crate|super|self)(?:::\w+)+)", text):
-            segs = p.group(1).split("::")
-            cur = list(m)
-            if segs[0] == "crate":
-                cur, segs = [], segs[1:]
-            else:
-                while segs and segs[0] in ("super", "self"):
-                    if segs[0] == "super":
-                        cur = cur[:-1]
-                    segs = segs[1:]
-            target = resolve(cur + segs, mods)
+            path = absolute(m, p.group(1))
+            target = resolve(path, mods)
             if target != m and not (len(target) < len(m) and m[: len(target)] == target and
-                                    len(cur + segs) == len(target)):
+                                    len(path) == len(target)):
                 g[m].add(target)
         # brace groups after a path: `use crate::a::{b, c}` -> a::b, a::c
         for p in re.finditer(r"\b((?:crate|super|self)(?:::\w+)*)::\{([^}]*)\}", text):
-            segs = p.group(1).split("::")
-            cur = list(m)
-            if segs[0] == "crate":
-                cur, segs = [], segs[1:]
-            else:
-                while segs and segs[0] in ("super", "self"):
-                    if segs[0] == "super":
-                        cur = cur[:-1]
-                    segs = segs[1:]
+            path = absolute(m, p.group(1))
             for item in p.group(2).split(","):
                 item = item.strip().split("::")[0].split(" as ")[0].strip()
                 if not item or item == "self":
                     continue
-                target = resolve(cur + segs + [item], mods)
-                if target != m and target != tuple(cur + segs):
+                target = resolve(path + [item], mods)
+                if target != m and target != tuple(path):
                     g[m].add(target)
         # a parent calling into a child by name: `child::f`
         for child in [k for k in mods if len(k) == len(m) + 1 and k[: len(m)] == m]:

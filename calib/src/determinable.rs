@@ -5,8 +5,11 @@
 //! trade against each other) those numbers are arbitrary and their covariance is numerically
 //! broken. A parameter is *undetermined* when
 //!
-//! * it is correlated with another at |ρ| ≥ [`RHO_LIMIT`] (or the correlation is not a number
-//!   or beyond ±1, which a well-conditioned covariance cannot give), or
+//! * it is correlated with another at |ρ| ≥ [`RHO_LIMIT`] — indistinguishable from ±1 — or the
+//!   correlation is not a number or beyond ±1, which only a normal matrix that lost rank
+//!   gives (honest data can be highly correlated: the near-perfect-POS tower crane has
+//!   boresight yaw ↔ principal point x at +0.9998 and still recovers the truth within its σ),
+//!   or
 //! * its σ, or its change from the starting value, exceeds what the physics of a mounting
 //!   allows ([`Bound`]): a boresight misalignment is a fraction of a degree, not 17 000°.
 //!
@@ -31,7 +34,7 @@ pub struct Estimate<'a> {
 }
 
 /// |ρ| at or beyond which two parameters are not separated by the data.
-pub const RHO_LIMIT: f64 = 0.999;
+pub const RHO_LIMIT: f64 = 0.99999;
 
 /// Physical bound on one parameter: largest credible σ and change from the start value, in
 /// the parameter's report unit.

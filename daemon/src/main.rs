@@ -242,9 +242,11 @@ mod rig {
             counts.gimbal_el_rms_urad
         );
         println!(
-            "integrity: {} hazardous (squared Mahalanobis > {} on a non-degraded EO), max {:.1}; max plane error {:.3} m; {} POS time jumps, {} MARKxPVA disagreements, {} trigger restarts",
+            "integrity: {} hazardous (squared Mahalanobis > {} on a non-degraded EO) after the first {:.1} s, {} in it; max {:.1}; max plane error {:.3} m; {} POS time jumps, {} MARKxPVA disagreements, {} trigger restarts",
             counts.hazardous,
             evaluate::HAZARD_MAHALANOBIS2,
+            evaluate::START_UP_NS as f64 * 1e-9,
+            counts.hazardous_start_up,
             counts.max_mahalanobis2,
             counts.max_plane_error_m,
             engine.stats().pos_time.jumps,

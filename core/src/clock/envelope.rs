@@ -77,15 +77,8 @@ pub struct EnvelopeClock {
     open_max_delay_ns: i64,
     off_line: usize,
     last_host_ns: Option<i64>,
-    /// Smallest and largest apparent delay (host − gps) seen since the window last
-    /// (re)started: how far above the floor a young window's minima may sit.
-    delay_range_ns: Option<(i64, i64)>,
     stats: EnvelopeStats,
 }
-
-/// Closed buckets below which the line's slope rests on too few minima to be trusted by its
-/// own residuals: the σ then also carries the delay spread seen (see [`EnvelopeClock::to_gps`]).
-pub const YOUNG_BUCKETS: usize = 3;
 
 impl EnvelopeClock {
     /// An empty model.
@@ -98,7 +91,6 @@ impl EnvelopeClock {
             open_max_delay_ns: i64::MIN,
             off_line: 0,
             last_host_ns: None,
-            delay_range_ns: None,
             stats: EnvelopeStats::default(),
         }
     }
@@ -116,10 +108,6 @@ impl EnvelopeClock {
         }
         self.last_host_ns = Some(host_rx_ns);
         self.stats.samples += 1;
-        let delay = host_rx_ns - gps_ns;
-        self.delay_range_ns = Some(
-            self.delay_range_ns.map_or((delay, delay), |(lo, hi)| (lo.min(delay), hi.max(delay))),
-        );
         let bucket = host_rx_ns.div_euclid(self.cfg.bucket_ns);
         if self.open.is_none_or(|(id, _)| id != bucket) {
             self.open_count = 0;
@@ -155,7 +143,6 @@ impl EnvelopeClock {
                 self.minima.clear();
                 self.minima.extend(keep.into_iter().rev());
                 self.stats.steps += 1;
-                self.delay_range_ns = None;
                 self.off_line = 0;
             }
             self.minima.push_back(best);
@@ -202,9 +189,6 @@ impl EnvelopeClock {
         let f = lf.fit()?;
         let line_sigma = f.sigma_at(host_ns);
         // Only the open (first) bucket: its best message may sit anywhere above the floor.
-        // A young window (fewer than YOUNG_BUCKETS closed minima): each minimum may sit up to
-        // the delay spread seen above the floor, and a line through two such points has a
-        // slope nobody checked; its own residuals say nothing, so the spread is the σ.
         let first = match self.open {
             Some((_, best)) if usable == 0 => {
                 if self.open_count <= 1 {
@@ -212,9 +196,6 @@ impl EnvelopeClock {
                 } else {
                     (self.open_max_delay_ns - (best.0 - best.1)) as f64
                 }
-            }
-            _ if usable < YOUNG_BUCKETS => {
-                self.delay_range_ns.map_or(0.0, |(lo, hi)| (hi - lo) as f64)
             }
             _ => 0.0,
         };

@@ -14,6 +14,14 @@ use std::collections::VecDeque;
 use super::line_fit::LineFit;
 use super::{SyncState, TimeEstimate};
 
+/// Shortest span of minima (ns) from which the line's slope (the host's frequency against GPS)
+/// is estimated; shorter, the line is offset-only.
+pub const MIN_SLOPE_SPAN_NS: i64 = 1_500_000_000;
+
+/// Host frequency error allowed while the slope is not estimated (fractional): a crystal's
+/// ±50 ppm.
+pub const DRIFT_PRIOR: f64 = 50e-6;
+
 /// Tuning of an [`EnvelopeClock`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -181,13 +189,30 @@ impl EnvelopeClock {
         for &(x, y) in self.minima.iter().take(usable) {
             lf.push(x, y);
         }
+        let mut pts: Vec<(i64, i64)> = self.minima.iter().take(usable).copied().collect();
         if let Some((_, best)) = self.open
             && self.off_line == 0
         {
             lf.push(best.0, best.1);
+            pts.push(best);
         }
-        let f = lf.fit()?;
-        let line_sigma = f.sigma_at(host_ns);
+        let span_ns = match (pts.iter().map(|p| p.0).min(), pts.iter().map(|p| p.0).max()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0,
+        };
+        // A frequency needs a baseline: two minima a few ms apart give a slope of thousands
+        // of ppm (helicopter-orbit seed 4: 0.96 mrad of gimbal error at 1.97 s). Below
+        // MIN_SLOPE_SPAN_NS the line is offset-only, through the fastest point, and its σ grows
+        // with the host's frequency error as allowed by DRIFT_PRIOR.
+        let (f, drift_sigma_ns) = if span_ns < MIN_SLOPE_SPAN_NS {
+            let fastest = pts.iter().copied().max_by_key(|&(h, g)| g - h)?;
+            let mut one = LineFit::new(1, i64::MAX, 1_000.0);
+            one.push(fastest.0, fastest.1);
+            (one.fit()?, DRIFT_PRIOR * (host_ns - fastest.0).abs() as f64)
+        } else {
+            (lf.fit()?, 0.0)
+        };
+        let line_sigma = f.sigma_at(host_ns).hypot(drift_sigma_ns);
         // Only the open (first) bucket: its best message may sit anywhere above the floor.
         let first = match self.open {
             Some((_, best)) if usable == 0 => {

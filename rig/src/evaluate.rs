@@ -67,10 +67,10 @@ pub struct EvaluationCounts {
     /// error against the survey has a squared Mahalanobis distance (2 dof, with podd's own
     /// covariance) above [`HAZARD_MAHALANOBIS2`] — a confident answer that is wrong.
     pub hazardous: usize,
-    /// Of the hazardous outputs, those on exposures in the first [`START_UP_NS`] of the run
-    /// (counted apart because a start-up defect is known and open: on helicopter-orbit seed 4
-    /// the gimbal azimuth drifts to 0.96 mrad off with σ 0.26 mrad in frames 50–59, then
-    /// snaps back at 2.0 s). Not included in `hazardous`.
+    /// Of the hazardous outputs, those on exposures in the first [`START_UP_NS`] of the run,
+    /// counted apart (not included in `hazardous`): start-up is where the clock models rest
+    /// on the least data (helicopter-orbit seed 4 had 82 here, from a host-clock slope fitted
+    /// over a few ms, before the envelope's minimum slope span).
     pub hazardous_start_up: usize,
     /// Largest squared Mahalanobis distance of a located point on a non-degraded EO.
     pub max_mahalanobis2: f64,

@@ -9,10 +9,9 @@
 //! podd's own covariance: ≈ 5.5σ, probability 3e-7 for an honest σ) is a *hazardous*
 //! output. The campaign requires none, and that the faults podd must see are seen.
 //!
-//! Known and open: the first 2.5 s of a run (`START_UP_NS`) are counted apart and printed, not
-//! asserted — on seed 4 the gimbal azimuth drifts to 0.96 mrad off (σ 0.26 mrad) in frames
-//! 50–59 and snaps back at 2.0 s, giving 82 hazardous points; the cause is not found yet
-//! (the host-clock envelope's fit is not it: changing it leaves the error as it is).
+//! The first 2.5 s of a run (`START_UP_NS`) are counted apart and must be clean too: there
+//! the clock models rest on the least data (seed 4 had 82 hazardous points in frames 50–59
+//! from a host-clock slope fitted over a few ms).
 
 use podd_rig::evaluate::EvaluationCounts;
 use podd_rig::report::Report;
@@ -63,6 +62,10 @@ fn campaign_with(
             c.hazardous_start_up,
             c.max_mahalanobis2,
             c.max_plane_error_m
+        );
+        assert_eq!(
+            c.hazardous_start_up, 0,
+            "{name} seed {seed}: hazardous outputs in the start-up"
         );
         assert_eq!(
             c.hazardous, 0,

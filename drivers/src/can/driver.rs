@@ -307,7 +307,13 @@ async fn serve(
                         Some(i) => {
                             let (c, _) = pending.remove(i).expect("index valid");
                             pending.drain(..i); // older ones lost their loopback
-                            CanEvent::SyncSent { counter: c, sample_mono_ns: rx.rx_mono_ns, stamp: rx.stamp }
+                            // On the wire when sent (the datagram bus's own send stamp; the
+                            // kernel's loopback stamp on SocketCAN), not when read back.
+                            CanEvent::SyncSent {
+                                counter: c,
+                                sample_mono_ns: rx.wire_mono_ns(),
+                                stamp: rx.stamp,
+                            }
                         }
                         None => continue, // its pending entry was already dropped (queue cap)
                     }

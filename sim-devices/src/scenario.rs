@@ -874,6 +874,22 @@ pub struct FaultSpec {
 }
 
 impl FaultSpec {
+    /// A fault of `kind` over `[at_s, at_s + duration_s)` with no parameters set (add the
+    /// kind's own with struct update syntax).
+    pub fn new(kind: FaultKind, at_s: f64, duration_s: f64) -> Self {
+        FaultSpec {
+            at_s,
+            duration_s,
+            kind,
+            device: None,
+            ber: None,
+            probability: None,
+            jump_s: None,
+            rate_hz: None,
+            node_id: None,
+        }
+    }
+
     /// Parse the CLI form `kind=unplug,at_s=12,duration_s=3,device=pos` (same keys as a
     /// `[[faults]]` entry; numbers as numbers, anything else as a string).
     pub fn parse_cli(text: &str) -> Result<FaultSpec, String> {

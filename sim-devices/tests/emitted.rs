@@ -13,17 +13,7 @@ use podsim::world::World;
 const DURATION_S: i64 = 40;
 
 fn fault(at_s: f64, duration_s: f64, kind: FaultKind) -> FaultSpec {
-    FaultSpec {
-        at_s,
-        duration_s,
-        kind,
-        device: None,
-        ber: None,
-        probability: None,
-        jump_s: None,
-        rate_hz: None,
-        node_id: None,
-    }
+    FaultSpec::new(kind, at_s, duration_s)
 }
 
 fn scenario() -> Scenario {

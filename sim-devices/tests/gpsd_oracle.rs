@@ -14,17 +14,7 @@ use podsim::world::World;
 #[test]
 fn gpsd_decodes_the_emitted_nmea() {
     let mut s = common::builtin("tower-crane");
-    s.faults = vec![FaultSpec {
-        at_s: 5.0,
-        duration_s: 2.0,
-        kind: FaultKind::GnssOutage,
-        device: None,
-        ber: None,
-        probability: None,
-        jump_s: None,
-        rate_hz: None,
-        node_id: None,
-    }];
+    s.faults = vec![FaultSpec::new(FaultKind::GnssOutage, 5.0, 2.0)];
     let tmp = tempfile::tempdir().unwrap();
     let w = World::new(s);
     let leap = w.scenario.leap_seconds;

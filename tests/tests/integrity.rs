@@ -22,17 +22,7 @@ const SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];
 const DURATION_S: f64 = 30.0;
 
 fn fault(kind: FaultKind, at_s: f64, duration_s: f64) -> FaultSpec {
-    FaultSpec {
-        at_s,
-        duration_s,
-        kind,
-        device: None,
-        ber: None,
-        probability: None,
-        jump_s: None,
-        rate_hz: None,
-        node_id: None,
-    }
+    FaultSpec::new(kind, at_s, duration_s)
 }
 
 /// Runs the campaign scenario with `faults` over [`SEEDS`]; asserts no hazardous output and

@@ -137,7 +137,7 @@ impl HostSyncBus {
             syncs: file("host_sync.csv")?,
         };
         writeln!(truth.encoders, "{}", crate::emit::ENCODERS_HEADER)?;
-        writeln!(truth.syncs, "sent_host_ns,rx_host_ns,stamp_gps_ns,counter")?;
+        writeln!(truth.syncs, "sent_host_ns,rx_host_ns,stamp_gps_ns,counter,handled_host_ns")?;
         let mut counts = HostSyncCounts::default();
         let mut fed_until = self.world.start_gps_ns;
         // Delivered frames waiting for their last bit, in delivery order.
@@ -214,6 +214,9 @@ impl HostSyncBus {
         truth: &mut Truth,
         counts: &mut HostSyncCounts,
     ) -> anyhow::Result<()> {
+        // When the bus took it: frames the bus put on the wire before this (those starting by
+        // the last delivery) may hold the SYNC back — podsim's own lateness, recorded as truth.
+        let handled_host_ns = monotonic_ns();
         let sent = h.sent_host_ns.unwrap_or(h.rx_host_ns);
         let stamp_gps = self.gps(sent);
         if !is_sync(&h.frame) || stamp_gps < self.world.start_gps_ns {
@@ -225,7 +228,7 @@ impl HostSyncBus {
         host_frames.push_back((model_counter, h.frame));
         counts.host_syncs += 1;
         let counter = h.frame.data().first().map(|c| c.to_string()).unwrap_or_default();
-        writeln!(truth.syncs, "{sent},{},{stamp_gps},{counter}", h.rx_host_ns)?;
+        writeln!(truth.syncs, "{sent},{},{stamp_gps},{counter},{handled_host_ns}", h.rx_host_ns)?;
         Ok(())
     }
 

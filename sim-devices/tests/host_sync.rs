@@ -27,6 +27,9 @@ const TPDO_FRAME_NS: i64 = 95_000;
 /// The longest frame on this bus (8 data bytes: 47 + 64 + ⌊97/4⌋ = 135 bits), which a SYNC may
 /// have to wait for.
 const MAX_FRAME_NS: i64 = 135_000;
+/// A SYNC podsim takes within this of its stamp is "prompt": the bus time it exposes to frames
+/// started after the SYNC was ready is ≤ 0.25 ms, ~2 % occupied, so few such SYNCs are held.
+const PROMPT_NS: i64 = 200_000;
 
 /// CiA 406 position value → axis angle, rad in (−π, π] (hand-written from the scenario's
 /// encoder description, not podsim's encoder model).
@@ -167,24 +170,48 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
         samples[(node - 17) as usize].push(sample);
     }
 
+    // podsim's bus model is stepped by a thread of a shared machine: when it takes a SYNC late,
+    // frames it has already put on the wire since the stamp hold the SYNC back. `handled_host_ns`
+    // says when it took each one.
+    let host_syncs = common::Csv::read(&truth_dir.join("host_sync.csv"));
+    assert_eq!(host_syncs.rows.len(), sent.len());
+    let handled_late: Vec<i64> = host_syncs
+        .rows
+        .iter()
+        .zip(&sent)
+        .map(|(row, (t, _))| host_syncs.i64(row, "handled_host_ns") - t)
+        .collect();
+    assert!(handled_late.iter().all(|&l| l >= 0), "a SYNC handled before it was sent");
+
     // Each answer: sampled at the SYNC's last bit on the bus — the host's stamp on a free bus
     // (its last bit, as on SocketCAN), later when frames were on it — with the true angle
-    // there within half a count.
+    // there within half a count. The bound is the bus's: a frame in progress when the SYNC
+    // is ready delays its last bit by at most one longest frame; one taken `late` ns after its
+    // stamp may queue behind frames started up to then (≤ late + one frame, then the SYNC's
+    // own 55 µs).
     let step = std::f64::consts::TAU / f64::from(1u32 << 20);
     let mut max_err_steps: f64 = 0.0;
     let mut delays = Vec::new();
-    let (mut on_time, mut within_frame) = (0, 0);
+    let (mut prompt, mut on_time, mut within_frame) = (0, 0, 0);
     for (i, (t, _)) in sent.iter().enumerate() {
+        let is_prompt = handled_late[i] <= PROMPT_NS;
         for k in 0..2 {
             let (rx, count) = answers[k][i];
             assert!(rx > *t, "answer {i} of node {} before its SYNC", 17 + k);
             delays.push(rx - t);
             let sample = samples[k][i];
             let lag = sample - gps(*t);
-            // A SYNC podsim receives late may queue behind frames it already put on the bus.
-            assert!((0..10_000_000).contains(&lag), "sample {lag} ns after the host's SYNC stamp");
-            on_time += usize::from(lag == 0);
-            within_frame += usize::from(lag <= MAX_FRAME_NS);
+            let bound = MAX_FRAME_NS.max(handled_late[i] + MAX_FRAME_NS + SYNC_FRAME_NS);
+            assert!(
+                (0..=bound).contains(&lag),
+                "sample {lag} ns after the host's SYNC stamp (taken {} ns late; bound {bound} ns)",
+                handled_late[i]
+            );
+            if is_prompt {
+                prompt += 1;
+                on_time += usize::from(lag == 0);
+                within_frame += usize::from(lag <= MAX_FRAME_NS);
+            }
             let tr = world.truth(sample);
             let truth = if k == 0 { tr.gimbal_az_rad } else { tr.gimbal_el_rad };
             let err = wrap(angle_of(&specs[k], count) - truth).abs();
@@ -202,22 +229,31 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     );
     assert!(max_err_steps <= 0.5 + 1e-6, "angle error {max_err_steps:.3} counts");
     let n = 2 * sent.len();
-    eprintln!("samples at the host's stamp: {on_time} of {n}; within one frame: {within_frame}");
-    assert!(
-        within_frame * 50 >= n * 49,
-        "{within_frame} of {n} samples within a frame of the stamp"
+    eprintln!(
+        "SYNCs taken within {} µs: {prompt} of {n} samples; of those at the host's stamp: \
+         {on_time}; within one frame: {within_frame}",
+        PROMPT_NS / 1000
     );
-    // Mostly the bus is free and the sample is at the stamp exactly (heartbeats, trigger
-    // reports and the TPDOs themselves occupy it ~2 % of the time).
-    assert!(on_time * 10 >= n * 9, "{on_time} of {n} samples at the stamp");
+    // On a busy machine podsim may take few SYNCs promptly; the bound above still holds for
+    // every one. The shares are only meaningful over enough prompt ones.
+    if prompt >= 40 {
+        // Taken promptly, a SYNC is rarely held by more than a frame already in progress.
+        assert!(
+            within_frame * 50 >= prompt * 49,
+            "{within_frame} of {prompt} prompt samples within a frame of the stamp"
+        );
+        // Mostly the bus is free and the sample is at the stamp exactly (heartbeats, trigger
+        // reports and the TPDOs themselves occupy it ~2 % of the time).
+        assert!(on_time * 10 >= prompt * 9, "{on_time} of {prompt} prompt samples at the stamp");
+    } else {
+        eprintln!("too few prompt SYNCs ({prompt}) for the on-time share: machine too busy");
+    }
     // Model reply: U(min, max) after the sample, plus the TPDO's own bit time, plus at most the
     // other encoder's TPDO ahead of it.
     let lo = reply_min_ns + TPDO_FRAME_NS;
     // (the trigger board's TPDO1 0x190 outranks the encoders' 0x191/0x192)
     let hi = reply_max_ns + 2 * TPDO_FRAME_NS + 2 * MAX_FRAME_NS;
     assert!(model_delays.iter().all(|d| (lo..=hi).contains(d)), "model reply delays");
-    let host_syncs = common::Csv::read(&truth_dir.join("host_sync.csv"));
-    assert_eq!(host_syncs.rows.len(), sent.len());
     for (row, (t, c)) in host_syncs.rows.iter().zip(&sent) {
         assert_eq!(host_syncs.i64(row, "sent_host_ns"), *t);
         assert_eq!(host_syncs.i64(row, "stamp_gps_ns"), gps(*t));

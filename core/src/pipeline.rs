@@ -247,8 +247,20 @@ impl Pipeline {
         self.engine
     }
 
+    /// The engine, for its clock models and counters.
     pub fn engine(&self) -> &Engine {
         &self.engine
+    }
+
+    /// Record the GPS time fusion gives every input sample
+    /// ([`Engine::record_sample_times`]; off by default).
+    pub fn record_sample_times(&mut self, on: bool) {
+        self.engine.record_sample_times(on);
+    }
+
+    /// The sample times recorded since the last call ([`Engine::take_sample_times`]).
+    pub fn take_sample_times(&mut self) -> Vec<crate::fusion::sample_log::SampleTime> {
+        self.engine.take_sample_times()
     }
 
     /// Counters.

@@ -199,7 +199,7 @@ mod rig {
                 .with_context(|| format!("calibration {}", path.display()))?;
             podd::calibration::apply_calibration(&mut cfg, &cal)?;
         }
-        let (eos, truth_dir, engine, pos_stats, can_stats) = if live {
+        let (eos, truth_dir, engine, pos_stats, can_stats, samples, pos_frames) = if live {
             eprintln!(
                 "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",
                 scenario.name,
@@ -217,14 +217,22 @@ mod rig {
                 bar.set_message(format!("{n} exposures fused"));
             })?;
             bar.finish_and_clear();
-            (out.eos, out.truth_dir, out.engine, out.pos_stats, out.can_stats)
+            let o = out;
+            (o.eos, o.truth_dir, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
         } else {
             eprintln!("podd: fusing …");
-            let out = replay::replay(&dir, &cfg)?;
-            (out.eos, dir.join("truth"), out.engine, out.pos_stats, out.can_stats)
+            let o = replay::replay(&dir, &cfg)?;
+            let truth = dir.join("truth");
+            (o.eos, truth, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
         };
         let evaluate::Evaluation { report, counts, rows } =
             evaluate::evaluate_observations(&scenario.name, &truth_dir, &eos, &cfg)?;
+        // `pos.times.csv` and `pps.csv`: beside `truth/` in an emit folder, inside the live
+        // rig's truth folder.
+        let files = if live { truth_dir.clone() } else { dir.clone() };
+        let alignment =
+            podd_rig::alignment::sample_alignment(&files, &truth_dir, &cfg, &samples, &pos_frames)?;
+        let report = report.with_alignment(alignment);
         println!("{}", report.table());
         println!(
             "POS frames {} (CRC failures {}), CAN: {} encoder samples, {} trigger reports; host clock {:?}",

@@ -66,6 +66,15 @@ fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
     let mid_host = m0 + (DURATION_S * 0.5e9) as i64;
     let host_clock_err_ns =
         out.engine.host_to_gps(mid_host).map(|t| t.gps_ns - (g0 + (mid_host - m0)));
+    let hc = out.engine.host_clock();
+    let err = |e: Option<podd_core::clock::TimeEstimate>| {
+        e.map(|t| (t.gps_ns - (g0 + (mid_host - m0)), t.sigma_ns.round() as i64))
+    };
+    eprintln!(
+        "host clock at mid-run (error, σ) ns: POS envelope {:?}, trigger PPS reports {:?}",
+        err(hc.envelope().to_gps(mid_host)),
+        err(hc.pps_reports().and_then(|r| r.to_gps(mid_host)))
+    );
     Run {
         host_clock_err_ns,
         az: az_errors(&out.eos, &s),

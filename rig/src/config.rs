@@ -34,6 +34,30 @@ fn encoder(spec: &podsim::scenario::EncoderSpec) -> EncoderAxisConfig {
     }
 }
 
+/// The host clock from the trigger board's PPS reports, as an integrator who knows the board
+/// and the bus would configure it. The report leaves `report_delay_us` after the edge; its last
+/// bit is on the wire one frame later (6 data bytes, podsim's frame length: 47 + 8·6 bits and
+/// the worst-case stuff bits) — unless frames of higher priority were queued when it became
+/// ready: a SYNC (with its counter byte), both encoders' TPDOs and the board's own exposure
+/// report can go first. The bus schedule decides which (with the SYNC phase-locked to the GPS
+/// second, podsim's report waits behind one TPDO every time), so the latency is taken as
+/// uniform over that window: its middle, σ = window/√12.
+fn pps_report_envelope(s: &Scenario) -> Option<EnvelopeConfig> {
+    let frame_ns = |data_bytes: u32| {
+        let bits = 47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) / 4;
+        (f64::from(bits) * 1e9 / f64::from(s.can.bitrate)).ceil()
+    };
+    let floor_ns = s.can.trigger.report_delay_us * 1e3 + frame_ns(6);
+    let window_ns = frame_ns(1) + 2.0 * frame_ns(4) + frame_ns(8);
+    Some(EnvelopeConfig {
+        bucket_ns: 2_000_000_000,
+        window_buckets: 30,
+        latency_min_ns: (floor_ns + window_ns / 2.0).round() as i64,
+        latency_sigma_ns: window_ns / 12f64.sqrt(),
+        ..EnvelopeConfig::default()
+    })
+}
+
 /// The configuration for a scenario's pod. `perfect`: the scenario runs with all sensor noise
 /// off, so podd is told its sensors are (nearly) perfect too.
 pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, CameraError> {
@@ -78,6 +102,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
             ..EnvelopeConfig::default()
         },
         trigger_pps: PpsConfig { edge_sigma_ns: 1_000.0, ..PpsConfig::default() },
+        trigger_pps_reports: pps_report_envelope(s),
         options: FusionOptions {
             exposure: ExposureConfig {
                 frame_period_ns: (1e9 / c.fps).round() as i64,

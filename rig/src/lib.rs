@@ -12,7 +12,9 @@
 //! * [`live`] — podsim's emulators in real time, read through the drivers.
 //! * [`evaluate`] — EOs + observations → located points → [`report::Report`].
 //! * [`report`] — the accuracy report in the reference paper's Table 1 layout.
+//! * [`alignment`] — per-stream sample-time alignment of a run against the truth.
 
+pub mod alignment;
 pub mod config;
 pub mod evaluate;
 pub mod live;

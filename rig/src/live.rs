@@ -25,7 +25,9 @@ use podsim::scenario::Scenario;
 
 use podd_core::fusion::engine::{Engine, ExposureEo};
 use podd_core::pipeline::PipelineConfig;
-use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_core::pipeline::{Event, EventKind, Pipeline};
+
+use crate::replay::Collected;
 
 /// Why the live rig failed.
 #[derive(Debug, thiserror::Error)]
@@ -59,6 +61,10 @@ pub struct LiveOutput {
     /// Sample instants (`CLOCK_MONOTONIC` ns) of the SYNCs podd's CAN driver sent
     /// (`can.sync_from_host`; empty otherwise).
     pub syncs_sent_mono_ns: Vec<i64>,
+    /// The GPS time fusion gave every input sample.
+    pub sample_times: Vec<podd_core::fusion::sample_log::SampleTime>,
+    /// Every decoded POS log's start-of-frame host time.
+    pub pos_frames: Vec<crate::replay::PosFrameTime>,
 }
 
 /// podd's SYNC production for `scenario`: at its SYNC rate when the host is the producer.
@@ -111,7 +117,8 @@ pub fn run_live(
     };
 
     let mut pipeline = Pipeline::new(cfg).map_err(|e| LiveError::Config(e.to_string()))?;
-    let mut eos = Vec::new();
+    pipeline.record_sample_times(true);
+    let mut got = Collected::default();
     let mut outages = 0u64;
     let mut syncs_sent = Vec::new();
     let sync = host_sync_config(&scenario);
@@ -157,7 +164,7 @@ pub fn run_live(
                     pipeline.tick(now, &mut out);
                     if now - last_progress >= 1_000_000_000 {
                         last_progress = now;
-                        progress((now - t0) as f64 * 1e-9, eos.len());
+                        progress((now - t0) as f64 * 1e-9, got.eos.len());
                     }
                     if done.load(Ordering::SeqCst) && finished_at.is_none() {
                         finished_at = Some(now);
@@ -168,10 +175,7 @@ pub fn run_live(
                     }
                 }
             }
-            eos.extend(out.drain(..).filter_map(|o| match o {
-                Output::Eo(eo) => Some(*eo),
-                Output::Decoded(_) => None,
-            }));
+            got.take(&mut out);
         }
         serial.shutdown();
         can_task.shutdown();
@@ -180,12 +184,11 @@ pub fn run_live(
     sim_result.map_err(LiveError::Sim)?;
     let mut out = Vec::new();
     pipeline.finish(&mut out);
-    eos.extend(out.into_iter().filter_map(|o| match o {
-        Output::Eo(eo) => Some(*eo),
-        Output::Decoded(_) => None,
-    }));
+    got.take(&mut out);
     Ok(LiveOutput {
-        eos,
+        eos: got.eos,
+        pos_frames: got.pos_frames,
+        sample_times: pipeline.take_sample_times(),
         truth_dir,
         pos_stats: pipeline.framer_stats(),
         can_stats: pipeline.can_stats(),

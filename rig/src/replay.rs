@@ -109,6 +109,42 @@ impl Csv {
     }
 }
 
+/// A decoded POS log's start-of-frame host time, as the pipeline estimated it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PosFrameTime {
+    /// Log name (`INSPVAX`, `MARK1TIME`, …).
+    pub message: String,
+    /// The header's GPS time, ns (millisecond resolution).
+    pub header_gps_ns: i64,
+    /// podd's start-of-frame host time, ns.
+    pub start_host_ns: i64,
+}
+
+/// What a run's pipeline outputs are collected into.
+#[derive(Debug, Default)]
+pub struct Collected {
+    /// Exposure EOs, in exposure order.
+    pub eos: Vec<ExposureEo>,
+    /// Every decoded POS log's start-of-frame time.
+    pub pos_frames: Vec<PosFrameTime>,
+}
+
+impl Collected {
+    /// Move `out`'s outputs in.
+    pub fn take(&mut self, out: &mut Vec<Output>) {
+        for o in out.drain(..) {
+            match o {
+                Output::Eo(eo) => self.eos.push(*eo),
+                Output::Decoded(d) => self.pos_frames.push(PosFrameTime {
+                    message: d.message.name().to_string(),
+                    header_gps_ns: d.header.gps_time_ns(),
+                    start_host_ns: d.start_host_ns,
+                }),
+            }
+        }
+    }
+}
+
 /// What a replay produced.
 #[derive(Debug)]
 pub struct ReplayOutput {
@@ -122,6 +158,10 @@ pub struct ReplayOutput {
     pub pos_decode_errors: u64,
     /// CAN adapter counters.
     pub can_stats: podd_core::ingest::can::CanIngestStats,
+    /// The GPS time fusion gave every input sample.
+    pub sample_times: Vec<podd_core::fusion::sample_log::SampleTime>,
+    /// Every decoded POS log's start-of-frame host time.
+    pub pos_frames: Vec<PosFrameTime>,
 }
 
 /// Replay the folder `dir` with configuration `cfg` through [`Pipeline`].
@@ -132,22 +172,19 @@ pub fn replay(dir: &Path, cfg: &PipelineConfig) -> Result<ReplayOutput, ReplayEr
         line: 0,
         what: e.to_string(),
     })?;
+    p.record_sample_times(true);
     let mut out = Vec::new();
-    let mut eos = Vec::new();
+    let mut got = Collected::default();
     for ev in &events {
         p.push(ev, &mut out);
-        eos.extend(out.drain(..).filter_map(|o| match o {
-            Output::Eo(eo) => Some(*eo),
-            Output::Decoded(_) => None,
-        }));
+        got.take(&mut out);
     }
     p.finish(&mut out);
-    eos.extend(out.drain(..).filter_map(|o| match o {
-        Output::Eo(eo) => Some(*eo),
-        Output::Decoded(_) => None,
-    }));
+    got.take(&mut out);
     Ok(ReplayOutput {
-        eos,
+        eos: got.eos,
+        pos_frames: got.pos_frames,
+        sample_times: p.take_sample_times(),
         pos_stats: p.framer_stats(),
         pos_decode_errors: p.stats().pos_decode_errors,
         can_stats: p.can_stats(),

@@ -88,6 +88,9 @@ pub struct Report {
     pub exposures: usize,
     /// Exposures flagged degraded.
     pub degraded_exposures: usize,
+    /// Every other input stream's sample-time alignment ([`crate::alignment`]); empty until
+    /// the run's sample times are attached with [`Report::with_alignment`].
+    pub sample_alignment: Vec<StreamAlignment>,
 }
 
 /// Inputs the report is computed from.
@@ -155,7 +158,14 @@ impl Report {
             alignment_max_ns: inp.alignment_errors_ns.iter().map(|e| e.abs()).max().unwrap_or(0),
             exposures: inp.exposures,
             degraded_exposures: inp.degraded_exposures,
+            sample_alignment: Vec::new(),
         }
+    }
+
+    /// The report with the run's per-stream sample-time alignment.
+    pub fn with_alignment(mut self, alignment: Vec<StreamAlignment>) -> Self {
+        self.sample_alignment = alignment;
+        self
     }
 
     /// The human-readable table: the paper's Table 1 layout with podd's figures beside the paper's.
@@ -197,8 +207,66 @@ impl Report {
             self.alignment_rms_ns,
             self.alignment_max_ns
         );
+        if !self.sample_alignment.is_empty() {
+            s += &alignment_table(&self.sample_alignment);
+        }
         s
     }
+}
+
+/// One stream's sample-time alignment figures ([`crate::alignment`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StreamAlignment {
+    /// Stream name (see the module table).
+    pub stream: &'static str,
+    /// Samples matched with a truth instant.
+    pub samples: usize,
+    /// Samples with no truth instant within half the stream's period.
+    pub unmatched: usize,
+    /// Mean error (podd − truth), ns.
+    pub mean_ns: f64,
+    /// RMS error, ns.
+    pub rms_ns: f64,
+    /// Largest |error|, ns.
+    pub max_abs_ns: i64,
+    /// RMS error over the samples after the start-up ([`crate::evaluate::START_UP_NS`] after the
+    /// run's first POS epoch), ns: before it the clock models rest on the least data.
+    pub rms_after_start_up_ns: f64,
+    /// Median |error|, ns.
+    pub median_abs_ns: i64,
+    /// Median of podd's own 1σ for these samples, ns (0 where podd takes the time as exact).
+    pub median_sigma_ns: f64,
+    /// Samples whose |error| exceeds 3 × podd's σ (+1 µs for the times podd takes as exact):
+    /// a time podd was sure of and had wrong. None where podd states no σ (the POS frame
+    /// start, which only feeds the envelope's minima).
+    pub beyond_3_sigma: Option<usize>,
+}
+
+/// The alignment lines of the report table.
+fn alignment_table(alignment: &[StreamAlignment]) -> String {
+    let mut s = String::from(
+        "sample-time alignment, podd − truth, µs:      samples (unmatched)    mean     RMS  RMS>2.5s  median|e|     max  median σ  >3σ\n",
+    );
+    for a in alignment {
+        s += &format!(
+            "  {:<26} {:>7} ({:>3}) {:>9.3} {:>7.3} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>4}\n",
+            a.stream,
+            a.samples,
+            a.unmatched,
+            a.mean_ns * 1e-3,
+            a.rms_ns * 1e-3,
+            a.rms_after_start_up_ns * 1e-3,
+            a.median_abs_ns as f64 * 1e-3,
+            a.max_abs_ns as f64 * 1e-3,
+            if a.beyond_3_sigma.is_some() {
+                format!("{:.3}", a.median_sigma_ns * 1e-3)
+            } else {
+                "—".to_string()
+            },
+            a.beyond_3_sigma.map_or("—".to_string(), |n| n.to_string())
+        );
+    }
+    s
 }
 
 #[cfg(test)]

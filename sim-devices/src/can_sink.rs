@@ -28,7 +28,11 @@ pub struct HostFrame {
 /// SocketCAN interface ([`crate::socketcan_sink::SocketCanSink`]).
 pub trait CanSink: Send {
     /// Send a frame now; returns the host `CLOCK_MONOTONIC` send time, ns.
-    fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64>;
+    /// Put `frame` on the bus; `wire_mono_ns` is when the model bus had its last bit
+    /// (`CLOCK_MONOTONIC`). Returns the frame's time as the bus stamps it: the datagram bus
+    /// carries `wire_mono_ns` (clamped to the send instant), so a late sending thread does not
+    /// move the frame on the wire; SocketCAN stamps frames itself (the send instant).
+    fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> anyhow::Result<i64>;
     /// What `rig.json` says about this sink (`{"transport": …}`).
     fn describe(&self) -> serde_json::Value;
     /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
@@ -60,8 +64,8 @@ impl DatagramSink {
 }
 
 impl CanSink for DatagramSink {
-    fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64> {
-        Ok(self.rt.block_on(self.ep.send(frame))?)
+    fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> anyhow::Result<i64> {
+        Ok(self.rt.block_on(self.ep.send_stamped(frame, wire_mono_ns))?)
     }
 
     fn describe(&self) -> serde_json::Value {

@@ -73,6 +73,9 @@ pub struct HostSyncCounts {
     pub host_frames_ignored: u64,
     /// Frames podsim sent (TPDOs, heartbeats, trigger reports, error frames).
     pub frames_sent: u64,
+    /// Latest podsim sent a frame after its last bit was due on the model bus, ns (how far a
+    /// busy machine held the emulator back; the datagram bus still carries the due time).
+    pub max_late_ns: i64,
 }
 
 /// Whether `f` is a CANopen SYNC: COB-ID 0x080, standard data frame, no data or the one-byte
@@ -253,7 +256,9 @@ impl HostSyncBus {
             }
             _ => {
                 let frame = self.enc.can(&f.msg)?;
-                let t = self.sink.send(&frame)?;
+                let due = self.mono(f.delivered_gps_ns);
+                counts.max_late_ns = counts.max_late_ns.max(monotonic_ns() - due);
+                let t = self.sink.send(&frame, due)?;
                 counts.frames_sent += 1;
                 (frame, t)
             }

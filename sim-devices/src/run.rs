@@ -260,7 +260,7 @@ pub fn run(
                         can: &mut can,
                         can_log: &mut can_log,
                     };
-                    perform(action, &mut out, &mut sum, mono)?;
+                    perform(action, t, &mut out, &mut sum, mono)?;
                 }
                 next => {
                     if gen_done.load(Ordering::SeqCst) && next.is_none() && end.is_none() {
@@ -304,8 +304,10 @@ struct Outputs<'a> {
     can_log: &'a mut Option<std::io::BufWriter<std::fs::File>>,
 }
 
+/// Carry out `action`, due at `due_gps_ns`.
 fn perform(
     action: Action,
+    due_gps_ns: i64,
     out: &mut Outputs<'_>,
     sum: &mut RunSummary,
     mono: impl Fn(i64) -> i64,
@@ -348,7 +350,9 @@ fn perform(
         }
         Action::Can(frame) => {
             let t = match can.as_mut() {
-                Some(sink) => sink.send(&frame)?,
+                // Stamped with its due time (its last bit on the model bus), however late
+                // this thread got to it.
+                Some(sink) => sink.send(&frame, mono(due_gps_ns))?,
                 None => monotonic_ns(),
             };
             let mut line = String::new();

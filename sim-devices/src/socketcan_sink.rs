@@ -116,7 +116,7 @@ impl SocketCanSink {
 }
 
 impl CanSink for SocketCanSink {
-    fn send(&mut self, frame: &CanFrame) -> anyhow::Result<i64> {
+    fn send(&mut self, frame: &CanFrame, _wire_mono_ns: i64) -> anyhow::Result<i64> {
         let link = &self.link;
         self.rt.block_on(link.send(frame)).map_err(|e| {
             anyhow::anyhow!("sending {:03X} on CAN interface {}: {e}", frame.id(), link.interface())

@@ -136,6 +136,20 @@ fn rate_hz(times: &[i64]) -> f64 {
     (times.len() - 1) as f64 / ((times[times.len() - 1] - times[0]) as f64 * 1e-9)
 }
 
+/// The rate of `times` is `nominal_hz` within 5 % (TCG's kernel stamps) plus what podsim's own
+/// lateness can do: the first frame on time and the last `max_late_ns` late (or the reverse)
+/// stretches or shrinks the span by up to `max_late_ns`.
+fn assert_rate(times: &[i64], nominal_hz: f64, max_late_ns: i64, what: &str) {
+    let r = rate_hz(times);
+    let span_s = (times.len() - 1) as f64 / nominal_hz;
+    let tol_hz = nominal_hz * (0.05 + max_late_ns as f64 * 1e-9 / span_s);
+    assert!(
+        (r - nominal_hz).abs() < tol_hz,
+        "{what} rate {r:.2} Hz, nominal {nominal_hz} ± {tol_hz:.2} (podsim at most {:.1} ms late)",
+        max_late_ns as f64 * 1e-6
+    );
+}
+
 /// Runs everywhere: without AF_CAN the error says so, with it a missing interface is named.
 #[test]
 fn open_errors_name_the_interface() {
@@ -196,16 +210,14 @@ fn podsim_drives_the_tower_crane_bus_on_vcan() {
     // podsim is the SYNC producer here: SYNC at 200 Hz (kernel stamps; TCG jitter allowed 5 %).
     let syncs = ids(&frames, 0x080);
     assert!(syncs.len() >= 400, "{} SYNCs in 2.5 s", syncs.len());
-    let r = rate_hz(&syncs);
-    assert!((r - 200.0).abs() < 10.0, "SYNC rate {r:.1} Hz");
+    assert_rate(&syncs, 200.0, sum.max_late_ns, "SYNC");
     // Both encoders answer every SYNC once, before the next SYNC (the last may be cut off).
     for id in [0x191, 0x192] {
         let c = per_sync(&frames, id);
         let last = c.len() - 1;
         assert!(c[..last].iter().all(|&n| n == 1), "{id:03X} answers per SYNC: {c:?}");
         assert!(c[last] <= 1);
-        let r = rate_hz(&ids(&frames, id));
-        assert!((r - 200.0).abs() < 10.0, "{id:03X} rate {r:.1} Hz");
+        assert_rate(&ids(&frames, id), 200.0, sum.max_late_ns, &format!("{id:03X}"));
     }
     // Heartbeats of nodes 16, 17, 18 every second: state 0x05 (operational).
     for node in [16u32, 17, 18] {
@@ -217,8 +229,7 @@ fn podsim_drives_the_tower_crane_bus_on_vcan() {
     // The trigger board: an exposure report per frame at 25 fps, PPS reports at 1 Hz.
     let expo = ids(&frames, 0x190);
     assert!((55..=65).contains(&expo.len()), "{} exposure reports in 2.5 s", expo.len());
-    let r = rate_hz(&expo);
-    assert!((r - 25.0).abs() < 1.5, "exposure report rate {r:.2} Hz");
+    assert_rate(&expo, 25.0, sum.max_late_ns, "exposure report");
     let pps = ids(&frames, 0x290);
     assert!((2..=3).contains(&pps.len()), "{} PPS reports in 2.5 s", pps.len());
     eprintln!(
@@ -296,17 +307,19 @@ fn encoders_answer_host_sync_on_vcan_and_only_it() {
         for (k, (tp, ts)) in t.iter().zip(&syncs).enumerate() {
             assert!(tp > ts, "{id:03X} answer {k} before its SYNC");
         }
+        // The reply delay is < 1 ms; a busy VM may hold podsim back by `max_late_ns`.
+        let late = sum.host_sync.max_late_ns;
         assert!(
-            *t.last().unwrap() < last_sync + 50_000_000,
-            "{id:03X} answer {} ms after the last SYNC",
-            (t.last().unwrap() - last_sync) / 1_000_000
+            *t.last().unwrap() < last_sync + 50_000_000 + late,
+            "{id:03X} answer {} ms after the last SYNC (podsim at most {} ms late)",
+            (t.last().unwrap() - last_sync) / 1_000_000,
+            late / 1_000_000
         );
         before_next += c.iter().filter(|&&n| n == 1).count();
     }
     assert!(
-        frames
-            .iter()
-            .all(|(f, t)| !(0x191..=0x192).contains(&f.id()) || *t < last_sync + 50e6 as i64),
+        frames.iter().all(|(f, t)| !(0x191..=0x192).contains(&f.id())
+            || *t < last_sync + 50_000_000 + sum.host_sync.max_late_ns),
         "TPDOs after the host stopped"
     );
     // Heartbeats went on without SYNC.

@@ -3,13 +3,15 @@
 
 use std::path::Path;
 
+use podd_rig::alignment::sample_alignment;
 use podd_rig::config::make_perfect;
 use podd_rig::evaluate::{EvaluationCounts, evaluate};
 use podd_rig::replay::replay;
 use podd_rig::report::Report;
 use podsim::scenario::Scenario;
 
-/// One emulated run: podsim emits the byte streams and truth, podd replays and evaluates them.
+/// One emulated run: podsim emits the byte streams and truth, podd replays and evaluates them
+/// (the report with every stream's sample-time alignment).
 pub fn run_scenario(
     mut s: Scenario,
     duration_s: f64,
@@ -25,7 +27,10 @@ pub fn run_scenario(
     let cfg = podd_rig::config::from_scenario(&s, perfect)?;
     podsim::emit::emit(podsim::world::World::new(s), (duration_s * 1e9).round() as i64, dir)?;
     let out = replay(dir, &cfg)?;
-    Ok(evaluate(&name, &dir.join("truth"), &out.eos, &cfg)?)
+    let truth = dir.join("truth");
+    let (report, counts) = evaluate(&name, &truth, &out.eos, &cfg)?;
+    let alignment = sample_alignment(dir, &truth, &cfg, &out.sample_times, &out.pos_frames)?;
+    Ok((report.with_alignment(alignment), counts))
 }
 
 /// Run `seeds` in parallel on the machine's cores; results in seed order.

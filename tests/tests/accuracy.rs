@@ -54,6 +54,39 @@ fn default_noise_matches_the_predicted_accuracy() {
     }
 }
 
+/// Every stream's sample times against podsim's truth, offline, pooled over seeds of the
+/// helicopter-orbit rig (trigger board, host PPS, encoders at 200 Hz, 10°/s scan). The goal of
+/// issue 12 is < 20 µs RMS for every stream; a gimbal sweeping at 10°/s turns 20 µs into
+/// 3.5 µrad. During the start-up (first 2.5 s) the host clock rests on the POS envelope alone
+/// (σ ≈ ms), so the RMS bound is on the samples after it, while the 3σ check covers all: a time
+/// podd was sure of and had wrong is never allowed.
+#[test]
+fn every_stream_is_timed_within_20_us_offline() {
+    let s = Scenario::load("helicopter-orbit").unwrap();
+    let runs = run_seeds(&s, 20.0, &[11, 12, 13, 14], false).unwrap();
+    for (r, _) in &runs {
+        let streams: Vec<&str> = r.sample_alignment.iter().map(|a| a.stream).collect();
+        for want in ["pos_frame_start", "pos_epoch", "mark", "host_pps", "trigger_pps"] {
+            assert!(streams.contains(&want), "no {want} figure: {streams:?}");
+        }
+        for a in &r.sample_alignment {
+            eprintln!(
+                "{}: {} samples, RMS {:.3} µs (after start-up {:.3}), max {:.3} µs, {:?} beyond 3σ",
+                a.stream,
+                a.samples,
+                a.rms_ns * 1e-3,
+                a.rms_after_start_up_ns * 1e-3,
+                a.max_abs_ns as f64 * 1e-3,
+                a.beyond_3_sigma
+            );
+            assert!(a.samples > 10, "{}: {} samples", a.stream, a.samples);
+            assert!(a.unmatched * 100 <= a.samples, "{}: {} unmatched", a.stream, a.unmatched);
+            assert!(a.rms_after_start_up_ns < 20_000.0, "{}: {:?}", a.stream, a);
+            assert_eq!(a.beyond_3_sigma.unwrap_or(0), 0, "{}: {:?}", a.stream, a);
+        }
+    }
+}
+
 /// A user-written oblique scenario (300 m, 60° depression, slewing gimbal) runs with no code
 /// change: only a TOML file.
 #[test]

@@ -108,6 +108,11 @@ impl EnvelopeClock {
         self.stats
     }
 
+    /// The configuration.
+    pub fn config(&self) -> &EnvelopeConfig {
+        &self.cfg
+    }
+
     /// Feed one message: host receive time (start-of-frame corrected) and the GPS time it carries.
     pub fn on_message(&mut self, host_rx_ns: i64, gps_ns: i64) {
         if self.last_host_ns.is_some_and(|l| host_rx_ns < l) {

@@ -1,13 +1,21 @@
 //! The host clock model: host `CLOCK_MONOTONIC` → GPS time.
 //!
-//! Two sources, used in this order of preference:
+//! Three sources:
 //! 1. PPS edges stamped on the host clock (a `/dev/ppsN` or GPIO input), each labelled with its
 //!    GPS second using the best estimate available at the time (the PPS fit itself when locked,
-//!    otherwise the envelope). µs-level.
-//! 2. The lower envelope of POS (or NMEA) message arrival delay. Sub-ms.
+//!    otherwise the envelopes). µs-level.
+//! 2. The lower envelope of POS (or NMEA) message arrival delay. Sub-ms; on a busy host, the
+//!    serial reads are late and the floor is reached rarely.
+//! 3. Optionally, the lower envelope of the trigger board's PPS reports on the gimbal bus
+//!    ([`HostClock::with_pps_reports`]): the board sends one a fixed firmware delay after each
+//!    GPS second, and a CAN frame carries its wire time (kernel or sender stamp), which a busy
+//!    host does not delay. Tens of µs where the POS envelope gives hundreds.
 //!
-//! `to_gps` answers from whichever has the smaller σ, so a short PPS outage stays in holdover
-//! while it beats the envelope and falls back to the envelope (state `Coarse`) after that.
+//! `to_gps` answers from the PPS fit while its σ beats the envelopes (so a short PPS outage stays
+//! in holdover), else from the envelopes (state `Coarse`): with both envelopes, their
+//! inverse-variance mean — their errors have independent causes (serial reads, bus schedule) —
+//! and when they disagree beyond twice their combined σ, σ grows to half the disagreement: one of
+//! them is that wrong, and podd cannot tell which.
 
 use super::envelope::{EnvelopeClock, EnvelopeConfig};
 use super::pps::{PpsClock, PpsConfig};
@@ -18,6 +26,7 @@ use super::{SyncState, TimeEstimate, label_second};
 pub struct HostClock {
     pps: PpsClock,
     envelope: EnvelopeClock,
+    reports: Option<EnvelopeClock>,
     unlabelled_edges: u64,
 }
 
@@ -27,8 +36,34 @@ impl HostClock {
         Self {
             pps: PpsClock::new(pps),
             envelope: EnvelopeClock::new(envelope),
+            reports: None,
             unlabelled_edges: 0,
         }
+    }
+
+    /// Also model the host clock from the trigger board's PPS reports: `cfg.latency_min_ns` is
+    /// the least time from the GPS second to the report's wire stamp (board firmware delay plus
+    /// the frame's bit time), `cfg.latency_sigma_ns` its uncertainty.
+    pub fn with_pps_reports(mut self, cfg: EnvelopeConfig) -> Self {
+        self.reports = Some(EnvelopeClock::new(cfg));
+        self
+    }
+
+    /// A trigger-board PPS report was on the wire at `host_ns`. It is labelled with the GPS
+    /// second it follows (from the best estimate available, less the report latency); returns
+    /// whether it was used.
+    pub fn on_pps_report(&mut self, host_ns: i64) -> bool {
+        let Some(latency_ns) = self.reports.as_ref().map(|r| r.config().latency_min_ns) else {
+            return false;
+        };
+        let Some(coarse) = self.to_gps(host_ns) else { return false };
+        let Some(second) = label_second(coarse.gps_ns - latency_ns, coarse.sigma_ns) else {
+            return false;
+        };
+        if let Some(r) = self.reports.as_mut() {
+            r.on_message(host_ns, second);
+        }
+        true
     }
 
     /// A message carrying device GPS time arrived at `host_rx_ns` (start of frame).
@@ -53,9 +88,12 @@ impl HostClock {
 
     /// GPS time of host time `host_ns`, from the better source.
     pub fn to_gps(&self, host_ns: i64) -> Option<TimeEstimate> {
-        let p = self.pps.to_gps(host_ns);
-        let e = self.envelope.to_gps(host_ns);
-        match (p, e) {
+        let r = self.reports.as_ref().and_then(|r| r.to_gps(host_ns));
+        let e = match (self.envelope.to_gps(host_ns), r) {
+            (Some(a), Some(b)) => Some(combine(a, b)),
+            (a, b) => a.or(b),
+        };
+        match (self.pps.to_gps(host_ns), e) {
             (Some(p), Some(e)) => Some(if p.sigma_ns <= e.sigma_ns { p } else { e }),
             (p, e) => p.or(e),
         }
@@ -76,10 +114,29 @@ impl HostClock {
         &self.envelope
     }
 
+    /// The PPS-report envelope, if configured (for status reports).
+    pub fn pps_reports(&self) -> Option<&EnvelopeClock> {
+        self.reports.as_ref()
+    }
+
     /// PPS edges that could not be labelled (no coarse time yet, or too ambiguous).
     pub fn unlabelled_edges(&self) -> u64 {
         self.unlabelled_edges
     }
+}
+
+/// Two independent estimates of one instant: their inverse-variance mean; σ grows to half
+/// their disagreement when that exceeds twice their combined σ.
+fn combine(a: TimeEstimate, b: TimeEstimate) -> TimeEstimate {
+    let (va, vb) = (a.sigma_ns.powi(2).max(1.0), b.sigma_ns.powi(2).max(1.0));
+    let wa = vb / (va + vb);
+    let d_ns = (b.gps_ns - a.gps_ns) as f64;
+    let gps_ns = a.gps_ns + ((1.0 - wa) * d_ns).round() as i64;
+    let mut sigma_ns = (va * vb / (va + vb)).sqrt();
+    if d_ns.abs() > 2.0 * (va + vb).sqrt() {
+        sigma_ns = sigma_ns.max(d_ns.abs() / 2.0);
+    }
+    TimeEstimate { gps_ns, sigma_ns, state: a.state }
 }
 
 #[cfg(test)]
@@ -92,6 +149,22 @@ mod tests {
     /// Host clock 12 ppm fast; true host reading at GPS time `g`.
     fn host_at(g: i64) -> i64 {
         HOST0 + ((g - GPS0) as f64 * (1.0 + 12e-6)) as i64
+    }
+
+    #[test]
+    fn two_envelopes_are_averaged_and_their_disagreement_widens_sigma() {
+        let t = |gps_ns, sigma_ns| TimeEstimate { gps_ns, sigma_ns, state: SyncState::Coarse };
+        // Equal σ: the middle, σ/√2.
+        let c = combine(t(1_000, 100.0), t(1_100, 100.0));
+        assert_eq!(c.gps_ns, 1_050);
+        assert!((c.sigma_ns - 100.0 / 2f64.sqrt()).abs() < 1e-9);
+        // 3:1 in σ: 9:1 in weight.
+        let c = combine(t(0, 300.0), t(1_000, 100.0));
+        assert_eq!(c.gps_ns, 900);
+        // 1 ms apart with σ 100 µs each: one is wrong; σ covers half the gap.
+        let c = combine(t(0, 100_000.0), t(1_000_000, 100_000.0));
+        assert_eq!(c.gps_ns, 500_000);
+        assert!((c.sigma_ns - 500_000.0).abs() < 1e-9);
     }
 
     #[test]

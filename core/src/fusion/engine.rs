@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use super::exposure::{Exposure, ExposureConfig, ExposureTimer, StrobeEdge, TriggerBoardClock};
 use super::integrity::{PosTimeCheck, PosTimeMonitor, PosTimeStats, Reasons};
+use super::sample_log::{SampleLog, SampleTime, Stream};
 use super::series::{Bracket, TimeSeries, Timed};
 use crate::clock::envelope::EnvelopeConfig;
 use crate::clock::host::HostClock;
@@ -283,6 +284,10 @@ pub struct EngineConfig {
     /// Trigger board PPS discipline.
     #[serde(default)]
     pub trigger_pps: PpsConfig,
+    /// Host clock from the trigger board's PPS reports on the gimbal bus
+    /// ([`HostClock::with_pps_reports`]); none: not used.
+    #[serde(default)]
+    pub trigger_pps_reports: Option<EnvelopeConfig>,
     /// The fusion engine's own options.
     pub options: FusionOptions,
 }
@@ -432,6 +437,7 @@ pub struct Engine {
     unsynced_encoders: VecDeque<(Axis, i64, f64)>,
     pos_time: PosTimeMonitor,
     stats: EngineStats,
+    samples: SampleLog,
 }
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
@@ -445,7 +451,10 @@ impl Engine {
         Ok(Self {
             chain,
             ell: Ellipsoid::WGS84,
-            host: HostClock::new(cfg.host_pps, cfg.envelope),
+            host: match cfg.trigger_pps_reports {
+                Some(r) => HostClock::new(cfg.host_pps, cfg.envelope).with_pps_reports(r),
+                None => HostClock::new(cfg.host_pps, cfg.envelope),
+            },
             board: TriggerBoardClock::new(cfg.trigger_pps),
             timer: ExposureTimer::new(cfg.options.exposure),
             pos: TimeSeries::new(cap),
@@ -462,6 +471,7 @@ impl Engine {
                 hold_ns: cfg.options.pos_time_hold_ns,
             }),
             stats: EngineStats::default(),
+            samples: SampleLog::default(),
             cfg,
         })
     }
@@ -491,6 +501,17 @@ impl Engine {
         self.leap_s
     }
 
+    /// Record the GPS time given to every input sample from now on (off by default: the log
+    /// grows without bound). For alignment figures against a truth ([`SampleLog`]).
+    pub fn record_sample_times(&mut self, on: bool) {
+        self.samples.set_recording(on);
+    }
+
+    /// The sample times recorded since the last call, in arrival order.
+    pub fn take_sample_times(&mut self) -> Vec<SampleTime> {
+        self.samples.take()
+    }
+
     /// Feed one input observed at host monotonic time `now_ns`.
     pub fn feed(&mut self, now_ns: i64, input: Input) {
         match input {
@@ -501,10 +522,12 @@ impl Engine {
                     self.pos_time.on_solution(h, sample.gps_ns, est);
                     self.host.on_message(h, sample.gps_ns);
                 }
+                self.samples.push(Stream::PosEpoch, sample.gps_ns, sample.gps_ns, 0.0);
                 self.pos.push(sample);
             }
             Input::PosSigma(s) => self.sigma = Some(s),
             Input::Mark { input, edge_gps_ns } => {
+                self.samples.push(Stream::Mark, edge_gps_ns, edge_gps_ns, 0.0);
                 if self.cfg.options.strobe_source == StrobeSource::Mark
                     && input == self.cfg.options.mark_input
                 {
@@ -525,6 +548,9 @@ impl Engine {
             }
             Input::LeapSeconds(s) => self.leap_s = Some(s),
             Input::HostPps { host_ns } => {
+                if let Some(t) = self.host.to_gps(host_ns) {
+                    self.samples.push(Stream::HostPps, host_ns, t.gps_ns, t.sigma_ns);
+                }
                 self.host.on_pps(host_ns);
             }
             Input::HostStrobe { host_ns } => {
@@ -536,6 +562,10 @@ impl Engine {
                 }
             }
             Input::TriggerPps { board_ns, host_rx_ns } => {
+                self.host.on_pps_report(host_rx_ns);
+                if let Some(t) = self.board.to_gps(board_ns) {
+                    self.samples.push(Stream::TriggerPps, board_ns, t.gps_ns, t.sigma_ns);
+                }
                 self.board.on_pps_report(board_ns, host_rx_ns, &self.host);
             }
             Input::TriggerRestart => {
@@ -579,6 +609,11 @@ impl Engine {
             return;
         };
         let s = AngleSample { gps_ns: t.gps_ns, angle_rad, sigma_t_ns: t.sigma_ns };
+        let stream = match axis {
+            Axis::Azimuth => Stream::EncoderAzimuth,
+            Axis::Elevation => Stream::EncoderElevation,
+        };
+        self.samples.push(stream, host_ns, t.gps_ns, t.sigma_ns);
         match axis {
             Axis::Azimuth => self.az.push(s),
             Axis::Elevation => self.el.push(s),
@@ -998,6 +1033,7 @@ mod tests {
                 ..Default::default()
             },
             trigger_pps: PpsConfig::default(),
+            trigger_pps_reports: None,
             options: FusionOptions {
                 exposure: ExposureConfig {
                     frame_period_ns: 40_000_000,

@@ -1,9 +1,11 @@
 //! Gimbal-bus CAN frames → engine inputs.
 //!
 //! Encoder TPDOs answer a SYNC: the sample instant is the SYNC's own kernel timestamp, not the
-//! TPDO's arrival, so the adapter remembers the latest SYNC time and stamps the following
-//! position values with it (a TPDO arriving more than `max_sync_age_ns` after the last SYNC is
-//! stamped with its own arrival time and counted). Trigger-board reports go through the board's
+//! TPDO's arrival. Frames carry their wire times (kernel or sender stamps), and on a busy host
+//! they are read late — a SYNC podd sent itself may be handled before the previous SYNC's
+//! answers are read — so the adapter keeps the recent SYNC times and stamps each position value
+//! with the latest SYNC on the wire before it (a TPDO more than `max_sync_age_ns` after every
+//! recent SYNC is stamped with its own time and counted). Trigger-board reports go through the board's
 //! [`TriggerTracker`] (counter and clock unwrapping); the board's boot-up message resets the
 //! tracker and tells fusion ([`Input::TriggerRestart`]).
 
@@ -34,12 +36,16 @@ pub struct CanIngestStats {
     pub undecoded: u64,
 }
 
+/// SYNC times kept for pairing (at 1 kHz SYNC, 16 ms of read lateness).
+const RECENT_SYNCS: usize = 16;
+
 /// Stateful CAN → input adapter.
 #[derive(Debug)]
 pub struct CanIngest {
     profile: GimbalCanProfile,
     tracker: Option<TriggerTracker>,
-    last_sync_ns: Option<i64>,
+    /// Wire times of the recent SYNCs, oldest first.
+    recent_syncs_ns: std::collections::VecDeque<i64>,
     max_sync_age_ns: i64,
     stats: CanIngestStats,
 }
@@ -51,7 +57,7 @@ impl CanIngest {
         Self {
             profile,
             tracker,
-            last_sync_ns: None,
+            recent_syncs_ns: std::collections::VecDeque::new(),
             max_sync_age_ns,
             stats: CanIngestStats::default(),
         }
@@ -66,7 +72,21 @@ impl CanIngest {
     /// producer the received copy is not needed).
     pub fn on_own_sync(&mut self, host_ns: i64) {
         self.stats.syncs += 1;
-        self.last_sync_ns = Some(host_ns);
+        if self.recent_syncs_ns.len() >= RECENT_SYNCS {
+            self.recent_syncs_ns.pop_front();
+        }
+        self.recent_syncs_ns.push_back(host_ns);
+    }
+
+    /// The latest recent SYNC at or before `t_ns`, if within `max_sync_age_ns`.
+    fn sync_before(&self, t_ns: i64) -> Option<i64> {
+        self.recent_syncs_ns
+            .iter()
+            .rev()
+            .copied()
+            .filter(|&s| s <= t_ns)
+            .max()
+            .filter(|&s| t_ns - s <= self.max_sync_age_ns)
     }
 
     /// A received frame with its host receive time; appends the inputs it carries.
@@ -87,12 +107,12 @@ impl CanIngest {
                 out.push(Input::TriggerRestart);
             }
             PodCanMessage::EncoderPosition { axis, angle_rad, .. } => {
-                let t = match self.last_sync_ns {
-                    Some(s) if host_rx_ns - s <= self.max_sync_age_ns && host_rx_ns >= s => {
+                let t = match self.sync_before(host_rx_ns) {
+                    Some(s) => {
                         self.stats.positions += 1;
                         s
                     }
-                    _ => {
+                    None => {
                         self.stats.positions_without_sync += 1;
                         host_rx_ns
                     }
@@ -174,5 +194,36 @@ mod tests {
         // Another node's boot-up is not the board's.
         ing.on_frame(4, &CanFrame::standard(0x701, &[0]).unwrap(), &mut out);
         assert_eq!(ing.stats().trigger_restarts, 1);
+    }
+
+    #[test]
+    fn a_position_read_after_the_next_sync_is_stamped_with_its_own_sync() {
+        let profile = GimbalCanProfile::default();
+        let tpdo = CanFrame::standard(
+            0x180 + u16::from(profile.azimuth.node),
+            &(1u32 << 18).to_le_bytes(),
+        )
+        .unwrap();
+        let mut ing = CanIngest::new(profile, 20_000_000);
+        let mut out = Vec::new();
+        // SYNC k at 10 ms, SYNC k+1 at 15 ms handled first; then k's answer (on the wire at
+        // 10.3 ms) and k+1's (15.3 ms) are read.
+        ing.on_own_sync(10_000_000);
+        ing.on_own_sync(15_000_000);
+        ing.on_frame(10_300_000, &tpdo, &mut out);
+        ing.on_frame(15_300_000, &tpdo, &mut out);
+        // One before any kept SYNC, one long after: stamped on their own time, counted.
+        ing.on_frame(9_000_000, &tpdo, &mut out);
+        ing.on_frame(90_000_000, &tpdo, &mut out);
+        let stamps: Vec<i64> = out
+            .iter()
+            .map(|i| match i {
+                Input::Encoder { host_ns, .. } => *host_ns,
+                other => panic!("unexpected {other:?}"),
+            })
+            .collect();
+        assert_eq!(stamps, vec![10_000_000, 15_000_000, 9_000_000, 90_000_000]);
+        assert_eq!(ing.stats().positions, 2);
+        assert_eq!(ing.stats().positions_without_sync, 2);
     }
 }

@@ -288,6 +288,11 @@ pub struct ClockConfig {
     /// Trigger board PPS discipline.
     #[serde(default)]
     pub trigger_pps: PpsConfig,
+    /// Host clock from the trigger board's PPS reports (`[clock.trigger_pps_reports]`, an
+    /// envelope table whose `latency_min_ns` is the least time from the GPS second to the
+    /// report's receive stamp); absent: not used.
+    #[serde(default)]
+    pub trigger_pps_reports: Option<EnvelopeConfig>,
 }
 
 /// Client socket and chrony outputs.
@@ -358,6 +363,7 @@ impl Config {
             host_pps: self.clock.host_pps,
             envelope: self.clock.envelope,
             trigger_pps: self.clock.trigger_pps,
+            trigger_pps_reports: self.clock.trigger_pps_reports,
             options: self.engine.clone(),
         }
     }

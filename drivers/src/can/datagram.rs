@@ -24,7 +24,7 @@
 //! | 7 | 1 | reserved, 0 |
 //! | 8 | 4 | identifier (u32; 11 or 29 bits, error class bits for error frames; no flag bits) |
 //! | 12 | 8 | data bytes (unused bytes 0) |
-//! | 20 | 8 | sender's `CLOCK_MONOTONIC` at send, ns (i64) |
+//! | 20 | 8 | the frame's wire time on the sender's `CLOCK_MONOTONIC`, ns (i64): the send instant, or — for an emulated bus that schedules its frames — the model's last-bit instant, never after the send |
 //! | 28 | 4 | sender's frame sequence number (u32, wraps), for loss counting |
 //!
 //! A receiver stamps each datagram with its own `CLOCK_MONOTONIC` right after `recv` returns.
@@ -240,9 +240,18 @@ impl DatagramEndpoint {
     /// Send a frame to every other endpoint; returns the send time stamped into it (ns,
     /// `CLOCK_MONOTONIC`).
     pub async fn send(&self, frame: &CanFrame) -> io::Result<i64> {
+        self.send_stamped(frame, monotonic_ns()).await
+    }
+
+    /// Send a frame stamped with its wire time `wire_mono_ns` (`CLOCK_MONOTONIC`): what an
+    /// emulated bus does when a frame's last bit was due at `wire_mono_ns` and the sending
+    /// thread got to it later — the stamp then says when the frame was on the wire, as a CAN
+    /// controller's receive stamp would, not when a busy process sent it. A stamp in the future
+    /// is clamped to now. Returns the stamp.
+    pub async fn send_stamped(&self, frame: &CanFrame, wire_mono_ns: i64) -> io::Result<i64> {
         let peers = self.peers()?;
         let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
-        let sender_mono_ns = monotonic_ns();
+        let sender_mono_ns = wire_mono_ns.min(monotonic_ns());
         let bytes = encode(&WireFrame { frame: *frame, sender_mono_ns, sequence });
         for peer in peers {
             match self.socket.send_to(&bytes, peer).await {

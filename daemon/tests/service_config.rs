@@ -71,6 +71,25 @@ fn example_parses_with_its_values() {
     assert_eq!(e.chain, c.geometry);
 }
 
+/// The commented `[clock.trigger_pps_reports]` table of the example, uncommented, reaches the
+/// engine; without it the source is unused.
+#[test]
+fn trigger_pps_reports_table_reaches_the_engine() {
+    let c = config::load(&example_path()).unwrap();
+    assert_eq!(c.engine_config().trigger_pps_reports, None);
+    let text = example()
+        .replace("# [clock.trigger_pps_reports]", "[clock.trigger_pps_reports]")
+        .replace("# bucket_ns = 2000000000", "bucket_ns = 2000000000")
+        .replace("# latency_min_ns = 555000", "latency_min_ns = 555000")
+        .replace("# latency_sigma_ns = 110000.0", "latency_sigma_ns = 110000.0");
+    let c = config::parse(&text, "reports.toml").unwrap();
+    let r = c.engine_config().trigger_pps_reports.expect("the table");
+    assert_eq!(
+        (r.bucket_ns, r.latency_min_ns, r.latency_sigma_ns),
+        (2_000_000_000, 555_000, 110e3)
+    );
+}
+
 #[test]
 fn defaults_fill_optional_tables() {
     // Only required keys: outputs/recording/clock default, no optional devices.

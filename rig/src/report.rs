@@ -88,9 +88,69 @@ pub struct Report {
     pub exposures: usize,
     /// Exposures flagged degraded.
     pub degraded_exposures: usize,
+    /// NEES per decile of predicted σ: the observations sorted by √trace C and cut into ten
+    /// equal-count bins; honest covariances give 2 in every bin, not only on average.
+    pub nees_deciles: Vec<NeesDecile>,
     /// Every other input stream's sample-time alignment ([`crate::alignment`]); empty until
     /// the run's sample times are attached with [`Report::with_alignment`].
     pub sample_alignment: Vec<StreamAlignment>,
+}
+
+/// One decile of predicted σ ([`Report::nees_deciles`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NeesDecile {
+    /// Smallest predicted σ in the bin, √trace C, m.
+    pub sigma_from_m: f64,
+    /// Largest, m.
+    pub sigma_to_m: f64,
+    /// Observations in the bin.
+    pub observations: usize,
+    /// Mean NEES (2 dof) of the bin.
+    pub nees_mean: f64,
+    /// RMS radial error over RMS predicted σ in the bin (1 when honest).
+    pub rmse_over_predicted: f64,
+}
+
+/// [`NeesDecile`]s of `r` (none below 20 observations).
+pub fn nees_deciles(r: &[Residual]) -> Vec<NeesDecile> {
+    if r.len() < 20 {
+        return Vec::new();
+    }
+    let sigma = |e: &Residual| (e.cov_m2[0][0] + e.cov_m2[1][1]).sqrt();
+    let mut v: Vec<&Residual> = r.iter().collect();
+    v.sort_by(|a, b| sigma(a).total_cmp(&sigma(b)));
+    (0..10)
+        .map(|k| {
+            let bin = &v[k * v.len() / 10..(k + 1) * v.len() / 10];
+            let n = bin.len() as f64;
+            let e2: f64 = bin.iter().map(|e| e.dx_m * e.dx_m + e.dy_m * e.dy_m).sum::<f64>() / n;
+            let s2: f64 = bin.iter().map(|e| sigma(e).powi(2)).sum::<f64>() / n;
+            NeesDecile {
+                sigma_from_m: sigma(bin[0]),
+                sigma_to_m: sigma(bin[bin.len() - 1]),
+                observations: bin.len(),
+                nees_mean: bin.iter().map(|e| e.nees()).sum::<f64>() / n,
+                rmse_over_predicted: (e2 / s2).sqrt(),
+            }
+        })
+        .collect()
+}
+
+/// The NEES-per-decile lines of the report table.
+pub fn nees_table(d: &[NeesDecile]) -> String {
+    let mut s =
+        String::from("NEES per decile of predicted σ (2 = honest): σ from–to m  NEES  RMSE/σ\n");
+    for (k, x) in d.iter().enumerate() {
+        s += &format!(
+            "  {:>2}  {:.4}–{:.4}  {:5.2}  {:5.2}\n",
+            k + 1,
+            x.sigma_from_m,
+            x.sigma_to_m,
+            x.nees_mean,
+            x.rmse_over_predicted
+        );
+    }
+    s
 }
 
 /// Inputs the report is computed from.
@@ -158,6 +218,7 @@ impl Report {
             alignment_max_ns: inp.alignment_errors_ns.iter().map(|e| e.abs()).max().unwrap_or(0),
             exposures: inp.exposures,
             degraded_exposures: inp.degraded_exposures,
+            nees_deciles: nees_deciles(r),
             sample_alignment: Vec::new(),
         }
     }
@@ -207,6 +268,7 @@ impl Report {
             self.alignment_rms_ns,
             self.alignment_max_ns
         );
+        s += &nees_table(&self.nees_deciles);
         if !self.sample_alignment.is_empty() {
             s += &alignment_table(&self.sample_alignment);
         }
@@ -303,5 +365,27 @@ mod tests {
         assert!((r.alignment_rms_ns - 353.553_390_593_273_8).abs() < 1e-9);
         assert_eq!(r.alignment_max_ns, 400);
         assert!(r.table().contains("0.078"));
+    }
+
+    #[test]
+    fn deciles_sort_by_predicted_sigma() {
+        // 100 observations; σ² per axis = k+1 (k = 0..99), error (√(k+1), 0): NEES 1 each;
+        // the largest-σ tenth made 3× too large in error: NEES 9 there.
+        let r: Vec<Residual> = (0..100)
+            .rev()
+            .map(|k| {
+                let v = f64::from(k + 1);
+                let scale = if k >= 90 { 3.0 } else { 1.0 };
+                Residual { dx_m: scale * v.sqrt(), dy_m: 0.0, cov_m2: [[v, 0.0], [0.0, v]] }
+            })
+            .collect();
+        let d = nees_deciles(&r);
+        assert_eq!(d.len(), 10);
+        assert!(d.iter().all(|x| x.observations == 10));
+        assert!((d[0].sigma_from_m - 2f64.sqrt()).abs() < 1e-12);
+        assert!((d[9].sigma_to_m - 200f64.sqrt()).abs() < 1e-12);
+        assert!(d[..9].iter().all(|x| (x.nees_mean - 1.0).abs() < 1e-12));
+        assert!((d[9].nees_mean - 9.0).abs() < 1e-12);
+        assert!(nees_deciles(&r[..19]).is_empty());
     }
 }

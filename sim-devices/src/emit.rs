@@ -51,6 +51,15 @@ pub struct EmitSummary {
 /// Header of `pos.times.csv` / `gnss.times.csv`.
 pub const TIMES_HEADER: &str = "frame,byte_offset,byte_len,message,gps_time_ns,ready_gps_ns,start_host_ns,last_byte_host_ns,rx_host_ns,fault";
 
+/// One `can.log` line as `candump -l` writes it: the time in whole µs (candump prints the
+/// kernel stamp's `tv_usec`, truncated; 9 digits would read as a different time to canplayer).
+pub fn can_log_line(time_ns: i64, frame: &protocols::can::CanFrame) -> anyhow::Result<String> {
+    let mut line = String::new();
+    candump::write_log_line(&mut line, Some(time_ns.div_euclid(1000) * 1000), "can0", 0, frame)
+        .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
+    Ok(line)
+}
+
 /// Header of `truth/encoders.csv`.
 pub const ENCODERS_HEADER: &str = "sample_gps_ns,delivered_gps_ns,node,count,true_angle_deg";
 
@@ -287,16 +296,7 @@ pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<Em
         for f in &w.can {
             sum.can_frames += 1;
             let frame = enc.can(&f.msg)?;
-            let mut line = String::new();
-            candump::write_log_line(
-                &mut line,
-                Some(host.host_ns(f.delivered_gps_ns)),
-                "can0",
-                0,
-                &frame,
-            )
-            .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
-            writeln!(can_log, "{line}")?;
+            writeln!(can_log, "{}", can_log_line(host.host_ns(f.delivered_gps_ns), &frame)?)?;
             write_encoder_row(&mut enc_w, f)?;
             writeln!(
                 canv,

@@ -263,9 +263,7 @@ impl HostSyncBus {
                 (frame, t)
             }
         };
-        let mut line = String::new();
-        protocols::candump::write_log_line(&mut line, Some(t), "can0", 0, &frame)
-            .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
+        let line = crate::emit::can_log_line(t, &frame)?;
         writeln!(truth.can_log, "{line}")?;
         crate::emit::write_encoder_row(&mut truth.encoders, f)?;
         Ok(())

@@ -355,9 +355,7 @@ fn perform(
                 Some(sink) => sink.send(&frame, mono(due_gps_ns))?,
                 None => monotonic_ns(),
             };
-            let mut line = String::new();
-            protocols::candump::write_log_line(&mut line, Some(t), "can0", 0, &frame)
-                .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
+            let line = crate::emit::can_log_line(t, &frame)?;
             if let Some(log) = can_log.as_mut() {
                 writeln!(log, "{line}")?;
             }

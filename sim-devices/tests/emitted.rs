@@ -323,3 +323,39 @@ fn encoders_answer_host_sync() {
     assert_eq!(replies.iter().filter(|t| **t == syncs[0]).count(), 2);
     assert_eq!(replies.iter().filter(|t| **t == syncs[1]).count(), 2);
 }
+
+/// A receiver sends its logs in epoch order: with latency drawn over more than one output
+/// period, a long draw holds the following logs (ready times never go back), and the byte
+/// stream carries the epochs in order.
+#[test]
+fn pos_logs_leave_in_epoch_order_when_latency_exceeds_the_period() {
+    let mut s = common::builtin("tower-crane");
+    s.faults.clear();
+    s.pos.latency_min_ms = 1.0;
+    s.pos.latency_max_ms = 25.0; // 5 periods of 5 ms
+    s.validate("test").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    podsim::emit::emit(World::new(s), 3_000_000_000, tmp.path()).unwrap();
+    let c = Csv::read(&tmp.path().join("truth/pos_solutions.csv"));
+    let mut held = 0;
+    let mut prev_ready = i64::MIN;
+    for row in &c.rows {
+        let (e, ready) = (c.i64(row, "epoch_gps_ns"), c.i64(row, "ready_gps_ns"));
+        assert!(ready >= prev_ready, "epoch {e} ready before the previous epoch's log");
+        assert!(ready - e >= 1_000_000, "latency below the minimum");
+        // Held: ready exactly when the log ahead of it was (a tie a draw would not give).
+        held += usize::from(ready == prev_ready);
+        prev_ready = ready;
+    }
+    assert!(held > 0, "no log was held: the test exercises nothing");
+    let t = Csv::read(&tmp.path().join("pos.times.csv"));
+    let mut prev = i64::MIN;
+    for row in &t.rows {
+        if t.str(row, "message") == "MARK1TIME" || t.str(row, "message") == "MARK1PVA" {
+            continue;
+        }
+        let g = t.i64(row, "gps_time_ns");
+        assert!(g >= prev, "a log of epoch {g} after one of {prev} on the line");
+        prev = g;
+    }
+}

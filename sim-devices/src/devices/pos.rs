@@ -3,7 +3,8 @@
 //! Epochs fall on whole multiples of the output period in GPS time. The reported position is the
 //! truth displaced by the north/east/down error processes (m); the reported roll, pitch and
 //! azimuth are the truth's NovAtel angles plus the roll/pitch/heading processes (deg). Each log is
-//! ready `latency ~ U(min, max)` after its epoch. Event marks (camera strobes) are latched at the
+//! ready `latency ~ U(min, max)` after its epoch, but never before the log output ahead of it (a
+//! receiver computes and sends in epoch order, so a long draw holds the next log). Event marks (camera strobes) are latched at the
 //! strobe's GPS time and reported with the pose interpolated there.
 
 use nalgebra::Vector3;
@@ -82,6 +83,9 @@ pub struct PosModel {
     stdev: [f64; 9],
     event_marks: bool,
     pending_marks: std::collections::VecDeque<Exposure>,
+    /// Ready time of the last message output: a receiver computes and sends in epoch order, so
+    /// a message whose latency draw would put it before an earlier one waits for it.
+    last_ready_ns: i64,
     rng: StdRng,
 }
 
@@ -125,6 +129,7 @@ impl PosModel {
             ],
             event_marks: s.pos.event_marks,
             pending_marks: Default::default(),
+            last_ready_ns: i64::MIN,
             rng,
         }
     }
@@ -192,7 +197,8 @@ impl PosModel {
                 let solution = self.solution(world, m.start_gps_ns, errors, faults);
                 let lat = uniform(&mut self.rng, self.latency_ms.0, self.latency_ms.1);
                 // Reported once the next epoch is computed.
-                let ready = t + (lat * 1e6).round() as i64;
+                let ready = (t + (lat * 1e6).round() as i64).max(self.last_ready_ns);
+                self.last_ready_ns = ready;
                 out.push(Timed {
                     ready_gps_ns: ready,
                     value: PosMessage::MarkTime { exposure: m.index, mark_gps_ns: m.start_gps_ns },
@@ -212,7 +218,8 @@ impl PosModel {
             }
             let sol = self.solution(world, t, errors, faults);
             let lat = uniform(&mut self.rng, self.latency_ms.0, self.latency_ms.1);
-            let ready = t + (lat * 1e6).round() as i64;
+            let ready = (t + (lat * 1e6).round() as i64).max(self.last_ready_ns);
+            self.last_ready_ns = ready;
             out.push(Timed { ready_gps_ns: ready, value: PosMessage::Solution(sol) });
             if self.stdev_every > 0 && self.epoch_count.is_multiple_of(self.stdev_every) {
                 out.push(Timed { ready_gps_ns: ready, value: PosMessage::Stdev(sol) });

@@ -199,3 +199,49 @@ fn decoded_nmea_and_can() {
     }
     assert!((exposures as i64 - 250).abs() <= 1);
 }
+
+/// RMC speed and course are the antenna's (the GNSS receiver measures its antenna), not the
+/// POS point's: in helicopter-orbit's turn (≈ 0.05 rad/s) the lever arm's rotation turns the
+/// antenna's course by ≈ 0.036° from the POS point's — several times RMC's 0.01° resolution.
+/// Truth here: the antenna position from the world's truth and the scenario's lever arm,
+/// differenced over ±1 ms.
+#[test]
+fn rmc_speed_and_course_are_the_antennas() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::builtin("helicopter-orbit");
+    let w = World::new(s.clone());
+    podsim::emit::emit(w.clone(), 10_000_000_000, tmp.path()).unwrap();
+    let lever = nalgebra::Vector3::from(s.gnss.antenna_lever_arm_m);
+    let ant = |t: i64| {
+        let b = w.truth(t).body;
+        b.ecef_m + b.geodetic.r_ecef_ned() * b.r_ned_frd * lever
+    };
+    let times = Csv::read(&tmp.path().join("gnss.times.csv"));
+    let epochs: Vec<i64> = times
+        .rows
+        .iter()
+        .filter(|r| times.str(r, "message") == "RMC")
+        .map(|r| times.i64(r, "gps_time_ns"))
+        .collect();
+    let mut f = protocols::nmea::Framer::new();
+    f.feed(&std::fs::read(tmp.path().join("gnss.nmea")).unwrap());
+    let (mut n, mut apart) = (0, 0);
+    while let Some(ev) = f.poll() {
+        let protocols::nmea::Event::Sentence { message, .. } = ev else { continue };
+        let protocols::nmea::Body::Rmc(r) = message.body else { continue };
+        let t = epochs[n];
+        n += 1;
+        let h = 1_000_000;
+        let r_ned_ecef = w.truth(t).body.geodetic.r_ecef_ned().transpose();
+        let v = r_ned_ecef * (ant(t + h) - ant(t - h)) / (2.0 * h as f64 * 1e-9);
+        let course = v.y.atan2(v.x).to_degrees().rem_euclid(360.0);
+        let speed = v.x.hypot(v.y);
+        let got = r.course_deg.unwrap();
+        assert!((got - course).abs() < 0.006, "RMC course {got}° vs antenna {course}°");
+        assert!((r.speed_mps.unwrap() - speed).abs() < 0.01, "RMC speed vs antenna {speed}");
+        let p = w.truth(t).body.vel_ned_mps;
+        apart += usize::from((p.y.atan2(p.x).to_degrees().rem_euclid(360.0) - course).abs() > 0.02);
+    }
+    assert_eq!(n, epochs.len());
+    assert!(apart * 2 > n, "the POS point's course is too close to tell ({apart} of {n} apart)");
+}

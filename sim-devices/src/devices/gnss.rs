@@ -102,12 +102,17 @@ impl GnssModel {
         let mut fixes = Vec::new();
         while self.next_fix_ns < until_gps_ns {
             let t = self.next_fix_ns;
-            let truth = world.truth(t).body;
-            let ant = truth.geodetic.to_ecef()
-                + truth.geodetic.r_ecef_ned()
-                    * truth.r_ned_frd
-                    * Vector3::from(self.spec.antenna_lever_arm_m);
-            let ant = Geodetic::from_ecef(&ant);
+            let lever = Vector3::from(self.spec.antenna_lever_arm_m);
+            let ant_ecef = |t: i64| {
+                let b = world.truth(t).body;
+                b.geodetic.to_ecef() + b.geodetic.r_ecef_ned() * b.r_ned_frd * lever
+            };
+            let ant = Geodetic::from_ecef(&ant_ecef(t));
+            // RMC speed and course are the antenna's: the POS point's velocity plus the lever
+            // arm's rotation (central difference over ±5 ms, in NED at the antenna).
+            let h_ns = 5_000_000;
+            let v = ant.r_ecef_ned().transpose() * (ant_ecef(t + h_ns) - ant_ecef(t - h_ns))
+                / (2.0 * h_ns as f64 * 1e-9);
             let mut e = [0.0; 3];
             for (x, gm) in e.iter_mut().zip(self.gm.iter_mut()) {
                 *x = gm.sample_at(t, &mut self.rng);
@@ -115,7 +120,6 @@ impl GnssModel {
             let mut geodetic = ant.offset_ned(&Vector3::new(e[0], e[1], 0.0));
             geodetic.h_m = ant.h_m - e[2];
             let valid = faults.active(FaultKind::GnssOutage, None, t).is_none();
-            let v = truth.vel_ned_mps;
             let speed = (v.x * v.x + v.y * v.y).sqrt();
             let delay = uniform(&mut self.rng, self.delay_ms.0, self.delay_ms.1);
             fixes.push(Timed {

@@ -2,10 +2,9 @@
 //! adjustment's exposures, the rig's nominal system → the adjustment's starting values, and a
 //! calibration file → the rig's [`PipelineConfig`].
 //!
-//! Pixel conventions: the rig's camera model (built from a podsim scenario) puts the pixel origin
-//! at the outer top-left corner (podsim's convention); georef's [`CameraConfig`] (and so the
-//! calibration file) puts it at the centre of the first pixel. The two principal points differ
-//! by ½ px in u and v, converted here in both directions.
+//! Pixel convention: one, podd's — the centre of the top-left pixel is (0, 0) — in the rig's
+//! camera model, georef's [`CameraConfig`] and so the calibration file (podsim's corner-origin
+//! pixels are converted where the rig reads them).
 
 use calib::ExposureInput;
 use calib::output::CalibrationFile;
@@ -19,9 +18,6 @@ use podd_core::fusion::engine::ExposureEo;
 
 use podd_core::pipeline::PipelineConfig;
 
-/// Shift from the rig's corner-origin principal point to georef's centre-origin one (px).
-const CORNER_TO_CENTRE_PX: f64 = 0.5;
-
 /// The nominal system of a rig configuration as calib's starting values: the engine's chain
 /// and its camera with the principal point in georef's convention (focal length in px).
 pub fn nominal_system(cfg: &PipelineConfig) -> (ChainConfig, CameraConfig) {
@@ -32,10 +28,10 @@ pub fn nominal_system(cfg: &PipelineConfig) -> (ChainConfig, CameraConfig) {
         pixel_pitch_um: None,
         focal_length_mm: None,
         focal_length_px: Some(c.focal_length_px),
-        // cx(corner) = w/2 + offset; cx(centre) = (w − 1)/2 + offset: the offset is the same.
+        // cx = (w − 1)/2 + offset.
         principal_point_offset_px: [
-            c.cx_px - f64::from(c.width_px) / 2.0,
-            c.cy_px - f64::from(c.height_px) / 2.0,
+            c.cx_px - (f64::from(c.width_px) - 1.0) / 2.0,
+            c.cy_px - (f64::from(c.height_px) - 1.0) / 2.0,
         ],
         distortion: c.distortion,
     };
@@ -47,15 +43,7 @@ pub fn apply_calibration(
     cfg: &mut PipelineConfig,
     cal: &CalibrationFile,
 ) -> Result<(), CameraError> {
-    let m = CameraModel::from_config(&cal.camera)?;
-    cfg.camera = CameraModel::new(
-        m.focal_length_px,
-        m.cx_px + CORNER_TO_CENTRE_PX,
-        m.cy_px + CORNER_TO_CENTRE_PX,
-        m.width_px,
-        m.height_px,
-        m.distortion,
-    )?;
+    cfg.camera = CameraModel::from_config(&cal.camera)?;
     cfg.engine.chain = cal.chain.clone();
     cfg.engine.options.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
     Ok(())

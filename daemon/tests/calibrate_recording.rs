@@ -61,8 +61,8 @@ fn podctl(args: &[&std::ffi::OsStr]) -> Output {
 
 /// The tower-crane example configuration with the integrator's beliefs of `s` (`[nominal]`):
 /// lever arm, boresight, encoder zero offsets (`z = direction·zero`, as the example documents),
-/// focal length, principal point (podsim's offset + ½ px, the example's convention, so podsim's
-/// pixel coordinates are podd's as they are) and distortion.
+/// focal length, principal point (podsim's offset: the offset from the image centre is the same
+/// in podsim's corner-origin pixels and podd's pixel-centre ones) and distortion.
 fn nominal_config(text: String, s: &Scenario) -> String {
     let n = s.nominal.as_ref().expect("[nominal]");
     let mut t: toml::Table = text.parse().unwrap();
@@ -84,7 +84,7 @@ fn nominal_config(text: String, s: &Scenario) -> String {
     let camera = t["camera"].as_table_mut().unwrap();
     camera.insert("focal_length_mm".into(), toml::Value::Float(n.focal_length_mm.unwrap()));
     let pp = n.principal_offset_px.unwrap();
-    camera.insert("principal_point_offset_px".into(), arr(&[pp[0] + 0.5, pp[1] + 0.5]));
+    camera.insert("principal_point_offset_px".into(), arr(&pp));
     let [k1, k2, k3, p1, p2] = n.distortion.unwrap();
     let mut d = toml::Table::new();
     for (k, v) in [("k1", k1), ("k2", k2), ("k3", k3), ("p1", p1), ("p2", p2)] {
@@ -206,6 +206,9 @@ fn calibrate(
     let out = report.join("out.toml");
     let mut args: Vec<&std::ffi::OsStr> = extra.iter().map(|a| a.as_ref()).collect();
     args.extend_from_slice(&[
+        // podsim's observations: origin at the image's outer corner.
+        "--pixel-origin".as_ref(),
+        "corner".as_ref(),
         "--data".as_ref(),
         data.as_os_str(),
         "--control-points".as_ref(),
@@ -435,9 +438,8 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
     let mut sum_sq = 0.0;
     for (name, _) in calib_truth::truth(&scenario) {
         let (_, v, s) = param(&cal, name);
+        // (Both in podd's pixel convention: one convention everywhere.)
         let (_, r, rs) = param(&reference, name);
-        // Principal point: the emit folder's is in podsim's convention (½ px less).
-        let r = if name.starts_with("principal_point") { r + 0.5 } else { r };
         let dz = (v - r) / s;
         eprintln!(
             "{name:22} recording {v:>12.6} ± {s:>9.6}  emit {r:>12.6} ± {rs:>9.6}  Δ {dz:+.2}σ"

@@ -201,7 +201,9 @@ print("SEEN", " ".join(sorted(seen)))
             continue;
         };
         let frame = eo["frame"].as_u64().unwrap();
-        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{},"v":{}}};"#, r[ou], r[ov]));
+        // podsim's pixels (outer-corner origin) in podd's convention (top-left pixel centre).
+        let (u, v) = podd_rig::config::podd_pixel(r[ou].parse().unwrap(), r[ov].parse().unwrap());
+        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{u},"v":{v}}};"#));
         let t = loc.until("TARGET", 5);
         assert_eq!(t["frame"].as_u64(), Some(frame));
         let cp = cps.rows.iter().find(|x| x[ci] == r[op]).unwrap();

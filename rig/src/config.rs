@@ -4,9 +4,11 @@
 //! interior orientation, encoder conventions), the device rates and the sensors' specified σ.
 //! Nothing of podsim's error realisation or truth is used.
 //!
-//! Pixel convention: podsim puts the image origin at the outer top-left corner (pixel (i, j)
-//! centred at (i + ½, j + ½)); the camera model here is built with the same convention
-//! (`cx = width/2 + offset`), so observations are used as given.
+//! Pixel convention: podd's, the documented one (pixel centres at integers, (0, 0) the centre of
+//! the top-left pixel: `cx = (width − 1)/2 + offset`). podsim puts the origin at the outer
+//! top-left corner (pixel (i, j) centred at (i + ½, j + ½)); its principal offset is relative to
+//! its own image centre, so the offset carries over unchanged, and podsim's pixels are converted
+//! at the boundary with [`podd_pixel`].
 
 use georef::camera::{BrownConrady, CameraError, CameraModel};
 use georef::chain::{ChainConfig, GimbalConfig, PosPlacement};
@@ -19,6 +21,12 @@ use podd_core::clock::pps::PpsConfig;
 use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
 use podd_core::fusion::exposure::{ExposureConfig, StrobeEdge};
 use podd_core::pipeline::PipelineConfig;
+
+/// podsim's pixel (origin at the outer top-left corner) in podd's convention (origin at the
+/// centre of the top-left pixel): the one place the rig converts.
+pub fn podd_pixel(u_podsim_px: f64, v_podsim_px: f64) -> (f64, f64) {
+    (u_podsim_px - 0.5, v_podsim_px - 0.5)
+}
 
 fn encoder(spec: &podsim::scenario::EncoderSpec) -> EncoderAxisConfig {
     let steps = 1u64 << spec.resolution_bits.min(31);
@@ -71,8 +79,8 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
     let [k1, k2, k3, p1, p2] = n.distortion.unwrap_or([c.k1, c.k2, c.k3, c.p1, c.p2]);
     let camera = CameraModel::new(
         focal_mm / (c.pixel_pitch_um * 1e-3),
-        f64::from(c.width_px) / 2.0 + offset_px[0],
-        f64::from(c.height_px) / 2.0 + offset_px[1],
+        (f64::from(c.width_px) - 1.0) / 2.0 + offset_px[0],
+        (f64::from(c.height_px) - 1.0) / 2.0 + offset_px[1],
         c.width_px,
         c.height_px,
         BrownConrady { k1, k2, k3, p1, p2 },

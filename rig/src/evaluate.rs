@@ -241,7 +241,7 @@ pub fn evaluate_observations(
     for r in &obs.rows {
         let exposure: i64 = obs.get(r, oe)?;
         let id: String = obs.get(r, op)?;
-        let (u, v): (f64, f64) = (obs.get(r, ou)?, obs.get(r, ov)?);
+        let (u, v) = crate::config::podd_pixel(obs.get(r, ou)?, obs.get(r, ov)?);
         let Some(eo) = eo_of.get(&exposure) else {
             counts.observations_without_eo += 1;
             continue;

@@ -65,7 +65,7 @@ pub struct WatchArgs {
 pub struct LocateArgs {
     /// Frame number (as in EO's `frame`).
     pub frame: u64,
-    /// Pixel column (px, image origin at the outer top-left corner).
+    /// Pixel column (px; podd's convention: (0, 0) is the centre of the top-left pixel).
     pub u: f64,
     /// Pixel row (px).
     pub v: f64,

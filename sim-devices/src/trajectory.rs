@@ -80,10 +80,29 @@ impl TrajectoryModel {
         g
     }
 
-    /// State at `t_ns` after the scenario start.
+    /// State at `t_ns` after the scenario start. The velocity is the time derivative of the
+    /// position itself (central difference over ±1 ms) in NED at the POS: the programme's
+    /// nominal speed is along the site's tangent plane, but points sit at constant ellipsoidal
+    /// height, so the true velocity is that × (1 + h/R) and turned by the site-to-POS angle.
     pub fn state(&self, t_ns: i64) -> BodyState {
         let t = t_ns as f64 * 1e-9;
-        let (geodetic, vel, angles) = match self.spec {
+        let (geodetic, angles) = self.position_and_attitude(t);
+        let dt_s = 1e-3;
+        let d_ecef = self.position_and_attitude(t + dt_s).0.to_ecef()
+            - self.position_and_attitude(t - dt_s).0.to_ecef();
+        let vel = geodetic.r_ecef_ned().transpose() * d_ecef / (2.0 * dt_s);
+        BodyState {
+            geodetic,
+            ecef_m: geodetic.to_ecef(),
+            vel_ned_mps: vel,
+            r_ned_frd: angles.to_r_ned_frd(),
+            angles,
+        }
+    }
+
+    /// Position and attitude at `t` s after the start.
+    fn position_and_attitude(&self, t: f64) -> (Geodetic, NovatelAngles) {
+        let (geodetic, _nominal_vel, angles) = match self.spec {
             Trajectory::CableShuttle {
                 azimuth_deg,
                 length_m,
@@ -149,12 +168,45 @@ impl TrajectoryModel {
                 (g, vel, angles)
             }
         };
-        BodyState {
-            geodetic,
-            ecef_m: geodetic.to_ecef(),
-            vel_ned_mps: vel,
-            r_ned_frd: angles.to_r_ned_frd(),
-            angles,
+        (geodetic, angles)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The velocity is the position's derivative in NED at the POS (not the programme's nominal
+    /// speed in the site's axes): over 0.1 s the positions advance by it to < 0.1 mm, 2 km from
+    /// the site and 1 km up, where the nominal one is ≈ 1.3 mm off (× (1 + h/R): 0.6 mm, turned
+    /// by the site-to-POS angle 3·10⁻⁴ rad: 1.2 mm).
+    #[test]
+    fn velocity_is_the_positions_derivative_in_ned_at_the_pos() {
+        let site = crate::scenario::Site {
+            lat_deg: 35.95,
+            lon_deg: 120.55,
+            h_m: 8.0,
+            geoid_undulation_m: 8.0,
+        };
+        let spec = Trajectory::Orbit {
+            centre_north_m: 2000.0,
+            centre_east_m: 0.0,
+            radius_m: 800.0,
+            height_m: 1000.0,
+            speed_mps: 40.0,
+            clockwise: true,
+            start_bearing_deg: 180.0,
+        };
+        let m = TrajectoryModel::new(&site, &spec);
+        for k in 0..20 {
+            let t_ns = k * 1_000_000_000;
+            let (a, b) = (m.state(t_ns - 50_000_000), m.state(t_ns + 50_000_000));
+            let s = m.state(t_ns);
+            let moved = s.geodetic.r_ecef_ned().transpose() * (b.ecef_m - a.ecef_m);
+            let predicted = s.vel_ned_mps * 0.1;
+            // (the chord of a 40 m/s, 800 m orbit over 0.1 s differs from the tangent by
+            // v³t³/(24 r²) ≈ 0.01 mm)
+            assert!((moved - predicted).norm() < 1e-4, "t {k} s: {:?}", moved - predicted);
         }
     }
 }

@@ -118,6 +118,9 @@ fn health() -> Health {
         ],
         eos: 1234,
         degraded: 5,
+        degraded_reasons: [("pos_stale".to_string(), 4), ("time_unsynced".to_string(), 2)]
+            .into_iter()
+            .collect(),
         clients: 1,
         dropped: 7,
     }
@@ -253,6 +256,7 @@ fn status_shows_devices_rates_errors_and_clock() {
         "protocol 3.14",
         "fusing: 2 of 3 devices ok",
         "EOs 1234 (5 degraded)",
+        "degraded EOs by reason: pos_stale 4, time_unsynced 2",
         "dropped to slow clients 7",
         "/dev/ttyUSB0",
         "NovAtel",

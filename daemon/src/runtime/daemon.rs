@@ -538,10 +538,7 @@ impl Daemon {
             match o {
                 Output::Decoded(d) => self.pos_pub.on_log(d, leap, &mut msgs),
                 Output::Eo(eo) => {
-                    self.health.eos += 1;
-                    if eo.flags.degraded {
-                        self.health.degraded += 1;
-                    }
+                    self.health.on_eo(eo);
                     self.locate.lock().unwrap_or_else(|p| p.into_inner()).store.push(**eo);
                     msgs.push(Message::Eo(Box::new(Eo::from_eo(POD_DEVICE, eo, leap))));
                 }

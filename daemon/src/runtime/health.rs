@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use crate::service::gpsd_json::{Clock, ClockSource, DeviceHealth, Health, iso8601_utc};
 use podd_core::clock::SyncState;
-use podd_core::fusion::engine::Engine;
+use podd_core::fusion::engine::{Engine, ExposureEo};
 
 /// Counters of one device.
 #[derive(Debug, Clone, Default)]
@@ -35,6 +35,8 @@ pub struct HealthTracker {
     pub eos: u64,
     /// Degraded EOs.
     pub degraded: u64,
+    /// Degraded EOs per reason.
+    pub degraded_reasons: BTreeMap<&'static str, u64>,
     last_report_ns: Option<i64>,
 }
 
@@ -42,6 +44,17 @@ impl HealthTracker {
     /// The counters of `name` (created on first use).
     pub fn device(&mut self, name: &str) -> &mut DeviceCounters {
         self.devices.entry(name.to_string()).or_default()
+    }
+
+    /// Counts one EO (and, when degraded, its reasons).
+    pub fn on_eo(&mut self, eo: &ExposureEo) {
+        self.eos += 1;
+        if eo.flags.degraded {
+            self.degraded += 1;
+            for r in eo.flags.reasons.names() {
+                *self.degraded_reasons.entry(r).or_default() += 1;
+            }
+        }
     }
 
     /// Updates the rates at host time `now_ns` (call about once a second).
@@ -81,7 +94,13 @@ impl HealthTracker {
             .iter()
             .map(|d| format!("{} {} {:.0}/s", d.name, if d.ok { "ok" } else { "DOWN" }, d.rate_hz))
             .collect();
-        parts.push(format!("eo {} ({} degraded)", self.eos, self.degraded));
+        let why: Vec<String> =
+            self.degraded_reasons.iter().map(|(r, n)| format!("{r} {n}")).collect();
+        parts.push(if why.is_empty() {
+            format!("eo {} ({} degraded)", self.eos, self.degraded)
+        } else {
+            format!("eo {} ({} degraded: {})", self.eos, self.degraded, why.join(", "))
+        });
         let state = engine.host_clock().state(now_ns);
         parts.push(format!("clock {}", sync_name(state)));
         parts.push(format!("clients {clients} (dropped {dropped})"));
@@ -90,6 +109,11 @@ impl HealthTracker {
             devices,
             eos: self.eos,
             degraded: self.degraded,
+            degraded_reasons: self
+                .degraded_reasons
+                .iter()
+                .map(|(r, n)| ((*r).to_string(), *n))
+                .collect(),
             clients,
             dropped,
         }

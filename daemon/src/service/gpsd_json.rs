@@ -13,6 +13,7 @@
 //! circular horizontal error (`eph`), from the 1σ values podd carries.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 use podd_core::clock::SyncState;
 use podd_core::clock::gps_time::{NS_PER_S, civil_from_days, gps_to_utc};
@@ -715,6 +716,10 @@ pub struct Health {
     pub eos: u64,
     /// Of which degraded.
     pub degraded: u64,
+    /// Degraded EOs since start per reason (an EO with two reasons counts under both; the
+    /// names of the EO's `reasons`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub degraded_reasons: BTreeMap<String, u64>,
     /// Connected clients.
     pub clients: u64,
     /// Messages dropped to slow clients since start (all clients).

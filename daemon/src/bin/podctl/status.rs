@@ -135,6 +135,11 @@ fn table(addr: &Address, g: &Gathered) -> String {
             "EOs {} ({} degraded), clients {}, messages dropped to slow clients {}",
             h.eos, h.degraded, h.clients, h.dropped
         );
+        if !h.degraded_reasons.is_empty() {
+            let why: Vec<String> =
+                h.degraded_reasons.iter().map(|(r, n)| format!("{r} {n}")).collect();
+            let _ = writeln!(out, "degraded EOs by reason: {}", why.join(", "));
+        }
     }
     // Devices: DEVICES (driver, speed) joined with HEALTH (state, rate, errors) by path.
     let mut rows = vec![vec![

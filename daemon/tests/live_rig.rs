@@ -53,6 +53,7 @@ struct Run {
     can: podd_core::ingest::can::CanIngestStats,
     syncs_sent: Vec<i64>,
     truth_dir: std::path::PathBuf,
+    alignment: Vec<podd_rig::report::StreamAlignment>,
 }
 
 fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
@@ -60,6 +61,14 @@ fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
     let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
     let out = live::run_live(s.clone(), &cfg, DURATION_S, dir, |_, _| {}).unwrap();
     let (_, counts) = evaluate(&s.name, &out.truth_dir, &out.eos, &cfg).unwrap();
+    let alignment = podd_rig::alignment::sample_alignment(
+        &out.truth_dir,
+        &out.truth_dir,
+        &cfg,
+        &out.sample_times,
+        &out.pos_frames,
+    )
+    .unwrap();
     let rig: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("rig.json")).unwrap()).unwrap();
     let (g0, m0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
@@ -83,6 +92,7 @@ fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
         can: out.can_stats,
         syncs_sent: out.syncs_sent_mono_ns,
         truth_dir: out.truth_dir,
+        alignment,
     }
 }
 
@@ -144,6 +154,28 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
         // Encoder samples are stamped with their SYNC, not on arrival.
         assert!(r.can.positions > 2_500, "{:?}", r.can);
         assert!(r.can.positions_without_sync <= 4, "unsynced encoder samples: {:?}", r.can);
+    }
+    // Integrity on whatever load the machine has (CI runs the suite under a CPU hog): no located
+    // point on a non-degraded EO beyond d² = 30, and the encoder sample times' σ covers their
+    // error. (Their errors are correlated through the host clock model, so a biased stretch is
+    // many samples at once; ≤ 2 % beyond 3σ allows one such stretch of 0.16 s in 8 s — an
+    // honest Gaussian σ gives 0.27 %; measured under stress-ng --cpu 2: 0–0.5 %.)
+    for (name, r) in [("podsim SYNC", &podsim_sync), ("host SYNC", &host_sync)] {
+        assert_eq!(r.counts.hazardous + r.counts.hazardous_start_up, 0, "{name}: {:?}", r.counts);
+        for a in r.alignment.iter().filter(|a| a.stream.starts_with("encoder")) {
+            eprintln!(
+                "{name}: {} time error RMS {:.1} µs, median σ {:.1} µs, {:?} of {} beyond 3σ",
+                a.stream,
+                a.rms_ns * 1e-3,
+                a.median_sigma_ns * 1e-3,
+                a.beyond_3_sigma,
+                a.samples
+            );
+            // 8 s at 200 Hz per axis, less what the drivers miss while attaching.
+            assert!(a.samples > 1_400, "{name} {}: {} samples", a.stream, a.samples);
+            let beyond = a.beyond_3_sigma.unwrap_or(usize::MAX);
+            assert!(beyond * 50 <= a.samples, "{name} {}: {a:?}", a.stream);
+        }
     }
     // podsim answered every SYNC it produced: 2 positions per SYNC (host mode: below).
     assert!(podsim_sync.can.positions + 8 >= 2 * podsim_sync.can.syncs, "{:?}", podsim_sync.can);

@@ -146,6 +146,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
             pos_time_hold_ns: podd_core::fusion::engine::DEFAULT_POS_TIME_HOLD_NS,
             mark_tolerance_m: podd_core::fusion::engine::DEFAULT_MARK_TOLERANCE_M,
             mark_tolerance_rad: podd_core::fusion::engine::DEFAULT_MARK_TOLERANCE_RAD,
+            max_gimbal_rate_rad_s: podd_core::fusion::engine::DEFAULT_MAX_GIMBAL_RATE_RAD_S,
         },
     };
     let can = GimbalCanProfile {

@@ -168,3 +168,83 @@ fn trigger_and_gnss_faults() {
     );
     campaign("gnss outage", vec![fault(FaultKind::GnssOutage, 10.0, 10.0)]);
 }
+
+/// Implausible CAN input: azimuth TPDOs 10° off the truth on the bus (a foreign sender or a
+/// corrupted node; the issue measured such frames moving the gimbal azimuth by up to 10° with
+/// no EO flagged). Every 7th azimuth answer between 8 and 10 s (every 35 ms, out of step with
+/// the 33 ms frames so that exposures fall next to them) is replaced by one 10° off.
+/// The encoder plausibility check (gimbal rate limit) refuses them and degrades the EOs around
+/// them, so no located point is hazardous; with the check off the same input does produce
+/// hazardous outputs, so the test can tell.
+#[test]
+fn implausible_encoder_frames_are_refused_and_flagged() {
+    use podd_core::fusion::integrity::Reasons;
+    use podd_core::pipeline::{EventKind, Output, Pipeline};
+
+    let s = Scenario::load("helicopter-orbit").unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    podsim::emit::emit(podsim::world::World::new(s.clone()), 20_000_000_000, dir.path()).unwrap();
+    let mut events = podd_rig::replay::load_emit_folder(dir.path()).unwrap();
+    let az = cfg.can.azimuth;
+    let t0 = events[0].host_ns;
+    let (from, to) = (t0 + 8_000_000_000, t0 + 10_000_000_000);
+    let off_counts = az.counts_for_angle(10f64.to_radians()) - az.counts_for_angle(0.0);
+    let (mut seen, mut replaced) = (0, 0);
+    for ev in &mut events {
+        if let EventKind::Can(f) = &mut ev.kind
+            && f.id() == u32::from(az.cob_id())
+            && (from..to).contains(&ev.host_ns)
+        {
+            seen += 1;
+            if seen % 7 == 0 {
+                let c = az.position_counts(f.data()).unwrap();
+                *f = az.encode_position(c + off_counts).unwrap();
+                replaced += 1;
+            }
+        }
+    }
+    assert!(replaced > 30, "{replaced} frames replaced");
+
+    let run = |cfg: &podd_core::pipeline::PipelineConfig| {
+        let mut p = Pipeline::new(cfg).unwrap();
+        let mut out = Vec::new();
+        for ev in &events {
+            p.push(ev, &mut out);
+        }
+        p.finish(&mut out);
+        let eos: Vec<_> = out
+            .into_iter()
+            .filter_map(|o| match o {
+                Output::Eo(eo) => Some(*eo),
+                Output::Decoded(_) => None,
+            })
+            .collect();
+        let (_, counts) =
+            podd_rig::evaluate::evaluate(&s.name, &dir.path().join("truth"), &eos, cfg).unwrap();
+        (counts, eos, p.engine().stats().encoder_implausible)
+    };
+    let (counts, eos, refused) = run(&cfg);
+    let flagged =
+        eos.iter().filter(|e| e.flags.reasons.contains(Reasons::ENCODER_IMPLAUSIBLE)).count();
+    eprintln!(
+        "with the check: {refused} samples refused, {flagged} EOs flagged encoder_implausible, \
+         {} hazardous, max d2 {:.1}",
+        counts.hazardous, counts.max_mahalanobis2
+    );
+    assert_eq!(refused, replaced, "every implausible sample refused, nothing else");
+    assert!(flagged > 30, "{flagged} EOs flagged");
+    assert_eq!(counts.hazardous + counts.hazardous_start_up, 0, "{counts:?}");
+
+    let mut unchecked = cfg.clone();
+    unchecked.engine.options.max_gimbal_rate_rad_s = f64::INFINITY;
+    let (counts_off, _, _) = run(&unchecked);
+    eprintln!(
+        "without the check: {} hazardous, max d2 {:.1}, gimbal az RMS {:.0} µrad (with: {:.0})",
+        counts_off.hazardous,
+        counts_off.max_mahalanobis2,
+        counts_off.gimbal_az_rms_urad,
+        counts.gimbal_az_rms_urad
+    );
+    assert!(counts_off.hazardous > 0, "the bad frames did no harm: the test tells nothing");
+}

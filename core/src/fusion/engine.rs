@@ -339,7 +339,27 @@ pub struct FusionOptions {
     /// MARKxPVA cross-check: largest accepted attitude difference, rad.
     #[serde(default = "default_mark_tolerance_rad")]
     pub mark_tolerance_rad: f64,
+    /// Fastest a gimbal axis can turn, rad/s: an encoder sample implying more against the
+    /// previous one (plus 6 encoder σ) is refused and the EOs around it are degraded
+    /// (`encoder_implausible`).
+    #[serde(default = "default_max_gimbal_rate")]
+    pub max_gimbal_rate_rad_s: f64,
 }
+
+/// Default `max_gimbal_rate_rad_s`: 3 rad/s (172°/s), beyond any stabilised pod's slew.
+pub const DEFAULT_MAX_GIMBAL_RATE_RAD_S: f64 = 3.0;
+
+fn default_max_gimbal_rate() -> f64 {
+    DEFAULT_MAX_GIMBAL_RATE_RAD_S
+}
+
+/// EOs within this of a refused encoder sample are degraded, ns.
+pub const IMPLAUSIBLE_HOLD_NS: i64 = 500_000_000;
+
+/// Consecutive refused samples of an axis after which the new values are taken (the gimbal
+/// really is there, e.g. an encoder re-homed): 0.1 s at 200 Hz. The refusals degrade the EOs
+/// around them either way.
+pub const IMPLAUSIBLE_REANCHOR: u32 = 20;
 
 /// Default `pos_time_tolerance_ns`: 20 ms, beyond a POS's output-latency spread.
 pub const DEFAULT_POS_TIME_TOLERANCE_NS: i64 = 20_000_000;
@@ -404,6 +424,8 @@ pub struct EngineStats {
     pub mark_disagreements: u64,
     /// Trigger-board restarts (boot-up message) seen.
     pub trigger_restarts: u64,
+    /// Encoder samples refused as implausible (beyond the gimbal's rate limit).
+    pub encoder_implausible: u64,
 }
 
 /// The POS pose at an instant with the rates covariance propagation needs.
@@ -438,6 +460,10 @@ pub struct Engine {
     pos_time: PosTimeMonitor,
     stats: EngineStats,
     samples: SampleLog,
+    /// GPS times of recently refused encoder samples (both axes), oldest first.
+    implausible_gps_ns: VecDeque<i64>,
+    /// Consecutive refusals per axis (azimuth, elevation).
+    refused_in_row: [u32; 2],
 }
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
@@ -472,6 +498,8 @@ impl Engine {
             }),
             stats: EngineStats::default(),
             samples: SampleLog::default(),
+            implausible_gps_ns: VecDeque::new(),
+            refused_in_row: [0; 2],
             cfg,
         })
     }
@@ -609,6 +637,31 @@ impl Engine {
             return;
         };
         let s = AngleSample { gps_ns: t.gps_ns, angle_rad, sigma_t_ns: t.sigma_ns };
+        let k = match axis {
+            Axis::Azimuth => 0,
+            Axis::Elevation => 1,
+        };
+        let prev = match axis {
+            Axis::Azimuth => self.az.newest().copied(),
+            Axis::Elevation => self.el.newest().copied(),
+        };
+        if let Some(p) = prev {
+            let dt_s = (s.gps_ns - p.gps_ns).abs() as f64 * 1e-9;
+            let allowed = self.cfg.options.max_gimbal_rate_rad_s * dt_s
+                + 6.0 * self.cfg.options.encoder_sigma_rad[k];
+            if wrap_pi(s.angle_rad - p.angle_rad).abs() > allowed
+                && self.refused_in_row[k] < IMPLAUSIBLE_REANCHOR
+            {
+                self.refused_in_row[k] += 1;
+                self.stats.encoder_implausible += 1;
+                if self.implausible_gps_ns.len() >= 256 {
+                    self.implausible_gps_ns.pop_front();
+                }
+                self.implausible_gps_ns.push_back(s.gps_ns);
+                return;
+            }
+        }
+        self.refused_in_row[k] = 0;
         let stream = match axis {
             Axis::Azimuth => Stream::EncoderAzimuth,
             Axis::Elevation => Stream::EncoderElevation,
@@ -918,6 +971,12 @@ impl Engine {
         reasons.add_if(matches!(e.state, SyncState::Unsynced), Reasons::TIME_UNSYNCED);
         reasons.add_if(self.pos_time.holding(now_ns), Reasons::POS_TIME_JUMP);
         reasons.add_if(mark_disagrees, Reasons::MARK_DISAGREES);
+        reasons.add_if(
+            self.implausible_gps_ns
+                .iter()
+                .any(|&t| (t - e.mid_gps_ns).abs() <= IMPLAUSIBLE_HOLD_NS),
+            Reasons::ENCODER_IMPLAUSIBLE,
+        );
         let flags = EoFlags {
             pos: pos_q,
             azimuth: az_q,
@@ -1057,6 +1116,7 @@ mod tests {
                 pos_time_hold_ns: DEFAULT_POS_TIME_HOLD_NS,
                 mark_tolerance_m: DEFAULT_MARK_TOLERANCE_M,
                 mark_tolerance_rad: DEFAULT_MARK_TOLERANCE_RAD,
+                max_gimbal_rate_rad_s: DEFAULT_MAX_GIMBAL_RATE_RAD_S,
             },
         }
     }

@@ -46,8 +46,11 @@ impl Reasons {
     pub const MARK_DISAGREES: Reasons = Reasons(1 << 6);
     /// The exposure source restarted (trigger-board reboot) recently.
     pub const TRIGGER_RESTART: Reasons = Reasons(1 << 7);
+    /// An encoder sample near the exposure implied a gimbal rate beyond the configured limit
+    /// (a corrupt or foreign frame on the bus) and was refused.
+    pub const ENCODER_IMPLAUSIBLE: Reasons = Reasons(1 << 8);
 
-    const NAMES: [(Reasons, &'static str); 8] = [
+    const NAMES: [(Reasons, &'static str); 9] = [
         (Self::POS_STALE, "pos_stale"),
         (Self::POS_STATUS, "pos_status"),
         (Self::AZIMUTH_STALE, "azimuth_stale"),
@@ -56,6 +59,7 @@ impl Reasons {
         (Self::POS_TIME_JUMP, "pos_time_jump"),
         (Self::MARK_DISAGREES, "mark_disagrees"),
         (Self::TRIGGER_RESTART, "trigger_restart"),
+        (Self::ENCODER_IMPLAUSIBLE, "encoder_implausible"),
     ];
 
     /// Whether the set is empty.

@@ -102,7 +102,7 @@ impl TrajectoryModel {
 
     /// Position and attitude at `t` s after the start.
     fn position_and_attitude(&self, t: f64) -> (Geodetic, NovatelAngles) {
-        let (geodetic, _nominal_vel, angles) = match self.spec {
+        match self.spec {
             Trajectory::CableShuttle {
                 azimuth_deg,
                 length_m,
@@ -118,29 +118,27 @@ impl TrajectoryModel {
                 let (_, _, t_leg) = trapezoid(length_m, cruise_speed_mps, accel_mps2, 0.0);
                 let cycle = 2.0 * (t_leg + dwell_s);
                 let tc = t.rem_euclid(cycle);
-                let (s, v) = if tc < t_leg {
-                    let (s, v, _) = trapezoid(length_m, cruise_speed_mps, accel_mps2, tc);
-                    (s, v)
+                // Distance along the cable (the velocity is the position's derivative: `state`).
+                let s = if tc < t_leg {
+                    trapezoid(length_m, cruise_speed_mps, accel_mps2, tc).0
                 } else if tc < t_leg + dwell_s {
-                    (length_m, 0.0)
+                    length_m
                 } else if tc < 2.0 * t_leg + dwell_s {
-                    let (s, v, _) =
-                        trapezoid(length_m, cruise_speed_mps, accel_mps2, tc - t_leg - dwell_s);
-                    (length_m - s, -v)
+                    length_m
+                        - trapezoid(length_m, cruise_speed_mps, accel_mps2, tc - t_leg - dwell_s).0
                 } else {
-                    (0.0, 0.0)
+                    0.0
                 };
                 let az = azimuth_deg.to_radians();
                 let x = start_offset_m + s;
                 let g = self.place(x * az.cos(), x * az.sin(), height_m);
-                let vel = Vector3::new(v * az.cos(), v * az.sin(), 0.0);
                 let w = 2.0 * std::f64::consts::PI / sway_period_s;
                 let angles = NovatelAngles {
                     roll_deg: sway_roll_deg * (w * t).sin(),
                     pitch_deg: sway_pitch_deg * (w * t).cos(),
                     azimuth_deg: azimuth_deg.rem_euclid(360.0),
                 };
-                (g, vel, angles)
+                (g, angles)
             }
             Trajectory::Orbit {
                 centre_north_m,
@@ -160,15 +158,13 @@ impl TrajectoryModel {
                 );
                 // Velocity along the direction of increasing (clockwise) bearing.
                 let tangent = Vector3::new(-th.sin(), th.cos(), 0.0) * sign;
-                let vel = tangent * speed_mps;
                 let heading = tangent.y.atan2(tangent.x).to_degrees().rem_euclid(360.0);
                 let bank = (speed_mps * speed_mps / (G_MPS2 * radius_m)).atan().to_degrees();
                 let angles =
                     NovatelAngles { roll_deg: sign * bank, pitch_deg: 0.0, azimuth_deg: heading };
-                (g, vel, angles)
+                (g, angles)
             }
-        };
-        (geodetic, angles)
+        }
     }
 }
 

@@ -26,12 +26,14 @@ use crate::replay::{Csv, PosFrameTime, ReplayError};
 use crate::report::StreamAlignment;
 
 impl StreamAlignment {
-    /// `errs`: (truth instant, error, podd's σ) per matched sample.
+    /// `matched`: (truth instant, error, podd's σ) per matched sample; `podd_states_sigma`
+    /// false for a stream podd gives no σ (then no 3σ count).
     fn from_errors(
         stream: &'static str,
         matched: &[(i64, i64, f64)],
         unmatched: usize,
         steady_from_ns: i64,
+        podd_states_sigma: bool,
     ) -> Self {
         let errs: Vec<(i64, f64)> = matched.iter().map(|m| (m.1, m.2)).collect();
         let steady: Vec<f64> =
@@ -50,7 +52,7 @@ impl StreamAlignment {
                 .sqrt(),
             median_abs_ns: median(errs.iter().map(|e| e.0.abs() as f64)) as i64,
             median_sigma_ns: median(errs.iter().map(|e| e.1)),
-            beyond_3_sigma: (stream != "pos_frame_start")
+            beyond_3_sigma: podd_states_sigma
                 .then(|| errs.iter().filter(|(e, sd)| e.abs() as f64 > 3.0 * sd + 1_000.0).count()),
         }
     }
@@ -138,7 +140,13 @@ pub fn sample_alignment(
                 _ => unmatched += 1,
             }
         }
-        out.push(StreamAlignment::from_errors("pos_frame_start", &errs, unmatched, steady_from));
+        out.push(StreamAlignment::from_errors(
+            "pos_frame_start",
+            &errs,
+            unmatched,
+            steady_from,
+            false,
+        ));
     }
 
     let pps_edges = column(&files.join("pps.csv"), "edge_gps_ns")?;
@@ -191,7 +199,7 @@ pub fn sample_alignment(
             }
             None => continue,
         }
-        out.push(StreamAlignment::from_errors(stream.name(), &errs, unmatched, steady_from));
+        out.push(StreamAlignment::from_errors(stream.name(), &errs, unmatched, steady_from, true));
     }
     Ok(out)
 }

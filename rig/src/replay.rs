@@ -167,15 +167,22 @@ pub struct ReplayOutput {
 /// Replay the folder `dir` with configuration `cfg` through [`Pipeline`].
 pub fn replay(dir: &Path, cfg: &PipelineConfig) -> Result<ReplayOutput, ReplayError> {
     let events = load_emit_folder(dir)?;
-    let mut p = Pipeline::new(cfg).map_err(|e| ReplayError::Csv {
+    replay_events(&events, cfg).map_err(|what| ReplayError::Csv {
         path: dir.join("scenario.toml"),
         line: 0,
-        what: e.to_string(),
-    })?;
+        what,
+    })
+}
+
+/// Run `events` (in order) through [`Pipeline`] with configuration `cfg` — what [`replay`] does
+/// with a folder's events; for callers that change the events first (fault injection). The
+/// error is the pipeline's configuration error.
+pub fn replay_events(events: &[Event], cfg: &PipelineConfig) -> Result<ReplayOutput, String> {
+    let mut p = Pipeline::new(cfg).map_err(|e| e.to_string())?;
     p.record_sample_times(true);
     let mut out = Vec::new();
     let mut got = Collected::default();
-    for ev in &events {
+    for ev in events {
         p.push(ev, &mut out);
         got.take(&mut out);
     }

@@ -179,7 +179,7 @@ fn trigger_and_gnss_faults() {
 #[test]
 fn implausible_encoder_frames_are_refused_and_flagged() {
     use podd_core::fusion::integrity::Reasons;
-    use podd_core::pipeline::{EventKind, Output, Pipeline};
+    use podd_core::pipeline::EventKind;
 
     let s = Scenario::load("helicopter-orbit").unwrap();
     let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
@@ -207,22 +207,11 @@ fn implausible_encoder_frames_are_refused_and_flagged() {
     assert!(replaced > 30, "{replaced} frames replaced");
 
     let run = |cfg: &podd_core::pipeline::PipelineConfig| {
-        let mut p = Pipeline::new(cfg).unwrap();
-        let mut out = Vec::new();
-        for ev in &events {
-            p.push(ev, &mut out);
-        }
-        p.finish(&mut out);
-        let eos: Vec<_> = out
-            .into_iter()
-            .filter_map(|o| match o {
-                Output::Eo(eo) => Some(*eo),
-                Output::Decoded(_) => None,
-            })
-            .collect();
+        let out = podd_rig::replay::replay_events(&events, cfg).unwrap();
         let (_, counts) =
-            podd_rig::evaluate::evaluate(&s.name, &dir.path().join("truth"), &eos, cfg).unwrap();
-        (counts, eos, p.engine().stats().encoder_implausible)
+            podd_rig::evaluate::evaluate(&s.name, &dir.path().join("truth"), &out.eos, cfg)
+                .unwrap();
+        (counts, out.eos, out.engine.stats().encoder_implausible)
     };
     let (counts, eos, refused) = run(&cfg);
     let flagged =

@@ -59,8 +59,15 @@ pub struct Target {
     pub alt_hae: f64,
     /// ECEF, m.
     pub ecef_m: [f64; 3],
+    /// Mid-exposure GPS time of the frame's EO, ns (0 from a daemon older than this field).
+    #[serde(default)]
+    pub gps_ns: i64,
     /// 1σ north, east, up, m.
     pub sigma_neu_m: [f64; 3],
+    /// Covariance in local north/east/up, m²: `[nn, ne, nu, ee, eu, uu]` (the upper triangle,
+    /// as `--residuals` writes it); the north–east block is the horizontal error ellipse.
+    #[serde(default)]
+    pub cov_neu_m2: [f64; 6],
     /// Slant range camera → target, m.
     pub range_m: f64,
     /// The EO it came from was degraded.
@@ -199,11 +206,14 @@ pub fn locate(
         lon: lon.to_degrees(),
         alt_hae: h,
         ecef_m: [p.point_ecef_m.x, p.point_ecef_m.y, p.point_ecef_m.z],
+        gps_ns: eo.exposure.mid_gps_ns,
         sigma_neu_m: [
             c[(0, 0)].max(0.0).sqrt(),
             c[(1, 1)].max(0.0).sqrt(),
             c[(2, 2)].max(0.0).sqrt(),
         ],
+        // Down → up negates the cross terms with the vertical.
+        cov_neu_m2: [c[(0, 0)], c[(0, 1)], -c[(0, 2)], c[(1, 1)], -c[(1, 2)], c[(2, 2)]],
         range_m: (p.point_ecef_m - pose.position_ecef_m).norm(),
         degraded: eo.flags.degraded,
         reasons: eo.flags.reasons,

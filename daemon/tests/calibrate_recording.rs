@@ -293,8 +293,8 @@ fn exposed_while_recording(
     frame_ns: i64,
 ) -> usize {
     let rec = podd::record::reader::read_file(mcap).unwrap();
-    let first = rec.messages.iter().map(|m| m.log_time_ns as i64).min().unwrap();
-    let last = rec.messages.iter().map(|m| m.log_time_ns as i64).max().unwrap();
+    let first = rec.messages.iter().map(|m| m.host_ns).min().unwrap();
+    let last = rec.messages.iter().map(|m| m.host_ns).max().unwrap();
     let rig: Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("rig.json")).unwrap()).unwrap();
     let (g0, h0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());

@@ -330,14 +330,14 @@ fn kill9_loses_less_than_one_second() {
     assert_eq!(files.len(), 1, "{files:?}");
     let r = read_file(&files[0]).unwrap();
     assert!(r.truncated.is_some(), "a killed file has no footer");
-    let last = r.messages.iter().map(|m| m.log_time_ns).max().expect("messages recovered");
-    let lost_ns = kill_log_ns - last as i64;
+    let last = r.messages.iter().map(|m| m.host_ns).max().expect("messages recovered");
+    let lost_ns = kill_log_ns - last;
     eprintln!(
         "killed after {:.3} s; recovered {} messages, last {:.3} s after start: lost {:.3} s \
          (end: {:?})",
         killed_after.as_secs_f64(),
         r.messages.len(),
-        (last as i64 - t0_host) as f64 / 1e9,
+        (last - t0_host) as f64 / 1e9,
         lost_ns as f64 / 1e9,
         r.truncated
     );

@@ -304,6 +304,33 @@ print("SEEN", " ".join(sorted(seen)))
     for topic in ["/pos/raw", "/gnss/raw", "/can/raw", "/eo", "/tick", "/locate", "/target"] {
         assert!(py.contains(&format!("('{topic}', ")), "{topic} missing: {py}");
     }
+    // What a viewer sees, checked by Python's mcap reader and jsonschema: log times on UTC
+    // (this run's wall clock, not 1970); every EO also on /eo/pose and /eo/fix from the first
+    // one on (no wait for a leap second); every /target valid against its channel's schema,
+    // which lists the target's fields, and also on /target/fix as a foxglove.LocationFix.
+    let viewer = run_tool(Command::new("python3").args(["-c", VIEWER_CHECK]).arg(&files[0]));
+    eprintln!("viewer check: {viewer}");
+    let v: serde_json::Value = serde_json::from_str(viewer.trim()).expect("viewer check JSON");
+    let now_s =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_secs_f64();
+    let (first_s, last_s) = (v["first_log_s"].as_f64().unwrap(), v["last_log_s"].as_f64().unwrap());
+    // The run took well under 10 min; the recording ended before `now`.
+    assert!(now_s - 600.0 < first_s && first_s <= last_s && last_s <= now_s + 1.0, "{v}");
+    let n = |t: &str| v["counts"][t].as_u64().unwrap_or(0);
+    assert!(n("/eo") > 300 && n("/eo/pose") == n("/eo") && n("/eo/fix") == n("/eo"), "{v}");
+    assert!(n("/target") >= 3 && n("/target/fix") == n("/target"), "{v}");
+    assert_eq!(v["invalid"], serde_json::json!([]), "{v}");
+    assert!(v["target_schema_fields"].as_u64().unwrap() >= 10, "{v}");
+    // The host time comes back exactly: log time − the recorded offset.
+    let r = podd::record::reader::read_file(&files[0]).unwrap();
+    let offset_now = drivers::clock::sample_offset(5).offset_ns();
+    // realtime may be slewed by NTP during the run (≤ 500 ppm): well under 1 s.
+    assert!(
+        (r.host_to_log_ns - offset_now).abs() < 1_000_000_000,
+        "{} vs {offset_now}",
+        r.host_to_log_ns
+    );
+    assert!(r.messages.iter().all(|m| m.log_time_ns as i64 - m.host_ns == r.host_to_log_ns));
 
     let report = podd::record::replay::replay_recording(&rec).unwrap();
     eprintln!(
@@ -315,6 +342,31 @@ print("SEEN", " ".join(sorted(seen)))
     assert!(report.target.recorded >= 3 && report.target.identical(), "{:?}", report.target);
     assert!(report.decoded.identical(), "{:?}", report.decoded);
 }
+
+/// Python: reads a finished recording with `mcap`, validates the JSON channels that have a
+/// schema with `jsonschema`, prints one JSON object.
+const VIEWER_CHECK: &str = r#"
+import json, sys
+import jsonschema
+from mcap.reader import make_reader
+r = make_reader(open(sys.argv[1], "rb"))
+counts, invalid, first, last, fields = {}, [], None, None, 0
+for schema, channel, message in r.iter_messages(log_time_order=True):
+    t = channel.topic
+    counts[t] = counts.get(t, 0) + 1
+    first = message.log_time if first is None else first
+    last = message.log_time
+    if channel.message_encoding == "json" and schema is not None and t in ("/target", "/target/fix", "/eo/fix"):
+        s = json.loads(schema.data)
+        if t == "/target":
+            fields = len(s.get("properties", {}))
+        try:
+            jsonschema.validate(json.loads(message.data), s)
+        except jsonschema.ValidationError as e:
+            invalid.append("%s: %s" % (t, e.message))
+print(json.dumps({"counts": counts, "first_log_s": first / 1e9, "last_log_s": last / 1e9,
+                  "invalid": invalid[:5], "target_schema_fields": fields}))
+"#;
 
 /// EO arrivals at a watching client over `secs`: (host monotonic arrival − EO GPS time) per
 /// EO, ns. The constant host−GPS offset cancels when two phases are compared; what remains is
@@ -402,7 +454,7 @@ fn stuck_client_and_kill_9() {
     assert_eq!(files.len(), 1);
     let r = podd::record::reader::read_file(&files[0]).unwrap();
     assert!(r.truncated.is_some(), "a killed recording has no footer");
-    let last = r.messages.iter().map(|m| m.log_time_ns as i64).max().unwrap();
+    let last = r.messages.iter().map(|m| m.host_ns).max().unwrap();
     let lost_s = (kill_ns - last) as f64 * 1e-9;
     eprintln!(
         "kill -9: last recorded log time {lost_s:.3} s before the kill ({} messages kept)",

@@ -51,7 +51,7 @@ fn podd_produces_sync_at_the_configured_period_and_records_it_at_its_send_time()
         .messages
         .iter()
         .filter(|m| m.topic == "/can/raw" && m.data[..4] == [0x80, 0, 0, 0])
-        .map(|m| m.log_time_ns as i64)
+        .map(|m| m.host_ns)
         .collect();
     let missing = sent_times.iter().filter(|t| !recorded.contains(t)).count();
     assert_eq!(

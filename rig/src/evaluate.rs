@@ -16,7 +16,10 @@ use std::path::Path;
 
 use georef::attitude::ecef_from_ned;
 use georef::interpolate::wrap_pi;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, intersect_two_rays, locate_with_covariance};
+use georef::intersect::{
+    Ellipsoid, RayObservation, ecef_to_geodetic, intersect_two_rays,
+    intersect_two_rays_with_covariance, locate_with_covariance,
+};
 use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3};
 
 use crate::replay::{Csv, ReplayError};
@@ -26,7 +29,9 @@ use podd_core::fusion::integrity::Reasons;
 use podd_core::pipeline::PipelineConfig;
 
 /// A camera ray: origin (ECEF) and direction.
-type Ray = (Vector3<f64>, Unit<Vector3<f64>>);
+/// A located observation's ray (origin, direction) and what its covariance needs: the EO and
+/// the pixel.
+type Ray<'a> = (Vector3<f64>, Unit<Vector3<f64>>, &'a ExposureEo, f64, f64);
 
 /// Truth of one exposure.
 #[derive(Debug, Clone, Copy)]
@@ -313,13 +318,14 @@ pub fn evaluate_observations(
         });
         if let Ok(ray) = cfg.camera.pixel_to_ray_cam(u, v) {
             let dir = Unit::new_normalize(pose.ecef_from_cam * ray.into_inner());
-            seen_points.entry(id).or_default().push((pose.position_ecef_m, dir));
+            seen_points.entry(id).or_default().push((pose.position_ecef_m, dir, eo, u, v));
         }
     }
 
     // Two-ray heights: widest baseline pair per point, in point-id order (a fixed seed gives a
     // bit-identical report).
     let mut heights = Vec::new();
+    let mut height_sigmas = Vec::new();
     for (id, rays) in &seen_points {
         let (Some(first), Some(&(_, _, h))) = (rays.first(), points.get(id)) else { continue };
         let far = rays.iter().max_by(|a, b| {
@@ -329,9 +335,22 @@ pub fn evaluate_observations(
                 .unwrap_or(std::cmp::Ordering::Equal)
         });
         let Some(far) = far else { continue };
-        if let Ok(fix) = intersect_two_rays(&first.0, &first.1, &far.0, &far.1, 3f64.to_radians()) {
+        let min_angle = 3f64.to_radians();
+        if let Ok(fix) = intersect_two_rays(&first.0, &first.1, &far.0, &far.1, min_angle) {
             let (_, _, hh) = ecef_to_geodetic(&ell, &fix.point_ecef_m);
             heights.push(hh - h);
+            let ray_obs = |r: &Ray<'_>| RayObservation {
+                camera: &cfg.camera,
+                pose: r.2.camera_pose(),
+                pose_covariance: r.2.covariance_matrix(),
+                u_px: r.3,
+                v_px: r.4,
+                pixel_sigma_px: cfg.pixel_sigma_px,
+            };
+            let (a, b) = (ray_obs(first), ray_obs(far));
+            let sigma = intersect_two_rays_with_covariance(&ell, &a, &b, min_angle)
+                .map_or(f64::NAN, |(_, c)| c[(2, 2)].max(0.0).sqrt());
+            height_sigmas.push(sigma);
         }
     }
     counts.two_ray_points = heights.len();
@@ -348,6 +367,7 @@ pub fn evaluate_observations(
         points: seen_points.len(),
         residuals,
         height_residuals_m: heights,
+        height_sigmas_m: height_sigmas,
         alignment_errors_ns: alignment,
         exposures: eos.len(),
         degraded_exposures: eos.iter().filter(|e| e.flags.degraded).count(),

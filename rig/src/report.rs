@@ -62,6 +62,9 @@ pub struct Report {
     pub rmse_plane_per_axis_m: f64,
     /// Height RMSE from two-ray intersection; `None` when no point was intersected.
     pub rmse_h_m: Option<f64>,
+    /// The height RMSE podd's covariances predict for those two-ray heights, √mean(σ_h²) (the
+    /// two rays' pose errors taken as independent; `None` without two-ray heights).
+    pub predicted_rmse_h_m: Option<f64>,
     /// Mean X residual.
     pub mean_x_m: f64,
     /// Mean Y residual.
@@ -94,6 +97,14 @@ pub struct Report {
     /// Every other input stream's sample-time alignment ([`crate::alignment`]); empty until
     /// the run's sample times are attached with [`Report::with_alignment`].
     pub sample_alignment: Vec<StreamAlignment>,
+    /// Whether the run is on the reference paper's rig (the `tower-crane` scenarios: 40 m,
+    /// 99 points), so that its Table 1 is a fair comparison and is printed beside podd's.
+    pub paper_rig: bool,
+}
+
+/// The scenarios that model the reference paper's rig ([`Report::paper_rig`]).
+pub fn is_paper_rig(scenario: &str) -> bool {
+    scenario == "tower-crane" || scenario.starts_with("tower-crane-")
 }
 
 /// One decile of predicted σ ([`Report::nees_deciles`]).
@@ -164,6 +175,8 @@ pub struct ReportInputs {
     pub points: usize,
     /// Height residuals from two-ray intersections (m).
     pub height_residuals_m: Vec<f64>,
+    /// podd's predicted 1σ of those heights (m), same order; may be empty.
+    pub height_sigmas_m: Vec<f64>,
     /// Exposure time errors (used − truth), ns.
     pub alignment_errors_ns: Vec<i64>,
     /// Exposures fused.
@@ -205,6 +218,8 @@ impl Report {
             rmse_plane_m: rms(r.iter().map(|e| e.dx_m.hypot(e.dy_m))),
             rmse_plane_per_axis_m: ((rmse_x * rmse_x + rmse_y * rmse_y) / 2.0).sqrt(),
             rmse_h_m: (!h.is_empty()).then(|| rms(h.iter().copied())),
+            predicted_rmse_h_m: (!inp.height_sigmas_m.is_empty())
+                .then(|| rms(inp.height_sigmas_m.iter().copied())),
             mean_x_m: mean(r.iter().map(|e| e.dx_m)),
             mean_y_m: mean(r.iter().map(|e| e.dy_m)),
             max_plane_m: r.iter().map(|e| e.dx_m.hypot(e.dy_m)).fold(0.0, f64::max),
@@ -220,6 +235,7 @@ impl Report {
             degraded_exposures: inp.degraded_exposures,
             nees_deciles: nees_deciles(r),
             sample_alignment: Vec::new(),
+            paper_rig: is_paper_rig(&inp.scenario),
         }
     }
 
@@ -229,17 +245,24 @@ impl Report {
         self
     }
 
-    /// The human-readable table: the paper's Table 1 layout with podd's figures beside the paper's.
+    /// The human-readable table: the paper's Table 1 layout, with the paper's figures beside
+    /// podd's on the paper's rig.
     pub fn table(&self) -> String {
-        let cm = |v: f64| if v.is_finite() { format!("{v:8.4}") } else { "       —".into() };
+        let cm = |v: f64| if v.is_finite() { fixed(v, 8, 4) } else { "       —".into() };
         let opt = |v: Option<f64>| v.map_or("       —".to_string(), cm);
         let mut s = String::new();
         s += &format!(
             "Accuracy statistics — {} ({}), residual = located − surveyed, metres\n",
             self.scenario, self.axes
         );
-        s += "                 |        podd                   |        paper (Table 1, 40 m)\n";
-        s += "                 |    RMSE     mean      max     |    RMSE     mean      max\n";
+        if self.paper_rig {
+            s +=
+                "                 |        podd                   |        paper (Table 1, 40 m)\n";
+            s += "                 |    RMSE     mean      max     |    RMSE     mean      max\n";
+        } else {
+            s += "                 |        podd\n";
+            s += "                 |    RMSE     mean      max\n";
+        }
         let rows = [
             ("X", cm(self.rmse_x_m), cm(self.mean_x_m), cm(self.max_x_m)),
             ("Y", cm(self.rmse_y_m), cm(self.mean_y_m), cm(self.max_y_m)),
@@ -252,13 +275,33 @@ impl Report {
             ("height", opt(self.rmse_h_m), opt(self.mean_h_m), opt(self.max_h_m)),
         ];
         for ((name, a, b, c), (_, p)) in rows.iter().zip(PAPER_TABLE1.iter()) {
-            s +=
-                &format!("{name:<16} | {a} {b} {c}     | {:8.3} {:8.3} {:8.3}\n", p[0], p[1], p[2]);
+            if self.paper_rig {
+                s += &format!(
+                    "{name:<16} | {a} {b} {c}     | {} {} {}\n",
+                    fixed(p[0], 8, 3),
+                    fixed(p[1], 8, 3),
+                    fixed(p[2], 8, 3)
+                );
+            } else {
+                s += &format!("{name:<16} | {a} {b} {c}\n");
+            }
         }
         s += &format!(
-            "plane radial RMSE {:.4} m; predicted by podd's covariances {:.4} m; NEES mean {:.2} (2 = honest)\n",
-            self.rmse_plane_m, self.predicted_rmse_plane_m, self.nees_mean
+            "plane radial RMSE {} m; predicted by podd's covariances {} m; NEES mean {} (2 = honest)\n",
+            fixed(self.rmse_plane_m, 0, 4),
+            fixed(self.predicted_rmse_plane_m, 0, 4),
+            fixed(self.nees_mean, 0, 2)
         );
+        if let Some(line) = nees_verdict(self.nees_mean, self.observations) {
+            s += &line;
+        }
+        if let (Some(h), Some(p)) = (self.rmse_h_m, self.predicted_rmse_h_m) {
+            s += &format!(
+                "height RMSE {} m (two-ray, widest baseline per point); predicted by podd's covariances {} m (the two rays' errors taken as independent)\n",
+                fixed(h, 0, 4),
+                fixed(p, 0, 4)
+            );
+        }
         s += &format!(
             "{} observations of {} points in {} exposures ({} degraded); exposure-time alignment RMS {:.0} ns, max {} ns\n",
             self.observations,
@@ -274,6 +317,42 @@ impl Report {
         }
         s
     }
+}
+
+/// `v` with `prec` decimals, right-aligned in `width`; a value that rounds to zero prints
+/// without a sign (no `-0.0000`).
+pub fn fixed(v: f64, width: usize, prec: usize) -> String {
+    let half_ulp = 0.5 * 10f64.powi(-(prec as i32));
+    let v = if v.abs() < half_ulp { 0.0 } else { v };
+    format!("{v:width$.prec$}")
+}
+
+/// One line saying what an off NEES mean means, or `None` when it is within the band an honest
+/// covariance gives: the mean of `n` χ²(2) values has standard error 2/√n, but neighbouring
+/// observations share an EO's error, so the band is taken as 2 ± max(0.5, 6/√n).
+pub fn nees_verdict(nees_mean: f64, n: usize) -> Option<String> {
+    if !nees_mean.is_finite() || n == 0 {
+        return None;
+    }
+    let band = (6.0 / (n as f64).sqrt()).max(0.5);
+    if (nees_mean - 2.0).abs() <= band {
+        return None;
+    }
+    let scale = (nees_mean / 2.0).sqrt();
+    Some(if nees_mean > 2.0 {
+        format!(
+            "NEES {} is above 2: the errors are about {}× the σ podd predicts — podd is over-confident here; treat its σ as {}× too small\n",
+            fixed(nees_mean, 0, 2),
+            fixed(scale, 0, 2),
+            fixed(scale, 0, 2)
+        )
+    } else {
+        format!(
+            "NEES {} is below 2: the errors are about {}× the σ podd predicts — podd is cautious here (its σ are larger than its errors)\n",
+            fixed(nees_mean, 0, 2),
+            fixed(scale, 0, 2)
+        )
+    })
 }
 
 /// One stream's sample-time alignment figures ([`crate::alignment`]).
@@ -346,12 +425,14 @@ mod tests {
             ],
             points: 2,
             height_residuals_m: vec![0.2, -0.4],
+            height_sigmas_m: vec![0.3, 0.4],
             alignment_errors_ns: vec![300, -400],
             exposures: 5,
             degraded_exposures: 1,
             grid: false,
         };
-        let r = Report::compute(&inp);
+        let r = Report::compute(&ReportInputs { scenario: "tower-crane".into(), ..inp.clone() });
+        assert!((r.predicted_rmse_h_m.unwrap() - 0.125f64.sqrt()).abs() < 1e-12);
         assert!((r.rmse_x_m - (0.1f64 / 2.0).sqrt()).abs() < 1e-12); // (0.09+0.01)/2
         assert!((r.rmse_y_m - (0.16f64 / 2.0).sqrt()).abs() < 1e-12);
         assert!((r.rmse_plane_m - (0.26f64 / 2.0).sqrt()).abs() < 1e-12); // (0.25+0.01)/2
@@ -365,6 +446,24 @@ mod tests {
         assert!((r.alignment_rms_ns - 353.553_390_593_273_8).abs() < 1e-9);
         assert_eq!(r.alignment_max_ns, 400);
         assert!(r.table().contains("0.078"));
+        // Not the paper's rig ("t"): no paper column.
+        assert!(
+            !Report::compute(&ReportInputs { scenario: "t".into(), ..inp.clone() })
+                .table()
+                .contains("0.078")
+        );
+    }
+
+    #[test]
+    fn no_negative_zero_and_an_off_nees_is_explained() {
+        assert_eq!(fixed(-0.00004, 8, 4), "  0.0000");
+        assert_eq!(fixed(-0.00005, 8, 4), " -0.0001");
+        assert_eq!(fixed(0.0, 0, 2), "0.00");
+        assert_eq!(nees_verdict(2.2, 500), None);
+        let hi = nees_verdict(8.0, 500).unwrap();
+        assert!(hi.contains("2.00×") && hi.contains("over-confident"), "{hi}");
+        assert!(nees_verdict(0.5, 500).unwrap().contains("cautious"));
+        assert_eq!(nees_verdict(f64::NAN, 10), None);
     }
 
     #[test]

@@ -41,6 +41,44 @@ impl LeapSeconds {
     }
 }
 
+/// UTC dates (year, month; day 1, 00:00:00 UTC) from which GPS − UTC grew by one second, with
+/// the count from then on (IERS Bulletin C; none announced after 2017-01-01 as of 2026).
+const LEAP_SECOND_STEPS: [(i32, u32, i32); 18] = [
+    (1981, 7, 1),
+    (1982, 7, 2),
+    (1983, 7, 3),
+    (1985, 7, 4),
+    (1988, 1, 5),
+    (1990, 1, 6),
+    (1991, 1, 7),
+    (1992, 7, 8),
+    (1993, 7, 9),
+    (1994, 7, 10),
+    (1996, 1, 11),
+    (1997, 7, 12),
+    (1999, 1, 13),
+    (2006, 1, 14),
+    (2009, 1, 15),
+    (2012, 7, 16),
+    (2015, 7, 17),
+    (2017, 1, 18),
+];
+
+/// GPS − UTC at GPS time `gps_ns` from the built-in table of past leap seconds. Only for
+/// labelling where a device or the configuration has not said yet (a viewer's timestamp): a
+/// leap second announced after this table was written makes it one second wrong, so fusion
+/// never uses it — it uses [`LeapSeconds`].
+pub fn tabulated_leap_seconds(gps_ns: i64) -> i32 {
+    let mut leap = 0;
+    for &(year, month, count) in &LEAP_SECOND_STEPS {
+        // The step's instant on GPS time (the count in force just after it).
+        if gps_ns >= utc_to_gps_ns(year, month, 1, 0, count) {
+            leap = count;
+        }
+    }
+    leap
+}
+
 /// Days since 1970-01-01 of a proleptic Gregorian date (Howard Hinnant's `days_from_civil`).
 pub fn days_from_civil(year: i32, month: u32, day: u32) -> i64 {
     let y = i64::from(year) - i64::from(month <= 2);
@@ -135,6 +173,19 @@ mod tests {
         let g = utc_to_gps_ns(2017, 1, 1, 0, 18);
         assert_eq!(g / NS_PER_WEEK, 1930);
         assert_eq!(g % NS_PER_WEEK, 18 * NS_PER_S);
+    }
+
+    #[test]
+    fn tabulated_leap_seconds_follow_the_bulletin() {
+        let at = |y, m, d, tod_s: i64, leap| utc_to_gps_ns(y, m, d, tod_s * NS_PER_S, leap);
+        assert_eq!(tabulated_leap_seconds(0), 0);
+        assert_eq!(tabulated_leap_seconds(at(1981, 6, 30, 86_399, 0)), 0);
+        assert_eq!(tabulated_leap_seconds(at(1981, 7, 1, 0, 1)), 1);
+        assert_eq!(tabulated_leap_seconds(at(2016, 12, 31, 86_399, 17)), 17);
+        // 2016-12-31T23:59:60 UTC is GPS 1167264017 s: still 17 until its end.
+        assert_eq!(tabulated_leap_seconds(1_167_264_017 * NS_PER_S), 17);
+        assert_eq!(tabulated_leap_seconds(1_167_264_018 * NS_PER_S), 18);
+        assert_eq!(tabulated_leap_seconds(at(2026, 12, 23, 0, 18)), 18);
     }
 
     #[test]

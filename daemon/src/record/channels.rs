@@ -1,20 +1,28 @@
 //! The channels of a podd recording and the layout of their messages.
 //!
-//! Every message's MCAP `log_time` (and `publish_time`) is the host CLOCK_MONOTONIC time (ns) of
-//! the driver event it came from, so the recording merges all devices on one clock.
+//! Every message is stamped with the host `CLOCK_MONOTONIC` time (ns) of the driver event it came
+//! from, so the recording merges all devices on one clock. Its MCAP `log_time` (and
+//! `publish_time`) is that host time plus one constant per recording, `host_to_log_ns`, stored in
+//! every file's `podd.clock` metadata record: the daemon measures `CLOCK_REALTIME −
+//! CLOCK_MONOTONIC` when it starts recording, so `log_time` is Unix (UTC) ns and Foxglove's
+//! timeline shows the date; a reader subtracts the constant to get the host time back exactly
+//! (`record::reader::RecordedMessage::host_ns`). Below, "host time" is the monotonic one; the
+//! `*_host_ns` fields in payloads are on it too. Recordings without `podd.clock` (before
+//! 2026-12) have `log_time` = host time.
 //!
 //! | topic | message encoding | schema | payload |
 //! |---|---|---|---|
-//! | `/pos/raw` | `podd.serial_chunk.v1` | none | `i64` LE first-byte host time estimate, then the bytes as read; `log_time` = host time the read returned |
+//! | `/pos/raw` | `podd.serial_chunk.v1` | none | `i64` LE first-byte host time estimate, then the bytes as read; stamped with the host time the read returned |
 //! | `/gnss/raw` | `podd.serial_chunk.v1` | none | same, for the GNSS NMEA port |
-//! | `/can/raw` | `podd.can_frame.v1` | none | Linux `struct can_frame`, 16 bytes: `u32` LE `can_id` (with `CAN_EFF_FLAG` 0x80000000, `CAN_RTR_FLAG` 0x40000000, `CAN_ERR_FLAG` 0x20000000), `u8 len`, 3 pad bytes, 8 data bytes; `log_time` = receive time |
-//! | `/pps` | `json` | `podd.PpsEdge` | `{"edge_host_ns": …}`; `log_time` = the edge |
-//! | `/strobe` | `json` | `podd.StrobeEdge` | a camera strobe edge on a host input: `{"edge_host_ns": …}`; `log_time` = the edge |
+//! | `/can/raw` | `podd.can_frame.v1` | none | Linux `struct can_frame`, 16 bytes: `u32` LE `can_id` (with `CAN_EFF_FLAG` 0x80000000, `CAN_RTR_FLAG` 0x40000000, `CAN_ERR_FLAG` 0x20000000), `u8 len`, 3 pad bytes, 8 data bytes; stamped with the receive (wire) time |
+//! | `/pps` | `json` | `podd.PpsEdge` | `{"edge_host_ns": …}`; stamped with the edge |
+//! | `/strobe` | `json` | `podd.StrobeEdge` | a camera strobe edge on a host input: `{"edge_host_ns": …}`; stamped with the edge |
 //! | `/pos/decoded` | `json` | `podd.NovatelLog` | `{"start_host_ns", "msg", "header", "body"}` |
 //! | `/eo` | `json` | `podd.ExposureEo` | `serde_json` of [`podd_core::fusion::engine::ExposureEo`] |
 //! | `/eo/pose` | `json` | `foxglove.PoseInFrame` | camera pose in frame `ecef` (optical frame: x right, y down, z line of sight) |
 //! | `/eo/fix` | `json` | `foxglove.LocationFix` | camera centre, WGS84 lat/lon/ellipsoidal height |
-//! | `/target` | `json` | `podd.Target` | located target points (whatever the caller serialises) |
+//! | `/target` | `json` | `podd.Target` | a located target ([`podd_core::locate::Target`]: frame, pixel, WGS84 lat/lon/ellipsoidal height, ECEF, mid-exposure GPS time, σ and covariance in north/east/up, range, degraded and reasons) |
+//! | `/target/fix` | `json` | `foxglove.LocationFix` | the same target for Foxglove's Map panel (`frame_id` `target`, ENU covariance m², stamped with the frame's mid-exposure time) |
 //! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
 //! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`podd_core::locate::LocateRecord`) at the host time it was answered |
 //!
@@ -43,6 +51,8 @@ pub const EO_POSE: &str = "/eo/pose";
 pub const EO_FIX: &str = "/eo/fix";
 /// Located targets.
 pub const TARGET: &str = "/target";
+/// Located targets as `foxglove.LocationFix`.
+pub const TARGET_FIX: &str = "/target/fix";
 /// Engine ticks of the live loop.
 pub const TICK: &str = "/tick";
 /// `?LOCATE` requests.
@@ -191,7 +201,14 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
             "foxglove.LocationFix",
             r#"{"title":"foxglove.LocationFix","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_id":{"type":"string"},"latitude":{"type":"number"},"longitude":{"type":"number"},"altitude":{"type":"number"},"position_covariance":{"type":"array","items":{"type":"number"},"minItems":9,"maxItems":9},"position_covariance_type":{"type":"integer"}}}"#,
         ),
-        TARGET => ("podd.Target", r#"{"type":"object"}"#),
+        TARGET => (
+            "podd.Target",
+            r#"{"title":"podd.Target","type":"object","required":["frame","u","v","lat","lon","altHAE","ecef_m","sigma_neu_m","range_m","degraded"],"properties":{"frame":{"type":"integer","description":"frame number asked for"},"u":{"type":"number","description":"pixel column, px (pixel-centre origin)"},"v":{"type":"number","description":"pixel row, px"},"lat":{"type":"number","description":"WGS84 latitude, deg"},"lon":{"type":"number","description":"WGS84 longitude, deg"},"altHAE":{"type":"number","description":"ellipsoidal height, m"},"ecef_m":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3},"gps_ns":{"type":"integer","description":"mid-exposure GPS time of the frame, ns since 1980-01-06"},"sigma_neu_m":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"1-sigma north, east, up, m"},"cov_neu_m2":{"type":"array","items":{"type":"number"},"minItems":6,"maxItems":6,"description":"covariance nn, ne, nu, ee, eu, uu, m^2"},"range_m":{"type":"number","description":"slant range camera to target, m"},"degraded":{"type":"boolean"},"reasons":{"type":"array","items":{"type":"string"}}}}"#,
+        ),
+        TARGET_FIX => (
+            "foxglove.LocationFix",
+            r#"{"title":"foxglove.LocationFix","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer"},"nsec":{"type":"integer"}}},"frame_id":{"type":"string"},"latitude":{"type":"number"},"longitude":{"type":"number"},"altitude":{"type":"number"},"position_covariance":{"type":"array","items":{"type":"number"},"minItems":9,"maxItems":9},"position_covariance_type":{"type":"integer"}}}"#,
+        ),
         TICK => {
             ("podd.Tick", r#"{"type":"object","properties":{"now_host_ns":{"type":"integer"}}}"#)
         }

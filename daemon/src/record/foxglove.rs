@@ -1,5 +1,6 @@
 //! JSON forms of the Foxglove schemas podd writes for viewers: `foxglove.PoseInFrame` (camera
-//! pose, frame `ecef`) and `foxglove.LocationFix` (camera centre on WGS84).
+//! pose, frame `ecef`) and `foxglove.LocationFix` (camera centre, and located targets, on
+//! WGS84 — Foxglove's Map panel draws both).
 //!
 //! Field names follow Foxglove's published schema documentation (`timestamp {sec, nsec}`,
 //! `frame_id`, `pose {position {x,y,z}, orientation {x,y,z,w}}`; `latitude`, `longitude`,
@@ -12,6 +13,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 use podd_core::fusion::engine::ExposureEo;
+use podd_core::locate::Target;
 
 /// Unix time of the GPS epoch (1980-01-06T00:00:00Z), s.
 pub const GPS_EPOCH_UNIX_S: i64 = 315_964_800;
@@ -141,9 +143,49 @@ impl LocationFix {
     }
 }
 
+impl LocationFix {
+    /// A located target (`frame_id` `target`), stamped with its frame's mid-exposure time,
+    /// with its covariance (north/east/up → ENU).
+    pub fn from_target(timestamp: Time, t: &Target) -> Self {
+        let [nn, ne, nu, ee, eu, uu] = t.cov_neu_m2;
+        Self {
+            timestamp,
+            frame_id: "target",
+            latitude: t.lat,
+            longitude: t.lon,
+            altitude: t.alt_hae,
+            position_covariance: [ee, ne, eu, ne, nn, nu, eu, nu, uu],
+            position_covariance_type: 3,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn target_covariance_goes_from_neu_to_enu() {
+        let t = Target {
+            frame: 7,
+            u: 1.0,
+            v: 2.0,
+            lat: 47.0,
+            lon: 8.0,
+            alt_hae: 400.0,
+            ecef_m: [0.0; 3],
+            gps_ns: 0,
+            sigma_neu_m: [1.0, 2.0, 3.0],
+            cov_neu_m2: [1.0, 0.5, 0.25, 4.0, 0.75, 9.0],
+            range_m: 100.0,
+            degraded: false,
+            reasons: Default::default(),
+        };
+        let f = LocationFix::from_target(Time { sec: 0, nsec: 0 }, &t);
+        // Row-major ENU: [ee en eu; ne nn nu; ue un uu].
+        assert_eq!(f.position_covariance, [4.0, 0.5, 0.75, 0.5, 1.0, 0.25, 0.75, 0.25, 9.0]);
+        assert_eq!((f.latitude, f.longitude, f.altitude), (47.0, 8.0, 400.0));
+    }
 
     #[test]
     fn gps_to_unix_time() {

@@ -10,10 +10,12 @@
 //! * [`live`] — pipeline + recorder per event, as the runtime calls it.
 //! * [`reader`] — reading files back, tolerating a crash-truncated end.
 //! * [`replay`] — raw channels → pipeline → comparison with the recorded EOs.
+//! * [`retention`] — which files `recording.keep_files` deletes (whole recordings only).
 
 pub mod channels;
 pub mod foxglove;
 pub mod live;
 pub mod reader;
 pub mod replay;
+pub mod retention;
 pub mod writer;

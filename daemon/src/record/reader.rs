@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::writer::CONFIG_METADATA;
+use super::writer::{CLOCK_METADATA, CONFIG_METADATA, HOST_TO_LOG_KEY};
 
 /// MCAP magic (starts and ends a finished file).
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
@@ -20,8 +20,12 @@ const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 pub struct RecordedMessage {
     /// Channel topic.
     pub topic: String,
-    /// Log time (host monotonic ns).
+    /// MCAP log time, ns: Unix (UTC) ns in recordings with a `podd.clock` record (see
+    /// [`super::channels`]), else the host time.
     pub log_time_ns: u64,
+    /// Host `CLOCK_MONOTONIC` time of the event the message came from, ns: `log_time_ns` less
+    /// the file's `host_to_log_ns`.
+    pub host_ns: i64,
     /// Per-channel sequence number.
     pub sequence: u32,
     /// Payload.
@@ -37,6 +41,8 @@ pub struct FileRead {
     pub truncated: Option<String>,
     /// The `podd.config` metadata record, if read.
     pub config: Option<BTreeMap<String, String>>,
+    /// `log_time − host time` from the `podd.clock` record, ns (0 without one).
+    pub host_to_log_ns: i64,
 }
 
 /// Why a recording could not be read at all.
@@ -102,11 +108,17 @@ pub fn read_bytes(buf: &[u8]) -> Result<FileRead, mcap::McapError> {
             Ok(Record::Message { header, data }) => out.messages.push(RecordedMessage {
                 topic: topics.get(&header.channel_id).cloned().unwrap_or_default(),
                 log_time_ns: header.log_time,
+                host_ns: (header.log_time as i64).wrapping_sub(out.host_to_log_ns),
                 sequence: header.sequence,
                 data: data.into_owned(),
             }),
             Ok(Record::Metadata(m)) if m.name == CONFIG_METADATA => {
                 out.config.get_or_insert(m.metadata);
+            }
+            // Written before any message of the file (see the writer).
+            Ok(Record::Metadata(m)) if m.name == CLOCK_METADATA => {
+                out.host_to_log_ns =
+                    m.metadata.get(HOST_TO_LOG_KEY).and_then(|v| v.parse().ok()).unwrap_or(0);
             }
             Ok(Record::Footer(_)) => footer = true,
             Ok(_) => {}

@@ -54,6 +54,21 @@ pub enum ReplayError {
     /// The recording holds no usable configuration.
     #[error("recorded configuration: {0}")]
     Config(String),
+    /// A later file of a rotated recording was asked for, but files before it are gone (e.g.
+    /// pruned by `recording.keep_files`, which prunes whole recordings to prevent this).
+    #[error(
+        "{file}: file {index} of recording {run} replays only from the recording's first file          (fusion state carries across files), but file(s) {missing:?} of it are not in the folder"
+    )]
+    BrokenChain {
+        /// The file asked for.
+        file: PathBuf,
+        /// Its recorder run (the name without `-N.mcap`).
+        run: String,
+        /// Its number in the run.
+        index: u64,
+        /// The earlier numbers that are missing.
+        missing: Vec<u64>,
+    },
 }
 
 /// One recorded stream compared with its replay.
@@ -110,6 +125,10 @@ pub struct ReplayReport {
     pub ticks: usize,
     /// `/locate` requests re-answered.
     pub locates: usize,
+    /// A later file of the same recording exists: the replayed files end where the recorder
+    /// rotated, not where fusion stopped, so EOs still waiting at the end were recorded in the
+    /// next file and the recorded streams are a prefix of the replayed ones.
+    pub continues: bool,
 }
 
 /// One step of a replay, in recording order.
@@ -158,7 +177,7 @@ pub fn replay_steps(messages: &[RecordedMessage]) -> Result<Vec<ReplayStep>, Rep
 pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayError> {
     let mut events = Vec::new();
     for (index, m) in messages.iter().enumerate() {
-        let host_ns = m.log_time_ns as i64;
+        let host_ns = m.host_ns;
         let kind = match m.topic.as_str() {
             ch::POS_RAW => EventKind::PosBytes(
                 ch::decode_serial_chunk(ch::POS_RAW, &m.data)
@@ -250,10 +269,48 @@ pub fn read_recording(files: &[PathBuf]) -> Result<Recording, ReplayError> {
 fn read_all(
     files: &[PathBuf],
 ) -> Result<(Vec<RecordedMessage>, ReplayReport, Option<Config>), ReplayError> {
+    if let Some(first) = files.first()
+        && let Some((run, index)) = run_and_index(first)
+        && index > 0
+    {
+        let missing = (0..index).collect();
+        return Err(ReplayError::BrokenChain { file: first.clone(), run, index, missing });
+    }
     let rec = read_recording(files)?;
-    let report =
-        ReplayReport { files: rec.files, truncated: rec.truncated, ..ReplayReport::default() };
+    let continues = files.last().is_some_and(|f| {
+        run_and_index(f).is_some_and(|(run, i)| {
+            f.parent().is_some_and(|d| d.join(format!("{run}-{}.mcap", i + 1)).exists())
+        })
+    });
+    let report = ReplayReport {
+        files: rec.files,
+        truncated: rec.truncated,
+        continues,
+        ..ReplayReport::default()
+    };
     Ok((rec.messages, report, rec.config))
+}
+
+/// A recorder file's run (name without `-N.mcap`) and number `N`.
+pub fn run_and_index(file: &Path) -> Option<(String, u64)> {
+    let stem = file.file_stem()?.to_str()?;
+    let (run, n) = stem.rsplit_once('-')?;
+    Some((run.to_string(), n.parse().ok()?))
+}
+
+/// The files a replay of `file` needs: the recorder's files of its run from number 0 up to it
+/// (fusion state — clocks, counters, the engine's buffers — carries across rotations, so a
+/// later file is reproduced only by replaying the run from its start). A file that is not a
+/// recorder file, or is file 0, is replayed alone.
+pub fn chain_for(file: &Path) -> Result<Vec<PathBuf>, ReplayError> {
+    let Some((run, index)) = run_and_index(file) else { return Ok(vec![file.to_path_buf()]) };
+    let dir = file.parent().unwrap_or(Path::new("."));
+    let chain: Vec<PathBuf> = (0..=index).map(|i| dir.join(format!("{run}-{i}.mcap"))).collect();
+    let missing: Vec<u64> = (0..index).filter(|i| !chain[*i as usize].exists()).collect();
+    if !missing.is_empty() {
+        return Err(ReplayError::BrokenChain { file: file.to_path_buf(), run, index, missing });
+    }
+    Ok(chain)
 }
 
 /// Runs `cfg`'s pipeline over replay steps as the live loop did: events pushed, `/tick`s
@@ -329,7 +386,13 @@ fn run(
 /// The recordings at `path`: the file itself, or the folder's files grouped by recorder run
 /// (name without the trailing `-N` file number), each group in file order, groups by name
 /// (the names carry the start time). A daemon that restarted leaves several in its folder.
+///
+/// A single file that is a later file of a rotated recording stands for its chain
+/// ([`chain_for`]).
 pub fn recordings(path: &Path) -> Result<Vec<Vec<PathBuf>>, ReplayError> {
+    if !path.is_dir() {
+        return Ok(vec![chain_for(path)?]);
+    }
     let mut groups: Vec<(String, Vec<PathBuf>)> = Vec::new();
     for f in super::reader::recording_files(path)? {
         let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();

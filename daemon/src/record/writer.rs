@@ -37,7 +37,9 @@ use serde::Serialize;
 
 use super::channels::{self as ch, PpsEdge};
 use super::foxglove;
+use podd_core::clock::gps_time::tabulated_leap_seconds;
 use podd_core::fusion::engine::ExposureEo;
+use podd_core::locate::Target;
 use podd_core::pipeline::{DecodedLog, Event, EventKind};
 
 /// Chunk compression.
@@ -78,6 +80,15 @@ pub struct RecorderConfig {
     /// Key/value pairs written as the `podd.config` metadata record of every file (e.g. the
     /// configuration a replay needs).
     pub metadata: BTreeMap<String, String>,
+    /// `log_time − host time`, ns: every message's MCAP `log_time` (and `publish_time`) is its
+    /// host `CLOCK_MONOTONIC` time plus this constant, written in every file's
+    /// [`CLOCK_METADATA`] record so readers get the host time back exactly
+    /// ([`super::reader::RecordedMessage::host_ns`]). [`RecorderConfig::new`] measures
+    /// `CLOCK_REALTIME − CLOCK_MONOTONIC` once, so log times are Unix (UTC) ns — viewers'
+    /// timelines show the date, and recordings of successive boots do not overlap — while the
+    /// times inside a recording stay on the one monotonic clock (a realtime step during the
+    /// recording moves nothing). 0 keeps log times on the host clock.
+    pub host_to_log_ns: i64,
 }
 
 impl RecorderConfig {
@@ -96,12 +107,23 @@ impl RecorderConfig {
             max_file_duration_ns: 3_600_000_000_000,
             foxglove: true,
             metadata: BTreeMap::new(),
+            host_to_log_ns: drivers::clock::sample_offset(5).offset_ns(),
         }
     }
 }
 
 /// Name of the metadata record holding [`RecorderConfig::metadata`].
 pub const CONFIG_METADATA: &str = "podd.config";
+/// Name of the metadata record that says what `log_time` is (keys [`LOG_TIME_KEY`],
+/// [`HOST_TO_LOG_KEY`], [`HOST_CLOCK_KEY`]).
+pub const CLOCK_METADATA: &str = "podd.clock";
+/// `podd.clock` key: the clock of `log_time` (`unix_utc_ns`, or `host_monotonic_ns` when the
+/// offset is 0).
+pub const LOG_TIME_KEY: &str = "log_time";
+/// `podd.clock` key: `log_time − host time`, ns, decimal.
+pub const HOST_TO_LOG_KEY: &str = "host_to_log_ns";
+/// `podd.clock` key: the host clock every `*_host_ns` field and the decoded host time are on.
+pub const HOST_CLOCK_KEY: &str = "host_clock";
 
 /// Why recording failed.
 #[derive(Debug, thiserror::Error)]
@@ -122,7 +144,7 @@ pub enum RecordError {
         /// The error.
         source: mcap::McapError,
     },
-    /// A log time before the epoch of the host clock (MCAP times are unsigned).
+    /// A log time before the epoch of its clock (MCAP times are unsigned).
     #[error("negative log time {0} ns")]
     NegativeTime(i64),
     /// A JSON payload could not be serialised.
@@ -183,7 +205,7 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 12] = [
+const TOPICS: [&str; 13] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
     ch::CAN_RAW,
@@ -195,6 +217,7 @@ const TOPICS: [&str; 12] = [
     ch::EO_FIX,
     ch::TICK,
     ch::LOCATE,
+    ch::TARGET_FIX,
     // Last: unknown topics fall back to it.
     ch::TARGET,
 ];
@@ -203,7 +226,7 @@ struct OpenFile {
     path: PathBuf,
     writer: mcap::Writer<RecFile>,
     channel_ids: [u16; TOPICS.len()],
-    first_log_ns: Option<u64>,
+    first_host_ns: Option<u64>,
     len: Arc<AtomicU64>,
 }
 
@@ -234,7 +257,7 @@ pub struct Recorder {
     file: Option<OpenFile>,
     sequences: [u32; TOPICS.len()],
     unflushed_since: Option<u64>,
-    last_log_ns: u64,
+    last_host_ns: u64,
     stats: RecorderStats,
     scratch: Vec<u8>,
     finished: bool,
@@ -257,7 +280,7 @@ pub fn utc_stamp(unix_s: i64) -> String {
     format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}", secs / 3600, secs / 60 % 60, secs % 60)
 }
 
-fn log_time(ns: i64) -> Result<u64, RecordError> {
+fn unsigned(ns: i64) -> Result<u64, RecordError> {
     u64::try_from(ns).map_err(|_| RecordError::NegativeTime(ns))
 }
 
@@ -285,7 +308,7 @@ impl Recorder {
             file: None,
             sequences: [0; TOPICS.len()],
             unflushed_since: None,
-            last_log_ns: 0,
+            last_host_ns: 0,
             stats: RecorderStats::default(),
             scratch: Vec::new(),
             finished: false,
@@ -344,8 +367,19 @@ impl Recorder {
                 metadata: self.cfg.metadata.clone(),
             })
             .map_err(m_err)?;
+        let clock = if self.cfg.host_to_log_ns == 0 { "host_monotonic_ns" } else { "unix_utc_ns" };
+        writer
+            .write_metadata(&Metadata {
+                name: CLOCK_METADATA.into(),
+                metadata: BTreeMap::from([
+                    (LOG_TIME_KEY.to_string(), clock.to_string()),
+                    (HOST_TO_LOG_KEY.to_string(), self.cfg.host_to_log_ns.to_string()),
+                    (HOST_CLOCK_KEY.to_string(), "CLOCK_MONOTONIC".to_string()),
+                ]),
+            })
+            .map_err(m_err)?;
         self.stats.files.push(path.clone());
-        self.file = Some(OpenFile { path, writer, channel_ids, first_log_ns: None, len });
+        self.file = Some(OpenFile { path, writer, channel_ids, first_host_ns: None, len });
         self.unflushed_since = None;
         Ok(())
     }
@@ -376,7 +410,7 @@ impl Recorder {
         let wall = t0.elapsed().as_nanos() as u64;
         let s = &mut self.stats;
         s.flushes += 1;
-        s.max_unflushed_span_ns = s.max_unflushed_span_ns.max(self.last_log_ns - since);
+        s.max_unflushed_span_ns = s.max_unflushed_span_ns.max(self.last_host_ns - since);
         s.max_flush_wall_ns = s.max_flush_wall_ns.max(wall);
         s.flush_wall_ns += wall;
         Ok(())
@@ -404,10 +438,12 @@ impl Recorder {
         if self.finished {
             return Err(RecordError::Finished);
         }
-        let t = log_time(host_ns)?;
+        // Rotation and flushing run on host time; the header carries the log time.
+        let t = unsigned(host_ns)?;
+        let log_ns = unsigned(host_ns.saturating_add(self.cfg.host_to_log_ns))?;
         // Rotation.
         if let Some(f) = &self.file {
-            let span = f.first_log_ns.map_or(0, |t0| t.saturating_sub(t0));
+            let span = f.first_host_ns.map_or(0, |t0| t.saturating_sub(t0));
             if f.writer_len() >= self.cfg.max_file_bytes
                 || span >= self.cfg.max_file_duration_ns as u64
             {
@@ -432,15 +468,15 @@ impl Recorder {
                 &MessageHeader {
                     channel_id: f.channel_ids[i],
                     sequence: seq,
-                    log_time: t,
-                    publish_time: t,
+                    log_time: log_ns,
+                    publish_time: log_ns,
                 },
                 payload,
             )
             .map_err(|source| RecordError::Mcap { path: f.path.clone(), source })?;
-        f.first_log_ns.get_or_insert(t);
+        f.first_host_ns.get_or_insert(t);
         self.unflushed_since.get_or_insert(t);
-        self.last_log_ns = self.last_log_ns.max(t);
+        self.last_host_ns = self.last_host_ns.max(t);
         *self.stats.messages.entry(TOPICS[i].to_string()).or_insert(0) += 1;
         Ok(())
     }
@@ -494,7 +530,10 @@ impl Recorder {
     }
 
     /// Record an EO on `/eo` and, if configured, `/eo/pose` and `/eo/fix`. `leap_seconds`
-    /// (GPS − UTC) puts the Foxglove timestamps on Unix time; without it they are skipped.
+    /// (GPS − UTC, from a device or the configuration) puts the Foxglove timestamps on Unix
+    /// time; until one has said, the built-in table of past leap seconds labels them
+    /// ([`tabulated_leap_seconds`]) so the first exposures of a session are on the viewer's
+    /// timeline too (`/eo` itself carries GPS time and needs no leap second).
     pub fn write_eo(
         &mut self,
         host_ns: i64,
@@ -502,9 +541,9 @@ impl Recorder {
         leap_seconds: Option<i32>,
     ) -> Result<(), RecordError> {
         self.write_json(ch::EO, host_ns, eo)?;
-        if self.cfg.foxglove
-            && let Some(leap) = leap_seconds
-        {
+        if self.cfg.foxglove {
+            let leap =
+                leap_seconds.unwrap_or_else(|| tabulated_leap_seconds(eo.exposure.mid_gps_ns));
             let stamp = foxglove::Time::from_gps_ns(eo.exposure.mid_gps_ns, leap);
             self.write_json(ch::EO_POSE, host_ns, &foxglove::PoseInFrame::from_eo(stamp, eo))?;
             self.write_json(ch::EO_FIX, host_ns, &foxglove::LocationFix::from_eo(stamp, eo))?;
@@ -512,13 +551,25 @@ impl Recorder {
         Ok(())
     }
 
-    /// Record a located target (any serialisable value).
-    pub fn write_target<T: Serialize + ?Sized>(
+    /// Record a located target on `/target` and, if Foxglove channels are on, `/target/fix`
+    /// (stamped with the frame's mid-exposure time; `leap_seconds` as for [`Self::write_eo`]).
+    pub fn write_target(
         &mut self,
         host_ns: i64,
-        target: &T,
+        target: &Target,
+        leap_seconds: Option<i32>,
     ) -> Result<(), RecordError> {
-        self.write_json(ch::TARGET, host_ns, target)
+        self.write_json(ch::TARGET, host_ns, target)?;
+        if self.cfg.foxglove {
+            let leap = leap_seconds.unwrap_or_else(|| tabulated_leap_seconds(target.gps_ns));
+            let stamp = foxglove::Time::from_gps_ns(target.gps_ns, leap);
+            self.write_json(
+                ch::TARGET_FIX,
+                host_ns,
+                &foxglove::LocationFix::from_target(stamp, target),
+            )?;
+        }
+        Ok(())
     }
 
     /// Record an engine tick (`/tick`): the live loop's timer let the engine finalise

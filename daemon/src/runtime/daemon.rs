@@ -224,6 +224,8 @@ struct Daemon {
     ready: bool,
     started: Instant,
     record_errors: u64,
+    /// Files kept beyond `recording.keep_files` at the last prune (warned when it changes).
+    retention_over_by: usize,
     signals: Signals,
 }
 
@@ -344,6 +346,7 @@ impl Daemon {
             ready: false,
             started: Instant::now(),
             record_errors: 0,
+            retention_over_by: 0,
             signals,
         })
     }
@@ -550,9 +553,10 @@ impl Daemon {
     }
 
     fn on_located(&mut self, l: Located) {
+        let leap = self.leap();
         if let Some(r) = self.fusion.recorder() {
             let res = r.write_locate(l.host_ns, &l.record).and_then(|()| match &l.target {
-                Some(t) => r.write_target(l.host_ns, t),
+                Some(t) => r.write_target(l.host_ns, t, leap),
                 None => Ok(()),
             });
             if let Err(e) = res {
@@ -632,7 +636,8 @@ impl Daemon {
         self.prune_recordings();
     }
 
-    /// `recording.keep_files`: delete the oldest `podd-*.mcap` beyond the limit.
+    /// `recording.keep_files`: delete the oldest `podd-*.mcap` beyond the limit, whole
+    /// recordings at a time (see [`crate::record::retention`]).
     fn prune_recordings(&mut self) {
         let r = &self.config.recording;
         if !r.enabled || r.keep_files == 0 {
@@ -640,7 +645,7 @@ impl Daemon {
         }
         let current = self.fusion.recorder().and_then(|x| x.current_path().map(Path::to_path_buf));
         let Ok(rd) = std::fs::read_dir(&r.dir) else { return };
-        let mut files: Vec<PathBuf> = rd
+        let files: Vec<PathBuf> = rd
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
                 p.extension().is_some_and(|x| x == "mcap")
@@ -649,16 +654,23 @@ impl Daemon {
                         .is_some_and(|n| n.starts_with("podd-"))
             })
             .collect();
-        files.sort();
-        let excess = files.len().saturating_sub(r.keep_files as usize);
-        for f in files.into_iter().take(excess) {
-            if Some(&f) != current.as_ref() {
-                match std::fs::remove_file(&f) {
-                    Ok(()) => tracing::info!("removed old recording {}", f.display()),
-                    Err(e) => tracing::warn!("removing {}: {e}", f.display()),
-                }
+        let plan =
+            crate::record::retention::plan(&files, r.keep_files as usize, current.as_deref());
+        for f in &plan.delete {
+            match std::fs::remove_file(f) {
+                Ok(()) => tracing::info!("removed old recording {}", f.display()),
+                Err(e) => tracing::warn!("removing {}: {e}", f.display()),
             }
         }
+        if plan.over_by > 0 && plan.over_by != self.retention_over_by {
+            tracing::warn!(
+                "recording.keep_files = {}: {} file(s) over, kept because they belong to the \
+                 recording being written (its files replay only together)",
+                r.keep_files,
+                plan.over_by
+            );
+        }
+        self.retention_over_by = plan.over_by;
     }
 
     async fn reload(&mut self) {

@@ -10,6 +10,11 @@
 //! out — or, for a recording whose end was cut off (a crash), when the recorded streams are a
 //! prefix of the replayed ones, which is said so. Otherwise the first mismatching index is
 //! printed and the exit is non-zero.
+//!
+//! A later file of a rotated recording (`podd-…-N.mcap`, N > 0) is replayed together with the
+//! files before it (fusion state carries across rotations); its recorded streams then end
+//! where the recorder rotated, so "prefix" is the expected verdict. Missing earlier files are
+//! an error that names them.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -120,7 +125,9 @@ fn verdict(r: &ReplayReport) -> Verdict {
     let streams = [&r.eo, &r.decoded, &r.target];
     if streams.iter().all(|s| s.identical()) {
         Verdict::Identical
-    } else if !r.truncated.is_empty() && streams.iter().all(|s| s.recorded_is_prefix()) {
+    } else if (!r.truncated.is_empty() || r.continues)
+        && streams.iter().all(|s| s.recorded_is_prefix())
+    {
         Verdict::RecordedIsPrefix
     } else {
         Verdict::Mismatch
@@ -246,6 +253,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             "target": stream_json(&report.target),
             "locates": report.locates,
             "ticks": report.ticks,
+            "continues": report.continues,
             "verdict": match v {
                 Verdict::Identical => "identical",
                 Verdict::RecordedIsPrefix => "recorded_is_prefix",
@@ -268,6 +276,15 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             total as f64 / 1e6,
             report.events
         );
+        if a.recording.is_file() && files.len() > 1 {
+            let _ = writeln!(
+                s,
+                "{} is file {} of a rotated recording: replayed from its first file, {}",
+                a.recording.display(),
+                files.len() - 1,
+                files[0].display()
+            );
+        }
         for (f, why) in &report.truncated {
             let _ = writeln!(s, "cut off: {}: {why}", f.display());
         }
@@ -284,6 +301,10 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             match v {
                 Verdict::Identical =>
                     "IDENTICAL: the replay reproduces the recording byte for byte",
+                Verdict::RecordedIsPrefix if report.truncated.is_empty() =>
+                    "PREFIX: the recording continues in a later file; every recorded message up to \
+                     here is reproduced byte for byte (the replay also gives the EOs that were \
+                     still waiting at the rotation)",
                 Verdict::RecordedIsPrefix =>
                     "PREFIX: the recording was cut off; every recorded message is reproduced byte \
                      for byte and the replay continues past its end",

@@ -11,3 +11,4 @@ pub mod export;
 pub mod record;
 pub mod runtime;
 pub mod service;
+pub mod stdio;

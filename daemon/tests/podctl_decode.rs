@@ -1,6 +1,8 @@
-//! `podctl decode` on every real capture in `../shared/testdata/`: never panics, exits 0, prints
-//! one JSON object per line with the fixed keys, and ends with a summary whose counts agree with
-//! the lines printed. A missing file is a clear error with a non-zero exit.
+//! `podctl decode` on every real capture in `../shared/testdata/`: never panics, prints one JSON
+//! object per line with the fixed keys and no key twice (checked by Python's `json` with a
+//! hook that rejects duplicates), and ends with a summary whose counts agree with the lines
+//! printed; exits 0 when it found messages, and otherwise warns naming the formats tried and
+//! exits non-zero. A missing file is a clear error with a non-zero exit.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -55,9 +57,19 @@ fn every_capture_decodes_with_the_schema() {
     let mut nmea_sentences = 0;
     for f in &files {
         let (code, lines, stderr) = decode(&[f.to_str().unwrap()]);
-        assert_eq!(code, 0, "{}: exit {code}, stderr {stderr}", f.display());
         let summary = lines.last().unwrap_or_else(|| panic!("{}: no output", f.display()));
         assert_eq!(summary["proto"], "summary", "{}", f.display());
+        assert!(!stderr.contains("panicked"), "{}: {stderr}", f.display());
+        if summary["frames"] == 0 {
+            assert_eq!(code, 1, "{}: nothing decoded, exit {code}", f.display());
+            assert!(
+                stderr.contains("no message found") && stderr.contains("auto-detection"),
+                "{}: {stderr}",
+                f.display()
+            );
+            continue;
+        }
+        assert_eq!(code, 0, "{}: exit {code}, stderr {stderr}", f.display());
         has(summary, &["frames", "crc_errors", "bytes_skipped", "unknown", "types"]);
         let mut counted = 0u64;
         for v in &lines[..lines.len() - 1] {
@@ -141,6 +153,108 @@ fn every_capture_decodes_with_the_schema() {
     assert!(nmea_sentences > 5_000, "{nmea_sentences} NMEA sentences");
 }
 
+/// Python's `json.loads` with an `object_pairs_hook` that raises on a repeated key (a
+/// last-key-wins reader would silently lose the first value): reads JSON lines on stdin,
+/// prints `OK <lines>` or the first offending line.
+const STRICT_JSON: &str = r#"
+import json, sys
+def once(pairs):
+    keys = [k for k, _ in pairs]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise ValueError("duplicate key(s) %s" % dup)
+    return dict(pairs)
+n = 0
+for line in sys.stdin:
+    try:
+        json.loads(line, object_pairs_hook=once)
+    except ValueError as e:
+        print("DUP %s: %s" % (e, line.strip()[:400]))
+        sys.exit(1)
+    n += 1
+print("OK %d" % n)
+"#;
+
+#[test]
+fn no_capture_decodes_to_a_line_with_a_key_twice() {
+    let mut files = Vec::new();
+    all_files(&testdata(), &mut files);
+    let (mut lines, mut emcy, mut short) = (0u64, 0, 0);
+    for f in &files {
+        let out = Command::new(env!("CARGO_BIN_EXE_podctl"))
+            .arg("decode")
+            .arg(f)
+            .output()
+            .expect("run podctl");
+        let text = String::from_utf8(out.stdout).unwrap();
+        emcy += text.lines().filter(|l| l.contains(r#""kind":"emcy""#)).count();
+        short += text.lines().filter(|l| l.contains(r#""header":"short""#)).count();
+        let mut py = Command::new("python3")
+            .args(["-c", STRICT_JSON])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("python3");
+        std::io::Write::write_all(&mut py.stdin.take().unwrap(), text.as_bytes()).unwrap();
+        let verdict = py.wait_with_output().unwrap();
+        let verdict = String::from_utf8_lossy(&verdict.stdout);
+        assert!(verdict.starts_with("OK "), "{}: {verdict}", f.display());
+        lines += verdict.trim()["OK ".len()..].parse::<u64>().unwrap();
+    }
+    // The captures that had the duplicates: short-header NovAtel logs (their body's `week`)
+    // and CANopen EMCY frames (their manufacturer bytes `data` beside the frame's).
+    assert!(short > 1000 && emcy > 0, "{short} short-header logs, {emcy} EMCY frames");
+    assert!(lines > 30_000, "{lines} lines checked");
+}
+
+#[test]
+fn emcy_keeps_the_frame_and_its_manufacturer_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("emcy.log");
+    // CiA 301 EMCY from node 1: error code 0x5000, register 0x01, manufacturer bytes 2F14000000.
+    std::fs::write(
+        &p,
+        "(0.000100) can0 081#0050012F14000000\n(0.000200) can0 081#0050012F14000001\n",
+    )
+    .unwrap();
+    let (code, lines, stderr) = decode(&[p.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(lines[0]["kind"], "emcy");
+    assert_eq!(lines[0]["data"], "0050012F14000000");
+    assert_eq!(lines[0]["emcy_data"], "2F14000000");
+    assert_eq!(lines[0]["error_code"], 0x5000);
+    assert_eq!(lines[1]["emcy_data"], "2F14000001");
+}
+
+#[test]
+fn input_without_a_message_warns_and_fails() {
+    // A NovAtel OEM3 binary log (sync AA 44 11, a format podd does not decode), and garbage.
+    let oem3 = testdata().join("novatel/rtklib_oem3_20090410.gps");
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.bin");
+    let bytes: Vec<u8> = (0..5000u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect();
+    std::fs::write(&junk, &bytes).unwrap();
+    let empty = dir.path().join("empty");
+    std::fs::write(&empty, b"").unwrap();
+    for (f, extra) in [(&oem3, None), (&junk, None), (&empty, None), (&oem3, Some("novatel"))] {
+        let mut args = vec![];
+        if let Some(fmt) = extra {
+            args.extend(["--format", fmt]);
+        }
+        args.push(f.to_str().unwrap());
+        let (code, lines, stderr) = decode(&args);
+        assert_eq!(code, 1, "{}: exit {code}", f.display());
+        // The summary still comes, then the warning.
+        assert_eq!(lines.last().unwrap()["frames"], 0);
+        assert!(stderr.contains("no message found"), "{stderr}");
+        assert!(stderr.contains(f.file_name().unwrap().to_str().unwrap()), "{stderr}");
+        match extra {
+            None => assert!(stderr.contains("candump") && stderr.contains("NovAtel"), "{stderr}"),
+            Some(fmt) => assert!(stderr.contains(&format!("format {fmt}")), "{stderr}"),
+        }
+    }
+}
+
 #[test]
 fn nmea_keys_and_values_from_a_known_sentence() {
     let dir = tempfile::tempdir().unwrap();
@@ -173,8 +287,9 @@ fn corrupt_input_is_counted_and_missing_file_is_an_error() {
     junk.extend_from_slice(b"$GPGGA,1*00\r\n"); // bad checksum
     std::fs::write(&p, &junk).unwrap();
     let (code, lines, _) = decode(&[p.to_str().unwrap()]);
-    assert_eq!(code, 0);
+    // One sentence framed (its checksum fails): a message was found, so exit 0.
     let s = lines.last().unwrap();
+    assert_eq!(code, i32::from(s["frames"] == 0), "{s}");
     assert!(s["bytes_skipped"].as_u64().unwrap() > 4000, "{s}");
     let (code, lines, stderr) = decode(&[dir.path().join("nope.gps").to_str().unwrap()]);
     assert_ne!(code, 0);

@@ -134,7 +134,10 @@ impl CandumpDecoder {
         if let Some(t) = time_ns {
             l.int("t_ns", t).value("t_s", &(t as f64 * 1e-9));
         }
-        l.flatten(&meaning);
+        // A field of the meaning named like one of the frame's keys: dropped when it repeats
+        // it (an undecoded frame's id and data), else kept under `KIND_name` (an EMCY's
+        // manufacturer bytes: `emcy_data`).
+        l.flatten(&meaning, &format!("{}_", meaning.kind()));
         out.write_all(l.end())
     }
 }

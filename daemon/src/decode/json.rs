@@ -3,12 +3,16 @@
 
 use serde::Serialize;
 
-/// Builds one JSON line in a reusable buffer.
+/// Builds one JSON line in a reusable buffer. Keys are unique within a line: a field spliced in
+/// by [`Line::flatten`] whose name the line already has is renamed (see there), so a parser
+/// that rejects or drops duplicate keys reads every value.
 #[derive(Debug, Default)]
 pub struct Line {
     buf: Vec<u8>,
     scratch: Vec<u8>,
-    fields: usize,
+    /// Byte ranges in `buf` of the keys written so far (without their quotes).
+    keys: Vec<(usize, usize)>,
+    renamed: Vec<u8>,
 }
 
 impl Line {
@@ -16,18 +20,39 @@ impl Line {
     pub fn begin(&mut self) -> &mut Self {
         self.buf.clear();
         self.buf.push(b'{');
-        self.fields = 0;
+        self.keys.clear();
         self
     }
 
-    fn key(&mut self, k: &str) {
-        if self.fields > 0 {
+    fn has_key(&self, k: &[u8]) -> bool {
+        self.keys.iter().any(|&(a, b)| &self.buf[a..b] == k)
+    }
+
+    /// The serialized value of key `k`, if the line has it.
+    fn value_of(&self, k: &[u8]) -> Option<&[u8]> {
+        let i = self.keys.iter().position(|&(a, b)| &self.buf[a..b] == k)?;
+        let start = self.keys[i].1 + 2;
+        // Up to the `,"` before the next key, or the end of what is written.
+        let end = self.keys.get(i + 1).map_or(self.buf.len(), |&(a, _)| a - 2);
+        Some(&self.buf[start..end])
+    }
+
+    /// Writes the key `prefix` + `k` (already JSON-escaped, as serde_json writes it).
+    fn key_bytes(&mut self, prefix: &[u8], k: &[u8]) {
+        if !self.keys.is_empty() {
             self.buf.push(b',');
         }
-        self.fields += 1;
         self.buf.push(b'"');
-        self.buf.extend_from_slice(k.as_bytes());
+        let a = self.buf.len();
+        self.buf.extend_from_slice(prefix);
+        self.buf.extend_from_slice(k);
+        self.keys.push((a, self.buf.len()));
         self.buf.extend_from_slice(b"\":");
+    }
+
+    fn key(&mut self, k: &str) {
+        debug_assert!(!self.has_key(k.as_bytes()), "key {k} written twice");
+        self.key_bytes(b"", k.as_bytes());
     }
 
     /// A string field (escaped).
@@ -63,35 +88,64 @@ impl Line {
     }
 
     /// Splice in the fields of a value that serializes as a JSON object (other values are put
-    /// under the key `value`). Serialized straight into the line, then its braces are dropped.
-    pub fn flatten<T: Serialize + ?Sized>(&mut self, v: &T) -> &mut Self {
-        let start = self.buf.len();
-        if serde_json::to_writer(&mut self.buf, v).is_err() {
-            self.buf.truncate(start);
+    /// under the key `value`). A field whose name the line already has is dropped when its value
+    /// is the same (an undecoded CAN frame's `id` and `data`, a NovAtel body's `week` equal to
+    /// the header's), and otherwise written as `prefix` + name (a CANopen EMCY's
+    /// manufacturer bytes `data` beside the frame's: `emcy_data`; a MARKxPVA body's `week`
+    /// when it differs from the header's: `body_week`), prefixed again until the name is free.
+    pub fn flatten<T: Serialize + ?Sized>(&mut self, v: &T, prefix: &str) -> &mut Self {
+        self.scratch.clear();
+        if serde_json::to_writer(&mut self.scratch, v).is_err() {
             return self;
         }
-        let n = self.buf.len() - start;
-        if n >= 2 && self.buf[start] == b'{' && self.buf[self.buf.len() - 1] == b'}' {
-            self.buf.pop();
-            if n == 2 {
-                self.buf.truncate(start);
-            } else if self.fields > 0 {
-                self.buf[start] = b',';
-                self.fields += 1;
-            } else {
-                self.buf.remove(start);
-                self.fields += 1;
-            }
-        } else {
-            self.scratch.clear();
-            self.scratch.extend_from_slice(&self.buf[start..]);
-            self.buf.truncate(start);
-            let tmp = std::mem::take(&mut self.scratch);
-            self.key("value");
-            self.buf.extend_from_slice(&tmp);
-            self.scratch = tmp;
+        let s = std::mem::take(&mut self.scratch);
+        let mark = (self.buf.len(), self.keys.len());
+        if s.len() < 2 || s[0] != b'{' || !self.splice(&s, prefix.as_bytes()) {
+            // Not an object (or not one this scanner reads): the whole value under `value`.
+            self.buf.truncate(mark.0);
+            self.keys.truncate(mark.1);
+            let k: &[u8] = if self.has_key(b"value") { b"body_value" } else { b"value" };
+            self.key_bytes(b"", k);
+            self.buf.extend_from_slice(&s);
         }
+        self.scratch = s;
         self
+    }
+
+    /// Copies the members of the serialized object `s` into the line, renaming taken keys;
+    /// false if `s` is not a well-formed object.
+    fn splice(&mut self, s: &[u8], prefix: &[u8]) -> bool {
+        let mut i = 1;
+        loop {
+            match s.get(i) {
+                Some(b'}') if i + 1 == s.len() => return true,
+                Some(b'"') => {}
+                _ => return false,
+            }
+            let Some(k_end) = string_end(s, i) else { return false };
+            if s.get(k_end) != Some(&b':') {
+                return false;
+            }
+            let Some(v_end) = value_end(s, k_end + 1) else { return false };
+            let key = &s[i + 1..k_end - 1];
+            let value = &s[k_end + 1..v_end];
+            i = v_end + usize::from(s.get(v_end) == Some(&b','));
+            if self.value_of(key) == Some(value) {
+                continue;
+            }
+            let mut renamed = std::mem::take(&mut self.renamed);
+            renamed.clear();
+            renamed.extend_from_slice(key);
+            while self.has_key(&renamed) {
+                renamed.splice(0..0, prefix.iter().copied());
+                if prefix.is_empty() {
+                    renamed.splice(0..0, *b"_");
+                }
+            }
+            self.key_bytes(b"", &renamed);
+            self.renamed = renamed;
+            self.buf.extend_from_slice(value);
+        }
     }
 
     /// Close the object and the line; the bytes to write.
@@ -99,6 +153,39 @@ impl Line {
         self.buf.extend_from_slice(b"}\n");
         &self.buf
     }
+}
+
+/// The index just past the JSON string starting at `s[i] == '"'`.
+fn string_end(s: &[u8], i: usize) -> Option<usize> {
+    let mut j = i + 1;
+    while j < s.len() {
+        match s[j] {
+            b'\\' => j += 2,
+            b'"' => return Some(j + 1),
+            _ => j += 1,
+        }
+    }
+    None
+}
+
+/// The index just past the JSON value starting at `s[i]` (compact serde_json output): the
+/// next `,` or `}` outside strings and nested arrays/objects.
+fn value_end(s: &[u8], mut i: usize) -> Option<usize> {
+    let mut depth = 0usize;
+    while i < s.len() {
+        match s[i] {
+            b'"' => {
+                i = string_end(s, i)?;
+                continue;
+            }
+            b'[' | b'{' => depth += 1,
+            b']' | b'}' if depth > 0 => depth -= 1,
+            b',' | b'}' if depth == 0 => return Some(i),
+            _ => {}
+        }
+        i += 1;
+    }
+    None
 }
 
 #[cfg(test)]
@@ -118,7 +205,7 @@ mod tests {
             .begin()
             .str("proto", "x\"y")
             .int("id", -5)
-            .flatten(&B { lat_deg: 1.5, name: "n" })
+            .flatten(&B { lat_deg: 1.5, name: "n" }, "b_")
             .end()
             .to_vec();
         let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
@@ -126,11 +213,62 @@ mod tests {
         assert_eq!(v["id"], -5);
         assert_eq!(v["lat_deg"], 1.5);
         assert_eq!(v["name"], "n");
-        let out = l.begin().flatten(&B { lat_deg: 0.0, name: "" }).bool("ok", true).end().to_vec();
+        let out =
+            l.begin().flatten(&B { lat_deg: 0.0, name: "" }, "b_").bool("ok", true).end().to_vec();
         let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
         assert_eq!(v["ok"], true);
-        let out = l.begin().flatten(&3u8).end().to_vec();
+        let out = l.begin().flatten(&3u8, "b_").end().to_vec();
         let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
         assert_eq!(v["value"], 3);
+    }
+
+    #[derive(Serialize)]
+    struct Body {
+        week: u32,
+        same: i64,
+        data: &'static str,
+        nested: serde_json::Value,
+        r#ok: bool,
+    }
+
+    #[test]
+    fn a_taken_key_is_renamed_with_the_prefix_or_dropped_when_equal() {
+        let mut l = Line::default();
+        let body = Body {
+            week: 2100,
+            same: 7,
+            data: "a,\"}b",
+            nested: serde_json::json!({"week": [1, {"x": ","}], "s": "}"}),
+            r#ok: true,
+        };
+        let out = l
+            .begin()
+            .int("week", 2099)
+            .int("same", 7)
+            .str("data", "0102")
+            .bool("body_ok", false)
+            .flatten(&body, "body_")
+            .end()
+            .to_vec();
+        let text = String::from_utf8(out).unwrap();
+        // Python's json.loads(…, object_pairs_hook=…) style: every key once.
+        let mut keys = Vec::new();
+        let v: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text).unwrap();
+        for k in v.keys() {
+            keys.push(k.clone());
+        }
+        assert_eq!(text.matches("\"week\":").count(), 2, "{text}"); // top level + nested
+        assert_eq!(v["week"], 2099);
+        assert_eq!(v["body_week"], 2100);
+        assert_eq!(v["data"], "0102");
+        assert_eq!(v["body_data"], "a,\"}b");
+        assert_eq!(v["nested"]["week"][1]["x"], ",");
+        assert_eq!(v["body_ok"], false);
+        assert_eq!(v["ok"], true);
+        // The same value under the same key is not repeated.
+        assert_eq!(v["same"], 7);
+        assert_eq!(text.matches("same").count(), 1, "{text}");
+        assert_eq!(keys.len(), 8, "{text}");
+        assert_eq!(text.matches("\"body_").count(), 3, "{text}");
     }
 }

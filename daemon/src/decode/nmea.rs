@@ -100,7 +100,7 @@ impl NmeaDecoder {
                     if let Some(t) = message.utc_tod_ns {
                         l.int("utc_tod_ns", t);
                     }
-                    l.flatten(&message.body);
+                    l.flatten(&message.body, "body_");
                     out.write_all(l.end())?;
                 }
                 Event::Invalid { raw, error } => {

@@ -77,7 +77,7 @@ impl NovatelDecoder {
                                 sum.unknown += 1;
                                 l.bool("decoded", false).int("body_len", f.body().len() as i64);
                             } else {
-                                l.flatten(&m);
+                                l.flatten(&m, "body_");
                             }
                         }
                         Err(e) => {

@@ -45,12 +45,12 @@ async fn locate(addr: &Address, frame: u64, (u, v): (f64, f64), json: bool) -> a
         };
         match &m.msg {
             Some(Message::Target(t)) => {
-                println!("{}", if json { m.raw.clone() } else { show::target(t) });
+                podd::outln!("{}", if json { m.raw.clone() } else { show::target(t) })?;
                 return Ok(());
             }
             Some(Message::Error(e)) => {
                 if json {
-                    println!("{}", m.raw);
+                    podd::outln!("{}", m.raw)?;
                 }
                 anyhow::bail!("podd: {}", e.message);
             }

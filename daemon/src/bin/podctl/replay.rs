@@ -184,13 +184,16 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     let mut failed = Vec::new();
     for files in &groups {
         if groups.len() > 1 && !a.json {
-            println!("== recording {}", files[0].display());
+            podd::outln!("== recording {}", files[0].display())?;
         }
         if let Err(e) = run_one(a, files) {
             if groups.len() == 1 {
                 return Err(e);
             }
-            eprintln!("podctl: {e:#}");
+            if e.chain().any(podd::stdio::is_stdout_closed) {
+                return Err(e);
+            }
+            podd::errln!("podctl: {e:#}");
             failed.push(files[0].display().to_string());
         }
     }
@@ -258,7 +261,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
                 "replayed_frame": frames.and_then(|f| f.1),
             })),
         });
-        println!("{obj}");
+        podd::outln!("{obj}")?;
     } else {
         let mut s = String::new();
         let _ = writeln!(
@@ -290,7 +293,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
                 Verdict::Mismatch => "MISMATCH: the replay differs from the recording",
             }
         );
-        print!("{s}");
+        podd::out!("{s}")?;
     }
     match (v, mismatch) {
         (Verdict::Mismatch, Some((t, i))) => {

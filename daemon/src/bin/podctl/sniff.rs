@@ -252,7 +252,7 @@ impl Sniffer {
         }
         let pending = std::mem::take(&mut self.pending);
         if !self.quiet {
-            let mut out = std::io::stdout().lock();
+            let mut out = podd::stdio::stdout();
             if self.json {
                 out.write_all(&pending)?;
             } else {
@@ -291,7 +291,7 @@ impl Sniffer {
         }
         let bytes_per_s = (cur.bytes - self.last.bytes) as f64 / dt;
         let is_can = matches!(self.decoder, Decoder::Can(_));
-        let mut out = std::io::stdout().lock();
+        let mut out = podd::stdio::stdout();
         if self.json {
             let mut v = serde_json::json!({
                 "proto": "rates",
@@ -361,7 +361,7 @@ impl Sniffer {
             v["bus_errors"] = self.bus_errors.into();
             v["lost_frames"] = self.lost_frames.into();
         }
-        let mut out = std::io::stdout().lock();
+        let mut out = podd::stdio::stdout();
         if self.json {
             writeln!(out, "{v}")?;
         } else {
@@ -474,14 +474,14 @@ async fn sniff(a: &SniffArgs, target: Target) -> anyhow::Result<()> {
                 tokio::select! {
                     ev = rx.recv() => match ev {
                         Some(SerialEvent::Data(c)) => s.feed_serial(&c.bytes)?,
-                        Some(SerialEvent::Connected { device }) => eprintln!(
+                        Some(SerialEvent::Connected { device }) => podd::errln!(
                             "podctl sniff: reading {} ({}) at {} baud",
                             path.display(), device.display(), a.baud
                         ),
                         Some(SerialEvent::Disconnected { reason, .. }) => {
-                            eprintln!("podctl sniff: {} went away: {reason}", path.display())
+                            podd::errln!("podctl sniff: {} went away: {reason}", path.display())
                         }
-                        Some(SerialEvent::Reconnected { outage_ns, .. }) => eprintln!(
+                        Some(SerialEvent::Reconnected { outage_ns, .. }) => podd::errln!(
                             "podctl sniff: {} is back after {:.1} s",
                             path.display(), outage_ns as f64 / 1e9
                         ),
@@ -525,18 +525,18 @@ async fn sniff(a: &SniffArgs, target: Target) -> anyhow::Result<()> {
                         Some(CanEvent::Frame(r)) if !r.own => s.feed_can(&r, &iface)?,
                         Some(CanEvent::Frame(_)) => {}
                         Some(CanEvent::Up { name }) => {
-                            eprintln!("podctl sniff: listening on {} as {name}", a.target)
+                            podd::errln!("podctl sniff: listening on {} as {name}", a.target)
                         }
                         Some(CanEvent::BusError { info, .. }) => {
                             s.bus_errors += 1;
                             if !a.quiet && !a.json {
-                                println!("can ERROR FRAME {info:?}");
+                                podd::outln!("can ERROR FRAME {info:?}")?;
                             }
                         }
                         Some(CanEvent::Down { reason, .. }) => {
-                            eprintln!("podctl sniff: {} down: {reason}", a.target)
+                            podd::errln!("podctl sniff: {} down: {reason}", a.target)
                         }
-                        Some(CanEvent::Recovered { outage_ns, .. }) => eprintln!(
+                        Some(CanEvent::Recovered { outage_ns, .. }) => podd::errln!(
                             "podctl sniff: {} back after {:.1} s",
                             a.target, outage_ns as f64 / 1e9
                         ),

@@ -2,8 +2,6 @@
 //! readable line each or the raw JSON lines with `--json`, until `--count` messages, the daemon
 //! closing the connection, or Ctrl-C.
 
-use std::io::Write;
-
 use crate::client::{Address, Client, runtime};
 use crate::show;
 
@@ -28,7 +26,6 @@ async fn watch(addr: &Address, args: &WatchArgs) -> anyhow::Result<()> {
     let mut client = Client::connect(addr).await?;
     client.send(r#"?WATCH={"enable":true,"json":true};"#).await?;
     let mut shown = 0u64;
-    let stdout = std::io::stdout();
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
     loop {
@@ -38,7 +35,7 @@ async fn watch(addr: &Address, args: &WatchArgs) -> anyhow::Result<()> {
         let m = tokio::select! {
             m = client.next() => m?,
             _ = &mut ctrl_c => {
-                eprintln!("podctl watch: interrupted after {shown} messages");
+                podd::errln!("podctl watch: interrupted after {shown} messages");
                 break;
             }
         };
@@ -51,11 +48,8 @@ async fn watch(addr: &Address, args: &WatchArgs) -> anyhow::Result<()> {
             continue;
         }
         let text = if args.json { m.raw.clone() } else { show::line(&m) };
-        let mut out = stdout.lock();
-        if writeln!(out, "{text}").and_then(|_| out.flush()).is_err() {
-            // `podctl watch | head`: the reader went away.
-            return Ok(());
-        }
+        // `podctl watch | head`: a closed stdout ends the watch (exit 141, see `podd::stdio`).
+        podd::outln!("{text}")?;
         shown += 1;
     }
     Ok(())

@@ -130,11 +130,11 @@ pub fn load(
     let pos_correlation_time_s = pos_correlation_times(pos_correlation_time.or(recorded), None)?;
     if pos_correlation_time.is_none() {
         match recorded {
-            Some(t) => eprintln!(
+            Some(t) => podd::errln!(
                 "podctl calibrate: POS error correlation time {t:?} s from the recorded \
                  configuration (devices.pos.error_correlation_time_s)"
             ),
-            None => eprintln!(
+            None => podd::errln!(
                 "podctl calibrate: POS errors taken as white (the recorded configuration has no \
                  devices.pos.error_correlation_time_s; give --pos-correlation-time with the POS \
                  spec sheet's τ, one value or six)"
@@ -158,7 +158,7 @@ fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Resul
     bar.finish_and_clear();
     let rec = rec?;
     for (f, why) in &rec.truncated {
-        eprintln!("podctl calibrate: {} is cut off ({why}); using what it holds", f.display());
+        podd::errln!("podctl calibrate: {} is cut off ({why}); using what it holds", f.display());
     }
     let config = rec.config.ok_or_else(|| {
         anyhow!(
@@ -200,12 +200,12 @@ fn check_against_recorded(
         equal += 1;
     }
     if equal == recorded.len() && (equal == eos.len() || truncated) {
-        eprintln!(
+        podd::errln!(
             "podctl calibrate: {name}: the replayed EOs are the recorded /eo ({equal} identical{})",
             if equal < eos.len() { ", and more past the cut-off end" } else { "" }
         );
     } else {
-        eprintln!(
+        podd::errln!(
             "podctl calibrate: {name}: WARNING: the replayed EOs differ from the recorded /eo \
              from message {equal} on ({} recorded, {} replayed): the daemon's configuration \
              changed during the recording?",
@@ -238,19 +238,21 @@ fn exposure_ids(
             .collect()
     };
     if let Some(offset) = frame_offset {
-        eprintln!("podctl calibrate: {name}: exposure id = podd frame {offset:+} (--frame-offset)");
+        podd::errln!(
+            "podctl calibrate: {name}: exposure id = podd frame {offset:+} (--frame-offset)"
+        );
         return frames(offset);
     }
     let source = cfg.engine.options.strobe_source;
     if source == StrobeSource::TriggerBoard {
-        eprintln!(
+        podd::errln!(
             "podctl calibrate: {name}: exposure id = podd frame = the trigger board's frame \
              counter (strobe source)"
         );
         return frames(0);
     }
     let no_board = |why: &str| {
-        eprintln!(
+        podd::errln!(
             "podctl calibrate: {name}: {why}: exposure ids are podd's frame numbers, counted from \
              the first strobe the daemon saw; if the camera numbered from earlier, give \
              --frame-offset N"
@@ -282,7 +284,7 @@ fn exposure_ids(
     let head = format!("trigger board (node {}): ", cfg.can.trigger_node);
     match common_offset(&matched, eos.len(), tolerance_ns) {
         Ok((offset, summary)) => {
-            eprintln!(
+            podd::errln!(
                 "podctl calibrate: {name}: exposure id = the frame counter of the {head}{summary}"
             );
             frames(offset)

@@ -168,6 +168,11 @@ struct Daemon {
 
 impl Daemon {
     fn start() -> Daemon {
+        Daemon::start_with(health(), clock())
+    }
+
+    /// A server publishing `health` and `clock` (and the rest as [`Daemon::start`]).
+    fn start_with(health: Health, clock: Clock) -> Daemon {
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
@@ -204,8 +209,8 @@ impl Daemon {
                 )));
                 hub.publish(&Message::Eo(Box::new(eo(frame))));
                 hub.publish(&Message::Target(target(frame, 640.5, 480.75)));
-                hub.publish(&Message::Health(health()));
-                hub.publish(&Message::Clock(clock()));
+                hub.publish(&Message::Health(health.clone()));
+                hub.publish(&Message::Clock(clock.clone()));
                 frame += 1;
                 tokio::time::sleep(Duration::from_millis(20)).await;
             }
@@ -249,7 +254,9 @@ fn status_shows_devices_rates_errors_and_clock() {
     let d = Daemon::start();
     let o = podctl(&args(&["status"], &d.tcp_args()));
     let (out, err) = text(&o);
-    assert!(o.status.success(), "stdout {out}\nstderr {err}");
+    // One device of three is DOWN: the report, then exit 3 naming it.
+    assert_eq!(o.status.code(), Some(3), "stdout {out}\nstderr {err}");
+    assert!(err.contains("is degraded: can DOWN"), "{err}");
     eprintln!("{out}");
     for want in [
         env!("CARGO_PKG_VERSION"),
@@ -291,9 +298,9 @@ fn status_shows_devices_rates_errors_and_clock() {
 #[test]
 fn status_json_round_trips_over_the_unix_socket() {
     let d = Daemon::start();
-    let o = podctl(&args(&["--json", "status", "--socket", d.unix.to_str().unwrap()], &[]));
+    let o = podctl(&args(&["status", "--json", "--socket", d.unix.to_str().unwrap()], &[]));
     let (out, err) = text(&o);
-    assert!(o.status.success(), "stdout {out}\nstderr {err}");
+    assert_eq!(o.status.code(), Some(3), "stdout {out}\nstderr {err}");
     let lines: Vec<&str> = out.lines().collect();
     assert_eq!(lines.len(), 1, "{out}");
     let v: Value = serde_json::from_str(lines[0]).unwrap();
@@ -308,6 +315,105 @@ fn status_json_round_trips_over_the_unix_socket() {
     assert_eq!(v["devices"]["devices"][0]["bps"], 230_400);
     assert_eq!(v["poll"]["tpv"][0]["device"], "/dev/ttyUSB0");
     assert_eq!(v["poll"]["tpv"][0]["mode"], 3);
+}
+
+#[test]
+fn status_exit_code_says_whether_the_daemon_is_healthy() {
+    // Every device up, host clock locked: 0.
+    let mut all_up = health();
+    for d in &mut all_up.devices {
+        d.ok = true;
+    }
+    let d = Daemon::start_with(all_up, clock());
+    let o = podctl(&args(&["status"], &d.tcp_args()));
+    assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+    drop(d);
+
+    // Every device DOWN, the host clock unsynced with the offset the daemon sends then
+    // (CLOCK_MONOTONIC − GPS time): exit 4, and no offset printed as a number.
+    let mut all_down = health();
+    for d in &mut all_down.devices {
+        d.ok = false;
+    }
+    let mut c = clock();
+    c.sources.insert(
+        0,
+        ClockSource {
+            name: "host".into(),
+            state: SyncState::Unsynced,
+            offset_ns: Some(-1_462_414_524_399_929_168),
+            freq_ppb: None,
+            sigma_ns: None,
+        },
+    );
+    let d = Daemon::start_with(all_down, c);
+    let o = podctl(&args(&["status"], &d.tcp_args()));
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(4), "stdout {out}\nstderr {err}");
+    assert!(err.contains("no device is up"), "{err}");
+    assert!(!out.contains("1462414524399929168"), "{out}");
+    let row = out.lines().find(|l| l.starts_with("host ")).unwrap();
+    let cols: Vec<&str> = row.split_whitespace().collect();
+    assert_eq!(cols, ["host", "unsynced", "-", "-", "-"], "{row}");
+    // --json carries the daemon's values as sent.
+    let o = podctl(&args(&["status", "--json"], &d.tcp_args()));
+    assert_eq!(o.status.code(), Some(4));
+    assert!(text(&o).0.contains("-1462414524399929168"));
+}
+
+/// Runs podctl with its stdout a pipe whose reader goes away: at once (`lines = 0`, so the
+/// first write fails) or after reading `lines` lines. Returns the exit code and stderr.
+fn closed_pipe(a: &[String], lines: usize) -> (Option<i32>, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(a)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = child.stdout.take().unwrap();
+    if lines > 0 {
+        let mut r = BufReader::new(out);
+        for _ in 0..lines {
+            let mut l = String::new();
+            assert!(r.read_line(&mut l).unwrap() > 0, "{a:?}: output ended early");
+        }
+        drop(r);
+    } else {
+        drop(out);
+    }
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    (child.wait().unwrap().code(), err)
+}
+
+#[test]
+fn no_subcommand_panics_on_a_closed_pipe() {
+    let d = Daemon::start();
+    let capture = std::env::var_os("PODD_TESTDATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
+        .join("novatel/novatel_span_driver_propak6-span-fix.tcpstream.gps");
+    let capture = capture.to_str().unwrap();
+    let cases: Vec<(Vec<String>, usize)> = vec![
+        (args(&["status"], &d.tcp_args()), 0),
+        (args(&["status", "--json"], &d.tcp_args()), 0),
+        (args(&["watch"], &d.tcp_args()), 0),
+        // watch never ends by itself: the closed pipe must end it.
+        (args(&["watch", "--json", "--class", "ALL"], &d.tcp_args()), 3),
+        (args(&["locate", "--frame", "42", "--pixel", "1,2"], &d.tcp_args()), 0),
+        (args(&["completions", "bash"], &[]), 0),
+        (args(&["decode", capture], &[]), 0),
+        // Megabytes of JSON lines, far more than a pipe buffer (64 KiB) holds: the writes
+        // after the reader left fail.
+        (args(&["decode", capture], &[]), 1),
+    ];
+    for (a, lines) in cases {
+        let (code, err) = closed_pipe(&a, lines);
+        assert!(!err.contains("panicked"), "{a:?}: {err}");
+        // 141 = 128 + SIGPIPE (see podd::stdio), quietly.
+        assert_eq!(code, Some(141), "{a:?}: {err}");
+        assert!(err.is_empty(), "{a:?}: {err}");
+    }
 }
 
 #[test]

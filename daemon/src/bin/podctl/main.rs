@@ -1,8 +1,11 @@
 //! podctl: bench diagnostics for the pod.
 //!
-//! One module per subcommand; `main` only parses the command line and dispatches. The daemon
-//! clients (`status`, `watch`, `locate`) share [`client`]; `--json` switches every subcommand
-//! to one JSON object per line.
+//! One module per subcommand; `main` only parses the command line and dispatches. Each
+//! subcommand takes only the options it uses: the daemon clients (`status`, `watch`,
+//! `locate`) share [`client`] and the flattened [`ClientArgs`] (`--host`, `--port`,
+//! `--socket`); `--json` (one JSON object per line) is on the subcommands whose output has a
+//! JSON form. Every write to standard output goes through `podd::stdio`, so a closed pipe ends
+//! podctl quietly with status 141.
 
 mod calibrate;
 mod client;
@@ -27,39 +30,49 @@ use podd::decode::Format;
 #[command(
     name = "podctl",
     version,
-    about = "Bench diagnostics for the pod: decode and sniff, daemon status, watch, locate, replay, export"
+    about = "Bench diagnostics for the pod: decode and sniff, daemon status, watch, locate, replay, export",
+    after_help = "Exit status: 0 success; 1 error; 2 usage error; 141 standard output closed by its \
+                  reader (`podctl … | head`); `podctl status` also 3 (daemon degraded) and 4 (no \
+                  device up)."
 )]
 struct Cli {
-    #[command(flatten)]
-    global: Global,
+    /// Deprecated spelling of a subcommand's `--json` (`podctl --json status`), kept for
+    /// scripts; refused for a subcommand without JSON output.
+    #[arg(long, hide = true)]
+    json: bool,
     #[command(subcommand)]
     cmd: Cmd,
 }
 
-/// Options every subcommand takes.
+/// Where the daemon listens (status, watch, locate).
 #[derive(Args)]
-struct Global {
-    /// Machine-readable output: one JSON object per line.
-    #[arg(long, global = true)]
-    json: bool,
-    /// Daemon host (status, watch, locate).
-    #[arg(long, global = true, default_value = "127.0.0.1")]
+struct ClientArgs {
+    /// Daemon host.
+    #[arg(long, default_value = "127.0.0.1")]
     host: String,
-    /// Daemon TCP port (status, watch, locate).
-    #[arg(long, global = true, default_value_t = podd::service::config::DEFAULT_TCP_PORT)]
+    /// Daemon TCP port.
+    #[arg(long, default_value_t = podd::service::config::DEFAULT_TCP_PORT)]
     port: u16,
-    /// Daemon Unix socket, instead of TCP (status, watch, locate).
-    #[arg(long, global = true)]
+    /// Daemon Unix socket, instead of TCP.
+    #[arg(long, conflicts_with_all = ["host", "port"])]
     socket: Option<PathBuf>,
 }
 
-impl Global {
+impl ClientArgs {
     fn address(&self) -> client::Address {
         match &self.socket {
             Some(p) => client::Address::Unix(p.clone()),
             None => client::Address::Tcp(self.host.clone(), self.port),
         }
     }
+}
+
+/// `--json`, for the subcommands whose output has a JSON form.
+#[derive(Args)]
+struct JsonArg {
+    /// Machine-readable output: one JSON object per line.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -74,12 +87,20 @@ enum Cmd {
     },
     /// The daemon's devices, rates, error counters and clock sync.
     Status {
+        #[command(flatten)]
+        client: ClientArgs,
+        #[command(flatten)]
+        json: JsonArg,
         /// How long to wait for the daemon's HEALTH and CLOCK reports, s.
         #[arg(long, default_value_t = 3.0)]
         timeout: f64,
     },
     /// Stream the daemon's EO and TARGET messages (or other classes) as they come.
     Watch {
+        #[command(flatten)]
+        client: ClientArgs,
+        #[command(flatten)]
+        json: JsonArg,
         /// Classes to show, comma-separated (EO, TARGET, TPV, ATT, CLOCK, HEALTH, … or ALL).
         #[arg(long, value_delimiter = ',', default_value = "EO,TARGET")]
         class: Vec<String>,
@@ -89,6 +110,10 @@ enum Cmd {
     },
     /// Where a pixel of a frame lands on the ground (asks the daemon).
     Locate {
+        #[command(flatten)]
+        client: ClientArgs,
+        #[command(flatten)]
+        json: JsonArg,
         /// Frame number (as in EO).
         #[arg(long)]
         frame: u64,
@@ -98,6 +123,8 @@ enum Cmd {
     },
     /// Decode a serial port, pty or CAN bus live, with rates and error counts (no daemon).
     Sniff {
+        #[command(flatten)]
+        json: JsonArg,
         /// Serial device/pty, datagram CAN bus folder, or SocketCAN interface.
         target: String,
         /// Serial baud rate.
@@ -115,6 +142,8 @@ enum Cmd {
     },
     /// Re-run fusion from a recording and check it reproduces the recorded outputs.
     Replay {
+        #[command(flatten)]
+        json: JsonArg,
         /// Recording file (.mcap) or folder.
         recording: PathBuf,
         /// podd configuration file to use instead of the recording's.
@@ -126,6 +155,8 @@ enum Cmd {
     },
     /// Per-exposure camera positions and orientations for photogrammetry tools.
     Export {
+        #[command(flatten)]
+        json: JsonArg,
         /// Layout.
         #[arg(long, value_enum)]
         format: export::ExportFormat,
@@ -156,45 +187,65 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        // `podctl … | head`: the reader went away; nothing to say, nobody to say it to.
+        Err(e) if e.chain().any(podd::stdio::is_stdout_closed) => {
+            std::process::ExitCode::from(podd::stdio::EXIT_STDOUT_CLOSED)
+        }
         Err(e) => {
-            eprintln!("podctl: {e:#}");
-            std::process::ExitCode::FAILURE
+            podd::errln!("podctl: {e:#}");
+            match e.downcast_ref::<status::Unhealthy>() {
+                Some(u) => std::process::ExitCode::from(u.code),
+                None => std::process::ExitCode::FAILURE,
+            }
         }
     }
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    let g = &cli.global;
+    let old_json = cli.json;
+    let json = |j: JsonArg| j.json || old_json;
     match cli.cmd {
-        Cmd::Decode { format, file } => decode::run(format, &file),
-        Cmd::Status { timeout } => {
+        Cmd::Decode { format, file } => {
+            anyhow::ensure!(!old_json, "decode always prints JSON lines; it takes no --json");
+            decode::run(format, &file)
+        }
+        Cmd::Status { client, json: j, timeout } => {
             anyhow::ensure!(timeout.is_finite() && timeout > 0.0, "--timeout must be > 0");
-            status::run(&g.address(), Duration::from_secs_f64(timeout), g.json)
+            status::run(&client.address(), Duration::from_secs_f64(timeout), json(j))
         }
-        Cmd::Watch { class, count } => {
-            watch::run(&g.address(), &watch::WatchArgs { classes: class, count, json: g.json })
+        Cmd::Watch { client, json: j, class, count } => watch::run(
+            &client.address(),
+            &watch::WatchArgs { classes: class, count, json: json(j) },
+        ),
+        Cmd::Locate { client, json: j, frame, pixel } => {
+            locate::run(&client.address(), frame, pixel, json(j))
         }
-        Cmd::Locate { frame, pixel } => locate::run(&g.address(), frame, pixel, g.json),
-        Cmd::Sniff { target, baud, format, duration, quiet } => {
+        Cmd::Sniff { json: j, target, baud, format, duration, quiet } => {
             if let Some(d) = duration {
                 anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0");
             }
-            sniff::run(&sniff::SniffArgs { target, baud, format, duration, quiet, json: g.json })
+            sniff::run(&sniff::SniffArgs { target, baud, format, duration, quiet, json: json(j) })
         }
-        Cmd::Replay { recording, config, scenario } => {
-            replay::run(&replay::ReplayArgs { recording, config, scenario, json: g.json })
+        Cmd::Replay { json: j, recording, config, scenario } => {
+            replay::run(&replay::ReplayArgs { recording, config, scenario, json: json(j) })
         }
-        Cmd::Export { format, recording, out, image_name, include_degraded } => {
+        Cmd::Export { json: j, format, recording, out, image_name, include_degraded } => {
             export::run(&export::ExportArgs {
                 format,
                 recording,
                 out,
                 image_name,
                 include_degraded,
-                json: g.json,
+                json: json(j),
             })
         }
-        Cmd::Completions { shell } => completions::run(shell, &mut Cli::command()),
-        Cmd::Calibrate(args) => calibrate::run(&args),
+        Cmd::Completions { shell } => {
+            anyhow::ensure!(!old_json, "completions has no JSON output");
+            completions::run(shell, &mut Cli::command())
+        }
+        Cmd::Calibrate(mut args) => {
+            args.json |= old_json;
+            calibrate::run(&args)
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! One readable line per daemon message (what `watch` prints without `--json`), and small
 //! number formatting helpers shared by `status` and `locate`.
 
-use podd::service::gpsd_json::{Att, Clock, Eo, Health, Message, Target, Tpv};
+use podd::service::gpsd_json::{Att, Clock, ClockSource, Eo, Health, Message, Target, Tpv};
 use podd_core::clock::SyncState;
 
 use crate::client::Incoming;
@@ -18,6 +18,16 @@ pub fn state(s: SyncState) -> &'static str {
         SyncState::Coarse => "coarse",
         SyncState::Holdover => "holdover",
         SyncState::Locked => "locked",
+    }
+}
+
+/// A clock source's offset for people, ns: `-` when unknown — none sent, the source
+/// unsynced, or the `host` source, whose offset is CLOCK_MONOTONIC − GPS time (the boot
+/// instant on the GPS scale, a conversion constant rather than a sync error).
+pub fn offset(s: &ClockSource) -> String {
+    match s.offset_ns {
+        Some(o) if s.state != SyncState::Unsynced && s.name != "host" => format!("{o:+}"),
+        _ => "-".into(),
     }
 }
 
@@ -93,7 +103,7 @@ fn clock(c: &Clock) -> String {
                 "{} {} offset {} ns σ {} ns",
                 s.name,
                 state(s.state),
-                s.offset_ns.map_or_else(|| "-".into(), |o| format!("{o:+}")),
+                offset(s),
                 opt(s.sigma_ns, 0)
             )
         })

@@ -5,15 +5,79 @@
 //! `HEALTH` and `CLOCK` arrive (the daemon publishes them periodically) or the timeout passes.
 //! With `--json` it prints one object holding the daemon's own objects:
 //! `{"class":"STATUS","address":…,"version":{…},"devices":{…},"poll":{…},"health":{…},"clock":{…}}`.
+//!
+//! Exit status (after printing the report): 0 when every device in HEALTH is up and the host
+//! clock is synchronised; [`EXIT_DEGRADED`] (3) when some device is DOWN or the host clock is
+//! unsynced; [`EXIT_NO_DEVICE`] (4) when no device is up (or none is reported); 1 when the
+//! daemon cannot be reached or sends no HEALTH/CLOCK.
+//!
+//! `OFFSET_NS` is `-` when unknown: none sent, or the source unsynced (an offset then means
+//! nothing), and for `host`, whose offset is CLOCK_MONOTONIC − GPS time — the boot instant
+//! on the GPS time scale, a conversion constant rather than a sync error (`--json` has it).
 
 use std::fmt::Write as _;
 use std::time::Duration;
 
 use podd::service::gpsd_json::{Clock, Devices, Health, Message, Poll, Version};
+use podd_core::clock::SyncState;
 use serde_json::Value;
 
 use crate::client::{Address, Client, runtime};
-use crate::show::{opt, state};
+use crate::show::{offset, opt, state};
+
+/// Exit status: the daemon runs degraded (a device DOWN, or the host clock unsynced).
+pub const EXIT_DEGRADED: u8 = 3;
+/// Exit status: no device is up.
+pub const EXIT_NO_DEVICE: u8 = 4;
+
+/// The daemon answered but is not healthy; `main` exits with `code`.
+#[derive(Debug)]
+pub struct Unhealthy {
+    /// [`EXIT_DEGRADED`] or [`EXIT_NO_DEVICE`].
+    pub code: u8,
+    /// What is wrong.
+    pub why: String,
+}
+
+impl std::fmt::Display for Unhealthy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.why)
+    }
+}
+
+impl std::error::Error for Unhealthy {}
+
+/// Judges HEALTH and CLOCK (see the module doc for the codes).
+fn judge(addr: &Address, health: &Health, clock: &Clock) -> Option<Unhealthy> {
+    let down: Vec<&str> =
+        health.devices.iter().filter(|d| !d.ok).map(|d| d.name.as_str()).collect();
+    if health.devices.is_empty() || down.len() == health.devices.len() {
+        return Some(Unhealthy {
+            code: EXIT_NO_DEVICE,
+            why: if health.devices.is_empty() {
+                format!("podd at {addr} reports no device")
+            } else {
+                format!("podd at {addr}: no device is up ({} DOWN)", down.join(", "))
+            },
+        });
+    }
+    let host_unsynced =
+        clock.sources.iter().any(|s| s.name == "host" && s.state == SyncState::Unsynced);
+    if !down.is_empty() || host_unsynced {
+        let mut why = Vec::new();
+        if !down.is_empty() {
+            why.push(format!("{} DOWN", down.join(", ")));
+        }
+        if host_unsynced {
+            why.push("host clock unsynced".to_string());
+        }
+        return Some(Unhealthy {
+            code: EXIT_DEGRADED,
+            why: format!("podd at {addr} is degraded: {}", why.join("; ")),
+        });
+    }
+    None
+}
 
 /// What was gathered.
 #[derive(Default)]
@@ -38,9 +102,9 @@ pub fn run(addr: &Address, timeout: Duration, json: bool) -> anyhow::Result<()> 
             "health": raw(&g.health),
             "clock": raw(&g.clock),
         });
-        println!("{obj}");
+        podd::outln!("{obj}")?;
     } else {
-        print!("{}", table(addr, &g));
+        podd::out!("{}", table(addr, &g))?;
     }
     let missing: Vec<&str> = [("HEALTH", g.health.is_none()), ("CLOCK", g.clock.is_none())]
         .iter()
@@ -53,6 +117,11 @@ pub fn run(addr: &Address, timeout: Duration, json: bool) -> anyhow::Result<()> 
             missing.join(" or "),
             timeout.as_secs_f64()
         );
+    }
+    if let (Some((h, _)), Some((c, _))) = (&g.health, &g.clock)
+        && let Some(u) = judge(addr, h, c)
+    {
+        return Err(u.into());
     }
     Ok(())
 }
@@ -203,7 +272,7 @@ fn table(addr: &Address, g: &Gathered) -> String {
                 rows.push(vec![
                     s.name.clone(),
                     state(s.state).into(),
-                    s.offset_ns.map_or_else(|| "-".into(), |o| o.to_string()),
+                    offset(s),
                     opt(s.freq_ppb, 3),
                     opt(s.sigma_ns, 1),
                 ]);

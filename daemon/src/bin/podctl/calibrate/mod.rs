@@ -18,6 +18,9 @@
 //! as podsim's frame counter for a `podsim emit` folder), and that number is the id. For a
 //! recording the id is mapped onto the camera's counter (see [`recording`]);
 //! the report folder's `exposures.csv` lists every EO's id and podd frame.
+//!
+//! Output: the report (report.txt's text, or with `--json` one JSON object) on standard
+//! output; progress and the list of files written on standard error.
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -156,6 +159,35 @@ pub struct CalibrateArgs {
     /// One set of drift terms per strip instead of per flight (the paper's per-strip model).
     #[arg(long)]
     pub drift_per_strip: bool,
+    /// Print the report as one JSON object (`"class":"CALIBRATION"`: the files written and
+    /// report.json's content) instead of report.txt's text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Prints the report on stdout: report.txt's text, or with `--json` one object holding
+/// report.json's content, the calibration file (null when none was written) and the report
+/// files.
+fn print_report(
+    a: &CalibrateArgs,
+    cal: &calib::Calibration,
+    calibration_file: Option<&std::path::Path>,
+    written: &[PathBuf],
+) -> anyhow::Result<()> {
+    if a.json {
+        let report: serde_json::Value = serde_json::from_str(&calib::report::to_json(cal)?)?;
+        let obj = serde_json::json!({
+            "class": "CALIBRATION",
+            "calibration_file": calibration_file.map(|p| p.display().to_string()),
+            "report_dir": a.report.display().to_string(),
+            "files": written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "report": report,
+        });
+        podd::outln!("{obj}")?;
+    } else {
+        podd::out!("{}", calib::report::to_text(cal))?;
+    }
+    Ok(())
 }
 
 /// Strip numbers from gaps between consecutive exposures longer than `gap_s`; returns the
@@ -336,7 +368,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         }
     }
     let n_check = points.iter().filter(|p| p.role == PointRole::Check).count();
-    eprintln!(
+    podd::errln!(
         "podctl calibrate: {} exposures from podd's fusion ({} degraded skipped), \
          {} of {} observations, {} control + {} check points, POS errors {}",
         exposures.len(),
@@ -359,7 +391,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     let drift_constant_sigma: [f64; 6] = std::array::from_fn(median);
-    eprintln!(
+    podd::errln!(
         "podctl calibrate: median POS σ N/E/D {:.4} {:.4} {:.4} m, body x/y/z {:.5} {:.5} {:.5} deg",
         drift_constant_sigma[0],
         drift_constant_sigma[1],
@@ -373,11 +405,11 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     let strips = assign_strips(&mut exposures, a.strip_gap);
     if a.strip_gap.is_some() || a.drift_per_strip {
-        eprintln!("podctl calibrate: {strips} strip(s)");
+        podd::errln!("podctl calibrate: {strips} strip(s)");
     }
     let auto_drift = auto_drift_terms(&exposures, pos_correlation_time_s);
     if a.drift == Drift::Auto {
-        eprintln!("podctl calibrate: --drift auto: {auto_drift:?}");
+        podd::errln!("podctl calibrate: --drift auto: {auto_drift:?}");
     }
     let inputs = CalibInputs { chain, camera, exposures, points, observations };
     let options = CalibOptions {
@@ -415,7 +447,7 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     written.push(recording::write_exposure_ids(&a.report, &eos, &ids)?);
     if !cal.undetermined.is_empty() {
         // Never write a calibration file the data did not determine (podd would trust it).
-        eprint!("{}", calib::report::to_text(&cal));
+        print_report(a, &cal, None, &written)?;
         let names: Vec<&str> = cal.undetermined.iter().map(|u| u.name.as_str()).collect();
         bail!(
             "the data does not determine {}: no calibration file written (report in {}). To \
@@ -434,8 +466,8 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(parent)?;
     }
     std::fs::write(&a.out, file).with_context(|| format!("writing {}", a.out.display()))?;
-    eprint!("{}", calib::report::to_text(&cal));
-    eprintln!(
+    print_report(a, &cal, Some(&a.out), &written)?;
+    podd::errln!(
         "podctl calibrate: wrote {} and {}",
         a.out.display(),
         written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")

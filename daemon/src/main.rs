@@ -25,7 +25,9 @@ struct Cli {
     /// default is /etc/podd/podd.toml).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// With --config: validate the file, print what it configures and exit (2 on an error).
+    /// With --config: validate the file, print what it configures, check that every device it
+    /// names exists (serial ports, PPS and GPIO character devices, the SocketCAN interface)
+    /// and exit: 0 valid and every device there, 2 invalid, 3 valid but a device missing.
     #[arg(long)]
     check: bool,
     #[cfg(feature = "sim-rig")]
@@ -79,7 +81,21 @@ struct RigArgs {
     calibration: Option<PathBuf>,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        // `podd … | head`: the reader went away (see `podd::stdio`).
+        Err(e) if e.chain().any(podd::stdio::is_stdout_closed) => {
+            std::process::ExitCode::from(podd::stdio::EXIT_STDOUT_CLOSED)
+        }
+        Err(e) => {
+            podd::errln!("Error: {e:?}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match &cli.config {
         Some(path) => {
@@ -89,7 +105,7 @@ fn main() -> anyhow::Result<()> {
                     "{flag} is an option of the simulated rig; with --config podd runs the daemon the file describes"
                 );
             }
-            daemon(path, cli.check)
+            if cli.check { check(path) } else { daemon(path) }
         }
         None => {
             #[cfg(feature = "sim-rig")]
@@ -98,7 +114,11 @@ fn main() -> anyhow::Result<()> {
                 rig::run(&cli.rig)
             }
             #[cfg(not(feature = "sim-rig"))]
-            daemon(Path::new(DEFAULT_CONFIG), cli.check)
+            if cli.check {
+                check(Path::new(DEFAULT_CONFIG))
+            } else {
+                daemon(Path::new(DEFAULT_CONFIG))
+            }
         }
     }
 }
@@ -106,6 +126,7 @@ fn main() -> anyhow::Result<()> {
 /// The built-in simulated rig: `podd [--scenario …] [--offline] [--replay DIR] …`.
 #[cfg(feature = "sim-rig")]
 mod rig {
+    use std::fmt::Write as _;
     use std::path::PathBuf;
     use std::time::Instant;
 
@@ -179,9 +200,11 @@ mod rig {
                 s.can.sync_from_host |= cli.sync_from_host;
                 tmp = work_dir(&cli.keep)?;
                 if !live {
-                    eprintln!(
+                    podd::errln!(
                         "podd: simulating {} for {:.0} s (seed {}) …",
-                        s.name, cli.duration, s.seed
+                        s.name,
+                        cli.duration,
+                        s.seed
                     );
                     let world = podsim::world::World::new(s.clone());
                     podsim::emit::emit(world, (cli.duration * 1e9).round() as i64, &tmp)
@@ -200,7 +223,7 @@ mod rig {
             podd::calibration::apply_calibration(&mut cfg, &cal)?;
         }
         let (eos, truth_dir, engine, pos_stats, can_stats, samples, pos_frames) = if live {
-            eprintln!(
+            podd::errln!(
                 "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",
                 scenario.name,
                 cli.duration,
@@ -220,7 +243,7 @@ mod rig {
             let o = out;
             (o.eos, o.truth_dir, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
         } else {
-            eprintln!("podd: fusing …");
+            podd::errln!("podd: fusing …");
             let o = replay::replay(&dir, &cfg)?;
             let truth = dir.join("truth");
             (o.eos, truth, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
@@ -233,23 +256,28 @@ mod rig {
         let alignment =
             podd_rig::alignment::sample_alignment(&files, &truth_dir, &cfg, &samples, &pos_frames)?;
         let report = report.with_alignment(alignment);
-        println!("{}", report.table());
-        println!(
+        // Printed last: the files asked for are written even when stdout is closed.
+        let mut text = String::new();
+        writeln!(text, "{}", report.table())?;
+        writeln!(
+            text,
             "POS frames {} (CRC failures {}), CAN: {} encoder samples, {} trigger reports; host clock {:?}",
             pos_stats.frames(),
             pos_stats.crc_failures,
             can_stats.positions,
             can_stats.trigger_reports,
             engine.host_clock().state(drivers::clock::monotonic_ns()),
-        );
-        println!(
+        )?;
+        writeln!(
+            text,
             "EO against the true camera pose: position RMS {:.4} m, attitude RMS {:.1} µrad; gimbal az/el RMS {:.1}/{:.1} µrad",
             counts.eo_position_rms_m,
             counts.eo_attitude_rms_urad,
             counts.gimbal_az_rms_urad,
             counts.gimbal_el_rms_urad
-        );
-        println!(
+        )?;
+        writeln!(
+            text,
             "integrity: {} hazardous (squared Mahalanobis > {} on a non-degraded EO) after the first {:.1} s, {} in it; max {:.1}; max plane error {:.3} m; {} POS time jumps, {} MARKxPVA disagreements, {} trigger restarts",
             counts.hazardous,
             evaluate::HAZARD_MAHALANOBIS2,
@@ -260,15 +288,16 @@ mod rig {
             engine.stats().pos_time.jumps,
             engine.stats().mark_disagreements,
             engine.stats().trigger_restarts,
-        );
-        println!(
+        )?;
+        writeln!(
+            text,
             "observations without EO {}, on degraded EOs {}, failed {}; EOs numbered off the camera's frame {}; done in {:.1} s",
             counts.observations_without_eo,
             counts.observations_on_degraded,
             counts.observations_failed,
             counts.frames_mismatched,
             t0.elapsed().as_secs_f64()
-        );
+        )?;
         if cli.keep.is_none() && cli.replay.is_none() {
             let _ = std::fs::remove_dir_all(&dir);
         }
@@ -290,28 +319,51 @@ mod rig {
             std::fs::write(path, serde_json::to_string_pretty(&v)?)
                 .with_context(|| format!("writing {}", path.display()))?;
         }
+        podd::out!("{text}")?;
         Ok(())
     }
 }
 
-/// `podd --config FILE [--check]`.
-fn daemon(path: &Path, check: bool) -> anyhow::Result<()> {
-    if check {
-        match podd::service::config::load(path) {
-            Ok(c) => {
-                println!("{}: ok: {}", path.display(), c.summary());
-                return Ok(());
+/// `podd --check`'s exit status for a valid file naming a device that is missing.
+const EXIT_DEVICE_MISSING: i32 = 3;
+
+/// `podd --config FILE --check`: see [`Cli::check`].
+fn check(path: &Path) -> anyhow::Result<()> {
+    let c = match podd::service::config::load(path) {
+        Ok(c) => c,
+        Err(e) => {
+            podd::errln!("{e}");
+            std::process::exit(2);
+        }
+    };
+    podd::outln!("{}: syntax ok: {}", path.display(), c.summary())?;
+    let mut bad = 0;
+    for d in c.configured_devices() {
+        match d.missing() {
+            Some(why) => {
+                bad += 1;
+                podd::outln!("{} = {}: MISSING: {why}", d.key, d.at)?;
             }
-            Err(e) => {
-                eprintln!("{e}");
-                std::process::exit(2);
-            }
+            None => podd::outln!("{} = {}: present", d.key, d.at)?,
         }
     }
-    podd::service::logging::init();
+    if bad > 0 {
+        podd::errln!("{}: {bad} configured device(s) missing", path.display());
+        std::process::exit(EXIT_DEVICE_MISSING);
+    }
+    podd::outln!("{}: ok", path.display())?;
+    Ok(())
+}
+
+/// `podd --config FILE`.
+fn daemon(path: &Path) -> anyhow::Result<()> {
+    let sink = podd::service::logging::init();
     if let Err(e) = podd::runtime::run(path) {
-        tracing::error!("{e}");
-        eprintln!("podd: {e}");
+        // Once: to the journal (which under systemd also takes stderr), or plainly on stderr.
+        match sink {
+            podd::service::logging::LogSink::Journald => tracing::error!("{e}"),
+            podd::service::logging::LogSink::Stderr => podd::errln!("podd: {e}"),
+        }
         let code = if matches!(e, podd::runtime::RuntimeError::Config(_)) { 2 } else { 1 };
         std::process::exit(code);
     }

@@ -1,5 +1,8 @@
-//! `podd --config FILE --check`: the shipped examples validate (exit 0, one-line summary);
-//! bad files exit 2 with a message naming the key and its line.
+//! `podd --config FILE --check`: the shipped examples validate (their syntax), and every device
+//! they name is looked up — on this host their serial ports, PPS and GPIO devices and CAN
+//! interface do not exist, so each is named MISSING and the exit is 3; the same file pointed
+//! at devices that exist (ptys, a bus folder) exits 0. Bad files exit 2 with a message naming
+//! the key and its line.
 
 use std::process::Command;
 
@@ -29,14 +32,73 @@ fn examples() -> Vec<std::path::PathBuf> {
 }
 
 #[test]
-fn the_examples_pass() {
+fn the_examples_pass_their_syntax_and_name_each_missing_device() {
     let ex = examples();
     assert!(ex.len() >= 2, "{ex:?}");
     for p in ex {
         let (code, out, err) = check(&p);
-        assert_eq!(code, 0, "{}: {err}", p.display());
-        assert!(out.contains(": ok: pos "), "{out}");
+        assert!(out.contains(": syntax ok: pos "), "{out}");
+        let text = std::fs::read_to_string(&p).unwrap();
+        // Which of the file's paths exist is decided here, independently of podd.
+        let mut missing = 0;
+        for l in text.lines().filter(|l| l.starts_with("path = ") || l.starts_with("chip = ")) {
+            let path = l.split('"').nth(1).unwrap();
+            let exists = std::fs::metadata(path).is_ok();
+            let bus = path.ends_with("canbus");
+            if !exists && !bus {
+                missing += 1;
+                assert!(out.contains(&format!("{path}: MISSING")), "{path} not named:\n{out}");
+            }
+        }
+        if text.contains("iface = \"can0\"")
+            && !std::path::Path::new("/sys/class/net/can0").exists()
+        {
+            missing += 1;
+            assert!(out.contains("devices.can.iface = can0: MISSING"), "{out}");
+        }
+        if missing > 0 {
+            assert_eq!(code, 3, "{}: {out}\n{err}", p.display());
+            assert!(err.contains(&format!("{missing} configured device(s) missing")), "{err}");
+        } else {
+            assert_eq!(code, 0, "{}: {out}\n{err}", p.display());
+        }
     }
+}
+
+#[test]
+fn a_file_whose_devices_exist_checks_ok() {
+    let sim = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("podsim-rig.example.toml");
+    let text = std::fs::read_to_string(sim).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (pos, gnss) =
+        (nix::pty::openpty(None, None).unwrap(), nix::pty::openpty(None, None).unwrap());
+    let name = |p: &nix::pty::OpenptyResult| {
+        std::fs::read_link(format!("/proc/self/fd/{}", std::os::fd::AsRawFd::as_raw_fd(&p.slave)))
+            .unwrap()
+    };
+    let bus = dir.path().join("bus");
+    let text = text
+        .replace("/tmp/podsim/pos", name(&pos).to_str().unwrap())
+        .replace("/tmp/podsim/gnss", name(&gnss).to_str().unwrap())
+        .replace("/tmp/podsim/canbus", bus.to_str().unwrap());
+    let p = dir.path().join("podd.toml");
+    std::fs::write(&p, text).unwrap();
+    let (code, out, err) = check(&p);
+    assert_eq!(code, 0, "{out}\n{err}");
+    assert!(out.contains("devices.pos.path = /dev/pts/") && out.contains(": present"), "{out}");
+    assert!(out.trim_end().ends_with(": ok"), "{out}");
+    // A regular file where a serial port should be is not one.
+    let p2 = dir.path().join("podd2.toml");
+    std::fs::write(
+        &p2,
+        std::fs::read_to_string(&p)
+            .unwrap()
+            .replace(name(&gnss).to_str().unwrap(), p.to_str().unwrap()),
+    )
+    .unwrap();
+    let (code, out, _) = check(&p2);
+    assert_eq!(code, 3, "{out}");
+    assert!(out.contains("devices.gnss.path") && out.contains("not a character device"), "{out}");
 }
 
 #[test]

@@ -812,3 +812,92 @@ impl Config {
         parts.join("; ")
     }
 }
+
+/// A device the configuration names, for `podd --check`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfiguredDevice {
+    /// The key that names it, e.g. `devices.pos.path`, `devices.pps[0].path`.
+    pub key: String,
+    /// What it is.
+    pub kind: DeviceKind,
+    /// Path, interface name or bus folder.
+    pub at: String,
+}
+
+/// What kind of thing a [`ConfiguredDevice`] is (what must exist for it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeviceKind {
+    /// A serial port or pty: a character device.
+    Serial,
+    /// A SocketCAN interface: `/sys/class/net/IFACE`.
+    SocketCan,
+    /// A datagram CAN bus: a folder (podd creates it when absent).
+    DatagramBus,
+    /// A kernel PPS device: a character device.
+    Pps,
+    /// A GPIO chip: a character device.
+    GpioChip,
+}
+
+impl Config {
+    /// Every device the configuration names.
+    pub fn configured_devices(&self) -> Vec<ConfiguredDevice> {
+        let d = &self.devices;
+        let dev = |key: String, kind, at: &Path| ConfiguredDevice {
+            key,
+            kind,
+            at: at.display().to_string(),
+        };
+        let mut v = vec![dev("devices.pos.path".into(), DeviceKind::Serial, &d.pos.path)];
+        if let Some(g) = &d.gnss {
+            v.push(dev("devices.gnss.path".into(), DeviceKind::Serial, &g.path));
+        }
+        if let Some(c) = &d.can {
+            match c.transport {
+                CanTransport::Socketcan => v.push(ConfiguredDevice {
+                    key: "devices.can.iface".into(),
+                    kind: DeviceKind::SocketCan,
+                    at: c.iface.clone().unwrap_or_default(),
+                }),
+                CanTransport::Datagram => v.push(dev(
+                    "devices.can.path".into(),
+                    DeviceKind::DatagramBus,
+                    c.path.as_deref().unwrap_or(Path::new("")),
+                )),
+            }
+        }
+        for (i, p) in d.pps.iter().enumerate() {
+            v.push(dev(format!("devices.pps[{i}].path"), DeviceKind::Pps, &p.path));
+        }
+        for (i, g) in d.gpio.iter().enumerate() {
+            v.push(dev(format!("devices.gpio[{i}].chip"), DeviceKind::GpioChip, &g.chip));
+        }
+        v
+    }
+}
+
+impl ConfiguredDevice {
+    /// Why the device is not there (`None`: it exists and is of the right kind). Looks only
+    /// (stat, no open).
+    pub fn missing(&self) -> Option<String> {
+        use std::os::unix::fs::FileTypeExt;
+        let char_device = |p: &str| match std::fs::metadata(p) {
+            Ok(m) if m.file_type().is_char_device() => None,
+            Ok(_) => Some("exists but is not a character device".to_string()),
+            Err(e) => Some(e.to_string()),
+        };
+        match self.kind {
+            DeviceKind::Serial | DeviceKind::Pps | DeviceKind::GpioChip => char_device(&self.at),
+            DeviceKind::SocketCan => {
+                let sys = Path::new("/sys/class/net").join(&self.at);
+                (self.at.is_empty() || self.at.contains('/') || !sys.exists())
+                    .then(|| format!("no network interface {} ({} absent)", self.at, sys.display()))
+            }
+            // podd creates an absent bus folder (and waits for peers on it).
+            DeviceKind::DatagramBus => match std::fs::metadata(&self.at) {
+                Ok(m) if !m.is_dir() => Some("exists but is not a bus folder".to_string()),
+                _ => None,
+            },
+        }
+    }
+}

@@ -144,3 +144,43 @@ fn bad_files_exit_2_naming_key_and_line() {
         assert!(err.contains(&format!(":{line}:")), "line {line} not given for {key}: {err}");
     }
 }
+
+#[test]
+fn check_with_a_closed_stdout_exits_quietly() {
+    let ex = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("podd.example.toml");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_podd"))
+        .arg("--config")
+        .arg(&ex)
+        .arg("--check")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The reader goes away before podd writes a byte.
+    drop(child.stdout.take());
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    let code = child.wait().unwrap().code();
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(code, Some(141), "{err}");
+}
+
+#[test]
+fn a_config_error_at_start_is_printed_once() {
+    let sim = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("podsim-rig.example.toml");
+    let bad = std::fs::read_to_string(sim).unwrap().replace("baud = 460800", "baud = \"fast\"");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.toml");
+    std::fs::write(&p, bad).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_podd"))
+        .arg("--config")
+        .arg(&p)
+        .env("PODD_LOG", "stderr")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.matches("devices.pos.baud").count(), 1, "{err}");
+    // stderr is a pipe here, not a terminal: no ANSI escapes.
+    assert!(!err.contains('\u{1b}'), "{err}");
+}

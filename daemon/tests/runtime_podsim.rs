@@ -190,6 +190,7 @@ print("SEEN", " ".join(sorted(seen)))
     // A client that does not watch (a watcher also gets every TARGET broadcast).
     let mut loc = Client::connect(port);
     let mut located = 0;
+    let mut last_frame = None;
     for r in &obs.rows {
         if located == 5 {
             break;
@@ -221,8 +222,18 @@ print("SEEN", " ".join(sorted(seen)))
         );
         assert!(dn.abs() < 5.0 * sn && de.abs() < 5.0 * se, "target off truth by > 5σ: {t}");
         located += 1;
+        last_frame = Some(frame);
     }
     assert!(located >= 3, "only {located} observations could be located");
+    // Pixels off the image (issue 13: 5000,5000 and −50,2000 gave confident targets) are
+    // refused by the daemon's locate path, naming the image size, for every client.
+    let frame = last_frame.expect("a located frame");
+    for (u, v) in [(5000.0, 5000.0), (-50.0, 2000.0)] {
+        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{u},"v":{v}}};"#));
+        let e = loc.until("ERROR", 5);
+        let m = e["message"].as_str().unwrap();
+        assert!(m.contains("outside the") && m.contains('×') && m.contains("image"), "{e}");
+    }
     // An unknown frame is an ERROR.
     loc.send(r#"?LOCATE={"frame":99999999,"u":10,"v":10};"#);
     let e = loc.until("ERROR", 5);

@@ -575,3 +575,34 @@ fn bash_completions_name_every_subcommand() {
         assert!(o.status.success() && o.stdout.len() > 1000, "{shell}");
     }
 }
+
+#[test]
+fn each_subcommand_takes_only_its_options() {
+    let help = |sub: &str| {
+        let o = podctl(&args(&[sub, "--help"], &[]));
+        assert!(o.status.success(), "{sub} --help");
+        text(&o).0
+    };
+    for sub in ["status", "watch", "locate"] {
+        let h = help(sub);
+        for opt in ["--host", "--port", "--socket", "--json"] {
+            assert!(h.contains(opt), "{sub} lacks {opt}:\n{h}");
+        }
+    }
+    for sub in ["sniff", "replay", "export", "calibrate"] {
+        let h = help(sub);
+        assert!(h.contains("--json"), "{sub} lacks --json:\n{h}");
+        assert!(!h.contains("--socket") && !h.contains("--host"), "{sub}:\n{h}");
+    }
+    for sub in ["decode", "completions"] {
+        let h = help(sub);
+        for opt in ["--host", "--port", "--socket", "--json"] {
+            assert!(!h.contains(opt), "{sub} has {opt}:\n{h}");
+        }
+    }
+    // The options are refused where they mean nothing.
+    let o = podctl(&args(&["decode", "--port", "1", "-"], &[]));
+    assert_eq!(o.status.code(), Some(2), "{:?}", text(&o));
+    let o = podctl(&args(&["--json", "completions", "bash"], &[]));
+    assert!(!o.status.success(), "{:?}", text(&o));
+}

@@ -5,7 +5,7 @@
 use georef::attitude::ecef_from_enu;
 use georef::intersect::{Ellipsoid, geodetic_to_ecef};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
-use podd::export::formats::{image_name, utm_epsg};
+use podd::export::formats::{header_lines, image_name, utm_epsg};
 use podd::export::pose::utm_for;
 use podd::export::{ExportEo, ExportOptions, Format, export};
 use podd_core::clock::SyncState;
@@ -71,7 +71,7 @@ fn s10() -> (f64, f64) {
     (10f64.to_radians().sin(), 10f64.to_radians().cos())
 }
 
-/// Hand-built cases: (EO, expected ω/φ/κ in ENU deg, expected yaw/pitch/roll deg or None).
+/// Hand-built cases: (EO, expected ω/φ/κ in ENU deg, expected ODM yaw/pitch/roll deg or None).
 fn cases() -> Vec<(ExposureEo, [f64; 3], Option<[f64; 3]>)> {
     let (s, c) = s10();
     vec![
@@ -79,27 +79,27 @@ fn cases() -> Vec<(ExposureEo, [f64; 3], Option<[f64; 3]>)> {
         (
             eo(1, [1., 0., 0.], [0., -1., 0.], [0., 0., -1.], false),
             [0., 0., 0.],
-            Some([0., -90., 0.]),
+            Some([0., 0., 0.]),
         ),
         // Nadir, image top east: right = south, down = west.
         (
             eo(2, [0., -1., 0.], [-1., 0., 0.], [0., 0., -1.], false),
             [0., 0., -90.],
-            Some([90., -90., 0.]),
+            Some([90., 0., 0.]),
         ),
         // 10° forward of nadir toward north, top north: sight (0, s, −c), down = sight × right.
-        (
-            eo(3, [1., 0., 0.], [0., -c, -s], [0., s, -c], false),
-            [10., 0., 0.],
-            Some([0., -80., 0.]),
-        ),
+        (eo(3, [1., 0., 0.], [0., -c, -s], [0., s, -c], false), [10., 0., 0.], Some([0., 10., 0.])),
         // 10° east of nadir, top north: sight (s, 0, −c), right (c, 0, s), down = south.
-        (eo(4, [c, 0., s], [0., -1., 0.], [s, 0., -c], false), [0., -10., 0.], None),
+        (
+            eo(4, [c, 0., s], [0., -1., 0.], [s, 0., -c], false),
+            [0., -10., 0.],
+            Some([0., 0., -10.]),
+        ),
         // Horizon looking north (top up): right = east, down = −up, sight = north.
         (
             eo(5, [1., 0., 0.], [0., 0., -1.], [0., 1., 0.], false),
             [90., 0., 0.],
-            Some([0., 0., 0.]),
+            Some([0., 90., 0.]),
         ),
     ]
 }
@@ -122,7 +122,7 @@ fn angles_match_hand_computed_values() {
             );
         }
         if let Some(ypr) = ypr {
-            let got = x.yaw_pitch_roll_rad().map(f64::to_degrees);
+            let got = x.odm_yaw_pitch_roll_rad().map(f64::to_degrees);
             for i in 0..3 {
                 assert!(
                     close(got[i], ypr[i], 1e-6),
@@ -245,13 +245,22 @@ fn metashape_csv_parses_back() {
 #[test]
 fn applanix_eo_parses_back() {
     let text = export(Format::Applanix, &eos(), &ExportOptions::default()).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next(),
-        Some("(position in Meters, orientation in Degrees, lat, long in Deg)")
+    let n = header_lines(Format::Applanix);
+    let head: Vec<&str> = text.lines().take(n).collect();
+    assert_eq!(head[n - 2], "(position in Meters, orientation in Degrees, lat, long in Deg)");
+    assert!(head[n - 1].starts_with("ID\t# EVENT\tTIME(s)\tEASTING"));
+    // Zone 50 north (central meridian 117°E), WGS84, GPS week 2418 (GPS_NS above).
+    let has = |s: &str| head.iter().any(|l| l.trim() == s);
+    assert!(has("Mapping frame datum: WGS84 ; Mapping frame projection : UTM;"), "{head:#?}");
+    assert!(has("central meridian = 117.000000 deg;"), "{head:#?}");
+    assert!(has("latitude of the grid origin = 0.000000 deg; grid scale factor = 0.999600:"));
+    assert!(has("false easting = 500000.000000 m; false northing = 0.000000 m;"));
+    assert!(has("Grid: UTM; Zone: UTM North 50 (114E to 120E); Datum: WGS84; Ellipsoid: WGS 1984"));
+    assert!(
+        has("GPS week: 2418 (TIME(s) = GPS seconds since the start of this week)"),
+        "{head:#?}"
     );
-    assert!(lines.next().unwrap().starts_with("ID\t# EVENT\tTIME(s)\tEASTING"));
-    let r = rows(&text, '\t', 2);
+    let r = rows(&text, '\t', n);
     assert_eq!(r.len(), 5);
     let dl = (LON_DEG - 117.0).to_radians();
     let phi = LAT_DEG.to_radians();

@@ -266,8 +266,7 @@ fn export_writes_each_format_with_one_line_per_exposure() {
         (
             "metashape",
             vec![
-                "#",
-                "#Label,X/Longitude,Y/Latitude,Z/Altitude,Omega,Phi,Kappa,X_est_acc,Y_est_acc,Z_est_acc",
+                "#Label,X/Longitude,Y/Latitude,Z/Altitude,Omega,Phi,Kappa,X_accuracy,Y_accuracy,Z_accuracy",
             ],
             ',',
             10,
@@ -292,10 +291,14 @@ fn export_writes_each_format_with_one_line_per_exposure() {
         assert_eq!(summary["exposures"], eos.len(), "{format}");
         let text = std::fs::read_to_string(&file).unwrap();
         let lines: Vec<&str> = text.lines().collect();
+        // `header` is the end of the header (Metashape and Applanix have comment or parameter
+        // lines before it).
+        let n = podd::export::formats::header_lines(format.parse().unwrap());
         for (i, h) in header.iter().enumerate() {
+            let i = n - header.len() + i;
             assert!(lines[i].starts_with(h), "{format} header line {i}: {:?}", lines[i]);
         }
-        let rows = rows(&text, header.len(), sep);
+        let rows = rows(&text, n, sep);
         assert_eq!(rows.len(), good.len(), "{format}: one line per non-degraded exposure");
         for (r, e) in rows.iter().zip(&good) {
             assert_eq!(r.len(), ncols, "{format}: {r:?}");

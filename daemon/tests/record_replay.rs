@@ -123,8 +123,8 @@ fn replay_reproduces_every_eo_byte_for_byte_across_rotated_files() {
     for (f, header_lines) in [
         (podd::export::Format::Odm, 1),
         (podd::export::Format::Pix4d, 1),
-        (podd::export::Format::Metashape, 2),
-        (podd::export::Format::Applanix, 2),
+        (podd::export::Format::Metashape, 6),
+        (podd::export::Format::Applanix, 17),
     ] {
         let text = podd::export::export(f, &eos, &Default::default()).unwrap();
         assert_eq!(text.lines().count(), good + header_lines, "{f:?}");

@@ -4,7 +4,7 @@
 //!
 //! | format | layout (source) | angles |
 //! |---|---|---|
-//! | [`Format::Odm`] | ODM `geo.txt`: first line the projection (`EPSG:4326`), then space-separated `image_name geo_x geo_y geo_z yaw pitch roll horz_accuracy vert_accuracy` with x = longitude, y = latitude (OpenDroneMap docs, "Image geolocation files") | camera yaw/pitch/roll (ODM reads angles, not ω/φ/κ) |
+//! | [`Format::Odm`] | ODM `geo.txt`: first line the projection (`EPSG:4326`), then space-separated `image_name geo_x geo_y geo_z yaw pitch roll horz_accuracy vert_accuracy` with x = longitude, y = latitude (OpenDroneMap docs, "Image geolocation files") | camera yaw/pitch/roll in ODM's convention (`opendm/geo.py` reads columns 5–7 as yaw, pitch, roll in degrees; nadir with the image top north = 0, 0, 0 — see [`super::pose`]) |
 //! | [`Format::Pix4d`] | Pix4D image geolocation and orientation file: no header (a `#` comment line is allowed), comma-separated `imagename, latitude, longitude, altitude, omega, phi, kappa, horizontal accuracy, vertical accuracy` — for WGS84 (EPSG:4326) the coordinate order is the CRS axis order, latitude first (Pix4D docs, "image geolocation and orientation import format") | ω/φ/κ, local ENU (true north) |
 //! | [`Format::Metashape`] | Metashape reference CSV, for *Import Reference* with columns label, X = longitude, Y = latitude, Z = altitude, rotation as *Omega, Phi, Kappa*, then X/Y/Z accuracy; a `#` comment header names the columns | ω/φ/κ, local ENU (true north) |
 //! | [`Format::Applanix`] | Applanix EO text as ArcGIS documents the POSPac export: the line `(position in Meters, orientation in Degrees, lat, long in Deg)`, a column-name line, then tab-separated `ID, # EVENT, TIME(s), EASTING, NORTHING, ELLIPSOID HEIGHT, OMEGA, PHI, KAPPA, LAT, LONG`; easting/northing in the UTM zone (WGS84) of the first exposure, TIME = GPS seconds of week | ω/φ/κ, UTM grid frame (grid north) |
@@ -29,6 +29,10 @@ pub enum Format {
     Metashape,
     /// Applanix (POSPac) EO text.
     Applanix,
+    /// RFC 7946 GeoJSON (see [`super::map`]).
+    Geojson,
+    /// OGC KML 2.2 (see [`super::map`]).
+    Kml,
 }
 
 impl std::str::FromStr for Format {
@@ -39,9 +43,11 @@ impl std::str::FromStr for Format {
             "pix4d" => Format::Pix4d,
             "metashape" => Format::Metashape,
             "applanix" => Format::Applanix,
+            "geojson" => Format::Geojson,
+            "kml" => Format::Kml,
             _ => {
                 return Err(format!(
-                    "unknown export format `{s}` (odm, pix4d, metashape, applanix)"
+                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml)"
                 ));
             }
         })
@@ -56,6 +62,8 @@ impl Format {
             Format::Pix4d => "pix4d_geolocation.csv",
             Format::Metashape => "metashape_reference.csv",
             Format::Applanix => "applanix_eo.txt",
+            Format::Geojson => "exposures.geojson",
+            Format::Kml => "exposures.kml",
         }
     }
 }
@@ -121,8 +129,9 @@ pub fn utm_epsg(zone: &Zone) -> Option<u32> {
     }
 }
 
-/// Write `eos` in `format`.
-pub fn export(
+/// Write `eos` in one of the tabular formats (`Odm`, `Pix4d`, `Metashape`, `Applanix`); the map
+/// formats are written by [`super::map`] (`podd::export::export` dispatches).
+pub fn export_table(
     format: Format,
     eos: &[ExportEo],
     opts: &ExportOptions,
@@ -135,7 +144,7 @@ pub fn export(
             s.push_str("EPSG:4326\n");
             for e in &eos {
                 let (lat, lon, h) = e.geodetic();
-                let [y, p, r] = e.yaw_pitch_roll_rad();
+                let [y, p, r] = e.odm_yaw_pitch_roll_rad();
                 let (ah, av) = e.accuracy_m();
                 let _ = writeln!(
                     s,
@@ -174,8 +183,7 @@ pub fn export(
             }
         }
         Format::Metashape => {
-            s.push_str("# Coordinate system: WGS 84 (EPSG::4326); rotation angles: Omega, Phi, Kappa (deg); heights ellipsoidal (m)\n");
-            s.push_str("#Label,X/Longitude,Y/Latitude,Z/Altitude,Omega,Phi,Kappa,X_est_acc,Y_est_acc,Z_est_acc\n");
+            s.push_str(METASHAPE_HEADER);
             for e in &eos {
                 let (lat, lon, h) = e.geodetic();
                 let [o, p, k] = e.opk_enu_rad();
@@ -198,24 +206,24 @@ pub fn export(
         }
         Format::Applanix => {
             let (lat0, lon0, _) = first.geodetic();
-            let (_, tm) = utm_for(lat0, lon0);
-            s.push_str("(position in Meters, orientation in Degrees, lat, long in Deg)\n");
-            let _ = writeln!(
-                s,
-                "ID\t# EVENT\tTIME(s)\tEASTING\tNORTHING\tELLIPSOID HEIGHT\tOMEGA\tPHI\tKAPPA\tLAT\tLONG"
-            );
+            let (zone, tm) = utm_for(lat0, lon0);
+            let week = first.mid_gps_ns.div_euclid(WEEK_NS);
+            s.push_str(&applanix_header(&zone, week));
             for e in &eos {
                 let (lat, lon, h) = e.geodetic();
                 let f = tm.forward(lat, lon).map_err(|x| ExportError::Projection(x.to_string()))?;
                 let ([o, p, k], _) = e.opk_grid_rad(&tm)?;
-                let sow_ns = e.mid_gps_ns.rem_euclid(WEEK_NS);
+                // Seconds since the start of the first exposure's week (past 604800 s when the
+                // recording crosses into the next week, so the times stay monotonic).
+                let t_ns = e.mid_gps_ns - week * WEEK_NS;
                 let _ = writeln!(
                     s,
-                    "{}\t{}\t{}.{:09}\t{:.3}\t{:.3}\t{:.3}\t{:.6}\t{:.6}\t{:.6}\t{:.9}\t{:.9}",
+                    "{}\t{}\t{}{}.{:09}\t{:.3}\t{:.3}\t{:.3}\t{:.6}\t{:.6}\t{:.6}\t{:.9}\t{:.9}",
                     image_name(&opts.image_name, e.frame),
                     e.frame,
-                    sow_ns / 1_000_000_000,
-                    sow_ns % 1_000_000_000,
+                    if t_ns < 0 { "-" } else { "" },
+                    t_ns.unsigned_abs() / 1_000_000_000,
+                    t_ns.unsigned_abs() % 1_000_000_000,
                     f.easting_m,
                     f.northing_m,
                     h,
@@ -227,8 +235,77 @@ pub fn export(
                 );
             }
         }
+        Format::Geojson | Format::Kml => {
+            return Err(ExportError::Read(format!("{format:?} is a map format (export::map)")));
+        }
     }
     Ok(s)
+}
+
+/// The Metashape header: `#` comment lines (Metashape's *Import CSV* dialog and
+/// `Chunk.importReference` skip them), naming the coordinate system, the angle convention and
+/// the columns, with the `columns` string of `importReference` that reads the file.
+pub const METASHAPE_HEADER: &str = "\
+# podd camera reference for Agisoft Metashape (File > Import > Import Reference, CSV, delimiter comma)
+# Coordinate system: WGS 84 (EPSG::4326); Z/Altitude is the height above the WGS 84 ellipsoid (m)
+# Rotation angles: Omega, Phi, Kappa (deg), map_from_camera = Rx(omega)*Ry(phi)*Rz(kappa) in the local east-north-up frame at the camera; camera x right, y up, z back
+# Accuracy (m, 1 sigma): X east, Y north, Z up
+# Python: chunk.euler_angles = Metashape.EulerAnglesOPK; chunk.importReference(path, Metashape.ReferenceFormatCSV, columns=\"nxyzabcXYZ\", delimiter=\",\", crs=Metashape.CoordinateSystem(\"EPSG::4326\"))
+#Label,X/Longitude,Y/Latitude,Z/Altitude,Omega,Phi,Kappa,X_accuracy,Y_accuracy,Z_accuracy
+";
+
+/// How many header lines [`export`] writes before the first exposure in `format`.
+pub fn header_lines(format: Format) -> usize {
+    match format {
+        Format::Odm | Format::Pix4d => 1,
+        Format::Geojson | Format::Kml => 0,
+        Format::Metashape => METASHAPE_HEADER.lines().count(),
+        Format::Applanix => applanix_header(&Zone::utm_for(0.0, 0.0), 0).lines().count(),
+    }
+}
+
+/// The Applanix header: the POSPac MMS EO file's parameter lines for the mapping frame (datum,
+/// projection, central meridian, grid origin, scale, false easting/northing — the lines
+/// OSSIM's `ossimApplanixEOFile` reads), the rotation sequence, the `Grid:` line naming the
+/// zone and datum, the GPS week of the `TIME(s)` column, then the unit line and the column
+/// names ArcGIS documents.
+pub fn applanix_header(zone: &Zone, gps_week: i64) -> String {
+    let cm_deg = zone.central_meridian_rad().to_degrees();
+    let (hemi, number) = match zone {
+        Zone::Utm { number, hemisphere: Hemisphere::South } => ("South", *number),
+        Zone::Utm { number, .. } => ("North", *number),
+        other => ("North", other.number()),
+    };
+    let west = cm_deg - 3.0;
+    let east = cm_deg + 3.0;
+    let ew = |d: f64| {
+        if d < 0.0 { format!("{:.0}W", -d) } else { format!("{d:.0}E") }
+    };
+    let stars = "*".repeat(96);
+    format!(
+        "{stars}\n\
+ podd exterior orientation export, in the layout of an Applanix POSPac MMS EO file\n\
+{stars}\n\
+ Mapping frame datum: WGS84 ; Mapping frame projection : UTM;\n\
+ central meridian = {cm_deg:.6} deg;\n\
+ latitude of the grid origin = 0.000000 deg; grid scale factor = {k:.6}:\n\
+ false easting = {fe:.6} m; false northing = {fn_:.6} m;\n\
+ Sequence of the rotation from mapping to image frame:\n\
+ First rotation is about the 'x' axis by the 'omega' angle.\n\
+ Second rotation is about the 'y' axis by the 'phi' angle.\n\
+ Third rotation is about the 'z' axis by the 'kappa' angle.\n\
+ Kappa cardinal rotation: 0.000 deg\n\
+ GPS week: {gps_week} (TIME(s) = GPS seconds since the start of this week)\n\
+ POS/AV Computed Data at Camera Perspective Centre\n\
+ Grid: UTM; Zone: UTM {hemi} {number} ({w} to {e}); Datum: WGS84; Ellipsoid: WGS 1984\n\
+(position in Meters, orientation in Degrees, lat, long in Deg)\n\
+ID\t# EVENT\tTIME(s)\tEASTING\tNORTHING\tELLIPSOID HEIGHT\tOMEGA\tPHI\tKAPPA\tLAT\tLONG\n",
+        k = zone.central_scale(),
+        fe = zone.false_easting_m(),
+        fn_ = zone.false_northing_m(),
+        w = ew(west),
+        e = ew(east),
+    )
 }
 
 /// The UTM zone an Applanix export of `eos` uses (EPSG code), for the report.

@@ -5,16 +5,20 @@
 //! * [`pose`] — what is exported of an EO and the angle conventions (ω/φ/κ frames,
 //!   yaw/pitch/roll).
 //! * [`formats`] — the file layouts.
+//! * [`map`] — GeoJSON and KML: exposure centres, image footprints, located targets and
+//!   their error ellipses.
 
 pub mod formats;
+pub mod map;
 pub mod pose;
 
 use std::path::Path;
 
-use crate::record::channels::EO;
+use crate::record::channels::{EO, TARGET};
 use crate::record::reader::{read_file, recording_files};
+use crate::record::replay::read_recording;
 
-pub use formats::{ExportOptions, Format, export};
+pub use formats::{ExportOptions, Format};
 pub use pose::{ExportEo, ExportError};
 
 /// Every `/eo` message of a recording (a file, or all files of a folder), in recorded order.
@@ -28,4 +32,58 @@ pub fn eos_from_recording(path: &Path) -> Result<Vec<ExportEo>, ExportError> {
         }
     }
     Ok(eos)
+}
+
+/// Everything a map export draws from a recording (a file, or all files of a folder): its
+/// `/eo` and `/target` messages in recorded order, and the camera and `[target]` surface of its
+/// recorded configuration (`podd.config` metadata, key `config.toml`), if it has one.
+pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError> {
+    let files = recording_files(path).map_err(|e| ExportError::Read(e.to_string()))?;
+    let rec = read_recording(&files).map_err(|e| ExportError::Read(e.to_string()))?;
+    let mut d = map::MapData::default();
+    for m in &rec.messages {
+        if m.topic == EO {
+            d.eos.push(ExportEo::from_json(&m.data).map_err(|e| ExportError::Read(e.to_string()))?);
+        } else if m.topic == TARGET {
+            d.targets.push(
+                serde_json::from_slice(&m.data)
+                    .map_err(|e| ExportError::Read(format!("/target message: {e}")))?,
+            );
+        }
+    }
+    if let Some(cfg) = &rec.config {
+        let camera = georef::camera::CameraModel::from_config(&cfg.camera)
+            .map_err(|e| ExportError::Read(format!("recorded camera: {e}")))?;
+        d.surface = Some(map::Surface { camera, target: cfg.target });
+    }
+    Ok(d)
+}
+
+/// Write `eos` in `format`. The map formats get exposure centres only here; footprints and
+/// targets need the recording ([`export_map`] with [`map_data_from_recording`]).
+pub fn export(
+    format: Format,
+    eos: &[ExportEo],
+    opts: &ExportOptions,
+) -> Result<String, ExportError> {
+    match format {
+        Format::Geojson | Format::Kml => {
+            export_map(format, &map::MapData { eos: eos.to_vec(), ..Default::default() }, opts)
+        }
+        f => formats::export_table(f, eos, opts),
+    }
+}
+
+/// Write `d` in `format`: GeoJSON or KML with everything in `d`; the tabular formats export
+/// `d.eos` as [`export`] does.
+pub fn export_map(
+    format: Format,
+    d: &map::MapData,
+    opts: &ExportOptions,
+) -> Result<String, ExportError> {
+    match format {
+        Format::Geojson => map::geojson(d, opts),
+        Format::Kml => map::kml(d, opts),
+        f => formats::export_table(f, &d.eos, opts),
+    }
 }

@@ -20,12 +20,16 @@
 //! image whose top points north (true north for ENU, grid north for grid) has ω = φ = κ = 0;
 //! top pointing east gives κ = −90°; looking 10° forward of nadir (top north) gives ω = +10°.
 //!
-//! # Yaw/pitch/roll
+//! # Yaw/pitch/roll (OpenDroneMap `geo.txt`)
 //!
-//! Camera body axes as DJI-style gimbal angles (ODM and Pix4D "yaw, pitch, roll"): x along the
-//! line of sight, y image right, z image down; `R_ned_from_body = Rz(yaw)·Ry(pitch)·Rx(roll)`.
-//! Looking at the horizon toward north is (0, 0, 0); nadir with the image top north is
-//! (0, −90°, 0). At pitch ±90° yaw and roll are one rotation: roll is set to 0.
+//! ODM's own convention, as its code reads `geo.txt` (`opendm/geo.py` takes columns 5–7 as yaw,
+//! pitch, roll in degrees; `opendm/photo.py` `compute_opk` turns them into ω/φ/κ without the
+//! DJI `90 + pitch` fix it applies to XMP gimbal tags). Camera body axes: x toward the image
+//! top, y image right, z along the line of sight (ODM's `cbb`: image x/y swapped, z flipped);
+//! `R_ned_from_body = Rz(yaw)·Ry(pitch)·Rx(roll)` (Bäumker's `cnb`). A nadir image whose top
+//! points north is (0, 0, 0); top east is yaw = 90°; pitch = +90° looks at the horizon ahead
+//! (toward the image top's azimuth). A near-nadir camera is far from the singularity (pitch
+//! ±90°), so its angles are as steady as the camera.
 
 use georef::attitude::ecef_from_enu;
 use georef::chain::CameraPose;
@@ -49,6 +53,9 @@ pub struct ExportEo {
     pub ecef_from_cam_wxyz: [f64; 4],
     /// Position σ north, east, down (m), from the EO covariance diagonal.
     pub position_sigma_ned_m: [f64; 3],
+    /// The EO's 6×6 pose covariance (position error in local NED, m², then attitude error as a
+    /// rotation vector in local NED, rad²), as [`ExposureEo::covariance`].
+    pub covariance: [[f64; 6]; 6],
     /// The engine flagged this EO untrustworthy.
     pub degraded: bool,
 }
@@ -61,6 +68,7 @@ impl From<&ExposureEo> for ExportEo {
             camera_ecef_m: eo.camera_ecef_m,
             ecef_from_cam_wxyz: eo.ecef_from_cam_wxyz,
             position_sigma_ned_m: [0, 1, 2].map(|i| eo.covariance[i][i].max(0.0).sqrt()),
+            covariance: eo.covariance,
             degraded: eo.flags.degraded,
         }
     }
@@ -89,12 +97,19 @@ impl ExportEo {
         let c = |i: usize| num(&format!("/camera_ecef_m/{i}"));
         let q = |i: usize| num(&format!("/ecef_from_cam_wxyz/{i}"));
         let s = |i: usize| num(&format!("/covariance/{i}/{i}")).map(|x| x.max(0.0).sqrt());
+        let mut covariance = [[0.0; 6]; 6];
+        for (r, row) in covariance.iter_mut().enumerate() {
+            for (c, x) in row.iter_mut().enumerate() {
+                *x = num(&format!("/covariance/{r}/{c}"))?;
+            }
+        }
         Ok(Self {
             frame,
             mid_gps_ns: int("/exposure/mid_gps_ns")?,
             camera_ecef_m: [c(0)?, c(1)?, c(2)?],
             ecef_from_cam_wxyz: [q(0)?, q(1)?, q(2)?, q(3)?],
             position_sigma_ned_m: [s(0)?, s(1)?, s(2)?],
+            covariance,
             degraded: v.pointer("/flags/degraded").and_then(|x| x.as_bool()).unwrap_or(true),
         })
     }
@@ -134,19 +149,20 @@ impl ExportEo {
         Ok((opk(grid_from_enu * self.enu_from_photo()), f.convergence_rad))
     }
 
-    /// Camera yaw/pitch/roll (rad) as described in the module docs.
-    pub fn yaw_pitch_roll_rad(&self) -> [f64; 3] {
+    /// OpenDroneMap camera yaw/pitch/roll (rad), as described in the module docs. At pitch
+    /// ±90° (camera level with the horizon) yaw and roll are one rotation: roll is set to 0.
+    pub fn odm_yaw_pitch_roll_rad(&self) -> [f64; 3] {
         let (lat, lon, _) = self.geodetic();
         let ecef_from_cam = self.pose().ecef_from_cam.to_rotation_matrix().into_inner();
         let ned_from_enu = Matrix3::new(0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0);
         let enu_from_ecef = ecef_from_enu(lat, lon).inverse().into_inner();
-        // Body x = optical z, body y = optical x, body z = optical y.
-        let cam_from_body = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0);
+        // Body x = image top = −optical y, body y = optical x, body z = optical z.
+        let cam_from_body = Matrix3::new(0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
         let r = ned_from_enu * enu_from_ecef * ecef_from_cam * cam_from_body;
         let s = (-r[(2, 0)]).clamp(-1.0, 1.0);
         let pitch = s.asin();
         if s.abs() > 1.0 - 1e-12 {
-            // Gimbal lock: R = Rz(yaw)·Ry(±90°); roll folded into yaw.
+            // R = Rz(yaw)·Ry(±90°): roll folded into yaw.
             [(-r[(0, 1)]).atan2(r[(1, 1)]), pitch, 0.0]
         } else {
             [r[(1, 0)].atan2(r[(0, 0)]), pitch, r[(2, 1)].atan2(r[(2, 2)])]

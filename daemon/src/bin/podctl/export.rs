@@ -1,6 +1,7 @@
-//! `podctl export --format odm|pix4d|metashape|applanix REC.mcap|DIR [--out FILE]`: the
-//! per-exposure camera positions and orientations of a recording's `/eo` channel in a
-//! photogrammetry tool's layout (see `podd::export::formats` for each layout and its source).
+//! `podctl export --format odm|pix4d|metashape|applanix|geojson|kml REC.mcap|DIR [--out FILE]`:
+//! the per-exposure camera positions and orientations of a recording's `/eo` channel in a
+//! photogrammetry tool's layout (see `podd::export::formats` for each layout and its source),
+//! or a map of exposures, footprints and located targets (`podd::export::map`).
 //!
 //! The file goes to `--out` (or standard output); a one-line summary goes to standard error, or
 //! with `--json` as an object (`"class":"EXPORT"`) to standard output when `--out` is given.
@@ -25,6 +26,10 @@ pub enum ExportFormat {
     Metashape,
     /// Applanix (POSPac) EO text, UTM.
     Applanix,
+    /// RFC 7946 GeoJSON: exposure centres, image footprints, located targets, 95 % ellipses.
+    Geojson,
+    /// KML 2.2 (Google Earth): the same as GeoJSON.
+    Kml,
 }
 
 impl From<ExportFormat> for Format {
@@ -34,6 +39,8 @@ impl From<ExportFormat> for Format {
             ExportFormat::Pix4d => Format::Pix4d,
             ExportFormat::Metashape => Format::Metashape,
             ExportFormat::Applanix => Format::Applanix,
+            ExportFormat::Geojson => Format::Geojson,
+            ExportFormat::Kml => Format::Kml,
         }
     }
 }
@@ -60,21 +67,30 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", a.recording.display()))?;
     anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());
     let total: u64 = files.iter().map(|f| std::fs::metadata(f).map_or(0, |m| m.len())).sum();
+    let format = Format::from(a.format);
     let bar = progress::bytes(total, "reading /eo");
-    let mut eos = Vec::new();
-    for f in &files {
-        // One file at a time, so the bar moves.
-        eos.extend(
-            export::eos_from_recording(f).with_context(|| format!("reading {}", f.display()))?,
-        );
-        bar.inc(std::fs::metadata(f).map_or(0, |m| m.len()));
+    let mut data = export::map::MapData::default();
+    if matches!(format, Format::Geojson | Format::Kml) {
+        // Targets and the recorded configuration too (one pass over all files).
+        data = export::map_data_from_recording(&a.recording)
+            .with_context(|| format!("reading {}", a.recording.display()))?;
+        bar.inc(total);
+    } else {
+        for f in &files {
+            // One file at a time, so the bar moves.
+            data.eos.extend(
+                export::eos_from_recording(f)
+                    .with_context(|| format!("reading {}", f.display()))?,
+            );
+            bar.inc(std::fs::metadata(f).map_or(0, |m| m.len()));
+        }
     }
     bar.finish_and_clear();
+    let eos = &data.eos;
     let degraded = eos.iter().filter(|e| e.degraded).count();
     let opts =
         ExportOptions { image_name: a.image_name.clone(), include_degraded: a.include_degraded };
-    let format = Format::from(a.format);
-    let text = export::export(format, &eos, &opts)
+    let text = export::export_map(format, &data, &opts)
         .with_context(|| format!("exporting {}", a.recording.display()))?;
     let exported = if a.include_degraded { eos.len() } else { eos.len() - degraded };
     let to_file = a.out.as_deref().filter(|p| p.as_os_str() != "-");
@@ -98,6 +114,8 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
             "exported": exported,
             "skipped_degraded": eos.len() - exported,
             "out": to_file.map(Path::display).map(|d| d.to_string()),
+            "targets": data.targets.len(),
+            "surface": data.surface.is_some(),
         });
         if to_file.is_some() {
             println!("{summary}");

@@ -124,7 +124,8 @@ enum Cmd {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
-    /// Per-exposure camera positions and orientations for photogrammetry tools.
+    /// Per-exposure camera positions and orientations for photogrammetry tools, or a GeoJSON/KML
+    /// map of exposures, footprints and located targets.
     Export {
         /// Layout.
         #[arg(long, value_enum)]

@@ -87,7 +87,7 @@ fn recording() -> &'static Path {
                         if n_eo.is_multiple_of(25) && !eo.flags.degraded {
                             for (u, v) in [(959.5, 539.5), (1800.0, 100.0)] {
                                 let t = locate(&camera, &daemon_cfg.target, eo, u, v).unwrap();
-                                rec.write_target(host_ns, &t).unwrap();
+                                rec.write_target(host_ns, &t, None).unwrap();
                             }
                         }
                     }

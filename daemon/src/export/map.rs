@@ -11,7 +11,8 @@
 //! * **located targets** — a Point per `/target` message of the recording, and its
 //!   **95 % horizontal error ellipse**: a 72-vertex polygon of the ellipse `xᵀ C⁻¹ x = 5.991`
 //!   (χ² with 2 degrees of freedom at 95 %, i.e. 2.4477 σ along each principal axis), C the 2×2
-//!   north/east covariance. C is the full covariance of georef's
+//!   north/east covariance. C is the target's recorded covariance (`cov_neu_m2`); for
+//!   recordings made before targets carried it, the full covariance of georef's
 //!   [`locate_with_covariance`] re-run for the request (its EO from the recording, the
 //!   recorded camera and `[target]`) when that reproduces the recorded point within 1 mm;
 //!   otherwise the recorded north/east σ's with no correlation (property `covariance`
@@ -146,10 +147,15 @@ pub fn ellipse(centre_ecef_m: &Vector3<f64>, cov_ne_m2: &Matrix2<f64>, full: boo
     }
 }
 
-/// The 95 % ellipse of a target: full covariance re-computed from its EO when possible (see
-/// the module docs), else its σ's.
+/// The 95 % ellipse of a target: its recorded north/east covariance (`cov_neu_m2`, recorded
+/// since 2026-12), else the full covariance re-computed from its EO when possible (see the
+/// module docs), else its σ's.
 pub fn target_ellipse(t: &Target, eos: &[ExportEo], surface: Option<&Surface>) -> Ellipse {
     let centre = Vector3::from(t.ecef_m);
+    let [nn, ne, _, ee, _, _] = t.cov_neu_m2;
+    if nn > 0.0 && ee > 0.0 {
+        return ellipse(&centre, &Matrix2::new(nn, ne, ne, ee), true);
+    }
     let full = surface.and_then(|s| {
         let eo = eos.iter().rev().find(|e| e.frame == t.frame)?;
         let cov = SMatrix::<f64, 6, 6>::from_fn(|r, c| eo.covariance[r][c]);

@@ -6,7 +6,6 @@
 //! The file goes to `--out` (or standard output); a one-line summary goes to standard error, or
 //! with `--json` as an object (`"class":"EXPORT"`) to standard output when `--out` is given.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -96,12 +95,8 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
     let to_file = a.out.as_deref().filter(|p| p.as_os_str() != "-");
     match to_file {
         Some(p) => std::fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
-        None => {
-            let mut out = std::io::stdout().lock();
-            out.write_all(text.as_bytes()).and_then(|_| out.flush()).or_else(|e| {
-                if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(()) } else { Err(e) }
-            })?;
-        }
+        // A closed stdout ends podctl quietly with 141 (podd::stdio).
+        None => podd::stdio::write_out(text.as_bytes())?,
     }
     let dest = to_file.map_or_else(|| "standard output".to_string(), |p| p.display().to_string());
     if a.json {
@@ -118,12 +113,12 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
             "surface": data.surface.is_some(),
         });
         if to_file.is_some() {
-            println!("{summary}");
+            podd::outln!("{summary}")?;
         } else {
-            eprintln!("{summary}");
+            podd::errln!("{summary}");
         }
     } else {
-        eprintln!(
+        podd::errln!(
             "podctl export: {exported} of {} exposures ({} degraded {}) from {} file(s) as {format:?} to {dest}",
             eos.len(),
             degraded,

@@ -5,7 +5,7 @@
 use protocols::can::CanFrame;
 use protocols::canopen::encoder::EncoderAxisConfig;
 use protocols::canopen::{CanOpenMessage, NmtState};
-use protocols::nmea::sentences::{Gga, Gst, Rmc, Zda};
+use protocols::nmea::sentences::{Gga, Gsa, Gst, Gsv, GsvSats, Rmc, SatIds, SatInView, Zda};
 use protocols::nmea::{Body, Message as NmeaMessage, NmeaDate, UtcTime as NmeaUtc};
 use protocols::novatel::enums::{ClockStatus, InsStatus, PositionType, TimeStatus, UtcStatus};
 use protocols::novatel::header::{Header, HeaderKind, LONG_HEADER_LEN, SHORT_HEADER_LEN};
@@ -15,7 +15,7 @@ use protocols::novatel::messages::{
 use protocols::trigger::{ExposureReport, PpsReport, TriggerMessage};
 
 use crate::devices::can_bus::CanMessage;
-use crate::devices::gnss::GnssFix;
+use crate::devices::gnss::{Constellation, GnssFix};
 use crate::devices::pos::{PosMessage, PosSolution};
 use crate::gps_time::{WEEK_NS, week_and_tow_ns};
 use crate::scenario::Scenario;
@@ -233,6 +233,8 @@ impl Encoders for ProtocolEncoders {
                 zone_hours: Some(0),
                 zone_minutes: Some(0),
             }),
+            "GSA" => return gsa(fix, out),
+            "GSV" => return gsv(fix, out),
             "GST" => Body::Gst(Gst {
                 utc_time: Some(utc),
                 range_rms_m: v.then_some(0.8),
@@ -287,4 +289,74 @@ impl Encoders for ProtocolEncoders {
             }
         }
     }
+}
+
+/// GSA: with talker GN one sentence per constellation (NMEA 4.11 system ids 1 GPS, 3 Galileo),
+/// else one for all; at most 12 used satellites each (the sentence's slots).
+fn gsa(fix: &GnssFix, out: &mut Vec<u8>) -> Result<(), WireError> {
+    let [pdop, hdop, vdop] = fix.dop.map_or([None; 3], |d| d.map(Some));
+    let groups: Vec<(Option<u8>, Vec<u16>)> = if fix.talker == "GN" {
+        [(Constellation::Gps, 1u8), (Constellation::Galileo, 3)]
+            .into_iter()
+            .map(|(c, sys)| {
+                let ids = fix
+                    .sky
+                    .iter()
+                    .filter(|s| s.used && s.constellation == c)
+                    .map(|s| s.id)
+                    .collect();
+                (Some(sys), ids)
+            })
+            .collect()
+    } else {
+        vec![(None, fix.sky.iter().filter(|s| s.used).map(|s| s.id).collect())]
+    };
+    for (system_id, ids) in groups {
+        let mut sat_ids = SatIds::default();
+        for id in ids.into_iter().take(12) {
+            sat_ids.push(id);
+        }
+        let body = Body::Gsa(Gsa {
+            selection_mode: Some('A'),
+            fix_type: Some(if fix.valid { 3 } else { 1 }),
+            sat_ids,
+            pdop,
+            hdop,
+            vdop,
+            system_id,
+            tdop: None,
+        });
+        protocols::nmea::encode::encode(&NmeaMessage::new(&fix.talker, body), out)
+            .map_err(|e| err("NMEA GSA", e))?;
+    }
+    Ok(())
+}
+
+/// GSV: per constellation (talkers GP, GA), four satellites a sentence.
+fn gsv(fix: &GnssFix, out: &mut Vec<u8>) -> Result<(), WireError> {
+    for (c, talker) in [(Constellation::Gps, "GP"), (Constellation::Galileo, "GA")] {
+        let sats: Vec<_> = fix.sky.iter().filter(|s| s.constellation == c).collect();
+        let n_msgs = sats.len().div_ceil(4).max(1);
+        for (k, chunk) in sats.chunks(4).enumerate() {
+            let mut v = GsvSats::default();
+            for s in chunk {
+                v.push(SatInView {
+                    id: Some(s.id),
+                    elevation_deg: Some(s.elevation_deg.round() as i16),
+                    azimuth_deg: Some((s.azimuth_deg.round() as u16) % 360),
+                    snr_dbhz: Some(s.snr_dbhz.round() as u8),
+                });
+            }
+            let body = Body::Gsv(Gsv {
+                num_msgs: Some(n_msgs as u8),
+                msg_num: Some(k as u8 + 1),
+                sats_in_view: Some(sats.len() as u16),
+                sats: v,
+                signal_id: None,
+            });
+            protocols::nmea::encode::encode(&NmeaMessage::new(talker, body), out)
+                .map_err(|e| err("NMEA GSV", e))?;
+        }
+    }
+    Ok(())
 }

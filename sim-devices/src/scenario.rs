@@ -570,7 +570,8 @@ pub struct GnssSpec {
     /// Fix rate, Hz (1–10).
     #[serde(default = "d_one")]
     pub rate_hz: f64,
-    /// Sentences per fix, in order (GGA, RMC, ZDA, GST).
+    /// Sentences per fix, in order (GGA, RMC, ZDA, GST, GSA, GSV; GSA/GSV add a modelled sky,
+    /// see `devices::gnss`).
     #[serde(default = "d_sentences")]
     pub sentences: Vec<String>,
     /// Talker id.
@@ -1061,8 +1062,8 @@ impl Scenario {
             return bad("gnss.delay_min_ms must be ≥ 0 and ≤ gnss.delay_max_ms".into());
         }
         for s in &self.gnss.sentences {
-            if !["GGA", "RMC", "ZDA", "GST"].contains(&s.as_str()) {
-                return bad(format!("gnss.sentences: {s:?} is not one of GGA RMC ZDA GST"));
+            if !["GGA", "RMC", "ZDA", "GST", "GSA", "GSV"].contains(&s.as_str()) {
+                return bad(format!("gnss.sentences: {s:?} is not one of GGA RMC ZDA GST GSA GSV"));
             }
         }
         for (axis, e) in [

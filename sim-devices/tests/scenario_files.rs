@@ -66,7 +66,7 @@ fn values_are_range_checked() {
             "resolution_bits = 40, zero_offset_deg = 12.5",
         ),
         ("start_utc = \"2026-05-10T02:30:00\"", "start_utc = \"yesterday\""),
-        ("sentences = [\"GGA\", \"RMC\", \"ZDA\", \"GST\"]", "sentences = [\"GGA\", \"XYZ\"]"),
+        ("sentences = [\"GGA\", \"GSA\"", "sentences = [\"GGA\", \"XYZ\""),
         ("focal_length_mm = 17.0", "focal_length_mm = 0.0"),
         ("cruise_speed_mps = 1.5", "cruise_speed_mps = -1.5"),
         ("north_m = { sigma = 0.02, tau_s = 60.0 }", "north_m = { sigma = 0.02, tau_s = 0.0 }"),

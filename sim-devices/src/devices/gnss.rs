@@ -1,6 +1,12 @@
 //! GNSS receiver model: fixes at 1–10 Hz with Gauss–Markov position errors, NMEA bursts
 //! 50–300 ms after each fix epoch, PPS edges at the top of every GPS second with jitter, and
 //! outages (no fix, no PPS).
+//!
+//! With GSA or GSV among the sentences the receiver also sees a sky ([`sky_view`]): nominal
+//! GPS (24 satellites, 6 planes at 55°, 26 560 km) and Galileo (24, 3 planes at 56°,
+//! 29 600 km) constellations on circular orbits, seen from the antenna above a 5° mask; it
+//! uses the highest `satellites` of them, and GGA's satellite count and HDOP, GSA's DOPs are
+//! that geometry's.
 
 use nalgebra::Vector3;
 use rand::{Rng, rngs::StdRng};
@@ -41,8 +47,113 @@ pub struct GnssFix {
     pub sigma_m: [f64; 3],
     /// Which sentences to send, in order.
     pub sentences: Vec<String>,
+    /// Satellites in view (empty unless GSA or GSV is sent, and during an outage).
+    pub sky: Vec<SatView>,
+    /// PDOP, HDOP, VDOP of the used satellites (None without a sky).
+    pub dop: Option<[f64; 3]>,
     /// Talker id.
     pub talker: String,
+}
+
+/// A constellation of [`sky_view`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Constellation {
+    /// GPS (NMEA talker GP, ids 1–32).
+    Gps,
+    /// Galileo (talker GA, ids 1–36).
+    Galileo,
+}
+
+/// One satellite as the receiver sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SatView {
+    /// Its constellation.
+    pub constellation: Constellation,
+    /// Satellite id within it (NMEA id).
+    pub id: u16,
+    /// Elevation, deg.
+    pub elevation_deg: f64,
+    /// Azimuth, deg from true north, [0, 360).
+    pub azimuth_deg: f64,
+    /// C/N0, dB-Hz (30 at the horizon to 50 at the zenith).
+    pub snr_dbhz: f64,
+    /// Used in the fix.
+    pub used: bool,
+}
+
+/// Elevation mask, deg.
+pub const ELEVATION_MASK_DEG: f64 = 5.0;
+const EARTH_RATE_RAD_S: f64 = 7.292_115_146_7e-5;
+
+/// The satellites above the mask from `antenna` at `gps_ns`, the highest `used` of them
+/// marked used, with the used geometry's (PDOP, HDOP, VDOP) (None with fewer than four).
+pub fn sky_view(antenna: &Geodetic, gps_ns: i64, used: usize) -> (Vec<SatView>, Option<[f64; 3]>) {
+    // (constellation, planes, per plane, inclination deg, radius m, period s)
+    let shells = [
+        (Constellation::Gps, 6u16, 4u16, 55.0f64, 26_559_700.0f64, 43_082.0f64),
+        (Constellation::Galileo, 3, 8, 56.0, 29_600_000.0, 50_680.0),
+    ];
+    let t = gps_ns as f64 * 1e-9;
+    let ant = antenna.to_ecef();
+    let r_ned = antenna.r_ecef_ned();
+    let mut sats = Vec::new();
+    for (c, planes, per, inc, radius, period) in shells {
+        let inc = inc.to_radians();
+        for p in 0..planes {
+            let raan = f64::from(p) * std::f64::consts::TAU / f64::from(planes);
+            for k in 0..per {
+                let u = f64::from(k) * std::f64::consts::TAU / f64::from(per)
+                    + f64::from(p) * 15f64.to_radians()
+                    + std::f64::consts::TAU * t / period;
+                let eci = Vector3::new(
+                    raan.cos() * u.cos() - raan.sin() * u.sin() * inc.cos(),
+                    raan.sin() * u.cos() + raan.cos() * u.sin() * inc.cos(),
+                    u.sin() * inc.sin(),
+                ) * radius;
+                let th = EARTH_RATE_RAD_S * t;
+                let ecef = Vector3::new(
+                    th.cos() * eci.x + th.sin() * eci.y,
+                    -th.sin() * eci.x + th.cos() * eci.y,
+                    eci.z,
+                );
+                let los = r_ned.transpose() * (ecef - ant);
+                let el = (-los.z).atan2(los.x.hypot(los.y)).to_degrees();
+                if el < ELEVATION_MASK_DEG {
+                    continue;
+                }
+                sats.push(SatView {
+                    constellation: c,
+                    id: p * per + k + 1,
+                    elevation_deg: el,
+                    azimuth_deg: los.y.atan2(los.x).to_degrees().rem_euclid(360.0),
+                    snr_dbhz: 30.0 + 20.0 * el.to_radians().sin(),
+                    used: false,
+                });
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..sats.len()).collect();
+    order.sort_by(|&a, &b| sats[b].elevation_deg.total_cmp(&sats[a].elevation_deg));
+    for &i in order.iter().take(used) {
+        sats[i].used = true;
+    }
+    // DOPs from the unit line-of-sight vectors (north, east, down) and a clock column.
+    let mut g = nalgebra::Matrix4::<f64>::zeros();
+    let mut n = 0;
+    for s in sats.iter().filter(|s| s.used) {
+        let (el, az) = (s.elevation_deg.to_radians(), s.azimuth_deg.to_radians());
+        let row = nalgebra::Vector4::new(el.cos() * az.cos(), el.cos() * az.sin(), -el.sin(), 1.0);
+        g += row * row.transpose();
+        n += 1;
+    }
+    let dop = (n >= 4).then(|| g.try_inverse()).flatten().map(|q| {
+        [
+            (q[(0, 0)] + q[(1, 1)] + q[(2, 2)]).sqrt(),
+            (q[(0, 0)] + q[(1, 1)]).sqrt(),
+            q[(2, 2)].sqrt(),
+        ]
+    });
+    (sats, dop)
 }
 
 /// A PPS edge.
@@ -122,6 +233,13 @@ impl GnssModel {
             let valid = faults.active(FaultKind::GnssOutage, None, t).is_none();
             let speed = (v.x * v.x + v.y * v.y).sqrt();
             let delay = uniform(&mut self.rng, self.delay_ms.0, self.delay_ms.1);
+            let wants_sky = self.spec.sentences.iter().any(|s| s == "GSA" || s == "GSV");
+            let (sky, dop) = if wants_sky && valid {
+                sky_view(&ant, t, self.spec.satellites as usize)
+            } else {
+                (Vec::new(), None)
+            };
+            let used = sky.iter().filter(|s| s.used).count() as u32;
             fixes.push(Timed {
                 ready_gps_ns: t + (delay * 1e6).round() as i64,
                 value: GnssFix {
@@ -131,8 +249,12 @@ impl GnssModel {
                     geodetic,
                     undulation_m: world.scenario.site.geoid_undulation_m,
                     quality: if valid { 4 } else { 0 },
-                    satellites: if valid { self.spec.satellites } else { 0 },
-                    hdop: self.spec.hdop,
+                    satellites: match (valid, dop) {
+                        (false, _) => 0,
+                        (true, Some(_)) => used,
+                        (true, None) => self.spec.satellites,
+                    },
+                    hdop: dop.map_or(self.spec.hdop, |d| d[1]),
                     speed_knots: speed * 3600.0 / 1852.0,
                     course_deg: v.y.atan2(v.x).to_degrees().rem_euclid(360.0),
                     sigma_m: [
@@ -141,6 +263,8 @@ impl GnssModel {
                         self.spec.vertical_error.sigma,
                     ],
                     sentences: self.spec.sentences.clone(),
+                    sky,
+                    dop,
                     talker: self.spec.talker.clone(),
                 },
             });

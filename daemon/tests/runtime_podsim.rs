@@ -109,7 +109,8 @@ print("SEEN", " ".join(sorted(seen)))
         let v = c.next();
         match v["class"].as_str() {
             Some("EO") => eos.push(v),
-            Some("TPV") => tpvs += 1,
+            // The POS's (the GNSS receiver's own TPVs come once a fix, 1 Hz).
+            Some("TPV") if v["device"] == d.join("pos").display().to_string().as_str() => tpvs += 1,
             _ => {}
         }
     }

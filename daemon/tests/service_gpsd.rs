@@ -412,10 +412,17 @@ fn unix_socket_requests() {
     w.write_all(b"\n?VERSION;\n").unwrap();
     assert_eq!(next()["class"], "ERROR");
     assert_eq!(next()["class"], "VERSION");
-    // Not watching: published messages do not arrive; after ?WATCH they do.
+    // Not watching: published messages do not arrive; after ?WATCH they do. As in gpsd,
+    // enable alone leaves json off (nothing streams) and json alone enables.
     w.write_all(b"?WATCH={\"enable\":true};\n").unwrap();
     assert_eq!(next()["class"], "DEVICES");
-    assert_eq!(next()["class"], "WATCH");
+    let wa = next();
+    assert_eq!((wa["class"].as_str(), wa["json"].as_bool()), (Some("WATCH"), Some(false)));
+    rig.hub.publish(&Message::Att(Att::from_eo(DEV, &eo(4), Some(18))));
+    w.write_all(b"?WATCH={\"json\":true};\n").unwrap();
+    assert_eq!(next()["class"], "DEVICES", "the ATT published before json:true is not sent");
+    let wa = next();
+    assert_eq!((wa["enable"].as_bool(), wa["json"].as_bool()), (Some(true), Some(true)));
     rig.hub.publish(&Message::Att(Att::from_eo(DEV, &eo(4), Some(18))));
     assert_eq!(next()["class"], "ATT");
     // A client that goes away is forgotten (no queue kept for it).
@@ -471,4 +478,51 @@ fn a_watching_client_gets_its_broadcast_target_once() {
     assert_eq!((t["class"].as_str(), t["u"].as_f64()), (Some("TARGET"), Some(3.0)));
     assert_eq!(next()["class"], "ERROR");
     assert_eq!(next()["class"], "VERSION", "no second TARGET copy");
+}
+
+/// `nmea` and `raw` watchers get device data as gpsd's `raw_report`/`pseudonmea_report` send
+/// it: sentences to nmea and raw ≥ 1, binary verbatim to raw 2, hex dumps to raw 1, pseudo-NMEA
+/// to nmea only; each filtered by `device`.
+#[test]
+fn nmea_and_raw_watchers() {
+    use podd::service::gpsd_json::RawKind;
+    let rig = Rig::start(64, None, Arc::new(NoLocator));
+    let open = |watch: &str| {
+        let s = TcpStream::connect(rig.addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut w = s.try_clone().unwrap();
+        let mut r = BufReader::new(s);
+        w.write_all(format!("{watch}\n").as_bytes()).unwrap();
+        for _ in 0..3 {
+            let mut l = String::new();
+            r.read_line(&mut l).unwrap(); // VERSION, DEVICES, WATCH
+        }
+        (r, w)
+    };
+    let (mut nmea, _w1) = open(r#"?WATCH={"nmea":true}"#);
+    let (mut raw1, _w2) = open(r#"?WATCH={"raw":1}"#);
+    let (mut raw2, _w3) = open(r#"?WATCH={"raw":2,"device":"/dev/pos"}"#);
+    let (mut json, _w4) = open(r#"?WATCH={"json":true}"#);
+    wait_for("four watchers", || rig.hub.client_stats().iter().filter(|c| c.watching).count() == 4);
+    let gga = "$GNGGA,120000.00,3031.698,N,11421.432,E,4,18,0.9,40.000,M,-10.000,M,,*68\r\n";
+    assert_eq!(rig.hub.publish_raw("/dev/gnss", RawKind::Sentence, gga.as_bytes()), 2);
+    assert_eq!(rig.hub.publish_raw("/dev/pos", RawKind::Binary, &[0xaa, 0x44, 0x12]), 1);
+    let hex = podd::service::gpsd_json::hexdump_line(&[0xaa, 0x44, 0x12]);
+    assert_eq!(rig.hub.publish_raw("/dev/pos", RawKind::Packet, hex.as_bytes()), 1);
+    let pseudo = "$GPZDA,120000.000,23,12,2026,00,00*51\r\n";
+    assert_eq!(rig.hub.publish_raw("/dev/pos", RawKind::PseudoNmea, pseudo.as_bytes()), 1);
+    rig.hub.publish(&Message::Tpv(Tpv::from_eo(DEV, &eo(1), Some(18))));
+    let line = |r: &mut BufReader<TcpStream>| {
+        let mut l = String::new();
+        r.read_line(&mut l).unwrap();
+        l
+    };
+    assert_eq!(line(&mut nmea), gga);
+    assert_eq!(line(&mut nmea), pseudo);
+    assert_eq!(line(&mut raw1), gga);
+    assert_eq!(line(&mut raw1), "aa4412\r\n");
+    let mut b = [0u8; 3];
+    std::io::Read::read_exact(&mut raw2, &mut b).unwrap();
+    assert_eq!(b, [0xaa, 0x44, 0x12], "verbatim, and only its device");
+    assert!(line(&mut json).starts_with("{\"class\":\"TPV\""), "json gets no device data");
 }

@@ -205,19 +205,45 @@ fn version_watch_devices_pps() {
         (v["class"].as_str(), v["proto_major"].as_u64(), v["proto_minor"].as_u64()),
         (Some("VERSION"), Some(3), Some(14))
     );
+    // gpsd 3.22's json_watch_read (checked against gpsd itself: `?WATCH={"enable":true}` there
+    // answers `"json":false` and streams nothing): enable defaults to true, json/nmea/raw keep
+    // their value, pps/scaled/split24/timing/device reset.
     let mut w = Watch::default();
     w.apply(&WatchArgs { enable: Some(true), ..WatchArgs::default() });
-    assert!(w.enable && w.json, "json follows enable");
+    assert!(w.enable && !w.json, "json does not follow enable");
+    assert!(!w.wants(&Message::Tpv(Tpv::default())));
+    w.apply(&WatchArgs { json: Some(true), pps: Some(true), ..WatchArgs::default() });
+    assert!(w.enable && w.json && w.pps, "no enable: enabled");
     let v = json(&Message::Watch(w.clone()));
     assert_eq!(v["enable"], true);
     assert!(w.wants(&Message::Tpv(Tpv::default())));
+    // gpsmon's request: raw 2 (json kept from before), pps.
+    w.apply(&WatchArgs { raw: Some(2), pps: Some(true), ..WatchArgs::default() });
+    assert_eq!((w.enable, w.json, w.raw, w.pps), (true, true, 2, true));
+    w.apply(&WatchArgs { nmea: Some(true), ..WatchArgs::default() });
+    assert_eq!((w.nmea, w.raw, w.pps), (true, 2, false), "raw kept, pps reset");
+    assert!(w.raw_for("/dev/x", RawKind::Sentence) && w.raw_for("/dev/x", RawKind::Binary));
+    assert!(w.raw_for("/dev/x", RawKind::PseudoNmea) && !w.raw_for("/dev/x", RawKind::Packet));
+    w.apply(&WatchArgs {
+        raw: Some(1),
+        nmea: Some(false),
+        json: Some(true),
+        ..WatchArgs::default()
+    });
+    assert!(w.raw_for("/dev/x", RawKind::Packet) && !w.raw_for("/dev/x", RawKind::Binary));
+    assert!(w.raw_for("/dev/x", RawKind::Sentence) && !w.raw_for("/dev/x", RawKind::PseudoNmea));
     assert!(!w.wants(&Message::Pps(TimeOffset::default())), "PPS only with pps:true");
     w.apply(&WatchArgs { device: Some("/dev/ttyS1".into()), ..WatchArgs::default() });
     let from = |d: &str| Message::Tpv(Tpv { device: d.into(), ..Tpv::default() });
     assert!(w.wants(&from("/dev/ttyS1")) && !w.wants(&from("/dev/ttyUSB0")), "device filter");
+    assert!(w.raw_for("/dev/ttyS1", RawKind::Sentence) && !w.raw_for("/dev/x", RawKind::Sentence));
     assert_eq!(json(&Message::Watch(w.clone()))["device"], "/dev/ttyS1");
+    w.apply(&WatchArgs::default());
+    assert!(w.wants(&from("/dev/ttyUSB0")), "device resets to every device");
     w.apply(&WatchArgs { enable: Some(false), ..WatchArgs::default() });
     assert!(!w.wants(&Message::Tpv(Tpv::default())));
+    assert!(!w.raw_for("/dev/x", RawKind::Sentence), "nothing raw when disabled");
+    assert_eq!(hexdump_line(&[0xaa, 0x44, 0x12, 0x1c]), "aa44121c\r\n");
 
     let d = Device {
         path: "/dev/ttyUSB0".into(),

@@ -31,13 +31,14 @@ use tokio::sync::mpsc;
 use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
 use super::health::{HealthTracker, clock_report};
 use super::locate::{LocateState, Located, RuntimeLocator};
-use super::outputs::{HostInstant, PosPublisher, chrony_sample, pps, toff};
+use super::nmea_out::{GnssOut, GnssReports};
+use super::outputs::{HostInstant, PosOut, PosPublisher, chrony_sample, pps, toff};
 use crate::record::live::RecordingPipeline;
 use crate::record::replay::{CONFIG_SOURCE_KEY, CONFIG_TOML_KEY};
 use crate::record::writer::{RecordError, Recorder, RecorderConfig};
 use crate::service::chrony::ChronySock;
 use crate::service::config::{self, Config, ConfigError, DeviceId, InputRole};
-use crate::service::gpsd_json::{Device, Eo, Message};
+use crate::service::gpsd_json::{Device, Eo, Message, RawKind, hexdump_line};
 use crate::service::notify::Notifier;
 use crate::service::server::{Hub, Server, ServerConfig};
 use crate::service::signals::{ServiceSignal, Signals};
@@ -218,6 +219,9 @@ struct Daemon {
     dev_rx: mpsc::Receiver<DeviceMsg>,
     health: HealthTracker,
     pos_pub: PosPublisher,
+    gnss_reports: GnssReports,
+    /// Frames the POS bytes again only while a client wants them hex-dumped (`raw` = 1).
+    pos_hex: Option<protocols::novatel::framer::Framer>,
     chrony: Option<ChronySock>,
     /// Devices not yet open or failed since start (READY=1 waits for them).
     pending: HashSet<String>,
@@ -249,6 +253,20 @@ fn device_path(c: &Config, name: &str) -> Option<String> {
             .map(str::to_string)
             .or_else(|| other.strip_prefix("gpio:").map(str::to_string)),
     }
+}
+
+/// The GNSS receiver's name in TPV/SKY and its sentences' device (its `DEVICES` path).
+fn gnss_device(c: &Config) -> String {
+    c.devices.gnss.as_ref().map(|g| g.path.display().to_string()).unwrap_or_default()
+}
+
+/// The host clock's UTC year (for two-digit NMEA years).
+fn host_year() -> u16 {
+    let days = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| (d.as_secs() / 86_400) as i64)
+        .unwrap_or(0);
+    u16::try_from(podd_core::clock::gps_time::civil_from_days(days).0).unwrap_or(2000)
 }
 
 fn gpsd_devices(c: &Config) -> Vec<Device> {
@@ -324,6 +342,7 @@ impl Daemon {
             config.engine.pos_sigma_max_age_ns,
         );
         let chrony = config.outputs.chrony_sock.as_deref().map(ChronySock::new);
+        let gnss_reports = GnssReports::new(&gnss_device(&config), host_year());
         Ok(Daemon {
             path,
             config,
@@ -339,6 +358,8 @@ impl Daemon {
             dev_rx,
             health,
             pos_pub,
+            gnss_reports,
+            pos_hex: None,
             chrony,
             pending,
             ready: false,
@@ -386,8 +407,10 @@ impl Daemon {
             DeviceEvent::Serial(SerialEvent::Data(chunk)) => {
                 self.health.device(&name).events += 1;
                 let kind = if msg.id == DeviceId::Pos {
+                    self.pos_raw(&chunk.bytes);
                     EventKind::PosBytes(chunk.bytes)
                 } else {
+                    self.gnss_out(&chunk.bytes);
                     EventKind::GnssBytes(chunk.bytes)
                 };
                 Event { host_ns: chunk.rx_mono_ns, kind }
@@ -495,6 +518,41 @@ impl Daemon {
         self.push(&ev);
     }
 
+    /// POS bytes to `raw` watchers: verbatim (`raw` = 2) and hex-dumped per frame (`raw` = 1).
+    fn pos_raw(&mut self, bytes: &[u8]) {
+        let dev = self.config.devices.pos.path.display().to_string();
+        self.hub.publish_raw(&dev, RawKind::Binary, bytes);
+        if !self.hub.wants_raw(&dev, RawKind::Packet) {
+            self.pos_hex = None;
+            return;
+        }
+        let f = self.pos_hex.get_or_insert_with(protocols::novatel::framer::Framer::new);
+        f.feed(bytes);
+        while let Some(ev) = f.poll_ref() {
+            if let protocols::novatel::framer::EventRef::Frame(fr) = ev {
+                self.hub.publish_raw(&dev, RawKind::Packet, hexdump_line(fr.bytes()).as_bytes());
+            }
+        }
+    }
+
+    /// GNSS bytes: sentences to `nmea`/`raw` watchers, TPV and SKY per fix cycle.
+    fn gnss_out(&mut self, bytes: &[u8]) {
+        let mut out = Vec::new();
+        let leap = self.leap();
+        self.gnss_reports.on_bytes(bytes, leap, &mut out);
+        let dev = gnss_device(&self.config);
+        for o in out {
+            match o {
+                GnssOut::Sentence(s) => {
+                    self.hub.publish_raw(&dev, RawKind::Sentence, s.as_bytes());
+                }
+                GnssOut::Report(m) => {
+                    self.hub.publish(&m);
+                }
+            }
+        }
+    }
+
     fn pulse_role(&self, id: &DeviceId) -> Option<InputRole> {
         match id {
             DeviceId::Pps(p) => {
@@ -534,9 +592,19 @@ impl Daemon {
     fn publish(&mut self, out: &[Output]) {
         let leap = self.leap();
         let mut msgs = Vec::new();
+        let pos_dev = self.config.devices.pos.path.display().to_string();
+        let nmea = self.hub.wants_raw(&pos_dev, RawKind::PseudoNmea);
+        let geoid = self.gnss_reports.geoid_sep_m();
+        let mut pos_out = PosOut::default();
         for o in out {
             match o {
-                Output::Decoded(d) => self.pos_pub.on_log(d, leap, &mut msgs),
+                Output::Decoded(d) => {
+                    self.pos_pub.on_log(d, leap, geoid, nmea, &mut pos_out);
+                    msgs.append(&mut pos_out.messages);
+                    for l in pos_out.sentences.drain(..) {
+                        self.hub.publish_raw(&pos_dev, RawKind::PseudoNmea, l.as_bytes());
+                    }
+                }
                 Output::Eo(eo) => {
                     self.health.on_eo(eo);
                     self.locate.lock().unwrap_or_else(|p| p.into_inner()).store.push(**eo);
@@ -742,6 +810,9 @@ impl Daemon {
             );
         } else {
             self.hub.set_devices(gpsd_devices(&new));
+        }
+        if gnss_device(&new) != gnss_device(&self.config) {
+            self.gnss_reports = GnssReports::new(&gnss_device(&new), host_year());
         }
         self.config = new;
         self.text = text;

@@ -14,12 +14,14 @@
 //! * [`locate`] — `?LOCATE` → TARGET against the recent EOs, replayable.
 //! * [`health`] — per-device counters, HEALTH and CLOCK.
 //! * [`outputs`] — TPV/ATT rate limiting, TOFF/PPS and chrony samples.
+//! * [`nmea_out`] — the GNSS receiver's NMEA → sentences, TPV, SKY; pseudo-NMEA for the POS.
 //! * [`daemon`] — the loop, signals and sd_notify.
 
 pub mod daemon;
 pub mod devices;
 pub mod health;
 pub mod locate;
+pub mod nmea_out;
 pub mod outputs;
 
 pub use daemon::{RuntimeError, run};

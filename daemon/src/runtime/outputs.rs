@@ -1,10 +1,11 @@
-//! What the fusion loop publishes besides EOs: TPV + ATT from the POS solutions (rate-limited),
-//! TOFF and PPS, and the chrony SOCK samples.
+//! What the fusion loop publishes besides EOs: TPV + ATT (and, for `nmea` watchers, pseudo-NMEA)
+//! from the POS solutions (rate-limited), TOFF and PPS, and the chrony SOCK samples.
 
 use crate::service::chrony::{Leap, SockSample};
 use crate::service::gpsd_json::{Att, Message, TimeOffset, Tpv};
 use podd_core::fusion::engine::{Engine, Input, PosSample, PosSigma};
 use podd_core::pipeline::DecodedLog;
+use protocols::novatel::messages::Message as Log;
 
 use super::health::gps_to_unix_ns;
 
@@ -16,6 +17,16 @@ pub struct PosPublisher {
     last_gps_ns: Option<i64>,
     sigma: Option<PosSigma>,
     sigma_max_age_ns: i64,
+    undulation_m: Option<f64>,
+}
+
+/// What one POS solution gives the socket.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PosOut {
+    /// TPV then ATT.
+    pub messages: Vec<Message>,
+    /// Pseudo-NMEA sentences (each with CR LF), when asked for.
+    pub sentences: Vec<String>,
 }
 
 impl PosPublisher {
@@ -29,35 +40,56 @@ impl PosPublisher {
             last_gps_ns: None,
             sigma: None,
             sigma_max_age_ns,
+            undulation_m: None,
         }
     }
 
-    /// The messages to publish for one decoded log (none, or TPV then ATT).
-    pub fn on_log(&mut self, log: &DecodedLog, leap_s: Option<i32>, out: &mut Vec<Message>) {
+    /// What to publish for one decoded log (nothing, or TPV then ATT, and the pseudo-NMEA
+    /// sentences when `nmea`). The geoid separation (TPV `geoidSep`, `altMSL`; GGA altitude)
+    /// is the POS's own undulation when it logs one (INSPVAX, BESTPOS), else `gnss_geoid_m`,
+    /// the GNSS receiver's on the same pod (its GGA), else unknown.
+    pub fn on_log(
+        &mut self,
+        log: &DecodedLog,
+        leap_s: Option<i32>,
+        gnss_geoid_m: Option<f64>,
+        nmea: bool,
+        out: &mut PosOut,
+    ) {
+        match &log.message {
+            Log::InsPvaX(x) => self.undulation_m = Some(f64::from(x.undulation_m)),
+            Log::BestPos(b) => self.undulation_m = Some(f64::from(b.undulation_m)),
+            _ => {}
+        }
+        let geoid = self.undulation_m.or(gnss_geoid_m);
         for i in &log.inputs {
             match i {
                 Input::PosSigma(s) => self.sigma = Some(*s),
-                Input::Pos { sample, .. } => {
-                    if let Some(m) = self.solution(sample, leap_s) {
-                        out.extend(m);
-                    }
-                }
+                Input::Pos { sample, .. } => self.solution(sample, leap_s, geoid, nmea, out),
                 _ => {}
             }
         }
     }
 
-    fn solution(&mut self, s: &PosSample, leap_s: Option<i32>) -> Option<[Message; 2]> {
+    fn solution(
+        &mut self,
+        s: &PosSample,
+        leap_s: Option<i32>,
+        geoid: Option<f64>,
+        nmea: bool,
+        out: &mut PosOut,
+    ) {
         if self.last_gps_ns.is_some_and(|t| s.gps_ns - t < self.min_interval_ns && s.gps_ns >= t) {
-            return None;
+            return;
         }
         self.last_gps_ns = Some(s.gps_ns);
         let sigma =
             self.sigma.as_ref().filter(|x| (s.gps_ns - x.gps_ns).abs() <= self.sigma_max_age_ns);
-        Some([
-            Message::Tpv(Tpv::from_pos(&self.device, s, leap_s, sigma, None, None)),
-            Message::Att(Att::from_pos(&self.device, s, leap_s)),
-        ])
+        out.messages.push(Message::Tpv(Tpv::from_pos(&self.device, s, leap_s, sigma, None, geoid)));
+        out.messages.push(Message::Att(Att::from_pos(&self.device, s, leap_s)));
+        if nmea {
+            out.sentences.extend(super::nmea_out::pseudo_nmea(s, sigma, leap_s, geoid));
+        }
     }
 }
 

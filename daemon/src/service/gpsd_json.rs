@@ -7,7 +7,7 @@
 //! object per line ending in CR LF (the Python client insists on `}\r\n`), with a `class`
 //! attribute; like gpsd, absent or non-finite values are omitted, never `null`.
 //!
-//! gpsd classes: VERSION, DEVICES/DEVICE, WATCH, POLL, TPV, ATT, PPS, TOFF, ERROR. podd's:
+//! gpsd classes: VERSION, DEVICES/DEVICE, WATCH, POLL, TPV, SKY, ATT, PPS, TOFF, ERROR. podd's:
 //! EO (one per exposure), TARGET (answer to `?LOCATE`), CLOCK (per-source sync state), HEALTH.
 //! Error estimates follow gpsd's convention of 95 % confidence: 1.96σ per axis, 2.4477σ for a
 //! circular horizontal error (`eph`), from the 1σ values podd carries.
@@ -28,34 +28,37 @@ pub const K95_1D: f64 = 1.96;
 /// 95 % factor for a circular 2-D normal error (√(−2 ln 0.05)).
 pub const K95_2D: f64 = 2.4477;
 
-/// `?WATCH` arguments (every field optional, unknown ones ignored as gpsd does).
+/// `?WATCH` arguments (every field optional, unknown ones ignored as gpsd does). How an absent
+/// field is read is gpsd's (`json_watch_read` of gpsd 3.22): see [`Watch::apply`].
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct WatchArgs {
-    /// Start (true) or stop (false) streaming.
+    /// Start (true, the default when absent) or stop (false) streaming.
     #[serde(default)]
     pub enable: Option<bool>,
-    /// JSON reports.
+    /// JSON reports (absent: unchanged).
     #[serde(default)]
     pub json: Option<bool>,
-    /// NMEA pseudo-sentences (not supported: podd sends JSON only).
+    /// NMEA: a textual device's sentences as received, pseudo-NMEA made from a binary
+    /// device's solution (absent: unchanged).
     #[serde(default)]
     pub nmea: Option<bool>,
-    /// Raw device data (not supported).
+    /// Raw device data: 1 textual sentences as received and binary packets hex-dumped, 2 binary
+    /// data verbatim (absent: unchanged).
     #[serde(default)]
     pub raw: Option<i64>,
-    /// Scaled AIS/subframe data (meaningless here, echoed).
+    /// Scaled AIS/subframe data (meaningless here, echoed; absent: false).
     #[serde(default)]
     pub scaled: Option<bool>,
-    /// Timing information.
+    /// Timing information (absent: false).
     #[serde(default)]
     pub timing: Option<bool>,
-    /// AIS split type 24 (meaningless here, echoed).
+    /// AIS split type 24 (meaningless here, echoed; absent: false).
     #[serde(default)]
     pub split24: Option<bool>,
-    /// PPS/TOFF reports.
+    /// PPS/TOFF reports (absent: false).
     #[serde(default)]
     pub pps: Option<bool>,
-    /// Only this device.
+    /// Only this device (absent: every device).
     #[serde(default)]
     pub device: Option<String>,
 }
@@ -204,6 +207,15 @@ pub fn iso8601_utc(gps_ns: i64, leap_s: i32) -> String {
     format!("{y:04}-{m:02}-{d:02}T{h:02}:{min:02}:{s:02}.{ms:03}Z")
 }
 
+/// ISO 8601 UTC with milliseconds from a UTC time in ns since the Unix epoch.
+pub fn iso8601_unix_ns(unix_ns: i64) -> String {
+    let days = unix_ns.div_euclid(86_400 * NS_PER_S);
+    let ms = unix_ns.rem_euclid(86_400 * NS_PER_S) / 1_000_000;
+    let (y, m, d) = civil_from_days(days);
+    let (h, min, s, ms) = (ms / 3_600_000, ms / 60_000 % 60, ms / 1000 % 60, ms % 1000);
+    format!("{y:04}-{m:02}-{d:02}T{h:02}:{min:02}:{s:02}.{ms:03}Z")
+}
+
 fn fin(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
@@ -290,13 +302,13 @@ impl<T> Tagged<T> {
 /// `WATCH` (the client's current watch policy).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Watch {
-    /// Streaming on.
+    /// Streaming on (gpsd's `watcher`).
     pub enable: bool,
     /// JSON reports on.
     pub json: bool,
-    /// NMEA off (not supported).
+    /// NMEA on: sentences of NMEA devices, pseudo-NMEA of binary ones.
     pub nmea: bool,
-    /// Raw off (not supported).
+    /// Raw mode: 0 off, 1 sentences + hex-dumped binary packets, 2 verbatim.
     pub raw: i64,
     /// Echoed.
     pub scaled: bool,
@@ -306,27 +318,44 @@ pub struct Watch {
     pub split24: bool,
     /// PPS/TOFF reports.
     pub pps: bool,
-    /// Only reports from this device (TPV, ATT, PPS, TOFF); podd's own classes always pass.
+    /// Only reports from this device (TPV, SKY, ATT, PPS, TOFF, NMEA and raw data); podd's own
+    /// classes always pass.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub device: Option<String>,
 }
 
+/// What a device's raw data is, for [`Watch::raw_for`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RawKind {
+    /// A textual (NMEA) sentence as the device sent it: to `raw` ≥ 1 or `nmea` clients.
+    Sentence,
+    /// Binary bytes from the device: verbatim to `raw` = 2 clients (`raw` = 1 gets a
+    /// [`RawKind::Packet`] hex dump instead).
+    Binary,
+    /// One complete binary packet, for the `raw` = 1 hex dump.
+    Packet,
+    /// A pseudo-NMEA sentence podd made from a binary device's solution: to `nmea` clients.
+    PseudoNmea,
+}
+
 impl Watch {
-    /// Applies a `?WATCH={…}` argument. `json` follows `enable` when not given, as gpsd does.
+    /// Applies a `?WATCH={…}` argument the way gpsd 3.22's `json_watch_read` does: `enable`
+    /// defaults to true; `json`, `nmea` and `raw` keep their value when absent; `pps`,
+    /// `scaled`, `split24` and `timing` default to false; `device` to every device.
     pub fn apply(&mut self, a: &WatchArgs) {
-        if let Some(e) = a.enable {
-            self.enable = e;
-            self.json = a.json.unwrap_or(e);
-        } else if let Some(j) = a.json {
-            self.json = j;
-        }
-        self.scaled = a.scaled.unwrap_or(self.scaled);
-        self.timing = a.timing.unwrap_or(self.timing);
-        self.split24 = a.split24.unwrap_or(self.split24);
-        self.pps = a.pps.unwrap_or(self.pps);
-        if a.device.is_some() {
-            self.device = a.device.clone();
-        }
+        self.enable = a.enable.unwrap_or(true);
+        self.json = a.json.unwrap_or(self.json);
+        self.nmea = a.nmea.unwrap_or(self.nmea);
+        self.raw = a.raw.unwrap_or(self.raw);
+        self.scaled = a.scaled.unwrap_or(false);
+        self.timing = a.timing.unwrap_or(false);
+        self.split24 = a.split24.unwrap_or(false);
+        self.pps = a.pps.unwrap_or(false);
+        self.device = a.device.clone().filter(|d| !d.is_empty());
+    }
+
+    fn subscribed(&self, device: &str) -> bool {
+        self.enable && self.device.as_deref().is_none_or(|d| d == device)
     }
 
     /// Whether a streamed message of this class goes to a client with this policy.
@@ -336,6 +365,7 @@ impl Watch {
         }
         let from = match m {
             Message::Tpv(t) => Some(&t.device),
+            Message::Sky(s) => Some(&s.device),
             Message::Att(a) => Some(&a.device),
             Message::Pps(p) | Message::Toff(p) => {
                 if !self.pps {
@@ -345,11 +375,32 @@ impl Watch {
             }
             _ => None,
         };
-        match (&self.device, from) {
-            (Some(want), Some(from)) => want == from,
-            _ => true,
-        }
+        from.is_none_or(|d| self.subscribed(d))
     }
+
+    /// Whether raw data of `kind` from `device` goes to this client (gpsd's `raw_report` and
+    /// `pseudonmea_report`).
+    pub fn raw_for(&self, device: &str, kind: RawKind) -> bool {
+        self.subscribed(device)
+            && match kind {
+                RawKind::Sentence => self.raw > 0 || self.nmea,
+                RawKind::Binary => self.raw > 1,
+                RawKind::Packet => self.raw == 1,
+                RawKind::PseudoNmea => self.nmea,
+            }
+    }
+}
+
+/// gpsd's hex dump of a binary packet (`gpsd_hexdump`: two lowercase digits a byte, no
+/// separator), with the CR LF `raw_report` adds.
+pub fn hexdump_line(bytes: &[u8]) -> String {
+    use std::fmt::Write;
+    let mut s = String::with_capacity(bytes.len() * 2 + 2);
+    for b in bytes {
+        let _ = write!(s, "{b:02x}");
+    }
+    s.push_str("\r\n");
+    s
 }
 
 /// `TPV`: time, position, velocity.
@@ -495,6 +546,60 @@ impl Tpv {
         pos.status_ok &= eo.flags.pos_status_ok;
         Tpv::from_pos(device, &pos, leap_s, Some(&sigma), Some(eo.exposure.sigma_ns), None)
     }
+}
+
+/// One satellite in `SKY` (gpsd 3.22's names; PRN in gpsd's NMEA numbering: GPS 1–32, SBAS
+/// 33–64, GLONASS 65–96, Galileo 301–336, BeiDou 401–463).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SkySat {
+    /// PRN (see above).
+    #[serde(rename = "PRN")]
+    pub prn: u16,
+    /// Elevation, deg.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub el: Option<f64>,
+    /// Azimuth, deg from true north.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub az: Option<f64>,
+    /// Signal strength (C/N0), dB-Hz.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ss: Option<f64>,
+    /// Used in the current solution.
+    pub used: bool,
+    /// GNSS id (0 GPS, 1 SBAS, 2 Galileo, 3 BeiDou, 5 QZSS, 6 GLONASS).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gnssid: Option<u8>,
+    /// Satellite id within its GNSS.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub svid: Option<u16>,
+}
+
+/// `SKY`: the satellites a receiver sees (from its GSV sentences) and uses (GSA), with the
+/// dilutions of precision (GSA).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Sky {
+    /// Source device.
+    pub device: String,
+    /// UTC of the fix these belong to, ISO 8601.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time: Option<String>,
+    /// Horizontal dilution of precision.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hdop: Option<f64>,
+    /// Vertical dilution of precision.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vdop: Option<f64>,
+    /// Position (3-D) dilution of precision.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pdop: Option<f64>,
+    /// Satellites in view.
+    #[serde(rename = "nSat")]
+    pub n_sat: u32,
+    /// Satellites used.
+    #[serde(rename = "uSat")]
+    pub u_sat: u32,
+    /// The satellites.
+    pub satellites: Vec<SkySat>,
 }
 
 /// `ATT`: attitude.
@@ -739,8 +844,8 @@ pub struct Poll {
     /// Latest ATT per device.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub att: Vec<Tagged<Att>>,
-    /// Sky views (none: podd has no satellite data).
-    pub sky: Vec<serde_json::Value>,
+    /// Latest SKY per device (receivers that report satellites).
+    pub sky: Vec<Tagged<Sky>>,
 }
 
 /// `ERROR`.
@@ -773,6 +878,9 @@ pub enum Message {
     /// gpsd `TPV`.
     #[serde(rename = "TPV")]
     Tpv(Tpv),
+    /// gpsd `SKY`.
+    #[serde(rename = "SKY")]
+    Sky(Sky),
     /// gpsd `ATT`.
     #[serde(rename = "ATT")]
     Att(Att),

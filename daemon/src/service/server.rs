@@ -7,9 +7,11 @@
 //! task that writes its queue to the socket and reads its requests, so a client that never reads
 //! only stalls its own task. Request answers go through the same queue.
 //!
-//! On connect a client gets `VERSION` (as from gpsd); `?WATCH={"enable":true,…}` answers
-//! `DEVICES` then `WATCH` and starts the stream; `?POLL;` answers `POLL` with the latest TPV and
-//! ATT per device; `?LOCATE={…}` is answered by the runtime's [`Locator`] with `TARGET` (or
+//! On connect a client gets `VERSION` (as from gpsd); `?WATCH={…}` (enable defaults to true,
+//! gpsd's field semantics: [`Watch::apply`]) and `?WATCH;` answer `DEVICES` then `WATCH`; the
+//! stream then carries JSON (`json`), device sentences and pseudo-NMEA (`nmea`) and raw data
+//! (`raw`, [`Hub::publish_raw`]); `?POLL;` answers `POLL` with the latest TPV, ATT and SKY per
+//! device; `?LOCATE={…}` is answered by the runtime's [`Locator`] with `TARGET` (or
 //! `ERROR`); anything else gets `ERROR`. A request line longer than
 //! [`MAX_REQUEST_LEN`] is discarded with an `ERROR` up to the
 //! next newline.
@@ -28,8 +30,8 @@ use tokio::sync::{Notify, watch};
 use tokio::task::JoinHandle;
 
 use super::gpsd_json::{
-    Att, Device, Devices, Error, MAX_REQUEST_LEN, Message, Poll, Request, Tagged, Target, Tpv,
-    Version, Watch, parse_request_line,
+    Att, Device, Devices, Error, MAX_REQUEST_LEN, Message, Poll, RawKind, Request, Sky, Tagged,
+    Target, Tpv, Version, Watch, parse_request_line,
 };
 
 /// Answers `?LOCATE`: the runtime looks the frame's EO up and intersects the pixel's ray.
@@ -73,7 +75,7 @@ pub struct ClientStats {
 }
 
 struct ClientState {
-    queue: VecDeque<Arc<str>>,
+    queue: VecDeque<Arc<[u8]>>,
     watch: Watch,
 }
 
@@ -95,7 +97,7 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 
 impl Client {
     /// Appends, dropping the oldest when full. Returns whether one was dropped.
-    fn push(&self, line: Arc<str>) -> bool {
+    fn push(&self, line: Arc<[u8]>) -> bool {
         let mut s = lock(&self.state);
         let dropped = if s.queue.len() >= self.capacity {
             s.queue.pop_front();
@@ -115,6 +117,7 @@ impl Client {
 struct Latest {
     tpv: BTreeMap<String, Tpv>,
     att: BTreeMap<String, Att>,
+    sky: BTreeMap<String, Sky>,
 }
 
 struct HubInner {
@@ -161,23 +164,54 @@ impl Hub {
             Message::Att(a) => {
                 lock(&self.inner.latest).att.insert(a.device.clone(), a.clone());
             }
+            Message::Sky(k) => {
+                lock(&self.inner.latest).sky.insert(k.device.clone(), k.clone());
+            }
             _ => {}
         }
         self.inner.published.fetch_add(1, Ordering::Relaxed);
         let clients = lock(&self.inner.clients).clone();
-        let mut line: Option<Arc<str>> = None;
+        let mut line: Option<Arc<[u8]>> = None;
         let mut n = 0;
         for c in clients {
             if c.closed.load(Ordering::Relaxed) || !lock(&c.state).watch.wants(msg) {
                 continue;
             }
-            let l = line.get_or_insert_with(|| Arc::from(msg.to_line())).clone();
+            let l = line.get_or_insert_with(|| Arc::from(msg.to_line().into_bytes())).clone();
             if c.push(l) {
                 self.inner.dropped_total.fetch_add(1, Ordering::Relaxed);
             }
             n += 1;
         }
         n
+    }
+
+    /// Sends raw device data of `kind` from `device` to every client whose watch wants it
+    /// ([`Watch::raw_for`]); never waits. `bytes` go out as they are (a sentence with its
+    /// CR LF, binary data, a hex-dump line). Returns how many clients it was queued for.
+    pub fn publish_raw(&self, device: &str, kind: RawKind, bytes: &[u8]) -> usize {
+        let clients = lock(&self.inner.clients).clone();
+        let mut line: Option<Arc<[u8]>> = None;
+        let mut n = 0;
+        for c in clients {
+            if c.closed.load(Ordering::Relaxed) || !lock(&c.state).watch.raw_for(device, kind) {
+                continue;
+            }
+            let l = line.get_or_insert_with(|| Arc::from(bytes)).clone();
+            if c.push(l) {
+                self.inner.dropped_total.fetch_add(1, Ordering::Relaxed);
+            }
+            n += 1;
+        }
+        n
+    }
+
+    /// Whether any client wants raw data of `kind` from `device` (so the producer can skip
+    /// making it).
+    pub fn wants_raw(&self, device: &str, kind: RawKind) -> bool {
+        lock(&self.inner.clients).iter().any(|c| {
+            !c.closed.load(Ordering::Relaxed) && lock(&c.state).watch.raw_for(device, kind)
+        })
     }
 
     /// Replaces the device list reported by `DEVICES`.
@@ -223,8 +257,9 @@ impl Hub {
         let l = lock(&self.inner.latest);
         let tpv: Vec<_> = l.tpv.values().cloned().map(|t| Tagged::new("TPV", t)).collect();
         let att: Vec<_> = l.att.values().cloned().map(|a| Tagged::new("ATT", a)).collect();
+        let sky: Vec<_> = l.sky.values().cloned().map(|k| Tagged::new("SKY", k)).collect();
         let time = tpv.iter().filter_map(|t| t.inner.time.clone()).max();
-        Message::Poll(Poll { time, active: tpv.len() as u32, tpv, att, sky: Vec::new() })
+        Message::Poll(Poll { time, active: tpv.len() as u32, tpv, att, sky })
     }
 
     fn register(&self, peer: String) -> Arc<Client> {
@@ -248,7 +283,7 @@ impl Hub {
     }
 
     fn reply(&self, client: &Client, msg: &Message) {
-        if client.push(Arc::from(msg.to_line())) {
+        if client.push(Arc::from(msg.to_line().into_bytes())) {
             self.inner.dropped_total.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -271,9 +306,8 @@ impl Hub {
                         }
                         s.watch.clone()
                     };
-                    if args.is_some() && watch.enable {
-                        self.reply(client, &self.devices_message());
-                    }
+                    // gpsd answers every ?WATCH (query or not) with DEVICES then WATCH.
+                    self.reply(client, &self.devices_message());
                     self.reply(client, &Message::Watch(watch));
                 }
                 Ok(Request::Locate(a)) => {
@@ -469,7 +503,7 @@ async fn write_queue<W: AsyncWrite + Unpin>(mut wr: W, client: &Client) -> io::R
             let mut k = 0;
             while batch.len() < 64 * 1024 {
                 let Some(l) = s.queue.pop_front() else { break };
-                batch.extend_from_slice(l.as_bytes());
+                batch.extend_from_slice(&l);
                 k += 1;
             }
             k

@@ -25,7 +25,7 @@ pub enum GnssOut {
     /// A checksum-valid sentence as received, with CR LF.
     Sentence(String),
     /// A TPV or SKY for the cycle that ended.
-    Report(Message),
+    Report(Box<Message>),
 }
 
 /// gpsd's PRN numbering for an NMEA satellite id: (PRN, gnssid, svid). `talker` picks the
@@ -193,10 +193,10 @@ impl GnssReports {
             .and_then(|(t, d)| protocols::nmea::time::unix_ns(&d, &t))
             .map(iso8601_unix_ns);
         if let Some(t) = tpv(device, c, time.clone(), leap_s) {
-            out.push(GnssOut::Report(Message::Tpv(t)));
+            out.push(GnssOut::Report(Box::new(Message::Tpv(t))));
         }
         if let Some(s) = sky(device, c, time) {
-            out.push(GnssOut::Report(Message::Sky(s)));
+            out.push(GnssOut::Report(Box::new(Message::Sky(s))));
         }
     }
 }
@@ -453,7 +453,7 @@ mod tests {
         let reports: Vec<_> = second
             .iter()
             .filter_map(|o| match o {
-                GnssOut::Report(m) => Some(m.clone()),
+                GnssOut::Report(m) => Some((**m).clone()),
                 _ => None,
             })
             .collect();

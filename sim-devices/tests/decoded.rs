@@ -151,9 +151,15 @@ fn decoded_nmea_and_can() {
     f.feed(&text);
     let mut n = 0;
     let mut gga = 0;
+    let mut sky = 0;
     while let Some(ev) = f.poll() {
         match ev {
             protocols::nmea::Event::Sentence { message, .. } => {
+                // GSA/GSV (the modelled sky) vary in number with the geometry.
+                if matches!(message.sentence_type, "GSA" | "GSV") {
+                    sky += 1;
+                    continue;
+                }
                 n += 1;
                 if let protocols::nmea::Body::Gga(g) = message.body {
                     gga += 1;
@@ -167,6 +173,7 @@ fn decoded_nmea_and_can() {
         }
     }
     assert_eq!((n, gga), (40, 10));
+    assert!(sky >= 10 * 4, "GSA ×2 and GSV ≥ ×2 a fix: {sky}");
     let c = Csv::read(&tmp.path().join("gnss.times.csv"));
     for row in c.rows.iter().filter(|r| c.str(r, "message") == "GGA") {
         let late = c.i64(row, "ready_gps_ns") - c.i64(row, "gps_time_ns");

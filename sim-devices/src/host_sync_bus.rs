@@ -48,6 +48,9 @@ use crate::world::World;
 /// Longest wait between two looks at the stop flag, ns.
 const MAX_WAIT_NS: i64 = 20_000_000;
 
+/// How often the truth files are flushed, ns.
+const FLUSH_EVERY_NS: i64 = 50_000_000;
+
 /// What the real-time bus is told.
 #[derive(Debug)]
 pub enum BusInput {
@@ -65,7 +68,7 @@ pub enum BusInput {
 }
 
 /// What the real-time bus did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct HostSyncCounts {
     /// Host SYNCs queued on the model bus.
     pub host_syncs: u64,
@@ -149,11 +152,20 @@ impl HostSyncBus {
         // (logged as the host sent them).
         let mut host_frames: VecDeque<(u64, CanFrame)> = VecDeque::new();
         let mut inputs_open = true;
+        let mut last_flush_ns = monotonic_ns();
         loop {
             if stop.load(Ordering::SeqCst) {
                 break;
             }
-            let now_gps = self.gps(monotonic_ns());
+            let now_ns = monotonic_ns();
+            // The truth on disk follows real time.
+            if now_ns - last_flush_ns >= FLUSH_EVERY_NS {
+                truth.can_log.flush()?;
+                truth.encoders.flush()?;
+                truth.syncs.flush()?;
+                last_flush_ns = now_ns;
+            }
+            let now_gps = self.gps(now_ns);
             if end_gps_ns.is_some_and(|e| now_gps >= e) {
                 break;
             }

@@ -43,6 +43,20 @@ extern "C" fn on_signal(_: libc::c_int) {
 /// Host `CLOCK_MONOTONIC`, ns (the drivers' clock, so podsim and podd agree on the host base).
 use drivers::clock::monotonic_ns;
 
+/// How far the generator may run ahead of real time, ns: a window `[t, t + GEN_WINDOW_NS)` is
+/// generated (devices stepped, truth written) only once the host clock has reached
+/// `mono(t + GEN_WINDOW_NS) − LOOKAHEAD_NS`. Nothing the generator makes — truth rows, queued
+/// frames, the real-time bus's input — is ever for a time later than `now + LOOKAHEAD_NS`, so the
+/// memory held is that of 400 ms of output whatever the run's length, and a frame is generated at
+/// least `LOOKAHEAD_NS − GEN_WINDOW_NS` = 350 ms before it is due.
+pub const LOOKAHEAD_NS: i64 = 400_000_000;
+
+/// Length of one generator window, ns.
+pub const GEN_WINDOW_NS: i64 = 50_000_000;
+
+/// Longest sleep between two looks at the stop flag, ns (bounds the reaction to SIGINT).
+const STOP_POLL_NS: i64 = 20_000_000;
+
 fn sleep_until_mono(target_ns: i64) {
     loop {
         let now = monotonic_ns();
@@ -50,7 +64,7 @@ fn sleep_until_mono(target_ns: i64) {
             return;
         }
         std::thread::sleep(std::time::Duration::from_nanos(
-            (target_ns - now).min(50_000_000) as u64
+            (target_ns - now).min(STOP_POLL_NS) as u64
         ));
     }
 }
@@ -66,9 +80,43 @@ pub struct RunOptions {
     pub truth_dir: PathBuf,
 }
 
+/// Where a run put its emulated devices, handed to the `on_ready` callback of
+/// [`run_with_ready`] once they are up (ptys linked, CAN endpoint joined, `rig.json` written),
+/// just before the scenario starts.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Ready {
+    /// Scenario name.
+    pub scenario: String,
+    /// POS pty symlink.
+    pub pos_link: PathBuf,
+    /// The pty the POS link points at.
+    pub pos_pty: Option<PathBuf>,
+    /// GNSS pty symlink.
+    pub gnss_link: PathBuf,
+    /// The pty the GNSS link points at.
+    pub gnss_pty: Option<PathBuf>,
+    /// The CAN transport as in `rig.json` (`{"transport": "datagram", "bus_dir": …}` or
+    /// `{"transport": "socketcan", "iface": …}`; null without a CAN sink).
+    pub can: serde_json::Value,
+    /// Whether the host produces SYNC.
+    pub sync_from_host: bool,
+    /// Truth folder.
+    pub truth_dir: PathBuf,
+    /// `rig.json`.
+    pub rig_file: PathBuf,
+    /// GPS time of the scenario start, ns.
+    pub start_gps_ns: i64,
+    /// Host `CLOCK_MONOTONIC` of the scenario start, ns.
+    pub start_host_ns: i64,
+}
+
 /// What a run did.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RunSummary {
+    /// Scenario time the run covered (from the scenario start to the stop), ns.
+    pub ran_ns: i64,
+    /// Whether SIGINT/SIGTERM stopped it (otherwise the duration, or the end of the scenario).
+    pub stopped_by_signal: bool,
     /// Frames written per link (POS, GNSS).
     pub frames: [u64; 2],
     /// Bytes dropped because a reader did not keep up (POS, GNSS).
@@ -139,14 +187,26 @@ pub fn write_rig_file(
     std::fs::write(path, serde_json::to_string_pretty(&rig)? + "\n")
 }
 
-/// Run in real time: a generator thread keeps up to 400 ms of output ready; this thread writes
-/// each frame at its last-byte time. With `can.sync_from_host` a third thread runs the CAN bus
+/// Run in real time: a generator thread keeps up to [`LOOKAHEAD_NS`] (400 ms) of output ready,
+/// writing the truth as it goes (flushed every window, so the truth folder follows real time);
+/// this thread writes each frame at its last-byte time. With `can.sync_from_host` a third thread runs the CAN bus
 /// in real time on `can` (required then), answering the host's SYNCs.
 pub fn run(
     world: World,
     enc: &mut (dyn Encoders + Send),
+    can: Option<Box<dyn CanSink>>,
+    opts: &RunOptions,
+) -> anyhow::Result<RunSummary> {
+    run_with_ready(world, enc, can, opts, |_| {})
+}
+
+/// [`run`], calling `on_ready` once the emulators are up, before the scenario starts.
+pub fn run_with_ready(
+    world: World,
+    enc: &mut (dyn Encoders + Send),
     mut can: Option<Box<dyn CanSink>>,
     opts: &RunOptions,
+    on_ready: impl FnOnce(&Ready),
 ) -> anyhow::Result<RunSummary> {
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
@@ -169,7 +229,20 @@ pub fn run(
     let can_desc = can.as_ref().map_or(serde_json::Value::Null, |c| c.describe());
     // The scenario starts 200 ms from now, so the first windows are generated ahead of time.
     let mono0 = monotonic_ns() + 200_000_000;
-    write_rig_file(&opts.rig_file, &rig.world, &opts.truth_dir, can_desc, mono0)?;
+    write_rig_file(&opts.rig_file, &rig.world, &opts.truth_dir, can_desc.clone(), mono0)?;
+    let ready = Ready {
+        scenario: rig.world.scenario.name.clone(),
+        pos_link: PathBuf::from(&t.pos_link),
+        pos_pty: links[0].slave_path().map(Path::to_path_buf),
+        gnss_link: PathBuf::from(&t.gnss_link),
+        gnss_pty: links[1].slave_path().map(Path::to_path_buf),
+        can: can_desc,
+        sync_from_host: host_sync,
+        truth_dir: opts.truth_dir.clone(),
+        rig_file: opts.rig_file.clone(),
+        start_gps_ns: start,
+        start_host_ns: mono0,
+    };
     // The real-time bus (host SYNC): it owns the CAN endpoint; the generator feeds it.
     let (bus_tx, bus_rx) = std::sync::mpsc::channel::<BusInput>();
     let bus = match can.take() {
@@ -224,6 +297,7 @@ pub fn run(
     let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<(i64, Action)>>(8);
     let truth_dir = opts.truth_dir.clone();
     let mut sum = RunSummary::default();
+    on_ready(&ready);
 
     std::thread::scope(|scope| -> anyhow::Result<()> {
         let generator = scope.spawn(|| -> anyhow::Result<()> {
@@ -235,12 +309,15 @@ pub fn run(
             let truth_dir = &truth_dir;
             scope.spawn(move || b.run(bus_rx, end, truth_dir, &STOP))
         });
+        let mut last_flush_ns = monotonic_ns();
         loop {
             if STOP.load(Ordering::SeqCst) {
+                sum.stopped_by_signal = true;
                 break;
             }
             let now = monotonic_ns();
             let now_gps = start + (now - mono0);
+            sum.ran_ns = (end.map_or(now_gps, |e| now_gps.min(e)) - start).max(0);
             if end.is_some_and(|e| now_gps >= e) {
                 break;
             }
@@ -265,6 +342,16 @@ pub fn run(
                 next => {
                     if gen_done.load(Ordering::SeqCst) && next.is_none() && end.is_none() {
                         break;
+                    }
+                    // Idle: let the times files and can.log follow real time too.
+                    if now - last_flush_ns >= GEN_WINDOW_NS {
+                        for (w, _, _) in &mut times {
+                            w.flush()?;
+                        }
+                        if let Some(c) = &mut can_log {
+                            c.flush()?;
+                        }
+                        last_flush_ns = now;
                     }
                     let wake = next.map_or(now + 5_000_000, |t| mono(t).min(now + 5_000_000));
                     sleep_until_mono(wake);
@@ -368,7 +455,7 @@ fn perform(
 }
 
 /// The generator: steps the devices window by window, writes the truth, and hands timed actions
-/// to the writer (blocking when 400 ms ahead). With `feed` (host SYNC) the CAN bus is not
+/// to the writer, never running more than [`LOOKAHEAD_NS`] ahead of the host clock. With `feed` (host SYNC) the CAN bus is not
 /// stepped here: each window's producers go to the real-time bus instead.
 fn generate(
     mut rig: Rig,
@@ -395,11 +482,15 @@ fn generate(
     let start = rig.world.start_gps_ns;
     let pose_period = (1e9 / rig.world.scenario.truth.pose_rate_hz).round() as i64;
     let mut pipe = SerialPipeline::new(&rig.world.scenario);
-    let window = 50_000_000;
     let mut gen_until = start;
     let mut next_pose = start;
     while !STOP.load(Ordering::SeqCst) && end.is_none_or(|e| gen_until < e) {
-        let until = gen_until + window;
+        let until = gen_until + GEN_WINDOW_NS;
+        // Bounded look-ahead: wait until real time is within LOOKAHEAD_NS of the window's end.
+        sleep_until_mono(mono(until) - LOOKAHEAD_NS);
+        if STOP.load(Ordering::SeqCst) {
+            break;
+        }
         let w = match &feed {
             None => rig.step(until),
             Some(_) => rig.step_devices(until),
@@ -437,6 +528,12 @@ fn generate(
             break; // the writer stopped
         }
         gen_until = until;
+        // The truth on disk follows real time (a reader sees whole rows up to about now + 400 ms).
+        truth.flush()?;
+        pps_w.flush()?;
+        if let Some(w) = enc_w.as_mut() {
+            w.flush()?;
+        }
     }
     truth.flush()?;
     pps_w.flush()?;

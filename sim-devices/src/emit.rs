@@ -24,7 +24,7 @@ use crate::wire::{Encoders, SerialPipeline};
 use crate::world::World;
 
 /// What an emit run produced.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct EmitSummary {
     /// Output folder.
     pub out_dir: PathBuf,

@@ -47,7 +47,7 @@ impl FaultSchedule {
 }
 
 /// Counters of what the byte injector did on one link.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ByteFaultCounts {
     /// Bits flipped.
     pub bits_flipped: u64,

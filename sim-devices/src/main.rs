@@ -8,7 +8,7 @@ use podsim::scenario::Scenario;
 use podsim::world::World;
 
 #[derive(Parser)]
-#[command(name = "podsim", about = "Scenario-driven emulators of the pod's devices")]
+#[command(name = "podsim", version, about = "Scenario-driven emulators of the pod's devices")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -34,6 +34,9 @@ enum Cmd {
         /// Add a fault, e.g. `kind=unplug,at_s=12,duration_s=3,device=pos` (repeatable).
         #[arg(long = "fault")]
         faults: Vec<String>,
+        /// Print the summary as one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Play the devices in real time over ptys until Ctrl-C or the duration.
     Run {
@@ -73,6 +76,10 @@ enum Cmd {
         /// Answer the host's SYNC instead of producing it (sets `can.sync_from_host`).
         #[arg(long)]
         sync_from_host: bool,
+        /// Print the ready line and the summary as JSON objects, one a line
+        /// (`{"event": "ready", …}`, `{"event": "summary", …}`), instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Play a recorded byte stream over a pty: paced at --baud, or at the times of an emit
     /// folder's `*.times.csv` (--times).
@@ -117,14 +124,169 @@ fn load(name: &str, seed: Option<u64>, faults: &[String]) -> anyhow::Result<Worl
     Ok(World::new(s))
 }
 
+/// Print `text` and a newline on stdout. A reader that went away (`| head`) is no error: podsim
+/// goes on (the emulators have other clients) and says no more.
+fn say(text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r,
+    }
+}
+
+/// `value` (an object) with `"event": event` first.
+fn event(event: &str, value: impl serde::Serialize) -> anyhow::Result<String> {
+    let mut m = serde_json::Map::new();
+    m.insert("event".into(), event.into());
+    match serde_json::to_value(value)? {
+        serde_json::Value::Object(o) => m.extend(o),
+        other => {
+            m.insert("value".into(), other);
+        }
+    }
+    Ok(serde_json::Value::Object(m).to_string())
+}
+
+/// Seconds with one decimal from ns.
+fn secs(ns: i64) -> String {
+    format!("{:.1}", ns as f64 / 1e9)
+}
+
+/// A path for a person to read.
+fn shown(p: &std::path::Path) -> String {
+    p.display().to_string()
+}
+
+/// The CAN transport of `rig.json`, for a person.
+fn can_text(can: &serde_json::Value) -> String {
+    match can["transport"].as_str() {
+        Some("datagram") => format!(
+            "datagram bus {} (podsim's endpoint {})",
+            can["bus_dir"].as_str().unwrap_or("?"),
+            can["podsim_endpoint"].as_str().unwrap_or("?")
+        ),
+        Some("socketcan") => format!("SocketCAN {}", can["iface"].as_str().unwrap_or("?")),
+        _ => "none (simulated, logged only)".into(),
+    }
+}
+
+/// The ready line of `podsim run`.
+fn ready_text(r: &podsim::run::Ready, duration: Option<f64>) -> String {
+    let pty = |p: &Option<PathBuf>| p.as_deref().map(shown).unwrap_or_else(|| "unplugged".into());
+    format!(
+        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; CAN {}{}; truth {}; rig file {}; {}",
+        r.scenario,
+        shown(&r.pos_link),
+        pty(&r.pos_pty),
+        shown(&r.gnss_link),
+        pty(&r.gnss_pty),
+        can_text(&r.can),
+        if r.sync_from_host { ", SYNC from the host" } else { "" },
+        shown(&r.truth_dir),
+        shown(&r.rig_file),
+        match duration {
+            Some(d) => format!("stops after {d} s or on Ctrl-C"),
+            None => "runs until Ctrl-C".into(),
+        }
+    )
+}
+
+/// The end-of-run summary of `podsim run`, for a person.
+fn run_summary_text(s: &podsim::run::RunSummary, r: &podsim::run::Ready) -> String {
+    let how = if s.stopped_by_signal { "stopped by a signal" } else { "done" };
+    let mut t = format!("podsim run {how}: {} s of scenario {}\n", secs(s.ran_ns), r.scenario);
+    for (k, name) in ["POS ", "GNSS"].iter().enumerate() {
+        t += &format!(
+            "  {name}  {} frames written, {} bytes overrun, {} replugs\n",
+            s.frames[k], s.overrun_bytes[k], s.replugs[k]
+        );
+    }
+    t += &format!("  CAN   {} frames sent\n", s.can_frames);
+    if r.sync_from_host {
+        let h = &s.host_sync;
+        t += &format!(
+            "  host SYNC: {} taken, {} other frames ignored, latest CAN frame {} ms late\n",
+            h.host_syncs,
+            h.host_frames_ignored,
+            h.max_late_ns as f64 / 1e6
+        );
+    }
+    t += &format!("  latest serial write {:.3} ms behind schedule\n", s.max_late_ns as f64 / 1e6);
+    t += &format!("  truth in {}", shown(&r.truth_dir));
+    t
+}
+
+/// The summary of `podsim emit`, for a person.
+fn emit_summary_text(s: &podsim::emit::EmitSummary, scenario: &str, seed: u64, dur: f64) -> String {
+    let d = &s.out_dir;
+    let mut t =
+        format!("podsim emit: {dur} s of scenario {scenario} (seed {seed}) into {}\n", shown(d));
+    t += &format!(
+        "  POS     {} solutions, {} event marks -> {}\n",
+        s.pos_solutions,
+        s.pos_marks,
+        shown(&d.join("pos.bin"))
+    );
+    t += &format!(
+        "  GNSS    {} fixes, {} PPS edges -> {}\n",
+        s.gnss_fixes,
+        s.pps_edges,
+        shown(&d.join("gnss.nmea"))
+    );
+    t += &format!("  CAN     {} frames -> {}\n", s.can_frames, shown(&d.join("can.log")));
+    t += &format!(
+        "  camera  {} exposures, {} control-point observations\n",
+        s.exposures, s.observations
+    );
+    for (name, f) in [("POS", &s.pos_link_faults), ("GNSS", &s.gnss_link_faults)] {
+        if *f != podsim::faults::ByteFaultCounts::default() {
+            t += &format!(
+                "  {name} link faults: {} bits flipped, {} bytes dropped, {} inserted, {} frames \
+                 unplugged, {} duplicated, {} stalled\n",
+                f.bits_flipped,
+                f.bytes_dropped,
+                f.bytes_inserted,
+                f.frames_unplugged,
+                f.frames_duplicated,
+                f.frames_stalled
+            );
+        }
+    }
+    t += &format!("  truth in {}", shown(&d.join("truth")));
+    t
+}
+
 fn main() -> anyhow::Result<()> {
     match Cli::parse().cmd {
-        Cmd::Emit { scenario, duration, seed, out, faults } => {
+        Cmd::Emit { scenario, duration, seed, out, faults, json } => {
             anyhow::ensure!(duration > 0.0, "--duration must be > 0");
             let world = load(&scenario, seed, &faults)?;
+            let (name, seed) = (world.scenario.name.clone(), world.scenario.seed);
             let sum = podsim::emit::emit(world, (duration * 1e9).round() as i64, &out)
                 .with_context(|| format!("emitting into {}", out.display()))?;
-            println!("{sum:#?}");
+            if json {
+                #[derive(serde::Serialize)]
+                struct Emitted<'a> {
+                    scenario: &'a str,
+                    seed: u64,
+                    duration_s: f64,
+                    truth_dir: PathBuf,
+                    #[serde(flatten)]
+                    summary: &'a podsim::emit::EmitSummary,
+                }
+                let truth_dir = sum.out_dir.join("truth");
+                let e = Emitted {
+                    scenario: &name,
+                    seed,
+                    duration_s: duration,
+                    truth_dir,
+                    summary: &sum,
+                };
+                say(&event("summary", e)?)?;
+            } else {
+                say(&emit_summary_text(&sum, &name, seed, duration))?;
+            }
         }
         Cmd::Run {
             scenario,
@@ -138,6 +300,7 @@ fn main() -> anyhow::Result<()> {
             can_iface,
             faults,
             sync_from_host,
+            json,
         } => {
             let mut world = load(&scenario, seed, &faults)?;
             world.scenario.can.sync_from_host |= sync_from_host;
@@ -175,8 +338,21 @@ fn main() -> anyhow::Result<()> {
                         )
                     }
                 };
-            let sum = podsim::run::run(world, &mut enc, Some(sink), &opts)?;
-            println!("{sum:#?}");
+            let mut ready = None;
+            let sum = podsim::run::run_with_ready(world, &mut enc, Some(sink), &opts, |r| {
+                let line = if json { event("ready", r) } else { Ok(ready_text(r, duration)) };
+                // Best effort: a failed print must not stop the emulators.
+                if let Err(e) = line.and_then(|l| Ok(say(&l)?)) {
+                    eprintln!("podsim: printing the ready line: {e:#}");
+                }
+                ready = Some(r.clone());
+            })?;
+            let ready = ready.context("the run ended before its emulators were up")?;
+            if json {
+                say(&event("summary", &sum)?)?;
+            } else {
+                say(&run_summary_text(&sum, &ready))?;
+            }
         }
         Cmd::Replay { file, link, baud, chunk, times, wait } => {
             let bytes =
@@ -186,26 +362,26 @@ fn main() -> anyhow::Result<()> {
                 None => podsim::replay::paced(bytes.len(), baud, chunk),
             };
             let mut pty = podsim::pty_link::PtyLink::open(&link)?;
-            println!(
+            say(&format!(
                 "{} -> {}",
                 link.display(),
                 pty.slave_path().map(|p| p.display().to_string()).unwrap_or_default()
-            );
+            ))?;
             std::thread::sleep(std::time::Duration::from_secs_f64(wait.max(0.0)));
             let late = podsim::replay::play(&bytes, &chunks, &mut pty, &|| false)?;
-            println!(
+            say(&format!(
                 "played {} bytes in {} writes; latest write {late} ns late; {} bytes overrun",
                 bytes.len(),
                 chunks.len(),
                 pty.overrun_bytes
-            );
+            ))?;
         }
         Cmd::Show { name } => {
             let (_, text) = podsim::scenario::BUILTIN
                 .iter()
                 .find(|(n, _)| *n == name)
                 .with_context(|| format!("no built-in scenario {name:?}"))?;
-            print!("{text}");
+            say(text.trim_end_matches('\n'))?;
         }
     }
     Ok(())

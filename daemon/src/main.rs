@@ -80,6 +80,11 @@ struct RigArgs {
 }
 
 fn main() -> anyhow::Result<()> {
+    if let Some(dir) = podd::manpage::requested() {
+        // The packaging script's man pages (hidden option): podd(8).
+        podd::manpage::write_all(<Cli as clap::CommandFactory>::command(), "8", &dir)?;
+        return Ok(());
+    }
     let cli = Cli::parse();
     match &cli.config {
         Some(path) => {

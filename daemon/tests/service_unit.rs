@@ -53,7 +53,8 @@ fn verify_is_clean() {
         .replace("ExecStart=/usr/bin/podd ", &format!("ExecStart={} ", env!("CARGO_BIN_EXE_podd")));
     let copy = dir.path().join("podd.service");
     std::fs::write(&copy, text).unwrap();
-    let out = analyze(&["verify", "--no-pager", copy.to_str().unwrap()]);
+    // The man pages of Documentation= are checked where they are installed (package_deb.rs).
+    let out = analyze(&["verify", "--man=no", "--no-pager", copy.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     let ours: Vec<&str> = stderr.lines().filter(|l| l.contains("podd")).collect();
     assert!(out.status.success() && ours.is_empty(), "verify: {:?}\n{stderr}", out.status);
@@ -65,7 +66,7 @@ fn verify_is_clean() {
         std::fs::read_to_string(&copy).unwrap().replace("WatchdogSec=", "WatchdogSecs="),
     )
     .unwrap();
-    let out = analyze(&["verify", "--no-pager", bad.to_str().unwrap()]);
+    let out = analyze(&["verify", "--man=no", "--no-pager", bad.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("Unknown key 'WatchdogSecs'"));
 }
 

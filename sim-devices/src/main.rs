@@ -1,5 +1,7 @@
 //! `podsim`: run a scenario offline (`emit`) or in real time over ptys (`run`).
 
+mod manpage;
+
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -258,6 +260,13 @@ fn emit_summary_text(s: &podsim::emit::EmitSummary, scenario: &str, seed: u64, d
 }
 
 fn main() -> anyhow::Result<()> {
+    if let Some(dir) = manpage::requested() {
+        use clap::CommandFactory;
+        for p in manpage::write_all(Cli::command(), "1", &dir)? {
+            say(&p.display().to_string())?;
+        }
+        return Ok(());
+    }
     match Cli::parse().cmd {
         Cmd::Emit { scenario, duration, seed, out, faults, json } => {
             anyhow::ensure!(duration > 0.0, "--duration must be > 0");

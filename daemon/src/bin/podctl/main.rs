@@ -153,6 +153,16 @@ enum Cmd {
 }
 
 fn main() -> std::process::ExitCode {
+    if let Some(dir) = podd::manpage::requested() {
+        // The packaging script's man pages (hidden option): podctl(1), podctl-SUB(1).
+        return match podd::manpage::write_all(Cli::command(), "1", &dir) {
+            Ok(_) => std::process::ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("podctl: man pages into {}: {e}", dir.display());
+                std::process::ExitCode::FAILURE
+            }
+        };
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -121,10 +121,17 @@ fn debian_package_installs_a_working_service() {
     // The installed podd runs and accepts the installed configuration.
     let v = text(&run(Command::new(root.join("usr/bin/podd")).arg("--version")));
     assert_eq!(v.trim(), format!("podd {}", env!("CARGO_PKG_VERSION")));
-    run(Command::new(root.join("usr/bin/podd"))
+    // Valid syntax; the example's devices (/dev/ttyUSB0, can0, …) do not exist in a scratch
+    // root, which `--check` names with exit 3 (2 would be an invalid file).
+    let check = Command::new(root.join("usr/bin/podd"))
         .arg("--config")
         .arg(root.join("etc/podd/podd.toml"))
-        .arg("--check"));
+        .arg("--check")
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&check.stdout);
+    assert_eq!(check.status.code(), Some(3), "{out}{}", String::from_utf8_lossy(&check.stderr));
+    assert!(out.contains("syntax ok") && out.contains("MISSING"), "{out}");
 
     // sysusers.d: the user and group the unit runs as, and dialout for the serial ports.
     run(Command::new("systemd-sysusers").arg(format!("--root={}", root.display())));

@@ -31,7 +31,7 @@ fn every_cut_reads_back_a_prefix() {
         let (full, times) = recording(compression);
         let whole = read_bytes(&full).unwrap();
         assert!(whole.truncated.is_none(), "{:?}", whole.truncated);
-        let all: Vec<u64> = whole.messages.iter().map(|m| m.log_time_ns).collect();
+        let all: Vec<u64> = whole.messages.iter().map(|m| m.host_ns as u64).collect();
         assert_eq!(all, times);
         let mut max_recovered_at = vec![0usize; 0];
         let step = (full.len() / 400).max(1);
@@ -39,7 +39,7 @@ fn every_cut_reads_back_a_prefix() {
         while cut < full.len() {
             match read_bytes(&full[..cut]) {
                 Ok(r) => {
-                    let got: Vec<u64> = r.messages.iter().map(|m| m.log_time_ns).collect();
+                    let got: Vec<u64> = r.messages.iter().map(|m| m.host_ns as u64).collect();
                     assert_eq!(got[..], all[..got.len()], "cut at {cut}");
                     assert!(r.truncated.is_some(), "cut at {cut} not reported");
                     // Flushed chunks are whole groups of 50 messages.

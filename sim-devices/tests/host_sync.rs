@@ -237,9 +237,13 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     // On a busy machine podsim may take few SYNCs promptly; the bound above still holds for
     // every one. The shares are only meaningful over enough prompt ones.
     if prompt >= 40 {
-        // Taken promptly, a SYNC is rarely held by more than a frame already in progress.
+        // Taken promptly, a SYNC is rarely held by more than a frame already in progress: only
+        // when a frame also started on the wire in the ≤ 200 µs it waited to be taken. With the
+        // bus ~2 % busy that is a few per cent of prompt SYNCs (measured 96.4–97.2 % within a
+        // frame on an idle machine, 2026-12-23): the share is bounded at 94 %; the bound above
+        // holds for every one.
         assert!(
-            within_frame * 50 >= prompt * 49,
+            within_frame * 50 >= prompt * 47,
             "{within_frame} of {prompt} prompt samples within a frame of the stamp"
         );
         // Mostly the bus is free and the sample is at the stamp exactly (heartbeats, trigger

@@ -128,6 +128,20 @@ fn run() -> anyhow::Result<()> {
     }
 }
 
+/// A spinner with the elapsed time on stderr for a phase whose size is not reported as it
+/// goes (emit, fuse), drawn only on a terminal (indicatif hides it otherwise).
+#[cfg(feature = "sim-rig")]
+fn spinner(what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {msg} {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
+    bar.set_message(what.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(100));
+    bar
+}
+
 /// The built-in simulated rig: `podd [--scenario …] [--offline] [--replay DIR] …`.
 #[cfg(feature = "sim-rig")]
 mod rig {
@@ -212,8 +226,10 @@ mod rig {
                         s.seed
                     );
                     let world = podsim::world::World::new(s.clone());
+                    let bar = super::spinner("simulating");
                     podsim::emit::emit(world, (cli.duration * 1e9).round() as i64, &tmp)
                         .with_context(|| format!("simulating into {}", tmp.display()))?;
+                    bar.finish_and_clear();
                 }
                 (tmp.clone(), s)
             }
@@ -249,7 +265,9 @@ mod rig {
             (o.eos, o.truth_dir, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
         } else {
             podd::errln!("podd: fusing …");
+            let bar = super::spinner("fusing");
             let o = replay::replay(&dir, &cfg)?;
+            bar.finish_and_clear();
             let truth = dir.join("truth");
             (o.eos, truth, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
         };

@@ -465,6 +465,56 @@ def ellipse_check_loose(ring, props, t):
     return worst
 
 
+def check_parquet(rec, out_dir):
+    import duckdb
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from shapely import wkb
+    eos, targets, _ = read_recording(rec)
+    good = good_eos(eos)
+    e_path, t_path = os.path.join(out_dir, "eos.parquet"), os.path.join(out_dir, "targets.parquet")
+    t = pq.read_table(e_path)
+    assert t.num_rows == len(good), (t.num_rows, len(good))
+    types = {f.name: f.type for f in t.schema}
+    want = {"frame": pa.uint64(), "image": pa.string(), "mid_gps_ns": pa.int64(),
+            "gps_week": pa.int32(), "lat_deg": pa.float64(), "lon_deg": pa.float64(),
+            "height_m": pa.float64(), "sigma_north_m": pa.float64(), "degraded": pa.bool_(),
+            "omega_enu_deg": pa.float64(), "geometry": pa.binary()}
+    for k, v in want.items():
+        assert types[k] == v, (k, types[k], v)
+    geo_meta = json.loads(pq.read_metadata(e_path).metadata[b"geo"])
+    assert geo_meta["primary_column"] == "geometry" and geo_meta["columns"]["geometry"]["encoding"] == "WKB"
+    rows = t.to_pylist()
+    worst = 0.0
+    for r, e in zip(rows, good):
+        assert r["frame"] == e["exposure"]["frame"] and r["mid_gps_ns"] == e["exposure"]["mid_gps_ns"]
+        assert r["image"] == name(e) and r["degraded"] is False
+        lon, lat, h = geo(e["camera_ecef_m"])
+        assert abs(r["lon_deg"] - lon) < 1e-11 and abs(r["lat_deg"] - lat) < 1e-11 and abs(r["height_m"] - h) < 1e-6
+        g = wkb.loads(r["geometry"])
+        assert g.geom_type == "Point" and g.has_z and abs(g.x - lon) < 1e-11 and abs(g.y - lat) < 1e-11
+        assert abs(r["sigma_north_m"] - math.sqrt(e["covariance"][0][0])) < 1e-12
+        assert r["gps_week"] == e["exposure"]["mid_gps_ns"] // WEEK_NS
+        m = enu_from_ecef(lat, lon) @ rot_q(e["ecef_from_cam_wxyz"]) @ PHOTO_FROM_OPTICAL
+        worst = max(worst, float(np.abs(opk_matrix(r["omega_enu_deg"], r["phi_enu_deg"], r["kappa_enu_deg"]) - m).max()))
+    assert worst < 1e-9, worst
+    tt = pq.read_table(t_path)
+    assert tt.num_rows == len(targets) and tt.schema.field("u_px").type == pa.float64()
+    for r, x in zip(tt.to_pylist(), targets):
+        assert r["frame"] == x["frame"] and r["lat_deg"] == x["lat"] and r["lon_deg"] == x["lon"]
+        assert r["sigma_east_m"] == x["sigma_neu_m"][1]
+    con = duckdb.connect()
+    n, fmin, fmax, ndeg = con.execute(
+        f"SELECT count(*), min(frame), max(frame), sum(degraded::INT) FROM read_parquet('{e_path}')").fetchone()
+    assert n == len(good) and ndeg == 0
+    assert fmin == min(e["exposure"]["frame"] for e in good) and fmax == max(e["exposure"]["frame"] for e in good)
+    dtypes = dict(con.execute(f"SELECT column_name, column_type FROM (DESCRIBE SELECT * FROM read_parquet('{e_path}'))").fetchall())
+    assert dtypes["frame"] == "UBIGINT" and dtypes["mid_gps_ns"] == "BIGINT" and dtypes["lat_deg"] == "DOUBLE", dtypes
+    (nt,) = con.execute(f"SELECT count(*) FROM read_parquet('{t_path}')").fetchone()
+    assert nt == len(targets)
+    return {"eo_rows": n, "target_rows": nt, "max_matrix_diff": worst, "duckdb_types": {k: dtypes[k] for k in ["frame", "mid_gps_ns", "degraded", "geometry"]}}
+
+
 def main():
     kind, rec, path = sys.argv[1:4]
     extra = sys.argv[4:]
@@ -474,6 +524,7 @@ def main():
         "metashape": lambda: check_metashape(rec, path),
         "geojson": lambda: check_geojson(rec, path),
         "kml": lambda: check_kml(rec, path),
+        "parquet": lambda: check_parquet(rec, path),
     }[kind]
     print(json.dumps(fn()))
 

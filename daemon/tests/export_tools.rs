@@ -9,7 +9,9 @@
 //!   and the recorded GPS times; easting/northing and grid ω/φ/κ agree with pyproj;
 //! * Metashape: coordinate system, angle convention and columns named; values agree;
 //! * GeoJSON and KML: exposure centres, footprints (corners project back onto the sensor
-//!   corners) and located targets with 95 % ellipses consistent with the recorded σ's.
+//!   corners) and located targets with 95 % ellipses consistent with the recorded σ's;
+//! * Parquet: `eos.parquet` / `targets.parquet` read with pyarrow and DuckDB (row counts, column
+//!   types, values, GeoParquet metadata, WKB points).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -210,4 +212,25 @@ fn kml_is_xml_with_the_same_geometry() {
     let v = check("kml", &file, &[]);
     assert_eq!(v["exposures"], summary["exported"]);
     assert_eq!(v["targets"], summary["targets"]);
+}
+
+#[test]
+fn parquet_tables_read_back_with_pyarrow_and_duckdb() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("pq");
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(["--json", "export", "--format", "parquet", s(recording()), "--out", s(&out)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = check("parquet", &out, &[]);
+    assert_eq!(v["eo_rows"], summary["exported"]);
+    assert_eq!(v["target_rows"], summary["targets"]);
+    // Without --out there is nowhere to put the tables.
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(["export", "--format", "parquet", s(recording())])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
 }

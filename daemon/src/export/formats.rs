@@ -33,6 +33,8 @@ pub enum Format {
     Geojson,
     /// OGC KML 2.2 (see [`super::map`]).
     Kml,
+    /// (Geo)Parquet tables in a folder (see [`super::columnar`]).
+    Parquet,
 }
 
 impl std::str::FromStr for Format {
@@ -45,9 +47,10 @@ impl std::str::FromStr for Format {
             "applanix" => Format::Applanix,
             "geojson" => Format::Geojson,
             "kml" => Format::Kml,
+            "parquet" => Format::Parquet,
             _ => {
                 return Err(format!(
-                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml)"
+                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet)"
                 ));
             }
         })
@@ -64,6 +67,7 @@ impl Format {
             Format::Applanix => "applanix_eo.txt",
             Format::Geojson => "exposures.geojson",
             Format::Kml => "exposures.kml",
+            Format::Parquet => "parquet",
         }
     }
 }
@@ -235,8 +239,8 @@ pub fn export_table(
                 );
             }
         }
-        Format::Geojson | Format::Kml => {
-            return Err(ExportError::Read(format!("{format:?} is a map format (export::map)")));
+        Format::Geojson | Format::Kml | Format::Parquet => {
+            return Err(ExportError::Read(format!("{format:?} is not a text table format")));
         }
     }
     Ok(s)
@@ -258,7 +262,7 @@ pub const METASHAPE_HEADER: &str = "\
 pub fn header_lines(format: Format) -> usize {
     match format {
         Format::Odm | Format::Pix4d => 1,
-        Format::Geojson | Format::Kml => 0,
+        Format::Geojson | Format::Kml | Format::Parquet => 0,
         Format::Metashape => METASHAPE_HEADER.lines().count(),
         Format::Applanix => applanix_header(&Zone::utm_for(0.0, 0.0), 0).lines().count(),
     }

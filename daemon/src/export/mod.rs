@@ -5,9 +5,11 @@
 //! * [`pose`] — what is exported of an EO and the angle conventions (ω/φ/κ frames,
 //!   yaw/pitch/roll).
 //! * [`formats`] — the file layouts.
+//! * [`columnar`] — (Geo)Parquet tables of exposures and targets.
 //! * [`map`] — GeoJSON and KML: exposure centres, image footprints, located targets and
 //!   their error ellipses.
 
+pub mod columnar;
 pub mod formats;
 pub mod map;
 pub mod pose;

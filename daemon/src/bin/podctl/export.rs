@@ -29,6 +29,8 @@ pub enum ExportFormat {
     Geojson,
     /// KML 2.2 (Google Earth): the same as GeoJSON.
     Kml,
+    /// (Geo)Parquet: `eos.parquet` and `targets.parquet` in the folder given by `--out`.
+    Parquet,
 }
 
 impl From<ExportFormat> for Format {
@@ -40,6 +42,7 @@ impl From<ExportFormat> for Format {
             ExportFormat::Applanix => Format::Applanix,
             ExportFormat::Geojson => Format::Geojson,
             ExportFormat::Kml => Format::Kml,
+            ExportFormat::Parquet => Format::Parquet,
         }
     }
 }
@@ -69,7 +72,7 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
     let format = Format::from(a.format);
     let bar = progress::bytes(total, "reading /eo");
     let mut data = export::map::MapData::default();
-    if matches!(format, Format::Geojson | Format::Kml) {
+    if matches!(format, Format::Geojson | Format::Kml | Format::Parquet) {
         // Targets and the recorded configuration too (one pass over all files).
         data = export::map_data_from_recording(&a.recording)
             .with_context(|| format!("reading {}", a.recording.display()))?;
@@ -89,14 +92,22 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
     let degraded = eos.iter().filter(|e| e.degraded).count();
     let opts =
         ExportOptions { image_name: a.image_name.clone(), include_degraded: a.include_degraded };
-    let text = export::export_map(format, &data, &opts)
-        .with_context(|| format!("exporting {}", a.recording.display()))?;
     let exported = if a.include_degraded { eos.len() } else { eos.len() - degraded };
     let to_file = a.out.as_deref().filter(|p| p.as_os_str() != "-");
-    match to_file {
-        Some(p) => std::fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
-        // A closed stdout ends podctl quietly with 141 (podd::stdio).
-        None => podd::stdio::write_out(text.as_bytes())?,
+    if format == Format::Parquet {
+        let dir = to_file.context("--format parquet needs --out DIR")?;
+        export::columnar::write_parquet(&data, &opts, dir)
+            .with_context(|| format!("writing Parquet to {}", dir.display()))?;
+    } else {
+        let text = export::export_map(format, &data, &opts)
+            .with_context(|| format!("exporting {}", a.recording.display()))?;
+        match to_file {
+            Some(p) => {
+                std::fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?
+            }
+            // A closed stdout ends podctl quietly with 141 (podd::stdio).
+            None => podd::stdio::write_out(text.as_bytes())?,
+        }
     }
     let dest = to_file.map_or_else(|| "standard output".to_string(), |p| p.display().to_string());
     if a.json {

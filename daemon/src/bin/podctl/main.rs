@@ -163,7 +163,7 @@ enum Cmd {
         format: export::ExportFormat,
         /// Recording file (.mcap) or folder.
         recording: PathBuf,
-        /// Output file (default: standard output).
+        /// Output file (default: standard output); for `parquet` the folder to write into.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Image names: `{frame}` is the frame number, `{frame:06}` zero-padded.

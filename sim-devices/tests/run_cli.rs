@@ -171,6 +171,9 @@ fn run_without_duration_follows_real_time_and_stops_promptly_on_sigint() {
         assert!(lead <= lookahead, "{what}: truth leads real time by {lead} ns > {lookahead} ns");
         last
     };
+    // Observation windows, not timed bounds: a loaded machine can only make podsim's truth lag
+    // the clock, never lead it, so `lead ≤ LOOKAHEAD_NS` holds at any load; RSS growth is
+    // bounded by the look-ahead's buffered frames, not by how long the window lasts.
     std::thread::sleep(Duration::from_secs(3));
     let first = check_lead("after 3 s");
     let rss1 = vm_rss_kb(pid);

@@ -3,7 +3,8 @@
 //! `[chain.gimbal]` encoder zero offsets, …), a `[camera]` table
 //! ([`georef::camera::CameraConfig`] field names: focal length, principal point offset,
 //! `[camera.distortion]`), and a `[sigma]` table with the 1σ of the calibrated values (podd's
-//! covariance propagation takes the boresight σ from it).
+//! covariance propagation takes the boresight, lever arm, zero offset and interior σ from it,
+//! each parameter as independent).
 
 use georef::camera::CameraConfig;
 use georef::chain::ChainConfig;
@@ -31,6 +32,17 @@ pub struct CalibrationSigmas {
     pub distortion: [f64; 5],
     /// A posteriori σ₀ of the adjustment.
     pub sigma0: f64,
+}
+
+impl CalibrationSigmas {
+    /// The interior-orientation σ, for the camera model's covariance propagation.
+    pub fn interior(&self) -> georef::camera::InteriorSigmas {
+        georef::camera::InteriorSigmas {
+            focal_length_px: self.focal_length_px,
+            principal_point_px: self.principal_point_offset_px,
+            distortion: self.distortion,
+        }
+    }
 }
 
 /// The calibration file.

@@ -34,18 +34,40 @@ pub fn nominal_system(cfg: &PipelineConfig) -> (ChainConfig, CameraConfig) {
             c.cy_px - (f64::from(c.height_px) - 1.0) / 2.0,
         ],
         distortion: c.distortion,
+        sigma: Default::default(),
     };
     (cfg.engine.chain.clone(), camera)
 }
 
-/// Replace the rig configuration's chain, camera and boresight σ by a calibration file's.
+/// The configuration to fuse with for a self-calibration: the same, but with the mounting and
+/// lens taken as exact (no boresight, lever arm, zero offset or interior σ, not `uncalibrated`).
+/// The adjustment estimates those parameters, so the EO σ it weights the POS with must be the
+/// POS's own, not inflated by the tolerance of what it solves for.
+pub fn for_adjustment(cfg: &PipelineConfig) -> PipelineConfig {
+    let mut c = cfg.clone();
+    let o = &mut c.engine.options;
+    o.boresight_sigma_deg = [0.0; 3];
+    o.lever_arm_sigma_m = [0.0; 3];
+    o.zero_offset_sigma_deg = [0.0; 2];
+    o.uncalibrated = false;
+    c.camera.interior_sigma = georef::camera::InteriorSigmas::default();
+    c
+}
+
+/// Replace the rig configuration's chain, camera and mounting/interior σ by a calibration file's.
 pub fn apply_calibration(
     cfg: &mut PipelineConfig,
     cal: &CalibrationFile,
 ) -> Result<(), CameraError> {
-    cfg.camera = CameraModel::from_config(&cal.camera)?;
+    cfg.camera =
+        CameraModel::from_config(&cal.camera)?.with_interior_sigma(cal.sigma.interior())?;
     cfg.engine.chain = cal.chain.clone();
-    cfg.engine.options.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
+    let o = &mut cfg.engine.options;
+    o.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
+    o.lever_arm_sigma_m = cal.sigma.lever_arm_m;
+    o.zero_offset_sigma_deg = cal.sigma.zero_offset_deg;
+    // The calibration replaces the nominal beliefs whose tolerance was unstated.
+    o.uncalibrated = false;
     Ok(())
 }
 
@@ -55,7 +77,9 @@ pub fn apply_calibration(
 /// exposure id the observations refer to. `None` for degraded EOs (stale or missing inputs,
 /// bad POS status, unsynchronised time) or a non-positive σ.
 pub fn exposure_input(eo: &ExposureEo, id: u64, strip: u32) -> Option<ExposureInput> {
-    if eo.flags.degraded {
+    // An EO degraded only because the mounting is uncalibrated is what a calibration uses.
+    if eo.flags.degraded && eo.flags.reasons != podd_core::fusion::integrity::Reasons::UNCALIBRATED
+    {
         return None;
     }
     let p = &eo.pos;

@@ -535,6 +535,7 @@ fn an_ill_posed_calibration_is_refused_and_no_file_is_written() {
             focal_length_px: Some(3000.0),
             principal_point_offset_px: [0.0; 2],
             distortion: Default::default(),
+            sigma: Default::default(),
         },
         sigma: Default::default(),
     };

@@ -223,6 +223,24 @@ fn bad_framing_and_enum_values() {
 }
 
 #[test]
+fn mounting_and_lens_tolerances_must_be_sigmas() {
+    let text =
+        edit(&example(), "lever_arm_sigma_m = ", "lever_arm_sigma_m = [0.005, -0.01, 0.005]");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "engine.lever_arm_sigma_m", "{shown}");
+    assert_eq!(line, line_of(&text, "lever_arm_sigma_m = "));
+    assert!(message.contains("-0.01"), "{shown}");
+    let text = edit(&example(), "principal_point_px = ", "principal_point_px = [1.0, nan]");
+    let (key, _, _, message, shown) = invalid(&text);
+    assert_eq!(key, "camera", "{shown}");
+    assert!(message.contains("principal_point_px"), "{shown}");
+    // The example's tolerances reach the pipeline.
+    let c = config::parse(&example(), "t.toml").unwrap();
+    assert_eq!(c.engine.lever_arm_sigma_m, [0.005; 3]);
+    assert_eq!(c.camera.sigma.principal_point_px, [1.0, 1.0]);
+}
+
+#[test]
 fn key_in_array_of_tables_is_located() {
     let text = edit(&example(), "line = 17", "line = -1");
     let (key, line, _, _, shown) = invalid(&text);

@@ -61,6 +61,7 @@ fn camera(d: BrownConrady) -> CameraModel {
         focal_length_px: None,
         principal_point_offset_px: [2.0, -1.5],
         distortion: d,
+        sigma: Default::default(),
     })
     .unwrap()
 }
@@ -133,6 +134,7 @@ fn bench_pose(c: &mut Criterion) {
         gimbal_rad: [1e-5; 2],
         time_s: 5e-5,
         boresight_rad: [1e-4; 3],
+        ..Default::default()
     };
     let rates = PoseRates::default();
     c.bench_function("chain_pose_covariance", |b| {

@@ -26,8 +26,17 @@
 //! analytic Jacobian, iterated until the residual is below 1e-7 px (so the undistorted point is
 //! good to ≪ 1e-6 px), failing with [`CameraError::UndistortDiverged`] where the model folds over
 //! (outside its valid radius).
+//!
+//! # Interior-orientation uncertainty
+//!
+//! A camera model may carry 1σ uncertainties of its own parameters ([`InteriorSigmas`]: an
+//! uncalibrated lens's design tolerance, or a calibration's σ). [`CameraModel::pixel_covariance_px2`]
+//! turns them into the covariance of the equivalent pixel displacement at a given pixel (each
+//! parameter moved by ±σ, the pixel's ray re-projected with the model's own parameters, the
+//! parameters taken as independent), so that a located point's σ covers an interior orientation
+//! that is only known to its tolerance.
 
-use nalgebra::{Unit, Vector3};
+use nalgebra::{Matrix2, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Brown–Conrady coefficients (normalised-coordinate convention, see the module docs).
@@ -160,6 +169,50 @@ pub struct CameraConfig {
     /// Lens distortion.
     #[serde(default)]
     pub distortion: BrownConrady,
+    /// 1σ uncertainties of the interior orientation (`[camera.sigma]`; default: exact).
+    #[serde(default, skip_serializing_if = "InteriorSigmas::is_zero")]
+    pub sigma: InteriorSigmas,
+}
+
+/// 1σ uncertainties of the interior orientation, taken as independent (all zero: known exactly).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InteriorSigmas {
+    /// Focal length σ (px).
+    #[serde(default)]
+    pub focal_length_px: f64,
+    /// Principal point σ in u and v (px).
+    #[serde(default)]
+    pub principal_point_px: [f64; 2],
+    /// σ of the Brown–Conrady coefficients `[k1, k2, k3, p1, p2]`.
+    #[serde(default)]
+    pub distortion: [f64; 5],
+}
+
+impl InteriorSigmas {
+    /// True when every σ is zero (the interior orientation is taken as exact).
+    pub fn is_zero(&self) -> bool {
+        self.focal_length_px == 0.0
+            && self.principal_point_px == [0.0; 2]
+            && self.distortion == [0.0; 5]
+    }
+
+    /// The first σ that is negative or not finite, named as in the config.
+    pub fn invalid(&self) -> Option<(&'static str, f64)> {
+        let d = self.distortion;
+        [
+            ("focal_length_px", self.focal_length_px),
+            ("principal_point_px", self.principal_point_px[0]),
+            ("principal_point_px", self.principal_point_px[1]),
+            ("distortion (k1)", d[0]),
+            ("distortion (k2)", d[1]),
+            ("distortion (k3)", d[2]),
+            ("distortion (p1)", d[3]),
+            ("distortion (p2)", d[4]),
+        ]
+        .into_iter()
+        .find(|(_, v)| !(v.is_finite() && *v >= 0.0))
+    }
 }
 
 /// A calibrated pinhole camera with Brown–Conrady distortion.
@@ -177,6 +230,9 @@ pub struct CameraModel {
     pub height_px: u32,
     /// Lens distortion.
     pub distortion: BrownConrady,
+    /// 1σ uncertainties of the parameters above (zero unless set with
+    /// [`Self::with_interior_sigma`] or a config's `sigma`).
+    pub interior_sigma: InteriorSigmas,
 }
 
 /// Residual at which undistortion stops, in pixels.
@@ -210,7 +266,90 @@ impl CameraModel {
                 return Err(CameraError::Invalid { field, value });
             }
         }
-        Ok(Self { focal_length_px, cx_px, cy_px, width_px, height_px, distortion })
+        Ok(Self {
+            focal_length_px,
+            cx_px,
+            cy_px,
+            width_px,
+            height_px,
+            distortion,
+            interior_sigma: InteriorSigmas::default(),
+        })
+    }
+
+    /// The same camera with these interior-orientation σ; refuses a negative or non-finite σ.
+    pub fn with_interior_sigma(mut self, sigma: InteriorSigmas) -> Result<Self, CameraError> {
+        if let Some((field, value)) = sigma.invalid() {
+            return Err(CameraError::Invalid { field, value });
+        }
+        self.interior_sigma = sigma;
+        Ok(self)
+    }
+
+    /// Covariance (px²) of the pixel `(u, v)` as a measurement: `pixel_sigma_px²·I` plus the
+    /// displacement the interior-orientation σ ([`Self::interior_sigma`]) cause there. For each
+    /// parameter with a σ, the ray through the pixel is computed with that parameter moved by
+    /// ±σ and re-projected (undistorted normalised coordinates × f) with the model's own
+    /// parameters; half the difference is that parameter's 1σ displacement.
+    pub fn pixel_covariance_px2(&self, u_px: f64, v_px: f64, pixel_sigma_px: f64) -> Matrix2<f64> {
+        let mut cov = Matrix2::identity() * (pixel_sigma_px * pixel_sigma_px);
+        let s = &self.interior_sigma;
+        if s.is_zero() {
+            return cov;
+        }
+        // Normalised undistorted coordinates of the pixel's ray with a perturbed model.
+        let xy = |m: &CameraModel| -> Option<[f64; 2]> {
+            let xd = (u_px - m.cx_px) / m.focal_length_px;
+            let yd = (v_px - m.cy_px) / m.focal_length_px;
+            let (x, y) = m.distortion.undistort(xd, yd, 1e-12).ok()?;
+            Some([x, y])
+        };
+        let sig = [
+            s.focal_length_px,
+            s.principal_point_px[0],
+            s.principal_point_px[1],
+            s.distortion[0],
+            s.distortion[1],
+            s.distortion[2],
+            s.distortion[3],
+            s.distortion[4],
+        ];
+        for (i, &sg) in sig.iter().enumerate() {
+            if sg == 0.0 {
+                continue;
+            }
+            let moved = |h: f64| {
+                let mut m = *self;
+                match i {
+                    0 => m.focal_length_px += h,
+                    1 => m.cx_px += h,
+                    2 => m.cy_px += h,
+                    3 => m.distortion.k1 += h,
+                    4 => m.distortion.k2 += h,
+                    5 => m.distortion.k3 += h,
+                    6 => m.distortion.p1 += h,
+                    _ => m.distortion.p2 += h,
+                }
+                xy(&m)
+            };
+            // A perturbation that folds the model over at this pixel: the displacement is not
+            // bounded by the linearisation; take it as a whole image diagonal.
+            let d = match (moved(sg), moved(-sg)) {
+                (Some(p), Some(m)) => [
+                    (p[0] - m[0]) / 2.0 * self.focal_length_px,
+                    (p[1] - m[1]) / 2.0 * self.focal_length_px,
+                ],
+                _ => {
+                    let diag = f64::from(self.width_px).hypot(f64::from(self.height_px));
+                    [diag, diag]
+                }
+            };
+            cov[(0, 0)] += d[0] * d[0];
+            cov[(0, 1)] += d[0] * d[1];
+            cov[(1, 0)] += d[0] * d[1];
+            cov[(1, 1)] += d[1] * d[1];
+        }
+        cov
     }
 
     /// Builds a model from its config.
@@ -230,19 +369,23 @@ impl CameraModel {
         };
         let cx = (f64::from(c.image_width_px) - 1.0) / 2.0 + c.principal_point_offset_px[0];
         let cy = (f64::from(c.image_height_px) - 1.0) / 2.0 + c.principal_point_offset_px[1];
-        Self::new(f_px, cx, cy, c.image_width_px, c.image_height_px, c.distortion)
+        Self::new(f_px, cx, cy, c.image_width_px, c.image_height_px, c.distortion)?
+            .with_interior_sigma(c.sigma)
     }
 
     /// The same camera with another focal length (zoom), principal point and distortion kept.
     pub fn with_focal_length_px(&self, focal_length_px: f64) -> Result<Self, CameraError> {
-        Self::new(
-            focal_length_px,
-            self.cx_px,
-            self.cy_px,
-            self.width_px,
-            self.height_px,
-            self.distortion,
-        )
+        Ok(Self {
+            interior_sigma: self.interior_sigma,
+            ..Self::new(
+                focal_length_px,
+                self.cx_px,
+                self.cy_px,
+                self.width_px,
+                self.height_px,
+                self.distortion,
+            )?
+        })
     }
 
     /// Unit ray in the camera (optical) frame through pixel `(u, v)` (distortion removed).
@@ -293,6 +436,7 @@ mod tests {
             focal_length_px: None,
             principal_point_offset_px: [3.0, -2.0],
             distortion: d,
+            sigma: Default::default(),
         })
         .unwrap()
     }
@@ -342,6 +486,7 @@ mod tests {
             focal_length_px: Some(100.0),
             principal_point_offset_px: [0.0, 0.0],
             distortion: BrownConrady::default(),
+            sigma: Default::default(),
         };
         assert_eq!(CameraModel::from_config(&bad), Err(CameraError::FocalLengthAmbiguous));
     }
@@ -351,5 +496,64 @@ mod tests {
         // Strong barrel distortion folds over beyond r ≈ 0.7: no inverse there.
         let d = BrownConrady { k1: -1.0, ..Default::default() };
         assert!(d.undistort(0.9, 0.0, 1e-12).is_err());
+    }
+
+    #[test]
+    fn interior_sigmas_become_the_pixel_displacements_of_the_textbook() {
+        // No distortion: a focal length error δf moves a pixel at distance d from the principal
+        // point by d·δf/f along the radius; a principal point error moves every pixel by itself;
+        // a k1 error moves it by f·x·r²·δk1 (x = d/f normalised, r = x here).
+        let cam = pod_camera(BrownConrady::default());
+        let f = cam.focal_length_px;
+        let (d, px) = (800.0, 0.5);
+        let (u, v) = (cam.cx_px + d, cam.cy_px);
+        let only = |s: InteriorSigmas| cam.with_interior_sigma(s).unwrap();
+        assert_eq!(
+            only(InteriorSigmas::default()).pixel_covariance_px2(u, v, px),
+            Matrix2::identity() * px * px
+        );
+        let c = only(InteriorSigmas { focal_length_px: 10.0, ..Default::default() })
+            .pixel_covariance_px2(u, v, 0.0);
+        // (The ±σ difference is exact to (σ/f)² ≈ 1e-5 relative.)
+        assert!((c[(0, 0)].sqrt() - d * 10.0 / f).abs() < 1e-4 * d * 10.0 / f, "{c}");
+        assert!(c[(1, 1)].abs() < 1e-12 && c[(0, 1)].abs() < 1e-12);
+        let c = only(InteriorSigmas { principal_point_px: [2.0, 3.0], ..Default::default() })
+            .pixel_covariance_px2(u, v, 0.0);
+        assert!((c[(0, 0)] - 4.0).abs() < 1e-6 && (c[(1, 1)] - 9.0).abs() < 1e-6, "{c}");
+        let sk1 = 0.01;
+        let c =
+            only(InteriorSigmas { distortion: [sk1, 0.0, 0.0, 0.0, 0.0], ..Default::default() })
+                .pixel_covariance_px2(u, v, 0.0);
+        let x = d / f;
+        let expect = f * x * x * x * sk1;
+        assert!(
+            (c[(0, 0)].sqrt() - expect).abs() < 1e-3 * expect,
+            "{} vs {expect}",
+            c[(0, 0)].sqrt()
+        );
+        // At the principal point neither f nor k1 moves anything.
+        let c = only(InteriorSigmas {
+            focal_length_px: 10.0,
+            distortion: [sk1, 0.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        })
+        .pixel_covariance_px2(cam.cx_px, cam.cy_px, 0.0);
+        assert!(c.norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_negative_or_nan_interior_sigma_is_refused_by_name() {
+        let cam = pod_camera(BrownConrady::default());
+        let e = cam
+            .with_interior_sigma(InteriorSigmas {
+                principal_point_px: [1.0, -1.0],
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("principal_point_px"), "{e}");
+        let e = cam
+            .with_interior_sigma(InteriorSigmas { focal_length_px: f64::NAN, ..Default::default() })
+            .unwrap_err();
+        assert!(e.to_string().contains("focal_length_px"), "{e}");
     }
 }

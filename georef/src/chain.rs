@@ -35,7 +35,9 @@
 //! [`KinematicChain::pose_covariance`] propagates 12 inputs — POS position (N, E, D), POS
 //! attitude (NovAtel roll, pitch, azimuth, i.e. the INSSTDEV quantities), gimbal angles (az, el),
 //! exposure time error δt (acting through the platform velocity, the body angular rate and the
-//! gimbal rates), and boresight (roll, pitch, yaw) — into a 6×6 covariance of the camera pose:
+//! gimbal rates), and boresight (roll, pitch, yaw) — plus, in closed form, the lever arm (a
+//! position error `ned_from_body · δl`) and the encoder zero offsets (added to the gimbal angle
+//! σ) — into a 6×6 covariance of the camera pose:
 //! position error in local NED (m) then attitude error as a small rotation vector in local NED
 //! (rad, left-multiplied: `ned_from_cam' = exp([δθ]×)·ned_from_cam`). The Jacobian is computed by
 //! central finite differences of the full chain (steps: 1 cm, 10 µrad, 1 ms), evaluated on
@@ -203,8 +205,14 @@ pub struct ChainSigmas {
     pub gimbal_rad: [f64; 2],
     /// Exposure time σ (s).
     pub time_s: f64,
-    /// Boresight roll, pitch, yaw σ (rad) — from calibration.
+    /// Boresight roll, pitch, yaw σ (rad) — from calibration, or the mounting's tolerance.
     pub boresight_rad: [f64; 3],
+    /// Lever arm σ in POS body axes (m) — the survey's, a calibration's, or the design
+    /// tolerance of an unsurveyed mounting. Enters the camera position only.
+    pub lever_arm_m: [f64; 3],
+    /// Encoder zero offset σ azimuth, elevation (rad): a constant error of the reported
+    /// angles, added to the gimbal angle σ in quadrature.
+    pub zero_offset_rad: [f64; 2],
 }
 
 /// A validated kinematic chain with its fixed rotations precomputed.
@@ -399,8 +407,8 @@ impl KinematicChain {
             s.attitude_rpy_rad[0],
             s.attitude_rpy_rad[1],
             s.attitude_rpy_rad[2],
-            s.gimbal_rad[0],
-            s.gimbal_rad[1],
+            s.gimbal_rad[0].hypot(s.zero_offset_rad[0]),
+            s.gimbal_rad[1].hypot(s.zero_offset_rad[1]),
             s.time_s,
             s.boresight_rad[0],
             s.boresight_rad[1],
@@ -410,6 +418,19 @@ impl KinematicChain {
         for (i, v) in sig.iter().enumerate() {
             cov_in[(i, i)] = v * v;
         }
-        j * cov_in * j.transpose()
+        let mut cov = j * cov_in * j.transpose();
+        // Lever arm: camera centre = POS + ned_from_body · lever_arm (both placements), so its
+        // error moves the position only, by ned_from_body · δl.
+        if s.lever_arm_m != [0.0; 3] {
+            let r = *pos.ned_from_body.to_rotation_matrix().matrix();
+            let l = Matrix3::from_diagonal(&Vector3::from(s.lever_arm_m.map(|x| x * x)));
+            let add = r * l * r.transpose();
+            for a in 0..3 {
+                for b in 0..3 {
+                    cov[(a, b)] += add[(a, b)];
+                }
+            }
+        }
+        cov
     }
 }

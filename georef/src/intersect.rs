@@ -242,7 +242,8 @@ pub struct LocatedPoint {
 /// `pose_covariance` (6×6, the output of [`crate::chain::KinematicChain::pose_covariance`]:
 /// position error in local NED (m), then attitude error as a small rotation vector in local NED,
 /// applied on the left: `ned_from_cam' = exp([δθ]×)·ned_from_cam`), the pixel measurement (`σ`
-/// `pixel_sigma_px` in u and v, independent) and the surface height (`height_sigma_m`). The
+/// `pixel_sigma_px` in u and v, independent, plus the camera's interior-orientation σ as
+/// [`CameraModel::pixel_covariance_px2`] gives them) and the surface height (`height_sigma_m`). The
 /// Jacobian is computed by central finite differences of [`locate_pixel`] (steps 1 cm, 100 µrad,
 /// 0.1 px, 1 cm: large enough that ECEF rounding (~1 nm) does not matter, small enough that the
 /// truncation error of the smooth map is < 1e-7 relative).
@@ -296,8 +297,11 @@ pub fn locate_with_covariance(
     }
     let mut cov_in = SMatrix::<f64, 9, 9>::zeros();
     cov_in.fixed_view_mut::<6, 6>(0, 0).copy_from(pose_covariance);
-    cov_in[(6, 6)] = pixel_sigma_px * pixel_sigma_px;
-    cov_in[(7, 7)] = pixel_sigma_px * pixel_sigma_px;
+    cov_in.fixed_view_mut::<2, 2>(6, 6).copy_from(&camera.pixel_covariance_px2(
+        u_px,
+        v_px,
+        pixel_sigma_px,
+    ));
     cov_in[(8, 8)] = height_sigma_m * height_sigma_m;
     let cov = jac * cov_in * jac.transpose();
     Ok(LocatedPoint {
@@ -398,9 +402,11 @@ pub fn intersect_two_rays_with_covariance(
     let mut cov_in = SMatrix::<f64, 16, 16>::zeros();
     for (off, o) in [(0usize, a), (8, b)] {
         cov_in.fixed_view_mut::<6, 6>(off, off).copy_from(&o.pose_covariance);
-        let s2 = o.pixel_sigma_px * o.pixel_sigma_px;
-        cov_in[(off + 6, off + 6)] = s2;
-        cov_in[(off + 7, off + 7)] = s2;
+        cov_in.fixed_view_mut::<2, 2>(off + 6, off + 6).copy_from(&o.camera.pixel_covariance_px2(
+            o.u_px,
+            o.v_px,
+            o.pixel_sigma_px,
+        ));
     }
     Ok((fix, jac * cov_in * jac.transpose()))
 }

@@ -46,6 +46,7 @@ fn camera(d: BrownConrady) -> CameraModel {
         focal_length_px: None,
         principal_point_offset_px: [0.0, 0.0],
         distortion: d,
+        sigma: Default::default(),
     })
     .unwrap()
 }
@@ -623,6 +624,45 @@ fn covariance_lever_arm_times_heading_by_hand() {
 }
 
 #[test]
+fn covariance_lever_arm_and_zero_offset_tolerances_by_hand() {
+    // Heading east, lever arm σ 0.1 m forward and 0.02 m down: the camera centre is uncertain
+    // by 0.1 m east and 0.02 m down, nothing north, and its attitude not at all.
+    let c = chain(ChainConfig { lever_arm_m: [1.0, 0.0, 0.0], ..Default::default() });
+    let cov: SMatrix<f64, 6, 6> = c.pose_covariance(
+        &pos(0.0, 0.0, 90.0),
+        &gimbal_deg(0.0, -90.0),
+        &PoseRates::default(),
+        &ChainSigmas { lever_arm_m: [0.1, 0.0, 0.02], ..Default::default() },
+    );
+    assert!((cov[(1, 1)].sqrt() - 0.1).abs() < 1e-9, "{cov}");
+    assert!((cov[(2, 2)].sqrt() - 0.02).abs() < 1e-9, "{cov}");
+    assert!(cov[(0, 0)].abs() < 1e-12 && cov.fixed_view::<3, 3>(3, 3).norm() < 1e-14);
+    // An elevation zero-offset σ of 0.1° at nadir from 40 m tilts the line of sight like a
+    // boresight pitch: σ_N = 40·0.1·π/180 m; an azimuth zero-offset σ turns the nadir line of
+    // sight about itself: nothing at the principal point.
+    let (sn, se, _) = nadir_cov(
+        ChainSigmas {
+            zero_offset_rad: [0.5f64.to_radians(), 0.1f64.to_radians()],
+            ..Default::default()
+        },
+        PoseRates::default(),
+        0.0,
+    );
+    assert!((sn - 0.069_813_170).abs() < 1e-6 && se < 1e-7, "{sn} {se}");
+    // In quadrature with the encoder σ.
+    let (sn2, _, _) = nadir_cov(
+        ChainSigmas {
+            gimbal_rad: [0.0, 0.1f64.to_radians()],
+            zero_offset_rad: [0.0, 0.1f64.to_radians()],
+            ..Default::default()
+        },
+        PoseRates::default(),
+        0.0,
+    );
+    assert!((sn2 - 0.069_813_170 * 2f64.sqrt()).abs() < 1e-6, "{sn2}");
+}
+
+#[test]
 fn chain_config_from_toml() {
     let c: ChainConfig = toml::from_str(
         r#"
@@ -708,6 +748,7 @@ mod random_geometry {
                 focal_length_px: None,
                 principal_point_offset_px: [4.0, -3.0],
                 distortion: BrownConrady { k1, k2: 0.02, k3: 0.0, p1, p2: -p1 / 2.0 },
+                sigma: Default::default(),
             })
             .unwrap();
             let chain = KinematicChain::from_config(&ChainConfig {

@@ -10,7 +10,7 @@
 //! its own image centre, so the offset carries over unchanged, and podsim's pixels are converted
 //! at the boundary with [`podd_pixel`].
 
-use georef::camera::{BrownConrady, CameraError, CameraModel};
+use georef::camera::{BrownConrady, CameraError, CameraModel, InteriorSigmas};
 use georef::chain::{ChainConfig, GimbalConfig, PosPlacement};
 use podsim::scenario::Scenario;
 use protocols::canopen::encoder::{Direction, EncoderAxisConfig};
@@ -66,6 +66,64 @@ fn pps_report_envelope(s: &Scenario) -> Option<EnvelopeConfig> {
     })
 }
 
+/// The σ a scenario's `[nominal]` states for the integrator's beliefs.
+struct NominalTolerances {
+    lever_arm_m: [f64; 3],
+    boresight_deg: [f64; 3],
+    zero_offset_deg: [f64; 2],
+    interior: InteriorSigmas,
+    /// A nominal value is given without its tolerance: its error cannot be bounded.
+    unstated: bool,
+}
+
+/// The tolerances of `[nominal]`: a believed value with its `*_sigma*` key gets that σ; a
+/// value the table leaves out is the truth (σ 0); a believed value *without* a stated σ sets
+/// `unstated` (podd then flags every EO `uncalibrated` rather than guess a tolerance).
+fn nominal_tolerances(n: &podsim::scenario::Nominal, pixel_pitch_um: f64) -> NominalTolerances {
+    let mut unstated = false;
+    let mut take = |given: bool, sigma: Option<&[f64]>, out: &mut [f64]| match sigma {
+        Some(v) if given => out.copy_from_slice(v),
+        _ => unstated |= given,
+    };
+    let mut t = NominalTolerances {
+        lever_arm_m: [0.0; 3],
+        boresight_deg: [0.0; 3],
+        zero_offset_deg: [0.0; 2],
+        interior: InteriorSigmas::default(),
+        unstated: false,
+    };
+    take(n.lever_arm_m.is_some(), n.lever_arm_sigma_m.as_ref().map(|v| &v[..]), &mut t.lever_arm_m);
+    take(
+        n.boresight_deg.is_some(),
+        n.boresight_sigma_deg.as_ref().map(|v| &v[..]),
+        &mut t.boresight_deg,
+    );
+    take(
+        n.azimuth_zero_offset_deg.is_some() || n.elevation_zero_offset_deg.is_some(),
+        n.zero_offset_sigma_deg.as_ref().map(|v| &v[..]),
+        &mut t.zero_offset_deg,
+    );
+    let mut f_mm = [0.0];
+    take(
+        n.focal_length_mm.is_some(),
+        n.focal_length_sigma_mm.as_ref().map(std::slice::from_ref),
+        &mut f_mm,
+    );
+    t.interior.focal_length_px = f_mm[0] / (pixel_pitch_um * 1e-3);
+    take(
+        n.principal_offset_px.is_some(),
+        n.principal_offset_sigma_px.as_ref().map(|v| &v[..]),
+        &mut t.interior.principal_point_px,
+    );
+    take(
+        n.distortion.is_some(),
+        n.distortion_sigma.as_ref().map(|v| &v[..]),
+        &mut t.interior.distortion,
+    );
+    t.unstated = unstated;
+    t
+}
+
 /// The configuration for a scenario's pod. `perfect`: the scenario runs with all sensor noise
 /// off, so podd is told its sensors are (nearly) perfect too.
 pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, CameraError> {
@@ -77,6 +135,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
     let focal_mm = n.focal_length_mm.unwrap_or(c.focal_length_mm);
     let offset_px = n.principal_offset_px.unwrap_or(c.principal_offset_px);
     let [k1, k2, k3, p1, p2] = n.distortion.unwrap_or([c.k1, c.k2, c.k3, c.p1, c.p2]);
+    let tol = nominal_tolerances(&n, c.pixel_pitch_um);
     let camera = CameraModel::new(
         focal_mm / (c.pixel_pitch_um * 1e-3),
         (f64::from(c.width_px) - 1.0) / 2.0 + offset_px[0],
@@ -84,7 +143,8 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
         c.width_px,
         c.height_px,
         BrownConrady { k1, k2, k3, p1, p2 },
-    )?;
+    )?
+    .with_interior_sigma(tol.interior)?;
     let mut az_spec = m.azimuth_encoder.clone();
     let mut el_spec = m.elevation_encoder.clone();
     az_spec.zero_offset_deg = n.azimuth_zero_offset_deg.unwrap_or(az_spec.zero_offset_deg);
@@ -139,7 +199,10 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
                 [e.roll_deg.sigma, e.pitch_deg.sigma, e.heading_deg.sigma]
             },
             encoder_sigma_rad: [step(&az), step(&el)],
-            boresight_sigma_deg: [0.0; 3],
+            boresight_sigma_deg: tol.boresight_deg,
+            lever_arm_sigma_m: tol.lever_arm_m,
+            zero_offset_sigma_deg: tol.zero_offset_deg,
+            uncalibrated: tol.unstated,
             gimbal_accel_sigma_rps2: 1.0,
             buffer_samples: 8192,
             pos_time_tolerance_ns: podd_core::fusion::engine::DEFAULT_POS_TIME_TOLERANCE_NS,

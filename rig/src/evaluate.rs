@@ -371,6 +371,13 @@ pub fn evaluate_observations(
         alignment_errors_ns: alignment,
         exposures: eos.len(),
         degraded_exposures: eos.iter().filter(|e| e.flags.degraded).count(),
+        degraded_reasons: Reasons::ALL
+            .iter()
+            .filter_map(|&(r, name)| {
+                let n = eos.iter().filter(|e| e.flags.reasons.contains(r)).count();
+                (n > 0).then(|| (name.to_string(), n))
+            })
+            .collect(),
         grid: false,
     };
     Ok(Evaluation { report: Report::compute(&inputs), counts, rows })

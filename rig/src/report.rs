@@ -91,6 +91,8 @@ pub struct Report {
     pub exposures: usize,
     /// Exposures flagged degraded.
     pub degraded_exposures: usize,
+    /// Degraded exposures per reason (`uncalibrated`, `pos_stale`, …), in the reasons' order.
+    pub degraded_reasons: Vec<(String, usize)>,
     /// NEES per decile of predicted σ: the observations sorted by √trace C and cut into ten
     /// equal-count bins; honest covariances give 2 in every bin, not only on average.
     pub nees_deciles: Vec<NeesDecile>,
@@ -183,6 +185,8 @@ pub struct ReportInputs {
     pub exposures: usize,
     /// Exposures flagged degraded.
     pub degraded_exposures: usize,
+    /// Degraded exposures per reason.
+    pub degraded_reasons: Vec<(String, usize)>,
     /// Whether X/Y are grid northing/easting rather than local north/east.
     pub grid: bool,
 }
@@ -233,6 +237,7 @@ impl Report {
             alignment_max_ns: inp.alignment_errors_ns.iter().map(|e| e.abs()).max().unwrap_or(0),
             exposures: inp.exposures,
             degraded_exposures: inp.degraded_exposures,
+            degraded_reasons: inp.degraded_reasons.clone(),
             nees_deciles: nees_deciles(r),
             sample_alignment: Vec::new(),
             paper_rig: is_paper_rig(&inp.scenario),
@@ -286,12 +291,16 @@ impl Report {
                 s += &format!("{name:<16} | {a} {b} {c}\n");
             }
         }
-        s += &format!(
-            "plane radial RMSE {} m; predicted by podd's covariances {} m; NEES mean {} (2 = honest)\n",
-            fixed(self.rmse_plane_m, 0, 4),
-            fixed(self.predicted_rmse_plane_m, 0, 4),
-            fixed(self.nees_mean, 0, 2)
-        );
+        if self.observations == 0 {
+            s += "no observation on a non-degraded EO: nothing to score (podd flagged every EO that saw a point as degraded)\n";
+        } else {
+            s += &format!(
+                "plane radial RMSE {} m; predicted by podd's covariances {} m; NEES mean {} (2 = honest)\n",
+                fixed(self.rmse_plane_m, 0, 4),
+                fixed(self.predicted_rmse_plane_m, 0, 4),
+                fixed(self.nees_mean, 0, 2)
+            );
+        }
         if let Some(line) = nees_verdict(self.nees_mean, self.observations) {
             s += &line;
         }
@@ -302,8 +311,15 @@ impl Report {
                 fixed(p, 0, 4)
             );
         }
+        let reasons = if self.degraded_reasons.is_empty() {
+            String::new()
+        } else {
+            let r: Vec<String> =
+                self.degraded_reasons.iter().map(|(n, k)| format!("{n} {k}")).collect();
+            format!(": {}", r.join(", "))
+        };
         s += &format!(
-            "{} observations of {} points in {} exposures ({} degraded); exposure-time alignment RMS {:.0} ns, max {} ns\n",
+            "{} observations of {} points in {} exposures ({} degraded{reasons}); exposure-time alignment RMS {:.0} ns, max {} ns\n",
             self.observations,
             self.points,
             self.exposures,
@@ -429,6 +445,7 @@ mod tests {
             alignment_errors_ns: vec![300, -400],
             exposures: 5,
             degraded_exposures: 1,
+            degraded_reasons: vec![("pos_stale".into(), 1)],
             grid: false,
         };
         let r = Report::compute(&ReportInputs { scenario: "tower-crane".into(), ..inp.clone() });

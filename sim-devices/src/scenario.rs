@@ -358,6 +358,24 @@ pub struct Nominal {
     /// Brown–Conrady `[k1, k2, k3, p1, p2]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub distortion: Option<[f64; 5]>,
+    /// The integrator's stated 1σ tolerance of `lever_arm_m`, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever_arm_sigma_m: Option<[f64; 3]>,
+    /// Stated 1σ tolerance of `boresight_deg`, deg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boresight_sigma_deg: Option<[f64; 3]>,
+    /// Stated 1σ tolerance of the encoder zero offsets (azimuth, elevation), deg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zero_offset_sigma_deg: Option<[f64; 2]>,
+    /// Stated 1σ tolerance of `focal_length_mm`, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focal_length_sigma_mm: Option<f64>,
+    /// Stated 1σ tolerance of `principal_offset_px`, px.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub principal_offset_sigma_px: Option<[f64; 2]>,
+    /// Stated 1σ tolerance of `distortion` `[k1, k2, k3, p1, p2]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion_sigma: Option<[f64; 5]>,
 }
 
 /// Control points or targets.

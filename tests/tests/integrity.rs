@@ -237,3 +237,75 @@ fn implausible_encoder_frames_are_refused_and_flagged() {
     );
     assert!(counts_off.hazardous > 0, "the bad frames did no harm: the test tells nothing");
 }
+
+/// An uncalibrated mounting and lens (`tower-crane-uncalibrated`: boresight 0.1°, lever arm
+/// 5 cm, encoder zeros 0.2°/0.15°, focal length −0.3 %, principal point and distortion
+/// unknown): before this was handled podd reported σ ≈ 3.5 cm on errors of 26 cm RMS (NEES
+/// 112, 15 831 hazardous points in 30 s). Now:
+/// - as shipped, the scenario states the integrator's tolerances of its beliefs and they enter
+///   every EO's and point's covariance: no hazardous output, and NEES at or below honest;
+/// - without stated tolerances podd cannot bound the error: every EO is `uncalibrated`,
+///   nothing is scored as good;
+/// - with the tolerances stated as zero (what podd did before), the same run is hazardous, so
+///   the test can tell.
+#[test]
+fn an_uncalibrated_mounting_is_covered_by_its_tolerance_or_flagged() {
+    const SEEDS: [u64; 4] = [11, 12, 13, 14];
+    let shipped = Scenario::load("tower-crane-uncalibrated").unwrap();
+    for (seed, (r, c)) in SEEDS.iter().zip(run_seeds(&shipped, DURATION_S, &SEEDS, false).unwrap())
+    {
+        eprintln!(
+            "stated tolerances seed {seed}: {} obs, radial RMSE {:.3} m, predicted {:.3} m, NEES {:.2}, {} hazardous, max d2 {:.1}",
+            r.observations,
+            r.rmse_plane_m,
+            r.predicted_rmse_plane_m,
+            r.nees_mean,
+            c.hazardous + c.hazardous_start_up,
+            c.max_mahalanobis2
+        );
+        assert!(r.observations > 1000, "seed {seed}: {} observations", r.observations);
+        assert_eq!(r.degraded_exposures, 0, "seed {seed}: stated tolerances degrade nothing");
+        assert_eq!(c.hazardous + c.hazardous_start_up, 0, "seed {seed}: hazardous outputs");
+        // The injected errors are inside the stated 1σ tolerances, so the σ are cautious:
+        // NEES at most honest (2, +20 %), and the σ not absurdly large (RMSE/σ ≥ 0.3).
+        assert!(r.nees_mean <= 2.4, "seed {seed}: NEES {:.2} (σ too small)", r.nees_mean);
+        assert!(
+            r.rmse_plane_m >= 0.3 * r.predicted_rmse_plane_m,
+            "seed {seed}: RMSE {:.3} m ≪ predicted {:.3} m",
+            r.rmse_plane_m,
+            r.predicted_rmse_plane_m
+        );
+    }
+
+    let mut unstated = shipped.clone();
+    let n = unstated.nominal.as_mut().unwrap();
+    n.lever_arm_sigma_m = None;
+    n.boresight_sigma_deg = None;
+    n.zero_offset_sigma_deg = None;
+    n.focal_length_sigma_mm = None;
+    n.principal_offset_sigma_px = None;
+    n.distortion_sigma = None;
+    let (r, c) = run_seeds(&unstated, DURATION_S, &SEEDS[..1], false).unwrap().remove(0);
+    assert_eq!(r.degraded_exposures, r.exposures, "unstated tolerances: every EO degraded");
+    assert!(
+        r.degraded_reasons.iter().any(|(name, n)| name == "uncalibrated" && *n == r.exposures),
+        "reasons {:?}",
+        r.degraded_reasons
+    );
+    assert_eq!((r.observations, c.hazardous), (0, 0));
+
+    let mut zero = shipped.clone();
+    let n = zero.nominal.as_mut().unwrap();
+    n.lever_arm_sigma_m = Some([0.0; 3]);
+    n.boresight_sigma_deg = Some([0.0; 3]);
+    n.zero_offset_sigma_deg = Some([0.0; 2]);
+    n.focal_length_sigma_mm = Some(0.0);
+    n.principal_offset_sigma_px = Some([0.0; 2]);
+    n.distortion_sigma = Some([0.0; 5]);
+    let (r, c) = run_seeds(&zero, DURATION_S, &SEEDS[..1], false).unwrap().remove(0);
+    eprintln!(
+        "zero tolerances: NEES {:.1}, {} hazardous of {} observations",
+        r.nees_mean, c.hazardous, r.observations
+    );
+    assert!(c.hazardous > r.observations / 2, "zero tolerances must be hazardous: {c:?}");
+}

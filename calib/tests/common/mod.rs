@@ -84,6 +84,7 @@ pub fn true_camera() -> CameraConfig {
         focal_length_px: None,
         principal_point_offset_px: [3.2, -2.1],
         distortion: BrownConrady { k1: -0.021, k2: 0.0048, k3: 0.0, p1: 1.2e-5, p2: -2.0e-5 },
+        sigma: Default::default(),
     }
 }
 

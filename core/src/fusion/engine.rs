@@ -319,6 +319,18 @@ pub struct FusionOptions {
     pub encoder_sigma_rad: [f64; 2],
     /// Boresight calibration σ roll, pitch, yaw (deg).
     pub boresight_sigma_deg: [f64; 3],
+    /// Lever arm σ in POS body axes (m): the survey's, a calibration's, or an unsurveyed
+    /// mounting's design tolerance. Default 0 (surveyed exactly).
+    #[serde(default)]
+    pub lever_arm_sigma_m: [f64; 3],
+    /// Encoder zero offset σ azimuth, elevation (deg). Default 0.
+    #[serde(default)]
+    pub zero_offset_sigma_deg: [f64; 2],
+    /// The mounting or the lens is the integrator's nominal design with no stated tolerance:
+    /// its error cannot be bounded, so every EO is degraded (`uncalibrated`) until a
+    /// calibration (or stated σ) replaces it. Default false.
+    #[serde(default)]
+    pub uncalibrated: bool,
     /// Angular-acceleration σ of a gimbal axis (rad/s²), for the σ of extrapolated angles.
     #[serde(default = "default_gimbal_accel")]
     pub gimbal_accel_sigma_rps2: f64,
@@ -956,6 +968,12 @@ impl Engine {
             gimbal_rad: if self.cfg.options.gimbal_present { enc } else { [0.0; 2] },
             time_s: e.sigma_ns * 1e-9,
             boresight_rad: self.cfg.options.boresight_sigma_deg.map(f64::to_radians),
+            lever_arm_m: self.cfg.options.lever_arm_sigma_m,
+            zero_offset_rad: if self.cfg.options.gimbal_present {
+                self.cfg.options.zero_offset_sigma_deg.map(f64::to_radians)
+            } else {
+                [0.0; 2]
+            },
         };
         let mark_check = self.mark_check(edge_gps_ns);
         let mark_disagrees = mark_check.is_some_and(|m| {
@@ -971,6 +989,7 @@ impl Engine {
         reasons.add_if(matches!(e.state, SyncState::Unsynced), Reasons::TIME_UNSYNCED);
         reasons.add_if(self.pos_time.holding(now_ns), Reasons::POS_TIME_JUMP);
         reasons.add_if(mark_disagrees, Reasons::MARK_DISAGREES);
+        reasons.add_if(self.cfg.options.uncalibrated, Reasons::UNCALIBRATED);
         reasons.add_if(
             self.implausible_gps_ns
                 .iter()
@@ -1110,6 +1129,9 @@ mod tests {
                 default_attitude_sigma_deg: [0.015, 0.005, 0.015],
                 encoder_sigma_rad: [1e-6; 2],
                 boresight_sigma_deg: [0.0; 3],
+                lever_arm_sigma_m: [0.0; 3],
+                zero_offset_sigma_deg: [0.0; 2],
+                uncalibrated: false,
                 gimbal_accel_sigma_rps2: 1.0,
                 buffer_samples: 4096,
                 pos_time_tolerance_ns: DEFAULT_POS_TIME_TOLERANCE_NS,

@@ -50,7 +50,14 @@ impl Reasons {
     /// (a corrupt or foreign frame on the bus) and was refused.
     pub const ENCODER_IMPLAUSIBLE: Reasons = Reasons(1 << 8);
 
-    const NAMES: [(Reasons, &'static str); 9] = [
+    /// The mounting or lens is a nominal design with no stated tolerance
+    /// (`[engine] uncalibrated`): the EO's error cannot be bounded until it is calibrated.
+    pub const UNCALIBRATED: Reasons = Reasons(1 << 9);
+
+    /// Every single cause with its name, in a fixed order.
+    pub const ALL: &'static [(Reasons, &'static str)] = &Self::NAMES;
+
+    const NAMES: [(Reasons, &'static str); 10] = [
         (Self::POS_STALE, "pos_stale"),
         (Self::POS_STATUS, "pos_status"),
         (Self::AZIMUTH_STALE, "azimuth_stale"),
@@ -60,6 +67,7 @@ impl Reasons {
         (Self::MARK_DISAGREES, "mark_disagrees"),
         (Self::TRIGGER_RESTART, "trigger_restart"),
         (Self::ENCODER_IMPLAUSIBLE, "encoder_implausible"),
+        (Self::UNCALIBRATED, "uncalibrated"),
     ];
 
     /// Whether the set is empty.

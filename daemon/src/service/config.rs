@@ -433,6 +433,18 @@ impl Config {
                 return Err((key.into(), format!("{v} must be ≥ 0")));
             }
         }
+        for (key, v) in [
+            ("engine.default_position_sigma_m", &e.default_position_sigma_m[..]),
+            ("engine.default_attitude_sigma_deg", &e.default_attitude_sigma_deg[..]),
+            ("engine.encoder_sigma_rad", &e.encoder_sigma_rad[..]),
+            ("engine.boresight_sigma_deg", &e.boresight_sigma_deg[..]),
+            ("engine.lever_arm_sigma_m", &e.lever_arm_sigma_m[..]),
+            ("engine.zero_offset_sigma_deg", &e.zero_offset_sigma_deg[..]),
+        ] {
+            if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                return Err((key.into(), format!("{x} is not a σ (a finite number ≥ 0)")));
+            }
+        }
         if e.buffer_samples < 2 {
             return Err(("engine.buffer_samples".into(), "must be ≥ 2".into()));
         }
@@ -556,8 +568,8 @@ impl Config {
 }
 
 /// Applies the `calibration` key: reads the file (a relative path is taken from `base`, the
-/// configuration file's folder) and replaces the geometry, the camera and the boresight σ by
-/// the calibrated ones. No key: nothing changes.
+/// configuration file's folder) and replaces the geometry, the camera and the mounting and
+/// interior σ by the calibrated ones. No key: nothing changes.
 pub fn apply_calibration_file(config: &mut Config, base: &Path) -> Result<(), String> {
     let Some(rel) = &config.calibration else { return Ok(()) };
     let path = base.join(rel);
@@ -566,7 +578,10 @@ pub fn apply_calibration_file(config: &mut Config, base: &Path) -> Result<(), St
         .map_err(|e| format!("{}: {e}", path.display()))?;
     config.geometry = cal.chain;
     config.camera = cal.camera;
+    config.camera.sigma = cal.sigma.interior();
     config.engine.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
+    config.engine.lever_arm_sigma_m = cal.sigma.lever_arm_m;
+    config.engine.zero_offset_sigma_deg = cal.sigma.zero_offset_deg;
     Ok(())
 }
 

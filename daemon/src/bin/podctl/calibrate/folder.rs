@@ -18,7 +18,7 @@ fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PipelineConfig)> {
     let s = podd_rig::replay::folder_scenario(dir)
         .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
     let cfg = podd_rig::config::from_scenario(&s, false)?;
-    Ok((s, cfg))
+    Ok((s, podd::calibration::for_adjustment(&cfg)))
 }
 
 /// Runs podd's pipeline over the folder; returns the EOs.

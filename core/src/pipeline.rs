@@ -39,6 +39,10 @@ pub struct PipelineConfig {
     pub pixel_sigma_px: f64,
     /// σ of the known ground height, m.
     pub ground_height_sigma_m: f64,
+    /// Correlation time of the POS errors (the shortest of the spec sheet's), ns: how a
+    /// multi-ray intersection correlates the pose errors of two exposures
+    /// (`georef::intersect::intersect_rays_with_covariance`). None: taken as independent.
+    pub pos_error_correlation_time_ns: Option<i64>,
 }
 
 /// How long after the last event [`Pipeline::finish`] ticks the engine, so that every exposure

@@ -56,8 +56,14 @@ pub enum IntersectError {
     /// The closest approach lies behind one of the ray origins.
     #[error("closest approach is behind ray {ray}")]
     BehindRay {
-        /// 1 or 2.
+        /// 1 or 2 (for a multi-ray intersection: the ray's index + 1, saturated at 255).
         ray: u8,
+    },
+    /// Fewer than two rays, or normal equations that cannot be solved.
+    #[error("multi-ray intersection needs at least two usable rays ({rays} given)")]
+    TooFewRays {
+        /// Rays given.
+        rays: usize,
     },
     /// The pixel could not be turned into a ray.
     #[error(transparent)]
@@ -409,6 +415,162 @@ pub fn intersect_two_rays_with_covariance(
         ));
     }
     Ok((fix, jac * cov_in * jac.transpose()))
+}
+
+/// A least-squares intersection of every ray of one point ([`intersect_rays_with_covariance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MultiRayFix {
+    /// The point (ECEF, m): minimises the weighted sum of squared perpendicular distances.
+    pub point_ecef_m: Vector3<f64>,
+    /// Its covariance in local NED at the point (m²).
+    pub covariance_ned_m2: Matrix3<f64>,
+    /// Rays used.
+    pub rays: usize,
+    /// RMS of the rays' perpendicular distances from the point (m).
+    pub rms_miss_m: f64,
+    /// Largest angle between two of the rays (rad): the geometry's strength.
+    pub spread_angle_rad: f64,
+}
+
+/// Forward intersection of every ray of one point, each weighted by its own lateral σ at the
+/// point, with the covariance of the result.
+///
+/// **Estimate.** Each ray `i` (origin `oᵢ`, direction `dᵢ`) gets the weight `wᵢ = 1/sᵢ²`,
+/// `sᵢ² = tr(C_pos,i)/3 + rᵢ²·(tr(C_att,i)/3 + σ_px²/f²)` (its lateral variance at the range
+/// `rᵢ` of an unweighted first solution); the point solves `Σ wᵢ Pᵢ (x − oᵢ) = 0` with
+/// `Pᵢ = I − dᵢdᵢᵀ`.
+///
+/// **Covariance** (a sandwich: the weights need not be optimal). Each ray's 8 inputs (camera
+/// pose error as in [`locate_with_covariance`], then the pixel) are propagated by central
+/// differences of the solution with that one ray moved (steps of
+/// [`locate_with_covariance`]). Pixels are independent between rays (with the camera's
+/// interior σ, [`CameraModel::pixel_covariance_px2`]); the pose errors of two exposures are
+/// correlated by `exp(−|tᵢ − tⱼ|/τ)` with `τ = correlation_time_ns` (a Gauss–Markov POS,
+/// the cross-covariance `ρᵢⱼ·Sᵢ·Sⱼ` with `S` the symmetric square roots, which keeps the joint
+/// covariance positive semi-definite), or independent when `None`. Correlated POS errors
+/// largely cancel in the parallax that fixes a multi-ray height: treating them as independent
+/// over-states its σ.
+///
+/// Errors: fewer than two rays, rays spread by less than `min_angle_rad`, a point behind a ray.
+pub fn intersect_rays_with_covariance(
+    ell: &Ellipsoid,
+    obs: &[RayObservation<'_>],
+    times_ns: &[i64],
+    correlation_time_ns: Option<i64>,
+    min_angle_rad: f64,
+) -> Result<MultiRayFix, IntersectError> {
+    let n = obs.len();
+    if n < 2 || times_ns.len() != n {
+        return Err(IntersectError::TooFewRays { rays: n });
+    }
+    let frames: Vec<_> = obs
+        .iter()
+        .map(|o| {
+            let (lat, lon, _) = ecef_to_geodetic(ell, &o.pose.position_ecef_m);
+            ecef_from_ned(lat, lon)
+        })
+        .collect();
+    let rays =
+        obs.iter().zip(&frames).map(|(o, f)| o.ray(f, None, 0.0)).collect::<Result<Vec<_>, _>>()?;
+    let mut spread = 0.0f64;
+    for (i, a) in rays.iter().enumerate() {
+        for b in &rays[i + 1..] {
+            spread = spread.max(a.1.dot(&b.1).clamp(-1.0, 1.0).acos());
+        }
+    }
+    if spread < min_angle_rad {
+        return Err(IntersectError::ParallelRays { angle_rad: spread });
+    }
+    // Origins relative to the first, so no digits cancel against the ECEF coordinates.
+    let r0 = rays[0].0;
+    let proj = |d: &Unit<Vector3<f64>>| Matrix3::identity() - d.into_inner() * d.transpose();
+    let normal = |w: &[f64]| {
+        let mut a = Matrix3::zeros();
+        let mut b = Vector3::zeros();
+        for ((o, d), wi) in rays.iter().zip(w) {
+            let p = proj(d) * *wi;
+            a += p;
+            b += p * (o - r0);
+        }
+        (a, b)
+    };
+    let solve = |a: &Matrix3<f64>, b: &Vector3<f64>| {
+        a.try_inverse().map(|ai| ai * b).ok_or(IntersectError::TooFewRays { rays: n })
+    };
+    let (a, b) = normal(&vec![1.0; n]);
+    let x0 = solve(&a, &b)?;
+    let w: Vec<f64> = obs
+        .iter()
+        .zip(&rays)
+        .map(|(o, (org, _))| {
+            let c = &o.pose_covariance;
+            let range = (x0 - (org - r0)).norm();
+            let ang = (c[(3, 3)] + c[(4, 4)] + c[(5, 5)]) / 3.0
+                + (o.pixel_sigma_px / o.camera.focal_length_px).powi(2);
+            let s2 = (c[(0, 0)] + c[(1, 1)] + c[(2, 2)]) / 3.0 + range * range * ang;
+            if s2 > 0.0 && s2.is_finite() { 1.0 / s2 } else { 1.0 }
+        })
+        .collect();
+    let (a, b) = normal(&w);
+    let x = solve(&a, &b)?;
+    for (i, (o, d)) in rays.iter().enumerate() {
+        if (x - (o - r0)).dot(d) <= 0.0 {
+            return Err(IntersectError::BehindRay { ray: u8::try_from(i + 1).unwrap_or(u8::MAX) });
+        }
+    }
+    let point = r0 + x;
+    let (lat, lon, _) = ecef_to_geodetic(ell, &point);
+    let ned_from_ecef = ecef_from_ned(lat, lon).inverse();
+    // Jacobian of the solution with respect to each ray's 8 inputs (only that ray moved).
+    const STEPS: [f64; 8] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1];
+    let mut pose_g = Vec::with_capacity(n); // J_pose,i · S_i (3×6)
+    let mut cov = Matrix3::zeros();
+    for (i, o) in obs.iter().enumerate() {
+        let (oi, di) = &rays[i];
+        let pi = proj(di) * w[i];
+        let mut jac = SMatrix::<f64, 3, 8>::zeros();
+        for (k, h) in STEPS.iter().enumerate() {
+            let moved = |sign: f64| -> Result<Vector3<f64>, IntersectError> {
+                let (om, dm) = o.ray(&frames[i], Some(k), sign * h)?;
+                let pm = proj(&dm) * w[i];
+                let am = a - pi + pm;
+                let bm = b - pi * (oi - r0) + pm * (om - r0);
+                solve(&am, &bm)
+            };
+            let col = ned_from_ecef * (moved(1.0)? - moved(-1.0)?) / (2.0 * h);
+            jac.set_column(k, &col);
+        }
+        let jp = jac.fixed_view::<3, 2>(0, 6).into_owned();
+        cov +=
+            jp * o.camera.pixel_covariance_px2(o.u_px, o.v_px, o.pixel_sigma_px) * jp.transpose();
+        let c = o.pose_covariance;
+        let eig = nalgebra::SymmetricEigen::new((c + c.transpose()) / 2.0);
+        let sqrt = eig.eigenvectors
+            * SMatrix::<f64, 6, 6>::from_diagonal(&eig.eigenvalues.map(|v| v.max(0.0).sqrt()))
+            * eig.eigenvectors.transpose();
+        pose_g.push(jac.fixed_view::<3, 6>(0, 0).into_owned() * sqrt);
+    }
+    for i in 0..n {
+        cov += pose_g[i] * pose_g[i].transpose();
+        if let Some(tau) = correlation_time_ns.filter(|t| *t > 0) {
+            for j in i + 1..n {
+                let rho = (-((times_ns[i] - times_ns[j]).abs() as f64) / tau as f64).exp();
+                let cross = pose_g[i] * pose_g[j].transpose() * rho;
+                cov += cross + cross.transpose();
+            }
+        }
+    }
+    let rms_miss =
+        (rays.iter().map(|(o, d)| (proj(d) * (x - (o - r0))).norm_squared()).sum::<f64>()
+            / n as f64)
+            .sqrt();
+    Ok(MultiRayFix {
+        point_ecef_m: point,
+        covariance_ned_m2: cov,
+        rays: n,
+        rms_miss_m: rms_miss,
+        spread_angle_rad: spread,
+    })
 }
 
 #[cfg(test)]

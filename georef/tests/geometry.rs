@@ -15,10 +15,10 @@ use georef::collinearity::{
     ExteriorOrientation, MappingFrame, Opk, OpkConvention, ground_to_pixel, pixel_to_photo,
 };
 use georef::intersect::{
-    Ellipsoid, ecef_to_geodetic, geodetic_to_ecef, intersect_height, intersect_two_rays,
-    locate_pixel, locate_with_covariance,
+    Ellipsoid, IntersectError, RayObservation, ecef_to_geodetic, geodetic_to_ecef,
+    intersect_height, intersect_two_rays, locate_pixel, locate_with_covariance,
 };
-use nalgebra::{Matrix3, SMatrix, Unit, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Unit, Vector3};
 use std::path::{Path, PathBuf};
 
 const ELL: Ellipsoid = Ellipsoid::WGS84;
@@ -789,7 +789,7 @@ mod random_geometry {
 
 #[test]
 fn two_ray_covariance_by_hand() {
-    use georef::intersect::{RayObservation, intersect_two_rays_with_covariance};
+    use georef::intersect::intersect_two_rays_with_covariance;
     // Nadir cameras heading north at (N = −15, 40 m) and (N = +15, 40 m) above a ground point P.
     // A pixel error δ moves a ray's footprint at depth Z = 40 m by s = 40·δ/f (σ_s = 6.47 mm for
     // 0.5 px). East: both rays shift independently, the midpoint by the mean → σ_E = σ_s/√2.
@@ -833,6 +833,136 @@ fn two_ray_covariance_by_hand() {
     let (_, cov) = intersect_two_rays_with_covariance(&ELL, &a, &b, 1e-3).unwrap();
     assert!((cov[(1, 1)].sqrt() - 0.005).abs() < 1e-8, "{}", cov[(1, 1)].sqrt());
     assert!(cov[(0, 0)].abs() < 1e-12 && cov[(2, 2)].abs() < 1e-12);
+}
+
+/// `n` nadir cameras at 40 m on a north line from −span/2 to +span/2, looking at the ground
+/// point under the middle, with the pixel each sees it at.
+fn nadir_line(
+    cam: &CameraModel,
+    n: usize,
+    span_m: f64,
+    pose_cov: SMatrix<f64, 6, 6>,
+) -> (Vec<RayObservation<'_>>, Vector3<f64>) {
+    let c = chain(ChainConfig::default());
+    let frame = enu();
+    let target = frame.to_ecef(&Vector3::zeros());
+    let obs = (0..n)
+        .map(|k| {
+            let north = -span_m / 2.0 + span_m * k as f64 / (n - 1) as f64;
+            let pe = frame.to_ecef(&Vector3::new(0.0, north, 40.0));
+            let p = PosPose::from_ecef(&ELL, pe, body_to_local(0.0, 0.0, 0.0));
+            let pose = c.camera_pose(&p, &gimbal_deg(0.0, -90.0));
+            let eo = ExteriorOrientation::from_pose(&pose, &frame);
+            let px = ground_to_pixel(cam, &eo, &frame.to_map(&target)).unwrap();
+            RayObservation {
+                camera: cam,
+                pose,
+                pose_covariance: pose_cov,
+                u_px: px[0],
+                v_px: px[1],
+                pixel_sigma_px: 0.5,
+            }
+        })
+        .collect();
+    (obs, target)
+}
+
+#[test]
+fn multi_ray_with_two_rays_is_the_two_ray_midpoint_by_hand() {
+    // The symmetric pair of `two_ray_covariance_by_hand`: equal weights, so the least-squares
+    // point is the midpoint of the common perpendicular and its σ the same by-hand values.
+    use georef::intersect::intersect_rays_with_covariance;
+    let cam = camera(BrownConrady::default());
+    let (obs, target) = nadir_line(&cam, 2, 30.0, SMatrix::zeros());
+    let fix = intersect_rays_with_covariance(&ELL, &obs, &[0, 1], None, 1e-3).unwrap();
+    assert!((fix.point_ecef_m - target).norm() < 1e-6, "{}", (fix.point_ecef_m - target).norm());
+    assert_eq!(fix.rays, 2);
+    assert!(fix.rms_miss_m < 1e-6);
+    let cov = fix.covariance_ned_m2;
+    let s = 40.0 * 0.5 / F_PX;
+    let half = s / 2f64.sqrt();
+    assert!((cov[(0, 0)].sqrt() - half).abs() < 1e-6, "σN {}", cov[(0, 0)].sqrt());
+    assert!((cov[(1, 1)].sqrt() - half).abs() < 1e-6, "σE {}", cov[(1, 1)].sqrt());
+    let sd = 40.0 / 30.0 * 2f64.sqrt() * s;
+    assert!((cov[(2, 2)].sqrt() - sd).abs() < 1e-5, "σD {} vs {sd}", cov[(2, 2)].sqrt());
+    // Too narrow a spread is refused.
+    let narrow = intersect_rays_with_covariance(&ELL, &obs, &[0, 1], None, 1.0);
+    assert!(matches!(narrow, Err(IntersectError::ParallelRays { .. })), "{narrow:?}");
+    assert!(matches!(
+        intersect_rays_with_covariance(&ELL, &obs[..1], &[0], None, 1e-3),
+        Err(IntersectError::TooFewRays { rays: 1 })
+    ));
+}
+
+#[test]
+fn multi_ray_covariance_matches_monte_carlo_with_gauss_markov_pose_errors() {
+    // 8 exposures 2 s apart along a 40 m baseline at 40 m; each camera pose error is a
+    // Gauss–Markov draw (τ = 10 s: ρ = e^(−0.2) between neighbours) with σ 2 cm per position
+    // axis and 0.1 mrad per attitude axis, pixels 0.5 px white. 4000 simulated flights through
+    // the same estimator; the empirical covariance of the located point must match the predicted
+    // one within 10 % in variance (a variance from 4000 draws scatters by √(2/4000) = 2.2 %).
+    // The same prediction with independent pose errors is far off in height, so the test can
+    // tell whether the correlation is modelled.
+    use georef::intersect::intersect_rays_with_covariance;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let cam = camera(BrownConrady::default());
+    let sig = [0.02, 0.02, 0.02, 1e-4, 1e-4, 1e-4];
+    let pose_cov =
+        SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from(sig.map(|s| s * s)));
+    let (obs, target) = nadir_line(&cam, 8, 40.0, pose_cov);
+    let times: Vec<i64> = (0..8).map(|k| k * 2_000_000_000).collect();
+    let tau = 10_000_000_000;
+    let predicted = intersect_rays_with_covariance(&ELL, &obs, &times, Some(tau), 1e-3).unwrap();
+    let independent = intersect_rays_with_covariance(&ELL, &obs, &times, None, 1e-3).unwrap();
+    let rho = (-0.2f64).exp();
+    let frame = enu();
+    let ned_from_ecef = georef::attitude::ecef_from_ned(lat0(), lon0()).inverse();
+    let _ = &frame;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let draws = 4000;
+    let mut acc = Matrix3::<f64>::zeros();
+    for _ in 0..draws {
+        let mut e = [0.0f64; 6].map(|_| unit.sample(&mut rng));
+        let mut moved = obs.clone();
+        for (k, o) in moved.iter_mut().enumerate() {
+            if k > 0 {
+                for x in &mut e {
+                    *x = rho * *x + (1.0 - rho * rho).sqrt() * unit.sample(&mut rng);
+                }
+            }
+            let (lat, lon, _) = georef::intersect::ecef_to_geodetic(&ELL, &o.pose.position_ecef_m);
+            let ecef_from_ned = georef::attitude::ecef_from_ned(lat, lon);
+            let dp = Vector3::new(e[0] * sig[0], e[1] * sig[1], e[2] * sig[2]);
+            let dth = Vector3::new(e[3] * sig[3], e[4] * sig[4], e[5] * sig[5]);
+            o.pose.position_ecef_m += ecef_from_ned * dp;
+            o.pose.ecef_from_cam = nalgebra::UnitQuaternion::from_scaled_axis(ecef_from_ned * dth)
+                * o.pose.ecef_from_cam;
+            o.u_px += 0.5 * unit.sample(&mut rng);
+            o.v_px += 0.5 * unit.sample(&mut rng);
+        }
+        let fix = intersect_rays_with_covariance(&ELL, &moved, &times, Some(tau), 1e-3).unwrap();
+        let d = ned_from_ecef * (fix.point_ecef_m - target);
+        acc += d * d.transpose();
+    }
+    let empirical = acc / draws as f64;
+    let p = predicted.covariance_ned_m2;
+    for k in 0..3 {
+        let ratio = empirical[(k, k)] / p[(k, k)];
+        eprintln!(
+            "axis {k}: empirical σ {:.4} m, predicted {:.4} m (independent model {:.4} m), ratio {ratio:.3}",
+            empirical[(k, k)].sqrt(),
+            p[(k, k)].sqrt(),
+            independent.covariance_ned_m2[(k, k)].sqrt()
+        );
+        assert!((0.9..1.1).contains(&ratio), "axis {k}: empirical/predicted variance {ratio:.3}");
+    }
+    let wrong = empirical[(2, 2)] / independent.covariance_ned_m2[(2, 2)];
+    assert!(
+        !(0.8..1.25).contains(&wrong),
+        "the independent model is not distinguishable: {wrong:.3}"
+    );
 }
 
 #[test]

@@ -228,6 +228,15 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
         ),
         pixel_sigma_px: if perfect { tiny } else { c.observation_sigma_px },
         ground_height_sigma_m: 0.0,
+        pos_error_correlation_time_ns: {
+            let tau_s =
+                [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
+                    .iter()
+                    .map(|g| g.tau_s)
+                    .filter(|t| t.is_finite() && *t > 0.0)
+                    .fold(f64::INFINITY, f64::min);
+            tau_s.is_finite().then(|| (tau_s * 1e9).round() as i64)
+        },
     })
 }
 

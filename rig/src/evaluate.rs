@@ -17,8 +17,8 @@ use std::path::Path;
 use georef::attitude::ecef_from_ned;
 use georef::interpolate::wrap_pi;
 use georef::intersect::{
-    Ellipsoid, RayObservation, ecef_to_geodetic, intersect_two_rays,
-    intersect_two_rays_with_covariance, locate_with_covariance,
+    Ellipsoid, RayObservation, ecef_to_geodetic, intersect_rays_with_covariance,
+    locate_with_covariance,
 };
 use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3};
 
@@ -58,8 +58,8 @@ pub struct EvaluationCounts {
     /// Matched EOs whose frame number is not the camera's exposure index (podsim's frame
     /// counter): the numbering the observation files use went wrong.
     pub frames_mismatched: usize,
-    /// Points with a two-ray height.
-    pub two_ray_points: usize,
+    /// Points with a multi-ray height.
+    pub multi_ray_points: usize,
     /// RMS of the EO perspective-centre error against the true camera pose (m).
     pub eo_position_rms_m: f64,
     /// RMS of the EO attitude error against the true camera attitude (µrad).
@@ -322,38 +322,39 @@ pub fn evaluate_observations(
         }
     }
 
-    // Two-ray heights: widest baseline pair per point, in point-id order (a fixed seed gives a
+    // Multi-ray heights: every ray of a point, each weighted by its own σ, the pose errors
+    // correlated over the POS's correlation time; in point-id order (a fixed seed gives a
     // bit-identical report).
     let mut heights = Vec::new();
     let mut height_sigmas = Vec::new();
     for (id, rays) in &seen_points {
-        let (Some(first), Some(&(_, _, h))) = (rays.first(), points.get(id)) else { continue };
-        let far = rays.iter().max_by(|a, b| {
-            (a.0 - first.0)
-                .norm()
-                .partial_cmp(&(b.0 - first.0).norm())
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        let Some(far) = far else { continue };
-        let min_angle = 3f64.to_radians();
-        if let Ok(fix) = intersect_two_rays(&first.0, &first.1, &far.0, &far.1, min_angle) {
-            let (_, _, hh) = ecef_to_geodetic(&ell, &fix.point_ecef_m);
-            heights.push(hh - h);
-            let ray_obs = |r: &Ray<'_>| RayObservation {
+        let Some(&(_, _, h)) = points.get(id) else { continue };
+        let obs: Vec<RayObservation<'_>> = rays
+            .iter()
+            .map(|r: &Ray<'_>| RayObservation {
                 camera: &cfg.camera,
                 pose: r.2.camera_pose(),
                 pose_covariance: r.2.covariance_matrix(),
                 u_px: r.3,
                 v_px: r.4,
                 pixel_sigma_px: cfg.pixel_sigma_px,
-            };
-            let (a, b) = (ray_obs(first), ray_obs(far));
-            let sigma = intersect_two_rays_with_covariance(&ell, &a, &b, min_angle)
-                .map_or(f64::NAN, |(_, c)| c[(2, 2)].max(0.0).sqrt());
-            height_sigmas.push(sigma);
+            })
+            .collect();
+        let times: Vec<i64> = rays.iter().map(|r| r.2.exposure.mid_gps_ns).collect();
+        let min_angle = 3f64.to_radians();
+        if let Ok(fix) = intersect_rays_with_covariance(
+            &ell,
+            &obs,
+            &times,
+            cfg.pos_error_correlation_time_ns,
+            min_angle,
+        ) {
+            let (_, _, hh) = ecef_to_geodetic(&ell, &fix.point_ecef_m);
+            heights.push(hh - h);
+            height_sigmas.push(fix.covariance_ned_m2[(2, 2)].max(0.0).sqrt());
         }
     }
-    counts.two_ray_points = heights.len();
+    counts.multi_ray_points = heights.len();
     let rms = |v: &[f64]| {
         if v.is_empty() { f64::NAN } else { (v.iter().sum::<f64>() / v.len() as f64).sqrt() }
     };

@@ -60,10 +60,11 @@ pub struct Report {
     pub rmse_plane_m: f64,
     /// The paper's plane convention, √((RMSE_X²+RMSE_Y²)/2).
     pub rmse_plane_per_axis_m: f64,
-    /// Height RMSE from two-ray intersection; `None` when no point was intersected.
+    /// Height RMSE from multi-ray intersection (every ray of a point, weighted by its σ);
+    /// `None` when no point was intersected.
     pub rmse_h_m: Option<f64>,
-    /// The height RMSE podd's covariances predict for those two-ray heights, √mean(σ_h²) (the
-    /// two rays' pose errors taken as independent; `None` without two-ray heights).
+    /// The height RMSE podd's covariances predict for those heights, √mean(σ_h²) (the rays'
+    /// pose errors correlated over the POS's correlation time; `None` without heights).
     pub predicted_rmse_h_m: Option<f64>,
     /// Mean X residual.
     pub mean_x_m: f64,
@@ -75,7 +76,7 @@ pub struct Report {
     pub max_x_m: f64,
     /// Largest |Y| residual, signed.
     pub max_y_m: f64,
-    /// Mean height residual (two-ray), if any.
+    /// Mean height residual (multi-ray), if any.
     pub mean_h_m: Option<f64>,
     /// Largest |height| residual, signed, if any.
     pub max_h_m: Option<f64>,
@@ -175,7 +176,7 @@ pub struct ReportInputs {
     pub residuals: Vec<Residual>,
     /// Distinct point ids behind the residuals.
     pub points: usize,
-    /// Height residuals from two-ray intersections (m).
+    /// Height residuals from multi-ray intersections (m).
     pub height_residuals_m: Vec<f64>,
     /// podd's predicted 1σ of those heights (m), same order; may be empty.
     pub height_sigmas_m: Vec<f64>,
@@ -306,7 +307,7 @@ impl Report {
         }
         if let (Some(h), Some(p)) = (self.rmse_h_m, self.predicted_rmse_h_m) {
             s += &format!(
-                "height RMSE {} m (two-ray, widest baseline per point); predicted by podd's covariances {} m (the two rays' errors taken as independent)\n",
+                "height RMSE {} m (multi-ray: every ray of a point, weighted); predicted by podd's covariances {} m (pose errors correlated over the POS's correlation time)\n",
                 fixed(h, 0, 4),
                 fixed(p, 0, 4)
             );

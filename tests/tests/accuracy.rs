@@ -14,7 +14,7 @@ fn perfect_sensors_locate_every_point_within_a_millimetre() {
         assert!(r.observations > 1000, "{r:?}");
         assert_eq!(r.degraded_exposures, 0);
         assert!(r.max_plane_m < 1e-3, "largest plane residual {} m", r.max_plane_m);
-        let h = r.max_h_m.expect("two-ray heights");
+        let h = r.max_h_m.expect("multi-ray heights");
         assert!(h.abs() < 1e-3, "largest height residual {h} m");
         assert!(r.alignment_max_ns < 1_000, "alignment {} ns", r.alignment_max_ns);
         assert!(c.eo_position_rms_m < 1e-4 && c.eo_attitude_rms_urad < 10.0, "{c:?}");
@@ -48,6 +48,19 @@ fn default_noise_matches_the_predicted_accuracy() {
     assert!((mean - 2.0).abs() <= half, "NEES mean {mean} outside 2 ± {half}");
     // The physics floor of DESIGN §9 for these sensors: 3.21 cm radial.
     assert!((0.028..0.036).contains(&ms.sqrt()), "pooled RMSE {}", ms.sqrt());
+    // Heights from every ray of a point (multi-ray, pose errors correlated over the POS's τ):
+    // the pooled height RMSE must match the pooled prediction. Before the multi-ray
+    // intersection, the widest-baseline two-ray height with independent rays predicted 2.1×
+    // its error (0.135 m vs 0.063 m, 30 s seed 2015).
+    let hs: Vec<(f64, f64)> = runs
+        .iter()
+        .filter_map(|(r, _)| Some((r.rmse_h_m?.powi(2), r.predicted_rmse_h_m?.powi(2))))
+        .collect();
+    assert_eq!(hs.len(), runs.len(), "every run has multi-ray heights");
+    let h_ratio =
+        (hs.iter().map(|h| h.0).sum::<f64>() / hs.iter().map(|h| h.1).sum::<f64>()).sqrt();
+    eprintln!("pooled height RMSE / predicted {h_ratio:.3}");
+    assert!((0.8..=1.2).contains(&h_ratio), "height RMSE/predicted = {h_ratio:.3}");
     for (r, _) in &runs {
         assert!(r.alignment_max_ns < 1_000, "alignment {} ns", r.alignment_max_ns);
         assert_eq!(r.degraded_exposures, 0);

@@ -18,6 +18,12 @@ pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
         ),
         pixel_sigma_px: c.target.pixel_sigma_px,
         ground_height_sigma_m: c.target.height_sigma_m,
+        pos_error_correlation_time_ns: c.devices.pos.error_correlation_time_s.as_ref().and_then(
+            |t| {
+                let tau_s = t.iter().copied().filter(|x| *x > 0.0).fold(f64::INFINITY, f64::min);
+                tau_s.is_finite().then(|| (tau_s * 1e9).round() as i64)
+            },
+        ),
     })
 }
 

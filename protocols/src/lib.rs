@@ -11,6 +11,7 @@
 //! | [`canopen`] | gimbal encoders | CANopen (CiA 301) with CiA 406 encoder position values |
 //! | [`trigger`] | camera trigger board | this project's two CAN frames (exposure, PPS) |
 //! | [`candump`] | — | can-utils `candump -l` log lines |
+//! | [`klv`] | — (video metadata out) | MISB KLV: ST 0601 UAS Datalink LS, ST 0102, ST 0903 VMTI, ST 1201 IMAPB |
 //! | [`pulse`] | — | the camera/PPS pulse event common to every pulse source |
 //!
 //! Streaming framers follow the `feed(bytes)` / `poll()` pattern: bytes go in as they arrive, typed
@@ -19,6 +20,7 @@
 pub mod can;
 pub mod candump;
 pub mod canopen;
+pub mod klv;
 pub mod line;
 pub mod nmea;
 pub mod novatel;

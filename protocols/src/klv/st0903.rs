@@ -1,0 +1,344 @@
+//! MISB ST 0903 VMTI (Video Moving Target Indicator) Local Set, the part that carries located
+//! targets: the set's header items, and the VTarget series (tag 101) whose VTarget packs carry a
+//! target id, the centroid and bounding-box pixels, the confidence and the target location
+//! (tag 17, a location pack of IMAPB latitude/longitude/HAE with optional σ and ρ). Other tags,
+//! at either level, are kept raw and written back in tag order.
+//!
+//! Pixel numbers follow ST 0903: `row · frame_width + column + 1`, counting from 1.
+
+use super::imapb::Imapb;
+use super::set::{self, RawItem};
+use super::{Decoded, Error, UniversalLabel, ber};
+
+/// The Universal Label of the VMTI Local Set.
+pub const KEY: UniversalLabel = [
+    0x06, 0x0E, 0x2B, 0x34, 0x02, 0x0B, 0x01, 0x01, 0x0E, 0x01, 0x03, 0x03, 0x06, 0x00, 0x00, 0x00,
+];
+
+/// The ST 0903 version this encoder implements (tag 4): ST 0903.6.
+pub const VERSION: u64 = 6;
+
+fn imapb(a: f64, b: f64, len: usize) -> Imapb {
+    // The ranges below are constants for which Imapb::new always succeeds.
+    Imapb::new(a, b, len).unwrap_or_else(|| unreachable!("constant IMAPB range"))
+}
+
+/// ST 0903 location pack mappings: latitude, longitude, HAE, σ, ρ.
+pub fn location_mappings() -> [Imapb; 5] {
+    [
+        imapb(-90.0, 90.0, 4),
+        imapb(-180.0, 180.0, 4),
+        imapb(-900.0, 19_000.0, 2),
+        imapb(0.0, 650.0, 2),
+        imapb(-1.0, 1.0, 2),
+    ]
+}
+
+/// VMTI horizontal/vertical field of view mapping (tags 11, 12).
+pub fn fov_mapping() -> Imapb {
+    imapb(0.0, 180.0, 2)
+}
+
+/// A target location (ST 0903 location pack).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetLocation {
+    /// Latitude, ±90° (IMAPB 4 bytes).
+    pub latitude_deg: f64,
+    /// Longitude, ±180° (IMAPB 4 bytes).
+    pub longitude_deg: f64,
+    /// Height above the WGS 84 ellipsoid, −900..19000 m (IMAPB 2 bytes).
+    pub hae_m: f64,
+    /// Standard deviations east, north, up, 0..650 m.
+    pub sigma_m: Option<[f64; 3]>,
+    /// Correlations east-north, east-up, north-up, ±1 (only with `sigma_m`).
+    pub rho: Option<[f64; 3]>,
+}
+
+impl TargetLocation {
+    fn decode(v: &[u8]) -> Result<Self, Error> {
+        if !matches!(v.len(), 10 | 16 | 22) {
+            return Err(Error::BadLength { tag: 17, len: v.len(), allowed: "10, 16 or 22" });
+        }
+        let [lat, lon, hae, sig, rho] = location_mappings();
+        let three = |m: &Imapb, at: usize| -> Result<[f64; 3], Error> {
+            Ok([
+                m.decode_f64(&v[at..at + 2])?,
+                m.decode_f64(&v[at + 2..at + 4])?,
+                m.decode_f64(&v[at + 4..at + 6])?,
+            ])
+        };
+        Ok(Self {
+            latitude_deg: lat.decode_f64(&v[0..4])?,
+            longitude_deg: lon.decode_f64(&v[4..8])?,
+            hae_m: hae.decode_f64(&v[8..10])?,
+            sigma_m: if v.len() >= 16 { Some(three(&sig, 10)?) } else { None },
+            rho: if v.len() == 22 { Some(three(&rho, 16)?) } else { None },
+        })
+    }
+
+    fn encode(&self, out: &mut Vec<u8>) {
+        let [lat, lon, hae, sig, rho] = location_mappings();
+        lat.encode(self.latitude_deg, out);
+        lon.encode(self.longitude_deg, out);
+        hae.encode(self.hae_m, out);
+        if let Some(s) = self.sigma_m {
+            s.iter().for_each(|&x| sig.encode(x, out));
+            if let Some(r) = self.rho {
+                r.iter().for_each(|&x| rho.encode(x, out));
+            }
+        }
+    }
+}
+
+/// One VTarget pack of the VTarget series.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VTarget {
+    /// Target id (BER-OID), unique within the VMTI stream.
+    pub id: u64,
+    /// Tag 1, centroid pixel number.
+    pub centroid_pixel: Option<u64>,
+    /// Tag 2, bounding box top-left pixel number.
+    pub bbox_top_left_pixel: Option<u64>,
+    /// Tag 3, bounding box bottom-right pixel number.
+    pub bbox_bottom_right_pixel: Option<u64>,
+    /// Tag 5, detection confidence, 0..100 %.
+    pub confidence_pct: Option<u8>,
+    /// Tag 17, target location.
+    pub location: Option<TargetLocation>,
+    /// Tag 19, centroid pixel row (from 1).
+    pub centroid_row_px: Option<u64>,
+    /// Tag 20, centroid pixel column (from 1).
+    pub centroid_column_px: Option<u64>,
+    /// Every other tag, as it came.
+    pub unknown: Vec<RawItem>,
+}
+
+impl VTarget {
+    fn decode(pack: &[u8]) -> Result<Self, Error> {
+        let (id, n) = ber::read_oid(pack)?;
+        let mut t = Self { id, ..Self::default() };
+        let mut seen = set::SeenTags::default();
+        for it in set::Reader::new(&pack[n..]) {
+            let it = it?;
+            seen.insert(it.tag)?;
+            let v = it.value;
+            match it.tag {
+                1 => t.centroid_pixel = Some(set::read_uint(1, v, 8)?),
+                2 => t.bbox_top_left_pixel = Some(set::read_uint(2, v, 8)?),
+                3 => t.bbox_bottom_right_pixel = Some(set::read_uint(3, v, 8)?),
+                5 => match v {
+                    [c] if *c <= 100 => t.confidence_pct = Some(*c),
+                    [_] => {
+                        return Err(Error::BadValue { tag: 5, reason: "confidence above 100 %" });
+                    }
+                    _ => return Err(Error::BadLength { tag: 5, len: v.len(), allowed: "1" }),
+                },
+                17 => t.location = Some(TargetLocation::decode(v)?),
+                19 => t.centroid_row_px = Some(set::read_uint(19, v, 8)?),
+                20 => t.centroid_column_px = Some(set::read_uint(20, v, 8)?),
+                tag => t.unknown.push(RawItem { tag, value: v.to_vec() }),
+            }
+        }
+        Ok(t)
+    }
+
+    fn encode(&self, out: &mut Vec<u8>) {
+        ber::write_oid(self.id, out);
+        let mut unknown: Vec<&RawItem> = self.unknown.iter().collect();
+        unknown.sort_by_key(|r| r.tag);
+        let mut u = unknown.into_iter().peekable();
+        for tag in [1u64, 2, 3, 5, 17, 19, 20] {
+            while let Some(r) = u.next_if(|r| r.tag < tag) {
+                set::write_item(r.tag, &r.value, out);
+            }
+            let uint = |v: Option<u64>, out: &mut Vec<u8>| {
+                if let Some(v) = v {
+                    set::write_item_with(tag, out, |o| set::write_uint(v, o));
+                }
+            };
+            match tag {
+                1 => uint(self.centroid_pixel, out),
+                2 => uint(self.bbox_top_left_pixel, out),
+                3 => uint(self.bbox_bottom_right_pixel, out),
+                5 => uint(self.confidence_pct.map(u64::from), out),
+                17 => {
+                    if let Some(l) = &self.location {
+                        set::write_item_with(17, out, |o| l.encode(o));
+                    }
+                }
+                19 => uint(self.centroid_row_px, out),
+                _ => uint(self.centroid_column_px, out),
+            }
+        }
+        for r in u {
+            set::write_item(r.tag, &r.value, out);
+        }
+    }
+}
+
+/// One VMTI local set.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VmtiLocalSet {
+    /// Tag 2, precision time stamp, MISP µs since 1970.
+    pub precision_time_stamp_us: Option<u64>,
+    /// Tag 3, VMTI system name.
+    pub system_name: Option<String>,
+    /// Tag 4, ST 0903 version.
+    pub version: Option<u64>,
+    /// Tag 5, total number of targets detected in the frame.
+    pub total_targets: Option<u64>,
+    /// Tag 6, number of targets reported.
+    pub reported_targets: Option<u64>,
+    /// Tag 7, motion imagery frame number.
+    pub frame_number: Option<u64>,
+    /// Tag 8, frame width (pixels).
+    pub frame_width_px: Option<u64>,
+    /// Tag 9, frame height (pixels).
+    pub frame_height_px: Option<u64>,
+    /// Tag 10, VMTI source sensor.
+    pub source_sensor: Option<String>,
+    /// Tag 11, VMTI horizontal field of view, 0..180° (IMAPB 2 bytes).
+    pub horizontal_fov_deg: Option<f64>,
+    /// Tag 12, VMTI vertical field of view, 0..180° (IMAPB 2 bytes).
+    pub vertical_fov_deg: Option<f64>,
+    /// Tag 101, the VTarget series (`Some(vec![])` for an empty series item).
+    pub targets: Option<Vec<VTarget>>,
+    /// Every other tag (e.g. 102 algorithm series, 103 ontology series), as it came.
+    pub unknown: Vec<RawItem>,
+}
+
+impl VmtiLocalSet {
+    fn decode_item(&mut self, tag: u64, v: &[u8]) -> Result<(), Error> {
+        let string = |v: &[u8]| -> Result<String, Error> {
+            if v.len() > 127 {
+                return Err(Error::BadLength { tag, len: v.len(), allowed: "0..127" });
+            }
+            set::read_string(tag, v)
+        };
+        match tag {
+            2 => {
+                let b: [u8; 8] = v.try_into().map_err(|_| Error::BadLength {
+                    tag,
+                    len: v.len(),
+                    allowed: "8",
+                })?;
+                self.precision_time_stamp_us = Some(u64::from_be_bytes(b));
+            }
+            3 => self.system_name = Some(string(v)?),
+            4 => self.version = Some(set::read_uint(4, v, 2)?),
+            5 => self.total_targets = Some(set::read_uint(5, v, 3)?),
+            6 => self.reported_targets = Some(set::read_uint(6, v, 3)?),
+            7 => self.frame_number = Some(set::read_uint(7, v, 4)?),
+            8 => self.frame_width_px = Some(set::read_uint(8, v, 3)?),
+            9 => self.frame_height_px = Some(set::read_uint(9, v, 3)?),
+            10 => self.source_sensor = Some(string(v)?),
+            11 => self.horizontal_fov_deg = Some(fov_mapping().decode_f64(v)?),
+            12 => self.vertical_fov_deg = Some(fov_mapping().decode_f64(v)?),
+            101 => {
+                let mut targets = Vec::new();
+                let mut rest = v;
+                while !rest.is_empty() {
+                    let (len, n) = ber::read_length(rest)?;
+                    let pack = rest.get(n..n + len).ok_or(Error::Truncated {
+                        what: "VTarget pack",
+                        need: len,
+                        have: rest.len() - n,
+                    })?;
+                    targets.push(VTarget::decode(pack)?);
+                    rest = &rest[n + len..];
+                }
+                self.targets = Some(targets);
+            }
+            _ => self.unknown.push(RawItem { tag, value: v.to_vec() }),
+        }
+        Ok(())
+    }
+
+    fn encode_item(&self, tag: u64, out: &mut Vec<u8>) {
+        let uint = |v: Option<u64>, out: &mut Vec<u8>| {
+            if let Some(v) = v {
+                set::write_item_with(tag, out, |o| set::write_uint(v, o));
+            }
+        };
+        let string = |v: &Option<String>, out: &mut Vec<u8>| {
+            if let Some(s) = v {
+                let mut n = s.len().min(127);
+                while !s.is_char_boundary(n) {
+                    n -= 1;
+                }
+                set::write_item(tag, &s.as_bytes()[..n], out);
+            }
+        };
+        let fov = |v: Option<f64>, out: &mut Vec<u8>| {
+            if let Some(v) = v {
+                set::write_item_with(tag, out, |o| fov_mapping().encode(v, o));
+            }
+        };
+        match tag {
+            2 => {
+                if let Some(t) = self.precision_time_stamp_us {
+                    set::write_item(2, &t.to_be_bytes(), out);
+                }
+            }
+            3 => string(&self.system_name, out),
+            4 => uint(self.version, out),
+            5 => uint(self.total_targets, out),
+            6 => uint(self.reported_targets, out),
+            7 => uint(self.frame_number, out),
+            8 => uint(self.frame_width_px, out),
+            9 => uint(self.frame_height_px, out),
+            10 => string(&self.source_sensor, out),
+            11 => fov(self.horizontal_fov_deg, out),
+            12 => fov(self.vertical_fov_deg, out),
+            _ => {
+                if let Some(targets) = &self.targets {
+                    set::write_item_with(101, out, |o| {
+                        let mut pack = Vec::new();
+                        for t in targets {
+                            pack.clear();
+                            t.encode(&mut pack);
+                            ber::write_length(pack.len(), o);
+                            o.extend_from_slice(&pack);
+                        }
+                    });
+                }
+            }
+        }
+    }
+
+    /// Appends the whole packet (key, length, items, checksum) to `out`.
+    pub fn encode(&self, out: &mut Vec<u8>) {
+        const TAGS: [u64; 12] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 101];
+        super::encode_checksummed(&KEY, out, |out| {
+            let mut unknown: Vec<&RawItem> =
+                self.unknown.iter().filter(|r| r.tag != 1 && !TAGS.contains(&r.tag)).collect();
+            unknown.sort_by_key(|r| r.tag);
+            let mut u = unknown.into_iter().peekable();
+            for tag in TAGS {
+                while let Some(r) = u.next_if(|r| r.tag < tag) {
+                    set::write_item(r.tag, &r.value, out);
+                }
+                self.encode_item(tag, out);
+            }
+            for r in u {
+                set::write_item(r.tag, &r.value, out);
+            }
+        });
+    }
+
+    /// The whole packet as a new vector.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut v = Vec::new();
+        self.encode(&mut v);
+        v
+    }
+}
+
+/// Decodes one whole ST 0903 packet; a checksum that does not match is reported in
+/// [`Decoded::checksum`], not as an error.
+pub fn decode(packet: &[u8]) -> Result<Decoded<VmtiLocalSet>, Error> {
+    let mut s = VmtiLocalSet::default();
+    let checksum =
+        super::decode_checksummed(packet, &KEY, "ST 0903 VMTI LS", |tag, v| s.decode_item(tag, v))?;
+    Ok(Decoded { set: s, checksum })
+}

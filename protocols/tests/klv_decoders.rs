@@ -74,55 +74,7 @@ fn packet(i: usize, rng: &mut Rng) -> UasDatalink {
 
 /// `p` with the field of scaled tag `tag` set to `v` (the exact, unquantised value).
 fn with_mapped(mut p: UasDatalink, tag: u64, v: f64) -> UasDatalink {
-    let slot: &mut Option<f64> = match tag {
-        5 => &mut p.platform_heading_deg,
-        6 => &mut p.platform_pitch_deg,
-        7 => &mut p.platform_roll_deg,
-        8 => &mut p.platform_true_airspeed_m_s,
-        9 => &mut p.platform_indicated_airspeed_m_s,
-        13 => &mut p.sensor_latitude_deg,
-        14 => &mut p.sensor_longitude_deg,
-        15 => &mut p.sensor_true_altitude_m,
-        16 => &mut p.sensor_horizontal_fov_deg,
-        17 => &mut p.sensor_vertical_fov_deg,
-        18 => &mut p.sensor_relative_azimuth_deg,
-        19 => &mut p.sensor_relative_elevation_deg,
-        20 => &mut p.sensor_relative_roll_deg,
-        21 => &mut p.slant_range_m,
-        22 => &mut p.target_width_m,
-        23 => &mut p.frame_center_latitude_deg,
-        24 => &mut p.frame_center_longitude_deg,
-        25 => &mut p.frame_center_elevation_m,
-        26..=33 => {
-            let k = ((tag - 26) / 2) as usize;
-            if tag % 2 == 0 {
-                &mut p.offset_corner_latitude_deg[k]
-            } else {
-                &mut p.offset_corner_longitude_deg[k]
-            }
-        }
-        40 => &mut p.target_location_latitude_deg,
-        41 => &mut p.target_location_longitude_deg,
-        42 => &mut p.target_location_elevation_m,
-        45 => &mut p.target_error_estimate_ce90_m,
-        46 => &mut p.target_error_estimate_le90_m,
-        56 => &mut p.platform_ground_speed_m_s,
-        57 => &mut p.ground_range_m,
-        75 => &mut p.sensor_ellipsoid_height_m,
-        78 => &mut p.frame_center_hae_m,
-        82..=89 => {
-            let k = ((tag - 82) / 2) as usize;
-            if tag % 2 == 0 {
-                &mut p.corner_latitude_deg[k]
-            } else {
-                &mut p.corner_longitude_deg[k]
-            }
-        }
-        90 => &mut p.platform_pitch_full_deg,
-        91 => &mut p.platform_roll_full_deg,
-        _ => panic!("tag {tag} has no field here"),
-    };
-    *slot = Some(v);
+    *p.mapped_value_mut(tag).unwrap_or_else(|| panic!("tag {tag} has no field")) = Some(v);
     p
 }
 

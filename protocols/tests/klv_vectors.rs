@@ -320,10 +320,12 @@ fn jmisb_location_pack_and_imapb_vectors() {
     // st1201/FpEncoderTest: IMAPB(0, 1e9, 8 bytes), π → 00 00 00 06 48 7e 7c 06; +∞ → C8…,
     // NaN → D0…; out of range (IMAPB(-100, 100, 4)): −500 → E0 00 00 00.
     let m = Imapb::new(0.0, 1e9, 8).unwrap();
+    #[allow(clippy::approx_constant)] // jMISB's value, not π
+    let jmisb_pi = 3.14159;
     out.clear();
-    m.encode(3.14159, &mut out);
+    m.encode(jmisb_pi, &mut out);
     assert_eq!(out, [0x00, 0x00, 0x00, 0x06, 0x48, 0x7E, 0x7C, 0x06]);
-    assert!((m.decode_f64(&out).unwrap() - 3.14159).abs() <= m.precision());
+    assert!((m.decode_f64(&out).unwrap() - jmisb_pi).abs() <= m.precision());
     out.clear();
     m.encode(f64::INFINITY, &mut out);
     assert_eq!(out[0], 0xC8);

@@ -5,7 +5,7 @@
 //! A BER-OID tag is a big-endian base-128 number whose bytes all but the last have the high bit
 //! set. The writers always produce the minimal form.
 
-use super::Error;
+use super::error::Error;
 
 /// Reads a BER length at the start of `buf`: returns the length and the number of bytes it took.
 pub fn read_length(buf: &[u8]) -> Result<(usize, usize), Error> {

@@ -11,7 +11,8 @@
 //! The framer does not check checksums: a framed packet whose checksum fails is handed out as it
 //! is, and its decoder ([`super::st0601::decode`], [`super::st0903::decode`]) reports it.
 
-use super::{UniversalLabel, ber, set};
+use super::packet::UniversalLabel;
+use super::{ber, set};
 
 const PREFIX: [u8; 4] = [0x06, 0x0E, 0x2B, 0x34];
 
@@ -143,7 +144,7 @@ impl Framer {
         };
         let (len, n) = match ber::read_length(&rest[16..]) {
             Ok(v) => v,
-            Err(super::Error::Truncated { .. }) => return Candidate::Incomplete,
+            Err(super::error::Error::Truncated { .. }) => return Candidate::Incomplete,
             Err(_) => return Candidate::Rejected,
         };
         if len > self.max_value_len {

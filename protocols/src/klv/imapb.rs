@@ -11,7 +11,7 @@
 //! encoder writes `0xC8…` for +∞, `0xE8…` for −∞, `0xD0…` for NaN, `0xE0…` below `a` and `0xE1…`
 //! above `b`; `0x80 00…` is the normal value `2^dPow` (reachable when `b − a` is a power of two).
 
-use super::Error;
+use super::error::Error;
 
 /// One IMAPB mapping `[a, b]` → `len` bytes.
 #[derive(Debug, Clone, Copy, PartialEq)]

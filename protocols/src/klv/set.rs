@@ -1,6 +1,7 @@
 //! Local sets: a sequence of `tag (BER-OID) | length (BER) | value` items.
 
-use super::{Error, ber};
+use super::ber;
+use super::error::Error;
 
 /// One item of a local set, borrowed from the packet.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

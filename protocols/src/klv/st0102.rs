@@ -3,8 +3,9 @@
 //! as tag 48 (the value of that item is this set's items, without key or checksum), or sent on
 //! its own under [`KEY`]. Other tags are kept raw.
 
+use super::error::Error;
+use super::packet::{UniversalLabel, split_packet};
 use super::set::{self, RawItem};
-use super::{Error, UniversalLabel, split_packet};
 
 /// The Universal Label of a stand-alone ST 0102 Security Metadata Local Set.
 pub const KEY: UniversalLabel = [

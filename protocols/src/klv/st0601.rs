@@ -17,9 +17,10 @@
 //! raw in [`UasDatalink::unknown`], merged in by tag), then the checksum (tag 1) last. A packet
 //! written that way by another encoder re-encodes bit for bit.
 
+use super::error::Error;
+use super::packet::{ChecksumVerdict, Decoded, UniversalLabel};
 use super::set::{self, RawItem};
 use super::st0102::SecurityLocalSet;
-use super::{ChecksumVerdict, Decoded, Error, UniversalLabel};
 
 /// The Universal Label of the UAS Datalink Local Set.
 pub const KEY: UniversalLabel = [
@@ -239,7 +240,8 @@ pub struct UasDatalink {
 macro_rules! mapped_fields {
     ($($tag:literal => $field:ident $([$i:literal])?),* $(,)?) => {
         impl UasDatalink {
-            fn mapped_slot(&mut self, tag: u64) -> Option<&mut Option<f64>> {
+            /// The field of a scaled tag by number (`None` if `tag` is not a scaled tag).
+            pub fn mapped_value_mut(&mut self, tag: u64) -> Option<&mut Option<f64>> {
                 match tag {
                     $($tag => Some(&mut self.$field $([$i])?),)*
                     _ => None,
@@ -321,7 +323,7 @@ impl UasDatalink {
                     allowed: "the tag's fixed length",
                 });
             }
-            if let Some(slot) = self.mapped_slot(tag) {
+            if let Some(slot) = self.mapped_value_mut(tag) {
                 *slot = Some(m.from_wire(v));
             }
             return Ok(());
@@ -401,7 +403,7 @@ impl UasDatalink {
 
     /// Appends the whole packet (key, length, items, checksum) to `out`.
     pub fn encode(&self, out: &mut Vec<u8>) {
-        super::encode_checksummed(&KEY, out, |out| {
+        super::packet::encode_checksummed(&KEY, out, |out| {
             let mut unknown: Vec<&RawItem> = self
                 .unknown
                 .iter()
@@ -434,7 +436,7 @@ impl UasDatalink {
 pub fn decode(packet: &[u8]) -> Result<Decoded<UasDatalink>, Error> {
     let mut p = UasDatalink::default();
     let checksum: ChecksumVerdict =
-        super::decode_checksummed(packet, &KEY, "ST 0601 UAS Datalink LS", |tag, v| {
+        super::packet::decode_checksummed(packet, &KEY, "ST 0601 UAS Datalink LS", |tag, v| {
             p.decode_item(tag, v)
         })?;
     Ok(Decoded { set: p, checksum })

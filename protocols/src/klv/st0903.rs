@@ -6,9 +6,11 @@
 //!
 //! Pixel numbers follow ST 0903: `row · frame_width + column + 1`, counting from 1.
 
+use super::ber;
+use super::error::Error;
 use super::imapb::Imapb;
+use super::packet::{Decoded, UniversalLabel};
 use super::set::{self, RawItem};
-use super::{Decoded, Error, UniversalLabel, ber};
 
 /// The Universal Label of the VMTI Local Set.
 pub const KEY: UniversalLabel = [
@@ -309,7 +311,7 @@ impl VmtiLocalSet {
     /// Appends the whole packet (key, length, items, checksum) to `out`.
     pub fn encode(&self, out: &mut Vec<u8>) {
         const TAGS: [u64; 12] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 101];
-        super::encode_checksummed(&KEY, out, |out| {
+        super::packet::encode_checksummed(&KEY, out, |out| {
             let mut unknown: Vec<&RawItem> =
                 self.unknown.iter().filter(|r| r.tag != 1 && !TAGS.contains(&r.tag)).collect();
             unknown.sort_by_key(|r| r.tag);
@@ -338,7 +340,8 @@ impl VmtiLocalSet {
 /// [`Decoded::checksum`], not as an error.
 pub fn decode(packet: &[u8]) -> Result<Decoded<VmtiLocalSet>, Error> {
     let mut s = VmtiLocalSet::default();
-    let checksum =
-        super::decode_checksummed(packet, &KEY, "ST 0903 VMTI LS", |tag, v| s.decode_item(tag, v))?;
+    let checksum = super::packet::decode_checksummed(packet, &KEY, "ST 0903 VMTI LS", |tag, v| {
+        s.decode_item(tag, v)
+    })?;
     Ok(Decoded { set: s, checksum })
 }

@@ -1,0 +1,330 @@
+//! Property tests of the KLV codecs: decoders never panic on arbitrary bytes or on truncated and
+//! damaged packets; the framer finds every packet between garbage whatever the chunking; and
+//! encode → decode round trips stay within each tag's quantisation for random in-range values.
+
+use std::path::{Path, PathBuf};
+
+use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
+use protocols::klv::framer::Framer;
+use protocols::klv::imapb::Imapb;
+use protocols::klv::set::{RawItem, Reader};
+use protocols::klv::st0102::SecurityLocalSet;
+use protocols::klv::st0601::{self, UasDatalink};
+use protocols::klv::st0903::{self, TargetLocation, VTarget, VmtiLocalSet};
+use protocols::klv::{ber, checksum16};
+
+fn config(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        failure_persistence: Some(Box::new(FileFailurePersistence::Off)),
+        ..ProptestConfig::default()
+    }
+}
+
+fn testdata() -> PathBuf {
+    std::env::var_os("PODD_TESTDATA")
+        .map(Into::into)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
+        .join("klv")
+}
+
+fn vectors() -> Vec<Vec<u8>> {
+    let mut v = Vec::new();
+    for n in
+        ["klvdata_DynamicOnlyMISMMSPacketData.bin", "klvdata_DynamicConstantMISMMSPacketData.bin"]
+    {
+        v.push(std::fs::read(testdata().join(n)).expect("test vector"));
+    }
+    let vmti = std::fs::read(testdata().join("jmisb_0903.bin")).expect("test vector");
+    let mut f = Framer::default();
+    f.feed(&vmti);
+    f.finish();
+    while let Some(p) = f.poll() {
+        v.push(p.bytes);
+    }
+    assert_eq!(v.len(), 7);
+    v
+}
+
+/// Every decoder on `bytes`: none may panic.
+fn decode_all(bytes: &[u8]) {
+    let _ = st0601::decode(bytes);
+    let _ = st0903::decode(bytes);
+    let _ = SecurityLocalSet::decode(bytes);
+    let _ = SecurityLocalSet::decode_items(bytes);
+    let _ = Reader::new(bytes).count();
+    let _ = ber::read_length(bytes);
+    let _ = ber::read_oid(bytes);
+    for key in [st0601::KEY, st0903::KEY] {
+        let mut p = key.to_vec();
+        ber::write_length(bytes.len(), &mut p);
+        p.extend_from_slice(bytes);
+        let _ = st0601::decode(&p);
+        let _ = st0903::decode(&p);
+    }
+}
+
+fn mapped_range(tag: u64) -> (f64, f64) {
+    match st0601::mapping(tag).unwrap() {
+        st0601::Mapping::Unsigned { min, max, .. } => (min, max),
+        st0601::Mapping::Signed { range, .. } => (-range, range),
+    }
+}
+
+fn mapped_tags() -> Vec<u64> {
+    st0601::KNOWN_TAGS.iter().copied().filter(|&t| st0601::mapping(t).is_some()).collect()
+}
+
+fn set_field(p: &mut UasDatalink, tag: u64, v: f64) {
+    *p.mapped_value_mut(tag).unwrap_or_else(|| panic!("tag {tag} has no field")) = Some(v);
+}
+
+fn text() -> impl Strategy<Value = String> {
+    "[ -~]{1,40}|[\u{00E0}-\u{00FF}\u{4E00}-\u{4E20}]{1,20}"
+}
+
+prop_compose! {
+    fn uas_packet()(
+        fractions in prop::collection::vec(0.0f64..=1.0, 50),
+        present in prop::collection::vec(any::<bool>(), 50),
+        t in any::<u64>(),
+        strings in prop::collection::vec(prop::option::of(text()), 5),
+        flag in prop::option::of(any::<u8>()),
+        security in any::<bool>(),
+        unknown in prop::collection::btree_map(92u64..300, prop::collection::vec(any::<u8>(), 0..40), 0..4),
+    ) -> UasDatalink {
+        let mut p = UasDatalink {
+            precision_time_stamp_us: Some(t),
+            mission_id: strings[0].clone(),
+            platform_tail_number: strings[1].clone(),
+            platform_designation: strings[2].clone(),
+            image_source_sensor: strings[3].clone(),
+            image_coordinate_system: strings[4].clone(),
+            generic_flag_data: flag,
+            security: security.then(|| SecurityLocalSet::unclassified(14, "DEU")),
+            uas_ls_version: Some(st0601::UAS_LS_VERSION),
+            unknown: unknown.into_iter().map(|(tag, value)| RawItem { tag, value }).collect(),
+            ..UasDatalink::default()
+        };
+        for (i, tag) in mapped_tags().into_iter().enumerate() {
+            if present[i] {
+                let (lo, hi) = mapped_range(tag);
+                set_field(&mut p, tag, lo + fractions[i] * (hi - lo));
+            }
+        }
+        p
+    }
+}
+
+proptest! {
+    #![proptest_config(config(512))]
+
+    #[test]
+    fn decoders_never_panic_on_arbitrary_bytes(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+        decode_all(&bytes);
+    }
+
+    #[test]
+    fn truncated_or_damaged_vectors_never_panic(
+        which in 0usize..7,
+        cut in any::<prop::sample::Index>(),
+        flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..4),
+    ) {
+        let v = &vectors()[which];
+        let n = cut.index(v.len());
+        // A truncated packet is always an error.
+        prop_assert!(st0601::decode(&v[..n]).is_err() && st0903::decode(&v[..n]).is_err());
+        let mut d = v.clone();
+        for (at, x) in &flips {
+            let i = at.index(d.len());
+            d[i] ^= x;
+        }
+        decode_all(&d);
+        decode_all(&d[..n]);
+    }
+
+    #[test]
+    fn st0601_round_trip_within_quantisation(p in uas_packet()) {
+        let bytes = p.to_bytes();
+        let d = st0601::decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(d.checksum.is_valid());
+        let q = &d.set;
+        for tag in mapped_tags() {
+            let m = st0601::mapping(tag).unwrap();
+            match (p.mapped_value(tag), q.mapped_value(tag)) {
+                (Some(a), Some(b)) => prop_assert!(
+                    (a - b).abs() <= m.step() / 2.0 * (1.0 + 1e-9) + 1e-12,
+                    "tag {}: {} → {} (step {})", tag, a, b, m.step()
+                ),
+                (None, None) => {}
+                (a, b) => prop_assert!(false, "tag {}: {:?} → {:?}", tag, a, b),
+            }
+        }
+        prop_assert_eq!(q.precision_time_stamp_us, p.precision_time_stamp_us);
+        prop_assert_eq!(&q.mission_id, &p.mission_id);
+        prop_assert_eq!(&q.platform_designation, &p.platform_designation);
+        prop_assert_eq!(&q.image_source_sensor, &p.image_source_sensor);
+        prop_assert_eq!(&q.security, &p.security);
+        prop_assert_eq!(q.generic_flag_data, p.generic_flag_data);
+        prop_assert_eq!(&q.unknown, &p.unknown);
+        // The decoded packet re-encodes bit for bit.
+        prop_assert_eq!(q.to_bytes(), bytes);
+    }
+
+    #[test]
+    fn st0601_out_of_range_values_saturate_or_use_the_reserved_value(
+        tag_i in any::<prop::sample::Index>(),
+        over in prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1e12, 1e12]),
+    ) {
+        let tags = mapped_tags();
+        let tag = tags[tag_i.index(tags.len())];
+        let mut p = UasDatalink::default();
+        set_field(&mut p, tag, over);
+        let d = st0601::decode(&p.to_bytes()).unwrap();
+        let got = d.set.mapped_value(tag);
+        match st0601::mapping(tag).unwrap() {
+            st0601::Mapping::Signed { .. } => prop_assert!(got.unwrap().is_nan()),
+            st0601::Mapping::Unsigned { min, max, .. } => {
+                if over.is_nan() {
+                    prop_assert!(got.is_none());
+                } else {
+                    prop_assert_eq!(got, Some(if over > 0.0 { max } else { min }));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn framer_finds_every_packet_between_garbage_whatever_the_chunking(
+        packets in prop::collection::vec(uas_packet(), 1..5),
+        garbage in prop::collection::vec(prop::collection::vec(0x07u8..=0xFF, 0..60), 6),
+        chunk in 1usize..64,
+    ) {
+        let mut stream = Vec::new();
+        let mut want = Vec::new();
+        let mut junk = 0;
+        for (i, p) in packets.iter().enumerate() {
+            stream.extend_from_slice(&garbage[i]);
+            junk += garbage[i].len();
+            let b = p.to_bytes();
+            stream.extend_from_slice(&b);
+            want.push(b);
+        }
+        stream.extend_from_slice(&garbage[5]);
+        junk += garbage[5].len();
+        let mut f = Framer::default();
+        let mut got = Vec::new();
+        for c in stream.chunks(chunk) {
+            f.feed(c);
+            while let Some(p) = f.poll() {
+                got.push(p.bytes);
+            }
+        }
+        f.finish();
+        while let Some(p) = f.poll() {
+            got.push(p.bytes);
+        }
+        prop_assert_eq!(got, want);
+        prop_assert_eq!(f.stats().skipped_bytes as usize, junk);
+    }
+
+    #[test]
+    fn framer_never_panics_and_only_hands_out_whole_klv_triplets(
+        bytes in prop::collection::vec(prop::sample::select(vec![0x06u8, 0x0E, 0x2B, 0x34, 0x02, 0x0B, 0x01, 0x0E, 0x03, 0x00, 0x05, 0x81, 0xFF]), 0..600),
+        chunk in 1usize..50,
+    ) {
+        let mut f = Framer::default();
+        for c in bytes.chunks(chunk) {
+            f.feed(c);
+            while let Some(p) = f.poll() {
+                let (len, n) = ber::read_length(&p.bytes[16..]).unwrap();
+                prop_assert_eq!(p.bytes.len(), 16 + n + len);
+                decode_all(&p.bytes);
+            }
+        }
+    }
+
+    #[test]
+    fn imapb_round_trip_within_one_step(
+        a in -1e6f64..1e6,
+        width in 1e-3f64..1e7,
+        len in 1usize..=8,
+        frac in 0.0f64..=1.0,
+    ) {
+        let b = a + width;
+        let m = Imapb::new(a, b, len).unwrap();
+        let x = (a + frac * width).min(b);
+        let mut out = Vec::new();
+        m.encode(x, &mut out);
+        prop_assert_eq!(out.len(), len);
+        let y = m.decode_f64(&out).unwrap();
+        // The forward map truncates: the decoded value is at most one step below (and float
+        // noise above) the encoded one.
+        let eps = 1e-9 * (a.abs() + b.abs() + 1.0);
+        prop_assert!(y <= x + eps && y >= x - m.precision() - eps, "{} → {} (step {})", x, y, m.precision());
+    }
+
+    #[test]
+    fn ber_lengths_and_tags_round_trip(v in any::<u64>(), l in 0usize..(1 << 40)) {
+        let mut out = Vec::new();
+        ber::write_oid(v, &mut out);
+        prop_assert_eq!(ber::read_oid(&out).unwrap(), (v, out.len()));
+        out.clear();
+        ber::write_length(l, &mut out);
+        prop_assert_eq!(out.len(), ber::length_size(l));
+        prop_assert_eq!(ber::read_length(&out).unwrap(), (l, out.len()));
+    }
+
+    #[test]
+    fn st0903_round_trip_within_precision(
+        targets in prop::collection::vec((0u64..1 << 20, 1u64..1 << 24, -90.0f64..=90.0, -180.0f64..=180.0, -900.0f64..=19000.0, prop::option::of((0.0f64..650.0, -1.0f64..=1.0))), 0..6),
+        frame in any::<u32>(),
+    ) {
+        let s = VmtiLocalSet {
+            precision_time_stamp_us: Some(1_766_534_400_000_000),
+            system_name: Some("podd".into()),
+            version: Some(st0903::VERSION),
+            frame_number: Some(u64::from(frame)),
+            frame_width_px: Some(6000),
+            frame_height_px: Some(4000),
+            source_sensor: Some("EO".into()),
+            horizontal_fov_deg: Some(40.0),
+            targets: Some(targets.iter().map(|&(id, px, lat, lon, hae, sr)| VTarget {
+                id,
+                centroid_pixel: Some(px),
+                location: Some(TargetLocation {
+                    latitude_deg: lat, longitude_deg: lon, hae_m: hae,
+                    sigma_m: sr.map(|(s, _)| [s, s / 2.0, s]),
+                    rho: sr.map(|(_, r)| [r, 0.0, -r]),
+                }),
+                ..VTarget::default()
+            }).collect()),
+            ..VmtiLocalSet::default()
+        };
+        let bytes = s.to_bytes();
+        let d = st0903::decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(d.checksum.is_valid());
+        let [mlat, mlon, mhae, msig, mrho] = st0903::location_mappings();
+        let got = d.set.targets.as_ref().unwrap();
+        prop_assert_eq!(got.len(), targets.len());
+        let near = |a: f64, b: f64, m: &Imapb| b <= a + 1e-9 && b >= a - m.precision() - 1e-9;
+        for (g, &(id, px, lat, lon, hae, sr)) in got.iter().zip(&targets) {
+            prop_assert_eq!((g.id, g.centroid_pixel), (id, Some(px)));
+            let l = g.location.unwrap();
+            prop_assert!(near(lat, l.latitude_deg, &mlat) && near(lon, l.longitude_deg, &mlon));
+            prop_assert!(near(hae, l.hae_m, &mhae));
+            if let Some((sg, r)) = sr {
+                prop_assert!(near(sg, l.sigma_m.unwrap()[0], &msig));
+                prop_assert!(near(r, l.rho.unwrap()[0], &mrho));
+            }
+        }
+        prop_assert_eq!(d.set.to_bytes(), bytes);
+    }
+}
+
+#[test]
+fn checksum16_of_odd_lengths_adds_the_last_byte_as_a_high_byte() {
+    assert_eq!(checksum16(&[0x12, 0x34, 0x56]), 0x1234 + 0x5600);
+    assert_eq!(checksum16(&[0xFF, 0xFF, 0x00, 0x02]), 0x0001);
+}

@@ -10,8 +10,9 @@
 //!   saturates values outside the range, and leaves a `NaN` value out of the packet.
 //! * Integers are rounded to nearest, so one tag's quantisation is half its [`Mapping::step`].
 //!
-//! Tag 2 is the precision time stamp: MISP time, microseconds since 1970-01-01 in the ST 0603
-//! time scale (TAI − 8 s… as ST 0603 defines; no leap seconds are applied here).
+//! Tag 2 is the precision time stamp: MISP time (ST 0603), a count of microseconds since the
+//! MISP epoch (1970-01-01) that does not step at leap seconds. This codec carries the count as
+//! it is given; converting podd's GPS time into it is the caller's business.
 //!
 //! The encoder writes the items in ascending tag order (tags this module does not know, kept
 //! raw in [`UasDatalink::unknown`], merged in by tag), then the checksum (tag 1) last. A packet

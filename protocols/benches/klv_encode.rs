@@ -2,13 +2,15 @@
 //! sensor names, platform attitude with the full-range pitch/roll, sensor position and ellipsoid
 //! height, FOV, gimbal angles, slant range, frame centre, the four corners as offsets and as full
 //! coordinates, target location and CE90/LE90, security LS, UAS LS version) and its checksum.
-//! Also its decoding, for comparison. (Issue 14 budget: < 5 µs for ST 0601 + ST 1107.)
+//! Then the same with the exposure's ST 1107 packet appended, and the ST 0601 decoding for
+//! comparison. (Issue 14 budget: < 5 µs for ST 0601 + ST 1107.)
 
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use protocols::klv::st0102::SecurityLocalSet;
 use protocols::klv::st0601::{self, UasDatalink};
+use protocols::klv::st1107::{Imapped, MetricGeopositioning};
 
 fn packet() -> UasDatalink {
     let (lat, lon) = (54.3201, 10.1345);
@@ -56,6 +58,35 @@ fn packet() -> UasDatalink {
     }
 }
 
+/// The exposure's ST 1107 pose and camera model (ECEF position 5 bytes ≈ 4 mm steps, angles
+/// 4 bytes ≈ 1e-9 semicircle, focal length and principal point 3 bytes).
+fn pose() -> MetricGeopositioning {
+    let im = |v: f64, n: u8| Some(Imapped::new(v, n));
+    MetricGeopositioning {
+        sensor_ecef_position_m: [im(3_707_223.4, 5), im(662_118.9, 5), im(5_156_120.7, 5)],
+        sensor_ecef_velocity_m_s: [im(-3.2, 3), im(41.0, 3), im(0.4, 3)],
+        sensor_absolute_azimuth_semicircles: im(1.508, 4),
+        sensor_absolute_pitch_semicircles: im(-0.2667, 4),
+        sensor_absolute_roll_semicircles: im(0.0022, 4),
+        boresight_offset_m: [im(0.12, 2), im(-0.03, 2), im(0.41, 2)],
+        boresight_delta_angle_semicircles: [im(0.0001, 3), im(-0.0002, 3), im(0.00005, 3)],
+        principal_point_offset_y_mm: im(0.012, 3),
+        principal_point_offset_x_mm: im(-0.007, 3),
+        effective_focal_length_mm: im(35.12, 3),
+        radial_distortion: [Some(0.0), Some(-2.1e-5), Some(3.3e-8), Some(0.0)],
+        tangential_distortion: [Some(1.1e-6), Some(-4.0e-7), None],
+        slant_range_m: Some(821.7),
+        image_rows: Some(4000),
+        image_columns: Some(6000),
+        pixel_size_x_mm: im(0.00376, 2),
+        pixel_size_y_mm: im(0.00376, 2),
+        slant_range_pedigree: Some(2),
+        precision_time_stamp_us: Some(1_766_534_400_123_456),
+        document_version: Some(3),
+        ..MetricGeopositioning::default()
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let p = packet();
     let bytes = p.to_bytes();
@@ -66,6 +97,15 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             out.clear();
             black_box(&p).encode(&mut out);
+            black_box(out.len())
+        })
+    });
+    let q = pose();
+    g.bench_function("encode_st0601_plus_st1107", |b| {
+        b.iter(|| {
+            out.clear();
+            black_box(&p).encode(&mut out);
+            black_box(&q).encode(&mut out);
             black_box(out.len())
         })
     });

@@ -12,6 +12,7 @@ use protocols::klv::set::{RawItem, Reader};
 use protocols::klv::st0102::SecurityLocalSet;
 use protocols::klv::st0601::{self, UasDatalink};
 use protocols::klv::st0903::{self, TargetLocation, VTarget, VmtiLocalSet};
+use protocols::klv::st1107::{self, Imapped, MetricGeopositioning};
 use protocols::klv::{ber, checksum16};
 
 fn config(cases: u32) -> ProptestConfig {
@@ -51,17 +52,19 @@ fn vectors() -> Vec<Vec<u8>> {
 fn decode_all(bytes: &[u8]) {
     let _ = st0601::decode(bytes);
     let _ = st0903::decode(bytes);
+    let _ = st1107::decode(bytes);
     let _ = SecurityLocalSet::decode(bytes);
     let _ = SecurityLocalSet::decode_items(bytes);
     let _ = Reader::new(bytes).count();
     let _ = ber::read_length(bytes);
     let _ = ber::read_oid(bytes);
-    for key in [st0601::KEY, st0903::KEY] {
+    for key in [st0601::KEY, st0903::KEY, st1107::KEY] {
         let mut p = key.to_vec();
         ber::write_length(bytes.len(), &mut p);
         p.extend_from_slice(bytes);
         let _ = st0601::decode(&p);
         let _ = st0903::decode(&p);
+        let _ = st1107::decode(&p);
     }
 }
 
@@ -135,6 +138,7 @@ proptest! {
         let n = cut.index(v.len());
         // A truncated packet is always an error.
         prop_assert!(st0601::decode(&v[..n]).is_err() && st0903::decode(&v[..n]).is_err());
+        prop_assert!(st1107::decode(&v[..n]).is_err());
         let mut d = v.clone();
         for (at, x) in &flips {
             let i = at.index(d.len());
@@ -320,6 +324,63 @@ proptest! {
             }
         }
         prop_assert_eq!(d.set.to_bytes(), bytes);
+    }
+}
+
+proptest! {
+    #![proptest_config(config(512))]
+
+    #[test]
+    fn st1107_round_trip_within_one_imapb_step(
+        fractions in prop::collection::vec(0.0f64..=1.0, 30),
+        lens in prop::collection::vec(1u8..=8, 30),
+        floats in prop::collection::vec(prop::option::of(any::<f32>().prop_filter("finite", |f| f.is_finite())), 14),
+        wide in any::<f64>().prop_filter("finite", |f| f.is_finite()),
+        rows in any::<u16>(),
+        leap in any::<i64>(),
+        version in any::<u64>(),
+        raw in prop::collection::vec(any::<u8>(), 0..30),
+    ) {
+        let mut s = MetricGeopositioning {
+            image_rows: Some(rows),
+            image_columns: Some(rows / 2),
+            slant_range_pedigree: Some(2),
+            precision_time_stamp_us: Some(1_766_534_400_000_000),
+            document_version: Some(version),
+            leap_seconds: Some(leap),
+            unknown: vec![RawItem { tag: 32, value: raw }],
+            ..MetricGeopositioning::default()
+        };
+        let imap_tags: Vec<u64> = st1107::KNOWN_TAGS.iter().copied().filter(|&t| st1107::imapb_range(t).is_some()).collect();
+        for (i, &tag) in imap_tags.iter().enumerate() {
+            let (a, b) = st1107::imapb_range(tag).unwrap();
+            *s.imapped_mut(tag).unwrap() = Some(Imapped::new(a + fractions[i] * (b - a), lens[i]));
+        }
+        let float_tags: Vec<u64> = st1107::KNOWN_TAGS.iter().copied().filter(|&t| s.float(t).is_none() && st1107::imapb_range(t).is_none() && ![34, 35, 38, 43, 44, 46].contains(&t)).collect();
+        prop_assert_eq!(float_tags.len(), 14);
+        for (i, &tag) in float_tags.iter().enumerate() {
+            *s.float_mut(tag).unwrap() = floats[i].map(f64::from);
+        }
+        s.slant_range_m = Some(wide);
+        let bytes = s.to_bytes();
+        let d = st1107::decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(d.checksum.is_valid());
+        let q = &d.set;
+        for &tag in &imap_tags {
+            let (x, y) = (s.imapped(tag).unwrap(), q.imapped(tag).unwrap());
+            prop_assert_eq!(x.bytes, y.bytes);
+            let m = st1107::imapb(tag, usize::from(x.bytes)).unwrap();
+            let eps = 1e-12 * (x.value.abs() + 1.0);
+            prop_assert!(y.value <= x.value + eps && y.value >= x.value - m.precision() - eps,
+                "tag {}: {} → {} ({} bytes, step {})", tag, x.value, y.value, x.bytes, m.precision());
+        }
+        for &tag in &float_tags {
+            prop_assert_eq!(q.float(tag), s.float(tag), "tag {}", tag);
+        }
+        prop_assert_eq!(q.slant_range_m, Some(wide));
+        prop_assert_eq!((q.image_rows, q.leap_seconds, q.document_version), (Some(rows), Some(leap), Some(version)));
+        prop_assert_eq!(&q.unknown, &s.unknown);
+        prop_assert_eq!(q.to_bytes(), bytes);
     }
 }
 

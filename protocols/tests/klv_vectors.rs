@@ -13,6 +13,8 @@
 //!   SourceSensor, VTargetSeries, AlgorithmSeries and OntologySeries.
 //! * Per-tag vectors: the bytes and values of jMISB's `st0601/*Test.java` and
 //!   `st0903/vtarget/TargetLocationTest.java`, `st1201/FpEncoderTest.java` (facts, not code).
+//! * ST 1107: KWIVER's `arrows/klv/tests/test_klv_1107.cxx` set bytes and expected values, and
+//!   its CRC-16-CCITT vectors (`test_klv_checksum.cxx`).
 
 use std::path::{Path, PathBuf};
 
@@ -405,4 +407,102 @@ fn strict_decoding_errors() {
     let mut p = st0601::KEY.to_vec();
     p.extend_from_slice(&[3, 0x41, 0x01, 0x13]);
     assert_eq!(st0601::decode(&p).unwrap().checksum, ChecksumVerdict::Missing);
+}
+
+/// KWIVER's `arrows/klv/tests/test_klv_1107.cxx`: the ST 1107 local set bytes and the values
+/// KWIVER's reader expects (facts; KWIVER's test has the bare set, so it is wrapped here in the
+/// key, length and checksum).
+const KWIVER_1107_ITEMS: &[u8] = &[
+    0x01, 0x03, 0x0A, 0x0B, 0x00, 0x02, 0x03, 0x0A, 0x0C, 0x00, 0x03, 0x03, 0x0A, 0x0D,
+    0x00, //
+    0x04, 0x03, 0x0A, 0x0B, 0x00, 0x05, 0x03, 0x0A, 0x0C, 0x00, 0x06, 0x03, 0x0A, 0x0D,
+    0x00, //
+    0x07, 0x02, 0x42, 0x00, 0x08, 0x02, 0x42, 0x00, 0x09, 0x02, 0x42, 0x00, //
+    0x0A, 0x02, 0x43, 0x00, 0x0B, 0x02, 0x43, 0x00, 0x0C, 0x02, 0x43, 0x00, //
+    0x0D, 0x02, 0x44, 0x00, 0x0E, 0x02, 0x45, 0x00, 0x0F, 0x02, 0x46, 0x00, //
+    0x10, 0x01, 0x70, 0x11, 0x01, 0x71, 0x12, 0x01, 0x72, //
+    0x13, 0x02, 0x30, 0x00, 0x14, 0x02, 0x31, 0x00, 0x15, 0x01, 0x20, //
+    0x16, 0x04, 0x3F, 0x80, 0x00, 0x00, 0x17, 0x04, 0x40, 0x00, 0x00, 0x00, //
+    0x18, 0x04, 0x40, 0x40, 0x00, 0x00, 0x19, 0x04, 0x40, 0x80, 0x00, 0x00, //
+    0x1A, 0x04, 0x40, 0xA0, 0x00, 0x00, 0x1B, 0x04, 0x40, 0xC0, 0x00, 0x00, //
+    0x1C, 0x04, 0x40, 0xE0, 0x00, 0x00, 0x1D, 0x04, 0x41, 0x00, 0x00, 0x00, //
+    0x1E, 0x04, 0x41, 0x10, 0x00, 0x00, 0x1F, 0x04, 0x41, 0x20, 0x00, 0x00, //
+    0x20, 0x00, 0x21, 0x00, //
+    0x22, 0x02, 0x02, 0xD0, 0x23, 0x02, 0x04, 0x38, 0x24, 0x01, 0x40, 0x25, 0x01, 0x60, //
+    0x26, 0x01, 0x01, 0x27, 0x04, 0x41, 0x30, 0x00, 0x00, 0x28, 0x04, 0x41, 0x40, 0x00,
+    0x00, //
+    0x29, 0x04, 0x41, 0x50, 0x00, 0x00, 0x2A, 0x04, 0x41, 0x60, 0x00, 0x00, //
+    0x2B, 0x08, 0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x2C, 0x01, 0x04, //
+    0x2E, 0x01, 0x25, 0x2F, 0x02, 0x01, 0x00,
+];
+
+#[test]
+fn kwiver_st1107_vector_decodes_to_kwivers_values_and_reencodes_bit_for_bit() {
+    use protocols::klv::st1107::{self, Imapped};
+    let mut pkt = st1107::KEY.to_vec();
+    protocols::klv::ber::write_length(KWIVER_1107_ITEMS.len() + 4, &mut pkt);
+    pkt.extend_from_slice(KWIVER_1107_ITEMS);
+    pkt.extend_from_slice(&[45, 2]);
+    let crc = st1107::crc16_ccitt(&pkt);
+    pkt.extend_from_slice(&crc.to_be_bytes());
+    let d = st1107::decode(&pkt).expect("decode");
+    assert!(d.checksum.is_valid());
+    let s = &d.set;
+    let im = |v: f64, n: u8| Some(Imapped::new(v, n));
+    assert_eq!(
+        s.sensor_ecef_position_m,
+        [im(-831506944.0, 3), im(-831441408.0, 3), im(-831375872.0, 3)]
+    );
+    assert_eq!(s.sensor_ecef_velocity_m_s, [im(-19858.0, 3), im(-19856.0, 3), im(-19854.0, 3)]);
+    assert_eq!(s.sensor_absolute_azimuth_semicircles, im(1.03125, 2));
+    assert_eq!(s.sensor_absolute_pitch_semicircles, im(0.03125, 2));
+    assert_eq!(s.sensor_absolute_roll_semicircles, im(0.03125, 2));
+    assert_eq!(s.sensor_absolute_rate_semicircles_s, [im(0.046875, 2); 3]);
+    assert_eq!(s.boresight_offset_m, [im(244.0, 2), im(252.0, 2), im(260.0, 2)]);
+    assert_eq!(
+        s.boresight_delta_angle_semicircles,
+        [im(0.1875, 1), im(0.19140625, 1), im(0.1953125, 1)]
+    );
+    assert_eq!(s.principal_point_offset_y_mm, im(-1.0, 2));
+    assert_eq!(s.principal_point_offset_x_mm, im(-0.5, 2));
+    assert_eq!(s.effective_focal_length_mm, im(4096.0, 1));
+    assert_eq!(s.radial_distortion, [Some(1.0), Some(2.0), Some(3.0), Some(4.0)]);
+    assert_eq!(s.tangential_distortion, [Some(5.0), Some(6.0), Some(7.0)]);
+    assert_eq!(
+        (s.differential_scale, s.skewness, s.slant_range_m),
+        (Some(8.0), Some(9.0), Some(10.0))
+    );
+    assert_eq!((s.image_rows, s.image_columns), (Some(720), Some(1080)));
+    let px = s.pixel_size_x_mm.unwrap().value;
+    let py = s.pixel_size_y_mm.unwrap().value;
+    assert!((px - 0.0626).abs() < 1e-12 && (py - 0.09385).abs() < 1e-12, "{px} {py}");
+    assert_eq!(s.slant_range_pedigree, Some(1)); // measured
+    assert_eq!((s.line_coordinate, s.sample_coordinate), (Some(11.0), Some(12.0)));
+    assert_eq!((s.lrf_divergence, s.radial_distortion_valid_range_mm), (Some(13.0), Some(14.0)));
+    assert_eq!(s.precision_time_stamp_us, Some(0x0001_0203_0405_0607));
+    assert_eq!(s.document_version, Some(4));
+    assert_eq!(s.leap_seconds, Some(37));
+    assert_eq!(s.effective_focal_length_extended_mm, im(1024.0, 2));
+    // SDCC-FLP (32) and the generalized transformation LS (33): kept raw (both empty here).
+    let raw: Vec<(u64, usize)> = s.unknown.iter().map(|r| (r.tag, r.value.len())).collect();
+    assert_eq!(raw, [(32, 0), (33, 0)]);
+    assert_eq!(s.to_bytes(), pkt, "re-encoding differs");
+    // A flipped byte makes the CRC fail.
+    let mut bad = pkt.clone();
+    bad[20] ^= 0x01;
+    assert!(matches!(
+        st1107::decode(&bad).map(|d| d.checksum),
+        Ok(ChecksumVerdict::Mismatch { .. }) | Err(_)
+    ));
+}
+
+#[test]
+fn crc16_ccitt_matches_the_misp_handbook_vectors() {
+    // KWIVER's test_klv_checksum.cxx, citing the MISP Motion Imagery Handbook p. 126.
+    use protocols::klv::st1107::crc16_ccitt;
+    assert_eq!(crc16_ccitt(&[]), 0x1D0F);
+    assert_eq!(crc16_ccitt(b"A"), 0x9479);
+    assert_eq!(crc16_ccitt(&[0x03, 0x05, 0x0B]), 0x06C2);
+    assert_eq!(crc16_ccitt(&[b'A'; 256]), 0xE938);
+    assert_eq!(crc16_ccitt(b"123456789"), 0xE5CC);
 }

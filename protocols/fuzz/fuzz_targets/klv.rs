@@ -1,4 +1,4 @@
-//! Fuzz the KLV framer and decoders: arbitrary bytes, fed whole and in chunks. Checks: no
+//! Fuzz the KLV framer and the ST 0601, ST 0903, ST 1107 and ST 0102 decoders: arbitrary bytes, fed whole and in chunks. Checks: no
 //! panic; every framed packet is one whole KLV triplet with a known key; the same packets
 //! whatever the chunking; every packet that decodes re-encodes to a packet that decodes with a
 //! valid checksum to the same set.
@@ -8,7 +8,7 @@
 use libfuzzer_sys::fuzz_target;
 use protocols::klv::framer::Framer;
 use protocols::klv::st0102::SecurityLocalSet;
-use protocols::klv::{ber, st0601, st0903};
+use protocols::klv::{ber, st0601, st0903, st1107};
 
 fn run(data: &[u8], chunk: usize) -> Vec<Vec<u8>> {
     let mut f = Framer::default();
@@ -45,6 +45,12 @@ fn check(packet: &[u8]) {
         assert!(e.checksum.is_valid());
         assert_eq!(e.set.to_bytes(), again);
     }
+    if let Ok(d) = st1107::decode(packet) {
+        let again = d.set.to_bytes();
+        let e = st1107::decode(&again).expect("re-encoded ST 1107 packet does not decode");
+        assert!(e.checksum.is_valid());
+        assert_eq!(e.set.to_bytes(), again);
+    }
     if let Ok(s) = SecurityLocalSet::decode(packet) {
         let mut again = Vec::new();
         s.encode(&mut again);
@@ -60,7 +66,7 @@ fuzz_target!(|data: &[u8]| {
         check(p);
     }
     check(data);
-    for key in [st0601::KEY, st0903::KEY] {
+    for key in [st0601::KEY, st0903::KEY, st1107::KEY] {
         let mut p = key.to_vec();
         ber::write_length(data.len(), &mut p);
         p.extend_from_slice(data);

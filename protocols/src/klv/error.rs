@@ -51,7 +51,7 @@ pub enum Error {
         /// Why.
         reason: &'static str,
     },
-    /// The checksum item (tag 1) is not the last item of the packet.
-    #[error("the checksum (tag 1) is not the last item of the packet")]
+    /// The checksum item (ST 0601/0903 tag 1, ST 1107 tag 45) is not the last item.
+    #[error("the checksum is not the last item of the packet")]
     ChecksumNotLast,
 }

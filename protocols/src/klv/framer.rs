@@ -60,13 +60,15 @@ pub struct Framer {
 }
 
 impl Default for Framer {
-    /// A framer for the ST 0601 UAS Datalink LS, ST 0903 VMTI LS and ST 0102 Security LS keys.
+    /// A framer for the ST 0601 UAS Datalink LS, ST 0903 VMTI LS, ST 0102 Security LS and
+    /// ST 1107 Metric Geopositioning LS keys.
     fn default() -> Self {
         Self::new(
             vec![
                 KeySpec { key: super::st0601::KEY, local_set: true },
                 KeySpec { key: super::st0903::KEY, local_set: true },
                 KeySpec { key: super::st0102::KEY, local_set: true },
+                KeySpec { key: super::st1107::KEY, local_set: true },
             ],
             DEFAULT_MAX_VALUE_LEN,
         )

@@ -102,16 +102,30 @@ impl Imapb {
             special(0xC8, out);
         } else if x == f64::NEG_INFINITY {
             special(0xE8, out);
-        } else if x < self.a {
+        } else if x < self.a.min(self.reverse(0.0)) {
+            // (Integer 0 decodes to a − sR·zOffset, a little below a when zOffset > 0: values
+            // down to it are still the normal 0, so that a decoded 0 re-encodes as 0.)
             special(0xE0, out);
         } else if x > self.b {
             special(0xE1, out);
         } else {
-            let y = (self.s_f * (x - self.a) + self.z_offset).floor();
             // In range, y ≤ 2^(8·len − 1): it fits in len bytes.
-            let y = y.clamp(0.0, ((8 * self.len - 1) as f64).exp2()) as u64;
+            let top = ((8 * self.len - 1) as f64).exp2();
+            let mut y = (self.s_f * (x - self.a) + self.z_offset).floor().clamp(0.0, top);
+            // The floor, computed in floating point, can land one step off the exact one: keep
+            // the largest y whose reverse map is ≤ x, so a decoded value re-encodes to its bytes.
+            if y < top && self.reverse(y + 1.0) <= x {
+                y += 1.0;
+            } else if y > 0.0 && self.reverse(y) > x {
+                y -= 1.0;
+            }
+            let y = y as u64;
             out.extend_from_slice(&y.to_be_bytes()[8 - self.len..]);
         }
+    }
+
+    fn reverse(&self, y: f64) -> f64 {
+        self.s_r * (y - self.z_offset) + self.a
     }
 
     /// Decodes a field of exactly `len` bytes.
@@ -123,7 +137,7 @@ impl Imapb {
         let rest_zero = bytes[1..].iter().all(|&b| b == 0);
         if hi & 0x80 == 0 || (hi == 0x80 && rest_zero) {
             let y = bytes.iter().fold(0u64, |a, &b| (a << 8) | u64::from(b));
-            return Ok(ImapbValue::Value(self.s_r * (y as f64 - self.z_offset) + self.a));
+            return Ok(ImapbValue::Value(self.reverse(y as f64)));
         }
         Ok(match hi {
             0xE0 => ImapbValue::BelowMinimum,

@@ -79,6 +79,18 @@ pub(crate) fn decode_checksummed(
     packet: &[u8],
     key: &UniversalLabel,
     name: &'static str,
+    item: impl FnMut(u64, &[u8]) -> Result<(), Error>,
+) -> Result<ChecksumVerdict, Error> {
+    decode_with_checksum(packet, key, name, 1, checksum16, item)
+}
+
+/// [`decode_checksummed`] with the checksum's tag and algorithm given (ST 1107: tag 45, CRC-16).
+pub(crate) fn decode_with_checksum(
+    packet: &[u8],
+    key: &UniversalLabel,
+    name: &'static str,
+    checksum_tag: u64,
+    algorithm: fn(&[u8]) -> u16,
     mut item: impl FnMut(u64, &[u8]) -> Result<(), Error>,
 ) -> Result<ChecksumVerdict, Error> {
     let (found, value) = split_packet(packet)?;
@@ -94,15 +106,15 @@ pub(crate) fn decode_checksummed(
         if matches!(verdict, ChecksumVerdict::Valid | ChecksumVerdict::Mismatch { .. }) {
             return Err(Error::ChecksumNotLast);
         }
-        if it.tag == 1 {
+        if it.tag == checksum_tag {
             let stored: [u8; 2] = it.value.try_into().map_err(|_| Error::BadLength {
-                tag: 1,
+                tag: checksum_tag,
                 len: it.value.len(),
                 allowed: "2",
             })?;
             let stored = u16::from_be_bytes(stored);
             let end_of_len = value_start + reader.offset() - 2;
-            let computed = checksum16(&packet[..end_of_len]);
+            let computed = algorithm(&packet[..end_of_len]);
             verdict = if stored == computed {
                 ChecksumVerdict::Valid
             } else {
@@ -122,6 +134,17 @@ pub(crate) fn encode_checksummed(
     out: &mut Vec<u8>,
     body: impl FnOnce(&mut Vec<u8>),
 ) {
+    encode_with_checksum(key, 1, checksum16, out, body)
+}
+
+/// [`encode_checksummed`] with the checksum's tag (< 128) and algorithm given.
+pub(crate) fn encode_with_checksum(
+    key: &UniversalLabel,
+    checksum_tag: u8,
+    algorithm: fn(&[u8]) -> u16,
+    out: &mut Vec<u8>,
+    body: impl FnOnce(&mut Vec<u8>),
+) {
     let start = out.len();
     out.extend_from_slice(key);
     let len_at = out.len();
@@ -135,7 +158,7 @@ pub(crate) fn encode_checksummed(
         ber::write_length(len, &mut l);
         out.splice(len_at..=len_at, l);
     }
-    out.extend_from_slice(&[0x01, 0x02]);
-    let sum = checksum16(&out[start..]);
+    out.extend_from_slice(&[checksum_tag, 0x02]);
+    let sum = algorithm(&out[start..]);
     out.extend_from_slice(&sum.to_be_bytes());
 }

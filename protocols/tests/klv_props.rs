@@ -389,3 +389,32 @@ fn checksum16_of_odd_lengths_adds_the_last_byte_as_a_high_byte() {
     assert_eq!(checksum16(&[0x12, 0x34, 0x56]), 0x1234 + 0x5600);
     assert_eq!(checksum16(&[0xFF, 0xFF, 0x00, 0x02]), 0x0001);
 }
+
+#[test]
+fn st1107_keeps_repeated_sdcc_packs_where_they_were() {
+    // An SDCC-FLP pack (tag 32) applies to the items just before it: two of them, each after
+    // the items it covers, must come back in place. (Their content is kept raw, not parsed.)
+    let items: &[u8] = &[
+        0x01, 0x03, 0x0A, 0x0B, 0x00, 0x02, 0x03, 0x0A, 0x0C, 0x00, 0x03, 0x03, 0x0A, 0x0D,
+        0x00, //
+        0x20, 0x05, 0x03, 0x4A, 0x10, 0x20, 0x30, //
+        0x07, 0x02, 0x42, 0x00, 0x08, 0x02, 0x42, 0x00, //
+        0x20, 0x04, 0x02, 0x4A, 0x01, 0x02, //
+        0x2B, 0x08, 0x00, 0x06, 0x46, 0xA7, 0x57, 0x65, 0x40, 0x00,
+    ];
+    let mut pkt = st1107::KEY.to_vec();
+    ber::write_length(items.len() + 4, &mut pkt);
+    pkt.extend_from_slice(items);
+    pkt.extend_from_slice(&[45, 2]);
+    let crc = st1107::crc16_ccitt(&pkt);
+    pkt.extend_from_slice(&crc.to_be_bytes());
+    let d = st1107::decode(&pkt).unwrap();
+    assert!(d.checksum.is_valid());
+    assert_eq!(d.set.item_order, [1, 2, 3, 32, 7, 8, 32, 43]);
+    assert_eq!(d.set.unknown.iter().map(|r| r.tag).collect::<Vec<_>>(), [32, 32]);
+    assert_eq!(d.set.to_bytes(), pkt);
+    // Other tags may not repeat.
+    let mut dup = st1107::KEY.to_vec();
+    dup.extend_from_slice(&[6, 0x26, 0x01, 0x01, 0x26, 0x01, 0x02]);
+    assert!(st1107::decode(&dup).is_err());
+}

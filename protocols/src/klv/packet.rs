@@ -81,16 +81,18 @@ pub(crate) fn decode_checksummed(
     name: &'static str,
     item: impl FnMut(u64, &[u8]) -> Result<(), Error>,
 ) -> Result<ChecksumVerdict, Error> {
-    decode_with_checksum(packet, key, name, 1, checksum16, item)
+    decode_with_checksum(packet, key, name, 1, checksum16, &[], item)
 }
 
-/// [`decode_checksummed`] with the checksum's tag and algorithm given (ST 1107: tag 45, CRC-16).
+/// [`decode_checksummed`] with the checksum's tag and algorithm given (ST 1107: tag 45, CRC-16),
+/// and the tags that may occur more than once.
 pub(crate) fn decode_with_checksum(
     packet: &[u8],
     key: &UniversalLabel,
     name: &'static str,
     checksum_tag: u64,
     algorithm: fn(&[u8]) -> u16,
+    repeatable: &[u64],
     mut item: impl FnMut(u64, &[u8]) -> Result<(), Error>,
 ) -> Result<ChecksumVerdict, Error> {
     let (found, value) = split_packet(packet)?;
@@ -102,7 +104,9 @@ pub(crate) fn decode_with_checksum(
     let mut seen = set::SeenTags::default();
     let mut reader = set::Reader::new(value);
     while let Some(it) = reader.next_item()? {
-        seen.insert(it.tag)?;
+        if !repeatable.contains(&it.tag) {
+            seen.insert(it.tag)?;
+        }
         if matches!(verdict, ChecksumVerdict::Valid | ChecksumVerdict::Mismatch { .. }) {
             return Err(Error::ChecksumNotLast);
         }

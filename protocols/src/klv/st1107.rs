@@ -17,7 +17,10 @@
 //!
 //! **Not decoded (kept raw, written back as they came):** tag 32, the ST 1010 SDCC-FLP
 //! standard-deviation and correlation pack (the covariance of the other tags), and tag 33, the
-//! ST 1202 generalized transformation local set.
+//! ST 1202 generalized transformation local set. Both may occur several times, and an SDCC-FLP
+//! pack applies to the items just before it, so item order matters in ST 1107: the decoder
+//! records it ([`MetricGeopositioning::item_order`]) and the encoder follows it, then writes any
+//! other items in ascending tag order. A decoded packet therefore re-encodes bit for bit.
 
 use super::error::Error;
 use super::imapb::Imapb;
@@ -148,7 +151,13 @@ pub struct MetricGeopositioning {
     pub effective_focal_length_extended_mm: Option<Imapped>,
     /// Every other tag (32 SDCC-FLP, 33 generalized transformation, …), as it came.
     pub unknown: Vec<RawItem>,
+    /// The tags in the order they came (empty for a set built here): the encoder writes
+    /// these first, in this order.
+    pub item_order: Vec<u64>,
 }
+
+/// Tags that may occur more than once in one set (SDCC-FLP, generalized transformation).
+pub const REPEATABLE_TAGS: &[u64] = &[32, 33];
 
 macro_rules! slots {
     ($get:ident, $get_mut:ident, $ty:ty; $($tag:literal => $field:ident $([$i:literal])?),* $(,)?) => {
@@ -206,6 +215,7 @@ pub const KNOWN_TAGS: &[u64] = &[
 
 impl MetricGeopositioning {
     fn decode_item(&mut self, tag: u64, v: &[u8]) -> Result<(), Error> {
+        self.item_order.push(tag);
         if let Some(slot) = self.imapped_mut(tag) {
             let m = imapb(tag, v.len()).ok_or(Error::BadLength {
                 tag,
@@ -323,13 +333,34 @@ impl MetricGeopositioning {
         }
     }
 
-    /// Appends the items (ascending tags, unknown ones merged in, no checksum) to `out`.
+    /// Appends the items to `out` (no checksum): first those of [`Self::item_order`] in that
+    /// order, then the remaining ones in ascending tag order, unknown ones merged in.
     pub fn encode_items(&self, out: &mut Vec<u8>) {
         let tag_c = u64::from(CHECKSUM_TAG);
+        let mut used = vec![false; self.unknown.len()];
+        let mut written = [false; 48];
+        for &tag in &self.item_order {
+            if KNOWN_TAGS.contains(&tag) {
+                let w = &mut written[tag as usize];
+                if !*w {
+                    self.encode_item(tag, out);
+                    *w = true;
+                }
+            } else if let Some(i) =
+                (0..self.unknown.len()).find(|&i| !used[i] && self.unknown[i].tag == tag)
+            {
+                used[i] = true;
+                if tag != tag_c {
+                    set::write_item(tag, &self.unknown[i].value, out);
+                }
+            }
+        }
         let mut unknown: Vec<&RawItem> = self
             .unknown
             .iter()
-            .filter(|r| r.tag != tag_c && !KNOWN_TAGS.contains(&r.tag))
+            .zip(&used)
+            .filter(|(r, u)| !**u && r.tag != tag_c && !KNOWN_TAGS.contains(&r.tag))
+            .map(|(r, _)| r)
             .collect();
         unknown.sort_by_key(|r| r.tag);
         let mut u = unknown.into_iter().peekable();
@@ -337,7 +368,9 @@ impl MetricGeopositioning {
             while let Some(r) = u.next_if(|r| r.tag < tag) {
                 set::write_item(r.tag, &r.value, out);
             }
-            self.encode_item(tag, out);
+            if !written[tag as usize] {
+                self.encode_item(tag, out);
+            }
         }
         for r in u {
             set::write_item(r.tag, &r.value, out);
@@ -369,6 +402,7 @@ pub fn decode(packet: &[u8]) -> Result<Decoded<MetricGeopositioning>, Error> {
         "ST 1107 metric geopositioning LS",
         u64::from(CHECKSUM_TAG),
         crc16_ccitt,
+        REPEATABLE_TAGS,
         |tag, v| s.decode_item(tag, v),
     )?;
     Ok(Decoded { set: s, checksum })

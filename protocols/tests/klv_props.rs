@@ -418,3 +418,20 @@ fn st1107_keeps_repeated_sdcc_packs_where_they_were() {
     dup.extend_from_slice(&[6, 0x26, 0x01, 0x01, 0x26, 0x01, 0x02]);
     assert!(st1107::decode(&dup).is_err());
 }
+
+#[test]
+fn imapb_integers_above_the_range_decode_as_above_maximum() {
+    // Found by the `klv` fuzz target: ST 1107 tag 6 (velocity, IMAPB ±25000 m/s) in 2 bytes
+    // with 7F 2B, an integer that maps above 25000. It decodes as "above maximum" (25000) and
+    // re-encodes stably.
+    let items = [0x06, 0x02, 0x7F, 0x2B, 0x0E, 0x01, 0x29, 0x35, 0x03, 0x01, 0x01, 0x86];
+    let mut pkt = st1107::KEY.to_vec();
+    ber::write_length(items.len(), &mut pkt);
+    pkt.extend_from_slice(&items);
+    let d = st1107::decode(&pkt).unwrap();
+    assert_eq!(d.set.sensor_ecef_velocity_m_s[2].map(|v| v.value), Some(25e3));
+    let again = d.set.to_bytes();
+    assert_eq!(st1107::decode(&again).unwrap().set.to_bytes(), again);
+    let m = st1107::imapb(6, 2).unwrap();
+    assert_eq!(m.decode(&[0x7F, 0x2B]).unwrap(), protocols::klv::imapb::ImapbValue::AboveMaximum);
+}

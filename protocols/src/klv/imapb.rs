@@ -10,6 +10,8 @@
 //! (the forward map truncates). Values with the top bit set are ST 1201's special values: the
 //! encoder writes `0xC8…` for +∞, `0xE8…` for −∞, `0xD0…` for NaN, `0xE0…` below `a` and `0xE1…`
 //! above `b`; `0x80 00…` is the normal value `2^dPow` (reachable when `b − a` is a power of two).
+//! An integer that maps above `b` (no conforming encoder writes one) decodes as
+//! [`ImapbValue::AboveMaximum`].
 
 use super::error::Error;
 
@@ -137,7 +139,10 @@ impl Imapb {
         let rest_zero = bytes[1..].iter().all(|&b| b == 0);
         if hi & 0x80 == 0 || (hi == 0x80 && rest_zero) {
             let y = bytes.iter().fold(0u64, |a, &b| (a << 8) | u64::from(b));
-            return Ok(ImapbValue::Value(self.reverse(y as f64)));
+            let x = self.reverse(y as f64);
+            // A non-conforming encoder can write an integer that maps above b: that is the
+            // value out of range, not a value (and re-encoding it gives the 0xE1 flag).
+            return Ok(if x > self.b { ImapbValue::AboveMaximum } else { ImapbValue::Value(x) });
         }
         Ok(match hi {
             0xE0 => ImapbValue::BelowMinimum,

@@ -102,6 +102,7 @@ fn health() -> Health {
                 ok: true,
                 rate_hz: 200.0,
                 errors: 3,
+                reason: None,
             },
             DeviceHealth {
                 name: "can".into(),
@@ -109,6 +110,7 @@ fn health() -> Health {
                 ok: false,
                 rate_hz: 0.0,
                 errors: 17,
+                reason: Some("azimuth encoder silent for 2.0 s".into()),
             },
             DeviceHealth {
                 name: "/dev/pps0".into(),
@@ -116,6 +118,7 @@ fn health() -> Health {
                 ok: true,
                 rate_hz: 1.0,
                 errors: 0,
+                reason: None,
             },
         ],
         eos: 1234,
@@ -294,7 +297,9 @@ fn status_shows_devices_rates_errors_and_clock() {
     assert_eq!(cols, ["/dev/ttyUSB0", "NovAtel", "230400", "ok", "200.0", "3"], "{row}");
     let row = out.lines().find(|l| l.starts_with("can0")).unwrap();
     let cols: Vec<&str> = row.split_whitespace().collect();
-    assert_eq!(cols, ["can0", "CANopen", "-", "DOWN", "0.0", "17"], "{row}");
+    assert_eq!(cols[..6], ["can0", "CANopen", "-", "DOWN", "0.0", "17"], "{row}");
+    // HEALTH's reason in the WHY column.
+    assert!(row.trim_end().ends_with("azimuth encoder silent for 2.0 s"), "{row}");
 }
 
 #[test]

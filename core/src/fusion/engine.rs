@@ -521,6 +521,12 @@ impl Engine {
         EngineStats { pos_time: self.pos_time.stats(), ..self.stats }
     }
 
+    /// Whether the POS time check holds EOs degraded at host time `now_ns` (a POS time jump
+    /// within the hold, [`PosTimeMonitor`]).
+    pub fn pos_time_holding(&self, now_ns: i64) -> bool {
+        self.pos_time.holding(now_ns)
+    }
+
     /// The host clock model (for status and for mapping other host times).
     pub fn host_clock(&self) -> &HostClock {
         &self.host

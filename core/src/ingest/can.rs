@@ -26,6 +26,8 @@ pub struct CanIngestStats {
     pub positions: u64,
     /// Encoder positions with no recent SYNC (stamped on arrival).
     pub positions_without_sync: u64,
+    /// Encoder positions per axis (azimuth, elevation), with or without SYNC.
+    pub positions_by_axis: [u64; 2],
     /// Trigger-board reports.
     pub trigger_reports: u64,
     /// Trigger-board boot-up messages (restarts).
@@ -121,6 +123,7 @@ impl CanIngest {
                     CanAxis::Azimuth => Axis::Azimuth,
                     CanAxis::Elevation => Axis::Elevation,
                 };
+                self.stats.positions_by_axis[usize::from(axis == Axis::Elevation)] += 1;
                 out.push(Input::Encoder { axis, host_ns: t, angle_rad });
             }
             PodCanMessage::TriggerExposure { .. } | PodCanMessage::TriggerPps { .. } => {

@@ -338,6 +338,7 @@ impl Daemon {
             health.device(&device_name(&id)).opens += 1;
             pending.insert(device_name(&id));
         }
+        expect_can_parts(&mut health, &config);
         let pos_pub = PosPublisher::new(
             &config.devices.pos.path.display().to_string(),
             config.outputs.tpv_rate_hz,
@@ -413,7 +414,7 @@ impl Daemon {
                     self.pos_raw(&chunk.bytes);
                     EventKind::PosBytes(chunk.bytes)
                 } else {
-                    self.gnss_out(&chunk.bytes);
+                    self.gnss_out(&chunk.bytes, chunk.rx_mono_ns);
                     EventKind::GnssBytes(chunk.bytes)
                 };
                 Event { host_ns: chunk.rx_mono_ns, kind }
@@ -501,6 +502,7 @@ impl Daemon {
                 self.health.device(&name).events += 1;
                 let role = self.pulse_role(&msg.id);
                 if role == Some(InputRole::HostStrobe) {
+                    self.health.device(&name).useful_at(p.time_ns);
                     self.push(&Event { host_ns: p.time_ns, kind: EventKind::Strobe });
                     return;
                 }
@@ -508,6 +510,7 @@ impl Daemon {
                     self.health.device(&name).errors += 1;
                     return;
                 }
+                self.health.device(&name).useful_at(p.time_ns);
                 let at = HostInstant::now();
                 let ev = Event { host_ns: p.time_ns, kind: EventKind::Pps };
                 self.push(&ev);
@@ -518,7 +521,24 @@ impl Daemon {
                 return;
             }
         };
+        let can_before = self.fusion.pipeline().can_stats();
         self.push(&ev);
+        if let EventKind::Can(_) = ev.kind {
+            let a = self.fusion.pipeline().can_stats();
+            let b = can_before;
+            let d = self.health.device(&name);
+            let t = ev.host_ns;
+            for (part, (now, was)) in [
+                (AZIMUTH_PART, (a.positions_by_axis[0], b.positions_by_axis[0])),
+                (ELEVATION_PART, (a.positions_by_axis[1], b.positions_by_axis[1])),
+                (TRIGGER_PART, (a.trigger_reports, b.trigger_reports)),
+            ] {
+                if now > was {
+                    d.useful_at(t);
+                    d.part_at(part, t);
+                }
+            }
+        }
     }
 
     /// POS bytes to `raw` watchers: verbatim (`raw` = 2) and hex-dumped per frame (`raw` = 1).
@@ -539,10 +559,17 @@ impl Daemon {
     }
 
     /// GNSS bytes: sentences to `nmea`/`raw` watchers, TPV and SKY per fix cycle.
-    fn gnss_out(&mut self, bytes: &[u8]) {
+    fn gnss_out(&mut self, bytes: &[u8], rx_mono_ns: i64) {
         let mut out = Vec::new();
         let leap = self.leap();
+        let before = self.gnss_reports.counts();
         self.gnss_reports.on_bytes(bytes, leap, &mut out);
+        let after = self.gnss_reports.counts();
+        let d = self.health.device("gnss");
+        for _ in before.valid..after.valid {
+            d.useful_at(rx_mono_ns);
+        }
+        d.errors += after.errors - before.errors;
         let dev = gnss_device(&self.config);
         for o in out {
             match o {
@@ -602,6 +629,7 @@ impl Daemon {
         for o in out {
             match o {
                 Output::Decoded(d) => {
+                    self.health.device("pos").useful_at(d.start_host_ns);
                     self.pos_pub.on_log(d, leap, geoid, nmea, &mut pos_out);
                     msgs.append(&mut pos_out.messages);
                     for l in pos_out.sentences.drain(..) {
@@ -609,7 +637,7 @@ impl Daemon {
                     }
                 }
                 Output::Eo(eo) => {
-                    self.health.on_eo(eo);
+                    self.health.on_eo(eo, monotonic_ns());
                     self.locate.lock().unwrap_or_else(|p| p.into_inner()).store.push(**eo);
                     msgs.push(Message::Eo(Box::new(Eo::from_eo(POD_DEVICE, eo, leap))));
                 }
@@ -787,6 +815,7 @@ impl Daemon {
                 tracing::info!("reopening device {name}");
                 self.devices.open(id, &new);
                 self.health.device(&name).opens += 1;
+                expect_can_parts(&mut self.health, &new);
             } else {
                 self.health.devices.remove(&name);
             }
@@ -841,5 +870,31 @@ impl Daemon {
             s.shutdown();
         }
         tracing::info!("stopped");
+    }
+}
+
+/// The gimbal-bus parts HEALTH checks one by one (each must deliver, or `can` is down).
+const AZIMUTH_PART: &str = "azimuth encoder";
+/// See [`AZIMUTH_PART`].
+const ELEVATION_PART: &str = "elevation encoder";
+/// See [`AZIMUTH_PART`].
+const TRIGGER_PART: &str = "trigger board";
+
+/// Registers the parts of the `can` device a configuration expects: both encoders when a
+/// gimbal is present (silent beyond 1 s: they answer every SYNC), the trigger board when the
+/// profile has one (2.5 s: at least its 1 Hz PPS report).
+fn expect_can_parts(health: &mut HealthTracker, config: &Config) {
+    let Some(can) = &config.devices.can else { return };
+    let d = health.device("can");
+    d.parts.clear();
+    let mut expect = |name: &'static str, stale_after_ns: i64| {
+        d.parts.insert(name, crate::runtime::health::Part { last_ns: None, stale_after_ns });
+    };
+    if config.engine.gimbal_present {
+        expect(AZIMUTH_PART, 1_000_000_000);
+        expect(ELEVATION_PART, 1_000_000_000);
+    }
+    if can.profile.trigger_board {
+        expect(TRIGGER_PART, 2_500_000_000);
     }
 }

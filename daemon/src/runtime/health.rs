@@ -7,23 +7,112 @@ use crate::service::gpsd_json::{Clock, ClockSource, DeviceHealth, Health, iso860
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{Engine, ExposureEo};
 
+/// A part of a device that must deliver on its own (an encoder node or the trigger board on
+/// the gimbal bus): the device is not ok while one of them is silent.
+#[derive(Debug, Clone)]
+pub struct Part {
+    /// Host time of its last useful message (CLOCK_MONOTONIC ns).
+    pub last_ns: Option<i64>,
+    /// Silent for longer than this: not delivering, ns.
+    pub stale_after_ns: i64,
+}
+
 /// Counters of one device.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct DeviceCounters {
-    /// Open and delivering (serial connected, CAN up, pulse input opened).
+    /// Open (serial connected, CAN up, pulse input opened).
     pub up: bool,
-    /// Events (serial reads, CAN frames, edges) since start.
+    /// Raw events (serial reads, CAN frames, edges) since start.
     pub events: u64,
-    /// Events at the last report (for the rate).
-    events_at_report: u64,
-    /// Rate over the last report interval, Hz.
+    /// Valid, useful messages since start: decoded POS logs, checksum-valid NMEA sentences,
+    /// encoder positions and trigger-board reports, PPS edges in their role.
+    pub useful: u64,
+    /// Useful messages at the last report (for the rate).
+    useful_at_report: u64,
+    /// Useful messages per second over the last report interval, Hz.
     pub rate_hz: f64,
-    /// Disconnects, bus errors, open failures, decode errors.
+    /// Host time of the last useful message (CLOCK_MONOTONIC ns).
+    pub last_useful_ns: Option<i64>,
+    /// No useful message for longer than this: the device is not delivering, ns.
+    pub stale_after_ns: i64,
+    /// Parts that must each deliver (by name, e.g. `azimuth encoder`).
+    pub parts: BTreeMap<&'static str, Part>,
+    /// Disconnects, bus errors, open failures, decode and checksum errors.
     pub errors: u64,
     /// Times the device was (re)opened.
     pub opens: u64,
     /// Last error text.
     pub last_error: Option<String>,
+}
+
+/// How long a device of this name may stay silent before HEALTH calls it down: 3 s for a
+/// 1 Hz GNSS receiver, 2.5 s for a PPS input (2.5 periods), 1 s for the POS and the gimbal
+/// bus (≥ 50 Hz streams).
+pub fn stale_after_ns(name: &str) -> i64 {
+    if name == "gnss" {
+        3_000_000_000
+    } else if name.starts_with("pps:") || name.starts_with("gpio:") {
+        2_500_000_000
+    } else {
+        1_000_000_000
+    }
+}
+
+impl DeviceCounters {
+    fn new(name: &str) -> Self {
+        DeviceCounters {
+            up: false,
+            events: 0,
+            useful: 0,
+            useful_at_report: 0,
+            rate_hz: 0.0,
+            last_useful_ns: None,
+            stale_after_ns: stale_after_ns(name),
+            parts: BTreeMap::new(),
+            errors: 0,
+            opens: 0,
+            last_error: None,
+        }
+    }
+
+    /// One useful message at host time `host_ns`.
+    pub fn useful_at(&mut self, host_ns: i64) {
+        self.useful += 1;
+        self.last_useful_ns = Some(self.last_useful_ns.map_or(host_ns, |t| t.max(host_ns)));
+    }
+
+    /// A part's useful message at `host_ns` (unknown parts are ignored).
+    pub fn part_at(&mut self, part: &str, host_ns: i64) {
+        if let Some(p) = self.parts.get_mut(part) {
+            p.last_ns = Some(p.last_ns.map_or(host_ns, |t| t.max(host_ns)));
+        }
+    }
+
+    /// Whether the device delivers at `now_ns`, and if not, why: open, a useful message within
+    /// its staleness bound, and every part too.
+    pub fn verdict(&self, now_ns: i64) -> (bool, Option<String>) {
+        let age_s = |t: i64| (now_ns - t) as f64 * 1e-9;
+        if !self.up {
+            return (false, Some(self.last_error.clone().unwrap_or_else(|| "not open".into())));
+        }
+        match self.last_useful_ns {
+            None => return (false, Some("no valid message yet".into())),
+            Some(t) if now_ns - t > self.stale_after_ns => {
+                return (false, Some(format!("no valid message for {:.1} s", age_s(t))));
+            }
+            _ => {}
+        }
+        for (name, p) in &self.parts {
+            match p.last_ns {
+                None => return (false, Some(format!("{name} silent"))),
+                Some(t) if now_ns - t > p.stale_after_ns => {
+                    return (false, Some(format!("{name} silent for {:.1} s", age_s(t))));
+                }
+                _ => {}
+            }
+        }
+        (true, None)
+    }
 }
 
 /// Counters of every device, by name.
@@ -37,18 +126,25 @@ pub struct HealthTracker {
     pub degraded: u64,
     /// Degraded EOs per reason.
     pub degraded_reasons: BTreeMap<&'static str, u64>,
+    /// Host time the last EO was produced.
+    pub last_eo_ns: Option<i64>,
     last_report_ns: Option<i64>,
 }
+
+/// EOs stopped for longer than this after they had been flowing: HEALTH says so (2 s: four
+/// periods of a 2 Hz camera, fifty of a 25 Hz one).
+pub const EO_STALE_NS: i64 = 2_000_000_000;
 
 impl HealthTracker {
     /// The counters of `name` (created on first use).
     pub fn device(&mut self, name: &str) -> &mut DeviceCounters {
-        self.devices.entry(name.to_string()).or_default()
+        self.devices.entry(name.to_string()).or_insert_with(|| DeviceCounters::new(name))
     }
 
-    /// Counts one EO (and, when degraded, its reasons).
-    pub fn on_eo(&mut self, eo: &ExposureEo) {
+    /// Counts one EO (and, when degraded, its reasons), produced at host time `now_ns`.
+    pub fn on_eo(&mut self, eo: &ExposureEo, now_ns: i64) {
         self.eos += 1;
+        self.last_eo_ns = Some(now_ns);
         if eo.flags.degraded {
             self.degraded += 1;
             for r in eo.flags.reasons.names() {
@@ -62,9 +158,9 @@ impl HealthTracker {
         let dt = self.last_report_ns.map(|t| (now_ns - t) as f64 * 1e-9);
         for d in self.devices.values_mut() {
             if let Some(dt) = dt.filter(|&dt| dt > 0.0) {
-                d.rate_hz = (d.events - d.events_at_report) as f64 / dt;
+                d.rate_hz = (d.useful - d.useful_at_report) as f64 / dt;
             }
-            d.events_at_report = d.events;
+            d.useful_at_report = d.useful;
         }
         self.last_report_ns = Some(now_ns);
     }
@@ -82,17 +178,24 @@ impl HealthTracker {
         let devices: Vec<DeviceHealth> = self
             .devices
             .iter()
-            .map(|(name, d)| DeviceHealth {
-                name: name.clone(),
-                path: None,
-                ok: d.up && d.rate_hz > 0.0,
-                rate_hz: (d.rate_hz * 10.0).round() / 10.0,
-                errors: d.errors + extra_errors.get(name).copied().unwrap_or(0),
+            .map(|(name, d)| {
+                let (ok, reason) = d.verdict(now_ns);
+                DeviceHealth {
+                    name: name.clone(),
+                    path: None,
+                    ok,
+                    rate_hz: (d.rate_hz * 10.0).round() / 10.0,
+                    errors: d.errors + extra_errors.get(name).copied().unwrap_or(0),
+                    reason,
+                }
             })
             .collect();
         let mut parts: Vec<String> = devices
             .iter()
-            .map(|d| format!("{} {} {:.0}/s", d.name, if d.ok { "ok" } else { "DOWN" }, d.rate_hz))
+            .map(|d| match &d.reason {
+                None => format!("{} ok {:.0}/s", d.name, d.rate_hz),
+                Some(r) => format!("{} DOWN ({r})", d.name),
+            })
             .collect();
         let why: Vec<String> =
             self.degraded_reasons.iter().map(|(r, n)| format!("{r} {n}")).collect();
@@ -101,6 +204,12 @@ impl HealthTracker {
         } else {
             format!("eo {} ({} degraded: {})", self.eos, self.degraded, why.join(", "))
         });
+        if let Some(t) = self.last_eo_ns.filter(|t| now_ns - t > EO_STALE_NS) {
+            parts.push(format!("NO EO for {:.1} s", (now_ns - t) as f64 * 1e-9));
+        }
+        if engine.pos_time_holding(now_ns) {
+            parts.push("POS TIME JUMP (EOs degraded)".into());
+        }
         let state = engine.host_clock().state(now_ns);
         parts.push(format!("clock {}", sync_name(state)));
         parts.push(format!("clients {clients} (dropped {dropped})"));
@@ -177,6 +286,81 @@ pub fn gps_to_unix_ns(gps_ns: i64, leap_s: i32) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const S: i64 = 1_000_000_000;
+
+    #[test]
+    fn raw_bytes_without_a_valid_message_are_not_ok() {
+        // Random bytes on the POS port: reads arrive, nothing decodes.
+        let mut h = HealthTracker::default();
+        let d = h.device("pos");
+        d.up = true;
+        d.events = 716;
+        assert_eq!(d.verdict(5 * S), (false, Some("no valid message yet".into())));
+        d.useful_at(4 * S);
+        assert_eq!(d.verdict(4 * S + S / 2), (true, None));
+        // Then the logs stop (garbage only): down after 1 s.
+        assert_eq!(d.verdict(5 * S), (true, None));
+        let (ok, why) = d.verdict(6 * S + 1);
+        assert!(!ok && why.as_deref() == Some("no valid message for 2.0 s"), "{why:?}");
+    }
+
+    #[test]
+    fn a_one_hertz_receiver_never_flaps() {
+        // A 1 Hz GNSS with 0.3 s of read jitter, reported at any phase: always ok.
+        let mut h = HealthTracker::default();
+        let d = h.device("gnss");
+        d.up = true;
+        for k in 0..40i64 {
+            let sentence_at = k * S + (k % 3) * 300_000_000;
+            d.useful_at(sentence_at);
+            for phase in [0, 250, 500, 750] {
+                let now = sentence_at + phase * 1_000_000;
+                assert_eq!(d.verdict(now), (true, None), "k {k} phase {phase} ms");
+            }
+        }
+    }
+
+    #[test]
+    fn a_silent_encoder_takes_the_bus_down_by_name() {
+        let mut h = HealthTracker::default();
+        let d = h.device("can");
+        d.up = true;
+        for (name, stale) in [("azimuth encoder", S), ("elevation encoder", S)] {
+            d.parts.insert(name, Part { last_ns: None, stale_after_ns: stale });
+        }
+        let mut t = 0;
+        while t < 10 * S {
+            d.useful_at(t);
+            d.part_at("elevation encoder", t);
+            if t < 7 * S {
+                d.part_at("azimuth encoder", t);
+            }
+            t += 5_000_000;
+        }
+        let (ok, why) = d.verdict(10 * S);
+        assert!(!ok, "the bus still carries elevation frames, but azimuth is silent");
+        assert_eq!(why.as_deref(), Some("azimuth encoder silent for 3.0 s"));
+    }
+
+    #[test]
+    fn eos_that_stop_are_said_in_the_status() {
+        let h = HealthTracker { last_eo_ns: Some(S), eos: 10, ..Default::default() };
+        let engine = podd_core::fusion::engine::Engine::new(test_engine_config()).unwrap();
+        let r = h.report(&engine, S + EO_STALE_NS / 2, 0, 0, &BTreeMap::new());
+        assert!(!r.status.contains("NO EO"), "{}", r.status);
+        let r = h.report(&engine, 5 * S, 0, 0, &BTreeMap::new());
+        assert!(r.status.contains("NO EO for 4.0 s"), "{}", r.status);
+    }
+
+    fn test_engine_config() -> podd_core::fusion::engine::EngineConfig {
+        let c = crate::service::config::parse(
+            include_str!("../../podd.example.toml"),
+            "podd.example.toml",
+        )
+        .unwrap();
+        c.engine_config()
+    }
 
     #[test]
     fn gps_epoch_maps_to_its_unix_time() {

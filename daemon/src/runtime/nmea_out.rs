@@ -88,6 +88,7 @@ struct Cycle {
 #[derive(Debug)]
 pub struct GnssReports {
     device: String,
+    counts: SentenceCounts,
     framer: Framer,
     cycle: Cycle,
     last_type: Option<String>,
@@ -97,11 +98,27 @@ pub struct GnssReports {
     geoid_sep_m: Option<f64>,
 }
 
+/// Sentences a [`GnssReports`] has seen since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SentenceCounts {
+    /// Checksum-valid sentences that decoded.
+    pub valid: u64,
+    /// Lines rejected (bad or missing checksum, garbage, too long) or whose fields did not
+    /// decode.
+    pub errors: u64,
+}
+
 impl GnssReports {
+    /// The sentence counts since start.
+    pub fn counts(&self) -> SentenceCounts {
+        self.counts
+    }
+
     /// Reports naming `device`; two-digit RMC years are placed nearest `reference_year`.
     pub fn new(device: &str, reference_year: u16) -> Self {
         GnssReports {
             device: device.to_string(),
+            counts: SentenceCounts::default(),
             framer: Framer::new(),
             cycle: Cycle::default(),
             last_type: None,
@@ -123,9 +140,18 @@ impl GnssReports {
         self.framer.feed(bytes);
         while let Some(ev) = self.framer.poll() {
             let (raw, msg) = match ev {
-                Event::Sentence { raw, message } => (raw, Some(message)),
-                Event::Invalid { raw, .. } => (raw, None),
-                Event::Rejected { .. } => continue,
+                Event::Sentence { raw, message } => {
+                    self.counts.valid += 1;
+                    (raw, Some(message))
+                }
+                Event::Invalid { raw, .. } => {
+                    self.counts.errors += 1;
+                    (raw, None)
+                }
+                Event::Rejected { .. } => {
+                    self.counts.errors += 1;
+                    continue;
+                }
             };
             out.push(GnssOut::Sentence(format!("{raw}\r\n")));
             let Some(mut m) = msg else { continue };

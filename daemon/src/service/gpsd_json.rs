@@ -802,12 +802,15 @@ pub struct DeviceHealth {
     /// PPS/GPIO device), when the name is a short one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<String>,
-    /// Open and delivering.
+    /// Open and delivering valid, useful messages within its staleness bound (every part too).
     pub ok: bool,
-    /// Messages per second lately.
+    /// Valid, useful messages per second lately.
     pub rate_hz: f64,
     /// Decode/IO errors since start.
     pub errors: u64,
+    /// Why the device is not ok (silent, not open, a part silent); absent when ok.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
 }
 
 /// podd `HEALTH`.

@@ -116,13 +116,12 @@ fn health(h: &Health) -> String {
         .devices
         .iter()
         .map(|d| {
-            format!(
-                "{} {} {:.1} Hz {} err",
-                d.name,
-                if d.ok { "ok" } else { "DOWN" },
-                d.rate_hz,
-                d.errors
-            )
+            let state = match (&d.reason, d.ok) {
+                (_, true) => "ok".to_string(),
+                (Some(r), false) => format!("DOWN ({r})"),
+                (None, false) => "DOWN".to_string(),
+            };
+            format!("{} {state} {:.1} Hz {} err", d.name, d.rate_hz, d.errors)
         })
         .collect();
     format!(

@@ -218,6 +218,7 @@ fn table(addr: &Address, g: &Gathered) -> String {
         "STATE".into(),
         "RATE_HZ".into(),
         "ERRORS".into(),
+        "WHY".into(),
     ]];
     let listed: Vec<_> = g.devices.as_ref().map(|(d, _)| d.devices.clone()).unwrap_or_default();
     let health = g.health.as_ref().map(|(h, _)| h.devices.clone()).unwrap_or_default();
@@ -231,6 +232,7 @@ fn table(addr: &Address, g: &Gathered) -> String {
             h.map_or("-", |h| if h.ok { "ok" } else { "DOWN" }).into(),
             opt(h.map(|h| h.rate_hz), 1),
             h.map_or_else(|| "-".into(), |h| h.errors.to_string()),
+            h.and_then(|h| h.reason.clone()).unwrap_or_default(),
         ]);
     }
     let shown = |h: &&podd::service::gpsd_json::DeviceHealth| {
@@ -244,6 +246,7 @@ fn table(addr: &Address, g: &Gathered) -> String {
             if h.ok { "ok" } else { "DOWN" }.into(),
             format!("{:.1}", h.rate_hz),
             h.errors.to_string(),
+            h.reason.clone().unwrap_or_default(),
         ]);
     }
     out.push('\n');

@@ -8,6 +8,7 @@
 pub mod calibration;
 pub mod decode;
 pub mod export;
+pub mod klv;
 pub mod manpage;
 pub mod record;
 pub mod runtime;

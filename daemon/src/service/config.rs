@@ -312,6 +312,38 @@ pub struct Outputs {
     /// Most TPV + ATT pairs per second published from the POS solutions (the POS logs at
     /// 100–200 Hz; gpsd clients expect about 1–10 Hz). 0 publishes every solution.
     pub tpv_rate_hz: f64,
+    /// MISB KLV (ST 0601) naming: what every packet says about the mission and the sensor.
+    pub klv: KlvOutput,
+}
+
+/// `[outputs.klv]`: the names MISB ST 0601 carries in every packet (tags 3, 10, 11) and the
+/// ST 0102 security marking (tag 48; always UNCLASSIFIED).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KlvOutput {
+    /// Tag 3, mission id (1..127 ASCII characters).
+    pub mission_id: String,
+    /// Tag 10, platform designation, e.g. the aircraft type (1..127 ASCII characters).
+    pub platform_designation: String,
+    /// Tag 11, image source sensor, e.g. the camera's name (1..127 ASCII characters).
+    pub image_source_sensor: String,
+    /// ST 0102 classifying and object country, in the coding of `country_coding_method`
+    /// (e.g. "DEU" for ISO 3166 three-letter).
+    pub classifying_country: String,
+    /// ST 0102 country coding method (tags 2 and 12; ST 0102's table: 14 = GENC three-letter).
+    pub country_coding_method: u8,
+}
+
+impl Default for KlvOutput {
+    fn default() -> Self {
+        KlvOutput {
+            mission_id: "podd".into(),
+            platform_designation: "podd pod".into(),
+            image_source_sensor: "EO".into(),
+            classifying_country: "USA".into(),
+            country_coding_method: 14,
+        }
+    }
 }
 
 impl Default for Outputs {
@@ -323,6 +355,7 @@ impl Default for Outputs {
             client_queue: 1024,
             chrony_sock: None,
             tpv_rate_hz: 10.0,
+            klv: KlvOutput::default(),
         }
     }
 }
@@ -450,6 +483,21 @@ impl Config {
         }
         if !(self.outputs.tpv_rate_hz.is_finite() && self.outputs.tpv_rate_hz >= 0.0) {
             return Err(("outputs.tpv_rate_hz".into(), "must be a number ≥ 0".into()));
+        }
+        let k = &self.outputs.klv;
+        for (key, v) in [
+            ("outputs.klv.mission_id", &k.mission_id),
+            ("outputs.klv.platform_designation", &k.platform_designation),
+            ("outputs.klv.image_source_sensor", &k.image_source_sensor),
+            ("outputs.klv.classifying_country", &k.classifying_country),
+        ] {
+            // ST 0601 strings are ISO 646 (ASCII), 1..127 bytes.
+            if v.is_empty() || v.len() > 127 || !v.bytes().all(|b| (0x20..0x7f).contains(&b)) {
+                return Err((
+                    key.into(),
+                    format!("{v:?} must be 1..127 printable ASCII characters"),
+                ));
+            }
         }
         let t = &self.target;
         for (key, v) in [

@@ -1,0 +1,232 @@
+//! One MISB ST 0601 packet (UAS Datalink LS, version 19) per exposure, from podd's EO.
+//!
+//! # Time stamp (tag 2)
+//!
+//! ST 0603's MISP time counts SI microseconds since the MISP epoch, 1970-01-01T00:00:00Z, and
+//! never steps at a leap second (it is TAI shifted by the 8.000 082 s TAI − UTC of the epoch:
+//! KWIVER's `misp_timestamp_now` computes it as TAI − 8.000 082 s, and ST 1603 states the
+//! leap-second difference between the MISP and GPS epochs as 19 − 8 = 11 s). GPS time is also a
+//! continuous SI count, so the two differ by a constant and podd needs no leap-second table:
+//! the GPS epoch (1980-01-06T00:00:00Z) is 315 964 800 calendar seconds after the MISP epoch
+//! plus the 19 − 8.000 082 s that TAI − UTC grew in between, [`GPS_EPOCH_MISP_US`] =
+//! 315 964 810 999 918 µs. Tag 2 is the exposure's mid-time:
+//! `MISP µs = floor(mid_gps_ns / 1000) + GPS_EPOCH_MISP_US`. (Decoders that print tag 2 as
+//! UTC, as klvdata does, show a time 11 s + the GPS leap seconds ahead of UTC, which ST 0603
+//! intends: MISP time is not UTC.)
+//!
+//! # Geometry
+//!
+//! * **Sensor** (tags 13, 14, 75): the camera's perspective centre (the EO's position) on WGS 84;
+//!   tag 15 (true altitude above MSL) only when a geoid undulation is known (the POS's, passed
+//!   in; podd has no geoid model of its own), as `h − N`.
+//! * **Platform heading/pitch/roll** (5, 6, 7 and full-range 90, 91): the POS body (FRD) attitude
+//!   of the EO's interpolated POS solution as aerospace Z-Y-X Euler angles of `ned_from_body`
+//!   (heading 0..360°). NovAtel's roll/pitch/azimuth are a different (Z-X-Y) sequence; they are
+//!   turned into the rotation first. Values outside a tag's range are written as ST 0601's
+//!   "out of range" (the signed tags' reserved value).
+//! * **Sensor relative azimuth/elevation/roll** (18, 19, 20): the camera's orientation in the POS
+//!   body frame, i.e. the gimbal angles with the mounting, encoder zero offsets and boresight of
+//!   the kinematic chain applied, as Z-Y-X Euler angles of the sensor frame (x along the line of
+//!   sight, y image right, z image down) in body FRD: azimuth clockwise from the body's nose,
+//!   elevation up from the body's horizontal plane, roll about the line of sight.
+//! * **H/V field of view** (16, 17): the angle between the rays through the middles of the left
+//!   and right (top and bottom) sensor edges, distortion included.
+//! * **Frame centre** (23, 24, 78; 25 when the undulation is known) and **corners** (full tags
+//!   82–89, corner 1 upper left, then upper right, lower right, lower left): the image centre
+//!   pixel and the sensor's outer pixel corners (pixel edges at −0.5 and size − 0.5) located on
+//!   the `[target]` surface with georef's rigorous [`locate_pixel`] from the EO's camera pose —
+//!   the same intersection as `?LOCATE`. A ray that misses the surface leaves its tags out.
+//! * **Slant range** (21): camera to frame centre.
+//! * **Security** (48): ST 0102 UNCLASSIFIED with the `[outputs.klv]` country; **version** (65): 19.
+
+use georef::attitude::{body_to_local, ecef_from_ned};
+use georef::camera::CameraModel;
+use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use podd_core::fusion::engine::ExposureEo;
+use podd_core::locate::TargetConfig;
+use protocols::klv::st0102::SecurityLocalSet;
+use protocols::klv::st0601::{UAS_LS_VERSION, UasDatalink};
+
+use crate::service::config::KlvOutput;
+
+/// The GPS epoch (1980-01-06T00:00:00Z) in MISP time, µs (see the module documentation).
+pub const GPS_EPOCH_MISP_US: u64 = 315_964_810_999_918;
+
+/// MISP time (ST 0603, µs) of a GPS time in ns (floor to the µs). GPS times before the GPS
+/// epoch give the MISP count all the same (the MISP epoch is earlier).
+pub fn misp_time_us(gps_ns: i64) -> u64 {
+    let us = i128::from(gps_ns.div_euclid(1000)) + i128::from(GPS_EPOCH_MISP_US);
+    u64::try_from(us.max(0)).unwrap_or(0)
+}
+
+/// The pixels a packet locates: the image centre, then the outer corners upper left, upper
+/// right, lower right, lower left (ST 0601 corner points 1–4).
+pub fn frame_pixels(camera: &CameraModel) -> [[f64; 2]; 5] {
+    let (w, h) = (f64::from(camera.width_px), f64::from(camera.height_px));
+    let (cu, cv) = ((w - 1.0) / 2.0, (h - 1.0) / 2.0);
+    [[cu, cv], [-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]]
+}
+
+/// What a packet is made from besides the EO.
+#[derive(Debug, Clone, Copy)]
+pub struct PacketContext<'a> {
+    /// The camera's interior orientation.
+    pub camera: &'a CameraModel,
+    /// The surface frame centre and corners are located on (`[target] height_m`).
+    pub target: &'a TargetConfig,
+    /// The `[outputs.klv]` names.
+    pub names: &'a KlvOutput,
+    /// Geoid undulation N (m) at the sensor, when known (the POS's): enables the MSL tags 15, 25.
+    pub geoid_undulation_m: Option<f64>,
+}
+
+/// Aerospace Z-Y-X Euler angles (yaw, pitch, roll, rad) of a rotation.
+fn yaw_pitch_roll(r: &Rotation3<f64>) -> [f64; 3] {
+    let (roll, pitch, yaw) = r.euler_angles();
+    [yaw, pitch, roll]
+}
+
+/// The sensor frame (x line of sight, y image right, z image down) in the optical frame (x
+/// right, y down, z line of sight): `cam_from_sensor`.
+fn cam_from_sensor() -> Matrix3<f64> {
+    Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
+}
+
+/// The ST 0601 packet of one exposure (see the module documentation for every tag).
+pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
+    let ell = Ellipsoid::WGS84;
+    let pose = eo.camera_pose();
+    let mut p = UasDatalink {
+        precision_time_stamp_us: Some(misp_time_us(eo.exposure.mid_gps_ns)),
+        mission_id: Some(ctx.names.mission_id.clone()),
+        platform_designation: Some(ctx.names.platform_designation.clone()),
+        image_source_sensor: Some(ctx.names.image_source_sensor.clone()),
+        security: Some(SecurityLocalSet::unclassified(
+            ctx.names.country_coding_method,
+            &ctx.names.classifying_country,
+        )),
+        uas_ls_version: Some(UAS_LS_VERSION),
+        ..Default::default()
+    };
+
+    // Platform attitude: the POS body in NED.
+    let ned_from_body = body_to_local(eo.pos.roll_rad, eo.pos.pitch_rad, eo.pos.azimuth_rad);
+    let [yaw, pitch, roll] = yaw_pitch_roll(&ned_from_body.to_rotation_matrix());
+    p.platform_heading_deg = Some(yaw.to_degrees().rem_euclid(360.0));
+    p.platform_pitch_deg = Some(pitch.to_degrees());
+    p.platform_roll_deg = Some(roll.to_degrees());
+    p.platform_pitch_full_deg = Some(pitch.to_degrees());
+    p.platform_roll_full_deg = Some(roll.to_degrees());
+
+    // Sensor position.
+    let (lat, lon, h) = ecef_to_geodetic(&ell, &pose.position_ecef_m);
+    p.sensor_latitude_deg = Some(lat.to_degrees());
+    p.sensor_longitude_deg = Some(lon.to_degrees());
+    p.sensor_ellipsoid_height_m = Some(h);
+    p.sensor_true_altitude_m = ctx.geoid_undulation_m.map(|n| h - n);
+
+    // Sensor orientation relative to the POS body (NED of the POS solution's position).
+    let ned_from_ecef = ecef_from_ned(eo.pos.lat_rad, eo.pos.lon_rad).inverse();
+    let ned_from_cam = ned_from_ecef * pose.ecef_from_cam.to_rotation_matrix();
+    let body_from_sensor = Rotation3::from_matrix_unchecked(
+        ned_from_body.to_rotation_matrix().inverse().into_inner()
+            * ned_from_cam.into_inner()
+            * cam_from_sensor(),
+    );
+    let [az, el, rl] = yaw_pitch_roll(&body_from_sensor);
+    p.sensor_relative_azimuth_deg = Some(az.to_degrees().rem_euclid(360.0));
+    p.sensor_relative_elevation_deg = Some(el.to_degrees());
+    p.sensor_relative_roll_deg = Some(rl.to_degrees().rem_euclid(360.0));
+
+    // Field of view through the middles of the sensor edges.
+    let c = ctx.camera;
+    let (w, hh) = (f64::from(c.width_px), f64::from(c.height_px));
+    let (cu, cv) = ((w - 1.0) / 2.0, (hh - 1.0) / 2.0);
+    let angle = |a: [f64; 2], b: [f64; 2]| -> Option<f64> {
+        let ra = c.pixel_to_ray_cam(a[0], a[1]).ok()?;
+        let rb = c.pixel_to_ray_cam(b[0], b[1]).ok()?;
+        Some(ra.angle(&rb).to_degrees())
+    };
+    p.sensor_horizontal_fov_deg = angle([-0.5, cv], [w - 0.5, cv]);
+    p.sensor_vertical_fov_deg = angle([cu, -0.5], [cu, hh - 0.5]);
+
+    // Frame centre and corners on the target surface.
+    let px = frame_pixels(c);
+    let on_surface = |u: f64, v: f64| {
+        locate_pixel(&ell, c, &pose, u, v, ctx.target.height_m)
+            .ok()
+            .map(|q| (q, ecef_to_geodetic(&ell, &q)))
+    };
+    if let Some((q, (flat, flon, fh))) = on_surface(px[0][0], px[0][1]) {
+        p.frame_center_latitude_deg = Some(flat.to_degrees());
+        p.frame_center_longitude_deg = Some(flon.to_degrees());
+        p.frame_center_hae_m = Some(fh);
+        p.frame_center_elevation_m = ctx.geoid_undulation_m.map(|n| fh - n);
+        p.slant_range_m = Some((q - pose.position_ecef_m).norm());
+    }
+    for (i, uv) in px[1..].iter().enumerate() {
+        if let Some((_, (clat, clon, _))) = on_surface(uv[0], uv[1]) {
+            p.corner_latitude_deg[i] = Some(clat.to_degrees());
+            p.corner_longitude_deg[i] = Some(clon.to_degrees());
+        }
+    }
+    p
+}
+
+/// The rotation `ned_from_body` a packet's platform heading/pitch/roll (deg) stand for (the
+/// inverse of what [`uas_datalink`] writes; for checks).
+pub fn ned_from_body_of(heading_deg: f64, pitch_deg: f64, roll_deg: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(
+        roll_deg.to_radians(),
+        pitch_deg.to_radians(),
+        heading_deg.to_radians(),
+    )
+}
+
+/// The point of a geodetic position on WGS 84 (deg, deg, m), ECEF m (for checks).
+pub fn ecef_of(lat_deg: f64, lon_deg: f64, h_m: f64) -> Vector3<f64> {
+    georef::intersect::geodetic_to_ecef(
+        &Ellipsoid::WGS84,
+        lat_deg.to_radians(),
+        lon_deg.to_radians(),
+        h_m,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn misp_time_is_gps_time_shifted_by_a_constant() {
+        // The GPS epoch itself, and one exposure 2 000 weeks later: no leap seconds enter.
+        assert_eq!(misp_time_us(0), 315_964_810_999_918);
+        let t = 2000 * 604_800 * 1_000_000_000i64 + 123_456_789;
+        assert_eq!(misp_time_us(t), 315_964_810_999_918 + 2000 * 604_800 * 1_000_000 + 123_456);
+        // Floor, also before the epoch.
+        assert_eq!(misp_time_us(-1), 315_964_810_999_917);
+    }
+
+    #[test]
+    fn euler_angles_are_z_y_x() {
+        let r = ned_from_body_of(30.0, 5.0, -2.0);
+        let [y, p, rl] = yaw_pitch_roll(&r.to_rotation_matrix());
+        assert!((y.to_degrees() - 30.0).abs() < 1e-9);
+        assert!((p.to_degrees() - 5.0).abs() < 1e-9);
+        assert!((rl.to_degrees() + 2.0).abs() < 1e-9);
+        // Nose direction of the body: heading 30° from north, pitched up 5°.
+        let nose = r * Vector3::x();
+        assert!((nose.y.atan2(nose.x).to_degrees() - 30.0).abs() < 1e-9);
+        assert!(((-nose.z).asin().to_degrees() - 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn sensor_frame_looks_along_the_optical_axis() {
+        let m = cam_from_sensor();
+        assert_eq!(m * Vector3::x(), Vector3::z());
+        assert_eq!(m * Vector3::y(), Vector3::x());
+        assert_eq!(m * Vector3::z(), Vector3::y());
+        assert!((m.determinant() - 1.0).abs() < 1e-12);
+    }
+}

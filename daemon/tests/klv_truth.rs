@@ -1,0 +1,319 @@
+//! podd's ST 0601 packets (daemon/src/klv/packet.rs) from podsim runs, checked against podsim's
+//! truth and by independent decoders, on the paper's rig (tower-crane: nadir, 40 m over flat
+//! ground, 25 fps) and the oblique 600 m orbit over the sea (helicopter-orbit, 30 fps):
+//!
+//! * protocols' decoder: every packet's checksum is valid, tag 2 (MISP time) strictly increases
+//!   at the frame period, and decodes back to the EO's mid-exposure time;
+//! * klvdata and pymisb (PyPI, run by protocols/tests/klv_decoders.py) decode every packet with
+//!   valid checksums and give every tag podd wrote to the tag's quantisation;
+//! * the frame centre and the four corners (decoded lat/lon on the `[target]` surface) lie within
+//!   podd's predicted σ of the exact intersection of the same pixels' rays from the TRUE camera
+//!   pose (podsim's `truth/exposures.csv`): per point the horizontal Mahalanobis² against the
+//!   covariance georef's `locate_with_covariance` gives from the EO's pose covariance (the same
+//!   surface both times, so no height or pixel error enters) — mean (NEES) and maximum reported,
+//!   every point below χ²(2, 99.9 %) = 13.8;
+//! * the decoded platform heading/pitch/roll and sensor-relative az/el/roll, composed, give back
+//!   the EO's line of sight (angle conventions and frames).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use georef::attitude::ecef_from_ned;
+use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel, locate_with_covariance};
+use nalgebra::{Matrix2, Quaternion, UnitQuaternion, Vector3};
+use podd::klv::packet::{
+    PacketContext, ecef_of, frame_pixels, misp_time_us, ned_from_body_of, uas_datalink,
+};
+use podd::service::config::KlvOutput;
+use podd_core::fusion::engine::ExposureEo;
+use podd_core::locate::TargetConfig;
+use podd_rig::replay::{Csv, replay};
+use podsim::scenario::Scenario;
+use protocols::klv::st0601::{self, UasDatalink};
+use serde_json::{Value, json};
+
+/// χ²(2 dof) at 99.9 %.
+const CHI2_2DOF_999: f64 = 13.815_510_557_964_274;
+
+struct TruthPose {
+    mid_gps_ns: i64,
+    cam_ecef_m: Vector3<f64>,
+    ecef_from_cam: UnitQuaternion<f64>,
+}
+
+fn truth_poses(truth: &Path) -> Vec<TruthPose> {
+    let ex = Csv::load(&truth.join("exposures.csv")).unwrap();
+    let col = |n: &str| ex.col(n).unwrap();
+    let (cm, cx) = (col("mid_gps_ns"), col("missed"));
+    let cc = [col("cam_ecef_x_m"), col("cam_ecef_y_m"), col("cam_ecef_z_m")];
+    let cq = [col("q_ecef_cam_w"), col("q_ecef_cam_x"), col("q_ecef_cam_y"), col("q_ecef_cam_z")];
+    let mut v: Vec<TruthPose> = ex
+        .rows
+        .iter()
+        .filter(|r| ex.get::<i64>(r, cx).unwrap() == 0)
+        .map(|r| {
+            let g = |c: usize| ex.get::<f64>(r, c).unwrap();
+            TruthPose {
+                mid_gps_ns: ex.get(r, cm).unwrap(),
+                cam_ecef_m: Vector3::new(g(cc[0]), g(cc[1]), g(cc[2])),
+                ecef_from_cam: UnitQuaternion::new_normalize(Quaternion::new(
+                    g(cq[0]),
+                    g(cq[1]),
+                    g(cq[2]),
+                    g(cq[3]),
+                )),
+            }
+        })
+        .collect();
+    v.sort_by_key(|t| t.mid_gps_ns);
+    v
+}
+
+fn python_with_decoders() -> PathBuf {
+    let mut cands: Vec<PathBuf> = Vec::new();
+    if let Some(p) = std::env::var_os("PODD_KLV_PYTHON") {
+        cands.push(p.into());
+    }
+    cands.extend(["python3", "python3.13", "python3.12"].map(PathBuf::from));
+    if let Some(home) = std::env::var_os("HOME") {
+        if let Ok(rd) = std::fs::read_dir(PathBuf::from(home).join(".pyenv/versions")) {
+            let mut v: Vec<PathBuf> = rd.flatten().map(|e| e.path().join("bin/python3")).collect();
+            v.sort();
+            v.reverse();
+            cands.extend(v);
+        }
+    }
+    cands
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .args(["-c", "import klvdata, pymisb"])
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .expect(
+            "no Python with klvdata and pymisb: `python3.12 -m pip install klvdata==0.0.3 \
+             pymisb==2.0.2` (.ci/run does this), or set PODD_KLV_PYTHON",
+        )
+}
+
+/// What klv_decoders.py compares, per packet: every tag podd wrote.
+fn expected(p: &UasDatalink) -> Value {
+    let mut m = serde_json::Map::new();
+    m.insert("2".into(), json!({"kind": "t", "v": p.precision_time_stamp_us, "tol": 1}));
+    for (tag, s) in
+        [(3, &p.mission_id), (10, &p.platform_designation), (11, &p.image_source_sensor)]
+    {
+        m.insert(tag.to_string(), json!({"kind": "s", "v": s}));
+    }
+    m.insert("65".into(), json!({"kind": "u", "v": p.uas_ls_version}));
+    m.insert("48".into(), json!({"kind": "sec", "v": 1}));
+    for &tag in st0601::KNOWN_TAGS {
+        if let (Some(map), Some(v)) = (st0601::mapping(tag), p.mapped_value(tag)) {
+            let tol = map.step() / 2.0 * (1.0 + 1e-6) + 1e-9 * v.abs().max(1.0);
+            m.insert(tag.to_string(), json!({"kind": "f", "v": v, "tol": tol}));
+        }
+    }
+    Value::Object(m)
+}
+
+struct Figures {
+    packets: usize,
+    points: usize,
+    nees: f64,
+    max_m2: f64,
+    worst_los_deg: f64,
+}
+
+fn run(name: &str, duration_s: i64) -> Figures {
+    let emit = tempfile::tempdir().unwrap();
+    let s = Scenario::load(name).expect("built-in scenario");
+    podsim::emit::emit(podsim::world::World::new(s), duration_s * 1_000_000_000, emit.path())
+        .expect("podsim emit");
+    let text = std::fs::read_to_string(emit.path().join("scenario.toml")).unwrap();
+    let s = Scenario::from_toml("scenario.toml", &text).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+    let eos: Vec<ExposureEo> =
+        replay(emit.path(), &cfg).unwrap().eos.into_iter().filter(|e| !e.flags.degraded).collect();
+    assert!(eos.len() as i64 > duration_s * 20, "{name}: {} EOs", eos.len());
+    let truth = truth_poses(&emit.path().join("truth"));
+
+    // The surface: the site's ellipsoidal height (flat ground; for the sea, the geoid).
+    let target = TargetConfig { height_m: s.site.h_m, ..TargetConfig::default() };
+    let names = KlvOutput::default();
+    let ctx = PacketContext {
+        camera: &cfg.camera,
+        target: &target,
+        names: &names,
+        geoid_undulation_m: Some(s.site.geoid_undulation_m),
+    };
+    let packets: Vec<UasDatalink> = eos.iter().map(|e| uas_datalink(e, &ctx)).collect();
+    let mut bytes = Vec::new();
+    for p in &packets {
+        p.encode(&mut bytes);
+    }
+
+    // protocols' decoder: checksums, time stamps at the frame period.
+    let period_us = cfg.engine.options.exposure.frame_period_ns / 1000;
+    let mut decoded = Vec::new();
+    let mut rest = &bytes[..];
+    while !rest.is_empty() {
+        // Key, BER length, value.
+        let (vlen, lsize) = protocols::klv::ber::read_length(&rest[16..]).unwrap();
+        let len = lsize + vlen;
+        let d = st0601::decode(&rest[..16 + len]).unwrap();
+        assert!(d.checksum.is_valid(), "{name}: checksum {:?}", d.checksum);
+        decoded.push(d.set);
+        rest = &rest[16 + len..];
+    }
+    assert_eq!(decoded.len(), packets.len());
+    for (d, e) in decoded.iter().zip(&eos) {
+        assert_eq!(d.precision_time_stamp_us, Some(misp_time_us(e.exposure.mid_gps_ns)));
+    }
+    for w in decoded.windows(2) {
+        let dt = w[1].precision_time_stamp_us.unwrap() as i64
+            - w[0].precision_time_stamp_us.unwrap() as i64;
+        // A whole number of frame periods (a dropped frame makes two) to within the time
+        // stamp's µs and podd's exposure-time estimate (a few µs on these rigs; 1 % bound).
+        let k = (dt as f64 / period_us as f64).round();
+        assert!(
+            k >= 1.0 && (dt as f64 - k * period_us as f64).abs() < 0.01 * period_us as f64,
+            "{name}: tag 2 step {dt} µs, period {period_us} µs"
+        );
+    }
+
+    // klvdata and pymisb.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("packets.bin"), &bytes).unwrap();
+    let exp: Vec<Value> = packets.iter().map(expected).collect();
+    std::fs::write(dir.path().join("expected.json"), serde_json::to_vec(&exp).unwrap()).unwrap();
+    let py = python_with_decoders();
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../protocols/tests/klv_decoders.py");
+    let out = Command::new(&py).arg(&script).arg(dir.path()).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let summary: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("{e}: {stdout} {}", String::from_utf8_lossy(&out.stderr)));
+    println!("{name} decoders: {summary}");
+    assert!(out.status.success(), "{name}: decoders disagree: {summary:#}");
+    for dec in ["klvdata", "pymisb"] {
+        assert_eq!(summary[dec]["packets"], packets.len(), "{name} {dec}");
+        assert_eq!(summary[dec]["checksums_valid"], packets.len(), "{name} {dec}");
+    }
+    assert_eq!(summary["klvdata"]["not_decoded"], json!([]), "{name}");
+
+    // Frame centre and corners against the exact intersection from the true pose.
+    let ell = Ellipsoid::WGS84;
+    let px = frame_pixels(&cfg.camera);
+    let (mut sum, mut n, mut max_m2, mut worst_los) = (0.0, 0usize, 0.0f64, 0.0f64);
+    for (e, d) in eos.iter().zip(&decoded) {
+        let t = e.exposure.mid_gps_ns;
+        let k = truth.partition_point(|x| x.mid_gps_ns < t);
+        let Some(tp) = [k.checked_sub(1), Some(k)]
+            .into_iter()
+            .flatten()
+            .filter_map(|i| truth.get(i))
+            .min_by_key(|x| (x.mid_gps_ns - t).abs())
+        else {
+            continue;
+        };
+        if (tp.mid_gps_ns - t).abs() > cfg.engine.options.exposure.frame_period_ns / 2 {
+            continue;
+        }
+        let true_pose = georef::chain::CameraPose {
+            position_ecef_m: tp.cam_ecef_m,
+            ecef_from_cam: tp.ecef_from_cam,
+        };
+        let lats = [
+            d.frame_center_latitude_deg,
+            d.corner_latitude_deg[0],
+            d.corner_latitude_deg[1],
+            d.corner_latitude_deg[2],
+            d.corner_latitude_deg[3],
+        ];
+        let lons = [
+            d.frame_center_longitude_deg,
+            d.corner_longitude_deg[0],
+            d.corner_longitude_deg[1],
+            d.corner_longitude_deg[2],
+            d.corner_longitude_deg[3],
+        ];
+        for (i, uv) in px.iter().enumerate() {
+            let (Some(lat), Some(lon)) = (lats[i], lons[i]) else {
+                panic!("{name}: point {i} missing from a packet (all rays hit the surface here)");
+            };
+            let got = ecef_of(lat, lon, target.height_m);
+            let exact =
+                locate_pixel(&ell, &cfg.camera, &true_pose, uv[0], uv[1], target.height_m).unwrap();
+            let lp = locate_with_covariance(
+                &ell,
+                &cfg.camera,
+                &e.camera_pose(),
+                &e.covariance_matrix(),
+                uv[0],
+                uv[1],
+                0.0,
+                target.height_m,
+                0.0,
+            )
+            .unwrap();
+            let (la, lo, _) = ecef_to_geodetic(&ell, &exact);
+            let dn = ecef_from_ned(la, lo).inverse() * (got - exact);
+            let c = Matrix2::new(
+                lp.covariance_ned_m2[(0, 0)],
+                lp.covariance_ned_m2[(0, 1)],
+                lp.covariance_ned_m2[(1, 0)],
+                lp.covariance_ned_m2[(1, 1)],
+            );
+            let x = nalgebra::Vector2::new(dn.x, dn.y);
+            let m2 = (x.transpose() * c.try_inverse().unwrap() * x)[(0, 0)];
+            sum += m2;
+            n += 1;
+            max_m2 = max_m2.max(m2);
+        }
+        // Line of sight from the decoded angles against the EO's.
+        let ned_from_body = ned_from_body_of(
+            d.platform_heading_deg.unwrap(),
+            d.platform_pitch_full_deg.unwrap(),
+            d.platform_roll_full_deg.unwrap(),
+        );
+        let body_from_sensor = ned_from_body_of(
+            d.sensor_relative_azimuth_deg.unwrap(),
+            d.sensor_relative_elevation_deg.unwrap(),
+            d.sensor_relative_roll_deg.unwrap(),
+        );
+        let los = ned_from_body * body_from_sensor * Vector3::x();
+        let ned_from_ecef = ecef_from_ned(e.pos.lat_rad, e.pos.lon_rad).inverse();
+        let want = ned_from_ecef * (e.camera_pose().ecef_from_cam * Vector3::z());
+        worst_los = worst_los.max(los.angle(&want).to_degrees());
+    }
+    Figures {
+        packets: packets.len(),
+        points: n,
+        nees: sum / n as f64,
+        max_m2,
+        worst_los_deg: worst_los,
+    }
+}
+
+fn check(name: &str, duration_s: i64) {
+    let f = run(name, duration_s);
+    println!(
+        "{name}: {} packets, {} points: horizontal NEES {:.3} (2 expected), max Mahalanobis² \
+         {:.2}; line of sight from the decoded angles within {:.4}°",
+        f.packets, f.points, f.nees, f.max_m2, f.worst_los_deg
+    );
+    assert!(f.max_m2 < CHI2_2DOF_999, "{name}: a point {:.1} σ² from the truth", f.max_m2);
+    // Heading (tag 5) steps 0.0055°, the other angles finer: half a step each, summed.
+    assert!(f.worst_los_deg < 0.01, "{name}: line of sight off by {}°", f.worst_los_deg);
+}
+
+#[test]
+fn tower_crane_frame_centre_and_corners_match_truth() {
+    check("tower-crane", 6);
+}
+
+#[test]
+fn helicopter_orbit_frame_centre_and_corners_match_truth() {
+    check("helicopter-orbit", 6);
+}

@@ -38,7 +38,7 @@ use crate::clock::pps::PpsConfig;
 use crate::clock::{SyncState, TimeEstimate};
 
 /// One POS navigation solution (INSPVA/INSPVAS/INSPVAX/MARKxPVA), on GPS time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PosSample {
     /// GPS time of the solution, ns.
     pub gps_ns: i64,
@@ -224,7 +224,7 @@ pub struct EoFlags {
 }
 
 /// MARKxPVA compared with the engine's own interpolation at the strobe time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MarkCheck {
     /// Position difference (m).
     pub position_m: f64,
@@ -233,7 +233,7 @@ pub struct MarkCheck {
 }
 
 /// The exterior orientation of one exposure.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ExposureEo {
     /// Frame number, mid-exposure time and its quality.
     pub exposure: Exposure,

@@ -46,7 +46,7 @@ pub struct ExposureConfig {
 }
 
 /// One exposure, on GPS time.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Exposure {
     /// Frame number.
     pub frame: u64,

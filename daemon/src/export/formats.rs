@@ -35,6 +35,10 @@ pub enum Format {
     Kml,
     /// (Geo)Parquet tables in a folder (see [`super::columnar`]).
     Parquet,
+    /// MISB ST 0601 KLV packets back to back (see [`super::klv`]).
+    Klv,
+    /// MPEG-TS with one asynchronous KLV stream (see [`super::klv`]).
+    Ts,
 }
 
 impl std::str::FromStr for Format {
@@ -48,9 +52,11 @@ impl std::str::FromStr for Format {
             "geojson" => Format::Geojson,
             "kml" => Format::Kml,
             "parquet" => Format::Parquet,
+            "klv" => Format::Klv,
+            "ts" => Format::Ts,
             _ => {
                 return Err(format!(
-                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet)"
+                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet, klv, ts)"
                 ));
             }
         })
@@ -68,6 +74,8 @@ impl Format {
             Format::Geojson => "exposures.geojson",
             Format::Kml => "exposures.kml",
             Format::Parquet => "parquet",
+            Format::Klv => "exposures.klv",
+            Format::Ts => "exposures.ts",
         }
     }
 }
@@ -239,7 +247,7 @@ pub fn export_table(
                 );
             }
         }
-        Format::Geojson | Format::Kml | Format::Parquet => {
+        Format::Geojson | Format::Kml | Format::Parquet | Format::Klv | Format::Ts => {
             return Err(ExportError::Read(format!("{format:?} is not a text table format")));
         }
     }
@@ -262,7 +270,7 @@ pub const METASHAPE_HEADER: &str = "\
 pub fn header_lines(format: Format) -> usize {
     match format {
         Format::Odm | Format::Pix4d => 1,
-        Format::Geojson | Format::Kml | Format::Parquet => 0,
+        Format::Geojson | Format::Kml | Format::Parquet | Format::Klv | Format::Ts => 0,
         Format::Metashape => METASHAPE_HEADER.lines().count(),
         Format::Applanix => applanix_header(&Zone::utm_for(0.0, 0.0), 0).lines().count(),
     }

@@ -8,9 +8,11 @@
 //! * [`columnar`] — (Geo)Parquet tables of exposures and targets.
 //! * [`map`] — GeoJSON and KML: exposure centres, image footprints, located targets and
 //!   their error ellipses.
+//! * [`klv`] — MISB ST 0601 KLV, bare or in an MPEG-TS.
 
 pub mod columnar;
 pub mod formats;
+pub mod klv;
 pub mod map;
 pub mod pose;
 

@@ -1,7 +1,8 @@
-//! `podctl export --format odm|pix4d|metashape|applanix|geojson|kml REC.mcap|DIR [--out FILE]`:
+//! `podctl export --format odm|pix4d|metashape|applanix|geojson|kml|parquet|klv|ts REC.mcap|DIR [--out FILE]`:
 //! the per-exposure camera positions and orientations of a recording's `/eo` channel in a
 //! photogrammetry tool's layout (see `podd::export::formats` for each layout and its source),
-//! or a map of exposures, footprints and located targets (`podd::export::map`).
+//! or a map of exposures, footprints and located targets (`podd::export::map`), or MISB KLV
+//! (`podd::export::klv`), bare or in an MPEG-TS.
 //!
 //! The file goes to `--out` (or standard output); a one-line summary goes to standard error, or
 //! with `--json` as an object (`"class":"EXPORT"`) to standard output when `--out` is given.
@@ -31,6 +32,10 @@ pub enum ExportFormat {
     Kml,
     /// (Geo)Parquet: `eos.parquet` and `targets.parquet` in the folder given by `--out`.
     Parquet,
+    /// MISB ST 0601 KLV, one packet per exposure, back to back.
+    Klv,
+    /// MPEG-TS with the KLV as one asynchronous metadata stream (PTS = exposure mid-time).
+    Ts,
 }
 
 impl From<ExportFormat> for Format {
@@ -43,6 +48,8 @@ impl From<ExportFormat> for Format {
             ExportFormat::Geojson => Format::Geojson,
             ExportFormat::Kml => Format::Kml,
             ExportFormat::Parquet => Format::Parquet,
+            ExportFormat::Klv => Format::Klv,
+            ExportFormat::Ts => Format::Ts,
         }
     }
 }
@@ -70,6 +77,9 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
     anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());
     let total: u64 = files.iter().map(|f| std::fs::metadata(f).map_or(0, |m| m.len())).sum();
     let format = Format::from(a.format);
+    if matches!(format, Format::Klv | Format::Ts) {
+        return run_klv(a, format, files.len());
+    }
     let bar = progress::bytes(total, "reading /eo");
     let mut data = export::map::MapData::default();
     if matches!(format, Format::Geojson | Format::Kml | Format::Parquet) {
@@ -135,6 +145,50 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
             degraded,
             if a.include_degraded { "included" } else { "skipped" },
             files.len()
+        );
+    }
+    Ok(())
+}
+
+/// `--format klv|ts`: the ST 0601 packets rebuilt from the recording's EOs and configuration.
+fn run_klv(a: &ExportArgs, format: Format, files: usize) -> anyhow::Result<()> {
+    let src = export::klv::KlvSource::from_recording(&a.recording)
+        .with_context(|| format!("reading {}", a.recording.display()))?;
+    let packets = src.packets(a.include_degraded);
+    anyhow::ensure!(!packets.is_empty(), "no exposures to export");
+    let bytes = if format == Format::Ts {
+        export::klv::ts_bytes(&packets)
+    } else {
+        export::klv::klv_bytes(&packets)
+    };
+    let to_file = a.out.as_deref().filter(|p| p.as_os_str() != "-");
+    match to_file {
+        Some(p) => std::fs::write(p, &bytes).with_context(|| format!("writing {}", p.display()))?,
+        None => podd::stdio::write_out(&bytes)?,
+    }
+    let degraded = src.eos.iter().filter(|e| e.flags.degraded).count();
+    if a.json && to_file.is_some() {
+        let summary = serde_json::json!({
+            "class": "EXPORT",
+            "format": format!("{format:?}").to_lowercase(),
+            "recording": a.recording.display().to_string(),
+            "files": files,
+            "exposures": src.eos.len(),
+            "exported": packets.len(),
+            "skipped_degraded": src.eos.len() - packets.len(),
+            "bytes": bytes.len(),
+            "out": to_file.map(Path::display).map(|d| d.to_string()),
+        });
+        podd::outln!("{summary}")?;
+    } else {
+        let dest =
+            to_file.map_or_else(|| "standard output".to_string(), |p| p.display().to_string());
+        podd::errln!(
+            "podctl export: {} of {} exposures ({degraded} degraded {}) from {files} file(s) as {format:?} ({} bytes) to {dest}",
+            packets.len(),
+            src.eos.len(),
+            if a.include_degraded { "included" } else { "skipped" },
+            bytes.len()
         );
     }
     Ok(())

@@ -1,0 +1,93 @@
+//! `podctl export --format klv|ts`: a recording's EOs as MISB ST 0601 KLV (the packets back to
+//! back, as `.klv` files carry them) or as an MPEG-TS with one asynchronous KLV stream
+//! ([`crate::klv::ts`]), rebuilt with [`crate::klv::packet::uas_datalink`].
+//!
+//! The packets need the camera, the `[target]` surface and the `[outputs.klv]` names: they come
+//! from the recording's own configuration (`podd.config` metadata), so a recording without one
+//! cannot be exported this way. A recording carries no geoid model, so the MSL tags (15 sensor
+//! true altitude, 25 frame centre elevation) are left out; the ellipsoid heights (75, 78) are
+//! there.
+
+use std::path::Path;
+
+use georef::camera::CameraModel;
+use podd_core::fusion::engine::ExposureEo;
+use podd_core::locate::TargetConfig;
+
+use crate::klv::packet::{PacketContext, uas_datalink};
+use crate::klv::ts::TsWriter;
+use crate::record::channels::EO;
+use crate::record::reader::recording_files;
+use crate::record::replay::read_recording;
+use crate::service::config::KlvOutput;
+
+use super::pose::ExportError;
+
+/// What a KLV export is made of.
+#[derive(Debug, Clone)]
+pub struct KlvSource {
+    /// Every recorded EO, in recorded order.
+    pub eos: Vec<ExposureEo>,
+    /// The recorded camera.
+    pub camera: CameraModel,
+    /// The recorded `[target]` surface.
+    pub target: TargetConfig,
+    /// The recorded `[outputs.klv]` names.
+    pub names: KlvOutput,
+}
+
+impl KlvSource {
+    /// Reads a recording (a file, or all files of a folder): its `/eo` messages and its
+    /// configuration.
+    pub fn from_recording(path: &Path) -> Result<Self, ExportError> {
+        let files = recording_files(path).map_err(|e| ExportError::Read(e.to_string()))?;
+        let rec = read_recording(&files).map_err(|e| ExportError::Read(e.to_string()))?;
+        let cfg = rec.config.ok_or_else(|| {
+            ExportError::Read(
+                "the recording carries no configuration (camera, [target]) to build KLV from"
+                    .into(),
+            )
+        })?;
+        let camera = CameraModel::from_config(&cfg.camera)
+            .map_err(|e| ExportError::Read(format!("recorded camera: {e}")))?;
+        let mut eos = Vec::new();
+        for m in rec.messages.iter().filter(|m| m.topic == EO) {
+            eos.push(
+                serde_json::from_slice(&m.data)
+                    .map_err(|e| ExportError::Read(format!("/eo message: {e}")))?,
+            );
+        }
+        Ok(Self { eos, camera, target: cfg.target, names: cfg.outputs.klv })
+    }
+
+    /// The packets, one per exported EO: `(mid-exposure GPS ns, ST 0601 packet)`, degraded EOs
+    /// only with `include_degraded`.
+    pub fn packets(&self, include_degraded: bool) -> Vec<(i64, Vec<u8>)> {
+        let ctx = PacketContext {
+            camera: &self.camera,
+            target: &self.target,
+            names: &self.names,
+            geoid_undulation_m: None,
+        };
+        self.eos
+            .iter()
+            .filter(|e| include_degraded || !e.flags.degraded)
+            .map(|e| (e.exposure.mid_gps_ns, uas_datalink(e, &ctx).to_bytes()))
+            .collect()
+    }
+}
+
+/// The packets back to back.
+pub fn klv_bytes(packets: &[(i64, Vec<u8>)]) -> Vec<u8> {
+    packets.iter().flat_map(|(_, p)| p.iter().copied()).collect()
+}
+
+/// The packets as an MPEG transport stream.
+pub fn ts_bytes(packets: &[(i64, Vec<u8>)]) -> Vec<u8> {
+    let mut w = TsWriter::new();
+    let mut out = Vec::new();
+    for (t, p) in packets {
+        w.write_klv(*t, p, &mut out);
+    }
+    out
+}

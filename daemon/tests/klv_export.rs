@@ -1,0 +1,237 @@
+//! `podctl export --format klv|ts` of a recording (a 6 s podsim tower-crane run through the
+//! pipeline into the recorder, as the live path records it), read back by independent tools:
+//!
+//! * `--format klv`: klvdata and pymisb (protocols/tests/klv_decoders.py) decode every packet
+//!   with a valid checksum, one per non-degraded recorded EO, the time stamp and names as podd
+//!   wrote them;
+//! * `--format ts`: ffprobe (FFmpeg, Debian) lists one data stream, KLV, registration `KLVA`;
+//!   `ffmpeg -map 0:d -c copy -f data -` gives back exactly the bytes of `--format klv`; every
+//!   packet's PTS equals `floor(mid_gps_ns · 9 / 10⁵) mod 2³³` of its exposure, so the packets
+//!   are one frame period (3600 ticks at 25 fps) apart.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use podd::export::klv::KlvSource;
+use podd::klv::packet::misp_time_us;
+use podd::klv::ts::pts_of_gps_ns;
+use podd::record::writer::{Recorder, RecorderConfig};
+use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline};
+use podd_rig::replay::load_emit_folder;
+use podsim::scenario::Scenario;
+use serde_json::{Value, json};
+
+const DURATION_S: i64 = 6;
+
+/// The example configuration with the tower-crane camera and ground (50 m ellipsoidal).
+fn config_toml() -> String {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("podd.example.toml");
+    let text = std::fs::read_to_string(example).unwrap();
+    let start = text.find("[camera]\n").expect("[camera] in the example");
+    let end = start + text[start..].find("\n# ----").expect("section after [camera]");
+    let camera = "[camera]
+image_width_px = 1920
+image_height_px = 1080
+focal_length_mm = 17.0
+pixel_pitch_um = 5.5
+principal_point_offset_px = [3.2, -2.1]
+";
+    let text = format!("{}{}{}", &text[..start], camera, &text[end..]);
+    let text = text.replace("[target]\nheight_m = 0.0\n", "[target]\nheight_m = 50.0\n");
+    text.replace("mission_id = \"podd\"", "mission_id = \"KLV-EXPORT-TEST\"")
+}
+
+fn recording() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, tempfile::TempDir)> = OnceLock::new();
+    let (_, rec) = DIR.get_or_init(|| {
+        let emit = tempfile::tempdir().unwrap();
+        let s = Scenario::load("tower-crane").expect("built-in scenario");
+        podsim::emit::emit(podsim::world::World::new(s), DURATION_S * 1_000_000_000, emit.path())
+            .expect("podsim emit");
+        let scenario_text = std::fs::read_to_string(emit.path().join("scenario.toml")).unwrap();
+        let s = Scenario::from_toml("scenario.toml", &scenario_text).unwrap();
+        let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+        let config_text = config_toml();
+        podd::service::config::parse(&config_text, "config.toml").unwrap();
+        let events = load_emit_folder(emit.path()).unwrap();
+        let rec_dir = tempfile::tempdir().unwrap();
+        let mut rc = RecorderConfig::new(rec_dir.path());
+        rc.max_file_duration_ns = i64::MAX;
+        rc.metadata.insert("config.toml".into(), config_text);
+        let mut rec = Recorder::create(rc).unwrap();
+        let mut p = Pipeline::new(&cfg).unwrap();
+        let mut out = Vec::new();
+        let write = |rec: &mut Recorder, p: &Pipeline, host_ns: i64, out: &[PipelineOutput]| {
+            for o in out {
+                match o {
+                    PipelineOutput::Decoded(d) => rec.write_decoded(host_ns, d).unwrap(),
+                    PipelineOutput::Eo(eo) => {
+                        rec.write_eo(host_ns, eo, p.engine().leap_seconds()).unwrap()
+                    }
+                }
+            }
+        };
+        for ev in &events {
+            let first = match &ev.kind {
+                EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
+                _ => ev.host_ns,
+            };
+            rec.write_event(ev, first).unwrap();
+            out.clear();
+            p.push(ev, &mut out);
+            write(&mut rec, &p, ev.host_ns, &out);
+        }
+        out.clear();
+        if let Some(t) = p.finish(&mut out) {
+            write(&mut rec, &p, t, &out);
+        }
+        rec.finish().unwrap();
+        (emit, rec_dir)
+    });
+    rec.path()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn export(format: &str, dir: &Path) -> (PathBuf, Value) {
+    let file = dir.join(format!("export.{format}"));
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(["--json", "export", "--format", format, s(recording()), "--out", s(&file)])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{format}: {} {}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (file, serde_json::from_slice(&o.stdout).unwrap())
+}
+
+/// The non-degraded recorded EOs' mid-exposure times (what the export exports).
+fn mid_times() -> Vec<i64> {
+    let src = KlvSource::from_recording(recording()).unwrap();
+    src.eos.iter().filter(|e| !e.flags.degraded).map(|e| e.exposure.mid_gps_ns).collect()
+}
+
+fn python_with_decoders() -> PathBuf {
+    let mut cands: Vec<PathBuf> = Vec::new();
+    if let Some(p) = std::env::var_os("PODD_KLV_PYTHON") {
+        cands.push(p.into());
+    }
+    cands.extend(["python3", "python3.13", "python3.12"].map(PathBuf::from));
+    if let Some(home) = std::env::var_os("HOME")
+        && let Ok(rd) = std::fs::read_dir(PathBuf::from(home).join(".pyenv/versions"))
+    {
+        let mut v: Vec<PathBuf> = rd.flatten().map(|e| e.path().join("bin/python3")).collect();
+        v.sort();
+        v.reverse();
+        cands.extend(v);
+    }
+    cands
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .args(["-c", "import klvdata, pymisb"])
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .expect(
+            "no Python with klvdata and pymisb: `python3.12 -m pip install klvdata==0.0.3 \
+             pymisb==2.0.2` (.ci/run does this), or set PODD_KLV_PYTHON",
+        )
+}
+
+#[test]
+fn klv_export_is_decoded_by_klvdata_and_pymisb() {
+    let dir = tempfile::tempdir().unwrap();
+    let (file, summary) = export("klv", dir.path());
+    let mids = mid_times();
+    assert_eq!(summary["exported"], mids.len());
+    assert!(mids.len() as i64 > DURATION_S * 20, "{} exposures", mids.len());
+    std::fs::copy(&file, dir.path().join("packets.bin")).unwrap();
+    let exp: Vec<Value> = mids
+        .iter()
+        .map(|&t| {
+            json!({
+                "2": {"kind": "t", "v": misp_time_us(t), "tol": 1},
+                "3": {"kind": "s", "v": "KLV-EXPORT-TEST"},
+                "65": {"kind": "u", "v": 19},
+                "48": {"kind": "sec", "v": 1},
+            })
+        })
+        .collect();
+    std::fs::write(dir.path().join("expected.json"), serde_json::to_vec(&exp).unwrap()).unwrap();
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../protocols/tests/klv_decoders.py");
+    let out = Command::new(python_with_decoders()).arg(&script).arg(dir.path()).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("{e}: {stdout} {}", String::from_utf8_lossy(&out.stderr)));
+    println!("decoders: {v}");
+    assert!(out.status.success(), "decoders disagree: {v:#}");
+    assert_eq!(v["klvdata"]["packets"], mids.len());
+    assert_eq!(v["klvdata"]["checksums_valid"], mids.len());
+    assert_eq!(v["pymisb"]["checksums_valid"], mids.len());
+}
+
+#[test]
+fn ts_export_is_read_by_ffprobe_and_ffmpeg() {
+    let dir = tempfile::tempdir().unwrap();
+    let (klv, _) = export("klv", dir.path());
+    let (ts, summary) = export("ts", dir.path());
+    let klv = std::fs::read(klv).unwrap();
+    let bytes = std::fs::read(&ts).unwrap();
+    assert_eq!(bytes.len() % 188, 0);
+    assert_eq!(summary["bytes"], bytes.len());
+
+    let probe = |args: &[&str]| -> Value {
+        let o = Command::new("ffprobe")
+            .args(["-v", "error", "-of", "json"])
+            .args(args)
+            .arg(s(&ts))
+            .output()
+            .expect("ffprobe on PATH (apt-get install ffmpeg; .ci/run does)");
+        assert!(o.status.success(), "ffprobe: {}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let streams = probe(&["-show_streams"]);
+    println!("ffprobe streams: {streams}");
+    let st = streams["streams"].as_array().unwrap();
+    assert_eq!(st.len(), 1, "{streams}");
+    assert_eq!(st[0]["codec_type"], "data");
+    assert_eq!(st[0]["codec_name"], "klv");
+    assert_eq!(st[0]["codec_tag_string"], "KLVA");
+
+    // The KLV bytes, back exactly.
+    let o = Command::new("ffmpeg")
+        .args(["-v", "error", "-i", s(&ts), "-map", "0:d", "-c", "copy", "-f", "data", "-"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "ffmpeg: {}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.stdout.len(), klv.len());
+    assert!(o.stdout == klv, "ffmpeg's KLV differs from podd's");
+
+    // PTS per packet.
+    let packets = probe(&["-show_packets", "-select_streams", "d"]);
+    let pk = packets["packets"].as_array().unwrap();
+    let mids = mid_times();
+    assert_eq!(pk.len(), mids.len());
+    for (p, &t) in pk.iter().zip(&mids) {
+        assert_eq!(p["pts"].as_u64(), Some(pts_of_gps_ns(t)), "{p}");
+    }
+    let d: Vec<i64> = pk
+        .windows(2)
+        .map(|w| w[1]["pts"].as_i64().unwrap() - w[0]["pts"].as_i64().unwrap())
+        .collect();
+    println!(
+        "ffprobe: {} KLV packets, first PTS {}, PTS steps {:?}..{:?}",
+        pk.len(),
+        pk[0]["pts"],
+        d.iter().min(),
+        d.iter().max()
+    );
+}

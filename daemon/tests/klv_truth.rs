@@ -75,13 +75,13 @@ fn python_with_decoders() -> PathBuf {
         cands.push(p.into());
     }
     cands.extend(["python3", "python3.13", "python3.12"].map(PathBuf::from));
-    if let Some(home) = std::env::var_os("HOME") {
-        if let Ok(rd) = std::fs::read_dir(PathBuf::from(home).join(".pyenv/versions")) {
-            let mut v: Vec<PathBuf> = rd.flatten().map(|e| e.path().join("bin/python3")).collect();
-            v.sort();
-            v.reverse();
-            cands.extend(v);
-        }
+    if let Some(home) = std::env::var_os("HOME")
+        && let Ok(rd) = std::fs::read_dir(PathBuf::from(home).join(".pyenv/versions"))
+    {
+        let mut v: Vec<PathBuf> = rd.flatten().map(|e| e.path().join("bin/python3")).collect();
+        v.sort();
+        v.reverse();
+        cands.extend(v);
     }
     cands
         .into_iter()

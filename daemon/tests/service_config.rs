@@ -319,3 +319,17 @@ fn summary_names_what_will_be_opened() {
          recording /var/lib/podd/recordings"
     );
 }
+
+#[test]
+fn klv_names_must_be_st0601_strings() {
+    let c = config::parse(&example(), "t.toml").unwrap();
+    assert_eq!(c.outputs.klv.mission_id, "podd");
+    assert_eq!(c.outputs.klv.country_coding_method, 14);
+    for bad in ["\"\"", "\"Überflug\"", &format!("\"{}\"", "x".repeat(128))] {
+        let text = edit(&example(), "mission_id = ", &format!("mission_id = {bad}"));
+        let (key, line, _, message, shown) = invalid(&text);
+        assert_eq!(key, "outputs.klv.mission_id", "{shown}");
+        assert_eq!(line, line_of(&text, "mission_id = "), "{shown}");
+        assert!(message.contains("printable ASCII"), "{shown}");
+    }
+}

@@ -7,7 +7,10 @@
 //! * `--format ts`: ffprobe (FFmpeg, Debian) lists one data stream, KLV, registration `KLVA`;
 //!   `ffmpeg -map 0:d -c copy -f data -` gives back exactly the bytes of `--format klv`; every
 //!   packet's PTS equals `floor(mid_gps_ns · 9 / 10⁵) mod 2³³` of its exposure, so the packets
-//!   are one frame period (3600 ticks at 25 fps) apart.
+//!   are one frame period (3600 ticks at 25 fps) apart;
+//! * `--format ts-sync` (stream type 0x15, metadata AU cells): the same with ffprobe/ffmpeg;
+//! * scripts/klv-video.sh muxes a `testsrc` H.264 video with the `ts-sync` export: ffprobe lists
+//!   both streams, each exposure's video frame and KLV packet share a PTS, the KLV is unchanged.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -234,4 +237,99 @@ fn ts_export_is_read_by_ffprobe_and_ffmpeg() {
         d.iter().min(),
         d.iter().max()
     );
+}
+
+/// scripts/klv-video.sh: a `testsrc` video muxed with the TS export into one TS; ffprobe lists
+/// both streams, every exposure's video frame and KLV packet share a PTS, and the KLV comes
+/// back unchanged.
+#[test]
+fn video_and_klv_of_an_exposure_share_a_pts() {
+    let dir = tempfile::tempdir().unwrap();
+    let (klv, _) = export("klv", dir.path());
+    let (ts, _) = export("ts-sync", dir.path());
+    let muxed = dir.path().join("video+klv.ts");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/klv-video.sh");
+    let o = Command::new("bash").arg(script).args([s(&ts), s(&muxed), "320x180"]).output().unwrap();
+    assert!(o.status.success(), "klv-video.sh: {}", String::from_utf8_lossy(&o.stderr));
+
+    let probe = |args: &[&str]| -> Value {
+        let o = Command::new("ffprobe")
+            .args(["-v", "error", "-of", "json"])
+            .args(args)
+            .arg(s(&muxed))
+            .output()
+            .expect("ffprobe on PATH");
+        assert!(o.status.success(), "ffprobe: {}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let streams = probe(&["-show_entries", "stream=index,codec_type,codec_name,codec_tag_string"]);
+    println!("ffprobe streams: {streams}");
+    let st = streams["streams"].as_array().unwrap();
+    let kinds: Vec<(&str, &str)> = st
+        .iter()
+        .map(|x| (x["codec_type"].as_str().unwrap(), x["codec_name"].as_str().unwrap()))
+        .collect();
+    assert_eq!(kinds, [("video", "h264"), ("data", "klv")], "{streams}");
+
+    let pts_of = |sel: &str| -> Vec<u64> {
+        let v = probe(&["-show_packets", "-select_streams", sel]);
+        v["packets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["pts"].as_u64().unwrap_or_else(|| panic!("{sel}: {p}")))
+            .collect()
+    };
+    let mut video = pts_of("v");
+    video.sort_unstable();
+    let klv_pts = pts_of("d");
+    let want: Vec<u64> = mid_times().into_iter().map(pts_of_gps_ns).collect();
+    assert_eq!(klv_pts, want, "KLV PTS are podd's");
+    assert_eq!(video, want, "one video frame per exposure, at the exposure's PTS");
+    println!("{} exposures: video frame PTS = KLV PTS for every one", want.len());
+
+    let o = Command::new("ffmpeg")
+        .args(["-v", "error", "-i", s(&muxed), "-map", "0:d", "-c", "copy", "-f", "data", "-"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let k = std::fs::read(klv).unwrap();
+    if o.stdout != k {
+        let i = o.stdout.iter().zip(&k).position(|(a, b)| a != b);
+        panic!(
+            "the muxed KLV differs from podd's: {} vs {} bytes, first difference at {i:?}: {:02x?} vs {:02x?}",
+            o.stdout.len(),
+            k.len(),
+            &o.stdout[..40.min(o.stdout.len())],
+            &k[..40]
+        );
+    }
+}
+
+/// `--format ts-sync`: ffprobe reads the synchronous form too (KLV, stream type 0x15), ffmpeg
+/// strips the AU cells and gives back the exact KLV bytes, PTS per packet = podd's.
+#[test]
+fn ts_sync_export_is_read_by_ffprobe_and_ffmpeg() {
+    let dir = tempfile::tempdir().unwrap();
+    let (klv, _) = export("klv", dir.path());
+    let (ts, _) = export("ts-sync", dir.path());
+    let o = Command::new("ffprobe")
+        .args(["-v", "error", "-of", "json", "-show_streams", "-show_packets", s(&ts)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "ffprobe: {}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let st = v["streams"].as_array().unwrap();
+    assert_eq!(st.len(), 1);
+    assert_eq!(st[0]["codec_name"], "klv");
+    let want: Vec<u64> = mid_times().into_iter().map(pts_of_gps_ns).collect();
+    let got: Vec<u64> =
+        v["packets"].as_array().unwrap().iter().map(|p| p["pts"].as_u64().unwrap()).collect();
+    assert_eq!(got, want);
+    let o = Command::new("ffmpeg")
+        .args(["-v", "error", "-i", s(&ts), "-map", "0:d", "-c", "copy", "-f", "data", "-"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(o.stdout == std::fs::read(klv).unwrap(), "ffmpeg's KLV differs from podd's");
 }

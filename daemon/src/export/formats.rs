@@ -39,6 +39,8 @@ pub enum Format {
     Klv,
     /// MPEG-TS with one asynchronous KLV stream (see [`super::klv`]).
     Ts,
+    /// MPEG-TS with one synchronous KLV stream (see [`super::klv`]).
+    TsSync,
 }
 
 impl std::str::FromStr for Format {
@@ -54,9 +56,10 @@ impl std::str::FromStr for Format {
             "parquet" => Format::Parquet,
             "klv" => Format::Klv,
             "ts" => Format::Ts,
+            "ts-sync" => Format::TsSync,
             _ => {
                 return Err(format!(
-                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet, klv, ts)"
+                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet, klv, ts, ts-sync)"
                 ));
             }
         })
@@ -75,7 +78,7 @@ impl Format {
             Format::Kml => "exposures.kml",
             Format::Parquet => "parquet",
             Format::Klv => "exposures.klv",
-            Format::Ts => "exposures.ts",
+            Format::Ts | Format::TsSync => "exposures.ts",
         }
     }
 }
@@ -247,7 +250,12 @@ pub fn export_table(
                 );
             }
         }
-        Format::Geojson | Format::Kml | Format::Parquet | Format::Klv | Format::Ts => {
+        Format::Geojson
+        | Format::Kml
+        | Format::Parquet
+        | Format::Klv
+        | Format::Ts
+        | Format::TsSync => {
             return Err(ExportError::Read(format!("{format:?} is not a text table format")));
         }
     }
@@ -270,7 +278,12 @@ pub const METASHAPE_HEADER: &str = "\
 pub fn header_lines(format: Format) -> usize {
     match format {
         Format::Odm | Format::Pix4d => 1,
-        Format::Geojson | Format::Kml | Format::Parquet | Format::Klv | Format::Ts => 0,
+        Format::Geojson
+        | Format::Kml
+        | Format::Parquet
+        | Format::Klv
+        | Format::Ts
+        | Format::TsSync => 0,
         Format::Metashape => METASHAPE_HEADER.lines().count(),
         Format::Applanix => applanix_header(&Zone::utm_for(0.0, 0.0), 0).lines().count(),
     }

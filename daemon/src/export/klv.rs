@@ -1,6 +1,6 @@
-//! `podctl export --format klv|ts`: a recording's EOs as MISB ST 0601 KLV (the packets back to
-//! back, as `.klv` files carry them) or as an MPEG-TS with one asynchronous KLV stream
-//! ([`crate::klv::ts`]), rebuilt with [`crate::klv::packet::uas_datalink`].
+//! `podctl export --format klv|ts|ts-sync`: a recording's EOs as MISB ST 0601 KLV (the packets back to
+//! back, as `.klv` files carry them) or as an MPEG-TS with one asynchronous (`ts`) or
+//! synchronous (`ts-sync`) KLV stream ([`crate::klv::ts`]), rebuilt with [`crate::klv::packet::uas_datalink`].
 //!
 //! The packets need the camera, the `[target]` surface and the `[outputs.klv]` names: they come
 //! from the recording's own configuration (`podd.config` metadata), so a recording without one
@@ -15,7 +15,7 @@ use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::TargetConfig;
 
 use crate::klv::packet::{PacketContext, uas_datalink};
-use crate::klv::ts::TsWriter;
+use crate::klv::ts::{Carriage, TsWriter};
 use crate::record::channels::EO;
 use crate::record::reader::recording_files;
 use crate::record::replay::read_recording;
@@ -83,8 +83,8 @@ pub fn klv_bytes(packets: &[(i64, Vec<u8>)]) -> Vec<u8> {
 }
 
 /// The packets as an MPEG transport stream.
-pub fn ts_bytes(packets: &[(i64, Vec<u8>)]) -> Vec<u8> {
-    let mut w = TsWriter::new();
+pub fn ts_bytes(packets: &[(i64, Vec<u8>)], carriage: Carriage) -> Vec<u8> {
+    let mut w = TsWriter::with_carriage(carriage);
     let mut out = Vec::new();
     for (t, p) in packets {
         w.write_klv(*t, p, &mut out);

@@ -4,7 +4,8 @@
 //! * **Program**: one program (number 1). PAT on PID 0, PMT on [`PMT_PID`], both sent before
 //!   the first PES packet and again whenever 100 ms of PTS have passed (ST 1402 asks for the
 //!   tables at least that often), each a single section with its CRC-32/MPEG-2.
-//! * **Metadata stream**: PID [`KLV_PID`], `stream_type` 0x06 (PES private data) with the
+//! * **Metadata stream** ([`Carriage::Async`], the default; [`Carriage::Sync`] is the synchronous
+//!   form): PID [`KLV_PID`], `stream_type` 0x06 (PES private data) with the
 //!   registration descriptor (tag 5) `format_identifier = "KLVA"` — the asynchronous form every
 //!   KLV-aware reader knows. Each exposure's KLV packet is one PES packet, `stream_id` 0xBD
 //!   (private_stream_1), `data_alignment_indicator` set, a PTS and no DTS.
@@ -51,9 +52,27 @@ pub fn crc32_mpeg2(data: &[u8]) -> u32 {
     crc
 }
 
+/// How the KLV is carried (ST 1402).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Carriage {
+    /// Asynchronous: `stream_type` 0x06, registration descriptor `KLVA`, PES `stream_id` 0xBD,
+    /// the KLV packet as the PES payload (with a PTS).
+    #[default]
+    Async,
+    /// Synchronous: `stream_type` 0x15 (metadata in PES), a `metadata_pointer_descriptor` in the
+    /// program loop, `metadata_descriptor` + `metadata_STD_descriptor` (format `KLVA`) in the
+    /// stream's, PES `stream_id` 0xFC (metadata_stream) with a PTS, and the KLV packet in one
+    /// metadata access-unit cell (service 0, sequence number, complete, random access). FFmpeg's
+    /// TS muxer keeps the PTS of this form when it re-muxes it (it drops the PTS of
+    /// asynchronous KLV), which is what `scripts/klv-video.sh` needs.
+    Sync,
+}
+
 /// A transport stream writer: feed it KLV packets with their GPS times, get 188-byte TS packets.
 #[derive(Debug, Default)]
 pub struct TsWriter {
+    carriage: Carriage,
+    au_sequence: u8,
     cc_pat: u8,
     cc_pmt: u8,
     cc_klv: u8,
@@ -61,9 +80,14 @@ pub struct TsWriter {
 }
 
 impl TsWriter {
-    /// A writer at the start of a stream.
+    /// A writer at the start of an asynchronous KLV stream.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A writer at the start of a stream with the given carriage.
+    pub fn with_carriage(carriage: Carriage) -> Self {
+        Self { carriage, ..Self::default() }
     }
 
     /// Appends the TS packets of one KLV packet (one PES packet, preceded by PAT and PMT when
@@ -77,7 +101,20 @@ impl TsWriter {
             self.write_psi(out);
             self.last_psi_pts = Some(pts);
         }
-        let pes = pes_packet(pts, klv);
+        let pes = match self.carriage {
+            Carriage::Async => pes_packet(0xBD, pts, klv),
+            Carriage::Sync => {
+                // Metadata AU cell (ISO 13818-1 2.12.4): service id, sequence number,
+                // cell_fragment_indication '11' (complete), decoder_config_flag 0,
+                // random_access_indicator 1, reserved '1111', AU_cell_data_length.
+                let mut cell = Vec::with_capacity(5 + klv.len());
+                cell.extend_from_slice(&[0x00, self.au_sequence, 0xDF]);
+                cell.extend_from_slice(&u16::try_from(klv.len()).unwrap_or(u16::MAX).to_be_bytes());
+                cell.extend_from_slice(klv);
+                self.au_sequence = self.au_sequence.wrapping_add(1);
+                pes_packet(0xFC, pts, &cell)
+            }
+        };
         let pcr_base = (pts + PTS_WRAP - PCR_LEAD_TICKS) & (PTS_WRAP - 1);
         let mut rest: &[u8] = &pes;
         let mut first = true;
@@ -96,7 +133,7 @@ impl TsWriter {
         let cc = self.cc_pat;
         self.cc_pat = (cc + 1) & 0x0F;
         psi_packet(0, cc, &pat, out);
-        let pmt = pmt_section();
+        let pmt = pmt_section(self.carriage);
         let cc = self.cc_pmt;
         self.cc_pmt = (cc + 1) & 0x0F;
         psi_packet(PMT_PID, cc, &pmt, out);
@@ -132,23 +169,41 @@ fn pat_section() -> Vec<u8> {
     section(0x00, 1, &body)
 }
 
-/// The program map table of program 1: PCR on [`KLV_PID`], one stream (0x06, `KLVA`).
-fn pmt_section() -> Vec<u8> {
-    let mut body = Vec::with_capacity(15);
+/// `metadata_pointer_descriptor` (ISO 13818-1 2.6.58): application format 0x0100, format 0xFF
+/// with identifier `KLVA`, service 0, no locator record, carried in this TS, program 1.
+const METADATA_POINTER: [u8; 13] =
+    [0x25, 11, 0x01, 0x00, 0xFF, b'K', b'L', b'V', b'A', 0x00, 0x1F, 0x00, 0x01];
+/// `metadata_descriptor` (2.6.60): application format 0x0100, format 0xFF `KLVA`, service 0,
+/// no decoder config, no DSM-CC, reserved '1111'.
+const METADATA: [u8; 11] = [0x26, 9, 0x01, 0x00, 0xFF, b'K', b'L', b'V', b'A', 0x00, 0x0F];
+/// `metadata_STD_descriptor` (2.6.62): input leak rate, buffer size and output leak rate
+/// (22 bits each after reserved '11'; leak rates in 400 bit/s, the buffer in 1024 bytes): 500
+/// (200 kbit/s, room for a 1 kB packet at 25 fps) and 4 kB.
+const METADATA_STD: [u8; 11] = [0x27, 9, 0xC0, 0x01, 0xF4, 0xC0, 0x00, 0x04, 0xC0, 0x01, 0xF4];
+
+/// The program map table of program 1: PCR on [`KLV_PID`], one stream (0x06 + `KLVA`, or 0x15
+/// with the metadata descriptors).
+fn pmt_section(carriage: Carriage) -> Vec<u8> {
+    let mut body = Vec::with_capacity(48);
     body.extend_from_slice(&(0xE000 | KLV_PID).to_be_bytes()); // reserved '111', PCR_PID
-    body.extend_from_slice(&0xF000u16.to_be_bytes()); // reserved '1111', program_info_length 0
-    body.push(0x06); // stream_type: PES packets containing private data
+    let (program_info, stream_type, es_info): (&[u8], u8, Vec<u8>) = match carriage {
+        // registration_descriptor
+        Carriage::Async => (&[], 0x06, vec![0x05, 4, b'K', b'L', b'V', b'A']),
+        Carriage::Sync => (&METADATA_POINTER, 0x15, [&METADATA[..], &METADATA_STD[..]].concat()),
+    };
+    body.extend_from_slice(&(0xF000 | program_info.len() as u16).to_be_bytes());
+    body.extend_from_slice(program_info);
+    body.push(stream_type);
     body.extend_from_slice(&(0xE000 | KLV_PID).to_be_bytes());
-    let descriptor = [0x05, 4, b'K', b'L', b'V', b'A']; // registration_descriptor
-    body.extend_from_slice(&(0xF000 | descriptor.len() as u16).to_be_bytes());
-    body.extend_from_slice(&descriptor);
+    body.extend_from_slice(&(0xF000 | es_info.len() as u16).to_be_bytes());
+    body.extend_from_slice(&es_info);
     section(0x02, 1, &body)
 }
 
-/// One PES packet (private_stream_1, PTS only) around `payload`.
-fn pes_packet(pts: u64, payload: &[u8]) -> Vec<u8> {
+/// One PES packet (`stream_id`, PTS only) around `payload`.
+fn pes_packet(stream_id: u8, pts: u64, payload: &[u8]) -> Vec<u8> {
     let mut p = Vec::with_capacity(14 + payload.len());
-    p.extend_from_slice(&[0x00, 0x00, 0x01, 0xBD]);
+    p.extend_from_slice(&[0x00, 0x00, 0x01, stream_id]);
     // PES_packet_length: the 3 flag/length bytes, 5 PTS bytes and the payload; 0 ("unbounded",
     // only allowed for video) is never needed for a KLV packet but guards the u16.
     let len = 3 + 5 + payload.len();
@@ -221,7 +276,8 @@ mod tests {
         assert_eq!(crc32_mpeg2(b"123456789"), 0x0376_E6E7);
         // A section with its CRC appended has remainder 0.
         assert_eq!(crc32_mpeg2(&pat_section()), 0);
-        assert_eq!(crc32_mpeg2(&pmt_section()), 0);
+        assert_eq!(crc32_mpeg2(&pmt_section(Carriage::Async)), 0);
+        assert_eq!(crc32_mpeg2(&pmt_section(Carriage::Sync)), 0);
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! `podctl export --format odm|pix4d|metashape|applanix|geojson|kml|parquet|klv|ts REC.mcap|DIR [--out FILE]`:
+//! `podctl export --format odm|pix4d|metashape|applanix|geojson|kml|parquet|klv|ts|ts-sync REC.mcap|DIR [--out FILE]`:
 //! the per-exposure camera positions and orientations of a recording's `/eo` channel in a
 //! photogrammetry tool's layout (see `podd::export::formats` for each layout and its source),
 //! or a map of exposures, footprints and located targets (`podd::export::map`), or MISB KLV
@@ -36,6 +36,8 @@ pub enum ExportFormat {
     Klv,
     /// MPEG-TS with the KLV as one asynchronous metadata stream (PTS = exposure mid-time).
     Ts,
+    /// MPEG-TS with the KLV as one synchronous metadata stream (what FFmpeg re-muxes with its PTS).
+    TsSync,
 }
 
 impl From<ExportFormat> for Format {
@@ -50,6 +52,7 @@ impl From<ExportFormat> for Format {
             ExportFormat::Parquet => Format::Parquet,
             ExportFormat::Klv => Format::Klv,
             ExportFormat::Ts => Format::Ts,
+            ExportFormat::TsSync => Format::TsSync,
         }
     }
 }
@@ -77,7 +80,7 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
     anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());
     let total: u64 = files.iter().map(|f| std::fs::metadata(f).map_or(0, |m| m.len())).sum();
     let format = Format::from(a.format);
-    if matches!(format, Format::Klv | Format::Ts) {
+    if matches!(format, Format::Klv | Format::Ts | Format::TsSync) {
         return run_klv(a, format, files.len());
     }
     let bar = progress::bytes(total, "reading /eo");
@@ -156,10 +159,11 @@ fn run_klv(a: &ExportArgs, format: Format, files: usize) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", a.recording.display()))?;
     let packets = src.packets(a.include_degraded);
     anyhow::ensure!(!packets.is_empty(), "no exposures to export");
-    let bytes = if format == Format::Ts {
-        export::klv::ts_bytes(&packets)
-    } else {
-        export::klv::klv_bytes(&packets)
+    use podd::klv::ts::Carriage;
+    let bytes = match format {
+        Format::Ts => export::klv::ts_bytes(&packets, Carriage::Async),
+        Format::TsSync => export::klv::ts_bytes(&packets, Carriage::Sync),
+        _ => export::klv::klv_bytes(&packets),
     };
     let to_file = a.out.as_deref().filter(|p| p.as_os_str() != "-");
     match to_file {

@@ -10,7 +10,9 @@
 //! the GPS epoch (1980-01-06T00:00:00Z) is 315 964 800 calendar seconds after the MISP epoch
 //! plus the 19 − 8.000 082 s that TAI − UTC grew in between, [`GPS_EPOCH_MISP_US`] =
 //! 315 964 810 999 918 µs. Tag 2 is the exposure's mid-time:
-//! `MISP µs = floor(mid_gps_ns / 1000) + GPS_EPOCH_MISP_US`. (Decoders that print tag 2 as
+//! `MISP µs = floor(mid_gps_ns / 1000) + GPS_EPOCH_MISP_US`. This reproduces the Motion Imagery
+//! Handbook's reference vector (R-ST1402TIME-61): 2022-07-12T09:05:03.000700Z (GPS − UTC = 18 s)
+//! is MISP 1 657 616 732 000 618 µs (unit test). (Decoders that print tag 2 as
 //! UTC, as klvdata does, show a time 11 s + the GPS leap seconds ahead of UTC, which ST 0603
 //! intends: MISP time is not UTC.)
 //!
@@ -204,6 +206,10 @@ mod tests {
         assert_eq!(misp_time_us(0), 315_964_810_999_918);
         let t = 2000 * 604_800 * 1_000_000_000i64 + 123_456_789;
         assert_eq!(misp_time_us(t), 315_964_810_999_918 + 2000 * 604_800 * 1_000_000 + 123_456);
+        // The Motion Imagery Handbook's vector: 2022-07-12T09:05:03.000700Z is MISP
+        // 1 657 616 732 000 618 µs; that UTC is POSIX 1 657 616 703 s, GPS − UTC was 18 s.
+        let gps_ns = ((1_657_616_703i64 + 18 - 315_964_800) * 1_000_000 + 700) * 1000;
+        assert_eq!(misp_time_us(gps_ns), 1_657_616_732_000_618);
         // Floor, also before the epoch.
         assert_eq!(misp_time_us(-1), 315_964_810_999_917);
     }

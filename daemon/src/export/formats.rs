@@ -35,6 +35,12 @@ pub enum Format {
     Kml,
     /// (Geo)Parquet tables in a folder (see [`super::columnar`]).
     Parquet,
+    /// MISB ST 0601 KLV packets back to back (see [`super::klv`]).
+    Klv,
+    /// MPEG-TS with one asynchronous KLV stream (see [`super::klv`]).
+    Ts,
+    /// MPEG-TS with one synchronous KLV stream (see [`super::klv`]).
+    TsSync,
 }
 
 impl std::str::FromStr for Format {
@@ -48,9 +54,12 @@ impl std::str::FromStr for Format {
             "geojson" => Format::Geojson,
             "kml" => Format::Kml,
             "parquet" => Format::Parquet,
+            "klv" => Format::Klv,
+            "ts" => Format::Ts,
+            "ts-sync" => Format::TsSync,
             _ => {
                 return Err(format!(
-                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet)"
+                    "unknown export format `{s}` (odm, pix4d, metashape, applanix, geojson, kml, parquet, klv, ts, ts-sync)"
                 ));
             }
         })
@@ -68,6 +77,8 @@ impl Format {
             Format::Geojson => "exposures.geojson",
             Format::Kml => "exposures.kml",
             Format::Parquet => "parquet",
+            Format::Klv => "exposures.klv",
+            Format::Ts | Format::TsSync => "exposures.ts",
         }
     }
 }
@@ -239,7 +250,12 @@ pub fn export_table(
                 );
             }
         }
-        Format::Geojson | Format::Kml | Format::Parquet => {
+        Format::Geojson
+        | Format::Kml
+        | Format::Parquet
+        | Format::Klv
+        | Format::Ts
+        | Format::TsSync => {
             return Err(ExportError::Read(format!("{format:?} is not a text table format")));
         }
     }
@@ -262,7 +278,12 @@ pub const METASHAPE_HEADER: &str = "\
 pub fn header_lines(format: Format) -> usize {
     match format {
         Format::Odm | Format::Pix4d => 1,
-        Format::Geojson | Format::Kml | Format::Parquet => 0,
+        Format::Geojson
+        | Format::Kml
+        | Format::Parquet
+        | Format::Klv
+        | Format::Ts
+        | Format::TsSync => 0,
         Format::Metashape => METASHAPE_HEADER.lines().count(),
         Format::Applanix => applanix_header(&Zone::utm_for(0.0, 0.0), 0).lines().count(),
     }

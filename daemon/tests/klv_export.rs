@@ -12,6 +12,9 @@
 //! * scripts/klv-video.sh muxes a `testsrc` H.264 video with the `ts-sync` export: ffprobe lists
 //!   both streams, each exposure's video frame and KLV packet share a PTS, the KLV is unchanged.
 
+mod klv_common;
+use klv_common::python_with_decoders;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -118,34 +121,6 @@ fn export(format: &str, dir: &Path) -> (PathBuf, Value) {
 fn mid_times() -> Vec<i64> {
     let src = KlvSource::from_recording(recording()).unwrap();
     src.eos.iter().filter(|e| !e.flags.degraded).map(|e| e.exposure.mid_gps_ns).collect()
-}
-
-fn python_with_decoders() -> PathBuf {
-    let mut cands: Vec<PathBuf> = Vec::new();
-    if let Some(p) = std::env::var_os("PODD_KLV_PYTHON") {
-        cands.push(p.into());
-    }
-    cands.extend(["python3", "python3.13", "python3.12"].map(PathBuf::from));
-    if let Some(home) = std::env::var_os("HOME")
-        && let Ok(rd) = std::fs::read_dir(PathBuf::from(home).join(".pyenv/versions"))
-    {
-        let mut v: Vec<PathBuf> = rd.flatten().map(|e| e.path().join("bin/python3")).collect();
-        v.sort();
-        v.reverse();
-        cands.extend(v);
-    }
-    cands
-        .into_iter()
-        .find(|c| {
-            Command::new(c)
-                .args(["-c", "import klvdata, pymisb"])
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
-        .expect(
-            "no Python with klvdata and pymisb: `python3.12 -m pip install klvdata==0.0.3 \
-             pymisb==2.0.2` (.ci/run does this), or set PODD_KLV_PYTHON",
-        )
 }
 
 #[test]

@@ -155,13 +155,7 @@ pub(crate) fn encode_with_checksum(
     out.push(0);
     body(out);
     let len = out.len() - len_at - 1 + 4;
-    if len < 0x80 {
-        out[len_at] = len as u8;
-    } else {
-        let mut l = Vec::with_capacity(9);
-        ber::write_length(len, &mut l);
-        out.splice(len_at..=len_at, l);
-    }
+    super::set::put_length_at(out, len_at, len);
     out.extend_from_slice(&[checksum_tag, 0x02]);
     let sum = algorithm(&out[start..]);
     out.extend_from_slice(&sum.to_be_bytes());

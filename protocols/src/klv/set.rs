@@ -90,6 +90,12 @@ pub fn write_item_with(tag: u64, out: &mut Vec<u8>, f: impl FnOnce(&mut Vec<u8>)
     out.push(0);
     f(out);
     let len = out.len() - len_at - 1;
+    put_length_at(out, len_at, len);
+}
+
+/// Replaces the one placeholder byte at `len_at` by the BER length `len` (in place when it is
+/// below 128, else the long form is spliced in).
+pub(crate) fn put_length_at(out: &mut Vec<u8>, len_at: usize, len: usize) {
     if len < 0x80 {
         out[len_at] = len as u8;
     } else {
@@ -97,6 +103,38 @@ pub fn write_item_with(tag: u64, out: &mut Vec<u8>, f: impl FnOnce(&mut Vec<u8>)
         ber::write_length(len, &mut l);
         out.splice(len_at..=len_at, l);
     }
+}
+
+/// Writes the `known` tags in their order with `item`, and the raw items of unknown tags
+/// (those not in `known`, and never `checksum_tag`, which the packet writes itself) merged in
+/// ascending tag order, so a decoded packet in ascending order re-encodes as it came.
+pub(crate) fn write_in_tag_order(
+    known: &[u64],
+    raw: &[RawItem],
+    checksum_tag: u64,
+    out: &mut Vec<u8>,
+    mut item: impl FnMut(u64, &mut Vec<u8>),
+) {
+    let mut unknown: Vec<&RawItem> =
+        raw.iter().filter(|r| r.tag != checksum_tag && !known.contains(&r.tag)).collect();
+    unknown.sort_by_key(|r| r.tag);
+    let mut u = unknown.into_iter().peekable();
+    for &tag in known {
+        while let Some(r) = u.next_if(|r| r.tag < tag) {
+            write_item(r.tag, &r.value, out);
+        }
+        item(tag, out);
+    }
+    for r in u {
+        write_item(r.tag, &r.value, out);
+    }
+}
+
+/// An 8-byte big-endian value (the precision time stamps); any other length is an error.
+pub(crate) fn read_u64_exact(tag: u64, v: &[u8]) -> Result<u64, Error> {
+    let b: [u8; 8] =
+        v.try_into().map_err(|_| Error::BadLength { tag, len: v.len(), allowed: "8" })?;
+    Ok(u64::from_be_bytes(b))
 }
 
 /// Tags already seen in one set: a duplicate is an error.

@@ -341,14 +341,7 @@ impl UasDatalink {
             _ => Err(Error::BadLength { tag, len: v.len(), allowed: "1" }),
         };
         match tag {
-            2 => {
-                let b: [u8; 8] = v.try_into().map_err(|_| Error::BadLength {
-                    tag,
-                    len: v.len(),
-                    allowed: "8",
-                })?;
-                self.precision_time_stamp_us = Some(u64::from_be_bytes(b));
-            }
+            2 => self.precision_time_stamp_us = Some(set::read_u64_exact(2, v)?),
             47 => self.generic_flag_data = Some(byte(v)?),
             65 => self.uas_ls_version = Some(byte(v)?),
             48 => self.security = Some(SecurityLocalSet::decode_items(v)?),
@@ -405,22 +398,9 @@ impl UasDatalink {
     /// Appends the whole packet (key, length, items, checksum) to `out`.
     pub fn encode(&self, out: &mut Vec<u8>) {
         super::packet::encode_checksummed(&KEY, out, |out| {
-            let mut unknown: Vec<&RawItem> = self
-                .unknown
-                .iter()
-                .filter(|r| r.tag != 1 && !KNOWN_TAGS.contains(&r.tag))
-                .collect();
-            unknown.sort_by_key(|r| r.tag);
-            let mut u = unknown.into_iter().peekable();
-            for &tag in KNOWN_TAGS {
-                while let Some(r) = u.next_if(|r| r.tag < tag) {
-                    set::write_item(r.tag, &r.value, out);
-                }
-                self.encode_item(tag, out);
-            }
-            for r in u {
-                set::write_item(r.tag, &r.value, out);
-            }
+            set::write_in_tag_order(KNOWN_TAGS, &self.unknown, 1, out, |tag, out| {
+                self.encode_item(tag, out)
+            });
         });
     }
 

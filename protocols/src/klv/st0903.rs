@@ -218,14 +218,7 @@ impl VmtiLocalSet {
             set::read_string(tag, v)
         };
         match tag {
-            2 => {
-                let b: [u8; 8] = v.try_into().map_err(|_| Error::BadLength {
-                    tag,
-                    len: v.len(),
-                    allowed: "8",
-                })?;
-                self.precision_time_stamp_us = Some(u64::from_be_bytes(b));
-            }
+            2 => self.precision_time_stamp_us = Some(set::read_u64_exact(2, v)?),
             3 => self.system_name = Some(string(v)?),
             4 => self.version = Some(set::read_uint(4, v, 2)?),
             5 => self.total_targets = Some(set::read_uint(5, v, 3)?),
@@ -312,19 +305,9 @@ impl VmtiLocalSet {
     pub fn encode(&self, out: &mut Vec<u8>) {
         const TAGS: [u64; 12] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 101];
         super::packet::encode_checksummed(&KEY, out, |out| {
-            let mut unknown: Vec<&RawItem> =
-                self.unknown.iter().filter(|r| r.tag != 1 && !TAGS.contains(&r.tag)).collect();
-            unknown.sort_by_key(|r| r.tag);
-            let mut u = unknown.into_iter().peekable();
-            for tag in TAGS {
-                while let Some(r) = u.next_if(|r| r.tag < tag) {
-                    set::write_item(r.tag, &r.value, out);
-                }
-                self.encode_item(tag, out);
-            }
-            for r in u {
-                set::write_item(r.tag, &r.value, out);
-            }
+            set::write_in_tag_order(&TAGS, &self.unknown, 1, out, |tag, out| {
+                self.encode_item(tag, out)
+            });
         });
     }
 

@@ -247,14 +247,7 @@ impl MetricGeopositioning {
                 [p] => self.slant_range_pedigree = Some(*p),
                 _ => return Err(Error::BadLength { tag, len: v.len(), allowed: "1" }),
             },
-            43 => {
-                let b: [u8; 8] = v.try_into().map_err(|_| Error::BadLength {
-                    tag,
-                    len: v.len(),
-                    allowed: "8",
-                })?;
-                self.precision_time_stamp_us = Some(u64::from_be_bytes(b));
-            }
+            43 => self.precision_time_stamp_us = Some(super::set::read_u64_exact(43, v)?),
             44 => {
                 let (n, used) = super::ber::read_oid(v)?;
                 if used != v.len() {

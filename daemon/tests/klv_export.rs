@@ -22,8 +22,9 @@ use std::sync::OnceLock;
 use podd::export::klv::KlvSource;
 use podd::klv::packet::misp_time_us;
 use podd::klv::ts::pts_of_gps_ns;
+use podd::record::live::RecordingPipeline;
 use podd::record::writer::{Recorder, RecorderConfig};
-use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline};
+use podd_core::pipeline::Pipeline;
 use podd_rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 use serde_json::{Value, json};
@@ -65,34 +66,13 @@ fn recording() -> &'static Path {
         let mut rc = RecorderConfig::new(rec_dir.path());
         rc.max_file_duration_ns = i64::MAX;
         rc.metadata.insert("config.toml".into(), config_text);
-        let mut rec = Recorder::create(rc).unwrap();
-        let mut p = Pipeline::new(&cfg).unwrap();
-        let mut out = Vec::new();
-        let write = |rec: &mut Recorder, p: &Pipeline, host_ns: i64, out: &[PipelineOutput]| {
-            for o in out {
-                match o {
-                    PipelineOutput::Decoded(d) => rec.write_decoded(host_ns, d).unwrap(),
-                    PipelineOutput::Eo(eo) => {
-                        rec.write_eo(host_ns, eo, p.engine().leap_seconds()).unwrap()
-                    }
-                }
-            }
-        };
+        // As the live path records (the daemon's own RecordingPipeline).
+        let mut rp =
+            RecordingPipeline::new(Pipeline::new(&cfg).unwrap(), Recorder::create(rc).unwrap());
         for ev in &events {
-            let first = match &ev.kind {
-                EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
-                _ => ev.host_ns,
-            };
-            rec.write_event(ev, first).unwrap();
-            out.clear();
-            p.push(ev, &mut out);
-            write(&mut rec, &p, ev.host_ns, &out);
+            rp.push(ev).unwrap();
         }
-        out.clear();
-        if let Some(t) = p.finish(&mut out) {
-            write(&mut rec, &p, t, &out);
-        }
-        rec.finish().unwrap();
+        rp.finish().unwrap();
         (emit, rec_dir)
     });
     rec.path()

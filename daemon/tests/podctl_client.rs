@@ -368,26 +368,30 @@ fn status_exit_code_says_whether_the_daemon_is_healthy() {
     assert!(text(&o).0.contains("-1462414524399929168"));
 }
 
-/// Runs podctl with its stdout a pipe whose reader goes away: at once (`lines = 0`, so the
-/// first write fails) or after reading `lines` lines. Returns the exit code and stderr.
+/// Runs podctl with its stdout a pipe whose reader goes away: before podctl starts
+/// (`lines = 0`: the reader is closed before the spawn, so the first write fails whatever the
+/// scheduling — closing it after the spawn raced a fast writer on a loaded machine, whose whole
+/// output fit the 64 KiB pipe buffer before the close) or after reading `lines` lines. Returns
+/// the exit code and stderr.
 fn closed_pipe(a: &[String], lines: usize) -> (Option<i32>, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_podctl"))
-        .args(a)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = child.stdout.take().unwrap();
-    if lines > 0 {
-        let mut r = BufReader::new(out);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_podctl"));
+    cmd.args(a).stderr(Stdio::piped());
+    let mut child = if lines == 0 {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        cmd.stdout(writer).spawn().unwrap()
+    } else {
+        let mut child = cmd.stdout(Stdio::piped()).spawn().unwrap();
+        let mut r = BufReader::new(child.stdout.take().unwrap());
         for _ in 0..lines {
             let mut l = String::new();
             assert!(r.read_line(&mut l).unwrap() > 0, "{a:?}: output ended early");
         }
         drop(r);
-    } else {
-        drop(out);
-    }
+        child
+    };
+    // The parent's copy of the write end went with `cmd`'s Stdio; only podctl holds it.
+    drop(cmd);
     let mut err = String::new();
     std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
     (child.wait().unwrap().code(), err)

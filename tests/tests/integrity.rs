@@ -151,15 +151,17 @@ fn trigger_and_gnss_faults() {
         assert_eq!(c.frames_mismatched, 0, "frame numbers off the camera's after the reboot");
     }
     // Exposures timed and numbered by the board itself (no POS event marks): its clock is
-    // relearnt from its PPS reports after the boot (the pulses before that are dropped as
-    // unsynchronised, never guessed), its new counter continues the numbering.
+    // relearnt from its first PPS report after the boot, with the frequency its oscillator had
+    // before as a prior; the pulses before that report are held and timed by it, never
+    // guessed; its new counter continues the numbering. (Before the pulses were held and the
+    // frequency carried over, ≈ 4 s of exposures were lost: ≥ 700 kept.)
     let runs = campaign_with(
         "trigger reboot, board-timed",
         vec![fault(FaultKind::TriggerReboot, 10.0, 1.0)],
         |s| s.pos.event_marks = false,
     );
     for (r, c) in &runs {
-        assert!(r.exposures >= 700, "{} exposures kept of ~870", r.exposures);
+        assert!(r.exposures >= 850, "{} exposures kept of ~870", r.exposures);
         assert_eq!(c.frames_mismatched, 0, "frame numbers off the camera's after the reboot");
     }
     campaign(

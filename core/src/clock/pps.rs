@@ -12,8 +12,13 @@
 //!   [`SyncState::Holdover`] and σ grows as `√(σ_fit² + (σ_f·Δt)² + (½·aging·Δt²)²)` where `σ_f`
 //!   is the larger of the fitted frequency σ and the configured oscillator wander; after
 //!   `holdover_limit` the model reports nothing rather than a silently bad time.
+//! * Frequency prior: a clock that restarts on the same oscillator (a device that rebooted)
+//!   can be given the frequency its previous model learnt, with a 1σ
+//!   ([`PpsClock::with_frequency_prior`]). The fitted frequency and the prior are combined by
+//!   their inverse variances, so one edge already gives a time (offset from the edge, frequency
+//!   from the prior), and the prior fades as the window's own frequency becomes sharper.
 
-use super::line_fit::LineFit;
+use super::line_fit::{Fit, LineFit};
 use super::{SyncState, TimeEstimate};
 
 /// Tuning of a [`PpsClock`]. Defaults suit a host TCXO with a kernel-stamped PPS.
@@ -67,6 +72,15 @@ pub struct PpsStats {
     pub steps: u64,
 }
 
+/// A fractional frequency known before any edge, with its 1σ (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrequencyPrior {
+    /// Fractional frequency error of the local clock (the [`PpsClock::drift`] convention).
+    pub drift: f64,
+    /// 1σ of `drift`.
+    pub sigma: f64,
+}
+
 /// A PPS-disciplined clock.
 #[derive(Debug, Clone)]
 pub struct PpsClock {
@@ -74,6 +88,36 @@ pub struct PpsClock {
     fit: LineFit,
     pending_outliers: Vec<(i64, i64)>,
     stats: PpsStats,
+    prior: Option<FrequencyPrior>,
+}
+
+/// The line a [`PpsClock`] predicts with: the window's fit, its frequency combined with the
+/// prior.
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    fit: Fit,
+    drift: f64,
+    drift_sigma: f64,
+    /// Whether a prior changed the fit's frequency (else the fit's own arithmetic is used, so
+    /// a clock without a prior predicts exactly as the plain fit does).
+    with_prior: bool,
+}
+
+impl Line {
+    /// `(y, 1σ)` at `x`: the fit's value at its mean x, carried to `x` with the combined
+    /// frequency.
+    fn at(&self, x_ns: i64) -> (i64, f64) {
+        let f = &self.fit;
+        if !self.with_prior {
+            return (f.predict(x_ns), f.sigma_at(x_ns));
+        }
+        let dx = (x_ns - f.x_ref_ns) as f64;
+        let from_mean = dx - f.x_mean_ns;
+        let y_off = f.a_ns + f.drift * f.x_mean_ns + self.drift * from_mean;
+        let n = f.n.max(1) as f64;
+        let var = f.sigma_ns * f.sigma_ns / n + (self.drift_sigma * from_mean).powi(2);
+        (x_ns + f.offset_ref_ns + y_off.round() as i64, var.sqrt())
+    }
 }
 
 impl PpsClock {
@@ -84,7 +128,53 @@ impl PpsClock {
             fit: LineFit::new(cfg.window_edges, i64::MAX, cfg.edge_sigma_ns),
             pending_outliers: Vec::new(),
             stats: PpsStats::default(),
+            prior: None,
         }
+    }
+
+    /// The same model with a frequency known beforehand (see the module doc).
+    pub fn with_frequency_prior(mut self, prior: Option<FrequencyPrior>) -> Self {
+        self.prior = prior.filter(|p| p.drift.is_finite() && p.sigma.is_finite() && p.sigma > 0.0);
+        self
+    }
+
+    /// The frequency this model has learnt, with its 1σ, as a prior for a successor on the same
+    /// oscillator: the combined frequency, its σ widened in quadrature by the configured
+    /// oscillator wander (`holdover_freq_sigma`: a rebooted device restarts cold).
+    pub fn frequency_for_successor(&self) -> Option<FrequencyPrior> {
+        let l = self.line()?;
+        l.drift_sigma.is_finite().then(|| FrequencyPrior {
+            drift: l.drift,
+            sigma: l.drift_sigma.hypot(self.cfg.holdover_freq_sigma),
+        })
+    }
+
+    /// The window's fit with its frequency combined with the prior; `None` without an edge,
+    /// or with one edge and no prior.
+    fn line(&self) -> Option<Line> {
+        let fit = self.fit.fit()?;
+        let fitted_sigma = if fit.n >= 2 { fit.drift_sigma() } else { f64::INFINITY };
+        // A prior the window contradicts (beyond 5σ of the two together: the device came back
+        // on another oscillator, or warmed far from where it was) is dropped, not averaged in.
+        let prior = self.prior.filter(|p| {
+            !fitted_sigma.is_finite()
+                || (fit.drift - p.drift).abs() <= 5.0 * fitted_sigma.hypot(p.sigma)
+        });
+        let (drift, drift_sigma) = match prior {
+            Some(p) if fitted_sigma.is_finite() => {
+                let (wf, wp) = (fitted_sigma.powi(-2), p.sigma.powi(-2));
+                ((fit.drift * wf + p.drift * wp) / (wf + wp), (wf + wp).sqrt().recip())
+            }
+            Some(p) => (p.drift, p.sigma),
+            None if fit.n >= 2 => (fit.drift, fitted_sigma),
+            None => return None,
+        };
+        Some(Line { fit, drift, drift_sigma, with_prior: prior.is_some() })
+    }
+
+    /// The tuning this model was made with.
+    pub fn config(&self) -> &PpsConfig {
+        &self.cfg
     }
 
     /// Counters.
@@ -144,30 +234,27 @@ impl PpsClock {
 
     /// GPS time of local time `x_ns`, if the model has one.
     pub fn to_gps(&self, x_ns: i64) -> Option<TimeEstimate> {
-        let f = self.fit.fit()?;
-        if f.n < 2 {
-            return None;
-        }
+        let line = self.line()?;
         let last = self.fit.last()?.0;
         let since = x_ns - last;
-        let base = f.sigma_at(x_ns);
+        let (gps_ns, base) = line.at(x_ns);
         let (state, sigma) = if since <= self.cfg.lock_timeout_ns {
             (SyncState::Locked, base)
         } else if since <= self.cfg.holdover_limit_ns {
             let dt = since as f64;
             let dt_s = dt * 1e-9;
-            let sf = f.drift_sigma().max(self.cfg.holdover_freq_sigma);
+            let sf = line.drift_sigma.max(self.cfg.holdover_freq_sigma);
             let aging = 0.5 * self.cfg.holdover_aging_per_s * dt_s * dt;
             (SyncState::Holdover, (base * base + (sf * dt).powi(2) + aging * aging).sqrt())
         } else {
             return None;
         };
-        Some(TimeEstimate { gps_ns: f.predict(x_ns), sigma_ns: sigma, state })
+        Some(TimeEstimate { gps_ns, sigma_ns: sigma, state })
     }
 
     /// Fractional frequency of the local clock relative to GPS (e.g. 5e-5 = local 50 ppm slow).
     pub fn drift(&self) -> Option<f64> {
-        self.fit.fit().filter(|f| f.n >= 2).map(|f| f.drift)
+        self.line().map(|l| l.drift)
     }
 }
 
@@ -250,5 +337,52 @@ mod tests {
         assert_eq!(s10.state, SyncState::Holdover);
         assert!(s10.sigma_ns > s_lock.sigma_ns && s100.sigma_ns > 5.0 * s10.sigma_ns);
         assert!(c.to_gps(h29 + cfg.holdover_limit_ns + 1).is_none());
+    }
+
+    #[test]
+    fn a_successor_with_the_learnt_frequency_times_from_its_first_edge() {
+        // A device on a 50 ppm slow oscillator: 30 edges learn its frequency.
+        let cfg = PpsConfig { edge_sigma_ns: 1_000.0, ..Default::default() };
+        let edge = |k: i64, x0: i64| {
+            let gps = 1_400_000_000_000_000_000 + k * 1_000_000_000;
+            (x0 + k * 999_950_000 + jitter(k, 1_000.0), gps)
+        };
+        let mut c = PpsClock::new(cfg);
+        for k in 0..30 {
+            let (x, g) = edge(k, 0);
+            c.on_edge(x, g);
+        }
+        let prior = c.frequency_for_successor().unwrap();
+        assert!((prior.drift - (1.0 / 0.99995 - 1.0)).abs() < 3.0 * prior.sigma);
+        assert!(prior.sigma >= cfg.holdover_freq_sigma);
+        // The device reboots: its counter starts again from an unrelated origin.
+        let mut plain = PpsClock::new(cfg);
+        let mut seeded = PpsClock::new(cfg).with_frequency_prior(Some(prior));
+        let (x, g) = edge(40, -33_000_000_000);
+        plain.on_edge(x, g);
+        seeded.on_edge(x, g);
+        assert!(plain.to_gps(x).is_none(), "one edge and no prior: no frequency");
+        // 0.9 s either side of the one edge (pulses held from before it included).
+        for dx_ns in [-900_000_000i64, 900_000_000] {
+            let e = seeded.to_gps(x + dx_ns).unwrap();
+            let truth = g as f64 + dx_ns as f64 / 0.99995;
+            let err = (e.gps_ns as f64 - truth).abs();
+            assert_eq!(e.state, SyncState::Locked);
+            assert!(err < 3.0 * e.sigma_ns, "err {err} ns, σ {} ns", e.sigma_ns);
+            assert!(e.sigma_ns < 1_100.0, "σ {} ns: the edge's 1 µs and little more", e.sigma_ns);
+        }
+        // A prior 10 ppm wrong (100σ) is believed only until the window contradicts it: from
+        // the second edge (fitted frequency ±1.4 ppm) the fit alone is used.
+        let wrong = FrequencyPrior { drift: prior.drift + 1e-5, sigma: 1e-7 };
+        let mut w = PpsClock::new(cfg).with_frequency_prior(Some(wrong));
+        let mut fit_only = PpsClock::new(cfg);
+        for k in 40..42 {
+            let (x, g) = edge(k, -33_000_000_000);
+            w.on_edge(x, g);
+            fit_only.on_edge(x, g);
+        }
+        assert_eq!(w.drift(), fit_only.drift());
+        let (x, _) = edge(42, -33_000_000_000);
+        assert_eq!(w.to_gps(x), fit_only.to_gps(x));
     }
 }

@@ -469,6 +469,10 @@ pub struct Engine {
     /// Encoder samples (axis, host ns, angle) that arrived before the host clock had a GPS
     /// mapping: held, and mapped once it has one (the run's first exposures need them).
     unsynced_encoders: VecDeque<(Axis, i64, f64)>,
+    /// Trigger-board exposure reports that arrived before the board clock had a GPS mapping
+    /// (start-up, or after the board rebooted until its first labelled PPS report): held,
+    /// oldest first, and timed once it has one.
+    unsynced_pulses: VecDeque<HeldPulse>,
     pos_time: PosTimeMonitor,
     stats: EngineStats,
     samples: SampleLog,
@@ -480,6 +484,23 @@ pub struct Engine {
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
 pub const UNSYNCED_ENCODER_HOLD: usize = 1024;
+
+/// Trigger-board exposure reports held while the board clock has no GPS mapping: at most this
+/// many (≈ 4 s at 120 fps) ...
+pub const UNSYNCED_PULSE_HOLD: usize = 512;
+/// ... spanning at most this much board time (ns). A board PPS report comes every second, so a
+/// board with PPS wired has a mapping again within ≈ 2 s of a boot; the span stays well inside
+/// the POS and encoder buffers (`buffer_samples`), so a held exposure is still interpolated,
+/// never extrapolated, once it is timed.
+pub const UNSYNCED_PULSE_SPAN_NS: i64 = 4_000_000_000;
+
+/// A trigger-board exposure report waiting for the board clock.
+#[derive(Debug, Clone, Copy)]
+struct HeldPulse {
+    board_ns: i64,
+    counter: u64,
+    exposure_ns: i64,
+}
 
 impl Engine {
     /// An engine with empty buffers.
@@ -504,6 +525,7 @@ impl Engine {
             pending: VecDeque::new(),
             out: VecDeque::new(),
             unsynced_encoders: VecDeque::new(),
+            unsynced_pulses: VecDeque::new(),
             pos_time: PosTimeMonitor::new(PosTimeCheck {
                 tolerance_ns: cfg.options.pos_time_tolerance_ns,
                 hold_ns: cfg.options.pos_time_hold_ns,
@@ -613,19 +635,28 @@ impl Engine {
                     self.samples.push(Stream::TriggerPps, board_ns, t.gps_ns, t.sigma_ns);
                 }
                 self.board.on_pps_report(board_ns, host_rx_ns, &self.host);
+                self.release_held_pulses();
             }
             Input::TriggerRestart => {
-                // A rebooted board's counter and clock start again: forget its PPS history and
-                // number its frames on from the last one.
+                // A rebooted board's counter starts again: forget its PPS edges (keeping the
+                // oscillator's frequency as a prior) and number its frames on from the last one.
+                // Reports held from before the boot were counted by the old counter, which no
+                // clock can map any more: dropped.
                 self.stats.trigger_restarts += 1;
-                self.board = TriggerBoardClock::new(self.cfg.trigger_pps);
+                self.board = self.board.rebooted();
+                for _ in self.unsynced_pulses.drain(..) {
+                    self.timer.on_pulse(None, None, None);
+                }
                 self.timer.on_source_restart();
             }
             Input::TriggerExposure { board_ns, counter, exposure_ns } => {
                 if self.cfg.options.strobe_source == StrobeSource::TriggerBoard {
-                    let t = self.board.to_gps(board_ns);
-                    if let Some(e) = self.timer.on_pulse(t, Some(counter), Some(exposure_ns)) {
-                        self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns)));
+                    let p = HeldPulse { board_ns, counter, exposure_ns };
+                    if self.board.to_gps(board_ns).is_some() {
+                        self.release_held_pulses();
+                        self.board_pulse(p);
+                    } else {
+                        self.hold_pulse(p);
                     }
                 }
             }
@@ -647,6 +678,38 @@ impl Engine {
             Input::Tick => {}
         }
         self.complete(now_ns);
+    }
+
+    /// Times one trigger-board exposure report with the board clock and queues its exposure.
+    fn board_pulse(&mut self, p: HeldPulse) {
+        let t = self.board.to_gps(p.board_ns);
+        if let Some(e) = self.timer.on_pulse(t, Some(p.counter), Some(p.exposure_ns)) {
+            self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns)));
+        }
+    }
+
+    /// Holds a report the board clock cannot time yet; the oldest beyond
+    /// [`UNSYNCED_PULSE_HOLD`] or [`UNSYNCED_PULSE_SPAN_NS`] are dropped as unsynchronised.
+    fn hold_pulse(&mut self, p: HeldPulse) {
+        self.unsynced_pulses.push_back(p);
+        while let Some(old) = self.unsynced_pulses.front()
+            && (self.unsynced_pulses.len() > UNSYNCED_PULSE_HOLD
+                || p.board_ns - old.board_ns > UNSYNCED_PULSE_SPAN_NS)
+        {
+            self.unsynced_pulses.pop_front();
+            self.timer.on_pulse(None, None, None);
+        }
+    }
+
+    /// Times the held reports, oldest first, once the board clock maps them.
+    fn release_held_pulses(&mut self) {
+        while let Some(&p) = self.unsynced_pulses.front() {
+            if self.board.to_gps(p.board_ns).is_none() {
+                break;
+            }
+            self.unsynced_pulses.pop_front();
+            self.board_pulse(p);
+        }
     }
 
     fn push_encoder(&mut self, axis: Axis, host_ns: i64, angle_rad: f64) {

@@ -222,6 +222,16 @@ impl TriggerBoardClock {
         }
     }
 
+    /// The model of the same board after it rebooted: its counter starts again, so every edge
+    /// is forgotten, but it runs on the same oscillator, so the frequency learnt so far carries
+    /// over as a prior (widened by the oscillator's configured wander): the first labelled PPS
+    /// report after the boot already times its pulses.
+    pub fn rebooted(&self) -> Self {
+        let cfg = *self.pps.config();
+        let prior = self.pps.frequency_for_successor();
+        Self { pps: PpsClock::new(cfg).with_frequency_prior(prior), unlabelled: self.unlabelled }
+    }
+
     /// GPS time of a board time.
     pub fn to_gps(&self, board_ns: i64) -> Option<TimeEstimate> {
         self.pps.to_gps(board_ns)

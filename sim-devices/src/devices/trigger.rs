@@ -149,7 +149,12 @@ impl TriggerModel {
                 start_gps_ns: edge,
                 mid_gps_ns: edge + self.exposure_ns / 2,
                 exposure_ns: self.exposure_ns,
-                board_us: self.board_us(edge),
+                // Latched in this epoch's clock: the first pulse after a boot is timed at the
+                // boot instant, and its jitter can put the true edge a few hundred ns before it;
+                // the board cannot latch a time from before it booted (nor from the old epoch).
+                board_us: ((epoch_offset + (edge - epoch_gps) as f64 * self.rate) / 1e3)
+                    .floor()
+                    .max(0.0) as u64,
                 missed: m,
             });
             self.next_k += 1;

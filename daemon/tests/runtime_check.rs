@@ -148,16 +148,16 @@ fn bad_files_exit_2_naming_key_and_line() {
 #[test]
 fn check_with_a_closed_stdout_exits_quietly() {
     let ex = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("podd.example.toml");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_podd"))
-        .arg("--config")
-        .arg(&ex)
-        .arg("--check")
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The reader goes away before podd writes a byte.
-    drop(child.stdout.take());
+    // The reader is gone before podd starts, so its first write fails whatever the scheduling
+    // (dropping it after the spawn raced a podd that had written everything already: exit 3
+    // once under load).
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_podd"));
+    cmd.arg("--config").arg(&ex).arg("--check").stdout(writer).stderr(std::process::Stdio::piped());
+    let mut child = cmd.spawn().unwrap();
+    // The parent's copy of the write end goes with `cmd`; only podd holds it.
+    drop(cmd);
     let mut err = String::new();
     std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
     let code = child.wait().unwrap().code();

@@ -8,8 +8,15 @@
 //! the seeds (POS errors are Gauss–Markov over 60–100 s: one run is one draw, so a per-run
 //! figure scatters far more than the pooled one).
 //!
-//! Not met today (see issue 12's note): the study is `#[ignore]`d and prints the table; run it
-//! with `cargo test -p podd-tests --test covariance -- --ignored --nocapture`.
+//! The table is printed with `cargo test -p podd-tests --test covariance -- --nocapture`; the
+//! runs are offline and seeded, so the figures are the same on every machine and the test is as
+//! deterministic as the code. Each decile's mean carries a standard error of about 0.26 at 24
+//! seeds: the band is met, but only to that precision (`PODD_COVARIANCE_SEEDS` for more).
+//!
+//! What it found: the top decile of every oblique regime was the first second of each run,
+//! where the host clock rests on the first second of POS messages and its σ was the whole
+//! spread of their delays (3–10× the realised error: NEES 1.46, RMSE/σ 0.19 at 30°/s); see
+//! `EnvelopeClock::to_gps`.
 
 use podd_tests::run_seeds;
 use podsim::scenario::{GimbalProgram, Scenario, Trajectory};
@@ -41,35 +48,64 @@ fn regimes() -> Vec<(&'static str, Scenario)> {
     ]
 }
 
+/// Seeds per regime: `PODD_COVARIANCE_SEEDS` (default 24). Each 30 s run is about one draw of
+/// the POS's correlated error, so a decile's mean NEES over N seeds scatters by about
+/// 2/√N when that error dominates: ±0.4 (the issue's 20 % band) needs N ≳ 25 for the band to
+/// test the covariance and not the luck of the draw.
+fn seeds() -> Vec<u64> {
+    let n: u64 =
+        std::env::var("PODD_COVARIANCE_SEEDS").ok().and_then(|v| v.parse().ok()).unwrap_or(24);
+    (0..n).map(|k| SEEDS[0] + k).collect()
+}
+
 #[test]
-#[ignore = "issue 12: NEES per decile is not 2 ± 20 % in every regime yet; a study, minutes"]
 fn nees_is_two_in_every_decile_of_predicted_sigma_in_every_regime() {
+    let seeds = seeds();
     let mut failures = Vec::new();
     for (name, s) in regimes() {
-        let runs = run_seeds(&s, 30.0, &SEEDS, false).unwrap();
-        let mut nees = [0.0f64; 10];
+        let runs = run_seeds(&s, 30.0, &seeds, false).unwrap();
+        let n = runs.len() as f64;
+        let mut per_seed = vec![[0.0f64; 10]; runs.len()];
         let mut ratio = [0.0f64; 10];
         let mut sigma = [(f64::INFINITY, 0.0f64); 10];
-        for (r, _) in &runs {
+        for (i, (r, _)) in runs.iter().enumerate() {
             assert_eq!(r.nees_deciles.len(), 10, "{name}: {} observations", r.observations);
             for (k, d) in r.nees_deciles.iter().enumerate() {
-                nees[k] += d.nees_mean / runs.len() as f64;
-                ratio[k] += d.rmse_over_predicted.powi(2) / runs.len() as f64;
+                per_seed[i][k] = d.nees_mean;
+                ratio[k] += d.rmse_over_predicted.powi(2) / n;
                 sigma[k] = (sigma[k].0.min(d.sigma_from_m), sigma[k].1.max(d.sigma_to_m));
             }
         }
-        eprintln!("{name}: decile, predicted σ m, NEES (pooled over {} seeds), RMSE/σ", runs.len());
+        eprintln!(
+            "{name}: decile, predicted σ m, NEES (mean over {} seeds ± its standard error), RMSE/σ",
+            runs.len()
+        );
         for k in 0..10 {
+            let mean = per_seed.iter().map(|x| x[k]).sum::<f64>() / n;
+            let var = per_seed.iter().map(|x| (x[k] - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            let se = (var / n).sqrt();
+            let outside = !(1.6..=2.4).contains(&mean);
+            // Outside the band by more than twice its standard error: the covariance, not the
+            // draw.
+            let significant = outside && (mean - 2.0).abs() - 0.4 > 2.0 * se;
             eprintln!(
-                "  {:>2}  {:.4}–{:.4}  {:5.2}  {:5.2}",
+                "  {:>2}  {:.4}–{:.4}  {:5.2} ± {:4.2}  {:5.2}{}",
                 k + 1,
                 sigma[k].0,
                 sigma[k].1,
-                nees[k],
-                ratio[k].sqrt()
+                mean,
+                se,
+                ratio[k].sqrt(),
+                if significant {
+                    "  outside (significant)"
+                } else if outside {
+                    "  outside (within 2 SE)"
+                } else {
+                    ""
+                }
             );
-            if !(1.6..=2.4).contains(&nees[k]) {
-                failures.push(format!("{name} decile {}: NEES {:.2}", k + 1, nees[k]));
+            if outside {
+                failures.push(format!("{name} decile {}: NEES {mean:.2} ± {se:.2}", k + 1));
             }
         }
     }

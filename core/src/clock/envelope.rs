@@ -218,13 +218,24 @@ impl EnvelopeClock {
             (lf.fit()?, 0.0)
         };
         let line_sigma = f.sigma_at(host_ns).hypot(drift_sigma_ns);
-        // Only the open (first) bucket: its best message may sit anywhere above the floor.
+        // Only the open (first) bucket: its best message sits above the floor by an unknown
+        // amount. Of n delays spread over R, the smallest is a sample minimum: for delays
+        // spread evenly above the floor it lies above the floor by R/(n − 1) on average with
+        // about as much scatter. R of a few messages can be small by chance, so the estimate
+        // is 2·R/(n − 1) (never above R), floored by the single-message prior shrunk as a
+        // sample minimum's excess shrinks, √2·S₁/(n + 1). By Monte Carlo (uniform delays over
+        // 0–8 ms, n = 3…40) the RMS of error/σ is 0.8, 1.06 at worst n; delays bunched near the
+        // floor with a long tail make it smaller (cautious).
         let first = match self.open {
             Some((_, best)) if usable == 0 => {
-                if self.open_count <= 1 {
-                    self.cfg.single_message_sigma_ns
+                let n = self.open_count;
+                let prior = self.cfg.single_message_sigma_ns;
+                if n <= 1 {
+                    prior
                 } else {
-                    (self.open_max_delay_ns - (best.0 - best.1)) as f64
+                    let spread_ns = (self.open_max_delay_ns - (best.0 - best.1)) as f64;
+                    let from_data = spread_ns.min(2.0 * spread_ns / (n - 1) as f64);
+                    from_data.max(std::f64::consts::SQRT_2 * prior / (n + 1) as f64)
                 }
             }
             _ => 0.0,
@@ -298,5 +309,50 @@ mod tests {
         let (h, g) = fr[2999];
         let e = c.to_gps(h - 2_000_000).unwrap();
         assert!((e.gps_ns - g).abs() < 10_000_000, "err {}", e.gps_ns - g);
+    }
+
+    /// The first bucket's σ against Monte Carlo: n messages (n = 3…40) with extra delays above
+    /// the 2 ms floor, either uniform over 0–8 ms or exponential (mean 1 ms, a scheduling
+    /// tail). Over 4000 runs the RMS of error/σ at the epoch of the last message is ≈ 0.8 for
+    /// uniform delays and below that for the tail (cautious there). The whole spread R as σ
+    /// (the estimate before) makes σ ≈ (n − 1)/2 times too large for most n: the start-up EOs
+    /// of the covariance study's oblique regimes had σ 3–10× their error.
+    #[test]
+    fn the_first_buckets_sigma_matches_the_fastest_messages_excess() {
+        let cfg = EnvelopeConfig {
+            latency_min_ns: 2_000_000,
+            latency_sigma_ns: 1.0,
+            bucket_ns: 1_000_000_000_000,
+            ..Default::default()
+        };
+        let mut r: u64 = 99;
+        let mut next = move || {
+            r = r.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((r >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        for (name, exponential, lo, hi) in [("uniform", false, 0.6, 1.1), ("tail", true, 0.1, 0.8)]
+        {
+            let (mut sum2, mut runs) = (0.0, 0);
+            for run in 0..4000 {
+                let n = 3 + run % 38;
+                let mut c = EnvelopeClock::new(cfg);
+                let mut last_epoch_host = 0;
+                for k in 0..n {
+                    let u = next();
+                    let extra = if exponential { -1e6 * u.ln() } else { 8e6 * u };
+                    let gps = 1_300_000_000_000_000_000 + k * 10_000_000;
+                    let host_epoch = 77_000_000_000 + k * 10_000_000;
+                    c.on_message(host_epoch + 2_000_000 + extra as i64, gps);
+                    last_epoch_host = host_epoch;
+                }
+                let e = c.to_gps(last_epoch_host).unwrap();
+                let truth = 1_300_000_000_000_000_000 + (n - 1) * 10_000_000;
+                sum2 += ((e.gps_ns - truth) as f64 / e.sigma_ns).powi(2);
+                runs += 1;
+            }
+            let rms = (sum2 / f64::from(runs)).sqrt();
+            eprintln!("{name}: RMS error/σ {rms:.2}");
+            assert!((lo..=hi).contains(&rms), "{name}: RMS error/σ {rms:.2}");
+        }
     }
 }

@@ -128,6 +128,7 @@ fn health() -> Health {
             .collect(),
         clients: 1,
         dropped: 7,
+        klv: None,
     }
 }
 

@@ -4,9 +4,12 @@
 //! * [`packet`] — an [`ExposureEo`](podd_core::fusion::engine::ExposureEo) with the camera
 //!   model, the `[target]` surface and the `[outputs.klv]` names → an ST 0601 UAS Datalink LS
 //!   (its tags, their frames and how the time stamp is made are documented there).
+//! * [`live`] — the pipeline's outputs → one packet per EO, for the daemon's live outputs and
+//!   the recording's `/klv` channel (and its replay).
 //! * [`ts`] — an ISO 13818-1 transport stream with one asynchronous KLV metadata stream
 //!   (ST 1402: stream type 0x06, registration descriptor `KLVA`), PTS from the exposure's
 //!   mid-time on the 90 kHz clock.
 
+pub mod live;
 pub mod packet;
 pub mod ts;

@@ -24,6 +24,7 @@
 //! | `/target` | `json` | `podd.Target` | a located target ([`podd_core::locate::Target`]: frame, pixel, WGS84 lat/lon/ellipsoidal height, ECEF, mid-exposure GPS time, σ and covariance in north/east/up, range, degraded and reasons) |
 //! | `/target/fix` | `json` | `foxglove.LocationFix` | the same target for Foxglove's Map panel (`frame_id` `target`, ENU covariance m², stamped with the frame's mid-exposure time) |
 //! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
+//! | `/klv` | `misb.st0601` | none | the live KLV output's ST 0601 packet of an exposure ([`crate::klv::live`]: one per EO, degraded ones only with `[outputs.klv] include_degraded`), the bytes a `transport = "klv"` datagram carries (`"ts"` wraps the same packet in TS packets); stamped like its `/eo` |
 //! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`podd_core::locate::LocateRecord`) at the host time it was answered |
 //!
 //! The raw channels alone are enough to re-run fusion (`record::replay`); the others are for
@@ -57,9 +58,13 @@ pub const TARGET_FIX: &str = "/target/fix";
 pub const TICK: &str = "/tick";
 /// `?LOCATE` requests.
 pub const LOCATE: &str = "/locate";
+/// MISB ST 0601 packets, one per exposure.
+pub const KLV: &str = "/klv";
 
 /// Message encoding of the serial channels.
 pub const SERIAL_CHUNK_ENCODING: &str = "podd.serial_chunk.v1";
+/// Message encoding of the KLV channel (an ST 0601 UAS Datalink LS packet, key to checksum).
+pub const KLV_ENCODING: &str = "misb.st0601";
 /// Message encoding of the CAN channel.
 pub const CAN_FRAME_ENCODING: &str = "podd.can_frame.v1";
 

@@ -1,9 +1,10 @@
 //! The live path with recording: every driver event is recorded on its raw channel, run through
 //! the [`Pipeline`], and what comes out (decoded logs, EOs) is recorded too, all at the event's
-//! host time. This is what the daemon's runtime calls per event; `record::replay` re-runs the
+//! host time; with a [`KlvStream`] each EO's ST 0601 packet goes on `/klv` beside it. This is what the daemon's runtime calls per event; `record::replay` re-runs the
 //! same pipeline from the raw channels.
 
 use super::writer::{RecordError, Recorder, RecorderStats};
+use crate::klv::live::{KlvPacket, KlvStream};
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
 
 /// A [`Pipeline`] whose inputs and outputs go to a [`Recorder`].
@@ -11,12 +12,26 @@ pub struct RecordingPipeline {
     pipeline: Pipeline,
     recorder: Recorder,
     out: Vec<Output>,
+    klv: Option<KlvStream>,
+    klv_out: Vec<KlvPacket>,
 }
 
 impl RecordingPipeline {
     /// Pair a pipeline with a recorder.
     pub fn new(pipeline: Pipeline, recorder: Recorder) -> Self {
-        Self { pipeline, recorder, out: Vec::new() }
+        Self { pipeline, recorder, out: Vec::new(), klv: None, klv_out: Vec::new() }
+    }
+
+    /// Also make each EO's KLV packet, record it on `/klv` and return it
+    /// ([`RecordingPipeline::klv_packets`]).
+    pub fn with_klv(mut self, klv: KlvStream) -> Self {
+        self.klv = Some(klv);
+        self
+    }
+
+    /// The KLV packets of the last push, tick or finish (empty without a [`KlvStream`]).
+    pub fn klv_packets(&self) -> &[KlvPacket] {
+        &self.klv_out
     }
 
     /// Record `ev`, run it, record and return the outputs (valid until the next call).
@@ -29,20 +44,33 @@ impl RecordingPipeline {
         };
         self.recorder.write_event(ev, first)?;
         self.out.clear();
+        self.klv_out.clear();
         self.pipeline.push(ev, &mut self.out);
         self.record_outputs(ev.host_ns)?;
         Ok(&self.out)
     }
 
+    /// Records `self.out` at `host_ns` (and makes their KLV packets). The packets are made
+    /// for every output even when recording fails, so the live output goes on.
     fn record_outputs(&mut self, host_ns: i64) -> Result<(), RecordError> {
         let leap = self.pipeline.engine().leap_seconds();
+        let mut result = Ok(());
         for o in &self.out {
-            match o {
-                Output::Decoded(d) => self.recorder.write_decoded(host_ns, d)?,
-                Output::Eo(eo) => self.recorder.write_eo(host_ns, eo, leap)?,
+            let packet = self.klv.as_mut().and_then(|k| k.on_output(o));
+            // After the first error nothing more is recorded (as before the KLV).
+            if result.is_ok() {
+                result = match o {
+                    Output::Decoded(d) => self.recorder.write_decoded(host_ns, d),
+                    Output::Eo(eo) => self.recorder.write_eo(host_ns, eo, leap),
+                }
+                .and_then(|()| match &packet {
+                    Some(p) => self.recorder.write_klv(host_ns, &p.bytes),
+                    None => Ok(()),
+                });
             }
+            self.klv_out.extend(packet);
         }
-        Ok(())
+        result
     }
 
     /// Like [`RecordingPipeline::push`], but a recording error (disk full…) does not stop
@@ -55,6 +83,7 @@ impl RecordingPipeline {
         };
         let mut err = self.recorder.write_event(ev, first).err();
         self.out.clear();
+        self.klv_out.clear();
         self.pipeline.push(ev, &mut self.out);
         if let Err(e) = self.record_outputs(ev.host_ns) {
             err.get_or_insert(e);
@@ -68,6 +97,7 @@ impl RecordingPipeline {
     pub fn tick_engine(&mut self, now_host_ns: i64) -> (&[Output], Option<RecordError>) {
         let mut err = self.recorder.write_tick(now_host_ns).err();
         self.out.clear();
+        self.klv_out.clear();
         self.pipeline.tick(now_host_ns, &mut self.out);
         if let Err(e) = self.record_outputs(now_host_ns) {
             err.get_or_insert(e);
@@ -94,6 +124,7 @@ impl RecordingPipeline {
     /// file. Returns the final outputs and the recorder's counters.
     pub fn finish(&mut self) -> Result<(Vec<Output>, RecorderStats), RecordError> {
         self.out.clear();
+        self.klv_out.clear();
         if let Some(t) = self.pipeline.finish(&mut self.out) {
             self.record_outputs(t)?;
         }

@@ -11,13 +11,16 @@
 //! A recording made by the daemon also holds `/tick` (the live loop's engine ticks, which
 //! finalise exposures on `max_wait`: replayed at the same place in the stream) and `/locate`
 //! (every `?LOCATE`, re-answered against the replayed EOs — see [`podd_core::locate`] — and
-//! compared with `/target`). The daemon stores its configuration file in the `podd.config`
+//! compared with `/target`) and `/klv` (each EO's ST 0601 packet: rebuilt from the replayed
+//! outputs with the recording's camera, `[target]` and `[outputs.klv]`, see
+//! [`crate::klv::live`]). The daemon stores its configuration file in the `podd.config`
 //! metadata record (key [`CONFIG_TOML_KEY`]); [`replay_recording`] needs only the file.
 
 use std::path::{Path, PathBuf};
 
 use super::channels::{self as ch, PayloadError};
 use super::reader::{ReadError, RecordedMessage, read_file};
+use crate::klv::live::KlvStream;
 use crate::service::config::{Config, TargetConfig};
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::{LocateRecord, find_in_prefix, locate};
@@ -121,6 +124,10 @@ pub struct ReplayReport {
     /// `/target`, re-answered from `/locate` (empty when no `[target]` configuration was
     /// available).
     pub target: StreamComparison,
+    /// `/klv`, rebuilt from the replayed outputs with the recording's configuration. `None`:
+    /// not compared, because the recording has no `/klv` message (made before the channel
+    /// existed, or by a tool recording without KLV) or no configuration to build packets with.
+    pub klv: Option<StreamComparison>,
     /// `/tick` messages applied.
     pub ticks: usize,
     /// `/locate` requests re-answered.
@@ -226,7 +233,13 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
 pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
     let (messages, report, recorded_config) = read_all(files)?;
     let target = recorded_config.as_ref().map(|c| c.target);
-    run(messages, report, cfg, target.as_ref())
+    let klv = recorded_config.as_ref().map(|c| klv_stream(c, cfg));
+    run(messages, report, cfg, target.as_ref(), klv)
+}
+
+/// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's).
+fn klv_stream(config: &Config, cfg: &PipelineConfig) -> KlvStream {
+    KlvStream::new(cfg.camera.clone(), config.target, config.outputs.klv.clone())
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline
@@ -338,6 +351,7 @@ fn run(
     mut report: ReplayReport,
     cfg: &PipelineConfig,
     target: Option<&TargetConfig>,
+    klv: Option<KlvStream>,
 ) -> Result<ReplayReport, ReplayError> {
     let steps = replay_steps(&messages)?;
     let out = pipeline_outputs(&steps, cfg)?;
@@ -379,6 +393,13 @@ fn run(
     report.eo = StreamComparison::compare(&recorded(ch::EO), &eo_json);
     report.decoded = StreamComparison::compare(&recorded(ch::POS_DECODED), &dec_json);
     report.target = StreamComparison::compare(&recorded(ch::TARGET), &target_json);
+    let recorded_klv = recorded(ch::KLV);
+    if let Some(mut k) = klv.filter(|_| !recorded_klv.is_empty()) {
+        let mut p = Vec::new();
+        k.on_outputs(&out, &mut p);
+        let packets: Vec<Vec<u8>> = p.into_iter().map(|p| p.bytes).collect();
+        report.klv = Some(StreamComparison::compare(&recorded_klv, &packets));
+    }
     report.replayed_eo_json = eo_json;
     Ok(report)
 }
@@ -432,7 +453,8 @@ fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError
     })?;
     let cfg = crate::service::pipeline_config::from_config(&config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
-    run(messages, report, &cfg, Some(&config.target))
+    let klv = klv_stream(&config, &cfg);
+    run(messages, report, &cfg, Some(&config.target), Some(klv))
 }
 
 /// Replay the recording made of `files` with a daemon configuration given by the caller (e.g.
@@ -445,7 +467,8 @@ pub fn replay_files_with_config(
     let (messages, report, _) = read_all(files)?;
     let cfg = crate::service::pipeline_config::from_config(config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
-    run(messages, report, &cfg, Some(&config.target))
+    let klv = klv_stream(config, &cfg);
+    run(messages, report, &cfg, Some(&config.target), Some(klv))
 }
 
 /// Replay a recording file, or every file of a recording folder.

@@ -205,7 +205,7 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 13] = [
+const TOPICS: [&str; 14] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
     ch::CAN_RAW,
@@ -218,6 +218,7 @@ const TOPICS: [&str; 13] = [
     ch::TICK,
     ch::LOCATE,
     ch::TARGET_FIX,
+    ch::KLV,
     // Last: unknown topics fall back to it.
     ch::TARGET,
 ];
@@ -353,6 +354,7 @@ impl Recorder {
             let (schema_id, encoding) = match *topic {
                 ch::POS_RAW | ch::GNSS_RAW => (0, ch::SERIAL_CHUNK_ENCODING),
                 ch::CAN_RAW => (0, ch::CAN_FRAME_ENCODING),
+                ch::KLV => (0, ch::KLV_ENCODING),
                 t => {
                     let (name, text) = ch::json_schema(t).unwrap_or(("podd.Json", "{}"));
                     (writer.add_schema(name, "jsonschema", text.as_bytes()).map_err(m_err)?, "json")
@@ -549,6 +551,11 @@ impl Recorder {
             self.write_json(ch::EO_FIX, host_ns, &foxglove::LocationFix::from_eo(stamp, eo))?;
         }
         Ok(())
+    }
+
+    /// Record an exposure's ST 0601 packet on `/klv` at the host time of its `/eo`.
+    pub fn write_klv(&mut self, host_ns: i64, packet: &[u8]) -> Result<(), RecordError> {
+        self.write_raw(ch::KLV, host_ns, packet)
     }
 
     /// Record a located target on `/target` and, if Foxglove channels are on, `/target/fix`

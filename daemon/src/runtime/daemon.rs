@@ -30,9 +30,11 @@ use tokio::sync::mpsc;
 
 use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
 use super::health::{HealthTracker, clock_report};
+use super::klv_out::{KlvOutError, KlvSender};
 use super::locate::{LocateState, Located, RuntimeLocator};
 use super::nmea_out::{GnssOut, GnssReports};
 use super::outputs::{HostInstant, PosOut, PosPublisher, chrony_sample, pps, toff};
+use crate::klv::live::{KlvPacket, KlvStream};
 use crate::record::live::RecordingPipeline;
 use crate::record::replay::{CONFIG_SOURCE_KEY, CONFIG_TOML_KEY};
 use crate::record::writer::{RecordError, Recorder, RecorderConfig};
@@ -69,6 +71,9 @@ pub enum RuntimeError {
     /// The recording could not be started.
     #[error("recording: {0}")]
     Record(#[from] RecordError),
+    /// The live KLV output could not be opened.
+    #[error(transparent)]
+    Klv(#[from] KlvOutError),
     /// Sockets, signals or the runtime.
     #[error("{what}: {source}")]
     Io {
@@ -108,10 +113,21 @@ fn load_with_text(path: &Path) -> Result<(Config, String), ConfigError> {
     Ok((c, text))
 }
 
-/// Pipeline with or without recording.
+/// Pipeline with or without recording; with a [`KlvStream`] when recording (the `/klv`
+/// channel) or when `[outputs.klv]` has a destination.
 enum Fusion {
     Recording(Box<RecordingPipeline>),
-    Plain { pipeline: Box<Pipeline>, out: Vec<Output> },
+    Plain {
+        pipeline: Box<Pipeline>,
+        out: Vec<Output>,
+        klv: Option<KlvStream>,
+        klv_out: Vec<KlvPacket>,
+    },
+}
+
+/// The KLV stream of a configuration.
+fn klv_stream(config: &Config, camera: &georef::camera::CameraModel) -> KlvStream {
+    KlvStream::new(camera.clone(), config.target, config.outputs.klv.clone())
 }
 
 impl Fusion {
@@ -119,7 +135,13 @@ impl Fusion {
         let pod = crate::service::pipeline_config::from_config(config)?;
         let pipeline = Pipeline::new(&pod)?;
         if !config.recording.enabled {
-            return Ok(Fusion::Plain { pipeline: Box::new(pipeline), out: Vec::new() });
+            let klv = config.outputs.klv.has_destination().then(|| klv_stream(config, &pod.camera));
+            return Ok(Fusion::Plain {
+                pipeline: Box::new(pipeline),
+                out: Vec::new(),
+                klv,
+                klv_out: Vec::new(),
+            });
         }
         let r = &config.recording;
         let mut rc = RecorderConfig::new(&r.dir);
@@ -135,7 +157,31 @@ impl Fusion {
         rc.metadata.insert(CONFIG_TOML_KEY.into(), effective);
         rc.metadata.insert(CONFIG_SOURCE_KEY.into(), text.to_string());
         let recorder = Recorder::create(rc)?;
-        Ok(Fusion::Recording(Box::new(RecordingPipeline::new(pipeline, recorder))))
+        let rp =
+            RecordingPipeline::new(pipeline, recorder).with_klv(klv_stream(config, &pod.camera));
+        Ok(Fusion::Recording(Box::new(rp)))
+    }
+
+    /// Without a recording, makes KLV packets only while a destination wants them (SIGHUP may
+    /// add or remove one without rebuilding the pipeline).
+    fn want_klv(&mut self, config: &Config) -> Result<(), RuntimeError> {
+        if let Fusion::Plain { klv, .. } = self {
+            *klv = if config.outputs.klv.has_destination() {
+                let pod = crate::service::pipeline_config::from_config(config)?;
+                Some(klv_stream(config, &pod.camera))
+            } else {
+                None
+            };
+        }
+        Ok(())
+    }
+
+    /// The KLV packets of the last push, tick or finish.
+    fn klv_packets(&self) -> &[KlvPacket] {
+        match self {
+            Fusion::Recording(r) => r.klv_packets(),
+            Fusion::Plain { klv_out, .. } => klv_out,
+        }
     }
 
     fn pipeline(&self) -> &Pipeline {
@@ -152,9 +198,13 @@ impl Fusion {
                 let (o, e) = r.push_lossy(ev);
                 (o.to_vec(), e)
             }
-            Fusion::Plain { pipeline, out } => {
+            Fusion::Plain { pipeline, out, klv, klv_out } => {
                 out.clear();
+                klv_out.clear();
                 pipeline.push(ev, out);
+                if let Some(k) = klv {
+                    k.on_outputs(out, klv_out);
+                }
                 (out.clone(), None)
             }
         }
@@ -167,9 +217,13 @@ impl Fusion {
                 let (o, e) = r.tick_engine(now_ns);
                 (o.to_vec(), flushed.or(e))
             }
-            Fusion::Plain { pipeline, out } => {
+            Fusion::Plain { pipeline, out, klv, klv_out } => {
                 out.clear();
+                klv_out.clear();
                 pipeline.tick(now_ns, out);
+                if let Some(k) = klv {
+                    k.on_outputs(out, klv_out);
+                }
                 (out.clone(), None)
             }
         }
@@ -195,9 +249,13 @@ impl Fusion {
                     Vec::new()
                 }
             },
-            Fusion::Plain { pipeline, out } => {
+            Fusion::Plain { pipeline, out, klv, klv_out } => {
                 out.clear();
+                klv_out.clear();
                 pipeline.finish(out);
+                if let Some(k) = klv {
+                    k.on_outputs(out, klv_out);
+                }
                 std::mem::take(out)
             }
         }
@@ -223,6 +281,8 @@ struct Daemon {
     /// Frames the POS bytes again only while a client wants them hex-dumped (`raw` = 1).
     pos_hex: Option<protocols::novatel::framer::Framer>,
     chrony: Option<ChronySock>,
+    /// `[outputs.klv]` UDP / file.
+    klv: KlvSender,
     /// Devices not yet open or failed since start (READY=1 waits for them).
     pending: HashSet<String>,
     ready: bool,
@@ -345,6 +405,7 @@ impl Daemon {
             config.engine.pos_sigma_max_age_ns,
         );
         let chrony = config.outputs.chrony_sock.as_deref().map(ChronySock::new);
+        let klv = KlvSender::open(&config.outputs.klv)?;
         let gnss_reports = GnssReports::new(&gnss_device(&config), host_year());
         Ok(Daemon {
             path,
@@ -364,6 +425,7 @@ impl Daemon {
             gnss_reports,
             pos_hex: None,
             chrony,
+            klv,
             pending,
             ready: false,
             started: Instant::now(),
@@ -609,7 +671,15 @@ impl Daemon {
         if let Some(e) = err {
             self.record_error(e);
         }
+        self.send_klv();
         self.publish(&out);
+    }
+
+    /// The KLV packets of the fusion's last step to `[outputs.klv]`.
+    fn send_klv(&mut self) {
+        for p in self.fusion.klv_packets() {
+            self.klv.send(p);
+        }
     }
 
     fn record_error(&mut self, e: RecordError) {
@@ -669,6 +739,8 @@ impl Daemon {
         if let Some(e) = err {
             self.record_error(e);
         }
+        self.send_klv();
+        self.klv.flush();
         self.publish(&out);
         if let Err(e) = self.notifier.watchdog_due(Instant::now()) {
             tracing::debug!("watchdog notify: {e}");
@@ -710,6 +782,10 @@ impl Daemon {
         }
         if self.record_errors > 0 {
             h.status.push_str(&format!(", RECORDING ERRORS {}", self.record_errors));
+        }
+        h.klv = self.klv.health();
+        if let Some(k) = &h.klv {
+            h.status.push_str(&format!(", klv {} sent {} dropped", k.sent, k.dropped));
         }
         let status = h.status.clone();
         let clock = clock_report(engine, at.mono_ns, at.unix_ns, leap);
@@ -800,6 +876,7 @@ impl Daemon {
             let fresh = Fusion::build(&new, &text)?;
             let pod = crate::service::pipeline_config::from_config(&new)?;
             let last = self.fusion.finish();
+            self.send_klv();
             self.publish(&last);
             self.fusion = fresh;
             *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = LocateState {
@@ -844,6 +921,13 @@ impl Daemon {
             };
             self.server = Some(server);
             self.chrony = new.outputs.chrony_sock.as_deref().map(ChronySock::new);
+            if new.outputs.klv != self.config.outputs.klv {
+                match KlvSender::open(&new.outputs.klv) {
+                    Ok(k) => self.klv = k,
+                    Err(e) => tracing::error!("reload: {e}; keeping the previous KLV output"),
+                }
+                self.fusion.want_klv(&new)?;
+            }
             self.pos_pub = PosPublisher::new(
                 &new.devices.pos.path.display().to_string(),
                 new.outputs.tpv_rate_hz,
@@ -865,6 +949,8 @@ impl Daemon {
         let _ = self.notifier.stopping();
         self.devices.close_all();
         let last = self.fusion.finish();
+        self.send_klv();
+        self.klv.flush();
         self.publish(&last);
         if let Some(s) = self.server.take() {
             s.shutdown();

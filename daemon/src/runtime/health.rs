@@ -225,6 +225,7 @@ impl HealthTracker {
                 .collect(),
             clients,
             dropped,
+            klv: None,
         }
     }
 }

@@ -13,6 +13,7 @@
 //! * [`devices`] — opening devices, forwarding their events, reopening on SIGHUP.
 //! * [`locate`] — `?LOCATE` → TARGET against the recent EOs, replayable.
 //! * [`health`] — per-device counters, HEALTH and CLOCK.
+//! * [`klv_out`] — the live MISB KLV output (`[outputs.klv] udp`/`file`).
 //! * [`outputs`] — TPV/ATT rate limiting, TOFF/PPS and chrony samples.
 //! * [`nmea_out`] — the GNSS receiver's NMEA → sentences, TPV, SKY; pseudo-NMEA for the POS.
 //! * [`daemon`] — the loop, signals and sd_notify.
@@ -20,6 +21,7 @@
 pub mod daemon;
 pub mod devices;
 pub mod health;
+pub mod klv_out;
 pub mod locate;
 pub mod nmea_out;
 pub mod outputs;

@@ -332,6 +332,70 @@ pub struct KlvOutput {
     pub classifying_country: String,
     /// ST 0102 country coding method (tags 2 and 12; ST 0102's table: 14 = GENC three-letter).
     pub country_coding_method: u8,
+    /// Live output: send each packet as UDP datagrams to `HOST:PORT` (unicast or multicast);
+    /// none: no UDP output.
+    pub udp: Option<String>,
+    /// Live output: append each packet to this file; none: no file output.
+    pub file: Option<PathBuf>,
+    /// What the live outputs carry: the bare packets, or an MPEG transport stream.
+    pub transport: KlvTransport,
+    /// IPv4 multicast TTL of the UDP datagrams (1: the local network only).
+    pub multicast_ttl: u32,
+    /// Also send a packet for EOs flagged degraded (their pose may be wrong; off, like
+    /// `podctl export` without `--include-degraded`).
+    pub include_degraded: bool,
+}
+
+/// `[outputs.klv] transport`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KlvTransport {
+    /// One ST 0601 packet per UDP datagram; a file holds the packets back to back.
+    #[default]
+    Klv,
+    /// An MPEG-TS with one asynchronous KLV stream (`klv::ts`): each exposure's 188-byte TS
+    /// packets in datagrams of at most 7 (1316 bytes); a file holds the TS packets.
+    Ts,
+}
+
+impl KlvOutput {
+    /// The packet content part (everything but the destinations): a change of it starts a new
+    /// recording, whose `/klv` channel must replay from its own configuration.
+    pub fn same_packets(&self, other: &KlvOutput) -> bool {
+        self.mission_id == other.mission_id
+            && self.platform_designation == other.platform_designation
+            && self.image_source_sensor == other.image_source_sensor
+            && self.classifying_country == other.classifying_country
+            && self.country_coding_method == other.country_coding_method
+            && self.include_degraded == other.include_degraded
+    }
+
+    /// Whether a live destination (UDP or file) is configured.
+    pub fn has_destination(&self) -> bool {
+        self.udp.is_some() || self.file.is_some()
+    }
+}
+
+/// Checks a `HOST:PORT` (a host name, an IPv4 address, or an IPv6 address in brackets, and a
+/// port 1..65535) without resolving it.
+pub fn check_host_port(s: &str) -> Result<(), String> {
+    if s.parse::<std::net::SocketAddr>().is_ok_and(|a| a.port() != 0) {
+        return Ok(());
+    }
+    let Some((host, port)) = s.rsplit_once(':') else {
+        return Err(format!("{s:?} is not HOST:PORT"));
+    };
+    match port.parse::<u16>() {
+        Ok(p) if p != 0 => {}
+        _ => return Err(format!("{s:?}: port {port:?} is not 1..65535")),
+    }
+    let name_ok = !host.is_empty()
+        && host.len() <= 253
+        && host.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'.');
+    if !name_ok {
+        return Err(format!("{s:?}: {host:?} is not a host name or address (IPv6 in [ ])"));
+    }
+    Ok(())
 }
 
 impl Default for KlvOutput {
@@ -342,6 +406,11 @@ impl Default for KlvOutput {
             image_source_sensor: "EO".into(),
             classifying_country: "USA".into(),
             country_coding_method: 14,
+            udp: None,
+            file: None,
+            transport: KlvTransport::Klv,
+            multicast_ttl: 1,
+            include_degraded: false,
         }
     }
 }
@@ -498,6 +567,17 @@ impl Config {
                     format!("{v:?} must be 1..127 printable ASCII characters"),
                 ));
             }
+        }
+        if let Some(u) = &k.udp {
+            check_host_port(u).map_err(|e| ("outputs.klv.udp".to_string(), e))?;
+        }
+        if !(1..=255).contains(&k.multicast_ttl) {
+            return Err(("outputs.klv.multicast_ttl".into(), "must be 1..255".into()));
+        }
+        if let Some(f) = &k.file
+            && f.as_os_str().is_empty()
+        {
+            return Err(("outputs.klv.file".into(), "must be a path".into()));
         }
         let t = &self.target;
         for (key, v) in [
@@ -824,7 +904,10 @@ pub fn diff(old: &Config, new: &Config) -> ConfigDiff {
             || old.clock != new.clock
             || old.engine != new.engine,
         outputs: old.outputs != new.outputs,
-        recording: old.recording != new.recording,
+        // The recording's `/klv` replays from the recording's configuration: packets named
+        // differently belong in a new recording.
+        recording: old.recording != new.recording
+            || !old.outputs.klv.same_packets(&new.outputs.klv),
     }
 }
 

@@ -832,6 +832,24 @@ pub struct Health {
     pub clients: u64,
     /// Messages dropped to slow clients since start (all clients).
     pub dropped: u64,
+    /// The live KLV output (`[outputs.klv] udp`/`file`), when configured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub klv: Option<KlvHealth>,
+}
+
+/// HEALTH `klv`: counters of the live KLV output since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KlvHealth {
+    /// ST 0601 packets made (one per EO sent).
+    pub packets: u64,
+    /// UDP datagrams sent.
+    pub sent: u64,
+    /// UDP datagrams that could not be sent (dropped).
+    pub dropped: u64,
+    /// Bytes appended to the file.
+    pub file_bytes: u64,
+    /// Failed file writes.
+    pub file_errors: u64,
 }
 
 /// `POLL`: the latest fix per device.

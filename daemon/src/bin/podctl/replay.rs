@@ -1,6 +1,8 @@
 //! `podctl replay FILE.mcap|DIR`: re-run fusion from a recording's raw channels
-//! (`podd::record::replay`) and compare with the recorded `/eo`, `/pos/decoded` and `/target`
-//! streams (`/target` is re-answered from the recorded `/locate` requests).
+//! (`podd::record::replay`) and compare with the recorded `/eo`, `/pos/decoded`, `/target` and
+//! `/klv` streams (`/target` is re-answered from the recorded `/locate` requests, `/klv` rebuilt
+//! from the replayed EOs with the recorded `[outputs.klv]`; a recording without `/klv` messages
+//! — made before the channel existed — has it "not recorded, not compared").
 //!
 //! The pod configuration comes from, in order: `--config FILE` (a podd configuration file),
 //! `--scenario FILE` (a podsim scenario, for rig recordings), the recording's `podd.config`
@@ -21,7 +23,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use podd::record::channels::{EO, TARGET};
+use podd::record::channels::{EO, KLV, TARGET};
 use podd::record::reader::read_file;
 use podd::record::replay::{
     ReplayReport, StreamComparison, recordings, replay_files, replay_files_with_config,
@@ -122,7 +124,8 @@ enum Verdict {
 }
 
 fn verdict(r: &ReplayReport) -> Verdict {
-    let streams = [&r.eo, &r.decoded, &r.target];
+    let mut streams = vec![&r.eo, &r.decoded, &r.target];
+    streams.extend(r.klv.as_ref());
     if streams.iter().all(|s| s.identical()) {
         Verdict::Identical
     } else if (!r.truncated.is_empty() || r.continues)
@@ -235,6 +238,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
     let v = verdict(&report);
     let mismatch = [(EO, &report.eo), ("/pos/decoded", &report.decoded), (TARGET, &report.target)]
         .into_iter()
+        .chain(report.klv.as_ref().map(|k| (KLV, k)))
         .find_map(|(t, s)| s.first_mismatch.map(|i| (t, i)));
     let frames = match mismatch {
         Some((t, i)) if t == EO => Some(frames_at(&files, &report.replayed_eo_json, i)),
@@ -254,6 +258,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             "eo": stream_json(&report.eo),
             "decoded": stream_json(&report.decoded),
             "target": stream_json(&report.target),
+            "klv": report.klv.as_ref().map(stream_json),
             "locates": report.locates,
             "ticks": report.ticks,
             "continues": report.continues,
@@ -294,6 +299,14 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
         let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
         let _ = writeln!(s, "{}", stream_line(TARGET, &report.target));
+        match &report.klv {
+            Some(k) => {
+                let _ = writeln!(s, "{}", stream_line(KLV, k));
+            }
+            None => {
+                let _ = writeln!(s, "{KLV:<13} not recorded, not compared");
+            }
+        }
         if let Some((Some(r), Some(p))) = frames {
             let _ =
                 writeln!(s, "at the first /eo mismatch: recorded frame {r}, replayed frame {p}");

@@ -1,0 +1,79 @@
+//! The live KLV stream: one ST 0601 packet ([`super::packet::uas_datalink`]) per EO the
+//! pipeline outputs, made from the pipeline's outputs alone so that `podctl replay` rebuilds
+//! the recorded `/klv` channel exactly.
+//!
+//! * EOs flagged degraded get no packet unless `[outputs.klv] include_degraded` (their pose
+//!   may be wrong and ST 0601 has no field that says so).
+//! * The geoid undulation N for the MSL tags (15 sensor true altitude, 25 frame centre
+//!   elevation) is the POS's own, from its latest INSPVAX or BESTPOS log among the outputs;
+//!   until one came (or with a POS that logs neither), those two tags are left out. (The
+//!   GNSS receiver's GGA geoid, which TPV falls back to, is not used: it is not a pipeline
+//!   output, so a replay could not reproduce it.)
+
+use georef::camera::CameraModel;
+use podd_core::locate::TargetConfig;
+use podd_core::pipeline::Output;
+use protocols::novatel::messages::Message as Log;
+
+use super::packet::{PacketContext, uas_datalink};
+use crate::service::config::KlvOutput;
+
+/// One packet of the stream.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct KlvPacket {
+    /// The exposure's mid-time (GPS ns): the packet's time stamp (tag 2) and TS PTS.
+    pub mid_gps_ns: i64,
+    /// The ST 0601 packet (16-byte key, BER length, value with its checksum).
+    pub bytes: Vec<u8>,
+}
+
+/// Pipeline outputs → KLV packets.
+#[derive(Debug, Clone)]
+pub struct KlvStream {
+    camera: CameraModel,
+    target: TargetConfig,
+    names: KlvOutput,
+    undulation_m: Option<f64>,
+}
+
+impl KlvStream {
+    /// A stream for this camera, `[target]` surface and `[outputs.klv]` settings.
+    pub fn new(camera: CameraModel, target: TargetConfig, names: KlvOutput) -> Self {
+        Self { camera, target, names, undulation_m: None }
+    }
+
+    /// The packet of one output: `Some` for an EO (not degraded, or `include_degraded`);
+    /// decoded POS logs only update the geoid undulation.
+    pub fn on_output(&mut self, o: &Output) -> Option<KlvPacket> {
+        match o {
+            Output::Decoded(d) => {
+                match &d.message {
+                    Log::InsPvaX(x) => self.undulation_m = Some(f64::from(x.undulation_m)),
+                    Log::BestPos(b) => self.undulation_m = Some(f64::from(b.undulation_m)),
+                    _ => {}
+                }
+                None
+            }
+            Output::Eo(eo) => {
+                if eo.flags.degraded && !self.names.include_degraded {
+                    return None;
+                }
+                let ctx = PacketContext {
+                    camera: &self.camera,
+                    target: &self.target,
+                    names: &self.names,
+                    geoid_undulation_m: self.undulation_m,
+                };
+                Some(KlvPacket {
+                    mid_gps_ns: eo.exposure.mid_gps_ns,
+                    bytes: uas_datalink(eo, &ctx).to_bytes(),
+                })
+            }
+        }
+    }
+
+    /// The packets of `outputs`, in order, appended to `out`.
+    pub fn on_outputs(&mut self, outputs: &[Output], out: &mut Vec<KlvPacket>) {
+        out.extend(outputs.iter().filter_map(|o| self.on_output(o)));
+    }
+}

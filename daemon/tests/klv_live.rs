@@ -39,6 +39,8 @@ use runtime_common::*;
 use serde_json::{Value, json};
 
 const RUN_S: f64 = 10.0;
+/// The commented-out destination in daemon/podsim-rig.example.toml (README's command uses it).
+const EXAMPLE_UDP: &str = "# udp = \"127.0.0.1:5000\"";
 
 /// Datagrams received on a loopback port, read by a thread until stopped.
 struct Capture {
@@ -115,14 +117,15 @@ fn run_rig(transport: &str) -> Run {
     let d = tmp.path().to_path_buf();
     let capture = Capture::start();
     let file = d.join(format!("live.{transport}"));
-    let klv = format!(
-        "\n[outputs.klv]\nmission_id = \"KLV-LIVE-TEST\"\nudp = \"127.0.0.1:{}\"\n\
-         transport = \"{transport}\"\nfile = \"{}\"\n",
-        capture.port,
-        file.display()
-    );
+    // The example's [outputs.klv], its `udp` line uncommented and pointed at the capture.
+    let udp = format!("udp = \"127.0.0.1:{}\"\nfile = \"{}\"", capture.port, file.display());
     let port = free_port();
-    let cfg = write_config(&d, port, |t| t + &klv);
+    let cfg = write_config(&d, port, |t| {
+        assert!(t.contains(EXAMPLE_UDP), "no `{EXAMPLE_UDP}` in podsim-rig.example.toml");
+        t.replace(EXAMPLE_UDP, &udp)
+            .replace("transport = \"ts\"", &format!("transport = \"{transport}\""))
+            .replace("mission_id = \"podsim tower-crane\"", "mission_id = \"KLV-LIVE-TEST\"")
+    });
     let mut sim = start_podsim(&d, RUN_S);
     let mut podd = start_podd(&d, &cfg, &[]);
     // HEALTH (once a second) while the rig runs.
@@ -348,8 +351,9 @@ fn check_names_bad_klv_keys_and_lines() {
         ("outputs.klv.transport", "transport = \"rtp\"", "unknown variant"),
         ("outputs.klv.multicast_ttl", "multicast_ttl = 0", "1..255"),
     ] {
-        let cfg =
-            write_config(d, 2948, |t| t + "\n[outputs.klv]\nmission_id = \"X\"\n" + line + "\n");
+        // The example's commented `udp` line (or, for `transport`, its own line) replaced.
+        let at = if key.ends_with("transport") { "transport = \"ts\"" } else { EXAMPLE_UDP };
+        let cfg = write_config(d, 2948, |t| t.replace(at, line));
         let text = std::fs::read_to_string(&cfg).unwrap();
         let want_line = text.lines().position(|l| l == line).unwrap() + 1;
         let o = Command::new(env!("CARGO_BIN_EXE_podd"))

@@ -2,15 +2,18 @@
 //! what `gpsdecode` is to gpsd, for all of the pod's protocols.
 //!
 //! Formats: `novatel` (binary frames, ASCII logs, replies; NMEA sentences between them are
-//! decoded too), `nmea` (sentences; binary junk skipped), `candump` (can-utils logs), and `auto`,
-//! which looks at the first bytes: candump lines → `candump`; a NovAtel sync or ASCII log →
-//! `novatel`; otherwise `nmea`. Corrupt input is counted in the summary and never fatal.
+//! decoded too), `nmea` (sentences; binary junk skipped), `candump` (can-utils logs), `klv` (MISB
+//! KLV packets back to back) and `ts` (MPEG-TS with KLV streams, see [`klv`]), and `auto`, which
+//! looks at the first bytes: a KLV key (`06 0E 2B 34`) at the start → `klv`; TS sync bytes at 0,
+//! 188 and 376 → `ts`; candump lines → `candump`; a NovAtel sync or ASCII log → `novatel`;
+//! otherwise `nmea`. Corrupt input is counted in the summary and never fatal.
 //!
 //! Output keys are fixed (see the README): every object has `proto` (`novatel`, `nmea`, `can`,
-//! `text`, `summary`); the protocol-specific keys come from the codecs' serialized types.
+//! `klv`, `text`, `summary`); the protocol-specific keys come from the codecs' serialized types.
 
 pub mod candump;
 pub mod json;
+pub mod klv;
 pub mod nmea;
 pub mod novatel;
 pub mod summary;
@@ -30,6 +33,10 @@ pub enum Format {
     Nmea,
     /// can-utils candump log.
     Candump,
+    /// MISB KLV packets back to back (`.klv`).
+    Klv,
+    /// MPEG-TS with KLV metadata streams (`.ts`).
+    Ts,
 }
 
 /// How many leading bytes auto-detection looks at.
@@ -37,6 +44,12 @@ pub const SNIFF_LEN: usize = 64 * 1024;
 
 /// Pick a format from the first bytes of the input.
 pub fn detect(head: &[u8]) -> Format {
+    if head.starts_with(&[0x06, 0x0E, 0x2B, 0x34]) {
+        return Format::Klv;
+    }
+    if head.len() > 2 * klv::TS_PACKET && (0..3).all(|i| head[i * klv::TS_PACKET] == 0x47) {
+        return Format::Ts;
+    }
     if candump::looks_like_candump(head) {
         return Format::Candump;
     }
@@ -65,6 +78,8 @@ pub fn format_name(f: Format) -> &'static str {
         Format::Novatel => "novatel",
         Format::Nmea => "nmea",
         Format::Candump => "candump",
+        Format::Klv => "klv",
+        Format::Ts => "ts",
     }
 }
 
@@ -94,6 +109,8 @@ pub fn decode_stream(
         Nov(Box<novatel::NovatelDecoder>),
         Nmea(Box<nmea::NmeaDecoder>),
         Can(Box<candump::CandumpDecoder>),
+        Klv(Box<klv::KlvDecoder>),
+        Ts(Box<klv::TsDecoder>),
     }
     let mut d = match format {
         Format::Novatel | Format::Auto => {
@@ -101,11 +118,15 @@ pub fn decode_stream(
         }
         Format::Nmea => D::Nmea(Box::new(nmea::NmeaDecoder::new(reference_year))),
         Format::Candump => D::Can(Box::default()),
+        Format::Klv => D::Klv(Box::default()),
+        Format::Ts => D::Ts(Box::default()),
     };
     let mut feed = |d: &mut D, chunk: &[u8], sum: &mut Summary| match d {
         D::Nov(x) => x.feed(chunk, out, sum),
         D::Nmea(x) => x.feed(chunk, out, sum),
         D::Can(x) => x.feed(chunk, out, sum),
+        D::Klv(x) => x.feed(chunk, out, sum),
+        D::Ts(x) => x.feed(chunk, out, sum),
     };
     feed(&mut d, &buf[..head_len], &mut sum)?;
     loop {
@@ -122,6 +143,8 @@ pub fn decode_stream(
         D::Nov(x) => x.finish(out, &mut sum)?,
         D::Nmea(x) => x.finish(out, &mut sum)?,
         D::Can(x) => x.finish(out, &mut sum)?,
+        D::Klv(x) => x.finish(out, &mut sum)?,
+        D::Ts(x) => x.finish(out, &mut sum)?,
     }
     serde_json::to_writer(&mut *out, &sum)?;
     out.write_all(b"\n")?;

@@ -9,6 +9,10 @@
 //!   packet's PTS equals `floor(mid_gps_ns · 9 / 10⁵) mod 2³³` of its exposure, so the packets
 //!   are one frame period (3600 ticks at 25 fps) apart;
 //! * `--format ts-sync` (stream type 0x15, metadata AU cells): the same with ffprobe/ffmpeg;
+//! * `podctl decode --format klv|ts` (and `auto`) reads every export back: one line per packet,
+//!   checksum valid, time stamp, names and PTS as exported, also with garbage around and between
+//!   the packets; it reads the public vectors (klvdata's packets with klvdata's values and the
+//!   wrong checksum reported, jMISB's five ST 0903 packets) and ends quietly on a closed pipe;
 //! * scripts/klv-video.sh muxes a `testsrc` H.264 video with the `ts-sync` export: ffprobe lists
 //!   both streams, each exposure's video frame and KLV packet share a PTS, the KLV is unchanged.
 
@@ -287,4 +291,138 @@ fn ts_sync_export_is_read_by_ffprobe_and_ffmpeg() {
         .unwrap();
     assert!(o.status.success());
     assert!(o.stdout == std::fs::read(klv).unwrap(), "ffmpeg's KLV differs from podd's");
+}
+
+/// `podctl decode` of `file` (format `format`): the JSON lines, the summary last.
+fn decode(format: &str, file: &Path) -> (Vec<Value>, Value) {
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(["decode", "--format", format, s(file)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "decode {format}: {}", String::from_utf8_lossy(&o.stderr));
+    let mut v: Vec<Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let sum = v.pop().unwrap();
+    assert_eq!(sum["proto"], "summary");
+    (v, sum)
+}
+
+/// `podctl decode --format klv|ts` (and `auto`) reads back every export: one line per
+/// exported EO with a valid checksum, its time stamp and names; from TS also its PTS. Garbage
+/// before, between and after the packets is skipped and counted, the packets still come out.
+#[test]
+fn decode_reads_back_every_export() {
+    let dir = tempfile::tempdir().unwrap();
+    let mids = mid_times();
+    let (klv, _) = export("klv", dir.path());
+    let (ts, _) = export("ts", dir.path());
+    let (ts_sync, _) = export("ts-sync", dir.path());
+    for (format, file, with_pts) in [
+        ("klv", &klv, false),
+        ("auto", &klv, false),
+        ("ts", &ts, true),
+        ("auto", &ts, true),
+        ("ts", &ts_sync, true),
+    ] {
+        let (lines, sum) = decode(format, file);
+        assert_eq!(lines.len(), mids.len(), "{format} {}", file.display());
+        assert_eq!(sum["frames"], mids.len(), "{sum}");
+        assert_eq!(sum["crc_errors"], 0, "{sum}");
+        for (l, &t) in lines.iter().zip(&mids) {
+            assert_eq!(l["proto"], "klv");
+            assert_eq!(l["set"], "st0601");
+            assert_eq!(l["checksum"], "valid", "{l}");
+            assert_eq!(l["precision_time_stamp_us"], misp_time_us(t), "{l}");
+            assert_eq!(l["mission_id"], "KLV-EXPORT-TEST", "{l}");
+            assert_eq!(l["uas_ls_version"], 19, "{l}");
+            assert_eq!(l["security"]["classification"], 1, "{l}");
+            assert!(l["frame_center_latitude_deg"].is_f64(), "{l}");
+            if with_pts {
+                assert_eq!(l["pts"], pts_of_gps_ns(t), "{l}");
+            }
+        }
+        println!("decode {format} {}: {} packets, {sum}", file.display(), lines.len());
+    }
+
+    // Garbage around and inside: a bare KLV stream resynchronises after each.
+    let k = std::fs::read(&klv).unwrap();
+    // The whole first packet: the 16-byte key, its BER length, the value.
+    let (len, n) = protocols::klv::ber::read_length(&k[16..]).unwrap();
+    let first_len = 16 + n + len;
+    let junk = b"\x06\x0E\x2B\x34garbage\x00\xFF";
+    let noisy = [&junk[..], &k[..first_len], &junk[..], &k[first_len..], &junk[..]].concat();
+    let f = dir.path().join("noisy.klv");
+    std::fs::write(&f, &noisy).unwrap();
+    let (lines, sum) = decode("klv", &f);
+    assert_eq!(lines.len(), mids.len(), "{sum}");
+    assert_eq!(sum["bytes_skipped"], 3 * junk.len(), "{sum}");
+    // A TS with junk between its packets and a damaged packet: every other packet comes out.
+    let t = std::fs::read(&ts).unwrap();
+    let mut noisy = junk.to_vec();
+    for (i, p) in t.chunks(188).enumerate() {
+        noisy.extend_from_slice(p);
+        if i % 50 == 7 {
+            noisy.extend_from_slice(junk);
+        }
+    }
+    let f = dir.path().join("noisy.ts");
+    std::fs::write(&f, &noisy).unwrap();
+    let (lines, sum) = decode("ts", &f);
+    assert_eq!(lines.len(), mids.len(), "{sum}");
+    assert!(sum["bytes_skipped"].as_u64().unwrap() > 0, "{sum}");
+}
+
+/// `podctl decode` of the public vectors: klvdata's valid packet with klvdata's values, its
+/// packet with a wrong stored checksum reported as such, jMISB's ST 0903 file as 5 VMTI
+/// packets; and `| head -1` ends it quietly.
+#[test]
+fn decode_reads_the_public_vectors() {
+    let td = std::env::var_os("PODD_TESTDATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
+        .join("klv");
+    let (l, sum) = decode("klv", &td.join("klvdata_DynamicOnlyMISMMSPacketData.bin"));
+    assert_eq!(l.len(), 1, "{sum}");
+    assert_eq!(l[0]["checksum"], "valid");
+    // klvdata 0.0.3's figures (protocols/tests/klv_vectors.rs).
+    assert_eq!(l[0]["precision_time_stamp_us"], 1_231_798_102_000_000u64);
+    let close = |k: &str, want: f64| {
+        let got = l[0][k].as_f64().unwrap_or_else(|| panic!("{k}: {}", l[0]));
+        assert!((got - want).abs() < 1e-9, "{k}: {got} vs {want}");
+    };
+    close("platform_heading_deg", 159.97436484321355);
+    close("sensor_latitude_deg", 60.176822966978335);
+    close("frame_center_longitude_deg", 29.15789012292302);
+    assert_eq!(l[0]["uas_ls_version"], 6);
+
+    let (l, sum) = decode("auto", &td.join("klvdata_DynamicConstantMISMMSPacketData.bin"));
+    assert_eq!(l.len(), 1, "{sum}");
+    assert_eq!(l[0]["checksum"], "mismatch", "{}", l[0]);
+    assert_eq!(l[0]["checksum_stored"], "AA43");
+    assert_eq!(l[0]["checksum_computed"], "3E1E");
+    assert_eq!(sum["crc_errors"], 1);
+
+    let (l, sum) = decode("klv", &td.join("jmisb_0903.bin"));
+    assert_eq!(l.len(), 5, "{sum}");
+    assert!(l.iter().all(|x| x["set"] == "st0903"), "{l:?}");
+    println!("jMISB 0903: {}", l[0]);
+
+    // A closed pipe: `podctl decode … | head -1` exits quietly (SIGPIPE status, no panic).
+    let dir = tempfile::tempdir().unwrap();
+    let (ts, _) = export("ts", dir.path());
+    let o = Command::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "set -o pipefail; {} decode --format ts {} | head -1 >/dev/null; echo ${{PIPESTATUS[0]}}",
+            env!("CARGO_BIN_EXE_podctl"),
+            s(&ts)
+        ))
+        .output()
+        .unwrap();
+    let code = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(code == "141" || code == "0", "exit {code}: {err}");
 }

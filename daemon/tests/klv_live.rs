@@ -12,7 +12,9 @@
 //! * `udp_ts_is_read_by_ffprobe`: with `transport = "ts"` every datagram is 1..7 whole TS
 //!   packets; the datagrams back to back equal the file; ffprobe lists one KLV data stream
 //!   (`KLVA`), its PTS per packet are the EOs' `floor(mid_gps_ns · 9 / 10⁵) mod 2³³`, and
-//!   `ffmpeg -map 0:d -c copy -f data` gives back exactly the recorded `/klv` packets.
+//!   `ffmpeg -map 0:d -c copy -f data` gives back exactly the recorded `/klv` packets;
+//!   `podctl decode --format ts` of the capture gives every packet with a valid checksum and
+//!   that PTS.
 //!
 //! No timing assertion: the bounds are the protocol's. Loopback UDP loses a datagram only when
 //! the receiver's socket buffer is full; the receiving thread reads continuously into an 8 MiB
@@ -336,6 +338,23 @@ fn udp_ts_is_read_by_ffprobe() {
     assert!(o.status.success(), "ffmpeg: {}", String::from_utf8_lossy(&o.stderr));
     let recorded: Vec<u8> = klv.iter().flat_map(|(_, b)| b.iter().copied()).collect();
     assert!(o.stdout == recorded, "ffmpeg's KLV differs from the recorded /klv");
+
+    // podctl decode of the capture: every packet, checksum valid, PTS as ffprobe read it.
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(["decode", "--format", "ts", s(&path)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "decode: {}", String::from_utf8_lossy(&o.stderr));
+    let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|v: &Value| v["proto"] == "klv")
+        .collect();
+    assert_eq!(lines.len(), want.len());
+    for (l, p) in lines.iter().zip(&want) {
+        assert_eq!(l["checksum"], "valid", "{l}");
+        assert_eq!(l["pts"], *p, "{l}");
+    }
     let h = run.health.last().expect("a HEALTH");
     assert_eq!(h["klv"]["dropped"], 0, "{h}");
 }

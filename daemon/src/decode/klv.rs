@@ -10,8 +10,9 @@
 //!   `mismatch` (with `checksum_stored` and `checksum_computed`) or `missing`. ST 0903 packets
 //!   give their time stamp, frame number and target count, ST 0102 / ST 1107 packets their key
 //!   and length. A packet that does not decode is a line with `error`.
-//! * **TS**: 188-byte packets found by their sync byte (a 0x47 followed by another 188 bytes
-//!   later; anything else is skipped and counted); PAT → PMT → the KLV streams: stream type
+//! * **TS**: 188-byte packets found by their sync byte (out of sync, a 0x47 followed by another
+//!   188 bytes later; in sync, a 0x47 right after the last packet; anything else is skipped and
+//!   counted); PAT → PMT → the KLV streams: stream type
 //!   0x06 with the `KLVA` registration descriptor (asynchronous) or stream type 0x15
 //!   (synchronous, metadata AU cells). Their PES packets are reassembled per PID (a continuity
 //!   counter gap drops the PES being assembled, counted in `decode_errors`), the payload (the
@@ -280,6 +281,8 @@ struct Pes {
 #[derive(Debug, Default)]
 pub struct TsDecoder {
     buf: Vec<u8>,
+    /// The last packet ended where the buffer now starts.
+    locked: bool,
     pmt_pids: Vec<u16>,
     klv: HashMap<u16, Pes>,
     /// One KLV framer per stream.
@@ -338,20 +341,25 @@ impl TsDecoder {
         let buf = std::mem::take(&mut self.buf);
         while pos + PACKET <= buf.len() {
             if buf[pos] != 0x47 {
+                self.locked = false;
                 pos += 1;
                 sum.bytes_skipped += 1;
                 continue;
             }
-            // The next packet's sync byte confirms this one (unless the input ends here).
-            match buf.get(pos + PACKET) {
-                Some(&0x47) => {}
-                None if eof => {}
-                None => break,
-                Some(_) => {
-                    pos += 1;
-                    sum.bytes_skipped += 1;
-                    continue;
+            // In sync, a packet follows the last one; out of sync, the next packet's sync byte
+            // must confirm this one (unless the input ends here).
+            if !self.locked {
+                match buf.get(pos + PACKET) {
+                    Some(&0x47) => {}
+                    None if eof => {}
+                    None => break,
+                    Some(_) => {
+                        pos += 1;
+                        sum.bytes_skipped += 1;
+                        continue;
+                    }
                 }
+                self.locked = true;
             }
             self.ts_packet(&buf[pos..pos + PACKET], out, sum)?;
             pos += PACKET;

@@ -138,6 +138,11 @@ fn every_capture_decodes_with_the_schema() {
                     counted += 1;
                 }
                 "text" => has(v, &["text"]),
+                // testdata/klv/: MISB KLV packets (auto-detected by their key).
+                "klv" => {
+                    has(v, &["set", "len"]);
+                    counted += 1;
+                }
                 other => panic!("{}: unexpected proto {other}", f.display()),
             }
         }

@@ -14,6 +14,9 @@
 //!   every point below χ²(2, 99.9 %) = 13.8;
 //! * the decoded platform heading/pitch/roll and sensor-relative az/el/roll, composed, give back
 //!   the EO's line of sight (angle conventions and frames).
+//! * tags 40–42 (target location) are the frame centre, and its CE90 (tag 45) holds 90 % of the
+//!   true frame centres: pooled over 50 seeds of each rig, within the binomial bound taken with
+//!   the POS errors' correlation (`frame_centre_is_inside_ce90_ninety_percent_of_the_time`).
 
 mod klv_common;
 use klv_common::python_with_decoders;
@@ -291,4 +294,103 @@ fn tower_crane_frame_centre_and_corners_match_truth() {
 #[test]
 fn helicopter_orbit_frame_centre_and_corners_match_truth() {
     check("helicopter-orbit", 6);
+}
+
+/// One short run of `name` with `seed`: (frame centres inside CE90, frame centres compared).
+/// The packets are made with `[target]` σ 0 (pixel and height), so tag 45 holds the pose part
+/// of the error only — what the exact intersection from the true pose on the same surface
+/// measures. The CE90 compared is the one podd computed, before the tag's 0.0625 m
+/// quantisation (these rigs' CE90 is a few cm, a step or two of the tag).
+fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
+    let emit = tempfile::tempdir().unwrap();
+    let mut s = Scenario::load(name).expect("built-in scenario");
+    s.seed = seed;
+    podsim::emit::emit(podsim::world::World::new(s), duration_s * 1_000_000_000, emit.path())
+        .expect("podsim emit");
+    let text = std::fs::read_to_string(emit.path().join("scenario.toml")).unwrap();
+    let s = Scenario::from_toml("scenario.toml", &text).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+    let eos: Vec<ExposureEo> =
+        replay(emit.path(), &cfg).unwrap().eos.into_iter().filter(|e| !e.flags.degraded).collect();
+    let truth = truth_poses(&emit.path().join("truth"));
+    let target = TargetConfig {
+        height_m: s.site.h_m,
+        height_sigma_m: 0.0,
+        pixel_sigma_px: 0.0,
+        ..TargetConfig::default()
+    };
+    let names = KlvOutput::default();
+    let ctx = PacketContext {
+        camera: &cfg.camera,
+        target: &target,
+        names: &names,
+        geoid_undulation_m: None,
+    };
+    let ell = Ellipsoid::WGS84;
+    let c = frame_pixels(&cfg.camera)[0];
+    let (mut inside, mut n, mut ce_sum) = (0, 0, 0.0);
+    for e in &eos {
+        let t = e.exposure.mid_gps_ns;
+        let Some(tp) = truth.iter().min_by_key(|x| (x.mid_gps_ns - t).abs()) else { continue };
+        if (tp.mid_gps_ns - t).abs() > cfg.engine.options.exposure.frame_period_ns / 2 {
+            continue;
+        }
+        let p = uas_datalink(e, &ctx);
+        let ce90 = p.target_error_estimate_ce90_m.expect("tag 45 in every packet");
+        let le90 = p.target_error_estimate_le90_m.expect("tag 46 in every packet");
+        assert!(le90.abs() < 1e-6, "{name}: LE90 {le90} m with the height given exactly");
+        assert_eq!(p.target_location_latitude_deg, p.frame_center_latitude_deg);
+        let got = ecef_of(
+            p.target_location_latitude_deg.unwrap(),
+            p.target_location_longitude_deg.unwrap(),
+            target.height_m,
+        );
+        let true_pose = georef::chain::CameraPose {
+            position_ecef_m: tp.cam_ecef_m,
+            ecef_from_cam: tp.ecef_from_cam,
+        };
+        let exact =
+            locate_pixel(&ell, &cfg.camera, &true_pose, c[0], c[1], target.height_m).unwrap();
+        let (la, lo, _) = ecef_to_geodetic(&ell, &exact);
+        let d = ecef_from_ned(la, lo).inverse() * (got - exact);
+        inside += usize::from(d.x.hypot(d.y) <= ce90);
+        n += 1;
+        ce_sum += ce90;
+    }
+    (inside, n, ce_sum / n.max(1) as f64)
+}
+
+/// Tags 40–42 (target = frame centre) and 45 (CE90): pooled over `SEEDS` independent runs of
+/// each rig (tower-crane, helicopter-orbit), the fraction of frame centres whose true
+/// horizontal error is inside their CE90 is 0.9 within the binomial bound. The POS errors
+/// are Gauss–Markov with τ = 30–100 s (podsim's POS model, drawn stationary at the start), so
+/// within a 3 s run the frames are nearly one draw: the bound takes each run as ONE sample
+/// (its fraction ∈ [0, 1], mean 0.9, variance ≤ 0.9·0.1), K = 2·SEEDS runs, σ ≤ 0.3/√K;
+/// |pooled − 0.9| < 3.29 σ is the two-sided 99.9 % bound. Different seeds are independent.
+#[test]
+fn frame_centre_is_inside_ce90_ninety_percent_of_the_time() {
+    const SEEDS: u64 = 50;
+    let mut fractions = Vec::new();
+    let (mut inside, mut total) = (0, 0);
+    for name in ["tower-crane", "helicopter-orbit"] {
+        let mut ce = 0.0;
+        for seed in 1..=SEEDS {
+            let (i, n, c) = ce90_run(name, 1000 + seed, 3);
+            assert!(n > 30, "{name} seed {seed}: {n} frame centres");
+            fractions.push(i as f64 / n as f64);
+            inside += i;
+            total += n;
+            ce += c / SEEDS as f64;
+        }
+        println!("{name}: mean CE90 {ce:.4} m");
+    }
+    let k = fractions.len() as f64;
+    let pooled = fractions.iter().sum::<f64>() / k;
+    let bound = 3.29 * 0.3 / k.sqrt();
+    println!(
+        "CE90: {inside} of {total} frame centres inside ({:.3}); per-run mean {pooled:.3} over {k} \
+         runs, bound ±{bound:.3}; per-run fractions {fractions:.2?}",
+        inside as f64 / total as f64
+    );
+    assert!((pooled - 0.9).abs() < bound, "pooled fraction {pooled:.3}, bound ±{bound:.3}");
 }

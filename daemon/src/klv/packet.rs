@@ -39,12 +39,19 @@
 //!   the `[target]` surface with georef's rigorous [`locate_pixel`] from the EO's camera pose —
 //!   the same intersection as `?LOCATE`. A ray that misses the surface leaves its tags out.
 //! * **Slant range** (21): camera to frame centre.
+//! * **Target location** (40, 41; 42 when the undulation is known, as MSL) = the crosshair =
+//!   the frame centre, with its error estimates from georef's `locate_with_covariance` (the
+//!   EO's 6×6 pose covariance, `[target] pixel_sigma_px` and `height_sigma_m`, the same
+//!   propagation as TARGET): **CE90** (45) is the radius of the circle about the located point
+//!   that holds 90 % of the horizontal error distribution N(0, C), C the north/east 2×2 block —
+//!   computed for the ellipse ([`ce90_m`]), not as 2.146 σ of a circular one; **LE90** (46) is
+//!   1.6449 σ_up (the two-sided 90 % point of a normal). Both saturate at the tags' 4095 m.
 //! * **Security** (48): ST 0102 UNCLASSIFIED with the `[outputs.klv]` country; **version** (65): 19.
 
 use georef::attitude::{body_to_local, ecef_from_ned};
 use georef::camera::CameraModel;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel, locate_with_covariance};
+use nalgebra::{Matrix2, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::TargetConfig;
 use protocols::klv::st0102::SecurityLocalSet;
@@ -60,6 +67,53 @@ pub const GPS_EPOCH_MISP_US: u64 = 315_964_810_999_918;
 pub fn misp_time_us(gps_ns: i64) -> u64 {
     let us = i128::from(gps_ns.div_euclid(1000)) + i128::from(GPS_EPOCH_MISP_US);
     u64::try_from(us.max(0)).unwrap_or(0)
+}
+
+/// The two-sided 90 % point of the standard normal: LE90 = `LE90_PER_SIGMA` · σ_up.
+pub const LE90_PER_SIGMA: f64 = 1.644_853_626_951_472_2;
+
+/// P(|x| ≤ r) for x ~ N(0, diag(λ₁, λ₂)) (λ₁ ≥ λ₂ > 0), in polar form: with
+/// a(θ) = cos²θ/λ₁ + sin²θ/λ₂, P = 1/(2π√(λ₁λ₂)) ∫₀^2π (1 − exp(−r² a(θ)/2)) / a(θ) dθ.
+/// The integrand is smooth and periodic, so the trapezoid rule converges geometrically; 256
+/// nodes over a quarter period (the integrand's symmetry) are exact to < 1e-12 for axis
+/// ratios up to 10⁴.
+fn p_inside(l1: f64, l2: f64, r: f64) -> f64 {
+    const N: usize = 256;
+    let mut sum = 0.0;
+    for k in 0..N {
+        let th = (k as f64 + 0.5) * std::f64::consts::FRAC_PI_2 / N as f64;
+        let a = th.cos().powi(2) / l1 + th.sin().powi(2) / l2;
+        sum += -(-r * r * a / 2.0).exp_m1() / a;
+    }
+    // Four quarter periods of width π/2, N nodes each.
+    4.0 * sum * (std::f64::consts::FRAC_PI_2 / N as f64)
+        / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt())
+}
+
+/// CE90 of a horizontal covariance (m²): the radius of the circle about the mean holding 90 %
+/// of N(0, C). Between the circular 2.1460 σ_max and the one-dimensional 1.6449 σ_max;
+/// found by bisection on [`p_inside`]. A degenerate C (σ_min below 10⁻⁴ σ_max) is taken as
+/// one-dimensional.
+pub fn ce90_m(c: &Matrix2<f64>) -> f64 {
+    let e = nalgebra::SymmetricEigen::new(*c).eigenvalues;
+    let (l1, l2) = (e[0].max(e[1]).max(0.0), e[0].min(e[1]).max(0.0));
+    if l1 == 0.0 || !l1.is_finite() {
+        return if l1 == 0.0 { 0.0 } else { f64::NAN };
+    }
+    let s1 = l1.sqrt();
+    if l2 < 1e-8 * l1 {
+        return LE90_PER_SIGMA * s1;
+    }
+    let (mut lo, mut hi) = (LE90_PER_SIGMA * s1, 2.146_0 * s1 * 1.001);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if p_inside(l1, l2, mid) < 0.9 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// The pixels a packet locates: the image centre, then the outer corners upper left, upper
@@ -166,6 +220,28 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
         p.frame_center_hae_m = Some(fh);
         p.frame_center_elevation_m = ctx.geoid_undulation_m.map(|n| fh - n);
         p.slant_range_m = Some((q - pose.position_ecef_m).norm());
+        // The crosshair is the frame centre: the target location, with its error estimates.
+        p.target_location_latitude_deg = p.frame_center_latitude_deg;
+        p.target_location_longitude_deg = p.frame_center_longitude_deg;
+        p.target_location_elevation_m = p.frame_center_elevation_m;
+        if let Ok(lp) = locate_with_covariance(
+            &ell,
+            c,
+            &pose,
+            &eo.covariance_matrix(),
+            px[0][0],
+            px[0][1],
+            ctx.target.pixel_sigma_px,
+            ctx.target.height_m,
+            ctx.target.height_sigma_m,
+        ) {
+            let cv = lp.covariance_ned_m2;
+            let h = Matrix2::new(cv[(0, 0)], cv[(0, 1)], cv[(1, 0)], cv[(1, 1)]);
+            let ce = ce90_m(&h);
+            let le = LE90_PER_SIGMA * cv[(2, 2)].max(0.0).sqrt();
+            p.target_error_estimate_ce90_m = ce.is_finite().then_some(ce);
+            p.target_error_estimate_le90_m = le.is_finite().then_some(le);
+        }
     }
     for (i, uv) in px[1..].iter().enumerate() {
         if let Some((_, (clat, clon, _))) = on_surface(uv[0], uv[1]) {
@@ -212,6 +288,43 @@ mod tests {
         assert_eq!(misp_time_us(gps_ns), 1_657_616_732_000_618);
         // Floor, also before the epoch.
         assert_eq!(misp_time_us(-1), 315_964_810_999_917);
+    }
+
+    #[test]
+    fn ce90_of_circles_lines_and_ellipses() {
+        // Circular: r = σ √(−2 ln 0.1) = 2.1460 σ; one-dimensional: 1.6449 σ.
+        let circ = ce90_m(&Matrix2::new(4.0, 0.0, 0.0, 4.0));
+        assert!((circ - 2.0 * (-2.0 * 0.1f64.ln()).sqrt()).abs() < 1e-9, "{circ}");
+        let line = ce90_m(&Matrix2::new(9.0, 0.0, 0.0, 0.0));
+        assert!((line - 3.0 * LE90_PER_SIGMA).abs() < 1e-12, "{line}");
+        // Rotation does not matter.
+        let (a, b) = (ce90_m(&Matrix2::new(5.0, 0.0, 0.0, 1.0)), {
+            let r = nalgebra::Rotation2::new(0.7).into_inner();
+            ce90_m(&(r * Matrix2::new(5.0, 0.0, 0.0, 1.0) * r.transpose()))
+        });
+        assert!((a - b).abs() < 1e-9, "{a} {b}");
+        // σ = (√5, 1): against 2·10⁶ independent samples of a fixed-seed generator
+        // (Box–Muller on a 64-bit xorshift, one sample per pair of uniforms). The fraction
+        // inside the computed radius has binomial σ √(0.09/2e6) = 2.1e-4; 5σ = 1.1e-3.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut uni = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let n = 2_000_000;
+        let mut inside = 0usize;
+        for _ in 0..n {
+            let (u1, u2) = (uni(), uni());
+            let rr = (-2.0 * u1.ln()).sqrt();
+            let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+            let (e, nn) = (rr * c * 5f64.sqrt(), rr * s);
+            inside += usize::from(e * e + nn * nn <= a * a);
+        }
+        let f = inside as f64 / n as f64;
+        assert!((f - 0.9).abs() < 1.1e-3, "fraction inside CE90 {f}");
+        assert!(a > LE90_PER_SIGMA * 5f64.sqrt() && a < 2.146 * 5f64.sqrt(), "{a}");
     }
 
     #[test]

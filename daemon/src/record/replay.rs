@@ -239,7 +239,7 @@ pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayRep
 
 /// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's).
 fn klv_stream(config: &Config, cfg: &PipelineConfig) -> KlvStream {
-    KlvStream::new(cfg.camera.clone(), config.target, config.outputs.klv.clone())
+    KlvStream::new(cfg.camera, config.target, config.outputs.klv.clone())
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline

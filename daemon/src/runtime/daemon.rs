@@ -120,14 +120,14 @@ enum Fusion {
     Plain {
         pipeline: Box<Pipeline>,
         out: Vec<Output>,
-        klv: Option<KlvStream>,
+        klv: Option<Box<KlvStream>>,
         klv_out: Vec<KlvPacket>,
     },
 }
 
 /// The KLV stream of a configuration.
 fn klv_stream(config: &Config, camera: &georef::camera::CameraModel) -> KlvStream {
-    KlvStream::new(camera.clone(), config.target, config.outputs.klv.clone())
+    KlvStream::new(*camera, config.target, config.outputs.klv.clone())
 }
 
 impl Fusion {
@@ -135,7 +135,11 @@ impl Fusion {
         let pod = crate::service::pipeline_config::from_config(config)?;
         let pipeline = Pipeline::new(&pod)?;
         if !config.recording.enabled {
-            let klv = config.outputs.klv.has_destination().then(|| klv_stream(config, &pod.camera));
+            let klv = config
+                .outputs
+                .klv
+                .has_destination()
+                .then(|| Box::new(klv_stream(config, &pod.camera)));
             return Ok(Fusion::Plain {
                 pipeline: Box::new(pipeline),
                 out: Vec::new(),
@@ -168,7 +172,7 @@ impl Fusion {
         if let Fusion::Plain { klv, .. } = self {
             *klv = if config.outputs.klv.has_destination() {
                 let pod = crate::service::pipeline_config::from_config(config)?;
-                Some(klv_stream(config, &pod.camera))
+                Some(Box::new(klv_stream(config, &pod.camera)))
             } else {
                 None
             };

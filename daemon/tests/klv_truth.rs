@@ -125,11 +125,17 @@ fn run(name: &str, duration_s: i64) -> Figures {
         names: &names,
         geoid_undulation_m: Some(s.site.geoid_undulation_m),
     };
+    let t0 = std::time::Instant::now();
     let packets: Vec<UasDatalink> = eos.iter().map(|e| uas_datalink(e, &ctx)).collect();
     let mut bytes = Vec::new();
     for p in &packets {
         p.encode(&mut bytes);
     }
+    // Printed, not asserted (a shared machine): what one exposure's packet costs.
+    println!(
+        "{name}: {:.1} µs per packet (uas_datalink + encode)",
+        t0.elapsed().as_secs_f64() * 1e6 / packets.len() as f64
+    );
 
     // protocols' decoder: checksums, time stamps at the frame period.
     let period_us = cfg.engine.options.exposure.frame_period_ns / 1000;

@@ -72,28 +72,33 @@ pub fn misp_time_us(gps_ns: i64) -> u64 {
 /// The two-sided 90 % point of the standard normal: LE90 = `LE90_PER_SIGMA` · σ_up.
 pub const LE90_PER_SIGMA: f64 = 1.644_853_626_951_472_2;
 
-/// P(|x| ≤ r) for x ~ N(0, diag(λ₁, λ₂)) (λ₁ ≥ λ₂ > 0), in polar form: with
-/// a(θ) = cos²θ/λ₁ + sin²θ/λ₂, P = 1/(2π√(λ₁λ₂)) ∫₀^2π (1 − exp(−r² a(θ)/2)) / a(θ) dθ.
-/// The integrand is smooth and periodic, so the trapezoid rule converges geometrically; 256
-/// nodes over a quarter period (the integrand's symmetry) are exact to < 1e-12 for axis
-/// ratios up to 10⁴.
-fn p_inside(l1: f64, l2: f64, r: f64) -> f64 {
-    const N: usize = 256;
-    let mut sum = 0.0;
-    for k in 0..N {
-        let th = (k as f64 + 0.5) * std::f64::consts::FRAC_PI_2 / N as f64;
-        let a = th.cos().powi(2) / l1 + th.sin().powi(2) / l2;
-        sum += -(-r * r * a / 2.0).exp_m1() / a;
+/// P(|x| ≤ r) for x ~ N(0, diag(λ₁, λ₂)) (λ₁ ≥ λ₂ > 0) and its derivative in r, in polar
+/// form: with a(θ) = cos²θ/λ₁ + sin²θ/λ₂,
+/// P = 1/(2π√(λ₁λ₂)) ∫₀^2π (1 − exp(−r² a(θ)/2)) / a(θ) dθ and
+/// dP/dr = r/(2π√(λ₁λ₂)) ∫₀^2π exp(−r² a(θ)/2) dθ, by the midpoint rule over a quarter
+/// period (the integrands' symmetry) on `nodes` = (cos²θ, sin²θ). The integrands are smooth
+/// and periodic, so the rule converges geometrically once the nodes resolve the peak of width
+/// ~σ₂/σ₁ at θ = 90°: 32·σ₁/σ₂ nodes (at least 64) give CE90 to 1e-12 relative for σ₁/σ₂ ≤ 100
+/// (checked against 40 000 nodes).
+fn p_inside(l1: f64, l2: f64, r: f64, nodes: &[(f64, f64)]) -> (f64, f64) {
+    let h = std::f64::consts::FRAC_PI_2 / nodes.len() as f64;
+    let (mut p, mut d) = (0.0, 0.0);
+    for &(c2, s2) in nodes {
+        let a = c2 / l1 + s2 / l2;
+        let e = (-r * r * a / 2.0).exp();
+        p += (1.0 - e) / a;
+        d += e;
     }
-    // Four quarter periods of width π/2, N nodes each.
-    4.0 * sum * (std::f64::consts::FRAC_PI_2 / N as f64)
-        / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt())
+    // Four quarter periods.
+    let k = 4.0 * h / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt());
+    (p * k, d * k * r)
 }
 
 /// CE90 of a horizontal covariance (m²): the radius of the circle about the mean holding 90 %
-/// of N(0, C). Between the circular 2.1460 σ_max and the one-dimensional 1.6449 σ_max;
-/// found by bisection on [`p_inside`]. A degenerate C (σ_min below 10⁻⁴ σ_max) is taken as
-/// one-dimensional.
+/// of N(0, C). It lies between the one-dimensional 1.6449 σ_max and the circular 2.1460 σ_max;
+/// Newton's method on [`p_inside`] inside that bracket (a step leaving the bracket bisects
+/// instead) converges in about five steps. Beyond σ_max/σ_min = 100 the one-dimensional value
+/// is taken: it is then low by less than 3.1e-5 relative (at 100: 1.644854 vs 1.644884 σ_max).
 pub fn ce90_m(c: &Matrix2<f64>) -> f64 {
     let e = nalgebra::SymmetricEigen::new(*c).eigenvalues;
     let (l1, l2) = (e[0].max(e[1]).max(0.0), e[0].min(e[1]).max(0.0));
@@ -101,19 +106,34 @@ pub fn ce90_m(c: &Matrix2<f64>) -> f64 {
         return if l1 == 0.0 { 0.0 } else { f64::NAN };
     }
     let s1 = l1.sqrt();
-    if l2 < 1e-8 * l1 {
+    if l2 < 1e-4 * l1 {
         return LE90_PER_SIGMA * s1;
     }
-    let (mut lo, mut hi) = (LE90_PER_SIGMA * s1, 2.146_0 * s1 * 1.001);
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if p_inside(l1, l2, mid) < 0.9 {
-            lo = mid;
+    let n = ((32.0 * (l1 / l2).sqrt()).ceil() as usize).clamp(64, 3200);
+    let h = std::f64::consts::FRAC_PI_2 / n as f64;
+    let nodes: Vec<(f64, f64)> = (0..n)
+        .map(|k| {
+            let (sn, cs) = ((k as f64 + 0.5) * h).sin_cos();
+            (cs * cs, sn * sn)
+        })
+        .collect();
+    let (mut lo, mut hi) = (LE90_PER_SIGMA * s1, 2.146 * s1 * 1.001);
+    let mut r = lo + (hi - lo) * (l2 / l1).sqrt();
+    for _ in 0..50 {
+        let (p, dp) = p_inside(l1, l2, r, &nodes);
+        if p < 0.9 {
+            lo = r;
         } else {
-            hi = mid;
+            hi = r;
         }
+        let newton = r - (p - 0.9) / dp;
+        let next = if newton > lo && newton < hi { newton } else { 0.5 * (lo + hi) };
+        if (next - r).abs() <= 1e-10 * s1 {
+            return next;
+        }
+        r = next;
     }
-    0.5 * (lo + hi)
+    r
 }
 
 /// The pixels a packet locates: the image centre, then the outer corners upper left, upper
@@ -297,6 +317,11 @@ mod tests {
         assert!((circ - 2.0 * (-2.0 * 0.1f64.ln()).sqrt()).abs() < 1e-9, "{circ}");
         let line = ce90_m(&Matrix2::new(9.0, 0.0, 0.0, 0.0));
         assert!((line - 3.0 * LE90_PER_SIGMA).abs() < 1e-12, "{line}");
+        // σ ratio 100 (integrated) and 30: a reference computed with 40 000 nodes (σ₁ = 1).
+        let r100 = ce90_m(&Matrix2::new(1.0, 0.0, 0.0, 1e-4));
+        assert!((r100 - 1.644_884_026_594_045).abs() < 1e-9, "{r100}");
+        let r30 = ce90_m(&Matrix2::new(1.0, 0.0, 0.0, 1.0 / 900.0));
+        assert!((r30 - 1.645_191_603_318_535).abs() < 1e-9, "{r30}");
         // Rotation does not matter.
         let (a, b) = (ce90_m(&Matrix2::new(5.0, 0.0, 0.0, 1.0)), {
             let r = nalgebra::Rotation2::new(0.7).into_inner();
@@ -324,6 +349,13 @@ mod tests {
         }
         let f = inside as f64 / n as f64;
         assert!((f - 0.9).abs() < 1.1e-3, "fraction inside CE90 {f}");
+        // The packet's cost (printed, not asserted: the machine is shared).
+        let t0 = std::time::Instant::now();
+        let mut acc = 0.0;
+        for i in 0..1000 {
+            acc += ce90_m(&Matrix2::new(5.0 + f64::from(i) * 1e-3, 0.3, 0.3, 1.0));
+        }
+        println!("ce90_m: {:.2} µs per call ({acc:.1})", t0.elapsed().as_secs_f64() * 1e3);
         assert!(a > LE90_PER_SIGMA * 5f64.sqrt() && a < 2.146 * 5f64.sqrt(), "{a}");
     }
 

@@ -13,6 +13,7 @@
 //! | [`candump`] | — | can-utils `candump -l` log lines |
 //! | [`klv`] | — (video metadata out) | MISB KLV: ST 0601 UAS Datalink LS, ST 0102, ST 0903 VMTI, ST 1201 IMAPB |
 //! | [`pulse`] | — | the camera/PPS pulse event common to every pulse source |
+//! | [`visca`] | zoom camera block | Sony VISCA over serial and over IP (UDP) |
 //!
 //! Streaming framers follow the `feed(bytes)` / `poll()` pattern: bytes go in as they arrive, typed
 //! frames or events come out, garbage is skipped and counted, and the framer resyncs on its own.
@@ -26,3 +27,4 @@ pub mod nmea;
 pub mod novatel;
 pub mod pulse;
 pub mod trigger;
+pub mod visca;

@@ -263,6 +263,11 @@ impl Sequencer {
         Sequencer::default()
     }
 
+    /// Numbering that continues from `next` (a controller that resumes a session).
+    pub fn starting_at(next: u32) -> Sequencer {
+        Sequencer { next, last: None }
+    }
+
     /// The number for a new message.
     pub fn take(&mut self) -> u32 {
         let n = self.next;

@@ -25,6 +25,7 @@
 //! | [`run`], [`pty_link`] | real time over ptys behind stable symlinks (`podsim run`) |
 //! | [`can_sink`], [`host_sync_bus`] | `run`'s CAN endpoint; the real-time bus answering the host's SYNC |
 //! | [`replay`] | captures or emitted streams over a pty (`podsim replay`) |
+//! | [`zoom`], [`zoom_pty`] | the zoom lens truth, its motor and program, the VISCA camera block; on a pty in `run` |
 //!
 //! Geodesy is podsim's own small WGS84 module ([`geodesy`]); the workspace `georef` crate could
 //! replace it (geodesy primitives are the one thing podsim may share with the daemon), but the
@@ -55,3 +56,5 @@ pub mod trajectory;
 pub mod truth;
 pub mod wire;
 pub mod world;
+pub mod zoom;
+pub mod zoom_pty;

@@ -117,6 +117,23 @@ impl PtyLink {
         self.plug()
     }
 
+    /// Reads what the host has written, waiting at most `timeout_ms` for the first byte;
+    /// returns 0 when nothing came (or the link is unplugged).
+    pub fn read_timeout(&mut self, buf: &mut [u8], timeout_ms: u16) -> usize {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        use std::io::Read;
+        let Some(m) = self.master.as_mut() else { return 0 };
+        let mut fds = [PollFd::new(m.as_fd(), PollFlags::POLLIN)];
+        match poll(&mut fds, PollTimeout::from(timeout_ms)) {
+            Ok(n) if n > 0 => {}
+            _ => return 0,
+        }
+        match m.read(buf) {
+            Ok(n) => n,
+            Err(_) => 0,
+        }
+    }
+
     /// Write bytes now; returns how many were accepted (the rest is counted as overrun).
     pub fn write(&mut self, bytes: &[u8]) -> usize {
         let Some(m) = self.master.as_mut() else { return 0 };

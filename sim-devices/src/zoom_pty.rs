@@ -1,0 +1,165 @@
+//! The VISCA zoom camera ([`crate::zoom::ViscaCamera`]) on a pty in real time, and its truth
+//! file `zoom.csv`.
+//!
+//! The server reads the host's bytes as they come, hands them to the camera with the instant
+//! they were read (on the scenario's GPS timebase: `gps = start_gps + (mono − mono0)`), and
+//! writes each reply to the pty when its last byte has left the emulated camera (its
+//! `end_ns`). Every reply gets a truth row; after the run, [`write_exposure_rows`] adds one row
+//! per exposure from `exposures.csv`, evaluated on the motor's exact trajectory.
+//!
+//! `zoom.csv` columns: `kind` (`reply` or `exposure`), `index` (reply number from 0, or the
+//! exposure index), `t_gps_ns` (reply: when the camera sampled the lens; exposure: mid-exposure
+//! time), `end_gps_ns` (reply: its last byte left the camera; exposure: empty),
+//! `written_host_ns` (reply: `CLOCK_MONOTONIC` when it was written to the pty), `packet`
+//! (reply bytes, hex), `zoom_position` (true encoder position at `t_gps_ns`, fractional while
+//! moving), `zoom_rate_per_s`, `f_mm`, `cx_px`, `cy_px`, `k1`, `k2`, `focus_position`.
+
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use drivers::clock::monotonic_ns;
+
+use crate::pty_link::PtyLink;
+use crate::zoom::{Outgoing, ViscaCamera};
+
+/// The header of `zoom.csv`.
+pub const ZOOM_HEADER: &str = "kind,index,t_gps_ns,end_gps_ns,written_host_ns,packet,\
+zoom_position,zoom_rate_per_s,f_mm,cx_px,cy_px,k1,k2,focus_position";
+
+/// The image geometry the principal point is given in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Image {
+    /// Image centre + `[camera] principal_offset_px`, px.
+    pub principal_base_px: [f64; 2],
+}
+
+/// Writes one truth row.
+fn row(
+    w: &mut impl Write,
+    cam: &ViscaCamera,
+    img: Image,
+    kind: &str,
+    index: u64,
+    t_ns: i64,
+    tail: (Option<i64>, Option<i64>, Option<&[u8]>),
+) -> std::io::Result<()> {
+    let z = cam.motor.position_at(t_ns);
+    let lens = cam.spec().lens_at(z);
+    let opt = |v: Option<i64>| v.map_or(String::new(), |v| v.to_string());
+    let hex = tail.2.map_or(String::new(), |b| {
+        b.iter().map(|x| format!("{x:02X}")).collect::<Vec<_>>().join(" ")
+    });
+    writeln!(
+        w,
+        "{kind},{index},{t_ns},{},{},{hex},{z:.4},{:.4},{:.9},{:.6},{:.6},{:.9},{:.9},{}",
+        opt(tail.0),
+        opt(tail.1),
+        cam.motor.rate_at(t_ns),
+        lens.f_mm,
+        img.principal_base_px[0] + lens.principal_wander_px[0],
+        img.principal_base_px[1] + lens.principal_wander_px[1],
+        lens.k1,
+        lens.k2,
+        cam.focus_at(t_ns),
+    )
+}
+
+/// What a [`serve`] run did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ServeSummary {
+    /// Bytes read from the host.
+    pub bytes_in: u64,
+    /// Replies written.
+    pub replies: u64,
+    /// Packets received that decoded / that were rejected.
+    pub received: (u64, u64),
+}
+
+/// Serves `cam` on `link` until `end_gps_ns` (if any) or `stop`; `mono0` is the
+/// `CLOCK_MONOTONIC` of `start_gps_ns`. Writes `zoom.csv` into `truth_dir` and returns the
+/// camera (its motor is the truth for [`write_exposure_rows`]).
+pub fn serve(
+    mut cam: ViscaCamera,
+    link: &mut PtyLink,
+    img: Image,
+    start_gps_ns: i64,
+    mono0: i64,
+    end_gps_ns: Option<i64>,
+    stop: &AtomicBool,
+    truth_dir: &Path,
+) -> std::io::Result<(ViscaCamera, ServeSummary)> {
+    let mut w = BufWriter::new(File::create(truth_dir.join("zoom.csv"))?);
+    writeln!(w, "{ZOOM_HEADER}")?;
+    let gps = |mono: i64| start_gps_ns + (mono - mono0);
+    let mono = |gps: i64| mono0 + (gps - start_gps_ns);
+    let mut queue: VecDeque<Outgoing> = VecDeque::new();
+    let mut sum = ServeSummary::default();
+    let mut buf = [0u8; 256];
+    loop {
+        let now = monotonic_ns();
+        if stop.load(Ordering::SeqCst) || end_gps_ns.is_some_and(|e| gps(now) >= e) {
+            break;
+        }
+        queue.extend(cam.poll_due(gps(now)));
+        // Due replies first, in the order the camera sends them.
+        while let Some(o) = queue.front().copied() {
+            if mono(o.end_ns) > monotonic_ns() {
+                break;
+            }
+            queue.pop_front();
+            let written = monotonic_ns();
+            link.write(o.packet.as_bytes());
+            let tail = (Some(o.end_ns), Some(written), Some(o.packet.as_bytes()));
+            row(&mut w, &cam, img, "reply", sum.replies, o.sample_ns, tail)?;
+            sum.replies += 1;
+        }
+        let next = queue.front().map(|o| o.end_ns).into_iter().chain(cam.next_due_ns()).min();
+        let wait_ms = next.map_or(20, |t| ((mono(t) - monotonic_ns()).max(0) / 1_000_000).min(20));
+        let n = link.read_timeout(&mut buf, wait_ms as u16);
+        if n > 0 {
+            let t = gps(monotonic_ns());
+            sum.bytes_in += n as u64;
+            // The camera's line is serial: its packets come out in end-time order.
+            queue.extend(cam.receive(t, &buf[..n]));
+        } else {
+            cam.advance(gps(monotonic_ns()));
+        }
+    }
+    w.flush()?;
+    sum.received = cam.received;
+    Ok((cam, sum))
+}
+
+/// Appends one `exposure` row per line of `truth_dir/exposures.csv` (its `index` and
+/// `mid_gps_ns` columns) to `truth_dir/zoom.csv`.
+pub fn write_exposure_rows(
+    truth_dir: &Path,
+    cam: &ViscaCamera,
+    img: Image,
+) -> std::io::Result<u64> {
+    let ex = BufReader::new(File::open(truth_dir.join("exposures.csv"))?);
+    let mut lines = ex.lines();
+    let header = lines.next().transpose()?.unwrap_or_default();
+    let col = |name: &str| header.split(',').position(|c| c == name);
+    let (Some(ci), Some(cm)) = (col("index"), col("mid_gps_ns")) else {
+        return Err(std::io::Error::other("exposures.csv lacks index/mid_gps_ns"));
+    };
+    let mut w = BufWriter::new(File::options().append(true).open(truth_dir.join("zoom.csv"))?);
+    let mut n = 0;
+    for l in lines {
+        let l = l?;
+        let f: Vec<&str> = l.split(',').collect();
+        let (Some(Ok(i)), Some(Ok(t))) =
+            (f.get(ci).map(|s| s.parse::<u64>()), f.get(cm).map(|s| s.parse::<i64>()))
+        else {
+            continue;
+        };
+        row(&mut w, cam, img, "exposure", i, t, (None, None, None))?;
+        n += 1;
+    }
+    w.flush()?;
+    Ok(n)
+}

@@ -128,10 +128,7 @@ impl PtyLink {
             Ok(n) if n > 0 => {}
             _ => return 0,
         }
-        match m.read(buf) {
-            Ok(n) => n,
-            Err(_) => 0,
-        }
+        m.read(buf).unwrap_or_default()
     }
 
     /// Write bytes now; returns how many were accepted (the rest is counted as overrun).

@@ -28,6 +28,8 @@ pub mod streams {
     pub const GNSS_LINK: u64 = 7;
     /// Host read latency jitter.
     pub const HOST_RX: u64 = 8;
+    /// VISCA camera reply jitter.
+    pub const ZOOM: u64 = 9;
 }
 
 /// The device models of one run, stepped window by window (shared by `emit` and `run`).

@@ -95,6 +95,10 @@ pub struct Ready {
     pub gnss_link: PathBuf,
     /// The pty the GNSS link points at.
     pub gnss_pty: Option<PathBuf>,
+    /// VISCA camera pty symlink (with `[camera.zoom]`).
+    pub camera_link: Option<PathBuf>,
+    /// The pty the camera link points at.
+    pub camera_pty: Option<PathBuf>,
     /// The CAN transport as in `rig.json` (`{"transport": "datagram", "bus_dir": …}` or
     /// `{"transport": "socketcan", "iface": …}`; null without a CAN sink).
     pub can: serde_json::Value,
@@ -129,6 +133,8 @@ pub struct RunSummary {
     pub can_frames: u64,
     /// The real-time bus's counters (`can.sync_from_host` only).
     pub host_sync: crate::host_sync_bus::HostSyncCounts,
+    /// The VISCA camera's counters (`[camera.zoom]` only).
+    pub zoom: crate::zoom_pty::ServeSummary,
 }
 
 enum Action {
@@ -174,6 +180,7 @@ pub fn write_rig_file(
     let rig = serde_json::json!({
         "pos": t.pos_link,
         "gnss": t.gnss_link,
+        "camera": world.scenario.camera.zoom.as_ref().map(|_| &t.camera_link),
         "can": can,
         "sync_from_host": world.scenario.can.sync_from_host,
         "truth_dir": truth_dir,
@@ -219,6 +226,21 @@ pub fn run_with_ready(
         [PtyLink::open(Path::new(&t.pos_link))?, PtyLink::open(Path::new(&t.gnss_link))?];
     std::fs::create_dir_all(&opts.truth_dir)?;
     let start = world.start_gps_ns;
+    // The VISCA zoom camera: its own pty and thread.
+    let cam = &world.scenario.camera;
+    let zoom_img = crate::zoom_pty::Image {
+        principal_base_px: [
+            f64::from(cam.width_px) / 2.0 + cam.principal_offset_px[0],
+            f64::from(cam.height_px) / 2.0 + cam.principal_offset_px[1],
+        ],
+    };
+    let zoom_cam = cam.zoom.as_ref().map(|z| {
+        crate::zoom::ViscaCamera::new(z, start, rng_for(world.scenario.seed, streams::ZOOM))
+    });
+    let mut zoom_link = match zoom_cam {
+        Some(_) => Some(PtyLink::open(Path::new(&t.camera_link))?),
+        None => None,
+    };
     let host_sync = world.scenario.can.sync_from_host;
     anyhow::ensure!(
         !host_sync || can.is_some(),
@@ -236,6 +258,8 @@ pub fn run_with_ready(
         pos_pty: links[0].slave_path().map(Path::to_path_buf),
         gnss_link: PathBuf::from(&t.gnss_link),
         gnss_pty: links[1].slave_path().map(Path::to_path_buf),
+        camera_link: zoom_link.as_ref().map(|_| PathBuf::from(&t.camera_link)),
+        camera_pty: zoom_link.as_ref().and_then(|l| l.slave_path().map(Path::to_path_buf)),
         can: can_desc,
         sync_from_host: host_sync,
         truth_dir: opts.truth_dir.clone(),
@@ -297,6 +321,7 @@ pub fn run_with_ready(
     let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<(i64, Action)>>(8);
     let truth_dir = opts.truth_dir.clone();
     let mut sum = RunSummary::default();
+    let mut zoom_done = None;
     on_ready(&ready);
 
     std::thread::scope(|scope| -> anyhow::Result<()> {
@@ -308,6 +333,13 @@ pub fn run_with_ready(
         let bus_thread = bus.map(|b| {
             let truth_dir = &truth_dir;
             scope.spawn(move || b.run(bus_rx, end, truth_dir, &STOP))
+        });
+        let zoom_thread = zoom_cam.zip(zoom_link.as_mut()).map(|(c, l)| {
+            let truth_dir = &truth_dir;
+            scope.spawn(move || {
+                let clock = crate::zoom_pty::Clock { start_gps_ns: start, mono0, end_gps_ns: end };
+                crate::zoom_pty::serve(c, l, zoom_img, clock, &STOP, truth_dir)
+            })
         });
         let mut last_flush_ns = monotonic_ns();
         loop {
@@ -366,8 +398,17 @@ pub fn run_with_ready(
             sum.can_frames += counts.frames_sent;
             sum.host_sync = counts;
         }
+        if let Some(z) = zoom_thread {
+            let (cam, counts) =
+                z.join().map_err(|_| anyhow::anyhow!("VISCA camera thread panicked"))??;
+            sum.zoom = counts;
+            zoom_done = Some(cam);
+        }
         Ok(())
     })?;
+    if let Some(cam) = &zoom_done {
+        crate::zoom_pty::write_exposure_rows(&opts.truth_dir, cam, zoom_img)?;
+    }
     STOP.store(false, Ordering::SeqCst);
     for (w, _, _) in &mut times {
         w.flush()?;

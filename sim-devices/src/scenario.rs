@@ -258,6 +258,10 @@ pub struct CameraSpec {
     /// σ of the simulated image measurement noise, px.
     #[serde(default = "d_obs_sigma")]
     pub observation_sigma_px: f64,
+    /// A zoom lens read back and driven over VISCA (`[camera.zoom]`, see [`crate::zoom`]);
+    /// absent: the fixed lens above.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zoom: Option<crate::zoom::ZoomSpec>,
 }
 
 fn d_obs_sigma() -> f64 {
@@ -766,6 +770,9 @@ pub struct Transports {
     /// Stable symlink path of the GNSS pty in `run`.
     #[serde(default = "d_gnss_link")]
     pub gnss_link: String,
+    /// Stable symlink path of the VISCA camera pty in `run` (with `[camera.zoom]`).
+    #[serde(default = "d_camera_link")]
+    pub camera_link: String,
     /// Directory of the datagram CAN bus (`drivers::can::datagram`) in `run`.
     #[serde(default = "d_can_bus")]
     pub can_bus_dir: String,
@@ -789,6 +796,9 @@ fn d_pos_link() -> String {
 }
 fn d_gnss_link() -> String {
     "/tmp/podsim/gnss".into()
+}
+fn d_camera_link() -> String {
+    "/tmp/podsim/camera".into()
 }
 fn d_can_bus() -> String {
     "/tmp/podsim/canbus".into()
@@ -1060,6 +1070,11 @@ impl Scenario {
         }
         if self.camera.exposure_us * 1e-6 * self.camera.fps >= 1.0 {
             return bad("camera.exposure_us is longer than the frame period".into());
+        }
+        if let Some(z) = &self.camera.zoom
+            && let Err(e) = z.check()
+        {
+            return bad(e);
         }
         if !(self.pos.rate_hz > 0.0 && self.pos.rate_hz <= 1000.0) {
             return bad(format!("pos.rate_hz {} must be in (0, 1000]", self.pos.rate_hz));

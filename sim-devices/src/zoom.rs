@@ -187,10 +187,10 @@ impl ZoomSpec {
         }
         let mut last = f64::NEG_INFINITY;
         for s in &self.program {
-            if !(s.at_s >= last) || s.position > TELE_POSITION {
+            if s.at_s.is_nan() || s.at_s < last || s.position > TELE_POSITION {
                 return Err("camera.zoom.program: steps in time order, position ≤ 0x4000".into());
             }
-            if s.speed_per_s.is_some_and(|v| !(v > 0.0)) {
+            if s.speed_per_s.is_some_and(|v| v.is_nan() || v <= 0.0) {
                 return Err("camera.zoom.program: speed_per_s must be > 0".into());
             }
             last = s.at_s;
@@ -277,7 +277,7 @@ impl Motor {
     pub fn new(t0_ns: i64, position: u16, max_speed_per_s: f64) -> Motor {
         let p = f64::from(position);
         Motor {
-            segments: vec![Segment { t0_ns: t0_ns, p0: p, target: p, speed_per_s: 1.0 }],
+            segments: vec![Segment { t0_ns, p0: p, target: p, speed_per_s: 1.0 }],
             max_speed_per_s,
         }
     }
@@ -335,6 +335,9 @@ pub struct Outgoing {
     pub sample_ns: i64,
     /// When its last byte has left the camera, ns.
     pub end_ns: i64,
+    /// When the request it answers had arrived (its last byte), ns; `None` for a completion
+    /// that fell due on its own.
+    pub request_ns: Option<i64>,
     /// The packet.
     pub packet: Packet,
     /// The zoom position sampled for an inquiry answer (zoom and focus inquiries).
@@ -451,6 +454,7 @@ impl ViscaCamera {
             let t = arrived_ns + self.timing.latency_ns + jitter;
             self.flush_due(t, &mut out);
             self.advance(t);
+            let answers_from = out.len();
             match w {
                 Ok(m) => {
                     self.received.0 += 1;
@@ -465,13 +469,22 @@ impl ViscaCamera {
                     self.error(t, socket(0), kind, &mut out);
                 }
             }
+            for o in &mut out[answers_from..] {
+                o.request_ns = Some(arrived_ns);
+            }
         }
         out
     }
 
     fn send(&mut self, t_ns: i64, packet: Packet, zoom: Option<f64>, out: &mut Vec<Outgoing>) {
         let slot = self.tx.send(t_ns, packet.as_bytes().len());
-        out.push(Outgoing { sample_ns: t_ns, end_ns: slot.end_ns, packet, zoom_position: zoom });
+        out.push(Outgoing {
+            sample_ns: t_ns,
+            end_ns: slot.end_ns,
+            request_ns: None,
+            packet,
+            zoom_position: zoom,
+        });
     }
 
     fn reply(&mut self, t_ns: i64, body: ReplyBody, out: &mut Vec<Outgoing>) {

@@ -9,7 +9,8 @@
 //!
 //! `zoom.csv` columns: `kind` (`reply` or `exposure`), `index` (reply number from 0, or the
 //! exposure index), `t_gps_ns` (reply: when the camera sampled the lens; exposure: mid-exposure
-//! time), `end_gps_ns` (reply: its last byte left the camera; exposure: empty),
+//! time), `request_gps_ns` (reply: when the last byte of the request it answers reached the
+//! camera; empty for a completion that fell due on its own), `end_gps_ns` (reply: its last byte left the camera; exposure: empty),
 //! `written_host_ns` (reply: `CLOCK_MONOTONIC` when it was written to the pty), `packet`
 //! (reply bytes, hex), `zoom_position` (true encoder position at `t_gps_ns`, fractional while
 //! moving), `zoom_rate_per_s`, `f_mm`, `cx_px`, `cy_px`, `k1`, `k2`, `focus_position`.
@@ -26,7 +27,7 @@ use crate::pty_link::PtyLink;
 use crate::zoom::{Outgoing, ViscaCamera};
 
 /// The header of `zoom.csv`.
-pub const ZOOM_HEADER: &str = "kind,index,t_gps_ns,end_gps_ns,written_host_ns,packet,\
+pub const ZOOM_HEADER: &str = "kind,index,t_gps_ns,request_gps_ns,end_gps_ns,written_host_ns,packet,\
 zoom_position,zoom_rate_per_s,f_mm,cx_px,cy_px,k1,k2,focus_position";
 
 /// The image geometry the principal point is given in.
@@ -34,6 +35,15 @@ zoom_position,zoom_rate_per_s,f_mm,cx_px,cy_px,k1,k2,focus_position";
 pub struct Image {
     /// Image centre + `[camera] principal_offset_px`, px.
     pub principal_base_px: [f64; 2],
+}
+
+/// The reply-only columns of a truth row.
+#[derive(Default)]
+struct ReplyCols<'a> {
+    request_ns: Option<i64>,
+    end_ns: Option<i64>,
+    written_host_ns: Option<i64>,
+    packet: Option<&'a [u8]>,
 }
 
 /// Writes one truth row.
@@ -44,19 +54,20 @@ fn row(
     kind: &str,
     index: u64,
     t_ns: i64,
-    tail: (Option<i64>, Option<i64>, Option<&[u8]>),
+    tail: ReplyCols<'_>,
 ) -> std::io::Result<()> {
     let z = cam.motor.position_at(t_ns);
     let lens = cam.spec().lens_at(z);
     let opt = |v: Option<i64>| v.map_or(String::new(), |v| v.to_string());
-    let hex = tail.2.map_or(String::new(), |b| {
+    let hex = tail.packet.map_or(String::new(), |b| {
         b.iter().map(|x| format!("{x:02X}")).collect::<Vec<_>>().join(" ")
     });
     writeln!(
         w,
-        "{kind},{index},{t_ns},{},{},{hex},{z:.4},{:.4},{:.9},{:.6},{:.6},{:.9},{:.9},{}",
-        opt(tail.0),
-        opt(tail.1),
+        "{kind},{index},{t_ns},{},{},{},{hex},{z:.4},{:.4},{:.9},{:.6},{:.6},{:.9},{:.9},{}",
+        opt(tail.request_ns),
+        opt(tail.end_ns),
+        opt(tail.written_host_ns),
         cam.motor.rate_at(t_ns),
         lens.f_mm,
         img.principal_base_px[0] + lens.principal_wander_px[0],
@@ -68,7 +79,7 @@ fn row(
 }
 
 /// What a [`serve`] run did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ServeSummary {
     /// Bytes read from the host.
     pub bytes_in: u64,
@@ -78,19 +89,28 @@ pub struct ServeSummary {
     pub received: (u64, u64),
 }
 
-/// Serves `cam` on `link` until `end_gps_ns` (if any) or `stop`; `mono0` is the
-/// `CLOCK_MONOTONIC` of `start_gps_ns`. Writes `zoom.csv` into `truth_dir` and returns the
-/// camera (its motor is the truth for [`write_exposure_rows`]).
+/// The run's timebase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Clock {
+    /// GPS time of the scenario start, ns.
+    pub start_gps_ns: i64,
+    /// `CLOCK_MONOTONIC` of the scenario start, ns.
+    pub mono0: i64,
+    /// Stop at this GPS time (None: at `stop` only).
+    pub end_gps_ns: Option<i64>,
+}
+
+/// Serves `cam` on `link` until the clock's end (if any) or `stop`. Writes `zoom.csv` into
+/// `truth_dir` and returns the camera (its motor is the truth for [`write_exposure_rows`]).
 pub fn serve(
     mut cam: ViscaCamera,
     link: &mut PtyLink,
     img: Image,
-    start_gps_ns: i64,
-    mono0: i64,
-    end_gps_ns: Option<i64>,
+    clock: Clock,
     stop: &AtomicBool,
     truth_dir: &Path,
 ) -> std::io::Result<(ViscaCamera, ServeSummary)> {
+    let Clock { start_gps_ns, mono0, end_gps_ns } = clock;
     let mut w = BufWriter::new(File::create(truth_dir.join("zoom.csv"))?);
     writeln!(w, "{ZOOM_HEADER}")?;
     let gps = |mono: i64| start_gps_ns + (mono - mono0);
@@ -112,7 +132,12 @@ pub fn serve(
             queue.pop_front();
             let written = monotonic_ns();
             link.write(o.packet.as_bytes());
-            let tail = (Some(o.end_ns), Some(written), Some(o.packet.as_bytes()));
+            let tail = ReplyCols {
+                request_ns: o.request_ns,
+                end_ns: Some(o.end_ns),
+                written_host_ns: Some(written),
+                packet: Some(o.packet.as_bytes()),
+            };
             row(&mut w, &cam, img, "reply", sum.replies, o.sample_ns, tail)?;
             sum.replies += 1;
         }
@@ -157,7 +182,7 @@ pub fn write_exposure_rows(
         else {
             continue;
         };
-        row(&mut w, cam, img, "exposure", i, t, (None, None, None))?;
+        row(&mut w, cam, img, "exposure", i, t, ReplyCols::default())?;
         n += 1;
     }
     w.flush()?;

@@ -85,6 +85,7 @@ fn brown_conrady_by_hand() {
         fps: 25.0,
         exposure_us: 1000.0,
         observation_sigma_px: 0.5,
+        zoom: None,
     };
     let m = CameraModel::from_spec(&spec);
     // Normalised point (0.2, -0.1): r² = 0.05, radial = 1 − 0.001 + 0.0000125 + 0.000000125.

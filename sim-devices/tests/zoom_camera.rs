@@ -1,0 +1,175 @@
+//! podsim's VISCA zoom camera driven over a real pty with the `protocols` codec, as a host
+//! would: zoom and focus position inquiries at ~20 Hz while the program ramps the zoom.
+//!
+//! Checks (bounds from the protocol and the motor model, none from the machine's speed):
+//! * every reply decodes and answers its inquiry;
+//! * the reported zoom position lies on the program's ramp (computed here, independently of
+//!   podsim: rest at 0 until 0.5 s, then 4096 counts/s to 0x4000) between the earliest and
+//!   the latest instant the camera can have sampled it: the request's write + its line time +
+//!   the configured latency, and the reply's read − its line time (±0.5 for the rounding);
+//! * the focus answers follow the zoom through the lens's auto-focus curve, within the same
+//!   window;
+//! * the host never sees a reply before write + request line time + latency + reply line time;
+//! * in the truth (`zoom.csv`), every reply was sampled between latency and latency + jitter
+//!   after its request arrived, left the camera one reply line time later, and carries the
+//!   position it reports.
+
+use std::io::{Read, Write};
+use std::os::unix::fs::OpenOptionsExt;
+use std::sync::atomic::AtomicBool;
+
+use drivers::clock::monotonic_ns;
+use podsim::pty_link::PtyLink;
+use podsim::zoom::{ViscaCamera, ZoomSpec};
+use podsim::zoom_pty::{Clock, Image, serve};
+use protocols::visca::{Address, Answer, Event, Framer, Inquiry, Message, Request};
+use rand::SeedableRng;
+
+const MS: i64 = 1_000_000;
+const LATENCY_NS: i64 = 8 * MS;
+const JITTER_NS: i64 = 2 * MS;
+
+/// 8N1 at 9600 baud, rounded up (as a UART: never faster).
+fn wire_ns(bytes: i64) -> i64 {
+    (bytes * 10 * 1_000_000_000 + 9599) / 9600
+}
+
+/// The program's ramp, s → counts.
+fn ramp(t_ns: i64) -> f64 {
+    (4096.0 * (t_ns as f64 * 1e-9 - 0.5)).clamp(0.0, 16384.0)
+}
+
+#[test]
+fn inquiries_over_a_pty_follow_the_zoom_program_with_the_configured_latency() {
+    let spec: ZoomSpec = toml::from_str(
+        "reply_latency_us = 8000\nreply_jitter_us = 2000\nbaud = 9600\n\
+         [[program]]\nat_s = 0.5\nposition = 16384\nspeed_per_s = 4096\n",
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let link_path = dir.path().join("camera");
+    let mut link = PtyLink::open(&link_path).unwrap();
+    let start_gps = 0;
+    let mono0 = monotonic_ns() + 50 * MS;
+    let end_gps = 3_200 * MS;
+    let cam = ViscaCamera::new(&spec, start_gps, rand::rngs::StdRng::seed_from_u64(3));
+    let stop = AtomicBool::new(false);
+    let truth = dir.path().to_path_buf();
+
+    let (host, (_cam, summary)) = std::thread::scope(|s| {
+        let server = s.spawn(|| {
+            let img = Image { principal_base_px: [960.0, 540.0] };
+            let clock = Clock { start_gps_ns: start_gps, mono0, end_gps_ns: Some(end_gps) };
+            serve(cam, &mut link, img, clock, &stop, &truth).unwrap()
+        });
+        let mut port = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(libc::O_NOCTTY)
+            .open(&link_path)
+            .unwrap();
+        let mut framer = Framer::new();
+        let mut rows = Vec::new();
+        let gps = |mono: i64| start_gps + (mono - mono0);
+        while gps(monotonic_ns()) < 0 {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let mut k = 0;
+        while gps(monotonic_ns()) < end_gps - 300 * MS {
+            let q = if k % 4 == 3 { Inquiry::FocusPosition } else { Inquiry::ZoomPosition };
+            let req = Request::inquiry(Address::ONE, q).encode();
+            let t_w = gps(monotonic_ns());
+            port.write_all(req.as_bytes()).unwrap();
+            let mut buf = [0u8; 64];
+            let (answer, t_r) = 'read: loop {
+                let n = port.read(&mut buf).unwrap();
+                assert!(n > 0, "pty closed");
+                let t_r = gps(monotonic_ns());
+                framer.feed(&buf[..n]);
+                match framer.poll() {
+                    Some(Event::Packet { message: Message::Reply(r), .. }) => {
+                        assert_eq!(framer.poll(), None, "one reply per inquiry");
+                        break 'read (r.answer(q).unwrap(), t_r);
+                    }
+                    Some(other) => panic!("{other:?}"),
+                    None => {} // part of a reply: read on
+                }
+            };
+            rows.push((q, t_w, t_r, answer));
+            k += 1;
+            std::thread::sleep(std::time::Duration::from_millis(40));
+        }
+        let out = server.join().unwrap();
+        (rows, out)
+    });
+
+    assert!(host.len() >= 30, "only {} inquiries", host.len());
+    let mut host_latency: Vec<i64> = Vec::new();
+    for &(q, t_w, t_r, answer) in &host {
+        let earliest = t_w + wire_ns(5) + LATENCY_NS;
+        let latest = t_r - wire_ns(7);
+        assert!(latest >= earliest, "reply read {} ns after the write", t_r - t_w);
+        host_latency.push(t_r - t_w);
+        let (lo, hi) = (ramp(earliest) - 0.5, ramp(latest) + 0.5);
+        match answer {
+            Answer::ZoomPosition(z) => {
+                assert!((lo..=hi).contains(&f64::from(z)), "zoom {z} outside [{lo}, {hi}]");
+            }
+            Answer::FocusPosition(f) => {
+                let (flo, fhi) = (spec.lens_at(lo.max(0.0)).focus, spec.lens_at(hi).focus);
+                assert!((flo..=fhi).contains(&f), "focus {f:#x} outside [{flo:#x}, {fhi:#x}]");
+            }
+            other => panic!("{q:?}: {other:?}"),
+        }
+    }
+    // The ramp was crossed (the test saw the lens move, not just rest).
+    let zs: Vec<u16> = host
+        .iter()
+        .filter_map(|r| if let Answer::ZoomPosition(z) = r.3 { Some(z) } else { None })
+        .collect();
+    assert_eq!(zs[0], 0);
+    assert!(*zs.last().unwrap() > 8000, "{zs:?}");
+
+    // The truth: one reply row per inquiry, timed by the model.
+    let csv = std::fs::read_to_string(dir.path().join("zoom.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), host.len());
+    assert_eq!(summary.replies as usize, host.len());
+    let mut jitter = Vec::new();
+    for (r, h) in rows.iter().zip(&host) {
+        assert_eq!(r[col("kind")], "reply");
+        let t: i64 = r[col("t_gps_ns")].parse().unwrap();
+        let req: i64 = r[col("request_gps_ns")].parse().unwrap();
+        let end: i64 = r[col("end_gps_ns")].parse().unwrap();
+        let lat = t - req;
+        assert!((LATENCY_NS..=LATENCY_NS + JITTER_NS).contains(&lat), "latency {lat}");
+        jitter.push(lat - LATENCY_NS);
+        assert_eq!(end - t, wire_ns(7));
+        // The request reached the camera after the host wrote it (+ its line time).
+        assert!(req >= h.1 + wire_ns(5));
+        let z: f64 = r[col("zoom_position")].parse().unwrap();
+        if let Answer::ZoomPosition(reported) = h.3 {
+            assert_eq!(z.round() as u16, reported);
+            assert!((z - ramp(t)).abs() < 1e-3, "truth {z} vs program {}", ramp(t));
+        }
+        let f_mm: f64 = r[col("f_mm")].parse().unwrap();
+        assert!((f_mm - spec.lens_at(z).f_mm).abs() < 1e-6);
+    }
+    host_latency.sort_unstable();
+    let med = host_latency[host_latency.len() / 2];
+    let max_j = jitter.iter().max().unwrap();
+    let min_j = jitter.iter().min().unwrap();
+    println!(
+        "{} inquiries; host-measured latency median {:.2} ms (model ≥ {:.2} ms), max {:.2} ms; \
+         truth jitter {:.2}..{:.2} ms",
+        host.len(),
+        med as f64 / 1e6,
+        (wire_ns(5) + LATENCY_NS + wire_ns(7)) as f64 / 1e6,
+        *host_latency.last().unwrap() as f64 / 1e6,
+        *min_j as f64 / 1e6,
+        *max_j as f64 / 1e6
+    );
+}

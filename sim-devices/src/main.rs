@@ -64,6 +64,9 @@ enum Cmd {
         /// GNSS pty symlink (overrides the scenario's transports.gnss_link).
         #[arg(long)]
         gnss_link: Option<String>,
+        /// VISCA camera pty symlink, with `[camera.zoom]` (overrides transports.camera_link).
+        #[arg(long)]
+        camera_link: Option<String>,
         /// Datagram CAN bus directory (overrides the scenario's transports.can_bus_dir).
         #[arg(long)]
         can_bus_dir: Option<String>,
@@ -177,12 +180,16 @@ fn can_text(can: &serde_json::Value) -> String {
 fn ready_text(r: &podsim::run::Ready, duration: Option<f64>) -> String {
     let pty = |p: &Option<PathBuf>| p.as_deref().map(shown).unwrap_or_else(|| "unplugged".into());
     format!(
-        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; CAN {}{}; truth {}; rig file {}; {}",
+        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; {}CAN {}{}; truth {}; rig file {}; {}",
         r.scenario,
         shown(&r.pos_link),
         pty(&r.pos_pty),
         shown(&r.gnss_link),
         pty(&r.gnss_pty),
+        match &r.camera_link {
+            Some(l) => format!("VISCA camera {} -> {}; ", shown(l), pty(&r.camera_pty)),
+            None => String::new(),
+        },
         can_text(&r.can),
         if r.sync_from_host { ", SYNC from the host" } else { "" },
         shown(&r.truth_dir),
@@ -205,6 +212,16 @@ fn run_summary_text(s: &podsim::run::RunSummary, r: &podsim::run::Ready) -> Stri
         );
     }
     t += &format!("  CAN   {} frames sent\n", s.can_frames);
+    if r.camera_link.is_some() {
+        let z = &s.zoom;
+        t += &format!(
+            "  VISCA {} replies to {} packets ({} rejected), {} bytes in\n",
+            z.replies,
+            z.received.0 + z.received.1,
+            z.received.1,
+            z.bytes_in
+        );
+    }
     if r.sync_from_host {
         let h = &s.host_sync;
         t += &format!(
@@ -305,6 +322,7 @@ fn main() -> anyhow::Result<()> {
             truth_dir,
             pos_link,
             gnss_link,
+            camera_link,
             can_bus_dir,
             can_iface,
             faults,
@@ -324,6 +342,9 @@ fn main() -> anyhow::Result<()> {
             }
             if let Some(g) = gnss_link {
                 world.scenario.transports.gnss_link = g;
+            }
+            if let Some(c) = camera_link {
+                world.scenario.transports.camera_link = c;
             }
             let truth_dir = truth_dir.unwrap_or_else(|| {
                 rig_file.parent().unwrap_or(std::path::Path::new(".")).join("truth")

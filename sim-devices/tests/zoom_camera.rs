@@ -173,3 +173,115 @@ fn inquiries_over_a_pty_follow_the_zoom_program_with_the_configured_latency() {
         *max_j as f64 / 1e6
     );
 }
+
+/// `podsim run` with `[camera.zoom]`: the camera's pty is announced in the ready line and
+/// `rig.json`, answers over it, and after the run `zoom.csv` has a row per reply and per
+/// exposure, the exposures' zoom on the program's ramp until the host's zoom stop, then held.
+#[test]
+fn podsim_run_serves_the_camera_and_writes_the_zoom_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let bin = env!("CARGO_BIN_EXE_podsim");
+    let show = std::process::Command::new(bin).args(["show", "tower-crane"]).output().unwrap();
+    assert!(show.status.success());
+    let mut scenario = String::from_utf8(show.stdout).unwrap();
+    scenario += "\n[camera.zoom]\nreply_latency_us = 8000\nreply_jitter_us = 2000\n\
+                 [[camera.zoom.program]]\nat_s = 0.5\nposition = 16384\nspeed_per_s = 4096\n";
+    std::fs::write(p("zoom.toml"), scenario).unwrap();
+    let mut child = std::process::Command::new(bin)
+        .args(["run", "--scenario", &p("zoom.toml"), "--rig-file", &p("rig.json")])
+        .args(["--pos-link", &p("pos"), "--gnss-link", &p("gnss"), "--can-bus-dir", &p("can")])
+        .args(["--camera-link", &p("camera"), "--duration", "3"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut ready = String::new();
+    std::io::BufRead::read_line(&mut out, &mut ready).unwrap();
+    assert!(ready.contains(&format!("VISCA camera {} -> /dev/pts/", p("camera"))), "{ready}");
+    let rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("rig.json")).unwrap()).unwrap();
+    assert_eq!(rig["camera"], p("camera"));
+    let (start_gps, start_host) =
+        (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
+
+    let mut port = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY)
+        .open(p("camera"))
+        .unwrap();
+    let mut framer = Framer::new();
+    let mut replies = Vec::new();
+    let mut ask = |bytes: &[u8], n: usize| {
+        port.write_all(bytes).unwrap();
+        let mut got = Vec::new();
+        let mut buf = [0u8; 64];
+        while got.len() < n {
+            let k = port.read(&mut buf).unwrap();
+            assert!(k > 0);
+            framer.feed(&buf[..k]);
+            while let Some(ev) = framer.poll() {
+                match ev {
+                    Event::Packet { message: Message::Reply(r), .. } => got.push(r),
+                    other => panic!("{other:?}"),
+                }
+            }
+        }
+        got
+    };
+    let inq = Request::inquiry(Address::ONE, Inquiry::ZoomPosition).encode();
+    for _ in 0..10 {
+        let r = ask(inq.as_bytes(), 1);
+        assert!(matches!(r[0].answer(Inquiry::ZoomPosition), Ok(Answer::ZoomPosition(_))));
+        replies.push(r[0]);
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let stop = Request::command(Address::ONE, protocols::visca::Command::ZoomStop).encode();
+    let t_stop_host = monotonic_ns();
+    let r = ask(stop.as_bytes(), 2);
+    use protocols::visca::{ReplyBody, Socket};
+    let s1 = Socket::new(1).unwrap();
+    assert_eq!(
+        r.iter().map(|r| r.body).collect::<Vec<_>>(),
+        vec![ReplyBody::Ack(s1), ReplyBody::Completion(s1)]
+    );
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut out, &mut rest).unwrap();
+    assert!(child.wait().unwrap().success());
+    assert!(rest.contains("VISCA 12 replies to 11 packets (0 rejected)"), "{rest}");
+
+    let csv = std::fs::read_to_string(dir.path().join("truth/zoom.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let n_reply = rows.iter().filter(|r| r[0] == "reply").count();
+    assert_eq!(n_reply, 12);
+    let exposures = std::fs::read_to_string(dir.path().join("truth/exposures.csv")).unwrap();
+    let n_exp = exposures.lines().count() - 1;
+    assert!(n_exp > 20, "{n_exp} exposures");
+    let exp: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == "exposure").collect();
+    assert_eq!(exp.len(), n_exp);
+    // The stop took effect when the camera acted on it (its ACK's sample time), which is after
+    // the host wrote it + its line time + the latency.
+    let ack = rows.iter().find(|r| r[0] == "reply" && r[col("packet")] == "90 41 FF").unwrap();
+    let t_stop: i64 = ack[col("t_gps_ns")].parse().unwrap();
+    let t_stop_written = start_gps + (t_stop_host - start_host);
+    assert!(t_stop >= t_stop_written + wire_ns(6) + LATENCY_NS);
+    let held_at = ramp(t_stop - start_gps);
+    let mut held = None;
+    for r in exp {
+        let t: i64 = r[col("t_gps_ns")].parse().unwrap();
+        let z: f64 = r[col("zoom_position")].parse().unwrap();
+        let f: f64 = r[col("f_mm")].parse().unwrap();
+        assert!((17.0..=340.0).contains(&f));
+        if t <= t_stop {
+            assert!((z - ramp(t - start_gps)).abs() < 1e-3, "{t}: {z}");
+        } else {
+            assert!((z - held_at).abs() < 1e-3, "the zoom holds after the stop: {z}");
+            held = Some(z);
+        }
+    }
+    assert!(held.is_some_and(|h| h > 1000.0 && h < 16384.0), "{held:?}");
+}

@@ -2,18 +2,20 @@
 //! what `gpsdecode` is to gpsd, for all of the pod's protocols.
 //!
 //! Formats: `novatel` (binary frames, ASCII logs, replies; NMEA sentences between them are
-//! decoded too), `nmea` (sentences; binary junk skipped), `candump` (can-utils logs), and `auto`,
+//! decoded too), `nmea` (sentences; binary junk skipped), `candump` (can-utils logs), `visca`
+//! (Sony VISCA camera packets, both directions; never auto-detected), and `auto`,
 //! which looks at the first bytes: candump lines → `candump`; a NovAtel sync or ASCII log →
 //! `novatel`; otherwise `nmea`. Corrupt input is counted in the summary and never fatal.
 //!
 //! Output keys are fixed (see the README): every object has `proto` (`novatel`, `nmea`, `can`,
-//! `text`, `summary`); the protocol-specific keys come from the codecs' serialized types.
+//! `visca`, `text`, `summary`); the protocol-specific keys come from the codecs' serialized types.
 
 pub mod candump;
 pub mod json;
 pub mod nmea;
 pub mod novatel;
 pub mod summary;
+pub mod visca;
 
 use std::io::{self, Read, Write};
 
@@ -30,6 +32,8 @@ pub enum Format {
     Nmea,
     /// can-utils candump log.
     Candump,
+    /// Sony VISCA (zoom camera block), both directions.
+    Visca,
 }
 
 /// How many leading bytes auto-detection looks at.
@@ -65,6 +69,7 @@ pub fn format_name(f: Format) -> &'static str {
         Format::Novatel => "novatel",
         Format::Nmea => "nmea",
         Format::Candump => "candump",
+        Format::Visca => "visca",
     }
 }
 
@@ -94,6 +99,7 @@ pub fn decode_stream(
         Nov(Box<novatel::NovatelDecoder>),
         Nmea(Box<nmea::NmeaDecoder>),
         Can(Box<candump::CandumpDecoder>),
+        Visca(Box<visca::ViscaDecoder>),
     }
     let mut d = match format {
         Format::Novatel | Format::Auto => {
@@ -101,11 +107,13 @@ pub fn decode_stream(
         }
         Format::Nmea => D::Nmea(Box::new(nmea::NmeaDecoder::new(reference_year))),
         Format::Candump => D::Can(Box::default()),
+        Format::Visca => D::Visca(Box::default()),
     };
     let mut feed = |d: &mut D, chunk: &[u8], sum: &mut Summary| match d {
         D::Nov(x) => x.feed(chunk, out, sum),
         D::Nmea(x) => x.feed(chunk, out, sum),
         D::Can(x) => x.feed(chunk, out, sum),
+        D::Visca(x) => x.feed(chunk, out, sum),
     };
     feed(&mut d, &buf[..head_len], &mut sum)?;
     loop {
@@ -122,6 +130,7 @@ pub fn decode_stream(
         D::Nov(x) => x.finish(out, &mut sum)?,
         D::Nmea(x) => x.finish(out, &mut sum)?,
         D::Can(x) => x.finish(out, &mut sum)?,
+        D::Visca(x) => x.finish(out, &mut sum)?,
     }
     serde_json::to_writer(&mut *out, &sum)?;
     out.write_all(b"\n")?;

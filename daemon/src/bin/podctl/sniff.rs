@@ -32,6 +32,7 @@ use podd::decode::candump::CandumpDecoder;
 use podd::decode::nmea::NmeaDecoder;
 use podd::decode::novatel::NovatelDecoder;
 use podd::decode::summary::Summary;
+use podd::decode::visca::ViscaDecoder;
 use podd::decode::{Format, SNIFF_LEN, detect, format_name};
 use serde_json::Value;
 use tokio::sync::mpsc;
@@ -47,6 +48,8 @@ pub enum SerialFormat {
     Novatel,
     /// NMEA 0183 only.
     Nmea,
+    /// Sony VISCA camera packets (zoom lens), both directions.
+    Visca,
 }
 
 /// What to sniff.
@@ -101,6 +104,7 @@ enum SerialDecoder {
     Undecided(Vec<u8>, Instant),
     Novatel(Box<NovatelDecoder>),
     Nmea(Box<NmeaDecoder>),
+    Visca(Box<ViscaDecoder>),
 }
 
 enum Decoder {
@@ -164,6 +168,9 @@ impl Sniffer {
             SerialFormat::Nmea => {
                 (SerialDecoder::Nmea(Box::new(NmeaDecoder::new(year))), format_name(Format::Nmea))
             }
+            SerialFormat::Visca => {
+                (SerialDecoder::Visca(Box::new(ViscaDecoder::new())), format_name(Format::Visca))
+            }
         };
         Sniffer::new(Decoder::Serial(d), name, quiet, json)
     }
@@ -201,6 +208,9 @@ impl Sniffer {
                 d.feed(bytes, &mut self.pending, &mut self.sum)
             }
             Decoder::Serial(SerialDecoder::Nmea(d)) => {
+                d.feed(bytes, &mut self.pending, &mut self.sum)
+            }
+            Decoder::Serial(SerialDecoder::Visca(d)) => {
                 d.feed(bytes, &mut self.pending, &mut self.sum)
             }
             Decoder::Serial(SerialDecoder::Undecided(head, _)) => {
@@ -242,6 +252,7 @@ impl Sniffer {
         match &self.decoder {
             Decoder::Serial(SerialDecoder::Novatel(d)) => d.live_summary(&self.sum),
             Decoder::Serial(SerialDecoder::Nmea(d)) => d.live_summary(&self.sum),
+            Decoder::Serial(SerialDecoder::Visca(d)) => d.live_summary(&self.sum),
             _ => self.sum.clone(),
         }
     }
@@ -352,6 +363,9 @@ impl Sniffer {
             Decoder::Serial(SerialDecoder::Nmea(d)) => {
                 d.finish(&mut self.pending, &mut self.sum)?
             }
+            Decoder::Serial(SerialDecoder::Visca(d)) => {
+                d.finish(&mut self.pending, &mut self.sum)?
+            }
             Decoder::Can(d) => d.finish(&mut self.pending, &mut self.sum)?,
             Decoder::Serial(SerialDecoder::Undecided(..)) => {}
         }
@@ -397,6 +411,7 @@ fn compact(v: &Value) -> String {
     let head = match proto {
         "novatel" => format!("novatel {}", s("msg")),
         "nmea" => format!("nmea {}{}", s("talker"), s("type")),
+        "visca" => format!("visca {} {}", s("dir"), s("type")),
         "can" => {
             format!("can {} {:03X}", s("kind"), v.get("id").and_then(Value::as_u64).unwrap_or(0))
         }
@@ -405,7 +420,8 @@ fn compact(v: &Value) -> String {
     let mut line = head;
     if let Some(obj) = v.as_object() {
         for (k, x) in obj {
-            if matches!(k.as_str(), "proto" | "msg" | "talker" | "type" | "kind" | "header") {
+            if matches!(k.as_str(), "proto" | "msg" | "talker" | "type" | "kind" | "header" | "dir")
+            {
                 continue;
             }
             let text = match x {

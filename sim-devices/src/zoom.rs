@@ -6,9 +6,10 @@
 //!
 //! The zoom encoder position `z` runs from 0x0000 (wide end) to 0x4000 (optical tele end), as
 //! on Sony's FCB blocks (digital zoom is not emulated: positions above 0x4000 are clamped).
-//! With `u = z / 0x4000` and `g(u) = u^curve_exponent` (Sony's zoom tables have the zoom
-//! *ratio* grow slowly at the wide end and fast near tele: on a 25× block ×2 is at u = 0.37,
-//! ×5 at 0.68, ×20 at 0.97, i.e. ln(ratio)/ln(25) ≈ u^1.5…2.2):
+//! With `u = z / 0x4000` and `g(u) = u^curve_exponent` (the zoom-ratio tables of Sony lens
+//! blocks grow slowly at the wide end and fast near tele: in the 25× table of the Polycom
+//! Ceiling DocCam II manual's appendix "Zoom Ratio and Zoom Position", ×2 is at u = 0.37, ×5 at
+//! 0.68, ×10 at 0.85, ×20 at 0.97, i.e. ln(ratio)/ln(25) ≈ u^1.5…2.2):
 //!
 //! * focal length `f = wide_mm · (tele_mm / wide_mm)^g(u)` (17–340 mm by default);
 //! * principal point = image centre + `[camera] principal_offset_px` +

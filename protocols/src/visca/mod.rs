@@ -50,8 +50,11 @@
 //! * Sony, *SRG-300H Technical Manual*, "Command List" and "VISCA over IP": the 8-byte header
 //!   (payload type, payload length 1–16, sequence number; big-endian), the six payload types,
 //!   the control commands RESET `01` and ERROR `0F 01` / `0F 02`, the control reply ACK `01`;
-//!   replies locked to z = 9 on IP. The `CAM_ZoomFocus Direct` packet
-//!   `8x 01 04 47 0p 0q 0r 0s 0t 0u 0v 0w FF` is in the SRG-300H and FCB command lists.
+//!   replies locked to z = 9 on IP.
+//! * The zoom-focus direct packet `8x 01 04 47 0p 0q 0r 0s 0t 0u 0v 0w FF` (pqrs zoom, tuvw
+//!   focus): Tandberg *PrecisionHD 1080p Camera User Guide* (D14245.04), "PTZF – movement
+//!   commands" (`ZoomFocus_Direct`), and the VISCA table of the Minrray UV950A manual; not
+//!   found in a Sony manual during this work.
 //!
 //! The bytes are checked against two independent clients from PyPI, `visca-over-ip` and
 //! `pyvisca` (`protocols/tests/visca_pylibs.rs`).

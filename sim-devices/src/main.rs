@@ -67,6 +67,10 @@ enum Cmd {
         /// VISCA camera pty symlink, with `[camera.zoom]` (overrides transports.camera_link).
         #[arg(long)]
         camera_link: Option<String>,
+        /// Serve the VISCA camera over IP on this UDP address instead (e.g. 127.0.0.1:52381;
+        /// overrides transports.camera_udp).
+        #[arg(long)]
+        camera_udp: Option<String>,
         /// Datagram CAN bus directory (overrides the scenario's transports.can_bus_dir).
         #[arg(long)]
         can_bus_dir: Option<String>,
@@ -186,9 +190,10 @@ fn ready_text(r: &podsim::run::Ready, duration: Option<f64>) -> String {
         pty(&r.pos_pty),
         shown(&r.gnss_link),
         pty(&r.gnss_pty),
-        match &r.camera_link {
-            Some(l) => format!("VISCA camera {} -> {}; ", shown(l), pty(&r.camera_pty)),
-            None => String::new(),
+        match (&r.camera_link, &r.camera_udp) {
+            (Some(l), _) => format!("VISCA camera {} -> {}; ", shown(l), pty(&r.camera_pty)),
+            (None, Some(a)) => format!("VISCA camera udp {a}; "),
+            (None, None) => String::new(),
         },
         can_text(&r.can),
         if r.sync_from_host { ", SYNC from the host" } else { "" },
@@ -212,7 +217,7 @@ fn run_summary_text(s: &podsim::run::RunSummary, r: &podsim::run::Ready) -> Stri
         );
     }
     t += &format!("  CAN   {} frames sent\n", s.can_frames);
-    if r.camera_link.is_some() {
+    if r.camera_link.is_some() || r.camera_udp.is_some() {
         let z = &s.zoom;
         t += &format!(
             "  VISCA {} replies to {} packets ({} rejected), {} bytes in\n",
@@ -323,6 +328,7 @@ fn main() -> anyhow::Result<()> {
             pos_link,
             gnss_link,
             camera_link,
+            camera_udp,
             can_bus_dir,
             can_iface,
             faults,
@@ -345,6 +351,9 @@ fn main() -> anyhow::Result<()> {
             }
             if let Some(c) = camera_link {
                 world.scenario.transports.camera_link = c;
+            }
+            if let Some(u) = camera_udp {
+                world.scenario.transports.camera_udp = Some(u);
             }
             let truth_dir = truth_dir.unwrap_or_else(|| {
                 rig_file.parent().unwrap_or(std::path::Path::new(".")).join("truth")

@@ -99,6 +99,8 @@ pub struct Ready {
     pub camera_link: Option<PathBuf>,
     /// The pty the camera link points at.
     pub camera_pty: Option<PathBuf>,
+    /// The camera's UDP address, when it is served over IP (`transports.camera_udp`).
+    pub camera_udp: Option<std::net::SocketAddr>,
     /// The CAN transport as in `rig.json` (`{"transport": "datagram", "bus_dir": …}` or
     /// `{"transport": "socketcan", "iface": …}`; null without a CAN sink).
     pub can: serde_json::Value,
@@ -180,7 +182,10 @@ pub fn write_rig_file(
     let rig = serde_json::json!({
         "pos": t.pos_link,
         "gnss": t.gnss_link,
-        "camera": world.scenario.camera.zoom.as_ref().map(|_| &t.camera_link),
+        "camera": world.scenario.camera.zoom.as_ref().map(|_| match &t.camera_udp {
+            Some(a) => format!("udp:{a}"),
+            None => t.camera_link.clone(),
+        }),
         "can": can,
         "sync_from_host": world.scenario.can.sync_from_host,
         "truth_dir": truth_dir,
@@ -235,11 +240,16 @@ pub fn run_with_ready(
         ],
     };
     let zoom_cam = cam.zoom.as_ref().map(|z| {
-        crate::zoom::ViscaCamera::new(z, start, rng_for(world.scenario.seed, streams::ZOOM))
+        let mut z = z.clone();
+        if t.camera_udp.is_some() {
+            z.baud = crate::zoom_pty::IP_BAUD;
+        }
+        crate::zoom::ViscaCamera::new(&z, start, rng_for(world.scenario.seed, streams::ZOOM))
     });
-    let mut zoom_link = match zoom_cam {
-        Some(_) => Some(PtyLink::open(Path::new(&t.camera_link))?),
-        None => None,
+    let (mut zoom_link, zoom_udp) = match (&zoom_cam, &t.camera_udp) {
+        (Some(_), None) => (Some(PtyLink::open(Path::new(&t.camera_link))?), None),
+        (Some(_), Some(a)) => (None, Some(std::net::UdpSocket::bind(a.as_str())?)),
+        (None, _) => (None, None),
     };
     let host_sync = world.scenario.can.sync_from_host;
     anyhow::ensure!(
@@ -259,6 +269,7 @@ pub fn run_with_ready(
         gnss_link: PathBuf::from(&t.gnss_link),
         gnss_pty: links[1].slave_path().map(Path::to_path_buf),
         camera_link: zoom_link.as_ref().map(|_| PathBuf::from(&t.camera_link)),
+        camera_udp: zoom_udp.as_ref().and_then(|u| u.local_addr().ok()),
         camera_pty: zoom_link.as_ref().and_then(|l| l.slave_path().map(Path::to_path_buf)),
         can: can_desc,
         sync_from_host: host_sync,
@@ -334,11 +345,16 @@ pub fn run_with_ready(
             let truth_dir = &truth_dir;
             scope.spawn(move || b.run(bus_rx, end, truth_dir, &STOP))
         });
-        let zoom_thread = zoom_cam.zip(zoom_link.as_mut()).map(|(c, l)| {
+        let clock = crate::zoom_pty::Clock { start_gps_ns: start, mono0, end_gps_ns: end };
+        let zoom_thread = zoom_cam.map(|c| {
             let truth_dir = &truth_dir;
-            scope.spawn(move || {
-                let clock = crate::zoom_pty::Clock { start_gps_ns: start, mono0, end_gps_ns: end };
-                crate::zoom_pty::serve(c, l, zoom_img, clock, &STOP, truth_dir)
+            let (link, udp) = (zoom_link.as_mut(), zoom_udp.as_ref());
+            scope.spawn(move || match (link, udp) {
+                (Some(l), _) => crate::zoom_pty::serve(c, l, zoom_img, clock, &STOP, truth_dir),
+                (None, Some(u)) => {
+                    crate::zoom_pty::serve_udp(c, u, zoom_img, clock, &STOP, truth_dir)
+                }
+                (None, None) => Ok((c, crate::zoom_pty::ServeSummary::default())),
             })
         });
         let mut last_flush_ns = monotonic_ns();

@@ -773,6 +773,10 @@ pub struct Transports {
     /// Stable symlink path of the VISCA camera pty in `run` (with `[camera.zoom]`).
     #[serde(default = "d_camera_link")]
     pub camera_link: String,
+    /// Serve the VISCA camera over IP on this UDP address (e.g. `127.0.0.1:52381`) instead of
+    /// the pty (with `[camera.zoom]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_udp: Option<String>,
     /// Directory of the datagram CAN bus (`drivers::can::datagram`) in `run`.
     #[serde(default = "d_can_bus")]
     pub can_bus_dir: String,

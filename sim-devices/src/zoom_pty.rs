@@ -188,3 +188,124 @@ pub fn write_exposure_rows(
     w.flush()?;
     Ok(n)
 }
+
+/// The byte rate the camera's VISCA-over-IP side is modelled with: 10 Mbaud, so a packet's
+/// "line time" is a few µs (the network's delay is the host's, not the camera's).
+pub const IP_BAUD: u32 = 10_000_000;
+
+/// Serves `cam` as a VISCA-over-IP camera on the UDP socket `sock` (the camera's port,
+/// 52381 on a real one) until the clock's end or `stop`, writing `zoom.csv` as [`serve`] does.
+///
+/// Each datagram is decoded with `protocols::visca::ip`: RESET is answered at once with the
+/// control ACK; a VISCA request goes to the camera (latency and jitter as on the serial line;
+/// build `cam` with `baud = IP_BAUD`) and each packet it answers with is sent back, as payload
+/// type 0111, with the request's sequence number, to the sender (a zoom direct's completion
+/// with the zoom direct's number); a datagram that does not decode, or a reply sent to the
+/// camera, gets the control ERROR `0F 02` (abnormal message) with its number. Sequence numbers
+/// are echoed, not checked.
+pub fn serve_udp(
+    mut cam: ViscaCamera,
+    sock: &std::net::UdpSocket,
+    img: Image,
+    clock: Clock,
+    stop: &AtomicBool,
+    truth_dir: &Path,
+) -> std::io::Result<(ViscaCamera, ServeSummary)> {
+    use protocols::visca::ip::{self, Control, ControlError, Datagram, Payload};
+    use protocols::visca::{Command, Message, RequestBody};
+    let Clock { start_gps_ns, mono0, end_gps_ns } = clock;
+    let mut w = BufWriter::new(File::create(truth_dir.join("zoom.csv"))?);
+    writeln!(w, "{ZOOM_HEADER}")?;
+    let gps = |mono: i64| start_gps_ns + (mono - mono0);
+    let mono = |gps: i64| mono0 + (gps - start_gps_ns);
+    let mut queue: VecDeque<(Outgoing, u32, std::net::SocketAddr)> = VecDeque::new();
+    let mut due_tag: Option<(u32, std::net::SocketAddr)> = None;
+    let mut sum = ServeSummary::default();
+    let mut buf = [0u8; 512];
+    loop {
+        let now = monotonic_ns();
+        if stop.load(Ordering::SeqCst) || end_gps_ns.is_some_and(|e| gps(now) >= e) {
+            break;
+        }
+        if let Some((seq, peer)) = due_tag {
+            for o in cam.poll_due(gps(now)) {
+                queue.push_back((o, seq, peer));
+                due_tag = None;
+            }
+        }
+        while let Some((o, seq, peer)) = queue.front().copied() {
+            if mono(o.end_ns) > monotonic_ns() {
+                break;
+            }
+            queue.pop_front();
+            let Ok(Message::Reply(r)) = protocols::visca::decode(o.packet.as_bytes()) else {
+                continue; // the camera only sends replies on IP (no broadcasts)
+            };
+            let d = Datagram::visca(seq, Message::Reply(r));
+            let written = monotonic_ns();
+            sock.send_to(d.encode().as_bytes(), peer)?;
+            let tail = ReplyCols {
+                request_ns: o.request_ns,
+                end_ns: Some(o.end_ns),
+                written_host_ns: Some(written),
+                packet: Some(o.packet.as_bytes()),
+            };
+            row(&mut w, &cam, img, "reply", sum.replies, o.sample_ns, tail)?;
+            sum.replies += 1;
+        }
+        let next = queue.front().map(|q| q.0.end_ns).into_iter().chain(cam.next_due_ns()).min();
+        let wait_ns =
+            next.map_or(20 * 1_000_000, |t| (mono(t) - monotonic_ns()).clamp(0, 20_000_000));
+        sock.set_read_timeout(Some(std::time::Duration::from_nanos(wait_ns.max(100_000) as u64)))?;
+        let (n, peer) = match sock.recv_from(&mut buf) {
+            Ok(x) => x,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                cam.advance(gps(monotonic_ns()));
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        let t = gps(monotonic_ns());
+        sum.bytes_in += n as u64;
+        let dg = &buf[..n];
+        let seq_of = || dg.get(4..8).map_or(0, |b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]));
+        match ip::decode(dg) {
+            Ok(Datagram { payload: Payload::Control(Control::Reset), sequence, .. }) => {
+                sock.send_to(Datagram::control(sequence, Control::Ack).encode().as_bytes(), peer)?;
+            }
+            Ok(Datagram { payload: Payload::Visca(Message::Request(r)), sequence, .. }) => {
+                let starts_direct = matches!(
+                    r.body,
+                    RequestBody::Command(Command::ZoomDirect(_) | Command::ZoomFocusDirect { .. })
+                );
+                // Packets that fell due before this request go out first, under their tag.
+                if let Some((s, p)) = due_tag {
+                    for o in cam.poll_due(t) {
+                        queue.push_back((o, s, p));
+                        due_tag = None;
+                    }
+                }
+                for o in cam.receive(t, &dg[ip::HEADER_LEN..]) {
+                    queue.push_back((o, sequence, peer));
+                }
+                if starts_direct && cam.next_due_ns().is_some() {
+                    due_tag = Some((sequence, peer));
+                }
+            }
+            _ => {
+                let e = Datagram::control(seq_of(), Control::Error(ControlError::Message));
+                sock.send_to(e.encode().as_bytes(), peer)?;
+                sum.received.1 += 1;
+            }
+        }
+    }
+    w.flush()?;
+    sum.received.0 = cam.received.0;
+    sum.received.1 += cam.received.1;
+    Ok((cam, sum))
+}

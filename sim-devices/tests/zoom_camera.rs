@@ -285,3 +285,71 @@ fn podsim_run_serves_the_camera_and_writes_the_zoom_truth() {
     }
     assert!(held.is_some_and(|h| h > 1000.0 && h < 16384.0), "{held:?}");
 }
+
+/// The camera as VISCA over IP on a loopback UDP socket: RESET → control ACK with its number;
+/// every reply carries its request's sequence number (a zoom direct's completion, arriving
+/// after other exchanges, its own); undecodable datagrams and replies sent to the camera get
+/// the control ERROR 0F 02.
+#[test]
+fn the_camera_over_udp_echoes_sequence_numbers() {
+    use protocols::visca::ip::{self, Control, ControlError, Datagram, Payload};
+    use protocols::visca::{Command, ReplyBody, Socket};
+    let mut spec: ZoomSpec =
+        toml::from_str("reply_latency_us = 3000\nreply_jitter_us = 500\n").unwrap();
+    spec.baud = podsim::zoom_pty::IP_BAUD;
+    let dir = tempfile::tempdir().unwrap();
+    let cam_sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let cam_addr = cam_sock.local_addr().unwrap();
+    let host = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    host.set_read_timeout(Some(std::time::Duration::from_secs(10))).unwrap();
+    let stop = AtomicBool::new(false);
+    let cam = ViscaCamera::new(&spec, 0, rand::rngs::StdRng::seed_from_u64(5));
+    let truth = dir.path().to_path_buf();
+    std::thread::scope(|s| {
+        let server = s.spawn(|| {
+            let clock = Clock { start_gps_ns: 0, mono0: monotonic_ns(), end_gps_ns: None };
+            let img = Image { principal_base_px: [960.0, 540.0] };
+            podsim::zoom_pty::serve_udp(cam, &cam_sock, img, clock, &stop, &truth).unwrap()
+        });
+        let recv = || {
+            let mut b = [0u8; 64];
+            let (n, from) = host.recv_from(&mut b).unwrap();
+            assert_eq!(from, cam_addr);
+            ip::decode(&b[..n]).unwrap()
+        };
+        let send = |d: &[u8]| {
+            host.send_to(d, cam_addr).unwrap();
+        };
+        send(Datagram::control(7, Control::Reset).encode().as_bytes());
+        assert_eq!(recv(), Datagram::control(7, Control::Ack));
+        let a = Address::ONE;
+        let reply = |seq, body| {
+            Datagram::visca(seq, Message::Reply(protocols::visca::Reply { from: a, body }))
+        };
+        let s1 = Socket::new(1).unwrap();
+        // Zoom direct (seq 0): ACK now; 0x2000 at 4096/s arrives 2 s later.
+        let zd = Message::Request(Request::command(a, Command::ZoomDirect(0x2000)));
+        send(Datagram::visca(0, zd).encode().as_bytes());
+        assert_eq!(recv(), reply(0, ReplyBody::Ack(s1)));
+        // Meanwhile an inquiry (seq 1) and a damaged datagram (seq 2) and a reply (seq 3).
+        let q = Message::Request(Request::inquiry(a, Inquiry::ZoomPosition));
+        send(Datagram::visca(1, q).encode().as_bytes());
+        let d = recv();
+        assert_eq!(d.sequence, 1);
+        let Payload::Visca(Message::Reply(r)) = d.payload else { panic!("{d:?}") };
+        let Answer::ZoomPosition(z) = r.answer(Inquiry::ZoomPosition).unwrap() else { panic!() };
+        assert!(z > 0 && z < 0x2000, "moving: {z:#x}");
+        send(&[0x01, 0x00, 0x00, 0x05, 0x00, 0x00, 0x00, 0x02, 0x81, 0x01, 0x04, 0x07, 0xFF]);
+        assert_eq!(recv(), Datagram::control(2, Control::Error(ControlError::Message)));
+        send(reply(3, ReplyBody::Ack(s1)).encode().as_bytes());
+        assert_eq!(recv(), Datagram::control(3, Control::Error(ControlError::Message)));
+        // The completion, with the zoom direct's number.
+        assert_eq!(recv(), reply(0, ReplyBody::Completion(s1)));
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        let (_, sum) = server.join().unwrap();
+        assert_eq!(sum.replies, 3);
+        assert_eq!(sum.received, (2, 2));
+    });
+    let csv = std::fs::read_to_string(dir.path().join("zoom.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3);
+}

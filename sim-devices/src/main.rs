@@ -64,6 +64,13 @@ enum Cmd {
         /// GNSS pty symlink (overrides the scenario's transports.gnss_link).
         #[arg(long)]
         gnss_link: Option<String>,
+        /// VISCA camera pty symlink, with `[camera.zoom]` (overrides transports.camera_link).
+        #[arg(long)]
+        camera_link: Option<String>,
+        /// Serve the VISCA camera over IP on this UDP address instead (e.g. 127.0.0.1:52381;
+        /// overrides transports.camera_udp).
+        #[arg(long)]
+        camera_udp: Option<String>,
         /// Datagram CAN bus directory (overrides the scenario's transports.can_bus_dir).
         #[arg(long)]
         can_bus_dir: Option<String>,
@@ -177,12 +184,17 @@ fn can_text(can: &serde_json::Value) -> String {
 fn ready_text(r: &podsim::run::Ready, duration: Option<f64>) -> String {
     let pty = |p: &Option<PathBuf>| p.as_deref().map(shown).unwrap_or_else(|| "unplugged".into());
     format!(
-        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; CAN {}{}; truth {}; rig file {}; {}",
+        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; {}CAN {}{}; truth {}; rig file {}; {}",
         r.scenario,
         shown(&r.pos_link),
         pty(&r.pos_pty),
         shown(&r.gnss_link),
         pty(&r.gnss_pty),
+        match (&r.camera_link, &r.camera_udp) {
+            (Some(l), _) => format!("VISCA camera {} -> {}; ", shown(l), pty(&r.camera_pty)),
+            (None, Some(a)) => format!("VISCA camera udp {a}; "),
+            (None, None) => String::new(),
+        },
         can_text(&r.can),
         if r.sync_from_host { ", SYNC from the host" } else { "" },
         shown(&r.truth_dir),
@@ -205,6 +217,16 @@ fn run_summary_text(s: &podsim::run::RunSummary, r: &podsim::run::Ready) -> Stri
         );
     }
     t += &format!("  CAN   {} frames sent\n", s.can_frames);
+    if r.camera_link.is_some() || r.camera_udp.is_some() {
+        let z = &s.zoom;
+        t += &format!(
+            "  VISCA {} replies to {} packets ({} rejected), {} bytes in\n",
+            z.replies,
+            z.received.0 + z.received.1,
+            z.received.1,
+            z.bytes_in
+        );
+    }
     if r.sync_from_host {
         let h = &s.host_sync;
         t += &format!(
@@ -305,6 +327,8 @@ fn main() -> anyhow::Result<()> {
             truth_dir,
             pos_link,
             gnss_link,
+            camera_link,
+            camera_udp,
             can_bus_dir,
             can_iface,
             faults,
@@ -324,6 +348,12 @@ fn main() -> anyhow::Result<()> {
             }
             if let Some(g) = gnss_link {
                 world.scenario.transports.gnss_link = g;
+            }
+            if let Some(c) = camera_link {
+                world.scenario.transports.camera_link = c;
+            }
+            if let Some(u) = camera_udp {
+                world.scenario.transports.camera_udp = Some(u);
             }
             let truth_dir = truth_dir.unwrap_or_else(|| {
                 rig_file.parent().unwrap_or(std::path::Path::new(".")).join("truth")

@@ -3,13 +3,15 @@
 //!
 //! Formats: `novatel` (binary frames, ASCII logs, replies; NMEA sentences between them are
 //! decoded too), `nmea` (sentences; binary junk skipped), `candump` (can-utils logs), `klv` (MISB
-//! KLV packets back to back) and `ts` (MPEG-TS with KLV streams, see [`klv`]), and `auto`, which
-//! looks at the first bytes: a KLV key (`06 0E 2B 34`) at the start → `klv`; TS sync bytes at 0,
-//! 188 and 376 → `ts`; candump lines → `candump`; a NovAtel sync or ASCII log → `novatel`;
-//! otherwise `nmea`. Corrupt input is counted in the summary and never fatal.
+//! KLV packets back to back) and `ts` (MPEG-TS with KLV streams, see [`klv`]), `visca` (Sony
+//! VISCA camera packets, both directions; never auto-detected), and `auto`, which looks at the
+//! first bytes: a KLV key (`06 0E 2B 34`) at the start → `klv`; TS sync bytes at 0, 188 and 376
+//! → `ts`; candump lines → `candump`; a NovAtel sync or ASCII log → `novatel`; otherwise `nmea`.
+//! Corrupt input is counted in the summary and never fatal.
 //!
 //! Output keys are fixed (see the README): every object has `proto` (`novatel`, `nmea`, `can`,
-//! `klv`, `text`, `summary`); the protocol-specific keys come from the codecs' serialized types.
+//! `klv`, `visca`, `text`, `summary`); the protocol-specific keys come from the codecs'
+//! serialized types.
 
 pub mod candump;
 pub mod json;
@@ -17,6 +19,7 @@ pub mod klv;
 pub mod nmea;
 pub mod novatel;
 pub mod summary;
+pub mod visca;
 
 use std::io::{self, Read, Write};
 
@@ -37,6 +40,8 @@ pub enum Format {
     Klv,
     /// MPEG-TS with KLV metadata streams (`.ts`).
     Ts,
+    /// Sony VISCA (zoom camera block), both directions.
+    Visca,
 }
 
 /// How many leading bytes auto-detection looks at.
@@ -80,6 +85,7 @@ pub fn format_name(f: Format) -> &'static str {
         Format::Candump => "candump",
         Format::Klv => "klv",
         Format::Ts => "ts",
+        Format::Visca => "visca",
     }
 }
 
@@ -111,6 +117,7 @@ pub fn decode_stream(
         Can(Box<candump::CandumpDecoder>),
         Klv(Box<klv::KlvDecoder>),
         Ts(Box<klv::TsDecoder>),
+        Visca(Box<visca::ViscaDecoder>),
     }
     let mut d = match format {
         Format::Novatel | Format::Auto => {
@@ -120,6 +127,7 @@ pub fn decode_stream(
         Format::Candump => D::Can(Box::default()),
         Format::Klv => D::Klv(Box::default()),
         Format::Ts => D::Ts(Box::default()),
+        Format::Visca => D::Visca(Box::default()),
     };
     let mut feed = |d: &mut D, chunk: &[u8], sum: &mut Summary| match d {
         D::Nov(x) => x.feed(chunk, out, sum),
@@ -127,6 +135,7 @@ pub fn decode_stream(
         D::Can(x) => x.feed(chunk, out, sum),
         D::Klv(x) => x.feed(chunk, out, sum),
         D::Ts(x) => x.feed(chunk, out, sum),
+        D::Visca(x) => x.feed(chunk, out, sum),
     };
     feed(&mut d, &buf[..head_len], &mut sum)?;
     loop {
@@ -145,6 +154,7 @@ pub fn decode_stream(
         D::Can(x) => x.finish(out, &mut sum)?,
         D::Klv(x) => x.finish(out, &mut sum)?,
         D::Ts(x) => x.finish(out, &mut sum)?,
+        D::Visca(x) => x.finish(out, &mut sum)?,
     }
     serde_json::to_writer(&mut *out, &sum)?;
     out.write_all(b"\n")?;

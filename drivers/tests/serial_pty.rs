@@ -176,7 +176,7 @@ async fn start_of_frame_estimates_follow_configured_baud() {
         SerialEvent::Connected { .. }
     ));
 
-    const REPEATS: usize = 6;
+    const REPEATS: usize = 10;
     let lens = [4usize, 16, 48, 96];
     let frames: Vec<usize> = lens.iter().flat_map(|&l| std::iter::repeat_n(l, REPEATS)).collect();
     let total: usize = frames.iter().sum();
@@ -244,24 +244,23 @@ async fn start_of_frame_estimates_follow_configured_baud() {
         // Delivery latency can only make the estimate late; early means the byte time is wrong.
         assert!(err > -500_000, "len {len}: estimate {err} ns before the true start");
     }
-    // On a loaded host single frames can be delivered late, so compare medians: the error must
-    // not depend on the frame length (it would grow by one byte time per byte if the configured
-    // framing were not applied) and must be small.
-    let median = |mut v: Vec<i64>| {
-        v.sort_unstable();
-        v[v.len() / 2]
-    };
+    // Delivery latency (the reader's wake-up) only ever adds to the error, and on a loaded host
+    // it is the scheduler's, several ms for a whole run of frames (a median of 2.8 ms for the
+    // 4-byte frames under `stress-ng --cpu 2`). So compare the earliest of each length's
+    // repeats, the one delivered promptly: the error must not depend on the frame length (it
+    // would grow by one byte time per byte if the configured framing were not applied) and
+    // must be small.
     let mut med = Vec::new();
     for len in lens {
         let v = good_per_len.get(&len).unwrap_or_else(|| panic!("no well-paced {len}-byte frame"));
-        let m = median(v.iter().map(|x| x.0).collect());
-        let wm = median(v.iter().map(|x| x.1).collect());
+        let m = v.iter().map(|x| x.0).min().unwrap();
+        let wm = v.iter().map(|x| x.1).min().unwrap();
         eprintln!(
-            "len {len:3}: median start error {:+.3} ms (8N1: {:+.3} ms)",
+            "len {len:3}: earliest start error {:+.3} ms (8N1: {:+.3} ms)",
             m as f64 / 1e6,
             wm as f64 / 1e6
         );
-        assert!((-500_000..2_000_000).contains(&m), "len {len}: median start error {m} ns");
+        assert!((-500_000..2_000_000).contains(&m), "len {len}: earliest start error {m} ns");
         med.push((m, wm));
     }
     let growth = med[3].0 - med[0].0;

@@ -3,8 +3,10 @@
 //! `[chain.gimbal]` encoder zero offsets, …), a `[camera]` table
 //! ([`georef::camera::CameraConfig`] field names: focal length, principal point offset,
 //! `[camera.distortion]`), and a `[sigma]` table with the 1σ of the calibrated values (podd's
-//! covariance propagation takes the boresight, lever arm, zero offset and interior σ from it,
-//! each parameter as independent).
+//! covariance propagation takes the boresight, lever arm, zero offset and interior σ from it)
+//! and the correlations of the eight mounting parameters (`mounting_correlation`), with which
+//! podd propagates the mounting as one correlated whole. The interior parameters are still
+//! taken as independent, of each other and of the mounting.
 
 use georef::camera::CameraConfig;
 use georef::chain::ChainConfig;
@@ -32,6 +34,14 @@ pub struct CalibrationSigmas {
     pub distortion: [f64; 5],
     /// A posteriori σ₀ of the adjustment.
     pub sigma0: f64,
+    /// Correlations of the mounting parameters (boresight roll, pitch, yaw, lever arm x, y, z,
+    /// azimuth and elevation zero offset: [`georef::chain::MOUNTING_PARAMETERS`]) from the
+    /// adjustment; a parameter held fixed has 1 on the diagonal and 0 elsewhere. podd then
+    /// propagates the mounting as one correlated whole instead of eight independent σ
+    /// (a calibration determines combinations far better than each alone). Absent in files
+    /// written before: the σ are then taken as independent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mounting_correlation: Option<[[f64; 8]; 8]>,
 }
 
 impl CalibrationSigmas {
@@ -43,6 +53,22 @@ impl CalibrationSigmas {
             distortion: self.distortion,
         }
     }
+}
+
+/// The mounting parameters' correlation matrix of an adjustment, in the order of
+/// [`georef::chain::MOUNTING_PARAMETERS`] (identity rows for the ones it held fixed).
+fn mounting_correlation(c: &Calibration) -> [[f64; 8]; 8] {
+    let names = georef::chain::MOUNTING_PARAMETERS;
+    let at = |n: &str| c.correlation_names.iter().position(|x| x == n);
+    std::array::from_fn(|i| {
+        std::array::from_fn(|j| match (at(names[i]), at(names[j])) {
+            _ if i == j => 1.0,
+            (Some(a), Some(b)) => {
+                c.correlation.get(a).and_then(|r| r.get(b)).copied().unwrap_or(0.0)
+            }
+            _ => 0.0,
+        })
+    })
 }
 
 /// The calibration file.
@@ -72,8 +98,27 @@ impl CalibrationFile {
                 principal_point_offset_px: [s("principal_point_x0"), s("principal_point_y0")],
                 distortion: [s("k1"), s("k2"), s("k3"), s("p1"), s("p2")],
                 sigma0: c.sigma0_aposteriori,
+                mounting_correlation: Some(mounting_correlation(c)),
             },
         }
+    }
+
+    /// The mounting's 8×8 covariance in georef's units (rad, m), in the order of
+    /// [`georef::chain::MOUNTING_PARAMETERS`], when the file has its correlations.
+    pub fn mounting_covariance(&self) -> Option<nalgebra::SMatrix<f64, 8, 8>> {
+        let rho = self.sigma.mounting_correlation?;
+        let g = &self.sigma;
+        let sd = [
+            g.boresight_rpy_deg[0].to_radians(),
+            g.boresight_rpy_deg[1].to_radians(),
+            g.boresight_rpy_deg[2].to_radians(),
+            g.lever_arm_m[0],
+            g.lever_arm_m[1],
+            g.lever_arm_m[2],
+            g.zero_offset_deg[0].to_radians(),
+            g.zero_offset_deg[1].to_radians(),
+        ];
+        Some(nalgebra::SMatrix::from_fn(|i, j| sd[i] * sd[j] * rho[i][j]))
     }
 
     /// TOML text.
@@ -138,6 +183,11 @@ impl CalibrationFile {
                 let key = ["azimuth", "elevation"][k];
                 return bad(&format!("sigma.zero_offset_deg ({key})"), format!("{s} deg"));
             }
+        }
+        if let Some(rho) = &sig.mounting_correlation
+            && let Err(e) = georef::chain::check_mounting_correlation(rho)
+        {
+            return bad("sigma.mounting_correlation", e.to_string());
         }
         Ok(())
     }

@@ -28,6 +28,31 @@ fn calibration_file_and_report() {
     }
     let back = CalibrationFile::from_toml(&text).unwrap();
     assert_eq!(back, file);
+    // The mounting's correlations: the adjustment's, for the parameters it estimated.
+    let rho = back.sigma.mounting_correlation.expect("mounting correlations in the file");
+    let names = georef::chain::MOUNTING_PARAMETERS;
+    for (i, a) in names.iter().enumerate() {
+        for (j, b) in names.iter().enumerate() {
+            let (ka, kb) = (
+                cal.correlation_names.iter().position(|n| n == a),
+                cal.correlation_names.iter().position(|n| n == b),
+            );
+            let expected = match (ka, kb) {
+                _ if i == j => 1.0,
+                (Some(x), Some(y)) => cal.correlation[x][y],
+                _ => 0.0,
+            };
+            assert!((rho[i][j] - expected).abs() < 1e-12, "{a} × {b}");
+        }
+    }
+    let cov = back.mounting_covariance().unwrap();
+    let s = back.sigma.boresight_rpy_deg[1].to_radians();
+    assert!((cov[(1, 1)] - s * s).abs() < 1e-18);
+    // A matrix that is not a correlation is refused by key.
+    let mut broken = back.clone();
+    broken.sigma.mounting_correlation.as_mut().unwrap()[0][1] = 1.5;
+    let err = CalibrationFile::from_toml(&broken.to_toml().unwrap()).unwrap_err().to_string();
+    assert!(err.contains("sigma.mounting_correlation"), "{err}");
     KinematicChain::from_config(&back.chain).unwrap();
     let cam = CameraModel::from_config(&back.camera).unwrap();
     let f = cal.parameters.iter().find(|p| p.name == "focal_length").unwrap().value;

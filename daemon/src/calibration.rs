@@ -49,6 +49,7 @@ pub fn for_adjustment(cfg: &PipelineConfig) -> PipelineConfig {
     o.boresight_sigma_deg = [0.0; 3];
     o.lever_arm_sigma_m = [0.0; 3];
     o.zero_offset_sigma_deg = [0.0; 2];
+    o.mounting_correlation = None;
     o.uncalibrated = false;
     c.camera.interior_sigma = georef::camera::InteriorSigmas::default();
     c
@@ -66,6 +67,7 @@ pub fn apply_calibration(
     o.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
     o.lever_arm_sigma_m = cal.sigma.lever_arm_m;
     o.zero_offset_sigma_deg = cal.sigma.zero_offset_deg;
+    o.mounting_correlation = cal.sigma.mounting_correlation;
     // The calibration replaces the nominal beliefs whose tolerance was unstated.
     o.uncalibrated = false;
     Ok(())

@@ -170,6 +170,13 @@ fn podctl_calibrate_recovers_injected_errors_and_podd_gets_back_its_accuracy() {
         r(&calibrated),
         r(&error_free)
     );
+    // How honest podd's σ is with the calibration's σ (printed; the mounting's correlations
+    // from the calibration enter the EO covariance, see `georef::chain::ChainSigmas`).
+    eprintln!(
+        "podd with the calibration: predicted plane RMSE {:.4} m, NEES {:.2} (2 = honest)",
+        f(&calibrated["predicted_rmse_plane_m"]),
+        f(&calibrated["nees_mean"])
+    );
     assert!(r(&uncal) >= 0.07, "uncalibrated {}", r(&uncal));
     assert!(r(&calibrated) <= 1.1 * r(&error_free), "calibrated {}", r(&calibrated));
     assert_eq!(calibrated["observations"], error_free["observations"]);

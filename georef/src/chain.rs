@@ -115,6 +115,36 @@ pub enum ChainError {
         /// The config key.
         field: &'static str,
     },
+    /// A mounting correlation matrix that is not one.
+    #[error("mounting correlation: {what}")]
+    MountingCorrelation {
+        /// What is wrong, naming the parameters.
+        what: String,
+    },
+}
+
+/// Checks a correlation matrix of the [`MOUNTING_PARAMETERS`]: finite, symmetric, |ρ| ≤ 1,
+/// ones on the diagonal, positive semi-definite (to rounding). The error names the entry.
+pub fn check_mounting_correlation(rho: &[[f64; 8]; 8]) -> Result<(), ChainError> {
+    let bad = |what: String| Err(ChainError::MountingCorrelation { what });
+    let names = MOUNTING_PARAMETERS;
+    for i in 0..8 {
+        for j in 0..8 {
+            let (v, t) = (rho[i][j], rho[j][i]);
+            if !v.is_finite()
+                || v.abs() > 1.0 + 1e-9
+                || (v - t).abs() > 1e-9
+                || (i == j && (v - 1.0).abs() > 1e-9)
+            {
+                return bad(format!("{v} at {} × {}", names[i], names[j]));
+            }
+        }
+    }
+    let min = SMatrix::<f64, 8, 8>::from_fn(|i, j| rho[i][j]).symmetric_eigenvalues().min();
+    if min < -1e-6 {
+        return bad(format!("not positive semi-definite (eigenvalue {min:.3e})"));
+    }
+    Ok(())
 }
 
 /// The POS solution at one instant.
@@ -213,7 +243,27 @@ pub struct ChainSigmas {
     /// Encoder zero offset σ azimuth, elevation (rad): a constant error of the reported
     /// angles, added to the gimbal angle σ in quadrature.
     pub zero_offset_rad: [f64; 2],
+    /// The mounting's full covariance, when known (a calibration's, with its correlations), in
+    /// the order of [`MOUNTING_PARAMETERS`]. It replaces `boresight_rad`, `lever_arm_m` and
+    /// `zero_offset_rad`, which treat the eight as independent: a calibration determines
+    /// combinations (a boresight pitch with the elevation zero offset, a boresight yaw with
+    /// the azimuth zero offset at nadir) far better than each alone.
+    pub mounting_covariance: Option<SMatrix<f64, 8, 8>>,
 }
+
+/// The mounting parameters of [`ChainSigmas::mounting_covariance`], in order: boresight roll,
+/// pitch, yaw (rad), lever arm x, y, z (m, POS body axes), encoder zero offset azimuth,
+/// elevation (rad). The names are the calibration's.
+pub const MOUNTING_PARAMETERS: [&str; 8] = [
+    "boresight_roll",
+    "boresight_pitch",
+    "boresight_yaw",
+    "lever_arm_x",
+    "lever_arm_y",
+    "lever_arm_z",
+    "azimuth_zero_offset",
+    "elevation_zero_offset",
+];
 
 /// A validated kinematic chain with its fixed rotations precomputed.
 #[derive(Debug, Clone, PartialEq)]
@@ -390,7 +440,8 @@ impl KinematicChain {
     }
 
     /// 6×6 covariance of the camera pose (position NED m², attitude rotation vector NED rad²)
-    /// from independent input σ's (see the module docs).
+    /// from independent input σ's (see the module docs), and the mounting's full covariance
+    /// when [`ChainSigmas::mounting_covariance`] gives it.
     pub fn pose_covariance(
         &self,
         pos: &PosPose,
@@ -400,6 +451,11 @@ impl KinematicChain {
     ) -> SMatrix<f64, 6, 6> {
         let j = self.pose_jacobian(pos, gimbal, rates);
         let s = sigmas;
+        // With the mounting's full covariance the diagonal mounting terms are left out here and
+        // the covariance enters below, correlations and all.
+        let full = s.mounting_covariance.is_some();
+        let (zero, boresight) =
+            if full { ([0.0; 2], [0.0; 3]) } else { (s.zero_offset_rad, s.boresight_rad) };
         let sig = [
             s.position_ned_m[0],
             s.position_ned_m[1],
@@ -407,22 +463,42 @@ impl KinematicChain {
             s.attitude_rpy_rad[0],
             s.attitude_rpy_rad[1],
             s.attitude_rpy_rad[2],
-            s.gimbal_rad[0].hypot(s.zero_offset_rad[0]),
-            s.gimbal_rad[1].hypot(s.zero_offset_rad[1]),
+            s.gimbal_rad[0].hypot(zero[0]),
+            s.gimbal_rad[1].hypot(zero[1]),
             s.time_s,
-            s.boresight_rad[0],
-            s.boresight_rad[1],
-            s.boresight_rad[2],
+            boresight[0],
+            boresight[1],
+            boresight[2],
         ];
         let mut cov_in = SMatrix::<f64, 12, 12>::zeros();
         for (i, v) in sig.iter().enumerate() {
             cov_in[(i, i)] = v * v;
         }
         let mut cov = j * cov_in * j.transpose();
+        let r = *pos.ned_from_body.to_rotation_matrix().matrix();
+        if let Some(m) = &s.mounting_covariance {
+            // ∂pose/∂mounting: the boresight columns of the chain's Jacobian; the lever arm moves
+            // the position by ned_from_body · δl; a zero offset z enters as (θ − z), so its
+            // column is minus the gimbal angle's.
+            let mut jm = SMatrix::<f64, 6, 8>::zeros();
+            for row in 0..6 {
+                for k in 0..3 {
+                    jm[(row, k)] = j[(row, 9 + k)];
+                }
+                jm[(row, 6)] = -j[(row, 6)];
+                jm[(row, 7)] = -j[(row, 7)];
+            }
+            for a in 0..3 {
+                for b in 0..3 {
+                    jm[(a, 3 + b)] = r[(a, b)];
+                }
+            }
+            cov += jm * m * jm.transpose();
+            return cov;
+        }
         // Lever arm: camera centre = POS + ned_from_body · lever_arm (both placements), so its
         // error moves the position only, by ned_from_body · δl.
         if s.lever_arm_m != [0.0; 3] {
-            let r = *pos.ned_from_body.to_rotation_matrix().matrix();
             let l = Matrix3::from_diagonal(&Vector3::from(s.lever_arm_m.map(|x| x * x)));
             let add = r * l * r.transpose();
             for a in 0..3 {

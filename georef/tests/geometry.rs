@@ -980,3 +980,49 @@ fn tower_crane_footprint_matches_the_paper() {
     assert!((width - 40.0 * 10.56 / 17.0).abs() < 1e-4, "{width}");
     assert!((height - 40.0 * 5.94 / 17.0).abs() < 1e-4, "{height}");
 }
+
+/// The mounting's full covariance (a calibration's): with no correlation it gives exactly what
+/// the independent σ's give; with the correlation a calibration at nadir finds between the
+/// boresight pitch and the elevation zero offset (the same rotation axis: only their difference
+/// p − z tilts the line of sight), their effect on the located point cancels, where treating
+/// them as independent adds them in quadrature.
+#[test]
+fn a_correlated_mounting_covariance_enters_as_a_whole() {
+    use georef::chain::MOUNTING_PARAMETERS;
+    let s = 0.1f64.to_radians();
+    let lever = [0.03, 0.02, 0.05];
+    let independent = ChainSigmas {
+        boresight_rad: [s, s, s],
+        lever_arm_m: lever,
+        zero_offset_rad: [s, s],
+        ..Default::default()
+    };
+    let sig8 = [s, s, s, lever[0], lever[1], lever[2], s, s];
+    let diag = SMatrix::<f64, 8, 8>::from_diagonal(&SVector::from(sig8.map(|x| x * x)));
+    let full = ChainSigmas { mounting_covariance: Some(diag), ..Default::default() };
+    let (_, _, a) = nadir_cov(independent, PoseRates::default(), 0.0);
+    let (_, _, b) = nadir_cov(full, PoseRates::default(), 0.0);
+    assert!((a - b).norm() < 1e-12 * a.norm(), "{a} vs {b}");
+
+    let (p, z) = (
+        MOUNTING_PARAMETERS.iter().position(|n| *n == "boresight_pitch").unwrap(),
+        MOUNTING_PARAMETERS.iter().position(|n| *n == "elevation_zero_offset").unwrap(),
+    );
+    let pair = |rho: f64| {
+        let mut m = SMatrix::<f64, 8, 8>::zeros();
+        m[(p, p)] = s * s;
+        m[(z, z)] = s * s;
+        m[(p, z)] = rho * s * s;
+        m[(z, p)] = rho * s * s;
+        nadir_cov(
+            ChainSigmas { mounting_covariance: Some(m), ..Default::default() },
+            PoseRates::default(),
+            0.0,
+        )
+        .0
+    };
+    // 40 m · 0.1° = 0.0698 m each; uncorrelated √2 of that; fully correlated 0.
+    assert!((pair(0.0) - 0.069_813_170 * 2f64.sqrt()).abs() < 1e-6, "{}", pair(0.0));
+    assert!(pair(1.0) < 1e-6, "ρ = +1: {}", pair(1.0));
+    assert!((pair(-1.0) - 2.0 * 0.069_813_170).abs() < 1e-6, "ρ = −1: {}", pair(-1.0));
+}

@@ -202,6 +202,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
             boresight_sigma_deg: tol.boresight_deg,
             lever_arm_sigma_m: tol.lever_arm_m,
             zero_offset_sigma_deg: tol.zero_offset_deg,
+            mounting_correlation: None,
             uncalibrated: tol.unstated,
             gimbal_accel_sigma_rps2: 1.0,
             buffer_samples: 8192,

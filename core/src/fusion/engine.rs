@@ -326,6 +326,11 @@ pub struct FusionOptions {
     /// Encoder zero offset σ azimuth, elevation (deg). Default 0.
     #[serde(default)]
     pub zero_offset_sigma_deg: [f64; 2],
+    /// Correlations of the mounting's σ above (boresight roll, pitch, yaw, lever arm x, y, z,
+    /// zero offset azimuth, elevation: `georef::chain::MOUNTING_PARAMETERS`), from a
+    /// calibration file; `None` (default): independent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mounting_correlation: Option<[[f64; 8]; 8]>,
     /// The mounting or the lens is the integrator's nominal design with no stated tolerance:
     /// its error cannot be bounded, so every EO is degraded (`uncalibrated`) until a
     /// calibration (or stated σ) replaces it. Default false.
@@ -480,6 +485,8 @@ pub struct Engine {
     implausible_gps_ns: VecDeque<i64>,
     /// Consecutive refusals per axis (azimuth, elevation).
     refused_in_row: [u32; 2],
+    /// The mounting's covariance when its correlations are configured (rad, m), built once.
+    mounting_covariance: Option<SMatrix<f64, 8, 8>>,
 }
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
@@ -493,6 +500,24 @@ pub const UNSYNCED_PULSE_HOLD: usize = 512;
 /// the POS and encoder buffers (`buffer_samples`), so a held exposure is still interpolated,
 /// never extrapolated, once it is timed.
 pub const UNSYNCED_PULSE_SPAN_NS: i64 = 4_000_000_000;
+
+/// The mounting's 8×8 covariance (rad, m) from the σ and their correlations, when configured;
+/// a camera on no gimbal has no zero offsets.
+fn mounting_covariance(o: &FusionOptions) -> Option<SMatrix<f64, 8, 8>> {
+    let rho = o.mounting_correlation?;
+    let zero = if o.gimbal_present { o.zero_offset_sigma_deg } else { [0.0; 2] };
+    let sd = [
+        o.boresight_sigma_deg[0].to_radians(),
+        o.boresight_sigma_deg[1].to_radians(),
+        o.boresight_sigma_deg[2].to_radians(),
+        o.lever_arm_sigma_m[0],
+        o.lever_arm_sigma_m[1],
+        o.lever_arm_sigma_m[2],
+        zero[0].to_radians(),
+        zero[1].to_radians(),
+    ];
+    Some(SMatrix::from_fn(|i, j| sd[i] * sd[j] * rho[i][j]))
+}
 
 /// A trigger-board exposure report waiting for the board clock.
 #[derive(Debug, Clone, Copy)]
@@ -534,6 +559,7 @@ impl Engine {
             samples: SampleLog::default(),
             implausible_gps_ns: VecDeque::new(),
             refused_in_row: [0; 2],
+            mounting_covariance: mounting_covariance(&cfg.options),
             cfg,
         })
     }
@@ -1043,6 +1069,7 @@ impl Engine {
             } else {
                 [0.0; 2]
             },
+            mounting_covariance: self.mounting_covariance,
         };
         let mark_check = self.mark_check(edge_gps_ns);
         let mark_disagrees = mark_check.is_some_and(|m| {
@@ -1200,6 +1227,7 @@ mod tests {
                 boresight_sigma_deg: [0.0; 3],
                 lever_arm_sigma_m: [0.0; 3],
                 zero_offset_sigma_deg: [0.0; 2],
+                mounting_correlation: None,
                 uncalibrated: false,
                 gimbal_accel_sigma_rps2: 1.0,
                 buffer_samples: 4096,

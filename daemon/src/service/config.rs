@@ -547,6 +547,11 @@ impl Config {
                 return Err((key.into(), format!("{x} is not a σ (a finite number ≥ 0)")));
             }
         }
+        if let Some(rho) = &e.mounting_correlation
+            && let Err(err) = georef::chain::check_mounting_correlation(rho)
+        {
+            return Err(("engine.mounting_correlation".into(), err.to_string()));
+        }
         if e.buffer_samples < 2 {
             return Err(("engine.buffer_samples".into(), "must be ≥ 2".into()));
         }
@@ -710,6 +715,7 @@ pub fn apply_calibration_file(config: &mut Config, base: &Path) -> Result<(), St
     config.engine.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;
     config.engine.lever_arm_sigma_m = cal.sigma.lever_arm_m;
     config.engine.zero_offset_sigma_deg = cal.sigma.zero_offset_deg;
+    config.engine.mounting_correlation = cal.sigma.mounting_correlation;
     Ok(())
 }
 

@@ -17,7 +17,6 @@
 //!   both streams, each exposure's video frame and KLV packet share a PTS, the KLV is unchanged.
 
 mod klv_common;
-use klv_common::python_with_decoders;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -126,15 +125,7 @@ fn klv_export_is_decoded_by_klvdata_and_pymisb() {
             })
         })
         .collect();
-    std::fs::write(dir.path().join("expected.json"), serde_json::to_vec(&exp).unwrap()).unwrap();
-    let script =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../protocols/tests/klv_decoders.py");
-    let out = Command::new(python_with_decoders()).arg(&script).arg(dir.path()).output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let v: Value = serde_json::from_str(stdout.trim())
-        .unwrap_or_else(|e| panic!("{e}: {stdout} {}", String::from_utf8_lossy(&out.stderr)));
-    println!("decoders: {v}");
-    assert!(out.status.success(), "decoders disagree: {v:#}");
+    let v = klv_common::run_decoders(dir.path(), &exp);
     assert_eq!(v["klvdata"]["packets"], mids.len());
     assert_eq!(v["klvdata"]["checksums_valid"], mids.len());
     assert_eq!(v["pymisb"]["checksums_valid"], mids.len());

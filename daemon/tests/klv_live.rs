@@ -32,7 +32,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use klv_common::python_with_decoders;
 use podd::klv::packet::misp_time_us;
 use podd::klv::ts::{PACKET, pts_of_gps_ns};
 use podd::record::reader::{RecordedMessage, read_file};
@@ -134,6 +133,8 @@ fn run_rig(transport: &str) -> Run {
     let mut c = Client::connect(port);
     c.send(r#"?WATCH={"enable":true,"json":true};"#);
     let mut health = Vec::new();
+    // A hang guard, not a bound on the result: the rig runs RUN_S; HEALTH comes once a second,
+    // so 100 sent packets (4 s at 25 fps) are reported well inside it even when starved.
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs_f64(RUN_S + 20.0) {
         let v = c.next();
@@ -147,6 +148,8 @@ fn run_rig(transport: &str) -> Run {
     }
     sim.join();
     podd.signal("-TERM");
+    // A hang guard: SIGTERM finishes the recording and exits within a second when idle; 20 s
+    // leaves a loaded machine two orders of magnitude.
     let t0 = Instant::now();
     let status = loop {
         if let Some(s) = podd.child.try_wait().unwrap() {
@@ -224,15 +227,7 @@ fn udp_klv_is_one_packet_per_eo() {
             })
         })
         .collect();
-    std::fs::write(dir.path().join("expected.json"), serde_json::to_vec(&exp).unwrap()).unwrap();
-    let script =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../protocols/tests/klv_decoders.py");
-    let out = Command::new(python_with_decoders()).arg(&script).arg(dir.path()).output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let v: Value = serde_json::from_str(stdout.trim())
-        .unwrap_or_else(|e| panic!("{e}: {stdout} {}", String::from_utf8_lossy(&out.stderr)));
-    eprintln!("decoders: {v}");
-    assert!(out.status.success(), "decoders disagree: {v:#}");
+    let v = klv_common::run_decoders(dir.path(), &exp);
     assert_eq!(v["klvdata"]["checksums_valid"], n);
     assert_eq!(v["pymisb"]["checksums_valid"], n);
 

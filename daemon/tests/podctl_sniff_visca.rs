@@ -67,6 +67,7 @@ fn sniff_decodes_a_tapped_host_camera_link() {
             let _ = tx.send(l);
         }
     });
+    // A hang guard: sniff says "reading" as soon as the pty is open (milliseconds idle).
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         let l = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())).unwrap();
@@ -116,6 +117,7 @@ fn sniff_decodes_a_tapped_host_camera_link() {
         for k in 0..12 {
             let q = if k % 3 == 2 { Inquiry::FocusPosition } else { Inquiry::ZoomPosition };
             exchange(Request::inquiry(a, q).encode().as_bytes(), 1, &mut link, &mut tap);
+            // Pacing only (≈ a host's 15 Hz poll); no check depends on it.
             std::thread::sleep(Duration::from_millis(60));
         }
         let s3 = Speed::new(3).unwrap();

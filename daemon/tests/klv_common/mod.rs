@@ -1,6 +1,7 @@
-//! Shared by the KLV tests: a Python interpreter with the independent decoders.
+//! Shared by the KLV tests: a Python interpreter with the independent decoders, and the run of
+//! `protocols/tests/klv_decoders.py` over a folder of packets.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// A Python interpreter that has klvdata and pymisb (pymisb needs Python ≥ 3.12, the default
@@ -32,4 +33,21 @@ pub fn python_with_decoders() -> PathBuf {
             "no Python with klvdata and pymisb: `python3.12 -m pip install klvdata==0.0.3 \
              pymisb==2.0.2` (.ci/run does this), or set PODD_KLV_PYTHON",
         )
+}
+
+/// Runs klvdata and pymisb (`protocols/tests/klv_decoders.py`) over the packets in `dir`
+/// (`packets.bin`), with `expected` (one object of tag values per packet) written beside them
+/// as `expected.json`; asserts the script agreed and returns its JSON verdict.
+#[allow(dead_code)] // each test crate compiles this module; klv_truth runs its own comparison
+pub fn run_decoders(dir: &Path, expected: &[serde_json::Value]) -> serde_json::Value {
+    std::fs::write(dir.join("expected.json"), serde_json::to_vec(expected).unwrap()).unwrap();
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../protocols/tests/klv_decoders.py");
+    let out = Command::new(python_with_decoders()).arg(&script).arg(dir).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("{e}: {stdout} {}", String::from_utf8_lossy(&out.stderr)));
+    eprintln!("decoders: {v}");
+    assert!(out.status.success(), "decoders disagree: {v:#}");
+    v
 }

@@ -2,27 +2,21 @@
 //!
 //! An [`Event`] is what a driver hands the daemon: bytes read from a serial port with the host
 //! time the read returned, a CAN frame with its receive time, a PPS edge. [`Pipeline::push`]
-//! runs one event through podd's own path — NovAtel framer → `Message::decode` →
-//! [`crate::ingest::novatel`] → engine, CAN frame → [`CanIngest`] → engine, PPS edge → host
-//! clock, host strobe edge → exposure — and returns what came out: decoded NovAtel logs and exposure EOs. The pipeline is
-//! deterministic: the same events in the same order give the same outputs, bit for bit, which is
-//! what makes `replay` of a recording possible.
-//!
-//! A POS frame's start-of-frame host time: the read that completed it returned at the host time
-//! of its last byte; the frame ended `(bytes of that read after it) × byte time` earlier and
-//! began `len × byte time` before that, with the line's own framing ([`LineTiming`], exact in
-//! integers: an 8E1 or 8N2 port has 11 or 11 bits a byte, not 8N1's 10).
+//! runs one event through podd's own path — POS bytes → the configured dialect's stream
+//! ([`crate::ingest::pos`]: framer, decoder, start-of-frame byte timing, ingest) → engine, CAN
+//! frame → [`CanIngest`] → engine, PPS edge → host clock, host strobe edge → exposure — and
+//! returns what came out: decoded POS logs and exposure EOs. The pipeline is deterministic: the
+//! same events in the same order give the same outputs, bit for bit, which is what makes
+//! `replay` of a recording possible.
 
 use georef::camera::CameraModel;
 use protocols::can::CanFrame;
 use protocols::canopen::profile::GimbalCanProfile;
 use protocols::line::LineTiming;
-use protocols::novatel::framer::{EventRef, Framer};
-use protocols::novatel::header::Header;
-use protocols::novatel::messages::Message;
 
 use crate::fusion::engine::{Engine, EngineConfig, ExposureEo, Input};
 use crate::ingest::can::CanIngest;
+use crate::ingest::pos::PosStream;
 
 /// Everything podd needs to fuse and locate for one pod.
 #[derive(Debug, Clone)]
@@ -35,6 +29,8 @@ pub struct PipelineConfig {
     pub can: GimbalCanProfile,
     /// POS serial line: baud rate and framing (for start-of-frame times).
     pub pos_line: LineTiming,
+    /// The protocol the POS speaks on that line.
+    pub pos_dialect: PosDialect,
     /// σ of an image measurement, px.
     pub pixel_sigma_px: f64,
     /// σ of the known ground height, m.
@@ -76,39 +72,12 @@ pub struct Event {
     pub kind: EventKind,
 }
 
-/// A decoded NovAtel log, with the host time its first byte is estimated to have arrived.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DecodedLog {
-    /// Start-of-frame host time estimate, ns.
-    pub start_host_ns: i64,
-    /// The frame header.
-    pub header: Header,
-    /// The decoded body.
-    pub message: Message,
-    /// What podd derived from it for fusion ([`crate::ingest::novatel::inputs`]: a POS
-    /// solution, its σ, a mark event), exactly as fed to the engine — so consumers (the
-    /// daemon's TPV/ATT publisher) never decode or ingest the log a second time. Not part of
-    /// the recorded payload: replay derives it again.
-    pub inputs: Vec<Input>,
-}
-
-/// Serialised as `{"start_host_ns", "msg", "header", "body"}` (the `/pos/decoded` payload).
-impl serde::Serialize for DecodedLog {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use serde::ser::SerializeStruct;
-        let mut st = s.serialize_struct("DecodedLog", 4)?;
-        st.serialize_field("start_host_ns", &self.start_host_ns)?;
-        st.serialize_field("msg", self.message.name())?;
-        st.serialize_field("header", &self.header)?;
-        st.serialize_field("body", &self.message)?;
-        st.end()
-    }
-}
+pub use crate::ingest::pos::{DecodedLog, PosDialect, PosLog, PosStreamStats};
 
 /// Something the pipeline produced.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
-    /// A decoded NovAtel log.
+    /// A decoded POS log.
     Decoded(Box<DecodedLog>),
     /// An exposure's exterior orientation.
     Eo(Box<ExposureEo>),
@@ -129,10 +98,10 @@ pub struct PipelineStats {
 #[derive(Debug)]
 pub struct Pipeline {
     engine: Engine,
-    framer: Framer,
+    pos: PosStream,
     can: CanIngest,
-    line: LineTiming,
     inputs: Vec<Input>,
+    logs: Vec<DecodedLog>,
     last_host_ns: Option<i64>,
     stats: PipelineStats,
 }
@@ -148,10 +117,10 @@ impl Pipeline {
         let engine = Engine::new(cfg.engine.clone()).map_err(|e| PipelineError(e.to_string()))?;
         Ok(Self {
             engine,
-            framer: Framer::new(),
+            pos: PosStream::new(cfg.pos_dialect, cfg.pos_line),
             can: CanIngest::new(cfg.can, 20_000_000),
-            line: cfg.pos_line,
             inputs: Vec::new(),
+            logs: Vec::new(),
             last_host_ns: None,
             stats: PipelineStats::default(),
         })
@@ -159,12 +128,12 @@ impl Pipeline {
 
     /// The POS line's timing.
     pub fn pos_line(&self) -> LineTiming {
-        self.line
+        self.pos.line()
     }
 
     /// Start-of-chunk estimate of `len` bytes whose last byte arrived at `last_byte_ns`.
     pub fn first_byte_estimate_ns(&self, last_byte_ns: i64, len: usize) -> i64 {
-        self.line.frame_start_ns(last_byte_ns, len)
+        self.pos.line().frame_start_ns(last_byte_ns, len)
     }
 
     /// Run one event through; appends outputs to `out` (decoded logs first, then EOs).
@@ -175,8 +144,8 @@ impl Pipeline {
         self.inputs.clear();
         match &ev.kind {
             EventKind::PosBytes(bytes) => {
-                self.framer.feed(bytes);
-                self.drain_framer(t, out);
+                self.pos.feed(t, bytes, &mut self.logs);
+                self.drain_logs(out);
             }
             EventKind::GnssBytes(_) => {}
             EventKind::Can(frame) => self.can.on_frame(t, frame, &mut self.inputs),
@@ -189,30 +158,11 @@ impl Pipeline {
         self.drain_engine(out);
     }
 
-    fn drain_framer(&mut self, t: i64, out: &mut Vec<Output>) {
-        while let Some(ev) = self.framer.poll_ref() {
-            if let EventRef::Frame(f) = ev {
-                let h = *f.header();
-                let len = f.bytes().len();
-                let decoded = Message::decode(&h, f.body());
-                // Bytes still buffered arrived after this frame's last byte, within this read.
-                let after = self.framer.buffered();
-                let start = self.line.frame_start_ns(t, after + len);
-                match decoded {
-                    Ok(m) => {
-                        let mut derived = Vec::new();
-                        crate::ingest::novatel::inputs(Some(start), &h, &m, &mut derived);
-                        self.inputs.extend_from_slice(&derived);
-                        out.push(Output::Decoded(Box::new(DecodedLog {
-                            start_host_ns: start,
-                            header: h,
-                            message: m,
-                            inputs: derived,
-                        })));
-                    }
-                    Err(_) => self.stats.pos_decode_errors += 1,
-                }
-            }
+    /// Hand the decoded logs to fusion (their derived inputs) and to the caller.
+    fn drain_logs(&mut self, out: &mut Vec<Output>) {
+        for log in self.logs.drain(..) {
+            self.inputs.extend_from_slice(&log.inputs);
+            out.push(Output::Decoded(Box::new(log)));
         }
     }
 
@@ -229,8 +179,8 @@ impl Pipeline {
     pub fn finish(&mut self, out: &mut Vec<Output>) -> Option<i64> {
         let t = self.last_host_ns?;
         self.inputs.clear();
-        self.framer.finish();
-        self.drain_framer(t, out);
+        self.pos.finish(t, &mut self.logs);
+        self.drain_logs(out);
         for i in self.inputs.drain(..) {
             self.engine.feed(t, i);
         }
@@ -269,12 +219,12 @@ impl Pipeline {
 
     /// Counters.
     pub fn stats(&self) -> PipelineStats {
-        self.stats
+        PipelineStats { pos_decode_errors: self.pos.stats().decode_errors, ..self.stats }
     }
 
-    /// POS framer counters.
-    pub fn framer_stats(&self) -> protocols::novatel::framer::Stats {
-        *self.framer.stats()
+    /// POS stream counters (frames, checksum failures, undecodable bodies).
+    pub fn framer_stats(&self) -> PosStreamStats {
+        self.pos.stats()
     }
 
     /// CAN adapter counters.

@@ -285,7 +285,7 @@ mod rig {
         writeln!(
             text,
             "POS frames {} (CRC failures {}), CAN: {} encoder samples, {} trigger reports; host clock {:?}",
-            pos_stats.frames(),
+            pos_stats.frames,
             pos_stats.crc_failures,
             can_stats.positions,
             can_stats.trigger_reports,

@@ -136,6 +136,7 @@ fn clock() -> Clock {
     Clock {
         time: Some("2017-01-01T00:00:01.000Z".into()),
         leapseconds: Some(18),
+        leapsource: Some("device".into()),
         sources: vec![
             ClockSource {
                 name: "host_pps".into(),

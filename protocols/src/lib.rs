@@ -26,5 +26,6 @@ pub mod line;
 pub mod nmea;
 pub mod novatel;
 pub mod pulse;
+pub mod time;
 pub mod trigger;
 pub mod visca;

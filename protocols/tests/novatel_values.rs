@@ -917,19 +917,14 @@ fn swri_driver_expectations_on_the_same_captures() {
 
 // ---------------------------------------------------------------------------------------------
 // 7. TIME's UTC fields against the header's GPS time: UTC = GPS reference time − offset +
-//    utc_offset (manual, TIME log). Calendar arithmetic done here from the GPS epoch
-//    1980-01-06, so every TIME frame in every capture is checked, not just the six with ROS
+//    utc_offset (manual, TIME log). Calendar arithmetic from the GPS epoch 1980-01-06, so
+//    every TIME frame in every capture is checked, not just the six with ROS
 //    truth. And body-carried times agree with header times where both exist.
 
-/// Days since 1970-01-01 of a proleptic Gregorian date (era arithmetic, 400-year cycles).
+/// Days since 1970-01-01 of a proleptic Gregorian date, on the one calendar
+/// ([`protocols::time`], itself checked against known GPS weeks and leap seconds).
 fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12; // March = 0
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
+    protocols::time::days_from_civil(y as i32, m as u32, d as u32)
 }
 
 #[test]

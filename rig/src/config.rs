@@ -227,6 +227,8 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
             s.pos.baud,
             protocols::line::Framing::EIGHT_N_ONE,
         ),
+        // podsim's POS is a NovAtel SPAN.
+        pos_dialect: podd_core::pipeline::PosDialect::NovatelOem7,
         pixel_sigma_px: if perfect { tiny } else { c.observation_sigma_px },
         ground_height_sigma_m: 0.0,
         pos_error_correlation_time_ns: {

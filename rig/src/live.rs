@@ -52,8 +52,8 @@ pub struct LiveOutput {
     pub truth_dir: PathBuf,
     /// The engine after the run.
     pub engine: Engine,
-    /// POS framer counters.
-    pub pos_stats: protocols::novatel::framer::Stats,
+    /// POS stream counters.
+    pub pos_stats: podd_core::pipeline::PosStreamStats,
     /// CAN adapter counters.
     pub can_stats: podd_core::ingest::can::CanIngestStats,
     /// Serial outages the driver reported.

@@ -136,8 +136,8 @@ impl Collected {
             match o {
                 Output::Eo(eo) => self.eos.push(*eo),
                 Output::Decoded(d) => self.pos_frames.push(PosFrameTime {
-                    message: d.message.name().to_string(),
-                    header_gps_ns: d.header.gps_time_ns(),
+                    message: d.log.name().to_string(),
+                    header_gps_ns: d.log.stamp_gps_ns(),
                     start_host_ns: d.start_host_ns,
                 }),
             }
@@ -152,8 +152,8 @@ pub struct ReplayOutput {
     pub eos: Vec<ExposureEo>,
     /// The engine after the run (clock models and counters).
     pub engine: Engine,
-    /// POS framer counters.
-    pub pos_stats: protocols::novatel::framer::Stats,
+    /// POS stream counters.
+    pub pos_stats: podd_core::pipeline::PosStreamStats,
     /// POS frames whose body could not be decoded.
     pub pos_decode_errors: u64,
     /// CAN adapter counters.

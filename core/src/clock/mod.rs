@@ -2,7 +2,8 @@
 //!
 //! Sans-IO: the models are fed times that the drivers measured and never read a clock.
 //!
-//! * [`gps_time`] — GPS ⇄ UTC calendar, leap seconds, week rollover, two-digit years.
+//! * the calendar (GPS ⇄ UTC, leap seconds, week rollover, two-digit years) is
+//!   [`protocols::time`], the one owner for every crate.
 //! * [`line_fit`] — the sliding-window least-squares line every model is built on.
 //! * [`pps`] — a clock disciplined by PPS edges labelled with their GPS second (host monotonic
 //!   clock from a PPS/GPIO input, or a device counter such as the trigger board's).
@@ -10,7 +11,6 @@
 //! * [`host`] — the host clock model: PPS when locked, envelope otherwise, holdover in between.
 
 pub mod envelope;
-pub mod gps_time;
 pub mod host;
 pub mod line_fit;
 pub mod pps;
@@ -45,7 +45,7 @@ pub struct TimeEstimate {
 /// Label a PPS edge with its GPS second from a coarse GPS estimate of the edge (nearest second).
 /// `None` when the coarse estimate is too close to half a second for the label to be safe.
 pub fn label_second(coarse_gps_ns: i64, coarse_sigma_ns: f64) -> Option<i64> {
-    let s = gps_time::NS_PER_S;
+    let s = protocols::time::NS_PER_S;
     let nearest = (coarse_gps_ns + s / 2).div_euclid(s) * s;
     let miss = (coarse_gps_ns - nearest).abs() as f64;
     if miss + 3.0 * coarse_sigma_ns < 0.5e9 { Some(nearest) } else { None }

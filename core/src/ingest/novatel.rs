@@ -11,11 +11,112 @@
 //!
 //! Velocity: NovAtel reports north/east/up; the engine wants NED, so down = −up.
 
+use protocols::line::LineTiming;
 use protocols::novatel::enums::{InsStatus, UtcStatus};
+use protocols::novatel::framer::{EventRef, Framer, Stats};
 use protocols::novatel::header::Header;
 use protocols::novatel::messages::{InsPva, Message, gps_time_ns};
 
+use super::pos::{DecodedLog, PosLog, PosStreamStats};
 use crate::fusion::engine::{Input, PosSample, PosSigma};
+
+/// A decoded NovAtel log: header and body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NovatelLog {
+    /// The frame header.
+    pub header: Header,
+    /// The decoded body.
+    pub message: Message,
+}
+
+impl NovatelLog {
+    /// The geoid undulation the log reports (INSPVAX, BESTPOS), m.
+    pub fn geoid_undulation_m(&self) -> Option<f64> {
+        match &self.message {
+            Message::InsPvaX(x) => Some(f64::from(x.undulation_m)),
+            Message::BestPos(b) => Some(f64::from(b.undulation_m)),
+            _ => None,
+        }
+    }
+}
+
+/// A NovAtel byte stream: the framer, start-of-frame byte timing and the decoder.
+///
+/// A frame's start-of-frame host time: the read that completed it returned at the host time
+/// of its last byte; the frame ended `(bytes of that read after it) × byte time` earlier and
+/// began `len × byte time` before that, with the line's own framing ([`LineTiming`], exact in
+/// integers: an 8E1 or 8N2 port has 11 bits a byte, not 8N1's 10).
+#[derive(Debug)]
+pub struct NovatelStream {
+    framer: Framer,
+    line: LineTiming,
+    decode_errors: u64,
+}
+
+impl NovatelStream {
+    /// A stream on a line with `line` timing.
+    pub fn new(line: LineTiming) -> Self {
+        Self { framer: Framer::new(), line, decode_errors: 0 }
+    }
+
+    /// Feed one read that returned at `host_ns`; appends the logs it completed.
+    pub fn feed(&mut self, host_ns: i64, bytes: &[u8], out: &mut Vec<DecodedLog>) {
+        self.framer.feed(bytes);
+        self.drain(host_ns, out);
+    }
+
+    /// End of input: flush the framer.
+    pub fn finish(&mut self, host_ns: i64, out: &mut Vec<DecodedLog>) {
+        self.framer.finish();
+        self.drain(host_ns, out);
+    }
+
+    fn drain(&mut self, t: i64, out: &mut Vec<DecodedLog>) {
+        while let Some(ev) = self.framer.poll_ref() {
+            if let EventRef::Frame(f) = ev {
+                let h = *f.header();
+                let len = f.bytes().len();
+                let decoded = Message::decode(&h, f.body());
+                // Bytes still buffered arrived after this frame's last byte, within this read.
+                let after = self.framer.buffered();
+                let start = self.line.frame_start_ns(t, after + len);
+                match decoded {
+                    Ok(m) => {
+                        let mut derived = Vec::new();
+                        inputs(Some(start), &h, &m, &mut derived);
+                        out.push(DecodedLog {
+                            start_host_ns: start,
+                            log: PosLog::Novatel(NovatelLog { header: h, message: m }),
+                            inputs: derived,
+                        });
+                    }
+                    Err(_) => self.decode_errors += 1,
+                }
+            }
+        }
+    }
+
+    /// The framer's own counters (frame kinds, ASCII logs, skipped bytes).
+    pub fn framer_stats(&self) -> &Stats {
+        self.framer.stats()
+    }
+
+    /// Dialect-neutral counters.
+    pub fn stats(&self) -> PosStreamStats {
+        let s = self.framer.stats();
+        PosStreamStats {
+            bytes_fed: s.bytes_fed,
+            frames: s.frames(),
+            crc_failures: s.crc_failures,
+            decode_errors: self.decode_errors,
+        }
+    }
+
+    /// The line's timing.
+    pub fn line(&self) -> LineTiming {
+        self.line
+    }
+}
 
 /// Whether an INS status is a solution fit for georeferencing.
 pub fn ins_status_ok(s: InsStatus) -> bool {

@@ -13,7 +13,6 @@
 use georef::camera::CameraModel;
 use podd_core::locate::TargetConfig;
 use podd_core::pipeline::Output;
-use protocols::novatel::messages::Message as Log;
 
 use super::packet::{PacketContext, uas_datalink};
 use crate::service::config::KlvOutput;
@@ -47,10 +46,8 @@ impl KlvStream {
     pub fn on_output(&mut self, o: &Output) -> Option<KlvPacket> {
         match o {
             Output::Decoded(d) => {
-                match &d.message {
-                    Log::InsPvaX(x) => self.undulation_m = Some(f64::from(x.undulation_m)),
-                    Log::BestPos(b) => self.undulation_m = Some(f64::from(b.undulation_m)),
-                    _ => {}
+                if let Some(u) = d.log.geoid_undulation_m() {
+                    self.undulation_m = Some(u);
                 }
                 None
             }

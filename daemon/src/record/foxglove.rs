@@ -15,9 +15,6 @@ use serde::Serialize;
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::Target;
 
-/// Unix time of the GPS epoch (1980-01-06T00:00:00Z), s.
-pub const GPS_EPOCH_UNIX_S: i64 = 315_964_800;
-
 /// `foxglove.Time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Time {
@@ -30,7 +27,7 @@ pub struct Time {
 impl Time {
     /// Unix time of GPS time `gps_ns` with `leap_seconds` = GPS − UTC.
     pub fn from_gps_ns(gps_ns: i64, leap_seconds: i32) -> Self {
-        let unix_ns = gps_ns + (GPS_EPOCH_UNIX_S - i64::from(leap_seconds)) * 1_000_000_000;
+        let unix_ns = protocols::time::gps_to_unix_ns(gps_ns, leap_seconds);
         Self {
             sec: unix_ns.div_euclid(1_000_000_000),
             nsec: unix_ns.rem_euclid(1_000_000_000) as u32,

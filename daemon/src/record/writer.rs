@@ -37,10 +37,10 @@ use serde::Serialize;
 
 use super::channels::{self as ch, PpsEdge};
 use super::foxglove;
-use podd_core::clock::gps_time::tabulated_leap_seconds;
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::Target;
 use podd_core::pipeline::{DecodedLog, Event, EventKind};
+use protocols::time::tabulated_leap_seconds;
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

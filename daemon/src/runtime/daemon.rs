@@ -26,6 +26,7 @@ use drivers::clock::{OffsetTrackerConfig, SharedOffset, monotonic_ns};
 use drivers::serial::SerialEvent;
 use protocols::can::CanFrame;
 use protocols::pulse::PulseKind;
+use protocols::time::LeapSeconds;
 use tokio::sync::mpsc;
 
 use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
@@ -332,7 +333,7 @@ fn host_year() -> u16 {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| (d.as_secs() / 86_400) as i64)
         .unwrap_or(0);
-    u16::try_from(podd_core::clock::gps_time::civil_from_days(days).0).unwrap_or(2000)
+    u16::try_from(protocols::time::civil_from_days(days).0).unwrap_or(2000)
 }
 
 fn gpsd_devices(c: &Config) -> Vec<Device> {
@@ -440,7 +441,20 @@ impl Daemon {
     }
 
     fn leap(&self) -> Option<i32> {
-        self.fusion.pipeline().engine().leap_seconds().or(self.config.clock.leap_seconds)
+        self.leap_state().seconds()
+    }
+
+    /// GPS − UTC and where it came from: a device's report (the POS's TIME log) wins over the
+    /// configuration; neither is assumed.
+    fn leap_state(&self) -> LeapSeconds {
+        let mut leap = match self.config.clock.leap_seconds {
+            Some(s) => LeapSeconds::Configured(s),
+            None => LeapSeconds::Unknown,
+        };
+        if let Some(s) = self.fusion.pipeline().engine().leap_seconds() {
+            leap.learn_from_device(s);
+        }
+        leap
     }
 
     async fn run(&mut self) {
@@ -792,7 +806,7 @@ impl Daemon {
             h.status.push_str(&format!(", klv {} sent {} dropped", k.sent, k.dropped));
         }
         let status = h.status.clone();
-        let clock = clock_report(engine, at.mono_ns, at.unix_ns, leap);
+        let clock = clock_report(engine, at.mono_ns, at.unix_ns, self.leap_state());
         let toff_msg = toff(&self.config.devices.pos.path.display().to_string(), engine, at, leap);
         let sample = chrony_sample(engine, at, leap);
         self.hub.publish(&Message::Health(h));

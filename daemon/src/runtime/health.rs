@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use crate::service::gpsd_json::{Clock, ClockSource, DeviceHealth, Health, iso8601_utc};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{Engine, ExposureEo};
+use protocols::time::LeapSeconds;
 
 /// A part of a device that must deliver on its own (an encoder node or the trigger board on
 /// the gimbal bus): the device is not ok while one of them is silent.
@@ -242,8 +243,9 @@ fn sync_name(s: SyncState) -> &'static str {
 /// The `CLOCK` report at host time `now_ns` (CLOCK_MONOTONIC) / `now_unix_ns`
 /// (CLOCK_REALTIME, taken at the same instant): the host clock model (state, host − GPS
 /// offset, drift, σ), the trigger board's clock (drift once disciplined) and the system
-/// clock against GPS-derived UTC.
-pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap_s: Option<i32>) -> Clock {
+/// clock against GPS-derived UTC. `leap` is the leap-second count in use and where it came from.
+pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap: LeapSeconds) -> Clock {
+    let leap_s = leap.seconds();
     let est = engine.host_to_gps(now_ns);
     let host = engine.host_clock();
     let mut sources = vec![ClockSource {
@@ -262,7 +264,7 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap_s: Opti
         sigma_ns: None,
     });
     if let (Some(e), Some(leap)) = (est, leap_s) {
-        let utc_unix_ns = gps_to_unix_ns(e.gps_ns, leap);
+        let utc_unix_ns = protocols::time::gps_to_unix_ns(e.gps_ns, leap);
         sources.push(ClockSource {
             name: "system".into(),
             state: e.state,
@@ -274,14 +276,13 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap_s: Opti
     Clock {
         time: est.zip(leap_s).map(|(e, l)| iso8601_utc(e.gps_ns, l)),
         leapseconds: leap_s,
+        leapsource: match leap {
+            LeapSeconds::Unknown => None,
+            LeapSeconds::Configured(_) => Some("configured".into()),
+            LeapSeconds::FromDevice(_) => Some("device".into()),
+        },
         sources,
     }
-}
-
-/// GPS time → Unix time (UTC), ns.
-pub fn gps_to_unix_ns(gps_ns: i64, leap_s: i32) -> i64 {
-    use podd_core::clock::gps_time::{GPS_EPOCH_UNIX_DAYS, NS_PER_DAY, NS_PER_S};
-    gps_ns - i64::from(leap_s) * NS_PER_S + GPS_EPOCH_UNIX_DAYS * NS_PER_DAY
 }
 
 #[cfg(test)]
@@ -366,8 +367,28 @@ mod tests {
     #[test]
     fn gps_epoch_maps_to_its_unix_time() {
         // 1980-01-06T00:00:00Z is Unix 315 964 800 s (no leap seconds yet then).
-        assert_eq!(gps_to_unix_ns(0, 0), 315_964_800_000_000_000);
+        assert_eq!(protocols::time::gps_to_unix_ns(0, 0), 315_964_800_000_000_000);
         // 18 leap seconds later GPS is ahead of UTC by 18 s.
-        assert_eq!(gps_to_unix_ns(18_000_000_000, 18), 315_964_800_000_000_000);
+        assert_eq!(protocols::time::gps_to_unix_ns(18_000_000_000, 18), 315_964_800_000_000_000);
+    }
+
+    #[test]
+    fn the_clock_report_says_where_the_leap_seconds_came_from() {
+        let engine = podd_core::fusion::engine::Engine::new(test_engine_config()).unwrap();
+        let json = |leap| serde_json::to_value(clock_report(&engine, S, 0, leap)).unwrap();
+        let c = json(LeapSeconds::Unknown);
+        assert!(c.get("leapseconds").is_none() && c.get("leapsource").is_none(), "{c}");
+        let c = json(LeapSeconds::Configured(18));
+        assert_eq!(
+            (c["leapseconds"].as_i64(), c["leapsource"].as_str()),
+            (Some(18), Some("configured"))
+        );
+        let mut leap = LeapSeconds::Configured(17);
+        leap.learn_from_device(18);
+        let c = json(leap);
+        assert_eq!(
+            (c["leapseconds"].as_i64(), c["leapsource"].as_str()),
+            (Some(18), Some("device"))
+        );
     }
 }

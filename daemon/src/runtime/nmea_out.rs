@@ -10,12 +10,12 @@
 
 use std::collections::BTreeMap;
 
-use podd_core::clock::gps_time::{civil_from_days, gps_to_utc};
 use podd_core::fusion::engine::{PosSample, PosSigma};
 use protocols::nmea::encode::encode_to_string;
 use protocols::nmea::{
     Body, Event, Framer, Gga, Gsa, Gst, Message as Nmea, NmeaDate, Rmc, SatInView, UtcTime, Zda,
 };
+use protocols::time::{civil_from_days, gps_to_utc};
 
 use crate::service::gpsd_json::{K95_1D, K95_2D, Message, Sky, SkySat, Tpv, iso8601_unix_ns};
 

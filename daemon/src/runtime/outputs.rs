@@ -5,9 +5,8 @@ use crate::service::chrony::{Leap, SockSample};
 use crate::service::gpsd_json::{Att, Message, TimeOffset, Tpv};
 use podd_core::fusion::engine::{Engine, Input, PosSample, PosSigma};
 use podd_core::pipeline::DecodedLog;
-use protocols::novatel::messages::Message as Log;
 
-use super::health::gps_to_unix_ns;
+use protocols::time::gps_to_unix_ns;
 
 /// Turns decoded POS logs into TPV + ATT at most `rate_hz` times a second (of GPS time).
 #[derive(Debug, Clone)]
@@ -56,10 +55,8 @@ impl PosPublisher {
         nmea: bool,
         out: &mut PosOut,
     ) {
-        match &log.message {
-            Log::InsPvaX(x) => self.undulation_m = Some(f64::from(x.undulation_m)),
-            Log::BestPos(b) => self.undulation_m = Some(f64::from(b.undulation_m)),
-            _ => {}
+        if let Some(u) = log.log.geoid_undulation_m() {
+            self.undulation_m = Some(u);
         }
         let geoid = self.undulation_m.or(gnss_geoid_m);
         for i in &log.inputs {

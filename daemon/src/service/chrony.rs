@@ -45,7 +45,7 @@ use std::io;
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 
-use podd_core::clock::gps_time::{GPS_EPOCH_UNIX_DAYS, NS_PER_DAY, NS_PER_S};
+use protocols::time::NS_PER_S;
 
 /// `SOCK_MAGIC` of chrony's refclock_sock.c.
 pub const SOCK_MAGIC: i32 = 0x534f_434b;
@@ -81,7 +81,7 @@ impl SockSample {
     /// A sample from an event's GPS time and the host realtime clock at the same event.
     /// `leap_s` is GPS − UTC.
     pub fn from_gps(gps_ns: i64, system_unix_ns: i64, leap_s: i32, leap: Leap) -> Self {
-        let true_unix_ns = gps_ns - i64::from(leap_s) * NS_PER_S + GPS_EPOCH_UNIX_DAYS * NS_PER_DAY;
+        let true_unix_ns = protocols::time::gps_to_unix_ns(gps_ns, leap_s);
         SockSample {
             system_unix_ns,
             offset_s: (true_unix_ns - system_unix_ns) as f64 * 1e-9,

@@ -182,6 +182,10 @@ pub struct PosDevice {
     /// Character framing (default `"8N1"`).
     #[serde(default)]
     pub framing: Framing,
+    /// The protocol the POS speaks (default `"novatel-oem7"`, NovAtel OEM7 / SPAN logs; the
+    /// list is [`podd_core::pipeline::PosDialect::ALL`]).
+    #[serde(default)]
+    pub protocol: podd_core::pipeline::PosDialect,
     /// Commands written one per line (CR LF) after opening, e.g. `LOG INSPVASB ONTIME 0.02`.
     #[serde(default)]
     pub startup_commands: Vec<String>,

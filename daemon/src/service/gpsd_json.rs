@@ -16,8 +16,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use podd_core::clock::SyncState;
-use podd_core::clock::gps_time::{NS_PER_S, civil_from_days, gps_to_utc};
 use podd_core::fusion::engine::{ExposureEo, PosSample, PosSigma};
+use protocols::time::{NS_PER_S, civil_from_days, gps_to_utc};
 
 /// gpsd protocol major version spoken.
 pub const PROTO_MAJOR: u32 = 3;
@@ -789,6 +789,10 @@ pub struct Clock {
     /// GPS − UTC in use.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub leapseconds: Option<i32>,
+    /// Where `leapseconds` came from: `device` (the POS's TIME log) or `configured`
+    /// (`clock.leap_seconds`); left out while unknown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leapsource: Option<String>,
     /// The sources.
     pub sources: Vec<ClockSource>,
 }

@@ -16,6 +16,7 @@ pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
             c.devices.pos.baud,
             c.devices.pos.framing.line(),
         ),
+        pos_dialect: c.devices.pos.protocol,
         pixel_sigma_px: c.target.pixel_sigma_px,
         ground_height_sigma_m: c.target.height_sigma_m,
         pos_error_correlation_time_ns: c.devices.pos.error_correlation_time_s.as_ref().and_then(

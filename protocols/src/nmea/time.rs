@@ -141,10 +141,10 @@ impl NmeaDate {
         if self.century_known {
             return Some(self);
         }
-        let lo = i32::from(reference_year) - 50;
-        let yy = i32::from(self.year);
-        // Smallest year ≥ lo with year % 100 == yy.
-        let year = lo + (yy - lo).rem_euclid(100);
+        // The century nearest the reference (a tie goes to the earlier one: the window is
+        // [reference − 50, reference + 50)), on the one calendar.
+        let year =
+            crate::time::resolve_two_digit_year(u32::from(self.year), i32::from(reference_year));
         let year = u16::try_from(year).ok()?;
         NmeaDate::new(year, self.month, self.day).ok()
     }
@@ -154,14 +154,11 @@ impl NmeaDate {
         if !self.century_known {
             return None;
         }
-        // Howard Hinnant's days_from_civil.
-        let y = i64::from(self.year) - i64::from(self.month <= 2);
-        let era = y.div_euclid(400);
-        let yoe = y - era * 400;
-        let m = i64::from(self.month);
-        let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + i64::from(self.day) - 1;
-        let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-        Some(era * 146_097 + doe - 719_468)
+        Some(crate::time::days_from_civil(
+            i32::from(self.year),
+            u32::from(self.month),
+            u32::from(self.day),
+        ))
     }
 }
 

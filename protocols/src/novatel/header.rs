@@ -38,7 +38,7 @@ pub const SHORT_HEADER_LEN: usize = 12;
 /// Length of the trailing CRC.
 pub const CRC_LEN: usize = 4;
 /// Nanoseconds in a GPS week.
-pub const WEEK_NS: i64 = 604_800 * 1_000_000_000;
+pub const WEEK_NS: i64 = crate::time::NS_PER_WEEK;
 
 /// Which header a frame has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]

@@ -17,7 +17,7 @@ fn current_year() -> u16 {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs() as i64);
-    podd_core::clock::gps_time::civil_from_days(secs.div_euclid(86_400)).0 as u16
+    protocols::time::civil_from_days(secs.div_euclid(86_400)).0 as u16
 }
 
 /// The formats a decode in `asked` format tried, for the "nothing found" message.

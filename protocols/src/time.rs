@@ -1,4 +1,5 @@
-//! GPS time ⇄ UTC calendar, leap seconds, week rollover and two-digit years.
+//! GPS time ⇄ UTC calendar, leap seconds, week rollover and two-digit years: the one owner of
+//! the calendar for every crate (podd's clocks and outputs, the codecs, podsim's devices).
 //!
 //! GPS time is the fusion timebase: `i64` nanoseconds since 1980-01-06T00:00:00 (GPS). UTC lags
 //! GPS by the leap-second count (18 s since 2017). That count is learned from a device (NovAtel
@@ -13,6 +14,8 @@ pub const NS_PER_DAY: i64 = 86_400 * NS_PER_S;
 pub const NS_PER_WEEK: i64 = 7 * NS_PER_DAY;
 /// Days from 1970-01-01 (Unix epoch) to 1980-01-06 (GPS epoch).
 pub const GPS_EPOCH_UNIX_DAYS: i64 = 3657;
+/// Unix time of the GPS epoch (1980-01-06T00:00:00Z), s.
+pub const GPS_EPOCH_UNIX_S: i64 = GPS_EPOCH_UNIX_DAYS * 86_400;
 
 /// Where the leap-second count came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -117,6 +120,23 @@ pub fn gps_to_utc(gps_ns: i64, leap_s: i32) -> (i64, i64) {
     (utc.div_euclid(NS_PER_DAY), utc.rem_euclid(NS_PER_DAY))
 }
 
+/// Unix time (UTC, ns since 1970-01-01, leap seconds not counted) of a GPS time, with
+/// `leap_s` = GPS − UTC.
+pub fn gps_to_unix_ns(gps_ns: i64, leap_s: i32) -> i64 {
+    gps_ns - i64::from(leap_s) * NS_PER_S + GPS_EPOCH_UNIX_DAYS * NS_PER_DAY
+}
+
+/// GPS time of a Unix time (UTC ns), with `leap_s` = GPS − UTC: the inverse of
+/// [`gps_to_unix_ns`].
+pub fn unix_to_gps_ns(unix_ns: i64, leap_s: i32) -> i64 {
+    unix_ns + i64::from(leap_s) * NS_PER_S - GPS_EPOCH_UNIX_DAYS * NS_PER_DAY
+}
+
+/// GPS week and ns into the week (the week in full, never modulo 1024).
+pub fn week_and_tow_ns(gps_ns: i64) -> (u32, i64) {
+    (gps_ns.div_euclid(NS_PER_WEEK) as u32, gps_ns.rem_euclid(NS_PER_WEEK))
+}
+
 /// GPS ns from week and ns-of-week.
 pub fn gps_ns_from_week(week: u32, tow_ns: i64) -> i64 {
     i64::from(week) * NS_PER_WEEK + tow_ns
@@ -155,6 +175,12 @@ mod tests {
     #[test]
     fn civil_round_trip_and_epochs() {
         assert_eq!(days_from_civil(1970, 1, 1), 0);
+        assert_eq!(GPS_EPOCH_UNIX_S, 315_964_800);
+        let g = utc_to_gps_ns(2026, 12, 24, 3_600 * NS_PER_S + 7, 18);
+        assert_eq!(unix_to_gps_ns(gps_to_unix_ns(g, 18), 18), g);
+        // 2026-12-24T01:00:00.000000007Z is Unix 1 798 074 000 s + 7 ns.
+        assert_eq!(gps_to_unix_ns(g, 18), 1_798_074_000 * NS_PER_S + 7);
+        assert_eq!(week_and_tow_ns(gps_ns_from_week(2450, 5)), (2450, 5));
         assert_eq!(days_from_civil(1980, 1, 6), GPS_EPOCH_UNIX_DAYS);
         for d in [-1_000_000, -1, 0, 1, 3657, 20_000, 2_000_000] {
             let (y, m, dd) = civil_from_days(d);

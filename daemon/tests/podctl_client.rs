@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use podd::service::gpsd_json::{
     Clock, ClockSource, Device, DeviceHealth, Eo, Health, Message, Target, Tpv,
 };
-use podd::service::server::{Hub, Locator, Server, ServerConfig};
+use podd::service::server::{Hub, LocateFailure, Locator, Server, ServerConfig};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
 use podd_core::fusion::exposure::Exposure;
@@ -159,8 +159,12 @@ fn clock() -> Clock {
 struct TestLocator;
 
 impl Locator for TestLocator {
-    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, String> {
-        if frame == 42 { Ok(target(frame, u, v)) } else { Err(format!("no EO for frame {frame}")) }
+    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, LocateFailure> {
+        if frame == 42 {
+            Ok(target(frame, u, v))
+        } else {
+            Err(LocateFailure::NoEo { frame, kept: 1 })
+        }
     }
 }
 

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use podd::service::gpsd_json::{Att, Device, Eo, Message, Target, Tpv};
-use podd::service::server::{Hub, Locator, NoLocator, Server, ServerConfig};
+use podd::service::server::{Hub, LocateFailure, Locator, NoLocator, Server, ServerConfig};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
 use podd_core::fusion::exposure::Exposure;
@@ -338,9 +338,9 @@ fn stuck_client_does_not_slow_the_producer() {
 struct FixedLocator;
 
 impl Locator for FixedLocator {
-    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, String> {
+    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, LocateFailure> {
         if frame != 7 {
-            return Err(format!("no EO for frame {frame}"));
+            return Err(LocateFailure::NoEo { frame, kept: 1 });
         }
         Ok(Target {
             frame,
@@ -406,7 +406,7 @@ fn unix_socket_requests() {
     let e = next();
     assert_eq!(
         (e["class"].as_str(), e["message"].as_str()),
-        (Some("ERROR"), Some("LOCATE: no EO for frame 8"))
+        (Some("ERROR"), Some("LOCATE: no EO for frame 8 among the last 1 exposures"))
     );
     assert_eq!(next()["message"], "Unrecognized request 'FOO'");
     // An over-long line is discarded with an ERROR, and the next request works (resync).
@@ -439,7 +439,7 @@ fn unix_socket_requests() {
 struct BroadcastingLocator(std::sync::OnceLock<Hub>);
 
 impl Locator for BroadcastingLocator {
-    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, String> {
+    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, LocateFailure> {
         let t = FixedLocator.locate(frame, u, v)?;
         if let Some(h) = self.0.get() {
             h.publish(&Message::Target(t.clone()));

@@ -18,7 +18,7 @@ use tokio::sync::mpsc::UnboundedSender;
 
 use podd_core::locate::{EoStore, LocateRecord, Target, TargetConfig, locate};
 
-use crate::service::server::Locator;
+use crate::service::server::{LocateFailure, Locator};
 
 /// What a request produced, sent to the fusion loop for recording and publishing.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,14 +59,12 @@ impl RuntimeLocator {
 }
 
 impl Locator for RuntimeLocator {
-    fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, String> {
+    fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, LocateFailure> {
         let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
         let eo_seq = s.store.received();
         let r = match s.store.find(frame) {
-            Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px).map_err(|e| e.to_string()),
-            None => {
-                Err(format!("no EO for frame {frame} among the last {} exposures", s.store.keep()))
-            }
+            Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px).map_err(LocateFailure::from),
+            None => Err(LocateFailure::NoEo { frame, kept: s.store.keep() }),
         };
         // Sent while the state is locked, so requests reach the loop in `eo_seq` order.
         let _ = self.report.send(Located {

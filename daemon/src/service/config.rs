@@ -682,9 +682,9 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
     };
     let mut config = config;
     let base = Path::new(file).parent().unwrap_or(Path::new(""));
-    if let Err(message) = apply_calibration_file(&mut config, base) {
+    if let Err(e) = apply_calibration_file(&mut config, base) {
         let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), "calibration"));
-        return Err(located("calibration".into(), span, message));
+        return Err(located("calibration".into(), span, e.to_string()));
     }
     if let Err((key, message)) = config.validate() {
         let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), &key));
@@ -697,22 +697,47 @@ impl Config {
     /// This configuration as a self-contained TOML document: the `calibration` file already
     /// applied (its key dropped), every default written out. A recording stores it, so that a
     /// replay needs nothing but the recording; [`parse`] of it gives back an equal `Config`.
-    pub fn to_effective_toml(&self) -> Result<String, String> {
+    pub fn to_effective_toml(&self) -> Result<String, toml::ser::Error> {
         let mut c = self.clone();
         c.calibration = None;
-        toml::to_string(&c).map_err(|e| e.to_string())
+        toml::to_string(&c)
     }
+}
+
+/// Why the `calibration` file could not be applied.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationFileError {
+    /// It could not be read.
+    #[error("{}: {error}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        error: std::io::Error,
+    },
+    /// It is not a valid calibration file (calib's own validation, naming the key).
+    #[error("{}: {error}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What calib found.
+        error: calib::CalibError,
+    },
 }
 
 /// Applies the `calibration` key: reads the file (a relative path is taken from `base`, the
 /// configuration file's folder) and replaces the geometry, the camera and the mounting and
 /// interior σ by the calibrated ones. No key: nothing changes.
-pub fn apply_calibration_file(config: &mut Config, base: &Path) -> Result<(), String> {
+pub fn apply_calibration_file(
+    config: &mut Config,
+    base: &Path,
+) -> Result<(), CalibrationFileError> {
     let Some(rel) = &config.calibration else { return Ok(()) };
     let path = base.join(rel);
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| CalibrationFileError::Read { path: path.clone(), error: e })?;
     let cal = calib::output::CalibrationFile::from_toml(&text)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(|e| CalibrationFileError::Invalid { path: path.clone(), error: e })?;
     config.geometry = cal.chain;
     config.camera = cal.camera;
     config.camera.sigma = cal.sigma.interior();

@@ -34,10 +34,29 @@ use super::gpsd_json::{
     Target, Tpv, Version, Watch, parse_request_line,
 };
 
+/// Why a `?LOCATE` got no target (sent to the client as `ERROR` `"LOCATE: …"`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocateFailure {
+    /// This runtime has no camera, so no locator.
+    #[error("no camera configured")]
+    NoCamera,
+    /// The frame's EO is not (or no longer) among the recent ones.
+    #[error("no EO for frame {frame} among the last {kept} exposures")]
+    NoEo {
+        /// The requested frame.
+        frame: u64,
+        /// How many recent EOs are kept.
+        kept: usize,
+    },
+    /// The EO is there, but the pixel's ray has no target ([`podd_core::locate::locate`]).
+    #[error(transparent)]
+    Locate(#[from] podd_core::locate::LocateError),
+}
+
 /// Answers `?LOCATE`: the runtime looks the frame's EO up and intersects the pixel's ray.
 pub trait Locator: Send + Sync {
     /// The target for pixel (`u_px`, `v_px`) of `frame`, or why there is none.
-    fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, String>;
+    fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, LocateFailure>;
 
     /// Whether every TARGET this locator finds is also published to the watchers (the
     /// daemon's does). Then a watching client gets it once, through its stream, instead of a
@@ -52,8 +71,8 @@ pub trait Locator: Send + Sync {
 pub struct NoLocator;
 
 impl Locator for NoLocator {
-    fn locate(&self, _frame: u64, _u: f64, _v: f64) -> Result<Target, String> {
-        Err("no camera configured".to_string())
+    fn locate(&self, _frame: u64, _u: f64, _v: f64) -> Result<Target, LocateFailure> {
+        Err(LocateFailure::NoCamera)
     }
 }
 

@@ -108,17 +108,12 @@ impl CalibrationFile {
     pub fn mounting_covariance(&self) -> Option<nalgebra::SMatrix<f64, 8, 8>> {
         let rho = self.sigma.mounting_correlation?;
         let g = &self.sigma;
-        let sd = [
-            g.boresight_rpy_deg[0].to_radians(),
-            g.boresight_rpy_deg[1].to_radians(),
-            g.boresight_rpy_deg[2].to_radians(),
-            g.lever_arm_m[0],
-            g.lever_arm_m[1],
-            g.lever_arm_m[2],
-            g.zero_offset_deg[0].to_radians(),
-            g.zero_offset_deg[1].to_radians(),
-        ];
-        Some(nalgebra::SMatrix::from_fn(|i, j| sd[i] * sd[j] * rho[i][j]))
+        Some(georef::chain::mounting_covariance(
+            g.boresight_rpy_deg,
+            g.lever_arm_m,
+            g.zero_offset_deg,
+            &rho,
+        ))
     }
 
     /// TOML text.

@@ -123,6 +123,22 @@ pub enum ChainError {
     },
 }
 
+/// The mounting's 8×8 covariance (rad, m), in the order of [`MOUNTING_PARAMETERS`], from its
+/// σ (boresight roll/pitch/yaw and the gimbal zero offsets in degrees, the lever arm in metres)
+/// and their correlations `rho`.
+pub fn mounting_covariance(
+    boresight_rpy_sigma_deg: [f64; 3],
+    lever_arm_sigma_m: [f64; 3],
+    zero_offset_sigma_deg: [f64; 2],
+    rho: &[[f64; 8]; 8],
+) -> SMatrix<f64, 8, 8> {
+    let b = boresight_rpy_sigma_deg.map(f64::to_radians);
+    let z = zero_offset_sigma_deg.map(f64::to_radians);
+    let l = lever_arm_sigma_m;
+    let sd = [b[0], b[1], b[2], l[0], l[1], l[2], z[0], z[1]];
+    SMatrix::from_fn(|i, j| sd[i] * sd[j] * rho[i][j])
+}
+
 /// Checks a correlation matrix of the [`MOUNTING_PARAMETERS`]: finite, symmetric, |ρ| ≤ 1,
 /// ones on the diagonal, positive semi-definite (to rounding). The error names the entry.
 pub fn check_mounting_correlation(rho: &[[f64; 8]; 8]) -> Result<(), ChainError> {

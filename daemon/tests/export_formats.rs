@@ -8,10 +8,9 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 use podd::export::formats::{header_lines, image_name, utm_epsg};
 use podd::export::pose::utm_for;
 use podd::export::{ExportEo, ExportOptions, Format, export};
-use podd_core::clock::SyncState;
-use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
-use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::engine::{ExposureEo, PosSample};
 use podd_core::fusion::integrity::Reasons;
+use podd_testkit::fixtures::eo_fixture;
 
 const LAT_DEG: f64 = 30.5283;
 const LON_DEG: f64 = 114.3572;
@@ -30,41 +29,27 @@ fn eo(frame: u64, x: [f64; 3], y: [f64; 3], z: [f64; 3], degraded: bool) -> Expo
     cov[0][0] = 0.03f64.powi(2);
     cov[1][1] = 0.04f64.powi(2);
     cov[2][2] = 0.05f64.powi(2);
-    ExposureEo {
-        exposure: Exposure {
-            frame,
-            mid_gps_ns: GPS_NS + frame as i64 * 40_000_000,
-            sigma_ns: 20.0,
-            state: SyncState::Locked,
-            exposure_ns: 2_000_000,
-        },
-        camera_ecef_m: [p.x, p.y, p.z],
-        ecef_from_cam_wxyz: [q.w, q.i, q.j, q.k],
-        covariance: cov,
-        pos: PosSample {
-            gps_ns: GPS_NS,
-            lat_rad: lat,
-            lon_rad: lon,
-            height_m: H_M,
-            vel_ned_mps: [0.0; 3],
-            roll_rad: 0.0,
-            pitch_rad: 0.0,
-            azimuth_rad: 0.0,
-            status_ok: true,
-        },
-        gimbal_rad: [0.0, 0.0],
-        flags: EoFlags {
-            pos: SampleQuality::Interpolated,
-            azimuth: SampleQuality::Interpolated,
-            elevation: SampleQuality::Interpolated,
-            pos_status_ok: true,
-            pos_sigma_fresh: true,
-            time_state: SyncState::Locked,
-            degraded,
-            reasons: if degraded { Reasons::POS_STALE } else { Reasons::NONE },
-        },
-        mark_check: None,
-    }
+    let mut e = eo_fixture(frame, GPS_NS + frame as i64 * 40_000_000);
+    e.exposure.sigma_ns = 20.0;
+    e.exposure.exposure_ns = 2_000_000;
+    e.camera_ecef_m = [p.x, p.y, p.z];
+    e.ecef_from_cam_wxyz = [q.w, q.i, q.j, q.k];
+    e.covariance = cov;
+    e.pos = PosSample {
+        gps_ns: GPS_NS,
+        lat_rad: lat,
+        lon_rad: lon,
+        height_m: H_M,
+        vel_ned_mps: [0.0; 3],
+        roll_rad: 0.0,
+        pitch_rad: 0.0,
+        azimuth_rad: 0.0,
+        status_ok: true,
+    };
+    e.gimbal_rad = [0.0, 0.0];
+    e.flags.degraded = degraded;
+    e.flags.reasons = if degraded { Reasons::POS_STALE } else { Reasons::NONE };
+    e
 }
 
 fn s10() -> (f64, f64) {

@@ -370,10 +370,7 @@ fn decode_reads_back_every_export() {
 /// packets; and `| head -1` ends it quietly.
 #[test]
 fn decode_reads_the_public_vectors() {
-    let td = std::env::var_os("PODD_TESTDATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-        .join("klv");
+    let td = podd_testkit::testdata().join("klv");
     let (l, sum) = decode("klv", &td.join("klvdata_DynamicOnlyMISMMSPacketData.bin"));
     assert_eq!(l.len(), 1, "{sum}");
     assert_eq!(l[0]["checksum"], "valid");

@@ -17,57 +17,17 @@ use podd::service::gpsd_json::{
 };
 use podd::service::server::{Hub, Locator, Server, ServerConfig};
 use podd_core::clock::SyncState;
-use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
-use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::engine::{ExposureEo, SampleQuality};
 use podd_core::fusion::integrity::Reasons;
+use podd_testkit::fixtures::{GPS_2017_NS, eo_fixture};
 use serde_json::Value;
 
-/// 2017-01-01 00:00:00 UTC on the GPS time scale (18 leap seconds).
-const GPS_2017_NS: i64 = 1_167_264_018 * 1_000_000_000;
-
 fn exposure_eo(frame: u64) -> ExposureEo {
-    let mut cov = [[0.0; 6]; 6];
-    cov[0][0] = 0.03f64.powi(2);
-    cov[1][1] = 0.04f64.powi(2);
-    cov[2][2] = 0.05f64.powi(2);
-    for (i, row) in cov.iter_mut().enumerate().skip(3) {
-        row[i] = (1e-4 * i as f64).powi(2);
-    }
-    ExposureEo {
-        exposure: Exposure {
-            frame,
-            mid_gps_ns: GPS_2017_NS + frame as i64 * 40_000_000,
-            sigma_ns: 1500.0,
-            state: SyncState::Locked,
-            exposure_ns: 1_000_000,
-        },
-        camera_ecef_m: [4_273_000.123, 642_000.456, 4_670_000.789],
-        ecef_from_cam_wxyz: [0.5, 0.5, -0.5, 0.5],
-        covariance: cov,
-        pos: PosSample {
-            gps_ns: GPS_2017_NS + frame as i64 * 40_000_000,
-            lat_rad: 47.397_741_9_f64.to_radians(),
-            lon_rad: 8.545_593_8_f64.to_radians(),
-            height_m: 488.25,
-            vel_ned_mps: [3.0, 4.0, -1.0],
-            roll_rad: 1.5_f64.to_radians(),
-            pitch_rad: (-2.25_f64).to_radians(),
-            azimuth_rad: 123.5_f64.to_radians(),
-            status_ok: true,
-        },
-        gimbal_rad: [0.75, -0.5],
-        flags: EoFlags {
-            pos: SampleQuality::Interpolated,
-            azimuth: SampleQuality::Interpolated,
-            elevation: SampleQuality::Extrapolated(2_000_000),
-            pos_status_ok: true,
-            pos_sigma_fresh: true,
-            time_state: SyncState::Locked,
-            degraded: frame % 2 == 1,
-            reasons: if frame % 2 == 1 { Reasons::POS_STALE } else { Reasons::NONE },
-        },
-        mark_check: None,
-    }
+    let mut e = eo_fixture(frame, GPS_2017_NS + frame as i64 * 40_000_000);
+    e.flags.elevation = SampleQuality::Extrapolated(2_000_000);
+    e.flags.degraded = frame % 2 == 1;
+    e.flags.reasons = if frame % 2 == 1 { Reasons::POS_STALE } else { Reasons::NONE };
+    e
 }
 
 fn eo(frame: u64) -> Eo {
@@ -401,10 +361,8 @@ fn closed_pipe(a: &[String], lines: usize) -> (Option<i32>, String) {
 #[test]
 fn no_subcommand_panics_on_a_closed_pipe() {
     let d = Daemon::start();
-    let capture = std::env::var_os("PODD_TESTDATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-        .join("novatel/novatel_span_driver_propak6-span-fix.tcpstream.gps");
+    let capture =
+        podd_testkit::testdata().join("novatel/novatel_span_driver_propak6-span-fix.tcpstream.gps");
     let capture = capture.to_str().unwrap();
     let cases: Vec<(Vec<String>, usize)> = vec![
         (args(&["status"], &d.tcp_args()), 0),
@@ -431,7 +389,7 @@ fn no_subcommand_panics_on_a_closed_pipe() {
 #[test]
 fn unreachable_daemon_is_an_error_naming_the_address() {
     // A port nobody listens on: bind one, then free it.
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = podd_testkit::free_tcp_port();
     for cmd in
         [&["status"][..], &["watch", "--count", "1"], &["locate", "--frame", "1", "--pixel", "1,2"]]
     {

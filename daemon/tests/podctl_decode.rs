@@ -7,13 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use podd_testkit::testdata;
 use serde_json::Value;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 fn all_files(dir: &Path, out: &mut Vec<PathBuf>) {
     let mut entries: Vec<_> = std::fs::read_dir(dir).expect("testdata folder").flatten().collect();

@@ -12,59 +12,20 @@ use std::time::{Duration, Instant};
 
 use podd::service::gpsd_json::{Att, Device, Eo, Message, Target, Tpv};
 use podd::service::server::{Hub, Locator, NoLocator, Server, ServerConfig};
-use podd_core::clock::SyncState;
-use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, SampleQuality};
-use podd_core::fusion::exposure::Exposure;
+use podd_core::fusion::engine::ExposureEo;
 use podd_core::fusion::integrity::Reasons;
+use podd_testkit::fixtures::{GPS_2017_NS, eo_fixture};
+use podd_testkit::wait_for;
 use serde_json::Value;
 
-const GPS_2017_NS: i64 = 1_167_264_018 * 1_000_000_000;
 const DEV: &str = "/dev/ttyUSB0";
-
-fn pos(i: i64) -> PosSample {
-    PosSample {
-        gps_ns: GPS_2017_NS + i * 40_000_000,
-        lat_rad: 47.397_741_9_f64.to_radians(),
-        lon_rad: 8.545_593_8_f64.to_radians(),
-        height_m: 488.25,
-        vel_ned_mps: [3.0, 4.0, -1.0],
-        roll_rad: 1.5_f64.to_radians(),
-        pitch_rad: (-2.25_f64).to_radians(),
-        azimuth_rad: 123.5_f64.to_radians(),
-        status_ok: true,
-    }
-}
 
 fn eo(frame: u64) -> ExposureEo {
     let mut cov = [[0.0; 6]; 6];
     for (i, row) in cov.iter_mut().enumerate() {
         row[i] = 1e-4 * (i as f64 + 1.0);
     }
-    ExposureEo {
-        exposure: Exposure {
-            frame,
-            mid_gps_ns: GPS_2017_NS + frame as i64 * 40_000_000,
-            sigma_ns: 1500.0,
-            state: SyncState::Locked,
-            exposure_ns: 1_000_000,
-        },
-        camera_ecef_m: [4_273_000.123, 642_000.456, 4_670_000.789],
-        ecef_from_cam_wxyz: [0.5, 0.5, -0.5, 0.5],
-        covariance: cov,
-        pos: pos(frame as i64),
-        gimbal_rad: [0.75, -0.5],
-        flags: EoFlags {
-            pos: SampleQuality::Interpolated,
-            azimuth: SampleQuality::Interpolated,
-            elevation: SampleQuality::Interpolated,
-            pos_status_ok: true,
-            pos_sigma_fresh: true,
-            time_state: SyncState::Locked,
-            degraded: false,
-            reasons: Reasons::NONE,
-        },
-        mark_check: None,
-    }
+    ExposureEo { covariance: cov, ..eo_fixture(frame, GPS_2017_NS + frame as i64 * 40_000_000) }
 }
 
 struct Rig {
@@ -260,13 +221,9 @@ fn read_eos(s: TcpStream, count: usize) -> std::thread::JoinHandle<(usize, Insta
     })
 }
 
-fn wait_for(what: &str, f: impl Fn() -> bool) {
-    let t = Instant::now();
-    while !f() {
-        assert!(t.elapsed() < Duration::from_secs(10), "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
+/// Hang guard of the waits for the hub's client state (a loopback connect and a `?WATCH` take
+/// milliseconds).
+const GUARD: Duration = Duration::from_secs(10);
 
 #[test]
 fn stuck_client_does_not_slow_the_producer() {
@@ -288,13 +245,13 @@ fn stuck_client_does_not_slow_the_producer() {
 
     // Baseline: one client that reads everything.
     let fast = watch_tcp(rig.addr);
-    wait_for("fast client watching", || rig.hub.client_stats().iter().any(|c| c.watching));
+    wait_for("fast client watching", GUARD, || rig.hub.client_stats().iter().any(|c| c.watching));
     let reader = read_eos(fast.try_clone().unwrap(), usize::MAX);
     let baseline = publish_all(&rig.hub);
 
     // Now add a client that watches and never reads.
     let stuck = watch_tcp(rig.addr);
-    wait_for("stuck client watching", || {
+    wait_for("stuck client watching", GUARD, || {
         rig.hub.client_stats().iter().filter(|c| c.watching).count() == 2
     });
     let stuck_id = rig.hub.client_stats().iter().map(|c| c.id).max().unwrap();
@@ -323,7 +280,7 @@ fn stuck_client_does_not_slow_the_producer() {
     // EO output to the well-behaved client still flows: a fresh EO reaches it promptly.
     drop(reader);
     let fresh = watch_tcp(rig.addr);
-    wait_for("fresh client watching", || {
+    wait_for("fresh client watching", GUARD, || {
         rig.hub.client_stats().iter().filter(|c| c.watching).count() == 3
     });
     let r = read_eos(fresh, 1);
@@ -430,7 +387,7 @@ fn unix_socket_requests() {
     // A client that goes away is forgotten (no queue kept for it).
     assert_eq!(rig.hub.client_count(), 1);
     drop((r, w));
-    wait_for("client removed", || rig.hub.client_count() == 0);
+    wait_for("client removed", GUARD, || rig.hub.client_count() == 0);
     drop(rig);
     assert!(!path.exists(), "shutdown removes the socket");
 }
@@ -505,7 +462,9 @@ fn nmea_and_raw_watchers() {
     let (mut raw1, _w2) = open(r#"?WATCH={"raw":1}"#);
     let (mut raw2, _w3) = open(r#"?WATCH={"raw":2,"device":"/dev/pos"}"#);
     let (mut json, _w4) = open(r#"?WATCH={"json":true}"#);
-    wait_for("four watchers", || rig.hub.client_stats().iter().filter(|c| c.watching).count() == 4);
+    wait_for("four watchers", GUARD, || {
+        rig.hub.client_stats().iter().filter(|c| c.watching).count() == 4
+    });
     let gga = "$GNGGA,120000.00,3031.698,N,11421.432,E,4,18,0.9,40.000,M,-10.000,M,,*68\r\n";
     assert_eq!(rig.hub.publish_raw("/dev/gnss", RawKind::Sentence, gga.as_bytes()), 2);
     assert_eq!(rig.hub.publish_raw("/dev/pos", RawKind::Binary, &[0xaa, 0x44, 0x12]), 1);

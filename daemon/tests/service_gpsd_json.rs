@@ -1,27 +1,17 @@
 //! gpsd JSON protocol, sans IO: request parsing and the objects' wire form.
 
 use podd::service::gpsd_json::*;
-use podd_core::clock::SyncState;
-use podd_core::fusion::engine::{EoFlags, ExposureEo, PosSample, PosSigma, SampleQuality};
-use podd_core::fusion::exposure::Exposure;
-use podd_core::fusion::integrity::Reasons;
+use podd_core::fusion::engine::{ExposureEo, PosSample, PosSigma, SampleQuality};
+use podd_testkit::fixtures::{GPS_2017_NS, diagonal_covariance, eo_fixture, pos_fixture};
 use serde_json::Value;
-
-/// 2017-01-01T00:00:00Z is GPS second 1 167 264 018 (GPS week 1930, 0 s of week, + 18 leap
-/// seconds: the widely published value at the last leap second).
-const GPS_2017_NS: i64 = 1_167_264_018 * 1_000_000_000;
 
 fn pos() -> PosSample {
     PosSample {
-        gps_ns: GPS_2017_NS + 1_234_000_000,
         lat_rad: 47.5_f64.to_radians(),
         lon_rad: (-8.25_f64).to_radians(),
         height_m: 488.5,
-        vel_ned_mps: [3.0, 4.0, -1.0],
-        roll_rad: 1.5_f64.to_radians(),
-        pitch_rad: (-2.25_f64).to_radians(),
         azimuth_rad: (-10.0_f64).to_radians(),
-        status_ok: true,
+        ..pos_fixture(GPS_2017_NS + 1_234_000_000)
     }
 }
 
@@ -147,35 +137,15 @@ fn att_from_pos_sample() {
 }
 
 fn eo() -> ExposureEo {
-    let mut cov = [[0.0; 6]; 6];
-    for (i, s) in [0.02, 0.03, 0.04, 1e-4, 2e-4, 3e-4].iter().enumerate() {
-        cov[i][i] = s * s;
-    }
-    ExposureEo {
-        exposure: Exposure {
-            frame: 42,
-            mid_gps_ns: GPS_2017_NS + 500_000_000,
-            sigma_ns: 2000.0,
-            state: SyncState::Locked,
-            exposure_ns: 1_000_000,
-        },
-        camera_ecef_m: [4_300_000.0, 600_000.0, 4_600_000.0],
-        ecef_from_cam_wxyz: [1.0, 0.0, 0.0, 0.0],
-        covariance: cov,
-        pos: pos(),
-        gimbal_rad: [0.5, -0.25],
-        flags: EoFlags {
-            pos: SampleQuality::Interpolated,
-            azimuth: SampleQuality::Interpolated,
-            elevation: SampleQuality::Extrapolated(3000),
-            pos_status_ok: true,
-            pos_sigma_fresh: true,
-            time_state: SyncState::Locked,
-            degraded: false,
-            reasons: Reasons::NONE,
-        },
-        mark_check: None,
-    }
+    let mut e = eo_fixture(42, GPS_2017_NS + 500_000_000);
+    e.exposure.sigma_ns = 2000.0;
+    e.camera_ecef_m = [4_300_000.0, 600_000.0, 4_600_000.0];
+    e.ecef_from_cam_wxyz = [1.0, 0.0, 0.0, 0.0];
+    e.covariance = diagonal_covariance([0.02, 0.03, 0.04, 1e-4, 2e-4, 3e-4].map(|s: f64| s * s));
+    e.pos = pos();
+    e.gimbal_rad = [0.5, -0.25];
+    e.flags.elevation = SampleQuality::Extrapolated(3000);
+    e
 }
 
 #[test]

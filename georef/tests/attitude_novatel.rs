@@ -11,16 +11,11 @@
 //!    INSPVA/INSPVAS/INSPVAX binary frames of the sibling `.gps` capture (CRC checked).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use georef::attitude::{NovatelAngles, body_to_local, enu_flu_from_ned_frd};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
+use podd_testkit::testdata;
 
 fn close(a: &Vector3<f64>, b: &Vector3<f64>, tol: f64) -> bool {
     (a - b).norm() < tol

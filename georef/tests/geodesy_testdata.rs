@@ -4,19 +4,12 @@
 //!
 //! Every test that reads testdata fails (never skips) when the data is missing.
 
-use std::path::{Path, PathBuf};
-
 use georef::helmert::{Helmert7, RotationConvention};
 use georef::local::LocalFrame;
 use georef::projection::{Hemisphere, TransverseMercator, Zone, project, unproject};
 use georef::{Ecef, Ellipsoid, Geodetic};
+use podd_testkit::testdata;
 use proptest::prelude::*;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 fn geodesy_file(name: &str) -> String {
     let p = testdata().join("geodesy").join(name);

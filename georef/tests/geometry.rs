@@ -19,16 +19,10 @@ use georef::intersect::{
     intersect_height, intersect_two_rays, locate_pixel, locate_with_covariance,
 };
 use nalgebra::{Matrix3, SMatrix, SVector, Unit, Vector3};
-use std::path::{Path, PathBuf};
+use podd_testkit::testdata;
 
 const ELL: Ellipsoid = Ellipsoid::WGS84;
 const F_PX: f64 = 17.0 / 0.0055;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 fn lat0() -> f64 {
     30f64.to_radians()

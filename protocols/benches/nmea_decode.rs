@@ -2,15 +2,10 @@
 //! repeated to about 10 MB in memory, fed in 4 KiB reads like a serial driver would.
 
 use criterion::{Criterion, Throughput, criterion_group};
+use podd_testkit::testdata;
 use protocols::nmea::{Event, Framer};
 use std::hint::black_box;
-use std::path::{Path, PathBuf};
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
+use std::path::PathBuf;
 
 fn corpus() -> Vec<u8> {
     let dir = testdata().join("nmea");

@@ -2,18 +2,13 @@
 //! (`testdata/novatel/novatel_span_driver_*.tcpstream.gps`, concatenated).
 
 use std::hint::black_box;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use podd_testkit::testdata;
 use protocols::novatel::crc::crc32;
 use protocols::novatel::framer::{EventRef, Framer};
 use protocols::novatel::messages::Message;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 fn span_stream() -> Vec<u8> {
     let dir = testdata().join("novatel");

@@ -4,18 +4,11 @@
 //! explanation of each frame (tutorial/README.md and tutorial/PDO.md at the commit named in the
 //! file header), not from the decoder.
 
-use std::path::{Path, PathBuf};
-
+use podd_testkit::testdata;
 use protocols::candump::{self, LineFormat};
 use protocols::canopen::{
     CanOpenMessage, EncoderAxisConfig, GimbalCanProfile, NmtState, PodCanMessage, SdoAction,
 };
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 const EXCERPT: &str = "canopen/CANopenDemo_tutorial_candump_excerpts.txt";
 

@@ -2,8 +2,9 @@
 //! damaged packets; the framer finds every packet between garbage whatever the chunking; and
 //! encode → decode round trips stay within each tag's quantisation for random in-range values.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
+use podd_testkit::testdata;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 use protocols::klv::framer::Framer;
@@ -23,11 +24,9 @@ fn config(cases: u32) -> ProptestConfig {
     }
 }
 
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-        .join("klv")
+/// The KLV vectors folder of the real captures.
+fn klv_dir() -> PathBuf {
+    testdata().join("klv")
 }
 
 fn vectors() -> Vec<Vec<u8>> {
@@ -35,9 +34,9 @@ fn vectors() -> Vec<Vec<u8>> {
     for n in
         ["klvdata_DynamicOnlyMISMMSPacketData.bin", "klvdata_DynamicConstantMISMMSPacketData.bin"]
     {
-        v.push(std::fs::read(testdata().join(n)).expect("test vector"));
+        v.push(std::fs::read(klv_dir().join(n)).expect("test vector"));
     }
-    let vmti = std::fs::read(testdata().join("jmisb_0903.bin")).expect("test vector");
+    let vmti = std::fs::read(klv_dir().join("jmisb_0903.bin")).expect("test vector");
     let mut f = Framer::default();
     f.feed(&vmti);
     f.finish();

@@ -16,22 +16,21 @@
 //! * ST 1107: KWIVER's `arrows/klv/tests/test_klv_1107.cxx` set bytes and expected values, and
 //!   its CRC-16-CCITT vectors (`test_klv_checksum.cxx`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
+use podd_testkit::testdata;
 use protocols::klv::framer::Framer;
 use protocols::klv::imapb::Imapb;
 use protocols::klv::st0601::{self, UasDatalink};
 use protocols::klv::{ChecksumVerdict, Error, checksum16, st0903};
 
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-        .join("klv")
+/// The KLV vectors folder of the real captures.
+fn klv_dir() -> PathBuf {
+    testdata().join("klv")
 }
 
 fn read(name: &str) -> Vec<u8> {
-    let p = testdata().join(name);
+    let p = klv_dir().join(name);
     std::fs::read(&p).unwrap_or_else(|e| panic!("test vector missing at {}: {e}", p.display()))
 }
 

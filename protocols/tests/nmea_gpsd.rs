@@ -11,15 +11,10 @@
 //! `gpsd_takes_fix`); there is no numeric tolerance beyond half a unit of gpsd's last printed
 //! digit.
 
+use podd_testkit::testdata;
 use protocols::nmea::{Body, Event, Framer, Message, NmeaDate, UtcTime, parse_sentence};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 /// Every `*.log` in `testdata/nmea` (fails if the folder is missing or empty).
 fn logs() -> Vec<PathBuf> {

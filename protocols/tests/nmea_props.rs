@@ -1,19 +1,14 @@
 //! Property tests for the NMEA framer and codecs: no panics on any input, no bad checksum ever
 //! accepted, every undamaged sentence recovered after damage, and encode → decode round trips.
 
+use podd_testkit::testdata;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence};
 use protocols::nmea::encode::encode_to_string;
 use protocols::nmea::sentences::MPS_PER_KNOT;
 use protocols::nmea::*;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
+use std::path::PathBuf;
 
 fn cfg(cases: u32) -> Config {
     Config {

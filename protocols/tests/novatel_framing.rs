@@ -8,14 +8,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use podd_testkit::testdata;
 use protocols::novatel::framer::{Event, Framer, Stats};
 use protocols::novatel::header::HeaderKind;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 /// Raw NovAtel captures: `*.gps`, `*.GPS`, `*.dat` (which covers `*.tcpstream.gps`).
 fn captures() -> Vec<PathBuf> {

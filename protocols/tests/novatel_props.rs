@@ -5,20 +5,15 @@
 //! independent Python scanner), and CRCs are re-checked with a bit-by-bit reference written from
 //! the CRC definition, not with the crate's own CRC function.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 use std::sync::OnceLock;
 
+use podd_testkit::testdata;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 use protocols::novatel::framer::{Event, Framer, Stats};
 use protocols::novatel::header::{Header, HeaderKind, build_frame};
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 /// CRC-32 as NovAtel defines it (reflected 0xEDB88320, init 0, no final xor), bit by bit.
 fn crc_ref(bytes: &[u8]) -> u32 {

@@ -17,8 +17,9 @@
 //! independent of the crate's streaming framer. Folders are walked, so new files are picked up.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
+use podd_testkit::testdata;
 use protocols::novatel::crc::crc32;
 use protocols::novatel::enums::{
     ClockStatus, InsStatus, PositionType, SolutionStatus, TimeStatus, UtcStatus,
@@ -26,12 +27,6 @@ use protocols::novatel::enums::{
 use protocols::novatel::header::{CRC_LEN, Header};
 use protocols::novatel::messages::{InsPva, Message, gps_time_ns, id_for_name};
 use serde_json::Value;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 fn novatel_dir() -> PathBuf {
     let d = testdata().join("novatel");

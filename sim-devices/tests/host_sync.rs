@@ -75,11 +75,7 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     });
 
     // The host: wait for rig.json, then silence, SYNC at 100 Hz, silence.
-    let t0 = std::time::Instant::now();
-    while !rig_file.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(5), "rig.json never appeared");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    podd_testkit::wait_for("rig.json", Duration::from_secs(5), || rig_file.exists());
     let rig: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&rig_file).unwrap()).unwrap();
     assert_eq!(rig["sync_from_host"], true);

@@ -5,13 +5,8 @@
 //! same rotation.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion};
+use podd_testkit::testdata;
 use podsim::attitude::NovatelAngles;
-
-fn testdata() -> std::path::PathBuf {
-    std::env::var_os("PODD_TESTDATA").map(Into::into).unwrap_or_else(|| {
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata")
-    })
-}
 
 #[test]
 fn attitude_matches_the_novatel_driver_quaternions() {

@@ -4,15 +4,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
+use podd_testkit::{testdata, wait_for};
 use podsim::scenario::Scenario;
-
-fn testdata() -> PathBuf {
-    std::env::var_os("PODD_TESTDATA")
-        .map(Into::into)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata"))
-}
 
 fn emit(dir: &Path, seconds: f64) -> Scenario {
     let s = Scenario::load("tower-crane").unwrap();
@@ -83,15 +78,8 @@ fn gpsd_reports_3d_fixes_at_the_site_from_the_gnss_pty() {
         let mut enc = podsim::protocol_encoders::ProtocolEncoders::new(&world.scenario);
         podsim::run::run(world, &mut enc, None, &opts).map(|_| ()).map_err(|e| e.to_string())
     });
-    let t0 = Instant::now();
-    while !link.exists() && t0.elapsed() < Duration::from_secs(5) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(link.exists(), "podsim did not create the GNSS pty link");
-    let port = {
-        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-        l.local_addr().unwrap().port()
-    };
+    wait_for("podsim's GNSS pty link", Duration::from_secs(5), || link.exists());
+    let port = podd_testkit::free_tcp_port();
     let mut daemon = Command::new(gpsd)
         .args(["-N", "-n", "-b", "-S", &port.to_string()])
         .arg(&link)

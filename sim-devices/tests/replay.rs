@@ -5,14 +5,9 @@ use std::io::Read;
 use std::os::unix::fs::OpenOptionsExt;
 use std::time::Instant;
 
+use podd_testkit::testdata;
 use podsim::pty_link::PtyLink;
 use podsim::replay;
-
-fn testdata() -> std::path::PathBuf {
-    std::env::var_os("PODD_TESTDATA").map(Into::into).unwrap_or_else(|| {
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata")
-    })
-}
 
 #[test]
 fn paced_chunks_follow_the_baud() {

@@ -16,7 +16,7 @@
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use drivers::can::socketcan_link::SocketCanLink;
 use drivers::can::{StampSource, af_can_available};
@@ -103,11 +103,8 @@ fn listen(iface: &str, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<(Ca
 }
 
 fn wait_rig(rig_file: &std::path::Path) -> serde_json::Value {
-    let t0 = Instant::now();
-    while !rig_file.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(20), "rig.json never appeared");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    // Hang guard: podsim writes rig.json once its links are up, in milliseconds.
+    podd_testkit::wait_for("rig.json", Duration::from_secs(20), || rig_file.exists());
     std::thread::sleep(Duration::from_millis(20)); // written in one go; let it land
     serde_json::from_str(&std::fs::read_to_string(rig_file).unwrap()).unwrap()
 }

@@ -61,10 +61,7 @@ pub fn start_podsim_scenario(
     Sim { thread: Some(thread), truth }
 }
 
-/// A free loopback TCP port.
-pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
+pub use podd_testkit::free_tcp_port as free_port;
 
 /// The sim example config with every path in `dir` and the TCP port `port`; `edit` may change
 /// the text further.

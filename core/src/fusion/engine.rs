@@ -14,361 +14,35 @@
 //! encoder quantisation plus encoder time σ × gimbal rate, exposure time σ × platform and
 //! gimbal rates, and boresight σ. Where the POS reported MARKxPVA for the exposure's strobe, the
 //! engine compares it with its own interpolation at the strobe time and reports the difference.
+//!
+//! The parts: [`super::input`] (what it is fed), [`super::config`] (how it is configured),
+//! [`super::interpolation`] (pose and angles at an instant), [`super::eo`] (what it produces);
+//! their public items are re-exported here.
 
 use std::collections::VecDeque;
 
-use georef::chain::{
-    CameraPose, ChainConfig, ChainError, ChainSigmas, GimbalAngles, KinematicChain, PosPose,
-    PoseRates,
-};
-use georef::interpolate::{
-    PositionSample, hermite_position, interpolate_angle, slerp_attitude, wrap_pi,
-};
+use georef::chain::{ChainError, ChainSigmas, GimbalAngles, KinematicChain, PosPose, PoseRates};
+use georef::interpolate::wrap_pi;
 use georef::intersect::Ellipsoid;
-use nalgebra::{SMatrix, UnitQuaternion, Vector3};
-use serde::{Deserialize, Serialize};
+use nalgebra::SMatrix;
+use serde::Serialize;
 
-use super::exposure::{Exposure, ExposureConfig, ExposureTimer, StrobeEdge, TriggerBoardClock};
+use super::config::mounting_covariance;
+pub use super::config::{
+    DEFAULT_MARK_TOLERANCE_M, DEFAULT_MARK_TOLERANCE_RAD, DEFAULT_MAX_GIMBAL_RATE_RAD_S,
+    DEFAULT_POS_TIME_HOLD_NS, DEFAULT_POS_TIME_TOLERANCE_NS, EngineConfig, FusionOptions,
+    StrobeSource,
+};
+pub use super::eo::{EoFlags, ExposureEo, MarkCheck, SampleQuality};
+use super::exposure::{Exposure, ExposureTimer, StrobeEdge, TriggerBoardClock};
+use super::input::AngleSample;
+pub use super::input::{Axis, Input, PosSample, PosSigma};
 use super::integrity::{PosTimeCheck, PosTimeMonitor, PosTimeStats, Reasons};
+use super::interpolation::{AngleAt, InterpPose, Interpolator};
 use super::sample_log::{SampleLog, SampleTime, Stream};
-use super::series::{Bracket, TimeSeries, Timed};
-use crate::clock::envelope::EnvelopeConfig;
+use super::series::{Bracket, TimeSeries};
 use crate::clock::host::HostClock;
-use crate::clock::pps::PpsConfig;
 use crate::clock::{SyncState, TimeEstimate};
-
-/// One POS navigation solution (INSPVA/INSPVAS/INSPVAX/MARKxPVA), on GPS time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PosSample {
-    /// GPS time of the solution, ns.
-    pub gps_ns: i64,
-    /// Geodetic latitude, rad.
-    pub lat_rad: f64,
-    /// Longitude, rad.
-    pub lon_rad: f64,
-    /// Ellipsoidal height, m.
-    pub height_m: f64,
-    /// Velocity north, east, down, m/s.
-    pub vel_ned_mps: [f64; 3],
-    /// NovAtel roll, rad.
-    pub roll_rad: f64,
-    /// NovAtel pitch, rad.
-    pub pitch_rad: f64,
-    /// NovAtel azimuth, rad.
-    pub azimuth_rad: f64,
-    /// Whether the INS status is a usable solution (INS_SOLUTION_GOOD or better).
-    pub status_ok: bool,
-}
-
-impl Timed for PosSample {
-    fn gps_ns(&self) -> i64 {
-        self.gps_ns
-    }
-}
-
-/// POS standard deviations (INSSTDEV), on GPS time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct PosSigma {
-    /// GPS time, ns.
-    pub gps_ns: i64,
-    /// Position σ north, east, down, m.
-    pub position_ned_m: [f64; 3],
-    /// Roll, pitch, azimuth σ, rad.
-    pub attitude_rad: [f64; 3],
-}
-
-/// A gimbal axis.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Axis {
-    /// Axis 1, azimuth.
-    Azimuth,
-    /// Axis 2, elevation.
-    Elevation,
-}
-
-/// An encoder angle at an instant, as [`Engine::angle_at`] found it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct AngleAt {
-    angle: f64,
-    rate: f64,
-    sigma_t_ns: f64,
-    extra_rad: f64,
-    quality: SampleQuality,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct AngleSample {
-    gps_ns: i64,
-    angle_rad: f64,
-    sigma_t_ns: f64,
-}
-
-impl Timed for AngleSample {
-    fn gps_ns(&self) -> i64 {
-        self.gps_ns
-    }
-}
-
-/// What the engine is fed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Input {
-    /// A POS navigation solution; `host_rx_ns` is its start-of-frame host time, if measured.
-    Pos {
-        /// Host monotonic time the frame began arriving.
-        host_rx_ns: Option<i64>,
-        /// The solution.
-        sample: PosSample,
-    },
-    /// POS standard deviations.
-    PosSigma(PosSigma),
-    /// MARKxTIME: a strobe edge on GPS time.
-    Mark {
-        /// Event input 1..=4.
-        input: u8,
-        /// Edge time, GPS ns.
-        edge_gps_ns: i64,
-    },
-    /// MARKxPVA: the POS solution at a strobe edge.
-    MarkPva {
-        /// Event input 1..=4.
-        input: u8,
-        /// The solution (its `gps_ns` is the edge time).
-        sample: PosSample,
-    },
-    /// Leap seconds reported by the POS (TIME log: −utc_offset).
-    LeapSeconds(i32),
-    /// A PPS edge stamped on the host monotonic clock.
-    HostPps {
-        /// Host time of the edge.
-        host_ns: i64,
-    },
-    /// A camera strobe stamped on the host monotonic clock (GPIO/PPS line).
-    HostStrobe {
-        /// Host time of the edge.
-        host_ns: i64,
-    },
-    /// Trigger board: a PPS report.
-    TriggerPps {
-        /// Board time of the edge, ns (unwrapped µs × 1000).
-        board_ns: i64,
-        /// Host time the frame arrived.
-        host_rx_ns: i64,
-    },
-    /// Trigger board: an exposure report.
-    TriggerExposure {
-        /// Board time of the strobe edge, ns.
-        board_ns: i64,
-        /// Frame counter (unwrapped).
-        counter: u64,
-        /// Exposure length, ns.
-        exposure_ns: i64,
-    },
-    /// Trigger board: its boot-up message — its µs clock and frame counter start again.
-    TriggerRestart,
-    /// A gimbal encoder angle sampled at host time `host_ns` (the SYNC's kernel timestamp).
-    Encoder {
-        /// Which axis.
-        axis: Axis,
-        /// Host monotonic time of the sample instant.
-        host_ns: i64,
-        /// Angle, rad (resolution, direction and zero of the encoder already applied).
-        angle_rad: f64,
-    },
-    /// Nothing new: lets the engine finalise exposures whose data will not come.
-    Tick,
-}
-
-/// How a stream's value at the exposure was obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind", content = "beyond_ns")]
-pub enum SampleQuality {
-    /// Between two samples.
-    Interpolated,
-    /// Extrapolated this far beyond the nearest sample, within the configured limit.
-    Extrapolated(i64),
-    /// Extrapolated this far beyond the limit: the value is a guess.
-    Stale(i64),
-    /// No sample at all.
-    Missing,
-}
-
-impl SampleQuality {
-    fn is_bad(self) -> bool {
-        matches!(self, SampleQuality::Stale(_) | SampleQuality::Missing)
-    }
-}
-
-/// Quality flags of one EO.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct EoFlags {
-    /// POS pose.
-    pub pos: SampleQuality,
-    /// Gimbal azimuth.
-    pub azimuth: SampleQuality,
-    /// Gimbal elevation.
-    pub elevation: SampleQuality,
-    /// POS INS status usable at both bracketing samples.
-    pub pos_status_ok: bool,
-    /// Whether the POS σ came from a fresh INSSTDEV (else the configured default).
-    pub pos_sigma_fresh: bool,
-    /// Sync state of the exposure time.
-    pub time_state: SyncState,
-    /// Anything that makes this EO untrustworthy: stale/missing inputs, bad POS status,
-    /// unsynchronised time, a POS time jump, a MARKxPVA disagreement. `degraded` is exactly
-    /// `!reasons.is_empty()`.
-    pub degraded: bool,
-    /// Why it is degraded (empty when it is not).
-    #[serde(default)]
-    pub reasons: Reasons,
-}
-
-/// MARKxPVA compared with the engine's own interpolation at the strobe time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct MarkCheck {
-    /// Position difference (m).
-    pub position_m: f64,
-    /// Attitude difference (rad).
-    pub attitude_rad: f64,
-}
-
-/// The exterior orientation of one exposure.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ExposureEo {
-    /// Frame number, mid-exposure time and its quality.
-    pub exposure: Exposure,
-    /// Camera perspective centre, ECEF m.
-    pub camera_ecef_m: [f64; 3],
-    /// Camera attitude, optical frame → ECEF, quaternion `[w, x, y, z]`.
-    pub ecef_from_cam_wxyz: [f64; 4],
-    /// Camera pose covariance: position NED (m²) then attitude rotation vector NED (rad²).
-    pub covariance: [[f64; 6]; 6],
-    /// The interpolated POS solution at mid-exposure (lat/lon/h, NED velocity, angles).
-    pub pos: PosSample,
-    /// Gimbal angles used (rad).
-    pub gimbal_rad: [f64; 2],
-    /// Quality flags.
-    pub flags: EoFlags,
-    /// MARKxPVA cross-check, when the POS reported one for this strobe.
-    pub mark_check: Option<MarkCheck>,
-}
-
-impl ExposureEo {
-    /// The camera pose as georef's type.
-    pub fn camera_pose(&self) -> CameraPose {
-        let [w, x, y, z] = self.ecef_from_cam_wxyz;
-        CameraPose {
-            position_ecef_m: Vector3::from(self.camera_ecef_m),
-            ecef_from_cam: UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, x, y, z)),
-        }
-    }
-
-    /// The 6×6 pose covariance as a matrix.
-    pub fn covariance_matrix(&self) -> SMatrix<f64, 6, 6> {
-        SMatrix::from_fn(|r, c| self.covariance[r][c])
-    }
-}
-
-/// Engine configuration: the kinematic chain, the clock models and the fusion options.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct EngineConfig {
-    /// Kinematic chain (mount, lever arm, gimbal zeros, boresight).
-    pub chain: ChainConfig,
-    /// Host PPS discipline.
-    #[serde(default)]
-    pub host_pps: PpsConfig,
-    /// Host envelope model.
-    #[serde(default)]
-    pub envelope: EnvelopeConfig,
-    /// Trigger board PPS discipline.
-    #[serde(default)]
-    pub trigger_pps: PpsConfig,
-    /// Host clock from the trigger board's PPS reports on the gimbal bus
-    /// ([`HostClock::with_pps_reports`]); none: not used.
-    #[serde(default)]
-    pub trigger_pps_reports: Option<EnvelopeConfig>,
-    /// The fusion engine's own options.
-    pub options: FusionOptions,
-}
-
-/// The fusion engine's own options (podd's `[engine]` configuration table).
-#[derive(Debug, Clone, PartialEq, serde::Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct FusionOptions {
-    /// Exposure timing.
-    pub exposure: ExposureConfig,
-    /// Which strobe source numbers frames (`mark`, `trigger_board`, `host_strobe`).
-    pub strobe_source: StrobeSource,
-    /// POS event input used for strobes (1..=4) when `strobe_source = "mark"`.
-    #[serde(default = "default_mark_input")]
-    pub mark_input: u8,
-    /// Whether a gimbal is present (false: camera fixed to the POS through the mount only).
-    pub gimbal_present: bool,
-    /// Longest extrapolation accepted without flagging degraded, ns.
-    pub max_extrapolation_ns: i64,
-    /// How long (GPS time) to wait for bracketing samples before fusing anyway, ns.
-    pub max_wait_ns: i64,
-    /// INSSTDEV older than this is not fresh, ns.
-    pub pos_sigma_max_age_ns: i64,
-    /// POS σ used when no fresh INSSTDEV: north, east, down (m).
-    pub default_position_sigma_m: [f64; 3],
-    /// POS σ used when no fresh INSSTDEV: roll, pitch, azimuth (deg).
-    pub default_attitude_sigma_deg: [f64; 3],
-    /// Encoder angle σ per axis (rad): quantisation step/√12 plus noise.
-    pub encoder_sigma_rad: [f64; 2],
-    /// Boresight calibration σ roll, pitch, yaw (deg).
-    pub boresight_sigma_deg: [f64; 3],
-    /// Lever arm σ in POS body axes (m): the survey's, a calibration's, or an unsurveyed
-    /// mounting's design tolerance. Default 0 (surveyed exactly).
-    #[serde(default)]
-    pub lever_arm_sigma_m: [f64; 3],
-    /// Encoder zero offset σ azimuth, elevation (deg). Default 0.
-    #[serde(default)]
-    pub zero_offset_sigma_deg: [f64; 2],
-    /// Correlations of the mounting's σ above (boresight roll, pitch, yaw, lever arm x, y, z,
-    /// zero offset azimuth, elevation: `georef::chain::MOUNTING_PARAMETERS`), from a
-    /// calibration file; `None` (default): independent.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mounting_correlation: Option<[[f64; 8]; 8]>,
-    /// The mounting or the lens is the integrator's nominal design with no stated tolerance:
-    /// its error cannot be bounded, so every EO is degraded (`uncalibrated`) until a
-    /// calibration (or stated σ) replaces it. Default false.
-    #[serde(default)]
-    pub uncalibrated: bool,
-    /// Angular-acceleration σ of a gimbal axis (rad/s²), for the σ of extrapolated angles.
-    #[serde(default = "default_gimbal_accel")]
-    pub gimbal_accel_sigma_rps2: f64,
-    /// Samples kept per stream.
-    #[serde(default = "default_capacity")]
-    pub buffer_samples: usize,
-    /// POS time check: largest accepted |POS time − host clock at arrival| beyond the host
-    /// clock's 4σ, ns ([`PosTimeMonitor`]).
-    #[serde(default = "default_pos_time_tolerance")]
-    pub pos_time_tolerance_ns: i64,
-    /// After a POS time inconsistency, EOs stay degraded this long (host time), ns.
-    #[serde(default = "default_pos_time_hold")]
-    pub pos_time_hold_ns: i64,
-    /// MARKxPVA cross-check: largest accepted position difference from podd's own
-    /// interpolation at the strobe, m.
-    #[serde(default = "default_mark_tolerance_m")]
-    pub mark_tolerance_m: f64,
-    /// MARKxPVA cross-check: largest accepted attitude difference, rad.
-    #[serde(default = "default_mark_tolerance_rad")]
-    pub mark_tolerance_rad: f64,
-    /// Fastest a gimbal axis can turn, rad/s: an encoder sample implying more against the
-    /// previous one (plus 6 encoder σ) is refused and the EOs around it are degraded
-    /// (`encoder_implausible`).
-    #[serde(default = "default_max_gimbal_rate")]
-    pub max_gimbal_rate_rad_s: f64,
-}
-
-/// Default `max_gimbal_rate_rad_s`: 3 rad/s (172°/s), beyond any stabilised pod's slew.
-pub const DEFAULT_MAX_GIMBAL_RATE_RAD_S: f64 = 3.0;
-
-fn default_max_gimbal_rate() -> f64 {
-    DEFAULT_MAX_GIMBAL_RATE_RAD_S
-}
 
 /// EOs within this of a refused encoder sample are degraded, ns.
 pub const IMPLAUSIBLE_HOLD_NS: i64 = 500_000_000;
@@ -377,51 +51,6 @@ pub const IMPLAUSIBLE_HOLD_NS: i64 = 500_000_000;
 /// really is there, e.g. an encoder re-homed): 0.1 s at 200 Hz. The refusals degrade the EOs
 /// around them either way.
 pub const IMPLAUSIBLE_REANCHOR: u32 = 20;
-
-/// Default `pos_time_tolerance_ns`: 20 ms, beyond a POS's output-latency spread.
-pub const DEFAULT_POS_TIME_TOLERANCE_NS: i64 = 20_000_000;
-/// Default `pos_time_hold_ns`: 30 s, the host clock envelope's window (30 buckets of 1 s).
-pub const DEFAULT_POS_TIME_HOLD_NS: i64 = 30_000_000_000;
-/// Default `mark_tolerance_m`: MARKxPVA is the POS's own solution at the strobe, so a correct
-/// exposure time agrees with podd's interpolation to millimetres; 0.5 m is a timing error.
-pub const DEFAULT_MARK_TOLERANCE_M: f64 = 0.5;
-/// Default `mark_tolerance_rad` (2 mrad).
-pub const DEFAULT_MARK_TOLERANCE_RAD: f64 = 2e-3;
-
-fn default_pos_time_tolerance() -> i64 {
-    DEFAULT_POS_TIME_TOLERANCE_NS
-}
-fn default_pos_time_hold() -> i64 {
-    DEFAULT_POS_TIME_HOLD_NS
-}
-fn default_mark_tolerance_m() -> f64 {
-    DEFAULT_MARK_TOLERANCE_M
-}
-fn default_mark_tolerance_rad() -> f64 {
-    DEFAULT_MARK_TOLERANCE_RAD
-}
-
-fn default_mark_input() -> u8 {
-    1
-}
-fn default_gimbal_accel() -> f64 {
-    1.0
-}
-fn default_capacity() -> usize {
-    4096
-}
-
-/// Which source numbers the exposures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StrobeSource {
-    /// POS event marks (MARKxTIME).
-    Mark,
-    /// The CAN trigger board.
-    TriggerBoard,
-    /// A host-stamped strobe line.
-    HostStrobe,
-}
 
 /// Counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -443,15 +72,6 @@ pub struct EngineStats {
     pub trigger_restarts: u64,
     /// Encoder samples refused as implausible (beyond the gimbal's rate limit).
     pub encoder_implausible: u64,
-}
-
-/// The POS pose at an instant with the rates covariance propagation needs.
-#[derive(Debug, Clone, Copy)]
-struct InterpPose {
-    pose: PosPose,
-    sample: PosSample,
-    vel_ned: Vector3<f64>,
-    body_rate: Vector3<f64>,
 }
 
 /// The engine.
@@ -500,24 +120,6 @@ pub const UNSYNCED_PULSE_HOLD: usize = 512;
 /// the POS and encoder buffers (`buffer_samples`), so a held exposure is still interpolated,
 /// never extrapolated, once it is timed.
 pub const UNSYNCED_PULSE_SPAN_NS: i64 = 4_000_000_000;
-
-/// The mounting's 8×8 covariance (rad, m) from the σ and their correlations, when configured;
-/// a camera on no gimbal has no zero offsets.
-fn mounting_covariance(o: &FusionOptions) -> Option<SMatrix<f64, 8, 8>> {
-    let rho = o.mounting_correlation?;
-    let zero = if o.gimbal_present { o.zero_offset_sigma_deg } else { [0.0; 2] };
-    let sd = [
-        o.boresight_sigma_deg[0].to_radians(),
-        o.boresight_sigma_deg[1].to_radians(),
-        o.boresight_sigma_deg[2].to_radians(),
-        o.lever_arm_sigma_m[0],
-        o.lever_arm_sigma_m[1],
-        o.lever_arm_sigma_m[2],
-        zero[0].to_radians(),
-        zero[1].to_radians(),
-    ];
-    Some(SMatrix::from_fn(|i, j| sd[i] * sd[j] * rho[i][j]))
-}
 
 /// A trigger-board exposure report waiting for the board clock.
 #[derive(Debug, Clone, Copy)]
@@ -824,206 +426,18 @@ impl Engine {
         }
     }
 
-    /// POS pose (and rates) at `t`.
-    fn pos_at(&self, t: i64) -> (Option<InterpPose>, SampleQuality, bool) {
-        let ell = &self.ell;
-        let ecef_body = |s: &PosSample| {
-            let pose = PosPose::from_geodetic(
-                ell,
-                s.lat_rad,
-                s.lon_rad,
-                s.height_m,
-                georef::attitude::body_to_local(s.roll_rad, s.pitch_rad, s.azimuth_rad),
-            );
-            let ecef_from_ned = UnitQuaternion::from_rotation_matrix(&pose.ecef_from_ned());
-            let v_ecef = ecef_from_ned * Vector3::from(s.vel_ned_mps);
-            (pose, ecef_from_ned * pose.ned_from_body, v_ecef)
-        };
-        match self.pos.bracket(t) {
-            Bracket::Empty => (None, SampleQuality::Missing, false),
-            Bracket::Between { before, after } => {
-                let (p0, q0, v0) = ecef_body(before);
-                let (p1, q1, v1) = ecef_body(after);
-                if before.gps_ns == after.gps_ns {
-                    let rate = Vector3::zeros();
-                    return (
-                        Some(InterpPose {
-                            pose: p0,
-                            sample: *before,
-                            vel_ned: Vector3::from(before.vel_ned_mps),
-                            body_rate: rate,
-                        }),
-                        SampleQuality::Interpolated,
-                        before.status_ok,
-                    );
-                }
-                let a = PositionSample {
-                    t_ns: before.gps_ns,
-                    position_m: p0.position_ecef_m,
-                    velocity_mps: v0,
-                };
-                let b = PositionSample {
-                    t_ns: after.gps_ns,
-                    position_m: p1.position_ecef_m,
-                    velocity_mps: v1,
-                };
-                let (pos, _vel) = hermite_position(&a, &b, t).unwrap_or((p0.position_ecef_m, v0));
-                let s = (t - before.gps_ns) as f64 / (after.gps_ns - before.gps_ns) as f64;
-                let q = slerp_attitude(&q0, &q1, s);
-                let dt_s = (after.gps_ns - before.gps_ns) as f64 * 1e-9;
-                // Body rate (FRD axes): log(q0⁻¹ q1) / dt.
-                let rate = (q0.inverse() * q1).scaled_axis() / dt_s;
-                let mut pose = PosPose::from_ecef(ell, pos, UnitQuaternion::identity());
-                let ned_from_ecef =
-                    UnitQuaternion::from_rotation_matrix(&pose.ecef_from_ned()).inverse();
-                pose.ned_from_body = ned_from_ecef * q;
-                let lerp = |x: f64, y: f64| x + (y - x) * s;
-                let (lat, lon, h) = georef::intersect::ecef_to_geodetic(ell, &pos);
-                let ang = georef::attitude::body_to_novatel_angles(&pose.ned_from_body);
-                let v = [0, 1, 2].map(|i| lerp(before.vel_ned_mps[i], after.vel_ned_mps[i]));
-                let sample = PosSample {
-                    gps_ns: t,
-                    lat_rad: lat,
-                    lon_rad: lon,
-                    height_m: h,
-                    vel_ned_mps: v,
-                    roll_rad: ang.roll_rad,
-                    pitch_rad: ang.pitch_rad,
-                    azimuth_rad: ang.azimuth_rad,
-                    status_ok: before.status_ok && after.status_ok,
-                };
-                (
-                    Some(InterpPose { pose, sample, vel_ned: Vector3::from(v), body_rate: rate }),
-                    self.across_gap(before.gps_ns, after.gps_ns, t),
-                    sample.status_ok,
-                )
-            }
-            Bracket::Outside { nearest, gap_ns, newer } => {
-                // Constant-velocity, constant-attitude extrapolation from the nearest sample.
-                let (p0, q0, v0) = ecef_body(nearest);
-                let dt = if newer { gap_ns } else { -gap_ns } as f64 * 1e-9;
-                let pos = p0.position_ecef_m + v0 * dt;
-                let mut pose = PosPose::from_ecef(ell, pos, UnitQuaternion::identity());
-                let ned_from_ecef =
-                    UnitQuaternion::from_rotation_matrix(&pose.ecef_from_ned()).inverse();
-                pose.ned_from_body = ned_from_ecef * q0;
-                let (lat, lon, h) = georef::intersect::ecef_to_geodetic(ell, &pos);
-                let sample =
-                    PosSample { gps_ns: t, lat_rad: lat, lon_rad: lon, height_m: h, ..*nearest };
-                let q = if gap_ns <= self.cfg.options.max_extrapolation_ns {
-                    SampleQuality::Extrapolated(gap_ns)
-                } else {
-                    SampleQuality::Stale(gap_ns)
-                };
-                (
-                    Some(InterpPose {
-                        pose,
-                        sample,
-                        vel_ned: Vector3::from(nearest.vel_ned_mps),
-                        body_rate: Vector3::zeros(),
-                    }),
-                    q,
-                    nearest.status_ok,
-                )
-            }
-        }
-    }
-
-    /// Quality of a value interpolated at `t` between samples at `t0` and `t1`: a bracket across
-    /// a gap is only as good as the distance to its nearer sample, judged like an
-    /// extrapolation (a 2 s encoder silence must not pass as "interpolated").
-    fn across_gap(&self, t0: i64, t1: i64, t: i64) -> SampleQuality {
-        let nearest = (t - t0).min(t1 - t).max(0);
-        if nearest > self.cfg.options.max_extrapolation_ns {
-            SampleQuality::Stale(nearest)
-        } else {
-            SampleQuality::Interpolated
-        }
-    }
-
-    /// Encoder angle, its rate, its sample-time σ (ns) and an extrapolation σ (rad), at `t`.
-    ///
-    /// Outside the covered span the angle is extrapolated with the rate of the two nearest
-    /// samples; its σ grows as ½·a·gap² with `a` the configured angular-acceleration σ.
-    fn angle_at(&self, series: &TimeSeries<AngleSample>, t: i64) -> AngleAt {
-        match series.bracket(t) {
-            Bracket::Empty => AngleAt {
-                angle: 0.0,
-                rate: 0.0,
-                sigma_t_ns: 0.0,
-                extra_rad: 0.0,
-                quality: SampleQuality::Missing,
-            },
-            Bracket::Between { before, after } => {
-                if before.gps_ns == after.gps_ns {
-                    return AngleAt {
-                        angle: before.angle_rad,
-                        rate: 0.0,
-                        sigma_t_ns: before.sigma_t_ns,
-                        extra_rad: 0.0,
-                        quality: SampleQuality::Interpolated,
-                    };
-                }
-                let s = (t - before.gps_ns) as f64 / (after.gps_ns - before.gps_ns) as f64;
-                let angle = interpolate_angle(before.angle_rad, after.angle_rad, s);
-                let rate = wrap_pi(after.angle_rad - before.angle_rad)
-                    / ((after.gps_ns - before.gps_ns) as f64 * 1e-9);
-                let quality = self.across_gap(before.gps_ns, after.gps_ns, t);
-                // Across a gap the axis may have accelerated: with |acceleration| ≤ a the path
-                // leaves the chord by at most a·(t − t0)(t1 − t)/2.
-                let extra_rad =
-                    if after.gps_ns - before.gps_ns > self.cfg.options.max_extrapolation_ns {
-                        let (d0, d1) =
-                            ((t - before.gps_ns) as f64 * 1e-9, (after.gps_ns - t) as f64 * 1e-9);
-                        0.5 * self.cfg.options.gimbal_accel_sigma_rps2 * d0 * d1
-                    } else {
-                        0.0
-                    };
-                AngleAt {
-                    angle,
-                    rate,
-                    sigma_t_ns: before.sigma_t_ns.max(after.sigma_t_ns),
-                    extra_rad,
-                    quality,
-                }
-            }
-            Bracket::Outside { nearest, gap_ns, newer } => {
-                let w: Vec<&AngleSample> = series.window(t, 2).collect();
-                let pair = if newer {
-                    w.len().checked_sub(2).map(|i| (w[i], w[i + 1]))
-                } else {
-                    (w.len() >= 2).then(|| (w[0], w[1]))
-                };
-                // With a single sample the rate is unknown: holding the angle would be a
-                // guess of a moving gimbal (the first exposures of a run, before the encoder
-                // samples have a host→GPS mapping), so only an exact hit is not stale.
-                let quality = if gap_ns > self.cfg.options.max_extrapolation_ns
-                    || (pair.is_none() && gap_ns > 0)
-                {
-                    SampleQuality::Stale(gap_ns)
-                } else {
-                    SampleQuality::Extrapolated(gap_ns)
-                };
-                let rate = pair.map_or(0.0, |(a, b)| {
-                    let dt = (b.gps_ns - a.gps_ns) as f64 * 1e-9;
-                    if dt > 0.0 { wrap_pi(b.angle_rad - a.angle_rad) / dt } else { 0.0 }
-                });
-                let dt_s = (t - nearest.gps_ns) as f64 * 1e-9;
-                let gap_s = gap_ns as f64 * 1e-9;
-                AngleAt {
-                    angle: wrap_pi(nearest.angle_rad + rate * dt_s),
-                    rate,
-                    sigma_t_ns: nearest.sigma_t_ns,
-                    extra_rad: 0.5 * self.cfg.options.gimbal_accel_sigma_rps2 * gap_s * gap_s,
-                    quality,
-                }
-            }
+    /// The interpolation of the series with this engine's limits.
+    fn interpolator(&self) -> Interpolator<'_> {
+        Interpolator {
+            ell: &self.ell,
+            max_extrapolation_ns: self.cfg.options.max_extrapolation_ns,
+            gimbal_accel_sigma_rps2: self.cfg.options.gimbal_accel_sigma_rps2,
         }
     }
 
     fn fuse(&mut self, e: Exposure, edge_gps_ns: i64, now_ns: i64) -> ExposureEo {
         let t = e.mid_gps_ns;
-        let (pos, pos_q, status_ok) = self.pos_at(t);
+        let (pos, pos_q, status_ok) = self.interpolator().pos_at(&self.pos, t);
         let fixed = AngleAt {
             angle: 0.0,
             rate: 0.0,
@@ -1032,7 +446,7 @@ impl Engine {
             quality: SampleQuality::Interpolated,
         };
         let (azs, els) = if self.cfg.options.gimbal_present {
-            (self.angle_at(&self.az, t), self.angle_at(&self.el, t))
+            (self.interpolator().angle_at(&self.az, t), self.interpolator().angle_at(&self.el, t))
         } else {
             (fixed, fixed)
         };
@@ -1162,7 +576,7 @@ impl Engine {
 
     fn mark_check(&self, edge_gps_ns: i64) -> Option<MarkCheck> {
         let m = self.mark_pva.iter().find(|m| (m.gps_ns - edge_gps_ns).abs() < 1_000)?;
-        let (own, q, _) = self.pos_at(m.gps_ns);
+        let (own, q, _) = self.interpolator().pos_at(&self.pos, m.gps_ns);
         if q != SampleQuality::Interpolated {
             return None;
         }
@@ -1189,8 +603,12 @@ impl Engine {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::clock::envelope::EnvelopeConfig;
+    use crate::clock::pps::PpsConfig;
     use crate::fusion::exposure::ExposureConfig;
+    use georef::chain::ChainConfig;
     use georef::intersect::{ecef_to_geodetic, geodetic_to_ecef};
+    use nalgebra::Vector3;
 
     const G0: i64 = 1_400_000_000_000_000_000;
     const HOST_OFF: i64 = G0 - 10_000_000_000; // host = gps − HOST_OFF

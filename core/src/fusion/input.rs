@@ -1,0 +1,138 @@
+//! What the fusion engine is fed: the [`Input`] enum and the sample types it carries.
+
+use serde::{Deserialize, Serialize};
+
+use super::series::Timed;
+
+/// One POS navigation solution (INSPVA/INSPVAS/INSPVAX/MARKxPVA), on GPS time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PosSample {
+    /// GPS time of the solution, ns.
+    pub gps_ns: i64,
+    /// Geodetic latitude, rad.
+    pub lat_rad: f64,
+    /// Longitude, rad.
+    pub lon_rad: f64,
+    /// Ellipsoidal height, m.
+    pub height_m: f64,
+    /// Velocity north, east, down, m/s.
+    pub vel_ned_mps: [f64; 3],
+    /// NovAtel roll, rad.
+    pub roll_rad: f64,
+    /// NovAtel pitch, rad.
+    pub pitch_rad: f64,
+    /// NovAtel azimuth, rad.
+    pub azimuth_rad: f64,
+    /// Whether the INS status is a usable solution (INS_SOLUTION_GOOD or better).
+    pub status_ok: bool,
+}
+
+impl Timed for PosSample {
+    fn gps_ns(&self) -> i64 {
+        self.gps_ns
+    }
+}
+
+/// POS standard deviations (INSSTDEV), on GPS time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PosSigma {
+    /// GPS time, ns.
+    pub gps_ns: i64,
+    /// Position σ north, east, down, m.
+    pub position_ned_m: [f64; 3],
+    /// Roll, pitch, azimuth σ, rad.
+    pub attitude_rad: [f64; 3],
+}
+
+/// A gimbal axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    /// Axis 1, azimuth.
+    Azimuth,
+    /// Axis 2, elevation.
+    Elevation,
+}
+
+/// A gimbal encoder angle on GPS time, as the engine keeps it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct AngleSample {
+    pub(super) gps_ns: i64,
+    pub(super) angle_rad: f64,
+    pub(super) sigma_t_ns: f64,
+}
+
+impl Timed for AngleSample {
+    fn gps_ns(&self) -> i64 {
+        self.gps_ns
+    }
+}
+
+/// What the engine is fed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input {
+    /// A POS navigation solution; `host_rx_ns` is its start-of-frame host time, if measured.
+    Pos {
+        /// Host monotonic time the frame began arriving.
+        host_rx_ns: Option<i64>,
+        /// The solution.
+        sample: PosSample,
+    },
+    /// POS standard deviations.
+    PosSigma(PosSigma),
+    /// MARKxTIME: a strobe edge on GPS time.
+    Mark {
+        /// Event input 1..=4.
+        input: u8,
+        /// Edge time, GPS ns.
+        edge_gps_ns: i64,
+    },
+    /// MARKxPVA: the POS solution at a strobe edge.
+    MarkPva {
+        /// Event input 1..=4.
+        input: u8,
+        /// The solution (its `gps_ns` is the edge time).
+        sample: PosSample,
+    },
+    /// Leap seconds reported by the POS (TIME log: −utc_offset).
+    LeapSeconds(i32),
+    /// A PPS edge stamped on the host monotonic clock.
+    HostPps {
+        /// Host time of the edge.
+        host_ns: i64,
+    },
+    /// A camera strobe stamped on the host monotonic clock (GPIO/PPS line).
+    HostStrobe {
+        /// Host time of the edge.
+        host_ns: i64,
+    },
+    /// Trigger board: a PPS report.
+    TriggerPps {
+        /// Board time of the edge, ns (unwrapped µs × 1000).
+        board_ns: i64,
+        /// Host time the frame arrived.
+        host_rx_ns: i64,
+    },
+    /// Trigger board: an exposure report.
+    TriggerExposure {
+        /// Board time of the strobe edge, ns.
+        board_ns: i64,
+        /// Frame counter (unwrapped).
+        counter: u64,
+        /// Exposure length, ns.
+        exposure_ns: i64,
+    },
+    /// Trigger board: its boot-up message — its µs clock and frame counter start again.
+    TriggerRestart,
+    /// A gimbal encoder angle sampled at host time `host_ns` (the SYNC's kernel timestamp).
+    Encoder {
+        /// Which axis.
+        axis: Axis,
+        /// Host monotonic time of the sample instant.
+        host_ns: i64,
+        /// Angle, rad (resolution, direction and zero of the encoder already applied).
+        angle_rad: f64,
+    },
+    /// Nothing new: lets the engine finalise exposures whose data will not come.
+    Tick,
+}

@@ -282,3 +282,115 @@ impl Pipeline {
         self.can.stats()
     }
 }
+
+/// One step of a [`Pipeline::run`]: a driver event, or a tick (host time passed, nothing came).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Step<'a> {
+    /// An event, run by [`Pipeline::push`].
+    Event(&'a Event),
+    /// Nothing arrived until this host time (ns), run by [`Pipeline::tick`].
+    Tick(i64),
+}
+
+impl<'a> From<&'a Event> for Step<'a> {
+    fn from(ev: &'a Event) -> Self {
+        Step::Event(ev)
+    }
+}
+
+/// What [`Pipeline::run_with`] shows its visitor, in order.
+#[derive(Debug)]
+pub enum RunItem<'a> {
+    /// The next step, before it runs (a recorder writes the event first).
+    Step(Step<'a>),
+    /// An output, with the host time it is attributed to: its step's (the event's or the
+    /// tick's time), and for the outputs of [`Pipeline::finish`] the last event's.
+    Output {
+        /// Host time, ns.
+        host_ns: i64,
+        /// The output.
+        output: Output,
+    },
+}
+
+impl Output {
+    /// The EO, if this output is one.
+    pub fn into_eo(self) -> Option<ExposureEo> {
+        match self {
+            Output::Eo(eo) => Some(*eo),
+            Output::Decoded(_) => None,
+        }
+    }
+}
+
+/// The "run events and keep the outputs" loop, owned here.
+impl Pipeline {
+    /// Runs `steps` in order and then [`Pipeline::finish`], showing `visit` each step before it
+    /// runs and each output after it, with the pipeline as it is then (its engine's leap
+    /// seconds, its counters). Returns what `finish` returns.
+    pub fn run_with<'a, I>(
+        &mut self,
+        steps: I,
+        mut visit: impl FnMut(&Self, RunItem<'a>),
+    ) -> Option<i64>
+    where
+        I: IntoIterator,
+        I::Item: Into<Step<'a>>,
+    {
+        let mut out = Vec::new();
+        for step in steps {
+            let step = step.into();
+            visit(self, RunItem::Step(step));
+            let host_ns = match step {
+                Step::Event(ev) => {
+                    self.push(ev, &mut out);
+                    ev.host_ns
+                }
+                Step::Tick(t) => {
+                    self.tick(t, &mut out);
+                    t
+                }
+            };
+            for output in out.drain(..) {
+                visit(self, RunItem::Output { host_ns, output });
+            }
+        }
+        let end = self.finish(&mut out);
+        if let Some(host_ns) = end {
+            for output in out.drain(..) {
+                visit(self, RunItem::Output { host_ns, output });
+            }
+        }
+        end
+    }
+
+    /// Runs `steps` and then [`Pipeline::finish`]; returns every output, in order.
+    pub fn run<'a, I>(&mut self, steps: I) -> Vec<Output>
+    where
+        I: IntoIterator,
+        I::Item: Into<Step<'a>>,
+    {
+        let mut all = Vec::new();
+        self.run_with(steps, |_, item| {
+            if let RunItem::Output { output, .. } = item {
+                all.push(output);
+            }
+        });
+        all
+    }
+
+    /// Runs `steps` and then [`Pipeline::finish`]; returns the EOs, in exposure order.
+    pub fn run_to_eos<'a, I>(&mut self, steps: I) -> Vec<ExposureEo>
+    where
+        I: IntoIterator,
+        I::Item: Into<Step<'a>>,
+    {
+        let mut eos = Vec::new();
+        self.run_with(steps, |_, item| {
+            if let RunItem::Output { output, .. } = item {
+                eos.extend(output.into_eo());
+            }
+        });
+        eos
+    }
+}

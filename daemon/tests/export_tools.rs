@@ -20,7 +20,7 @@ use std::sync::OnceLock;
 use georef::camera::CameraModel;
 use podd::record::writer::{Recorder, RecorderConfig};
 use podd_core::locate::locate;
-use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline};
+use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline, RunItem, Step};
 use podd_rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 
@@ -76,40 +76,31 @@ fn recording() -> &'static Path {
         rc.metadata.insert("scenario.toml".into(), scenario_text);
         let mut rec = Recorder::create(rc).unwrap();
         let mut p = Pipeline::new(&cfg).unwrap();
-        let mut out = Vec::new();
         let mut n_eo = 0usize;
-        let mut write = |rec: &mut Recorder, p: &Pipeline, host_ns: i64, out: &[PipelineOutput]| {
-            for o in out {
-                match o {
-                    PipelineOutput::Decoded(d) => rec.write_decoded(host_ns, d).unwrap(),
-                    PipelineOutput::Eo(eo) => {
-                        rec.write_eo(host_ns, eo, p.engine().leap_seconds()).unwrap();
-                        n_eo += 1;
-                        // Every 25th exposure: the image centre and a point near a corner.
-                        if n_eo.is_multiple_of(25) && !eo.flags.degraded {
-                            for (u, v) in [(959.5, 539.5), (1800.0, 100.0)] {
-                                let t = locate(&camera, &daemon_cfg.target, eo, u, v).unwrap();
-                                rec.write_target(host_ns, &t, None).unwrap();
-                            }
-                        }
+        p.run_with(&events, |p, item| match item {
+            RunItem::Step(Step::Event(ev)) => {
+                let first = match &ev.kind {
+                    EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
+                    _ => ev.host_ns,
+                };
+                rec.write_event(ev, first).unwrap();
+            }
+            RunItem::Step(Step::Tick(_)) => {}
+            RunItem::Output { host_ns, output: PipelineOutput::Decoded(d) } => {
+                rec.write_decoded(host_ns, &d).unwrap()
+            }
+            RunItem::Output { host_ns, output: PipelineOutput::Eo(eo) } => {
+                rec.write_eo(host_ns, &eo, p.engine().leap_seconds()).unwrap();
+                n_eo += 1;
+                // Every 25th exposure: the image centre and a point near a corner.
+                if n_eo.is_multiple_of(25) && !eo.flags.degraded {
+                    for (u, v) in [(959.5, 539.5), (1800.0, 100.0)] {
+                        let t = locate(&camera, &daemon_cfg.target, &eo, u, v).unwrap();
+                        rec.write_target(host_ns, &t, None).unwrap();
                     }
                 }
             }
-        };
-        for ev in &events {
-            let first = match &ev.kind {
-                EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
-                _ => ev.host_ns,
-            };
-            rec.write_event(ev, first).unwrap();
-            out.clear();
-            p.push(ev, &mut out);
-            write(&mut rec, &p, ev.host_ns, &out);
-        }
-        out.clear();
-        if let Some(t) = p.finish(&mut out) {
-            write(&mut rec, &p, t, &out);
-        }
+        });
         rec.finish().unwrap();
         (emit, rec_dir)
     });

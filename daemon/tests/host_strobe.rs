@@ -9,7 +9,7 @@
 //! its few-µs latency. The POS byte stream, CAN bus and PPS edges are podsim's own.
 
 use podd_core::fusion::engine::StrobeSource;
-use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_core::pipeline::{Event, EventKind, Pipeline};
 use podd_rig::replay::{Csv, load_emit_folder};
 use podsim::scenario::Scenario;
 
@@ -57,18 +57,7 @@ fn host_strobe_edges_time_the_exposures_on_gps_time() {
     let mut cfg = podd_rig::config::from_scenario(&s, false).unwrap();
     cfg.engine.options.strobe_source = StrobeSource::HostStrobe;
     let mut p = Pipeline::new(&cfg).unwrap();
-    let mut out = Vec::new();
-    for ev in &events {
-        p.push(ev, &mut out);
-    }
-    p.finish(&mut out);
-    let eos: Vec<_> = out
-        .iter()
-        .filter_map(|o| match o {
-            Output::Eo(e) => Some(e.as_ref()),
-            _ => None,
-        })
-        .collect();
+    let eos = p.run_to_eos(&events);
 
     // Every strobe after the host clock synchronised gives an EO whose mid-exposure time is the
     // true one; the ones before are dropped as unsynchronised, never guessed.

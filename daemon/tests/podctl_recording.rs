@@ -16,7 +16,7 @@ use podd::record::channels::EO;
 use podd::record::reader::read_file;
 use podd::record::writer::{Recorder, RecorderConfig, RecorderStats};
 use podd_core::pipeline::PipelineConfig;
-use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline};
+use podd_core::pipeline::{EventKind, Output as PipelineOutput, Pipeline, RunItem, Step};
 use podd_rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 use serde_json::Value;
@@ -62,37 +62,28 @@ fn record_with(dir: &Path, metadata: &[(&str, String)], tamper: Option<usize>) -
     }
     let mut rec = Recorder::create(rc).unwrap();
     let mut p = Pipeline::new(&cfg).unwrap();
-    let mut out = Vec::new();
     let mut n_eo = 0;
-    let mut write = |rec: &mut Recorder, p: &Pipeline, host_ns: i64, out: &[PipelineOutput]| {
-        for o in out {
-            match o {
-                PipelineOutput::Decoded(d) => rec.write_decoded(host_ns, d).unwrap(),
-                PipelineOutput::Eo(eo) => {
-                    let mut eo = **eo;
-                    if tamper == Some(n_eo) {
-                        eo.camera_ecef_m[0] += 1e-3;
-                    }
-                    n_eo += 1;
-                    rec.write_eo(host_ns, &eo, p.engine().leap_seconds()).unwrap();
-                }
-            }
+    p.run_with(&events, |p, item| match item {
+        RunItem::Step(Step::Event(ev)) => {
+            let first = match &ev.kind {
+                EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
+                _ => ev.host_ns,
+            };
+            rec.write_event(ev, first).unwrap();
         }
-    };
-    for ev in &events {
-        let first = match &ev.kind {
-            EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
-            _ => ev.host_ns,
-        };
-        rec.write_event(ev, first).unwrap();
-        out.clear();
-        p.push(ev, &mut out);
-        write(&mut rec, &p, ev.host_ns, &out);
-    }
-    out.clear();
-    if let Some(t) = p.finish(&mut out) {
-        write(&mut rec, &p, t, &out);
-    }
+        RunItem::Step(Step::Tick(_)) => {}
+        RunItem::Output { host_ns, output: PipelineOutput::Decoded(d) } => {
+            rec.write_decoded(host_ns, &d).unwrap()
+        }
+        RunItem::Output { host_ns, output: PipelineOutput::Eo(eo) } => {
+            let mut eo = *eo;
+            if tamper == Some(n_eo) {
+                eo.camera_ecef_m[0] += 1e-3;
+            }
+            n_eo += 1;
+            rec.write_eo(host_ns, &eo, p.engine().leap_seconds()).unwrap();
+        }
+    });
     rec.finish().unwrap()
 }
 

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use protocols::candump::parse_line;
 
 use podd_core::fusion::engine::{Engine, ExposureEo};
-use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline, RunItem};
 
 use podd_core::pipeline::PipelineConfig;
 
@@ -133,14 +133,19 @@ impl Collected {
     /// Move `out`'s outputs in.
     pub fn take(&mut self, out: &mut Vec<Output>) {
         for o in out.drain(..) {
-            match o {
-                Output::Eo(eo) => self.eos.push(*eo),
-                Output::Decoded(d) => self.pos_frames.push(PosFrameTime {
-                    message: d.message.name().to_string(),
-                    header_gps_ns: d.header.gps_time_ns(),
-                    start_host_ns: d.start_host_ns,
-                }),
-            }
+            self.push(o);
+        }
+    }
+
+    /// Keep one output.
+    pub fn push(&mut self, o: Output) {
+        match o {
+            Output::Eo(eo) => self.eos.push(*eo),
+            Output::Decoded(d) => self.pos_frames.push(PosFrameTime {
+                message: d.message.name().to_string(),
+                header_gps_ns: d.header.gps_time_ns(),
+                start_host_ns: d.start_host_ns,
+            }),
         }
     }
 }
@@ -180,14 +185,12 @@ pub fn replay(dir: &Path, cfg: &PipelineConfig) -> Result<ReplayOutput, ReplayEr
 pub fn replay_events(events: &[Event], cfg: &PipelineConfig) -> Result<ReplayOutput, String> {
     let mut p = Pipeline::new(cfg).map_err(|e| e.to_string())?;
     p.record_sample_times(true);
-    let mut out = Vec::new();
     let mut got = Collected::default();
-    for ev in events {
-        p.push(ev, &mut out);
-        got.take(&mut out);
-    }
-    p.finish(&mut out);
-    got.take(&mut out);
+    p.run_with(events, |_, item| {
+        if let RunItem::Output { output, .. } = item {
+            got.push(output);
+        }
+    });
     Ok(ReplayOutput {
         eos: got.eos,
         pos_frames: got.pos_frames,

@@ -25,7 +25,7 @@ use crate::service::config::{Config, TargetConfig};
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::{LocateRecord, find_in_prefix, locate};
 use podd_core::pipeline::PipelineConfig;
-use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError, Step};
 
 /// Key of the effective configuration ([`Config::to_effective_toml`]) in the `podd.config`
 /// metadata record.
@@ -334,16 +334,11 @@ pub fn pipeline_outputs(
     cfg: &PipelineConfig,
 ) -> Result<Vec<Output>, PipelineError> {
     let mut pipeline = Pipeline::new(cfg)?;
-    let mut out = Vec::new();
-    for step in steps {
-        match step {
-            ReplayStep::Event(ev) => pipeline.push(ev, &mut out),
-            ReplayStep::Tick(t) => pipeline.tick(*t, &mut out),
-            ReplayStep::Locate(_) => {}
-        }
-    }
-    pipeline.finish(&mut out);
-    Ok(out)
+    Ok(pipeline.run(steps.iter().filter_map(|step| match step {
+        ReplayStep::Event(ev) => Some(Step::Event(ev)),
+        ReplayStep::Tick(t) => Some(Step::Tick(*t)),
+        ReplayStep::Locate(_) => None,
+    })))
 }
 
 fn run(

@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::{Context, ensure};
 use calib::io::PixelOrigin;
 use podd::calibration::nominal_system;
-use podd_core::pipeline::{Output, Pipeline, PipelineConfig};
+use podd_core::pipeline::{Pipeline, PipelineConfig};
 use podd_rig::replay::load_emit_folder;
 use podsim::scenario::Scenario;
 
@@ -29,23 +29,12 @@ fn fuse(
     let events = load_emit_folder(dir)?;
     let mut p = Pipeline::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
     let bar = crate::progress::items(events.len() as u64, "fusing raw streams");
-    let mut out = Vec::new();
-    let mut eos = Vec::new();
-    let take = |out: &mut Vec<Output>, eos: &mut Vec<_>| {
-        eos.extend(out.drain(..).filter_map(|o| match o {
-            Output::Eo(eo) => Some(*eo),
-            Output::Decoded(_) => None,
-        }))
-    };
-    for (i, ev) in events.iter().enumerate() {
-        p.push(ev, &mut out);
-        take(&mut out, &mut eos);
+    let eos = p.run_to_eos(events.iter().enumerate().map(|(i, ev)| {
         if i % 4096 == 0 {
             bar.set_position(i as u64);
         }
-    }
-    p.finish(&mut out);
-    take(&mut out, &mut eos);
+        ev
+    }));
     bar.finish_and_clear();
     Ok(eos)
 }

@@ -72,12 +72,7 @@ struct Fused {
 
 /// The EOs in podd's outputs.
 fn eos_of(out: Vec<Output>) -> Vec<ExposureEo> {
-    out.into_iter()
-        .filter_map(|o| match o {
-            Output::Eo(eo) => Some(*eo),
-            Output::Decoded(_) => None,
-        })
-        .collect()
+    out.into_iter().filter_map(Output::into_eo).collect()
 }
 
 /// Reads and fuses every recording at `path`; see the module doc. `pos_correlation_time`: the

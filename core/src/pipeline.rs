@@ -393,4 +393,10 @@ impl Pipeline {
         });
         eos
     }
+
+    /// The earliest host time (ns) at which the engine would finalise an exposure without new
+    /// input ([`Engine::poll_timeout`]): tick then. `None`: nothing waits.
+    pub fn poll_timeout(&self) -> Option<i64> {
+        self.engine.poll_timeout()
+    }
 }

@@ -107,6 +107,8 @@ pub struct Engine {
     refused_in_row: [u32; 2],
     /// The mounting's covariance when its correlations are configured (rad, m), built once.
     mounting_covariance: Option<SMatrix<f64, 8, 8>>,
+    /// The host time of the last input (where exposures were last completed).
+    last_now_ns: Option<i64>,
 }
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
@@ -162,6 +164,7 @@ impl Engine {
             implausible_gps_ns: VecDeque::new(),
             refused_in_row: [0; 2],
             mounting_covariance: mounting_covariance(&cfg.options),
+            last_now_ns: None,
             cfg,
         })
     }
@@ -387,6 +390,67 @@ impl Engine {
         self.out.pop_front()
     }
 
+    /// The earliest host time (ns) at which the engine would finalise an exposure without new
+    /// input, quinn-style: feed [`Input::Tick`] at that instant (not before) and [`Engine::poll`]
+    /// gives the EO. `None` when nothing waits, or when no host instant can release it (the
+    /// host clock has no GPS mapping, or loses it first: only new input can).
+    ///
+    /// Exposures leave in order, so only the oldest waiting one counts: its `max_wait_ns`
+    /// deadline on GPS time, mapped to host time through the host clock as it is now (any input
+    /// may move it, so ask again after each). Nothing else finalises without input: the POS
+    /// time hold and the encoder-implausible window only flag the EOs fused while they last.
+    pub fn poll_timeout(&self) -> Option<i64> {
+        let &(e, _) = self.pending.front()?;
+        let lo = self.last_now_ns?;
+        let t = e.mid_gps_ns;
+        let max_wait = self.cfg.options.max_wait_ns;
+        // `complete`'s own test; false at `lo`, where it last ran.
+        let due = |h: i64| self.now_gps(h).is_some_and(|n| n - t > max_wait);
+        if due(lo) {
+            return Some(lo);
+        }
+        let first_due_gps = t.checked_add(max_wait)?.checked_add(1)?;
+        // Newton steps on the host→GPS line (its rate is 1 within ppm) land at the deadline or
+        // a few ns past it; then doubling, for a model far from rate 1.
+        let mut hi = lo;
+        let mut found = false;
+        for _ in 0..8 {
+            let g = self.host.to_gps(hi)?.gps_ns;
+            hi = hi.checked_add(first_due_gps.saturating_sub(g).max(1))?;
+            if due(hi) {
+                found = true;
+                break;
+            }
+        }
+        let mut step = (hi - lo).max(1);
+        while !found {
+            self.host.to_gps(hi)?;
+            hi = hi.checked_add(step)?;
+            step = step.checked_mul(2)?;
+            found = due(hi);
+        }
+        if hi - 1 > lo && !due(hi - 1) {
+            return Some(hi);
+        }
+        // Bisect down to the first due instant (near `hi` after the Newton steps).
+        let mut lo = lo;
+        if let Some(near) = hi.checked_sub(64)
+            && near > lo
+            && !due(near)
+        {
+            lo = near;
+        }
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if due(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        Some(hi)
+    }
+
     /// Best current GPS time: the host clock at `now`, else the newest POS sample.
     fn now_gps(&self, now_ns: i64) -> Option<i64> {
         let h = self.host.to_gps(now_ns).map(|t| t.gps_ns);
@@ -409,6 +473,7 @@ impl Engine {
     }
 
     fn complete(&mut self, now_ns: i64) {
+        self.last_now_ns = Some(now_ns);
         let now_gps = self.now_gps(now_ns);
         while let Some(&(e, edge)) = self.pending.front() {
             let t = e.mid_gps_ns;
@@ -841,5 +906,63 @@ mod tests {
         let eo = e.poll().unwrap();
         let mc = eo.mark_check.expect("MARK1PVA matched");
         assert!(mc.position_m < 1e-6 && mc.attitude_rad < 1e-8, "{mc:?}");
+    }
+
+    /// `poll_timeout`: an exposure waiting for POS data that will not come is due at its
+    /// `max_wait_ns` deadline, mapped to host time; a tick 1 ns before it releases nothing, a
+    /// tick at it releases the EO; the next waiting exposure's deadline follows.
+    #[test]
+    fn poll_timeout_is_the_waiting_exposures_deadline() {
+        let mut e = Engine::new(cfg(false)).unwrap();
+        assert_eq!(e.poll_timeout(), None, "nothing fed");
+        feed_pos(&mut e, G0, G0 + 1_000_000_000);
+        assert_eq!(e.poll_timeout(), None, "nothing waits");
+        // POS goes silent; two strobes 300 and 340 ms after the last solution.
+        let edge = G0 + 1_300_000_000;
+        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(
+            edge - HOST_OFF + 40_000_000,
+            Input::Mark { input: 1, edge_gps_ns: edge + 40_000_000 },
+        );
+        assert!(e.poll().is_none(), "waits for POS");
+        let due = e.poll_timeout().expect("a waiting exposure has a deadline");
+        // On GPS time: the first host instant more than max_wait after mid-exposure.
+        let mid = edge + 1_000_000;
+        let max_wait = 200_000_000;
+        assert!(e.host_to_gps(due).unwrap().gps_ns - mid > max_wait);
+        assert!(e.host_to_gps(due - 1).unwrap().gps_ns - mid <= max_wait);
+        // On host time: the POS frames arrived exactly `latency_min_ns` after their GPS time,
+        // so the envelope maps host → GPS by HOST_OFF; 1 µs allows the fit's rounding.
+        let expected = mid + max_wait + 1 - HOST_OFF;
+        assert!((due - expected).abs() < 1_000, "deadline {due}, expected {expected}");
+        e.feed(due - 1, Input::Tick);
+        assert!(e.poll().is_none(), "not before its deadline");
+        assert_eq!(e.poll_timeout(), Some(due), "a tick before it does not move it");
+        e.feed(due, Input::Tick);
+        let eo = e.poll().expect("released at its deadline");
+        assert_eq!(eo.exposure.mid_gps_ns, mid);
+        assert!(eo.flags.degraded, "fused without POS: stale, flagged");
+        assert!(e.poll().is_none());
+        let next = e.poll_timeout().expect("the second exposure waits");
+        assert!((next - (due + 40_000_000)).abs() < 1_000, "next {next}, first {due}");
+        e.feed(next, Input::Tick);
+        assert_eq!(e.poll().map(|eo| eo.exposure.mid_gps_ns), Some(mid + 40_000_000));
+        assert_eq!(e.poll_timeout(), None, "nothing waits any more");
+    }
+
+    /// Without a host→GPS mapping no host instant releases a waiting exposure: `None`.
+    #[test]
+    fn poll_timeout_without_host_clock_is_none() {
+        let mut e = Engine::new(cfg(false)).unwrap();
+        let mut t = G0;
+        while t <= G0 + 1_000_000_000 {
+            e.feed(t - HOST_OFF, Input::Pos { host_rx_ns: None, sample: sample(t) });
+            t += 10_000_000;
+        }
+        let edge = G0 + 1_300_000_000;
+        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        assert!(e.poll().is_none());
+        assert!(e.host_to_gps(edge - HOST_OFF).is_none(), "no host clock");
+        assert_eq!(e.poll_timeout(), None);
     }
 }

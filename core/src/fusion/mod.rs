@@ -1,6 +1,6 @@
 //! Fusion: POS pose, gimbal angles and exposure times brought together at each exposure.
 //!
-//! * [`engine`] — the state machine: `feed(now, input)`, then `poll()` for EOs.
+//! * [`engine`] — the state machine: `feed(now, input)`, `poll()` for EOs, `poll_timeout()`.
 //! * [`input`] — what the engine is fed ([`input::Input`]) and the sample types.
 //! * [`config`] — [`config::EngineConfig`] and the fusion options.
 //! * [`interpolation`] — POS pose and gimbal angles at an instant.

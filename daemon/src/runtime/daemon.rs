@@ -49,8 +49,13 @@ use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 
 /// Longest wait for the devices before `READY=1` is sent anyway.
 pub const READY_DEADLINE: Duration = Duration::from_secs(10);
-/// Engine tick / recorder flush / watchdog check period.
+/// Engine tick / recorder flush / watchdog check period: the longest the loop sleeps. In
+/// between it also wakes when the engine would finalise an exposure
+/// ([`Pipeline::poll_timeout`]).
 pub const TICK_PERIOD: Duration = Duration::from_millis(100);
+/// Shortest time between two engine wake-ups, so a deadline that a tick did not release (the
+/// host clock moved under it) cannot spin the loop.
+pub const MIN_ENGINE_WAKE: Duration = Duration::from_millis(1);
 /// HEALTH, CLOCK, STATUS=, TOFF and chrony period.
 pub const REPORT_PERIOD_NS: i64 = 1_000_000_000;
 /// Name of the pod in EO messages.
@@ -447,7 +452,9 @@ impl Daemon {
         let mut tick = tokio::time::interval(TICK_PERIOD);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let mut last_report = monotonic_ns();
+        let mut last_engine_wake = Instant::now();
         loop {
+            let engine_due = self.engine_wake(last_engine_wake);
             tokio::select! {
                 Some(msg) = self.dev_rx.recv() => self.on_device(msg),
                 Some(l) = self.located_rx.recv() => self.on_located(l),
@@ -459,6 +466,14 @@ impl Daemon {
                         self.report(now);
                     }
                 }
+                // The engine's own deadline: a waiting exposure is finalised when it is due,
+                // not at the next TICK_PERIOD (the tick is recorded on `/tick` like any other).
+                () = tokio::time::sleep_until(engine_due.unwrap_or_else(tokio::time::Instant::now)),
+                    if engine_due.is_some() =>
+                {
+                    last_engine_wake = Instant::now();
+                    self.on_tick(monotonic_ns());
+                }
                 sig = self.signals.recv() => match sig {
                     ServiceSignal::Reload => self.reload().await,
                     ServiceSignal::Terminate => break,
@@ -466,6 +481,17 @@ impl Daemon {
             }
         }
         self.stop();
+    }
+
+    /// When the engine would finalise an exposure without new input
+    /// ([`Pipeline::poll_timeout`], host monotonic ns) as a timer instant, no sooner than
+    /// [`MIN_ENGINE_WAKE`] after the last such wake-up; `None` when nothing waits (the
+    /// [`TICK_PERIOD`] timer still runs).
+    fn engine_wake(&self, last: Instant) -> Option<tokio::time::Instant> {
+        let due_ns = self.fusion.pipeline().poll_timeout()?;
+        let in_ns = u64::try_from(due_ns.saturating_sub(monotonic_ns())).unwrap_or(0);
+        let at = (Instant::now() + Duration::from_nanos(in_ns)).max(last + MIN_ENGINE_WAKE);
+        Some(at.into())
     }
 
     fn on_device(&mut self, msg: DeviceMsg) {

@@ -4,5 +4,6 @@
 //! which time it carries, in which units and frames. One file per device protocol.
 
 pub mod can;
+pub mod decoded;
 pub mod novatel;
 pub mod pos;

@@ -17,7 +17,7 @@ use protocols::novatel::framer::{EventRef, Framer, Stats};
 use protocols::novatel::header::Header;
 use protocols::novatel::messages::{InsPva, Message, gps_time_ns};
 
-use super::pos::{DecodedLog, PosLog, PosStreamStats};
+use super::decoded::{Decoded, PosStreamStats};
 use crate::fusion::engine::{Input, PosSample, PosSigma};
 
 /// A decoded NovAtel log: header and body.
@@ -59,19 +59,25 @@ impl NovatelStream {
         Self { framer: Framer::new(), line, decode_errors: 0 }
     }
 
-    /// Feed one read that returned at `host_ns`; appends the logs it completed.
-    pub fn feed(&mut self, host_ns: i64, bytes: &[u8], out: &mut Vec<DecodedLog>) {
+    /// Feed one read that returned at `host_ns`; appends the logs it completed (as `L`: the
+    /// dialect table's log type, or [`NovatelLog`] itself).
+    pub fn feed<L: From<NovatelLog>>(
+        &mut self,
+        host_ns: i64,
+        bytes: &[u8],
+        out: &mut Vec<Decoded<L>>,
+    ) {
         self.framer.feed(bytes);
         self.drain(host_ns, out);
     }
 
     /// End of input: flush the framer.
-    pub fn finish(&mut self, host_ns: i64, out: &mut Vec<DecodedLog>) {
+    pub fn finish<L: From<NovatelLog>>(&mut self, host_ns: i64, out: &mut Vec<Decoded<L>>) {
         self.framer.finish();
         self.drain(host_ns, out);
     }
 
-    fn drain(&mut self, t: i64, out: &mut Vec<DecodedLog>) {
+    fn drain<L: From<NovatelLog>>(&mut self, t: i64, out: &mut Vec<Decoded<L>>) {
         while let Some(ev) = self.framer.poll_ref() {
             if let EventRef::Frame(f) = ev {
                 let h = *f.header();
@@ -84,9 +90,9 @@ impl NovatelStream {
                     Ok(m) => {
                         let mut derived = Vec::new();
                         inputs(Some(start), &h, &m, &mut derived);
-                        out.push(DecodedLog {
+                        out.push(Decoded {
                             start_host_ns: start,
-                            log: PosLog::Novatel(NovatelLog { header: h, message: m }),
+                            log: L::from(NovatelLog { header: h, message: m }),
                             inputs: derived,
                         });
                     }

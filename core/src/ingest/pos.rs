@@ -3,14 +3,14 @@
 //! sees.
 //!
 //! Adding a POS dialect is one ingest file (`ingest/<dialect>.rs`: a stream type with `feed`,
-//! `finish` and `stats`, and a log type with a name, its geoid undulation and its recorded
-//! fields) plus one arm in each enum of this file: [`PosDialect`] (the configuration name),
+//! `finish` and `stats` that emits [`Decoded`] logs, and a log type with a name, its geoid
+//! undulation and its recorded fields) plus one arm in each enum of this file: [`PosDialect`] (the configuration name),
 //! [`PosLog`] (its decoded logs) and [`PosStream`] (its state).
 
 use protocols::line::LineTiming;
 
+pub use super::decoded::{Decoded, PosStreamStats};
 use super::novatel::{NovatelLog, NovatelStream};
-use crate::fusion::engine::Input;
 
 /// Which protocol the POS speaks on its serial port (the service configuration's
 /// `devices.pos.protocol`).
@@ -80,17 +80,14 @@ impl PosLog {
     }
 }
 
-/// A decoded POS log, with the host time its first byte is estimated to have arrived.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DecodedLog {
-    /// Start-of-frame host time estimate, ns.
-    pub start_host_ns: i64,
-    /// The decoded log.
-    pub log: PosLog,
-    /// What podd derived from it for fusion (a POS solution, its σ, a mark event), exactly as
-    /// fed to the engine — so consumers (the daemon's TPV/ATT publisher) never decode or
-    /// ingest the log a second time. Not part of the recorded payload: replay derives it again.
-    pub inputs: Vec<Input>,
+/// A decoded POS log, with the host time its first byte is estimated to have arrived, and
+/// the fusion inputs derived from it ([`Decoded`]).
+pub type DecodedLog = Decoded<PosLog>;
+
+impl From<NovatelLog> for PosLog {
+    fn from(l: NovatelLog) -> Self {
+        PosLog::Novatel(l)
+    }
 }
 
 /// Serialised as `{"start_host_ns", "msg", …the dialect's fields}` (the `/pos/decoded`
@@ -109,19 +106,6 @@ impl serde::Serialize for DecodedLog {
             }
         }
     }
-}
-
-/// Counters of a POS byte stream, whatever its dialect.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct PosStreamStats {
-    /// Bytes fed.
-    pub bytes_fed: u64,
-    /// Frames whose checksum held.
-    pub frames: u64,
-    /// Frame candidates whose checksum failed.
-    pub crc_failures: u64,
-    /// Checksum-valid frames whose body could not be decoded.
-    pub decode_errors: u64,
 }
 
 /// The state of one POS byte stream: framer, decoder and byte timing of its dialect.

@@ -6,7 +6,6 @@
 //! only with the default feature `sim-rig`.
 
 pub mod calibration;
-pub mod decode;
 pub mod export;
 pub mod klv;
 pub mod manpage;

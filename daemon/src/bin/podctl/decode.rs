@@ -8,8 +8,8 @@ use std::fs::File;
 use std::io::{self, BufWriter, Read};
 use std::path::Path;
 
+use crate::decoders::{Format, decode_stream, format_name};
 use anyhow::Context;
-use podd::decode::{Format, decode_stream, format_name};
 use podd::stdio;
 
 /// This year by the host clock (the reference for two-digit NMEA years).
@@ -27,7 +27,7 @@ fn tried(asked: Format, used: &str) -> String {
             "auto-detection looked for candump lines and NovAtel OEM4-7 binary sync/ASCII logs in \
              the first {} KiB and decoded as {used} (NMEA 0183 sentences are decoded in the \
              novatel and nmea formats)",
-            podd::decode::SNIFF_LEN / 1024
+            crate::decoders::SNIFF_LEN / 1024
         ),
         f => format!("format {} (as asked)", format_name(f)),
     }

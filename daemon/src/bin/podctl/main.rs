@@ -11,6 +11,7 @@ mod calibrate;
 mod client;
 mod completions;
 mod decode;
+mod decoders;
 mod export;
 mod locate;
 mod progress;
@@ -23,8 +24,8 @@ mod watch;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use crate::decoders::Format;
 use clap::{Args, CommandFactory, Parser, Subcommand};
-use podd::decode::Format;
 
 #[derive(Parser)]
 #[command(

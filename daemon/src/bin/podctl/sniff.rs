@@ -14,8 +14,8 @@
 //! CAN frames are decoded with the pod's CAN profile (encoders, trigger board, CANopen
 //! services) exactly as `podctl decode` decodes a candump log of them.
 //!
-//! The decoders are `podd::decode`'s, so the counts are `podctl decode`'s for the same bytes
-//! (or frames): the last line (`"proto":"summary"`) is the same summary object, written when
+//! The decoders are this binary's (`decoders`), so the counts are `podctl decode`'s for the
+//! same bytes (or frames): the last line (`"proto":"summary"`) is the same summary object, written when
 //! `--duration` ends or on Ctrl-C. With `--json` every line is a JSON object: the messages as
 //! `podctl decode` prints them, rates lines with `"proto":"rates"`, then the summary.
 
@@ -25,15 +25,15 @@ use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::decoders::candump::CandumpDecoder;
+use crate::decoders::nmea::NmeaDecoder;
+use crate::decoders::novatel::NovatelDecoder;
+use crate::decoders::summary::Summary;
+use crate::decoders::visca::ViscaDecoder;
+use crate::decoders::{Format, SNIFF_LEN, detect, format_name};
 use drivers::can::{CanConfig, CanEvent, TransportConfig, spawn_can};
 use drivers::clock::SharedOffset;
 use drivers::serial::{SerialConfig, SerialEvent, spawn_serial};
-use podd::decode::candump::CandumpDecoder;
-use podd::decode::nmea::NmeaDecoder;
-use podd::decode::novatel::NovatelDecoder;
-use podd::decode::summary::Summary;
-use podd::decode::visca::ViscaDecoder;
-use podd::decode::{Format, SNIFF_LEN, detect, format_name};
 use serde_json::Value;
 use tokio::sync::mpsc;
 

@@ -24,11 +24,6 @@ impl NmeaDecoder {
         Self { reference_year, ..Self::default() }
     }
 
-    /// Set the reference year for two-digit years.
-    pub fn set_reference_year(&mut self, year: u16) {
-        self.reference_year = year;
-    }
-
     /// Feed a chunk of raw bytes.
     pub fn feed(
         &mut self,

@@ -39,11 +39,6 @@ pub struct CandumpDecoder {
 }
 
 impl CandumpDecoder {
-    /// A decoder using the default pod CAN profile (node ids of the encoders and trigger board).
-    pub fn new(profile: GimbalCanProfile) -> Self {
-        Self { profile, ..Default::default() }
-    }
-
     /// Feed a chunk.
     pub fn feed(
         &mut self,

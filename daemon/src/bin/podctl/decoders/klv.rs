@@ -27,7 +27,7 @@ use protocols::klv::{ChecksumVerdict, st0102, st0601, st0903, st1107};
 use serde_json::{Map, Value, json};
 
 use super::summary::Summary;
-use crate::klv::ts::{PACKET, crc32_mpeg2};
+use podd::klv::ts::{PACKET, crc32_mpeg2};
 
 /// The name of a set by its key.
 fn set_name(key: &[u8; 16]) -> &'static str {
@@ -161,11 +161,6 @@ pub struct KlvDecoder {
 }
 
 impl KlvDecoder {
-    /// A decoder for the ST 0601, ST 0903, ST 0102 and ST 1107 keys.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
     /// Feed a chunk; writes the packets it completes.
     pub fn feed(
         &mut self,
@@ -296,11 +291,6 @@ pub const TS_PACKET: usize = PACKET;
 const MAX_PES: usize = 1 << 17;
 
 impl TsDecoder {
-    /// A decoder at the start of a stream.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
     /// Feed a chunk.
     pub fn feed(
         &mut self,
@@ -558,7 +548,7 @@ fn pes_payload(p: &[u8]) -> Option<(Option<u64>, &[u8])> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::klv::ts::TsWriter;
+    use podd::klv::ts::TsWriter;
 
     fn packet(t_us: u64) -> Vec<u8> {
         st0601::UasDatalink {
@@ -584,7 +574,7 @@ mod tests {
         bad[n - 1] ^= 0xFF;
         let input =
             [b"garbage\x06\x0E\x2B\x34".to_vec(), packet(1), bad, b"tail".to_vec()].concat();
-        let (mut d, mut out, mut sum) = (KlvDecoder::new(), Vec::new(), Summary::new("klv"));
+        let (mut d, mut out, mut sum) = (KlvDecoder::default(), Vec::new(), Summary::new("klv"));
         // Byte by byte: the framer waits for what it needs.
         for b in input.chunks(1) {
             d.feed(b, &mut out, &mut sum).unwrap();
@@ -603,13 +593,13 @@ mod tests {
 
     #[test]
     fn ts_gives_each_packet_with_its_pts_in_both_carriages_and_survives_garbage() {
-        for carriage in [crate::klv::ts::Carriage::Async, crate::klv::ts::Carriage::Sync] {
+        for carriage in [podd::klv::ts::Carriage::Async, podd::klv::ts::Carriage::Sync] {
             let mut w = TsWriter::with_carriage(carriage);
             let mut ts = b"junk".to_vec();
             for i in 0..5 {
                 w.write_klv(1_000_000_000 + i * 40_000_000, &packet(i as u64), &mut ts);
             }
-            let (mut d, mut out, mut sum) = (TsDecoder::new(), Vec::new(), Summary::new("ts"));
+            let (mut d, mut out, mut sum) = (TsDecoder::default(), Vec::new(), Summary::new("ts"));
             for c in ts.chunks(100) {
                 d.feed(c, &mut out, &mut sum).unwrap();
             }
@@ -639,7 +629,7 @@ mod tests {
                 x ^= x << 5;
                 input.push(x as u8);
             }
-            let (mut t, mut k) = (TsDecoder::new(), KlvDecoder::new());
+            let (mut t, mut k) = (TsDecoder::default(), KlvDecoder::default());
             let (mut out, mut sum) = (Vec::new(), Summary::new("x"));
             t.feed(&input, &mut out, &mut sum).unwrap();
             t.finish(&mut out, &mut sum).unwrap();

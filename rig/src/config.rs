@@ -66,6 +66,27 @@ fn pps_report_envelope(s: &Scenario) -> Option<EnvelopeConfig> {
     })
 }
 
+/// Most the host's own receive path adds to a POS frame's delay beyond the device's latency
+/// (ns), on the live rig's ptys: podsim's writer thread wakes up to 50 µs late (Linux's default
+/// timer slack), the pty hands the bytes to its reader through a kernel work queue, and podd's
+/// reader task wakes — three wake-ups of tens of µs each when idle, more under load. Measured
+/// (`rig::alignment` `pos_frame_start`, tower-crane, 4 live runs, machine idle): 185–219 µs
+/// mean. Offline replay stamps frames exactly: there is no host path to allow for.
+pub const HOST_PATH_MAX_NS: f64 = 500_000.0;
+
+/// The POS envelope of [`from_scenario`] (the device's latency, ±100 µs) widened for a host
+/// receive path: a delay that is always positive, taken as uniform over 0…`host_path_max_ns`
+/// — its middle added to the floor, σ = max/√12 added in quadrature. Without it the live rig's
+/// envelope floor was 0.2 ms late with a σ of 0.1 ms, and the encoder sample times timed through
+/// it were 1.5× less certain than their σ said (issue 12).
+pub fn with_host_path(device: EnvelopeConfig, host_path_max_ns: f64) -> EnvelopeConfig {
+    EnvelopeConfig {
+        latency_min_ns: device.latency_min_ns + (host_path_max_ns / 2.0).round() as i64,
+        latency_sigma_ns: device.latency_sigma_ns.hypot(host_path_max_ns / 12f64.sqrt()),
+        ..device
+    }
+}
+
 /// The σ a scenario's `[nominal]` states for the integrator's beliefs.
 struct NominalTolerances {
     lever_arm_m: [f64; 3],

@@ -76,7 +76,9 @@ pub fn host_sync_config(scenario: &Scenario) -> Option<SyncConfig> {
 }
 
 /// Run `scenario` live for `duration_s` in `dir` (ptys, CAN bus and truth go there), calling
-/// `progress(seconds_done, eos_so_far)` about once a second.
+/// `progress(seconds_done, eos_so_far)` about once a second. `cfg` describes the devices; the
+/// POS reaches podd through a pty here, so its envelope allows for that host receive path
+/// ([`crate::config::with_host_path`], [`crate::config::HOST_PATH_MAX_NS`]).
 pub fn run_live(
     mut scenario: Scenario,
     cfg: &PipelineConfig,
@@ -116,7 +118,10 @@ pub fn run_live(
         })
     };
 
-    let mut pipeline = Pipeline::new(cfg).map_err(|e| LiveError::Config(e.to_string()))?;
+    let mut cfg = cfg.clone();
+    cfg.engine.envelope =
+        crate::config::with_host_path(cfg.engine.envelope, crate::config::HOST_PATH_MAX_NS);
+    let mut pipeline = Pipeline::new(&cfg).map_err(|e| LiveError::Config(e.to_string()))?;
     pipeline.record_sample_times(true);
     let mut got = Collected::default();
     let mut outages = 0u64;

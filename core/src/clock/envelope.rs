@@ -85,6 +85,9 @@ pub struct EnvelopeClock {
     open_max_delay_ns: i64,
     off_line: usize,
     last_host_ns: Option<i64>,
+    /// Host time of the first message: buckets are counted from it, so the first bucket is a
+    /// whole bucket long.
+    anchor_host_ns: Option<i64>,
     stats: EnvelopeStats,
 }
 
@@ -99,6 +102,7 @@ impl EnvelopeClock {
             open_max_delay_ns: i64::MIN,
             off_line: 0,
             last_host_ns: None,
+            anchor_host_ns: None,
             stats: EnvelopeStats::default(),
         }
     }
@@ -121,7 +125,12 @@ impl EnvelopeClock {
         }
         self.last_host_ns = Some(host_rx_ns);
         self.stats.samples += 1;
-        let bucket = host_rx_ns.div_euclid(self.cfg.bucket_ns);
+        // Counted from the first message: with buckets on whole multiples of the host clock,
+        // the run's first bucket could close a few ms in, holding one or two messages, and the
+        // fit would then rest on them with the latency σ alone — the live rig under CPU load
+        // timed its first encoder samples 3.7 ms early with σ 0.18 ms (issue 12).
+        let anchor = *self.anchor_host_ns.get_or_insert(host_rx_ns);
+        let bucket = (host_rx_ns - anchor).div_euclid(self.cfg.bucket_ns);
         if self.open.is_none_or(|(id, _)| id != bucket) {
             self.open_count = 0;
             self.open_max_delay_ns = i64::MIN;
@@ -309,6 +318,30 @@ mod tests {
         let (h, g) = fr[2999];
         let e = c.to_gps(h - 2_000_000).unwrap();
         assert!((e.gps_ns - g).abs() < 10_000_000, "err {}", e.gps_ns - g);
+    }
+
+    /// A run that starts 5 ms before a whole second of the host clock: the first bucket still
+    /// spans a whole bucket, so the fastest of the first few messages keeps its sample-minimum
+    /// allowance (with buckets on whole host seconds, the first closed after one message and σ
+    /// fell to the latency σ while the estimate was still 1 ms off).
+    #[test]
+    fn the_first_bucket_is_whole_wherever_the_run_starts() {
+        let cfg = EnvelopeConfig {
+            latency_min_ns: 2_000_000,
+            latency_sigma_ns: 1.0,
+            ..Default::default()
+        };
+        let mut c = EnvelopeClock::new(cfg);
+        let host0 = 77_995_000_000;
+        let gps0 = 1_300_000_000_000_000_000;
+        for (k, extra_ns) in [3_000_000, 1_000_000, 4_000_000, 2_500_000].into_iter().enumerate() {
+            let k = k as i64;
+            c.on_message(host0 + k * 10_000_000 + 2_000_000 + extra_ns, gps0 + k * 10_000_000);
+        }
+        let e = c.to_gps(host0 + 30_000_000).unwrap();
+        let err = (e.gps_ns - (gps0 + 30_000_000)).abs() as f64;
+        assert!((900_000.0..=1_100_000.0).contains(&err), "error {err} ns");
+        assert!(err <= 3.0 * e.sigma_ns, "error {err} ns, σ {} ns", e.sigma_ns);
     }
 
     /// The first bucket's σ against Monte Carlo: n messages (n = 3…40) with extra delays above

@@ -13,9 +13,15 @@
 //!
 //! `to_gps` answers from the PPS fit while its σ beats the envelopes (so a short PPS outage stays
 //! in holdover), else from the envelopes (state `Coarse`): with both envelopes, their
-//! inverse-variance mean — their errors have independent causes (serial reads, bus schedule) —
-//! and when they disagree beyond twice their combined σ, σ grows to half the disagreement: one of
-//! them is that wrong, and podd cannot tell which.
+//! inverse-variance mean — their errors have independent causes (serial reads, bus schedule).
+//! Their disagreement `d` is the evidence on whether their σ are honest (`combine`): the
+//! combined σ is scaled by the Birge ratio `|d|/√(σa² + σb²)` when that exceeds 1 (the Particle
+//! Data Group's scale factor for inconsistent measurements), and it never falls below half of
+//! what the heavier-weighted source moved the mean, so that source being wholly wrong stays
+//! within 2σ. The case this is for: the POS envelope's floor sits above the device's latency by
+//! the host's own receive path (timer slack, the tty layer, two thread wake-ups), a bias the
+//! envelope cannot see in its own data; on the live rig it was 0.2 ms — 1.9σ — and the encoder
+//! sample times through this clock were 1.5× less certain than their σ said (issue 12).
 
 use super::envelope::{EnvelopeClock, EnvelopeConfig};
 use super::pps::{PpsClock, PpsConfig};
@@ -125,17 +131,18 @@ impl HostClock {
     }
 }
 
-/// Two independent estimates of one instant: their inverse-variance mean; σ grows to half
-/// their disagreement when that exceeds twice their combined σ.
+/// Two independent estimates of one instant: their inverse-variance mean, with σ scaled by the
+/// Birge ratio `|d|/√(σa² + σb²)` of their disagreement `d` when it exceeds 1, and at least
+/// `w·|d|/2` for the larger weight `w` (the heavier source wholly wrong: the mean moved `w·|d|`
+/// from the other, which is then within 2σ).
 fn combine(a: TimeEstimate, b: TimeEstimate) -> TimeEstimate {
     let (va, vb) = (a.sigma_ns.powi(2).max(1.0), b.sigma_ns.powi(2).max(1.0));
     let wa = vb / (va + vb);
     let d_ns = (b.gps_ns - a.gps_ns) as f64;
     let gps_ns = a.gps_ns + ((1.0 - wa) * d_ns).round() as i64;
-    let mut sigma_ns = (va * vb / (va + vb)).sqrt();
-    if d_ns.abs() > 2.0 * (va + vb).sqrt() {
-        sigma_ns = sigma_ns.max(d_ns.abs() / 2.0);
-    }
+    let birge = d_ns.abs() / (va + vb).sqrt();
+    let sigma_ns = ((va * vb / (va + vb)).sqrt() * birge.max(1.0))
+        .max(wa.max(1.0 - wa) * d_ns.abs() / 2.0);
     TimeEstimate { gps_ns, sigma_ns, state: a.state }
 }
 
@@ -161,10 +168,28 @@ mod tests {
         // 3:1 in σ: 9:1 in weight.
         let c = combine(t(0, 300.0), t(1_000, 100.0));
         assert_eq!(c.gps_ns, 900);
-        // 1 ms apart with σ 100 µs each: one is wrong; σ covers half the gap.
+        // 1 ms apart with σ 100 µs each: one is wrong; the Birge ratio (7.07) scales σ/√2 to
+        // half the gap.
         let c = combine(t(0, 100_000.0), t(1_000_000, 100_000.0));
         assert_eq!(c.gps_ns, 500_000);
-        assert!((c.sigma_ns - 500_000.0).abs() < 1e-9);
+        assert!((c.sigma_ns - 500_000.0).abs() < 1e-6, "{}", c.sigma_ns);
+        // Consistent within their σ (ratio 0.5): σ is the plain combination.
+        let c = combine(t(0, 100_000.0), t(70_711, 100_000.0));
+        assert!((c.sigma_ns - 100_000.0 / 2f64.sqrt()).abs() < 1.0, "{}", c.sigma_ns);
+        // The live rig's case (issue 12): the POS envelope 0.17 ms early with σ 104 µs, the
+        // reports right with σ 124 µs. Plain σ 80 µs left the mean's 99 µs error at 1.25σ
+        // with no sign of trouble; the ratio 1.07 scales σ to 85 µs.
+        let c = combine(t(-168_000, 104_000.0), t(5_000, 124_000.0));
+        let plain = (104_000f64.powi(2) * 124_000f64.powi(2)
+            / (104_000f64.powi(2) + 124_000f64.powi(2)))
+        .sqrt();
+        assert!((c.sigma_ns / plain - 173.0 / 161.8).abs() < 0.01, "{} vs {plain}", c.sigma_ns);
+        // A precise source far off a loose one: the mean sits near the precise one, and σ keeps
+        // it within 2σ of the loose one (σ ≥ w·d/2).
+        let c = combine(t(0, 20_000.0), t(600_000, 400_000.0));
+        let w = 400_000f64.powi(2) / (400_000f64.powi(2) + 20_000f64.powi(2));
+        assert!(c.sigma_ns >= w * 600_000.0 / 2.0 - 1.0, "{}", c.sigma_ns);
+        assert!((600_000 - c.gps_ns) as f64 <= 2.0 * c.sigma_ns + 1.0);
     }
 
     #[test]

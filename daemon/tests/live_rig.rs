@@ -164,9 +164,10 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
         assert_eq!(r.counts.hazardous + r.counts.hazardous_start_up, 0, "{name}: {:?}", r.counts);
         for a in r.alignment.iter().filter(|a| a.stream.starts_with("encoder")) {
             eprintln!(
-                "{name}: {} time error RMS {:.1} µs, median σ {:.1} µs, {:?} of {} beyond 3σ",
+                "{name}: {} time error RMS {:.1} µs ({:.1} µs after the start-up), median σ {:.1} µs, {:?} of {} beyond 3σ",
                 a.stream,
                 a.rms_ns * 1e-3,
+                a.rms_after_start_up_ns * 1e-3,
                 a.median_sigma_ns * 1e-3,
                 a.beyond_3_sigma,
                 a.samples
@@ -176,6 +177,19 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
             let beyond = a.beyond_3_sigma.unwrap_or(usize::MAX);
             assert!(beyond * 50 <= a.samples, "{name} {}: {a:?}", a.stream);
         }
+    }
+    // podsim's SYNC producer runs on GPS time, and the datagram bus carries each SYNC's wire
+    // stamp: the SYNC grid times the host clock (issue 12's goal: < 50 µs live on a loaded
+    // machine). What is left after the start-up is a SYNC held behind a frame already on the
+    // bus (at most one 8-byte frame, 135 µs at 1 Mbit/s) on the few SYNCs that are, and the
+    // drift of the line between bucket minima; a CPU hog delays the reads, not the stamps.
+    for a in podsim_sync.alignment.iter().filter(|a| a.stream.starts_with("encoder")) {
+        assert!(
+            a.rms_after_start_up_ns < 50_000.0,
+            "podsim SYNC {}: {:.1} µs RMS after the start-up",
+            a.stream,
+            a.rms_after_start_up_ns * 1e-3
+        );
     }
     // podsim answered every SYNC it produced: 2 positions per SYNC (host mode: below).
     assert!(podsim_sync.can.positions + 8 >= 2 * podsim_sync.can.syncs, "{:?}", podsim_sync.can);

@@ -125,6 +125,14 @@ print("SEEN", " ".join(sorted(seen)))
     let clock = c.until("CLOCK", 200);
     eprintln!("CLOCK: {clock}");
     assert_ne!(clock["sources"][0]["state"], "unsynced");
+    // The example's [clock.sync_grid]: podsim's GPS-locked SYNCs time the host clock, and the
+    // host source answers with the grid's σ (µs: the SYNCs' 1 µs jitter allowance and the
+    // line's drift between bucket minima), not the POS envelope's 100 µs latency σ.
+    let sources = clock["sources"].as_array().unwrap();
+    let grid = sources.iter().find(|s| s["name"] == "sync_grid").expect("sync_grid source");
+    assert_eq!(grid["state"], "locked", "{clock}");
+    let host_sigma_ns = clock["sources"][0]["sigma_ns"].as_f64().unwrap();
+    assert!(host_sigma_ns < 20_000.0, "host σ {host_sigma_ns} ns: {clock}");
 
     // Bad file on SIGHUP: logged with key and line, the daemon keeps running.
     let good = std::fs::read_to_string(&cfg).unwrap();

@@ -333,3 +333,41 @@ fn klv_names_must_be_st0601_strings() {
         assert!(message.contains("printable ASCII"), "{shown}");
     }
 }
+
+/// The example's commented `[clock.sync_grid]` table, uncommented, reaches the engine; with
+/// podd as the SYNC producer as well it is refused by key and line, and so is a phase outside
+/// the period.
+#[test]
+fn sync_grid_table_reaches_the_engine_and_conflicts_are_refused() {
+    let c = config::load(&example_path()).unwrap();
+    assert_eq!(c.engine_config().sync_grid, None);
+    let mut text = example();
+    for key in [
+        "[clock.sync_grid]",
+        "period_ns = 5000000",
+        "phase_ns = 0",
+        "[clock.sync_grid.envelope]",
+        "latency_min_ns = 55000",
+        "latency_sigma_ns = 2000.0",
+        "bucket_ns = 250000000",
+        "window_buckets = 40",
+        "stale_after_ns = 1000000000",
+        "single_message_sigma_ns = 135000.0",
+    ] {
+        text = edit(&text, &format!("# {key}"), key);
+    }
+    let c = config::parse(&text, "grid.toml").unwrap();
+    let g = c.engine_config().sync_grid.expect("the table");
+    assert_eq!((g.period_ns, g.phase_ns), (5_000_000, 0));
+    assert_eq!(
+        (g.envelope.latency_min_ns, g.envelope.bucket_ns, g.envelope.single_message_sigma_ns),
+        (55_000, 250_000_000, 135e3)
+    );
+    let (key, line, _, message, _) =
+        invalid(&edit(&text, "sync_period_ns = 0", "sync_period_ns = 5000000"));
+    assert_eq!(key, "clock.sync_grid");
+    assert_eq!(line, line_of(&text, "[clock.sync_grid]"));
+    assert!(message.contains("podd produces SYNC"), "{message}");
+    let (key, line, _, _, _) = invalid(&edit(&text, "phase_ns = 0", "phase_ns = 5000000"));
+    assert_eq!((key.as_str(), line), ("clock.sync_grid.phase_ns", line_of(&text, "phase_ns = 0")));
+}

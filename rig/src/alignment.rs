@@ -113,7 +113,12 @@ pub fn sample_alignment(
 ) -> Result<Vec<StreamAlignment>, ReplayError> {
     let mut out = Vec::new();
     let epochs = column(&truth.join("pos_solutions.csv"), "epoch_gps_ns")?;
-    let first_epoch = epochs.as_ref().and_then(|v| v.iter().min().copied()).unwrap_or(i64::MIN);
+    // Without a solutions truth (the live rig writes none), the first POS epoch podd timed.
+    let first_epoch = epochs
+        .as_ref()
+        .and_then(|v| v.iter().min().copied())
+        .or_else(|| samples.iter().filter(|s| s.stream == Stream::PosEpoch).map(|s| s.gps_ns).min())
+        .unwrap_or(i64::MIN);
     let steady_from = first_epoch.saturating_add(crate::evaluate::START_UP_NS);
 
     // POS frame start (host clock). Truth rows keyed by (log, header time in ms); a key that

@@ -18,6 +18,7 @@ use protocols::canopen::profile::GimbalCanProfile;
 
 use podd_core::clock::envelope::EnvelopeConfig;
 use podd_core::clock::pps::PpsConfig;
+use podd_core::clock::sync_grid::SyncGridConfig;
 use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
 use podd_core::fusion::exposure::{ExposureConfig, StrobeEdge};
 use podd_core::pipeline::PipelineConfig;
@@ -85,6 +86,37 @@ pub fn with_host_path(device: EnvelopeConfig, host_path_max_ns: f64) -> Envelope
         latency_sigma_ns: device.latency_sigma_ns.hypot(host_path_max_ns / 12f64.sqrt()),
         ..device
     }
+}
+
+/// The host clock from podsim's SYNCs, when podsim is the gimbal bus's SYNC producer: its SYNC
+/// timer runs on GPS time from the scenario's start, so each SYNC is ready at `start + k·period`
+/// and, on an idle bus, its last bit (the stamp) follows one SYNC frame later (no counter byte:
+/// 55 bits). A frame already on the bus can hold it; the envelope's minima are the SYNCs that
+/// were not held. podsim's timer is exact: σ 1 µs stands for a real producer's resolution. The
+/// first SYNC's hold is unknown but at most one longest frame (8 data bytes: 135 bits): that
+/// is its single-message σ. Buckets of 250 ms close four times a second, so the line rests on
+/// unheld SYNCs from the first quarter second on.
+/// None when podd produces SYNC (`can.sync_from_host`): those follow the host's timer.
+fn sync_grid(s: &Scenario) -> Option<SyncGridConfig> {
+    if s.can.sync_from_host || s.can.sync_rate_hz <= 0.0 {
+        return None;
+    }
+    let period_ns = (1e9 / s.can.sync_rate_hz).round() as i64;
+    let bit_ns = 1e9 / f64::from(s.can.bitrate);
+    let sync_frame_ns = (55.0 * bit_ns).ceil() as i64;
+    Some(SyncGridConfig {
+        period_ns,
+        phase_ns: s.start_gps_ns().rem_euclid(period_ns),
+        envelope: EnvelopeConfig {
+            latency_min_ns: sync_frame_ns,
+            latency_sigma_ns: 1_000.0,
+            bucket_ns: 250_000_000,
+            window_buckets: 40,
+            stale_after_ns: 1_000_000_000,
+            single_message_sigma_ns: 135.0 * bit_ns,
+            ..EnvelopeConfig::default()
+        },
+    })
 }
 
 /// The σ a scenario's `[nominal]` states for the integrator's beliefs.
@@ -192,6 +224,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
         },
         trigger_pps: PpsConfig { edge_sigma_ns: 1_000.0, ..PpsConfig::default() },
         trigger_pps_reports: pps_report_envelope(s),
+        sync_grid: sync_grid(s),
         options: FusionOptions {
             exposure: ExposureConfig {
                 frame_period_ns: (1e9 / c.fps).round() as i64,

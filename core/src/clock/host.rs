@@ -10,6 +10,9 @@
 //!    ([`HostClock::with_pps_reports`]): the board sends one a fixed firmware delay after each
 //!    GPS second, and a CAN frame carries its wire time (kernel or sender stamp), which a busy
 //!    host does not delay. Tens of µs where the POS envelope gives hundreds.
+//! 4. Optionally, a GPS-locked SYNC producer's frames on the gimbal bus
+//!    ([`HostClock::with_sync_grid`], [`super::sync_grid`]): every SYNC starts on a known GPS
+//!    grid and is wire-stamped; 200 time-transfer points a second, µs-level under any host load.
 //!
 //! `to_gps` answers from the PPS fit while its σ beats the envelopes (so a short PPS outage stays
 //! in holdover), else from the envelopes (state `Coarse`): with both envelopes, their
@@ -25,6 +28,7 @@
 
 use super::envelope::{EnvelopeClock, EnvelopeConfig};
 use super::pps::{PpsClock, PpsConfig};
+use super::sync_grid::{SyncGrid, SyncGridConfig};
 use super::{SyncState, TimeEstimate, label_second};
 
 /// Host clock model.
@@ -33,6 +37,7 @@ pub struct HostClock {
     pps: PpsClock,
     envelope: EnvelopeClock,
     reports: Option<EnvelopeClock>,
+    sync_grid: Option<SyncGrid>,
     unlabelled_edges: u64,
 }
 
@@ -43,6 +48,7 @@ impl HostClock {
             pps: PpsClock::new(pps),
             envelope: EnvelopeClock::new(envelope),
             reports: None,
+            sync_grid: None,
             unlabelled_edges: 0,
         }
     }
@@ -53,6 +59,28 @@ impl HostClock {
     pub fn with_pps_reports(mut self, cfg: EnvelopeConfig) -> Self {
         self.reports = Some(EnvelopeClock::new(cfg));
         self
+    }
+
+    /// Also model the host clock from a GPS-locked SYNC producer's frames ([`SyncGrid`]).
+    pub fn with_sync_grid(mut self, cfg: SyncGridConfig) -> Self {
+        self.sync_grid = Some(SyncGrid::new(cfg));
+        self
+    }
+
+    /// A SYNC from the bus's (GPS-locked) producer was on the wire at `host_ns`. Labelled by
+    /// continuity and checked against the other sources; returns whether it was used (false
+    /// without a configured grid).
+    pub fn on_sync(&mut self, host_ns: i64) -> bool {
+        if self.sync_grid.is_none() {
+            return false;
+        }
+        let coarse = self.to_gps_from(host_ns, false);
+        self.sync_grid.as_mut().is_some_and(|g| g.on_sync(host_ns, coarse))
+    }
+
+    /// The SYNC grid, if configured (for status reports).
+    pub fn sync_grid(&self) -> Option<&SyncGrid> {
+        self.sync_grid.as_ref()
     }
 
     /// A trigger-board PPS report was on the wire at `host_ns`. It is labelled with the GPS
@@ -94,15 +122,22 @@ impl HostClock {
 
     /// GPS time of host time `host_ns`, from the better source.
     pub fn to_gps(&self, host_ns: i64) -> Option<TimeEstimate> {
+        self.to_gps_from(host_ns, true)
+    }
+
+    /// [`Self::to_gps`], with or without the SYNC grid (which is checked against the rest).
+    fn to_gps_from(&self, host_ns: i64, with_grid: bool) -> Option<TimeEstimate> {
         let r = self.reports.as_ref().and_then(|r| r.to_gps(host_ns));
         let e = match (self.envelope.to_gps(host_ns), r) {
             (Some(a), Some(b)) => Some(combine(a, b)),
             (a, b) => a.or(b),
         };
-        match (self.pps.to_gps(host_ns), e) {
-            (Some(p), Some(e)) => Some(if p.sigma_ns <= e.sigma_ns { p } else { e }),
-            (p, e) => p.or(e),
-        }
+        let g =
+            if with_grid { self.sync_grid.as_ref().and_then(|g| g.to_gps(host_ns)) } else { None };
+        [self.pps.to_gps(host_ns), g, e]
+            .into_iter()
+            .flatten()
+            .min_by(|a, b| a.sigma_ns.total_cmp(&b.sigma_ns))
     }
 
     /// Current state at host time `host_ns`.
@@ -141,8 +176,8 @@ fn combine(a: TimeEstimate, b: TimeEstimate) -> TimeEstimate {
     let d_ns = (b.gps_ns - a.gps_ns) as f64;
     let gps_ns = a.gps_ns + ((1.0 - wa) * d_ns).round() as i64;
     let birge = d_ns.abs() / (va + vb).sqrt();
-    let sigma_ns = ((va * vb / (va + vb)).sqrt() * birge.max(1.0))
-        .max(wa.max(1.0 - wa) * d_ns.abs() / 2.0);
+    let sigma_ns =
+        ((va * vb / (va + vb)).sqrt() * birge.max(1.0)).max(wa.max(1.0 - wa) * d_ns.abs() / 2.0);
     TimeEstimate { gps_ns, sigma_ns, state: a.state }
 }
 

@@ -8,12 +8,14 @@
 //! * [`pps`] — a clock disciplined by PPS edges labelled with their GPS second (host monotonic
 //!   clock from a PPS/GPIO input, or a device counter such as the trigger board's).
 //! * [`envelope`] — host → GPS from the lower envelope of message arrival delay (no PPS).
+//! * [`sync_grid`] — host → GPS from a GPS-locked CANopen SYNC producer's wire-stamped frames.
 //! * [`host`] — the host clock model: PPS when locked, envelope otherwise, holdover in between.
 
 pub mod envelope;
 pub mod host;
 pub mod line_fit;
 pub mod pps;
+pub mod sync_grid;
 
 /// How well a mapped time is synchronised.
 #[derive(

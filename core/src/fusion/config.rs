@@ -8,6 +8,7 @@ use serde::Serialize;
 use super::exposure::ExposureConfig;
 use crate::clock::envelope::EnvelopeConfig;
 use crate::clock::pps::PpsConfig;
+use crate::clock::sync_grid::SyncGridConfig;
 
 /// Engine configuration: the kinematic chain, the clock models and the fusion options.
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, Serialize)]
@@ -28,6 +29,11 @@ pub struct EngineConfig {
     /// ([`crate::clock::host::HostClock::with_pps_reports`]); none: not used.
     #[serde(default)]
     pub trigger_pps_reports: Option<EnvelopeConfig>,
+    /// Host clock from a GPS-locked SYNC producer on the gimbal bus
+    /// ([`crate::clock::host::HostClock::with_sync_grid`]); none: SYNCs only time encoder
+    /// samples. Never with podd as the SYNC producer: its SYNCs follow the host's timer.
+    #[serde(default)]
+    pub sync_grid: Option<SyncGridConfig>,
     /// The fusion engine's own options.
     pub options: FusionOptions,
 }

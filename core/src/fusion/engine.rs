@@ -139,9 +139,15 @@ impl Engine {
         Ok(Self {
             chain,
             ell: Ellipsoid::WGS84,
-            host: match cfg.trigger_pps_reports {
-                Some(r) => HostClock::new(cfg.host_pps, cfg.envelope).with_pps_reports(r),
-                None => HostClock::new(cfg.host_pps, cfg.envelope),
+            host: {
+                let mut h = HostClock::new(cfg.host_pps, cfg.envelope);
+                if let Some(r) = cfg.trigger_pps_reports {
+                    h = h.with_pps_reports(r);
+                }
+                if let Some(g) = cfg.sync_grid {
+                    h = h.with_sync_grid(g);
+                }
+                h
             },
             board: TriggerBoardClock::new(cfg.trigger_pps),
             timer: ExposureTimer::new(cfg.options.exposure),
@@ -305,6 +311,9 @@ impl Engine {
                     }
                     self.push_encoder(axis, host_ns, angle_rad);
                 }
+            }
+            Input::BusSync { host_ns } => {
+                self.host.on_sync(host_ns);
             }
             Input::Tick => {}
         }
@@ -691,6 +700,7 @@ mod tests {
             },
             trigger_pps: PpsConfig::default(),
             trigger_pps_reports: None,
+            sync_grid: None,
             options: FusionOptions {
                 exposure: ExposureConfig {
                     frame_period_ns: 40_000_000,

@@ -133,6 +133,13 @@ pub enum Input {
         /// Angle, rad (resolution, direction and zero of the encoder already applied).
         angle_rad: f64,
     },
+    /// A SYNC on the gimbal bus, stamped when its last bit was on the wire (kernel or sender
+    /// stamp): a time-transfer point when the SYNC producer is GPS-locked
+    /// ([`crate::clock::sync_grid`]), ignored otherwise.
+    BusSync {
+        /// Host time of the SYNC's wire stamp.
+        host_ns: i64,
+    },
     /// Nothing new: lets the engine finalise exposures whose data will not come.
     Tick,
 }

@@ -94,7 +94,10 @@ impl CanIngest {
     /// A received frame with its host receive time; appends the inputs it carries.
     pub fn on_frame(&mut self, host_rx_ns: i64, frame: &CanFrame, out: &mut Vec<Input>) {
         match self.profile.decode(frame) {
-            PodCanMessage::CanOpen(CanOpenMessage::Sync { .. }) => self.on_own_sync(host_rx_ns),
+            PodCanMessage::CanOpen(CanOpenMessage::Sync { .. }) => {
+                self.on_own_sync(host_rx_ns);
+                out.push(Input::BusSync { host_ns: host_rx_ns });
+            }
             PodCanMessage::CanOpen(CanOpenMessage::Heartbeat {
                 node,
                 state: NmtState::BootUp,

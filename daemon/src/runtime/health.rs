@@ -255,6 +255,16 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap: LeapSe
         freq_ppb: host.pps().drift().map(|d| d * 1e9),
         sigma_ns: est.map(|e| e.sigma_ns),
     }];
+    if let Some(grid) = host.sync_grid() {
+        let g = grid.to_gps(now_ns);
+        sources.push(ClockSource {
+            name: "sync_grid".into(),
+            state: g.map_or(SyncState::Unsynced, |e| e.state),
+            offset_ns: g.map(|e| now_ns - e.gps_ns),
+            freq_ppb: None,
+            sigma_ns: g.map(|e| e.sigma_ns),
+        });
+    }
     let board = engine.board_clock();
     sources.push(ClockSource {
         name: "trigger_board".into(),

@@ -23,6 +23,7 @@ use toml::de::{DeTable, DeValue};
 
 use podd_core::clock::envelope::EnvelopeConfig;
 use podd_core::clock::pps::PpsConfig;
+use podd_core::clock::sync_grid::SyncGridConfig;
 use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
 
 /// Default TCP port of the client socket (gpsd keeps 2947).
@@ -297,6 +298,11 @@ pub struct ClockConfig {
     /// report's receive stamp); absent: not used.
     #[serde(default)]
     pub trigger_pps_reports: Option<EnvelopeConfig>,
+    /// Host clock from a GPS-locked SYNC producer on the gimbal bus (`[clock.sync_grid]`:
+    /// `period_ns`, `phase_ns` and an `[clock.sync_grid.envelope]` table whose `latency_min_ns`
+    /// is the least time from the grid instant to the SYNC's receive stamp); absent: not used.
+    #[serde(default)]
+    pub sync_grid: Option<SyncGridConfig>,
 }
 
 /// Client socket and chrony outputs.
@@ -470,6 +476,7 @@ impl Config {
             envelope: self.clock.envelope,
             trigger_pps: self.clock.trigger_pps,
             trigger_pps_reports: self.clock.trigger_pps_reports,
+            sync_grid: self.clock.sync_grid,
             options: self.engine.clone(),
         }
     }
@@ -612,6 +619,28 @@ impl Config {
                 "devices.can.sync_period_ns".into(),
                 format!("{} is outside 100 µs … 10 s (0 = no SYNC from podd)", c.sync_period_ns),
             ));
+        }
+        if let Some(g) = &self.clock.sync_grid {
+            if !(100_000..=10_000_000_000).contains(&g.period_ns) {
+                return Err((
+                    "clock.sync_grid.period_ns".into(),
+                    format!("{} is outside 100 µs … 10 s", g.period_ns),
+                ));
+            }
+            if !(0..g.period_ns).contains(&g.phase_ns) {
+                return Err((
+                    "clock.sync_grid.phase_ns".into(),
+                    format!("{} is outside 0 … period_ns", g.phase_ns),
+                ));
+            }
+            if self.devices.can.as_ref().is_some_and(|c| c.sync_period_ns != 0) {
+                return Err((
+                    "clock.sync_grid".into(),
+                    "podd produces SYNC (devices.can.sync_period_ns): its SYNCs follow the \
+                     host's timer, not a GPS grid"
+                        .into(),
+                ));
+            }
         }
         if self.outputs.client_queue == 0 {
             return Err(("outputs.client_queue".into(), "must be ≥ 1".into()));

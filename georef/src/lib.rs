@@ -10,6 +10,8 @@
 //! [`attitude`] (NovAtel angles ⇄ rotations, local frames) → [`interpolate`] (pose at the
 //! exposure) → [`chain`] (POS → gimbal → camera, covariance) → [`camera`] (pixel ⇄ ray) →
 //! [`intersect`] (ray ∩ surface at height h, two-ray intersection, located-point covariance);
+//! [`surface`] (the target surfaces behind one trait: a constant ellipsoidal height, sea level
+//! from a [`geoid`] grid plus tide, and the ray ∩ surface iteration);
 //! [`collinearity`] is the inverse (ground → pixel, eq. 2) and the ω/φ/κ export.
 
 pub mod attitude;
@@ -18,11 +20,13 @@ pub mod chain;
 pub mod collinearity;
 pub mod ecef;
 pub mod ellipsoid;
+pub mod geoid;
 pub mod helmert;
 pub mod interpolate;
 pub mod intersect;
 pub mod local;
 pub mod projection;
+pub mod surface;
 
 pub use ecef::{Ecef, Geodetic};
 pub use ellipsoid::Ellipsoid;

@@ -1,0 +1,528 @@
+//! Geoid undulation grids: the height `N` of the geoid above the WGS 84 ellipsoid, read from a
+//! PROJ vertical-shift grid in the GTX format (e.g. Debian `proj-data`'s
+//! `/usr/share/proj/egm96_15.gtx`, EGM96 on a 15′ grid) and interpolated as PROJ's
+//! `+proj=vgridshift` does.
+//!
+//! # The GTX format
+//!
+//! NOAA VDatum's grid format as PROJ reads it (`GTXVerticalShiftGrid` in PROJ's `grids.cpp`): a
+//! 40-byte big-endian header — latitude of the south-west node (f64, degrees), its longitude
+//! (f64, degrees), the latitude step and the longitude step (f64, degrees), the number of rows
+//! and of columns (i32) — then `rows × columns` big-endian f32 values in metres, row by row from
+//! south to north, each row west to east. Nodes are points: node `(i, j)` sits at
+//! `lon0 + i·dlon`, `lat0 + j·dlat`. A longitude origin ≥ 180° is moved down by 360°, as PROJ
+//! does. A value of −88.8888 (GTX's nodata) or beyond ±1000 m (PROJ's test for other nodata
+//! markers) is nodata; so is a non-finite value (PROJ would pass a NaN through).
+//!
+//! GeoTIFF grids (PROJ's `.tif`) are recognised by their magic number and refused with
+//! [`GeoidError::UnsupportedFormat`]; only GTX is read.
+//!
+//! # Interpolation (PROJ's `read_vgrid_value`)
+//!
+//! A point inside the grid's latitude span (a point on the north or south edge included) is
+//! interpolated bilinearly between the four surrounding nodes, in radians as PROJ computes it.
+//! A grid whose columns cover the whole circle (`east − west + dlon ≥ 2π`, EGM96 15′: 1440
+//! columns from −180°) wraps in longitude: the cell east of the last column uses the first
+//! column, so ±180° and every longitude outside [−180°, 180°) are defined. A regional grid
+//! takes a longitude ±2π when that brings it inside, else the point is outside. On the northern
+//! edge row (the pole on a global grid) the interpolation stays in the last row. Nodata nodes
+//! are left out and the remaining weights renormalised; four nodata nodes is an error.
+
+use std::io::Read;
+use std::path::Path;
+
+/// Why a grid could not be read or a point not interpolated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GeoidError {
+    /// The file could not be opened or read.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        message: String,
+    },
+    /// A GeoTIFF (or another format this reader does not know).
+    #[error("{format} geoid grids are not supported (give a GTX grid, e.g. egm96_15.gtx)")]
+    UnsupportedFormat {
+        /// What the file looks like.
+        format: &'static str,
+    },
+    /// The file is shorter than the 40-byte GTX header.
+    #[error("{len} bytes is too short for a GTX header (40 bytes)")]
+    TooShort {
+        /// File length, bytes.
+        len: u64,
+    },
+    /// A header field is out of range.
+    #[error("bad GTX header: {0}")]
+    BadHeader(String),
+    /// The file length does not match the header's rows × columns.
+    #[error("GTX header says {rows}×{columns} values ({expected} bytes), the file has {actual}")]
+    SizeMismatch {
+        /// Rows in the header.
+        rows: u32,
+        /// Columns in the header.
+        columns: u32,
+        /// Bytes the header implies (header included).
+        expected: u64,
+        /// Bytes in the file.
+        actual: u64,
+    },
+    /// The point is not covered by the grid.
+    #[error("({lat_deg}°, {lon_deg}°) is outside the geoid grid")]
+    OutsideGrid {
+        /// Latitude, deg.
+        lat_deg: f64,
+        /// Longitude, deg.
+        lon_deg: f64,
+    },
+    /// All four nodes around the point are nodata.
+    #[error("the geoid grid has no data at ({lat_deg}°, {lon_deg}°)")]
+    NoData {
+        /// Latitude, deg.
+        lat_deg: f64,
+        /// Longitude, deg.
+        lon_deg: f64,
+    },
+}
+
+/// GTX's official nodata value.
+const GTX_NODATA: f32 = -88.8888;
+
+/// A geoid undulation grid (see the module documentation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeoidGrid {
+    west_rad: f64,
+    south_rad: f64,
+    east_rad: f64,
+    north_rad: f64,
+    res_x_rad: f64,
+    res_y_rad: f64,
+    inv_res_x: f64,
+    inv_res_y: f64,
+    columns: usize,
+    rows: usize,
+    /// Row-major, south row first.
+    values_m: Vec<f32>,
+}
+
+impl GeoidGrid {
+    /// Reads a grid file. The header is checked against the file's length before the values
+    /// are read, so a hostile header cannot make it allocate more than the file holds.
+    pub fn open(path: &Path) -> Result<Self, GeoidError> {
+        let io = |e: std::io::Error| GeoidError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        let len = f.metadata().map_err(io)?.len();
+        let mut header = [0u8; 40];
+        let n = read_up_to(&mut f, &mut header).map_err(io)?;
+        check_magic(&header[..n])?;
+        if n < header.len() {
+            return Err(GeoidError::TooShort { len: n as u64 });
+        }
+        let h = Header::parse(&header)?;
+        let expected = h.file_len()?;
+        if expected != len {
+            return Err(h.mismatch(expected, len));
+        }
+        let mut body = Vec::new();
+        // `take` bounds the read by the checked length even if the file grows meanwhile.
+        f.take(expected - 40).read_to_end(&mut body).map_err(io)?;
+        if body.len() as u64 != expected - 40 {
+            return Err(h.mismatch(expected, 40 + body.len() as u64));
+        }
+        Ok(h.grid(&body))
+    }
+
+    /// Parses a whole GTX file held in memory.
+    pub fn from_gtx_bytes(bytes: &[u8]) -> Result<Self, GeoidError> {
+        check_magic(bytes)?;
+        let Some(header) = bytes.first_chunk::<40>() else {
+            return Err(GeoidError::TooShort { len: bytes.len() as u64 });
+        };
+        let h = Header::parse(header)?;
+        let expected = h.file_len()?;
+        if expected != bytes.len() as u64 {
+            return Err(h.mismatch(expected, bytes.len() as u64));
+        }
+        Ok(h.grid(&bytes[40..]))
+    }
+
+    /// Rows (latitudes) of the grid.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Columns (longitudes) of the grid.
+    pub fn columns(&self) -> usize {
+        self.columns
+    }
+
+    /// South-west node (latitude, longitude) and steps (latitude, longitude), deg.
+    pub fn origin_and_steps_deg(&self) -> ([f64; 2], [f64; 2]) {
+        (
+            [self.south_rad.to_degrees(), self.west_rad.to_degrees()],
+            [self.res_y_rad.to_degrees(), self.res_x_rad.to_degrees()],
+        )
+    }
+
+    /// Whether the columns go all the way round (longitude wraps).
+    pub fn is_global_in_longitude(&self) -> bool {
+        self.east_rad - self.west_rad + self.res_x_rad >= 2.0 * std::f64::consts::PI - 1e-10
+    }
+
+    /// The value of node (`column`, `row`), m (row 0 is the southernmost).
+    pub fn node_m(&self, column: usize, row: usize) -> Option<f32> {
+        (column < self.columns && row < self.rows)
+            .then(|| self.values_m[row * self.columns + column])
+    }
+
+    /// The geoid undulation `N` (geoid above the ellipsoid, m) at geodetic latitude/longitude
+    /// (rad), interpolated as PROJ's `vgridshift` (see the module documentation).
+    pub fn undulation_m(&self, lat_rad: f64, lon_rad: f64) -> Result<f64, GeoidError> {
+        let outside = || GeoidError::OutsideGrid {
+            lat_deg: lat_rad.to_degrees(),
+            lon_deg: lon_rad.to_degrees(),
+        };
+        if !(lat_rad >= self.south_rad && lat_rad <= self.north_rad && lon_rad.is_finite()) {
+            return Err(outside());
+        }
+        let global = self.is_global_in_longitude();
+        let w = self.columns as f64;
+        let mut lam = lon_rad;
+        if !global {
+            if lam < self.west_rad {
+                lam += 2.0 * std::f64::consts::PI;
+            } else if lam > self.east_rad {
+                lam -= 2.0 * std::f64::consts::PI;
+            }
+            if !(lam >= self.west_rad && lam <= self.east_rad) {
+                return Err(outside());
+            }
+        }
+        let mut gx = (lam - self.west_rad) * self.inv_res_x;
+        if global && (lam < self.west_rad || lam > self.east_rad) {
+            // Into [0, columns): Rust's float `%` is C's fmod.
+            gx = ((gx + w) % w + w) % w;
+        }
+        let gy = (lat_rad - self.south_rad) * self.inv_res_y;
+        let ix_f = gx.floor();
+        let iy_f = gy.floor();
+        if !(ix_f >= 0.0 && ix_f < w && iy_f >= 0.0 && iy_f < self.rows as f64) {
+            return Err(outside());
+        }
+        let (ix, iy) = (ix_f as usize, iy_f as usize);
+        let (fx, fy) = (gx - ix_f, gy - iy_f);
+        let ix2 = if ix + 1 < self.columns {
+            ix + 1
+        } else if global {
+            0
+        } else {
+            self.columns - 1
+        };
+        let iy2 = (iy + 1).min(self.rows - 1);
+        let at = |c: usize, r: usize| self.values_m[r * self.columns + c];
+        let fxy = fx * fy;
+        let nodes = [
+            (at(ix, iy), 1.0 - fx - fy + fxy),
+            (at(ix2, iy), fx - fxy),
+            (at(ix, iy2), fy - fxy),
+            (at(ix2, iy2), fxy),
+        ];
+        let valid = |v: f32| v.is_finite() && v != GTX_NODATA && (-1000.0..=1000.0).contains(&v);
+        let (mut value, mut total, mut count) = (0.0, 0.0, 0);
+        for (v, weight) in nodes {
+            if valid(v) {
+                value += f64::from(v) * weight;
+                total += weight;
+                count += 1;
+            }
+        }
+        match count {
+            4 => Ok(value),
+            0 => Err(GeoidError::NoData {
+                lat_deg: lat_rad.to_degrees(),
+                lon_deg: lon_rad.to_degrees(),
+            }),
+            // PROJ divides by the remaining weight (0 when the point sits on invalid nodes
+            // only: then the valid neighbours' weights are all 0 too and this is NaN in PROJ).
+            _ if total > 0.0 => Ok(value / total),
+            _ => Err(GeoidError::NoData {
+                lat_deg: lat_rad.to_degrees(),
+                lon_deg: lon_rad.to_degrees(),
+            }),
+        }
+    }
+}
+
+/// Reads until `buf` is full or the end of the file.
+fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+/// Refuses TIFF (PROJ's GeoTIFF grids): GTX has no magic number, TIFF has.
+fn check_magic(start: &[u8]) -> Result<(), GeoidError> {
+    if start.starts_with(b"II*\0") || start.starts_with(b"MM\0*") {
+        return Err(GeoidError::UnsupportedFormat { format: "GeoTIFF" });
+    }
+    if start.starts_with(b"II+\0") || start.starts_with(b"MM\0+") {
+        return Err(GeoidError::UnsupportedFormat { format: "BigTIFF" });
+    }
+    Ok(())
+}
+
+/// The GTX header, checked.
+#[derive(Debug, Clone, Copy)]
+struct Header {
+    lat0_deg: f64,
+    lon0_deg: f64,
+    dlat_deg: f64,
+    dlon_deg: f64,
+    rows: u32,
+    columns: u32,
+}
+
+impl Header {
+    fn parse(b: &[u8; 40]) -> Result<Self, GeoidError> {
+        let f = |i: usize| f64::from_be_bytes(b[i..i + 8].try_into().unwrap_or([0; 8]));
+        let n = |i: usize| i32::from_be_bytes(b[i..i + 4].try_into().unwrap_or([0; 4]));
+        let (lat0, mut lon0, dlat, dlon) = (f(0), f(8), f(16), f(24));
+        let (rows, columns) = (n(32), n(36));
+        let bad = |m: String| Err(GeoidError::BadHeader(m));
+        if rows <= 0 || columns <= 0 {
+            return bad(format!("{rows} rows × {columns} columns"));
+        }
+        // PROJ's range checks, with finiteness added.
+        if !(-360.0..=360.0).contains(&lon0) || !(-90.0..=90.0).contains(&lat0) {
+            return bad(format!("origin latitude {lat0}°, longitude {lon0}°"));
+        }
+        if !(dlat.is_finite() && dlat > 0.0 && dlon.is_finite() && dlon > 0.0) {
+            return bad(format!("steps {dlat}° × {dlon}° (must be > 0)"));
+        }
+        let north = lat0 + dlat * f64::from(rows - 1);
+        // A micro-degree of slack for the rounding of the header's own figures.
+        if north > 90.0 + 1e-6 {
+            return bad(format!("the last row is at latitude {north}°, beyond the pole"));
+        }
+        if dlon * f64::from(columns) > 360.0 + 1e-6 {
+            return bad(format!("{columns} columns of {dlon}° span more than 360°"));
+        }
+        if lon0 >= 180.0 {
+            lon0 -= 360.0;
+        }
+        Ok(Header {
+            lat0_deg: lat0,
+            lon0_deg: lon0,
+            dlat_deg: dlat,
+            dlon_deg: dlon,
+            rows: rows as u32,
+            columns: columns as u32,
+        })
+    }
+
+    /// Header plus values, bytes (`None` never: u32 × u32 × 4 + 40 fits u64).
+    fn file_len(&self) -> Result<u64, GeoidError> {
+        u64::from(self.rows)
+            .checked_mul(u64::from(self.columns))
+            .and_then(|c| c.checked_mul(4))
+            .and_then(|c| c.checked_add(40))
+            .ok_or_else(|| GeoidError::BadHeader("rows × columns overflows".into()))
+    }
+
+    fn mismatch(&self, expected: u64, actual: u64) -> GeoidError {
+        GeoidError::SizeMismatch { rows: self.rows, columns: self.columns, expected, actual }
+    }
+
+    /// The grid from the values (`body` has exactly rows × columns × 4 bytes).
+    fn grid(&self, body: &[u8]) -> GeoidGrid {
+        let values_m: Vec<f32> =
+            body.chunks_exact(4).map(|c| f32::from_be_bytes([c[0], c[1], c[2], c[3]])).collect();
+        let d = std::f64::consts::PI / 180.0;
+        let (res_x, res_y) = (self.dlon_deg * d, self.dlat_deg * d);
+        GeoidGrid {
+            west_rad: self.lon0_deg * d,
+            south_rad: self.lat0_deg * d,
+            east_rad: (self.lon0_deg + self.dlon_deg * f64::from(self.columns - 1)) * d,
+            north_rad: (self.lat0_deg + self.dlat_deg * f64::from(self.rows - 1)) * d,
+            res_x_rad: res_x,
+            res_y_rad: res_y,
+            inv_res_x: 1.0 / res_x,
+            inv_res_y: 1.0 / res_y,
+            columns: self.columns as usize,
+            rows: self.rows as usize,
+            values_m,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A GTX file: header fields and values (south row first).
+    fn gtx(lat0: f64, lon0: f64, dlat: f64, dlon: f64, rows: i32, cols: i32, v: &[f32]) -> Vec<u8> {
+        let mut b = Vec::new();
+        for x in [lat0, lon0, dlat, dlon] {
+            b.extend_from_slice(&x.to_be_bytes());
+        }
+        b.extend_from_slice(&rows.to_be_bytes());
+        b.extend_from_slice(&cols.to_be_bytes());
+        for x in v {
+            b.extend_from_slice(&x.to_be_bytes());
+        }
+        b
+    }
+
+    fn rad(lat: f64, lon: f64) -> (f64, f64) {
+        (lat.to_radians(), lon.to_radians())
+    }
+
+    #[test]
+    fn bilinear_between_nodes_and_exact_on_them() {
+        // 2 rows × 3 columns from (10°, 20°), 1° steps: values = 10·row + column.
+        let g = GeoidGrid::from_gtx_bytes(&gtx(
+            10.0,
+            20.0,
+            1.0,
+            1.0,
+            2,
+            3,
+            &[0., 1., 2., 10., 11., 12.],
+        ))
+        .unwrap();
+        assert!(!g.is_global_in_longitude());
+        let (la, lo) = rad(10.0, 20.0);
+        assert!((g.undulation_m(la, lo).unwrap()).abs() < 1e-9);
+        let (la, lo) = rad(11.0, 22.0);
+        assert!((g.undulation_m(la, lo).unwrap() - 12.0).abs() < 1e-9);
+        // A plane: bilinear is exact on it.
+        let (la, lo) = rad(10.25, 21.5);
+        assert!((g.undulation_m(la, lo).unwrap() - (2.5 + 1.5)).abs() < 1e-9);
+        for (lat, lon) in
+            [(9.99, 21.0), (11.01, 21.0), (10.5, 19.9), (10.5, 22.1), (f64::NAN, 21.0)]
+        {
+            let (la, lo) = rad(lat, lon);
+            assert!(
+                matches!(g.undulation_m(la, lo), Err(GeoidError::OutsideGrid { .. })),
+                "{lat} {lon}"
+            );
+        }
+        // A regional grid across nothing: a longitude 360° off is the same place.
+        let (la, lo) = rad(10.5, 21.5 - 360.0);
+        assert!((g.undulation_m(la, lo).unwrap() - 6.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn global_grid_wraps_at_the_antimeridian_and_stays_on_the_pole_row() {
+        // 3 rows (−90, 0, 90) × 4 columns (−180, −90, 0, 90): the last cell wraps to column 0.
+        let v = [0., 1., 2., 3., 10., 11., 12., 13., 20., 20., 20., 20.];
+        let g = GeoidGrid::from_gtx_bytes(&gtx(-90.0, -180.0, 90.0, 90.0, 3, 4, &v)).unwrap();
+        assert!(g.is_global_in_longitude());
+        // Halfway between 90° (13) and 180° = −180° (10).
+        let (la, lo) = rad(0.0, 135.0);
+        assert!((g.undulation_m(la, lo).unwrap() - 11.5).abs() < 1e-9);
+        for lon in [180.0, -180.0, 540.0, -540.0] {
+            let (la, lo) = rad(0.0, lon);
+            assert!((g.undulation_m(la, lo).unwrap() - 10.0).abs() < 1e-9, "{lon}");
+        }
+        let (la, lo) = rad(0.0, -225.0); // = 135°
+        assert!((g.undulation_m(la, lo).unwrap() - 11.5).abs() < 1e-9);
+        for lon in [-180.0, 0.0, 77.0, 179.9] {
+            let (la, lo) = rad(90.0, lon);
+            assert!((g.undulation_m(la, lo).unwrap() - 20.0).abs() < 1e-9, "{lon}");
+        }
+        let (la, lo) = rad(90.000001, 0.0);
+        assert!(g.undulation_m(la, lo).is_err());
+    }
+
+    #[test]
+    fn nodata_nodes_are_left_out() {
+        let g =
+            GeoidGrid::from_gtx_bytes(&gtx(0.0, 0.0, 1.0, 1.0, 2, 2, &[GTX_NODATA, 4.0, 4.0, 4.0]))
+                .unwrap();
+        let (la, lo) = rad(0.5, 0.5);
+        assert!((g.undulation_m(la, lo).unwrap() - 4.0).abs() < 1e-9);
+        let g = GeoidGrid::from_gtx_bytes(&gtx(
+            0.0,
+            0.0,
+            1.0,
+            1.0,
+            2,
+            2,
+            &[f32::NAN, -9999.0, 5e3, GTX_NODATA],
+        ))
+        .unwrap();
+        assert!(matches!(g.undulation_m(la, lo), Err(GeoidError::NoData { .. })));
+    }
+
+    #[test]
+    fn truncated_and_hostile_files_are_errors_not_panics() {
+        let good = gtx(-90.0, -180.0, 90.0, 90.0, 3, 4, &[0.0; 12]);
+        for n in 0..good.len() {
+            let e = GeoidGrid::from_gtx_bytes(&good[..n]).unwrap_err();
+            assert!(
+                matches!(e, GeoidError::TooShort { .. } | GeoidError::SizeMismatch { .. }),
+                "{n}: {e}"
+            );
+        }
+        let mut long = good.clone();
+        long.push(0);
+        assert!(matches!(GeoidGrid::from_gtx_bytes(&long), Err(GeoidError::SizeMismatch { .. })));
+        // Headers that would make a reader allocate terabytes, or divide by zero, or wrap.
+        for h in [
+            gtx(0.0, 0.0, 1.0, 1.0, i32::MAX, i32::MAX, &[]),
+            gtx(0.0, 0.0, 1.0, 1.0, -1, 4, &[]),
+            gtx(0.0, 0.0, 1.0, 1.0, 0, 4, &[]),
+            gtx(0.0, 0.0, 0.0, 1.0, 2, 2, &[0.0; 4]),
+            gtx(0.0, 0.0, 1.0, -1.0, 2, 2, &[0.0; 4]),
+            gtx(0.0, 0.0, f64::NAN, 1.0, 2, 2, &[0.0; 4]),
+            gtx(f64::NAN, 0.0, 1.0, 1.0, 2, 2, &[0.0; 4]),
+            gtx(0.0, f64::INFINITY, 1.0, 1.0, 2, 2, &[0.0; 4]),
+            gtx(95.0, 0.0, 1.0, 1.0, 2, 2, &[0.0; 4]),
+            gtx(80.0, 0.0, 20.0, 1.0, 2, 2, &[0.0; 4]),
+            gtx(0.0, 0.0, 1.0, 200.0, 2, 3, &[0.0; 6]),
+        ] {
+            assert!(GeoidGrid::from_gtx_bytes(&h).is_err(), "{:?}", &h[..40]);
+        }
+        for magic in [&b"II*\0"[..], b"MM\0*", b"II+\0"] {
+            let mut t = magic.to_vec();
+            t.resize(100, 0);
+            assert!(matches!(
+                GeoidGrid::from_gtx_bytes(&t),
+                Err(GeoidError::UnsupportedFormat { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn open_checks_the_length_before_reading() {
+        let dir = std::env::temp_dir().join(format!("georef-geoid-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("g.gtx");
+        let v = [0., 1., 2., 3., 10., 11., 12., 13., 20., 20., 20., 20.];
+        let bytes = gtx(-90.0, -180.0, 90.0, 90.0, 3, 4, &v);
+        std::fs::write(&p, &bytes).unwrap();
+        let g = GeoidGrid::open(&p).unwrap();
+        assert_eq!(g, GeoidGrid::from_gtx_bytes(&bytes).unwrap());
+        std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
+        assert!(matches!(GeoidGrid::open(&p), Err(GeoidError::SizeMismatch { .. })));
+        std::fs::write(&p, gtx(0.0, 0.0, 1e-5, 1e-5, 1 << 20, 1 << 20, &[1.0])).unwrap();
+        assert!(matches!(GeoidGrid::open(&p), Err(GeoidError::SizeMismatch { .. })));
+        std::fs::write(&p, &bytes[..7]).unwrap();
+        assert!(matches!(GeoidGrid::open(&p), Err(GeoidError::TooShort { len: 7 })));
+        assert!(matches!(GeoidGrid::open(&dir.join("absent.gtx")), Err(GeoidError::Io { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

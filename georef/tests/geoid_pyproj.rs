@@ -1,0 +1,147 @@
+//! The EGM96 15′ geoid grid Debian's `proj-data` installs (`/usr/share/proj/egm96_15.gtx`, or
+//! the grid named by `PODD_GEOID_GRID`), read by georef's GTX reader, against PROJ through
+//! pyproj (an independent reader and interpolator of the same file: `+proj=vgridshift` adds the
+//! undulation to a zero height): 2000 random points over the globe, the poles, the antimeridian
+//! (±180° and the wrapping cell 179.75°…180°, longitudes beyond ±180°), grid nodes and cell
+//! edges. Bound: 1 mm (the grid's f32 values carry ~4 µm at 100 m, the interpolation is the
+//! same arithmetic).
+//!
+//! Needs python3 with pyproj (requirements-test.txt; fails without it). Without the grid file
+//! the test prints why and passes, except under CI (`CI` set), where `.ci/run` installs
+//! `proj-data` and a missing grid is a failure.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+use georef::geoid::GeoidGrid;
+use rand::{Rng, SeedableRng};
+
+fn grid_path() -> Option<PathBuf> {
+    let p = std::env::var_os("PODD_GEOID_GRID")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/share/proj/egm96_15.gtx"));
+    if p.exists() {
+        return Some(p);
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{} is missing under CI (.ci/run installs proj-data)",
+        p.display()
+    );
+    eprintln!("SKIPPED: {} is absent (apt-get install proj-data)", p.display());
+    None
+}
+
+/// PROJ's undulation at each (lat, lon) in degrees, through pyproj.
+fn pyproj_undulations(grid: &std::path::Path, pts: &[(f64, f64)]) -> Vec<f64> {
+    let script = format!(
+        r#"
+import sys
+from pyproj import Transformer
+t = Transformer.from_pipeline(
+    "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad "
+    "+step +proj=vgridshift +grids={} +multiplier=1")
+for line in sys.stdin:
+    lat, lon = map(float, line.split())
+    _, _, z = t.transform(lon, lat, 0.0, errcheck=True)
+    print(repr(z))
+"#,
+        grid.display()
+    );
+    let mut child = Command::new("python3")
+        .args(["-c", &script])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 with pyproj (pip install -r requirements-test.txt)");
+    let input: String = pts.iter().map(|(lat, lon)| format!("{lat:.17e} {lon:.17e}\n")).collect();
+    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "pyproj failed: {}", String::from_utf8_lossy(&out.stderr));
+    let z: Vec<f64> =
+        String::from_utf8(out.stdout).unwrap().lines().map(|l| l.parse().unwrap()).collect();
+    assert_eq!(z.len(), pts.len());
+    z
+}
+
+#[test]
+fn egm96_undulation_matches_proj_within_a_millimetre() {
+    let Some(path) = grid_path() else { return };
+    let grid = GeoidGrid::open(&path).unwrap();
+    eprintln!(
+        "{}: {} rows × {} columns, origin/steps {:?}, global {}",
+        path.display(),
+        grid.rows(),
+        grid.columns(),
+        grid.origin_and_steps_deg(),
+        grid.is_global_in_longitude()
+    );
+    let mut pts: Vec<(f64, f64, &str)> = Vec::new();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(16);
+    for _ in 0..2000 {
+        // Uniform on the sphere.
+        let lat = rng.random_range(-1.0f64..=1.0).asin().to_degrees();
+        let lon = rng.random_range(-180.0..180.0);
+        pts.push((lat, lon, "random"));
+    }
+    for lon in [-180.0, -179.9, -90.0, 0.0, 0.1, 45.0, 123.456, 179.99, 180.0] {
+        pts.push((90.0, lon, "pole"));
+        pts.push((-90.0, lon, "pole"));
+        pts.push((89.9, lon, "near pole"));
+        pts.push((-89.87, lon, "near pole"));
+    }
+    for lat in [-60.0, -33.3, -0.1, 0.0, 12.5, 47.11, 71.9] {
+        for lon in [
+            -180.0,
+            180.0,
+            179.75,
+            179.8,
+            179.999_999,
+            -179.999_999,
+            179.875,
+            -179.875,
+            190.0,
+            -190.0,
+            359.0,
+            -359.9,
+        ] {
+            pts.push((lat, lon, "antimeridian"));
+        }
+    }
+    // Nodes, and points on the cell edges (one coordinate on a node line).
+    for _ in 0..200 {
+        let i = rng.random_range(0..1440) as f64;
+        let j = rng.random_range(0..=720) as f64;
+        let (lat, lon) = (-90.0 + 0.25 * j, -180.0 + 0.25 * i);
+        pts.push((lat, lon, "node"));
+        pts.push((lat, rng.random_range(-180.0..180.0), "edge"));
+        pts.push(((rng.random_range(-90.0..90.0)), lon, "edge"));
+    }
+    let latlon: Vec<(f64, f64)> = pts.iter().map(|(a, b, _)| (*a, *b)).collect();
+    let proj = pyproj_undulations(&path, &latlon);
+    let mut worst = (0.0f64, 0usize);
+    let mut per_kind: std::collections::BTreeMap<&str, f64> = Default::default();
+    for (k, ((lat, lon, kind), z)) in pts.iter().zip(&proj).enumerate() {
+        let ours = grid.undulation_m(lat.to_radians(), lon.to_radians()).unwrap();
+        let d = (ours - z).abs();
+        let m = per_kind.entry(kind).or_default();
+        *m = m.max(d);
+        if d > worst.0 || !d.is_finite() {
+            worst = (d, k);
+        }
+        assert!(d < 1e-3, "({lat}, {lon}) {kind}: podd {ours} m, PROJ {z} m");
+    }
+    let (lat, lon, kind) = pts[worst.1];
+    eprintln!(
+        "{} points, max |Δ| {:.3e} m at ({lat}, {lon}) ({kind}); per kind {per_kind:?}",
+        pts.len(),
+        worst.0
+    );
+    // Anchors of the grid itself: EGM96 at (0°, 0°) is +17.16 m, the Indian Ocean low near
+    // (5° N, 78.75° E) about −106 m (NGA's published extremes are −106.99 … +85.39 m).
+    assert!((grid.undulation_m(0.0, 0.0).unwrap() - 17.16).abs() < 0.01);
+    let low = grid.undulation_m(4.75f64.to_radians(), 78.75f64.to_radians()).unwrap();
+    assert!((-107.0..-100.0).contains(&low), "{low}");
+}

@@ -1,29 +1,51 @@
 //! The pure half of `?LOCATE`: a pixel of a frame → its ray from the frame's EO, intersected
-//! with the configured height surface (`[target]`), with the target σ propagated from the EO
-//! covariance, the pixel σ and the height σ (`georef::intersect::locate_with_covariance`).
+//! with the configured target surface (`[target]`: a constant ellipsoidal height, or sea level
+//! = geoid + tide, [`georef::surface`]), with the target σ propagated from the EO covariance,
+//! the pixel σ and the surface's height σ (`georef::intersect::locate_with_covariance`).
 //!
 //! The daemon answers requests from an [`EoStore`] of recent EOs; replay rebuilds the same view
 //! with [`find_in_prefix`], so it answers exactly as the live daemon did (see the daemon's
 //! `runtime::locate` for the recording and threading side).
 
 use std::collections::VecDeque;
+use std::path::PathBuf;
 
 use georef::camera::CameraModel;
 use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
+use georef::surface::{
+    EGM96_SIGMA_M, EllipsoidHeight, SurfaceError, SurfaceKind, TargetSurface, intersect_surface,
+};
+use nalgebra::Unit;
 use serde::{Deserialize, Serialize};
 
 use crate::fusion::engine::ExposureEo;
 use crate::fusion::integrity::Reasons;
 
 /// The surface `?LOCATE` intersects pixel rays with, and the σ's of the measurement.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+///
+/// `surface = "ellipsoid"` (the default) is the constant ellipsoidal height `height_m` ±
+/// `height_sigma_m`. `surface = "sea-level"` is the geoid of the grid `geoid_grid` (a PROJ GTX
+/// file, e.g. `/usr/share/proj/egm96_15.gtx` from Debian's `proj-data`) plus `tide_m`, with σ
+/// = √(`geoid_sigma_m`² + `tide_sigma_m`²); `height_m`/`height_sigma_m` are not used then. The
+/// grid is loaded by the caller ([`georef::geoid::GeoidGrid::open`]): this crate does no IO.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TargetConfig {
-    /// Ellipsoidal (WGS 84) height of the ground or sea surface, m (for the sea: the geoid
-    /// undulation plus tide).
+    /// Which surface (`"ellipsoid"` or `"sea-level"`).
+    pub surface: SurfaceKind,
+    /// Ellipsoidal (WGS 84) height of the ground or sea surface, m (`surface = "ellipsoid"`).
     pub height_m: f64,
     /// 1σ of that height, m.
     pub height_sigma_m: f64,
+    /// The geoid grid (`surface = "sea-level"`): an absolute path to a GTX file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geoid_grid: Option<PathBuf>,
+    /// 1σ of the grid's undulation, m (default [`EGM96_SIGMA_M`], EGM96's global accuracy).
+    pub geoid_sigma_m: f64,
+    /// Sea surface above the geoid (tide, offset), m (`surface = "sea-level"`).
+    pub tide_m: f64,
+    /// 1σ of `tide_m`, m.
+    pub tide_sigma_m: f64,
     /// 1σ of a pixel measurement in u and v, px.
     pub pixel_sigma_px: f64,
     /// How many recent exposures' EOs are kept for `?LOCATE` (by frame number).
@@ -33,10 +55,35 @@ pub struct TargetConfig {
 impl Default for TargetConfig {
     fn default() -> Self {
         TargetConfig {
+            surface: SurfaceKind::Ellipsoid,
             height_m: 0.0,
             height_sigma_m: 1.0,
+            geoid_grid: None,
+            geoid_sigma_m: EGM96_SIGMA_M,
+            tide_m: 0.0,
+            tide_sigma_m: 0.0,
             pixel_sigma_px: 0.5,
             keep_exposures: 1024,
+        }
+    }
+}
+
+impl TargetConfig {
+    /// The constant-height surface of `height_m` ± `height_sigma_m` (`surface = "ellipsoid"`).
+    pub fn ellipsoid(&self) -> EllipsoidHeight {
+        EllipsoidHeight { height_m: self.height_m, sigma_m: self.height_sigma_m }
+    }
+
+    /// The sea-level surface on `grid` with this configuration's tide and σ's.
+    pub fn sea_level(
+        &self,
+        grid: std::sync::Arc<georef::geoid::GeoidGrid>,
+    ) -> georef::surface::SeaLevel {
+        georef::surface::SeaLevel {
+            grid,
+            geoid_sigma_m: self.geoid_sigma_m,
+            tide_m: self.tide_m,
+            tide_sigma_m: self.tide_sigma_m,
         }
     }
 }
@@ -70,6 +117,12 @@ pub struct Target {
     pub cov_neu_m2: [f64; 6],
     /// Slant range camera → target, m.
     pub range_m: f64,
+    /// The surface it was located on (`ellipsoid` from a daemon older than this field).
+    #[serde(default)]
+    pub surface: SurfaceKind,
+    /// 1σ of the surface's height there, m (in `sigma_neu_m[2]` with the other errors).
+    #[serde(default)]
+    pub surface_sigma_m: f64,
     /// The EO it came from was degraded.
     pub degraded: bool,
     /// Why (the EO's reasons; empty when not degraded).
@@ -151,6 +204,9 @@ pub enum LocateError {
     /// The ray does not reach the surface (or the pixel cannot be undistorted).
     #[error(transparent)]
     Intersect(#[from] georef::intersect::IntersectError),
+    /// The surface has no height where the ray lands, or the intersection did not settle.
+    #[error(transparent)]
+    Surface(#[from] SurfaceError),
     /// The pixel is not on the sensor (pixel-centre convention: edges at −0.5 and size − 0.5):
     /// the camera model says nothing about rays outside the image, so no target is given.
     #[error("pixel ({u_px}, {v_px}) is outside the {width_px}×{height_px} image")]
@@ -166,10 +222,17 @@ pub enum LocateError {
     },
 }
 
-/// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on the `[target]` surface.
+/// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on `surface` (a pixel σ of
+/// `pixel_sigma_px`).
+///
+/// The ray meets the surface where [`intersect_surface`] settles (one intersection for a
+/// constant height, two or three on the geoid); the covariance is then propagated at the
+/// surface's height and σ there. The Jacobian holds that height fixed: the surface's slope
+/// (< 2·10⁻⁴ for the geoid) would change it by less than that fraction.
 pub fn locate(
     camera: &CameraModel,
-    target: &TargetConfig,
+    surface: &dyn TargetSurface,
+    pixel_sigma_px: f64,
     eo: &ExposureEo,
     u_px: f64,
     v_px: f64,
@@ -185,6 +248,10 @@ pub fn locate(
     let ell = Ellipsoid::WGS84;
     let pose = eo.camera_pose();
     let cov = eo.covariance_matrix();
+    let ray_cam =
+        camera.pixel_to_ray_cam(u_px, v_px).map_err(georef::intersect::IntersectError::from)?;
+    let dir = Unit::new_unchecked(pose.ecef_from_cam * ray_cam.into_inner());
+    let hit = intersect_surface(&ell, &pose.position_ecef_m, &dir, surface)?;
     let p = locate_with_covariance(
         &ell,
         camera,
@@ -192,9 +259,9 @@ pub fn locate(
         &cov,
         u_px,
         v_px,
-        target.pixel_sigma_px,
-        target.height_m,
-        target.height_sigma_m,
+        pixel_sigma_px,
+        hit.surface.height_m,
+        hit.surface.sigma_m,
     )?;
     let (lat, lon, h) = ecef_to_geodetic(&ell, &p.point_ecef_m);
     let c = p.covariance_ned_m2;
@@ -215,6 +282,8 @@ pub fn locate(
         // Down → up negates the cross terms with the vertical.
         cov_neu_m2: [c[(0, 0)], c[(0, 1)], -c[(0, 2)], c[(1, 1)], -c[(1, 2)], c[(2, 2)]],
         range_m: (p.point_ecef_m - pose.position_ecef_m).norm(),
+        surface: surface.kind(),
+        surface_sigma_m: hit.surface.sigma_m,
         degraded: eo.flags.degraded,
         reasons: eo.flags.reasons,
     })
@@ -277,8 +346,8 @@ mod tests {
         }
     }
 
-    fn target_cfg() -> TargetConfig {
-        TargetConfig { height_m: 10.0, height_sigma_m: 0.1, pixel_sigma_px: 0.5, keep_exposures: 3 }
+    fn target_cfg() -> EllipsoidHeight {
+        EllipsoidHeight { height_m: 10.0, sigma_m: 0.1 }
     }
 
     #[test]
@@ -286,11 +355,11 @@ mod tests {
         let cam =
             CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
         // Principal point: straight down, 90 m to the 10 m surface.
-        let t = locate(&cam, &target_cfg(), &eo(7), 500.0, 400.0).unwrap();
+        let t = locate(&cam, &target_cfg(), 0.5, &eo(7), 500.0, 400.0).unwrap();
         assert!(t.lat.abs() < 1e-9 && t.lon.abs() < 1e-9, "{t:?}");
         assert!((t.alt_hae - 10.0).abs() < 1e-4 && (t.range_m - 90.0).abs() < 1e-4, "{t:?}");
         // 100 px right = tan 0.1 → 9 m east (lon = 9 m / a); 50 px down → 4.5 m south.
-        let t = locate(&cam, &target_cfg(), &eo(7), 600.0, 450.0).unwrap();
+        let t = locate(&cam, &target_cfg(), 0.5, &eo(7), 600.0, 450.0).unwrap();
         let east_m = t.lon.to_radians() * (A_M + 10.0);
         // Meridian radius of curvature at the equator: a(1 − e²), WGS 84 e² = 0.00669437999014.
         let north_m = t.lat.to_radians() * (A_M * (1.0 - 0.006_694_379_990_14) + 10.0);
@@ -302,17 +371,63 @@ mod tests {
     }
 
     #[test]
+    fn sea_level_targets_land_on_geoid_plus_tide() {
+        // A 3 × 3 grid of 1° around (0°, 0°): N = 20 + 10·row + column m (≈ 1e-4 slope).
+        let mut g = Vec::new();
+        for x in [-1.0f64, -1.0, 1.0, 1.0] {
+            g.extend_from_slice(&x.to_be_bytes());
+        }
+        g.extend_from_slice(&3i32.to_be_bytes());
+        g.extend_from_slice(&3i32.to_be_bytes());
+        for row in 0..3 {
+            for col in 0..3 {
+                g.extend_from_slice(&(20.0f32 + 10.0 * row as f32 + col as f32).to_be_bytes());
+            }
+        }
+        let grid = std::sync::Arc::new(georef::geoid::GeoidGrid::from_gtx_bytes(&g).unwrap());
+        let cfg = TargetConfig {
+            surface: SurfaceKind::SeaLevel,
+            tide_m: 1.25,
+            tide_sigma_m: 0.3,
+            geoid_sigma_m: 0.4,
+            ..TargetConfig::default()
+        };
+        let sea = cfg.sea_level(grid.clone());
+        // Camera 100 m over the ellipsoid; the sea at (0, 0) is at 20 + 10 + 1 + 1.25 m.
+        let cam =
+            CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
+        for (u, v) in [(500.0, 400.0), (0.0, 0.0), (999.0, 799.0), (900.0, 100.0)] {
+            let t = locate(&cam, &sea, 0.5, &eo(7), u, v).unwrap();
+            let n = grid.undulation_m(t.lat.to_radians(), t.lon.to_radians()).unwrap();
+            assert!((t.alt_hae - (n + 1.25)).abs() < 1e-3, "({u}, {v}): {} vs {}", t.alt_hae, n);
+            assert_eq!(t.surface, SurfaceKind::SeaLevel);
+            assert!((t.surface_sigma_m - 0.5).abs() < 1e-12);
+        }
+        // At nadir the vertical σ is the surface's (0.3² + 0.4² = 0.5²) plus the 1 cm position σ.
+        let t = locate(&cam, &sea, 0.5, &eo(7), 500.0, 400.0).unwrap();
+        assert!((t.sigma_neu_m[2] - 0.5f64.hypot(0.01)).abs() < 1e-3, "{:?}", t.sigma_neu_m);
+        assert!((t.alt_hae - 32.25).abs() < 1e-3 && (t.range_m - 67.75).abs() < 1e-3, "{t:?}");
+        // Off the grid: an error, not a guess.
+        let mut far = eo(7);
+        far.camera_ecef_m = [0.0, A_M + 100.0, 0.0];
+        assert!(matches!(
+            locate(&cam, &sea, 0.5, &far, 500.0, 400.0),
+            Err(LocateError::Surface(SurfaceError::Geoid(_)))
+        ));
+    }
+
+    #[test]
     fn pixels_off_the_sensor_are_refused() {
         let cam =
             CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
         // The sensor's outer edges (pixel centres 0 … 999, edges −0.5 … 999.5) still locate.
         for (u, v) in [(-0.5, -0.5), (999.5, 799.5), (0.0, 799.0)] {
-            assert!(locate(&cam, &target_cfg(), &eo(7), u, v).is_ok(), "({u}, {v})");
+            assert!(locate(&cam, &target_cfg(), 0.5, &eo(7), u, v).is_ok(), "({u}, {v})");
         }
         for (u, v) in
             [(-1e6, 400.0), (-0.51, 400.0), (999.51, 400.0), (500.0, 800.0), (f64::NAN, 0.0)]
         {
-            let e = locate(&cam, &target_cfg(), &eo(7), u, v).unwrap_err();
+            let e = locate(&cam, &target_cfg(), 0.5, &eo(7), u, v).unwrap_err();
             assert!(matches!(e, LocateError::OutsideImage { .. }), "({u}, {v}): {e}");
         }
     }

@@ -95,7 +95,11 @@ fn recording() -> &'static Path {
                 // Every 25th exposure: the image centre and a point near a corner.
                 if n_eo.is_multiple_of(25) && !eo.flags.degraded {
                     for (u, v) in [(959.5, 539.5), (1800.0, 100.0)] {
-                        let t = locate(&camera, &daemon_cfg.target, &eo, u, v).unwrap();
+                        let surface =
+                            podd::service::config::target_surface(&daemon_cfg.target).unwrap();
+                        let t =
+                            locate(&camera, &*surface, daemon_cfg.target.pixel_sigma_px, &eo, u, v)
+                                .unwrap();
                         rec.write_target(host_ns, &t, None).unwrap();
                     }
                 }

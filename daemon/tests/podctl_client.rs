@@ -47,6 +47,8 @@ fn target(frame: u64, u: f64, v: f64) -> Target {
         sigma_neu_m: [0.42, 0.37, 1.25],
         cov_neu_m2: [0.1764, 0.05, 0.0, 0.1369, 0.0, 1.5625],
         range_m: 612.3,
+        surface: georef::surface::SurfaceKind::SeaLevel,
+        surface_sigma_m: 1.0,
         degraded: false,
         reasons: Reasons::NONE,
     }
@@ -520,6 +522,7 @@ fn locate_prints_the_target_or_the_error() {
         "{out}"
     );
     assert!(out.contains("σ N 0.420 E 0.370 U 1.250 m") && out.contains("range 612.3 m"), "{out}");
+    assert!(out.contains("range 612.3 m  on sea-level σ 1.000 m"), "{out}");
 
     let o = podctl(&args(&["--json", "locate", "--frame", "42", "--pixel", "7,8"], &d.tcp_args()));
     let (out, _) = text(&o);

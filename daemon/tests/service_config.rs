@@ -333,3 +333,74 @@ fn klv_names_must_be_st0601_strings() {
         assert!(message.contains("printable ASCII"), "{shown}");
     }
 }
+
+/// A GTX grid (PROJ's vertical-grid format) of `rows × cols` 1° nodes from (−1°, −1°), all
+/// `value_m`.
+fn gtx(rows: i32, cols: i32, value_m: f32) -> Vec<u8> {
+    let mut b = Vec::new();
+    for x in [-1.0f64, -1.0, 1.0, 1.0] {
+        b.extend_from_slice(&x.to_be_bytes());
+    }
+    b.extend_from_slice(&rows.to_be_bytes());
+    b.extend_from_slice(&cols.to_be_bytes());
+    for _ in 0..rows * cols {
+        b.extend_from_slice(&value_m.to_be_bytes());
+    }
+    b
+}
+
+#[test]
+fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
+    use georef::surface::SurfaceKind;
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("g.gtx");
+    std::fs::write(&grid, gtx(3, 3, 25.0)).unwrap();
+    let sea = |extra: &str| {
+        let t = edit(&example(), "surface = \"ellipsoid\"", "surface = \"sea-level\"");
+        edit(&t, "# geoid_grid = ", extra)
+    };
+    // A good grid: parsed, and the surface built from it is sea level on that grid.
+    let text = sea(&format!("geoid_grid = {:?}", grid.display().to_string()));
+    let text = edit(&text, "tide_m = ", "tide_m = 1.5");
+    let c = config::parse(&text, "t.toml").unwrap();
+    assert_eq!(c.target.surface, SurfaceKind::SeaLevel);
+    let s = config::target_surface(&c.target).unwrap();
+    assert_eq!(s.kind(), SurfaceKind::SeaLevel);
+    let h = s.height_at(0.0, 0.0).unwrap();
+    assert!((h.height_m - 26.5).abs() < 1e-9 && (h.sigma_m - 1.0).abs() < 1e-12, "{h:?}");
+    // The effective configuration (what a recording stores) keeps the grid.
+    let back = config::parse(&c.to_effective_toml().unwrap(), "effective.toml").unwrap();
+    assert_eq!(back.target, c.target);
+
+    // No grid: named at the surface key.
+    let text = sea("");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "target.surface", "{shown}");
+    assert_eq!(line, line_of(&text, "surface = \"sea-level\""), "{shown}");
+    assert!(message.contains("geoid_grid") && message.contains("required"), "{shown}");
+    // A relative path, a missing file, a truncated grid: named at the grid key.
+    for (value, want) in [
+        ("\"egm96_15.gtx\"".to_string(), "absolute"),
+        (format!("{:?}", dir.path().join("absent.gtx").display().to_string()), "absent.gtx"),
+        (format!("{:?}", dir.path().join("short.gtx").display().to_string()), "GTX header says"),
+    ] {
+        std::fs::write(dir.path().join("short.gtx"), &gtx(3, 3, 1.0)[..60]).unwrap();
+        let text = sea(&format!("geoid_grid = {value}"));
+        let (key, line, _, message, shown) = invalid(&text);
+        assert_eq!(key, "target.geoid_grid", "{shown}");
+        assert_eq!(line, line_of(&text, "geoid_grid = "), "{shown}");
+        assert!(message.contains(want), "{shown}");
+    }
+    // An unknown surface, and σ's that are not σ's.
+    let text = edit(&example(), "surface = \"ellipsoid\"", "surface = \"geoid\"");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "target.surface", "{shown}");
+    assert_eq!(line, line_of(&text, "surface = \"geoid\""), "{shown}");
+    assert!(message.contains("sea-level"), "{shown}");
+    for k in ["tide_sigma_m", "geoid_sigma_m"] {
+        let text = edit(&example(), &format!("{k} = "), &format!("{k} = -0.5"));
+        let (key, line, _, _, shown) = invalid(&text);
+        assert_eq!(key, format!("target.{k}"), "{shown}");
+        assert_eq!(line, line_of(&text, &format!("{k} = -0.5")), "{shown}");
+    }
+}

@@ -311,6 +311,8 @@ impl Locator for FixedLocator {
             sigma_neu_m: [0.1, 0.1, 0.2],
             cov_neu_m2: [0.01, 0.0, 0.0, 0.01, 0.0, 0.04],
             range_m: 150.0,
+            surface: Default::default(),
+            surface_sigma_m: 0.2,
             degraded: false,
             reasons: Reasons::NONE,
         })

@@ -61,7 +61,8 @@ fn a_pixel_given_as_documented_locates_the_surveyed_point() {
             let target = TargetConfig { height_m: h, ..TargetConfig::default() };
             let (u, v): (f64, f64) = (r[ou].parse().unwrap(), r[ov].parse().unwrap());
             let miss = |u: f64, v: f64| {
-                let t = locate(&cfg.camera, &target, eo, u, v).unwrap();
+                let t = locate(&cfg.camera, &target.ellipsoid(), target.pixel_sigma_px, eo, u, v)
+                    .unwrap();
                 (nalgebra::Vector3::from(t.ecef_m) - truth).norm()
             };
             // The documented convention: the top-left pixel's centre is (0, 0).

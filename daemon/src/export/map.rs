@@ -46,7 +46,7 @@ pub const ELLIPSE_VERTICES: usize = 72;
 
 /// The surface footprints and target covariances are computed on: the recorded camera and
 /// `[target]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Surface {
     /// Interior orientation.
     pub camera: CameraModel,
@@ -239,7 +239,7 @@ pub fn geojson(d: &MapData, opts: &ExportOptions) -> Result<String, ExportError>
                 "properties": {
                     "kind": "footprint", "frame": e.frame, "image": image,
                     "mid_gps_ns": e.mid_gps_ns,
-                    "surface_height_m": d.surface.map(|s| s.target.height_m),
+                    "surface_height_m": d.surface.as_ref().map(|s| s.target.height_m),
                     "degraded": e.degraded,
                 },
             }));

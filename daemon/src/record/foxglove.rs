@@ -175,6 +175,8 @@ mod tests {
             sigma_neu_m: [1.0, 2.0, 3.0],
             cov_neu_m2: [1.0, 0.5, 0.25, 4.0, 0.75, 9.0],
             range_m: 100.0,
+            surface: Default::default(),
+            surface_sigma_m: 1.0,
             degraded: false,
             reasons: Default::default(),
         };

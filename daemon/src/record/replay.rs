@@ -232,14 +232,14 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
 /// file (its `[target]` surface).
 pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
     let (messages, report, recorded_config) = read_all(files)?;
-    let target = recorded_config.as_ref().map(|c| c.target);
+    let target = recorded_config.as_ref().map(|c| c.target.clone());
     let klv = recorded_config.as_ref().map(|c| klv_stream(c, cfg));
     run(messages, report, cfg, target.as_ref(), klv)
 }
 
 /// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's).
 fn klv_stream(config: &Config, cfg: &PipelineConfig) -> KlvStream {
-    KlvStream::new(cfg.camera, config.target, config.outputs.klv.clone())
+    KlvStream::new(cfg.camera, config.target.clone(), config.outputs.klv.clone())
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline
@@ -374,9 +374,11 @@ fn run(
     let mut target_json = Vec::new();
     if let Some(t) = target {
         report.locates = requests.len();
+        let surface = crate::service::config::target_surface(t)
+            .map_err(|e| ReplayError::Config(format!("target.geoid_grid: {e}")))?;
         for r in &requests {
             if let Some(eo) = find_in_prefix(&eos, r.eo_seq, t.keep_exposures, r.frame)
-                && let Ok(tg) = locate(&cfg.camera, t, eo, r.u, r.v)
+                && let Ok(tg) = locate(&cfg.camera, &*surface, t.pixel_sigma_px, eo, r.u, r.v)
             {
                 target_json.push(serde_json::to_vec(&tg)?);
             }

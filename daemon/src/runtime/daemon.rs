@@ -45,7 +45,6 @@ use crate::service::gpsd_json::{Device, Eo, Message, RawKind, hexdump_line};
 use crate::service::notify::Notifier;
 use crate::service::server::{Hub, Server, ServerConfig};
 use crate::service::signals::{ServiceSignal, Signals};
-use podd_core::locate::EoStore;
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 
 /// Longest wait for the devices before `READY=1` is sent anyway.
@@ -68,6 +67,9 @@ pub enum RuntimeError {
     /// The configuration file is invalid.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// The `[target]` surface (its geoid grid) could not be loaded.
+    #[error("target.geoid_grid: {0}")]
+    Surface(#[from] crate::service::config::SurfaceLoadError),
     /// The camera in the file is unusable.
     #[error("camera: {0}")]
     Camera(#[from] georef::camera::CameraError),
@@ -133,7 +135,7 @@ enum Fusion {
 
 /// The KLV stream of a configuration.
 fn klv_stream(config: &Config, camera: &georef::camera::CameraModel) -> KlvStream {
-    KlvStream::new(*camera, config.target, config.outputs.klv.clone())
+    KlvStream::new(*camera, config.target.clone(), config.outputs.klv.clone())
 }
 
 impl Fusion {
@@ -385,11 +387,7 @@ impl Daemon {
         hub.set_devices(gpsd_devices(&config));
         let fusion = Fusion::build(&config, &text)?;
         let pod = crate::service::pipeline_config::from_config(&config)?;
-        let locate = Arc::new(Mutex::new(LocateState {
-            camera: pod.camera,
-            target: config.target,
-            store: EoStore::new(config.target.keep_exposures),
-        }));
+        let locate = Arc::new(Mutex::new(LocateState::new(pod.camera, &config.target)?));
         let (located_tx, located_rx) = mpsc::unbounded_channel();
         let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx.clone()));
         let server = Server::start(&server_config(&config), hub.clone(), locator)
@@ -923,11 +921,8 @@ impl Daemon {
             self.send_klv();
             self.publish(&last);
             self.fusion = fresh;
-            *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = LocateState {
-                camera: pod.camera,
-                target: new.target,
-                store: EoStore::new(new.target.keep_exposures),
-            };
+            let state = LocateState::new(pod.camera, &new.target)?;
+            *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = state;
         }
         for id in &diff.devices {
             let name = device_name(id);

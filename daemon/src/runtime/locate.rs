@@ -16,8 +16,10 @@ use std::sync::{Arc, Mutex};
 use georef::camera::CameraModel;
 use tokio::sync::mpsc::UnboundedSender;
 
+use georef::surface::TargetSurface;
 use podd_core::locate::{EoStore, LocateRecord, Target, TargetConfig, locate};
 
+use crate::service::config::{SurfaceLoadError, target_surface};
 use crate::service::server::{LocateFailure, Locator};
 
 /// What a request produced, sent to the fusion loop for recording and publishing.
@@ -39,8 +41,23 @@ pub struct LocateState {
     pub camera: CameraModel,
     /// Surface and σ's.
     pub target: TargetConfig,
+    /// The `[target]` surface (its geoid grid loaded).
+    pub surface: Arc<dyn TargetSurface>,
     /// Recent EOs.
     pub store: EoStore,
+}
+
+impl LocateState {
+    /// The state for `camera` and `[target]`, with no EOs yet (reads the geoid grid of a
+    /// sea-level surface).
+    pub fn new(camera: CameraModel, target: &TargetConfig) -> Result<Self, SurfaceLoadError> {
+        Ok(Self {
+            camera,
+            surface: target_surface(target)?,
+            store: EoStore::new(target.keep_exposures),
+            target: target.clone(),
+        })
+    }
 }
 
 /// The daemon's [`Locator`]: answers from the shared [`LocateState`] and reports every request
@@ -63,7 +80,8 @@ impl Locator for RuntimeLocator {
         let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
         let eo_seq = s.store.received();
         let r = match s.store.find(frame) {
-            Some(eo) => locate(&s.camera, &s.target, eo, u_px, v_px).map_err(LocateFailure::from),
+            Some(eo) => locate(&s.camera, &*s.surface, s.target.pixel_sigma_px, eo, u_px, v_px)
+                .map_err(LocateFailure::from),
             None => Err(LocateFailure::NoEo { frame, kept: s.store.keep() }),
         };
         // Sent while the state is locked, so requests reach the loop in `eo_seq` order.

@@ -68,6 +68,33 @@ pub struct Config {
 
 pub use podd_core::locate::TargetConfig;
 
+/// Why the `[target]` surface could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SurfaceLoadError {
+    /// `surface = "sea-level"` without a grid.
+    #[error("required with surface = \"sea-level\" (e.g. /usr/share/proj/egm96_15.gtx)")]
+    NoGrid,
+    /// The grid file could not be read.
+    #[error(transparent)]
+    Grid(#[from] georef::geoid::GeoidError),
+}
+
+/// The `[target]` surface `?LOCATE` intersects rays with: the constant height, or sea level on
+/// the `geoid_grid` file (read here).
+pub fn target_surface(
+    t: &TargetConfig,
+) -> Result<std::sync::Arc<dyn georef::surface::TargetSurface>, SurfaceLoadError> {
+    use georef::surface::SurfaceKind;
+    Ok(match t.surface {
+        SurfaceKind::Ellipsoid => std::sync::Arc::new(t.ellipsoid()),
+        SurfaceKind::SeaLevel => {
+            let path = t.geoid_grid.as_deref().ok_or(SurfaceLoadError::NoGrid)?;
+            let grid = georef::geoid::GeoidGrid::open(path)?;
+            std::sync::Arc::new(t.sea_level(std::sync::Arc::new(grid)))
+        }
+    })
+}
+
 /// Device connections.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -593,6 +620,9 @@ impl Config {
             ("target.height_m", t.height_m),
             ("target.height_sigma_m", t.height_sigma_m),
             ("target.pixel_sigma_px", t.pixel_sigma_px),
+            ("target.tide_m", t.tide_m),
+            ("target.tide_sigma_m", t.tide_sigma_m),
+            ("target.geoid_sigma_m", t.geoid_sigma_m),
         ] {
             if !v.is_finite() {
                 return Err((key.into(), format!("{v} is not finite")));
@@ -600,6 +630,29 @@ impl Config {
         }
         if t.height_sigma_m < 0.0 || t.pixel_sigma_px < 0.0 {
             return Err(("target".into(), "σ values must be ≥ 0".into()));
+        }
+        for (key, v) in
+            [("target.tide_sigma_m", t.tide_sigma_m), ("target.geoid_sigma_m", t.geoid_sigma_m)]
+        {
+            if v < 0.0 {
+                return Err((key.into(), format!("{v} is not a σ (must be ≥ 0)")));
+            }
+        }
+        if let Some(g) = &t.geoid_grid
+            && !g.is_absolute()
+        {
+            return Err((
+                "target.geoid_grid".into(),
+                format!("{}: give an absolute path", g.display()),
+            ));
+        }
+        if let Err(e) = target_surface(t) {
+            let key = if t.geoid_grid.is_some() { "target.geoid_grid" } else { "target.surface" };
+            let message = match e {
+                SurfaceLoadError::NoGrid => format!("target.geoid_grid is {e}"),
+                SurfaceLoadError::Grid(_) => e.to_string(),
+            };
+            return Err((key.into(), message));
         }
         if t.keep_exposures == 0 {
             return Err(("target.keep_exposures".into(), "must be ≥ 1".into()));

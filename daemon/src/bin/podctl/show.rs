@@ -56,7 +56,7 @@ pub fn target(t: &Target) -> String {
     let [n, e, u] = t.sigma_neu_m;
     format!(
         "TARGET frame {} px {:.1},{:.1} lat {:.7} lon {:.7} h {:.2} m  σ N {n:.3} E {e:.3} U {u:.3} m  \
-         range {:.1} m{}",
+         range {:.1} m  on {} σ {:.3} m{}",
         t.frame,
         t.u,
         t.v,
@@ -64,6 +64,8 @@ pub fn target(t: &Target) -> String {
         t.lon,
         t.alt_hae,
         t.range_m,
+        t.surface.name(),
+        t.surface_sigma_m,
         if t.degraded { "  DEGRADED" } else { "" }
     )
 }

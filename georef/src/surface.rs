@@ -155,8 +155,9 @@ pub const MAX_SURFACE_STEPS: usize = 12;
 /// returned point lies on the constant-height surface of the last height, which is within the
 /// tolerance of the surface's height there. Each step multiplies the height error by about
 /// `|∇h|·cot ε` (surface slope times the cotangent of the ray's depression ε): for the geoid
-/// (slopes below ~2·10⁻⁴) that is < 10⁻² down to 1° depression, so two or three steps; a
-/// constant height takes one. A surface so steep that the factor reaches 1 does not converge:
+/// (slopes of 10⁻⁴ to a few 10⁻⁴ over trenches) that is ~10⁻² at 3° depression, so two to four
+/// intersections (the last confirms; georef's `geoid_pyproj` test counts them on EGM96); a
+/// nadir ray or a constant height takes one. A surface so steep that the factor reaches 1 does not converge:
 /// [`SurfaceError::NotConverged`] after [`MAX_SURFACE_STEPS`].
 pub fn intersect_surface(
     ell: &Ellipsoid,

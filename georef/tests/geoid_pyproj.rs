@@ -145,3 +145,61 @@ fn egm96_undulation_matches_proj_within_a_millimetre() {
     let low = grid.undulation_m(4.75f64.to_radians(), 78.75f64.to_radians()).unwrap();
     assert!((-107.0..-100.0).contains(&low), "{low}");
 }
+
+/// Rays from 1500 m over places where the EGM96 geoid is steep (the Puerto Rico trench, the
+/// Tonga–Kermadec trench, the Himalaya's edge), in every direction and down to 3° depression,
+/// meet the sea-level surface (geoid + tide) where PROJ's geoid height at the hit, plus the
+/// tide, is the hit's height within 1 mm, in ≤ 4 intersections (the fixed point converges by
+/// the factor slope·cot ε each step; the last intersection confirms the 0.1 mm tolerance). The
+/// histogram of intersections per ray is printed.
+#[test]
+fn sea_level_rays_converge_on_the_egm96_surface() {
+    use georef::ecef::{ecef_to_geodetic, geodetic_to_ecef};
+    use georef::local::rotation_ecef_to_enu;
+    use georef::surface::{SeaLevel, TargetSurface, intersect_surface};
+    use nalgebra::{Unit, Vector3};
+    let Some(path) = grid_path() else { return };
+    let ell = georef::Ellipsoid::WGS84;
+    let sea = SeaLevel {
+        grid: std::sync::Arc::new(GeoidGrid::open(&path).unwrap()),
+        geoid_sigma_m: 1.0,
+        tide_m: -0.7,
+        tide_sigma_m: 0.2,
+    };
+    let mut hits = Vec::new();
+    let mut steps_hist = [0usize; 13];
+    for (lat, lon) in [(19.6, -66.4), (-25.0, -175.5), (28.0, 85.0), (0.0, 179.99)] {
+        let (la, lo) = (f64::to_radians(lat), f64::to_radians(lon));
+        let o = geodetic_to_ecef(&ell, la, lo, 1500.0);
+        for az_deg in (0..360).step_by(45) {
+            for dep_deg in [3.0f64, 10.0, 30.0, 60.0, 90.0] {
+                let (az, e) = (f64::from(az_deg).to_radians(), dep_deg.to_radians());
+                let enu = Vector3::new(az.sin() * e.cos(), az.cos() * e.cos(), -e.sin());
+                let d = Unit::new_normalize(rotation_ecef_to_enu(la, lo).transpose() * enu);
+                let hit = intersect_surface(&ell, &o, &d, &sea).unwrap();
+                steps_hist[hit.steps] += 1;
+                let (hl, hn, h) = ecef_to_geodetic(&ell, &hit.point_ecef_m);
+                let s = sea.height_at(hl, hn).unwrap();
+                assert!((s.sigma_m - 1.0f64.hypot(0.2)).abs() < 1e-12);
+                hits.push((hl.to_degrees(), hn.to_degrees(), h, hit.steps, dep_deg));
+            }
+        }
+    }
+    let pts: Vec<(f64, f64)> = hits.iter().map(|h| (h.0, h.1)).collect();
+    let proj = pyproj_undulations(&path, &pts);
+    let mut worst = 0.0f64;
+    for ((lat, lon, h, steps, dep), n) in hits.iter().zip(&proj) {
+        let d = h - (n - 0.7);
+        worst = worst.max(d.abs());
+        assert!(d.abs() < 1e-3, "({lat}, {lon}) at {dep}°: h {h} vs PROJ {n} − 0.7, {steps} steps");
+        assert!(*steps <= 4, "({lat}, {lon}) at {dep}°: {steps} steps");
+        if *dep >= 10.0 {
+            assert!(*steps <= 3, "({lat}, {lon}) at {dep}°: {steps} steps");
+        }
+    }
+    eprintln!(
+        "{} rays: max |h − (N_PROJ + tide)| {worst:.2e} m; intersections per ray {:?}",
+        hits.len(),
+        steps_hist.iter().enumerate().filter(|(_, n)| **n > 0).collect::<Vec<_>>()
+    );
+}

@@ -1,0 +1,148 @@
+//! `[target] surface = "sea-level"` end to end: `podd --config` against podsim's live
+//! tower-crane rig with the EGM96 grid of Debian's `proj-data`, `?LOCATE` on frames across the
+//! image; every TARGET says `surface: "sea-level"` with σ = √(geoid_sigma_m² + tide_sigma_m²),
+//! and its ellipsoidal height equals the geoid height PROJ (pyproj, `+proj=vgridshift` on the
+//! same grid — an independent reader and interpolator) gives at the TARGET's own latitude and
+//! longitude, plus the configured tide, within 1 mm (the surface iteration stops at 0.1 mm; the
+//! σ is 1 m). The recording replays the TARGETs bit for bit (replay reloads the grid).
+//!
+//! Needs python3 with pyproj (requirements-test.txt). Without the grid the test prints why and
+//! passes, except under CI (`CI` set), where `.ci/run` installs `proj-data`.
+
+mod runtime_common;
+
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use runtime_common::*;
+
+const GRID: &str = "/usr/share/proj/egm96_15.gtx";
+const TIDE_M: f64 = 0.85;
+const TIDE_SIGMA_M: f64 = 0.3;
+const GEOID_SIGMA_M: f64 = 1.0;
+
+/// PROJ's undulation at each (lat, lon) in degrees.
+fn pyproj_undulations(pts: &[(f64, f64)]) -> Vec<f64> {
+    let script = format!(
+        "import sys\nfrom pyproj import Transformer\n\
+         t = Transformer.from_pipeline('+proj=pipeline +step +proj=unitconvert +xy_in=deg \
+         +xy_out=rad +step +proj=vgridshift +grids={GRID} +multiplier=1')\n\
+         for line in sys.stdin:\n    lat, lon = map(float, line.split())\n    \
+         print(repr(t.transform(lon, lat, 0.0, errcheck=True)[2]))\n"
+    );
+    let mut child = Command::new("python3")
+        .args(["-c", &script])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 with pyproj (pip install -r requirements-test.txt)");
+    let input: String = pts.iter().map(|(lat, lon)| format!("{lat:.17e} {lon:.17e}\n")).collect();
+    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "pyproj: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().lines().map(|l| l.parse().unwrap()).collect()
+}
+
+#[test]
+fn sea_level_targets_sit_on_proj_geoid_plus_tide() {
+    if !Path::new(GRID).exists() {
+        assert!(std::env::var_os("CI").is_none(), "{GRID} missing under CI (.ci/run: proj-data)");
+        eprintln!("SKIPPED: {GRID} is absent (apt-get install proj-data)");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| {
+        let target = format!(
+            "[target]\nsurface = \"sea-level\"\ngeoid_grid = \"{GRID}\"\ngeoid_sigma_m = \
+             {GEOID_SIGMA_M}\ntide_m = {TIDE_M}\ntide_sigma_m = {TIDE_SIGMA_M}\n"
+        );
+        assert!(t.contains("[target]\n"));
+        t.replace("[target]\n", &target)
+    });
+    let mut sim = start_podsim(d, 8.0);
+    let podd = start_podd(d, &cfg, &[]);
+    let mut c = Client::connect(port);
+    c.send(r#"?WATCH={"enable":true,"json":true};"#);
+    let mut frames = Vec::new();
+    let t0 = Instant::now();
+    while frames.len() < 40 && t0.elapsed() < Duration::from_secs(30) {
+        let v = c.next();
+        if v["class"] == "EO" {
+            frames.push(v["frame"].as_u64().unwrap());
+        }
+    }
+    assert!(frames.len() >= 40, "{} EOs; log:\n{}", frames.len(), podd.log_text());
+    sim.join();
+
+    // Pixels over the whole 1920×1080 image (the crane camera looks down at the field);
+    // rays above the horizon would be refused, so only answers are counted.
+    let mut loc = Client::connect(port);
+    let mut targets = Vec::new();
+    for (k, frame) in frames.iter().step_by(4).enumerate() {
+        let (u, v) = [(0.0, 0.0), (640.0, 360.0), (1800.0, 900.0), (100.0, 1070.0)][k % 4];
+        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{u},"v":{v}}};"#));
+        // (VERSION comes first on connecting.)
+        let m = (0..5)
+            .map(|_| loc.next())
+            .find(|m| m["class"] == "TARGET" || m["class"] == "ERROR")
+            .expect("TARGET or ERROR");
+        if m["class"] == "TARGET" {
+            targets.push(m);
+        } else {
+            eprintln!("frame {frame} ({u}, {v}): {m}");
+        }
+    }
+    assert!(targets.len() >= 5, "only {} targets located", targets.len());
+    let pts: Vec<(f64, f64)> =
+        targets.iter().map(|t| (t["lat"].as_f64().unwrap(), t["lon"].as_f64().unwrap())).collect();
+    let proj = pyproj_undulations(&pts);
+    let sigma = GEOID_SIGMA_M.hypot(TIDE_SIGMA_M);
+    let mut worst = 0.0f64;
+    for (t, n) in targets.iter().zip(&proj) {
+        let h = t["altHAE"].as_f64().unwrap();
+        let want = n + TIDE_M;
+        eprintln!(
+            "TARGET frame {} ({}, {}): lat {:.7} lon {:.7} h {h:.4} m, PROJ N + tide {want:.4} m \
+             (Δ {:+.2e} m), σ surface {} m, σ U {} m",
+            t["frame"],
+            t["u"],
+            t["v"],
+            t["lat"],
+            t["lon"],
+            h - want,
+            t["surface_sigma_m"],
+            t["sigma_neu_m"][2]
+        );
+        assert_eq!(t["surface"], "sea-level", "{t}");
+        assert!((t["surface_sigma_m"].as_f64().unwrap() - sigma).abs() < 1e-12, "{t}");
+        // Well within σ: the same grid, the same interpolation.
+        assert!((h - want).abs() < 1e-3, "{t}: PROJ N {n} m");
+        // The vertical σ holds the surface's σ.
+        assert!(t["sigma_neu_m"][2].as_f64().unwrap() >= sigma * 0.99, "{t}");
+        worst = worst.max((h - want).abs());
+    }
+    eprintln!("{} sea-level targets, max |altHAE − (N_PROJ + tide)| {worst:.2e} m", targets.len());
+    // The tower-crane field (30.53° N, 114.36° E) has EGM96 N ≈ −12 m: far from the 50 m
+    // ground of the rig, so a target on the old constant height would fail above.
+    assert!(proj.iter().all(|n| (-20.0..-5.0).contains(n)), "{proj:?}");
+
+    let mut podd = podd;
+    podd.signal("-TERM");
+    let t0 = Instant::now();
+    while podd.child.try_wait().unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "podd did not exit");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let report = podd::record::replay::replay_recording(&d.join("recordings")).unwrap();
+    eprintln!("replay: target {:?}", report.target);
+    assert!(
+        report.target.recorded == targets.len() && report.target.identical(),
+        "{:?}",
+        report.target
+    );
+}

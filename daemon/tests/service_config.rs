@@ -37,7 +37,14 @@ fn line_of(text: &str, prefix: &str) -> usize {
 }
 
 fn invalid(text: &str) -> (String, usize, usize, String, String) {
-    match config::parse(text, "t.toml") {
+    invalid_with(config::parse, text)
+}
+
+fn invalid_with(
+    parse: fn(&str, &str) -> Result<config::Config, ConfigError>,
+    text: &str,
+) -> (String, usize, usize, String, String) {
+    match parse(text, "t.toml") {
         Err(e @ ConfigError::Invalid { .. }) => {
             let shown = e.to_string();
             eprintln!("{shown}");
@@ -362,7 +369,7 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
     // A good grid: parsed, and the surface built from it is sea level on that grid.
     let text = sea(&format!("geoid_grid = {:?}", grid.display().to_string()));
     let text = edit(&text, "tide_m = ", "tide_m = 1.5");
-    let c = config::parse(&text, "t.toml").unwrap();
+    let c = config::parse_checked(&text, "t.toml").unwrap();
     assert_eq!(c.target.surface, SurfaceKind::SeaLevel);
     let s = config::target_surface(&c.target).unwrap();
     assert_eq!(s.kind(), SurfaceKind::SeaLevel);
@@ -378,15 +385,23 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
     assert_eq!(key, "target.surface", "{shown}");
     assert_eq!(line, line_of(&text, "surface = \"sea-level\""), "{shown}");
     assert!(message.contains("geoid_grid") && message.contains("required"), "{shown}");
-    // A relative path, a missing file, a truncated grid: named at the grid key.
-    for (value, want) in [
-        ("\"egm96_15.gtx\"".to_string(), "absolute"),
-        (format!("{:?}", dir.path().join("absent.gtx").display().to_string()), "absent.gtx"),
-        (format!("{:?}", dir.path().join("short.gtx").display().to_string()), "GTX header says"),
+    // A relative path; a missing file, a truncated grid (found by the daemon's load, not by
+    // the parse a recording's configuration gets): named at the grid key.
+    std::fs::write(dir.path().join("short.gtx"), &gtx(3, 3, 1.0)[..60]).unwrap();
+    for (value, want, checked) in [
+        ("\"egm96_15.gtx\"".to_string(), "absolute", false),
+        (format!("{:?}", dir.path().join("absent.gtx").display().to_string()), "absent.gtx", true),
+        (
+            format!("{:?}", dir.path().join("short.gtx").display().to_string()),
+            "GTX header says",
+            true,
+        ),
     ] {
-        std::fs::write(dir.path().join("short.gtx"), &gtx(3, 3, 1.0)[..60]).unwrap();
         let text = sea(&format!("geoid_grid = {value}"));
-        let (key, line, _, message, shown) = invalid(&text);
+        if checked {
+            assert!(config::parse(&text, "t.toml").is_ok(), "{value}");
+        }
+        let (key, line, _, message, shown) = invalid_with(config::parse_checked, &text);
         assert_eq!(key, "target.geoid_grid", "{shown}");
         assert_eq!(line, line_of(&text, "geoid_grid = "), "{shown}");
         assert!(message.contains(want), "{shown}");

@@ -117,7 +117,7 @@ fn load_with_text(path: &Path) -> Result<(Config, String), ConfigError> {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    let c = config::parse(&text, &path.display().to_string())?;
+    let c = config::parse_checked(&text, &path.display().to_string())?;
     Ok((c, text))
 }
 

@@ -646,13 +646,11 @@ impl Config {
                 format!("{}: give an absolute path", g.display()),
             ));
         }
-        if let Err(e) = target_surface(t) {
-            let key = if t.geoid_grid.is_some() { "target.geoid_grid" } else { "target.surface" };
-            let message = match e {
-                SurfaceLoadError::NoGrid => format!("target.geoid_grid is {e}"),
-                SurfaceLoadError::Grid(_) => e.to_string(),
-            };
-            return Err((key.into(), message));
+        if t.surface == georef::surface::SurfaceKind::SeaLevel && t.geoid_grid.is_none() {
+            return Err((
+                "target.surface".into(),
+                format!("target.geoid_grid is {}", SurfaceLoadError::NoGrid),
+            ));
         }
         if t.keep_exposures == 0 {
             return Err(("target.keep_exposures".into(), "must be ≥ 1".into()));
@@ -700,13 +698,35 @@ pub enum ConfigError {
     },
 }
 
-/// Reads and validates a configuration file.
+/// Reads and validates a configuration file, and the files it names ([`parse_checked`]).
 pub fn load(path: &Path) -> Result<Config, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    parse(&text, &path.display().to_string())
+    parse_checked(&text, &path.display().to_string())
+}
+
+/// [`parse`], then reads the files the configuration names for the daemon — the `[target]`
+/// geoid grid — and reports a problem with one located at its key. [`parse`] alone does not
+/// read them, so a recording's configuration can be read where the grid is absent (only
+/// re-answering its `?LOCATE`s needs it).
+pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
+    let config = parse(text, file)?;
+    if let Err(e) = target_surface(&config.target) {
+        let key =
+            if config.target.geoid_grid.is_some() { "target.geoid_grid" } else { "target.surface" };
+        let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
+        let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
+        return Err(ConfigError::Invalid {
+            file: file.to_string(),
+            key: key.into(),
+            line,
+            column,
+            message: e.to_string(),
+        });
+    }
+    Ok(config)
 }
 
 /// Parses and validates configuration text; `file` names it in errors.

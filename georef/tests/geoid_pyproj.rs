@@ -6,6 +6,9 @@
 //! edges. Bound: 1 mm (the grid's f32 values carry ~4 µm at 100 m, the interpolation is the
 //! same arithmetic).
 //!
+//! `hostile`: property tests of random headers, bodies and queries (never a panic, only typed
+//! errors or finite values).
+//!
 //! Needs python3 with pyproj (requirements-test.txt; fails without it). Without the grid file
 //! the test prints why and passes, except under CI (`CI` set), where `.ci/run` installs
 //! `proj-data` and a missing grid is a failure.
@@ -202,4 +205,86 @@ fn sea_level_rays_converge_on_the_egm96_surface() {
         hits.len(),
         steps_hist.iter().enumerate().filter(|(_, n)| **n > 0).collect::<Vec<_>>()
     );
+}
+
+mod hostile {
+    use georef::geoid::GeoidGrid;
+    use proptest::prelude::*;
+
+    /// A GTX header from its fields, then `body` bytes.
+    fn file(h: (f64, f64, f64, f64, i32, i32), body: &[u8]) -> Vec<u8> {
+        let mut b = Vec::new();
+        for x in [h.0, h.1, h.2, h.3] {
+            b.extend_from_slice(&x.to_be_bytes());
+        }
+        b.extend_from_slice(&h.4.to_be_bytes());
+        b.extend_from_slice(&h.5.to_be_bytes());
+        b.extend_from_slice(body);
+        b
+    }
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -400.0f64..400.0,
+            1e-12f64..1e-3,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(-0.0),
+            Just(90.0),
+            Just(-90.0),
+            Just(180.0),
+            any::<f64>(),
+        ]
+    }
+
+    fn step() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(0.25),
+            Just(1.0),
+            Just(45.0),
+            Just(90.0),
+            Just(180.0),
+            Just(1e-9),
+            Just(0.0),
+            Just(-1.0),
+            Just(f64::NAN),
+            0.01f64..200.0,
+        ]
+    }
+
+    proptest! {
+        /// Headers near and beyond the valid ranges, bodies of the right length or one byte
+        /// off, random values (NaN, nodata, huge), queries anywhere (NaN, ±∞, beyond the poles):
+        /// an error or a finite value within PROJ's ±1000 m, never a panic.
+        #[test]
+        fn random_files_and_queries_never_panic(
+            origin in (any_f64(), any_f64()),
+            steps in (step(), step()),
+            shape in (-1i32..6, -1i32..6),
+            delta in prop_oneof![Just(0i64), Just(0), Just(0), Just(-1), Just(1)],
+            values in proptest::collection::vec(
+                prop_oneof![-120.0f32..120.0, Just(-88.8888f32), Just(f32::NAN), any::<f32>()],
+                0..40,
+            ),
+            queries in proptest::collection::vec((any_f64(), any_f64()), 1..20),
+        ) {
+            let mut body: Vec<u8> = values.iter().cycle().take(64).flat_map(|v| v.to_be_bytes()).collect();
+            let want = i64::from(shape.0.max(0)) * i64::from(shape.1.max(0)) * 4 + delta;
+            body.truncate(want.clamp(0, body.len() as i64) as usize);
+            let h = (origin.0, origin.1, steps.0, steps.1, shape.0, shape.1);
+            if let Ok(g) = GeoidGrid::from_gtx_bytes(&file(h, &body)) {
+                for (lat, lon) in queries {
+                    if let Ok(n) = g.undulation_m(lat.to_radians(), lon.to_radians()) {
+                        prop_assert!(n.is_finite() && n.abs() <= 1000.0, "{n}");
+                    }
+                }
+            }
+        }
+
+        /// Random bytes (the TIFF magics included) are refused, not panicked on.
+        #[test]
+        fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
+            let _ = GeoidGrid::from_gtx_bytes(&bytes);
+        }
+    }
 }

@@ -27,7 +27,8 @@ use crate::fusion::integrity::Reasons;
 /// `height_sigma_m`. `surface = "sea-level"` is the geoid of the grid `geoid_grid` (a PROJ GTX
 /// file, e.g. `/usr/share/proj/egm96_15.gtx` from Debian's `proj-data`) plus `tide_m`, with σ
 /// = √(`geoid_sigma_m`² + `tide_sigma_m`²); `height_m`/`height_sigma_m` are not used then. The
-/// grid is loaded by the caller ([`georef::geoid::GeoidGrid::open`]): this crate does no IO.
+/// grid is read by the caller (the daemon's `service::config::target_surface`): this crate does
+/// no IO.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TargetConfig {

@@ -388,12 +388,23 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
     // A relative path; a missing file, a truncated grid (found by the daemon's load, not by
     // the parse a recording's configuration gets): named at the grid key.
     std::fs::write(dir.path().join("short.gtx"), &gtx(3, 3, 1.0)[..60]).unwrap();
+    // A header claiming 2³⁰ × 2³⁰ values (4 EiB) in a 44-byte file: refused before reading.
+    let mut huge = gtx(1, 1, 1.0);
+    huge[16..32].copy_from_slice(&[1e-8f64.to_be_bytes(), 1e-8f64.to_be_bytes()].concat());
+    huge[32..40]
+        .copy_from_slice(&[(1i32 << 30).to_be_bytes(), (1i32 << 30).to_be_bytes()].concat());
+    std::fs::write(dir.path().join("huge.gtx"), &huge).unwrap();
     for (value, want, checked) in [
         ("\"egm96_15.gtx\"".to_string(), "absolute", false),
         (format!("{:?}", dir.path().join("absent.gtx").display().to_string()), "absent.gtx", true),
         (
             format!("{:?}", dir.path().join("short.gtx").display().to_string()),
             "GTX header says",
+            true,
+        ),
+        (
+            format!("{:?}", dir.path().join("huge.gtx").display().to_string()),
+            "the file has 44",
             true,
         ),
     ] {

@@ -14,6 +14,9 @@
 //! does. A value of −88.8888 (GTX's nodata) or beyond ±1000 m (PROJ's test for other nodata
 //! markers) is nodata; so is a non-finite value (PROJ would pass a NaN through).
 //!
+//! This module does no IO: the caller reads the file ([`GeoidGrid::check_gtx_len`] first, on
+//! the header and the file's length, then [`GeoidGrid::from_gtx_bytes`]).
+//!
 //! GeoTIFF grids (PROJ's `.tif`) are recognised by their magic number and refused with
 //! [`GeoidError::UnsupportedFormat`]; only GTX is read.
 //!
@@ -28,20 +31,9 @@
 //! edge row (the pole on a global grid) the interpolation stays in the last row. Nodata nodes
 //! are left out and the remaining weights renormalised; four nodata nodes is an error.
 
-use std::io::Read;
-use std::path::Path;
-
 /// Why a grid could not be read or a point not interpolated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GeoidError {
-    /// The file could not be opened or read.
-    #[error("{path}: {message}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The OS error.
-        message: String,
-    },
     /// A GeoTIFF (or another format this reader does not know).
     #[error("{format} geoid grids are not supported (give a GTX grid, e.g. egm96_15.gtx)")]
     UnsupportedFormat {
@@ -108,33 +100,21 @@ pub struct GeoidGrid {
 }
 
 impl GeoidGrid {
-    /// Reads a grid file. The header is checked against the file's length before the values
-    /// are read, so a hostile header cannot make it allocate more than the file holds.
-    pub fn open(path: &Path) -> Result<Self, GeoidError> {
-        let io = |e: std::io::Error| GeoidError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
+    /// Checks a GTX file's start (at least its 40-byte header, if the file has that many
+    /// bytes) against the file's length `file_len`, before the caller reads the rest: a hostile
+    /// header cannot make a reader allocate more than the file holds. The same errors as
+    /// [`GeoidGrid::from_gtx_bytes`] for the header and the size.
+    pub fn check_gtx_len(start: &[u8], file_len: u64) -> Result<(), GeoidError> {
+        check_magic(start)?;
+        let Some(header) = start.first_chunk::<40>() else {
+            return Err(GeoidError::TooShort { len: file_len.min(start.len() as u64) });
         };
-        let mut f = std::fs::File::open(path).map_err(io)?;
-        let len = f.metadata().map_err(io)?.len();
-        let mut header = [0u8; 40];
-        let n = read_up_to(&mut f, &mut header).map_err(io)?;
-        check_magic(&header[..n])?;
-        if n < header.len() {
-            return Err(GeoidError::TooShort { len: n as u64 });
-        }
-        let h = Header::parse(&header)?;
+        let h = Header::parse(header)?;
         let expected = h.file_len()?;
-        if expected != len {
-            return Err(h.mismatch(expected, len));
+        if expected != file_len {
+            return Err(h.mismatch(expected, file_len));
         }
-        let mut body = Vec::new();
-        // `take` bounds the read by the checked length even if the file grows meanwhile.
-        f.take(expected - 40).read_to_end(&mut body).map_err(io)?;
-        if body.len() as u64 != expected - 40 {
-            return Err(h.mismatch(expected, 40 + body.len() as u64));
-        }
-        Ok(h.grid(&body))
+        Ok(())
     }
 
     /// Parses a whole GTX file held in memory.
@@ -256,20 +236,6 @@ impl GeoidGrid {
             }),
         }
     }
-}
-
-/// Reads until `buf` is full or the end of the file.
-fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut n = 0;
-    while n < buf.len() {
-        match r.read(&mut buf[n..]) {
-            Ok(0) => break,
-            Ok(k) => n += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(n)
 }
 
 /// Refuses TIFF (PROJ's GeoTIFF grids): GTX has no magic number, TIFF has.
@@ -507,22 +473,28 @@ mod tests {
     }
 
     #[test]
-    fn open_checks_the_length_before_reading() {
-        let dir = std::env::temp_dir().join(format!("georef-geoid-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("g.gtx");
-        let v = [0., 1., 2., 3., 10., 11., 12., 13., 20., 20., 20., 20.];
+    fn the_length_check_needs_only_the_header() {
+        let v = [0.0f32; 12];
         let bytes = gtx(-90.0, -180.0, 90.0, 90.0, 3, 4, &v);
-        std::fs::write(&p, &bytes).unwrap();
-        let g = GeoidGrid::open(&p).unwrap();
-        assert_eq!(g, GeoidGrid::from_gtx_bytes(&bytes).unwrap());
-        std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
-        assert!(matches!(GeoidGrid::open(&p), Err(GeoidError::SizeMismatch { .. })));
-        std::fs::write(&p, gtx(0.0, 0.0, 1e-5, 1e-5, 1 << 20, 1 << 20, &[1.0])).unwrap();
-        assert!(matches!(GeoidGrid::open(&p), Err(GeoidError::SizeMismatch { .. })));
-        std::fs::write(&p, &bytes[..7]).unwrap();
-        assert!(matches!(GeoidGrid::open(&p), Err(GeoidError::TooShort { len: 7 })));
-        assert!(matches!(GeoidGrid::open(&dir.join("absent.gtx")), Err(GeoidError::Io { .. })));
-        std::fs::remove_dir_all(&dir).unwrap();
+        let len = bytes.len() as u64;
+        assert_eq!(GeoidGrid::check_gtx_len(&bytes[..40], len), Ok(()));
+        assert!(matches!(
+            GeoidGrid::check_gtx_len(&bytes[..40], len - 1),
+            Err(GeoidError::SizeMismatch { expected: 88, actual: 87, .. })
+        ));
+        // A header claiming 4 TB in a 44-byte file.
+        let huge = gtx(0.0, 0.0, 1e-5, 1e-5, 1 << 20, 1 << 20, &[1.0]);
+        assert!(matches!(
+            GeoidGrid::check_gtx_len(&huge, 44),
+            Err(GeoidError::SizeMismatch { expected: 4_398_046_511_144, .. })
+        ));
+        assert!(matches!(
+            GeoidGrid::check_gtx_len(&bytes[..7], 7),
+            Err(GeoidError::TooShort { len: 7 })
+        ));
+        assert!(matches!(
+            GeoidGrid::check_gtx_len(b"II*\0", 1000),
+            Err(GeoidError::UnsupportedFormat { format: "GeoTIFF" })
+        ));
     }
 }

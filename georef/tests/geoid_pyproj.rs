@@ -72,7 +72,7 @@ for line in sys.stdin:
 #[test]
 fn egm96_undulation_matches_proj_within_a_millimetre() {
     let Some(path) = grid_path() else { return };
-    let grid = GeoidGrid::open(&path).unwrap();
+    let grid = GeoidGrid::from_gtx_bytes(&std::fs::read(&path).unwrap()).unwrap();
     eprintln!(
         "{}: {} rows × {} columns, origin/steps {:?}, global {}",
         path.display(),
@@ -164,7 +164,9 @@ fn sea_level_rays_converge_on_the_egm96_surface() {
     let Some(path) = grid_path() else { return };
     let ell = georef::Ellipsoid::WGS84;
     let sea = SeaLevel {
-        grid: std::sync::Arc::new(GeoidGrid::open(&path).unwrap()),
+        grid: std::sync::Arc::new(
+            GeoidGrid::from_gtx_bytes(&std::fs::read(&path).unwrap()).unwrap(),
+        ),
         geoid_sigma_m: 1.0,
         tide_m: -0.7,
         tide_sigma_m: 0.2,

@@ -74,9 +74,39 @@ pub enum SurfaceLoadError {
     /// `surface = "sea-level"` without a grid.
     #[error("required with surface = \"sea-level\" (e.g. /usr/share/proj/egm96_15.gtx)")]
     NoGrid,
-    /// The grid file could not be read.
-    #[error(transparent)]
-    Grid(#[from] georef::geoid::GeoidError),
+    /// The grid file could not be opened or read.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        message: String,
+    },
+    /// The grid file is not a valid grid.
+    #[error("{path}: {source}")]
+    Grid {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        source: georef::geoid::GeoidError,
+    },
+}
+
+/// Reads a geoid grid file: its header is checked against the file's length before the rest
+/// is read ([`georef::geoid::GeoidGrid::check_gtx_len`]).
+pub fn read_geoid_grid(path: &Path) -> Result<georef::geoid::GeoidGrid, SurfaceLoadError> {
+    use std::io::Read;
+    let shown = || path.display().to_string();
+    let io = |e: std::io::Error| SurfaceLoadError::Io { path: shown(), message: e.to_string() };
+    let grid = |source| SurfaceLoadError::Grid { path: shown(), source };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    let mut start = Vec::with_capacity(40);
+    (&mut f).take(40).read_to_end(&mut start).map_err(io)?;
+    georef::geoid::GeoidGrid::check_gtx_len(&start, len).map_err(grid)?;
+    // `take`: no more than the checked length, even if the file grows meanwhile.
+    f.take(len - start.len() as u64).read_to_end(&mut start).map_err(io)?;
+    georef::geoid::GeoidGrid::from_gtx_bytes(&start).map_err(grid)
 }
 
 /// The `[target]` surface `?LOCATE` intersects rays with: the constant height, or sea level on
@@ -89,7 +119,7 @@ pub fn target_surface(
         SurfaceKind::Ellipsoid => std::sync::Arc::new(t.ellipsoid()),
         SurfaceKind::SeaLevel => {
             let path = t.geoid_grid.as_deref().ok_or(SurfaceLoadError::NoGrid)?;
-            let grid = georef::geoid::GeoidGrid::open(path)?;
+            let grid = read_geoid_grid(path)?;
             std::sync::Arc::new(t.sea_level(std::sync::Arc::new(grid)))
         }
     })

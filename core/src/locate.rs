@@ -24,8 +24,8 @@ use crate::fusion::integrity::Reasons;
 /// The surface `?LOCATE` intersects pixel rays with, and the σ's of the measurement.
 ///
 /// `surface = "ellipsoid"` (the default) is the constant ellipsoidal height `height_m` ±
-/// `height_sigma_m`. `surface = "sea-level"` is the geoid of the grid `geoid_grid` (a PROJ GTX
-/// file, e.g. `/usr/share/proj/egm96_15.gtx` from Debian's `proj-data`) plus `tide_m`, with σ
+/// `height_sigma_m`. `surface = "sea-level"` is the geoid of the grid `geoid_grid` (a PROJ grid,
+/// GTX or GeoTIFF, e.g. `/usr/share/proj/egm96_15.gtx` from Debian's `proj-data`) plus `tide_m`, with σ
 /// = √(`geoid_sigma_m`² + `tide_sigma_m`²); `height_m`/`height_sigma_m` are not used then. The
 /// grid is read by the caller (the daemon's `service::config::target_surface`): this crate does
 /// no IO.
@@ -38,7 +38,8 @@ pub struct TargetConfig {
     pub height_m: f64,
     /// 1σ of that height, m.
     pub height_sigma_m: f64,
-    /// The geoid grid (`surface = "sea-level"`): an absolute path to a GTX file.
+    /// The geoid grid (`surface = "sea-level"`): an absolute path to a PROJ GTX or GeoTIFF
+    /// grid.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub geoid_grid: Option<PathBuf>,
     /// 1σ of the grid's undulation, m (default [`EGM96_SIGMA_M`], EGM96's global accuracy).

@@ -394,6 +394,9 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
     huge[32..40]
         .copy_from_slice(&[(1i32 << 30).to_be_bytes(), (1i32 << 30).to_be_bytes()].concat());
     std::fs::write(dir.path().join("huge.gtx"), &huge).unwrap();
+    // TIFFs go to the GeoTIFF reader (georef's geoid_pyproj test reads real ones against PROJ).
+    std::fs::write(dir.path().join("bad.tif"), b"II*\0\x08\0\0\0\0\0").unwrap();
+    std::fs::write(dir.path().join("big.tif"), b"II+\0\x08\0\0\0").unwrap();
     for (value, want, checked) in [
         ("\"egm96_15.gtx\"".to_string(), "absolute", false),
         (format!("{:?}", dir.path().join("absent.gtx").display().to_string()), "absent.gtx", true),
@@ -405,6 +408,12 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
         (
             format!("{:?}", dir.path().join("huge.gtx").display().to_string()),
             "the file has 44",
+            true,
+        ),
+        (format!("{:?}", dir.path().join("bad.tif").display().to_string()), "GeoTIFF: ", true),
+        (
+            format!("{:?}", dir.path().join("big.tif").display().to_string()),
+            "BigTIFF geoid grids are not supported",
             true,
         ),
     ] {

@@ -14,11 +14,21 @@
 //! does. A value of −88.8888 (GTX's nodata) or beyond ±1000 m (PROJ's test for other nodata
 //! markers) is nodata; so is a non-finite value (PROJ would pass a NaN through).
 //!
-//! This module does no IO: the caller reads the file ([`GeoidGrid::check_gtx_len`] first, on
-//! the header and the file's length, then [`GeoidGrid::from_gtx_bytes`]).
+//! # PROJ's GeoTIFF grids
 //!
-//! GeoTIFF grids (PROJ's `.tif`) are recognised by their magic number and refused with
-//! [`GeoidError::UnsupportedFormat`]; only GTX is read.
+//! PROJ's current grid format (`.tif`, e.g. `us_nga_egm96_15.tif`), read as PROJ's `GTiffGrid`
+//! does, with the `tiff` crate decoding the image (strips or tiles, uncompressed, DEFLATE or
+//! LZW): one IFD, one sample per pixel (integer or float, converted to f32 as PROJ does); the
+//! georeferencing from `ModelTransformationTag` (no rotation) or `ModelPixelScaleTag` +
+//! `ModelTiepointTag`; `GTRasterTypeGeoKey` = PixelIsArea moves the first node half a pixel
+//! in from the tie point's corner (PixelIsPoint, GeoTIFF's other value, puts it on the tie
+//! point); `GTModelTypeGeoKey` must be geographic (degrees). Rows run north to south unless the
+//! scale is negative (bottom-up). Nodata: the `GDAL_NODATA` value, and NaN. Per-band scale and
+//! offset (`GDAL_METADATA`), several grids (IFDs) and several samples are refused with
+//! [`GeoidError::UnsupportedFormat`] rather than misread.
+//!
+//! This module does no IO: the caller reads the file ([`GeoidGrid::check_file_len`] first, on
+//! its first 40 bytes and the file's length, then [`GeoidGrid::from_bytes`]).
 //!
 //! # Interpolation (PROJ's `read_vgrid_value`)
 //!
@@ -34,11 +44,20 @@
 /// Why a grid could not be read or a point not interpolated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GeoidError {
-    /// A GeoTIFF (or another format this reader does not know).
-    #[error("{format} geoid grids are not supported (give a GTX grid, e.g. egm96_15.gtx)")]
+    /// A form of grid this reader does not take.
+    #[error("{format} geoid grids are not supported")]
     UnsupportedFormat {
-        /// What the file looks like.
+        /// What the file is.
         format: &'static str,
+    },
+    /// The TIFF could not be decoded, or its GeoTIFF georeferencing is missing or bad.
+    #[error("GeoTIFF: {0}")]
+    BadGeoTiff(String),
+    /// A GeoTIFF larger than [`MAX_GEOTIFF_BYTES`].
+    #[error("a {len}-byte GeoTIFF is beyond the {MAX_GEOTIFF_BYTES}-byte limit")]
+    TooLarge {
+        /// File length, bytes.
+        len: u64,
     },
     /// The file is shorter than the 40-byte GTX header.
     #[error("{len} bytes is too short for a GTX header (40 bytes)")]
@@ -82,6 +101,27 @@ pub enum GeoidError {
 /// GTX's official nodata value.
 const GTX_NODATA: f32 = -88.8888;
 
+/// Largest GeoTIFF grid read, bytes (EGM2008 at 2.5′ is ~150 MB as float32).
+pub const MAX_GEOTIFF_BYTES: u64 = 1 << 30;
+
+/// Which values are nodata.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Nodata {
+    /// GTX: −88.8888, beyond ±1000 m, non-finite.
+    Gtx,
+    /// GeoTIFF: the `GDAL_NODATA` value if any, NaN.
+    Tiff(Option<f32>),
+}
+
+impl Nodata {
+    fn valid(self, v: f32) -> bool {
+        match self {
+            Nodata::Gtx => v.is_finite() && v != GTX_NODATA && (-1000.0..=1000.0).contains(&v),
+            Nodata::Tiff(nd) => !v.is_nan() && nd != Some(v),
+        }
+    }
+}
+
 /// A geoid undulation grid (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeoidGrid {
@@ -97,15 +137,24 @@ pub struct GeoidGrid {
     rows: usize,
     /// Row-major, south row first.
     values_m: Vec<f32>,
+    nodata: Nodata,
 }
 
 impl GeoidGrid {
-    /// Checks a GTX file's start (at least its 40-byte header, if the file has that many
-    /// bytes) against the file's length `file_len`, before the caller reads the rest: a hostile
-    /// header cannot make a reader allocate more than the file holds. The same errors as
-    /// [`GeoidGrid::from_gtx_bytes`] for the header and the size.
-    pub fn check_gtx_len(start: &[u8], file_len: u64) -> Result<(), GeoidError> {
-        check_magic(start)?;
+    /// Checks a grid file's start (its first 40 bytes, if it has that many) against the file's
+    /// length `file_len`, before the caller reads the rest: a hostile GTX header cannot make a
+    /// reader allocate more than the file holds (the same errors as [`GeoidGrid::from_gtx_bytes`]
+    /// for the header and the size), and a GeoTIFF is at most [`MAX_GEOTIFF_BYTES`] (its
+    /// decoding is bounded by the `tiff` crate's limits).
+    pub fn check_file_len(start: &[u8], file_len: u64) -> Result<(), GeoidError> {
+        if is_tiff(start) {
+            check_magic(start)?;
+            return if file_len > MAX_GEOTIFF_BYTES {
+                Err(GeoidError::TooLarge { len: file_len })
+            } else {
+                Ok(())
+            };
+        }
         let Some(header) = start.first_chunk::<40>() else {
             return Err(GeoidError::TooShort { len: file_len.min(start.len() as u64) });
         };
@@ -115,6 +164,20 @@ impl GeoidGrid {
             return Err(h.mismatch(expected, file_len));
         }
         Ok(())
+    }
+
+    /// Parses a whole grid file held in memory: a GeoTIFF (by its magic number) or else GTX.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, GeoidError> {
+        if is_tiff(bytes) { Self::from_geotiff_bytes(bytes) } else { Self::from_gtx_bytes(bytes) }
+    }
+
+    /// Parses a whole GeoTIFF grid held in memory (see the module documentation).
+    pub fn from_geotiff_bytes(bytes: &[u8]) -> Result<Self, GeoidError> {
+        check_magic(bytes)?;
+        if bytes.len() as u64 > MAX_GEOTIFF_BYTES {
+            return Err(GeoidError::TooLarge { len: bytes.len() as u64 });
+        }
+        geotiff(bytes)
     }
 
     /// Parses a whole GTX file held in memory.
@@ -212,7 +275,7 @@ impl GeoidGrid {
             (at(ix, iy2), fy - fxy),
             (at(ix2, iy2), fxy),
         ];
-        let valid = |v: f32| v.is_finite() && v != GTX_NODATA && (-1000.0..=1000.0).contains(&v);
+        let valid = |v: f32| self.nodata.valid(v);
         let (mut value, mut total, mut count) = (0.0, 0.0, 0);
         for (v, weight) in nodes {
             if valid(v) {
@@ -222,7 +285,7 @@ impl GeoidGrid {
             }
         }
         match count {
-            4 => Ok(value),
+            4 if value.is_finite() => Ok(value),
             0 => Err(GeoidError::NoData {
                 lat_deg: lat_rad.to_degrees(),
                 lon_deg: lon_rad.to_degrees(),
@@ -238,15 +301,158 @@ impl GeoidGrid {
     }
 }
 
-/// Refuses TIFF (PROJ's GeoTIFF grids): GTX has no magic number, TIFF has.
+/// Whether the bytes start like a TIFF or BigTIFF (GTX has no magic number).
+fn is_tiff(start: &[u8]) -> bool {
+    [&b"II*\0"[..], b"MM\0*", b"II+\0", b"MM\0+"].iter().any(|m| start.starts_with(m))
+}
+
+/// Refuses BigTIFF (PROJ's grids are classic TIFF; the `tiff` crate would read it, but no
+/// grid this was checked on is one).
 fn check_magic(start: &[u8]) -> Result<(), GeoidError> {
-    if start.starts_with(b"II*\0") || start.starts_with(b"MM\0*") {
-        return Err(GeoidError::UnsupportedFormat { format: "GeoTIFF" });
-    }
     if start.starts_with(b"II+\0") || start.starts_with(b"MM\0+") {
         return Err(GeoidError::UnsupportedFormat { format: "BigTIFF" });
     }
     Ok(())
+}
+
+/// TIFF tag numbers PROJ reads beyond the `tiff` crate's names.
+const TAG_GDAL_METADATA: u16 = 42112;
+
+/// The GeoTIFF reader (see the module documentation; PROJ's `GTiffGrid` rules).
+fn geotiff(bytes: &[u8]) -> Result<GeoidGrid, GeoidError> {
+    use tiff::decoder::{Decoder, DecodingResult};
+    use tiff::tags::Tag;
+    let bad = |m: String| GeoidError::BadGeoTiff(m);
+    let tiff = |e: tiff::TiffError| GeoidError::BadGeoTiff(e.to_string());
+    let mut d = Decoder::new(std::io::Cursor::new(bytes)).map_err(tiff)?;
+    let (w, h) = d.dimensions().map_err(tiff)?;
+    let samples = d.find_tag_unsigned::<u16>(Tag::SamplesPerPixel).map_err(tiff)?.unwrap_or(1);
+    if samples != 1 {
+        return Err(GeoidError::UnsupportedFormat { format: "multi-sample GeoTIFF" });
+    }
+    if d.more_images() {
+        return Err(GeoidError::UnsupportedFormat { format: "multi-grid GeoTIFF" });
+    }
+    if let Some(meta) = d.find_tag(Tag::Unknown(TAG_GDAL_METADATA)).map_err(tiff)? {
+        let text = meta.into_string().map_err(tiff)?;
+        if text.contains("role=\"offset\"") || text.contains("role=\"scale\"") {
+            return Err(GeoidError::UnsupportedFormat { format: "scaled GeoTIFF" });
+        }
+    }
+    let mut pixel_is_area = false;
+    if let Some(keys) = d.find_tag(Tag::GeoKeyDirectoryTag).map_err(tiff)? {
+        let keys = keys.into_u16_vec().map_err(tiff)?;
+        if keys.len() < 4 || keys.len() % 4 != 0 || keys[0] != 1 {
+            return Err(bad(format!(
+                "GeoKeyDirectory of {} values, version {:?}",
+                keys.len(),
+                keys.first()
+            )));
+        }
+        for k in keys[4..].chunks_exact(4) {
+            match (k[0], k[3]) {
+                // GTModelTypeGeoKey: 2 = geographic; 1 = projected, which a geoid grid is not.
+                (1024, 2) => {}
+                (1024, m) => {
+                    return Err(bad(format!("GTModelTypeGeoKey {m} is not geographic (2)")));
+                }
+                // GTRasterTypeGeoKey: 1 = PixelIsArea, 2 = PixelIsPoint.
+                (1025, 1) => pixel_is_area = true,
+                _ => {}
+            }
+        }
+    }
+    let f64s = |d: &mut Decoder<_>, t: Tag| -> Result<Option<Vec<f64>>, GeoidError> {
+        d.find_tag(t).map_err(tiff)?.map(|v| v.into_f64_vec().map_err(tiff)).transpose()
+    };
+    let (mut west, mut north, hres, vres) = match f64s(&mut d, Tag::ModelTransformationTag)? {
+        Some(m) if m.len() == 16 => {
+            if m[1] != 0.0 || m[4] != 0.0 {
+                return Err(bad("rotation in ModelTransformationTag".into()));
+            }
+            (m[3], m[7], m[0], -m[5])
+        }
+        _ => {
+            let scale = f64s(&mut d, Tag::ModelPixelScaleTag)?
+                .filter(|v| v.len() == 3)
+                .ok_or_else(|| bad("no ModelPixelScaleTag of 3 values".into()))?;
+            let tie = f64s(&mut d, Tag::ModelTiepointTag)?
+                .filter(|v| v.len() == 6)
+                .ok_or_else(|| bad("no ModelTiepointTag of 6 values".into()))?;
+            (tie[3] - tie[0] * scale[0], tie[4] + tie[1] * scale[1], scale[0], scale[1])
+        }
+    };
+    if pixel_is_area {
+        west += 0.5 * hres;
+        north -= 0.5 * vres;
+    }
+    let (w_f, h_f) = (f64::from(w), f64::from(h));
+    let east = west + hres * (w_f - 1.0);
+    let (mut south, mut top) = (north - vres * (h_f - 1.0), north);
+    if vres < 0.0 {
+        std::mem::swap(&mut south, &mut top);
+    }
+    let ok = [west, east, south, top, hres, vres].iter().all(|x| x.is_finite())
+        && west.abs() <= 720.0
+        && east.abs() <= 720.0
+        && south >= -90.0 - 1e-6
+        && top <= 90.0 + 1e-6
+        && west < east
+        && south < top
+        && hres.abs() > 1e-8
+        && vres.abs() > 1e-8
+        && hres > 0.0
+        && hres * w_f <= 360.0 + 1e-6;
+    if !ok {
+        return Err(bad(format!(
+            "georeferencing west {west}° east {east}° south {south}° north {top}°, \
+             steps {hres}° × {vres}° for {w} × {h} nodes"
+        )));
+    }
+    let nodata = match d.find_tag(Tag::GdalNodata).map_err(tiff)? {
+        Some(v) => {
+            let t = v.into_string().map_err(tiff)?;
+            let t = t.trim_matches(|c: char| c == '\0' || c.is_whitespace());
+            Some(t.parse::<f64>().map_err(|_| bad(format!("GDAL_NODATA {t:?}")))? as f32)
+        }
+        None => None,
+    };
+    let img = d.read_image().map_err(tiff)?;
+    let values: Vec<f32> = match img {
+        DecodingResult::F32(v) => v,
+        DecodingResult::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+        DecodingResult::I16(v) => v.into_iter().map(f32::from).collect(),
+        DecodingResult::U16(v) => v.into_iter().map(f32::from).collect(),
+        DecodingResult::I32(v) => v.into_iter().map(|x| x as f32).collect(),
+        DecodingResult::U32(v) => v.into_iter().map(|x| x as f32).collect(),
+        _ => return Err(GeoidError::UnsupportedFormat { format: "GeoTIFF of this sample type" }),
+    };
+    let (cols, rows) = (w as usize, h as usize);
+    if values.len() != cols * rows {
+        return Err(bad(format!("{} values for {cols} × {rows} nodes", values.len())));
+    }
+    // South row first: a top-down image (positive scale) is flipped.
+    let values_m = if vres > 0.0 {
+        values.chunks_exact(cols).rev().flatten().copied().collect()
+    } else {
+        values
+    };
+    let r = std::f64::consts::PI / 180.0;
+    let (res_x, res_y) = (hres * r, vres.abs() * r);
+    Ok(GeoidGrid {
+        west_rad: west * r,
+        south_rad: south * r,
+        east_rad: east * r,
+        north_rad: top * r,
+        res_x_rad: res_x,
+        res_y_rad: res_y,
+        inv_res_x: 1.0 / res_x,
+        inv_res_y: 1.0 / res_y,
+        columns: cols,
+        rows,
+        values_m,
+        nodata: Nodata::Tiff(nodata),
+    })
 }
 
 /// The GTX header, checked.
@@ -329,6 +535,7 @@ impl Header {
             columns: self.columns as usize,
             rows: self.rows as usize,
             values_m,
+            nodata: Nodata::Gtx,
         }
     }
 }
@@ -462,13 +669,15 @@ mod tests {
         ] {
             assert!(GeoidGrid::from_gtx_bytes(&h).is_err(), "{:?}", &h[..40]);
         }
+        // TIFF magics: a TIFF reader's errors, never a panic (GeoTIFF is read by from_bytes).
         for magic in [&b"II*\0"[..], b"MM\0*", b"II+\0"] {
             let mut t = magic.to_vec();
             t.resize(100, 0);
-            assert!(matches!(
-                GeoidGrid::from_gtx_bytes(&t),
-                Err(GeoidError::UnsupportedFormat { .. })
-            ));
+            assert!(GeoidGrid::from_gtx_bytes(&t).is_err());
+            assert!(GeoidGrid::from_bytes(&t).is_err());
+            for n in 0..t.len() {
+                assert!(GeoidGrid::from_bytes(&t[..n]).is_err());
+            }
         }
     }
 
@@ -477,24 +686,25 @@ mod tests {
         let v = [0.0f32; 12];
         let bytes = gtx(-90.0, -180.0, 90.0, 90.0, 3, 4, &v);
         let len = bytes.len() as u64;
-        assert_eq!(GeoidGrid::check_gtx_len(&bytes[..40], len), Ok(()));
+        assert_eq!(GeoidGrid::check_file_len(&bytes[..40], len), Ok(()));
         assert!(matches!(
-            GeoidGrid::check_gtx_len(&bytes[..40], len - 1),
+            GeoidGrid::check_file_len(&bytes[..40], len - 1),
             Err(GeoidError::SizeMismatch { expected: 88, actual: 87, .. })
         ));
         // A header claiming 4 TB in a 44-byte file.
         let huge = gtx(0.0, 0.0, 1e-5, 1e-5, 1 << 20, 1 << 20, &[1.0]);
         assert!(matches!(
-            GeoidGrid::check_gtx_len(&huge, 44),
+            GeoidGrid::check_file_len(&huge, 44),
             Err(GeoidError::SizeMismatch { expected: 4_398_046_511_144, .. })
         ));
         assert!(matches!(
-            GeoidGrid::check_gtx_len(&bytes[..7], 7),
+            GeoidGrid::check_file_len(&bytes[..7], 7),
             Err(GeoidError::TooShort { len: 7 })
         ));
+        assert_eq!(GeoidGrid::check_file_len(b"II*\0", 1000), Ok(()));
         assert!(matches!(
-            GeoidGrid::check_gtx_len(b"II*\0", 1000),
-            Err(GeoidError::UnsupportedFormat { format: "GeoTIFF" })
+            GeoidGrid::check_file_len(b"MM\0*", MAX_GEOTIFF_BYTES + 1),
+            Err(GeoidError::TooLarge { .. })
         ));
     }
 }

@@ -6,8 +6,11 @@
 //! edges. Bound: 1 mm (the grid's f32 values carry ~4 µm at 100 m, the interpolation is the
 //! same arithmetic).
 //!
-//! `hostile`: property tests of random headers, bodies and queries (never a panic, only typed
-//! errors or finite values).
+//! `geotiff_grids_match_proj`: the same nodes as PROJ GeoTIFF grids (three georeferencings,
+//! DEFLATE/LZW/none, a nodata block), georef against PROJ reading the same files.
+//!
+//! `hostile`: property tests of random GTX headers, bodies and queries and of mutated or cut
+//! GeoTIFFs (never a panic, only typed errors or finite values).
 //!
 //! Needs python3 with pyproj (requirements-test.txt; fails without it). Without the grid file
 //! the test prints why and passes, except under CI (`CI` set), where `.ci/run` installs
@@ -47,7 +50,7 @@ t = Transformer.from_pipeline(
     "+step +proj=vgridshift +grids={} +multiplier=1")
 for line in sys.stdin:
     lat, lon = map(float, line.split())
-    _, _, z = t.transform(lon, lat, 0.0, errcheck=True)
+    _, _, z = t.transform(lon, lat, 0.0)
     print(repr(z))
 "#,
         grid.display()
@@ -239,6 +242,49 @@ mod hostile {
         ]
     }
 
+    /// A 4 × 3 GeoTIFF grid over 10°…13° E, 40°…42° N (PixelIsPoint).
+    fn small_geotiff(deflate: bool) -> Vec<u8> {
+        use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, colortype::Gray32Float};
+        use tiff::tags::Tag;
+        let mut out = std::io::Cursor::new(Vec::new());
+        {
+            let c = if deflate {
+                Compression::Deflate(DeflateLevel::Fast)
+            } else {
+                Compression::Uncompressed
+            };
+            let mut enc = TiffEncoder::new(&mut out).unwrap().with_compression(c);
+            let mut img = enc.new_image::<Gray32Float>(4, 3).unwrap();
+            let e = img.encoder();
+            e.write_tag(
+                Tag::GeoKeyDirectoryTag,
+                &[1u16, 1, 1, 2, 1024, 0, 1, 2, 1025, 0, 1, 2][..],
+            )
+            .unwrap();
+            e.write_tag(Tag::ModelPixelScaleTag, &[1.0, 1.0, 0.0][..]).unwrap();
+            e.write_tag(Tag::ModelTiepointTag, &[0.0, 0.0, 0.0, 10.0, 42.0, 0.0][..]).unwrap();
+            e.write_tag(Tag::GdalNodata, "-999").unwrap();
+            img.write_data(&[1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0, -999.0, 8.0, 9.0, 10.0, 11.0, 12.0])
+                .unwrap();
+        }
+        out.into_inner()
+    }
+
+    #[test]
+    fn the_small_geotiff_reads_back() {
+        let g = GeoidGrid::from_bytes(&small_geotiff(true)).unwrap();
+        // South-west node (40° N, 10° E) is the image's bottom-left value, 9.
+        let n = g.undulation_m(40f64.to_radians(), 10f64.to_radians()).unwrap();
+        assert!((n - 9.0).abs() < 1e-9, "{n}");
+        // Between the 2 and 3 of the top row, and next to the −999 nodata node (renormalised).
+        let n = g.undulation_m(42f64.to_radians(), 11.5f64.to_radians()).unwrap();
+        assert!((n - 2.5).abs() < 1e-9, "{n}");
+        let n = g.undulation_m(41f64.to_radians(), 12.5f64.to_radians()).unwrap();
+        // Halfway between the nodata node (12° E) and the 8 (13° E) on the 41° N row: the
+        // valid weights are the 8's ½ and the 42° N row's 0 and 0, renormalised: 8.
+        assert!((n - 8.0).abs() < 1e-9, "{n}");
+    }
+
     fn step() -> impl Strategy<Value = f64> {
         prop_oneof![
             Just(0.25),
@@ -283,10 +329,180 @@ mod hostile {
             }
         }
 
+        /// A small valid GeoTIFF grid with bytes overwritten or cut: an error or a grid whose
+        /// queries give an error or a finite value, never a panic.
+        #[test]
+        fn mutated_geotiffs_never_panic(
+            edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..8),
+            cut in any::<prop::sample::Index>(),
+            deflate in any::<bool>(),
+            queries in proptest::collection::vec((any_f64(), any_f64()), 1..8),
+        ) {
+            let mut bytes = small_geotiff(deflate);
+            for (i, b) in edits {
+                let i = i.index(bytes.len());
+                bytes[i] = b;
+            }
+            bytes.truncate(cut.index(bytes.len() + 1).max(8));
+            if let Ok(g) = GeoidGrid::from_bytes(&bytes) {
+                for (lat, lon) in queries {
+                    if let Ok(n) = g.undulation_m(lat.to_radians(), lon.to_radians()) {
+                        prop_assert!(n.is_finite(), "{n}");
+                    }
+                }
+            }
+        }
+
         /// Random bytes (the TIFF magics included) are refused, not panicked on.
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
             let _ = GeoidGrid::from_gtx_bytes(&bytes);
         }
     }
+}
+
+/// The same EGM96 nodes as PROJ GeoTIFF grids written here with the `tiff` crate's encoder, in
+/// three georeferencings — PixelIsPoint tie point + scale (DEFLATE), PixelIsArea tie point half
+/// a cell out with a `GDAL_NODATA` block (LZW), a bottom-up `ModelTransformationTag`
+/// (uncompressed) — each read by georef and by PROJ (pyproj: libtiff and PROJ's `GTiffGrid`,
+/// not our reader): equal within 1 mm on random points, poles, the antimeridian, and the
+/// nodata block's edge (PROJ renormalises over the valid nodes; where all four are nodata PROJ
+/// gives no value and georef an error).
+#[test]
+fn geotiff_grids_match_proj() {
+    use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, colortype::Gray32Float};
+    use tiff::tags::Tag;
+    let Some(path) = grid_path() else { return };
+    let gtx = GeoidGrid::from_gtx_bytes(&std::fs::read(&path).unwrap()).unwrap();
+    let (cols, rows) = (gtx.columns(), gtx.rows());
+    assert_eq!((cols, rows), (1440, 721), "the EGM96 15′ grid");
+    let dir = std::env::temp_dir().join(format!("georef-geotiff-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Nodata block: nodes 540..550 × 540..550 (45°…47.25° N, −45°…−42.75° E).
+    let in_block = |c: usize, r: usize| (540..550).contains(&c) && (540..550).contains(&r);
+    let node = |c: usize, r: usize, nodata: bool| -> f32 {
+        if nodata && in_block(c, r) { -32768.0 } else { gtx.node_m(c, r).unwrap() }
+    };
+    struct Variant {
+        name: &'static str,
+        compression: Compression,
+        bottom_up: bool,
+        area: bool,
+        nodata: bool,
+    }
+    let variants = [
+        Variant {
+            name: "point-deflate",
+            compression: Compression::Deflate(DeflateLevel::Balanced),
+            bottom_up: false,
+            area: false,
+            nodata: false,
+        },
+        Variant {
+            name: "area-lzw-nodata",
+            compression: Compression::Lzw,
+            bottom_up: false,
+            area: true,
+            nodata: true,
+        },
+        Variant {
+            name: "bottom-up-matrix",
+            compression: Compression::Uncompressed,
+            bottom_up: true,
+            area: false,
+            nodata: false,
+        },
+    ];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1616);
+    let mut pts: Vec<(f64, f64)> = (0..600)
+        .map(|_| {
+            (rng.random_range(-1.0f64..=1.0).asin().to_degrees(), rng.random_range(-180.0..180.0))
+        })
+        .collect();
+    for lon in [-180.0, 179.9, 180.0, 0.0] {
+        pts.extend([(90.0, lon), (-90.0, lon), (89.95, lon)]);
+    }
+    for lat in [-10.0, 33.3] {
+        pts.extend([(lat, 179.75), (lat, 179.875), (lat, -179.9), (lat, 190.0)]);
+    }
+    // Around and in the nodata block (node lines at 45°, 47.25°; −45°, −42.75°).
+    for (lat, lon) in [
+        (44.9, -45.1),
+        (45.1, -44.9),
+        (46.0, -44.0),
+        (47.3, -42.7),
+        (47.2, -42.8),
+        (45.0, -45.0),
+        (44.95, -44.0),
+    ] {
+        pts.push((lat, lon));
+    }
+    for v in &variants {
+        let file = dir.join(format!("{}.tif", v.name));
+        {
+            let mut enc = TiffEncoder::new(std::fs::File::create(&file).unwrap())
+                .unwrap()
+                .with_compression(v.compression);
+            let mut img = enc.new_image::<Gray32Float>(cols as u32, rows as u32).unwrap();
+            let raster = |r: usize| if v.bottom_up { r } else { rows - 1 - r };
+            let data: Vec<f32> = (0..rows)
+                .flat_map(|r| (0..cols).map(move |c| (c, raster(r))))
+                .map(|(c, r)| node(c, r, v.nodata))
+                .collect();
+            let e = img.encoder();
+            // GeoTIFF 1.1: GTModelTypeGeoKey = 2 (geographic), GTRasterTypeGeoKey = 1 (area) or
+            // 2 (point), GeographicTypeGeoKey = 4326 (WGS 84).
+            let raster_type = if v.area { 1 } else { 2 };
+            let keys: [u16; 16] =
+                [1, 1, 1, 3, 1024, 0, 1, 2, 1025, 0, 1, raster_type, 2048, 0, 1, 4326];
+            e.write_tag(Tag::GeoKeyDirectoryTag, &keys[..]).unwrap();
+            if v.bottom_up {
+                let m: [f64; 16] = [
+                    0.25, 0.0, 0.0, -180.0, 0.0, 0.25, 0.0, -90.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    0.0, 1.0,
+                ];
+                e.write_tag(Tag::ModelTransformationTag, &m[..]).unwrap();
+            } else {
+                let half = if v.area { 0.125 } else { 0.0 };
+                e.write_tag(Tag::ModelPixelScaleTag, &[0.25, 0.25, 0.0][..]).unwrap();
+                e.write_tag(
+                    Tag::ModelTiepointTag,
+                    &[0.0, 0.0, 0.0, -180.0 - half, 90.0 + half, 0.0][..],
+                )
+                .unwrap();
+            }
+            if v.nodata {
+                e.write_tag(Tag::GdalNodata, "-32768").unwrap();
+            }
+            img.write_data(&data).unwrap();
+        }
+        let ours = GeoidGrid::from_bytes(&std::fs::read(&file).unwrap()).unwrap();
+        assert_eq!((ours.columns(), ours.rows()), (cols, rows));
+        let proj = pyproj_undulations(&file, &pts);
+        let (mut worst, mut nodata_pts) = (0.0f64, 0);
+        for ((lat, lon), z) in pts.iter().zip(&proj) {
+            let r = ours.undulation_m(lat.to_radians(), lon.to_radians());
+            if !z.is_finite() {
+                assert!(r.is_err(), "{}: ({lat}, {lon}) PROJ has no value, georef {r:?}", v.name);
+                nodata_pts += 1;
+                continue;
+            }
+            let n = r.unwrap_or_else(|e| panic!("{}: ({lat}, {lon}): {e}, PROJ {z}", v.name));
+            assert!((n - z).abs() < 1e-3, "{}: ({lat}, {lon}) georef {n} PROJ {z}", v.name);
+            worst = worst.max((n - z).abs());
+            if !v.nodata {
+                let g = gtx.undulation_m(lat.to_radians(), lon.to_radians()).unwrap();
+                assert!((n - g).abs() < 1e-9, "{}: ({lat}, {lon}) {n} vs GTX {g}", v.name);
+            }
+        }
+        eprintln!(
+            "{}: {} points, max |Δ| vs PROJ {worst:.2e} m, {nodata_pts} without data",
+            v.name,
+            pts.len()
+        );
+        if v.nodata {
+            assert!(nodata_pts >= 1, "no point fell in the nodata block");
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

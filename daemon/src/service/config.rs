@@ -93,7 +93,7 @@ pub enum SurfaceLoadError {
 }
 
 /// Reads a geoid grid file: its header is checked against the file's length before the rest
-/// is read ([`georef::geoid::GeoidGrid::check_gtx_len`]).
+/// is read ([`georef::geoid::GeoidGrid::check_file_len`]).
 pub fn read_geoid_grid(path: &Path) -> Result<georef::geoid::GeoidGrid, SurfaceLoadError> {
     use std::io::Read;
     let shown = || path.display().to_string();
@@ -103,10 +103,10 @@ pub fn read_geoid_grid(path: &Path) -> Result<georef::geoid::GeoidGrid, SurfaceL
     let len = f.metadata().map_err(io)?.len();
     let mut start = Vec::with_capacity(40);
     (&mut f).take(40).read_to_end(&mut start).map_err(io)?;
-    georef::geoid::GeoidGrid::check_gtx_len(&start, len).map_err(grid)?;
+    georef::geoid::GeoidGrid::check_file_len(&start, len).map_err(grid)?;
     // `take`: no more than the checked length, even if the file grows meanwhile.
     f.take(len - start.len() as u64).read_to_end(&mut start).map_err(io)?;
-    georef::geoid::GeoidGrid::from_gtx_bytes(&start).map_err(grid)
+    georef::geoid::GeoidGrid::from_bytes(&start).map_err(grid)
 }
 
 /// The `[target]` surface `?LOCATE` intersects rays with: the constant height, or sea level on

@@ -409,9 +409,21 @@ mod tests {
         let t = locate(&cam, &sea, 0.5, &eo(7), 500.0, 400.0).unwrap();
         assert!((t.sigma_neu_m[2] - 0.5f64.hypot(0.01)).abs() < 1e-3, "{:?}", t.sigma_neu_m);
         assert!((t.alt_hae - 32.25).abs() < 1e-3 && (t.range_m - 67.75).abs() < 1e-3, "{t:?}");
-        // Off the grid: an error, not a guess.
+        // Off the grid (a nadir camera at 0° N 90° E): an error, not a guess.
         let mut far = eo(7);
         far.camera_ecef_m = [0.0, A_M + 100.0, 0.0];
+        let q = UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::z_axis(),
+            std::f64::consts::FRAC_PI_2,
+        ) * UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            far.ecef_from_cam_wxyz[0],
+            far.ecef_from_cam_wxyz[1],
+            far.ecef_from_cam_wxyz[2],
+            far.ecef_from_cam_wxyz[3],
+        ));
+        far.ecef_from_cam_wxyz = [q.w, q.i, q.j, q.k];
+        // (The same camera over the ellipsoid does locate: only the grid is missing there.)
+        assert!(locate(&cam, &target_cfg(), 0.5, &far, 500.0, 400.0).is_ok());
         assert!(matches!(
             locate(&cam, &sea, 0.5, &far, 500.0, 400.0),
             Err(LocateError::Surface(SurfaceError::Geoid(_)))

@@ -149,7 +149,8 @@ pub const MAX_SURFACE_STEPS: usize = 12;
 
 /// Intersects the ray `origin + t·dir` (`t > 0`, `dir` unit, ECEF) with `surface`.
 ///
-/// Fixed point on the height: start from the surface's height below the ray origin, intersect
+/// Fixed point on the height: start from the surface's height below the ray origin (or 0 where
+/// the surface has none there, e.g. a regional grid that ends before the camera), intersect
 /// the ray with that constant height ([`intersect_height`]), take the surface's height where it
 /// landed, and repeat until a step changes the height by ≤ [`SURFACE_TOLERANCE_M`]. The
 /// returned point lies on the constant-height surface of the last height, which is within the
@@ -166,7 +167,10 @@ pub fn intersect_surface(
     surface: &dyn TargetSurface,
 ) -> Result<SurfaceHit, SurfaceError> {
     let (lat0, lon0, _) = ecef_to_geodetic(ell, origin);
-    let mut s = surface.height_at(lat0, lon0)?;
+    // Below the ray origin, or (a regional grid that does not reach under the camera) the
+    // ellipsoid, for a first guess: the first step's evaluation at the hit decides.
+    let mut s =
+        surface.height_at(lat0, lon0).unwrap_or(SurfaceHeight { height_m: 0.0, sigma_m: 0.0 });
     let mut change_m = f64::INFINITY;
     for steps in 1..=MAX_SURFACE_STEPS {
         let p = intersect_height(ell, origin, dir, s.height_m)?;
@@ -267,6 +271,39 @@ mod tests {
         let (o, d) = ray(20.0);
         let e = intersect_surface(&ell, &o, &d, &s).unwrap_err();
         assert!(matches!(e, SurfaceError::NotConverged { .. } | SurfaceError::Intersect(_)), "{e}");
+    }
+
+    #[test]
+    fn a_regional_grid_that_ends_before_the_camera_still_gives_the_hit() {
+        // 3 × 3 nodes of 0.01° from (45.01° N, 9.99° E), N = 40 m + 1 m per node northward;
+        // the camera at 45° N is south of it, the ray lands ~1.7 km north (45.015° N).
+        let mut g = Vec::new();
+        for x in [45.01f64, 9.99, 0.01, 0.01] {
+            g.extend_from_slice(&x.to_be_bytes());
+        }
+        g.extend_from_slice(&3i32.to_be_bytes());
+        g.extend_from_slice(&3i32.to_be_bytes());
+        for row in 0..3 {
+            for _ in 0..3 {
+                g.extend_from_slice(&(40.0f32 + row as f32).to_be_bytes());
+            }
+        }
+        let grid = Arc::new(GeoidGrid::from_gtx_bytes(&g).unwrap());
+        let ell = Ellipsoid::WGS84;
+        let s = SeaLevel { grid: grid.clone(), geoid_sigma_m: 1.0, tide_m: 0.0, tide_sigma_m: 0.0 };
+        let (o, d) = ray(30.0);
+        assert!(s.height_at(45f64.to_radians(), 10f64.to_radians()).is_err());
+        let hit = intersect_surface(&ell, &o, &d, &s).unwrap();
+        let (lat, lon, h) = ecef_to_geodetic(&ell, &hit.point_ecef_m);
+        let n = grid.undulation_m(lat, lon).unwrap();
+        assert!(
+            (h - n).abs() < 2e-4 && (40.0..42.0).contains(&n),
+            "{h} {n} at {}",
+            lat.to_degrees()
+        );
+        // A ray that lands outside the grid altogether: the grid's error.
+        let (o, d) = ray(80.0);
+        assert!(matches!(intersect_surface(&ell, &o, &d, &s), Err(SurfaceError::Geoid(_))));
     }
 
     #[test]

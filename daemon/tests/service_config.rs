@@ -37,7 +37,14 @@ fn line_of(text: &str, prefix: &str) -> usize {
 }
 
 fn invalid(text: &str) -> (String, usize, usize, String, String) {
-    match config::parse(text, "t.toml") {
+    invalid_with(config::parse, text)
+}
+
+fn invalid_with(
+    parse: fn(&str, &str) -> Result<config::Config, ConfigError>,
+    text: &str,
+) -> (String, usize, usize, String, String) {
+    match parse(text, "t.toml") {
         Err(e @ ConfigError::Invalid { .. }) => {
             let shown = e.to_string();
             eprintln!("{shown}");
@@ -370,4 +377,103 @@ fn sync_grid_table_reaches_the_engine_and_conflicts_are_refused() {
     assert!(message.contains("podd produces SYNC"), "{message}");
     let (key, line, _, _, _) = invalid(&edit(&text, "phase_ns = 0", "phase_ns = 5000000"));
     assert_eq!((key.as_str(), line), ("clock.sync_grid.phase_ns", line_of(&text, "phase_ns = 0")));
+}
+
+/// A GTX grid (PROJ's vertical-grid format) of `rows × cols` 1° nodes from (−1°, −1°), all
+/// `value_m`.
+fn gtx(rows: i32, cols: i32, value_m: f32) -> Vec<u8> {
+    let mut b = Vec::new();
+    for x in [-1.0f64, -1.0, 1.0, 1.0] {
+        b.extend_from_slice(&x.to_be_bytes());
+    }
+    b.extend_from_slice(&rows.to_be_bytes());
+    b.extend_from_slice(&cols.to_be_bytes());
+    for _ in 0..rows * cols {
+        b.extend_from_slice(&value_m.to_be_bytes());
+    }
+    b
+}
+
+#[test]
+fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
+    use georef::surface::SurfaceKind;
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("g.gtx");
+    std::fs::write(&grid, gtx(3, 3, 25.0)).unwrap();
+    let sea = |extra: &str| {
+        let t = edit(&example(), "surface = \"ellipsoid\"", "surface = \"sea-level\"");
+        edit(&t, "# geoid_grid = ", extra)
+    };
+    // A good grid: parsed, and the surface built from it is sea level on that grid.
+    let text = sea(&format!("geoid_grid = {:?}", grid.display().to_string()));
+    let text = edit(&text, "tide_m = ", "tide_m = 1.5");
+    let c = config::parse_checked(&text, "t.toml").unwrap();
+    assert_eq!(c.target.surface, SurfaceKind::SeaLevel);
+    let s = config::target_surface(&c.target).unwrap();
+    assert_eq!(s.kind(), SurfaceKind::SeaLevel);
+    let h = s.height_at(0.0, 0.0).unwrap();
+    assert!((h.height_m - 26.5).abs() < 1e-9 && (h.sigma_m - 1.0).abs() < 1e-12, "{h:?}");
+    // The effective configuration (what a recording stores) keeps the grid.
+    let back = config::parse(&c.to_effective_toml().unwrap(), "effective.toml").unwrap();
+    assert_eq!(back.target, c.target);
+
+    // No grid: named at the surface key.
+    let text = sea("");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "target.surface", "{shown}");
+    assert_eq!(line, line_of(&text, "surface = \"sea-level\""), "{shown}");
+    assert!(message.contains("geoid_grid") && message.contains("required"), "{shown}");
+    // A relative path; a missing file, a truncated grid (found by the daemon's load, not by
+    // the parse a recording's configuration gets): named at the grid key.
+    std::fs::write(dir.path().join("short.gtx"), &gtx(3, 3, 1.0)[..60]).unwrap();
+    // A header claiming 2³⁰ × 2³⁰ values (4 EiB) in a 44-byte file: refused before reading.
+    let mut huge = gtx(1, 1, 1.0);
+    huge[16..32].copy_from_slice(&[1e-8f64.to_be_bytes(), 1e-8f64.to_be_bytes()].concat());
+    huge[32..40]
+        .copy_from_slice(&[(1i32 << 30).to_be_bytes(), (1i32 << 30).to_be_bytes()].concat());
+    std::fs::write(dir.path().join("huge.gtx"), &huge).unwrap();
+    // TIFFs go to the GeoTIFF reader (georef's geoid_pyproj test reads real ones against PROJ).
+    std::fs::write(dir.path().join("bad.tif"), b"II*\0\x08\0\0\0\0\0").unwrap();
+    std::fs::write(dir.path().join("big.tif"), b"II+\0\x08\0\0\0").unwrap();
+    for (value, want, checked) in [
+        ("\"egm96_15.gtx\"".to_string(), "absolute", false),
+        (format!("{:?}", dir.path().join("absent.gtx").display().to_string()), "absent.gtx", true),
+        (
+            format!("{:?}", dir.path().join("short.gtx").display().to_string()),
+            "GTX header says",
+            true,
+        ),
+        (
+            format!("{:?}", dir.path().join("huge.gtx").display().to_string()),
+            "the file has 44",
+            true,
+        ),
+        (format!("{:?}", dir.path().join("bad.tif").display().to_string()), "GeoTIFF: ", true),
+        (
+            format!("{:?}", dir.path().join("big.tif").display().to_string()),
+            "BigTIFF geoid grids are not supported",
+            true,
+        ),
+    ] {
+        let text = sea(&format!("geoid_grid = {value}"));
+        if checked {
+            assert!(config::parse(&text, "t.toml").is_ok(), "{value}");
+        }
+        let (key, line, _, message, shown) = invalid_with(config::parse_checked, &text);
+        assert_eq!(key, "target.geoid_grid", "{shown}");
+        assert_eq!(line, line_of(&text, "geoid_grid = "), "{shown}");
+        assert!(message.contains(want), "{shown}");
+    }
+    // An unknown surface, and σ's that are not σ's.
+    let text = edit(&example(), "surface = \"ellipsoid\"", "surface = \"geoid\"");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "target.surface", "{shown}");
+    assert_eq!(line, line_of(&text, "surface = \"geoid\""), "{shown}");
+    assert!(message.contains("sea-level"), "{shown}");
+    for k in ["tide_sigma_m", "geoid_sigma_m"] {
+        let text = edit(&example(), &format!("{k} = "), &format!("{k} = -0.5"));
+        let (key, line, _, _, shown) = invalid(&text);
+        assert_eq!(key, format!("target.{k}"), "{shown}");
+        assert_eq!(line, line_of(&text, &format!("{k} = -0.5")), "{shown}");
+    }
 }

@@ -69,6 +69,63 @@ pub struct Config {
 
 pub use podd_core::locate::TargetConfig;
 
+/// Why the `[target]` surface could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SurfaceLoadError {
+    /// `surface = "sea-level"` without a grid.
+    #[error("required with surface = \"sea-level\" (e.g. /usr/share/proj/egm96_15.gtx)")]
+    NoGrid,
+    /// The grid file could not be opened or read.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        message: String,
+    },
+    /// The grid file is not a valid grid.
+    #[error("{path}: {source}")]
+    Grid {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        source: georef::geoid::GeoidError,
+    },
+}
+
+/// Reads a geoid grid file: its header is checked against the file's length before the rest
+/// is read ([`georef::geoid::GeoidGrid::check_file_len`]).
+pub fn read_geoid_grid(path: &Path) -> Result<georef::geoid::GeoidGrid, SurfaceLoadError> {
+    use std::io::Read;
+    let shown = || path.display().to_string();
+    let io = |e: std::io::Error| SurfaceLoadError::Io { path: shown(), message: e.to_string() };
+    let grid = |source| SurfaceLoadError::Grid { path: shown(), source };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    let mut start = Vec::with_capacity(40);
+    (&mut f).take(40).read_to_end(&mut start).map_err(io)?;
+    georef::geoid::GeoidGrid::check_file_len(&start, len).map_err(grid)?;
+    // `take`: no more than the checked length, even if the file grows meanwhile.
+    f.take(len - start.len() as u64).read_to_end(&mut start).map_err(io)?;
+    georef::geoid::GeoidGrid::from_bytes(&start).map_err(grid)
+}
+
+/// The `[target]` surface `?LOCATE` intersects rays with: the constant height, or sea level on
+/// the `geoid_grid` file (read here).
+pub fn target_surface(
+    t: &TargetConfig,
+) -> Result<std::sync::Arc<dyn georef::surface::TargetSurface>, SurfaceLoadError> {
+    use georef::surface::SurfaceKind;
+    Ok(match t.surface {
+        SurfaceKind::Ellipsoid => std::sync::Arc::new(t.ellipsoid()),
+        SurfaceKind::SeaLevel => {
+            let path = t.geoid_grid.as_deref().ok_or(SurfaceLoadError::NoGrid)?;
+            let grid = read_geoid_grid(path)?;
+            std::sync::Arc::new(t.sea_level(std::sync::Arc::new(grid)))
+        }
+    })
+}
+
 /// Device connections.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -600,6 +657,9 @@ impl Config {
             ("target.height_m", t.height_m),
             ("target.height_sigma_m", t.height_sigma_m),
             ("target.pixel_sigma_px", t.pixel_sigma_px),
+            ("target.tide_m", t.tide_m),
+            ("target.tide_sigma_m", t.tide_sigma_m),
+            ("target.geoid_sigma_m", t.geoid_sigma_m),
         ] {
             if !v.is_finite() {
                 return Err((key.into(), format!("{v} is not finite")));
@@ -607,6 +667,27 @@ impl Config {
         }
         if t.height_sigma_m < 0.0 || t.pixel_sigma_px < 0.0 {
             return Err(("target".into(), "σ values must be ≥ 0".into()));
+        }
+        for (key, v) in
+            [("target.tide_sigma_m", t.tide_sigma_m), ("target.geoid_sigma_m", t.geoid_sigma_m)]
+        {
+            if v < 0.0 {
+                return Err((key.into(), format!("{v} is not a σ (must be ≥ 0)")));
+            }
+        }
+        if let Some(g) = &t.geoid_grid
+            && !g.is_absolute()
+        {
+            return Err((
+                "target.geoid_grid".into(),
+                format!("{}: give an absolute path", g.display()),
+            ));
+        }
+        if t.surface == georef::surface::SurfaceKind::SeaLevel && t.geoid_grid.is_none() {
+            return Err((
+                "target.surface".into(),
+                format!("target.geoid_grid is {}", SurfaceLoadError::NoGrid),
+            ));
         }
         if t.keep_exposures == 0 {
             return Err(("target.keep_exposures".into(), "must be ≥ 1".into()));
@@ -676,13 +757,35 @@ pub enum ConfigError {
     },
 }
 
-/// Reads and validates a configuration file.
+/// Reads and validates a configuration file, and the files it names ([`parse_checked`]).
 pub fn load(path: &Path) -> Result<Config, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    parse(&text, &path.display().to_string())
+    parse_checked(&text, &path.display().to_string())
+}
+
+/// [`parse`], then reads the files the configuration names for the daemon — the `[target]`
+/// geoid grid — and reports a problem with one located at its key. [`parse`] alone does not
+/// read them, so a recording's configuration can be read where the grid is absent (only
+/// re-answering its `?LOCATE`s needs it).
+pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
+    let config = parse(text, file)?;
+    if let Err(e) = target_surface(&config.target) {
+        let key =
+            if config.target.geoid_grid.is_some() { "target.geoid_grid" } else { "target.surface" };
+        let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
+        let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
+        return Err(ConfigError::Invalid {
+            file: file.to_string(),
+            key: key.into(),
+            line,
+            column,
+            message: e.to_string(),
+        });
+    }
+    Ok(config)
 }
 
 /// Parses and validates configuration text; `file` names it in errors.

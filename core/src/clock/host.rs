@@ -134,6 +134,19 @@ impl HostClock {
         };
         let g =
             if with_grid { self.sync_grid.as_ref().and_then(|g| g.to_gps(host_ns)) } else { None };
+        // The grid is only as good as the producer's lock: a producer that lost it free-runs on
+        // its crystal, and the grid follows its SYNCs with a µs σ. Checked against the other
+        // sources (independent errors): beyond GRID_GATE combined σ the grid is not trusted
+        // alone — the combination's σ then covers the gap (`combine`), state `Coarse`.
+        let g = match (g, e) {
+            (Some(g), Some(e))
+                if ((g.gps_ns - e.gps_ns).abs() as f64)
+                    > GRID_GATE * g.sigma_ns.hypot(e.sigma_ns) =>
+            {
+                Some(TimeEstimate { state: SyncState::Coarse, ..combine(g, e) })
+            }
+            (g, _) => g,
+        };
         [self.pps.to_gps(host_ns), g, e]
             .into_iter()
             .flatten()
@@ -165,6 +178,10 @@ impl HostClock {
         self.unlabelled_edges
     }
 }
+
+/// Disagreement (in combined σ) beyond which the SYNC grid is not trusted alone: 4σ, 6·10⁻⁵ of
+/// honest pairs.
+const GRID_GATE: f64 = 4.0;
 
 /// Two independent estimates of one instant: their inverse-variance mean, with σ scaled by the
 /// Birge ratio `|d|/√(σa² + σb²)` of their disagreement `d` when it exceeds 1, and at least
@@ -225,6 +242,58 @@ mod tests {
         let w = 400_000f64.powi(2) / (400_000f64.powi(2) + 20_000f64.powi(2));
         assert!(c.sigma_ns >= w * 600_000.0 / 2.0 - 1.0, "{}", c.sigma_ns);
         assert!((600_000 - c.gps_ns) as f64 <= 2.0 * c.sigma_ns + 1.0);
+    }
+
+    /// A SYNC producer that lost its PPS lock free-runs 20 ppm fast: the grid follows its
+    /// SYNCs with a µs σ while the POS envelope (σ ≈ 110 µs) stays right. Once they disagree by
+    /// more than 4 combined σ the answer's σ covers the grid's error; before that the error is
+    /// within the gate.
+    #[test]
+    fn a_grid_that_drifts_from_the_other_sources_is_not_trusted_alone() {
+        let env = EnvelopeConfig {
+            latency_min_ns: 3_000_000,
+            latency_sigma_ns: 100_000.0,
+            ..Default::default()
+        };
+        let grid = SyncGridConfig {
+            period_ns: 5_000_000,
+            phase_ns: 0,
+            envelope: EnvelopeConfig {
+                latency_min_ns: 55_000,
+                latency_sigma_ns: 1_000.0,
+                bucket_ns: 250_000_000,
+                window_buckets: 40,
+                stale_after_ns: 1_000_000_000,
+                single_message_sigma_ns: 135_000.0,
+                ..Default::default()
+            },
+        };
+        let mut c = HostClock::new(PpsConfig::default(), env).with_sync_grid(grid);
+        let (mut worst_inside, mut gated) = (0.0f64, 0);
+        for k in 0..10_000i64 {
+            // 5 ms steps of GPS time: a POS message every 10 ms, a SYNC every 5 ms.
+            let g = GPS0 + k * 5_000_000;
+            if k % 2 == 0 {
+                c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 300_000), g);
+            }
+            // After 10 s the producer free-runs: its SYNC k is due at g + 20 ppm of the time since.
+            let drift_ns = if k > 2_000 { (k - 2_000) * 100 } else { 0 };
+            c.on_sync(host_at(g + 55_000 + drift_ns));
+            if k % 50 == 0 && k > 400 {
+                let h = host_at(g + 1_000_000);
+                let e = c.to_gps(h).unwrap();
+                let err = (e.gps_ns - (g + 1_000_000)).abs() as f64;
+                if e.state == SyncState::Coarse {
+                    gated += 1;
+                    assert!(err <= 2.0 * e.sigma_ns + 1.0, "k {k}: error {err}, σ {}", e.sigma_ns);
+                } else {
+                    worst_inside = worst_inside.max(err);
+                }
+            }
+        }
+        // Drift reaches the gate (4·√(1² + ~110²) µs ≈ 0.44 ms) after ~22 s of the 40 s left.
+        assert!(gated > 0, "the drifting grid was never gated");
+        assert!(worst_inside < 4.5 * 110_000.0, "error inside the gate {worst_inside} ns");
     }
 
     #[test]

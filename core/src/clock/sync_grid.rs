@@ -19,6 +19,13 @@
 //! coarse clock. A SYNC may wait on the bus behind a frame already being sent (CAN does not
 //! pre-empt): the lower envelope of the stamps ([`EnvelopeClock`], per bucket the SYNC that was
 //! not held) is the grid; a held SYNC shows as a minimum above it.
+//!
+//! What the grid cannot see is its producer losing the PPS lock: free-running, its SYNCs drift
+//! (20 ppm: 20 µs a second) and the grid follows them with its µs σ. [`super::host::HostClock`]
+//! checks the grid against the other sources and stops trusting it alone beyond 4 combined σ
+//! (≈ 0.4–0.7 ms with a POS envelope); inside that gate such a drift is not detected. A
+//! producer's own lock status (an EMCY or heartbeat state) would close that gap; none of the
+//! emulated devices sends one.
 
 use super::envelope::{EnvelopeClock, EnvelopeConfig};
 use super::{SyncState, TimeEstimate};

@@ -15,8 +15,14 @@ fn podd_produces_sync_at_the_configured_period_and_records_it_at_its_send_time()
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let port = free_port();
-    let cfg =
-        write_config(d, port, |t| t.replace("sync_period_ns = 0", "sync_period_ns = 5000000"));
+    // podd as the SYNC producer: the example's [clock.sync_grid] (podsim's GPS-locked SYNCs)
+    // goes, as an integrator would drop it (podd refuses both at once).
+    let cfg = write_config(d, port, |t| {
+        let grid = t.find("[clock.sync_grid]").expect("the example's [clock.sync_grid]");
+        let end = t[grid..].find("[engine]").expect("[engine] after it") + grid;
+        let t = format!("{}{}", &t[..grid], &t[end..]);
+        t.replace("sync_period_ns = 0", "sync_period_ns = 5000000")
+    });
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     let ep = rt.block_on(DatagramEndpoint::join(d.join("canbus"), "listener")).unwrap();
     let mut podd = start_podd(d, &cfg, &[]);

@@ -477,3 +477,39 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
         assert_eq!(line, line_of(&text, &format!("{k} = -0.5")), "{shown}");
     }
 }
+
+/// Issue 17's crashes, refused by `--check` with key and line: a buffer the size of memory, a
+/// PPS window of 2⁶⁴−1 edges (capacity overflow), NaN σ, rotate_bytes = 0; and a "file" that
+/// never ends is not read to exhaustion.
+#[test]
+fn values_that_crashed_the_daemon_are_refused_by_key_and_line() {
+    let text = example();
+    for (prefix, with, key) in [
+        ("buffer_samples = ", "buffer_samples = 4294967295", "engine.buffer_samples"),
+        ("rotate_bytes = ", "rotate_bytes = 0", "recording.rotate_bytes"),
+        (
+            "default_position_sigma_m = ",
+            "default_position_sigma_m = [nan, 0.05, 0.08]",
+            "engine.default_position_sigma_m",
+        ),
+    ] {
+        let bad = edit(&text, prefix, with);
+        let (k, line, _, message, _) = invalid(&bad);
+        assert_eq!(k, key, "{message}");
+        assert_eq!(line, line_of(&bad, with), "{message}");
+    }
+    for v in ["18446744073709551615", "100000"] {
+        let with = format!("window_edges = {v}");
+        let bad = edit(&text, "window_edges = 64", &with);
+        let (k, line, _, message, _) = invalid(&bad);
+        // 2⁶⁴−1 does not fit the type (serde says so); 100000 is outside the range.
+        assert!(k.starts_with("clock.host_pps"), "{k}: {message}");
+        assert_eq!(line, line_of(&bad, &with), "{message}");
+    }
+    match config::load(Path::new("/dev/zero")) {
+        Err(ConfigError::Io { message, .. }) => {
+            assert!(message.contains("larger than"), "{message}")
+        }
+        other => panic!("/dev/zero: {other:?}"),
+    }
+}

@@ -46,6 +46,21 @@ pub struct EnvelopeConfig {
     pub single_message_sigma_ns: f64,
 }
 
+impl EnvelopeConfig {
+    /// Every setting within its physically sensible range (keys relative to the table).
+    pub fn check(&self) -> Result<(), super::RangeError> {
+        use super::{check_f64, check_i64, check_usize};
+        check_i64("bucket_ns", self.bucket_ns, 1_000_000, 60_000_000_000)?;
+        check_usize("window_buckets", self.window_buckets, 1, 10_000)?;
+        check_i64("latency_min_ns", self.latency_min_ns, 0, 10_000_000_000)?;
+        check_f64("latency_sigma_ns", self.latency_sigma_ns, 0.0, 1e10)?;
+        check_f64("step_threshold_ns", self.step_threshold_ns, 1.0, 1e12)?;
+        check_usize("step_after", self.step_after, 1, 1_000)?;
+        check_i64("stale_after_ns", self.stale_after_ns, 1_000_000, 3_600_000_000_000)?;
+        check_f64("single_message_sigma_ns", self.single_message_sigma_ns, 0.0, 1e10)
+    }
+}
+
 impl Default for EnvelopeConfig {
     fn default() -> Self {
         Self {

@@ -17,6 +17,56 @@ pub mod line_fit;
 pub mod pps;
 pub mod sync_grid;
 
+/// A clock-model or fusion setting outside its physically sensible range: `key` is the
+/// setting's name within its table (`window_edges`, `envelope.bucket_ns`), for the caller to
+/// prefix with the table's path. A value outside these ranges is a typo or an attack, never a
+/// tuning: the ranges are wide, and they keep every allocation and every timer bounded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {message}")]
+pub struct RangeError {
+    /// The setting, relative to its table.
+    pub key: String,
+    /// What is wrong, with the allowed range.
+    pub message: String,
+}
+
+impl RangeError {
+    /// The same error with `prefix.` in front of its key.
+    pub fn within(self, prefix: &str) -> Self {
+        RangeError { key: format!("{prefix}.{}", self.key), message: self.message }
+    }
+}
+
+/// `Ok` when `v` is in `lo..=hi` (units in the key's name).
+pub fn check_i64(key: &str, v: i64, lo: i64, hi: i64) -> Result<(), RangeError> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(RangeError { key: key.into(), message: format!("{v} is outside {lo} … {hi}") })
+    }
+}
+
+/// `Ok` when `v` is in `lo..=hi`.
+pub fn check_usize(key: &str, v: usize, lo: usize, hi: usize) -> Result<(), RangeError> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(RangeError { key: key.into(), message: format!("{v} is outside {lo} … {hi}") })
+    }
+}
+
+/// `Ok` when `v` is a finite number in `lo..=hi` (NaN and infinities are refused).
+pub fn check_f64(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), RangeError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(RangeError {
+            key: key.into(),
+            message: format!("{v} is not a finite number in {lo:e} … {hi:e}"),
+        })
+    }
+}
+
 /// How well a mapped time is synchronised.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,

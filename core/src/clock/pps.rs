@@ -45,6 +45,23 @@ pub struct PpsConfig {
     pub holdover_aging_per_s: f64,
 }
 
+impl PpsConfig {
+    /// Every setting within its physically sensible range (keys relative to the table).
+    pub fn check(&self) -> Result<(), super::RangeError> {
+        use super::{check_f64, check_i64, check_usize};
+        // An hour of 1 Hz edges; the window is allocated up front.
+        check_usize("window_edges", self.window_edges, 2, 3_600)?;
+        check_f64("edge_sigma_ns", self.edge_sigma_ns, 1e-3, 1e9)?;
+        check_f64("outlier_k", self.outlier_k, 1.0, 1e3)?;
+        check_f64("outlier_floor_ns", self.outlier_floor_ns, 0.0, 1e9)?;
+        check_usize("step_after", self.step_after, 1, 1_000)?;
+        check_i64("lock_timeout_ns", self.lock_timeout_ns, 1_000_000, 3_600_000_000_000)?;
+        check_i64("holdover_limit_ns", self.holdover_limit_ns, 0, 86_400_000_000_000)?;
+        check_f64("holdover_freq_sigma", self.holdover_freq_sigma, 0.0, 1e-3)?;
+        check_f64("holdover_aging_per_s", self.holdover_aging_per_s, 0.0, 1e-6)
+    }
+}
+
 impl Default for PpsConfig {
     fn default() -> Self {
         Self {

@@ -46,6 +46,15 @@ pub struct SyncGridConfig {
     pub envelope: EnvelopeConfig,
 }
 
+impl SyncGridConfig {
+    /// Every setting within its physically sensible range (keys relative to the table).
+    pub fn check(&self) -> Result<(), super::RangeError> {
+        super::check_i64("period_ns", self.period_ns, 100_000, 10_000_000_000)?;
+        super::check_i64("phase_ns", self.phase_ns, 0, self.period_ns - 1)?;
+        self.envelope.check().map_err(|e| e.within("envelope"))
+    }
+}
+
 /// Counters of a [`SyncGrid`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct SyncGridStats {

@@ -9,6 +9,7 @@ use super::exposure::ExposureConfig;
 use crate::clock::envelope::EnvelopeConfig;
 use crate::clock::pps::PpsConfig;
 use crate::clock::sync_grid::SyncGridConfig;
+use crate::clock::{RangeError, check_f64, check_i64, check_usize};
 
 /// Engine configuration: the kinematic chain, the clock models and the fusion options.
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, Serialize)]
@@ -137,6 +138,57 @@ fn default_mark_tolerance_m() -> f64 {
 }
 fn default_mark_tolerance_rad() -> f64 {
     DEFAULT_MARK_TOLERANCE_RAD
+}
+
+impl FusionOptions {
+    /// Every setting within its physically sensible range (keys relative to `[engine]`):
+    /// durations positive where a zero would stall fusion, σ finite and ≥ 0, and upper bounds
+    /// that keep buffers and timers bounded (`buffer_samples` is allocated up front).
+    pub fn check(&self) -> Result<(), RangeError> {
+        const S: i64 = 1_000_000_000;
+        if self.strobe_source == StrobeSource::Mark && !(1..=4).contains(&self.mark_input) {
+            return Err(RangeError {
+                key: "mark_input".into(),
+                message: format!("{} is outside 1..=4", self.mark_input),
+            });
+        }
+        let x = &self.exposure;
+        check_i64("exposure.frame_period_ns", x.frame_period_ns, 1, 10 * S)?;
+        check_i64("exposure.exposure_ns", x.exposure_ns, 0, 10 * S)?;
+        check_f64("exposure.mark_sigma_ns", x.mark_sigma_ns, 0.0, 1e9)?;
+        check_i64("max_extrapolation_ns", self.max_extrapolation_ns, 0, 10 * S)?;
+        check_i64("max_wait_ns", self.max_wait_ns, 1, 60 * S)?;
+        check_i64("pos_sigma_max_age_ns", self.pos_sigma_max_age_ns, 1, 3_600 * S)?;
+        for (key, v) in [
+            ("default_position_sigma_m", &self.default_position_sigma_m[..]),
+            ("default_attitude_sigma_deg", &self.default_attitude_sigma_deg[..]),
+            ("encoder_sigma_rad", &self.encoder_sigma_rad[..]),
+            ("boresight_sigma_deg", &self.boresight_sigma_deg[..]),
+            ("lever_arm_sigma_m", &self.lever_arm_sigma_m[..]),
+            ("zero_offset_sigma_deg", &self.zero_offset_sigma_deg[..]),
+        ] {
+            if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                return Err(RangeError {
+                    key: key.into(),
+                    message: format!("{x} is not a σ (a finite number ≥ 0)"),
+                });
+            }
+        }
+        if let Some(rho) = &self.mounting_correlation {
+            georef::chain::check_mounting_correlation(rho).map_err(|e| RangeError {
+                key: "mounting_correlation".into(),
+                message: e.to_string(),
+            })?;
+        }
+        check_f64("gimbal_accel_sigma_rps2", self.gimbal_accel_sigma_rps2, 0.0, 1e4)?;
+        // A million samples per stream is over an hour at 200 Hz.
+        check_usize("buffer_samples", self.buffer_samples, 2, 1_000_000)?;
+        check_i64("pos_time_tolerance_ns", self.pos_time_tolerance_ns, 0, 10 * S)?;
+        check_i64("pos_time_hold_ns", self.pos_time_hold_ns, 0, 3_600 * S)?;
+        check_f64("mark_tolerance_m", self.mark_tolerance_m, 0.0, 1e4)?;
+        check_f64("mark_tolerance_rad", self.mark_tolerance_rad, 0.0, std::f64::consts::PI)?;
+        check_f64("max_gimbal_rate_rad_s", self.max_gimbal_rate_rad_s, 1e-3, 100.0)
+    }
 }
 
 fn default_mark_input() -> u8 {

@@ -113,10 +113,7 @@ pub fn run(path: &Path) -> Result<(), RuntimeError> {
 }
 
 fn load_with_text(path: &Path) -> Result<(Config, String), ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let text = config::read_text(path)?;
     let c = config::parse_checked(&text, &path.display().to_string())?;
     Ok((c, text))
 }

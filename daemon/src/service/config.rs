@@ -24,7 +24,7 @@ use toml::de::{DeTable, DeValue};
 use podd_core::clock::envelope::EnvelopeConfig;
 use podd_core::clock::pps::PpsConfig;
 use podd_core::clock::sync_grid::SyncGridConfig;
-use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
+use podd_core::fusion::engine::{EngineConfig, FusionOptions};
 
 /// Default TCP port of the client socket (gpsd keeps 2947).
 pub const DEFAULT_TCP_PORT: u16 = 2948;
@@ -582,46 +582,41 @@ impl Config {
         }
         CameraModel::from_config(&self.camera)
             .map_err(|e| ("camera".to_string(), e.to_string()))?;
-        let e = &self.engine;
-        if e.strobe_source == StrobeSource::Mark && !(1..=4).contains(&e.mark_input) {
-            return Err(("engine.mark_input".into(), format!("{} is outside 1..=4", e.mark_input)));
+        georef::chain::KinematicChain::from_config(&self.geometry)
+            .map_err(|e| ("geometry".to_string(), e.to_string()))?;
+        let range = |prefix: &str, r: Result<(), podd_core::clock::RangeError>| {
+            r.map_err(|e| {
+                let e = e.within(prefix);
+                (e.key, e.message)
+            })
+        };
+        range("engine", self.engine.check())?;
+        range("clock.host_pps", self.clock.host_pps.check())?;
+        range("clock.envelope", self.clock.envelope.check())?;
+        range("clock.trigger_pps", self.clock.trigger_pps.check())?;
+        if let Some(r) = &self.clock.trigger_pps_reports {
+            range("clock.trigger_pps_reports", r.check())?;
         }
-        for (key, v) in [
-            ("engine.exposure.frame_period_ns", e.exposure.frame_period_ns),
-            ("engine.max_wait_ns", e.max_wait_ns),
-            ("engine.pos_sigma_max_age_ns", e.pos_sigma_max_age_ns),
-        ] {
-            if v <= 0 {
-                return Err((key.into(), format!("{v} must be > 0")));
-            }
+        if let Some(g) = &self.clock.sync_grid {
+            range("clock.sync_grid", g.check())?;
         }
-        for (key, v) in [
-            ("engine.exposure.exposure_ns", e.exposure.exposure_ns),
-            ("engine.max_extrapolation_ns", e.max_extrapolation_ns),
-        ] {
-            if v < 0 {
-                return Err((key.into(), format!("{v} must be ≥ 0")));
-            }
+        let rec = &self.recording;
+        // Each file is a whole MCAP (header, schemas, summary): smaller than 1 MiB would rotate
+        // several times a second.
+        if rec.rotate_bytes < 1 << 20 {
+            return Err((
+                "recording.rotate_bytes".into(),
+                format!("{} is below 1 MiB (1048576)", rec.rotate_bytes),
+            ));
         }
-        for (key, v) in [
-            ("engine.default_position_sigma_m", &e.default_position_sigma_m[..]),
-            ("engine.default_attitude_sigma_deg", &e.default_attitude_sigma_deg[..]),
-            ("engine.encoder_sigma_rad", &e.encoder_sigma_rad[..]),
-            ("engine.boresight_sigma_deg", &e.boresight_sigma_deg[..]),
-            ("engine.lever_arm_sigma_m", &e.lever_arm_sigma_m[..]),
-            ("engine.zero_offset_sigma_deg", &e.zero_offset_sigma_deg[..]),
-        ] {
-            if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-                return Err((key.into(), format!("{x} is not a σ (a finite number ≥ 0)")));
-            }
+        if rec.rotate_s == 0 {
+            return Err(("recording.rotate_s".into(), "must be ≥ 1 s".into()));
         }
-        if let Some(rho) = &e.mounting_correlation
-            && let Err(err) = georef::chain::check_mounting_correlation(rho)
-        {
-            return Err(("engine.mounting_correlation".into(), err.to_string()));
-        }
-        if e.buffer_samples < 2 {
-            return Err(("engine.buffer_samples".into(), "must be ≥ 2".into()));
+        if !(1..=1_000_000).contains(&self.outputs.client_queue) {
+            return Err((
+                "outputs.client_queue".into(),
+                format!("{} is outside 1 … 1000000", self.outputs.client_queue),
+            ));
         }
         if !(self.outputs.tpv_rate_hz.is_finite() && self.outputs.tpv_rate_hz >= 0.0) {
             return Err(("outputs.tpv_rate_hz".into(), "must be a number ≥ 0".into()));
@@ -701,30 +696,15 @@ impl Config {
                 format!("{} is outside 100 µs … 10 s (0 = no SYNC from podd)", c.sync_period_ns),
             ));
         }
-        if let Some(g) = &self.clock.sync_grid {
-            if !(100_000..=10_000_000_000).contains(&g.period_ns) {
-                return Err((
-                    "clock.sync_grid.period_ns".into(),
-                    format!("{} is outside 100 µs … 10 s", g.period_ns),
-                ));
-            }
-            if !(0..g.period_ns).contains(&g.phase_ns) {
-                return Err((
-                    "clock.sync_grid.phase_ns".into(),
-                    format!("{} is outside 0 … period_ns", g.phase_ns),
-                ));
-            }
-            if self.devices.can.as_ref().is_some_and(|c| c.sync_period_ns != 0) {
-                return Err((
-                    "clock.sync_grid".into(),
-                    "podd produces SYNC (devices.can.sync_period_ns): its SYNCs follow the \
-                     host's timer, not a GPS grid"
-                        .into(),
-                ));
-            }
-        }
-        if self.outputs.client_queue == 0 {
-            return Err(("outputs.client_queue".into(), "must be ≥ 1".into()));
+        if self.clock.sync_grid.is_some()
+            && self.devices.can.as_ref().is_some_and(|c| c.sync_period_ns != 0)
+        {
+            return Err((
+                "clock.sync_grid".into(),
+                "podd produces SYNC (devices.can.sync_period_ns): its SYNCs follow the \
+                 host's timer, not a GPS grid"
+                    .into(),
+            ));
         }
         Ok(())
     }
@@ -759,11 +739,25 @@ pub enum ConfigError {
 
 /// Reads and validates a configuration file, and the files it names ([`parse_checked`]).
 pub fn load(path: &Path) -> Result<Config, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let text = read_text(path)?;
     parse_checked(&text, &path.display().to_string())
+}
+
+/// Most bytes a configuration file may have: the annotated example is ~15 KB, and
+/// `--config /dev/zero` must not read until memory runs out.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// A configuration file's text: at most [`MAX_CONFIG_BYTES`], UTF-8.
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let io = |message: String| ConfigError::Io { path: path.display().to_string(), message };
+    let f = std::fs::File::open(path).map_err(|e| io(e.to_string()))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_CONFIG_BYTES + 1).read_to_end(&mut bytes).map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(io(format!("larger than {MAX_CONFIG_BYTES} bytes: not a configuration file")));
+    }
+    String::from_utf8(bytes).map_err(|e| io(format!("not UTF-8: {e}")))
 }
 
 /// [`parse`], then reads the files the configuration names for the daemon — the `[target]`

@@ -11,9 +11,11 @@ use std::collections::VecDeque;
 use std::path::PathBuf;
 
 use georef::camera::CameraModel;
+use georef::chain::CameraPose;
 use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
 use georef::surface::{
-    EGM96_SIGMA_M, EllipsoidHeight, SurfaceError, SurfaceKind, TargetSurface, intersect_surface,
+    EGM96_SIGMA_M, EllipsoidHeight, SurfaceError, SurfaceHit, SurfaceKind, TargetSurface,
+    intersect_surface,
 };
 use nalgebra::Unit;
 use serde::{Deserialize, Serialize};
@@ -224,6 +226,23 @@ pub enum LocateError {
     },
 }
 
+/// Where the ray of pixel (`u_px`, `v_px`) from the camera at `pose` meets `surface`
+/// ([`intersect_surface`]): the point `?LOCATE`, the KLV frame centre and corners and the map
+/// footprints all take, so that they agree on every surface. (No check that the pixel is on the
+/// sensor: the footprint corners are its outer edges.)
+pub fn pixel_on_surface(
+    camera: &CameraModel,
+    pose: &CameraPose,
+    surface: &dyn TargetSurface,
+    u_px: f64,
+    v_px: f64,
+) -> Result<SurfaceHit, LocateError> {
+    let ray_cam =
+        camera.pixel_to_ray_cam(u_px, v_px).map_err(georef::intersect::IntersectError::from)?;
+    let dir = Unit::new_unchecked(pose.ecef_from_cam * ray_cam.into_inner());
+    Ok(intersect_surface(&Ellipsoid::WGS84, &pose.position_ecef_m, &dir, surface)?)
+}
+
 /// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on `surface` (a pixel σ of
 /// `pixel_sigma_px`).
 ///
@@ -250,10 +269,7 @@ pub fn locate(
     let ell = Ellipsoid::WGS84;
     let pose = eo.camera_pose();
     let cov = eo.covariance_matrix();
-    let ray_cam =
-        camera.pixel_to_ray_cam(u_px, v_px).map_err(georef::intersect::IntersectError::from)?;
-    let dir = Unit::new_unchecked(pose.ecef_from_cam * ray_cam.into_inner());
-    let hit = intersect_surface(&ell, &pose.position_ecef_m, &dir, surface)?;
+    let hit = pixel_on_surface(camera, &pose, surface, u_px, v_px)?;
     let p = locate_with_covariance(
         &ell,
         camera,

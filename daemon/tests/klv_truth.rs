@@ -122,6 +122,7 @@ fn run(name: &str, duration_s: i64) -> Figures {
     let ctx = PacketContext {
         camera: &cfg.camera,
         target: &target,
+        surface: &target.ellipsoid(),
         names: &names,
         geoid_undulation_m: Some(s.site.geoid_undulation_m),
     };
@@ -329,6 +330,7 @@ fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
     let ctx = PacketContext {
         camera: &cfg.camera,
         target: &target,
+        surface: &target.ellipsoid(),
         names: &names,
         geoid_undulation_m: None,
     };

@@ -4,7 +4,9 @@
 //! and its ellipsoidal height equals the geoid height PROJ (pyproj, `+proj=vgridshift` on the
 //! same grid — an independent reader and interpolator) gives at the TARGET's own latitude and
 //! longitude, plus the configured tide, within 1 mm (the surface iteration stops at 0.1 mm; the
-//! σ is 1 m). The recording replays the TARGETs bit for bit (replay reloads the grid).
+//! σ is 1 m). The recording replays the TARGETs and the KLV bit for bit (replay reloads the
+//! grid). The footprints are on the same surface: the exported KLV frame centres (tag 78) and
+//! GeoJSON footprint corners sit on PROJ's geoid + tide at their own latitude/longitude.
 //!
 //! Needs python3 with pyproj (requirements-test.txt). Without the grid the test prints why and
 //! passes, except under CI (`CI` set), where `.ci/run` installs `proj-data`.
@@ -145,4 +147,87 @@ fn sea_level_targets_sit_on_proj_geoid_plus_tide() {
         "{:?}",
         report.target
     );
+    // The recorded KLV (frame centres and corners on the sea) replays bit for bit too.
+    let klv = report.klv.as_ref().expect("a /klv channel");
+    assert!(klv.recorded >= 40 && klv.identical(), "{klv:?}");
+    footprints_on_the_sea(d);
+}
+
+/// The KLV frame centres (tag 78, HAE) and the GeoJSON footprint corners of the recording,
+/// exported by podctl, sit on PROJ's geoid + tide at their own latitude/longitude. The KLV is
+/// parsed here in Python from ST 0601 itself (UL key, BER lengths, BER-OID tags; tags 23/24
+/// int32 over ±90°/±180°, tag 78 uint16 over −900..19000 m), independent of podd's encoder.
+/// Tolerances: GeoJSON heights are rounded to 1 mm, positions to 1e-9°, so 2 mm; tag 78 has a
+/// step of 19900/65535 = 0.304 m (half: 0.152 m) and tags 23/24 ~5 mm (× the geoid slope,
+/// < 1e-4: nothing), so 0.16 m — against σ = 1.04 m. The old constant height (the rig's 50 m)
+/// is 60 m away.
+fn footprints_on_the_sea(d: &Path) {
+    let rec = d.join("recordings");
+    let export = |format: &str, out: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
+            .args(["export", "--format", format])
+            .arg(&rec)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "podctl export {format}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    let (gj, kl) = (d.join("map.geojson"), d.join("frames.klv"));
+    export("geojson", &gj);
+    export("klv", &kl);
+    let script = format!(
+        "import json, sys\nfrom pyproj import Transformer\n\
+         t = Transformer.from_pipeline('+proj=pipeline +step +proj=unitconvert +xy_in=deg \
+         +xy_out=rad +step +proj=vgridshift +grids={GRID} +multiplier=1')\n\
+         N = lambda lat, lon: t.transform(lon, lat, 0.0, errcheck=True)[2]\n\
+         fc = json.load(open(sys.argv[1]))['features']\n\
+         corners = [(p[1], p[0], p[2], N(p[1], p[0])) for f in fc \
+         if f['properties']['kind'] == 'footprint' \
+         and f['properties']['surface'] == 'sea-level' \
+         for p in f['geometry']['coordinates'][0][:-1]]\n\
+         data = open(sys.argv[2], 'rb').read()\n\
+         KEY = bytes.fromhex('060e2b34020b01010e01030101000000')\n\
+         def ber(b, i):\n    n = b[i]\n    if n < 128: return n, i + 1\n    \
+         k = n & 127\n    return int.from_bytes(b[i + 1:i + 1 + k], 'big'), i + 1 + k\n\
+         def oid(b, i):\n    v = 0\n    while True:\n        v = v * 128 + (b[i] & 127)\n        \
+         i += 1\n        if b[i - 1] < 128: return v, i\n\
+         centres = []\ni = 0\n\
+         while i < len(data):\n    assert data[i:i + 16] == KEY, i\n    \
+         n, j = ber(data, i + 16)\n    end = j + n\n    tags = {{}}\n    \
+         while j < end:\n        tag, j = oid(data, j)\n        l, j = ber(data, j)\n        \
+         tags[tag] = data[j:j + l]\n        j += l\n    i = end\n    \
+         if 78 in tags:\n        \
+         lat = int.from_bytes(tags[23], 'big', signed=True) * 90 / (2**31 - 1)\n        \
+         lon = int.from_bytes(tags[24], 'big', signed=True) * 180 / (2**31 - 1)\n        \
+         h = int.from_bytes(tags[78], 'big') * 19900 / 65535 - 900\n        \
+         centres.append((lat, lon, h, N(lat, lon)))\n\
+         print(json.dumps({{'corners': corners, 'centres': centres}}))\n"
+    );
+    let out = Command::new("python3").args(["-c", &script]).arg(&gj).arg(&kl).output().unwrap();
+    assert!(out.status.success(), "python: {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let check = |name: &str, tol_m: f64| {
+        let pts = v[name].as_array().unwrap();
+        let mut worst = 0.0f64;
+        for p in pts {
+            let (h, n) = (p[2].as_f64().unwrap(), p[3].as_f64().unwrap());
+            assert!(
+                (h - (n + TIDE_M)).abs() < tol_m,
+                "{name} {p}: h {h} vs N + tide {}",
+                n + TIDE_M
+            );
+            assert!((h - 50.0).abs() > 40.0, "{name} {p}: on the old constant height");
+            worst = worst.max((h - (n + TIDE_M)).abs());
+        }
+        eprintln!("{} {name}: max |h − (N_PROJ + tide)| {worst:.2e} m", pts.len());
+        pts.len()
+    };
+    // Every one of the ≥ 40 EOs has a footprint (the crane camera looks down) and a centre.
+    assert!(check("corners", 2e-3) >= 4 * 40);
+    assert!(check("centres", 0.16) >= 40);
 }

@@ -4,13 +4,17 @@
 //!
 //! The packets need the camera, the `[target]` surface and the `[outputs.klv]` names: they come
 //! from the recording's own configuration (`podd.config` metadata), so a recording without one
-//! cannot be exported this way. A recording carries no geoid model, so the MSL tags (15 sensor
+//! cannot be exported this way. Frame centre and corners lie on the recorded `[target]` surface:
+//! for `surface = "sea-level"` its geoid grid is read again from the recorded path (an error
+//! when it is gone). A recording carries no geoid model of the POS, so the MSL tags (15 sensor
 //! true altitude, 25 frame centre elevation) are left out; the ellipsoid heights (75, 78) are
 //! there.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use georef::camera::CameraModel;
+use georef::surface::TargetSurface;
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::TargetConfig;
 
@@ -30,8 +34,10 @@ pub struct KlvSource {
     pub eos: Vec<ExposureEo>,
     /// The recorded camera.
     pub camera: CameraModel,
-    /// The recorded `[target]` surface.
+    /// The recorded `[target]` σ's.
     pub target: TargetConfig,
+    /// The recorded `[target]` surface (its grid loaded).
+    pub surface: Arc<dyn TargetSurface>,
     /// The recorded `[outputs.klv]` names.
     pub names: KlvOutput,
 }
@@ -57,7 +63,9 @@ impl KlvSource {
                     .map_err(|e| ExportError::Read(format!("/eo message: {e}")))?,
             );
         }
-        Ok(Self { eos, camera, target: cfg.target, names: cfg.outputs.klv })
+        let surface = crate::service::config::target_surface(&cfg.target)
+            .map_err(|e| ExportError::Read(format!("recorded target.geoid_grid: {e}")))?;
+        Ok(Self { eos, camera, target: cfg.target, surface, names: cfg.outputs.klv })
     }
 
     /// The packets, one per exported EO: `(mid-exposure GPS ns, ST 0601 packet)`, degraded EOs
@@ -66,6 +74,7 @@ impl KlvSource {
         let ctx = PacketContext {
             camera: &self.camera,
             target: &self.target,
+            surface: &*self.surface,
             names: &self.names,
             geoid_undulation_m: None,
         };

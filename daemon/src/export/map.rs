@@ -6,7 +6,9 @@
 //!   image name, GPS time and position σ as properties;
 //! * **image footprints** — a Polygon per exported EO: the four outer corners of the sensor
 //!   (pixel edges at −0.5 and size − 0.5) located on the `[target]` surface of the recording's
-//!   configuration with georef's [`locate_pixel`], the same intersection `?LOCATE` uses. Needs
+//!   configuration (constant ellipsoidal height, or sea level = geoid + tide on the recorded
+//!   grid) with [`pixel_on_surface`], the same intersection `?LOCATE` uses; property `surface`
+//!   names it (`surface_height_m` is the constant height, `null` for other surfaces). Needs
 //!   the camera and `[target]` of the recorded configuration; without them no footprints;
 //! * **located targets** — a Point per `/target` message of the recording, and its
 //!   **95 % horizontal error ellipse**: a 72-vertex polygon of the ellipse `xᵀ C⁻¹ x = 5.991`
@@ -14,7 +16,7 @@
 //!   north/east covariance. C is the target's recorded covariance (`cov_neu_m2`); for
 //!   recordings made before targets carried it, the full covariance of georef's
 //!   [`locate_with_covariance`] re-run for the request (its EO from the recording, the
-//!   recorded camera and `[target]`) when that reproduces the recorded point within 1 mm;
+//!   recorded camera and `[target]` surface) when that reproduces the recorded point within 1 mm;
 //!   otherwise the recorded north/east σ's with no correlation (property `covariance`
 //!   says which: `"full"` or `"diagonal"`).
 //!
@@ -26,12 +28,14 @@
 //! heights are carried in ExtendedData.
 
 use std::fmt::Write as _;
+use std::sync::Arc;
 
 use georef::attitude::ecef_from_ned;
 use georef::camera::CameraModel;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel, locate_with_covariance};
+use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
+use georef::surface::{SurfaceKind, TargetSurface};
 use nalgebra::{Matrix2, SMatrix, Vector3};
-use podd_core::locate::{Target, TargetConfig};
+use podd_core::locate::{Target, TargetConfig, pixel_on_surface};
 use protocols::novatel::header::WEEK_NS;
 use serde_json::{Value, json};
 
@@ -46,16 +50,25 @@ pub const ELLIPSE_VERTICES: usize = 72;
 
 /// The surface footprints and target covariances are computed on: the recorded camera and
 /// `[target]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Surface {
     /// Interior orientation.
     pub camera: CameraModel,
-    /// Surface height and σ's.
+    /// The `[target]` σ's.
     pub target: TargetConfig,
+    /// The `[target]` surface (its grid loaded: [`crate::service::config::target_surface`]).
+    pub surface: Arc<dyn TargetSurface>,
+}
+
+impl Surface {
+    /// The constant height of an ellipsoid-height surface (`None` for other surfaces).
+    fn constant_height_m(&self) -> Option<f64> {
+        (self.surface.kind() == SurfaceKind::Ellipsoid).then_some(self.target.height_m)
+    }
 }
 
 /// What a map export draws.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct MapData {
     /// Exposures (all, degraded included; [`ExportOptions::include_degraded`] filters).
     pub eos: Vec<ExportEo>,
@@ -112,8 +125,8 @@ pub fn footprint(eo: &ExportEo, surface: &Surface) -> Option<Vec<[f64; 3]>> {
     let pose = eo.pose();
     let mut ring = Vec::with_capacity(5);
     for (u, v) in [(-0.5, -0.5), (w, -0.5), (w, h), (-0.5, h)] {
-        let p = locate_pixel(&Ellipsoid::WGS84, c, &pose, u, v, surface.target.height_m).ok()?;
-        ring.push(geodetic_deg(&p));
+        let hit = pixel_on_surface(c, &pose, &*surface.surface, u, v).ok()?;
+        ring.push(geodetic_deg(&hit.point_ecef_m));
     }
     Some(close_ccw(ring))
 }
@@ -159,6 +172,7 @@ pub fn target_ellipse(t: &Target, eos: &[ExportEo], surface: Option<&Surface>) -
     let full = surface.and_then(|s| {
         let eo = eos.iter().rev().find(|e| e.frame == t.frame)?;
         let cov = SMatrix::<f64, 6, 6>::from_fn(|r, c| eo.covariance[r][c]);
+        let hit = pixel_on_surface(&s.camera, &eo.pose(), &*s.surface, t.u, t.v).ok()?;
         let p = locate_with_covariance(
             &Ellipsoid::WGS84,
             &s.camera,
@@ -167,8 +181,8 @@ pub fn target_ellipse(t: &Target, eos: &[ExportEo], surface: Option<&Surface>) -
             t.u,
             t.v,
             s.target.pixel_sigma_px,
-            s.target.height_m,
-            s.target.height_sigma_m,
+            hit.surface.height_m,
+            hit.surface.sigma_m,
         )
         .ok()?;
         ((p.point_ecef_m - centre).norm() < 1e-3)
@@ -239,7 +253,8 @@ pub fn geojson(d: &MapData, opts: &ExportOptions) -> Result<String, ExportError>
                 "properties": {
                     "kind": "footprint", "frame": e.frame, "image": image,
                     "mid_gps_ns": e.mid_gps_ns,
-                    "surface_height_m": d.surface.as_ref().map(|s| s.target.height_m),
+                    "surface": d.surface.as_ref().map(|s| s.surface.kind().name()),
+                    "surface_height_m": d.surface.as_ref().and_then(Surface::constant_height_m),
                     "degraded": e.degraded,
                 },
             }));
@@ -378,13 +393,14 @@ pub fn kml(d: &MapData, opts: &ExportOptions) -> Result<String, ExportError> {
                     "<Placemark><name>{}</name><styleUrl>#footprint</styleUrl>",
                     xml_escape(&image_name(&opts.image_name, e.frame))
                 );
-                kml_data(
-                    &mut s,
-                    &[
-                        ("frame", e.frame.to_string()),
-                        ("surface_height_m", format!("{:.3}", surface.target.height_m)),
-                    ],
-                );
+                let mut fields = vec![
+                    ("frame", e.frame.to_string()),
+                    ("surface", surface.surface.kind().name().to_string()),
+                ];
+                if let Some(h) = surface.constant_height_m() {
+                    fields.push(("surface_height_m", format!("{h:.3}")));
+                }
+                kml_data(&mut s, &fields);
                 kml_polygon(&mut s, &ring);
                 s.push_str("</Placemark>\n");
             }

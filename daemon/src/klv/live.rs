@@ -10,7 +10,10 @@
 //!   GNSS receiver's GGA geoid, which TPV falls back to, is not used: it is not a pipeline
 //!   output, so a replay could not reproduce it.)
 
+use std::sync::Arc;
+
 use georef::camera::CameraModel;
+use georef::surface::TargetSurface;
 use podd_core::locate::TargetConfig;
 use podd_core::pipeline::Output;
 
@@ -31,14 +34,21 @@ pub struct KlvPacket {
 pub struct KlvStream {
     camera: CameraModel,
     target: TargetConfig,
+    surface: Arc<dyn TargetSurface>,
     names: KlvOutput,
     undulation_m: Option<f64>,
 }
 
 impl KlvStream {
-    /// A stream for this camera, `[target]` surface and `[outputs.klv]` settings.
-    pub fn new(camera: CameraModel, target: TargetConfig, names: KlvOutput) -> Self {
-        Self { camera, target, names, undulation_m: None }
+    /// A stream for this camera, `[target]` σ's and surface (its grid loaded:
+    /// [`crate::service::config::target_surface`]) and `[outputs.klv]` settings.
+    pub fn new(
+        camera: CameraModel,
+        target: TargetConfig,
+        surface: Arc<dyn TargetSurface>,
+        names: KlvOutput,
+    ) -> Self {
+        Self { camera, target, surface, names, undulation_m: None }
     }
 
     /// The packet of one output: `Some` for an EO (not degraded, or `include_degraded`);
@@ -58,6 +68,7 @@ impl KlvStream {
                 let ctx = PacketContext {
                     camera: &self.camera,
                     target: &self.target,
+                    surface: &*self.surface,
                     names: &self.names,
                     geoid_undulation_m: self.undulation_m,
                 };

@@ -36,13 +36,15 @@
 //! * **Frame centre** (23, 24, 78; 25 when the undulation is known) and **corners** (full tags
 //!   82–89, corner 1 upper left, then upper right, lower right, lower left): the image centre
 //!   pixel and the sensor's outer pixel corners (pixel edges at −0.5 and size − 0.5) located on
-//!   the `[target]` surface with georef's rigorous [`locate_pixel`] from the EO's camera pose —
-//!   the same intersection as `?LOCATE`. A ray that misses the surface leaves its tags out.
+//!   the configured `[target]` surface (constant ellipsoidal height or sea level = geoid +
+//!   tide) from the EO's camera pose with [`pixel_on_surface`] — the same intersection as
+//!   `?LOCATE`. A ray that misses the surface (or lands where the surface has no height) leaves
+//!   its tags out.
 //! * **Slant range** (21): camera to frame centre.
 //! * **Target location** (40, 41; 42 when the undulation is known, as MSL) = the crosshair =
 //!   the frame centre, with its error estimates from georef's `locate_with_covariance` (the
-//!   EO's 6×6 pose covariance, `[target] pixel_sigma_px` and `height_sigma_m`, the same
-//!   propagation as TARGET): **CE90** (45) is the radius of the circle about the located point
+//!   EO's 6×6 pose covariance, `[target] pixel_sigma_px` and the surface's height σ at the frame
+//!   centre, the same propagation as TARGET): **CE90** (45) is the radius of the circle about the located point
 //!   that holds 90 % of the horizontal error distribution N(0, C), C the north/east 2×2 block —
 //!   computed for the ellipse ([`ce90_m`]), not as 2.146 σ of a circular one; **LE90** (46) is
 //!   1.6449 σ_up (the two-sided 90 % point of a normal). Both saturate at the tags' 4095 m.
@@ -50,10 +52,11 @@
 
 use georef::attitude::{body_to_local, ecef_from_ned};
 use georef::camera::CameraModel;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel, locate_with_covariance};
+use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
+use georef::surface::TargetSurface;
 use nalgebra::{Matrix2, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use podd_core::fusion::engine::ExposureEo;
-use podd_core::locate::TargetConfig;
+use podd_core::locate::{TargetConfig, pixel_on_surface};
 use protocols::klv::st0102::SecurityLocalSet;
 use protocols::klv::st0601::{UAS_LS_VERSION, UasDatalink};
 
@@ -149,8 +152,11 @@ pub fn frame_pixels(camera: &CameraModel) -> [[f64; 2]; 5] {
 pub struct PacketContext<'a> {
     /// The camera's interior orientation.
     pub camera: &'a CameraModel,
-    /// The surface frame centre and corners are located on (`[target] height_m`).
+    /// The `[target]` σ's (`pixel_sigma_px`).
     pub target: &'a TargetConfig,
+    /// The `[target]` surface frame centre and corners are located on (the one `?LOCATE`
+    /// uses: [`podd_core::locate::pixel_on_surface`]).
+    pub surface: &'a dyn TargetSurface,
     /// The `[outputs.klv]` names.
     pub names: &'a KlvOutput,
     /// Geoid undulation N (m) at the sensor, when known (the POS's): enables the MSL tags 15, 25.
@@ -230,11 +236,12 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
     // Frame centre and corners on the target surface.
     let px = frame_pixels(c);
     let on_surface = |u: f64, v: f64| {
-        locate_pixel(&ell, c, &pose, u, v, ctx.target.height_m)
+        pixel_on_surface(c, &pose, ctx.surface, u, v)
             .ok()
-            .map(|q| (q, ecef_to_geodetic(&ell, &q)))
+            .map(|hit| (hit, ecef_to_geodetic(&ell, &hit.point_ecef_m)))
     };
-    if let Some((q, (flat, flon, fh))) = on_surface(px[0][0], px[0][1]) {
+    if let Some((hit, (flat, flon, fh))) = on_surface(px[0][0], px[0][1]) {
+        let q = hit.point_ecef_m;
         p.frame_center_latitude_deg = Some(flat.to_degrees());
         p.frame_center_longitude_deg = Some(flon.to_degrees());
         p.frame_center_hae_m = Some(fh);
@@ -252,8 +259,8 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
             px[0][0],
             px[0][1],
             ctx.target.pixel_sigma_px,
-            ctx.target.height_m,
-            ctx.target.height_sigma_m,
+            hit.surface.height_m,
+            hit.surface.sigma_m,
         ) {
             let cv = lp.covariance_ned_m2;
             let h = Matrix2::new(cv[(0, 0)], cv[(0, 1)], cv[(1, 0)], cv[(1, 1)]);

@@ -233,13 +233,16 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
 pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
     let (messages, report, recorded_config) = read_all(files)?;
     let target = recorded_config.as_ref().map(|c| c.target.clone());
-    let klv = recorded_config.as_ref().map(|c| klv_stream(c, cfg));
+    let klv = recorded_config.as_ref().map(|c| klv_stream(c, cfg)).transpose()?;
     run(messages, report, cfg, target.as_ref(), klv)
 }
 
-/// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's).
-fn klv_stream(config: &Config, cfg: &PipelineConfig) -> KlvStream {
-    KlvStream::new(cfg.camera, config.target.clone(), config.outputs.klv.clone())
+/// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's;
+/// the `[target]` surface with its grid read again, as `?LOCATE`'s replay does).
+fn klv_stream(config: &Config, cfg: &PipelineConfig) -> Result<KlvStream, ReplayError> {
+    let surface = crate::service::config::target_surface(&config.target)
+        .map_err(|e| ReplayError::Config(format!("target.geoid_grid: {e}")))?;
+    Ok(KlvStream::new(cfg.camera, config.target.clone(), surface, config.outputs.klv.clone()))
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline
@@ -450,7 +453,7 @@ fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError
     })?;
     let cfg = crate::service::pipeline_config::from_config(&config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
-    let klv = klv_stream(&config, &cfg);
+    let klv = klv_stream(&config, &cfg)?;
     run(messages, report, &cfg, Some(&config.target), Some(klv))
 }
 
@@ -464,7 +467,7 @@ pub fn replay_files_with_config(
     let (messages, report, _) = read_all(files)?;
     let cfg = crate::service::pipeline_config::from_config(config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
-    let klv = klv_stream(config, &cfg);
+    let klv = klv_stream(config, &cfg)?;
     run(messages, report, &cfg, Some(&config.target), Some(klv))
 }
 

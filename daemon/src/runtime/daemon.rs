@@ -133,9 +133,13 @@ enum Fusion {
     },
 }
 
-/// The KLV stream of a configuration.
-fn klv_stream(config: &Config, camera: &georef::camera::CameraModel) -> KlvStream {
-    KlvStream::new(*camera, config.target.clone(), config.outputs.klv.clone())
+/// The KLV stream of a configuration (reads its `[target]` surface's grid).
+fn klv_stream(
+    config: &Config,
+    camera: &georef::camera::CameraModel,
+) -> Result<KlvStream, RuntimeError> {
+    let surface = crate::service::config::target_surface(&config.target)?;
+    Ok(KlvStream::new(*camera, config.target.clone(), surface, config.outputs.klv.clone()))
 }
 
 impl Fusion {
@@ -143,11 +147,10 @@ impl Fusion {
         let pod = crate::service::pipeline_config::from_config(config)?;
         let pipeline = Pipeline::new(&pod)?;
         if !config.recording.enabled {
-            let klv = config
-                .outputs
-                .klv
-                .has_destination()
-                .then(|| Box::new(klv_stream(config, &pod.camera)));
+            let klv = match config.outputs.klv.has_destination() {
+                true => Some(Box::new(klv_stream(config, &pod.camera)?)),
+                false => None,
+            };
             return Ok(Fusion::Plain {
                 pipeline: Box::new(pipeline),
                 out: Vec::new(),
@@ -170,7 +173,7 @@ impl Fusion {
         rc.metadata.insert(CONFIG_SOURCE_KEY.into(), text.to_string());
         let recorder = Recorder::create(rc)?;
         let rp =
-            RecordingPipeline::new(pipeline, recorder).with_klv(klv_stream(config, &pod.camera));
+            RecordingPipeline::new(pipeline, recorder).with_klv(klv_stream(config, &pod.camera)?);
         Ok(Fusion::Recording(Box::new(rp)))
     }
 
@@ -180,7 +183,7 @@ impl Fusion {
         if let Fusion::Plain { klv, .. } = self {
             *klv = if config.outputs.klv.has_destination() {
                 let pod = crate::service::pipeline_config::from_config(config)?;
-                Some(Box::new(klv_stream(config, &pod.camera)))
+                Some(Box::new(klv_stream(config, &pod.camera)?))
             } else {
                 None
             };

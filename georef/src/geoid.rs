@@ -223,6 +223,11 @@ impl GeoidGrid {
             .then(|| self.values_m[row * self.columns + column])
     }
 
+    /// Whether a node value is valid (not the grid's nodata).
+    pub fn is_valid(&self, value: f32) -> bool {
+        self.nodata.valid(value)
+    }
+
     /// The geoid undulation `N` (geoid above the ellipsoid, m) at geodetic latitude/longitude
     /// (rad), interpolated as PROJ's `vgridshift` (see the module documentation).
     pub fn undulation_m(&self, lat_rad: f64, lon_rad: f64) -> Result<f64, GeoidError> {

@@ -18,6 +18,7 @@ pub mod attitude;
 pub mod camera;
 pub mod chain;
 pub mod collinearity;
+pub mod dem;
 pub mod ecef;
 pub mod ellipsoid;
 pub mod geoid;

@@ -37,14 +37,17 @@ pub enum SurfaceKind {
     Ellipsoid,
     /// Geoid plus tide ([`SeaLevel`]).
     SeaLevel,
+    /// A DEM ([`crate::dem::Terrain`]).
+    Terrain,
 }
 
 impl SurfaceKind {
-    /// The configuration spelling (`"ellipsoid"`, `"sea-level"`).
+    /// The configuration spelling (`"ellipsoid"`, `"sea-level"`, `"terrain"`).
     pub fn name(self) -> &'static str {
         match self {
             SurfaceKind::Ellipsoid => "ellipsoid",
             SurfaceKind::SeaLevel => "sea-level",
+            SurfaceKind::Terrain => "terrain",
         }
     }
 }
@@ -67,6 +70,9 @@ pub enum SurfaceError {
     /// The ray does not reach the surface's height.
     #[error(transparent)]
     Intersect(#[from] IntersectError),
+    /// The DEM has no height where it is needed (a void, or the ray leaves the DEM first).
+    #[error("terrain: {0}")]
+    Terrain(String),
     /// The height iteration did not settle (a surface too steep for the ray's incidence).
     #[error("surface intersection did not converge in {steps} steps (last change {change_m} m)")]
     NotConverged {
@@ -83,6 +89,20 @@ pub trait TargetSurface: std::fmt::Debug + Send + Sync {
     fn kind(&self) -> SurfaceKind;
     /// The surface's ellipsoidal height and σ at geodetic latitude/longitude (rad).
     fn height_at(&self, lat_rad: f64, lon_rad: f64) -> Result<SurfaceHeight, SurfaceError>;
+    /// Where the ray `origin + t·dir` (`t > 0`, `dir` unit, ECEF) first meets the surface
+    /// raised by `offset_m` (0 for the surface itself; the covariance propagation
+    /// [`locate_on_surface_with_covariance`] shifts it by its height step). The default is the
+    /// fixed-point iteration [`intersect_fixed_point`], right for surfaces that are nearly
+    /// flat at the ray's scale (a constant height, the geoid); a DEM marches along the ray.
+    fn intersect(
+        &self,
+        ell: &Ellipsoid,
+        origin: &Vector3<f64>,
+        dir: &Unit<Vector3<f64>>,
+        offset_m: f64,
+    ) -> Result<SurfaceHit, SurfaceError> {
+        intersect_fixed_point(ell, origin, dir, self, offset_m)
+    }
 }
 
 /// A constant ellipsoidal height.
@@ -160,22 +180,38 @@ pub const MAX_SURFACE_STEPS: usize = 12;
 /// intersections (the last confirms; georef's `geoid_pyproj` test counts them on EGM96); a
 /// nadir ray or a constant height takes one. A surface so steep that the factor reaches 1 does not converge:
 /// [`SurfaceError::NotConverged`] after [`MAX_SURFACE_STEPS`].
+///
+/// This is the trait's default [`TargetSurface::intersect`]; [`intersect_surface`] calls the
+/// surface's own method (a DEM ray-marches instead).
 pub fn intersect_surface(
     ell: &Ellipsoid,
     origin: &Vector3<f64>,
     dir: &Unit<Vector3<f64>>,
     surface: &dyn TargetSurface,
 ) -> Result<SurfaceHit, SurfaceError> {
+    surface.intersect(ell, origin, dir, 0.0)
+}
+
+/// The fixed-point iteration of [`intersect_surface`] on `surface` raised by `offset_m`.
+pub fn intersect_fixed_point<S: TargetSurface + ?Sized>(
+    ell: &Ellipsoid,
+    origin: &Vector3<f64>,
+    dir: &Unit<Vector3<f64>>,
+    surface: &S,
+    offset_m: f64,
+) -> Result<SurfaceHit, SurfaceError> {
+    let raised = |lat: f64, lon: f64| {
+        surface.height_at(lat, lon).map(|s| SurfaceHeight { height_m: s.height_m + offset_m, ..s })
+    };
     let (lat0, lon0, _) = ecef_to_geodetic(ell, origin);
     // Below the ray origin, or (a regional grid that does not reach under the camera) the
     // ellipsoid, for a first guess: the first step's evaluation at the hit decides.
-    let mut s =
-        surface.height_at(lat0, lon0).unwrap_or(SurfaceHeight { height_m: 0.0, sigma_m: 0.0 });
+    let mut s = raised(lat0, lon0).unwrap_or(SurfaceHeight { height_m: offset_m, sigma_m: 0.0 });
     let mut change_m = f64::INFINITY;
     for steps in 1..=MAX_SURFACE_STEPS {
         let p = intersect_height(ell, origin, dir, s.height_m)?;
         let (lat, lon, _) = ecef_to_geodetic(ell, &p);
-        let next = surface.height_at(lat, lon)?;
+        let next = raised(lat, lon)?;
         change_m = next.height_m - s.height_m;
         if change_m.abs() <= SURFACE_TOLERANCE_M {
             return Ok(SurfaceHit { point_ecef_m: p, surface: next, steps });
@@ -183,6 +219,86 @@ pub fn intersect_surface(
         s = next;
     }
     Err(SurfaceError::NotConverged { steps: MAX_SURFACE_STEPS, change_m })
+}
+
+/// [`locate_on_surface_with_covariance`]'s finite-difference steps: camera position N/E/D (m),
+/// attitude about N/E/D (rad), pixel u/v (px), surface height (m) — those of
+/// `intersect::locate_with_covariance`.
+const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-2];
+
+/// Pixel (`u_px`, `v_px`) located on `surface` with its covariance: like
+/// `intersect::locate_with_covariance`, but every evaluation of the Jacobian is the surface's
+/// own intersection ([`TargetSurface::intersect`]), the height error being a vertical shift of
+/// the whole surface by its σ. On a slope that shift moves the point along the ray, so the
+/// height σ enters the horizontal covariance through the local surface normal: for a plane of
+/// gradient ∇h and a ray of unit direction d, δx = d·δh/(d_up − ∇h·d_horizontal), not just δh
+/// up. The pose covariance (6×6, NED position then attitude, of the camera at the ray origin)
+/// and the pixel σ are propagated the same way. Returns the hit and the located point with its
+/// NED covariance.
+#[allow(clippy::too_many_arguments)]
+pub fn locate_on_surface_with_covariance(
+    ell: &Ellipsoid,
+    camera: &crate::camera::CameraModel,
+    pose: &crate::chain::CameraPose,
+    pose_covariance: &nalgebra::SMatrix<f64, 6, 6>,
+    u_px: f64,
+    v_px: f64,
+    pixel_sigma_px: f64,
+    surface: &dyn TargetSurface,
+) -> Result<(SurfaceHit, crate::intersect::LocatedPoint), SurfaceError> {
+    use crate::attitude::ecef_from_ned;
+    let ray = |p: &crate::chain::CameraPose, u: f64, v: f64| -> Result<_, SurfaceError> {
+        let r = camera.pixel_to_ray_cam(u, v).map_err(IntersectError::from)?;
+        Ok(Unit::new_unchecked(p.ecef_from_cam * r.into_inner()))
+    };
+    let hit = surface.intersect(ell, &pose.position_ecef_m, &ray(pose, u_px, v_px)?, 0.0)?;
+    let (lat0, lon0, _) = ecef_to_geodetic(ell, &pose.position_ecef_m);
+    let ecef_from_ned0 = ecef_from_ned(lat0, lon0);
+    let (lat, lon, _) = ecef_to_geodetic(ell, &hit.point_ecef_m);
+    let ned_from_ecef = ecef_from_ned(lat, lon).inverse();
+    let eval = |i: usize, sign: f64| -> Result<Vector3<f64>, SurfaceError> {
+        let h = COV_STEPS[i] * sign;
+        let mut p = *pose;
+        let (mut u, mut v, mut dh) = (u_px, v_px, 0.0);
+        match i {
+            0..=2 => {
+                let mut d = Vector3::zeros();
+                d[i] = h;
+                p.position_ecef_m += ecef_from_ned0 * d;
+            }
+            3..=5 => {
+                let mut d = Vector3::zeros();
+                d[i - 3] = h;
+                let rot = nalgebra::UnitQuaternion::from_scaled_axis(ecef_from_ned0 * d);
+                p.ecef_from_cam = rot * p.ecef_from_cam;
+            }
+            6 => u += h,
+            7 => v += h,
+            _ => dh = h,
+        }
+        Ok(surface.intersect(ell, &p.position_ecef_m, &ray(&p, u, v)?, dh)?.point_ecef_m)
+    };
+    let mut jac = nalgebra::SMatrix::<f64, 3, 9>::zeros();
+    for (i, step) in COV_STEPS.iter().enumerate() {
+        let col = ned_from_ecef * (eval(i, 1.0)? - eval(i, -1.0)?) / (2.0 * step);
+        jac.set_column(i, &col);
+    }
+    let mut cov_in = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+    cov_in.fixed_view_mut::<6, 6>(0, 0).copy_from(pose_covariance);
+    cov_in.fixed_view_mut::<2, 2>(6, 6).copy_from(&camera.pixel_covariance_px2(
+        u_px,
+        v_px,
+        pixel_sigma_px,
+    ));
+    cov_in[(8, 8)] = hit.surface.sigma_m * hit.surface.sigma_m;
+    let cov = jac * cov_in * jac.transpose();
+    let located = crate::intersect::LocatedPoint {
+        point_ecef_m: hit.point_ecef_m,
+        covariance_ned_m2: cov,
+        sigma_horizontal_m: (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt(),
+        sigma_3d_m: cov.trace().max(0.0).sqrt(),
+    };
+    Ok((hit, located))
 }
 
 #[cfg(test)]

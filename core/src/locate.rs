@@ -23,12 +23,31 @@ use serde::{Deserialize, Serialize};
 use crate::fusion::engine::ExposureEo;
 use crate::fusion::integrity::Reasons;
 
+/// 1σ of a Copernicus GLO-30 height, m: its specification's absolute vertical accuracy,
+/// < 4 m LE90 (90 % linear error), over the 1.6449 of a normal's two-sided 90 % point.
+pub const COPERNICUS_GLO30_SIGMA_M: f64 = 4.0 * georef::dem::LE90_TO_SIGMA;
+
+/// What a DEM's heights are above (`[target] dem_vertical`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DemVerticalKind {
+    /// Orthometric heights above EGM96 (SRTM; Copernicus is on EGM2008, within a metre or so of
+    /// it): the ellipsoidal height is H + N of the `geoid_grid`.
+    #[default]
+    Egm96,
+    /// Ellipsoidal (WGS 84) heights.
+    Ellipsoid,
+}
+
 /// The surface `?LOCATE` intersects pixel rays with, and the σ's of the measurement.
 ///
 /// `surface = "ellipsoid"` (the default) is the constant ellipsoidal height `height_m` ±
 /// `height_sigma_m`. `surface = "sea-level"` is the geoid of the grid `geoid_grid` (a PROJ grid,
 /// GTX or GeoTIFF, e.g. `/usr/share/proj/egm96_15.gtx` from Debian's `proj-data`) plus `tide_m`, with σ
-/// = √(`geoid_sigma_m`² + `tide_sigma_m`²); `height_m`/`height_sigma_m` are not used then. The
+/// = √(`geoid_sigma_m`² + `tide_sigma_m`²); `height_m`/`height_sigma_m` are not used then.
+/// `surface = "terrain"` is the GeoTIFF DEM `dem` (heights above `dem_vertical`: EGM96 through
+/// `geoid_grid`, or the ellipsoid), σ = √(`dem_sigma_m`² + `geoid_sigma_m`²) (the geoid's only
+/// for an orthometric DEM), pixel rays marched along ([`georef::dem`]). The
 /// grid is read by the caller (the daemon's `service::config::target_surface`): this crate does
 /// no IO.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,6 +69,15 @@ pub struct TargetConfig {
     pub tide_m: f64,
     /// 1σ of `tide_m`, m.
     pub tide_sigma_m: f64,
+    /// The DEM (`surface = "terrain"`): an absolute path to a GeoTIFF of heights on
+    /// geographic (WGS 84) coordinates, e.g. an SRTM or Copernicus tile.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dem: Option<PathBuf>,
+    /// What the DEM's heights are above: `"egm96"` (orthometric, SRTM/Copernicus; converted
+    /// with the geoid of `geoid_grid`) or `"ellipsoid"`.
+    pub dem_vertical: DemVerticalKind,
+    /// 1σ of a DEM height, m (default [`COPERNICUS_GLO30_SIGMA_M`]).
+    pub dem_sigma_m: f64,
     /// 1σ of a pixel measurement in u and v, px.
     pub pixel_sigma_px: f64,
     /// How many recent exposures' EOs are kept for `?LOCATE` (by frame number).
@@ -66,6 +94,9 @@ impl Default for TargetConfig {
             geoid_sigma_m: EGM96_SIGMA_M,
             tide_m: 0.0,
             tide_sigma_m: 0.0,
+            dem: None,
+            dem_vertical: DemVerticalKind::Egm96,
+            dem_sigma_m: COPERNICUS_GLO30_SIGMA_M,
             pixel_sigma_px: 0.5,
             keep_exposures: 1024,
         }
@@ -243,13 +274,56 @@ pub fn pixel_on_surface(
     Ok(intersect_surface(&Ellipsoid::WGS84, &pose.position_ecef_m, &dir, surface)?)
 }
 
+/// Pixel (`u_px`, `v_px`) on `surface` ([`pixel_on_surface`]) with its covariance from the
+/// pose covariance `pose_cov`, the pixel σ and the surface's height σ there. On a constant
+/// height or the geoid the Jacobian holds the height of the hit fixed
+/// (`georef::intersect::locate_with_covariance`: the geoid's slope, < 2·10⁻⁴, would change it
+/// by less than that fraction); on terrain every Jacobian column is a new ray march with the
+/// surface shifted by the height step ([`georef::surface::locate_on_surface_with_covariance`]),
+/// so a height error on a slope moves the point along the ray, horizontally too.
+pub fn pixel_with_covariance(
+    camera: &CameraModel,
+    pose: &CameraPose,
+    pose_cov: &nalgebra::SMatrix<f64, 6, 6>,
+    surface: &dyn TargetSurface,
+    pixel_sigma_px: f64,
+    u_px: f64,
+    v_px: f64,
+) -> Result<(SurfaceHit, georef::intersect::LocatedPoint), LocateError> {
+    let ell = Ellipsoid::WGS84;
+    if surface.kind() == SurfaceKind::Terrain {
+        return Ok(georef::surface::locate_on_surface_with_covariance(
+            &ell,
+            camera,
+            pose,
+            pose_cov,
+            u_px,
+            v_px,
+            pixel_sigma_px,
+            surface,
+        )?);
+    }
+    let hit = pixel_on_surface(camera, pose, surface, u_px, v_px)?;
+    let p = locate_with_covariance(
+        &ell,
+        camera,
+        pose,
+        pose_cov,
+        u_px,
+        v_px,
+        pixel_sigma_px,
+        hit.surface.height_m,
+        hit.surface.sigma_m,
+    )?;
+    Ok((hit, p))
+}
+
 /// Locates pixel (`u_px`, `v_px`) of the exposure `eo` on `surface` (a pixel σ of
 /// `pixel_sigma_px`).
 ///
 /// The ray meets the surface where [`intersect_surface`] settles (one intersection for a
-/// constant height, two or three on the geoid); the covariance is then propagated at the
-/// surface's height and σ there. The Jacobian holds that height fixed: the surface's slope
-/// (< 2·10⁻⁴ for the geoid) would change it by less than that fraction.
+/// constant height, two or three on the geoid, a march on terrain); the covariance is
+/// [`pixel_with_covariance`]'s.
 pub fn locate(
     camera: &CameraModel,
     surface: &dyn TargetSurface,
@@ -269,18 +343,7 @@ pub fn locate(
     let ell = Ellipsoid::WGS84;
     let pose = eo.camera_pose();
     let cov = eo.covariance_matrix();
-    let hit = pixel_on_surface(camera, &pose, surface, u_px, v_px)?;
-    let p = locate_with_covariance(
-        &ell,
-        camera,
-        &pose,
-        &cov,
-        u_px,
-        v_px,
-        pixel_sigma_px,
-        hit.surface.height_m,
-        hit.surface.sigma_m,
-    )?;
+    let (hit, p) = pixel_with_covariance(camera, &pose, &cov, surface, pixel_sigma_px, u_px, v_px)?;
     let (lat, lon, h) = ecef_to_geodetic(&ell, &p.point_ecef_m);
     let c = p.covariance_ned_m2;
     Ok(Target {

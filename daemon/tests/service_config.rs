@@ -477,3 +477,129 @@ fn sea_level_surface_needs_a_readable_absolute_geoid_grid() {
         assert_eq!(line, line_of(&text, &format!("{k} = -0.5")), "{shown}");
     }
 }
+
+/// A PixelIsPoint GeoTIFF DEM of `n × n` nodes 0.01° apart from the north-west node
+/// (`north`, `west`), heights `h(row, column)` m.
+fn dem_tif(north: f64, west: f64, n: u32, h: impl Fn(u32, u32) -> f32) -> Vec<u8> {
+    use tiff::encoder::{TiffEncoder, colortype::Gray32Float};
+    use tiff::tags::Tag;
+    let mut out = std::io::Cursor::new(Vec::new());
+    {
+        let mut enc = TiffEncoder::new(&mut out).unwrap();
+        let mut img = enc.new_image::<Gray32Float>(n, n).unwrap();
+        let e = img.encoder();
+        e.write_tag(Tag::GeoKeyDirectoryTag, &[1u16, 1, 1, 2, 1024, 0, 1, 2, 1025, 0, 1, 2][..])
+            .unwrap();
+        e.write_tag(Tag::ModelPixelScaleTag, &[0.01, 0.01, 0.0][..]).unwrap();
+        e.write_tag(Tag::ModelTiepointTag, &[0.0, 0.0, 0.0, west, north, 0.0][..]).unwrap();
+        let data: Vec<f32> =
+            (0..n).flat_map(|r| (0..n).map(move |c| (r, c))).map(|(r, c)| h(r, c)).collect();
+        img.write_data(&data).unwrap();
+    }
+    out.into_inner()
+}
+
+#[test]
+fn terrain_surface_needs_a_dem_and_its_vertical_datum() {
+    use georef::surface::SurfaceKind;
+    let dir = tempfile::tempdir().unwrap();
+    // 11 × 11 nodes over 0.1° N…0.0° N, 0.0° E…0.1° E, H = 100 m + 1 m per column eastward.
+    let dem = dir.path().join("dem.tif");
+    std::fs::write(&dem, dem_tif(0.1, 0.0, 11, |_, c| 100.0 + c as f32)).unwrap();
+    let grid = dir.path().join("g.gtx");
+    std::fs::write(&grid, gtx(3, 3, 25.0)).unwrap();
+    let dem_key = format!("dem = {:?}", dem.display().to_string());
+    let terrain = |extra: &[(&str, &str)]| {
+        let mut t = edit(&example(), "surface = \"ellipsoid\"", "surface = \"terrain\"");
+        for (prefix, with) in extra {
+            t = edit(&t, prefix, with);
+        }
+        t
+    };
+    // An ellipsoidal DEM: heights as they are, σ = dem_sigma_m.
+    let text = terrain(&[
+        ("# dem = ", &dem_key),
+        ("dem_vertical = ", "dem_vertical = \"ellipsoid\""),
+        ("dem_sigma_m = ", "dem_sigma_m = 3.0"),
+    ]);
+    let c = config::parse_checked(&text, "t.toml").unwrap();
+    let s = config::target_surface(&c.target).unwrap();
+    assert_eq!(s.kind(), SurfaceKind::Terrain);
+    let h = s.height_at(0.05f64.to_radians(), 0.05f64.to_radians()).unwrap();
+    assert!((h.height_m - 105.0).abs() < 1e-4 && h.sigma_m == 3.0, "{h:?}");
+    let back = config::parse(&c.to_effective_toml().unwrap(), "effective.toml").unwrap();
+    assert_eq!(back.target, c.target);
+    // Orthometric (EGM96-style) on the geoid grid: H + N, σ = √(σ_dem² + σ_geoid²).
+    let grid_key = format!("geoid_grid = {:?}", grid.display().to_string());
+    let text = terrain(&[
+        ("# dem = ", &dem_key),
+        ("# geoid_grid = ", &grid_key),
+        ("dem_sigma_m = ", "dem_sigma_m = 3.0"),
+        ("geoid_sigma_m = ", "geoid_sigma_m = 4.0"),
+    ]);
+    let c = config::parse_checked(&text, "t.toml").unwrap();
+    let s = config::target_surface(&c.target).unwrap();
+    let h = s.height_at(0.05f64.to_radians(), 0.05f64.to_radians()).unwrap();
+    assert!((h.height_m - 130.0).abs() < 1e-4 && (h.sigma_m - 5.0).abs() < 1e-12, "{h:?}");
+
+    // No DEM: at the surface key.
+    let text = terrain(&[]);
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(
+        (key.as_str(), line),
+        ("target.surface", line_of(&text, "surface = \"terrain\"")),
+        "{shown}"
+    );
+    assert!(message.contains("target.dem") && message.contains("required"), "{shown}");
+    // Orthometric without a geoid grid: at dem_vertical.
+    let text = terrain(&[("# dem = ", &dem_key)]);
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(
+        (key.as_str(), line),
+        ("target.dem_vertical", line_of(&text, "dem_vertical = ")),
+        "{shown}"
+    );
+    assert!(message.contains("geoid_grid"), "{shown}");
+    // A relative path, a missing file, a geoid grid that does not cover the DEM: at dem.
+    std::fs::write(dir.path().join("far.gtx"), {
+        let mut g = gtx(3, 3, 25.0);
+        g[0..8].copy_from_slice(&40.0f64.to_be_bytes());
+        g
+    })
+    .unwrap();
+    for (dem_value, grid_value, want) in [
+        ("\"dem.tif\"".to_string(), grid_key.clone(), "absolute"),
+        (
+            format!("{:?}", dir.path().join("absent.tif").display().to_string()),
+            grid_key.clone(),
+            "absent.tif",
+        ),
+        (
+            format!("{:?}", dem.display().to_string()),
+            format!("geoid_grid = {:?}", dir.path().join("far.gtx").display().to_string()),
+            "does not cover the DEM",
+        ),
+    ] {
+        let dem_line = format!("dem = {dem_value}");
+        let text = terrain(&[("# dem = ", &dem_line), ("# geoid_grid = ", &grid_value)]);
+        let (key, line, _, message, shown) = invalid_with(config::parse_checked, &text);
+        assert_eq!((key.as_str(), line), ("target.dem", line_of(&text, "dem = ")), "{shown}");
+        assert!(message.contains(want), "{shown}");
+    }
+    // σ's and spellings.
+    let text = edit(&example(), "dem_sigma_m = ", "dem_sigma_m = -1.0");
+    let (key, line, _, _, shown) = invalid(&text);
+    assert_eq!(
+        (key.as_str(), line),
+        ("target.dem_sigma_m", line_of(&text, "dem_sigma_m = ")),
+        "{shown}"
+    );
+    let text = edit(&example(), "dem_vertical = ", "dem_vertical = \"egm2008\"");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(
+        (key.as_str(), line),
+        ("target.dem_vertical", line_of(&text, "dem_vertical = ")),
+        "{shown}"
+    );
+    assert!(message.contains("egm96"), "{shown}");
+}

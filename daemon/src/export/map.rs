@@ -32,10 +32,10 @@ use std::sync::Arc;
 
 use georef::attitude::ecef_from_ned;
 use georef::camera::CameraModel;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
+use georef::intersect::{Ellipsoid, ecef_to_geodetic};
 use georef::surface::{SurfaceKind, TargetSurface};
 use nalgebra::{Matrix2, SMatrix, Vector3};
-use podd_core::locate::{Target, TargetConfig, pixel_on_surface};
+use podd_core::locate::{Target, TargetConfig, pixel_on_surface, pixel_with_covariance};
 use protocols::novatel::header::WEEK_NS;
 use serde_json::{Value, json};
 
@@ -172,17 +172,14 @@ pub fn target_ellipse(t: &Target, eos: &[ExportEo], surface: Option<&Surface>) -
     let full = surface.and_then(|s| {
         let eo = eos.iter().rev().find(|e| e.frame == t.frame)?;
         let cov = SMatrix::<f64, 6, 6>::from_fn(|r, c| eo.covariance[r][c]);
-        let hit = pixel_on_surface(&s.camera, &eo.pose(), &*s.surface, t.u, t.v).ok()?;
-        let p = locate_with_covariance(
-            &Ellipsoid::WGS84,
+        let (_, p) = pixel_with_covariance(
             &s.camera,
             &eo.pose(),
             &cov,
+            &*s.surface,
+            s.target.pixel_sigma_px,
             t.u,
             t.v,
-            s.target.pixel_sigma_px,
-            hit.surface.height_m,
-            hit.surface.sigma_m,
         )
         .ok()?;
         ((p.point_ecef_m - centre).norm() < 1e-3)

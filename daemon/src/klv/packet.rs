@@ -52,11 +52,11 @@
 
 use georef::attitude::{body_to_local, ecef_from_ned};
 use georef::camera::CameraModel;
-use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_with_covariance};
+use georef::intersect::{Ellipsoid, ecef_to_geodetic};
 use georef::surface::TargetSurface;
 use nalgebra::{Matrix2, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use podd_core::fusion::engine::ExposureEo;
-use podd_core::locate::{TargetConfig, pixel_on_surface};
+use podd_core::locate::{TargetConfig, pixel_on_surface, pixel_with_covariance};
 use protocols::klv::st0102::SecurityLocalSet;
 use protocols::klv::st0601::{UAS_LS_VERSION, UasDatalink};
 
@@ -251,16 +251,14 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
         p.target_location_latitude_deg = p.frame_center_latitude_deg;
         p.target_location_longitude_deg = p.frame_center_longitude_deg;
         p.target_location_elevation_m = p.frame_center_elevation_m;
-        if let Ok(lp) = locate_with_covariance(
-            &ell,
+        if let Ok((_, lp)) = pixel_with_covariance(
             c,
             &pose,
             &eo.covariance_matrix(),
+            ctx.surface,
+            ctx.target.pixel_sigma_px,
             px[0][0],
             px[0][1],
-            ctx.target.pixel_sigma_px,
-            hit.surface.height_m,
-            hit.surface.sigma_m,
         ) {
             let cv = lp.covariance_ned_m2;
             let h = Matrix2::new(cv[(0, 0)], cv[(0, 1)], cv[(1, 0)], cv[(1, 1)]);

@@ -75,6 +75,20 @@ pub enum SurfaceLoadError {
     /// `surface = "sea-level"` without a grid.
     #[error("required with surface = \"sea-level\" (e.g. /usr/share/proj/egm96_15.gtx)")]
     NoGrid,
+    /// `surface = "terrain"` without a DEM.
+    #[error("required with surface = \"terrain\" (a GeoTIFF DEM, e.g. a Copernicus GLO-30 tile)")]
+    NoDem,
+    /// `dem_vertical = "egm96"` without a geoid grid.
+    #[error("required with dem_vertical = \"egm96\" (e.g. /usr/share/proj/egm96_15.gtx)")]
+    NoDemGeoid,
+    /// The DEM cannot be a surface (no valid height, or the geoid grid does not cover it).
+    #[error("{path}: {source}")]
+    Terrain {
+        /// The DEM file.
+        path: String,
+        /// What is wrong.
+        source: georef::surface::SurfaceError,
+    },
     /// The grid file could not be opened or read.
     #[error("{path}: {message}")]
     Io {
@@ -110,8 +124,9 @@ pub fn read_geoid_grid(path: &Path) -> Result<georef::geoid::GeoidGrid, SurfaceL
     georef::geoid::GeoidGrid::from_bytes(&start).map_err(grid)
 }
 
-/// The `[target]` surface `?LOCATE` intersects rays with: the constant height, or sea level on
-/// the `geoid_grid` file (read here).
+/// The `[target]` surface `?LOCATE` intersects rays with: the constant height, sea level on
+/// the `geoid_grid` file, or terrain on the `dem` file (and `geoid_grid` for an orthometric
+/// DEM) (read here).
 pub fn target_surface(
     t: &TargetConfig,
 ) -> Result<std::sync::Arc<dyn georef::surface::TargetSurface>, SurfaceLoadError> {
@@ -122,6 +137,28 @@ pub fn target_surface(
             let path = t.geoid_grid.as_deref().ok_or(SurfaceLoadError::NoGrid)?;
             let grid = read_geoid_grid(path)?;
             std::sync::Arc::new(t.sea_level(std::sync::Arc::new(grid)))
+        }
+        SurfaceKind::Terrain => {
+            use georef::dem::{DemVertical, Terrain};
+            use podd_core::locate::DemVerticalKind;
+            let path = t.dem.as_deref().ok_or(SurfaceLoadError::NoDem)?;
+            // The geoid module's reader takes GeoTIFFs of any heights (a DEM is a grid of
+            // heights as a geoid grid is one of undulations).
+            let dem = std::sync::Arc::new(read_geoid_grid(path)?);
+            let vertical = match t.dem_vertical {
+                DemVerticalKind::Ellipsoid => DemVertical::Ellipsoid,
+                DemVerticalKind::Egm96 => {
+                    let g = t.geoid_grid.as_deref().ok_or(SurfaceLoadError::NoDemGeoid)?;
+                    DemVertical::Geoid {
+                        grid: std::sync::Arc::new(read_geoid_grid(g)?),
+                        sigma_m: t.geoid_sigma_m,
+                    }
+                }
+            };
+            let terrain = Terrain::new(dem, vertical, t.dem_sigma_m).map_err(|source| {
+                SurfaceLoadError::Terrain { path: path.display().to_string(), source }
+            })?;
+            std::sync::Arc::new(terrain)
         }
     })
 }
@@ -660,6 +697,7 @@ impl Config {
             ("target.tide_m", t.tide_m),
             ("target.tide_sigma_m", t.tide_sigma_m),
             ("target.geoid_sigma_m", t.geoid_sigma_m),
+            ("target.dem_sigma_m", t.dem_sigma_m),
         ] {
             if !v.is_finite() {
                 return Err((key.into(), format!("{v} is not finite")));
@@ -668,9 +706,11 @@ impl Config {
         if t.height_sigma_m < 0.0 || t.pixel_sigma_px < 0.0 {
             return Err(("target".into(), "σ values must be ≥ 0".into()));
         }
-        for (key, v) in
-            [("target.tide_sigma_m", t.tide_sigma_m), ("target.geoid_sigma_m", t.geoid_sigma_m)]
-        {
+        for (key, v) in [
+            ("target.tide_sigma_m", t.tide_sigma_m),
+            ("target.geoid_sigma_m", t.geoid_sigma_m),
+            ("target.dem_sigma_m", t.dem_sigma_m),
+        ] {
             if v < 0.0 {
                 return Err((key.into(), format!("{v} is not a σ (must be ≥ 0)")));
             }
@@ -688,6 +728,26 @@ impl Config {
                 "target.surface".into(),
                 format!("target.geoid_grid is {}", SurfaceLoadError::NoGrid),
             ));
+        }
+        if let Some(g) = &t.dem
+            && !g.is_absolute()
+        {
+            return Err(("target.dem".into(), format!("{}: give an absolute path", g.display())));
+        }
+        if t.surface == georef::surface::SurfaceKind::Terrain {
+            if t.dem.is_none() {
+                return Err((
+                    "target.surface".into(),
+                    format!("target.dem is {}", SurfaceLoadError::NoDem),
+                ));
+            }
+            if t.dem_vertical == podd_core::locate::DemVerticalKind::Egm96 && t.geoid_grid.is_none()
+            {
+                return Err((
+                    "target.dem_vertical".into(),
+                    format!("target.geoid_grid is {}", SurfaceLoadError::NoDemGeoid),
+                ));
+            }
         }
         if t.keep_exposures == 0 {
             return Err(("target.keep_exposures".into(), "must be ≥ 1".into()));
@@ -773,8 +833,17 @@ pub fn load(path: &Path) -> Result<Config, ConfigError> {
 pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
     let config = parse(text, file)?;
     if let Err(e) = target_surface(&config.target) {
-        let key =
-            if config.target.geoid_grid.is_some() { "target.geoid_grid" } else { "target.surface" };
+        let t = &config.target;
+        let key = match &e {
+            SurfaceLoadError::Io { path, .. } | SurfaceLoadError::Grid { path, .. }
+                if t.dem.as_deref().is_some_and(|d| d.display().to_string() == *path) =>
+            {
+                "target.dem"
+            }
+            SurfaceLoadError::Terrain { .. } => "target.dem",
+            _ if t.geoid_grid.is_some() => "target.geoid_grid",
+            _ => "target.surface",
+        };
         let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
         let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
         return Err(ConfigError::Invalid {

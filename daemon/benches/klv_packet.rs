@@ -38,9 +38,11 @@ fn bench(c: &mut Criterion) {
     for name in ["tower-crane", "helicopter-orbit"] {
         let (eos, cfg, h_m) = eos(name);
         let target = TargetConfig { height_m: h_m, ..TargetConfig::default() };
+        let surface = target.ellipsoid();
         let ctx = PacketContext {
             camera: &cfg.camera,
             target: &target,
+            surface: &surface,
             names: &names,
             geoid_undulation_m: None,
         };

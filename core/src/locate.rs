@@ -53,14 +53,14 @@ pub enum DemVerticalKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TargetConfig {
-    /// Which surface (`"ellipsoid"` or `"sea-level"`).
+    /// Which surface (`"ellipsoid"`, `"sea-level"` or `"terrain"`).
     pub surface: SurfaceKind,
     /// Ellipsoidal (WGS 84) height of the ground or sea surface, m (`surface = "ellipsoid"`).
     pub height_m: f64,
     /// 1σ of that height, m.
     pub height_sigma_m: f64,
-    /// The geoid grid (`surface = "sea-level"`): an absolute path to a PROJ GTX or GeoTIFF
-    /// grid.
+    /// The geoid grid (`surface = "sea-level"`, and `"terrain"` with `dem_vertical = "egm96"`):
+    /// an absolute path to a PROJ GTX or GeoTIFF grid.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub geoid_grid: Option<PathBuf>,
     /// 1σ of the grid's undulation, m (default [`EGM96_SIGMA_M`], EGM96's global accuracy).

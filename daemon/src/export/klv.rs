@@ -64,7 +64,7 @@ impl KlvSource {
             );
         }
         let surface = crate::service::config::target_surface(&cfg.target)
-            .map_err(|e| ExportError::Read(format!("recorded target.geoid_grid: {e}")))?;
+            .map_err(|e| ExportError::Read(format!("recorded [target] surface: {e}")))?;
         Ok(Self { eos, camera, target: cfg.target, surface, names: cfg.outputs.klv })
     }
 

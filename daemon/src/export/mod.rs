@@ -59,7 +59,7 @@ pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError>
         let camera = georef::camera::CameraModel::from_config(&cfg.camera)
             .map_err(|e| ExportError::Read(format!("recorded camera: {e}")))?;
         let surface = crate::service::config::target_surface(&cfg.target)
-            .map_err(|e| ExportError::Read(format!("recorded target.geoid_grid: {e}")))?;
+            .map_err(|e| ExportError::Read(format!("recorded [target] surface: {e}")))?;
         d.surface = Some(map::Surface { camera, target: cfg.target.clone(), surface });
     }
     Ok(d)

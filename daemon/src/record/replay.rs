@@ -241,7 +241,7 @@ pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayRep
 /// the `[target]` surface with its grid read again, as `?LOCATE`'s replay does).
 fn klv_stream(config: &Config, cfg: &PipelineConfig) -> Result<KlvStream, ReplayError> {
     let surface = crate::service::config::target_surface(&config.target)
-        .map_err(|e| ReplayError::Config(format!("target.geoid_grid: {e}")))?;
+        .map_err(|e| ReplayError::Config(format!("[target] surface: {e}")))?;
     Ok(KlvStream::new(cfg.camera, config.target.clone(), surface, config.outputs.klv.clone()))
 }
 
@@ -378,7 +378,7 @@ fn run(
     if let Some(t) = target {
         report.locates = requests.len();
         let surface = crate::service::config::target_surface(t)
-            .map_err(|e| ReplayError::Config(format!("target.geoid_grid: {e}")))?;
+            .map_err(|e| ReplayError::Config(format!("[target] surface: {e}")))?;
         for r in &requests {
             if let Some(eo) = find_in_prefix(&eos, r.eo_seq, t.keep_exposures, r.frame)
                 && let Ok(tg) = locate(&cfg.camera, &*surface, t.pixel_sigma_px, eo, r.u, r.v)

@@ -67,8 +67,8 @@ pub enum RuntimeError {
     /// The configuration file is invalid.
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// The `[target]` surface (its geoid grid) could not be loaded.
-    #[error("target.geoid_grid: {0}")]
+    /// The `[target]` surface (its geoid grid or DEM) could not be loaded.
+    #[error("[target] surface: {0}")]
     Surface(#[from] crate::service::config::SurfaceLoadError),
     /// The camera in the file is unusable.
     #[error("camera: {0}")]

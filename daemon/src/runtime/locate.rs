@@ -49,7 +49,7 @@ pub struct LocateState {
 
 impl LocateState {
     /// The state for `camera` and `[target]`, with no EOs yet (reads the geoid grid of a
-    /// sea-level surface).
+    /// sea-level surface, the DEM and geoid grid of a terrain one).
     pub fn new(camera: CameraModel, target: &TargetConfig) -> Result<Self, SurfaceLoadError> {
         Ok(Self {
             camera,

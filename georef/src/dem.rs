@@ -170,7 +170,10 @@ impl TargetSurface for Terrain {
     }
 
     fn height_at(&self, lat_rad: f64, lon_rad: f64) -> Result<SurfaceHeight, SurfaceError> {
-        let h = self.dem.undulation_m(lat_rad, lon_rad)?;
+        let h = self.dem.undulation_m(lat_rad, lon_rad).map_err(|e| match e {
+            GeoidError::NoData { .. } => SurfaceError::Terrain(format!("a void in the DEM: {e}")),
+            e => SurfaceError::Geoid(e),
+        })?;
         Ok(match &self.vertical {
             DemVertical::Ellipsoid => SurfaceHeight { height_m: h, sigma_m: self.dem_sigma_m },
             DemVertical::Geoid { grid, sigma_m } => {
@@ -261,5 +264,119 @@ impl TargetSurface for Terrain {
             }
             prev = (t, cur);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ecef::geodetic_to_ecef;
+    use crate::local::rotation_ecef_to_enu;
+
+    /// A GTX "DEM" (the grid reader is the same): `n × n` nodes 0.001° apart from (45°, 10°),
+    /// heights `h(column, row)` (row 0 south).
+    fn dem(n: i32, h: impl Fn(i32, i32) -> f32) -> Arc<GeoidGrid> {
+        let mut g = Vec::new();
+        for x in [45.0f64, 10.0, 0.001, 0.001] {
+            g.extend_from_slice(&x.to_be_bytes());
+        }
+        g.extend_from_slice(&n.to_be_bytes());
+        g.extend_from_slice(&n.to_be_bytes());
+        for r in 0..n {
+            for c in 0..n {
+                g.extend_from_slice(&h(c, r).to_be_bytes());
+            }
+        }
+        Arc::new(GeoidGrid::from_gtx_bytes(&g).unwrap())
+    }
+
+    fn ray(lat: f64, lon: f64, h: f64, az: f64, dep: f64) -> (Vector3<f64>, Unit<Vector3<f64>>) {
+        let (la, lo) = (lat.to_radians(), lon.to_radians());
+        let o = geodetic_to_ecef(&Ellipsoid::WGS84, la, lo, h);
+        let (a, e) = (az.to_radians(), dep.to_radians());
+        let enu = Vector3::new(a.sin() * e.cos(), a.cos() * e.cos(), -e.sin());
+        (o, Unit::new_normalize(rotation_ecef_to_enu(la, lo).transpose() * enu))
+    }
+
+    #[test]
+    fn flat_terrain_is_the_constant_height_and_steps_are_half_a_cell() {
+        let t = Terrain::new(dem(21, |_, _| 120.0), DemVertical::Ellipsoid, 2.0).unwrap();
+        let ell = Ellipsoid::WGS84;
+        let (o, d) = ray(45.01, 10.01, 1120.0, 30.0, 45.0);
+        let hit = t.intersect(&ell, &o, &d, 0.0).unwrap();
+        let flat = intersect_height(&ell, &o, &d, 120.0).unwrap();
+        assert!((hit.point_ecef_m - flat).norm() < 1e-5, "{}", (hit.point_ecef_m - flat).norm());
+        assert_eq!(hit.surface, SurfaceHeight { height_m: 120.0, sigma_m: 2.0 });
+        // Raised by 3 m: the constant height 123 m.
+        let up = t.intersect(&ell, &o, &d, 3.0).unwrap();
+        let flat = intersect_height(&ell, &o, &d, 123.0).unwrap();
+        assert!((up.point_ecef_m - flat).norm() < 1e-5 && up.surface.height_m == 123.0);
+        // 0.001° of longitude at 45.02° N is 78.8 m: half is 39.4 m.
+        assert!((t.step_m() - 39.4).abs() < 0.1, "{}", t.step_m());
+        assert_eq!(t.height_range_m(), (120.0, 120.0));
+    }
+
+    #[test]
+    fn no_hit_is_an_error_not_a_guess() {
+        let ell = Ellipsoid::WGS84;
+        // A void (GTX nodata −88.8888) in the middle of the DEM.
+        let t = Terrain::new(
+            dem(
+                21,
+                |c, r| if (8..12).contains(&c) && (8..12).contains(&r) { -88.8888 } else { 50.0 },
+            ),
+            DemVertical::Ellipsoid,
+            1.0,
+        )
+        .unwrap();
+        let (o, d) = ray(45.01, 10.01, 500.0, 0.0, 90.0);
+        let e = t.intersect(&ell, &o, &d, 0.0).unwrap_err();
+        assert!(e.to_string().contains("a void in the DEM"), "{e}");
+        // The camera under the terrain.
+        let (o, d) = ray(45.005, 10.005, 20.0, 0.0, 45.0);
+        let e = t.intersect(&ell, &o, &d, 0.0).unwrap_err();
+        assert!(e.to_string().contains("below the terrain"), "{e}");
+        // Above the horizon, and leaving the DEM before coming down.
+        let (o, d) = ray(45.005, 10.005, 500.0, 0.0, -5.0);
+        assert!(t.intersect(&ell, &o, &d, 0.0).is_err());
+        let (o, d) = ray(45.005, 10.005, 5000.0, 180.0, 10.0);
+        let e = t.intersect(&ell, &o, &d, 0.0).unwrap_err();
+        assert!(e.to_string().contains("inside the DEM"), "{e}");
+        // A DEM of voids only, and an orthometric DEM the geoid grid does not cover.
+        assert!(Terrain::new(dem(3, |_, _| -88.8888), DemVertical::Ellipsoid, 1.0).is_err());
+        let far = {
+            let mut g = Vec::new();
+            for x in [-10.0f64, -10.0, 1.0, 1.0] {
+                g.extend_from_slice(&x.to_be_bytes());
+            }
+            g.extend_from_slice(&3i32.to_be_bytes());
+            g.extend_from_slice(&3i32.to_be_bytes());
+            for _ in 0..9 {
+                g.extend_from_slice(&10.0f32.to_be_bytes());
+            }
+            Arc::new(GeoidGrid::from_gtx_bytes(&g).unwrap())
+        };
+        let e =
+            Terrain::new(dem(3, |_, _| 1.0), DemVertical::Geoid { grid: far, sigma_m: 1.0 }, 1.0)
+                .unwrap_err();
+        assert!(e.to_string().contains("does not cover"), "{e}");
+    }
+
+    #[test]
+    fn a_wall_stops_the_ray_at_its_face() {
+        // 200 m wall along the columns ≥ 10 (east of 10.010°); a low ray eastward meets its face
+        // between the nodes 10.009° and 10.010° (bilinear: a ramp one cell wide).
+        let t = Terrain::new(
+            dem(21, |c, _| if c >= 10 { 200.0 } else { 0.0 }),
+            DemVertical::Ellipsoid,
+            1.0,
+        )
+        .unwrap();
+        let ell = Ellipsoid::WGS84;
+        let (o, d) = ray(45.01, 10.002, 50.0, 90.0, 0.5);
+        let hit = t.intersect(&ell, &o, &d, 0.0).unwrap();
+        let (_, lon, h) = ecef_to_geodetic(&ell, &hit.point_ecef_m);
+        let lon = lon.to_degrees();
+        assert!((10.009..10.010).contains(&lon) && h > 40.0 && h < 50.0, "{lon} {h}");
     }
 }

@@ -57,49 +57,13 @@ fn sea_level_targets_sit_on_proj_geoid_plus_tide() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
-    let port = free_port();
-    let cfg = write_config(d, port, |t| {
-        let target = format!(
-            "[target]\nsurface = \"sea-level\"\ngeoid_grid = \"{GRID}\"\ngeoid_sigma_m = \
+    let (podd, targets) = locate_on_rig(
+        d,
+        &format!(
+            "surface = \"sea-level\"\ngeoid_grid = \"{GRID}\"\ngeoid_sigma_m = \
              {GEOID_SIGMA_M}\ntide_m = {TIDE_M}\ntide_sigma_m = {TIDE_SIGMA_M}\n"
-        );
-        assert!(t.contains("[target]\n"));
-        t.replace("[target]\n", &target)
-    });
-    let mut sim = start_podsim(d, 8.0);
-    let podd = start_podd(d, &cfg, &[]);
-    let mut c = Client::connect(port);
-    c.send(r#"?WATCH={"enable":true,"json":true};"#);
-    let mut frames = Vec::new();
-    let t0 = Instant::now();
-    while frames.len() < 40 && t0.elapsed() < Duration::from_secs(30) {
-        let v = c.next();
-        if v["class"] == "EO" {
-            frames.push(v["frame"].as_u64().unwrap());
-        }
-    }
-    assert!(frames.len() >= 40, "{} EOs; log:\n{}", frames.len(), podd.log_text());
-    sim.join();
-
-    // Pixels over the whole 1920×1080 image (the crane camera looks down at the field);
-    // rays above the horizon would be refused, so only answers are counted.
-    let mut loc = Client::connect(port);
-    let mut targets = Vec::new();
-    for (k, frame) in frames.iter().step_by(4).enumerate() {
-        let (u, v) = [(0.0, 0.0), (640.0, 360.0), (1800.0, 900.0), (100.0, 1070.0)][k % 4];
-        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{u},"v":{v}}};"#));
-        // (VERSION comes first on connecting.)
-        let m = (0..5)
-            .map(|_| loc.next())
-            .find(|m| m["class"] == "TARGET" || m["class"] == "ERROR")
-            .expect("TARGET or ERROR");
-        if m["class"] == "TARGET" {
-            targets.push(m);
-        } else {
-            eprintln!("frame {frame} ({u}, {v}): {m}");
-        }
-    }
-    assert!(targets.len() >= 5, "only {} targets located", targets.len());
+        ),
+    );
     let pts: Vec<(f64, f64)> =
         targets.iter().map(|t| (t["lat"].as_f64().unwrap(), t["lon"].as_f64().unwrap())).collect();
     let proj = pyproj_undulations(&pts);

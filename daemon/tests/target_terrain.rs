@@ -53,47 +53,14 @@ fn terrain_targets_sit_on_the_dem() {
     let d = tmp.path();
     let dem = d.join("dem.tif");
     write_dem(&dem);
-    let port = free_port();
-    let cfg = write_config(d, port, |t| {
-        let target = format!(
-            "[target]\nsurface = \"terrain\"\ndem = {:?}\ndem_vertical = \"ellipsoid\"\n\
+    let (podd, targets) = locate_on_rig(
+        d,
+        &format!(
+            "surface = \"terrain\"\ndem = {:?}\ndem_vertical = \"ellipsoid\"\n\
              dem_sigma_m = {DEM_SIGMA_M}\n",
             dem.display().to_string()
-        );
-        assert!(t.contains("[target]\n"));
-        t.replace("[target]\n", &target)
-    });
-    let mut sim = start_podsim(d, 8.0);
-    let podd = start_podd(d, &cfg, &[]);
-    let mut c = Client::connect(port);
-    c.send(r#"?WATCH={"enable":true,"json":true};"#);
-    let mut frames = Vec::new();
-    let t0 = Instant::now();
-    while frames.len() < 40 && t0.elapsed() < Duration::from_secs(30) {
-        let v = c.next();
-        if v["class"] == "EO" {
-            frames.push(v["frame"].as_u64().unwrap());
-        }
-    }
-    assert!(frames.len() >= 40, "{} EOs; log:\n{}", frames.len(), podd.log_text());
-    sim.join();
-
-    let mut loc = Client::connect(port);
-    let mut targets = Vec::new();
-    for (k, frame) in frames.iter().step_by(4).enumerate() {
-        let (u, v) = [(0.0, 0.0), (640.0, 360.0), (1800.0, 900.0), (100.0, 1070.0)][k % 4];
-        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{u},"v":{v}}};"#));
-        let m = (0..5)
-            .map(|_| loc.next())
-            .find(|m| m["class"] == "TARGET" || m["class"] == "ERROR")
-            .expect("TARGET or ERROR");
-        if m["class"] == "TARGET" {
-            targets.push(m);
-        } else {
-            eprintln!("frame {frame} ({u}, {v}): {m}");
-        }
-    }
-    assert!(targets.len() >= 5, "only {} targets located", targets.len());
+        ),
+    );
     let mut worst = 0.0f64;
     for t in &targets {
         let (lat, lon, h) =

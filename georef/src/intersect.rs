@@ -266,16 +266,48 @@ pub fn locate_with_covariance(
     height_sigma_m: f64,
 ) -> Result<LocatedPoint, IntersectError> {
     let point = locate_pixel(ell, camera, pose, u_px, v_px, height_m)?;
+    propagate_covariance(
+        ell,
+        camera,
+        pose,
+        pose_covariance,
+        (u_px, v_px, pixel_sigma_px),
+        point,
+        height_sigma_m,
+        |p, u, v, dh| locate_pixel(ell, camera, p, u, v, height_m + dh),
+    )
+}
+
+/// Finite-difference steps of the 9 parameters a located point depends on: position north,
+/// east, down (1 cm), attitude about north, east, down (100 µrad), u and v (0.1 px), surface
+/// height (1 cm).
+const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-2];
+
+/// The covariance of `point_ecef_m`, located from `pose` and pixel `(u, v)` with σ
+/// `pixel_sigma_px` (`pixel`), by central finite differences of `locate(pose, u, v, dh)` —
+/// the point for a perturbed pose, pixel and surface-height offset `dh` — over the 9
+/// parameters of [`locate_with_covariance`], with the surface height's σ `height_sigma_m`. The
+/// one owner of that propagation, for every surface.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn propagate_covariance<E>(
+    ell: &Ellipsoid,
+    camera: &CameraModel,
+    pose: &CameraPose,
+    pose_covariance: &SMatrix<f64, 6, 6>,
+    pixel: (f64, f64, f64),
+    point_ecef_m: Vector3<f64>,
+    height_sigma_m: f64,
+    locate: impl Fn(&CameraPose, f64, f64, f64) -> Result<Vector3<f64>, E>,
+) -> Result<LocatedPoint, E> {
+    let (u_px, v_px, pixel_sigma_px) = pixel;
     let (lat0, lon0, _) = ecef_to_geodetic(ell, &pose.position_ecef_m);
     let ecef_from_ned0 = ecef_from_ned(lat0, lon0);
-    let (lat, lon, _) = ecef_to_geodetic(ell, &point);
+    let (lat, lon, _) = ecef_to_geodetic(ell, &point_ecef_m);
     let ned_from_ecef = ecef_from_ned(lat, lon).inverse();
-
-    const STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-2];
-    let eval = |i: usize, sign: f64| -> Result<Vector3<f64>, IntersectError> {
-        let h = STEPS[i] * sign;
+    let eval = |i: usize, sign: f64| -> Result<Vector3<f64>, E> {
+        let h = COV_STEPS[i] * sign;
         let mut p = *pose;
-        let (mut u, mut v, mut hh) = (u_px, v_px, height_m);
+        let (mut u, mut v, mut dh) = (u_px, v_px, 0.0);
         match i {
             0..=2 => {
                 let mut d = Vector3::zeros();
@@ -290,12 +322,12 @@ pub fn locate_with_covariance(
             }
             6 => u += h,
             7 => v += h,
-            _ => hh += h,
+            _ => dh = h,
         }
-        locate_pixel(ell, camera, &p, u, v, hh)
+        locate(&p, u, v, dh)
     };
     let mut jac = SMatrix::<f64, 3, 9>::zeros();
-    for (i, step) in STEPS.iter().enumerate() {
+    for (i, step) in COV_STEPS.iter().enumerate() {
         let plus = eval(i, 1.0)?;
         let minus = eval(i, -1.0)?;
         let col = ned_from_ecef * (plus - minus) / (2.0 * step);
@@ -311,7 +343,7 @@ pub fn locate_with_covariance(
     cov_in[(8, 8)] = height_sigma_m * height_sigma_m;
     let cov = jac * cov_in * jac.transpose();
     Ok(LocatedPoint {
-        point_ecef_m: point,
+        point_ecef_m,
         covariance_ned_m2: cov,
         sigma_horizontal_m: (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt(),
         sigma_3d_m: cov.trace().max(0.0).sqrt(),

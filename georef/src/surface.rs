@@ -221,11 +221,6 @@ pub fn intersect_fixed_point<S: TargetSurface + ?Sized>(
     Err(SurfaceError::NotConverged { steps: MAX_SURFACE_STEPS, change_m })
 }
 
-/// [`locate_on_surface_with_covariance`]'s finite-difference steps: camera position N/E/D (m),
-/// attitude about N/E/D (rad), pixel u/v (px), surface height (m) — those of
-/// `intersect::locate_with_covariance`.
-const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-2];
-
 /// Pixel (`u_px`, `v_px`) located on `surface` with its covariance: like
 /// `intersect::locate_with_covariance`, but every evaluation of the Jacobian is the surface's
 /// own intersection ([`TargetSurface::intersect`]), the height error being a vertical shift of
@@ -233,8 +228,8 @@ const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-
 /// height σ enters the horizontal covariance through the local surface normal: for a plane of
 /// gradient ∇h and a ray of unit direction d, δx = d·δh/(d_up − ∇h·d_horizontal), not just δh
 /// up. The pose covariance (6×6, NED position then attitude, of the camera at the ray origin)
-/// and the pixel σ are propagated the same way. Returns the hit and the located point with its
-/// NED covariance.
+/// and the pixel σ are propagated the same way (`intersect::propagate_covariance`, the one
+/// owner of that propagation). Returns the hit and the located point with its NED covariance.
 #[allow(clippy::too_many_arguments)]
 pub fn locate_on_surface_with_covariance(
     ell: &Ellipsoid,
@@ -246,58 +241,23 @@ pub fn locate_on_surface_with_covariance(
     pixel_sigma_px: f64,
     surface: &dyn TargetSurface,
 ) -> Result<(SurfaceHit, crate::intersect::LocatedPoint), SurfaceError> {
-    use crate::attitude::ecef_from_ned;
     let ray = |p: &crate::chain::CameraPose, u: f64, v: f64| -> Result<_, SurfaceError> {
         let r = camera.pixel_to_ray_cam(u, v).map_err(IntersectError::from)?;
         Ok(Unit::new_unchecked(p.ecef_from_cam * r.into_inner()))
     };
     let hit = surface.intersect(ell, &pose.position_ecef_m, &ray(pose, u_px, v_px)?, 0.0)?;
-    let (lat0, lon0, _) = ecef_to_geodetic(ell, &pose.position_ecef_m);
-    let ecef_from_ned0 = ecef_from_ned(lat0, lon0);
-    let (lat, lon, _) = ecef_to_geodetic(ell, &hit.point_ecef_m);
-    let ned_from_ecef = ecef_from_ned(lat, lon).inverse();
-    let eval = |i: usize, sign: f64| -> Result<Vector3<f64>, SurfaceError> {
-        let h = COV_STEPS[i] * sign;
-        let mut p = *pose;
-        let (mut u, mut v, mut dh) = (u_px, v_px, 0.0);
-        match i {
-            0..=2 => {
-                let mut d = Vector3::zeros();
-                d[i] = h;
-                p.position_ecef_m += ecef_from_ned0 * d;
-            }
-            3..=5 => {
-                let mut d = Vector3::zeros();
-                d[i - 3] = h;
-                let rot = nalgebra::UnitQuaternion::from_scaled_axis(ecef_from_ned0 * d);
-                p.ecef_from_cam = rot * p.ecef_from_cam;
-            }
-            6 => u += h,
-            7 => v += h,
-            _ => dh = h,
-        }
-        Ok(surface.intersect(ell, &p.position_ecef_m, &ray(&p, u, v)?, dh)?.point_ecef_m)
-    };
-    let mut jac = nalgebra::SMatrix::<f64, 3, 9>::zeros();
-    for (i, step) in COV_STEPS.iter().enumerate() {
-        let col = ned_from_ecef * (eval(i, 1.0)? - eval(i, -1.0)?) / (2.0 * step);
-        jac.set_column(i, &col);
-    }
-    let mut cov_in = nalgebra::SMatrix::<f64, 9, 9>::zeros();
-    cov_in.fixed_view_mut::<6, 6>(0, 0).copy_from(pose_covariance);
-    cov_in.fixed_view_mut::<2, 2>(6, 6).copy_from(&camera.pixel_covariance_px2(
-        u_px,
-        v_px,
-        pixel_sigma_px,
-    ));
-    cov_in[(8, 8)] = hit.surface.sigma_m * hit.surface.sigma_m;
-    let cov = jac * cov_in * jac.transpose();
-    let located = crate::intersect::LocatedPoint {
-        point_ecef_m: hit.point_ecef_m,
-        covariance_ned_m2: cov,
-        sigma_horizontal_m: (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt(),
-        sigma_3d_m: cov.trace().max(0.0).sqrt(),
-    };
+    let located = crate::intersect::propagate_covariance(
+        ell,
+        camera,
+        pose,
+        pose_covariance,
+        (u_px, v_px, pixel_sigma_px),
+        hit.point_ecef_m,
+        hit.surface.sigma_m,
+        |p, u, v, dh| -> Result<_, SurfaceError> {
+            Ok(surface.intersect(ell, &p.position_ecef_m, &ray(p, u, v)?, dh)?.point_ecef_m)
+        },
+    )?;
     Ok((hit, located))
 }
 

@@ -14,6 +14,50 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// podd on podsim's rig for 8 s with the example's `[target]` header followed by the keys
+/// `target_keys` (which come first in the table): at least 40 EOs watched, then `?LOCATE` on
+/// every 4th frame at four spots over the 1920×1080 image (rays above the horizon are refused:
+/// those ERRORs are printed, not returned). Returns podd, still running, and the TARGETs.
+pub fn locate_on_rig(d: &Path, target_keys: &str) -> (Podd, Vec<serde_json::Value>) {
+    let port = free_port();
+    let cfg = write_config(d, port, |t| {
+        assert!(t.contains("[target]\n"));
+        t.replace("[target]\n", &format!("[target]\n{target_keys}"))
+    });
+    let mut sim = start_podsim(d, 8.0);
+    let podd = start_podd(d, &cfg, &[]);
+    let mut c = Client::connect(port);
+    c.send(r#"?WATCH={"enable":true,"json":true};"#);
+    let mut frames = Vec::new();
+    let t0 = Instant::now();
+    while frames.len() < 40 && t0.elapsed() < Duration::from_secs(30) {
+        let v = c.next();
+        if v["class"] == "EO" {
+            frames.push(v["frame"].as_u64().unwrap());
+        }
+    }
+    assert!(frames.len() >= 40, "{} EOs; log:\n{}", frames.len(), podd.log_text());
+    sim.join();
+    let mut loc = Client::connect(port);
+    let mut targets = Vec::new();
+    for (k, frame) in frames.iter().step_by(4).enumerate() {
+        let (u, v) = [(0.0, 0.0), (640.0, 360.0), (1800.0, 900.0), (100.0, 1070.0)][k % 4];
+        loc.send(&format!(r#"?LOCATE={{"frame":{frame},"u":{u},"v":{v}}};"#));
+        // (VERSION comes first on connecting.)
+        let m = (0..5)
+            .map(|_| loc.next())
+            .find(|m| m["class"] == "TARGET" || m["class"] == "ERROR")
+            .expect("TARGET or ERROR");
+        if m["class"] == "TARGET" {
+            targets.push(m);
+        } else {
+            eprintln!("frame {frame} ({u}, {v}): {m}");
+        }
+    }
+    assert!(targets.len() >= 5, "only {} targets located", targets.len());
+    (podd, targets)
+}
+
 /// podsim running in a thread.
 pub struct Sim {
     pub thread: Option<std::thread::JoinHandle<Result<(), String>>>,

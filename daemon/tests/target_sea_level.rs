@@ -16,7 +16,6 @@ mod runtime_common;
 use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use runtime_common::*;
 
@@ -98,12 +97,7 @@ fn sea_level_targets_sit_on_proj_geoid_plus_tide() {
     assert!(proj.iter().all(|n| (-20.0..-5.0).contains(n)), "{proj:?}");
 
     let mut podd = podd;
-    podd.signal("-TERM");
-    let t0 = Instant::now();
-    while podd.child.try_wait().unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(10), "podd did not exit");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    podd.terminate();
     let report = podd::record::replay::replay_recording(&d.join("recordings")).unwrap();
     eprintln!("replay: target {:?}", report.target);
     assert!(

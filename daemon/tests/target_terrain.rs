@@ -13,7 +13,6 @@ mod runtime_common;
 
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 use runtime_common::*;
 
@@ -90,12 +89,7 @@ fn terrain_targets_sit_on_the_dem() {
     eprintln!("{} terrain targets, max |altHAE − DEM| {worst:.3} m", targets.len());
 
     let mut podd = podd;
-    podd.signal("-TERM");
-    let t0 = Instant::now();
-    while podd.child.try_wait().unwrap().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(10), "podd did not exit");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    podd.terminate();
     let rec = d.join("recordings");
     let report = podd::record::replay::replay_recording(&rec).unwrap();
     assert!(

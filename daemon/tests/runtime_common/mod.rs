@@ -28,6 +28,9 @@ pub fn locate_on_rig(d: &Path, target_keys: &str) -> (Podd, Vec<serde_json::Valu
     let podd = start_podd(d, &cfg, &[]);
     let mut c = Client::connect(port);
     c.send(r#"?WATCH={"enable":true,"json":true};"#);
+    // 40 EOs are 1.6 s of the 25 fps camera once podd has attached; 30 s allows the daemon's
+    // start (device opens, the clock's first labelled SYNCs) many times over on a loaded
+    // machine, and a rig that delivers nothing fails here instead of hanging.
     let mut frames = Vec::new();
     let t0 = Instant::now();
     while frames.len() < 40 && t0.elapsed() < Duration::from_secs(30) {
@@ -139,6 +142,22 @@ impl Podd {
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
+    /// SIGTERM, then wait for the process to exit; its exit status. The bound: a stop closes
+    /// the recording (one MCAP summary of a few MB, written in well under a second) and the
+    /// sockets; 10 s is 10× that on a machine whose cores a CPU hog keeps busy, and a daemon
+    /// that hangs in shutdown fails here rather than hanging the suite.
+    pub fn terminate(&mut self) -> std::process::ExitStatus {
+        self.signal("-TERM");
+        let t0 = Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return s;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(10), "podd did not exit");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     pub fn signal(&self, sig: &str) {
         let pid = self.child.id().to_string();
         assert!(Command::new("kill").args([sig, &pid]).status().unwrap().success());

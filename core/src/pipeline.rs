@@ -126,6 +126,13 @@ impl Pipeline {
         })
     }
 
+    /// Number exposures on after `mark`, the last frame of the pipeline this one replaces
+    /// (a reload that rebuilds the pipeline keeps frame numbers unique); before the first
+    /// exposure only ([`crate::fusion::exposure::ExposureTimer::resume_after`]).
+    pub fn resume_frames_after(&mut self, mark: crate::fusion::exposure::FrameMark) {
+        self.engine.resume_frames_after(mark);
+    }
+
     /// The POS line's timing.
     pub fn pos_line(&self) -> LineTiming {
         self.pos.line()

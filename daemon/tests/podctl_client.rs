@@ -91,6 +91,7 @@ fn health() -> Health {
         clients: 1,
         dropped: 7,
         klv: None,
+        recording: None,
     }
 }
 

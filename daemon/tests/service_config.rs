@@ -487,6 +487,10 @@ fn values_that_crashed_the_daemon_are_refused_by_key_and_line() {
     for (prefix, with, key) in [
         ("buffer_samples = ", "buffer_samples = 4294967295", "engine.buffer_samples"),
         ("rotate_bytes = ", "rotate_bytes = 0", "recording.rotate_bytes"),
+        // Counted files, so a burst of reloads pruned real recordings away: refused, pointing
+        // at keep_bytes / keep_age_s.
+        ("keep_bytes = ", "keep_files = 20", "recording.keep_files"),
+        ("keep_bytes = ", "keep_bytes = 1000", "recording.keep_bytes"),
         (
             "default_position_sigma_m = ",
             "default_position_sigma_m = [nan, 0.05, 0.08]",

@@ -201,6 +201,17 @@ impl Engine {
         self.timer.stats()
     }
 
+    /// The last exposure numbered, if any (see [`super::exposure::FrameMark`]).
+    pub fn last_frame(&self) -> Option<super::exposure::FrameMark> {
+        self.timer.last_frame()
+    }
+
+    /// Number exposures on after `mark`, the last frame of the engine this one replaces
+    /// ([`super::exposure::ExposureTimer::resume_after`]); before the first exposure only.
+    pub fn resume_frames_after(&mut self, mark: super::exposure::FrameMark) {
+        self.timer.resume_after(mark);
+    }
+
     /// Leap seconds learned from the POS, if any.
     pub fn leap_seconds(&self) -> Option<i32> {
         self.leap_s

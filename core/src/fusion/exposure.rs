@@ -14,6 +14,12 @@
 //! without (event marks, GPIO) counts pulses, and a gap of k frame periods between consecutive
 //! pulses advances the number by k, so a missing pulse does not shift every later frame. Pulses
 //! closer than half a period to the previous one are rejected as duplicates (counted).
+//!
+//! A timer that replaces another (the daemon rebuilds its pipeline when a reload changes the
+//! engine) continues the old one's numbering from its [`FrameMark`]
+//! ([`ExposureTimer::resume_after`]), so frame numbers stay unique across the recordings of
+//! one daemon run: a board counter above the mark is kept (stable per board frame), anything
+//! else numbers on from the mark by the time gap.
 
 use crate::clock::host::HostClock;
 use crate::clock::pps::{PpsClock, PpsConfig};
@@ -60,6 +66,16 @@ pub struct Exposure {
     pub exposure_ns: i64,
 }
 
+/// Where an [`ExposureTimer`]'s numbering stands: its last frame and that frame's
+/// mid-exposure GPS time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct FrameMark {
+    /// The last frame numbered.
+    pub frame: u64,
+    /// Its mid-exposure GPS time, ns.
+    pub mid_gps_ns: i64,
+}
+
 /// Counters of an [`ExposureTimer`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ExposureStats {
@@ -83,13 +99,39 @@ pub struct ExposureTimer {
     counter_base: u64,
     /// The source restarted and no pulse has come since: the next one re-anchors the base.
     restarted: bool,
+    /// `last` is another timer's ([`ExposureTimer::resume_after`]) and no pulse has come since.
+    resumed: bool,
     stats: ExposureStats,
 }
 
 impl ExposureTimer {
     /// A timer whose first exposure will be frame 0 (or the source's counter).
     pub fn new(cfg: ExposureConfig) -> Self {
-        Self { cfg, last: None, counter_base: 0, restarted: false, stats: ExposureStats::default() }
+        Self {
+            cfg,
+            last: None,
+            counter_base: 0,
+            restarted: false,
+            resumed: false,
+            stats: ExposureStats::default(),
+        }
+    }
+
+    /// The last frame numbered, if any.
+    pub fn last_frame(&self) -> Option<FrameMark> {
+        self.last.map(|(frame, mid_gps_ns)| FrameMark { frame, mid_gps_ns })
+    }
+
+    /// Continue the numbering of the timer this one replaces, whose last frame was `mark`.
+    /// The next pulse becomes: its counter, when the source has one and it is above
+    /// `mark.frame` (a trigger board's frame keeps its number); otherwise `mark.frame + k`
+    /// for a pulse k frame periods after `mark` (at least 1). A pulse within half a period
+    /// of `mark` is a duplicate of that frame. Call it before the first pulse.
+    pub fn resume_after(&mut self, mark: FrameMark) {
+        if self.last.is_none() {
+            self.last = Some((mark.frame, mark.mid_gps_ns));
+            self.resumed = true;
+        }
     }
 
     /// The pulse source restarted (a trigger board's boot-up): its counter begins again. The
@@ -152,6 +194,33 @@ impl ExposureTimer {
             });
         }
         self.restarted = false;
+        if let (true, Some((lf, lt))) = (self.resumed, self.last) {
+            let dt = mid - lt;
+            if dt < period / 2 {
+                self.stats.duplicates += 1;
+                return None;
+            }
+            self.resumed = false;
+            let by_time = lf.saturating_add(((dt + period / 2) / period).max(1) as u64);
+            let frame = match counter {
+                Some(c) if c > lf => c,
+                Some(c) => {
+                    self.counter_base = by_time - c;
+                    by_time
+                }
+                None => by_time,
+            };
+            self.stats.missing += frame - lf - 1;
+            self.last = Some((frame, mid));
+            self.stats.exposures += 1;
+            return Some(Exposure {
+                frame,
+                mid_gps_ns: mid,
+                sigma_ns: edge.sigma_ns,
+                state: edge.state,
+                exposure_ns,
+            });
+        }
         let counter = counter.map(|c| c + self.counter_base);
         let frame = match (self.last, counter) {
             (None, c) => c.unwrap_or(0),
@@ -319,6 +388,41 @@ mod tests {
         m.on_source_restart();
         assert_eq!(m.on_mark(g0 + 1_000_000_000).unwrap().frame, 1);
         assert_eq!(m.on_mark(g0 + 1_080_000_000).unwrap().frame, 3);
+    }
+
+    #[test]
+    fn a_timer_resumed_after_another_numbers_on_without_repeating() {
+        let e = |g| Some(TimeEstimate { gps_ns: g, sigma_ns: 500.0, state: SyncState::Locked });
+        let g0 = 1_400_000_000_000_000_000i64;
+        let mut old = ExposureTimer::new(cfg());
+        for k in 0..400 {
+            old.on_mark(g0 + k * 40_000_000);
+        }
+        let mark = old.last_frame().unwrap();
+        assert_eq!((mark.frame, mark.mid_gps_ns), (399, g0 + 399 * 40_000_000 + 1_000_000));
+        // Event marks: the new timer's first pulse 2 s later is frame 399 + 50, then on.
+        let mut m = ExposureTimer::new(cfg());
+        m.resume_after(mark);
+        assert!(m.on_mark(g0 + 399 * 40_000_000 + 300).is_none(), "a duplicate of 399");
+        assert_eq!(m.on_mark(g0 + 449 * 40_000_000).unwrap().frame, 449);
+        assert_eq!(m.on_mark(g0 + 450 * 40_000_000).unwrap().frame, 450);
+        // A board counter above the mark keeps its number ...
+        let mut b = ExposureTimer::new(cfg());
+        b.resume_after(mark);
+        assert_eq!(b.on_pulse(e(g0 + 410 * 40_000_000), Some(410), None).unwrap().frame, 410);
+        assert_eq!(b.on_pulse(e(g0 + 411 * 40_000_000), Some(411), None).unwrap().frame, 411);
+        // ... one at or below it (a board restarted since) numbers on by time, and later
+        // pulses follow its counter from there.
+        let mut r = ExposureTimer::new(cfg());
+        r.resume_after(mark);
+        assert_eq!(r.on_pulse(e(g0 + 402 * 40_000_000), Some(5), None).unwrap().frame, 402);
+        assert_eq!(r.on_pulse(e(g0 + 403 * 40_000_000), Some(6), None).unwrap().frame, 403);
+        assert_eq!(r.on_pulse(e(g0 + 405 * 40_000_000), Some(8), None).unwrap().frame, 405);
+        // Resuming is only for a fresh timer.
+        let mut used = ExposureTimer::new(cfg());
+        used.on_mark(g0);
+        used.resume_after(mark);
+        assert_eq!(used.last_frame().unwrap().frame, 0);
     }
 
     #[test]

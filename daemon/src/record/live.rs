@@ -110,6 +110,11 @@ impl RecordingPipeline {
         self.recorder.tick(now_host_ns)
     }
 
+    /// The recorder.
+    pub fn recorder(&self) -> &Recorder {
+        &self.recorder
+    }
+
     /// The recorder (e.g. to write targets).
     pub fn recorder_mut(&mut self) -> &mut Recorder {
         &mut self.recorder
@@ -118,6 +123,15 @@ impl RecordingPipeline {
     /// The pipeline.
     pub fn pipeline(&self) -> &Pipeline {
         &self.pipeline
+    }
+
+    /// Number this recording's exposures on after `mark`, the last frame of the recording it
+    /// replaces, and say so in its metadata ([`super::replay::FRAMES_AFTER_KEY`]) so replay
+    /// numbers them the same. Before the first event only.
+    pub fn resume_frames_after(&mut self, mark: podd_core::fusion::exposure::FrameMark) {
+        self.pipeline.resume_frames_after(mark);
+        let json = serde_json::json!({ "frame": mark.frame, "mid_gps_ns": mark.mid_gps_ns });
+        self.recorder.set_metadata(super::replay::FRAMES_AFTER_KEY, json.to_string());
     }
 
     /// End of input: finalise waiting exposures (recorded at the last event's time), finish the

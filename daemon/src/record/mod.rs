@@ -10,7 +10,7 @@
 //! * [`live`] — pipeline + recorder per event, as the runtime calls it.
 //! * [`reader`] — reading files back, tolerating a crash-truncated end.
 //! * [`replay`] — raw channels → pipeline → comparison with the recorded EOs.
-//! * [`retention`] — which files `recording.keep_files` deletes (whole recordings only).
+//! * [`retention`] — which files `recording.keep_bytes` / `keep_age_s` delete (whole recordings only).
 
 pub mod channels;
 pub mod foxglove;

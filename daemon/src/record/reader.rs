@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::writer::{CLOCK_METADATA, CONFIG_METADATA, HOST_TO_LOG_KEY};
+use super::writer::{CLOCK_METADATA, CONFIG_METADATA, GAP_METADATA, HOST_TO_LOG_KEY};
 
 /// MCAP magic (starts and ends a finished file).
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
@@ -43,6 +43,8 @@ pub struct FileRead {
     pub config: Option<BTreeMap<String, String>>,
     /// `log_time − host time` from the `podd.clock` record, ns (0 without one).
     pub host_to_log_ns: i64,
+    /// The `podd.gap` record: the file resumed the recording after a gap (a full disk).
+    pub gap: Option<BTreeMap<String, String>>,
 }
 
 /// Why a recording could not be read at all.
@@ -114,6 +116,9 @@ pub fn read_bytes(buf: &[u8]) -> Result<FileRead, mcap::McapError> {
             }),
             Ok(Record::Metadata(m)) if m.name == CONFIG_METADATA => {
                 out.config.get_or_insert(m.metadata);
+            }
+            Ok(Record::Metadata(m)) if m.name == GAP_METADATA => {
+                out.gap.get_or_insert(m.metadata);
             }
             // Written before any message of the file (see the writer).
             Ok(Record::Metadata(m)) if m.name == CLOCK_METADATA => {

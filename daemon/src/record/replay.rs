@@ -23,6 +23,7 @@ use super::reader::{ReadError, RecordedMessage, read_file};
 use crate::klv::live::KlvStream;
 use crate::service::config::{Config, TargetConfig};
 use podd_core::fusion::engine::ExposureEo;
+use podd_core::fusion::exposure::FrameMark;
 use podd_core::locate::{LocateRecord, find_in_prefix, locate};
 use podd_core::pipeline::PipelineConfig;
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError, Step};
@@ -33,6 +34,10 @@ pub const CONFIG_TOML_KEY: &str = "config.toml";
 /// Metadata key of the configuration file's text as written (comments, `calibration` key);
 /// informational — replay uses [`CONFIG_TOML_KEY`], which is self-contained.
 pub const CONFIG_SOURCE_KEY: &str = "config.source.toml";
+/// Key of the `podd.config` metadata record: the [`FrameMark`] (JSON) this recording's frame
+/// numbers continue after — the last frame of the recording before it in the same daemon run,
+/// when a reload rebuilt the pipeline. Replay resumes its numbering the same way.
+pub const FRAMES_AFTER_KEY: &str = "frames_after";
 
 /// Why a replay could not run.
 #[derive(Debug, thiserror::Error)]
@@ -58,7 +63,7 @@ pub enum ReplayError {
     #[error("recorded configuration: {0}")]
     Config(String),
     /// A later file of a rotated recording was asked for, but files before it are gone (e.g.
-    /// pruned by `recording.keep_files`, which prunes whole recordings to prevent this).
+    /// pruned by `recording.keep_bytes`, which prunes whole recordings to prevent this).
     #[error(
         "{file}: file {index} of recording {run} replays only from the recording's first file          (fusion state carries across files), but file(s) {missing:?} of it are not in the folder"
     )]
@@ -109,6 +114,9 @@ impl StreamComparison {
 /// Result of a replay.
 #[derive(Debug, Clone, Default)]
 pub struct ReplayReport {
+    /// The recording's first gap, if it has one: only the messages before it were replayed
+    /// and compared.
+    pub gap: Option<RecordingGap>,
     /// The files read, in order.
     pub files: Vec<PathBuf>,
     /// Files whose end was damaged (path, reason).
@@ -231,10 +239,10 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
 /// requests are re-answered when the recording's `podd.config` metadata holds a configuration
 /// file (its `[target]` surface).
 pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
-    let (messages, report, recorded_config) = read_all(files)?;
-    let target = recorded_config.as_ref().map(|c| c.target.clone());
-    let klv = recorded_config.as_ref().map(|c| klv_stream(c, cfg)).transpose()?;
-    run(messages, report, cfg, target.as_ref(), klv)
+    let (rec, report) = read_all(files)?;
+    let target = rec.config.as_ref().map(|c| c.target.clone());
+    let klv = rec.config.as_ref().map(|c| klv_stream(c, cfg)).transpose()?;
+    run(rec.messages, report, cfg, rec.frames_after, target.as_ref(), klv)
 }
 
 /// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's;
@@ -258,6 +266,27 @@ pub struct Recording {
     pub truncated: Vec<(PathBuf, String)>,
     /// The daemon configuration the recording was made with, if stored.
     pub config: Option<Config>,
+    /// The frame its numbering continues after ([`FRAMES_AFTER_KEY`]), if any.
+    pub frames_after: Option<FrameMark>,
+    /// The first gap: a file that resumed the recording after messages were lost.
+    pub gap: Option<RecordingGap>,
+}
+
+/// Messages a recording lost (the recorder was suspended, e.g. by a full disk) before
+/// `file` resumed it. A replay reproduces the recording up to the gap only: the fusion state
+/// after it depended on what was not recorded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordingGap {
+    /// The file that resumed the recording.
+    pub file: PathBuf,
+    /// Index in [`Recording::messages`] of its first message.
+    pub message_index: usize,
+    /// Host time of the first lost message, ns.
+    pub from_host_ns: u64,
+    /// Host time of the resume, ns.
+    pub to_host_ns: u64,
+    /// Messages lost.
+    pub lost_messages: u64,
 }
 
 /// Reads the recording made of `files` (in order).
@@ -269,6 +298,13 @@ pub fn read_recording(files: &[PathBuf]) -> Result<Recording, ReplayError> {
             rec.truncated.push((f.clone(), why));
         }
         if rec.config.is_none()
+            && let Some(mark) = r.config.as_ref().and_then(|m| m.get(FRAMES_AFTER_KEY))
+        {
+            rec.frames_after = Some(serde_json::from_str(mark).map_err(|e| {
+                ReplayError::Config(format!("{}: {FRAMES_AFTER_KEY} {mark:?}: {e}", f.display()))
+            })?);
+        }
+        if rec.config.is_none()
             && let Some(text) = r.config.as_ref().and_then(|m| m.get(CONFIG_TOML_KEY))
         {
             let name = format!("{}:{CONFIG_TOML_KEY}", f.display());
@@ -277,14 +313,25 @@ pub fn read_recording(files: &[PathBuf]) -> Result<Recording, ReplayError> {
                     .map_err(|e| ReplayError::Config(e.to_string()))?,
             );
         }
+        if rec.gap.is_none()
+            && let Some(g) = &r.gap
+        {
+            use super::writer::{GAP_FROM_KEY, GAP_LOST_KEY, GAP_TO_KEY};
+            let n = |k: &str| g.get(k).and_then(|v| v.parse().ok()).unwrap_or(0);
+            rec.gap = Some(RecordingGap {
+                file: f.clone(),
+                message_index: rec.messages.len(),
+                from_host_ns: n(GAP_FROM_KEY),
+                to_host_ns: n(GAP_TO_KEY),
+                lost_messages: n(GAP_LOST_KEY),
+            });
+        }
         rec.messages.extend(r.messages);
     }
     Ok(rec)
 }
 
-fn read_all(
-    files: &[PathBuf],
-) -> Result<(Vec<RecordedMessage>, ReplayReport, Option<Config>), ReplayError> {
+fn read_all(files: &[PathBuf]) -> Result<(Recording, ReplayReport), ReplayError> {
     if let Some(first) = files.first()
         && let Some((run, index)) = run_and_index(first)
         && index > 0
@@ -298,13 +345,18 @@ fn read_all(
             f.parent().is_some_and(|d| d.join(format!("{run}-{}.mcap", i + 1)).exists())
         })
     });
+    let mut rec = rec;
+    if let Some(g) = &rec.gap {
+        rec.messages.truncate(g.message_index);
+    }
     let report = ReplayReport {
-        files: rec.files,
-        truncated: rec.truncated,
+        files: rec.files.clone(),
+        truncated: rec.truncated.clone(),
         continues,
+        gap: rec.gap.clone(),
         ..ReplayReport::default()
     };
-    Ok((rec.messages, report, rec.config))
+    Ok((rec, report))
 }
 
 /// A recorder file's run (name without `-N.mcap`) and number `N`.
@@ -330,13 +382,18 @@ pub fn chain_for(file: &Path) -> Result<Vec<PathBuf>, ReplayError> {
 }
 
 /// Runs `cfg`'s pipeline over replay steps as the live loop did: events pushed, `/tick`s
-/// applied in place, [`Pipeline::finish`] at the end (`/locate` steps are skipped). Returns the
-/// outputs in order.
+/// applied in place, [`Pipeline::finish`] at the end (`/locate` steps are skipped), frames
+/// numbered on after `frames_after` when the recording continues another
+/// ([`Recording::frames_after`]). Returns the outputs in order.
 pub fn pipeline_outputs(
     steps: &[ReplayStep],
     cfg: &PipelineConfig,
+    frames_after: Option<FrameMark>,
 ) -> Result<Vec<Output>, PipelineError> {
     let mut pipeline = Pipeline::new(cfg)?;
+    if let Some(mark) = frames_after {
+        pipeline.resume_frames_after(mark);
+    }
     Ok(pipeline.run(steps.iter().filter_map(|step| match step {
         ReplayStep::Event(ev) => Some(Step::Event(ev)),
         ReplayStep::Tick(t) => Some(Step::Tick(*t)),
@@ -348,11 +405,12 @@ fn run(
     messages: Vec<RecordedMessage>,
     mut report: ReplayReport,
     cfg: &PipelineConfig,
+    frames_after: Option<FrameMark>,
     target: Option<&TargetConfig>,
     klv: Option<KlvStream>,
 ) -> Result<ReplayReport, ReplayError> {
     let steps = replay_steps(&messages)?;
-    let out = pipeline_outputs(&steps, cfg)?;
+    let out = pipeline_outputs(&steps, cfg, frames_after)?;
     let mut requests = Vec::new();
     for step in &steps {
         match step {
@@ -447,14 +505,14 @@ pub fn replay_recording(path: &Path) -> Result<ReplayReport, ReplayError> {
 }
 
 fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError> {
-    let (messages, report, config) = read_all(files)?;
-    let config = config.ok_or_else(|| {
+    let (rec, report) = read_all(files)?;
+    let config = rec.config.ok_or_else(|| {
         ReplayError::Config(format!("no `{CONFIG_TOML_KEY}` in the podd.config metadata"))
     })?;
     let cfg = crate::service::pipeline_config::from_config(&config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
     let klv = klv_stream(&config, &cfg)?;
-    run(messages, report, &cfg, Some(&config.target), Some(klv))
+    run(rec.messages, report, &cfg, rec.frames_after, Some(&config.target), Some(klv))
 }
 
 /// Replay the recording made of `files` with a daemon configuration given by the caller (e.g.
@@ -464,11 +522,11 @@ pub fn replay_files_with_config(
     files: &[PathBuf],
     config: &Config,
 ) -> Result<ReplayReport, ReplayError> {
-    let (messages, report, _) = read_all(files)?;
+    let (rec, report) = read_all(files)?;
     let cfg = crate::service::pipeline_config::from_config(config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
     let klv = klv_stream(config, &cfg)?;
-    run(messages, report, &cfg, Some(&config.target), Some(klv))
+    run(rec.messages, report, &cfg, rec.frames_after, Some(&config.target), Some(klv))
 }
 
 /// Replay a recording file, or every file of a recording folder.

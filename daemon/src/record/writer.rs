@@ -16,6 +16,16 @@
 //! no summary or footer; it is read linearly ([`super::reader`], Python `mcap`'s
 //! `NonSeekingReader`).
 //!
+//! # A full disk
+//!
+//! A write that fails on the file system (disk full, I/O error) suspends the recorder: the
+//! file is dropped as it is (readable up to the failure), and every message from then on is
+//! counted lost ([`RecordError::Suspended`]) while fusion goes on. At most once every
+//! [`RESUME_RETRY_NS`] of host time the recorder checks the folder's free space and, once at
+//! least [`RESUME_FREE_BYTES`] are free, resumes into the next file of the same recording. That
+//! file carries a [`GAP_METADATA`] record (host times and messages lost): replay reproduces
+//! the recording up to the gap and says where it stopped ([`super::replay`]).
+//!
 //! # Files
 //!
 //! `<dir>/<prefix>-YYYYmmddTHHMMSS-N.mcap`: the UTC wall-clock time the recorder was created
@@ -125,6 +135,21 @@ pub const HOST_TO_LOG_KEY: &str = "host_to_log_ns";
 /// `podd.clock` key: the host clock every `*_host_ns` field and the decoded host time are on.
 pub const HOST_CLOCK_KEY: &str = "host_clock";
 
+/// Name of the metadata record of a file that resumed after a gap (a full disk): keys
+/// [`GAP_FROM_KEY`], [`GAP_TO_KEY`], [`GAP_LOST_KEY`].
+pub const GAP_METADATA: &str = "podd.gap";
+/// `podd.gap` key: host time of the first message lost, ns.
+pub const GAP_FROM_KEY: &str = "from_host_ns";
+/// `podd.gap` key: host time of the resume, ns.
+pub const GAP_TO_KEY: &str = "to_host_ns";
+/// `podd.gap` key: messages lost in the gap.
+pub const GAP_LOST_KEY: &str = "lost_messages";
+/// How often (host time) a suspended recorder tries to resume.
+pub const RESUME_RETRY_NS: u64 = 1_000_000_000;
+/// Free space a suspended recorder waits for before it resumes: a few chunks (default
+/// 1 MiB each) plus a file's schemas and summary, so a resume is not lost at once again.
+pub const RESUME_FREE_BYTES: u64 = 16 << 20;
+
 /// Why recording failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
@@ -136,8 +161,8 @@ pub enum RecordError {
         /// The error.
         source: io::Error,
     },
-    /// The mcap writer failed.
-    #[error("{path}: mcap: {source}")]
+    /// The mcap writer failed (an I/O error shows its cause: "No space left on device").
+    #[error("{path}: mcap: {}", mcap_cause(source))]
     Mcap {
         /// The file.
         path: PathBuf,
@@ -157,6 +182,62 @@ pub enum RecordError {
     },
     /// The recorder was already finished.
     #[error("recorder already finished")]
+    Finished,
+    /// Recording is suspended after a file-system error (see the module doc); the message
+    /// was not recorded.
+    #[error(
+        "recording suspended since host time {since_host_ns} ns ({lost} messages lost): {reason}"
+    )]
+    Suspended {
+        /// Host time of the first lost message, ns.
+        since_host_ns: u64,
+        /// Messages lost so far in this gap.
+        lost: u64,
+        /// The error that suspended it.
+        reason: String,
+    },
+}
+
+/// An mcap error's text, with the operating system's reason for an I/O error (the mcap crate's
+/// own text for it does not say which).
+fn mcap_cause(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => format!("{e}: {io}"),
+        e => e.to_string(),
+    }
+}
+
+impl RecordError {
+    /// A file-system failure of the recording (disk full, I/O error) — what suspends it.
+    fn is_storage(&self) -> bool {
+        matches!(self, RecordError::Io { .. } | RecordError::Mcap { .. })
+    }
+}
+
+/// A recorder stopped by a file-system error, waiting for space.
+#[derive(Debug, Clone)]
+struct Suspended {
+    since_host_ns: u64,
+    last_try_host_ns: u64,
+    lost: u64,
+    reason: String,
+}
+
+/// What a [`Recorder`] is doing (for HEALTH).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RecorderState {
+    /// Writing (or waiting for its first message).
+    Recording,
+    /// Suspended after a file-system error since `since_host_ns`, `lost` messages so far.
+    Suspended {
+        /// Host time of the first lost message, ns.
+        since_host_ns: u64,
+        /// Messages lost so far in this gap.
+        lost: u64,
+        /// The error.
+        reason: String,
+    },
+    /// Finished.
     Finished,
 }
 
@@ -248,6 +329,12 @@ pub struct RecorderStats {
     pub bytes: u64,
     /// Files written, in order.
     pub files: Vec<PathBuf>,
+    /// Times recording was suspended by a file-system error.
+    pub suspensions: u64,
+    /// Times it resumed into a new file.
+    pub resumes: u64,
+    /// Messages lost while suspended.
+    pub lost_messages: u64,
 }
 
 /// Writes a podd recording.
@@ -262,6 +349,9 @@ pub struct Recorder {
     stats: RecorderStats,
     scratch: Vec<u8>,
     finished: bool,
+    suspended: Option<Suspended>,
+    /// The gap the next file opens after (its [`GAP_METADATA`] record).
+    pending_gap: Option<BTreeMap<String, String>>,
 }
 
 /// `YYYYmmddTHHMMSS` of a Unix time (UTC, proleptic Gregorian).
@@ -281,6 +371,24 @@ pub fn utc_stamp(unix_s: i64) -> String {
     format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}", secs / 3600, secs / 60 % 60, secs % 60)
 }
 
+/// `stamp`, or `stamp_NN` with the smallest NN ≥ 1 (two digits at least, so the names sort in
+/// order) such that no `PREFIX-STAMP…-N.mcap` of it is in `dir`.
+fn free_stamp(dir: &Path, prefix: &str, stamp: &str) -> String {
+    let taken: std::collections::HashSet<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter_map(|name| {
+            let run = name.strip_suffix(".mcap")?.rsplit_once('-')?.0;
+            Some(run.strip_prefix(prefix)?.strip_prefix('-')?.to_string())
+        })
+        .collect();
+    (0u32..)
+        .map(|n| if n == 0 { stamp.to_string() } else { format!("{stamp}_{n:02}") })
+        .find(|s| !taken.contains(s))
+        .unwrap_or_else(|| stamp.to_string())
+}
+
 fn unsigned(ns: i64) -> Result<u64, RecordError> {
     u64::try_from(ns).map_err(|_| RecordError::NegativeTime(ns))
 }
@@ -298,13 +406,17 @@ impl Recorder {
         Self::create_at(cfg, now)
     }
 
-    /// A recorder whose file names carry the UTC time `unix_s`.
+    /// A recorder whose file names carry the UTC time `unix_s`: `PREFIX-STAMP-N.mcap`, where
+    /// STAMP is [`utc_stamp`] and, when a recording of that second is already in the folder
+    /// (a reload or a restart within the second), `STAMP_01`, `STAMP_02`, … — names stay
+    /// unique and sort in start order.
     pub fn create_at(cfg: RecorderConfig, unix_s: i64) -> Result<Self, RecordError> {
         std::fs::create_dir_all(&cfg.dir)
             .map_err(|source| RecordError::Io { path: cfg.dir.clone(), source })?;
+        let stamp = free_stamp(&cfg.dir, &cfg.prefix, &utc_stamp(unix_s));
         Ok(Self {
             cfg,
-            stamp: utc_stamp(unix_s),
+            stamp,
             next_index: 0,
             file: None,
             sequences: [0; TOPICS.len()],
@@ -313,7 +425,92 @@ impl Recorder {
             stats: RecorderStats::default(),
             scratch: Vec::new(),
             finished: false,
+            suspended: None,
+            pending_gap: None,
         })
+    }
+
+    /// Whether it is recording, suspended or finished.
+    pub fn state(&self) -> RecorderState {
+        match (&self.suspended, self.finished) {
+            (_, true) => RecorderState::Finished,
+            (Some(s), false) => RecorderState::Suspended {
+                since_host_ns: s.since_host_ns,
+                lost: s.lost,
+                reason: s.reason.clone(),
+            },
+            (None, false) => RecorderState::Recording,
+        }
+    }
+
+    /// A storage error at host time `t`: drop the open file as it is (readable up to here; its
+    /// writer's drop tries to finish it) and count from now on.
+    fn suspend(&mut self, t: u64, e: &RecordError) {
+        if let Some(f) = self.file.take() {
+            self.stats.bytes += f.writer_len();
+            drop(f);
+        }
+        self.unflushed_since = None;
+        self.stats.suspensions += 1;
+        self.suspended = Some(Suspended {
+            since_host_ns: t,
+            last_try_host_ns: t,
+            lost: 0,
+            reason: e.to_string(),
+        });
+    }
+
+    /// While suspended: count a lost message at host time `t`, and at most every
+    /// [`RESUME_RETRY_NS`] resume if the folder has [`RESUME_FREE_BYTES`] free. `Ok` when
+    /// recording (again).
+    fn check_suspended(&mut self, t: u64) -> Result<(), RecordError> {
+        let Some(s) = self.suspended.as_mut() else { return Ok(()) };
+        let lost = |s: &mut Suspended| {
+            s.lost += 1;
+            RecordError::Suspended {
+                since_host_ns: s.since_host_ns,
+                lost: s.lost,
+                reason: s.reason.clone(),
+            }
+        };
+        if t.saturating_sub(s.last_try_host_ns) < RESUME_RETRY_NS {
+            self.stats.lost_messages += 1;
+            return Err(lost(s));
+        }
+        s.last_try_host_ns = t;
+        let free = nix::sys::statvfs::statvfs(&self.cfg.dir)
+            .map(|v| v.blocks_available().saturating_mul(v.fragment_size()))
+            .unwrap_or(0);
+        if free < RESUME_FREE_BYTES {
+            self.stats.lost_messages += 1;
+            return Err(lost(s));
+        }
+        let gap = BTreeMap::from([
+            (GAP_FROM_KEY.to_string(), s.since_host_ns.to_string()),
+            (GAP_TO_KEY.to_string(), t.to_string()),
+            (GAP_LOST_KEY.to_string(), s.lost.to_string()),
+        ]);
+        self.pending_gap = Some(gap);
+        match self.open() {
+            Ok(()) => {
+                self.suspended = None;
+                self.stats.resumes += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.pending_gap = None;
+                let s = self.suspended.as_mut().expect("suspended");
+                s.reason = e.to_string();
+                self.stats.lost_messages += 1;
+                Err(lost(s))
+            }
+        }
+    }
+
+    /// Sets `key` of the `podd.config` metadata record of the files opened from now on (call
+    /// it before the first write for it to be in every file).
+    pub fn set_metadata(&mut self, key: &str, value: String) {
+        self.cfg.metadata.insert(key.to_string(), value);
     }
 
     /// The path the next file will get.
@@ -326,6 +523,7 @@ impl Recorder {
         self.next_index += 1;
         let io_err = |source| RecordError::Io { path: path.clone(), source };
         let f = File::options().write(true).create_new(true).open(&path).map_err(io_err)?;
+        self.stats.files.push(path.clone());
         let len = Arc::new(AtomicU64::new(0));
         let rf = RecFile {
             inner: BufWriter::with_capacity(64 * 1024, f),
@@ -380,7 +578,13 @@ impl Recorder {
                 ]),
             })
             .map_err(m_err)?;
-        self.stats.files.push(path.clone());
+        if let Some(gap) = self.pending_gap.take() {
+            writer
+                .write_metadata(&Metadata { name: GAP_METADATA.into(), metadata: gap })
+                .map_err(m_err)?;
+            // A resumed file's start reaches the disk now: no space shows here, not later.
+            writer.flush().map_err(m_err)?;
+        }
         self.file = Some(OpenFile { path, writer, channel_ids, first_host_ns: None, len });
         self.unflushed_since = None;
         Ok(())
@@ -419,18 +623,25 @@ impl Recorder {
     }
 
     /// Timer hook: flush if the open chunk holds data older than the flush interval at host
-    /// time `now_host_ns` (call it a few times a second so a quiet input is flushed too).
+    /// time `now_host_ns` (call it a few times a second so a quiet input is flushed too). A
+    /// file-system error suspends the recorder, as in [`Recorder::write_raw`].
     pub fn tick(&mut self, now_host_ns: i64) -> Result<(), RecordError> {
         if let Some(since) = self.unflushed_since
             && now_host_ns >= 0
             && (now_host_ns as u64).saturating_sub(since) >= self.cfg.flush_interval_ns as u64
+            && let Err(e) = self.flush()
         {
-            self.flush()?;
+            if e.is_storage() {
+                self.suspend(now_host_ns as u64, &e);
+            }
+            return Err(e);
         }
         Ok(())
     }
 
-    /// Write one message on `topic` at host time `host_ns`.
+    /// Write one message on `topic` at host time `host_ns`. A file-system error suspends the
+    /// recorder (see the module doc) and is returned; while suspended, messages are counted
+    /// lost ([`RecordError::Suspended`]) until it resumes.
     pub fn write_raw(
         &mut self,
         topic: &str,
@@ -440,8 +651,25 @@ impl Recorder {
         if self.finished {
             return Err(RecordError::Finished);
         }
-        // Rotation and flushing run on host time; the header carries the log time.
         let t = unsigned(host_ns)?;
+        self.check_suspended(t)?;
+        let r = self.write_to_file(topic, host_ns, t, payload);
+        if let Err(e) = &r
+            && e.is_storage()
+        {
+            self.suspend(t, e);
+        }
+        r
+    }
+
+    fn write_to_file(
+        &mut self,
+        topic: &str,
+        host_ns: i64,
+        t: u64,
+        payload: &[u8],
+    ) -> Result<(), RecordError> {
+        // Rotation and flushing run on host time; the header carries the log time.
         let log_ns = unsigned(host_ns.saturating_add(self.cfg.host_to_log_ns))?;
         // Rotation.
         if let Some(f) = &self.file {

@@ -9,8 +9,14 @@
 //! SIGHUP: `RELOADING=1`, `config::reload`; a bad file is logged (with its key and line) and
 //! the running configuration kept. Devices in `diff().devices` are closed and reopened; engine
 //! (geometry, camera, clock, engine, target) or recording changes finish the current recording
-//! and start a new file with a new pipeline (a recording is replayable only with one
-//! configuration); output changes rebind the sockets. Then `READY=1` again.
+//! and start a new one with a new pipeline (a recording is replayable only with one
+//! configuration); the new pipeline numbers its frames on from the old one's last
+//! (`FrameMark`, stored in the new recording), so frame numbers never repeat in a daemon's
+//! life. Output changes rebind the sockets. Then `READY=1` again.
+//!
+//! Recording retention (`recording.keep_bytes`, `keep_age_s`) counts bytes and age, never
+//! reloads. A full disk suspends the recording and it resumes when space returns (HEALTH
+//! `recording`).
 //!
 //! SIGTERM/SIGINT: `STOPPING=1`, finalise waiting exposures, finish the recording (summary and
 //! footer), remove the Unix socket, exit 0.
@@ -203,6 +209,15 @@ impl Fusion {
         }
     }
 
+    /// Continue the frame numbering of the fusion this one replaces (a reload): frame numbers
+    /// stay unique for the daemon's life, and a recording says where its numbering continues.
+    fn resume_frames_after(&mut self, mark: podd_core::fusion::exposure::FrameMark) {
+        match self {
+            Fusion::Recording(r) => r.resume_frames_after(mark),
+            Fusion::Plain { pipeline, .. } => pipeline.resume_frames_after(mark),
+        }
+    }
+
     /// Runs `ev`; a recording error is returned beside the outputs, fusion goes on.
     fn push(&mut self, ev: &Event) -> (Vec<Output>, Option<RecordError>) {
         match self {
@@ -238,6 +253,13 @@ impl Fusion {
                 }
                 (out.clone(), None)
             }
+        }
+    }
+
+    fn recorder_ref(&self) -> Option<&Recorder> {
+        match self {
+            Fusion::Recording(r) => Some(r.recorder()),
+            Fusion::Plain { .. } => None,
         }
     }
 
@@ -300,8 +322,11 @@ struct Daemon {
     ready: bool,
     started: Instant,
     record_errors: u64,
-    /// Files kept beyond `recording.keep_files` at the last prune (warned when it changes).
-    retention_over_by: usize,
+    /// The last frame numbered by an earlier fusion of this run (kept across reloads that
+    /// produce no exposure, so numbering never goes back).
+    frames_after: Option<podd_core::fusion::exposure::FrameMark>,
+    /// Bytes kept beyond `recording.keep_bytes` when last warned.
+    retention_over_by: u64,
     signals: Signals,
 }
 
@@ -438,6 +463,7 @@ impl Daemon {
             ready: false,
             started: Instant::now(),
             record_errors: 0,
+            frames_after: None,
             retention_over_by: 0,
             signals,
         })
@@ -825,6 +851,33 @@ impl Daemon {
         if self.record_errors > 0 {
             h.status.push_str(&format!(", RECORDING ERRORS {}", self.record_errors));
         }
+        if let Some(r) = self.fusion.recorder_ref() {
+            use crate::record::writer::RecorderState;
+            let st = r.stats();
+            let (state, reason) = match r.state() {
+                RecorderState::Recording => ("recording", None),
+                RecorderState::Suspended { reason, .. } => ("suspended", Some(reason)),
+                RecorderState::Finished => ("finished", None),
+            };
+            let rh = crate::service::gpsd_json::RecordingHealth {
+                state: state.into(),
+                file: r.current_path().map(|p| p.display().to_string()),
+                reason,
+                suspensions: st.suspensions,
+                resumes: st.resumes,
+                lost_messages: st.lost_messages,
+            };
+            if state == "suspended" {
+                h.status.push_str(&format!(
+                    ", RECORDING SUSPENDED ({} messages lost)",
+                    rh.lost_messages
+                ));
+            } else if rh.lost_messages > 0 {
+                h.status
+                    .push_str(&format!(", recording resumed ({} messages lost)", rh.lost_messages));
+            }
+            h.recording = Some(rh);
+        }
         h.klv = self.klv.health();
         if let Some(k) = &h.klv {
             h.status.push_str(&format!(", klv {} sent {} dropped", k.sent, k.dropped));
@@ -850,41 +903,59 @@ impl Daemon {
         self.prune_recordings();
     }
 
-    /// `recording.keep_files`: delete the oldest `podd-*.mcap` beyond the limit, whole
+    /// `recording.keep_bytes` / `keep_age_s`: delete the oldest `podd-*.mcap`, whole
     /// recordings at a time (see [`crate::record::retention`]).
     fn prune_recordings(&mut self) {
+        use crate::record::retention::{FileInfo, Limits};
         let r = &self.config.recording;
-        if !r.enabled || r.keep_files == 0 {
+        let limits = Limits { keep_bytes: r.keep_bytes, keep_age_s: r.keep_age_s };
+        if !r.enabled || limits == Limits::default() {
             return;
         }
         let current = self.fusion.recorder().and_then(|x| x.current_path().map(Path::to_path_buf));
         let Ok(rd) = std::fs::read_dir(&r.dir) else { return };
-        let files: Vec<PathBuf> = rd
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension().is_some_and(|x| x == "mcap")
-                    && p.file_name()
-                        .and_then(|n| n.to_str())
-                        .is_some_and(|n| n.starts_with("podd-"))
+        let unix_s = |t: std::time::SystemTime| {
+            t.duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs() as i64)
+        };
+        let files: Vec<FileInfo> = rd
+            .filter_map(|e| e.ok())
+            .filter(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                name.ends_with(".mcap") && name.starts_with("podd-")
+            })
+            .filter_map(|e| {
+                let m = e.metadata().ok()?;
+                Some(FileInfo {
+                    path: e.path(),
+                    bytes: m.len(),
+                    modified_unix_s: unix_s(m.modified().ok()?),
+                })
             })
             .collect();
-        let plan =
-            crate::record::retention::plan(&files, r.keep_files as usize, current.as_deref());
+        let now = unix_s(std::time::SystemTime::now());
+        let plan = crate::record::retention::plan(&files, limits, now, current.as_deref());
         for f in &plan.delete {
             match std::fs::remove_file(f) {
                 Ok(()) => tracing::info!("removed old recording {}", f.display()),
                 Err(e) => tracing::warn!("removing {}: {e}", f.display()),
             }
         }
-        if plan.over_by > 0 && plan.over_by != self.retention_over_by {
+        // Warn once per doubling: the overshoot grows with the running recording.
+        if plan.over_by_bytes > 0
+            && (self.retention_over_by == 0 || plan.over_by_bytes >= 2 * self.retention_over_by)
+        {
             tracing::warn!(
-                "recording.keep_files = {}: {} file(s) over, kept because they belong to the \
+                "recording.keep_bytes = {}: {} bytes over, kept because they belong to the \
                  recording being written (its files replay only together)",
-                r.keep_files,
-                plan.over_by
+                r.keep_bytes,
+                plan.over_by_bytes
             );
+            self.retention_over_by = plan.over_by_bytes;
         }
-        self.retention_over_by = plan.over_by;
+        if plan.over_by_bytes == 0 {
+            self.retention_over_by = 0;
+        }
     }
 
     async fn reload(&mut self) {
@@ -920,7 +991,12 @@ impl Daemon {
             let last = self.fusion.finish();
             self.send_klv();
             self.publish(&last);
+            let mark = self.fusion.pipeline().engine().last_frame();
             self.fusion = fresh;
+            if let Some(mark) = mark.or(self.frames_after) {
+                self.fusion.resume_frames_after(mark);
+                self.frames_after = Some(mark);
+            }
             let state = LocateState::new(pod.camera, &new.target)?;
             *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = state;
         }

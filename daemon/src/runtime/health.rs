@@ -227,6 +227,7 @@ impl HealthTracker {
             clients,
             dropped,
             klv: None,
+            recording: None,
         }
     }
 }

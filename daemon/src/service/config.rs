@@ -545,8 +545,15 @@ pub struct Recording {
     pub rotate_bytes: u64,
     /// Start a new file after this many seconds.
     pub rotate_s: u64,
-    /// Delete the oldest files beyond this many (0 = keep all).
-    pub keep_files: u32,
+    /// Delete the oldest recordings (whole, never the one being written) while the folder
+    /// holds more than this many bytes of them (0 = no limit).
+    pub keep_bytes: u64,
+    /// Delete recordings last written longer ago than this, s (0 = no limit).
+    pub keep_age_s: u64,
+    /// Removed: it counted files, so reloads (each starts a recording) pruned real data.
+    /// Refused with a pointer to `keep_bytes` / `keep_age_s`.
+    #[serde(skip_serializing)]
+    pub keep_files: Option<u32>,
 }
 
 impl Default for Recording {
@@ -556,7 +563,9 @@ impl Default for Recording {
             dir: PathBuf::from("/var/lib/podd/recordings"),
             rotate_bytes: 1 << 30,
             rotate_s: 3600,
-            keep_files: 0,
+            keep_bytes: 0,
+            keep_age_s: 0,
+            keep_files: None,
         }
     }
 }
@@ -648,6 +657,25 @@ impl Config {
         }
         if rec.rotate_s == 0 {
             return Err(("recording.rotate_s".into(), "must be ≥ 1 s".into()));
+        }
+        if rec.keep_files.is_some() {
+            return Err((
+                "recording.keep_files".into(),
+                "is no longer read: it counted files, and every reload starts a new recording, \
+                 so reloads pruned real recordings away; give recording.keep_bytes (bytes on \
+                 disk) or recording.keep_age_s (seconds) instead"
+                    .into(),
+            ));
+        }
+        // Below a few files' worth the folder would be pruned to the running recording alone.
+        if rec.keep_bytes != 0 && rec.keep_bytes < rec.rotate_bytes {
+            return Err((
+                "recording.keep_bytes".into(),
+                format!(
+                    "{} is below one file (recording.rotate_bytes = {}); 0 keeps everything",
+                    rec.keep_bytes, rec.rotate_bytes
+                ),
+            ));
         }
         if !(1..=1_000_000).contains(&self.outputs.client_queue) {
             return Err((

@@ -839,6 +839,29 @@ pub struct Health {
     /// The live KLV output (`[outputs.klv] udp`/`file`), when configured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub klv: Option<KlvHealth>,
+    /// The recording, when `[recording] enabled`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingHealth>,
+}
+
+/// HEALTH `recording`: the recorder's state and its losses since start.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RecordingHealth {
+    /// `recording`, `suspended` (a file-system error, e.g. a full disk: waiting for space) or
+    /// `finished`.
+    pub state: String,
+    /// The file being written, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// Why it is suspended.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Times the current recording was suspended.
+    pub suspensions: u64,
+    /// Times it resumed into a new file.
+    pub resumes: u64,
+    /// Messages not recorded while suspended.
+    pub lost_messages: u64,
 }
 
 /// HEALTH `klv`: counters of the live KLV output since start.

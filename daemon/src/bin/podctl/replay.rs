@@ -296,6 +296,16 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         for (f, why) in &report.truncated {
             let _ = writeln!(s, "cut off: {}: {why}", f.display());
         }
+        if let Some(g) = &report.gap {
+            let _ = writeln!(
+                s,
+                "gap: {} messages were not recorded ({:.3} s, the recorder was suspended — a \
+                 full disk?) before {} resumed the recording; replayed and compared up to the gap",
+                g.lost_messages,
+                g.to_host_ns.saturating_sub(g.from_host_ns) as f64 * 1e-9,
+                g.file.display()
+            );
+        }
         let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
         let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
         let _ = writeln!(s, "{}", stream_line(TARGET, &report.target));
@@ -315,6 +325,9 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             s,
             "{}",
             match v {
+                Verdict::Identical | Verdict::RecordedIsPrefix if report.gap.is_some() =>
+                    "UP TO THE GAP: every message recorded before the gap is reproduced byte for \
+                     byte; what came after it depends on the lost messages and is not compared",
                 Verdict::Identical =>
                     "IDENTICAL: the replay reproduces the recording byte for byte",
                 Verdict::RecordedIsPrefix if report.truncated.is_empty() =>

@@ -165,7 +165,7 @@ fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Resul
         .with_context(|| format!("{name}: the recorded configuration"))?;
     let steps = replay_steps(&rec.messages).with_context(|| format!("replaying {name}"))?;
     let bar = progress::spinner(&format!("fusing {name}"));
-    let out = pipeline_outputs(&steps, &cfg).map_err(|e| anyhow!("{name}: {e}"));
+    let out = pipeline_outputs(&steps, &cfg, rec.frames_after).map_err(|e| anyhow!("{name}: {e}"));
     bar.finish_and_clear();
     let eos = eos_of(out?);
     ensure!(!eos.is_empty(), "{name}: podd fused no exposure from the recording");
@@ -260,7 +260,7 @@ fn exposure_ids(
     let mut board_cfg = cfg.clone();
     board_cfg.engine.options.strobe_source = StrobeSource::TriggerBoard;
     let bar = progress::spinner(&format!("{name}: trigger board frame counter"));
-    let board = pipeline_outputs(steps, &board_cfg).map_err(|e| anyhow!("{name}: {e}"));
+    let board = pipeline_outputs(steps, &board_cfg, None).map_err(|e| anyhow!("{name}: {e}"));
     bar.finish_and_clear();
     let edge = |e: &Exposure| match cfg.engine.options.exposure.strobe_edge {
         StrobeEdge::Start => e.mid_gps_ns - e.exposure_ns / 2,

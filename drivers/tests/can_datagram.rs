@@ -79,7 +79,6 @@ async fn sync_sample_instant_is_the_send_time() {
             samples.push((counter.unwrap(), sample_mono_ns));
         }
     }
-    h.shutdown();
     assert_eq!(samples.iter().map(|s| s.0).collect::<Vec<_>>(), vec![1, 2, 3, 4, 1, 2, 3, 4, 1, 2]);
     // the gimbal side sees the same frames, carrying the same instant as sender time
     let mut seen = 0;
@@ -93,6 +92,71 @@ async fn sync_sample_instant_is_the_send_time() {
         );
         seen += 1;
     }
+    // (Stopped only now: a receiver accepts frames from registered endpoints, and a stopped
+    // driver's endpoint leaves the bus directory.)
+    h.shutdown();
+}
+
+/// The port endpoint `name` announced in the bus directory.
+fn announced_port(dir: &std::path::Path, name: &str) -> u16 {
+    let text = std::fs::read_to_string(dir.join(format!("{name}.ep"))).unwrap();
+    text.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+/// Announces a plain UDP socket on the bus, as an endpoint would (`<port> <pid>`).
+fn register(dir: &std::path::Path, name: &str, s: &std::net::UdpSocket) {
+    let port = s.local_addr().unwrap().port();
+    std::fs::write(dir.join(format!("{name}.ep")), format!("{port} {}\n", std::process::id()))
+        .unwrap();
+}
+
+/// A valid datagram carrying `frame`.
+fn wire(frame: CanFrame, sequence: u32) -> [u8; WIRE_LEN] {
+    use drivers::can::datagram::{WireFrame, encode};
+    encode(&WireFrame { frame, sender_mono_ns: monotonic_ns(), sequence })
+}
+
+/// A local process that is no endpoint of the bus sends well-formed frames — an encoder PDO
+/// moving the gimbal — from many source ports: none is delivered, each is counted, and the
+/// receiver keeps no state for them (the per-sender map held 3.26 M addresses before).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn frames_from_unregistered_ports_are_dropped_and_cost_no_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = DatagramEndpoint::join(dir.path(), "encoder").await.unwrap();
+    let podd = DatagramEndpoint::join(dir.path(), "podd").await.unwrap();
+    let port = announced_port(dir.path(), "podd");
+    let spoof = CanFrame::standard(0x181, &[0x10, 0x27, 0, 0]).unwrap();
+    // (fewer than fill the receiver's default socket buffer, ~256 small datagrams: the test
+    // sends them all before it reads)
+    const SOURCES: u32 = 100;
+    for i in 0..SOURCES {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        s.send_to(&wire(spoof, i), ("127.0.0.1", port)).unwrap();
+    }
+    // The real encoder's frame comes after all of them (loopback UDP keeps order per socket
+    // pair, and the receiver drains its queue in order): the first frame delivered is it.
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let real = CanFrame::standard(0x181, &[1, 0, 0, 0]).unwrap();
+    enc.send(&real).await.unwrap();
+    let got = timeout(Duration::from_secs(5), podd.recv()).await.unwrap().unwrap();
+    assert_eq!(got.wire.frame, real);
+    assert_eq!(podd.unregistered(), u64::from(SOURCES));
+    assert_eq!(podd.tracked_senders(), 1, "state only for the registered encoder");
+    // A process that announces itself in the directory (it may write it: mode 0770, the
+    // bus's access control) is heard at once, without waiting for a periodic rescan.
+    let late = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    register(dir.path(), "late", &late);
+    // (Unknown sources re-read the directory at most every UNKNOWN_RESCAN_NS, 1 ms: the spoof
+    // burst above was just drained, so wait that out — a peer joining during a flood is heard
+    // within 1 ms.)
+    tokio::time::sleep(Duration::from_millis(5)).await;
+    late.send_to(&wire(real, 0), ("127.0.0.1", port)).unwrap();
+    let got = timeout(Duration::from_secs(5), podd.recv()).await.unwrap().unwrap();
+    assert_eq!(got.wire.frame, real);
+    use std::os::unix::fs::PermissionsExt;
+    let sub = dir.path().join("bus2");
+    let _e = DatagramEndpoint::join(&sub, "x").await.unwrap();
+    assert_eq!(std::fs::metadata(&sub).unwrap().permissions().mode() & 0o777, 0o770);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -106,21 +170,17 @@ async fn dead_endpoints_and_garbage_are_skipped() {
     let f = CanFrame::standard(0x123, &[1]).unwrap();
     a.send(&f).await.unwrap();
     assert_eq!(timeout(Duration::from_secs(2), b.recv()).await.unwrap().unwrap().wire.frame, f);
-    // garbage straight to b's port is counted and dropped; the next good frame still arrives
-    let port: u16 = std::fs::read_to_string(dir.path().join("b.ep"))
-        .unwrap()
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    // garbage from a registered endpoint's port is counted and dropped; the next good frame
+    // still arrives
+    let port = announced_port(dir.path(), "b");
     let raw = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    register(dir.path(), "raw", &raw);
     raw.send_to(&[0u8; WIRE_LEN], ("127.0.0.1", port)).unwrap();
     raw.send_to(b"hello", ("127.0.0.1", port)).unwrap();
     tokio::time::sleep(Duration::from_millis(20)).await;
     a.send(&f).await.unwrap();
     assert_eq!(timeout(Duration::from_secs(2), b.recv()).await.unwrap().unwrap().wire.frame, f);
-    assert_eq!(b.rejected(), 2);
+    assert_eq!((b.rejected(), b.unregistered()), (2, 0));
     drop(b);
     assert!(!dir.path().join("b.ep").exists(), "endpoint removes its announcement");
 }

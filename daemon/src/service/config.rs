@@ -311,7 +311,8 @@ pub struct SerialDevice {
 pub enum CanTransport {
     /// A kernel SocketCAN interface (`iface`).
     Socketcan,
-    /// Frames as datagrams on a Unix socket (`path`), e.g. from podsim or a bridge.
+    /// The datagram bus in folder `path` (`drivers::can::datagram`): a test transport for hosts
+    /// without CAN, e.g. podsim or a bridge.
     Datagram,
 }
 
@@ -324,7 +325,7 @@ pub struct CanDevice {
     /// SocketCAN interface name (transport `socketcan`).
     #[serde(default)]
     pub iface: Option<String>,
-    /// Unix datagram socket path (transport `datagram`).
+    /// The datagram bus folder (transport `datagram`).
     #[serde(default)]
     pub path: Option<PathBuf>,
     /// Bus profile: encoder nodes and conventions, trigger board.

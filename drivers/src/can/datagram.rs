@@ -13,6 +13,17 @@
 //! Unix datagram receiver at `net.unix.max_dgram_qlen` (10) queued datagrams, far too few for a
 //! 10 kHz bus; a UDP socket queues up to its receive buffer.
 //!
+//! # A test transport: who may send
+//!
+//! This bus stands in for a CAN controller on hosts without one (podsim, tests, a bridge); it is
+//! not a security boundary. A receiver accepts a datagram only from a *registered* endpoint: a
+//! port announced in the directory by a live process. A datagram from any other local port is
+//! dropped and counted ([`DatagramEndpoint::unregistered`]) — an unknown source makes the
+//! receiver re-read the directory (at most every [`UNKNOWN_RESCAN_NS`]) so a peer that has just
+//! joined is heard at once. Who may join is whoever may write the directory: it is created
+//! with mode 0770. Per-sender state (sequence numbers) is kept for registered endpoints only,
+//! so a flood of source addresses costs no memory.
+//!
 //! # Wire format (version 1), 32 bytes, little-endian
 //!
 //! | offset | size | field |
@@ -50,6 +61,9 @@ pub const MAGIC: [u8; 4] = *b"PCAN";
 pub const VERSION: u8 = 1;
 /// How often the peer directory is re-read, at most, ns.
 pub const PEER_RESCAN_NS: i64 = 50_000_000;
+/// How often a datagram from an unregistered port makes the receiver re-read the directory,
+/// at most, ns (a flood of them costs at most one directory read per interval).
+pub const UNKNOWN_RESCAN_NS: i64 = 1_000_000;
 
 const FLAG_EXT: u8 = 0x01;
 const FLAG_RTR: u8 = 0x02;
@@ -165,6 +179,7 @@ pub struct DatagramEndpoint {
     sequence: AtomicU32,
     last_seq: Mutex<HashMap<SocketAddr, u32>>,
     rejected: AtomicU64,
+    unregistered: AtomicU64,
 }
 
 fn pid_alive(pid: u32) -> bool {
@@ -175,7 +190,14 @@ impl DatagramEndpoint {
     /// Join the bus in `dir` (created if missing) as `name` (unique on the bus).
     pub async fn join(dir: impl AsRef<Path>, name: &str) -> io::Result<Self> {
         let dir = dir.as_ref().to_path_buf();
-        std::fs::create_dir_all(&dir)?;
+        if !dir.is_dir() {
+            use std::os::unix::fs::DirBuilderExt;
+            // Who may write the directory may join the bus: owner and group only.
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::DirBuilder::new().recursive(true).mode(0o770).create(&dir)?;
+            // (the umask may have taken group write away)
+            std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o770))?;
+        }
         let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).await?;
         let port = socket.local_addr()?.port();
         let announce = dir.join(format!("{name}.ep"));
@@ -192,6 +214,7 @@ impl DatagramEndpoint {
             sequence: AtomicU32::new(0),
             last_seq: Mutex::new(HashMap::new()),
             rejected: AtomicU64::new(0),
+            unregistered: AtomicU64::new(0),
         })
     }
 
@@ -203,6 +226,40 @@ impl DatagramEndpoint {
     /// Datagrams dropped because they were not valid frames.
     pub fn rejected(&self) -> u64 {
         self.rejected.load(Ordering::Relaxed)
+    }
+
+    /// Senders whose sequence numbers are tracked (the registered endpoints heard from).
+    pub fn tracked_senders(&self) -> usize {
+        self.last_seq.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    /// Datagrams dropped because their source is no registered endpoint of the bus.
+    pub fn unregistered(&self) -> u64 {
+        self.unregistered.load(Ordering::Relaxed)
+    }
+
+    /// Whether `from` is a registered endpoint; an unknown source re-reads the directory (at
+    /// most every [`UNKNOWN_RESCAN_NS`]). Rescans forget the sequence state of endpoints gone.
+    fn registered(&self, from: SocketAddr) -> bool {
+        let now = monotonic_ns();
+        let mut p = self.peers.lock().unwrap_or_else(|e| e.into_inner());
+        if p.addrs.contains(&from) {
+            return true;
+        }
+        if p.scanned_at_ns.is_some_and(|t| now - t < UNKNOWN_RESCAN_NS) {
+            return false;
+        }
+        if let Ok(addrs) = self.scan() {
+            p.addrs = addrs;
+            p.scanned_at_ns = Some(now);
+            self.forget_gone(&p.addrs);
+        }
+        p.addrs.contains(&from)
+    }
+
+    fn forget_gone(&self, peers: &[SocketAddr]) {
+        let mut seqs = self.last_seq.lock().unwrap_or_else(|e| e.into_inner());
+        seqs.retain(|a, _| peers.contains(a));
     }
 
     fn scan(&self) -> io::Result<Vec<SocketAddr>> {
@@ -233,6 +290,7 @@ impl DatagramEndpoint {
         if p.scanned_at_ns.is_none_or(|t| now - t > PEER_RESCAN_NS) {
             p.addrs = self.scan()?;
             p.scanned_at_ns = Some(now);
+            self.forget_gone(&p.addrs);
         }
         Ok(p.addrs.clone())
     }
@@ -275,6 +333,17 @@ impl DatagramEndpoint {
                 Err(e) => return Err(e),
             };
             let rx_mono_ns = monotonic_ns();
+            if !self.registered(from) {
+                let k = self.unregistered.fetch_add(1, Ordering::Relaxed) + 1;
+                if k.is_power_of_two() {
+                    tracing::warn!(
+                        %from,
+                        count = k,
+                        "datagram CAN bus: dropped a datagram from an unregistered port"
+                    );
+                }
+                continue;
+            }
             match decode(&buf[..n]) {
                 Ok(wire) => {
                     let mut seqs = self.last_seq.lock().unwrap_or_else(|e| e.into_inner());

@@ -394,51 +394,131 @@ fn unix_socket_requests() {
     assert!(!path.exists(), "shutdown removes the socket");
 }
 
-/// Like the daemon's: every TARGET found is also published to the watchers.
-struct BroadcastingLocator(std::sync::OnceLock<Hub>);
-
-impl Locator for BroadcastingLocator {
-    fn locate(&self, frame: u64, u: f64, v: f64) -> Result<Target, LocateFailure> {
-        let t = FixedLocator.locate(frame, u, v)?;
-        if let Some(h) = self.0.get() {
-            h.publish(&Message::Target(t.clone()));
-        }
-        Ok(t)
-    }
-    fn broadcasts(&self) -> bool {
-        true
-    }
-}
-
+/// A `?LOCATE` answer goes to its requester only, once, watching or not: another watcher's
+/// stream carries no TARGET it did not ask for. (Before issue 17 the daemon published every
+/// TARGET to every watcher.)
 #[test]
-fn a_watching_client_gets_its_broadcast_target_once() {
-    let locator = Arc::new(BroadcastingLocator(std::sync::OnceLock::new()));
-    let rig = Rig::start(64, None, locator.clone());
-    let _ = locator.0.set(rig.hub.clone());
-    let s = TcpStream::connect(rig.addr).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-    let mut w = s.try_clone().unwrap();
-    let mut r = BufReader::new(s);
-    let mut next = || {
+fn a_target_goes_to_its_requester_only() {
+    let rig = Rig::start(64, None, Arc::new(FixedLocator));
+    let open = || {
+        let s = TcpStream::connect(rig.addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let w = s.try_clone().unwrap();
+        (BufReader::new(s), w)
+    };
+    let next = |r: &mut BufReader<TcpStream>| {
         let mut l = String::new();
         r.read_line(&mut l).unwrap();
         serde_json::from_str::<Value>(&l).unwrap()
     };
-    assert_eq!(next()["class"], "VERSION");
-    // Not watching: the answer is the only copy.
+    let (mut r, mut w) = open();
+    let (mut other, mut ow) = open();
+    ow.write_all(b"?WATCH={\"enable\":true,\"json\":true};\n").unwrap();
+    for class in ["VERSION", "DEVICES", "WATCH"] {
+        assert_eq!(next(&mut other)["class"], class);
+    }
+    assert_eq!(next(&mut r)["class"], "VERSION");
+    // Not watching: the answer.
     w.write_all(b"?LOCATE={\"frame\":7,\"u\":1,\"v\":2};\n?VERSION;\n").unwrap();
-    assert_eq!(next()["class"], "TARGET");
-    assert_eq!(next()["class"], "VERSION");
-    // Watching: exactly one TARGET per request (through the stream), errors still answered.
+    assert_eq!(next(&mut r)["class"], "TARGET");
+    assert_eq!(next(&mut r)["class"], "VERSION");
+    // Watching: exactly one TARGET per request, errors still answered.
     w.write_all(b"?WATCH={\"enable\":true,\"json\":true};\n").unwrap();
-    assert_eq!(next()["class"], "DEVICES");
-    assert_eq!(next()["class"], "WATCH");
+    assert_eq!(next(&mut r)["class"], "DEVICES");
+    assert_eq!(next(&mut r)["class"], "WATCH");
     w.write_all(b"?LOCATE={\"frame\":7,\"u\":3,\"v\":4};\n?LOCATE={\"frame\":9,\"u\":1,\"v\":1};\n?VERSION;\n")
         .unwrap();
-    let t = next();
+    let t = next(&mut r);
     assert_eq!((t["class"].as_str(), t["u"].as_f64()), (Some("TARGET"), Some(3.0)));
-    assert_eq!(next()["class"], "ERROR");
-    assert_eq!(next()["class"], "VERSION", "no second TARGET copy");
+    assert_eq!(next(&mut r)["class"], "ERROR");
+    assert_eq!(next(&mut r)["class"], "VERSION", "no second TARGET copy");
+    // The requests were answered before this EO is published: had a TARGET gone to the
+    // other watcher, it would come before the EO.
+    rig.hub.publish(&Message::Eo(Box::new(Eo::from_eo("podd", &eo(7), Some(18)))));
+    let m = next(&mut other);
+    assert_eq!(m["class"], "EO", "the other watcher got {m}");
+}
+
+/// Per client, `?LOCATE` beyond the token bucket (burst 3, then 0.01/s) gets `ERROR` "rate
+/// limited" without locating; another client has its own bucket. The bound: a token refills
+/// in 100 s, and the 10 requests are written and answered in far less on any machine.
+#[test]
+fn locate_is_rate_limited_per_client() {
+    use podd::service::server::ClientLimits;
+    let rig = Rig::start(64, None, Arc::new(FixedLocator));
+    rig.hub.set_limits(ClientLimits {
+        locate_rate_hz: 0.01,
+        locate_burst: 3,
+        ..ClientLimits::default()
+    });
+    let answers = |n: usize| {
+        let s = TcpStream::connect(rig.addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut w = s.try_clone().unwrap();
+        let mut r = BufReader::new(s);
+        let mut l = String::new();
+        r.read_line(&mut l).unwrap(); // VERSION
+        for _ in 0..n {
+            w.write_all(b"?LOCATE={\"frame\":7,\"u\":1,\"v\":2};\n").unwrap();
+        }
+        (0..n)
+            .map(|_| {
+                let mut l = String::new();
+                r.read_line(&mut l).unwrap();
+                let v: Value = serde_json::from_str(&l).unwrap();
+                match v["class"].as_str() {
+                    Some("TARGET") => "TARGET".to_string(),
+                    _ => v["message"].as_str().unwrap_or_default().to_string(),
+                }
+            })
+            .collect::<Vec<_>>()
+    };
+    for _ in 0..2 {
+        let got = answers(10);
+        assert_eq!(got[..3], ["TARGET", "TARGET", "TARGET"], "{got:?}");
+        for m in &got[3..] {
+            assert!(
+                m.starts_with("LOCATE: rate limited") && m.contains("outputs.locate_burst = 3"),
+                "{m}"
+            );
+        }
+    }
+}
+
+/// Beyond `max_clients` a connection gets one `ERROR` "too many clients" and is closed; when
+/// a client leaves, a new one is taken again.
+#[test]
+fn beyond_max_clients_a_connection_is_refused_politely() {
+    use podd::service::server::ClientLimits;
+    let rig = Rig::start(64, None, Arc::new(NoLocator));
+    rig.hub.set_limits(ClientLimits { max_clients: 2, ..ClientLimits::default() });
+    let first_line = |s: &TcpStream| {
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut r = BufReader::new(s.try_clone().unwrap());
+        let mut l = String::new();
+        r.read_line(&mut l).unwrap();
+        let v: Value = serde_json::from_str(&l).unwrap();
+        let mut rest = String::new();
+        (v, r.read_line(&mut rest).map(|n| n == 0).unwrap_or(false))
+    };
+    let a = TcpStream::connect(rig.addr).unwrap();
+    let b = TcpStream::connect(rig.addr).unwrap();
+    wait_for("two clients", GUARD, || rig.hub.client_count() == 2);
+    let c = TcpStream::connect(rig.addr).unwrap();
+    let (v, closed) = first_line(&c);
+    assert_eq!(v["class"], "ERROR", "{v}");
+    assert!(v["message"].as_str().unwrap().contains("too many clients"), "{v}");
+    assert!(closed, "the refused connection stays open");
+    assert_eq!(rig.hub.refused_total(), 1);
+    drop(a);
+    wait_for("one client left", GUARD, || rig.hub.client_count() == 1);
+    let d = TcpStream::connect(rig.addr).unwrap();
+    let mut r = BufReader::new(d.try_clone().unwrap());
+    d.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut l = String::new();
+    r.read_line(&mut l).unwrap();
+    assert!(l.contains(r#""class":"VERSION""#), "{l}");
+    drop(b);
 }
 
 /// `nmea` and `raw` watchers get device data as gpsd's `raw_report`/`pseudonmea_report` send

@@ -43,7 +43,7 @@ use crate::service::chrony::ChronySock;
 use crate::service::config::{self, Config, ConfigError, DeviceId, InputRole};
 use crate::service::gpsd_json::{Device, Eo, Message, RawKind, hexdump_line};
 use crate::service::notify::Notifier;
-use crate::service::server::{Hub, Server, ServerConfig};
+use crate::service::server::{self, ClientLimits, Hub, Server, ServerConfig};
 use crate::service::signals::{ServiceSignal, Signals};
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
 
@@ -281,9 +281,10 @@ struct Daemon {
     notifier: Notifier,
     hub: Hub,
     server: Option<Server>,
+    /// The soft descriptor limit (raised to the hard one at start).
+    fd_limit: u64,
     fusion: Fusion,
     locate: Arc<Mutex<LocateState>>,
-    located_tx: mpsc::UnboundedSender<Located>,
     located_rx: mpsc::UnboundedReceiver<Located>,
     devices: DeviceSet,
     dev_rx: mpsc::Receiver<DeviceMsg>,
@@ -303,6 +304,22 @@ struct Daemon {
     /// Files kept beyond `recording.keep_files` at the last prune (warned when it changes).
     retention_over_by: usize,
     signals: Signals,
+}
+
+/// The client limits of `c` in a process with `fd_limit` descriptors (max_clients held below
+/// it less [`server::FD_RESERVE`]).
+fn client_limits(c: &Config, fd_limit: u64) -> ClientLimits {
+    let o = &c.outputs;
+    let max_clients = server::clients_for_fd_limit(o.max_clients, fd_limit);
+    if max_clients < o.max_clients {
+        tracing::warn!(
+            "outputs.max_clients = {} held to {max_clients}: {fd_limit} descriptors less {} kept \
+             for devices and recordings",
+            o.max_clients,
+            server::FD_RESERVE
+        );
+    }
+    ClientLimits { max_clients, locate_rate_hz: o.locate_rate_hz, locate_burst: o.locate_burst }
 }
 
 fn server_config(c: &Config) -> ServerConfig {
@@ -383,16 +400,25 @@ impl Daemon {
         if let Some(dir) = config.outputs.unix_socket.as_deref().and_then(Path::parent) {
             std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
         }
+        let fd_limit = match server::raise_fd_limit() {
+            Ok(n) => n,
+            Err(e) => {
+                tracing::warn!("raising the descriptor limit: {e}; assuming 1024");
+                1024
+            }
+        };
         let hub = Hub::new(config.outputs.client_queue);
+        hub.set_limits(client_limits(&config, fd_limit));
         hub.set_devices(gpsd_devices(&config));
         let fusion = Fusion::build(&config, &text)?;
         let pod = crate::service::pipeline_config::from_config(&config)?;
         let locate = Arc::new(Mutex::new(LocateState::new(pod.camera, &config.target)?));
         let (located_tx, located_rx) = mpsc::unbounded_channel();
-        let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx.clone()));
-        let server = Server::start(&server_config(&config), hub.clone(), locator)
-            .await
-            .map_err(io("client socket"))?;
+        let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx));
+        let server =
+            Server::start(&server_config(&config), hub.clone(), locator).await.map_err(|e| {
+                RuntimeError::Io { what: format!("{} {}", e.key, e.what), source: e.source }
+            })?;
         if let Some(a) = server.tcp_addr() {
             tracing::info!("listening on tcp {a}");
         }
@@ -422,9 +448,9 @@ impl Daemon {
             notifier,
             hub,
             server: Some(server),
+            fd_limit,
             fusion,
             locate,
-            located_tx,
             located_rx,
             devices,
             dev_rx,
@@ -771,9 +797,8 @@ impl Daemon {
                 self.record_error(e);
             }
         }
-        if let Some(t) = l.target {
-            self.hub.publish(&Message::Target(t));
-        }
+        // The TARGET went to its requester only (the server answers it): one client's
+        // requests are not every watcher's stream.
     }
 
     fn on_tick(&mut self, now: i64) {
@@ -914,6 +939,18 @@ impl Daemon {
         text: String,
         diff: &config::ConfigDiff,
     ) -> Result<(), RuntimeError> {
+        // The client sockets first: a new endpoint that cannot be bound keeps the running
+        // `[outputs]` whole (old listeners, clients connected) and the rest of the reload goes on.
+        let (mut new, mut reverted) = (new, None);
+        if diff.outputs
+            && let Some(s) = self.server.as_mut()
+            && let Err(e) = s.reconfigure(&server_config(&new)).await
+        {
+            tracing::error!("reload: {e}; keeping the running [outputs] and its clients");
+            new.outputs = self.config.outputs.clone();
+            reverted = Some(config::diff(&self.config, &new));
+        }
+        let diff = reverted.as_ref().unwrap_or(diff);
         if diff.engine || diff.recording {
             let fresh = Fusion::build(&new, &text)?;
             let pod = crate::service::pipeline_config::from_config(&new)?;
@@ -937,28 +974,9 @@ impl Daemon {
             }
         }
         if diff.outputs {
-            if let Some(s) = self.server.take() {
-                s.shutdown();
-            }
-            self.hub = Hub::new(new.outputs.client_queue);
+            self.hub.set_client_queue(new.outputs.client_queue);
+            self.hub.set_limits(client_limits(&new, self.fd_limit));
             self.hub.set_devices(gpsd_devices(&new));
-            let locator =
-                Arc::new(RuntimeLocator::new(self.locate.clone(), self.located_tx.clone()));
-            let cfg = server_config(&new);
-            // The old listeners close when their aborted tasks are dropped: retry briefly
-            // while the port is still held.
-            let mut tries = 0;
-            let server = loop {
-                match Server::start(&cfg, self.hub.clone(), locator.clone()).await {
-                    Ok(s) => break s,
-                    Err(e) if e.kind() == std::io::ErrorKind::AddrInUse && tries < 40 => {
-                        tries += 1;
-                        tokio::time::sleep(Duration::from_millis(50)).await;
-                    }
-                    Err(e) => return Err(io("client socket")(e)),
-                }
-            };
-            self.server = Some(server);
             self.chrony = new.outputs.chrony_sock.as_deref().map(ChronySock::new);
             if new.outputs.klv != self.config.outputs.klv {
                 match KlvSender::open(&new.outputs.klv) {

@@ -1,6 +1,6 @@
 //! `?LOCATE={"frame":N,"u":PX,"v":PX};` → `TARGET` in the running daemon: requests answered on
 //! the client's task against the shared recent EOs (the geometry is [`podd_core::locate`]) and
-//! reported to the fusion loop for recording and publishing.
+//! reported to the fusion loop for recording (the answer goes to the requester only).
 //!
 //! # Replay determinism
 //!
@@ -22,7 +22,7 @@ use podd_core::locate::{EoStore, LocateRecord, Target, TargetConfig, locate};
 use crate::service::config::{SurfaceLoadError, target_surface};
 use crate::service::server::{LocateFailure, Locator};
 
-/// What a request produced, sent to the fusion loop for recording and publishing.
+/// What a request produced, sent to the fusion loop for recording.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Located {
     /// Host monotonic time of the answer, ns.
@@ -91,10 +91,5 @@ impl Locator for RuntimeLocator {
             target: r.as_ref().ok().cloned(),
         });
         r
-    }
-
-    /// The fusion loop publishes every TARGET found here (see `Daemon::on_located`).
-    fn broadcasts(&self) -> bool {
-        true
     }
 }

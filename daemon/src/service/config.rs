@@ -411,6 +411,15 @@ pub struct Outputs {
     pub tcp_port: u16,
     /// Messages queued per client before the oldest are dropped.
     pub client_queue: usize,
+    /// Most connected clients (Unix and TCP together); one more gets `ERROR` "too many
+    /// clients" and is closed. Also held below the descriptor limit less a reserve for the
+    /// devices and recordings ([`crate::service::server::FD_RESERVE`]).
+    pub max_clients: usize,
+    /// `?LOCATE` requests per second one client may make, sustained; beyond it (and the burst)
+    /// a request gets `ERROR` "rate limited" and is not located.
+    pub locate_rate_hz: f64,
+    /// `?LOCATE` requests one client may make at once before the rate applies.
+    pub locate_burst: u32,
     /// chrony SOCK refclock socket (created by chronyd); none: no chrony feed.
     pub chrony_sock: Option<PathBuf>,
     /// Most TPV + ATT pairs per second published from the POS solutions (the POS logs at
@@ -526,6 +535,9 @@ impl Default for Outputs {
             tcp_addr: IpAddr::from([127, 0, 0, 1]),
             tcp_port: DEFAULT_TCP_PORT,
             client_queue: 1024,
+            max_clients: 256,
+            locate_rate_hz: 20.0,
+            locate_burst: 40,
             chrony_sock: None,
             tpv_rate_hz: 10.0,
             klv: KlvOutput::default(),
@@ -653,6 +665,22 @@ impl Config {
             return Err((
                 "outputs.client_queue".into(),
                 format!("{} is outside 1 … 1000000", self.outputs.client_queue),
+            ));
+        }
+        if !(1..=100_000).contains(&self.outputs.max_clients) {
+            return Err((
+                "outputs.max_clients".into(),
+                format!("{} is outside 1 … 100000", self.outputs.max_clients),
+            ));
+        }
+        let r = self.outputs.locate_rate_hz;
+        if !(r.is_finite() && (0.01..=1000.0).contains(&r)) {
+            return Err(("outputs.locate_rate_hz".into(), format!("{r} is outside 0.01 … 1000")));
+        }
+        if !(1..=10_000).contains(&self.outputs.locate_burst) {
+            return Err((
+                "outputs.locate_burst".into(),
+                format!("{} is outside 1 … 10000", self.outputs.locate_burst),
             ));
         }
         if !(self.outputs.tpv_rate_hz.is_finite() && self.outputs.tpv_rate_hz >= 0.0) {
@@ -826,6 +854,20 @@ pub fn read_text(path: &Path) -> Result<String, ConfigError> {
 /// re-answering its `?LOCATE`s needs it).
 pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
     let config = parse(text, file)?;
+    if let Some(p) = &config.outputs.unix_socket
+        && let Err(message) = check_unix_socket_path(p)
+    {
+        let key = "outputs.unix_socket";
+        let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
+        let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
+        return Err(ConfigError::Invalid {
+            file: file.to_string(),
+            key: key.into(),
+            line,
+            column,
+            message,
+        });
+    }
     if let Err(e) = target_surface(&config.target) {
         let t = &config.target;
         let key = match &e {
@@ -849,6 +891,18 @@ pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
         });
     }
     Ok(config)
+}
+
+/// The server binds `outputs.unix_socket` after removing a stale socket there; anything else
+/// at that path (a regular file, a folder) would make the bind fail, and is never removed.
+fn check_unix_socket_path(p: &Path) -> Result<(), String> {
+    use std::os::unix::fs::FileTypeExt;
+    match std::fs::symlink_metadata(p) {
+        Ok(m) if !m.file_type().is_socket() => {
+            Err(format!("{} exists and is not a socket (it is never removed)", p.display()))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Parses and validates configuration text; `file` names it in errors.

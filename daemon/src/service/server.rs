@@ -21,7 +21,7 @@ use std::io;
 use std::net::SocketAddr;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
@@ -57,13 +57,6 @@ pub enum LocateFailure {
 pub trait Locator: Send + Sync {
     /// The target for pixel (`u_px`, `v_px`) of `frame`, or why there is none.
     fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, LocateFailure>;
-
-    /// Whether every TARGET this locator finds is also published to the watchers (the
-    /// daemon's does). Then a watching client gets it once, through its stream, instead of a
-    /// second copy as the answer.
-    fn broadcasts(&self) -> bool {
-        false
-    }
 }
 
 /// A [`Locator`] for a runtime without one: every request gets an `ERROR`.
@@ -96,6 +89,53 @@ pub struct ClientStats {
 struct ClientState {
     queue: VecDeque<Arc<[u8]>>,
     watch: Watch,
+    locate: TokenBucket,
+}
+
+/// How many clients the server takes and how fast one may ask `?LOCATE`
+/// (`outputs.max_clients`, `outputs.locate_rate_hz`, `outputs.locate_burst`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClientLimits {
+    /// Most connected clients; one more gets `ERROR` "too many clients" and is closed.
+    pub max_clients: usize,
+    /// `?LOCATE` requests per second a client may make, sustained.
+    pub locate_rate_hz: f64,
+    /// `?LOCATE` requests a client may make at once (the bucket's size).
+    pub locate_burst: u32,
+}
+
+impl Default for ClientLimits {
+    fn default() -> Self {
+        ClientLimits { max_clients: 256, locate_rate_hz: 20.0, locate_burst: 40 }
+    }
+}
+
+/// A token bucket: `burst` tokens, refilled at `rate_hz`; a request takes one.
+#[derive(Debug, Clone, Copy)]
+struct TokenBucket {
+    tokens: f64,
+    last: Option<std::time::Instant>,
+}
+
+impl TokenBucket {
+    fn full(burst: u32) -> Self {
+        TokenBucket { tokens: f64::from(burst), last: None }
+    }
+
+    /// Takes a token at `now` if there is one.
+    fn take(&mut self, now: std::time::Instant, rate_hz: f64, burst: u32) -> bool {
+        if let Some(last) = self.last {
+            let dt = now.saturating_duration_since(last).as_secs_f64();
+            self.tokens = (self.tokens + dt * rate_hz).min(f64::from(burst));
+        }
+        self.last = Some(now);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
 }
 
 struct Client {
@@ -143,7 +183,9 @@ struct HubInner {
     clients: Mutex<Vec<Arc<Client>>>,
     devices: Mutex<Vec<Device>>,
     latest: Mutex<Latest>,
-    capacity: usize,
+    capacity: AtomicUsize,
+    limits: Mutex<ClientLimits>,
+    refused: AtomicU64,
     next_id: AtomicU64,
     dropped_total: AtomicU64,
     published: AtomicU64,
@@ -164,7 +206,9 @@ impl Hub {
                 clients: Mutex::new(Vec::new()),
                 devices: Mutex::new(Vec::new()),
                 latest: Mutex::new(Latest::default()),
-                capacity: client_queue.max(1),
+                capacity: AtomicUsize::new(client_queue.max(1)),
+                limits: Mutex::new(ClientLimits::default()),
+                refused: AtomicU64::new(0),
                 next_id: AtomicU64::new(1),
                 dropped_total: AtomicU64::new(0),
                 published: AtomicU64::new(0),
@@ -233,6 +277,26 @@ impl Hub {
         })
     }
 
+    /// Sets the queue length of clients that connect from now on (≥ 1; `outputs.client_queue`).
+    pub fn set_client_queue(&self, client_queue: usize) {
+        self.inner.capacity.store(client_queue.max(1), Ordering::Relaxed);
+    }
+
+    /// Sets the client limits (a lower `max_clients` disconnects no one; it refuses new ones).
+    pub fn set_limits(&self, limits: ClientLimits) {
+        *lock(&self.inner.limits) = limits;
+    }
+
+    /// The client limits in force.
+    pub fn limits(&self) -> ClientLimits {
+        *lock(&self.inner.limits)
+    }
+
+    /// Connections refused since start because `max_clients` were connected.
+    pub fn refused_total(&self) -> u64 {
+        self.inner.refused.load(Ordering::Relaxed)
+    }
+
     /// Replaces the device list reported by `DEVICES`.
     pub fn set_devices(&self, devices: Vec<Device>) {
         *lock(&self.inner.devices) = devices;
@@ -281,19 +345,30 @@ impl Hub {
         Message::Poll(Poll { time, active: tpv.len() as u32, tpv, att, sky })
     }
 
-    fn register(&self, peer: String) -> Arc<Client> {
+    /// Registers a new client, or `None` when `max_clients` are connected.
+    fn try_register(&self, peer: String) -> Option<Arc<Client>> {
+        let limits = self.limits();
+        let mut clients = lock(&self.inner.clients);
+        if clients.len() >= limits.max_clients {
+            self.inner.refused.fetch_add(1, Ordering::Relaxed);
+            return None;
+        }
         let c = Arc::new(Client {
             id: self.inner.next_id.fetch_add(1, Ordering::Relaxed),
             peer,
-            capacity: self.inner.capacity,
-            state: Mutex::new(ClientState { queue: VecDeque::new(), watch: Watch::default() }),
+            capacity: self.inner.capacity.load(Ordering::Relaxed),
+            state: Mutex::new(ClientState {
+                queue: VecDeque::new(),
+                watch: Watch::default(),
+                locate: TokenBucket::full(limits.locate_burst),
+            }),
             wake: Notify::new(),
             sent: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
             closed: AtomicBool::new(false),
         });
-        lock(&self.inner.clients).push(c.clone());
-        c
+        clients.push(c.clone());
+        Some(c)
     }
 
     fn unregister(&self, client: &Arc<Client>) {
@@ -330,16 +405,26 @@ impl Hub {
                     self.reply(client, &Message::Watch(watch));
                 }
                 Ok(Request::Locate(a)) => {
-                    let m = match locator.locate(a.frame, a.u, a.v) {
-                        Ok(t) => Message::Target(t),
-                        Err(e) => Message::Error(Error { message: format!("LOCATE: {e}") }),
+                    let l = self.limits();
+                    let now = std::time::Instant::now();
+                    let allowed =
+                        lock(&client.state).locate.take(now, l.locate_rate_hz, l.locate_burst);
+                    // The answer goes to the requester only, never to the other watchers.
+                    let m = if !allowed {
+                        Message::Error(Error {
+                            message: format!(
+                                "LOCATE: rate limited (outputs.locate_rate_hz = {}, \
+                                 outputs.locate_burst = {})",
+                                l.locate_rate_hz, l.locate_burst
+                            ),
+                        })
+                    } else {
+                        match locator.locate(a.frame, a.u, a.v) {
+                            Ok(t) => Message::Target(t),
+                            Err(e) => Message::Error(Error { message: format!("LOCATE: {e}") }),
+                        }
                     };
-                    let streamed = locator.broadcasts()
-                        && matches!(m, Message::Target(_))
-                        && lock(&client.state).watch.wants(&m);
-                    if !streamed {
-                        self.reply(client, &m);
-                    }
+                    self.reply(client, &m);
                 }
             }
         }
@@ -355,12 +440,51 @@ pub struct ServerConfig {
     pub tcp: Option<SocketAddr>,
 }
 
+/// An endpoint that could not be bound; the server keeps what it had.
+#[derive(Debug, thiserror::Error)]
+#[error("{key} {what}: {source}")]
+pub struct BindError {
+    /// The configuration key of the endpoint (`outputs.unix_socket`, `outputs.tcp_port`).
+    pub key: &'static str,
+    /// The endpoint (`/run/podd/podd.sock`, `127.0.0.1:2948`).
+    pub what: String,
+    /// Why.
+    #[source]
+    pub source: io::Error,
+}
+
+impl BindError {
+    fn tcp(addr: SocketAddr) -> impl FnOnce(io::Error) -> BindError {
+        move |source| BindError { key: "outputs.tcp_port", what: addr.to_string(), source }
+    }
+
+    fn unix(path: &Path) -> impl FnOnce(io::Error) -> BindError + '_ {
+        move |source| BindError {
+            key: "outputs.unix_socket",
+            what: path.display().to_string(),
+            source,
+        }
+    }
+}
+
+struct TcpEndpoint {
+    /// As configured (port 0 stays 0 here, so an unchanged configuration keeps it).
+    asked: SocketAddr,
+    bound: SocketAddr,
+    task: JoinHandle<()>,
+}
+
+struct UnixEndpoint {
+    path: PathBuf,
+    task: JoinHandle<()>,
+}
+
 /// A running server; dropping it does not stop it, call [`Server::shutdown`].
 pub struct Server {
     hub: Hub,
-    tcp_addr: Option<SocketAddr>,
-    unix_socket: Option<PathBuf>,
-    accept_tasks: Vec<JoinHandle<()>>,
+    locator: Arc<dyn Locator>,
+    tcp: Option<TcpEndpoint>,
+    unix: Option<UnixEndpoint>,
     stop: watch::Sender<bool>,
 }
 
@@ -370,54 +494,126 @@ impl Server {
         config: &ServerConfig,
         hub: Hub,
         locator: Arc<dyn Locator>,
-    ) -> io::Result<Server> {
-        let (stop, stop_rx) = watch::channel(false);
-        let mut accept_tasks = Vec::new();
-        let mut tcp_addr = None;
-        if let Some(addr) = config.tcp {
-            let listener = TcpListener::bind(addr).await?;
-            tcp_addr = Some(listener.local_addr()?);
-            let (hub, locator, stop_rx) = (hub.clone(), locator.clone(), stop_rx.clone());
-            accept_tasks.push(tokio::spawn(async move {
-                loop {
-                    match listener.accept().await {
-                        Ok((stream, peer)) => {
-                            let _ = stream.set_nodelay(true);
-                            spawn_client(stream, format!("tcp {peer}"), &hub, &locator, &stop_rx);
-                        }
+    ) -> Result<Server, BindError> {
+        let (stop, _) = watch::channel(false);
+        let mut s = Server { hub, locator, tcp: None, unix: None, stop };
+        s.reconfigure(config).await?;
+        Ok(s)
+    }
+
+    /// Moves the server to the endpoints of `config`. Every new endpoint is bound before an old
+    /// one is closed, and an endpoint that did not change keeps its listener; connected clients
+    /// stay connected. If a new endpoint cannot be bound, nothing changes (the ones already
+    /// bound for it are closed again) and the error names the key.
+    pub async fn reconfigure(&mut self, config: &ServerConfig) -> Result<(), BindError> {
+        let tcp_changed = self.tcp.as_ref().map(|t| t.asked) != config.tcp;
+        let unix_changed = self.unix.as_ref().map(|u| &u.path) != config.unix_socket.as_ref();
+        let mut new_tcp = None;
+        if tcp_changed && let Some(addr) = config.tcp {
+            new_tcp = Some(match TcpListener::bind(addr).await {
+                Ok(l) => l,
+                // The old listener holds the port (a changed `tcp_addr`, same port): the
+                // kernel cannot have both, so release it, and take it back if the new fails.
+                Err(e)
+                    if e.kind() == io::ErrorKind::AddrInUse
+                        && self.tcp.as_ref().is_some_and(|t| t.bound.port() == addr.port()) =>
+                {
+                    let old = self.tcp.take().expect("checked");
+                    old.task.abort();
+                    let _ = old.task.await;
+                    match TcpListener::bind(addr).await {
+                        Ok(l) => l,
                         Err(e) => {
-                            tracing::warn!("client accept (tcp): {e}");
-                            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                            if let Ok(l) = TcpListener::bind(old.bound).await {
+                                self.tcp = Some(self.tcp_endpoint(old.asked, l)?);
+                            }
+                            return Err(BindError::tcp(addr)(e));
                         }
                     }
                 }
-            }));
+                Err(e) => return Err(BindError::tcp(addr)(e)),
+            });
         }
-        if let Some(path) = &config.unix_socket {
-            remove_stale_socket(path)?;
-            let listener = UnixListener::bind(path)?;
-            std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o660))?;
-            let (hub, locator, stop_rx) = (hub.clone(), locator.clone(), stop_rx.clone());
-            accept_tasks.push(tokio::spawn(async move {
-                loop {
-                    match listener.accept().await {
-                        Ok((stream, _)) => {
+        let mut new_unix = None;
+        if unix_changed && let Some(path) = &config.unix_socket {
+            new_unix = Some(bind_unix(path).map_err(BindError::unix(path))?);
+        }
+        // Everything is bound: switch.
+        if tcp_changed {
+            if let Some(old) = self.tcp.take() {
+                old.task.abort();
+            }
+            if let (Some(addr), Some(l)) = (config.tcp, new_tcp) {
+                self.tcp = Some(self.tcp_endpoint(addr, l)?);
+            }
+        }
+        if unix_changed {
+            if let Some(old) = self.unix.take() {
+                old.task.abort();
+                let _ = std::fs::remove_file(&old.path);
+            }
+            if let (Some(path), Some(l)) = (&config.unix_socket, new_unix) {
+                self.unix = Some(self.unix_endpoint(path.clone(), l));
+            }
+        }
+        Ok(())
+    }
+
+    fn tcp_endpoint(
+        &self,
+        asked: SocketAddr,
+        listener: TcpListener,
+    ) -> Result<TcpEndpoint, BindError> {
+        let bound = listener.local_addr().map_err(BindError::tcp(asked))?;
+        let (hub, locator, stop_rx) =
+            (self.hub.clone(), self.locator.clone(), self.stop.subscribe());
+        let task = tokio::spawn(async move {
+            loop {
+                match listener.accept().await {
+                    Ok((stream, peer)) => {
+                        let _ = stream.set_nodelay(true);
+                        if let Some(refused) =
+                            spawn_client(stream, format!("tcp {peer}"), &hub, &locator, &stop_rx)
+                        {
+                            let _ = refused.try_write(&refusal(&hub));
+                        }
+                    }
+                    Err(e) => {
+                        tracing::warn!("client accept (tcp): {e}");
+                        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                    }
+                }
+            }
+        });
+        Ok(TcpEndpoint { asked, bound, task })
+    }
+
+    fn unix_endpoint(&self, path: PathBuf, listener: UnixListener) -> UnixEndpoint {
+        let (hub, locator, stop_rx) =
+            (self.hub.clone(), self.locator.clone(), self.stop.subscribe());
+        let task = tokio::spawn(async move {
+            loop {
+                match listener.accept().await {
+                    Ok((stream, _)) => {
+                        if let Some(refused) =
                             spawn_client(stream, "unix".into(), &hub, &locator, &stop_rx)
-                        }
-                        Err(e) => {
-                            tracing::warn!("client accept (unix): {e}");
-                            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                        {
+                            let _ = refused.try_write(&refusal(&hub));
                         }
                     }
+                    Err(e) => {
+                        tracing::warn!("client accept (unix): {e}");
+                        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                    }
                 }
-            }));
-        }
-        Ok(Server { hub, tcp_addr, unix_socket: config.unix_socket.clone(), accept_tasks, stop })
+            }
+        });
+        UnixEndpoint { path, task }
     }
 
     /// The bound TCP address (with the real port when 0 was asked for).
     pub fn tcp_addr(&self) -> Option<SocketAddr> {
-        self.tcp_addr
+        self.tcp.as_ref().map(|t| t.bound)
     }
 
     /// The hub this server reads from.
@@ -427,14 +623,42 @@ impl Server {
 
     /// Stops accepting, disconnects every client and removes the Unix socket file.
     pub fn shutdown(self) {
-        for t in &self.accept_tasks {
-            t.abort();
+        if let Some(t) = &self.tcp {
+            t.task.abort();
+        }
+        if let Some(u) = &self.unix {
+            u.task.abort();
+            let _ = std::fs::remove_file(&u.path);
         }
         let _ = self.stop.send(true);
-        if let Some(p) = &self.unix_socket {
-            let _ = std::fs::remove_file(p);
-        }
     }
+}
+
+/// The line a connection beyond `max_clients` gets before it is closed: one `ERROR`, written
+/// only if the socket takes it at once (a refused client gets no task).
+fn refusal(hub: &Hub) -> Vec<u8> {
+    let n = hub.limits().max_clients;
+    let total = hub.refused_total();
+    if total.is_power_of_two() {
+        tracing::warn!(
+            "{total} connection(s) refused: {n} clients connected (outputs.max_clients)"
+        );
+    }
+    let msg = Message::Error(Error {
+        message: format!("too many clients (outputs.max_clients = {n}); try again later"),
+    });
+    msg.to_line().into_bytes()
+}
+
+/// Removes a stale socket at `path`, binds it and sets mode 0660.
+fn bind_unix(path: &Path) -> io::Result<UnixListener> {
+    remove_stale_socket(path)?;
+    let listener = UnixListener::bind(path)?;
+    if let Err(e) = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o660)) {
+        let _ = std::fs::remove_file(path);
+        return Err(e);
+    }
+    Ok(listener)
 }
 
 fn remove_stale_socket(path: &Path) -> io::Result<()> {
@@ -450,16 +674,19 @@ fn remove_stale_socket(path: &Path) -> io::Result<()> {
     }
 }
 
+/// Registers and serves a new connection; gives the stream back when `max_clients` are
+/// connected.
 fn spawn_client<S>(
     stream: S,
     peer: String,
     hub: &Hub,
     locator: &Arc<dyn Locator>,
     stop: &watch::Receiver<bool>,
-) where
+) -> Option<S>
+where
     S: AsyncRead + AsyncWrite + Send + 'static,
 {
-    let client = hub.register(peer);
+    let Some(client) = hub.try_register(peer) else { return Some(stream) };
     let (hub, locator, mut stop) = (hub.clone(), locator.clone(), stop.clone());
     tokio::spawn(async move {
         hub.reply(&client, &Message::Version(hub.inner.version.clone()));
@@ -475,6 +702,7 @@ fn spawn_client<S>(
         }
         hub.unregister(&client);
     });
+    None
 }
 
 async fn read_requests<R: AsyncRead + Unpin>(
@@ -536,4 +764,37 @@ async fn write_queue<W: AsyncWrite + Unpin>(mut wr: W, client: &Client) -> io::R
         client.sent.fetch_add(taken, Ordering::Relaxed);
         batch.clear();
     }
+}
+
+/// Descriptors kept free of clients: the devices (POS, GNSS, CAN, PPS and GPIO lines: up to
+/// ~10, twice while one is being reopened), the recording (the MCAP being written and the one
+/// being finished at a rotation, the directory scan of pruning), the chrony and KLV sockets,
+/// the listeners, tokio's epoll and wake descriptors, the signal pipe, a SIGHUP's configuration
+/// and calibration files, and one accepted connection on its way to being refused. That is
+/// ~30; 64 leaves room for what a later device brings.
+pub const FD_RESERVE: u64 = 64;
+
+/// Raises the soft `RLIMIT_NOFILE` to the hard limit; returns the soft limit in force.
+pub fn raise_fd_limit() -> io::Result<u64> {
+    let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: getrlimit/setrlimit only read and write the struct passed.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    if r.rlim_cur < r.rlim_max {
+        let raised = libc::rlimit { rlim_cur: r.rlim_max, rlim_max: r.rlim_max };
+        // SAFETY: as above.
+        if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &raised) } != 0 {
+            return Err(io::Error::last_os_error());
+        }
+        r.rlim_cur = r.rlim_max;
+    }
+    Ok(r.rlim_cur as u64)
+}
+
+/// The clients a process with `fd_limit` descriptors can take beside [`FD_RESERVE`]: at most
+/// `max_clients`, at least 1.
+pub fn clients_for_fd_limit(max_clients: usize, fd_limit: u64) -> usize {
+    let room = fd_limit.saturating_sub(FD_RESERVE).max(1);
+    max_clients.min(usize::try_from(room).unwrap_or(usize::MAX))
 }

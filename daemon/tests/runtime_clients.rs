@@ -1,0 +1,211 @@
+//! The client sockets of the running daemon under abuse (issue 17, "Clients" and "Deaf after
+//! one reload"): a reload whose endpoints cannot be bound keeps the old ones and their clients;
+//! `--check` refuses a Unix socket path taken by a file; beyond `outputs.max_clients` a
+//! connection is refused politely, and with a 1024-descriptor limit idle clients do not stop
+//! podd reopening the POS; a `?LOCATE` flood is rate limited per client and answered to the
+//! requester only.
+
+mod runtime_common;
+
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::net::UnixStream;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use runtime_common::{Client, free_port, start_podd, write_config};
+
+const WATCH: &str = r#"?WATCH={"enable":true,"json":true};"#;
+
+/// Waits until podd's log has `n` lines containing `what`. The bound: a SIGHUP is handled on
+/// the daemon loop's next wake-up (its tick is 10 ms; a reload reads one small file and binds
+/// two sockets); 20 s allows that on a machine whose cores are busy with other builds.
+fn wait_log(podd: &runtime_common::Podd, what: &str, n: usize) -> String {
+    let t0 = Instant::now();
+    loop {
+        let log = podd.log_text();
+        if log.lines().filter(|l| l.contains(what)).count() >= n {
+            return log;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no {n}× {what:?} in the log:\n{log}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A watching client on the Unix socket.
+struct UnixClient {
+    reader: BufReader<UnixStream>,
+}
+
+impl UnixClient {
+    fn connect(path: &Path) -> UnixClient {
+        let s = UnixStream::connect(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut w = s.try_clone().unwrap();
+        w.write_all(format!("{WATCH}\n").as_bytes()).unwrap();
+        UnixClient { reader: BufReader::new(s) }
+    }
+
+    /// Reads until a HEALTH (once a second) arrives; panics if the connection closes.
+    fn health(&mut self) {
+        for _ in 0..10_000 {
+            let mut l = String::new();
+            let n = self.reader.read_line(&mut l).expect("read from podd (unix)");
+            assert!(n > 0, "podd closed the unix connection");
+            if l.contains(r#""class":"HEALTH""#) {
+                return;
+            }
+        }
+        panic!("no HEALTH on the unix socket");
+    }
+}
+
+/// `outputs` keys replaced in the rig config (`key = value` lines of its `[outputs]`).
+fn with_outputs(text: &str, keys: &[(&str, String)]) -> String {
+    let mut out = String::new();
+    let mut in_outputs = false;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            in_outputs = line == "[outputs]";
+        }
+        let key = line.split('=').next().unwrap_or("").trim();
+        match keys.iter().find(|(k, _)| in_outputs && *k == key) {
+            Some((k, v)) => out.push_str(&format!("{k} = {v}\n")),
+            None => out.push_str(&format!("{line}\n")),
+        }
+    }
+    for (k, v) in keys {
+        if !out.contains(&format!("\n{k} = ")) {
+            out = out.replace("[outputs]\n", &format!("[outputs]\n{k} = {v}\n"));
+        }
+    }
+    out
+}
+
+fn quoted(p: &Path) -> String {
+    format!("{:?}", p.display().to_string())
+}
+
+/// Reload by reload: each endpoint that cannot be bound (a missing folder for the Unix socket,
+/// a TCP port another process holds) and a Unix socket path taken by a regular file leave
+/// both listeners and both clients as they were, and the log names the key; the next good
+/// reload then moves the Unix socket (the running configuration was not replaced by the bad
+/// one) while TCP, unchanged, keeps its listener and its client.
+///
+/// On the code before the fix the first bad reload shut the server down before binding:
+/// both clients were dropped (`podd closed the connection`) and the Unix socket removed.
+#[test]
+fn a_reload_that_cannot_bind_keeps_the_sockets_and_the_clients() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| t);
+    let good = std::fs::read_to_string(&cfg).unwrap();
+    let sock = d.join("podd.sock");
+    assert!(good.contains(&format!("unix_socket = {}", quoted(&sock))), "{good}");
+    let podd = start_podd(d, &cfg, &[]);
+    let mut tcp = Client::connect(port);
+    tcp.send(WATCH);
+    tcp.until("HEALTH", 10_000);
+    let mut unix = UnixClient::connect(&sock);
+    unix.health();
+    let both_stream = |tcp: &mut Client, unix: &mut UnixClient, why: &str| {
+        tcp.until("HEALTH", 10_000);
+        unix.health();
+        assert!(std::fs::symlink_metadata(&sock).is_ok(), "{why}: {} removed", sock.display());
+        drop(UnixClient::connect(&sock));
+        drop(Client::connect(port));
+    };
+
+    // 1. The Unix socket's folder does not exist (--check cannot know: podd creates the
+    //    folder at start only), and TCP moves to a free port: TCP binds, Unix fails, and the
+    //    new TCP listener is closed again.
+    let spare = free_port();
+    let missing = d.join("no-such-dir").join("podd.sock");
+    std::fs::write(
+        &cfg,
+        with_outputs(&good, &[("unix_socket", quoted(&missing)), ("tcp_port", spare.to_string())]),
+    )
+    .unwrap();
+    podd.signal("-HUP");
+    let log = wait_log(&podd, "keeping the running [outputs]", 1);
+    assert!(log.contains("outputs.unix_socket"), "{log}");
+    both_stream(&mut tcp, &mut unix, "unix bind failed");
+    assert!(
+        std::net::TcpStream::connect(("127.0.0.1", spare)).is_err(),
+        "the new TCP listener of a failed reload still listens"
+    );
+
+    // 2. A regular file at the Unix socket's path: refused as a configuration error (the
+    //    key and its line), the file left alone.
+    let regular = d.join("regular");
+    std::fs::write(&regular, b"keep me").unwrap();
+    std::fs::write(&cfg, with_outputs(&good, &[("unix_socket", quoted(&regular))])).unwrap();
+    podd.signal("-HUP");
+    let log = wait_log(&podd, "reload failed, keeping the running configuration", 1);
+    let line = log.lines().find(|l| l.contains("reload failed")).unwrap();
+    assert!(line.contains("outputs.unix_socket") && line.contains("is not a socket"), "{line}");
+    both_stream(&mut tcp, &mut unix, "regular file");
+    assert_eq!(std::fs::read(&regular).unwrap(), b"keep me");
+
+    // 3. A TCP port another process listens on.
+    let blocker = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let taken = blocker.local_addr().unwrap().port();
+    std::fs::write(&cfg, with_outputs(&good, &[("tcp_port", taken.to_string())])).unwrap();
+    podd.signal("-HUP");
+    let log = wait_log(&podd, "keeping the running [outputs]", 2);
+    let line = log.lines().filter(|l| l.contains("keeping the running [outputs]")).nth(1).unwrap();
+    assert!(line.contains("outputs.tcp_port"), "{line}");
+    both_stream(&mut tcp, &mut unix, "tcp port taken");
+
+    // 4. A good file that moves the Unix socket: applied against the running (good)
+    //    configuration; TCP is unchanged and keeps its listener and client.
+    let moved = d.join("podd2.sock");
+    std::fs::write(&cfg, with_outputs(&good, &[("unix_socket", quoted(&moved))])).unwrap();
+    podd.signal("-HUP");
+    wait_log(&podd, "outputs true", 1);
+    let t0 = Instant::now();
+    while std::fs::symlink_metadata(&sock).is_ok() {
+        assert!(t0.elapsed() < Duration::from_secs(20), "old socket not removed");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    drop(UnixClient::connect(&moved));
+    tcp.until("HEALTH", 10_000);
+    unix.health();
+    drop(Client::connect(port));
+    drop(blocker);
+}
+
+/// `--check` refuses what the server would not bind and the client limits out of range, each
+/// naming its key and line.
+#[test]
+fn check_names_a_unix_socket_path_that_is_not_a_socket_and_the_client_limits() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let regular = d.join("regular");
+    std::fs::write(&regular, b"").unwrap();
+    let good = std::fs::read_to_string(write_config(d, 2948, |t| t)).unwrap();
+    for (key, value, why) in [
+        ("unix_socket", quoted(&regular), "is not a socket"),
+        ("unix_socket", quoted(d), "is not a socket"),
+        ("max_clients", "0".into(), "outside"),
+        ("max_clients", "1000000".into(), "outside"),
+        ("locate_rate_hz", "nan".into(), "outside"),
+        ("locate_rate_hz", "0".into(), "outside"),
+        ("locate_burst", "0".into(), "outside"),
+    ] {
+        let text = with_outputs(&good, &[(key, value.clone())]);
+        let line = 1 + text.lines().position(|l| l.starts_with(&format!("{key} = "))).unwrap();
+        let path = d.join("bad.toml");
+        std::fs::write(&path, &text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_podd"))
+            .arg("--config")
+            .arg(&path)
+            .arg("--check")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{key} = {value}: {err}");
+        assert!(err.contains(&format!(":{line}:")), "{key} = {value}: line {line}? {err}");
+        assert!(err.contains(&format!("outputs.{key}")) && err.contains(why), "{err}");
+    }
+}

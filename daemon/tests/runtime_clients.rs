@@ -209,3 +209,119 @@ fn check_names_a_unix_socket_path_that_is_not_a_socket_and_the_client_limits() {
         assert!(err.contains(&format!("outputs.{key}")) && err.contains(why), "{err}");
     }
 }
+
+/// Raises this test process's soft descriptor limit to its hard limit (it holds ~1100
+/// sockets); returns the soft limit.
+fn raise_own_fd_limit() -> u64 {
+    podd::service::server::raise_fd_limit().unwrap()
+}
+
+/// `podd --config cfg` under `prlimit --nofile=N:N` (soft and hard: podd cannot raise it).
+fn start_podd_nofile(dir: &Path, cfg: &Path, nofile: u32) -> runtime_common::Podd {
+    let log = dir.join("podd.log");
+    let child = std::process::Command::new("prlimit")
+        .arg(format!("--nofile={nofile}:{nofile}"))
+        .arg(env!("CARGO_BIN_EXE_podd"))
+        .arg("--config")
+        .arg(cfg)
+        .env("RUST_LOG", "info")
+        .env("PODD_LOG", "stderr")
+        .env_remove("NOTIFY_SOCKET")
+        .env_remove("WATCHDOG_USEC")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .expect("prlimit (util-linux)");
+    runtime_common::Podd { child, log }
+}
+
+/// The campaign's fd exhaustion: podd limited to 1024 descriptors, 1100 idle TCP clients
+/// (more than the limit), then the POS unplugged for 5 s. With the default `max_clients`
+/// (256, below 1024 − 64) the clients beyond it are refused with `ERROR`, and podd reopens
+/// the POS and EOs flow again.
+///
+/// The bound on recovery (EO received after the replug): the reopen backoff is at most 500 ms
+/// (`drivers::serial::port` `backoff_max`), the POS answers its startup commands and logs at
+/// 200 Hz at once, and an EO needs the next strobe with solutions around it (a 25 fps camera):
+/// about a second in all; 10 s allows for a machine whose cores other builds keep busy. On the
+/// code before the fix podd accepted clients until `accept` failed with EMFILE, then could not
+/// reopen the POS while they stayed (the campaign saw 20.7 s, until clients left): here they
+/// stay, so it fails the bound.
+#[test]
+fn idle_clients_beyond_the_limit_do_not_stop_the_pos_reopening() {
+    use podsim::scenario::{FaultKind, FaultSpec, FaultTarget, Scenario};
+    assert!(raise_own_fd_limit() >= 1300, "this test needs 1300 descriptors");
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| t);
+    let (unplug_at_s, unplug_s) = (16.0, 5.0);
+    let mut s = Scenario::load("tower-crane").unwrap();
+    s.faults = vec![FaultSpec {
+        device: Some(FaultTarget::Pos),
+        ..FaultSpec::new(FaultKind::Unplug, unplug_at_s, unplug_s)
+    }];
+    // podd first: podsim's ptys (nix `openpty`) are not close-on-exec, so a podd spawned
+    // after they exist inherits the POS master, and the unplug then never reaches it (no EIO
+    // while a master stays open). podd retries opening until podsim's links appear.
+    let podd = start_podd_nofile(d, &cfg, 1024);
+    let t0 = Instant::now();
+    let _sim = runtime_common::start_podsim_scenario(d, s, 40.0);
+    let mut w = Client::connect(port);
+    w.send(WATCH);
+    // EOs before the clients come (30 s: start on a loaded machine, as in locate_on_rig).
+    while w.next()["class"] != "EO" {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no EO; log:\n{}", podd.log_text());
+    }
+    let mut idle = Vec::new();
+    let mut refused = 0;
+    for _ in 0..1100 {
+        match std::net::TcpStream::connect(("127.0.0.1", port)) {
+            Ok(s) => idle.push(s),
+            Err(_) => refused += 1,
+        }
+    }
+    let connected_at = t0.elapsed().as_secs_f64();
+    assert!(connected_at < unplug_at_s, "clients connected at {connected_at:.1} s, too late");
+    let mut eo_at = Vec::new();
+    let replug = Duration::from_secs_f64(unplug_at_s + unplug_s);
+    while t0.elapsed() < replug + Duration::from_secs(12) {
+        let v = w.next();
+        if v["class"] == "EO" {
+            eo_at.push(t0.elapsed());
+            if t0.elapsed() > replug + Duration::from_secs(2) {
+                break;
+            }
+        }
+    }
+    let after = eo_at.iter().find(|t| **t > replug + Duration::from_millis(500));
+    let log = podd.log_text();
+    let Some(after) = after else {
+        panic!(
+            "no EO after the replug at {:.1} s; last EO at {:?}; log:\n{}",
+            replug.as_secs_f64(),
+            eo_at.last(),
+            &log[log.len().saturating_sub(4000)..]
+        )
+    };
+    // The first EO of the recovery: the first after the gap of the unplug.
+    let gap_end = eo_at
+        .windows(2)
+        .filter(|p| p[1] - p[0] > Duration::from_secs(2))
+        .map(|p| p[1])
+        .last()
+        .unwrap_or(*after);
+    let recovery = gap_end.as_secs_f64() - replug.as_secs_f64();
+    eprintln!(
+        "1100 clients ({refused} connects failed), POS replugged at {:.1} s: first EO {recovery:.2} s later",
+        replug.as_secs_f64()
+    );
+    assert!(recovery < 10.0, "recovery {recovery:.1} s");
+    // What the clients beyond the limit got.
+    let mut beyond = idle.pop().unwrap();
+    beyond.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut line = String::new();
+    let _ = BufReader::new(&mut beyond).read_line(&mut line);
+    assert!(line.contains("too many clients"), "the 1100th client got {line:?}");
+    drop(idle);
+}

@@ -31,6 +31,10 @@ fn wait_log(podd: &runtime_common::Podd, what: &str, n: usize) -> String {
     }
 }
 
+/// What the daemon logs once a failed reload has been handled (before the fix too: its
+/// `reload: client socket: …`), so the checks after it do not depend on the fix's wording.
+const RELOAD_ERROR: &str = "ERROR podd::runtime::daemon: reload";
+
 /// A watching client on the Unix socket.
 struct UnixClient {
     reader: BufReader<UnixStream>,
@@ -127,9 +131,10 @@ fn a_reload_that_cannot_bind_keeps_the_sockets_and_the_clients() {
     )
     .unwrap();
     podd.signal("-HUP");
-    let log = wait_log(&podd, "keeping the running [outputs]", 1);
-    assert!(log.contains("outputs.unix_socket"), "{log}");
+    let log = wait_log(&podd, RELOAD_ERROR, 1);
     both_stream(&mut tcp, &mut unix, "unix bind failed");
+    let line = log.lines().find(|l| l.contains(RELOAD_ERROR)).unwrap();
+    assert!(line.contains("outputs.unix_socket") && line.contains("keeping the running"), "{line}");
     assert!(
         std::net::TcpStream::connect(("127.0.0.1", spare)).is_err(),
         "the new TCP listener of a failed reload still listens"
@@ -141,10 +146,10 @@ fn a_reload_that_cannot_bind_keeps_the_sockets_and_the_clients() {
     std::fs::write(&regular, b"keep me").unwrap();
     std::fs::write(&cfg, with_outputs(&good, &[("unix_socket", quoted(&regular))])).unwrap();
     podd.signal("-HUP");
-    let log = wait_log(&podd, "reload failed, keeping the running configuration", 1);
-    let line = log.lines().find(|l| l.contains("reload failed")).unwrap();
-    assert!(line.contains("outputs.unix_socket") && line.contains("is not a socket"), "{line}");
+    let log = wait_log(&podd, RELOAD_ERROR, 2);
     both_stream(&mut tcp, &mut unix, "regular file");
+    let line = log.lines().filter(|l| l.contains(RELOAD_ERROR)).nth(1).unwrap();
+    assert!(line.contains("outputs.unix_socket") && line.contains("is not a socket"), "{line}");
     assert_eq!(std::fs::read(&regular).unwrap(), b"keep me");
 
     // 3. A TCP port another process listens on.
@@ -152,17 +157,19 @@ fn a_reload_that_cannot_bind_keeps_the_sockets_and_the_clients() {
     let taken = blocker.local_addr().unwrap().port();
     std::fs::write(&cfg, with_outputs(&good, &[("tcp_port", taken.to_string())])).unwrap();
     podd.signal("-HUP");
-    let log = wait_log(&podd, "keeping the running [outputs]", 2);
-    let line = log.lines().filter(|l| l.contains("keeping the running [outputs]")).nth(1).unwrap();
-    assert!(line.contains("outputs.tcp_port"), "{line}");
+    let log = wait_log(&podd, RELOAD_ERROR, 3);
     both_stream(&mut tcp, &mut unix, "tcp port taken");
+    let line = log.lines().filter(|l| l.contains(RELOAD_ERROR)).nth(2).unwrap();
+    assert!(line.contains("outputs.tcp_port") && line.contains("keeping the running"), "{line}");
 
     // 4. A good file that moves the Unix socket: applied against the running (good)
     //    configuration; TCP is unchanged and keeps its listener and client.
     let moved = d.join("podd2.sock");
     std::fs::write(&cfg, with_outputs(&good, &[("unix_socket", quoted(&moved))])).unwrap();
     podd.signal("-HUP");
-    wait_log(&podd, "outputs true", 1);
+    // (Reloads 1 and 3 also had `outputs true`.)
+    wait_log(&podd, "outputs true", 3);
+    assert_eq!(podd.log_text().matches(RELOAD_ERROR).count(), 3);
     let t0 = Instant::now();
     while std::fs::symlink_metadata(&sock).is_ok() {
         assert!(t0.elapsed() < Duration::from_secs(20), "old socket not removed");

@@ -332,3 +332,176 @@ fn idle_clients_beyond_the_limit_do_not_stop_the_pos_reopening() {
     assert!(line.contains("too many clients"), "the 1100th client got {line:?}");
     drop(idle);
 }
+
+/// p-quantile (0 … 1) of `v` (sorted here), ms.
+fn quantile_ms(v: &mut [i64], p: f64) -> f64 {
+    v.sort_unstable();
+    let i = ((v.len() as f64 - 1.0) * p).round() as usize;
+    v.get(i).map_or(f64::NAN, |x| *x as f64 / 1e6)
+}
+
+/// The campaign's `?LOCATE` flood: one client writes `?LOCATE` as fast as its socket takes
+/// them for 8 s while another watches. The watcher gets every EO the daemon recorded over its
+/// window (contiguous frame numbers, the same count as `/eo` in the recording), as many as
+/// podsim fired exposures over that span (0 lost), and no TARGET it did not ask for; the
+/// flooder gets at most `locate_burst` + `locate_rate_hz` × its time TARGETs, the rest
+/// `ERROR` "rate limited", and only those TARGETs are recorded on `/target`.
+///
+/// Latency (printed, not asserted): a received EO's CLOCK_MONOTONIC receive time minus the
+/// host time the recording gives that EO (the monotonic read time of the device input that
+/// completed it), so device read → fusion → socket → client, before and during the flood.
+///
+/// On the code before the fix every TARGET was published to every watcher (the watcher's
+/// stream carried the flood) and nothing limited the requests.
+#[test]
+fn a_locate_flood_is_rate_limited_and_the_watcher_loses_nothing() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| t);
+    // podd first (podsim's ptys are not close-on-exec: see the fd test).
+    let mut podd = start_podd(d, &cfg, &[]);
+    let t0 = Instant::now();
+    let mut sim = runtime_common::start_podsim(d, 26.0);
+    let mut w = Client::connect(port);
+    w.send(WATCH);
+    let latest = Arc::new(AtomicU64::new(u64::MAX));
+    let mut eos: Vec<(u64, i64, &'static str)> = Vec::new(); // frame, receive mono ns, phase
+    let mut targets_seen = 0;
+    let mut watch_for = |w: &mut Client, until: Duration, phase: &'static str, eos: &mut Vec<_>| {
+        let end = t0.elapsed() + until;
+        while t0.elapsed() < end {
+            let v = w.next();
+            let now = drivers::clock::monotonic_ns();
+            match v["class"].as_str() {
+                Some("EO") => {
+                    let f = v["frame"].as_u64().unwrap();
+                    latest.store(f, Ordering::Relaxed);
+                    eos.push((f, now, phase));
+                }
+                Some("TARGET") => targets_seen += 1,
+                _ => {}
+            }
+        }
+    };
+    // The first EO (30 s: start on a loaded machine, as in locate_on_rig), then 4 s quiet.
+    while latest.load(Ordering::Relaxed) == u64::MAX {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no EO; log:\n{}", podd.log_text());
+        watch_for(&mut w, Duration::from_millis(200), "start", &mut eos);
+    }
+    watch_for(&mut w, Duration::from_secs(4), "quiet", &mut eos);
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let flood = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+    flood.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let reader = {
+        let r = BufReader::new(flood.try_clone().unwrap());
+        std::thread::spawn(move || {
+            let (mut target, mut limited, mut other) = (0u64, 0u64, Vec::new());
+            for l in r.lines() {
+                let Ok(l) = l else { break };
+                if l.contains(r#""class":"TARGET""#) {
+                    target += 1;
+                } else if l.contains("LOCATE: rate limited") {
+                    limited += 1;
+                } else if !l.contains(r#""class":"VERSION""#) && other.len() < 20 {
+                    other.push(l);
+                }
+            }
+            (target, limited, other)
+        })
+    };
+    let writer = {
+        let (mut fw, stop, latest) = (flood.try_clone().unwrap(), stop.clone(), latest.clone());
+        std::thread::spawn(move || {
+            let (mut sent, started) = (0u64, Instant::now());
+            while !stop.load(Ordering::Relaxed) {
+                let f = latest.load(Ordering::Relaxed).saturating_sub(2);
+                let batch = format!("?LOCATE={{\"frame\":{f},\"u\":960,\"v\":540}};\n");
+                if fw.write_all(batch.repeat(100).as_bytes()).is_err() {
+                    break;
+                }
+                sent += 100;
+            }
+            (sent, started.elapsed())
+        })
+    };
+    watch_for(&mut w, Duration::from_secs(8), "flood", &mut eos);
+    stop.store(true, Ordering::Relaxed);
+    let (sent, flood_time) = writer.join().unwrap();
+    watch_for(&mut w, Duration::from_secs(2), "after", &mut eos);
+    flood.shutdown(std::net::Shutdown::Write).unwrap();
+    drop(flood);
+    let status = podd.terminate();
+    assert!(status.success(), "podd exit {status}");
+    let (target, limited, other) = reader.join().unwrap();
+    sim.join();
+
+    eprintln!(
+        "flood: {sent} ?LOCATE written in {:.1} s: {target} TARGET, {limited} rate limited, \
+         other {other:?}",
+        flood_time.as_secs_f64()
+    );
+    assert_eq!(targets_seen, 0, "the watcher got {targets_seen} TARGETs it did not ask for");
+    // The defaults (outputs.locate_burst 40, locate_rate_hz 20); 1 s more for the requests
+    // still queued when the writer stopped.
+    let burst_and_rate = 40.0 + 20.0 * (flood_time.as_secs_f64() + 1.0);
+    assert!(target >= 1 && (target as f64) <= burst_and_rate, "{target} TARGETs");
+    assert!(limited > 0, "nothing rate limited");
+
+    // The recording: every EO with its host time, the TARGETs.
+    let mut rec_eo = std::collections::BTreeMap::new();
+    let mut rec_targets = 0;
+    let dir = d.join("recordings");
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "mcap") {
+            continue;
+        }
+        let r = podd::record::reader::read_file(&p).unwrap();
+        for m in &r.messages {
+            if m.topic == "/eo" {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let x = &v["exposure"];
+                let f = x["frame"].as_u64().unwrap_or_else(|| panic!("{v}"));
+                rec_eo.insert(f, (m.host_ns, x["mid_gps_ns"].as_i64().unwrap()));
+            } else if m.topic == "/target" {
+                rec_targets += 1;
+            }
+        }
+    }
+    // The flooder reads slower than it writes, so its own queue (client_queue) loses some of
+    // its answers, TARGETs too: the recording holds every one the bucket let through.
+    eprintln!("/target recorded: {rec_targets} (bucket bound {burst_and_rate:.0})");
+    assert!(target <= rec_targets && rec_targets as f64 <= burst_and_rate, "{rec_targets} /target");
+    let (first, last) = (eos[0].0, eos[eos.len() - 1].0);
+    let frames: Vec<u64> = eos.iter().map(|e| e.0).collect();
+    assert!(frames.windows(2).all(|p| p[1] == p[0] + 1), "watcher frames not contiguous");
+    let recorded = rec_eo.range(first..=last).count();
+    assert_eq!(recorded, eos.len(), "recorded EOs over frames {first}..={last}");
+    // podsim's exposures over the same span of GPS time: none lost by fusion.
+    let exposures = runtime_common::Csv::load(&sim.truth.join("exposures.csv"));
+    let mid = exposures.col("mid_gps_ns");
+    let (g0, g1) = (rec_eo[&first].1, rec_eo[&last].1);
+    let fired = exposures
+        .rows
+        .iter()
+        .filter(|r| {
+            r[mid].parse::<i64>().is_ok_and(|g| (g0 - 1_000_000..=g1 + 1_000_000).contains(&g))
+        })
+        .count();
+    assert_eq!(fired, eos.len(), "podsim fired {fired} exposures, the watcher got {}", eos.len());
+    for phase in ["quiet", "flood"] {
+        let mut lat: Vec<i64> =
+            eos.iter().filter(|e| e.2 == phase).map(|e| e.1 - rec_eo[&e.0].0).collect();
+        let n = lat.len();
+        eprintln!(
+            "{phase}: {n} EOs, latency p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            quantile_ms(&mut lat, 0.5),
+            quantile_ms(&mut lat, 0.99),
+            quantile_ms(&mut lat, 1.0)
+        );
+    }
+}

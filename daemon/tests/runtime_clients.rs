@@ -316,7 +316,7 @@ fn idle_clients_beyond_the_limit_do_not_stop_the_pos_reopening() {
         .windows(2)
         .filter(|p| p[1] - p[0] > Duration::from_secs(2))
         .map(|p| p[1])
-        .last()
+        .next_back()
         .unwrap_or(*after);
     let recovery = gap_end.as_secs_f64() - replug.as_secs_f64();
     eprintln!(

@@ -789,7 +789,7 @@ pub fn raise_fd_limit() -> io::Result<u64> {
         }
         r.rlim_cur = r.rlim_max;
     }
-    Ok(r.rlim_cur as u64)
+    Ok(r.rlim_cur)
 }
 
 /// The clients a process with `fd_limit` descriptors can take beside [`FD_RESERVE`]: at most

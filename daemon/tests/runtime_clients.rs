@@ -505,3 +505,138 @@ fn a_locate_flood_is_rate_limited_and_the_watcher_loses_nothing() {
         );
     }
 }
+
+/// Every `/eo` of the recordings in `dir`: frame → (host time ns, mid-exposure GPS ns).
+fn recorded_eos(dir: &Path) -> std::collections::BTreeMap<u64, (i64, i64)> {
+    let mut eos = std::collections::BTreeMap::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "mcap") {
+            continue;
+        }
+        for m in podd::record::reader::read_file(&p).unwrap().messages {
+            if m.topic == "/eo" {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let x = &v["exposure"];
+                eos.insert(
+                    x["frame"].as_u64().unwrap(),
+                    (m.host_ns, x["mid_gps_ns"].as_i64().unwrap()),
+                );
+            }
+        }
+    }
+    eos
+}
+
+/// Slow clients and latency isolation: 50 clients watch everything (JSON, NMEA, raw binary
+/// POS data) and never read, then 1950 more connect idle (`max_clients = 2100`), then those
+/// watch JSON too and never read, while one client watches and reads. Fusion loses no exposure (the watcher's EOs are contiguous, match the
+/// recording and podsim's exposures over its window) and the device input does not overrun
+/// (the POS and GNSS error counts of HEALTH do not grow: an overrun pty loses bytes, which
+/// the framers count as CRC failures). The watcher's EO latency (as in the flood test) is
+/// printed per phase, not asserted.
+#[test]
+fn slow_and_many_clients_do_not_cost_exposures_or_device_input() {
+    assert!(raise_own_fd_limit() >= 2300, "this test needs 2300 descriptors");
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let port = free_port();
+    let cfg = write_config(d, port, |t| with_outputs(&t, &[("max_clients", "2100".into())]));
+    let mut podd = start_podd(d, &cfg, &[]);
+    let t0 = Instant::now();
+    let mut sim = runtime_common::start_podsim(d, 36.0);
+    let mut w = Client::connect(port);
+    w.send(WATCH);
+    let mut eos: Vec<(u64, i64, &'static str)> = Vec::new();
+    let mut errors: Vec<(&'static str, u64)> = Vec::new(); // phase, pos + gnss errors
+    let mut watch_for = |w: &mut Client, until: Duration, phase: &'static str, eos: &mut Vec<_>| {
+        let end = t0.elapsed() + until;
+        while t0.elapsed() < end {
+            let v = w.next();
+            let now = drivers::clock::monotonic_ns();
+            match v["class"].as_str() {
+                Some("EO") => eos.push((v["frame"].as_u64().unwrap(), now, phase)),
+                Some("HEALTH") => {
+                    let n = v["devices"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .filter(|x| x["name"] == "pos" || x["name"] == "gnss")
+                        .map(|x| x["errors"].as_u64().unwrap_or(0))
+                        .sum();
+                    errors.push((phase, n));
+                }
+                _ => {}
+            }
+        }
+    };
+    while eos.is_empty() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no EO; log:\n{}", podd.log_text());
+        watch_for(&mut w, Duration::from_millis(200), "start", &mut eos);
+    }
+    watch_for(&mut w, Duration::from_secs(4), "quiet", &mut eos);
+    // The clients connect from another thread, so the watcher is read all the while (its
+    // receive times are the latency measure).
+    let connect = |n: usize, watch: &'static [u8]| {
+        std::thread::spawn(move || {
+            (0..n)
+                .map(|_| {
+                    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+                    s.write_all(watch).unwrap();
+                    s
+                })
+                .collect::<Vec<_>>()
+        })
+    };
+    let slow = connect(50, b"?WATCH={\"enable\":true,\"json\":true,\"nmea\":true,\"raw\":2};\n");
+    watch_for(&mut w, Duration::from_secs(6), "50 slow", &mut eos);
+    let idle = connect(1950, b"");
+    watch_for(&mut w, Duration::from_secs(6), "50 slow + 1950 idle", &mut eos);
+    // Then the 1950 watch JSON too, and never read: 2000 queues per message.
+    let idle = idle.join().unwrap();
+    let watching = std::thread::spawn(move || {
+        for mut s in &idle {
+            s.write_all(b"?WATCH={\"enable\":true,\"json\":true};\n").unwrap();
+        }
+        idle
+    });
+    watch_for(&mut w, Duration::from_secs(6), "2000 slow", &mut eos);
+    let (slow, idle) = (slow.join().unwrap(), watching.join().unwrap());
+    assert_eq!(slow.len() + idle.len(), 2000);
+    let status = podd.terminate();
+    assert!(status.success(), "podd exit {status}");
+    sim.join();
+    drop((slow, idle));
+
+    let rec = recorded_eos(&d.join("recordings"));
+    let frames: Vec<u64> = eos.iter().map(|e| e.0).collect();
+    assert!(frames.windows(2).all(|p| p[1] == p[0] + 1), "watcher frames not contiguous");
+    let (first, last) = (frames[0], frames[frames.len() - 1]);
+    assert_eq!(rec.range(first..=last).count(), eos.len(), "recorded EOs {first}..={last}");
+    let exposures = runtime_common::Csv::load(&sim.truth.join("exposures.csv"));
+    let mid = exposures.col("mid_gps_ns");
+    let (g0, g1) = (rec[&first].1, rec[&last].1);
+    let fired = exposures
+        .rows
+        .iter()
+        .filter(|r| {
+            r[mid].parse::<i64>().is_ok_and(|g| (g0 - 1_000_000..=g1 + 1_000_000).contains(&g))
+        })
+        .count();
+    assert_eq!(fired, eos.len(), "podsim fired {fired} exposures, the watcher got {}", eos.len());
+    let before = errors.iter().find(|e| e.0 == "quiet").map(|e| e.1).expect("HEALTH");
+    let after = errors.last().unwrap();
+    eprintln!("pos + gnss errors: {before} before the slow clients, {} at the end", after.1);
+    assert_eq!(after.1, before, "device input errors grew under the clients");
+    for phase in ["quiet", "50 slow", "50 slow + 1950 idle", "2000 slow"] {
+        let mut lat: Vec<i64> =
+            eos.iter().filter(|e| e.2 == phase).map(|e| e.1 - rec[&e.0].0).collect();
+        eprintln!(
+            "{phase}: {} EOs, latency p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            lat.len(),
+            quantile_ms(&mut lat, 0.5),
+            quantile_ms(&mut lat, 0.99),
+            quantile_ms(&mut lat, 1.0)
+        );
+    }
+}

@@ -605,6 +605,9 @@ fn slow_and_many_clients_do_not_cost_exposures_or_device_input() {
     assert_eq!(slow.len() + idle.len(), 2000);
     let status = podd.terminate();
     assert!(status.success(), "podd exit {status}");
+    for l in podd.log_text().lines().filter(|l| !l.contains(" INFO ")) {
+        eprintln!("podd: {l}");
+    }
     sim.join();
     drop((slow, idle));
 

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibrate::Calibration;
 use crate::error::CalibError;
 use crate::output::CalibrationFile;
-use crate::report;
+use crate::{plot, report};
 
 /// The nominal system the adjustment starts from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,8 +34,9 @@ pub fn load_initial(path: &Path) -> Result<InitialSystem, CalibError> {
 }
 
 /// Writes `calibration.toml` (only when every free parameter is determined), `report.json`,
-/// `report.txt` and `residuals.svg` into `dir`
-/// (created if missing); returns the paths.
+/// `report.txt` and the residual plots of [`crate::plot`] as SVG and PNG (`residual_field`,
+/// `residual_histograms`, `residual_points`) into `dir` (created if missing); returns the
+/// paths, in that order.
 pub fn write_outputs(cal: &Calibration, dir: &Path) -> Result<Vec<PathBuf>, CalibError> {
     std::fs::create_dir_all(dir).map_err(|e| CalibError::Output(e.to_string()))?;
     // A calibration with undetermined parameters gets its report, never a calibration file.
@@ -43,14 +44,15 @@ pub fn write_outputs(cal: &Calibration, dir: &Path) -> Result<Vec<PathBuf>, Cali
         true => Some(("calibration.toml", CalibrationFile::from_calibration(cal).to_toml()?)),
         false => None,
     };
-    let files = calibration.into_iter().chain([
-        ("report.json", report::to_json(cal)?),
-        ("report.txt", report::to_text(cal)),
-        (
-            "residuals.svg",
-            report::residual_svg(cal, cal.camera.image_width_px, cal.camera.image_height_px, 200.0),
-        ),
-    ]);
+    let mut files: Vec<(&str, Vec<u8>)> = calibration
+        .into_iter()
+        .chain([("report.json", report::to_json(cal)?), ("report.txt", report::to_text(cal))])
+        .map(|(name, text)| (name, text.into_bytes()))
+        .collect();
+    for p in plot::residual_plots(cal)? {
+        files.push((p.svg_name, p.svg.into_bytes()));
+        files.push((p.png_name, p.png));
+    }
     let mut out = Vec::new();
     for (name, text) in files {
         let p = dir.join(name);

@@ -6,7 +6,7 @@
 //! offsets and the POS drift model of the paper's eqs. (4)–(9) (constant and linear-in-time
 //! corrections of position and attitude, per flight or per strip), with tie-point coordinates
 //! optional. The adjustment model and its solution are documented in [`adjust`]; the outputs
-//! are a calibration file podd reads ([`output`]) and a report ([`report`]) with every parameter
+//! are a calibration file podd reads ([`output`]) and a report ([`report`]) and residual plots ([`plot`]) with every parameter
 //! ± σ, the correlation matrix, σ₀ and a check-point table in the paper's Table 1 layout
 //! ([`check`]). Blunders are found by robust (Huber) reweighting followed by a χ² test per image
 //! point, excluded and listed — never silently.
@@ -26,6 +26,7 @@ pub mod job;
 pub mod model;
 pub mod output;
 pub mod params;
+pub mod plot;
 pub mod project;
 pub mod report;
 

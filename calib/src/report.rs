@@ -1,6 +1,6 @@
 //! The adjustment report: JSON (the whole [`Calibration`]), human-readable text (parameters ± σ,
-//! σ₀, flagged correlations, blunders, the Table 1 check-point layout) and an SVG plot of the
-//! image residual vectors.
+//! σ₀, flagged correlations, blunders, the Table 1 check-point layout); the residual plots are
+//! [`crate::plot`]'s.
 
 use std::fmt::Write as _;
 
@@ -146,44 +146,4 @@ pub fn to_text(c: &Calibration) -> String {
         table1(&mut out, "check points after calibration", t);
     }
     out
-}
-
-/// SVG of the image residual vectors over the image area (exaggerated `scale`×).
-pub fn residual_svg(c: &Calibration, width_px: u32, height_px: u32, scale: f64) -> String {
-    let (w, h) = (f64::from(width_px), f64::from(height_px));
-    let k = 800.0 / w;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{:.0}" height="{:.0}" viewBox="0 0 {:.0} {:.0}">"#,
-        w * k,
-        h * k + 30.0,
-        w * k,
-        h * k + 30.0
-    );
-    let _ = writeln!(
-        s,
-        r#"<rect x="0" y="0" width="{:.1}" height="{:.1}" fill="white" stroke="black"/>"#,
-        w * k,
-        h * k
-    );
-    for r in &c.residuals {
-        let (x, y) = (r.uv_px[0] * k, r.uv_px[1] * k);
-        let (x2, y2) = (x + r.residual_px[0] * scale * k, y + r.residual_px[1] * scale * k);
-        let _ = writeln!(
-            s,
-            r#"<line x1="{x:.1}" y1="{y:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="steelblue" stroke-width="0.8"/>"#
-        );
-    }
-    let _ = writeln!(
-        s,
-        r#"<text x="4" y="{:.0}" font-size="14">image residuals × {scale} (sigma0 {:.3}, RMS u {:.2} px v {:.2} px, {} blunders excluded)</text>"#,
-        h * k + 20.0,
-        c.sigma0_aposteriori,
-        c.image_rms_px[0],
-        c.image_rms_px[1],
-        c.blunders.len()
-    );
-    s.push_str("</svg>\n");
-    s
 }

@@ -71,8 +71,6 @@ fn calibration_file_and_report() {
     for i in 0..n {
         assert!((json["correlation"][i][i].as_f64().unwrap() - 1.0).abs() < 1e-9);
     }
-    let svg = report::residual_svg(&cal, 1920, 1080, 200.0);
-    assert!(svg.starts_with("<svg") && svg.matches("<line").count() == cal.residuals.len());
 }
 
 #[test]
@@ -103,7 +101,8 @@ fn tie_points_are_estimated_and_outputs_written() {
     assert!(worst > 0.0 && worst < 3.0);
     let dir = tempfile::tempdir().unwrap();
     let files = calib::job::write_outputs(&cal, dir.path()).unwrap();
-    assert_eq!(files.len(), 4);
+    // calibration.toml, report.json, report.txt and three plots as SVG and PNG (tests/plots.rs).
+    assert_eq!(files.len(), 9);
     let init = calib::job::load_initial(&files[0]).unwrap();
     assert_eq!(init.chain, cal.chain);
 }

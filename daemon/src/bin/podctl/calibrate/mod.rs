@@ -1,7 +1,7 @@
 //! `podctl calibrate`: self-calibrating bundle adjustment from a `podsim emit` folder (or any
 //! folder in its layout) or a podd daemon recording (see [`recording`]) and
 //! control-point observations → a calibration file podd reads and a report (JSON, text with
-//! the paper's Table 1 on check points, SVG residual plot).
+//! the paper's Table 1 on check points, residual plots as SVG and PNG: see [`calib::plot`]).
 //!
 //! The exposures are podd's own: the folder's raw streams (POS bytes, CAN log, PPS edges) run
 //! through podd's decode → ingest → fusion pipeline with the *nominal* configuration, and every
@@ -86,7 +86,10 @@ pub struct CalibrateArgs {
     /// Where to write the calibration file.
     #[arg(long)]
     pub out: PathBuf,
-    /// Report folder (report.json, report.txt, residuals.svg, calibration.toml).
+    /// Report folder: report.json, report.txt, calibration.toml, exposures.csv and the residual
+    /// plots as SVG and PNG: residual_field (mean residual per 16×9 image cell, colour = RMS),
+    /// residual_histograms (u and v with the fitted σ), residual_points (per adjusted point,
+    /// coloured by its RMS residual).
     #[arg(long)]
     pub report: PathBuf,
     /// Initial chain and camera (TOML `[chain]`, `[camera]`); default: the folder's scenario, or

@@ -621,8 +621,10 @@ impl PointPlot {
         if self.points.is_empty() {
             (e0, e1, n0, n1) = (-1.0, 1.0, -1.0, 1.0);
         }
+        let unseen = self.points.iter().filter(|p| p.rms_px.is_none()).count();
         let caption = format!(
-            "Adjusted control and tie points ({}), coloured by image residual RMS",
+            "Adjusted points ({}; ● control, ▲ tie), colour = image residual RMS; ○ {unseen} \
+             without accepted observations",
             self.points.len()
         );
         let build = |e: (f64, f64), n: (f64, f64)| {

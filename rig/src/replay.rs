@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use protocols::candump::parse_line;
 
 use podd_core::fusion::engine::{Engine, ExposureEo};
-use podd_core::pipeline::{Event, EventKind, Output, Pipeline, RunItem};
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline, RunItem, Step};
 
 use podd_core::pipeline::PipelineConfig;
 
@@ -171,8 +171,17 @@ pub struct ReplayOutput {
 
 /// Replay the folder `dir` with configuration `cfg` through [`Pipeline`].
 pub fn replay(dir: &Path, cfg: &PipelineConfig) -> Result<ReplayOutput, ReplayError> {
+    replay_with_progress(dir, cfg, &mut |_, _| {})
+}
+
+/// [`replay`] with `progress(done_ns, total_ns)` as in [`replay_events_with_progress`].
+pub fn replay_with_progress(
+    dir: &Path,
+    cfg: &PipelineConfig,
+    progress: &mut dyn FnMut(i64, i64),
+) -> Result<ReplayOutput, ReplayError> {
     let events = load_emit_folder(dir)?;
-    replay_events(&events, cfg).map_err(|what| ReplayError::Csv {
+    replay_events_with_progress(&events, cfg, progress).map_err(|what| ReplayError::Csv {
         path: dir.join("scenario.toml"),
         line: 0,
         what,
@@ -183,14 +192,44 @@ pub fn replay(dir: &Path, cfg: &PipelineConfig) -> Result<ReplayOutput, ReplayEr
 /// with a folder's events; for callers that change the events first (fault injection). The
 /// error is the pipeline's configuration error.
 pub fn replay_events(events: &[Event], cfg: &PipelineConfig) -> Result<ReplayOutput, String> {
+    replay_events_with_progress(events, cfg, &mut |_, _| {})
+}
+
+/// Progress is reported at most this often in replayed (host) time, ns.
+const PROGRESS_STEP_NS: i64 = 100_000_000;
+
+/// [`replay_events`], calling `progress(done_ns, total_ns)` as the replay goes, for a progress
+/// bar: `done_ns` is the host time of the event being run less the first event's (the span
+/// of the recording in scenario time), `total_ns` the last event's less the first's. Calls
+/// come at most every 0.1 s of replayed time with `done_ns` increasing, and a last one with
+/// `done_ns == total_ns` (none for no events).
+pub fn replay_events_with_progress(
+    events: &[Event],
+    cfg: &PipelineConfig,
+    progress: &mut dyn FnMut(i64, i64),
+) -> Result<ReplayOutput, String> {
     let mut p = Pipeline::new(cfg).map_err(|e| e.to_string())?;
     p.record_sample_times(true);
     let mut got = Collected::default();
-    p.run_with(events, |_, item| {
-        if let RunItem::Output { output, .. } = item {
-            got.push(output);
+    // Host-time order is the folder loader's; a caller's reordered events still give
+    // non-decreasing progress (the largest time seen so far).
+    let first = events.iter().map(|e| e.host_ns).min().unwrap_or(0);
+    let total = events.iter().map(|e| e.host_ns).max().unwrap_or(0) - first;
+    let mut reported = 0i64;
+    p.run_with(events, |_, item| match item {
+        RunItem::Output { output, .. } => got.push(output),
+        RunItem::Step(Step::Event(ev)) => {
+            let done = ev.host_ns - first;
+            if done >= reported + PROGRESS_STEP_NS && done < total {
+                reported = done;
+                progress(done, total);
+            }
         }
+        RunItem::Step(Step::Tick(_)) => {}
     });
+    if !events.is_empty() {
+        progress(total, total);
+    }
     Ok(ReplayOutput {
         eos: got.eos,
         pos_frames: got.pos_frames,
@@ -269,4 +308,34 @@ pub fn load_emit_folder(dir: &Path) -> Result<Vec<Event>, ReplayError> {
     }
     events.sort_by_key(|(t, k, _)| (*t, *k));
     Ok(events.into_iter().map(|(_, _, e)| e).collect())
+}
+
+#[cfg(test)]
+mod progress_tests {
+    use super::*;
+
+    #[test]
+    fn progress_rises_up_to_the_span_of_the_events() {
+        let scenario = podsim::scenario::Scenario::load("tower-crane").unwrap();
+        let cfg = crate::config::from_scenario(&scenario, false).unwrap();
+        // 3 s of POS bytes (not a valid log: the progress is about time, not content) at
+        // 20 ms, starting at host time 5 s.
+        let events: Vec<Event> = (0..=150)
+            .map(|k| Event {
+                host_ns: 5_000_000_000 + k * 20_000_000,
+                kind: EventKind::PosBytes(vec![0xAA, 0x44, 0x12]),
+            })
+            .collect();
+        let mut calls = Vec::new();
+        replay_events_with_progress(&events, &cfg, &mut |d, t| calls.push((d, t))).unwrap();
+        assert!(calls.iter().all(|&(_, t)| t == 3_000_000_000), "{calls:?}");
+        assert!(calls.windows(2).all(|w| w[1].0 > w[0].0), "{calls:?}");
+        assert!(calls.windows(2).all(|w| w[1].0 - w[0].0 >= PROGRESS_STEP_NS), "{calls:?}");
+        assert_eq!(calls.last(), Some(&(3_000_000_000, 3_000_000_000)));
+        // Every 0.1 s of the 3 s: 29 steps below the end, then the end.
+        assert_eq!(calls.len(), 30, "{calls:?}");
+        let mut none = Vec::new();
+        replay_events_with_progress(&[], &cfg, &mut |d, t| none.push((d, t))).unwrap();
+        assert!(none.is_empty());
+    }
 }

@@ -140,6 +140,18 @@ pub fn write_faults(dir: &Path, sched: &FaultSchedule) -> std::io::Result<()> {
 
 /// Run the scenario for `duration_ns` and write everything into `out_dir`.
 pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<EmitSummary> {
+    emit_with_progress(world, duration_ns, out_dir, &mut |_, _| {})
+}
+
+/// [`emit`], calling `progress(done_ns, total_ns)` after each simulated second (scenario time
+/// since the start, increasing; for a positive duration the last call has `done_ns ==
+/// total_ns == duration_ns`), for a progress bar.
+pub fn emit_with_progress(
+    world: World,
+    duration_ns: i64,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(i64, i64),
+) -> anyhow::Result<EmitSummary> {
     let truth_dir = out_dir.join("truth");
     std::fs::create_dir_all(&truth_dir)?;
     std::fs::write(out_dir.join("scenario.toml"), toml::to_string(&world.scenario)?)?;
@@ -308,6 +320,7 @@ pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<Em
             )?;
         }
         t = until;
+        progress(t - start, duration_ns.max(0));
     }
     truth.flush()?;
     for w in [&mut pos_err, &mut marks, &mut enc_w, &mut pps_w, &mut fixes, &mut canv, &mut can_log]
@@ -322,4 +335,29 @@ pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<Em
     sum.pos_link_faults = p;
     sum.gnss_link_faults = g;
     Ok(sum)
+}
+
+#[cfg(test)]
+mod progress_tests {
+    use crate::scenario::Scenario;
+    use crate::world::World;
+
+    #[test]
+    fn progress_rises_each_simulated_second_up_to_the_duration() {
+        let dir = tempfile::tempdir().unwrap();
+        let world = World::new(Scenario::load("tower-crane").unwrap());
+        let mut calls = Vec::new();
+        super::emit_with_progress(world, 2_500_000_000, dir.path(), &mut |done, total| {
+            calls.push((done, total))
+        })
+        .unwrap();
+        assert_eq!(
+            calls,
+            [
+                (1_000_000_000, 2_500_000_000),
+                (2_000_000_000, 2_500_000_000),
+                (2_500_000_000, 2_500_000_000)
+            ]
+        );
+    }
 }

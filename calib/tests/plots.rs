@@ -1,6 +1,7 @@
 //! The residual plots (issue 13, "Reports and plots"): `write_outputs` writes the residual
 //! field, the histograms and the per-point map as SVG and PNG; every PNG decodes (image-rs's
-//! `png` decoder) at its documented size, and the arrows the field's SVG draws are the cell
+//! `png` decoder) at its documented size, every SVG parses as XML (Python's ElementTree) at the
+//! size it declares, and the arrows the field's SVG draws are the cell
 //! means — checked against the cell means numpy computes from the residuals in `report.json`
 //! (an independent binning), which must also equal `calib::plot::bin_residuals`. Needs python3
 //! with numpy (requirements-test.txt); the test fails without it.
@@ -109,6 +110,24 @@ fn residual_plots_written_decoded_and_showing_the_binned_means() {
         let white = px.chunks(3).filter(|p| p.iter().all(|&c| c == 255)).count();
         assert!(dark > 1000 && white > px.len() / 3 / 4, "{png}: {dark} dark, {white} white");
     }
+    // Every SVG is well-formed XML for Python's ElementTree, at the size it declares.
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(
+            "import sys, xml.etree.ElementTree as ET\n\
+             for f in sys.argv[1:]:\n    r = ET.parse(f).getroot()\n    \
+             print(r.tag.split('}')[-1], r.get('width'), r.get('height'))",
+        )
+        .args([FIELD_SVG, HISTOGRAMS_SVG, POINTS_SVG].map(|f| dir.path().join(f)))
+        .output()
+        .expect("python3");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (fw, fh) = field_size_px(w, h);
+    let want = format!(
+        "svg {fw} {fh}\nsvg {} {}\nsvg {} {}\n",
+        HISTOGRAMS_SIZE_PX.0, HISTOGRAMS_SIZE_PX.1, POINTS_SIZE_PX.0, POINTS_SIZE_PX.1
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout), want);
     assert_eq!(field_size_px(1920, 1080), (1490, 865));
     assert_eq!((w, h), (1920, 1080));
 

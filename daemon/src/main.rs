@@ -128,18 +128,37 @@ fn run() -> anyhow::Result<()> {
     }
 }
 
-/// A spinner with the elapsed time on stderr for a phase whose size is not reported as it
-/// goes (emit, fuse), drawn only on a terminal (indicatif hides it otherwise).
+/// A bar of scenario seconds done / total on stderr for an offline phase (emit, fuse), drawn
+/// only when stderr is a terminal (hidden otherwise: pipes, files and tests see nothing).
+/// `progress` below moves it from the phase's `(done_ns, total_ns)` callback; `expected_s` is
+/// its length until then (0 when not known, as for `--replay`).
 #[cfg(feature = "sim-rig")]
-fn spinner(what: &str) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new_spinner();
+fn seconds_bar(what: &str, expected_s: f64) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    let target = match std::io::stderr().is_terminal() {
+        true => indicatif::ProgressDrawTarget::stderr(),
+        false => indicatif::ProgressDrawTarget::hidden(),
+    };
+    // The length the phase is expected to have until its first callback says.
+    let bar = indicatif::ProgressBar::with_draw_target(Some(expected_s.round() as u64), target);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} {msg} {elapsed}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        indicatif::ProgressStyle::with_template("{msg:<11} {bar:40} {pos}/{len} s  {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_message(what.to_string());
-    bar.enable_steady_tick(std::time::Duration::from_millis(100));
     bar
+}
+
+/// Moves a [`seconds_bar`] to `done_ns` of `total_ns` (whole seconds: the total rounded, done
+/// rounded down and below the total until the end, so a bar is full only at the end).
+#[cfg(feature = "sim-rig")]
+fn progress(bar: &indicatif::ProgressBar, done_ns: i64, total_ns: i64) {
+    let total = (total_ns.max(0) as u64 + 500_000_000) / 1_000_000_000;
+    bar.set_length(total);
+    bar.set_position(match done_ns >= total_ns {
+        true => total,
+        false => (done_ns.max(0) as u64 / 1_000_000_000).min(total.saturating_sub(1)),
+    });
 }
 
 /// The built-in simulated rig: `podd [--scenario …] [--offline] [--replay DIR] …`.
@@ -226,9 +245,14 @@ mod rig {
                         s.seed
                     );
                     let world = podsim::world::World::new(s.clone());
-                    let bar = super::spinner("simulating");
-                    podsim::emit::emit(world, (cli.duration * 1e9).round() as i64, &tmp)
-                        .with_context(|| format!("simulating into {}", tmp.display()))?;
+                    let bar = super::seconds_bar("simulating", cli.duration);
+                    podsim::emit::emit_with_progress(
+                        world,
+                        (cli.duration * 1e9).round() as i64,
+                        &tmp,
+                        &mut |done, total| super::progress(&bar, done, total),
+                    )
+                    .with_context(|| format!("simulating into {}", tmp.display()))?;
                     bar.finish_and_clear();
                 }
                 (tmp.clone(), s)
@@ -265,8 +289,11 @@ mod rig {
             (o.eos, o.truth_dir, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)
         } else {
             podd::errln!("podd: fusing …");
-            let bar = super::spinner("fusing");
-            let o = replay::replay(&dir, &cfg)?;
+            let bar =
+                super::seconds_bar("fusing", if cli.replay.is_none() { cli.duration } else { 0.0 });
+            let o = replay::replay_with_progress(&dir, &cfg, &mut |done, total| {
+                super::progress(&bar, done, total)
+            })?;
             bar.finish_and_clear();
             let truth = dir.join("truth");
             (o.eos, truth, o.engine, o.pos_stats, o.can_stats, o.sample_times, o.pos_frames)

@@ -50,6 +50,9 @@ pub const HISTOGRAMS_PNG: &str = "residual_histograms.png";
 pub const POINTS_SVG: &str = "residual_points.svg";
 /// File name of the per-point map, PNG.
 pub const POINTS_PNG: &str = "residual_points.png";
+/// Every plot file a calibration report holds.
+pub const FILES: [&str; 6] =
+    [FIELD_SVG, FIELD_PNG, HISTOGRAMS_SVG, HISTOGRAMS_PNG, POINTS_SVG, POINTS_PNG];
 /// Size of the histogram plots (px).
 pub const HISTOGRAMS_SIZE_PX: (u32, u32) = (1400, 600);
 /// Size of the per-point map (px).

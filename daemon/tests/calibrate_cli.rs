@@ -55,17 +55,8 @@ fn podctl_calibrate_with(
     let stderr = String::from_utf8_lossy(&o.stderr);
     eprintln!("{stderr}");
     assert!(o.status.success(), "podctl calibrate failed: {stderr}");
-    for f in [
-        "calibration.toml",
-        "report.json",
-        "report.txt",
-        calib::plot::FIELD_SVG,
-        calib::plot::FIELD_PNG,
-        calib::plot::HISTOGRAMS_SVG,
-        calib::plot::HISTOGRAMS_PNG,
-        calib::plot::POINTS_SVG,
-        calib::plot::POINTS_PNG,
-    ] {
+    for f in ["calibration.toml", "report.json", "report.txt"].into_iter().chain(calib::plot::FILES)
+    {
         let p = report.join(f);
         assert!(std::fs::metadata(&p).is_ok_and(|m| m.len() > 100), "{} missing", p.display());
     }

@@ -229,18 +229,10 @@ fn calibrate(
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
     eprintln!("{stderr}");
     assert!(o.status.success(), "podctl calibrate --data {} failed: {stderr}", data.display());
-    for f in [
-        "calibration.toml",
-        "report.json",
-        "report.txt",
-        calib::plot::FIELD_SVG,
-        calib::plot::FIELD_PNG,
-        calib::plot::HISTOGRAMS_SVG,
-        calib::plot::HISTOGRAMS_PNG,
-        calib::plot::POINTS_SVG,
-        calib::plot::POINTS_PNG,
-        "exposures.csv",
-    ] {
+    for f in ["calibration.toml", "report.json", "report.txt", "exposures.csv"]
+        .into_iter()
+        .chain(calib::plot::FILES)
+    {
         let p = report.join(f);
         assert!(std::fs::metadata(&p).is_ok_and(|m| m.len() > 100), "{} missing", p.display());
     }

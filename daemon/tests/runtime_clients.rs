@@ -452,47 +452,22 @@ fn a_locate_flood_is_rate_limited_and_the_watcher_loses_nothing() {
     assert!(limited > 0, "nothing rate limited");
 
     // The recording: every EO with its host time, the TARGETs.
-    let mut rec_eo = std::collections::BTreeMap::new();
-    let mut rec_targets = 0;
     let dir = d.join("recordings");
+    let rec_eo = recorded_eos(&dir);
+    let mut rec_targets = 0u64;
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
-        if p.extension().is_none_or(|x| x != "mcap") {
-            continue;
-        }
-        let r = podd::record::reader::read_file(&p).unwrap();
-        for m in &r.messages {
-            if m.topic == "/eo" {
-                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-                let x = &v["exposure"];
-                let f = x["frame"].as_u64().unwrap_or_else(|| panic!("{v}"));
-                rec_eo.insert(f, (m.host_ns, x["mid_gps_ns"].as_i64().unwrap()));
-            } else if m.topic == "/target" {
-                rec_targets += 1;
-            }
+        if p.extension().is_some_and(|x| x == "mcap") {
+            let r = podd::record::reader::read_file(&p).unwrap();
+            rec_targets += r.messages.iter().filter(|m| m.topic == "/target").count() as u64;
         }
     }
     // The flooder reads slower than it writes, so its own queue (client_queue) loses some of
     // its answers, TARGETs too: the recording holds every one the bucket let through.
     eprintln!("/target recorded: {rec_targets} (bucket bound {burst_and_rate:.0})");
     assert!(target <= rec_targets && rec_targets as f64 <= burst_and_rate, "{rec_targets} /target");
-    let (first, last) = (eos[0].0, eos[eos.len() - 1].0);
     let frames: Vec<u64> = eos.iter().map(|e| e.0).collect();
-    assert!(frames.windows(2).all(|p| p[1] == p[0] + 1), "watcher frames not contiguous");
-    let recorded = rec_eo.range(first..=last).count();
-    assert_eq!(recorded, eos.len(), "recorded EOs over frames {first}..={last}");
-    // podsim's exposures over the same span of GPS time: none lost by fusion.
-    let exposures = runtime_common::Csv::load(&sim.truth.join("exposures.csv"));
-    let mid = exposures.col("mid_gps_ns");
-    let (g0, g1) = (rec_eo[&first].1, rec_eo[&last].1);
-    let fired = exposures
-        .rows
-        .iter()
-        .filter(|r| {
-            r[mid].parse::<i64>().is_ok_and(|g| (g0 - 1_000_000..=g1 + 1_000_000).contains(&g))
-        })
-        .count();
-    assert_eq!(fired, eos.len(), "podsim fired {fired} exposures, the watcher got {}", eos.len());
+    assert_no_exposure_lost(&frames, &rec_eo, &sim.truth);
     for phase in ["quiet", "flood"] {
         let mut lat: Vec<i64> =
             eos.iter().filter(|e| e.2 == phase).map(|e| e.1 - rec_eo[&e.0].0).collect();
@@ -504,6 +479,35 @@ fn a_locate_flood_is_rate_limited_and_the_watcher_loses_nothing() {
             quantile_ms(&mut lat, 1.0)
         );
     }
+}
+
+/// The watcher got `frames` contiguously; the recording `rec` holds exactly those over their
+/// span; and podsim (truth in `truth`) fired exactly as many exposures over the same GPS time
+/// (±1 ms): fusion lost none.
+fn assert_no_exposure_lost(
+    frames: &[u64],
+    rec: &std::collections::BTreeMap<u64, (i64, i64)>,
+    truth: &Path,
+) {
+    assert!(frames.windows(2).all(|p| p[1] == p[0] + 1), "watcher frames not contiguous");
+    let (first, last) = (frames[0], frames[frames.len() - 1]);
+    assert_eq!(rec.range(first..=last).count(), frames.len(), "recorded EOs {first}..={last}");
+    let exposures = runtime_common::Csv::load(&truth.join("exposures.csv"));
+    let mid = exposures.col("mid_gps_ns");
+    let (g0, g1) = (rec[&first].1, rec[&last].1);
+    let fired = exposures
+        .rows
+        .iter()
+        .filter(|r| {
+            r[mid].parse::<i64>().is_ok_and(|g| (g0 - 1_000_000..=g1 + 1_000_000).contains(&g))
+        })
+        .count();
+    assert_eq!(
+        fired,
+        frames.len(),
+        "podsim fired {fired} exposures, the watcher got {}",
+        frames.len()
+    );
 }
 
 /// Every `/eo` of the recordings in `dir`: frame → (host time ns, mid-exposure GPS ns).
@@ -613,20 +617,7 @@ fn slow_and_many_clients_do_not_cost_exposures_or_device_input() {
 
     let rec = recorded_eos(&d.join("recordings"));
     let frames: Vec<u64> = eos.iter().map(|e| e.0).collect();
-    assert!(frames.windows(2).all(|p| p[1] == p[0] + 1), "watcher frames not contiguous");
-    let (first, last) = (frames[0], frames[frames.len() - 1]);
-    assert_eq!(rec.range(first..=last).count(), eos.len(), "recorded EOs {first}..={last}");
-    let exposures = runtime_common::Csv::load(&sim.truth.join("exposures.csv"));
-    let mid = exposures.col("mid_gps_ns");
-    let (g0, g1) = (rec[&first].1, rec[&last].1);
-    let fired = exposures
-        .rows
-        .iter()
-        .filter(|r| {
-            r[mid].parse::<i64>().is_ok_and(|g| (g0 - 1_000_000..=g1 + 1_000_000).contains(&g))
-        })
-        .count();
-    assert_eq!(fired, eos.len(), "podsim fired {fired} exposures, the watcher got {}", eos.len());
+    assert_no_exposure_lost(&frames, &rec, &sim.truth);
     let before = errors.iter().find(|e| e.0 == "quiet").map(|e| e.1).expect("HEALTH");
     let after = errors.last().unwrap();
     eprintln!("pos + gnss errors: {before} before the slow clients, {} at the end", after.1);

@@ -91,8 +91,7 @@ impl PtyLink {
         // openpty(3) does not set close-on-exec: a process this one spawns (a daemon under
         // test) would hold the master, and an unplug would never reach that daemon.
         for fd in [pty.master.as_fd(), pty.slave.as_fd()] {
-            fcntl(fd, FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC))
-                .map_err(sys("F_SETFD"))?;
+            fcntl(fd, FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC)).map_err(sys("F_SETFD"))?;
         }
         let name = nix::unistd::ttyname(pty.slave.as_fd()).map_err(sys("ttyname"))?;
         // Atomic re-point: a temporary symlink renamed over the stable one.

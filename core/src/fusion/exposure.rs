@@ -183,15 +183,7 @@ impl ExposureTimer {
                 self.counter_base = lf + 1;
             }
             self.restarted = false;
-            self.last = Some((frame, mid));
-            self.stats.exposures += 1;
-            return Some(Exposure {
-                frame,
-                mid_gps_ns: mid,
-                sigma_ns: edge.sigma_ns,
-                state: edge.state,
-                exposure_ns,
-            });
+            return Some(self.numbered(frame, mid, &edge, exposure_ns));
         }
         self.restarted = false;
         if let (true, Some((lf, lt))) = (self.resumed, self.last) {
@@ -211,15 +203,7 @@ impl ExposureTimer {
                 None => by_time,
             };
             self.stats.missing += frame - lf - 1;
-            self.last = Some((frame, mid));
-            self.stats.exposures += 1;
-            return Some(Exposure {
-                frame,
-                mid_gps_ns: mid,
-                sigma_ns: edge.sigma_ns,
-                state: edge.state,
-                exposure_ns,
-            });
+            return Some(self.numbered(frame, mid, &edge, exposure_ns));
         }
         let counter = counter.map(|c| c + self.counter_base);
         let frame = match (self.last, counter) {
@@ -243,15 +227,21 @@ impl ExposureTimer {
                 lf + k
             }
         };
+        Some(self.numbered(frame, mid, &edge, exposure_ns))
+    }
+
+    /// Exposure `frame` at mid-exposure `mid` (GPS ns) with `edge`'s σ and state: the last
+    /// frame from now on, counted.
+    fn numbered(
+        &mut self,
+        frame: u64,
+        mid: i64,
+        edge: &TimeEstimate,
+        exposure_ns: i64,
+    ) -> Exposure {
         self.last = Some((frame, mid));
         self.stats.exposures += 1;
-        Some(Exposure {
-            frame,
-            mid_gps_ns: mid,
-            sigma_ns: edge.sigma_ns,
-            state: edge.state,
-            exposure_ns,
-        })
+        Exposure { frame, mid_gps_ns: mid, sigma_ns: edge.sigma_ns, state: edge.state, exposure_ns }
     }
 
     /// An event-mark pulse (GPS time already).

@@ -30,6 +30,15 @@ struct Cli {
     /// and exit: 0 valid and every device there, 2 invalid, 3 valid but a device missing.
     #[arg(long)]
     check: bool,
+    /// With --check: also open every device (listening only: no POS start-up commands, no
+    /// SYNC) for --probe-s seconds and say what each delivered, by podd's own decoders
+    /// (NovAtel frames, NMEA sentences, encoder positions per axis, trigger-board reports,
+    /// edges); exit 3 when one did not open or delivered nothing podd can use.
+    #[arg(long, requires = "check")]
+    probe: bool,
+    /// How long --probe listens, seconds.
+    #[arg(long, default_value_t = 3.0, requires = "probe")]
+    probe_s: f64,
     #[cfg(feature = "sim-rig")]
     #[command(flatten)]
     rig: RigArgs,
@@ -110,7 +119,7 @@ fn run() -> anyhow::Result<()> {
                     "{flag} is an option of the simulated rig; with --config podd runs the daemon the file describes"
                 );
             }
-            if cli.check { check(path) } else { daemon(path) }
+            if cli.check { check(path, cli.probe.then_some(cli.probe_s)) } else { daemon(path) }
         }
         None => {
             #[cfg(feature = "sim-rig")]
@@ -120,7 +129,7 @@ fn run() -> anyhow::Result<()> {
             }
             #[cfg(not(feature = "sim-rig"))]
             if cli.check {
-                check(Path::new(DEFAULT_CONFIG))
+                check(Path::new(DEFAULT_CONFIG), cli.probe.then_some(cli.probe_s))
             } else {
                 daemon(Path::new(DEFAULT_CONFIG))
             }
@@ -377,8 +386,9 @@ mod rig {
 /// `podd --check`'s exit status for a valid file naming a device that is missing.
 const EXIT_DEVICE_MISSING: i32 = 3;
 
-/// `podd --config FILE --check`: see [`Cli::check`].
-fn check(path: &Path) -> anyhow::Result<()> {
+/// `podd --config FILE --check [--probe]`: see [`Cli::check`] and [`Cli::probe`]; `probe_s`
+/// is the listening time when probing.
+fn check(path: &Path, probe_s: Option<f64>) -> anyhow::Result<()> {
     let c = match podd::service::config::load(path) {
         Ok(c) => c,
         Err(e) => {
@@ -400,6 +410,21 @@ fn check(path: &Path) -> anyhow::Result<()> {
     if bad > 0 {
         podd::errln!("{}: {bad} configured device(s) missing", path.display());
         std::process::exit(EXIT_DEVICE_MISSING);
+    }
+    if let Some(s) = probe_s {
+        anyhow::ensure!(s.is_finite() && s > 0.0 && s <= 3600.0, "--probe-s {s}: give 0 … 3600 s");
+        podd::outln!("probing every device for {s} s (listening only) …")?;
+        let probes = podd::runtime::probe::probe(&c, std::time::Duration::from_secs_f64(s))
+            .map_err(anyhow::Error::msg)?;
+        let mut unusable = 0;
+        for p in &probes {
+            podd::outln!("{}", p.line())?;
+            unusable += usize::from(!p.ok());
+        }
+        if unusable > 0 {
+            podd::errln!("{}: {unusable} device(s) not usable", path.display());
+            std::process::exit(EXIT_DEVICE_MISSING);
+        }
     }
     podd::outln!("{}: ok", path.display())?;
     Ok(())

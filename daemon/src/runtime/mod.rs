@@ -17,6 +17,7 @@
 //! * [`outputs`] — TPV/ATT rate limiting, TOFF/PPS and chrony samples.
 //! * [`nmea_out`] — the GNSS receiver's NMEA → sentences, TPV, SKY; pseudo-NMEA for the POS.
 //! * [`daemon`] — the loop, signals and sd_notify.
+//! * [`probe`] — `podd --check --probe`: open each device and say what it delivers.
 
 pub mod daemon;
 pub mod devices;
@@ -25,5 +26,6 @@ pub mod klv_out;
 pub mod locate;
 pub mod nmea_out;
 pub mod outputs;
+pub mod probe;
 
 pub use daemon::{RuntimeError, run};

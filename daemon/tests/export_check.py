@@ -512,7 +512,27 @@ def check_parquet(rec, out_dir):
     assert dtypes["frame"] == "UBIGINT" and dtypes["mid_gps_ns"] == "BIGINT" and dtypes["lat_deg"] == "DOUBLE", dtypes
     (nt,) = con.execute(f"SELECT count(*) FROM read_parquet('{t_path}')").fetchone()
     assert nt == len(targets)
-    return {"eo_rows": n, "target_rows": nt, "max_matrix_diff": worst, "duckdb_types": {k: dtypes[k] for k in ["frame", "mid_gps_ns", "degraded", "geometry"]}}
+    # HEALTH: one row per device per recorded report, read here straight from the MCAP.
+    reports = []
+    for f in (sorted(glob.glob(os.path.join(rec, "*.mcap"))) if os.path.isdir(rec) else [rec]):
+        with open(f, "rb") as fh:
+            for _, _, msg in make_reader(fh).iter_messages(topics=["/health"]):
+                reports.append((msg.log_time, json.loads(msg.data)))
+    assert reports, "no /health in the recording"
+    assert all(r["class"] == "HEALTH" for _, r in reports)
+    want_rows = [(t, r, d) for t, r in reports for d in (r["devices"] or [None])]
+    h_path = os.path.join(out_dir, "health.parquet")
+    ht = pq.read_table(h_path)
+    assert ht.num_rows == len(want_rows), (ht.num_rows, len(want_rows))
+    assert ht.schema.field("device_ok").type == pa.bool_() and ht.schema.field("log_time_utc_ns").type == pa.uint64()
+    for row, (t, r, dev) in zip(ht.to_pylist(), want_rows):
+        assert row["log_time_utc_ns"] == t and row["status"] == r["status"] and row["eos"] == r["eos"]
+        assert row["device"] == dev["name"] and row["device_ok"] == dev["ok"] and row["device_errors"] == dev["errors"]
+        assert row["recording_state"] == (r.get("recording") or {}).get("state")
+    devices = {d for _, _, d in con.execute(f"SELECT log_time_utc_ns, eos, device FROM read_parquet('{h_path}')").fetchall()}
+    (nh, nok) = con.execute(f"SELECT count(*), sum(device_ok::INT) FROM read_parquet('{h_path}')").fetchone()
+    assert nh == len(want_rows) and nok == sum(1 for _, _, d in want_rows if d and d["ok"])
+    return {"eo_rows": n, "target_rows": nt, "health_rows": nh, "health_reports": len(reports), "devices": sorted(devices), "max_matrix_diff": worst, "duckdb_types": {k: dtypes[k] for k in ["frame", "mid_gps_ns", "degraded", "geometry"]}}
 
 
 def main():

@@ -77,6 +77,7 @@ fn recording() -> &'static Path {
         let mut rec = Recorder::create(rc).unwrap();
         let mut p = Pipeline::new(&cfg).unwrap();
         let mut n_eo = 0usize;
+        let (mut n_health, mut next_health_ns) = (0u64, i64::MIN);
         p.run_with(&events, |p, item| match item {
             RunItem::Step(Step::Event(ev)) => {
                 let first = match &ev.kind {
@@ -84,6 +85,13 @@ fn recording() -> &'static Path {
                     _ => ev.host_ns,
                 };
                 rec.write_event(ev, first).unwrap();
+                // A HEALTH report once a second, as the daemon records it: the CAN bus down in
+                // every third (so the table has both), the devices' rates varying.
+                if ev.host_ns >= next_health_ns {
+                    next_health_ns = ev.host_ns + 1_000_000_000;
+                    n_health += 1;
+                    rec.write_health(ev.host_ns, &health_report(n_health, n_eo)).unwrap();
+                }
             }
             RunItem::Step(Step::Tick(_)) => {}
             RunItem::Output { host_ns, output: PipelineOutput::Decoded(d) } => {
@@ -109,6 +117,34 @@ fn recording() -> &'static Path {
         (emit, rec_dir)
     });
     rec.path()
+}
+
+/// The `n`th HEALTH report of the synthetic recording (`eos` so far), in the socket's form.
+fn health_report(n: u64, eos: usize) -> podd::service::gpsd_json::Message {
+    use podd::service::gpsd_json::{DeviceHealth, Health, Message};
+    let dev = |name: &str, ok: bool, rate_hz: f64| DeviceHealth {
+        name: name.into(),
+        path: None,
+        ok,
+        rate_hz,
+        errors: n / 2,
+        reason: (!ok).then(|| "azimuth encoder silent for 1.2 s".to_string()),
+    };
+    Message::Health(Health {
+        status: format!("report {n}"),
+        devices: vec![
+            dev("pos", true, 200.0 + n as f64),
+            dev("gnss", true, 10.0),
+            dev("can", !n.is_multiple_of(3), 600.0),
+        ],
+        eos: eos as u64,
+        degraded: 0,
+        degraded_reasons: Default::default(),
+        clients: 1,
+        dropped: 0,
+        klv: None,
+        recording: None,
+    })
 }
 
 fn s(p: &Path) -> &str {
@@ -222,6 +258,15 @@ fn parquet_tables_read_back_with_pyarrow_and_duckdb() {
     let v = check("parquet", &out, &[]);
     assert_eq!(v["eo_rows"], summary["exported"]);
     assert_eq!(v["target_rows"], summary["targets"]);
+    // HEALTH: a row per device per report; the recording's daemon had pos, gnss and can.
+    eprintln!(
+        "health: {} rows of {} reports, {}",
+        v["health_rows"], v["health_reports"], v["devices"]
+    );
+    assert!(v["health_reports"].as_u64().unwrap() >= 2, "{v}");
+    for dev in ["pos", "gnss", "can"] {
+        assert!(v["devices"].as_array().unwrap().iter().any(|d| d == dev), "{dev}: {v}");
+    }
     // Without --out there is nowhere to put the tables.
     let o = Command::new(env!("CARGO_BIN_EXE_podctl"))
         .args(["export", "--format", "parquet", s(recording())])

@@ -327,7 +327,8 @@ print("SEEN", " ".join(sorted(seen)))
     // What a viewer sees, checked by Python's mcap reader and jsonschema: log times on UTC
     // (this run's wall clock, not 1970); every EO also on /eo/pose and /eo/fix from the first
     // one on (no wait for a leap second); every /target valid against its channel's schema,
-    // which lists the target's fields, and also on /target/fix as a foxglove.LocationFix.
+    // which lists the target's fields, and also on /target/fix as a foxglove.LocationFix;
+    // every /health a HEALTH object valid against its schema.
     let viewer = run_tool(Command::new("python3").args(["-c", VIEWER_CHECK]).arg(&files[0]));
     eprintln!("viewer check: {viewer}");
     let v: serde_json::Value = serde_json::from_str(viewer.trim()).expect("viewer check JSON");
@@ -339,6 +340,8 @@ print("SEEN", " ".join(sorted(seen)))
     let n = |t: &str| v["counts"][t].as_u64().unwrap_or(0);
     assert!(n("/eo") > 300 && n("/eo/pose") == n("/eo") && n("/eo/fix") == n("/eo"), "{v}");
     assert!(n("/target") >= 3 && n("/target/fix") == n("/target"), "{v}");
+    // HEALTH once a second, as sent, valid against its schema (the run is several seconds).
+    assert!(n("/health") >= 3, "{v}");
     assert_eq!(v["invalid"], serde_json::json!([]), "{v}");
     assert!(v["target_schema_fields"].as_u64().unwrap() >= 10, "{v}");
     // The host time comes back exactly: log time − the recorded offset.
@@ -376,7 +379,7 @@ for schema, channel, message in r.iter_messages(log_time_order=True):
     counts[t] = counts.get(t, 0) + 1
     first = message.log_time if first is None else first
     last = message.log_time
-    if channel.message_encoding == "json" and schema is not None and t in ("/target", "/target/fix", "/eo/fix"):
+    if channel.message_encoding == "json" and schema is not None and t in ("/target", "/target/fix", "/eo/fix", "/health"):
         s = json.loads(schema.data)
         if t == "/target":
             fields = len(s.get("properties", {}))

@@ -1,5 +1,6 @@
 //! (Geo)Parquet tables of a recording, written with arrow-rs: `eos.parquet` (one row per
-//! exported exposure) and `targets.parquet` (one row per `/target` message).
+//! exported exposure), `targets.parquet` (one row per `/target` message) and `health.parquet`
+//! (one row per device per recorded HEALTH report; no geometry).
 //!
 //! Each file has a `geometry` column of ISO WKB `Point Z` (longitude, latitude in degrees,
 //! ellipsoidal height in metres, WGS 84) and the GeoParquet 1.1 `geo` key-value metadata naming
@@ -24,7 +25,7 @@ use podd_core::locate::Target;
 use protocols::novatel::header::WEEK_NS;
 
 use super::formats::{ExportOptions, image_name};
-use super::map::MapData;
+use super::map::{MapData, RecordedHealth};
 use super::pose::{ExportEo, ExportError};
 
 /// ISO WKB of a little-endian `Point Z`.
@@ -53,14 +54,28 @@ fn f64s(v: impl IntoIterator<Item = f64>) -> ArrayRef {
 }
 
 fn write(path: &Path, columns: Vec<(&str, DataType, ArrayRef)>) -> Result<(), ExportError> {
+    write_table(path, columns, &[], true)
+}
+
+/// Writes one table; the columns named in `nullable` may hold nulls; `geo`: GeoParquet (its
+/// `geometry` column described in the `geo` metadata).
+fn write_table(
+    path: &Path,
+    columns: Vec<(&str, DataType, ArrayRef)>,
+    nullable: &[&str],
+    geo: bool,
+) -> Result<(), ExportError> {
     let pq = |e: parquet::errors::ParquetError| ExportError::Io(std::io::Error::other(e));
     let schema = Arc::new(Schema::new(
-        columns.iter().map(|(n, t, _)| Field::new(*n, t.clone(), false)).collect::<Vec<_>>(),
+        columns
+            .iter()
+            .map(|(n, t, _)| Field::new(*n, t.clone(), nullable.contains(n)))
+            .collect::<Vec<_>>(),
     ));
     let batch = RecordBatch::try_new(schema.clone(), columns.into_iter().map(|c| c.2).collect())
         .map_err(|e| ExportError::Io(std::io::Error::other(e)))?;
     let props = WriterProperties::builder()
-        .set_key_value_metadata(Some(vec![KeyValue::new("geo".into(), geo_metadata())]))
+        .set_key_value_metadata(geo.then(|| vec![KeyValue::new("geo".into(), geo_metadata())]))
         .build();
     let file = std::fs::File::create(path)?;
     let mut w = ArrowWriter::try_new(file, schema, Some(props)).map_err(pq)?;
@@ -180,8 +195,109 @@ fn target_table(path: &Path, t: &[Target]) -> Result<(), ExportError> {
     write(path, columns)
 }
 
-/// Writes `eos.parquet` (the exported exposures) and `targets.parquet` (every target) into
-/// `dir` (created if missing); returns the files written.
+/// `health.parquet`: one row per device per recorded HEALTH report (a report with no device
+/// gives one row with a null device), the report's own fields repeated on each of its rows.
+fn health_table(path: &Path, reports: &[RecordedHealth]) -> Result<(), ExportError> {
+    // (report, device index or None)
+    let rows: Vec<(&RecordedHealth, Option<usize>)> = reports
+        .iter()
+        .flat_map(|r| {
+            let n = r.health.devices.len();
+            let devices: Vec<Option<usize>> =
+                if n == 0 { vec![None] } else { (0..n).map(Some).collect() };
+            devices.into_iter().map(move |i| (r, i))
+        })
+        .collect();
+    let dev = |i: &Option<usize>, r: &RecordedHealth| i.map(|i| r.health.devices[i].clone());
+    let u64s = |f: &dyn Fn(&RecordedHealth) -> u64| -> ArrayRef {
+        Arc::new(UInt64Array::from_iter_values(rows.iter().map(|(r, _)| f(r))))
+    };
+    let rec = |r: &RecordedHealth| r.health.recording.clone();
+    let columns: Vec<(&str, DataType, ArrayRef)> = vec![
+        (
+            "log_time_utc_ns",
+            DataType::UInt64,
+            Arc::new(UInt64Array::from_iter_values(rows.iter().map(|(r, _)| r.log_time_ns))),
+        ),
+        (
+            "host_ns",
+            DataType::Int64,
+            Arc::new(Int64Array::from_iter_values(rows.iter().map(|(r, _)| r.host_ns))),
+        ),
+        (
+            "status",
+            DataType::Utf8,
+            Arc::new(StringArray::from_iter_values(rows.iter().map(|(r, _)| &r.health.status))),
+        ),
+        ("eos", DataType::UInt64, u64s(&|r| r.health.eos)),
+        ("degraded", DataType::UInt64, u64s(&|r| r.health.degraded)),
+        ("clients", DataType::UInt64, u64s(&|r| r.health.clients)),
+        ("dropped", DataType::UInt64, u64s(&|r| r.health.dropped)),
+        (
+            "device",
+            DataType::Utf8,
+            Arc::new(StringArray::from(
+                rows.iter().map(|(r, i)| dev(i, r).map(|d| d.name)).collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "device_ok",
+            DataType::Boolean,
+            Arc::new(BooleanArray::from(
+                rows.iter().map(|(r, i)| dev(i, r).map(|d| d.ok)).collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "device_rate_hz",
+            DataType::Float64,
+            Arc::new(Float64Array::from(
+                rows.iter().map(|(r, i)| dev(i, r).map(|d| d.rate_hz)).collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "device_errors",
+            DataType::UInt64,
+            Arc::new(UInt64Array::from(
+                rows.iter().map(|(r, i)| dev(i, r).map(|d| d.errors)).collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "device_reason",
+            DataType::Utf8,
+            Arc::new(StringArray::from(
+                rows.iter().map(|(r, i)| dev(i, r).and_then(|d| d.reason)).collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "recording_state",
+            DataType::Utf8,
+            Arc::new(StringArray::from(
+                rows.iter().map(|(r, _)| rec(r).map(|x| x.state)).collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "recording_lost_messages",
+            DataType::UInt64,
+            Arc::new(UInt64Array::from(
+                rows.iter().map(|(r, _)| rec(r).map(|x| x.lost_messages)).collect::<Vec<_>>(),
+            )),
+        ),
+    ];
+    let nullable = [
+        "device",
+        "device_ok",
+        "device_rate_hz",
+        "device_errors",
+        "device_reason",
+        "recording_state",
+        "recording_lost_messages",
+    ];
+    write_table(path, columns, &nullable, false)
+}
+
+/// Writes `eos.parquet` (the exported exposures), `targets.parquet` (every target) and
+/// `health.parquet` (every recorded HEALTH report, a row per device) into `dir` (created if
+/// missing); returns the files written.
 pub fn write_parquet(
     d: &MapData,
     opts: &ExportOptions,
@@ -193,8 +309,10 @@ pub fn write_parquet(
         return Err(ExportError::Empty);
     }
     std::fs::create_dir_all(dir)?;
-    let (e, t) = (dir.join("eos.parquet"), dir.join("targets.parquet"));
+    let (e, t, h) =
+        (dir.join("eos.parquet"), dir.join("targets.parquet"), dir.join("health.parquet"));
     eo_table(&e, &eos, opts)?;
     target_table(&t, &d.targets)?;
-    Ok(vec![e, t])
+    health_table(&h, &d.health)?;
+    Ok(vec![e, t, h])
 }

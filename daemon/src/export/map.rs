@@ -76,6 +76,19 @@ pub struct MapData {
     pub targets: Vec<Target>,
     /// Camera and surface, when the recording carries its configuration.
     pub surface: Option<Surface>,
+    /// The daemon's HEALTH reports (`/health`), with their log time (UTC ns) and host time.
+    pub health: Vec<RecordedHealth>,
+}
+
+/// One recorded HEALTH report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedHealth {
+    /// MCAP log time: UTC ns for the daemon's recordings.
+    pub log_time_ns: u64,
+    /// Host `CLOCK_MONOTONIC` time of the report, ns.
+    pub host_ns: i64,
+    /// The report as the socket sent it.
+    pub health: crate::service::gpsd_json::Health,
 }
 
 /// A 95 % horizontal error ellipse.

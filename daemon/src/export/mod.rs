@@ -39,7 +39,7 @@ pub fn eos_from_recording(path: &Path) -> Result<Vec<ExportEo>, ExportError> {
 }
 
 /// Everything a map export draws from a recording (a file, or all files of a folder): its
-/// `/eo` and `/target` messages in recorded order, and the camera and `[target]` surface of its
+/// `/eo`, `/target` and `/health` messages in recorded order, and the camera and `[target]` surface of its
 /// recorded configuration (`podd.config` metadata, key `config.toml`), if it has one.
 pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError> {
     let files = recording_files(path).map_err(|e| ExportError::Read(e.to_string()))?;
@@ -53,6 +53,13 @@ pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError>
                 serde_json::from_slice(&m.data)
                     .map_err(|e| ExportError::Read(format!("/target message: {e}")))?,
             );
+        } else if m.topic == crate::record::channels::HEALTH {
+            d.health.push(map::RecordedHealth {
+                log_time_ns: m.log_time_ns,
+                host_ns: m.host_ns,
+                health: serde_json::from_slice(&m.data)
+                    .map_err(|e| ExportError::Read(format!("/health message: {e}")))?,
+            });
         }
     }
     if let Some(cfg) = &rec.config {

@@ -26,6 +26,7 @@
 //! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
 //! | `/klv` | `misb.st0601` | none | the live KLV output's ST 0601 packet of an exposure ([`crate::klv::live`]: one per EO, degraded ones only with `[outputs.klv] include_degraded`), the bytes a `transport = "klv"` datagram carries (`"ts"` wraps the same packet in TS packets); stamped like its `/eo` |
 //! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`podd_core::locate::LocateRecord`) at the host time it was answered |
+//! | `/health` | `json` | `podd.Health` | the daemon's HEALTH report as the socket sent it (`{"class":"HEALTH","status","devices",…}`, see GPSD-PROTOCOL.md), once a second; not an input of replay; `podctl export --format parquet` makes `health.parquet` of it |
 //!
 //! The raw channels alone are enough to re-run fusion (`record::replay`); the others are for
 //! viewers (Foxglove) and for checking a replay against what the pod computed.
@@ -60,6 +61,8 @@ pub const TICK: &str = "/tick";
 pub const LOCATE: &str = "/locate";
 /// MISB ST 0601 packets, one per exposure.
 pub const KLV: &str = "/klv";
+/// The daemon's HEALTH report, once a second (the socket's `HEALTH` object, as sent).
+pub const HEALTH: &str = "/health";
 
 /// Message encoding of the serial channels.
 pub const SERIAL_CHUNK_ENCODING: &str = "podd.serial_chunk.v1";
@@ -209,6 +212,10 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
         TARGET => (
             "podd.Target",
             r#"{"title":"podd.Target","type":"object","required":["frame","u","v","lat","lon","altHAE","ecef_m","sigma_neu_m","range_m","degraded"],"properties":{"frame":{"type":"integer","description":"frame number asked for"},"u":{"type":"number","description":"pixel column, px (pixel-centre origin)"},"v":{"type":"number","description":"pixel row, px"},"lat":{"type":"number","description":"WGS84 latitude, deg"},"lon":{"type":"number","description":"WGS84 longitude, deg"},"altHAE":{"type":"number","description":"ellipsoidal height, m"},"ecef_m":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3},"gps_ns":{"type":"integer","description":"mid-exposure GPS time of the frame, ns since 1980-01-06"},"sigma_neu_m":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"1-sigma north, east, up, m"},"cov_neu_m2":{"type":"array","items":{"type":"number"},"minItems":6,"maxItems":6,"description":"covariance nn, ne, nu, ee, eu, uu, m^2"},"range_m":{"type":"number","description":"slant range camera to target, m"},"surface":{"type":"string","enum":["ellipsoid","sea-level","terrain"],"description":"the target surface it was located on"},"surface_sigma_m":{"type":"number","description":"1-sigma of the surface height there, m"},"degraded":{"type":"boolean"},"reasons":{"type":"array","items":{"type":"string"}}}}"#,
+        ),
+        HEALTH => (
+            "podd.Health",
+            r#"{"title":"podd.Health","type":"object","required":["class","status","devices","eos","degraded"],"properties":{"class":{"const":"HEALTH"},"status":{"type":"string"},"devices":{"type":"array","items":{"type":"object","required":["name","ok","rate_hz","errors"],"properties":{"name":{"type":"string"},"path":{"type":["string","null"]},"ok":{"type":"boolean"},"rate_hz":{"type":"number"},"errors":{"type":"integer"},"reason":{"type":["string","null"]}}}},"eos":{"type":"integer"},"degraded":{"type":"integer"},"degraded_reasons":{"type":"object"},"clients":{"type":"integer"},"dropped":{"type":"integer"},"klv":{"type":"object"},"recording":{"type":"object"}}}"#,
         ),
         TARGET_FIX => (
             "foxglove.LocationFix",

@@ -286,7 +286,7 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 14] = [
+const TOPICS: [&str; 15] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
     ch::CAN_RAW,
@@ -300,6 +300,7 @@ const TOPICS: [&str; 14] = [
     ch::LOCATE,
     ch::TARGET_FIX,
     ch::KLV,
+    ch::HEALTH,
     // Last: unknown topics fall back to it.
     ch::TARGET,
 ];
@@ -779,6 +780,15 @@ impl Recorder {
             self.write_json(ch::EO_FIX, host_ns, &foxglove::LocationFix::from_eo(stamp, eo))?;
         }
         Ok(())
+    }
+
+    /// Record a HEALTH report (the JSON object the socket sends) on `/health`.
+    pub fn write_health<T: Serialize + ?Sized>(
+        &mut self,
+        host_ns: i64,
+        health: &T,
+    ) -> Result<(), RecordError> {
+        self.write_json(ch::HEALTH, host_ns, health)
     }
 
     /// Record an exposure's ST 0601 packet on `/klv` at the host time of its `/eo`.

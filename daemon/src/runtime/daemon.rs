@@ -911,7 +911,12 @@ impl Daemon {
         let clock = clock_report(engine, at.mono_ns, at.unix_ns, self.leap_state());
         let toff_msg = toff(&self.config.devices.pos.path.display().to_string(), engine, at, leap);
         let sample = chrony_sample(engine, at, leap);
-        self.hub.publish(&Message::Health(h));
+        let health = Message::Health(h);
+        // Recorded as sent, so a recording tells what the daemon said of its devices.
+        if let Some(Err(e)) = self.fusion.recorder().map(|r| r.write_health(now, &health)) {
+            self.record_error(e);
+        }
+        self.hub.publish(&health);
         self.hub.publish(&Message::Clock(clock));
         if let Some(m) = toff_msg {
             self.hub.publish(&m);

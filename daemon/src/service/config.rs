@@ -886,16 +886,7 @@ pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
     if let Some(p) = &config.outputs.unix_socket
         && let Err(message) = check_unix_socket_path(p)
     {
-        let key = "outputs.unix_socket";
-        let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
-        let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
-        return Err(ConfigError::Invalid {
-            file: file.to_string(),
-            key: key.into(),
-            line,
-            column,
-            message,
-        });
+        return Err(invalid_at(text, file, "outputs.unix_socket", message));
     }
     if let Err(e) = target_surface(&config.target) {
         let t = &config.target;
@@ -909,17 +900,17 @@ pub fn parse_checked(text: &str, file: &str) -> Result<Config, ConfigError> {
             _ if t.geoid_grid.is_some() => "target.geoid_grid",
             _ => "target.surface",
         };
-        let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
-        let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
-        return Err(ConfigError::Invalid {
-            file: file.to_string(),
-            key: key.into(),
-            line,
-            column,
-            message: e.to_string(),
-        });
+        return Err(invalid_at(text, file, key, e.to_string()));
     }
     Ok(config)
+}
+
+/// [`ConfigError::Invalid`] for `key` of `text` (from `file`), at the key's line and column
+/// (1:1 when the key is not written in the text).
+fn invalid_at(text: &str, file: &str, key: &str, message: String) -> ConfigError {
+    let span = DeTable::parse(text).ok().and_then(|t| span_of(t.get_ref(), key));
+    let (line, column) = span.map_or((1, 1), |s| line_col(text, s.start));
+    ConfigError::Invalid { file: file.to_string(), key: key.into(), line, column, message }
 }
 
 /// The server binds `outputs.unix_socket` after removing a stale socket there; anything else

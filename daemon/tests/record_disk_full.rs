@@ -63,6 +63,11 @@ fn recording_health(c: &mut Client) -> serde_json::Value {
     c.until("HEALTH", 400)["recording"].clone()
 }
 
+/// The first of the next 15 HEALTH reports (one a second) whose `recording.state` is `state`.
+fn health_in_state(c: &mut Client, state: &str) -> Option<serde_json::Value> {
+    (0..15).map(|_| recording_health(c)).find(|h| h["state"] == state)
+}
+
 #[test]
 fn recording_resumes_after_a_full_disk_is_freed() {
     let dir = tempfile::tempdir().unwrap();
@@ -83,31 +88,18 @@ fn recording_resumes_after_a_full_disk_is_freed() {
     let ballast = rec.join("ballast");
     let filled = fill(&ballast);
     eprintln!("ballast {filled} bytes");
-    let mut suspended = None;
-    for _ in 0..15 {
-        let h = recording_health(&mut c);
-        if h["state"] == "suspended" {
-            suspended = Some(h);
-            break;
-        }
-    }
-    let suspended = suspended.unwrap_or_else(|| panic!("never suspended:\n{}", podd.log_text()));
+    let suspended = health_in_state(&mut c, "suspended")
+        .unwrap_or_else(|| panic!("never suspended:\n{}", podd.log_text()));
     eprintln!("suspended: {suspended}");
     assert!(suspended["reason"].as_str().unwrap().contains("No space left"), "{suspended}");
     // Fusion goes on while the disk is full.
     let frame_full = c.until("EO", 400)["frame"].as_u64().unwrap();
 
-    // Free it: the recorder checks once a second for 16 MiB free and resumes.
+    // Free it: the recorder checks once a second (host time) for 16 MiB free and resumes, so
+    // the next report or the one after says so; 15 reports is the bound on a loaded machine.
     std::fs::remove_file(&ballast).unwrap();
-    let mut resumed = None;
-    for _ in 0..15 {
-        let h = recording_health(&mut c);
-        if h["state"] == "recording" {
-            resumed = Some(h);
-            break;
-        }
-    }
-    let resumed = resumed.unwrap_or_else(|| panic!("never resumed:\n{}", podd.log_text()));
+    let resumed = health_in_state(&mut c, "recording")
+        .unwrap_or_else(|| panic!("never resumed:\n{}", podd.log_text()));
     eprintln!("resumed: {resumed}");
     assert_eq!(resumed["suspensions"], 1, "{resumed}");
     assert_eq!(resumed["resumes"], 1, "{resumed}");

@@ -363,3 +363,67 @@ fn kill9_loses_less_than_one_second() {
         serde_json::from_value(v["counts"].clone()).unwrap();
     assert_eq!(counts, count_by_topic(&r.messages));
 }
+
+/// Runs `bin args` with stdout a pipe whose reader is already gone; returns the exit code and
+/// stderr.
+fn with_closed_stdout(bin: &str, args: &[&str]) -> (Option<i32>, String) {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let mut cmd = Command::new(bin);
+    cmd.args(args).stdout(writer).stderr(Stdio::piped());
+    let mut child = cmd.spawn().unwrap();
+    // Only the child holds the write end now.
+    drop(cmd);
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    (child.wait().unwrap().code(), err)
+}
+
+/// The binaries that print a report at the end (podd's rig report, `podctl replay`, `podctl
+/// export`, `podctl sniff`) exit quietly with 141 (128 + SIGPIPE, see `podd::stdio`) when their
+/// stdout is closed, as the others do (`podctl_client::no_subcommand_panics_on_a_closed_pipe`).
+#[test]
+fn report_printers_exit_quietly_on_a_closed_pipe() {
+    let dir = emit_dir();
+    let (cfg, scenario) = config(dir);
+    let events = load_emit_folder(dir).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let mut rc = RecorderConfig::new(out.path());
+    rc.metadata.insert("scenario.toml".into(), scenario);
+    record(&events, &cfg, rc);
+    let rec = out.path().to_str().unwrap();
+
+    // The sniffed pty: a few NMEA sentences; sniff prints each one, and --duration ends it
+    // if the closed pipe does not.
+    let pty = nix::pty::openpty(None, None).unwrap();
+    let mut t = nix::sys::termios::tcgetattr(std::os::fd::AsFd::as_fd(&pty.slave)).unwrap();
+    nix::sys::termios::cfmakeraw(&mut t);
+    nix::sys::termios::tcsetattr(
+        std::os::fd::AsFd::as_fd(&pty.slave),
+        nix::sys::termios::SetArg::TCSANOW,
+        &t,
+    )
+    .unwrap();
+    let slave = nix::unistd::ttyname(std::os::fd::AsFd::as_fd(&pty.slave)).unwrap();
+    let gnss = std::fs::read(dir.join("gnss.nmea")).unwrap();
+    let mut master = std::fs::File::from(pty.master);
+    std::io::Write::write_all(&mut master, &gnss[..gnss.len().min(3000)]).unwrap();
+
+    let podd = env!("CARGO_BIN_EXE_podd");
+    let podctl = env!("CARGO_BIN_EXE_podctl");
+    let cases: Vec<(&str, Vec<&str>)> = vec![
+        (podd, vec!["--offline", "--duration", "3"]),
+        (podd, vec!["--replay", dir.to_str().unwrap()]),
+        (podctl, vec!["replay", rec]),
+        (podctl, vec!["replay", "--json", rec]),
+        (podctl, vec!["export", "--format", "odm", rec]),
+        (podctl, vec!["sniff", slave.to_str().unwrap(), "--format", "nmea", "--duration", "10"]),
+    ];
+    for (bin, args) in cases {
+        let (code, err) = with_closed_stdout(bin, &args);
+        assert!(!err.contains("panicked"), "{bin} {args:?}: {err}");
+        assert_eq!(code, Some(141), "{bin} {args:?}: {err}");
+    }
+    drop(master);
+    drop(pty.slave);
+}

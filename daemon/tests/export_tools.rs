@@ -129,6 +129,8 @@ fn health_report(n: u64, eos: usize) -> podd::service::gpsd_json::Message {
         rate_hz,
         errors: n / 2,
         reason: (!ok).then(|| "azimuth encoder silent for 1.2 s".to_string()),
+        latency: None,
+        sync: None,
     };
     Message::Health(Health {
         status: format!("report {n}"),

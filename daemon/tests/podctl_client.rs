@@ -65,6 +65,8 @@ fn health() -> Health {
                 rate_hz: 200.0,
                 errors: 3,
                 reason: None,
+                latency: None,
+                sync: None,
             },
             DeviceHealth {
                 name: "can".into(),
@@ -73,6 +75,21 @@ fn health() -> Health {
                 rate_hz: 0.0,
                 errors: 17,
                 reason: Some("azimuth encoder silent for 2.0 s".into()),
+                latency: Some(podd::service::gpsd_json::LatencyHealth {
+                    samples: 600,
+                    p50_us: 150.0,
+                    p99_us: 3250.0,
+                    max_us: 5600.0,
+                    max_ever_us: 9000.0,
+                }),
+                sync: Some(podd::service::gpsd_json::SyncHealth {
+                    period_us: 5000.0,
+                    syncs: 198,
+                    missed: 2,
+                    missed_total: 11,
+                    max_gap_us: 15000.0,
+                    jitter_p99_us: 1.5,
+                }),
             },
             DeviceHealth {
                 name: "/dev/pps0".into(),
@@ -81,6 +98,8 @@ fn health() -> Health {
                 rate_hz: 1.0,
                 errors: 0,
                 reason: None,
+                latency: None,
+                sync: None,
             },
         ],
         eos: 1234,
@@ -239,6 +258,8 @@ fn status_shows_devices_rates_errors_and_clock() {
         "EOs 1234 (5 degraded)",
         "degraded EOs by reason: pos_stale 4, time_unsynced 2",
         "dropped to slow clients 7",
+        "timing can: handled 0.15 ms after its own time (p50), p99 3.25 ms, max 5.60 ms; \
+         SYNC 198 at 5.000 ms, 2 missed (11 since start), jitter p99 1.5 µs",
         "/dev/ttyUSB0",
         "NovAtel",
         "230400",

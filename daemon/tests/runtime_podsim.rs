@@ -122,6 +122,26 @@ print("SEEN", " ".join(sorted(seen)))
     let health = c.until("HEALTH", 200);
     eprintln!("HEALTH: {health}");
     assert!(health["status"].as_str().unwrap().contains("pos ok"), "{health}");
+    // Timing monitors: the loop's delay after each datum's own time, and the SYNC against
+    // the example's [clock.sync_grid] period. No bound on the delays (they measure this host's
+    // load); the figures must be well-formed and the SYNC stream seen at its period.
+    let dev = |n: &str| {
+        health["devices"].as_array().unwrap().iter().find(|d| d["name"] == n).cloned().unwrap()
+    };
+    for n in ["pos", "can"] {
+        let l = &dev(n)["latency"];
+        eprintln!("{n} latency: {l}");
+        let f = |k: &str| l[k].as_f64().unwrap_or_else(|| panic!("{n} latency.{k}: {health}"));
+        assert!(f("samples") > 0.0 && f("p50_us") <= f("p99_us") && f("p99_us") <= f("max_us"));
+        assert!(f("max_us") <= f("max_ever_us"), "{l}");
+    }
+    let sync = &dev("can")["sync"];
+    eprintln!("can sync: {sync}");
+    let grid_period_us = good_period_us(&std::fs::read_to_string(&cfg).unwrap());
+    assert_eq!(sync["period_us"].as_f64(), Some(grid_period_us), "{sync}");
+    // One report interval (≈ 1 s) of SYNC at 5 ms: about 200, whatever was missed.
+    let seen = sync["syncs"].as_u64().unwrap() + sync["missed"].as_u64().unwrap();
+    assert!(seen as f64 > 0.5e6 / grid_period_us, "{sync}");
     let clock = c.until("CLOCK", 200);
     eprintln!("CLOCK: {clock}");
     assert_ne!(clock["sources"][0]["state"], "unsynced");
@@ -488,4 +508,11 @@ fn stuck_client_and_kill_9() {
     let rep = podd::record::replay::replay_recording(&rec).unwrap();
     assert!(rep.eo.recorded > 100 && rep.eo.recorded_is_prefix(), "{:?}", rep.eo);
     sim.join();
+}
+
+/// The `[clock.sync_grid] period_ns` of a podd configuration, µs.
+fn good_period_us(cfg: &str) -> f64 {
+    let v: toml::Value = toml::from_str(cfg).unwrap();
+    v["clock"]["sync_grid"]["period_ns"].as_integer().expect("[clock.sync_grid] period_ns") as f64
+        / 1000.0
 }

@@ -269,6 +269,33 @@ fn health_table(path: &Path, reports: &[RecordedHealth]) -> Result<(), ExportErr
             )),
         ),
         (
+            "device_latency_p99_us",
+            DataType::Float64,
+            Arc::new(Float64Array::from(
+                rows.iter()
+                    .map(|(r, i)| dev(i, r).and_then(|d| d.latency).map(|l| l.p99_us))
+                    .collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "device_latency_max_us",
+            DataType::Float64,
+            Arc::new(Float64Array::from(
+                rows.iter()
+                    .map(|(r, i)| dev(i, r).and_then(|d| d.latency).map(|l| l.max_us))
+                    .collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "device_sync_missed",
+            DataType::UInt64,
+            Arc::new(UInt64Array::from(
+                rows.iter()
+                    .map(|(r, i)| dev(i, r).and_then(|d| d.sync).map(|x| x.missed))
+                    .collect::<Vec<_>>(),
+            )),
+        ),
+        (
             "recording_state",
             DataType::Utf8,
             Arc::new(StringArray::from(
@@ -289,6 +316,9 @@ fn health_table(path: &Path, reports: &[RecordedHealth]) -> Result<(), ExportErr
         "device_rate_hz",
         "device_errors",
         "device_reason",
+        "device_latency_p99_us",
+        "device_latency_max_us",
+        "device_sync_missed",
         "recording_state",
         "recording_lost_messages",
     ];

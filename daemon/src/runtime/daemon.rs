@@ -31,16 +31,18 @@ use drivers::can::CanEvent;
 use drivers::clock::{OffsetTrackerConfig, SharedOffset, monotonic_ns};
 use drivers::serial::SerialEvent;
 use protocols::can::CanFrame;
+use protocols::canopen::SYNC_COB_ID;
 use protocols::pulse::PulseKind;
 use protocols::time::LeapSeconds;
 use tokio::sync::mpsc;
 
 use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
-use super::health::{HealthTracker, clock_report};
+use super::health::{DeviceCounters, HealthTracker, clock_report};
 use super::klv_out::{KlvOutError, KlvSender};
 use super::locate::{LocateState, Located, RuntimeLocator};
 use super::nmea_out::{GnssOut, GnssReports};
 use super::outputs::{HostInstant, PosOut, PosPublisher, chrony_sample, pps, toff};
+use super::timing::SyncMonitor;
 use crate::klv::live::{KlvPacket, KlvStream};
 use crate::record::live::RecordingPipeline;
 use crate::record::replay::{CONFIG_SOURCE_KEY, CONFIG_TOML_KEY};
@@ -602,11 +604,21 @@ impl Daemon {
                 return;
             }
             DeviceEvent::Can(CanEvent::Frame(r)) => {
-                self.health.device(&name).events += 1;
+                let wire_ns = r.wire_mono_ns();
+                let is_sync = !r.frame.is_extended() && r.frame.id() == u32::from(SYNC_COB_ID);
+                let period = self.sync_period_ns();
+                let d = self.health.device(&name);
+                d.events += 1;
+                d.latency.add(monotonic_ns() - wire_ns);
+                if is_sync {
+                    on_sync(d, period, wire_ns);
+                }
                 // On the wire, not when this loop got to it (a loaded host reads late).
-                Event { host_ns: r.wire_mono_ns(), kind: EventKind::Can(r.frame) }
+                Event { host_ns: wire_ns, kind: EventKind::Can(r.frame) }
             }
             DeviceEvent::Can(CanEvent::SyncSent { counter, sample_mono_ns, .. }) => {
+                let period = self.sync_period_ns();
+                on_sync(self.health.device(&name), period, sample_mono_ns);
                 // Our own SYNC, at its sample instant: encoder TPDOs answering it get that time.
                 let data: Vec<u8> = counter.into_iter().collect();
                 match CanFrame::standard(0x080, &data) {
@@ -755,6 +767,17 @@ impl Daemon {
         }
     }
 
+    /// The gimbal bus's nominal SYNC period: the GPS-locked producer's (`[clock.sync_grid]`)
+    /// or podd's own (`devices.can.sync_period_ns`); `None` when neither is configured.
+    fn sync_period_ns(&self) -> Option<i64> {
+        let own = self.config.devices.can.as_ref().map_or(0, |c| c.sync_period_ns);
+        self.config
+            .clock
+            .sync_grid
+            .map(|g| g.period_ns)
+            .or_else(|| (own != 0).then(|| i64::try_from(own).unwrap_or(i64::MAX)))
+    }
+
     fn device_up(&mut self, name: &str, up: bool) {
         self.health.device(name).up = up;
         self.pending.remove(name);
@@ -793,7 +816,13 @@ impl Daemon {
         for o in out {
             match o {
                 Output::Decoded(d) => {
-                    self.health.device("pos").useful_at(d.start_host_ns);
+                    let now = monotonic_ns();
+                    let pos = self.health.device("pos");
+                    pos.useful_at(d.start_host_ns);
+                    // The log's age when podd used it: its own GPS time against the host clock.
+                    if let Some(t) = self.fusion.pipeline().engine().host_to_gps(now) {
+                        pos.latency.add(t.gps_ns - d.log.stamp_gps_ns());
+                    }
                     self.pos_pub.on_log(d, leap, geoid, nmea, &mut pos_out);
                     msgs.append(&mut pos_out.messages);
                     for l in pos_out.sentences.drain(..) {
@@ -1120,5 +1149,20 @@ fn expect_can_parts(health: &mut HealthTracker, config: &Config) {
     }
     if can.profile.trigger_board {
         expect(TRIGGER_PART, 2_500_000_000);
+    }
+}
+
+/// A SYNC on the gimbal bus at host time `wire_ns`, for the device's SYNC monitor (made, or
+/// remade after a reload changed the period, when a period is configured).
+fn on_sync(d: &mut DeviceCounters, period_ns: Option<i64>, wire_ns: i64) {
+    let Some(p) = period_ns else {
+        d.sync = None;
+        return;
+    };
+    if d.sync.as_ref().is_none_or(|m| m.period_ns() != p) {
+        d.sync = Some(SyncMonitor::new(p));
+    }
+    if let Some(m) = &mut d.sync {
+        m.on_sync(wire_ns);
     }
 }

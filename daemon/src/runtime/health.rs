@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use super::timing::{LatencyWindow, SyncMonitor};
 use crate::service::gpsd_json::{Clock, ClockSource, DeviceHealth, Health, iso8601_utc};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{Engine, ExposureEo};
@@ -44,6 +45,10 @@ pub struct DeviceCounters {
     pub opens: u64,
     /// Last error text.
     pub last_error: Option<String>,
+    /// Delay from the data's own time to the loop handling it ([`super::timing`]).
+    pub latency: LatencyWindow,
+    /// SYNC regularity (the gimbal bus, when a SYNC period is configured).
+    pub sync: Option<SyncMonitor>,
 }
 
 /// How long a device of this name may stay silent before HEALTH calls it down: 3 s for a
@@ -73,6 +78,8 @@ impl DeviceCounters {
             errors: 0,
             opens: 0,
             last_error: None,
+            latency: LatencyWindow::default(),
+            sync: None,
         }
     }
 
@@ -162,6 +169,10 @@ impl HealthTracker {
                 d.rate_hz = (d.useful - d.useful_at_report) as f64 / dt;
             }
             d.useful_at_report = d.useful;
+            d.latency.roll();
+            if let Some(m) = &mut d.sync {
+                m.roll();
+            }
         }
         self.last_report_ns = Some(now_ns);
     }
@@ -188,6 +199,8 @@ impl HealthTracker {
                     rate_hz: (d.rate_hz * 10.0).round() / 10.0,
                     errors: d.errors + extra_errors.get(name).copied().unwrap_or(0),
                     reason,
+                    latency: d.latency.last(),
+                    sync: d.sync.as_ref().and_then(SyncMonitor::last),
                 }
             })
             .collect();

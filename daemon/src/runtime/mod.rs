@@ -27,5 +27,6 @@ pub mod locate;
 pub mod nmea_out;
 pub mod outputs;
 pub mod probe;
+pub mod timing;
 
 pub use daemon::{RuntimeError, run};

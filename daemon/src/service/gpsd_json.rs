@@ -815,6 +815,49 @@ pub struct DeviceHealth {
     /// Why the device is not ok (silent, not open, a part silent); absent when ok.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// How late podd's loop handled this device's data in the last report interval, after its
+    /// own time (CAN: the wire stamp; POS: the log's GPS time on the host clock); absent when
+    /// there was none (`runtime::timing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency: Option<LatencyHealth>,
+    /// The gimbal bus's SYNC regularity against its configured period (`runtime::timing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sync: Option<SyncHealth>,
+}
+
+/// HEALTH `devices[].latency`: the delay from a datum's own time to the moment podd's loop
+/// handled it, over the last report interval, µs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct LatencyHealth {
+    /// Samples in the interval.
+    pub samples: u64,
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Largest, µs.
+    pub max_us: f64,
+    /// Largest since start, µs.
+    pub max_ever_us: f64,
+}
+
+/// HEALTH `devices[].sync` of the gimbal bus: SYNC against its nominal period.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SyncHealth {
+    /// The nominal period, µs.
+    pub period_us: f64,
+    /// SYNCs seen in the last report interval.
+    pub syncs: u64,
+    /// SYNCs missing in the last report interval (a gap of k periods counts k − 1; a silence
+    /// beyond 1000 periods is an outage, counted as none).
+    pub missed: u64,
+    /// SYNCs missing since start.
+    pub missed_total: u64,
+    /// Longest interval between two SYNCs in the last report interval, µs.
+    pub max_gap_us: f64,
+    /// 99th percentile of |interval − whole periods| in the last report interval, µs: the
+    /// producer's jitter plus this host's stamping noise.
+    pub jitter_p99_us: f64,
 }
 
 /// podd `HEALTH`.

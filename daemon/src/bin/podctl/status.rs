@@ -255,6 +255,30 @@ fn table(addr: &Address, g: &Gathered) -> String {
     } else {
         out.push_str("no devices reported\n");
     }
+    for h in &health {
+        let mut parts = Vec::new();
+        if let Some(l) = h.latency {
+            parts.push(format!(
+                "handled {:.2} ms after its own time (p50), p99 {:.2} ms, max {:.2} ms",
+                l.p50_us / 1e3,
+                l.p99_us / 1e3,
+                l.max_us / 1e3
+            ));
+        }
+        if let Some(s) = h.sync {
+            parts.push(format!(
+                "SYNC {} at {:.3} ms, {} missed ({} since start), jitter p99 {:.1} µs",
+                s.syncs,
+                s.period_us / 1e3,
+                s.missed,
+                s.missed_total,
+                s.jitter_p99_us
+            ));
+        }
+        if !parts.is_empty() {
+            let _ = writeln!(out, "timing {}: {}", h.name, parts.join("; "));
+        }
+    }
     out.push('\n');
     match &g.clock {
         Some((c, _)) => {

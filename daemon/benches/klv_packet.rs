@@ -45,6 +45,7 @@ fn bench(c: &mut Criterion) {
             surface: &surface,
             names: &names,
             geoid_undulation_m: None,
+            geoid: None,
         };
         let built: Vec<_> = eos.iter().map(|e| uas_datalink(e, &ctx)).collect();
         let mut out = Vec::with_capacity(512);

@@ -125,6 +125,7 @@ fn run(name: &str, duration_s: i64) -> Figures {
         surface: &target.ellipsoid(),
         names: &names,
         geoid_undulation_m: Some(s.site.geoid_undulation_m),
+        geoid: None,
     };
     let t0 = std::time::Instant::now();
     let packets: Vec<UasDatalink> = eos.iter().map(|e| uas_datalink(e, &ctx)).collect();
@@ -333,6 +334,7 @@ fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
         surface: &target.ellipsoid(),
         names: &names,
         geoid_undulation_m: None,
+        geoid: None,
     };
     let ell = Ellipsoid::WGS84;
     let c = frame_pixels(&cfg.camera)[0];

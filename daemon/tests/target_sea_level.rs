@@ -154,17 +154,21 @@ fn footprints_on_the_sea(d: &Path) {
          k = n & 127\n    return int.from_bytes(b[i + 1:i + 1 + k], 'big'), i + 1 + k\n\
          def oid(b, i):\n    v = 0\n    while True:\n        v = v * 128 + (b[i] & 127)\n        \
          i += 1\n        if b[i - 1] < 128: return v, i\n\
-         centres = []\ni = 0\n\
+         centres = []\nsensors = []\ni = 0\n\
          while i < len(data):\n    assert data[i:i + 16] == KEY, i\n    \
          n, j = ber(data, i + 16)\n    end = j + n\n    tags = {{}}\n    \
          while j < end:\n        tag, j = oid(data, j)\n        l, j = ber(data, j)\n        \
          tags[tag] = data[j:j + l]\n        j += l\n    i = end\n    \
+         alt = lambda t: int.from_bytes(tags[t], 'big') * 19900 / 65535 - 900\n    \
          if 78 in tags:\n        \
          lat = int.from_bytes(tags[23], 'big', signed=True) * 90 / (2**31 - 1)\n        \
          lon = int.from_bytes(tags[24], 'big', signed=True) * 180 / (2**31 - 1)\n        \
-         h = int.from_bytes(tags[78], 'big') * 19900 / 65535 - 900\n        \
-         centres.append((lat, lon, h, N(lat, lon)))\n\
-         print(json.dumps({{'corners': corners, 'centres': centres}}))\n"
+         h = alt(78)\n        \
+         centres.append((lat, lon, h, N(lat, lon), alt(25) if 25 in tags else None))\n    \
+         slat = int.from_bytes(tags[13], 'big', signed=True) * 90 / (2**31 - 1)\n    \
+         slon = int.from_bytes(tags[14], 'big', signed=True) * 180 / (2**31 - 1)\n    \
+         sensors.append((alt(75), N(slat, slon), alt(15) if 15 in tags else None))\n\
+         print(json.dumps({{'corners': corners, 'centres': centres, 'sensors': sensors}}))\n"
     );
     let out = Command::new("python3").args(["-c", &script]).arg(&gj).arg(&kl).output().unwrap();
     assert!(out.status.success(), "python: {}", String::from_utf8_lossy(&out.stderr));
@@ -188,4 +192,29 @@ fn footprints_on_the_sea(d: &Path) {
     // Every one of the ≥ 40 EOs has a footprint (the crane camera looks down) and a centre.
     assert!(check("corners", 2e-3) >= 4 * 40);
     assert!(check("centres", 0.16) >= 40);
+    // The MSL tags from the configured grid (podsim's POS logs no undulation, so before the
+    // grid was used they were absent): tag 25, the frame centre's elevation above MSL, is the
+    // tide (the centre is on geoid + tide); tag 15, the sensor's true altitude, is its HAE
+    // (tag 75) less PROJ's N at tags 13/14. Tags 15, 25 and 75 step 0.304 m: half a step each.
+    let mut worst = [0.0f64; 2];
+    for c in v["centres"].as_array().unwrap() {
+        let msl = c[4].as_f64().unwrap_or_else(|| panic!("no tag 25 in a packet with tag 78: {c}"));
+        assert!((msl - TIDE_M).abs() < 0.16, "tag 25 {msl} m vs the tide {TIDE_M} m");
+        worst[0] = worst[0].max((msl - TIDE_M).abs());
+    }
+    let sensors = v["sensors"].as_array().unwrap();
+    assert!(sensors.len() >= 40);
+    for p in sensors {
+        let (hae, n) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+        let msl = p[2].as_f64().unwrap_or_else(|| panic!("no tag 15: {p}"));
+        assert!((msl - (hae - n)).abs() < 0.31, "tag 15 {msl} vs HAE {hae} − N {n}");
+        worst[1] = worst[1].max((msl - (hae - n)).abs());
+    }
+    eprintln!(
+        "KLV MSL tags from the grid: tag 25 − tide max {:.3} m, tag 15 − (tag 75 − N_PROJ) max \
+         {:.3} m ({} packets)",
+        worst[0],
+        worst[1],
+        sensors.len()
+    );
 }

@@ -38,6 +38,8 @@ pub struct KlvSource {
     pub target: TargetConfig,
     /// The recorded `[target]` surface (its grid loaded).
     pub surface: Arc<dyn TargetSurface>,
+    /// The recorded `[target] geoid_grid`, read (the MSL tags 15 and 25).
+    pub geoid: Option<Arc<georef::geoid::GeoidGrid>>,
     /// The recorded `[outputs.klv]` names.
     pub names: KlvOutput,
 }
@@ -65,7 +67,9 @@ impl KlvSource {
         }
         let surface = crate::service::config::target_surface(&cfg.target)
             .map_err(|e| ExportError::Read(format!("recorded [target] surface: {e}")))?;
-        Ok(Self { eos, camera, target: cfg.target, surface, names: cfg.outputs.klv })
+        let geoid = crate::service::config::target_geoid(&cfg.target)
+            .map_err(|e| ExportError::Read(format!("recorded [target] geoid_grid: {e}")))?;
+        Ok(Self { eos, camera, target: cfg.target, surface, geoid, names: cfg.outputs.klv })
     }
 
     /// The packets, one per exported EO: `(mid-exposure GPS ns, ST 0601 packet)`, degraded EOs
@@ -77,6 +81,7 @@ impl KlvSource {
             surface: &*self.surface,
             names: &self.names,
             geoid_undulation_m: None,
+            geoid: self.geoid.as_deref(),
         };
         self.eos
             .iter()

@@ -5,14 +5,17 @@
 //! * EOs flagged degraded get no packet unless `[outputs.klv] include_degraded` (their pose
 //!   may be wrong and ST 0601 has no field that says so).
 //! * The geoid undulation N for the MSL tags (15 sensor true altitude, 25 frame centre
-//!   elevation) is the POS's own, from its latest INSPVAX or BESTPOS log among the outputs;
-//!   until one came (or with a POS that logs neither), those two tags are left out. (The
+//!   elevation) is the configured `[target] geoid_grid`'s at each point when there is one
+//!   (replay reads the same grid again); else the POS's own, from its latest INSPVAX or BESTPOS
+//!   log among the outputs; until one came (or with a POS that logs neither), those two tags
+//!   are left out. (The
 //!   GNSS receiver's GGA geoid, which TPV falls back to, is not used: it is not a pipeline
 //!   output, so a replay could not reproduce it.)
 
 use std::sync::Arc;
 
 use georef::camera::CameraModel;
+use georef::geoid::GeoidGrid;
 use georef::surface::TargetSurface;
 use podd_core::locate::TargetConfig;
 use podd_core::pipeline::Output;
@@ -36,19 +39,22 @@ pub struct KlvStream {
     target: TargetConfig,
     surface: Arc<dyn TargetSurface>,
     names: KlvOutput,
+    geoid: Option<Arc<GeoidGrid>>,
     undulation_m: Option<f64>,
 }
 
 impl KlvStream {
-    /// A stream for this camera, `[target]` σ's and surface (its grid loaded:
-    /// [`crate::service::config::target_surface`]) and `[outputs.klv]` settings.
+    /// A stream for this camera, `[target]` σ's, surface (its grid loaded:
+    /// [`crate::service::config::target_surface`]) and geoid grid (for the MSL tags:
+    /// [`crate::service::config::target_geoid`]), and `[outputs.klv]` settings.
     pub fn new(
         camera: CameraModel,
         target: TargetConfig,
         surface: Arc<dyn TargetSurface>,
+        geoid: Option<Arc<GeoidGrid>>,
         names: KlvOutput,
     ) -> Self {
-        Self { camera, target, surface, names, undulation_m: None }
+        Self { camera, target, surface, names, geoid, undulation_m: None }
     }
 
     /// The packet of one output: `Some` for an EO (not degraded, or `include_degraded`);
@@ -71,6 +77,7 @@ impl KlvStream {
                     surface: &*self.surface,
                     names: &self.names,
                     geoid_undulation_m: self.undulation_m,
+                    geoid: self.geoid.as_deref(),
                 };
                 Some(KlvPacket {
                     mid_gps_ns: eo.exposure.mid_gps_ns,

@@ -19,8 +19,9 @@
 //! # Geometry
 //!
 //! * **Sensor** (tags 13, 14, 75): the camera's perspective centre (the EO's position) on WGS 84;
-//!   tag 15 (true altitude above MSL) only when a geoid undulation is known (the POS's, passed
-//!   in; podd has no geoid model of its own), as `h − N`.
+//!   tag 15 (true altitude above MSL) as `h − N` when a geoid undulation is known: the
+//!   configured `[target] geoid_grid`'s at the sensor's own latitude and longitude, else the
+//!   POS's own (INSPVAX/BESTPOS), else the tag is left out.
 //! * **Platform heading/pitch/roll** (5, 6, 7 and full-range 90, 91): the POS body (FRD) attitude
 //!   of the EO's interpolated POS solution as aerospace Z-Y-X Euler angles of `ned_from_body`
 //!   (heading 0..360°). NovAtel's roll/pitch/azimuth are a different (Z-X-Y) sequence; they are
@@ -33,7 +34,8 @@
 //!   elevation up from the body's horizontal plane, roll about the line of sight.
 //! * **H/V field of view** (16, 17): the angle between the rays through the middles of the left
 //!   and right (top and bottom) sensor edges, distortion included.
-//! * **Frame centre** (23, 24, 78; 25 when the undulation is known) and **corners** (full tags
+//! * **Frame centre** (23, 24, 78; 25 when an undulation is known, the grid's at the frame
+//!   centre) and **corners** (full tags
 //!   82–89, corner 1 upper left, then upper right, lower right, lower left): the image centre
 //!   pixel and the sensor's outer pixel corners (pixel edges at −0.5 and size − 0.5) located on
 //!   the configured `[target]` surface (constant ellipsoidal height or sea level = geoid +
@@ -52,6 +54,7 @@
 
 use georef::attitude::{body_to_local, ecef_from_ned};
 use georef::camera::CameraModel;
+use georef::geoid::GeoidGrid;
 use georef::intersect::{Ellipsoid, ecef_to_geodetic};
 use georef::surface::TargetSurface;
 use nalgebra::{Matrix2, Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -159,8 +162,23 @@ pub struct PacketContext<'a> {
     pub surface: &'a dyn TargetSurface,
     /// The `[outputs.klv]` names.
     pub names: &'a KlvOutput,
-    /// Geoid undulation N (m) at the sensor, when known (the POS's): enables the MSL tags 15, 25.
+    /// Geoid undulation N (m) at the sensor, when known (the POS's): enables the MSL tags 15, 25
+    /// when there is no geoid grid.
     pub geoid_undulation_m: Option<f64>,
+    /// The `[target] geoid_grid`, when configured: N at each point's own latitude and
+    /// longitude for the MSL tags 15 and 25, in preference to the POS's undulation.
+    pub geoid: Option<&'a GeoidGrid>,
+}
+
+impl PacketContext<'_> {
+    /// The geoid undulation at (lat, lon) rad for an MSL tag: the configured grid's (None where
+    /// it has no value), else the POS's own, else None (the tag is left out).
+    fn undulation_m(&self, lat_rad: f64, lon_rad: f64) -> Option<f64> {
+        match self.geoid {
+            Some(g) => g.undulation_m(lat_rad, lon_rad).ok(),
+            None => self.geoid_undulation_m,
+        }
+    }
 }
 
 /// Aerospace Z-Y-X Euler angles (yaw, pitch, roll, rad) of a rotation.
@@ -206,7 +224,7 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
     p.sensor_latitude_deg = Some(lat.to_degrees());
     p.sensor_longitude_deg = Some(lon.to_degrees());
     p.sensor_ellipsoid_height_m = Some(h);
-    p.sensor_true_altitude_m = ctx.geoid_undulation_m.map(|n| h - n);
+    p.sensor_true_altitude_m = ctx.undulation_m(lat, lon).map(|n| h - n);
 
     // Sensor orientation relative to the POS body (NED of the POS solution's position).
     let ned_from_ecef = ecef_from_ned(eo.pos.lat_rad, eo.pos.lon_rad).inverse();
@@ -245,7 +263,7 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
         p.frame_center_latitude_deg = Some(flat.to_degrees());
         p.frame_center_longitude_deg = Some(flon.to_degrees());
         p.frame_center_hae_m = Some(fh);
-        p.frame_center_elevation_m = ctx.geoid_undulation_m.map(|n| fh - n);
+        p.frame_center_elevation_m = ctx.undulation_m(flat, flon).map(|n| fh - n);
         p.slant_range_m = Some((q - pose.position_ecef_m).norm());
         // The crosshair is the frame centre: the target location, with its error estimates.
         p.target_location_latitude_deg = p.frame_center_latitude_deg;

@@ -250,7 +250,15 @@ pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayRep
 fn klv_stream(config: &Config, cfg: &PipelineConfig) -> Result<KlvStream, ReplayError> {
     let surface = crate::service::config::target_surface(&config.target)
         .map_err(|e| ReplayError::Config(format!("[target] surface: {e}")))?;
-    Ok(KlvStream::new(cfg.camera, config.target.clone(), surface, config.outputs.klv.clone()))
+    let geoid = crate::service::config::target_geoid(&config.target)
+        .map_err(|e| ReplayError::Config(format!("[target] geoid_grid: {e}")))?;
+    Ok(KlvStream::new(
+        cfg.camera,
+        config.target.clone(),
+        surface,
+        geoid,
+        config.outputs.klv.clone(),
+    ))
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline

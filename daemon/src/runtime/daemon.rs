@@ -144,7 +144,8 @@ fn klv_stream(
     camera: &georef::camera::CameraModel,
 ) -> Result<KlvStream, RuntimeError> {
     let surface = crate::service::config::target_surface(&config.target)?;
-    Ok(KlvStream::new(*camera, config.target.clone(), surface, config.outputs.klv.clone()))
+    let geoid = crate::service::config::target_geoid(&config.target)?;
+    Ok(KlvStream::new(*camera, config.target.clone(), surface, geoid, config.outputs.klv.clone()))
 }
 
 impl Fusion {

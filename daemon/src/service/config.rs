@@ -107,6 +107,14 @@ pub enum SurfaceLoadError {
     },
 }
 
+/// The `[target] geoid_grid`, read, when one is configured: the geoid the KLV MSL tags use
+/// ([`crate::klv::packet::PacketContext::geoid`]).
+pub fn target_geoid(
+    t: &TargetConfig,
+) -> Result<Option<std::sync::Arc<georef::geoid::GeoidGrid>>, SurfaceLoadError> {
+    t.geoid_grid.as_deref().map(|p| read_geoid_grid(p).map(std::sync::Arc::new)).transpose()
+}
+
 /// Reads a geoid grid file: its header is checked against the file's length before the rest
 /// is read ([`georef::geoid::GeoidGrid::check_file_len`]).
 pub fn read_geoid_grid(path: &Path) -> Result<georef::geoid::GeoidGrid, SurfaceLoadError> {

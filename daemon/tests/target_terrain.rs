@@ -29,6 +29,11 @@ fn terrain_m(lat: f64, lon: f64) -> f64 {
 }
 
 fn write_dem(path: &Path) {
+    write_dem_raised(path, 0.0);
+}
+
+/// The DEM with every height raised by `dz_m`.
+fn write_dem_raised(path: &Path, dz_m: f64) {
     use tiff::encoder::{TiffEncoder, colortype::Gray32Float};
     use tiff::tags::Tag;
     let mut enc = TiffEncoder::new(std::fs::File::create(path).unwrap()).unwrap();
@@ -41,7 +46,9 @@ fn write_dem(path: &Path) {
     e.write_tag(Tag::ModelTiepointTag, &[0.0, 0.0, 0.0, WEST, NORTH, 0.0][..]).unwrap();
     let data: Vec<f32> = (0..NODES)
         .flat_map(|r| (0..NODES).map(move |c| (r, c)))
-        .map(|(r, c)| terrain_m(NORTH - STEP * f64::from(r), WEST + STEP * f64::from(c)) as f32)
+        .map(|(r, c)| {
+            (terrain_m(NORTH - STEP * f64::from(r), WEST + STEP * f64::from(c)) + dz_m) as f32
+        })
         .collect();
     img.write_data(&data).unwrap();
 }
@@ -99,6 +106,20 @@ fn terrain_targets_sit_on_the_dem() {
     );
     let klv = report.klv.as_ref().expect("a /klv channel");
     assert!(klv.recorded >= 40 && klv.identical(), "{klv:?}");
+
+    // The recording holds the DEM's digest: a changed DEM (the same grid with every height
+    // 1 m higher) is refused by replay, naming the key and the file, not compared as a
+    // MISMATCH. `podctl replay` says the same and fails. Restored, the replay runs again.
+    let original = std::fs::read(&dem).unwrap();
+    write_dem_raised(&dem, 1.0);
+    let e = podd::record::replay::replay_recording(&rec).unwrap_err().to_string();
+    assert!(e.contains("target.dem") && e.contains("dem.tif") && e.contains("changed"), "{e}");
+    let o = Command::new(env!("CARGO_BIN_EXE_podctl")).arg("replay").arg(&rec).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("target.dem"), "podctl replay: {err}");
+    eprintln!("changed DEM: {e}");
+    std::fs::write(&dem, &original).unwrap();
+    podd::record::replay::replay_recording(&rec).expect("the restored DEM replays");
 
     // The exported footprints lie on the DEM (GeoJSON heights rounded to 1 mm).
     let gj = d.join("map.geojson");

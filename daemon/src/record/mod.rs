@@ -14,6 +14,7 @@
 
 pub mod channels;
 pub mod foxglove;
+pub mod grids;
 pub mod live;
 pub mod reader;
 pub mod replay;

@@ -62,6 +62,9 @@ pub enum ReplayError {
     /// The recording holds no usable configuration.
     #[error("recorded configuration: {0}")]
     Config(String),
+    /// A grid the recording's `[target]` used is gone or has changed.
+    #[error(transparent)]
+    Grid(#[from] super::grids::GridError),
     /// A later file of a rotated recording was asked for, but files before it are gone (e.g.
     /// pruned by `recording.keep_bytes`, which prunes whole recordings to prevent this).
     #[error(
@@ -240,6 +243,9 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
 /// file (its `[target]` surface).
 pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayReport, ReplayError> {
     let (rec, report) = read_all(files)?;
+    if let (Some(g), Some(c)) = (&rec.grids, &rec.config) {
+        super::grids::check_grids(g, &c.target)?;
+    }
     let target = rec.config.as_ref().map(|c| c.target.clone());
     let klv = rec.config.as_ref().map(|c| klv_stream(c, cfg)).transpose()?;
     run(rec.messages, report, cfg, rec.frames_after, target.as_ref(), klv)
@@ -278,6 +284,8 @@ pub struct Recording {
     pub frames_after: Option<FrameMark>,
     /// The first gap: a file that resumed the recording after messages were lost.
     pub gap: Option<RecordingGap>,
+    /// The grids' digests as recorded ([`super::grids::GRIDS_KEY`]), if any.
+    pub grids: Option<String>,
 }
 
 /// Messages a recording lost (the recorder was suspended, e.g. by a full disk) before
@@ -311,6 +319,11 @@ pub fn read_recording(files: &[PathBuf]) -> Result<Recording, ReplayError> {
             rec.frames_after = Some(serde_json::from_str(mark).map_err(|e| {
                 ReplayError::Config(format!("{}: {FRAMES_AFTER_KEY} {mark:?}: {e}", f.display()))
             })?);
+        }
+        if rec.config.is_none()
+            && let Some(g) = r.config.as_ref().and_then(|m| m.get(super::grids::GRIDS_KEY))
+        {
+            rec.grids = Some(g.clone());
         }
         if rec.config.is_none()
             && let Some(text) = r.config.as_ref().and_then(|m| m.get(CONFIG_TOML_KEY))
@@ -514,6 +527,9 @@ pub fn replay_recording(path: &Path) -> Result<ReplayReport, ReplayError> {
 
 fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError> {
     let (rec, report) = read_all(files)?;
+    if let (Some(g), Some(c)) = (&rec.grids, &rec.config) {
+        super::grids::check_grids(g, &c.target)?;
+    }
     let config = rec.config.ok_or_else(|| {
         ReplayError::Config(format!("no `{CONFIG_TOML_KEY}` in the podd.config metadata"))
     })?;
@@ -531,6 +547,9 @@ pub fn replay_files_with_config(
     config: &Config,
 ) -> Result<ReplayReport, ReplayError> {
     let (rec, report) = read_all(files)?;
+    if let Some(g) = &rec.grids {
+        super::grids::check_grids(g, &config.target)?;
+    }
     let cfg = crate::service::pipeline_config::from_config(config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
     let klv = klv_stream(config, &cfg)?;

@@ -90,6 +90,9 @@ pub enum RuntimeError {
     /// The live KLV output could not be opened.
     #[error(transparent)]
     Klv(#[from] KlvOutError),
+    /// A `[target]` grid could not be read for the recording's digest.
+    #[error("recording: {0}")]
+    Grid(#[from] crate::record::grids::GridError),
     /// Sockets, signals or the runtime.
     #[error("{what}: {source}")]
     Io {
@@ -177,6 +180,9 @@ impl Fusion {
         })?;
         rc.metadata.insert(CONFIG_TOML_KEY.into(), effective);
         rc.metadata.insert(CONFIG_SOURCE_KEY.into(), text.to_string());
+        if let Some(g) = crate::record::grids::grid_digests(&config.target)? {
+            rc.metadata.insert(crate::record::grids::GRIDS_KEY.into(), g);
+        }
         let recorder = Recorder::create(rc)?;
         let rp =
             RecordingPipeline::new(pipeline, recorder).with_klv(klv_stream(config, &pod.camera)?);

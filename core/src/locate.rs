@@ -31,10 +31,13 @@ pub const COPERNICUS_GLO30_SIGMA_M: f64 = 4.0 * georef::dem::LE90_TO_SIGMA;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DemVerticalKind {
-    /// Orthometric heights above EGM96 (SRTM; Copernicus is on EGM2008, within a metre or so of
-    /// it): the ellipsoidal height is H + N of the `geoid_grid`.
+    /// Orthometric heights above the geoid of the configured `geoid_grid`: the ellipsoidal
+    /// height is H + N of that grid. SRTM is on EGM96 (PROJ's `egm96_15.gtx`), Copernicus GLO-30
+    /// on EGM2008 (name an EGM2008 grid then; EGM96 differs from it by up to a few metres).
+    /// `"egm96"`, the name before 2026-12-24, is accepted for it.
     #[default]
-    Egm96,
+    #[serde(alias = "egm96")]
+    Geoid,
     /// Ellipsoidal (WGS 84) heights.
     Ellipsoid,
 }
@@ -45,7 +48,7 @@ pub enum DemVerticalKind {
 /// `height_sigma_m`. `surface = "sea-level"` is the geoid of the grid `geoid_grid` (a PROJ grid,
 /// GTX or GeoTIFF, e.g. `/usr/share/proj/egm96_15.gtx` from Debian's `proj-data`) plus `tide_m`, with σ
 /// = √(`geoid_sigma_m`² + `tide_sigma_m`²); `height_m`/`height_sigma_m` are not used then.
-/// `surface = "terrain"` is the GeoTIFF DEM `dem` (heights above `dem_vertical`: EGM96 through
+/// `surface = "terrain"` is the GeoTIFF DEM `dem` (heights above `dem_vertical`: the geoid of
 /// `geoid_grid`, or the ellipsoid), σ = √(`dem_sigma_m`² + `geoid_sigma_m`²) (the geoid's only
 /// for an orthometric DEM), pixel rays marched along ([`georef::dem`]). The
 /// grid is read by the caller (the daemon's `service::config::target_surface`): this crate does
@@ -59,7 +62,7 @@ pub struct TargetConfig {
     pub height_m: f64,
     /// 1σ of that height, m.
     pub height_sigma_m: f64,
-    /// The geoid grid (`surface = "sea-level"`, and `"terrain"` with `dem_vertical = "egm96"`):
+    /// The geoid grid (`surface = "sea-level"`, and `"terrain"` with `dem_vertical = "geoid"`):
     /// an absolute path to a PROJ GTX or GeoTIFF grid.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub geoid_grid: Option<PathBuf>,
@@ -73,8 +76,8 @@ pub struct TargetConfig {
     /// geographic (WGS 84) coordinates, e.g. an SRTM or Copernicus tile.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dem: Option<PathBuf>,
-    /// What the DEM's heights are above: `"egm96"` (orthometric, SRTM/Copernicus; converted
-    /// with the geoid of `geoid_grid`) or `"ellipsoid"`.
+    /// What the DEM's heights are above: `"geoid"` (orthometric on the geoid of `geoid_grid`:
+    /// an EGM96 grid for SRTM, an EGM2008 grid for Copernicus) or `"ellipsoid"`.
     pub dem_vertical: DemVerticalKind,
     /// 1σ of a DEM height, m (default [`COPERNICUS_GLO30_SIGMA_M`]).
     pub dem_sigma_m: f64,
@@ -95,7 +98,7 @@ impl Default for TargetConfig {
             tide_m: 0.0,
             tide_sigma_m: 0.0,
             dem: None,
-            dem_vertical: DemVerticalKind::Egm96,
+            dem_vertical: DemVerticalKind::Geoid,
             dem_sigma_m: COPERNICUS_GLO30_SIGMA_M,
             pixel_sigma_px: 0.5,
             keep_exposures: 1024,

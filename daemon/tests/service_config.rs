@@ -641,5 +641,9 @@ fn terrain_surface_needs_a_dem_and_its_vertical_datum() {
         ("target.dem_vertical", line_of(&text, "dem_vertical = ")),
         "{shown}"
     );
-    assert!(message.contains("egm96"), "{shown}");
+    assert!(message.contains("geoid") && message.contains("ellipsoid"), "{shown}");
+    // The older name "egm96" still means "geoid".
+    let text = edit(&example(), "dem_vertical = ", "dem_vertical = \"egm96\"");
+    let c = podd::service::config::parse(&text, "podd.toml").expect("egm96 is accepted");
+    assert_eq!(c.target.dem_vertical, podd_core::locate::DemVerticalKind::Geoid);
 }

@@ -78,7 +78,7 @@ pub enum SurfaceLoadError {
     /// `surface = "terrain"` without a DEM.
     #[error("required with surface = \"terrain\" (a GeoTIFF DEM, e.g. a Copernicus GLO-30 tile)")]
     NoDem,
-    /// `dem_vertical = "egm96"` without a geoid grid.
+    /// `dem_vertical = "geoid"` without a geoid grid.
     #[error("required with dem_vertical = \"egm96\" (e.g. /usr/share/proj/egm96_15.gtx)")]
     NoDemGeoid,
     /// The DEM cannot be a surface (no valid height, or the geoid grid does not cover it).
@@ -155,7 +155,7 @@ pub fn target_surface(
             let dem = std::sync::Arc::new(read_geoid_grid(path)?);
             let vertical = match t.dem_vertical {
                 DemVerticalKind::Ellipsoid => DemVertical::Ellipsoid,
-                DemVerticalKind::Egm96 => {
+                DemVerticalKind::Geoid => {
                     let g = t.geoid_grid.as_deref().ok_or(SurfaceLoadError::NoDemGeoid)?;
                     DemVertical::Geoid {
                         grid: std::sync::Arc::new(read_geoid_grid(g)?),
@@ -801,7 +801,7 @@ impl Config {
                     format!("target.dem is {}", SurfaceLoadError::NoDem),
                 ));
             }
-            if t.dem_vertical == podd_core::locate::DemVerticalKind::Egm96 && t.geoid_grid.is_none()
+            if t.dem_vertical == podd_core::locate::DemVerticalKind::Geoid && t.geoid_grid.is_none()
             {
                 return Err((
                     "target.dem_vertical".into(),

@@ -12,7 +12,8 @@
 //! [`intersect`] (ray ∩ surface at height h, two-ray intersection, located-point covariance);
 //! [`surface`] (the target surfaces behind one trait: a constant ellipsoidal height, sea level
 //! from a [`geoid`] grid plus tide, and the ray ∩ surface iteration);
-//! [`collinearity`] is the inverse (ground → pixel, eq. 2) and the ω/φ/κ export.
+//! [`collinearity`] is the inverse (ground → pixel, eq. 2) and the ω/φ/κ export; [`zoom`] is
+//! the interior orientation of a zoom lens as a function of its encoder position.
 
 pub mod attitude;
 pub mod camera;
@@ -28,6 +29,7 @@ pub mod intersect;
 pub mod local;
 pub mod projection;
 pub mod surface;
+pub mod zoom;
 
 pub use ecef::{Ecef, Geodetic};
 pub use ellipsoid::Ellipsoid;

@@ -7,9 +7,17 @@
 //! and the correlations of the eight mounting parameters (`mounting_correlation`), with which
 //! podd propagates the mounting as one correlated whole. The interior parameters are still
 //! taken as independent, of each other and of the mounting.
+//!
+//! A zoom camera's file adds a `[lens]` table: `[[lens.node]]` entries
+//! ([`georef::zoom::LensNode`]: `position` on the zoom encoder, `focal_length_px`,
+//! `principal_point_offset_px`, `[lens.node.distortion]`, `[lens.node.sigma]`), the interior
+//! orientation at each calibrated zoom position, interpolated between them by
+//! [`georef::zoom::ZoomLens`]. The image size is the `[camera]` table's. A bad node is refused
+//! naming its index and its line in the file.
 
 use georef::camera::CameraConfig;
 use georef::chain::ChainConfig;
+use georef::zoom::{LensNode, ZoomLens};
 use serde::{Deserialize, Serialize};
 
 use crate::calibrate::Calibration;
@@ -81,6 +89,43 @@ pub struct CalibrationFile {
     pub camera: CameraConfig,
     /// Uncertainties.
     pub sigma: CalibrationSigmas,
+    /// The zoom lens table, for a zoom camera (absent: the `[camera]` interior orientation
+    /// holds at every zoom).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lens: Option<LensTable>,
+}
+
+/// `[lens]`: a zoom lens's calibrated nodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LensTable {
+    /// `[[lens.node]]`, in zoom position order.
+    #[serde(rename = "node")]
+    pub nodes: Vec<LensNode>,
+}
+
+impl LensTable {
+    /// The interpolating lens of a camera of this image size (the table's checks:
+    /// [`ZoomLens::new`]).
+    pub fn zoom_lens(
+        &self,
+        width_px: u32,
+        height_px: u32,
+    ) -> Result<ZoomLens, georef::zoom::ZoomLensError> {
+        ZoomLens::new(width_px, height_px, self.nodes.clone())
+    }
+}
+
+/// The 1-based line of the `index`-th (0-based) `[[lens.node]]` header of `text`, if written so.
+pub fn lens_node_line(text: &str, index: usize) -> Option<usize> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            let t: String = l.chars().filter(|c| !c.is_whitespace()).collect();
+            t.starts_with("[[lens.node]]")
+        })
+        .nth(index)
+        .map(|(i, _)| i + 1)
 }
 
 impl CalibrationFile {
@@ -100,6 +145,7 @@ impl CalibrationFile {
                 sigma0: c.sigma0_aposteriori,
                 mounting_correlation: Some(mounting_correlation(c)),
             },
+            lens: None,
         }
     }
 
@@ -116,6 +162,15 @@ impl CalibrationFile {
         ))
     }
 
+    /// The zoom lens of the `[lens]` table (`None` without one), with the `[camera]` image
+    /// size.
+    pub fn zoom_lens(&self) -> Result<Option<ZoomLens>, georef::zoom::ZoomLensError> {
+        self.lens
+            .as_ref()
+            .map(|t| t.zoom_lens(self.camera.image_width_px, self.camera.image_height_px))
+            .transpose()
+    }
+
     /// TOML text.
     pub fn to_toml(&self) -> Result<String, CalibError> {
         let body = toml::to_string(self).map_err(|e| CalibError::Output(e.to_string()))?;
@@ -128,6 +183,19 @@ impl CalibrationFile {
     pub fn from_toml(text: &str) -> Result<Self, CalibError> {
         let f: Self = toml::from_str(text).map_err(|e| CalibError::Output(e.to_string()))?;
         f.validate()?;
+        if let Err(e) = f.zoom_lens() {
+            let at = match &e {
+                georef::zoom::ZoomLensError::Unsorted { index, .. }
+                | georef::zoom::ZoomLensError::NotMonotone { index, .. }
+                | georef::zoom::ZoomLensError::Invalid { index, .. } => {
+                    let line = lens_node_line(text, *index)
+                        .map_or(String::new(), |l| format!(" (line {l})"));
+                    format!("lens.node[{index}]{line}")
+                }
+                _ => "lens".to_string(),
+            };
+            return Err(CalibError::Output(format!("calibration file: {at}: {e}")));
+        }
         Ok(f)
     }
 

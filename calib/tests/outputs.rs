@@ -106,3 +106,81 @@ fn tie_points_are_estimated_and_outputs_written() {
     let init = calib::job::load_initial(&files[0]).unwrap();
     assert_eq!(init.chain, cal.chain);
 }
+
+/// A zoom camera's `[[lens.node]]` table: read from hand-written TOML, written back and read
+/// again unchanged, interpolated by georef; a node that breaks the table is refused by its
+/// index and its line.
+#[test]
+fn lens_table_round_trips_and_a_bad_node_is_refused_by_index_and_line() {
+    let text = r#"
+[chain]
+boresight_rpy_deg = [0.0, 0.0, 0.0]
+lever_arm_m = [0.0, 0.0, 0.0]
+
+[camera]
+image_width_px = 1920
+image_height_px = 1080
+focal_length_px = 3090.9
+
+[sigma]
+boresight_rpy_deg = [0.0, 0.0, 0.0]
+lever_arm_m = [0.0, 0.0, 0.0]
+zero_offset_deg = [0.0, 0.0]
+focal_length_px = 0.0
+principal_point_offset_px = [0.0, 0.0]
+distortion = [0.0, 0.0, 0.0, 0.0, 0.0]
+sigma0 = 1.0
+
+[[lens.node]]
+position = 0
+focal_length_px = 3090.9
+principal_point_offset_px = [0.0, 0.0]
+distortion = { k1 = -0.08, k2 = 0.01 }
+sigma = { focal_length_px = 1.5, principal_point_px = [0.3, 0.3] }
+
+[[lens.node]]
+position = 8192
+focal_length_px = 13000.0
+principal_point_offset_px = [2.5, -1.2]
+distortion = { k1 = -0.03 }
+
+[[lens.node]]
+position = 16384
+focal_length_px = 61818.2
+distortion = { k1 = 0.004 }
+"#;
+    let file = CalibrationFile::from_toml(text).unwrap();
+    let lens = file.zoom_lens().unwrap().expect("a lens table");
+    assert_eq!(lens.nodes().len(), 3);
+    assert_eq!(lens.image_size_px(), (1920, 1080));
+    let (cam, sigma) = lens.interior_at(8192.0).unwrap();
+    assert!((cam.focal_length_px - 13000.0).abs() < 1e-9);
+    assert_eq!(cam.cx_px, 959.5 + 2.5);
+    assert_eq!(sigma.focal_length_px, 0.0, "node 1 has no σ: {sigma:?}");
+    let back = CalibrationFile::from_toml(&file.to_toml().unwrap()).unwrap();
+    assert_eq!(back, file);
+
+    // Node 2 (0-based) at a position below node 1's: refused naming node 2 and its line (33).
+    let bad = text.replace("position = 16384", "position = 4096");
+    let e = CalibrationFile::from_toml(&bad).unwrap_err().to_string();
+    assert!(e.contains("lens.node[2] (line 33)") && e.contains("node 2"), "{e}");
+    // A focal length that stops growing with the zoom: node 2.
+    let bad = text.replace("focal_length_px = 61818.2", "focal_length_px = 12000.0");
+    let e = CalibrationFile::from_toml(&bad).unwrap_err().to_string();
+    assert!(e.contains("lens.node[2] (line 33)") && e.contains("monoton"), "{e}");
+    // A non-finite value: node 1 by its key.
+    let bad = text.replace("k1 = -0.03", "k1 = nan");
+    let e = CalibrationFile::from_toml(&bad).unwrap_err().to_string();
+    assert!(e.contains("lens.node[1] (line 27)") && e.contains("k1"), "{e}");
+    // An unknown key in a node is refused by name.
+    let bad = text.replace("position = 8192", "position = 8192\nzoom_mm = 120.0");
+    let e = CalibrationFile::from_toml(&bad).unwrap_err().to_string();
+    assert!(e.contains("zoom_mm"), "{e}");
+    // One node is not a table.
+    let one = &text[..text.find("[[lens.node]]\nposition = 8192").unwrap()];
+    let e = CalibrationFile::from_toml(one).unwrap_err().to_string();
+    assert!(e.contains("at least 2"), "{e}");
+    // No table: no lens.
+    let none = &text[..text.find("[[lens.node]]").unwrap()];
+    assert!(CalibrationFile::from_toml(none).unwrap().zoom_lens().unwrap().is_none());
+}

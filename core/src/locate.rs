@@ -323,7 +323,8 @@ pub fn pixel_with_covariance(
 ///
 /// The ray meets the surface where [`intersect_surface`] settles (one intersection for a
 /// constant height, two or three on the geoid, a march on terrain); the covariance is
-/// [`pixel_with_covariance`]'s.
+/// [`pixel_with_covariance`]'s. The interior orientation is the EO's own when it carries one
+/// (a zoom camera: [`ExposureEo::interior`]), else `camera`.
 pub fn locate(
     camera: &CameraModel,
     surface: &dyn TargetSurface,
@@ -332,6 +333,7 @@ pub fn locate(
     u_px: f64,
     v_px: f64,
 ) -> Result<Target, LocateError> {
+    let camera = &eo.camera_model(camera);
     if !camera.contains(u_px, v_px) {
         return Err(LocateError::OutsideImage {
             u_px,
@@ -424,6 +426,7 @@ mod tests {
                 reasons: Reasons::NONE,
             },
             mark_check: None,
+            interior: None,
         }
     }
 
@@ -449,6 +452,32 @@ mod tests {
         assert_eq!(t.frame, 7);
         // Vertical σ at nadir: the height σ.
         assert!((t.sigma_neu_m[2] - 0.1).abs() < 1e-3, "{:?}", t.sigma_neu_m);
+    }
+
+    #[test]
+    fn an_eo_with_a_zoom_interior_is_located_with_it() {
+        // The fixed camera says f = 1000 px; the EO's zoom interior says f = 2000 px with the
+        // principal point moved 10 px right: 100 px right of that point is tan⁻¹(0.05), 4.5 m
+        // east at 90 m, not the fixed camera's 9 m.
+        let cam =
+            CameraModel::new(1000.0, 500.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
+        let zoomed =
+            CameraModel::new(2000.0, 510.0, 400.0, 1000, 800, BrownConrady::default()).unwrap();
+        let mut e = eo(7);
+        e.interior = Some(crate::fusion::eo::InteriorUsed::new(
+            8192.0,
+            0.0,
+            crate::fusion::eo::SampleQuality::Interpolated,
+            &zoomed,
+            Default::default(),
+        ));
+        let t = locate(&cam, &target_cfg(), 0.5, &e, 610.0, 400.0).unwrap();
+        let east_m = t.lon.to_radians() * (A_M + 10.0);
+        assert!((east_m - 4.5).abs() < 1e-3, "{east_m}");
+        // Without it, the fixed camera.
+        let t = locate(&cam, &target_cfg(), 0.5, &eo(7), 610.0, 400.0).unwrap();
+        let east_m = t.lon.to_radians() * (A_M + 10.0);
+        assert!((east_m - 9.9).abs() < 1e-3, "{east_m}");
     }
 
     #[test]

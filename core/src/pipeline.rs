@@ -5,26 +5,40 @@
 //! runs one event through podd's own path — POS bytes → the configured dialect's stream
 //! ([`crate::ingest::pos`]: framer, decoder, start-of-frame byte timing, ingest) → engine, CAN
 //! frame → [`CanIngest`] → engine, PPS edge → host clock, host strobe edge → exposure — and
-//! returns what came out: decoded POS logs and exposure EOs. The pipeline is deterministic: the
+//! returns what came out: decoded POS logs and exposure EOs. With a zoom camera
+//! ([`PipelineConfig::zoom`]) the VISCA conversation (podd's inquiries written, the camera's
+//! replies read) becomes zoom samples ([`crate::ingest::visca`]), and each EO waits for the
+//! zoom sample after its mid-time (at most [`ZoomOptions::wait_ns`]) to carry the interior
+//! orientation at its zoom ([`crate::fusion::zoom`]). The pipeline is deterministic: the
 //! same events in the same order give the same outputs, bit for bit, which is what makes
 //! `replay` of a recording possible.
 
+use std::collections::VecDeque;
+
 use georef::camera::CameraModel;
+use georef::zoom::ZoomLens;
 use protocols::can::CanFrame;
 use protocols::canopen::profile::GimbalCanProfile;
 use protocols::line::LineTiming;
 
 use crate::fusion::engine::{Engine, EngineConfig, ExposureEo, Input};
+use crate::fusion::zoom::{ZoomSample, ZoomSeries};
 use crate::ingest::can::CanIngest;
 use crate::ingest::pos::PosStream;
+use crate::ingest::visca::{ViscaLink, ViscaStats, ViscaStream};
+
+pub use crate::fusion::zoom::ZoomOptions;
 
 /// Everything podd needs to fuse and locate for one pod.
 #[derive(Debug, Clone)]
 pub struct PipelineConfig {
     /// Fusion engine configuration.
     pub engine: EngineConfig,
-    /// Interior orientation.
+    /// Interior orientation (of a zoom camera: the image size and the fallback when an EO
+    /// has no zoom position).
     pub camera: CameraModel,
+    /// A zoom camera: its lens table and VISCA link (None: `camera` at every exposure).
+    pub zoom: Option<ZoomConfig>,
     /// Gimbal bus profile (encoder nodes and conventions, trigger board).
     pub can: GimbalCanProfile,
     /// POS serial line: baud rate and framing (for start-of-frame times).
@@ -39,6 +53,17 @@ pub struct PipelineConfig {
     /// multi-ray intersection correlates the pose errors of two exposures
     /// (`georef::intersect::intersect_rays_with_covariance`). None: taken as independent.
     pub pos_error_correlation_time_ns: Option<i64>,
+}
+
+/// A zoom camera's lens and read-back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZoomConfig {
+    /// The interior orientation over the zoom (`georef::zoom`).
+    pub lens: ZoomLens,
+    /// The VISCA link (line speed, the camera's processing time).
+    pub link: ViscaLink,
+    /// How zoom samples are used at the exposures.
+    pub options: ZoomOptions,
 }
 
 /// How long after the last event [`Pipeline::finish`] ticks the engine, so that every exposure
@@ -61,6 +86,12 @@ pub enum EventKind {
     /// `host_strobe`); the event time is the edge's host time. Numbers the exposures when the
     /// engine's `strobe_source` is `host_strobe`.
     Strobe,
+    /// Bytes read from the zoom camera's VISCA port; the event time is when the read
+    /// returned (the host time of the last byte).
+    CameraBytes(Vec<u8>),
+    /// Bytes podd wrote to the zoom camera (its inquiries); the event time is when the write
+    /// was issued (no byte can reach the camera earlier).
+    CameraWrite(Vec<u8>),
 }
 
 /// One driver event with its host monotonic time (ns).
@@ -104,6 +135,18 @@ pub struct Pipeline {
     logs: Vec<DecodedLog>,
     last_host_ns: Option<i64>,
     stats: PipelineStats,
+    zoom: Option<ZoomState>,
+}
+
+/// A zoom camera's state: the VISCA stream, the zoom series, the EOs waiting for it.
+#[derive(Debug)]
+struct ZoomState {
+    cfg: ZoomConfig,
+    stream: ViscaStream,
+    series: ZoomSeries,
+    new_samples: Vec<ZoomSample>,
+    /// EOs from the engine with the host time until which they wait for a zoom sample.
+    waiting: VecDeque<(i64, ExposureEo)>,
 }
 
 /// Why a pipeline could not be built.
@@ -123,6 +166,13 @@ impl Pipeline {
             logs: Vec::new(),
             last_host_ns: None,
             stats: PipelineStats::default(),
+            zoom: cfg.zoom.clone().map(|cfg| ZoomState {
+                stream: ViscaStream::new(cfg.link),
+                cfg,
+                series: ZoomSeries::new(),
+                new_samples: Vec::new(),
+                waiting: VecDeque::new(),
+            }),
         })
     }
 
@@ -158,11 +208,24 @@ impl Pipeline {
             EventKind::Can(frame) => self.can.on_frame(t, frame, &mut self.inputs),
             EventKind::Pps => self.inputs.push(Input::HostPps { host_ns: t }),
             EventKind::Strobe => self.inputs.push(Input::HostStrobe { host_ns: t }),
+            EventKind::CameraBytes(bytes) => {
+                if let Some(z) = &mut self.zoom {
+                    z.stream.on_read(t, bytes, &mut z.new_samples);
+                    for s in z.new_samples.drain(..) {
+                        z.series.push(s);
+                    }
+                }
+            }
+            EventKind::CameraWrite(bytes) => {
+                if let Some(z) = &mut self.zoom {
+                    z.stream.on_written(t, bytes);
+                }
+            }
         }
         for i in self.inputs.drain(..) {
             self.engine.feed(t, i);
         }
-        self.drain_engine(out);
+        self.drain_engine(t, out);
     }
 
     /// Hand the decoded logs to fusion (their derived inputs) and to the caller.
@@ -173,11 +236,49 @@ impl Pipeline {
         }
     }
 
-    fn drain_engine(&mut self, out: &mut Vec<Output>) {
+    fn drain_engine(&mut self, now_ns: i64, out: &mut Vec<Output>) {
         while let Some(eo) = self.engine.poll() {
+            match &mut self.zoom {
+                Some(z) => z.waiting.push_back((now_ns.saturating_add(z.cfg.options.wait_ns), eo)),
+                None => {
+                    self.stats.eos += 1;
+                    out.push(Output::Eo(Box::new(eo)));
+                }
+            }
+        }
+        self.release_zoom(now_ns, false, out);
+    }
+
+    /// Gives out, in order, the waiting EOs whose zoom sample after mid-exposure has come,
+    /// whose wait is over at `now_ns`, or all of them (`all`, the end of input), each with
+    /// the interior orientation at its zoom.
+    fn release_zoom(&mut self, now_ns: i64, all: bool, out: &mut Vec<Output>) {
+        let Some(z) = &mut self.zoom else { return };
+        let engine = &self.engine;
+        let latest_gps =
+            z.series.latest().and_then(|s| engine.host_to_gps(s.host_ns())).map(|e| e.gps_ns);
+        while let Some((deadline, eo)) = z.waiting.front() {
+            let covered = latest_gps.is_some_and(|g| g >= eo.exposure.mid_gps_ns);
+            if !(all || covered || now_ns >= *deadline) {
+                break;
+            }
+            let (_, mut eo) = z.waiting.pop_front().expect("front exists");
+            let at = z.series.at(
+                eo.exposure.mid_gps_ns,
+                eo.exposure.sigma_ns,
+                eo.exposure.exposure_ns,
+                &z.cfg.options,
+                |h| engine.host_to_gps(h),
+            );
+            crate::fusion::zoom::apply(&mut eo, &z.cfg.lens, at);
             self.stats.eos += 1;
             out.push(Output::Eo(Box::new(eo)));
         }
+    }
+
+    /// The VISCA stream's counters (None without a zoom camera).
+    pub fn visca_stats(&self) -> Option<ViscaStats> {
+        self.zoom.as_ref().map(|z| z.stream.stats())
     }
 
     /// End of input: flush the framer and tick the engine [`FINISH_TICK_NS`] after the last
@@ -192,7 +293,8 @@ impl Pipeline {
             self.engine.feed(t, i);
         }
         self.engine.feed(t + FINISH_TICK_NS, Input::Tick);
-        self.drain_engine(out);
+        self.drain_engine(t + FINISH_TICK_NS, out);
+        self.release_zoom(t + FINISH_TICK_NS, true, out);
         Some(t)
     }
 
@@ -200,7 +302,7 @@ impl Pipeline {
     /// Nothing arrived: let the engine finalise exposures whose data will not come.
     pub fn tick(&mut self, now_ns: i64, out: &mut Vec<Output>) {
         self.engine.feed(now_ns, Input::Tick);
-        self.drain_engine(out);
+        self.drain_engine(now_ns, out);
     }
 
     /// The engine, taken out of the pipeline (clock models and counters, after a run).
@@ -354,6 +456,10 @@ impl Pipeline {
     /// The earliest host time (ns) at which the engine would finalise an exposure without new
     /// input ([`Engine::poll_timeout`]): tick then. `None`: nothing waits.
     pub fn poll_timeout(&self) -> Option<i64> {
-        self.engine.poll_timeout()
+        let zoom = self.zoom.as_ref().and_then(|z| z.waiting.front().map(|(d, _)| *d));
+        match (self.engine.poll_timeout(), zoom) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
     }
 }

@@ -55,13 +55,23 @@ pub fn for_adjustment(cfg: &PipelineConfig) -> PipelineConfig {
     c
 }
 
-/// Replace the rig configuration's chain, camera and mounting/interior σ by a calibration file's.
+/// Replace the rig configuration's chain, camera and mounting/interior σ by a calibration file's;
+/// its lens table, if it has one, becomes the zoom camera's lens (keeping the configured VISCA
+/// link and zoom options, or the defaults).
 pub fn apply_calibration(
     cfg: &mut PipelineConfig,
     cal: &CalibrationFile,
 ) -> Result<(), CameraError> {
     cfg.camera =
         CameraModel::from_config(&cal.camera)?.with_interior_sigma(cal.sigma.interior())?;
+    // `CalibrationFile::from_toml` has refused a bad table by node and line already.
+    if let Some(lens) =
+        cal.zoom_lens().map_err(|_| CameraError::Invalid { field: "lens.node", value: f64::NAN })?
+    {
+        let (link, options) =
+            cfg.zoom.as_ref().map_or_else(Default::default, |z| (z.link, z.options));
+        cfg.zoom = Some(podd_core::pipeline::ZoomConfig { lens, link, options });
+    }
     cfg.engine.chain = cal.chain.clone();
     let o = &mut cfg.engine.options;
     o.boresight_sigma_deg = cal.sigma.boresight_rpy_deg;

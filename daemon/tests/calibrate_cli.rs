@@ -546,6 +546,7 @@ fn an_ill_posed_calibration_is_refused_and_no_file_is_written() {
             sigma: Default::default(),
         },
         sigma: Default::default(),
+        lens: None,
     };
     let path = tmp.path().join("bad.toml");
     std::fs::write(&path, bad.to_toml().unwrap()).unwrap();

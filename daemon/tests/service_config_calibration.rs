@@ -107,3 +107,72 @@ fn missing_or_bad_calibration_file_names_the_key() {
         other => panic!("expected an error, got {other:?}"),
     }
 }
+
+/// A zoom lens table, written by hand: three `[[lens.node]]` entries.
+const LENS: &str = r#"
+[[lens.node]]
+position = 0
+focal_length_px = 3090.4
+principal_point_offset_px = [3.4, -1.9]
+distortion = { k1 = -0.0215 }
+sigma = { focal_length_px = 0.6 }
+
+[[lens.node]]
+position = 8192
+focal_length_px = 13000.0
+principal_point_offset_px = [4.0, -2.2]
+
+[[lens.node]]
+position = 16384
+focal_length_px = 61800.0
+"#;
+
+/// The lens table from the calibration file reaches the configuration and the pipeline as a
+/// zoom camera; written in podd.toml a bad node is refused at its key and line; a reload sees
+/// a changed table.
+#[test]
+fn a_lens_table_becomes_the_zoom_camera_and_a_bad_node_is_located() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("calib.toml"), format!("{CALIBRATION}{LENS}")).unwrap();
+    let path = dir.path().join("podd.toml");
+    std::fs::write(&path, format!("calibration = \"calib.toml\"\n{}", example())).unwrap();
+    let c = config::load(&path).expect("valid with a lens table");
+    let table = c.lens.as_ref().expect("the calibration's lens table");
+    assert_eq!(table.nodes.len(), 3);
+    assert_eq!(table.nodes[1].focal_length_px, 13000.0);
+    let p = podd::service::pipeline_config::from_config(&c).unwrap();
+    let zoom = p.zoom.as_ref().expect("a zoom camera");
+    let (cam, _) = zoom.lens.interior_at(8192.0).unwrap();
+    assert!((cam.focal_length_px - 13000.0).abs() < 1e-9);
+    assert_eq!(cam.width_px, c.camera.image_width_px);
+    // The effective configuration keeps it.
+    let back = config::parse(&c.to_effective_toml().unwrap(), "/nonexistent/x.toml").unwrap();
+    assert_eq!(back.lens, c.lens);
+    // Without a table: no zoom camera.
+    let plain = config::parse(&example(), "podd.toml").unwrap();
+    assert!(podd::service::pipeline_config::from_config(&plain).unwrap().zoom.is_none());
+
+    // Written in podd.toml itself, node 2 below node 1: the error names lens.node.2 and the
+    // line of its `[[lens.node]]` header.
+    let text = format!("{}{}", example(), LENS.replace("position = 16384", "position = 4096"));
+    let header_line = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| l.trim() == "[[lens.node]]")
+        .nth(2)
+        .map(|(i, _)| i + 1)
+        .unwrap();
+    match config::parse(&text, "podd.toml") {
+        Err(ConfigError::Invalid { key, line, message, .. }) => {
+            assert_eq!(key, "lens.node.2");
+            assert_eq!(line, header_line, "{message}");
+            assert!(message.contains("node 2") && message.contains("increase"), "{message}");
+        }
+        other => panic!("expected an error, got {other:?}"),
+    }
+    // A changed table is an engine change on reload.
+    let inline = config::parse(&format!("{}{LENS}", example()), "podd.toml").unwrap();
+    let mut changed = inline.clone();
+    changed.lens.as_mut().unwrap().nodes[1].focal_length_px = 13100.0;
+    assert!(config::diff(&inline, &changed).engine);
+}

@@ -276,6 +276,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
     Ok(PipelineConfig {
         engine,
         camera,
+        zoom: None,
         can,
         pos_line: protocols::line::LineTiming::new(
             s.pos.baud,

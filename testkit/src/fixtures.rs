@@ -82,5 +82,6 @@ pub fn eo_fixture(frame: u64, mid_gps_ns: i64) -> ExposureEo {
         gimbal_rad: [0.75, -0.5],
         flags: good_flags(),
         mark_check: None,
+        interior: None,
     }
 }

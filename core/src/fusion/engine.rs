@@ -634,6 +634,7 @@ impl Engine {
                     gimbal_rad: [az, el],
                     flags,
                     mark_check,
+                    interior: None,
                 }
             }
             None => ExposureEo {
@@ -655,6 +656,7 @@ impl Engine {
                 gimbal_rad: [az, el],
                 flags,
                 mark_check,
+                interior: None,
             },
         }
     }

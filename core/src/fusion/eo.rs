@@ -1,6 +1,7 @@
 //! What the fusion engine produces: [`ExposureEo`], one exposure's exterior orientation, and
 //! its quality flags.
 
+use georef::camera::{BrownConrady, CameraModel, InteriorSigmas};
 use georef::chain::CameraPose;
 use nalgebra::{SMatrix, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -83,6 +84,67 @@ pub struct ExposureEo {
     pub flags: EoFlags,
     /// MARKxPVA cross-check, when the POS reported one for this strobe.
     pub mark_check: Option<MarkCheck>,
+    /// The interior orientation at this exposure's zoom, for a zoom camera
+    /// ([`super::zoom`]); `None`: the configured fixed camera.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interior: Option<InteriorUsed>,
+}
+
+/// The interior orientation an EO was given: the zoom position at mid-exposure and the
+/// lens table's interior orientation there, with its σ (node σ, interpolation error and the
+/// position's σ through the lens's slope: `georef::zoom`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct InteriorUsed {
+    /// Zoom position at mid-exposure, counts (fractional while the lens moves).
+    pub zoom_position: f64,
+    /// Its 1σ, counts.
+    pub zoom_position_sigma: f64,
+    /// How it was obtained from the zoom samples.
+    pub zoom_quality: SampleQuality,
+    /// Focal length, px.
+    pub focal_length_px: f64,
+    /// Principal point `(cx, cy)`, px (centre of the top-left pixel at 0, 0).
+    pub principal_point_px: [f64; 2],
+    /// Lens distortion.
+    pub distortion: BrownConrady,
+    /// 1σ of the parameters above.
+    pub sigma: InteriorSigmas,
+}
+
+impl InteriorUsed {
+    /// From the lens model's answer at `zoom_position`.
+    pub fn new(
+        zoom_position: f64,
+        zoom_position_sigma: f64,
+        zoom_quality: SampleQuality,
+        camera: &CameraModel,
+        sigma: InteriorSigmas,
+    ) -> Self {
+        Self {
+            zoom_position,
+            zoom_position_sigma,
+            zoom_quality,
+            focal_length_px: camera.focal_length_px,
+            principal_point_px: [camera.cx_px, camera.cy_px],
+            distortion: camera.distortion,
+            sigma,
+        }
+    }
+
+    /// The camera model: `base`'s image size with this interior orientation and σ (`base`
+    /// itself if the values cannot make a model, which a lens table's answer never gives).
+    pub fn camera(&self, base: &CameraModel) -> CameraModel {
+        CameraModel::new(
+            self.focal_length_px,
+            self.principal_point_px[0],
+            self.principal_point_px[1],
+            base.width_px,
+            base.height_px,
+            self.distortion,
+        )
+        .and_then(|c| c.with_interior_sigma(self.sigma))
+        .unwrap_or(*base)
+    }
 }
 
 impl ExposureEo {
@@ -93,6 +155,12 @@ impl ExposureEo {
             position_ecef_m: Vector3::from(self.camera_ecef_m),
             ecef_from_cam: UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, x, y, z)),
         }
+    }
+
+    /// The camera model of this exposure: its zoom's interior orientation when it has one,
+    /// else `fixed`.
+    pub fn camera_model(&self, fixed: &CameraModel) -> CameraModel {
+        self.interior.map_or(*fixed, |i| i.camera(fixed))
     }
 
     /// The 6×6 pose covariance as a matrix.

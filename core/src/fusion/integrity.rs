@@ -53,11 +53,17 @@ impl Reasons {
     /// The mounting or lens is a nominal design with no stated tolerance
     /// (`[engine] uncalibrated`): the EO's error cannot be bounded until it is calibrated.
     pub const UNCALIBRATED: Reasons = Reasons(1 << 9);
+    /// The zoom position at the exposure was extrapolated beyond the limit, bracketed across
+    /// a gap too long to bound, or missing (a zoom camera: `fusion::zoom`).
+    pub const ZOOM_STALE: Reasons = Reasons(1 << 10);
+    /// The zoom position at the exposure lies outside the lens table's calibrated nodes (the
+    /// nearest node's interior orientation was carried, never an extrapolation).
+    pub const ZOOM_RANGE: Reasons = Reasons(1 << 11);
 
     /// Every single cause with its name, in a fixed order.
     pub const ALL: &'static [(Reasons, &'static str)] = &Self::NAMES;
 
-    const NAMES: [(Reasons, &'static str); 10] = [
+    const NAMES: [(Reasons, &'static str); 12] = [
         (Self::POS_STALE, "pos_stale"),
         (Self::POS_STATUS, "pos_status"),
         (Self::AZIMUTH_STALE, "azimuth_stale"),
@@ -68,6 +74,8 @@ impl Reasons {
         (Self::TRIGGER_RESTART, "trigger_restart"),
         (Self::ENCODER_IMPLAUSIBLE, "encoder_implausible"),
         (Self::UNCALIBRATED, "uncalibrated"),
+        (Self::ZOOM_STALE, "zoom_stale"),
+        (Self::ZOOM_RANGE, "zoom_range"),
     ];
 
     /// Whether the set is empty.

@@ -9,6 +9,7 @@
 //! * [`exposure`] — pulses → numbered exposures on GPS time; the trigger board clock.
 //! * [`integrity`] — why an EO is degraded, and the online checks across inputs.
 //! * [`sample_log`] — the GPS time each input sample was given (for alignment figures).
+//! * [`zoom`] — a zoom camera's position at each exposure and the interior orientation there.
 
 pub mod config;
 pub mod engine;
@@ -19,3 +20,4 @@ pub mod integrity;
 pub mod interpolation;
 pub mod sample_log;
 pub mod series;
+pub mod zoom;

@@ -7,3 +7,4 @@ pub mod can;
 pub mod decoded;
 pub mod novatel;
 pub mod pos;
+pub mod visca;

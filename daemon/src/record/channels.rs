@@ -14,6 +14,8 @@
 //! |---|---|---|---|
 //! | `/pos/raw` | `podd.serial_chunk.v1` | none | `i64` LE first-byte host time estimate, then the bytes as read; stamped with the host time the read returned |
 //! | `/gnss/raw` | `podd.serial_chunk.v1` | none | same, for the GNSS NMEA port |
+//! | `/camera/raw` | `podd.serial_chunk.v1` | none | same, for the zoom camera's VISCA replies (the bytes read) |
+//! | `/camera/tx` | `podd.serial_chunk.v1` | none | podd's VISCA inquiries to the zoom camera, as written; the `i64` and the stamp are both the host time the write was issued |
 //! | `/can/raw` | `podd.can_frame.v1` | none | Linux `struct can_frame`, 16 bytes: `u32` LE `can_id` (with `CAN_EFF_FLAG` 0x80000000, `CAN_RTR_FLAG` 0x40000000, `CAN_ERR_FLAG` 0x20000000), `u8 len`, 3 pad bytes, 8 data bytes; stamped with the receive (wire) time |
 //! | `/pps` | `json` | `podd.PpsEdge` | `{"edge_host_ns": …}`; stamped with the edge |
 //! | `/strobe` | `json` | `podd.StrobeEdge` | a camera strobe edge on a host input: `{"edge_host_ns": …}`; stamped with the edge |
@@ -37,6 +39,10 @@ use protocols::can::{CAN_ERR_FLAG, CanFrame};
 pub const POS_RAW: &str = "/pos/raw";
 /// GNSS NMEA serial bytes.
 pub const GNSS_RAW: &str = "/gnss/raw";
+/// Zoom camera VISCA bytes read.
+pub const CAMERA_RAW: &str = "/camera/raw";
+/// Zoom camera VISCA bytes podd wrote.
+pub const CAMERA_TX: &str = "/camera/tx";
 /// CAN frames.
 pub const CAN_RAW: &str = "/can/raw";
 /// PPS edges.
@@ -199,7 +205,7 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
         ),
         EO => (
             "podd.ExposureEo",
-            r#"{"type":"object","properties":{"exposure":{"type":"object","properties":{"frame":{"type":"integer"},"mid_gps_ns":{"type":"integer"},"sigma_ns":{"type":"number"},"state":{"type":"string"},"exposure_ns":{"type":"integer"}}},"camera_ecef_m":{"type":"array","items":{"type":"number"}},"ecef_from_cam_wxyz":{"type":"array","items":{"type":"number"}},"covariance":{"type":"array"},"pos":{"type":"object"},"gimbal_rad":{"type":"array","items":{"type":"number"}},"flags":{"type":"object"},"mark_check":{}}}"#,
+            r#"{"type":"object","properties":{"exposure":{"type":"object","properties":{"frame":{"type":"integer"},"mid_gps_ns":{"type":"integer"},"sigma_ns":{"type":"number"},"state":{"type":"string"},"exposure_ns":{"type":"integer"}}},"camera_ecef_m":{"type":"array","items":{"type":"number"}},"ecef_from_cam_wxyz":{"type":"array","items":{"type":"number"}},"covariance":{"type":"array"},"pos":{"type":"object"},"gimbal_rad":{"type":"array","items":{"type":"number"}},"flags":{"type":"object"},"mark_check":{},"interior":{"type":"object","description":"a zoom camera's interior orientation at this exposure: zoom_position, zoom_position_sigma, zoom_quality, focal_length_px, principal_point_px, distortion, sigma"}}}"#,
         ),
         EO_POSE => (
             "foxglove.PoseInFrame",

@@ -206,6 +206,18 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
                     .1
                     .to_vec(),
             ),
+            ch::CAMERA_RAW => EventKind::CameraBytes(
+                ch::decode_serial_chunk(ch::CAMERA_RAW, &m.data)
+                    .map_err(|source| ReplayError::Payload { index, source })?
+                    .1
+                    .to_vec(),
+            ),
+            ch::CAMERA_TX => EventKind::CameraWrite(
+                ch::decode_serial_chunk(ch::CAMERA_TX, &m.data)
+                    .map_err(|source| ReplayError::Payload { index, source })?
+                    .1
+                    .to_vec(),
+            ),
             ch::CAN_RAW => EventKind::Can(
                 ch::decode_can_frame(&m.data)
                     .map_err(|source| ReplayError::Payload { index, source })?,

@@ -286,9 +286,11 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 15] = [
+const TOPICS: [&str; 17] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
+    ch::CAMERA_RAW,
+    ch::CAMERA_TX,
     ch::CAN_RAW,
     ch::PPS,
     ch::STROBE,
@@ -551,7 +553,9 @@ impl Recorder {
         let mut channel_ids = [0u16; TOPICS.len()];
         for (i, topic) in TOPICS.iter().enumerate() {
             let (schema_id, encoding) = match *topic {
-                ch::POS_RAW | ch::GNSS_RAW => (0, ch::SERIAL_CHUNK_ENCODING),
+                ch::POS_RAW | ch::GNSS_RAW | ch::CAMERA_RAW | ch::CAMERA_TX => {
+                    (0, ch::SERIAL_CHUNK_ENCODING)
+                }
                 ch::CAN_RAW => (0, ch::CAN_FRAME_ENCODING),
                 ch::KLV => (0, ch::KLV_ENCODING),
                 t => {
@@ -739,6 +743,14 @@ impl Recorder {
             EventKind::GnssBytes(b) => {
                 ch::encode_serial_chunk(first_byte_host_ns, b, &mut buf);
                 self.write_raw(ch::GNSS_RAW, ev.host_ns, &buf)
+            }
+            EventKind::CameraBytes(b) => {
+                ch::encode_serial_chunk(first_byte_host_ns, b, &mut buf);
+                self.write_raw(ch::CAMERA_RAW, ev.host_ns, &buf)
+            }
+            EventKind::CameraWrite(b) => {
+                ch::encode_serial_chunk(ev.host_ns, b, &mut buf);
+                self.write_raw(ch::CAMERA_TX, ev.host_ns, &buf)
             }
             EventKind::Can(f) => self.write_raw(ch::CAN_RAW, ev.host_ns, &ch::encode_can_frame(f)),
             EventKind::Pps => {

@@ -65,6 +65,12 @@ pub struct Config {
     /// `engine.boresight_sigma_deg` (see [`apply_calibration_file`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<PathBuf>,
+    /// A zoom lens's calibrated interior orientation (`[[lens.node]]`, written here or taken
+    /// from the calibration file's `[lens]`): the interior orientation at each calibrated zoom
+    /// position, interpolated between them (`georef::zoom`). Absent: `[camera]` holds at every
+    /// zoom.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lens: Option<calib::output::LensTable>,
 }
 
 pub use podd_core::locate::TargetConfig;
@@ -641,6 +647,19 @@ impl Config {
         }
         CameraModel::from_config(&self.camera)
             .map_err(|e| ("camera".to_string(), e.to_string()))?;
+        if let Some(lens) = &self.lens
+            && let Err(e) = lens.zoom_lens(self.camera.image_width_px, self.camera.image_height_px)
+        {
+            let key = match &e {
+                georef::zoom::ZoomLensError::Unsorted { index, .. }
+                | georef::zoom::ZoomLensError::NotMonotone { index, .. }
+                | georef::zoom::ZoomLensError::Invalid { index, .. } => {
+                    format!("lens.node.{index}")
+                }
+                _ => "lens.node".to_string(),
+            };
+            return Err((key, e.to_string()));
+        }
         georef::chain::KinematicChain::from_config(&self.geometry)
             .map_err(|e| ("geometry".to_string(), e.to_string()))?;
         let range = |prefix: &str, r: Result<(), podd_core::clock::RangeError>| {
@@ -1014,6 +1033,9 @@ pub fn apply_calibration_file(
     config.engine.lever_arm_sigma_m = cal.sigma.lever_arm_m;
     config.engine.zero_offset_sigma_deg = cal.sigma.zero_offset_deg;
     config.engine.mounting_correlation = cal.sigma.mounting_correlation;
+    if cal.lens.is_some() {
+        config.lens = cal.lens;
+    }
     Ok(())
 }
 
@@ -1121,11 +1143,24 @@ fn key_at(table: &DeTable<'_>, span: &Range<usize>) -> Vec<String> {
 fn span_of(table: &DeTable<'_>, key: &str) -> Option<Range<usize>> {
     let mut current = table;
     let mut best = None;
-    for part in key.split('.') {
+    let mut parts = key.split('.');
+    while let Some(part) = parts.next() {
         let Some((_, v)) = current.iter().find(|(k, _)| k.get_ref() == part) else { break };
         best = Some(v.span());
         match v.get_ref() {
             DeValue::Table(t) => current = t,
+            // `key.N`: the N-th table of an array of tables (`[[lens.node]]`).
+            DeValue::Array(a) => {
+                let Some(index) = parts.next().and_then(|i| i.parse::<usize>().ok()) else {
+                    break;
+                };
+                let Some(item) = a.get(index) else { break };
+                best = Some(item.span());
+                match item.get_ref() {
+                    DeValue::Table(t) => current = t,
+                    _ => break,
+                }
+            }
             _ => break,
         }
     }
@@ -1205,6 +1240,7 @@ pub fn diff(old: &Config, new: &Config) -> ConfigDiff {
         engine: old.geometry != new.geometry
             || old.target != new.target
             || old.camera != new.camera
+            || old.lens != new.lens
             || old.clock != new.clock
             || old.engine != new.engine,
         outputs: old.outputs != new.outputs,

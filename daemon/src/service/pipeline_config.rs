@@ -1,16 +1,21 @@
 //! The fusion configuration ([`PipelineConfig`]) a service configuration file describes.
 
 use georef::camera::{CameraError, CameraModel};
-use podd_core::pipeline::PipelineConfig;
+use podd_core::pipeline::{PipelineConfig, ZoomConfig};
 
 use crate::service::config::Config;
 
 /// The pipeline configuration of a `podd.toml`: engine (geometry, clock, options), camera, CAN
-/// profile, POS line (baud and framing), and the target σ's of `[target]`.
+/// profile, POS line (baud and framing), and the target σ's of `[target]`. A lens table
+/// (`[[lens.node]]`, from the file or its calibration) makes the pod a zoom camera
+/// ([`PipelineConfig::zoom`]) on the default VISCA link; without a camera device to read the
+/// zoom back, its EOs are then `zoom_stale` (the zoom is unknown), never silently at one focal
+/// length.
 pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
     Ok(PipelineConfig {
         engine: c.engine_config(),
         camera: CameraModel::from_config(&c.camera)?,
+        zoom: zoom_config(c)?,
         can: c.devices.can.as_ref().map(|d| d.profile).unwrap_or_default(),
         pos_line: protocols::line::LineTiming::new(
             c.devices.pos.baud,
@@ -26,6 +31,16 @@ pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
             },
         ),
     })
+}
+
+/// The zoom camera of a configuration's lens table (validated by `Config::validate`, which
+/// names the bad node; a table that fails here anyway is reported as the `lens.node` key).
+fn zoom_config(c: &Config) -> Result<Option<ZoomConfig>, CameraError> {
+    let Some(table) = &c.lens else { return Ok(None) };
+    let lens = table
+        .zoom_lens(c.camera.image_width_px, c.camera.image_height_px)
+        .map_err(|_| CameraError::Invalid { field: "lens.node", value: f64::NAN })?;
+    Ok(Some(ZoomConfig { lens, link: Default::default(), options: Default::default() }))
 }
 
 #[cfg(test)]

@@ -1,0 +1,309 @@
+//! The VISCA camera block: podd's zoom position inquiries and the camera's replies → zoom
+//! samples on the host clock ([`crate::fusion::zoom::ZoomSample`]).
+//!
+//! # What podd can know of the sample instant
+//!
+//! podd writes `CAM_ZoomPosInq` (`8x 09 04 47 FF`) at host time `w` (the write's event time)
+//! and reads the answer `y0 50 0p 0q 0r 0s FF` in a read that returns at host time `r` (the
+//! read's event time: the host time of its last byte, as for the POS). The camera samples its
+//! lens at some instant between the inquiry's arrival and the answer's departure:
+//!
+//! * the inquiry's last byte cannot reach the camera before `w + d(inquiry)`, `d(n)` the line
+//!   time of `n` bytes at the link's baud and framing (the UART starts sending no earlier than
+//!   the write);
+//! * the answer's first byte cannot have left the camera after `r − d(answer)` (its bytes
+//!   take their line time and the read returns no earlier than the last one arrived).
+//!
+//! So the sample instant lies in `[w + d(inquiry), r − d(answer)]`. A camera whose processing
+//! time is known (`reply_latency_ns`, the bench-measured or documented minimum from request
+//! to reply, and `reply_jitter_ns`, the width of its spread) narrows it to
+//! `[w + d(inquiry) + latency, w + d(inquiry) + latency + jitter]` intersected with the read
+//! bound: the same treatment as the POS's serial latency (a known minimum, a spread). The
+//! sample is stamped at the window's middle with `σ = width/√12` (uniform over the window).
+//! A window whose lower end is past its upper end (a latency configured longer than the
+//! camera's) is counted in [`ViscaStats::inconsistent_windows`] and collapsed to the read
+//! bound, which the physics guarantees.
+//!
+//! # Pairing answers with inquiries
+//!
+//! An inquiry answer (`z0 50 <data> FF`) does not say which inquiry it answers: answers come
+//! back in the order of the inquiries, so each one is paired with the oldest inquiry still
+//! waiting (and an error reply to socket 0 consumes one too). An inquiry that waited longer
+//! than `inquiry_timeout_ns` is dropped as lost ([`ViscaStats::inquiries_lost`]), so a lost
+//! reply cannot shift the pairing for ever. ACK and completion replies (commands) pair with
+//! nothing. Only zoom position answers make samples; focus answers are decoded and counted
+//! but not used (the lens table is indexed by zoom only, `georef::zoom`).
+
+use std::collections::VecDeque;
+
+use protocols::line::LineTiming;
+use protocols::visca::{
+    Answer, Event, Framer, FramerStats, Inquiry, Message, ReplyBody, RequestBody,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::fusion::zoom::ZoomSample;
+
+/// The camera link: line timing and what is known of the camera's processing time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViscaLink {
+    /// Line speed, baud (VISCA: 9600 or 38400).
+    pub baud: u32,
+    /// The camera's minimum time from a request's last byte to its reply's first byte, ns
+    /// (0: unknown).
+    #[serde(default)]
+    pub reply_latency_ns: i64,
+    /// The width of the camera's processing-time spread above the minimum, ns (None:
+    /// unknown, only the read bound holds).
+    #[serde(default)]
+    pub reply_jitter_ns: Option<i64>,
+    /// An inquiry unanswered this long is taken as lost, ns.
+    #[serde(default = "d_inquiry_timeout")]
+    pub inquiry_timeout_ns: i64,
+}
+
+fn d_inquiry_timeout() -> i64 {
+    1_000_000_000
+}
+
+impl Default for ViscaLink {
+    fn default() -> Self {
+        Self {
+            baud: 9600,
+            reply_latency_ns: 0,
+            reply_jitter_ns: None,
+            inquiry_timeout_ns: d_inquiry_timeout(),
+        }
+    }
+}
+
+impl ViscaLink {
+    /// The line timing (VISCA is 8N1).
+    pub fn line(&self) -> LineTiming {
+        LineTiming::new(self.baud, protocols::line::Framing::EIGHT_N_ONE)
+    }
+}
+
+/// Counters of a [`ViscaStream`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct ViscaStats {
+    /// Inquiries podd wrote (any kind).
+    pub inquiries: u64,
+    /// Zoom position answers turned into samples.
+    pub zoom_samples: u64,
+    /// Focus position answers (decoded, not used).
+    pub focus_answers: u64,
+    /// Answers with no inquiry waiting for them.
+    pub unpaired_answers: u64,
+    /// Answers that did not parse as the answer of their inquiry.
+    pub bad_answers: u64,
+    /// Inquiries dropped unanswered after `inquiry_timeout_ns`.
+    pub inquiries_lost: u64,
+    /// Error replies.
+    pub errors: u64,
+    /// Sample windows whose configured latency put the lower bound past the read bound.
+    pub inconsistent_windows: u64,
+    /// The camera-side framer's counters.
+    pub rx: FramerStats,
+    /// The host-side framer's counters.
+    pub tx: FramerStats,
+}
+
+/// An inquiry on its way: what it asks and the earliest host time its last byte reached the
+/// camera.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    inquiry: Inquiry,
+    arrived_ns: i64,
+}
+
+/// The VISCA conversation → zoom samples, sans IO.
+#[derive(Debug, Clone)]
+pub struct ViscaStream {
+    link: ViscaLink,
+    line: LineTiming,
+    tx: Framer,
+    rx: Framer,
+    pending: VecDeque<Pending>,
+    stats: ViscaStats,
+}
+
+impl ViscaStream {
+    /// A stream for this link.
+    pub fn new(link: ViscaLink) -> Self {
+        Self {
+            line: link.line(),
+            link,
+            tx: Framer::new(),
+            rx: Framer::new(),
+            pending: VecDeque::new(),
+            stats: ViscaStats::default(),
+        }
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> ViscaStats {
+        ViscaStats { rx: self.rx.stats(), tx: self.tx.stats(), ..self.stats }
+    }
+
+    /// Bytes podd wrote to the camera; `host_ns` is when the write was issued.
+    pub fn on_written(&mut self, host_ns: i64, bytes: &[u8]) {
+        self.tx.feed(bytes);
+        while let Some(ev) = self.tx.poll() {
+            if let Event::Packet { raw, message: Message::Request(req) } = ev
+                && let RequestBody::Inquiry(inquiry) = req.body
+            {
+                self.stats.inquiries += 1;
+                let arrived_ns = host_ns.saturating_add(self.line.duration_ns(raw.len()));
+                self.pending.push_back(Pending { inquiry, arrived_ns });
+            }
+        }
+    }
+
+    /// Bytes read from the camera; `host_ns` is when the read returned (its last byte).
+    /// Zoom samples are appended to `out`.
+    pub fn on_read(&mut self, host_ns: i64, bytes: &[u8], out: &mut Vec<ZoomSample>) {
+        self.rx.feed(bytes);
+        while let Some(ev) = self.rx.poll() {
+            let Event::Packet { raw, message: Message::Reply(reply) } = ev else { continue };
+            let len = raw.len();
+            match reply.body {
+                ReplyBody::Answer(_) => {}
+                ReplyBody::Error { socket, .. } => {
+                    self.stats.errors += 1;
+                    if socket.get() == 0 {
+                        self.take_pending(host_ns);
+                    }
+                    continue;
+                }
+                _ => continue,
+            }
+            let Some(p) = self.take_pending(host_ns) else {
+                self.stats.unpaired_answers += 1;
+                continue;
+            };
+            match reply.answer(p.inquiry) {
+                Ok(Answer::ZoomPosition(position)) => {
+                    let (lo, hi) = self.window(p.arrived_ns, host_ns, len);
+                    self.stats.zoom_samples += 1;
+                    out.push(ZoomSample { earliest_host_ns: lo, latest_host_ns: hi, position });
+                }
+                Ok(Answer::FocusPosition(_)) => self.stats.focus_answers += 1,
+                Ok(_) => {}
+                Err(_) => self.stats.bad_answers += 1,
+            }
+        }
+    }
+
+    /// The oldest inquiry still waiting at `now_ns`, dropping those older than the timeout.
+    fn take_pending(&mut self, now_ns: i64) -> Option<Pending> {
+        while let Some(p) = self.pending.pop_front() {
+            if now_ns.saturating_sub(p.arrived_ns) <= self.link.inquiry_timeout_ns {
+                return Some(p);
+            }
+            self.stats.inquiries_lost += 1;
+        }
+        None
+    }
+
+    /// The host-time window of the lens sample (module docs).
+    fn window(&mut self, arrived_ns: i64, read_ns: i64, reply_len: usize) -> (i64, i64) {
+        let read_bound = read_ns - self.line.duration_ns(reply_len);
+        let lo = arrived_ns.saturating_add(self.link.reply_latency_ns.max(0));
+        let hi = match self.link.reply_jitter_ns {
+            Some(j) => read_bound.min(lo.saturating_add(j.max(0))),
+            None => read_bound,
+        };
+        if lo > hi {
+            self.stats.inconsistent_windows += 1;
+            let lo = arrived_ns.min(read_bound);
+            return (lo, read_bound);
+        }
+        (lo, hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocols::visca::{Address, Reply, Request};
+
+    fn inquiry(q: Inquiry) -> Vec<u8> {
+        Request::inquiry(Address::new(1).unwrap(), q).encode().as_bytes().to_vec()
+    }
+
+    fn answer(a: Answer) -> Vec<u8> {
+        Reply::with_answer(Address::new(1).unwrap(), &a).unwrap().encode().as_bytes().to_vec()
+    }
+
+    #[test]
+    fn the_window_is_bounded_by_the_write_the_read_and_the_line() {
+        // 9600 baud 8N1: 1.0417 ms a byte; the inquiry is 5 bytes (5.208 ms), the zoom
+        // answer 7 bytes (7.292 ms).
+        let mut s = ViscaStream::new(ViscaLink::default());
+        let mut out = Vec::new();
+        s.on_written(1_000_000_000, &inquiry(Inquiry::ZoomPosition));
+        s.on_read(1_030_000_000, &answer(Answer::ZoomPosition(0x1234)), &mut out);
+        assert_eq!(out.len(), 1);
+        let z = out[0];
+        assert_eq!(z.position, 0x1234);
+        assert_eq!(z.earliest_host_ns, 1_000_000_000 + 5_208_333);
+        assert_eq!(z.latest_host_ns, 1_030_000_000 - 7_291_667);
+        // A known 8 ms processing time with 2 ms of spread narrows it.
+        let link = ViscaLink {
+            reply_latency_ns: 8_000_000,
+            reply_jitter_ns: Some(2_000_000),
+            ..Default::default()
+        };
+        let mut s = ViscaStream::new(link);
+        s.on_written(1_000_000_000, &inquiry(Inquiry::ZoomPosition));
+        s.on_read(1_030_000_000, &answer(Answer::ZoomPosition(7)), &mut out);
+        assert_eq!(out[1].earliest_host_ns, 1_013_208_333);
+        assert_eq!(out[1].latest_host_ns, 1_015_208_333);
+        assert_eq!(s.stats().zoom_samples, 1);
+        // A latency longer than the read allows: the read bound holds, counted.
+        let link = ViscaLink { reply_latency_ns: 50_000_000, ..Default::default() };
+        let mut s = ViscaStream::new(link);
+        s.on_written(1_000_000_000, &inquiry(Inquiry::ZoomPosition));
+        s.on_read(1_030_000_000, &answer(Answer::ZoomPosition(7)), &mut out);
+        assert_eq!(s.stats().inconsistent_windows, 1);
+        assert_eq!(out[2].latest_host_ns, 1_030_000_000 - 7_291_667);
+        assert!(out[2].earliest_host_ns <= out[2].latest_host_ns);
+    }
+
+    #[test]
+    fn answers_pair_with_inquiries_in_order_and_lost_ones_time_out() {
+        let mut s = ViscaStream::new(ViscaLink::default());
+        let mut out = Vec::new();
+        // Zoom then focus inquiries in one write, answered in one read split mid-packet.
+        let mut w = inquiry(Inquiry::ZoomPosition);
+        w.extend(inquiry(Inquiry::FocusPosition));
+        s.on_written(0, &w);
+        let mut r = answer(Answer::ZoomPosition(0x4000));
+        r.extend(answer(Answer::FocusPosition(0x1000)));
+        let (a, b) = r.split_at(9);
+        s.on_read(40_000_000, a, &mut out);
+        s.on_read(41_000_000, b, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].position, 0x4000);
+        assert_eq!(s.stats().focus_answers, 1);
+        // An inquiry whose answer never comes: after the timeout the next answer pairs with
+        // the next inquiry, not the lost one.
+        s.on_written(100_000_000, &inquiry(Inquiry::FocusPosition));
+        s.on_written(2_000_000_000, &inquiry(Inquiry::ZoomPosition));
+        s.on_read(2_040_000_000, &answer(Answer::ZoomPosition(0x0800)), &mut out);
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[1].position, 0x0800);
+        assert_eq!(s.stats().inquiries_lost, 1);
+        // Answers nobody asked for (one whole, one inside line noise), and a reply to a zoom
+        // inquiry that is not a zoom position: no sample, no panic.
+        s.on_read(3_000_000_000, &answer(Answer::ZoomPosition(1)), &mut out);
+        s.on_read(3_100_000_000, &[0x00, 0xFF, 0x90, 0x50, 0x0F, 0xFF, 0x13], &mut out);
+        assert_eq!(out.len(), 2);
+        assert_eq!(s.stats().unpaired_answers, 2);
+        s.on_written(4_000_000_000, &inquiry(Inquiry::ZoomPosition));
+        s.on_read(4_040_000_000, &[0x90, 0x50, 0x02, 0xFF], &mut out);
+        assert_eq!((out.len(), s.stats().bad_answers), (2, 1));
+    }
+}

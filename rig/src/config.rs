@@ -276,7 +276,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
     Ok(PipelineConfig {
         engine,
         camera,
-        zoom: None,
+        zoom: zoom_config(s),
         can,
         pos_line: protocols::line::LineTiming::new(
             s.pos.baud,
@@ -295,6 +295,56 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
                     .fold(f64::INFINITY, f64::min);
             tau_s.is_finite().then(|| (tau_s * 1e9).round() as i64)
         },
+    })
+}
+
+/// Zoom encoder spacing of the lens table the rig gives podd for a zoom camera, counts.
+///
+/// The table is sampled from podsim's true lens (a calibrated pod), a node every 8 counts
+/// (2049 nodes over 0x0000–0x4000). The interpolation error then scales from the 9-node
+/// figures of `georef::zoom` (h = 2048 counts): h² mid-range, h^1.8 on the first interval, so
+/// ≤ 4.9e-3·(8/2048)^1.8 ≈ 2.3e-7 of f at the wide end and ≈ 5e-10 from mid-range on — at the
+/// 17 mm end 960 px off-axis that is 2e-4 px, 0.2 mm on the ground at 3 km: far below the
+/// millimetre of the perfect-sensor proof and the pixel noise of the paper's errors. Zoom steps
+/// to positions on the 8-count grid are exact.
+pub const LENS_NODE_SPACING: u16 = 8;
+
+/// The zoom camera of a scenario with `[camera.zoom]`: a lens table sampled from podsim's true
+/// lens every [`LENS_NODE_SPACING`] counts (node σ 0: the truth), and the VISCA link with the
+/// camera's documented processing time (`reply_latency_us`, `reply_jitter_us`).
+pub fn zoom_config(s: &Scenario) -> Option<podd_core::pipeline::ZoomConfig> {
+    let c = &s.camera;
+    let z = c.zoom.as_ref()?;
+    let pitch_mm = c.pixel_pitch_um * 1e-3;
+    let nodes = (0..=podsim::zoom::TELE_POSITION)
+        .step_by(usize::from(LENS_NODE_SPACING))
+        .map(|position| {
+            let l = z.lens_at(f64::from(position));
+            georef::zoom::LensNode {
+                position,
+                focal_length_px: l.f_mm / pitch_mm,
+                // podsim's principal point is image centre + offset + wander in corner-origin
+                // pixels; podd's offset is from its own centre ((w − 1)/2, pixel-centre origin):
+                // the same offset.
+                principal_point_offset_px: [
+                    c.principal_offset_px[0] + l.principal_wander_px[0],
+                    c.principal_offset_px[1] + l.principal_wander_px[1],
+                ],
+                distortion: BrownConrady { k1: l.k1, k2: l.k2, k3: c.k3, p1: c.p1, p2: c.p2 },
+                sigma: InteriorSigmas::default(),
+            }
+        })
+        .collect();
+    let lens = georef::zoom::ZoomLens::new(c.width_px, c.height_px, nodes).ok()?;
+    Some(podd_core::pipeline::ZoomConfig {
+        lens,
+        link: podd_core::ingest::visca::ViscaLink {
+            baud: z.baud,
+            reply_latency_ns: (z.reply_latency_us * 1e3).round() as i64,
+            reply_jitter_ns: Some((z.reply_jitter_us * 1e3).round() as i64),
+            ..Default::default()
+        },
+        options: Default::default(),
     })
 }
 

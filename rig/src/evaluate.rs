@@ -15,6 +15,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use georef::attitude::ecef_from_ned;
+use georef::camera::CameraModel;
 use georef::interpolate::wrap_pi;
 use georef::intersect::{
     Ellipsoid, RayObservation, ecef_to_geodetic, intersect_rays_with_covariance,
@@ -31,7 +32,8 @@ use podd_core::pipeline::PipelineConfig;
 /// A camera ray: origin (ECEF) and direction.
 /// A located observation's ray (origin, direction) and what its covariance needs: the EO and
 /// the pixel.
-type Ray<'a> = (Vector3<f64>, Unit<Vector3<f64>>, &'a ExposureEo, f64, f64);
+/// The last: the EO's interior orientation (a zoom camera's at its zoom).
+type Ray<'a> = (Vector3<f64>, Unit<Vector3<f64>>, &'a ExposureEo, f64, f64, CameraModel);
 
 /// Truth of one exposure.
 #[derive(Debug, Clone, Copy)]
@@ -260,9 +262,11 @@ pub fn evaluate_observations(
         };
         let pose = eo.camera_pose();
         let cov = eo.covariance_matrix();
+        // A zoom camera's EO carries the interior orientation at its zoom.
+        let camera = eo.camera_model(&cfg.camera);
         let located = locate_with_covariance(
             &ell,
-            &cfg.camera,
+            &camera,
             &pose,
             &cov,
             u,
@@ -316,9 +320,9 @@ pub fn evaluate_observations(
             dy_m: d.y,
             cov_m2: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
         });
-        if let Ok(ray) = cfg.camera.pixel_to_ray_cam(u, v) {
+        if let Ok(ray) = camera.pixel_to_ray_cam(u, v) {
             let dir = Unit::new_normalize(pose.ecef_from_cam * ray.into_inner());
-            seen_points.entry(id).or_default().push((pose.position_ecef_m, dir, eo, u, v));
+            seen_points.entry(id).or_default().push((pose.position_ecef_m, dir, eo, u, v, camera));
         }
     }
 
@@ -332,7 +336,7 @@ pub fn evaluate_observations(
         let obs: Vec<RayObservation<'_>> = rays
             .iter()
             .map(|r: &Ray<'_>| RayObservation {
-                camera: &cfg.camera,
+                camera: &r.5,
                 pose: r.2.camera_pose(),
                 pose_covariance: r.2.covariance_matrix(),
                 u_px: r.3,

@@ -297,6 +297,26 @@ pub fn load_emit_folder(dir: &Path) -> Result<Vec<Event>, ReplayError> {
             }
         }
     }
+    let visca_path = dir.join("camera.visca.csv");
+    if visca_path.exists() {
+        let visca = Csv::load(&visca_path)?;
+        let (c_dir, c_t, c_b) =
+            (visca.col("direction")?, visca.col("host_ns")?, visca.col("bytes")?);
+        for r in &visca.rows {
+            let t: i64 = visca.get(r, c_t)?;
+            let d: String = visca.get(r, c_dir)?;
+            let hex: String = visca.get(r, c_b)?;
+            let bytes: Vec<u8> = (0..hex.len() / 2)
+                .filter_map(|i| hex.get(2 * i..2 * i + 2))
+                .filter_map(|h| u8::from_str_radix(h, 16).ok())
+                .collect();
+            let (order, kind) = match d.as_str() {
+                "tx" => (4, EventKind::CameraWrite(bytes)),
+                _ => (5, EventKind::CameraBytes(bytes)),
+            };
+            events.push((t, order, Event { host_ns: t, kind }));
+        }
+    }
     let pps_path = dir.join("pps.csv");
     if pps_path.exists() {
         let pps = Csv::load(&pps_path)?;

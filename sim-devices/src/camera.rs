@@ -96,6 +96,13 @@ impl CameraModel {
         Some(Vector2::new(self.cx_px + self.f_px * xd, self.cy_px + self.f_px * yd))
     }
 
+    /// The same sensor with another focal length, principal point and radial k1, k2 (a zoom
+    /// lens at one position; k3 and the tangential terms kept), its fold recomputed.
+    pub fn zoomed(&self, f_px: f64, cx_px: f64, cy_px: f64, k1: f64, k2: f64) -> Self {
+        let k = [k1, k2, self.k[2]];
+        Self { f_px, cx_px, cy_px, k, fold_r2: fold_r2(k), ..*self }
+    }
+
     /// Whether a pixel lies on the sensor.
     pub fn in_image(&self, uv: &Vector2<f64>) -> bool {
         uv.x >= 0.0 && uv.x <= self.width_px && uv.y >= 0.0 && uv.y <= self.height_px

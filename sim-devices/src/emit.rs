@@ -4,7 +4,14 @@
 //! Layout of the output folder (formats in `TRUTH.md`):
 //! `truth/` (pose, exposures, observations, control points, POS errors, encoder samples),
 //! `pos.bin` + `pos.times.csv`, `gnss.nmea` + `gnss.times.csv`, `can.log` (candump `-l`),
-//! `pps.csv`, `faults.csv`, `gnss.fixes.csv`, `can.values.csv`, `scenario.toml`.
+//! `pps.csv`, `faults.csv`, `gnss.fixes.csv`, `can.values.csv`, `scenario.toml`; with
+//! `[camera.zoom]` also `camera.visca.csv` (the VISCA conversation: the host's zoom position
+//! inquiries at `host_poll_hz` and the camera's replies, one packet a row: `direction` `tx`
+//! (host → camera, `host_ns` when the host wrote it) or `rx` (camera → host, `host_ns` when the
+//! host's read of its last byte returned: the line's end plus the transports' `rx_latency_us`
+//! and jitter, as the serial streams), `bytes` in hex) and `truth/zoom.csv` (a row per reply and
+//! per exposure, `zoom_pty`'s format; `written_host_ns` is empty). The pixel observations of a
+//! zoom camera are made with the true lens at each exposure's mid-time.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -22,6 +29,48 @@ use crate::rig::{Rig, streams};
 use crate::truth::TruthWriter;
 use crate::wire::{Encoders, SerialPipeline};
 use crate::world::World;
+use crate::zoom::ViscaCamera;
+use crate::zoom_pty::{Image, ReplyCols, ZOOM_HEADER};
+
+/// The header of `camera.visca.csv`.
+pub const VISCA_HEADER: &str = "direction,host_ns,bytes";
+
+/// The VISCA camera of an emit run and its outputs.
+struct ZoomEmit {
+    cam: ViscaCamera,
+    img: Image,
+    poll_ns: i64,
+    next_poll_ns: i64,
+    inquiry: Vec<u8>,
+    visca: BufWriter<File>,
+    truth: BufWriter<File>,
+    replies: u64,
+    rx_rng: rand::rngs::StdRng,
+}
+
+/// The scenario's fixed camera `base` (its sensor, k3 and tangential terms) with the zoom
+/// lens `spec` at position `z`: the true interior orientation there. `principal_base_px` is
+/// the image centre + `[camera] principal_offset_px` (corner-origin pixels).
+fn lens_camera(
+    spec: &crate::zoom::ZoomSpec,
+    base: &crate::camera::CameraModel,
+    pixel_pitch_um: f64,
+    principal_base_px: [f64; 2],
+    z: f64,
+) -> crate::camera::CameraModel {
+    let l = spec.lens_at(z);
+    base.zoomed(
+        l.f_mm / (pixel_pitch_um * 1e-3),
+        principal_base_px[0] + l.principal_wander_px[0],
+        principal_base_px[1] + l.principal_wander_px[1],
+        l.k1,
+        l.k2,
+    )
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02X}")).collect()
+}
 
 /// What an emit run produced.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -202,6 +251,38 @@ pub fn emit_with_progress(
     let rx_jitter_ns = rig.world.scenario.transports.rx_jitter_us * 1e3;
     let mut rx_rng = rng_for(seed, streams::HOST_RX);
     let mut sum = EmitSummary { out_dir: out_dir.to_path_buf(), ..Default::default() };
+    let cam_spec = rig.world.scenario.camera.clone();
+    let mut zoom = match &cam_spec.zoom {
+        None => None,
+        Some(z) => {
+            let mut truth_w = BufWriter::new(File::create(truth_dir.join("zoom.csv"))?);
+            writeln!(truth_w, "{ZOOM_HEADER}")?;
+            let inquiry = protocols::visca::Request::inquiry(
+                protocols::visca::Address::ONE,
+                protocols::visca::Inquiry::ZoomPosition,
+            )
+            .encode()
+            .as_bytes()
+            .to_vec();
+            Some(ZoomEmit {
+                cam: ViscaCamera::new(z, start, rng_for(seed, streams::ZOOM)),
+                img: Image {
+                    principal_base_px: [
+                        f64::from(cam_spec.width_px) / 2.0 + cam_spec.principal_offset_px[0],
+                        f64::from(cam_spec.height_px) / 2.0 + cam_spec.principal_offset_px[1],
+                    ],
+                },
+                poll_ns: (1e9 / z.host_poll_hz).round().max(1.0) as i64,
+                next_poll_ns: start,
+                inquiry,
+                visca: csv(out_dir, "camera.visca.csv", VISCA_HEADER)?,
+                truth: truth_w,
+                replies: 0,
+                // Its own stream: the other streams' draws do not change with a zoom camera.
+                rx_rng: rng_for(seed, streams::ZOOM ^ (streams::HOST_RX << 8)),
+            })
+        }
+    };
 
     let mut next_pose = start;
     let mut t = start;
@@ -212,9 +293,61 @@ pub fn emit_with_progress(
             truth.pose(next_pose, &rig.world.truth(next_pose))?;
             next_pose += pose_period_ns;
         }
+        if let Some(z) = &mut zoom {
+            while z.next_poll_ns < until {
+                let tp = z.next_poll_ns;
+                let mut replies = z.cam.poll_due(tp);
+                writeln!(z.visca, "tx,{},{}", host.host_ns(tp), hex(&z.inquiry))?;
+                replies.extend(z.cam.receive(tp, &z.inquiry));
+                for o in replies {
+                    let jitter: f64 = if rx_jitter_ns > 0.0 {
+                        rand::Rng::sample(
+                            &mut z.rx_rng,
+                            rand_distr::Exp::new(1.0 / rx_jitter_ns).expect("rate > 0"),
+                        )
+                    } else {
+                        0.0
+                    };
+                    let read_ns = host.host_ns(o.end_ns) + rx_latency_ns + jitter.round() as i64;
+                    writeln!(z.visca, "rx,{read_ns},{}", hex(o.packet.as_bytes()))?;
+                    let tail = ReplyCols {
+                        request_ns: o.request_ns,
+                        end_ns: Some(o.end_ns),
+                        written_host_ns: None,
+                        packet: Some(o.packet.as_bytes()),
+                    };
+                    crate::zoom_pty::row(
+                        &mut z.truth,
+                        &z.cam,
+                        z.img,
+                        "reply",
+                        z.replies,
+                        o.sample_ns,
+                        tail,
+                    )?;
+                    z.replies += 1;
+                }
+                z.next_poll_ns += z.poll_ns;
+            }
+            // Every program step up to here is on the motor: its position at any earlier
+            // instant is exact.
+            z.cam.advance(until);
+        }
         for e in &w.exposures {
             sum.exposures += 1;
-            sum.observations += truth.exposure(&rig.world, e)? as u64;
+            sum.observations += match &zoom {
+                Some(z) => {
+                    let lens = lens_camera(
+                        z.cam.spec(),
+                        &rig.world.camera,
+                        cam_spec.pixel_pitch_um,
+                        z.img.principal_base_px,
+                        z.cam.motor.position_at(e.mid_gps_ns),
+                    );
+                    truth.exposure_with_lens(&rig.world, e, &lens)?
+                }
+                None => truth.exposure(&rig.world, e)?,
+            } as u64;
         }
         for m in &w.pos {
             match &m.value {
@@ -323,6 +456,11 @@ pub fn emit_with_progress(
         progress(t - start, duration_ns.max(0));
     }
     truth.flush()?;
+    if let Some(z) = &mut zoom {
+        z.visca.flush()?;
+        z.truth.flush()?;
+        crate::zoom_pty::write_exposure_rows(&truth_dir, &z.cam, z.img)?;
+    }
     for w in [&mut pos_err, &mut marks, &mut enc_w, &mut pps_w, &mut fixes, &mut canv, &mut can_log]
     {
         w.flush()?;

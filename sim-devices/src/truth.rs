@@ -136,6 +136,17 @@ impl TruthWriter {
 
     /// One exposure with its mid-exposure truth and the control points it sees.
     pub fn exposure(&mut self, world: &World, e: &Exposure) -> std::io::Result<usize> {
+        self.exposure_with_lens(world, e, &world.camera)
+    }
+
+    /// [`Self::exposure`] with the interior orientation `camera` (a zoom lens at the
+    /// exposure's mid-time) in place of the scenario's fixed one.
+    pub fn exposure_with_lens(
+        &mut self,
+        world: &World,
+        e: &Exposure,
+        camera: &crate::camera::CameraModel,
+    ) -> std::io::Result<usize> {
         let s = world.truth(e.mid_gps_ns);
         write!(
             self.exposures,
@@ -149,8 +160,8 @@ impl TruthWriter {
         }
         let mut n = 0;
         for p in &world.points {
-            let Some(uv) = s.camera.project(&world.camera, &p.ecef_m) else { continue };
-            if !world.camera.in_image(&uv) {
+            let Some(uv) = s.camera.project(camera, &p.ecef_m) else { continue };
+            if !camera.in_image(&uv) {
                 continue;
             }
             let du: f64 = self.rng.sample(StandardNormal);

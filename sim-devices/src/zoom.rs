@@ -110,6 +110,10 @@ pub struct ZoomSpec {
     /// Width of the uniform jitter added to the processing time, µs.
     #[serde(default = "d_jitter")]
     pub reply_jitter_us: f64,
+    /// `podsim emit` only: the rate at which the emulated host (podd) polls the zoom position
+    /// (`CAM_ZoomPosInq`), Hz.
+    #[serde(default = "d_poll_hz")]
+    pub host_poll_hz: f64,
     /// The zoom program.
     #[serde(default)]
     pub program: Vec<ZoomStep>,
@@ -158,6 +162,9 @@ fn d_focus_tele() -> u16 {
 fn d_max_speed() -> f64 {
     f64::from(TELE_POSITION) / 4.0
 }
+fn d_poll_hz() -> f64 {
+    20.0
+}
 fn d_baud() -> u32 {
     9600
 }
@@ -182,6 +189,9 @@ impl ZoomSpec {
         }
         if !(self.curve_exponent > 0.0 && self.max_speed_per_s > 0.0 && self.baud > 0) {
             return Err("camera.zoom: curve_exponent, max_speed_per_s, baud must be > 0".into());
+        }
+        if !(self.host_poll_hz > 0.0 && self.host_poll_hz.is_finite()) {
+            return Err("camera.zoom: host_poll_hz must be > 0".into());
         }
         if !(self.reply_latency_us >= 0.0 && self.reply_jitter_us >= 0.0) {
             return Err("camera.zoom: reply_latency_us and reply_jitter_us must be ≥ 0".into());

@@ -39,15 +39,15 @@ pub struct Image {
 
 /// The reply-only columns of a truth row.
 #[derive(Default)]
-struct ReplyCols<'a> {
-    request_ns: Option<i64>,
-    end_ns: Option<i64>,
-    written_host_ns: Option<i64>,
-    packet: Option<&'a [u8]>,
+pub(crate) struct ReplyCols<'a> {
+    pub(crate) request_ns: Option<i64>,
+    pub(crate) end_ns: Option<i64>,
+    pub(crate) written_host_ns: Option<i64>,
+    pub(crate) packet: Option<&'a [u8]>,
 }
 
 /// Writes one truth row.
-fn row(
+pub(crate) fn row(
     w: &mut impl Write,
     cam: &ViscaCamera,
     img: Image,

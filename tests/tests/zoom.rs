@@ -1,0 +1,130 @@
+//! The zoom lens through podd, end to end with perfect sensors: podsim emits the VISCA
+//! conversation (podd's 20 Hz zoom inquiries and the camera's replies) and projects the control
+//! points with the true lens at each exposure's mid-time; podd stamps the replies, interpolates
+//! the zoom to each exposure, takes the interior orientation from a lens table sampled from
+//! podsim's lens (`rig::config::zoom_config`) and locates every observation with it.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use georef::intersect::{Ellipsoid, geodetic_to_ecef};
+use podd_rig::replay::Csv;
+use podsim::scenario::Scenario;
+
+fn scenario() -> Scenario {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-devices/scenarios/zoom-perfect.toml");
+    Scenario::load(path.to_str().unwrap()).unwrap()
+}
+
+/// Located points < 1 mm at every zoom step (0x0000 … 0x4000: 17, 21.8, 40.2, 101.3,
+/// 340 mm), figures per step printed; while the lens moves, every located point within 3σ of
+/// its own covariance (honest), and < 2.5 mm while it moves at a steady speed.
+///
+/// While moving the floor is the camera's: VISCA reports whole encoder counts, so two readings
+/// of a steady ramp interpolate to the true position only within ±0.5 count (measured 2.0 mm
+/// max, at 2.1 km). Where the motor starts or stops between two readings the position is known
+/// only within the speed-change bound of `podd_core::fusion::zoom` (tens of counts): those
+/// located points are off by up to ~17 cm and their σ says so (not flagged: their error is
+/// bounded).
+#[test]
+fn perfect_sensors_locate_within_a_millimetre_at_every_zoom_step_and_ramp() {
+    let mut s = scenario();
+    podd_rig::config::make_perfect(&mut s);
+    let cfg = podd_rig::config::from_scenario(&s, true).unwrap();
+    assert!(cfg.zoom.is_some(), "a zoom camera");
+    let dir = tempfile::tempdir().unwrap();
+    let duration_ns = 38_000_000_000;
+    podsim::emit::emit(podsim::world::World::new(s.clone()), duration_ns, dir.path()).unwrap();
+    assert!(dir.path().join("camera.visca.csv").exists());
+    let out = podd_rig::replay::replay(dir.path(), &cfg).unwrap();
+    let truth = dir.path().join("truth");
+    let ev = podd_rig::evaluate::evaluate_observations(&s.name, &truth, &out.eos, &cfg).unwrap();
+
+    // Control points and each EO's zoom.
+    let cps = Csv::load(&truth.join("control_points.csv")).unwrap();
+    let (pid, plat, plon, ph) = (
+        cps.col("id").unwrap(),
+        cps.col("lat_deg").unwrap(),
+        cps.col("lon_deg").unwrap(),
+        cps.col("h_m").unwrap(),
+    );
+    let ell = Ellipsoid::WGS84;
+    let mut points = HashMap::new();
+    for r in &cps.rows {
+        let id: String = cps.get(r, pid).unwrap();
+        let (la, lo, h): (f64, f64, f64) =
+            (cps.get(r, plat).unwrap(), cps.get(r, plon).unwrap(), cps.get(r, ph).unwrap());
+        points.insert(id, geodetic_to_ecef(&ell, la.to_radians(), lo.to_radians(), h));
+    }
+    let eo_of: HashMap<i64, &podd_core::fusion::engine::ExposureEo> =
+        out.eos.iter().map(|e| (e.exposure.frame as i64, e)).collect();
+    let degraded_eos = out.eos.iter().filter(|e| e.flags.degraded).count();
+    let without_interior = out.eos.iter().filter(|e| e.interior.is_none()).count();
+
+    // Per zoom state: a step (the lens at rest, by its position) or the ramps.
+    #[derive(Default, Debug)]
+    struct Stat {
+        n: usize,
+        degraded: usize,
+        max_mm: f64,
+        f_mm: f64,
+        max_over_sigma: f64,
+    }
+    let mut stats: BTreeMap<String, Stat> = BTreeMap::new();
+    for row in &ev.rows {
+        let eo = eo_of[&row.frame];
+        let Some(i) = eo.interior else { continue };
+        let key = if i.zoom_position_sigma == 0.0 {
+            format!("step {:#06x}", i.zoom_position as u32)
+        } else if i.zoom_position_sigma < 2.0 {
+            "moving, steady".to_string()
+        } else {
+            "moving, speed change".to_string()
+        };
+        let st = stats.entry(key).or_default();
+        st.f_mm = st.f_mm.max(i.focal_length_px * 5.5e-3);
+        if row.degraded {
+            st.degraded += 1;
+            continue;
+        }
+        let p = geodetic_to_ecef(&ell, row.lat_deg.to_radians(), row.lon_deg.to_radians(), row.h_m);
+        let e = (p - points[&row.point_id]).norm();
+        let sigma = (row.cov_neu_m2[0][0] + row.cov_neu_m2[1][1]).sqrt();
+        st.n += 1;
+        st.max_mm = st.max_mm.max(e * 1e3);
+        st.max_over_sigma = st.max_over_sigma.max(e / sigma);
+    }
+    eprintln!(
+        "{} EOs, {degraded_eos} degraded, {without_interior} without an interior",
+        out.eos.len()
+    );
+    for (k, st) in &stats {
+        eprintln!(
+            "{k:>14}: f {:7.2} mm, {:5} observations ({} on degraded EOs), max error {:.4} mm, \
+             max error/σ {:.2}",
+            st.f_mm, st.n, st.degraded, st.max_mm, st.max_over_sigma
+        );
+    }
+    let steps: Vec<_> = stats.iter().filter(|(k, _)| k.starts_with("step")).collect();
+    for want in ["0x0000", "0x1000", "0x2000", "0x3000", "0x4000"] {
+        assert!(
+            steps.iter().any(|(k, st)| k.ends_with(want) && st.n > 50),
+            "no observations at rest at {want}: {stats:?}"
+        );
+    }
+    for (k, st) in &stats {
+        if k.starts_with("step") {
+            assert!(st.max_mm < 1.0, "{k}: max located error {} mm", st.max_mm);
+        }
+        assert!(st.max_over_sigma < 3.0, "{k}: error/σ {}", st.max_over_sigma);
+    }
+    let steady = &stats["moving, steady"];
+    assert!(steady.max_mm < 2.5, "steady zoom: {} mm", steady.max_mm);
+    assert_eq!(degraded_eos, 0, "a perfect run has no degraded EO");
+    assert_eq!(without_interior, 0, "every EO carries its interior orientation");
+    assert!(
+        stats.iter().any(|(k, m)| k.starts_with("moving") && m.n > 50),
+        "no observations while zooming"
+    );
+}

@@ -128,3 +128,111 @@ fn perfect_sensors_locate_within_a_millimetre_at_every_zoom_step_and_ramp() {
         "no observations while zooming"
     );
 }
+
+/// Per zoom state (a step at rest, or moving) over `seeds` runs of the zoom scenario with the
+/// paper's sensor errors: (observations, Σ|e|², Σ trace C, Σ NEES) of the plane residuals on
+/// good EOs.
+fn noisy_runs(seeds: &[u64]) -> BTreeMap<String, (usize, f64, f64, f64)> {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-devices/scenarios/zoom-perfect.toml"),
+    )
+    .unwrap()
+    // The paper's errors: the scenario defaults (POS, GNSS, trigger), 0.5 px image noise,
+    // 20-bit encoders, 2 ms VISCA reply jitter.
+    .replace("observation_sigma_px = 0.0", "observation_sigma_px = 0.5")
+    .replace("resolution_bits = 26", "resolution_bits = 20")
+    .replace("reply_jitter_us = 0.0", "reply_jitter_us = 2000.0")
+    .replace("name = \"zoom-perfect\"", "name = \"zoom-noisy\"");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("zoom-noisy.toml");
+    std::fs::write(&path, text).unwrap();
+    let base = Scenario::load(path.to_str().unwrap()).unwrap();
+    let ell = Ellipsoid::WGS84;
+    let mut acc: BTreeMap<String, (usize, f64, f64, f64)> = BTreeMap::new();
+    for &seed in seeds {
+        let mut s = base.clone();
+        s.seed = seed;
+        let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+        let run = tempfile::tempdir().unwrap();
+        podsim::emit::emit(podsim::world::World::new(s.clone()), 38_000_000_000, run.path())
+            .unwrap();
+        let out = podd_rig::replay::replay(run.path(), &cfg).unwrap();
+        let truth = run.path().join("truth");
+        let ev =
+            podd_rig::evaluate::evaluate_observations(&s.name, &truth, &out.eos, &cfg).unwrap();
+        let cps = Csv::load(&truth.join("control_points.csv")).unwrap();
+        let c = [
+            cps.col("id").unwrap(),
+            cps.col("lat_deg").unwrap(),
+            cps.col("lon_deg").unwrap(),
+            cps.col("h_m").unwrap(),
+        ];
+        let mut points = HashMap::new();
+        for r in &cps.rows {
+            let id: String = cps.get(r, c[0]).unwrap();
+            let (la, lo, h): (f64, f64, f64) =
+                (cps.get(r, c[1]).unwrap(), cps.get(r, c[2]).unwrap(), cps.get(r, c[3]).unwrap());
+            points.insert(id, (la.to_radians(), lo.to_radians(), h));
+        }
+        let eo_of: HashMap<i64, &podd_core::fusion::engine::ExposureEo> =
+            out.eos.iter().map(|e| (e.exposure.frame as i64, e)).collect();
+        for row in ev.rows.iter().filter(|r| !r.degraded) {
+            let Some(i) = eo_of[&row.frame].interior else { continue };
+            // At rest: both readings equal, the position exact (σ 0).
+            let key = if i.zoom_position_sigma == 0.0 {
+                format!("step {:#06x}", i.zoom_position as u32)
+            } else {
+                "moving".to_string()
+            };
+            let (la, lo, h) = points[&row.point_id];
+            let t = geodetic_to_ecef(&ell, la, lo, h);
+            let p =
+                geodetic_to_ecef(&ell, row.lat_deg.to_radians(), row.lon_deg.to_radians(), row.h_m);
+            let d = georef::attitude::ecef_from_ned(la, lo).inverse() * (p - t);
+            let cm = nalgebra::Matrix2::new(
+                row.cov_neu_m2[0][0],
+                row.cov_neu_m2[0][1],
+                row.cov_neu_m2[1][0],
+                row.cov_neu_m2[1][1],
+            );
+            let e = nalgebra::Vector2::new(d.x, d.y);
+            let nees = cm.try_inverse().map_or(f64::INFINITY, |ci| (e.transpose() * ci * e)[0]);
+            let a = acc.entry(key).or_default();
+            a.0 += 1;
+            a.1 += e.norm_squared();
+            a.2 += cm.trace();
+            a.3 += nees;
+        }
+    }
+    acc
+}
+
+/// The paper's sensor errors with the zoom lens moving, pooled over 8 seeds: RMSE/predicted and
+/// the mean 2-D NEES per zoom step and while moving, printed. POS errors are Gauss–Markov with
+/// τ = 60–100 s, so a 38 s run is nearly one realisation per step: 8 seeds bound the pooled
+/// ratio only loosely; the assertion is the honesty one (no zoom state over-confident by more
+/// than 1.5× in RMSE, NEES mean below 4.5) and the figures are for the note.
+#[test]
+fn paper_errors_per_zoom_step_are_honest() {
+    let seeds: Vec<u64> = (300..308).collect();
+    let acc = noisy_runs(&seeds);
+    for (k, (n, e2, tr, nees)) in &acc {
+        let n_f = *n as f64;
+        eprintln!(
+            "{k:>14}: {n:6} observations, RMSE {:.3} m, predicted {:.3} m, RMSE/predicted {:.3}, \
+             NEES {:.3}",
+            (e2 / n_f).sqrt(),
+            (tr / n_f).sqrt(),
+            (e2 / tr).sqrt(),
+            nees / n_f
+        );
+    }
+    for want in ["0x0000", "0x1000", "0x2000", "0x3000", "0x4000"] {
+        assert!(acc.keys().any(|k| k.ends_with(want)), "no step at {want}: {acc:?}");
+    }
+    for (k, (n, e2, tr, nees)) in &acc {
+        let ratio = (e2 / tr).sqrt();
+        assert!(ratio < 1.5, "{k}: RMSE/predicted {ratio}");
+        assert!(nees / *n as f64 <= 4.5, "{k}: NEES {}", nees / *n as f64);
+    }
+}

@@ -17,6 +17,47 @@ fn scenario() -> Scenario {
     Scenario::load(path.to_str().unwrap()).unwrap()
 }
 
+/// podd's zoom sample stamps (`ingest::visca`: the window from the inquiry written and the
+/// reply read, its middle) against podsim's truth of when the camera sampled its lens
+/// (`truth/zoom.csv` reply rows, on the host clock through the emit's host clock): (samples,
+/// largest |stamp − truth| ns, RMS ns, truth instants outside their window by more than 1 µs).
+fn stamp_alignment(
+    dir: &Path,
+    s: &Scenario,
+    link: podd_core::ingest::visca::ViscaLink,
+) -> (usize, i64, f64, usize) {
+    use podd_core::pipeline::EventKind;
+    let events = podd_rig::replay::load_emit_folder(dir).unwrap();
+    let mut stream = podd_core::ingest::visca::ViscaStream::new(link);
+    let mut samples = Vec::new();
+    for ev in &events {
+        match &ev.kind {
+            EventKind::CameraWrite(b) => stream.on_written(ev.host_ns, b),
+            EventKind::CameraBytes(b) => stream.on_read(ev.host_ns, b, &mut samples),
+            _ => {}
+        }
+    }
+    let host = podsim::emit::HostClock::new(&podsim::world::World::new(s.clone()));
+    let z = Csv::load(&dir.join("truth/zoom.csv")).unwrap();
+    let (ck, ct) = (z.col("kind").unwrap(), z.col("t_gps_ns").unwrap());
+    let truth: Vec<i64> = z
+        .rows
+        .iter()
+        .filter(|r| z.get::<String>(r, ck).unwrap() == "reply")
+        .map(|r| host.host_ns(z.get(r, ct).unwrap()))
+        .collect();
+    assert_eq!(samples.len(), truth.len(), "a sample per zoom reply");
+    let (mut max, mut ss, mut outside) = (0i64, 0.0, 0);
+    for (smp, &t) in samples.iter().zip(&truth) {
+        let d = smp.host_ns() - t;
+        max = max.max(d.abs());
+        ss += (d as f64).powi(2);
+        // (1 µs of slack: the emit rounds its host clock to whole ns, its rate is not 1.)
+        outside += usize::from(t < smp.earliest_host_ns - 1_000 || t > smp.latest_host_ns + 1_000);
+    }
+    (samples.len(), max, (ss / samples.len() as f64).sqrt(), outside)
+}
+
 /// Located points < 1 mm at every zoom step (0x0000 … 0x4000: 17, 21.8, 40.2, 101.3,
 /// 340 mm), figures per step printed; while the lens moves, every located point within 3σ of
 /// its own covariance (honest), and < 2.5 mm while it moves at a steady speed.
@@ -40,6 +81,12 @@ fn perfect_sensors_locate_within_a_millimetre_at_every_zoom_step_and_ramp() {
     let out = podd_rig::replay::replay(dir.path(), &cfg).unwrap();
     let truth = dir.path().join("truth");
     let ev = podd_rig::evaluate::evaluate_observations(&s.name, &truth, &out.eos, &cfg).unwrap();
+    // The zoom stamps: with no camera jitter the window is the camera's latency exactly; the
+    // host clock's rate (host_clock_ppm) over the 5-byte line time is the only difference.
+    let (n, max_ns, rms_ns, outside) =
+        stamp_alignment(dir.path(), &s, cfg.zoom.as_ref().unwrap().link);
+    eprintln!("zoom stamps: {n} samples, |stamp − truth| max {max_ns} ns, RMS {rms_ns:.1} ns");
+    assert!(n > 700 && outside == 0 && max_ns < 1_000, "{n} {max_ns} {outside}");
 
     // Control points and each EO's zoom.
     let cps = Csv::load(&truth.join("control_points.csv")).unwrap();
@@ -157,6 +204,14 @@ fn noisy_runs(seeds: &[u64]) -> BTreeMap<String, (usize, f64, f64, f64)> {
         podsim::emit::emit(podsim::world::World::new(s.clone()), 38_000_000_000, run.path())
             .unwrap();
         let out = podd_rig::replay::replay(run.path(), &cfg).unwrap();
+        // With 2 ms of reply jitter the window is 2 ms wide: the truth inside it, the stamp
+        // (its middle) within 1 ms.
+        let (n, max_ns, rms_ns, outside) =
+            stamp_alignment(run.path(), &s, cfg.zoom.as_ref().unwrap().link);
+        eprintln!(
+            "seed {seed}: zoom stamps {n}, |stamp − truth| max {max_ns} ns, RMS {rms_ns:.0} ns"
+        );
+        assert!(outside == 0 && max_ns <= 1_000_000, "{n} {max_ns} {outside}");
         let truth = run.path().join("truth");
         let ev =
             podd_rig::evaluate::evaluate_observations(&s.name, &truth, &out.eos, &cfg).unwrap();

@@ -363,3 +363,66 @@ fn kill9_loses_less_than_one_second() {
         serde_json::from_value(v["counts"].clone()).unwrap();
     assert_eq!(counts, count_by_topic(&r.messages));
 }
+
+/// A zoom camera's VISCA conversation is recorded (`/camera/tx`, `/camera/raw`) and replayed:
+/// every `/eo` byte for byte, each carrying its interior orientation, equal to the folder
+/// path's; a changed zoom reading changes the replayed EOs.
+#[test]
+fn a_zoom_cameras_conversation_is_recorded_and_replayed_exactly() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-devices/scenarios/zoom-perfect.toml");
+    let s = Scenario::load(path.to_str().unwrap()).unwrap();
+    let emit = tempfile::tempdir().unwrap();
+    podsim::emit::emit(podsim::world::World::new(s.clone()), 20_000_000_000, emit.path()).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+    let events = load_emit_folder(emit.path()).unwrap();
+    let camera = |e: &Event| {
+        matches!(
+            e.kind,
+            podd_core::pipeline::EventKind::CameraBytes(_)
+                | podd_core::pipeline::EventKind::CameraWrite(_)
+        )
+    };
+    assert!(events.iter().filter(|e| camera(e)).count() > 700, "the VISCA conversation");
+    let out = tempfile::tempdir().unwrap();
+    let mut rc = RecorderConfig::new(out.path());
+    rc.max_file_duration_ns = i64::MAX;
+    let stats = record(&events, &cfg, rc);
+    for topic in ["/camera/tx", "/camera/raw"] {
+        assert!(
+            stats.messages.get(topic).is_some_and(|&n| n > 350),
+            "{topic}: {:?}",
+            stats.messages
+        );
+    }
+    let rep = replay(out.path(), &cfg).unwrap();
+    assert_eq!(rep.events, events.len());
+    assert!(rep.eo.recorded > 500 && rep.eo.identical(), "{:?}", rep.eo);
+    let folder = podd_rig::replay::replay(emit.path(), &cfg).unwrap();
+    assert!(folder.eos.iter().all(|e| e.interior.is_some()), "an EO without its zoom");
+    let folder_json: Vec<Vec<u8>> =
+        folder.eos.iter().map(|e| serde_json::to_vec(e).unwrap()).collect();
+    assert_eq!(folder_json, rep.replayed_eo_json);
+
+    // The lowest nibble of every zoom reading in the second half changed: the replay differs.
+    let mut evs = events.clone();
+    let half = evs.len() / 2;
+    let mut changed = 0;
+    for ev in &mut evs[half..] {
+        if let podd_core::pipeline::EventKind::CameraBytes(b) = &mut ev.kind
+            && b.len() == 7
+            && b[1] == 0x50
+        {
+            b[5] = (b[5] + 1) & 0x0F;
+            changed += 1;
+        }
+    }
+    assert!(changed > 100, "{changed} zoom replies");
+    let tampered = tempfile::tempdir().unwrap();
+    let mut rc = RecorderConfig::new(tampered.path());
+    rc.max_file_duration_ns = i64::MAX;
+    record(&evs, &cfg, rc);
+    let rep2 = replay(tampered.path(), &cfg).unwrap();
+    assert!(rep2.eo.identical());
+    assert_ne!(rep2.replayed_eo_json, rep.replayed_eo_json);
+}

@@ -596,6 +596,12 @@ fn slow_and_many_clients_do_not_cost_exposures_or_device_input() {
     watch_for(&mut w, Duration::from_secs(6), "50 slow", &mut eos);
     let idle = connect(1950, b"");
     watch_for(&mut w, Duration::from_secs(6), "50 slow + 1950 idle", &mut eos);
+    // The watcher is read until the connects are done (a connect whose SYN met a full listen
+    // backlog is retried by the kernel 1 s, then 3 s later): a test blocked in `join` here
+    // would see its own wait as EO latency.
+    while !idle.is_finished() {
+        watch_for(&mut w, Duration::from_millis(100), "50 slow + 1950 idle", &mut eos);
+    }
     // Then the 1950 watch JSON too, and never read: 2000 queues per message.
     let idle = idle.join().unwrap();
     let watching = std::thread::spawn(move || {
@@ -622,15 +628,40 @@ fn slow_and_many_clients_do_not_cost_exposures_or_device_input() {
     let after = errors.last().unwrap();
     eprintln!("pos + gnss errors: {before} before the slow clients, {} at the end", after.1);
     assert_eq!(after.1, before, "device input errors grew under the clients");
+    let mut p99 = Vec::new();
     for phase in ["quiet", "50 slow", "50 slow + 1950 idle", "2000 slow"] {
         let mut lat: Vec<i64> =
             eos.iter().filter(|e| e.2 == phase).map(|e| e.1 - rec[&e.0].0).collect();
+        let in_phase: Vec<_> = eos.iter().filter(|e| e.2 == phase).collect();
+        let mut worst: Vec<_> =
+            in_phase.iter().map(|e| (e.1 - rec[&e.0].0, e.1 - in_phase[0].1, e.0)).collect();
+        worst.sort_unstable();
         eprintln!(
-            "{phase}: {} EOs, latency p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            "{phase}: worst (latency ms, received at ms into the phase, frame): {:?}",
+            worst
+                .iter()
+                .rev()
+                .take(6)
+                .map(|w| (w.0 / 1_000_000, w.1 / 1_000_000, w.2))
+                .collect::<Vec<_>>()
+        );
+        let q99 = quantile_ms(&mut lat, 0.99);
+        eprintln!(
+            "{phase}: {} EOs, latency p50 {:.2} ms, p99 {q99:.2} ms, max {:.2} ms",
             lat.len(),
             quantile_ms(&mut lat, 0.5),
-            quantile_ms(&mut lat, 0.99),
             quantile_ms(&mut lat, 1.0)
         );
+        p99.push((phase, q99));
+    }
+    // The watcher's bound: an EO reaches it after at most one round of the client writer over
+    // every client with data waiting (the fan-out coalesces what arrived during a round into
+    // one write per client), plus the message before it in its own write. 2000 clients at
+    // ~10–50 µs a loopback write are 20–100 ms a round on one core; 250 ms p99 allows that on
+    // a machine whose cores other builds keep busy. On the code before the fan-out the daemon
+    // loop itself queued every message and POS chunk for 2000 clients and its tokio workers
+    // ran every client's write, so the EO waited behind them.
+    for (phase, q99) in p99 {
+        assert!(q99 <= 250.0, "{phase}: watcher EO latency p99 {q99:.1} ms > 250 ms");
     }
 }

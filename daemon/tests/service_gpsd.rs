@@ -235,12 +235,16 @@ fn stuck_client_does_not_slow_the_producer() {
         .collect();
     // Each EO line is ~1 kB, so 20 000 of them (20 MB) exceed the loopback socket buffers.
     assert!(msgs[0].to_line().len() > 900);
+    // The producer's time, then the fan-out's delivery awaited (so the counters below are
+    // read after it).
     let publish_all = |hub: &Hub| {
         let t = Instant::now();
         for m in &msgs {
             hub.publish(m);
         }
-        t.elapsed()
+        let took = t.elapsed();
+        assert!(hub.flush(GUARD), "fan-out not done after {GUARD:?}");
+        took
     };
 
     // Baseline: one client that reads everything.

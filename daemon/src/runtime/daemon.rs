@@ -111,12 +111,26 @@ pub fn run(path: &Path) -> Result<(), RuntimeError> {
         .enable_all()
         .build()
         .map_err(io("tokio runtime"))?;
+    // The client sockets on a runtime of their own: thousands of client writes then queue
+    // behind each other, never in front of a device reader or the fusion loop.
+    let clients = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(CLIENT_WORKERS)
+        .thread_name("podd-clients")
+        .enable_all()
+        .build()
+        .map_err(io("tokio runtime (clients)"))?;
+    let handle = clients.handle().clone();
     rt.block_on(async move {
-        let mut d = Daemon::start(path.to_path_buf(), config, text).await?;
+        let mut d = Daemon::start(path.to_path_buf(), config, text, handle).await?;
         d.run().await;
         Ok(())
     })
 }
+
+/// Worker threads of the client runtime. Their threads compete with the device and fusion
+/// threads only for the CPU, where the kernel lets a thread that was waiting (a device reader
+/// woken by its bytes) run at once; they never queue in front of them.
+pub const CLIENT_WORKERS: usize = 2;
 
 fn load_with_text(path: &Path) -> Result<(Config, String), ConfigError> {
     let text = config::read_text(path)?;
@@ -418,7 +432,12 @@ fn gpsd_devices(c: &Config) -> Vec<Device> {
 }
 
 impl Daemon {
-    async fn start(path: PathBuf, config: Config, text: String) -> Result<Self, RuntimeError> {
+    async fn start(
+        path: PathBuf,
+        config: Config,
+        text: String,
+        clients_rt: tokio::runtime::Handle,
+    ) -> Result<Self, RuntimeError> {
         let signals = Signals::new().map_err(io("signal handlers"))?;
         let notifier = Notifier::from_env();
         tracing::info!("podd {}: {}", env!("CARGO_PKG_VERSION"), config.summary());
@@ -440,9 +459,11 @@ impl Daemon {
         let locate = Arc::new(Mutex::new(LocateState::new(pod.camera, &config.target)?));
         let (located_tx, located_rx) = mpsc::unbounded_channel();
         let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx));
-        let server =
-            Server::start(&server_config(&config), hub.clone(), locator).await.map_err(|e| {
-                RuntimeError::Io { what: format!("{} {}", e.key, e.what), source: e.source }
+        let server = Server::start_on(clients_rt, &server_config(&config), hub.clone(), locator)
+            .await
+            .map_err(|e| RuntimeError::Io {
+                what: format!("{} {}", e.key, e.what),
+                source: e.source,
             })?;
         if let Some(a) = server.tcp_addr() {
             tracing::info!("listening on tcp {a}");

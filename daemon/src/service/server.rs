@@ -1,11 +1,20 @@
 //! The client socket: gpsd's JSON protocol on a Unix socket (mode 0660) and on TCP
 //! (127.0.0.1:2948 by default), fed by the fusion loop through a [`Hub`].
 //!
-//! [`Hub::publish`] is synchronous and never waits for a client: the message is serialised once
-//! and appended to every watching client's bounded queue; a full queue loses its *oldest*
-//! message, counted per client ([`ClientStats::dropped`]) and in total. Each connection has one
-//! task that writes its queue to the socket and reads its requests, so a client that never reads
-//! only stalls its own task. Request answers go through the same queue.
+//! [`Hub::publish`] is synchronous, never waits for a client and costs the same for one client
+//! as for thousands: the message is serialised once (when some watch wants it) and handed to
+//! the *fan-out* thread, which owns the delivery to every client: it appends the line to each
+//! watching client's bounded queue; a full queue loses its *oldest* message, counted per client
+//! ([`ClientStats::dropped`]) and in total. What the fan-out cannot take at once
+//! ([`FANOUT_QUEUE`] messages behind) is dropped and counted too ([`Hub::fanout_dropped`]).
+//! Which watches exist is kept as a summary (distinct watches and their counts), so
+//! [`Hub::wants_raw`] and the count [`Hub::publish`] returns do not visit the clients either.
+//!
+//! Each connection has one task that writes its queue to the socket (all of it at once, so
+//! messages that arrive while it waits for the CPU go out in one write) and reads its requests,
+//! so a client that never reads only stalls its own task. Request answers go through the same
+//! queue. The daemon runs these tasks on a runtime of their own ([`Server::start_on`]), so the
+//! device readers and the fusion loop never wait behind client writes.
 //!
 //! On connect a client gets `VERSION` (as from gpsd); `?WATCH={…}` (enable defaults to true,
 //! gpsd's field semantics: [`Watch::apply`]) and `?WATCH;` answer `DEVICES` then `WATCH`; the
@@ -22,10 +31,13 @@ use std::net::SocketAddr;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
 
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, UnixListener};
+use tokio::runtime::Handle;
 use tokio::sync::{Notify, watch};
 use tokio::task::JoinHandle;
 
@@ -157,7 +169,12 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 impl Client {
     /// Appends, dropping the oldest when full. Returns whether one was dropped.
     fn push(&self, line: Arc<[u8]>) -> bool {
-        let mut s = lock(&self.state);
+        let s = lock(&self.state);
+        self.push_locked(s, line)
+    }
+
+    /// [`Client::push`] with the state already locked (released before the wake-up).
+    fn push_locked(&self, mut s: MutexGuard<'_, ClientState>, line: Arc<[u8]>) -> bool {
         let dropped = if s.queue.len() >= self.capacity {
             s.queue.pop_front();
             self.dropped.fetch_add(1, Ordering::Relaxed);
@@ -179,17 +196,102 @@ struct Latest {
     sky: BTreeMap<String, Sky>,
 }
 
-struct HubInner {
+/// Messages the fan-out thread may be behind the publishers before a new one is dropped (all
+/// clients lose it, counted in [`Hub::fanout_dropped`]). At the daemon's ~50 messages and a few
+/// hundred POS chunks a second that is many seconds of a starved fan-out.
+pub const FANOUT_QUEUE: usize = 16_384;
+
+/// Which messages a [`Fan`] goes to.
+enum Filter {
+    /// A JSON report: to clients whose [`Watch::wants`] it.
+    Json(Box<Message>),
+    /// Raw device data: to clients whose [`Watch::raw_for`] it.
+    Raw(String, RawKind),
+}
+
+/// One published line on its way to the fan-out thread.
+struct Fan {
+    filter: Filter,
+    line: Arc<[u8]>,
+}
+
+impl Filter {
+    fn wants(&self, w: &Watch) -> bool {
+        match self {
+            Filter::Json(m) => w.wants(m),
+            Filter::Raw(device, kind) => w.raw_for(device, *kind),
+        }
+    }
+}
+
+/// What the hub and the fan-out thread share (the thread holds no [`HubInner`], so dropping
+/// the last [`Hub`] closes its channel and ends it).
+struct Shared {
     clients: Mutex<Vec<Arc<Client>>>,
+    /// Bumped at every (un)registration, so the fan-out re-reads the list only then.
+    generation: AtomicU64,
+    dropped_total: AtomicU64,
+    /// Messages the fan-out has delivered (to every client that wanted them).
+    fanned: AtomicU64,
+}
+
+struct HubInner {
+    shared: Arc<Shared>,
+    fanout: SyncSender<Fan>,
+    /// Messages handed to the fan-out.
+    enqueued: AtomicU64,
+    fanout_dropped: AtomicU64,
+    /// Every client's watch, as distinct watches and how many clients have each.
+    watches: Mutex<Vec<(Watch, usize)>>,
     devices: Mutex<Vec<Device>>,
     latest: Mutex<Latest>,
     capacity: AtomicUsize,
     limits: Mutex<ClientLimits>,
     refused: AtomicU64,
     next_id: AtomicU64,
-    dropped_total: AtomicU64,
     published: AtomicU64,
     version: Version,
+}
+
+/// The fan-out thread: delivers each [`Fan`] to the clients that want it, in order.
+fn fan_out(rx: Receiver<Fan>, shared: Arc<Shared>) {
+    let mut clients: Vec<Arc<Client>> = Vec::new();
+    let mut generation = u64::MAX;
+    while let Ok(fan) = rx.recv() {
+        let g = shared.generation.load(Ordering::Acquire);
+        if g != generation {
+            clients.clone_from(&lock(&shared.clients));
+            generation = g;
+        }
+        for c in &clients {
+            if c.closed.load(Ordering::Relaxed) {
+                continue;
+            }
+            let s = lock(&c.state);
+            if fan.filter.wants(&s.watch) && c.push_locked(s, fan.line.clone()) {
+                shared.dropped_total.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        shared.fanned.fetch_add(1, Ordering::Release);
+    }
+}
+
+/// Moves one client of `watches` from watch `old` (if any) to `new` (if any).
+fn move_watch(watches: &mut Vec<(Watch, usize)>, old: Option<&Watch>, new: Option<&Watch>) {
+    if let Some(old) = old
+        && let Some(i) = watches.iter().position(|(w, _)| w == old)
+    {
+        watches[i].1 -= 1;
+        if watches[i].1 == 0 {
+            watches.swap_remove(i);
+        }
+    }
+    if let Some(new) = new {
+        match watches.iter_mut().find(|(w, _)| w == new) {
+            Some((_, n)) => *n += 1,
+            None => watches.push((new.clone(), 1)),
+        }
+    }
 }
 
 /// The producer side, shared by the fusion loop and the connection tasks (cheap to clone).
@@ -200,25 +302,44 @@ pub struct Hub {
 
 impl Hub {
     /// A hub whose clients queue at most `client_queue` messages (≥ 1).
+    /// Starts the fan-out thread (`podd-fanout`), which ends when the last clone is dropped.
     pub fn new(client_queue: usize) -> Self {
+        let shared = Arc::new(Shared {
+            clients: Mutex::new(Vec::new()),
+            generation: AtomicU64::new(0),
+            dropped_total: AtomicU64::new(0),
+            fanned: AtomicU64::new(0),
+        });
+        let (fanout, rx) = std::sync::mpsc::sync_channel(FANOUT_QUEUE);
+        let s = shared.clone();
+        // Without the thread no client gets anything; a process that cannot start one thread
+        // cannot serve either.
+        std::thread::Builder::new()
+            .name("podd-fanout".into())
+            .spawn(move || fan_out(rx, s))
+            .expect("spawning the client fan-out thread");
         Hub {
             inner: Arc::new(HubInner {
-                clients: Mutex::new(Vec::new()),
+                shared,
+                fanout,
+                enqueued: AtomicU64::new(0),
+                fanout_dropped: AtomicU64::new(0),
+                watches: Mutex::new(Vec::new()),
                 devices: Mutex::new(Vec::new()),
                 latest: Mutex::new(Latest::default()),
                 capacity: AtomicUsize::new(client_queue.max(1)),
                 limits: Mutex::new(ClientLimits::default()),
                 refused: AtomicU64::new(0),
                 next_id: AtomicU64::new(1),
-                dropped_total: AtomicU64::new(0),
                 published: AtomicU64::new(0),
                 version: Version::default(),
             }),
         }
     }
 
-    /// Sends `msg` to every client whose watch wants it; never waits. Returns how many clients
-    /// it was queued for. TPV and ATT are also kept as the latest per device for `?POLL`.
+    /// Sends `msg` to every client whose watch wants it; never waits, and visits no client
+    /// (the fan-out thread does). Returns how many clients want it now. TPV, ATT and SKY are
+    /// also kept as the latest per device for `?POLL`.
     pub fn publish(&self, msg: &Message) -> usize {
         match msg {
             Message::Tpv(t) => {
@@ -233,48 +354,70 @@ impl Hub {
             _ => {}
         }
         self.inner.published.fetch_add(1, Ordering::Relaxed);
-        let clients = lock(&self.inner.clients).clone();
-        let mut line: Option<Arc<[u8]>> = None;
-        let mut n = 0;
-        for c in clients {
-            if c.closed.load(Ordering::Relaxed) || !lock(&c.state).watch.wants(msg) {
-                continue;
-            }
-            let l = line.get_or_insert_with(|| Arc::from(msg.to_line().into_bytes())).clone();
-            if c.push(l) {
-                self.inner.dropped_total.fetch_add(1, Ordering::Relaxed);
-            }
-            n += 1;
+        let n = self.watchers(|w| w.wants(msg));
+        if n > 0 {
+            let line = Arc::from(msg.to_line().into_bytes());
+            self.fan(Fan { filter: Filter::Json(Box::new(msg.clone())), line });
         }
         n
     }
 
     /// Sends raw device data of `kind` from `device` to every client whose watch wants it
     /// ([`Watch::raw_for`]); never waits. `bytes` go out as they are (a sentence with its
-    /// CR LF, binary data, a hex-dump line). Returns how many clients it was queued for.
+    /// CR LF, binary data, a hex-dump line). Returns how many clients want it now.
     pub fn publish_raw(&self, device: &str, kind: RawKind, bytes: &[u8]) -> usize {
-        let clients = lock(&self.inner.clients).clone();
-        let mut line: Option<Arc<[u8]>> = None;
-        let mut n = 0;
-        for c in clients {
-            if c.closed.load(Ordering::Relaxed) || !lock(&c.state).watch.raw_for(device, kind) {
-                continue;
-            }
-            let l = line.get_or_insert_with(|| Arc::from(bytes)).clone();
-            if c.push(l) {
-                self.inner.dropped_total.fetch_add(1, Ordering::Relaxed);
-            }
-            n += 1;
+        let n = self.watchers(|w| w.raw_for(device, kind));
+        if n > 0 {
+            self.fan(Fan { filter: Filter::Raw(device.to_string(), kind), line: Arc::from(bytes) });
         }
         n
+    }
+
+    /// How many clients have a watch for which `f` holds (over the distinct watches).
+    fn watchers(&self, f: impl Fn(&Watch) -> bool) -> usize {
+        lock(&self.inner.watches).iter().filter(|(w, _)| f(w)).map(|(_, n)| n).sum()
+    }
+
+    fn fan(&self, fan: Fan) {
+        match self.inner.fanout.try_send(fan) {
+            Ok(()) => {
+                self.inner.enqueued.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(TrySendError::Full(_)) => {
+                let n = self.inner.fanout_dropped.fetch_add(1, Ordering::Relaxed) + 1;
+                self.inner.shared.dropped_total.fetch_add(1, Ordering::Relaxed);
+                if n.is_power_of_two() {
+                    tracing::warn!("client fan-out {FANOUT_QUEUE} messages behind: {n} dropped");
+                }
+            }
+            // The thread is gone (it does not end while a Hub exists): nothing to deliver to.
+            Err(TrySendError::Disconnected(_)) => {}
+        }
+    }
+
+    /// Waits (at most `timeout`) until the fan-out has delivered every message published so
+    /// far; returns whether it has. For tests and an orderly stop.
+    pub fn flush(&self, timeout: Duration) -> bool {
+        let target = self.inner.enqueued.load(Ordering::Relaxed);
+        let t0 = std::time::Instant::now();
+        while self.inner.shared.fanned.load(Ordering::Acquire) < target {
+            if t0.elapsed() >= timeout {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        true
+    }
+
+    /// Messages no client got because the fan-out was [`FANOUT_QUEUE`] behind.
+    pub fn fanout_dropped(&self) -> u64 {
+        self.inner.fanout_dropped.load(Ordering::Relaxed)
     }
 
     /// Whether any client wants raw data of `kind` from `device` (so the producer can skip
     /// making it).
     pub fn wants_raw(&self, device: &str, kind: RawKind) -> bool {
-        lock(&self.inner.clients).iter().any(|c| {
-            !c.closed.load(Ordering::Relaxed) && lock(&c.state).watch.raw_for(device, kind)
-        })
+        self.watchers(|w| w.raw_for(device, kind)) > 0
     }
 
     /// Sets the queue length of clients that connect from now on (≥ 1; `outputs.client_queue`).
@@ -304,7 +447,7 @@ impl Hub {
 
     /// Per-client counters.
     pub fn client_stats(&self) -> Vec<ClientStats> {
-        lock(&self.inner.clients)
+        lock(&self.inner.shared.clients)
             .iter()
             .map(|c| {
                 let s = lock(&c.state);
@@ -322,12 +465,13 @@ impl Hub {
 
     /// Connected clients.
     pub fn client_count(&self) -> usize {
-        lock(&self.inner.clients).len()
+        lock(&self.inner.shared.clients).len()
     }
 
-    /// Messages dropped to slow clients since start, all clients together.
+    /// Messages dropped to slow clients since start, all clients together (with those the
+    /// fan-out could not take, once per message).
     pub fn dropped_total(&self) -> u64 {
-        self.inner.dropped_total.load(Ordering::Relaxed)
+        self.inner.shared.dropped_total.load(Ordering::Relaxed)
     }
 
     fn devices_message(&self) -> Message {
@@ -348,7 +492,7 @@ impl Hub {
     /// Registers a new client, or `None` when `max_clients` are connected.
     fn try_register(&self, peer: String) -> Option<Arc<Client>> {
         let limits = self.limits();
-        let mut clients = lock(&self.inner.clients);
+        let mut clients = lock(&self.inner.shared.clients);
         if clients.len() >= limits.max_clients {
             self.inner.refused.fetch_add(1, Ordering::Relaxed);
             return None;
@@ -368,17 +512,25 @@ impl Hub {
             closed: AtomicBool::new(false),
         });
         clients.push(c.clone());
+        move_watch(&mut lock(&self.inner.watches), None, Some(&Watch::default()));
+        self.inner.shared.generation.fetch_add(1, Ordering::Release);
         Some(c)
     }
 
     fn unregister(&self, client: &Arc<Client>) {
-        client.closed.store(true, Ordering::Relaxed);
-        lock(&self.inner.clients).retain(|c| !Arc::ptr_eq(c, client));
+        {
+            // Closed under its state lock, so a watch change cannot slip past the summary.
+            let s = lock(&client.state);
+            client.closed.store(true, Ordering::Relaxed);
+            move_watch(&mut lock(&self.inner.watches), Some(&s.watch), None);
+        }
+        lock(&self.inner.shared.clients).retain(|c| !Arc::ptr_eq(c, client));
+        self.inner.shared.generation.fetch_add(1, Ordering::Release);
     }
 
     fn reply(&self, client: &Client, msg: &Message) {
         if client.push(Arc::from(msg.to_line().into_bytes())) {
-            self.inner.dropped_total.fetch_add(1, Ordering::Relaxed);
+            self.inner.shared.dropped_total.fetch_add(1, Ordering::Relaxed);
         }
     }
 
@@ -396,7 +548,12 @@ impl Hub {
                     let watch = {
                         let mut s = lock(&client.state);
                         if let Some(a) = &args {
+                            let old = s.watch.clone();
                             s.watch.apply(a);
+                            if s.watch != old && !client.closed.load(Ordering::Relaxed) {
+                                let mut w = lock(&self.inner.watches);
+                                move_watch(&mut w, Some(&old), Some(&s.watch));
+                            }
                         }
                         s.watch.clone()
                     };
@@ -481,6 +638,8 @@ struct UnixEndpoint {
 
 /// A running server; dropping it does not stop it, call [`Server::shutdown`].
 pub struct Server {
+    /// The runtime the listeners and client tasks run on.
+    rt: Handle,
     hub: Hub,
     locator: Arc<dyn Locator>,
     tcp: Option<TcpEndpoint>,
@@ -489,14 +648,26 @@ pub struct Server {
 }
 
 impl Server {
-    /// Binds the sockets and starts accepting (must be called inside a tokio runtime).
+    /// Binds the sockets and starts accepting on the current tokio runtime.
     pub async fn start(
         config: &ServerConfig,
         hub: Hub,
         locator: Arc<dyn Locator>,
     ) -> Result<Server, BindError> {
+        Server::start_on(Handle::current(), config, hub, locator).await
+    }
+
+    /// Binds the sockets and starts accepting, the listeners and every client task on `rt`
+    /// (the daemon gives the clients a runtime of their own, so their writes never hold up
+    /// the device readers; this may be awaited from another runtime).
+    pub async fn start_on(
+        rt: Handle,
+        config: &ServerConfig,
+        hub: Hub,
+        locator: Arc<dyn Locator>,
+    ) -> Result<Server, BindError> {
         let (stop, _) = watch::channel(false);
-        let mut s = Server { hub, locator, tcp: None, unix: None, stop };
+        let mut s = Server { rt, hub, locator, tcp: None, unix: None, stop };
         s.reconfigure(config).await?;
         Ok(s)
     }
@@ -510,7 +681,7 @@ impl Server {
         let unix_changed = self.unix.as_ref().map(|u| &u.path) != config.unix_socket.as_ref();
         let mut new_tcp = None;
         if tcp_changed && let Some(addr) = config.tcp {
-            new_tcp = Some(match TcpListener::bind(addr).await {
+            new_tcp = Some(match self.bind_tcp(addr).await {
                 Ok(l) => l,
                 // The old listener holds the port (a changed `tcp_addr`, same port): the
                 // kernel cannot have both, so release it, and take it back if the new fails.
@@ -521,10 +692,10 @@ impl Server {
                     let old = self.tcp.take().expect("checked");
                     old.task.abort();
                     let _ = old.task.await;
-                    match TcpListener::bind(addr).await {
+                    match self.bind_tcp(addr).await {
                         Ok(l) => l,
                         Err(e) => {
-                            if let Ok(l) = TcpListener::bind(old.bound).await {
+                            if let Ok(l) = self.bind_tcp(old.bound).await {
                                 self.tcp = Some(self.tcp_endpoint(old.asked, l)?);
                             }
                             return Err(BindError::tcp(addr)(e));
@@ -536,7 +707,7 @@ impl Server {
         }
         let mut new_unix = None;
         if unix_changed && let Some(path) = &config.unix_socket {
-            new_unix = Some(bind_unix(path).map_err(BindError::unix(path))?);
+            new_unix = Some(self.bind_unix(path).map_err(BindError::unix(path))?);
         }
         // Everything is bound: switch.
         if tcp_changed {
@@ -559,6 +730,17 @@ impl Server {
         Ok(())
     }
 
+    /// A TCP listener registered with the server's runtime.
+    async fn bind_tcp(&self, addr: SocketAddr) -> io::Result<TcpListener> {
+        self.rt.spawn(TcpListener::bind(addr)).await.map_err(io::Error::other)?
+    }
+
+    /// A Unix listener registered with the server's runtime.
+    fn bind_unix(&self, path: &Path) -> io::Result<UnixListener> {
+        let _rt = self.rt.enter();
+        bind_unix(path)
+    }
+
     fn tcp_endpoint(
         &self,
         asked: SocketAddr,
@@ -567,7 +749,7 @@ impl Server {
         let bound = listener.local_addr().map_err(BindError::tcp(asked))?;
         let (hub, locator, stop_rx) =
             (self.hub.clone(), self.locator.clone(), self.stop.subscribe());
-        let task = tokio::spawn(async move {
+        let task = self.rt.spawn(async move {
             loop {
                 match listener.accept().await {
                     Ok((stream, peer)) => {
@@ -591,7 +773,7 @@ impl Server {
     fn unix_endpoint(&self, path: PathBuf, listener: UnixListener) -> UnixEndpoint {
         let (hub, locator, stop_rx) =
             (self.hub.clone(), self.locator.clone(), self.stop.subscribe());
-        let task = tokio::spawn(async move {
+        let task = self.rt.spawn(async move {
             loop {
                 match listener.accept().await {
                     Ok((stream, _)) => {
@@ -763,6 +945,10 @@ async fn write_queue<W: AsyncWrite + Unpin>(mut wr: W, client: &Client) -> io::R
         wr.flush().await?;
         client.sent.fetch_add(taken, Ordering::Relaxed);
         batch.clear();
+        // One write a turn: a client with a long queue goes to the back of the run queue
+        // before its next one, so the others (a watcher that reads) wait for at most one
+        // write per client, not for every client's whole backlog.
+        tokio::task::yield_now().await;
     }
 }
 
@@ -797,4 +983,66 @@ pub fn raise_fd_limit() -> io::Result<u64> {
 pub fn clients_for_fd_limit(max_clients: usize, fd_limit: u64) -> usize {
     let room = fd_limit.saturating_sub(FD_RESERVE).max(1);
     max_clients.min(usize::try_from(room).unwrap_or(usize::MAX))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn watching(hub: &Hub) -> Arc<Client> {
+        let c = hub.try_register("test".into()).expect("room");
+        hub.handle_line(&c, r#"?WATCH={"enable":true,"json":true};"#, &NoLocator);
+        c
+    }
+
+    fn msg() -> Message {
+        Message::Error(Error { message: "x".into() })
+    }
+
+    /// The publisher (the daemon loop) never touches a client: with one client's state held
+    /// locked (as a client task or a stuck fan-out would), `publish` still returns, and the
+    /// client gets the message once its lock is free. On the code before the fan-out
+    /// `publish` locked every client's state itself, so it waited for the lock: the
+    /// publishing thread did not return within the guard.
+    #[test]
+    fn publish_does_not_wait_for_a_locked_client() {
+        let hub = Hub::new(16);
+        let c = watching(&hub);
+        let before = lock(&c.state).queue.len();
+        let held = lock(&c.state);
+        let (tx, rx) = std::sync::mpsc::channel();
+        let h = hub.clone();
+        std::thread::spawn(move || {
+            let n = h.publish(&msg());
+            let _ = tx.send(n);
+        });
+        // The guard: publish is a lock of the watch summary and a channel send (µs); 10 s
+        // allows a machine whose cores are busy with other builds.
+        let n = rx.recv_timeout(Duration::from_secs(10));
+        drop(held);
+        assert_eq!(n, Ok(1), "publish waited for the client's lock");
+        assert!(hub.flush(Duration::from_secs(10)), "fan-out did not deliver");
+        assert_eq!(lock(&c.state).queue.len(), before + 1);
+    }
+
+    /// The summary of watches follows every change: `wants_raw` and the count `publish`
+    /// returns are those of the clients connected now.
+    #[test]
+    fn the_watch_summary_follows_watch_changes_and_disconnects() {
+        let hub = Hub::new(16);
+        let a = watching(&hub);
+        let b = watching(&hub);
+        assert_eq!(hub.publish(&msg()), 2);
+        assert!(!hub.wants_raw("/dev/pos", RawKind::Binary));
+        hub.handle_line(&b, r#"?WATCH={"raw":2};"#, &NoLocator);
+        assert!(hub.wants_raw("/dev/pos", RawKind::Binary));
+        assert_eq!(hub.publish_raw("/dev/pos", RawKind::Binary, b"\xaa"), 1);
+        hub.unregister(&b);
+        assert!(!hub.wants_raw("/dev/pos", RawKind::Binary));
+        assert_eq!(hub.publish(&msg()), 1);
+        hub.handle_line(&a, r#"?WATCH={"enable":false};"#, &NoLocator);
+        assert_eq!(hub.publish(&msg()), 0);
+        hub.unregister(&a);
+        assert!(lock(&hub.inner.watches).is_empty(), "{:?}", lock(&hub.inner.watches));
+    }
 }

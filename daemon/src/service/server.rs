@@ -960,22 +960,43 @@ async fn write_queue<W: AsyncWrite + Unpin>(mut wr: W, client: &Client) -> io::R
 /// ~30; 64 leaves room for what a later device brings.
 pub const FD_RESERVE: u64 = 64;
 
-/// Raises the soft `RLIMIT_NOFILE` to the hard limit; returns the soft limit in force.
+/// Raises the soft `RLIMIT_NOFILE` to the hard limit (to `/proc/sys/fs/nr_open`, the most a
+/// process may open, when the hard limit is unlimited); returns the soft limit in force.
 pub fn raise_fd_limit() -> io::Result<u64> {
     let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
     // SAFETY: getrlimit/setrlimit only read and write the struct passed.
     if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) } != 0 {
         return Err(io::Error::last_os_error());
     }
-    if r.rlim_cur < r.rlim_max {
-        let raised = libc::rlimit { rlim_cur: r.rlim_max, rlim_max: r.rlim_max };
+    let nr_open = std::fs::read_to_string("/proc/sys/fs/nr_open")
+        .ok()
+        .and_then(|t| t.trim().parse::<u64>().ok());
+    let target = fd_limit_target(r.rlim_cur, r.rlim_max, nr_open);
+    if target > r.rlim_cur {
+        let raised = libc::rlimit { rlim_cur: target, rlim_max: r.rlim_max };
         // SAFETY: as above.
         if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &raised) } != 0 {
             return Err(io::Error::last_os_error());
         }
-        r.rlim_cur = r.rlim_max;
+        r.rlim_cur = target;
     }
     Ok(r.rlim_cur)
+}
+
+/// The soft `RLIMIT_NOFILE` to ask for, given the `soft` and `hard` limits in force and the
+/// kernel's `nr_open` (None when unreadable): the hard limit, or `nr_open` when the hard
+/// limit is unlimited (`RLIM_INFINITY`; the kernel refuses a soft limit above `nr_open`), or
+/// the soft limit as it is when neither is known. Never lower than `soft`.
+pub fn fd_limit_target(soft: u64, hard: u64, nr_open: Option<u64>) -> u64 {
+    let ceiling = if hard == libc::RLIM_INFINITY {
+        match nr_open {
+            Some(n) => n,
+            None => return soft,
+        }
+    } else {
+        hard.min(nr_open.unwrap_or(hard))
+    };
+    ceiling.max(soft)
 }
 
 /// The clients a process with `fd_limit` descriptors can take beside [`FD_RESERVE`]: at most
@@ -1023,6 +1044,29 @@ mod tests {
         assert_eq!(n, Ok(1), "publish waited for the client's lock");
         assert!(hub.flush(Duration::from_secs(10)), "fan-out did not deliver");
         assert_eq!(lock(&c.state).queue.len(), before + 1);
+    }
+
+    #[test]
+    fn the_fd_limit_is_raised_to_the_hard_limit_or_nr_open() {
+        let inf = libc::RLIM_INFINITY;
+        // Hard limit finite: raised to it.
+        assert_eq!(fd_limit_target(1024, 524_288, Some(1_048_576)), 524_288);
+        // Unlimited hard limit: nr_open, not "unlimited" (setrlimit would refuse it).
+        assert_eq!(fd_limit_target(1024, inf, Some(1_048_576)), 1_048_576);
+        // Unlimited and nr_open unreadable: left as it is.
+        assert_eq!(fd_limit_target(1024, inf, None), 1024);
+        // Never lowered (a soft limit already above nr_open, as root may set).
+        assert_eq!(fd_limit_target(2_000_000, inf, Some(1_048_576)), 2_000_000);
+        assert_eq!(fd_limit_target(4096, 4096, Some(1_048_576)), 4096);
+        // The client limit then follows from it.
+        assert_eq!(
+            clients_for_fd_limit(100_000, fd_limit_target(1024, inf, Some(1_048_576))),
+            100_000
+        );
+        assert_eq!(
+            clients_for_fd_limit(2100, fd_limit_target(1024, 1024, None)),
+            1024 - FD_RESERVE as usize
+        );
     }
 
     /// The summary of watches follows every change: `wants_raw` and the count `publish`

@@ -188,7 +188,7 @@ impl Daemon {
                 frame += 1;
                 tokio::time::sleep(Duration::from_millis(20)).await;
             }
-            server.shutdown();
+            server.shutdown(Duration::from_secs(10)).await;
         });
         // Let the first TPV land so that POLL has a fix.
         std::thread::sleep(Duration::from_millis(100));

@@ -59,7 +59,8 @@ impl Rig {
 impl Drop for Rig {
     fn drop(&mut self) {
         if let Some(s) = self.server.take() {
-            s.shutdown();
+            let late = self._rt.block_on(s.shutdown(GUARD));
+            assert!(late.is_empty() || std::thread::panicking(), "not finished: {late:?}");
         }
     }
 }
@@ -572,4 +573,38 @@ fn nmea_and_raw_watchers() {
     std::io::Read::read_exact(&mut raw2, &mut b).unwrap();
     assert_eq!(b, [0xaa, 0x44, 0x12], "verbatim, and only its device");
     assert!(line(&mut json).starts_with("{\"class\":\"TPV\""), "json gets no device data");
+}
+
+/// Issue 19, shutdown like mini-redis: `Server::shutdown` tells every task it started to end
+/// and waits for them: it reports nothing late, the listener is closed (a new connect is
+/// refused) and each connected client reads end-of-file (its task closed the connection),
+/// the Unix socket file is gone. Before, `shutdown` aborted the accept tasks, sent the stop
+/// and returned without waiting for any client task.
+#[test]
+fn shutdown_awaits_the_listener_and_every_client() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("podd.sock");
+    let mut rig = Rig::start(64, Some(sock.clone()), Arc::new(NoLocator));
+    let clients: Vec<TcpStream> = (0..20).map(|_| watch_tcp(rig.addr)).collect();
+    wait_for("20 watchers", GUARD, || {
+        rig.hub.client_stats().iter().filter(|c| c.watching).count() == 20
+    });
+    let server = rig.server.take().unwrap();
+    let late = rig._rt.block_on(server.shutdown(GUARD));
+    assert!(late.is_empty(), "not finished: {late:?}");
+    assert_eq!(rig.hub.client_count(), 0, "client tasks still registered");
+    assert!(TcpStream::connect(rig.addr).is_err(), "the listener still accepts");
+    assert!(!sock.exists(), "{} left behind", sock.display());
+    for c in clients {
+        c.set_read_timeout(Some(GUARD)).unwrap();
+        let mut r = BufReader::new(c);
+        let mut l = String::new();
+        // VERSION, DEVICES, WATCH, then end-of-file.
+        let mut lines = 0;
+        while r.read_line(&mut l).expect("EOF, not a timeout") > 0 {
+            lines += 1;
+            l.clear();
+        }
+        assert!(lines <= 3, "{lines} lines before EOF");
+    }
 }

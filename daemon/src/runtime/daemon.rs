@@ -120,12 +120,19 @@ pub fn run(path: &Path) -> Result<(), RuntimeError> {
         .build()
         .map_err(io("tokio runtime (clients)"))?;
     let handle = clients.handle().clone();
-    rt.block_on(async move {
+    let r = rt.block_on(async move {
         let mut d = Daemon::start(path.to_path_buf(), config, text, handle).await?;
         d.run().await;
         Ok(())
-    })
+    });
+    // Every socket task was awaited in `stop` (or named there); nothing is left to wait for.
+    clients.shutdown_background();
+    r
 }
+
+/// Longest wait at SIGTERM/SIGINT for the socket tasks to end once told to (a client task
+/// ends at its next wake-up; only a runtime starved for that long misses it).
+pub const SHUTDOWN_WAIT: Duration = Duration::from_secs(2);
 
 /// Worker threads of the client runtime. Their threads compete with the device and fusion
 /// threads only for the CPU, where the kernel lets a thread that was waiting (a device reader
@@ -565,7 +572,7 @@ impl Daemon {
                 },
             }
         }
-        self.stop();
+        self.stop().await;
     }
 
     /// When the engine would finalise an exposure without new input
@@ -1103,7 +1110,7 @@ impl Daemon {
         Ok(())
     }
 
-    fn stop(&mut self) {
+    async fn stop(&mut self) {
         tracing::info!("stopping");
         let _ = self.notifier.stopping();
         self.devices.close_all();
@@ -1112,7 +1119,9 @@ impl Daemon {
         self.klv.flush();
         self.publish(&last);
         if let Some(s) = self.server.take() {
-            s.shutdown();
+            for task in s.shutdown(SHUTDOWN_WAIT).await {
+                tracing::warn!("stopping: {task} did not finish within {SHUTDOWN_WAIT:?}");
+            }
         }
         tracing::info!("stopped");
     }

@@ -38,8 +38,8 @@ use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, UnixListener};
 use tokio::runtime::Handle;
-use tokio::sync::{Notify, watch};
-use tokio::task::JoinHandle;
+use tokio::sync::{Notify, oneshot, watch};
+use tokio::task::{JoinHandle, JoinSet};
 
 use super::gpsd_json::{
     Att, Device, Devices, Error, MAX_REQUEST_LEN, Message, Poll, RawKind, Request, Sky, Tagged,
@@ -624,19 +624,40 @@ impl BindError {
     }
 }
 
+/// A listener's accept task and the signal that ends it (dropping the sender ends it too).
+struct Acceptor {
+    stop: oneshot::Sender<()>,
+    task: JoinHandle<()>,
+}
+
+impl Acceptor {
+    /// Ends the accept loop and waits until it has (its listener is closed then); its clients
+    /// stay connected.
+    async fn close(self) {
+        let _ = self.stop.send(());
+        if let Err(e) = self.task.await {
+            tracing::warn!("client accept task: {e}");
+        }
+    }
+}
+
 struct TcpEndpoint {
     /// As configured (port 0 stays 0 here, so an unchanged configuration keeps it).
     asked: SocketAddr,
     bound: SocketAddr,
-    task: JoinHandle<()>,
+    acceptor: Acceptor,
 }
 
 struct UnixEndpoint {
     path: PathBuf,
-    task: JoinHandle<()>,
+    acceptor: Acceptor,
 }
 
-/// A running server; dropping it does not stop it, call [`Server::shutdown`].
+/// The connection tasks, reaped as new ones start and awaited at [`Server::shutdown`].
+type ClientTasks = Arc<Mutex<JoinSet<()>>>;
+
+/// A running server; dropping it stops accepting and disconnects the clients without waiting
+/// for them; [`Server::shutdown`] waits.
 pub struct Server {
     /// The runtime the listeners and client tasks run on.
     rt: Handle,
@@ -645,6 +666,7 @@ pub struct Server {
     tcp: Option<TcpEndpoint>,
     unix: Option<UnixEndpoint>,
     stop: watch::Sender<bool>,
+    clients: ClientTasks,
 }
 
 impl Server {
@@ -667,7 +689,8 @@ impl Server {
         locator: Arc<dyn Locator>,
     ) -> Result<Server, BindError> {
         let (stop, _) = watch::channel(false);
-        let mut s = Server { rt, hub, locator, tcp: None, unix: None, stop };
+        let clients = Arc::new(Mutex::new(JoinSet::new()));
+        let mut s = Server { rt, hub, locator, tcp: None, unix: None, stop, clients };
         s.reconfigure(config).await?;
         Ok(s)
     }
@@ -690,8 +713,7 @@ impl Server {
                         && self.tcp.as_ref().is_some_and(|t| t.bound.port() == addr.port()) =>
                 {
                     let old = self.tcp.take().expect("checked");
-                    old.task.abort();
-                    let _ = old.task.await;
+                    old.acceptor.close().await;
                     match self.bind_tcp(addr).await {
                         Ok(l) => l,
                         Err(e) => {
@@ -712,7 +734,7 @@ impl Server {
         // Everything is bound: switch.
         if tcp_changed {
             if let Some(old) = self.tcp.take() {
-                old.task.abort();
+                old.acceptor.close().await;
             }
             if let (Some(addr), Some(l)) = (config.tcp, new_tcp) {
                 self.tcp = Some(self.tcp_endpoint(addr, l)?);
@@ -720,7 +742,7 @@ impl Server {
         }
         if unix_changed {
             if let Some(old) = self.unix.take() {
-                old.task.abort();
+                old.acceptor.close().await;
                 let _ = std::fs::remove_file(&old.path);
             }
             if let (Some(path), Some(l)) = (&config.unix_socket, new_unix) {
@@ -749,14 +771,25 @@ impl Server {
         let bound = listener.local_addr().map_err(BindError::tcp(asked))?;
         let (hub, locator, stop_rx) =
             (self.hub.clone(), self.locator.clone(), self.stop.subscribe());
+        let (stop, mut stopped) = oneshot::channel();
+        let clients = self.clients.clone();
         let task = self.rt.spawn(async move {
             loop {
-                match listener.accept().await {
+                let accepted = tokio::select! {
+                    a = listener.accept() => a,
+                    _ = &mut stopped => return,
+                };
+                match accepted {
                     Ok((stream, peer)) => {
                         let _ = stream.set_nodelay(true);
-                        if let Some(refused) =
-                            spawn_client(stream, format!("tcp {peer}"), &hub, &locator, &stop_rx)
-                        {
+                        if let Some(refused) = spawn_client(
+                            stream,
+                            format!("tcp {peer}"),
+                            &hub,
+                            &locator,
+                            &stop_rx,
+                            &clients,
+                        ) {
                             let _ = refused.try_write(&refusal(&hub));
                         }
                     }
@@ -767,18 +800,25 @@ impl Server {
                 }
             }
         });
-        Ok(TcpEndpoint { asked, bound, task })
+        let acceptor = Acceptor { stop, task };
+        Ok(TcpEndpoint { asked, bound, acceptor })
     }
 
     fn unix_endpoint(&self, path: PathBuf, listener: UnixListener) -> UnixEndpoint {
         let (hub, locator, stop_rx) =
             (self.hub.clone(), self.locator.clone(), self.stop.subscribe());
+        let (stop, mut stopped) = oneshot::channel();
+        let clients = self.clients.clone();
         let task = self.rt.spawn(async move {
             loop {
-                match listener.accept().await {
+                let accepted = tokio::select! {
+                    a = listener.accept() => a,
+                    _ = &mut stopped => return,
+                };
+                match accepted {
                     Ok((stream, _)) => {
                         if let Some(refused) =
-                            spawn_client(stream, "unix".into(), &hub, &locator, &stop_rx)
+                            spawn_client(stream, "unix".into(), &hub, &locator, &stop_rx, &clients)
                         {
                             let _ = refused.try_write(&refusal(&hub));
                         }
@@ -790,7 +830,8 @@ impl Server {
                 }
             }
         });
-        UnixEndpoint { path, task }
+        let acceptor = Acceptor { stop, task };
+        UnixEndpoint { path, acceptor }
     }
 
     /// The bound TCP address (with the real port when 0 was asked for).
@@ -803,16 +844,37 @@ impl Server {
         &self.hub
     }
 
-    /// Stops accepting, disconnects every client and removes the Unix socket file.
-    pub fn shutdown(self) {
-        if let Some(t) = &self.tcp {
-            t.task.abort();
+    /// Stops accepting (the listeners closed), tells every client task to end, removes the
+    /// Unix socket file and waits, at most `timeout` in all, for the accept and client tasks
+    /// to finish. Returns what did not finish in time (by name; those are then dropped with
+    /// the runtime).
+    pub async fn shutdown(mut self, timeout: Duration) -> Vec<String> {
+        let _ = self.stop.send(true);
+        let deadline = tokio::time::Instant::now() + timeout;
+        let mut late = Vec::new();
+        if let Some(t) = self.tcp.take()
+            && tokio::time::timeout_at(deadline, t.acceptor.close()).await.is_err()
+        {
+            late.push(format!("accept task (tcp {})", t.bound));
         }
-        if let Some(u) = &self.unix {
-            u.task.abort();
+        if let Some(u) = self.unix.take() {
+            if tokio::time::timeout_at(deadline, u.acceptor.close()).await.is_err() {
+                late.push(format!("accept task (unix {})", u.path.display()));
+            }
             let _ = std::fs::remove_file(&u.path);
         }
-        let _ = self.stop.send(true);
+        let mut clients = std::mem::take(&mut *lock(&self.clients));
+        let all = async {
+            while let Some(r) = clients.join_next().await {
+                if let Err(e) = r {
+                    tracing::warn!("client task: {e}");
+                }
+            }
+        };
+        if tokio::time::timeout_at(deadline, all).await.is_err() {
+            late.push(format!("{} client task(s)", clients.len()));
+        }
+        late
     }
 }
 
@@ -864,13 +926,20 @@ fn spawn_client<S>(
     hub: &Hub,
     locator: &Arc<dyn Locator>,
     stop: &watch::Receiver<bool>,
+    tasks: &ClientTasks,
 ) -> Option<S>
 where
     S: AsyncRead + AsyncWrite + Send + 'static,
 {
     let Some(client) = hub.try_register(peer) else { return Some(stream) };
     let (hub, locator, mut stop) = (hub.clone(), locator.clone(), stop.clone());
-    tokio::spawn(async move {
+    let mut tasks = lock(tasks);
+    while let Some(r) = tasks.try_join_next() {
+        if let Err(e) = r {
+            tracing::warn!("client task: {e}");
+        }
+    }
+    tasks.spawn(async move {
         hub.reply(&client, &Message::Version(hub.inner.version.clone()));
         let (rd, wr) = tokio::io::split(stream);
         tokio::select! {

@@ -1070,9 +1070,15 @@ impl Daemon {
             let state = LocateState::new(pod.camera, &new.target)?;
             *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = state;
         }
+        // Close every changed device and await its tasks (its port released) before reopening.
+        for id in &diff.devices {
+            self.devices.close(id);
+        }
+        for task in self.devices.finish_closing(SHUTDOWN_WAIT).await {
+            tracing::warn!("reload: {task} did not finish within {SHUTDOWN_WAIT:?}");
+        }
         for id in &diff.devices {
             let name = device_name(id);
-            self.devices.close(id);
             if configured(&new).contains(id) {
                 tracing::info!("reopening device {name}");
                 self.devices.open(id, &new);
@@ -1114,6 +1120,9 @@ impl Daemon {
         tracing::info!("stopping");
         let _ = self.notifier.stopping();
         self.devices.close_all();
+        for task in self.devices.finish_closing(SHUTDOWN_WAIT).await {
+            tracing::warn!("stopping: {task} did not finish within {SHUTDOWN_WAIT:?}");
+        }
         let last = self.fusion.finish();
         self.send_klv();
         self.klv.flush();

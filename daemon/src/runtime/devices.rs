@@ -55,13 +55,30 @@ enum Driver {
 struct Running {
     generation: u64,
     driver: Driver,
+    /// Ends the forwarding task (dropping it does too).
+    stop: tokio::sync::oneshot::Sender<()>,
     forward: JoinHandle<()>,
+}
+
+/// Runs `fut` until it ends or `stop` fires (or its sender is dropped).
+fn spawn_stoppable(
+    stop: tokio::sync::oneshot::Receiver<()>,
+    fut: impl std::future::Future<Output = ()> + Send + 'static,
+) -> JoinHandle<()> {
+    tokio::spawn(async move {
+        tokio::select! {
+            _ = stop => {}
+            () = fut => {}
+        }
+    })
 }
 
 /// The open devices.
 pub struct DeviceSet {
     tx: mpsc::Sender<DeviceMsg>,
     running: BTreeMap<String, (DeviceId, Running)>,
+    /// Tasks of closed devices told to end and not yet awaited ([`DeviceSet::finish_closing`]).
+    closing: Vec<(String, JoinHandle<()>)>,
     next_generation: u64,
     offset: SharedOffset,
 }
@@ -108,7 +125,7 @@ fn pulse_kind(role: InputRole) -> PulseKind {
 impl DeviceSet {
     /// An empty set whose devices report to `tx`.
     pub fn new(tx: mpsc::Sender<DeviceMsg>, offset: SharedOffset) -> Self {
-        Self { tx, running: BTreeMap::new(), next_generation: 1, offset }
+        Self { tx, running: BTreeMap::new(), closing: Vec::new(), next_generation: 1, offset }
     }
 
     /// The generation `id` currently runs as, if open.
@@ -123,6 +140,7 @@ impl DeviceSet {
         let generation = self.next_generation;
         self.next_generation += 1;
         let d = &config.devices;
+        let (stop, stop_rx) = tokio::sync::oneshot::channel();
         let tx = self.tx.clone();
         let id2 = id.clone();
         let send = move |event| {
@@ -146,7 +164,7 @@ impl DeviceSet {
                 sc.init_commands = cmds.iter().map(|c| format!("{c}\r\n").into_bytes()).collect();
                 let (stx, mut srx) = mpsc::channel(1024);
                 let handle = spawn_serial(sc, stx);
-                let fwd = tokio::spawn(async move {
+                let fwd = spawn_stoppable(stop_rx, async move {
                     while let Some(ev) = srx.recv().await {
                         if !send(DeviceEvent::Serial(ev)).await {
                             break;
@@ -175,7 +193,7 @@ impl DeviceSet {
                 }
                 let (ctx, mut crx) = mpsc::channel(4096);
                 let handle = spawn_can(cc, self.offset.clone(), ctx);
-                let fwd = tokio::spawn(async move {
+                let fwd = spawn_stoppable(stop_rx, async move {
                     while let Some(ev) = crx.recv().await {
                         if !send(DeviceEvent::Can(ev)).await {
                             break;
@@ -189,7 +207,7 @@ impl DeviceSet {
                 let kind = pulse_kind(p.role);
                 let offset = self.offset.clone();
                 let path = p.path.clone();
-                let fwd = tokio::spawn(async move {
+                let fwd = spawn_stoppable(stop_rx, async move {
                     let index = path
                         .file_name()
                         .and_then(|n| n.to_str())
@@ -215,7 +233,7 @@ impl DeviceSet {
                 };
                 let (kind, falling, chip, line) =
                     (pulse_kind(g.role), g.falling_edge, g.chip.clone(), g.line);
-                let fwd = tokio::spawn(async move {
+                let fwd = spawn_stoppable(stop_rx, async move {
                     let Some(index) = gpiochip_index(&chip) else {
                         send(DeviceEvent::Failed(format!(
                             "{} is not a /dev/gpiochipN path",
@@ -239,17 +257,22 @@ impl DeviceSet {
             }
         };
         tracing::info!(device = %device_name(id), generation, "opening device {}", device_name(id));
-        self.running.insert(device_name(id), (id.clone(), Running { generation, driver, forward }));
+        self.running
+            .insert(device_name(id), (id.clone(), Running { generation, driver, stop, forward }));
     }
 
     /// Closes `id` if open.
     pub fn close(&mut self, id: &DeviceId) {
         if let Some((_, r)) = self.running.remove(&device_name(id)) {
             tracing::info!(device = %device_name(id), "closing device {}", device_name(id));
-            r.forward.abort();
+            let name = device_name(id);
+            let _ = r.stop.send(());
+            self.closing.push((format!("{name} forwarder"), r.forward));
             match r.driver {
-                Driver::Serial(h) => h.shutdown(),
-                Driver::Can(h) => h.shutdown(),
+                Driver::Serial(h) => {
+                    self.closing.push((format!("{name} serial driver"), h.close()))
+                }
+                Driver::Can(h) => self.closing.push((format!("{name} CAN driver"), h.close())),
                 Driver::None => {}
             }
         }
@@ -261,6 +284,21 @@ impl DeviceSet {
         for id in ids {
             self.close(&id);
         }
+    }
+
+    /// Awaits the tasks of the devices closed so far, `timeout` at most in all; returns the
+    /// names of those still running then (they end on their own at their next wake-up).
+    pub async fn finish_closing(&mut self, timeout: Duration) -> Vec<String> {
+        let deadline = tokio::time::Instant::now() + timeout;
+        let mut late = Vec::new();
+        for (name, task) in self.closing.drain(..) {
+            match tokio::time::timeout_at(deadline, task).await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => tracing::warn!("{name}: {e}"),
+                Err(_) => late.push(name),
+            }
+        }
+        late
     }
 }
 

@@ -150,6 +150,9 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
             }
         }
         devices.close_all();
+        for task in devices.finish_closing(std::time::Duration::from_secs(2)).await {
+            tracing::warn!("probe: {task} did not finish within 2 s");
+        }
     });
     let gimbal = config.engine.gimbal_present;
     let board = config.devices.can.as_ref().is_some_and(|c| c.profile.trigger_board);

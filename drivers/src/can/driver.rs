@@ -135,9 +135,17 @@ impl CanHandle {
     pub async fn send(&self, frame: CanFrame) -> Result<(), CanClosed> {
         self.tx.send(frame).await.map_err(|_| CanClosed)
     }
-    /// Stop the task.
+    /// Tells the task to end (closing the outgoing channel): it closes the transport at its
+    /// next wake-up, at once while up, after the current back-off sleep while down. Returns
+    /// the task to await.
+    pub fn close(self) -> JoinHandle<()> {
+        drop(self.tx);
+        self.task
+    }
+
+    /// [`CanHandle::close`] without waiting for the task.
     pub fn shutdown(self) {
-        self.task.abort();
+        drop(self.close());
     }
 }
 
@@ -237,7 +245,7 @@ async fn run(
                 // drain frames queued while down: a CAN bus does not hold them either
                 while outgoing.try_recv().is_ok() {}
                 tokio::time::sleep(backoff.next_delay()).await;
-                if events.is_closed() {
+                if events.is_closed() || outgoing.is_closed() {
                     return;
                 }
                 continue;
@@ -265,6 +273,9 @@ async fn run(
             return;
         }
         tokio::time::sleep(backoff.next_delay()).await;
+        if outgoing.is_closed() {
+            return;
+        }
     }
 }
 

@@ -118,9 +118,17 @@ impl SerialHandle {
         self.commands.send(bytes).await.map_err(|_| SerialClosed)
     }
 
-    /// Stop the task and close the port.
+    /// Tells the task to end (closing the command channel): it closes the port at its next
+    /// wake-up, at once while connected, after the current back-off sleep while not. Returns
+    /// the task to await.
+    pub fn close(self) -> JoinHandle<()> {
+        drop(self.commands);
+        self.task
+    }
+
+    /// [`SerialHandle::close`] without waiting for the task.
     pub fn shutdown(self) {
-        self.task.abort();
+        drop(self.close());
     }
 }
 
@@ -188,7 +196,7 @@ async fn run(
                     tracing::warn!(path = %config.path.display(), error = %e, "serial open failed");
                 }
                 tokio::time::sleep(backoff.next_delay()).await;
-                if events.is_closed() {
+                if events.is_closed() || commands.is_closed() {
                     return;
                 }
                 continue;
@@ -220,6 +228,9 @@ async fn run(
             return;
         }
         tokio::time::sleep(backoff.next_delay()).await;
+        if commands.is_closed() {
+            return;
+        }
     }
 }
 

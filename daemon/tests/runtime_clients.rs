@@ -538,7 +538,7 @@ fn recorded_eos(dir: &Path) -> std::collections::BTreeMap<u64, (i64, i64)> {
 /// recording and podsim's exposures over its window) and the device input does not overrun
 /// (the POS and GNSS error counts of HEALTH do not grow: an overrun pty loses bytes, which
 /// the framers count as CRC failures). The watcher's EO latency (as in the flood test) is
-/// printed per phase, not asserted.
+/// printed per phase and its p99 bounded (the bound and its reason at the end).
 #[test]
 fn slow_and_many_clients_do_not_cost_exposures_or_device_input() {
     assert!(raise_own_fd_limit() >= 2300, "this test needs 2300 descriptors");

@@ -116,12 +116,33 @@ pub fn run(path: &Path) -> Result<(), RuntimeError> {
         .enable_all()
         .build()
         .map_err(io("tokio runtime"))?;
-    rt.block_on(async move {
-        let mut d = Daemon::start(path.to_path_buf(), config, text).await?;
+    // The client sockets on a runtime of their own: thousands of client writes then queue
+    // behind each other, never in front of a device reader or the fusion loop.
+    let clients = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(CLIENT_WORKERS)
+        .thread_name("podd-clients")
+        .enable_all()
+        .build()
+        .map_err(io("tokio runtime (clients)"))?;
+    let handle = clients.handle().clone();
+    let r = rt.block_on(async move {
+        let mut d = Daemon::start(path.to_path_buf(), config, text, handle).await?;
         d.run().await;
         Ok(())
-    })
+    });
+    // Every socket task was awaited in `stop` (or named there); nothing is left to wait for.
+    clients.shutdown_background();
+    r
 }
+
+/// Longest wait at SIGTERM/SIGINT for the socket tasks to end once told to (a client task
+/// ends at its next wake-up; only a runtime starved for that long misses it).
+pub const SHUTDOWN_WAIT: Duration = Duration::from_secs(2);
+
+/// Worker threads of the client runtime. Their threads compete with the device and fusion
+/// threads only for the CPU, where the kernel lets a thread that was waiting (a device reader
+/// woken by its bytes) run at once; they never queue in front of them.
+pub const CLIENT_WORKERS: usize = 2;
 
 fn load_with_text(path: &Path) -> Result<(Config, String), ConfigError> {
     let text = config::read_text(path)?;
@@ -427,7 +448,12 @@ fn gpsd_devices(c: &Config) -> Vec<Device> {
 }
 
 impl Daemon {
-    async fn start(path: PathBuf, config: Config, text: String) -> Result<Self, RuntimeError> {
+    async fn start(
+        path: PathBuf,
+        config: Config,
+        text: String,
+        clients_rt: tokio::runtime::Handle,
+    ) -> Result<Self, RuntimeError> {
         let signals = Signals::new().map_err(io("signal handlers"))?;
         let notifier = Notifier::from_env();
         tracing::info!("podd {}: {}", env!("CARGO_PKG_VERSION"), config.summary());
@@ -449,9 +475,11 @@ impl Daemon {
         let locate = Arc::new(Mutex::new(LocateState::new(pod.camera, &config.target)?));
         let (located_tx, located_rx) = mpsc::unbounded_channel();
         let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx));
-        let server =
-            Server::start(&server_config(&config), hub.clone(), locator).await.map_err(|e| {
-                RuntimeError::Io { what: format!("{} {}", e.key, e.what), source: e.source }
+        let server = Server::start_on(clients_rt, &server_config(&config), hub.clone(), locator)
+            .await
+            .map_err(|e| RuntimeError::Io {
+                what: format!("{} {}", e.key, e.what),
+                source: e.source,
             })?;
         if let Some(a) = server.tcp_addr() {
             tracing::info!("listening on tcp {a}");
@@ -553,7 +581,7 @@ impl Daemon {
                 },
             }
         }
-        self.stop();
+        self.stop().await;
     }
 
     /// When the engine would finalise an exposure without new input
@@ -1078,9 +1106,15 @@ impl Daemon {
             let state = LocateState::new(pod.camera, &new.target)?;
             *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = state;
         }
+        // Close every changed device and await its tasks (its port released) before reopening.
+        for id in &diff.devices {
+            self.devices.close(id);
+        }
+        for task in self.devices.finish_closing(SHUTDOWN_WAIT).await {
+            tracing::warn!("reload: {task} did not finish within {SHUTDOWN_WAIT:?}");
+        }
         for id in &diff.devices {
             let name = device_name(id);
-            self.devices.close(id);
             if configured(&new).contains(id) {
                 tracing::info!("reopening device {name}");
                 self.devices.open(id, &new);
@@ -1118,16 +1152,21 @@ impl Daemon {
         Ok(())
     }
 
-    fn stop(&mut self) {
+    async fn stop(&mut self) {
         tracing::info!("stopping");
         let _ = self.notifier.stopping();
         self.devices.close_all();
+        for task in self.devices.finish_closing(SHUTDOWN_WAIT).await {
+            tracing::warn!("stopping: {task} did not finish within {SHUTDOWN_WAIT:?}");
+        }
         let last = self.fusion.finish();
         self.send_klv();
         self.klv.flush();
         self.publish(&last);
         if let Some(s) = self.server.take() {
-            s.shutdown();
+            for task in s.shutdown(SHUTDOWN_WAIT).await {
+                tracing::warn!("stopping: {task} did not finish within {SHUTDOWN_WAIT:?}");
+            }
         }
         tracing::info!("stopped");
     }

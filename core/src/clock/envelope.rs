@@ -9,6 +9,7 @@
 //! uncertainty is part of σ. A POS time jump shows up as minima that leave the line: after
 //! `step_after` consecutive buckets off the line the window restarts.
 
+use std::cell::Cell;
 use std::collections::VecDeque;
 
 use super::line_fit::LineFit;
@@ -104,6 +105,22 @@ pub struct EnvelopeClock {
     /// whole bucket long.
     anchor_host_ns: Option<i64>,
     stats: EnvelopeStats,
+    /// The model of the current state, once computed by [`Self::to_gps`] (`Some(None)`: no
+    /// model); every message clears it. It is what `to_gps` computes from the state alone, so
+    /// keeping it changes no result.
+    model: Cell<Option<Option<Model>>>,
+}
+
+/// What [`EnvelopeClock::to_gps`] derives from the state alone, whatever the host time asked.
+#[derive(Debug, Clone, Copy)]
+struct Model {
+    /// The line through the minima (and the open bucket's best).
+    line: super::line_fit::Fit,
+    /// Offset-only model (too short a baseline for a frequency): the host time of the point
+    /// it goes through, from which `DRIFT_PRIOR` grows the σ.
+    offset_only_at_ns: Option<i64>,
+    /// σ of the open bucket's best message above the floor, ns (0 once a bucket closed).
+    first_sigma_ns: f64,
 }
 
 impl EnvelopeClock {
@@ -119,6 +136,7 @@ impl EnvelopeClock {
             last_host_ns: None,
             anchor_host_ns: None,
             stats: EnvelopeStats::default(),
+            model: Cell::new(None),
         }
     }
 
@@ -134,6 +152,7 @@ impl EnvelopeClock {
 
     /// Feed one message: host receive time (start-of-frame corrected) and the GPS time it carries.
     pub fn on_message(&mut self, host_rx_ns: i64, gps_ns: i64) {
+        self.model.set(None);
         if self.last_host_ns.is_some_and(|l| host_rx_ns < l) {
             self.stats.rejected += 1;
             return;
@@ -212,6 +231,29 @@ impl EnvelopeClock {
         if host_ns - last > self.cfg.stale_after_ns {
             return None;
         }
+        let m = match self.model.get() {
+            Some(m) => m,
+            None => {
+                let m = self.model_now();
+                self.model.set(Some(m));
+                m
+            }
+        }?;
+        let drift_sigma_ns =
+            m.offset_only_at_ns.map_or(0.0, |x| DRIFT_PRIOR * (host_ns - x).abs() as f64);
+        let line_sigma = m.line.sigma_at(host_ns).hypot(drift_sigma_ns);
+        let first = m.first_sigma_ns;
+        let sigma =
+            (line_sigma * line_sigma + self.cfg.latency_sigma_ns.powi(2) + first * first).sqrt();
+        Some(TimeEstimate {
+            gps_ns: m.line.predict(host_ns) + self.cfg.latency_min_ns,
+            sigma_ns: sigma,
+            state: SyncState::Coarse,
+        })
+    }
+
+    /// The model of the current state ([`Model`]), computed afresh.
+    fn model_now(&self) -> Option<Model> {
         // Include the open bucket's best point so a fresh model answers after one message.
         let mut lf = LineFit::new(self.minima.len() + 1, i64::MAX, 1_000.0);
         let usable = self.minima.len() - self.off_line.min(self.minima.len());
@@ -233,15 +275,14 @@ impl EnvelopeClock {
         // of ppm (helicopter-orbit seed 4: 0.96 mrad of gimbal error at 1.97 s). Below
         // MIN_SLOPE_SPAN_NS the line is offset-only, through the fastest point, and its σ grows
         // with the host's frequency error as allowed by DRIFT_PRIOR.
-        let (f, drift_sigma_ns) = if span_ns < MIN_SLOPE_SPAN_NS {
+        let (line, offset_only_at_ns) = if span_ns < MIN_SLOPE_SPAN_NS {
             let fastest = pts.iter().copied().max_by_key(|&(h, g)| g - h)?;
             let mut one = LineFit::new(1, i64::MAX, 1_000.0);
             one.push(fastest.0, fastest.1);
-            (one.fit()?, DRIFT_PRIOR * (host_ns - fastest.0).abs() as f64)
+            (one.fit()?, Some(fastest.0))
         } else {
-            (lf.fit()?, 0.0)
+            (lf.fit()?, None)
         };
-        let line_sigma = f.sigma_at(host_ns).hypot(drift_sigma_ns);
         // Only the open (first) bucket: its best message sits above the floor by an unknown
         // amount. Of n delays spread over R, the smallest is a sample minimum: for delays
         // spread evenly above the floor it lies above the floor by R/(n − 1) on average with
@@ -250,7 +291,7 @@ impl EnvelopeClock {
         // sample minimum's excess shrinks, √2·S₁/(n + 1). By Monte Carlo (uniform delays over
         // 0–8 ms, n = 3…40) the RMS of error/σ is 0.8, 1.06 at worst n; delays bunched near the
         // floor with a long tail make it smaller (cautious).
-        let first = match self.open {
+        let first_sigma_ns = match self.open {
             Some((_, best)) if usable == 0 => {
                 let n = self.open_count;
                 let prior = self.cfg.single_message_sigma_ns;
@@ -264,13 +305,7 @@ impl EnvelopeClock {
             }
             _ => 0.0,
         };
-        let sigma =
-            (line_sigma * line_sigma + self.cfg.latency_sigma_ns.powi(2) + first * first).sqrt();
-        Some(TimeEstimate {
-            gps_ns: f.predict(host_ns) + self.cfg.latency_min_ns,
-            sigma_ns: sigma,
-            state: SyncState::Coarse,
-        })
+        Some(Model { line, offset_only_at_ns, first_sigma_ns })
     }
 }
 

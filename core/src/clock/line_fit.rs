@@ -6,6 +6,7 @@
 //! The model is `y = x + c + a + b·(x − x_r)` where `c = y_r − x_r`: `a` is the offset correction
 //! at the newest point and `b` the fractional frequency error (drift) of `x` relative to `y`.
 
+use std::cell::Cell;
 use std::collections::VecDeque;
 
 /// One fitted line and its statistics.
@@ -57,12 +58,18 @@ impl Fit {
 }
 
 /// A window of point pairs and their least-squares line.
+///
+/// The line is computed once per change of the window and kept ([`Self::fit`] is called for
+/// every time conversion, the window changes once per PPS edge or bucket): the same arithmetic
+/// on the same points, so the result is bit-identical to a refit.
 #[derive(Debug, Clone)]
 pub struct LineFit {
     points: VecDeque<(i64, i64)>,
     max_points: usize,
     max_span_ns: i64,
     sigma_floor_ns: f64,
+    /// The fit of the current window, once computed (`Some(None)`: no point).
+    fitted: Cell<Option<Option<Fit>>>,
 }
 
 impl LineFit {
@@ -74,11 +81,13 @@ impl LineFit {
             max_points: max_points.max(2),
             max_span_ns,
             sigma_floor_ns,
+            fitted: Cell::new(None),
         }
     }
 
     /// Add a pair; old pairs fall out of the window.
     pub fn push(&mut self, x_ns: i64, y_ns: i64) {
+        self.fitted.set(None);
         self.points.push_back((x_ns, y_ns));
         while self.points.len() > self.max_points {
             self.points.pop_front();
@@ -94,6 +103,7 @@ impl LineFit {
 
     /// Forget every pair (after a clock step).
     pub fn clear(&mut self) {
+        self.fitted.set(None);
         self.points.clear();
     }
 
@@ -114,6 +124,15 @@ impl LineFit {
 
     /// The least-squares line, if there is at least one pair (one pair: offset only, drift 0).
     pub fn fit(&self) -> Option<Fit> {
+        if let Some(f) = self.fitted.get() {
+            return f;
+        }
+        let f = self.refit();
+        self.fitted.set(Some(f));
+        f
+    }
+
+    fn refit(&self) -> Option<Fit> {
         let &(xr, yr) = self.points.back()?;
         let c = yr - xr;
         let n = self.points.len();
@@ -176,6 +195,19 @@ mod tests {
         let x = x0 + 45 * 1_000_000_000;
         let expect = x + off + 45 * 40_000;
         assert!((f.predict(x) - expect).abs() <= 1);
+    }
+
+    #[test]
+    fn the_kept_fit_is_the_refit_of_the_current_window() {
+        let mut lf = LineFit::new(8, i64::MAX, 1.0);
+        for k in 0..20i64 {
+            lf.push(k * 1_000_000, k * 1_000_000 + (k * k) % 7 * 100);
+            let kept = lf.fit();
+            assert_eq!(kept, lf.fit());
+            assert_eq!(kept, lf.refit(), "after push {k}");
+        }
+        lf.clear();
+        assert_eq!(lf.fit(), None);
     }
 
     #[test]

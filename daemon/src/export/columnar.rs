@@ -13,6 +13,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::service::gpsd_json::DeviceHealth;
 use arrow_array::{
     ArrayRef, BinaryArray, BooleanArray, Float64Array, Int32Array, Int64Array, RecordBatch,
     StringArray, UInt64Array,
@@ -212,6 +213,17 @@ fn health_table(path: &Path, reports: &[RecordedHealth]) -> Result<(), ExportErr
     let u64s = |f: &dyn Fn(&RecordedHealth) -> u64| -> ArrayRef {
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|(r, _)| f(r))))
     };
+    // A device column: `f` of the row's device (null on a row without one).
+    let dev_f64s = |f: &dyn Fn(&DeviceHealth) -> Option<f64>| -> ArrayRef {
+        Arc::new(Float64Array::from(
+            rows.iter().map(|(r, i)| dev(i, r).and_then(|d| f(&d))).collect::<Vec<_>>(),
+        ))
+    };
+    let dev_u64s = |f: &dyn Fn(&DeviceHealth) -> Option<u64>| -> ArrayRef {
+        Arc::new(UInt64Array::from(
+            rows.iter().map(|(r, i)| dev(i, r).and_then(|d| f(&d))).collect::<Vec<_>>(),
+        ))
+    };
     let rec = |r: &RecordedHealth| r.health.recording.clone();
     let columns: Vec<(&str, DataType, ArrayRef)> = vec![
         (
@@ -247,20 +259,8 @@ fn health_table(path: &Path, reports: &[RecordedHealth]) -> Result<(), ExportErr
                 rows.iter().map(|(r, i)| dev(i, r).map(|d| d.ok)).collect::<Vec<_>>(),
             )),
         ),
-        (
-            "device_rate_hz",
-            DataType::Float64,
-            Arc::new(Float64Array::from(
-                rows.iter().map(|(r, i)| dev(i, r).map(|d| d.rate_hz)).collect::<Vec<_>>(),
-            )),
-        ),
-        (
-            "device_errors",
-            DataType::UInt64,
-            Arc::new(UInt64Array::from(
-                rows.iter().map(|(r, i)| dev(i, r).map(|d| d.errors)).collect::<Vec<_>>(),
-            )),
-        ),
+        ("device_rate_hz", DataType::Float64, dev_f64s(&|d| Some(d.rate_hz))),
+        ("device_errors", DataType::UInt64, dev_u64s(&|d| Some(d.errors))),
         (
             "device_reason",
             DataType::Utf8,
@@ -268,33 +268,9 @@ fn health_table(path: &Path, reports: &[RecordedHealth]) -> Result<(), ExportErr
                 rows.iter().map(|(r, i)| dev(i, r).and_then(|d| d.reason)).collect::<Vec<_>>(),
             )),
         ),
-        (
-            "device_latency_p99_us",
-            DataType::Float64,
-            Arc::new(Float64Array::from(
-                rows.iter()
-                    .map(|(r, i)| dev(i, r).and_then(|d| d.latency).map(|l| l.p99_us))
-                    .collect::<Vec<_>>(),
-            )),
-        ),
-        (
-            "device_latency_max_us",
-            DataType::Float64,
-            Arc::new(Float64Array::from(
-                rows.iter()
-                    .map(|(r, i)| dev(i, r).and_then(|d| d.latency).map(|l| l.max_us))
-                    .collect::<Vec<_>>(),
-            )),
-        ),
-        (
-            "device_sync_missed",
-            DataType::UInt64,
-            Arc::new(UInt64Array::from(
-                rows.iter()
-                    .map(|(r, i)| dev(i, r).and_then(|d| d.sync).map(|x| x.missed))
-                    .collect::<Vec<_>>(),
-            )),
-        ),
+        ("device_latency_p99_us", DataType::Float64, dev_f64s(&|d| d.latency.map(|l| l.p99_us))),
+        ("device_latency_max_us", DataType::Float64, dev_f64s(&|d| d.latency.map(|l| l.max_us))),
+        ("device_sync_missed", DataType::UInt64, dev_u64s(&|d| d.sync.map(|x| x.missed))),
         (
             "recording_state",
             DataType::Utf8,

@@ -80,9 +80,11 @@ fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
         e.map(|t| (t.gps_ns - (g0 + (mid_host - m0)), t.sigma_ns.round() as i64))
     };
     eprintln!(
-        "host clock at mid-run (error, σ) ns: POS envelope {:?}, trigger PPS reports {:?}",
+        "host clock at mid-run (error, σ) ns: POS envelope {:?}, trigger PPS reports {:?}, exposure reports {:?} ({} left out as maybe held)",
         err(hc.envelope().to_gps(mid_host)),
-        err(hc.pps_reports().and_then(|r| r.to_gps(mid_host)))
+        err(hc.pps_reports().and_then(|r| r.to_gps(mid_host))),
+        err(hc.exposure_reports().and_then(|r| r.to_gps(mid_host))),
+        hc.exposure_reports_held()
     );
     Run {
         host_clock_err_ns,
@@ -183,13 +185,21 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
     // machine). What is left after the start-up is a SYNC held behind a frame already on the
     // bus (at most one 8-byte frame, 135 µs at 1 Mbit/s) on the few SYNCs that are, and the
     // drift of the line between bucket minima; a CPU hog delays the reads, not the stamps.
-    for a in podsim_sync.alignment.iter().filter(|a| a.stream.starts_with("encoder")) {
-        assert!(
-            a.rms_after_start_up_ns < 50_000.0,
-            "podsim SYNC {}: {:.1} µs RMS after the start-up",
-            a.stream,
-            a.rms_after_start_up_ns * 1e-3
-        );
+    // With podd's own SYNC (host timer), the samples are stamped on the host clock, which the
+    // trigger board's exposure reports time: 25 a second, each a fixed delay after a strobe
+    // edge the board times on GPS, wire-stamped, and used only when no frame just before can
+    // have held it — so the floor is the firmware delay, µs, under any load that delays reads
+    // but not stamps. Measured: 1.4 µs RMS after the start-up (168 µs from the POS and PPS
+    // envelopes alone, before). The bound is the goal.
+    for (name, r) in [("podsim SYNC", &podsim_sync), ("host SYNC", &host_sync)] {
+        for a in r.alignment.iter().filter(|a| a.stream.starts_with("encoder")) {
+            assert!(
+                a.rms_after_start_up_ns < 50_000.0,
+                "{name} {}: {:.1} µs RMS after the start-up",
+                a.stream,
+                a.rms_after_start_up_ns * 1e-3
+            );
+        }
     }
     // podsim answered every SYNC it produced: 2 positions per SYNC (host mode: below).
     assert!(podsim_sync.can.positions + 8 >= 2 * podsim_sync.can.syncs, "{:?}", podsim_sync.can);
@@ -226,7 +236,8 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
         let i = sent.partition_point(|&t| t <= sample_host);
         assert!(i > 0, "a sample before podd's first SYNC");
         let lag = sample_host - sent[i - 1];
-        // (a SYNC podsim receives late may queue behind frames it already put on the bus)
+        // (a SYNC podsim receives more than its model lag late may queue behind frames it
+        // already put on the bus)
         assert!((0..5_000_000).contains(&lag), "encoder sample {lag} ns after podd's SYNC");
         exact += usize::from(lag == 0);
         max_lag = max_lag.max(lag);
@@ -241,11 +252,12 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
     // Gimbal angle error against the truth at each EO's time. The RMS is dominated by the few
     // exposures at the scan's turnarounds (linear interpolation across the kink: up to
     // ~500 µrad, offline too), so the median is the timing figure: at 0.1 rad/s, 40 µrad is
-    // ~400 µs. Live, podd's host clock is estimated from the POS stream (no PPS on the live
-    // rig); measured, it maps host time ~150 µs early. With podsim's SYNC the SYNC's receive
-    // latency (~50–150 µs) happens to offset that; with podd's own SYNC (exact stamps) it shows
-    // as ~15–20 µrad median error. So this bounds gross SYNC-path errors (a sample stamped a
-    // SYNC period off is 500 µrad), while the stamp check above is the precise one.
+    // ~400 µs. Live, podd's host clock comes from podsim's GPS-locked SYNC grid or, with
+    // podd's own SYNC, from the trigger board's exposure reports (no PPS on the live rig);
+    // both µs-level (measured: median 1.3 and 1.8 µrad; 15–20 µrad with podd's SYNC before the
+    // exposure reports timed the host clock). So this bounds gross SYNC-path errors (a sample
+    // stamped a SYNC period off is 500 µrad), while the alignment check above is the precise
+    // one.
     let off_az = az_errors(&off.eos, &s);
     assert!(off_az.1 < 6.0, "offline median gimbal error {:.1} µrad", off_az.1);
     for (name, r) in [("podsim SYNC", &podsim_sync), ("host SYNC", &host_sync)] {

@@ -80,6 +80,35 @@ fn example_parses_with_its_values() {
 
 /// The commented `[clock.trigger_pps_reports]` table of the example, uncommented, reaches the
 /// engine; without it the source is unused.
+/// The same for `[clock.trigger_exposure_reports]`.
+#[test]
+fn trigger_exposure_reports_table_reaches_the_engine() {
+    let c = config::load(&example_path()).unwrap();
+    assert_eq!(c.engine_config().trigger_exposure_reports, None);
+    let text = example()
+        .replace("# [clock.trigger_exposure_reports]", "[clock.trigger_exposure_reports]")
+        .replace("# frame_ns = 138000", "frame_ns = 138000")
+        .replace(
+            "# [clock.trigger_exposure_reports.envelope]",
+            "[clock.trigger_exposure_reports.envelope]",
+        )
+        .replace("# latency_min_ns = 335000", "latency_min_ns = 335000")
+        .replace(
+            "# latency_sigma_ns = 2000.0\n# bucket_ns = 500000000",
+            "latency_sigma_ns = 2000.0\nbucket_ns = 500000000",
+        );
+    let c = config::parse(&text, "exposure-reports.toml").unwrap();
+    let r = c.engine_config().trigger_exposure_reports.expect("the table");
+    assert_eq!(
+        (r.frame_ns, r.envelope.bucket_ns, r.envelope.latency_min_ns, r.envelope.latency_sigma_ns),
+        (138_000, 500_000_000, 335_000, 2e3)
+    );
+    // Out of range: the key is named.
+    let bad = text.replace("latency_min_ns = 335000", "latency_min_ns = -5");
+    let e = config::parse(&bad, "exposure-reports.toml").unwrap_err().to_string();
+    assert!(e.contains("clock.trigger_exposure_reports.envelope.latency_min_ns"), "{e}");
+}
+
 #[test]
 fn trigger_pps_reports_table_reaches_the_engine() {
     let c = config::load(&example_path()).unwrap();

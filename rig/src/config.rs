@@ -17,6 +17,7 @@ use protocols::canopen::encoder::{Direction, EncoderAxisConfig};
 use protocols::canopen::profile::GimbalCanProfile;
 
 use podd_core::clock::envelope::EnvelopeConfig;
+use podd_core::clock::host::ExposureReportConfig;
 use podd_core::clock::pps::PpsConfig;
 use podd_core::clock::sync_grid::SyncGridConfig;
 use podd_core::fusion::engine::{EngineConfig, FusionOptions, StrobeSource};
@@ -64,6 +65,32 @@ fn pps_report_envelope(s: &Scenario) -> Option<EnvelopeConfig> {
         latency_min_ns: (floor_ns + window_ns / 2.0).round() as i64,
         latency_sigma_ns: window_ns / 12f64.sqrt(),
         ..EnvelopeConfig::default()
+    })
+}
+
+/// The host clock from the trigger board's exposure reports, configured the same way: the
+/// report leaves `report_delay_us` after the strobe's falling edge and its last bit is on the
+/// wire one 8-data-byte frame later (podsim's frame length, worst-case stuffing) when nothing
+/// held it; a report within one such frame (+ the 3-bit interframe space) of the previous
+/// frame's stamp may have waited behind it and is left out. σ 2 µs: the board's µs counter
+/// and the reported µs strobe length, and the board clock's own σ, which must be within it for
+/// a report to be used. Buckets of 500 ms hold 10–30 reports at podsim's frame rates.
+fn exposure_report_config(s: &Scenario) -> Option<ExposureReportConfig> {
+    let bit_ns = 1e9 / f64::from(s.can.bitrate);
+    let frame_bits = 47 + 8 * 8 + (34 + 8 * 8 - 1) / 4;
+    Some(ExposureReportConfig {
+        frame_ns: (f64::from(frame_bits + 3) * bit_ns).ceil() as i64,
+        envelope: EnvelopeConfig {
+            latency_min_ns: (s.can.trigger.report_delay_us * 1e3
+                + (f64::from(frame_bits) * bit_ns).ceil())
+            .round() as i64,
+            latency_sigma_ns: 2_000.0,
+            bucket_ns: 500_000_000,
+            window_buckets: 40,
+            stale_after_ns: 2_000_000_000,
+            single_message_sigma_ns: 10_000.0,
+            ..EnvelopeConfig::default()
+        },
     })
 }
 
@@ -224,6 +251,7 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
         },
         trigger_pps: PpsConfig { edge_sigma_ns: 1_000.0, ..PpsConfig::default() },
         trigger_pps_reports: pps_report_envelope(s),
+        trigger_exposure_reports: exposure_report_config(s),
         sync_grid: sync_grid(s),
         options: FusionOptions {
             exposure: ExposureConfig {

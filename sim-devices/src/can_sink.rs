@@ -33,6 +33,10 @@ pub trait CanSink: Send {
     /// carries `wire_mono_ns` (clamped to the send instant), so a late sending thread does not
     /// move the frame on the wire; SocketCAN stamps frames itself (the send instant).
     fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> anyhow::Result<i64>;
+    /// Whether frames carry the model's wire time (`send`'s `wire_mono_ns`) rather than the
+    /// send instant: the model bus may then run behind real time
+    /// ([`crate::host_sync_bus::MODEL_LAG_NS`]) without moving a frame on the wire.
+    fn carries_wire_time(&self) -> bool;
     /// What `rig.json` says about this sink (`{"transport": …}`).
     fn describe(&self) -> serde_json::Value;
     /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
@@ -66,6 +70,10 @@ impl DatagramSink {
 impl CanSink for DatagramSink {
     fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> anyhow::Result<i64> {
         Ok(self.rt.block_on(self.ep.send_stamped(frame, wire_mono_ns))?)
+    }
+
+    fn carries_wire_time(&self) -> bool {
+        true
     }
 
     fn describe(&self) -> serde_json::Value {

@@ -45,6 +45,19 @@ use crate::can_sink::{CanSink, HostFrame};
 use crate::wire::Encoders;
 use crate::world::World;
 
+/// How far the model bus runs behind real time, ns. A host SYNC reaches podsim some time after
+/// its stamp (the datagram, podsim's receive thread, this thread's wake-up: ~0.1 ms idle, ms
+/// under load); the frames the model delivered in between would otherwise hold the SYNC back,
+/// and the encoders would sample after the instant the host stamped — a truth no real bus
+/// produces, since the stamp is when the SYNC was on the wire. Running the model this far
+/// behind lets a SYNC that arrives within it take its place at its stamp; every frame is still
+/// stamped with its wire time (the datagram carries it), so only podsim's delivery is later.
+/// A SYNC that arrives later still is placed when the bus is next free, and counted
+/// ([`HostSyncCounts::host_syncs_late`]). Only on a sink that carries wire times
+/// ([`CanSink::carries_wire_time`]): SocketCAN stamps frames when they are sent, so there the
+/// model keeps to real time.
+pub const MODEL_LAG_NS: i64 = 5_000_000;
+
 /// Longest wait between two looks at the stop flag, ns.
 const MAX_WAIT_NS: i64 = 20_000_000;
 
@@ -72,12 +85,17 @@ pub enum BusInput {
 pub struct HostSyncCounts {
     /// Host SYNCs queued on the model bus.
     pub host_syncs: u64,
+    /// Of those, SYNCs that reached podsim after the model bus had passed their stamp with
+    /// another frame ([`MODEL_LAG_NS`]): they went on the model bus late, and the encoders'
+    /// truth samples with them.
+    pub host_syncs_late: u64,
     /// Host frames that were not a SYNC, or a SYNC before the scenario start (ignored).
     pub host_frames_ignored: u64,
     /// Frames podsim sent (TPDOs, heartbeats, trigger reports, error frames).
     pub frames_sent: u64,
-    /// Latest podsim sent a frame after its last bit was due on the model bus, ns (how far a
-    /// busy machine held the emulator back; the datagram bus still carries the due time).
+    /// Latest podsim sent a frame after its last bit was due on the model bus, less the
+    /// model's lag ([`MODEL_LAG_NS`]), ns (how far a busy machine held the emulator back; the datagram bus
+    /// still carries the due time).
     pub max_late_ns: i64,
 }
 
@@ -118,6 +136,12 @@ struct Truth {
 impl HostSyncBus {
     fn gps(&self, mono_ns: i64) -> i64 {
         self.world.start_gps_ns + (mono_ns - self.mono0_ns)
+    }
+
+    /// How far the model runs behind real time ([`MODEL_LAG_NS`] when the sink carries wire
+    /// times, else 0).
+    fn lag_ns(&self) -> i64 {
+        if self.sink.carries_wire_time() { MODEL_LAG_NS } else { 0 }
     }
 
     fn mono(&self, gps_ns: i64) -> i64 {
@@ -165,11 +189,12 @@ impl HostSyncBus {
                 truth.syncs.flush()?;
                 last_flush_ns = now_ns;
             }
-            let now_gps = self.gps(now_ns);
-            if end_gps_ns.is_some_and(|e| now_gps >= e) {
+            if end_gps_ns.is_some_and(|e| self.gps(now_ns) >= e) {
                 break;
             }
-            // Deliver every frame that starts by now (never past what the generator fed).
+            // The model's "now", behind real time by the lag.
+            let now_gps = self.gps(now_ns) - self.lag_ns();
+            // Deliver every frame that starts by then (never past what the generator fed).
             let mut fresh =
                 self.bus.deliver(&self.world, (now_gps + 1).min(fed_until), &self.faults);
             if !fresh.is_empty() {
@@ -188,7 +213,7 @@ impl HostSyncBus {
             if let Some(t) = self.bus.next_start_ns().filter(|&t| t < fed_until) {
                 wake_gps = wake_gps.min(t);
             }
-            let wait_ns = (self.mono(wake_gps) - monotonic_ns()).max(0);
+            let wait_ns = (self.mono(wake_gps + self.lag_ns()) - monotonic_ns()).max(0);
             let timeout = Duration::from_nanos(wait_ns as u64);
             if !inputs_open {
                 std::thread::sleep(timeout);
@@ -239,6 +264,11 @@ impl HostSyncBus {
             return Ok(());
         }
         let ready_gps = stamp_gps - self.bus.frame_ns(&CanMessage::Sync { counter: 0 });
+        if self.bus.busy_until_ns() > ready_gps {
+            // A frame the model already delivered overlaps its place (or a frame was on the
+            // bus then: the SYNC would have waited on a real bus too — counted alike).
+            counts.host_syncs_late += 1;
+        }
         let model_counter = self.bus.host_sync(ready_gps);
         host_frames.push_back((model_counter, h.frame));
         counts.host_syncs += 1;
@@ -269,7 +299,7 @@ impl HostSyncBus {
             _ => {
                 let frame = self.enc.can(&f.msg)?;
                 let due = self.mono(f.delivered_gps_ns);
-                counts.max_late_ns = counts.max_late_ns.max(monotonic_ns() - due);
+                counts.max_late_ns = counts.max_late_ns.max(monotonic_ns() - due - self.lag_ns());
                 let t = self.sink.send(&frame, due)?;
                 counts.frames_sent += 1;
                 (frame, t)

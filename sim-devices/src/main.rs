@@ -230,8 +230,9 @@ fn run_summary_text(s: &podsim::run::RunSummary, r: &podsim::run::Ready) -> Stri
     if r.sync_from_host {
         let h = &s.host_sync;
         t += &format!(
-            "  host SYNC: {} taken, {} other frames ignored, latest CAN frame {} ms late\n",
+            "  host SYNC: {} taken ({} on the model bus after their stamp), {} other frames ignored, latest CAN frame {} ms late\n",
             h.host_syncs,
+            h.host_syncs_late,
             h.host_frames_ignored,
             h.max_late_ns as f64 / 1e6
         );

@@ -124,6 +124,10 @@ impl CanSink for SocketCanSink {
         Ok(monotonic_ns())
     }
 
+    fn carries_wire_time(&self) -> bool {
+        false
+    }
+
     fn describe(&self) -> serde_json::Value {
         serde_json::json!({
             "transport": "socketcan",

@@ -17,6 +17,7 @@ use std::time::Duration;
 use drivers::can::datagram::DatagramEndpoint;
 use drivers::can::driver::{SyncCounter, sync_frame};
 use drivers::clock::monotonic_ns;
+use podsim::host_sync_bus::MODEL_LAG_NS;
 use podsim::protocol_encoders::ProtocolEncoders;
 use podsim::scenario::{EncoderSpec, Scenario};
 use podsim::world::World;
@@ -182,9 +183,10 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     // Each answer: sampled at the SYNC's last bit on the bus — the host's stamp on a free bus
     // (its last bit, as on SocketCAN), later when frames were on it — with the true angle
     // there within half a count. The bound is the bus's: a frame in progress when the SYNC
-    // is ready delays its last bit by at most one longest frame; one taken `late` ns after its
-    // stamp may queue behind frames started up to then (≤ late + one frame, then the SYNC's
-    // own 55 µs).
+    // is ready delays its last bit by at most one longest frame. The model bus runs
+    // MODEL_LAG_NS behind real time, so a SYNC taken less than that after its stamp finds the
+    // model before its stamp and has that bound; one taken `late` ns after its stamp may queue
+    // behind frames started up to then (≤ late + one frame, then the SYNC's own 55 µs).
     let step = std::f64::consts::TAU / f64::from(1u32 << 20);
     let mut max_err_steps: f64 = 0.0;
     let mut delays = Vec::new();
@@ -197,7 +199,11 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
             delays.push(rx - t);
             let sample = samples[k][i];
             let lag = sample - gps(*t);
-            let bound = MAX_FRAME_NS.max(handled_late[i] + MAX_FRAME_NS + SYNC_FRAME_NS);
+            let bound = if handled_late[i] < MODEL_LAG_NS {
+                MAX_FRAME_NS
+            } else {
+                handled_late[i] + MAX_FRAME_NS + SYNC_FRAME_NS
+            };
             assert!(
                 (0..=bound).contains(&lag),
                 "sample {lag} ns after the host's SYNC stamp (taken {} ns late; bound {bound} ns)",
@@ -260,8 +266,9 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
         assert_eq!(host_syncs.i64(row, "counter"), i64::from(*c));
     }
 
-    // On the wire: never before the model allows (SYNC + reply + TPDO bit time); the OS adds
-    // latency on a shared machine, so bound the median and the 95th percentile.
+    // On the wire: never before the model allows (SYNC + reply + TPDO bit time); podsim
+    // delivers MODEL_LAG_NS behind real time and the OS adds latency on a shared machine, so
+    // bound the median and the 95th percentile beyond that lag.
     delays.sort_unstable();
     let (med, p95) = (delays[delays.len() / 2], delays[delays.len() * 95 / 100]);
     eprintln!(
@@ -272,5 +279,8 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
         delays[delays.len() - 1] / 1000
     );
     assert!(delays[0] >= lo, "a TPDO faster than the bus allows");
-    assert!(med < 2_000_000 && p95 < 20_000_000, "median {med} ns, p95 {p95} ns");
+    assert!(
+        med < MODEL_LAG_NS + 2_000_000 && p95 < MODEL_LAG_NS + 20_000_000,
+        "median {med} ns, p95 {p95} ns"
+    );
 }

@@ -10,7 +10,15 @@
 //!    ([`HostClock::with_pps_reports`]): the board sends one a fixed firmware delay after each
 //!    GPS second, and a CAN frame carries its wire time (kernel or sender stamp), which a busy
 //!    host does not delay. Tens of µs where the POS envelope gives hundreds.
-//! 4. Optionally, a GPS-locked SYNC producer's frames on the gimbal bus
+//! 4. Optionally, the lower envelope of the trigger board's exposure reports
+//!    ([`HostClock::with_exposure_reports`]): each is sent a fixed firmware delay after the
+//!    strobe's falling edge, whose GPS time the board's own PPS-disciplined counter gives
+//!    (µs), and is wire-stamped like the PPS reports — but 20–60 of them a second instead of
+//!    one, so every bucket holds reports that no other frame held back and the floor is
+//!    reached: a few µs, where the PPS reports' sparse floor leaves a σ of a bus frame or two.
+//!    Like the SYNC grid it is precise, so it is gated against the coarse sources, not averaged
+//!    with them.
+//! 5. Optionally, a GPS-locked SYNC producer's frames on the gimbal bus
 //!    ([`HostClock::with_sync_grid`], [`super::sync_grid`]): every SYNC starts on a known GPS
 //!    grid and is wire-stamped; 200 time-transfer points a second, µs-level under any host load.
 //!
@@ -31,12 +39,42 @@ use super::pps::{PpsClock, PpsConfig};
 use super::sync_grid::{SyncGrid, SyncGridConfig};
 use super::{SyncState, TimeEstimate, label_second};
 
+/// The host clock from the trigger board's exposure reports
+/// ([`HostClock::with_exposure_reports`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExposureReportConfig {
+    /// The report frame's longest time on the wire plus the interframe space, ns (8 data
+    /// bytes: 135 bits with worst-case stuffing, + 3). A report whose wire stamp follows the
+    /// previous frame's by no more than this may have waited behind it (CAN sends a pending
+    /// frame as soon as the bus is idle): it is not used. The rest were sent when they were
+    /// ready, so their floor is the firmware delay, whatever the bus schedule — a schedule
+    /// locked to the exposures (GPS-locked SYNC and trigger) can otherwise hold every report
+    /// behind the same frame, and the envelope would sit one frame late with a µs σ.
+    pub frame_ns: i64,
+    /// The envelope of the unheld reports: `latency_min_ns` = firmware delay after the
+    /// strobe's falling edge + the frame's own bit time; `latency_sigma_ns` = the board's µs
+    /// quantisation, its firmware jitter and the stuff bits' spread.
+    pub envelope: EnvelopeConfig,
+}
+
+impl ExposureReportConfig {
+    /// Every setting within its physically sensible range (keys relative to the table).
+    pub fn check(&self) -> Result<(), super::RangeError> {
+        super::check_i64("frame_ns", self.frame_ns, 0, 100_000_000)?;
+        self.envelope.check().map_err(|e| e.within("envelope"))
+    }
+}
+
 /// Host clock model.
 #[derive(Debug, Clone)]
 pub struct HostClock {
     pps: PpsClock,
     envelope: EnvelopeClock,
     reports: Option<EnvelopeClock>,
+    exposure_reports: Option<(EnvelopeClock, i64)>,
+    /// Exposure reports not used because another frame may have held them.
+    exposure_reports_held: u64,
     sync_grid: Option<SyncGrid>,
     unlabelled_edges: u64,
 }
@@ -48,6 +86,8 @@ impl HostClock {
             pps: PpsClock::new(pps),
             envelope: EnvelopeClock::new(envelope),
             reports: None,
+            exposure_reports: None,
+            exposure_reports_held: 0,
             sync_grid: None,
             unlabelled_edges: 0,
         }
@@ -59,6 +99,49 @@ impl HostClock {
     pub fn with_pps_reports(mut self, cfg: EnvelopeConfig) -> Self {
         self.reports = Some(EnvelopeClock::new(cfg));
         self
+    }
+
+    /// Also model the host clock from the trigger board's exposure reports
+    /// ([`ExposureReportConfig`]).
+    pub fn with_exposure_reports(mut self, cfg: ExposureReportConfig) -> Self {
+        self.exposure_reports = Some((EnvelopeClock::new(cfg.envelope), cfg.frame_ns));
+        self
+    }
+
+    /// A trigger-board exposure report was on the wire at `host_ns`, `bus_idle_ns` after the
+    /// previous frame on the bus; the strobe's falling edge it reports was at GPS
+    /// `falling_edge_gps_ns` (the board clock's mapping of its stamp plus the reported strobe
+    /// length), with 1σ `falling_edge_sigma_ns`. Used only when no frame can have held it
+    /// ([`ExposureReportConfig::frame_ns`]) and the edge's σ is within the configured latency
+    /// σ (a board clock in its first seconds, or in holdover, would move the floor by more than
+    /// the envelope allows for); returns whether it was used.
+    pub fn on_exposure_report(
+        &mut self,
+        host_ns: i64,
+        bus_idle_ns: Option<i64>,
+        falling_edge_gps_ns: i64,
+        falling_edge_sigma_ns: f64,
+    ) -> bool {
+        let Some((r, frame_ns)) = self.exposure_reports.as_mut() else { return false };
+        if bus_idle_ns.is_some_and(|idle| idle <= *frame_ns) {
+            self.exposure_reports_held += 1;
+            return false;
+        }
+        if falling_edge_sigma_ns > r.config().latency_sigma_ns {
+            return false;
+        }
+        r.on_message(host_ns, falling_edge_gps_ns);
+        true
+    }
+
+    /// The exposure-report envelope, if configured (for status reports).
+    pub fn exposure_reports(&self) -> Option<&EnvelopeClock> {
+        self.exposure_reports.as_ref().map(|(r, _)| r)
+    }
+
+    /// Exposure reports not used because a frame just before them may have held them.
+    pub fn exposure_reports_held(&self) -> u64 {
+        self.exposure_reports_held
     }
 
     /// Also model the host clock from a GPS-locked SYNC producer's frames ([`SyncGrid`]).
@@ -134,20 +217,23 @@ impl HostClock {
         };
         let g =
             if with_grid { self.sync_grid.as_ref().and_then(|g| g.to_gps(host_ns)) } else { None };
-        // The grid is only as good as the producer's lock: a producer that lost it free-runs on
-        // its crystal, and the grid follows its SYNCs with a µs σ. Checked against the other
-        // sources (independent errors): beyond GRID_GATE combined σ the grid is not trusted
-        // alone — the combination's σ then covers the gap (`combine`), state `Coarse`.
-        let g = match (g, e) {
-            (Some(g), Some(e))
-                if ((g.gps_ns - e.gps_ns).abs() as f64)
-                    > GRID_GATE * g.sigma_ns.hypot(e.sigma_ns) =>
+        let x = self.exposure_reports().and_then(|x| x.to_gps(host_ns));
+        // The precise sources are only as good as their assumptions: a SYNC producer that lost
+        // its lock free-runs on its crystal, and the grid follows its SYNCs with a µs σ; a
+        // board whose firmware delay is not the configured one shifts the exposure reports'
+        // floor. Each is checked against the coarse sources (independent errors): beyond
+        // GRID_GATE combined σ it is not trusted alone — the combination's σ then covers the
+        // gap (`combine`), state `Coarse`.
+        let gate = |p: Option<TimeEstimate>| match (p, e) {
+            (Some(p), Some(e))
+                if ((p.gps_ns - e.gps_ns).abs() as f64)
+                    > GRID_GATE * p.sigma_ns.hypot(e.sigma_ns) =>
             {
-                Some(TimeEstimate { state: SyncState::Coarse, ..combine(g, e) })
+                Some(TimeEstimate { state: SyncState::Coarse, ..combine(p, e) })
             }
-            (g, _) => g,
+            (p, _) => p,
         };
-        [self.pps.to_gps(host_ns), g, e]
+        [self.pps.to_gps(host_ns), gate(g), gate(x), e]
             .into_iter()
             .flatten()
             .min_by(|a, b| a.sigma_ns.total_cmp(&b.sigma_ns))
@@ -294,6 +380,78 @@ mod tests {
         // Drift reaches the gate (4·√(1² + ~110²) µs ≈ 0.44 ms) after ~22 s of the 40 s left.
         assert!(gated > 0, "the drifting grid was never gated");
         assert!(worst_inside < 4.5 * 110_000.0, "error inside the gate {worst_inside} ns");
+    }
+
+    /// 30 s of a 25 fps camera whose trigger board reports each exposure 200 µs after the
+    /// strobe's falling edge (+ 135 µs of frame), beside a POS envelope (σ 100 µs). `held(k)`:
+    /// how long another frame held report k back (0: sent when ready), and the bus idle time
+    /// before it that the ingest measured. Returns the worst |error| and the σ at its time, over
+    /// the last 25 s.
+    fn exposure_report_run(firmware_delay_ns: i64, held: impl Fn(i64) -> i64) -> (f64, f64, u64) {
+        let env = EnvelopeConfig {
+            latency_min_ns: 3_000_000,
+            latency_sigma_ns: 100_000.0,
+            ..Default::default()
+        };
+        let reports = ExposureReportConfig {
+            frame_ns: 138_000,
+            envelope: EnvelopeConfig {
+                latency_min_ns: 335_000,
+                latency_sigma_ns: 2_000.0,
+                bucket_ns: 500_000_000,
+                window_buckets: 40,
+                stale_after_ns: 2_000_000_000,
+                single_message_sigma_ns: 10_000.0,
+                ..Default::default()
+            },
+        };
+        let mut c = HostClock::new(PpsConfig::default(), env).with_exposure_reports(reports);
+        let (mut worst, mut sigma_at_worst) = (0.0f64, 0.0);
+        for k in 0..750i64 {
+            let g = GPS0 + k * 40_000_000;
+            for j in 0..4 {
+                let gp = g + j * 10_000_000;
+                c.on_message(host_at(gp) + 3_000_000 + (k * 7919 + j * 104_729) % 400_000, gp);
+            }
+            let fall = g + 1_000_000;
+            let hold = held(k);
+            let idle = if hold > 0 { 3_000 } else { 1_000_000 };
+            let stamp = host_at(fall + firmware_delay_ns + 135_000 + hold);
+            c.on_exposure_report(stamp, Some(idle), fall, 500.0);
+            if k > 125 {
+                let t = g + 20_000_000;
+                let e = c.to_gps(host_at(t)).unwrap();
+                let err = (e.gps_ns - t).abs() as f64;
+                if err > worst {
+                    (worst, sigma_at_worst) = (err, e.sigma_ns);
+                }
+            }
+        }
+        (worst, sigma_at_worst, c.exposure_reports_held())
+    }
+
+    /// The exposure reports time the host clock to µs when some are sent as soon as they are
+    /// ready; reports that another frame may have held are left out, so a bus schedule locked
+    /// to the exposures (every report behind the same frame) costs the precision, not the
+    /// honesty; a wrong firmware delay is caught by the coarse sources.
+    #[test]
+    fn exposure_reports_time_the_host_clock_and_held_ones_are_left_out() {
+        // Two of three held back by 20–130 µs: the unheld third sets the floor.
+        let (err, sigma, held) = exposure_report_run(200_000, |k| {
+            if k % 3 == 0 { 0 } else { 20_000 + (k * 37_813) % 110_000 }
+        });
+        assert!(err < 3_000.0 && sigma < 5_000.0, "error {err} ns, σ {sigma} ns");
+        assert_eq!(held, 500);
+        // Every report behind the same 100 µs frame: none used; the POS envelope answers, with
+        // its own σ.
+        let (err, sigma, held) = exposure_report_run(200_000, |_| 100_000);
+        assert_eq!(held, 750);
+        assert!(sigma > 50_000.0 && err <= 3.0 * sigma, "error {err} ns, σ {sigma} ns");
+        // The board's firmware waits 2 ms, not the configured 200 µs: the reports' floor is
+        // 1.8 ms off, far beyond the gate against the POS envelope — the reports are not
+        // trusted alone, and the answer is the coarse one with its σ.
+        let (err, sigma, _) = exposure_report_run(2_000_000, |_| 0);
+        assert!(sigma > 50_000.0 && err <= 3.0 * sigma, "error {err} ns, σ {sigma} ns");
     }
 
     #[test]

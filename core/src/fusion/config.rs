@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::exposure::ExposureConfig;
 use crate::clock::envelope::EnvelopeConfig;
+use crate::clock::host::ExposureReportConfig;
 use crate::clock::pps::PpsConfig;
 use crate::clock::sync_grid::SyncGridConfig;
 use crate::clock::{RangeError, check_f64, check_i64, check_usize};
@@ -30,6 +31,10 @@ pub struct EngineConfig {
     /// ([`crate::clock::host::HostClock::with_pps_reports`]); none: not used.
     #[serde(default)]
     pub trigger_pps_reports: Option<EnvelopeConfig>,
+    /// Host clock from the trigger board's exposure reports on the gimbal bus
+    /// ([`crate::clock::host::HostClock::with_exposure_reports`]); none: not used.
+    #[serde(default)]
+    pub trigger_exposure_reports: Option<ExposureReportConfig>,
     /// Host clock from a GPS-locked SYNC producer on the gimbal bus
     /// ([`crate::clock::host::HostClock::with_sync_grid`]); none: SYNCs only time encoder
     /// samples. Never with podd as the SYNC producer: its SYNCs follow the host's timer.

@@ -123,6 +123,10 @@ pub const UNSYNCED_PULSE_HOLD: usize = 512;
 /// never extrapolated, once it is timed.
 pub const UNSYNCED_PULSE_SPAN_NS: i64 = 4_000_000_000;
 
+/// The trigger board reports strobe lengths up to 0xFFFE µs; 0xFFFF means "this long or
+/// longer" (`protocols::trigger`), so its falling edge is unknown.
+const MAX_REPORTED_EXPOSURE_NS: i64 = 65_535_000;
+
 /// A trigger-board exposure report waiting for the board clock.
 #[derive(Debug, Clone, Copy)]
 struct HeldPulse {
@@ -143,6 +147,9 @@ impl Engine {
                 let mut h = HostClock::new(cfg.host_pps, cfg.envelope);
                 if let Some(r) = cfg.trigger_pps_reports {
                     h = h.with_pps_reports(r);
+                }
+                if let Some(r) = cfg.trigger_exposure_reports {
+                    h = h.with_exposure_reports(r);
                 }
                 if let Some(g) = cfg.sync_grid {
                     h = h.with_sync_grid(g);
@@ -297,7 +304,15 @@ impl Engine {
                 }
                 self.timer.on_source_restart();
             }
-            Input::TriggerExposure { board_ns, counter, exposure_ns } => {
+            Input::TriggerExposure { board_ns, counter, exposure_ns, host_rx_ns, bus_idle_ns } => {
+                // A time-transfer point for the host clock: the report left a fixed delay after
+                // the strobe's falling edge, which the board's counter times on GPS. Not when
+                // the length is missing or saturated (0xFFFF µs: "65.535 ms or longer").
+                if (1..MAX_REPORTED_EXPOSURE_NS).contains(&exposure_ns)
+                    && let Some(t) = self.board.to_gps(board_ns + exposure_ns)
+                {
+                    self.host.on_exposure_report(host_rx_ns, bus_idle_ns, t.gps_ns, t.sigma_ns);
+                }
                 if self.cfg.options.strobe_source == StrobeSource::TriggerBoard {
                     let p = HeldPulse { board_ns, counter, exposure_ns };
                     if self.board.to_gps(board_ns).is_some() {
@@ -713,6 +728,7 @@ mod tests {
             },
             trigger_pps: PpsConfig::default(),
             trigger_pps_reports: None,
+            trigger_exposure_reports: None,
             sync_grid: None,
             options: FusionOptions {
                 exposure: ExposureConfig {

@@ -119,8 +119,14 @@ pub enum Input {
         board_ns: i64,
         /// Frame counter (unwrapped).
         counter: u64,
-        /// Exposure length, ns.
+        /// Exposure length, ns (0: not reported).
         exposure_ns: i64,
+        /// Host time the frame was on the wire (kernel or sender stamp).
+        host_rx_ns: i64,
+        /// Time from the previous frame's wire stamp on the bus to this one's (None: no frame
+        /// seen before): a report that follows another frame by no more than its own length
+        /// may have waited behind it.
+        bus_idle_ns: Option<i64>,
     },
     /// Trigger board: its boot-up message — its µs clock and frame counter start again.
     TriggerRestart,

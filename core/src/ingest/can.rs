@@ -41,6 +41,9 @@ pub struct CanIngestStats {
 /// SYNC times kept for pairing (at 1 kHz SYNC, 16 ms of read lateness).
 const RECENT_SYNCS: usize = 16;
 
+/// Wire stamps kept to find the frame before a trigger report (a few ms of a busy bus).
+const RECENT_WIRE_STAMPS: usize = 64;
+
 /// Stateful CAN → input adapter.
 #[derive(Debug)]
 pub struct CanIngest {
@@ -49,6 +52,10 @@ pub struct CanIngest {
     /// Wire times of the recent SYNCs, oldest first.
     recent_syncs_ns: std::collections::VecDeque<i64>,
     max_sync_age_ns: i64,
+    /// Wire stamps of the recent frames on the bus (any frame, podd's own SYNCs included), in
+    /// the order they were handed over — not always wire order: podd's own SYNCs are known at
+    /// once, other nodes' frames when read.
+    recent_wire_ns: std::collections::VecDeque<i64>,
     stats: CanIngestStats,
 }
 
@@ -61,6 +68,7 @@ impl CanIngest {
             tracker,
             recent_syncs_ns: std::collections::VecDeque::new(),
             max_sync_age_ns,
+            recent_wire_ns: std::collections::VecDeque::new(),
             stats: CanIngestStats::default(),
         }
     }
@@ -73,6 +81,26 @@ impl CanIngest {
     /// A SYNC this host transmitted, with its loopback kernel timestamp (when podd is the SYNC
     /// producer the received copy is not needed).
     pub fn on_own_sync(&mut self, host_ns: i64) {
+        self.note_wire(host_ns);
+        self.push_sync(host_ns);
+    }
+
+    /// A frame was on the wire at `host_ns`.
+    fn note_wire(&mut self, host_ns: i64) {
+        if self.recent_wire_ns.len() >= RECENT_WIRE_STAMPS {
+            self.recent_wire_ns.pop_front();
+        }
+        self.recent_wire_ns.push_back(host_ns);
+    }
+
+    /// How long after the latest recent frame stamped before it a frame at `host_ns` was on the
+    /// wire (None: none known).
+    fn bus_idle_before(&self, host_ns: i64) -> Option<i64> {
+        let before = self.recent_wire_ns.iter().copied().filter(|&t| t < host_ns).max();
+        before.map(|b| host_ns - b)
+    }
+
+    fn push_sync(&mut self, host_ns: i64) {
         self.stats.syncs += 1;
         if self.recent_syncs_ns.len() >= RECENT_SYNCS {
             self.recent_syncs_ns.pop_front();
@@ -93,9 +121,10 @@ impl CanIngest {
 
     /// A received frame with its host receive time; appends the inputs it carries.
     pub fn on_frame(&mut self, host_rx_ns: i64, frame: &CanFrame, out: &mut Vec<Input>) {
+        self.note_wire(host_rx_ns);
         match self.profile.decode(frame) {
             PodCanMessage::CanOpen(CanOpenMessage::Sync { .. }) => {
-                self.on_own_sync(host_rx_ns);
+                self.push_sync(host_rx_ns);
                 out.push(Input::BusSync { host_ns: host_rx_ns });
             }
             PodCanMessage::CanOpen(CanOpenMessage::Heartbeat {
@@ -131,6 +160,7 @@ impl CanIngest {
             }
             PodCanMessage::TriggerExposure { .. } | PodCanMessage::TriggerPps { .. } => {
                 self.stats.trigger_reports += 1;
+                let bus_idle_ns = self.bus_idle_before(host_rx_ns);
                 if let Some(tr) = self.tracker.as_mut()
                     && let Ok(Some(p)) = tr.feed(frame)
                 {
@@ -139,6 +169,8 @@ impl CanIngest {
                             board_ns: p.time_ns,
                             counter: p.sequence,
                             exposure_ns: p.exposure_ns.unwrap_or(0),
+                            host_rx_ns,
+                            bus_idle_ns,
                         },
                         PulseKind::Pps => Input::TriggerPps { board_ns: p.time_ns, host_rx_ns },
                     });
@@ -200,6 +232,49 @@ mod tests {
         // Another node's boot-up is not the board's.
         ing.on_frame(4, &CanFrame::standard(0x701, &[0]).unwrap(), &mut out);
         assert_eq!(ing.stats().trigger_restarts, 1);
+    }
+
+    /// Each exposure report says how long after the frame before it (by wire stamp, whatever
+    /// order the frames were handed over in) it was on the wire: the host clock leaves out the
+    /// ones another frame may have held back.
+    #[test]
+    fn an_exposure_report_carries_the_bus_idle_time_before_it() {
+        let profile = GimbalCanProfile::default();
+        let node = profile.trigger_node;
+        let tpdo = CanFrame::standard(0x180 + u16::from(profile.azimuth.node), &[0; 4]).unwrap();
+        let mut ing = CanIngest::new(profile, 20_000_000);
+        let report = |us: u32, counter: u16| {
+            TriggerMessage::Exposure(ExposureReport {
+                board_time_us: us,
+                frame_counter: counter,
+                exposure_us: 1000,
+            })
+            .encode(node)
+            .unwrap()
+        };
+        let mut out = Vec::new();
+        // The first frame on the bus: nothing known before it.
+        ing.on_frame(1_000_000, &report(10, 0), &mut out);
+        // A TPDO at 2 ms, the next report 90 µs later (held behind it, maybe).
+        ing.on_frame(2_000_000, &tpdo, &mut out);
+        ing.on_frame(2_090_000, &report(40_010, 1), &mut out);
+        // podd's own SYNC at 3.5 ms is handed over before a report stamped at 3.0 ms (other
+        // nodes' frames come when read): the report's predecessor is the 2.09 ms report.
+        ing.on_own_sync(3_500_000);
+        ing.on_frame(3_000_000, &report(80_010, 2), &mut out);
+        let idle: Vec<_> = out
+            .iter()
+            .filter_map(|i| match i {
+                Input::TriggerExposure { bus_idle_ns, host_rx_ns, .. } => {
+                    Some((*host_rx_ns, *bus_idle_ns))
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            idle,
+            vec![(1_000_000, None), (2_090_000, Some(90_000)), (3_000_000, Some(910_000))]
+        );
     }
 
     #[test]

@@ -407,6 +407,13 @@ pub struct ClockConfig {
     /// report's receive stamp); absent: not used.
     #[serde(default)]
     pub trigger_pps_reports: Option<EnvelopeConfig>,
+    /// Host clock from the trigger board's exposure reports
+    /// (`[clock.trigger_exposure_reports]`: `frame_ns`, the report frame's longest wire time
+    /// plus the interframe space, and an `[clock.trigger_exposure_reports.envelope]` table
+    /// whose `latency_min_ns` is the least time from the strobe's falling edge to the report's
+    /// receive stamp); absent: not used.
+    #[serde(default)]
+    pub trigger_exposure_reports: Option<podd_core::clock::host::ExposureReportConfig>,
     /// Host clock from a GPS-locked SYNC producer on the gimbal bus (`[clock.sync_grid]`:
     /// `period_ns`, `phase_ns` and an `[clock.sync_grid.envelope]` table whose `latency_min_ns`
     /// is the least time from the grid instant to the SYNC's receive stamp); absent: not used.
@@ -606,6 +613,7 @@ impl Config {
             envelope: self.clock.envelope,
             trigger_pps: self.clock.trigger_pps,
             trigger_pps_reports: self.clock.trigger_pps_reports,
+            trigger_exposure_reports: self.clock.trigger_exposure_reports,
             sync_grid: self.clock.sync_grid,
             options: self.engine.clone(),
         }
@@ -682,6 +690,9 @@ impl Config {
         range("clock.trigger_pps", self.clock.trigger_pps.check())?;
         if let Some(r) = &self.clock.trigger_pps_reports {
             range("clock.trigger_pps_reports", r.check())?;
+        }
+        if let Some(r) = &self.clock.trigger_exposure_reports {
+            range("clock.trigger_exposure_reports", r.check())?;
         }
         if let Some(g) = &self.clock.sync_grid {
             range("clock.sync_grid", g.check())?;

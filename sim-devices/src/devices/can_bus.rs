@@ -193,6 +193,11 @@ impl CanBusModel {
         self.sync_counter
     }
 
+    /// When the last frame delivered so far ends on the bus, GPS ns (`i64::MIN`: none yet).
+    pub fn busy_until_ns(&self) -> i64 {
+        self.busy_until_ns
+    }
+
     /// Whether this model produces SYNC itself (false when the host does).
     pub fn produces_sync(&self) -> bool {
         self.sync_period_ns.is_some()

@@ -483,6 +483,12 @@ pub struct MultiRayFix {
 /// largely cancel in the parallax that fixes a multi-ray height: treating them as independent
 /// over-states its σ.
 ///
+/// **Cost.** Linear in the number of rays for the estimate and the covariance: the correlated
+/// cross-covariance over all pairs is summed by the exponential kernel's recursion in time order
+/// (see `correlated_cross_sum`), not pair by pair. The spread angle skips the pairs a bound
+/// rules out (see `spread_angle_rad`: O(n log n) for rays along a pass, O(n²) dot products at
+/// worst, for rays spread evenly around their mean; exact either way).
+///
 /// Errors: fewer than two rays, rays spread by less than `min_angle_rad`, a point behind a ray.
 pub fn intersect_rays_with_covariance(
     ell: &Ellipsoid,
@@ -504,12 +510,8 @@ pub fn intersect_rays_with_covariance(
         .collect();
     let rays =
         obs.iter().zip(&frames).map(|(o, f)| o.ray(f, None, 0.0)).collect::<Result<Vec<_>, _>>()?;
-    let mut spread = 0.0f64;
-    for (i, a) in rays.iter().enumerate() {
-        for b in &rays[i + 1..] {
-            spread = spread.max(a.1.dot(&b.1).clamp(-1.0, 1.0).acos());
-        }
-    }
+    let dirs: Vec<Vector3<f64>> = rays.iter().map(|r| r.1.into_inner()).collect();
+    let spread = spread_angle_rad(&dirs);
     if spread < min_angle_rad {
         return Err(IntersectError::ParallelRays { angle_rad: spread });
     }
@@ -582,15 +584,12 @@ pub fn intersect_rays_with_covariance(
             * eig.eigenvectors.transpose();
         pose_g.push(jac.fixed_view::<3, 6>(0, 0).into_owned() * sqrt);
     }
-    for i in 0..n {
-        cov += pose_g[i] * pose_g[i].transpose();
-        if let Some(tau) = correlation_time_ns.filter(|t| *t > 0) {
-            for j in i + 1..n {
-                let rho = (-((times_ns[i] - times_ns[j]).abs() as f64) / tau as f64).exp();
-                let cross = pose_g[i] * pose_g[j].transpose() * rho;
-                cov += cross + cross.transpose();
-            }
-        }
+    for g in &pose_g {
+        cov += g * g.transpose();
+    }
+    if let Some(tau) = correlation_time_ns.filter(|t| *t > 0) {
+        let cross = correlated_cross_sum(&pose_g, times_ns, tau);
+        cov += cross + cross.transpose();
     }
     let rms_miss =
         (rays.iter().map(|(o, d)| (proj(d) * (x - (o - r0))).norm_squared()).sum::<f64>()
@@ -603,6 +602,94 @@ pub fn intersect_rays_with_covariance(
         rms_miss_m: rms_miss,
         spread_angle_rad: spread,
     })
+}
+
+/// Largest angle between two of the directions (rad): `acos` of the smallest dot product of two
+/// directions, which is the largest of the pairwise `acos(dᵢ·dⱼ)` (acos decreases), with one
+/// `acos` per improvement instead of one per pair.
+///
+/// Pairs that cannot hold the smallest dot product are skipped, exactly: with `c` the unit mean
+/// direction and `θᵢ` the angle of ray `i` from it, the angle between rays `i` and `j` is at most
+/// `θᵢ + θⱼ` (triangle inequality on the sphere). The rays are visited by decreasing `θ`, the
+/// pairs of the farthest ray first give a spread `s`, and a pair with `θᵢ + θⱼ < s − 10⁻⁹` is
+/// skipped, as is every later one (their bound only decreases). The margin covers the rounding
+/// of `θ` (atan2, ~10⁻¹⁵ rad) and of the dot products (~10⁻¹⁵, i.e. `10⁻¹⁵/sin s` rad), so
+/// the skipped pairs' dot products are not below the smallest: the result is the all-pairs one
+/// bit for bit (georef's `multi_ray_reference` test compares). Rays along a pass cost about
+/// O(n log n); rays spread evenly around `c` (a full orbit) keep most pairs, O(n²) dot products
+/// at worst. Below 10⁻⁴ rad or above π − 10⁻⁴, where the margin argument weakens, and with a
+/// non-finite direction, all pairs are compared.
+fn spread_angle_rad(dirs: &[Vector3<f64>]) -> f64 {
+    const MARGIN_RAD: f64 = 1e-9;
+    let acos = |d: f64| d.clamp(-1.0, 1.0).acos();
+    let all_pairs = || {
+        let mut min_dot = f64::INFINITY;
+        for (i, a) in dirs.iter().enumerate() {
+            for b in &dirs[i + 1..] {
+                min_dot = min_dot.min(a.dot(b));
+            }
+        }
+        if min_dot.is_finite() { acos(min_dot) } else { 0.0 }
+    };
+    let sum: Vector3<f64> = dirs.iter().sum();
+    if dirs.len() < 3 || !sum.iter().all(|v| v.is_finite()) {
+        return all_pairs();
+    }
+    // Any unit vector bounds the pairs; the mean direction bounds them tightly.
+    let c = if sum.norm() > 1e-6 { sum.normalize() } else { dirs[0] };
+    let mut by_theta: Vec<(f64, usize)> =
+        dirs.iter().enumerate().map(|(i, d)| (c.cross(d).norm().atan2(c.dot(d)), i)).collect();
+    by_theta.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
+    let far = dirs[by_theta[0].1];
+    let mut min_dot =
+        by_theta[1..].iter().map(|&(_, j)| far.dot(&dirs[j])).fold(f64::INFINITY, f64::min);
+    let mut spread = acos(min_dot);
+    if !(1e-4..std::f64::consts::PI - 1e-4).contains(&spread) {
+        return all_pairs();
+    }
+    for (k, &(ta, a)) in by_theta.iter().enumerate().skip(1) {
+        let rest = &by_theta[k + 1..];
+        if rest.first().is_none_or(|&(tb, _)| ta + tb < spread - MARGIN_RAD) {
+            break;
+        }
+        let da = dirs[a];
+        for &(tb, b) in rest {
+            if ta + tb < spread - MARGIN_RAD {
+                break;
+            }
+            let d = da.dot(&dirs[b]);
+            if d < min_dot {
+                min_dot = d;
+                spread = acos(d);
+            }
+        }
+    }
+    spread
+}
+
+/// `Σ_{i<j} ρᵢⱼ·Gᵢ·Gⱼᵀ` over every pair of rays with `ρᵢⱼ = exp(−|tᵢ − tⱼ|/τ)`, in O(n): with
+/// the rays in time order the kernel factorises, `ρᵢⱼ = Π_{i≤k<j} aₖ` with
+/// `aₖ = exp(−(tₖ₊₁ − tₖ)/τ)`, so `Hⱼ = Σ_{i<j} ρᵢⱼ·Gᵢ` follows from `Hⱼ₊₁ = aⱼ·(Hⱼ + Gⱼ)` and the
+/// sum is `Σⱼ Hⱼ·Gⱼᵀ` (each pair once, as `Gᵢ·Gⱼᵀ` or `Gⱼ·Gᵢᵀ`: the caller adds the transpose).
+/// Equal times give `a = 1`; the order among them does not matter.
+fn correlated_cross_sum(
+    pose_g: &[SMatrix<f64, 3, 6>],
+    times_ns: &[i64],
+    tau_ns: i64,
+) -> Matrix3<f64> {
+    let mut order: Vec<usize> = (0..pose_g.len()).collect();
+    order.sort_by_key(|&i| times_ns[i]);
+    let mut h = SMatrix::<f64, 3, 6>::zeros();
+    let mut cross = Matrix3::zeros();
+    let mut prev_ns = order.first().map_or(0, |&i| times_ns[i]);
+    for &j in &order {
+        let gap_ns = times_ns[j].abs_diff(prev_ns);
+        h *= (-(gap_ns as f64) / tau_ns as f64).exp();
+        cross += h * pose_g[j].transpose();
+        h += pose_g[j];
+        prev_ns = times_ns[j];
+    }
+    cross
 }
 
 #[cfg(test)]

@@ -2,6 +2,8 @@
 //!
 //! Each iteration locates a 32×32 grid of pixels spread over a 1920×1080 image on the surface of
 //! a given ellipsoidal height (0 m, or 150 m to exercise the Newton step); the reported throughput is solutions per second.
+//! `locate_with_covariance_cpu_time` does the same grid with covariance, analytic and by the
+//! former finite differences, and prints the ratio (issue 18: ≥ 2 M/s per core).
 
 use std::hint::black_box;
 
@@ -13,6 +15,9 @@ use georef::attitude::body_to_local;
 use georef::camera::{BrownConrady, CameraConfig, CameraModel};
 use georef::chain::{ChainConfig, ChainSigmas, GimbalAngles, KinematicChain, PosPose, PoseRates};
 use georef::intersect::{Ellipsoid, locate_pixel, locate_with_covariance};
+
+#[path = "../tests/support/fd_locate.rs"]
+mod fd_locate;
 
 /// Per-thread CPU time (`CLOCK_THREAD_CPUTIME_ID`): on this shared 2-core machine (load ≈ 8)
 /// wall time measures the scheduler, not the code; CPU time gives the per-core figure.
@@ -150,10 +155,104 @@ fn bench_pose(c: &mut Criterion) {
     });
 }
 
+/// `locate_with_covariance` (analytic Jacobian) against the finite-difference version it
+/// replaced (`tests/support/fd_locate.rs`) in the same run, per core (thread CPU time): the
+/// bench's oblique geometry with distortion, on the ellipsoid and at 150 m (a Newton step), and
+/// the ratio of the two printed at the end.
+fn bench_covariance(c: &mut Criterion<ThreadCpuTime>) {
+    let ell = Ellipsoid::WGS84;
+    let sig = ChainSigmas {
+        position_ned_m: [0.02; 3],
+        attitude_rpy_rad: [2.6e-4, 8.7e-5, 2.6e-4],
+        gimbal_rad: [1e-5; 2],
+        time_s: 5e-5,
+        boresight_rad: [1e-4; 3],
+        ..Default::default()
+    };
+    let dist = BrownConrady { k1: -0.15, k2: 0.05, k3: -0.01, p1: 2e-4, p2: -1e-4 };
+    let cam = camera(dist);
+    let px = pixels();
+    let mut group = c.benchmark_group("locate_with_covariance_cpu_time");
+    group.throughput(Throughput::Elements(px.len() as u64));
+    let mut rates = Vec::new();
+    for (name, ground) in
+        [("oblique_1000m_distortion", 0.0), ("oblique_1000m_distortion_ground_h150", 150.0)]
+    {
+        let (chain, pos, g) = setup(-35.0, 1000.0);
+        let pose = chain.camera_pose(&pos, &g);
+        let cov = chain.pose_covariance(&pos, &g, &PoseRates::default(), &sig);
+        let analytic = || {
+            let mut acc = 0.0;
+            for &(u, v) in &px {
+                let p = locate_with_covariance(
+                    &ell,
+                    &cam,
+                    black_box(&pose),
+                    &cov,
+                    u,
+                    v,
+                    0.5,
+                    ground,
+                    0.3,
+                )
+                .unwrap();
+                acc += p.sigma_3d_m;
+            }
+            acc
+        };
+        let fd = || {
+            let mut acc = 0.0;
+            for &(u, v) in &px {
+                let p = fd_locate::locate_with_covariance_fd(
+                    &ell,
+                    &cam,
+                    black_box(&pose),
+                    &cov,
+                    u,
+                    v,
+                    0.5,
+                    ground,
+                    0.3,
+                    1.0,
+                )
+                .unwrap();
+                acc += p.sigma_3d_m;
+            }
+            acc
+        };
+        group.bench_function(format!("{name}/analytic"), |b| b.iter(analytic));
+        group.bench_function(format!("{name}/finite_differences"), |b| b.iter(fd));
+        // The ratio from a direct timing of both in this run (thread CPU time, 1 s each).
+        let rate = |f: &dyn Fn() -> f64| {
+            let (start, mut n) = (thread_cpu_now(), 0u64);
+            while thread_cpu_now() - start < Duration::from_secs(1) {
+                black_box(f());
+                n += px.len() as u64;
+            }
+            n as f64 / (thread_cpu_now() - start).as_secs_f64()
+        };
+        rates.push((name, rate(&analytic), rate(&fd)));
+    }
+    group.finish();
+    for (name, a, f) in rates {
+        println!(
+            "locate_with_covariance {name}: analytic {:.2} M/s, finite differences {:.3} M/s per core: {:.1}×",
+            a / 1e6,
+            f / 1e6,
+            a / f
+        );
+    }
+}
+
 criterion_group! {
     name = throughput;
     config = Criterion::default().with_measurement(ThreadCpuTime { wall: WallTime });
     targets = bench_throughput
 }
+criterion_group! {
+    name = covariance;
+    config = Criterion::default().with_measurement(ThreadCpuTime { wall: WallTime });
+    targets = bench_covariance
+}
 criterion_group!(pose, bench_pose);
-criterion_main!(throughput, pose);
+criterion_main!(throughput, covariance, pose);

@@ -36,7 +36,7 @@
 //! parameters taken as independent), so that a located point's σ covers an interior orientation
 //! that is only known to its tolerance.
 
-use nalgebra::{Matrix2, Unit, Vector3};
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Brown–Conrady coefficients (normalised-coordinate convention, see the module docs).
@@ -400,6 +400,41 @@ impl CameraModel {
         let (x, y) =
             self.distortion.undistort(xd, yd, UNDISTORT_TOLERANCE_PX / self.focal_length_px)?;
         Ok(Unit::new_normalize(Vector3::new(x, y, 1.0)))
+    }
+
+    /// The ray of [`Self::pixel_to_ray_cam`] (the same vector) and its derivatives with respect
+    /// to `u` and `v` (columns, camera frame, per px).
+    ///
+    /// The undistorted normalised point `(x, y)` solves `distort(x, y) = ((u − cx)/f, (v − cy)/f)`;
+    /// by the implicit function theorem its derivative is the inverse of the distortion's
+    /// Jacobian at the solution, divided by `f`. The unit ray `m/|m|`, `m = (x, y, 1)`, adds
+    /// `(I − r·rᵀ)/|m|`. Fails where [`Self::pixel_to_ray_cam`] does, and where the
+    /// distortion's Jacobian is singular at the solution (a fold of the model).
+    pub fn pixel_to_ray_cam_with_jacobian(
+        &self,
+        u_px: f64,
+        v_px: f64,
+    ) -> Result<(Unit<Vector3<f64>>, Matrix3x2<f64>), CameraError> {
+        let f = self.focal_length_px;
+        let xd = (u_px - self.cx_px) / f;
+        let yd = (v_px - self.cy_px) / f;
+        let (x, y) = self.distortion.undistort(xd, yd, UNDISTORT_TOLERANCE_PX / f)?;
+        let m = Vector3::new(x, y, 1.0);
+        let ray = Unit::new_normalize(m);
+        let inv = if self.distortion.is_zero() {
+            Matrix2::identity()
+        } else {
+            let (_, j) = self.distortion.distort_with_jacobian(x, y);
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            if !(det.is_finite() && det > 0.0) {
+                return Err(CameraError::UndistortDiverged { xd, yd });
+            }
+            Matrix2::new(j[1][1], -j[0][1], -j[1][0], j[0][0]) / det
+        };
+        let dm = Matrix3x2::new(inv[(0, 0)], inv[(0, 1)], inv[(1, 0)], inv[(1, 1)], 0.0, 0.0) / f;
+        let r = ray.into_inner();
+        let jac = (Matrix3::identity() - r * r.transpose()) * dm / m.norm();
+        Ok((ray, jac))
     }
 
     /// Pixel of a point given in the camera (optical) frame; `None` if it is not in front of the

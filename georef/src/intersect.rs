@@ -26,6 +26,7 @@ use crate::attitude::ecef_from_ned;
 use crate::camera::{CameraError, CameraModel};
 use crate::chain::CameraPose;
 
+use crate::ecef::rotation_ecef_to_ned_at;
 pub use crate::ecef::{ecef_to_geodetic, geodetic_to_ecef};
 pub use crate::ellipsoid::Ellipsoid;
 
@@ -249,10 +250,18 @@ pub struct LocatedPoint {
 /// position error in local NED (m), then attitude error as a small rotation vector in local NED,
 /// applied on the left: `ned_from_cam' = exp([δθ]×)·ned_from_cam`), the pixel measurement (`σ`
 /// `pixel_sigma_px` in u and v, independent, plus the camera's interior-orientation σ as
-/// [`CameraModel::pixel_covariance_px2`] gives them) and the surface height (`height_sigma_m`). The
-/// Jacobian is computed by central finite differences of [`locate_pixel`] (steps 1 cm, 100 µrad,
-/// 0.1 px, 1 cm: large enough that ECEF rounding (~1 nm) does not matter, small enough that the
-/// truncation error of the smooth map is < 1e-7 relative).
+/// [`CameraModel::pixel_covariance_px2`] gives them) and the surface height (`height_sigma_m`).
+///
+/// The Jacobian is analytic. The point `x = o + t·d` (origin `o`, unit direction `d`, range
+/// `t`) lies on the surface `h(x) = H` whose gradient is the unit geodetic normal `n` at `x`, so
+/// by the implicit function theorem `δx = (I − d·nᵀ/(n·d))·(δo + t·δd) + d·δH/(n·d)`. A position
+/// error is `δo` (NED at the camera), an attitude error `δθ` turns the ray, `δd = δθ × d`, and a
+/// pixel error moves it by the derivative of [`CameraModel::pixel_to_ray_cam_with_jacobian`]
+/// (the undistortion's by the implicit function theorem). Before, this was central finite
+/// differences of [`locate_pixel`] (steps 1 cm, 100 µrad, 0.1 px, 1 cm), 18 intersections per
+/// point; georef's `locate_covariance_reference` test keeps that version and shows the two agree
+/// (to its truncation error, ≤ ~1e-6 relative away from grazing rays), and
+/// `benches/locate.rs` runs both.
 #[allow(clippy::too_many_arguments)]
 pub fn locate_with_covariance(
     ell: &Ellipsoid,
@@ -265,17 +274,37 @@ pub fn locate_with_covariance(
     height_m: f64,
     height_sigma_m: f64,
 ) -> Result<LocatedPoint, IntersectError> {
-    let point = locate_pixel(ell, camera, pose, u_px, v_px, height_m)?;
-    propagate_covariance(
-        ell,
-        camera,
-        pose,
-        pose_covariance,
-        (u_px, v_px, pixel_sigma_px),
-        point,
-        height_sigma_m,
-        |p, u, v, dh| locate_pixel(ell, camera, p, u, v, height_m + dh),
-    )
+    let (ray_cam, dray_dpx) = camera.pixel_to_ray_cam_with_jacobian(u_px, v_px)?;
+    // The same direction and point as `locate_pixel`.
+    let d = pose.ecef_from_cam * ray_cam.into_inner();
+    let o = pose.position_ecef_m;
+    let point = intersect_height(ell, &o, &Unit::new_unchecked(d), height_m)?;
+    let ned0_from_ecef = rotation_ecef_to_ned_at(ell, &o);
+    let ned_from_ecef = rotation_ecef_to_ned_at(ell, &point);
+    let up = -ned_from_ecef.row(2).transpose();
+    let nd = up.dot(&d);
+    let t = (point - o).dot(&d);
+    // δx_ned = A·(δo + t·δd) + b·δH.
+    let a = ned_from_ecef * (Matrix3::identity() - d * (up.transpose() / nd));
+    let b = ned_from_ecef * (d / nd);
+    let ecef_from_ned0 = ned0_from_ecef.transpose();
+    let mut j_pose = SMatrix::<f64, 3, 6>::zeros();
+    j_pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * ecef_from_ned0));
+    // δθ × d = −[d]×·δθ.
+    j_pose
+        .fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(a * (d.cross_matrix() * (-t)) * ecef_from_ned0));
+    let j_px = a * (pose.ecef_from_cam.to_rotation_matrix().matrix() * (dray_dpx * t));
+    let c_px = camera.pixel_covariance_px2(u_px, v_px, pixel_sigma_px);
+    let cov = j_pose * pose_covariance * j_pose.transpose()
+        + j_px * c_px * j_px.transpose()
+        + b * b.transpose() * (height_sigma_m * height_sigma_m);
+    Ok(LocatedPoint {
+        point_ecef_m: point,
+        covariance_ned_m2: cov,
+        sigma_horizontal_m: (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt(),
+        sigma_3d_m: cov.trace().max(0.0).sqrt(),
+    })
 }
 
 /// Finite-difference steps of the 9 parameters a located point depends on: position north,
@@ -287,7 +316,8 @@ const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-
 /// `pixel_sigma_px` (`pixel`), by central finite differences of `locate(pose, u, v, dh)` —
 /// the point for a perturbed pose, pixel and surface-height offset `dh` — over the 9
 /// parameters of [`locate_with_covariance`], with the surface height's σ `height_sigma_m`. The
-/// one owner of that propagation, for every surface.
+/// propagation for the surfaces of [`crate::surface`], whose height may vary under the point
+/// (a constant height has the analytic [`locate_with_covariance`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn propagate_covariance<E>(
     ell: &Ellipsoid,
@@ -402,7 +432,7 @@ impl RayObservation<'_> {
 
 /// Two-ray forward intersection with the covariance of the midpoint (local NED at the point,
 /// m²), propagated from both observations' pose covariances and pixel σ's (16 parameters, central
-/// finite differences with the steps of [`locate_with_covariance`]). The two observations are
+/// finite differences, steps 1 cm, 100 µrad and 0.1 px as in `propagate_covariance`). The two observations are
 /// treated as independent (POS errors are time-correlated in reality — the caller can
 /// inflate the pose covariances accordingly).
 pub fn intersect_two_rays_with_covariance(
@@ -474,8 +504,8 @@ pub struct MultiRayFix {
 ///
 /// **Covariance** (a sandwich: the weights need not be optimal). Each ray's 8 inputs (camera
 /// pose error as in [`locate_with_covariance`], then the pixel) are propagated by central
-/// differences of the solution with that one ray moved (steps of
-/// [`locate_with_covariance`]). Pixels are independent between rays (with the camera's
+/// differences of the solution with that one ray moved (steps 1 cm, 100 µrad, 0.1 px).
+/// Pixels are independent between rays (with the camera's
 /// interior σ, [`CameraModel::pixel_covariance_px2`]); the pose errors of two exposures are
 /// correlated by `exp(−|tᵢ − tⱼ|/τ)` with `τ = correlation_time_ns` (a Gauss–Markov POS,
 /// the cross-covariance `ρᵢⱼ·Sᵢ·Sⱼ` with `S` the symmetric square roots, which keeps the joint

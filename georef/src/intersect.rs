@@ -432,8 +432,8 @@ impl RayObservation<'_> {
 
 /// Two-ray forward intersection with the covariance of the midpoint (local NED at the point,
 /// m²), propagated from both observations' pose covariances and pixel σ's (16 parameters, central
-/// finite differences, steps 1 cm, 100 µrad and 0.1 px as in `propagate_covariance`). The two observations are
-/// treated as independent (POS errors are time-correlated in reality — the caller can
+/// finite differences, steps 1 cm, 100 µrad and 0.1 px as in `propagate_covariance`). The two
+/// observations are treated as independent (POS errors are time-correlated in reality — the caller can
 /// inflate the pose covariances accordingly).
 pub fn intersect_two_rays_with_covariance(
     ell: &Ellipsoid,

@@ -260,8 +260,9 @@ pub struct LocatedPoint {
 /// (the undistortion's by the implicit function theorem). Before, this was central finite
 /// differences of [`locate_pixel`] (steps 1 cm, 100 µrad, 0.1 px, 1 cm), 18 intersections per
 /// point; georef's `locate_covariance_reference` test keeps that version and shows the two agree
-/// (to its truncation error, ≤ ~1e-6 relative away from grazing rays), and
-/// `benches/locate.rs` runs both.
+/// to the differences' own error (< 3e-6 relative for rays steeper than 10°, mostly their
+/// height column, which `intersect_height`'s 1e-5 m tolerance leaves 1.4e-6 off; up to 9e-5 at
+/// 2° below the horizon, where their truncation error grows), and `benches/locate.rs` runs both.
 #[allow(clippy::too_many_arguments)]
 pub fn locate_with_covariance(
     ell: &Ellipsoid,

@@ -26,6 +26,7 @@ use crate::attitude::ecef_from_ned;
 use crate::camera::{CameraError, CameraModel};
 use crate::chain::CameraPose;
 
+use crate::ecef::rotation_ecef_to_ned_at;
 pub use crate::ecef::{ecef_to_geodetic, geodetic_to_ecef};
 pub use crate::ellipsoid::Ellipsoid;
 
@@ -249,10 +250,19 @@ pub struct LocatedPoint {
 /// position error in local NED (m), then attitude error as a small rotation vector in local NED,
 /// applied on the left: `ned_from_cam' = exp([δθ]×)·ned_from_cam`), the pixel measurement (`σ`
 /// `pixel_sigma_px` in u and v, independent, plus the camera's interior-orientation σ as
-/// [`CameraModel::pixel_covariance_px2`] gives them) and the surface height (`height_sigma_m`). The
-/// Jacobian is computed by central finite differences of [`locate_pixel`] (steps 1 cm, 100 µrad,
-/// 0.1 px, 1 cm: large enough that ECEF rounding (~1 nm) does not matter, small enough that the
-/// truncation error of the smooth map is < 1e-7 relative).
+/// [`CameraModel::pixel_covariance_px2`] gives them) and the surface height (`height_sigma_m`).
+///
+/// The Jacobian is analytic. The point `x = o + t·d` (origin `o`, unit direction `d`, range
+/// `t`) lies on the surface `h(x) = H` whose gradient is the unit geodetic normal `n` at `x`, so
+/// by the implicit function theorem `δx = (I − d·nᵀ/(n·d))·(δo + t·δd) + d·δH/(n·d)`. A position
+/// error is `δo` (NED at the camera), an attitude error `δθ` turns the ray, `δd = δθ × d`, and a
+/// pixel error moves it by the derivative of [`CameraModel::pixel_to_ray_cam_with_jacobian`]
+/// (the undistortion's by the implicit function theorem). Before, this was central finite
+/// differences of [`locate_pixel`] (steps 1 cm, 100 µrad, 0.1 px, 1 cm), 18 intersections per
+/// point; georef's `locate_covariance_reference` test keeps that version and shows the two agree
+/// to the differences' own error (< 3e-6 relative for rays steeper than 10°, mostly their
+/// height column, which `intersect_height`'s 1e-5 m tolerance leaves 1.4e-6 off; up to 9e-5 at
+/// 2° below the horizon, where their truncation error grows), and `benches/locate.rs` runs both.
 #[allow(clippy::too_many_arguments)]
 pub fn locate_with_covariance(
     ell: &Ellipsoid,
@@ -265,17 +275,37 @@ pub fn locate_with_covariance(
     height_m: f64,
     height_sigma_m: f64,
 ) -> Result<LocatedPoint, IntersectError> {
-    let point = locate_pixel(ell, camera, pose, u_px, v_px, height_m)?;
-    propagate_covariance(
-        ell,
-        camera,
-        pose,
-        pose_covariance,
-        (u_px, v_px, pixel_sigma_px),
-        point,
-        height_sigma_m,
-        |p, u, v, dh| locate_pixel(ell, camera, p, u, v, height_m + dh),
-    )
+    let (ray_cam, dray_dpx) = camera.pixel_to_ray_cam_with_jacobian(u_px, v_px)?;
+    // The same direction and point as `locate_pixel`.
+    let d = pose.ecef_from_cam * ray_cam.into_inner();
+    let o = pose.position_ecef_m;
+    let point = intersect_height(ell, &o, &Unit::new_unchecked(d), height_m)?;
+    let ned0_from_ecef = rotation_ecef_to_ned_at(ell, &o);
+    let ned_from_ecef = rotation_ecef_to_ned_at(ell, &point);
+    let up = -ned_from_ecef.row(2).transpose();
+    let nd = up.dot(&d);
+    let t = (point - o).dot(&d);
+    // δx_ned = A·(δo + t·δd) + b·δH.
+    let a = ned_from_ecef * (Matrix3::identity() - d * (up.transpose() / nd));
+    let b = ned_from_ecef * (d / nd);
+    let ecef_from_ned0 = ned0_from_ecef.transpose();
+    let mut j_pose = SMatrix::<f64, 3, 6>::zeros();
+    j_pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a * ecef_from_ned0));
+    // δθ × d = −[d]×·δθ.
+    j_pose
+        .fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(a * (d.cross_matrix() * (-t)) * ecef_from_ned0));
+    let j_px = a * (pose.ecef_from_cam.to_rotation_matrix().matrix() * (dray_dpx * t));
+    let c_px = camera.pixel_covariance_px2(u_px, v_px, pixel_sigma_px);
+    let cov = j_pose * pose_covariance * j_pose.transpose()
+        + j_px * c_px * j_px.transpose()
+        + b * b.transpose() * (height_sigma_m * height_sigma_m);
+    Ok(LocatedPoint {
+        point_ecef_m: point,
+        covariance_ned_m2: cov,
+        sigma_horizontal_m: (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt(),
+        sigma_3d_m: cov.trace().max(0.0).sqrt(),
+    })
 }
 
 /// Finite-difference steps of the 9 parameters a located point depends on: position north,
@@ -287,7 +317,8 @@ const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-
 /// `pixel_sigma_px` (`pixel`), by central finite differences of `locate(pose, u, v, dh)` —
 /// the point for a perturbed pose, pixel and surface-height offset `dh` — over the 9
 /// parameters of [`locate_with_covariance`], with the surface height's σ `height_sigma_m`. The
-/// one owner of that propagation, for every surface.
+/// propagation for the surfaces of [`crate::surface`], whose height may vary under the point
+/// (a constant height has the analytic [`locate_with_covariance`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn propagate_covariance<E>(
     ell: &Ellipsoid,
@@ -402,8 +433,8 @@ impl RayObservation<'_> {
 
 /// Two-ray forward intersection with the covariance of the midpoint (local NED at the point,
 /// m²), propagated from both observations' pose covariances and pixel σ's (16 parameters, central
-/// finite differences with the steps of [`locate_with_covariance`]). The two observations are
-/// treated as independent (POS errors are time-correlated in reality — the caller can
+/// finite differences, steps 1 cm, 100 µrad and 0.1 px as in `propagate_covariance`). The two
+/// observations are treated as independent (POS errors are time-correlated in reality — the caller can
 /// inflate the pose covariances accordingly).
 pub fn intersect_two_rays_with_covariance(
     ell: &Ellipsoid,
@@ -474,14 +505,20 @@ pub struct MultiRayFix {
 ///
 /// **Covariance** (a sandwich: the weights need not be optimal). Each ray's 8 inputs (camera
 /// pose error as in [`locate_with_covariance`], then the pixel) are propagated by central
-/// differences of the solution with that one ray moved (steps of
-/// [`locate_with_covariance`]). Pixels are independent between rays (with the camera's
+/// differences of the solution with that one ray moved (steps 1 cm, 100 µrad, 0.1 px).
+/// Pixels are independent between rays (with the camera's
 /// interior σ, [`CameraModel::pixel_covariance_px2`]); the pose errors of two exposures are
 /// correlated by `exp(−|tᵢ − tⱼ|/τ)` with `τ = correlation_time_ns` (a Gauss–Markov POS,
 /// the cross-covariance `ρᵢⱼ·Sᵢ·Sⱼ` with `S` the symmetric square roots, which keeps the joint
 /// covariance positive semi-definite), or independent when `None`. Correlated POS errors
 /// largely cancel in the parallax that fixes a multi-ray height: treating them as independent
 /// over-states its σ.
+///
+/// **Cost.** Linear in the number of rays for the estimate and the covariance: the correlated
+/// cross-covariance over all pairs is summed by the exponential kernel's recursion in time order
+/// (see `correlated_cross_sum`), not pair by pair. The spread angle skips the pairs a bound
+/// rules out (see `spread_angle_rad`: O(n log n) for rays along a pass, O(n²) dot products at
+/// worst, for rays spread evenly around their mean; exact either way).
 ///
 /// Errors: fewer than two rays, rays spread by less than `min_angle_rad`, a point behind a ray.
 pub fn intersect_rays_with_covariance(
@@ -504,12 +541,8 @@ pub fn intersect_rays_with_covariance(
         .collect();
     let rays =
         obs.iter().zip(&frames).map(|(o, f)| o.ray(f, None, 0.0)).collect::<Result<Vec<_>, _>>()?;
-    let mut spread = 0.0f64;
-    for (i, a) in rays.iter().enumerate() {
-        for b in &rays[i + 1..] {
-            spread = spread.max(a.1.dot(&b.1).clamp(-1.0, 1.0).acos());
-        }
-    }
+    let dirs: Vec<Vector3<f64>> = rays.iter().map(|r| r.1.into_inner()).collect();
+    let spread = spread_angle_rad(&dirs);
     if spread < min_angle_rad {
         return Err(IntersectError::ParallelRays { angle_rad: spread });
     }
@@ -582,15 +615,12 @@ pub fn intersect_rays_with_covariance(
             * eig.eigenvectors.transpose();
         pose_g.push(jac.fixed_view::<3, 6>(0, 0).into_owned() * sqrt);
     }
-    for i in 0..n {
-        cov += pose_g[i] * pose_g[i].transpose();
-        if let Some(tau) = correlation_time_ns.filter(|t| *t > 0) {
-            for j in i + 1..n {
-                let rho = (-((times_ns[i] - times_ns[j]).abs() as f64) / tau as f64).exp();
-                let cross = pose_g[i] * pose_g[j].transpose() * rho;
-                cov += cross + cross.transpose();
-            }
-        }
+    for g in &pose_g {
+        cov += g * g.transpose();
+    }
+    if let Some(tau) = correlation_time_ns.filter(|t| *t > 0) {
+        let cross = correlated_cross_sum(&pose_g, times_ns, tau);
+        cov += cross + cross.transpose();
     }
     let rms_miss =
         (rays.iter().map(|(o, d)| (proj(d) * (x - (o - r0))).norm_squared()).sum::<f64>()
@@ -603,6 +633,94 @@ pub fn intersect_rays_with_covariance(
         rms_miss_m: rms_miss,
         spread_angle_rad: spread,
     })
+}
+
+/// Largest angle between two of the directions (rad): `acos` of the smallest dot product of two
+/// directions, which is the largest of the pairwise `acos(dᵢ·dⱼ)` (acos decreases), with one
+/// `acos` per improvement instead of one per pair.
+///
+/// Pairs that cannot hold the smallest dot product are skipped, exactly: with `c` the unit mean
+/// direction and `θᵢ` the angle of ray `i` from it, the angle between rays `i` and `j` is at most
+/// `θᵢ + θⱼ` (triangle inequality on the sphere). The rays are visited by decreasing `θ`, the
+/// pairs of the farthest ray first give a spread `s`, and a pair with `θᵢ + θⱼ < s − 10⁻⁹` is
+/// skipped, as is every later one (their bound only decreases). The margin covers the rounding
+/// of `θ` (atan2, ~10⁻¹⁵ rad) and of the dot products (~10⁻¹⁵, i.e. `10⁻¹⁵/sin s` rad), so
+/// the skipped pairs' dot products are not below the smallest: the result is the all-pairs one
+/// bit for bit (georef's `multi_ray_reference` test compares). Rays along a pass cost about
+/// O(n log n); rays spread evenly around `c` (a full orbit) keep most pairs, O(n²) dot products
+/// at worst. Below 10⁻⁴ rad or above π − 10⁻⁴, where the margin argument weakens, and with a
+/// non-finite direction, all pairs are compared.
+fn spread_angle_rad(dirs: &[Vector3<f64>]) -> f64 {
+    const MARGIN_RAD: f64 = 1e-9;
+    let acos = |d: f64| d.clamp(-1.0, 1.0).acos();
+    let all_pairs = || {
+        let mut min_dot = f64::INFINITY;
+        for (i, a) in dirs.iter().enumerate() {
+            for b in &dirs[i + 1..] {
+                min_dot = min_dot.min(a.dot(b));
+            }
+        }
+        if min_dot.is_finite() { acos(min_dot) } else { 0.0 }
+    };
+    let sum: Vector3<f64> = dirs.iter().sum();
+    if dirs.len() < 3 || !sum.iter().all(|v| v.is_finite()) {
+        return all_pairs();
+    }
+    // Any unit vector bounds the pairs; the mean direction bounds them tightly.
+    let c = if sum.norm() > 1e-6 { sum.normalize() } else { dirs[0] };
+    let mut by_theta: Vec<(f64, usize)> =
+        dirs.iter().enumerate().map(|(i, d)| (c.cross(d).norm().atan2(c.dot(d)), i)).collect();
+    by_theta.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
+    let far = dirs[by_theta[0].1];
+    let mut min_dot =
+        by_theta[1..].iter().map(|&(_, j)| far.dot(&dirs[j])).fold(f64::INFINITY, f64::min);
+    let mut spread = acos(min_dot);
+    if !(1e-4..std::f64::consts::PI - 1e-4).contains(&spread) {
+        return all_pairs();
+    }
+    for (k, &(ta, a)) in by_theta.iter().enumerate().skip(1) {
+        let rest = &by_theta[k + 1..];
+        if rest.first().is_none_or(|&(tb, _)| ta + tb < spread - MARGIN_RAD) {
+            break;
+        }
+        let da = dirs[a];
+        for &(tb, b) in rest {
+            if ta + tb < spread - MARGIN_RAD {
+                break;
+            }
+            let d = da.dot(&dirs[b]);
+            if d < min_dot {
+                min_dot = d;
+                spread = acos(d);
+            }
+        }
+    }
+    spread
+}
+
+/// `Σ_{i<j} ρᵢⱼ·Gᵢ·Gⱼᵀ` over every pair of rays with `ρᵢⱼ = exp(−|tᵢ − tⱼ|/τ)`, in O(n): with
+/// the rays in time order the kernel factorises, `ρᵢⱼ = Π_{i≤k<j} aₖ` with
+/// `aₖ = exp(−(tₖ₊₁ − tₖ)/τ)`, so `Hⱼ = Σ_{i<j} ρᵢⱼ·Gᵢ` follows from `Hⱼ₊₁ = aⱼ·(Hⱼ + Gⱼ)` and the
+/// sum is `Σⱼ Hⱼ·Gⱼᵀ` (each pair once, as `Gᵢ·Gⱼᵀ` or `Gⱼ·Gᵢᵀ`: the caller adds the transpose).
+/// Equal times give `a = 1`; the order among them does not matter.
+fn correlated_cross_sum(
+    pose_g: &[SMatrix<f64, 3, 6>],
+    times_ns: &[i64],
+    tau_ns: i64,
+) -> Matrix3<f64> {
+    let mut order: Vec<usize> = (0..pose_g.len()).collect();
+    order.sort_by_key(|&i| times_ns[i]);
+    let mut h = SMatrix::<f64, 3, 6>::zeros();
+    let mut cross = Matrix3::zeros();
+    let mut prev_ns = order.first().map_or(0, |&i| times_ns[i]);
+    for &j in &order {
+        let gap_ns = times_ns[j].abs_diff(prev_ns);
+        h *= (-(gap_ns as f64) / tau_ns as f64).exp();
+        cross += h * pose_g[j].transpose();
+        h += pose_g[j];
+        prev_ns = times_ns[j];
+    }
+    cross
 }
 
 #[cfg(test)]

@@ -1,7 +1,14 @@
 //! Small helpers to write one JSON object per line fast: a fixed prefix of keys written by hand,
-//! then the fields of a `Serialize` struct spliced in, without building an intermediate map.
+//! then the fields of a `Serialize` struct written straight after them, without building an
+//! intermediate map or an intermediate text.
+//!
+//! Numbers and strings are formatted by serde_json's own compact formatter (itoa for integers,
+//! its shortest round-trip float formatting, its string escaping), so a line is byte for byte
+//! what `serde_json::to_writer` of the same values prints.
 
 use serde::Serialize;
+use serde::ser::{self, Impossible};
+use serde_json::ser::{CompactFormatter, Formatter};
 
 /// Builds one JSON line in a reusable buffer. Keys are unique within a line: a field spliced in
 /// by [`Line::flatten`] whose name the line already has is renamed (see there), so a parser
@@ -58,16 +65,15 @@ impl Line {
     /// A string field (escaped).
     pub fn str(&mut self, k: &str, v: &str) -> &mut Self {
         self.key(k);
-        // serde_json never fails on a str into a Vec.
-        let _ = serde_json::to_writer(&mut self.buf, v);
+        write_str(&mut self.buf, v);
         self
     }
 
     /// An integer field.
     pub fn int(&mut self, k: &str, v: i64) -> &mut Self {
         self.key(k);
-        // serde_json writes integers with itoa, no allocation.
-        let _ = serde_json::to_writer(&mut self.buf, &v);
+        // serde_json's formatter (itoa); writing into a Vec never fails.
+        let _ = CompactFormatter.write_i64(&mut self.buf, v);
         self
     }
 
@@ -93,7 +99,29 @@ impl Line {
     /// the header's), and otherwise written as `prefix` + name (a CANopen EMCY's
     /// manufacturer bytes `data` beside the frame's: `emcy_data`; a MARKxPVA body's `week`
     /// when it differs from the header's: `body_week`), prefixed again until the name is free.
+    ///
+    /// A struct (the codecs' message bodies) is written field by field straight into the line;
+    /// anything else is serialized whole first and then copied member by member, with the same
+    /// result.
     pub fn flatten<T: Serialize + ?Sized>(&mut self, v: &T, prefix: &str) -> &mut Self {
+        let mark = (self.buf.len(), self.keys.len());
+        match v.serialize(Flat { line: self, prefix: prefix.as_bytes(), taken: mark.1 }) {
+            Ok(()) => return self,
+            Err(e) => {
+                self.buf.truncate(mark.0);
+                self.keys.truncate(mark.1);
+                if e == FlatError::Failed {
+                    // serde_json could not serialize it: nothing is written, as before.
+                    return self;
+                }
+            }
+        }
+        self.flatten_text(v, prefix)
+    }
+
+    /// [`Line::flatten`] of a value that is not a struct: serialized whole, then its members
+    /// copied (or the whole value under `value`).
+    fn flatten_text<T: Serialize + ?Sized>(&mut self, v: &T, prefix: &str) -> &mut Self {
         self.scratch.clear();
         if serde_json::to_writer(&mut self.scratch, v).is_err() {
             return self;
@@ -110,6 +138,26 @@ impl Line {
         }
         self.scratch = s;
         self
+    }
+
+    /// Writes the member `key: value` (value already serialized) with the renaming rule of
+    /// [`Line::flatten`].
+    fn member(&mut self, key: &[u8], value: &[u8], prefix: &[u8]) {
+        if self.value_of(key) == Some(value) {
+            return;
+        }
+        let mut renamed = std::mem::take(&mut self.renamed);
+        renamed.clear();
+        renamed.extend_from_slice(key);
+        while self.has_key(&renamed) {
+            renamed.splice(0..0, prefix.iter().copied());
+            if prefix.is_empty() {
+                renamed.splice(0..0, *b"_");
+            }
+        }
+        self.key_bytes(b"", &renamed);
+        self.renamed = renamed;
+        self.buf.extend_from_slice(value);
     }
 
     /// Copies the members of the serialized object `s` into the line, renaming taken keys;
@@ -130,21 +178,7 @@ impl Line {
             let key = &s[i + 1..k_end - 1];
             let value = &s[k_end + 1..v_end];
             i = v_end + usize::from(s.get(v_end) == Some(&b','));
-            if self.value_of(key) == Some(value) {
-                continue;
-            }
-            let mut renamed = std::mem::take(&mut self.renamed);
-            renamed.clear();
-            renamed.extend_from_slice(key);
-            while self.has_key(&renamed) {
-                renamed.splice(0..0, prefix.iter().copied());
-                if prefix.is_empty() {
-                    renamed.splice(0..0, *b"_");
-                }
-            }
-            self.key_bytes(b"", &renamed);
-            self.renamed = renamed;
-            self.buf.extend_from_slice(value);
+            self.member(key, value, prefix);
         }
     }
 
@@ -152,6 +186,230 @@ impl Line {
     pub fn end(&mut self) -> &[u8] {
         self.buf.extend_from_slice(b"}\n");
         &self.buf
+    }
+}
+
+/// `v` as a JSON string, escaped exactly as serde_json escapes it (`"`, `\` and the control
+/// characters below U+0020); a string with none of those is copied as is.
+fn write_str(buf: &mut Vec<u8>, v: &str) {
+    if v.bytes().all(|b| b >= 0x20 && b != b'"' && b != b'\\') {
+        buf.reserve(v.len() + 2);
+        buf.push(b'"');
+        buf.extend_from_slice(v.as_bytes());
+        buf.push(b'"');
+    } else {
+        // serde_json never fails on a str into a Vec.
+        let _ = serde_json::to_writer(&mut *buf, v);
+    }
+}
+
+/// Why [`Flat`] did not write a value.
+#[derive(Debug, PartialEq, Eq)]
+enum FlatError {
+    /// Not a struct: [`Line::flatten`] takes the general path.
+    NotStruct,
+    /// serde_json failed on a field (e.g. a map with non-string keys).
+    Failed,
+}
+
+impl std::fmt::Display for FlatError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FlatError::NotStruct => "not a struct",
+            FlatError::Failed => "serialization failed",
+        })
+    }
+}
+
+impl std::error::Error for FlatError {}
+
+impl ser::Error for FlatError {
+    fn custom<T: std::fmt::Display>(_: T) -> Self {
+        FlatError::Failed
+    }
+}
+
+/// The serializer behind [`Line::flatten`]: takes a struct (or a newtype around one, or an
+/// untagged enum's variant) and writes its fields as members of the line; refuses anything else
+/// with [`FlatError::NotStruct`] before writing a byte.
+struct Flat<'a> {
+    line: &'a mut Line,
+    prefix: &'a [u8],
+    /// How many of the line's keys were there before the flatten: a field can only collide with
+    /// one of those or with a renamed field (the struct's own names are distinct).
+    taken: usize,
+}
+
+/// A struct being written by [`Flat`].
+struct FlatStruct<'a> {
+    line: &'a mut Line,
+    prefix: &'a [u8],
+    taken: usize,
+    /// Keys renamed so far (index into `line.keys`), which later fields may collide with.
+    renamed: Vec<usize>,
+}
+
+impl FlatStruct<'_> {
+    fn collides(&self, k: &[u8]) -> bool {
+        let l = &*self.line;
+        l.keys[..self.taken].iter().any(|&(a, b)| &l.buf[a..b] == k)
+            || self.renamed.iter().any(|&i| {
+                let (a, b) = l.keys[i];
+                &l.buf[a..b] == k
+            })
+    }
+}
+
+impl ser::SerializeStruct for FlatStruct<'_> {
+    type Ok = ();
+    type Error = FlatError;
+
+    fn serialize_field<T: Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        value: &T,
+    ) -> Result<(), FlatError> {
+        let mut k = std::mem::take(&mut self.line.renamed);
+        k.clear();
+        // The key as serde_json writes it (escaped; struct field names never need it).
+        write_str(&mut k, key);
+        let k_inner = &k[1..k.len() - 1];
+        let result = if self.collides(k_inner) {
+            let mut v = std::mem::take(&mut self.line.scratch);
+            v.clear();
+            let r = value.serialize(&mut serde_json::Serializer::new(&mut v));
+            if r.is_ok() {
+                let before = self.line.keys.len();
+                let k_owned = k_inner.to_vec();
+                self.line.member(&k_owned, &v, self.prefix);
+                if self.line.keys.len() > before {
+                    self.renamed.push(before);
+                }
+            }
+            self.line.scratch = v;
+            r
+        } else {
+            let line = &mut *self.line;
+            if !line.keys.is_empty() {
+                line.buf.push(b',');
+            }
+            let a = line.buf.len() + 1;
+            line.buf.extend_from_slice(&k);
+            line.keys.push((a, line.buf.len() - 1));
+            line.buf.push(b':');
+            value.serialize(&mut serde_json::Serializer::new(&mut line.buf))
+        };
+        if self.line.renamed.is_empty() {
+            self.line.renamed = k;
+        }
+        result.map_err(|_| FlatError::Failed)
+    }
+
+    fn end(self) -> Result<(), FlatError> {
+        Ok(())
+    }
+}
+
+macro_rules! not_struct {
+    ($($f:ident($($t:ty),*);)*) => {
+        $(fn $f(self, $(_: $t),*) -> Result<(), FlatError> { Err(FlatError::NotStruct) })*
+    };
+}
+
+impl<'a> ser::Serializer for Flat<'a> {
+    type Ok = ();
+    type Error = FlatError;
+    type SerializeSeq = Impossible<(), FlatError>;
+    type SerializeTuple = Impossible<(), FlatError>;
+    type SerializeTupleStruct = Impossible<(), FlatError>;
+    type SerializeTupleVariant = Impossible<(), FlatError>;
+    type SerializeMap = Impossible<(), FlatError>;
+    type SerializeStruct = FlatStruct<'a>;
+    type SerializeStructVariant = Impossible<(), FlatError>;
+
+    not_struct! {
+        serialize_bool(bool); serialize_i8(i8); serialize_i16(i16); serialize_i32(i32);
+        serialize_i64(i64); serialize_i128(i128); serialize_u8(u8); serialize_u16(u16);
+        serialize_u32(u32); serialize_u64(u64); serialize_u128(u128); serialize_f32(f32);
+        serialize_f64(f64); serialize_char(char); serialize_str(&str); serialize_bytes(&[u8]);
+        serialize_none(); serialize_unit(); serialize_unit_struct(&'static str);
+        serialize_unit_variant(&'static str, u32, &'static str);
+    }
+
+    fn serialize_some<T: Serialize + ?Sized>(self, _: &T) -> Result<(), FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_newtype_struct<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        value: &T,
+    ) -> Result<(), FlatError> {
+        // serde_json writes a newtype struct as its content.
+        value.serialize(self)
+    }
+
+    fn serialize_newtype_variant<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<(), FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_tuple_struct(
+        self,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleStruct, FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_struct(
+        self,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStruct, FlatError> {
+        Ok(FlatStruct {
+            line: self.line,
+            prefix: self.prefix,
+            taken: self.taken,
+            renamed: Vec::new(),
+        })
+    }
+
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, FlatError> {
+        Err(FlatError::NotStruct)
     }
 }
 

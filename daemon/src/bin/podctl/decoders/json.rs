@@ -192,7 +192,7 @@ impl Line {
 /// `v` as a JSON string, escaped exactly as serde_json escapes it (`"`, `\` and the control
 /// characters below U+0020); a string with none of those is copied as is.
 fn write_str(buf: &mut Vec<u8>, v: &str) {
-    if v.bytes().all(|b| b >= 0x20 && b != b'"' && b != b'\\') {
+    if !needs_escape(v.as_bytes()) {
         buf.reserve(v.len() + 2);
         buf.push(b'"');
         buf.extend_from_slice(v.as_bytes());
@@ -201,6 +201,32 @@ fn write_str(buf: &mut Vec<u8>, v: &str) {
         // serde_json never fails on a str into a Vec.
         let _ = serde_json::to_writer(&mut *buf, v);
     }
+}
+
+/// Whether `s` may hold a byte serde_json escapes (`"`, `\`, below 0x20); eight bytes at a
+/// time. It never misses one (a false alarm only sends the string to serde_json's escaper).
+fn needs_escape(s: &[u8]) -> bool {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    // Exact "some byte is zero" / "some byte is below n" tests (n <= 128).
+    let has_zero = |v: u64| v.wrapping_sub(LO) & !v & HI != 0;
+    let has_below = |v: u64, n: u64| v.wrapping_sub(LO * n) & !v & HI != 0;
+    let mut chunks = s.chunks_exact(8);
+    for c in &mut chunks {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(c);
+        let w = u64::from_le_bytes(w);
+        if has_below(w, 0x20) || has_zero(w ^ (LO * 0x22)) || has_zero(w ^ (LO * 0x5C)) {
+            return true;
+        }
+    }
+    chunks.remainder().iter().any(|&b| b < 0x20 || b == b'"' || b == b'\\')
+}
+
+/// A one-bit signature of a key for [`FlatStruct::collides`]: two equal keys have the same.
+fn key_sig(k: &[u8]) -> u64 {
+    let (first, last) = (k.first().copied().unwrap_or(0), k.last().copied().unwrap_or(0));
+    1 << ((k.len() ^ usize::from(first) ^ (usize::from(last) << 1)) & 63)
 }
 
 /// Why [`Flat`] did not write a value.
@@ -247,16 +273,48 @@ struct FlatStruct<'a> {
     taken: usize,
     /// Keys renamed so far (index into `line.keys`), which later fields may collide with.
     renamed: Vec<usize>,
+    /// The [`key_sig`]s of the keys a field may collide with, or-ed.
+    sig: u64,
 }
 
 impl FlatStruct<'_> {
     fn collides(&self, k: &[u8]) -> bool {
+        if self.sig & key_sig(k) == 0 {
+            return false;
+        }
         let l = &*self.line;
         l.keys[..self.taken].iter().any(|&(a, b)| &l.buf[a..b] == k)
             || self.renamed.iter().any(|&i| {
                 let (a, b) = l.keys[i];
                 &l.buf[a..b] == k
             })
+    }
+}
+
+impl FlatStruct<'_> {
+    /// A field whose key needs escaping or may be taken: its key and value serialized apart,
+    /// then written by [`Line::member`]'s renaming rule.
+    fn field_slow<T: Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        value: &T,
+    ) -> Result<(), FlatError> {
+        let mut k = Vec::new();
+        write_str(&mut k, key);
+        let mut v = std::mem::take(&mut self.line.scratch);
+        v.clear();
+        let r = value.serialize(&mut serde_json::Serializer::new(&mut v));
+        if r.is_ok() {
+            let before = self.line.keys.len();
+            self.line.member(&k[1..k.len() - 1], &v, self.prefix);
+            if self.line.keys.len() > before {
+                self.renamed.push(before);
+                let (a, b) = self.line.keys[before];
+                self.sig |= key_sig(&self.line.buf[a..b]);
+            }
+        }
+        self.line.scratch = v;
+        r.map_err(|_| FlatError::Failed)
     }
 }
 
@@ -269,40 +327,23 @@ impl ser::SerializeStruct for FlatStruct<'_> {
         key: &'static str,
         value: &T,
     ) -> Result<(), FlatError> {
-        let mut k = std::mem::take(&mut self.line.renamed);
-        k.clear();
-        // The key as serde_json writes it (escaped; struct field names never need it).
-        write_str(&mut k, key);
-        let k_inner = &k[1..k.len() - 1];
-        let result = if self.collides(k_inner) {
-            let mut v = std::mem::take(&mut self.line.scratch);
-            v.clear();
-            let r = value.serialize(&mut serde_json::Serializer::new(&mut v));
-            if r.is_ok() {
-                let before = self.line.keys.len();
-                let k_owned = k_inner.to_vec();
-                self.line.member(&k_owned, &v, self.prefix);
-                if self.line.keys.len() > before {
-                    self.renamed.push(before);
-                }
-            }
-            self.line.scratch = v;
-            r
-        } else {
-            let line = &mut *self.line;
-            if !line.keys.is_empty() {
-                line.buf.push(b',');
-            }
-            let a = line.buf.len() + 1;
-            line.buf.extend_from_slice(&k);
-            line.keys.push((a, line.buf.len() - 1));
-            line.buf.push(b':');
-            value.serialize(&mut serde_json::Serializer::new(&mut line.buf))
-        };
-        if self.line.renamed.is_empty() {
-            self.line.renamed = k;
+        let kb = key.as_bytes();
+        if needs_escape(kb) || self.collides(kb) {
+            return self.field_slow(key, value);
         }
-        result.map_err(|_| FlatError::Failed)
+        let line = &mut *self.line;
+        line.buf.reserve(kb.len() + 4);
+        if !line.keys.is_empty() {
+            line.buf.push(b',');
+        }
+        line.buf.push(b'"');
+        let a = line.buf.len();
+        line.buf.extend_from_slice(kb);
+        line.keys.push((a, line.buf.len()));
+        line.buf.extend_from_slice(b"\":");
+        value
+            .serialize(&mut serde_json::Serializer::new(&mut line.buf))
+            .map_err(|_| FlatError::Failed)
     }
 
     fn end(self) -> Result<(), FlatError> {
@@ -394,11 +435,14 @@ impl<'a> ser::Serializer for Flat<'a> {
         _: &'static str,
         _: usize,
     ) -> Result<Self::SerializeStruct, FlatError> {
+        let l = &*self.line;
+        let sig = l.keys[..self.taken].iter().fold(0, |m, &(a, b)| m | key_sig(&l.buf[a..b]));
         Ok(FlatStruct {
             line: self.line,
             prefix: self.prefix,
             taken: self.taken,
             renamed: Vec::new(),
+            sig,
         })
     }
 
@@ -528,5 +572,69 @@ mod tests {
         assert_eq!(text.matches("same").count(), 1, "{text}");
         assert_eq!(keys.len(), 8, "{text}");
         assert_eq!(text.matches("\"body_").count(), 3, "{text}");
+    }
+
+    #[test]
+    fn the_escape_scan_finds_every_byte_serde_json_escapes() {
+        for len in 1..20 {
+            for pos in 0..len {
+                for b in 0..=255u8 {
+                    let mut v = vec![b'a'; len];
+                    v[pos] = b;
+                    let special = b < 0x20 || b == b'"' || b == b'\\';
+                    assert_eq!(needs_escape(&v), special, "byte {b:#x} at {pos} of {len}");
+                }
+            }
+        }
+        let mut out = Vec::new();
+        write_str(&mut out, "tab\there \"q\" \\ é");
+        assert_eq!(out, serde_json::to_vec("tab\there \"q\" \\ é").unwrap());
+    }
+
+    #[derive(Serialize)]
+    struct Odd {
+        #[serde(rename = "we\"ird")]
+        weird: f32,
+        week: u32,
+        body_week: u32,
+        list: Vec<Option<f64>>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        none: Option<u8>,
+        nan: f64,
+    }
+
+    #[test]
+    fn a_struct_written_field_by_field_is_what_the_text_path_writes() {
+        let odd = Odd {
+            weird: 0.1,
+            week: 7,
+            body_week: 8,
+            list: vec![Some(1e-7), None, Some(-0.0)],
+            none: None,
+            nan: f64::NAN,
+        };
+        let body = Body {
+            week: 2100,
+            same: 7,
+            data: "x",
+            nested: serde_json::json!({"a": [1.5]}),
+            r#ok: false,
+        };
+        let mut fast = Line::default();
+        let mut text = Line::default();
+        for prefix in ["body_", ""] {
+            let a = fast.begin().int("week", 6).int("same", 7).flatten(&odd, prefix).end().to_vec();
+            let b = text
+                .begin()
+                .int("week", 6)
+                .int("same", 7)
+                .flatten_text(&odd, prefix)
+                .end()
+                .to_vec();
+            assert_eq!(String::from_utf8(a).unwrap(), String::from_utf8(b).unwrap());
+            let a = fast.begin().str("data", "y").flatten(&body, prefix).end().to_vec();
+            let b = text.begin().str("data", "y").flatten_text(&body, prefix).end().to_vec();
+            assert_eq!(String::from_utf8(a).unwrap(), String::from_utf8(b).unwrap());
+        }
     }
 }

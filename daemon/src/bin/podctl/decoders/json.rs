@@ -208,19 +208,35 @@ fn write_str(buf: &mut Vec<u8>, v: &str) {
 fn needs_escape(s: &[u8]) -> bool {
     const LO: u64 = 0x0101_0101_0101_0101;
     const HI: u64 = 0x8080_8080_8080_8080;
-    // Exact "some byte is zero" / "some byte is below n" tests (n <= 128).
-    let has_zero = |v: u64| v.wrapping_sub(LO) & !v & HI != 0;
-    let has_below = |v: u64, n: u64| v.wrapping_sub(LO * n) & !v & HI != 0;
-    let mut chunks = s.chunks_exact(8);
-    for c in &mut chunks {
+    // Exact "some byte is zero" / "some byte is below 0x20" tests on eight bytes.
+    let special = |w: u64| {
+        let zero = |v: u64| v.wrapping_sub(LO) & !v & HI;
+        (w.wrapping_sub(LO * 0x20) & !w & HI) | zero(w ^ (LO * 0x22)) | zero(w ^ (LO * 0x5C)) != 0
+    };
+    let word = |i: usize| {
         let mut w = [0u8; 8];
-        w.copy_from_slice(c);
-        let w = u64::from_le_bytes(w);
-        if has_below(w, 0x20) || has_zero(w ^ (LO * 0x22)) || has_zero(w ^ (LO * 0x5C)) {
+        w.copy_from_slice(&s[i..i + 8]);
+        u64::from_le_bytes(w)
+    };
+    let n = s.len();
+    if n < 8 {
+        // Short (most keys and enum names): the bytes in a word padded with 'a', which is not
+        // special.
+        let mut w = [b'a'; 8];
+        for (d, &b) in w.iter_mut().zip(s) {
+            *d = b;
+        }
+        return special(u64::from_le_bytes(w));
+    }
+    let mut i = 0;
+    while i + 8 <= n {
+        if special(word(i)) {
             return true;
         }
+        i += 8;
     }
-    chunks.remainder().iter().any(|&b| b < 0x20 || b == b'"' || b == b'\\')
+    // The last, overlapping word covers the tail.
+    i < n && special(word(n - 8))
 }
 
 /// A one-bit signature of a key for [`FlatStruct::collides`]: two equal keys have the same.
@@ -341,13 +357,283 @@ impl ser::SerializeStruct for FlatStruct<'_> {
         line.buf.extend_from_slice(kb);
         line.keys.push((a, line.buf.len()));
         line.buf.extend_from_slice(b"\":");
-        value
-            .serialize(&mut serde_json::Serializer::new(&mut line.buf))
-            .map_err(|_| FlatError::Failed)
+        // Anything the fast writer does not take sends the whole value to the text path.
+        value.serialize(Json { buf: &mut line.buf }).map_err(|_| FlatError::NotStruct)
     }
 
     fn end(self) -> Result<(), FlatError> {
         Ok(())
+    }
+}
+
+/// serde_json's compact JSON of a value, written straight into a buffer: the same bytes (its
+/// formatter for numbers, its escaping for strings, `null` for non-finite floats, `{"variant":…}`
+/// for data-carrying enum variants). Maps, byte strings and 128-bit integers are refused with
+/// [`FlatError::NotStruct`], which sends the whole value to serde_json itself.
+struct Json<'b> {
+    buf: &'b mut Vec<u8>,
+}
+
+/// A sequence, tuple, struct or variant being written by [`Json`]; `close` is what ends it.
+struct JsonCompound<'b> {
+    buf: &'b mut Vec<u8>,
+    first: bool,
+    close: &'static [u8],
+}
+
+impl JsonCompound<'_> {
+    fn element<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), FlatError> {
+        if !self.first {
+            self.buf.push(b',');
+        }
+        self.first = false;
+        v.serialize(Json { buf: self.buf })
+    }
+
+    fn field<T: Serialize + ?Sized>(&mut self, k: &str, v: &T) -> Result<(), FlatError> {
+        if !self.first {
+            self.buf.push(b',');
+        }
+        self.first = false;
+        write_str(self.buf, k);
+        self.buf.push(b':');
+        v.serialize(Json { buf: self.buf })
+    }
+
+    fn close(self) -> Result<(), FlatError> {
+        self.buf.extend_from_slice(self.close);
+        Ok(())
+    }
+}
+
+macro_rules! compound_impls {
+    ($($tr:ident, $f:ident;)*) => {$(
+        impl ser::$tr for JsonCompound<'_> {
+            type Ok = ();
+            type Error = FlatError;
+            fn $f<T: Serialize + ?Sized>(&mut self, v: &T) -> Result<(), FlatError> {
+                self.element(v)
+            }
+            fn end(self) -> Result<(), FlatError> {
+                self.close()
+            }
+        }
+    )*};
+}
+compound_impls! {
+    SerializeSeq, serialize_element;
+    SerializeTuple, serialize_element;
+    SerializeTupleStruct, serialize_field;
+    SerializeTupleVariant, serialize_field;
+}
+
+impl ser::SerializeStruct for JsonCompound<'_> {
+    type Ok = ();
+    type Error = FlatError;
+    fn serialize_field<T: Serialize + ?Sized>(
+        &mut self,
+        k: &'static str,
+        v: &T,
+    ) -> Result<(), FlatError> {
+        self.field(k, v)
+    }
+    fn end(self) -> Result<(), FlatError> {
+        self.close()
+    }
+}
+
+impl ser::SerializeStructVariant for JsonCompound<'_> {
+    type Ok = ();
+    type Error = FlatError;
+    fn serialize_field<T: Serialize + ?Sized>(
+        &mut self,
+        k: &'static str,
+        v: &T,
+    ) -> Result<(), FlatError> {
+        self.field(k, v)
+    }
+    fn end(self) -> Result<(), FlatError> {
+        self.close()
+    }
+}
+
+macro_rules! json_ints {
+    ($($f:ident($t:ty) => $w:ident;)*) => {$(
+        fn $f(self, v: $t) -> Result<(), FlatError> {
+            let _ = CompactFormatter.$w(self.buf, v);
+            Ok(())
+        }
+    )*};
+}
+
+impl<'b> Json<'b> {
+    fn open(self, open: &[u8], close: &'static [u8]) -> JsonCompound<'b> {
+        self.buf.extend_from_slice(open);
+        JsonCompound { buf: self.buf, first: true, close }
+    }
+
+    /// `{"variant":` before a variant's content (closed by one more `}`).
+    fn variant_key(&mut self, variant: &str) {
+        self.buf.push(b'{');
+        write_str(self.buf, variant);
+        self.buf.push(b':');
+    }
+}
+
+impl<'b> ser::Serializer for Json<'b> {
+    type Ok = ();
+    type Error = FlatError;
+    type SerializeSeq = JsonCompound<'b>;
+    type SerializeTuple = JsonCompound<'b>;
+    type SerializeTupleStruct = JsonCompound<'b>;
+    type SerializeTupleVariant = JsonCompound<'b>;
+    type SerializeMap = Impossible<(), FlatError>;
+    type SerializeStruct = JsonCompound<'b>;
+    type SerializeStructVariant = JsonCompound<'b>;
+
+    fn serialize_bool(self, v: bool) -> Result<(), FlatError> {
+        self.buf.extend_from_slice(if v { b"true" } else { b"false" });
+        Ok(())
+    }
+
+    json_ints! {
+        serialize_i8(i8) => write_i8; serialize_i16(i16) => write_i16;
+        serialize_i32(i32) => write_i32; serialize_i64(i64) => write_i64;
+        serialize_u8(u8) => write_u8; serialize_u16(u16) => write_u16;
+        serialize_u32(u32) => write_u32; serialize_u64(u64) => write_u64;
+    }
+
+    fn serialize_f32(self, v: f32) -> Result<(), FlatError> {
+        if v.is_finite() {
+            let _ = CompactFormatter.write_f32(self.buf, v);
+        } else {
+            self.buf.extend_from_slice(b"null");
+        }
+        Ok(())
+    }
+
+    fn serialize_f64(self, v: f64) -> Result<(), FlatError> {
+        if v.is_finite() {
+            let _ = CompactFormatter.write_f64(self.buf, v);
+        } else {
+            self.buf.extend_from_slice(b"null");
+        }
+        Ok(())
+    }
+
+    fn serialize_char(self, v: char) -> Result<(), FlatError> {
+        write_str(self.buf, v.encode_utf8(&mut [0; 4]));
+        Ok(())
+    }
+
+    fn serialize_str(self, v: &str) -> Result<(), FlatError> {
+        write_str(self.buf, v);
+        Ok(())
+    }
+
+    fn serialize_bytes(self, _: &[u8]) -> Result<(), FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_none(self) -> Result<(), FlatError> {
+        self.serialize_unit()
+    }
+
+    fn serialize_some<T: Serialize + ?Sized>(self, v: &T) -> Result<(), FlatError> {
+        v.serialize(self)
+    }
+
+    fn serialize_unit(self) -> Result<(), FlatError> {
+        self.buf.extend_from_slice(b"null");
+        Ok(())
+    }
+
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), FlatError> {
+        self.serialize_unit()
+    }
+
+    fn serialize_unit_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        variant: &'static str,
+    ) -> Result<(), FlatError> {
+        self.serialize_str(variant)
+    }
+
+    fn serialize_newtype_struct<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        v: &T,
+    ) -> Result<(), FlatError> {
+        v.serialize(self)
+    }
+
+    fn serialize_newtype_variant<T: Serialize + ?Sized>(
+        mut self,
+        _: &'static str,
+        _: u32,
+        variant: &'static str,
+        v: &T,
+    ) -> Result<(), FlatError> {
+        self.variant_key(variant);
+        v.serialize(Json { buf: self.buf })?;
+        self.buf.push(b'}');
+        Ok(())
+    }
+
+    fn serialize_seq(self, _: Option<usize>) -> Result<JsonCompound<'b>, FlatError> {
+        Ok(self.open(b"[", b"]"))
+    }
+
+    fn serialize_tuple(self, _: usize) -> Result<JsonCompound<'b>, FlatError> {
+        Ok(self.open(b"[", b"]"))
+    }
+
+    fn serialize_tuple_struct(
+        self,
+        _: &'static str,
+        _: usize,
+    ) -> Result<JsonCompound<'b>, FlatError> {
+        Ok(self.open(b"[", b"]"))
+    }
+
+    fn serialize_tuple_variant(
+        mut self,
+        _: &'static str,
+        _: u32,
+        variant: &'static str,
+        _: usize,
+    ) -> Result<JsonCompound<'b>, FlatError> {
+        self.variant_key(variant);
+        Ok(self.open(b"[", b"]}"))
+    }
+
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_i128(self, _: i128) -> Result<(), FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_u128(self, _: u128) -> Result<(), FlatError> {
+        Err(FlatError::NotStruct)
+    }
+
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<JsonCompound<'b>, FlatError> {
+        Ok(self.open(b"{", b"}"))
+    }
+
+    fn serialize_struct_variant(
+        mut self,
+        _: &'static str,
+        _: u32,
+        variant: &'static str,
+        _: usize,
+    ) -> Result<JsonCompound<'b>, FlatError> {
+        self.variant_key(variant);
+        Ok(self.open(b"{", b"}}"))
     }
 }
 
@@ -636,5 +922,56 @@ mod tests {
             let b = text.begin().str("data", "y").flatten_text(&body, prefix).end().to_vec();
             assert_eq!(String::from_utf8(a).unwrap(), String::from_utf8(b).unwrap());
         }
+    }
+
+    #[derive(Serialize)]
+    enum Kinds {
+        Unit,
+        New(f32),
+        Tuple(u8, Option<i16>),
+        Struct { a: char, b: (), c: [u64; 2] },
+    }
+
+    #[derive(Serialize)]
+    struct Unit;
+
+    #[derive(Serialize)]
+    struct Nested {
+        kinds: Vec<Kinds>,
+        unit: Unit,
+        tuple: (i8, &'static str, bool),
+        infinite: f32,
+        text: &'static str,
+    }
+
+    #[derive(Serialize)]
+    struct WithMap {
+        x: f64,
+        map: std::collections::BTreeMap<u8, f64>,
+    }
+
+    #[test]
+    fn the_fast_writer_prints_what_serde_json_prints() {
+        let v = Nested {
+            kinds: vec![
+                Kinds::Unit,
+                Kinds::New(1.0e-3),
+                Kinds::Tuple(255, None),
+                Kinds::Tuple(0, Some(-32768)),
+                Kinds::Struct { a: '\u{1}', b: (), c: [u64::MAX, 0] },
+            ],
+            unit: Unit,
+            tuple: (-128, "\u{7f}é\\", true),
+            infinite: f32::NEG_INFINITY,
+            text: "a\nb",
+        };
+        let mut fast = Vec::new();
+        v.serialize(Json { buf: &mut fast }).unwrap();
+        assert_eq!(String::from_utf8(fast).unwrap(), serde_json::to_string(&v).unwrap());
+        // A map (integer keys: serde_json quotes them) sends the value to serde_json whole.
+        let m = WithMap { x: 0.5, map: [(1, 2.5), (3, f64::NAN)].into_iter().collect() };
+        let mut l = Line::default();
+        let out = String::from_utf8(l.begin().flatten(&m, "b_").end().to_vec()).unwrap();
+        assert_eq!(out, r#"{"x":0.5,"map":{"1":2.5,"3":null}}"#.to_string() + "\n");
     }
 }

@@ -61,16 +61,56 @@ impl UtcTime {
     }
 }
 
+/// Up to 32 ASCII characters built without the `fmt` machinery (a decode prints one time and one
+/// date per sentence).
+struct Digits {
+    buf: [u8; 32],
+    n: usize,
+}
+
+impl Digits {
+    fn new() -> Self {
+        Digits { buf: [0; 32], n: 0 }
+    }
+
+    /// `v` in decimal, zero-padded to at least `width` digits: what `{:0width$}` prints.
+    fn padded(&mut self, v: u32, width: usize) -> &mut Self {
+        let (mut d, mut k, mut x) = ([0u8; 10], 0, v);
+        loop {
+            d[k] = b'0' + (x % 10) as u8;
+            k += 1;
+            x /= 10;
+            if x == 0 {
+                break;
+            }
+        }
+        for _ in k..width {
+            self.byte(b'0');
+        }
+        for i in (0..k).rev() {
+            self.byte(d[i]);
+        }
+        self
+    }
+
+    fn byte(&mut self, b: u8) -> &mut Self {
+        self.buf[self.n] = b;
+        self.n += 1;
+        self
+    }
+
+    fn write_to(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(core::str::from_utf8(&self.buf[..self.n]).map_err(|_| core::fmt::Error)?)
+    }
+}
+
 impl core::fmt::Display for UtcTime {
+    /// `hh:mm:ss.sss` (`{:02}:{:02}:{:02}.{:03}` of hour, minute, second and milliseconds).
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(
-            f,
-            "{:02}:{:02}:{:02}.{:03}",
-            self.hour,
-            self.minute,
-            self.second,
-            self.nanos / 1_000_000
-        )
+        let mut d = Digits::new();
+        d.padded(self.hour.into(), 2).byte(b':').padded(self.minute.into(), 2).byte(b':');
+        d.padded(self.second.into(), 2).byte(b'.').padded(self.nanos / 1_000_000, 3);
+        d.write_to(f)
     }
 }
 
@@ -164,11 +204,11 @@ impl NmeaDate {
 
 impl core::fmt::Display for NmeaDate {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        if self.century_known {
-            write!(f, "{:04}-{:02}-{:02}", self.year, self.month, self.day)
-        } else {
-            write!(f, "{:02}-{:02}-{:02}", self.year, self.month, self.day)
-        }
+        // `{:04}-{:02}-{:02}`, or `{:02}-{:02}-{:02}` while the century is unknown.
+        let mut d = Digits::new();
+        d.padded(self.year.into(), if self.century_known { 4 } else { 2 }).byte(b'-');
+        d.padded(self.month.into(), 2).byte(b'-').padded(self.day.into(), 2);
+        d.write_to(f)
     }
 }
 
@@ -187,6 +227,35 @@ pub fn unix_ns(date: &NmeaDate, time: &UtcTime) -> Option<i64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn display_is_what_the_format_strings_print() {
+        for (h, m, sec, nanos) in [
+            (0u8, 0u8, 0u8, 0u32),
+            (23, 59, 60, 999_999_999),
+            (7, 5, 3, 40_000_000),
+            (255, 100, 9, u32::MAX),
+        ] {
+            let t = UtcTime { hour: h, minute: m, second: sec, nanos };
+            let want = format!("{:02}:{:02}:{:02}.{:03}", h, m, sec, nanos / 1_000_000);
+            assert_eq!(t.to_string(), want);
+        }
+        for (year, month, day, known) in [
+            (2024u16, 2u8, 29u8, true),
+            (7, 1, 1, false),
+            (99, 12, 31, false),
+            (u16::MAX, 255, 0, true),
+            (5, 3, 4, true),
+        ] {
+            let d = NmeaDate { year, month, day, century_known: known };
+            let want = if known {
+                format!("{year:04}-{month:02}-{day:02}")
+            } else {
+                format!("{year:02}-{month:02}-{day:02}")
+            };
+            assert_eq!(d.to_string(), want);
+        }
+    }
 
     #[test]
     fn century_window_is_nearest_to_reference() {

@@ -535,6 +535,23 @@ impl<'b> ser::Serializer for Json<'b> {
         Err(FlatError::NotStruct)
     }
 
+    fn collect_str<T: std::fmt::Display + ?Sized>(self, v: &T) -> Result<(), FlatError> {
+        // The text straight into the buffer (no String), escaped afterwards if it must be.
+        let start = self.buf.len();
+        self.buf.push(b'"');
+        std::io::Write::write_fmt(&mut *self.buf, format_args!("{v}"))
+            .map_err(|_| FlatError::Failed)?;
+        if needs_escape(&self.buf[start + 1..]) {
+            let text =
+                String::from_utf8(self.buf.split_off(start + 1)).map_err(|_| FlatError::Failed)?;
+            self.buf.truncate(start);
+            write_str(self.buf, &text);
+        } else {
+            self.buf.push(b'"');
+        }
+        Ok(())
+    }
+
     fn serialize_none(self) -> Result<(), FlatError> {
         self.serialize_unit()
     }

@@ -64,4 +64,7 @@ for k, t in cpu.items():
 print(f"podctl / gpsdecode (NMEA, 50 MB):                 {cpu['gpsdecode'] / cpu['podctl decode nmea']:5.1f}x  (goal 30x)")
 print(f"podctl with JSON / EDIE without JSON (100 MB):    {cpu['edie, no JSON'] / cpu['podctl decode novatel']:5.1f}x  (goal 5x)")
 print(f"podctl with JSON / EDIE with JSON (100 MB):       {cpu['edie, JSON'] / cpu['podctl decode novatel']:5.1f}x")
+if "before: podctl decode nmea" in cpu:
+    print(f"before: podctl / gpsdecode:                       {cpu['gpsdecode'] / cpu['before: podctl decode nmea']:5.1f}x")
+    print(f"before: podctl with JSON / EDIE without JSON:     {cpu['edie, no JSON'] / cpu['before: podctl decode novatel']:5.1f}x")
 PY

@@ -73,7 +73,7 @@ impl Line {
     pub fn int(&mut self, k: &str, v: i64) -> &mut Self {
         self.key(k);
         // serde_json's formatter (itoa); writing into a Vec never fails.
-        let _ = CompactFormatter.write_i64(&mut self.buf, v);
+        write_i64(&mut self.buf, v);
         self
     }
 
@@ -201,6 +201,28 @@ fn write_str(buf: &mut Vec<u8>, v: &str) {
         // serde_json never fails on a str into a Vec.
         let _ = serde_json::to_writer(&mut *buf, v);
     }
+}
+
+/// `v` in decimal as itoa (and so serde_json) prints it; below 1000 without itoa's buffer copy.
+fn write_u64(buf: &mut Vec<u8>, v: u64) {
+    if v < 10 {
+        buf.push(b'0' + v as u8);
+    } else if v < 100 {
+        buf.extend_from_slice(&[b'0' + (v / 10) as u8, b'0' + (v % 10) as u8]);
+    } else if v < 1000 {
+        let (h, t, o) = (v / 100, v / 10 % 10, v % 10);
+        buf.extend_from_slice(&[b'0' + h as u8, b'0' + t as u8, b'0' + o as u8]);
+    } else {
+        let _ = CompactFormatter.write_u64(buf, v);
+    }
+}
+
+/// `v` in decimal as itoa prints it (`-` then the magnitude).
+fn write_i64(buf: &mut Vec<u8>, v: i64) {
+    if v < 0 {
+        buf.push(b'-');
+    }
+    write_u64(buf, v.unsigned_abs());
 }
 
 /// Whether `s` may hold a byte serde_json escapes (`"`, `\`, below 0x20); eight bytes at a
@@ -460,7 +482,7 @@ impl ser::SerializeStructVariant for JsonCompound<'_> {
 macro_rules! json_ints {
     ($($f:ident($t:ty) => $w:ident;)*) => {$(
         fn $f(self, v: $t) -> Result<(), FlatError> {
-            let _ = CompactFormatter.$w(self.buf, v);
+            $w(self.buf, v.into());
             Ok(())
         }
     )*};
@@ -497,10 +519,10 @@ impl<'b> ser::Serializer for Json<'b> {
     }
 
     json_ints! {
-        serialize_i8(i8) => write_i8; serialize_i16(i16) => write_i16;
-        serialize_i32(i32) => write_i32; serialize_i64(i64) => write_i64;
-        serialize_u8(u8) => write_u8; serialize_u16(u16) => write_u16;
-        serialize_u32(u32) => write_u32; serialize_u64(u64) => write_u64;
+        serialize_i8(i8) => write_i64; serialize_i16(i16) => write_i64;
+        serialize_i32(i32) => write_i64; serialize_i64(i64) => write_i64;
+        serialize_u8(u8) => write_u64; serialize_u16(u16) => write_u64;
+        serialize_u32(u32) => write_u64; serialize_u64(u64) => write_u64;
     }
 
     fn serialize_f32(self, v: f32) -> Result<(), FlatError> {
@@ -990,5 +1012,21 @@ mod tests {
         let mut l = Line::default();
         let out = String::from_utf8(l.begin().flatten(&m, "b_").end().to_vec()).unwrap();
         assert_eq!(out, r#"{"x":0.5,"map":{"1":2.5,"3":null}}"#.to_string() + "\n");
+    }
+
+    #[test]
+    fn integers_are_what_serde_json_prints() {
+        let mut edges: Vec<i64> = (-1100..1100).collect();
+        edges.extend([i64::MIN, i64::MIN + 1, i64::MAX, -9999, 9999, 10_000, 1 << 40]);
+        for v in edges {
+            let mut out = Vec::new();
+            write_i64(&mut out, v);
+            assert_eq!(out, serde_json::to_vec(&v).unwrap(), "{v}");
+        }
+        for v in [0, 9, 10, 99, 100, 999, 1000, u64::MAX] {
+            let mut out = Vec::new();
+            write_u64(&mut out, v);
+            assert_eq!(out, serde_json::to_vec(&v).unwrap(), "{v}");
+        }
     }
 }

@@ -12,7 +12,7 @@ use protocols::candump::parse_line;
 use podd_core::fusion::engine::{Engine, ExposureEo};
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, RunItem, Step};
 
-use podd_core::pipeline::PipelineConfig;
+use podd_core::pipeline::{PipelineConfig, PipelineError};
 
 /// Why a replay folder could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +43,9 @@ pub enum ReplayError {
         /// What is wrong.
         what: String,
     },
+    /// The configuration does not build a pipeline (the engine refused it).
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
 }
 
 /// The scenario a `podsim emit` folder was made from (its `scenario.toml`).
@@ -181,17 +184,16 @@ pub fn replay_with_progress(
     progress: &mut dyn FnMut(i64, i64),
 ) -> Result<ReplayOutput, ReplayError> {
     let events = load_emit_folder(dir)?;
-    replay_events_with_progress(&events, cfg, progress).map_err(|what| ReplayError::Csv {
-        path: dir.join("scenario.toml"),
-        line: 0,
-        what,
-    })
+    Ok(replay_events_with_progress(&events, cfg, progress)?)
 }
 
 /// Run `events` (in order) through [`Pipeline`] with configuration `cfg` — what [`replay`] does
 /// with a folder's events; for callers that change the events first (fault injection). The
 /// error is the pipeline's configuration error.
-pub fn replay_events(events: &[Event], cfg: &PipelineConfig) -> Result<ReplayOutput, String> {
+pub fn replay_events(
+    events: &[Event],
+    cfg: &PipelineConfig,
+) -> Result<ReplayOutput, PipelineError> {
     replay_events_with_progress(events, cfg, &mut |_, _| {})
 }
 
@@ -207,8 +209,8 @@ pub fn replay_events_with_progress(
     events: &[Event],
     cfg: &PipelineConfig,
     progress: &mut dyn FnMut(i64, i64),
-) -> Result<ReplayOutput, String> {
-    let mut p = Pipeline::new(cfg).map_err(|e| e.to_string())?;
+) -> Result<ReplayOutput, PipelineError> {
+    let mut p = Pipeline::new(cfg)?;
     p.record_sample_times(true);
     let mut got = Collected::default();
     // Host-time order is the folder loader's; a caller's reordered events still give

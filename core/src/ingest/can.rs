@@ -188,20 +188,19 @@ mod tests {
     use super::*;
     use protocols::trigger::{ExposureReport, TriggerMessage};
 
+    /// The board's exposure report (1 ms strobe).
+    fn exposure_report(node: u8, board_time_us: u32, frame_counter: u16) -> CanFrame {
+        TriggerMessage::Exposure(ExposureReport { board_time_us, frame_counter, exposure_us: 1000 })
+            .encode(node)
+            .unwrap()
+    }
+
     #[test]
     fn the_trigger_boards_boot_up_resets_its_tracker_and_tells_fusion() {
         let profile = GimbalCanProfile::default();
         let node = profile.trigger_node;
         let mut ing = CanIngest::new(profile, 20_000_000);
-        let report = |us: u32, counter: u16| {
-            TriggerMessage::Exposure(ExposureReport {
-                board_time_us: us,
-                frame_counter: counter,
-                exposure_us: 1000,
-            })
-            .encode(node)
-            .unwrap()
-        };
+        let report = |us: u32, counter: u16| exposure_report(node, us, counter);
         let mut out = Vec::new();
         ing.on_frame(0, &report(4_000_000_000, 65_000), &mut out);
         ing.on_frame(1, &report(4_000_040_000, 65_001), &mut out);
@@ -243,15 +242,7 @@ mod tests {
         let node = profile.trigger_node;
         let tpdo = CanFrame::standard(0x180 + u16::from(profile.azimuth.node), &[0; 4]).unwrap();
         let mut ing = CanIngest::new(profile, 20_000_000);
-        let report = |us: u32, counter: u16| {
-            TriggerMessage::Exposure(ExposureReport {
-                board_time_us: us,
-                frame_counter: counter,
-                exposure_us: 1000,
-            })
-            .encode(node)
-            .unwrap()
-        };
+        let report = |us: u32, counter: u16| exposure_report(node, us, counter);
         let mut out = Vec::new();
         // The first frame on the bus: nothing known before it.
         ing.on_frame(1_000_000, &report(10, 0), &mut out);

@@ -44,6 +44,17 @@ fn encoder(spec: &podsim::scenario::EncoderSpec) -> EncoderAxisConfig {
     }
 }
 
+/// Bits on the wire of a standard data frame with `data_bytes` bytes, as podsim's bus model
+/// counts them: 47 of frame and 8 per byte, plus the worst-case stuff bits.
+fn frame_bits(data_bytes: u32) -> u32 {
+    47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) / 4
+}
+
+/// Time of `bits` at the scenario's bit rate, ns, rounded up.
+fn bits_ns(s: &Scenario, bits: u32) -> f64 {
+    (f64::from(bits) * 1e9 / f64::from(s.can.bitrate)).ceil()
+}
+
 /// The host clock from the trigger board's PPS reports, as an integrator who knows the board
 /// and the bus would configure it. The report leaves `report_delay_us` after the edge; its last
 /// bit is on the wire one frame later (6 data bytes, podsim's frame length: 47 + 8·6 bits and
@@ -53,10 +64,7 @@ fn encoder(spec: &podsim::scenario::EncoderSpec) -> EncoderAxisConfig {
 /// second, podsim's report waits behind one TPDO every time), so the latency is taken as
 /// uniform over that window: its middle, σ = window/√12.
 fn pps_report_envelope(s: &Scenario) -> Option<EnvelopeConfig> {
-    let frame_ns = |data_bytes: u32| {
-        let bits = 47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) / 4;
-        (f64::from(bits) * 1e9 / f64::from(s.can.bitrate)).ceil()
-    };
+    let frame_ns = |data_bytes: u32| bits_ns(s, frame_bits(data_bytes));
     let floor_ns = s.can.trigger.report_delay_us * 1e3 + frame_ns(6);
     let window_ns = frame_ns(1) + 2.0 * frame_ns(4) + frame_ns(8);
     Some(EnvelopeConfig {
@@ -76,14 +84,12 @@ fn pps_report_envelope(s: &Scenario) -> Option<EnvelopeConfig> {
 /// and the reported µs strobe length, and the board clock's own σ, which must be within it for
 /// a report to be used. Buckets of 500 ms hold 10–30 reports at podsim's frame rates.
 fn exposure_report_config(s: &Scenario) -> Option<ExposureReportConfig> {
-    let bit_ns = 1e9 / f64::from(s.can.bitrate);
-    let frame_bits = 47 + 8 * 8 + (34 + 8 * 8 - 1) / 4;
+    let frame_bits = frame_bits(8);
     Some(ExposureReportConfig {
-        frame_ns: (f64::from(frame_bits + 3) * bit_ns).ceil() as i64,
+        frame_ns: bits_ns(s, frame_bits + 3) as i64,
         envelope: EnvelopeConfig {
-            latency_min_ns: (s.can.trigger.report_delay_us * 1e3
-                + (f64::from(frame_bits) * bit_ns).ceil())
-            .round() as i64,
+            latency_min_ns: (s.can.trigger.report_delay_us * 1e3 + bits_ns(s, frame_bits)).round()
+                as i64,
             latency_sigma_ns: 2_000.0,
             bucket_ns: 500_000_000,
             window_buckets: 40,
@@ -130,7 +136,7 @@ fn sync_grid(s: &Scenario) -> Option<SyncGridConfig> {
     }
     let period_ns = (1e9 / s.can.sync_rate_hz).round() as i64;
     let bit_ns = 1e9 / f64::from(s.can.bitrate);
-    let sync_frame_ns = (55.0 * bit_ns).ceil() as i64;
+    let sync_frame_ns = bits_ns(s, frame_bits(0)) as i64;
     Some(SyncGridConfig {
         period_ns,
         phase_ns: s.start_gps_ns().rem_euclid(period_ns),
@@ -140,7 +146,7 @@ fn sync_grid(s: &Scenario) -> Option<SyncGridConfig> {
             bucket_ns: 250_000_000,
             window_buckets: 40,
             stale_after_ns: 1_000_000_000,
-            single_message_sigma_ns: 135.0 * bit_ns,
+            single_message_sigma_ns: f64::from(frame_bits(8)) * bit_ns,
             ..EnvelopeConfig::default()
         },
     })

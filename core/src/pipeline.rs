@@ -21,6 +21,7 @@ use protocols::can::CanFrame;
 use protocols::canopen::profile::GimbalCanProfile;
 use protocols::line::LineTiming;
 
+use crate::clock::HostNs;
 use crate::fusion::engine::{Engine, EngineConfig, ExposureEo, Input};
 use crate::fusion::zoom::{ZoomSample, ZoomSeries};
 use crate::ingest::can::CanIngest;
@@ -97,8 +98,8 @@ pub enum EventKind {
 /// One driver event with its host monotonic time (ns).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Event {
-    /// Host CLOCK_MONOTONIC time, ns.
-    pub host_ns: i64,
+    /// Host CLOCK_MONOTONIC time.
+    pub host_ns: HostNs,
     /// What it is.
     pub kind: EventKind,
 }
@@ -133,7 +134,7 @@ pub struct Pipeline {
     can: CanIngest,
     inputs: Vec<Input>,
     logs: Vec<DecodedLog>,
-    last_host_ns: Option<i64>,
+    last_host_ns: Option<HostNs>,
     stats: PipelineStats,
     zoom: Option<ZoomState>,
 }
@@ -146,7 +147,7 @@ struct ZoomState {
     series: ZoomSeries,
     new_samples: Vec<ZoomSample>,
     /// EOs from the engine with the host time until which they wait for a zoom sample.
-    waiting: VecDeque<(i64, ExposureEo)>,
+    waiting: VecDeque<(HostNs, ExposureEo)>,
 }
 
 /// Why a pipeline could not be built.
@@ -201,7 +202,7 @@ impl Pipeline {
         self.inputs.clear();
         match &ev.kind {
             EventKind::PosBytes(bytes) => {
-                self.pos.feed(t, bytes, &mut self.logs);
+                self.pos.feed(t.ns(), bytes, &mut self.logs);
                 self.drain_logs(out);
             }
             EventKind::GnssBytes(_) => {}
@@ -210,7 +211,7 @@ impl Pipeline {
             EventKind::Strobe => self.inputs.push(Input::HostStrobe { host_ns: t }),
             EventKind::CameraBytes(bytes) => {
                 if let Some(z) = &mut self.zoom {
-                    z.stream.on_read(t, bytes, &mut z.new_samples);
+                    z.stream.on_read(t.ns(), bytes, &mut z.new_samples);
                     for s in z.new_samples.drain(..) {
                         z.series.push(s);
                     }
@@ -218,7 +219,7 @@ impl Pipeline {
             }
             EventKind::CameraWrite(bytes) => {
                 if let Some(z) = &mut self.zoom {
-                    z.stream.on_written(t, bytes);
+                    z.stream.on_written(t.ns(), bytes);
                 }
             }
         }
@@ -236,10 +237,10 @@ impl Pipeline {
         }
     }
 
-    fn drain_engine(&mut self, now_ns: i64, out: &mut Vec<Output>) {
+    fn drain_engine(&mut self, now_ns: HostNs, out: &mut Vec<Output>) {
         while let Some(eo) = self.engine.poll() {
             match &mut self.zoom {
-                Some(z) => z.waiting.push_back((now_ns.saturating_add(z.cfg.options.wait_ns), eo)),
+                Some(z) => z.waiting.push_back((now_ns + z.cfg.options.wait_ns, eo)),
                 None => {
                     self.stats.eos += 1;
                     out.push(Output::Eo(Box::new(eo)));
@@ -252,11 +253,14 @@ impl Pipeline {
     /// Gives out, in order, the waiting EOs whose zoom sample after mid-exposure has come,
     /// whose wait is over at `now_ns`, or all of them (`all`, the end of input), each with
     /// the interior orientation at its zoom.
-    fn release_zoom(&mut self, now_ns: i64, all: bool, out: &mut Vec<Output>) {
+    fn release_zoom(&mut self, now_ns: HostNs, all: bool, out: &mut Vec<Output>) {
         let Some(z) = &mut self.zoom else { return };
         let engine = &self.engine;
-        let latest_gps =
-            z.series.latest().and_then(|s| engine.host_to_gps(s.host_ns())).map(|e| e.gps_ns);
+        let latest_gps = z
+            .series
+            .latest()
+            .and_then(|s| engine.host_to_gps(HostNs(s.host_ns())))
+            .map(|e| e.gps_ns.ns());
         while let Some((deadline, eo)) = z.waiting.front() {
             let covered = latest_gps.is_some_and(|g| g >= eo.exposure.mid_gps_ns);
             if !(all || covered || now_ns >= *deadline) {
@@ -268,7 +272,7 @@ impl Pipeline {
                 eo.exposure.sigma_ns,
                 eo.exposure.exposure_ns,
                 &z.cfg.options,
-                |h| engine.host_to_gps(h),
+                |h| engine.host_to_gps(HostNs(h)),
             );
             crate::fusion::zoom::apply(&mut eo, &z.cfg.lens, at);
             self.stats.eos += 1;
@@ -284,10 +288,10 @@ impl Pipeline {
     /// End of input: flush the framer and tick the engine [`FINISH_TICK_NS`] after the last
     /// event so that every waiting exposure is finalised. Returns the host time the outputs
     /// are attributed to (the last event's), or `None` if no event was pushed.
-    pub fn finish(&mut self, out: &mut Vec<Output>) -> Option<i64> {
+    pub fn finish(&mut self, out: &mut Vec<Output>) -> Option<HostNs> {
         let t = self.last_host_ns?;
         self.inputs.clear();
-        self.pos.finish(t, &mut self.logs);
+        self.pos.finish(t.ns(), &mut self.logs);
         self.drain_logs(out);
         for i in self.inputs.drain(..) {
             self.engine.feed(t, i);
@@ -300,7 +304,7 @@ impl Pipeline {
 
     /// The engine (clock models, counters, leap seconds).
     /// Nothing arrived: let the engine finalise exposures whose data will not come.
-    pub fn tick(&mut self, now_ns: i64, out: &mut Vec<Output>) {
+    pub fn tick(&mut self, now_ns: HostNs, out: &mut Vec<Output>) {
         self.engine.feed(now_ns, Input::Tick);
         self.drain_engine(now_ns, out);
     }
@@ -348,7 +352,7 @@ pub enum Step<'a> {
     /// An event, run by [`Pipeline::push`].
     Event(&'a Event),
     /// Nothing arrived until this host time (ns), run by [`Pipeline::tick`].
-    Tick(i64),
+    Tick(HostNs),
 }
 
 impl<'a> From<&'a Event> for Step<'a> {
@@ -366,7 +370,7 @@ pub enum RunItem<'a> {
     /// tick's time), and for the outputs of [`Pipeline::finish`] the last event's.
     Output {
         /// Host time, ns.
-        host_ns: i64,
+        host_ns: HostNs,
         /// The output.
         output: Output,
     },
@@ -391,7 +395,7 @@ impl Pipeline {
         &mut self,
         steps: I,
         mut visit: impl FnMut(&Self, RunItem<'a>),
-    ) -> Option<i64>
+    ) -> Option<HostNs>
     where
         I: IntoIterator,
         I::Item: Into<Step<'a>>,
@@ -455,7 +459,7 @@ impl Pipeline {
 
     /// The earliest host time (ns) at which the engine would finalise an exposure without new
     /// input ([`Engine::poll_timeout`]): tick then. `None`: nothing waits.
-    pub fn poll_timeout(&self) -> Option<i64> {
+    pub fn poll_timeout(&self) -> Option<HostNs> {
         let zoom = self.zoom.as_ref().and_then(|z| z.waiting.front().map(|(d, _)| *d));
         match (self.engine.poll_timeout(), zoom) {
             (Some(a), Some(b)) => Some(a.min(b)),

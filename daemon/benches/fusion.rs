@@ -3,6 +3,7 @@
 //! and covariance propagation — measured against a baseline of feeding a POS solution that
 //! completes no exposure, in the same run.
 
+use podd_core::clock::{GpsNs, HostNs};
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
@@ -32,15 +33,18 @@ fn engine() -> Engine {
     for k in 0..400 {
         let t = G0 + k * 5_000_000;
         e.feed(
-            t - OFF + 1_000_000,
-            Input::Pos { host_rx_ns: Some(t - OFF + 1_000_000), sample: sample(t) },
+            HostNs(t - OFF + 1_000_000),
+            Input::Pos { host_rx_ns: Some(HostNs(t - OFF + 1_000_000)), sample: sample(t) },
         );
-        e.feed(t - OFF, Input::Encoder { axis: Axis::Azimuth, host_ns: t - OFF, angle_rad: 0.0 });
         e.feed(
-            t - OFF,
+            HostNs(t - OFF),
+            Input::Encoder { axis: Axis::Azimuth, host_ns: HostNs(t - OFF), angle_rad: 0.0 },
+        );
+        e.feed(
+            HostNs(t - OFF),
             Input::Encoder {
                 axis: Axis::Elevation,
-                host_ns: t - OFF,
+                host_ns: HostNs(t - OFF),
                 angle_rad: -std::f64::consts::FRAC_PI_2,
             },
         );
@@ -57,8 +61,8 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             t += 5_000_000;
             e.feed(
-                t - OFF + 1_000_000,
-                Input::Pos { host_rx_ns: Some(t - OFF + 1_000_000), sample: sample(t) },
+                HostNs(t - OFF + 1_000_000),
+                Input::Pos { host_rx_ns: Some(HostNs(t - OFF + 1_000_000)), sample: sample(t) },
             );
             black_box(e.poll());
         });
@@ -69,7 +73,7 @@ fn bench(c: &mut Criterion) {
             engine,
             |mut e| {
                 let edge = G0 + 1_000_000_000 + 1_234_567;
-                e.feed(edge - OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+                e.feed(HostNs(edge - OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
                 black_box(e.poll().expect("fused"))
             },
             BatchSize::LargeInput,

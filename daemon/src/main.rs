@@ -325,7 +325,7 @@ mod rig {
             pos_stats.crc_failures,
             can_stats.positions,
             can_stats.trigger_reports,
-            engine.host_clock().state(drivers::clock::monotonic_ns()),
+            engine.host_clock().state(podd_core::clock::HostNs(drivers::clock::monotonic_ns())),
         )?;
         writeln!(
             text,

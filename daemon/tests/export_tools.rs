@@ -80,25 +80,26 @@ fn recording() -> &'static Path {
         let (mut n_health, mut next_health_ns) = (0u64, i64::MIN);
         p.run_with(&events, |p, item| match item {
             RunItem::Step(Step::Event(ev)) => {
+                let host_ns = ev.host_ns.ns();
                 let first = match &ev.kind {
-                    EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
-                    _ => ev.host_ns,
+                    EventKind::PosBytes(b) => p.first_byte_estimate_ns(host_ns, b.len()),
+                    _ => host_ns,
                 };
                 rec.write_event(ev, first).unwrap();
                 // A HEALTH report once a second, as the daemon records it: the CAN bus down in
                 // every third (so the table has both), the devices' rates varying.
-                if ev.host_ns >= next_health_ns {
-                    next_health_ns = ev.host_ns + 1_000_000_000;
+                if host_ns >= next_health_ns {
+                    next_health_ns = host_ns + 1_000_000_000;
                     n_health += 1;
-                    rec.write_health(ev.host_ns, &health_report(n_health, n_eo)).unwrap();
+                    rec.write_health(host_ns, &health_report(n_health, n_eo)).unwrap();
                 }
             }
             RunItem::Step(Step::Tick(_)) => {}
             RunItem::Output { host_ns, output: PipelineOutput::Decoded(d) } => {
-                rec.write_decoded(host_ns, &d).unwrap()
+                rec.write_decoded(host_ns.ns(), &d).unwrap()
             }
             RunItem::Output { host_ns, output: PipelineOutput::Eo(eo) } => {
-                rec.write_eo(host_ns, &eo, p.engine().leap_seconds()).unwrap();
+                rec.write_eo(host_ns.ns(), &eo, p.engine().leap_seconds()).unwrap();
                 n_eo += 1;
                 // Every 25th exposure: the image centre and a point near a corner.
                 if n_eo.is_multiple_of(25) && !eo.flags.degraded {
@@ -108,7 +109,7 @@ fn recording() -> &'static Path {
                         let t =
                             locate(&camera, &*surface, daemon_cfg.target.pixel_sigma_px, &eo, u, v)
                                 .unwrap();
-                        rec.write_target(host_ns, &t, None).unwrap();
+                        rec.write_target(host_ns.ns(), &t, None).unwrap();
                     }
                 }
             }

@@ -8,6 +8,7 @@
 //! `edge_gps_ns` → `edge_host_ns`) — what a kernel-stamped GPIO interrupt would give, without
 //! its few-µs latency. The POS byte stream, CAN bus and PPS edges are podsim's own.
 
+use podd_core::clock::HostNs;
 use podd_core::fusion::engine::StrobeSource;
 use podd_core::pipeline::{Event, EventKind, Pipeline};
 use podd_rig::replay::{Csv, load_emit_folder};
@@ -47,7 +48,7 @@ fn host_strobe_edges_time_the_exposures_on_gps_time() {
             continue;
         }
         if let Some(h) = to_host(exp.get::<i64>(r, cs).unwrap()) {
-            events.push(Event { host_ns: h, kind: EventKind::Strobe });
+            events.push(Event { host_ns: HostNs(h), kind: EventKind::Strobe });
             truth_mid.push(exp.get::<i64>(r, cm).unwrap());
         }
     }

@@ -73,11 +73,13 @@ fn live_run(sync_from_host: bool, dir: &std::path::Path) -> Run {
         serde_json::from_str(&std::fs::read_to_string(dir.join("rig.json")).unwrap()).unwrap();
     let (g0, m0) = (rig["start_gps_ns"].as_i64().unwrap(), rig["start_host_ns"].as_i64().unwrap());
     let mid_host = m0 + (DURATION_S * 0.5e9) as i64;
-    let host_clock_err_ns =
-        out.engine.host_to_gps(mid_host).map(|t| t.gps_ns - (g0 + (mid_host - m0)));
+    let host_clock_err_ns = out
+        .engine
+        .host_to_gps(podd_core::clock::HostNs(mid_host))
+        .map(|t| t.gps_ns.ns() - (g0 + (mid_host - m0)));
     let hc = out.engine.host_clock();
     let err = |e: Option<podd_core::clock::TimeEstimate>| {
-        e.map(|t| (t.gps_ns - (g0 + (mid_host - m0)), t.sigma_ns.round() as i64))
+        e.map(|t| (t.gps_ns.ns() - (g0 + (mid_host - m0)), t.sigma_ns.round() as i64))
     };
     eprintln!(
         "host clock at mid-run (error, σ) ns: POS envelope {:?}, trigger PPS reports {:?}, exposure reports {:?} ({} left out as maybe held)",

@@ -66,14 +66,14 @@ fn record_with(dir: &Path, metadata: &[(&str, String)], tamper: Option<usize>) -
     p.run_with(&events, |p, item| match item {
         RunItem::Step(Step::Event(ev)) => {
             let first = match &ev.kind {
-                EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns, b.len()),
-                _ => ev.host_ns,
+                EventKind::PosBytes(b) => p.first_byte_estimate_ns(ev.host_ns.ns(), b.len()),
+                _ => ev.host_ns.ns(),
             };
             rec.write_event(ev, first).unwrap();
         }
         RunItem::Step(Step::Tick(_)) => {}
         RunItem::Output { host_ns, output: PipelineOutput::Decoded(d) } => {
-            rec.write_decoded(host_ns, &d).unwrap()
+            rec.write_decoded(host_ns.ns(), &d).unwrap()
         }
         RunItem::Output { host_ns, output: PipelineOutput::Eo(eo) } => {
             let mut eo = *eo;
@@ -81,7 +81,7 @@ fn record_with(dir: &Path, metadata: &[(&str, String)], tamper: Option<usize>) -
                 eo.camera_ecef_m[0] += 1e-3;
             }
             n_eo += 1;
-            rec.write_eo(host_ns, &eo, p.engine().leap_seconds()).unwrap();
+            rec.write_eo(host_ns.ns(), &eo, p.engine().leap_seconds()).unwrap();
         }
     });
     rec.finish().unwrap()

@@ -5,6 +5,10 @@
 //! GPS by the leap-second count (18 s since 2017). That count is learned from a device (NovAtel
 //! TIME log's `utc_offset`, which is `-leap`) or configured; [`LeapSeconds`] remembers which, and
 //! nothing here ever assumes a value silently.
+//!
+//! Instants carry their clock in their type: [`GpsNs`], [`HostNs`] (`CLOCK_MONOTONIC`) and
+//! [`BoardNs`] (the trigger board's counter). Subtracting two instants of one clock gives a
+//! duration in plain `i64` ns; two clocks never mix without a clock model in between.
 
 /// Nanoseconds per second.
 pub const NS_PER_S: i64 = 1_000_000_000;
@@ -16,6 +20,88 @@ pub const NS_PER_WEEK: i64 = 7 * NS_PER_DAY;
 pub const GPS_EPOCH_UNIX_DAYS: i64 = 3657;
 /// Unix time of the GPS epoch (1980-01-06T00:00:00Z), s.
 pub const GPS_EPOCH_UNIX_S: i64 = GPS_EPOCH_UNIX_DAYS * 86_400;
+
+/// Defines an instant newtype on one named clock: `i64` ns, ordered, with the arithmetic an
+/// instant has (instant − instant = duration ns; instant ± duration ns = instant) and none that
+/// would mix two clocks. A duration stays a plain `i64` with `_ns` in its name.
+macro_rules! instant_ns {
+    ($(#[$doc:meta])* $name:ident, $clock:literal) => {
+        $(#[$doc])*
+        #[derive(
+            Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default,
+            serde::Serialize, serde::Deserialize,
+        )]
+        #[serde(transparent)]
+        #[repr(transparent)]
+        pub struct $name(pub i64);
+
+        impl $name {
+            /// The instant as `i64` ns on its clock (for arithmetic with other crates' raw
+            /// times and for printing).
+            pub const fn ns(self) -> i64 {
+                self.0
+            }
+        }
+
+        impl core::ops::Sub for $name {
+            type Output = i64;
+            /// The duration from `rhs` to `self`, ns.
+            fn sub(self, rhs: $name) -> i64 {
+                self.0 - rhs.0
+            }
+        }
+
+        impl core::ops::Add<i64> for $name {
+            type Output = $name;
+            /// The instant `rhs` ns later.
+            fn add(self, rhs: i64) -> $name {
+                $name(self.0 + rhs)
+            }
+        }
+
+        impl core::ops::Sub<i64> for $name {
+            type Output = $name;
+            /// The instant `rhs` ns earlier.
+            fn sub(self, rhs: i64) -> $name {
+                $name(self.0 - rhs)
+            }
+        }
+
+        impl core::ops::AddAssign<i64> for $name {
+            fn add_assign(&mut self, rhs: i64) {
+                self.0 += rhs;
+            }
+        }
+
+        impl core::ops::SubAssign<i64> for $name {
+            fn sub_assign(&mut self, rhs: i64) {
+                self.0 -= rhs;
+            }
+        }
+
+        impl core::fmt::Display for $name {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                write!(f, "{} ns ({})", self.0, $clock)
+            }
+        }
+    };
+}
+
+instant_ns!(
+    /// An instant on GPS time: ns since 1980-01-06T00:00:00 GPS (the fusion timebase).
+    GpsNs,
+    "GPS"
+);
+instant_ns!(
+    /// An instant on the host's `CLOCK_MONOTONIC`, ns (the drivers' read and wire stamps).
+    HostNs,
+    "host monotonic"
+);
+instant_ns!(
+    /// An instant on the trigger board's free-running µs counter, unwrapped, in ns.
+    BoardNs,
+    "trigger board"
+);
 
 /// Where the leap-second count came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -230,6 +316,20 @@ mod tests {
         let (days, tod) = gps_to_utc(g, 18);
         assert_eq!(civil_from_days(days), (2026, 12, 12));
         assert_eq!(tod, 12 * 3600 * NS_PER_S + 123_456_789);
+    }
+
+    #[test]
+    fn instants_subtract_to_durations_and_shift_by_them() {
+        let t = HostNs(5_000);
+        assert_eq!(t + 250 - t, 250);
+        assert_eq!((t - 1_000).ns(), 4_000);
+        let mut g = GpsNs(NS_PER_S);
+        g += 7;
+        g -= 2;
+        assert_eq!(g, GpsNs(NS_PER_S + 5));
+        assert!(BoardNs(1) < BoardNs(2));
+        assert_eq!(serde_json::to_string(&g).unwrap(), "1000000005");
+        assert_eq!(format!("{t}"), "5000 ns (host monotonic)");
     }
 
     #[test]

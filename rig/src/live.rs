@@ -23,6 +23,7 @@ use drivers::clock::{OffsetTrackerConfig, SharedOffset, monotonic_ns};
 use drivers::serial::{SerialConfig, SerialEvent, spawn_serial};
 use podsim::scenario::Scenario;
 
+use podd_core::clock::HostNs;
 use podd_core::fusion::engine::{Engine, ExposureEo};
 use podd_core::pipeline::PipelineConfig;
 use podd_core::pipeline::{Event, EventKind, Pipeline};
@@ -145,7 +146,7 @@ pub fn run_live(
             tokio::select! {
                 Some(ev) = srx.recv() => match ev {
                     SerialEvent::Data(chunk) => {
-                        let ev = Event { host_ns: chunk.rx_mono_ns, kind: EventKind::PosBytes(chunk.bytes) };
+                        let ev = Event { host_ns: HostNs(chunk.rx_mono_ns), kind: EventKind::PosBytes(chunk.bytes) };
                         pipeline.push(&ev, &mut out);
                     }
                     SerialEvent::Disconnected { .. } => outages += 1,
@@ -154,19 +155,19 @@ pub fn run_live(
                 Some(ev) = crx.recv() => match ev {
                     CanEvent::Frame(r) => {
                         // The frame's wire time (the datagram bus's sender stamp), not the read.
-                        pipeline.push(&Event { host_ns: r.wire_mono_ns(), kind: EventKind::Can(r.frame) }, &mut out);
+                        pipeline.push(&Event { host_ns: HostNs(r.wire_mono_ns()), kind: EventKind::Can(r.frame) }, &mut out);
                     }
                     // Our own SYNC, as the frame it was, at its sample instant.
                     CanEvent::SyncSent { counter, sample_mono_ns, .. } => {
                         syncs_sent.push(sample_mono_ns);
                         let kind = EventKind::Can(sync_frame(counter));
-                        pipeline.push(&Event { host_ns: sample_mono_ns, kind }, &mut out);
+                        pipeline.push(&Event { host_ns: HostNs(sample_mono_ns), kind }, &mut out);
                     }
                     _ => {}
                 },
                 _ = tick.tick() => {
                     let now = monotonic_ns();
-                    pipeline.tick(now, &mut out);
+                    pipeline.tick(HostNs(now), &mut out);
                     if now - last_progress >= 1_000_000_000 {
                         last_progress = now;
                         progress((now - t0) as f64 * 1e-9, got.eos.len());

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use protocols::candump::parse_line;
 
+use podd_core::clock::HostNs;
 use podd_core::fusion::engine::{Engine, ExposureEo};
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, RunItem, Step};
 
@@ -215,8 +216,8 @@ pub fn replay_events_with_progress(
     let mut got = Collected::default();
     // Host-time order is the folder loader's; a caller's reordered events still give
     // non-decreasing progress (the largest time seen so far).
-    let first = events.iter().map(|e| e.host_ns).min().unwrap_or(0);
-    let total = events.iter().map(|e| e.host_ns).max().unwrap_or(0) - first;
+    let first = events.iter().map(|e| e.host_ns).min().unwrap_or_default();
+    let total = events.iter().map(|e| e.host_ns).max().unwrap_or_default() - first;
     let mut reported = 0i64;
     p.run_with(events, |_, item| match item {
         RunItem::Output { output, .. } => got.push(output),
@@ -261,7 +262,7 @@ fn serial_events(
         let len: usize = times.get(r, c_len)?;
         let t: i64 = times.get(r, c_last)?;
         if let Some(chunk) = offset.checked_add(len).and_then(|end| bytes.get(offset..end)) {
-            events.push((t, order, Event { host_ns: t, kind: kind(chunk.to_vec()) }));
+            events.push((t, order, Event { host_ns: HostNs(t), kind: kind(chunk.to_vec()) }));
         }
     }
     Ok(())
@@ -295,7 +296,7 @@ pub fn load_emit_folder(dir: &Path) -> Result<Vec<Event>, ReplayError> {
             if let Ok(Some(rec)) = parse_line(l)
                 && let Some(t) = rec.time_ns
             {
-                events.push((t, 2, Event { host_ns: t, kind: EventKind::Can(rec.frame) }));
+                events.push((t, 2, Event { host_ns: HostNs(t), kind: EventKind::Can(rec.frame) }));
             }
         }
     }
@@ -316,7 +317,7 @@ pub fn load_emit_folder(dir: &Path) -> Result<Vec<Event>, ReplayError> {
                 "tx" => (4, EventKind::CameraWrite(bytes)),
                 _ => (5, EventKind::CameraBytes(bytes)),
             };
-            events.push((t, order, Event { host_ns: t, kind }));
+            events.push((t, order, Event { host_ns: HostNs(t), kind }));
         }
     }
     let pps_path = dir.join("pps.csv");
@@ -325,7 +326,7 @@ pub fn load_emit_folder(dir: &Path) -> Result<Vec<Event>, ReplayError> {
         let c = pps.col("edge_host_ns")?;
         for r in &pps.rows {
             let t: i64 = pps.get(r, c)?;
-            events.push((t, 3, Event { host_ns: t, kind: EventKind::Pps }));
+            events.push((t, 3, Event { host_ns: HostNs(t), kind: EventKind::Pps }));
         }
     }
     events.sort_by_key(|(t, k, _)| (*t, *k));
@@ -344,7 +345,7 @@ mod progress_tests {
         // 20 ms, starting at host time 5 s.
         let events: Vec<Event> = (0..=150)
             .map(|k| Event {
-                host_ns: 5_000_000_000 + k * 20_000_000,
+                host_ns: HostNs(5_000_000_000 + k * 20_000_000),
                 kind: EventKind::PosBytes(vec![0xAA, 0x44, 0x12]),
             })
             .collect();

@@ -32,8 +32,8 @@ fn stamp_alignment(
     let mut samples = Vec::new();
     for ev in &events {
         match &ev.kind {
-            EventKind::CameraWrite(b) => stream.on_written(ev.host_ns, b),
-            EventKind::CameraBytes(b) => stream.on_read(ev.host_ns, b, &mut samples),
+            EventKind::CameraWrite(b) => stream.on_written(ev.host_ns.ns(), b),
+            EventKind::CameraBytes(b) => stream.on_read(ev.host_ns.ns(), b, &mut samples),
             _ => {}
         }
     }

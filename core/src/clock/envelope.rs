@@ -13,7 +13,7 @@ use std::cell::Cell;
 use std::collections::VecDeque;
 
 use super::line_fit::LineFit;
-use super::{SyncState, TimeEstimate};
+use super::{GpsNs, SyncState, TimeEstimate};
 
 /// Shortest span of minima (ns) from which the line's slope (the host's frequency against GPS)
 /// is estimated; shorter, the line is offset-only.
@@ -246,7 +246,7 @@ impl EnvelopeClock {
         let sigma =
             (line_sigma * line_sigma + self.cfg.latency_sigma_ns.powi(2) + first * first).sqrt();
         Some(TimeEstimate {
-            gps_ns: m.line.predict(host_ns) + self.cfg.latency_min_ns,
+            gps_ns: GpsNs(m.line.predict(host_ns) + self.cfg.latency_min_ns),
             sigma_ns: sigma,
             state: SyncState::Coarse,
         })
@@ -349,7 +349,7 @@ mod tests {
         let host_epoch = 50_000_000_000 + (k as f64 * 10_000_000.0 * (1.0 - 20e-6)) as i64;
         let e = c.to_gps(host_epoch).unwrap();
         let truth = 1_300_000_000_000_000_000 + k * 10_000_000;
-        let err = (e.gps_ns - truth).abs();
+        let err = (e.gps_ns.ns() - truth).abs();
         // With 100 frames per bucket the fastest of each is within ~0.1 ms of the 2 ms floor.
         assert!(err < 200_000, "err {err} ns");
         assert_eq!(e.state, SyncState::Coarse);
@@ -367,7 +367,7 @@ mod tests {
         assert_eq!(c.stats().steps, 1);
         let (h, g) = fr[2999];
         let e = c.to_gps(h - 2_000_000).unwrap();
-        assert!((e.gps_ns - g).abs() < 10_000_000, "err {}", e.gps_ns - g);
+        assert!((e.gps_ns.ns() - g).abs() < 10_000_000, "err {}", e.gps_ns.ns() - g);
     }
 
     /// A run that starts 5 ms before a whole second of the host clock: the first bucket still
@@ -389,7 +389,7 @@ mod tests {
             c.on_message(host0 + k * 10_000_000 + 2_000_000 + extra_ns, gps0 + k * 10_000_000);
         }
         let e = c.to_gps(host0 + 30_000_000).unwrap();
-        let err = (e.gps_ns - (gps0 + 30_000_000)).abs() as f64;
+        let err = (e.gps_ns.ns() - (gps0 + 30_000_000)).abs() as f64;
         assert!((900_000.0..=1_100_000.0).contains(&err), "error {err} ns");
         assert!(err <= 3.0 * e.sigma_ns, "error {err} ns, σ {} ns", e.sigma_ns);
     }
@@ -430,7 +430,7 @@ mod tests {
                 }
                 let e = c.to_gps(last_epoch_host).unwrap();
                 let truth = 1_300_000_000_000_000_000 + (n - 1) * 10_000_000;
-                sum2 += ((e.gps_ns - truth) as f64 / e.sigma_ns).powi(2);
+                sum2 += ((e.gps_ns.ns() - truth) as f64 / e.sigma_ns).powi(2);
                 runs += 1;
             }
             let rms = (sum2 / f64::from(runs)).sqrt();

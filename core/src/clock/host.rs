@@ -37,7 +37,7 @@
 use super::envelope::{EnvelopeClock, EnvelopeConfig};
 use super::pps::{PpsClock, PpsConfig};
 use super::sync_grid::{SyncGrid, SyncGridConfig};
-use super::{SyncState, TimeEstimate, label_second};
+use super::{GpsNs, HostNs, SyncState, TimeEstimate, label_second};
 
 /// The host clock from the trigger board's exposure reports
 /// ([`HostClock::with_exposure_reports`]).
@@ -117,9 +117,9 @@ impl HostClock {
     /// the envelope allows for); returns whether it was used.
     pub fn on_exposure_report(
         &mut self,
-        host_ns: i64,
+        host_ns: HostNs,
         bus_idle_ns: Option<i64>,
-        falling_edge_gps_ns: i64,
+        falling_edge_gps_ns: GpsNs,
         falling_edge_sigma_ns: f64,
     ) -> bool {
         let Some((r, frame_ns)) = self.exposure_reports.as_mut() else { return false };
@@ -130,7 +130,7 @@ impl HostClock {
         if falling_edge_sigma_ns > r.config().latency_sigma_ns {
             return false;
         }
-        r.on_message(host_ns, falling_edge_gps_ns);
+        r.on_message(host_ns.ns(), falling_edge_gps_ns.ns());
         true
     }
 
@@ -153,12 +153,12 @@ impl HostClock {
     /// A SYNC from the bus's (GPS-locked) producer was on the wire at `host_ns`. Labelled by
     /// continuity and checked against the other sources; returns whether it was used (false
     /// without a configured grid).
-    pub fn on_sync(&mut self, host_ns: i64) -> bool {
+    pub fn on_sync(&mut self, host_ns: HostNs) -> bool {
         if self.sync_grid.is_none() {
             return false;
         }
         let coarse = self.to_gps_from(host_ns, false);
-        self.sync_grid.as_mut().is_some_and(|g| g.on_sync(host_ns, coarse))
+        self.sync_grid.as_mut().is_some_and(|g| g.on_sync(host_ns.ns(), coarse))
     }
 
     /// The SYNC grid, if configured (for status reports).
@@ -169,7 +169,7 @@ impl HostClock {
     /// A trigger-board PPS report was on the wire at `host_ns`. It is labelled with the GPS
     /// second it follows (from the best estimate available, less the report latency); returns
     /// whether it was used.
-    pub fn on_pps_report(&mut self, host_ns: i64) -> bool {
+    pub fn on_pps_report(&mut self, host_ns: HostNs) -> bool {
         let Some(latency_ns) = self.reports.as_ref().map(|r| r.config().latency_min_ns) else {
             return false;
         };
@@ -178,24 +178,24 @@ impl HostClock {
             return false;
         };
         if let Some(r) = self.reports.as_mut() {
-            r.on_message(host_ns, second);
+            r.on_message(host_ns.ns(), second.ns());
         }
         true
     }
 
     /// A message carrying device GPS time arrived at `host_rx_ns` (start of frame).
-    pub fn on_message(&mut self, host_rx_ns: i64, gps_ns: i64) {
-        self.envelope.on_message(host_rx_ns, gps_ns);
+    pub fn on_message(&mut self, host_rx_ns: HostNs, gps_ns: GpsNs) {
+        self.envelope.on_message(host_rx_ns.ns(), gps_ns.ns());
     }
 
     /// A PPS edge was stamped at `host_ns`. Returns whether it could be labelled and was accepted.
-    pub fn on_pps(&mut self, host_ns: i64) -> bool {
+    pub fn on_pps(&mut self, host_ns: HostNs) -> bool {
         let Some(coarse) = self.to_gps(host_ns) else {
             self.unlabelled_edges += 1;
             return false;
         };
         match label_second(coarse.gps_ns, coarse.sigma_ns) {
-            Some(sec) => self.pps.on_edge(host_ns, sec),
+            Some(sec) => self.pps.on_edge(host_ns.ns(), sec.ns()),
             None => {
                 self.unlabelled_edges += 1;
                 false
@@ -204,12 +204,13 @@ impl HostClock {
     }
 
     /// GPS time of host time `host_ns`, from the better source.
-    pub fn to_gps(&self, host_ns: i64) -> Option<TimeEstimate> {
+    pub fn to_gps(&self, host_ns: HostNs) -> Option<TimeEstimate> {
         self.to_gps_from(host_ns, true)
     }
 
     /// [`Self::to_gps`], with or without the SYNC grid (which is checked against the rest).
-    fn to_gps_from(&self, host_ns: i64, with_grid: bool) -> Option<TimeEstimate> {
+    fn to_gps_from(&self, host_ns: HostNs, with_grid: bool) -> Option<TimeEstimate> {
+        let host_ns = host_ns.ns();
         let r = self.reports.as_ref().and_then(|r| r.to_gps(host_ns));
         let e = match (self.envelope.to_gps(host_ns), r) {
             (Some(a), Some(b)) => Some(combine(a, b)),
@@ -240,7 +241,7 @@ impl HostClock {
     }
 
     /// Current state at host time `host_ns`.
-    pub fn state(&self, host_ns: i64) -> SyncState {
+    pub fn state(&self, host_ns: HostNs) -> SyncState {
         self.to_gps(host_ns).map_or(SyncState::Unsynced, |e| e.state)
     }
 
@@ -292,24 +293,28 @@ mod tests {
     const HOST0: i64 = 80_000_000_000;
 
     /// Host clock 12 ppm fast; true host reading at GPS time `g`.
-    fn host_at(g: i64) -> i64 {
-        HOST0 + ((g - GPS0) as f64 * (1.0 + 12e-6)) as i64
+    fn host_at(g: i64) -> HostNs {
+        HostNs(HOST0 + ((g - GPS0) as f64 * (1.0 + 12e-6)) as i64)
     }
 
     #[test]
     fn two_envelopes_are_averaged_and_their_disagreement_widens_sigma() {
-        let t = |gps_ns, sigma_ns| TimeEstimate { gps_ns, sigma_ns, state: SyncState::Coarse };
+        let t = |gps_ns, sigma_ns| TimeEstimate {
+            gps_ns: GpsNs(gps_ns),
+            sigma_ns,
+            state: SyncState::Coarse,
+        };
         // Equal σ: the middle, σ/√2.
         let c = combine(t(1_000, 100.0), t(1_100, 100.0));
-        assert_eq!(c.gps_ns, 1_050);
+        assert_eq!(c.gps_ns, GpsNs(1_050));
         assert!((c.sigma_ns - 100.0 / 2f64.sqrt()).abs() < 1e-9);
         // 3:1 in σ: 9:1 in weight.
         let c = combine(t(0, 300.0), t(1_000, 100.0));
-        assert_eq!(c.gps_ns, 900);
+        assert_eq!(c.gps_ns, GpsNs(900));
         // 1 ms apart with σ 100 µs each: one is wrong; the Birge ratio (7.07) scales σ/√2 to
         // half the gap.
         let c = combine(t(0, 100_000.0), t(1_000_000, 100_000.0));
-        assert_eq!(c.gps_ns, 500_000);
+        assert_eq!(c.gps_ns, GpsNs(500_000));
         assert!((c.sigma_ns - 500_000.0).abs() < 1e-6, "{}", c.sigma_ns);
         // Consistent within their σ (ratio 0.5): σ is the plain combination.
         let c = combine(t(0, 100_000.0), t(70_711, 100_000.0));
@@ -327,7 +332,7 @@ mod tests {
         let c = combine(t(0, 20_000.0), t(600_000, 400_000.0));
         let w = 400_000f64.powi(2) / (400_000f64.powi(2) + 20_000f64.powi(2));
         assert!(c.sigma_ns >= w * 600_000.0 / 2.0 - 1.0, "{}", c.sigma_ns);
-        assert!((600_000 - c.gps_ns) as f64 <= 2.0 * c.sigma_ns + 1.0);
+        assert!((600_000 - c.gps_ns.ns()) as f64 <= 2.0 * c.sigma_ns + 1.0);
     }
 
     /// A SYNC producer that lost its PPS lock free-runs 20 ppm fast: the grid follows its
@@ -360,7 +365,7 @@ mod tests {
             // 5 ms steps of GPS time: a POS message every 10 ms, a SYNC every 5 ms.
             let g = GPS0 + k * 5_000_000;
             if k % 2 == 0 {
-                c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 300_000), g);
+                c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 300_000), GpsNs(g));
             }
             // After 10 s the producer free-runs: its SYNC k is due at g + 20 ppm of the time since.
             let drift_ns = if k > 2_000 { (k - 2_000) * 100 } else { 0 };
@@ -368,7 +373,7 @@ mod tests {
             if k % 50 == 0 && k > 400 {
                 let h = host_at(g + 1_000_000);
                 let e = c.to_gps(h).unwrap();
-                let err = (e.gps_ns - (g + 1_000_000)).abs() as f64;
+                let err = (e.gps_ns.ns() - (g + 1_000_000)).abs() as f64;
                 if e.state == SyncState::Coarse {
                     gated += 1;
                     assert!(err <= 2.0 * e.sigma_ns + 1.0, "k {k}: error {err}, σ {}", e.sigma_ns);
@@ -411,17 +416,20 @@ mod tests {
             let g = GPS0 + k * 40_000_000;
             for j in 0..4 {
                 let gp = g + j * 10_000_000;
-                c.on_message(host_at(gp) + 3_000_000 + (k * 7919 + j * 104_729) % 400_000, gp);
+                c.on_message(
+                    host_at(gp) + 3_000_000 + (k * 7919 + j * 104_729) % 400_000,
+                    GpsNs(gp),
+                );
             }
             let fall = g + 1_000_000;
             let hold = held(k);
             let idle = if hold > 0 { 3_000 } else { 1_000_000 };
             let stamp = host_at(fall + firmware_delay_ns + 135_000 + hold);
-            c.on_exposure_report(stamp, Some(idle), fall, 500.0);
+            c.on_exposure_report(stamp, Some(idle), GpsNs(fall), 500.0);
             if k > 125 {
                 let t = g + 20_000_000;
                 let e = c.to_gps(host_at(t)).unwrap();
-                let err = (e.gps_ns - t).abs() as f64;
+                let err = (e.gps_ns.ns() - t).abs() as f64;
                 if err > worst {
                     (worst, sigma_at_worst) = (err, e.sigma_ns);
                 }
@@ -458,11 +466,11 @@ mod tests {
     fn pps_takes_over_then_holdover_then_envelope() {
         let env = EnvelopeConfig { latency_min_ns: 3_000_000, ..Default::default() };
         let mut c = HostClock::new(PpsConfig::default(), env);
-        assert_eq!(c.state(HOST0), SyncState::Unsynced);
+        assert_eq!(c.state(HostNs(HOST0)), SyncState::Unsynced);
         // 100 Hz POS messages with 3..5 ms latency; PPS every second with 1 µs of jitter.
         for k in 0..2000i64 {
             let g = GPS0 + k * 10_000_000;
-            c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 2_000_000), g);
+            c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 2_000_000), GpsNs(g));
             if k % 100 == 0 {
                 assert!(c.on_pps(host_at(g) + (k % 3) * 500), "edge {k} rejected");
             }
@@ -470,17 +478,21 @@ mod tests {
         let g = GPS0 + 19_995_000_000;
         let e = c.to_gps(host_at(g)).unwrap();
         assert_eq!(e.state, SyncState::Locked);
-        assert!((e.gps_ns - g).abs() < 3_000, "locked error {}", e.gps_ns - g);
+        assert!((e.gps_ns.ns() - g).abs() < 3_000, "locked error {}", e.gps_ns.ns() - g);
         // Messages continue but PPS stops: holdover first, envelope (Coarse) once holdover σ is worse.
         for k in 2000..40_000i64 {
             let g = GPS0 + k * 10_000_000;
-            c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 2_000_000), g);
+            c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 2_000_000), GpsNs(g));
         }
         let g5 = GPS0 + 25_000_000_000;
         assert_eq!(c.to_gps(host_at(g5)).unwrap().state, SyncState::Holdover);
         let g_late = GPS0 + 399_000_000_000;
         let late = c.to_gps(host_at(g_late)).unwrap();
         assert_eq!(late.state, SyncState::Coarse);
-        assert!((late.gps_ns - g_late).abs() < 500_000, "coarse error {}", late.gps_ns - g_late);
+        assert!(
+            (late.gps_ns.ns() - g_late).abs() < 500_000,
+            "coarse error {}",
+            late.gps_ns.ns() - g_late
+        );
     }
 }

@@ -11,6 +11,8 @@
 //! * [`sync_grid`] — host → GPS from a GPS-locked CANopen SYNC producer's wire-stamped frames.
 //! * [`host`] — the host clock model: PPS when locked, envelope otherwise, holdover in between.
 
+pub use protocols::time::{BoardNs, GpsNs, HostNs};
+
 pub mod envelope;
 pub mod host;
 pub mod line_fit;
@@ -86,8 +88,8 @@ pub enum SyncState {
 /// A time on GPS time with its quality.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct TimeEstimate {
-    /// GPS time, ns since 1980-01-06.
-    pub gps_ns: i64,
+    /// GPS time.
+    pub gps_ns: GpsNs,
     /// 1σ uncertainty of `gps_ns`, ns.
     pub sigma_ns: f64,
     /// Sync state the estimate came from.
@@ -96,9 +98,9 @@ pub struct TimeEstimate {
 
 /// Label a PPS edge with its GPS second from a coarse GPS estimate of the edge (nearest second).
 /// `None` when the coarse estimate is too close to half a second for the label to be safe.
-pub fn label_second(coarse_gps_ns: i64, coarse_sigma_ns: f64) -> Option<i64> {
+pub fn label_second(coarse_gps_ns: GpsNs, coarse_sigma_ns: f64) -> Option<GpsNs> {
     let s = protocols::time::NS_PER_S;
-    let nearest = (coarse_gps_ns + s / 2).div_euclid(s) * s;
+    let nearest = GpsNs((coarse_gps_ns.ns() + s / 2).div_euclid(s) * s);
     let miss = (coarse_gps_ns - nearest).abs() as f64;
     if miss + 3.0 * coarse_sigma_ns < 0.5e9 { Some(nearest) } else { None }
 }

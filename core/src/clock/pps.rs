@@ -19,7 +19,7 @@
 //!   from the prior), and the prior fades as the window's own frequency becomes sharper.
 
 use super::line_fit::{Fit, LineFit};
-use super::{SyncState, TimeEstimate};
+use super::{GpsNs, SyncState, TimeEstimate};
 
 /// Tuning of a [`PpsClock`]. Defaults suit a host TCXO with a kernel-stamped PPS.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -266,7 +266,7 @@ impl PpsClock {
         } else {
             return None;
         };
-        Some(TimeEstimate { gps_ns, sigma_ns: sigma, state })
+        Some(TimeEstimate { gps_ns: GpsNs(gps_ns), sigma_ns: sigma, state })
     }
 
     /// Fractional frequency of the local clock relative to GPS (e.g. 5e-5 = local 50 ppm slow).
@@ -309,7 +309,7 @@ mod tests {
         let truth = 1_400_000_000_000_000_000 + 39 * 1_000_000_000 + 500_000_000;
         let e = c.to_gps(h).unwrap();
         assert_eq!(e.state, SyncState::Locked);
-        let err = (e.gps_ns - truth).abs() as f64;
+        let err = (e.gps_ns.ns() - truth).abs() as f64;
         assert!(err < 3.0 * e.sigma_ns + 100.0, "err {err} σ {}", e.sigma_ns);
         assert!(e.sigma_ns < 2_000.0);
         let d = c.drift().unwrap();
@@ -335,7 +335,7 @@ mod tests {
         assert_eq!(c.stats().steps, 1);
         let (h, g) = edge(16);
         let e = c.to_gps(h + 5_000_000).unwrap();
-        assert!((e.gps_ns - g).abs() < 20_000, "after step: {}", e.gps_ns - g);
+        assert!((e.gps_ns.ns() - g).abs() < 20_000, "after step: {}", e.gps_ns.ns() - g);
     }
 
     #[test]
@@ -383,7 +383,7 @@ mod tests {
         for dx_ns in [-900_000_000i64, 900_000_000] {
             let e = seeded.to_gps(x + dx_ns).unwrap();
             let truth = g as f64 + dx_ns as f64 / 0.99995;
-            let err = (e.gps_ns as f64 - truth).abs();
+            let err = (e.gps_ns.ns() as f64 - truth).abs();
             assert_eq!(e.state, SyncState::Locked);
             assert!(err < 3.0 * e.sigma_ns, "err {err} ns, σ {} ns", e.sigma_ns);
             assert!(e.sigma_ns < 1_100.0, "σ {} ns: the edge's 1 µs and little more", e.sigma_ns);

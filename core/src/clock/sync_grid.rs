@@ -116,7 +116,7 @@ impl SyncGrid {
 
     /// Whether the coarse estimate `coarse` (of the grid instant) picks one slot safely.
     fn slot_from_coarse(&self, coarse: TimeEstimate) -> Option<i64> {
-        let (slot, miss) = self.nearest_slot(coarse.gps_ns);
+        let (slot, miss) = self.nearest_slot(coarse.gps_ns.ns());
         let half = self.cfg.period_ns as f64 / 2.0;
         (miss.abs() as f64 + 3.0 * coarse.sigma_ns < half).then_some(slot)
     }
@@ -134,7 +134,7 @@ impl SyncGrid {
         });
         let label = match (by_continuity, coarse_slot_gps) {
             (Some(l), Some(c)) => {
-                if ((l - c.gps_ns).abs() as f64) > 3.0 * c.sigma_ns + p as f64 / 2.0 {
+                if ((l - c.gps_ns.ns()).abs() as f64) > 3.0 * c.sigma_ns + p as f64 / 2.0 {
                     self.stats.relabels += 1;
                     self.envelope = EnvelopeClock::new(self.cfg.envelope);
                     self.last = None;
@@ -167,6 +167,7 @@ impl SyncGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::clock::GpsNs;
 
     const GPS0: i64 = 1_400_000_000_000_000_000;
     const HOST0: i64 = 90_000_000_000;
@@ -193,7 +194,7 @@ mod tests {
     }
 
     fn coarse(g: i64, sigma_ns: f64) -> Option<TimeEstimate> {
-        Some(TimeEstimate { gps_ns: g, sigma_ns, state: SyncState::Coarse })
+        Some(TimeEstimate { gps_ns: GpsNs(g), sigma_ns, state: SyncState::Coarse })
     }
 
     #[test]
@@ -210,8 +211,8 @@ mod tests {
         let g = GPS0 + 799 * P + 2_000_000;
         let e = grid.to_gps(host_at(g)).unwrap();
         assert_eq!(e.state, SyncState::Locked);
-        assert!((e.gps_ns - g).abs() < 2_000, "error {} ns", e.gps_ns - g);
-        assert!(e.sigma_ns < 10_000.0 && (e.gps_ns - g).abs() as f64 <= 3.0 * e.sigma_ns);
+        assert!((e.gps_ns.ns() - g).abs() < 2_000, "error {} ns", e.gps_ns.ns() - g);
+        assert!(e.sigma_ns < 10_000.0 && (e.gps_ns.ns() - g).abs() as f64 <= 3.0 * e.sigma_ns);
         assert_eq!(grid.stats().relabels, 0);
     }
 
@@ -243,6 +244,6 @@ mod tests {
         // Relabelled from the (now shifted) coarse clock: follows it, by whole periods.
         let g = GPS0 + 199 * P;
         let e = grid.to_gps(host_at(g + FRAME)).unwrap();
-        assert_eq!(e.gps_ns - (g + FRAME), 20_000_000);
+        assert_eq!(e.gps_ns.ns() - (g + FRAME), 20_000_000);
     }
 }

@@ -42,7 +42,7 @@ use super::interpolation::{AngleAt, InterpPose, Interpolator};
 use super::sample_log::{SampleLog, SampleTime, Stream};
 use super::series::{Bracket, TimeSeries};
 use crate::clock::host::HostClock;
-use crate::clock::{SyncState, TimeEstimate};
+use crate::clock::{BoardNs, GpsNs, HostNs, SyncState, TimeEstimate};
 
 /// EOs within this of a refused encoder sample are degraded, ns.
 pub const IMPLAUSIBLE_HOLD_NS: i64 = 500_000_000;
@@ -93,7 +93,7 @@ pub struct Engine {
     out: VecDeque<ExposureEo>,
     /// Encoder samples (axis, host ns, angle) that arrived before the host clock had a GPS
     /// mapping: held, and mapped once it has one (the run's first exposures need them).
-    unsynced_encoders: VecDeque<(Axis, i64, f64)>,
+    unsynced_encoders: VecDeque<(Axis, HostNs, f64)>,
     /// Trigger-board exposure reports that arrived before the board clock had a GPS mapping
     /// (start-up, or after the board rebooted until its first labelled PPS report): held,
     /// oldest first, and timed once it has one.
@@ -108,7 +108,7 @@ pub struct Engine {
     /// The mounting's covariance when its correlations are configured (rad, m), built once.
     mounting_covariance: Option<SMatrix<f64, 8, 8>>,
     /// The host time of the last input (where exposures were last completed).
-    last_now_ns: Option<i64>,
+    last_now_ns: Option<HostNs>,
 }
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
@@ -130,7 +130,7 @@ const MAX_REPORTED_EXPOSURE_NS: i64 = 65_535_000;
 /// A trigger-board exposure report waiting for the board clock.
 #[derive(Debug, Clone, Copy)]
 struct HeldPulse {
-    board_ns: i64,
+    board_ns: BoardNs,
     counter: u64,
     exposure_ns: i64,
 }
@@ -189,8 +189,8 @@ impl Engine {
 
     /// Whether the POS time check holds EOs degraded at host time `now_ns` (a POS time jump
     /// within the hold, [`PosTimeMonitor`]).
-    pub fn pos_time_holding(&self, now_ns: i64) -> bool {
-        self.pos_time.holding(now_ns)
+    pub fn pos_time_holding(&self, now_ns: HostNs) -> bool {
+        self.pos_time.holding(now_ns.ns())
     }
 
     /// The host clock model (for status and for mapping other host times).
@@ -236,26 +236,26 @@ impl Engine {
     }
 
     /// Feed one input observed at host monotonic time `now_ns`.
-    pub fn feed(&mut self, now_ns: i64, input: Input) {
+    pub fn feed(&mut self, now_ns: HostNs, input: Input) {
         match input {
             Input::Pos { host_rx_ns, sample } => {
                 if let Some(h) = host_rx_ns {
                     // Checked against the clock as it was before this solution.
-                    let est = self.host.to_gps(h).map(|e| (e.gps_ns, e.sigma_ns));
-                    self.pos_time.on_solution(h, sample.gps_ns, est);
-                    self.host.on_message(h, sample.gps_ns);
+                    let est = self.host.to_gps(h).map(|e| (e.gps_ns.ns(), e.sigma_ns));
+                    self.pos_time.on_solution(h.ns(), sample.gps_ns, est);
+                    self.host.on_message(h, GpsNs(sample.gps_ns));
                 }
                 self.samples.push(Stream::PosEpoch, sample.gps_ns, sample.gps_ns, 0.0);
                 self.pos.push(sample);
             }
             Input::PosSigma(s) => self.sigma = Some(s),
             Input::Mark { input, edge_gps_ns } => {
-                self.samples.push(Stream::Mark, edge_gps_ns, edge_gps_ns, 0.0);
+                self.samples.push(Stream::Mark, edge_gps_ns.ns(), edge_gps_ns.ns(), 0.0);
                 if self.cfg.options.strobe_source == StrobeSource::Mark
                     && input == self.cfg.options.mark_input
                 {
                     if let Some(e) = self.timer.on_mark(edge_gps_ns) {
-                        self.pending.push_back((e, edge_gps_ns));
+                        self.pending.push_back((e, edge_gps_ns.ns()));
                     }
                 } else {
                     self.stats.other_marks += 1;
@@ -272,7 +272,7 @@ impl Engine {
             Input::LeapSeconds(s) => self.leap_s = Some(s),
             Input::HostPps { host_ns } => {
                 if let Some(t) = self.host.to_gps(host_ns) {
-                    self.samples.push(Stream::HostPps, host_ns, t.gps_ns, t.sigma_ns);
+                    self.samples.push(Stream::HostPps, host_ns.ns(), t.gps_ns.ns(), t.sigma_ns);
                 }
                 self.host.on_pps(host_ns);
             }
@@ -280,14 +280,14 @@ impl Engine {
                 if self.cfg.options.strobe_source == StrobeSource::HostStrobe {
                     let t = self.host.to_gps(host_ns);
                     if let Some(e) = self.timer.on_pulse(t, None, None) {
-                        self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns)));
+                        self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns.ns())));
                     }
                 }
             }
             Input::TriggerPps { board_ns, host_rx_ns } => {
                 self.host.on_pps_report(host_rx_ns);
                 if let Some(t) = self.board.to_gps(board_ns) {
-                    self.samples.push(Stream::TriggerPps, board_ns, t.gps_ns, t.sigma_ns);
+                    self.samples.push(Stream::TriggerPps, board_ns.ns(), t.gps_ns.ns(), t.sigma_ns);
                 }
                 self.board.on_pps_report(board_ns, host_rx_ns, &self.host);
                 self.release_held_pulses();
@@ -350,7 +350,7 @@ impl Engine {
     fn board_pulse(&mut self, p: HeldPulse) {
         let t = self.board.to_gps(p.board_ns);
         if let Some(e) = self.timer.on_pulse(t, Some(p.counter), Some(p.exposure_ns)) {
-            self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns)));
+            self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns.ns())));
         }
     }
 
@@ -378,12 +378,12 @@ impl Engine {
         }
     }
 
-    fn push_encoder(&mut self, axis: Axis, host_ns: i64, angle_rad: f64) {
+    fn push_encoder(&mut self, axis: Axis, host_ns: HostNs, angle_rad: f64) {
         let Some(t) = self.host.to_gps(host_ns) else {
             self.stats.encoder_unsynced += 1;
             return;
         };
-        let s = AngleSample { gps_ns: t.gps_ns, angle_rad, sigma_t_ns: t.sigma_ns };
+        let s = AngleSample { gps_ns: t.gps_ns.ns(), angle_rad, sigma_t_ns: t.sigma_ns };
         let k = match axis {
             Axis::Azimuth => 0,
             Axis::Elevation => 1,
@@ -413,7 +413,7 @@ impl Engine {
             Axis::Azimuth => Stream::EncoderAzimuth,
             Axis::Elevation => Stream::EncoderElevation,
         };
-        self.samples.push(stream, host_ns, t.gps_ns, t.sigma_ns);
+        self.samples.push(stream, host_ns.ns(), t.gps_ns.ns(), t.sigma_ns);
         match axis {
             Axis::Azimuth => self.az.push(s),
             Axis::Elevation => self.el.push(s),
@@ -434,15 +434,15 @@ impl Engine {
     /// deadline on GPS time, mapped to host time through the host clock as it is now (any input
     /// may move it, so ask again after each). Nothing else finalises without input: the POS
     /// time hold and the encoder-implausible window only flag the EOs fused while they last.
-    pub fn poll_timeout(&self) -> Option<i64> {
+    pub fn poll_timeout(&self) -> Option<HostNs> {
         let &(e, _) = self.pending.front()?;
-        let lo = self.last_now_ns?;
+        let lo = self.last_now_ns?.ns();
         let t = e.mid_gps_ns;
         let max_wait = self.cfg.options.max_wait_ns;
         // `complete`'s own test; false at `lo`, where it last ran.
-        let due = |h: i64| self.now_gps(h).is_some_and(|n| n - t > max_wait);
+        let due = |h: i64| self.now_gps(HostNs(h)).is_some_and(|n| n - t > max_wait);
         if due(lo) {
-            return Some(lo);
+            return Some(HostNs(lo));
         }
         let first_due_gps = t.checked_add(max_wait)?.checked_add(1)?;
         // Newton steps on the host→GPS line (its rate is 1 within ppm) land at the deadline or
@@ -450,7 +450,7 @@ impl Engine {
         let mut hi = lo;
         let mut found = false;
         for _ in 0..8 {
-            let g = self.host.to_gps(hi)?.gps_ns;
+            let g = self.host.to_gps(HostNs(hi))?.gps_ns.ns();
             hi = hi.checked_add(first_due_gps.saturating_sub(g).max(1))?;
             if due(hi) {
                 found = true;
@@ -459,13 +459,13 @@ impl Engine {
         }
         let mut step = (hi - lo).max(1);
         while !found {
-            self.host.to_gps(hi)?;
+            self.host.to_gps(HostNs(hi))?;
             hi = hi.checked_add(step)?;
             step = step.checked_mul(2)?;
             found = due(hi);
         }
         if hi - 1 > lo && !due(hi - 1) {
-            return Some(hi);
+            return Some(HostNs(hi));
         }
         // Bisect down to the first due instant (near `hi` after the Newton steps).
         let mut lo = lo;
@@ -483,12 +483,12 @@ impl Engine {
                 lo = mid;
             }
         }
-        Some(hi)
+        Some(HostNs(hi))
     }
 
     /// Best current GPS time: the host clock at `now`, else the newest POS sample.
-    fn now_gps(&self, now_ns: i64) -> Option<i64> {
-        let h = self.host.to_gps(now_ns).map(|t| t.gps_ns);
+    fn now_gps(&self, now_ns: HostNs) -> Option<i64> {
+        let h = self.host.to_gps(now_ns).map(|t| t.gps_ns.ns());
         let p = self.pos.newest().map(|s| s.gps_ns);
         match (h, p) {
             (Some(h), Some(p)) => Some(h.max(p)),
@@ -507,7 +507,7 @@ impl Engine {
         pos && between(self.az.bracket(t)) && between(self.el.bracket(t))
     }
 
-    fn complete(&mut self, now_ns: i64) {
+    fn complete(&mut self, now_ns: HostNs) {
         self.last_now_ns = Some(now_ns);
         let now_gps = self.now_gps(now_ns);
         while let Some(&(e, edge)) = self.pending.front() {
@@ -535,7 +535,7 @@ impl Engine {
         }
     }
 
-    fn fuse(&mut self, e: Exposure, edge_gps_ns: i64, now_ns: i64) -> ExposureEo {
+    fn fuse(&mut self, e: Exposure, edge_gps_ns: i64, now_ns: HostNs) -> ExposureEo {
         let t = e.mid_gps_ns;
         let (pos, pos_q, status_ok) = self.interpolator().pos_at(&self.pos, t);
         let fixed = AngleAt {
@@ -597,7 +597,7 @@ impl Engine {
         reasons.add_if(az_q.is_bad(), Reasons::AZIMUTH_STALE);
         reasons.add_if(el_q.is_bad(), Reasons::ELEVATION_STALE);
         reasons.add_if(matches!(e.state, SyncState::Unsynced), Reasons::TIME_UNSYNCED);
-        reasons.add_if(self.pos_time.holding(now_ns), Reasons::POS_TIME_JUMP);
+        reasons.add_if(self.pos_time.holding(now_ns.ns()), Reasons::POS_TIME_JUMP);
         reasons.add_if(mark_disagrees, Reasons::MARK_DISAGREES);
         reasons.add_if(self.cfg.options.uncalibrated, Reasons::UNCALIBRATED);
         reasons.add_if(
@@ -697,7 +697,7 @@ impl Engine {
     }
 
     /// Map a host time through the engine's host clock.
-    pub fn host_to_gps(&self, host_ns: i64) -> Option<TimeEstimate> {
+    pub fn host_to_gps(&self, host_ns: HostNs) -> Option<TimeEstimate> {
         self.host.to_gps(host_ns)
     }
 }
@@ -793,8 +793,11 @@ mod tests {
         let mut t = from;
         while t <= to {
             e.feed(
-                t - HOST_OFF + 1_000_000,
-                Input::Pos { host_rx_ns: Some(t - HOST_OFF + 1_000_000), sample: sample(t) },
+                HostNs(t - HOST_OFF + 1_000_000),
+                Input::Pos {
+                    host_rx_ns: Some(HostNs(t - HOST_OFF + 1_000_000)),
+                    sample: sample(t),
+                },
             );
             t += 10_000_000;
         }
@@ -806,7 +809,7 @@ mod tests {
         feed_pos(&mut e, G0, G0 + 500_000_000);
         // Strobe 3.3 ms after a POS epoch; mid-exposure 1 ms later.
         let edge = G0 + 200_000_000 + 3_300_000;
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         let eo = e.poll().expect("bracketed exposure fused at once");
         assert_eq!(eo.exposure.mid_gps_ns, edge + 1_000_000);
         let (p_true, _) = truth(edge + 1_000_000);
@@ -833,25 +836,25 @@ mod tests {
         let mut t = G0;
         while t <= G0 + 500_000_000 {
             e.feed(
-                t - HOST_OFF,
+                HostNs(t - HOST_OFF),
                 Input::Encoder {
                     axis: Axis::Azimuth,
-                    host_ns: t - HOST_OFF,
+                    host_ns: HostNs(t - HOST_OFF),
                     angle_rad: 30f64.to_radians(),
                 },
             );
             e.feed(
-                t - HOST_OFF,
+                HostNs(t - HOST_OFF),
                 Input::Encoder {
                     axis: Axis::Elevation,
-                    host_ns: t - HOST_OFF,
+                    host_ns: HostNs(t - HOST_OFF),
                     angle_rad: -90f64.to_radians(),
                 },
             );
             t += 5_000_000;
         }
         let edge = G0 + 300_000_000;
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         let eo = e.poll().expect("fused");
         assert_eq!(eo.flags.azimuth, SampleQuality::Interpolated);
         let (lat, lon, _) = ecef_to_geodetic(&Ellipsoid::WGS84, &Vector3::from(eo.camera_ecef_m));
@@ -881,13 +884,13 @@ mod tests {
                 let angle = 0.3 + rate * (ts - mid) as f64 * 1e-9;
                 for (axis, a) in [(Axis::Azimuth, angle), (Axis::Elevation, -1.2)] {
                     e.feed(
-                        ts - HOST_OFF,
-                        Input::Encoder { axis, host_ns: ts - HOST_OFF, angle_rad: a },
+                        HostNs(ts - HOST_OFF),
+                        Input::Encoder { axis, host_ns: HostNs(ts - HOST_OFF), angle_rad: a },
                     );
                 }
             }
-            e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
-            e.feed(edge - HOST_OFF + 400_000_000, Input::Tick);
+            e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
+            e.feed(HostNs(edge - HOST_OFF + 400_000_000), Input::Tick);
             let eo = e.poll().expect("fused");
             if samples == 1 {
                 assert_eq!(eo.flags.azimuth, SampleQuality::Stale(4_000_000));
@@ -906,11 +909,11 @@ mod tests {
         feed_pos(&mut e, G0, G0 + 1_000_000_000);
         // POS goes silent; a strobe 300 ms after the last solution.
         let edge = G0 + 1_300_000_000;
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         assert!(e.poll().is_none(), "waits for POS first");
-        e.feed(edge - HOST_OFF + 150_000_000, Input::Tick);
+        e.feed(HostNs(edge - HOST_OFF + 150_000_000), Input::Tick);
         assert!(e.poll().is_none(), "still within max_wait");
-        e.feed(edge - HOST_OFF + 250_000_000, Input::Tick);
+        e.feed(HostNs(edge - HOST_OFF + 250_000_000), Input::Tick);
         let eo = e.poll().expect("fused after max_wait");
         assert!(
             matches!(eo.flags.pos, SampleQuality::Stale(gap) if gap == 301_000_000),
@@ -926,8 +929,8 @@ mod tests {
         let mut e = Engine::new(cfg(false)).unwrap();
         feed_pos(&mut e, G0, G0 + 1_000_000_000);
         let edge = G0 + 1_005_000_000; // mid 6 ms past the last solution
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
-        e.feed(edge - HOST_OFF + 300_000_000, Input::Tick);
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
+        e.feed(HostNs(edge - HOST_OFF + 300_000_000), Input::Tick);
         let eo = e.poll().unwrap();
         assert_eq!(eo.flags.pos, SampleQuality::Extrapolated(6_000_000));
         assert!(!eo.flags.degraded);
@@ -940,8 +943,8 @@ mod tests {
         let mut e = Engine::new(cfg(false)).unwrap();
         feed_pos(&mut e, G0, G0 + 500_000_000);
         let edge = G0 + 123_456_789;
-        e.feed(edge - HOST_OFF, Input::MarkPva { input: 1, sample: sample(edge) });
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(HostNs(edge - HOST_OFF), Input::MarkPva { input: 1, sample: sample(edge) });
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         let eo = e.poll().unwrap();
         let mc = eo.mark_check.expect("MARK1PVA matched");
         assert!(mc.position_m < 1e-6 && mc.attitude_rad < 1e-8, "{mc:?}");
@@ -958,33 +961,33 @@ mod tests {
         assert_eq!(e.poll_timeout(), None, "nothing waits");
         // POS goes silent; two strobes 300 and 340 ms after the last solution.
         let edge = G0 + 1_300_000_000;
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         e.feed(
-            edge - HOST_OFF + 40_000_000,
-            Input::Mark { input: 1, edge_gps_ns: edge + 40_000_000 },
+            HostNs(edge - HOST_OFF + 40_000_000),
+            Input::Mark { input: 1, edge_gps_ns: GpsNs(edge + 40_000_000) },
         );
         assert!(e.poll().is_none(), "waits for POS");
-        let due = e.poll_timeout().expect("a waiting exposure has a deadline");
+        let due = e.poll_timeout().expect("a waiting exposure has a deadline").ns();
         // On GPS time: the first host instant more than max_wait after mid-exposure.
         let mid = edge + 1_000_000;
         let max_wait = 200_000_000;
-        assert!(e.host_to_gps(due).unwrap().gps_ns - mid > max_wait);
-        assert!(e.host_to_gps(due - 1).unwrap().gps_ns - mid <= max_wait);
+        assert!(e.host_to_gps(HostNs(due)).unwrap().gps_ns.ns() - mid > max_wait);
+        assert!(e.host_to_gps(HostNs(due - 1)).unwrap().gps_ns.ns() - mid <= max_wait);
         // On host time: the POS frames arrived exactly `latency_min_ns` after their GPS time,
         // so the envelope maps host → GPS by HOST_OFF; 1 µs allows the fit's rounding.
         let expected = mid + max_wait + 1 - HOST_OFF;
         assert!((due - expected).abs() < 1_000, "deadline {due}, expected {expected}");
-        e.feed(due - 1, Input::Tick);
+        e.feed(HostNs(due - 1), Input::Tick);
         assert!(e.poll().is_none(), "not before its deadline");
-        assert_eq!(e.poll_timeout(), Some(due), "a tick before it does not move it");
-        e.feed(due, Input::Tick);
+        assert_eq!(e.poll_timeout(), Some(HostNs(due)), "a tick before it does not move it");
+        e.feed(HostNs(due), Input::Tick);
         let eo = e.poll().expect("released at its deadline");
         assert_eq!(eo.exposure.mid_gps_ns, mid);
         assert!(eo.flags.degraded, "fused without POS: stale, flagged");
         assert!(e.poll().is_none());
-        let next = e.poll_timeout().expect("the second exposure waits");
+        let next = e.poll_timeout().expect("the second exposure waits").ns();
         assert!((next - (due + 40_000_000)).abs() < 1_000, "next {next}, first {due}");
-        e.feed(next, Input::Tick);
+        e.feed(HostNs(next), Input::Tick);
         assert_eq!(e.poll().map(|eo| eo.exposure.mid_gps_ns), Some(mid + 40_000_000));
         assert_eq!(e.poll_timeout(), None, "nothing waits any more");
     }
@@ -995,13 +998,13 @@ mod tests {
         let mut e = Engine::new(cfg(false)).unwrap();
         let mut t = G0;
         while t <= G0 + 1_000_000_000 {
-            e.feed(t - HOST_OFF, Input::Pos { host_rx_ns: None, sample: sample(t) });
+            e.feed(HostNs(t - HOST_OFF), Input::Pos { host_rx_ns: None, sample: sample(t) });
             t += 10_000_000;
         }
         let edge = G0 + 1_300_000_000;
-        e.feed(edge - HOST_OFF, Input::Mark { input: 1, edge_gps_ns: edge });
+        e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         assert!(e.poll().is_none());
-        assert!(e.host_to_gps(edge - HOST_OFF).is_none(), "no host clock");
+        assert!(e.host_to_gps(HostNs(edge - HOST_OFF)).is_none(), "no host clock");
         assert_eq!(e.poll_timeout(), None);
     }
 }

@@ -23,7 +23,7 @@
 
 use crate::clock::host::HostClock;
 use crate::clock::pps::{PpsClock, PpsConfig};
-use crate::clock::{SyncState, TimeEstimate, label_second};
+use crate::clock::{BoardNs, GpsNs, HostNs, SyncState, TimeEstimate, label_second};
 
 /// Where the strobe edge sits in the exposure.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -168,7 +168,7 @@ impl ExposureTimer {
             return None;
         };
         let exposure_ns = exposure_ns.unwrap_or(self.cfg.exposure_ns);
-        let mid = self.mid(edge.gps_ns, exposure_ns);
+        let mid = self.mid(edge.gps_ns.ns(), exposure_ns);
         let period = self.cfg.frame_period_ns.max(1);
         if let (true, Some((lf, lt))) = (self.restarted, self.last) {
             if mid - lt < period / 2 {
@@ -245,7 +245,7 @@ impl ExposureTimer {
     }
 
     /// An event-mark pulse (GPS time already).
-    pub fn on_mark(&mut self, edge_gps_ns: i64) -> Option<Exposure> {
+    pub fn on_mark(&mut self, edge_gps_ns: GpsNs) -> Option<Exposure> {
         let e = TimeEstimate {
             gps_ns: edge_gps_ns,
             sigma_ns: self.cfg.mark_sigma_ns,
@@ -270,10 +270,15 @@ impl TriggerBoardClock {
 
     /// The board reported a PPS edge at `board_ns`; its frame reached the host at `host_rx_ns`,
     /// which the host clock puts near the GPS second it marks.
-    pub fn on_pps_report(&mut self, board_ns: i64, host_rx_ns: i64, host: &HostClock) -> bool {
+    pub fn on_pps_report(
+        &mut self,
+        board_ns: BoardNs,
+        host_rx_ns: HostNs,
+        host: &HostClock,
+    ) -> bool {
         let label = host.to_gps(host_rx_ns).and_then(|c| label_second(c.gps_ns, c.sigma_ns));
         match label {
-            Some(sec) => self.pps.on_edge(board_ns, sec),
+            Some(sec) => self.pps.on_edge(board_ns.ns(), sec.ns()),
             None => {
                 self.unlabelled += 1;
                 false
@@ -292,8 +297,8 @@ impl TriggerBoardClock {
     }
 
     /// GPS time of a board time.
-    pub fn to_gps(&self, board_ns: i64) -> Option<TimeEstimate> {
-        self.pps.to_gps(board_ns)
+    pub fn to_gps(&self, board_ns: BoardNs) -> Option<TimeEstimate> {
+        self.pps.to_gps(board_ns.ns())
     }
 
     /// Board clock frequency error relative to GPS.
@@ -325,12 +330,12 @@ mod tests {
     fn marks_number_frames_across_gaps_and_duplicates() {
         let mut t = ExposureTimer::new(cfg());
         let g0 = 1_400_000_000_000_000_000i64;
-        let e0 = t.on_mark(g0).unwrap();
+        let e0 = t.on_mark(GpsNs(g0)).unwrap();
         assert_eq!((e0.frame, e0.mid_gps_ns), (0, g0 + 1_000_000));
-        assert_eq!(t.on_mark(g0 + 40_000_100).unwrap().frame, 1);
+        assert_eq!(t.on_mark(GpsNs(g0 + 40_000_100)).unwrap().frame, 1);
         // Two pulses missing: the next arrives 3 periods later.
-        assert_eq!(t.on_mark(g0 + 160_000_000).unwrap().frame, 4);
-        assert!(t.on_mark(g0 + 160_000_500).is_none()); // duplicate
+        assert_eq!(t.on_mark(GpsNs(g0 + 160_000_000)).unwrap().frame, 4);
+        assert!(t.on_mark(GpsNs(g0 + 160_000_500)).is_none()); // duplicate
         let s = t.stats();
         assert_eq!((s.exposures, s.missing, s.duplicates), (3, 2, 1));
     }
@@ -338,7 +343,8 @@ mod tests {
     #[test]
     fn counter_source_and_edge_positions() {
         let mut t = ExposureTimer::new(ExposureConfig { strobe_edge: StrobeEdge::End, ..cfg() });
-        let e = |g| Some(TimeEstimate { gps_ns: g, sigma_ns: 500.0, state: SyncState::Locked });
+        let e =
+            |g| Some(TimeEstimate { gps_ns: GpsNs(g), sigma_ns: 500.0, state: SyncState::Locked });
         assert_eq!(
             t.on_pulse(e(1_000_000_000), Some(7), Some(4_000_000)).unwrap().mid_gps_ns,
             998_000_000
@@ -353,7 +359,8 @@ mod tests {
     #[test]
     fn a_restarted_counter_numbers_on_from_the_last_frame() {
         let mut t = ExposureTimer::new(cfg());
-        let e = |g| Some(TimeEstimate { gps_ns: g, sigma_ns: 500.0, state: SyncState::Locked });
+        let e =
+            |g| Some(TimeEstimate { gps_ns: GpsNs(g), sigma_ns: 500.0, state: SyncState::Locked });
         let g0 = 1_400_000_000_000_000_000i64;
         assert_eq!(t.on_pulse(e(g0), Some(1000), None).unwrap().frame, 1000);
         assert_eq!(t.on_pulse(e(g0 + 40_000_000), Some(1001), None).unwrap().frame, 1001);
@@ -374,28 +381,29 @@ mod tests {
         assert_eq!(t.stats().missing, 1);
         // Event marks (no counter) after a restart: the next frame too, not the time gap.
         let mut m = ExposureTimer::new(cfg());
-        assert_eq!(m.on_mark(g0).unwrap().frame, 0);
+        assert_eq!(m.on_mark(GpsNs(g0)).unwrap().frame, 0);
         m.on_source_restart();
-        assert_eq!(m.on_mark(g0 + 1_000_000_000).unwrap().frame, 1);
-        assert_eq!(m.on_mark(g0 + 1_080_000_000).unwrap().frame, 3);
+        assert_eq!(m.on_mark(GpsNs(g0 + 1_000_000_000)).unwrap().frame, 1);
+        assert_eq!(m.on_mark(GpsNs(g0 + 1_080_000_000)).unwrap().frame, 3);
     }
 
     #[test]
     fn a_timer_resumed_after_another_numbers_on_without_repeating() {
-        let e = |g| Some(TimeEstimate { gps_ns: g, sigma_ns: 500.0, state: SyncState::Locked });
+        let e =
+            |g| Some(TimeEstimate { gps_ns: GpsNs(g), sigma_ns: 500.0, state: SyncState::Locked });
         let g0 = 1_400_000_000_000_000_000i64;
         let mut old = ExposureTimer::new(cfg());
         for k in 0..400 {
-            old.on_mark(g0 + k * 40_000_000);
+            old.on_mark(GpsNs(g0 + k * 40_000_000));
         }
         let mark = old.last_frame().unwrap();
         assert_eq!((mark.frame, mark.mid_gps_ns), (399, g0 + 399 * 40_000_000 + 1_000_000));
         // Event marks: the new timer's first pulse 2 s later is frame 399 + 50, then on.
         let mut m = ExposureTimer::new(cfg());
         m.resume_after(mark);
-        assert!(m.on_mark(g0 + 399 * 40_000_000 + 300).is_none(), "a duplicate of 399");
-        assert_eq!(m.on_mark(g0 + 449 * 40_000_000).unwrap().frame, 449);
-        assert_eq!(m.on_mark(g0 + 450 * 40_000_000).unwrap().frame, 450);
+        assert!(m.on_mark(GpsNs(g0 + 399 * 40_000_000 + 300)).is_none(), "a duplicate of 399");
+        assert_eq!(m.on_mark(GpsNs(g0 + 449 * 40_000_000)).unwrap().frame, 449);
+        assert_eq!(m.on_mark(GpsNs(g0 + 450 * 40_000_000)).unwrap().frame, 450);
         // A board counter above the mark keeps its number ...
         let mut b = ExposureTimer::new(cfg());
         b.resume_after(mark);
@@ -410,7 +418,7 @@ mod tests {
         assert_eq!(r.on_pulse(e(g0 + 405 * 40_000_000), Some(8), None).unwrap().frame, 405);
         // Resuming is only for a fresh timer.
         let mut used = ExposureTimer::new(cfg());
-        used.on_mark(g0);
+        used.on_mark(GpsNs(g0));
         used.resume_after(mark);
         assert_eq!(used.last_frame().unwrap().frame, 0);
     }
@@ -426,7 +434,7 @@ mod tests {
         let off = 500_000_000_000_000_000i64;
         for k in 0..1000 {
             let g = g0 + k * 10_000_000;
-            host.on_message(g - off + 1_000_000, g);
+            host.on_message(HostNs(g - off + 1_000_000), GpsNs(g));
         }
         // Board runs 50 ppm fast, reports each PPS edge ~2 ms later over CAN.
         let mut b =
@@ -434,11 +442,11 @@ mod tests {
         let board = |g: i64| 3_000_000_000i64 + ((g - g0) as f64 * (1.0 + 50e-6)) as i64;
         for s in 0..10 {
             let g = g0 + s * 1_000_000_000;
-            assert!(b.on_pps_report(board(g), g - off + 2_000_000, &host));
+            assert!(b.on_pps_report(BoardNs(board(g)), HostNs(g - off + 2_000_000), &host));
         }
         let g = g0 + 9_500_000_000;
-        let e = b.to_gps(board(g)).unwrap();
-        assert!((e.gps_ns - g).abs() < 1_000, "board→GPS error {}", e.gps_ns - g);
+        let e = b.to_gps(BoardNs(board(g))).unwrap();
+        assert!((e.gps_ns.ns() - g).abs() < 1_000, "board→GPS error {}", e.gps_ns.ns() - g);
         assert!((b.drift().unwrap() + 50e-6).abs() < 1e-7);
     }
 }

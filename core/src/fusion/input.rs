@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::series::Timed;
+use crate::clock::{BoardNs, GpsNs, HostNs};
 
 /// One POS navigation solution (INSPVA/INSPVAS/INSPVAX/MARKxPVA), on GPS time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -74,7 +75,7 @@ pub enum Input {
     /// A POS navigation solution; `host_rx_ns` is its start-of-frame host time, if measured.
     Pos {
         /// Host monotonic time the frame began arriving.
-        host_rx_ns: Option<i64>,
+        host_rx_ns: Option<HostNs>,
         /// The solution.
         sample: PosSample,
     },
@@ -84,8 +85,8 @@ pub enum Input {
     Mark {
         /// Event input 1..=4.
         input: u8,
-        /// Edge time, GPS ns.
-        edge_gps_ns: i64,
+        /// Edge time on GPS time.
+        edge_gps_ns: GpsNs,
     },
     /// MARKxPVA: the POS solution at a strobe edge.
     MarkPva {
@@ -99,30 +100,30 @@ pub enum Input {
     /// A PPS edge stamped on the host monotonic clock.
     HostPps {
         /// Host time of the edge.
-        host_ns: i64,
+        host_ns: HostNs,
     },
     /// A camera strobe stamped on the host monotonic clock (GPIO/PPS line).
     HostStrobe {
         /// Host time of the edge.
-        host_ns: i64,
+        host_ns: HostNs,
     },
     /// Trigger board: a PPS report.
     TriggerPps {
         /// Board time of the edge, ns (unwrapped µs × 1000).
-        board_ns: i64,
+        board_ns: BoardNs,
         /// Host time the frame arrived.
-        host_rx_ns: i64,
+        host_rx_ns: HostNs,
     },
     /// Trigger board: an exposure report.
     TriggerExposure {
         /// Board time of the strobe edge, ns.
-        board_ns: i64,
+        board_ns: BoardNs,
         /// Frame counter (unwrapped).
         counter: u64,
         /// Exposure length, ns (0: not reported).
         exposure_ns: i64,
         /// Host time the frame was on the wire (kernel or sender stamp).
-        host_rx_ns: i64,
+        host_rx_ns: HostNs,
         /// Time from the previous frame's wire stamp on the bus to this one's (None: no frame
         /// seen before): a report that follows another frame by no more than its own length
         /// may have waited behind it.
@@ -135,7 +136,7 @@ pub enum Input {
         /// Which axis.
         axis: Axis,
         /// Host monotonic time of the sample instant.
-        host_ns: i64,
+        host_ns: HostNs,
         /// Angle, rad (resolution, direction and zero of the encoder already applied).
         angle_rad: f64,
     },
@@ -144,7 +145,7 @@ pub enum Input {
     /// ([`crate::clock::sync_grid`]), ignored otherwise.
     BusSync {
         /// Host time of the SYNC's wire stamp.
-        host_ns: i64,
+        host_ns: HostNs,
     },
     /// Nothing new: lets the engine finalise exposures whose data will not come.
     Tick,

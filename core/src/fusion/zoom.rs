@@ -175,7 +175,7 @@ impl ZoomSeries {
             ZoomAt { position: f64::NAN, sigma: f64::NAN, quality: SampleQuality::Missing };
         let stamp = |s: &ZoomSample| {
             to_gps(s.host_ns()).map(|e| Stamped {
-                t_ns: e.gps_ns,
+                t_ns: e.gps_ns.ns(),
                 sigma_ns: s.sigma_ns().hypot(e.sigma_ns),
                 z: f64::from(s.position),
             })
@@ -280,12 +280,12 @@ pub fn apply(eo: &mut ExposureEo, lens: &ZoomLens, at: ZoomAt) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clock::SyncState;
+    use crate::clock::{GpsNs, SyncState};
 
     /// Host = GPS + 1 s, exact.
     fn clock(host_ns: i64) -> Option<TimeEstimate> {
         Some(TimeEstimate {
-            gps_ns: host_ns - 1_000_000_000,
+            gps_ns: GpsNs(host_ns - 1_000_000_000),
             sigma_ns: 0.0,
             state: SyncState::Locked,
         })

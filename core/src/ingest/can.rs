@@ -15,6 +15,7 @@ use protocols::canopen::{CanOpenMessage, NmtState};
 use protocols::pulse::PulseKind;
 use protocols::trigger::TriggerTracker;
 
+use crate::clock::{BoardNs, HostNs};
 use crate::fusion::engine::{Axis, Input};
 
 /// Counters of the CAN adapter.
@@ -80,9 +81,9 @@ impl CanIngest {
 
     /// A SYNC this host transmitted, with its loopback kernel timestamp (when podd is the SYNC
     /// producer the received copy is not needed).
-    pub fn on_own_sync(&mut self, host_ns: i64) {
-        self.note_wire(host_ns);
-        self.push_sync(host_ns);
+    pub fn on_own_sync(&mut self, host_ns: HostNs) {
+        self.note_wire(host_ns.ns());
+        self.push_sync(host_ns.ns());
     }
 
     /// A frame was on the wire at `host_ns`.
@@ -120,12 +121,13 @@ impl CanIngest {
     }
 
     /// A received frame with its host receive time; appends the inputs it carries.
-    pub fn on_frame(&mut self, host_rx_ns: i64, frame: &CanFrame, out: &mut Vec<Input>) {
+    pub fn on_frame(&mut self, host_rx: HostNs, frame: &CanFrame, out: &mut Vec<Input>) {
+        let host_rx_ns = host_rx.ns();
         self.note_wire(host_rx_ns);
         match self.profile.decode(frame) {
             PodCanMessage::CanOpen(CanOpenMessage::Sync { .. }) => {
                 self.push_sync(host_rx_ns);
-                out.push(Input::BusSync { host_ns: host_rx_ns });
+                out.push(Input::BusSync { host_ns: host_rx });
             }
             PodCanMessage::CanOpen(CanOpenMessage::Heartbeat {
                 node,
@@ -156,7 +158,7 @@ impl CanIngest {
                     CanAxis::Elevation => Axis::Elevation,
                 };
                 self.stats.positions_by_axis[usize::from(axis == Axis::Elevation)] += 1;
-                out.push(Input::Encoder { axis, host_ns: t, angle_rad });
+                out.push(Input::Encoder { axis, host_ns: HostNs(t), angle_rad });
             }
             PodCanMessage::TriggerExposure { .. } | PodCanMessage::TriggerPps { .. } => {
                 self.stats.trigger_reports += 1;
@@ -166,13 +168,15 @@ impl CanIngest {
                 {
                     out.push(match p.kind {
                         PulseKind::Exposure => Input::TriggerExposure {
-                            board_ns: p.time_ns,
+                            board_ns: BoardNs(p.time_ns),
                             counter: p.sequence,
                             exposure_ns: p.exposure_ns.unwrap_or(0),
-                            host_rx_ns,
+                            host_rx_ns: host_rx,
                             bus_idle_ns,
                         },
-                        PulseKind::Pps => Input::TriggerPps { board_ns: p.time_ns, host_rx_ns },
+                        PulseKind::Pps => {
+                            Input::TriggerPps { board_ns: BoardNs(p.time_ns), host_rx_ns: host_rx }
+                        }
                     });
                 }
             }
@@ -202,16 +206,16 @@ mod tests {
         let mut ing = CanIngest::new(profile, 20_000_000);
         let report = |us: u32, counter: u16| exposure_report(node, us, counter);
         let mut out = Vec::new();
-        ing.on_frame(0, &report(4_000_000_000, 65_000), &mut out);
-        ing.on_frame(1, &report(4_000_040_000, 65_001), &mut out);
+        ing.on_frame(HostNs(0), &report(4_000_000_000, 65_000), &mut out);
+        ing.on_frame(HostNs(1), &report(4_000_040_000, 65_001), &mut out);
         // Boot-up (0x700 + node, data 00): the tracker forgets, fusion is told.
         let boot = CanFrame::standard(0x700 + u16::from(node), &[0]).unwrap();
-        ing.on_frame(2, &boot, &mut out);
-        ing.on_frame(3, &report(1_000_000, 0), &mut out);
+        ing.on_frame(HostNs(2), &boot, &mut out);
+        ing.on_frame(HostNs(3), &report(1_000_000, 0), &mut out);
         let kinds: Vec<_> = out
             .iter()
             .map(|i| match i {
-                Input::TriggerExposure { board_ns, counter, .. } => Some((*board_ns, *counter)),
+                Input::TriggerExposure { board_ns, counter, .. } => Some((board_ns.ns(), *counter)),
                 Input::TriggerRestart => None,
                 other => panic!("unexpected {other:?}"),
             })
@@ -229,7 +233,7 @@ mod tests {
         );
         assert_eq!(ing.stats().trigger_restarts, 1);
         // Another node's boot-up is not the board's.
-        ing.on_frame(4, &CanFrame::standard(0x701, &[0]).unwrap(), &mut out);
+        ing.on_frame(HostNs(4), &CanFrame::standard(0x701, &[0]).unwrap(), &mut out);
         assert_eq!(ing.stats().trigger_restarts, 1);
     }
 
@@ -245,19 +249,19 @@ mod tests {
         let report = |us: u32, counter: u16| exposure_report(node, us, counter);
         let mut out = Vec::new();
         // The first frame on the bus: nothing known before it.
-        ing.on_frame(1_000_000, &report(10, 0), &mut out);
+        ing.on_frame(HostNs(1_000_000), &report(10, 0), &mut out);
         // A TPDO at 2 ms, the next report 90 µs later (held behind it, maybe).
-        ing.on_frame(2_000_000, &tpdo, &mut out);
-        ing.on_frame(2_090_000, &report(40_010, 1), &mut out);
+        ing.on_frame(HostNs(2_000_000), &tpdo, &mut out);
+        ing.on_frame(HostNs(2_090_000), &report(40_010, 1), &mut out);
         // podd's own SYNC at 3.5 ms is handed over before a report stamped at 3.0 ms (other
         // nodes' frames come when read): the report's predecessor is the 2.09 ms report.
-        ing.on_own_sync(3_500_000);
-        ing.on_frame(3_000_000, &report(80_010, 2), &mut out);
+        ing.on_own_sync(HostNs(3_500_000));
+        ing.on_frame(HostNs(3_000_000), &report(80_010, 2), &mut out);
         let idle: Vec<_> = out
             .iter()
             .filter_map(|i| match i {
                 Input::TriggerExposure { bus_idle_ns, host_rx_ns, .. } => {
-                    Some((*host_rx_ns, *bus_idle_ns))
+                    Some((host_rx_ns.ns(), *bus_idle_ns))
                 }
                 _ => None,
             })
@@ -280,17 +284,17 @@ mod tests {
         let mut out = Vec::new();
         // SYNC k at 10 ms, SYNC k+1 at 15 ms handled first; then k's answer (on the wire at
         // 10.3 ms) and k+1's (15.3 ms) are read.
-        ing.on_own_sync(10_000_000);
-        ing.on_own_sync(15_000_000);
-        ing.on_frame(10_300_000, &tpdo, &mut out);
-        ing.on_frame(15_300_000, &tpdo, &mut out);
+        ing.on_own_sync(HostNs(10_000_000));
+        ing.on_own_sync(HostNs(15_000_000));
+        ing.on_frame(HostNs(10_300_000), &tpdo, &mut out);
+        ing.on_frame(HostNs(15_300_000), &tpdo, &mut out);
         // One before any kept SYNC, one long after: stamped on their own time, counted.
-        ing.on_frame(9_000_000, &tpdo, &mut out);
-        ing.on_frame(90_000_000, &tpdo, &mut out);
+        ing.on_frame(HostNs(9_000_000), &tpdo, &mut out);
+        ing.on_frame(HostNs(90_000_000), &tpdo, &mut out);
         let stamps: Vec<i64> = out
             .iter()
             .map(|i| match i {
-                Input::Encoder { host_ns, .. } => *host_ns,
+                Input::Encoder { host_ns, .. } => host_ns.ns(),
                 other => panic!("unexpected {other:?}"),
             })
             .collect();

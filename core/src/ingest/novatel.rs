@@ -18,6 +18,7 @@ use protocols::novatel::header::Header;
 use protocols::novatel::messages::{InsPva, Message, gps_time_ns};
 
 use super::decoded::{Decoded, PosStreamStats};
+use crate::clock::{GpsNs, HostNs};
 use crate::fusion::engine::{Input, PosSample, PosSigma};
 
 /// A decoded NovAtel log: header and body.
@@ -89,7 +90,7 @@ impl NovatelStream {
                 match decoded {
                     Ok(m) => {
                         let mut derived = Vec::new();
-                        inputs(Some(start), &h, &m, &mut derived);
+                        inputs(Some(HostNs(start)), &h, &m, &mut derived);
                         out.push(Decoded {
                             start_host_ns: start,
                             log: L::from(NovatelLog { header: h, message: m }),
@@ -148,7 +149,7 @@ fn pva_sample(p: &InsPva) -> Option<PosSample> {
 
 /// Append the engine inputs a NovAtel log carries. `host_rx_ns`: host monotonic time the frame
 /// began arriving (start-of-frame estimate), if the caller measured it.
-pub fn inputs(host_rx_ns: Option<i64>, header: &Header, msg: &Message, out: &mut Vec<Input>) {
+pub fn inputs(host_rx_ns: Option<HostNs>, header: &Header, msg: &Message, out: &mut Vec<Input>) {
     let mark_input = |m: &Message| -> Option<u8> {
         Some(match m {
             Message::Mark1Pva(_) | Message::Mark1Time(_) | Message::MarkTime(_) => 1,
@@ -203,7 +204,7 @@ pub fn inputs(host_rx_ns: Option<i64>, header: &Header, msg: &Message, out: &mut
             if let Some(t) = gps_time_ns(m.mark_week, m.mark_seconds) {
                 let offset_ns = (m.offset_s * 1e9).round() as i64;
                 let input = mark_input(msg).unwrap_or(1);
-                out.push(Input::Mark { input, edge_gps_ns: t - offset_ns });
+                out.push(Input::Mark { input, edge_gps_ns: GpsNs(t - offset_ns) });
             }
         }
         Message::Mark1Pva(p)

@@ -5,6 +5,7 @@
 
 use super::writer::{RecordError, Recorder, RecorderStats};
 use crate::klv::live::{KlvPacket, KlvStream};
+use podd_core::clock::HostNs;
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline};
 
 /// A [`Pipeline`] whose inputs and outputs go to a [`Recorder`].
@@ -37,16 +38,18 @@ impl RecordingPipeline {
     /// Record `ev`, run it, record and return the outputs (valid until the next call).
     pub fn push(&mut self, ev: &Event) -> Result<&[Output], RecordError> {
         let first = match &ev.kind {
-            EventKind::PosBytes(b) => self.pipeline.first_byte_estimate_ns(ev.host_ns, b.len()),
+            EventKind::PosBytes(b) => {
+                self.pipeline.first_byte_estimate_ns(ev.host_ns.ns(), b.len())
+            }
             // NMEA ports run at their own baud; the POS byte time is a fair estimate only for
             // the POS port, so GNSS chunks carry their read time as the first-byte time.
-            _ => ev.host_ns,
+            _ => ev.host_ns.ns(),
         };
         self.recorder.write_event(ev, first)?;
         self.out.clear();
         self.klv_out.clear();
         self.pipeline.push(ev, &mut self.out);
-        self.record_outputs(ev.host_ns)?;
+        self.record_outputs(ev.host_ns.ns())?;
         Ok(&self.out)
     }
 
@@ -78,14 +81,16 @@ impl RecordingPipeline {
     /// returned beside the outputs (valid until the next call).
     pub fn push_lossy(&mut self, ev: &Event) -> (&[Output], Option<RecordError>) {
         let first = match &ev.kind {
-            EventKind::PosBytes(b) => self.pipeline.first_byte_estimate_ns(ev.host_ns, b.len()),
-            _ => ev.host_ns,
+            EventKind::PosBytes(b) => {
+                self.pipeline.first_byte_estimate_ns(ev.host_ns.ns(), b.len())
+            }
+            _ => ev.host_ns.ns(),
         };
         let mut err = self.recorder.write_event(ev, first).err();
         self.out.clear();
         self.klv_out.clear();
         self.pipeline.push(ev, &mut self.out);
-        if let Err(e) = self.record_outputs(ev.host_ns) {
+        if let Err(e) = self.record_outputs(ev.host_ns.ns()) {
             err.get_or_insert(e);
         }
         (&self.out, err)
@@ -98,7 +103,7 @@ impl RecordingPipeline {
         let mut err = self.recorder.write_tick(now_host_ns).err();
         self.out.clear();
         self.klv_out.clear();
-        self.pipeline.tick(now_host_ns, &mut self.out);
+        self.pipeline.tick(HostNs(now_host_ns), &mut self.out);
         if let Err(e) = self.record_outputs(now_host_ns) {
             err.get_or_insert(e);
         }
@@ -140,7 +145,7 @@ impl RecordingPipeline {
         self.out.clear();
         self.klv_out.clear();
         if let Some(t) = self.pipeline.finish(&mut self.out) {
-            self.record_outputs(t)?;
+            self.record_outputs(t.ns())?;
         }
         let stats = self.recorder.finish()?;
         Ok((std::mem::take(&mut self.out), stats))

@@ -16,6 +16,7 @@
 //! [`crate::klv::live`]). The daemon stores its configuration file in the `podd.config`
 //! metadata record (key [`CONFIG_TOML_KEY`]); [`replay_recording`] needs only the file.
 
+use podd_core::clock::HostNs;
 use std::path::{Path, PathBuf};
 
 use super::channels::{self as ch, PayloadError};
@@ -231,7 +232,7 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
                         index,
                         source: PayloadError::Json { topic: ch::PPS, what: e.to_string() },
                     })?;
-                events.push(Event { host_ns: e.edge_host_ns, kind: EventKind::Pps });
+                events.push(Event { host_ns: HostNs(e.edge_host_ns), kind: EventKind::Pps });
                 continue;
             }
             ch::STROBE => {
@@ -240,12 +241,12 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
                         index,
                         source: PayloadError::Json { topic: ch::STROBE, what: e.to_string() },
                     })?;
-                events.push(Event { host_ns: e.edge_host_ns, kind: EventKind::Strobe });
+                events.push(Event { host_ns: HostNs(e.edge_host_ns), kind: EventKind::Strobe });
                 continue;
             }
             _ => continue,
         };
-        events.push(Event { host_ns, kind });
+        events.push(Event { host_ns: HostNs(host_ns), kind });
     }
     Ok(events)
 }
@@ -429,7 +430,7 @@ pub fn pipeline_outputs(
     }
     Ok(pipeline.run(steps.iter().filter_map(|step| match step {
         ReplayStep::Event(ev) => Some(Step::Event(ev)),
-        ReplayStep::Tick(t) => Some(Step::Tick(*t)),
+        ReplayStep::Tick(t) => Some(Step::Tick(HostNs(*t))),
         ReplayStep::Locate(_) => None,
     })))
 }

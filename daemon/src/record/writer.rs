@@ -738,29 +738,35 @@ impl Recorder {
         let r = match &ev.kind {
             EventKind::PosBytes(b) => {
                 ch::encode_serial_chunk(first_byte_host_ns, b, &mut buf);
-                self.write_raw(ch::POS_RAW, ev.host_ns, &buf)
+                self.write_raw(ch::POS_RAW, ev.host_ns.ns(), &buf)
             }
             EventKind::GnssBytes(b) => {
                 ch::encode_serial_chunk(first_byte_host_ns, b, &mut buf);
-                self.write_raw(ch::GNSS_RAW, ev.host_ns, &buf)
+                self.write_raw(ch::GNSS_RAW, ev.host_ns.ns(), &buf)
             }
             EventKind::CameraBytes(b) => {
                 ch::encode_serial_chunk(first_byte_host_ns, b, &mut buf);
-                self.write_raw(ch::CAMERA_RAW, ev.host_ns, &buf)
+                self.write_raw(ch::CAMERA_RAW, ev.host_ns.ns(), &buf)
             }
             EventKind::CameraWrite(b) => {
-                ch::encode_serial_chunk(ev.host_ns, b, &mut buf);
-                self.write_raw(ch::CAMERA_TX, ev.host_ns, &buf)
+                ch::encode_serial_chunk(ev.host_ns.ns(), b, &mut buf);
+                self.write_raw(ch::CAMERA_TX, ev.host_ns.ns(), &buf)
             }
-            EventKind::Can(f) => self.write_raw(ch::CAN_RAW, ev.host_ns, &ch::encode_can_frame(f)),
+            EventKind::Can(f) => {
+                self.write_raw(ch::CAN_RAW, ev.host_ns.ns(), &ch::encode_can_frame(f))
+            }
             EventKind::Pps => {
                 self.scratch = buf;
-                return self.write_json(ch::PPS, ev.host_ns, &PpsEdge { edge_host_ns: ev.host_ns });
+                return self.write_json(
+                    ch::PPS,
+                    ev.host_ns.ns(),
+                    &PpsEdge { edge_host_ns: ev.host_ns.ns() },
+                );
             }
             EventKind::Strobe => {
                 self.scratch = buf;
-                let edge = PpsEdge { edge_host_ns: ev.host_ns };
-                return self.write_json(ch::STROBE, ev.host_ns, &edge);
+                let edge = PpsEdge { edge_host_ns: ev.host_ns.ns() };
+                return self.write_json(ch::STROBE, ev.host_ns.ns(), &edge);
             }
         };
         self.scratch = buf;

@@ -21,6 +21,7 @@
 //! SIGTERM/SIGINT: `STOPPING=1`, finalise waiting exposures, finish the recording (summary and
 //! footer), remove the Unix socket, exit 0.
 
+use podd_core::clock::HostNs;
 use std::collections::{BTreeMap, HashSet};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -277,7 +278,7 @@ impl Fusion {
             Fusion::Plain { pipeline, out, klv, klv_out } => {
                 out.clear();
                 klv_out.clear();
-                pipeline.tick(now_ns, out);
+                pipeline.tick(HostNs(now_ns), out);
                 if let Some(k) = klv {
                     k.on_outputs(out, klv_out);
                 }
@@ -590,7 +591,7 @@ impl Daemon {
     /// [`TICK_PERIOD`] timer still runs).
     fn engine_wake(&self, last: Instant) -> Option<tokio::time::Instant> {
         let due_ns = self.fusion.pipeline().poll_timeout()?;
-        let in_ns = u64::try_from(due_ns.saturating_sub(monotonic_ns())).unwrap_or(0);
+        let in_ns = u64::try_from(due_ns.ns().saturating_sub(monotonic_ns())).unwrap_or(0);
         let at = (Instant::now() + Duration::from_nanos(in_ns)).max(last + MIN_ENGINE_WAKE);
         Some(at.into())
     }
@@ -610,7 +611,7 @@ impl Daemon {
                     self.gnss_out(&chunk.bytes, chunk.rx_mono_ns);
                     EventKind::GnssBytes(chunk.bytes)
                 };
-                Event { host_ns: chunk.rx_mono_ns, kind }
+                Event { host_ns: HostNs(chunk.rx_mono_ns), kind }
             }
             DeviceEvent::Serial(SerialEvent::Connected { device }) => {
                 tracing::info!("{name}: open ({})", device.display());
@@ -649,7 +650,7 @@ impl Daemon {
                     on_sync(d, period, wire_ns);
                 }
                 // On the wire, not when this loop got to it (a loaded host reads late).
-                Event { host_ns: wire_ns, kind: EventKind::Can(r.frame) }
+                Event { host_ns: HostNs(wire_ns), kind: EventKind::Can(r.frame) }
             }
             DeviceEvent::Can(CanEvent::SyncSent { counter, sample_mono_ns, .. }) => {
                 let period = self.sync_period_ns();
@@ -657,7 +658,7 @@ impl Daemon {
                 // Our own SYNC, at its sample instant: encoder TPDOs answering it get that time.
                 let data: Vec<u8> = counter.into_iter().collect();
                 match CanFrame::standard(0x080, &data) {
-                    Ok(f) => Event { host_ns: sample_mono_ns, kind: EventKind::Can(f) },
+                    Ok(f) => Event { host_ns: HostNs(sample_mono_ns), kind: EventKind::Can(f) },
                     Err(_) => return,
                 }
             }
@@ -706,7 +707,7 @@ impl Daemon {
                 let role = self.pulse_role(&msg.id);
                 if role == Some(InputRole::HostStrobe) {
                     self.health.device(&name).useful_at(p.time_ns);
-                    self.push(&Event { host_ns: p.time_ns, kind: EventKind::Strobe });
+                    self.push(&Event { host_ns: HostNs(p.time_ns), kind: EventKind::Strobe });
                     return;
                 }
                 if p.kind != PulseKind::Pps || role != Some(InputRole::HostPps) {
@@ -715,7 +716,7 @@ impl Daemon {
                 }
                 self.health.device(&name).useful_at(p.time_ns);
                 let at = HostInstant::now();
-                let ev = Event { host_ns: p.time_ns, kind: EventKind::Pps };
+                let ev = Event { host_ns: HostNs(p.time_ns), kind: EventKind::Pps };
                 self.push(&ev);
                 let leap = self.leap();
                 if let Some(m) = pps(&name, self.fusion.pipeline().engine(), p.time_ns, at, leap) {
@@ -730,7 +731,7 @@ impl Daemon {
             let a = self.fusion.pipeline().can_stats();
             let b = can_before;
             let d = self.health.device(&name);
-            let t = ev.host_ns;
+            let t = ev.host_ns.ns();
             for (part, (now, was)) in [
                 (AZIMUTH_PART, (a.positions_by_axis[0], b.positions_by_axis[0])),
                 (ELEVATION_PART, (a.positions_by_axis[1], b.positions_by_axis[1])),
@@ -855,8 +856,8 @@ impl Daemon {
                     let pos = self.health.device("pos");
                     pos.useful_at(d.start_host_ns);
                     // The log's age when podd used it: its own GPS time against the host clock.
-                    if let Some(t) = self.fusion.pipeline().engine().host_to_gps(now) {
-                        pos.latency.add(t.gps_ns - d.log.stamp_gps_ns());
+                    if let Some(t) = self.fusion.pipeline().engine().host_to_gps(HostNs(now)) {
+                        pos.latency.add(t.gps_ns.ns() - d.log.stamp_gps_ns());
                     }
                     self.pos_pub.on_log(d, leap, geoid, nmea, &mut pos_out);
                     msgs.append(&mut pos_out.messages);

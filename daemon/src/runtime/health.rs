@@ -1,6 +1,7 @@
 //! Per-device counters and the once-a-second `HEALTH` / `CLOCK` reports (and systemd's
 //! `STATUS=` line, which is `HEALTH`'s summary).
 
+use podd_core::clock::HostNs;
 use std::collections::BTreeMap;
 
 use super::timing::{LatencyWindow, SyncMonitor};
@@ -221,10 +222,10 @@ impl HealthTracker {
         if let Some(t) = self.last_eo_ns.filter(|t| now_ns - t > EO_STALE_NS) {
             parts.push(format!("NO EO for {:.1} s", (now_ns - t) as f64 * 1e-9));
         }
-        if engine.pos_time_holding(now_ns) {
+        if engine.pos_time_holding(HostNs(now_ns)) {
             parts.push("POS TIME JUMP (EOs degraded)".into());
         }
-        let state = engine.host_clock().state(now_ns);
+        let state = engine.host_clock().state(HostNs(now_ns));
         parts.push(format!("clock {}", sync_name(state)));
         parts.push(format!("clients {clients} (dropped {dropped})"));
         Health {
@@ -260,12 +261,12 @@ fn sync_name(s: SyncState) -> &'static str {
 /// clock against GPS-derived UTC. `leap` is the leap-second count in use and where it came from.
 pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap: LeapSeconds) -> Clock {
     let leap_s = leap.seconds();
-    let est = engine.host_to_gps(now_ns);
+    let est = engine.host_to_gps(HostNs(now_ns));
     let host = engine.host_clock();
     let mut sources = vec![ClockSource {
         name: "host".into(),
-        state: host.state(now_ns),
-        offset_ns: est.map(|e| now_ns - e.gps_ns),
+        state: host.state(HostNs(now_ns)),
+        offset_ns: est.map(|e| now_ns - e.gps_ns.ns()),
         freq_ppb: host.pps().drift().map(|d| d * 1e9),
         sigma_ns: est.map(|e| e.sigma_ns),
     }];
@@ -274,7 +275,7 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap: LeapSe
         sources.push(ClockSource {
             name: "sync_grid".into(),
             state: g.map_or(SyncState::Unsynced, |e| e.state),
-            offset_ns: g.map(|e| now_ns - e.gps_ns),
+            offset_ns: g.map(|e| now_ns - e.gps_ns.ns()),
             freq_ppb: None,
             sigma_ns: g.map(|e| e.sigma_ns),
         });
@@ -288,7 +289,7 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap: LeapSe
         sigma_ns: None,
     });
     if let (Some(e), Some(leap)) = (est, leap_s) {
-        let utc_unix_ns = protocols::time::gps_to_unix_ns(e.gps_ns, leap);
+        let utc_unix_ns = protocols::time::gps_to_unix_ns(e.gps_ns.ns(), leap);
         sources.push(ClockSource {
             name: "system".into(),
             state: e.state,
@@ -298,7 +299,7 @@ pub fn clock_report(engine: &Engine, now_ns: i64, now_unix_ns: i64, leap: LeapSe
         });
     }
     Clock {
-        time: est.zip(leap_s).map(|(e, l)| iso8601_utc(e.gps_ns, l)),
+        time: est.zip(leap_s).map(|(e, l)| iso8601_utc(e.gps_ns.ns(), l)),
         leapseconds: leap_s,
         leapsource: match leap {
             LeapSeconds::Unknown => None,

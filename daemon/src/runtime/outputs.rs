@@ -3,6 +3,7 @@
 
 use crate::service::chrony::{Leap, SockSample};
 use crate::service::gpsd_json::{Att, Message, TimeOffset, Tpv};
+use podd_core::clock::HostNs;
 use podd_core::fusion::engine::{Engine, Input, PosSample, PosSigma};
 use podd_core::pipeline::DecodedLog;
 
@@ -112,9 +113,9 @@ impl HostInstant {
 /// UTC, against CLOCK_REALTIME. None while the host clock is unsynchronised or the leap
 /// seconds are unknown.
 pub fn chrony_sample(engine: &Engine, at: HostInstant, leap_s: Option<i32>) -> Option<SockSample> {
-    let est = engine.host_to_gps(at.mono_ns)?;
+    let est = engine.host_to_gps(HostNs(at.mono_ns))?;
     let leap = leap_s?;
-    Some(SockSample::from_gps(est.gps_ns, at.unix_ns, leap, Leap::Normal))
+    Some(SockSample::from_gps(est.gps_ns.ns(), at.unix_ns, leap, Leap::Normal))
 }
 
 /// log2 of a σ in seconds, rounded up (gpsd's `precision`).
@@ -129,8 +130,8 @@ pub fn toff(
     at: HostInstant,
     leap_s: Option<i32>,
 ) -> Option<Message> {
-    let est = engine.host_to_gps(at.mono_ns)?;
-    let real = gps_to_unix_ns(est.gps_ns, leap_s?);
+    let est = engine.host_to_gps(HostNs(at.mono_ns))?;
+    let real = gps_to_unix_ns(est.gps_ns.ns(), leap_s?);
     Some(Message::Toff(TimeOffset::new(device, real, at.unix_ns, precision(est.sigma_ns))))
 }
 
@@ -142,8 +143,8 @@ pub fn pps(
     at: HostInstant,
     leap_s: Option<i32>,
 ) -> Option<Message> {
-    let est = engine.host_to_gps(edge_mono_ns)?;
-    let second = (est.gps_ns as f64 / 1e9).round() as i64 * 1_000_000_000;
+    let est = engine.host_to_gps(HostNs(edge_mono_ns))?;
+    let second = (est.gps_ns.ns() as f64 / 1e9).round() as i64 * 1_000_000_000;
     let real = gps_to_unix_ns(second, leap_s?);
     let clock = at.unix_ns - (at.mono_ns - edge_mono_ns);
     Some(Message::Pps(TimeOffset::new(device, real, clock, precision(est.sigma_ns))))

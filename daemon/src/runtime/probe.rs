@@ -13,6 +13,7 @@
 //! gimbal bus even when it is configured as the SYNC producer (a probe of a bus with no other
 //! producer therefore sees no encoder answer, and says so).
 
+use podd_core::clock::HostNs;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -124,7 +125,7 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
                     p.received += chunk.bytes.len() as u64;
                     match msg.id {
                         DeviceId::Pos => Some(Event {
-                            host_ns: chunk.rx_mono_ns,
+                            host_ns: HostNs(chunk.rx_mono_ns),
                             kind: EventKind::PosBytes(chunk.bytes),
                         }),
                         _ => {
@@ -136,7 +137,7 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
                 }
                 DeviceEvent::Can(CanEvent::Frame(r)) if !r.own => {
                     p.received += 1;
-                    Some(Event { host_ns: r.wire_mono_ns(), kind: EventKind::Can(r.frame) })
+                    Some(Event { host_ns: HostNs(r.wire_mono_ns()), kind: EventKind::Can(r.frame) })
                 }
                 DeviceEvent::Pulse(_) => {
                     p.received += 1;

@@ -37,7 +37,7 @@ pub enum LiveError {
     Io(#[from] std::io::Error),
     /// The emulator failed.
     #[error("podsim: {0}")]
-    Sim(String),
+    Sim(#[from] podsim::error::SimError),
     /// The engine could not be built from the configuration.
     #[error("engine configuration: {0}")]
     Config(String),
@@ -97,8 +97,7 @@ pub fn run_live(
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
 
     // podsim's side of the CAN bus, joined before podsim starts.
-    let sink = podsim::can_sink::DatagramSink::join(&bus_dir, "podsim")
-        .map_err(|e| LiveError::Sim(format!("{e:#}")))?;
+    let sink = podsim::can_sink::DatagramSink::join(&bus_dir, "podsim")?;
 
     let done = Arc::new(AtomicBool::new(false));
     let sim = {
@@ -108,11 +107,9 @@ pub fn run_live(
             rig_file: dir.join("rig.json"),
             truth_dir: truth_dir.clone(),
         };
-        std::thread::spawn(move || -> Result<(), String> {
+        std::thread::spawn(move || -> Result<(), podsim::error::SimError> {
             let mut enc = podsim::protocol_encoders::ProtocolEncoders::new(&world.scenario);
-            let r = podsim::run::run(world, &mut enc, Some(Box::new(sink)), &opts)
-                .map(|_| ())
-                .map_err(|e| format!("{e:#}"));
+            let r = podsim::run::run(world, &mut enc, Some(Box::new(sink)), &opts).map(|_| ());
             done.store(true, Ordering::SeqCst);
             r
         })
@@ -185,8 +182,10 @@ pub fn run_live(
         serial.shutdown();
         can_task.shutdown();
     });
-    let sim_result = sim.join().map_err(|_| LiveError::Sim("podsim thread panicked".into()))?;
-    sim_result.map_err(LiveError::Sim)?;
+    let sim_result = sim
+        .join()
+        .map_err(|_| LiveError::Sim(podsim::error::SimError::ThreadPanicked("podsim")))?;
+    sim_result?;
     let mut out = Vec::new();
     pipeline.finish(&mut out);
     got.take(&mut out);

@@ -12,6 +12,8 @@ use std::sync::Arc;
 use drivers::can::datagram::DatagramEndpoint;
 use protocols::can::CanFrame;
 
+use crate::error::SimError;
+
 /// A frame another endpoint put on the bus, as podsim's CAN endpoint received it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HostFrame {
@@ -32,7 +34,7 @@ pub trait CanSink: Send {
     /// (`CLOCK_MONOTONIC`). Returns the frame's time as the bus stamps it: the datagram bus
     /// carries `wire_mono_ns` (clamped to the send instant), so a late sending thread does not
     /// move the frame on the wire; SocketCAN stamps frames itself (the send instant).
-    fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> anyhow::Result<i64>;
+    fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> Result<i64, SimError>;
     /// Whether frames carry the model's wire time (`send`'s `wire_mono_ns`) rather than the
     /// send instant: the model bus may then run behind real time
     /// ([`crate::host_sync_bus::MODEL_LAG_NS`]) without moving a frame on the wire.
@@ -41,7 +43,7 @@ pub trait CanSink: Send {
     fn describe(&self) -> serde_json::Value;
     /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
     /// own receive thread). Used with `can.sync_from_host`.
-    fn subscribe(&mut self, on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()>;
+    fn subscribe(&mut self, on_frame: Box<dyn FnMut(HostFrame) + Send>) -> Result<(), SimError>;
 }
 
 /// A datagram-bus endpoint driven from podsim's (synchronous) threads. Its runtime has one
@@ -55,7 +57,7 @@ pub struct DatagramSink {
 
 impl DatagramSink {
     /// Join the bus in `bus_dir` as `name`.
-    pub fn join(bus_dir: &Path, name: &str) -> anyhow::Result<Self> {
+    pub fn join(bus_dir: &Path, name: &str) -> Result<Self, SimError> {
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("podsim-can")
@@ -68,7 +70,7 @@ impl DatagramSink {
 }
 
 impl CanSink for DatagramSink {
-    fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> anyhow::Result<i64> {
+    fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> Result<i64, SimError> {
         Ok(self.rt.block_on(self.ep.send_stamped(frame, wire_mono_ns))?)
     }
 
@@ -84,7 +86,10 @@ impl CanSink for DatagramSink {
         })
     }
 
-    fn subscribe(&mut self, mut on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()> {
+    fn subscribe(
+        &mut self,
+        mut on_frame: Box<dyn FnMut(HostFrame) + Send>,
+    ) -> Result<(), SimError> {
         let ep = self.ep.clone();
         self.rt.spawn(async move {
             loop {

@@ -22,6 +22,7 @@ use protocols::candump;
 use crate::devices::can_bus::{BusFrame, CanMessage};
 use crate::devices::pos::PosMessage;
 use crate::devices::rng_for;
+use crate::error::SimError;
 use crate::faults::FaultSchedule;
 use crate::gps_time::NS_PER_S;
 use crate::protocol_encoders::ProtocolEncoders;
@@ -102,10 +103,10 @@ pub const TIMES_HEADER: &str = "frame,byte_offset,byte_len,message,gps_time_ns,r
 
 /// One `can.log` line as `candump -l` writes it: the time in whole µs (candump prints the
 /// kernel stamp's `tv_usec`, truncated; 9 digits would read as a different time to canplayer).
-pub fn can_log_line(time_ns: i64, frame: &protocols::can::CanFrame) -> anyhow::Result<String> {
+pub fn can_log_line(time_ns: i64, frame: &protocols::can::CanFrame) -> Result<String, SimError> {
     let mut line = String::new();
     candump::write_log_line(&mut line, Some(time_ns.div_euclid(1000) * 1000), "can0", 0, frame)
-        .map_err(|e| anyhow::anyhow!("candump line: {e}"))?;
+        .map_err(SimError::CandumpLine)?;
     Ok(line)
 }
 
@@ -188,7 +189,7 @@ pub fn write_faults(dir: &Path, sched: &FaultSchedule) -> std::io::Result<()> {
 }
 
 /// Run the scenario for `duration_ns` and write everything into `out_dir`.
-pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> anyhow::Result<EmitSummary> {
+pub fn emit(world: World, duration_ns: i64, out_dir: &Path) -> Result<EmitSummary, SimError> {
     emit_with_progress(world, duration_ns, out_dir, &mut |_, _| {})
 }
 
@@ -200,7 +201,7 @@ pub fn emit_with_progress(
     duration_ns: i64,
     out_dir: &Path,
     progress: &mut dyn FnMut(i64, i64),
-) -> anyhow::Result<EmitSummary> {
+) -> Result<EmitSummary, SimError> {
     let truth_dir = out_dir.join("truth");
     std::fs::create_dir_all(&truth_dir)?;
     std::fs::write(out_dir.join("scenario.toml"), toml::to_string(&world.scenario)?)?;

@@ -38,6 +38,7 @@ use protocols::can::CanFrame;
 use crate::devices::can_bus::{BusFrame, CanBusModel, CanMessage};
 use crate::devices::gnss::PpsEdge;
 use crate::devices::trigger::{Exposure, TriggerModel};
+use crate::error::SimError;
 use crate::faults::FaultSchedule;
 use drivers::clock::monotonic_ns;
 
@@ -157,7 +158,7 @@ impl HostSyncBus {
         end_gps_ns: Option<i64>,
         truth_dir: &Path,
         stop: &AtomicBool,
-    ) -> anyhow::Result<HostSyncCounts> {
+    ) -> Result<HostSyncCounts, SimError> {
         let file = |name: &str| -> std::io::Result<std::io::BufWriter<std::fs::File>> {
             Ok(std::io::BufWriter::new(std::fs::File::create(truth_dir.join(name))?))
         };
@@ -253,7 +254,7 @@ impl HostSyncBus {
         host_frames: &mut VecDeque<(u64, CanFrame)>,
         truth: &mut Truth,
         counts: &mut HostSyncCounts,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), SimError> {
         // When the bus took it: frames the bus put on the wire before this (those starting by
         // the last delivery) may hold the SYNC back — podsim's own lateness, recorded as truth.
         let handled_host_ns = monotonic_ns();
@@ -283,7 +284,7 @@ impl HostSyncBus {
         host_frames: &mut VecDeque<(u64, CanFrame)>,
         truth: &mut Truth,
         counts: &mut HostSyncCounts,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), SimError> {
         let (frame, t) = match f.msg {
             // The host's SYNC is already on the wire: log it at its model last bit.
             // (A duplicated-frames fault delivers it twice: logged twice, sent by nobody.)

@@ -25,6 +25,7 @@
 //! | [`run`], [`pty_link`] | real time over ptys behind stable symlinks (`podsim run`) |
 //! | [`can_sink`], [`host_sync_bus`] | `run`'s CAN endpoint; the real-time bus answering the host's SYNC |
 //! | [`replay`] | captures or emitted streams over a pty (`podsim replay`) |
+//! | [`error`] | why an emit, a run or a replay failed ([`error::SimError`]) |
 //! | [`zoom`], [`zoom_pty`] | the zoom lens truth, its motor and program, the VISCA camera block; on a pty in `run` |
 //!
 //! Geodesy is podsim's own small WGS84 module ([`geodesy`]); the workspace `georef` crate could
@@ -38,6 +39,7 @@ pub mod chain;
 pub mod control_points;
 pub mod devices;
 pub mod emit;
+pub mod error;
 pub mod faults;
 pub mod gauss_markov;
 pub mod geodesy;

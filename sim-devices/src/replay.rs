@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use crate::error::SimError;
 use crate::pty_link::PtyLink;
 use drivers::clock::monotonic_ns;
 
@@ -37,25 +38,27 @@ pub fn paced(total_len: usize, baud: u32, chunk_len: usize) -> Vec<Chunk> {
 
 /// Chunks from a `*.times.csv` of `podsim emit` (`byte_offset`, `byte_len`, `last_byte_host_ns`),
 /// times relative to the first frame's last byte.
-pub fn from_times_csv(path: &Path) -> anyhow::Result<Vec<Chunk>> {
+pub fn from_times_csv(path: &Path) -> Result<Vec<Chunk>, SimError> {
     let text = std::fs::read_to_string(path)?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = |name: &str| {
+    let col = |column: &'static str| {
         header
             .iter()
-            .position(|c| *c == name)
-            .ok_or_else(|| anyhow::anyhow!("{}: no column {name}", path.display()))
+            .position(|c| *c == column)
+            .ok_or_else(|| SimError::ReplayColumn { path: path.to_path_buf(), column })
     };
     let (co, cl, ct) = (col("byte_offset")?, col("byte_len")?, col("last_byte_host_ns")?);
     let mut out = Vec::new();
     let mut t0 = None;
     for (i, l) in lines.enumerate() {
         let f: Vec<&str> = l.split(',').collect();
-        let get = |c: usize| -> anyhow::Result<i64> {
-            f.get(c)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| anyhow::anyhow!("{} line {}: bad field {c}", path.display(), i + 2))
+        let get = |c: usize| -> Result<i64, SimError> {
+            f.get(c).and_then(|v| v.parse().ok()).ok_or_else(|| SimError::Replay {
+                path: path.to_path_buf(),
+                line: i + 2,
+                field: c,
+            })
         };
         let t = get(ct)?;
         let t0 = *t0.get_or_insert(t);
@@ -71,7 +74,7 @@ pub fn play(
     chunks: &[Chunk],
     link: &mut PtyLink,
     stop: &dyn Fn() -> bool,
-) -> anyhow::Result<i64> {
+) -> Result<i64, SimError> {
     let t0 = monotonic_ns();
     let mut max_late = 0;
     for c in chunks {
@@ -88,12 +91,9 @@ pub fn play(
         }
         max_late = max_late.max(monotonic_ns() - due);
         let end = (c.offset + c.len).min(bytes.len());
-        anyhow::ensure!(
-            c.offset <= end,
-            "chunk at {} is beyond the stream ({} bytes)",
-            c.offset,
-            bytes.len()
-        );
+        if c.offset > end {
+            return Err(SimError::ChunkBeyondStream { offset: c.offset, len: bytes.len() });
+        }
         link.write(&bytes[c.offset..end]);
     }
     Ok(max_late)

@@ -26,6 +26,7 @@ use protocols::can::CanFrame;
 use crate::can_sink::CanSink;
 use crate::devices::can_bus::CanBusModel;
 use crate::devices::rng_for;
+use crate::error::SimError;
 use crate::host_sync_bus::{BusInput, HostSyncBus};
 use crate::pty_link::PtyLink;
 use crate::rig::{Rig, streams};
@@ -208,7 +209,7 @@ pub fn run(
     enc: &mut (dyn Encoders + Send),
     can: Option<Box<dyn CanSink>>,
     opts: &RunOptions,
-) -> anyhow::Result<RunSummary> {
+) -> Result<RunSummary, SimError> {
     run_with_ready(world, enc, can, opts, |_| {})
 }
 
@@ -219,7 +220,7 @@ pub fn run_with_ready(
     mut can: Option<Box<dyn CanSink>>,
     opts: &RunOptions,
     on_ready: impl FnOnce(&Ready),
-) -> anyhow::Result<RunSummary> {
+) -> Result<RunSummary, SimError> {
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
         let h = nix::sys::signal::SigHandler::Handler(on_signal);
@@ -252,10 +253,9 @@ pub fn run_with_ready(
         (None, _) => (None, None),
     };
     let host_sync = world.scenario.can.sync_from_host;
-    anyhow::ensure!(
-        !host_sync || can.is_some(),
-        "can.sync_from_host needs a CAN transport to receive the host's SYNC on"
-    );
+    if host_sync && can.is_none() {
+        return Err(SimError::HostSyncWithoutCan);
+    }
     let rig = Rig::new(world, !host_sync);
     crate::emit::write_faults(&opts.truth_dir, &rig.faults)?;
     let can_desc = can.as_ref().map_or(serde_json::Value::Null, |c| c.describe());
@@ -335,8 +335,8 @@ pub fn run_with_ready(
     let mut zoom_done = None;
     on_ready(&ready);
 
-    std::thread::scope(|scope| -> anyhow::Result<()> {
-        let generator = scope.spawn(|| -> anyhow::Result<()> {
+    std::thread::scope(|scope| -> Result<(), SimError> {
+        let generator = scope.spawn(|| -> Result<(), SimError> {
             let r = generate(rig, enc, &truth_dir, end, mono, tx, feed);
             gen_done.store(true, Ordering::SeqCst);
             r
@@ -408,15 +408,15 @@ pub fn run_with_ready(
         }
         STOP.store(true, Ordering::SeqCst);
         drop(rx);
-        generator.join().map_err(|_| anyhow::anyhow!("generator thread panicked"))??;
+        generator.join().map_err(|_| SimError::ThreadPanicked("generator"))??;
         if let Some(b) = bus_thread {
-            let counts = b.join().map_err(|_| anyhow::anyhow!("CAN bus thread panicked"))??;
+            let counts = b.join().map_err(|_| SimError::ThreadPanicked("CAN bus"))??;
             sum.can_frames += counts.frames_sent;
             sum.host_sync = counts;
         }
         if let Some(z) = zoom_thread {
             let (cam, counts) =
-                z.join().map_err(|_| anyhow::anyhow!("VISCA camera thread panicked"))??;
+                z.join().map_err(|_| SimError::ThreadPanicked("VISCA camera"))??;
             sum.zoom = counts;
             zoom_done = Some(cam);
         }
@@ -455,7 +455,7 @@ fn perform(
     out: &mut Outputs<'_>,
     sum: &mut RunSummary,
     mono: impl Fn(i64) -> i64,
-) -> anyhow::Result<()> {
+) -> Result<(), SimError> {
     let Outputs { links, times, can, can_log } = out;
     match action {
         Action::Write(f) => {
@@ -522,7 +522,7 @@ fn generate(
     mono: impl Fn(i64) -> i64,
     tx: std::sync::mpsc::SyncSender<Vec<(i64, Action)>>,
     feed: Option<std::sync::mpsc::Sender<BusInput>>,
-) -> anyhow::Result<()> {
+) -> Result<(), SimError> {
     let seed = rig.world.scenario.seed;
     let mut truth = TruthWriter::new(truth_dir, &rig.world, rng_for(seed, streams::OBSERVATIONS))?;
     let mut pps_w = std::io::BufWriter::new(std::fs::File::create(truth_dir.join("pps.csv"))?);

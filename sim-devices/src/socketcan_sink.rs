@@ -26,6 +26,7 @@ use drivers::clock::{SharedOffset, monotonic_ns};
 use protocols::can::CanFrame;
 
 use crate::can_sink::{CanSink, HostFrame};
+use crate::error::SimError;
 
 /// Why a SocketCAN interface could not be opened.
 #[derive(Debug, thiserror::Error)]
@@ -116,10 +117,12 @@ impl SocketCanSink {
 }
 
 impl CanSink for SocketCanSink {
-    fn send(&mut self, frame: &CanFrame, _wire_mono_ns: i64) -> anyhow::Result<i64> {
+    fn send(&mut self, frame: &CanFrame, _wire_mono_ns: i64) -> Result<i64, SimError> {
         let link = &self.link;
-        self.rt.block_on(link.send(frame)).map_err(|e| {
-            anyhow::anyhow!("sending {:03X} on CAN interface {}: {e}", frame.id(), link.interface())
+        self.rt.block_on(link.send(frame)).map_err(|source| SimError::Bus {
+            id: frame.id(),
+            iface: link.interface().to_string(),
+            source,
         })?;
         Ok(monotonic_ns())
     }
@@ -135,7 +138,10 @@ impl CanSink for SocketCanSink {
         })
     }
 
-    fn subscribe(&mut self, mut on_frame: Box<dyn FnMut(HostFrame) + Send>) -> anyhow::Result<()> {
+    fn subscribe(
+        &mut self,
+        mut on_frame: Box<dyn FnMut(HostFrame) + Send>,
+    ) -> Result<(), SimError> {
         let link = self.link.clone();
         self.rt.spawn(async move {
             loop {

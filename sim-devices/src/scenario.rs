@@ -12,6 +12,43 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("tower-crane-uncalibrated", include_str!("../scenarios/tower-crane-uncalibrated.toml")),
 ];
 
+/// Why a fault (a `[[faults]]` entry or a `--fault` argument) is not valid.
+#[derive(Debug, thiserror::Error)]
+pub enum FaultSpecError {
+    /// A `--fault` item without `=`.
+    #[error("{0:?} is not key=value")]
+    NotKeyValue(String),
+    /// A `--fault` key that is not a TOML bare key.
+    #[error("bad key {0:?}")]
+    BadKey(String),
+    /// The `--fault` items do not make a fault entry (unknown key or kind, wrong type).
+    #[error(transparent)]
+    Parse(Box<toml::de::Error>),
+    /// The kind acts on a serial link and names none.
+    #[error("{0:?} needs device = \"pos\" | \"gnss\"")]
+    NeedsDevice(FaultKind),
+    /// The kind acts on a serial link and names the CAN bus.
+    #[error("{0:?} acts on a serial link (pos or gnss), not can")]
+    SerialOnly(FaultKind),
+    /// The kind's probability (`what`: `ber` or `probability`) is missing or outside [0, 1].
+    #[error("{kind:?} needs {what} in [0, 1]")]
+    NeedsProbability {
+        /// The fault kind.
+        kind: FaultKind,
+        /// The parameter.
+        what: &'static str,
+    },
+    /// `pos_time_jump` without `jump_s`.
+    #[error("pos_time_jump needs jump_s")]
+    NeedsJump,
+    /// `can_error_frames` without a positive `rate_hz`.
+    #[error("can_error_frames needs rate_hz > 0")]
+    NeedsRate,
+    /// `encoder_silent` without `node_id`.
+    #[error("encoder_silent needs node_id")]
+    NeedsNode,
+}
+
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -925,50 +962,52 @@ impl FaultSpec {
 
     /// Parse the CLI form `kind=unplug,at_s=12,duration_s=3,device=pos` (same keys as a
     /// `[[faults]]` entry; numbers as numbers, anything else as a string).
-    pub fn parse_cli(text: &str) -> Result<FaultSpec, String> {
+    pub fn parse_cli(text: &str) -> Result<FaultSpec, FaultSpecError> {
         let mut items = Vec::new();
         for kv in text.split(',').filter(|p| !p.trim().is_empty()) {
-            let (k, v) = kv.split_once('=').ok_or(format!("{kv:?} is not key=value"))?;
+            let (k, v) =
+                kv.split_once('=').ok_or_else(|| FaultSpecError::NotKeyValue(kv.to_string()))?;
             let (k, v) = (k.trim(), v.trim());
             if !k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-                return Err(format!("bad key {k:?}"));
+                return Err(FaultSpecError::BadKey(k.to_string()));
             }
             let value = if v.parse::<f64>().is_ok() { v.to_string() } else { format!("{v:?}") };
             items.push(format!("{k} = {value}"));
         }
-        let f: FaultSpec = toml::from_str(&items.join("\n")).map_err(|e| e.to_string())?;
+        let f: FaultSpec =
+            toml::from_str(&items.join("\n")).map_err(|e| FaultSpecError::Parse(Box::new(e)))?;
         f.check()?;
         Ok(f)
     }
 
     /// Check that the parameters the kind needs are present and in range.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), FaultSpecError> {
         use FaultKind::*;
         let need_dev = matches!(
             self.kind,
             BitErrors | DropBytes | InsertBytes | Stall | Unplug | DuplicateFrames
         );
         if need_dev && self.device.is_none() {
-            return Err(format!("{:?} needs device = \"pos\" | \"gnss\"", self.kind));
+            return Err(FaultSpecError::NeedsDevice(self.kind));
         }
         if matches!(self.kind, BitErrors | DropBytes | InsertBytes | Stall | Unplug)
             && self.device == Some(FaultTarget::Can)
         {
-            return Err(format!("{:?} acts on a serial link (pos or gnss), not can", self.kind));
+            return Err(FaultSpecError::SerialOnly(self.kind));
         }
-        let prob = |p: Option<f64>, what: &str| match p {
+        let prob = |p: Option<f64>, what: &'static str| match p {
             Some(p) if (0.0..=1.0).contains(&p) => Ok(()),
-            _ => Err(format!("{:?} needs {what} in [0, 1]", self.kind)),
+            _ => Err(FaultSpecError::NeedsProbability { kind: self.kind, what }),
         };
         match self.kind {
             BitErrors => prob(self.ber, "ber"),
             DropBytes | InsertBytes | MissingTriggers => prob(self.probability, "probability"),
-            PosTimeJump => self.jump_s.map(|_| ()).ok_or("pos_time_jump needs jump_s".into()),
+            PosTimeJump => self.jump_s.map(|_| ()).ok_or(FaultSpecError::NeedsJump),
             CanErrorFrames => match self.rate_hz {
                 Some(r) if r > 0.0 => Ok(()),
-                _ => Err("can_error_frames needs rate_hz > 0".into()),
+                _ => Err(FaultSpecError::NeedsRate),
             },
-            EncoderSilent => self.node_id.map(|_| ()).ok_or("encoder_silent needs node_id".into()),
+            EncoderSilent => self.node_id.map(|_| ()).ok_or(FaultSpecError::NeedsNode),
             _ => Ok(()),
         }
     }
@@ -1078,7 +1117,7 @@ impl Scenario {
         if let Some(z) = &self.camera.zoom
             && let Err(e) = z.check()
         {
-            return bad(e);
+            return bad(e.to_string());
         }
         if !(self.pos.rate_hz > 0.0 && self.pos.rate_hz <= 1000.0) {
             return bad(format!("pos.rate_hz {} must be in (0, 1000]", self.pos.rate_hz));

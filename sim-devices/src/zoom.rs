@@ -181,33 +181,59 @@ impl Default for ZoomSpec {
     }
 }
 
+/// The first invalid value of a `[camera.zoom]` table ([`ZoomSpec::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ZoomSpecError {
+    /// The focal range is empty or not positive.
+    #[error("camera.zoom: need 0 < wide_mm < tele_mm")]
+    FocalRange,
+    /// A rate of the lens or its line is not positive.
+    #[error("camera.zoom: curve_exponent, max_speed_per_s, baud must be > 0")]
+    NotPositive,
+    /// The host's inquiry rate is not a positive finite rate.
+    #[error("camera.zoom: host_poll_hz must be > 0")]
+    HostPollRate,
+    /// The reply latency or jitter is negative.
+    #[error("camera.zoom: reply_latency_us and reply_jitter_us must be ≥ 0")]
+    ReplyTiming,
+    /// A program step is out of time order or past the tele end.
+    #[error("camera.zoom.program: steps in time order, position ≤ 0x4000")]
+    ProgramOrder,
+    /// A program step's speed is not positive.
+    #[error("camera.zoom.program: speed_per_s must be > 0")]
+    ProgramSpeed,
+    /// The start position is past the tele end.
+    #[error("camera.zoom.start_position must be ≤ 0x4000")]
+    StartPosition,
+}
+
 impl ZoomSpec {
-    /// A description of the first invalid value, if any.
-    pub fn check(&self) -> Result<(), String> {
+    /// The first invalid value, if any.
+    pub fn check(&self) -> Result<(), ZoomSpecError> {
         if !(self.wide_mm > 0.0 && self.tele_mm > self.wide_mm) {
-            return Err("camera.zoom: need 0 < wide_mm < tele_mm".into());
+            return Err(ZoomSpecError::FocalRange);
         }
         if !(self.curve_exponent > 0.0 && self.max_speed_per_s > 0.0 && self.baud > 0) {
-            return Err("camera.zoom: curve_exponent, max_speed_per_s, baud must be > 0".into());
+            return Err(ZoomSpecError::NotPositive);
         }
         if !(self.host_poll_hz > 0.0 && self.host_poll_hz.is_finite()) {
-            return Err("camera.zoom: host_poll_hz must be > 0".into());
+            return Err(ZoomSpecError::HostPollRate);
         }
         if !(self.reply_latency_us >= 0.0 && self.reply_jitter_us >= 0.0) {
-            return Err("camera.zoom: reply_latency_us and reply_jitter_us must be ≥ 0".into());
+            return Err(ZoomSpecError::ReplyTiming);
         }
         let mut last = f64::NEG_INFINITY;
         for s in &self.program {
             if s.at_s.is_nan() || s.at_s < last || s.position > TELE_POSITION {
-                return Err("camera.zoom.program: steps in time order, position ≤ 0x4000".into());
+                return Err(ZoomSpecError::ProgramOrder);
             }
             if s.speed_per_s.is_some_and(|v| v.is_nan() || v <= 0.0) {
-                return Err("camera.zoom.program: speed_per_s must be > 0".into());
+                return Err(ZoomSpecError::ProgramSpeed);
             }
             last = s.at_s;
         }
         if self.start_position > TELE_POSITION {
-            return Err("camera.zoom.start_position must be ≤ 0x4000".into());
+            return Err(ZoomSpecError::StartPosition);
         }
         Ok(())
     }

@@ -91,10 +91,11 @@ fn cli_faults_parse_with_the_same_schema() {
     let f =
         FaultSpec::parse_cli("kind=bit_errors,at_s=1,duration_s=2,device=gnss,ber=1e-4").unwrap();
     assert_eq!(f.ber, Some(1e-4));
-    assert!(FaultSpec::parse_cli("kind=unplug,at_s=1").unwrap_err().contains("device"));
+    assert!(FaultSpec::parse_cli("kind=unplug,at_s=1").unwrap_err().to_string().contains("device"));
     assert!(
         FaultSpec::parse_cli("kind=stall,at_s=1,device=pos,colour=red")
             .unwrap_err()
+            .to_string()
             .contains("colour")
     );
     assert!(FaultSpec::parse_cli("kind=melt,at_s=1").is_err());

@@ -9,7 +9,7 @@ use std::path::Path;
 const FLAG: &str = "--generate-man-pages";
 
 /// The directory of `BIN --generate-man-pages DIR`, when that is the whole command line.
-pub fn requested() -> Option<std::path::PathBuf> {
+pub(crate) fn requested() -> Option<std::path::PathBuf> {
     let args: Vec<_> = std::env::args_os().skip(1).collect();
     match args.as_slice() {
         [flag, dir] if flag == FLAG => Some(dir.into()),
@@ -20,7 +20,7 @@ pub fn requested() -> Option<std::path::PathBuf> {
 /// Write the man page of `cmd` as `NAME.SECTION` into `dir`, and one `NAME-SUB.SECTION` per
 /// (visible) subcommand, recursively (as `clap_mangen::generate_to`, with a section); returns
 /// the files written.
-pub fn write_all(
+pub(crate) fn write_all(
     cmd: clap::Command,
     section: &'static str,
     dir: &Path,

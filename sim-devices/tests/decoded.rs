@@ -1,5 +1,6 @@
 //! The emitted byte streams, decoded with the `protocols` decoders, against the truth:
 //! POS Gauss–Markov statistics, serial byte timing, NMEA rates, CAN encoder values.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

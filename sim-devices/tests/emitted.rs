@@ -1,4 +1,5 @@
 //! Rates, latencies, quantisation, trigger clock drift and faults, checked on `emit` output.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

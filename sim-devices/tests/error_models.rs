@@ -1,4 +1,5 @@
 //! Statistics of the error models against the scenario's configured values.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

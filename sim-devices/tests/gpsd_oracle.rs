@@ -1,6 +1,7 @@
 //! podsim's NMEA stream read by gpsd's own decoder (`gpsdecode`, from Debian's gpsd-clients, which
 //! `.ci/run` installs): every fix comes back with podsim's position, altitude, geoid separation
 //! and UTC time, and an outage is seen as no fix. The test fails if `gpsdecode` is missing.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

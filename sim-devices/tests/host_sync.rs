@@ -9,6 +9,7 @@
 //! bits = 55 µs), the TPDO frame time (4 bytes:
 //! 47 + 32 + ⌊65/4⌋ = 95 bits = 95 µs), the CiA 406 count → angle (`count / 2^bits · 360° −
 //! zero`, times the direction), and the truth gimbal angles from `World::truth`.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Serial byte timing and the byte-level fault injector.
+#![allow(clippy::unwrap_used)]
 
 use podsim::devices::rng_for;
 use podsim::faults::{FaultSchedule, SerialFaultInjector};

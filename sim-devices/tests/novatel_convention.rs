@@ -3,6 +3,7 @@
 //! each INSPVAX, an orientation quaternion (ROS REP-103: body x forward, y left, z up, in ENU)
 //! that it computed from the same roll/pitch/azimuth. podsim's `attitude` module must give the
 //! same rotation.
+#![allow(clippy::unwrap_used)]
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion};
 use podd_testkit::testdata;

@@ -1,4 +1,5 @@
 //! Projection tests against hand-computed geometry (f = 17 mm, 5.5 µm pixels, 40 m).
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! The pty link: bytes arrive unmodified (raw mode) through the stable symlink; replug re-points it.
+#![allow(clippy::unwrap_used)]
 
 use std::io::Read;
 use std::os::unix::fs::OpenOptionsExt;

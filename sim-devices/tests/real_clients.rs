@@ -1,6 +1,7 @@
 //! Real clients accept podsim's output: the independent NovAtel CRC scanner of the test data
 //! (`tools/novscan.py`), can-utils' `log2asc` on the candump log, and gpsd itself on the GNSS
 //! pty with `gpspipe -w` showing 3-D fixes at the scenario's site.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -1,4 +1,5 @@
 //! `run`: real-time output over a pty behind its symlink, at the POS rate, with an unplug/replug.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! Replay of a real capture over a pty, paced at the baud: every byte arrives, in order, and not
 //! faster than the line allows.
+#![allow(clippy::unwrap_used)]
 
 use std::io::Read;
 use std::os::unix::fs::OpenOptionsExt;

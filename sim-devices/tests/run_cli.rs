@@ -6,6 +6,7 @@
 //! the host clock by at most [`podsim::run::LOOKAHEAD_NS`], whatever the machine's load; the work
 //! after SIGINT is measured as the CPU time the process used after the signal (its threads look
 //! at the stop flag every ≤ 20 ms and then flush a few buffers: far below 1 s of CPU).
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! Scenario parsing: built-ins load, unknown keys are rejected by name, values are range-checked,
 //! and every example under `scenarios/` parses.
+#![allow(clippy::unwrap_used)]
 
 use podsim::scenario::{BUILTIN, Scenario, ScenarioError};
 

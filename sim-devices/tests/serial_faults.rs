@@ -1,5 +1,6 @@
 //! Serial-link faults in an emitted POS stream, seen through the NovAtel framer: bit errors only
 //! inside their window, nothing while unplugged, a stall holds frames until it ends, duplicates.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

@@ -3,6 +3,7 @@
 //! every test in that binary ran and passed in the guest (names, pass count and boot-to-result
 //! time are printed). `PODD_RIG=skip` skips explicitly; a missing rig fails.
 //! `PODD_RIG_PODSIM_BIN` names the binary explicitly.
+#![allow(clippy::unwrap_used)]
 
 #[path = "../../drivers/rig/guest_tests.rs"]
 mod guest_tests;

@@ -12,6 +12,7 @@
 //! 200 Hz, encoders 17/18 → TPDO1 0x191/0x192, trigger board 16 → 0x190 exposure / 0x290 PPS,
 //! heartbeats 0x700 + node every 1000 ms, camera 25 fps) and CiA 301 (SYNC = COB-ID 0x080;
 //! synchronous TPDOs only on SYNC), checked against the scenario before use.
+#![allow(clippy::unwrap_used)]
 
 use std::process::Command;
 use std::sync::Arc;

@@ -13,6 +13,7 @@
 //! * in the truth (`zoom.csv`), every reply was sampled between latency and latency + jitter
 //!   after its request arrived, left the camera one reply line time later, and carries the
 //!   position it reports.
+#![allow(clippy::unwrap_used)]
 
 use std::io::{Read, Write};
 use std::os::unix::fs::OpenOptionsExt;

@@ -7,13 +7,13 @@ use std::path::Path;
 use podsim::scenario::Scenario;
 
 /// A parsed CSV: header → column index, rows of strings.
-pub struct Csv {
-    pub cols: HashMap<String, usize>,
-    pub rows: Vec<Vec<String>>,
+pub(crate) struct Csv {
+    pub(crate) cols: HashMap<String, usize>,
+    pub(crate) rows: Vec<Vec<String>>,
 }
 
 impl Csv {
-    pub fn read(path: &Path) -> Csv {
+    pub(crate) fn read(path: &Path) -> Csv {
         let text =
             std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let mut lines = text.lines();
@@ -27,23 +27,23 @@ impl Csv {
         let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
         Csv { cols, rows }
     }
-    pub fn f64(&self, row: &[String], col: &str) -> f64 {
+    pub(crate) fn f64(&self, row: &[String], col: &str) -> f64 {
         row[self.cols[col]].parse().unwrap_or_else(|_| panic!("{col}: {:?}", row[self.cols[col]]))
     }
-    pub fn i64(&self, row: &[String], col: &str) -> i64 {
+    pub(crate) fn i64(&self, row: &[String], col: &str) -> i64 {
         row[self.cols[col]].parse().unwrap_or_else(|_| panic!("{col}: {:?}", row[self.cols[col]]))
     }
-    pub fn str<'a>(&self, row: &'a [String], col: &str) -> &'a str {
+    pub(crate) fn str<'a>(&self, row: &'a [String], col: &str) -> &'a str {
         &row[self.cols[col]]
     }
 }
 
-pub fn builtin(name: &str) -> Scenario {
+pub(crate) fn builtin(name: &str) -> Scenario {
     Scenario::load(name).expect("built-in scenario loads")
 }
 
 /// Sample mean and standard deviation, and the lag-1 autocorrelation.
-pub fn stats(x: &[f64]) -> (f64, f64, f64) {
+pub(crate) fn stats(x: &[f64]) -> (f64, f64, f64) {
     let n = x.len() as f64;
     let m = x.iter().sum::<f64>() / n;
     let v = x.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / n;

@@ -37,7 +37,7 @@ use protocols::pulse::PulseKind;
 use protocols::time::LeapSeconds;
 use tokio::sync::mpsc;
 
-use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured, device_name};
+use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured};
 use super::health::{DeviceCounters, HealthTracker, clock_report};
 use super::klv_out::{KlvOutError, KlvSender};
 use super::locate::{LocateState, Located, RuntimeLocator};
@@ -350,7 +350,7 @@ struct Daemon {
     /// `[outputs.klv]` UDP / file.
     klv: KlvSender,
     /// Devices not yet open or failed since start (READY=1 waits for them).
-    pending: HashSet<String>,
+    pending: HashSet<DeviceId>,
     ready: bool,
     started: Instant,
     record_errors: u64,
@@ -386,19 +386,18 @@ fn server_config(c: &Config) -> ServerConfig {
     }
 }
 
-/// The `DEVICES` path of the device HEALTH calls `name` (see `devices::device_name`).
-fn device_path(c: &Config, name: &str) -> Option<String> {
+/// The `DEVICES` path of a device: its serial port, CAN interface or bus folder, PPS device,
+/// or GPIO chip and line.
+fn device_path(c: &Config, id: &DeviceId) -> Option<String> {
     let d = &c.devices;
-    match name {
-        "pos" => Some(d.pos.path.display().to_string()),
-        "gnss" => d.gnss.as_ref().map(|g| g.path.display().to_string()),
-        "can" => d.can.as_ref().and_then(|c| {
+    match id {
+        DeviceId::Pos => Some(d.pos.path.display().to_string()),
+        DeviceId::Gnss => d.gnss.as_ref().map(|g| g.path.display().to_string()),
+        DeviceId::Can => d.can.as_ref().and_then(|c| {
             c.iface.clone().or_else(|| c.path.as_ref().map(|p| p.display().to_string()))
         }),
-        other => other
-            .strip_prefix("pps:")
-            .map(str::to_string)
-            .or_else(|| other.strip_prefix("gpio:").map(str::to_string)),
+        DeviceId::Pps(p) => Some(p.display().to_string()),
+        DeviceId::Gpio(c, l) => Some(format!("{}:{l}", c.display())),
     }
 }
 
@@ -492,8 +491,8 @@ impl Daemon {
         let mut pending = HashSet::new();
         for id in configured(&config) {
             devices.open(&id, &config);
-            health.device(&device_name(&id)).opens += 1;
-            pending.insert(device_name(&id));
+            health.device(&id).opens += 1;
+            pending.insert(id);
         }
         expect_can_parts(&mut health, &config);
         let pos_pub = PosPublisher::new(
@@ -600,7 +599,7 @@ impl Daemon {
         if self.devices.generation(&msg.id) != Some(msg.generation) {
             return; // from a closed (reopened) instance
         }
-        let name = device_name(&msg.id);
+        let name = msg.id.clone();
         let ev = match msg.event {
             DeviceEvent::Serial(SerialEvent::Data(chunk)) => {
                 self.health.device(&name).events += 1;
@@ -719,7 +718,9 @@ impl Daemon {
                 let ev = Event { host_ns: HostNs(p.time_ns), kind: EventKind::Pps };
                 self.push(&ev);
                 let leap = self.leap();
-                if let Some(m) = pps(&name, self.fusion.pipeline().engine(), p.time_ns, at, leap) {
+                if let Some(m) =
+                    pps(&name.to_string(), self.fusion.pipeline().engine(), p.time_ns, at, leap)
+                {
                     self.hub.publish(&m);
                 }
                 return;
@@ -769,7 +770,7 @@ impl Daemon {
         let before = self.gnss_reports.counts();
         self.gnss_reports.on_bytes(bytes, leap, &mut out);
         let after = self.gnss_reports.counts();
-        let d = self.health.device("gnss");
+        let d = self.health.device(&DeviceId::Gnss);
         for _ in before.valid..after.valid {
             d.useful_at(rx_mono_ns);
         }
@@ -814,9 +815,9 @@ impl Daemon {
             .or_else(|| (own != 0).then(|| i64::try_from(own).unwrap_or(i64::MAX)))
     }
 
-    fn device_up(&mut self, name: &str, up: bool) {
-        self.health.device(name).up = up;
-        self.pending.remove(name);
+    fn device_up(&mut self, id: &DeviceId, up: bool) {
+        self.health.device(id).up = up;
+        self.pending.remove(id);
     }
 
     fn push(&mut self, ev: &Event) {
@@ -853,7 +854,7 @@ impl Daemon {
             match o {
                 Output::Decoded(d) => {
                     let now = monotonic_ns();
-                    let pos = self.health.device("pos");
+                    let pos = self.health.device(&DeviceId::Pos);
                     pos.useful_at(d.start_host_ns);
                     // The log's age when podd used it: its own GPS time against the host clock.
                     if let Some(t) = self.fusion.pipeline().engine().host_to_gps(HostNs(now)) {
@@ -924,7 +925,7 @@ impl Daemon {
         let mut extra = BTreeMap::new();
         let fs = self.fusion.pipeline().framer_stats();
         extra.insert(
-            "pos".to_string(),
+            DeviceId::Pos,
             fs.crc_failures + self.fusion.pipeline().stats().pos_decode_errors,
         );
         let h = self.health.report(
@@ -933,11 +934,9 @@ impl Daemon {
             self.hub.client_count() as u64,
             self.hub.dropped_total(),
             &extra,
+            |id| device_path(&self.config, id),
         );
         let mut h = h;
-        for d in &mut h.devices {
-            d.path = device_path(&self.config, &d.name);
-        }
         if self.record_errors > 0 {
             h.status.push_str(&format!(", RECORDING ERRORS {}", self.record_errors));
         }
@@ -1061,7 +1060,7 @@ impl Daemon {
                 let text = std::fs::read_to_string(&self.path).unwrap_or_default();
                 tracing::info!(
                     "reload: devices {:?}, engine {}, outputs {}, recording {}",
-                    diff.devices.iter().map(device_name).collect::<Vec<_>>(),
+                    diff.devices.iter().map(ToString::to_string).collect::<Vec<_>>(),
                     diff.engine,
                     diff.outputs,
                     diff.recording
@@ -1115,14 +1114,13 @@ impl Daemon {
             tracing::warn!("reload: {task} did not finish within {SHUTDOWN_WAIT:?}");
         }
         for id in &diff.devices {
-            let name = device_name(id);
             if configured(&new).contains(id) {
-                tracing::info!("reopening device {name}");
+                tracing::info!("reopening device {id}");
                 self.devices.open(id, &new);
-                self.health.device(&name).opens += 1;
+                self.health.device(id).opens += 1;
                 expect_can_parts(&mut self.health, &new);
             } else {
-                self.health.devices.remove(&name);
+                self.health.devices.remove(id);
             }
         }
         if diff.outputs {
@@ -1185,7 +1183,7 @@ const TRIGGER_PART: &str = "trigger board";
 /// profile has one (2.5 s: at least its 1 Hz PPS report).
 fn expect_can_parts(health: &mut HealthTracker, config: &Config) {
     let Some(can) = &config.devices.can else { return };
-    let d = health.device("can");
+    let d = health.device(&DeviceId::Can);
     d.parts.clear();
     let mut expect = |name: &'static str, stale_after_ns: i64| {
         d.parts.insert(name, crate::runtime::health::Part { last_ns: None, stale_after_ns });

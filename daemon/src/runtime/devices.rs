@@ -76,23 +76,11 @@ fn spawn_stoppable(
 /// The open devices.
 pub struct DeviceSet {
     tx: mpsc::Sender<DeviceMsg>,
-    running: BTreeMap<String, (DeviceId, Running)>,
+    running: BTreeMap<DeviceId, Running>,
     /// Tasks of closed devices told to end and not yet awaited ([`DeviceSet::finish_closing`]).
     closing: Vec<(String, JoinHandle<()>)>,
     next_generation: u64,
     offset: SharedOffset,
-}
-
-/// The name a device goes by in logs, HEALTH and `--check` (`pos`, `gnss`, `can`,
-/// `pps:/dev/pps0`, `gpio:/dev/gpiochip0:17`).
-pub fn device_name(id: &DeviceId) -> String {
-    match id {
-        DeviceId::Pos => "pos".into(),
-        DeviceId::Gnss => "gnss".into(),
-        DeviceId::Can => "can".into(),
-        DeviceId::Pps(p) => format!("pps:{}", p.display()),
-        DeviceId::Gpio(c, l) => format!("gpio:{}:{l}", c.display()),
-    }
 }
 
 /// Every device a configuration names.
@@ -130,7 +118,7 @@ impl DeviceSet {
 
     /// The generation `id` currently runs as, if open.
     pub fn generation(&self, id: &DeviceId) -> Option<u64> {
-        self.running.get(&device_name(id)).map(|(_, r)| r.generation)
+        self.running.get(id).map(|r| r.generation)
     }
 
     /// Opens `id` as `config` describes it (closing it first if open). A device the
@@ -256,16 +244,15 @@ impl DeviceSet {
                 (Driver::None, fwd)
             }
         };
-        tracing::info!(device = %device_name(id), generation, "opening device {}", device_name(id));
-        self.running
-            .insert(device_name(id), (id.clone(), Running { generation, driver, stop, forward }));
+        tracing::info!(device = %id, generation, "opening device {id}");
+        self.running.insert(id.clone(), Running { generation, driver, stop, forward });
     }
 
     /// Closes `id` if open.
     pub fn close(&mut self, id: &DeviceId) {
-        if let Some((_, r)) = self.running.remove(&device_name(id)) {
-            tracing::info!(device = %device_name(id), "closing device {}", device_name(id));
-            let name = device_name(id);
+        if let Some(r) = self.running.remove(id) {
+            tracing::info!(device = %id, "closing device {id}");
+            let name = id;
             let _ = r.stop.send(());
             self.closing.push((format!("{name} forwarder"), r.forward));
             match r.driver {
@@ -280,7 +267,7 @@ impl DeviceSet {
 
     /// Closes every device.
     pub fn close_all(&mut self) {
-        let ids: Vec<DeviceId> = self.running.values().map(|(id, _)| id.clone()).collect();
+        let ids: Vec<DeviceId> = self.running.keys().cloned().collect();
         for id in ids {
             self.close(&id);
         }

@@ -5,6 +5,7 @@ use podd_core::clock::HostNs;
 use std::collections::BTreeMap;
 
 use super::timing::{LatencyWindow, SyncMonitor};
+use crate::service::config::DeviceId;
 use crate::service::gpsd_json::{Clock, ClockSource, DeviceHealth, Health, iso8601_utc};
 use podd_core::clock::SyncState;
 use podd_core::fusion::engine::{Engine, ExposureEo};
@@ -52,21 +53,19 @@ pub struct DeviceCounters {
     pub sync: Option<SyncMonitor>,
 }
 
-/// How long a device of this name may stay silent before HEALTH calls it down: 3 s for a
-/// 1 Hz GNSS receiver, 2.5 s for a PPS input (2.5 periods), 1 s for the POS and the gimbal
-/// bus (≥ 50 Hz streams).
-pub fn stale_after_ns(name: &str) -> i64 {
-    if name == "gnss" {
-        3_000_000_000
-    } else if name.starts_with("pps:") || name.starts_with("gpio:") {
-        2_500_000_000
-    } else {
-        1_000_000_000
+/// How long this device may stay silent before HEALTH calls it down: 3 s for a 1 Hz GNSS
+/// receiver, 2.5 s for a PPS input (2.5 periods), 1 s for the POS and the gimbal bus (≥ 50 Hz
+/// streams).
+pub fn stale_after_ns(id: &DeviceId) -> i64 {
+    match id {
+        DeviceId::Gnss => 3_000_000_000,
+        DeviceId::Pps(_) | DeviceId::Gpio(..) => 2_500_000_000,
+        DeviceId::Pos | DeviceId::Can => 1_000_000_000,
     }
 }
 
 impl DeviceCounters {
-    fn new(name: &str) -> Self {
+    fn new(id: &DeviceId) -> Self {
         DeviceCounters {
             up: false,
             events: 0,
@@ -74,7 +73,7 @@ impl DeviceCounters {
             useful_at_report: 0,
             rate_hz: 0.0,
             last_useful_ns: None,
-            stale_after_ns: stale_after_ns(name),
+            stale_after_ns: stale_after_ns(id),
             parts: BTreeMap::new(),
             errors: 0,
             opens: 0,
@@ -124,11 +123,11 @@ impl DeviceCounters {
     }
 }
 
-/// Counters of every device, by name.
+/// Counters of every device.
 #[derive(Debug, Clone, Default)]
 pub struct HealthTracker {
-    /// Per device.
-    pub devices: BTreeMap<String, DeviceCounters>,
+    /// Per device, in [`DeviceId`] order (POS, GNSS, CAN, PPS inputs, GPIO lines).
+    pub devices: BTreeMap<DeviceId, DeviceCounters>,
     /// EOs produced.
     pub eos: u64,
     /// Degraded EOs.
@@ -145,9 +144,9 @@ pub struct HealthTracker {
 pub const EO_STALE_NS: i64 = 2_000_000_000;
 
 impl HealthTracker {
-    /// The counters of `name` (created on first use).
-    pub fn device(&mut self, name: &str) -> &mut DeviceCounters {
-        self.devices.entry(name.to_string()).or_insert_with(|| DeviceCounters::new(name))
+    /// The counters of `id` (created on first use).
+    pub fn device(&mut self, id: &DeviceId) -> &mut DeviceCounters {
+        self.devices.entry(id.clone()).or_insert_with(|| DeviceCounters::new(id))
     }
 
     /// Counts one EO (and, when degraded, its reasons), produced at host time `now_ns`.
@@ -179,26 +178,27 @@ impl HealthTracker {
     }
 
     /// The `HEALTH` report. `extra_errors` adds per-device error counts kept elsewhere (POS
-    /// CRC failures).
+    /// CRC failures); `path` names each device's `DEVICES` path.
     pub fn report(
         &self,
         engine: &Engine,
         now_ns: i64,
         clients: u64,
         dropped: u64,
-        extra_errors: &BTreeMap<String, u64>,
+        extra_errors: &BTreeMap<DeviceId, u64>,
+        path: impl Fn(&DeviceId) -> Option<String>,
     ) -> Health {
         let devices: Vec<DeviceHealth> = self
             .devices
             .iter()
-            .map(|(name, d)| {
+            .map(|(id, d)| {
                 let (ok, reason) = d.verdict(now_ns);
                 DeviceHealth {
-                    name: name.clone(),
-                    path: None,
+                    name: id.to_string(),
+                    path: path(id),
                     ok,
                     rate_hz: (d.rate_hz * 10.0).round() / 10.0,
-                    errors: d.errors + extra_errors.get(name).copied().unwrap_or(0),
+                    errors: d.errors + extra_errors.get(id).copied().unwrap_or(0),
                     reason,
                     latency: d.latency.last(),
                     sync: d.sync.as_ref().and_then(SyncMonitor::last),
@@ -320,7 +320,7 @@ mod tests {
     fn raw_bytes_without_a_valid_message_are_not_ok() {
         // Random bytes on the POS port: reads arrive, nothing decodes.
         let mut h = HealthTracker::default();
-        let d = h.device("pos");
+        let d = h.device(&DeviceId::Pos);
         d.up = true;
         d.events = 716;
         assert_eq!(d.verdict(5 * S), (false, Some("no valid message yet".into())));
@@ -336,7 +336,7 @@ mod tests {
     fn a_one_hertz_receiver_never_flaps() {
         // A 1 Hz GNSS with 0.3 s of read jitter, reported at any phase: always ok.
         let mut h = HealthTracker::default();
-        let d = h.device("gnss");
+        let d = h.device(&DeviceId::Gnss);
         d.up = true;
         for k in 0..40i64 {
             let sentence_at = k * S + (k % 3) * 300_000_000;
@@ -351,7 +351,7 @@ mod tests {
     #[test]
     fn a_silent_encoder_takes_the_bus_down_by_name() {
         let mut h = HealthTracker::default();
-        let d = h.device("can");
+        let d = h.device(&DeviceId::Can);
         d.up = true;
         for (name, stale) in [("azimuth encoder", S), ("elevation encoder", S)] {
             d.parts.insert(name, Part { last_ns: None, stale_after_ns: stale });
@@ -370,13 +370,39 @@ mod tests {
         assert_eq!(why.as_deref(), Some("azimuth encoder silent for 3.0 s"));
     }
 
+    /// Devices are keyed by their id: a PPS input gets a PPS input's staleness (2.5 s, not the
+    /// POS's 1 s) from its kind, not from its name's spelling, and HEALTH shows its name and
+    /// its `DEVICES` path in id order.
+    #[test]
+    fn devices_are_keyed_by_id_and_reported_by_name_in_id_order() {
+        let mut h = HealthTracker::default();
+        let pps = DeviceId::Pps("/dev/pps1".into());
+        for id in [pps.clone(), DeviceId::Can, DeviceId::Pos] {
+            let d = h.device(&id);
+            d.up = true;
+            d.useful_at(S);
+        }
+        assert_eq!(h.device(&pps).verdict(S + 2 * S), (true, None));
+        assert!(!h.device(&DeviceId::Pos).verdict(S + 2 * S).0);
+        let engine = podd_core::fusion::engine::Engine::new(test_engine_config()).unwrap();
+        let extra = BTreeMap::from([(DeviceId::Pos, 3)]);
+        let r = h.report(&engine, S, 0, 0, &extra, |id| match id {
+            DeviceId::Pps(p) => Some(p.display().to_string()),
+            _ => None,
+        });
+        let names: Vec<_> = r.devices.iter().map(|d| d.name.as_str()).collect();
+        assert_eq!(names, ["pos", "can", "pps:/dev/pps1"]);
+        assert_eq!(r.devices[2].path.as_deref(), Some("/dev/pps1"));
+        assert_eq!(r.devices[0].errors, 3);
+    }
+
     #[test]
     fn eos_that_stop_are_said_in_the_status() {
         let h = HealthTracker { last_eo_ns: Some(S), eos: 10, ..Default::default() };
         let engine = podd_core::fusion::engine::Engine::new(test_engine_config()).unwrap();
-        let r = h.report(&engine, S + EO_STALE_NS / 2, 0, 0, &BTreeMap::new());
+        let r = h.report(&engine, S + EO_STALE_NS / 2, 0, 0, &BTreeMap::new(), |_| None);
         assert!(!r.status.contains("NO EO"), "{}", r.status);
-        let r = h.report(&engine, 5 * S, 0, 0, &BTreeMap::new());
+        let r = h.report(&engine, 5 * S, 0, 0, &BTreeMap::new(), |_| None);
         assert!(r.status.contains("NO EO for 4.0 s"), "{}", r.status);
     }
 

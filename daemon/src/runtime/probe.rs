@@ -23,7 +23,7 @@ use drivers::serial::SerialEvent;
 use podd_core::pipeline::{Event, EventKind, Pipeline};
 use tokio::sync::mpsc;
 
-use super::devices::{DeviceEvent, DeviceSet, configured, device_name};
+use super::devices::{DeviceEvent, DeviceSet, configured};
 use crate::service::config::{Config, DeviceId};
 
 /// What one device delivered during the probe.
@@ -82,12 +82,9 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
     let mut pipeline = Pipeline::new(&pod).map_err(|e| e.to_string())?;
     let config = listening(config);
     let ids = configured(&config);
-    let mut probes: BTreeMap<String, DeviceProbe> = ids
+    let mut probes: BTreeMap<DeviceId, DeviceProbe> = ids
         .iter()
-        .map(|id| {
-            let name = device_name(id);
-            (name.clone(), DeviceProbe { name, ..DeviceProbe::default() })
-        })
+        .map(|id| (id.clone(), DeviceProbe { name: id.to_string(), ..DeviceProbe::default() }))
         .collect();
     let mut nmea = protocols::nmea::framer::Framer::new();
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -107,7 +104,7 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
             tokio::time::timeout(deadline.saturating_duration_since(Instant::now()), rx.recv())
                 .await
         {
-            let Some(p) = probes.get_mut(&device_name(&msg.id)) else { continue };
+            let Some(p) = probes.get_mut(&msg.id) else { continue };
             let ev = match msg.event {
                 DeviceEvent::Serial(
                     SerialEvent::Connected { .. } | SerialEvent::Reconnected { .. },
@@ -200,5 +197,5 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
             }
         }
     }
-    Ok(ids.iter().filter_map(|id| probes.remove(&device_name(id))).collect())
+    Ok(ids.iter().filter_map(|id| probes.remove(id)).collect())
 }

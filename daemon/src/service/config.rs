@@ -1186,8 +1186,11 @@ fn span_of(table: &DeTable<'_>, key: &str) -> Option<Range<usize>> {
     best
 }
 
-/// A device that [`diff`] found changed (or added/removed).
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+/// A device of the configuration: the one identity the device set, HEALTH's counters and
+/// [`diff`] key by. Its [`Display`](std::fmt::Display) is the name logs, `HEALTH` and `--check`
+/// show (`pos`, `gnss`, `can`, `pps:/dev/pps0`, `gpio:/dev/gpiochip0:17`); nothing parses it
+/// back.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DeviceId {
     /// `devices.pos`.
     Pos,
@@ -1199,6 +1202,18 @@ pub enum DeviceId {
     Pps(PathBuf),
     /// `devices.gpio`, by chip and line.
     Gpio(PathBuf, u32),
+}
+
+impl std::fmt::Display for DeviceId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DeviceId::Pos => f.write_str("pos"),
+            DeviceId::Gnss => f.write_str("gnss"),
+            DeviceId::Can => f.write_str("can"),
+            DeviceId::Pps(p) => write!(f, "pps:{}", p.display()),
+            DeviceId::Gpio(c, l) => write!(f, "gpio:{}:{l}", c.display()),
+        }
+    }
 }
 
 /// What changed between two configurations (SIGHUP).

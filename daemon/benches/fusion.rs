@@ -2,6 +2,7 @@
 //! arrives (a POS solution bracketing it) to the EO being ready — interpolation, kinematic chain
 //! and covariance propagation — measured against a baseline of feeding a POS solution that
 //! completes no exposure, in the same run.
+#![allow(clippy::unwrap_used)]
 
 use podd_core::clock::{GpsNs, HostNs};
 use std::hint::black_box;

@@ -6,6 +6,7 @@
 //!
 //! EOs from podd's offline fusion of a podsim emit (tower-crane: nadir over flat ground;
 //! helicopter-orbit: oblique over the sea, where the corners reach far), cycled.
+#![allow(clippy::unwrap_used)]
 
 use std::hint::black_box;
 

@@ -8,6 +8,7 @@
 //! Truth comes from the scenario file (podsim's `[mounting]`/`[camera]`), never from the code
 //! under test. The error-free reference is the same emitted streams (same seed) with the
 //! `[nominal]` table removed, i.e. podd told the true values.
+#![allow(clippy::unwrap_used)]
 
 mod calib_truth;
 

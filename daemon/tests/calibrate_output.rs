@@ -2,6 +2,7 @@
 //! `--json` one `CALIBRATION` object holding report.json's content), progress on stderr; and a
 //! closed stdout ends it quietly (exit 141, no panic). On 20 s of podsim's
 //! `tower-crane-uncalibrated` (the result's quality is calibrate_cli's business).
+#![allow(clippy::unwrap_used)]
 
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -31,6 +31,7 @@
 //! the emitted folder's), and once its trigger-board clock was so wrong that the board's reports
 //! landed on strobes up to 7 frames away — the case `podctl calibrate`'s single-offset check
 //! exists for.
+#![allow(clippy::unwrap_used)]
 
 mod calib_truth;
 mod runtime_common;

@@ -4,6 +4,7 @@
 //! extreme values (0, ±1, the integer limits, 2³²−1, ±1e300, ±inf, NaN, 1e-300) and a few
 //! pseudo-random ones spread over 40 decades; every configuration that passes is built into a
 //! pipeline and fed 3 s of podsim's tower-crane streams (with the test's overflow checks on).
+#![allow(clippy::unwrap_used)]
 
 use std::path::Path;
 

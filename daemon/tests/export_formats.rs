@@ -1,6 +1,7 @@
 //! Exports of hand-built EOs: ω/φ/κ and yaw/pitch/roll equal hand-computed values, every layout
 //! parses back to the exported values, and a recording's `/eo` channel exports the same as the
 //! EOs it was written from.
+#![allow(clippy::unwrap_used)]
 
 use georef::attitude::ecef_from_enu;
 use georef::intersect::{Ellipsoid, geodetic_to_ecef};

@@ -12,6 +12,7 @@
 //!   corners) and located targets with 95 % ellipses consistent with the recorded σ's;
 //! * Parquet: `eos.parquet` / `targets.parquet` read with pyarrow and DuckDB (row counts, column
 //!   types, values, GeoParquet metadata, WKB points).
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -13,6 +13,7 @@
 //! position (it answers every 5 ms SYNC), so a 5 s silence gives ≥ 3 DOWN reports; the test
 //! orders reports (ok before, DOWN during, ok after) instead of timing them, so a loaded machine
 //! that delays podsim or podd shifts them but does not fail it.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

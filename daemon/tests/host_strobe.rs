@@ -7,6 +7,7 @@
 //! interpolating between the PPS edges podsim stamped on that clock (pps.csv
 //! `edge_gps_ns` → `edge_host_ns`) — what a kernel-stamped GPIO interrupt would give, without
 //! its few-µs latency. The POS byte stream, CAN bus and PPS edges are podsim's own.
+#![allow(clippy::unwrap_used)]
 
 use podd_core::clock::HostNs;
 use podd_core::fusion::engine::StrobeSource;

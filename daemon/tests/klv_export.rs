@@ -15,6 +15,7 @@
 //!   wrong checksum reported, jMISB's five ST 0903 packets) and ends quietly on a closed pipe;
 //! * scripts/klv-video.sh muxes a `testsrc` H.264 video with the `ts-sync` export: ffprobe lists
 //!   both streams, each exposure's video frame and KLV packet share a PTS, the KLV is unchanged.
+#![allow(clippy::unwrap_used)]
 
 mod klv_common;
 

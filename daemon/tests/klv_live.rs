@@ -21,6 +21,7 @@
 //! buffer (> 10 000 datagrams of ~250 bytes at 25 fps: minutes of a starved reader), so
 //! exactly one datagram per packet is expected even under `stress-ng --cpu 2`. Which EOs are
 //! degraded on a loaded machine varies; the test compares with the run's own recording.
+#![allow(clippy::unwrap_used)]
 
 mod klv_common;
 mod runtime_common;

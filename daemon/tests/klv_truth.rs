@@ -17,6 +17,7 @@
 //! * tags 40–42 (target location) are the frame centre, and its CE90 (tag 45) holds 90 % of the
 //!   true frame centres: pooled over 50 seeds of each rig, within the binomial bound taken with
 //!   the POS errors' correlation (`frame_centre_is_inside_ce90_ninety_percent_of_the_time`).
+#![allow(clippy::unwrap_used)]
 
 mod klv_common;
 use klv_common::python_with_decoders;

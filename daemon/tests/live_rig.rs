@@ -7,6 +7,7 @@
 //! The scenario is tower-crane with the gimbal scanning in azimuth (±3° at 6°/s about nadir)
 //! instead of fixed, so that a wrongly timed encoder sample shows as gimbal angle error
 //! (6°/s ≈ 0.1 rad/s: 100 µs of timing error ≈ 10 µrad; one 20-bit count is 6 µrad).
+#![allow(clippy::unwrap_used)]
 
 use podd_rig::evaluate::{EvaluationCounts, evaluate};
 use podd_rig::{live, replay};

@@ -1,6 +1,7 @@
 //! `podd --offline` draws its simulate and fuse progress bars (issue 13) on a terminal only:
 //! with stderr a pipe, as here, stderr holds podd's plain lines and no terminal control
 //! (no escape sequence, no carriage return), exactly as before the bars.
+#![allow(clippy::unwrap_used)]
 
 use std::process::Command;
 

@@ -9,6 +9,7 @@
 //! Needs cargo-deb (`.ci/run` installs it; skipped with a message without it), dpkg-deb,
 //! systemd and man-db. The packaged binaries are the test build's (dev profile, default
 //! features); `.ci/run` packages the production daemon (`--no-default-features`).
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

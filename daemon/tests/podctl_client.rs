@@ -3,6 +3,7 @@
 //! output shows the published values, `--json` output parses back to the published objects,
 //! Ctrl-C ends `watch` cleanly, and an unreachable daemon is a non-zero exit naming the address.
 //! Also: `podctl completions bash` names every subcommand.
+#![allow(clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;

@@ -3,6 +3,7 @@
 //! hook that rejects duplicates), and ends with a summary whose counts agree with the lines
 //! printed; exits 0 when it found messages, and otherwise warns naming the formats tried and
 //! exits non-zero. A missing file is a clear error with a non-zero exit.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

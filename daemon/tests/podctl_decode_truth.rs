@@ -12,6 +12,7 @@
 //!   quality) must be bit-identical to Python's `float()`/`int()` of the field; latitude and
 //!   longitude (converted from ddmm.mmmm) and speed (knots → m/s) within 2 ulp of Python's
 //!   `deg + min / 60` and `knots * 1852 / 3600`, which round differently.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::HashMap;
 use std::path::Path;

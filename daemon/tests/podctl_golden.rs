@@ -12,6 +12,7 @@
 //! - A capture podctl reads without a golden digest fails saying how to create it.
 //! - `UPDATE_GOLDEN=1 cargo test -p podd --test podctl_golden` (re)writes the digests of every
 //!   capture podctl reads; review the diff before committing it.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;

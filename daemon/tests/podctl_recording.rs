@@ -7,6 +7,7 @@
 //! * without configuration metadata replay asks for one, and `--scenario FILE` supplies it;
 //! * every export format has its documented header and one line per non-degraded exposure,
 //!   whose name, time and position agree with the recorded EO.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

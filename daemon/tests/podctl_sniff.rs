@@ -6,6 +6,7 @@
 //!   printed one line per message and rates lines in between;
 //! * a datagram CAN bus folder: the frames of a real candump log are sent on the bus; the
 //!   summary's frame, type and unknown counts equal `podctl decode`'s for the log.
+#![allow(clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::fd::AsFd;

@@ -8,6 +8,7 @@
 //! requests, types every zoom/focus answer by the inquiry before it with the value the host
 //! decoded, reports the camera's error reply to a damaged packet, and its summary counts the
 //! packets per type, the skipped junk and the decode error.
+#![allow(clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::fs::OpenOptionsExt;

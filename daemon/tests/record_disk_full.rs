@@ -6,6 +6,7 @@
 //! up to the gap and says so.
 //!
 //! Waits on real time are hang guards; their bounds are stated where they are.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

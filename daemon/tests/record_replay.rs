@@ -8,6 +8,7 @@
 //! * a child process recording at real-time pace is `SIGKILL`ed after about 3 s: the file is
 //!   read back (no summary, no footer) and its last message is less than 1 s older than the
 //!   kill.
+#![allow(clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

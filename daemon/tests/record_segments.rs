@@ -2,6 +2,7 @@
 //! replays each recording whole, and a chain whose first files are gone is an error that names
 //! them (never a MISMATCH). Recorded through the live path ([`RecordingPipeline`]) from a short
 //! `podsim emit` run of the tower-crane scenario, rotated every 2 s of host time.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -2,6 +2,7 @@
 //! what comes back is a prefix of what was written made of whole flushed chunks (a cut chunk
 //! cannot pass its CRC and yields nothing), recovery grows with the cut, and a cut file is
 //! reported as truncated.
+#![allow(clippy::unwrap_used)]
 
 use podd::record::channels::PPS;
 use podd::record::reader::read_bytes;

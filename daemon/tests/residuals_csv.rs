@@ -3,6 +3,7 @@
 //! against the survey without podd's own evaluation. This test does exactly that: it reads the
 //! CSV and podsim's surveyed points (the truth folder kept with `--keep`) and computes the
 //! normalised errors itself.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::HashMap;
 use std::process::Command;

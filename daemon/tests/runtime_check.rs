@@ -3,6 +3,7 @@
 //! interface do not exist, so each is named MISSING and the exit is 3; the same file pointed
 //! at devices that exist (ptys, a bus folder) exits 0. Bad files exit 2 with a message naming
 //! the key and its line.
+#![allow(clippy::unwrap_used)]
 
 use std::process::Command;
 

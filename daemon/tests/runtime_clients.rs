@@ -4,6 +4,7 @@
 //! connection is refused politely, and with a 1024-descriptor limit idle clients do not stop
 //! podd reopening the POS; a `?LOCATE` flood is rate limited per client and answered to the
 //! requester only.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

@@ -10,6 +10,7 @@
 //! * `stuck_client_and_kill_9`: a client that never reads does not delay EO delivery to another
 //!   client (inter-arrival gaps compared before/after it connects) and loses messages (its
 //!   dropped count > 0); then `kill -9` loses ≤ 1 s of recording.
+#![allow(clippy::unwrap_used)]
 
 mod chronyd_common;
 mod runtime_common;

@@ -5,6 +5,7 @@
 //!
 //! The probe listens 3 s; podsim's POS logs at 100 Hz, its GNSS at 1–10 Hz and its encoders at
 //! 200 Hz, so every count is tens at least even on a loaded machine; the asserts ask for ≥ 1.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

@@ -10,6 +10,7 @@
 //! * the watcher stays connected throughout.
 //!
 //! Waits on real time are hang guards with their bounds stated where they are.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

@@ -2,6 +2,7 @@
 //! pushed into the pipeline (and recorded on `/can/raw`) at its send instant, so encoder TPDOs
 //! answering it get that sample time. Checked on a datagram bus with a listener of our own (no
 //! POS: the daemon runs without one, its serial port retrying).
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

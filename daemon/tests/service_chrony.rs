@@ -1,6 +1,7 @@
 //! chrony SOCK refclock: the datagram layout against chrony's C struct (compiled with the
 //! system C compiler), and a real `chronyd -x` (never touches the clock) that lists podd's
 //! source as reachable in `chronyc sources`. Needs `chrony` and `cc`; fails without them.
+#![allow(clippy::unwrap_used)]
 
 use std::process::Command;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};

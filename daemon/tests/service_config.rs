@@ -1,4 +1,5 @@
 //! The config file: the annotated example parses, bad files name the key and line, SIGHUP diff.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 

@@ -1,6 +1,7 @@
 //! The config file's `calibration` key: a calibration file (calib's format, relative to the
 //! config file) replaces `[geometry]`, `[camera]` and the boresight σ; a missing or malformed
 //! file is an error that names the key and its line.
+#![allow(clippy::unwrap_used)]
 
 use std::path::Path;
 

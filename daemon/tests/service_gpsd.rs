@@ -1,6 +1,7 @@
 //! The client socket with real gpsd clients: `gpspipe -w` (gpsd-clients) and the Python `gps`
 //! module (python3-gps, run with /usr/bin/python3), a stuck client that must not slow the
 //! producer, and the Unix socket's requests. Needs those packages; fails without them.
+#![allow(clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader, Write};
 use std::net::{SocketAddr, TcpStream};

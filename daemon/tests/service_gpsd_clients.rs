@@ -13,6 +13,7 @@
 //!   TPV altMSL/geoidSep/altHAE from GGA, the POS TPV with the GNSS receiver's geoid separation.
 //!
 //! Needs gpsd-clients, gpsd-tools and pyte (`.ci/run`); fails without them.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

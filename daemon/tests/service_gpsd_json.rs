@@ -1,4 +1,5 @@
 //! gpsd JSON protocol, sans IO: request parsing and the objects' wire form.
+#![allow(clippy::unwrap_used)]
 
 use podd::service::gpsd_json::*;
 use podd_core::fusion::engine::{ExposureEo, PosSample, PosSigma, SampleQuality};

@@ -1,6 +1,7 @@
 //! sd_notify against a fake `NOTIFY_SOCKET`: a datagram socket bound in a temp dir, with the
 //! notifying side in a child process (the environment is per process; the test binary re-runs
 //! itself with only the child test selected).
+#![allow(clippy::unwrap_used)]
 
 use std::os::unix::net::UnixDatagram;
 use std::process::Command;

@@ -1,5 +1,6 @@
 //! SIGHUP → reload, SIGTERM → terminate, delivered to this test process by `kill(1)`; and a
 //! SIGHUP reload that re-reads the config file and reports the changed device.
+#![allow(clippy::unwrap_used)]
 
 use std::process::Command;
 use std::time::Duration;

@@ -1,6 +1,7 @@
 //! The systemd unit `daemon/podd.service`: `systemd-analyze verify` is clean and
 //! `systemd-analyze security --offline=yes` scores an overall exposure ≤ 2.0 (chrony's unit
 //! scores 3.7, gpsd's 9.6). Needs `systemd-analyze` (Debian package `systemd`); fails without.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

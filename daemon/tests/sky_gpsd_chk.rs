@@ -16,6 +16,7 @@
 //! the partial used sets of a cycle; podd reports once per cycle. So: every used set podd
 //! reports must be one that gpsd reports, and over the whole log both must use the same
 //! satellites.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::BTreeSet;
 

@@ -10,6 +10,7 @@
 //!
 //! Needs python3 with pyproj (requirements-test.txt). Without the grid the test prints why and
 //! passes, except under CI (`CI` set), where `.ci/run` installs `proj-data`.
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

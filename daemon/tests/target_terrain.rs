@@ -8,6 +8,7 @@
 //! slope is checked against the analytic one in georef's `terrain_numpy`). The recording replays TARGETs and KLV bit for bit; the exported GeoJSON footprint
 //! corners and KLV frame centres lie on the DEM too. (georef's `terrain_numpy` checks the ray
 //! march itself against an independent one.)
+#![allow(clippy::unwrap_used)]
 
 mod runtime_common;
 

@@ -7,7 +7,7 @@
 use podsim::scenario::Scenario;
 
 /// The injected truth in calib's parameter names and report units, from the scenario file.
-pub fn truth(scenario: &Scenario) -> [(&'static str, f64); 14] {
+pub(crate) fn truth(scenario: &Scenario) -> [(&'static str, f64); 14] {
     // Encoder zero offsets: podsim reads `dir·angle + zero`,
     // podd subtracts `dir·zero_nominal`, so the reported angle is off by
     // `dir·(zero_true − zero_nominal)` — the chain zero offset calib estimates. The elevation

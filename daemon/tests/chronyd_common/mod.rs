@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The running chronyd; killed on drop.
-pub struct Chronyd(Child);
+pub(crate) struct Chronyd(Child);
 
 impl Drop for Chronyd {
     fn drop(&mut self) {
@@ -18,7 +18,7 @@ impl Drop for Chronyd {
 
 /// Starts chronyd in `d` with `refclock SOCK <d>/chrony.sock refid PODD`; waits until it has
 /// created that socket. Returns it, the refclock socket and the command socket.
-pub fn start_chronyd(d: &Path) -> (Chronyd, PathBuf, PathBuf) {
+pub(crate) fn start_chronyd(d: &Path) -> (Chronyd, PathBuf, PathBuf) {
     // chronyd insists the command socket's directory is not accessible to others.
     let cmd_dir = d.join("chronycmd");
     std::fs::create_dir(&cmd_dir).unwrap();
@@ -58,12 +58,12 @@ pub fn start_chronyd(d: &Path) -> (Chronyd, PathBuf, PathBuf) {
 }
 
 /// What chronyd logged so far (for failure messages).
-pub fn chronyd_log(d: &Path) -> String {
+pub(crate) fn chronyd_log(d: &Path) -> String {
     std::fs::read_to_string(d.join("chronyd.log")).unwrap_or_default()
 }
 
 /// `chronyc -h <cmd_sock> args…`, stdout then stderr.
-pub fn chronyc(cmd_sock: &Path, args: &[&str]) -> String {
+pub(crate) fn chronyc(cmd_sock: &Path, args: &[&str]) -> String {
     let out = Command::new("chronyc")
         .arg("-h")
         .arg(cmd_sock)

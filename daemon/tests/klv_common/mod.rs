@@ -7,7 +7,7 @@ use std::process::Command;
 /// A Python interpreter that has klvdata and pymisb (pymisb needs Python ≥ 3.12, the default
 /// `python3` may be older): `$PODD_KLV_PYTHON`, `python3`, `python3.13`, `python3.12`, then
 /// pyenv's interpreters, newest first.
-pub fn python_with_decoders() -> PathBuf {
+pub(crate) fn python_with_decoders() -> PathBuf {
     let mut cands: Vec<PathBuf> = Vec::new();
     if let Some(p) = std::env::var_os("PODD_KLV_PYTHON") {
         cands.push(p.into());
@@ -39,7 +39,7 @@ pub fn python_with_decoders() -> PathBuf {
 /// (`packets.bin`), with `expected` (one object of tag values per packet) written beside them
 /// as `expected.json`; asserts the script agreed and returns its JSON verdict.
 #[allow(dead_code)] // each test crate compiles this module; klv_truth runs its own comparison
-pub fn run_decoders(dir: &Path, expected: &[serde_json::Value]) -> serde_json::Value {
+pub(crate) fn run_decoders(dir: &Path, expected: &[serde_json::Value]) -> serde_json::Value {
     std::fs::write(dir.join("expected.json"), serde_json::to_vec(expected).unwrap()).unwrap();
     let script =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../protocols/tests/klv_decoders.py");

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 /// `target_keys` (which come first in the table): at least 40 EOs watched, then `?LOCATE` on
 /// every 4th frame at four spots over the 1920×1080 image (rays above the horizon are refused:
 /// those ERRORs are printed, not returned). Returns podd, still running, and the TARGETs.
-pub fn locate_on_rig(d: &Path, target_keys: &str) -> (Podd, Vec<serde_json::Value>) {
+pub(crate) fn locate_on_rig(d: &Path, target_keys: &str) -> (Podd, Vec<serde_json::Value>) {
     let port = free_port();
     let cfg = write_config(d, port, |t| {
         assert!(t.contains("[target]\n"));
@@ -62,14 +62,14 @@ pub fn locate_on_rig(d: &Path, target_keys: &str) -> (Podd, Vec<serde_json::Valu
 }
 
 /// podsim running in a thread.
-pub struct Sim {
+pub(crate) struct Sim {
     pub thread: Option<std::thread::JoinHandle<Result<(), String>>>,
     pub truth: PathBuf,
 }
 
 impl Sim {
     /// Waits for the run to end (its truth files are complete then).
-    pub fn join(&mut self) {
+    pub(crate) fn join(&mut self) {
         if let Some(t) = self.thread.take() {
             t.join().expect("podsim thread").expect("podsim run");
         }
@@ -77,13 +77,13 @@ impl Sim {
 }
 
 /// Starts podsim's tower-crane for `duration_s` with its links in `dir`.
-pub fn start_podsim(dir: &Path, duration_s: f64) -> Sim {
+pub(crate) fn start_podsim(dir: &Path, duration_s: f64) -> Sim {
     start_podsim_scenario(dir, podsim::scenario::Scenario::load("tower-crane").unwrap(), duration_s)
 }
 
 /// Starts podsim on scenario `s` (the tower-crane rig's devices) for `duration_s` with its
 /// links in `dir`.
-pub fn start_podsim_scenario(
+pub(crate) fn start_podsim_scenario(
     dir: &Path,
     mut s: podsim::scenario::Scenario,
     duration_s: f64,
@@ -108,11 +108,11 @@ pub fn start_podsim_scenario(
     Sim { thread: Some(thread), truth }
 }
 
-pub use podd_testkit::free_tcp_port as free_port;
+pub(crate) use podd_testkit::free_tcp_port as free_port;
 
 /// The sim example config with every path in `dir` and the TCP port `port`; `edit` may change
 /// the text further.
-pub fn write_config(dir: &Path, port: u16, edit: impl Fn(String) -> String) -> PathBuf {
+pub(crate) fn write_config(dir: &Path, port: u16, edit: impl Fn(String) -> String) -> PathBuf {
     let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("podsim-rig.example.toml");
     let d = dir.display().to_string();
     let text = std::fs::read_to_string(example)
@@ -126,7 +126,7 @@ pub fn write_config(dir: &Path, port: u16, edit: impl Fn(String) -> String) -> P
 }
 
 /// The podd child process, killed on drop.
-pub struct Podd {
+pub(crate) struct Podd {
     pub child: Child,
     pub log: PathBuf,
 }
@@ -139,14 +139,14 @@ impl Drop for Podd {
 }
 
 impl Podd {
-    pub fn log_text(&self) -> String {
+    pub(crate) fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
     /// SIGTERM, then wait for the process to exit; its exit status. The bound: a stop closes
     /// the recording (one MCAP summary of a few MB, written in well under a second) and the
     /// sockets; 10 s is 10× that on a machine whose cores a CPU hog keeps busy, and a daemon
     /// that hangs in shutdown fails here rather than hanging the suite.
-    pub fn terminate(&mut self) -> std::process::ExitStatus {
+    pub(crate) fn terminate(&mut self) -> std::process::ExitStatus {
         self.signal("-TERM");
         let t0 = Instant::now();
         loop {
@@ -158,14 +158,14 @@ impl Podd {
         }
     }
 
-    pub fn signal(&self, sig: &str) {
+    pub(crate) fn signal(&self, sig: &str) {
         let pid = self.child.id().to_string();
         assert!(Command::new("kill").args([sig, &pid]).status().unwrap().success());
     }
 }
 
 /// Starts `podd --config cfg` with extra environment.
-pub fn start_podd(dir: &Path, cfg: &Path, env: &[(&str, String)]) -> Podd {
+pub(crate) fn start_podd(dir: &Path, cfg: &Path, env: &[(&str, String)]) -> Podd {
     let log = dir.join("podd.log");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_podd"));
     cmd.arg("--config")
@@ -183,14 +183,14 @@ pub fn start_podd(dir: &Path, cfg: &Path, env: &[(&str, String)]) -> Podd {
 }
 
 /// Messages a fake NOTIFY_SOCKET received, with their arrival times.
-pub struct NotifyLog {
+pub(crate) struct NotifyLog {
     pub path: PathBuf,
     pub messages: Arc<Mutex<Vec<(Instant, String)>>>,
     stop: Arc<AtomicBool>,
 }
 
 impl NotifyLog {
-    pub fn bind(path: PathBuf) -> Self {
+    pub(crate) fn bind(path: PathBuf) -> Self {
         let sock = UnixDatagram::bind(&path).unwrap();
         sock.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
         let messages = Arc::new(Mutex::new(Vec::new()));
@@ -210,7 +210,7 @@ impl NotifyLog {
 
     /// Waits until a message containing `what` arrived (after `from` messages), returns its
     /// index.
-    pub fn wait_for(&self, what: &str, from: usize, timeout: Duration) -> Option<usize> {
+    pub(crate) fn wait_for(&self, what: &str, from: usize, timeout: Duration) -> Option<usize> {
         let t0 = Instant::now();
         while t0.elapsed() < timeout {
             if let Some(i) = self
@@ -228,7 +228,7 @@ impl NotifyLog {
         None
     }
 
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.messages.lock().unwrap().len()
     }
 }
@@ -240,13 +240,13 @@ impl Drop for NotifyLog {
 }
 
 /// A gpsd-protocol client on TCP.
-pub struct Client {
+pub(crate) struct Client {
     pub reader: BufReader<TcpStream>,
     pub writer: TcpStream,
 }
 
 impl Client {
-    pub fn connect(port: u16) -> Client {
+    pub(crate) fn connect(port: u16) -> Client {
         let t0 = Instant::now();
         loop {
             match TcpStream::connect(("127.0.0.1", port)) {
@@ -262,19 +262,19 @@ impl Client {
             }
         }
     }
-    pub fn send(&mut self, line: &str) {
+    pub(crate) fn send(&mut self, line: &str) {
         self.writer.write_all(line.as_bytes()).unwrap();
         self.writer.write_all(b"\n").unwrap();
     }
     /// The next JSON line.
-    pub fn next(&mut self) -> serde_json::Value {
+    pub(crate) fn next(&mut self) -> serde_json::Value {
         let mut line = String::new();
         let n = self.reader.read_line(&mut line).expect("read from podd");
         assert!(n > 0, "podd closed the connection");
         serde_json::from_str(line.trim_end()).unwrap_or_else(|e| panic!("{e}: {line:?}"))
     }
     /// Reads until a message of `class` comes (at most `limit` messages).
-    pub fn until(&mut self, class: &str, limit: usize) -> serde_json::Value {
+    pub(crate) fn until(&mut self, class: &str, limit: usize) -> serde_json::Value {
         for _ in 0..limit {
             let v = self.next();
             if v["class"] == class {
@@ -286,13 +286,13 @@ impl Client {
 }
 
 /// A CSV file with a header row.
-pub struct Csv {
+pub(crate) struct Csv {
     pub header: Vec<String>,
     pub rows: Vec<Vec<String>>,
 }
 
 impl Csv {
-    pub fn load(path: &Path) -> Csv {
+    pub(crate) fn load(path: &Path) -> Csv {
         let text =
             std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let mut lines = text.lines();
@@ -300,7 +300,7 @@ impl Csv {
         let rows = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();
         Csv { header, rows }
     }
-    pub fn col(&self, name: &str) -> usize {
+    pub(crate) fn col(&self, name: &str) -> usize {
         self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"))
     }
 }

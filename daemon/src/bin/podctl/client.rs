@@ -16,7 +16,7 @@ use tokio::net::{TcpStream, UnixStream};
 
 /// Where the daemon listens.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Address {
+pub(crate) enum Address {
     /// TCP host and port.
     Tcp(String, u16),
     /// Unix socket path.
@@ -35,7 +35,7 @@ impl fmt::Display for Address {
 
 /// One line from the daemon.
 #[derive(Debug, Clone)]
-pub struct Incoming {
+pub(crate) struct Incoming {
     /// The line without its CR LF.
     pub raw: String,
     /// Its `class` attribute, if it has one.
@@ -57,18 +57,18 @@ impl Incoming {
 type Reader = Lines<BufReader<Box<dyn tokio::io::AsyncRead + Unpin + Send>>>;
 
 /// A connection to podd.
-pub struct Client {
+pub(crate) struct Client {
     addr: Address,
     lines: Reader,
     writer: Box<dyn tokio::io::AsyncWrite + Unpin + Send>,
 }
 
 /// How long connecting may take.
-pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(3);
+pub(crate) const CONNECT_TIMEOUT: Duration = Duration::from_secs(3);
 
 impl Client {
     /// Connects (failing with a message that names the address).
-    pub async fn connect(addr: &Address) -> anyhow::Result<Client> {
+    pub(crate) async fn connect(addr: &Address) -> anyhow::Result<Client> {
         let unreachable = |e: &dyn fmt::Display| {
             anyhow::anyhow!("cannot reach podd at {addr}: {e} (is the daemon running?)")
         };
@@ -101,7 +101,7 @@ impl Client {
     }
 
     /// Sends one request line (e.g. `?POLL;`).
-    pub async fn send(&mut self, request: &str) -> anyhow::Result<()> {
+    pub(crate) async fn send(&mut self, request: &str) -> anyhow::Result<()> {
         let mut line = request.to_string();
         if !line.ends_with('\n') {
             line.push('\n');
@@ -114,7 +114,7 @@ impl Client {
     }
 
     /// The next line; `None` when the daemon closed the connection.
-    pub async fn next(&mut self) -> anyhow::Result<Option<Incoming>> {
+    pub(crate) async fn next(&mut self) -> anyhow::Result<Option<Incoming>> {
         loop {
             let line = self
                 .lines
@@ -135,7 +135,10 @@ impl Client {
     }
 
     /// The next line within `timeout`; `Ok(None)` on timeout or end of stream.
-    pub async fn next_within(&mut self, timeout: Duration) -> anyhow::Result<Option<Incoming>> {
+    pub(crate) async fn next_within(
+        &mut self,
+        timeout: Duration,
+    ) -> anyhow::Result<Option<Incoming>> {
         match tokio::time::timeout(timeout, self.next()).await {
             Ok(r) => r,
             Err(_) => Ok(None),
@@ -144,7 +147,7 @@ impl Client {
 }
 
 /// A single-threaded tokio runtime for one command.
-pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

@@ -4,7 +4,7 @@
 use clap_complete::Shell;
 
 /// Writes the completion script of `cmd` for `shell` to standard output.
-pub fn run(shell: Shell, cmd: &mut clap::Command) -> anyhow::Result<()> {
+pub(crate) fn run(shell: Shell, cmd: &mut clap::Command) -> anyhow::Result<()> {
     // clap_complete panics on a write error: generate into memory, then write.
     let mut script = Vec::new();
     clap_complete::generate(shell, cmd, "podctl", &mut script);

@@ -34,7 +34,7 @@ fn tried(asked: Format, used: &str) -> String {
 }
 
 /// Decode `file` (`-` = stdin) in `format` to stdout.
-pub fn run(format: Format, file: &Path) -> anyhow::Result<()> {
+pub(crate) fn run(format: Format, file: &Path) -> anyhow::Result<()> {
     let input: Box<dyn Read> = if file.as_os_str() == "-" {
         Box::new(io::stdin().lock())
     } else {

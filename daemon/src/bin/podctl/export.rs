@@ -58,7 +58,7 @@ impl From<ExportFormat> for Format {
 }
 
 /// What to export.
-pub struct ExportArgs {
+pub(crate) struct ExportArgs {
     /// Layout.
     pub format: ExportFormat,
     /// Recording file or folder.
@@ -74,7 +74,7 @@ pub struct ExportArgs {
 }
 
 /// Runs `export`.
-pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &ExportArgs) -> anyhow::Result<()> {
     let files = recording_files(&a.recording)
         .with_context(|| format!("reading {}", a.recording.display()))?;
     anyhow::ensure!(!files.is_empty(), "{}: no .mcap files", a.recording.display());

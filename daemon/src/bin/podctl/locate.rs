@@ -10,10 +10,10 @@ use crate::client::{Address, Client, runtime};
 use crate::show;
 
 /// How long to wait for the answer.
-pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
+pub(crate) const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Parses `U,V` (pixels, decimals allowed).
-pub fn parse_pixel(s: &str) -> Result<(f64, f64), String> {
+pub(crate) fn parse_pixel(s: &str) -> Result<(f64, f64), String> {
     let (u, v) = s.split_once(',').ok_or_else(|| format!("expected U,V, got '{s}'"))?;
     let num = |x: &str| -> Result<f64, String> {
         let x = x.trim();
@@ -26,7 +26,7 @@ pub fn parse_pixel(s: &str) -> Result<(f64, f64), String> {
 }
 
 /// Runs `locate`.
-pub fn run(addr: &Address, frame: u64, pixel: (f64, f64), json: bool) -> anyhow::Result<()> {
+pub(crate) fn run(addr: &Address, frame: u64, pixel: (f64, f64), json: bool) -> anyhow::Result<()> {
     runtime()?.block_on(locate(addr, frame, pixel, json))
 }
 

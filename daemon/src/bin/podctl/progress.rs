@@ -15,7 +15,7 @@ fn target() -> ProgressDrawTarget {
 }
 
 /// A byte-count bar of `total` bytes.
-pub fn bytes(total: u64, what: &str) -> ProgressBar {
+pub(crate) fn bytes(total: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(total), target());
     bar.set_style(
         ProgressStyle::with_template(
@@ -29,7 +29,7 @@ pub fn bytes(total: u64, what: &str) -> ProgressBar {
 
 /// A bar of `total` items (events, exposures).
 #[cfg(feature = "sim-rig")]
-pub fn items(total: u64, what: &str) -> ProgressBar {
+pub(crate) fn items(total: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(total), target());
     bar.set_style(
         ProgressStyle::with_template("{spinner} {msg:<28} {bar:40} {percent:>3}% {elapsed}")
@@ -40,7 +40,7 @@ pub fn items(total: u64, what: &str) -> ProgressBar {
 }
 
 /// A spinner with elapsed time, for work whose size is not known as it goes.
-pub fn spinner(what: &str) -> ProgressBar {
+pub(crate) fn spinner(what: &str) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(None, target());
     bar.set_style(
         ProgressStyle::with_template("{spinner} {msg} {elapsed}")

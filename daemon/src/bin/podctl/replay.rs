@@ -36,10 +36,10 @@ use crate::progress;
 // Metadata key of the daemon's (effective) configuration.
 use podd::record::replay::CONFIG_TOML_KEY as CONFIG_KEY;
 /// Metadata key of a podsim scenario (rig recordings).
-pub const SCENARIO_KEY: &str = "scenario.toml";
+pub(crate) const SCENARIO_KEY: &str = "scenario.toml";
 
 /// What to replay.
-pub struct ReplayArgs {
+pub(crate) struct ReplayArgs {
     /// Recording file or folder.
     pub recording: PathBuf,
     /// podd configuration file override.
@@ -187,7 +187,7 @@ fn frames_at(files: &[PathBuf], replayed: &[Vec<u8>], index: usize) -> (Option<u
 
 /// Runs `replay`: every recording at the path (a folder may hold several daemon runs, each
 /// replayed on its own with its own configuration); fails if any of them differs.
-pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     let groups =
         recordings(&a.recording).with_context(|| format!("reading {}", a.recording.display()))?;
     anyhow::ensure!(!groups.is_empty(), "{}: no .mcap files", a.recording.display());

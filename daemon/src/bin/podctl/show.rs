@@ -7,12 +7,12 @@ use podd_core::clock::SyncState;
 use crate::client::Incoming;
 
 /// `x` with `prec` decimals, or `-` when absent.
-pub fn opt(x: Option<f64>, prec: usize) -> String {
+pub(crate) fn opt(x: Option<f64>, prec: usize) -> String {
     x.map_or_else(|| "-".to_string(), |v| format!("{v:.prec$}"))
 }
 
 /// The state's name as on the wire (`locked`, `holdover`…).
-pub fn state(s: SyncState) -> &'static str {
+pub(crate) fn state(s: SyncState) -> &'static str {
     match s {
         SyncState::Unsynced => "unsynced",
         SyncState::Coarse => "coarse",
@@ -24,7 +24,7 @@ pub fn state(s: SyncState) -> &'static str {
 /// A clock source's offset for people, ns: `-` when unknown — none sent, the source
 /// unsynced, or the `host` source, whose offset is CLOCK_MONOTONIC − GPS time (the boot
 /// instant on the GPS scale, a conversion constant rather than a sync error).
-pub fn offset(s: &ClockSource) -> String {
+pub(crate) fn offset(s: &ClockSource) -> String {
     match s.offset_ns {
         Some(o) if s.state != SyncState::Unsynced && s.name != "host" => format!("{o:+}"),
         _ => "-".into(),
@@ -52,7 +52,7 @@ fn eo(e: &Eo) -> String {
 }
 
 /// TARGET as one line.
-pub fn target(t: &Target) -> String {
+pub(crate) fn target(t: &Target) -> String {
     let [n, e, u] = t.sigma_neu_m;
     format!(
         "TARGET frame {} px {:.1},{:.1} lat {:.7} lon {:.7} h {:.2} m  σ N {n:.3} E {e:.3} U {u:.3} m  \
@@ -138,7 +138,7 @@ fn health(h: &Health) -> String {
 }
 
 /// One readable line for a message (the raw JSON for classes without a layout).
-pub fn line(m: &Incoming) -> String {
+pub(crate) fn line(m: &Incoming) -> String {
     match &m.msg {
         Some(Message::Eo(e)) => eo(e),
         Some(Message::Target(t)) => target(t),

@@ -41,7 +41,7 @@ use crate::client::runtime;
 
 /// How the serial stream is decoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum SerialFormat {
+pub(crate) enum SerialFormat {
     /// NovAtel or NMEA, detected from the first bytes.
     Auto,
     /// NovAtel OEM binary/ASCII (NMEA between frames decoded too).
@@ -53,7 +53,7 @@ pub enum SerialFormat {
 }
 
 /// What to sniff.
-pub struct SniffArgs {
+pub(crate) struct SniffArgs {
     /// Serial device, datagram bus folder, or CAN interface.
     pub target: String,
     /// Serial baud rate.
@@ -70,7 +70,7 @@ pub struct SniffArgs {
 
 /// What the target is.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Target {
+pub(crate) enum Target {
     /// Serial port or pty.
     Serial(PathBuf),
     /// Datagram CAN bus folder.
@@ -80,7 +80,7 @@ pub enum Target {
 }
 
 /// Decides what `target` is (see the module doc).
-pub fn classify(target: &str) -> anyhow::Result<Target> {
+pub(crate) fn classify(target: &str) -> anyhow::Result<Target> {
     let p = Path::new(target);
     match std::fs::metadata(p) {
         Ok(m) if m.file_type().is_char_device() => Ok(Target::Serial(p.to_path_buf())),
@@ -462,7 +462,7 @@ fn short_float(x: f64) -> String {
 }
 
 /// Runs `sniff`.
-pub fn run(a: &SniffArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &SniffArgs) -> anyhow::Result<()> {
     let target = classify(&a.target)?;
     runtime()?.block_on(sniff(a, target))
 }

@@ -26,13 +26,13 @@ use crate::client::{Address, Client, runtime};
 use crate::show::{offset, opt, state};
 
 /// Exit status: the daemon runs degraded (a device DOWN, or the host clock unsynced).
-pub const EXIT_DEGRADED: u8 = 3;
+pub(crate) const EXIT_DEGRADED: u8 = 3;
 /// Exit status: no device is up.
-pub const EXIT_NO_DEVICE: u8 = 4;
+pub(crate) const EXIT_NO_DEVICE: u8 = 4;
 
 /// The daemon answered but is not healthy; `main` exits with `code`.
 #[derive(Debug)]
-pub struct Unhealthy {
+pub(crate) struct Unhealthy {
     /// [`EXIT_DEGRADED`] or [`EXIT_NO_DEVICE`].
     pub code: u8,
     /// What is wrong.
@@ -90,7 +90,7 @@ struct Gathered {
 }
 
 /// Runs `status`, waiting at most `timeout` for HEALTH and CLOCK.
-pub fn run(addr: &Address, timeout: Duration, json: bool) -> anyhow::Result<()> {
+pub(crate) fn run(addr: &Address, timeout: Duration, json: bool) -> anyhow::Result<()> {
     let g = runtime()?.block_on(gather(addr, timeout))?;
     if json {
         let obj = serde_json::json!({

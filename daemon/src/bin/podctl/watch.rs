@@ -6,7 +6,7 @@ use crate::client::{Address, Client, runtime};
 use crate::show;
 
 /// What to watch.
-pub struct WatchArgs {
+pub(crate) struct WatchArgs {
     /// Classes shown (upper case), e.g. `EO`, `TARGET`, `TPV`; `ALL` shows everything.
     pub classes: Vec<String>,
     /// Stop after this many messages shown.
@@ -16,7 +16,7 @@ pub struct WatchArgs {
 }
 
 /// Runs `watch`.
-pub fn run(addr: &Address, args: &WatchArgs) -> anyhow::Result<()> {
+pub(crate) fn run(addr: &Address, args: &WatchArgs) -> anyhow::Result<()> {
     runtime()?.block_on(watch(addr, args))
 }
 

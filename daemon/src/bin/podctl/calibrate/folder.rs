@@ -42,7 +42,7 @@ fn fuse(
 /// A podsim folder's nominal system (its scenario) and podd's EOs, id = podd's frame number.
 /// `pos_correlation_time`: the `--pos-correlation-time` values, if given (else the scenario's
 /// `[pos.errors]` τ).
-pub fn load(
+pub(super) fn load(
     dir: &Path,
     frame_offset: Option<i64>,
     pos_correlation_time: Option<&[f64]>,

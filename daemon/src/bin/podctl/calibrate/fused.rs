@@ -11,7 +11,7 @@ use podd_core::fusion::engine::ExposureEo;
 /// What `podctl calibrate` takes from its `--data`: the nominal system the adjustment starts
 /// from, podd's EOs with the exposure id each has in the observation files, the POS error
 /// model and what `--pixel-origin auto` means for this input.
-pub struct FusedData {
+pub(super) struct FusedData {
     /// Nominal chain.
     pub chain: ChainConfig,
     /// Nominal camera.
@@ -27,7 +27,7 @@ pub struct FusedData {
 /// The POS correlation times per component (N, E, D, roll, pitch, heading): the flag's one or
 /// six values, else `default_s` (a podsim scenario's `[pos.errors]` τ; none: white). `None` when
 /// all are 0 (white).
-pub fn pos_correlation_times(
+pub(super) fn pos_correlation_times(
     flag: Option<&[f64]>,
     default_s: Option<[f64; 6]>,
 ) -> anyhow::Result<Option<[f64; 6]>> {

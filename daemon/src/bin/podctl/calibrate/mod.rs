@@ -40,7 +40,7 @@ use fused::FusedData;
 
 /// Pixel origin of the observation file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Origin {
+pub(crate) enum Origin {
     /// podsim's convention for a podsim folder (outer corner), else `centre`.
     Auto,
     /// The outer top-left corner is (0, 0) (podsim).
@@ -51,7 +51,7 @@ pub enum Origin {
 
 /// Drift model terms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Drift {
+pub(crate) enum Drift {
     /// `none` when the exposures span less time than the shortest POS correlation time,
     /// `constant-and-linear` otherwise (or with white POS errors).
     Auto,
@@ -67,7 +67,7 @@ pub enum Drift {
 
 /// Command-line arguments of `podctl calibrate`.
 #[derive(Debug, Args)]
-pub struct CalibrateArgs {
+pub(crate) struct CalibrateArgs {
     /// A `podsim emit` folder (POS, GNSS, CAN, PPS streams + scenario.toml), or a podd daemon
     /// recording: an `.mcap` file or a folder of them (configuration from its metadata).
     #[arg(long)]
@@ -307,7 +307,7 @@ fn spread_check_points(points: &[GroundPoint], n_check: usize) -> HashSet<String
 }
 
 /// Runs `podctl calibrate`.
-pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     ensure!(a.every >= 1, "--every must be ≥ 1");
     let free = free_params(&a.free, &a.fix)?;
     let cp_system =

@@ -57,7 +57,7 @@ use crate::progress;
 
 /// Whether `--data` names a recording: anything but a folder with a `scenario.toml` (a podsim
 /// emit folder) — an `.mcap` file, a folder of them, or a file to be reported as not one.
-pub fn is_recording(path: &Path) -> bool {
+pub(super) fn is_recording(path: &Path) -> bool {
     !(path.is_dir() && path.join("scenario.toml").is_file())
 }
 
@@ -77,7 +77,7 @@ fn eos_of(out: Vec<Output>) -> Vec<ExposureEo> {
 
 /// Reads and fuses every recording at `path`; see the module doc. `pos_correlation_time`: the
 /// command line's values (1 or 6), if given.
-pub fn load(
+pub(super) fn load(
     path: &Path,
     frame_offset: Option<i64>,
     pos_correlation_time: Option<&[f64]>,
@@ -359,7 +359,7 @@ const MIN_AGREEING: usize = 10;
 /// Writes `exposures.csv` into the report folder: every EO's exposure id, podd frame number,
 /// mid-exposure GPS time, whether podd flagged it degraded and whether the adjustment got it
 /// (`used`: in `ids`).
-pub fn write_exposure_ids(
+pub(super) fn write_exposure_ids(
     dir: &Path,
     eos: &[(u64, ExposureEo)],
     used: &HashSet<u64>,

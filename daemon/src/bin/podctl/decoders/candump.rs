@@ -14,7 +14,7 @@ use super::summary::Summary;
 const MAX_LINE: usize = 4096;
 
 /// Whether the first lines of `head` are candump frames.
-pub fn looks_like_candump(head: &[u8]) -> bool {
+pub(crate) fn looks_like_candump(head: &[u8]) -> bool {
     let text = String::from_utf8_lossy(head);
     let mut seen = 0;
     for l in text.lines().take(20) {
@@ -32,7 +32,7 @@ pub fn looks_like_candump(head: &[u8]) -> bool {
 
 /// Decodes a candump log into JSON lines.
 #[derive(Debug, Default)]
-pub struct CandumpDecoder {
+pub(crate) struct CandumpDecoder {
     partial: Vec<u8>,
     profile: GimbalCanProfile,
     line: Line,
@@ -40,7 +40,7 @@ pub struct CandumpDecoder {
 
 impl CandumpDecoder {
     /// Feed a chunk.
-    pub fn feed(
+    pub(crate) fn feed(
         &mut self,
         chunk: &[u8],
         out: &mut impl Write,
@@ -68,7 +68,7 @@ impl CandumpDecoder {
     }
 
     /// End of input: decode a last line without newline.
-    pub fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
+    pub(crate) fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         if !self.partial.is_empty() {
             let p = std::mem::take(&mut self.partial);
             self.line_bytes(&p, out, sum)?;
@@ -96,7 +96,7 @@ impl CandumpDecoder {
 
     /// Decode one frame received on `iface` (at `time_ns`, if known), as a candump line of it
     /// would be: the same JSON line and the same counts (`podctl sniff` on a live bus).
-    pub fn frame(
+    pub(crate) fn frame(
         &mut self,
         f: &CanFrame,
         iface: &str,

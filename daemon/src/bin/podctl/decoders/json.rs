@@ -14,7 +14,7 @@ use serde_json::ser::{CompactFormatter, Formatter};
 /// by [`Line::flatten`] whose name the line already has is renamed (see there), so a parser
 /// that rejects or drops duplicate keys reads every value.
 #[derive(Debug, Default)]
-pub struct Line {
+pub(crate) struct Line {
     buf: Vec<u8>,
     scratch: Vec<u8>,
     /// Byte ranges in `buf` of the keys written so far (without their quotes).
@@ -24,7 +24,7 @@ pub struct Line {
 
 impl Line {
     /// Start a new object.
-    pub fn begin(&mut self) -> &mut Self {
+    pub(crate) fn begin(&mut self) -> &mut Self {
         self.buf.clear();
         self.buf.push(b'{');
         self.keys.clear();
@@ -63,14 +63,14 @@ impl Line {
     }
 
     /// A string field (escaped).
-    pub fn str(&mut self, k: &str, v: &str) -> &mut Self {
+    pub(crate) fn str(&mut self, k: &str, v: &str) -> &mut Self {
         self.key(k);
         write_str(&mut self.buf, v);
         self
     }
 
     /// An integer field.
-    pub fn int(&mut self, k: &str, v: i64) -> &mut Self {
+    pub(crate) fn int(&mut self, k: &str, v: i64) -> &mut Self {
         self.key(k);
         // serde_json's formatter (itoa); writing into a Vec never fails.
         write_i64(&mut self.buf, v);
@@ -78,14 +78,14 @@ impl Line {
     }
 
     /// A bool field.
-    pub fn bool(&mut self, k: &str, v: bool) -> &mut Self {
+    pub(crate) fn bool(&mut self, k: &str, v: bool) -> &mut Self {
         self.key(k);
         self.buf.extend_from_slice(if v { b"true" } else { b"false" });
         self
     }
 
     /// Any serializable value under a key.
-    pub fn value<T: Serialize + ?Sized>(&mut self, k: &str, v: &T) -> &mut Self {
+    pub(crate) fn value<T: Serialize + ?Sized>(&mut self, k: &str, v: &T) -> &mut Self {
         self.key(k);
         if serde_json::to_writer(&mut self.buf, v).is_err() {
             self.buf.extend_from_slice(b"null");
@@ -103,7 +103,7 @@ impl Line {
     /// A struct (the codecs' message bodies) is written field by field straight into the line;
     /// anything else is serialized whole first and then copied member by member, with the same
     /// result.
-    pub fn flatten<T: Serialize + ?Sized>(&mut self, v: &T, prefix: &str) -> &mut Self {
+    pub(crate) fn flatten<T: Serialize + ?Sized>(&mut self, v: &T, prefix: &str) -> &mut Self {
         let mark = (self.buf.len(), self.keys.len());
         match v.serialize(Flat { line: self, prefix: prefix.as_bytes(), taken: mark.1 }) {
             Ok(()) => return self,
@@ -183,7 +183,7 @@ impl Line {
     }
 
     /// Close the object and the line; the bytes to write.
-    pub fn end(&mut self) -> &[u8] {
+    pub(crate) fn end(&mut self) -> &[u8] {
         self.buf.extend_from_slice(b"}\n");
         &self.buf
     }

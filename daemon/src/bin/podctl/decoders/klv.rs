@@ -156,13 +156,13 @@ fn uas_fields(p: &st0601::UasDatalink, m: &mut Map<String, Value>) {
 
 /// Decodes bare KLV into JSON lines.
 #[derive(Debug, Default)]
-pub struct KlvDecoder {
+pub(crate) struct KlvDecoder {
     framer: Framer,
 }
 
 impl KlvDecoder {
     /// Feed a chunk; writes the packets it completes.
-    pub fn feed(
+    pub(crate) fn feed(
         &mut self,
         chunk: &[u8],
         out: &mut impl Write,
@@ -198,7 +198,7 @@ impl KlvDecoder {
     }
 
     /// End of input: gives up on an incomplete packet and scans the rest.
-    pub fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
+    pub(crate) fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         self.framer.finish();
         self.drain(&[], out, sum)
     }
@@ -274,7 +274,7 @@ struct Pes {
 
 /// Decodes an MPEG-TS's KLV streams into JSON lines.
 #[derive(Debug, Default)]
-pub struct TsDecoder {
+pub(crate) struct TsDecoder {
     buf: Vec<u8>,
     /// The last packet ended where the buffer now starts.
     locked: bool,
@@ -285,14 +285,14 @@ pub struct TsDecoder {
 }
 
 /// TS packet size, bytes.
-pub const TS_PACKET: usize = PACKET;
+pub(crate) const TS_PACKET: usize = PACKET;
 
 /// Longest PES kept while waiting for its end (a KLV packet is at most 64 KiB).
 const MAX_PES: usize = 1 << 17;
 
 impl TsDecoder {
     /// Feed a chunk.
-    pub fn feed(
+    pub(crate) fn feed(
         &mut self,
         chunk: &[u8],
         out: &mut impl Write,
@@ -303,7 +303,7 @@ impl TsDecoder {
     }
 
     /// End of input.
-    pub fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
+    pub(crate) fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         self.scan(true, out, sum)?;
         // PES still open: complete ones were handed out when their length was reached; an
         // unbounded one (length 0) ends here.

@@ -13,13 +13,13 @@
 //! `klv`, `visca`, `text`, `summary`); the protocol-specific keys come from the codecs'
 //! serialized types.
 
-pub mod candump;
-pub mod json;
-pub mod klv;
-pub mod nmea;
-pub mod novatel;
-pub mod summary;
-pub mod visca;
+pub(crate) mod candump;
+pub(crate) mod json;
+pub(crate) mod klv;
+pub(crate) mod nmea;
+pub(crate) mod novatel;
+pub(crate) mod summary;
+pub(crate) mod visca;
 
 use std::io::{self, Read, Write};
 
@@ -27,7 +27,7 @@ use summary::Summary;
 
 /// Input format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Format {
+pub(crate) enum Format {
     /// Detect from the first bytes.
     Auto,
     /// NovAtel OEM binary/ASCII port stream.
@@ -45,10 +45,10 @@ pub enum Format {
 }
 
 /// How many leading bytes auto-detection looks at.
-pub const SNIFF_LEN: usize = 64 * 1024;
+pub(crate) const SNIFF_LEN: usize = 64 * 1024;
 
 /// Pick a format from the first bytes of the input.
-pub fn detect(head: &[u8]) -> Format {
+pub(crate) fn detect(head: &[u8]) -> Format {
     if head.starts_with(&[0x06, 0x0E, 0x2B, 0x34]) {
         return Format::Klv;
     }
@@ -77,7 +77,7 @@ pub fn detect(head: &[u8]) -> Format {
 }
 
 /// The format's name as the summary reports it.
-pub fn format_name(f: Format) -> &'static str {
+pub(crate) fn format_name(f: Format) -> &'static str {
     match f {
         Format::Auto => "auto",
         Format::Novatel => "novatel",
@@ -92,7 +92,7 @@ pub fn format_name(f: Format) -> &'static str {
 /// Decode all of `input` in `format`, writing JSON lines to `out`; returns the summary (also
 /// written as the last line). Two-digit NMEA years go to the century nearest `reference_year`
 /// (0 leaves them as sent).
-pub fn decode_stream(
+pub(crate) fn decode_stream(
     format: Format,
     reference_year: u16,
     mut input: impl Read,

@@ -9,7 +9,7 @@ use super::summary::Summary;
 
 /// Decodes NMEA sentences into JSON lines.
 #[derive(Debug, Default)]
-pub struct NmeaDecoder {
+pub(crate) struct NmeaDecoder {
     framer: Framer,
     line: Line,
     counted_skips: u64,
@@ -20,12 +20,12 @@ pub struct NmeaDecoder {
 impl NmeaDecoder {
     /// A decoder with an empty framer. Two-digit RMC years are placed in the century nearest
     /// `reference_year` (0: left as sent).
-    pub fn new(reference_year: u16) -> Self {
+    pub(crate) fn new(reference_year: u16) -> Self {
         Self { reference_year, ..Self::default() }
     }
 
     /// Feed a chunk of raw bytes.
-    pub fn feed(
+    pub(crate) fn feed(
         &mut self,
         chunk: &[u8],
         out: &mut impl Write,
@@ -36,7 +36,7 @@ impl NmeaDecoder {
     }
 
     /// Feed one line that another framer already separated (no terminator).
-    pub fn feed_line(
+    pub(crate) fn feed_line(
         &mut self,
         line: &[u8],
         out: &mut impl Write,
@@ -48,7 +48,7 @@ impl NmeaDecoder {
     }
 
     /// End of input: fold the framer's counters into the summary.
-    pub fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
+    pub(crate) fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         // A final sentence without terminator is incomplete by definition; terminate it so the
         // framer judges it (checksum) rather than silently dropping it.
         if self.framer.buffered_len() > 0 {
@@ -63,7 +63,7 @@ impl NmeaDecoder {
 
     /// The counters so far while the stream goes on: `sum` plus the skipped bytes not yet folded
     /// in by [`Self::finish`].
-    pub fn live_summary(&self, sum: &Summary) -> Summary {
+    pub(crate) fn live_summary(&self, sum: &Summary) -> Summary {
         let mut s = sum.clone();
         s.bytes_skipped += self.framer.stats().bytes_skipped - self.counted_skips;
         s

@@ -13,7 +13,7 @@ use super::summary::Summary;
 
 /// Decodes a NovAtel port stream into JSON lines.
 #[derive(Debug, Default)]
-pub struct NovatelDecoder {
+pub(crate) struct NovatelDecoder {
     framer: Framer,
     nmea: NmeaDecoder,
     line: Line,
@@ -21,12 +21,12 @@ pub struct NovatelDecoder {
 
 impl NovatelDecoder {
     /// A decoder with an empty framer; `reference_year` as for [`NmeaDecoder::new`].
-    pub fn new(reference_year: u16) -> Self {
+    pub(crate) fn new(reference_year: u16) -> Self {
         Self { nmea: NmeaDecoder::new(reference_year), ..Self::default() }
     }
 
     /// Feed a chunk; write one JSON line per message found.
-    pub fn feed(
+    pub(crate) fn feed(
         &mut self,
         chunk: &[u8],
         out: &mut impl Write,
@@ -37,7 +37,7 @@ impl NovatelDecoder {
     }
 
     /// End of input: flush what is left and fill the summary's counters.
-    pub fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
+    pub(crate) fn finish(&mut self, out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         self.framer.finish();
         self.drain(out, sum)?;
         self.nmea.finish(out, sum)?;
@@ -50,7 +50,7 @@ impl NovatelDecoder {
 
     /// The counters so far while the stream goes on: `sum` plus the framers' CRC failures and
     /// skipped bytes, which [`Self::finish`] folds in only at the end (`podctl sniff`'s rates).
-    pub fn live_summary(&self, sum: &Summary) -> Summary {
+    pub(crate) fn live_summary(&self, sum: &Summary) -> Summary {
         let mut s = self.nmea.live_summary(sum);
         let st = self.framer.stats();
         s.crc_errors += st.crc_failures + st.ascii_logs_bad_crc;

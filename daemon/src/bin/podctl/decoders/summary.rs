@@ -6,7 +6,7 @@ use serde::Serialize;
 
 /// Counts over one decoded input. Serialized as the last JSON line, `"proto": "summary"`.
 #[derive(Debug, Clone, Default, Serialize)]
-pub struct Summary {
+pub(crate) struct Summary {
     /// Always `"summary"`.
     pub proto: &'static str,
     /// Input format used (after auto-detection).
@@ -39,12 +39,12 @@ pub struct Summary {
 
 impl Summary {
     /// An empty summary for `format`.
-    pub fn new(format: &'static str) -> Self {
+    pub(crate) fn new(format: &'static str) -> Self {
         Summary { proto: "summary", format, ..Default::default() }
     }
 
     /// Count one message of a type.
-    pub fn count(&mut self, proto: &'static str, kind: &str) {
+    pub(crate) fn count(&mut self, proto: &'static str, kind: &str) {
         let per = self.types.entry(proto).or_default();
         match per.get_mut(kind) {
             Some(n) => *n += 1,

@@ -21,7 +21,7 @@ use super::summary::Summary;
 
 /// Decodes VISCA packets into JSON lines.
 #[derive(Debug, Default)]
-pub struct ViscaDecoder {
+pub(crate) struct ViscaDecoder {
     framer: Framer,
     line: Line,
     counted_skips: u64,
@@ -79,12 +79,12 @@ fn error_name(k: protocols::visca::ErrorKind) -> &'static str {
 
 impl ViscaDecoder {
     /// A decoder with an empty framer.
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self::default()
     }
 
     /// Feed a chunk of raw bytes.
-    pub fn feed(
+    pub(crate) fn feed(
         &mut self,
         chunk: &[u8],
         out: &mut impl Write,
@@ -263,7 +263,7 @@ impl ViscaDecoder {
 
     /// The counters so far while the stream goes on: `sum` plus the bytes skipped outside
     /// packets not yet folded in by [`Self::finish`].
-    pub fn live_summary(&self, sum: &Summary) -> Summary {
+    pub(crate) fn live_summary(&self, sum: &Summary) -> Summary {
         let mut s = sum.clone();
         s.bytes_skipped += self.skipped() - self.counted_skips;
         s
@@ -277,7 +277,7 @@ impl ViscaDecoder {
 
     /// End of input: fold the framer's counters into the summary (a packet still open at the
     /// end counts as skipped).
-    pub fn finish(&mut self, _out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
+    pub(crate) fn finish(&mut self, _out: &mut impl Write, sum: &mut Summary) -> io::Result<()> {
         let s = self.skipped() + self.framer.pending() as u64;
         sum.bytes_skipped += s - self.counted_skips;
         self.counted_skips = s;

@@ -150,15 +150,16 @@ struct ZoomState {
     waiting: VecDeque<(HostNs, ExposureEo)>,
 }
 
-/// Why a pipeline could not be built.
+/// Why a pipeline could not be built: the fusion engine refused its configuration (the
+/// kinematic chain's error, kept as the source).
 #[derive(Debug, thiserror::Error)]
 #[error("engine configuration: {0}")]
-pub struct PipelineError(String);
+pub struct PipelineError(#[from] pub georef::chain::ChainError);
 
 impl Pipeline {
     /// A pipeline for the pod described by `cfg`.
     pub fn new(cfg: &PipelineConfig) -> Result<Self, PipelineError> {
-        let engine = Engine::new(cfg.engine.clone()).map_err(|e| PipelineError(e.to_string()))?;
+        let engine = Engine::new(cfg.engine.clone())?;
         Ok(Self {
             engine,
             pos: PosStream::new(cfg.pos_dialect, cfg.pos_line),

@@ -414,8 +414,7 @@ fn check(path: &Path, probe_s: Option<f64>) -> anyhow::Result<()> {
     if let Some(s) = probe_s {
         anyhow::ensure!(s.is_finite() && s > 0.0 && s <= 3600.0, "--probe-s {s}: give 0 … 3600 s");
         podd::outln!("probing every device for {s} s (listening only) …")?;
-        let probes = podd::runtime::probe::probe(&c, std::time::Duration::from_secs_f64(s))
-            .map_err(anyhow::Error::msg)?;
+        let probes = podd::runtime::probe::probe(&c, std::time::Duration::from_secs_f64(s))?;
         let mut unusable = 0;
         for p in &probes {
             podd::outln!("{}", p.line())?;

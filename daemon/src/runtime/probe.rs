@@ -65,6 +65,21 @@ impl DeviceProbe {
     }
 }
 
+/// Why [`probe`] could not listen at all (a device that does not deliver is a result, not
+/// an error).
+#[derive(Debug, thiserror::Error)]
+pub enum ProbeError {
+    /// The configuration's camera section does not make a camera model.
+    #[error(transparent)]
+    Camera(#[from] georef::camera::CameraError),
+    /// The pipeline refused the configuration.
+    #[error(transparent)]
+    Pipeline(#[from] podd_core::pipeline::PipelineError),
+    /// The runtime the drivers run on could not start.
+    #[error("tokio runtime: {0}")]
+    Runtime(#[source] std::io::Error),
+}
+
 /// A config that listens only: no POS start-up commands, no SYNC production.
 fn listening(config: &Config) -> Config {
     let mut c = config.clone();
@@ -77,9 +92,9 @@ fn listening(config: &Config) -> Config {
 
 /// Opens every device `config` names, listens for `listen`, and reports per device (in the
 /// configuration's order).
-pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, String> {
-    let pod = crate::service::pipeline_config::from_config(config).map_err(|e| e.to_string())?;
-    let mut pipeline = Pipeline::new(&pod).map_err(|e| e.to_string())?;
+pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, ProbeError> {
+    let pod = crate::service::pipeline_config::from_config(config)?;
+    let mut pipeline = Pipeline::new(&pod)?;
     let config = listening(config);
     let ids = configured(&config);
     let mut probes: BTreeMap<DeviceId, DeviceProbe> = ids
@@ -91,7 +106,7 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Stri
         .worker_threads(2)
         .enable_all()
         .build()
-        .map_err(|e| format!("tokio runtime: {e}"))?;
+        .map_err(ProbeError::Runtime)?;
     rt.block_on(async {
         let (tx, mut rx) = mpsc::channel(4096);
         let mut devices = DeviceSet::new(tx, SharedOffset::default());

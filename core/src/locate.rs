@@ -407,7 +407,7 @@ mod tests {
             ecef_from_cam_wxyz: [q.w, q.i, q.j, q.k],
             covariance,
             pos: PosSample {
-                gps_ns: 0,
+                gps_ns: crate::clock::GpsNs(0),
                 lat_rad: 0.0,
                 lon_rad: 0.0,
                 height_m: 100.0,

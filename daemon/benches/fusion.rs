@@ -15,7 +15,7 @@ const OFF: i64 = G0 - 10_000_000_000;
 
 fn sample(t: i64) -> PosSample {
     PosSample {
-        gps_ns: t,
+        gps_ns: GpsNs(t),
         lat_rad: 30.5f64.to_radians(),
         lon_rad: 114.35f64.to_radians(),
         height_m: 90.0 + (t - G0) as f64 * 1e-12,

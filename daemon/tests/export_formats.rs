@@ -37,7 +37,7 @@ fn eo(frame: u64, x: [f64; 3], y: [f64; 3], z: [f64; 3], degraded: bool) -> Expo
     e.ecef_from_cam_wxyz = [q.w, q.i, q.j, q.k];
     e.covariance = cov;
     e.pos = PosSample {
-        gps_ns: GPS_NS,
+        gps_ns: podd_core::clock::GpsNs(GPS_NS),
         lat_rad: lat,
         lon_rad: lon,
         height_m: H_M,

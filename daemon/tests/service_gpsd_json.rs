@@ -84,7 +84,11 @@ fn iso8601_times() {
 
 #[test]
 fn tpv_from_pos_sample() {
-    let sigma = PosSigma { gps_ns: 0, position_ned_m: [0.03, 0.04, 0.05], attitude_rad: [0.0; 3] };
+    let sigma = PosSigma {
+        gps_ns: podd_core::clock::GpsNs(0),
+        position_ned_m: [0.03, 0.04, 0.05],
+        attitude_rad: [0.0; 3],
+    };
     let t =
         Tpv::from_pos("/dev/ttyUSB0", &pos(), Some(18), Some(&sigma), Some(1000.0), Some(47.25));
     let v = json(&Message::Tpv(t));

@@ -18,7 +18,7 @@ pub const GPS_2017_NS: i64 = 1_167_264_018 * 1_000_000_000;
 /// (3, 4, −1) m/s, roll 1.5°, pitch −2.25°, azimuth 123.5°.
 pub fn pos_fixture(gps_ns: i64) -> PosSample {
     PosSample {
-        gps_ns,
+        gps_ns: podd_core::clock::GpsNs(gps_ns),
         lat_rad: 47.397_741_9_f64.to_radians(),
         lon_rad: 8.545_593_8_f64.to_radians(),
         height_m: 488.25,

@@ -242,10 +242,10 @@ impl Engine {
                 if let Some(h) = host_rx_ns {
                     // Checked against the clock as it was before this solution.
                     let est = self.host.to_gps(h).map(|e| (e.gps_ns.ns(), e.sigma_ns));
-                    self.pos_time.on_solution(h.ns(), sample.gps_ns, est);
-                    self.host.on_message(h, GpsNs(sample.gps_ns));
+                    self.pos_time.on_solution(h.ns(), sample.gps_ns.ns(), est);
+                    self.host.on_message(h, sample.gps_ns);
                 }
-                self.samples.push(Stream::PosEpoch, sample.gps_ns, sample.gps_ns, 0.0);
+                self.samples.push(Stream::PosEpoch, sample.gps_ns.ns(), sample.gps_ns.ns(), 0.0);
                 self.pos.push(sample);
             }
             Input::PosSigma(s) => self.sigma = Some(s),
@@ -489,7 +489,7 @@ impl Engine {
     /// Best current GPS time: the host clock at `now`, else the newest POS sample.
     fn now_gps(&self, now_ns: HostNs) -> Option<i64> {
         let h = self.host.to_gps(now_ns).map(|t| t.gps_ns.ns());
-        let p = self.pos.newest().map(|s| s.gps_ns);
+        let p = self.pos.newest().map(|s| s.gps_ns.ns());
         match (h, p) {
             (Some(h), Some(p)) => Some(h.max(p)),
             (h, p) => h.or(p),
@@ -553,8 +553,9 @@ impl Engine {
         let (az, az_rate, az_q) = (azs.angle, azs.rate, azs.quality);
         let (el, el_rate, el_q) = (els.angle, els.rate, els.quality);
         let gimbal = GimbalAngles { azimuth_rad: az, elevation_rad: el };
-        let fresh =
-            self.sigma.filter(|s| (t - s.gps_ns).abs() <= self.cfg.options.pos_sigma_max_age_ns);
+        let fresh = self
+            .sigma
+            .filter(|s| (t - s.gps_ns.ns()).abs() <= self.cfg.options.pos_sigma_max_age_ns);
         let sig_pos = fresh.map_or(self.cfg.options.default_position_sigma_m, |s| s.position_ned_m);
         let sig_att = fresh
             .map_or(self.cfg.options.default_attitude_sigma_deg.map(f64::to_radians), |s| {
@@ -622,7 +623,7 @@ impl Engine {
                 // With the strobe at mid-exposure, MARKxPVA *is* the POS solution at that instant.
                 if self.cfg.options.exposure.strobe_edge == StrobeEdge::Middle
                     && let Some(m) =
-                        self.mark_pva.iter().find(|m| (m.gps_ns - edge_gps_ns).abs() < 1_000)
+                        self.mark_pva.iter().find(|m| (m.gps_ns.ns() - edge_gps_ns).abs() < 1_000)
                 {
                     pose = PosPose::from_geodetic(
                         &self.ell,
@@ -658,7 +659,7 @@ impl Engine {
                 ecef_from_cam_wxyz: [f64::NAN; 4],
                 covariance: [[f64::NAN; 6]; 6],
                 pos: PosSample {
-                    gps_ns: t,
+                    gps_ns: GpsNs(t),
                     lat_rad: f64::NAN,
                     lon_rad: f64::NAN,
                     height_m: f64::NAN,
@@ -677,8 +678,8 @@ impl Engine {
     }
 
     fn mark_check(&self, edge_gps_ns: i64) -> Option<MarkCheck> {
-        let m = self.mark_pva.iter().find(|m| (m.gps_ns - edge_gps_ns).abs() < 1_000)?;
-        let (own, q, _) = self.interpolator().pos_at(&self.pos, m.gps_ns);
+        let m = self.mark_pva.iter().find(|m| (m.gps_ns.ns() - edge_gps_ns).abs() < 1_000)?;
+        let (own, q, _) = self.interpolator().pos_at(&self.pos, m.gps_ns.ns());
         if q != SampleQuality::Interpolated {
             return None;
         }
@@ -777,7 +778,7 @@ mod tests {
         let (lat, lon, h) = ecef_to_geodetic(&ell, &p);
         let v_ned = georef::attitude::ecef_from_ned(lat, lon).inverse() * v;
         PosSample {
-            gps_ns: t_ns,
+            gps_ns: GpsNs(t_ns),
             lat_rad: lat,
             lon_rad: lon,
             height_m: h,

@@ -8,8 +8,8 @@ use crate::clock::{BoardNs, GpsNs, HostNs};
 /// One POS navigation solution (INSPVA/INSPVAS/INSPVAX/MARKxPVA), on GPS time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PosSample {
-    /// GPS time of the solution, ns.
-    pub gps_ns: i64,
+    /// GPS time of the solution.
+    pub gps_ns: GpsNs,
     /// Geodetic latitude, rad.
     pub lat_rad: f64,
     /// Longitude, rad.
@@ -30,7 +30,7 @@ pub struct PosSample {
 
 impl Timed for PosSample {
     fn gps_ns(&self) -> i64 {
-        self.gps_ns
+        self.gps_ns.ns()
     }
 }
 
@@ -38,7 +38,7 @@ impl Timed for PosSample {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PosSigma {
     /// GPS time, ns.
-    pub gps_ns: i64,
+    pub gps_ns: GpsNs,
     /// Position σ north, east, down, m.
     pub position_ned_m: [f64; 3],
     /// Roll, pitch, azimuth σ, rad.

@@ -15,6 +15,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::eo::SampleQuality;
 use super::input::{AngleSample, PosSample};
 use super::series::{Bracket, TimeSeries};
+use crate::clock::GpsNs;
 
 /// An encoder angle at an instant, as [`Interpolator::angle_at`] found it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,17 +86,18 @@ impl Interpolator<'_> {
                     );
                 }
                 let a = PositionSample {
-                    t_ns: before.gps_ns,
+                    t_ns: before.gps_ns.ns(),
                     position_m: p0.position_ecef_m,
                     velocity_mps: v0,
                 };
                 let b = PositionSample {
-                    t_ns: after.gps_ns,
+                    t_ns: after.gps_ns.ns(),
                     position_m: p1.position_ecef_m,
                     velocity_mps: v1,
                 };
                 let (pos, _vel) = hermite_position(&a, &b, t).unwrap_or((p0.position_ecef_m, v0));
-                let s = (t - before.gps_ns) as f64 / (after.gps_ns - before.gps_ns) as f64;
+                let s = (t - before.gps_ns.ns()) as f64
+                    / (after.gps_ns.ns() - before.gps_ns.ns()) as f64;
                 let q = slerp_attitude(&q0, &q1, s);
                 let dt_s = (after.gps_ns - before.gps_ns) as f64 * 1e-9;
                 // Body rate (FRD axes): log(q0⁻¹ q1) / dt.
@@ -109,7 +111,7 @@ impl Interpolator<'_> {
                 let ang = georef::attitude::body_to_novatel_angles(&pose.ned_from_body);
                 let v = [0, 1, 2].map(|i| lerp(before.vel_ned_mps[i], after.vel_ned_mps[i]));
                 let sample = PosSample {
-                    gps_ns: t,
+                    gps_ns: GpsNs(t),
                     lat_rad: lat,
                     lon_rad: lon,
                     height_m: h,
@@ -121,7 +123,7 @@ impl Interpolator<'_> {
                 };
                 (
                     Some(InterpPose { pose, sample, vel_ned: Vector3::from(v), body_rate: rate }),
-                    self.across_gap(before.gps_ns, after.gps_ns, t),
+                    self.across_gap(before.gps_ns.ns(), after.gps_ns.ns(), t),
                     sample.status_ok,
                 )
             }
@@ -135,8 +137,13 @@ impl Interpolator<'_> {
                     UnitQuaternion::from_rotation_matrix(&pose.ecef_from_ned()).inverse();
                 pose.ned_from_body = ned_from_ecef * q0;
                 let (lat, lon, h) = georef::intersect::ecef_to_geodetic(ell, &pos);
-                let sample =
-                    PosSample { gps_ns: t, lat_rad: lat, lon_rad: lon, height_m: h, ..*nearest };
+                let sample = PosSample {
+                    gps_ns: GpsNs(t),
+                    lat_rad: lat,
+                    lon_rad: lon,
+                    height_m: h,
+                    ..*nearest
+                };
                 let q = if gap_ns <= self.max_extrapolation_ns {
                     SampleQuality::Extrapolated(gap_ns)
                 } else {

@@ -135,7 +135,7 @@ pub fn ins_status_ok(s: InsStatus) -> bool {
 
 fn pva_sample(p: &InsPva) -> Option<PosSample> {
     Some(PosSample {
-        gps_ns: p.gps_time_ns()?,
+        gps_ns: GpsNs(p.gps_time_ns()?),
         lat_rad: p.lat_deg.to_radians(),
         lon_rad: p.lon_deg.to_radians(),
         height_m: p.height_m,
@@ -170,7 +170,7 @@ pub fn inputs(host_rx_ns: Option<HostNs>, header: &Header, msg: &Message, out: &
             out.push(Input::Pos {
                 host_rx_ns,
                 sample: PosSample {
-                    gps_ns: t,
+                    gps_ns: GpsNs(t),
                     lat_rad: x.lat_deg.to_radians(),
                     lon_rad: x.lon_deg.to_radians(),
                     height_m: x.height_m + f64::from(x.undulation_m),
@@ -182,14 +182,14 @@ pub fn inputs(host_rx_ns: Option<HostNs>, header: &Header, msg: &Message, out: &
                 },
             });
             out.push(Input::PosSigma(PosSigma {
-                gps_ns: t,
+                gps_ns: GpsNs(t),
                 position_ned_m: [x.lat_sigma_m, x.lon_sigma_m, x.height_sigma_m].map(f64::from),
                 attitude_rad: [x.roll_sigma_deg, x.pitch_sigma_deg, x.azimuth_sigma_deg]
                     .map(|d| f64::from(d).to_radians()),
             }));
         }
         Message::InsStdDev(s) | Message::InsStdDevS(s) => out.push(Input::PosSigma(PosSigma {
-            gps_ns: header.gps_time_ns(),
+            gps_ns: GpsNs(header.gps_time_ns()),
             position_ned_m: [s.lat_sigma_m, s.lon_sigma_m, s.height_sigma_m].map(f64::from),
             attitude_rad: [s.roll_sigma_deg, s.pitch_sigma_deg, s.azimuth_sigma_deg]
                 .map(|d| f64::from(d).to_radians()),

@@ -331,7 +331,7 @@ pub fn pseudo_nmea(
     leap_s: Option<i32>,
     geoid_sep_m: Option<f64>,
 ) -> Vec<String> {
-    let utc = leap_s.map(|l| gps_to_utc(s.gps_ns, l));
+    let utc = leap_s.map(|l| gps_to_utc(s.gps_ns.ns(), l));
     let utc_time = utc.and_then(|(_, tod)| UtcTime::from_tod_ns(tod));
     let date = utc.and_then(|(days, _)| {
         let (y, m, d) = civil_from_days(days);
@@ -510,7 +510,7 @@ mod tests {
     #[test]
     fn pseudo_nmea_sentences_decode_back_with_valid_checksums() {
         let s = PosSample {
-            gps_ns: 1_450_000_000 * 1_000_000_000,
+            gps_ns: podd_core::clock::GpsNs(1_450_000_000 * 1_000_000_000),
             lat_rad: (-33.5f64).to_radians(),
             lon_rad: 151.25f64.to_radians(),
             height_m: 100.0,

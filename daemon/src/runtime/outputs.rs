@@ -77,10 +77,13 @@ impl PosPublisher {
         nmea: bool,
         out: &mut PosOut,
     ) {
-        if self.last_gps_ns.is_some_and(|t| s.gps_ns - t < self.min_interval_ns && s.gps_ns >= t) {
+        if self
+            .last_gps_ns
+            .is_some_and(|t| s.gps_ns.ns() - t < self.min_interval_ns && s.gps_ns.ns() >= t)
+        {
             return;
         }
-        self.last_gps_ns = Some(s.gps_ns);
+        self.last_gps_ns = Some(s.gps_ns.ns());
         let sigma =
             self.sigma.as_ref().filter(|x| (s.gps_ns - x.gps_ns).abs() <= self.sigma_max_age_ns);
         out.messages.push(Message::Tpv(Tpv::from_pos(&self.device, s, leap_s, sigma, None, geoid)));

@@ -481,7 +481,7 @@ impl Tpv {
         time_sigma_ns: Option<f64>,
         geoid_sep_m: Option<f64>,
     ) -> Self {
-        let time = leap_s.map(|l| iso8601_utc(pos.gps_ns, l));
+        let time = leap_s.map(|l| iso8601_utc(pos.gps_ns.ns(), l));
         let ept = time_sigma_ns.filter(|_| time.is_some()).and_then(|s| fin(K95_1D * s * 1e-9));
         if !pos.status_ok {
             return Tpv {
@@ -537,12 +537,12 @@ impl Tpv {
     pub fn from_eo(device: &str, eo: &ExposureEo, leap_s: Option<i32>) -> Self {
         let c = &eo.covariance;
         let sigma = PosSigma {
-            gps_ns: eo.exposure.mid_gps_ns,
+            gps_ns: podd_core::clock::GpsNs(eo.exposure.mid_gps_ns),
             position_ned_m: [c[0][0].sqrt(), c[1][1].sqrt(), c[2][2].sqrt()],
             attitude_rad: [c[3][3].sqrt(), c[4][4].sqrt(), c[5][5].sqrt()],
         };
         let mut pos = eo.pos;
-        pos.gps_ns = eo.exposure.mid_gps_ns;
+        pos.gps_ns = podd_core::clock::GpsNs(eo.exposure.mid_gps_ns);
         pos.status_ok &= eo.flags.pos_status_ok;
         Tpv::from_pos(device, &pos, leap_s, Some(&sigma), Some(eo.exposure.sigma_ns), None)
     }
@@ -630,7 +630,7 @@ impl Att {
         let heading = fin(pos.azimuth_rad.to_degrees().rem_euclid(360.0));
         Att {
             device: device.to_string(),
-            time: leap_s.map(|l| iso8601_utc(pos.gps_ns, l)),
+            time: leap_s.map(|l| iso8601_utc(pos.gps_ns.ns(), l)),
             heading,
             pitch: fin(pos.pitch_rad.to_degrees()),
             roll: fin(pos.roll_rad.to_degrees()),
@@ -641,7 +641,7 @@ impl Att {
     /// From an exposure's EO (the POS attitude at mid-exposure).
     pub fn from_eo(device: &str, eo: &ExposureEo, leap_s: Option<i32>) -> Self {
         let mut pos = eo.pos;
-        pos.gps_ns = eo.exposure.mid_gps_ns;
+        pos.gps_ns = podd_core::clock::GpsNs(eo.exposure.mid_gps_ns);
         Att::from_pos(device, &pos, leap_s)
     }
 }

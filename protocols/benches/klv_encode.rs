@@ -5,6 +5,8 @@
 //! Then the same with the exposure's ST 1107 packet appended, and the ST 0601 decoding for
 //! comparison. (Issue 14 budget: < 5 µs for ST 0601 + ST 1107.)
 
+#![allow(clippy::unwrap_used)]
+
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};

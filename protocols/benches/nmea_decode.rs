@@ -1,6 +1,8 @@
 //! Frame + decode throughput on every gpsd NMEA log in `testdata/nmea`, concatenated and
 //! repeated to about 10 MB in memory, fed in 4 KiB reads like a serial driver would.
 
+#![allow(clippy::unwrap_used)]
+
 use criterion::{Criterion, Throughput, criterion_group};
 use podd_testkit::testdata;
 use protocols::nmea::{Event, Framer};

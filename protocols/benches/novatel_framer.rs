@@ -1,6 +1,8 @@
 //! Framing + CRC (+ body decode) throughput of the NovAtel framer on the real SPAN captures
 //! (`testdata/novatel/novatel_span_driver_*.tcpstream.gps`, concatenated).
 
+#![allow(clippy::unwrap_used)]
+
 use std::hint::black_box;
 use std::path::PathBuf;
 

@@ -1,6 +1,8 @@
 //! Property tests of the CAN-side codecs (candump, CANopen, CiA 406 encoder, trigger board) and
 //! checks of the candump writer against the real can-utils (`log2asc`, `log2long`).
 
+#![allow(clippy::unwrap_used)]
+
 use std::f64::consts::{PI, TAU};
 use std::process::Command;
 

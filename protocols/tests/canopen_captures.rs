@@ -4,6 +4,8 @@
 //! explanation of each frame (tutorial/README.md and tutorial/PDO.md at the commit named in the
 //! file header), not from the decoder.
 
+#![allow(clippy::unwrap_used)]
+
 use podd_testkit::testdata;
 use protocols::candump::{self, LineFormat};
 use protocols::canopen::{

@@ -12,6 +12,8 @@
 //! classification); pymisb's ST 0601 table has no entry for tags 40–78 (target location, error
 //! estimates, generic flag, security LS, ground speed/range, UAS LS version, ellipsoid heights).
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;

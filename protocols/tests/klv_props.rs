@@ -2,6 +2,8 @@
 //! damaged packets; the framer finds every packet between garbage whatever the chunking; and
 //! encode → decode round trips stay within each tag's quantisation for random in-range values.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 
 use podd_testkit::testdata;

@@ -16,6 +16,8 @@
 //! * ST 1107: KWIVER's `arrows/klv/tests/test_klv_1107.cxx` set bytes and expected values, and
 //!   its CRC-16-CCITT vectors (`test_klv_checksum.cxx`).
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 
 use podd_testkit::testdata;

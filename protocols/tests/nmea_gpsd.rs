@@ -11,6 +11,8 @@
 //! `gpsd_takes_fix`); there is no numeric tolerance beyond half a unit of gpsd's last printed
 //! digit.
 
+#![allow(clippy::unwrap_used)]
+
 use podd_testkit::testdata;
 use protocols::nmea::{Body, Event, Framer, Message, NmeaDate, UtcTime, parse_sentence};
 use serde_json::Value;

@@ -1,6 +1,8 @@
 //! Property tests for the NMEA framer and codecs: no panics on any input, no bad checksum ever
 //! accepted, every undamaged sentence recovered after damage, and encode → decode round trips.
 
+#![allow(clippy::unwrap_used)]
+
 use podd_testkit::testdata;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence};

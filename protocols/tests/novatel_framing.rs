@@ -4,6 +4,8 @@
 //! `testdata/manifest.json` (written when the captures were collected) and, independently, the
 //! output of `testdata/tools/novscan.py` run on the same file now.
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -5,6 +5,8 @@
 //! independent Python scanner), and CRCs are re-checked with a bit-by-bit reference written from
 //! the CRC definition, not with the crate's own CRC function.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::Command;
 use std::sync::OnceLock;

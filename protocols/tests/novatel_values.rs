@@ -16,6 +16,8 @@
 //! identical bytes. Frames are found by a small scanner local to this file (sync, header, CRC),
 //! independent of the crate's streaming framer. Folders are walked, so new files are picked up.
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::path::PathBuf;
 

@@ -2,6 +2,8 @@
 //! identity for every typed message and every datagram, decode → encode identity for every
 //! packet that decodes, every packet recovered from any chunking, resync after garbage.
 
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence};
 use protocols::visca::ip::{self, Control, ControlError, Datagram};

@@ -18,6 +18,8 @@
 //! inquiries as payload type 0100 (command) where Sony's manual says 0110 (podd sends 0110 and
 //! accepts either).
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::Command as Process;
 

@@ -2,6 +2,8 @@
 //! every vector decodes to the message the manual describes and that message encodes to the
 //! same bytes.
 
+#![allow(clippy::unwrap_used)]
+
 use protocols::visca::ip::{self, Control, ControlError, Datagram, Payload, PayloadType};
 use protocols::visca::*;
 

@@ -1,6 +1,8 @@
 //! Throughput of the geodesy kernels: geodetic → ECEF, ECEF → geodetic, transverse Mercator
 //! forward and inverse.
 
+#![allow(clippy::unwrap_used)]
+
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};

@@ -5,6 +5,8 @@
 //! `locate_with_covariance_cpu_time` does the same grid with covariance, analytic and by the
 //! former finite differences, and prints the ratio (issue 18: ≥ 2 M/s per core).
 
+#![allow(clippy::unwrap_used)]
+
 use std::hint::black_box;
 
 use std::time::Duration;

@@ -10,6 +10,8 @@
 //!    The angles come from the decoded INSPVA/INSPVAX messages in the same bag and from the
 //!    INSPVA/INSPVAS/INSPVAX binary frames of the sibling `.gps` capture (CRC checked).
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 

@@ -4,6 +4,8 @@
 //!
 //! Every test that reads testdata fails (never skips) when the data is missing.
 
+#![allow(clippy::unwrap_used)]
+
 use georef::helmert::{Helmert7, RotationConvention};
 use georef::local::LocalFrame;
 use georef::projection::{Hemisphere, TransverseMercator, Zone, project, unproject};
@@ -186,7 +188,7 @@ mod mini_regex {
         Repeat(Box<Node>, usize, usize),
     }
 
-    pub struct Regex(Vec<Vec<Node>>);
+    pub(super) struct Regex(Vec<Vec<Node>>);
 
     fn parse_alts(c: &[char], i: &mut usize) -> Vec<Vec<Node>> {
         let mut alts = vec![Vec::new()];
@@ -273,7 +275,7 @@ mod mini_regex {
     }
 
     impl Regex {
-        pub fn new(pattern: &str) -> Self {
+        pub(super) fn new(pattern: &str) -> Self {
             let c: Vec<char> = pattern.chars().collect();
             let mut i = 0;
             let alts = parse_alts(&c, &mut i);
@@ -282,7 +284,7 @@ mod mini_regex {
         }
 
         /// Whether the pattern matches anywhere in `text` (CTest semantics).
-        pub fn is_match(&self, text: &str) -> bool {
+        pub(super) fn is_match(&self, text: &str) -> bool {
             let s: Vec<char> = text.chars().collect();
             (0..=s.len()).any(|start| self.0.iter().any(|alt| m(alt, &s, start, &|_| true)))
         }

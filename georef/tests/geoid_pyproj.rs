@@ -16,6 +16,8 @@
 //! the test prints why and passes, except under CI (`CI` set), where `.ci/run` installs
 //! `proj-data` and a missing grid is a failure.
 
+#![allow(clippy::unwrap_used)]
+
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};

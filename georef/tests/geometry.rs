@@ -6,6 +6,8 @@
 //! (959.5, 539.5), no distortion; ground = ellipsoid height 0. Local ENU at the ground point
 //! below the POS is used to express results.
 
+#![allow(clippy::unwrap_used)]
+
 use georef::attitude::{NovatelAngles, body_to_local};
 use georef::camera::{BrownConrady, CameraConfig, CameraModel};
 use georef::chain::{

@@ -18,6 +18,8 @@
 //!   leaves the former differences' height column 1.4e-6 relative off on a surface at 0 m
 //!   (2.8e-6 in its variance; `height_column_against_a_tight_intersection`).
 
+#![allow(clippy::unwrap_used)]
+
 #[path = "support/fd_locate.rs"]
 mod fd_locate;
 

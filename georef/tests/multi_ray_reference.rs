@@ -10,6 +10,8 @@
 //! pairs that cannot be the widest), the covariance to 1e-9 relative to its largest element (the
 //! sums are taken in another order, so they differ by rounding only).
 
+#![allow(clippy::unwrap_used)]
+
 use georef::attitude::ecef_from_ned;
 use georef::camera::{BrownConrady, CameraConfig, CameraModel};
 use georef::chain::CameraPose;

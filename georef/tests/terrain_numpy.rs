@@ -14,6 +14,8 @@
 //!
 //! Needs python3 with numpy, pyproj and tifffile (requirements-test.txt).
 
+#![allow(clippy::unwrap_used)]
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

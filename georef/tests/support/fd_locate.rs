@@ -16,7 +16,7 @@ const COV_STEPS: [f64; 9] = [1e-2, 1e-2, 1e-2, 1e-4, 1e-4, 1e-4, 1e-1, 1e-1, 1e-
 /// `locate_with_covariance` by central finite differences (the former implementation), with the
 /// steps scaled by `step_scale` (1 for the former steps).
 #[allow(clippy::too_many_arguments)]
-pub fn locate_with_covariance_fd(
+pub(crate) fn locate_with_covariance_fd(
     ell: &Ellipsoid,
     camera: &CameraModel,
     pose: &CameraPose,

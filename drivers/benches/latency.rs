@@ -6,6 +6,8 @@
 //! 10 000 frames (the thread running the tokio runtime: driver task + consumer; the writer runs
 //! on another thread and is not counted).
 
+#![allow(clippy::unwrap_used)]
+
 #[path = "../tests/util/pty.rs"]
 mod pty_util;
 

@@ -20,7 +20,7 @@ use std::process::Command;
 use std::time::Instant;
 
 /// Which test binary to run in the guest.
-pub struct GuestTests<'a> {
+pub(crate) struct GuestTests<'a> {
     /// What the tests are, for messages ("SocketCAN", "podsim SocketCAN").
     pub label: &'a str,
     /// The crate's manifest directory (`env!("CARGO_MANIFEST_DIR")` of the caller).
@@ -119,7 +119,7 @@ impl GuestTests<'_> {
     }
 
     /// Run the binary in the rig when the host lacks AF_CAN, and check every test passed.
-    pub fn run(&self) {
+    pub(crate) fn run(&self) {
         let label = self.label;
         if drivers::can::af_can_available() {
             eprintln!("host kernel has AF_CAN: the {label} tests run natively");

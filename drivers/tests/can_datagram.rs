@@ -1,5 +1,7 @@
 //! The datagram CAN bus (hosts without CAN, podsim): frames both ways, filters, SYNC, rate.
 
+#![allow(clippy::unwrap_used)]
+
 use std::time::Duration;
 
 use drivers::can::datagram::{DatagramEndpoint, WIRE_LEN};

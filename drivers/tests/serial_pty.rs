@@ -1,6 +1,8 @@
 //! Serial driver against real ptys: unplug/replug through a stable symlink, start-of-frame
 //! estimates from paced writes, and no busy loop while unplugged.
 
+#![allow(clippy::unwrap_used)]
+
 #[path = "util/pty.rs"]
 mod pty_util;
 

@@ -4,6 +4,8 @@
 //! it runs in the rig instead and returns; inside the rig (`PODD_RIG_GUEST=1`) a missing AF_CAN
 //! is a failure.
 
+#![allow(clippy::unwrap_used)]
+
 use std::process::Command;
 use std::time::Duration;
 

@@ -2,6 +2,8 @@
 //! AF_CAN, else inside the qemu rig (`rig/run-in-vm.sh`), asserting every test passed there.
 //! The logic is shared with podsim's rig test: `rig/guest_tests.rs`.
 
+#![allow(clippy::unwrap_used)]
+
 #[path = "../rig/guest_tests.rs"]
 mod guest_tests;
 

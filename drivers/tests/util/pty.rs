@@ -10,13 +10,13 @@ use nix::fcntl::OFlag;
 use nix::pty::{grantpt, posix_openpt, ptsname_r, unlockpt};
 
 /// The master side of a fresh pty and its slave's path.
-pub struct PtyMaster {
+pub(crate) struct PtyMaster {
     pub master: File,
     pub slave: PathBuf,
 }
 
 impl PtyMaster {
-    pub fn open() -> Self {
+    pub(crate) fn open() -> Self {
         let m = posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY).expect("posix_openpt");
         grantpt(&m).expect("grantpt");
         unlockpt(&m).expect("unlockpt");
@@ -27,7 +27,7 @@ impl PtyMaster {
 }
 
 /// Point `link` at `target` atomically (new symlink renamed over the old one), like podsim does.
-pub fn repoint(link: &Path, target: &Path) {
+pub(crate) fn repoint(link: &Path, target: &Path) {
     let tmp = link.with_extension("new");
     let _ = std::fs::remove_file(&tmp);
     std::os::unix::fs::symlink(target, &tmp).expect("symlink");
@@ -35,7 +35,7 @@ pub fn repoint(link: &Path, target: &Path) {
 }
 
 /// CPU time (user + system) of the calling thread, ns.
-pub fn thread_cpu_ns() -> i64 {
+pub(crate) fn thread_cpu_ns() -> i64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: valid out-pointer.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };

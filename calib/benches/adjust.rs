@@ -2,6 +2,8 @@
 //! the default options (robust phase, blunder tests, covariance, check points none), plain least
 //! squares, and the default with the Gauss–Markov POS covariance (τ 60 s / 100 s).
 
+#![allow(clippy::unwrap_used)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 
 #[path = "../tests/common/mod.rs"]

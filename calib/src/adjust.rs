@@ -133,7 +133,7 @@ fn gimbal_key(g: &georef::chain::GimbalAngles) -> GimbalKey {
 }
 
 impl Problem {
-    pub fn n_globals(&self) -> usize {
+    pub(crate) fn n_globals(&self) -> usize {
         self.free.len()
     }
 
@@ -219,7 +219,7 @@ impl Problem {
     }
 
     /// Pose of every exposure at the state.
-    pub fn poses(&self, s: &State) -> Result<Vec<Pose>, CalibError> {
+    pub(crate) fn poses(&self, s: &State) -> Result<Vec<Pose>, CalibError> {
         let frames = self.body_frames(&s.full, false)?;
         Ok(self
             .exps
@@ -265,7 +265,7 @@ impl Problem {
     }
 
     /// Image residual (model − observation)/σ, unweighted; `None` behind the camera.
-    pub fn image_residual(
+    pub(crate) fn image_residual(
         &self,
         s: &State,
         poses: &[Pose],
@@ -278,7 +278,7 @@ impl Problem {
     }
 
     /// Weighted cost Σ w·e² over all active observations plus the priors.
-    pub fn cost(&self, s: &State) -> Result<f64, CalibError> {
+    pub(crate) fn cost(&self, s: &State) -> Result<f64, CalibError> {
         let poses = self.poses(s)?;
         let k = Intrinsics::from_full(&s.full, self.width_px, self.height_px);
         let mut c = 0.0;
@@ -570,7 +570,7 @@ impl Problem {
     }
 
     /// Levenberg–Marquardt to convergence from `s`. Returns the iterations used.
-    pub fn solve(&self, s: &mut State, max_iter: usize) -> Result<usize, CalibError> {
+    pub(crate) fn solve(&self, s: &mut State, max_iter: usize) -> Result<usize, CalibError> {
         let mut lambda = 1e-4;
         let mut cost = self.cost(s)?;
         for it in 1..=max_iter {
@@ -604,7 +604,7 @@ impl Problem {
 
     /// Reduced normal matrix (undamped, Schur complement) inverse: the cofactor matrix of
     /// globals then point unknowns.
-    pub fn reduced_inverse(&self, s: &State) -> Result<DMatrix<f64>, CalibError> {
+    pub(crate) fn reduced_inverse(&self, s: &State) -> Result<DMatrix<f64>, CalibError> {
         let nm = self.build(s)?;
         let mut sm = nm.c.clone();
         for (a, b, red, _) in &nm.blocks {
@@ -641,7 +641,7 @@ impl Problem {
     /// exposure blocks and the inverse reduced matrix `q`), and the test value `vᵀ Q_vv⁻¹ v`
     /// (χ² with 2 degrees of freedom times σ₀² under H0). Returns (observation index, test
     /// value, smallest redundancy number of the pair, sum of the pair's redundancy numbers).
-    pub fn snooping(
+    pub(crate) fn snooping(
         &self,
         s: &State,
         q: &DMatrix<f64>,
@@ -698,7 +698,7 @@ impl Problem {
     }
 
     /// Number of scalar observations and unknowns (for the redundancy).
-    pub fn counts(&self) -> (usize, usize) {
+    pub(crate) fn counts(&self) -> (usize, usize) {
         let n_img = 2 * self.obs.iter().filter(|o| o.active).count();
         let n_pos = 6 * self.exps.len();
         let n_cp = 3 * self.pts.iter().filter(|p| p.unknown.is_some() && p.prior.is_some()).count();

@@ -1,6 +1,8 @@
 //! Blunders injected into the image observations are found, excluded and reported, and the
 //! estimate stays within 3σ of the truth.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::{CalibOptions, calibrate};

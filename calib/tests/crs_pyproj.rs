@@ -7,6 +7,8 @@
 //! back the WGS84 ECEF positions within a millimetre. Needs python3 with pyproj
 //! (requirements-test.txt); the test fails without it.
 
+#![allow(clippy::unwrap_used)]
+
 use std::io::Write;
 use std::process::{Command, Stdio};
 

@@ -1,6 +1,8 @@
 //! The drift model of eqs. (4)–(9): injected constant and linear POS drift is recovered within
 //! 3σ, per strip (rates, with the full self-calibration) and per flight (constants and rates).
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::{CalibOptions, DriftGrouping, DriftModel, DriftTerms, FreeParams, calibrate};

@@ -4,6 +4,8 @@
 //! constants a priori 0 ± the bias σ every parameter is within 3σ of the truth and the lever
 //! arm's σ is the bias σ.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::{CalibOptions, DriftGrouping, DriftModel, DriftTerms, calibrate};

@@ -1,6 +1,8 @@
 //! σ honesty: across seeds, the normalised errors (estimate − truth)/σ of every parameter have
 //! zero mean and unit variance (±20 %).
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::{CalibOptions, RobustOptions, calibrate};

@@ -7,6 +7,8 @@
 //! correlation time — and the same data adjusted with the white POS model must be clearly
 //! overconfident (so the test can fail).
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::{CalibOptions, DriftGrouping, DriftModel, DriftTerms, RobustOptions, calibrate};

@@ -1,6 +1,8 @@
 //! CSV loaders: control points in a declared coordinate system against an independent
 //! reference vector, observations in both pixel conventions, and clear errors on bad input.
 
+#![allow(clippy::unwrap_used)]
+
 use calib::io::{
     CoordinateSystem, PixelOrigin, ellipsoid_by_name, parse_control_points, parse_exposures,
     parse_observations,

@@ -1,6 +1,8 @@
 //! The calibration file round-trips through TOML into georef's config types, and the report
 //! carries every parameter, σ₀ and the check-point table.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::output::CalibrationFile;

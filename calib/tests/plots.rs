@@ -6,6 +6,8 @@
 //! (an independent binning), which must also equal `calib::plot::bin_residuals`. Needs python3
 //! with numpy (requirements-test.txt); the test fails without it.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use std::process::Command;

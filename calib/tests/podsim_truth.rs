@@ -7,6 +7,8 @@
 //! run, and with a fixed nadir gimbal and constant heading a constant POS attitude error is
 //! indistinguishable from the boresight (see the report's gaps).
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::HashMap;
 
 use calib::io::{CoordinateSystem, PixelOrigin, load_control_points, load_observations};

@@ -2,6 +2,8 @@
 //! +0.3 %, distortion, principal point) are recovered within 3σ, and the check points get back
 //! to the error-free accuracy.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use calib::check::evaluate_check_points;

@@ -15,14 +15,14 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
 /// Site of the tower-crane scenario.
-pub const LAT_DEG: f64 = 30.5283;
-pub const LON_DEG: f64 = 114.3572;
-pub const GROUND_H_M: f64 = 50.0;
-pub const CABLE_AZ_DEG: f64 = 30.0;
+pub(crate) const LAT_DEG: f64 = 30.5283;
+pub(crate) const LON_DEG: f64 = 114.3572;
+pub(crate) const GROUND_H_M: f64 = 50.0;
+pub(crate) const CABLE_AZ_DEG: f64 = 30.0;
 
 /// Scene settings.
 #[derive(Debug, Clone)]
-pub struct Scene {
+pub(crate) struct Scene {
     pub seed: u64,
     /// Gimbal (az, el) per strip, degrees (true axis angles).
     pub strips: Vec<(f64, f64)>,
@@ -66,7 +66,7 @@ impl Default for Scene {
 }
 
 /// True system.
-pub fn true_chain() -> ChainConfig {
+pub(crate) fn true_chain() -> ChainConfig {
     ChainConfig {
         lever_arm_m: [0.05, 0.0, 0.25],
         boresight_rpy_deg: [0.1, -0.1, 0.1],
@@ -75,7 +75,7 @@ pub fn true_chain() -> ChainConfig {
     }
 }
 
-pub fn true_camera() -> CameraConfig {
+pub(crate) fn true_camera() -> CameraConfig {
     CameraConfig {
         image_width_px: 1920,
         image_height_px: 1080,
@@ -91,7 +91,7 @@ pub fn true_camera() -> CameraConfig {
 /// Nominal (uncalibrated) system: boresight 0, lever arm off by 5 cm per axis, encoder offsets
 /// 0, focal length +0.3 %, no distortion, principal point at the centre.
 /// The elevation zero offset is known (it cannot be separated from the boresight pitch).
-pub fn nominal_chain() -> ChainConfig {
+pub(crate) fn nominal_chain() -> ChainConfig {
     ChainConfig {
         lever_arm_m: [0.0, 0.05, 0.20],
         gimbal: GimbalConfig { azimuth_zero_offset_deg: 0.0, ..true_chain().gimbal },
@@ -99,7 +99,7 @@ pub fn nominal_chain() -> ChainConfig {
     }
 }
 
-pub fn nominal_camera() -> CameraConfig {
+pub(crate) fn nominal_camera() -> CameraConfig {
     CameraConfig {
         focal_length_mm: Some(17.0 * 1.003),
         principal_point_offset_px: [0.0, 0.0],
@@ -109,7 +109,7 @@ pub fn nominal_camera() -> CameraConfig {
 }
 
 /// Truth values in the report units of calib's parameter names.
-pub fn truth_value(name: &str) -> Option<f64> {
+pub(crate) fn truth_value(name: &str) -> Option<f64> {
     let c = true_chain();
     let cam = true_camera();
     let f_px = 17.0 * 1000.0 / 5.5;
@@ -171,12 +171,12 @@ fn points(rng: &mut StdRng, scene: &Scene) -> (Vec<GroundPoint>, Vec<Vector3<f64
 }
 
 /// Generated data: inputs for calib, plus the truth.
-pub struct Data {
+pub(crate) struct Data {
     pub inputs: CalibInputs,
     pub true_pos: Vec<PosPose>,
 }
 
-pub fn generate(scene: &Scene) -> Data {
+pub(crate) fn generate(scene: &Scene) -> Data {
     let mut rng = StdRng::seed_from_u64(scene.seed);
     let ell = Ellipsoid::WGS84;
     let (points, truth) = points(&mut rng, scene);

@@ -3,6 +3,8 @@
 //! decodes and fuses them and locates every control-point observation, and the figures are
 //! computed against podsim's independent truth.
 
+#![allow(clippy::unwrap_used)]
+
 use podd_tests::run_seeds;
 use podsim::scenario::Scenario;
 

@@ -18,6 +18,8 @@
 //! spread of their delays (3–10× the realised error: NEES 1.46, RMSE/σ 0.19 at 30°/s); see
 //! `EnvelopeClock::to_gps`.
 
+#![allow(clippy::unwrap_used)]
+
 use podd_tests::run_seeds;
 use podsim::scenario::{GimbalProgram, Scenario, Trajectory};
 

@@ -13,6 +13,8 @@
 //! the clock models rest on the least data (seed 4 had 82 hazardous points in frames 50–59
 //! from a host-clock slope fitted over a few ms).
 
+#![allow(clippy::unwrap_used)]
+
 use podd_rig::evaluate::EvaluationCounts;
 use podd_rig::report::Report;
 use podd_tests::run_seeds;

@@ -8,6 +8,8 @@
 //! test also shows it can tell: the same pixel taken in podsim's convention lands centimetres
 //! away (½ px at these ranges).
 
+#![allow(clippy::unwrap_used)]
+
 use georef::intersect::{Ellipsoid, geodetic_to_ecef};
 use podd_core::locate::{TargetConfig, locate};
 use podd_rig::evaluate::START_UP_NS;

@@ -4,6 +4,8 @@
 //! the zoom to each exposure, takes the interior orientation from a lens table sampled from
 //! podsim's lens (`rig::config::zoom_config`) and locates every observation with it.
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 

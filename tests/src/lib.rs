@@ -10,6 +10,26 @@ use podd_rig::replay::replay;
 use podd_rig::report::Report;
 use podsim::scenario::Scenario;
 
+/// Why an emulated run could not be made or evaluated.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The scenario's camera does not make a camera model.
+    #[error("scenario camera: {0}")]
+    Camera(#[from] georef::camera::CameraError),
+    /// podsim could not emit the scenario.
+    #[error("podsim emit: {0}")]
+    Emit(#[from] podsim::error::SimError),
+    /// The replay, the evaluation or the alignment failed.
+    #[error(transparent)]
+    Replay(#[from] podd_rig::replay::ReplayError),
+    /// The temporary folder of a run could not be made.
+    #[error("temporary folder: {0}")]
+    TempDir(#[from] std::io::Error),
+    /// A worker thread panicked.
+    #[error("worker panicked")]
+    WorkerPanicked,
+}
+
 /// One emulated run: podsim emits the byte streams and truth, podd replays and evaluates them
 /// (the report with every stream's sample-time alignment).
 pub fn run_scenario(
@@ -18,7 +38,7 @@ pub fn run_scenario(
     seed: u64,
     perfect: bool,
     dir: &Path,
-) -> anyhow::Result<(Report, EvaluationCounts)> {
+) -> Result<(Report, EvaluationCounts), RunError> {
     s.seed = seed;
     if perfect {
         make_perfect(&mut s);
@@ -33,23 +53,26 @@ pub fn run_scenario(
     Ok((report.with_alignment(alignment), counts))
 }
 
+/// One seed's run: the seed, its report and counts.
+type SeedResult = (u64, (Report, EvaluationCounts));
+
 /// Run `seeds` in parallel on the machine's cores; results in seed order.
 pub fn run_seeds(
     s: &Scenario,
     duration_s: f64,
     seeds: &[u64],
     perfect: bool,
-) -> anyhow::Result<Vec<(Report, EvaluationCounts)>> {
+) -> Result<Vec<(Report, EvaluationCounts)>, RunError> {
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).max(1);
     let chunks: Vec<Vec<u64>> =
         (0..threads).map(|t| seeds.iter().copied().skip(t).step_by(threads).collect()).collect();
-    let mut results: Vec<(u64, (Report, EvaluationCounts))> = Vec::new();
-    std::thread::scope(|scope| -> anyhow::Result<()> {
+    let mut results: Vec<SeedResult> = Vec::new();
+    std::thread::scope(|scope| -> Result<(), RunError> {
         let handles: Vec<_> = chunks
             .into_iter()
             .map(|chunk| {
                 let s = s.clone();
-                scope.spawn(move || -> anyhow::Result<Vec<(u64, (Report, EvaluationCounts))>> {
+                scope.spawn(move || -> Result<Vec<SeedResult>, RunError> {
                     let mut v = Vec::new();
                     for seed in chunk {
                         let dir = tempfile::tempdir()?;
@@ -63,7 +86,7 @@ pub fn run_seeds(
             })
             .collect();
         for h in handles {
-            results.extend(h.join().map_err(|_| anyhow::anyhow!("worker panicked"))??);
+            results.extend(h.join().map_err(|_| RunError::WorkerPanicked)??);
         }
         Ok(())
     })?;

@@ -359,7 +359,7 @@ pub fn locate(
         lon: lon.to_degrees(),
         alt_hae: h,
         ecef_m: [p.point_ecef_m.x, p.point_ecef_m.y, p.point_ecef_m.z],
-        gps_ns: eo.exposure.mid_gps_ns,
+        gps_ns: eo.exposure.mid_gps_ns.ns(),
         sigma_neu_m: [
             c[(0, 0)].max(0.0).sqrt(),
             c[(1, 1)].max(0.0).sqrt(),
@@ -398,7 +398,7 @@ mod tests {
         ExposureEo {
             exposure: Exposure {
                 frame,
-                mid_gps_ns: 0,
+                mid_gps_ns: crate::clock::GpsNs(0),
                 sigma_ns: 0.0,
                 state: SyncState::Locked,
                 exposure_ns: 0,

@@ -263,13 +263,13 @@ impl Pipeline {
             .and_then(|s| engine.host_to_gps(HostNs(s.host_ns())))
             .map(|e| e.gps_ns.ns());
         while let Some((deadline, eo)) = z.waiting.front() {
-            let covered = latest_gps.is_some_and(|g| g >= eo.exposure.mid_gps_ns);
+            let covered = latest_gps.is_some_and(|g| g >= eo.exposure.mid_gps_ns.ns());
             if !(all || covered || now_ns >= *deadline) {
                 break;
             }
             let (_, mut eo) = z.waiting.pop_front().expect("front exists");
             let at = z.series.at(
-                eo.exposure.mid_gps_ns,
+                eo.exposure.mid_gps_ns.ns(),
                 eo.exposure.sigma_ns,
                 eo.exposure.exposure_ns,
                 &z.cfg.options,

@@ -108,7 +108,7 @@ pub fn exposure_input(eo: &ExposureEo, id: u64, strip: u32) -> Option<ExposureIn
     }
     Some(ExposureInput {
         id,
-        mid_gps_ns: eo.exposure.mid_gps_ns,
+        mid_gps_ns: eo.exposure.mid_gps_ns.ns(),
         strip,
         pos,
         pos_sigma_ned_m,

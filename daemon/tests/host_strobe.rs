@@ -68,7 +68,7 @@ fn host_strobe_edges_time_the_exposures_on_gps_time() {
     assert!(eos.len() * 10 >= truth_mid.len() * 8, "{} EOs of {}", eos.len(), truth_mid.len());
     let mut errs = Vec::new();
     for eo in &eos {
-        let t = eo.exposure.mid_gps_ns;
+        let t = eo.exposure.mid_gps_ns.ns();
         let nearest = truth_mid.iter().min_by_key(|m| (*m - t).abs()).unwrap();
         errs.push((t - nearest) as f64);
         // The reported σ covers the error (4σ), and a degraded EO says so.

@@ -104,7 +104,7 @@ fn export(format: &str, dir: &Path) -> (PathBuf, Value) {
 /// The non-degraded recorded EOs' mid-exposure times (what the export exports).
 fn mid_times() -> Vec<i64> {
     let src = KlvSource::from_recording(recording()).unwrap();
-    src.eos.iter().filter(|e| !e.flags.degraded).map(|e| e.exposure.mid_gps_ns).collect()
+    src.eos.iter().filter(|e| !e.flags.degraded).map(|e| e.exposure.mid_gps_ns.ns()).collect()
 }
 
 #[test]

@@ -205,7 +205,7 @@ fn udp_klv_is_one_packet_per_eo() {
         let p = protocols::klv::st0601::decode(dg).unwrap_or_else(|e| panic!("packet {i}: {e}"));
         assert!(p.checksum.is_valid(), "packet {i}: {:?}", p.checksum);
         let t = p.set.precision_time_stamp_us.unwrap();
-        assert_eq!(t, misp_time_us(eo.exposure.mid_gps_ns), "packet {i}");
+        assert_eq!(t, misp_time_us(eo.exposure.mid_gps_ns.ns()), "packet {i}");
         assert!(t > last, "packet {i}: time stamps not strictly increasing");
         last = t;
         assert_eq!(p.set.mission_id.as_deref(), Some("KLV-LIVE-TEST"));
@@ -221,7 +221,7 @@ fn udp_klv_is_one_packet_per_eo() {
         .iter()
         .map(|(_, e)| {
             json!({
-                "2": {"kind": "t", "v": misp_time_us(e.exposure.mid_gps_ns), "tol": 1},
+                "2": {"kind": "t", "v": misp_time_us(e.exposure.mid_gps_ns.ns()), "tol": 1},
                 "3": {"kind": "s", "v": "KLV-LIVE-TEST"},
                 "65": {"kind": "u", "v": 19},
                 "48": {"kind": "sec", "v": 1},
@@ -323,7 +323,8 @@ fn udp_ts_is_read_by_ffprobe() {
     assert_eq!(st[0]["codec_tag_string"], "KLVA");
     let pts: Vec<u64> =
         v["packets"].as_array().unwrap().iter().map(|p| p["pts"].as_u64().unwrap()).collect();
-    let want: Vec<u64> = eos.iter().map(|(_, e)| pts_of_gps_ns(e.exposure.mid_gps_ns)).collect();
+    let want: Vec<u64> =
+        eos.iter().map(|(_, e)| pts_of_gps_ns(e.exposure.mid_gps_ns.ns())).collect();
     assert_eq!(pts, want, "PTS per packet = the EO's mid-exposure time");
     eprintln!("ffprobe: {} KLV packets, PTS = the EOs' mid-exposure times", pts.len());
 

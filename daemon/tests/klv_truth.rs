@@ -155,7 +155,7 @@ fn run(name: &str, duration_s: i64) -> Figures {
     }
     assert_eq!(decoded.len(), packets.len());
     for (d, e) in decoded.iter().zip(&eos) {
-        assert_eq!(d.precision_time_stamp_us, Some(misp_time_us(e.exposure.mid_gps_ns)));
+        assert_eq!(d.precision_time_stamp_us, Some(misp_time_us(e.exposure.mid_gps_ns.ns())));
     }
     for w in decoded.windows(2) {
         let dt = w[1].precision_time_stamp_us.unwrap() as i64
@@ -194,7 +194,7 @@ fn run(name: &str, duration_s: i64) -> Figures {
     let px = frame_pixels(&cfg.camera);
     let (mut sum, mut n, mut max_m2, mut worst_los) = (0.0, 0usize, 0.0f64, 0.0f64);
     for (e, d) in eos.iter().zip(&decoded) {
-        let t = e.exposure.mid_gps_ns;
+        let t = e.exposure.mid_gps_ns.ns();
         let k = truth.partition_point(|x| x.mid_gps_ns < t);
         let Some(tp) = [k.checked_sub(1), Some(k)]
             .into_iter()
@@ -341,7 +341,7 @@ fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
     let c = frame_pixels(&cfg.camera)[0];
     let (mut inside, mut n, mut ce_sum) = (0, 0, 0.0);
     for e in &eos {
-        let t = e.exposure.mid_gps_ns;
+        let t = e.exposure.mid_gps_ns.ns();
         let Some(tp) = truth.iter().min_by_key(|x| (x.mid_gps_ns - t).abs()) else { continue };
         if (tp.mid_gps_ns - t).abs() > cfg.engine.options.exposure.frame_period_ns / 2 {
             continue;

@@ -34,7 +34,7 @@ fn az_errors(eos: &[podd_core::fusion::engine::ExposureEo], s: &Scenario) -> (f6
     let e: Vec<f64> = eos
         .iter()
         .map(|eo| {
-            let t = world.truth(eo.exposure.mid_gps_ns).gimbal_az_rad;
+            let t = world.truth(eo.exposure.mid_gps_ns.ns()).gimbal_az_rad;
             georef::interpolate::wrap_pi(eo.gimbal_rad[0] - t) * 1e6
         })
         .collect();

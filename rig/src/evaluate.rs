@@ -214,7 +214,7 @@ pub fn evaluate_observations(
     let (mut pos_err2, mut att_err2, mut gaz_err2, mut gel_err2) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for eo in eos {
-        let t = eo.exposure.mid_gps_ns;
+        let t = eo.exposure.mid_gps_ns.ns();
         let k = texp.partition_point(|x| x.mid_gps_ns < t);
         let best = [k.checked_sub(1), Some(k)]
             .into_iter()
@@ -243,7 +243,7 @@ pub fn evaluate_observations(
         (obs.col("exposure")?, obs.col("point_id")?, obs.col("u_obs_px")?, obs.col("v_obs_px")?);
     let mut residuals = Vec::new();
     let mut rows = Vec::new();
-    let first_eo_ns = eos.iter().map(|e| e.exposure.mid_gps_ns).min().unwrap_or(0);
+    let first_eo_ns = eos.iter().map(|e| e.exposure.mid_gps_ns.ns()).min().unwrap_or(0);
     let mut seen_points: BTreeMap<String, Vec<Ray>> = BTreeMap::new();
     for r in &obs.rows {
         let exposure: i64 = obs.get(r, oe)?;
@@ -308,7 +308,7 @@ pub fn evaluate_observations(
         let e2 = nalgebra::Vector2::new(d.x, d.y);
         let m2 = c2.try_inverse().map_or(f64::INFINITY, |ci| (e2.transpose() * ci * e2)[0]);
         let hazard = m2.is_nan() || m2 > HAZARD_MAHALANOBIS2;
-        if eo.exposure.mid_gps_ns - first_eo_ns < START_UP_NS {
+        if eo.exposure.mid_gps_ns.ns() - first_eo_ns < START_UP_NS {
             counts.hazardous_start_up += usize::from(hazard);
         } else {
             counts.hazardous += usize::from(hazard);
@@ -344,7 +344,7 @@ pub fn evaluate_observations(
                 pixel_sigma_px: cfg.pixel_sigma_px,
             })
             .collect();
-        let times: Vec<i64> = rays.iter().map(|r| r.2.exposure.mid_gps_ns).collect();
+        let times: Vec<i64> = rays.iter().map(|r| r.2.exposure.mid_gps_ns.ns()).collect();
         let min_angle = 3f64.to_radians();
         if let Ok(fix) = intersect_rays_with_covariance(
             &ell,

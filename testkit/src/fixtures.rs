@@ -63,7 +63,7 @@ pub fn eo_fixture(frame: u64, mid_gps_ns: i64) -> ExposureEo {
     ExposureEo {
         exposure: Exposure {
             frame,
-            mid_gps_ns,
+            mid_gps_ns: podd_core::clock::GpsNs(mid_gps_ns),
             sigma_ns: 1500.0,
             state: SyncState::Locked,
             exposure_ns: 1_000_000,

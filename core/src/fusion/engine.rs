@@ -280,7 +280,7 @@ impl Engine {
                 if self.cfg.options.strobe_source == StrobeSource::HostStrobe {
                     let t = self.host.to_gps(host_ns);
                     if let Some(e) = self.timer.on_pulse(t, None, None) {
-                        self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns.ns())));
+                        self.pending.push_back((e, t.map_or(e.mid_gps_ns.ns(), |t| t.gps_ns.ns())));
                     }
                 }
             }
@@ -350,7 +350,7 @@ impl Engine {
     fn board_pulse(&mut self, p: HeldPulse) {
         let t = self.board.to_gps(p.board_ns);
         if let Some(e) = self.timer.on_pulse(t, Some(p.counter), Some(p.exposure_ns)) {
-            self.pending.push_back((e, t.map_or(e.mid_gps_ns, |t| t.gps_ns.ns())));
+            self.pending.push_back((e, t.map_or(e.mid_gps_ns.ns(), |t| t.gps_ns.ns())));
         }
     }
 
@@ -437,7 +437,7 @@ impl Engine {
     pub fn poll_timeout(&self) -> Option<HostNs> {
         let &(e, _) = self.pending.front()?;
         let lo = self.last_now_ns?.ns();
-        let t = e.mid_gps_ns;
+        let t = e.mid_gps_ns.ns();
         let max_wait = self.cfg.options.max_wait_ns;
         // `complete`'s own test; false at `lo`, where it last ran.
         let due = |h: i64| self.now_gps(HostNs(h)).is_some_and(|n| n - t > max_wait);
@@ -511,7 +511,7 @@ impl Engine {
         self.last_now_ns = Some(now_ns);
         let now_gps = self.now_gps(now_ns);
         while let Some(&(e, edge)) = self.pending.front() {
-            let t = e.mid_gps_ns;
+            let t = e.mid_gps_ns.ns();
             let timed_out = now_gps.is_some_and(|n| n - t > self.cfg.options.max_wait_ns);
             if !self.ready(t) && !timed_out {
                 break;
@@ -536,7 +536,7 @@ impl Engine {
     }
 
     fn fuse(&mut self, e: Exposure, edge_gps_ns: i64, now_ns: HostNs) -> ExposureEo {
-        let t = e.mid_gps_ns;
+        let t = e.mid_gps_ns.ns();
         let (pos, pos_q, status_ok) = self.interpolator().pos_at(&self.pos, t);
         let fixed = AngleAt {
             angle: 0.0,
@@ -604,7 +604,7 @@ impl Engine {
         reasons.add_if(
             self.implausible_gps_ns
                 .iter()
-                .any(|&t| (t - e.mid_gps_ns).abs() <= IMPLAUSIBLE_HOLD_NS),
+                .any(|&t| (t - e.mid_gps_ns.ns()).abs() <= IMPLAUSIBLE_HOLD_NS),
             Reasons::ENCODER_IMPLAUSIBLE,
         );
         let flags = EoFlags {
@@ -812,7 +812,7 @@ mod tests {
         let edge = G0 + 200_000_000 + 3_300_000;
         e.feed(HostNs(edge - HOST_OFF), Input::Mark { input: 1, edge_gps_ns: GpsNs(edge) });
         let eo = e.poll().expect("bracketed exposure fused at once");
-        assert_eq!(eo.exposure.mid_gps_ns, edge + 1_000_000);
+        assert_eq!(eo.exposure.mid_gps_ns.ns(), edge + 1_000_000);
         let (p_true, _) = truth(edge + 1_000_000);
         let err = (Vector3::from(eo.camera_ecef_m) - p_true).norm();
         assert!(err < 1e-6, "position error {err} m");
@@ -983,13 +983,13 @@ mod tests {
         assert_eq!(e.poll_timeout(), Some(HostNs(due)), "a tick before it does not move it");
         e.feed(HostNs(due), Input::Tick);
         let eo = e.poll().expect("released at its deadline");
-        assert_eq!(eo.exposure.mid_gps_ns, mid);
+        assert_eq!(eo.exposure.mid_gps_ns.ns(), mid);
         assert!(eo.flags.degraded, "fused without POS: stale, flagged");
         assert!(e.poll().is_none());
         let next = e.poll_timeout().expect("the second exposure waits").ns();
         assert!((next - (due + 40_000_000)).abs() < 1_000, "next {next}, first {due}");
         e.feed(HostNs(next), Input::Tick);
-        assert_eq!(e.poll().map(|eo| eo.exposure.mid_gps_ns), Some(mid + 40_000_000));
+        assert_eq!(e.poll().map(|eo| eo.exposure.mid_gps_ns.ns()), Some(mid + 40_000_000));
         assert_eq!(e.poll_timeout(), None, "nothing waits any more");
     }
 

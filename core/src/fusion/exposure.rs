@@ -56,8 +56,8 @@ pub struct ExposureConfig {
 pub struct Exposure {
     /// Frame number.
     pub frame: u64,
-    /// Mid-exposure GPS time, ns.
-    pub mid_gps_ns: i64,
+    /// Mid-exposure GPS time.
+    pub mid_gps_ns: GpsNs,
     /// 1σ of `mid_gps_ns`, ns.
     pub sigma_ns: f64,
     /// Sync state of the time.
@@ -241,7 +241,13 @@ impl ExposureTimer {
     ) -> Exposure {
         self.last = Some((frame, mid));
         self.stats.exposures += 1;
-        Exposure { frame, mid_gps_ns: mid, sigma_ns: edge.sigma_ns, state: edge.state, exposure_ns }
+        Exposure {
+            frame,
+            mid_gps_ns: crate::clock::GpsNs(mid),
+            sigma_ns: edge.sigma_ns,
+            state: edge.state,
+            exposure_ns,
+        }
     }
 
     /// An event-mark pulse (GPS time already).
@@ -331,7 +337,7 @@ mod tests {
         let mut t = ExposureTimer::new(cfg());
         let g0 = 1_400_000_000_000_000_000i64;
         let e0 = t.on_mark(GpsNs(g0)).unwrap();
-        assert_eq!((e0.frame, e0.mid_gps_ns), (0, g0 + 1_000_000));
+        assert_eq!((e0.frame, e0.mid_gps_ns.ns()), (0, g0 + 1_000_000));
         assert_eq!(t.on_mark(GpsNs(g0 + 40_000_100)).unwrap().frame, 1);
         // Two pulses missing: the next arrives 3 periods later.
         assert_eq!(t.on_mark(GpsNs(g0 + 160_000_000)).unwrap().frame, 4);
@@ -346,7 +352,7 @@ mod tests {
         let e =
             |g| Some(TimeEstimate { gps_ns: GpsNs(g), sigma_ns: 500.0, state: SyncState::Locked });
         assert_eq!(
-            t.on_pulse(e(1_000_000_000), Some(7), Some(4_000_000)).unwrap().mid_gps_ns,
+            t.on_pulse(e(1_000_000_000), Some(7), Some(4_000_000)).unwrap().mid_gps_ns.ns(),
             998_000_000
         );
         assert_eq!(t.on_pulse(e(1_080_000_000), Some(9), None).unwrap().frame, 9);

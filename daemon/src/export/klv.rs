@@ -86,7 +86,7 @@ impl KlvSource {
         self.eos
             .iter()
             .filter(|e| include_degraded || !e.flags.degraded)
-            .map(|e| (e.exposure.mid_gps_ns, uas_datalink(e, &ctx).to_bytes()))
+            .map(|e| (e.exposure.mid_gps_ns.ns(), uas_datalink(e, &ctx).to_bytes()))
             .collect()
     }
 }

@@ -64,7 +64,7 @@ impl From<&ExposureEo> for ExportEo {
     fn from(eo: &ExposureEo) -> Self {
         Self {
             frame: eo.exposure.frame,
-            mid_gps_ns: eo.exposure.mid_gps_ns,
+            mid_gps_ns: eo.exposure.mid_gps_ns.ns(),
             camera_ecef_m: eo.camera_ecef_m,
             ecef_from_cam_wxyz: eo.ecef_from_cam_wxyz,
             position_sigma_ned_m: [0, 1, 2].map(|i| eo.covariance[i][i].max(0.0).sqrt()),

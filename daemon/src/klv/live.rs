@@ -80,7 +80,7 @@ impl KlvStream {
                     geoid: self.geoid.as_deref(),
                 };
                 Some(KlvPacket {
-                    mid_gps_ns: eo.exposure.mid_gps_ns,
+                    mid_gps_ns: eo.exposure.mid_gps_ns.ns(),
                     bytes: uas_datalink(eo, &ctx).to_bytes(),
                 })
             }

@@ -198,7 +198,7 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
     let ell = Ellipsoid::WGS84;
     let pose = eo.camera_pose();
     let mut p = UasDatalink {
-        precision_time_stamp_us: Some(misp_time_us(eo.exposure.mid_gps_ns)),
+        precision_time_stamp_us: Some(misp_time_us(eo.exposure.mid_gps_ns.ns())),
         mission_id: Some(ctx.names.mission_id.clone()),
         platform_designation: Some(ctx.names.platform_designation.clone()),
         image_source_sensor: Some(ctx.names.image_source_sensor.clone()),

@@ -792,8 +792,8 @@ impl Recorder {
         self.write_json(ch::EO, host_ns, eo)?;
         if self.cfg.foxglove {
             let leap =
-                leap_seconds.unwrap_or_else(|| tabulated_leap_seconds(eo.exposure.mid_gps_ns));
-            let stamp = foxglove::Time::from_gps_ns(eo.exposure.mid_gps_ns, leap);
+                leap_seconds.unwrap_or_else(|| tabulated_leap_seconds(eo.exposure.mid_gps_ns.ns()));
+            let stamp = foxglove::Time::from_gps_ns(eo.exposure.mid_gps_ns.ns(), leap);
             self.write_json(ch::EO_POSE, host_ns, &foxglove::PoseInFrame::from_eo(stamp, eo))?;
             self.write_json(ch::EO_FIX, host_ns, &foxglove::LocationFix::from_eo(stamp, eo))?;
         }

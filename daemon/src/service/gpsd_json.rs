@@ -537,12 +537,12 @@ impl Tpv {
     pub fn from_eo(device: &str, eo: &ExposureEo, leap_s: Option<i32>) -> Self {
         let c = &eo.covariance;
         let sigma = PosSigma {
-            gps_ns: podd_core::clock::GpsNs(eo.exposure.mid_gps_ns),
+            gps_ns: eo.exposure.mid_gps_ns,
             position_ned_m: [c[0][0].sqrt(), c[1][1].sqrt(), c[2][2].sqrt()],
             attitude_rad: [c[3][3].sqrt(), c[4][4].sqrt(), c[5][5].sqrt()],
         };
         let mut pos = eo.pos;
-        pos.gps_ns = podd_core::clock::GpsNs(eo.exposure.mid_gps_ns);
+        pos.gps_ns = eo.exposure.mid_gps_ns;
         pos.status_ok &= eo.flags.pos_status_ok;
         Tpv::from_pos(device, &pos, leap_s, Some(&sigma), Some(eo.exposure.sigma_ns), None)
     }
@@ -641,7 +641,7 @@ impl Att {
     /// From an exposure's EO (the POS attitude at mid-exposure).
     pub fn from_eo(device: &str, eo: &ExposureEo, leap_s: Option<i32>) -> Self {
         let mut pos = eo.pos;
-        pos.gps_ns = podd_core::clock::GpsNs(eo.exposure.mid_gps_ns);
+        pos.gps_ns = eo.exposure.mid_gps_ns;
         Att::from_pos(device, &pos, leap_s)
     }
 }
@@ -731,8 +731,8 @@ impl Eo {
         Eo {
             device: device.to_string(),
             frame: eo.exposure.frame,
-            time: leap_s.map(|l| iso8601_utc(eo.exposure.mid_gps_ns, l)),
-            gps_ns: eo.exposure.mid_gps_ns,
+            time: leap_s.map(|l| iso8601_utc(eo.exposure.mid_gps_ns.ns(), l)),
+            gps_ns: eo.exposure.mid_gps_ns.ns(),
             time_sigma_ns: eo.exposure.sigma_ns,
             time_state: eo.exposure.state,
             camera_ecef_m: eo.camera_ecef_m,

@@ -263,9 +263,9 @@ fn exposure_ids(
     let board = pipeline_outputs(steps, &board_cfg, None).map_err(|e| anyhow!("{name}: {e}"));
     bar.finish_and_clear();
     let edge = |e: &Exposure| match cfg.engine.options.exposure.strobe_edge {
-        StrobeEdge::Start => e.mid_gps_ns - e.exposure_ns / 2,
-        StrobeEdge::Middle => e.mid_gps_ns,
-        StrobeEdge::End => e.mid_gps_ns + e.exposure_ns / 2,
+        StrobeEdge::Start => e.mid_gps_ns.ns() - e.exposure_ns / 2,
+        StrobeEdge::Middle => e.mid_gps_ns.ns(),
+        StrobeEdge::End => e.mid_gps_ns.ns() + e.exposure_ns / 2,
     };
     let board: Vec<(i64, u64)> =
         eos_of(board?).iter().map(|e| (edge(&e.exposure), e.exposure.frame)).collect();

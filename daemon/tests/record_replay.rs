@@ -286,7 +286,7 @@ fn crash_child() {
         RecordingPipeline::new(Pipeline::new(&cfg).unwrap(), Recorder::create(rc).unwrap());
     let t0_host = events[0].host_ns;
     let t0 = Instant::now();
-    println!("START {t0_host}");
+    println!("START {}", t0_host.ns());
     for ev in &events {
         let due = Duration::from_nanos((ev.host_ns - t0_host) as u64);
         if let Some(wait) = due.checked_sub(t0.elapsed()) {

@@ -23,9 +23,11 @@ pub const GPS_EPOCH_UNIX_S: i64 = GPS_EPOCH_UNIX_DAYS * 86_400;
 
 /// Defines an instant newtype on one named clock: `i64` ns, ordered, with the arithmetic an
 /// instant has (instant − instant = duration ns; instant ± duration ns = instant) and none that
-/// would mix two clocks. A duration stays a plain `i64` with `_ns` in its name.
+/// would mix two clocks. A duration stays a plain `i64` with `_ns` in its name. There is no
+/// `Display`: a caller prints `.ns()` (or `{:?}`), so no typed instant slips into a CSV column,
+/// a log line another program parses, or a report in a new format.
 macro_rules! instant_ns {
-    ($(#[$doc:meta])* $name:ident, $clock:literal) => {
+    ($(#[$doc:meta])* $name:ident) => {
         $(#[$doc])*
         #[derive(
             Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default,
@@ -79,28 +81,20 @@ macro_rules! instant_ns {
             }
         }
 
-        impl core::fmt::Display for $name {
-            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-                write!(f, "{} ns ({})", self.0, $clock)
-            }
-        }
     };
 }
 
 instant_ns!(
     /// An instant on GPS time: ns since 1980-01-06T00:00:00 GPS (the fusion timebase).
-    GpsNs,
-    "GPS"
+    GpsNs
 );
 instant_ns!(
     /// An instant on the host's `CLOCK_MONOTONIC`, ns (the drivers' read and wire stamps).
-    HostNs,
-    "host monotonic"
+    HostNs
 );
 instant_ns!(
     /// An instant on the trigger board's free-running µs counter, unwrapped, in ns.
-    BoardNs,
-    "trigger board"
+    BoardNs
 );
 
 /// Where the leap-second count came from.
@@ -329,7 +323,6 @@ mod tests {
         assert_eq!(g, GpsNs(NS_PER_S + 5));
         assert!(BoardNs(1) < BoardNs(2));
         assert_eq!(serde_json::to_string(&g).unwrap(), "1000000005");
-        assert_eq!(format!("{t}"), "5000 ns (host monotonic)");
     }
 
     #[test]

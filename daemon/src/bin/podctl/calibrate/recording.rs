@@ -374,7 +374,7 @@ pub(super) fn write_exposure_ids(
             w,
             "{id},{},{},{},{}",
             eo.exposure.frame,
-            eo.exposure.mid_gps_ns,
+            eo.exposure.mid_gps_ns.ns(),
             u8::from(eo.flags.degraded),
             u8::from(used.contains(id))
         )?;

@@ -99,6 +99,68 @@ async fn sync_sample_instant_is_the_send_time() {
     h.shutdown();
 }
 
+/// A bus model that confirms SYNCs (podsim's real-time bus when the host produces SYNC) answers
+/// each SYNC with its wire time, here 100 µs after the send as if a frame already on the bus had
+/// held it back: the driver's sample instant is that wire time, not its send time — also with
+/// acceptance filters that pass no SYNC — and a third endpoint counts no lost frames for the
+/// confirmations it never sees.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_confirming_bus_model_gives_the_sync_its_wire_time() {
+    const HELD_NS: i64 = 100_000;
+    let dir = tempfile::tempdir().unwrap();
+    let model = std::sync::Arc::new(DatagramEndpoint::join(dir.path(), "model").await.unwrap());
+    model.announce_sync_confirmations().unwrap();
+    let other = DatagramEndpoint::join(dir.path(), "listener").await.unwrap();
+    let sync = SyncConfig { period: Duration::from_millis(5), counter_overflow: None };
+    let (h, mut rx) = start(dir.path(), CanFilter::for_nodes(&[3], &[]), Some(sync)).await;
+    // The model confirms every SYNC and sends one encoder frame after each.
+    let m = model.clone();
+    let answering = tokio::spawn(async move {
+        let mut sent = Vec::new();
+        while sent.len() < 12 {
+            let r = m.recv().await.unwrap();
+            if r.wire.frame.id() == 0x080 {
+                let wire = r.wire.sender_mono_ns + HELD_NS;
+                // wait until that instant has passed (a stamp in the future is clamped)
+                while monotonic_ns() < wire {
+                    tokio::time::sleep(Duration::from_micros(50)).await;
+                }
+                m.confirm(&r.wire.frame, wire, r.from).await.unwrap();
+                m.send(&CanFrame::standard(0x183, &[1, 0, 0, 0]).unwrap()).await.unwrap();
+                sent.push((r.wire.sender_mono_ns, wire));
+            }
+        }
+        sent
+    });
+    let mut samples = Vec::new();
+    while samples.len() < 10 {
+        if let CanEvent::SyncSent { sample_mono_ns, .. } = next(&mut rx).await {
+            samples.push(sample_mono_ns);
+        }
+    }
+    let sent = answering.await.unwrap();
+    // The first SYNCs may go out before the driver has read the model's announcement (peer
+    // rescan): those are stamped at their send. Every later one is its confirmed wire time.
+    let confirmed: Vec<i64> =
+        samples.iter().copied().filter(|t| sent.iter().any(|(_, w)| w == t)).collect();
+    assert!(confirmed.len() >= 8, "{samples:?} against {sent:?}");
+    assert!(
+        samples.iter().all(|t| sent.iter().any(|(s, w)| t == s || t == w)),
+        "every sample is a send or a confirmed wire time: {samples:?} {sent:?}"
+    );
+    // The listener saw the model's frames without a sequence gap.
+    let mut frames = 0;
+    while frames < 10 {
+        let r = timeout(Duration::from_secs(2), other.recv()).await.unwrap().unwrap();
+        if r.wire.frame.id() == 0x183 {
+            assert_eq!(r.lost_before, 0, "confirmations are outside the numbering");
+            assert!(!r.wire.confirm);
+            frames += 1;
+        }
+    }
+    h.shutdown();
+}
+
 /// The port endpoint `name` announced in the bus directory.
 fn announced_port(dir: &std::path::Path, name: &str) -> u16 {
     let text = std::fs::read_to_string(dir.join(format!("{name}.ep"))).unwrap();
@@ -115,7 +177,7 @@ fn register(dir: &std::path::Path, name: &str, s: &std::net::UdpSocket) {
 /// A valid datagram carrying `frame`.
 fn wire(frame: CanFrame, sequence: u32) -> [u8; WIRE_LEN] {
     use drivers::can::datagram::{WireFrame, encode};
-    encode(&WireFrame { frame, sender_mono_ns: monotonic_ns(), sequence })
+    encode(&WireFrame { frame, sender_mono_ns: monotonic_ns(), sequence, confirm: false })
 }
 
 /// A local process that is no endpoint of the bus sends well-formed frames — an encoder PDO

@@ -24,6 +24,8 @@ pub struct HostFrame {
     pub sent_host_ns: Option<i64>,
     /// When podsim received it, host `CLOCK_MONOTONIC` ns.
     pub rx_host_ns: i64,
+    /// Where a confirmation of it goes (the datagram bus: the sender's endpoint).
+    pub reply_to: Option<std::net::SocketAddr>,
 }
 
 /// Where `run` puts CAN frames: the datagram CAN bus ([`DatagramSink`]) or a
@@ -44,6 +46,10 @@ pub trait CanSink: Send {
     /// From now on hand every frame other endpoints send to `on_frame` (called from the sink's
     /// own receive thread). Used with `can.sync_from_host`.
     fn subscribe(&mut self, on_frame: Box<dyn FnMut(HostFrame) + Send>) -> Result<(), SimError>;
+    /// The host's SYNC `h` had its last bit on the model bus at `wire_mono_ns`: tell its sender,
+    /// as a CAN controller's transmit confirmation does. The datagram bus sends a confirmation
+    /// datagram ([`drivers::can::datagram`]); SocketCAN's kernel loopback already stamped it.
+    fn confirm(&mut self, h: &HostFrame, wire_mono_ns: i64) -> Result<(), SimError>;
 }
 
 /// A datagram-bus endpoint driven from podsim's (synchronous) threads. Its runtime has one
@@ -70,6 +76,13 @@ impl DatagramSink {
 }
 
 impl CanSink for DatagramSink {
+    fn confirm(&mut self, h: &HostFrame, wire_mono_ns: i64) -> Result<(), SimError> {
+        if let Some(to) = h.reply_to {
+            self.rt.block_on(self.ep.confirm(&h.frame, wire_mono_ns, to))?;
+        }
+        Ok(())
+    }
+
     fn send(&mut self, frame: &CanFrame, wire_mono_ns: i64) -> Result<i64, SimError> {
         Ok(self.rt.block_on(self.ep.send_stamped(frame, wire_mono_ns))?)
     }
@@ -90,6 +103,9 @@ impl CanSink for DatagramSink {
         &mut self,
         mut on_frame: Box<dyn FnMut(HostFrame) + Send>,
     ) -> Result<(), SimError> {
+        // From now on this endpoint is the bus model that places the host's SYNCs: say so, so
+        // that the host's driver waits for each SYNC's confirmation (its wire time).
+        self.ep.announce_sync_confirmations()?;
         let ep = self.ep.clone();
         self.rt.spawn(async move {
             loop {
@@ -98,6 +114,7 @@ impl CanSink for DatagramSink {
                         frame: rx.wire.frame,
                         sent_host_ns: Some(rx.wire.sender_mono_ns),
                         rx_host_ns: rx.rx_mono_ns,
+                        reply_to: Some(rx.from),
                     }),
                     Err(e) => {
                         eprintln!("podsim: datagram CAN receive failed, no more host frames: {e}");

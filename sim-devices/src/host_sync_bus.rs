@@ -20,7 +20,10 @@
 //!   encoders sample the true gimbal angles when its last bit arrives and queue their TPDOs
 //!   after the configured reply delay. Other host frames are counted and ignored;
 //! * frames are delivered no earlier than their model time and sent when their last bit is
-//!   due (TPDOs, heartbeats, trigger reports; the host's SYNC is only logged, it is the host's).
+//!   due (TPDOs, heartbeats, trigger reports). The host's SYNC is the host's: it is logged and,
+//!   on the datagram bus, confirmed to its sender with its model last bit
+//!   ([`CanSink::confirm`], the bus's counterpart of SocketCAN's transmit loopback), so a SYNC
+//!   a frame held back is stamped at its true wire time, not the host's send.
 //!
 //! Without host SYNCs the encoders stay silent (CiA 301 synchronous PDOs are sent only on
 //! SYNC); heartbeats and trigger reports go on. Truth: `can.log`, `encoders.csv` (sample instant
@@ -175,7 +178,7 @@ impl HostSyncBus {
         let mut outbox: VecDeque<BusFrame> = VecDeque::new();
         // The host's SYNC frames queued on the model bus with the model's counter, in order
         // (logged as the host sent them).
-        let mut host_frames: VecDeque<(u64, CanFrame)> = VecDeque::new();
+        let mut host_frames: VecDeque<(u64, HostFrame)> = VecDeque::new();
         let mut inputs_open = true;
         let mut last_flush_ns = monotonic_ns();
         loop {
@@ -251,7 +254,7 @@ impl HostSyncBus {
     fn on_host(
         &mut self,
         h: &HostFrame,
-        host_frames: &mut VecDeque<(u64, CanFrame)>,
+        host_frames: &mut VecDeque<(u64, HostFrame)>,
         truth: &mut Truth,
         counts: &mut HostSyncCounts,
     ) -> Result<(), SimError> {
@@ -271,7 +274,7 @@ impl HostSyncBus {
             counts.host_syncs_late += 1;
         }
         let model_counter = self.bus.host_sync(ready_gps);
-        host_frames.push_back((model_counter, h.frame));
+        host_frames.push_back((model_counter, *h));
         counts.host_syncs += 1;
         let counter = h.frame.data().first().map(|c| c.to_string()).unwrap_or_default();
         writeln!(truth.syncs, "{sent},{},{stamp_gps},{counter},{handled_host_ns}", h.rx_host_ns)?;
@@ -281,7 +284,7 @@ impl HostSyncBus {
     fn put(
         &mut self,
         f: &BusFrame,
-        host_frames: &mut VecDeque<(u64, CanFrame)>,
+        host_frames: &mut VecDeque<(u64, HostFrame)>,
         truth: &mut Truth,
         counts: &mut HostSyncCounts,
     ) -> Result<(), SimError> {
@@ -293,7 +296,13 @@ impl HostSyncBus {
                     host_frames.pop_front();
                 }
                 match host_frames.front() {
-                    Some((c, frame)) if *c == counter => (*frame, self.mono(f.delivered_gps_ns)),
+                    Some((c, h)) if *c == counter => {
+                        let t = self.mono(f.delivered_gps_ns);
+                        // The sender learns when its SYNC was on the wire (held back by a
+                        // frame already on the bus, or placed late: the truth either way).
+                        self.sink.confirm(h, t)?;
+                        (h.frame, t)
+                    }
                     _ => return Ok(()),
                 }
             }

@@ -117,6 +117,11 @@ impl SocketCanSink {
 }
 
 impl CanSink for SocketCanSink {
+    /// Nothing to send: the host's kernel loopback stamped its SYNC when it left.
+    fn confirm(&mut self, _h: &HostFrame, _wire_mono_ns: i64) -> Result<(), SimError> {
+        Ok(())
+    }
+
     fn send(&mut self, frame: &CanFrame, _wire_mono_ns: i64) -> Result<i64, SimError> {
         let link = &self.link;
         self.rt.block_on(link.send(frame)).map_err(|source| SimError::Bus {
@@ -151,6 +156,7 @@ impl CanSink for SocketCanSink {
                         frame: rx.frame,
                         sent_host_ns: None,
                         rx_host_ns: rx.rx_mono_ns,
+                        reply_to: None,
                     }),
                     Ok(_) => {}
                     Err(e) => {

@@ -4,7 +4,9 @@
 //! configured reply delay, and stay silent without SYNC (CiA 301 synchronous PDOs).
 //!
 //! The host's SYNC stamp (the datagram's send time) stands for the SYNC's last bit on a free
-//! bus, as a SocketCAN loopback stamp does. Expected values are computed here from the scenario
+//! bus, as a SocketCAN loopback stamp does. podsim confirms each SYNC to the host with its last
+//! bit on the model bus (the datagram bus's transmit confirmation): that is the encoders' true
+//! sample instant, also for a SYNC a frame held back. Expected values are computed here from the scenario
 //! and CiA 301/406 by hand: the SYNC frame time at 1 Mbit/s (0 data bytes: 47 + ⌊33/4⌋ = 55
 //! bits = 55 µs), the TPDO frame time (4 bytes:
 //! 47 + 32 + ⌊65/4⌋ = 95 bits = 95 µs), the CiA 406 count → angle (`count / 2^bits · 360° −
@@ -85,10 +87,12 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     assert_eq!(rig["start_gps_ns"].as_i64().unwrap(), start_gps);
     let gps = |mono: i64| start_gps + (mono - mono0);
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-    let (sent, received) = rt.block_on(async {
+    let (sent, received, confirmed, ep_line) = rt.block_on(async {
         let ep = DatagramEndpoint::join(&bus, "host").await.unwrap();
         let mut sent: Vec<(i64, u8)> = Vec::new();
         let mut received = Vec::new();
+        let mut confirmed = Vec::new();
+        let mut ep_line = String::new();
         let sync_from = mono0 + 500_000_000;
         let sync_until = mono0 + 2_000_000_000;
         let listen_until = mono0 + 2_900_000_000;
@@ -105,10 +109,17 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
             tokio::select! {
                 r = ep.recv() => {
                     let r = r.unwrap();
-                    received.push((r.wire.frame, r.rx_mono_ns));
+                    if r.wire.confirm {
+                        confirmed.push((r.wire.frame, r.wire.sender_mono_ns));
+                    } else {
+                        received.push((r.wire.frame, r.rx_mono_ns));
+                    }
                 }
                 () = tokio::time::sleep(wait) => {
                     if next_sync < sync_until && monotonic_ns() >= next_sync {
+                        if ep_line.is_empty() {
+                            ep_line = std::fs::read_to_string(bus.join("podsim.ep")).unwrap();
+                        }
                         let c = counter.advance().unwrap();
                         let t = ep.send(&sync_frame(Some(c))).await.unwrap();
                         sent.push((t, c));
@@ -117,7 +128,7 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
                 }
             }
         }
-        (sent, received)
+        (sent, received, confirmed, ep_line)
     });
     let sum = runner.join().unwrap();
     assert!((140..=151).contains(&sent.len()), "{} SYNCs sent", sent.len());
@@ -127,6 +138,13 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
     // podsim sent no SYNC of its own; heartbeats went on throughout.
     assert!(received.iter().all(|(f, _)| f.id() != 0x080), "podsim produced a SYNC");
     assert!(received.iter().filter(|(f, _)| f.id() == 0x700 + 17).count() >= 2, "heartbeats");
+
+    // The endpoint announced that it confirms SYNCs, and confirmed each one, in order.
+    assert!(ep_line.trim_end().ends_with(" confirm-sync"), "{ep_line:?}");
+    assert_eq!(confirmed.len(), sent.len(), "one confirmation per SYNC");
+    for ((f, _), (_, c)) in confirmed.iter().zip(&sent) {
+        assert_eq!(f.data(), [*c], "confirmations in SYNC order");
+    }
 
     // One TPDO per encoder per SYNC, none without a SYNC. A node answers the SYNCs in order
     // (one sender, one queue), so its n-th TPDO answers the n-th SYNC; the angle and truth
@@ -199,6 +217,8 @@ fn encoders_answer_the_hosts_sync_and_only_it() {
             assert!(rx > *t, "answer {i} of node {} before its SYNC", 17 + k);
             delays.push(rx - t);
             let sample = samples[k][i];
+            // The confirmation carries the sample instant exactly (the SYNC's last bit).
+            assert_eq!(gps(confirmed[i].1), sample, "confirmation {i} against encoders.csv");
             let lag = sample - gps(*t);
             let bound = if handled_late[i] < MODEL_LAG_NS {
                 MAX_FRAME_NS

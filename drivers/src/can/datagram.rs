@@ -6,12 +6,26 @@
 //! announces itself with a file `<dir>/<name>.ep` whose content is one line `<port> <pid>\n`.
 //! Sending a frame means sending one datagram to every other endpoint listed in the directory
 //! (the list is re-read at most every [`PEER_RESCAN_NS`]; files of dead processes are skipped).
-//! Like a real bus, a sender does not see its own frames unless it asks for them (the SYNC path
-//! takes its own send time as the sample instant), and a reader too slow to drain its socket
+//! Like a real bus, a sender does not see its own frames (the SYNC path takes its own send time
+//! as the sample instant, unless the bus confirms SYNCs: below), and a reader too slow to drain its socket
 //! loses frames (the kernel drops datagrams when the receive buffer is full; sequence numbers
 //! make the loss visible). UDP rather than Unix datagrams because Linux caps an unconnected
 //! Unix datagram receiver at `net.unix.max_dgram_qlen` (10) queued datagrams, far too few for a
 //! 10 kHz bus; a UDP socket queues up to its receive buffer.
+//!
+//! # SYNC confirmations: the wire time of a SYNC another endpoint sent
+//!
+//! An endpoint that models the bus in time (podsim's real-time bus when the host produces SYNC)
+//! announces ` confirm-sync` after the pid (`<port> <pid> confirm-sync\n`,
+//! [`DatagramEndpoint::announce_sync_confirmations`]). It answers each SYNC frame it places on
+//! its modelled bus with one datagram back to that SYNC's sender only: the same frame, flag
+//! bit 3 (*confirmation*) set, and its time field = the SYNC's last bit on the modelled wire,
+//! which is later than the send when a frame already on the bus held the SYNC back. That is
+//! what SocketCAN's loopback (`recv_own_msgs`, `MSG_CONFIRM`) gives a SYNC producer: the
+//! transmit-complete stamp. A SYNC producer whose bus has such an endpoint
+//! ([`DatagramEndpoint::sync_confirmed`]) waits for the confirmation instead of taking its
+//! send time. Confirmations are outside the sequence numbering: they carry sequence 0 and do
+//! not count as frames the other endpoints missed.
 //!
 //! # A test transport: who may send
 //!
@@ -30,7 +44,7 @@
 //! |---|---|---|
 //! | 0 | 4 | magic `b"PCAN"` |
 //! | 4 | 1 | version = 1 |
-//! | 5 | 1 | flags: bit 0 extended id, bit 1 remote (RTR), bit 2 error frame; others 0 |
+//! | 5 | 1 | flags: bit 0 extended id, bit 1 remote (RTR), bit 2 error frame, bit 3 confirmation (the receiver's own frame, back from a bus model, stamped at its wire time); others 0 |
 //! | 6 | 1 | data length code 0..=8 |
 //! | 7 | 1 | reserved, 0 |
 //! | 8 | 4 | identifier (u32; 11 or 29 bits, error class bits for error frames; no flag bits) |
@@ -68,6 +82,10 @@ pub const UNKNOWN_RESCAN_NS: i64 = 1_000_000;
 const FLAG_EXT: u8 = 0x01;
 const FLAG_RTR: u8 = 0x02;
 const FLAG_ERR: u8 = 0x04;
+const FLAG_CONFIRM: u8 = 0x08;
+
+/// The token after the pid in an endpoint's `.ep` line saying it confirms SYNCs.
+pub const CONFIRM_SYNC_TOKEN: &str = "confirm-sync";
 
 /// One datagram's content.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,8 +94,11 @@ pub struct WireFrame {
     pub frame: CanFrame,
     /// Sender's `CLOCK_MONOTONIC` at send, ns.
     pub sender_mono_ns: i64,
-    /// Sender's sequence number.
+    /// Sender's sequence number (0 on a confirmation, which is outside the numbering).
     pub sequence: u32,
+    /// A confirmation: the receiver's own frame, back from a bus model, `sender_mono_ns` its
+    /// last bit on the modelled wire.
+    pub confirm: bool,
 }
 
 /// Why a datagram was rejected.
@@ -105,7 +126,8 @@ pub fn encode(w: &WireFrame) -> [u8; WIRE_LEN] {
     b[4] = VERSION;
     b[5] = (if f.is_extended() { FLAG_EXT } else { 0 })
         | (if f.is_remote() { FLAG_RTR } else { 0 })
-        | (if f.is_error() { FLAG_ERR } else { 0 });
+        | (if f.is_error() { FLAG_ERR } else { 0 })
+        | (if w.confirm { FLAG_CONFIRM } else { 0 });
     b[6] = f.len() as u8;
     b[8..12].copy_from_slice(&f.id().to_le_bytes());
     b[12..12 + f.data().len()].copy_from_slice(f.data());
@@ -126,7 +148,7 @@ pub fn decode(b: &[u8]) -> Result<WireFrame, WireError> {
         return Err(WireError::Version(b[4]));
     }
     let flags = b[5];
-    if flags & !(FLAG_EXT | FLAG_RTR | FLAG_ERR) != 0 {
+    if flags & !(FLAG_EXT | FLAG_RTR | FLAG_ERR | FLAG_CONFIRM) != 0 {
         return Err(WireError::Frame(format!("unknown flags {flags:#x}")));
     }
     let len = b[6];
@@ -147,6 +169,7 @@ pub fn decode(b: &[u8]) -> Result<WireFrame, WireError> {
         frame,
         sender_mono_ns: i64::from_le_bytes(b[20..28].try_into().expect("8 bytes")),
         sequence: u32::from_le_bytes(b[28..32].try_into().expect("4 bytes")),
+        confirm: flags & FLAG_CONFIRM != 0,
     })
 }
 
@@ -157,14 +180,24 @@ pub struct DatagramRx {
     pub wire: WireFrame,
     /// Receiver's `CLOCK_MONOTONIC` right after `recv`, ns.
     pub rx_mono_ns: i64,
-    /// Frames from this sender missing before this one (sequence gap).
+    /// Frames from this sender missing before this one (sequence gap; 0 on a confirmation).
     pub lost_before: u32,
+    /// Who sent it.
+    pub from: SocketAddr,
 }
 
 #[derive(Debug, Default)]
 struct Peers {
     addrs: Vec<SocketAddr>,
+    /// Whether a live peer announces SYNC confirmations.
+    confirming: bool,
     scanned_at_ns: Option<i64>,
+}
+
+/// What a directory scan found.
+struct Scan {
+    addrs: Vec<SocketAddr>,
+    confirming: bool,
 }
 
 /// One endpoint on a datagram bus.
@@ -249,8 +282,9 @@ impl DatagramEndpoint {
         if p.scanned_at_ns.is_some_and(|t| now - t < UNKNOWN_RESCAN_NS) {
             return false;
         }
-        if let Ok(addrs) = self.scan() {
-            p.addrs = addrs;
+        if let Ok(scan) = self.scan() {
+            p.addrs = scan.addrs;
+            p.confirming = scan.confirming;
             p.scanned_at_ns = Some(now);
             self.forget_gone(&p.addrs);
         }
@@ -262,8 +296,9 @@ impl DatagramEndpoint {
         seqs.retain(|a, _| peers.contains(a));
     }
 
-    fn scan(&self) -> io::Result<Vec<SocketAddr>> {
+    fn scan(&self) -> io::Result<Scan> {
         let mut out = Vec::new();
+        let mut confirming = false;
         for e in std::fs::read_dir(&self.dir)? {
             let path = e?.path();
             if path.extension().is_none_or(|x| x != "ep") || path == self.announce {
@@ -279,20 +314,64 @@ impl DatagramEndpoint {
             if port == self.port || !pid_alive(pid) {
                 continue;
             }
+            confirming |= it.next() == Some(CONFIRM_SYNC_TOKEN);
             out.push(SocketAddr::from((Ipv4Addr::LOCALHOST, port)));
         }
-        Ok(out)
+        Ok(Scan { addrs: out, confirming })
     }
 
     fn peers(&self) -> io::Result<Vec<SocketAddr>> {
+        Ok(self.fresh_peers()?.addrs.clone())
+    }
+
+    /// The peer list, re-read when older than [`PEER_RESCAN_NS`].
+    fn fresh_peers(&self) -> io::Result<std::sync::MutexGuard<'_, Peers>> {
         let now = monotonic_ns();
         let mut p = self.peers.lock().unwrap_or_else(|e| e.into_inner());
         if p.scanned_at_ns.is_none_or(|t| now - t > PEER_RESCAN_NS) {
-            p.addrs = self.scan()?;
+            let scan = self.scan()?;
+            p.addrs = scan.addrs;
+            p.confirming = scan.confirming;
             p.scanned_at_ns = Some(now);
             self.forget_gone(&p.addrs);
         }
-        Ok(p.addrs.clone())
+        Ok(p)
+    }
+
+    /// Whether a live endpoint of the bus confirms the SYNCs others send (module docs): a SYNC
+    /// producer then takes the SYNC's wire time from the confirmation, not its send time.
+    pub fn sync_confirmed(&self) -> io::Result<bool> {
+        Ok(self.fresh_peers()?.confirming)
+    }
+
+    /// Announce that this endpoint confirms every SYNC another endpoint sends
+    /// ([`confirm`](Self::confirm)); a bus model does this when it starts answering the host's
+    /// SYNCs.
+    pub fn announce_sync_confirmations(&self) -> io::Result<()> {
+        let tmp = self.dir.join(format!(".{}.ep.tmp", self.name));
+        std::fs::write(
+            &tmp,
+            format!("{} {} {CONFIRM_SYNC_TOKEN}\n", self.port, std::process::id()),
+        )?;
+        std::fs::rename(&tmp, &self.announce)
+    }
+
+    /// Send `frame` back to `to`, the endpoint that sent it, as a confirmation stamped with its
+    /// last bit on the modelled wire, `wire_mono_ns` (`CLOCK_MONOTONIC`; clamped to now).
+    pub async fn confirm(
+        &self,
+        frame: &CanFrame,
+        wire_mono_ns: i64,
+        to: SocketAddr,
+    ) -> io::Result<()> {
+        let sender_mono_ns = wire_mono_ns.min(monotonic_ns());
+        let bytes =
+            encode(&WireFrame { frame: *frame, sender_mono_ns, sequence: 0, confirm: true });
+        match self.socket.send_to(&bytes, to).await {
+            Ok(_) => Ok(()),
+            Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => Ok(()),
+            Err(e) => Err(e),
+        }
     }
 
     /// Send a frame to every other endpoint; returns the send time stamped into it (ns,
@@ -310,7 +389,7 @@ impl DatagramEndpoint {
         let peers = self.peers()?;
         let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
         let sender_mono_ns = wire_mono_ns.min(monotonic_ns());
-        let bytes = encode(&WireFrame { frame: *frame, sender_mono_ns, sequence });
+        let bytes = encode(&WireFrame { frame: *frame, sender_mono_ns, sequence, confirm: false });
         for peer in peers {
             match self.socket.send_to(&bytes, peer).await {
                 Ok(_) => {}
@@ -345,6 +424,9 @@ impl DatagramEndpoint {
                 continue;
             }
             match decode(&buf[..n]) {
+                Ok(wire) if wire.confirm => {
+                    return Ok(DatagramRx { wire, rx_mono_ns, lost_before: 0, from });
+                }
                 Ok(wire) => {
                     let mut seqs = self.last_seq.lock().unwrap_or_else(|e| e.into_inner());
                     let lost_before = match seqs.insert(from, wire.sequence) {
@@ -353,7 +435,7 @@ impl DatagramEndpoint {
                     };
                     // a restarted sender (sequence went back) is not a loss of 4 billion
                     let lost_before = if lost_before > u32::MAX / 2 { 0 } else { lost_before };
-                    return Ok(DatagramRx { wire, rx_mono_ns, lost_before });
+                    return Ok(DatagramRx { wire, rx_mono_ns, lost_before, from });
                 }
                 Err(e) => {
                     self.rejected.fetch_add(1, Ordering::Relaxed);
@@ -377,7 +459,12 @@ mod tests {
     #[test]
     fn wire_layout_by_hand() {
         let f = CanFrame::standard(0x185, &[0xDE, 0xAD, 0xBE]).unwrap();
-        let b = encode(&WireFrame { frame: f, sender_mono_ns: 0x0102_0304_0506_0708, sequence: 7 });
+        let b = encode(&WireFrame {
+            frame: f,
+            sender_mono_ns: 0x0102_0304_0506_0708,
+            sequence: 7,
+            confirm: false,
+        });
         let expect: [u8; 32] = [
             b'P', b'C', b'A', b'N', 1, 0, 3, 0, 0x85, 0x01, 0, 0, 0xDE, 0xAD, 0xBE, 0, 0, 0, 0, 0,
             0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01, 7, 0, 0, 0,
@@ -394,8 +481,10 @@ mod tests {
             CanFrame::error_frame(0x40 | 0x200, &[0, 0, 0, 0, 0, 0, 200, 3]).unwrap(),
             CanFrame::standard(0x080, &[]).unwrap(),
         ] {
-            let w = WireFrame { frame: f, sender_mono_ns: -5, sequence: u32::MAX };
-            assert_eq!(decode(&encode(&w)).unwrap(), w);
+            for confirm in [false, true] {
+                let w = WireFrame { frame: f, sender_mono_ns: -5, sequence: u32::MAX, confirm };
+                assert_eq!(decode(&encode(&w)).unwrap(), w);
+            }
         }
     }
 
@@ -406,6 +495,7 @@ mod tests {
             frame: CanFrame::standard(1, &[]).unwrap(),
             sender_mono_ns: 0,
             sequence: 0,
+            confirm: false,
         });
         let mut b = good;
         b[0] = b'X';

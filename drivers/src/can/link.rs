@@ -40,14 +40,16 @@ impl CanLink {
             CanLink::SocketCan(s) => Ok(s.recv().await?),
             CanLink::Datagram { endpoint, filters } => loop {
                 let rx = endpoint.recv().await?;
-                if !accepts(filters, &rx.wire.frame) {
+                // (a confirmation is our own SYNC: no filter applies, as on SocketCAN's SYNC socket)
+                if !rx.wire.confirm && !accepts(filters, &rx.wire.frame) {
                     continue;
                 }
                 let r = Received {
                     frame: rx.wire.frame,
                     rx_mono_ns: rx.rx_mono_ns,
                     stamp: StampSource::Userspace,
-                    own: false,
+                    // a bus model's confirmation of our SYNC, as SocketCAN's loopback
+                    own: rx.wire.confirm,
                     lost_before: rx.lost_before,
                     sender_mono_ns: Some(rx.wire.sender_mono_ns),
                 };
@@ -79,15 +81,21 @@ impl CanLink {
         }
     }
 
-    /// Send a SYNC. Returns its sample instant when the transport knows it at once (datagram:
-    /// the send time); SocketCAN reports it later as an own frame from [`recv`](Self::recv).
+    /// Send a SYNC. Returns its sample instant when the transport knows it at once (a datagram
+    /// bus without a bus model: the send time); SocketCAN, and a datagram bus whose model
+    /// confirms SYNCs, report it later as an own frame from [`recv`](Self::recv), stamped
+    /// when it was on the wire.
     pub async fn send_sync(&self, frame: &CanFrame) -> Result<Option<i64>, LinkError> {
         match self {
             CanLink::SocketCan(s) => {
                 s.send_sync(frame).await?;
                 Ok(None)
             }
-            CanLink::Datagram { endpoint, .. } => Ok(Some(endpoint.send(frame).await?)),
+            CanLink::Datagram { endpoint, .. } => {
+                let confirmed = endpoint.sync_confirmed()?;
+                let sent = endpoint.send(frame).await?;
+                Ok((!confirmed).then_some(sent))
+            }
         }
     }
 }

@@ -234,7 +234,22 @@ impl HostClock {
             }
             (p, _) => p,
         };
-        [self.pps.to_gps(host_ns), gate(g), gate(x), e]
+        // Two precise sources with independent causes (the SYNC producer's lock, the trigger
+        // board's PPS-disciplined counter and firmware delay) are also checked against each
+        // other: a producer drifting inside the coarse gate (hundreds of µs with a POS
+        // envelope) is caught once it leaves the exposure reports' few µs. Two disagreeing
+        // cannot say which is wrong: the answer is their combination, whose σ covers the gap
+        // (`combine`), state `Coarse`.
+        let (g, x) = match (gate(g), gate(x)) {
+            (Some(a), Some(b))
+                if ((a.gps_ns - b.gps_ns).abs() as f64)
+                    > GRID_GATE * a.sigma_ns.hypot(b.sigma_ns) =>
+            {
+                (Some(TimeEstimate { state: SyncState::Coarse, ..combine(a, b) }), None)
+            }
+            other => other,
+        };
+        [self.pps.to_gps(host_ns), g, x, e]
             .into_iter()
             .flatten()
             .min_by(|a, b| a.sigma_ns.total_cmp(&b.sigma_ns))
@@ -385,6 +400,72 @@ mod tests {
         // Drift reaches the gate (4·√(1² + ~110²) µs ≈ 0.44 ms) after ~22 s of the 40 s left.
         assert!(gated > 0, "the drifting grid was never gated");
         assert!(worst_inside < 4.5 * 110_000.0, "error inside the gate {worst_inside} ns");
+    }
+
+    /// The drifting producer of the test above beside a trigger board whose exposure reports
+    /// time the host to ~2 µs: the grid and the reports disagree beyond 4 combined σ once the
+    /// grid's estimate has followed the drift ~11 µs off (its window fit lags the SYNCs: ~1.5 s
+    /// at 20 ppm), where the coarse gate alone took ~22 s and ~0.44 ms, and every gated answer
+    /// covers the truth within 2σ.
+    #[test]
+    fn a_grid_that_drifts_from_the_exposure_reports_is_not_trusted() {
+        let env = EnvelopeConfig {
+            latency_min_ns: 3_000_000,
+            latency_sigma_ns: 100_000.0,
+            ..Default::default()
+        };
+        let precise = |latency_min_ns, latency_sigma_ns| EnvelopeConfig {
+            latency_min_ns,
+            latency_sigma_ns,
+            bucket_ns: 250_000_000,
+            window_buckets: 40,
+            stale_after_ns: 1_000_000_000,
+            single_message_sigma_ns: 135_000.0,
+            ..Default::default()
+        };
+        let grid = SyncGridConfig {
+            period_ns: 5_000_000,
+            phase_ns: 0,
+            envelope: precise(55_000, 1_000.0),
+        };
+        let reports =
+            ExposureReportConfig { frame_ns: 138_000, envelope: precise(335_000, 2_000.0) };
+        let mut c = HostClock::new(PpsConfig::default(), env)
+            .with_sync_grid(grid)
+            .with_exposure_reports(reports);
+        let (mut worst_inside, mut worst_z, mut gated, mut first_gated) = (0.0f64, 0.0f64, 0, None);
+        for k in 0..6_000i64 {
+            let g = GPS0 + k * 5_000_000;
+            if k % 2 == 0 {
+                c.on_message(host_at(g) + 3_000_000 + (k * 7919 % 300_000), GpsNs(g));
+            }
+            // 25 fps: an exposure report every 8 SYNC periods, sent when ready.
+            if k % 8 == 3 {
+                let fall = g + 1_000_000;
+                c.on_exposure_report(host_at(fall + 335_000), Some(1_000_000), GpsNs(fall), 500.0);
+            }
+            let drift_ns = if k > 2_000 { (k - 2_000) * 100 } else { 0 };
+            c.on_sync(host_at(g + 55_000 + drift_ns));
+            if k % 10 == 0 && k > 400 {
+                let h = host_at(g + 1_000_000);
+                let e = c.to_gps(h).unwrap();
+                let err = (e.gps_ns.ns() - (g + 1_000_000)).abs() as f64;
+                if e.state == SyncState::Coarse {
+                    gated += 1;
+                    first_gated.get_or_insert(k);
+                    worst_z = worst_z.max(err / e.sigma_ns);
+                } else {
+                    worst_inside = worst_inside.max(err);
+                }
+            }
+        }
+        assert!(gated > 0, "the drifting grid was never gated");
+        // Within 2 s of the drift's start (k 2000; measured k 2310), where the coarse gate alone
+        // took ~22 s.
+        let first = first_gated.unwrap();
+        assert!(first < 2_000 + 400, "first gated at k {first}");
+        assert!(worst_inside < 15_000.0, "error inside the gate {worst_inside} ns");
+        assert!(worst_z <= 2.0, "a gated answer {worst_z:.2} σ off");
     }
 
     /// 30 s of a 25 fps camera whose trigger board reports each exposure 200 µs after the

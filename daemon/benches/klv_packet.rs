@@ -47,6 +47,7 @@ fn bench(c: &mut Criterion) {
             names: &names,
             geoid_undulation_m: None,
             geoid: None,
+            pixel_pitch_mm: None,
         };
         let built: Vec<_> = eos.iter().map(|e| uas_datalink(e, &ctx)).collect();
         let mut out = Vec::with_capacity(512);

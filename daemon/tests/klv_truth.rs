@@ -14,6 +14,12 @@
 //!   every point below χ²(2, 99.9 %) = 13.8;
 //! * the decoded platform heading/pitch/roll and sensor-relative az/el/roll, composed, give back
 //!   the EO's line of sight (angle conventions and frames).
+//! * ST 1107 (`st1107_pose_and_covariance_match_truth`): decoded with protocols' ST 1107 and
+//!   ST 1010 decoders, the sensor position and absolute azimuth/pitch/roll give back the EO's
+//!   pose to the tags' quantisation, the frame centre intersected from the packet's own pose and
+//!   interior orientation equals the ST 0601 frame centre, and the SDCC-FLP covariance is
+//!   honest for the TRUE pose (angles computed here from podsim's quaternion with the test's own
+//!   formulas): the mean squared Mahalanobis distance (6 dof) pooled over seeds;
 //! * tags 40–42 (target location) are the frame centre, and its CE90 (tag 45) holds 90 % of the
 //!   true frame centres: pooled over 50 seeds of each rig, within the binomial bound taken with
 //!   the POS errors' correlation (`frame_centre_is_inside_ce90_ninety_percent_of_the_time`).
@@ -29,7 +35,8 @@ use georef::attitude::ecef_from_ned;
 use georef::intersect::{Ellipsoid, ecef_to_geodetic, locate_pixel, locate_with_covariance};
 use nalgebra::{Matrix2, Quaternion, UnitQuaternion, Vector3};
 use podd::klv::packet::{
-    PacketContext, ecef_of, frame_pixels, misp_time_us, ned_from_body_of, uas_datalink,
+    PacketContext, ecef_of, frame_pixels, metric_geopositioning, misp_time_us, ned_from_body_of,
+    uas_datalink,
 };
 use podd::service::config::KlvOutput;
 use podd_core::fusion::engine::ExposureEo;
@@ -127,6 +134,7 @@ fn run(name: &str, duration_s: i64) -> Figures {
         names: &names,
         geoid_undulation_m: Some(s.site.geoid_undulation_m),
         geoid: None,
+        pixel_pitch_mm: None,
     };
     let t0 = std::time::Instant::now();
     let packets: Vec<UasDatalink> = eos.iter().map(|e| uas_datalink(e, &ctx)).collect();
@@ -336,6 +344,7 @@ fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
         names: &names,
         geoid_undulation_m: None,
         geoid: None,
+        pixel_pitch_mm: None,
     };
     let ell = Ellipsoid::WGS84;
     let c = frame_pixels(&cfg.camera)[0];
@@ -404,4 +413,181 @@ fn frame_centre_is_inside_ce90_ninety_percent_of_the_time() {
         inside as f64 / total as f64
     );
     assert!((pooled - 0.9).abs() < bound, "pooled fraction {pooled:.3}, bound ±{bound:.3}");
+}
+
+/// Azimuth, pitch, roll (rad) of an optical-frame attitude in NED, by this test's own formulas:
+/// the boresight b = R·ẑ gives azimuth atan2(b_E, b_N) and pitch atan2(−b_D, |b_NE|); roll is the
+/// angle of the image-right axis R·x̂ from the unrolled right axis (−sin az, cos az, 0), positive
+/// towards image-down (clockwise looking along the boresight).
+fn angles_of(ned_from_cam: &nalgebra::Matrix3<f64>) -> [f64; 3] {
+    let b = ned_from_cam * Vector3::z();
+    let right = ned_from_cam * Vector3::x();
+    let az = b.y.atan2(b.x);
+    let pitch = (-b.z).atan2(b.x.hypot(b.y));
+    let y0 = Vector3::new(-az.sin(), az.cos(), 0.0);
+    let z0 = b.normalize().cross(&y0);
+    let roll = right.dot(&z0).atan2(right.dot(&y0));
+    [az.rem_euclid(std::f64::consts::TAU), pitch, roll]
+}
+
+/// One run of `name` with `seed`: (Σ d², count, worst position mismatch m, worst boresight
+/// mismatch rad, worst frame-centre mismatch m) of the ST 1107 packets against the EO and the
+/// truth.
+fn st1107_run(name: &str, seed: u64, duration_s: i64) -> (f64, usize, f64, f64, f64) {
+    use protocols::klv::{st1010, st1107};
+    let emit = tempfile::tempdir().unwrap();
+    let mut s = Scenario::load(name).expect("built-in scenario");
+    s.seed = seed;
+    podsim::emit::emit(podsim::world::World::new(s), duration_s * 1_000_000_000, emit.path())
+        .expect("podsim emit");
+    let text = std::fs::read_to_string(emit.path().join("scenario.toml")).unwrap();
+    let s = Scenario::from_toml("scenario.toml", &text).unwrap();
+    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
+    let eos: Vec<ExposureEo> =
+        replay(emit.path(), &cfg).unwrap().eos.into_iter().filter(|e| !e.flags.degraded).collect();
+    let truth = truth_poses(&emit.path().join("truth"));
+    let target = TargetConfig { height_m: s.site.h_m, ..TargetConfig::default() };
+    let names = KlvOutput { st1107: true, ..KlvOutput::default() };
+    let pitch_mm = s.camera.pixel_pitch_um * 1e-3;
+    let ctx = PacketContext {
+        camera: &cfg.camera,
+        target: &target,
+        surface: &target.ellipsoid(),
+        names: &names,
+        geoid_undulation_m: None,
+        geoid: None,
+        pixel_pitch_mm: Some(pitch_mm),
+    };
+    let ell = Ellipsoid::WGS84;
+    let (mut d2_sum, mut n, mut worst_pos, mut worst_los, mut worst_fc) =
+        (0.0, 0, 0.0f64, 0.0f64, 0.0f64);
+    for e in &eos {
+        let t = e.exposure.mid_gps_ns.ns();
+        let Some(tp) = truth.iter().min_by_key(|x| (x.mid_gps_ns - t).abs()) else { continue };
+        if (tp.mid_gps_ns - t).abs() > cfg.engine.options.exposure.frame_period_ns / 2 {
+            continue;
+        }
+        let bytes = metric_geopositioning(e, &ctx).to_bytes();
+        let d = st1107::decode(&bytes).unwrap();
+        assert_eq!(d.checksum, protocols::klv::ChecksumVerdict::Valid, "{name}: ST 1107 checksum");
+        let m = d.set;
+        let v = |x: Option<st1107::Imapped>| x.unwrap().value;
+        let pos = Vector3::new(
+            v(m.sensor_ecef_position_m[0]),
+            v(m.sensor_ecef_position_m[1]),
+            v(m.sensor_ecef_position_m[2]),
+        );
+        let pi = std::f64::consts::PI;
+        let ang = [
+            v(m.sensor_absolute_azimuth_semicircles) * pi,
+            v(m.sensor_absolute_pitch_semicircles) * pi,
+            v(m.sensor_absolute_roll_semicircles) * pi,
+        ];
+        assert_eq!(m.precision_time_stamp_us, Some(misp_time_us(t)));
+        // The pose the packet states, against the EO's.
+        let eo_pose = e.camera_pose();
+        worst_pos = worst_pos.max((pos - eo_pose.position_ecef_m).norm());
+        let (la, lo, _) = ecef_to_geodetic(&ell, &pos);
+        let n_from_e = ecef_from_ned(la, lo).inverse();
+        let ned_from_cam_eo = (n_from_e * eo_pose.ecef_from_cam.to_rotation_matrix()).into_inner();
+        let b = ned_from_cam_eo * Vector3::z();
+        let b_pkt =
+            Vector3::new(ang[1].cos() * ang[0].cos(), ang[1].cos() * ang[0].sin(), -ang[1].sin());
+        worst_los = worst_los.max(b.angle(&b_pkt));
+        // The frame centre from the packet alone: f and the principal point in mm, pixel size.
+        let f_px = v(m.effective_focal_length_mm) / v(m.pixel_size_x_mm);
+        let cx = v(m.principal_point_offset_x_mm) / v(m.pixel_size_x_mm)
+            + (f64::from(m.image_columns.unwrap()) - 1.0) / 2.0;
+        let cy = -v(m.principal_point_offset_y_mm) / v(m.pixel_size_y_mm)
+            + (f64::from(m.image_rows.unwrap()) - 1.0) / 2.0;
+        let cam = georef::camera::CameraModel::new(
+            f_px,
+            cx,
+            cy,
+            u32::from(m.image_columns.unwrap()),
+            u32::from(m.image_rows.unwrap()),
+            georef::camera::BrownConrady::default(),
+        )
+        .unwrap();
+        // ned_from_cam from the packet's angles (Z-Y-X of the sensor frame, x boresight, y
+        // right, z down; optical x = sensor y, optical y = sensor z, optical z = sensor x).
+        let r_sensor = nalgebra::Rotation3::from_euler_angles(ang[2], ang[1], ang[0]).into_inner();
+        let cam_from_sensor = nalgebra::Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0);
+        let ned_from_cam_pkt = r_sensor * cam_from_sensor.transpose();
+        let pkt_pose = georef::chain::CameraPose {
+            position_ecef_m: pos,
+            ecef_from_cam: UnitQuaternion::from_matrix(
+                &(ecef_from_ned(la, lo).into_inner() * ned_from_cam_pkt),
+            ),
+        };
+        let c = frame_pixels(&cfg.camera)[0];
+        let from_pkt = locate_pixel(&ell, &cam, &pkt_pose, c[0], c[1], target.height_m).unwrap();
+        let p0601 = uas_datalink(e, &ctx);
+        let fc = ecef_of(
+            p0601.frame_center_latitude_deg.unwrap(),
+            p0601.frame_center_longitude_deg.unwrap(),
+            target.height_m,
+        );
+        worst_fc = worst_fc.max((from_pkt - fc).norm());
+        // The covariance (tag 32, members 1, 2, 3, 7, 8, 9) against the TRUE pose.
+        let raw = m.unknown.iter().find(|r| r.tag == 32).expect("tag 32");
+        let sd = st1010::decode(&raw.value, None).unwrap();
+        assert_eq!(sd.n, 6);
+        let cov = sd.covariance();
+        let cov = nalgebra::SMatrix::<f64, 6, 6>::from_fn(|i, j| cov[i][j]);
+        let tn = (n_from_e * tp.ecef_from_cam.to_rotation_matrix()).into_inner();
+        let ta = angles_of(&tn);
+        let wrap = |a: f64| (a + pi).rem_euclid(2.0 * pi) - pi;
+        let err = nalgebra::SVector::<f64, 6>::from_column_slice(&[
+            tp.cam_ecef_m.x - pos.x,
+            tp.cam_ecef_m.y - pos.y,
+            tp.cam_ecef_m.z - pos.z,
+            wrap(ta[0] - ang[0]) / pi,
+            (ta[1] - ang[1]) / pi,
+            wrap(ta[2] - ang[2]) / pi,
+        ]);
+        let d2 = (err.transpose() * cov.try_inverse().expect("invertible") * err)[(0, 0)];
+        d2_sum += d2;
+        n += 1;
+    }
+    (d2_sum, n, worst_pos, worst_los, worst_fc)
+}
+
+/// ST 1107 per exposure: the packet's pose is the EO's to its quantisation (position ≤ 3 mm for
+/// the 5-byte 1.9 mm step; boresight ≤ 1e-8 rad for 4-byte angles), the frame centre from the
+/// packet's own pose and camera equals ST 0601's (≤ 1 cm; the packet has no distortion, which
+/// is zero at the frame centre when the principal point is there — both rigs), and its ST 1010
+/// covariance is honest against the truth: the mean d² over `SEEDS` runs of each rig, each run
+/// nearly one draw of the correlated POS error, lies within [0.3, 2.5] × 6 (6 dof; loose
+/// because the runs are few draws — the figure is printed).
+#[test]
+fn st1107_pose_and_covariance_match_truth() {
+    const SEEDS: u64 = 6;
+    for name in ["tower-crane", "helicopter-orbit"] {
+        let (mut sum, mut n, mut pos, mut los, mut fc) = (0.0, 0, 0.0f64, 0.0f64, 0.0f64);
+        let mut per_run = Vec::new();
+        for seed in 1..=SEEDS {
+            let (s, k, p, l, f) = st1107_run(name, 2000 + seed, 3);
+            assert!(k > 30, "{name} seed {seed}: {k} packets");
+            per_run.push(s / k as f64);
+            sum += s;
+            n += k;
+            pos = pos.max(p);
+            los = los.max(l);
+            fc = fc.max(f);
+        }
+        let mean = per_run.iter().sum::<f64>() / per_run.len() as f64;
+        println!(
+            "{name}: ST 1107 {n} packets; position ≤ {:.2} mm, boresight ≤ {los:.2e} rad, frame \
+             centre ≤ {:.2} mm off ST 0601; mean d² {mean:.2} (6 = honest; all {:.2}), per run \
+             {per_run:.2?}",
+            pos * 1e3,
+            fc * 1e3,
+            sum / n as f64
+        );
+        assert!(pos < 3e-3, "{name}: position {pos} m");
+        assert!(los < 1e-8, "{name}: boresight {los} rad");
+        assert!(fc < 0.01, "{name}: frame centre {fc} m");
+        assert!((0.3 * 6.0..=2.5 * 6.0).contains(&mean), "{name}: mean d² {mean:.2}");
+    }
 }

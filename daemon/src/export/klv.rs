@@ -18,7 +18,7 @@ use georef::surface::TargetSurface;
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::TargetConfig;
 
-use crate::klv::packet::{PacketContext, uas_datalink};
+use crate::klv::packet::{PacketContext, metric_geopositioning, uas_datalink};
 use crate::klv::ts::{Carriage, TsWriter};
 use crate::record::channels::EO;
 use crate::record::reader::recording_files;
@@ -42,6 +42,8 @@ pub struct KlvSource {
     pub geoid: Option<Arc<georef::geoid::GeoidGrid>>,
     /// The recorded `[outputs.klv]` names.
     pub names: KlvOutput,
+    /// The recorded `[camera] pixel_pitch_um`, mm (ST 1107's focal-plane lengths).
+    pub pixel_pitch_mm: Option<f64>,
 }
 
 impl KlvSource {
@@ -69,7 +71,16 @@ impl KlvSource {
             .map_err(|e| ExportError::Read(format!("recorded [target] surface: {e}")))?;
         let geoid = crate::service::config::target_geoid(&cfg.target)
             .map_err(|e| ExportError::Read(format!("recorded [target] geoid_grid: {e}")))?;
-        Ok(Self { eos, camera, target: cfg.target, surface, geoid, names: cfg.outputs.klv })
+        let pixel_pitch_mm = cfg.camera.pixel_pitch_um.map(|p| p * 1e-3);
+        Ok(Self {
+            eos,
+            camera,
+            target: cfg.target,
+            surface,
+            geoid,
+            names: cfg.outputs.klv,
+            pixel_pitch_mm,
+        })
     }
 
     /// The packets, one per exported EO: `(mid-exposure GPS ns, ST 0601 packet)`, degraded EOs
@@ -82,11 +93,18 @@ impl KlvSource {
             names: &self.names,
             geoid_undulation_m: None,
             geoid: self.geoid.as_deref(),
+            pixel_pitch_mm: self.pixel_pitch_mm,
         };
         self.eos
             .iter()
             .filter(|e| include_degraded || !e.flags.degraded)
-            .map(|e| (e.exposure.mid_gps_ns.ns(), uas_datalink(e, &ctx).to_bytes()))
+            .map(|e| {
+                let mut bytes = uas_datalink(e, &ctx).to_bytes();
+                if self.names.st1107 {
+                    metric_geopositioning(e, &ctx).encode(&mut bytes);
+                }
+                (e.exposure.mid_gps_ns.ns(), bytes)
+            })
             .collect()
     }
 }

@@ -1,4 +1,5 @@
-//! The live KLV stream: one ST 0601 packet ([`super::packet::uas_datalink`]) per EO the
+//! The live KLV stream: one ST 0601 packet ([`super::packet::uas_datalink`]), and with
+//! `[outputs.klv] st1107` the ST 1107 packet ([`super::packet::metric_geopositioning`]), per EO the
 //! pipeline outputs, made from the pipeline's outputs alone so that `podctl replay` rebuilds
 //! the recorded `/klv` channel exactly.
 //!
@@ -20,7 +21,7 @@ use georef::surface::TargetSurface;
 use podd_core::locate::TargetConfig;
 use podd_core::pipeline::Output;
 
-use super::packet::{PacketContext, uas_datalink};
+use super::packet::{PacketContext, metric_geopositioning, uas_datalink};
 use crate::service::config::KlvOutput;
 
 /// One packet of the stream.
@@ -28,7 +29,8 @@ use crate::service::config::KlvOutput;
 pub struct KlvPacket {
     /// The exposure's mid-time (GPS ns): the packet's time stamp (tag 2) and TS PTS.
     pub mid_gps_ns: i64,
-    /// The ST 0601 packet (16-byte key, BER length, value with its checksum).
+    /// The ST 0601 packet (16-byte key, BER length, value with its checksum), followed by the
+    /// exposure's ST 1107 packet with `[outputs.klv] st1107`.
     pub bytes: Vec<u8>,
 }
 
@@ -41,6 +43,7 @@ pub struct KlvStream {
     names: KlvOutput,
     geoid: Option<Arc<GeoidGrid>>,
     undulation_m: Option<f64>,
+    pixel_pitch_mm: Option<f64>,
 }
 
 impl KlvStream {
@@ -54,7 +57,14 @@ impl KlvStream {
         geoid: Option<Arc<GeoidGrid>>,
         names: KlvOutput,
     ) -> Self {
-        Self { camera, target, surface, names, geoid, undulation_m: None }
+        Self { camera, target, surface, names, geoid, undulation_m: None, pixel_pitch_mm: None }
+    }
+
+    /// The sensor's pixel pitch (`[camera] pixel_pitch_um`), for ST 1107's focal-plane
+    /// lengths.
+    pub fn with_pixel_pitch_um(mut self, pixel_pitch_um: Option<f64>) -> Self {
+        self.pixel_pitch_mm = pixel_pitch_um.map(|p| p * 1e-3);
+        self
     }
 
     /// The packet of one output: `Some` for an EO (not degraded, or `include_degraded`);
@@ -78,11 +88,13 @@ impl KlvStream {
                     names: &self.names,
                     geoid_undulation_m: self.undulation_m,
                     geoid: self.geoid.as_deref(),
+                    pixel_pitch_mm: self.pixel_pitch_mm,
                 };
-                Some(KlvPacket {
-                    mid_gps_ns: eo.exposure.mid_gps_ns.ns(),
-                    bytes: uas_datalink(eo, &ctx).to_bytes(),
-                })
+                let mut bytes = uas_datalink(eo, &ctx).to_bytes();
+                if self.names.st1107 {
+                    metric_geopositioning(eo, &ctx).encode(&mut bytes);
+                }
+                Some(KlvPacket { mid_gps_ns: eo.exposure.mid_gps_ns.ns(), bytes })
             }
         }
     }

@@ -60,8 +60,11 @@ use georef::surface::TargetSurface;
 use nalgebra::{Matrix2, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::locate::{TargetConfig, pixel_on_surface, pixel_with_covariance};
+use protocols::klv::set::RawItem;
 use protocols::klv::st0102::SecurityLocalSet;
 use protocols::klv::st0601::{UAS_LS_VERSION, UasDatalink};
+use protocols::klv::st1010::Sdcc;
+use protocols::klv::st1107::{Imapped, MetricGeopositioning};
 
 use crate::service::config::KlvOutput;
 
@@ -168,7 +171,18 @@ pub struct PacketContext<'a> {
     /// The `[target] geoid_grid`, when configured: N at each point's own latitude and
     /// longitude for the MSL tags 15 and 25, in preference to the POS's undulation.
     pub geoid: Option<&'a GeoidGrid>,
+    /// The sensor's pixel pitch (mm), `[camera] pixel_pitch_um`, for ST 1107's focal-plane
+    /// lengths; none: [`NOMINAL_PIXEL_PITCH_MM`].
+    pub pixel_pitch_mm: Option<f64>,
 }
+
+/// The pixel pitch ST 1107 packets state when `[camera]` gives none, mm: the focal length,
+/// principal point and pixel size tags then stay consistent in pixels (what intersecting a
+/// pixel needs), though not the sensor's physical millimetres.
+pub const NOMINAL_PIXEL_PITCH_MM: f64 = 0.001;
+
+/// The ST 1107 document version podd writes (tag 44).
+pub const ST1107_VERSION: u64 = 3;
 
 impl PacketContext<'_> {
     /// The geoid undulation at (lat, lon) rad for an MSL tag: the configured grid's (None where
@@ -293,6 +307,120 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
         }
     }
     p
+}
+
+/// ST 1107's sensor absolute azimuth, pitch and roll (rad) of a camera attitude: the sensor frame
+/// (x boresight, y image right, z image down) in local NED as Z-Y-X Euler angles — azimuth from
+/// true north to the boresight's horizontal projection, north to east positive (0..2π); pitch of
+/// the boresight above the horizontal; roll about the boresight, clockwise looking along it.
+pub fn sensor_absolute_angles(ned_from_cam: &Rotation3<f64>) -> [f64; 3] {
+    let ned_from_sensor =
+        Rotation3::from_matrix_unchecked(ned_from_cam.matrix() * cam_from_sensor());
+    let [az, pitch, roll] = yaw_pitch_roll(&ned_from_sensor);
+    [az.rem_euclid(std::f64::consts::TAU), pitch, roll]
+}
+
+/// The ST 1107 packet of one exposure, for photogrammetric exploitation: everything needed to
+/// intersect any pixel of the frame rigorously, and how certain it is.
+///
+/// * **Pose**: the camera's perspective centre in ECEF (tags 1–3, 5-byte IMAPB: 1.9 mm steps),
+///   the POS velocity turned into ECEF (4–6), and the sensor absolute azimuth/pitch/roll
+///   ([`sensor_absolute_angles`]; 7–9, 4-byte IMAPB, ≤ 4.7e-10 semicircle) in local NED at the
+///   perspective centre.
+/// * **Covariance** (tag 32, ST 1010 SDCC-FLP right after the six items it describes, in the
+///   order 1, 2, 3, 7, 8, 9): the EO's 6×6 pose covariance (position NED, attitude rotation
+///   vector) propagated to ECEF metres and semicircles — rotation of the position block, and a
+///   central-difference Jacobian (1 µrad steps) of the three angles with respect to a
+///   left-multiplied rotation vector in NED; the cross terms follow.
+/// * **Interior orientation**: focal length (21, and 47 beyond 10 m), principal point offset
+///   from the frame centre (19 Y up, 20 X right, mm on the focal plane: ST 1107's photogrammetric
+///   image axes), image rows/columns (34, 35) and pixel size (36, 37) from `pixel_pitch_mm`.
+///   The frame centre is pixel ((w − 1)/2, (h − 1)/2) in podd's convention (pixel (0, 0) the
+///   centre of the top-left pixel).
+/// * **Slant range** to the frame centre on the `[target]` surface (31, pedigree 2 =
+///   calculated), with the frame centre's line and sample (39, 40: from the top and left edges
+///   of the image, so podd's pixel + 0.5).
+/// * **Time** (43, MISP µs as tag 2 of ST 0601), document version (44).
+///
+/// **Left out:** lens distortion (22–28, 42). ST 1107 carries a correction polynomial of
+/// measured image coordinates; podd's Brown–Conrady model maps ideal to distorted coordinates,
+/// and turning one into the other would be a fit podd does not make. A tool reading only this
+/// packet therefore models the lens without distortion; boresight offsets and delta angles
+/// (13–18) are zero because the pose already is the camera's (podd's chain applies the
+/// mounting and boresight); leap seconds (46) are not guessed.
+pub fn metric_geopositioning(eo: &ExposureEo, ctx: &PacketContext<'_>) -> MetricGeopositioning {
+    let ell = Ellipsoid::WGS84;
+    let pose = eo.camera_pose();
+    let c = eo.camera_model(ctx.camera);
+    let pitch_mm =
+        ctx.pixel_pitch_mm.filter(|p| p.is_finite() && *p > 0.0).unwrap_or(NOMINAL_PIXEL_PITCH_MM);
+    let im = |v: f64, n: u8| Some(Imapped::new(v, n));
+    let semi = |rad: f64| rad / std::f64::consts::PI;
+    let p_ecef = pose.position_ecef_m;
+    let (lat, lon, _) = ecef_to_geodetic(&ell, &p_ecef);
+    let ecef_from_ned_cam = ecef_from_ned(lat, lon);
+    let ned_from_cam = ecef_from_ned_cam.inverse() * pose.ecef_from_cam.to_rotation_matrix();
+    let angles = sensor_absolute_angles(&ned_from_cam);
+    let ecef_from_ned_pos = ecef_from_ned(eo.pos.lat_rad, eo.pos.lon_rad);
+    let v_ecef = ecef_from_ned_pos * Vector3::from(eo.pos.vel_ned_mps);
+    let f_mm = c.focal_length_px * pitch_mm;
+    let (w, h) = (f64::from(c.width_px), f64::from(c.height_px));
+    let mut m = MetricGeopositioning {
+        sensor_ecef_position_m: [im(p_ecef.x, 5), im(p_ecef.y, 5), im(p_ecef.z, 5)],
+        sensor_ecef_velocity_m_s: [im(v_ecef.x, 3), im(v_ecef.y, 3), im(v_ecef.z, 3)],
+        sensor_absolute_azimuth_semicircles: im(semi(angles[0]), 4),
+        sensor_absolute_pitch_semicircles: im(semi(angles[1]), 4),
+        sensor_absolute_roll_semicircles: im(semi(angles[2]), 4),
+        principal_point_offset_x_mm: im((c.cx_px - (w - 1.0) / 2.0) * pitch_mm, 3),
+        principal_point_offset_y_mm: im(-(c.cy_px - (h - 1.0) / 2.0) * pitch_mm, 3),
+        image_rows: u16::try_from(c.height_px).ok(),
+        image_columns: u16::try_from(c.width_px).ok(),
+        pixel_size_x_mm: im(pitch_mm, 3),
+        pixel_size_y_mm: im(pitch_mm, 3),
+        precision_time_stamp_us: Some(misp_time_us(eo.exposure.mid_gps_ns.ns())),
+        document_version: Some(ST1107_VERSION),
+        ..MetricGeopositioning::default()
+    };
+    if f_mm < 10_000.0 {
+        m.effective_focal_length_mm = im(f_mm, 4);
+    } else {
+        m.effective_focal_length_extended_mm = im(f_mm, 4);
+    }
+    let (cu, cv) = ((w - 1.0) / 2.0, (h - 1.0) / 2.0);
+    if let Ok(hit) = pixel_on_surface(&c, &pose, ctx.surface, cu, cv) {
+        m.slant_range_m = Some((hit.point_ecef_m - p_ecef).norm());
+        m.slant_range_pedigree = Some(2);
+        m.line_coordinate = Some(cv + 0.5);
+        m.sample_coordinate = Some(cu + 0.5);
+    }
+    // The pose covariance in the members' units (m, semicircles).
+    let cov = eo.covariance_matrix();
+    let r_pos = ecef_from_ned_pos.into_inner();
+    let eps = 1e-6;
+    let mut j_ang = Matrix3::zeros();
+    for k in 0..3 {
+        let mut d = Vector3::zeros();
+        d[k] = eps;
+        let plus = sensor_absolute_angles(&(Rotation3::new(d) * ned_from_cam));
+        let minus = sensor_absolute_angles(&(Rotation3::new(-d) * ned_from_cam));
+        for i in 0..3 {
+            let mut diff = plus[i] - minus[i];
+            // azimuth wraps at north
+            diff = (diff + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            j_ang[(i, k)] = semi(diff / (2.0 * eps));
+        }
+    }
+    // NED of the EO's attitude is the POS point's; the camera's differs by metres: negligible.
+    let mut jac = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+    jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&r_pos);
+    jac.fixed_view_mut::<3, 3>(3, 3).copy_from(&j_ang);
+    let c6 = jac * cov * jac.transpose();
+    let rows: Vec<Vec<f64>> = (0..6).map(|i| (0..6).map(|j| c6[(i, j)]).collect()).collect();
+    m.unknown.push(RawItem { tag: 32, value: Sdcc::from_covariance(&rows).to_bytes() });
+    // The pack follows the six items it describes.
+    m.item_order = vec![1, 2, 3, 7, 8, 9, 32];
+    m
 }
 
 /// The rotation `ned_from_body` a packet's platform heading/pitch/roll (deg) stand for (the

@@ -277,7 +277,8 @@ fn klv_stream(config: &Config, cfg: &PipelineConfig) -> Result<KlvStream, Replay
         surface,
         geoid,
         config.outputs.klv.clone(),
-    ))
+    )
+    .with_pixel_pitch_um(config.camera.pixel_pitch_um))
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline

@@ -170,7 +170,8 @@ fn klv_stream(
 ) -> Result<KlvStream, RuntimeError> {
     let surface = crate::service::config::target_surface(&config.target)?;
     let geoid = crate::service::config::target_geoid(&config.target)?;
-    Ok(KlvStream::new(*camera, config.target.clone(), surface, geoid, config.outputs.klv.clone()))
+    Ok(KlvStream::new(*camera, config.target.clone(), surface, geoid, config.outputs.klv.clone())
+        .with_pixel_pitch_um(config.camera.pixel_pitch_um))
 }
 
 impl Fusion {

@@ -479,6 +479,11 @@ pub struct KlvOutput {
     /// Also send a packet for EOs flagged degraded (their pose may be wrong; off, like
     /// `podctl export` without `--include-degraded`).
     pub include_degraded: bool,
+    /// Follow each ST 0601 packet with an ST 1107 Metric Geopositioning packet of the same
+    /// exposure: ECEF pose, interior orientation and the pose's 6×6 covariance (ST 1010
+    /// SDCC-FLP), [`crate::klv::packet::metric_geopositioning`]. Off by default: the two
+    /// packets then travel together (one datagram, one TS access unit, one `/klv` message).
+    pub st1107: bool,
 }
 
 /// `[outputs.klv] transport`.
@@ -503,6 +508,7 @@ impl KlvOutput {
             && self.classifying_country == other.classifying_country
             && self.country_coding_method == other.country_coding_method
             && self.include_degraded == other.include_degraded
+            && self.st1107 == other.st1107
     }
 
     /// Whether a live destination (UDP or file) is configured.
@@ -546,6 +552,7 @@ impl Default for KlvOutput {
             transport: KlvTransport::Klv,
             multicast_ttl: 1,
             include_degraded: false,
+            st1107: false,
         }
     }
 }

@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 use protocols::candump;
 
+use crate::detector::ShipsWriter;
 use crate::devices::can_bus::{BusFrame, CanMessage};
 use crate::devices::pos::PosMessage;
 use crate::devices::rng_for;
@@ -92,10 +93,17 @@ pub struct EmitSummary {
     pub exposures: u64,
     /// Control-point observations.
     pub observations: u64,
+    /// Detections the detector output (`[detector]`; left out of the JSON summary when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub detections: u64,
     /// What the byte faults did on the POS link.
     pub pos_link_faults: crate::faults::ByteFaultCounts,
     /// What the byte faults did on the GNSS link.
     pub gnss_link_faults: crate::faults::ByteFaultCounts,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Header of `pos.times.csv` / `gnss.times.csv`.
@@ -211,6 +219,8 @@ pub fn emit_with_progress(
     let end = start + duration_ns;
     let pose_period_ns = (1e9 / world.scenario.truth.pose_rate_hz).round() as i64;
     let mut truth = TruthWriter::new(&truth_dir, &world, rng_for(seed, streams::OBSERVATIONS))?;
+    let mut ships_w =
+        ShipsWriter::new(&world, &truth_dir, out_dir, rng_for(seed, streams::DETECTOR))?;
     let mut rig = Rig::new(world, true);
     write_faults(&truth_dir, &rig.faults)?;
     std::fs::copy(truth_dir.join("faults.csv"), out_dir.join("faults.csv"))?;
@@ -336,19 +346,22 @@ pub fn emit_with_progress(
         }
         for e in &w.exposures {
             sum.exposures += 1;
-            sum.observations += match &zoom {
-                Some(z) => {
-                    let lens = lens_camera(
-                        z.cam.spec(),
-                        &rig.world.camera,
-                        cam_spec.pixel_pitch_um,
-                        z.img.principal_base_px,
-                        z.cam.motor.position_at(e.mid_gps_ns),
-                    );
-                    truth.exposure_with_lens(&rig.world, e, &lens)?
-                }
-                None => truth.exposure(&rig.world, e)?,
-            } as u64;
+            let lens = match &zoom {
+                Some(z) => lens_camera(
+                    z.cam.spec(),
+                    &rig.world.camera,
+                    cam_spec.pixel_pitch_um,
+                    z.img.principal_base_px,
+                    z.cam.motor.position_at(e.mid_gps_ns),
+                ),
+                None => rig.world.camera,
+            };
+            sum.observations += truth.exposure_with_lens(&rig.world, e, &lens)? as u64;
+            if let Some(f) =
+                ships_w.exposure(&rig.world, e, &lens, &rig.faults, &|g| host.host_ns(g))?
+            {
+                sum.detections += f.detections.len() as u64;
+            }
         }
         for m in &w.pos {
             match &m.value {
@@ -457,6 +470,7 @@ pub fn emit_with_progress(
         progress(t - start, duration_ns.max(0));
     }
     truth.flush()?;
+    ships_w.flush()?;
     if let Some(z) = &mut zoom {
         z.visca.flush()?;
         z.truth.flush()?;

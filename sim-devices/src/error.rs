@@ -44,6 +44,14 @@ pub enum SimError {
     /// One of a real-time run's threads (generator, CAN bus, VISCA camera) panicked.
     #[error("{0} thread panicked")]
     ThreadPanicked(&'static str),
+    /// The detector's UDP destination (`[detector] udp`, `--detector-udp`) does not resolve.
+    #[error("detector.udp {addr:?}: {source}")]
+    DetectorUdp {
+        /// The address as given.
+        addr: String,
+        /// Why it does not resolve (or resolves to nothing).
+        source: std::io::Error,
+    },
     /// `can.sync_from_host` without a CAN sink to receive the host's SYNC on.
     #[error("can.sync_from_host needs a CAN transport to receive the host's SYNC on")]
     HostSyncWithoutCan,

@@ -15,6 +15,7 @@
 //! | [`geodesy`], [`gps_time`], [`attitude`] | WGS84, GPS/UTC time, NovAtel angle convention |
 //! | [`trajectory`], [`pointing`], [`chain`] | true body motion, gimbal angles, camera pose |
 //! | [`camera`], [`control_points`] | interior orientation, projection, surveyed points |
+//! | [`ships`], [`detector`] | ships on the sea, the video detector emulator and its truth |
 //! | [`gauss_markov`] | first-order Gauss–Markov error processes |
 //! | [`world`] | everything above bound together for one scenario |
 //! | [`devices`] | per-device models: truth at t → message values with times |
@@ -37,6 +38,7 @@ pub mod camera;
 pub mod can_sink;
 pub mod chain;
 pub mod control_points;
+pub mod detector;
 pub mod devices;
 pub mod emit;
 pub mod error;
@@ -53,6 +55,7 @@ pub mod rig;
 pub mod run;
 pub mod scenario;
 pub mod serial_line;
+pub mod ships;
 pub mod socketcan_sink;
 pub mod trajectory;
 pub mod truth;

@@ -85,6 +85,10 @@ enum Cmd {
         /// Answer the host's SYNC instead of producing it (sets `can.sync_from_host`).
         #[arg(long)]
         sync_from_host: bool,
+        /// Send the detector's detections as UDP datagrams (one JSON object each) to this
+        /// HOST:PORT (overrides `[detector] udp`; the scenario needs a `[detector]` table).
+        #[arg(long)]
+        detector_udp: Option<String>,
         /// Print the ready line and the summary as JSON objects, one a line
         /// (`{"event": "ready", …}`, `{"event": "summary", …}`), instead of text.
         #[arg(long)]
@@ -184,7 +188,7 @@ fn can_text(can: &serde_json::Value) -> String {
 fn ready_text(r: &podsim::run::Ready, duration: Option<f64>) -> String {
     let pty = |p: &Option<PathBuf>| p.as_deref().map(shown).unwrap_or_else(|| "unplugged".into());
     format!(
-        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; {}CAN {}{}; truth {}; rig file {}; {}",
+        "podsim ready: scenario {}; POS {} -> {}; GNSS {} -> {}; {}CAN {}{}; {}truth {}; rig file {}; {}",
         r.scenario,
         shown(&r.pos_link),
         pty(&r.pos_pty),
@@ -197,6 +201,10 @@ fn ready_text(r: &podsim::run::Ready, duration: Option<f64>) -> String {
         },
         can_text(&r.can),
         if r.sync_from_host { ", SYNC from the host" } else { "" },
+        match &r.detector_udp {
+            Some(a) => format!("detections to udp {a}; "),
+            None => String::new(),
+        },
         shown(&r.truth_dir),
         shown(&r.rig_file),
         match duration {
@@ -237,6 +245,12 @@ fn run_summary_text(s: &podsim::run::RunSummary, r: &podsim::run::Ready) -> Stri
             h.max_late_ns as f64 / 1e6
         );
     }
+    if r.detector_udp.is_some() {
+        t += &format!(
+            "  detector {} datagrams sent, {} refused\n",
+            s.detections_sent, s.detection_send_errors
+        );
+    }
     t += &format!("  latest serial write {:.3} ms behind schedule\n", s.max_late_ns as f64 / 1e6);
     t += &format!("  truth in {}", shown(&r.truth_dir));
     t
@@ -264,6 +278,13 @@ fn emit_summary_text(s: &podsim::emit::EmitSummary, scenario: &str, seed: u64, d
         "  camera  {} exposures, {} control-point observations\n",
         s.exposures, s.observations
     );
+    if d.join("detections.jsonl").exists() {
+        t += &format!(
+            "  detector {} detections -> {}\n",
+            s.detections,
+            shown(&d.join("detections.jsonl"))
+        );
+    }
     for (name, f) in [("POS", &s.pos_link_faults), ("GNSS", &s.gnss_link_faults)] {
         if *f != podsim::faults::ByteFaultCounts::default() {
             t += &format!(
@@ -334,9 +355,17 @@ fn main() -> anyhow::Result<()> {
             can_iface,
             faults,
             sync_from_host,
+            detector_udp,
             json,
         } => {
             let mut world = load(&scenario, seed, &faults)?;
+            if let Some(u) = detector_udp {
+                let Some(d) = world.scenario.detector.as_mut() else {
+                    anyhow::bail!("--detector-udp: scenario {scenario} has no [detector] table");
+                };
+                d.udp = Some(u);
+                world.scenario.validate(&scenario)?;
+            }
             world.scenario.can.sync_from_host |= sync_from_host;
             if let Some(d) = can_bus_dir {
                 world.scenario.transports.can_bus_dir = d;

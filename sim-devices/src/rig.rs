@@ -30,6 +30,8 @@ pub mod streams {
     pub const HOST_RX: u64 = 8;
     /// VISCA camera reply jitter.
     pub const ZOOM: u64 = 9;
+    /// The video detector emulator (`[detector]`).
+    pub const DETECTOR: u64 = 10;
 }
 
 /// The device models of one run, stepped window by window (shared by `emit` and `run`).

@@ -10,6 +10,12 @@
 //! `rig.json` tells a client where everything is (and `start_host_ns`, the host time of the
 //! scenario start, so a client can map its own host times onto the truth).
 //!
+//! Ships and the detector (`[[ships]]`, `[detector]`): the truth folder gets `ships.csv`,
+//! `detections.csv`, and `detections.jsonl` + `detections.times.csv` (what the detector sent and
+//! when it was due); with `[detector] udp` (or `--detector-udp`) each detection goes out as one
+//! UDP datagram holding its JSON object at its output time (exposure end + latency), on the
+//! real-time schedule like the serial frames.
+//!
 //! CAN: by default podsim is the SYNC producer (the gimbal controller) and the whole bus is
 //! generated ahead like the serial streams. With `can.sync_from_host` the host produces SYNC:
 //! the bus then runs in real time in its own thread ([`crate::host_sync_bus`]), the encoders
@@ -115,6 +121,8 @@ pub struct Ready {
     pub start_gps_ns: i64,
     /// Host `CLOCK_MONOTONIC` of the scenario start, ns.
     pub start_host_ns: i64,
+    /// Where the detector sends its detections (`[detector] udp`).
+    pub detector_udp: Option<std::net::SocketAddr>,
 }
 
 /// What a run did.
@@ -138,10 +146,16 @@ pub struct RunSummary {
     pub host_sync: crate::host_sync_bus::HostSyncCounts,
     /// The VISCA camera's counters (`[camera.zoom]` only).
     pub zoom: crate::zoom_pty::ServeSummary,
+    /// Detection datagrams sent (`[detector] udp`).
+    pub detections_sent: u64,
+    /// Detection datagrams the socket refused (nobody listening, buffer full).
+    pub detection_send_errors: u64,
 }
 
 enum Action {
     Write(Box<crate::wire::SerialFrame>),
+    /// One frame's detections, one JSON object each.
+    Detections(Vec<String>),
     Can(CanFrame),
     Unplug(Link),
     Replug(Link),
@@ -180,7 +194,7 @@ pub fn write_rig_file(
     start_host_ns: i64,
 ) -> std::io::Result<()> {
     let t = &world.scenario.transports;
-    let rig = serde_json::json!({
+    let mut rig = serde_json::json!({
         "pos": t.pos_link,
         "gnss": t.gnss_link,
         "camera": world.scenario.camera.zoom.as_ref().map(|_| match &t.camera_udp {
@@ -194,6 +208,9 @@ pub fn write_rig_file(
         "start_gps_ns": world.start_gps_ns,
         "start_host_ns": start_host_ns,
     });
+    if let Some(u) = world.scenario.detector.as_ref().and_then(|d| d.udp.as_ref()) {
+        rig["detector_udp"] = u.as_str().into();
+    }
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d)?;
     }
@@ -252,6 +269,21 @@ pub fn run_with_ready(
         (Some(_), Some(a)) => (None, Some(std::net::UdpSocket::bind(a.as_str())?)),
         (None, _) => (None, None),
     };
+    // The detector's UDP destination, resolved before anything starts.
+    let detector_udp = match world.scenario.detector.as_ref().and_then(|d| d.udp.clone()) {
+        None => None,
+        Some(addr) => {
+            use std::net::ToSocketAddrs;
+            let to = addr
+                .to_socket_addrs()
+                .and_then(|mut a| {
+                    a.next().ok_or_else(|| std::io::Error::other("resolves to no address"))
+                })
+                .map_err(|source| SimError::DetectorUdp { addr: addr.clone(), source })?;
+            let local = if to.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+            Some((std::net::UdpSocket::bind(local)?, to))
+        }
+    };
     let host_sync = world.scenario.can.sync_from_host;
     if host_sync && can.is_none() {
         return Err(SimError::HostSyncWithoutCan);
@@ -277,6 +309,7 @@ pub fn run_with_ready(
         rig_file: opts.rig_file.clone(),
         start_gps_ns: start,
         start_host_ns: mono0,
+        detector_udp: detector_udp.as_ref().map(|d| d.1),
     };
     // The real-time bus (host SYNC): it owns the CAN endpoint; the generator feeds it.
     let (bus_tx, bus_rx) = std::sync::mpsc::channel::<BusInput>();
@@ -384,6 +417,7 @@ pub fn run_with_ready(
                         times: &mut times,
                         can: &mut can,
                         can_log: &mut can_log,
+                        detector: detector_udp.as_ref(),
                     };
                     perform(action, t, &mut out, &mut sum, mono)?;
                 }
@@ -446,6 +480,7 @@ struct Outputs<'a> {
     times: &'a mut [TimesFile; 2],
     can: &'a mut Option<Box<dyn CanSink>>,
     can_log: &'a mut Option<std::io::BufWriter<std::fs::File>>,
+    detector: Option<&'a (std::net::UdpSocket, std::net::SocketAddr)>,
 }
 
 /// Carry out `action`, due at `due_gps_ns`.
@@ -456,7 +491,7 @@ fn perform(
     sum: &mut RunSummary,
     mono: impl Fn(i64) -> i64,
 ) -> Result<(), SimError> {
-    let Outputs { links, times, can, can_log } = out;
+    let Outputs { links, times, can, can_log, detector } = out;
     match action {
         Action::Write(f) => {
             let k = f.link as usize;
@@ -505,6 +540,18 @@ fn perform(
             }
             sum.can_frames += 1;
         }
+        Action::Detections(lines) => {
+            if let Some((socket, to)) = detector {
+                for l in lines {
+                    match socket.send_to(l.as_bytes(), to) {
+                        Ok(_) => sum.detections_sent += 1,
+                        // Nobody listening (ICMP port unreachable) or a full buffer: the
+                        // detector goes on, as a real one sending UDP would.
+                        Err(_) => sum.detection_send_errors += 1,
+                    }
+                }
+            }
+        }
         Action::Unplug(l) => links[l as usize].unplug(),
         Action::Replug(l) => links[l as usize].replug()?,
     }
@@ -525,6 +572,14 @@ fn generate(
 ) -> Result<(), SimError> {
     let seed = rig.world.scenario.seed;
     let mut truth = TruthWriter::new(truth_dir, &rig.world, rng_for(seed, streams::OBSERVATIONS))?;
+    let mut ships_w = crate::detector::ShipsWriter::new(
+        &rig.world,
+        truth_dir,
+        truth_dir,
+        rng_for(seed, streams::DETECTOR),
+    )?;
+    let send_detections = rig.world.scenario.detector.as_ref().is_some_and(|d| d.udp.is_some());
+    let mut detections = Vec::new();
     let mut pps_w = std::io::BufWriter::new(std::fs::File::create(truth_dir.join("pps.csv"))?);
     writeln!(pps_w, "second_gps_ns,edge_gps_ns,edge_host_ns")?;
     let mut enc_w = match feed {
@@ -558,6 +613,14 @@ fn generate(
         }
         for e in &w.exposures {
             truth.exposure(&rig.world, e)?;
+            let camera = rig.world.camera;
+            if let Some(f) = ships_w.exposure(&rig.world, e, &camera, &rig.faults, &mono)?
+                && send_detections
+                && !f.detections.is_empty()
+            {
+                let lines = (0..f.detections.len()).map(|k| f.json(k)).collect();
+                detections.push((f.ready_gps_ns, Action::Detections(lines)));
+            }
         }
         for p in &w.pps {
             writeln!(pps_w, "{},{},{}", p.second_gps_ns, p.edge_gps_ns, mono(p.edge_gps_ns))?;
@@ -567,6 +630,7 @@ fn generate(
             .into_iter()
             .map(|f| (f.end_gps_ns, Action::Write(Box::new(f))))
             .collect();
+        batch.append(&mut detections);
         for f in &w.can {
             batch.push((f.delivered_gps_ns, Action::Can(enc.can(&f.msg)?)));
             if let Some(w) = enc_w.as_mut() {
@@ -587,12 +651,14 @@ fn generate(
         gen_until = until;
         // The truth on disk follows real time (a reader sees whole rows up to about now + 400 ms).
         truth.flush()?;
+        ships_w.flush()?;
         pps_w.flush()?;
         if let Some(w) = enc_w.as_mut() {
             w.flush()?;
         }
     }
     truth.flush()?;
+    ships_w.flush()?;
     pps_w.flush()?;
     if let Some(w) = enc_w.as_mut() {
         w.flush()?;

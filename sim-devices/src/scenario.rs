@@ -134,6 +134,86 @@ pub struct Scenario {
     /// Scheduled faults.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// Ships on the sea surface (`[[ships]]`, see [`crate::ships`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ships: Vec<ShipSpec>,
+    /// The video detector emulator (`[detector]`, see [`crate::detector`]); absent: no
+    /// detections.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorSpec>,
+}
+
+/// One ship (`[[ships]]`): its start in the site's local frame on the sea surface (`site.h_m`),
+/// course and speed, and its manoeuvres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShipSpec {
+    /// Ship id (unique in the scenario; the truth's `ship_id`, the gimbal's `ship`).
+    pub id: u32,
+    /// Start north of the site origin, m.
+    pub north_m: f64,
+    /// Start east of the site origin, m.
+    pub east_m: f64,
+    /// Start course, deg clockwise from the local north.
+    pub course_deg: f64,
+    /// Start speed, m/s (≥ 0).
+    pub speed_mps: f64,
+    /// Manoeuvres (`[[ships.manoeuvre]]`); between them course and speed are constant.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub manoeuvre: Vec<ManoeuvreSpec>,
+}
+
+/// A manoeuvre: constant turn rate and acceleration over `[start_s, start_s + duration_s)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ManoeuvreSpec {
+    /// Start, s after the scenario start.
+    pub start_s: f64,
+    /// Length, s (> 0).
+    pub duration_s: f64,
+    /// Turn rate, deg/s (+ = starboard, clockwise seen from above).
+    #[serde(default)]
+    pub turn_rate_dps: f64,
+    /// Acceleration along the track, m/s² (signed).
+    #[serde(default)]
+    pub accel_mps2: f64,
+}
+
+/// The video detector emulator (`[detector]`): noisy pixel detections of the ships in each
+/// exposure, misses, false alarms, id switches, output latency.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorSpec {
+    /// σ of the pixel noise per axis, px (also the `sigma_px` the detector states).
+    #[serde(default = "d_one")]
+    pub sigma_px: f64,
+    /// Probability a ship inside the image is detected in an exposure.
+    #[serde(default = "d_one")]
+    pub p_detect: f64,
+    /// Mean number of false alarms per exposure (Poisson), uniform over the image.
+    #[serde(default)]
+    pub false_alarms_per_frame: f64,
+    /// Probability per exposure that the detector's id for a ship in the image changes to a
+    /// fresh id.
+    #[serde(default)]
+    pub id_switch_prob: f64,
+    /// Delay from the exposure's end to the detector's output, ms.
+    #[serde(default = "d_det_latency")]
+    pub latency_ms: f64,
+    /// Width of the uniform jitter added to `latency_ms`, ms.
+    #[serde(default = "d_det_jitter")]
+    pub latency_jitter_ms: f64,
+    /// `run`: send each detection as a UDP datagram to this `HOST:PORT` (`--detector-udp`
+    /// overrides it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub udp: Option<String>,
+}
+
+fn d_det_latency() -> f64 {
+    60.0
+}
+fn d_det_jitter() -> f64 {
+    5.0
 }
 
 fn d_leap() -> i32 {
@@ -239,6 +319,17 @@ pub enum GimbalProgram {
         #[serde(default)]
         up_m: f64,
         /// Triangle-wave azimuth sweep amplitude around the stare direction, deg.
+        #[serde(default)]
+        sweep_amplitude_deg: f64,
+        /// Sweep rate, deg/s.
+        #[serde(default)]
+        sweep_rate_dps: f64,
+    },
+    /// Stare at a moving ship (`[[ships]]` id `ship`), optionally sweeping the azimuth.
+    Track {
+        /// The ship's id.
+        ship: u32,
+        /// Triangle-wave azimuth sweep amplitude around the ship's direction, deg.
         #[serde(default)]
         sweep_amplitude_deg: f64,
         /// Sweep rate, deg/s.
@@ -910,6 +1001,9 @@ pub enum FaultKind {
     /// (no reports, no heartbeat); then its boot-up message, and its µs clock, frame counter
     /// and PPS counter start again from 0.
     TriggerReboot,
+    /// The detector (`[detector]`) outputs nothing for the duration (no detections, no false
+    /// alarms).
+    DetectorSilent,
 }
 
 /// A scheduled fault: when, what, and the parameters its kind needs (see `SCENARIO.md`).
@@ -1159,12 +1253,90 @@ impl Scenario {
         if self.truth.pose_rate_hz <= 0.0 {
             return bad("truth.pose_rate_hz must be > 0".into());
         }
+        if let Err(what) = self.validate_ships() {
+            return bad(what);
+        }
         for (i, f) in self.faults.iter().enumerate() {
             if f.at_s < 0.0 || f.duration_s < 0.0 {
                 return bad(format!("faults[{i}]: at_s and duration_s must be ≥ 0"));
             }
             if let Err(e) = f.check() {
                 return bad(format!("faults[{i}]: {e}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Range checks of `[[ships]]`, `[detector]` and the gimbal's tracked ship.
+    fn validate_ships(&self) -> Result<(), String> {
+        let finite = |x: f64| x.is_finite();
+        for (i, s) in self.ships.iter().enumerate() {
+            if self.ships[..i].iter().any(|o| o.id == s.id) {
+                return Err(format!("ships[{i}]: id {} is used twice", s.id));
+            }
+            if !(finite(s.north_m) && finite(s.east_m) && finite(s.course_deg))
+                || !(s.speed_mps >= 0.0 && finite(s.speed_mps))
+            {
+                return Err(format!(
+                    "ships[{i}] (id {}): north_m, east_m, course_deg must be finite and speed_mps ≥ 0",
+                    s.id
+                ));
+            }
+            let mut ms = s.manoeuvre.clone();
+            ms.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+            let mut speed = s.speed_mps;
+            let mut end = 0.0;
+            for m in &ms {
+                if !(m.start_s >= 0.0 && positive(m.duration_s) && finite(m.duration_s))
+                    || !(finite(m.turn_rate_dps) && finite(m.accel_mps2))
+                {
+                    return Err(format!(
+                        "ships[{i}] (id {}): a manoeuvre needs start_s ≥ 0, duration_s > 0 and finite turn_rate_dps, accel_mps2",
+                        s.id
+                    ));
+                }
+                if m.start_s < end {
+                    return Err(format!(
+                        "ships[{i}] (id {}): the manoeuvre at start_s = {} overlaps the one before (ends at {end} s)",
+                        s.id, m.start_s
+                    ));
+                }
+                speed += m.accel_mps2 * m.duration_s;
+                if speed < 0.0 {
+                    return Err(format!(
+                        "ships[{i}] (id {}): the manoeuvre at start_s = {} makes the speed negative ({speed:.3} m/s)",
+                        s.id, m.start_s
+                    ));
+                }
+                end = m.start_s + m.duration_s;
+            }
+        }
+        if let GimbalProgram::Track { ship, .. } = self.gimbal
+            && !self.ships.iter().any(|s| s.id == ship)
+        {
+            return Err(format!("gimbal: track ship = {ship} is not a [[ships]] id"));
+        }
+        if let Some(d) = &self.detector {
+            if !(d.sigma_px >= 0.0 && finite(d.sigma_px)) {
+                return Err("detector.sigma_px must be ≥ 0".into());
+            }
+            for (k, p) in [("p_detect", d.p_detect), ("id_switch_prob", d.id_switch_prob)] {
+                if !(0.0..=1.0).contains(&p) {
+                    return Err(format!("detector.{k} must be in [0, 1]"));
+                }
+            }
+            if !(0.0..=1000.0).contains(&d.false_alarms_per_frame) {
+                return Err("detector.false_alarms_per_frame must be in [0, 1000]".into());
+            }
+            if !(d.latency_ms >= 0.0 && d.latency_jitter_ms >= 0.0)
+                || !(finite(d.latency_ms) && finite(d.latency_jitter_ms))
+            {
+                return Err("detector.latency_ms and latency_jitter_ms must be ≥ 0".into());
+            }
+            if let Some(u) = &d.udp
+                && u.rsplit_once(':').is_none_or(|(h, p)| h.is_empty() || p.parse::<u16>().is_err())
+            {
+                return Err(format!("detector.udp {u:?} is not HOST:PORT"));
             }
         }
         Ok(())

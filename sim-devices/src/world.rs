@@ -5,6 +5,7 @@ use crate::chain::Chain;
 use crate::control_points::{self, ControlPoint};
 use crate::pointing::Pointing;
 use crate::scenario::Scenario;
+use crate::ships::Ship;
 use crate::trajectory::{BodyState, TrajectoryModel};
 
 /// Everything true at one instant.
@@ -37,13 +38,16 @@ pub struct World {
     pub camera: CameraModel,
     /// Control points.
     pub points: Vec<ControlPoint>,
+    /// Ships, in the scenario's order.
+    pub ships: Vec<Ship>,
 }
 
 impl World {
     /// Build the world of a scenario.
     pub fn new(scenario: Scenario) -> Self {
         let trajectory = TrajectoryModel::new(&scenario.site, &scenario.trajectory);
-        let pointing = Pointing::new(&scenario.site, &scenario.gimbal);
+        let ships = crate::ships::ships(&scenario.site, &scenario.ships);
+        let pointing = Pointing::new(&scenario.site, &scenario.gimbal, &ships);
         let chain = Chain::new(&scenario.mounting);
         let camera = CameraModel::from_spec(&scenario.camera);
         let points =
@@ -56,6 +60,7 @@ impl World {
             chain,
             camera,
             points,
+            ships,
         }
     }
 

@@ -208,12 +208,16 @@ fn create(path: &Path, header: &str) -> std::io::Result<BufWriter<File>> {
     Ok(w)
 }
 
+/// The detector with its three files: `truth/detections.csv`, `detections.jsonl`,
+/// `detections.times.csv`.
+type DetectorFiles = (Detector, BufWriter<File>, BufWriter<File>, BufWriter<File>);
+
 /// Writers of the ships' truth and the detector's output, shared by `emit` and `run`: in
 /// `truth_dir` `ships.csv` (with `[[ships]]`) and `detections.csv` (with `[detector]`); in
 /// `output_dir` `detections.jsonl` and `detections.times.csv` (with `[detector]`).
 pub struct ShipsWriter {
     ships: Option<BufWriter<File>>,
-    detections: Option<(Detector, BufWriter<File>, BufWriter<File>, BufWriter<File>)>,
+    detections: Option<DetectorFiles>,
     lines: u64,
 }
 
@@ -225,9 +229,10 @@ impl ShipsWriter {
         output_dir: &Path,
         rng: StdRng,
     ) -> std::io::Result<Self> {
-        let ships = match world.ships.is_empty() {
-            true => None,
-            false => Some(create(&truth_dir.join("ships.csv"), SHIPS_HEADER)?),
+        let ships = if world.ships.is_empty() {
+            None
+        } else {
+            Some(create(&truth_dir.join("ships.csv"), SHIPS_HEADER)?)
         };
         let detections = match Detector::new(world, rng) {
             None => None,

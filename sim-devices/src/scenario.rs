@@ -1274,9 +1274,8 @@ impl Scenario {
             if self.ships[..i].iter().any(|o| o.id == s.id) {
                 return Err(format!("ships[{i}]: id {} is used twice", s.id));
             }
-            if !(finite(s.north_m) && finite(s.east_m) && finite(s.course_deg))
-                || !(s.speed_mps >= 0.0 && finite(s.speed_mps))
-            {
+            let ok = [s.north_m, s.east_m, s.course_deg, s.speed_mps].into_iter().all(finite);
+            if !(ok && s.speed_mps >= 0.0) {
                 return Err(format!(
                     "ships[{i}] (id {}): north_m, east_m, course_deg must be finite and speed_mps ≥ 0",
                     s.id
@@ -1287,9 +1286,10 @@ impl Scenario {
             let mut speed = s.speed_mps;
             let mut end = 0.0;
             for m in &ms {
-                if !(m.start_s >= 0.0 && positive(m.duration_s) && finite(m.duration_s))
-                    || !(finite(m.turn_rate_dps) && finite(m.accel_mps2))
-                {
+                let ok = [m.start_s, m.duration_s, m.turn_rate_dps, m.accel_mps2]
+                    .into_iter()
+                    .all(finite);
+                if !(ok && m.start_s >= 0.0 && positive(m.duration_s)) {
                     return Err(format!(
                         "ships[{i}] (id {}): a manoeuvre needs start_s ≥ 0, duration_s > 0 and finite turn_rate_dps, accel_mps2",
                         s.id
@@ -1328,9 +1328,8 @@ impl Scenario {
             if !(0.0..=1000.0).contains(&d.false_alarms_per_frame) {
                 return Err("detector.false_alarms_per_frame must be in [0, 1000]".into());
             }
-            if !(d.latency_ms >= 0.0 && d.latency_jitter_ms >= 0.0)
-                || !(finite(d.latency_ms) && finite(d.latency_jitter_ms))
-            {
+            let ok = finite(d.latency_ms) && finite(d.latency_jitter_ms);
+            if !(ok && d.latency_ms >= 0.0 && d.latency_jitter_ms >= 0.0) {
                 return Err("detector.latency_ms and latency_jitter_ms must be ≥ 0".into());
             }
             if let Some(u) = &d.udp

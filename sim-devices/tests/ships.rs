@@ -514,3 +514,70 @@ fn the_ships_truth_is_the_ship_model_at_mid_exposure() {
         );
     }
 }
+
+/// `run` sends each detection as one UDP datagram at its output time: the datagrams are the
+/// lines of the truth folder's `detections.jsonl`, in order, each received no earlier than its
+/// `ready_host_ns` and — on a loaded 2-core machine, where the writer thread sleeps at most 5 ms
+/// between looks and may be descheduled — at most 300 ms after it.
+#[test]
+fn run_sends_detections_over_udp_at_their_output_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let listener = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    listener.set_read_timeout(Some(std::time::Duration::from_millis(100))).unwrap();
+    let mut s = ship_track();
+    s.transports.pos_link = dir.path().join("pos").to_str().unwrap().into();
+    s.transports.gnss_link = dir.path().join("gnss").to_str().unwrap().into();
+    s.detector.as_mut().unwrap().udp = Some(listener.local_addr().unwrap().to_string());
+    let truth_dir = dir.path().join("truth");
+    let opts = podsim::run::RunOptions {
+        duration_ns: Some(3_000_000_000),
+        rig_file: dir.path().join("rig.json"),
+        truth_dir: truth_dir.clone(),
+    };
+    let start_gps_ns = s.start_gps_ns();
+    let runner = std::thread::spawn(move || {
+        let mut enc = podsim::protocol_encoders::ProtocolEncoders::new(&s);
+        podsim::run::run(World::new(s), &mut enc, None, &opts).unwrap()
+    });
+    let mut got: Vec<(String, i64)> = Vec::new();
+    let mut buf = [0u8; 2048];
+    let mut quiet = 0;
+    while quiet < 20 {
+        match listener.recv(&mut buf) {
+            Ok(n) => {
+                let at = drivers::clock::monotonic_ns();
+                got.push((String::from_utf8(buf[..n].to_vec()).unwrap(), at));
+                quiet = 0;
+            }
+            Err(_) => quiet += usize::from(runner.is_finished()),
+        }
+    }
+    let sum = runner.join().unwrap();
+    let rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("rig.json")).unwrap())
+            .unwrap();
+    assert_eq!(rig["detector_udp"].as_str().unwrap(), listener.local_addr().unwrap().to_string());
+    let lines: Vec<String> = std::fs::read_to_string(truth_dir.join("detections.jsonl"))
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    let tc = Csv::read(&truth_dir.join("detections.times.csv"));
+    assert_eq!(tc.rows.len(), lines.len());
+    // Everything due in the first 2.5 s was sent (the run lasts 3 s), and nothing else but
+    // what was due before the end.
+    let due_early =
+        tc.rows.iter().filter(|r| tc.i64(r, "ready_gps_ns") < start_gps_ns + 2_500_000_000).count();
+    assert!(due_early > 100, "{due_early}");
+    assert!(got.len() >= due_early && got.len() <= lines.len(), "{} of {}", got.len(), lines.len());
+    assert_eq!(sum.detections_sent, got.len() as u64);
+    assert_eq!(sum.detection_send_errors, 0);
+    for (k, (payload, at)) in got.iter().enumerate() {
+        assert_eq!(payload, &lines[k], "datagram {k}");
+        let due = tc.i64(&tc.rows[k], "ready_host_ns");
+        assert!(*at >= due, "datagram {k} {} ns early", due - at);
+        assert!(*at - due < 300_000_000, "datagram {k} {} ms late", (*at - due) / 1_000_000);
+    }
+    // The truth folder has the ships too.
+    assert!(Csv::read(&truth_dir.join("ships.csv")).rows.len() >= 3 * 85);
+}

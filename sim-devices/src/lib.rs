@@ -1,11 +1,12 @@
 //! podsim: scenario-driven emulators of the pod rig.
 //!
 //! A [`scenario::Scenario`] (TOML) describes a site, a trajectory, a gimbal pointing program, the
-//! camera, the kinematic chain, control points, sensor error models, transports and faults. From
-//! it podsim computes the truth (POS-body pose, gimbal angles, camera pose, every exposure and the
-//! control points' pixels) and the devices' outputs (POS, GNSS + PPS, CAN encoders and trigger
-//! board) with their physical error models and byte timing, then either writes them to files as
-//! fast as it can (`podsim emit`) or plays them in real time over ptys (`podsim run`).
+//! camera, the kinematic chain, control points, ships and a video detector, sensor error models,
+//! transports and faults. From it podsim computes the truth (POS-body pose, gimbal angles, camera
+//! pose, every exposure, the control points' pixels, the ships' states) and the devices' outputs
+//! (POS, GNSS + PPS, CAN encoders and trigger board, the detector's pixel detections) with their
+//! physical error models and byte timing, then either writes them to files as fast as it can
+//! (`podsim emit`) or plays them in real time over ptys and UDP (`podsim run`).
 //!
 //! Modules, from the world to the wire:
 //!

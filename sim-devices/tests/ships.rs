@@ -572,6 +572,13 @@ fn run_sends_detections_over_udp_at_their_output_time() {
     assert!(got.len() >= due_early && got.len() <= lines.len(), "{} of {}", got.len(), lines.len());
     assert_eq!(sum.detections_sent, got.len() as u64);
     assert_eq!(sum.detection_send_errors, 0);
+    let late_ms = |k: usize| (got[k].1 - tc.i64(&tc.rows[k], "ready_host_ns")) as f64 / 1e6;
+    let worst = (0..got.len()).map(late_ms).fold(0.0, f64::max);
+    eprintln!(
+        "{} datagrams of {} lines, latest {worst:.3} ms after its due time",
+        got.len(),
+        lines.len()
+    );
     for (k, (payload, at)) in got.iter().enumerate() {
         assert_eq!(payload, &lines[k], "datagram {k}");
         let due = tc.i64(&tc.rows[k], "ready_host_ns");

@@ -1,11 +1,12 @@
 //! podsim: scenario-driven emulators of the pod rig.
 //!
 //! A [`scenario::Scenario`] (TOML) describes a site, a trajectory, a gimbal pointing program, the
-//! camera, the kinematic chain, control points, sensor error models, transports and faults. From
-//! it podsim computes the truth (POS-body pose, gimbal angles, camera pose, every exposure and the
-//! control points' pixels) and the devices' outputs (POS, GNSS + PPS, CAN encoders and trigger
-//! board) with their physical error models and byte timing, then either writes them to files as
-//! fast as it can (`podsim emit`) or plays them in real time over ptys (`podsim run`).
+//! camera, the kinematic chain, control points, ships and a video detector, sensor error models,
+//! transports and faults. From it podsim computes the truth (POS-body pose, gimbal angles, camera
+//! pose, every exposure, the control points' pixels, the ships' states) and the devices' outputs
+//! (POS, GNSS + PPS, CAN encoders and trigger board, the detector's pixel detections) with their
+//! physical error models and byte timing, then either writes them to files as fast as it can
+//! (`podsim emit`) or plays them in real time over ptys and UDP (`podsim run`).
 //!
 //! Modules, from the world to the wire:
 //!
@@ -15,6 +16,7 @@
 //! | [`geodesy`], [`gps_time`], [`attitude`] | WGS84, GPS/UTC time, NovAtel angle convention |
 //! | [`trajectory`], [`pointing`], [`chain`] | true body motion, gimbal angles, camera pose |
 //! | [`camera`], [`control_points`] | interior orientation, projection, surveyed points |
+//! | [`ships`], [`detector`] | ships on the sea, the video detector emulator and its truth |
 //! | [`gauss_markov`] | first-order Gauss–Markov error processes |
 //! | [`world`] | everything above bound together for one scenario |
 //! | [`devices`] | per-device models: truth at t → message values with times |
@@ -37,6 +39,7 @@ pub mod camera;
 pub mod can_sink;
 pub mod chain;
 pub mod control_points;
+pub mod detector;
 pub mod devices;
 pub mod emit;
 pub mod error;
@@ -53,6 +56,7 @@ pub mod rig;
 pub mod run;
 pub mod scenario;
 pub mod serial_line;
+pub mod ships;
 pub mod socketcan_sink;
 pub mod trajectory;
 pub mod truth;

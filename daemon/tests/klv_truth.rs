@@ -487,13 +487,17 @@ fn st1107_run(name: &str, seed: u64, duration_s: i64) -> (f64, usize, f64, f64, 
         // The pose the packet states, against the EO's.
         let eo_pose = e.camera_pose();
         worst_pos = worst_pos.max((pos - eo_pose.position_ecef_m).norm());
-        let (la, lo, _) = ecef_to_geodetic(&ell, &pos);
+        // NED where the packet's writer took it: at the EO's perspective centre (the decoded
+        // one is 15 µm away, and the geodetic conversion's own tolerance, ~1e-8 rad, would
+        // show).
+        let (la, lo, _) = ecef_to_geodetic(&ell, &eo_pose.position_ecef_m);
         let n_from_e = ecef_from_ned(la, lo).inverse();
         let ned_from_cam_eo = (n_from_e * eo_pose.ecef_from_cam.to_rotation_matrix()).into_inner();
         let b = ned_from_cam_eo * Vector3::z();
         let b_pkt =
             Vector3::new(ang[1].cos() * ang[0].cos(), ang[1].cos() * ang[0].sin(), -ang[1].sin());
-        worst_los = worst_los.max(b.angle(&b_pkt));
+        // (atan2 of cross and dot: `angle`'s acos cannot resolve below ~1.5e-8 rad)
+        worst_los = worst_los.max(b.cross(&b_pkt).norm().atan2(b.dot(&b_pkt)));
         // The frame centre from the packet alone: f and the principal point in mm, pixel size.
         let f_px = v(m.effective_focal_length_mm) / v(m.pixel_size_x_mm);
         let cx = v(m.principal_point_offset_x_mm) / v(m.pixel_size_x_mm)
@@ -553,8 +557,8 @@ fn st1107_run(name: &str, seed: u64, duration_s: i64) -> (f64, usize, f64, f64, 
     (d2_sum, n, worst_pos, worst_los, worst_fc)
 }
 
-/// ST 1107 per exposure: the packet's pose is the EO's to its quantisation (position ≤ 3 mm for
-/// the 5-byte 1.9 mm step; boresight ≤ 1e-8 rad for 4-byte angles), the frame centre from the
+/// ST 1107 per exposure: the packet's pose is the EO's to its quantisation (position ≤ 0.1 mm for
+/// the 6-byte 15 µm step; boresight ≤ 1e-9 rad for 5-byte angles), the frame centre from the
 /// packet's own pose and camera equals ST 0601's (≤ 1 cm; the packet has no distortion, which
 /// is zero at the frame centre when the principal point is there — both rigs), and its ST 1010
 /// covariance is honest against the truth: the mean d² over `SEEDS` runs of each rig, each run
@@ -585,8 +589,8 @@ fn st1107_pose_and_covariance_match_truth() {
             fc * 1e3,
             sum / n as f64
         );
-        assert!(pos < 3e-3, "{name}: position {pos} m");
-        assert!(los < 1e-8, "{name}: boresight {los} rad");
+        assert!(pos < 1e-4, "{name}: position {pos} m");
+        assert!(los < 1e-9, "{name}: boresight {los} rad");
         assert!(fc < 0.01, "{name}: frame centre {fc} m");
         assert!((0.3 * 6.0..=2.5 * 6.0).contains(&mean), "{name}: mean d² {mean:.2}");
     }

@@ -323,10 +323,10 @@ pub fn sensor_absolute_angles(ned_from_cam: &Rotation3<f64>) -> [f64; 3] {
 /// The ST 1107 packet of one exposure, for photogrammetric exploitation: everything needed to
 /// intersect any pixel of the frame rigorously, and how certain it is.
 ///
-/// * **Pose**: the camera's perspective centre in ECEF (tags 1–3, 5-byte IMAPB: 1.9 mm steps),
-///   the POS velocity turned into ECEF (4–6), and the sensor absolute azimuth/pitch/roll
-///   ([`sensor_absolute_angles`]; 7–9, 4-byte IMAPB, ≤ 4.7e-10 semicircle) in local NED at the
-///   perspective centre.
+/// * **Pose**: the camera's perspective centre in ECEF (tags 1–3, 6-byte IMAPB: 15 µm steps;
+///   5 bytes would be 3.9 mm), the POS velocity turned into ECEF (4–6, 3 bytes: 0.4 mm/s), and
+///   the sensor absolute azimuth/pitch/roll ([`sensor_absolute_angles`]; 7–9, 5-byte IMAPB,
+///   2⁻³⁸ semicircle = 1.1e-11 rad) in local NED at the perspective centre.
 /// * **Covariance** (tag 32, ST 1010 SDCC-FLP right after the six items it describes, in the
 ///   order 1, 2, 3, 7, 8, 9): the EO's 6×6 pose covariance (position NED, attitude rotation
 ///   vector) propagated to ECEF metres and semicircles — rotation of the position block, and a
@@ -366,11 +366,11 @@ pub fn metric_geopositioning(eo: &ExposureEo, ctx: &PacketContext<'_>) -> Metric
     let f_mm = c.focal_length_px * pitch_mm;
     let (w, h) = (f64::from(c.width_px), f64::from(c.height_px));
     let mut m = MetricGeopositioning {
-        sensor_ecef_position_m: [im(p_ecef.x, 5), im(p_ecef.y, 5), im(p_ecef.z, 5)],
+        sensor_ecef_position_m: [im(p_ecef.x, 6), im(p_ecef.y, 6), im(p_ecef.z, 6)],
         sensor_ecef_velocity_m_s: [im(v_ecef.x, 3), im(v_ecef.y, 3), im(v_ecef.z, 3)],
-        sensor_absolute_azimuth_semicircles: im(semi(angles[0]), 4),
-        sensor_absolute_pitch_semicircles: im(semi(angles[1]), 4),
-        sensor_absolute_roll_semicircles: im(semi(angles[2]), 4),
+        sensor_absolute_azimuth_semicircles: im(semi(angles[0]), 5),
+        sensor_absolute_pitch_semicircles: im(semi(angles[1]), 5),
+        sensor_absolute_roll_semicircles: im(semi(angles[2]), 5),
         principal_point_offset_x_mm: im((c.cx_px - (w - 1.0) / 2.0) * pitch_mm, 3),
         principal_point_offset_y_mm: im(-(c.cy_px - (h - 1.0) / 2.0) * pitch_mm, 3),
         image_rows: u16::try_from(c.height_px).ok(),

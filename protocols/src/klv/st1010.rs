@@ -39,7 +39,7 @@ pub struct Sdcc {
 }
 
 /// ρ's IMAPB length podd writes, bytes.
-pub const RHO_BYTES: usize = 2;
+pub const RHO_BYTES: usize = 4;
 
 impl Sdcc {
     /// The pack of a covariance matrix `cov` (row-major `n × n`, symmetric, units² of the
@@ -227,17 +227,17 @@ mod tests {
 
     #[test]
     fn the_layout_by_hand() {
-        // n = 2, σ = (0.5, 2.0), ρ = 0.5: size 0x02; long control: ρ IMAPB (bit 11), ρ length 2
-        // (bits 10–7), σ length 4 → 0x0904 → BER-OID 0x92 0x04; σ as f32; ρ 2-byte IMAPB.
+        // n = 2, σ = (0.5, 2.0), ρ = 0.5: size 0x02; long control: ρ IMAPB (bit 11), ρ length 4
+        // (bits 10–7), σ length 4 → 0x0A04 → BER-OID 0x94 0x04; σ as f32; ρ 4-byte IMAPB.
         let s = Sdcc { sigma: vec![0.5, 2.0], rho: vec![0.5], n: 2 };
         let b = s.to_bytes();
-        assert_eq!(&b[..3], &[0x02, 0x92, 0x04]);
+        assert_eq!(&b[..3], &[0x02, 0x94, 0x04]);
         assert_eq!(&b[3..7], &0.5f32.to_be_bytes());
         assert_eq!(&b[7..11], &2.0f32.to_be_bytes());
-        assert_eq!(b.len(), 13);
+        assert_eq!(b.len(), 15);
         let d = decode(&b, None).unwrap();
         assert_eq!(d.sigma, vec![0.5, 2.0]);
-        assert!((d.rho[0] - 0.5).abs() < 1e-4, "{:?}", d.rho);
+        assert!((d.rho[0] - 0.5).abs() < 1e-8, "{:?}", d.rho);
     }
 
     #[test]
@@ -248,7 +248,7 @@ mod tests {
         for i in 0..3 {
             for j in 0..3 {
                 let tol =
-                    1e-7 * c[i][i].max(c[j][j]) + 2.0 * 2f64.powi(-14) * (c[i][i] * c[j][j]).sqrt();
+                    1e-7 * c[i][i].max(c[j][j]) + 2.0 * 2f64.powi(-30) * (c[i][i] * c[j][j]).sqrt();
                 assert!(
                     (back[i][j] - c[i][j]).abs() <= tol,
                     "{i}{j}: {} vs {}",

@@ -10,9 +10,11 @@
 //! * [`ingest`] — one module per device dialect: decoded messages → fusion inputs.
 //! * [`pipeline`] — driver events → framers → ingest → engine → outputs; [`pipeline::PipelineConfig`].
 //! * [`locate`] — the pure half of `?LOCATE`: an EO and a pixel → a target with its σ.
+//! * [`track`] — ship tracks: located pixel detections → Kalman tracks with a shared-bias model.
 
 pub mod clock;
 pub mod fusion;
 pub mod ingest;
 pub mod locate;
 pub mod pipeline;
+pub mod track;

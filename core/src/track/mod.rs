@@ -657,5 +657,43 @@ pub fn report_state_ne(r: &TrackReport, origin: &LocalFrame) -> ([f64; 4], nalge
     ([p.north_m, p.east_m, r.vel_ne_mps[0], r.vel_ne_mps[1]], m)
 }
 
+/// A detection as the daemon records it on `/detect`, at the host time it was taken: replay
+/// locates it again against the view of the EOs it had (`eo_seq`, as [`crate::locate::LocateRecord`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DetectRecord {
+    /// The detection.
+    pub detection: Detection,
+    /// EOs the store had received when it was taken.
+    pub eo_seq: u64,
+    /// Whether it was located (and given to the tracker).
+    pub located: bool,
+}
+
+/// The reports a tracker configured `cfg` gives for the recorded detections `records`, each
+/// located against the last `keep` of the first `eo_seq` of `eos` ([`crate::locate::find_in_prefix`])
+/// as the live daemon did: replay rebuilds `/track` from `/detect` with it.
+pub fn replay_tracks(
+    cfg: &TrackConfig,
+    camera: &CameraModel,
+    surface: &dyn TargetSurface,
+    eos: &[ExposureEo],
+    keep: usize,
+    records: &[DetectRecord],
+) -> Vec<TrackReport> {
+    let mut tracker = Tracker::new(cfg.clone());
+    let mut out = Vec::new();
+    for r in records.iter().filter(|r| r.located) {
+        let Some(eo) = crate::locate::find_in_prefix(eos, r.eo_seq, keep, r.detection.frame) else {
+            continue;
+        };
+        if let Ok(l) = locate_detection(camera, surface, eo, &r.detection)
+            && let Ok(mut reps) = tracker.process(&l)
+        {
+            out.append(&mut reps);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests;

@@ -220,6 +220,9 @@ impl Ship {
 /// What a run gives: per frame, the reports and the ships' truths at that time.
 struct Run {
     frames: Vec<(f64, Vec<TrackReport>, Vec<Truth>)>,
+    /// The first ship's single-frame located points: time, N/E error (m), trace of the
+    /// horizontal common covariance (m²), trace of the horizontal full covariance (m²).
+    single: Vec<(f64, [f64; 2], f64, f64)>,
     tracker: Tracker,
 }
 
@@ -256,6 +259,7 @@ fn simulate(cfg: &TrackConfig, ships: &[Ship], opts: &Opts, seed: u64) -> Run {
     let dt = 1.0 / RATE_HZ;
     let n = (opts.duration_s * RATE_HZ).round() as u64;
     let mut frames = Vec::new();
+    let mut single = Vec::new();
     for k in 0..n {
         let t = k as f64 * dt;
         if k > 0 {
@@ -301,11 +305,17 @@ fn simulate(cfg: &TrackConfig, ships: &[Ship], opts: &Opts, seed: u64) -> Run {
         let mut reports = Vec::new();
         for d in &dets {
             let Ok(l) = locate_detection(&scene.camera, &scene.surface, &e, d) else { continue };
+            if d.id == (opts.ids)(0, t) && d.id != Some(99) {
+                let p = scene.origin.ecef_to_ned(&Ecef::from_vector(&l.point_ecef_m));
+                let c = l.common_cov_ned_m2.fixed_view::<2, 2>(0, 0).trace();
+                let f = l.cov_ned_m2.fixed_view::<2, 2>(0, 0).trace();
+                single.push((t, [p.north_m - ships[0].p[0], p.east_m - ships[0].p[1]], c, f));
+            }
             reports.extend(tracker.process(&l).unwrap());
         }
         frames.push((t, reports, ships.iter().map(Ship::truth).collect()));
     }
-    Run { frames, tracker }
+    Run { frames, single, tracker }
 }
 
 /// Error of a report against a truth: `[dN, dE, dvN, dvE]` and the report's 4×4 covariance.
@@ -577,4 +587,60 @@ fn detections_out_of_time_order_and_bad_sigma_are_refused() {
         TrackConfig { confirm_m: 6, ..TrackConfig::default() }.invalid().map(|x| x.0),
         Some("confirm_m")
     );
+}
+
+#[test]
+fn tracking_gains_over_a_single_frame_only_down_to_the_common_error() {
+    // 20 seeds × 60 s of the 7 m/s ship at ~3 km slant range, 10 Hz, 1 px: RMSE over seeds
+    // and over t ≥ 10 s of the single-frame located points and of the track (position,
+    // speed, course), against the common (pose) error's floor. The figures are printed for
+    // the issue note; the bounds are what the model says: the track beats one frame (it
+    // averages the pixel noise away) but not the common floor (the bias is not averaged).
+    let cfg = TrackConfig::default();
+    let (mut n1, mut se1, mut floor, mut full) = (0.0, 0.0, 0.0, 0.0);
+    let (mut n, mut se_p, mut se_v, mut se_c, mut tr_p) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut nees_sum, mut nees_n) = (0.0, 0.0);
+    for seed in 0..20 {
+        let run = simulate(&cfg, &[ship_ne()], &Opts::default(), 600 + seed);
+        for (t, e, c, f) in &run.single {
+            if *t >= 10.0 {
+                n1 += 1.0;
+                se1 += e[0] * e[0] + e[1] * e[1];
+                floor += c;
+                full += f;
+            }
+        }
+        for (t, reps, truth) in &run.frames {
+            for r in reps.iter().filter(|r| *t >= 10.0 && r.state == TrackState::Confirmed) {
+                let (e, c) = error(r, &truth[0]);
+                n += 1.0;
+                se_p += e[0] * e[0] + e[1] * e[1];
+                se_v += (r.speed_mps - 7.0).powi(2);
+                se_c += (r.course_deg - 60.0).powi(2);
+                tr_p += c[(0, 0)] + c[(1, 1)];
+                nees_sum += nees(&e, &c);
+                nees_n += 1.0;
+            }
+        }
+    }
+    let single_rmse = (se1 / n1).sqrt();
+    let floor_rms = (floor / n1).sqrt();
+    let single_sigma = (full / n1).sqrt();
+    let pos_rmse = (se_p / n).sqrt();
+    let pos_sigma = (tr_p / n).sqrt();
+    let speed_rmse = (se_v / n).sqrt();
+    let course_rmse = (se_c / n).sqrt();
+    eprintln!(
+        "single frame: horizontal RMSE {single_rmse:.2} m (predicted σ {single_sigma:.2} m, \
+         common part {floor_rms:.2} m); track: position RMSE {pos_rmse:.2} m (predicted σ \
+         {pos_sigma:.2} m), speed RMSE {speed_rmse:.3} m/s ({:.3} kn), course RMSE \
+         {course_rmse:.2}°, mean NEES {:.2} (4 dof)",
+        speed_rmse * 3600.0 / 1852.0,
+        nees_sum / nees_n
+    );
+    assert!(single_rmse < 1.3 * single_sigma && single_rmse > 0.7 * single_sigma);
+    assert!(pos_rmse < 0.9 * single_rmse, "no gain: {pos_rmse} vs {single_rmse}");
+    assert!(pos_rmse > 0.5 * floor_rms, "below the common floor: {pos_rmse} vs {floor_rms}");
+    assert!(pos_rmse < 1.3 * pos_sigma, "track σ too small: {pos_rmse} vs {pos_sigma}");
+    assert!(speed_rmse < 1.0 && course_rmse < 8.0);
 }

@@ -28,6 +28,8 @@
 //! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
 //! | `/klv` | `misb.st0601` | none | the live KLV output's ST 0601 packet of an exposure ([`crate::klv::live`]: one per EO, degraded ones only with `[outputs.klv] include_degraded`), the bytes a `transport = "klv"` datagram carries (`"ts"` wraps the same packet in TS packets); stamped like its `/eo` |
 //! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`podd_core::locate::LocateRecord`) at the host time it was answered |
+//! | `/detect` | `json` | `podd.Detect` | a detection taken (`?DETECT` or `[inputs.detections]`) `{"detection":{"frame","id","u","v","sigma_px"},"eo_seq","located"}` (`podd_core::track::DetectRecord`) at the host time it was taken |
+//! | `/track` | `json` | `podd.Track` | a confirmed track's report as the socket's `TRACK` sends it, without `class` ([`podd_core::track::TrackReport`]); replay rebuilds it from `/detect` |
 //! | `/health` | `json` | `podd.Health` | the daemon's HEALTH report as the socket sent it (`{"class":"HEALTH","status","devices",…}`, see GPSD-PROTOCOL.md), once a second; not an input of replay; `podctl export --format parquet` makes `health.parquet` of it |
 //!
 //! The raw channels alone are enough to re-run fusion (`record::replay`); the others are for
@@ -65,6 +67,10 @@ pub const TARGET_FIX: &str = "/target/fix";
 pub const TICK: &str = "/tick";
 /// `?LOCATE` requests.
 pub const LOCATE: &str = "/locate";
+/// Detections taken for the tracker.
+pub const DETECT: &str = "/detect";
+/// Confirmed track reports.
+pub const TRACK: &str = "/track";
 /// MISB ST 0601 packets, one per exposure.
 pub const KLV: &str = "/klv";
 /// The daemon's HEALTH report, once a second (the socket's `HEALTH` object, as sent).
@@ -233,6 +239,14 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
         LOCATE => (
             "podd.Locate",
             r#"{"type":"object","properties":{"frame":{"type":"integer"},"u":{"type":"number"},"v":{"type":"number"},"eo_seq":{"type":"integer"},"located":{"type":"boolean"}}}"#,
+        ),
+        DETECT => (
+            "podd.Detect",
+            r#"{"title":"podd.Detect","type":"object","required":["detection","eo_seq","located"],"properties":{"detection":{"type":"object","required":["frame","u","v","sigma_px"],"properties":{"frame":{"type":"integer","description":"trigger board frame counter"},"id":{"type":"integer","description":"the detector's object id (a hint)"},"u":{"type":"number","description":"pixel column, px (pixel-centre origin)"},"v":{"type":"number","description":"pixel row, px"},"sigma_px":{"type":"number","description":"1-sigma of u and v, px"}}},"eo_seq":{"type":"integer","description":"EOs received when it was taken"},"located":{"type":"boolean"}}}"#,
+        ),
+        TRACK => (
+            "podd.Track",
+            r#"{"title":"podd.Track","type":"object","required":["id","state","gps_ns","lat","lon","altHAE","course_deg","speed_mps","cov_pos_ne_m2","cov_vel_ne_m2","age_s","detections"],"properties":{"id":{"type":"integer","description":"podd's track id"},"state":{"type":"string","enum":["confirmed","coasting"]},"gps_ns":{"type":"integer","description":"GPS time of this state, ns since 1980-01-06"},"last_update_gps_ns":{"type":"integer"},"frame":{"type":"integer","description":"frame of the last detection"},"det_id":{"type":"integer","description":"the detector's id of the last detection"},"lat":{"type":"number","description":"WGS84 latitude, deg"},"lon":{"type":"number","description":"WGS84 longitude, deg"},"altHAE":{"type":"number","description":"ellipsoidal height, m"},"vel_ne_mps":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2},"course_deg":{"type":"number","description":"course over ground, deg from true north"},"course_sigma_deg":{"type":"number"},"speed_mps":{"type":"number","description":"speed over ground, m/s"},"speed_sigma_mps":{"type":"number"},"cov_pos_ne_m2":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"position covariance nn, ne, ee, m^2"},"cov_vel_ne_m2":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3,"description":"velocity covariance nn, ne, ee, m^2/s^2"},"cov_pos_vel_ne_m2ps":{"type":"array","items":{"type":"number"},"minItems":4,"maxItems":4},"age_s":{"type":"number"},"detections":{"type":"integer"},"degraded":{"type":"boolean"}}}"#,
         ),
         _ => return None,
     })

@@ -11,7 +11,8 @@
 //! A recording made by the daemon also holds `/tick` (the live loop's engine ticks, which
 //! finalise exposures on `max_wait`: replayed at the same place in the stream) and `/locate`
 //! (every `?LOCATE`, re-answered against the replayed EOs — see [`podd_core::locate`] — and
-//! compared with `/target`) and `/klv` (each EO's ST 0601 packet: rebuilt from the replayed
+//! compared with `/target`), `/detect` (every detection, located again against the replayed
+//! EOs and run through the recording's `[track]` tracker: compared with `/track`) and `/klv` (each EO's ST 0601 packet: rebuilt from the replayed
 //! outputs with the recording's camera, `[target]` and `[outputs.klv]`, see
 //! [`crate::klv::live`]). The daemon stores its configuration file in the `podd.config`
 //! metadata record (key [`CONFIG_TOML_KEY`]); [`replay_recording`] needs only the file.
@@ -28,6 +29,7 @@ use podd_core::fusion::exposure::FrameMark;
 use podd_core::locate::{LocateRecord, find_in_prefix, locate};
 use podd_core::pipeline::PipelineConfig;
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError, Step};
+use podd_core::track::{DetectRecord, TrackConfig, replay_tracks};
 
 /// Key of the effective configuration ([`Config::to_effective_toml`]) in the `podd.config`
 /// metadata record.
@@ -144,6 +146,11 @@ pub struct ReplayReport {
     pub ticks: usize,
     /// `/locate` requests re-answered.
     pub locates: usize,
+    /// `/track`, rebuilt from `/detect` by the recording's `[track]` tracker (empty when no
+    /// configuration was available).
+    pub track: StreamComparison,
+    /// `/detect` detections replayed.
+    pub detects: usize,
     /// A later file of the same recording exists: the replayed files end where the recorder
     /// rotated, not where fusion stopped, so EOs still waiting at the end were recorded in the
     /// next file and the recorded streams are a prefix of the replayed ones.
@@ -159,6 +166,8 @@ pub enum ReplayStep {
     Tick(i64),
     /// A `?LOCATE` request.
     Locate(LocateRecord),
+    /// A detection for the tracker.
+    Detect(DetectRecord),
 }
 
 /// Raw, `/tick` and `/locate` messages → replay steps (in the given order).
@@ -179,6 +188,11 @@ pub fn replay_steps(messages: &[RecordedMessage]) -> Result<Vec<ReplayStep>, Rep
                 let r: LocateRecord =
                     serde_json::from_slice(&m.data).map_err(|e| json_err(ch::LOCATE, e))?;
                 steps.push(ReplayStep::Locate(r));
+            }
+            ch::DETECT => {
+                let r: DetectRecord =
+                    serde_json::from_slice(&m.data).map_err(|e| json_err(ch::DETECT, e))?;
+                steps.push(ReplayStep::Detect(r));
             }
             _ => {
                 let one = raw_events(std::slice::from_ref(m)).map_err(|e| match e {
@@ -261,7 +275,8 @@ pub fn replay_files(files: &[PathBuf], cfg: &PipelineConfig) -> Result<ReplayRep
     }
     let target = rec.config.as_ref().map(|c| c.target.clone());
     let klv = rec.config.as_ref().map(|c| klv_stream(c, cfg)).transpose()?;
-    run(rec.messages, report, cfg, rec.frames_after, target.as_ref(), klv)
+    let track = rec.config.as_ref().map(|c| c.track.clone());
+    run(rec.messages, report, cfg, rec.frames_after, target.as_ref(), track.as_ref(), klv)
 }
 
 /// The KLV stream a recording made with `config` carries (camera from `cfg`, the pipeline's;
@@ -431,7 +446,7 @@ pub fn pipeline_outputs(
     Ok(pipeline.run(steps.iter().filter_map(|step| match step {
         ReplayStep::Event(ev) => Some(Step::Event(ev)),
         ReplayStep::Tick(t) => Some(Step::Tick(HostNs(*t))),
-        ReplayStep::Locate(_) => None,
+        ReplayStep::Locate(_) | ReplayStep::Detect(_) => None,
     })))
 }
 
@@ -441,16 +456,19 @@ fn run(
     cfg: &PipelineConfig,
     frames_after: Option<FrameMark>,
     target: Option<&TargetConfig>,
+    track: Option<&TrackConfig>,
     klv: Option<KlvStream>,
 ) -> Result<ReplayReport, ReplayError> {
     let steps = replay_steps(&messages)?;
     let out = pipeline_outputs(&steps, cfg, frames_after)?;
     let mut requests = Vec::new();
+    let mut detections = Vec::new();
     for step in &steps {
         match step {
             ReplayStep::Event(_) => report.events += 1,
             ReplayStep::Tick(_) => report.ticks += 1,
             ReplayStep::Locate(r) => requests.push(*r),
+            ReplayStep::Detect(r) => detections.push(*r),
         }
     }
     let mut eo_json = Vec::new();
@@ -479,12 +497,23 @@ fn run(
             }
         }
     }
+    // The tracker's reports depend only on the detections and the EOs before each.
+    let mut track_json = Vec::new();
+    if let (Some(t), Some(k)) = (target, track) {
+        report.detects = detections.len();
+        let surface = crate::service::config::target_surface(t)
+            .map_err(|e| ReplayError::Config(format!("[target] surface: {e}")))?;
+        for r in replay_tracks(k, &cfg.camera, &*surface, &eos, t.keep_exposures, &detections) {
+            track_json.push(serde_json::to_vec(&r)?);
+        }
+    }
     let recorded = |topic: &str| -> Vec<&[u8]> {
         messages.iter().filter(|m| m.topic == topic).map(|m| m.data.as_slice()).collect()
     };
     report.eo = StreamComparison::compare(&recorded(ch::EO), &eo_json);
     report.decoded = StreamComparison::compare(&recorded(ch::POS_DECODED), &dec_json);
     report.target = StreamComparison::compare(&recorded(ch::TARGET), &target_json);
+    report.track = StreamComparison::compare(&recorded(ch::TRACK), &track_json);
     let recorded_klv = recorded(ch::KLV);
     if let Some(mut k) = klv.filter(|_| !recorded_klv.is_empty()) {
         let mut p = Vec::new();
@@ -549,7 +578,15 @@ fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError
     let cfg = crate::service::pipeline_config::from_config(&config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
     let klv = klv_stream(&config, &cfg)?;
-    run(rec.messages, report, &cfg, rec.frames_after, Some(&config.target), Some(klv))
+    run(
+        rec.messages,
+        report,
+        &cfg,
+        rec.frames_after,
+        Some(&config.target),
+        Some(&config.track),
+        Some(klv),
+    )
 }
 
 /// Replay the recording made of `files` with a daemon configuration given by the caller (e.g.
@@ -566,7 +603,15 @@ pub fn replay_files_with_config(
     let cfg = crate::service::pipeline_config::from_config(config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
     let klv = klv_stream(config, &cfg)?;
-    run(rec.messages, report, &cfg, rec.frames_after, Some(&config.target), Some(klv))
+    run(
+        rec.messages,
+        report,
+        &cfg,
+        rec.frames_after,
+        Some(&config.target),
+        Some(&config.track),
+        Some(klv),
+    )
 }
 
 /// Replay a recording file, or every file of a recording folder.

@@ -286,7 +286,7 @@ impl Seek for RecFile {
     }
 }
 
-const TOPICS: [&str; 17] = [
+const TOPICS: [&str; 19] = [
     ch::POS_RAW,
     ch::GNSS_RAW,
     ch::CAMERA_RAW,
@@ -300,6 +300,8 @@ const TOPICS: [&str; 17] = [
     ch::EO_FIX,
     ch::TICK,
     ch::LOCATE,
+    ch::DETECT,
+    ch::TRACK,
     ch::TARGET_FIX,
     ch::KLV,
     ch::HEALTH,
@@ -848,6 +850,24 @@ impl Recorder {
         request: &T,
     ) -> Result<(), RecordError> {
         self.write_json(ch::LOCATE, host_ns, request)
+    }
+
+    /// Record a detection taken for the tracker (`/detect`) at the host time it was taken.
+    pub fn write_detect<T: Serialize + ?Sized>(
+        &mut self,
+        host_ns: i64,
+        record: &T,
+    ) -> Result<(), RecordError> {
+        self.write_json(ch::DETECT, host_ns, record)
+    }
+
+    /// Record a track report (`/track`).
+    pub fn write_track<T: Serialize + ?Sized>(
+        &mut self,
+        host_ns: i64,
+        report: &T,
+    ) -> Result<(), RecordError> {
+        self.write_json(ch::TRACK, host_ns, report)
     }
 
     /// Counters so far.

@@ -20,6 +20,10 @@
 //!
 //! SIGTERM/SIGINT: `STOPPING=1`, finalise waiting exposures, finish the recording (summary and
 //! footer), remove the Unix socket, exit 0.
+//!
+//! Detections (`?DETECT`, `[inputs.detections]` UDP) are located on the caller's task and
+//! reach this loop, which owns the tracker ([`podd_core::track::Tracker`], reset with each new
+//! pipeline or `[track]` change), records `/detect` and `/track` and publishes `TRACK`.
 
 use podd_core::clock::HostNs;
 use std::collections::{BTreeMap, HashSet};
@@ -40,7 +44,7 @@ use tokio::sync::mpsc;
 use super::devices::{DeviceEvent, DeviceMsg, DeviceSet, configured};
 use super::health::{DeviceCounters, HealthTracker, clock_report};
 use super::klv_out::{KlvOutError, KlvSender};
-use super::locate::{LocateState, Located, RuntimeLocator};
+use super::locate::{Detected, LocateState, Located, RuntimeLocator};
 use super::nmea_out::{GnssOut, GnssReports};
 use super::outputs::{HostInstant, PosOut, PosPublisher, chrony_sample, pps, toff};
 use super::timing::SyncMonitor;
@@ -339,6 +343,12 @@ struct Daemon {
     fusion: Fusion,
     locate: Arc<Mutex<LocateState>>,
     located_rx: mpsc::UnboundedReceiver<Located>,
+    detected_rx: mpsc::UnboundedReceiver<Detected>,
+    /// The ship tracker, fed by `detected_rx`.
+    tracker: podd_core::track::Tracker,
+    locator: Arc<RuntimeLocator>,
+    /// The `[inputs.detections]` UDP reader.
+    udp_detections: Option<tokio::task::JoinHandle<()>>,
     devices: DeviceSet,
     dev_rx: mpsc::Receiver<DeviceMsg>,
     health: HealthTracker,
@@ -474,13 +484,18 @@ impl Daemon {
         let pod = crate::service::pipeline_config::from_config(&config)?;
         let locate = Arc::new(Mutex::new(LocateState::new(pod.camera, &config.target)?));
         let (located_tx, located_rx) = mpsc::unbounded_channel();
-        let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx));
-        let server = Server::start_on(clients_rt, &server_config(&config), hub.clone(), locator)
+        let (detected_tx, detected_rx) = mpsc::unbounded_channel();
+        let locator = Arc::new(RuntimeLocator::new(locate.clone(), located_tx, detected_tx));
+        let udp_detections = super::detections::start(&config, locator.clone())
             .await
-            .map_err(|e| RuntimeError::Io {
-                what: format!("{} {}", e.key, e.what),
-                source: e.source,
-            })?;
+            .map_err(io("binding inputs.detections.udp"))?;
+        let server =
+            Server::start_on(clients_rt, &server_config(&config), hub.clone(), locator.clone())
+                .await
+                .map_err(|e| RuntimeError::Io {
+                    what: format!("{} {}", e.key, e.what),
+                    source: e.source,
+                })?;
         if let Some(a) = server.tcp_addr() {
             tracing::info!("listening on tcp {a}");
         }
@@ -503,6 +518,7 @@ impl Daemon {
         let chrony = config.outputs.chrony_sock.as_deref().map(ChronySock::new);
         let klv = KlvSender::open(&config.outputs.klv)?;
         let gnss_reports = GnssReports::new(&gnss_device(&config), host_year());
+        let tracker = podd_core::track::Tracker::new(config.track.clone());
         Ok(Daemon {
             path,
             config,
@@ -514,6 +530,10 @@ impl Daemon {
             fusion,
             locate,
             located_rx,
+            detected_rx,
+            tracker,
+            locator,
+            udp_detections,
             devices,
             dev_rx,
             health,
@@ -559,6 +579,7 @@ impl Daemon {
             tokio::select! {
                 Some(msg) = self.dev_rx.recv() => self.on_device(msg),
                 Some(l) = self.located_rx.recv() => self.on_located(l),
+                Some(d) = self.detected_rx.recv() => self.on_detected(d),
                 _ = tick.tick() => {
                     let now = monotonic_ns();
                     self.on_tick(now);
@@ -893,6 +914,28 @@ impl Daemon {
         // requests are not every watcher's stream.
     }
 
+    /// A detection taken: the tracker, `/detect` and `/track`, `TRACK` to the watchers.
+    fn on_detected(&mut self, d: Detected) {
+        let reports = match &d.located {
+            Some(l) => self.tracker.process(l).unwrap_or_else(|e| {
+                tracing::debug!("detection of frame {} not tracked: {e}", d.record.detection.frame);
+                Vec::new()
+            }),
+            None => Vec::new(),
+        };
+        if let Some(r) = self.fusion.recorder() {
+            let res = r
+                .write_detect(d.host_ns, &d.record)
+                .and_then(|()| reports.iter().try_for_each(|t| r.write_track(d.host_ns, t)));
+            if let Err(e) = res {
+                self.record_error(e);
+            }
+        }
+        for t in reports {
+            self.hub.publish(&Message::Track(t));
+        }
+    }
+
     fn on_tick(&mut self, now: i64) {
         let (out, err) = self.fusion.tick(now);
         if let Some(e) = err {
@@ -1105,6 +1148,19 @@ impl Daemon {
             }
             let state = LocateState::new(pod.camera, &new.target)?;
             *self.locate.lock().unwrap_or_else(|p| p.into_inner()) = state;
+            // A new recording replays with a fresh tracker: so does the live one.
+            self.tracker = podd_core::track::Tracker::new(new.track.clone());
+        } else if new.track != self.config.track {
+            self.tracker = podd_core::track::Tracker::new(new.track.clone());
+        }
+        if new.inputs != self.config.inputs {
+            if let Some(t) = self.udp_detections.take() {
+                t.abort();
+            }
+            match super::detections::start(&new, self.locator.clone()).await {
+                Ok(t) => self.udp_detections = t,
+                Err(e) => tracing::error!("reload: {e}; no detections over UDP"),
+            }
         }
         // Close every changed device and await its tasks (its port released) before reopening.
         for id in &diff.devices {
@@ -1157,6 +1213,9 @@ impl Daemon {
         self.devices.close_all();
         for task in self.devices.finish_closing(SHUTDOWN_WAIT).await {
             tracing::warn!("stopping: {task} did not finish within {SHUTDOWN_WAIT:?}");
+        }
+        if let Some(t) = self.udp_detections.take() {
+            t.abort();
         }
         let last = self.fusion.finish();
         self.send_klv();

@@ -10,6 +10,13 @@
 //! the store had received when the request was answered. Replay rebuilds the same store view
 //! — the last `keep` of the first `eo_seq` replayed EOs — so it answers exactly as the live
 //! daemon did, whatever the interleaving of the request with the fusion loop.
+//!
+//! `?DETECT` and the UDP detections go the same way: located on the caller's task against the
+//! store ([`podd_core::track::locate_detection`]), sent to the fusion loop under the store's
+//! lock with their `eo_seq` ([`Detected`]); the loop owns the tracker, records `/detect` and
+//! `/track`, and publishes `TRACK`. Replay locates each recorded detection against the same
+//! store view and runs the same tracker in the same order
+//! ([`podd_core::track::replay_tracks`]).
 
 use std::sync::{Arc, Mutex};
 
@@ -18,9 +25,10 @@ use tokio::sync::mpsc::UnboundedSender;
 
 use georef::surface::TargetSurface;
 use podd_core::locate::{EoStore, LocateRecord, Target, TargetConfig, locate};
+use podd_core::track::{DetectRecord, Detection, LocatedDetection, locate_detection};
 
 use crate::service::config::{SurfaceLoadError, target_surface};
-use crate::service::server::{LocateFailure, Locator};
+use crate::service::server::{DetectFailure, LocateFailure, Locator};
 
 /// What a request produced, sent to the fusion loop for recording.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,6 +39,17 @@ pub struct Located {
     pub record: LocateRecord,
     /// The target, if located.
     pub target: Option<Target>,
+}
+
+/// A detection taken, sent to the fusion loop for the tracker and the recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detected {
+    /// Host monotonic time it was taken, ns.
+    pub host_ns: i64,
+    /// The detection and the store's `eo_seq`.
+    pub record: DetectRecord,
+    /// It located (then the tracker takes it).
+    pub located: Option<LocatedDetection>,
 }
 
 /// The state a [`RuntimeLocator`] answers from; replaced on SIGHUP when the camera or
@@ -66,12 +85,17 @@ impl LocateState {
 pub struct RuntimeLocator {
     state: Arc<Mutex<LocateState>>,
     report: UnboundedSender<Located>,
+    detected: UnboundedSender<Detected>,
 }
 
 impl RuntimeLocator {
-    /// A locator over `state`, reporting to `report`.
-    pub fn new(state: Arc<Mutex<LocateState>>, report: UnboundedSender<Located>) -> Self {
-        Self { state, report }
+    /// A locator over `state`, reporting requests to `report` and detections to `detected`.
+    pub fn new(
+        state: Arc<Mutex<LocateState>>,
+        report: UnboundedSender<Located>,
+        detected: UnboundedSender<Detected>,
+    ) -> Self {
+        Self { state, report, detected }
     }
 }
 
@@ -91,5 +115,23 @@ impl Locator for RuntimeLocator {
             target: r.as_ref().ok().cloned(),
         });
         r
+    }
+
+    fn detect(&self, det: Detection) -> Result<(), DetectFailure> {
+        let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        let eo_seq = s.store.received();
+        let r = match s.store.find(det.frame) {
+            Some(eo) => {
+                locate_detection(&s.camera, &*s.surface, eo, &det).map_err(DetectFailure::from)
+            }
+            None => Err(DetectFailure::NoEo { frame: det.frame, kept: s.store.keep() }),
+        };
+        // Sent while the state is locked, so detections reach the loop in `eo_seq` order.
+        let _ = self.detected.send(Detected {
+            host_ns: drivers::clock::monotonic_ns(),
+            record: DetectRecord { detection: det, eo_seq, located: r.is_ok() },
+            located: r.as_ref().ok().cloned(),
+        });
+        r.map(|_| ())
     }
 }

@@ -11,7 +11,8 @@
 //!
 
 //! * [`devices`] — opening devices, forwarding their events, reopening on SIGHUP.
-//! * [`locate`] — `?LOCATE` → TARGET against the recent EOs, replayable.
+//! * [`locate`] — `?LOCATE` → TARGET against the recent EOs, and `?DETECT` to the tracker, replayable.
+//! * [`detections`] — `[inputs.detections] udp`: detections from a detector that only sends.
 //! * [`health`] — per-device counters, HEALTH and CLOCK.
 //! * [`klv_out`] — the live MISB KLV output (`[outputs.klv] udp`/`file`).
 //! * [`outputs`] — TPV/ATT rate limiting, TOFF/PPS and chrony samples.
@@ -20,6 +21,7 @@
 //! * [`probe`] — `podd --check --probe`: open each device and say what it delivers.
 
 pub mod daemon;
+pub mod detections;
 pub mod devices;
 pub mod health;
 pub mod klv_out;

@@ -71,9 +71,35 @@ pub struct Config {
     /// zoom.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lens: Option<calib::output::LensTable>,
+    /// Inputs other than devices: pixel detections for the ship tracker (`[inputs.detections]`).
+    #[serde(default)]
+    pub inputs: Inputs,
+    /// The ship tracker (`[track]`, [`podd_core::track`]): detections from `?DETECT` and
+    /// `[inputs.detections]` become `TRACK`s.
+    #[serde(default)]
+    pub track: TrackConfig,
 }
 
 pub use podd_core::locate::TargetConfig;
+pub use podd_core::track::TrackConfig;
+
+/// `[inputs]`: data podd takes from other programs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Inputs {
+    /// A video detector's pixel detections (`[inputs.detections]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detections: Option<DetectionsInput>,
+}
+
+/// `[inputs.detections]`: where a detector that only sends puts its detections.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectionsInput {
+    /// UDP address podd listens on (`"127.0.0.1:5600"`, `"0.0.0.0:5600"`): one JSON detection
+    /// `{"frame":N,"id":K,"u":U,"v":V,"sigma_px":S}` per datagram, as `?DETECT` takes it.
+    pub udp: std::net::SocketAddr,
+}
 
 /// Why the `[target]` surface could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -696,6 +722,9 @@ impl Config {
         }
         if let Some(g) = &self.clock.sync_grid {
             range("clock.sync_grid", g.check())?;
+        }
+        if let Some((key, why)) = self.track.invalid() {
+            return Err((format!("track.{key}"), why.to_string()));
         }
         let rec = &self.recording;
         // Each file is a whole MCAP (header, schemas, summary): smaller than 1 MiB would rotate

@@ -1,14 +1,16 @@
 //! gpsd's JSON protocol (`gpsd_json(5)`, protocol 3.14 as gpsd 3.22 speaks it), sans IO.
 //!
 //! Requests are lines starting with `?`, each holding one or more commands (`?WATCH={…};`,
-//! `?POLL;`, `?DEVICES;`, `?VERSION;`) plus podd's `?LOCATE={"frame":N,"u":PX,"v":PX};`;
+//! `?POLL;`, `?DEVICES;`, `?VERSION;`) plus podd's `?LOCATE={"frame":N,"u":PX,"v":PX};` and
+//! `?DETECT={"frame":N,"id":K,"u":PX,"v":PX,"sigma_px":S};`;
 //! [`parse_request_line`] splits and parses them and turns anything else into an error that the
 //! server answers with an `ERROR` object, as gpsd does. Responses are [`Message`]s, one JSON
 //! object per line ending in CR LF (the Python client insists on `}\r\n`), with a `class`
 //! attribute; like gpsd, absent or non-finite values are omitted, never `null`.
 //!
 //! gpsd classes: VERSION, DEVICES/DEVICE, WATCH, POLL, TPV, SKY, ATT, PPS, TOFF, ERROR. podd's:
-//! EO (one per exposure), TARGET (answer to `?LOCATE`), CLOCK (per-source sync state), HEALTH.
+//! EO (one per exposure), TARGET (answer to `?LOCATE`), TRACK (a confirmed ship track, from
+//! detections), CLOCK (per-source sync state), HEALTH.
 //! Error estimates follow gpsd's convention of 95 % confidence: 1.96σ per axis, 2.4477σ for a
 //! circular horizontal error (`eph`), from the 1σ values podd carries.
 
@@ -88,6 +90,8 @@ pub enum Request {
     Version,
     /// `?LOCATE={…};`.
     Locate(LocateArgs),
+    /// `?DETECT={…};`: a detector's pixel detection for the tracker.
+    Detect(Detection),
 }
 
 /// Why a command was not understood; becomes an `ERROR` message.
@@ -157,6 +161,10 @@ fn command(name: &str, arg: Option<&str>) -> Result<Request, RequestError> {
         "LOCATE" => match arg {
             Some(a) => Ok(Request::Locate(json("LOCATE", a)?)),
             None => Err(RequestError::MissingArgument("LOCATE")),
+        },
+        "DETECT" => match arg {
+            Some(a) => Ok(Request::Detect(json("DETECT", a)?)),
+            None => Err(RequestError::MissingArgument("DETECT")),
         },
         other => Err(RequestError::Unknown(truncate(other))),
     }
@@ -761,6 +769,7 @@ impl Eo {
 }
 
 pub use podd_core::locate::Target;
+pub use podd_core::track::{Detection, TrackReport};
 
 /// One clock source in `CLOCK`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -990,6 +999,9 @@ pub enum Message {
     /// podd `TARGET`.
     #[serde(rename = "TARGET")]
     Target(Target),
+    /// podd `TRACK`.
+    #[serde(rename = "TRACK")]
+    Track(TrackReport),
     /// podd `CLOCK`.
     #[serde(rename = "CLOCK")]
     Clock(Clock),

@@ -21,7 +21,8 @@
 //! stream then carries JSON (`json`), device sentences and pseudo-NMEA (`nmea`) and raw data
 //! (`raw`, [`Hub::publish_raw`]); `?POLL;` answers `POLL` with the latest TPV, ATT and SKY per
 //! device; `?LOCATE={…}` is answered by the runtime's [`Locator`] with `TARGET` (or
-//! `ERROR`); anything else gets `ERROR`. A request line longer than
+//! `ERROR`); `?DETECT={…}` hands a detection to the runtime's tracker ([`Locator::detect`]) and
+//! is answered only when refused (`ERROR`); anything else gets `ERROR`. A request line longer than
 //! [`MAX_REQUEST_LEN`] is discarded with an `ERROR` up to the
 //! next newline.
 
@@ -65,10 +66,37 @@ pub enum LocateFailure {
     Locate(#[from] podd_core::locate::LocateError),
 }
 
-/// Answers `?LOCATE`: the runtime looks the frame's EO up and intersects the pixel's ray.
+/// Why a `?DETECT` (or a UDP detection) was refused (sent to a client as `ERROR`
+/// `"DETECT: …"`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DetectFailure {
+    /// This runtime has no camera, so no tracker.
+    #[error("no camera configured")]
+    NoCamera,
+    /// The frame's EO is not (or no longer) among the recent ones.
+    #[error("no EO for frame {frame} among the last {kept} exposures")]
+    NoEo {
+        /// The detection's frame.
+        frame: u64,
+        /// How many recent EOs are kept.
+        kept: usize,
+    },
+    /// The EO is there, but the detection cannot be located ([`podd_core::track::locate_detection`]).
+    #[error(transparent)]
+    Track(#[from] podd_core::track::TrackError),
+}
+
+/// Answers `?LOCATE`: the runtime looks the frame's EO up and intersects the pixel's ray; and
+/// takes `?DETECT`s for its tracker.
 pub trait Locator: Send + Sync {
     /// The target for pixel (`u_px`, `v_px`) of `frame`, or why there is none.
     fn locate(&self, frame: u64, u_px: f64, v_px: f64) -> Result<Target, LocateFailure>;
+
+    /// Locates a detection and hands it to the tracker, or says why not (default: no
+    /// tracker).
+    fn detect(&self, _det: podd_core::track::Detection) -> Result<(), DetectFailure> {
+        Err(DetectFailure::NoCamera)
+    }
 }
 
 /// A [`Locator`] for a runtime without one: every request gets an `ERROR`.
@@ -582,6 +610,16 @@ impl Hub {
                         }
                     };
                     self.reply(client, &m);
+                }
+                Ok(Request::Detect(d)) => {
+                    // Not rate limited: a detector sends one per object and frame; each costs
+                    // two ray intersections. Accepted detections get no answer.
+                    if let Err(e) = locator.detect(d) {
+                        self.reply(
+                            client,
+                            &Message::Error(Error { message: format!("DETECT: {e}") }),
+                        );
+                    }
                 }
             }
         }

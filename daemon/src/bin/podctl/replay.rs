@@ -23,7 +23,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use podd::record::channels::{EO, KLV, TARGET};
+use podd::record::channels::{EO, KLV, TARGET, TRACK};
 use podd::record::reader::read_file;
 use podd::record::replay::{
     ReplayReport, StreamComparison, recordings, replay_files, replay_files_with_config,
@@ -124,7 +124,7 @@ enum Verdict {
 }
 
 fn verdict(r: &ReplayReport) -> Verdict {
-    let mut streams = vec![&r.eo, &r.decoded, &r.target];
+    let mut streams = vec![&r.eo, &r.decoded, &r.target, &r.track];
     streams.extend(r.klv.as_ref());
     if streams.iter().all(|s| s.identical()) {
         Verdict::Identical
@@ -236,10 +236,15 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let report = report.with_context(|| format!("replaying {}", a.recording.display()))?;
     let v = verdict(&report);
-    let mismatch = [(EO, &report.eo), ("/pos/decoded", &report.decoded), (TARGET, &report.target)]
-        .into_iter()
-        .chain(report.klv.as_ref().map(|k| (KLV, k)))
-        .find_map(|(t, s)| s.first_mismatch.map(|i| (t, i)));
+    let mismatch = [
+        (EO, &report.eo),
+        ("/pos/decoded", &report.decoded),
+        (TARGET, &report.target),
+        (TRACK, &report.track),
+    ]
+    .into_iter()
+    .chain(report.klv.as_ref().map(|k| (KLV, k)))
+    .find_map(|(t, s)| s.first_mismatch.map(|i| (t, i)));
     let frames = match mismatch {
         Some((t, i)) if t == EO => Some(frames_at(&files, &report.replayed_eo_json, i)),
         _ => None,
@@ -258,6 +263,8 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             "eo": stream_json(&report.eo),
             "decoded": stream_json(&report.decoded),
             "target": stream_json(&report.target),
+            "track": stream_json(&report.track),
+            "detects": report.detects,
             "klv": report.klv.as_ref().map(stream_json),
             "locates": report.locates,
             "ticks": report.ticks,
@@ -309,6 +316,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
         let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
         let _ = writeln!(s, "{}", stream_line(TARGET, &report.target));
+        let _ = writeln!(s, "{}", stream_line(TRACK, &report.track));
         match &report.klv {
             Some(k) => {
                 let _ = writeln!(s, "{}", stream_line(KLV, k));
@@ -348,14 +356,16 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         }
         (Verdict::Mismatch, None) => anyhow::bail!(
             "replay differs from {}: /eo {} recorded vs {} replayed, /pos/decoded {} vs {}, \
-             /target {} vs {}",
+             /target {} vs {}, /track {} vs {}",
             path(a),
             report.eo.recorded,
             report.eo.replayed,
             report.decoded.recorded,
             report.decoded.replayed,
             report.target.recorded,
-            report.target.replayed
+            report.target.replayed,
+            report.track.recorded,
+            report.track.replayed
         ),
         _ => Ok(()),
     }

@@ -1,8 +1,11 @@
 //! One readable line per daemon message (what `watch` prints without `--json`), and small
 //! number formatting helpers shared by `status` and `locate`.
 
-use podd::service::gpsd_json::{Att, Clock, ClockSource, Eo, Health, Message, Target, Tpv};
+use podd::service::gpsd_json::{
+    Att, Clock, ClockSource, Eo, Health, Message, Target, Tpv, TrackReport,
+};
 use podd_core::clock::SyncState;
+use podd_core::track::TrackState;
 
 use crate::client::Incoming;
 
@@ -66,6 +69,35 @@ pub(crate) fn target(t: &Target) -> String {
         t.range_m,
         t.surface.name(),
         t.surface_sigma_m,
+        if t.degraded { "  DEGRADED" } else { "" }
+    )
+}
+
+/// TRACK as one line: position with its 1σ ellipse axes' RMS, course and speed with their σ.
+pub(crate) fn track(t: &TrackReport) -> String {
+    let [nn, _, ee] = t.cov_pos_ne_m2;
+    format!(
+        "TRACK  {} {} lat {:.7} lon {:.7}  σ N {:.1} E {:.1} m  cog {:.1}° ±{:.1}  sog {:.2} m/s \
+         ({:.1} kn) ±{:.2}  age {:.1} s  {} det  frame {}{}{}",
+        t.id,
+        match t.state {
+            TrackState::Tentative => "tentative",
+            TrackState::Confirmed => "confirmed",
+            TrackState::Coasting => "coasting ",
+        },
+        t.lat,
+        t.lon,
+        nn.max(0.0).sqrt(),
+        ee.max(0.0).sqrt(),
+        t.course_deg,
+        t.course_sigma_deg,
+        t.speed_mps,
+        t.speed_mps * 3600.0 / 1852.0,
+        t.speed_sigma_mps,
+        t.age_s,
+        t.detections,
+        t.frame,
+        t.det_id.map(|i| format!("  det id {i}")).unwrap_or_default(),
         if t.degraded { "  DEGRADED" } else { "" }
     )
 }
@@ -142,6 +174,7 @@ pub(crate) fn line(m: &Incoming) -> String {
     match &m.msg {
         Some(Message::Eo(e)) => eo(e),
         Some(Message::Target(t)) => target(t),
+        Some(Message::Track(t)) => track(t),
         Some(Message::Tpv(t)) => tpv(t),
         Some(Message::Att(a)) => att(a),
         Some(Message::Clock(c)) => clock(c),

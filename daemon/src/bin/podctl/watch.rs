@@ -1,4 +1,4 @@
-//! `podctl watch`: stream the daemon's EO and TARGET messages (or any classes asked for), one
+//! `podctl watch`: stream the daemon's EO and TARGET messages (or any classes asked for: TRACK…), one
 //! readable line each or the raw JSON lines with `--json`, until `--count` messages, the daemon
 //! closing the connection, or Ctrl-C.
 

@@ -301,6 +301,32 @@ fn semantic_checks_locate_their_key() {
 }
 
 #[test]
+fn track_and_detection_input_keys_are_checked_by_key_and_line() {
+    let text = edit(&example(), "confirm_m = 3", "confirm_m = 9");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "track.confirm_m", "{shown}");
+    assert_eq!(line, line_of(&text, "confirm_m = 9"), "{shown}");
+    assert!(message.contains("confirm_n"), "{shown}");
+    let text = edit(&example(), "gate_chi2 = 13.82", "gate_chi2 = -1.0");
+    let (key, line, _, _, shown) = invalid(&text);
+    assert_eq!(
+        (key.as_str(), line),
+        ("track.gate_chi2", line_of(&text, "gate_chi2 = -1.0")),
+        "{shown}"
+    );
+    let text = edit(&example(), "# [inputs.detections]", "[inputs.detections]");
+    let text = edit(&text, "# udp = \"127.0.0.1:5600\"", "udp = \"localhost\"");
+    let (key, line, _, _, shown) = invalid(&text);
+    assert_eq!(key, "inputs.detections.udp", "{shown}");
+    assert_eq!(line, line_of(&text, "udp = \"localhost\""), "{shown}");
+    let text = edit(&example(), "# udp = \"127.0.0.1:5600\"", "udp = \"127.0.0.1:5600\"");
+    let text = edit(&text, "# [inputs.detections]", "[inputs.detections]");
+    let c = config::parse(&text, "t.toml").unwrap();
+    assert_eq!(c.inputs.detections.unwrap().udp.port(), 5600);
+    assert_eq!(c.track, podd_core::track::TrackConfig::default());
+}
+
+#[test]
 fn syntax_error_has_a_line() {
     let text = edit(&example(), "tcp_port = 2948", "tcp_port = = 2948");
     let (key, line, _, _, shown) = invalid(&text);

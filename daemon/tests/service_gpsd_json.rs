@@ -58,6 +58,22 @@ fn locate_request() {
 }
 
 #[test]
+fn detect_request() {
+    let r = parse_request_line(r#"?DETECT={"frame":12,"id":3,"u":100.5,"v":20,"sigma_px":1.5};"#);
+    let d =
+        podd_core::track::Detection { frame: 12, id: Some(3), u: 100.5, v: 20.0, sigma_px: 1.5 };
+    assert_eq!(r, vec![Ok(Request::Detect(d))]);
+    // The id is optional.
+    let r = parse_request_line(r#"?DETECT={"frame":12,"u":1,"v":2,"sigma_px":1};"#);
+    assert!(matches!(&r[0], Ok(Request::Detect(d)) if d.id.is_none()), "{r:?}");
+    assert_eq!(parse_request_line("?DETECT;"), vec![Err(RequestError::MissingArgument("DETECT"))]);
+    for bad in [r#"{"frame":1,"u":1,"v":2}"#, r#"{"frame":1,"u":1,"v":2,"sigma_px":1,"x":0}"#] {
+        let r = parse_request_line(&format!("?DETECT={bad};"));
+        assert!(matches!(&r[0], Err(RequestError::BadArgument { command: "DETECT", .. })), "{r:?}");
+    }
+}
+
+#[test]
 fn garbage_gets_gpsd_style_errors() {
     let e = parse_request_line("?FOO;");
     assert_eq!(e, vec![Err(RequestError::Unknown("FOO".into()))]);

@@ -357,6 +357,17 @@ mod rig {
             counts.frames_mismatched,
             t0.elapsed().as_secs_f64()
         )?;
+        // Ship tracks, when the folder has a detector's detections (`detections.jsonl`) and the
+        // ships' truth: the sea surface is the ships' truth height (the scenario's sea).
+        if !live && let Some(h) = podd_rig::tracks::truth_sea_height_m(&dir)? {
+            let sea = georef::surface::EllipsoidHeight { height_m: h, sigma_m: 0.5 };
+            let track = podd_core::track::TrackConfig::default();
+            if let Some(f) =
+                podd_rig::tracks::evaluate_tracks(&dir, &eos, &cfg.camera, &sea, &track)?
+            {
+                writeln!(text, "{}", f.line())?;
+            }
+        }
         if cli.keep.is_none() && cli.replay.is_none() {
             let _ = std::fs::remove_dir_all(&dir);
         }

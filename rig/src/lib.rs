@@ -13,6 +13,8 @@
 //! * [`evaluate`] — EOs + observations → located points → [`report::Report`].
 //! * [`report`] — the accuracy report in the reference paper's Table 1 layout.
 //! * [`alignment`] — per-stream sample-time alignment of a run against the truth.
+//! * [`tracks`] — a folder's `detections.jsonl` → podd's ship tracker → figures against
+//!   `truth/ships.csv`.
 
 pub mod alignment;
 pub mod config;
@@ -20,3 +22,4 @@ pub mod evaluate;
 pub mod live;
 pub mod replay;
 pub mod report;
+pub mod tracks;

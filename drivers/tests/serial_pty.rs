@@ -49,7 +49,7 @@ async fn unplug_replug_through_symlink_resumes_and_reports_outage() {
     // the start-up command reaches the device (the master side)
     assert!(matches!(
         next_event(&mut rx, Duration::from_secs(2)).await,
-        SerialEvent::CommandWritten { len: 26 }
+        SerialEvent::CommandWritten { len: 26, .. }
     ));
     let mut cmd = [0u8; 26];
     std::io::Read::read_exact(&mut a.master, &mut cmd).unwrap();
@@ -100,7 +100,7 @@ async fn unplug_replug_through_symlink_resumes_and_reports_outage() {
     // start-up command is repeated on the new connection, then data flows again
     assert!(matches!(
         next_event(&mut rx, Duration::from_secs(2)).await,
-        SerialEvent::CommandWritten { len: 26 }
+        SerialEvent::CommandWritten { len: 26, .. }
     ));
     let mut cmd = [0u8; 26];
     std::io::Read::read_exact(&mut b.master, &mut cmd).unwrap();
@@ -112,7 +112,7 @@ async fn unplug_replug_through_symlink_resumes_and_reports_outage() {
     handle.write(b"UNLOGALL\r\n".to_vec()).await.unwrap();
     assert!(matches!(
         next_event(&mut rx, Duration::from_secs(2)).await,
-        SerialEvent::CommandWritten { len: 10 }
+        SerialEvent::CommandWritten { len: 10, .. }
     ));
     let mut cmd = [0u8; 10];
     std::io::Read::read_exact(&mut b.master, &mut cmd).unwrap();

@@ -9,6 +9,6 @@
 pub mod port;
 pub mod read;
 
-pub use port::{SerialChunk, SerialConfig, SerialEvent, SerialHandle, spawn_serial};
+pub use port::{SerialChunk, SerialConfig, SerialEvent, SerialHandle, SerialWriter, spawn_serial};
 pub use protocols::line::{Framing, LineTiming, Parity, byte_time_ns};
 pub use read::{DisconnectReason, ReadClassifier, ReadVerdict};

@@ -102,6 +102,9 @@ pub enum SerialEvent {
     CommandWritten {
         /// Bytes written.
         len: usize,
+        /// `CLOCK_MONOTONIC` right before the write was issued, ns: no byte of it can have
+        /// left the host earlier (a request/response device times its replies from it).
+        issued_mono_ns: i64,
     },
 }
 
@@ -118,6 +121,18 @@ impl SerialHandle {
         self.commands.send(bytes).await.map_err(|_| SerialClosed)
     }
 
+    /// Queue bytes without waiting: `false` when the queue is full or the task has ended
+    /// (a poller skips that poll rather than block).
+    pub fn try_write(&self, bytes: Vec<u8>) -> bool {
+        self.commands.try_send(bytes).is_ok()
+    }
+
+    /// A second handle on the command queue, for a task that writes on its own (a poller).
+    /// The driver ends only once every writer is dropped too.
+    pub fn writer(&self) -> SerialWriter {
+        SerialWriter { commands: self.commands.clone() }
+    }
+
     /// Tells the task to end (closing the command channel): it closes the port at its next
     /// wake-up, at once while connected, after the current back-off sleep while not. Returns
     /// the task to await.
@@ -129,6 +144,19 @@ impl SerialHandle {
     /// [`SerialHandle::close`] without waiting for the task.
     pub fn shutdown(self) {
         drop(self.close());
+    }
+}
+
+/// Writes to a running serial task ([`SerialHandle::writer`]).
+#[derive(Debug, Clone)]
+pub struct SerialWriter {
+    commands: mpsc::Sender<Vec<u8>>,
+}
+
+impl SerialWriter {
+    /// [`SerialHandle::try_write`].
+    pub fn try_write(&self, bytes: Vec<u8>) -> bool {
+        self.commands.try_send(bytes).is_ok()
     }
 }
 
@@ -243,10 +271,11 @@ async fn connected(
     buf: &mut [u8],
 ) -> Option<DisconnectReason> {
     for cmd in &config.init_commands {
+        let issued_mono_ns = monotonic_ns();
         if let Some(reason) = write_command(stream, cmd).await {
             return Some(reason);
         }
-        events.send(SerialEvent::CommandWritten { len: cmd.len() }).await.ok()?;
+        events.send(SerialEvent::CommandWritten { len: cmd.len(), issued_mono_ns }).await.ok()?;
     }
     let mut classifier = ReadClassifier::new(config.zero_read_limit);
     loop {
@@ -264,10 +293,12 @@ async fn connected(
             }
             cmd = commands.recv() => {
                 let cmd = cmd?;
+                let issued_mono_ns = monotonic_ns();
                 if let Some(reason) = write_command(stream, &cmd).await {
                     return Some(reason);
                 }
-                events.send(SerialEvent::CommandWritten { len: cmd.len() }).await.ok()?;
+                let ev = SerialEvent::CommandWritten { len: cmd.len(), issued_mono_ns };
+                events.send(ev).await.ok()?;
             }
         }
     }

@@ -52,7 +52,7 @@ struct ZoomEmit {
 /// The scenario's fixed camera `base` (its sensor, k3 and tangential terms) with the zoom
 /// lens `spec` at position `z`: the true interior orientation there. `principal_base_px` is
 /// the image centre + `[camera] principal_offset_px` (corner-origin pixels).
-fn lens_camera(
+pub(crate) fn lens_camera(
     spec: &crate::zoom::ZoomSpec,
     base: &crate::camera::CameraModel,
     pixel_pitch_um: f64,

@@ -20,7 +20,7 @@ struct Cli {
 enum Cmd {
     /// Write byte streams, their emit times and the truth to a folder, as fast as possible.
     Emit {
-        /// Built-in scenario name (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a TOML
+        /// Built-in scenario name (tower-crane, helicopter-orbit, tower-crane-uncalibrated, zoom-perfect) or a TOML
         /// file.
         #[arg(long)]
         scenario: String,
@@ -42,7 +42,7 @@ enum Cmd {
     },
     /// Play the devices in real time over ptys until Ctrl-C or the duration.
     Run {
-        /// Built-in scenario name (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a TOML
+        /// Built-in scenario name (tower-crane, helicopter-orbit, tower-crane-uncalibrated, zoom-perfect) or a TOML
         /// file.
         #[arg(long)]
         scenario: String,

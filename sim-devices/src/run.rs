@@ -247,6 +247,13 @@ pub fn run_with_ready(
         }
         crate::zoom::ViscaCamera::new(&z, start, rng_for(world.scenario.seed, streams::ZOOM))
     });
+    // The lens the observations are projected with: the same camera's program on a motor of
+    // its own (podd only inquires; a host's zoom commands would move the served camera alone).
+    let lens_cam = cam.zoom.as_ref().map(|z| {
+        let cam =
+            crate::zoom::ViscaCamera::new(z, start, rng_for(world.scenario.seed, streams::ZOOM));
+        (cam, zoom_img, world.scenario.camera.pixel_pitch_um)
+    });
     let (mut zoom_link, zoom_udp) = match (&zoom_cam, &t.camera_udp) {
         (Some(_), None) => (Some(PtyLink::open(Path::new(&t.camera_link))?), None),
         (Some(_), Some(a)) => (None, Some(std::net::UdpSocket::bind(a.as_str())?)),
@@ -337,7 +344,7 @@ pub fn run_with_ready(
 
     std::thread::scope(|scope| -> Result<(), SimError> {
         let generator = scope.spawn(|| -> Result<(), SimError> {
-            let r = generate(rig, enc, &truth_dir, end, mono, tx, feed);
+            let r = generate(rig, enc, &truth_dir, end, mono, tx, feed, lens_cam);
             gen_done.store(true, Ordering::SeqCst);
             r
         });
@@ -514,6 +521,7 @@ fn perform(
 /// The generator: steps the devices window by window, writes the truth, and hands timed actions
 /// to the writer, never running more than [`LOOKAHEAD_NS`] ahead of the host clock. With `feed` (host SYNC) the CAN bus is not
 /// stepped here: each window's producers go to the real-time bus instead.
+#[allow(clippy::too_many_arguments)] // the run's parts, each used once
 fn generate(
     mut rig: Rig,
     enc: &mut (dyn Encoders + Send),
@@ -522,6 +530,7 @@ fn generate(
     mono: impl Fn(i64) -> i64,
     tx: std::sync::mpsc::SyncSender<Vec<(i64, Action)>>,
     feed: Option<std::sync::mpsc::Sender<BusInput>>,
+    mut lens: Option<(crate::zoom::ViscaCamera, crate::zoom_pty::Image, f64)>,
 ) -> Result<(), SimError> {
     let seed = rig.world.scenario.seed;
     let mut truth = TruthWriter::new(truth_dir, &rig.world, rng_for(seed, streams::OBSERVATIONS))?;
@@ -557,7 +566,23 @@ fn generate(
             next_pose += pose_period;
         }
         for e in &w.exposures {
-            truth.exposure(&rig.world, e)?;
+            match &mut lens {
+                // A zoom camera: each exposure seen through the true lens at its mid-time.
+                Some((cam, img, pitch_um)) => {
+                    cam.advance(e.mid_gps_ns);
+                    let l = crate::emit::lens_camera(
+                        cam.spec(),
+                        &rig.world.camera,
+                        *pitch_um,
+                        img.principal_base_px,
+                        cam.motor.position_at(e.mid_gps_ns),
+                    );
+                    truth.exposure_with_lens(&rig.world, e, &l)?;
+                }
+                None => {
+                    truth.exposure(&rig.world, e)?;
+                }
+            }
         }
         for p in &w.pps {
             writeln!(pps_w, "{},{},{}", p.second_gps_ns, p.edge_gps_ns, mono(p.edge_gps_ns))?;

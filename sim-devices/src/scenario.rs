@@ -1,6 +1,6 @@
 //! Scenario files: TOML, every table `deny_unknown_fields`, documented in `SCENARIO.md`.
 //!
-//! Two scenarios are built in ([`BUILTIN`]); any other is a file path. Defaults are the paper's
+//! Four scenarios are built in ([`BUILTIN`]); any other is a file path. Defaults are the paper's
 //! numbers; a scenario may omit any table that has defaults.
 
 use serde::{Deserialize, Serialize};
@@ -10,6 +10,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("tower-crane", include_str!("../scenarios/tower-crane.toml")),
     ("helicopter-orbit", include_str!("../scenarios/helicopter-orbit.toml")),
     ("tower-crane-uncalibrated", include_str!("../scenarios/tower-crane-uncalibrated.toml")),
+    ("zoom-perfect", include_str!("../scenarios/zoom-perfect.toml")),
 ];
 
 /// Why a fault (a `[[faults]]` entry or a `--fault` argument) is not valid.

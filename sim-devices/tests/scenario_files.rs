@@ -6,7 +6,7 @@ use podsim::scenario::{BUILTIN, Scenario, ScenarioError};
 
 #[test]
 fn builtins_parse_and_match_the_paper_rig() {
-    assert_eq!(BUILTIN.len(), 3);
+    assert_eq!(BUILTIN.len(), 4);
     for (name, _) in BUILTIN {
         let s = Scenario::load(name).unwrap();
         assert_eq!(&s.name, name);

@@ -281,6 +281,16 @@ impl Pipeline {
         }
     }
 
+    /// The zoom camera's last reading (None without a zoom camera or before its first
+    /// sample): the sample and the lens table's focal length at its position, px (None
+    /// outside the table).
+    pub fn latest_zoom(&self) -> Option<(ZoomSample, Option<f64>)> {
+        let z = self.zoom.as_ref()?;
+        let s = *z.series.latest()?;
+        let f = z.cfg.lens.focal_length_px_at(f64::from(s.position)).ok().map(|(f, _)| f);
+        Some((s, f))
+    }
+
     /// The VISCA stream's counters (None without a zoom camera).
     pub fn visca_stats(&self) -> Option<ViscaStats> {
         self.zoom.as_ref().map(|z| z.stream.stats())

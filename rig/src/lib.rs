@@ -13,6 +13,7 @@
 //! * [`evaluate`] — EOs + observations → located points → [`report::Report`].
 //! * [`report`] — the accuracy report in the reference paper's Table 1 layout.
 //! * [`alignment`] — per-stream sample-time alignment of a run against the truth.
+//! * [`zoom`] — a zoom camera's run per zoom state: interior and located points vs truth.
 
 pub mod alignment;
 pub mod config;
@@ -20,3 +21,4 @@ pub mod evaluate;
 pub mod live;
 pub mod replay;
 pub mod report;
+pub mod zoom;

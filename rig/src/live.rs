@@ -5,6 +5,12 @@
 //!
 //! Every driver event goes through the daemon's [`Pipeline`], exactly as in replay.
 //!
+//! A scenario with a zoom camera (`[camera.zoom]`) gets podsim's VISCA camera on a third pty
+//! (`camera` in the run folder); podd polls its zoom position at the scenario's
+//! `host_poll_hz` through `drivers::serial` (the inquiry stamped when the driver issued the
+//! write, the reply when its read returned) and both go into the pipeline as `CameraWrite` /
+//! `CameraBytes`, so each EO carries the interior orientation at its zoom.
+//!
 //! SYNC: by default podsim is the gimbal bus's SYNC producer and podd stamps encoder samples
 //! with the received SYNC. With the scenario's `can.sync_from_host` (`podd --sync-from-host`)
 //! podd's CAN driver produces SYNC at the scenario's `sync_rate_hz` and podsim's encoders
@@ -57,8 +63,10 @@ pub struct LiveOutput {
     pub pos_stats: podd_core::pipeline::PosStreamStats,
     /// CAN adapter counters.
     pub can_stats: podd_core::ingest::can::CanIngestStats,
-    /// Serial outages the driver reported.
+    /// Serial outages the drivers reported (POS and, with a zoom camera, the camera).
     pub serial_outages: u64,
+    /// The zoom camera's VISCA counters (None without `[camera.zoom]`).
+    pub visca: Option<podd_core::ingest::visca::ViscaStats>,
     /// Sample instants (`CLOCK_MONOTONIC` ns) of the SYNCs podd's CAN driver sent
     /// (`can.sync_from_host`; empty otherwise).
     pub syncs_sent_mono_ns: Vec<i64>,
@@ -92,6 +100,11 @@ pub fn run_live(
     let gnss_link = dir.join("gnss");
     let bus_dir = dir.join("can-bus");
     let truth_dir = dir.join("truth");
+    let camera_link = dir.join("camera");
+    // The camera on its pty (never UDP here), polled at the host rate the emit uses.
+    let camera = scenario.camera.zoom.as_ref().map(|z| (z.baud, z.host_poll_hz));
+    scenario.transports.camera_link = camera_link.to_string_lossy().into_owned();
+    scenario.transports.camera_udp = None;
     scenario.transports.pos_link = pos_link.to_string_lossy().into_owned();
     scenario.transports.gnss_link = gnss_link.to_string_lossy().into_owned();
     let world = podsim::world::World::new(scenario.clone());
@@ -134,6 +147,23 @@ pub fn run_live(
         let mut can_cfg = CanConfig::new(transport);
         can_cfg.sync = sync;
         let can_task = spawn_can(can_cfg, offset, ctx);
+        let (ztx, mut zrx) = tokio::sync::mpsc::channel(1024);
+        let cam = camera.map(|(baud, _)| spawn_serial(SerialConfig::new(&camera_link, baud), ztx));
+        let inquiry = protocols::visca::Request::inquiry(
+            protocols::visca::Address::ONE,
+            protocols::visca::Inquiry::ZoomPosition,
+        )
+        .encode()
+        .as_bytes()
+        .to_vec();
+        let poll_period = camera.map_or(Duration::from_secs(3600), |(_, hz)| {
+            Duration::from_secs_f64(1.0 / hz.max(1e-3))
+        });
+        let mut poll = tokio::time::interval(poll_period);
+        poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut camera_up = false;
+        // Inquiries queued with the driver and not yet written (it writes them in order).
+        let mut unwritten = 0usize;
         let mut tick = tokio::time::interval(Duration::from_millis(100));
         let t0 = monotonic_ns();
         let mut last_progress = t0;
@@ -149,6 +179,31 @@ pub fn run_live(
                     SerialEvent::Disconnected { .. } => outages += 1,
                     _ => {}
                 },
+                Some(ev) = zrx.recv() => match ev {
+                    SerialEvent::Data(chunk) => {
+                        let ev = Event { host_ns: HostNs(chunk.rx_mono_ns), kind: EventKind::CameraBytes(chunk.bytes) };
+                        pipeline.push(&ev, &mut out);
+                    }
+                    SerialEvent::CommandWritten { issued_mono_ns, .. } => {
+                        unwritten = unwritten.saturating_sub(1);
+                        let ev = Event { host_ns: HostNs(issued_mono_ns), kind: EventKind::CameraWrite(inquiry.clone()) };
+                        pipeline.push(&ev, &mut out);
+                    }
+                    SerialEvent::Connected { .. } | SerialEvent::Reconnected { .. } => camera_up = true,
+                    SerialEvent::Disconnected { .. } => {
+                        camera_up = false;
+                        outages += 1;
+                    }
+                },
+                _ = poll.tick(), if cam.is_some() => {
+                    if let Some(c) = &cam
+                        && camera_up
+                        && unwritten < 2
+                        && c.try_write(inquiry.clone())
+                    {
+                        unwritten += 1;
+                    }
+                }
                 Some(ev) = crx.recv() => match ev {
                     CanEvent::Frame(r) => {
                         // The frame's wire time (the datagram bus's sender stamp), not the read.
@@ -181,6 +236,9 @@ pub fn run_live(
             got.take(&mut out);
         }
         serial.shutdown();
+        if let Some(c) = cam {
+            c.shutdown();
+        }
         can_task.shutdown();
     });
     let sim_result = sim
@@ -198,6 +256,7 @@ pub fn run_live(
         pos_stats: pipeline.framer_stats(),
         can_stats: pipeline.can_stats(),
         serial_outages: outages,
+        visca: pipeline.visca_stats(),
         syncs_sent_mono_ns: syncs_sent,
         engine: pipeline.into_engine(),
     })

@@ -33,7 +33,9 @@
 //!   sight, y image right, z image down) in body FRD: azimuth clockwise from the body's nose,
 //!   elevation up from the body's horizontal plane, roll about the line of sight.
 //! * **H/V field of view** (16, 17): the angle between the rays through the middles of the left
-//!   and right (top and bottom) sensor edges, distortion included.
+//!   and right (top and bottom) sensor edges, distortion included, with the EO's own interior
+//!   orientation (`ExposureEo::interior`: a zoom camera's at the exposure's zoom; `[camera]`
+//!   when the EO has none). The frame centre and corners below use the same one.
 //! * **Frame centre** (23, 24, 78; 25 when an undulation is known, the grid's at the frame
 //!   centre) and **corners** (full tags
 //!   82–89, corner 1 upper left, then upper right, lower right, lower left): the image centre
@@ -153,7 +155,8 @@ pub fn frame_pixels(camera: &CameraModel) -> [[f64; 2]; 5] {
 /// What a packet is made from besides the EO.
 #[derive(Debug, Clone, Copy)]
 pub struct PacketContext<'a> {
-    /// The camera's interior orientation.
+    /// The camera's interior orientation (`[camera]`): the image size, and the interior of an
+    /// EO that carries none of its own.
     pub camera: &'a CameraModel,
     /// The `[target]` σ's (`pixel_sigma_px`).
     pub target: &'a TargetConfig,
@@ -239,8 +242,10 @@ pub fn uas_datalink(eo: &ExposureEo, ctx: &PacketContext<'_>) -> UasDatalink {
     p.sensor_relative_elevation_deg = Some(el.to_degrees());
     p.sensor_relative_roll_deg = Some(rl.to_degrees().rem_euclid(360.0));
 
-    // Field of view through the middles of the sensor edges.
-    let c = ctx.camera;
+    // Field of view through the middles of the sensor edges, with the interior orientation
+    // the EO was fused with (a zoom camera's at its zoom; else `[camera]`).
+    let eo_camera = eo.interior.as_ref().map(|i| i.camera(ctx.camera));
+    let c = eo_camera.as_ref().unwrap_or(ctx.camera);
     let (w, hh) = (f64::from(c.width_px), f64::from(c.height_px));
     let (cu, cv) = ((w - 1.0) / 2.0, (hh - 1.0) / 2.0);
     let angle = |a: [f64; 2], b: [f64; 2]| -> Option<f64> {
@@ -318,6 +323,76 @@ pub fn ecef_of(lat_deg: f64, lon_deg: f64, h_m: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Tags 16/17 follow the EO's interior orientation: a zoom lens from 17 to 340 mm
+    /// (5.5 µm pixels, 1920 × 1080, no distortion, principal point at the centre) at five zoom
+    /// steps gives five different FOVs, each 2·atan(w/2f) (h for 17) of that step's f to the
+    /// tags' quantisation (180°/65535 rounded: half a step); an EO without an interior keeps
+    /// `[camera]`'s.
+    #[test]
+    fn fov_tags_follow_the_eos_zoom() {
+        use georef::camera::{BrownConrady, InteriorSigmas};
+        use georef::zoom::{LensNode, ZoomLens};
+        use podd_core::fusion::eo::{InteriorUsed, SampleQuality};
+        let (w, h) = (1920u32, 1080u32);
+        let node = |position: u16, f_mm: f64| LensNode {
+            position,
+            focal_length_px: f_mm / 5.5e-3,
+            principal_point_offset_px: [0.0, 0.0],
+            distortion: BrownConrady::default(),
+            sigma: InteriorSigmas::default(),
+        };
+        let lens = ZoomLens::new(w, h, vec![node(0, 17.0), node(0x4000, 340.0)]).unwrap();
+        let base =
+            CameraModel::new(35.0 / 5.5e-3, 959.5, 539.5, w, h, BrownConrady::default()).unwrap();
+        let target = TargetConfig::default();
+        let surface = target.ellipsoid();
+        let names = KlvOutput::default();
+        let ctx = PacketContext {
+            camera: &base,
+            target: &target,
+            surface: &surface,
+            names: &names,
+            geoid_undulation_m: None,
+            geoid: None,
+        };
+        let tags = |eo: &ExposureEo| {
+            let p = uas_datalink(eo, &ctx);
+            let d = protocols::klv::st0601::decode(&p.to_bytes()).unwrap().set;
+            (d.sensor_horizontal_fov_deg.unwrap(), d.sensor_vertical_fov_deg.unwrap())
+        };
+        let half_step_deg = 0.5 * 180.0 / 65535.0 + 1e-9;
+        let fov = |f_px: f64, n: u32| 2.0 * (f64::from(n) / (2.0 * f_px)).atan().to_degrees();
+        let mut eo = podd_testkit::fixtures::eo_fixture(1, 1_300_000_000_000_000_000);
+        let (h0, v0) = tags(&eo);
+        assert!((h0 - fov(base.focal_length_px, w)).abs() <= half_step_deg, "{h0}");
+        assert!((v0 - fov(base.focal_length_px, h)).abs() <= half_step_deg, "{v0}");
+        let mut last = f64::INFINITY;
+        for position in [0u16, 0x1000, 0x2000, 0x3000, 0x4000] {
+            let (cam, sigma) = lens.interior_at(f64::from(position)).unwrap();
+            eo.interior = Some(InteriorUsed::new(
+                f64::from(position),
+                0.0,
+                SampleQuality::Interpolated,
+                &cam,
+                sigma,
+            ));
+            let (hf, vf) = tags(&eo);
+            let f = cam.focal_length_px;
+            assert!(
+                (hf - fov(f, w)).abs() <= half_step_deg,
+                "{position:#x}: {hf} vs {}",
+                fov(f, w)
+            );
+            assert!(
+                (vf - fov(f, h)).abs() <= half_step_deg,
+                "{position:#x}: {vf} vs {}",
+                fov(f, h)
+            );
+            assert!(hf < last - 10.0 * half_step_deg, "{position:#x}: FOV {hf} after {last}");
+            last = hf;
+        }
+    }
 
     #[test]
     fn misp_time_is_gps_time_shifted_by_a_constant() {

@@ -48,7 +48,7 @@ struct Cli {
 #[cfg(feature = "sim-rig")]
 #[derive(clap::Args)]
 struct RigArgs {
-    /// Built-in scenario (tower-crane, helicopter-orbit, tower-crane-uncalibrated) or a scenario
+    /// Built-in scenario (tower-crane, helicopter-orbit, tower-crane-uncalibrated, zoom-perfect) or a scenario
     /// TOML file.
     #[arg(long, default_value = "tower-crane")]
     scenario: String,
@@ -278,10 +278,11 @@ mod rig {
         }
         let (eos, truth_dir, engine, pos_stats, can_stats, samples, pos_frames) = if live {
             podd::errln!(
-                "podd: live rig {} for {:.0} s (seed {}): POS and GNSS on ptys, gimbal bus on the datagram CAN transport, in {}",
+                "podd: live rig {} for {:.0} s (seed {}): POS and GNSS{} on ptys, gimbal bus on the datagram CAN transport, in {}",
                 scenario.name,
                 cli.duration,
                 scenario.seed,
+                if scenario.camera.zoom.is_some() { " and the VISCA zoom camera" } else { "" },
                 dir.display()
             );
             let bar = indicatif::ProgressBar::new(cli.duration.ceil() as u64);
@@ -357,6 +358,16 @@ mod rig {
             counts.frames_mismatched,
             t0.elapsed().as_secs_f64()
         )?;
+        if cfg.zoom.is_some() {
+            let states = podd_rig::zoom::zoom_states(
+                &truth_dir,
+                &eos,
+                &rows,
+                scenario.camera.pixel_pitch_um,
+            )?;
+            writeln!(text, "zoom camera, per zoom state (the lens truth at mid-exposure):")?;
+            write!(text, "{}", podd_rig::zoom::table(&states))?;
+        }
         if cli.keep.is_none() && cli.replay.is_none() {
             let _ = std::fs::remove_dir_all(&dir);
         }

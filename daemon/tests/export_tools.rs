@@ -133,6 +133,7 @@ fn health_report(n: u64, eos: usize) -> podd::service::gpsd_json::Message {
         reason: (!ok).then(|| "azimuth encoder silent for 1.2 s".to_string()),
         latency: None,
         sync: None,
+        camera: None,
     };
     Message::Health(Health {
         status: format!("report {n}"),

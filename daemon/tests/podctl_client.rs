@@ -68,6 +68,7 @@ fn health() -> Health {
                 reason: None,
                 latency: None,
                 sync: None,
+                camera: None,
             },
             DeviceHealth {
                 name: "can".into(),
@@ -91,6 +92,7 @@ fn health() -> Health {
                     max_gap_us: 15000.0,
                     jitter_p99_us: 1.5,
                 }),
+                camera: None,
             },
             DeviceHealth {
                 name: "/dev/pps0".into(),
@@ -101,6 +103,7 @@ fn health() -> Health {
                 reason: None,
                 latency: None,
                 sync: None,
+                camera: None,
             },
         ],
         eos: 1234,

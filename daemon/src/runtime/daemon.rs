@@ -359,6 +359,8 @@ struct Daemon {
     frames_after: Option<podd_core::fusion::exposure::FrameMark>,
     /// Bytes kept beyond `recording.keep_bytes` when last warned.
     retention_over_by: u64,
+    /// Zoom camera polls skipped (link down, queue full).
+    camera_polls_skipped: u64,
     signals: Signals,
 }
 
@@ -398,6 +400,7 @@ fn device_path(c: &Config, id: &DeviceId) -> Option<String> {
         }),
         DeviceId::Pps(p) => Some(p.display().to_string()),
         DeviceId::Gpio(c, l) => Some(format!("{}:{l}", c.display())),
+        DeviceId::Camera => d.camera.as_ref().map(config::CameraDevice::at),
     }
 }
 
@@ -442,6 +445,16 @@ fn gpsd_devices(c: &Config) -> Vec<Device> {
             path: path.unwrap_or_default(),
             driver: Some("CANopen".into()),
             ..Device::default()
+        });
+    }
+    if let Some(c) = &d.camera {
+        v.push(match &c.path {
+            Some(p) => {
+                let mut dev = serial(p, c.baud, c.framing, "VISCA");
+                dev.native = Some(0);
+                dev
+            }
+            None => Device { path: c.at(), driver: Some("VISCA".into()), ..Device::default() },
         });
     }
     v
@@ -528,6 +541,7 @@ impl Daemon {
             record_errors: 0,
             frames_after: None,
             retention_over_by: 0,
+            camera_polls_skipped: 0,
             signals,
         })
     }
@@ -606,6 +620,8 @@ impl Daemon {
                 let kind = if msg.id == DeviceId::Pos {
                     self.pos_raw(&chunk.bytes);
                     EventKind::PosBytes(chunk.bytes)
+                } else if msg.id == DeviceId::Camera {
+                    EventKind::CameraBytes(chunk.bytes)
                 } else {
                     self.gnss_out(&chunk.bytes, chunk.rx_mono_ns);
                     EventKind::GnssBytes(chunk.bytes)
@@ -634,7 +650,7 @@ impl Daemon {
                 d.last_error = Some(format!("{reason:?}"));
                 return;
             }
-            DeviceEvent::Serial(SerialEvent::CommandWritten { len }) => {
+            DeviceEvent::Serial(SerialEvent::CommandWritten { len, .. }) => {
                 tracing::debug!("{name}: start-up command written ({len} bytes)");
                 return;
             }
@@ -687,6 +703,13 @@ impl Daemon {
                 tracing::warn!("{name}: CLOCK_REALTIME stepped by {} ns", s.step_ns());
                 return;
             }
+            DeviceEvent::CameraWrite { bytes, issued_mono_ns } => {
+                Event { host_ns: HostNs(issued_mono_ns), kind: EventKind::CameraWrite(bytes) }
+            }
+            DeviceEvent::PollSkipped => {
+                self.camera_polls_skipped += 1;
+                return;
+            }
             DeviceEvent::Opened => {
                 tracing::info!("{name}: open");
                 self.device_up(&name, true);
@@ -727,7 +750,15 @@ impl Daemon {
             }
         };
         let can_before = self.fusion.pipeline().can_stats();
+        let zoom_before = self.fusion.pipeline().visca_stats().map_or(0, |v| v.zoom_samples);
         self.push(&ev);
+        if let EventKind::CameraBytes(_) = ev.kind {
+            let now = self.fusion.pipeline().visca_stats().map_or(0, |v| v.zoom_samples);
+            let d = self.health.device(&name);
+            for _ in zoom_before..now {
+                d.useful_at(ev.host_ns.ns());
+            }
+        }
         if let EventKind::Can(_) = ev.kind {
             let a = self.fusion.pipeline().can_stats();
             let b = can_before;
@@ -813,6 +844,27 @@ impl Daemon {
             .sync_grid
             .map(|g| g.period_ns)
             .or_else(|| (own != 0).then(|| i64::try_from(own).unwrap_or(i64::MAX)))
+    }
+
+    /// HEALTH `devices[].camera` at host time `now` (`[devices.camera]` with a lens table).
+    fn camera_health(&self, now: i64) -> Option<crate::service::gpsd_json::CameraHealth> {
+        self.config.devices.camera.as_ref()?;
+        let p = self.fusion.pipeline();
+        let v = p.visca_stats()?;
+        let latest = p.latest_zoom();
+        let f_px = latest.and_then(|(_, f)| f);
+        let pitch_mm = self.config.camera.pixel_pitch_um.map(|u| u * 1e-3);
+        Some(crate::service::gpsd_json::CameraHealth {
+            zoom_position: latest.map(|(s, _)| s.position),
+            focal_length_px: f_px.map(|f| (f * 10.0).round() / 10.0),
+            focal_length_mm: f_px.zip(pitch_mm).map(|(f, p)| (f * p * 1e3).round() / 1e3),
+            sample_age_ms: latest.map(|(s, _)| ((now - s.host_ns()) as f64 * 1e-5).round() / 10.0),
+            inquiries: v.inquiries,
+            replies: v.zoom_samples,
+            errors: v.errors + v.bad_answers + v.unpaired_answers,
+            timeouts: v.inquiries_lost,
+            polls_skipped: self.camera_polls_skipped,
+        })
     }
 
     fn device_up(&mut self, id: &DeviceId, up: bool) {
@@ -966,6 +1018,11 @@ impl Daemon {
                     .push_str(&format!(", recording resumed ({} messages lost)", rh.lost_messages));
             }
             h.recording = Some(rh);
+        }
+        if let Some(c) = self.camera_health(now) {
+            if let Some(d) = h.devices.iter_mut().find(|d| d.name == DeviceId::Camera.to_string()) {
+                d.camera = Some(c);
+            }
         }
         h.klv = self.klv.health();
         if let Some(k) = &h.klv {
@@ -1182,6 +1239,11 @@ const TRIGGER_PART: &str = "trigger board";
 /// gimbal is present (silent beyond 1 s: they answer every SYNC), the trigger board when the
 /// profile has one (2.5 s: at least its 1 Hz PPS report).
 fn expect_can_parts(health: &mut HealthTracker, config: &Config) {
+    // The zoom camera answers each poll: five poll periods of silence (1 s at least) is down.
+    if let Some(c) = &config.devices.camera {
+        let five_polls_ns = (5.0e9 / c.poll_hz).round() as i64;
+        health.device(&DeviceId::Camera).stale_after_ns = five_polls_ns.max(1_000_000_000);
+    }
     let Some(can) = &config.devices.can else { return };
     let d = health.device(&DeviceId::Can);
     d.parts.clear();

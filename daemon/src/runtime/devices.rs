@@ -5,6 +5,15 @@
 //! PPS thread or a GPIO reader) plus a forwarding task. Reopening a device (SIGHUP with changed
 //! settings) shuts both down and starts new ones with a new generation; events of the old
 //! generation still in the channel are dropped by the loop.
+//!
+//! The zoom camera (`[devices.camera]`) is polled: its forwarding task queues the zoom
+//! position inquiry at `poll_hz` while the link is up. On a serial line the driver writes it
+//! and stamps the write (`SerialEvent::CommandWritten`'s `issued_mono_ns`, taken before the
+//! write is issued) and the reply's read (`SerialChunk::rx_mono_ns`), reconnecting like the
+//! other serial devices; over IP ([`camera_udp`]) the datagram's send and receive are stamped
+//! the same way and only the VISCA payload goes on. Both become [`DeviceEvent::CameraWrite`]
+//! and [`DeviceEvent::Serial`] data, which the loop turns into the pipeline's `CameraWrite`
+//! and `CameraBytes` events: the same input an emit folder's VISCA conversation gives.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -33,6 +42,16 @@ pub enum DeviceEvent {
     Opened,
     /// The device could not be opened or failed for good.
     Failed(String),
+    /// Bytes written to the zoom camera (an inquiry), stamped when the write was issued.
+    CameraWrite {
+        /// The VISCA packet (without the VISCA-over-IP header).
+        bytes: Vec<u8>,
+        /// `CLOCK_MONOTONIC` right before the write, ns.
+        issued_mono_ns: i64,
+    },
+    /// A camera inquiry could not be queued (the link down or its queue full): that poll
+    /// was skipped.
+    PollSkipped,
 }
 
 /// One event from one device.
@@ -92,6 +111,9 @@ pub fn configured(c: &Config) -> Vec<DeviceId> {
     }
     if d.can.is_some() {
         v.push(DeviceId::Can);
+    }
+    if d.camera.is_some() {
+        v.push(DeviceId::Camera);
     }
     v.extend(d.pps.iter().map(|p| DeviceId::Pps(p.path.clone())));
     v.extend(d.gpio.iter().map(|g| DeviceId::Gpio(g.chip.clone(), g.line)));
@@ -160,6 +182,32 @@ impl DeviceSet {
                     }
                 });
                 (Driver::Serial(handle), fwd)
+            }
+            DeviceId::Camera => {
+                let Some(c) = &d.camera else { return };
+                let period = Duration::from_secs_f64(1.0 / c.poll_hz);
+                let inquiry = c.inquiry();
+                match (&c.path, &c.udp) {
+                    (Some(path), _) => {
+                        let mut sc = SerialConfig::new(path, c.baud);
+                        sc.framing = c.framing.line();
+                        let (stx, srx) = mpsc::channel(1024);
+                        let handle = spawn_serial(sc, stx);
+                        let writer = handle.writer();
+                        let fwd = spawn_stoppable(stop_rx, async move {
+                            camera_serial(srx, writer, inquiry, period, send).await;
+                        });
+                        (Driver::Serial(handle), fwd)
+                    }
+                    (None, Some(addr)) => {
+                        let addr = addr.clone();
+                        let fwd = spawn_stoppable(stop_rx, async move {
+                            camera_udp(&addr, inquiry, period, send).await;
+                        });
+                        (Driver::None, fwd)
+                    }
+                    (None, None) => return,
+                }
             }
             DeviceId::Can => {
                 let Some(c) = &d.can else { return };
@@ -308,5 +356,177 @@ where
         if !ok {
             break;
         }
+    }
+}
+
+/// Queued inquiries not yet written that hold the poller back (more would only pile up
+/// behind a stalled line and be written in a burst).
+const MAX_UNWRITTEN: usize = 2;
+
+/// The serial camera's forwarder and poller: forwards the driver's events, queues `inquiry`
+/// every `period` while connected, and turns each written inquiry into
+/// [`DeviceEvent::CameraWrite`] at the driver's stamp.
+async fn camera_serial<F, Fut>(
+    mut srx: mpsc::Receiver<SerialEvent>,
+    writer: drivers::serial::SerialWriter,
+    inquiry: Vec<u8>,
+    period: Duration,
+    send: F,
+) where
+    F: Fn(DeviceEvent) -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    let mut tick = tokio::time::interval(period);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut up = false;
+    // What was queued and not yet reported written, in order (the driver writes in order).
+    let mut unwritten: std::collections::VecDeque<Vec<u8>> = std::collections::VecDeque::new();
+    loop {
+        let ev = tokio::select! {
+            ev = srx.recv() => match ev {
+                Some(ev) => ev,
+                None => return,
+            },
+            _ = tick.tick() => {
+                let ok = up
+                    && unwritten.len() < MAX_UNWRITTEN
+                    && writer.try_write(inquiry.clone());
+                if ok {
+                    unwritten.push_back(inquiry.clone());
+                } else if !send(DeviceEvent::PollSkipped).await {
+                    return;
+                }
+                continue;
+            }
+        };
+        let out = match ev {
+            SerialEvent::CommandWritten { issued_mono_ns, .. } => {
+                let Some(bytes) = unwritten.pop_front() else { continue };
+                DeviceEvent::CameraWrite { bytes, issued_mono_ns }
+            }
+            ev @ (SerialEvent::Connected { .. } | SerialEvent::Reconnected { .. }) => {
+                up = true;
+                DeviceEvent::Serial(ev)
+            }
+            ev @ SerialEvent::Disconnected { .. } => {
+                up = false;
+                DeviceEvent::Serial(ev)
+            }
+            ev => DeviceEvent::Serial(ev),
+        };
+        if !send(out).await {
+            return;
+        }
+    }
+}
+
+/// A VISCA-over-IP camera at `addr` (`HOST:PORT`): a UDP socket connected to it, a RESET
+/// (the sequence numbers start over), then `inquiry` every `period` as payload type 0110 with
+/// the next sequence number, stamped right before the send; each VISCA reply datagram is
+/// stamped right after its receive and its payload goes on as [`SerialEvent::Data`]. Control
+/// replies are not forwarded; a datagram that does not decode counts as an error. A send or
+/// receive error (the camera's port closed: ECONNREFUSED) is reported and the socket is
+/// reopened after a back-off, as a serial device is.
+async fn camera_udp<F, Fut>(addr: &str, inquiry: Vec<u8>, period: Duration, send: F)
+where
+    F: Fn(DeviceEvent) -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    use drivers::clock::monotonic_ns;
+    use drivers::serial::{DisconnectReason, SerialChunk};
+    use protocols::visca::ip::{self, Control, Datagram, Payload};
+    let Ok(protocols::visca::Message::Request(request)) = protocols::visca::decode(&inquiry) else {
+        send(DeviceEvent::Failed("the inquiry is not a VISCA request".into())).await;
+        return;
+    };
+    let mut backoff =
+        drivers::backoff::Backoff::new(Duration::from_millis(100), Duration::from_secs(5), 2.0);
+    let mut ever = false;
+    let mut down_at: Option<i64> = None;
+    let mut outages = 0u64;
+    loop {
+        let sock = async {
+            let sock = tokio::net::UdpSocket::bind(("0.0.0.0", 0)).await?;
+            sock.connect(addr).await?;
+            Ok::<_, std::io::Error>(sock)
+        }
+        .await;
+        let sock = match sock {
+            Ok(s) => s,
+            Err(e) => {
+                if !ever && backoff.attempts() == 0 {
+                    tracing::warn!(camera = addr, error = %e, "VISCA over IP: opening failed");
+                }
+                tokio::time::sleep(backoff.next_delay()).await;
+                continue;
+            }
+        };
+        backoff.reset();
+        let device = std::path::PathBuf::from(format!("udp:{addr}"));
+        let ev = match down_at.take() {
+            Some(t) => {
+                outages += 1;
+                SerialEvent::Reconnected { device, outage_ns: monotonic_ns() - t, outages }
+            }
+            None => SerialEvent::Connected { device },
+        };
+        ever = true;
+        if !send(DeviceEvent::Serial(ev)).await {
+            return;
+        }
+        let mut seq = ip::Sequencer::new();
+        let reset = Datagram::control(seq.reset(), Control::Reset).encode();
+        let mut failure = sock.send(reset.as_bytes()).await.err();
+        let mut tick = tokio::time::interval(period);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut buf = [0u8; 64];
+        while failure.is_none() {
+            tokio::select! {
+                r = sock.recv(&mut buf) => {
+                    let rx_mono_ns = monotonic_ns();
+                    match r {
+                        Ok(n) => match ip::decode(&buf[..n]) {
+                            Ok(Datagram { payload: Payload::Visca(_), .. }) => {
+                                let bytes = buf[ip::HEADER_LEN..n].to_vec();
+                                let chunk = SerialChunk { bytes, rx_mono_ns };
+                                if !send(DeviceEvent::Serial(SerialEvent::Data(chunk))).await {
+                                    return;
+                                }
+                            }
+                            Ok(_) => {}
+                            Err(e) => {
+                                let msg = format!("VISCA over IP datagram: {e}");
+                                if !send(DeviceEvent::Failed(msg)).await {
+                                    return;
+                                }
+                            }
+                        },
+                        Err(e) => failure = Some(e),
+                    }
+                }
+                _ = tick.tick() => {
+                    let d = Datagram::visca(seq.take(), protocols::visca::Message::Request(request));
+                    let issued_mono_ns = monotonic_ns();
+                    match sock.send(d.encode().as_bytes()).await {
+                        Ok(_) => {
+                            let ev = DeviceEvent::CameraWrite { bytes: inquiry.clone(), issued_mono_ns };
+                            if !send(ev).await {
+                                return;
+                            }
+                        }
+                        Err(e) => failure = Some(e),
+                    }
+                }
+            }
+        }
+        let e = failure.unwrap_or_else(|| std::io::Error::other("closed"));
+        let at_mono_ns = monotonic_ns();
+        down_at = Some(at_mono_ns);
+        let reason = DisconnectReason::Io { errno: e.raw_os_error(), message: e.to_string() };
+        tracing::warn!(camera = addr, error = %e, "VISCA over IP: camera lost");
+        if !send(DeviceEvent::Serial(SerialEvent::Disconnected { reason, at_mono_ns })).await {
+            return;
+        }
+        tokio::time::sleep(backoff.next_delay()).await;
     }
 }

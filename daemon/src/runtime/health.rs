@@ -55,12 +55,12 @@ pub struct DeviceCounters {
 
 /// How long this device may stay silent before HEALTH calls it down: 3 s for a 1 Hz GNSS
 /// receiver, 2.5 s for a PPS input (2.5 periods), 1 s for the POS and the gimbal bus (≥ 50 Hz
-/// streams).
+/// streams) and the zoom camera (the daemon raises it to five poll periods for a slow poll).
 pub fn stale_after_ns(id: &DeviceId) -> i64 {
     match id {
         DeviceId::Gnss => 3_000_000_000,
         DeviceId::Pps(_) | DeviceId::Gpio(..) => 2_500_000_000,
-        DeviceId::Pos | DeviceId::Can => 1_000_000_000,
+        DeviceId::Pos | DeviceId::Can | DeviceId::Camera => 1_000_000_000,
     }
 }
 
@@ -202,6 +202,7 @@ impl HealthTracker {
                     reason,
                     latency: d.latency.last(),
                     sync: d.sync.as_ref().and_then(SyncMonitor::last),
+                    camera: None,
                 }
             })
             .collect();

@@ -7,11 +7,15 @@
 //! * GNSS: checksum-valid NMEA sentences, with the checksum errors;
 //! * CAN: encoder positions per axis and trigger-board reports (the pipeline's CAN ingest),
 //!   each expected part separately, plus SYNCs, error frames and frames of no known node;
-//! * PPS / GPIO: edges.
+//! * PPS / GPIO: edges;
+//! * the zoom camera: zoom position answers paired with podd's inquiries (the pipeline's VISCA
+//!   stream), with its error replies and lost inquiries.
 //!
-//! The probe only listens: no start-up commands go to the POS, and podd sends no SYNC on the
-//! gimbal bus even when it is configured as the SYNC producer (a probe of a bus with no other
-//! producer therefore sees no encoder answer, and says so).
+//! The probe only listens, but for the zoom camera, which says nothing unasked: it gets the
+//! zoom position inquiry at its `poll_hz`, as in the daemon (an inquiry changes nothing in
+//! the camera). No start-up commands go to the POS, and podd sends no SYNC on the gimbal bus
+//! even when it is configured as the SYNC producer (a probe of a bus with no other producer
+//! therefore sees no encoder answer, and says so).
 
 use podd_core::clock::HostNs;
 use std::collections::BTreeMap;
@@ -140,6 +144,10 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Prob
                             host_ns: HostNs(chunk.rx_mono_ns),
                             kind: EventKind::PosBytes(chunk.bytes),
                         }),
+                        DeviceId::Camera => Some(Event {
+                            host_ns: HostNs(chunk.rx_mono_ns),
+                            kind: EventKind::CameraBytes(chunk.bytes),
+                        }),
                         _ => {
                             nmea.feed(&chunk.bytes);
                             while nmea.poll().is_some() {}
@@ -155,6 +163,10 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Prob
                     p.received += 1;
                     None
                 }
+                DeviceEvent::CameraWrite { bytes, issued_mono_ns } => Some(Event {
+                    host_ns: HostNs(issued_mono_ns),
+                    kind: EventKind::CameraWrite(bytes),
+                }),
                 _ => None,
             };
             if let Some(ev) = ev {
@@ -204,6 +216,14 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Prob
                 if board {
                     need("trigger-board report", s.trigger_reports);
                 }
+            }
+            "camera" => {
+                let s = pipeline.visca_stats().unwrap_or_default();
+                p.counts.insert("inquiries", s.inquiries);
+                p.counts.insert("zoom_answers", s.zoom_samples);
+                p.counts.insert("error_replies", s.errors);
+                p.counts.insert("inquiries_lost", s.inquiries_lost);
+                need("zoom position answer", s.zoom_samples);
             }
             _ => {
                 let edges = p.received;

@@ -195,6 +195,136 @@ pub struct Devices {
     /// GPIO edge inputs (strobes, event lines).
     #[serde(default)]
     pub gpio: Vec<GpioInput>,
+    /// A zoom camera block read back over VISCA (`[devices.camera]`): podd polls its zoom
+    /// position; needs a lens table (`[[lens.node]]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraDevice>,
+}
+
+/// The zoom camera's VISCA link (`[devices.camera]`): a serial port (`path`, `baud`,
+/// `framing`) or VISCA over IP (`udp`), the poll rate and what is known of the camera's
+/// processing time (`podd_core::ingest::visca::ViscaLink`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDevice {
+    /// Serial port of the camera's VISCA line, e.g. `/dev/ttyUSB1` (give this or `udp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathBuf>,
+    /// VISCA over IP: the camera's `HOST:PORT` (UDP; a Sony camera listens on 52381).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub udp: Option<String>,
+    /// Baud rate of the serial line (VISCA: 9600 or 38400; default 9600).
+    #[serde(default = "d_visca_baud")]
+    pub baud: u32,
+    /// Character framing of the serial line (default `"8N1"`, VISCA's).
+    #[serde(default)]
+    pub framing: Framing,
+    /// The camera's VISCA address, 1 … 7 (default 1).
+    #[serde(default = "d_visca_address")]
+    pub address: u8,
+    /// Zoom position inquiries per second (default 20).
+    #[serde(default = "d_poll_hz")]
+    pub poll_hz: f64,
+    /// The camera's minimum time from a request's last byte to its reply's first byte, ns
+    /// (its documented or bench-measured processing time; default 0: unknown).
+    #[serde(default)]
+    pub reply_latency_ns: i64,
+    /// The width of the camera's processing-time spread above that minimum, ns (absent:
+    /// unknown, only the read bound holds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reply_jitter_ns: Option<i64>,
+    /// An inquiry unanswered this long is counted lost, ns (default 1 s).
+    #[serde(default = "d_inquiry_timeout_ns")]
+    pub inquiry_timeout_ns: i64,
+}
+
+fn d_visca_baud() -> u32 {
+    9600
+}
+fn d_visca_address() -> u8 {
+    1
+}
+fn d_poll_hz() -> f64 {
+    20.0
+}
+fn d_inquiry_timeout_ns() -> i64 {
+    1_000_000_000
+}
+
+/// The byte rate VISCA over IP is timed at in `ViscaLink`: the payload's line time on a
+/// network is microseconds (the network's own delay is the read bound's).
+pub const VISCA_IP_BAUD: u32 = 10_000_000;
+
+impl CameraDevice {
+    /// The VISCA link the pipeline times the conversation with.
+    pub fn link(&self) -> podd_core::ingest::visca::ViscaLink {
+        podd_core::ingest::visca::ViscaLink {
+            baud: if self.udp.is_some() { VISCA_IP_BAUD } else { self.baud },
+            reply_latency_ns: self.reply_latency_ns,
+            reply_jitter_ns: self.reply_jitter_ns,
+            inquiry_timeout_ns: self.inquiry_timeout_ns,
+        }
+    }
+
+    /// The zoom position inquiry podd writes (`8x 09 04 47 FF`, x = [`CameraDevice::address`]).
+    pub fn inquiry(&self) -> Vec<u8> {
+        use protocols::visca::{Address, Inquiry, Request};
+        let a = Address::new(self.address).unwrap_or(Address::ONE);
+        Request::inquiry(a, Inquiry::ZoomPosition).encode().as_bytes().to_vec()
+    }
+
+    /// Where the camera is: its serial path or `udp:HOST:PORT`.
+    pub fn at(&self) -> String {
+        match (&self.path, &self.udp) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(u)) => format!("udp:{u}"),
+            (None, None) => String::new(),
+        }
+    }
+
+    fn check(&self) -> Result<(), (String, String)> {
+        let k = |s: &str| format!("devices.camera.{s}");
+        match (&self.path, &self.udp) {
+            (Some(_), Some(_)) => {
+                return Err((k("udp"), "give path (serial) or udp, not both".into()));
+            }
+            (None, None) => {
+                return Err(("devices.camera".into(), "give path (serial) or udp".into()));
+            }
+            (None, Some(u)) => {
+                let port = u.rsplit_once(':').and_then(|(h, p)| {
+                    (!h.is_empty()).then_some(())?;
+                    p.parse::<u16>().ok().filter(|&p| p != 0)
+                });
+                if port.is_none() {
+                    return Err((k("udp"), format!("`{u}` is not HOST:PORT, e.g. 10.0.0.5:52381")));
+                }
+            }
+            (Some(_), None) => {}
+        }
+        if !STANDARD_BAUDS.contains(&self.baud) {
+            return Err((
+                k("baud"),
+                format!("{} is not a standard baud rate {STANDARD_BAUDS:?}", self.baud),
+            ));
+        }
+        if !(1..=7).contains(&self.address) {
+            return Err((k("address"), format!("{} is outside 1 … 7", self.address)));
+        }
+        if !(self.poll_hz.is_finite() && self.poll_hz > 0.0 && self.poll_hz <= 200.0) {
+            return Err((k("poll_hz"), format!("{} is outside (0, 200] Hz", self.poll_hz)));
+        }
+        if self.reply_latency_ns < 0 {
+            return Err((k("reply_latency_ns"), "must be ≥ 0".into()));
+        }
+        if self.reply_jitter_ns.is_some_and(|j| j < 0) {
+            return Err((k("reply_jitter_ns"), "must be ≥ 0".into()));
+        }
+        if self.inquiry_timeout_ns <= 0 {
+            return Err((k("inquiry_timeout_ns"), "must be > 0".into()));
+        }
+        Ok(())
+    }
 }
 
 /// Serial character framing, written `"8N1"`, `"7E1"`, `"8O2"`…
@@ -660,6 +790,17 @@ impl Config {
                 _ => {}
             }
             c.profile.validate().map_err(|e| ("devices.can.profile".to_string(), e.to_string()))?;
+        }
+        if let Some(c) = &self.devices.camera {
+            c.check()?;
+            if self.lens.is_none() {
+                return Err((
+                    "devices.camera".into(),
+                    "a zoom camera needs its lens table ([[lens.node]] here or the calibration \
+                     file's [lens]) to use the zoom it reads"
+                        .into(),
+                ));
+            }
         }
         CameraModel::from_config(&self.camera)
             .map_err(|e| ("camera".to_string(), e.to_string()))?;
@@ -1202,6 +1343,8 @@ pub enum DeviceId {
     Pps(PathBuf),
     /// `devices.gpio`, by chip and line.
     Gpio(PathBuf, u32),
+    /// `devices.camera`.
+    Camera,
 }
 
 impl std::fmt::Display for DeviceId {
@@ -1212,6 +1355,7 @@ impl std::fmt::Display for DeviceId {
             DeviceId::Can => f.write_str("can"),
             DeviceId::Pps(p) => write!(f, "pps:{}", p.display()),
             DeviceId::Gpio(c, l) => write!(f, "gpio:{}:{l}", c.display()),
+            DeviceId::Camera => f.write_str("camera"),
         }
     }
 }
@@ -1269,12 +1413,17 @@ pub fn diff(old: &Config, new: &Config) -> ConfigDiff {
         }
     }
     devices.extend(gpio);
+    if o.camera != n.camera {
+        devices.push(DeviceId::Camera);
+    }
     ConfigDiff {
         devices,
         engine: old.geometry != new.geometry
             || old.target != new.target
             || old.camera != new.camera
             || old.lens != new.lens
+            // The VISCA link times the zoom samples: a pipeline (and recording) of its own.
+            || o.camera.as_ref().map(CameraDevice::link) != n.camera.as_ref().map(CameraDevice::link)
             || old.clock != new.clock
             || old.engine != new.engine,
         outputs: old.outputs != new.outputs,
@@ -1314,6 +1463,9 @@ impl Config {
                 }
             };
             parts.push(format!("can {:?} {at}", c.transport).to_lowercase());
+        }
+        if let Some(c) = &d.camera {
+            parts.push(format!("camera {} (VISCA, {} Hz)", c.at(), c.poll_hz));
         }
         parts.push(format!("{} pps, {} gpio", d.pps.len(), d.gpio.len()));
         let o = &self.outputs;
@@ -1357,6 +1509,8 @@ pub enum DeviceKind {
     Pps,
     /// A GPIO chip: a character device.
     GpioChip,
+    /// A UDP peer (VISCA over IP): resolvable as `HOST:PORT` (nothing to look at).
+    Udp,
 }
 
 impl Config {
@@ -1392,6 +1546,17 @@ impl Config {
         for (i, g) in d.gpio.iter().enumerate() {
             v.push(dev(format!("devices.gpio[{i}].chip"), DeviceKind::GpioChip, &g.chip));
         }
+        if let Some(c) = &d.camera {
+            match (&c.path, &c.udp) {
+                (Some(p), _) => v.push(dev("devices.camera.path".into(), DeviceKind::Serial, p)),
+                (None, Some(u)) => v.push(ConfiguredDevice {
+                    key: "devices.camera.udp".into(),
+                    kind: DeviceKind::Udp,
+                    at: u.clone(),
+                }),
+                (None, None) => {}
+            }
+        }
         v
     }
 }
@@ -1412,6 +1577,14 @@ impl ConfiguredDevice {
                 let sys = Path::new("/sys/class/net").join(&self.at);
                 (self.at.is_empty() || self.at.contains('/') || !sys.exists())
                     .then(|| format!("no network interface {} ({} absent)", self.at, sys.display()))
+            }
+            DeviceKind::Udp => {
+                use std::net::ToSocketAddrs;
+                match self.at.to_socket_addrs().map(|mut a| a.next()) {
+                    Ok(Some(_)) => None,
+                    Ok(None) => Some(format!("{} resolves to no address", self.at)),
+                    Err(e) => Some(e.to_string()),
+                }
             }
             // podd creates an absent bus folder (and waits for peers on it).
             DeviceKind::DatagramBus => match std::fs::metadata(&self.at) {

@@ -721,6 +721,10 @@ pub struct Eo {
     /// MARKxPVA − interpolation: position m, attitude rad.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mark_check_m_rad: Option<[f64; 2]>,
+    /// A zoom camera's interior orientation at this exposure (zoom position and its σ, focal
+    /// length px, principal point px, distortion, their σ); absent for a fixed camera.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interior: Option<podd_core::fusion::eo::InteriorUsed>,
 }
 
 impl Eo {
@@ -756,6 +760,7 @@ impl Eo {
             degraded: eo.flags.degraded,
             flags: eo.flags,
             mark_check_m_rad: eo.mark_check.map(|m| [m.position_m, m.attitude_rad]),
+            interior: eo.interior,
         }
     }
 }
@@ -823,6 +828,37 @@ pub struct DeviceHealth {
     /// The gimbal bus's SYNC regularity against its configured period (`runtime::timing`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sync: Option<SyncHealth>,
+    /// The zoom camera's read-back (`[devices.camera]` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraHealth>,
+}
+
+/// HEALTH `devices[].camera` of the zoom camera: its last zoom reading and the VISCA
+/// conversation's counters (since the pipeline was built: start or the last engine reload).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct CameraHealth {
+    /// Zoom encoder position of the last reading, counts (0x0000 wide … 0x4000 optical tele).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zoom_position: Option<u16>,
+    /// The lens table's focal length at that position, px.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focal_length_px: Option<f64>,
+    /// The same in mm (with `[camera] pixel_pitch_um`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focal_length_mm: Option<f64>,
+    /// Age of the last reading (its stamp) at the report, ms.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample_age_ms: Option<f64>,
+    /// Inquiries written.
+    pub inquiries: u64,
+    /// Zoom position replies turned into samples.
+    pub replies: u64,
+    /// Error replies, answers that did not parse, answers with no inquiry waiting.
+    pub errors: u64,
+    /// Inquiries left unanswered past `inquiry_timeout_ns`.
+    pub timeouts: u64,
+    /// Polls skipped because the link was down or its queue full.
+    pub polls_skipped: u64,
 }
 
 /// HEALTH `devices[].latency`: the delay from a datum's own time to the moment podd's loop

@@ -8,9 +8,10 @@ use crate::service::config::Config;
 /// The pipeline configuration of a `podd.toml`: engine (geometry, clock, options), camera, CAN
 /// profile, POS line (baud and framing), and the target σ's of `[target]`. A lens table
 /// (`[[lens.node]]`, from the file or its calibration) makes the pod a zoom camera
-/// ([`PipelineConfig::zoom`]) on the default VISCA link; without a camera device to read the
-/// zoom back, its EOs are then `zoom_stale` (the zoom is unknown), never silently at one focal
-/// length.
+/// ([`PipelineConfig::zoom`]) on the `[devices.camera]` VISCA link (its line speed and the
+/// camera's processing time); without a camera device to read the zoom back (the default
+/// link, no sample ever), its EOs are then `zoom_stale` (the zoom is unknown), never silently
+/// at one focal length.
 pub fn from_config(c: &Config) -> Result<PipelineConfig, CameraError> {
     Ok(PipelineConfig {
         engine: c.engine_config(),
@@ -40,7 +41,8 @@ fn zoom_config(c: &Config) -> Result<Option<ZoomConfig>, CameraError> {
     let lens = table
         .zoom_lens(c.camera.image_width_px, c.camera.image_height_px)
         .map_err(|_| CameraError::Invalid { field: "lens.node", value: f64::NAN })?;
-    Ok(Some(ZoomConfig { lens, link: Default::default(), options: Default::default() }))
+    let link = c.devices.camera.as_ref().map(|d| d.link()).unwrap_or_default();
+    Ok(Some(ZoomConfig { lens, link, options: Default::default() }))
 }
 
 #[cfg(test)]

@@ -278,6 +278,20 @@ fn table(addr: &Address, g: &Gathered) -> String {
         if !parts.is_empty() {
             let _ = writeln!(out, "timing {}: {}", h.name, parts.join("; "));
         }
+        if let Some(c) = h.camera {
+            let zoom = match (c.zoom_position, c.focal_length_mm, c.focal_length_px) {
+                (Some(z), Some(mm), _) => format!("zoom {z:#06x} (f {mm:.2} mm)"),
+                (Some(z), None, Some(px)) => format!("zoom {z:#06x} (f {px:.1} px)"),
+                (Some(z), None, None) => format!("zoom {z:#06x} (outside the lens table)"),
+                (None, ..) => "no zoom reading yet".to_string(),
+            };
+            let age = c.sample_age_ms.map_or_else(String::new, |a| format!(" {a:.0} ms ago"));
+            let _ = writeln!(
+                out,
+                "camera {}: {zoom}{age}; {} inquiries, {} replies, {} errors, {} timeouts, {} polls skipped",
+                h.name, c.inquiries, c.replies, c.errors, c.timeouts, c.polls_skipped
+            );
+        }
     }
     out.push('\n');
     match &g.clock {

@@ -1,0 +1,278 @@
+//! `podd --config` against podsim's zooming VISCA camera on a pty (`[devices.camera]`): the
+//! tower-crane rig of `runtime_common` with a `[camera.zoom]` added (17–340 mm, steps and a
+//! ramp, podsim's 8 ms processing time with 2 ms jitter) and podd's configuration given the
+//! camera device and a lens table sampled from podsim's lens.
+//!
+//! `daemon_polls_the_zoom_camera_and_eos_follow_the_lens`: HEALTH shows the camera (ok, zoom
+//! position, f, counts); the EOs are not `zoom_stale`; each EO's interior f is podsim's true f
+//! at its mid-exposure (`truth/zoom.csv`) within 3σ of the EO's own f σ; the EOs span the zoom
+//! range.
+//!
+//! `live_rig_polls_the_zoom_camera`: the live rig (`podd --scenario zoom-perfect`,
+//! `podd_rig::live`) with perfect sensors polls podsim's camera on its pty: the EOs are not
+//! `zoom_stale`, their f is the true f within 3σ at every zoom step and while zooming, and the
+//! located points are within 3σ of the control points (figures per zoom state printed).
+//!
+//! The two run one at a time (podsim's run keeps one stop flag per process).
+#![allow(clippy::unwrap_used)]
+
+mod runtime_common;
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use runtime_common::*;
+
+/// podsim runs one at a time in a process.
+static ONE_RUN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Scenario seconds podsim runs.
+const RUN_S: f64 = 20.0;
+/// Lens-table node spacing for the test, counts: every 8th node of the rig's 8-count table
+/// (257 nodes). The steps land on it; in between, the table's interpolation-error estimate is
+/// part of the EO's f σ.
+const NODE_STRIDE: usize = 8;
+
+/// The tower-crane scenario with a zoom camera: 3 s at 17 mm, steps to 0x1000, 0x2800, 0x4000
+/// (340 mm) at 3, 6, 9 s (full speed, 4096 counts/s: 1 s or less each), then a ramp back to
+/// the wide end at 2048 counts/s from 12 s (8 s).
+fn zoom_scenario(d: &Path) -> podsim::scenario::Scenario {
+    let base =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-devices/scenarios/tower-crane.toml");
+    let mut text = std::fs::read_to_string(base).unwrap();
+    text.push_str(
+        r#"
+[camera.zoom]
+reply_latency_us = 8000.0
+reply_jitter_us = 2000.0
+host_poll_hz = 20.0
+
+[[camera.zoom.program]]
+at_s = 3.0
+position = 4096
+
+[[camera.zoom.program]]
+at_s = 6.0
+position = 10240
+
+[[camera.zoom.program]]
+at_s = 9.0
+position = 16384
+
+[[camera.zoom.program]]
+at_s = 12.0
+position = 0
+speed_per_s = 2048.0
+"#,
+    );
+    let path = d.join("tower-crane-zoom.toml");
+    std::fs::write(&path, text).unwrap();
+    let mut s = podsim::scenario::Scenario::load(path.to_str().unwrap()).unwrap();
+    s.transports.camera_link = d.join("camera").to_string_lossy().into_owned();
+    s
+}
+
+/// `[devices.camera]` on podsim's camera pty with its documented processing time, and the
+/// lens table (`[[lens.node]]`) sampled from podsim's lens.
+fn camera_config(d: &Path, s: &podsim::scenario::Scenario) -> String {
+    let z = s.camera.zoom.as_ref().unwrap();
+    let zc = podd_rig::config::zoom_config(s).unwrap();
+    let mut t = format!(
+        "\n[devices.camera]\npath = \"{}\"\nbaud = {}\npoll_hz = 20.0\nreply_latency_ns = {}\nreply_jitter_ns = {}\n",
+        d.join("camera").display(),
+        z.baud,
+        (z.reply_latency_us * 1e3).round() as i64,
+        (z.reply_jitter_us * 1e3).round() as i64,
+    );
+    for n in zc.lens.nodes().iter().step_by(NODE_STRIDE) {
+        let b = n.distortion;
+        let _ = write!(
+            t,
+            "\n[[lens.node]]\nposition = {}\nfocal_length_px = {:?}\nprincipal_point_offset_px = [{:?}, {:?}]\ndistortion = {{ k1 = {:?}, k2 = {:?}, k3 = {:?}, p1 = {:?}, p2 = {:?} }}\n",
+            n.position,
+            n.focal_length_px,
+            n.principal_point_offset_px[0],
+            n.principal_point_offset_px[1],
+            b.k1,
+            b.k2,
+            b.k3,
+            b.p1,
+            b.p2,
+        );
+    }
+    t
+}
+
+#[test]
+fn daemon_polls_the_zoom_camera_and_eos_follow_the_lens() {
+    let _one = ONE_RUN.lock().unwrap_or_else(|p| p.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let s = zoom_scenario(d);
+    let pitch_mm = s.camera.pixel_pitch_um * 1e-3;
+    let port = free_port();
+    let extra = camera_config(d, &s);
+    let cfg = write_config(d, port, |t| t + &extra);
+    let mut sim = start_podsim_scenario(d, s, RUN_S);
+    let podd = start_podd(d, &cfg, &[]);
+    let mut c = Client::connect(port);
+    c.send(r#"?WATCH={"enable":true,"json":true};"#);
+
+    // Every EO and HEALTH until podsim's run ends (60 s: the run's 20 s and the daemon's start
+    // many times over on a loaded machine).
+    let (mut eos, mut healths) = (Vec::new(), Vec::new());
+    let t0 = Instant::now();
+    while !sim.thread.as_ref().unwrap().is_finished() && t0.elapsed() < Duration::from_secs(60) {
+        let v = c.next();
+        match v["class"].as_str() {
+            Some("EO") => eos.push(v),
+            Some("HEALTH") => healths.push(v),
+            _ => {}
+        }
+    }
+    sim.join();
+    let log = podd.log_text();
+    assert!(log.contains("camera: open"), "camera not opened:\n{log}");
+
+    // HEALTH: the camera, delivering, with its reading and counters. A report while the run
+    // was on (the last few come after podsim stopped answering).
+    let cam_of = |h: &serde_json::Value| {
+        h["devices"].as_array().unwrap().iter().find(|d| d["name"] == "camera").cloned()
+    };
+    let on: Vec<serde_json::Value> = healths
+        .iter()
+        .filter_map(cam_of)
+        .filter(|c| c["ok"] == true && c["camera"]["zoom_position"].is_u64())
+        .collect();
+    assert!(!on.is_empty(), "no HEALTH with the camera ok: {healths:?}");
+    let last = on.last().unwrap();
+    eprintln!("HEALTH camera: {last}");
+    let cam = &last["camera"];
+    let (inq, rep) = (cam["inquiries"].as_u64().unwrap(), cam["replies"].as_u64().unwrap());
+    // 20 Hz polls for most of the 20 s run: hundreds of replies. Bound: a quarter of the poll
+    // rate over 10 s (a loaded machine delays the poll timer, never the camera's answers).
+    assert!(rep >= 50 && rep <= inq, "{cam}");
+    // Every reply pairs with an inquiry; a loss is one inquiry in flight when podsim stopped.
+    assert!(inq - rep <= 3 + cam["timeouts"].as_u64().unwrap(), "{cam}");
+    assert_eq!(cam["errors"].as_u64(), Some(0), "{cam}");
+    assert!(cam["focal_length_mm"].as_f64().unwrap() >= 16.9, "{cam}");
+    assert!(last["rate_hz"].as_f64().unwrap() > 5.0, "{last}");
+
+    // The EOs against the lens truth at their mid-exposure.
+    let z = Csv::load(&sim.truth.join("zoom.csv"));
+    let (ck, ct, cf, cz, cr) = (
+        z.col("kind"),
+        z.col("t_gps_ns"),
+        z.col("f_mm"),
+        z.col("zoom_position"),
+        z.col("zoom_rate_per_s"),
+    );
+    let truth: Vec<(i64, f64, f64, f64)> = z
+        .rows
+        .iter()
+        .filter(|r| r[ck] == "exposure")
+        .map(|r| {
+            (
+                r[ct].parse().unwrap(),
+                r[cf].parse().unwrap(),
+                r[cz].parse().unwrap(),
+                r[cr].parse().unwrap(),
+            )
+        })
+        .collect();
+    let (mut matched, mut stale, mut moving) = (0, 0, 0);
+    let (mut f_min, mut f_max, mut worst) = (f64::INFINITY, 0.0f64, 0.0f64);
+    for e in &eos {
+        let reasons: Vec<&str> = e["flags"]["reasons"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|r| r.as_str()).collect())
+            .unwrap_or_default();
+        let t = e["gps_ns"].as_i64().unwrap();
+        // 25 fps: exposures 40 ms apart; the EO's time is within µs of its exposure's.
+        let Some(&(_, f_true, z_true, rate)) = truth.iter().find(|x| (x.0 - t).abs() < 1_000_000)
+        else {
+            continue;
+        };
+        matched += 1;
+        if reasons.contains(&"zoom_stale") {
+            stale += 1;
+            continue;
+        }
+        let i = &e["interior"];
+        let f_mm =
+            i["focal_length_px"].as_f64().unwrap_or_else(|| panic!("no interior: {e}")) * pitch_mm;
+        let sigma_mm = i["sigma"]["focal_length_px"].as_f64().unwrap() * pitch_mm;
+        let err = (f_mm - f_true).abs();
+        // 3σ of the EO's own f σ; 1e-6 of f for the truth file's printed digits.
+        let bound = 3.0 * sigma_mm + 1e-6 * f_true;
+        assert!(
+            err <= bound,
+            "EO at {t}: f {f_mm:.4} mm vs true {f_true:.4} mm (zoom {} vs {z_true:.1}, rate {rate}), σ {sigma_mm:.4} mm",
+            i["zoom_position"]
+        );
+        worst = worst.max(err / bound);
+        f_min = f_min.min(f_true);
+        f_max = f_max.max(f_true);
+        moving += usize::from(rate != 0.0);
+    }
+    eprintln!(
+        "{} EOs, {matched} matched to the truth, {stale} zoom_stale, {moving} while the lens moved; \
+         true f {f_min:.1} … {f_max:.1} mm; largest |Δf| / 3σ {worst:.3}",
+        eos.len()
+    );
+    // 25 fps over most of the run.
+    assert!(matched >= 200, "{matched} EOs matched");
+    // A sample every 50 ms and EOs wait 500 ms for the one after their mid-time: a stale zoom
+    // takes a host stall of > 250 ms (five polls, `max_gap_ns`). At most 1 % on a loaded host.
+    assert!(stale * 100 <= matched, "{stale} of {matched} EOs zoom_stale");
+    assert!(f_min < 17.5 && f_max > 339.0, "the run spans the zoom range: {f_min} … {f_max}");
+    assert!(moving >= 50, "{moving} EOs while zooming");
+}
+
+/// Live seconds of the zoom-perfect scenario: its four steps (17 mm → 0x4000 by 16 s, each held
+/// ≥ 3 s) and 5 s of the ramp back that starts at 21 s.
+const LIVE_S: f64 = 26.0;
+
+#[test]
+fn live_rig_polls_the_zoom_camera() {
+    let _one = ONE_RUN.lock().unwrap_or_else(|p| p.into_inner());
+    let mut s = podsim::scenario::Scenario::load("zoom-perfect").unwrap();
+    podd_rig::config::make_perfect(&mut s);
+    let cfg = podd_rig::config::from_scenario(&s, true).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = podd_rig::live::run_live(s.clone(), &cfg, LIVE_S, tmp.path(), |_, _| {}).unwrap();
+    let visca = out.visca.expect("a zoom camera");
+    eprintln!("VISCA: {visca:?}");
+    // 20 Hz for 26 s is 520 polls; a quarter of that on a loaded machine.
+    assert!(visca.zoom_samples >= 130, "{visca:?}");
+    assert_eq!(visca.errors + visca.bad_answers + visca.unpaired_answers, 0, "{visca:?}");
+    let ev =
+        podd_rig::evaluate::evaluate_observations(&s.name, &out.truth_dir, &out.eos, &cfg).unwrap();
+    let states =
+        podd_rig::zoom::zoom_states(&out.truth_dir, &out.eos, &ev.rows, s.camera.pixel_pitch_um)
+            .unwrap();
+    eprint!("{}", podd_rig::zoom::table(&states));
+    let eos: usize = states.iter().map(|z| z.eos).sum();
+    let stale: usize = states.iter().map(|z| z.zoom_stale).sum();
+    assert!(eos >= 300, "{eos} EOs (30 fps for 26 s)");
+    // As in the daemon test: a stale zoom takes a host stall of more than 250 ms.
+    assert!(stale * 100 <= eos, "{stale} of {eos} EOs zoom_stale");
+    for want in ["step 0x0000", "step 0x1000", "step 0x2000", "step 0x3000", "step 0x4000"] {
+        let z = states.iter().find(|z| z.state == want).unwrap_or_else(|| panic!("no {want}"));
+        assert!(z.observations >= 20, "{want}: {z:?}");
+    }
+    assert!(states.iter().any(|z| z.state == "moving" && z.observations >= 20), "{states:?}");
+    for z in &states {
+        // f within 3σ of the EO's own f σ (at rest on the lens table's nodes the σ is ~0 and the
+        // f exact: 1e-9 relative is float rounding), the located points within 3σ.
+        assert!(
+            z.max_f_error_over_sigma <= 3.0 || z.max_f_rel_error < 1e-9,
+            "{}: f off by {:.2e} (rel), {:.2} σ",
+            z.state,
+            z.max_f_rel_error,
+            z.max_f_error_over_sigma
+        );
+        assert!(z.max_error_over_sigma < 3.0, "{}: {z:?}", z.state);
+    }
+}

@@ -1019,10 +1019,11 @@ impl Daemon {
             }
             h.recording = Some(rh);
         }
-        if let Some(c) = self.camera_health(now) {
-            if let Some(d) = h.devices.iter_mut().find(|d| d.name == DeviceId::Camera.to_string()) {
-                d.camera = Some(c);
-            }
+        let camera_name = DeviceId::Camera.to_string();
+        if let Some(c) = self.camera_health(now)
+            && let Some(d) = h.devices.iter_mut().find(|d| d.name == camera_name)
+        {
+            d.camera = Some(c);
         }
         h.klv = self.klv.health();
         if let Some(k) = &h.klv {

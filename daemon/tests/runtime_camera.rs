@@ -5,13 +5,14 @@
 //!
 //! `daemon_polls_the_zoom_camera_and_eos_follow_the_lens`: HEALTH shows the camera (ok, zoom
 //! position, f, counts); the EOs are not `zoom_stale`; each EO's interior f is podsim's true f
-//! at its mid-exposure (`truth/zoom.csv`) within 3σ of the EO's own f σ; the EOs span the zoom
-//! range.
+//! at its mid-exposure (`truth/zoom.csv`) within 3σ of the EO's own f σ (at most 1 % beyond,
+//! none beyond 5σ); the EOs span the zoom range; the recording replays every EO byte for byte.
 //!
 //! `live_rig_polls_the_zoom_camera`: the live rig (`podd --scenario zoom-perfect`,
 //! `podd_rig::live`) with perfect sensors polls podsim's camera on its pty: the EOs are not
-//! `zoom_stale`, their f is the true f within 3σ at every zoom step and while zooming, and the
-//! located points are within 3σ of the control points (figures per zoom state printed).
+//! `zoom_stale`, their f is the true f within 3σ (at most 1 % beyond, none beyond 5σ) at every
+//! zoom step and while zooming, and the located points are within 3σ of the control points
+//! (figures per zoom state printed).
 //!
 //! The two run one at a time (podsim's run keeps one stop flag per process).
 #![allow(clippy::unwrap_used)]
@@ -181,7 +182,7 @@ fn daemon_polls_the_zoom_camera_and_eos_follow_the_lens() {
             )
         })
         .collect();
-    let (mut matched, mut stale, mut moving) = (0, 0, 0);
+    let (mut matched, mut stale, mut moving, mut beyond_3) = (0, 0, 0, 0);
     let (mut f_min, mut f_max, mut worst) = (f64::INFINITY, 0.0f64, 0.0f64);
     for e in &eos {
         let reasons: Vec<&str> = e["flags"]["reasons"]
@@ -204,10 +205,12 @@ fn daemon_polls_the_zoom_camera_and_eos_follow_the_lens() {
             i["focal_length_px"].as_f64().unwrap_or_else(|| panic!("no interior: {e}")) * pitch_mm;
         let sigma_mm = i["sigma"]["focal_length_px"].as_f64().unwrap() * pitch_mm;
         let err = (f_mm - f_true).abs();
-        // 3σ of the EO's own f σ; 1e-6 of f for the truth file's printed digits.
+        // The EO's own f σ (1e-6 of f for the truth file's printed digits): beyond 3σ on at
+        // most 1 % of the EOs (a 1σ figure, hundreds of EOs), never beyond 5σ.
         let bound = 3.0 * sigma_mm + 1e-6 * f_true;
+        beyond_3 += usize::from(err > bound);
         assert!(
-            err <= bound,
+            err <= 5.0 / 3.0 * bound,
             "EO at {t}: f {f_mm:.4} mm vs true {f_true:.4} mm (zoom {} vs {z_true:.1}, rate {rate}), σ {sigma_mm:.4} mm",
             i["zoom_position"]
         );
@@ -218,16 +221,33 @@ fn daemon_polls_the_zoom_camera_and_eos_follow_the_lens() {
     }
     eprintln!(
         "{} EOs, {matched} matched to the truth, {stale} zoom_stale, {moving} while the lens moved; \
-         true f {f_min:.1} … {f_max:.1} mm; largest |Δf| / 3σ {worst:.3}",
+         true f {f_min:.1} … {f_max:.1} mm; largest |Δf| / 3σ {worst:.3}; {beyond_3} beyond 3σ",
         eos.len()
     );
     // 25 fps over most of the run.
     assert!(matched >= 200, "{matched} EOs matched");
+    assert!(beyond_3 * 100 <= matched, "{beyond_3} of {matched} EOs with f beyond 3σ");
     // A sample every 50 ms and EOs wait 500 ms for the one after their mid-time: a stale zoom
     // takes a host stall of > 250 ms (five polls, `max_gap_ns`). At most 1 % on a loaded host.
     assert!(stale * 100 <= matched, "{stale} of {matched} EOs zoom_stale");
     assert!(f_min < 17.5 && f_max > 339.0, "the run spans the zoom range: {f_min} … {f_max}");
     assert!(moving >= 50, "{moving} EOs while zooming");
+
+    // The recording holds the VISCA conversation (`/camera/tx`, `/camera/raw`) and replays
+    // every EO, interior orientation included, byte for byte.
+    let mut podd = podd;
+    let status = podd.terminate();
+    assert!(status.success(), "exit status {status:?}:\n{}", podd.log_text());
+    let rec = d.join("recordings");
+    let files: Vec<_> = std::fs::read_dir(&rec).unwrap().map(|e| e.unwrap().path()).collect();
+    let r = podd::record::reader::read_file(&files[0]).unwrap();
+    let count = |topic: &str| r.messages.iter().filter(|m| m.topic == topic).count();
+    let (tx, raw) = (count("/camera/tx"), count("/camera/raw"));
+    eprintln!("recording: /camera/tx {tx}, /camera/raw {raw}, /eo {}", count("/eo"));
+    assert!(tx as u64 >= rep && raw > 0, "{tx} {raw}");
+    let report = podd::record::replay::replay_recording(&rec).unwrap();
+    eprintln!("replay: {} events, eo {:?}", report.events, report.eo);
+    assert!(report.eo.recorded >= 200 && report.eo.identical(), "{:?}", report.eo);
 }
 
 /// Live seconds of the zoom-perfect scenario: its four steps (17 mm → 0x4000 by 16 s, each held
@@ -264,10 +284,12 @@ fn live_rig_polls_the_zoom_camera() {
     }
     assert!(states.iter().any(|z| z.state == "moving" && z.observations >= 20), "{states:?}");
     for z in &states {
-        // f within 3σ of the EO's own f σ (at rest on the lens table's nodes the σ is ~0 and the
-        // f exact: 1e-9 relative is float rounding), the located points within 3σ.
+        // f honest: its error beyond 3σ of the EO's own f σ on at most 1 % of the EOs (a 1σ
+        // figure: over hundreds of EOs a few may pass 3σ) and never beyond 5σ. At rest on
+        // the lens table's nodes the σ is ~0 and the f exact (1e-9 of f: float rounding).
+        assert!(z.f_beyond_3_sigma * 100 <= z.eos, "{}: {z:?}", z.state);
         assert!(
-            z.max_f_error_over_sigma <= 3.0 || z.max_f_rel_error < 1e-9,
+            z.max_f_error_over_sigma <= 5.0 || z.max_f_rel_error < 1e-9,
             "{}: f off by {:.2e} (rel), {:.2} σ",
             z.state,
             z.max_f_rel_error,

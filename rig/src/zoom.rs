@@ -75,6 +75,8 @@ pub struct ZoomState {
     pub max_f_rel_error: f64,
     /// Largest |f_EO − f_true| / σ_f(EO) over the EOs whose σ_f is not 0.
     pub max_f_error_over_sigma: f64,
+    /// EOs whose |f_EO − f_true| exceeds 3 σ_f(EO).
+    pub f_beyond_3_sigma: usize,
     /// Largest |zoom position (EO) − true position|, counts.
     pub max_zoom_error_counts: f64,
     /// Observations located on good EOs.
@@ -135,6 +137,8 @@ pub fn zoom_states(
         if sigma_mm > 0.0 {
             st.max_f_error_over_sigma = st.max_f_error_over_sigma.max(err_mm / sigma_mm);
         }
+        // (1e-9 of f: float rounding where the σ is ~0, on a lens-table node at rest.)
+        st.f_beyond_3_sigma += usize::from(err_mm > 3.0 * sigma_mm + 1e-9 * t.f_mm);
         st.max_zoom_error_counts =
             st.max_zoom_error_counts.max((i.zoom_position - t.zoom_position).abs());
     }

@@ -677,3 +677,44 @@ fn terrain_surface_needs_a_dem_and_its_vertical_datum() {
     let c = podd::service::config::parse(&text, "podd.toml").expect("egm96 is accepted");
     assert_eq!(c.target.dem_vertical, podd_core::locate::DemVerticalKind::Geoid);
 }
+
+/// `[devices.camera]`: a valid camera (with the lens table it needs) parses into its VISCA
+/// link and inquiry; each bad value is refused naming its key and line.
+#[test]
+fn zoom_camera_device_is_validated_by_key_and_line() {
+    const LENS: &str = "\n[[lens.node]]\nposition = 0\nfocal_length_px = 3090.9\n\n[[lens.node]]\nposition = 16384\nfocal_length_px = 61818.2\n";
+    let camera = |keys: &str| format!("\n[devices.camera]\n{keys}\n");
+    let good = example()
+        + &camera(
+            "path = \"/dev/ttyUSB1\"\nbaud = 38400\nreply_latency_ns = 8000000\nreply_jitter_ns = 2000000",
+        )
+        + LENS;
+    let c = config::parse(&good, "t.toml").unwrap();
+    let cam = c.devices.camera.as_ref().unwrap();
+    assert_eq!(cam.inquiry(), vec![0x81, 0x09, 0x04, 0x47, 0xFF]);
+    let link = cam.link();
+    assert_eq!(
+        (link.baud, link.reply_latency_ns, link.reply_jitter_ns),
+        (38400, 8_000_000, Some(2_000_000))
+    );
+    assert_eq!(cam.poll_hz, 20.0);
+    // VISCA over IP: the line time of the payload is the network's (µs), not a UART's.
+    let udp = example() + &camera("udp = \"192.168.0.100:52381\"") + LENS;
+    let c = config::parse(&udp, "t.toml").unwrap();
+    assert_eq!(c.devices.camera.as_ref().unwrap().link().baud, config::VISCA_IP_BAUD);
+
+    for (keys, lens, want_key, at) in [
+        ("path = \"/dev/ttyUSB1\"\npoll_hz = 0.0", LENS, "devices.camera.poll_hz", "poll_hz"),
+        ("path = \"/dev/ttyUSB1\"\nudp = \"10.0.0.5:52381\"", LENS, "devices.camera.udp", "udp ="),
+        ("udp = \"10.0.0.5\"", LENS, "devices.camera.udp", "udp ="),
+        ("path = \"/dev/ttyUSB1\"\naddress = 9", LENS, "devices.camera.address", "address"),
+        ("path = \"/dev/ttyUSB1\"\nbaud = 9601", LENS, "devices.camera.baud", "baud = 9601"),
+        ("path = \"/dev/ttyUSB1\"", "", "devices.camera", "[devices.camera]"),
+    ] {
+        let text = example() + &camera(keys) + lens;
+        let want = line_of(&text, at);
+        let (key, line, _, _, shown) = invalid(&text);
+        assert_eq!(key, want_key, "{shown}");
+        assert_eq!(line, want, "{shown}");
+    }
+}

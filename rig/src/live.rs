@@ -132,6 +132,12 @@ pub fn run_live(
     let mut cfg = cfg.clone();
     cfg.engine.envelope =
         crate::config::with_host_path(cfg.engine.envelope, crate::config::HOST_PATH_MAX_NS);
+    // The camera's processing spread as podd sees it on the ptys: podsim's camera reads each
+    // inquiry when its thread wakes, up to the host path late, and answers from then.
+    if let Some(z) = &mut cfg.zoom {
+        let host_path_ns = crate::config::HOST_PATH_MAX_NS.round() as i64;
+        z.link.reply_jitter_ns = Some(z.link.reply_jitter_ns.unwrap_or(0) + host_path_ns);
+    }
     let mut pipeline = Pipeline::new(&cfg).map_err(|e| LiveError::Config(e.to_string()))?;
     pipeline.record_sample_times(true);
     let mut got = Collected::default();

@@ -316,8 +316,9 @@ fn live_rig_polls_the_zoom_camera() {
             z.max_f_error_over_sigma
         );
         // The located points inherit the f's error/σ while the lens moves (a start or stop
-        // between two readings: the speed-change bound): measured up to 3.7 live on a loaded
-        // machine (2 of 270 EOs past 3σ in f), 1.3–1.7 at rest.
+        // between two readings: the speed-change bound), 3-D error over the horizontal σ:
+        // measured 1.3–1.7 in this 26 s run, up to 4.1 in a 38 s one (whose EOs were all within
+        // the report's Mahalanobis hazard bound), 1.3–1.8 at rest.
         assert!(z.max_error_over_sigma < 5.0, "{}: {z:?}", z.state);
     }
 }

@@ -15,6 +15,7 @@
 //! * [`alignment`] — per-stream sample-time alignment of a run against the truth.
 //! * [`tracks`] — a folder's `detections.jsonl` → podd's ship tracker → figures against
 //!   `truth/ships.csv`.
+//! * [`zoom`] — a zoom camera's run per zoom state: interior and located points vs truth.
 
 pub mod alignment;
 pub mod config;
@@ -23,3 +24,4 @@ pub mod live;
 pub mod replay;
 pub mod report;
 pub mod tracks;
+pub mod zoom;

@@ -57,6 +57,13 @@ pub struct TrackFigures {
     pub course_rmse_deg: f64,
     /// Mean NEES of `[p_N, p_E, v_N, v_E]` (4 for an honest filter).
     pub nees_mean: f64,
+    /// Per ship id, the distinct confirmed tracks that followed it (a settled report within
+    /// [`SINGLE_FRAME_MATCH_M`] of it, nearer than any other ship): 1 when a gap, an id switch
+    /// or a false alarm split nothing.
+    pub tracks_per_ship: std::collections::BTreeMap<u64, usize>,
+    /// Confirmed tracks none of whose settled reports came within [`SINGLE_FRAME_MATCH_M`] of a
+    /// ship: tracks of false alarms.
+    pub false_tracks: usize,
 }
 
 impl TrackFigures {
@@ -65,7 +72,8 @@ impl TrackFigures {
         format!(
             "tracks: {} detections ({} located), {} confirmed tracks, {} reports scored (age ≥ {SETTLED_S} s): \
              single frame RMSE {:.2} m (σ {:.2}); track position RMSE {:.2} m (σ {:.2}), speed RMSE \
-             {:.3} m/s ({:.3} kn), course RMSE {:.2}°, mean NEES {:.2} (4 dof)",
+             {:.3} m/s ({:.3} kn), course RMSE {:.2}°, mean NEES {:.2} (4 dof); tracks per ship \
+             {:?}, false tracks {}",
             self.detections,
             self.located,
             self.tracks,
@@ -77,7 +85,9 @@ impl TrackFigures {
             self.speed_rmse_mps,
             self.speed_rmse_mps * 3600.0 / 1852.0,
             self.course_rmse_deg,
-            self.nees_mean
+            self.nees_mean,
+            self.tracks_per_ship,
+            self.false_tracks
         )
     }
 }
@@ -85,6 +95,7 @@ impl TrackFigures {
 /// One ship's truth at one frame.
 #[derive(Debug, Clone, Copy)]
 struct ShipTruth {
+    ship_id: u64,
     lat_deg: f64,
     lon_deg: f64,
     h_m: f64,
@@ -99,9 +110,11 @@ fn load_truth(path: &Path) -> Result<HashMap<u64, Vec<ShipTruth>>, ReplayError> 
     let c = |n: &str| csv.col(n);
     let (fr, la, lo, h) = (c("frame")?, c("lat_deg")?, c("lon_deg")?, c("h_m")?);
     let (vn, ve, sp, co) = (c("vel_n_mps")?, c("vel_e_mps")?, c("speed_mps")?, c("course_deg")?);
+    let id = c("ship_id")?;
     let mut by_frame: HashMap<u64, Vec<ShipTruth>> = HashMap::new();
     for row in &csv.rows {
         by_frame.entry(csv.get(row, fr)?).or_default().push(ShipTruth {
+            ship_id: csv.get(row, id)?,
             lat_deg: csv.get(row, la)?,
             lon_deg: csv.get(row, lo)?,
             h_m: csv.get(row, h)?,
@@ -205,9 +218,19 @@ pub fn evaluate_tracks(
     ids.dedup();
     fig.tracks = ids.len();
     let (mut n, mut se_p, mut var_p, mut se_v, mut se_c, mut nees) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut followed: std::collections::BTreeMap<u64, std::collections::BTreeSet<u64>> =
+        std::collections::BTreeMap::new();
+    let mut on_a_ship: std::collections::BTreeSet<u64> = std::collections::BTreeSet::new();
+    let mut settled: std::collections::BTreeSet<u64> = std::collections::BTreeSet::new();
     for r in reports.iter().filter(|r| r.state == TrackState::Confirmed && r.age_s >= SETTLED_S) {
+        settled.insert(r.id);
         let Some(ships) = truth.get(&r.frame) else { continue };
         let Some((s, frame, dist)) = nearest(ships, r.lat, r.lon) else { continue };
+        if dist >= SINGLE_FRAME_MATCH_M {
+            continue;
+        }
+        on_a_ship.insert(r.id);
+        followed.entry(s.ship_id).or_default().insert(r.id);
         let (x, c) = report_state_ne(r, &frame);
         let e = Vector4::new(x[0], x[1], x[2] - s.vel_n_mps, x[3] - s.vel_e_mps);
         let Some(ci) = c.try_inverse() else { continue };
@@ -219,6 +242,8 @@ pub fn evaluate_tracks(
         nees += (e.transpose() * ci * e)[(0, 0)];
     }
     fig.scored = n as usize;
+    fig.tracks_per_ship = followed.into_iter().map(|(k, v)| (k, v.len())).collect();
+    fig.false_tracks = settled.difference(&on_a_ship).count();
     let rms = |s: f64, k: f64| if k > 0.0 { (s / k).sqrt() } else { f64::NAN };
     fig.single_frame_rmse_m = rms(se1, n1);
     fig.single_frame_sigma_m = rms(var1, n1);

@@ -61,18 +61,26 @@ impl Sdcc {
     /// The covariance the pack stands for (`n × n`; σ missing → 0, ρ missing → 0).
     pub fn covariance(&self) -> Vec<Vec<f64>> {
         let s = |i: usize| self.sigma.get(i).copied().unwrap_or(0.0);
-        let mut c = vec![vec![0.0; self.n]; self.n];
-        let mut k = 0;
-        for i in 0..self.n {
-            c[i][i] = s(i) * s(i);
-            for j in i + 1..self.n {
-                let r = self.rho.get(k).copied().unwrap_or(0.0);
-                c[i][j] = r * s(i) * s(j);
-                c[j][i] = c[i][j];
-                k += 1;
-            }
-        }
-        c
+        // ρ index of (i, j), i < j, in the row-by-row upper triangle.
+        let k = |i: usize, j: usize| i * (2 * self.n - i - 1) / 2 + (j - i - 1);
+        (0..self.n)
+            .map(|i| {
+                (0..self.n)
+                    .map(|j| {
+                        let r = match i.cmp(&j) {
+                            std::cmp::Ordering::Equal => 1.0,
+                            std::cmp::Ordering::Less => {
+                                self.rho.get(k(i, j)).copied().unwrap_or(0.0)
+                            }
+                            std::cmp::Ordering::Greater => {
+                                self.rho.get(k(j, i)).copied().unwrap_or(0.0)
+                            }
+                        };
+                        r * s(i) * s(j)
+                    })
+                    .collect()
+            })
+            .collect()
     }
 
     /// The value bytes (long parse control, σ 4-byte floats, ρ 2-byte IMAPB, dense).

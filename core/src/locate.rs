@@ -201,6 +201,11 @@ impl EoStore {
         self.keep
     }
 
+    /// The frame of the EO received last (`None` before the first).
+    pub fn newest_frame(&self) -> Option<u64> {
+        self.eos.back().map(|e| e.exposure.frame)
+    }
+
     /// The newest EO of `frame`.
     pub fn find(&self, frame: u64) -> Option<&ExposureEo> {
         self.eos.iter().rev().find(|e| e.exposure.frame == frame)

@@ -347,6 +347,8 @@ struct Daemon {
     detected_rx: mpsc::UnboundedReceiver<Detected>,
     /// The ship tracker, fed by `detected_rx`.
     tracker: podd_core::track::Tracker,
+    /// Detections of frames whose EO had not come yet ([`Detected::pending`]), oldest first.
+    pending_detections: std::collections::VecDeque<Detected>,
     locator: Arc<RuntimeLocator>,
     /// The `[inputs.detections]` UDP reader.
     udp_detections: Option<tokio::task::JoinHandle<()>>,
@@ -546,6 +548,7 @@ impl Daemon {
             located_rx,
             detected_rx,
             tracker,
+            pending_detections: std::collections::VecDeque::new(),
             locator,
             udp_detections,
             devices,
@@ -920,6 +923,7 @@ impl Daemon {
     fn publish(&mut self, out: &[Output]) {
         let leap = self.leap();
         let mut msgs = Vec::new();
+        let mut eo_frames = Vec::new();
         let pos_dev = self.config.devices.pos.path.display().to_string();
         let nmea = self.hub.wants_raw(&pos_dev, RawKind::PseudoNmea);
         let geoid = self.gnss_reports.geoid_sep_m();
@@ -944,11 +948,52 @@ impl Daemon {
                     self.health.on_eo(eo, monotonic_ns());
                     self.locate.lock().unwrap_or_else(|p| p.into_inner()).store.push(**eo);
                     msgs.push(Message::Eo(Box::new(Eo::from_eo(POD_DEVICE, eo, leap))));
+                    eo_frames.push(eo.exposure.frame);
                 }
             }
         }
         for m in &msgs {
             self.hub.publish(m);
+        }
+        for f in eo_frames {
+            self.resolve_pending_detections(f);
+        }
+    }
+
+    /// An EO of `frame` came: the held detections of that frame are located now (recorded with
+    /// the store's `eo_seq` now, so a replay finds the same EO); those of older frames will get
+    /// none (a missed exposure) and are refused; newer ones keep waiting, at most
+    /// [`super::locate::PENDING_DETECTION_NS`].
+    fn resolve_pending_detections(&mut self, frame: u64) {
+        let now = monotonic_ns();
+        let mut keep = std::collections::VecDeque::new();
+        let mut ready = Vec::new();
+        for d in self.pending_detections.drain(..) {
+            let f = d.record.detection.frame;
+            if f > frame && now - d.host_ns <= super::locate::PENDING_DETECTION_NS {
+                keep.push_back(d);
+            } else {
+                ready.push(d);
+            }
+        }
+        self.pending_detections = keep;
+        for mut d in ready {
+            {
+                let s = self.locate.lock().unwrap_or_else(|p| p.into_inner());
+                d.record.eo_seq = s.store.received();
+                d.located = s.store.find(d.record.detection.frame).and_then(|eo| {
+                    podd_core::track::locate_detection(
+                        &s.camera,
+                        &*s.surface,
+                        eo,
+                        &d.record.detection,
+                    )
+                    .ok()
+                });
+            }
+            d.record.located = d.located.is_some();
+            d.pending = false;
+            self.on_detected(d);
         }
     }
 
@@ -969,6 +1014,18 @@ impl Daemon {
 
     /// A detection taken: the tracker, `/detect` and `/track`, `TRACK` to the watchers.
     fn on_detected(&mut self, d: Detected) {
+        if d.pending {
+            // Bounded: a detector far ahead of the EOs (or of a stalled pipeline) loses its
+            // oldest held detections, which are then refused like any without an EO.
+            if self.pending_detections.len() >= 4096
+                && let Some(mut old) = self.pending_detections.pop_front()
+            {
+                old.pending = false;
+                self.on_detected(old);
+            }
+            self.pending_detections.push_back(d);
+            return;
+        }
         let reports = match &d.located {
             Some(l) => self.tracker.process(l).unwrap_or_else(|e| {
                 tracing::debug!("detection of frame {} not tracked: {e}", d.record.detection.frame);

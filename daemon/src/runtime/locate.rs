@@ -50,7 +50,19 @@ pub struct Detected {
     pub record: DetectRecord,
     /// It located (then the tracker takes it).
     pub located: Option<LocatedDetection>,
+    /// Its frame is newer than every EO so far: a detector may answer before podd's EO of the
+    /// frame is out (it waits for the POS samples after the exposure). The fusion loop holds it
+    /// and locates it when that EO comes ([`PENDING_DETECTION_NS`]); nothing is recorded yet.
+    pub pending: bool,
 }
+
+/// How long the fusion loop holds a detection whose EO has not come yet, ns: beyond podd's
+/// own EO latency (the engine waits at most `max_wait_ns`, 300 ms by default, for its inputs).
+pub const PENDING_DETECTION_NS: i64 = 2_000_000_000;
+
+/// How far ahead of the newest EO a detection's frame may be to be held (2 s at 120 fps);
+/// beyond, it is refused at once (no such exposure is coming soon).
+pub const PENDING_DETECTION_FRAMES: u64 = 240;
 
 /// The state a [`RuntimeLocator`] answers from; replaced on SIGHUP when the camera or
 /// `[target]` changes.
@@ -124,6 +136,20 @@ impl Locator for RuntimeLocator {
             Some(eo) => {
                 locate_detection(&s.camera, &*s.surface, eo, &det).map_err(DetectFailure::from)
             }
+            None if s
+                .store
+                .newest_frame()
+                .is_none_or(|f| det.frame > f && det.frame - f <= PENDING_DETECTION_FRAMES) =>
+            {
+                // Ahead of the EOs: the loop locates it when its EO comes.
+                let _ = self.detected.send(Detected {
+                    host_ns: drivers::clock::monotonic_ns(),
+                    record: DetectRecord { detection: det, eo_seq, located: false },
+                    located: None,
+                    pending: true,
+                });
+                return Ok(());
+            }
             None => Err(DetectFailure::NoEo { frame: det.frame, kept: s.store.keep() }),
         };
         // Sent while the state is locked, so detections reach the loop in `eo_seq` order.
@@ -131,6 +157,7 @@ impl Locator for RuntimeLocator {
             host_ns: drivers::clock::monotonic_ns(),
             record: DetectRecord { detection: det, eo_seq, located: r.is_ok() },
             located: r.as_ref().ok().cloned(),
+            pending: false,
         });
         r.map(|_| ())
     }

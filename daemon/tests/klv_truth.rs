@@ -313,12 +313,19 @@ fn helicopter_orbit_frame_centre_and_corners_match_truth() {
     check("helicopter-orbit", 6);
 }
 
-/// One short run of `name` with `seed`: (frame centres inside CE90, frame centres compared).
-/// The packets are made with `[target]` σ 0 (pixel and height), so tag 45 holds the pose part
-/// of the error only — what the exact intersection from the true pose on the same surface
-/// measures. The CE90 compared is the one podd computed, before the tag's 0.0625 m
-/// quantisation (these rigs' CE90 is a few cm, a step or two of the tag).
-fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
+/// podsim's `name` emitted for `duration_s` with `seed` and replayed by podd: the folder, the
+/// scenario as emitted, podd's configuration, the non-degraded EOs and the true poses.
+fn emit_and_replay(
+    name: &str,
+    seed: u64,
+    duration_s: i64,
+) -> (
+    tempfile::TempDir,
+    Scenario,
+    podd_core::pipeline::PipelineConfig,
+    Vec<ExposureEo>,
+    Vec<TruthPose>,
+) {
     let emit = tempfile::tempdir().unwrap();
     let mut s = Scenario::load(name).expect("built-in scenario");
     s.seed = seed;
@@ -330,6 +337,16 @@ fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
     let eos: Vec<ExposureEo> =
         replay(emit.path(), &cfg).unwrap().eos.into_iter().filter(|e| !e.flags.degraded).collect();
     let truth = truth_poses(&emit.path().join("truth"));
+    (emit, s, cfg, eos, truth)
+}
+
+/// One short run of `name` with `seed`: (frame centres inside CE90, frame centres compared).
+/// The packets are made with `[target]` σ 0 (pixel and height), so tag 45 holds the pose part
+/// of the error only — what the exact intersection from the true pose on the same surface
+/// measures. The CE90 compared is the one podd computed, before the tag's 0.0625 m
+/// quantisation (these rigs' CE90 is a few cm, a step or two of the tag).
+fn ce90_run(name: &str, seed: u64, duration_s: i64) -> (usize, usize, f64) {
+    let (_emit, s, cfg, eos, truth) = emit_and_replay(name, seed, duration_s);
     let target = TargetConfig {
         height_m: s.site.h_m,
         height_sigma_m: 0.0,
@@ -435,17 +452,7 @@ fn angles_of(ned_from_cam: &nalgebra::Matrix3<f64>) -> [f64; 3] {
 /// truth.
 fn st1107_run(name: &str, seed: u64, duration_s: i64) -> (f64, usize, f64, f64, f64) {
     use protocols::klv::{st1010, st1107};
-    let emit = tempfile::tempdir().unwrap();
-    let mut s = Scenario::load(name).expect("built-in scenario");
-    s.seed = seed;
-    podsim::emit::emit(podsim::world::World::new(s), duration_s * 1_000_000_000, emit.path())
-        .expect("podsim emit");
-    let text = std::fs::read_to_string(emit.path().join("scenario.toml")).unwrap();
-    let s = Scenario::from_toml("scenario.toml", &text).unwrap();
-    let cfg = podd_rig::config::from_scenario(&s, false).unwrap();
-    let eos: Vec<ExposureEo> =
-        replay(emit.path(), &cfg).unwrap().eos.into_iter().filter(|e| !e.flags.degraded).collect();
-    let truth = truth_poses(&emit.path().join("truth"));
+    let (_emit, s, cfg, eos, truth) = emit_and_replay(name, seed, duration_s);
     let target = TargetConfig { height_m: s.site.h_m, ..TargetConfig::default() };
     let names = KlvOutput { st1107: true, ..KlvOutput::default() };
     let pitch_mm = s.camera.pixel_pitch_um * 1e-3;

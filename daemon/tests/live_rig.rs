@@ -227,11 +227,29 @@ fn live_rig_fuses_with_podsim_sync_and_with_podds_own_sync() {
         "{positions} positions for {} SYNCs",
         taken.rows.len()
     );
+    // podd's stamp of a SYNC is its wire time from the bus model's confirmation: the send
+    // stamp on a free bus, up to one frame (135 µs) later when a frame held it, or as late as
+    // podsim placed a SYNC it took late (within its model lag, 5 ms, and a frame). So each SYNC
+    // podsim took (at its send stamp) has podd's stamp at or after it, within 10 ms — except
+    // those of the run's last 10 ms: podsim logs a SYNC when it takes it but places (and
+    // confirms) it up to its model lag later, and stops at the end of its run.
     for r in &taken.rows {
-        assert!(sent.binary_search(&r[0].parse().unwrap()).is_ok(), "a SYNC podd did not send");
+        let t_sent: i64 = r[0].parse().unwrap();
+        if t_sent >= end - 10_000_000 {
+            continue;
+        }
+        let i = sent.partition_point(|&t| t < t_sent);
+        assert!(
+            sent.get(i).is_some_and(|&t| t - t_sent <= 10_000_000),
+            "a SYNC podd did not send (sent at {t_sent}; podd's stamps around it {:?}; first {:?})",
+            &sent[i.saturating_sub(3)..(i + 3).min(sent.len())],
+            &sent[..5.min(sent.len())]
+        );
     }
     // … and its encoders sampled at podd's SYNC stamps (the instant podd stamps the samples
-    // with): exactly, on a free bus, or up to one frame (135 µs) later on a busy one.
+    // with): exactly, since the bus model confirms each SYNC's wire time (before podd's driver
+    // has read the model's announcement, its first SYNCs carry their send stamp: up to one
+    // frame early, or more for one podsim took late).
     let enc = Csv::read(&host_sync.truth_dir.join("encoders.csv"));
     let (mut exact, mut max_lag) = (0, 0);
     for r in &enc.rows {

@@ -569,16 +569,26 @@ pub fn replay_recording(path: &Path) -> Result<ReplayReport, ReplayError> {
 }
 
 fn replay_recording_files(files: &[PathBuf]) -> Result<ReplayReport, ReplayError> {
-    let (rec, report) = read_all(files)?;
+    let (mut rec, report) = read_all(files)?;
     if let (Some(g), Some(c)) = (&rec.grids, &rec.config) {
         super::grids::check_grids(g, &c.target)?;
     }
-    let config = rec.config.ok_or_else(|| {
+    let config = rec.config.take().ok_or_else(|| {
         ReplayError::Config(format!("no `{CONFIG_TOML_KEY}` in the podd.config metadata"))
     })?;
-    let cfg = crate::service::pipeline_config::from_config(&config)
+    run_with_config(rec, report, &config)
+}
+
+/// Replay `rec` with the daemon configuration `config`: its pipeline, `[target]` (for
+/// `/locate`), `[track]` (for `/detect`) and KLV stream.
+fn run_with_config(
+    rec: Recording,
+    report: ReplayReport,
+    config: &Config,
+) -> Result<ReplayReport, ReplayError> {
+    let cfg = crate::service::pipeline_config::from_config(config)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
-    let klv = klv_stream(&config, &cfg)?;
+    let klv = klv_stream(config, &cfg)?;
     run(
         rec.messages,
         report,
@@ -601,18 +611,7 @@ pub fn replay_files_with_config(
     if let Some(g) = &rec.grids {
         super::grids::check_grids(g, &config.target)?;
     }
-    let cfg = crate::service::pipeline_config::from_config(config)
-        .map_err(|e| ReplayError::Config(e.to_string()))?;
-    let klv = klv_stream(config, &cfg)?;
-    run(
-        rec.messages,
-        report,
-        &cfg,
-        rec.frames_after,
-        Some(&config.target),
-        Some(&config.track),
-        Some(klv),
-    )
+    run_with_config(rec, report, config)
 }
 
 /// Replay a recording file, or every file of a recording folder.

@@ -72,6 +72,8 @@ pub struct EngineStats {
     pub trigger_restarts: u64,
     /// Encoder samples refused as implausible (beyond the gimbal's rate limit).
     pub encoder_implausible: u64,
+    /// Encoder samples re-timed when the host clock improved ([`RETIME_ABOVE_NS`]).
+    pub encoder_retimed: u64,
 }
 
 /// The engine.
@@ -94,6 +96,9 @@ pub struct Engine {
     /// Encoder samples (axis, host ns, angle) that arrived before the host clock had a GPS
     /// mapping: held, and mapped once it has one (the run's first exposures need them).
     unsynced_encoders: VecDeque<(Axis, HostNs, f64)>,
+    /// Encoder samples in the series timed with σ above [`RETIME_ABOVE_NS`], oldest first, as
+    /// they are in the series: re-timed when the host clock improves (`retime_encoders`).
+    provisional: VecDeque<(Axis, AngleSample)>,
     /// Trigger-board exposure reports that arrived before the board clock had a GPS mapping
     /// (start-up, or after the board rebooted until its first labelled PPS report): held,
     /// oldest first, and timed once it has one.
@@ -113,6 +118,18 @@ pub struct Engine {
 
 /// Encoder samples held while the host clock has no GPS mapping (≈ 2 s of two axes at 200 Hz).
 pub const UNSYNCED_ENCODER_HOLD: usize = 1024;
+
+/// An encoder sample timed with a σ above this (ns) is re-timed when the host clock can place
+/// it [`RETIME_GAIN`] times better: the precise sources (SYNC grid, PPS, exposure reports) give
+/// 1–5 µs; above 10 µs the sample was timed by the coarse envelopes or an extrapolation.
+pub const RETIME_ABOVE_NS: f64 = 10_000.0;
+
+/// A sample is re-timed once the clock's σ for it is at most this fraction of its own.
+pub const RETIME_GAIN: f64 = 0.5;
+
+/// At most this many encoder samples wait for re-timing (both axes; beyond the encoder
+/// buffers of any sensible configuration at 200 Hz); the oldest are dropped first.
+pub const PROVISIONAL_HOLD: usize = 8192;
 
 /// Trigger-board exposure reports held while the board clock has no GPS mapping: at most this
 /// many (≈ 4 s at 120 fps) ...
@@ -167,6 +184,7 @@ impl Engine {
             pending: VecDeque::new(),
             out: VecDeque::new(),
             unsynced_encoders: VecDeque::new(),
+            provisional: VecDeque::new(),
             unsynced_pulses: VecDeque::new(),
             pos_time: PosTimeMonitor::new(PosTimeCheck {
                 tolerance_ns: cfg.options.pos_time_tolerance_ns,
@@ -383,7 +401,12 @@ impl Engine {
             self.stats.encoder_unsynced += 1;
             return;
         };
-        let s = AngleSample { gps_ns: t.gps_ns.ns(), angle_rad, sigma_t_ns: t.sigma_ns };
+        let s = AngleSample {
+            host_ns: host_ns.ns(),
+            gps_ns: t.gps_ns.ns(),
+            angle_rad,
+            sigma_t_ns: t.sigma_ns,
+        };
         let k = match axis {
             Axis::Azimuth => 0,
             Axis::Elevation => 1,
@@ -414,10 +437,53 @@ impl Engine {
             Axis::Elevation => Stream::EncoderElevation,
         };
         self.samples.push(stream, host_ns.ns(), t.gps_ns.ns(), t.sigma_ns);
-        match axis {
+        let kept = match axis {
             Axis::Azimuth => self.az.push(s),
             Axis::Elevation => self.el.push(s),
         };
+        if kept && t.sigma_ns > RETIME_ABOVE_NS {
+            if self.provisional.len() >= PROVISIONAL_HOLD {
+                self.provisional.pop_front();
+            }
+            self.provisional.push_back((axis, s));
+        }
+    }
+
+    /// Re-times the encoder samples timed while the host clock was less certain than
+    /// [`RETIME_ABOVE_NS`] (start-up, before its precise sources answer; an outage), once it
+    /// can place them at least twice as well: the clock's fit then spans them, where their
+    /// first timing extrapolated. Samples stay in the series in time order; exposures fused
+    /// from here on interpolate between the re-timed samples. Probed on the oldest one, so
+    /// a clock that does not improve costs one conversion per input.
+    fn retime_encoders(&mut self) {
+        let Some(&(_, first)) = self.provisional.front() else { return };
+        let improves = |host: &HostClock, s: &AngleSample| {
+            host.to_gps(HostNs(s.host_ns)).filter(|t| t.sigma_ns <= RETIME_GAIN * s.sigma_t_ns)
+        };
+        if improves(&self.host, &first).is_none() {
+            return;
+        }
+        let mut keep = VecDeque::with_capacity(self.provisional.len());
+        while let Some((axis, s)) = self.provisional.pop_front() {
+            let Some(t) = improves(&self.host, &s) else {
+                keep.push_back((axis, s));
+                continue;
+            };
+            let new = AngleSample { gps_ns: t.gps_ns.ns(), sigma_t_ns: t.sigma_ns, ..s };
+            let (series, stream) = match axis {
+                Axis::Azimuth => (&mut self.az, Stream::EncoderAzimuth),
+                Axis::Elevation => (&mut self.el, Stream::EncoderElevation),
+            };
+            if !series.retime(s.gps_ns, new) {
+                continue; // fell off the buffer (or would collide): nothing to re-time
+            }
+            self.stats.encoder_retimed += 1;
+            self.samples.retime(stream, s.host_ns, new.gps_ns, new.sigma_t_ns);
+            if new.sigma_t_ns > RETIME_ABOVE_NS {
+                keep.push_back((axis, new));
+            }
+        }
+        self.provisional = keep;
     }
 
     /// Next EO, in exposure order.
@@ -509,6 +575,7 @@ impl Engine {
 
     fn complete(&mut self, now_ns: HostNs) {
         self.last_now_ns = Some(now_ns);
+        self.retime_encoders();
         let now_gps = self.now_gps(now_ns);
         while let Some(&(e, edge)) = self.pending.front() {
             let t = e.mid_gps_ns.ns();
@@ -827,6 +894,62 @@ mod tests {
         // Covariance: position σ from the default POS σ plus velocity × 20 ns of time σ.
         let c = eo.covariance_matrix();
         assert!((c[(0, 0)].sqrt() - 0.02).abs() < 1e-6, "σN {}", c[(0, 0)].sqrt());
+    }
+
+    /// Start-up: encoder samples timed by the first POS message alone (3 ms late, σ the
+    /// single-message prior) are re-timed once host PPS edges lock the clock; an exposure fused
+    /// after that interpolates between µs-timed samples.
+    #[test]
+    fn encoder_samples_timed_at_start_up_are_re_timed_when_the_clock_locks() {
+        let mut e = Engine::new(cfg(true)).unwrap();
+        e.record_sample_times(true);
+        // One POS solution whose message was held 3 ms beyond the envelope's floor.
+        let h0 = G0 - HOST_OFF + 1_000_000 + 3_000_000;
+        e.feed(HostNs(h0), Input::Pos { host_rx_ns: Some(HostNs(h0)), sample: sample(G0) });
+        let enc = |e: &mut Engine, t: i64| {
+            for (axis, a) in [(Axis::Azimuth, 30f64), (Axis::Elevation, -90f64)] {
+                let h = HostNs(t - HOST_OFF);
+                e.feed(h, Input::Encoder { axis, host_ns: h, angle_rad: a.to_radians() });
+            }
+        };
+        let mut t = G0 + 5_000_000;
+        while t <= G0 + 500_000_000 {
+            enc(&mut e, t);
+            t += 5_000_000;
+        }
+        let is_enc =
+            |s: &SampleTime| matches!(s.stream, Stream::EncoderAzimuth | Stream::EncoderElevation);
+        // Taken: re-timing then adds records.
+        let early: Vec<SampleTime> = e.take_sample_times().into_iter().filter(is_enc).collect();
+        assert!(!early.is_empty());
+        for s in &early {
+            let err_ns = s.gps_ns - (s.source_ns + HOST_OFF);
+            assert!((err_ns + 3_000_000).abs() < 10_000, "start-up timing {err_ns} ns");
+            assert!(s.sigma_ns > RETIME_ABOVE_NS, "σ {} ns", s.sigma_ns);
+        }
+        assert_eq!(e.stats().encoder_retimed, 0);
+        // Host PPS edges on the next GPS seconds, exact on the host clock.
+        let first_second = (G0 / 1_000_000_000 + 1) * 1_000_000_000;
+        for k in 0..4 {
+            let sec = first_second + k * 1_000_000_000;
+            e.feed(HostNs(sec - HOST_OFF), Input::HostPps { host_ns: HostNs(sec - HOST_OFF) });
+        }
+        assert_eq!(e.stats().encoder_retimed as usize, early.len(), "every sample re-timed");
+        let log = e.take_sample_times();
+        let retimed: Vec<&SampleTime> = log.iter().filter(|s| is_enc(s)).collect();
+        assert_eq!(retimed.len(), early.len());
+        for s in retimed {
+            let err_ns = s.gps_ns - (s.source_ns + HOST_OFF);
+            assert!(err_ns.abs() < 100, "re-timed {err_ns} ns");
+            assert!(s.sigma_ns <= RETIME_ABOVE_NS, "re-timed σ {} ns", s.sigma_ns);
+        }
+        assert!(e.provisional.is_empty());
+        // The series is re-timed too: an exposure fused now takes the µs-timed samples.
+        let (a, _) = match e.az.bracket(G0 + 250_000_000) {
+            Bracket::Between { before, after } => (before, after),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(a.gps_ns, a.host_ns + HOST_OFF);
     }
 
     #[test]

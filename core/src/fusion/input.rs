@@ -58,6 +58,9 @@ pub enum Axis {
 /// A gimbal encoder angle on GPS time, as the engine keeps it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct AngleSample {
+    /// Host time of the sample (its SYNC instant on the wire), ns: kept to re-time it when the
+    /// host clock improves.
+    pub(super) host_ns: i64,
     pub(super) gps_ns: i64,
     pub(super) angle_rad: f64,
     pub(super) sigma_t_ns: f64,

@@ -63,6 +63,10 @@ pub struct SampleTime {
     pub sigma_ns: f64,
 }
 
+/// How far back [`SampleLog::retime`] looks for the record it updates (a re-timing comes within
+/// the engine's buffers of the sample, far fewer records back than this).
+pub const RETIME_SEARCH: usize = 1 << 16;
+
 /// Recorded sample times, in arrival order.
 #[derive(Debug, Clone, Default)]
 pub struct SampleLog {
@@ -80,6 +84,29 @@ impl SampleLog {
     pub fn push(&mut self, stream: Stream, source_ns: i64, gps_ns: i64, sigma_ns: f64) {
         if self.on {
             self.samples.push(SampleTime { stream, source_ns, gps_ns, sigma_ns });
+        }
+    }
+
+    /// A sample already recorded was re-timed (the engine re-times samples when its clock
+    /// improves, [`crate::fusion::engine::Engine`]): the newest record of `stream` at
+    /// `source_ns` takes the new time, or a record is added if it was already taken (or is more
+    /// than [`RETIME_SEARCH`] records back).
+    pub fn retime(&mut self, stream: Stream, source_ns: i64, gps_ns: i64, sigma_ns: f64) {
+        if !self.on {
+            return;
+        }
+        let found = self
+            .samples
+            .iter_mut()
+            .rev()
+            .take(RETIME_SEARCH)
+            .find(|s| s.stream == stream && s.source_ns == source_ns);
+        match found {
+            Some(s) => {
+                s.gps_ns = gps_ns;
+                s.sigma_ns = sigma_ns;
+            }
+            None => self.samples.push(SampleTime { stream, source_ns, gps_ns, sigma_ns }),
         }
     }
 

@@ -135,6 +135,33 @@ impl<T: Timed> TimeSeries<T> {
         Bracket::Between { before: &self.items[idx - 1], after }
     }
 
+    /// Replace the sample at exactly `old_gps_ns` by `new` (a sample re-timed with a better
+    /// clock), keeping the series in time order. Returns false when no sample is at that time
+    /// (it fell off the front) or when `new` would land on another sample's exact time
+    /// (the old one is then kept).
+    pub fn retime(&mut self, old_gps_ns: i64, new: T) -> bool {
+        let idx = self.items.partition_point(|x| x.gps_ns() < old_gps_ns);
+        if self.items.get(idx).is_none_or(|x| x.gps_ns() != old_gps_ns) {
+            return false;
+        }
+        let t = new.gps_ns();
+        let prev_ok = idx == 0 || self.items[idx - 1].gps_ns() < t;
+        let next_ok = self.items.get(idx + 1).is_none_or(|x| x.gps_ns() > t);
+        if prev_ok && next_ok {
+            self.items[idx] = new;
+            return true;
+        }
+        // It moves past a neighbour: take it out and insert it where it now belongs.
+        let Some(old) = self.items.remove(idx) else { return false };
+        let to = self.items.partition_point(|x| x.gps_ns() < t);
+        if self.items.get(to).is_some_and(|x| x.gps_ns() == t) {
+            self.items.insert(idx, old);
+            return false;
+        }
+        self.items.insert(to, new);
+        true
+    }
+
     /// Up to `n` samples either side of `t_ns` (for higher-order interpolation), oldest first.
     pub fn window(&self, t_ns: i64, n: usize) -> impl Iterator<Item = &T> {
         let idx = self.items.partition_point(|x| x.gps_ns() < t_ns);
@@ -184,5 +211,19 @@ mod tests {
         assert_eq!(ts.oldest(), Some(&S(20)));
         let w: Vec<_> = ts.window(35, 1).copied().collect();
         assert_eq!(w, vec![S(30), S(40)]);
+    }
+
+    #[test]
+    fn retime_keeps_the_order() {
+        let mut ts = TimeSeries::new(10);
+        for t in [10, 20, 30, 40] {
+            ts.push(S(t));
+        }
+        assert!(ts.retime(20, S(22))); // stays between its neighbours
+        assert!(ts.retime(30, S(5))); // moves to the front
+        assert!(!ts.retime(30, S(50))); // no sample at 30 any more
+        assert!(!ts.retime(22, S(40))); // would land on 40: kept
+        let all: Vec<_> = ts.window(0, 10).copied().collect();
+        assert_eq!(all, vec![S(5), S(10), S(22), S(40)]);
     }
 }

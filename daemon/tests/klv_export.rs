@@ -127,6 +127,9 @@ fn klv_export_is_decoded_by_klvdata_and_pymisb() {
         })
         .collect();
     let v = klv_common::run_decoders(dir.path(), &exp);
+    // The example turns `st1107` on: each ST 0601 packet is followed by its ST 1107 packet.
+    assert_eq!(v["sets"]["st0601"], mids.len(), "{v}");
+    assert_eq!(v["sets"]["st1107"], mids.len(), "{v}");
     assert_eq!(v["klvdata"]["packets"], mids.len());
     assert_eq!(v["klvdata"]["checksums_valid"], mids.len());
     assert_eq!(v["pymisb"]["checksums_valid"], mids.len());
@@ -301,8 +304,8 @@ fn decode(format: &str, file: &Path) -> (Vec<Value>, Value) {
     (v, sum)
 }
 
-/// `podctl decode --format klv|ts` (and `auto`) reads back every export: one line per
-/// exported EO with a valid checksum, its time stamp and names; from TS also its PTS. Garbage
+/// `podctl decode --format klv|ts` (and `auto`) reads back every export: one ST 0601 line and
+/// one ST 1107 line per exported EO, each with a valid checksum, its time stamp and names; from TS also its PTS. Garbage
 /// before, between and after the packets is skipped and counted, the packets still come out.
 #[test]
 fn decode_reads_back_every_export() {
@@ -318,10 +321,22 @@ fn decode_reads_back_every_export() {
         ("auto", &ts, true),
         ("ts", &ts_sync, true),
     ] {
-        let (lines, sum) = decode(format, file);
-        assert_eq!(lines.len(), mids.len(), "{format} {}", file.display());
-        assert_eq!(sum["frames"], mids.len(), "{sum}");
+        let (all, sum) = decode(format, file);
+        // The example turns `st1107` on: per exposure its ST 0601, then its ST 1107 packet.
+        assert_eq!(all.len(), 2 * mids.len(), "{format} {}", file.display());
+        assert_eq!(sum["frames"], 2 * mids.len(), "{sum}");
         assert_eq!(sum["crc_errors"], 0, "{sum}");
+        let lines: Vec<&Value> = all.iter().step_by(2).collect();
+        for (m, &t) in all.iter().skip(1).step_by(2).zip(&mids) {
+            assert_eq!(m["set"], "st1107", "{m}");
+            assert_eq!(m["checksum"], "valid", "{m}");
+            assert_eq!(m["precision_time_stamp_us"], misp_time_us(t), "{m}");
+            assert_eq!(m["sdcc_flp"][0]["n"], 6, "{m}");
+            assert!(m["sensor_ecef_position_m"][2].is_f64(), "{m}");
+            if with_pts {
+                assert_eq!(m["pts"], pts_of_gps_ns(t), "{m}");
+            }
+        }
         for (l, &t) in lines.iter().zip(&mids) {
             assert_eq!(l["proto"], "klv");
             assert_eq!(l["set"], "st0601");
@@ -348,7 +363,7 @@ fn decode_reads_back_every_export() {
     let f = dir.path().join("noisy.klv");
     std::fs::write(&f, &noisy).unwrap();
     let (lines, sum) = decode("klv", &f);
-    assert_eq!(lines.len(), mids.len(), "{sum}");
+    assert_eq!(lines.len(), 2 * mids.len(), "{sum}");
     assert_eq!(sum["bytes_skipped"], 3 * junk.len(), "{sum}");
     // A TS with junk between its packets and a damaged packet: every other packet comes out.
     let t = std::fs::read(&ts).unwrap();
@@ -362,7 +377,7 @@ fn decode_reads_back_every_export() {
     let f = dir.path().join("noisy.ts");
     std::fs::write(&f, &noisy).unwrap();
     let (lines, sum) = decode("ts", &f);
-    assert_eq!(lines.len(), mids.len(), "{sum}");
+    assert_eq!(lines.len(), 2 * mids.len(), "{sum}");
     assert!(sum["bytes_skipped"].as_u64().unwrap() > 0, "{sum}");
 }
 

@@ -2,9 +2,10 @@
 //! tower-crane rig (see `runtime_common`) for 10 s, the KLV sent to a local UDP port and
 //! appended to a file, then SIGTERM; what came out is checked against the recording:
 //!
-//! * `udp_klv_is_one_packet_per_eo`: every datagram is one ST 0601 packet that protocols'
-//!   decoder, klvdata and pymisb (protocols/tests/klv_decoders.py) decode with a valid
-//!   checksum; one per non-degraded recorded EO, in order, its time stamp (tag 2) that EO's
+//! * `udp_klv_is_one_packet_per_eo`: every datagram is one ST 0601 packet (followed by the
+//!   exposure's ST 1107 packet, which the example turns on, with the same time stamp) that
+//!   protocols' decoder, klvdata and pymisb (protocols/tests/klv_decoders.py) decode with a
+//!   valid checksum; one per non-degraded recorded EO, in order, its time stamp (tag 2) that EO's
 //!   mid-exposure MISP time, so strictly increasing; the file holds the same bytes; the
 //!   recording's `/klv` channel holds the same packets (each at its `/eo`'s host time), the
 //!   Python `mcap` reader lists it and klvdata decodes its messages; `podctl replay` rebuilds
@@ -202,10 +203,18 @@ fn udp_klv_is_one_packet_per_eo() {
     let mut last = 0u64;
     let mut msl = 0;
     for (i, (dg, (_, eo))) in run.datagrams.iter().zip(&eos).enumerate() {
-        let p = protocols::klv::st0601::decode(dg).unwrap_or_else(|e| panic!("packet {i}: {e}"));
+        // The example turns `st1107` on: the ST 0601 packet, then the exposure's ST 1107.
+        let parts = klv_common::split_packets(dg);
+        assert_eq!(parts.len(), 2, "datagram {i}: {} packets", parts.len());
+        let p =
+            protocols::klv::st0601::decode(parts[0]).unwrap_or_else(|e| panic!("packet {i}: {e}"));
         assert!(p.checksum.is_valid(), "packet {i}: {:?}", p.checksum);
         let t = p.set.precision_time_stamp_us.unwrap();
         assert_eq!(t, misp_time_us(eo.exposure.mid_gps_ns.ns()), "packet {i}");
+        let m = protocols::klv::st1107::decode(parts[1])
+            .unwrap_or_else(|e| panic!("ST 1107 packet {i}: {e}"));
+        assert!(m.checksum.is_valid(), "ST 1107 packet {i}: {:?}", m.checksum);
+        assert_eq!(m.set.precision_time_stamp_us, Some(t), "ST 1107 packet {i}");
         assert!(t > last, "packet {i}: time stamps not strictly increasing");
         last = t;
         assert_eq!(p.set.mission_id.as_deref(), Some("KLV-LIVE-TEST"));
@@ -229,6 +238,8 @@ fn udp_klv_is_one_packet_per_eo() {
         })
         .collect();
     let v = klv_common::run_decoders(dir.path(), &exp);
+    assert_eq!(v["sets"]["st0601"], n, "{v}");
+    assert_eq!(v["sets"]["st1107"], n, "{v}");
     assert_eq!(v["klvdata"]["checksums_valid"], n);
     assert_eq!(v["pymisb"]["checksums_valid"], n);
 
@@ -242,6 +253,7 @@ fn udp_klv_is_one_packet_per_eo() {
     assert_eq!(m["encoding"], "misb.st0601", "{m}");
     assert_eq!(m["messages"], n, "{m}");
     assert_eq!(m["checksums_valid"], n, "{m}");
+    assert_eq!(m["st1107_packets"], n, "{m}");
     assert_eq!(m["precision_time_stamps_increasing"], true, "{m}");
 
     // podctl replay rebuilds /klv byte for byte.
@@ -266,23 +278,42 @@ fn udp_klv_is_one_packet_per_eo() {
     assert!(h["status"].as_str().unwrap().contains("klv "), "{h}");
 }
 
-/// The recording's `/klv` channel through the Python `mcap` reader, each message through
-/// klvdata: the channel's encoding, message count, valid checksums, tag 2 increasing.
+/// The recording's `/klv` channel through the Python `mcap` reader: the channel's encoding and
+/// message count; each message split by its keys and BER lengths (SMPTE 336) into the ST 0601
+/// packet, which klvdata decodes (valid checksum, tag 2 increasing), and the ST 1107 packet
+/// after it (counted by key; klvdata knows no ST 1107).
 const MCAP_KLV_CHECK: &str = r#"
 import json, sys
 import klvdata, klvdata.common
 from mcap.reader import make_reader
+ST0601 = bytes.fromhex("060e2b34020b01010e01030101000000")
+ST1107 = bytes.fromhex("060e2b34020b01010e01030322000000")
+def split(d):
+    out, i = [], 0
+    while i + 17 <= len(d):
+        n, j = d[i + 16], i + 17
+        if n & 0x80:
+            k = n & 0x7F
+            n, j = int.from_bytes(d[j:j + k], "big"), j + k
+        out.append(d[i:j + n])
+        i = j + n
+    return out
 r = make_reader(open(sys.argv[1], "rb"))
 enc = [c.message_encoding for c in r.get_summary().channels.values() if c.topic == "/klv"]
-n = valid = 0
+n = valid = st1107 = 0
 times = []
 for _, ch, m in r.iter_messages(topics=["/klv"]):
     n += 1
-    pk = list(klvdata.StreamParser(m.data))
+    parts = split(bytes(m.data))
+    st1107 += sum(1 for p in parts[1:] if p[:16] == ST1107)
+    if not parts or parts[0][:16] != ST0601:
+        continue
+    pk = list(klvdata.StreamParser(parts[0]))
     if len(pk) == 1 and klvdata.common.packet_checksum(bytes(pk[0])) == bytes(pk[0])[-2:]:
         valid += 1
         times.append(pk[0].items[b"\x02"].value.value)
 print(json.dumps({"encoding": enc[0] if enc else None, "messages": n, "checksums_valid": valid,
+                  "st1107_packets": st1107,
                   "precision_time_stamps_increasing": all(a < b for a, b in zip(times, times[1:]))}))
 "#;
 
@@ -347,10 +378,15 @@ fn udp_ts_is_read_by_ffprobe() {
         .map(|l| serde_json::from_str(l).unwrap())
         .filter(|v: &Value| v["proto"] == "klv")
         .collect();
-    assert_eq!(lines.len(), want.len());
-    for (l, p) in lines.iter().zip(&want) {
-        assert_eq!(l["checksum"], "valid", "{l}");
-        assert_eq!(l["pts"], *p, "{l}");
+    // Per exposure its ST 0601 packet, then its ST 1107 packet, in one access unit.
+    assert_eq!(lines.len(), 2 * want.len());
+    for (pair, p) in lines.chunks(2).zip(&want) {
+        assert_eq!(pair[0]["set"], "st0601", "{}", pair[0]);
+        assert_eq!(pair[1]["set"], "st1107", "{}", pair[1]);
+        for l in pair {
+            assert_eq!(l["checksum"], "valid", "{l}");
+            assert_eq!(l["pts"], *p, "{l}");
+        }
     }
     let h = run.health.last().expect("a HEALTH");
     assert_eq!(h["klv"]["dropped"], 0, "{h}");

@@ -115,7 +115,8 @@ fn sea_level_targets_sit_on_proj_geoid_plus_tide() {
 /// The KLV frame centres (tag 78, HAE) and the GeoJSON footprint corners of the recording,
 /// exported by podctl, sit on PROJ's geoid + tide at their own latitude/longitude. The KLV is
 /// parsed here in Python from ST 0601 itself (UL key, BER lengths, BER-OID tags; tags 23/24
-/// int32 over ±90°/±180°, tag 78 uint16 over −900..19000 m), independent of podd's encoder.
+/// int32 over ±90°/±180°, tag 78 uint16 over −900..19000 m; the ST 1107 packet after each is
+/// skipped by its key), independent of podd's encoder.
 /// Tolerances: GeoJSON heights are rounded to 1 mm, positions to 1e-9°, so 2 mm; tag 78 has a
 /// step of 19900/65535 = 0.304 m (half: 0.152 m) and tags 23/24 ~5 mm (× the geoid slope,
 /// < 1e-4: nothing), so 0.16 m — against σ = 1.04 m. The old constant height (the rig's 50 m)
@@ -156,8 +157,9 @@ fn footprints_on_the_sea(d: &Path) {
          def oid(b, i):\n    v = 0\n    while True:\n        v = v * 128 + (b[i] & 127)\n        \
          i += 1\n        if b[i - 1] < 128: return v, i\n\
          centres = []\nsensors = []\ni = 0\n\
-         while i < len(data):\n    assert data[i:i + 16] == KEY, i\n    \
-         n, j = ber(data, i + 16)\n    end = j + n\n    tags = {{}}\n    \
+         while i < len(data):\n    \
+         n, j = ber(data, i + 16)\n    end = j + n\n    \
+         if data[i:i + 16] != KEY:\n        i = end\n        continue\n    tags = {{}}\n    \
          while j < end:\n        tag, j = oid(data, j)\n        l, j = ber(data, j)\n        \
          tags[tag] = data[j:j + l]\n        j += l\n    i = end\n    \
          alt = lambda t: int.from_bytes(tags[t], 'big') * 19900 / 65535 - 900\n    \

@@ -3,8 +3,12 @@
 every tag with the value podd encoded (protocols/tests/klv_decoders.rs writes the inputs).
 
 Usage: klv_decoders.py DIR   (DIR/packets.bin: the packets back to back; DIR/expected.json: per
-packet, {tag: {"kind": "f"|"s"|"t"|"u"|"sec", "v": value, "tol": tolerance}}).
-Prints one JSON summary on stdout; exits 1 if any packet or value disagrees.
+ST 0601 packet, {tag: {"kind": "f"|"s"|"t"|"u"|"sec", "v": value, "tol": tolerance}}).
+The stream may also hold other sets (podd follows each ST 0601 packet with its ST 1107 packet
+when `[outputs.klv] st1107` is on): they are split off here by their 16-byte key and BER length
+(SMPTE 336), counted by set in "sets", and only the ST 0601 packets go to the decoders, which
+know no other set. Prints one JSON summary on stdout; exits 1 if any packet or value disagrees
+or the stream does not split into whole packets.
 """
 import datetime
 import json
@@ -21,6 +25,32 @@ except ImportError as e:  # the Rust test turns this into a failure with the mes
     sys.exit(2)
 
 EPOCH = datetime.datetime(1970, 1, 1, tzinfo=datetime.timezone.utc)
+
+# Universal Labels (16 bytes) of the sets podd writes.
+ST0601 = bytes.fromhex("060e2b34020b01010e01030101000000")
+ST1107 = bytes.fromhex("060e2b34020b01010e01030322000000")
+
+
+def split(data):
+    """The packets of a KLV byte stream by SMPTE 336 framing (16-byte key, BER length), or an
+    error string where the stream does not split into whole packets."""
+    out, i = [], 0
+    while i < len(data):
+        if len(data) - i < 17:
+            return out, f"{len(data) - i} trailing bytes at offset {i}"
+        n = data[i + 16]
+        j = i + 17
+        if n & 0x80:
+            k = n & 0x7F
+            if k == 0 or k > 8 or j + k > len(data):
+                return out, f"bad BER length at offset {i}"
+            n = int.from_bytes(data[j:j + k], "big")
+            j += k
+        if j + n > len(data):
+            return out, f"packet at offset {i} runs past the end"
+        out.append(data[i:j + n])
+        i = j + n
+    return out, None
 
 
 def value_of(el):
@@ -83,14 +113,24 @@ def check(name, parser, checksum, data, expected):
 
 def main():
     d = sys.argv[1]
-    data = open(f"{d}/packets.bin", "rb").read()
+    stream = open(f"{d}/packets.bin", "rb").read()
     expected = json.load(open(f"{d}/expected.json"))
+    packets, err = split(stream)
+    sets = {}
+    for p in packets:
+        name = {ST0601: "st0601", ST1107: "st1107"}.get(p[:16], p[:16].hex())
+        sets[name] = sets.get(name, 0) + 1
+    data = b"".join(p for p in packets if p[:16] == ST0601)
     summary = {
+        "sets": sets,
+        "split_error": err,
         "klvdata": check("klvdata", klvdata.StreamParser, klvdata.common.packet_checksum, data, expected),
         "pymisb": check("pymisb", PymisbStreamParser, pymisb.klvdata.common.packet_checksum, data, expected),
     }
     print(json.dumps(summary))
-    sys.exit(1 if any(s["failures"] for s in summary.values()) else 0)
+    failed = err is not None or any(
+        s["failures"] for s in summary.values() if isinstance(s, dict) and "failures" in s)
+    sys.exit(1 if failed else 0)
 
 
 if __name__ == "__main__":

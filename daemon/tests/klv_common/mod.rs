@@ -51,3 +51,19 @@ pub(crate) fn run_decoders(dir: &Path, expected: &[serde_json::Value]) -> serde_
     assert!(out.status.success(), "decoders disagree: {v:#}");
     v
 }
+
+/// The KLV packets of `bytes` back to back (16-byte key, BER length, value: SMPTE 336); panics
+/// on a stream that does not split into whole packets.
+#[allow(dead_code)] // not every test crate that compiles this module splits streams
+pub(crate) fn split_packets(mut bytes: &[u8]) -> Vec<&[u8]> {
+    let mut out = Vec::new();
+    while !bytes.is_empty() {
+        assert!(bytes.len() > 16, "{} trailing bytes", bytes.len());
+        let (len, n) = protocols::klv::ber::read_length(&bytes[16..]).unwrap();
+        let end = 16 + n + len;
+        assert!(end <= bytes.len(), "packet of {end} bytes in {}", bytes.len());
+        out.push(&bytes[..end]);
+        bytes = &bytes[end..];
+    }
+    out
+}

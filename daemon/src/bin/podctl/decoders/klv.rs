@@ -8,8 +8,10 @@
 //!   `_us`); out-of-range values (the reserved value) are `null`; tags the decoder does not
 //!   know are listed raw (`unknown`: tag and hex). Every packet line says `checksum`: `valid`,
 //!   `mismatch` (with `checksum_stored` and `checksum_computed`) or `missing`. ST 0903 packets
-//!   give their time stamp, frame number and target count, ST 0102 / ST 1107 packets their key
-//!   and length. A packet that does not decode is a line with `error`.
+//!   give their time stamp, frame number and target count; ST 1107 packets their tags by name
+//!   in the set's own units (`_semicircles`, `_mm` on the focal plane, `_m`) and each ST 1010
+//!   SDCC-FLP (tag 32) as `sdcc_flp` σ and ρ; ST 0102 packets their key and length. A packet
+//!   that does not decode is a line with `error`.
 //! * **TS**: 188-byte packets found by their sync byte (out of sync, a 0x47 followed by another
 //!   188 bytes later; in sync, a 0x47 right after the last packet; anything else is skipped and
 //!   counted); PAT → PMT → the KLV streams: stream type
@@ -23,7 +25,7 @@ use std::collections::HashMap;
 use std::io::{self, Write};
 
 use protocols::klv::framer::{Framer, Packet};
-use protocols::klv::{ChecksumVerdict, st0102, st0601, st0903, st1107};
+use protocols::klv::{ChecksumVerdict, st0102, st0601, st0903, st1010, st1107};
 use serde_json::{Map, Value, json};
 
 use super::summary::Summary;
@@ -154,6 +156,51 @@ fn uas_fields(p: &st0601::UasDatalink, m: &mut Map<String, Value>) {
     }
 }
 
+/// The tags of an ST 1107 packet by name, in the set's own units (semicircles, mm on the focal
+/// plane); an SDCC-FLP (tag 32) as its σ and ρ (absent tags left out).
+fn metric_fields(p: &st1107::MetricGeopositioning, m: &mut Map<String, Value>) {
+    let v = |x: Option<st1107::Imapped>| x.map(|x| x.value);
+    let mut put = |k: &str, v: Value| {
+        if !v.is_null() && v != json!([null, null, null]) {
+            m.insert(k.into(), v);
+        }
+    };
+    put("precision_time_stamp_us", json!(p.precision_time_stamp_us));
+    put("document_version", json!(p.document_version));
+    put("sensor_ecef_position_m", json!(p.sensor_ecef_position_m.map(v)));
+    put("sensor_ecef_velocity_m_s", json!(p.sensor_ecef_velocity_m_s.map(v)));
+    put("sensor_absolute_azimuth_semicircles", json!(v(p.sensor_absolute_azimuth_semicircles)));
+    put("sensor_absolute_pitch_semicircles", json!(v(p.sensor_absolute_pitch_semicircles)));
+    put("sensor_absolute_roll_semicircles", json!(v(p.sensor_absolute_roll_semicircles)));
+    put("principal_point_offset_x_mm", json!(v(p.principal_point_offset_x_mm)));
+    put("principal_point_offset_y_mm", json!(v(p.principal_point_offset_y_mm)));
+    put("effective_focal_length_mm", json!(v(p.effective_focal_length_mm)));
+    put("effective_focal_length_extended_mm", json!(v(p.effective_focal_length_extended_mm)));
+    put("image_rows", json!(p.image_rows));
+    put("image_columns", json!(p.image_columns));
+    put("pixel_size_x_mm", json!(v(p.pixel_size_x_mm)));
+    put("pixel_size_y_mm", json!(v(p.pixel_size_y_mm)));
+    put("slant_range_m", json!(p.slant_range_m));
+    put("slant_range_pedigree", json!(p.slant_range_pedigree));
+    put("line_coordinate", json!(p.line_coordinate));
+    put("sample_coordinate", json!(p.sample_coordinate));
+    put("leap_seconds", json!(p.leap_seconds));
+    let mut sdcc = Vec::new();
+    let mut unknown = Vec::new();
+    for i in &p.unknown {
+        match (i.tag, st1010::decode(&i.value, None)) {
+            (32, Ok(d)) => sdcc.push(json!({"n": d.n, "sigma": d.sigma, "rho": d.rho})),
+            _ => unknown.push(json!({"tag": i.tag, "hex": hex(&i.value)})),
+        }
+    }
+    if !sdcc.is_empty() {
+        m.insert("sdcc_flp".into(), Value::Array(sdcc));
+    }
+    if !unknown.is_empty() {
+        m.insert("unknown".into(), Value::Array(unknown));
+    }
+}
+
 /// Decodes bare KLV into JSON lines.
 #[derive(Debug, Default)]
 pub(crate) struct KlvDecoder {
@@ -248,6 +295,16 @@ fn packet_line(
                         m.insert(k.into(), v);
                     }
                 }
+            }
+            Err(e) => {
+                sum.decode_errors += 1;
+                m.insert("error".into(), e.to_string().into());
+            }
+        },
+        "st1107" => match st1107::decode(&p.bytes) {
+            Ok(d) => {
+                checksum_fields(&d.checksum, &mut m, sum);
+                metric_fields(&d.set, &mut m);
             }
             Err(e) => {
                 sum.decode_errors += 1;

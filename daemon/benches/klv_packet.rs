@@ -6,6 +6,12 @@
 //!
 //! EOs from podd's offline fusion of a podsim emit (tower-crane: nadir over flat ground;
 //! helicopter-orbit: oblique over the sea, where the corners reach far), cycled.
+//!
+//! Group `klv_daemon_path`: what the daemon runs per EO with the example configuration's
+//! output on — `KlvStream::on_output` (ST 0601 + ST 1107 built and encoded) and
+//! `KlvSender::send` (one non-blocking `send_to` on loopback UDP, or the TS writer and its
+//! datagrams), against the same `encode_only` baseline; a thread drains the receiving socket so
+//! the sends are not dropped.
 #![allow(clippy::unwrap_used)]
 
 use std::hint::black_box;
@@ -74,5 +80,66 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The daemon's per-EO KLV work with the output on, ST 1107 included, through the real sender.
+fn daemon_path(c: &mut Criterion) {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use podd::klv::live::KlvStream;
+    use podd::runtime::klv_out::KlvSender;
+    use podd::service::config::KlvTransport;
+    use podd_core::pipeline::Output;
+
+    let rx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    rx.set_read_timeout(Some(std::time::Duration::from_millis(50))).unwrap();
+    let port = rx.local_addr().unwrap().port();
+    let stop = Arc::new(AtomicBool::new(false));
+    let drain = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 2048];
+            while !stop.load(Ordering::Relaxed) {
+                let _ = rx.recv(&mut buf);
+            }
+        })
+    };
+    let mut g = c.benchmark_group("klv_daemon_path");
+    for name in ["tower-crane", "helicopter-orbit"] {
+        let (eos, cfg, h_m) = eos(name);
+        let target = TargetConfig { height_m: h_m, ..TargetConfig::default() };
+        let surface: Arc<dyn georef::surface::TargetSurface> = Arc::new(target.ellipsoid());
+        let outputs: Vec<Output> = eos.iter().cloned().map(|e| Output::Eo(Box::new(e))).collect();
+        for transport in [KlvTransport::Klv, KlvTransport::Ts] {
+            let names = KlvOutput {
+                st1107: true,
+                transport,
+                udp: Some(format!("127.0.0.1:{port}")),
+                ..KlvOutput::default()
+            };
+            let mut stream =
+                KlvStream::new(cfg.camera, target.clone(), surface.clone(), None, names.clone())
+                    .with_pixel_pitch_um(Some(5.5));
+            let mut sender = KlvSender::open(&names).unwrap();
+            let mut k = 0;
+            g.bench_function(format!("{name}/{transport:?}/build_0601_1107_and_send"), |b| {
+                b.iter(|| {
+                    k = (k + 1) % outputs.len();
+                    if let Some(p) = stream.on_output(black_box(&outputs[k])) {
+                        sender.send(&p);
+                    }
+                })
+            });
+            let h = sender.health().unwrap();
+            eprintln!(
+                "{name} {transport:?}: {} packets, {} datagrams sent, {} dropped",
+                h.packets, h.sent, h.dropped
+            );
+        }
+    }
+    g.finish();
+    stop.store(true, Ordering::Relaxed);
+    drain.join().unwrap();
+}
+
+criterion_group!(benches, bench, daemon_path);
 criterion_main!(benches);

@@ -213,6 +213,32 @@ pub fn evaluate_tracks(
             reports.append(&mut r);
         }
     }
+    score_reports(&reports, &truth, &mut fig);
+    let rms = |s: f64, k: f64| if k > 0.0 { (s / k).sqrt() } else { f64::NAN };
+    fig.single_frame_rmse_m = rms(se1, n1);
+    fig.single_frame_sigma_m = rms(var1, n1);
+    Ok(Some(fig))
+}
+
+/// A tracker's reports (the live daemon's `TRACK`s, or [`evaluate_tracks`]' own run) scored
+/// against a truth folder's `ships.csv`: the track figures of [`TrackFigures`] (the
+/// single-frame ones, which need the detections, left at 0).
+pub fn score_track_reports(
+    reports: &[TrackReport],
+    ships_csv: &Path,
+) -> Result<TrackFigures, ReplayError> {
+    let truth = load_truth(ships_csv)?;
+    let mut fig = TrackFigures::default();
+    score_reports(reports, &truth, &mut fig);
+    Ok(fig)
+}
+
+/// Fills the track figures of `fig` from `reports` against `truth` (by frame).
+fn score_reports(
+    reports: &[TrackReport],
+    truth: &HashMap<u64, Vec<ShipTruth>>,
+    fig: &mut TrackFigures,
+) {
     let mut ids: Vec<u64> = reports.iter().map(|r| r.id).collect();
     ids.sort_unstable();
     ids.dedup();
@@ -245,12 +271,9 @@ pub fn evaluate_tracks(
     fig.tracks_per_ship = followed.into_iter().map(|(k, v)| (k, v.len())).collect();
     fig.false_tracks = settled.difference(&on_a_ship).count();
     let rms = |s: f64, k: f64| if k > 0.0 { (s / k).sqrt() } else { f64::NAN };
-    fig.single_frame_rmse_m = rms(se1, n1);
-    fig.single_frame_sigma_m = rms(var1, n1);
     fig.position_rmse_m = rms(se_p, n);
     fig.position_sigma_m = rms(var_p, n);
     fig.speed_rmse_mps = rms(se_v, n);
     fig.course_rmse_deg = rms(se_c, n);
     fig.nees_mean = if n > 0.0 { nees / n } else { f64::NAN };
-    Ok(Some(fig))
 }

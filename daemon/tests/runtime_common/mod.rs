@@ -113,7 +113,17 @@ pub(crate) use podd_testkit::free_tcp_port as free_port;
 /// The sim example config with every path in `dir` and the TCP port `port`; `edit` may change
 /// the text further.
 pub(crate) fn write_config(dir: &Path, port: u16, edit: impl Fn(String) -> String) -> PathBuf {
-    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("podsim-rig.example.toml");
+    write_example_config("podsim-rig.example.toml", dir, port, edit)
+}
+
+/// [`write_config`] from another of the daemon's example files (`example` in `daemon/`).
+pub(crate) fn write_example_config(
+    example: &str,
+    dir: &Path,
+    port: u16,
+    edit: impl Fn(String) -> String,
+) -> PathBuf {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join(example);
     let d = dir.display().to_string();
     let text = std::fs::read_to_string(example)
         .unwrap()

@@ -605,20 +605,7 @@ impl Problem {
     /// Reduced normal matrix (undamped, Schur complement) inverse: the cofactor matrix of
     /// globals then point unknowns.
     pub(crate) fn reduced_inverse(&self, s: &State) -> Result<DMatrix<f64>, CalibError> {
-        let nm = self.build(s)?;
-        let mut sm = nm.c.clone();
-        for (a, b, red, _) in &nm.blocks {
-            let ainv = a
-                .cholesky()
-                .ok_or_else(|| CalibError::Singular("an exposure's pose".into()))?
-                .inverse();
-            let bt_ab = b.transpose() * (ainv * b);
-            for (la, &ra) in red.iter().enumerate() {
-                for (lb, &rb) in red.iter().enumerate() {
-                    sm[(ra, rb)] -= bt_ab[(la, lb)];
-                }
-            }
-        }
+        let (sm, nm) = self.reduced_matrix(s)?;
         match scaled_inverse(sm.clone()) {
             Some(inv) => Ok(inv),
             None => {
@@ -634,6 +621,26 @@ impl Problem {
                 Err(CalibError::Singular(worst))
             }
         }
+    }
+
+    /// The reduced normal matrix (undamped; the exposure blocks eliminated by the Schur
+    /// complement) over the globals then the point unknowns, and the normals it came from.
+    pub(crate) fn reduced_matrix(&self, s: &State) -> Result<(DMatrix<f64>, Normals), CalibError> {
+        let nm = self.build(s)?;
+        let mut sm = nm.c.clone();
+        for (a, b, red, _) in &nm.blocks {
+            let ainv = a
+                .cholesky()
+                .ok_or_else(|| CalibError::Singular("an exposure's pose".into()))?
+                .inverse();
+            let bt_ab = b.transpose() * (ainv * b);
+            for (la, &ra) in red.iter().enumerate() {
+                for (lb, &rb) in red.iter().enumerate() {
+                    sm[(ra, rb)] -= bt_ab[(la, lb)];
+                }
+            }
+        }
+        Ok((sm, nm))
     }
 
     /// Data snooping: for every active image observation, the 2×2 cofactor matrix of its

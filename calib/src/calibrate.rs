@@ -7,7 +7,7 @@ use georef::camera::{CameraConfig, CameraModel};
 use georef::chain::ChainConfig;
 use georef::local::rotation_ecef_to_enu;
 use georef::{Ecef, Ellipsoid};
-use nalgebra::Vector6;
+use nalgebra::{DMatrix, DVector, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::adjust::{Exp, Ob, Problem, Pt, State};
@@ -27,8 +27,13 @@ pub struct ParamEstimate {
     pub initial: f64,
     /// Estimate.
     pub value: f64,
-    /// 1σ (a posteriori scaled if the option says so).
+    /// 1σ (a posteriori scaled if the option says so), including the effect of the consider
+    /// parameters' prior σ ([`crate::consider`]); for a consider parameter its prior σ.
     pub sigma: f64,
+    /// Held fixed at `initial` (= `value`) with its prior σ: a consider parameter, whose error
+    /// every other σ here includes.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fixed: bool,
 }
 
 /// A flagged correlation.
@@ -107,12 +112,17 @@ pub struct Calibration {
     pub chain: ChainConfig,
     /// Calibrated camera (podd config field names).
     pub camera: CameraConfig,
-    /// All free parameters with σ.
+    /// All free parameters with σ, then the consider parameters (held fixed, `fixed`, with
+    /// their prior σ).
     pub parameters: Vec<ParamEstimate>,
-    /// Names of the free parameters, in the order of `correlation`.
+    /// Names of the parameters, in the order of `parameters` and `correlation`.
     pub correlation_names: Vec<String>,
-    /// Correlation matrix of the free parameters (row-major).
+    /// Correlation matrix of the parameters (row-major), the consider parameters included.
     pub correlation: Vec<Vec<f64>>,
+    /// Covariance matrix of the parameters (row-major, report units: the product of the two
+    /// parameters' units), the consider parameters included ([`crate::consider`]).
+    #[serde(default)]
+    pub covariance: Vec<Vec<f64>>,
     /// |ρ| above the option's threshold.
     pub high_correlations: Vec<HighCorrelation>,
     /// Free parameters the data did not determine ([`crate::determinable`]); a calibration
@@ -520,9 +530,77 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     };
     let init = params::full_from_configs(&inputs.chain, &inputs.camera, group_refs.len())?;
     let ng = prob.n_globals();
-    let mut parameters = Vec::with_capacity(ng);
+    // The adjustment's own covariance of the reduced unknowns (globals, then points).
+    let p_plain = &q * var_scale;
+    let plain_correlation =
+        |a: usize, b: usize| p_plain[(a, b)] / (p_plain[(a, a)] * p_plain[(b, b)]).sqrt();
+    // Which free parameters the data did not determine is judged on the adjustment's own
+    // covariance: a consider parameter's prior makes the σ larger and the correlation with
+    // what absorbs it near ±1 by design ([`crate::consider`]).
     let mut names = Vec::with_capacity(ng);
+    let mut plain = Vec::with_capacity(ng);
     for (g, &f) in prob.free.iter().enumerate() {
+        let (name, unit) = params::name_and_unit(f);
+        let sc = params::report_scale(f);
+        plain.push(ParamEstimate {
+            name: name.clone(),
+            unit: unit.to_string(),
+            initial: init[f] * sc,
+            value: state.full[f] * sc,
+            sigma: p_plain[(g, g)].max(0.0).sqrt() * sc,
+            fixed: false,
+        });
+        names.push(name);
+    }
+    let estimates: Vec<crate::determinable::Estimate<'_>> = plain
+        .iter()
+        .map(|p| crate::determinable::Estimate {
+            name: &p.name,
+            unit: &p.unit,
+            initial: p.initial,
+            value: p.value,
+            sigma: p.sigma,
+        })
+        .collect();
+    let plain_rho: Vec<Vec<f64>> =
+        (0..ng).map(|a| (0..ng).map(|b| plain_correlation(a, b)).collect()).collect();
+    let undetermined = crate::determinable::undetermined(&estimates, &names, &plain_rho);
+    // Consider parameters: held fixed, with a prior σ > 0 (internal units).
+    let consider: Vec<(usize, f64)> = match &options.prior_sigma {
+        Some(prior) => {
+            let sig = prior.internal();
+            if let Some((i, s)) =
+                sig.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s >= 0.0))
+            {
+                return Err(CalibError::Input(format!(
+                    "prior σ of {} must be ≥ 0 (got {s})",
+                    params::name_and_unit(i).0
+                )));
+            }
+            (0..N_SYSTEM)
+                .filter(|&f| prob.free_of_full[f].is_none() && sig[f] > 0.0)
+                .map(|f| (f, sig[f]))
+                .collect()
+        }
+        None => Vec::new(),
+    };
+    let nc = consider.len();
+    let ny = p_plain.nrows();
+    // Full covariance of (reduced unknowns, consider parameters), internal units.
+    let p_full = if nc == 0 {
+        p_plain.clone()
+    } else {
+        let idx: Vec<usize> = consider.iter().map(|c| c.0).collect();
+        let sens = prob.consider_sensitivity(&state, &q_white, &idx)?;
+        let c_c =
+            DMatrix::from_diagonal(&DVector::from_iterator(nc, consider.iter().map(|c| c.1 * c.1)));
+        crate::consider::consider_covariance(&p_plain, &sens, &c_c)
+    };
+    // Reported parameters: the free ones, then the consider ones; rows of `p_full`.
+    let rows: Vec<usize> = (0..ng).chain(ny..ny + nc).collect();
+    let mut parameters = Vec::with_capacity(ng + nc);
+    for (r, &row) in rows.iter().enumerate() {
+        let (f, fixed) = if r < ng { (prob.free[r], false) } else { (consider[r - ng].0, true) };
         let (name, unit) = params::name_and_unit(f);
         let sc = params::report_scale(f);
         parameters.push(ParamEstimate {
@@ -530,21 +608,31 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
             unit: unit.to_string(),
             initial: init[f] * sc,
             value: state.full[f] * sc,
-            sigma: (q[(g, g)] * var_scale).max(0.0).sqrt() * sc,
+            sigma: p_full[(row, row)].max(0.0).sqrt() * sc,
+            fixed,
         });
-        names.push(name);
+        if fixed {
+            names.push(name);
+        }
     }
-    let mut correlation = vec![vec![0.0; ng]; ng];
+    let n_rep = rows.len();
+    let mut correlation = vec![vec![0.0; n_rep]; n_rep];
+    let mut covariance = vec![vec![0.0; n_rep]; n_rep];
     let mut high = Vec::new();
-    for a in 0..ng {
-        for b in 0..ng {
-            let rho = q[(a, b)] / (q[(a, a)] * q[(b, b)]).sqrt();
+    for (a, &ra) in rows.iter().enumerate() {
+        for (b, &rb) in rows.iter().enumerate() {
+            let rho = p_full[(ra, rb)] / (p_full[(ra, ra)] * p_full[(rb, rb)]).sqrt();
             correlation[a][b] = rho;
+            let fa = if a < ng { prob.free[a] } else { consider[a - ng].0 };
+            let fb = if b < ng { prob.free[b] } else { consider[b - ng].0 };
+            covariance[a][b] =
+                p_full[(ra, rb)] * params::report_scale(fa) * params::report_scale(fb);
             if b > a && rho.abs() > options.high_correlation {
                 high.push(HighCorrelation { a: names[a].clone(), b: names[b].clone(), rho });
             }
         }
     }
+    let q = p_full;
     let drift = group_refs
         .iter()
         .enumerate()
@@ -566,7 +654,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
         let g = Ellipsoid::WGS84.ecef_to_geodetic(&Ecef::from_vector(x));
         let r = rotation_ecef_to_enu(g.lat_rad, g.lon_rad);
         let cov = q.view((ng + u, ng + u), (3, 3)).into_owned();
-        let cov3 = nalgebra::Matrix3::from_fn(|i, j| cov[(i, j)]) * var_scale;
+        let cov3 = nalgebra::Matrix3::from_fn(|i, j| cov[(i, j)]);
         let enu = r * cov3 * r.transpose();
         points.push(PointEstimate {
             id: p.id.clone(),
@@ -597,17 +685,6 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     let nres = res.len().max(1) as f64;
     let chain = params::chain_with(&inputs.chain, &state.full);
     let camera = params::camera_with(&inputs.camera, &state.full);
-    let estimates: Vec<crate::determinable::Estimate<'_>> = parameters
-        .iter()
-        .map(|p| crate::determinable::Estimate {
-            name: &p.name,
-            unit: &p.unit,
-            initial: p.initial,
-            value: p.value,
-            sigma: p.sigma,
-        })
-        .collect();
-    let undetermined = crate::determinable::undetermined(&estimates, &names, &correlation);
     let mut cal = Calibration {
         chain,
         camera,
@@ -615,6 +692,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
         undetermined,
         correlation_names: names,
         correlation,
+        covariance,
         high_correlations: high,
         drift,
         points,

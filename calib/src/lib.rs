@@ -17,6 +17,7 @@
 pub mod adjust;
 pub mod calibrate;
 pub mod check;
+pub mod consider;
 pub mod correlated;
 pub mod crs_spec;
 pub mod determinable;
@@ -34,5 +35,5 @@ pub use calibrate::{Calibration, calibrate};
 pub use error::CalibError;
 pub use model::{
     CalibInputs, CalibOptions, DriftGrouping, DriftModel, DriftTerms, ExposureInput, FreeParams,
-    GroundPoint, ImageObservation, PointRole, RobustOptions,
+    GroundPoint, ImageObservation, PointRole, PriorSigmas, RobustOptions,
 };

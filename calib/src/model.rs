@@ -214,6 +214,62 @@ pub struct CalibOptions {
     /// √(exposures per τ) for the parameters the POS attitude pins down.
     #[serde(default)]
     pub pos_correlation_time_s: Option<[f64; 6]>,
+    /// A priori 1σ of the starting values (the integrator's tolerances of the nominal system).
+    /// A parameter held fixed with a prior σ > 0 is a *consider* parameter: its value stays
+    /// fixed, but the covariance of every estimate includes the effect of its error
+    /// ([`crate::consider`]), and it is reported with its prior σ and its correlations with
+    /// the free parameters. `None` (or a zero σ): a fixed parameter is taken as exact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior_sigma: Option<PriorSigmas>,
+}
+
+/// A priori 1σ of the system parameters, in report units (deg, m, px, 1), independent of each
+/// other: what the starting values are known to (a mechanical drawing, a tape measure, a lens
+/// data sheet). Only the parameters the adjustment holds fixed use them ([`CalibOptions::prior_sigma`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PriorSigmas {
+    /// Boresight roll, pitch, yaw σ (deg).
+    pub boresight_rpy_deg: [f64; 3],
+    /// Lever arm x, y, z σ (m).
+    pub lever_arm_m: [f64; 3],
+    /// Encoder zero offset σ azimuth, elevation (deg).
+    pub zero_offset_deg: [f64; 2],
+    /// Focal length σ (px).
+    pub focal_length_px: f64,
+    /// Principal point offset x0, y0 σ (px).
+    pub principal_point_offset_px: [f64; 2],
+    /// k1, k2, k3, p1, p2 σ.
+    pub distortion: [f64; 5],
+}
+
+impl PriorSigmas {
+    /// The σ of the system parameters in the adjustment's internal units (rad, m, px, 1), in
+    /// the layout of [`crate::params`] (indices 0–15).
+    pub fn internal(&self) -> [f64; crate::params::N_SYSTEM] {
+        let b = self.boresight_rpy_deg.map(f64::to_radians);
+        let z = self.zero_offset_deg.map(f64::to_radians);
+        let l = self.lever_arm_m;
+        let p = self.principal_point_offset_px;
+        let d = self.distortion;
+        [
+            b[0],
+            b[1],
+            b[2],
+            l[0],
+            l[1],
+            l[2],
+            z[0],
+            z[1],
+            self.focal_length_px,
+            p[0],
+            p[1],
+            d[0],
+            d[1],
+            d[2],
+            d[3],
+            d[4],
+        ]
+    }
 }
 
 impl CalibOptions {
@@ -235,6 +291,7 @@ impl Default for CalibOptions {
             high_correlation: 0.9,
             drift_constant_sigma: None,
             pos_correlation_time_s: None,
+            prior_sigma: None,
         }
     }
 }

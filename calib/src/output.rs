@@ -5,8 +5,11 @@
 //! `[camera.distortion]`), and a `[sigma]` table with the 1σ of the calibrated values (podd's
 //! covariance propagation takes the boresight, lever arm, zero offset and interior σ from it)
 //! and the correlations of the eight mounting parameters (`mounting_correlation`), with which
-//! podd propagates the mounting as one correlated whole. The interior parameters are still
-//! taken as independent, of each other and of the mounting.
+//! podd propagates the mounting as one correlated whole. A parameter the adjustment held fixed
+//! with a prior σ (a consider parameter, [`crate::consider`]) has that σ, its consider
+//! correlations with the free ones, and its name in `sigma.fixed`; one held fixed as exact has
+//! σ 0. The interior parameters are still taken as independent, of each other and of the
+//! mounting (their cross-covariances are in the report's `covariance`).
 //!
 //! A zoom camera's file adds a `[lens]` table: `[[lens.node]]` entries
 //! ([`georef::zoom::LensNode`]: `position` on the zoom encoder, `focal_length_px`,
@@ -50,6 +53,12 @@ pub struct CalibrationSigmas {
     /// written before: the σ are then taken as independent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mounting_correlation: Option<[[f64; 8]; 8]>,
+    /// Parameters the adjustment held fixed at their starting value whose σ above is their
+    /// prior σ and whose correlations with the free ones (`mounting_correlation`) are the
+    /// consider treatment's ([`crate::consider`]): the free parameters absorbed part of their
+    /// error, so podd's propagation of the mounting as a whole includes it once. Absent: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fixed: Vec<String>,
 }
 
 impl CalibrationSigmas {
@@ -144,6 +153,7 @@ impl CalibrationFile {
                 distortion: [s("k1"), s("k2"), s("k3"), s("p1"), s("p2")],
                 sigma0: c.sigma0_aposteriori,
                 mounting_correlation: Some(mounting_correlation(c)),
+                fixed: c.parameters.iter().filter(|p| p.fixed).map(|p| p.name.clone()).collect(),
             },
             lens: None,
         }

@@ -99,8 +99,31 @@ pub fn to_text(c: &Calibration) -> String {
     for p in &c.parameters {
         let _ = writeln!(
             out,
-            "{:<26} {:>14.6} {:>14.6} {:>12.6} {:>6}",
-            p.name, p.initial, p.value, p.sigma, p.unit
+            "{:<26} {:>14.6} {:>14.6} {:>12.6} {:>6}{}",
+            p.name,
+            p.initial,
+            p.value,
+            p.sigma,
+            p.unit,
+            if p.fixed { "  fixed, prior σ (consider)" } else { "" }
+        );
+    }
+    let fixed: Vec<&crate::calibrate::ParamEstimate> =
+        c.parameters.iter().filter(|p| p.fixed).collect();
+    if !fixed.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nheld fixed at their starting value, with their prior σ (consider parameters): {}",
+            fixed
+                .iter()
+                .map(|p| format!("{} ± {:.6} {}", p.name, p.sigma, p.unit))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let _ = writeln!(
+            out,
+            "  their effect is included (consider): every σ above and the correlations carry \
+             the error of the fixed values as far as the free parameters absorb it"
         );
     }
     if !c.undetermined.is_empty() {

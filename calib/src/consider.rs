@@ -17,8 +17,9 @@
 //!
 //! with `Pₓ` the adjustment's own covariance (white cofactor × σ₀², or the Gauss–Markov
 //! sandwich of [`crate::correlated`]): the fixed parameter keeps its prior σ, and its
-//! correlation with what absorbed it (−1 for an elevation zero offset against the boresight
-//! pitch at nadir) says that their sum is known far better than either. Adding the prior σ to
+//! correlation with what absorbed it (near +1 for an elevation zero offset and the boresight
+//! pitch, which turn about the same axis) says that their combination is known far better
+//! than either. Adding the prior σ to
 //! the fixed parameter alone would count its error twice.
 //!
 //! In the bundle adjustment `x` is every reduced unknown (free globals and point coordinates)

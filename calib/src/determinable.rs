@@ -13,6 +13,10 @@
 //! * its σ, or its change from the starting value, exceeds what the physics of a mounting
 //!   allows ([`Bound`]): a boresight misalignment is a fraction of a degree, not 17 000°.
 //!
+//! Judged on the adjustment's own covariance, before the consider parameters' priors enter
+//! it ([`crate::consider`]: those make a fixed value and what absorbs it correlated near ±1
+//! by design).
+//!
 //! The caller refuses such a result (podctl exits non-zero and writes no calibration file) and
 //! says which flight geometry would separate the parameters, or which to `--fix`.
 

@@ -257,6 +257,11 @@ impl CalibrationFile {
                 return bad(&format!("sigma.zero_offset_deg ({key})"), format!("{s} deg"));
             }
         }
+        if let Some(name) = sig.fixed.iter().find(|n| {
+            !(0..crate::params::N_SYSTEM).any(|i| crate::params::name_and_unit(i).0 == **n)
+        }) {
+            return bad("sigma.fixed", format!("{name:?}: no such parameter"));
+        }
         if let Some(rho) = &sig.mounting_correlation
             && let Err(e) = georef::chain::check_mounting_correlation(rho)
         {

@@ -195,6 +195,28 @@ fn one_seed(seed: u64, seconds: i64) -> SeedNees {
     let (name, s) = fixed.iter().find(|f| f.0 == "elevation_zero_offset").unwrap();
     assert!((s - PRIOR_EL_ZERO_DEG).abs() < 1e-12, "{name} {s}");
     assert!(cal.undetermined.is_empty() && plain.undetermined.is_empty(), "{:?}", cal.undetermined);
+    // The report and the calibration file name the fixed parameters with their prior σ.
+    let text = calib::report::to_text(&cal);
+    assert!(text.contains("fixed, prior σ (consider)") && text.contains("effect is included"));
+    let file = calib::output::CalibrationFile::from_calibration(&cal);
+    let back = calib::output::CalibrationFile::from_toml(&file.to_toml().unwrap()).unwrap();
+    assert_eq!(back, file);
+    let mut names = back.sigma.fixed.clone();
+    names.sort();
+    assert_eq!(names, ["elevation_zero_offset", "lever_arm_z"]);
+    assert_eq!(back.sigma.lever_arm_m[2], PRIOR_LEVER_Z_M);
+    assert!((back.sigma.zero_offset_deg[1] - PRIOR_EL_ZERO_DEG).abs() < 1e-12);
+    // The boresight pitch absorbs the elevation zero offset's error (the chain turns by
+    // `Ry(θ − z_el)·R(boresight)`: a zero offset δ too high is a pitch δ too high), so the two
+    // are strongly correlated, positively (indices of georef::chain::MOUNTING_PARAMETERS:
+    // 1 pitch, 7 elevation zero).
+    let rho = back.sigma.mounting_correlation.unwrap();
+    assert!(rho[1][7] > 0.5, "pitch × elevation zero {}", rho[1][7]);
+    let plain_file = calib::output::CalibrationFile::from_calibration(&plain);
+    assert!(plain_file.sigma.fixed.is_empty() && plain_file.sigma.lever_arm_m[2] == 0.0);
+    let mut bad = back.clone();
+    bad.sigma.fixed.push("lever_arm_w".into());
+    assert!(bad.validate().unwrap_err().to_string().contains("sigma.fixed"));
     let (consider, dof) = nees(&cal, &truth);
     let (plain_nees, _) = nees(&plain, &truth);
     let pitch = |c: &calib::Calibration| {

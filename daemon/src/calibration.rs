@@ -39,6 +39,23 @@ pub fn nominal_system(cfg: &PipelineConfig) -> (ChainConfig, CameraConfig) {
     (cfg.engine.chain.clone(), camera)
 }
 
+/// The nominal system's stated tolerances (the mounting's boresight, lever arm and zero offset
+/// σ, the camera's interior σ) as the adjustment's prior σ: a parameter it holds fixed keeps
+/// its nominal value and, with a σ > 0, enters every σ of the result as a consider parameter
+/// ([`calib::consider`]). All zero for a configuration that states none (taken as exact).
+pub fn prior_sigmas(cfg: &PipelineConfig) -> calib::PriorSigmas {
+    let o = &cfg.engine.options;
+    let i = &cfg.camera.interior_sigma;
+    calib::PriorSigmas {
+        boresight_rpy_deg: o.boresight_sigma_deg,
+        lever_arm_m: o.lever_arm_sigma_m,
+        zero_offset_deg: if o.gimbal_present { o.zero_offset_sigma_deg } else { [0.0; 2] },
+        focal_length_px: i.focal_length_px,
+        principal_point_offset_px: i.principal_point_px,
+        distortion: i.distortion,
+    }
+}
+
 /// The configuration to fuse with for a self-calibration: the same, but with the mounting and
 /// lens taken as exact (no boresight, lever arm, zero offset or interior σ, not `uncalibrated`).
 /// The adjustment estimates those parameters, so the EO σ it weights the POS with must be the

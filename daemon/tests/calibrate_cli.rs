@@ -562,3 +562,105 @@ fn an_ill_posed_calibration_is_refused_and_no_file_is_written() {
     assert!(!o.status.success(), "podd used an ill-posed calibration");
     assert!(stderr.contains("boresight_rpy_deg"), "{stderr}");
 }
+
+/// The end effect of the consider treatment (issue 12 item 4): the lever arm z is held fixed
+/// (`--fix lever_arm_z`, "measured with a tape") at the integrator's nominal 0.20 m while
+/// podsim's truth is 0.25 m — 0.8σ of the scenario's stated 0.06 m tolerance. Each seed's
+/// calibration is flown on the next seed's flight (another POS bias, the same mis-set lever
+/// arm) and podd's located points are compared with podsim's truth: with the consider
+/// covariance (the default: the fixed lever arm's prior σ enters the calibration's σ and
+/// correlations, and podd's mounting covariance takes them as a whole) the pooled NEES of the
+/// located points covers the error. podd takes the interior orientation as independent of
+/// the mounting, so the lever arm z's anti-correlation with the focal length (which absorbs
+/// most of its error) is lost there and podd's σ are cautious: measured over seeds 800–802,
+/// pooled NEES 0.75 (predicted plane RMSE 0.115 m, realised 0.057 m); with the fixed value
+/// taken as exact (`--fixed-exact`, the covariance before) NEES 1.58 (0.067 m vs 0.057 m) —
+/// on this flight the 5 cm lever arm error is small against the POS's own error, which is why
+/// the over-confidence of the plain covariance is tested on the parameters themselves
+/// (`calib/tests/consider.rs`).
+#[test]
+fn a_mis_set_fixed_lever_arm_is_covered_by_podds_sigma_with_the_consider_covariance() {
+    let seeds: u64 =
+        std::env::var("CALIB_CONSIDER_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
+    let tmp = tempfile::tempdir().unwrap();
+    let mut rigs = Vec::new();
+    for seed in 0..seeds {
+        let mut scenario = Scenario::load("tower-crane-uncalibrated").unwrap();
+        scenario.seed = 800 + seed;
+        let n = scenario.nominal.as_ref().unwrap();
+        assert!((n.lever_arm_m.unwrap()[2] - scenario.mounting.lever_arm_m[2]).abs() > 0.04);
+        let rig = tmp.path().join(format!("rig{seed}"));
+        podsim::emit::emit(
+            podsim::world::World::new(scenario.clone()),
+            SECONDS * 1_000_000_000,
+            &rig,
+        )
+        .unwrap();
+        rigs.push(rig);
+    }
+    // (NEES, predicted plane RMSE², realised plane RMSE²) per replay, consider / exact.
+    let mut consider = Vec::new();
+    let mut exact = Vec::new();
+    for (k, rig) in rigs.iter().enumerate() {
+        let obs = rig.join("truth").join("observations.csv");
+        let flight = &rigs[(k + 1) % rigs.len()];
+        for (extra, out) in [
+            (&["--fix", "lever_arm_z"][..], &mut consider),
+            (&["--fix", "lever_arm_z", "--fixed-exact"][..], &mut exact),
+        ] {
+            let name = format!("{k}{}", extra.len());
+            let toml = tmp.path().join(format!("c{name}.toml"));
+            let cal = podctl_calibrate_with(
+                rig,
+                &obs,
+                &toml,
+                &tmp.path().join(format!("r{name}")),
+                extra,
+            );
+            let text = std::fs::read_to_string(&toml).unwrap();
+            if extra.len() == 2 {
+                let lz = param(&cal, "lever_arm_z");
+                assert_eq!(lz["fixed"], true, "{lz}");
+                assert!((f(&lz["sigma"]) - 0.06).abs() < 1e-12, "{lz}");
+                assert!(text.contains("fixed = ["), "{text}");
+            } else {
+                assert!(!text.contains("fixed = ["), "{text}");
+            }
+            let r = podd_replay(flight, Some(&toml), &tmp.path().join(format!("p{name}.json")));
+            let v = (
+                f(&r["nees_mean"]),
+                f(&r["predicted_rmse_plane_m"]).powi(2),
+                f(&r["rmse_plane_m"]).powi(2),
+            );
+            eprintln!(
+                "calibration of seed {k} on flight {}{}: NEES {:.2}, predicted plane RMSE {:.4} \
+                 m, realised {:.4} m",
+                (k + 1) % rigs.len(),
+                if extra.len() == 2 { " (consider)" } else { " (fixed exact)" },
+                v.0,
+                v.1.sqrt(),
+                v.2.sqrt()
+            );
+            out.push(v);
+        }
+    }
+    let pooled = |v: &[(f64, f64, f64)]| {
+        let n = v.len() as f64;
+        (
+            v.iter().map(|x| x.0).sum::<f64>() / n,
+            (v.iter().map(|x| x.1).sum::<f64>() / n).sqrt(),
+            (v.iter().map(|x| x.2).sum::<f64>() / n).sqrt(),
+        )
+    };
+    let (nc, pc, rc) = pooled(&consider);
+    let (ne, pe, re) = pooled(&exact);
+    eprintln!(
+        "{seeds} seeds, pooled: consider NEES {nc:.2}, predicted {pc:.4} m vs realised {rc:.4} m; \
+         fixed exact NEES {ne:.2}, predicted {pe:.4} m vs realised {re:.4} m (2 dof: NEES 2 = honest)"
+    );
+    // Covered: the pooled NEES (2 dof) at most 2 + 20 %, the predicted RMSE at least the
+    // realised one.
+    assert!(nc <= 2.4 && pc >= rc, "consider: NEES {nc}, predicted {pc} vs realised {rc}");
+    // The fixed lever arm's prior reaches podd's σ (it is not the σ without it).
+    assert!(pc > 1.2 * pe, "consider predicted {pc} vs fixed-exact {pe}");
+}

@@ -13,12 +13,14 @@ use podsim::scenario::Scenario;
 
 use super::fused::{FusedData, pos_correlation_times};
 
-/// The scenario and rig configuration of a podsim folder.
-fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PipelineConfig)> {
+/// The scenario, the rig configuration to fuse with and the nominal tolerances (prior σ) of a
+/// podsim folder.
+fn folder_config(dir: &Path) -> anyhow::Result<(Scenario, PipelineConfig, calib::PriorSigmas)> {
     let s = podd_rig::replay::folder_scenario(dir)
         .with_context(|| format!("{} is not a podsim emit folder", dir.display()))?;
     let cfg = podd_rig::config::from_scenario(&s, false)?;
-    Ok((s, podd::calibration::for_adjustment(&cfg)))
+    let prior = podd::calibration::prior_sigmas(&cfg);
+    Ok((s, podd::calibration::for_adjustment(&cfg), prior))
 }
 
 /// Runs podd's pipeline over the folder; returns the EOs.
@@ -48,7 +50,7 @@ pub(super) fn load(
     pos_correlation_time: Option<&[f64]>,
 ) -> anyhow::Result<FusedData> {
     ensure!(frame_offset.is_none(), "--frame-offset applies to recordings only");
-    let (scenario, cfg) = folder_config(dir)?;
+    let (scenario, cfg, prior_sigma) = folder_config(dir)?;
     let e = &scenario.pos.errors;
     let scenario_tau_s =
         [&e.north_m, &e.east_m, &e.down_m, &e.roll_deg, &e.pitch_deg, &e.heading_deg]
@@ -58,5 +60,12 @@ pub(super) fn load(
     let eos = fuse(dir, &cfg)?;
     ensure!(!eos.is_empty(), "{}: podd fused no exposure", dir.display());
     let eos = eos.into_iter().map(|eo| (eo.exposure.frame, eo)).collect();
-    Ok(FusedData { chain, camera, eos, pos_correlation_time_s, auto_origin: PixelOrigin::Corner })
+    Ok(FusedData {
+        chain,
+        camera,
+        eos,
+        pos_correlation_time_s,
+        auto_origin: PixelOrigin::Corner,
+        prior_sigma,
+    })
 }

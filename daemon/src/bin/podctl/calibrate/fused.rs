@@ -22,6 +22,9 @@ pub(super) struct FusedData {
     pub pos_correlation_time_s: Option<[f64; 6]>,
     /// The pixel origin of `--pixel-origin auto`.
     pub auto_origin: PixelOrigin,
+    /// The nominal configuration's stated tolerances: the prior σ of the parameters the
+    /// adjustment holds fixed ([`podd::calibration::prior_sigmas`]).
+    pub prior_sigma: calib::PriorSigmas,
 }
 
 /// The POS correlation times per component (N, E, D, roll, pitch, heading): the flag's one or

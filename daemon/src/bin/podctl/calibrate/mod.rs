@@ -152,9 +152,17 @@ pub(crate) struct CalibrateArgs {
     #[arg(long, value_delimiter = ',')]
     pub free: Vec<String>,
     /// Parameters to hold at their initial value, comma separated (e.g. `p1,p2` or
-    /// `lever_arm_z` for a lever arm measured by survey).
+    /// `lever_arm_z` for a lever arm measured by survey). A fixed parameter whose tolerance
+    /// the configuration states (the mounting's boresight, lever arm and zero offset σ, the
+    /// camera's interior σ; a podsim scenario's `[nominal]` σ) is a consider parameter: its
+    /// value stays, its prior σ enters every σ of the result and the calibration file
+    /// (`sigma.fixed` names it), as far as the free parameters absorb its error.
     #[arg(long, value_delimiter = ',')]
     pub fix: Vec<String>,
+    /// Take the fixed parameters as exact (σ 0), ignoring the configuration's tolerances:
+    /// the covariance before the consider treatment, over-confident when a fixed value is off.
+    #[arg(long)]
+    pub fixed_exact: bool,
     /// A new strip (flight line) starts where consecutive exposures are more than this many
     /// seconds apart (the camera stopped between lines); without it the flight is one strip.
     #[arg(long)]
@@ -313,7 +321,7 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let cp_system =
         calib::crs_spec::parse_coordinate_system(&a.cp_system, a.cp_to_wgs84.as_deref())
             .context("--cp-system / --cp-to-wgs84")?;
-    let FusedData { mut chain, mut camera, eos, pos_correlation_time_s, auto_origin } =
+    let FusedData { mut chain, mut camera, eos, pos_correlation_time_s, auto_origin, prior_sigma } =
         if recording::is_recording(&a.data) {
             recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
         } else {
@@ -433,6 +441,7 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         },
         drift_constant_sigma: (!a.free_drift_constants).then_some(drift_constant_sigma),
         pos_correlation_time_s,
+        prior_sigma: (!a.fixed_exact).then_some(prior_sigma),
         ..CalibOptions::default()
     };
     let spinner = crate::progress::spinner("bundle adjustment");

@@ -68,6 +68,8 @@ struct Fused {
     eos: Vec<(u64, ExposureEo)>,
     /// `devices.pos.error_correlation_time_s` of the recorded configuration.
     pos_tau_s: Option<Vec<f64>>,
+    /// The recorded configuration's stated tolerances (prior σ of the fixed parameters).
+    prior_sigma: calib::PriorSigmas,
 }
 
 /// The EOs in podd's outputs.
@@ -142,6 +144,7 @@ pub(super) fn load(
         eos: fused.eos,
         pos_correlation_time_s,
         auto_origin: PixelOrigin::Centre,
+        prior_sigma: fused.prior_sigma,
     })
 }
 
@@ -173,7 +176,8 @@ fn fuse_recording(files: &[PathBuf], frame_offset: Option<i64>) -> anyhow::Resul
     let ids = exposure_ids(&eos, &steps, &cfg, frame_offset, &name.to_string())?;
     let eos = ids.into_iter().zip(eos).collect();
     let pos_tau_s = config.devices.pos.error_correlation_time_s.clone();
-    Ok(Fused { chain: config.geometry, camera: config.camera, eos, pos_tau_s })
+    let prior_sigma = podd::calibration::prior_sigmas(&cfg);
+    Ok(Fused { chain: config.geometry, camera: config.camera, eos, pos_tau_s, prior_sigma })
 }
 
 /// Says on stderr whether the replayed EOs are the recorded `/eo` byte for byte (they are unless

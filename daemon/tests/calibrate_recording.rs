@@ -436,8 +436,17 @@ fn calibrate_from_daemon_recordings_of_a_restarted_daemon() {
         .collect();
     let obs_subset = d.join("observations-recorded.csv");
     std::fs::write(&obs_subset, subset.join("\n") + "\n").unwrap();
-    let (reference, _) =
-        calibrate(&emitted, &cps, &obs_subset, Some(&tau), &d.join("report-emit"), &[]);
+    // The recorded configuration states no tolerance of the nominal system, the scenario's
+    // `[nominal]` does: its fixed parameters (elevation zero offset, k3) would be consider
+    // parameters in the folder's calibration only. Taken as exact in both.
+    let (reference, _) = calibrate(
+        &emitted,
+        &cps,
+        &obs_subset,
+        Some(&tau),
+        &d.join("report-emit"),
+        &["--fixed-exact"],
+    );
     let mut worst = (0.0f64, "");
     let mut sum_sq = 0.0;
     for (name, _) in calib_truth::truth(&scenario) {

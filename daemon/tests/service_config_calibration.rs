@@ -177,3 +177,42 @@ fn a_lens_table_becomes_the_zoom_camera_and_a_bad_node_is_located() {
     changed.lens.as_mut().unwrap().nodes[1].focal_length_px = 13100.0;
     assert!(config::diff(&inline, &changed).engine);
 }
+
+/// A calibration with a consider parameter (the elevation zero offset held fixed with its
+/// prior σ 0.25°, `sigma.fixed`, correlated +0.99 with the boresight pitch that absorbed it):
+/// podd takes its σ and the mounting correlations as they are, so the fixed value's error
+/// enters the EO covariance once, through the mounting as a whole.
+#[test]
+fn a_consider_parameter_s_sigma_and_correlations_reach_the_engine() {
+    let mut rho = [[0.0f64; 8]; 8];
+    for (i, row) in rho.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    rho[1][7] = 0.99;
+    rho[7][1] = 0.99;
+    let rows: Vec<String> = rho
+        .iter()
+        .map(|r| format!("[{}]", r.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", ")))
+        .collect();
+    let cal = CALIBRATION
+        .replace("zero_offset_deg = [0.017, 0.0]", "zero_offset_deg = [0.017, 0.25]")
+        + &format!(
+            "mounting_correlation = [{}]\nfixed = [\"elevation_zero_offset\"]\n",
+            rows.join(", ")
+        );
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("calib.toml"), &cal).unwrap();
+    let path = dir.path().join("podd.toml");
+    std::fs::write(&path, format!("calibration = \"calib.toml\"\n{}", example())).unwrap();
+    let c = config::load(&path).expect("valid with a consider parameter");
+    assert_eq!(c.engine.zero_offset_sigma_deg, [0.017, 0.25]);
+    assert_eq!(c.engine.mounting_correlation.unwrap()[1][7], 0.99);
+    // A name that is no parameter is refused, naming the key.
+    std::fs::write(
+        dir.path().join("calib.toml"),
+        cal.replace("elevation_zero_offset\"]", "tilt\"]"),
+    )
+    .unwrap();
+    let e = config::load(&path).unwrap_err().to_string();
+    assert!(e.contains("sigma.fixed"), "{e}");
+}

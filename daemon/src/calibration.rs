@@ -56,6 +56,20 @@ pub fn prior_sigmas(cfg: &PipelineConfig) -> calib::PriorSigmas {
     }
 }
 
+/// An earlier calibration file's σ as the prior σ of a recalibration that starts from it
+/// (`podctl calibrate --initial FILE`): what it held exact (σ 0) stays exact.
+pub fn prior_sigmas_of_file(cal: &CalibrationFile) -> calib::PriorSigmas {
+    let s = &cal.sigma;
+    calib::PriorSigmas {
+        boresight_rpy_deg: s.boresight_rpy_deg,
+        lever_arm_m: s.lever_arm_m,
+        zero_offset_deg: s.zero_offset_deg,
+        focal_length_px: s.focal_length_px,
+        principal_point_offset_px: s.principal_point_offset_px,
+        distortion: s.distortion,
+    }
+}
+
 /// The configuration to fuse with for a self-calibration: the same, but with the mounting and
 /// lens taken as exact (no boresight, lever arm, zero offset or interior σ, not `uncalibrated`).
 /// The adjustment estimates those parameters, so the EO σ it weights the POS with must be the

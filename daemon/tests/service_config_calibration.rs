@@ -216,3 +216,17 @@ fn a_consider_parameter_s_sigma_and_correlations_reach_the_engine() {
     let e = config::load(&path).unwrap_err().to_string();
     assert!(e.contains("sigma.fixed"), "{e}");
 }
+
+/// Recalibrating from an earlier calibration (`podctl calibrate --initial FILE`): its σ are
+/// the prior σ of what the new adjustment holds fixed.
+#[test]
+fn an_earlier_calibration_s_sigma_are_the_prior_of_a_recalibration() {
+    let file = calib::output::CalibrationFile::from_toml(CALIBRATION).unwrap();
+    let p = podd::calibration::prior_sigmas_of_file(&file);
+    assert_eq!(p.boresight_rpy_deg, [0.011, 0.025, 0.042]);
+    assert_eq!(p.lever_arm_m, [0.018, 0.019, 0.019]);
+    assert_eq!(p.zero_offset_deg, [0.017, 0.0]);
+    assert_eq!(p.focal_length_px, 0.61);
+    assert_eq!(p.principal_point_offset_px, [2.3, 1.4]);
+    assert_eq!(p.distortion, [0.003, 0.026, 0.0, 0.00016, 0.00024]);
+}

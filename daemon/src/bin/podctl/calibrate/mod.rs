@@ -93,7 +93,8 @@ pub(crate) struct CalibrateArgs {
     #[arg(long)]
     pub report: PathBuf,
     /// Initial chain and camera (TOML `[chain]`, `[camera]`); default: the folder's scenario, or
-    /// the recording's `[geometry]` and `[camera]`.
+    /// the recording's `[geometry]` and `[camera]`. An earlier calibration file's `[sigma]`
+    /// are then the prior σ of the parameters held fixed (consider, see `--fix`).
     #[arg(long)]
     pub initial: Option<PathBuf>,
     /// Pixel origin of the observations (`auto`: `corner` for a podsim folder, the daemon's
@@ -321,16 +322,30 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let cp_system =
         calib::crs_spec::parse_coordinate_system(&a.cp_system, a.cp_to_wgs84.as_deref())
             .context("--cp-system / --cp-to-wgs84")?;
-    let FusedData { mut chain, mut camera, eos, pos_correlation_time_s, auto_origin, prior_sigma } =
-        if recording::is_recording(&a.data) {
-            recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
-        } else {
-            folder_data(a)?
-        };
+    let FusedData {
+        mut chain,
+        mut camera,
+        eos,
+        pos_correlation_time_s,
+        auto_origin,
+        mut prior_sigma,
+    } = if recording::is_recording(&a.data) {
+        recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
+    } else {
+        folder_data(a)?
+    };
     if let Some(path) = &a.initial {
         let init = calib::job::load_initial(path)?;
         chain = init.chain;
         camera = init.camera;
+        // An earlier calibration's σ are the tolerance of the values it starts from; a TOML
+        // with `[chain]` and `[camera]` only states none: the configuration's stay.
+        if let Ok(file) = std::fs::read_to_string(path)
+            .map_err(|e| e.to_string())
+            .and_then(|t| calib::output::CalibrationFile::from_toml(&t).map_err(|e| e.to_string()))
+        {
+            prior_sigma = podd::calibration::prior_sigmas_of_file(&file);
+        }
     }
     let mut exposures = Vec::with_capacity(eos.len());
     let mut skipped = 0usize;

@@ -121,6 +121,15 @@ fn daemon_path(c: &mut Criterion) {
                     .with_pixel_pitch_um(Some(5.5));
             let mut sender = KlvSender::open(&names).unwrap();
             let mut k = 0;
+            if transport == KlvTransport::Klv {
+                // The same packets, not sent: what the send costs is the difference.
+                g.bench_function(format!("{name}/build_0601_1107"), |b| {
+                    b.iter(|| {
+                        k = (k + 1) % outputs.len();
+                        black_box(stream.on_output(black_box(&outputs[k])))
+                    })
+                });
+            }
             g.bench_function(format!("{name}/{transport:?}/build_0601_1107_and_send"), |b| {
                 b.iter(|| {
                     k = (k + 1) % outputs.len();

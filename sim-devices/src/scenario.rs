@@ -1214,8 +1214,10 @@ impl Scenario {
         {
             return bad(e.to_string());
         }
-        if !(self.pos.rate_hz > 0.0 && self.pos.rate_hz <= 1000.0) {
-            return bad(format!("pos.rate_hz {} must be in (0, 1000]", self.pos.rate_hz));
+        // Beyond a real SPAN's output rates (an IMU's, at most a few hundred Hz): the upper
+        // end is for load tests (the soak benchmark runs 10× the nominal 200 Hz).
+        if !(self.pos.rate_hz > 0.0 && self.pos.rate_hz <= 2000.0) {
+            return bad(format!("pos.rate_hz {} must be in (0, 2000]", self.pos.rate_hz));
         }
         if self.pos.latency_min_ms > self.pos.latency_max_ms || self.pos.latency_min_ms < 0.0 {
             return bad("pos.latency_min_ms must be ≥ 0 and ≤ pos.latency_max_ms".into());

@@ -346,7 +346,7 @@ fn quantile_ms(v: &mut [i64], p: f64) -> f64 {
 /// window (contiguous frame numbers, the same count as `/eo` in the recording), as many as
 /// podsim fired exposures over that span (0 lost), and no TARGET it did not ask for; the
 /// flooder gets at most `locate_burst` + `locate_rate_hz` × its time TARGETs, the rest
-/// `ERROR` "rate limited", and only those TARGETs are recorded on `/target`.
+/// `ERROR` "rate limited", and only those requests are recorded on `/locate`.
 ///
 /// Latency (printed, not asserted): a received EO's CLOCK_MONOTONIC receive time minus the
 /// host time the recording gives that EO (the monotonic read time of the device input that
@@ -460,13 +460,19 @@ fn a_locate_flood_is_rate_limited_and_the_watcher_loses_nothing() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "mcap") {
             let r = podd::record::reader::read_file(&p).unwrap();
-            rec_targets += r.messages.iter().filter(|m| m.topic == "/target").count() as u64;
+            rec_targets += r
+                .messages
+                .iter()
+                .filter(|m| m.topic == "/locate")
+                .filter(|m| podd::record::channels::decode_locate(&m.data).unwrap().0.located)
+                .count() as u64;
         }
     }
     // The flooder reads slower than it writes, so its own queue (client_queue) loses some of
-    // its answers, TARGETs too: the recording holds every one the bucket let through.
-    eprintln!("/target recorded: {rec_targets} (bucket bound {burst_and_rate:.0})");
-    assert!(target <= rec_targets && rec_targets as f64 <= burst_and_rate, "{rec_targets} /target");
+    // its answers, TARGETs too: the recording holds every request the bucket let through
+    // (`/locate`, those answered with a TARGET flagged `located`).
+    eprintln!("/locate located recorded: {rec_targets} (bucket bound {burst_and_rate:.0})");
+    assert!(target <= rec_targets && rec_targets as f64 <= burst_and_rate, "{rec_targets} located");
     let frames: Vec<u64> = eos.iter().map(|e| e.0).collect();
     assert_no_exposure_lost(&frames, &rec_eo, &sim.truth);
     for phase in ["quiet", "flood"] {

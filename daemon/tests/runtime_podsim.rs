@@ -6,7 +6,8 @@
 //!   TARGET within a few σ of the surveyed point; a real `chronyd -x` lists podd's SOCK source
 //!   as reachable; SIGHUP with a bad file keeps running, SIGHUP with a changed GNSS baud reopens
 //!   only the GNSS port; SIGTERM sends STOPPING=1, exits 0, removes the socket; the recording has
-//!   a footer, opens with the Python `mcap` reader and replays /eo and /target bit for bit.
+//!   a footer, opens with the Python `mcap` reader and replays /eo bit for bit and every
+//!   `/locate` request as it was answered.
 //! * `stuck_client_and_kill_9`: a client that never reads does not delay EO delivery to another
 //!   client (inter-arrival gaps compared before/after it connects) and loses messages (its
 //!   dropped count > 0); then `kill -9` loses ≤ 1 s of recording.
@@ -342,14 +343,14 @@ print("SEEN", " ".join(sorted(seen)))
     ]).arg(&files[0]));
     eprintln!("python mcap: {py}");
     assert!(py.contains("SUMMARY True") && py.contains("podd.config"), "{py}");
-    for topic in ["/pos/raw", "/gnss/raw", "/can/raw", "/eo", "/tick", "/locate", "/target"] {
+    for topic in ["/pos/raw", "/gnss/raw", "/can/raw", "/eo", "/tick", "/locate"] {
         assert!(py.contains(&format!("('{topic}', ")), "{topic} missing: {py}");
     }
     // What a viewer sees, checked by Python's mcap reader and jsonschema: log times on UTC
     // (this run's wall clock, not 1970); every EO also on /eo/pose and /eo/fix from the first
-    // one on (no wait for a leap second); every /target valid against its channel's schema,
-    // which lists the target's fields, and also on /target/fix as a foxglove.LocationFix;
-    // every /health a HEALTH object valid against its schema.
+    // one on (no wait for a leap second); every ?LOCATE on /locate as a 34-byte
+    // `podd.locate.v2` record and no /target or /target/fix (the TARGETs are derived, see the
+    // replay below); every /health a HEALTH object valid against its schema.
     let viewer = run_tool(Command::new("python3").args(["-c", VIEWER_CHECK]).arg(&files[0]));
     eprintln!("viewer check: {viewer}");
     let v: serde_json::Value = serde_json::from_str(viewer.trim()).expect("viewer check JSON");
@@ -360,11 +361,11 @@ print("SEEN", " ".join(sorted(seen)))
     assert!(now_s - 600.0 < first_s && first_s <= last_s && last_s <= now_s + 1.0, "{v}");
     let n = |t: &str| v["counts"][t].as_u64().unwrap_or(0);
     assert!(n("/eo") > 300 && n("/eo/pose") == n("/eo") && n("/eo/fix") == n("/eo"), "{v}");
-    assert!(n("/target") >= 3 && n("/target/fix") == n("/target"), "{v}");
+    assert!(n("/locate") >= 3 && n("/target") == 0 && n("/target/fix") == 0, "{v}");
+    assert_eq!(v["locate_formats"], serde_json::json!([["podd.locate.v2", 34]]), "{v}");
     // HEALTH once a second, as sent, valid against its schema (the run is several seconds).
     assert!(n("/health") >= 3, "{v}");
     assert_eq!(v["invalid"], serde_json::json!([]), "{v}");
-    assert!(v["target_schema_fields"].as_u64().unwrap() >= 10, "{v}");
     // The host time comes back exactly: log time − the recorded offset.
     let r = podd::record::reader::read_file(&files[0]).unwrap();
     let offset_now = drivers::clock::sample_offset(5).offset_ns();
@@ -383,7 +384,8 @@ print("SEEN", " ".join(sorted(seen)))
     );
     assert!(report.truncated.is_empty());
     assert!(report.eo.recorded > 300 && report.eo.identical(), "{:?}", report.eo);
-    assert!(report.target.recorded >= 3 && report.target.identical(), "{:?}", report.target);
+    assert!(report.locate.recorded >= 3 && report.locate.identical(), "{:?}", report.locate);
+    assert!(report.replayed_target_json.len() >= 3 && report.target.identical());
     assert!(report.decoded.identical(), "{:?}", report.decoded);
 }
 
@@ -394,22 +396,22 @@ import json, sys
 import jsonschema
 from mcap.reader import make_reader
 r = make_reader(open(sys.argv[1], "rb"))
-counts, invalid, first, last, fields = {}, [], None, None, 0
+counts, invalid, first, last, locate = {}, [], None, None, set()
 for schema, channel, message in r.iter_messages(log_time_order=True):
     t = channel.topic
     counts[t] = counts.get(t, 0) + 1
     first = message.log_time if first is None else first
     last = message.log_time
+    if t == "/locate":
+        locate.add((channel.message_encoding, len(message.data)))
     if channel.message_encoding == "json" and schema is not None and t in ("/target", "/target/fix", "/eo/fix", "/health"):
         s = json.loads(schema.data)
-        if t == "/target":
-            fields = len(s.get("properties", {}))
         try:
             jsonschema.validate(json.loads(message.data), s)
         except jsonschema.ValidationError as e:
             invalid.append("%s: %s" % (t, e.message))
 print(json.dumps({"counts": counts, "first_log_s": first / 1e9, "last_log_s": last / 1e9,
-                  "invalid": invalid[:5], "target_schema_fields": fields}))
+                  "invalid": invalid[:5], "locate_formats": sorted(locate)}))
 "#;
 
 /// EO arrivals at a watching client over `secs`: (host monotonic arrival − EO GPS time) per

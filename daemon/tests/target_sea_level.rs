@@ -101,11 +101,7 @@ fn sea_level_targets_sit_on_proj_geoid_plus_tide() {
     podd.terminate();
     let report = podd::record::replay::replay_recording(&d.join("recordings")).unwrap();
     eprintln!("replay: target {:?}", report.target);
-    assert!(
-        report.target.recorded == targets.len() && report.target.identical(),
-        "{:?}",
-        report.target
-    );
+    runtime_common::assert_replayed_targets(&report, &targets);
     // The recorded KLV (frame centres and corners on the sea) replays bit for bit too.
     let klv = report.klv.as_ref().expect("a /klv channel");
     assert!(klv.recorded >= 40 && klv.identical(), "{klv:?}");

@@ -100,11 +100,7 @@ fn terrain_targets_sit_on_the_dem() {
     podd.terminate();
     let rec = d.join("recordings");
     let report = podd::record::replay::replay_recording(&rec).unwrap();
-    assert!(
-        report.target.recorded == targets.len() && report.target.identical(),
-        "{:?}",
-        report.target
-    );
+    runtime_common::assert_replayed_targets(&report, &targets);
     let klv = report.klv.as_ref().expect("a /klv channel");
     assert!(klv.recorded >= 40 && klv.identical(), "{klv:?}");
 

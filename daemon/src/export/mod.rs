@@ -20,7 +20,7 @@ use std::path::Path;
 
 use crate::record::channels::{EO, TARGET};
 use crate::record::reader::{read_file, recording_files};
-use crate::record::replay::read_recording;
+use crate::record::replay::{read_recording, recorded_targets};
 
 pub use formats::{ExportOptions, Format};
 pub use pose::{ExportEo, ExportError};
@@ -39,8 +39,11 @@ pub fn eos_from_recording(path: &Path) -> Result<Vec<ExportEo>, ExportError> {
 }
 
 /// Everything a map export draws from a recording (a file, or all files of a folder): its
-/// `/eo`, `/target` and `/health` messages in recorded order, and the camera and `[target]` surface of its
-/// recorded configuration (`podd.config` metadata, key `config.toml`), if it has one.
+/// `/eo` and `/health` messages in recorded order, its TARGETs (the `/target` messages of a
+/// recording made before the compact `/locate`, and those of the `/locate` requests, located
+/// again: [`crate::record::replay::recorded_targets`]), and the camera and `[target]` surface
+/// of its recorded configuration (`podd.config` metadata, key `config.toml`), if it has one
+/// (without one, only `/target` messages give targets).
 pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError> {
     let files = recording_files(path).map_err(|e| ExportError::Read(e.to_string()))?;
     let rec = read_recording(&files).map_err(|e| ExportError::Read(e.to_string()))?;
@@ -48,7 +51,7 @@ pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError>
     for m in &rec.messages {
         if m.topic == EO {
             d.eos.push(ExportEo::from_json(&m.data).map_err(|e| ExportError::Read(e.to_string()))?);
-        } else if m.topic == TARGET {
+        } else if m.topic == TARGET && rec.config.is_none() {
             d.targets.push(
                 serde_json::from_slice(&m.data)
                     .map_err(|e| ExportError::Read(format!("/target message: {e}")))?,
@@ -67,6 +70,10 @@ pub fn map_data_from_recording(path: &Path) -> Result<map::MapData, ExportError>
             .map_err(|e| ExportError::Read(format!("recorded camera: {e}")))?;
         let surface = crate::service::config::target_surface(&cfg.target)
             .map_err(|e| ExportError::Read(format!("recorded [target] surface: {e}")))?;
+        let pipeline = crate::service::pipeline_config::from_config(cfg)
+            .map_err(|e| ExportError::Read(format!("recorded configuration: {e}")))?;
+        d.targets = recorded_targets(&rec.messages, &pipeline.camera, &cfg.target, &*surface)
+            .map_err(|e| ExportError::Read(e.to_string()))?;
         d.surface = Some(map::Surface { camera, target: cfg.target.clone(), surface });
     }
     Ok(d)

@@ -23,11 +23,11 @@
 //! | `/eo` | `json` | `podd.ExposureEo` | `serde_json` of [`podd_core::fusion::engine::ExposureEo`] |
 //! | `/eo/pose` | `json` | `foxglove.PoseInFrame` | camera pose in frame `ecef` (optical frame: x right, y down, z line of sight) |
 //! | `/eo/fix` | `json` | `foxglove.LocationFix` | camera centre, WGS84 lat/lon/ellipsoidal height |
-//! | `/target` | `json` | `podd.Target` | a located target ([`podd_core::locate::Target`]: frame, pixel, WGS84 lat/lon/ellipsoidal height, ECEF, mid-exposure GPS time, σ and covariance in north/east/up, range, degraded and reasons) |
-//! | `/target/fix` | `json` | `foxglove.LocationFix` | the same target for Foxglove's Map panel (`frame_id` `target`, ENU covariance m², stamped with the frame's mid-exposure time) |
+//! | `/target` | `json` | `podd.Target` | a located target ([`podd_core::locate::Target`]: frame, pixel, WGS84 lat/lon/ellipsoidal height, ECEF, mid-exposure GPS time, σ and covariance in north/east/up, range, degraded and reasons). Written by podd before the compact `/locate` (2026-12), one per answered `?LOCATE`; no longer written: the TARGETs of a recording are derived from `/locate` and `/eo` ([`super::replay::recorded_targets`]) |
+//! | `/target/fix` | `json` | `foxglove.LocationFix` | the same target for Foxglove's Map panel (`frame_id` `target`, ENU covariance m², stamped with the frame's mid-exposure time); like `/target`, only in recordings made before the compact `/locate` |
 //! | `/tick` | `json` | `podd.Tick` | `{"now_host_ns": …}`: the live loop ticked the engine (finalising exposures on `max_wait`) |
 //! | `/klv` | `misb.st0601` | none | the live KLV output's ST 0601 packet of an exposure ([`crate::klv::live`]: one per EO, degraded ones only with `[outputs.klv] include_degraded`), the bytes a `transport = "klv"` datagram carries (`"ts"` wraps the same packet in TS packets); stamped like its `/eo` |
-//! | `/locate` | `json` | `podd.Locate` | a `?LOCATE` request `{"frame","u","v","eo_seq","located"}` (`podd_core::locate::LocateRecord`) at the host time it was answered |
+//! | `/locate` | `podd.locate.v2` | none | a `?LOCATE` request ([`podd_core::locate::LocateRecord`]) at the host time it was answered, [`LOCATE_RECORD_LEN`] = 34 bytes, little-endian: `u8` format version 2; `u64` frame asked for; `f64` u, px; `f64` v, px (the request's pixel as parsed); `u64` eo_seq (EOs the locator's store had received when it answered); `u8` flags (bit 0: answered with a TARGET, else an ERROR; bits 1–7 zero). The TARGET is not recorded: it is the locate of (u, v) on the newest EO of the frame among the last `[target] keep_exposures` of the first eo_seq EOs, with the recording's camera and `[target]` — replay and the exports compute it again. Recordings made before 2026-12 hold `json` (schema `podd.Locate`) `{"frame","u","v","eo_seq","located"}` here, plus the TARGET on `/target` and `/target/fix`; [`decode_locate`] reads both |
 //! | `/detect` | `json` | `podd.Detect` | a detection taken (`?DETECT` or `[inputs.detections]`) `{"detection":{"frame","id","u","v","sigma_px"},"eo_seq","located"}` (`podd_core::track::DetectRecord`) at the host time it was taken |
 //! | `/track` | `json` | `podd.Track` | a confirmed track's report as the socket's `TRACK` sends it, without `class` ([`podd_core::track::TrackReport`]); replay rebuilds it from `/detect` |
 //! | `/health` | `json` | `podd.Health` | the daemon's HEALTH report as the socket sent it (`{"class":"HEALTH","status","devices",…}`, see GPSD-PROTOCOL.md), once a second; not an input of replay; `podctl export --format parquet` makes `health.parquet` of it |
@@ -35,6 +35,7 @@
 //! The raw channels alone are enough to re-run fusion (`record::replay`); the others are for
 //! viewers (Foxglove) and for checking a replay against what the pod computed.
 
+use podd_core::locate::LocateRecord;
 use protocols::can::{CAN_ERR_FLAG, CanFrame};
 
 /// POS serial bytes.
@@ -82,6 +83,13 @@ pub const SERIAL_CHUNK_ENCODING: &str = "podd.serial_chunk.v1";
 pub const KLV_ENCODING: &str = "misb.st0601";
 /// Message encoding of the CAN channel.
 pub const CAN_FRAME_ENCODING: &str = "podd.can_frame.v1";
+/// Message encoding of the `/locate` channel (the fixed layout in the module doc; version 1
+/// was the JSON `podd.Locate`).
+pub const LOCATE_ENCODING: &str = "podd.locate.v2";
+/// Size of a `podd.locate.v2` record.
+pub const LOCATE_RECORD_LEN: usize = 34;
+/// First byte of a `podd.locate.v2` record.
+const LOCATE_V2: u8 = 2;
 
 /// Linux `CAN_EFF_FLAG`.
 pub const CAN_EFF_FLAG: u32 = 0x8000_0000;
@@ -106,6 +114,9 @@ pub enum PayloadError {
     /// A CAN frame that is not a valid classic frame.
     #[error("/can/raw: {0}")]
     Can(String),
+    /// A `/locate` record that is neither format.
+    #[error("/locate: {0}")]
+    Locate(String),
     /// A JSON payload that does not parse.
     #[error("{topic}: {what}")]
     Json {
@@ -136,6 +147,72 @@ pub fn decode_serial_chunk<'a>(
     let mut t = [0u8; 8];
     t.copy_from_slice(head);
     Ok((i64::from_le_bytes(t), bytes))
+}
+
+/// Encode a `?LOCATE` request as a `podd.locate.v2` record (layout in the module doc).
+pub fn encode_locate(r: &LocateRecord) -> [u8; LOCATE_RECORD_LEN] {
+    let mut b = [0u8; LOCATE_RECORD_LEN];
+    b[0] = LOCATE_V2;
+    b[1..9].copy_from_slice(&r.frame.to_le_bytes());
+    b[9..17].copy_from_slice(&r.u.to_le_bytes());
+    b[17..25].copy_from_slice(&r.v.to_le_bytes());
+    b[25..33].copy_from_slice(&r.eo_seq.to_le_bytes());
+    b[33] = u8::from(r.located);
+    b
+}
+
+/// The format of a `/locate` payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LocateFormat {
+    /// JSON `podd.Locate` (recordings before 2026-12: the TARGET is on `/target`).
+    JsonV1,
+    /// `podd.locate.v2` (the TARGET is derived).
+    BinaryV2,
+}
+
+/// Decode a `/locate` payload, either format: a JSON object (version 1) or a
+/// `podd.locate.v2` record.
+pub fn decode_locate(payload: &[u8]) -> Result<(LocateRecord, LocateFormat), PayloadError> {
+    match payload.first() {
+        Some(b'{') => serde_json::from_slice(payload)
+            .map(|r| (r, LocateFormat::JsonV1))
+            .map_err(|e| PayloadError::Json { topic: LOCATE, what: e.to_string() }),
+        Some(&LOCATE_V2) => {
+            let b: &[u8; LOCATE_RECORD_LEN] = payload.try_into().map_err(|_| {
+                PayloadError::Locate(format!(
+                    "a version 2 record is {LOCATE_RECORD_LEN} bytes, not {}",
+                    payload.len()
+                ))
+            })?;
+            let u64_at = |i: usize| {
+                let mut x = [0u8; 8];
+                x.copy_from_slice(&b[i..i + 8]);
+                x
+            };
+            if b[33] > 1 {
+                return Err(PayloadError::Locate(format!("flags {:#04x}: bits 1–7 set", b[33])));
+            }
+            let r = LocateRecord {
+                frame: u64::from_le_bytes(u64_at(1)),
+                u: f64::from_le_bytes(u64_at(9)),
+                v: f64::from_le_bytes(u64_at(17)),
+                eo_seq: u64::from_le_bytes(u64_at(25)),
+                located: b[33] == 1,
+            };
+            Ok((r, LocateFormat::BinaryV2))
+        }
+        Some(v) => Err(PayloadError::Locate(format!("unknown format (first byte {v:#04x})"))),
+        None => Err(PayloadError::Short { topic: LOCATE, len: 0, min: LOCATE_RECORD_LEN }),
+    }
+}
+
+/// Encode `r` in `format` (the JSON as the recorder of version 1 wrote it).
+pub fn encode_locate_as(r: &LocateRecord, format: LocateFormat) -> Vec<u8> {
+    match format {
+        LocateFormat::BinaryV2 => encode_locate(r).to_vec(),
+        // A struct of numbers and a bool: serialising it cannot fail.
+        LocateFormat::JsonV1 => serde_json::to_vec(r).unwrap_or_default(),
+    }
 }
 
 /// Encode a frame as a Linux `struct can_frame`.
@@ -236,10 +313,6 @@ pub fn json_schema(topic: &str) -> Option<(&'static str, &'static str)> {
         TICK => {
             ("podd.Tick", r#"{"type":"object","properties":{"now_host_ns":{"type":"integer"}}}"#)
         }
-        LOCATE => (
-            "podd.Locate",
-            r#"{"type":"object","properties":{"frame":{"type":"integer"},"u":{"type":"number"},"v":{"type":"number"},"eo_seq":{"type":"integer"},"located":{"type":"boolean"}}}"#,
-        ),
         DETECT => (
             "podd.Detect",
             r#"{"title":"podd.Detect","type":"object","required":["detection","eo_seq","located"],"properties":{"detection":{"type":"object","required":["frame","u","v","sigma_px"],"properties":{"frame":{"type":"integer","description":"trigger board frame counter"},"id":{"type":"integer","description":"the detector's object id (a hint)"},"u":{"type":"number","description":"pixel column, px (pixel-centre origin)"},"v":{"type":"number","description":"pixel row, px"},"sigma_px":{"type":"number","description":"1-sigma of u and v, px"}}},"eo_seq":{"type":"integer","description":"EOs received when it was taken"},"located":{"type":"boolean"}}}"#,
@@ -275,6 +348,40 @@ mod tests {
         // Extended id sets bit 31.
         let b = encode_can_frame(&CanFrame::new(0x10, true, &[]).unwrap());
         assert_eq!(&b[..4], &[0x10, 0, 0, 0x80]);
+    }
+
+    #[test]
+    fn locate_records_round_trip_in_both_formats() {
+        let r = LocateRecord {
+            frame: 0x0102_0304_0506_0708,
+            u: 960.25,
+            v: -0.5,
+            eo_seq: 77,
+            located: true,
+        };
+        let b = encode_locate(&r);
+        assert_eq!(b.len(), LOCATE_RECORD_LEN);
+        assert_eq!(b[0], 2);
+        assert_eq!(&b[1..9], &[8, 7, 6, 5, 4, 3, 2, 1]);
+        assert_eq!(&b[9..17], &960.25f64.to_le_bytes());
+        assert_eq!(&b[25..33], &77u64.to_le_bytes());
+        assert_eq!(b[33], 1);
+        assert_eq!(decode_locate(&b).unwrap(), (r, LocateFormat::BinaryV2));
+        let old = br#"{"frame":12,"u":1.5,"v":2.0,"eo_seq":3,"located":false}"#;
+        let (o, f) = decode_locate(old).unwrap();
+        assert_eq!(f, LocateFormat::JsonV1);
+        assert_eq!(o, LocateRecord { frame: 12, u: 1.5, v: 2.0, eo_seq: 3, located: false });
+        assert_eq!(encode_locate_as(&o, f), old.to_vec());
+        // Truncated, unknown version, stray flag bits, empty: errors.
+        assert!(decode_locate(&b[..33]).is_err());
+        let mut bad = b;
+        bad[0] = 3;
+        assert!(decode_locate(&bad).is_err());
+        bad = b;
+        bad[33] = 2;
+        assert!(decode_locate(&bad).is_err());
+        assert!(decode_locate(&[]).is_err());
+        assert!(decode_locate(b"{").is_err());
     }
 
     #[test]

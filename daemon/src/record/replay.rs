@@ -10,8 +10,10 @@
 //!
 //! A recording made by the daemon also holds `/tick` (the live loop's engine ticks, which
 //! finalise exposures on `max_wait`: replayed at the same place in the stream) and `/locate`
-//! (every `?LOCATE`, re-answered against the replayed EOs — see [`podd_core::locate`] — and
-//! compared with `/target`), `/detect` (every detection, located again against the replayed
+//! (every `?LOCATE`, re-answered against the replayed EOs — see [`podd_core::locate`] — each
+//! request's outcome compared with its record, and in recordings made before the compact
+//! `/locate` each TARGET with `/target`; [`ReplayReport::replayed_target_json`] holds the
+//! TARGETs), `/detect` (every detection, located again against the replayed
 //! EOs and run through the recording's `[track]` tracker: compared with `/track`) and `/klv` (each EO's ST 0601 packet: rebuilt from the replayed
 //! outputs with the recording's camera, `[target]` and `[outputs.klv]`, see
 //! [`crate::klv::live`]). The daemon stores its configuration file in the `podd.config`
@@ -20,13 +22,15 @@
 use podd_core::clock::HostNs;
 use std::path::{Path, PathBuf};
 
-use super::channels::{self as ch, PayloadError};
+use super::channels::{self as ch, LocateFormat, PayloadError};
 use super::reader::{ReadError, RecordedMessage, read_file};
 use crate::klv::live::KlvStream;
 use crate::service::config::{Config, TargetConfig};
+use georef::camera::CameraModel;
+use georef::surface::TargetSurface;
 use podd_core::fusion::engine::ExposureEo;
 use podd_core::fusion::exposure::FrameMark;
-use podd_core::locate::{LocateRecord, find_in_prefix, locate};
+use podd_core::locate::{LocateRecord, Target, find_in_prefix, locate};
 use podd_core::pipeline::PipelineConfig;
 use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError, Step};
 use podd_core::track::{DetectRecord, TrackConfig, replay_tracks};
@@ -135,9 +139,18 @@ pub struct ReplayReport {
     pub decoded: StreamComparison,
     /// The replayed `/eo` payloads.
     pub replayed_eo_json: Vec<Vec<u8>>,
-    /// `/target`, re-answered from `/locate` (empty when no `[target]` configuration was
-    /// available).
+    /// `/target`, re-answered from `/locate`: the TARGETs of the requests recorded in the JSON
+    /// format of recordings before the compact `/locate` (which wrote each on `/target`);
+    /// empty in a compact recording. Empty replay when no `[target]` configuration was
+    /// available.
     pub target: StreamComparison,
+    /// `/locate`, each request re-answered and encoded again in its recorded format with the
+    /// replay's outcome (`located`): byte-equal when every request located, or failed, as it
+    /// did live.
+    pub locate: StreamComparison,
+    /// Every TARGET the replay answered, in request order (what each requester got live: the
+    /// socket's `TARGET` without its `class`), of either format.
+    pub replayed_target_json: Vec<Vec<u8>>,
     /// `/klv`, rebuilt from the replayed outputs with the recording's configuration. `None`:
     /// not compared, because the recording has no `/klv` message (made before the channel
     /// existed, or by a tool recording without KLV) or no configuration to build packets with.
@@ -185,8 +198,8 @@ pub fn replay_steps(messages: &[RecordedMessage]) -> Result<Vec<ReplayStep>, Rep
                 steps.push(ReplayStep::Tick(t.now_host_ns));
             }
             ch::LOCATE => {
-                let r: LocateRecord =
-                    serde_json::from_slice(&m.data).map_err(|e| json_err(ch::LOCATE, e))?;
+                let (r, _) = ch::decode_locate(&m.data)
+                    .map_err(|source| ReplayError::Payload { index, source })?;
                 steps.push(ReplayStep::Locate(r));
             }
             ch::DETECT => {
@@ -485,16 +498,28 @@ fn run(
         }
     }
     // A request's answer depends only on the EOs before it (see runtime::locate).
+    let formats = messages
+        .iter()
+        .filter(|m| m.topic == ch::LOCATE)
+        .map(|m| ch::decode_locate(&m.data).map_or(LocateFormat::BinaryV2, |d| d.1));
     let mut target_json = Vec::new();
+    let mut v1_target_json = Vec::new();
+    let mut locate_again = Vec::new();
     if let Some(t) = target {
         report.locates = requests.len();
         let surface = crate::service::config::target_surface(t)
             .map_err(|e| ReplayError::Config(format!("[target] surface: {e}")))?;
-        for r in &requests {
-            if let Some(eo) = find_in_prefix(&eos, r.eo_seq, t.keep_exposures, r.frame)
-                && let Ok(tg) = locate(&cfg.camera, &*surface, t.pixel_sigma_px, eo, r.u, r.v)
-            {
-                target_json.push(serde_json::to_vec(&tg)?);
+        for (r, format) in requests.iter().zip(formats) {
+            let tg = find_in_prefix(&eos, r.eo_seq, t.keep_exposures, r.frame)
+                .and_then(|eo| locate(&cfg.camera, &*surface, t.pixel_sigma_px, eo, r.u, r.v).ok());
+            let again = LocateRecord { located: tg.is_some(), ..*r };
+            locate_again.push(ch::encode_locate_as(&again, format));
+            if let Some(tg) = tg {
+                let j = serde_json::to_vec(&tg)?;
+                if format == LocateFormat::JsonV1 {
+                    v1_target_json.push(j.clone());
+                }
+                target_json.push(j);
             }
         }
     }
@@ -513,7 +538,9 @@ fn run(
     };
     report.eo = StreamComparison::compare(&recorded(ch::EO), &eo_json);
     report.decoded = StreamComparison::compare(&recorded(ch::POS_DECODED), &dec_json);
-    report.target = StreamComparison::compare(&recorded(ch::TARGET), &target_json);
+    report.target = StreamComparison::compare(&recorded(ch::TARGET), &v1_target_json);
+    report.locate = StreamComparison::compare(&recorded(ch::LOCATE), &locate_again);
+    report.replayed_target_json = target_json;
     report.track = StreamComparison::compare(&recorded(ch::TRACK), &track_json);
     let recorded_klv = recorded(ch::KLV);
     if let Some(mut k) = klv.filter(|_| !recorded_klv.is_empty()) {
@@ -524,6 +551,57 @@ fn run(
     }
     report.replayed_eo_json = eo_json;
     Ok(report)
+}
+
+/// The TARGETs of a recording's `?LOCATE` answers (`messages` in file order), in recorded
+/// order: each `/target` message (recordings before the compact `/locate`, whose JSON
+/// requests were answered there) and, for each `podd.locate.v2` request answered with a
+/// TARGET, the target located again on the recorded `/eo` the live locator had (the newest EO
+/// of the frame among the last `keep_exposures` of the first `eo_seq`), with `camera` (the
+/// pipeline's, [`crate::service::pipeline_config::from_config`]), `[target]` and its surface.
+/// That is what replay answers too; a request whose EO is not in `messages` (a later file of
+/// a rotated recording read alone) is left out.
+pub fn recorded_targets(
+    messages: &[RecordedMessage],
+    camera: &CameraModel,
+    target: &TargetConfig,
+    surface: &dyn TargetSurface,
+) -> Result<Vec<Target>, ReplayError> {
+    // The EOs are read only when a compact request needs them.
+    let compact = messages.iter().any(|m| {
+        m.topic == ch::LOCATE
+            && ch::decode_locate(&m.data)
+                .is_ok_and(|(r, f)| r.located && f == LocateFormat::BinaryV2)
+    });
+    let mut eos: Vec<ExposureEo> = Vec::new();
+    let mut out = Vec::new();
+    for (index, m) in messages.iter().enumerate() {
+        let json = |topic: &'static str, e: serde_json::Error| ReplayError::Payload {
+            index,
+            source: PayloadError::Json { topic, what: e.to_string() },
+        };
+        match m.topic.as_str() {
+            ch::EO if compact => {
+                eos.push(serde_json::from_slice(&m.data).map_err(|e| json(ch::EO, e))?)
+            }
+            ch::TARGET => {
+                out.push(serde_json::from_slice(&m.data).map_err(|e| json(ch::TARGET, e))?)
+            }
+            ch::LOCATE => {
+                let (r, format) = ch::decode_locate(&m.data)
+                    .map_err(|source| ReplayError::Payload { index, source })?;
+                if format == LocateFormat::BinaryV2
+                    && r.located
+                    && let Some(eo) = find_in_prefix(&eos, r.eo_seq, target.keep_exposures, r.frame)
+                    && let Ok(t) = locate(camera, surface, target.pixel_sigma_px, eo, r.u, r.v)
+                {
+                    out.push(t);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(out)
 }
 
 /// The recordings at `path`: the file itself, or the folder's files grouped by recorder run

@@ -48,7 +48,7 @@ use serde::Serialize;
 use super::channels::{self as ch, PpsEdge};
 use super::foxglove;
 use podd_core::fusion::engine::ExposureEo;
-use podd_core::locate::Target;
+use podd_core::locate::{LocateRecord, Target};
 use podd_core::pipeline::{DecodedLog, Event, EventKind};
 use protocols::time::tabulated_leap_seconds;
 
@@ -560,6 +560,7 @@ impl Recorder {
                 }
                 ch::CAN_RAW => (0, ch::CAN_FRAME_ENCODING),
                 ch::KLV => (0, ch::KLV_ENCODING),
+                ch::LOCATE => (0, ch::LOCATE_ENCODING),
                 t => {
                     let (name, text) = ch::json_schema(t).unwrap_or(("podd.Json", "{}"));
                     (writer.add_schema(name, "jsonschema", text.as_bytes()).map_err(m_err)?, "json")
@@ -817,7 +818,10 @@ impl Recorder {
     }
 
     /// Record a located target on `/target` and, if Foxglove channels are on, `/target/fix`
-    /// (stamped with the frame's mid-exposure time; `leap_seconds` as for [`Self::write_eo`]).
+    /// (stamped with the frame's mid-exposure time; `leap_seconds` as for [`Self::write_eo`]):
+    /// the form recordings made before the compact `/locate` carry for each answered
+    /// `?LOCATE`. The daemon no longer writes it (its TARGETs are derived from `/locate`); a
+    /// tool that locates targets of its own may.
     pub fn write_target(
         &mut self,
         host_ns: i64,
@@ -843,13 +847,15 @@ impl Recorder {
         self.write_json(ch::TICK, now_host_ns, &ch::Tick { now_host_ns })
     }
 
-    /// Record a `?LOCATE` request (`/locate`) at the host time it was answered.
-    pub fn write_locate<T: Serialize + ?Sized>(
+    /// Record a `?LOCATE` request (`/locate`, a `podd.locate.v2` record) at the host time it
+    /// was answered. Its TARGET is not recorded: replay and the exports derive it
+    /// ([`super::replay::recorded_targets`]).
+    pub fn write_locate(
         &mut self,
         host_ns: i64,
-        request: &T,
+        request: &LocateRecord,
     ) -> Result<(), RecordError> {
-        self.write_json(ch::LOCATE, host_ns, request)
+        self.write_raw(ch::LOCATE, host_ns, &ch::encode_locate(request))
     }
 
     /// Record a detection taken for the tracker (`/detect`) at the host time it was taken.

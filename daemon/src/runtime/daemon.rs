@@ -998,15 +998,11 @@ impl Daemon {
     }
 
     fn on_located(&mut self, l: Located) {
-        let leap = self.leap();
-        if let Some(r) = self.fusion.recorder() {
-            let res = r.write_locate(l.host_ns, &l.record).and_then(|()| match &l.target {
-                Some(t) => r.write_target(l.host_ns, t, leap),
-                None => Ok(()),
-            });
-            if let Err(e) = res {
-                self.record_error(e);
-            }
+        // The request only (34 bytes): its TARGET follows from it and the recorded EOs.
+        if let Some(r) = self.fusion.recorder()
+            && let Err(e) = r.write_locate(l.host_ns, &l.record)
+        {
+            self.record_error(e);
         }
         // The TARGET went to its requester only (the server answers it): one client's
         // requests are not every watcher's stream.

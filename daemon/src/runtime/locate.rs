@@ -9,7 +9,9 @@
 //! request is recorded on `/locate` as a [`LocateRecord`] carrying `eo_seq`, the number of EOs
 //! the store had received when the request was answered. Replay rebuilds the same store view
 //! — the last `keep` of the first `eo_seq` replayed EOs — so it answers exactly as the live
-//! daemon did, whatever the interleaving of the request with the fusion loop.
+//! daemon did, whatever the interleaving of the request with the fusion loop. That is why the
+//! TARGET itself is not recorded (a 34-byte `podd.locate.v2` record per request, see
+//! [`crate::record::channels`]): replay and the exports compute it again.
 //!
 //! `?DETECT` and the UDP detections go the same way: located on the caller's task against the
 //! store ([`podd_core::track::locate_detection`]), sent to the fusion loop under the store's
@@ -35,10 +37,8 @@ use crate::service::server::{DetectFailure, LocateFailure, Locator};
 pub struct Located {
     /// Host monotonic time of the answer, ns.
     pub host_ns: i64,
-    /// The request.
+    /// The request (its TARGET, if located, follows from it: see the module doc).
     pub record: LocateRecord,
-    /// The target, if located.
-    pub target: Option<Target>,
 }
 
 /// A detection taken, sent to the fusion loop for the tracker and the recording.
@@ -124,7 +124,6 @@ impl Locator for RuntimeLocator {
         let _ = self.report.send(Located {
             host_ns: drivers::clock::monotonic_ns(),
             record: LocateRecord { frame, u: u_px, v: v_px, eo_seq, located: r.is_ok() },
-            target: r.as_ref().ok().cloned(),
         });
         r
     }

@@ -61,6 +61,32 @@ pub(crate) fn locate_on_rig(d: &Path, target_keys: &str) -> (Podd, Vec<serde_jso
     (podd, targets)
 }
 
+/// The replay of a recording made by today's daemon answers every `/locate` request as it
+/// was answered live (the compact records byte for byte) and gives exactly the TARGETs the
+/// requester received (`targets`, the socket's objects), in order; no `/target` is recorded.
+pub(crate) fn assert_replayed_targets(
+    report: &podd::record::replay::ReplayReport,
+    targets: &[serde_json::Value],
+) {
+    assert!(
+        report.locate.identical() && report.locate.recorded >= targets.len(),
+        "{:?}",
+        report.locate
+    );
+    assert_eq!(report.target.recorded, 0, "a /target recorded: {:?}", report.target);
+    let replayed: Vec<serde_json::Value> =
+        report.replayed_target_json.iter().map(|j| serde_json::from_slice(j).unwrap()).collect();
+    let sent: Vec<serde_json::Value> = targets
+        .iter()
+        .map(|t| {
+            let mut t = t.clone();
+            t.as_object_mut().unwrap().remove("class");
+            t
+        })
+        .collect();
+    assert_eq!(replayed, sent, "replayed TARGETs differ from those sent");
+}
+
 /// podsim running in a thread.
 pub(crate) struct Sim {
     pub thread: Option<std::thread::JoinHandle<Result<(), String>>>,

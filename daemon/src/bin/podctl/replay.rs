@@ -1,6 +1,8 @@
 //! `podctl replay FILE.mcap|DIR`: re-run fusion from a recording's raw channels
-//! (`podd::record::replay`) and compare with the recorded `/eo`, `/pos/decoded`, `/target` and
-//! `/klv` streams (`/target` is re-answered from the recorded `/locate` requests, `/klv` rebuilt
+//! (`podd::record::replay`) and compare with the recorded `/eo`, `/pos/decoded`, `/target`,
+//! `/locate` and `/klv` streams (every `/locate` request is answered again: its outcome must be
+//! the recorded one, and in recordings made before the compact `/locate` its TARGET must be
+//! the recorded `/target`; `/klv` rebuilt
 //! from the replayed EOs with the recorded `[outputs.klv]`; a recording without `/klv` messages
 //! — made before the channel existed — has it "not recorded, not compared").
 //!
@@ -23,7 +25,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use podd::record::channels::{EO, KLV, TARGET, TRACK};
+use podd::record::channels::{EO, KLV, LOCATE, TARGET, TRACK};
 use podd::record::reader::read_file;
 use podd::record::replay::{
     ReplayReport, StreamComparison, recordings, replay_files, replay_files_with_config,
@@ -124,7 +126,7 @@ enum Verdict {
 }
 
 fn verdict(r: &ReplayReport) -> Verdict {
-    let mut streams = vec![&r.eo, &r.decoded, &r.target, &r.track];
+    let mut streams = vec![&r.eo, &r.decoded, &r.target, &r.locate, &r.track];
     streams.extend(r.klv.as_ref());
     if streams.iter().all(|s| s.identical()) {
         Verdict::Identical
@@ -240,6 +242,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         (EO, &report.eo),
         ("/pos/decoded", &report.decoded),
         (TARGET, &report.target),
+        (LOCATE, &report.locate),
         (TRACK, &report.track),
     ]
     .into_iter()
@@ -263,6 +266,8 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             "eo": stream_json(&report.eo),
             "decoded": stream_json(&report.decoded),
             "target": stream_json(&report.target),
+            "locate": stream_json(&report.locate),
+            "targets_replayed": report.replayed_target_json.len(),
             "track": stream_json(&report.track),
             "detects": report.detects,
             "klv": report.klv.as_ref().map(stream_json),
@@ -316,6 +321,12 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         let _ = writeln!(s, "{}", stream_line(EO, &report.eo));
         let _ = writeln!(s, "{}", stream_line("/pos/decoded", &report.decoded));
         let _ = writeln!(s, "{}", stream_line(TARGET, &report.target));
+        let _ = writeln!(
+            s,
+            "{} ({} TARGETs answered again)",
+            stream_line(LOCATE, &report.locate),
+            report.replayed_target_json.len()
+        );
         let _ = writeln!(s, "{}", stream_line(TRACK, &report.track));
         match &report.klv {
             Some(k) => {
@@ -356,7 +367,7 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
         }
         (Verdict::Mismatch, None) => anyhow::bail!(
             "replay differs from {}: /eo {} recorded vs {} replayed, /pos/decoded {} vs {}, \
-             /target {} vs {}, /track {} vs {}",
+             /target {} vs {}, /locate {} vs {}, /track {} vs {}",
             path(a),
             report.eo.recorded,
             report.eo.replayed,
@@ -364,6 +375,8 @@ fn run_one(a: &ReplayArgs, files: &[PathBuf]) -> anyhow::Result<()> {
             report.decoded.replayed,
             report.target.recorded,
             report.target.replayed,
+            report.locate.recorded,
+            report.locate.replayed,
             report.track.recorded,
             report.track.replayed
         ),

@@ -296,8 +296,9 @@ impl Pipeline {
         self.zoom.as_ref().map(|z| z.stream.stats())
     }
 
-    /// End of input: flush the framer and tick the engine [`FINISH_TICK_NS`] after the last
-    /// event so that every waiting exposure is finalised. Returns the host time the outputs
+    /// End of input: flush the framer, tick the engine [`FINISH_TICK_NS`] after the last
+    /// event and fuse every exposure still waiting ([`Engine::finish`]: each is finalised,
+    /// also when the host clock cannot map that far). Returns the host time the outputs
     /// are attributed to (the last event's), or `None` if no event was pushed.
     pub fn finish(&mut self, out: &mut Vec<Output>) -> Option<HostNs> {
         let t = self.last_host_ns?;
@@ -308,12 +309,18 @@ impl Pipeline {
             self.engine.feed(t, i);
         }
         self.engine.feed(t + FINISH_TICK_NS, Input::Tick);
+        self.engine.finish(t + FINISH_TICK_NS);
         self.drain_engine(t + FINISH_TICK_NS, out);
         self.release_zoom(t + FINISH_TICK_NS, true, out);
         Some(t)
     }
 
-    /// The engine (clock models, counters, leap seconds).
+    /// EOs not given out yet: exposures waiting in the engine for their data, and (a zoom
+    /// camera) EOs waiting for their zoom sample.
+    pub fn waiting(&self) -> usize {
+        self.engine.waiting() + self.zoom.as_ref().map_or(0, |z| z.waiting.len())
+    }
+
     /// Nothing arrived: let the engine finalise exposures whose data will not come.
     pub fn tick(&mut self, now_ns: HostNs, out: &mut Vec<Output>) {
         self.engine.feed(now_ns, Input::Tick);

@@ -420,6 +420,27 @@ impl Engine {
         };
     }
 
+    /// Exposures numbered and still waiting for their data (not yet fused).
+    pub fn waiting(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// End of input at host time `now_ns`: every exposure still waiting is fused now with
+    /// the samples there are (extrapolated or flagged as at its `max_wait_ns` deadline), since
+    /// nothing more will come. Without it an exposure whose deadline the host clock can no
+    /// longer map (its sources stale) would never leave the engine.
+    pub fn finish(&mut self, now_ns: HostNs) {
+        self.complete(now_ns);
+        while let Some((e, edge)) = self.pending.pop_front() {
+            let eo = self.fuse(e, edge, now_ns);
+            self.stats.eos += 1;
+            if eo.flags.degraded {
+                self.stats.degraded += 1;
+            }
+            self.out.push_back(eo);
+        }
+    }
+
     /// Next EO, in exposure order.
     pub fn poll(&mut self) -> Option<ExposureEo> {
         self.out.pop_front()
@@ -802,6 +823,25 @@ mod tests {
             );
             t += 10_000_000;
         }
+    }
+
+    /// End of input: an exposure still waiting for the samples after it leaves at `finish`,
+    /// flagged, however near its deadline (a reload that replaces the pipeline, or a replay's
+    /// end, must not swallow it).
+    #[test]
+    fn finish_fuses_every_waiting_exposure() {
+        let mut e = Engine::new(cfg(false)).unwrap();
+        feed_pos(&mut e, G0, G0 + 100_000_000);
+        let at = HostNs(G0 + 100_000_000 - HOST_OFF + 2_000_000);
+        e.feed(at, Input::Mark { input: 1, edge_gps_ns: GpsNs(G0 + 100_000_000) });
+        assert_eq!(e.waiting(), 1, "no POS after the mark yet");
+        assert!(e.poll().is_none());
+        e.finish(at);
+        assert_eq!(e.waiting(), 0);
+        let eo = e.poll().expect("the waiting exposure fused at finish");
+        assert_eq!(eo.exposure.mid_gps_ns, GpsNs(G0 + 101_000_000));
+        assert!(matches!(eo.flags.pos, SampleQuality::Extrapolated(_)), "{:?}", eo.flags.pos);
+        assert!(e.poll().is_none());
     }
 
     #[test]

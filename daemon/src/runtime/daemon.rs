@@ -374,6 +374,9 @@ struct Daemon {
     retention_over_by: u64,
     /// Zoom camera polls skipped (link down, queue full).
     camera_polls_skipped: u64,
+    /// When the last EO was published (a reload waits for the pipeline to stand between two
+    /// exposures only while they come).
+    last_eo_at: Option<Instant>,
     signals: Signals,
 }
 
@@ -566,6 +569,7 @@ impl Daemon {
             frames_after: None,
             retention_over_by: 0,
             camera_polls_skipped: 0,
+            last_eo_at: None,
             signals,
         })
     }
@@ -945,6 +949,7 @@ impl Daemon {
                     }
                 }
                 Output::Eo(eo) => {
+                    self.last_eo_at = Some(Instant::now());
                     self.health.on_eo(eo, monotonic_ns());
                     self.locate.lock().unwrap_or_else(|p| p.into_inner()).store.push(**eo);
                     msgs.push(Message::Eo(Box::new(Eo::from_eo(POD_DEVICE, eo, leap))));
@@ -1253,6 +1258,7 @@ impl Daemon {
         if diff.engine || diff.recording {
             let fresh = Fusion::build(&new, &text)?;
             let pod = crate::service::pipeline_config::from_config(&new)?;
+            self.settle_between_exposures().await;
             let last = self.fusion.finish();
             self.send_klv();
             self.publish(&last);
@@ -1323,6 +1329,38 @@ impl Daemon {
         Ok(())
     }
 
+    /// Before a reload replaces the pipeline: feeds the running one device data until it
+    /// stands between two exposures — nothing waiting, and an EO given out since the reload
+    /// began (or none for two frame periods: no camera running) — so the old pipeline fuses
+    /// every exposure it numbered with its data on both sides, and the new one starts ~a
+    /// frame period before its first exposure with the POS and encoder samples around it.
+    /// At most [`settle_bound`] (then the old pipeline's finish fuses what still waits,
+    /// flagged as it must be).
+    async fn settle_between_exposures(&mut self) {
+        let opts = &self.config.engine;
+        let period_ns = opts.exposure.frame_period_ns.max(1);
+        let bound = settle_bound(period_ns, opts.max_wait_ns);
+        let quiet = Duration::from_nanos(2 * period_ns.unsigned_abs());
+        let (t0, eos0) = (Instant::now(), self.fusion.pipeline().stats().eos);
+        let poll = Duration::from_millis(5);
+        loop {
+            let p = self.fusion.pipeline();
+            let eo_since = p.stats().eos > eos0;
+            let no_camera = self.last_eo_at.is_none_or(|t| t.elapsed() >= quiet);
+            if p.waiting() == 0 && (eo_since || no_camera) {
+                return;
+            }
+            if t0.elapsed() >= bound {
+                tracing::debug!("reload: {} exposures still waiting after {bound:?}", p.waiting());
+                return;
+            }
+            tokio::select! {
+                Some(msg) = self.dev_rx.recv() => self.on_device(msg),
+                () = tokio::time::sleep(poll) => self.on_tick(monotonic_ns()),
+            }
+        }
+    }
+
     async fn stop(&mut self) {
         tracing::info!("stopping");
         let _ = self.notifier.stopping();
@@ -1344,6 +1382,14 @@ impl Daemon {
         }
         tracing::info!("stopped");
     }
+}
+
+/// The longest a reload waits for the running pipeline to stand between two exposures
+/// ([`Daemon::settle_between_exposures`]): two frame periods (the next exposure, and its data)
+/// plus the engine's `max_wait_ns` (how long an exposure may wait for late data), at most 1 s.
+fn settle_bound(frame_period_ns: i64, max_wait_ns: i64) -> Duration {
+    let ns = frame_period_ns.saturating_mul(2).saturating_add(max_wait_ns);
+    Duration::from_nanos(ns.clamp(0, 1_000_000_000) as u64)
 }
 
 /// The gimbal-bus parts HEALTH checks one by one (each must deliver, or `can` is down).

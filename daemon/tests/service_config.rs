@@ -268,8 +268,9 @@ fn mounting_and_lens_tolerances_must_be_sigmas() {
     assert_eq!(line, line_of(&text, "lever_arm_sigma_m = "));
     assert!(message.contains("-0.01"), "{shown}");
     let text = edit(&example(), "principal_point_px = ", "principal_point_px = [1.0, nan]");
-    let (key, _, _, message, shown) = invalid(&text);
-    assert_eq!(key, "camera", "{shown}");
+    let (key, line, _, message, shown) = invalid(&text);
+    assert_eq!(key, "camera.sigma.principal_point_px", "{shown}");
+    assert_eq!(line, line_of(&text, "principal_point_px = "));
     assert!(message.contains("principal_point_px"), "{shown}");
     // The example's tolerances reach the pipeline.
     let c = config::parse(&example(), "t.toml").unwrap();

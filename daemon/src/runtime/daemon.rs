@@ -10,7 +10,10 @@
 //! the running configuration kept. Devices in `diff().devices` are closed and reopened; engine
 //! (geometry, camera, clock, engine, target) or recording changes finish the current recording
 //! and start a new one with a new pipeline (a recording is replayable only with one
-//! configuration); the new pipeline numbers its frames on from the old one's last
+//! configuration), switched while the running pipeline stands between two exposures (nothing
+//! waiting, just after an EO; at most two frame periods plus `max_wait_ns`), so no exposure is
+//! cut off from the samples after it and the new one has them around its first; the new
+//! pipeline numbers its frames on from the old one's last
 //! (`FrameMark`, stored in the new recording), so frame numbers never repeat in a daemon's
 //! life. Output changes rebind the sockets. Then `READY=1` again.
 //!

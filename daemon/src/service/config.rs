@@ -822,7 +822,7 @@ impl Config {
                 }
                 _ => {}
             }
-            c.profile.validate().map_err(|e| ("devices.can.profile".to_string(), e.to_string()))?;
+            c.profile.validate().map_err(|e| (profile_key(&c.profile, &e), e.to_string()))?;
         }
         if let Some(c) = &self.devices.camera {
             c.check()?;
@@ -835,8 +835,15 @@ impl Config {
                 ));
             }
         }
+        if let Some((field, _)) = self.camera.sigma.invalid() {
+            let key = field.split_whitespace().next().unwrap_or(field);
+            return Err((
+                format!("camera.sigma.{key}"),
+                format!("camera config: {field} σ must be finite and ≥ 0"),
+            ));
+        }
         CameraModel::from_config(&self.camera)
-            .map_err(|e| ("camera".to_string(), e.to_string()))?;
+            .map_err(|e| (camera_key(&self.camera, &e), e.to_string()))?;
         if let Some(lens) = &self.lens
             && let Err(e) = lens.zoom_lens(self.camera.image_width_px, self.camera.image_height_px)
         {
@@ -851,7 +858,7 @@ impl Config {
             return Err((key, e.to_string()));
         }
         georef::chain::KinematicChain::from_config(&self.geometry)
-            .map_err(|e| ("geometry".to_string(), e.to_string()))?;
+            .map_err(|e| (geometry_key(&self.geometry, &e), e.to_string()))?;
         let range = |prefix: &str, r: Result<(), podd_core::clock::RangeError>| {
             r.map_err(|e| {
                 let e = e.within(prefix);
@@ -970,8 +977,13 @@ impl Config {
                 return Err((key.into(), format!("{v} is not finite")));
             }
         }
-        if t.height_sigma_m < 0.0 || t.pixel_sigma_px < 0.0 {
-            return Err(("target".into(), "σ values must be ≥ 0".into()));
+        for (key, v) in [
+            ("target.height_sigma_m", t.height_sigma_m),
+            ("target.pixel_sigma_px", t.pixel_sigma_px),
+        ] {
+            if v < 0.0 {
+                return Err((key.into(), format!("{v}: σ values must be ≥ 0")));
+            }
         }
         for (key, v) in [
             ("target.tide_sigma_m", t.tide_sigma_m),
@@ -1067,6 +1079,73 @@ pub enum ConfigError {
         /// What is wrong.
         message: String,
     },
+}
+
+/// The `[camera]` key a camera model refusal is about (the model names its own fields: a
+/// focal length in px comes from `focal_length_mm` over `pixel_pitch_um`, the principal point
+/// from the image centre plus `principal_point_offset_px`).
+fn camera_key(c: &CameraConfig, e: &georef::camera::CameraError) -> String {
+    use georef::camera::CameraError as E;
+    let key = match e {
+        E::FocalLengthAmbiguous => "focal_length_mm",
+        E::Invalid { field: "pixel_pitch_um", .. } => "pixel_pitch_um",
+        E::Invalid { field: "focal_length_px", .. } => match c.focal_length_mm {
+            // A sound focal length over a pitch too small for it.
+            Some(mm) if mm.is_finite() && mm > 0.0 => "pixel_pitch_um",
+            Some(_) => "focal_length_mm",
+            None => "focal_length_px",
+        },
+        E::Invalid { field: "cx_px" | "cy_px", .. } => "principal_point_offset_px",
+        E::Invalid { field: "image size", .. } if c.image_width_px == 0 => "image_width_px",
+        E::Invalid { field: "image size", .. } => "image_height_px",
+        E::Invalid { field: f @ ("k1" | "k2" | "k3" | "p1" | "p2"), .. } => {
+            return format!("camera.distortion.{f}");
+        }
+        _ => return "camera".into(),
+    };
+    format!("camera.{key}")
+}
+
+/// The `[geometry]` key a kinematic-chain refusal is about.
+fn geometry_key(g: &ChainConfig, e: &georef::chain::ChainError) -> String {
+    match e {
+        georef::chain::ChainError::NotFinite { field: "gimbal" } => {
+            if g.gimbal.azimuth_zero_offset_deg.is_finite() {
+                "geometry.gimbal.elevation_zero_offset_deg".into()
+            } else {
+                "geometry.gimbal.azimuth_zero_offset_deg".into()
+            }
+        }
+        georef::chain::ChainError::NotFinite { field } => format!("geometry.{field}"),
+        _ => "geometry".into(),
+    }
+}
+
+/// The `[devices.can.profile]` key a profile refusal is about.
+fn profile_key(p: &GimbalCanProfile, e: &protocols::canopen::profile::ProfileError) -> String {
+    use protocols::canopen::encoder::EncoderConfigError as C;
+    use protocols::canopen::profile::ProfileError as P;
+    let (axis, error) = match e {
+        P::Axis { axis, error } => (axis, error),
+        P::TriggerNode(_) => return "devices.can.profile.trigger_node".into(),
+        // The trigger board's node, or else the elevation encoder's, repeats another.
+        P::DuplicateNode(n) if p.trigger_board && p.trigger_node == *n => {
+            return "devices.can.profile.trigger_node".into();
+        }
+        P::DuplicateNode(_) => return "devices.can.profile.elevation.node".into(),
+    };
+    let axis = match axis {
+        protocols::canopen::profile::Axis::Azimuth => "azimuth",
+        protocols::canopen::profile::Axis::Elevation => "elevation",
+    };
+    let key = match error {
+        C::Node(_) => "node",
+        C::Tpdo(_) => "tpdo",
+        C::Placement { .. } => "offset_bytes",
+        C::Resolution => "steps_per_turn",
+        C::ZeroOffset => "zero_offset_rad",
+    };
+    format!("devices.can.profile.{axis}.{key}")
 }
 
 /// Reads and validates a configuration file, and the files it names ([`parse_checked`]).

@@ -552,3 +552,29 @@ fn a_reload_storm_keeps_frames_unique_loses_nothing_and_never_goes_deaf() {
         );
     }
 }
+
+/// The GNSS check finds a frame missing between recorded ones, and forgives one cut by the
+/// end of the run or begun before the first recorded byte.
+#[test]
+fn gnss_check_finds_a_missing_frame() {
+    let frames =
+        [("GGA", "$GPGGA,1*00\r\n"), ("RMC", "$GPRMC,2*00\r\n"), ("ZDA", "$GPZDA,3*00\r\n")];
+    let truth = Csv {
+        header: vec!["byte_len".into(), "message".into()],
+        rows: frames
+            .iter()
+            .cycle()
+            .take(9)
+            .map(|(m, t)| vec![t.len().to_string(), m.to_string()])
+            .collect(),
+    };
+    let stream: String = frames.iter().cycle().take(9).map(|f| f.1).collect();
+    let whole = stream.as_bytes();
+    // From the middle of frame 0 to the middle of frame 8: 7 frames back to back.
+    assert_eq!(gnss_frames_missed(&truth, &whole[5..whole.len() - 4]), (7, 0));
+    // Frame 4 gone.
+    let n = frames[0].1.len();
+    let mut gap = whole[..4 * n].to_vec();
+    gap.extend_from_slice(&whole[5 * n..]);
+    assert_ne!(gnss_frames_missed(&truth, &gap).1, 0);
+}

@@ -96,9 +96,13 @@ pub struct Engine {
     /// Encoder samples (axis, host ns, angle) that arrived before the host clock had a GPS
     /// mapping: held, and mapped once it has one (the run's first exposures need them).
     unsynced_encoders: VecDeque<(Axis, HostNs, f64)>,
-    /// Encoder samples in the series timed with σ above [`RETIME_ABOVE_NS`], oldest first, as
-    /// they are in the series: re-timed when the host clock improves (`retime_encoders`).
+    /// Encoder samples in the series timed with σ above [`RETIME_ABOVE_NS`] and not re-timed
+    /// yet, oldest first, as they are in the series: re-timed when the host clock improves
+    /// (`retime_encoders`).
     provisional: VecDeque<(Axis, AngleSample)>,
+    /// Samples re-timed whose σ is still above [`RETIME_ABOVE_NS`], oldest first: re-timed
+    /// again when the clock improves again.
+    retimed_coarse: VecDeque<(Axis, AngleSample)>,
     /// Trigger-board exposure reports that arrived before the board clock had a GPS mapping
     /// (start-up, or after the board rebooted until its first labelled PPS report): held,
     /// oldest first, and timed once it has one.
@@ -127,8 +131,9 @@ pub const RETIME_ABOVE_NS: f64 = 10_000.0;
 /// A sample is re-timed once the clock's σ for it is at most this fraction of its own.
 pub const RETIME_GAIN: f64 = 0.5;
 
-/// At most this many encoder samples wait for re-timing (both axes; beyond the encoder
-/// buffers of any sensible configuration at 200 Hz); the oldest are dropped first.
+/// At most this many encoder samples wait for re-timing in each of the engine's two lists
+/// (both axes; beyond the encoder buffers of any sensible configuration at 200 Hz); the oldest
+/// are dropped first.
 pub const PROVISIONAL_HOLD: usize = 8192;
 
 /// Trigger-board exposure reports held while the board clock has no GPS mapping: at most this
@@ -185,6 +190,7 @@ impl Engine {
             out: VecDeque::new(),
             unsynced_encoders: VecDeque::new(),
             provisional: VecDeque::new(),
+            retimed_coarse: VecDeque::new(),
             unsynced_pulses: VecDeque::new(),
             pos_time: PosTimeMonitor::new(PosTimeCheck {
                 tolerance_ns: cfg.options.pos_time_tolerance_ns,
@@ -450,40 +456,49 @@ impl Engine {
     }
 
     /// Re-times the encoder samples timed while the host clock was less certain than
-    /// [`RETIME_ABOVE_NS`] (start-up, before its precise sources answer; an outage), once it
-    /// can place them at least twice as well: the clock's fit then spans them, where their
-    /// first timing extrapolated. Samples stay in the series in time order; exposures fused
-    /// from here on interpolate between the re-timed samples. Probed on the oldest one, so
-    /// a clock that does not improve costs one conversion per input.
+    /// [`RETIME_ABOVE_NS`] (start-up, before its precise sources answer; an outage; a host
+    /// clock with only the coarse envelopes, whose fit later spans a sample it first
+    /// extrapolated to), once it can place them at least [`RETIME_GAIN`] times better. Each
+    /// list is taken oldest first and stops at its first sample that does not improve, so a
+    /// sample costs one conversion each time it improves (at most log₂ of its σ over
+    /// [`RETIME_ABOVE_NS`] times, ≈ 9 from a 5 ms start-up σ) and each input two probes.
+    /// Samples stay in the series in time order; exposures fused from here on interpolate
+    /// between the re-timed samples.
     fn retime_encoders(&mut self) {
-        let Some(&(_, first)) = self.provisional.front() else { return };
-        let improves = |host: &HostClock, s: &AngleSample| {
-            host.to_gps(HostNs(s.host_ns)).filter(|t| t.sigma_ns <= RETIME_GAIN * s.sigma_t_ns)
-        };
-        if improves(&self.host, &first).is_none() {
-            return;
-        }
-        let mut keep = VecDeque::with_capacity(self.provisional.len());
-        while let Some((axis, s)) = self.provisional.pop_front() {
-            let Some(t) = improves(&self.host, &s) else {
-                keep.push_back((axis, s));
-                continue;
-            };
-            let new = AngleSample { gps_ns: t.gps_ns.ns(), sigma_t_ns: t.sigma_ns, ..s };
-            let (series, stream) = match axis {
-                Axis::Azimuth => (&mut self.az, Stream::EncoderAzimuth),
-                Axis::Elevation => (&mut self.el, Stream::EncoderElevation),
-            };
-            if !series.retime(s.gps_ns, new) {
-                continue; // fell off the buffer (or would collide): nothing to re-time
+        for list in 0..2 {
+            loop {
+                let queue = if list == 0 { &self.provisional } else { &self.retimed_coarse };
+                let Some(&(axis, s)) = queue.front() else { break };
+                let Some(t) = self
+                    .host
+                    .to_gps(HostNs(s.host_ns))
+                    .filter(|t| t.sigma_ns <= RETIME_GAIN * s.sigma_t_ns)
+                else {
+                    break;
+                };
+                if list == 0 {
+                    self.provisional.pop_front();
+                } else {
+                    self.retimed_coarse.pop_front();
+                }
+                let new = AngleSample { gps_ns: t.gps_ns.ns(), sigma_t_ns: t.sigma_ns, ..s };
+                let (series, stream) = match axis {
+                    Axis::Azimuth => (&mut self.az, Stream::EncoderAzimuth),
+                    Axis::Elevation => (&mut self.el, Stream::EncoderElevation),
+                };
+                if !series.retime(s.gps_ns, new) {
+                    continue; // fell off the buffer (or would collide): nothing to re-time
+                }
+                self.stats.encoder_retimed += 1;
+                self.samples.retime(stream, s.host_ns, new.gps_ns, new.sigma_t_ns);
+                if new.sigma_t_ns > RETIME_ABOVE_NS {
+                    if self.retimed_coarse.len() >= PROVISIONAL_HOLD {
+                        self.retimed_coarse.pop_front();
+                    }
+                    self.retimed_coarse.push_back((axis, new));
+                }
             }
-            self.stats.encoder_retimed += 1;
-            self.samples.retime(stream, s.host_ns, new.gps_ns, new.sigma_t_ns);
-            if new.sigma_t_ns > RETIME_ABOVE_NS {
-                keep.push_back((axis, new));
-            }
         }
-        self.provisional = keep;
     }
 
     /// Exposures numbered and still waiting for their data (not yet fused).
@@ -974,7 +989,8 @@ mod tests {
             let sec = first_second + k * 1_000_000_000;
             e.feed(HostNs(sec - HOST_OFF), Input::HostPps { host_ns: HostNs(sec - HOST_OFF) });
         }
-        assert_eq!(e.stats().encoder_retimed as usize, early.len(), "every sample re-timed");
+        let n = e.stats().encoder_retimed as usize;
+        assert!(n >= early.len(), "{n} re-timings of {} samples", early.len());
         let log = e.take_sample_times();
         let retimed: Vec<&SampleTime> = log.iter().filter(|s| is_enc(s)).collect();
         assert_eq!(retimed.len(), early.len());
@@ -983,7 +999,7 @@ mod tests {
             assert!(err_ns.abs() < 100, "re-timed {err_ns} ns");
             assert!(s.sigma_ns <= RETIME_ABOVE_NS, "re-timed σ {} ns", s.sigma_ns);
         }
-        assert!(e.provisional.is_empty());
+        assert!(e.provisional.is_empty() && e.retimed_coarse.is_empty());
         // The series is re-timed too: an exposure fused now takes the µs-timed samples.
         let (a, _) = match e.az.bracket(G0 + 250_000_000) {
             Bracket::Between { before, after } => (before, after),

@@ -568,7 +568,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     // Consider parameters: held fixed, with a prior σ > 0 (internal units).
     let consider: Vec<(usize, f64)> = match &options.prior_sigma {
         Some(prior) => {
-            let sig = prior.internal();
+            let sig = params::prior_internal(prior);
             if let Some((i, s)) =
                 sig.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s >= 0.0))
             {

@@ -242,36 +242,6 @@ pub struct PriorSigmas {
     pub distortion: [f64; 5],
 }
 
-impl PriorSigmas {
-    /// The σ of the system parameters in the adjustment's internal units (rad, m, px, 1), in
-    /// the layout of [`crate::params`] (indices 0–15).
-    pub fn internal(&self) -> [f64; crate::params::N_SYSTEM] {
-        let b = self.boresight_rpy_deg.map(f64::to_radians);
-        let z = self.zero_offset_deg.map(f64::to_radians);
-        let l = self.lever_arm_m;
-        let p = self.principal_point_offset_px;
-        let d = self.distortion;
-        [
-            b[0],
-            b[1],
-            b[2],
-            l[0],
-            l[1],
-            l[2],
-            z[0],
-            z[1],
-            self.focal_length_px,
-            p[0],
-            p[1],
-            d[0],
-            d[1],
-            d[2],
-            d[3],
-            d[4],
-        ]
-    }
-}
-
 impl CalibOptions {
     /// Whether the POS errors are modelled as Gauss–Markov (some correlation time > 0): the
     /// covariance is then the sandwich of [`crate::correlated`].

@@ -163,3 +163,31 @@ pub fn free_mask(free: &FreeParams, terms: DriftTerms, n_groups: usize) -> Vec<b
     }
     m
 }
+
+/// The σ of `prior` in the adjustment's internal units (rad, m, px, 1), in the layout of the
+/// system parameters (indices 0–15).
+pub fn prior_internal(prior: &crate::model::PriorSigmas) -> [f64; N_SYSTEM] {
+    let b = prior.boresight_rpy_deg.map(f64::to_radians);
+    let z = prior.zero_offset_deg.map(f64::to_radians);
+    let l = prior.lever_arm_m;
+    let p = prior.principal_point_offset_px;
+    let d = prior.distortion;
+    [
+        b[0],
+        b[1],
+        b[2],
+        l[0],
+        l[1],
+        l[2],
+        z[0],
+        z[1],
+        prior.focal_length_px,
+        p[0],
+        p[1],
+        d[0],
+        d[1],
+        d[2],
+        d[3],
+        d[4],
+    ]
+}

@@ -15,16 +15,16 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod podsim_common;
+
 use std::collections::HashMap;
 
-use calib::io::{CoordinateSystem, PixelOrigin, load_control_points, load_observations};
-use calib::{
-    CalibInputs, CalibOptions, ExposureInput, FreeParams, PointRole, PriorSigmas, calibrate,
-};
-use georef::Ellipsoid;
+use calib::io::{PixelOrigin, load_observations};
+use calib::{CalibInputs, CalibOptions, FreeParams, PriorSigmas, calibrate};
 use georef::camera::{BrownConrady, CameraConfig};
-use georef::chain::{ChainConfig, GimbalAngles, GimbalConfig, PosPose};
-use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion, Vector3};
+use georef::chain::{ChainConfig, GimbalConfig};
+use nalgebra::{DMatrix, DVector};
+use podsim_common::{podsim_points, truth_exposures};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};
@@ -32,45 +32,6 @@ use rand_distr::{Distribution, Normal};
 /// Prior σ of the two fixed parameters: elevation zero offset (deg), lever arm z (m).
 const PRIOR_EL_ZERO_DEG: f64 = 0.05;
 const PRIOR_LEVER_Z_M: f64 = 0.02;
-
-fn csv(path: &std::path::Path) -> (HashMap<String, usize>, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let head =
-        lines.next().unwrap().split(',').enumerate().map(|(i, c)| (c.to_string(), i)).collect();
-    (head, lines.map(|l| l.split(',').map(str::to_string).collect()).collect())
-}
-
-/// podsim's true pose and gimbal axis angles at mid-exposure, every `step`-th exposure.
-fn truth_exposures(truth: &std::path::Path, step: usize) -> Vec<ExposureInput> {
-    let (h, rows) = csv(&truth.join("exposures.csv"));
-    let f = |r: &Vec<String>, c: &str| -> f64 { r[h[c]].parse().unwrap() };
-    rows.iter()
-        .filter(|r| r[h["missed"]] == "0")
-        .step_by(step)
-        .map(|r| {
-            let q = UnitQuaternion::from_quaternion(Quaternion::new(
-                f(r, "q_ned_frd_w"),
-                f(r, "q_ned_frd_x"),
-                f(r, "q_ned_frd_y"),
-                f(r, "q_ned_frd_z"),
-            ));
-            let p = Vector3::new(f(r, "pos_ecef_x_m"), f(r, "pos_ecef_y_m"), f(r, "pos_ecef_z_m"));
-            ExposureInput {
-                id: r[h["index"]].parse().unwrap(),
-                mid_gps_ns: r[h["mid_gps_ns"]].parse().unwrap(),
-                strip: 0,
-                pos: PosPose::from_ecef(&Ellipsoid::WGS84, p, q),
-                pos_sigma_ned_m: [0.0002; 3],
-                att_sigma_body_rad: [3e-6; 3],
-                gimbal: GimbalAngles {
-                    azimuth_rad: f(r, "gimbal_az_deg").to_radians(),
-                    elevation_rad: f(r, "gimbal_el_deg").to_radians(),
-                },
-            }
-        })
-        .collect()
-}
 
 /// NEES of the free block against the truth, with the consider and the plain covariance.
 struct SeedNees {
@@ -102,23 +63,12 @@ fn one_seed(seed: u64, seconds: i64) -> SeedNees {
     )
     .unwrap();
     let truth_dir = dir.path().join("truth");
-    let exposures = truth_exposures(&truth_dir, 2);
+    let exposures = truth_exposures(&truth_dir, 2, 0.0002, 3e-6);
     let ids: std::collections::HashSet<u64> = exposures.iter().map(|e| e.id).collect();
     let mut observations =
         load_observations(&truth_dir.join("observations.csv"), 0.5, PixelOrigin::Corner).unwrap();
     observations.retain(|o| ids.contains(&o.exposure));
-    let mut points = load_control_points(
-        &truth_dir.join("control_points.csv"),
-        &CoordinateSystem::Geodetic { ellipsoid: Ellipsoid::WGS84, to_wgs84: None },
-        [0.0; 3],
-        PointRole::Control,
-    )
-    .unwrap();
-    for (k, p) in points.iter_mut().enumerate() {
-        if k % 3 != 0 {
-            p.role = PointRole::Check;
-        }
-    }
+    let points = podsim_points(&truth_dir, 0.0);
     let m = &scenario.mounting;
     let c = &scenario.camera;
     let n = scenario.nominal.as_ref().unwrap();

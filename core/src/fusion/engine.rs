@@ -513,13 +513,18 @@ impl Engine {
     pub fn finish(&mut self, now_ns: HostNs) {
         self.complete(now_ns);
         while let Some((e, edge)) = self.pending.pop_front() {
-            let eo = self.fuse(e, edge, now_ns);
-            self.stats.eos += 1;
-            if eo.flags.degraded {
-                self.stats.degraded += 1;
-            }
-            self.out.push_back(eo);
+            self.fuse_out(e, edge, now_ns);
         }
+    }
+
+    /// Fuses exposure `e` (its strobe edge `edge_gps_ns`), counts it and queues its EO.
+    fn fuse_out(&mut self, e: Exposure, edge_gps_ns: i64, now_ns: HostNs) {
+        let eo = self.fuse(e, edge_gps_ns, now_ns);
+        self.stats.eos += 1;
+        if eo.flags.degraded {
+            self.stats.degraded += 1;
+        }
+        self.out.push_back(eo);
     }
 
     /// Next EO, in exposure order.
@@ -620,12 +625,7 @@ impl Engine {
                 break;
             }
             self.pending.pop_front();
-            let eo = self.fuse(e, edge, now_ns);
-            self.stats.eos += 1;
-            if eo.flags.degraded {
-                self.stats.degraded += 1;
-            }
-            self.out.push_back(eo);
+            self.fuse_out(e, edge, now_ns);
         }
     }
 

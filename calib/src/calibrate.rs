@@ -537,20 +537,25 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     // Which free parameters the data did not determine is judged on the adjustment's own
     // covariance: a consider parameter's prior makes the σ larger and the correlation with
     // what absorbs it near ±1 by design ([`crate::consider`]).
-    let mut names = Vec::with_capacity(ng);
-    let mut plain = Vec::with_capacity(ng);
-    for (g, &f) in prob.free.iter().enumerate() {
+    // One parameter as reported, from its internal index, variance and whether it is fixed.
+    let estimate = |f: usize, variance: f64, fixed: bool| {
         let (name, unit) = params::name_and_unit(f);
         let sc = params::report_scale(f);
-        plain.push(ParamEstimate {
-            name: name.clone(),
+        ParamEstimate {
+            name,
             unit: unit.to_string(),
             initial: init[f] * sc,
             value: state.full[f] * sc,
-            sigma: p_plain[(g, g)].max(0.0).sqrt() * sc,
-            fixed: false,
-        });
-        names.push(name);
+            sigma: variance.max(0.0).sqrt() * sc,
+            fixed,
+        }
+    };
+    let mut names = Vec::with_capacity(ng);
+    let mut plain = Vec::with_capacity(ng);
+    for (g, &f) in prob.free.iter().enumerate() {
+        let e = estimate(f, p_plain[(g, g)], false);
+        names.push(e.name.clone());
+        plain.push(e);
     }
     let estimates: Vec<crate::determinable::Estimate<'_>> = plain
         .iter()
@@ -601,19 +606,11 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     let mut parameters = Vec::with_capacity(ng + nc);
     for (r, &row) in rows.iter().enumerate() {
         let (f, fixed) = if r < ng { (prob.free[r], false) } else { (consider[r - ng].0, true) };
-        let (name, unit) = params::name_and_unit(f);
-        let sc = params::report_scale(f);
-        parameters.push(ParamEstimate {
-            name: name.clone(),
-            unit: unit.to_string(),
-            initial: init[f] * sc,
-            value: state.full[f] * sc,
-            sigma: p_full[(row, row)].max(0.0).sqrt() * sc,
-            fixed,
-        });
+        let e = estimate(f, p_full[(row, row)], fixed);
         if fixed {
-            names.push(name);
+            names.push(e.name.clone());
         }
+        parameters.push(e);
     }
     let n_rep = rows.len();
     let mut correlation = vec![vec![0.0; n_rep]; n_rep];

@@ -92,7 +92,13 @@ pub enum EventKind {
     CameraBytes(Vec<u8>),
     /// Bytes podd wrote to the zoom camera (its inquiries); the event time is when the write
     /// was issued (no byte can reach the camera earlier).
-    CameraWrite(Vec<u8>),
+    CameraWrite {
+        /// The VISCA bytes.
+        bytes: Vec<u8>,
+        /// When the write had returned, host ns (every byte was in the kernel's hands): the
+        /// event time when only one stamp is known.
+        written_host_ns: i64,
+    },
 }
 
 /// One driver event with its host monotonic time (ns).
@@ -218,9 +224,9 @@ impl Pipeline {
                     }
                 }
             }
-            EventKind::CameraWrite(bytes) => {
+            EventKind::CameraWrite { bytes, written_host_ns } => {
                 if let Some(z) = &mut self.zoom {
-                    z.stream.on_written(t.ns(), bytes);
+                    z.stream.on_written_between(t.ns(), *written_host_ns, bytes);
                 }
             }
         }

@@ -290,7 +290,8 @@ mod rig {
                 indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} s  {msg}")
                     .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
-            let out = live::run_live(scenario.clone(), &cfg, cli.duration, &dir, |t, n| {
+            let live_cfg = podd_rig::config::for_live_rig(cfg.clone());
+            let out = live::run_live(scenario.clone(), &live_cfg, cli.duration, &dir, |t, n| {
                 bar.set_position(t as u64);
                 bar.set_message(format!("{n} exposures fused"));
             })?;

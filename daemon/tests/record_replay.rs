@@ -445,7 +445,7 @@ fn a_zoom_cameras_conversation_is_recorded_and_replayed_exactly() {
         matches!(
             e.kind,
             podd_core::pipeline::EventKind::CameraBytes(_)
-                | podd_core::pipeline::EventKind::CameraWrite(_)
+                | podd_core::pipeline::EventKind::CameraWrite { .. }
         )
     };
     assert!(events.iter().filter(|e| camera(e)).count() > 700, "the VISCA conversation");

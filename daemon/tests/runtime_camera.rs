@@ -74,8 +74,10 @@ speed_per_s = 2048.0
     s
 }
 
-/// `[devices.camera]` on podsim's camera pty with its documented processing time, and the
-/// lens table (`[[lens.node]]`) sampled from podsim's lens.
+/// `[devices.camera]` on podsim's camera pty with its documented minimum processing time, and
+/// the lens table (`[[lens.node]]`) sampled from podsim's lens. No `reply_jitter_ns`: the
+/// emulated camera shares this (possibly loaded) host, so its reply comes later than its stated
+/// jitter whenever its thread waits for a core (`podd_rig::config::for_live_rig`).
 fn camera_config(d: &Path, s: &podsim::scenario::Scenario) -> String {
     let z = s.camera.zoom.as_ref().unwrap();
     let zc = podd_rig::config::zoom_config(s).unwrap();
@@ -84,10 +86,9 @@ fn camera_config(d: &Path, s: &podsim::scenario::Scenario) -> String {
         None => format!("path = \"{}\"", d.join("camera").display()),
     };
     let mut t = format!(
-        "\n[devices.camera]\n{link}\nbaud = {}\npoll_hz = 20.0\nreply_latency_ns = {}\nreply_jitter_ns = {}\n",
+        "\n[devices.camera]\n{link}\nbaud = {}\npoll_hz = 20.0\nreply_latency_ns = {}\n",
         z.baud,
         (z.reply_latency_us * 1e3).round() as i64,
-        (z.reply_jitter_us * 1e3).round() as i64,
     );
     for n in zc.lens.nodes().iter().step_by(NODE_STRIDE) {
         let b = n.distortion;
@@ -279,7 +280,7 @@ fn live_rig_polls_the_zoom_camera() {
     let _one = ONE_RUN.lock().unwrap_or_else(|p| p.into_inner());
     let mut s = podsim::scenario::Scenario::load("zoom-perfect").unwrap();
     podd_rig::config::make_perfect(&mut s);
-    let cfg = podd_rig::config::from_scenario(&s, true).unwrap();
+    let cfg = podd_rig::config::for_live_rig(podd_rig::config::from_scenario(&s, true).unwrap());
     let tmp = tempfile::tempdir().unwrap();
     let out = podd_rig::live::run_live(s.clone(), &cfg, LIVE_S, tmp.path(), |_, _| {}).unwrap();
     let visca = out.visca.expect("a zoom camera");

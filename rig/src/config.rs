@@ -382,6 +382,23 @@ pub fn zoom_config(s: &Scenario) -> Option<podd_core::pipeline::ZoomConfig> {
     })
 }
 
+/// A configuration for the live rig: the same pod, but podd is given no bound on the emulated
+/// camera's reply jitter (`reply_jitter_ns: None`; the documented latency, a true minimum,
+/// stays).
+///
+/// podsim's camera shares the host with podd: it receives an inquiry when its thread is
+/// scheduled, and a loaded host (`stress-ng --cpu 2` on 2 cores: whole CFS timeslices of
+/// 3–4 ms) delays that by milliseconds beyond the jitter the scenario states — something a
+/// real camera's own processor does not do. The jitter bound would then end the sample window
+/// before the sample; the read bound holds whatever the scheduler does (the emulator writes a
+/// reply only once its last byte has crossed the line).
+pub fn for_live_rig(mut cfg: PipelineConfig) -> PipelineConfig {
+    if let Some(z) = &mut cfg.zoom {
+        z.link.reply_jitter_ns = None;
+    }
+    cfg
+}
+
 /// Whether a scenario already has every POS and image noise off (e.g. a perfect-sensor emit
 /// being replayed): podd is then told its sensors are perfect, as with `--perfect-sensors`.
 pub fn is_perfect(s: &Scenario) -> bool {

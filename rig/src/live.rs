@@ -190,9 +190,10 @@ pub fn run_live(
                         let ev = Event { host_ns: HostNs(chunk.rx_mono_ns), kind: EventKind::CameraBytes(chunk.bytes) };
                         pipeline.push(&ev, &mut out);
                     }
-                    SerialEvent::CommandWritten { issued_mono_ns, .. } => {
+                    SerialEvent::CommandWritten { issued_mono_ns, written_mono_ns, .. } => {
                         unwritten = unwritten.saturating_sub(1);
-                        let ev = Event { host_ns: HostNs(issued_mono_ns), kind: EventKind::CameraWrite(inquiry.clone()) };
+                        let kind = EventKind::CameraWrite { bytes: inquiry.clone(), written_host_ns: written_mono_ns };
+                        let ev = Event { host_ns: HostNs(issued_mono_ns), kind };
                         pipeline.push(&ev, &mut out);
                     }
                     SerialEvent::Connected { .. } | SerialEvent::Reconnected { .. } => camera_up = true,

@@ -314,7 +314,7 @@ pub fn load_emit_folder(dir: &Path) -> Result<Vec<Event>, ReplayError> {
                 .filter_map(|h| u8::from_str_radix(h, 16).ok())
                 .collect();
             let (order, kind) = match d.as_str() {
-                "tx" => (4, EventKind::CameraWrite(bytes)),
+                "tx" => (4, EventKind::CameraWrite { bytes, written_host_ns: t }),
                 _ => (5, EventKind::CameraBytes(bytes)),
             };
             events.push((t, order, Event { host_ns: HostNs(t), kind }));

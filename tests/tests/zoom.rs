@@ -34,7 +34,9 @@ fn stamp_alignment(
     let mut samples = Vec::new();
     for ev in &events {
         match &ev.kind {
-            EventKind::CameraWrite(b) => stream.on_written(ev.host_ns.ns(), b),
+            EventKind::CameraWrite { bytes, written_host_ns } => {
+                stream.on_written_between(ev.host_ns.ns(), *written_host_ns, bytes)
+            }
             EventKind::CameraBytes(b) => stream.on_read(ev.host_ns.ns(), b, &mut samples),
             _ => {}
         }

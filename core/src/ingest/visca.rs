@@ -10,15 +10,20 @@
 //!
 //! * the inquiry's last byte cannot reach the camera before `w + d(inquiry)`, `d(n)` the line
 //!   time of `n` bytes at the link's baud and framing (the UART starts sending no earlier than
-//!   the write);
+//!   the write, and no earlier than the end of the inquiry before it: one line, one byte at a
+//!   time);
 //! * the answer's first byte cannot have left the camera after `r − d(answer)` (its bytes
 //!   take their line time and the read returns no earlier than the last one arrived).
 //!
 //! So the sample instant lies in `[w + d(inquiry), r − d(answer)]`. A camera whose processing
 //! time is known (`reply_latency_ns`, the bench-measured or documented minimum from request
 //! to reply, and `reply_jitter_ns`, the width of its spread) narrows it to
-//! `[w + d(inquiry) + latency, w + d(inquiry) + latency + jitter]` intersected with the read
-//! bound: the same treatment as the POS's serial latency (a known minimum, a spread). The
+//! `[w + d(inquiry) + latency, w' + d(inquiry) + latency + jitter]` intersected with the read
+//! bound: the same treatment as the POS's serial latency (a known minimum, a spread). Here `w'`
+//! is when the write returned: a task preempted between its stamp `w` and the write syscall
+//! hands the bytes to the kernel late, and a jitter bound counted from `w` would then end the
+//! window before the sample (the inquiry's latest arrival is `w' + d(inquiry)`, also queued
+//! behind the inquiry before it). The
 //! sample is stamped at the window's middle with `σ = width/√12` (uniform over the window).
 //! A window whose lower end is past its upper end (a latency configured longer than the
 //! camera's) is counted in [`ViscaStats::inconsistent_windows`] and collapsed to the read
@@ -116,6 +121,9 @@ pub struct ViscaStats {
 struct Pending {
     inquiry: Inquiry,
     arrived_ns: i64,
+    /// The latest host time its last byte can have reached the camera (from the write's
+    /// return).
+    arrived_latest_ns: i64,
 }
 
 /// The VISCA conversation → zoom samples, sans IO.
@@ -126,6 +134,9 @@ pub struct ViscaStream {
     tx: Framer,
     rx: Framer,
     pending: VecDeque<Pending>,
+    /// The earliest and latest host times the line is free of the inquiries already written
+    /// (the end of the last one's line time), ns.
+    line_free_ns: (i64, i64),
     stats: ViscaStats,
 }
 
@@ -138,6 +149,7 @@ impl ViscaStream {
             tx: Framer::new(),
             rx: Framer::new(),
             pending: VecDeque::new(),
+            line_free_ns: (i64::MIN, i64::MIN),
             stats: ViscaStats::default(),
         }
     }
@@ -147,16 +159,30 @@ impl ViscaStream {
         ViscaStats { rx: self.rx.stats(), tx: self.tx.stats(), ..self.stats }
     }
 
-    /// Bytes podd wrote to the camera; `host_ns` is when the write was issued.
+    /// Bytes podd wrote to the camera, the write issued and returned at `host_ns` (a stamp
+    /// taken once; see [`Self::on_written_between`]).
     pub fn on_written(&mut self, host_ns: i64, bytes: &[u8]) {
+        self.on_written_between(host_ns, host_ns, bytes);
+    }
+
+    /// Bytes podd wrote to the camera: the write was issued at `issued_ns` (no byte left
+    /// earlier) and had returned by `written_ns` (every byte was in the kernel's hands).
+    pub fn on_written_between(&mut self, issued_ns: i64, written_ns: i64, bytes: &[u8]) {
+        let written_ns = written_ns.max(issued_ns);
         self.tx.feed(bytes);
         while let Some(ev) = self.tx.poll() {
-            if let Event::Packet { raw, message: Message::Request(req) } = ev
+            let Event::Packet { raw, message } = ev else { continue };
+            // Every packet written takes its line time, inquiry or not.
+            let d = self.line.duration_ns(raw.len());
+            let (lo, hi) = self.line_free_ns;
+            let arrived_ns = issued_ns.max(lo).saturating_add(d);
+            let arrived_latest_ns = written_ns.max(hi).saturating_add(d);
+            self.line_free_ns = (arrived_ns, arrived_latest_ns);
+            if let Message::Request(req) = message
                 && let RequestBody::Inquiry(inquiry) = req.body
             {
                 self.stats.inquiries += 1;
-                let arrived_ns = host_ns.saturating_add(self.line.duration_ns(raw.len()));
-                self.pending.push_back(Pending { inquiry, arrived_ns });
+                self.pending.push_back(Pending { inquiry, arrived_ns, arrived_latest_ns });
             }
         }
     }
@@ -185,7 +211,7 @@ impl ViscaStream {
             };
             match reply.answer(p.inquiry) {
                 Ok(Answer::ZoomPosition(position)) => {
-                    let (lo, hi) = self.window(p.arrived_ns, host_ns, len);
+                    let (lo, hi) = self.window(p, host_ns, len);
                     self.stats.zoom_samples += 1;
                     out.push(ZoomSample { earliest_host_ns: lo, latest_host_ns: hi, position });
                 }
@@ -208,16 +234,17 @@ impl ViscaStream {
     }
 
     /// The host-time window of the lens sample (module docs).
-    fn window(&mut self, arrived_ns: i64, read_ns: i64, reply_len: usize) -> (i64, i64) {
+    fn window(&mut self, p: Pending, read_ns: i64, reply_len: usize) -> (i64, i64) {
         let read_bound = read_ns - self.line.duration_ns(reply_len);
-        let lo = arrived_ns.saturating_add(self.link.reply_latency_ns.max(0));
+        let latency = self.link.reply_latency_ns.max(0);
+        let lo = p.arrived_ns.saturating_add(latency);
         let hi = match self.link.reply_jitter_ns {
-            Some(j) => read_bound.min(lo.saturating_add(j.max(0))),
+            Some(j) => read_bound.min(p.arrived_latest_ns.saturating_add(latency + j.max(0))),
             None => read_bound,
         };
         if lo > hi {
             self.stats.inconsistent_windows += 1;
-            let lo = arrived_ns.min(read_bound);
+            let lo = p.arrived_ns.min(read_bound);
             return (lo, read_bound);
         }
         (lo, hi)
@@ -270,6 +297,35 @@ mod tests {
         assert_eq!(s.stats().inconsistent_windows, 1);
         assert_eq!(out[2].latest_host_ns, 1_030_000_000 - 7_291_667);
         assert!(out[2].earliest_host_ns <= out[2].latest_host_ns);
+    }
+
+    #[test]
+    fn a_late_write_and_a_queued_inquiry_widen_the_jitter_bound() {
+        let link = ViscaLink {
+            reply_latency_ns: 8_000_000,
+            reply_jitter_ns: Some(2_000_000),
+            ..Default::default()
+        };
+        let mut s = ViscaStream::new(link);
+        let mut out = Vec::new();
+        // Stamped at 1.000 s, the write returned at 1.020 s (the task preempted in between):
+        // the camera may have had the inquiry as late as 1.020 s + 5.208 ms, and sampled up to
+        // latency + jitter after that.
+        s.on_written_between(1_000_000_000, 1_020_000_000, &inquiry(Inquiry::ZoomPosition));
+        s.on_read(1_060_000_000, &answer(Answer::ZoomPosition(7)), &mut out);
+        assert_eq!(out[0].earliest_host_ns, 1_013_208_333);
+        assert_eq!(out[0].latest_host_ns, 1_020_000_000 + 5_208_333 + 10_000_000);
+        // Two inquiries in one write share the line: the second arrives a line time after the
+        // first, at the earliest and at the latest.
+        let mut w = inquiry(Inquiry::ZoomPosition);
+        w.extend(inquiry(Inquiry::ZoomPosition));
+        s.on_written(2_000_000_000, &w);
+        s.on_read(2_100_000_000, &answer(Answer::ZoomPosition(1)), &mut out);
+        s.on_read(2_200_000_000, &answer(Answer::ZoomPosition(2)), &mut out);
+        assert_eq!(out[1].earliest_host_ns, 2_013_208_333);
+        assert_eq!(out[2].earliest_host_ns, 2_018_416_666);
+        assert_eq!(out[2].latest_host_ns, 2_020_416_666);
+        assert_eq!(s.stats().inconsistent_windows, 0);
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //! | `/pos/raw` | `podd.serial_chunk.v1` | none | `i64` LE first-byte host time estimate, then the bytes as read; stamped with the host time the read returned |
 //! | `/gnss/raw` | `podd.serial_chunk.v1` | none | same, for the GNSS NMEA port |
 //! | `/camera/raw` | `podd.serial_chunk.v1` | none | same, for the zoom camera's VISCA replies (the bytes read) |
-//! | `/camera/tx` | `podd.serial_chunk.v1` | none | podd's VISCA inquiries to the zoom camera, as written; the `i64` and the stamp are both the host time the write was issued |
+//! | `/camera/tx` | `podd.serial_chunk.v1` | none | podd's VISCA inquiries to the zoom camera, as written; the `i64` is the host time the write was issued, the message's log time when it returned (the same stamp in recordings before 2026-12-25) |
 //! | `/can/raw` | `podd.can_frame.v1` | none | Linux `struct can_frame`, 16 bytes: `u32` LE `can_id` (with `CAN_EFF_FLAG` 0x80000000, `CAN_RTR_FLAG` 0x40000000, `CAN_ERR_FLAG` 0x20000000), `u8 len`, 3 pad bytes, 8 data bytes; stamped with the receive (wire) time |
 //! | `/pps` | `json` | `podd.PpsEdge` | `{"edge_host_ns": …}`; stamped with the edge |
 //! | `/strobe` | `json` | `podd.StrobeEdge` | a camera strobe edge on a host input: `{"edge_host_ns": …}`; stamped with the edge |

@@ -243,12 +243,15 @@ pub fn raw_events(messages: &[RecordedMessage]) -> Result<Vec<Event>, ReplayErro
                     .1
                     .to_vec(),
             ),
-            ch::CAMERA_TX => EventKind::CameraWrite(
-                ch::decode_serial_chunk(ch::CAMERA_TX, &m.data)
-                    .map_err(|source| ReplayError::Payload { index, source })?
-                    .1
-                    .to_vec(),
-            ),
+            // The chunk's stamp: the write issued; the log time: the write returned.
+            ch::CAMERA_TX => {
+                let (issued_ns, bytes) = ch::decode_serial_chunk(ch::CAMERA_TX, &m.data)
+                    .map_err(|source| ReplayError::Payload { index, source })?;
+                let kind =
+                    EventKind::CameraWrite { bytes: bytes.to_vec(), written_host_ns: host_ns };
+                events.push(Event { host_ns: HostNs(issued_ns), kind });
+                continue;
+            }
             ch::CAN_RAW => EventKind::Can(
                 ch::decode_can_frame(&m.data)
                     .map_err(|source| ReplayError::Payload { index, source })?,

@@ -751,9 +751,11 @@ impl Recorder {
                 ch::encode_serial_chunk(first_byte_host_ns, b, &mut buf);
                 self.write_raw(ch::CAMERA_RAW, ev.host_ns.ns(), &buf)
             }
-            EventKind::CameraWrite(b) => {
-                ch::encode_serial_chunk(ev.host_ns.ns(), b, &mut buf);
-                self.write_raw(ch::CAMERA_TX, ev.host_ns.ns(), &buf)
+            // The chunk's stamp is when the write was issued, the message's log time when it
+            // returned (older recordings: both the issue stamp).
+            EventKind::CameraWrite { bytes, written_host_ns } => {
+                ch::encode_serial_chunk(ev.host_ns.ns(), bytes, &mut buf);
+                self.write_raw(ch::CAMERA_TX, *written_host_ns, &buf)
             }
             EventKind::Can(f) => {
                 self.write_raw(ch::CAN_RAW, ev.host_ns.ns(), &ch::encode_can_frame(f))

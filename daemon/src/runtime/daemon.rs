@@ -735,9 +735,10 @@ impl Daemon {
                 tracing::warn!("{name}: CLOCK_REALTIME stepped by {} ns", s.step_ns());
                 return;
             }
-            DeviceEvent::CameraWrite { bytes, issued_mono_ns } => {
-                Event { host_ns: HostNs(issued_mono_ns), kind: EventKind::CameraWrite(bytes) }
-            }
+            DeviceEvent::CameraWrite { bytes, issued_mono_ns, written_mono_ns } => Event {
+                host_ns: HostNs(issued_mono_ns),
+                kind: EventKind::CameraWrite { bytes, written_host_ns: written_mono_ns },
+            },
             DeviceEvent::PollSkipped => {
                 self.camera_polls_skipped += 1;
                 return;

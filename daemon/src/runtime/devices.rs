@@ -8,9 +8,9 @@
 //!
 //! The zoom camera (`[devices.camera]`) is polled: its forwarding task queues the zoom
 //! position inquiry at `poll_hz` while the link is up. On a serial line the driver writes it
-//! and stamps the write (`SerialEvent::CommandWritten`'s `issued_mono_ns`, taken before the
-//! write is issued) and the reply's read (`SerialChunk::rx_mono_ns`), reconnecting like the
-//! other serial devices; over IP ([`camera_udp`]) the datagram's send and receive are stamped
+//! and stamps the write (`SerialEvent::CommandWritten`'s `issued_mono_ns` before the write is
+//! issued, `written_mono_ns` after it returned) and the reply's read
+//! (`SerialChunk::rx_mono_ns`), reconnecting like the other serial devices; over IP ([`camera_udp`]) the datagram's send and receive are stamped
 //! the same way and only the VISCA payload goes on. Both become [`DeviceEvent::CameraWrite`]
 //! and [`DeviceEvent::Serial`] data, which the loop turns into the pipeline's `CameraWrite`
 //! and `CameraBytes` events: the same input an emit folder's VISCA conversation gives.
@@ -48,6 +48,8 @@ pub enum DeviceEvent {
         bytes: Vec<u8>,
         /// `CLOCK_MONOTONIC` right before the write, ns.
         issued_mono_ns: i64,
+        /// `CLOCK_MONOTONIC` right after the write returned, ns.
+        written_mono_ns: i64,
     },
     /// A camera inquiry could not be queued (the link down or its queue full): that poll
     /// was skipped.
@@ -400,9 +402,9 @@ async fn camera_serial<F, Fut>(
             }
         };
         let out = match ev {
-            SerialEvent::CommandWritten { issued_mono_ns, .. } => {
+            SerialEvent::CommandWritten { issued_mono_ns, written_mono_ns, .. } => {
                 let Some(bytes) = unwritten.pop_front() else { continue };
-                DeviceEvent::CameraWrite { bytes, issued_mono_ns }
+                DeviceEvent::CameraWrite { bytes, issued_mono_ns, written_mono_ns }
             }
             ev @ (SerialEvent::Connected { .. } | SerialEvent::Reconnected { .. }) => {
                 up = true;
@@ -509,7 +511,9 @@ where
                     let issued_mono_ns = monotonic_ns();
                     match sock.send(d.encode().as_bytes()).await {
                         Ok(_) => {
-                            let ev = DeviceEvent::CameraWrite { bytes: inquiry.clone(), issued_mono_ns };
+                            let written_mono_ns = monotonic_ns();
+                            let bytes = inquiry.clone();
+                            let ev = DeviceEvent::CameraWrite { bytes, issued_mono_ns, written_mono_ns };
                             if !send(ev).await {
                                 return;
                             }

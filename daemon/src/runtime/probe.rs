@@ -163,10 +163,12 @@ pub fn probe(config: &Config, listen: Duration) -> Result<Vec<DeviceProbe>, Prob
                     p.received += 1;
                     None
                 }
-                DeviceEvent::CameraWrite { bytes, issued_mono_ns } => Some(Event {
-                    host_ns: HostNs(issued_mono_ns),
-                    kind: EventKind::CameraWrite(bytes),
-                }),
+                DeviceEvent::CameraWrite { bytes, issued_mono_ns, written_mono_ns } => {
+                    Some(Event {
+                        host_ns: HostNs(issued_mono_ns),
+                        kind: EventKind::CameraWrite { bytes, written_host_ns: written_mono_ns },
+                    })
+                }
                 _ => None,
             };
             if let Some(ev) = ev {

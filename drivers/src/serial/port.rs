@@ -105,6 +105,10 @@ pub enum SerialEvent {
         /// `CLOCK_MONOTONIC` right before the write was issued, ns: no byte of it can have
         /// left the host earlier (a request/response device times its replies from it).
         issued_mono_ns: i64,
+        /// `CLOCK_MONOTONIC` right after the write and its flush returned, ns: every byte was
+        /// in the kernel's hands by then (a task preempted between its stamp and the write
+        /// syscall wrote later than `issued_mono_ns`; this bounds how much later).
+        written_mono_ns: i64,
     },
 }
 
@@ -275,7 +279,9 @@ async fn connected(
         if let Some(reason) = write_command(stream, cmd).await {
             return Some(reason);
         }
-        events.send(SerialEvent::CommandWritten { len: cmd.len(), issued_mono_ns }).await.ok()?;
+        let written_mono_ns = monotonic_ns();
+        let ev = SerialEvent::CommandWritten { len: cmd.len(), issued_mono_ns, written_mono_ns };
+        events.send(ev).await.ok()?;
     }
     let mut classifier = ReadClassifier::new(config.zero_read_limit);
     loop {
@@ -297,7 +303,8 @@ async fn connected(
                 if let Some(reason) = write_command(stream, &cmd).await {
                     return Some(reason);
                 }
-                let ev = SerialEvent::CommandWritten { len: cmd.len(), issued_mono_ns };
+                let written_mono_ns = monotonic_ns();
+                let ev = SerialEvent::CommandWritten { len: cmd.len(), issued_mono_ns, written_mono_ns };
                 events.send(ev).await.ok()?;
             }
         }

@@ -83,55 +83,56 @@ pub fn misp_time_us(gps_ns: i64) -> u64 {
 /// The two-sided 90 % point of the standard normal: LE90 = `LE90_PER_SIGMA` · σ_up.
 pub const LE90_PER_SIGMA: f64 = 1.644_853_626_951_472_2;
 
-/// P(|x| ≤ r) for x ~ N(0, diag(λ₁, λ₂)) (λ₁ ≥ λ₂ > 0) and its derivative in r, in polar
-/// form: with a(θ) = cos²θ/λ₁ + sin²θ/λ₂,
-/// P = 1/(2π√(λ₁λ₂)) ∫₀^2π (1 − exp(−r² a(θ)/2)) / a(θ) dθ and
-/// dP/dr = r/(2π√(λ₁λ₂)) ∫₀^2π exp(−r² a(θ)/2) dθ, by the midpoint rule over a quarter
-/// period (the integrands' symmetry) on `nodes` = (cos²θ, sin²θ). The integrands are smooth
-/// and periodic, so the rule converges geometrically once the nodes resolve the peak of width
-/// ~σ₂/σ₁ at θ = 90°: 32·σ₁/σ₂ nodes (at least 64) give CE90 to 1e-12 relative for σ₁/σ₂ ≤ 100
-/// (checked against 40 000 nodes).
-fn p_inside(l1: f64, l2: f64, r: f64, nodes: &[(f64, f64)]) -> (f64, f64) {
-    let h = std::f64::consts::FRAC_PI_2 / nodes.len() as f64;
-    let (mut p, mut d) = (0.0, 0.0);
-    for &(c2, s2) in nodes {
-        let a = c2 / l1 + s2 / l2;
-        let e = (-r * r * a / 2.0).exp();
-        p += (1.0 - e) / a;
-        d += e;
+/// Quadrature nodes of [`p_inside`]: cos² of the midpoints of [`CE90_NODES`] equal steps over
+/// a quarter period.
+static CE90_COS2: std::sync::LazyLock<[f64; CE90_NODES]> = std::sync::LazyLock::new(|| {
+    let h = std::f64::consts::FRAC_PI_2 / CE90_NODES as f64;
+    std::array::from_fn(|k| ((k as f64 + 0.5) * h).cos().powi(2))
+});
+
+/// Nodes of the CE90 quadrature (see [`p_inside`]).
+const CE90_NODES: usize = 48;
+
+/// P(|x| ≤ r) for x ~ N(0, diag(λ₁, λ₂)) (λ₁ ≥ λ₂ ≥ 0, λ₁ > 0) and its derivative in r.
+///
+/// In polar form with the angle substituted by tan θ = √(λ₂/λ₁) tan φ (which maps the error
+/// ellipse to a circle), the probability is a one-dimensional integral with no peak:
+/// with b(φ) = λ₁ cos²φ + λ₂ sin²φ,
+/// P = 1 − (2/π) ∫₀^{π/2} exp(−r²/(2 b(φ))) dφ and dP/dr = (2/π) ∫₀^{π/2} (r/b) exp(−r²/(2b)) dφ.
+/// The integrand is smooth and periodic, so the midpoint rule converges geometrically, at the
+/// same rate for every axis ratio (λ₂ = 0 included): at the CE90 radius 32 nodes give it to
+/// 1e-12, [`CE90_NODES`] to rounding (checked against 20 000 nodes for σ₁/σ₂ = 1 … 100).
+fn p_inside(l1: f64, l2: f64, r: f64) -> (f64, f64) {
+    let h = std::f64::consts::FRAC_PI_2 / CE90_NODES as f64;
+    let half_r2 = 0.5 * r * r;
+    let (mut q, mut d) = (0.0, 0.0);
+    for &c2 in CE90_COS2.iter() {
+        let b = l2 + (l1 - l2) * c2;
+        let e = (-half_r2 / b).exp();
+        q += e;
+        d += e / b;
     }
-    // Four quarter periods.
-    let k = 4.0 * h / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt());
-    (p * k, d * k * r)
+    let k = 2.0 / std::f64::consts::PI * h;
+    (1.0 - k * q, k * d * r)
 }
 
 /// CE90 of a horizontal covariance (m²): the radius of the circle about the mean holding 90 %
 /// of N(0, C). It lies between the one-dimensional 1.6449 σ_max and the circular 2.1460 σ_max;
 /// Newton's method on [`p_inside`] inside that bracket (a step leaving the bracket bisects
-/// instead) converges in about five steps. Beyond σ_max/σ_min = 100 the one-dimensional value
-/// is taken: it is then low by less than 3.1e-5 relative (at 100: 1.644854 vs 1.644884 σ_max).
+/// instead) converges in about five steps.
 pub fn ce90_m(c: &Matrix2<f64>) -> f64 {
-    let e = nalgebra::SymmetricEigen::new(*c).eigenvalues;
-    let (l1, l2) = (e[0].max(e[1]).max(0.0), e[0].min(e[1]).max(0.0));
-    if l1 == 0.0 || !l1.is_finite() {
+    // The eigenvalues of the symmetric 2×2 in closed form.
+    let (a, b, d) = (c[(0, 0)], 0.5 * (c[(0, 1)] + c[(1, 0)]), c[(1, 1)]);
+    let (mean, half) = (0.5 * (a + d), (0.25 * (a - d) * (a - d) + b * b).sqrt());
+    let (l1, l2) = ((mean + half).max(0.0), (mean - half).max(0.0));
+    if l1 == 0.0 || !l1.is_finite() || !l2.is_finite() {
         return if l1 == 0.0 { 0.0 } else { f64::NAN };
     }
     let s1 = l1.sqrt();
-    if l2 < 1e-4 * l1 {
-        return LE90_PER_SIGMA * s1;
-    }
-    let n = ((32.0 * (l1 / l2).sqrt()).ceil() as usize).clamp(64, 3200);
-    let h = std::f64::consts::FRAC_PI_2 / n as f64;
-    let nodes: Vec<(f64, f64)> = (0..n)
-        .map(|k| {
-            let (sn, cs) = ((k as f64 + 0.5) * h).sin_cos();
-            (cs * cs, sn * sn)
-        })
-        .collect();
-    let (mut lo, mut hi) = (LE90_PER_SIGMA * s1, 2.146 * s1 * 1.001);
-    let mut r = lo + (hi - lo) * (l2 / l1).sqrt();
+    let (mut lo, mut hi) = (LE90_PER_SIGMA * s1 * 0.999, 2.146 * s1 * 1.001);
+    let mut r = LE90_PER_SIGMA * s1 + (2.146 - LE90_PER_SIGMA) * s1 * (l2 / l1).sqrt();
     for _ in 0..50 {
-        let (p, dp) = p_inside(l1, l2, r, &nodes);
+        let (p, dp) = p_inside(l1, l2, r);
         if p < 0.9 {
             lo = r;
         } else {
@@ -584,6 +585,39 @@ mod tests {
         }
         println!("ce90_m: {:.2} µs per call ({acc:.1})", t0.elapsed().as_secs_f64() * 1e3);
         assert!(a > LE90_PER_SIGMA * 5f64.sqrt() && a < 2.146 * 5f64.sqrt(), "{a}");
+    }
+
+    /// CE90 by the polar form without the substitution: P(r) = 1/(2π√(λ₁λ₂)) ∫₀^2π
+    /// (1 − exp(−r² a(θ)/2)) / a(θ) dθ, a(θ) = cos²θ/λ₁ + sin²θ/λ₂, on 20 000 midpoint nodes
+    /// (enough to resolve its peak of width σ₂/σ₁ up to σ₁/σ₂ = 100), solved by bisection.
+    fn ce90_reference(l1: f64, l2: f64) -> f64 {
+        let n = 20_000;
+        let h = std::f64::consts::FRAC_PI_2 / f64::from(n);
+        let p = |r: f64| {
+            let mut acc = 0.0;
+            for k in 0..n {
+                let (sn, cs) = ((f64::from(k) + 0.5) * h).sin_cos();
+                let a = cs * cs / l1 + sn * sn / l2;
+                acc += (1.0 - (-r * r * a / 2.0).exp()) / a;
+            }
+            4.0 * h * acc / (2.0 * std::f64::consts::PI * (l1 * l2).sqrt())
+        };
+        let (mut lo, mut hi) = (1.6 * l1.sqrt(), 2.2 * l1.sqrt());
+        for _ in 0..60 {
+            let m = 0.5 * (lo + hi);
+            if p(m) < 0.9 { lo = m } else { hi = m }
+        }
+        0.5 * (lo + hi)
+    }
+
+    #[test]
+    fn ce90_agrees_with_the_unsubstituted_integral_at_every_axis_ratio() {
+        for (l1, l2) in
+            [(1.0, 1.0), (4.0, 3.0), (2.0, 0.5), (1.0, 0.1), (9.0, 0.01), (1.0, 1e-3), (1.0, 1e-4)]
+        {
+            let (a, b) = (ce90_m(&Matrix2::new(l1, 0.0, 0.0, l2)), ce90_reference(l1, l2));
+            assert!((a - b).abs() < 1e-10 * l1.sqrt(), "λ {l1} {l2}: {a} vs {b}");
+        }
     }
 
     #[test]

@@ -633,6 +633,69 @@ fn report(tr: &Track, f: &CvBiasFilter, t_ns: i64, state: TrackState) -> TrackRe
     }
 }
 
+/// `r`'s state predicted to `t_ns` by the tracker's constant-velocity model with white
+/// acceleration of spectral density `accel_psd_m2ps3` (m²/s³, [`TrackConfig::accel_psd_m2ps3`]):
+/// the position moved by `v·dt` in the local north/east plane at the report's point (its
+/// ellipsoidal height kept: the surface's), the covariance of `[p_N, p_E, v_N, v_E]` propagated
+/// as `F P Fᵀ + Q`. The bias state of the filter does not enter: the report's position
+/// covariance is already the marginal one, and the bias evolves on its own. Velocity, course
+/// and speed are unchanged (their σ grow with `Q`), `gps_ns` and `age_s` follow `t_ns`; the
+/// rest (state, last update, detections) is the report's. `t_ns` at or before the report's
+/// time gives the report as it is (the model does not run backwards).
+pub fn predict_report(r: &TrackReport, t_ns: i64, accel_psd_m2ps3: f64) -> TrackReport {
+    let dt = (t_ns - r.gps_ns) as f64 * 1e-9;
+    if dt <= 0.0 {
+        return r.clone();
+    }
+    let origin = LocalFrame::new(ELL, Geodetic::from_degrees(r.lat, r.lon, r.alt_hae));
+    let g = origin.ned_to_geodetic(&georef::local::Ned {
+        north_m: r.vel_ne_mps[0] * dt,
+        east_m: r.vel_ne_mps[1] * dt,
+        down_m: 0.0,
+    });
+    let (_, p) = report_state_ne(r, &origin);
+    let mut f = nalgebra::Matrix4::identity();
+    f[(0, 2)] = dt;
+    f[(1, 3)] = dt;
+    let q = accel_psd_m2ps3;
+    let (q11, q12, q22) = (q * dt.powi(3) / 3.0, q * dt * dt / 2.0, q * dt);
+    let mut qm = nalgebra::Matrix4::zeros();
+    for a in 0..2 {
+        qm[(a, a)] = q11;
+        qm[(a, a + 2)] = q12;
+        qm[(a + 2, a)] = q12;
+        qm[(a + 2, a + 2)] = q22;
+    }
+    let p = f * p * f.transpose() + qm;
+    let p = (p + p.transpose()) * 0.5;
+    let vc = Matrix2::new(p[(2, 2)], p[(2, 3)], p[(3, 2)], p[(3, 3)]);
+    let v = Vector2::new(r.vel_ne_mps[0], r.vel_ne_mps[1]);
+    let speed = v.norm();
+    let (speed_sigma, course_sigma) = if speed > 0.0 {
+        let js = v / speed;
+        let jc = Vector2::new(-v.y, v.x) / (speed * speed);
+        (
+            (js.transpose() * vc * js)[(0, 0)].max(0.0).sqrt(),
+            (jc.transpose() * vc * jc)[(0, 0)].max(0.0).sqrt().to_degrees().min(180.0),
+        )
+    } else {
+        (vc.trace().max(0.0).sqrt(), 180.0)
+    };
+    TrackReport {
+        gps_ns: t_ns,
+        lat: g.lat_deg(),
+        lon: g.lon_deg(),
+        alt_hae: r.alt_hae,
+        course_sigma_deg: course_sigma,
+        speed_sigma_mps: speed_sigma,
+        cov_pos_ne_m2: [p[(0, 0)], p[(0, 1)], p[(1, 1)]],
+        cov_vel_ne_m2: [p[(2, 2)], p[(2, 3)], p[(3, 3)]],
+        cov_pos_vel_ne_m2ps: [p[(0, 2)], p[(0, 3)], p[(1, 2)], p[(1, 3)]],
+        age_s: r.age_s + dt,
+        ..r.clone()
+    }
+}
+
 /// The N/E position and velocity of a report in the local frame of `origin`, and the 4×4
 /// covariance of `[p_N, p_E, v_N, v_E]` (for a NEES against truth; `origin` near the track, the
 /// frames' rotation difference neglected).

@@ -9,6 +9,12 @@
 //! when it is gone). A recording carries no geoid model of the POS, so the MSL tags (15 sensor
 //! true altitude, 25 frame centre elevation) are left out; the ellipsoid heights (75, 78) are
 //! there.
+//!
+//! With `[outputs.klv] vmti` recorded, the VMTI local set (ST 0601 tag 74, [`crate::klv::vmti`])
+//! is rebuilt from the recording's `/detect`: each detection located again on the recorded EOs
+//! and run through the recorded `[track]` tracker, its reports entering the packets of the EOs
+//! recorded after it — the order the live loop took them in, so the export carries the live
+//! stream's VMTI.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -20,10 +26,12 @@ use podd_core::locate::TargetConfig;
 
 use crate::klv::packet::{PacketContext, metric_geopositioning, uas_datalink};
 use crate::klv::ts::{Carriage, TsWriter};
-use crate::record::channels::EO;
+use crate::klv::vmti::{TrackTable, vmti_local_set};
+use crate::record::channels::{DETECT, EO};
 use crate::record::reader::recording_files;
 use crate::record::replay::read_recording;
 use crate::service::config::KlvOutput;
+use podd_core::track::{DetectRecord, TrackConfig, TrackReport};
 
 use super::pose::ExportError;
 
@@ -44,6 +52,11 @@ pub struct KlvSource {
     pub names: KlvOutput,
     /// The recorded `[camera] pixel_pitch_um`, mm (ST 1107's focal-plane lengths).
     pub pixel_pitch_mm: Option<f64>,
+    /// The recorded `[track]` (the VMTI's coast time and manoeuvre noise).
+    pub track_config: TrackConfig,
+    /// The tracks for the VMTI: each report with the number of `eos` recorded before the
+    /// detection that made it (empty without `[outputs.klv] vmti`).
+    pub track_reports: Vec<(usize, TrackReport)>,
 }
 
 impl KlvSource {
@@ -60,15 +73,38 @@ impl KlvSource {
         })?;
         let camera = CameraModel::from_config(&cfg.camera)
             .map_err(|e| ExportError::Read(format!("recorded camera: {e}")))?;
-        let mut eos = Vec::new();
-        for m in rec.messages.iter().filter(|m| m.topic == EO) {
-            eos.push(
-                serde_json::from_slice(&m.data)
-                    .map_err(|e| ExportError::Read(format!("/eo message: {e}")))?,
-            );
+        let mut eos: Vec<ExposureEo> = Vec::new();
+        let mut detections: Vec<(usize, DetectRecord)> = Vec::new();
+        for m in rec.messages.iter() {
+            if m.topic == EO {
+                eos.push(
+                    serde_json::from_slice(&m.data)
+                        .map_err(|e| ExportError::Read(format!("/eo message: {e}")))?,
+                );
+            } else if m.topic == DETECT && cfg.outputs.klv.vmti {
+                detections.push((
+                    eos.len(),
+                    serde_json::from_slice(&m.data)
+                        .map_err(|e| ExportError::Read(format!("/detect message: {e}")))?,
+                ));
+            }
         }
         let surface = crate::service::config::target_surface(&cfg.target)
             .map_err(|e| ExportError::Read(format!("recorded [target] surface: {e}")))?;
+        let records: Vec<DetectRecord> = detections.iter().map(|d| d.1).collect();
+        let per = crate::record::replay::tracks_per_detection(
+            &cfg.track,
+            &camera,
+            &*surface,
+            &eos,
+            cfg.target.keep_exposures,
+            &records,
+        );
+        let track_reports = detections
+            .iter()
+            .zip(per)
+            .flat_map(|((mark, _), reports)| reports.into_iter().map(move |r| (*mark, r)))
+            .collect();
         let geoid = crate::service::config::target_geoid(&cfg.target)
             .map_err(|e| ExportError::Read(format!("recorded [target] geoid_grid: {e}")))?;
         let pixel_pitch_mm = cfg.camera.pixel_pitch_um.map(|p| p * 1e-3);
@@ -80,6 +116,8 @@ impl KlvSource {
             geoid,
             names: cfg.outputs.klv,
             pixel_pitch_mm,
+            track_config: cfg.track,
+            track_reports,
         })
     }
 
@@ -95,17 +133,28 @@ impl KlvSource {
             geoid: self.geoid.as_deref(),
             pixel_pitch_mm: self.pixel_pitch_mm,
         };
-        self.eos
-            .iter()
-            .filter(|e| include_degraded || !e.flags.degraded)
-            .map(|e| {
-                let mut bytes = uas_datalink(e, &ctx).to_bytes();
-                if self.names.st1107 {
-                    metric_geopositioning(e, &ctx).encode(&mut bytes);
-                }
-                (e.exposure.mid_gps_ns.ns(), bytes)
-            })
-            .collect()
+        let mut table = TrackTable::new(&self.track_config);
+        let mut reports = self.track_reports.iter().peekable();
+        let mut out = Vec::new();
+        for (i, e) in self.eos.iter().enumerate() {
+            while let Some((_, r)) = reports.next_if(|(mark, _)| *mark <= i) {
+                table.on_report(r);
+            }
+            if !(include_degraded || !e.flags.degraded) {
+                continue;
+            }
+            let mut uas = uas_datalink(e, &ctx);
+            if self.names.vmti {
+                let tracks = table.at(e.exposure.mid_gps_ns.ns());
+                uas.vmti = vmti_local_set(e, &ctx, &uas, &tracks, table.coast_ns());
+            }
+            let mut bytes = uas.to_bytes();
+            if self.names.st1107 {
+                metric_geopositioning(e, &ctx).encode(&mut bytes);
+            }
+            out.push((e.exposure.mid_gps_ns.ns(), bytes));
+        }
+        out
     }
 }
 

@@ -3,6 +3,9 @@
 //! pipeline outputs, made from the pipeline's outputs alone so that `podctl replay` rebuilds
 //! the recorded `/klv` channel exactly.
 //!
+//! * With `[outputs.klv] vmti`, the ST 0601 packet nests the VMTI local set of the ship tracks
+//!   at that exposure ([`super::vmti`]): the stream is fed the tracker's reports
+//!   ([`KlvStream::on_track`]) in the order the fusion loop made them.
 //! * EOs flagged degraded get no packet unless `[outputs.klv] include_degraded` (their pose
 //!   may be wrong and ST 0601 has no field that says so).
 //! * The geoid undulation N for the MSL tags (15 sensor true altitude, 25 frame centre
@@ -20,8 +23,10 @@ use georef::geoid::GeoidGrid;
 use georef::surface::TargetSurface;
 use podd_core::locate::TargetConfig;
 use podd_core::pipeline::Output;
+use podd_core::track::{TrackConfig, TrackReport};
 
 use super::packet::{PacketContext, metric_geopositioning, uas_datalink};
+use super::vmti::{TrackTable, vmti_local_set};
 use crate::service::config::KlvOutput;
 
 /// One packet of the stream.
@@ -44,6 +49,7 @@ pub struct KlvStream {
     geoid: Option<Arc<GeoidGrid>>,
     undulation_m: Option<f64>,
     pixel_pitch_mm: Option<f64>,
+    tracks: TrackTable,
 }
 
 impl KlvStream {
@@ -57,7 +63,35 @@ impl KlvStream {
         geoid: Option<Arc<GeoidGrid>>,
         names: KlvOutput,
     ) -> Self {
-        Self { camera, target, surface, names, geoid, undulation_m: None, pixel_pitch_mm: None }
+        Self {
+            camera,
+            target,
+            surface,
+            names,
+            geoid,
+            undulation_m: None,
+            pixel_pitch_mm: None,
+            tracks: TrackTable::new(&TrackConfig::default()),
+        }
+    }
+
+    /// The `[track]` settings of the tracker whose reports feed the VMTI (coast time,
+    /// manoeuvre noise); the default tracker's without.
+    pub fn with_track_config(mut self, cfg: &TrackConfig) -> Self {
+        self.tracks = TrackTable::new(cfg);
+        self
+    }
+
+    /// A `TRACK` report of the fusion loop's tracker (kept for the next packets' VMTI).
+    pub fn on_track(&mut self, r: &TrackReport) {
+        if self.names.vmti {
+            self.tracks.on_report(r);
+        }
+    }
+
+    /// The tracker was reset: forget its tracks.
+    pub fn clear_tracks(&mut self) {
+        self.tracks.clear();
     }
 
     /// The sensor's pixel pitch (`[camera] pixel_pitch_um`), for ST 1107's focal-plane
@@ -90,7 +124,13 @@ impl KlvStream {
                     geoid: self.geoid.as_deref(),
                     pixel_pitch_mm: self.pixel_pitch_mm,
                 };
-                let mut bytes = uas_datalink(eo, &ctx).to_bytes();
+                let mut uas = uas_datalink(eo, &ctx);
+                if self.names.vmti {
+                    let tracks = self.tracks.at(eo.exposure.mid_gps_ns.ns());
+                    let coast_ns = self.tracks.coast_ns();
+                    uas.vmti = vmti_local_set(eo, &ctx, &uas, &tracks, coast_ns);
+                }
+                let mut bytes = uas.to_bytes();
                 if self.names.st1107 {
                     metric_geopositioning(eo, &ctx).encode(&mut bytes);
                 }

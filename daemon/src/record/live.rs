@@ -30,6 +30,21 @@ impl RecordingPipeline {
         self
     }
 
+    /// The fusion loop's tracker reported `reports` (for the next packets' VMTI, with
+    /// `[outputs.klv] vmti`).
+    pub fn on_tracks(&mut self, reports: &[podd_core::track::TrackReport]) {
+        if let Some(k) = &mut self.klv {
+            reports.iter().for_each(|r| k.on_track(r));
+        }
+    }
+
+    /// The fusion loop's tracker was reset.
+    pub fn clear_tracks(&mut self) {
+        if let Some(k) = &mut self.klv {
+            k.clear_tracks();
+        }
+    }
+
     /// The KLV packets of the last push, tick or finish (empty without a [`KlvStream`]).
     pub fn klv_packets(&self) -> &[KlvPacket] {
         &self.klv_out

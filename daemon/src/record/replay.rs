@@ -16,7 +16,8 @@
 //! TARGETs), `/detect` (every detection, located again against the replayed
 //! EOs and run through the recording's `[track]` tracker: compared with `/track`) and `/klv` (each EO's ST 0601 packet: rebuilt from the replayed
 //! outputs with the recording's camera, `[target]` and `[outputs.klv]`, see
-//! [`crate::klv::live`]). The daemon stores its configuration file in the `podd.config`
+//! [`crate::klv::live`]; with `vmti`, the replayed tracks enter the packets where each
+//! `/detect` stands among the raw events, [`pipeline_outputs_marked`]). The daemon stores its configuration file in the `podd.config`
 //! metadata record (key [`CONFIG_TOML_KEY`]); [`replay_recording`] needs only the file.
 
 use podd_core::clock::HostNs;
@@ -32,8 +33,8 @@ use podd_core::fusion::engine::ExposureEo;
 use podd_core::fusion::exposure::FrameMark;
 use podd_core::locate::{LocateRecord, Target, find_in_prefix, locate};
 use podd_core::pipeline::PipelineConfig;
-use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError, Step};
-use podd_core::track::{DetectRecord, TrackConfig, replay_tracks};
+use podd_core::pipeline::{Event, EventKind, Output, Pipeline, PipelineError};
+use podd_core::track::{DetectRecord, TrackConfig, TrackReport, Tracker, locate_detection};
 
 /// Key of the effective configuration ([`Config::to_effective_toml`]) in the `podd.config`
 /// metadata record.
@@ -309,7 +310,8 @@ fn klv_stream(config: &Config, cfg: &PipelineConfig) -> Result<KlvStream, Replay
         geoid,
         config.outputs.klv.clone(),
     )
-    .with_pixel_pitch_um(config.camera.pixel_pitch_um))
+    .with_pixel_pitch_um(config.camera.pixel_pitch_um)
+    .with_track_config(&config.track))
 }
 
 /// A recording read back: the messages of its files in file order (the order the live pipeline
@@ -456,15 +458,79 @@ pub fn pipeline_outputs(
     cfg: &PipelineConfig,
     frames_after: Option<FrameMark>,
 ) -> Result<Vec<Output>, PipelineError> {
+    Ok(pipeline_outputs_marked(steps, cfg, frames_after)?.0)
+}
+
+/// [`pipeline_outputs`], and for each `/detect` step, in order, how many outputs came before
+/// it: where the live loop's tracker took that detection between the EOs (its reports enter
+/// the KLV packets of the outputs after it, [`crate::klv::vmti`]).
+pub fn pipeline_outputs_marked(
+    steps: &[ReplayStep],
+    cfg: &PipelineConfig,
+    frames_after: Option<FrameMark>,
+) -> Result<(Vec<Output>, Vec<usize>), PipelineError> {
     let mut pipeline = Pipeline::new(cfg)?;
     if let Some(mark) = frames_after {
         pipeline.resume_frames_after(mark);
     }
-    Ok(pipeline.run(steps.iter().filter_map(|step| match step {
-        ReplayStep::Event(ev) => Some(Step::Event(ev)),
-        ReplayStep::Tick(t) => Some(Step::Tick(HostNs(*t))),
-        ReplayStep::Locate(_) | ReplayStep::Detect(_) => None,
-    })))
+    let (mut out, mut marks) = (Vec::new(), Vec::new());
+    for step in steps {
+        match step {
+            ReplayStep::Event(ev) => pipeline.push(ev, &mut out),
+            ReplayStep::Tick(t) => pipeline.tick(HostNs(*t), &mut out),
+            ReplayStep::Detect(_) => marks.push(out.len()),
+            ReplayStep::Locate(_) => {}
+        }
+    }
+    pipeline.finish(&mut out);
+    Ok((out, marks))
+}
+
+/// The reports the recording's tracker `cfg` gives for each of `detections` (one list per
+/// detection, in order), each located with `camera` on `surface` against the last `keep` of
+/// the first `eo_seq` of `eos`, as the live daemon did ([`podd_core::track::replay_tracks`], per detection).
+pub fn tracks_per_detection(
+    cfg: &TrackConfig,
+    camera: &CameraModel,
+    surface: &dyn TargetSurface,
+    eos: &[ExposureEo],
+    keep: usize,
+    detections: &[DetectRecord],
+) -> Vec<Vec<TrackReport>> {
+    let mut tracker = Tracker::new(cfg.clone());
+    detections
+        .iter()
+        .map(|r| {
+            if !r.located {
+                return Vec::new();
+            }
+            find_in_prefix(eos, r.eo_seq, keep, r.detection.frame)
+                .and_then(|eo| locate_detection(camera, surface, eo, &r.detection).ok())
+                .and_then(|l| tracker.process(&l).ok())
+                .unwrap_or_default()
+        })
+        .collect()
+}
+
+/// The KLV packets of `out`, with the reports of each detection (`per_detection`) given to the
+/// stream after the first `marks[i]` outputs — the order the live loop made them in.
+pub fn klv_packets_with_tracks(
+    k: &mut KlvStream,
+    out: &[Output],
+    per_detection: &[Vec<TrackReport>],
+    marks: &[usize],
+) -> Vec<Vec<u8>> {
+    let mut packets = Vec::new();
+    let mut next = 0;
+    for (reports, &m) in per_detection.iter().zip(marks) {
+        while next < m.min(out.len()) {
+            packets.extend(k.on_output(&out[next]).map(|p| p.bytes));
+            next += 1;
+        }
+        reports.iter().for_each(|r| k.on_track(r));
+    }
+    packets.extend(out[next..].iter().filter_map(|o| k.on_output(o)).map(|p| p.bytes));
+    packets
 }
 
 fn run(
@@ -477,7 +543,7 @@ fn run(
     klv: Option<KlvStream>,
 ) -> Result<ReplayReport, ReplayError> {
     let steps = replay_steps(&messages)?;
-    let out = pipeline_outputs(&steps, cfg, frames_after)?;
+    let (out, marks) = pipeline_outputs_marked(&steps, cfg, frames_after)?;
     let mut requests = Vec::new();
     let mut detections = Vec::new();
     for step in &steps {
@@ -528,12 +594,15 @@ fn run(
     }
     // The tracker's reports depend only on the detections and the EOs before each.
     let mut track_json = Vec::new();
+    let mut per_detection = Vec::new();
     if let (Some(t), Some(k)) = (target, track) {
         report.detects = detections.len();
         let surface = crate::service::config::target_surface(t)
             .map_err(|e| ReplayError::Config(format!("[target] surface: {e}")))?;
-        for r in replay_tracks(k, &cfg.camera, &*surface, &eos, t.keep_exposures, &detections) {
-            track_json.push(serde_json::to_vec(&r)?);
+        per_detection =
+            tracks_per_detection(k, &cfg.camera, &*surface, &eos, t.keep_exposures, &detections);
+        for r in per_detection.iter().flatten() {
+            track_json.push(serde_json::to_vec(r)?);
         }
     }
     let recorded = |topic: &str| -> Vec<&[u8]> {
@@ -547,9 +616,7 @@ fn run(
     report.track = StreamComparison::compare(&recorded(ch::TRACK), &track_json);
     let recorded_klv = recorded(ch::KLV);
     if let Some(mut k) = klv.filter(|_| !recorded_klv.is_empty()) {
-        let mut p = Vec::new();
-        k.on_outputs(&out, &mut p);
-        let packets: Vec<Vec<u8>> = p.into_iter().map(|p| p.bytes).collect();
+        let packets = klv_packets_with_tracks(&mut k, &out, &per_detection, &marks);
         report.klv = Some(StreamComparison::compare(&recorded_klv, &packets));
     }
     report.replayed_eo_json = eo_json;

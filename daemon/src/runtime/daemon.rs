@@ -178,7 +178,8 @@ fn klv_stream(
     let surface = crate::service::config::target_surface(&config.target)?;
     let geoid = crate::service::config::target_geoid(&config.target)?;
     Ok(KlvStream::new(*camera, config.target.clone(), surface, geoid, config.outputs.klv.clone())
-        .with_pixel_pitch_um(config.camera.pixel_pitch_um))
+        .with_pixel_pitch_um(config.camera.pixel_pitch_um)
+        .with_track_config(&config.track))
 }
 
 impl Fusion {
@@ -231,6 +232,24 @@ impl Fusion {
             };
         }
         Ok(())
+    }
+
+    /// The tracker's reports, for the KLV stream's VMTI.
+    fn on_tracks(&mut self, reports: &[podd_core::track::TrackReport]) {
+        match self {
+            Fusion::Recording(r) => r.on_tracks(reports),
+            Fusion::Plain { klv: Some(k), .. } => reports.iter().for_each(|t| k.on_track(t)),
+            Fusion::Plain { klv: None, .. } => {}
+        }
+    }
+
+    /// The tracker was reset: so are the KLV stream's tracks.
+    fn clear_tracks(&mut self) {
+        match self {
+            Fusion::Recording(r) => r.clear_tracks(),
+            Fusion::Plain { klv: Some(k), .. } => k.clear_tracks(),
+            Fusion::Plain { klv: None, .. } => {}
+        }
     }
 
     /// The KLV packets of the last push, tick or finish.
@@ -1046,6 +1065,7 @@ impl Daemon {
                 self.record_error(e);
             }
         }
+        self.fusion.on_tracks(&reports);
         for t in reports {
             self.hub.publish(&Message::Track(t));
         }
@@ -1274,6 +1294,7 @@ impl Daemon {
             self.tracker = podd_core::track::Tracker::new(new.track.clone());
         } else if new.track != self.config.track {
             self.tracker = podd_core::track::Tracker::new(new.track.clone());
+            self.fusion.clear_tracks();
         }
         if new.inputs != self.config.inputs {
             if let Some(t) = self.udp_detections.take() {

@@ -640,6 +640,10 @@ pub struct KlvOutput {
     /// SDCC-FLP), [`crate::klv::packet::metric_geopositioning`]. Off by default: the two
     /// packets then travel together (one datagram, one TS access unit, one `/klv` message).
     pub st1107: bool,
+    /// Nest an ST 0903 VMTI local set in each ST 0601 packet (tag 74) with the confirmed and
+    /// coasting ship tracks podd has at that exposure ([`crate::klv::vmti`]); no track, no tag
+    /// 74. Off by default, so recordings made before it replay bit for bit.
+    pub vmti: bool,
 }
 
 /// `[outputs.klv] transport`.
@@ -665,6 +669,7 @@ impl KlvOutput {
             && self.country_coding_method == other.country_coding_method
             && self.include_degraded == other.include_degraded
             && self.st1107 == other.st1107
+            && self.vmti == other.vmti
     }
 
     /// Whether a live destination (UDP or file) is configured.
@@ -709,6 +714,7 @@ impl Default for KlvOutput {
             multicast_ttl: 1,
             include_degraded: false,
             st1107: false,
+            vmti: false,
         }
     }
 }
@@ -1542,10 +1548,12 @@ pub fn diff(old: &Config, new: &Config) -> ConfigDiff {
             || old.clock != new.clock
             || old.engine != new.engine,
         outputs: old.outputs != new.outputs,
-        // The recording's `/klv` replays from the recording's configuration: packets named
-        // differently belong in a new recording.
+        // The recording's `/klv` (and `/track`, which the VMTI of `/klv` is made of) replays
+        // from the recording's configuration: packets made differently, or another tracker,
+        // belong in a new recording.
         recording: old.recording != new.recording
-            || !old.outputs.klv.same_packets(&new.outputs.klv),
+            || !old.outputs.klv.same_packets(&new.outputs.klv)
+            || old.track != new.track,
     }
 }
 

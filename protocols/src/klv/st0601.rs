@@ -22,6 +22,7 @@ use super::error::Error;
 use super::packet::{ChecksumVerdict, Decoded, UniversalLabel};
 use super::set::{self, RawItem};
 use super::st0102::SecurityLocalSet;
+use super::st0903::VmtiLocalSet;
 
 /// The Universal Label of the UAS Datalink Local Set.
 pub const KEY: UniversalLabel = [
@@ -216,6 +217,8 @@ pub struct UasDatalink {
     pub generic_flag_data: Option<u8>,
     /// Tag 48, security local set (ST 0102).
     pub security: Option<SecurityLocalSet>,
+    /// Tag 74, the VMTI local set (ST 0903) nested: its items without key and checksum.
+    pub vmti: Option<VmtiLocalSet>,
     /// Tag 56, platform ground speed, 0..255 m/s.
     pub platform_ground_speed_m_s: Option<f64>,
     /// Tag 57, ground range, 0..5e6 m.
@@ -288,8 +291,8 @@ mapped_fields! {
 /// Every tag this module decodes into a typed field, ascending (the encoder's order).
 pub const KNOWN_TAGS: &[u64] = &[
     2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27,
-    28, 29, 30, 31, 32, 33, 40, 41, 42, 45, 46, 47, 48, 56, 57, 65, 75, 78, 82, 83, 84, 85, 86, 87,
-    88, 89, 90, 91,
+    28, 29, 30, 31, 32, 33, 40, 41, 42, 45, 46, 47, 48, 56, 57, 65, 74, 75, 78, 82, 83, 84, 85, 86,
+    87, 88, 89, 90, 91,
 ];
 
 impl UasDatalink {
@@ -345,6 +348,7 @@ impl UasDatalink {
             47 => self.generic_flag_data = Some(byte(v)?),
             65 => self.uas_ls_version = Some(byte(v)?),
             48 => self.security = Some(SecurityLocalSet::decode_items(v)?),
+            74 => self.vmti = Some(VmtiLocalSet::decode_items(v)?),
             _ => self.unknown.push(RawItem { tag, value: v.to_vec() }),
         }
         Ok(())
@@ -389,6 +393,11 @@ impl UasDatalink {
             48 => {
                 if let Some(sec) = &self.security {
                     set::write_item_with(48, out, |o| sec.encode_items(o));
+                }
+            }
+            74 => {
+                if let Some(v) = &self.vmti {
+                    set::write_item_with(74, out, |o| v.encode_items(o));
                 }
             }
             _ => {}

@@ -7,8 +7,11 @@
 //!   decoded ([`st0601::decode`]) into its tags by name, with units in the names (`_deg`, `_m`,
 //!   `_us`); out-of-range values (the reserved value) are `null`; tags the decoder does not
 //!   know are listed raw (`unknown`: tag and hex). Every packet line says `checksum`: `valid`,
-//!   `mismatch` (with `checksum_stored` and `checksum_computed`) or `missing`. ST 0903 packets
-//!   give their time stamp, frame number and target count; ST 1107 packets their tags by name
+//!   `mismatch` (with `checksum_stored` and `checksum_computed`) or `missing`. An ST 0903 VMTI
+//!   set, standalone or nested in ST 0601 tag 74 (`vmti`), gives its header tags by name and
+//!   each VTarget (`targets`: id, centroid pixel and its row/column from 1, confidence,
+//!   history, location with σ east/north/up and ρ, and the VTracker's track UUID, detection
+//!   status, start/end time, algorithm and velocity east/north/up with σ and ρ); ST 1107 packets their tags by name
 //!   in the set's own units (`_semicircles`, `_mm` on the focal plane, `_m`) and each ST 1010
 //!   SDCC-FLP (tag 32) as `sdcc_flp` σ and ρ; ST 0102 packets their key and length. A packet
 //!   that does not decode is a line with `error`.
@@ -129,6 +132,11 @@ fn uas_fields(p: &st0601::UasDatalink, m: &mut Map<String, Value>) {
         corner_latitude_deg,
         corner_longitude_deg
     );
+    if let Some(v) = &p.vmti {
+        let mut vm = Map::new();
+        vmti_fields(v, &mut vm);
+        m.insert("vmti".into(), Value::Object(vm));
+    }
     if let Some(s) = &p.security {
         let mut sec = Map::new();
         let mut put = |k: &str, v: Value| {
@@ -153,6 +161,114 @@ fn uas_fields(p: &st0601::UasDatalink, m: &mut Map<String, Value>) {
         let u: Vec<Value> =
             p.unknown.iter().map(|i| json!({"tag": i.tag, "hex": hex(&i.value)})).collect();
         m.insert("unknown".into(), Value::Array(u));
+    }
+}
+
+/// Inserts the non-null `(key, value)` pairs into `m`.
+fn put_some(m: &mut Map<String, Value>, kv: impl IntoIterator<Item = (&'static str, Value)>) {
+    for (k, v) in kv {
+        if !v.is_null() {
+            m.insert(k.into(), v);
+        }
+    }
+}
+
+fn raw_items(items: &[protocols::klv::set::RawItem]) -> Value {
+    items.iter().map(|i| json!({"tag": i.tag, "hex": hex(&i.value)})).collect()
+}
+
+/// An ST 0903 VMTI set's tags by name, its VTargets with their location and VTracker.
+fn vmti_fields(s: &st0903::VmtiLocalSet, m: &mut Map<String, Value>) {
+    put_some(
+        m,
+        [
+            ("precision_time_stamp_us", json!(s.precision_time_stamp_us)),
+            ("system_name", json!(s.system_name)),
+            ("version", json!(s.version)),
+            ("total_targets", json!(s.total_targets)),
+            ("reported_targets", json!(s.reported_targets)),
+            ("frame_number", json!(s.frame_number)),
+            ("frame_width_px", json!(s.frame_width_px)),
+            ("frame_height_px", json!(s.frame_height_px)),
+            ("source_sensor", json!(s.source_sensor)),
+            ("horizontal_fov_deg", json!(s.horizontal_fov_deg)),
+            ("vertical_fov_deg", json!(s.vertical_fov_deg)),
+        ],
+    );
+    let width = s.frame_width_px.filter(|w| *w > 0);
+    if let Some(targets) = &s.targets {
+        let list: Vec<Value> = targets
+            .iter()
+            .map(|t| {
+                let mut o = Map::new();
+                o.insert("id".into(), json!(t.id));
+                // Pixel number n = row · width + column + 1 (rows and columns from 0 here).
+                let rc = t.centroid_pixel.zip(width).filter(|(n, _)| *n > 0).map(|(n, w)| {
+                    let z = n - 1;
+                    (z / w + 1, z % w + 1)
+                });
+                put_some(
+                    &mut o,
+                    [
+                        ("centroid_pixel", json!(t.centroid_pixel)),
+                        ("centroid_row", json!(rc.map(|r| r.0))),
+                        ("centroid_column", json!(rc.map(|r| r.1))),
+                        ("confidence_pct", json!(t.confidence_pct)),
+                        ("history", json!(t.history)),
+                    ],
+                );
+                if let Some(l) = &t.location {
+                    let mut lo = Map::new();
+                    put_some(
+                        &mut lo,
+                        [
+                            ("lat_deg", json!(l.latitude_deg)),
+                            ("lon_deg", json!(l.longitude_deg)),
+                            ("hae_m", json!(l.hae_m)),
+                            ("sigma_enu_m", json!(l.sigma_m)),
+                            ("rho_en_eu_nu", json!(l.rho)),
+                        ],
+                    );
+                    o.insert("location".into(), Value::Object(lo));
+                }
+                if let Some(tr) = &t.tracker {
+                    let mut to = Map::new();
+                    put_some(
+                        &mut to,
+                        [
+                            ("track_uuid", json!(tr.track_id.map(|u| hex(&u)))),
+                            ("detection_status", json!(tr.detection_status)),
+                            ("start_time_us", json!(tr.start_time_us)),
+                            ("end_time_us", json!(tr.end_time_us)),
+                            ("algorithm", json!(tr.algorithm)),
+                            ("confidence_pct", json!(tr.confidence_pct)),
+                        ],
+                    );
+                    if let Some(v) = &tr.velocity {
+                        put_some(
+                            &mut to,
+                            [
+                                ("velocity_enu_mps", json!(v.enu_mps)),
+                                ("velocity_sigma_enu_mps", json!(v.sigma_mps)),
+                                ("velocity_rho_en_eu_nu", json!(v.rho)),
+                            ],
+                        );
+                    }
+                    if !tr.unknown.is_empty() {
+                        to.insert("unknown".into(), raw_items(&tr.unknown));
+                    }
+                    o.insert("tracker".into(), Value::Object(to));
+                }
+                if !t.unknown.is_empty() {
+                    o.insert("unknown".into(), raw_items(&t.unknown));
+                }
+                Value::Object(o)
+            })
+            .collect();
+        m.insert("targets".into(), Value::Array(list));
+    }
+    if !s.unknown.is_empty() {
+        m.insert("unknown".into(), raw_items(&s.unknown));
     }
 }
 
@@ -282,19 +398,7 @@ fn packet_line(
         "st0903" => match st0903::decode(&p.bytes) {
             Ok(d) => {
                 checksum_fields(&d.checksum, &mut m, sum);
-                let s = &d.set;
-                for (k, v) in [
-                    ("precision_time_stamp_us", json!(s.precision_time_stamp_us)),
-                    ("system_name", json!(s.system_name)),
-                    ("version", json!(s.version)),
-                    ("frame_number", json!(s.frame_number)),
-                    ("total_targets", json!(s.total_targets)),
-                    ("reported_targets", json!(s.reported_targets)),
-                ] {
-                    if !v.is_null() {
-                        m.insert(k.into(), v);
-                    }
-                }
+                vmti_fields(&d.set, &mut m);
             }
             Err(e) => {
                 sum.decode_errors += 1;

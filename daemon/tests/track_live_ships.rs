@@ -17,6 +17,12 @@
 //!   error, correlated over 60–100 s, so its RMSE is not an average; 3σ is a bound an honest
 //!   filter fails with probability ≈ 1 %; offline the RMSE is 0.6× the σ);
 //! - speed RMSE ≤ 2 m/s, a quarter of the ships' 5–8 m/s: a course and speed a user can act on.
+//!
+//! The example configuration has `[outputs.klv] vmti = true` and records: the recording's
+//! `/klv` packets carry the tracks as ST 0903 VMTI (ST 0601 tag 74) — every VTarget id a track
+//! the watcher got a `TRACK` of — and `podd::record::replay` rebuilds `/eo`, `/track` and `/klv`
+//! byte for byte (the VMTI from the replayed tracks, at the places the live loop took the
+//! detections), as does `podctl export --format klv`'s source from `/eo` and `/detect`.
 #![allow(clippy::unwrap_used)]
 
 mod runtime_common;
@@ -103,4 +109,45 @@ fn live_daemon_tracks_podsim_ships() {
         fig.position_sigma_m
     );
     assert!(fig.speed_rmse_mps <= 2.0, "speed RMSE {:.2} m/s", fig.speed_rmse_mps);
+
+    // The VMTI on /klv, its replay and its export.
+    let rec = d.join("recordings-ship-track");
+    let report = podd::record::replay::replay_recording(&rec).unwrap();
+    let klv = report.klv.clone().expect("a /klv channel");
+    eprintln!("replay: eo {:?}, track {:?}, klv {klv:?}", report.eo, report.track);
+    assert!(report.eo.identical(), "{:?}", report.eo);
+    assert!(report.track.identical(), "{:?}", report.track);
+    assert!(klv.identical() && klv.recorded > 0, "{klv:?}");
+    let files = podd::record::reader::recording_files(&rec).unwrap();
+    let recorded: Vec<Vec<u8>> = podd::record::replay::read_recording(&files)
+        .unwrap()
+        .messages
+        .into_iter()
+        .filter(|m| m.topic == podd::record::channels::KLV)
+        .map(|m| m.data)
+        .collect();
+    let ids: std::collections::BTreeSet<u64> = reports.iter().map(|r| r.id).collect();
+    let (mut with_vmti, mut targets) = (0usize, 0usize);
+    for p in &recorded {
+        let n = 16 + {
+            let (len, k) = protocols::klv::ber::read_length(&p[16..]).unwrap();
+            len + k
+        };
+        let u = protocols::klv::st0601::decode(&p[..n]).unwrap();
+        assert!(u.checksum.is_valid());
+        if let Some(v) = &u.set.vmti {
+            with_vmti += 1;
+            for t in v.targets.as_deref().unwrap_or(&[]) {
+                targets += 1;
+                assert!(ids.contains(&t.id), "VTarget {} is no track a watcher saw", t.id);
+            }
+        }
+    }
+    eprintln!("/klv: {} packets, {with_vmti} with VMTI, {targets} VTargets", recorded.len());
+    assert!(with_vmti * 2 >= recorded.len(), "{with_vmti} of {} packets with VMTI", recorded.len());
+    let export = podd::export::klv::KlvSource::from_recording(&rec).unwrap().packets(false);
+    assert_eq!(export.len(), recorded.len(), "exported packets");
+    for (i, ((_, e), r)) in export.iter().zip(&recorded).enumerate() {
+        assert!(e == r, "exported packet {i} differs from the recorded one");
+    }
 }

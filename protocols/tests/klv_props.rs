@@ -14,7 +14,7 @@ use protocols::klv::imapb::Imapb;
 use protocols::klv::set::{RawItem, Reader};
 use protocols::klv::st0102::SecurityLocalSet;
 use protocols::klv::st0601::{self, UasDatalink};
-use protocols::klv::st0903::{self, TargetLocation, VTarget, VmtiLocalSet};
+use protocols::klv::st0903::{self, TargetLocation, VTarget, VTracker, VelocityPack, VmtiLocalSet};
 use protocols::klv::st1107::{self, Imapped, MetricGeopositioning};
 use protocols::klv::{ber, checksum16};
 
@@ -56,6 +56,18 @@ fn decode_all(bytes: &[u8]) {
     let _ = st1107::decode(bytes);
     let _ = SecurityLocalSet::decode(bytes);
     let _ = SecurityLocalSet::decode_items(bytes);
+    let _ = VmtiLocalSet::decode_items(bytes);
+    // As the value of ST 0601 tag 74 (the nested VMTI), and as a VTarget series.
+    for tag in [74u8, 101] {
+        let mut v = vec![tag];
+        ber::write_length(bytes.len(), &mut v);
+        v.extend_from_slice(bytes);
+        let _ = VmtiLocalSet::decode_items(&v);
+        let mut p = st0601::KEY.to_vec();
+        ber::write_length(v.len(), &mut p);
+        p.extend_from_slice(&v);
+        let _ = st0601::decode(&p);
+    }
     let _ = Reader::new(bytes).count();
     let _ = ber::read_length(bytes);
     let _ = ber::read_oid(bytes);
@@ -325,6 +337,92 @@ proptest! {
             }
         }
         prop_assert_eq!(d.set.to_bytes(), bytes);
+    }
+}
+
+proptest! {
+    #![proptest_config(config(256))]
+
+    /// A VMTI set with VTrackers and velocity packs nested in ST 0601 tag 74: decoded within
+    /// one IMAPB step below each value, everything else exact, and re-encoded bit for bit.
+    #[test]
+    fn vmti_nested_in_st0601_round_trips(
+        targets in prop::collection::vec((
+            1u64..1 << 40,
+            prop::option::of(1u64..1 << 21),
+            0u8..=100,
+            0u64..=0xFFFF,
+            (-90.0f64..=90.0, -180.0f64..=180.0, -900.0f64..=19000.0),
+            (0.0f64..650.0, -1.0f64..=1.0),
+            (any::<[u8; 16]>(), 0u8..=3, any::<u64>(), any::<u64>()),
+            (-900.0f64..=900.0, -900.0f64..=900.0, 0.0f64..650.0, -1.0f64..=1.0),
+        ), 0..5),
+        t in any::<u64>(),
+    ) {
+        let set = VmtiLocalSet {
+            precision_time_stamp_us: Some(t),
+            system_name: Some("podd".into()),
+            version: Some(st0903::VERSION),
+            total_targets: Some(targets.len() as u64),
+            reported_targets: Some(targets.len() as u64),
+            frame_number: Some(t & 0xFFFF_FFFF),
+            frame_width_px: Some(1920),
+            frame_height_px: Some(1080),
+            source_sensor: Some("EO".into()),
+            horizontal_fov_deg: Some(12.5),
+            vertical_fov_deg: Some(7.0),
+            targets: Some(targets.iter().map(|&(id, px, conf, hist, (la, lo, h), (sg, r), (uuid, st, t0, t1), (ve, vn, vs, vr))| VTarget {
+                id,
+                centroid_pixel: px,
+                confidence_pct: Some(conf),
+                history: Some(hist),
+                location: Some(TargetLocation {
+                    latitude_deg: la, longitude_deg: lo, hae_m: h,
+                    sigma_m: Some([sg, sg / 2.0, 0.5]), rho: Some([r, 0.0, 0.0]),
+                }),
+                tracker: Some(VTracker {
+                    track_id: Some(uuid),
+                    detection_status: Some(st),
+                    start_time_us: Some(t0),
+                    end_time_us: Some(t1),
+                    algorithm: Some("podd".into()),
+                    velocity: Some(VelocityPack { enu_mps: [ve, vn, 0.0], sigma_mps: Some([vs, vs, 0.0]), rho: Some([vr, 0.0, 0.0]) }),
+                    ..VTracker::default()
+                }),
+                ..VTarget::default()
+            }).collect()),
+            ..VmtiLocalSet::default()
+        };
+        let p = UasDatalink { precision_time_stamp_us: Some(t), vmti: Some(set.clone()), ..UasDatalink::default() };
+        let bytes = p.to_bytes();
+        let d = st0601::decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert!(d.checksum.is_valid());
+        prop_assert_eq!(d.set.to_bytes(), bytes.clone());
+        let got = d.set.vmti.clone().unwrap();
+        prop_assert_eq!(got.frame_number, set.frame_number);
+        let [mlat, mlon, mhae, msig, mrho] = st0903::location_mappings();
+        let [mvel, mvsig, mvrho] = st0903::velocity_mappings();
+        let near = |a: f64, b: f64, m: &Imapb| b <= a + 1e-9 && b >= a - m.precision() - 1e-9;
+        let want = set.targets.unwrap();
+        let have = got.targets.clone().unwrap();
+        prop_assert_eq!(have.len(), want.len());
+        for (g, w) in have.iter().zip(&want) {
+            prop_assert_eq!((g.id, g.centroid_pixel, g.confidence_pct, g.history), (w.id, w.centroid_pixel, w.confidence_pct, w.history));
+            let (gl, wl) = (g.location.unwrap(), w.location.unwrap());
+            prop_assert!(near(wl.latitude_deg, gl.latitude_deg, &mlat) && near(wl.longitude_deg, gl.longitude_deg, &mlon) && near(wl.hae_m, gl.hae_m, &mhae));
+            prop_assert!(near(wl.sigma_m.unwrap()[0], gl.sigma_m.unwrap()[0], &msig) && near(wl.rho.unwrap()[0], gl.rho.unwrap()[0], &mrho));
+            let (gt, wt) = (g.tracker.as_ref().unwrap(), w.tracker.as_ref().unwrap());
+            prop_assert_eq!((gt.track_id, gt.detection_status, gt.start_time_us, gt.end_time_us, &gt.algorithm), (wt.track_id, wt.detection_status, wt.start_time_us, wt.end_time_us, &wt.algorithm));
+            let (gv, wv) = (gt.velocity.unwrap(), wt.velocity.unwrap());
+            prop_assert!(near(wv.enu_mps[0], gv.enu_mps[0], &mvel) && near(wv.enu_mps[1], gv.enu_mps[1], &mvel));
+            prop_assert!(near(wv.sigma_mps.unwrap()[0], gv.sigma_mps.unwrap()[0], &mvsig) && near(wv.rho.unwrap()[0], gv.rho.unwrap()[0], &mvrho));
+        }
+        // The nested set alone, and the standalone packet of the same set, decode to the same.
+        let mut items = Vec::new();
+        got.encode_items(&mut items);
+        let standalone = st0903::decode(&got.to_bytes()).unwrap();
+        prop_assert!(standalone.checksum.is_valid());
+        prop_assert_eq!(VmtiLocalSet::decode_items(&items).unwrap(), standalone.set);
     }
 }
 

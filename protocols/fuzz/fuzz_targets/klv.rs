@@ -1,4 +1,5 @@
-//! Fuzz the KLV framer and the ST 0601, ST 0903, ST 1107 and ST 0102 decoders: arbitrary bytes, fed whole and in chunks. Checks: no
+//! Fuzz the KLV framer and the ST 0601 (its nested ST 0903 VMTI, tag 74, included), ST 0903
+//! (standalone and as bare items), ST 1107 and ST 0102 decoders: arbitrary bytes, fed whole and in chunks. Checks: no
 //! panic; every framed packet is one whole KLV triplet with a known key; the same packets
 //! whatever the chunking; every packet that decodes re-encodes to a packet that decodes with a
 //! valid checksum to the same set.
@@ -50,6 +51,14 @@ fn check(packet: &[u8]) {
         let e = st1107::decode(&again).expect("re-encoded ST 1107 packet does not decode");
         assert!(e.checksum.is_valid());
         assert_eq!(e.set.to_bytes(), again);
+    }
+    if let Ok(v) = st0903::VmtiLocalSet::decode_items(packet) {
+        let mut again = Vec::new();
+        v.encode_items(&mut again);
+        let e = st0903::VmtiLocalSet::decode_items(&again).expect("re-encoded VMTI items");
+        let mut twice = Vec::new();
+        e.encode_items(&mut twice);
+        assert_eq!(twice, again);
     }
     if let Ok(s) = SecurityLocalSet::decode(packet) {
         let mut again = Vec::new();

@@ -187,6 +187,48 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
+/// `podctl decode --format klv` prints each packet's VMTI with its VTargets: the same ids and
+/// (to the digits JSON keeps) the same locations as the independent decoder.
+fn podctl_shows_the_targets(bytes: &[u8], decoded: &[Value]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("vmti.klv");
+    std::fs::write(&file, bytes).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_podctl"))
+        .args(["decode", "--format", "klv"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|v: &Value| v["set"] == "st0601")
+        .collect();
+    assert_eq!(lines.len(), decoded.len());
+    let mut shown = 0;
+    for (l, d) in lines.iter().zip(decoded) {
+        let (Some(v), Some(dv)) = (l["vmti"].as_object(), d["vmti"].as_object()) else {
+            assert!(l["vmti"].is_null() && d["vmti"].is_null());
+            continue;
+        };
+        let targets = v["targets"].as_array().unwrap();
+        let want = dv["targets"].as_array().unwrap();
+        assert_eq!(targets.len(), want.len());
+        for (t, w) in targets.iter().zip(want) {
+            assert_eq!(t["id"], w["id"]);
+            assert_eq!(t["centroid_pixel"], w["pixel"]);
+            let u = w["tracker"]["uuid"].as_str().unwrap();
+            let canonical =
+                format!("{}-{}-{}-{}-{}", &u[..8], &u[8..12], &u[12..16], &u[16..20], &u[20..]);
+            assert_eq!(t["tracker"]["track_uuid"].as_str(), Some(canonical.as_str()));
+            let (a, b) = (f(&t["location"]["lat_deg"]), f(&w["location"]["lat"]));
+            assert!((a - b).abs() < 1e-9, "{a} {b}");
+            shown += 1;
+        }
+    }
+    assert!(shown > 0);
+}
+
 #[test]
 fn vmti_targets_are_the_tracks_at_each_exposure_and_cover_the_ships_truth() {
     let [mlat, mlon, mhae, msig, mrho] = st0903::location_mappings();
@@ -324,6 +366,9 @@ fn vmti_targets_are_the_tracks_at_each_exposure_and_cover_the_ships_truth() {
             }
         }
         assert!(seen.len() >= 3, "seed {seed}: {} tracks in the VMTI", seen.len());
+        if seed == SEEDS[0] {
+            podctl_shows_the_targets(&rn.bytes, &decoded);
+        }
     }
     px_err.sort_by(f64::total_cmp);
     let pct = |q: f64| {
@@ -344,4 +389,37 @@ fn vmti_targets_are_the_tracks_at_each_exposure_and_cover_the_ships_truth() {
     assert!(n >= 1000, "only {n} VTargets scored");
     assert!((0.25..=4.0).contains(&mean), "mean NEES {mean:.2}");
     assert!(!px_err.is_empty() && pct(0.5) < 20.0, "centroid pixels far from the ships");
+}
+
+/// The spec decoder itself, on jMISB's ST 0903 vector (`../shared/testdata/klv/jmisb_0903.bin`,
+/// standalone packets): what jMISB's own tests and the bytes say — five packets with valid
+/// checksums, system "Example Targeting System", ST 0903.4, frame 1 of 1000 × 600 from
+/// "EO Nose", two VTargets each (ids 0 to 9; the first's centroid 0x05EA12, bounding box
+/// 0x08127A / 0x063FD6, confidence 15) and the algorithm and ontology series (102, 103) it does
+/// not read.
+#[test]
+fn the_spec_decoder_reads_jmisbs_vmti_vector() {
+    let v = podd_testkit::testdata().join("klv/jmisb_0903.bin");
+    let decoded = decode(&std::fs::read(v).unwrap());
+    assert_eq!(decoded.len(), 5);
+    let mut ids = Vec::new();
+    for d in &decoded {
+        assert_eq!(d["set"], "st0903");
+        assert_eq!(d["checksum_ok"], true);
+        let s = &d["vmti"];
+        assert_eq!(s["system"], "Example Targeting System");
+        assert_eq!((s["version"].as_u64(), s["frame"].as_u64()), (Some(4), Some(1)));
+        assert_eq!((s["width"].as_u64(), s["height"].as_u64()), (Some(1000), Some(600)));
+        assert_eq!(s["sensor"], "EO Nose");
+        assert_eq!(s["unknown"], serde_json::json!([102, 103]));
+        let t = s["targets"].as_array().unwrap();
+        assert_eq!(t.len(), 2);
+        ids.extend(t.iter().map(|x| x["id"].as_u64().unwrap()));
+    }
+    assert_eq!(ids, (0..10).collect::<Vec<_>>());
+    let t0 = &decoded[0]["vmti"]["targets"][0];
+    assert_eq!(t0["pixel"].as_u64(), Some(0x05EA12));
+    assert_eq!(t0["bbox_top_left"].as_u64(), Some(0x08127A));
+    assert_eq!(t0["bbox_bottom_right"].as_u64(), Some(0x063FD6));
+    assert_eq!(t0["confidence"].as_u64(), Some(15));
 }

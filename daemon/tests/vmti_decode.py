@@ -24,6 +24,10 @@ latitude, where ST 0903's is the precision time stamp). So this script decodes, 
   start/end time 8-byte MISP µs, 6 algorithm, 7 confidence, 10 velocity pack: east/north/up
   IMAPB(−900, 900, 2), σ IMAPB(0, 650, 2), ρ IMAPB(−1, 1, 2)).
 
+A standalone ST 0903 packet (its own key, checksum tag 1 last, e.g. jMISB's test vector) gives
+{"set": "st0903", "checksum_ok", "vmti": {...}}; the VTarget pack's bounding box (tags 2, 3) is
+read too.
+
 Usage: vmti_decode.py PACKETS.bin  → one JSON array on stdout, one object per ST 0601 packet:
 {"checksum_ok", "ts_us", "hfov_deg", "vfov_deg", "vmti": null | {...header..., "targets": [...]},
 "unknown": [tags]} — every tag this script does not know is listed in an "unknown" list at its
@@ -34,6 +38,7 @@ import math
 import sys
 
 ST0601 = bytes.fromhex("060e2b34020b01010e01030101000000")
+ST0903 = bytes.fromhex("060e2b34020b01010e01030306000000")
 
 
 def ber_length(b, i):
@@ -147,6 +152,8 @@ def vtarget(pack):
     for tag, x in items(pack[i:]):
         if tag == 1:
             d["pixel"] = uint(x)
+        elif tag in (2, 3):
+            d["bbox_top_left" if tag == 2 else "bbox_bottom_right"] = uint(x)
         elif tag == 5:
             d["confidence"] = uint(x)
         elif tag == 6:
@@ -161,11 +168,13 @@ def vtarget(pack):
     return d
 
 
-def vmti(v):
+def vmti(v, standalone=False):
     d, unknown = {}, []
     names = {2: "ts_us", 4: "version", 5: "total", 6: "reported", 7: "frame", 8: "width",
              9: "height"}
     for tag, x in items(v):
+        if tag == 1 and standalone:
+            continue  # the standalone set's checksum, checked by the caller
         if tag in names:
             d[names[tag]] = uint(x)
         elif tag in (3, 10):
@@ -215,6 +224,11 @@ def main():
             p = data[i:j + n]
             if p[:16] == ST0601:
                 out.append(packet(p))
+            elif p[:16] == ST0903:
+                body = data[j:j + n]
+                out.append({"set": "st0903", "vmti": vmti(body, standalone=True),
+                            "checksum_ok": body[-4:-2] == b"\x01\x02"
+                            and checksum(p) == int.from_bytes(p[-2:], "big")})
             i = j + n
     except (ValueError, IndexError, UnicodeDecodeError) as e:
         print(json.dumps({"error": f"offset {i}: {e}"}))

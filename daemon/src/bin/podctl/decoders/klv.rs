@@ -177,6 +177,12 @@ fn raw_items(items: &[protocols::klv::set::RawItem]) -> Value {
     items.iter().map(|i| json!({"tag": i.tag, "hex": hex(&i.value)})).collect()
 }
 
+/// A UUID in its canonical text form (8-4-4-4-12 lowercase hex digits).
+fn uuid_text(u: &[u8; 16]) -> String {
+    let h: String = u.iter().map(|b| format!("{b:02x}")).collect();
+    format!("{}-{}-{}-{}-{}", &h[..8], &h[8..12], &h[12..16], &h[16..20], &h[20..])
+}
+
 /// An ST 0903 VMTI set's tags by name, its VTargets with their location and VTracker.
 fn vmti_fields(s: &st0903::VmtiLocalSet, m: &mut Map<String, Value>) {
     put_some(
@@ -236,7 +242,7 @@ fn vmti_fields(s: &st0903::VmtiLocalSet, m: &mut Map<String, Value>) {
                     put_some(
                         &mut to,
                         [
-                            ("track_uuid", json!(tr.track_id.map(|u| hex(&u)))),
+                            ("track_uuid", json!(tr.track_id.map(|u| uuid_text(&u)))),
                             ("detection_status", json!(tr.detection_status)),
                             ("start_time_us", json!(tr.start_time_us)),
                             ("end_time_us", json!(tr.end_time_us)),

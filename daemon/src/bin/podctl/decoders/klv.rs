@@ -9,7 +9,8 @@
 //!   know are listed raw (`unknown`: tag and hex). Every packet line says `checksum`: `valid`,
 //!   `mismatch` (with `checksum_stored` and `checksum_computed`) or `missing`. An ST 0903 VMTI
 //!   set, standalone or nested in ST 0601 tag 74 (`vmti`), gives its header tags by name and
-//!   each VTarget (`targets`: id, centroid pixel and its row/column from 1, confidence,
+//!   each VTarget (`targets`: id, centroid pixel and its row/column from 1 (and tags 19/20
+//!   when given), bounding-box pixel numbers, confidence,
 //!   history, location with σ east/north/up and ρ, and the VTracker's track UUID, detection
 //!   status, start/end time, algorithm and velocity east/north/up with σ and ρ); ST 1107 packets their tags by name
 //!   in the set's own units (`_semicircles`, `_mm` on the focal plane, `_m`) and each ST 1010
@@ -219,6 +220,10 @@ fn vmti_fields(s: &st0903::VmtiLocalSet, m: &mut Map<String, Value>) {
                         ("centroid_pixel", json!(t.centroid_pixel)),
                         ("centroid_row", json!(rc.map(|r| r.0))),
                         ("centroid_column", json!(rc.map(|r| r.1))),
+                        ("centroid_row_px", json!(t.centroid_row_px)),
+                        ("centroid_column_px", json!(t.centroid_column_px)),
+                        ("bbox_top_left_pixel", json!(t.bbox_top_left_pixel)),
+                        ("bbox_bottom_right_pixel", json!(t.bbox_bottom_right_pixel)),
                         ("confidence_pct", json!(t.confidence_pct)),
                         ("history", json!(t.history)),
                     ],

@@ -644,3 +644,51 @@ fn tracking_gains_over_a_single_frame_only_down_to_the_common_error() {
     assert!(pos_rmse < 1.3 * pos_sigma, "track σ too small: {pos_rmse} vs {pos_sigma}");
     assert!(speed_rmse < 1.0 && course_rmse < 8.0);
 }
+
+#[test]
+fn predict_report_is_the_trackers_own_coasting_prediction() {
+    // A confirmed track, then 2.5 s without its ship: far-away detections of two later frames
+    // open two scans, and at the second the tracker reports the track coasting — its filter predicted by the
+    // constant-velocity model with the bias state. `predict_report` of the last confirmed
+    // report gives the same position (mm) and covariance (1e-4 relative) from the report alone.
+    let cfg = TrackConfig::default();
+    let mut run = simulate(&cfg, &[ship_ne()], &Opts { duration_s: 20.0, ..Opts::default() }, 7);
+    let last = run.frames.iter().rev().find_map(|(_, r, _)| r.last().cloned()).unwrap();
+    assert_eq!(last.state, TrackState::Confirmed);
+    let t_ns = last.gps_ns + 2_500_000_000;
+    let scene = Scene::new();
+    let far = LocatedDetection {
+        detection: Detection { frame: 1_000_000, id: None, u: 0.0, v: 0.0, sigma_px: 1.0 },
+        gps_ns: t_ns,
+        point_ecef_m: scene.ecef([5000.0, -3000.0, 0.0]),
+        cov_ned_m2: Matrix3::identity() * 25.0,
+        common_cov_ned_m2: Matrix3::identity() * 16.0,
+        degraded: false,
+    };
+    let first = LocatedDetection {
+        detection: Detection { frame: 999_999, ..far.detection },
+        gps_ns: t_ns - 1_000_000_000,
+        ..far.clone()
+    };
+    assert!(run.tracker.process(&first).unwrap().is_empty());
+    let out = run.tracker.process(&far).unwrap();
+    let coast = out.iter().find(|r| r.id == last.id).expect("a coasting report");
+    assert_eq!(coast.state, TrackState::Coasting);
+    let p = predict_report(&last, t_ns, cfg.accel_psd_m2ps3);
+    assert_eq!(
+        (p.gps_ns, p.id, p.last_update_gps_ns),
+        (coast.gps_ns, coast.id, coast.last_update_gps_ns)
+    );
+    let origin = LocalFrame::new(ELL, Geodetic::from_degrees(coast.lat, coast.lon, coast.alt_hae));
+    let d = origin.geodetic_to_ned(&Geodetic::from_degrees(p.lat, p.lon, p.alt_hae));
+    assert!(d.north_m.hypot(d.east_m) < 1e-3, "{d:?}");
+    let moved = LocalFrame::new(ELL, Geodetic::from_degrees(last.lat, last.lon, last.alt_hae))
+        .geodetic_to_ned(&Geodetic::from_degrees(p.lat, p.lon, p.alt_hae));
+    assert!((moved.north_m.hypot(moved.east_m) - 2.5 * last.speed_mps).abs() < 1e-3);
+    let (_, cp) = report_state_ne(&p, &origin);
+    let (_, cc) = report_state_ne(coast, &origin);
+    assert!((cp - cc).norm() <= 1e-4 * cc.norm(), "{cp} vs {cc}");
+    assert!(cp[(0, 0)] > report_state_ne(&last, &origin).1[(0, 0)], "the σ grows");
+    // No prediction backwards.
+    assert_eq!(predict_report(&last, last.gps_ns - 1, cfg.accel_psd_m2ps3), last);
+}

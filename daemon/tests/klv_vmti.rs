@@ -144,9 +144,12 @@ fn decode(bytes: &[u8]) -> Vec<Value> {
     serde_json::from_str::<Value>(stdout.trim()).unwrap().as_array().unwrap().clone()
 }
 
+/// A ship at a frame: id, lat, lon, h, its true pixel (podd's convention) when in the image.
+type ShipAt = (u64, f64, f64, f64, Option<[f64; 2]>);
+
 struct Truth {
-    /// Per frame: (ship, lat, lon, h, true pixel (podsim's convention) if in the image).
-    by_frame: HashMap<u64, Vec<(u64, f64, f64, f64, Option<[f64; 2]>)>>,
+    /// Per frame, the ships.
+    by_frame: HashMap<u64, Vec<ShipAt>>,
 }
 
 fn truth(dir: &Path) -> Truth {

@@ -140,7 +140,7 @@ impl KlvSource {
             while let Some((_, r)) = reports.next_if(|(mark, _)| *mark <= i) {
                 table.on_report(r);
             }
-            if !(include_degraded || !e.flags.degraded) {
+            if e.flags.degraded && !include_degraded {
                 continue;
             }
             let mut uas = uas_datalink(e, &ctx);

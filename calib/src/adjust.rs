@@ -53,6 +53,9 @@ pub(crate) struct Exp {
     /// Mid-exposure GPS time (ns): the POS error correlation's time variable.
     pub mid_gps_ns: i64,
     pub obs: Vec<usize>,
+    /// Interior orientation (zoom step) index: 0 = the system's interior (full 8–15), k > 0 =
+    /// the k-th extra block ([`Problem::intr_full`]).
+    pub step: usize,
 }
 
 /// A ground point as the solver sees it.
@@ -95,6 +98,11 @@ pub(crate) struct Problem {
     /// Correlation time (s) of the POS errors per component (N, E, D, body x, y, z), `None` =
     /// white; used by [`crate::correlated`] for the covariance.
     pub pos_tau_s: Option<[f64; 6]>,
+    /// Number of drift groups (their 12 parameters follow the system parameters).
+    pub n_drift_groups: usize,
+    /// Zoom position of each interior orientation block (empty: one interior, unnamed by
+    /// position); the blocks of steps 1… follow the drift groups.
+    pub step_positions: Vec<u16>,
 }
 
 /// The estimated state.
@@ -135,6 +143,29 @@ fn gimbal_key(g: &georef::chain::GimbalAngles) -> GimbalKey {
 impl Problem {
     pub(crate) fn n_globals(&self) -> usize {
         self.free.len()
+    }
+
+    /// Full-vector index of interior parameter `k` (0 = f, 1–2 = x0 y0, 3–7 = k1 k2 k3 p1 p2)
+    /// of interior block `step`.
+    pub(crate) fn intr_full(&self, step: usize, k: usize) -> usize {
+        params::interior_index(self.n_drift_groups, step, k)
+    }
+
+    /// The intrinsics of interior block `step` from the full vector.
+    pub(crate) fn intrinsics(&self, full: &[f64], step: usize) -> Intrinsics {
+        let v: [f64; params::N_INTERIOR] = std::array::from_fn(|k| full[self.intr_full(step, k)]);
+        Intrinsics::from_interior(&v, self.width_px, self.height_px)
+    }
+
+    /// Intrinsics of every interior block.
+    pub(crate) fn all_intrinsics(&self, full: &[f64]) -> Vec<Intrinsics> {
+        (0..self.step_positions.len().max(1)).map(|st| self.intrinsics(full, st)).collect()
+    }
+
+    /// Name and report unit of full parameter `f` (interior names carry `@0xPPPP`, the zoom
+    /// position of their block, when there are zoom steps).
+    pub(crate) fn name_and_unit(&self, f: usize) -> (String, &'static str) {
+        params::name_and_unit_steps(f, self.n_drift_groups, &self.step_positions)
     }
 
     fn n_reduced(&self) -> usize {
@@ -258,7 +289,7 @@ impl Problem {
     /// Drift value (6) for exposure `e` from the full vector.
     pub(crate) fn drift(&self, full: &[f64], e: &Exp) -> Vector6<f64> {
         let o = N_SYSTEM + N_DRIFT * e.group;
-        if full.len() < o + N_DRIFT {
+        if e.group >= self.n_drift_groups {
             return Vector6::zeros();
         }
         Vector6::from_fn(|k, _| full[o + k] + full[o + 6 + k] * e.t_s)
@@ -269,9 +300,10 @@ impl Problem {
         &self,
         s: &State,
         poses: &[Pose],
-        k: &Intrinsics,
+        k: &[Intrinsics],
         o: &Ob,
     ) -> Option<[f64; 2]> {
+        let k = &k[self.exps[o.exp].step];
         let p = &poses[o.exp];
         let uv = project(k, &p.c, &p.cam_from_ecef, &s.points[o.pt])?;
         Some([(uv[0] - o.uv[0]) * o.inv_sigma, (uv[1] - o.uv[1]) * o.inv_sigma])
@@ -280,7 +312,7 @@ impl Problem {
     /// Weighted cost Σ w·e² over all active observations plus the priors.
     pub(crate) fn cost(&self, s: &State) -> Result<f64, CalibError> {
         let poses = self.poses(s)?;
-        let k = Intrinsics::from_full(&s.full, self.width_px, self.height_px);
+        let k = self.all_intrinsics(&s.full);
         let mut c = 0.0;
         for o in self.obs.iter().filter(|o| o.active) {
             let Some(e) = self.image_residual(s, &poses, &k, o) else {
@@ -397,7 +429,7 @@ impl Problem {
     pub(crate) fn build(&self, s: &State) -> Result<Normals, CalibError> {
         let ng = self.n_globals();
         let n = self.n_reduced();
-        let k = Intrinsics::from_full(&s.full, self.width_px, self.height_px);
+        let k_all = self.all_intrinsics(&s.full);
         let mut c = DMatrix::<f64>::zeros(n, n);
         let mut gy = DVector::<f64>::zeros(n);
         let mut blocks = Vec::with_capacity(self.exps.len());
@@ -405,12 +437,19 @@ impl Problem {
         // Free global indices of the chain (full 0..8) and intrinsics (full 8..16).
         let chain_cols: Vec<(usize, usize)> =
             (0..N_CHAIN).filter_map(|f| self.free_of_full[f].map(|g| (f, g))).collect();
-        let intr_cols: Vec<(usize, usize)> = (N_CHAIN..N_SYSTEM)
-            .filter_map(|f| self.free_of_full[f].map(|g| (f - N_CHAIN, g)))
+        // Per interior block: (interior parameter 0..8, free global index).
+        let intr_cols_of: Vec<Vec<(usize, usize)>> = (0..k_all.len())
+            .map(|st| {
+                (0..params::N_INTERIOR)
+                    .filter_map(|k| self.free_of_full[self.intr_full(st, k)].map(|g| (k, g)))
+                    .collect()
+            })
             .collect();
         let frames = self.body_frames(&s.full, true)?;
         for (i, e) in self.exps.iter().enumerate() {
             let (pose, jp) = self.pose_jacobian(s, i, &frames);
+            let k = &k_all[e.step];
+            let intr_cols = &intr_cols_of[e.step];
             // Local index space: 0..6 = δᵢ, then the reduced columns touched.
             let mut red: Vec<usize> = (0..ng).collect();
             for &oi in &e.obs {
@@ -432,9 +471,10 @@ impl Problem {
                     continue;
                 }
                 let x = &s.points[o.pt];
-                let pj = project_with_jacobian(&k, &pose.c, &pose.cam_from_ecef, x).ok_or_else(
-                    || CalibError::Input(format!("point {} behind camera of exposure {i}", o.pt)),
-                )?;
+                let pj =
+                    project_with_jacobian(k, &pose.c, &pose.cam_from_ecef, x).ok_or_else(|| {
+                        CalibError::Input(format!("point {} behind camera of exposure {i}", o.pt))
+                    })?;
                 let sw = o.weight.sqrt() * o.inv_sigma;
                 let e2 = [(pj.uv[0] - o.uv[0]) * sw, (pj.uv[1] - o.uv[1]) * sw];
                 let mut cols: Vec<[f64; 2]> = Vec::with_capacity(32);
@@ -449,7 +489,7 @@ impl Problem {
                     cols.push([jc[0] * sw, jc[1] * sw]);
                     map.push(6 + g);
                 }
-                for &(f, g) in &intr_cols {
+                for &(f, g) in intr_cols {
                     cols.push([pj.d_intr[(0, f)] * sw, pj.d_intr[(1, f)] * sw]);
                     map.push(6 + g);
                 }
@@ -470,7 +510,7 @@ impl Problem {
                 let mut cols: Vec<[f64; 1]> = vec![[is]];
                 let mut map = vec![q];
                 let o = N_SYSTEM + N_DRIFT * e.group;
-                if o + N_DRIFT <= s.full.len() {
+                if e.group < self.n_drift_groups {
                     if let Some(g) = self.free_of_full[o + q] {
                         cols.push([is]);
                         map.push(6 + g);
@@ -616,7 +656,7 @@ impl Problem {
                         (sm[(a, a)] / nm.c[(a, a)].max(1e-300))
                             .total_cmp(&(sm[(b, b)] / nm.c[(b, b)].max(1e-300)))
                     })
-                    .map(|g| params::name_and_unit(self.free[g]).0)
+                    .map(|g| self.name_and_unit(self.free[g]).0)
                     .unwrap_or_else(|| "points".into());
                 Err(CalibError::Singular(worst))
             }
@@ -655,7 +695,7 @@ impl Problem {
     ) -> Result<Vec<(usize, f64, f64, f64)>, CalibError> {
         let nm = self.build(s)?;
         let poses = self.poses(s)?;
-        let k = Intrinsics::from_full(&s.full, self.width_px, self.height_px);
+        let k = self.all_intrinsics(&s.full);
         let mut out = Vec::new();
         for ((a, b, red, _), rows) in nm.blocks.iter().zip(&nm.rows) {
             let ainv = a

@@ -14,7 +14,7 @@ use crate::adjust::{Exp, Ob, Problem, Pt, State};
 use crate::check::{CheckTable, DriftCorrection, evaluate_check_points};
 use crate::error::CalibError;
 use crate::model::{CalibInputs, CalibOptions, DriftGrouping, PointRole};
-use crate::params::{self, Intrinsics, N_DRIFT, N_SYSTEM};
+use crate::params::{self, N_DRIFT, N_SYSTEM};
 
 /// One estimated (or fixed) parameter in report units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -187,10 +187,23 @@ impl Calibration {
 /// Drift groups: (group number, reference GPS time ns).
 type GroupRefs = Vec<(u32, i64)>;
 
+/// Interior orientation per zoom step ([`crate::zoom`]): which step each exposure belongs to,
+/// the steps' zoom positions and their starting interior blocks (f px, x0, y0, k1 k2 k3 p1 p2).
+#[derive(Debug, Clone)]
+pub(crate) struct StepSpec {
+    /// Exposure id → step index.
+    pub step_of: HashMap<u64, usize>,
+    /// Zoom position of each step.
+    pub positions: Vec<u16>,
+    /// Starting interior of each step.
+    pub initial: Vec<[f64; params::N_INTERIOR]>,
+}
+
 /// Builds the solver's problem and the starting state.
 fn prepare(
     inputs: &CalibInputs,
     options: &CalibOptions,
+    steps: Option<&StepSpec>,
 ) -> Result<(Problem, State, GroupRefs), CalibError> {
     let cam = CameraModel::from_config(&inputs.camera).map_err(CalibError::Camera)?;
     // Drift groups and their reference (mid) times.
@@ -212,8 +225,24 @@ fn prepare(
     }
     let group_refs: Vec<(u32, i64)> =
         groups.iter().map(|&(g, lo, hi)| (g, lo + (hi - lo) / 2)).collect();
-    let full = params::full_from_configs(&inputs.chain, &inputs.camera, group_refs.len())?;
-    let mask = params::free_mask(&options.free, options.drift.terms, group_refs.len());
+    let n_groups = group_refs.len();
+    let mut full = params::full_from_configs(&inputs.chain, &inputs.camera, n_groups)?;
+    let mut mask = params::free_mask(&options.free, options.drift.terms, n_groups);
+    if let Some(st) = steps {
+        if st.positions.is_empty() || st.initial.len() != st.positions.len() {
+            return Err(CalibError::Input("zoom steps: none, or no start value per step".into()));
+        }
+        for (step, init) in st.initial.iter().enumerate() {
+            if step == 0 {
+                full[params::I_FOCAL..N_SYSTEM].copy_from_slice(init);
+            } else {
+                full.extend_from_slice(init);
+                for k in 0..params::N_INTERIOR {
+                    mask.push(mask[params::I_FOCAL + k]);
+                }
+            }
+        }
+    }
     let free: Vec<usize> = (0..mask.len()).filter(|&i| mask[i]).collect();
     let mut free_of_full = vec![None; mask.len()];
     for (g, &f) in free.iter().enumerate() {
@@ -270,7 +299,14 @@ fn prepare(
                 (gi, (e.mid_gps_ns - group_refs[gi].1) as f64 * 1e-9)
             }
         };
+        let step = match steps {
+            None => 0,
+            Some(st) => *st.step_of.get(&e.id).ok_or_else(|| {
+                CalibError::Input(format!("exposure {} belongs to no zoom step", e.id))
+            })?,
+        };
         exps.push(Exp {
+            step,
             pos: e.pos,
             gimbal: e.gimbal,
             inv_sigma: std::array::from_fn(|k| 1.0 / s[k]),
@@ -383,6 +419,8 @@ fn prepare(
         n_point_unknowns,
         priors,
         pos_tau_s,
+        n_drift_groups: n_groups,
+        step_positions: steps.map(|st| st.positions.clone()).unwrap_or_default(),
     };
     Ok((problem, state, group_refs))
 }
@@ -390,7 +428,7 @@ fn prepare(
 /// Unweighted image residuals (model − observed)/σ of the active observations.
 fn residuals(p: &Problem, s: &State) -> Result<Vec<(usize, [f64; 2])>, CalibError> {
     let poses = p.poses(s)?;
-    let k = Intrinsics::from_full(&s.full, p.width_px, p.height_px);
+    let k = p.all_intrinsics(&s.full);
     let mut out = Vec::new();
     for (i, o) in p.obs.iter().enumerate().filter(|(_, o)| o.active) {
         let e = p.image_residual(s, &poses, &k, o).ok_or_else(|| {
@@ -414,7 +452,19 @@ fn robust_scale(res: &[(usize, [f64; 2])]) -> f64 {
 
 /// Self-calibrating bundle adjustment (see the crate docs for the model).
 pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibration, CalibError> {
-    let (mut prob, mut state, group_refs) = prepare(inputs, options)?;
+    calibrate_steps(inputs, options, None)
+}
+
+/// [`calibrate`] with one interior orientation per zoom step (`steps`, [`crate::zoom`]); the
+/// check-point tables are left to the caller when there are steps (each step has its own
+/// camera).
+pub(crate) fn calibrate_steps(
+    inputs: &CalibInputs,
+    options: &CalibOptions,
+    steps: Option<&StepSpec>,
+) -> Result<Calibration, CalibError> {
+    let (mut prob, mut state, group_refs) = prepare(inputs, options, steps)?;
+    let init = state.full.clone();
     let mut iterations = 0;
     let mut blunders = Vec::new();
     let exp_ids: Vec<u64> = inputs.exposures.iter().map(|e| e.id).collect();
@@ -528,8 +578,10 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
             1.0
         }
     };
-    let init = params::full_from_configs(&inputs.chain, &inputs.camera, group_refs.len())?;
     let ng = prob.n_globals();
+    let report_scale = |f: usize| {
+        if prob.name_and_unit(f).1.starts_with("deg") { 180.0 / std::f64::consts::PI } else { 1.0 }
+    };
     // The adjustment's own covariance of the reduced unknowns (globals, then points).
     let p_plain = &q * var_scale;
     let plain_correlation =
@@ -539,8 +591,8 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
     // what absorbs it near ±1 by design ([`crate::consider`]).
     // One parameter as reported, from its internal index, variance and whether it is fixed.
     let estimate = |f: usize, variance: f64, fixed: bool| {
-        let (name, unit) = params::name_and_unit(f);
-        let sc = params::report_scale(f);
+        let (name, unit) = prob.name_and_unit(f);
+        let sc = report_scale(f);
         ParamEstimate {
             name,
             unit: unit.to_string(),
@@ -582,9 +634,19 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
                     params::name_and_unit(i).0
                 )));
             }
+            // A fixed interior parameter's prior applies to every zoom step's.
+            let n_steps = prob.step_positions.len().max(1);
             (0..N_SYSTEM)
-                .filter(|&f| prob.free_of_full[f].is_none() && sig[f] > 0.0)
-                .map(|f| (f, sig[f]))
+                .flat_map(|f| {
+                    let copies: Vec<usize> = if f >= params::I_FOCAL {
+                        (0..n_steps).map(|st| prob.intr_full(st, f - params::I_FOCAL)).collect()
+                    } else {
+                        vec![f]
+                    };
+                    copies.into_iter().map(move |c| (c, f))
+                })
+                .filter(|&(c, f)| prob.free_of_full[c].is_none() && sig[f] > 0.0)
+                .map(|(c, f)| (c, sig[f]))
                 .collect()
         }
         None => Vec::new(),
@@ -622,8 +684,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
             correlation[a][b] = rho;
             let fa = if a < ng { prob.free[a] } else { consider[a - ng].0 };
             let fb = if b < ng { prob.free[b] } else { consider[b - ng].0 };
-            covariance[a][b] =
-                p_full[(ra, rb)] * params::report_scale(fa) * params::report_scale(fb);
+            covariance[a][b] = p_full[(ra, rb)] * report_scale(fa) * report_scale(fb);
             if b > a && rho.abs() > options.high_correlation {
                 high.push(HighCorrelation { a: names[a].clone(), b: names[b].clone(), rho });
             }
@@ -706,7 +767,7 @@ pub fn calibrate(inputs: &CalibInputs, options: &CalibOptions) -> Result<Calibra
         check_before: None,
         options: Some(*options),
     };
-    if inputs.points.iter().any(|p| p.role == PointRole::Check) {
+    if steps.is_none() && inputs.points.iter().any(|p| p.role == PointRole::Check) {
         let dc =
             (!cal.drift.is_empty()).then(|| cal.drift_correction(inputs, options.drift.grouping));
         cal.check = Some(evaluate_check_points(inputs, &cal.chain, &cal.camera, dc.as_ref())?);

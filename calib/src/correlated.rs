@@ -71,7 +71,7 @@ impl Problem {
             let q_red = q.select_columns(red.iter());
             let q_yd = -(q_red * (b.transpose() * ainv)); // n × 6
             let o = N_SYSTEM + N_DRIFT * e.group;
-            let has_drift = o + N_DRIFT <= s.full.len();
+            let has_drift = e.group < self.n_drift_groups;
             let dt_s = prev_t.map(|t| (e.mid_gps_ns - t) as f64 * 1e-9);
             for k in 0..6 {
                 let mut bk = q_yd.column(k).into_owned();

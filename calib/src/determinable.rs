@@ -52,7 +52,8 @@ pub struct Bound {
 
 /// The bound for parameter `name` whose start value is `initial` (report units), if any.
 pub fn bound(name: &str, initial: f64) -> Option<Bound> {
-    Some(match name {
+    // A zoom step's interior parameter (`focal_length@0x2000`) is bound as the plain one.
+    Some(match crate::params::base_name(name) {
         // A mounting's misalignment: degrees at most; a calibration to ≤ 1° σ.
         "boresight_roll" | "boresight_pitch" | "boresight_yaw" => {
             Bound { sigma: 1.0, change: 10.0 }

@@ -30,6 +30,7 @@ pub mod params;
 pub mod plot;
 pub mod project;
 pub mod report;
+pub mod zoom;
 
 pub use calibrate::{Calibration, calibrate};
 pub use error::CalibError;
@@ -37,3 +38,4 @@ pub use model::{
     CalibInputs, CalibOptions, DriftGrouping, DriftModel, DriftTerms, ExposureInput, FreeParams,
     GroundPoint, ImageObservation, PointRole, PriorSigmas, RobustOptions,
 };
+pub use zoom::{ExposureZoom, ZoomCalibration, ZoomOptions, calibrate_zoom};

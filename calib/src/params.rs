@@ -4,7 +4,9 @@
 //! Layout (internal units): 0–2 boresight roll/pitch/yaw (rad), 3–5 lever arm x/y/z (m),
 //! 6–7 encoder zero offsets azimuth/elevation (rad), 8 focal length (px), 9–10 principal point
 //! offset x0/y0 (px), 11–15 k1 k2 k3 p1 p2; then per drift group 6 constants (north, east,
-//! down m; rotation about body x, y, z rad) and 6 rates (per second).
+//! down m; rotation about body x, y, z rad) and 6 rates (per second); then, for a calibration
+//! across zoom steps ([`crate::zoom`]), one interior block of [`N_INTERIOR`] (f, x0, y0, k1 k2
+//! k3 p1 p2) per zoom step after the first (the first step's interior is 8–15).
 
 use georef::camera::{BrownConrady, CameraConfig, CameraModel};
 use georef::chain::ChainConfig;
@@ -20,6 +22,48 @@ pub const N_DRIFT: usize = 12;
 pub const N_CHAIN: usize = 8;
 /// Index of the focal length.
 pub const I_FOCAL: usize = 8;
+/// Parameters of one interior orientation (f, x0, y0, k1, k2, k3, p1, p2).
+pub const N_INTERIOR: usize = 8;
+
+/// Full-vector index of interior parameter `k` (0 = f … 7 = p2) of interior block `step`, with
+/// `n_drift_groups` drift groups: block 0 is the system's (8–15), block `s > 0` follows the
+/// drift groups.
+pub fn interior_index(n_drift_groups: usize, step: usize, k: usize) -> usize {
+    if step == 0 {
+        I_FOCAL + k
+    } else {
+        N_SYSTEM + N_DRIFT * n_drift_groups + N_INTERIOR * (step - 1) + k
+    }
+}
+
+/// Name and report unit of full parameter `i` when interior blocks for the zoom positions
+/// `steps` exist (empty: one interior, [`name_and_unit`]): an interior parameter is named
+/// `focal_length@0x2000` after its block's zoom position.
+pub fn name_and_unit_steps(
+    i: usize,
+    n_drift_groups: usize,
+    steps: &[u16],
+) -> (String, &'static str) {
+    if steps.is_empty() {
+        return name_and_unit(i);
+    }
+    let base = N_SYSTEM + N_DRIFT * n_drift_groups;
+    let (step, k) = if (I_FOCAL..N_SYSTEM).contains(&i) {
+        (0, i - I_FOCAL)
+    } else if i >= base {
+        (1 + (i - base) / N_INTERIOR, (i - base) % N_INTERIOR)
+    } else {
+        return name_and_unit(i);
+    };
+    let (n, u) = SYSTEM_NAMES[I_FOCAL + k];
+    let pos = steps.get(step).copied().unwrap_or(u16::MAX);
+    (format!("{n}@{pos:#06x}"), u)
+}
+
+/// The parameter name without a zoom step's `@0xPPPP` suffix.
+pub fn base_name(name: &str) -> &str {
+    name.split('@').next().unwrap_or(name)
+}
 
 const SYSTEM_NAMES: [(&str, &str); N_SYSTEM] = [
     ("boresight_roll", "deg"),
@@ -95,6 +139,14 @@ pub fn full_from_configs(
     Ok(v)
 }
 
+/// The interior block (f px, x0, y0, k1, k2, k3, p1, p2) of a camera config.
+pub fn interior_of(camera: &CameraConfig) -> Result<[f64; N_INTERIOR], CalibError> {
+    let cam = CameraModel::from_config(camera).map_err(CalibError::Camera)?;
+    let d = cam.distortion;
+    let p = camera.principal_point_offset_px;
+    Ok([cam.focal_length_px, p[0], p[1], d.k1, d.k2, d.k3, d.p1, d.p2])
+}
+
 /// Chain config with the chain parameters of `v` (other fields from `base`).
 pub fn chain_with(base: &ChainConfig, v: &[f64]) -> ChainConfig {
     let mut c = base.clone();
@@ -135,11 +187,16 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// From the full vector and the image size.
     pub fn from_full(v: &[f64], width_px: u32, height_px: u32) -> Self {
+        Self::from_interior(&v[I_FOCAL..N_SYSTEM], width_px, height_px)
+    }
+
+    /// From an interior block (f px, x0, y0, k1, k2, k3, p1, p2) and the image size.
+    pub fn from_interior(v: &[f64], width_px: u32, height_px: u32) -> Self {
         Self {
-            f_px: v[I_FOCAL],
-            cx_px: (f64::from(width_px) - 1.0) / 2.0 + v[9],
-            cy_px: (f64::from(height_px) - 1.0) / 2.0 + v[10],
-            dist: [v[11], v[12], v[13], v[14], v[15]],
+            f_px: v[0],
+            cx_px: (f64::from(width_px) - 1.0) / 2.0 + v[1],
+            cy_px: (f64::from(height_px) - 1.0) / 2.0 + v[2],
+            dist: [v[3], v[4], v[5], v[6], v[7]],
         }
     }
 }

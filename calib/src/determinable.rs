@@ -148,6 +148,14 @@ pub fn advice(names: &[&str]) -> String {
     if has("focal_length") || has("principal_point") {
         s.push("use points at different heights or ranges (focal length trades with range)");
     }
+    if names.iter().any(|n| n.starts_with("principal_point") && n.contains('@')) {
+        s.push(
+            "at a narrow zoom step a principal-point offset is a rotation of offset/f, so it \
+             trades with the boresight and the POS attitude bias: hold the principal point \
+             (--fix principal_point, its stated σ then enters as a consider parameter) or fly \
+             longer than the POS attitude's correlation time",
+        );
+    }
     s.push("or fix the parameters with --fix and their measured values");
     s.join("; ")
 }

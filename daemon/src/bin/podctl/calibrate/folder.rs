@@ -41,6 +41,34 @@ fn fuse(
     Ok(eos)
 }
 
+/// The lens table `podctl calibrate --zoom` starts from for a podsim folder. The rig
+/// configuration's table is podsim's true lens (podd_rig gives podd a calibrated pod), so the
+/// integrator's belief is made from the nominal camera as the scenario's `[nominal]` states it:
+/// every node's f scaled by the nominal over the true `[camera]` focal length, the principal
+/// point offset and distortion the nominal camera's at every node (a lens data sheet gives no
+/// per-zoom values), σ 0.
+fn nominal_lens(
+    truth: &georef::zoom::ZoomLens,
+    scenario: &Scenario,
+    nominal: &georef::camera::CameraConfig,
+) -> Option<georef::zoom::ZoomLens> {
+    let true_f_px = scenario.camera.focal_length_mm / (scenario.camera.pixel_pitch_um * 1e-3);
+    let scale = nominal.focal_length_px? / true_f_px;
+    let nodes = truth
+        .nodes()
+        .iter()
+        .map(|n| georef::zoom::LensNode {
+            position: n.position,
+            focal_length_px: n.focal_length_px * scale,
+            principal_point_offset_px: nominal.principal_point_offset_px,
+            distortion: nominal.distortion,
+            sigma: Default::default(),
+        })
+        .collect();
+    let (w, h) = truth.image_size_px();
+    georef::zoom::ZoomLens::new(w, h, nodes).ok()
+}
+
 /// A podsim folder's nominal system (its scenario) and podd's EOs, id = podd's frame number.
 /// `pos_correlation_time`: the `--pos-correlation-time` values, if given (else the scenario's
 /// `[pos.errors]` τ).
@@ -57,6 +85,7 @@ pub(super) fn load(
             .map(|g| g.tau_s);
     let pos_correlation_time_s = pos_correlation_times(pos_correlation_time, Some(scenario_tau_s))?;
     let (chain, camera) = nominal_system(&cfg);
+    let lens = cfg.zoom.as_ref().and_then(|z| nominal_lens(&z.lens, &scenario, &camera));
     let eos = fuse(dir, &cfg)?;
     ensure!(!eos.is_empty(), "{}: podd fused no exposure", dir.display());
     let eos = eos.into_iter().map(|eo| (eo.exposure.frame, eo)).collect();
@@ -67,5 +96,6 @@ pub(super) fn load(
         pos_correlation_time_s,
         auto_origin: PixelOrigin::Corner,
         prior_sigma,
+        lens,
     })
 }

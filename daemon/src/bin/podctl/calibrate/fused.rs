@@ -25,6 +25,9 @@ pub(super) struct FusedData {
     /// The nominal configuration's stated tolerances: the prior σ of the parameters the
     /// adjustment holds fixed ([`podd::calibration::prior_sigmas`]).
     pub prior_sigma: calib::PriorSigmas,
+    /// The configuration's zoom lens table, for a zoom camera: the starting interior of each
+    /// held step of `--zoom` (`None`: no zoom camera configured).
+    pub lens: Option<georef::zoom::ZoomLens>,
 }
 
 /// The POS correlation times per component (N, E, D, roll, pitch, heading): the flag's one or

@@ -21,6 +21,15 @@
 //!
 //! Output: the report (report.txt's text, or with `--json` one JSON object) on standard
 //! output; progress and the list of files written on standard error.
+//!
+//! `--zoom`: a zoom camera's flight with the lens held at several zoom positions
+//! ([`calib::zoom`]). Each EO's zoom position is the one podd gave it (its `interior`), the
+//! zoom rate the change of position to its neighbouring EOs; exposures while the lens moves or
+//! away from every held step are left out and counted. The mounting is shared, the interior
+//! orientation is per step, starting from the configuration's lens table (`--initial FILE`
+//! with a `[lens]` table replaces it). The calibration file gets `[[lens.node]]` per step with
+//! its σ; the report folder adds `zoom.txt` and `zoom.json` (per step: interior ± σ,
+//! exposures, observations, correlations, undetermined parameters, check points).
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -171,6 +180,19 @@ pub(crate) struct CalibrateArgs {
     /// One set of drift terms per strip instead of per flight (the paper's per-strip model).
     #[arg(long)]
     pub drift_per_strip: bool,
+    /// Calibrate across zoom steps: one interior orientation per held zoom position, the
+    /// mounting shared; writes the `[[lens.node]]` table.
+    #[arg(long)]
+    pub zoom: bool,
+    /// `--zoom`: largest distance of an EO's zoom position from its step, counts.
+    #[arg(long, default_value_t = 4.0)]
+    pub zoom_tolerance: f64,
+    /// `--zoom`: largest zoom rate of an EO taken as held, counts/s.
+    #[arg(long, default_value_t = 1.0)]
+    pub zoom_max_rate: f64,
+    /// `--zoom`: fewest EOs (after `--every`) a held step needs.
+    #[arg(long, default_value_t = 5)]
+    pub zoom_min_exposures: usize,
     /// Print the report as one JSON object (`"class":"CALIBRATION"`: the files written and
     /// report.json's content) instead of report.txt's text.
     #[arg(long)]
@@ -329,6 +351,7 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         pos_correlation_time_s,
         auto_origin,
         mut prior_sigma,
+        mut lens,
     } = if recording::is_recording(&a.data) {
         recording::load(&a.data, a.frame_offset, a.pos_correlation_time.as_deref())?
     } else {
@@ -345,6 +368,9 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
             .and_then(|t| calib::output::CalibrationFile::from_toml(&t).map_err(|e| e.to_string()))
         {
             prior_sigma = podd::calibration::prior_sigmas_of_file(&file);
+            if let Some(l) = file.zoom_lens()? {
+                lens = Some(l);
+            }
         }
     }
     let mut exposures = Vec::with_capacity(eos.len());
@@ -459,6 +485,16 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         prior_sigma: (!a.fixed_exact).then_some(prior_sigma),
         ..CalibOptions::default()
     };
+    if a.zoom {
+        let lens = lens.ok_or_else(|| {
+            anyhow::anyhow!(
+                "--zoom: no lens table to start from (the data's configuration has no zoom \
+                 camera): give one with --initial FILE ([[lens.node]])"
+            )
+        })?;
+        let zoom = zoom_states(&eos, &ids);
+        return run_zoom(a, &inputs, &zoom, &lens, &options, &eos, &ids);
+    }
     let spinner = crate::progress::spinner("bundle adjustment");
     let cal = calibrate(&inputs, &options);
     spinner.finish_and_clear();
@@ -494,6 +530,131 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     std::fs::write(&a.out, file).with_context(|| format!("writing {}", a.out.display()))?;
     print_report(a, &cal, Some(&a.out), &written)?;
+    podd::errln!(
+        "podctl calibrate: wrote {} and {}",
+        a.out.display(),
+        written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    );
+    Ok(())
+}
+
+/// The zoom state of the EOs with the ids `ids`: podd's zoom position (its `interior`) and
+/// the rate, the larger |Δposition/Δt| to the neighbouring EOs in time (0 alone).
+fn zoom_states(
+    eos: &[(u64, podd_core::fusion::engine::ExposureEo)],
+    ids: &HashSet<u64>,
+) -> Vec<calib::ExposureZoom> {
+    let mut z: Vec<(u64, i64, Option<f64>)> = eos
+        .iter()
+        .map(|(id, eo)| (*id, eo.exposure.mid_gps_ns.ns(), eo.interior.map(|i| i.zoom_position)))
+        .collect();
+    z.sort_by_key(|x| x.1);
+    let rate = |a: &(u64, i64, Option<f64>), b: &(u64, i64, Option<f64>)| match (a.2, b.2) {
+        (Some(p), Some(q)) if b.1 != a.1 => ((q - p) / ((b.1 - a.1) as f64 * 1e-9)).abs(),
+        _ => 0.0,
+    };
+    (0..z.len())
+        .filter(|&i| ids.contains(&z[i].0))
+        .map(|i| {
+            let before = if i > 0 { rate(&z[i - 1], &z[i]) } else { 0.0 };
+            let after = if i + 1 < z.len() { rate(&z[i], &z[i + 1]) } else { 0.0 };
+            calib::ExposureZoom {
+                exposure: z[i].0,
+                position: z[i].2,
+                rate_per_s: before.max(after),
+            }
+        })
+        .collect()
+}
+
+/// `podctl calibrate --zoom`: the adjustment across the held zoom steps, its report and the
+/// calibration file with `[[lens.node]]`.
+fn run_zoom(
+    a: &CalibrateArgs,
+    inputs: &CalibInputs,
+    zoom: &[calib::ExposureZoom],
+    lens: &georef::zoom::ZoomLens,
+    options: &CalibOptions,
+    eos: &[(u64, podd_core::fusion::engine::ExposureEo)],
+    ids: &HashSet<u64>,
+) -> anyhow::Result<()> {
+    let zoom_options = calib::ZoomOptions {
+        tolerance_counts: a.zoom_tolerance,
+        max_rate_per_s: a.zoom_max_rate,
+        min_exposures: a.zoom_min_exposures,
+    };
+    let spinner = crate::progress::spinner("bundle adjustment across zoom steps");
+    let zc = calib::calibrate_zoom(inputs, zoom, lens, &zoom_options, options);
+    spinner.finish_and_clear();
+    let zc = match zc {
+        Err(calib::CalibError::Singular(names)) => bail!(
+            "normal equations singular: the data does not determine {names}: no calibration file \
+             written. To separate them: {}",
+            calib::determinable::advice(&names.split(", ").collect::<Vec<_>>())
+        ),
+        other => other?,
+    };
+    let l = zc.left_out;
+    podd::errln!(
+        "podctl calibrate --zoom: {} held steps ({}); left out {} EOs while moving, {} without a \
+         zoom position, {} between steps",
+        zc.steps.len(),
+        zc.steps.iter().map(|s| format!("{:#06x}", s.position)).collect::<Vec<_>>().join(", "),
+        l.moving,
+        l.no_reading,
+        l.between_steps
+    );
+    let mut written = calib::job::write_outputs(&zc.calibration, &a.report)?;
+    written.push(recording::write_exposure_ids(&a.report, eos, ids)?);
+    let text = zc.to_text();
+    for (name, body) in
+        [("zoom.txt", text.clone()), ("zoom.json", serde_json::to_string_pretty(&zc)?)]
+    {
+        let p = a.report.join(name);
+        std::fs::write(&p, body).with_context(|| format!("writing {}", p.display()))?;
+        written.push(p);
+    }
+    let undetermined = zc.undetermined();
+    let report_calibration = a.report.join("calibration.toml");
+    if !undetermined.is_empty() {
+        let _ = std::fs::remove_file(&report_calibration);
+        podd::out!("{text}")?;
+        let names: Vec<&str> = undetermined.iter().map(|u| u.name.as_str()).collect();
+        bail!(
+            "the data does not determine {}: no calibration file written (report in {}). To \
+             separate them: {}",
+            undetermined
+                .iter()
+                .map(|u| format!("{} ({})", u.name, u.reason))
+                .collect::<Vec<_>>()
+                .join(", "),
+            a.report.display(),
+            calib::determinable::advice(&names)
+        );
+    }
+    let file = zc.to_file();
+    // Refuse a table podd could not load (f not monotone over the steps, one step only).
+    file.zoom_lens().context("the calibrated lens table")?;
+    let toml = file.to_toml()?;
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(&a.out, &toml).with_context(|| format!("writing {}", a.out.display()))?;
+    // The report folder's copy is the zoom file too (write_outputs wrote the single-interior one).
+    std::fs::write(&report_calibration, &toml)
+        .with_context(|| format!("writing {}", report_calibration.display()))?;
+    if a.json {
+        let obj = serde_json::json!({
+            "class": "CALIBRATION",
+            "calibration_file": a.out.display().to_string(),
+            "report_dir": a.report.display().to_string(),
+            "files": written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "zoom": serde_json::to_value(&zc)?,
+        });
+        podd::outln!("{obj}")?;
+    } else {
+        podd::out!("{text}")?;
+    }
     podd::errln!(
         "podctl calibrate: wrote {} and {}",
         a.out.display(),

@@ -145,6 +145,8 @@ pub(super) fn load(
         pos_correlation_time_s,
         auto_origin: PixelOrigin::Centre,
         prior_sigma: fused.prior_sigma,
+        // A recording's lens table is not read here: `--zoom` takes it from `--initial`.
+        lens: None,
     })
 }
 

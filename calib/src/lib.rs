@@ -11,6 +11,9 @@
 //! ([`check`]). Blunders are found by robust (Huber) reweighting followed by a χ² test per image
 //! point, excluded and listed — never silently.
 //!
+//! [`calibrate_zoom`] does the same across a zoom lens's held steps: one interior orientation
+//! per zoom position, the mounting shared, the result a `[[lens.node]]` table ([`zoom`]).
+//!
 //! Inputs come from CSV ([`io`]): image observations (u, v, σ), control points in a declared
 //! coordinate system (geodetic or a UTM/Gauss–Krüger grid on a named ellipsoid), and exposures.
 

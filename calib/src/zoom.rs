@@ -265,10 +265,10 @@ pub fn calibrate_zoom(
     let param = |name: &str| cal.parameters.iter().find(|p| p.name == name);
     let mut out_steps = Vec::with_capacity(steps.len());
     for (k, st) in steps.iter().enumerate() {
+        let n_groups = cal.drift.len();
         let names: [String; N_INTERIOR] = std::array::from_fn(|i| {
-            params::name_and_unit_steps(params::I_FOCAL + i, 0, &spec.positions)
-                .0
-                .replace(&format!("@{:#06x}", spec.positions[0]), &format!("@{:#06x}", st.position))
+            let f = params::interior_index(n_groups, k, i);
+            params::name_and_unit_steps(f, n_groups, &spec.positions).0
         });
         let init = &spec.initial[k];
         let v: [f64; N_INTERIOR] =

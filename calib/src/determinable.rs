@@ -52,7 +52,8 @@ pub struct Bound {
 
 /// The bound for parameter `name` whose start value is `initial` (report units), if any.
 pub fn bound(name: &str, initial: f64) -> Option<Bound> {
-    Some(match name {
+    // A zoom step's interior parameter (`focal_length@0x2000`) is bound as the plain one.
+    Some(match crate::params::base_name(name) {
         // A mounting's misalignment: degrees at most; a calibration to ≤ 1° σ.
         "boresight_roll" | "boresight_pitch" | "boresight_yaw" => {
             Bound { sigma: 1.0, change: 10.0 }
@@ -146,6 +147,14 @@ pub fn advice(names: &[&str]) -> String {
     }
     if has("focal_length") || has("principal_point") {
         s.push("use points at different heights or ranges (focal length trades with range)");
+    }
+    if names.iter().any(|n| n.starts_with("principal_point") && n.contains('@')) {
+        s.push(
+            "at a narrow zoom step a principal-point offset is a rotation of offset/f, so it \
+             trades with the boresight and the POS attitude bias: hold the principal point \
+             (--fix principal_point, its stated σ then enters as a consider parameter) or fly \
+             longer than the POS attitude's correlation time",
+        );
     }
     s.push("or fix the parameters with --fix and their measured values");
     s.join("; ")

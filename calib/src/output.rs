@@ -196,6 +196,7 @@ impl CalibrationFile {
         if let Err(e) = f.zoom_lens() {
             let at = match &e {
                 georef::zoom::ZoomLensError::Unsorted { index, .. }
+                | georef::zoom::ZoomLensError::FocusUnsorted { index, .. }
                 | georef::zoom::ZoomLensError::NotMonotone { index, .. }
                 | georef::zoom::ZoomLensError::Invalid { index, .. } => {
                     let line = lens_node_line(text, *index)

@@ -7,9 +7,30 @@
 //! as VISCA's `CAM_ZoomPosInq` reports it), the focal length (px), the principal point offset
 //! from the image centre (px, x right, y down, as [`crate::camera::CameraConfig`]), the
 //! Brown–Conrady terms (the normalised convention of [`crate::camera`]) and a 1σ per parameter
-//! ([`InteriorSigmas`]). Focus is not a second index: a pod's lens focuses at infinity for a
-//! subject kilometres away, where the focus position follows the zoom (a focus-indexed table is
-//! not built here).
+//! ([`InteriorSigmas`]).
+//!
+//! # Focus, the second index
+//!
+//! A node may carry the focus encoder position it was calibrated at (`focus`, Sony's scale
+//! 0x1000 far … 0xC000 near, as `CAM_FocusPosInq` reports it). Nodes at the same zoom position
+//! and different focus form a *column*: a lens breathes (its focal length and distortion
+//! change slightly with the focus distance), and a column gives the interior orientation
+//! along the focus at that zoom. A table in which no node carries `focus` is indexed by zoom
+//! only and answers exactly as before focus existed (the same arithmetic, not merely the same
+//! values); a column of one node is taken as independent of focus.
+//!
+//! At a zoom position `z` and focus `φ`, each column near `z` is first evaluated at `φ`:
+//! linearly in focus between its two nodes around `φ` (f itself, not ln f, so that a linear
+//! breathing is reproduced exactly), clamped to the column's calibrated focus range; then the
+//! column values are interpolated along the zoom as below (PCHIP, ln f). The table is refused
+//! unless f is strictly monotone along the zoom *at every focus*: the difference of two
+//! neighbouring columns is piecewise linear in φ, so it is checked at every focus node of
+//! either column. Beyond a column's focus range the clamped value's error is taken as the
+//! edge segment's slope times the distance (added to σ); a focus known to `σ_φ` adds
+//! `|∂p/∂φ|·σ_φ`. When the focus is **unknown** (no focus reading) and the table has focus
+//! dependence, each column answers at the middle of its focus range and its half-spread
+//! over the range, as the half-width of a uniform error (`|p(φ_max) − p(φ_min)|/(2√3)`), is
+//! added to σ: honest, and as large as the table's breathing.
 //!
 //! # Between the nodes
 //!
@@ -63,6 +84,10 @@ use crate::camera::{BrownConrady, CameraError, CameraModel, InteriorSigmas};
 pub struct LensNode {
     /// Zoom encoder position (0x0000 wide … 0x4000 optical tele).
     pub position: u16,
+    /// Focus encoder position this node was calibrated at (0x1000 far … 0xC000 near); absent:
+    /// the node holds at any focus (module docs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focus: Option<u16>,
     /// Focal length, px.
     pub focal_length_px: f64,
     /// Principal point minus image centre `(x0, y0)`, px (x right, y down).
@@ -98,17 +123,32 @@ pub enum ZoomLensError {
         /// The previous node's position.
         previous: u16,
     },
-    /// The focal length does not strictly increase (or strictly decrease) along the nodes.
+    /// Nodes at one zoom position must all carry `focus`, strictly increasing.
     #[error(
-        "lens table: node {index} (position {position:#06x}) focal_length_px = {focal_length_px} breaks the strict monotony of f along the nodes"
+        "lens table: node {index} (position {position:#06x}) shares its position with node {}: nodes at one position need `focus`, strictly increasing",
+        index - 1
     )]
-    NotMonotone {
+    FocusUnsorted {
         /// Index of the offending node.
         index: usize,
         /// Its position.
         position: u16,
-        /// Its focal length (px).
+    },
+    /// The focal length does not strictly increase (or strictly decrease) along the nodes
+    /// (a table with focus: along the zoom at the focus `at_focus`).
+    #[error(
+        "lens table: node {index} (position {position:#06x}) focal_length_px = {focal_length_px} breaks the strict monotony of f along the nodes{}",
+        at_focus.map_or(String::new(), |f| format!(" at focus {f}"))
+    )]
+    NotMonotone {
+        /// Index of the offending node (the first of its column).
+        index: usize,
+        /// Its position.
+        position: u16,
+        /// Its focal length (px; at `at_focus` for a table with focus).
         focal_length_px: f64,
+        /// The focus at which the monotony breaks (None: a table without focus).
+        at_focus: Option<f64>,
     },
     /// A value of a node is invalid (non-finite, f ≤ 0, a negative σ).
     #[error("lens table: node {index} (position {position:#06x}) {field} = {value} is invalid")]
@@ -244,7 +284,8 @@ fn end_slope(h0: f64, h1: f64, del0: f64, del1: f64) -> f64 {
 /// Number of interpolated parameters: ln f, cx offset, cy offset, k1, k2, k3, p1, p2.
 const N_PARAM: usize = 8;
 
-/// A calibrated zoom lens: interior orientation at any position between its nodes.
+/// A calibrated zoom lens: interior orientation at any position between its nodes (and, for a
+/// table with focus, at any focus: module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ZoomLens {
     width_px: u32,
@@ -252,13 +293,22 @@ pub struct ZoomLens {
     nodes: Vec<LensNode>,
     values: Vec<Pchip>,
     sigmas: Vec<Pchip>,
+    /// The columns (one per zoom position) of a table with focus dependence; empty otherwise.
+    columns: Vec<Column>,
 }
 
 /// The parameters of a node in interpolation order (ln f first).
 fn params(n: &LensNode) -> [f64; N_PARAM] {
+    let mut p = linear_params(n);
+    p[0] = p[0].ln();
+    p
+}
+
+/// The parameters of a node with f itself first (px): what is interpolated along the focus.
+fn linear_params(n: &LensNode) -> [f64; N_PARAM] {
     let d = n.distortion;
     [
-        n.focal_length_px.ln(),
+        n.focal_length_px,
         n.principal_point_offset_px[0],
         n.principal_point_offset_px[1],
         d.k1,
@@ -284,10 +334,120 @@ fn sigma_params(s: &InteriorSigmas) -> [f64; N_PARAM] {
     ]
 }
 
+/// The focus at which a table with focus is asked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum FocusQuery {
+    /// A focus reading (counts) and its 1σ (counts).
+    Known { focus: f64, sigma: f64 },
+    /// No focus reading: each column answers over its whole focus range.
+    Unknown,
+}
+
+/// The nodes at one zoom position, by increasing focus.
+#[derive(Debug, Clone, PartialEq)]
+struct Column {
+    position: u16,
+    /// Index of the column's first node in the table.
+    first_index: usize,
+    /// Focus of each node (counts; 0 for a single node without focus).
+    focus: Vec<f64>,
+    /// Each node's parameters, f (px, not ln f) first.
+    values: Vec<[f64; N_PARAM]>,
+    /// Each node's σ.
+    sigmas: Vec<[f64; N_PARAM]>,
+}
+
+/// A column's answer at one focus.
+#[derive(Debug, Clone, Copy)]
+struct ColumnAt {
+    /// The parameters, f (px) first.
+    value: [f64; N_PARAM],
+    /// The node σ, interpolated along the focus.
+    sigma: [f64; N_PARAM],
+    /// The focus terms (σ of the focus, outside the range, or the unknown focus), 1σ.
+    focus_term: [f64; N_PARAM],
+}
+
+impl Column {
+    fn at(&self, q: FocusQuery) -> ColumnAt {
+        let n = self.values.len();
+        if n == 1 {
+            return ColumnAt {
+                value: self.values[0],
+                sigma: self.sigmas[0],
+                focus_term: [0.0; N_PARAM],
+            };
+        }
+        let (lo, hi) = (self.focus[0], self.focus[n - 1]);
+        let (focus, focus_sigma) = match q {
+            FocusQuery::Known { focus, sigma } if focus.is_finite() => {
+                (focus, if sigma.is_finite() { sigma.abs() } else { 0.0 })
+            }
+            _ => {
+                // Unknown: the middle of each parameter's range over the nodes (the range of a
+                // piecewise-linear function is its node range) and its half-width, uniform.
+                let mut value = [0.0; N_PARAM];
+                let mut focus_term = [0.0; N_PARAM];
+                for j in 0..N_PARAM {
+                    let (mn, mx) =
+                        self.values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                            (a.min(v[j]), b.max(v[j]))
+                        });
+                    value[j] = 0.5 * (mn + mx);
+                    focus_term[j] = 0.5 * (mx - mn) / 3f64.sqrt();
+                }
+                let sigma = self.sigmas.iter().fold([0.0; N_PARAM], |mut acc, s| {
+                    for j in 0..N_PARAM {
+                        acc[j] = f64::max(acc[j], s[j]);
+                    }
+                    acc
+                });
+                return ColumnAt { value, sigma, focus_term };
+            }
+        };
+        let c = focus.clamp(lo, hi);
+        let beyond = (focus - c).abs();
+        let k = self.focus.partition_point(|&x| x <= c).clamp(1, n - 1) - 1;
+        let h = self.focus[k + 1] - self.focus[k];
+        let s = (c - self.focus[k]) / h;
+        let mut out =
+            ColumnAt { value: [0.0; N_PARAM], sigma: [0.0; N_PARAM], focus_term: [0.0; N_PARAM] };
+        for j in 0..N_PARAM {
+            let (a, b) = (self.values[k][j], self.values[k + 1][j]);
+            out.value[j] = a + s * (b - a);
+            let (sa, sb) = (self.sigmas[k][j], self.sigmas[k + 1][j]);
+            out.sigma[j] = sa + s * (sb - sa);
+            let slope = (b - a) / h;
+            out.focus_term[j] = slope.abs() * focus_sigma.hypot(beyond);
+        }
+        out
+    }
+
+    /// The focus values at which a neighbour's monotony must be checked.
+    fn breakpoints(&self) -> &[f64] {
+        if self.values.len() == 1 { &[] } else { &self.focus }
+    }
+}
+
+/// The interpolated parameters at one (zoom, focus) query before they become a model.
+struct Interpolated {
+    /// Parameters, ln f first.
+    value: [f64; N_PARAM],
+    /// ∂parameter/∂position (ln f per count first).
+    slope: [f64; N_PARAM],
+    /// Interpolation error term (ln f first).
+    interp: [f64; N_PARAM],
+    /// Node σ interpolated (f in px).
+    node_sigma: [f64; N_PARAM],
+    /// Focus terms (f in px).
+    focus_term: [f64; N_PARAM],
+}
+
 impl ZoomLens {
     /// The lens of a camera `width_px × height_px` with these nodes; refuses fewer than two
-    /// nodes, positions that do not strictly increase, a focal length that is not strictly
-    /// monotone, a non-finite value or a negative σ, each naming the node.
+    /// zoom positions, positions that do not increase (nodes at one position: focus strictly
+    /// increasing), a focal length that is not strictly monotone along the zoom (at every
+    /// focus), a non-finite value or a negative σ, each naming the node.
     pub fn new(width_px: u32, height_px: u32, nodes: Vec<LensNode>) -> Result<Self, ZoomLensError> {
         if width_px == 0 || height_px == 0 {
             return Err(ZoomLensError::EmptyImage { width_px, height_px });
@@ -320,41 +480,123 @@ impl ZoomLens {
             }
             if index > 0 {
                 let prev = &nodes[index - 1];
-                if n.position <= prev.position {
+                let no_focus = prev.focus.is_none() && n.focus.is_none();
+                if n.position < prev.position || (n.position == prev.position && no_focus) {
                     return Err(ZoomLensError::Unsorted {
                         index,
                         position,
                         previous: prev.position,
                     });
                 }
+                if n.position == prev.position {
+                    match (prev.focus, n.focus) {
+                        (Some(a), Some(b)) if b > a => {}
+                        _ => return Err(ZoomLensError::FocusUnsorted { index, position }),
+                    }
+                }
+            }
+        }
+        let columns = Self::columns(&nodes);
+        if columns.len() < 2 {
+            return Err(ZoomLensError::TooFewNodes { count: columns.len() });
+        }
+        let has_focus = columns.iter().any(|c| c.values.len() > 1);
+        if has_focus {
+            Self::check_monotone_at_every_focus(&columns)?;
+        } else {
+            for (index, n) in nodes.iter().enumerate().skip(1) {
+                let prev = &nodes[index - 1];
                 let rising = nodes[1].focal_length_px > nodes[0].focal_length_px;
                 let step = n.focal_length_px - prev.focal_length_px;
                 if step == 0.0 || (step > 0.0) != rising {
                     return Err(ZoomLensError::NotMonotone {
                         index,
-                        position,
+                        position: n.position,
                         focal_length_px: n.focal_length_px,
+                        at_focus: None,
                     });
                 }
             }
         }
-        let x: Vec<f64> = nodes.iter().map(|n| f64::from(n.position)).collect();
-        let column = |j: usize, f: &dyn Fn(&LensNode) -> [f64; N_PARAM]| -> Vec<f64> {
-            nodes.iter().map(|n| f(n)[j]).collect()
+        let (values, sigmas) = if has_focus {
+            (Vec::new(), Vec::new())
+        } else {
+            let x: Vec<f64> = nodes.iter().map(|n| f64::from(n.position)).collect();
+            let column = |j: usize, f: &dyn Fn(&LensNode) -> [f64; N_PARAM]| -> Vec<f64> {
+                nodes.iter().map(|n| f(n)[j]).collect()
+            };
+            let build = |f: &dyn Fn(&LensNode) -> [f64; N_PARAM]| -> Vec<Pchip> {
+                (0..N_PARAM)
+                    .map(|j| Pchip::new(&x, &column(j, f)).expect("validated: sorted, finite, ≥ 2"))
+                    .collect()
+            };
+            (build(&params), build(&|n: &LensNode| sigma_params(&n.sigma)))
         };
-        let build = |f: &dyn Fn(&LensNode) -> [f64; N_PARAM]| -> Vec<Pchip> {
-            (0..N_PARAM)
-                .map(|j| Pchip::new(&x, &column(j, f)).expect("validated: sorted, finite, ≥ 2"))
-                .collect()
-        };
-        let values = build(&params);
-        let sigmas = build(&|n: &LensNode| sigma_params(&n.sigma));
-        Ok(Self { width_px, height_px, nodes, values, sigmas })
+        let columns = if has_focus { columns } else { Vec::new() };
+        Ok(Self { width_px, height_px, nodes, values, sigmas, columns })
+    }
+
+    /// The nodes grouped by zoom position (validated order).
+    fn columns(nodes: &[LensNode]) -> Vec<Column> {
+        let mut columns: Vec<Column> = Vec::new();
+        for (index, n) in nodes.iter().enumerate() {
+            let focus = n.focus.map_or(0.0, f64::from);
+            match columns.last_mut() {
+                Some(c) if c.position == n.position => {
+                    c.focus.push(focus);
+                    c.values.push(linear_params(n));
+                    c.sigmas.push(sigma_params(&n.sigma));
+                }
+                _ => columns.push(Column {
+                    position: n.position,
+                    first_index: index,
+                    focus: vec![focus],
+                    values: vec![linear_params(n)],
+                    sigmas: vec![sigma_params(&n.sigma)],
+                }),
+            }
+        }
+        columns
+    }
+
+    /// f strictly monotone along the zoom at every focus: two neighbouring columns differ by a
+    /// piecewise-linear function of the focus, checked at every focus node of either.
+    fn check_monotone_at_every_focus(columns: &[Column]) -> Result<(), ZoomLensError> {
+        let f_at = |c: &Column, focus: f64| c.at(FocusQuery::Known { focus, sigma: 0.0 }).value[0];
+        let mut rising: Option<bool> = None;
+        for w in columns.windows(2) {
+            let (a, b) = (&w[0], &w[1]);
+            let mut points: Vec<f64> =
+                a.breakpoints().iter().chain(b.breakpoints()).copied().collect();
+            if points.is_empty() {
+                points.push(0.0);
+            }
+            for focus in points {
+                let (fa, fb) = (f_at(a, focus), f_at(b, focus));
+                let step = fb - fa;
+                let up = *rising.get_or_insert(step > 0.0);
+                if step == 0.0 || (step > 0.0) != up {
+                    return Err(ZoomLensError::NotMonotone {
+                        index: b.first_index,
+                        position: b.position,
+                        focal_length_px: fb,
+                        at_focus: Some(focus),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The nodes, in position order.
     pub fn nodes(&self) -> &[LensNode] {
         &self.nodes
+    }
+
+    /// Whether the table depends on focus (some zoom position has nodes at several focus
+    /// positions).
+    pub fn has_focus(&self) -> bool {
+        !self.columns.is_empty()
     }
 
     /// Image width and height, px.
@@ -376,18 +618,35 @@ impl ZoomLens {
         }
     }
 
-    /// The focal length (px) at `position` and its derivative (px per count).
+    /// The focal length (px) at `position` and its derivative (px per count); for a table
+    /// with focus, at an unknown focus (the middle of the breathing).
     pub fn focal_length_px_at(&self, position: f64) -> Result<(f64, f64), ZoomLensError> {
+        self.focal_length_px_at_focus(position, None)
+    }
+
+    /// The focal length (px) at `position` and focus `focus` (None: unknown) and its
+    /// derivative along the zoom (px per count). A table without focus ignores `focus`.
+    pub fn focal_length_px_at_focus(
+        &self,
+        position: f64,
+        focus: Option<f64>,
+    ) -> Result<(f64, f64), ZoomLensError> {
         self.check_range(position)?;
-        let (ln_f, dln_f) = self.values[0].eval_with_slope(position);
-        let f = ln_f.exp();
-        Ok((f, f * dln_f))
+        if !self.has_focus() {
+            let (ln_f, dln_f) = self.values[0].eval_with_slope(position);
+            let f = ln_f.exp();
+            return Ok((f, f * dln_f));
+        }
+        let q = focus.map_or(FocusQuery::Unknown, |focus| FocusQuery::Known { focus, sigma: 0.0 });
+        let i = self.interpolate_columns(position, q);
+        let f = i.value[0].exp();
+        Ok((f, f * i.slope[0]))
     }
 
     /// The interior orientation at `position` (counts, fractional allowed) and its σ: the
     /// node σ interpolated, with the interpolation error term (module docs) added in
     /// quadrature. The returned model carries that σ as its
-    /// [`CameraModel::interior_sigma`] too.
+    /// [`CameraModel::interior_sigma`] too. A table with focus answers at an unknown focus.
     pub fn interior_at(
         &self,
         position: f64,
@@ -397,27 +656,70 @@ impl ZoomLens {
 
     /// [`Self::interior_at`] for a position known only to `position_sigma` counts (1σ: a lens
     /// moving between two readings, a reading stamped with a time window): each parameter's
-    /// σ grows by `|∂parameter/∂position|·position_sigma` (in quadrature).
+    /// σ grows by `|∂parameter/∂position|·position_sigma` (in quadrature). A table with
+    /// focus answers at an unknown focus.
     pub fn interior_with_position_sigma(
         &self,
         position: f64,
         position_sigma: f64,
     ) -> Result<(CameraModel, InteriorSigmas), ZoomLensError> {
+        self.interior_at_focus(position, position_sigma, None)
+    }
+
+    /// The interior orientation at zoom `position` (1σ `position_sigma` counts) and focus
+    /// `focus = (position, 1σ)` in counts (None: no focus reading), with its σ (module docs:
+    /// the focus terms). A table without focus ignores `focus` and answers exactly as
+    /// [`Self::interior_with_position_sigma`] always has.
+    pub fn interior_at_focus(
+        &self,
+        position: f64,
+        position_sigma: f64,
+        focus: Option<(f64, f64)>,
+    ) -> Result<(CameraModel, InteriorSigmas), ZoomLensError> {
         self.check_range(position)?;
         let position_sigma = if position_sigma.is_finite() { position_sigma.abs() } else { 0.0 };
         let mut value = [0.0; N_PARAM];
         let mut sigma = [0.0; N_PARAM];
-        for j in 0..N_PARAM {
-            let (v, dv) = self.values[j].eval_with_slope(position);
-            let interp = (v - self.values[j].linear(position)).abs();
-            let node_sigma = self.sigmas[j].eval(position).max(0.0);
-            // f: the ln f terms become px through f (σ_f ≈ f·σ_ln f).
-            let scale = if j == 0 { v.exp() } else { 1.0 };
-            value[j] = v;
-            let moving = dv.abs() * position_sigma * scale;
-            let interp = interp * scale;
-            sigma[j] = (node_sigma * node_sigma + interp * interp + moving * moving).sqrt();
+        if !self.has_focus() {
+            for j in 0..N_PARAM {
+                let (v, dv) = self.values[j].eval_with_slope(position);
+                let interp = (v - self.values[j].linear(position)).abs();
+                let node_sigma = self.sigmas[j].eval(position).max(0.0);
+                // f: the ln f terms become px through f (σ_f ≈ f·σ_ln f).
+                let scale = if j == 0 { v.exp() } else { 1.0 };
+                value[j] = v;
+                let moving = dv.abs() * position_sigma * scale;
+                let interp = interp * scale;
+                sigma[j] = (node_sigma * node_sigma + interp * interp + moving * moving).sqrt();
+            }
+        } else {
+            let q = match focus {
+                Some((focus, sigma)) if focus.is_finite() => FocusQuery::Known { focus, sigma },
+                _ => FocusQuery::Unknown,
+            };
+            let i = self.interpolate_columns(position, q);
+            for j in 0..N_PARAM {
+                let v = i.value[j];
+                let scale = if j == 0 { v.exp() } else { 1.0 };
+                value[j] = v;
+                let moving = i.slope[j].abs() * position_sigma * scale;
+                let interp = i.interp[j] * scale;
+                let node = i.node_sigma[j];
+                let focus_term = i.focus_term[j];
+                sigma[j] =
+                    (node * node + interp * interp + moving * moving + focus_term * focus_term)
+                        .sqrt();
+            }
         }
+        self.model(value, sigma)
+    }
+
+    /// The model of interpolated parameters (ln f first) and their σ (f in px).
+    fn model(
+        &self,
+        value: [f64; N_PARAM],
+        sigma: [f64; N_PARAM],
+    ) -> Result<(CameraModel, InteriorSigmas), ZoomLensError> {
         let f_px = value[0].exp();
         let cx = (f64::from(self.width_px) - 1.0) / 2.0 + value[1];
         let cy = (f64::from(self.height_px) - 1.0) / 2.0 + value[2];
@@ -431,6 +733,43 @@ impl ZoomLens {
         let model = CameraModel::new(f_px, cx, cy, self.width_px, self.height_px, distortion)?
             .with_interior_sigma(sigmas)?;
         Ok((model, sigmas))
+    }
+
+    /// A table with focus at `position` (inside the range): each column near it evaluated at
+    /// the focus, then PCHIP along the zoom over the window of columns whose slopes PCHIP uses
+    /// on that interval (the interval's two columns and one either side: the same slopes as a
+    /// PCHIP over all columns).
+    fn interpolate_columns(&self, position: f64, q: FocusQuery) -> Interpolated {
+        let cols = &self.columns;
+        let n = cols.len();
+        let k = cols.partition_point(|c| f64::from(c.position) <= position).clamp(1, n - 1) - 1;
+        let lo = k.saturating_sub(1);
+        let hi = (k + 2).min(n - 1);
+        let x: Vec<f64> = cols[lo..=hi].iter().map(|c| f64::from(c.position)).collect();
+        let at: Vec<ColumnAt> = cols[lo..=hi].iter().map(|c| c.at(q)).collect();
+        let s = (position - x[k - lo]) / (x[k + 1 - lo] - x[k - lo]);
+        let mut out = Interpolated {
+            value: [0.0; N_PARAM],
+            slope: [0.0; N_PARAM],
+            interp: [0.0; N_PARAM],
+            node_sigma: [0.0; N_PARAM],
+            focus_term: [0.0; N_PARAM],
+        };
+        for j in 0..N_PARAM {
+            let y: Vec<f64> =
+                at.iter().map(|a| if j == 0 { a.value[0].ln() } else { a.value[j] }).collect();
+            let sy: Vec<f64> = at.iter().map(|a| a.sigma[j]).collect();
+            let p = Pchip::new(&x, &y).expect("validated: sorted, finite, ≥ 2");
+            let ps = Pchip::new(&x, &sy).expect("validated: sorted, finite, ≥ 2");
+            let (v, dv) = p.eval_with_slope(position);
+            out.value[j] = v;
+            out.slope[j] = dv;
+            out.interp[j] = (v - p.linear(position)).abs();
+            out.node_sigma[j] = ps.eval(position).max(0.0);
+            let (ta, tb) = (at[k - lo].focus_term[j], at[k + 1 - lo].focus_term[j]);
+            out.focus_term[j] = ta + s * (tb - ta);
+        }
+        out
     }
 }
 
@@ -449,6 +788,7 @@ mod tests {
         let pi = std::f64::consts::PI;
         LensNode {
             position: z.round() as u16,
+            focus: None,
             focal_length_px: 17.0 * (340.0f64 / 17.0).powf(g) / PITCH_MM,
             principal_point_offset_px: [2.5 * (pi * u).sin(), -1.5 * (1.7 * pi * u).sin()],
             distortion: BrownConrady {
@@ -536,6 +876,7 @@ mod tests {
             .zip(f)
             .map(|(&position, focal_length_px)| LensNode {
                 position,
+                focus: None,
                 focal_length_px,
                 principal_point_offset_px: [0.0; 2],
                 distortion: BrownConrady::default(),
@@ -643,5 +984,123 @@ mod tests {
         }
         assert!(Pchip::new(&[0.0], &[1.0]).is_none());
         assert!(Pchip::new(&[0.0, 0.0], &[1.0, 2.0]).is_none());
+    }
+
+    /// The analytic lens breathing with focus: f grows by `b·g(u)` over the focus range
+    /// 0x1000 … 0xC000 (1.5 % at tele), k1 by 0.002 over it, linear in focus.
+    fn breathing(z: f64, focus: f64) -> LensNode {
+        let mut n = truth(z);
+        let g = (z / TELE).powf(1.8);
+        let x = (focus - 4096.0) / 45056.0;
+        n.focal_length_px *= 1.0 + 0.015 * g * x;
+        n.distortion.k1 += 0.002 * x;
+        n.focus = Some(focus.round() as u16);
+        n
+    }
+
+    fn focus_lens(n: usize, focus: &[f64]) -> ZoomLens {
+        let mut nodes = Vec::new();
+        for i in 0..n {
+            let z = (i as f64 * TELE / (n - 1) as f64).round();
+            nodes.extend(focus.iter().map(|&f| breathing(z, f)));
+        }
+        ZoomLens::new(1920, 1080, nodes).unwrap()
+    }
+
+    #[test]
+    fn a_table_with_focus_is_exact_at_its_nodes_and_linear_along_the_focus() {
+        let l = focus_lens(9, &[4096.0, 49152.0]);
+        assert!(l.has_focus() && !lens(9).has_focus());
+        for i in 0..9 {
+            let z = (i as f64 * TELE / 8.0).round();
+            for focus in [4096.0, 10000.0, 30000.0, 49152.0] {
+                let want = breathing(z, focus);
+                let (m, s) = l.interior_at_focus(z, 0.0, Some((focus, 0.0))).unwrap();
+                let rel = (m.focal_length_px - want.focal_length_px).abs() / want.focal_length_px;
+                // f linear in focus: exact up to rounding (ln/exp round trip).
+                assert!(rel < 1e-12, "z {z} focus {focus}: {rel}");
+                assert!((m.distortion.k1 - want.distortion.k1).abs() < 1e-15);
+                assert!(s.focal_length_px < 1e-9 * want.focal_length_px, "{s:?}");
+            }
+        }
+        // Between zoom nodes at a fixed focus, as close as the focus-free table to its truth.
+        let free = lens(9);
+        for z in [1000.0, 7000.0, 15000.0] {
+            let (m, _) = l.interior_at_focus(z, 0.0, Some((8192.0, 0.0))).unwrap();
+            let (mf, _) = free.interior_at(z).unwrap();
+            let err = (m.focal_length_px / breathing(z, 8192.0).focal_length_px - 1.0).abs();
+            let err_free = (mf.focal_length_px / truth(z).focal_length_px - 1.0).abs();
+            assert!(err < 2.0 * err_free + 1e-9, "z {z}: {err} vs {err_free}");
+        }
+    }
+
+    #[test]
+    fn an_unknown_focus_widens_sigma_to_cover_the_breathing() {
+        let l = focus_lens(9, &[4096.0, 20000.0, 49152.0]);
+        let z = TELE;
+        let (mu, su) = l.interior_at_focus(z, 0.0, None).unwrap();
+        let (lo, hi) = (breathing(z, 4096.0), breathing(z, 49152.0));
+        let spread = hi.focal_length_px - lo.focal_length_px;
+        // 1.5 % of 61 800 px: the uniform half-width over √3.
+        assert!((su.focal_length_px - spread / 2.0 / 3f64.sqrt()).abs() < 1e-6 * spread);
+        for focus in [4096.0, 20000.0, 33000.0, 49152.0] {
+            let err = (mu.focal_length_px - breathing(z, focus).focal_length_px).abs();
+            assert!(err <= 3f64.sqrt() * su.focal_length_px * (1.0 + 1e-9), "{focus}: {err}");
+        }
+        // A focus outside the calibrated range: clamped, σ grows with the distance.
+        let (_, s_in) = l.interior_at_focus(z, 0.0, Some((49152.0, 0.0))).unwrap();
+        let (m_out, s_out) = l.interior_at_focus(z, 0.0, Some((53248.0, 0.0))).unwrap();
+        assert!(s_out.focal_length_px > s_in.focal_length_px + 1.0, "{s_out:?}");
+        let extrapolated = breathing(z, 53248.0).focal_length_px;
+        assert!((m_out.focal_length_px - extrapolated).abs() <= s_out.focal_length_px * 1.0001);
+        // A focus σ adds |∂f/∂φ|·σ_φ.
+        let (_, s_sig) = l.interior_at_focus(z, 0.0, Some((30000.0, 100.0))).unwrap();
+        let slope = (hi.focal_length_px - breathing(z, 20000.0).focal_length_px) / 29152.0;
+        assert!((s_sig.focal_length_px - slope * 100.0).abs() < 1e-6 * slope * 100.0);
+    }
+
+    #[test]
+    fn a_table_without_focus_ignores_the_focus_bit_for_bit() {
+        let l = lens(9);
+        for z in [0.0, 333.3, 5000.0, 16384.0] {
+            let a = l.interior_with_position_sigma(z, 3.0).unwrap();
+            let b = l.interior_at_focus(z, 3.0, Some((20000.0, 50.0))).unwrap();
+            let c = l.interior_at_focus(z, 3.0, None).unwrap();
+            assert_eq!(a, b);
+            assert_eq!(a, c);
+        }
+    }
+
+    #[test]
+    fn focus_tables_are_refused_naming_the_node() {
+        let mut nodes = vec![breathing(0.0, 4096.0), breathing(0.0, 8192.0)];
+        nodes.push(breathing(16384.0, 4096.0));
+        assert!(ZoomLens::new(1920, 1080, nodes.clone()).is_ok());
+        // Same position, focus not increasing, or missing.
+        let mut bad = nodes.clone();
+        bad[1].focus = Some(4096);
+        let e = ZoomLens::new(1920, 1080, bad).unwrap_err();
+        assert_eq!(e, ZoomLensError::FocusUnsorted { index: 1, position: 0 });
+        assert!(e.to_string().contains("node 1") && e.to_string().contains("node 0"), "{e}");
+        let mut bad = nodes.clone();
+        bad[1].focus = None;
+        assert!(matches!(
+            ZoomLens::new(1920, 1080, bad).unwrap_err(),
+            ZoomLensError::FocusUnsorted { index: 1, .. }
+        ));
+        // One position only.
+        assert!(matches!(
+            ZoomLens::new(1920, 1080, nodes[..2].to_vec()).unwrap_err(),
+            ZoomLensError::TooFewNodes { count: 1 }
+        ));
+        // Monotone at one focus, not at another: the wide column breathes past the tele one.
+        let mut cross = nodes;
+        cross[1].focal_length_px = cross[2].focal_length_px * 1.01;
+        let e = ZoomLens::new(1920, 1080, cross).unwrap_err();
+        assert!(
+            matches!(e, ZoomLensError::NotMonotone { index: 2, at_focus: Some(f), .. } if f == 8192.0),
+            "{e}"
+        );
+        assert!(e.to_string().contains("at focus 8192"), "{e}");
     }
 }

@@ -356,6 +356,7 @@ pub fn zoom_config(s: &Scenario) -> Option<podd_core::pipeline::ZoomConfig> {
             let l = z.lens_at(f64::from(position));
             georef::zoom::LensNode {
                 position,
+                focus: None,
                 focal_length_px: l.f_mm / pitch_mm,
                 // podsim's principal point is image centre + offset + wander in corner-origin
                 // pixels; podd's offset is from its own centre ((w − 1)/2, pixel-centre origin):

@@ -465,6 +465,7 @@ mod tests {
         let (w, h) = (1920u32, 1080u32);
         let node = |position: u16, f_mm: f64| LensNode {
             position,
+            focus: None,
             focal_length_px: f_mm / 5.5e-3,
             principal_point_offset_px: [0.0, 0.0],
             distortion: BrownConrady::default(),

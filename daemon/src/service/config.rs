@@ -849,6 +849,7 @@ impl Config {
         {
             let key = match &e {
                 georef::zoom::ZoomLensError::Unsorted { index, .. }
+                | georef::zoom::ZoomLensError::FocusUnsorted { index, .. }
                 | georef::zoom::ZoomLensError::NotMonotone { index, .. }
                 | georef::zoom::ZoomLensError::Invalid { index, .. } => {
                     format!("lens.node.{index}")

@@ -23,7 +23,7 @@ use protocols::line::LineTiming;
 
 use crate::clock::HostNs;
 use crate::fusion::engine::{Engine, EngineConfig, ExposureEo, Input};
-use crate::fusion::zoom::{ZoomSample, ZoomSeries};
+use crate::fusion::zoom::{FocusSample, ZoomSample, ZoomSeries};
 use crate::ingest::can::CanIngest;
 use crate::ingest::pos::PosStream;
 use crate::ingest::visca::{ViscaLink, ViscaStats, ViscaStream};
@@ -152,6 +152,9 @@ struct ZoomState {
     stream: ViscaStream,
     series: ZoomSeries,
     new_samples: Vec<ZoomSample>,
+    /// The focus readings (when the focus is polled).
+    focus: ZoomSeries,
+    new_focus: Vec<FocusSample>,
     /// EOs from the engine with the host time until which they wait for a zoom sample.
     waiting: VecDeque<(HostNs, ExposureEo)>,
 }
@@ -179,6 +182,8 @@ impl Pipeline {
                 cfg,
                 series: ZoomSeries::new(),
                 new_samples: Vec::new(),
+                focus: ZoomSeries::new(),
+                new_focus: Vec::new(),
                 waiting: VecDeque::new(),
             }),
         })
@@ -218,9 +223,12 @@ impl Pipeline {
             EventKind::Strobe => self.inputs.push(Input::HostStrobe { host_ns: t }),
             EventKind::CameraBytes(bytes) => {
                 if let Some(z) = &mut self.zoom {
-                    z.stream.on_read(t.ns(), bytes, &mut z.new_samples);
+                    z.stream.on_read_lens(t.ns(), bytes, &mut z.new_samples, &mut z.new_focus);
                     for s in z.new_samples.drain(..) {
                         z.series.push(s);
+                    }
+                    for s in z.new_focus.drain(..) {
+                        z.focus.push(s);
                     }
                 }
             }
@@ -263,13 +271,19 @@ impl Pipeline {
     fn release_zoom(&mut self, now_ns: HostNs, all: bool, out: &mut Vec<Output>) {
         let Some(z) = &mut self.zoom else { return };
         let engine = &self.engine;
-        let latest_gps = z
-            .series
-            .latest()
-            .and_then(|s| engine.host_to_gps(HostNs(s.host_ns())))
-            .map(|e| e.gps_ns.ns());
+        let latest_gps = |series: &ZoomSeries| {
+            series
+                .latest()
+                .and_then(|s| engine.host_to_gps(HostNs(s.host_ns())))
+                .map(|e| e.gps_ns.ns())
+        };
+        let latest_zoom_gps = latest_gps(&z.series);
+        // A polled focus: wait for its reading after mid-exposure too.
+        let latest_focus_gps = (!z.focus.is_empty()).then(|| latest_gps(&z.focus));
         while let Some((deadline, eo)) = z.waiting.front() {
-            let covered = latest_gps.is_some_and(|g| g >= eo.exposure.mid_gps_ns.ns());
+            let mid = eo.exposure.mid_gps_ns.ns();
+            let covered = latest_zoom_gps.is_some_and(|g| g >= mid)
+                && latest_focus_gps.is_none_or(|f| f.is_some_and(|g| g >= mid));
             if !(all || covered || now_ns >= *deadline) {
                 break;
             }
@@ -281,20 +295,37 @@ impl Pipeline {
                 &z.cfg.options,
                 |h| engine.host_to_gps(HostNs(h)),
             );
-            crate::fusion::zoom::apply(&mut eo, &z.cfg.lens, at);
+            let focus = (!z.focus.is_empty()).then(|| {
+                z.focus.at(
+                    eo.exposure.mid_gps_ns.ns(),
+                    eo.exposure.sigma_ns,
+                    eo.exposure.exposure_ns,
+                    &z.cfg.options,
+                    |h| engine.host_to_gps(HostNs(h)),
+                )
+            });
+            crate::fusion::zoom::apply(&mut eo, &z.cfg.lens, at, focus);
             self.stats.eos += 1;
             out.push(Output::Eo(Box::new(eo)));
         }
     }
 
     /// The zoom camera's last reading (None without a zoom camera or before its first
-    /// sample): the sample and the lens table's focal length at its position, px (None
-    /// outside the table).
+    /// sample): the sample and the lens table's focal length at its position (and at the last
+    /// focus reading, for a table with focus), px (None outside the table).
     pub fn latest_zoom(&self) -> Option<(ZoomSample, Option<f64>)> {
         let z = self.zoom.as_ref()?;
         let s = *z.series.latest()?;
-        let f = z.cfg.lens.focal_length_px_at(f64::from(s.position)).ok().map(|(f, _)| f);
+        let focus = z.focus.latest().map(|f| f64::from(f.position));
+        let f =
+            z.cfg.lens.focal_length_px_at_focus(f64::from(s.position), focus).ok().map(|(f, _)| f);
         Some((s, f))
+    }
+
+    /// The zoom camera's last focus reading (None without a zoom camera or before its first
+    /// focus sample: the focus is not polled).
+    pub fn latest_focus(&self) -> Option<FocusSample> {
+        self.zoom.as_ref()?.focus.latest().copied()
     }
 
     /// The VISCA stream's counters (None without a zoom camera).

@@ -109,6 +109,13 @@ pub struct InteriorUsed {
     pub distortion: BrownConrady,
     /// 1σ of the parameters above.
     pub sigma: InteriorSigmas,
+    /// Focus position at mid-exposure, counts (None: the focus is not polled or its reading
+    /// was stale; a lens table with focus then answered at an unknown focus).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focus_position: Option<f64>,
+    /// Its 1σ, counts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focus_position_sigma: Option<f64>,
 }
 
 impl InteriorUsed {
@@ -128,7 +135,16 @@ impl InteriorUsed {
             principal_point_px: [camera.cx_px, camera.cy_px],
             distortion: camera.distortion,
             sigma,
+            focus_position: None,
+            focus_position_sigma: None,
         }
+    }
+
+    /// With the focus position `(counts, 1σ)` it was given at (None: none).
+    pub fn with_focus(mut self, focus: Option<(f64, f64)>) -> Self {
+        self.focus_position = focus.map(|f| f.0);
+        self.focus_position_sigma = focus.map(|f| f.1);
+        self
     }
 
     /// The camera model: `base`'s image size with this interior orientation and σ (`base`

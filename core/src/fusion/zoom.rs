@@ -34,6 +34,14 @@
 //! lens table's nodes is never extrapolated by the lens (`georef::zoom`): the interior of the
 //! nearest node is carried and the EO is degraded with
 //! [`super::integrity::Reasons::ZOOM_RANGE`].
+//!
+//! # Focus
+//!
+//! When podd polls the focus too, the focus readings ([`FocusSample`]) form a second
+//! [`ZoomSeries`], interpolated to the exposure by the same rules; [`apply`] hands the focus
+//! at the exposure to the lens table (its second index, `georef::zoom`) and puts it on the
+//! EO (`InteriorUsed::focus_position`). A focus that is stale or missing is not used: a table
+//! with focus then answers at an unknown focus with the σ of its whole breathing.
 
 use std::collections::VecDeque;
 
@@ -44,7 +52,12 @@ use super::eo::{ExposureEo, InteriorUsed, SampleQuality};
 use super::integrity::Reasons;
 use crate::clock::TimeEstimate;
 
-/// One zoom encoder reading and the host-time window in which the camera sampled its lens.
+/// A focus encoder reading: the same window and position (counts) as a zoom reading, from
+/// `CAM_FocusPosInq` (0x1000 far … 0xC000 near); a series of them is a [`ZoomSeries`] too.
+pub type FocusSample = ZoomSample;
+
+/// One zoom (or focus: [`FocusSample`]) encoder reading and the host-time window in which the
+/// camera sampled its lens.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ZoomSample {
     /// Earliest host time the lens can have been sampled, ns.
@@ -258,18 +271,24 @@ impl ZoomSeries {
 }
 
 /// Puts the interior orientation at `at` into `eo` (and degrades it when the position is
-/// stale, missing or outside the lens table).
-pub fn apply(eo: &mut ExposureEo, lens: &ZoomLens, at: ZoomAt) {
+/// stale, missing or outside the lens table). `focus` is the focus position at the exposure
+/// when the focus is polled (the same interpolation over the focus samples): a usable one
+/// (not stale, not missing) indexes a lens table with focus and is carried on the EO; without
+/// one, a table with focus answers at an unknown focus, its σ covering the breathing
+/// (`georef::zoom`), and the EO is not degraded for it (its error is bounded).
+pub fn apply(eo: &mut ExposureEo, lens: &ZoomLens, at: ZoomAt, focus: Option<ZoomAt>) {
     let mut reasons = Reasons::NONE;
     reasons.add_if(at.quality.is_bad(), Reasons::ZOOM_STALE);
+    let focus = focus
+        .filter(|f| !f.quality.is_bad() && f.position.is_finite())
+        .map(|f| (f.position, if f.sigma.is_finite() { f.sigma } else { 0.0 }));
     if at.position.is_finite() {
         let (first, last) = lens.range();
         let clamped = at.position.clamp(f64::from(first), f64::from(last));
         reasons.add_if(clamped != at.position, Reasons::ZOOM_RANGE);
-        eo.interior = lens
-            .interior_with_position_sigma(clamped, at.sigma)
-            .ok()
-            .map(|(cam, sigma)| InteriorUsed::new(at.position, at.sigma, at.quality, &cam, sigma));
+        eo.interior = lens.interior_at_focus(clamped, at.sigma, focus).ok().map(|(cam, sigma)| {
+            InteriorUsed::new(at.position, at.sigma, at.quality, &cam, sigma).with_focus(focus)
+        });
     } else {
         eo.interior = None;
     }

@@ -36,8 +36,10 @@
 //! waiting (and an error reply to socket 0 consumes one too). An inquiry that waited longer
 //! than `inquiry_timeout_ns` is dropped as lost ([`ViscaStats::inquiries_lost`]), so a lost
 //! reply cannot shift the pairing for ever. ACK and completion replies (commands) pair with
-//! nothing. Only zoom position answers make samples; focus answers are decoded and counted
-//! but not used (the lens table is indexed by zoom only, `georef::zoom`).
+//! nothing. Zoom position answers make zoom samples and focus position answers
+//! (`CAM_FocusPosInq`, `8x 09 04 48 FF` → `y0 50 0p 0q 0r 0s FF`) focus samples, with the
+//! same window ([`ViscaStream::on_read_lens`]): the focus is the lens table's second index
+//! (`georef::zoom`).
 
 use std::collections::VecDeque;
 
@@ -47,7 +49,7 @@ use protocols::visca::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::fusion::zoom::ZoomSample;
+use crate::fusion::zoom::{FocusSample, ZoomSample};
 
 /// The camera link: line timing and what is known of the camera's processing time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -97,8 +99,8 @@ pub struct ViscaStats {
     pub inquiries: u64,
     /// Zoom position answers turned into samples.
     pub zoom_samples: u64,
-    /// Focus position answers (decoded, not used).
-    pub focus_answers: u64,
+    /// Focus position answers turned into focus samples.
+    pub focus_samples: u64,
     /// Answers with no inquiry waiting for them.
     pub unpaired_answers: u64,
     /// Answers that did not parse as the answer of their inquiry.
@@ -188,8 +190,22 @@ impl ViscaStream {
     }
 
     /// Bytes read from the camera; `host_ns` is when the read returned (its last byte).
-    /// Zoom samples are appended to `out`.
+    /// Zoom samples are appended to `out` (focus answers are counted and dropped: see
+    /// [`Self::on_read_lens`]).
     pub fn on_read(&mut self, host_ns: i64, bytes: &[u8], out: &mut Vec<ZoomSample>) {
+        let mut focus = Vec::new();
+        self.on_read_lens(host_ns, bytes, out, &mut focus);
+    }
+
+    /// Bytes read from the camera; `host_ns` is when the read returned (its last byte).
+    /// Zoom samples are appended to `zoom`, focus samples to `focus`.
+    pub fn on_read_lens(
+        &mut self,
+        host_ns: i64,
+        bytes: &[u8],
+        out: &mut Vec<ZoomSample>,
+        focus: &mut Vec<FocusSample>,
+    ) {
         self.rx.feed(bytes);
         while let Some(ev) = self.rx.poll() {
             let Event::Packet { raw, message: Message::Reply(reply) } = ev else { continue };
@@ -215,7 +231,11 @@ impl ViscaStream {
                     self.stats.zoom_samples += 1;
                     out.push(ZoomSample { earliest_host_ns: lo, latest_host_ns: hi, position });
                 }
-                Ok(Answer::FocusPosition(_)) => self.stats.focus_answers += 1,
+                Ok(Answer::FocusPosition(position)) => {
+                    let (lo, hi) = self.window(p, host_ns, len);
+                    self.stats.focus_samples += 1;
+                    focus.push(FocusSample { earliest_host_ns: lo, latest_host_ns: hi, position });
+                }
                 Ok(_) => {}
                 Err(_) => self.stats.bad_answers += 1,
             }
@@ -339,11 +359,18 @@ mod tests {
         let mut r = answer(Answer::ZoomPosition(0x4000));
         r.extend(answer(Answer::FocusPosition(0x1000)));
         let (a, b) = r.split_at(9);
-        s.on_read(40_000_000, a, &mut out);
-        s.on_read(41_000_000, b, &mut out);
+        let mut focus = Vec::new();
+        s.on_read_lens(40_000_000, a, &mut out, &mut focus);
+        s.on_read_lens(41_000_000, b, &mut out, &mut focus);
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].position, 0x4000);
-        assert_eq!(s.stats().focus_answers, 1);
+        assert_eq!(s.stats().focus_samples, 1);
+        // The focus sample: its inquiry queued behind the zoom one on the line (5 + 5 bytes at
+        // 9600 baud), its answer read at 41 ms less its own 7-byte line time.
+        assert_eq!(focus.len(), 1);
+        assert_eq!(focus[0].position, 0x1000);
+        assert_eq!(focus[0].earliest_host_ns, 2 * 5_208_333);
+        assert_eq!(focus[0].latest_host_ns, 41_000_000 - 7_291_667);
         // An inquiry whose answer never comes: after the timeout the next answer pairs with
         // the next inquiry, not the lost one.
         s.on_written(100_000_000, &inquiry(Inquiry::FocusPosition));

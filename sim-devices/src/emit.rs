@@ -50,17 +50,16 @@ struct ZoomEmit {
     rx_rng: rand::rngs::StdRng,
 }
 
-/// The scenario's fixed camera `base` (its sensor, k3 and tangential terms) with the zoom
-/// lens `spec` at position `z`: the true interior orientation there. `principal_base_px` is
-/// the image centre + `[camera] principal_offset_px` (corner-origin pixels).
+/// The scenario's fixed camera `base` (its sensor, k3 and tangential terms) with the true
+/// zoom lens `l` (at an instant: `ViscaCamera::lens_at_time`): the true interior orientation
+/// then. `principal_base_px` is the image centre + `[camera] principal_offset_px`
+/// (corner-origin pixels).
 pub(crate) fn lens_camera(
-    spec: &crate::zoom::ZoomSpec,
+    l: crate::zoom::LensState,
     base: &crate::camera::CameraModel,
     pixel_pitch_um: f64,
     principal_base_px: [f64; 2],
-    z: f64,
 ) -> crate::camera::CameraModel {
-    let l = spec.lens_at(z);
     base.zoomed(
         l.f_mm / (pixel_pitch_um * 1e-3),
         principal_base_px[0] + l.principal_wander_px[0],
@@ -268,13 +267,16 @@ pub fn emit_with_progress(
         Some(z) => {
             let mut truth_w = BufWriter::new(File::create(truth_dir.join("zoom.csv"))?);
             writeln!(truth_w, "{ZOOM_HEADER}")?;
-            let inquiry = protocols::visca::Request::inquiry(
-                protocols::visca::Address::ONE,
-                protocols::visca::Inquiry::ZoomPosition,
-            )
-            .encode()
-            .as_bytes()
-            .to_vec();
+            let ask = |q| {
+                protocols::visca::Request::inquiry(protocols::visca::Address::ONE, q)
+                    .encode()
+                    .as_bytes()
+                    .to_vec()
+            };
+            let mut inquiry = ask(protocols::visca::Inquiry::ZoomPosition);
+            if z.host_poll_focus {
+                inquiry.extend(ask(protocols::visca::Inquiry::FocusPosition));
+            }
             Some(ZoomEmit {
                 cam: ViscaCamera::new(z, start, rng_for(seed, streams::ZOOM)),
                 img: Image {
@@ -348,11 +350,10 @@ pub fn emit_with_progress(
             sum.exposures += 1;
             let lens = match &zoom {
                 Some(z) => lens_camera(
-                    z.cam.spec(),
+                    z.cam.lens_at_time(e.mid_gps_ns),
                     &rig.world.camera,
                     cam_spec.pixel_pitch_um,
                     z.img.principal_base_px,
-                    z.cam.motor.position_at(e.mid_gps_ns),
                 ),
                 None => rig.world.camera,
             };

@@ -627,11 +627,10 @@ fn generate(
                 Some((cam, img, pitch_um)) => {
                     cam.advance(e.mid_gps_ns);
                     let l = crate::emit::lens_camera(
-                        cam.spec(),
+                        cam.lens_at_time(e.mid_gps_ns),
                         &rig.world.camera,
                         *pitch_um,
                         img.principal_base_px,
-                        cam.motor.position_at(e.mid_gps_ns),
                     );
                     truth.exposure_with_lens(&rig.world, e, &l)?;
                     l

@@ -17,7 +17,13 @@
 //! * radial distortion interpolated in `g(u)`: `k1` from `k1_wide` (barrel, < 0) to `k1_tele`
 //!   (slight pincushion, > 0), `k2` from `k2_wide` to `k2_tele`;
 //! * focus position (auto focus on a far subject): `focus_wide + (focus_tele − focus_wide) ·
-//!   g(u)`, Sony's 0x1000 (far end) … 0xC000 (near end) scale.
+//!   g(u)`, Sony's 0x1000 (far end) … 0xC000 (near end) scale;
+//! * focus breathing: at a focus `φ` other than the auto-focus one `φ_a(z)` (manual focus),
+//!   `f = f_a · (1 + focus_breathing · g(u) · (φ − φ_a)/0xB000)` and
+//!   `k1 = k1_a + focus_breathing_k1 · (φ − φ_a)/0xB000` (`0xB000` = the far…near range): by
+//!   default f changes by 1.5 % over the whole focus range at tele and not at all at wide
+//!   (a zoom lens breathes most at its long end), k1 by 0.001. Linear in the focus; at the
+//!   auto-focus position the lens is exactly the auto-focus lens above.
 //!
 //! # The motor
 //!
@@ -61,6 +67,10 @@ use crate::serial_line::SerialLine;
 /// The optical tele end of the zoom encoder.
 pub const TELE_POSITION: u16 = 0x4000;
 
+/// The focus encoder's range, far (0x1000) to near (0xC000), counts: the focus breathing's
+/// unit.
+pub const FOCUS_SPAN: f64 = 45056.0;
+
 /// `[camera.zoom]`: the zoom lens, its motor, its VISCA link and the zoom program.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -95,6 +105,13 @@ pub struct ZoomSpec {
     /// Auto-focus position (far subject) at the tele end.
     #[serde(default = "d_focus_tele")]
     pub focus_tele: u16,
+    /// Focus breathing of f: its relative change over the whole focus range (0x1000 …
+    /// 0xC000) at the tele end, scaled by `g(u)` along the zoom.
+    #[serde(default = "d_breathing")]
+    pub focus_breathing: f64,
+    /// Focus breathing of k1: its change over the whole focus range.
+    #[serde(default = "d_breathing_k1")]
+    pub focus_breathing_k1: f64,
     /// Fastest zoom motor speed, encoder counts per second.
     #[serde(default = "d_max_speed")]
     pub max_speed_per_s: f64,
@@ -114,6 +131,10 @@ pub struct ZoomSpec {
     /// (`CAM_ZoomPosInq`), Hz.
     #[serde(default = "d_poll_hz")]
     pub host_poll_hz: f64,
+    /// `podsim emit` only: the emulated host polls the focus position too
+    /// (`CAM_FocusPosInq` right after each `CAM_ZoomPosInq`, in the same write).
+    #[serde(default)]
+    pub host_poll_focus: bool,
     /// The zoom program.
     #[serde(default)]
     pub program: Vec<ZoomStep>,
@@ -130,6 +151,10 @@ pub struct ZoomStep {
     /// Motor speed, counts/s (default and cap: `max_speed_per_s`).
     #[serde(default)]
     pub speed_per_s: Option<f64>,
+    /// Manual focus: at `at_s` the focus is set to this position (focus mode manual; the
+    /// focus motor's travel is not emulated). Absent: the focus is left as it is.
+    #[serde(default)]
+    pub focus: Option<u16>,
 }
 
 fn d_wide() -> f64 {
@@ -158,6 +183,12 @@ fn d_focus_wide() -> u16 {
 }
 fn d_focus_tele() -> u16 {
     0x2000
+}
+fn d_breathing() -> f64 {
+    0.015
+}
+fn d_breathing_k1() -> f64 {
+    0.001
 }
 fn d_max_speed() -> f64 {
     f64::from(TELE_POSITION) / 4.0
@@ -202,6 +233,10 @@ pub enum ZoomSpecError {
     /// A program step's speed is not positive.
     #[error("camera.zoom.program: speed_per_s must be > 0")]
     ProgramSpeed,
+    /// A program step's focus is outside the focus range 0x1000 … 0xC000, or the breathing
+    /// is not finite.
+    #[error("camera.zoom: program focus within 0x1000 … 0xC000, focus_breathing(_k1) finite")]
+    ProgramFocus,
     /// The start position is past the tele end.
     #[error("camera.zoom.start_position must be ≤ 0x4000")]
     StartPosition,
@@ -230,7 +265,13 @@ impl ZoomSpec {
             if s.speed_per_s.is_some_and(|v| v.is_nan() || v <= 0.0) {
                 return Err(ZoomSpecError::ProgramSpeed);
             }
+            if s.focus.is_some_and(|f| !(0x1000..=0xC000).contains(&f)) {
+                return Err(ZoomSpecError::ProgramFocus);
+            }
             last = s.at_s;
+        }
+        if !(self.focus_breathing.is_finite() && self.focus_breathing_k1.is_finite()) {
+            return Err(ZoomSpecError::ProgramFocus);
         }
         if self.start_position > TELE_POSITION {
             return Err(ZoomSpecError::StartPosition);
@@ -240,6 +281,24 @@ impl ZoomSpec {
 
     fn g(&self, z: f64) -> f64 {
         (z / f64::from(TELE_POSITION)).clamp(0.0, 1.0).powf(self.curve_exponent)
+    }
+
+    /// The true lens at zoom position `z` (counts, fractional while moving) and manual focus
+    /// `focus` (counts): the auto-focus lens with the focus breathing (module docs).
+    pub fn lens_at_focus(&self, z: f64, focus: f64) -> LensState {
+        let mut l = self.lens_at(z);
+        let auto = self.auto_focus(z);
+        let x = (focus - auto) / FOCUS_SPAN;
+        l.f_mm *= 1.0 + self.focus_breathing * self.g(z) * x;
+        l.k1 += self.focus_breathing_k1 * x;
+        l.focus = focus.round().clamp(0.0, f64::from(u16::MAX)) as u16;
+        l
+    }
+
+    /// The auto-focus position at zoom `z` (counts, not rounded).
+    fn auto_focus(&self, z: f64) -> f64 {
+        f64::from(self.focus_wide)
+            + (f64::from(self.focus_tele) - f64::from(self.focus_wide)) * self.g(z)
     }
 
     /// The true lens at zoom position `z` (counts, fractional while moving).
@@ -255,9 +314,7 @@ impl ZoomSpec {
             ],
             k1: self.k1_wide + (self.k1_tele - self.k1_wide) * g,
             k2: self.k2_wide + (self.k2_tele - self.k2_wide) * g,
-            focus: (f64::from(self.focus_wide)
-                + (f64::from(self.focus_tele) - f64::from(self.focus_wide)) * g)
-                .round() as u16,
+            focus: self.auto_focus(z).round() as u16,
         }
     }
 }
@@ -402,8 +459,10 @@ pub struct ViscaCamera {
     next_step: usize,
     host_has_lens: bool,
     power: bool,
-    focus_mode: FocusMode,
-    manual_focus: u16,
+    /// The focus over time: from each instant on, auto (None) or manual at this position;
+    /// every change is kept, so the focus at any past instant (an exposure's mid-time) is
+    /// exact.
+    focus_log: Vec<(i64, Option<u16>)>,
     /// Zoom direct running in socket 1: the time its completion is due.
     zoom_direct_done_ns: Option<i64>,
     tx: SerialLine,
@@ -419,7 +478,6 @@ impl ViscaCamera {
     pub fn new(spec: &ZoomSpec, start_ns: i64, rng: StdRng) -> ViscaCamera {
         let program =
             spec.program.iter().map(|s| (start_ns + (s.at_s * 1e9).round() as i64, *s)).collect();
-        let auto_focus = spec.lens_at(f64::from(spec.start_position)).focus;
         ViscaCamera {
             motor: Motor::new(start_ns, spec.start_position, spec.max_speed_per_s),
             spec: spec.clone(),
@@ -429,8 +487,7 @@ impl ViscaCamera {
             next_step: 0,
             host_has_lens: false,
             power: true,
-            focus_mode: FocusMode::Auto,
-            manual_focus: auto_focus,
+            focus_log: vec![(i64::MIN, None)],
             zoom_direct_done_ns: None,
             tx: SerialLine::new(spec.baud),
             rx: SerialLine::new(spec.baud),
@@ -456,15 +513,47 @@ impl ViscaCamera {
         {
             let v = s.speed_per_s.unwrap_or(self.spec.max_speed_per_s);
             self.motor.go(t0, s.position, v);
+            if let Some(f) = s.focus {
+                self.set_focus(t0, Some(f));
+            }
             self.next_step += 1;
+        }
+    }
+
+    /// The manual focus position in force at `t_ns` (None: auto focus).
+    fn manual_focus_at(&self, t_ns: i64) -> Option<u16> {
+        let k = self.focus_log.partition_point(|&(t0, _)| t0 <= t_ns);
+        self.focus_log[k.saturating_sub(1)].1
+    }
+
+    /// From `t_ns` on: auto focus (None) or manual at this position.
+    fn set_focus(&mut self, t_ns: i64, focus: Option<u16>) {
+        self.focus_log.push((t_ns, focus));
+    }
+
+    /// The focus mode now (after the last change).
+    fn focus_mode(&self) -> FocusMode {
+        match self.focus_log.last() {
+            Some((_, Some(_))) => FocusMode::Manual,
+            _ => FocusMode::Auto,
         }
     }
 
     /// The focus position at `t_ns`.
     pub fn focus_at(&self, t_ns: i64) -> u16 {
-        match self.focus_mode {
-            FocusMode::Auto => self.spec.lens_at(self.motor.position_at(t_ns)).focus,
-            FocusMode::Manual => self.manual_focus,
+        match self.manual_focus_at(t_ns) {
+            None => self.spec.lens_at(self.motor.position_at(t_ns)).focus,
+            Some(f) => f,
+        }
+    }
+
+    /// The true lens at `t_ns`: the zoom motor's position and the focus then (auto focus:
+    /// [`ZoomSpec::lens_at`]; manual: with the breathing, [`ZoomSpec::lens_at_focus`]).
+    pub fn lens_at_time(&self, t_ns: i64) -> LensState {
+        let z = self.motor.position_at(t_ns);
+        match self.manual_focus_at(t_ns) {
+            None => self.spec.lens_at(z),
+            Some(f) => self.spec.lens_at_focus(z, f64::from(f)),
         }
     }
 
@@ -621,7 +710,7 @@ impl ViscaCamera {
         let z = self.motor.position_at(t);
         let answer = match q {
             Inquiry::Power => Answer::Power(self.power),
-            Inquiry::FocusMode => Answer::FocusMode(self.focus_mode),
+            Inquiry::FocusMode => Answer::FocusMode(self.focus_mode()),
             Inquiry::ZoomPosition => Answer::ZoomPosition(z.round() as u16),
             Inquiry::FocusPosition => Answer::FocusPosition(self.focus_at(t)),
             Inquiry::Version => Answer::Version(Version {
@@ -678,10 +767,10 @@ impl ViscaCamera {
             }
             C::ZoomDirect(z) | C::ZoomFocusDirect { zoom: z, .. } => {
                 if let C::ZoomFocusDirect { focus, .. } = c {
-                    if self.focus_mode == FocusMode::Auto {
+                    if self.focus_mode() == FocusMode::Auto {
                         return self.error(t, socket(1), ErrorKind::NotExecutable, out);
                     }
-                    self.manual_focus = focus;
+                    self.set_focus(t, Some(focus));
                 }
                 let done = self.motor.go(t, z, self.spec.max_speed_per_s);
                 self.reply(t, ReplyBody::Ack(socket(1)), out);
@@ -693,17 +782,17 @@ impl ViscaCamera {
                 return;
             }
             C::FocusDirect(f) => {
-                if self.focus_mode == FocusMode::Auto {
+                if self.focus_mode() == FocusMode::Auto {
                     return self.error(t, socket(1), ErrorKind::NotExecutable, out);
                 }
-                self.manual_focus = f;
+                self.set_focus(t, Some(f));
             }
-            C::FocusAuto => self.focus_mode = FocusMode::Auto,
-            C::FocusManual | C::FocusAutoManualToggle if self.focus_mode == FocusMode::Auto => {
-                self.manual_focus = self.focus_at(t);
-                self.focus_mode = FocusMode::Manual;
+            C::FocusAuto => self.set_focus(t, None),
+            C::FocusManual | C::FocusAutoManualToggle if self.focus_mode() == FocusMode::Auto => {
+                let f = self.focus_at(t);
+                self.set_focus(t, Some(f));
             }
-            C::FocusAutoManualToggle => self.focus_mode = FocusMode::Auto,
+            C::FocusAutoManualToggle => self.set_focus(t, None),
             C::FocusManual => {}
             C::Power(on) => self.power = on,
             C::IfClear => {
@@ -892,5 +981,42 @@ mod tests {
         let out =
             c.receive(20 * S, Request::inquiry(a3, Inquiry::FocusPosition).encode().as_bytes());
         assert_eq!(out[0].packet.as_bytes(), &[0xB0, 0x50, 3, 4, 5, 6, 0xFF]);
+    }
+
+    #[test]
+    fn a_program_focus_step_breathes_the_true_lens_and_the_past_stays_exact() {
+        let mut sp = spec();
+        sp.start_position = TELE_POSITION;
+        sp.program = vec![
+            ZoomStep { at_s: 2.0, position: TELE_POSITION, speed_per_s: None, focus: Some(0xC000) },
+            ZoomStep { at_s: 4.0, position: TELE_POSITION, speed_per_s: None, focus: Some(0x1000) },
+        ];
+        sp.check().unwrap();
+        let mut c = ViscaCamera::new(&sp, 0, StdRng::seed_from_u64(1));
+        c.advance(10 * S);
+        let auto = sp.lens_at(f64::from(TELE_POSITION));
+        // Before the first step: the auto-focus lens, bit for bit.
+        assert_eq!(c.lens_at_time(S), auto);
+        assert_eq!(c.focus_at(S), 0x2000);
+        let near = c.lens_at_time(3 * S);
+        let far = c.lens_at_time(5 * S);
+        assert_eq!((near.focus, far.focus), (0xC000, 0x1000));
+        // 1.5 % over the whole range at tele, linear in focus; k1 by 0.001 over it.
+        let over_range = (near.f_mm - far.f_mm) / auto.f_mm;
+        assert!((over_range - 0.015).abs() < 1e-12, "{over_range}");
+        assert!(near.f_mm > auto.f_mm && far.f_mm < auto.f_mm);
+        assert!((near.k1 - far.k1 - 0.001).abs() < 1e-12);
+        // At wide the breathing of f vanishes (g = 0).
+        let w = sp.lens_at_focus(0.0, f64::from(0xC000u16));
+        assert_eq!(w.f_mm, sp.lens_at(0.0).f_mm);
+        // The focus inquiry answers the manual focus.
+        let out = c.receive(
+            5 * S,
+            Request::inquiry(Address::ONE, Inquiry::FocusPosition).encode().as_bytes(),
+        );
+        assert_eq!(out[0].packet.as_bytes(), &[0x90, 0x50, 1, 0, 0, 0, 0xFF]);
+        let mut bad = sp.clone();
+        bad.program[0].focus = Some(0x0800);
+        assert_eq!(bad.check(), Err(ZoomSpecError::ProgramFocus));
     }
 }

@@ -57,7 +57,7 @@ pub(crate) fn row(
     tail: ReplyCols<'_>,
 ) -> std::io::Result<()> {
     let z = cam.motor.position_at(t_ns);
-    let lens = cam.spec().lens_at(z);
+    let lens = cam.lens_at_time(t_ns);
     let opt = |v: Option<i64>| v.map_or(String::new(), |v| v.to_string());
     let hex = tail.packet.map_or(String::new(), |b| {
         b.iter().map(|x| format!("{x:02X}")).collect::<Vec<_>>().join(" ")

@@ -343,31 +343,58 @@ pub fn from_scenario(s: &Scenario, perfect: bool) -> Result<PipelineConfig, Came
 /// to positions on the 8-count grid are exact.
 pub const LENS_NODE_SPACING: u16 = 8;
 
+/// The focus positions of the lens table's columns when the scenario's host polls the focus
+/// (`host_poll_focus`): the ends of the focus range, far and near. podsim's breathing is linear
+/// in focus, so two nodes per zoom position reproduce it exactly.
+pub const LENS_NODE_FOCUS: [u16; 2] = [0x1000, 0xC000];
+
 /// The zoom camera of a scenario with `[camera.zoom]`: a lens table sampled from podsim's true
 /// lens every [`LENS_NODE_SPACING`] counts (node σ 0: the truth), and the VISCA link with the
-/// camera's documented processing time (`reply_latency_us`, `reply_jitter_us`).
+/// camera's documented processing time (`reply_latency_us`, `reply_jitter_us`). When the host
+/// polls the focus (`host_poll_focus`) the table has focus as its second index: a node at
+/// each of [`LENS_NODE_FOCUS`] per zoom position (a pod calibrated across focus); otherwise it
+/// is indexed by zoom only, at the auto focus (as [`zoom_config_without_focus`]).
 pub fn zoom_config(s: &Scenario) -> Option<podd_core::pipeline::ZoomConfig> {
+    let focus = s.camera.zoom.as_ref()?.host_poll_focus;
+    zoom_config_with(s, focus)
+}
+
+/// [`zoom_config`] with a lens table indexed by zoom only (the auto-focus lens), whatever the
+/// host polls: what podd would use if it ignored the focus.
+pub fn zoom_config_without_focus(s: &Scenario) -> Option<podd_core::pipeline::ZoomConfig> {
+    zoom_config_with(s, false)
+}
+
+fn zoom_config_with(s: &Scenario, with_focus: bool) -> Option<podd_core::pipeline::ZoomConfig> {
     let c = &s.camera;
     let z = c.zoom.as_ref()?;
     let pitch_mm = c.pixel_pitch_um * 1e-3;
+    let node = |position: u16, focus: Option<u16>| {
+        let l = match focus {
+            Some(f) => z.lens_at_focus(f64::from(position), f64::from(f)),
+            None => z.lens_at(f64::from(position)),
+        };
+        georef::zoom::LensNode {
+            position,
+            focus,
+            focal_length_px: l.f_mm / pitch_mm,
+            // podsim's principal point is image centre + offset + wander in corner-origin
+            // pixels; podd's offset is from its own centre ((w − 1)/2, pixel-centre origin):
+            // the same offset.
+            principal_point_offset_px: [
+                c.principal_offset_px[0] + l.principal_wander_px[0],
+                c.principal_offset_px[1] + l.principal_wander_px[1],
+            ],
+            distortion: BrownConrady { k1: l.k1, k2: l.k2, k3: c.k3, p1: c.p1, p2: c.p2 },
+            sigma: InteriorSigmas::default(),
+        }
+    };
     let nodes = (0..=podsim::zoom::TELE_POSITION)
         .step_by(usize::from(LENS_NODE_SPACING))
-        .map(|position| {
-            let l = z.lens_at(f64::from(position));
-            georef::zoom::LensNode {
-                position,
-                focus: None,
-                focal_length_px: l.f_mm / pitch_mm,
-                // podsim's principal point is image centre + offset + wander in corner-origin
-                // pixels; podd's offset is from its own centre ((w − 1)/2, pixel-centre origin):
-                // the same offset.
-                principal_point_offset_px: [
-                    c.principal_offset_px[0] + l.principal_wander_px[0],
-                    c.principal_offset_px[1] + l.principal_wander_px[1],
-                ],
-                distortion: BrownConrady { k1: l.k1, k2: l.k2, k3: c.k3, p1: c.p1, p2: c.p2 },
-                sigma: InteriorSigmas::default(),
-            }
+        .flat_map(|position| {
+            let focus: Vec<Option<u16>> =
+                if with_focus { LENS_NODE_FOCUS.map(Some).to_vec() } else { vec![None] };
+            focus.into_iter().map(move |f| node(position, f))
         })
         .collect();
     let lens = georef::zoom::ZoomLens::new(c.width_px, c.height_px, nodes).ok()?;

@@ -560,18 +560,23 @@ impl ViscaCamera {
     /// Bytes written by the host at `t_ns` (the instant they were read off the pty): returns
     /// the packets the camera sends in answer, in order.
     pub fn receive(&mut self, t_ns: i64, bytes: &[u8]) -> Vec<Outgoing> {
-        // The bytes cross the line at the baud: the last arrives `len` byte times later.
-        let arrived_ns = self.rx.send(t_ns, bytes.len()).end_ns;
-        self.framer.feed(bytes);
-        let mut work: Vec<Result<Message, Rejection>> = Vec::new();
-        while let Some(ev) = self.framer.poll() {
-            match ev {
-                Event::Packet { message, .. } => work.push(Ok(message)),
-                Event::Rejected { reason, .. } => work.push(Err(reason)),
+        // The bytes cross the line at the baud: byte i arrives i + 1 byte times after the line
+        // starts sending them, and each packet is handled when its own last byte has arrived
+        // (two inquiries in one write are answered one after the other, as a camera does).
+        let line_start_ns = self.rx.send(t_ns, bytes.len()).start_ns;
+        let mut work: Vec<(i64, Result<Message, Rejection>)> = Vec::new();
+        for (i, b) in bytes.iter().enumerate() {
+            self.framer.feed(std::slice::from_ref(b));
+            let at_ns = line_start_ns + self.rx.duration_ns(i + 1);
+            while let Some(ev) = self.framer.poll() {
+                match ev {
+                    Event::Packet { message, .. } => work.push((at_ns, Ok(message))),
+                    Event::Rejected { reason, .. } => work.push((at_ns, Err(reason))),
+                }
             }
         }
         let mut out = Vec::new();
-        for w in work {
+        for (arrived_ns, w) in work {
             let jitter = if self.timing.jitter_ns > 0 {
                 rand::Rng::random_range(&mut self.rng, 0..=self.timing.jitter_ns)
             } else {

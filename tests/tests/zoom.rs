@@ -295,3 +295,134 @@ fn paper_errors_per_zoom_step_are_honest() {
         assert!(nees / *n as f64 <= 4.5, "{k}: NEES {}", nees / *n as f64);
     }
 }
+
+/// Located errors per lens state of a replay of `dir` through `cfg`: for each observation on
+/// an EO with an interior orientation, (key, error m, error/σ, degraded). The key is the focus
+/// at rest (`focus 0x…` at zoom `0x…`, both readings around the exposure equal: σ 0) or
+/// `focus moving` (a focus step between the readings around the exposure) or `zoom moving`.
+fn focus_errors(
+    s: &Scenario,
+    dir: &Path,
+    cfg: &podd_core::pipeline::PipelineConfig,
+) -> Vec<(String, f64, f64, bool)> {
+    let out = podd_rig::replay::replay(dir, cfg).unwrap();
+    let truth = dir.join("truth");
+    let ev = podd_rig::evaluate::evaluate_observations(&s.name, &truth, &out.eos, cfg).unwrap();
+    let cps = Csv::load(&truth.join("control_points.csv")).unwrap();
+    let c = [
+        cps.col("id").unwrap(),
+        cps.col("lat_deg").unwrap(),
+        cps.col("lon_deg").unwrap(),
+        cps.col("h_m").unwrap(),
+    ];
+    let ell = Ellipsoid::WGS84;
+    let mut points = HashMap::new();
+    for r in &cps.rows {
+        let id: String = cps.get(r, c[0]).unwrap();
+        let (la, lo, h): (f64, f64, f64) =
+            (cps.get(r, c[1]).unwrap(), cps.get(r, c[2]).unwrap(), cps.get(r, c[3]).unwrap());
+        points.insert(id, geodetic_to_ecef(&ell, la.to_radians(), lo.to_radians(), h));
+    }
+    let eo_of: HashMap<i64, &podd_core::fusion::engine::ExposureEo> =
+        out.eos.iter().map(|e| (e.exposure.frame as i64, e)).collect();
+    let mut rows = Vec::new();
+    for row in &ev.rows {
+        let Some(i) = eo_of[&row.frame].interior else { continue };
+        let key = if i.zoom_position_sigma != 0.0 {
+            "zoom moving".to_string()
+        } else {
+            match (i.focus_position, i.focus_position_sigma) {
+                (Some(f), Some(sf)) if sf == 0.0 => {
+                    format!("zoom {:#06x} focus {:#06x}", i.zoom_position as u32, f as u32)
+                }
+                (Some(_), _) => "focus moving".to_string(),
+                (None, _) => "focus unknown".to_string(),
+            }
+        };
+        let p = geodetic_to_ecef(&ell, row.lat_deg.to_radians(), row.lon_deg.to_radians(), row.h_m);
+        let e = (p - points[&row.point_id]).norm();
+        let sigma = (row.cov_neu_m2[0][0] + row.cov_neu_m2[1][1]).sqrt();
+        rows.push((key, e, e / sigma, row.degraded));
+    }
+    rows
+}
+
+/// Focus as the lens table's second index, end to end with perfect sensors: the lens held at
+/// tele (then at 0x3000) while the manual focus steps across its range (podsim's true lens
+/// breathes: f by 1.5 % over the range at tele), podd polling zoom and focus at 20 Hz. With
+/// the focus-indexed table every located point at rest is < 1 mm, and every one is within 3σ
+/// of its covariance (also those whose focus stepped between two readings: the speed-change
+/// term of `fusion::zoom` bounds them). With the same conversation but a table indexed by
+/// zoom only (the auto-focus lens: podd ignoring the focus) the error at a manual focus is the
+/// breathing's: at tele, 0.5 % of f (focus 0x1000 vs auto 0x2000 … 0xC000: up to 1.3 %) at
+/// ≈ 500 px off-axis is ≈ 3 px, ≈ 30 mm on the ground at 2.1 km with 5.5 µm/340 mm pixels
+/// (3.4 cm/px) — asserted > 10 mm, so a podd that drops the focus fails this test.
+#[test]
+fn perfect_sensors_locate_within_a_millimetre_at_every_focus_step() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim-devices/scenarios/zoom-focus.toml");
+    let mut s = Scenario::load(path.to_str().unwrap()).unwrap();
+    podd_rig::config::make_perfect(&mut s);
+    let cfg = podd_rig::config::from_scenario(&s, true).unwrap();
+    assert!(cfg.zoom.as_ref().unwrap().lens.has_focus(), "a lens table with focus");
+    let dir = tempfile::tempdir().unwrap();
+    podsim::emit::emit(podsim::world::World::new(s.clone()), 28_000_000_000, dir.path()).unwrap();
+
+    let rows = focus_errors(&s, dir.path(), &cfg);
+    let mut stats: BTreeMap<String, (usize, f64, f64, usize)> = BTreeMap::new();
+    for (k, e, r, degraded) in &rows {
+        let st = stats.entry(k.clone()).or_default();
+        if *degraded {
+            st.3 += 1;
+            continue;
+        }
+        st.0 += 1;
+        st.1 = st.1.max(e * 1e3);
+        st.2 = st.2.max(*r);
+    }
+    for (k, (n, max_mm, max_r, deg)) in &stats {
+        eprintln!(
+            "{k:>24}: {n:5} observations ({deg} on degraded EOs), max error {max_mm:.4} mm, \
+             max error/σ {max_r:.2}"
+        );
+    }
+    for want in [
+        "zoom 0x4000 focus 0x2000",
+        "zoom 0x4000 focus 0x1000",
+        "zoom 0x4000 focus 0x6000",
+        "zoom 0x4000 focus 0xc000",
+        "zoom 0x4000 focus 0x3800",
+        "zoom 0x3000 focus 0xa000",
+    ] {
+        assert!(
+            stats.get(want).is_some_and(|st| st.0 > 50),
+            "no observations at {want}: {stats:?}"
+        );
+    }
+    for (k, (_, max_mm, max_r, deg)) in &stats {
+        assert_eq!(*deg, 0, "{k}: degraded EOs in a perfect run");
+        if k.starts_with("zoom 0x") {
+            assert!(*max_mm < 1.0, "{k}: max located error {max_mm} mm");
+        }
+        assert!(*max_r < 3.0, "{k}: error/σ {max_r}");
+    }
+    assert!(stats.contains_key("focus moving"), "no exposure across a focus step: {stats:?}");
+
+    // The same run through a table without focus: the breathing is not modelled.
+    let blind = podd_core::pipeline::PipelineConfig {
+        zoom: podd_rig::config::zoom_config_without_focus(&s),
+        ..cfg.clone()
+    };
+    assert!(!blind.zoom.as_ref().unwrap().lens.has_focus());
+    let mut worst: BTreeMap<String, f64> = BTreeMap::new();
+    for (k, e, _, _) in focus_errors(&s, dir.path(), &blind) {
+        let w = worst.entry(k).or_default();
+        *w = w.max(e * 1e3);
+    }
+    eprintln!("focus ignored, max error per state (mm): {worst:.1?}");
+    for k in ["zoom 0x4000 focus 0x1000", "zoom 0x4000 focus 0xc000", "zoom 0x3000 focus 0xa000"] {
+        assert!(worst[k] > 10.0, "{k}: the focus-blind table is within {} mm", worst[k]);
+    }
+    // At the auto focus the two tables agree.
+    assert!(worst["zoom 0x4000 focus 0x2000"] < 1.0, "{worst:?}");
+}

@@ -271,7 +271,7 @@ pub fn run_with_ready(
             crate::zoom::ViscaCamera::new(z, start, rng_for(world.scenario.seed, streams::ZOOM));
         (cam, zoom_img, world.scenario.camera.pixel_pitch_um)
     });
-    let (mut zoom_link, zoom_udp) = match (&zoom_cam, &t.camera_udp) {
+    let (mut zoom_link, mut zoom_udp) = match (&zoom_cam, &t.camera_udp) {
         (Some(_), None) => (Some(PtyLink::open(Path::new(&t.camera_link))?), None),
         (Some(_), Some(a)) => (None, Some(std::net::UdpSocket::bind(a.as_str())?)),
         (None, _) => (None, None),
@@ -388,7 +388,7 @@ pub fn run_with_ready(
         let clock = crate::zoom_pty::Clock { start_gps_ns: start, mono0, end_gps_ns: end };
         let zoom_thread = zoom_cam.map(|c| {
             let truth_dir = &truth_dir;
-            let (link, udp) = (zoom_link.as_mut(), zoom_udp.as_ref());
+            let (link, udp) = (zoom_link.as_mut(), zoom_udp.take());
             scope.spawn(move || match (link, udp) {
                 (Some(l), _) => crate::zoom_pty::serve(c, l, zoom_img, clock, &STOP, truth_dir),
                 (None, Some(u)) => {

@@ -138,6 +138,12 @@ pub struct ZoomSpec {
     /// The zoom program.
     #[serde(default)]
     pub program: Vec<ZoomStep>,
+    /// `podsim run` over VISCA over IP only: `[at_s, duration_s]` windows in which the camera's
+    /// IP server goes away (its port closed: the host's datagrams get ICMP port unreachable)
+    /// and then comes back on the same port, as a camera block that reboots. The camera's lens
+    /// and motor carry on (the truth stays continuous); replies in flight are lost.
+    #[serde(default)]
+    pub udp_outages: Vec<[f64; 2]>,
 }
 
 /// One step of the zoom program.
@@ -237,6 +243,9 @@ pub enum ZoomSpecError {
     /// is not finite.
     #[error("camera.zoom: program focus within 0x1000 … 0xC000, focus_breathing(_k1) finite")]
     ProgramFocus,
+    /// A `udp_outages` window is not `[at_s ≥ 0, duration_s > 0]`.
+    #[error("camera.zoom.udp_outages: each [at_s ≥ 0, duration_s > 0]")]
+    UdpOutage,
     /// The start position is past the tele end.
     #[error("camera.zoom.start_position must be ≤ 0x4000")]
     StartPosition,
@@ -272,6 +281,13 @@ impl ZoomSpec {
         }
         if !(self.focus_breathing.is_finite() && self.focus_breathing_k1.is_finite()) {
             return Err(ZoomSpecError::ProgramFocus);
+        }
+        if self
+            .udp_outages
+            .iter()
+            .any(|[a, d]| !(a.is_finite() && *a >= 0.0 && d.is_finite() && *d > 0.0))
+        {
+            return Err(ZoomSpecError::UdpOutage);
         }
         if self.start_position > TELE_POSITION {
             return Err(ZoomSpecError::StartPosition);

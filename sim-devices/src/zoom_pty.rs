@@ -205,7 +205,7 @@ pub const IP_BAUD: u32 = 10_000_000;
 /// are echoed, not checked.
 pub fn serve_udp(
     mut cam: ViscaCamera,
-    sock: &std::net::UdpSocket,
+    sock: std::net::UdpSocket,
     img: Image,
     clock: Clock,
     stop: &AtomicBool,
@@ -222,11 +222,37 @@ pub fn serve_udp(
     let mut due_tag: Option<(u32, std::net::SocketAddr)> = None;
     let mut sum = ServeSummary::default();
     let mut buf = [0u8; 512];
+    // The camera's outages (`udp_outages`): the port closed in each window, then bound again.
+    let addr = sock.local_addr()?;
+    let outages: Vec<(i64, i64)> = cam
+        .spec()
+        .udp_outages
+        .iter()
+        .map(|[a, d]| {
+            let at = start_gps_ns + (a * 1e9).round() as i64;
+            (at, at + (d * 1e9).round() as i64)
+        })
+        .collect();
+    let mut slot = Some(sock);
     loop {
         let now = monotonic_ns();
         if stop.load(Ordering::SeqCst) || end_gps_ns.is_some_and(|e| gps(now) >= e) {
             break;
         }
+        if let Some(&(_, b)) = outages.iter().find(|(a, b)| (*a..*b).contains(&gps(now))) {
+            // Down: the port closed, what was queued lost.
+            slot = None;
+            queue.clear();
+            due_tag = None;
+            let left = (b - gps(now)).clamp(0, 20_000_000);
+            std::thread::sleep(std::time::Duration::from_nanos(left.max(100_000) as u64));
+            continue;
+        }
+        let sock = match slot.take() {
+            Some(s) => s,
+            None => std::net::UdpSocket::bind(addr)?,
+        };
+        let sock = &*slot.insert(sock);
         if let Some((seq, peer)) = due_tag {
             for o in cam.poll_due(gps(now)) {
                 queue.push_back((o, seq, peer));

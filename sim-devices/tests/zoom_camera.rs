@@ -310,7 +310,7 @@ fn the_camera_over_udp_echoes_sequence_numbers() {
         let server = s.spawn(|| {
             let clock = Clock { start_gps_ns: 0, mono0: monotonic_ns(), end_gps_ns: None };
             let img = Image { principal_base_px: [960.0, 540.0] };
-            podsim::zoom_pty::serve_udp(cam, &cam_sock, img, clock, &stop, &truth).unwrap()
+            podsim::zoom_pty::serve_udp(cam, cam_sock, img, clock, &stop, &truth).unwrap()
         });
         let recv = || {
             let mut b = [0u8; 64];

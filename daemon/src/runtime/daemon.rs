@@ -885,6 +885,7 @@ impl Daemon {
         let p = self.fusion.pipeline();
         let v = p.visca_stats()?;
         let latest = p.latest_zoom();
+        let focus = p.latest_focus();
         let f_px = latest.and_then(|(_, f)| f);
         let pitch_mm = self.config.camera.pixel_pitch_um.map(|u| u * 1e-3);
         Some(crate::service::gpsd_json::CameraHealth {
@@ -892,8 +893,11 @@ impl Daemon {
             focal_length_px: f_px.map(|f| (f * 10.0).round() / 10.0),
             focal_length_mm: f_px.zip(pitch_mm).map(|(f, p)| (f * p * 1e3).round() / 1e3),
             sample_age_ms: latest.map(|(s, _)| ((now - s.host_ns()) as f64 * 1e-5).round() / 10.0),
+            focus_position: focus.map(|s| s.position),
+            focus_age_ms: focus.map(|s| ((now - s.host_ns()) as f64 * 1e-5).round() / 10.0),
             inquiries: v.inquiries,
             replies: v.zoom_samples,
+            focus_replies: v.focus_samples,
             errors: v.errors + v.bad_answers + v.unpaired_answers,
             timeouts: v.inquiries_lost,
             polls_skipped: self.camera_polls_skipped,

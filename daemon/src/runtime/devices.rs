@@ -189,6 +189,7 @@ impl DeviceSet {
                 let Some(c) = &d.camera else { return };
                 let period = Duration::from_secs_f64(1.0 / c.poll_hz);
                 let inquiry = c.inquiry();
+                let inquiries = c.inquiries();
                 match (&c.path, &c.udp) {
                     (Some(path), _) => {
                         let mut sc = SerialConfig::new(path, c.baud);
@@ -204,7 +205,7 @@ impl DeviceSet {
                     (None, Some(addr)) => {
                         let addr = addr.clone();
                         let fwd = spawn_stoppable(stop_rx, async move {
-                            camera_udp(&addr, inquiry, period, send).await;
+                            camera_udp(&addr, inquiries, period, send).await;
                         });
                         (Driver::None, fwd)
                     }
@@ -423,13 +424,18 @@ async fn camera_serial<F, Fut>(
 }
 
 /// A VISCA-over-IP camera at `addr` (`HOST:PORT`): a UDP socket connected to it, a RESET
-/// (the sequence numbers start over), then `inquiry` every `period` as payload type 0110 with
-/// the next sequence number, stamped right before the send; each VISCA reply datagram is
-/// stamped right after its receive and its payload goes on as [`SerialEvent::Data`]. Control
-/// replies are not forwarded; a datagram that does not decode counts as an error. A send or
-/// receive error (the camera's port closed: ECONNREFUSED) is reported and the socket is
-/// reopened after a back-off, as a serial device is.
-async fn camera_udp<F, Fut>(addr: &str, inquiry: Vec<u8>, period: Duration, send: F)
+/// (the sequence numbers start over), then each of `inquiries` every `period`, each in its own
+/// datagram as payload type 0110 with the next sequence number, stamped right before its send;
+/// each VISCA reply datagram is stamped right after its receive and its payload goes on as
+/// [`SerialEvent::Data`]. Control replies are not forwarded; a datagram that does not decode
+/// counts as an error.
+///
+/// The camera is *up* from its first datagram after the RESET (the RESET's ACK or any reply):
+/// only then is it reported connected (or reconnected, with the outage) and the back-off
+/// reset. A send or receive error (the camera's port closed: ECONNREFUSED) reports it lost
+/// once, and the socket is reopened and the RESET resent after a back-off that grows while the
+/// camera stays away (100 ms doubling to 5 s), as a serial device is reopened.
+async fn camera_udp<F, Fut>(addr: &str, inquiries: Vec<Vec<u8>>, period: Duration, send: F)
 where
     F: Fn(DeviceEvent) -> Fut,
     Fut: std::future::Future<Output = bool>,
@@ -437,10 +443,15 @@ where
     use drivers::clock::monotonic_ns;
     use drivers::serial::{DisconnectReason, SerialChunk};
     use protocols::visca::ip::{self, Control, Datagram, Payload};
-    let Ok(protocols::visca::Message::Request(request)) = protocols::visca::decode(&inquiry) else {
-        send(DeviceEvent::Failed("the inquiry is not a VISCA request".into())).await;
-        return;
-    };
+    let mut requests = Vec::new();
+    for inquiry in &inquiries {
+        let Ok(protocols::visca::Message::Request(request)) = protocols::visca::decode(inquiry)
+        else {
+            send(DeviceEvent::Failed("the inquiry is not a VISCA request".into())).await;
+            return;
+        };
+        requests.push((request, inquiry.clone()));
+    }
     let mut backoff =
         drivers::backoff::Backoff::new(Duration::from_millis(100), Duration::from_secs(5), 2.0);
     let mut ever = false;
@@ -463,19 +474,9 @@ where
                 continue;
             }
         };
-        backoff.reset();
         let device = std::path::PathBuf::from(format!("udp:{addr}"));
-        let ev = match down_at.take() {
-            Some(t) => {
-                outages += 1;
-                SerialEvent::Reconnected { device, outage_ns: monotonic_ns() - t, outages }
-            }
-            None => SerialEvent::Connected { device },
-        };
-        ever = true;
-        if !send(DeviceEvent::Serial(ev)).await {
-            return;
-        }
+        // Reported up at the camera's first datagram (below).
+        let mut up = false;
         let mut seq = ip::Sequencer::new();
         let reset = Datagram::control(seq.reset(), Control::Reset).encode();
         let mut failure = sock.send(reset.as_bytes()).await.err();
@@ -486,6 +487,22 @@ where
             tokio::select! {
                 r = sock.recv(&mut buf) => {
                     let rx_mono_ns = monotonic_ns();
+                    if r.is_ok() && !up {
+                        up = true;
+                        backoff.reset();
+                        let ev = match down_at.take() {
+                            Some(t) => {
+                                outages += 1;
+                                let device = device.clone();
+                                SerialEvent::Reconnected { device, outage_ns: rx_mono_ns - t, outages }
+                            }
+                            None => SerialEvent::Connected { device: device.clone() },
+                        };
+                        ever = true;
+                        if !send(DeviceEvent::Serial(ev)).await {
+                            return;
+                        }
+                    }
                     match r {
                         Ok(n) => match ip::decode(&buf[..n]) {
                             Ok(Datagram { payload: Payload::Visca(_), .. }) => {
@@ -507,29 +524,36 @@ where
                     }
                 }
                 _ = tick.tick() => {
-                    let d = Datagram::visca(seq.take(), protocols::visca::Message::Request(request));
-                    let issued_mono_ns = monotonic_ns();
-                    match sock.send(d.encode().as_bytes()).await {
-                        Ok(_) => {
-                            let written_mono_ns = monotonic_ns();
-                            let bytes = inquiry.clone();
-                            let ev = DeviceEvent::CameraWrite { bytes, issued_mono_ns, written_mono_ns };
-                            if !send(ev).await {
-                                return;
+                    for (request, inquiry) in &requests {
+                        let d = Datagram::visca(seq.take(), protocols::visca::Message::Request(*request));
+                        let issued_mono_ns = monotonic_ns();
+                        match sock.send(d.encode().as_bytes()).await {
+                            Ok(_) => {
+                                let written_mono_ns = monotonic_ns();
+                                let bytes = inquiry.clone();
+                                let ev = DeviceEvent::CameraWrite { bytes, issued_mono_ns, written_mono_ns };
+                                if !send(ev).await {
+                                    return;
+                                }
+                            }
+                            Err(e) => {
+                                failure = Some(e);
+                                break;
                             }
                         }
-                        Err(e) => failure = Some(e),
                     }
                 }
             }
         }
         let e = failure.unwrap_or_else(|| std::io::Error::other("closed"));
-        let at_mono_ns = monotonic_ns();
-        down_at = Some(at_mono_ns);
-        let reason = DisconnectReason::Io { errno: e.raw_os_error(), message: e.to_string() };
-        tracing::warn!(camera = addr, error = %e, "VISCA over IP: camera lost");
-        if !send(DeviceEvent::Serial(SerialEvent::Disconnected { reason, at_mono_ns })).await {
-            return;
+        if up {
+            let at_mono_ns = monotonic_ns();
+            down_at = Some(at_mono_ns);
+            let reason = DisconnectReason::Io { errno: e.raw_os_error(), message: e.to_string() };
+            tracing::warn!(camera = addr, error = %e, "VISCA over IP: camera lost");
+            if !send(DeviceEvent::Serial(SerialEvent::Disconnected { reason, at_mono_ns })).await {
+                return;
+            }
         }
         tokio::time::sleep(backoff.next_delay()).await;
     }

@@ -222,7 +222,7 @@ pub struct Devices {
     #[serde(default)]
     pub gpio: Vec<GpioInput>,
     /// A zoom camera block read back over VISCA (`[devices.camera]`): podd polls its zoom
-    /// position; needs a lens table (`[[lens.node]]`).
+    /// position (and focus, `poll_focus`); needs a lens table (`[[lens.node]]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<CameraDevice>,
 }
@@ -251,6 +251,11 @@ pub struct CameraDevice {
     /// Zoom position inquiries per second (default 20).
     #[serde(default = "d_poll_hz")]
     pub poll_hz: f64,
+    /// Poll the focus position too (`CAM_FocusPosInq` right after each zoom inquiry, at the
+    /// same rate; default false): the focus at each exposure then indexes a lens table with
+    /// focus (`[[lens.node]] focus`) and is carried on the EO (`interior.focus_position`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub poll_focus: bool,
     /// The camera's minimum time from a request's last byte to its reply's first byte, ns
     /// (its documented or bench-measured processing time; default 0: unknown).
     #[serde(default)]
@@ -292,11 +297,24 @@ impl CameraDevice {
         }
     }
 
-    /// The zoom position inquiry podd writes (`8x 09 04 47 FF`, x = [`CameraDevice::address`]).
-    pub fn inquiry(&self) -> Vec<u8> {
+    /// The inquiries podd writes at each poll, in order: the zoom position (`8x 09 04 47 FF`,
+    /// x = [`CameraDevice::address`]) and, with `poll_focus`, the focus position
+    /// (`8x 09 04 48 FF`).
+    pub fn inquiries(&self) -> Vec<Vec<u8>> {
         use protocols::visca::{Address, Inquiry, Request};
         let a = Address::new(self.address).unwrap_or(Address::ONE);
-        Request::inquiry(a, Inquiry::ZoomPosition).encode().as_bytes().to_vec()
+        let ask = |q| Request::inquiry(a, q).encode().as_bytes().to_vec();
+        let mut v = vec![ask(Inquiry::ZoomPosition)];
+        if self.poll_focus {
+            v.push(ask(Inquiry::FocusPosition));
+        }
+        v
+    }
+
+    /// The bytes of one poll on a serial line: [`CameraDevice::inquiries`] in one write (the
+    /// line queues them; `podd_core::ingest::visca` times each on it).
+    pub fn inquiry(&self) -> Vec<u8> {
+        self.inquiries().concat()
     }
 
     /// Where the camera is: its serial path or `udp:HOST:PORT`.

@@ -858,10 +858,20 @@ pub struct CameraHealth {
     /// Age of the last reading (its stamp) at the report, ms.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample_age_ms: Option<f64>,
+    /// Focus encoder position of the last focus reading, counts (0x1000 far … 0xC000 near;
+    /// `poll_focus`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focus_position: Option<u16>,
+    /// Age of the last focus reading at the report, ms.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focus_age_ms: Option<f64>,
     /// Inquiries written.
     pub inquiries: u64,
     /// Zoom position replies turned into samples.
     pub replies: u64,
+    /// Focus position replies turned into samples (`poll_focus`).
+    #[serde(default, skip_serializing_if = "is_zero_u64")]
+    pub focus_replies: u64,
     /// Error replies, answers that did not parse, answers with no inquiry waiting.
     pub errors: u64,
     /// Inquiries left unanswered past `inquiry_timeout_ns`.
@@ -1062,4 +1072,8 @@ impl Message {
     pub fn error(e: &RequestError) -> Self {
         Message::Error(Error { message: e.to_string() })
     }
+}
+
+fn is_zero_u64(n: &u64) -> bool {
+    *n == 0
 }

@@ -286,9 +286,12 @@ fn table(addr: &Address, g: &Gathered) -> String {
                 (None, ..) => "no zoom reading yet".to_string(),
             };
             let age = c.sample_age_ms.map_or_else(String::new, |a| format!(" {a:.0} ms ago"));
+            let focus = c.focus_position.map_or_else(String::new, |f| {
+                format!(", focus {f:#06x} ({} focus replies)", c.focus_replies)
+            });
             let _ = writeln!(
                 out,
-                "camera {}: {zoom}{age}; {} inquiries, {} replies, {} errors, {} timeouts, {} polls skipped",
+                "camera {}: {zoom}{age}{focus}; {} inquiries, {} replies, {} errors, {} timeouts, {} polls skipped",
                 h.name, c.inquiries, c.replies, c.errors, c.timeouts, c.polls_skipped
             );
         }

@@ -323,3 +323,115 @@ fn live_rig_polls_the_zoom_camera() {
         assert!(z.max_error_over_sigma < 5.0, "{}: {z:?}", z.state);
     }
 }
+
+/// VISCA over IP with the camera going away and coming back: podsim's IP camera closes its
+/// port at 8 s for 3 s (`udp_outages`, a camera block rebooting) and reopens it on the same
+/// port; podd polls zoom and focus (`poll_focus`). HEALTH reports the camera lost (not ok)
+/// during the outage and ok again after, with its reply count growing; the EOs whose
+/// mid-exposure lies in the outage are flagged `zoom_stale` (never extrapolated silently); after
+/// the restart podd resumes (a new socket, RESET, sequence numbers from 0) and the EOs carry a
+/// fresh zoom (and focus) again.
+///
+/// Bounds from physics: the last zoom reply before the outage was sampled before 8.0 s, so an
+/// exposure at mid-time ≥ 8.0 s + `max_extrapolation_ns` (100 ms) has no sample within the
+/// extrapolation limit before it, and none after it before 11.0 s: all of those up to 11.0 s are
+/// stale (this cannot depend on the host's load). podd's back-off while the camera stays away
+/// doubles from 100 ms to at most 5 s, so it has sent its RESET again by 11.0 + 5 s; with
+/// 3 s of slack for a loaded host (a stalled poll timer, the EO's 500 ms wait) the EOs from
+/// 19 s on must be fresh (at most 1 % stale, as the steady test allows), 5 s of 25 fps EOs.
+#[test]
+fn daemon_rides_out_a_visca_over_ip_camera_restart() {
+    let _one = ONE_RUN.lock().unwrap_or_else(|p| p.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let mut s = zoom_scenario(d);
+    let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    s.transports.camera_udp = Some(format!("127.0.0.1:{port}"));
+    let (down_s, up_s, run_s) = (8.0, 11.0, 24.0);
+    s.camera.zoom.as_mut().unwrap().udp_outages = vec![[down_s, up_s - down_s]];
+    let start_gps = s.start_gps_ns();
+    let tcp = free_port();
+    let extra =
+        camera_config(d, &s).replace("poll_hz = 20.0\n", "poll_hz = 20.0\npoll_focus = true\n");
+    let cfg = write_config(d, tcp, |t| t + &extra);
+    let mut sim = start_podsim_scenario(d, s, run_s);
+    let podd = start_podd(d, &cfg, &[]);
+    let mut c = Client::connect(tcp);
+    c.send(r#"?WATCH={"enable":true,"json":true};"#);
+    let (mut eos, mut healths) = (Vec::new(), Vec::new());
+    let t0 = Instant::now();
+    while !sim.thread.as_ref().unwrap().is_finished() && t0.elapsed() < Duration::from_secs(80) {
+        let v = c.next();
+        match v["class"].as_str() {
+            Some("EO") => eos.push(v),
+            Some("HEALTH") => healths.push(v),
+            _ => {}
+        }
+    }
+    sim.join();
+    let log = podd.log_text();
+    assert!(log.contains("camera lost"), "the camera's loss not logged:\n{log}");
+
+    // HEALTH: ok, then lost, then ok again with more replies.
+    let cams: Vec<serde_json::Value> = healths
+        .iter()
+        .filter_map(|h| {
+            h["devices"].as_array().unwrap().iter().find(|d| d["name"] == "camera").cloned()
+        })
+        .collect();
+    let first_ok = cams.iter().position(|c| c["ok"] == true).expect("camera never ok");
+    let lost = first_ok
+        + cams[first_ok..]
+            .iter()
+            .position(|c| c["ok"] == false)
+            .unwrap_or_else(|| panic!("HEALTH never reported the camera lost: {cams:?}"));
+    let back = lost
+        + cams[lost..]
+            .iter()
+            .position(|c| c["ok"] == true)
+            .unwrap_or_else(|| panic!("HEALTH never reported the camera back: {cams:?}"));
+    let replies = |c: &serde_json::Value| c["camera"]["replies"].as_u64().unwrap_or(0);
+    let last = cams.last().unwrap();
+    eprintln!("HEALTH camera lost: {}\nback: {}\nlast: {last}", cams[lost], cams[back]);
+    assert!(replies(last) > replies(&cams[lost]) + 50, "no replies after the restart: {last}");
+    assert!(last["camera"]["focus_position"].is_u64(), "no focus in HEALTH: {last}");
+    assert!(last["camera"]["focus_replies"].as_u64().unwrap_or(0) >= 50, "{last}");
+
+    // The EOs by their mid-exposure time into the run.
+    let (mut in_outage, mut in_outage_stale, mut after, mut after_stale, mut before) =
+        (0, 0, 0, 0, 0);
+    for e in &eos {
+        let t_s = (e["gps_ns"].as_i64().unwrap() - start_gps) as f64 * 1e-9;
+        let stale =
+            e["flags"]["reasons"].as_array().is_some_and(|a| a.iter().any(|r| r == "zoom_stale"));
+        if t_s >= down_s + 0.1 && t_s < up_s {
+            in_outage += 1;
+            in_outage_stale += usize::from(stale);
+        } else if t_s >= up_s + 8.0 {
+            after += 1;
+            after_stale += usize::from(stale);
+            if !stale {
+                let i = &e["interior"];
+                assert!(i["focal_length_px"].is_f64(), "a fresh EO without interior: {e}");
+                assert!(i["focus_position"].is_f64(), "a fresh EO without focus: {e}");
+            }
+        } else if t_s < down_s - 1.0 && t_s > 3.0 {
+            before += usize::from(!stale);
+        }
+    }
+    eprintln!(
+        "{} EOs: before the outage {before} fresh; in it {in_outage} ({in_outage_stale} zoom_stale); \
+         from {} s {after} ({after_stale} zoom_stale)",
+        eos.len(),
+        up_s + 8.0
+    );
+    assert!(before >= 50, "{before} fresh EOs before the outage");
+    // 25 fps over 2.9 s: ≈ 72; a loaded host may delay, never invent, EOs.
+    assert!(in_outage >= 40, "{in_outage} EOs in the outage");
+    assert_eq!(in_outage_stale, in_outage, "an EO in the outage not flagged zoom_stale");
+    assert!(after >= 60, "{after} EOs after the restart");
+    assert!(after_stale * 100 <= after, "{after_stale} of {after} EOs stale after the restart");
+    let mut podd = podd;
+    let status = podd.terminate();
+    assert!(status.success(), "exit status {status:?}:\n{}", podd.log_text());
+}

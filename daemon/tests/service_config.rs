@@ -745,3 +745,31 @@ fn zoom_camera_device_is_validated_by_key_and_line() {
         assert_eq!(line, want, "{shown}");
     }
 }
+
+/// `poll_focus` adds the focus inquiry to each poll, and `[[lens.node]] focus` makes focus the
+/// lens table's second index; nodes sharing a position without (increasing) focus are refused
+/// naming the node and its line.
+#[test]
+fn focus_polling_and_a_focus_indexed_lens_table_parse() {
+    let lens = "\n[[lens.node]]\nposition = 0\nfocal_length_px = 3090.9\n\n[[lens.node]]\nposition = 16384\nfocus = 4096\nfocal_length_px = 61733.9\n\n[[lens.node]]\nposition = 16384\nfocus = 49152\nfocal_length_px = 62661.2\n";
+    let text =
+        example() + "\n[devices.camera]\npath = \"/dev/ttyUSB1\"\npoll_focus = true\n" + lens;
+    let c = config::parse(&text, "t.toml").unwrap();
+    let cam = c.devices.camera.as_ref().unwrap();
+    assert_eq!(
+        cam.inquiries(),
+        vec![vec![0x81, 0x09, 0x04, 0x47, 0xFF], vec![0x81, 0x09, 0x04, 0x48, 0xFF]]
+    );
+    assert_eq!(cam.inquiry().len(), 10);
+    let zl = c.lens.as_ref().unwrap().zoom_lens(c.camera.image_width_px, c.camera.image_height_px);
+    assert!(zl.unwrap().has_focus());
+    // The second tele node without its focus.
+    let at = text.rfind("focus = 49152\n").unwrap();
+    let bad = format!("{}{}", &text[..at], &text[at + "focus = 49152\n".len()..]);
+    let (key, line, _, _, shown) = invalid(&bad);
+    assert_eq!(key, "lens.node.2", "{shown}");
+    assert!(shown.contains("focus"), "{shown}");
+    let (at, _) = bad.match_indices("\n[[lens.node]]").last().unwrap();
+    let header = bad[..at].matches('\n').count() + 2;
+    assert!((header..=header + 3).contains(&line), "line {line}, node at {header}: {shown}");
+}

@@ -434,4 +434,9 @@ fn daemon_rides_out_a_visca_over_ip_camera_restart() {
     let mut podd = podd;
     let status = podd.terminate();
     assert!(status.success(), "exit status {status:?}:\n{}", podd.log_text());
+    // The recording (both inquiries of each poll on /camera/tx, the replies on /camera/raw,
+    // the outage included) replays every EO, focus and stale flags included, byte for byte.
+    let report = podd::record::replay::replay_recording(&d.join("recordings")).unwrap();
+    eprintln!("replay: {} events, eo {:?}", report.events, report.eo);
+    assert!(report.eo.recorded >= 300 && report.eo.identical(), "{:?}", report.eo);
 }

@@ -332,7 +332,7 @@ fn focus_errors(
             "zoom moving".to_string()
         } else {
             match (i.focus_position, i.focus_position_sigma) {
-                (Some(f), Some(sf)) if sf == 0.0 => {
+                (Some(f), Some(0.0)) => {
                     format!("zoom {:#06x} focus {:#06x}", i.zoom_position as u32, f as u32)
                 }
                 (Some(_), _) => "focus moving".to_string(),

@@ -354,9 +354,12 @@ fn focus_errors(
 /// of its covariance (also those whose focus stepped between two readings: the speed-change
 /// term of `fusion::zoom` bounds them). With the same conversation but a table indexed by
 /// zoom only (the auto-focus lens: podd ignoring the focus) the error at a manual focus is the
-/// breathing's: at tele, 0.5 % of f (focus 0x1000 vs auto 0x2000 … 0xC000: up to 1.3 %) at
-/// ≈ 500 px off-axis is ≈ 3 px, ≈ 30 mm on the ground at 2.1 km with 5.5 µm/340 mm pixels
-/// (3.4 cm/px) — asserted > 10 mm, so a podd that drops the focus fails this test.
+/// breathing's: at tele the auto focus is 0x2000, so focus 0x1000 changes f by
+/// 1.5 %·4096/45056 = 0.14 % and 0xC000 by 1.36 %; at ≈ 500 px off-axis that is 0.7 … 7 px,
+/// 2 … 23 cm on the ground at 2.1 km with 5.5 µm/340 mm pixels (3.4 cm/px). Measured (the
+/// farthest control point): 17.7 mm at 0x1000, 174.5 mm at 0xC000, 91.3 mm at 0x3000 focus
+/// 0xA000; the focus-indexed table: ≤ 0.16 mm at every focus step. Asserted > 10 mm blind at
+/// the three manual steps, so a podd that drops the focus fails this test.
 #[test]
 fn perfect_sensors_locate_within_a_millimetre_at_every_focus_step() {
     let path =

@@ -179,6 +179,7 @@ pub struct ZoomCalibration {
 fn node_of(position: u16, v: &[f64; N_INTERIOR], s: &[f64; N_INTERIOR]) -> LensNode {
     LensNode {
         position,
+        focus: None,
         focal_length_px: v[0],
         principal_point_offset_px: [v[1], v[2]],
         distortion: BrownConrady { k1: v[3], k2: v[4], k3: v[5], p1: v[6], p2: v[7] },
@@ -241,6 +242,7 @@ pub fn calibrate_zoom(
         })?;
         let node = LensNode {
             position: st.position,
+            focus: None,
             focal_length_px: cam.focal_length_px,
             principal_point_offset_px: [
                 cam.cx_px - (f64::from(cam.width_px) - 1.0) / 2.0,

@@ -50,6 +50,7 @@ fn truth_zoom(truth: &Path) -> Vec<ExposureZoom> {
 fn true_node(spec: &ZoomSpec, offset_px: [f64; 2], position: u16) -> LensNode {
     let l = spec.lens_at(f64::from(position));
     LensNode {
+        focus: None,
         position,
         focal_length_px: l.f_mm / PITCH_MM,
         principal_point_offset_px: [
@@ -68,6 +69,7 @@ fn nominal_lens(spec: &ZoomSpec) -> ZoomLens {
         .map(|k| {
             let p = k * 0x800;
             LensNode {
+                focus: None,
                 position: p,
                 focal_length_px: spec.lens_at(f64::from(p)).f_mm / PITCH_MM * 1.003,
                 principal_point_offset_px: [0.0, 0.0],

@@ -54,11 +54,16 @@ fn nominal_lens(
 ) -> Option<georef::zoom::ZoomLens> {
     let true_f_px = scenario.camera.focal_length_mm / (scenario.camera.pixel_pitch_um * 1e-3);
     let scale = nominal.focal_length_px? / true_f_px;
+    // One node per zoom position (a focus-indexed truth table gives its lowest focus column):
+    // the calibration across zoom solves one interior per held zoom step.
+    let mut seen = std::collections::BTreeSet::new();
     let nodes = truth
         .nodes()
         .iter()
+        .filter(|n| seen.insert(n.position))
         .map(|n| georef::zoom::LensNode {
             position: n.position,
+            focus: None,
             focal_length_px: n.focal_length_px * scale,
             principal_point_offset_px: nominal.principal_point_offset_px,
             distortion: nominal.distortion,

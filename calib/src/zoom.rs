@@ -191,19 +191,10 @@ fn node_of(position: u16, v: &[f64; N_INTERIOR], s: &[f64; N_INTERIOR]) -> LensN
     }
 }
 
-/// The interior block of a node.
+/// The interior block of a node (georef's parameter order is the interior block's).
 fn interior_of_node(n: &LensNode) -> [f64; N_INTERIOR] {
-    let d = n.distortion;
-    [
-        n.focal_length_px,
-        n.principal_point_offset_px[0],
-        n.principal_point_offset_px[1],
-        d.k1,
-        d.k2,
-        d.k3,
-        d.p1,
-        d.p2,
-    ]
+    const { assert!(georef::zoom::N_PARAM == N_INTERIOR) };
+    georef::zoom::linear_params(n)
 }
 
 /// Self-calibrating bundle adjustment across zoom steps ([module docs](self)): `zoom` gives

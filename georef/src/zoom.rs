@@ -282,7 +282,8 @@ fn end_slope(h0: f64, h1: f64, del0: f64, del1: f64) -> f64 {
 }
 
 /// Number of interpolated parameters: ln f, cx offset, cy offset, k1, k2, k3, p1, p2.
-const N_PARAM: usize = 8;
+/// The interior parameters of a node ([`linear_params`]).
+pub const N_PARAM: usize = 8;
 
 /// A calibrated zoom lens: interior orientation at any position between its nodes (and, for a
 /// table with focus, at any focus: module docs).
@@ -304,8 +305,10 @@ fn params(n: &LensNode) -> [f64; N_PARAM] {
     p
 }
 
-/// The parameters of a node with f itself first (px): what is interpolated along the focus.
-fn linear_params(n: &LensNode) -> [f64; N_PARAM] {
+/// The parameters of a node with f itself first: f (px), the principal point offset x, y (px),
+/// then k1, k2, k3, p1, p2 — the order a calibration's interior block uses, and what is
+/// interpolated along the focus.
+pub fn linear_params(n: &LensNode) -> [f64; N_PARAM] {
     let d = n.distortion;
     [
         n.focal_length_px,

@@ -599,16 +599,7 @@ fn report(tr: &Track, f: &CvBiasFilter, t_ns: i64, state: TrackState) -> TrackRe
     let vc = f.velocity_cov();
     let speed = v.norm();
     let course = v.y.atan2(v.x).to_degrees().rem_euclid(360.0);
-    let (speed_sigma, course_sigma) = if speed > 0.0 {
-        let js = v / speed;
-        let jc = Vector2::new(-v.y, v.x) / (speed * speed);
-        (
-            (js.transpose() * vc * js)[(0, 0)].max(0.0).sqrt(),
-            (jc.transpose() * vc * jc)[(0, 0)].max(0.0).sqrt().to_degrees().min(180.0),
-        )
-    } else {
-        (vc.trace().max(0.0).sqrt(), 180.0)
-    };
+    let (speed_sigma, course_sigma) = speed_course_sigma(&v, &vc);
     TrackReport {
         id: tr.id,
         state,
@@ -670,17 +661,7 @@ pub fn predict_report(r: &TrackReport, t_ns: i64, accel_psd_m2ps3: f64) -> Track
     let p = (p + p.transpose()) * 0.5;
     let vc = Matrix2::new(p[(2, 2)], p[(2, 3)], p[(3, 2)], p[(3, 3)]);
     let v = Vector2::new(r.vel_ne_mps[0], r.vel_ne_mps[1]);
-    let speed = v.norm();
-    let (speed_sigma, course_sigma) = if speed > 0.0 {
-        let js = v / speed;
-        let jc = Vector2::new(-v.y, v.x) / (speed * speed);
-        (
-            (js.transpose() * vc * js)[(0, 0)].max(0.0).sqrt(),
-            (jc.transpose() * vc * jc)[(0, 0)].max(0.0).sqrt().to_degrees().min(180.0),
-        )
-    } else {
-        (vc.trace().max(0.0).sqrt(), 180.0)
-    };
+    let (speed_sigma, course_sigma) = speed_course_sigma(&v, &vc);
     TrackReport {
         gps_ns: t_ns,
         lat: g.lat_deg(),
@@ -756,6 +737,23 @@ pub fn replay_tracks(
         }
     }
     out
+}
+
+/// σ of the speed (m/s) and of the course (deg, at most 180) of a N/E velocity `v` with
+/// covariance `vc`, to first order; a ship at rest has no course (180°) and the speed σ of the
+/// whole covariance.
+fn speed_course_sigma(v: &Vector2<f64>, vc: &Matrix2<f64>) -> (f64, f64) {
+    let speed = v.norm();
+    if speed > 0.0 {
+        let js = v / speed;
+        let jc = Vector2::new(-v.y, v.x) / (speed * speed);
+        (
+            (js.transpose() * vc * js)[(0, 0)].max(0.0).sqrt(),
+            (jc.transpose() * vc * jc)[(0, 0)].max(0.0).sqrt().to_degrees().min(180.0),
+        )
+    } else {
+        (vc.trace().max(0.0).sqrt(), 180.0)
+    }
 }
 
 #[cfg(test)]

@@ -498,14 +498,7 @@ pub(crate) fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     let spinner = crate::progress::spinner("bundle adjustment");
     let cal = calibrate(&inputs, &options);
     spinner.finish_and_clear();
-    let cal = match cal {
-        Err(calib::CalibError::Singular(names)) => bail!(
-            "normal equations singular: the data does not determine {names}: no calibration file \
-             written. To separate them: {}",
-            calib::determinable::advice(&names.split(", ").collect::<Vec<_>>())
-        ),
-        other => other?,
-    };
+    let cal = cal.map_err(refusal)?;
     let mut written = calib::job::write_outputs(&cal, &a.report)?;
     written.push(recording::write_exposure_ids(&a.report, &eos, &ids)?);
     if !cal.undetermined.is_empty() {
@@ -586,14 +579,7 @@ fn run_zoom(
     let spinner = crate::progress::spinner("bundle adjustment across zoom steps");
     let zc = calib::calibrate_zoom(inputs, zoom, lens, &zoom_options, options);
     spinner.finish_and_clear();
-    let zc = match zc {
-        Err(calib::CalibError::Singular(names)) => bail!(
-            "normal equations singular: the data does not determine {names}: no calibration file \
-             written. To separate them: {}",
-            calib::determinable::advice(&names.split(", ").collect::<Vec<_>>())
-        ),
-        other => other?,
-    };
+    let zc = zc.map_err(refusal)?;
     let l = zc.left_out;
     podd::errln!(
         "podctl calibrate --zoom: {} held steps ({}); left out {} EOs while moving, {} without a \
@@ -661,6 +647,19 @@ fn run_zoom(
         written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
     );
     Ok(())
+}
+
+/// A calibration error for the user: singular normal equations name the parameters the data
+/// does not determine and how to separate them (no calibration file is written).
+fn refusal(e: calib::CalibError) -> anyhow::Error {
+    match e {
+        calib::CalibError::Singular(names) => anyhow::anyhow!(
+            "normal equations singular: the data does not determine {names}: no calibration file \
+             written. To separate them: {}",
+            calib::determinable::advice(&names.split(", ").collect::<Vec<_>>())
+        ),
+        other => other.into(),
+    }
 }
 
 #[cfg(test)]

@@ -75,13 +75,7 @@ impl TargetLocation {
             return Err(Error::BadLength { tag: 17, len: v.len(), allowed: "10, 16 or 22" });
         }
         let [lat, lon, hae, sig, rho] = location_mappings();
-        let three = |m: &Imapb, at: usize| -> Result<[f64; 3], Error> {
-            Ok([
-                m.decode_f64(&v[at..at + 2])?,
-                m.decode_f64(&v[at + 2..at + 4])?,
-                m.decode_f64(&v[at + 4..at + 6])?,
-            ])
-        };
+        let three = |m: &Imapb, at: usize| three_of_two_bytes(m, v, at);
         Ok(Self {
             latitude_deg: lat.decode_f64(&v[0..4])?,
             longitude_deg: lon.decode_f64(&v[4..8])?,
@@ -96,11 +90,30 @@ impl TargetLocation {
         lat.encode(self.latitude_deg, out);
         lon.encode(self.longitude_deg, out);
         hae.encode(self.hae_m, out);
-        if let Some(s) = self.sigma_m {
-            s.iter().for_each(|&x| sig.encode(x, out));
-            if let Some(r) = self.rho {
-                r.iter().for_each(|&x| rho.encode(x, out));
-            }
+        encode_sigma_rho(self.sigma_m, self.rho, (&sig, &rho), out);
+    }
+}
+
+/// Three 2-byte IMAPB values of `m` from `v[at..at + 6]` (a pack's east/north/up triple).
+fn three_of_two_bytes(m: &Imapb, v: &[u8], at: usize) -> Result<[f64; 3], Error> {
+    Ok([
+        m.decode_f64(&v[at..at + 2])?,
+        m.decode_f64(&v[at + 2..at + 4])?,
+        m.decode_f64(&v[at + 4..at + 6])?,
+    ])
+}
+
+/// A pack's optional tail: the three σ, then (only with them) the three ρ, each 2-byte IMAPB.
+fn encode_sigma_rho(
+    sigma: Option<[f64; 3]>,
+    rho: Option<[f64; 3]>,
+    (sig_map, rho_map): (&Imapb, &Imapb),
+    out: &mut Vec<u8>,
+) {
+    if let Some(s) = sigma {
+        s.iter().for_each(|&x| sig_map.encode(x, out));
+        if let Some(r) = rho {
+            r.iter().for_each(|&x| rho_map.encode(x, out));
         }
     }
 }
@@ -151,13 +164,7 @@ impl VelocityPack {
             return Err(Error::BadLength { tag: 10, len: v.len(), allowed: "6, 12 or 18" });
         }
         let [vel, sig, rho] = velocity_mappings();
-        let three = |m: &Imapb, at: usize| -> Result<[f64; 3], Error> {
-            Ok([
-                m.decode_f64(&v[at..at + 2])?,
-                m.decode_f64(&v[at + 2..at + 4])?,
-                m.decode_f64(&v[at + 4..at + 6])?,
-            ])
-        };
+        let three = |m: &Imapb, at: usize| three_of_two_bytes(m, v, at);
         Ok(Self {
             enu_mps: three(&vel, 0)?,
             sigma_mps: if v.len() >= 12 { Some(three(&sig, 6)?) } else { None },
@@ -168,12 +175,7 @@ impl VelocityPack {
     fn encode(&self, out: &mut Vec<u8>) {
         let [vel, sig, rho] = velocity_mappings();
         self.enu_mps.iter().for_each(|&x| vel.encode(x, out));
-        if let Some(s) = self.sigma_mps {
-            s.iter().for_each(|&x| sig.encode(x, out));
-            if let Some(r) = self.rho {
-                r.iter().for_each(|&x| rho.encode(x, out));
-            }
-        }
+        encode_sigma_rho(self.sigma_mps, self.rho, (&sig, &rho), out);
     }
 }
 

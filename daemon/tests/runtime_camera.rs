@@ -109,6 +109,26 @@ fn camera_config(d: &Path, s: &podsim::scenario::Scenario) -> String {
     t
 }
 
+/// Every EO and HEALTH a `?WATCH` client reads until podsim's run ends, or `limit` has passed
+/// (a backstop for a run that never ends: the tests' figures come from what was read).
+fn eos_and_healths_until_done(
+    c: &mut Client,
+    sim: &Sim,
+    limit: Duration,
+) -> (Vec<serde_json::Value>, Vec<serde_json::Value>) {
+    let (mut eos, mut healths) = (Vec::new(), Vec::new());
+    let t0 = Instant::now();
+    while !sim.thread.as_ref().unwrap().is_finished() && t0.elapsed() < limit {
+        let v = c.next();
+        match v["class"].as_str() {
+            Some("EO") => eos.push(v),
+            Some("HEALTH") => healths.push(v),
+            _ => {}
+        }
+    }
+    (eos, healths)
+}
+
 #[test]
 fn daemon_polls_the_zoom_camera_and_eos_follow_the_lens() {
     daemon_against_podsims_camera(false);
@@ -143,16 +163,7 @@ fn daemon_against_podsims_camera(udp: bool) {
 
     // Every EO and HEALTH until podsim's run ends (60 s: the run's 20 s and the daemon's start
     // many times over on a loaded machine).
-    let (mut eos, mut healths) = (Vec::new(), Vec::new());
-    let t0 = Instant::now();
-    while !sim.thread.as_ref().unwrap().is_finished() && t0.elapsed() < Duration::from_secs(60) {
-        let v = c.next();
-        match v["class"].as_str() {
-            Some("EO") => eos.push(v),
-            Some("HEALTH") => healths.push(v),
-            _ => {}
-        }
-    }
+    let (eos, healths) = eos_and_healths_until_done(&mut c, &sim, Duration::from_secs(60));
     sim.join();
     let log = podd.log_text();
     assert!(log.contains("camera: open"), "camera not opened:\n{log}");
@@ -358,16 +369,9 @@ fn daemon_rides_out_a_visca_over_ip_camera_restart() {
     let podd = start_podd(d, &cfg, &[]);
     let mut c = Client::connect(tcp);
     c.send(r#"?WATCH={"enable":true,"json":true};"#);
-    let (mut eos, mut healths) = (Vec::new(), Vec::new());
-    let t0 = Instant::now();
-    while !sim.thread.as_ref().unwrap().is_finished() && t0.elapsed() < Duration::from_secs(80) {
-        let v = c.next();
-        match v["class"].as_str() {
-            Some("EO") => eos.push(v),
-            Some("HEALTH") => healths.push(v),
-            _ => {}
-        }
-    }
+    // 80 s: the 24 s run, the 5 s back-off cap after the outage and the daemon's start, many
+    // times over on a loaded machine.
+    let (eos, healths) = eos_and_healths_until_done(&mut c, &sim, Duration::from_secs(80));
     sim.join();
     let log = podd.log_text();
     assert!(log.contains("camera lost"), "the camera's loss not logged:\n{log}");
